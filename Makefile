@@ -1,0 +1,42 @@
+# metawall: the two commands a new machine needs.
+#   make demo   install what is missing, build, generate the default data set, run what exists
+#   make test   the same set-up, then every test (ctest)
+#   make bench  the same set-up, then the benchmarks
+# CI sets WERROR=ON so that a warning fails the build.
+
+BUILD     ?= build
+JOBS      ?= $(shell nproc)
+WERROR    ?= OFF
+SANITIZE  ?= OFF
+BUILDTYPE ?= RelWithDebInfo
+CMAKE_ARGS ?=
+
+.PHONY: all deps configure build demo test bench format clean
+
+all: build
+
+deps:
+	./deploy/install-deps.sh
+
+configure: deps
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(BUILDTYPE) -DMETAWALL_WERROR=$(WERROR) \
+	  -DMETAWALL_SANITIZE=$(SANITIZE) $(CMAKE_ARGS)
+
+build: configure
+	cmake --build $(BUILD) -j $(JOBS)
+
+demo: build
+	./tools/demo.sh $(BUILD)
+
+test: build
+	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE 'bench|soak'
+
+bench: build
+	cmake --build $(BUILD) -j $(JOBS) --target metawall_bench
+	./tests/bench/run.sh $(BUILD)
+
+format:
+	clang-format -i $$(git ls-files '*.cpp' '*.h')
+
+clean:
+	rm -rf $(BUILD)

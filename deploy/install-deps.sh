@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package metawall builds, tests or runs with, and only what is missing.
+# Idempotent: a second run installs nothing and takes about a second. Needs root (or sudo) only
+# when something is missing.
+set -euo pipefail
+
+packages=(
+  # toolchain
+  build-essential cmake pkg-config clang-format
+  # wire, streams, wall files
+  protobuf-compiler libprotobuf-dev
+  # event loops, evhttp for /metrics
+  libevent-dev
+  # rendering: EGL + OpenGL 4.5 core (Mesa llvmpipe here)
+  libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libglm-dev
+  # meshes: I/O and topology, simplification and clustering
+  libopenmesh-dev libmeshoptimizer-dev
+  # USB pointers, and umockdev to drive them in tests
+  libusb-1.0-0-dev umockdev libumockdev-dev
+  # sd_notify and watchdog
+  libsystemd-dev
+  # formatting of log lines and tables (std::format is not in g++ 12)
+  libfmt-dev
+  # PNG tiles and frames
+  libpng-dev zlib1g-dev
+  # HMAC-SHA256 of handheld packets
+  libssl-dev
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+echo "install-deps: installing ${missing[*]}"
+sudo=""
+if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$sudo apt-get update -qq
+$sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"

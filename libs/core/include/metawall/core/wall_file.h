@@ -1,0 +1,54 @@
+// Loading and validating a wall file (protobuf text format, schema proto/metawall/v1/wall.proto).
+// Every error names the file, the line and column where protobuf's parser put the field, and the
+// field's path: "paper-3x3.textproto:12:3: compositors[2].tiles[0].column: 3 is outside 0..2".
+// A field that is missing is reported at the block that should hold it (or the file for the top
+// level). Validation covers everything a daemon relies on, so no daemon checks it again.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "metawall/core/result.h"
+#include "metawall/v1/wall.pb.h"
+
+namespace metawall::core {
+
+// Most tiles across or down, and the range of tile pixel sizes, that a wall file may ask for.
+inline constexpr uint32_t kMaxTilesPerSide = 64;
+inline constexpr uint32_t kMinTilePx = 16;
+inline constexpr uint32_t kMaxTilePx = 16384;
+inline constexpr uint32_t kDefaultBorderBandPx = 4;
+inline constexpr uint32_t kDefaultFramesInFlight = 2;
+inline constexpr uint32_t kDefaultFrameDeadlineMs = 500;
+inline constexpr uint32_t kDefaultStaleAfterMs = 2000;
+
+// Reads `path`, parses it and validates it. The returned message has defaults filled in
+// (border_band_px, frames_in_flight, frame_deadline_ms, stale_after_ms, renderer hosts).
+Result<v1::WallFile> loadWallFile(const std::string& path);
+
+// The same from text already in memory; `name` is the file name used in messages. Pure: reads
+// no files (keys_file is only checked for form).
+Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name);
+
+// Pixel size of the whole plane, bezels included. Precondition: a validated wall.
+uint32_t wallWidthPx(const v1::WallFile& wall);
+uint32_t wallHeightPx(const v1::WallFile& wall);
+
+// Scales of the pyramid's levels: the file's, or 1, 2, ... up to the smallest scale whose
+// viewport covers the whole plane. Precondition: a validated wall.
+std::vector<uint32_t> levelScales(const v1::WallFile& wall);
+
+// 64-bit fingerprint of what a data set depends on: tile grid, pixels, bezels, physical size,
+// viewer distance, acuity, levels and the number of renderers. Addresses and ports are left out
+// so a launcher may move daemons without invalidating data sets. FNV-1a over a canonical text.
+uint64_t wallFingerprint(const v1::WallFile& wall);
+
+// Splits "HOST:PORT" (IPv6 as "[::1]:PORT"); port 0..65535. Errors name the text.
+struct HostPort {
+  std::string host;
+  uint16_t port = 0;
+};
+Result<HostPort> parseHostPort(std::string_view text);
+
+}  // namespace metawall::core

@@ -1,0 +1,442 @@
+#include "metawall/core/wall_file.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <cstring>
+#include <sstream>
+#include <vector>
+
+#include <fmt/format.h>
+
+namespace metawall::core {
+namespace {
+
+namespace pb = google::protobuf;
+
+// Collects the parser's first error as "line:col: message" (1-based, as editors count).
+class FirstErrorCollector : public pb::io::ErrorCollector {
+ public:
+  void AddError(int line, pb::io::ColumnNumber column, const std::string& message) override {
+    if (first_.empty()) first_ = fmt::format("{}:{}: {}", line + 1, column + 1, message);
+  }
+  void AddWarning(int, pb::io::ColumnNumber, const std::string&) override {}
+  const std::string& first() const { return first_; }
+
+ private:
+  std::string first_;
+};
+
+// Walks the validated message with the parser's location tree at hand, so that every error can
+// name where its field was written.
+class Validator {
+ public:
+  Validator(std::string_view file, const pb::TextFormat::ParseInfoTree& tree)
+      : file_(file), root_(&tree) {}
+
+  // Location of `field` (index -1 for singular) inside `tree`, or of the block when absent.
+  std::string where(const pb::TextFormat::ParseInfoTree* tree, const pb::Message& msg,
+                    std::string_view field, int index = -1, std::string_view block_at = {}) const {
+    const pb::FieldDescriptor* fd = msg.GetDescriptor()->FindFieldByName(std::string(field));
+    if (tree != nullptr && fd != nullptr) {
+      const auto loc = tree->GetLocation(fd, index);
+      if (loc.line >= 0) return fmt::format("{}:{}:{}", file_, loc.line + 1, loc.column + 1);
+    }
+    if (!block_at.empty()) return std::string(block_at);
+    return file_;
+  }
+
+  Error fail(const std::string& at, std::string_view path, std::string_view what) const {
+    return Error(fmt::format("{}: {}: {}", at, path, what));
+  }
+
+  Status validate(v1::WallFile& wall) {
+    const auto* t = root_;
+    auto req = [&](bool has, std::string_view field) -> Status {
+      if (!has) return Error(fmt::format("{}: {}: required field is missing", file_, field));
+      return {};
+    };
+    if (wall.name().empty()) return Error(fmt::format("{}: name: required field is missing", file_));
+    for (char c : wall.name()) {
+      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-')) {
+        return fail(where(t, wall, "name"), "name", "use only letters, digits, '.', '_' and '-'");
+      }
+    }
+    if (auto s = req(wall.has_columns(), "columns"); !s) return s;
+    if (auto s = req(wall.has_rows(), "rows"); !s) return s;
+    if (auto s = req(wall.has_tile_width_px(), "tile_width_px"); !s) return s;
+    if (auto s = req(wall.has_tile_height_px(), "tile_height_px"); !s) return s;
+    if (auto s = req(wall.has_width_m(), "width_m"); !s) return s;
+    if (auto s = req(wall.has_height_m(), "height_m"); !s) return s;
+    if (auto s = req(wall.has_viewer_distance_m(), "viewer_distance_m"); !s) return s;
+
+    auto inRange = [&](uint32_t v, uint32_t lo, uint32_t hi, std::string_view field) -> Status {
+      if (v < lo || v > hi) {
+        return fail(where(t, wall, field), field, fmt::format("{} is outside {}..{}", v, lo, hi));
+      }
+      return {};
+    };
+    if (auto s = inRange(wall.columns(), 1, kMaxTilesPerSide, "columns"); !s) return s;
+    if (auto s = inRange(wall.rows(), 1, kMaxTilesPerSide, "rows"); !s) return s;
+    if (auto s = inRange(wall.tile_width_px(), kMinTilePx, kMaxTilePx, "tile_width_px"); !s) return s;
+    if (auto s = inRange(wall.tile_height_px(), kMinTilePx, kMaxTilePx, "tile_height_px"); !s) {
+      return s;
+    }
+    if (auto s = inRange(wall.bezel_x_px(), 0, kMaxTilePx, "bezel_x_px"); !s) return s;
+    if (auto s = inRange(wall.bezel_y_px(), 0, kMaxTilePx, "bezel_y_px"); !s) return s;
+    auto positive = [&](double v, std::string_view field) -> Status {
+      if (!std::isfinite(v) || v <= 0.0) {
+        return fail(where(t, wall, field), field, fmt::format("{} must be a finite number > 0", v));
+      }
+      return {};
+    };
+    if (auto s = positive(wall.width_m(), "width_m"); !s) return s;
+    if (auto s = positive(wall.height_m(), "height_m"); !s) return s;
+    if (auto s = positive(wall.viewer_distance_m(), "viewer_distance_m"); !s) return s;
+
+    if (wall.has_acuity()) {
+      const double e2 = wall.acuity().e2_deg();
+      if (!std::isfinite(e2) || e2 < 0.0 || e2 > 90.0) {
+        return fail(where(t->GetTreeForNested(wall.GetDescriptor()->FindFieldByName("acuity"), -1),
+                          wall.acuity(), "e2_deg"),
+                    "acuity.e2_deg", fmt::format("{} must be in [0, 90] degrees (0 = preset)", e2));
+      }
+    }
+
+    if (auto s = validateLevels(wall); !s) return s;
+    if (auto s = validateRenderers(wall); !s) return s;
+    if (auto s = validateCompositors(wall); !s) return s;
+    if (auto s = validateStated(wall); !s) return s;
+    if (auto s = validateUsb(wall); !s) return s;
+
+    if (wall.border_band_px() == 0) wall.set_border_band_px(kDefaultBorderBandPx);
+    if (wall.border_band_px() * 2 >= std::min(wall.tile_width_px(), wall.tile_height_px())) {
+      return fail(where(t, wall, "border_band_px"), "border_band_px",
+                  fmt::format("{} must be less than half a tile", wall.border_band_px()));
+    }
+    if (wall.frames_in_flight() == 0) wall.set_frames_in_flight(kDefaultFramesInFlight);
+    if (auto s = inRange(wall.frames_in_flight(), 1, 16, "frames_in_flight"); !s) return s;
+    if (wall.frame_deadline_ms() == 0) wall.set_frame_deadline_ms(kDefaultFrameDeadlineMs);
+    if (wall.background_rgb() > 0xffffff) {
+      return fail(where(t, wall, "background_rgb"), "background_rgb",
+                  fmt::format("{:#x} is not a 0xRRGGBB colour", wall.background_rgb()));
+    }
+    return {};
+  }
+
+ private:
+  const pb::TextFormat::ParseInfoTree* nested(const pb::TextFormat::ParseInfoTree* tree,
+                                              const pb::Message& msg, std::string_view field,
+                                              int index) const {
+    if (tree == nullptr) return nullptr;
+    return tree->GetTreeForNested(msg.GetDescriptor()->FindFieldByName(std::string(field)), index);
+  }
+
+  Status validateLevels(const v1::WallFile& wall) {
+    const uint32_t w = wallWidthPx(wall);
+    const uint32_t h = wallHeightPx(wall);
+    uint32_t previous = 0;
+    double previous_fraction = 1.0;
+    for (int i = 0; i < wall.levels_size(); ++i) {
+      const auto& level = wall.levels(i);
+      const auto* lt = nested(root_, wall, "levels", i);
+      const std::string block = where(root_, wall, "levels", i);
+      const std::string path = fmt::format("levels[{}]", i);
+      if (!level.has_scale()) return fail(block, path + ".scale", "required field is missing");
+      if (level.scale() < 1 || level.scale() > 4 * kMaxTilesPerSide) {
+        return fail(where(lt, level, "scale"), path + ".scale",
+                    fmt::format("{} is outside 1..{}", level.scale(), 4 * kMaxTilesPerSide));
+      }
+      if (level.scale() <= previous) {
+        return fail(where(lt, level, "scale"), path + ".scale",
+                    fmt::format("{} must be larger than the previous level's {}", level.scale(),
+                                previous));
+      }
+      previous = level.scale();
+      if (level.has_lod_fraction()) {
+        const double f = level.lod_fraction();
+        if (!std::isfinite(f) || f <= 0.0 || f > 1.0) {
+          return fail(where(lt, level, "lod_fraction"), path + ".lod_fraction",
+                      fmt::format("{} is outside (0, 1]", f));
+        }
+        if (f > previous_fraction) {
+          return fail(where(lt, level, "lod_fraction"), path + ".lod_fraction",
+                      fmt::format("{} is larger than an inner level's {}", f, previous_fraction));
+        }
+        previous_fraction = f;
+      }
+    }
+    if (wall.levels_size() > 0) {
+      const auto& last = wall.levels(wall.levels_size() - 1);
+      if (last.scale() * wall.tile_width_px() < w || last.scale() * wall.tile_height_px() < h) {
+        return fail(where(root_, wall, "levels", wall.levels_size() - 1),
+                    fmt::format("levels[{}].scale", wall.levels_size() - 1),
+                    fmt::format("the last level ({}x{} px) must cover the wall ({}x{} px)",
+                                last.scale() * wall.tile_width_px(),
+                                last.scale() * wall.tile_height_px(), w, h));
+      }
+    }
+    return {};
+  }
+
+  Status validateRenderers(v1::WallFile& wall) {
+    const size_t levels = levelScales(wall).size();
+    if (static_cast<size_t>(wall.renderers_size()) < levels) {
+      return fail(wall.renderers_size() > 0 ? where(root_, wall, "renderers", 0) : file_,
+                  "renderers",
+                  fmt::format("{} renderers for {} levels: every level needs at least one",
+                              wall.renderers_size(), levels));
+    }
+    std::map<uint32_t, std::string> seen;
+    for (int i = 0; i < wall.renderers_size(); ++i) {
+      auto& r = *wall.mutable_renderers(i);
+      const auto* rt = nested(root_, wall, "renderers", i);
+      const std::string path = fmt::format("renderers[{}]", i);
+      if (!r.has_id()) {
+        return fail(where(root_, wall, "renderers", i), path + ".id", "required field is missing");
+      }
+      const std::string at = where(rt, r, "id");
+      if (r.id() >= static_cast<uint32_t>(wall.renderers_size())) {
+        return fail(at, path + ".id",
+                    fmt::format("{} is outside 0..{}", r.id(), wall.renderers_size() - 1));
+      }
+      if (auto [it, fresh] = seen.emplace(r.id(), at); !fresh) {
+        return fail(at, path + ".id", fmt::format("{} is duplicated (first at {})", r.id(), it->second));
+      }
+      if (r.host().empty()) r.set_host("127.0.0.1");
+      if (r.metrics_port() > 65535) {
+        return fail(where(rt, r, "metrics_port"), path + ".metrics_port",
+                    fmt::format("{} is outside 0..65535", r.metrics_port()));
+      }
+    }
+    return {};
+  }
+
+  Status validateCompositors(const v1::WallFile& wall) {
+    if (wall.compositors_size() == 0) {
+      return Error(fmt::format("{}: compositors: at least one compositor is required", file_));
+    }
+    std::map<uint32_t, std::string> ids;
+    std::map<std::pair<uint32_t, uint32_t>, std::string> owner;
+    for (int i = 0; i < wall.compositors_size(); ++i) {
+      const auto& c = wall.compositors(i);
+      const auto* ct = nested(root_, wall, "compositors", i);
+      const std::string block = where(root_, wall, "compositors", i);
+      const std::string path = fmt::format("compositors[{}]", i);
+      if (!c.has_id()) return fail(block, path + ".id", "required field is missing");
+      const std::string at = where(ct, c, "id");
+      if (c.id() >= static_cast<uint32_t>(wall.compositors_size())) {
+        return fail(at, path + ".id",
+                    fmt::format("{} is outside 0..{}", c.id(), wall.compositors_size() - 1));
+      }
+      if (auto [it, fresh] = ids.emplace(c.id(), at); !fresh) {
+        return fail(at, path + ".id", fmt::format("{} is duplicated (first at {})", c.id(), it->second));
+      }
+      if (!c.listen().empty()) {
+        if (auto hp = parseHostPort(c.listen()); !hp) {
+          return fail(where(ct, c, "listen"), path + ".listen", hp.error().message());
+        }
+      }
+      if (c.metrics_port() > 65535) {
+        return fail(where(ct, c, "metrics_port"), path + ".metrics_port",
+                    fmt::format("{} is outside 0..65535", c.metrics_port()));
+      }
+      if (c.tiles_size() == 0) return fail(block, path + ".tiles", "a compositor needs at least one tile");
+      for (int j = 0; j < c.tiles_size(); ++j) {
+        const auto& tile = c.tiles(j);
+        const auto* tt = nested(ct, c, "tiles", j);
+        const std::string tblock = where(ct, c, "tiles", j, block);
+        const std::string tpath = fmt::format("{}.tiles[{}]", path, j);
+        if (!tile.has_column()) return fail(tblock, tpath + ".column", "required field is missing");
+        if (!tile.has_row()) return fail(tblock, tpath + ".row", "required field is missing");
+        if (tile.column() >= wall.columns()) {
+          return fail(where(tt, tile, "column", -1, tblock), tpath + ".column",
+                      fmt::format("{} is outside 0..{}", tile.column(), wall.columns() - 1));
+        }
+        if (tile.row() >= wall.rows()) {
+          return fail(where(tt, tile, "row", -1, tblock), tpath + ".row",
+                      fmt::format("{} is outside 0..{}", tile.row(), wall.rows() - 1));
+        }
+        if (auto [it, fresh] = owner.emplace(std::pair{tile.column(), tile.row()}, tblock); !fresh) {
+          return fail(tblock, tpath,
+                      fmt::format("tile ({}, {}) is duplicated (first at {})", tile.column(),
+                                  tile.row(), it->second));
+        }
+      }
+    }
+    for (uint32_t row = 0; row < wall.rows(); ++row) {
+      for (uint32_t col = 0; col < wall.columns(); ++col) {
+        if (!owner.contains({col, row})) {
+          return Error(fmt::format("{}: compositors: tile (column {}, row {}) belongs to no compositor",
+                                   file_, col, row));
+        }
+      }
+    }
+    return {};
+  }
+
+  Status validateStated(v1::WallFile& wall) {
+    auto* st = wall.mutable_stated();
+    const auto* tree = nested(root_, wall, "stated", -1);
+    if (!st->udp().empty()) {
+      if (auto hp = parseHostPort(st->udp()); !hp) {
+        return fail(where(tree, *st, "udp"), "stated.udp", hp.error().message());
+      }
+    }
+    if (!st->http().empty()) {
+      if (auto hp = parseHostPort(st->http()); !hp) {
+        return fail(where(tree, *st, "http"), "stated.http", hp.error().message());
+      }
+    }
+    const std::string_view q = st->query();
+    if (!q.empty()) {
+      if (q.starts_with("tcp:")) {
+        if (auto hp = parseHostPort(q.substr(4)); !hp) {
+          return fail(where(tree, *st, "query"), "stated.query", hp.error().message());
+        }
+      } else if (!q.starts_with("unix:") || q.size() == 5) {
+        return fail(where(tree, *st, "query"), "stated.query",
+                    fmt::format("'{}' is neither tcp:HOST:PORT nor unix:PATH", q));
+      }
+    }
+    if (st->stale_after_ms() == 0) st->set_stale_after_ms(kDefaultStaleAfterMs);
+    return {};
+  }
+
+  Status validateUsb(const v1::WallFile& wall) {
+    std::map<uint32_t, std::string> devices;
+    for (int i = 0; i < wall.usb_pointers_size(); ++i) {
+      const auto& p = wall.usb_pointers(i);
+      const auto* pt = nested(root_, wall, "usb_pointers", i);
+      const std::string block = where(root_, wall, "usb_pointers", i);
+      const std::string path = fmt::format("usb_pointers[{}]", i);
+      for (std::string_view f : {"vendor_id", "product_id", "device_id"}) {
+        const auto* fd = p.GetDescriptor()->FindFieldByName(std::string(f));
+        if (!p.GetReflection()->HasField(p, fd)) {
+          return fail(block, fmt::format("{}.{}", path, f), "required field is missing");
+        }
+      }
+      if (p.vendor_id() > 0xffff) {
+        return fail(where(pt, p, "vendor_id"), path + ".vendor_id",
+                    fmt::format("{:#x} is not a 16-bit USB id", p.vendor_id()));
+      }
+      if (p.product_id() > 0xffff) {
+        return fail(where(pt, p, "product_id"), path + ".product_id",
+                    fmt::format("{:#x} is not a 16-bit USB id", p.product_id()));
+      }
+      if (p.kind() == v1::UsbPointer::KIND_UNSPECIFIED) {
+        return fail(block, path + ".kind", "say RELATIVE_MOUSE or ABSOLUTE_POINTER");
+      }
+      if (!std::isfinite(p.pixels_per_count()) || p.pixels_per_count() < 0.0) {
+        return fail(where(pt, p, "pixels_per_count"), path + ".pixels_per_count",
+                    "must be a finite number >= 0 (0 = 1)");
+      }
+      const std::string at = where(pt, p, "device_id");
+      if (auto [it, fresh] = devices.emplace(p.device_id(), at); !fresh) {
+        return fail(at, path + ".device_id",
+                    fmt::format("{} is duplicated (first at {})", p.device_id(), it->second));
+      }
+    }
+    return {};
+  }
+
+  std::string file_;
+  const pb::TextFormat::ParseInfoTree* root_;
+};
+
+}  // namespace
+
+uint32_t wallWidthPx(const v1::WallFile& wall) {
+  return wall.columns() * wall.tile_width_px() + (wall.columns() - 1) * wall.bezel_x_px();
+}
+
+uint32_t wallHeightPx(const v1::WallFile& wall) {
+  return wall.rows() * wall.tile_height_px() + (wall.rows() - 1) * wall.bezel_y_px();
+}
+
+std::vector<uint32_t> levelScales(const v1::WallFile& wall) {
+  std::vector<uint32_t> scales;
+  for (const auto& level : wall.levels()) scales.push_back(level.scale());
+  if (!scales.empty()) return scales;
+  const uint32_t w = wallWidthPx(wall);
+  const uint32_t h = wallHeightPx(wall);
+  const uint32_t last = std::max((w + wall.tile_width_px() - 1) / wall.tile_width_px(),
+                                 (h + wall.tile_height_px() - 1) / wall.tile_height_px());
+  for (uint32_t s = 1; s <= last; ++s) scales.push_back(s);
+  return scales;
+}
+
+Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name) {
+  v1::WallFile wall;
+  pb::TextFormat::Parser parser;
+  FirstErrorCollector errors;
+  pb::TextFormat::ParseInfoTree tree;
+  parser.RecordErrorsTo(&errors);
+  parser.WriteLocationsTo(&tree);
+  if (!parser.ParseFromString(std::string(text), &wall)) {
+    return Error(fmt::format("{}:{}", name, errors.first().empty() ? " cannot parse" : errors.first()));
+  }
+  Validator validator(name, tree);
+  if (auto s = validator.validate(wall); !s) return s.error();
+  return wall;
+}
+
+Result<v1::WallFile> loadWallFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) return Error(fmt::format("{}: cannot read", path));
+  return parseWallFile(text.str(), path);
+}
+
+uint64_t wallFingerprint(const v1::WallFile& wall) {
+  std::string canon = fmt::format("v1 {}x{} {}x{} bezel {}x{} {:.6f}x{:.6f}m d{:.6f} acuity {} {:.6f} r{}",
+                                  wall.columns(), wall.rows(), wall.tile_width_px(),
+                                  wall.tile_height_px(), wall.bezel_x_px(), wall.bezel_y_px(),
+                                  wall.width_m(), wall.height_m(), wall.viewer_distance_m(),
+                                  static_cast<int>(wall.acuity().preset()), wall.acuity().e2_deg(),
+                                  wall.renderers_size());
+  for (const auto& level : wall.levels()) {
+    canon += fmt::format(" L{}", level.scale());
+    if (level.has_lod_fraction()) canon += fmt::format("/{:.6f}", level.lod_fraction());
+  }
+  uint64_t h = 0xcbf29ce484222325ULL;  // FNV-1a 64
+  for (unsigned char c : canon) {
+    h ^= c;
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+Result<HostPort> parseHostPort(std::string_view text) {
+  std::string_view host;
+  std::string_view port;
+  if (text.starts_with("[")) {
+    const size_t close = text.find(']');
+    if (close == std::string_view::npos || close + 1 >= text.size() || text[close + 1] != ':') {
+      return Error(fmt::format("'{}' is not [IPv6]:PORT", text));
+    }
+    host = text.substr(1, close - 1);
+    port = text.substr(close + 2);
+  } else {
+    const size_t colon = text.rfind(':');
+    if (colon == std::string_view::npos) return Error(fmt::format("'{}' is not HOST:PORT", text));
+    host = text.substr(0, colon);
+    port = text.substr(colon + 1);
+  }
+  if (host.empty()) return Error(fmt::format("'{}' has no host", text));
+  unsigned value = 0;
+  const auto [end, ec] = std::from_chars(port.data(), port.data() + port.size(), value);
+  if (ec != std::errc() || end != port.data() + port.size() || port.empty() || value > 65535) {
+    return Error(fmt::format("'{}' has no port in 0..65535", text));
+  }
+  return HostPort{std::string(host), static_cast<uint16_t>(value)};
+}
+
+}  // namespace metawall::core

@@ -1,0 +1,72 @@
+// Partitioning of one level's LOD over the level's renderers (DESIGN.md, "Partitioning"): the
+// triangles are sorted along the Morton curve, cut into clusters of consecutive triangles and the
+// clusters are dealt round-robin, so every renderer's share is spread over the whole model
+// (balanced wherever the viewer looks) while each cluster stays compact enough to cull
+// ("Culling"). No node ever holds more than its partition.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "metawall/core/result.h"
+#include "metawall/mesh/triangle_mesh.h"
+
+namespace metawall::mesh {
+
+// meshoptimizer's limit on the triangles of one cluster (meshopt_computeClusterBounds).
+inline constexpr uint32_t kMaxClusterTriangles = 512;
+
+// A run of consecutive triangles of a Partition, with the bounds a renderer culls it by. All
+// positions are in model units, in the same space as the partition's vertices.
+struct Cluster {
+  // Triangles [first_triangle, first_triangle + triangle_count) of Partition::mesh.
+  uint32_t first_triangle = 0;
+  uint32_t triangle_count = 0;
+  // Axis-aligned box of the cluster's vertices.
+  Bounds bounds;
+  // Bounding sphere of the cluster's vertices (meshopt_computeClusterBounds).
+  glm::vec3 sphere_center{0.0f};
+  float sphere_radius = 0.0f;
+  // Normal cone (meshopt_computeClusterBounds): with a perspective camera at `eye`, the whole
+  // cluster faces away when dot(normalize(cone_apex - eye), cone_axis) >= cone_cutoff.
+  // cone_cutoff 1 means no cone culling is possible (normals spread over more than a hemisphere,
+  // or only degenerate triangles); cone_axis is then meaningless.
+  glm::vec3 cone_apex{0.0f};
+  glm::vec3 cone_axis{0.0f};
+  float cone_cutoff = 1.0f;
+};
+
+// The share of one level's LOD that one renderer owns.
+struct Partition {
+  // Compact mesh: only the vertices this partition's triangles use, ordered by first use;
+  // positions and normals copied from the LOD. Triangles are in Morton order, cluster by cluster.
+  TriangleMesh mesh;
+  // Clusters in triangle order; together they cover mesh's triangles exactly once.
+  std::vector<Cluster> clusters;
+  // source_triangles[i] is the index in the LOD of this partition's triangle i (its corners are
+  // the LOD triangle's corners, in the same order).
+  std::vector<uint32_t> source_triangles;
+};
+
+// Deals `lod` to `renderer_count` renderers and returns exactly renderer_count partitions;
+// partition r belongs to renderer r of the level. The LOD's triangles are sorted with
+// mortonOrderTriangles, cut into clusters of `cluster_size` consecutive triangles (the last may
+// be shorter) and cluster i goes to renderer i mod renderer_count. cluster_size 1 is exactly the
+// paper's "triangle i goes to renderer i mod m" (in Morton order). Renderers' triangle counts
+// therefore differ by at most cluster_size; a renderer gets an empty partition when there are
+// fewer clusters than renderers. The output is a deterministic function of the arguments.
+//
+// Errors (nothing is returned then): renderer_count 0; cluster_size 0 or above
+// kMaxClusterTriangles; lod without one normal per vertex; an index count that is not a multiple
+// of 3; an index >= lod.vertexCount(); 2^32 or more triangles. Positions must be finite (the
+// TriangleMesh contract; not checked here, writePartitionFile refuses them).
+//
+// Uses up to std::thread::hardware_concurrency() threads (one partition at a time each); the
+// scratch memory is about 24 bytes per LOD triangle plus 4 bytes per LOD vertex per thread. The
+// caller keeps ownership of lod, which is only read.
+core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod, uint32_t renderer_count,
+                                                    uint32_t cluster_size);
+
+}  // namespace metawall::mesh

@@ -1,0 +1,60 @@
+#include "metawall/wall/frustum.h"
+
+#include <cassert>
+#include <cstdint>
+
+namespace metawall::wall {
+
+glm::dmat4 Frustum::projection() const {
+  assert(left != right && bottom != top && 0 < near_plane && near_plane < far_plane);
+  const double w = right - left;
+  const double h = top - bottom;
+  const double d = far_plane - near_plane;
+  glm::dmat4 m(0.0);  // m[column][row]
+  m[0][0] = 2.0 * near_plane / w;
+  m[1][1] = 2.0 * near_plane / h;
+  m[2][0] = (right + left) / w;
+  m[2][1] = (top + bottom) / h;
+  m[2][2] = -(far_plane + near_plane) / d;
+  m[2][3] = -1.0;
+  m[3][2] = -2.0 * far_plane * near_plane / d;
+  return m;
+}
+
+namespace {
+
+// Near-plane coordinate of a pixel edge. `twice_offset` = 2·edge − extent is the edge's distance
+// from the plane's centre in half pixels, an exact integer, so equal edges give equal doubles and
+// the plane's two edges give exactly opposite ones.
+double nearPlaneEdge(int64_t twice_offset, double pitch_m, double near_over_distance) {
+  return static_cast<double>(twice_offset) * (0.5 * pitch_m * near_over_distance);
+}
+
+}  // namespace
+
+Frustum subFrustum(const WallGeometry& geometry, const Rect& viewport_px, double near_plane,
+                   double far_plane) {
+  assert(!viewport_px.empty() && 0 < near_plane && near_plane < far_plane);
+  const double k = near_plane / geometry.viewer_distance_m;
+  const int64_t w = geometry.widthPx();
+  const int64_t h = geometry.heightPx();
+  const double px = geometry.pixelPitchXm();
+  const double py = geometry.pixelPitchYm();
+  const int64_t x0 = viewport_px.x, x1 = int64_t{viewport_px.x} + viewport_px.width;
+  const int64_t y0 = viewport_px.y, y1 = int64_t{viewport_px.y} + viewport_px.height;
+  // Wall rows grow downwards, eye y upwards: row y0 is the top edge.
+  return Frustum{
+      .left = nearPlaneEdge(2 * x0 - w, px, k),
+      .right = nearPlaneEdge(2 * x1 - w, px, k),
+      .bottom = nearPlaneEdge(h - 2 * y1, py, k),
+      .top = nearPlaneEdge(h - 2 * y0, py, k),
+      .near_plane = near_plane,
+      .far_plane = far_plane,
+  };
+}
+
+Frustum wallFrustum(const WallGeometry& geometry, double near_plane, double far_plane) {
+  return subFrustum(geometry, geometry.planeRect(), near_plane, far_plane);
+}
+
+}  // namespace metawall::wall

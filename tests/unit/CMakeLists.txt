@@ -1,0 +1,4 @@
+# One test binary per library; each subdirectory is owned by its library.
+add_subdirectory(core)
+add_subdirectory(wall)
+add_subdirectory(mesh)

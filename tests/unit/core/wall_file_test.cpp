@@ -1,0 +1,189 @@
+#include "metawall/core/wall_file.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+namespace metawall::core {
+namespace {
+
+const std::string kWalls = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/";
+
+// A small valid wall; tests break one thing at a time.
+constexpr std::string_view kValid = R"(name: "t"
+columns: 2
+rows: 1
+tile_width_px: 64
+tile_height_px: 48
+width_m: 1.0
+height_m: 0.4
+viewer_distance_m: 1.5
+renderers { id: 0 }
+renderers { id: 1 }
+compositors { id: 0 listen: "127.0.0.1:7000" tiles { column: 0 row: 0 } tiles { column: 1 row: 0 } }
+)";
+
+std::string replace(std::string_view text, std::string_view from, std::string_view to) {
+  std::string s(text);
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  return s;
+}
+
+std::string errorOf(std::string_view text) {
+  auto r = parseWallFile(text, "w.textproto");
+  EXPECT_FALSE(r.ok()) << "expected an error for:\n" << text;
+  return r.ok() ? std::string() : r.error().message();
+}
+
+TEST(WallFile, LoadsEveryExampleWall) {
+  for (const char* name : {"demo-3x3", "paper-3x3", "ccv-5x2"}) {
+    auto wall = loadWallFile(kWalls + name + ".textproto");
+    ASSERT_TRUE(wall.ok()) << wall.error().message();
+    EXPECT_EQ(wall->name(), name);
+  }
+}
+
+TEST(WallFile, PaperWallHasTheTableOneSetup) {
+  auto wall = loadWallFile(kWalls + "paper-3x3.textproto");
+  ASSERT_TRUE(wall.ok()) << wall.error().message();
+  EXPECT_EQ(wall->renderers_size(), 10);
+  EXPECT_EQ(wall->compositors_size(), 9);
+  EXPECT_EQ(wallWidthPx(*wall), 3072u);
+  EXPECT_EQ(wallHeightPx(*wall), 2304u);
+  EXPECT_EQ(levelScales(*wall), (std::vector<uint32_t>{1, 2, 3}));
+}
+
+TEST(WallFile, FillsDefaults) {
+  auto wall = parseWallFile(kValid, "w.textproto");
+  ASSERT_TRUE(wall.ok()) << wall.error().message();
+  EXPECT_EQ(wall->border_band_px(), kDefaultBorderBandPx);
+  EXPECT_EQ(wall->frames_in_flight(), kDefaultFramesInFlight);
+  EXPECT_EQ(wall->frame_deadline_ms(), kDefaultFrameDeadlineMs);
+  EXPECT_EQ(wall->stated().stale_after_ms(), kDefaultStaleAfterMs);
+  EXPECT_EQ(wall->renderers(0).host(), "127.0.0.1");
+  EXPECT_EQ(levelScales(*wall), (std::vector<uint32_t>{1, 2}));
+}
+
+TEST(WallFile, MissingFieldNamesFileAndField) {
+  const std::string e = errorOf(replace(kValid, "tile_width_px: 64\n", ""));
+  EXPECT_EQ(e, "w.textproto: tile_width_px: required field is missing");
+}
+
+TEST(WallFile, OutOfRangeFieldNamesLineAndColumn) {
+  EXPECT_EQ(errorOf(replace(kValid, "tile_width_px: 64", "tile_width_px: 0")),
+            "w.textproto:4:1: tile_width_px: 0 is outside 16..16384");
+  EXPECT_EQ(errorOf(replace(kValid, "columns: 2", "columns: 65")),
+            "w.textproto:2:1: columns: 65 is outside 1..64");
+  EXPECT_EQ(errorOf(replace(kValid, "width_m: 1.0", "width_m: -1")),
+            "w.textproto:6:1: width_m: -1 must be a finite number > 0");
+  EXPECT_EQ(errorOf(replace(kValid, "viewer_distance_m: 1.5", "viewer_distance_m: nan")),
+            "w.textproto:8:1: viewer_distance_m: nan must be a finite number > 0");
+}
+
+TEST(WallFile, DuplicatedSingularFieldIsAParseError) {
+  const std::string e = errorOf(replace(kValid, "rows: 1\n", "rows: 1\nrows: 2\n"));
+  EXPECT_NE(e.find("w.textproto:4:"), std::string::npos) << e;
+  EXPECT_NE(e.find("rows"), std::string::npos) << e;
+}
+
+TEST(WallFile, DuplicatedRendererIdNamesBothPlaces) {
+  EXPECT_EQ(errorOf(replace(kValid, "renderers { id: 1 }", "renderers { id: 0 }")),
+            "w.textproto:10:13: renderers[1].id: 0 is duplicated (first at w.textproto:9:13)");
+}
+
+TEST(WallFile, RendererIdOutOfRange) {
+  EXPECT_EQ(errorOf(replace(kValid, "renderers { id: 1 }", "renderers { id: 5 }")),
+            "w.textproto:10:13: renderers[1].id: 5 is outside 0..1");
+}
+
+TEST(WallFile, TooFewRenderersForTheLevels) {
+  const std::string e = errorOf(replace(kValid, "renderers { id: 1 }\n", ""));
+  EXPECT_NE(e.find("1 renderers for 2 levels"), std::string::npos) << e;
+}
+
+TEST(WallFile, TileOutOfRangeAndDuplicatedAndMissing) {
+  EXPECT_EQ(errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 2 row: 0 }")),
+            "w.textproto:11:81: compositors[0].tiles[1].column: 2 is outside 0..1");
+  EXPECT_NE(errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 0 row: 0 }"))
+                .find("tile (0, 0) is duplicated"),
+            std::string::npos);
+  EXPECT_EQ(errorOf(replace(kValid, " tiles { column: 1 row: 0 }", "")),
+            "w.textproto: compositors: tile (column 1, row 0) belongs to no compositor");
+}
+
+TEST(WallFile, LevelsMustGrowAndCoverTheWall) {
+  const std::string base(kValid);
+  EXPECT_NE(errorOf(base + "levels { scale: 2 }\nlevels { scale: 2 }\n")
+                .find("levels[1].scale: 2 must be larger than the previous level's 2"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base + "levels { scale: 1 }\n").find("must cover the wall"), std::string::npos);
+  EXPECT_NE(errorOf(base + "levels { scale: 1 }\nlevels { scale: 2 lod_fraction: 1.5 }\n")
+                .find("levels[1].lod_fraction: 1.5 is outside (0, 1]"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base + "levels { lod_fraction: 0.5 }\n").find("levels[0].scale: required"),
+            std::string::npos);
+}
+
+TEST(WallFile, BadAddressesAreRefused) {
+  const std::string base(kValid);
+  EXPECT_NE(errorOf(base + "stated { udp: \"localhost\" }\n").find("stated.udp: 'localhost' is not HOST:PORT"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base + "stated { query: \"udp:1.2.3.4:5\" }\n").find("stated.query"),
+            std::string::npos);
+  EXPECT_NE(errorOf(replace(kValid, "127.0.0.1:7000", "127.0.0.1:70000")).find("no port in 0..65535"),
+            std::string::npos);
+}
+
+TEST(WallFile, UsbPointersNeedIdsAndKind) {
+  const std::string base(kValid);
+  EXPECT_NE(errorOf(base + "usb_pointers { vendor_id: 0x46d product_id: 0xc077 device_id: 9 }\n")
+                .find("usb_pointers[0].kind"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base + "usb_pointers { vendor_id: 0x46d device_id: 9 kind: RELATIVE_MOUSE }\n")
+                .find("usb_pointers[0].product_id: required"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base +
+                    "usb_pointers { vendor_id: 0x46d product_id: 1 device_id: 9 kind: RELATIVE_MOUSE }\n"
+                    "usb_pointers { vendor_id: 0x46d product_id: 2 device_id: 9 kind: ABSOLUTE_POINTER }\n")
+                .find("usb_pointers[1].device_id: 9 is duplicated"),
+            std::string::npos);
+}
+
+TEST(WallFile, UnknownFieldAndGarbageAreParseErrors) {
+  const std::string e = errorOf(std::string(kValid) + "colour: 3\n");
+  EXPECT_NE(e.find("w.textproto:12:"), std::string::npos) << e;
+  EXPECT_FALSE(parseWallFile("\x01\x02 {{{", "g.textproto").ok());
+}
+
+TEST(WallFile, MissingFileNamesThePath) {
+  auto r = loadWallFile("/nonexistent/wall.textproto");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message().find("/nonexistent/wall.textproto: cannot open"), std::string::npos);
+}
+
+TEST(WallFile, FingerprintIgnoresAddressesButNotGeometry) {
+  auto a = parseWallFile(kValid, "a");
+  auto b = parseWallFile(replace(kValid, "127.0.0.1:7000", "127.0.0.1:7001"), "b");
+  auto c = parseWallFile(replace(kValid, "tile_width_px: 64", "tile_width_px: 65"), "c");
+  ASSERT_TRUE(a && b && c);
+  EXPECT_EQ(wallFingerprint(*a), wallFingerprint(*b));
+  EXPECT_NE(wallFingerprint(*a), wallFingerprint(*c));
+}
+
+TEST(HostPort, ParsesIpv4AndIpv6) {
+  auto a = parseHostPort("127.0.0.1:80");
+  ASSERT_TRUE(a);
+  EXPECT_EQ(a->host, "127.0.0.1");
+  EXPECT_EQ(a->port, 80);
+  auto b = parseHostPort("[::1]:0");
+  ASSERT_TRUE(b);
+  EXPECT_EQ(b->host, "::1");
+  EXPECT_FALSE(parseHostPort(":80"));
+  EXPECT_FALSE(parseHostPort("h:"));
+  EXPECT_FALSE(parseHostPort("h:8x"));
+}
+
+}  // namespace
+}  // namespace metawall::core
