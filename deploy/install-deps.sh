@@ -21,6 +21,8 @@ packages=(
   libsystemd-dev
   # formatting of log lines and tables (std::format is not in g++ 12)
   libfmt-dev
+  # command lines: --help, --version, validation of flags
+  libcli11-dev
   # PNG tiles and frames
   libpng-dev zlib1g-dev
   # HMAC-SHA256 of handheld packets

@@ -1,1 +1,10 @@
-# tests that run the programs
+# Tests that run the programs as real processes.
+add_library(metawall_test_process STATIC run_program.cpp)
+target_include_directories(metawall_test_process PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(metawall_test_process PUBLIC METAWALL_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+  METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(metawall_prep_cli_tests prep_cli_test.cpp)
+target_link_libraries(metawall_prep_cli_tests PRIVATE metawall_test_process fmt::fmt GTest::gtest_main)
+add_dependencies(metawall_prep_cli_tests metawall-prep)
+gtest_discover_tests(metawall_prep_cli_tests PROPERTIES TIMEOUT 300)

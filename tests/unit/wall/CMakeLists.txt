@@ -1,1 +1,12 @@
 # tests of libs/wall
+add_executable(metawall_wall_tests
+  test_walls.h
+  geometry_test.cpp
+  acuity_test.cpp
+  pyramid_test.cpp
+  frustum_test.cpp
+  planner_test.cpp
+)
+target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)
+# The prefix makes `ctest -R '^wall\.'` select exactly these tests.
+gtest_discover_tests(metawall_wall_tests TEST_PREFIX "wall.")

@@ -1,0 +1,143 @@
+// metawall-prep: turns a mesh, a scalar volume or a synthetic data set into the LOD partitions a
+// wall's renderers draw (DESIGN.md "Interfaces"), or prints the plan for a wall.
+//
+//   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
+//                 | --synthetic NAME --triangles N) [--cluster N] [--simplifier S] [--threads N]
+//   metawall-prep plan --wall FILE --triangles N [--gaze X,Y]
+#include <sys/resource.h>
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "metawall/core/log.h"
+#include "metawall/core/wall_file.h"
+#include "metawall/mesh/synthetic.h"
+#include "metawall/wall/planner.h"
+#include "pipeline.h"
+#include "plan_table.h"
+#include "wall_config.h"
+
+namespace {
+
+using metawall::prep::PrepOptions;
+
+constexpr int kExitUsage = 2;
+constexpr int kExitInput = 3;
+
+int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze) {
+  auto w = metawall::core::loadWallFile(wall_path);
+  if (!w) {
+    fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
+    return kExitInput;
+  }
+  const auto levels = metawall::prep::levelSpecsOf(*w);
+  auto plan = metawall::wall::makePlan(metawall::prep::geometryOf(*w), metawall::prep::acuityOf(*w),
+                                       levels, w->renderers_size(), triangles);
+  if (!plan) {
+    fmt::print(stderr, "metawall-prep: {}: {}\n", wall_path, plan.error().message());
+    return kExitInput;
+  }
+  fmt::print("{}", metawall::prep::formatPlanTable(*w, *plan, gaze[0], gaze[1]));
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  metawall::core::initLogging("metawall-prep");
+  CLI::App app{
+      "metawall-prep: build a data set's LOD meshes and per-renderer partitions for a wall,\n"
+      "or print the plan (levels, viewports, LOD fractions, renderers) with 'plan'."};
+  app.set_version_flag("--version", std::string("metawall-prep ") + METAWALL_VERSION);
+
+  PrepOptions o;
+  std::vector<int> dims;
+  std::string simplifier = "meshoptimizer";
+  app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")->check(CLI::ExistingFile);
+  app.add_option("--out", o.out_dir, "data set directory to create");
+  auto* mesh_opt = app.add_option("--mesh", o.mesh_path, "mesh file: OFF, PLY, OBJ or STL");
+  auto* volume_opt =
+      app.add_option("--volume", o.volume_path, "scalar volume: raw (with --dims, --type) or NRRD");
+  app.add_option("--dims", dims, "raw volume size in voxels, X,Y,Z")->delimiter(',')->expected(3);
+  app.add_option("--type", o.voxel_type, "raw voxel type: u8, u16 or f32");
+  auto* iso_opt = app.add_option("--iso", o.iso, "iso value of the surface to extract");
+  auto* synth_opt = app.add_option(
+      "--synthetic", o.synthetic_name,
+      fmt::format("synthetic data set: {}", fmt::join(metawall::mesh::syntheticNames(), ", ")));
+  auto* tri_opt = app.add_option("--triangles", o.triangles, "triangles of the synthetic mesh");
+  app.add_option("--cluster", o.cluster_size,
+                 "triangles per cluster (1 = the paper's per-triangle modulo)")
+      ->capture_default_str();
+  app.add_option("--simplifier", simplifier, "LOD simplifier: meshoptimizer or openmesh")
+      ->capture_default_str();
+  app.add_option("--threads", o.threads, "threads for extraction (0 = all cores)");
+  app.add_flag("--force", o.force, "replace DIR if it exists");
+  app.add_flag("--quiet", o.quiet, "no progress lines");
+  mesh_opt->excludes(volume_opt)->excludes(synth_opt);
+  volume_opt->excludes(synth_opt);
+
+  std::string plan_wall;
+  uint64_t plan_triangles = 0;
+  std::vector<double> gaze{0.5, 0.5};
+  auto* plan = app.add_subcommand("plan", "print the plan for a wall without building anything");
+  plan->add_option("--wall", plan_wall, "wall file")->required()->check(CLI::ExistingFile);
+  plan->add_option("--triangles", plan_triangles, "triangles of the full mesh")
+      ->required()
+      ->check(CLI::PositiveNumber);
+  plan->add_option("--gaze", gaze, "gaze for the viewports, normalized X,Y (default 0.5,0.5)")
+      ->delimiter(',')
+      ->expected(2);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  if (*plan) return runPlan(plan_wall, plan_triangles, gaze);
+
+  auto usage = [&](const std::string& what) {
+    fmt::print(stderr, "metawall-prep: {}\nRun with --help for usage.\n", what);
+    return kExitUsage;
+  };
+  if (o.wall_path.empty()) return usage("--wall is required");
+  if (o.out_dir.empty()) return usage("--out is required");
+  if (*mesh_opt) {
+    o.source = PrepOptions::Source::kMesh;
+  } else if (*volume_opt) {
+    o.source = PrepOptions::Source::kVolume;
+    if (!*iso_opt) return usage("--volume needs --iso");
+    const bool nrrd = o.volume_path.ends_with(".nrrd") || o.volume_path.ends_with(".nhdr");
+    if (!nrrd) {
+      if (dims.size() != 3) return usage("a raw --volume needs --dims X,Y,Z");
+      if (o.voxel_type.empty()) return usage("a raw --volume needs --type u8|u16|f32");
+      o.dims = {dims[0], dims[1], dims[2]};
+    }
+  } else if (*synth_opt) {
+    o.source = PrepOptions::Source::kSynthetic;
+    if (!*tri_opt) return usage("--synthetic needs --triangles N");
+  } else {
+    return usage("say what to prepare: --mesh FILE, --volume FILE or --synthetic NAME");
+  }
+  auto s = metawall::mesh::parseSimplifier(simplifier);
+  if (!s) return usage("--simplifier: " + s.error().message());
+  o.simplifier = *s;
+
+  auto manifest = metawall::prep::runPrep(o);
+  if (!manifest) {
+    fmt::print(stderr, "metawall-prep: {}\n", manifest.error().message());
+    return kExitInput;
+  }
+  rusage usage_now{};
+  getrusage(RUSAGE_SELF, &usage_now);
+  if (!o.quiet) {
+    double total = 0;
+    for (const auto& t : manifest->stage_times()) total += t.seconds();
+    fmt::print(stderr, "\nwrote {} ({:.1f} s, peak memory {:.0f} MiB)\n", o.out_dir, total,
+               static_cast<double>(usage_now.ru_maxrss) / 1024.0);
+  }
+  return 0;
+}

@@ -1,0 +1,295 @@
+#include "pipeline.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include <fmt/format.h>
+#include <google/protobuf/text_format.h>
+
+#include "metawall/core/wall_file.h"
+#include "metawall/mesh/marching_cubes.h"
+#include "metawall/mesh/mesh_io.h"
+#include "metawall/mesh/partition_file.h"
+#include "metawall/mesh/partitioner.h"
+#include "metawall/mesh/synthetic.h"
+#include "metawall/mesh/volume.h"
+#include "metawall/wall/planner.h"
+#include "plan_table.h"
+#include "progress.h"
+#include "wall_config.h"
+
+namespace metawall::prep {
+namespace {
+
+namespace fs = std::filesystem;
+using core::Error;
+using core::Result;
+using core::Status;
+
+// Removes the staging directory unless it was renamed into place.
+class StagingDir {
+ public:
+  explicit StagingDir(fs::path path) : path_(std::move(path)) {}
+  ~StagingDir() {
+    if (!committed_) {
+      std::error_code ec;
+      fs::remove_all(path_, ec);
+    }
+  }
+  StagingDir(const StagingDir&) = delete;
+  StagingDir& operator=(const StagingDir&) = delete;
+  const fs::path& path() const { return path_; }
+  void committed() { committed_ = true; }
+
+ private:
+  fs::path path_;
+  bool committed_ = false;
+};
+
+Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, std::string& source) {
+  if (o.source == PrepOptions::Source::kMesh) {
+    StageProgress stage("read mesh", o.quiet);
+    auto m = mesh::readMeshFile(o.mesh_path);
+    if (!m) return m.error();
+    stage.finish(m->triangleCount(), "triangles");
+    source = "mesh:" + fs::path(o.mesh_path).filename().string();
+    return m;
+  }
+  if (o.source == PrepOptions::Source::kVolume) {
+    StageProgress read("read volume", o.quiet);
+    const std::string ext = fs::path(o.volume_path).extension().string();
+    Result<mesh::Volume> volume = Error("");
+    if (ext == ".nrrd" || ext == ".nhdr") {
+      volume = mesh::readNrrd(o.volume_path);
+    } else {
+      auto type = mesh::parseVoxelType(o.voxel_type);
+      if (!type) return type.error().context("--type");
+      volume = mesh::readRawVolume(o.volume_path, o.dims, *type);
+    }
+    if (!volume) return volume.error();
+    const glm::ivec3 d = volume->dims();
+    read.finish(static_cast<uint64_t>(d.x) * static_cast<uint64_t>(d.y) * static_cast<uint64_t>(d.z),
+                "voxels");
+    StageProgress mc("marching cubes", o.quiet);
+    auto m = mesh::extractIsosurface(*volume, o.iso, threads,
+                                     [&](double f) { mc.update(f); });
+    if (!m) return m.error().context(o.volume_path);
+    mc.finish(m->triangleCount(), "triangles");
+    source = fmt::format("volume:{} iso={}", fs::path(o.volume_path).filename().string(), o.iso);
+    return m;
+  }
+  StageProgress stage("synthetic " + o.synthetic_name, o.quiet);
+  auto m = mesh::makeSynthetic(o.synthetic_name, o.triangles, threads,
+                               [&](double f) { stage.update(f); });
+  if (!m) return m.error();
+  stage.finish(m->triangleCount(), "triangles");
+  source = "synthetic:" + o.synthetic_name;
+  return m;
+}
+
+Status writeText(const fs::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  if (!out) return Error(fmt::format("{}: cannot write", path.string()));
+  return {};
+}
+
+// Deals `lod` over `ids` and writes one partition file per renderer into `dir/layout/`.
+Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t layout,
+                   uint32_t level, const mesh::TriangleMesh& lod, const std::vector<int>& ids,
+                   uint32_t cluster_size, uint64_t fingerprint, bool quiet,
+                   v1::Layout& manifest_layout) {
+  auto parts = mesh::dealPartitions(lod, static_cast<uint32_t>(ids.size()), cluster_size);
+  if (!parts) return parts.error().context(fmt::format("{} level {}", layout_name, level));
+  for (size_t i = 0; i < parts->size(); ++i) {
+    const auto& part = (*parts)[i];
+    mesh::PartitionInfo info;
+    info.wall_fingerprint = fingerprint;
+    info.layout = layout;
+    info.level = level;
+    info.renderer_id = static_cast<uint32_t>(ids[i]);
+    info.renderers_in_level = static_cast<uint32_t>(ids.size());
+    info.level_triangles = lod.triangleCount();
+    const std::string name = partitionFileName(layout_name, info.renderer_id);
+    const fs::path path = dir / name;
+    if (auto s = mesh::writePartitionFile(path.string(), part, info); !s) return s;
+    // Re-open what was written: the manifest records the header's checksum, and a write that
+    // went wrong is caught here rather than in a renderer.
+    auto check = mesh::PartitionFile::open(path.string());
+    if (!check) return check.error();
+    auto* entry = manifest_layout.add_partitions();
+    entry->set_renderer_id(info.renderer_id);
+    entry->set_level(level);
+    entry->set_file(name);
+    entry->set_triangles(part.mesh.triangleCount());
+    entry->set_vertices(part.mesh.vertexCount());
+    entry->set_clusters(static_cast<uint32_t>(part.clusters.size()));
+    entry->set_bytes(check->sizeBytes());
+    entry->set_payload_crc32(check->payloadCrc32());
+  }
+  (void)quiet;
+  return {};
+}
+
+}  // namespace
+
+std::string partitionFileName(const std::string& layout, uint32_t renderer_id) {
+  return fmt::format("{}/renderer_{:02}.mwpart", layout, renderer_id);
+}
+
+Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
+  auto wall_file = core::loadWallFile(o.wall_path);
+  if (!wall_file) return wall_file.error();
+  const v1::WallFile& w = *wall_file;
+  const wall::WallGeometry geometry = geometryOf(w);
+  const wall::AcuityModel acuity = acuityOf(w);
+  const std::vector<wall::LevelSpec> levels = levelSpecsOf(w);
+  const int renderers = w.renderers_size();
+  const unsigned threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
+
+  if (o.cluster_size < 1 || o.cluster_size > mesh::kMaxClusterTriangles) {
+    return Error(fmt::format("--cluster: {} is outside 1..{}", o.cluster_size,
+                             mesh::kMaxClusterTriangles));
+  }
+  const fs::path out = fs::absolute(o.out_dir).lexically_normal();
+  if (out.filename().empty()) return Error(fmt::format("--out: '{}' names no directory", o.out_dir));
+  std::error_code ec;
+  if (fs::exists(out, ec) && !o.force) {
+    return Error(fmt::format("--out: {} exists; pass --force to replace it", out.string()));
+  }
+  fs::create_directories(out.parent_path(), ec);
+  if (ec) return Error(fmt::format("--out: cannot create {}: {}", out.parent_path().string(), ec.message()));
+  StagingDir staging(out.parent_path() / fmt::format(".{}.tmp-{}", out.filename().string(), getpid()));
+  fs::remove_all(staging.path(), ec);
+  for (const char* sub : {"foveated", "fullres"}) {
+    fs::create_directories(staging.path() / sub, ec);
+    if (ec) return Error(fmt::format("cannot create {}: {}", (staging.path() / sub).string(), ec.message()));
+  }
+
+  v1::DatasetManifest manifest;
+  manifest.set_version(1);
+  manifest.set_wall_name(w.name());
+  const uint64_t fingerprint = core::wallFingerprint(w);
+  manifest.set_wall_fingerprint(fingerprint);
+  manifest.set_simplifier(o.simplifier == mesh::Simplifier::kOpenMesh ? "openmesh" : "meshoptimizer");
+  manifest.set_cluster_size(o.cluster_size);
+  auto stageTime = [&](const std::string& name, double seconds) {
+    auto* t = manifest.add_stage_times();
+    t->set_stage(name);
+    t->set_seconds(seconds);
+  };
+
+  // 1. The full-resolution mesh.
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string source;
+  auto full = loadSource(o, threads, source);
+  if (!full) return full.error();
+  manifest.set_source(source);
+  stageTime("source", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  {
+    StageProgress stage("normals", o.quiet);
+    mesh::computeVertexNormals(*full);
+    stageTime("normals", stage.finish(full->vertexCount(), "vertices"));
+  }
+  const mesh::Bounds bounds = mesh::computeBounds(*full);
+  for (int i = 0; i < 3; ++i) {
+    manifest.add_bounds_min(bounds.min[i]);
+    manifest.add_bounds_max(bounds.max[i]);
+  }
+
+  // 2. One LOD per level, each simplified from the one before (cheaper than from the full mesh).
+  const std::vector<double> fractions = wall::lodFractions(geometry, acuity, levels);
+  std::vector<mesh::TriangleMesh> lods;
+  lods.push_back(std::move(*full));
+  std::vector<uint64_t> counts{lods[0].triangleCount()};
+  for (size_t k = 1; k < levels.size(); ++k) {
+    const uint64_t target = std::max<uint64_t>(
+        1, static_cast<uint64_t>(std::llround(fractions[k] * static_cast<double>(counts[0]))));
+    StageProgress stage(fmt::format("LOD level {} ({:.1f}%)", k, 100.0 * fractions[k]), o.quiet);
+    auto lod = mesh::simplifyTo(lods.back(), target, o.simplifier);
+    if (!lod) return lod.error().context(fmt::format("LOD of level {}", k));
+    stageTime(fmt::format("lod{}", k), stage.finish(lod->triangleCount(), "triangles"));
+    counts.push_back(lod->triangleCount());
+    lods.push_back(std::move(*lod));
+  }
+
+  // 3. The plan for the LODs as built, then the partitions of both layouts.
+  auto plan = wall::makePlanForCounts(levels, fractions, counts, renderers);
+  if (!plan) return plan.error().context(o.wall_path);
+  for (const auto& level : plan->levels) {
+    auto* ml = manifest.add_levels();
+    ml->set_level(static_cast<uint32_t>(level.level));
+    ml->set_scale(static_cast<uint32_t>(level.scale));
+    ml->set_lod_fraction(level.lod_fraction);
+    ml->set_triangles(level.triangles);
+    ml->set_vertices(lods[static_cast<size_t>(level.level)].vertexCount());
+    for (int id : level.renderer_ids) ml->add_renderer_ids(static_cast<uint32_t>(id));
+  }
+  {
+    StageProgress stage("partitions foveated", o.quiet);
+    auto* layout = manifest.add_layouts();
+    layout->set_name("foveated");
+    uint64_t dealt = 0;
+    for (const auto& level : plan->levels) {
+      const auto& lod = lods[static_cast<size_t>(level.level)];
+      if (auto s = writeLayout(staging.path(), "foveated", mesh::kLayoutFoveated,
+                               static_cast<uint32_t>(level.level), lod, level.renderer_ids,
+                               o.cluster_size, fingerprint, o.quiet, *layout);
+          !s) {
+        return s.error();
+      }
+      dealt += lod.triangleCount();
+      stage.update(static_cast<double>(level.level + 1) / static_cast<double>(plan->levels.size()));
+    }
+    stageTime("partitions_foveated", stage.finish(dealt, "triangles"));
+  }
+  {
+    StageProgress stage("partitions fullres", o.quiet);
+    auto* layout = manifest.add_layouts();
+    layout->set_name("fullres");
+    std::vector<int> all(static_cast<size_t>(renderers));
+    for (int i = 0; i < renderers; ++i) all[static_cast<size_t>(i)] = i;
+    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, lods[0], all,
+                             o.cluster_size, fingerprint, o.quiet, *layout);
+        !s) {
+      return s.error();
+    }
+    stageTime("partitions_fullres", stage.finish(lods[0].triangleCount(), "triangles"));
+  }
+
+  // 4. The manifest, then the rename that makes the data set appear whole.
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(manifest, &text);
+  if (auto s = writeText(staging.path() / "manifest.textproto",
+                         "# metawall data set manifest (proto/metawall/v1/manifest.proto)\n" + text);
+      !s) {
+    return s.error();
+  }
+  if (fs::exists(out, ec)) {
+    const fs::path old = out.parent_path() / fmt::format(".{}.old-{}", out.filename().string(), getpid());
+    fs::rename(out, old, ec);
+    if (ec) return Error(fmt::format("cannot move the old {} aside: {}", out.string(), ec.message()));
+    fs::rename(staging.path(), out, ec);
+    if (ec) {
+      std::error_code ignored;
+      fs::rename(old, out, ignored);
+      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(), ec.message()));
+    }
+    fs::remove_all(old, ec);
+  } else {
+    fs::rename(staging.path(), out, ec);
+    if (ec) return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(), ec.message()));
+  }
+  staging.committed();
+
+  if (!o.quiet) {
+    fmt::print(stderr, "\n{}", formatPlanTable(w, *plan, 0.5, 0.5));
+  }
+  return manifest;
+}
+
+}  // namespace metawall::prep

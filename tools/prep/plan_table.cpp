@@ -1,0 +1,59 @@
+#include "plan_table.h"
+
+#include <fmt/format.h>
+
+#include "metawall/core/wall_file.h"
+#include "metawall/wall/pyramid.h"
+#include "progress.h"
+#include "wall_config.h"
+
+namespace metawall::prep {
+namespace {
+
+std::string idRange(const std::vector<int>& ids) {
+  if (ids.empty()) return "-";
+  if (ids.size() == 1) return std::to_string(ids.front());
+  return fmt::format("{}-{}", ids.front(), ids.back());
+}
+
+std::string perRenderer(uint64_t lo, uint64_t hi) {
+  return lo == hi ? withCommas(lo) : fmt::format("{}-{}", withCommas(lo), withCommas(hi));
+}
+
+}  // namespace
+
+std::string formatPlanTable(const v1::WallFile& w, const wall::Plan& plan, double gaze_x,
+                            double gaze_y) {
+  const wall::WallGeometry g = geometryOf(w);
+  std::vector<int> scales;
+  for (const auto& level : plan.levels) scales.push_back(level.scale);
+  const auto viewports = wall::layoutPyramid(g, scales, gaze_x, gaze_y);
+
+  std::string out = fmt::format(
+      "wall {}: {}x{} tiles of {}x{} px = {}x{} px, {:.2f} x {:.2f} m seen from {:.2f} m\n"
+      "plan for {} triangles over {} renderers; viewports for the gaze at ({:.2f}, {:.2f})\n\n",
+      w.name(), g.columns, g.rows, g.tile_width_px, g.tile_height_px, g.widthPx(), g.heightPx(),
+      g.width_m, g.height_m, g.viewer_distance_m, withCommas(plan.full_triangles),
+      plan.renderer_count, gaze_x, gaze_y);
+  out += fmt::format("{:<6} {:>5}  {:<24} {:>8} {:>12} {:>9}  {:<6} {:>23}\n", "level", "scale",
+                     "viewport (wall px)", "LOD", "triangles", "renderers", "ids",
+                     "triangles/renderer");
+  for (size_t i = 0; i < plan.levels.size(); ++i) {
+    const auto& level = plan.levels[i];
+    const auto& r = viewports[i].rect;
+    const std::string vp = fmt::format("{}x{} at ({},{})", r.width, r.height, r.x, r.y);
+    out += fmt::format("{:<6} {:>5}  {:<24} {:>7.1f}% {:>12} {:>9}  {:<6} {:>23}\n", level.level,
+                       level.scale, vp, 100.0 * level.lod_fraction, withCommas(level.triangles),
+                       level.renderer_ids.size(), idRange(level.renderer_ids),
+                       perRenderer(level.min_triangles_per_renderer,
+                                   level.max_triangles_per_renderer));
+  }
+  const uint64_t m = static_cast<uint64_t>(plan.renderer_count);
+  const uint64_t lo = plan.full_triangles / m;
+  const uint64_t hi = lo + (plan.full_triangles % m != 0 ? 1 : 0);
+  out += fmt::format("\nfullres baseline: {} triangles over all {} renderers: {} each\n",
+                     withCommas(plan.full_triangles), plan.renderer_count, perRenderer(lo, hi));
+  return out;
+}
+
+}  // namespace metawall::prep
