@@ -11,7 +11,7 @@ SANITIZE  ?= OFF
 BUILDTYPE ?= RelWithDebInfo
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build demo test bench format clean
+.PHONY: all deps configure build demo test bench fuzz format clean
 
 all: build
 
@@ -34,6 +34,15 @@ test: build
 bench: build
 	cmake --build $(BUILD) -j $(JOBS) --target metawall_bench
 	./tests/bench/run.sh $(BUILD)
+
+# Coverage-guided fuzzing of every decoder with clang's libFuzzer, FUZZ_SECONDS each.
+FUZZ_SECONDS ?= 60
+fuzz:
+	./deploy/install-deps.sh --fuzz
+	CC=clang CXX=clang++ cmake -S . -B build-fuzz -DMETAWALL_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo
+	cmake --build build-fuzz -j $(JOBS) --target $$(cd tests/fuzz && ls *_fuzz.cpp | sed 's/\.cpp//')
+	for t in tests/fuzz/*_fuzz.cpp; do n=$$(basename $$t .cpp); c=tests/fuzz/corpus/$${n%_fuzz}; \
+	  mkdir -p out/fuzz/$$n && ./build-fuzz/bin/$$n -max_total_time=$(FUZZ_SECONDS) out/fuzz/$$n $$c || exit 1; done
 
 format:
 	clang-format -i $$(git ls-files '*.cpp' '*.h')

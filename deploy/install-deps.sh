@@ -29,7 +29,14 @@ packages=(
   libssl-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
+  # bench and test scripts
+  python3
 )
+
+# make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).
+if [ "${1:-}" = "--fuzz" ]; then
+  packages+=(clang libclang-rt-14-dev)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

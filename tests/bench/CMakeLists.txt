@@ -1,1 +1,7 @@
-# benchmarks, built by make bench
+# Benchmarks: built by `make bench` (target metawall_bench), never by `make test`.
+find_package(benchmark REQUIRED)
+add_executable(metawall_prep_bench EXCLUDE_FROM_ALL prep_bench.cpp)
+target_link_libraries(metawall_prep_bench PRIVATE metawall_mesh benchmark::benchmark)
+add_executable(metawall_composite_bench EXCLUDE_FROM_ALL composite_bench.cpp)
+target_link_libraries(metawall_composite_bench PRIVATE metawall_pixels benchmark::benchmark)
+add_custom_target(metawall_bench DEPENDS metawall_prep_bench metawall-prep metawall_composite_bench)

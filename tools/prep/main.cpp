@@ -16,10 +16,10 @@
 #include "metawall/core/log.h"
 #include "metawall/core/wall_file.h"
 #include "metawall/mesh/synthetic.h"
+#include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
 #include "pipeline.h"
 #include "plan_table.h"
-#include "wall_config.h"
 
 namespace {
 
@@ -34,8 +34,8 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
     fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
     return kExitInput;
   }
-  const auto levels = metawall::prep::levelSpecsOf(*w);
-  auto plan = metawall::wall::makePlan(metawall::prep::geometryOf(*w), metawall::prep::acuityOf(*w),
+  const auto levels = metawall::wall::levelSpecsOf(*w);
+  auto plan = metawall::wall::makePlan(metawall::wall::geometryOf(*w), metawall::wall::acuityOf(*w),
                                        levels, w->renderers_size(), triangles);
   if (!plan) {
     fmt::print(stderr, "metawall-prep: {}: {}\n", wall_path, plan.error().message());

@@ -16,10 +16,10 @@
 #include "metawall/mesh/partitioner.h"
 #include "metawall/mesh/synthetic.h"
 #include "metawall/mesh/volume.h"
+#include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
 #include "plan_table.h"
 #include "progress.h"
-#include "wall_config.h"
 
 namespace metawall::prep {
 namespace {
@@ -145,9 +145,9 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   auto wall_file = core::loadWallFile(o.wall_path);
   if (!wall_file) return wall_file.error();
   const v1::WallFile& w = *wall_file;
-  const wall::WallGeometry geometry = geometryOf(w);
-  const wall::AcuityModel acuity = acuityOf(w);
-  const std::vector<wall::LevelSpec> levels = levelSpecsOf(w);
+  const wall::WallGeometry geometry = wall::geometryOf(w);
+  const wall::AcuityModel acuity = wall::acuityOf(w);
+  const std::vector<wall::LevelSpec> levels = wall::levelSpecsOf(w);
   const int renderers = w.renderers_size();
   const unsigned threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
 

@@ -3,9 +3,9 @@
 #include <fmt/format.h>
 
 #include "metawall/core/wall_file.h"
+#include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/pyramid.h"
 #include "progress.h"
-#include "wall_config.h"
 
 namespace metawall::prep {
 namespace {
@@ -24,7 +24,7 @@ std::string perRenderer(uint64_t lo, uint64_t hi) {
 
 std::string formatPlanTable(const v1::WallFile& w, const wall::Plan& plan, double gaze_x,
                             double gaze_y) {
-  const wall::WallGeometry g = geometryOf(w);
+  const wall::WallGeometry g = wall::geometryOf(w);
   std::vector<int> scales;
   for (const auto& level : plan.levels) scales.push_back(level.scale);
   const auto viewports = wall::layoutPyramid(g, scales, gaze_x, gaze_y);

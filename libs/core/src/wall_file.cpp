@@ -164,6 +164,10 @@ class Validator {
           return fail(where(lt, level, "lod_fraction"), path + ".lod_fraction",
                       fmt::format("{} is outside (0, 1]", f));
         }
+        if (i == 0 && f != 1.0) {
+          return fail(where(lt, level, "lod_fraction"), path + ".lod_fraction",
+                      fmt::format("{} must be 1: the fovea draws the full mesh", f));
+        }
         if (f > previous_fraction) {
           return fail(where(lt, level, "lod_fraction"), path + ".lod_fraction",
                       fmt::format("{} is larger than an inner level's {}", f, previous_fraction));

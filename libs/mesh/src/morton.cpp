@@ -1,9 +1,13 @@
 #include "metawall/mesh/morton.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <memory>
+#include <system_error>
+#include <thread>
 #include <utility>
 
 #include <glm/common.hpp>
@@ -36,7 +40,39 @@ uint32_t quantize(float v, float lo, float hi) {
   return static_cast<uint32_t>(t * kAxisMax);
 }
 
-bool isFinite(glm::vec3 p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z); }
+bool isFinite(glm::vec3 p) {
+  return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+}
+
+// Radix sort of the 63-bit codes: 6 passes of 11 bits.
+constexpr int kDigitBits = 11;
+constexpr int kPasses = (3 * kMortonBitsPerAxis + kDigitBits - 1) / kDigitBits;
+constexpr size_t kBuckets = size_t{1} << kDigitBits;
+
+size_t digit(uint64_t key, int pass) {
+  return (key >> (pass * kDigitBits)) & (kBuckets - 1);
+}
+
+// Below this many triangles, starting threads costs more than it saves.
+constexpr size_t kParallelThreshold = size_t{1} << 18;
+constexpr unsigned kMaxThreads = 8;
+
+// Runs fn(0), ..., fn(n − 1), each exactly once, on up to n threads (the caller's included), and
+// returns when all have finished. If the system runs out of threads, the caller runs the rest.
+// fn must not throw.
+template <class F>
+void parallelFor(unsigned n, const F& fn) {
+  std::vector<std::thread> pool;
+  pool.reserve(n);  // so that only the thread constructor can throw below
+  unsigned spawned = 1;
+  try {
+    for (; spawned < n; ++spawned) pool.emplace_back(fn, spawned);
+  } catch (const std::system_error&) {
+  }
+  fn(0u);
+  for (unsigned t = spawned; t < n; ++t) fn(t);
+  for (std::thread& thread : pool) thread.join();
+}
 
 }  // namespace
 
@@ -60,52 +96,85 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
     return isFinite(c);
   };
 
-  // Pass 1: bounds of the centroids. Recomputing each centroid in pass 2 is cheaper than storing
-  // 12 bytes per triangle.
+  // Each sweep below is split into `threads` contiguous ranges; the result does not depend on
+  // the split. Small meshes stay on the calling thread.
+  const unsigned threads = triangle_count < kParallelThreshold
+                               ? 1u
+                               : std::clamp(std::thread::hardware_concurrency(), 1u, kMaxThreads);
+  auto range = [&](unsigned t) {
+    return std::pair<size_t, size_t>{triangle_count * t / threads,
+                                     triangle_count * (t + 1) / threads};
+  };
+
+  // Sweep 1: bounds of the centroids. Recomputing each centroid in sweep 2 is cheaper than
+  // storing 12 bytes per triangle.
   constexpr float kInf = std::numeric_limits<float>::infinity();
-  Bounds bounds{glm::vec3(kInf), glm::vec3(-kInf)};
-  for (size_t t = 0; t < triangle_count; ++t) {
-    glm::vec3 c;
-    if (!centroid(t, c)) continue;
-    bounds.min = glm::min(bounds.min, c);
-    bounds.max = glm::max(bounds.max, c);
+  std::vector<Bounds> partial(threads, Bounds{glm::vec3(kInf), glm::vec3(-kInf)});
+  parallelFor(threads, [&](unsigned t) {
+    Bounds b = partial[t];
+    for (auto [i, end] = range(t); i < end; ++i) {
+      glm::vec3 c;
+      if (!centroid(i, c)) continue;
+      b.min = glm::min(b.min, c);
+      b.max = glm::max(b.max, c);
+    }
+    partial[t] = b;
+  });
+  Bounds bounds = partial[0];
+  for (const Bounds& b : partial) {
+    bounds.min = glm::min(bounds.min, b.min);
+    bounds.max = glm::max(bounds.max, b.max);
   }
 
-  // Pass 2: keys, and the digit histograms of the radix sort in the same sweep.
-  constexpr int kDigitBits = 11;
-  constexpr int kPasses = (3 * kMortonBitsPerAxis + kDigitBits - 1) / kDigitBits;  // 6
-  constexpr size_t kBuckets = size_t{1} << kDigitBits;
-  std::vector<std::array<size_t, kBuckets>> histograms(kPasses);
-  for (auto& h : histograms) h.fill(0);
-
-  std::vector<uint64_t> keys(triangle_count), keys_tmp(triangle_count);
+  // Sweep 2: keys, and the histograms of every digit over all keys (to skip passes whose digit
+  // is the same for every key, common for flat or elongated models).
+  auto keys = std::make_unique_for_overwrite<uint64_t[]>(triangle_count);
+  auto keys_tmp = std::make_unique_for_overwrite<uint64_t[]>(triangle_count);
   std::vector<uint32_t> order(triangle_count), order_tmp(triangle_count);
-  for (size_t t = 0; t < triangle_count; ++t) {
-    glm::vec3 c;
-    const uint64_t key = centroid(t, c) ? mortonCode3(c, bounds) : 0;
-    keys[t] = key;
-    order[t] = static_cast<uint32_t>(t);
-    for (int p = 0; p < kPasses; ++p) ++histograms[p][(key >> (p * kDigitBits)) & (kBuckets - 1)];
-  }
+  std::vector<std::array<std::array<size_t, kBuckets>, kPasses>> digit_counts(threads);
+  parallelFor(threads, [&](unsigned t) {
+    auto& counts = digit_counts[t];
+    for (auto& c : counts) c.fill(0);
+    for (auto [i, end] = range(t); i < end; ++i) {
+      glm::vec3 c;
+      const uint64_t key = centroid(i, c) ? mortonCode3(c, bounds) : 0;
+      keys[i] = key;
+      order[i] = static_cast<uint32_t>(i);
+      for (int p = 0; p < kPasses; ++p) ++counts[p][digit(key, p)];
+    }
+  });
 
-  // LSD radix sort: each pass is stable and the initial order is by index, so equal codes stay
-  // ordered by triangle index. A pass whose digit is the same for every key is skipped.
+  // LSD radix sort. Every pass is stable and the initial order is by index, so equal codes stay
+  // ordered by triangle index. In a pass, range t of the array scatters into the slots that
+  // follow all smaller digits and, for its own digit, all lower ranges: the same stable result
+  // as one thread would produce.
+  std::vector<std::array<size_t, kBuckets>> offsets(threads);
   for (int p = 0; p < kPasses; ++p) {
-    auto& histogram = histograms[p];
-    bool trivial = false;
-    for (size_t count : histogram) {
-      if (count == triangle_count) trivial = true;
+    bool trivial = triangle_count == 0;
+    for (size_t d = 0; d < kBuckets && !trivial; ++d) {
+      size_t total = 0;
+      for (unsigned t = 0; t < threads; ++t) total += digit_counts[t][p][d];
+      trivial = total == triangle_count;
     }
-    if (trivial || triangle_count == 0) continue;
-    size_t offset = 0;
-    for (size_t& count : histogram) offset += std::exchange(count, offset);
-    const int shift = p * kDigitBits;
-    for (size_t i = 0; i < triangle_count; ++i) {
-      const uint64_t key = keys[i];
-      const size_t at = histogram[(key >> shift) & (kBuckets - 1)]++;
-      keys_tmp[at] = key;
-      order_tmp[at] = order[i];
+    if (trivial) continue;
+
+    parallelFor(threads, [&](unsigned t) {  // this pass's digit counts per range
+      offsets[t].fill(0);
+      for (auto [i, end] = range(t); i < end; ++i) ++offsets[t][digit(keys[i], p)];
+    });
+    size_t next = 0;
+    for (size_t d = 0; d < kBuckets; ++d) {
+      for (unsigned t = 0; t < threads; ++t) next += std::exchange(offsets[t][d], next);
     }
+    parallelFor(threads, [&](unsigned t) {
+      auto& at = offsets[t];
+      for (auto [i, end] = range(t); i < end; ++i) {
+        const uint64_t key = keys[i];
+        const size_t slot = at[digit(key, p)]++;
+        keys_tmp[slot] = key;
+        order_tmp[slot] = order[i];
+      }
+    });
     keys.swap(keys_tmp);
     order.swap(order_tmp);
   }

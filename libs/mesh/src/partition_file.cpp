@@ -24,7 +24,9 @@ static_assert(std::endian::native == std::endian::little,
 
 constexpr size_t kHeaderCrcBytes = offsetof(PartitionFileHeader, header_crc32);
 
-std::string errnoText(int error) { return std::generic_category().message(error); }
+std::string errnoText(int error) {
+  return std::generic_category().message(error);
+}
 
 uint64_t alignUp(uint64_t offset) {
   return (offset + kPartitionAlignment - 1) / kPartitionAlignment * kPartitionAlignment;
@@ -34,7 +36,9 @@ uint32_t crc32Of(uint32_t crc, const void* data, size_t size) {
   return static_cast<uint32_t>(crc32_z(crc, static_cast<const Bytef*>(data), size));
 }
 
-bool isFinite(glm::vec3 v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+bool isFinite(glm::vec3 v) {
+  return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+}
 
 // The checks on the arrays that the writer and the reader share, so that the writer never
 // produces a file the reader refuses.
@@ -42,10 +46,14 @@ core::Status checkContent(std::span<const glm::vec3> positions, std::span<const 
                           std::span<const uint32_t> indices,
                           std::span<const ClusterRecord> clusters) {
   for (size_t i = 0; i < positions.size(); ++i) {
-    if (!isFinite(positions[i])) return core::Error(fmt::format("vertex {}: position is not finite", i));
+    if (!isFinite(positions[i])) {
+      return core::Error(fmt::format("vertex {}: position is not finite", i));
+    }
   }
   for (size_t i = 0; i < normals.size(); ++i) {
-    if (!isFinite(normals[i])) return core::Error(fmt::format("vertex {}: normal is not finite", i));
+    if (!isFinite(normals[i])) {
+      return core::Error(fmt::format("vertex {}: normal is not finite", i));
+    }
   }
   const size_t vertex_count = positions.size();
   for (size_t i = 0; i < indices.size(); ++i) {
@@ -58,9 +66,9 @@ core::Status checkContent(std::span<const glm::vec3> positions, std::span<const 
   for (size_t i = 0; i < clusters.size(); ++i) {
     const ClusterRecord& c = clusters[i];
     if (uint64_t{c.first_triangle} + c.triangle_count > triangle_count) {
-      return core::Error(fmt::format("cluster {} covers triangles [{}, {}), partition has {}", i,
-                                     c.first_triangle, uint64_t{c.first_triangle} + c.triangle_count,
-                                     triangle_count));
+      return core::Error(
+          fmt::format("cluster {} covers triangles [{}, {}), partition has {}", i, c.first_triangle,
+                      uint64_t{c.first_triangle} + c.triangle_count, triangle_count));
     }
     if (!isFinite(c.bounds_min) || !isFinite(c.bounds_max) || !isFinite(c.sphere_center) ||
         !std::isfinite(c.sphere_radius) || !isFinite(c.cone_apex) || !isFinite(c.cone_axis) ||
@@ -76,10 +84,6 @@ core::Status checkContent(std::span<const glm::vec3> positions, std::span<const 
 
 core::Status checkInfo(const PartitionInfo& info, uint64_t triangle_count) {
   if (info.renderers_in_level == 0) return core::Error("renderers_in_level is 0");
-  if (info.renderer_id >= info.renderers_in_level) {
-    return core::Error(fmt::format("renderer_id {} is not below renderers_in_level {}",
-                                   info.renderer_id, info.renderers_in_level));
-  }
   if (info.layout != kLayoutFoveated && info.layout != kLayoutFullres) {
     return core::Error(fmt::format("unknown layout {} (0 foveated, 1 fullres)", info.layout));
   }
@@ -134,8 +138,9 @@ core::Result<uint64_t> checkSection(const char* name, const PartitionSection& se
                                    name, section.offset, min_offset));
   }
   if (section.offset > file_size || section.size > file_size - section.offset) {
-    return core::Error(fmt::format("{} section: {} bytes at offset {} run past the end of the file ({} bytes)",
-                                   name, section.size, section.offset, file_size));
+    return core::Error(
+        fmt::format("{} section: {} bytes at offset {} run past the end of the file ({} bytes)",
+                    name, section.size, section.offset, file_size));
   }
   if (section.size % element_size != 0 || section.size / element_size != count) {
     return core::Error(fmt::format("{} section: {} bytes, but {} elements of {} bytes need {}",
@@ -254,9 +259,8 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
     }
   }
   if (size < sizeof(PartitionFileHeader)) {
-    return core::Error(
-        fmt::format("truncated: file has {} bytes, less than the {}-byte header", size,
-                    sizeof(PartitionFileHeader)));
+    return core::Error(fmt::format("truncated: file has {} bytes, less than the {}-byte header",
+                                   size, sizeof(PartitionFileHeader)));
   }
   PartitionFileHeader h;
   std::memcpy(&h, bytes.data(), sizeof(h));
@@ -307,8 +311,7 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
     end = *section_end;
   }
 
-  const uint32_t payload_crc =
-      crc32Of(0, bytes.data() + h.header_size, size - h.header_size);
+  const uint32_t payload_crc = crc32Of(0, bytes.data() + h.header_size, size - h.header_size);
   if (payload_crc != h.payload_crc32) {
     return core::Error(fmt::format("payload checksum mismatch: stored {:#010x}, computed {:#010x}",
                                    h.payload_crc32, payload_crc));
@@ -318,6 +321,7 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   view.normals = sectionSpan<glm::vec3>(bytes, h.normals);
   view.indices = sectionSpan<uint32_t>(bytes, h.indices);
   view.clusters = sectionSpan<ClusterRecord>(bytes, h.clusters);
+  view.payload_crc32 = payload_crc;
   if (auto ok = checkContent(view.positions, view.normals, view.indices, view.clusters); !ok) {
     return ok.error();
   }
@@ -377,7 +381,9 @@ PartitionFile& PartitionFile::operator=(PartitionFile&& other) noexcept {
   return *this;
 }
 
-PartitionFile::~PartitionFile() { reset(); }
+PartitionFile::~PartitionFile() {
+  reset();
+}
 
 void PartitionFile::reset() {
   if (mapping_ != nullptr) ::munmap(mapping_, size_);

@@ -11,8 +11,8 @@
 #include <utility>
 
 #include <fmt/format.h>
-#include <glm/common.hpp>
 #include <meshoptimizer.h>
+#include <glm/common.hpp>
 
 #include "metawall/mesh/morton.h"
 
@@ -23,8 +23,9 @@ core::Status validateArguments(const TriangleMesh& lod, uint32_t renderer_count,
                                uint32_t cluster_size) {
   if (renderer_count == 0) return core::Error("renderer_count must be >= 1, got 0");
   if (cluster_size == 0 || cluster_size > kMaxClusterTriangles) {
-    return core::Error(fmt::format("cluster_size must be in 1..{} (meshoptimizer's cluster limit), got {}",
-                                   kMaxClusterTriangles, cluster_size));
+    return core::Error(
+        fmt::format("cluster_size must be in 1..{} (meshoptimizer's cluster limit), got {}",
+                    kMaxClusterTriangles, cluster_size));
   }
   if (lod.normals.empty() && !lod.positions.empty()) {
     return core::Error("mesh has no normals (computeVertexNormals fills them)");
@@ -48,20 +49,18 @@ core::Status validateArguments(const TriangleMesh& lod, uint32_t renderer_count,
   if (!lod.indices.empty() && max_index >= vertex_count) {
     for (size_t i = 0; i < lod.indices.size(); ++i) {
       if (lod.indices[i] >= vertex_count) {
-        return core::Error(fmt::format("triangle {} has vertex index {}, mesh has {} vertices", i / 3,
-                                       lod.indices[i], vertex_count));
+        return core::Error(fmt::format("triangle {} has vertex index {}, mesh has {} vertices",
+                                       i / 3, lod.indices[i], vertex_count));
       }
     }
   }
   return {};
 }
 
-Cluster makeCluster(const TriangleMesh& mesh, uint32_t first_triangle, uint32_t triangle_count) {
-  Cluster cluster;
-  cluster.first_triangle = first_triangle;
-  cluster.triangle_count = triangle_count;
-  const uint32_t* indices = mesh.indices.data() + size_t{3} * first_triangle;
-  const size_t index_count = size_t{3} * triangle_count;
+// Fills the bounds of `cluster`, whose triangle range is set, from the partition's mesh.
+void computeClusterBounds(const TriangleMesh& mesh, Cluster& cluster) {
+  const uint32_t* indices = mesh.indices.data() + size_t{3} * cluster.first_triangle;
+  const size_t index_count = size_t{3} * cluster.triangle_count;
 
   cluster.bounds.min = cluster.bounds.max = mesh.positions[indices[0]];
   for (size_t i = 1; i < index_count; ++i) {
@@ -70,22 +69,27 @@ Cluster makeCluster(const TriangleMesh& mesh, uint32_t first_triangle, uint32_t 
     cluster.bounds.max = glm::max(cluster.bounds.max, p);
   }
 
-  const meshopt_Bounds b =
-      meshopt_computeClusterBounds(indices, index_count, &mesh.positions[0].x,
-                                   mesh.positions.size(), sizeof(glm::vec3));
+  const meshopt_Bounds b = meshopt_computeClusterBounds(indices, index_count, &mesh.positions[0].x,
+                                                        mesh.positions.size(), sizeof(glm::vec3));
   cluster.sphere_center = glm::vec3(b.center[0], b.center[1], b.center[2]);
   cluster.sphere_radius = b.radius;
   cluster.cone_apex = glm::vec3(b.cone_apex[0], b.cone_apex[1], b.cone_apex[2]);
   cluster.cone_axis = glm::vec3(b.cone_axis[0], b.cone_axis[1], b.cone_axis[2]);
   cluster.cone_cutoff = b.cone_cutoff;
-  return cluster;
 }
 
-// Builds renderer r's partition from the Morton order. `remap` is scratch of lod.vertexCount()
-// entries owned by the calling thread.
+// Scratch of one worker thread, reused from partition to partition.
+struct Scratch {
+  explicit Scratch(size_t lod_vertices) : remap(lod_vertices, kUnused) {}
+  static constexpr uint32_t kUnused = ~0u;
+  std::vector<uint32_t> remap;  // LOD vertex -> partition vertex, kUnused outside a build
+  std::vector<uint32_t> used;   // LOD vertices of the partition, in first-use order
+};
+
+// Builds renderer r's partition from the Morton order.
 Partition buildPartition(const TriangleMesh& lod, const std::vector<uint32_t>& order,
                          uint32_t renderer, uint32_t renderer_count, uint32_t cluster_size,
-                         std::vector<uint32_t>& remap) {
+                         Scratch& scratch) {
   const size_t triangle_count = order.size();
   const size_t cluster_count = (triangle_count + cluster_size - 1) / cluster_size;
   Partition part;
@@ -98,46 +102,52 @@ Partition buildPartition(const TriangleMesh& lod, const std::vector<uint32_t>& o
       (my_clusters - 1) * cluster_size +
       std::min<size_t>(cluster_size, triangle_count - last_cluster * cluster_size);
 
-  part.source_triangles.resize(my_triangles);
-  part.mesh.indices.resize(3 * my_triangles);
+  // Compact vertex buffer in first-use order: the order meshopt_optimizeVertexFetch gives, and
+  // cache-friendly for the renderer since the triangles are in Morton order. Done by hand
+  // because meshoptimizer's remap makes a pass over all LOD vertices for every partition.
+  std::vector<uint32_t>& remap = scratch.remap;
+  std::vector<uint32_t>& used = scratch.used;
+  used.clear();
+  part.source_triangles.reserve(my_triangles);
+  part.mesh.indices.reserve(3 * my_triangles);
   part.clusters.reserve(my_clusters);
-  std::vector<std::pair<uint32_t, uint32_t>> ranges;  // (first, count) in the partition
-  ranges.reserve(my_clusters);
-  size_t out = 0;
   for (size_t k = renderer; k < cluster_count; k += renderer_count) {
     const size_t begin = k * cluster_size;
     const size_t end = std::min(begin + cluster_size, triangle_count);
-    ranges.emplace_back(static_cast<uint32_t>(out), static_cast<uint32_t>(end - begin));
-    for (size_t i = begin; i < end; ++i, ++out) {
+    Cluster cluster;
+    cluster.first_triangle = static_cast<uint32_t>(part.source_triangles.size());
+    cluster.triangle_count = static_cast<uint32_t>(end - begin);
+    part.clusters.push_back(cluster);
+    for (size_t i = begin; i < end; ++i) {
       const uint32_t t = order[i];
-      part.source_triangles[out] = t;
-      const uint32_t* corners = &lod.indices[size_t{3} * t];
-      part.mesh.indices[3 * out] = corners[0];
-      part.mesh.indices[3 * out + 1] = corners[1];
-      part.mesh.indices[3 * out + 2] = corners[2];
+      part.source_triangles.push_back(t);
+      for (size_t c = 0; c < 3; ++c) {
+        const uint32_t global = lod.indices[size_t{3} * t + c];
+        uint32_t& local = remap[global];
+        if (local == Scratch::kUnused) {
+          local = static_cast<uint32_t>(used.size());
+          used.push_back(global);
+        }
+        part.mesh.indices.push_back(local);
+      }
     }
   }
+  part.mesh.positions.reserve(used.size());
+  part.mesh.normals.reserve(used.size());
+  for (uint32_t global : used) {
+    part.mesh.positions.push_back(lod.positions[global]);
+    part.mesh.normals.push_back(lod.normals[global]);
+    remap[global] = Scratch::kUnused;  // leave the scratch clean for the next partition
+  }
 
-  // Compact vertex buffer in first-use order (the partition's triangles are in Morton order, so
-  // this is also a cache-friendly order for the renderer's vertex fetch).
-  auto& indices = part.mesh.indices;
-  const size_t vertex_count =
-      meshopt_optimizeVertexFetchRemap(remap.data(), indices.data(), indices.size(), remap.size());
-  meshopt_remapIndexBuffer(indices.data(), indices.data(), indices.size(), remap.data());
-  part.mesh.positions.resize(vertex_count);
-  part.mesh.normals.resize(vertex_count);
-  meshopt_remapVertexBuffer(part.mesh.positions.data(), lod.positions.data(), lod.positions.size(),
-                            sizeof(glm::vec3), remap.data());
-  meshopt_remapVertexBuffer(part.mesh.normals.data(), lod.normals.data(), lod.normals.size(),
-                            sizeof(glm::vec3), remap.data());
-
-  for (const auto& [first, count] : ranges) part.clusters.push_back(makeCluster(part.mesh, first, count));
+  for (Cluster& cluster : part.clusters) computeClusterBounds(part.mesh, cluster);
   return part;
 }
 
 }  // namespace
 
-core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod, uint32_t renderer_count,
+core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod,
+                                                    uint32_t renderer_count,
                                                     uint32_t cluster_size) {
   if (auto ok = validateArguments(lod, renderer_count, cluster_size); !ok) {
     return ok.error().context("dealPartitions");
@@ -146,14 +156,15 @@ core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod, uin
 
   std::vector<Partition> partitions(renderer_count);
   const unsigned threads = std::clamp(std::thread::hardware_concurrency(), 1u, renderer_count);
-  std::atomic<uint32_t> next{0};
+  std::atomic<uint64_t> next{0};  // 64 bits: never wraps back to a renderer already built
   std::exception_ptr failure;
   std::mutex failure_mutex;
   auto work = [&] {
     try {
-      std::vector<uint32_t> remap(lod.positions.size());
-      for (uint32_t r = next++; r < renderer_count; r = next++) {
-        partitions[r] = buildPartition(lod, order, r, renderer_count, cluster_size, remap);
+      Scratch scratch(lod.positions.size());
+      for (uint64_t r = next++; r < renderer_count; r = next++) {
+        partitions[r] = buildPartition(lod, order, static_cast<uint32_t>(r), renderer_count,
+                                       cluster_size, scratch);
       }
     } catch (...) {  // std::bad_alloc: hand it to the caller's thread instead of terminating
       std::lock_guard lock(failure_mutex);
@@ -162,6 +173,7 @@ core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod, uin
     }
   };
   std::vector<std::thread> pool;
+  pool.reserve(threads);  // so that only the thread constructor can throw below
   for (unsigned i = 1; i < threads; ++i) {
     try {
       pool.emplace_back(work);

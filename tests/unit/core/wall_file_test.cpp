@@ -122,6 +122,9 @@ TEST(WallFile, LevelsMustGrowAndCoverTheWall) {
   EXPECT_NE(errorOf(base + "levels { scale: 1 }\nlevels { scale: 2 lod_fraction: 1.5 }\n")
                 .find("levels[1].lod_fraction: 1.5 is outside (0, 1]"),
             std::string::npos);
+  EXPECT_NE(errorOf(base + "levels { scale: 1 lod_fraction: 0.5 }\nlevels { scale: 2 }\n")
+                .find("levels[0].lod_fraction: 0.5 must be 1"),
+            std::string::npos);
   EXPECT_NE(errorOf(base + "levels { lod_fraction: 0.5 }\n").find("levels[0].scale: required"),
             std::string::npos);
 }

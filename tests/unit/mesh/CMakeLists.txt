@@ -1,1 +1,20 @@
-# tests of libs/mesh
+# tests of libs/mesh: one binary with the tests of geometry, I/O, volumes, extraction, synthetic
+# data sets and simplification, plus the partitioner's tests (partition_tests.cmake) when present.
+set(METAWALL_MESH_TESTS
+  geometry_test.cpp
+  mesh_io_test.cpp
+  volume_test.cpp
+  marching_cubes_test.cpp
+  synthetic_test.cpp
+  simplify_test.cpp
+)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/partition_tests.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/partition_tests.cmake)
+  list(APPEND METAWALL_MESH_TESTS ${METAWALL_MESH_PARTITION_TESTS})
+endif()
+
+add_executable(metawall_mesh_tests ${METAWALL_MESH_TESTS})
+# ZLIB: the volume tests write gzip NRRDs and partition_file_test.cpp calls crc32 directly.
+target_link_libraries(metawall_mesh_tests PRIVATE metawall_mesh ZLIB::ZLIB GTest::gtest_main)
+# The prefix makes `ctest -R '^mesh\.'` select exactly these tests.
+gtest_discover_tests(metawall_mesh_tests TEST_PREFIX "mesh.")

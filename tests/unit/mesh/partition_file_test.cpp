@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include <glm/vec3.hpp>
 #include <gtest/gtest.h>
+#include <glm/vec3.hpp>
 
 #include "metawall/mesh/partitioner.h"
 
@@ -60,7 +60,8 @@ TriangleMesh makeGrid(uint32_t nx, uint32_t ny) {
   for (uint32_t y = 0; y < ny; ++y) {
     for (uint32_t x = 0; x < nx; ++x) {
       const uint32_t v = y * (nx + 1) + x;
-      mesh.indices.insert(mesh.indices.end(), {v, v + 1, v + nx + 1, v + 1, v + nx + 2, v + nx + 1});
+      mesh.indices.insert(mesh.indices.end(),
+                          {v, v + 1, v + nx + 1, v + 1, v + nx + 2, v + nx + 1});
     }
   }
   return mesh;
@@ -112,10 +113,10 @@ class PartitionFileTest : public testing::Test {
   // checks behind the checksums are reached.
   static void resign(AlignedBytes& bytes) {
     PartitionFileHeader h = headerOf(bytes);
-    h.payload_crc32 = static_cast<uint32_t>(
-        crc32_z(0, reinterpret_cast<const Bytef*>(bytes.data() + sizeof(h)), bytes.size() - sizeof(h)));
-    h.header_crc32 = static_cast<uint32_t>(
-        crc32_z(0, reinterpret_cast<const Bytef*>(&h), offsetof(PartitionFileHeader, header_crc32)));
+    h.payload_crc32 = static_cast<uint32_t>(crc32_z(
+        0, reinterpret_cast<const Bytef*>(bytes.data() + sizeof(h)), bytes.size() - sizeof(h)));
+    h.header_crc32 = static_cast<uint32_t>(crc32_z(0, reinterpret_cast<const Bytef*>(&h),
+                                                   offsetof(PartitionFileHeader, header_crc32)));
     std::memcpy(bytes.data(), &h, sizeof(h));
   }
 
@@ -137,6 +138,7 @@ TEST_F(PartitionFileTest, RoundTripsEveryArrayAndTheInfo) {
   ASSERT_TRUE(opened.ok()) << opened.error().message();
   const PartitionView& v = opened->view();
   EXPECT_EQ(opened->sizeBytes(), fs::file_size(file));
+  EXPECT_EQ(opened->payloadCrc32(), headerOf(AlignedBytes(readBytes(file))).payload_crc32);
   EXPECT_EQ(v.info, info_);
   const TriangleMesh& m = partition_.mesh;
   ASSERT_GT(m.triangleCount(), 0u);
@@ -304,10 +306,24 @@ TEST_F(PartitionFileTest, RefusesSectionsInconsistentWithCountsBehindValidChecks
 TEST_F(PartitionFileTest, RefusesInconsistentInfoBehindValidChecksums) {
   AlignedBytes bytes = writeAndRead();
   PartitionFileHeader h = headerOf(bytes);
-  h.renderer_id = h.renderers_in_level;
+  h.renderers_in_level = 0;
   std::memcpy(bytes.data(), &h, sizeof(h));
   resign(bytes);
-  expectRefused(bytes.span(), "renderer_id 2 is not below renderers_in_level 2");
+  expectRefused(bytes.span(), "renderers_in_level is 0");
+
+  bytes = writeAndRead();
+  h = headerOf(bytes);
+  h.level_triangles = h.triangle_count - 1;
+  std::memcpy(bytes.data(), &h, sizeof(h));
+  resign(bytes);
+  expectRefused(bytes.span(), "level_triangles 18 is below the partition's 19 triangles");
+
+  bytes = writeAndRead();
+  h = headerOf(bytes);
+  h.layout = 7;
+  std::memcpy(bytes.data(), &h, sizeof(h));
+  resign(bytes);
+  expectRefused(bytes.span(), "unknown layout 7");
 }
 
 TEST_F(PartitionFileTest, RoundTripsAnEmptyPartition) {
@@ -331,7 +347,8 @@ TEST_F(PartitionFileTest, OpenPrefixesParseErrorsWithThePath) {
   std::ofstream(file, std::ios::binary) << "MWPART\r\n";
   const auto opened = PartitionFile::open(file);
   ASSERT_FALSE(opened.ok());
-  EXPECT_EQ(opened.error().message(), file + ": truncated: file has 8 bytes, less than the 160-byte header");
+  EXPECT_EQ(opened.error().message(),
+            file + ": truncated: file has 8 bytes, less than the 160-byte header");
 
   std::ofstream(path("empty"), std::ios::binary).flush();
   const auto empty = PartitionFile::open(path("empty"));

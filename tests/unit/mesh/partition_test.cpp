@@ -7,10 +7,10 @@
 #include <random>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <glm/common.hpp>
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
-#include <gtest/gtest.h>
 
 #include "metawall/mesh/morton.h"
 
@@ -56,7 +56,8 @@ TriangleMesh makeGrid(uint32_t nx, uint32_t ny) {
   for (uint32_t y = 0; y < ny; ++y) {
     for (uint32_t x = 0; x < nx; ++x) {
       const uint32_t v = y * (nx + 1) + x;
-      mesh.indices.insert(mesh.indices.end(), {v, v + 1, v + nx + 1, v + 1, v + nx + 2, v + nx + 1});
+      mesh.indices.insert(mesh.indices.end(),
+                          {v, v + 1, v + nx + 1, v + 1, v + nx + 2, v + nx + 1});
     }
   }
   return mesh;
@@ -110,7 +111,9 @@ TEST(MortonCode3, InterleavesQuantizedAxesLikeTheBitByBitReference) {
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
   for (int i = 0; i < 1000; ++i) {
     const glm::vec3 p(u(rng), u(rng), u(rng));
-    auto q = [](float v) { return static_cast<uint32_t>(static_cast<double>(v) * ((1u << 21) - 1)); };
+    auto q = [](float v) {
+      return static_cast<uint32_t>(static_cast<double>(v) * ((1u << 21) - 1));
+    };
     EXPECT_EQ(mortonCode3(p, b), referenceInterleave(q(p.x), q(p.y), q(p.z)));
   }
 }
@@ -134,29 +137,40 @@ TEST(MortonCode3, QuantizesDegenerateAxesToZero) {
 
 // --- Morton order of triangles --------------------------------------------------------------
 
+// The order mortonOrderTriangles must produce, by a comparison sort.
+std::vector<uint32_t> referenceMortonOrder(const TriangleMesh& mesh) {
+  std::vector<glm::vec3> centroids;
+  for (size_t t = 0; t < mesh.triangleCount(); ++t) {
+    centroids.push_back((mesh.positions[mesh.indices[3 * t]] +
+                         mesh.positions[mesh.indices[3 * t + 1]] +
+                         mesh.positions[mesh.indices[3 * t + 2]]) *
+                        (1.0f / 3.0f));
+  }
+  const Bounds b = boundsOf(centroids);
+  std::vector<uint64_t> codes;
+  for (const glm::vec3& c : centroids) codes.push_back(mortonCode3(c, b));
+  std::vector<uint32_t> expected(mesh.triangleCount());
+  for (uint32_t t = 0; t < expected.size(); ++t) expected[t] = t;
+  std::sort(expected.begin(), expected.end(), [&](uint32_t a, uint32_t c) {
+    return codes[a] != codes[c] ? codes[a] < codes[c] : a < c;
+  });
+  return expected;
+}
+
 TEST(MortonOrderTriangles, SortsByCentroidCodeWithTiesByIndex) {
   TriangleMesh mesh = makeSphere(20, 40);
   // Duplicate some triangles so that equal codes occur.
   const size_t original = mesh.indices.size();
   for (size_t i = 0; i < 60; ++i) mesh.indices.push_back(mesh.indices[i % original]);
+  EXPECT_EQ(mortonOrderTriangles(mesh), referenceMortonOrder(mesh));
+}
 
-  const std::vector<uint32_t> order = mortonOrderTriangles(mesh);
-  ASSERT_EQ(order.size(), mesh.triangleCount());
-
-  std::vector<glm::vec3> centroids;
-  for (size_t t = 0; t < mesh.triangleCount(); ++t) {
-    centroids.push_back((mesh.positions[mesh.indices[3 * t]] + mesh.positions[mesh.indices[3 * t + 1]] +
-                         mesh.positions[mesh.indices[3 * t + 2]]) *
-                        (1.0f / 3.0f));
-  }
-  const Bounds b = boundsOf(centroids);
-  std::vector<uint32_t> expected(mesh.triangleCount());
-  for (uint32_t t = 0; t < expected.size(); ++t) expected[t] = t;
-  std::sort(expected.begin(), expected.end(), [&](uint32_t a, uint32_t c) {
-    const uint64_t ka = mortonCode3(centroids[a], b), kc = mortonCode3(centroids[c], b);
-    return ka != kc ? ka < kc : a < c;
-  });
-  EXPECT_EQ(order, expected);
+TEST(MortonOrderTriangles, SortsLargeMeshesOnSeveralThreadsLikeTheReference) {
+  // Above the size where the sort goes parallel; the duplicates make ties across thread ranges.
+  TriangleMesh mesh = makeSphere(300, 500);  // 299,000 triangles
+  const size_t original = mesh.indices.size();
+  for (size_t i = 0; i < 30000; ++i) mesh.indices.push_back(mesh.indices[(i * 97) % original]);
+  EXPECT_EQ(mortonOrderTriangles(mesh), referenceMortonOrder(mesh));
 }
 
 TEST(MortonOrderTriangles, IsDeterministic) {
@@ -189,7 +203,8 @@ TEST(DealPartitions, BalancesRendererTriangleCountsWithinOneCluster) {
   const TriangleMesh mesh = makeSphere(60, 120);  // 14,160 triangles
   for (uint32_t cluster_size : {1u, 7u, 128u}) {
     for (uint32_t renderers : {1u, 2u, 7u, 10u}) {
-      SCOPED_TRACE(testing::Message() << "cluster_size " << cluster_size << ", renderers " << renderers);
+      SCOPED_TRACE(testing::Message()
+                   << "cluster_size " << cluster_size << ", renderers " << renderers);
       const auto partitions = deal(mesh, renderers, cluster_size);
       ASSERT_EQ(partitions.size(), renderers);
       size_t total = 0, most = 0, least = SIZE_MAX;
@@ -232,7 +247,8 @@ TEST(DealPartitions, UnionOfPartitionsIsTheLodWithEveryTriangleOnce) {
   const TriangleMesh mesh = makeSphere(50, 100);
   for (uint32_t cluster_size : {1u, 7u, 128u}) {
     for (uint32_t renderers : {1u, 2u, 7u, 10u}) {
-      SCOPED_TRACE(testing::Message() << "cluster_size " << cluster_size << ", renderers " << renderers);
+      SCOPED_TRACE(testing::Message()
+                   << "cluster_size " << cluster_size << ", renderers " << renderers);
       const auto partitions = deal(mesh, renderers, cluster_size);
       std::vector<int> seen(mesh.triangleCount(), 0);
       for (const Partition& p : partitions) {
@@ -274,7 +290,8 @@ TEST(DealPartitions, SpreadsEachRendererOverTheWholeModel) {
     const glm::vec3 model_extent = model.max - model.min;
     for (uint32_t cluster_size : {1u, 7u, 128u}) {
       for (uint32_t renderers : {2u, 7u, 10u}) {
-        SCOPED_TRACE(testing::Message() << "cluster_size " << cluster_size << ", renderers " << renderers);
+        SCOPED_TRACE(testing::Message()
+                     << "cluster_size " << cluster_size << ", renderers " << renderers);
         for (const Partition& p : deal(*mesh, renderers, cluster_size)) {
           const Bounds share = boundsOf(p.mesh.positions);
           const glm::vec3 extent = share.max - share.min;
@@ -301,7 +318,8 @@ TEST(DealPartitions, ClustersTileThePartitionAndTheirBoundsContainTheirTriangles
         EXPECT_GE(c.cone_cutoff, -1.0f);
         EXPECT_LE(c.cone_cutoff, 1.0f);
         const float eps = 1e-4f;
-        for (uint32_t i = 3 * c.first_triangle; i < 3 * (c.first_triangle + c.triangle_count); ++i) {
+        for (uint32_t i = 3 * c.first_triangle; i < 3 * (c.first_triangle + c.triangle_count);
+             ++i) {
           const glm::vec3 v = p.mesh.positions[p.mesh.indices[i]];
           for (int axis = 0; axis < 3; ++axis) {
             EXPECT_GE(v[axis], c.bounds.min[axis]);

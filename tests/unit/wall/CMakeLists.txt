@@ -6,7 +6,9 @@ add_executable(metawall_wall_tests
   pyramid_test.cpp
   frustum_test.cpp
   planner_test.cpp
+  from_wall_file_test.cpp
 )
 target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)
+target_compile_definitions(metawall_wall_tests PRIVATE METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The prefix makes `ctest -R '^wall\.'` select exactly these tests.
 gtest_discover_tests(metawall_wall_tests TEST_PREFIX "wall.")

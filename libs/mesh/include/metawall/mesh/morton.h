@@ -25,11 +25,12 @@ uint64_t mortonCode3(glm::vec3 p, const Bounds& b);
 
 // Returns a permutation of [0, mesh.triangleCount()): the triangle indices sorted by the Morton
 // code of each triangle's centroid, ties broken by triangle index, so the result depends only on
-// the mesh (deterministic across runs and machines). Codes are taken inside the bounds of the
+// the mesh (deterministic across runs and thread counts). Codes are taken inside the bounds of the
 // centroids, which uses the full 21 bits per axis. A triangle with a vertex index out of range,
 // or a non-finite centroid, gets code 0 (its place is deterministic but meaningless; callers that
 // take meshes from files validate them first). Precondition: triangleCount() < 2^32. Runs in
-// O(n) time (a radix sort) with about 24 bytes per triangle of scratch memory; single-threaded.
+// O(n) time (a radix sort) with about 24 bytes per triangle of scratch memory; meshes of more
+// than 2^18 triangles are sorted on up to 8 threads (std::thread::hardware_concurrency()).
 std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh);
 
 }  // namespace metawall::mesh

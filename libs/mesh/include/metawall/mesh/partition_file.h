@@ -37,13 +37,13 @@ inline constexpr uint32_t kLayoutFullres = 1;
 
 // What the renderer needs to know about the partition besides its geometry.
 struct PartitionInfo {
-  uint64_t wall_fingerprint = 0;  // identifies the wall the data set was made for; the renderer
-                                  // refuses a partition made for another wall
-  uint32_t layout = 0;            // kLayoutFoveated or kLayoutFullres
-  uint32_t level = 0;             // pyramid level, 0 = fovea
-  uint32_t renderer_id = 0;       // renderer index within the level, < renderers_in_level
-  uint32_t renderers_in_level = 1;
-  uint64_t level_triangles = 0;  // triangles of the whole LOD of the level, >= this partition's
+  uint64_t wall_fingerprint = 0;    // identifies the wall the data set was made for; the renderer
+                                    // refuses a partition made for another wall
+  uint32_t layout = 0;              // kLayoutFoveated or kLayoutFullres
+  uint32_t level = 0;               // pyramid level, 0 = fovea
+  uint32_t renderer_id = 0;         // the renderer that owns it (metawall-renderd --id)
+  uint32_t renderers_in_level = 1;  // renderers sharing the level's LOD, >= 1
+  uint64_t level_triangles = 0;     // triangles of the whole LOD of the level, >= this partition's
 
   friend bool operator==(const PartitionInfo&, const PartitionInfo&) = default;
 };
@@ -103,8 +103,8 @@ static_assert(sizeof(PartitionFileHeader) == 160);
 // complete; this function does not fsync. Refuses (and writes nothing) a partition that
 // parsePartition would refuse: normals not one per vertex, an index count not a multiple of 3,
 // an index >= vertex count, a cluster range outside the triangles, a non-finite float, or info
-// with renderers_in_level 0, renderer_id >= renderers_in_level, an unknown layout or
-// level_triangles below the partition's triangle count. I/O errors name the path and the errno
+// with renderers_in_level 0, an unknown layout or level_triangles below the partition's
+// triangle count. I/O errors name the path and the errno
 // text; a failed write may leave a partial file behind.
 core::Status writePartitionFile(const std::string& path, const Partition& partition,
                                 const PartitionInfo& info);
@@ -117,6 +117,7 @@ struct PartitionView {
   std::span<const glm::vec3> positions, normals;  // model units
   std::span<const uint32_t> indices;              // 3 per triangle, each < positions.size()
   std::span<const ClusterRecord> clusters;        // ranges inside the triangles
+  uint32_t payload_crc32 = 0;  // the header's payload CRC32, verified; manifests record it
 
   size_t triangleCount() const { return indices.size() / 3; }
 };
@@ -151,6 +152,8 @@ class PartitionFile {
   const PartitionView& view() const { return view_; }
   // Bytes of the file (and of the mapping).
   size_t sizeBytes() const { return size_; }
+  // The file's verified payload CRC32 (zlib), e.g. for the data set manifest.
+  uint32_t payloadCrc32() const { return view_.payload_crc32; }
 
  private:
   PartitionFile(void* mapping, size_t size, PartitionView view)

@@ -1,0 +1,25 @@
+# Fuzz targets: each <name>_fuzz.cpp defines LLVMFuzzerTestOneInput, with a seed corpus in
+# corpus/<name>/. Under g++ (make test) each is linked with replay_main.cpp and run over its corpus
+# and thousands of deterministic mutations as a ctest. With METAWALL_FUZZ=ON and clang
+# (make fuzz) each becomes a real libFuzzer binary, coverage-guided, with ASan and UBSan.
+
+function(metawall_fuzz_target name)
+  if(METAWALL_FUZZ)
+    add_executable(${name}_fuzz ${name}_fuzz.cpp)
+    target_link_libraries(${name}_fuzz PRIVATE ${ARGN})
+    target_link_options(${name}_fuzz PRIVATE -fsanitize=fuzzer)
+  else()
+    add_executable(${name}_replay ${name}_fuzz.cpp replay_main.cpp)
+    target_link_libraries(${name}_replay PRIVATE ${ARGN})
+    add_test(NAME fuzz.${name}
+             COMMAND ${name}_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name} 3000)
+    set_tests_properties(fuzz.${name} PROPERTIES TIMEOUT 300 LABELS fuzz)
+  endif()
+endfunction()
+
+metawall_fuzz_target(wall_file metawall_core)
+metawall_fuzz_target(partition_file metawall_mesh)
+metawall_fuzz_target(mesh_file metawall_mesh)
+if(TARGET metawall_pixels)
+  metawall_fuzz_target(fragment metawall_pixels)
+endif()
