@@ -31,6 +31,14 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # bench and test scripts
   python3
+  # scan-out (libs/scanout): H.264/MP4 movies through FFmpeg's libraries; ffprobe (in ffmpeg)
+  # checks the movies in tests
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev ffmpeg
+  # scan-out to a window (SDL2); Xvfb and xauth give tests an X display; libx11-dev lets the
+  # window test read back the X server's pixels
+  libsdl2-dev xvfb xauth libx11-dev
+  # scan-out to a display through KMS dumb buffers
+  libdrm-dev
 )
 
 # make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).

@@ -73,6 +73,14 @@ bool isNumber(std::string_view t) {
   return !t.empty() && r.ec == std::errc() && r.ptr == t.data() + t.size();
 }
 
+std::optional<double> parseNumber(std::string_view t) {
+  if (!t.empty() && t.front() == '+') t.remove_prefix(1);
+  double v;
+  const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
+  if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size()) return std::nullopt;
+  return v;
+}
+
 std::optional<long long> parseInt(std::string_view t) {
   if (!t.empty() && t.front() == '+') t.remove_prefix(1);
   long long v;
@@ -110,61 +118,82 @@ struct Expected {
 };
 
 // ---- OFF --------------------------------------------------------------------------------------
+// OpenMesh's OFF reader takes the first line as the header, then reads whitespace-separated
+// tokens: no comments, counts on their own line, and in plain OFF nothing after a face's indices
+// (face colours need COFF). What it would misread is refused here, with the reason.
 
 Result<Expected> checkOff(std::string_view text) {
   Lines lines(text);
   std::string_view line;
-  // Lines without comments and blanks.
-  auto nextData = [&](std::vector<std::string_view>& words) {
+  std::vector<std::string_view> words;
+  auto nextData = [&]() {
     while (lines.next(line)) {
-      const size_t hash = line.find('#');
-      if (hash != std::string_view::npos) line = line.substr(0, hash);
       words = splitWords(line);
-      if (!words.empty()) return true;
+      if (words.empty()) continue;
+      return true;
     }
     return false;
   };
-  std::vector<std::string_view> words;
-  if (!nextData(words)) return Error("empty file");
+  if (!nextData()) return Error("empty file");
+  if (lines.number() != 1) return Error("the first line must be the OFF header");
   const std::string_view magic = words[0];
   if (magic.size() < 3 || magic.substr(magic.size() - 3) != "OFF") {
     return Error(fmt::format("not an OFF file (first word '{}', expected OFF)", magic.substr(0, 40)));
   }
   std::string_view prefix = magic.substr(0, magic.size() - 3);
   if (prefix.starts_with("ST")) prefix.remove_prefix(2);
-  if (prefix.starts_with("C")) prefix.remove_prefix(1);
+  const bool colours = prefix.starts_with("C");
+  if (colours) prefix.remove_prefix(1);
   if (prefix.starts_with("N")) prefix.remove_prefix(1);
   if (!prefix.empty()) {
     return Error(fmt::format("OFF variant '{}' is not supported (OFF, COFF, NOFF, CNOFF, STOFF)", magic));
   }
-  words.erase(words.begin());
-  for (auto w : words) {
-    if (w == "BINARY") return Error("binary OFF is not supported; use ASCII OFF or binary PLY");
+  if (words.size() > 1) {
+    if (words[1] == "BINARY") return Error("binary OFF is not supported; use ASCII OFF or binary PLY");
+    return Error("line 1: the counts must be on the line after the OFF header");
   }
-  if (words.empty() && !nextData(words)) return Error("truncated: the file ends before the vertex and face counts");
+  auto checkComment = [&]() -> Result<bool> {
+    if (words[0].front() == '#') {
+      return Error(fmt::format("line {}: comments are not supported after the header (OpenMesh's OFF reader "
+                               "cannot skip them); remove the line",
+                               lines.number()));
+    }
+    return true;
+  };
+  if (!nextData()) return Error("truncated: the file ends before the vertex and face counts");
+  if (auto c = checkComment(); !c) return c.error();
   auto nv = words.size() >= 2 ? parseInt(words[0]) : std::nullopt;
   auto nf = words.size() >= 2 ? parseInt(words[1]) : std::nullopt;
-  if (!nv || !nf || *nv < 0 || *nf < 0) {
+  if (!nv || !nf || *nv < 0 || *nf < 0 || *nv >= (1LL << 32)) {
     return Error(fmt::format("line {}: expected the vertex and face counts", lines.number()));
   }
   Expected e;
   e.vertices = static_cast<uint64_t>(*nv);
   for (long long i = 0; i < *nv; ++i) {
-    if (!nextData(words)) {
+    if (!nextData()) {
       return Error(fmt::format("truncated: the header declares {} vertices but the file ends after {}", *nv, i));
     }
-    if (words.size() < 3 || !isNumber(words[0]) || !isNumber(words[1]) || !isNumber(words[2])) {
-      return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
+    if (auto c = checkComment(); !c) return c.error();
+    if (words.size() < 3) return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
+    for (int k = 0; k < 3; ++k) {
+      auto x = parseNumber(words[static_cast<size_t>(k)]);
+      if (!x) return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
+      if (!std::isfinite(*x)) return Error(fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(), i));
     }
   }
   for (long long i = 0; i < *nf; ++i) {
-    if (!nextData(words)) {
+    if (!nextData()) {
       return Error(fmt::format("truncated: the header declares {} faces but the file ends after {}", *nf, i));
     }
+    if (auto c = checkComment(); !c) return c.error();
     auto k = parseInt(words[0]);
     if (!k || *k < 1 || static_cast<long long>(words.size()) < 1 + *k) {
       return Error(fmt::format("line {}: face {} is incomplete (a count, then that many vertex indices)",
                                lines.number(), i));
+    }
+    if (!colours && static_cast<long long>(words.size()) > 1 + *k) {
+      return Error(fmt::format("line {}: face {} has more values than its {} indices (face colours need a COFF header)",
+                               lines.number(), i, *k));
     }
     for (long long j = 1; j <= *k; ++j) {
       auto v = parseInt(words[static_cast<size_t>(j)]);
@@ -324,7 +353,13 @@ Result<Expected> checkPly(std::string_view text) {
                                      el.name, i, el.count, prop.name));
           };
           if (prop.count_size == 0) {
-            if (!token(t) || !isNumber(t)) return fail();
+            if (!token(t)) return fail();
+            auto x = parseNumber(t);
+            if (!x) return fail();
+            if (&el == vertex && !std::isfinite(*x)) {
+              return Error(fmt::format("vertex {} has a non-finite {}", i,
+                                       prop.name == "x" || prop.name == "y" || prop.name == "z" ? "coordinate" : prop.name));
+            }
             continue;
           }
           if (!token(t)) return fail();
@@ -416,49 +451,43 @@ Result<Expected> checkStl(std::string_view text) {
         "the start)",
         text.size(), n, 84 + 50 * static_cast<uint64_t>(n)));
   }
-  // ASCII: solid NAME { facet normal x y z  outer loop  (vertex x y z)×3  endloop  endfacet } endsolid
-  size_t pos = 0;
-  int line = 1;
-  auto token = [&](std::string_view& t) {
-    while (pos < text.size() && isSpace(text[pos])) {
-      if (text[pos] == '\n') ++line;
-      ++pos;
+  // ASCII, line by line as OpenMesh reads it: "solid NAME", then per facet the lines
+  // "facet normal x y z", "outer loop", three "vertex x y z", "endloop", "endfacet"; "endsolid".
+  Lines lines(text);
+  std::string_view line;
+  lines.next(line);  // solid NAME
+  auto next = [&](std::vector<std::string_view>& words) {
+    while (lines.next(line)) {
+      words = splitWords(line);
+      if (!words.empty()) return true;
     }
-    const size_t start = pos;
-    while (pos < text.size() && !isSpace(text[pos])) ++pos;
-    t = text.substr(start, pos - start);
-    return pos > start;
+    return false;
   };
-  auto expect = [&](const char* word) -> bool {
-    std::string_view t;
-    return token(t) && lower(t) == word;
-  };
-  std::string_view t;
-  token(t);  // solid
-  // The name is the rest of the first line.
-  while (pos < text.size() && text[pos] != '\n') ++pos;
+  std::vector<std::string_view> w;
   uint64_t facets = 0;
   while (true) {
-    if (!token(t)) return Error(fmt::format("truncated: the file ends after {} facets without endsolid", facets));
-    const std::string w = lower(t);
-    if (w == "endsolid") break;
+    if (!next(w)) return Error(fmt::format("truncated: the file ends after {} facets without endsolid", facets));
+    if (lower(w[0]) == "endsolid") break;
     auto bad = [&](const char* what) {
-      return Error(fmt::format("line {}: facet {}: expected {} (truncated or malformed)", line, facets, what));
+      return Error(fmt::format("line {}: facet {}: expected {} (truncated or malformed)", lines.number(), facets, what));
     };
-    if (w != "facet") return bad("'facet' or 'endsolid'");
-    if (!expect("normal")) return bad("'normal'");
-    for (int i = 0; i < 3; ++i) {
-      if (!token(t) || !isNumber(t)) return bad("3 numbers after 'facet normal'");
+    if (w.size() != 5 || lower(w[0]) != "facet" || lower(w[1]) != "normal" || !parseNumber(w[2]) ||
+        !parseNumber(w[3]) || !parseNumber(w[4])) {
+      return bad("'facet normal x y z' or 'endsolid'");
     }
-    if (!expect("outer") || !expect("loop")) return bad("'outer loop'");
+    if (!next(w) || w.size() != 2 || lower(w[0]) != "outer" || lower(w[1]) != "loop") return bad("'outer loop'");
     for (int v = 0; v < 3; ++v) {
-      if (!expect("vertex")) return bad("'vertex'");
-      for (int i = 0; i < 3; ++i) {
-        if (!token(t) || !isNumber(t)) return bad("3 numbers after 'vertex'");
+      if (!next(w) || w.size() != 4 || lower(w[0]) != "vertex") return bad("'vertex x y z'");
+      for (int i = 1; i <= 3; ++i) {
+        auto x = parseNumber(w[static_cast<size_t>(i)]);
+        if (!x) return bad("'vertex x y z'");
+        if (!std::isfinite(*x)) {
+          return Error(fmt::format("line {}: facet {} has a non-finite coordinate", lines.number(), facets));
+        }
       }
     }
-    if (!expect("endloop")) return bad("'endloop'");
-    if (!expect("endfacet")) return bad("'endfacet'");
+    if (!next(w) || w.size() != 1 || lower(w[0]) != "endloop") return bad("'endloop'");
+    if (!next(w) || w.size() != 1 || lower(w[0]) != "endfacet") return bad("'endfacet'");
     ++facets;
   }
   e.triangles = facets;
@@ -500,7 +529,12 @@ Result<Expected> checkObj(std::string_view text) {
     if (words[0] == "v") {
       if (words.size() < 4 || !isNumber(words[1]) || !isNumber(words[2]) || !isNumber(words[3])) {
         return Error(fmt::format("line {}: vertex {} needs 3 numbers (truncated or malformed)",
-                                 lines.number(), e.vertices + 1));
+                                 lines.number(), e.vertices));
+      }
+      for (int k = 1; k <= 3; ++k) {
+        if (!std::isfinite(*parseNumber(words[static_cast<size_t>(k)]))) {
+          return Error(fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(), e.vertices));
+        }
       }
       ++e.vertices;
     } else if (words[0] == "f") {

@@ -66,7 +66,7 @@ std::vector<std::array<int, 3>> cubeTriangles() {
 
 // Ends without a newline, and every index is one digit, so that every shorter prefix is invalid.
 std::string cubeOff() {
-  std::string s = "OFF\n# a unit cube of quads\n8 6 12\n";
+  std::string s = "OFF\n8 6 12\n";
   for (int i = 0; i < 8; ++i) {
     const glm::vec3 p = corner(i);
     s += fmt::format("{} {} {}\n", p.x, p.y, p.z);
@@ -303,9 +303,13 @@ TEST(MeshIo, RefusesNonFiniteCoordinates) {
   const std::string inf_path = write(dir.file("inf.ply"), cubePlyBinary(true, std::numeric_limits<float>::infinity(), 2));
   expectRefusedNaming(readMeshFile(inf_path), inf_path, "vertex 2 has a non-finite coordinate");
   std::string off = cubeOff();
-  off.replace(off.find("0 0 0\n"), 5, "0 nan 0");
+  off.replace(off.find("1 0 0\n"), 5, "1 nan 0");
   const std::string off_path = write(dir.file("nan.off"), off);
-  expectRefusedNaming(readMeshFile(off_path), off_path);
+  expectRefusedNaming(readMeshFile(off_path), off_path, "vertex 1 has a non-finite coordinate");
+  std::string ply = cubePlyAscii();
+  ply.replace(ply.find("0 1 1\n"), 5, "0 1 inf");
+  const std::string ply_path = write(dir.file("inf.ply"), ply);
+  expectRefusedNaming(readMeshFile(ply_path), ply_path, "vertex 6 has a non-finite coordinate");
 }
 
 TEST(MeshIo, RefusesMissingFilesUnknownExtensionsAndEmptyMeshes) {
@@ -325,6 +329,16 @@ TEST(MeshIo, RefusesIndicesOutOfRange) {
   expectRefusedNaming(readMeshFile(off), off, "vertex '3' of 3");
   const std::string obj = write(dir.file("bad.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
   expectRefusedNaming(readMeshFile(obj), obj, "vertex 4");
+}
+
+TEST(MeshIo, RefusesOffThatOpenMeshWouldMisread) {
+  TempDir dir;
+  const std::string comment = write(dir.file("comment.off"), "OFF\n# made by hand\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  expectRefusedNaming(readMeshFile(comment), comment, "comments are not supported");
+  const std::string inline_counts = write(dir.file("inline.off"), "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  expectRefusedNaming(readMeshFile(inline_counts), inline_counts, "counts must be on the line after");
+  const std::string colours = write(dir.file("colours.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n");
+  expectRefusedNaming(readMeshFile(colours), colours, "COFF");
 }
 
 TEST(MeshIo, RefusesOffWithFewerFacesThanDeclared) {

@@ -1,0 +1,302 @@
+// Length-prefixed protobuf streams between daemons (DESIGN.md "Interfaces that stay stable":
+// streams between daemons are length-prefixed protobuf messages), over TCP or UNIX sockets.
+//
+// Frame format: a 4-byte little-endian unsigned length N, then N bytes of one serialized
+// message. N = 0 is a valid frame: it is how an all-default message serializes (e.g. an empty
+// v1::StreamMessage), so it is delivered as an empty span. N above the stream's
+// max_message_bytes (64 MiB by default) cannot be a message of ours: the stream is closed with a
+// reason, since nothing after it could be framed again. That is also how most garbage (an HTTP
+// request, random bytes) ends a stream: its first four bytes read as a huge length.
+//
+// Threads: FramedConnection, FramedListener and Reconnector belong to their loop's thread
+// (see event_loop.h); their callbacks run there. BlockingFramedClient needs no loop and belongs
+// to whichever thread uses it.
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <random>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "metawall/core/result.h"
+#include "metawall/net/address.h"
+#include "metawall/net/event_loop.h"
+
+struct bufferevent;
+struct evconnlistener;
+
+namespace google::protobuf {
+class MessageLite;
+}
+
+namespace metawall::net {
+
+inline constexpr uint32_t kFrameHeaderBytes = 4;
+inline constexpr uint32_t kDefaultMaxMessageBytes = 64u << 20;
+
+struct FramedOptions {
+  // Largest message accepted or sent; a bigger length prefix closes the stream.
+  uint32_t max_message_bytes = kDefaultMaxMessageBytes;
+  // Output backpressure: above this many unsent bytes aboveHighWater() is true; on_drained
+  // fires once the backlog falls to half of it again. send() never drops: the caller decides
+  // (a renderer skips a frame rather than queue it behind older ones).
+  size_t high_water_bytes = 16u << 20;
+  // An outgoing connection that is not established within this time fails.
+  std::chrono::milliseconds connect_timeout{5000};
+};
+
+// Callbacks of one connection; each runs on the loop thread and may be empty. Any of them may
+// close or destroy the connection.
+struct FramedCallbacks {
+  // One complete message, without its prefix. The span points into the connection's input
+  // buffer and is valid only during the call; the caller parses it into its message type (and,
+  // on a parse failure, counts it and closes the stream).
+  std::function<void(std::span<const std::byte> message)> on_message;
+  // The stream ended without the owner asking: the peer closed or reset it, a read or write
+  // failed, the framing was violated, or an outgoing connect failed. Called at most once; the
+  // connection is closed by then (sends fail) and the owner may destroy it. Not called by close().
+  std::function<void(const std::string& reason)> on_closed;
+  // An outgoing connection is established (connectFramed, Reconnector only).
+  std::function<void()> on_connected;
+  // The output backlog fell to high_water_bytes / 2 after having exceeded high_water_bytes.
+  std::function<void()> on_drained;
+};
+
+// One framed stream over a connected (or connecting) socket, built on a bufferevent. Owns the
+// socket: destroying the connection closes it at once, dropping unsent output, without calling
+// on_closed.
+class FramedConnection {
+ public:
+  struct Stats {
+    uint64_t messages_received = 0;
+    uint64_t messages_sent = 0;
+    uint64_t bytes_received = 0;  // frame bytes, prefixes included
+    uint64_t bytes_sent = 0;      // frame bytes queued, prefixes included
+  };
+
+  ~FramedConnection();
+  FramedConnection(const FramedConnection&) = delete;
+  FramedConnection& operator=(const FramedConnection&) = delete;
+
+  // Sets the callbacks and starts reading (unless reading is paused). A connection from a
+  // FramedListener reads nothing until this is called, so the accept callback may hand the
+  // connection on before choosing its callbacks; nothing is lost meanwhile.
+  void setCallbacks(FramedCallbacks callbacks);
+
+  // Serializes `message` straight into the output buffer behind its prefix (no intermediate
+  // copy) and returns true. Returns false, queueing nothing, when the connection is closed or
+  // the message exceeds max_message_bytes (logged, rate-limited). On a connection still
+  // connecting, the frame waits in the buffer until the connection is established.
+  bool send(const google::protobuf::MessageLite& message);
+  // The same for a message already serialized by the caller.
+  bool sendBytes(std::span<const std::byte> message);
+
+  // Bytes queued for the peer but not yet written to the socket.
+  size_t pendingBytes() const;
+  bool aboveHighWater() const { return pendingBytes() > options_.high_water_bytes; }
+
+  // Stops or resumes reading from the socket (the kernel buffers, then TCP flow control pushes
+  // back on the peer). Messages already received but not delivered are delivered on resume.
+  void pauseReading();
+  void resumeReading();
+
+  // Closes the socket now, dropping unsent output; on_closed is not called. `reason` is logged
+  // at debug level. Idempotent.
+  void close(std::string_view reason);
+
+  bool isOpen() const { return bev_ != nullptr; }
+  bool isConnected() const { return bev_ != nullptr && connected_; }
+  // The peer as "127.0.0.1:5000", "[::1]:5000" or "unix:/path", for logs.
+  const std::string& peer() const { return peer_; }
+  const Stats& stats() const { return stats_; }
+  const FramedOptions& options() const { return options_; }
+
+ private:
+  friend class FramedListener;
+  friend core::Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop&, const Address&,
+                                                                       FramedCallbacks,
+                                                                       FramedOptions);
+  FramedConnection(EventLoop& loop, bufferevent* bev, std::string peer, FramedOptions options,
+                   bool connected, bool is_tcp);
+
+  static void onRead(bufferevent*, void* self);
+  static void onWrite(bufferevent*, void* self);
+  static void onEvent(bufferevent*, short what, void* self);
+  void processInput();
+  void fail(std::string reason, bool warn);
+  void applyReadState();
+
+  EventLoop& loop_;
+  bufferevent* bev_;
+  std::string peer_;
+  FramedOptions options_;
+  FramedCallbacks callbacks_;
+  bool connected_;
+  bool is_tcp_;
+  bool have_callbacks_ = false;
+  bool reading_paused_ = false;
+  bool above_high_water_ = false;
+  // Cleared by the destructor, so that a callback can tell it destroyed its own connection.
+  std::shared_ptr<bool> alive_;
+  Stats stats_;
+};
+
+// Connects asynchronously to "tcp:HOST:PORT", "unix:PATH" or "HOST:PORT". Returns the
+// connection at once, still connecting (send() may queue already); callbacks.on_connected runs
+// when it is established, or callbacks.on_closed with the reason when it fails, always later
+// from the loop, never from inside this call. Fails immediately only when the address does not
+// parse or resolve, or no socket can be created. Resolving a host name may block (address.h).
+core::Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop& loop,
+                                                              std::string_view address,
+                                                              FramedCallbacks callbacks,
+                                                              FramedOptions options = {});
+core::Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop& loop,
+                                                              const Address& address,
+                                                              FramedCallbacks callbacks,
+                                                              FramedOptions options = {});
+
+// Accepts framed streams on "tcp:HOST:PORT" (port 0 lets the kernel pick), "HOST:PORT", or
+// "unix:PATH". A UNIX socket file left by a dead daemon is removed first; a path that is a live
+// socket (something accepts on it) or not a socket at all is refused. The listener removes its
+// socket file when destroyed.
+class FramedListener {
+ public:
+  // Receives each accepted connection, which reads nothing until its setCallbacks(). The
+  // callback owns it from then on; dropping it closes it.
+  using AcceptCallback = std::function<void(std::unique_ptr<FramedConnection> connection)>;
+
+  static core::Result<std::unique_ptr<FramedListener>> listen(EventLoop& loop,
+                                                              std::string_view address,
+                                                              AcceptCallback on_accept,
+                                                              FramedOptions options = {});
+  // Stops accepting; connections already handed out live on.
+  ~FramedListener();
+  FramedListener(const FramedListener&) = delete;
+  FramedListener& operator=(const FramedListener&) = delete;
+
+  // The bound TCP port (the kernel's pick for port 0); 0 for a UNIX socket.
+  uint16_t localPort() const { return local_.port(); }
+  // Where clients connect: "tcp:127.0.0.1:40123" or "unix:/run/x.sock".
+  std::string localAddress() const;
+  uint64_t accepted() const { return accepted_; }
+
+ private:
+  FramedListener(EventLoop& loop, AcceptCallback on_accept, FramedOptions options);
+  static void onAccept(evconnlistener*, int fd, struct sockaddr* addr, int len, void* self);
+  static void onAcceptError(evconnlistener*, void* self);
+
+  EventLoop& loop_;
+  AcceptCallback on_accept_;
+  FramedOptions options_;
+  evconnlistener* listener_ = nullptr;
+  SocketAddress local_;
+  std::string unix_path_;  // non-empty for a UNIX socket we created
+  uint64_t unix_inode_ = 0;
+  std::unique_ptr<Timer> resume_timer_;  // re-enables accepting after EMFILE and the like
+  uint64_t accepted_ = 0;
+};
+
+struct ReconnectOptions {
+  // First retry after a failure or a loss; doubles per failed attempt up to max_delay.
+  std::chrono::milliseconds initial_delay{50};
+  std::chrono::milliseconds max_delay{2000};
+  // Each delay is scaled by a uniform factor in [1 - jitter, 1 + jitter], so that renderers
+  // that lost the same compositor do not all come back in the same millisecond.
+  double jitter = 0.2;
+  FramedOptions framed;
+};
+
+// Keeps one outgoing framed stream up: connects, and after every failure or loss tries again
+// with exponential backoff, for renderers that must survive a compositor or stated restart
+// (DESIGN.md: a restarted process rejoins at the next grant). The backoff restarts from
+// initial_delay once a connection has stayed up for max_delay.
+class Reconnector {
+ public:
+  // `callbacks.on_connected` runs on each (re)connection, typically to send Hello;
+  // `callbacks.on_closed` when an established connection is lost (failed attempts are only
+  // logged, rate-limited). Callbacks must not destroy the Reconnector. The first attempt is
+  // made from the loop, right after this returns. Fails only when `address` does not parse.
+  static core::Result<std::unique_ptr<Reconnector>> create(EventLoop& loop,
+                                                           std::string_view address,
+                                                           FramedCallbacks callbacks,
+                                                           ReconnectOptions options = {});
+  ~Reconnector();
+  Reconnector(const Reconnector&) = delete;
+  Reconnector& operator=(const Reconnector&) = delete;
+
+  // The established connection, or nullptr while connecting or waiting to retry. Owned by the
+  // Reconnector; do not keep it across loop passes.
+  FramedConnection* connection();
+  bool isConnected() const { return connection_ && connection_->isConnected(); }
+  // Sends on the established connection; false (nothing queued) when there is none.
+  bool send(const google::protobuf::MessageLite& message);
+
+  // Successful connections so far, and the delay before the next attempt.
+  uint64_t connects() const { return connects_; }
+  std::chrono::milliseconds nextDelay() const { return delay_; }
+
+ private:
+  Reconnector(EventLoop& loop, Address address, FramedCallbacks callbacks,
+              ReconnectOptions options);
+  void attempt();
+  void scheduleRetry();
+
+  EventLoop& loop_;
+  Address address_;
+  std::string address_text_;
+  FramedCallbacks callbacks_;
+  ReconnectOptions options_;
+  std::unique_ptr<FramedConnection> connection_;
+  Timer retry_timer_;
+  std::chrono::milliseconds delay_;
+  int64_t connected_at_us_ = 0;
+  uint64_t connects_ = 0;
+  std::minstd_rand rng_;
+};
+
+// A blocking request/response client for tools and tests (metawall-ctl, integration checks):
+// plain sockets and poll(2), no event loop. Frames as above. After a timeout or error the stream
+// may stand in the middle of a frame, so the client closes itself; later calls fail.
+class BlockingFramedClient {
+ public:
+  // Connects to "tcp:HOST:PORT", "unix:PATH" or "HOST:PORT" within `timeout`.
+  static core::Result<BlockingFramedClient> connect(std::string_view address,
+                                                    std::chrono::milliseconds timeout,
+                                                    uint32_t max_message_bytes =
+                                                        kDefaultMaxMessageBytes);
+  BlockingFramedClient(BlockingFramedClient&& other) noexcept;
+  BlockingFramedClient& operator=(BlockingFramedClient&& other) noexcept;
+  ~BlockingFramedClient();
+
+  // Writes one frame; fails when the whole frame is not written within `timeout`.
+  core::Status send(const google::protobuf::MessageLite& message,
+                    std::chrono::milliseconds timeout);
+  // Reads one frame into `message`; fails on timeout, end of stream, an oversized prefix, or a
+  // payload that does not parse as `message`'s type.
+  core::Status receive(google::protobuf::MessageLite& message, std::chrono::milliseconds timeout);
+  // send then receive, both within one `timeout` overall. The error says which part failed:
+  // "no response from tcp:127.0.0.1:7000 within 200 ms".
+  core::Status call(const google::protobuf::MessageLite& request,
+                    google::protobuf::MessageLite& response, std::chrono::milliseconds timeout);
+
+  bool isOpen() const { return fd_ >= 0; }
+  void close();
+  const std::string& address() const { return address_; }
+
+ private:
+  BlockingFramedClient(int fd, std::string address, uint32_t max_message_bytes);
+  core::Status sendUntil(const google::protobuf::MessageLite& message, int64_t deadline_us);
+  core::Status receiveUntil(google::protobuf::MessageLite& message, int64_t deadline_us);
+  core::Status readExactly(std::byte* out, size_t size, int64_t deadline_us, bool* timed_out);
+
+  int fd_ = -1;
+  std::string address_;
+  uint32_t max_message_bytes_;
+};
+
+}  // namespace metawall::net
