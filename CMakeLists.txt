@@ -44,9 +44,11 @@ add_compile_definitions(METAWALL_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(proto)
 add_subdirectory(libs/core)
+add_subdirectory(libs/net)
 add_subdirectory(libs/wall)
 add_subdirectory(libs/mesh)
 add_subdirectory(libs/pixels)
+add_subdirectory(libs/scanout)
 add_subdirectory(tools/prep)
 
 enable_testing()

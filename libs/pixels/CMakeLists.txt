@@ -7,6 +7,7 @@ add_library(metawall_pixels STATIC
   src/composite.cpp
   src/composite_kernels_x86.cpp
   src/compositor.cpp
+  src/frame_pacing.cpp
 )
 target_include_directories(metawall_pixels PUBLIC include)
 target_link_libraries(metawall_pixels PUBLIC metawall_core metawall_wall metawall_proto

@@ -41,8 +41,12 @@ void simplify(benchmark::State& state, Simplifier which) {
       static_cast<double>(mesh.triangleCount()), benchmark::Counter::kIsIterationInvariantRate);
 }
 
-void BM_SimplifyMeshoptimizer(benchmark::State& state) { simplify(state, Simplifier::kMeshoptimizer); }
-void BM_SimplifyOpenMesh(benchmark::State& state) { simplify(state, Simplifier::kOpenMesh); }
+void BM_SimplifyMeshoptimizer(benchmark::State& state) {
+  simplify(state, Simplifier::kMeshoptimizer);
+}
+void BM_SimplifyOpenMesh(benchmark::State& state) {
+  simplify(state, Simplifier::kOpenMesh);
+}
 BENCHMARK(BM_SimplifyMeshoptimizer)->Arg(200000)->Unit(benchmark::kMillisecond)->Iterations(2);
 BENCHMARK(BM_SimplifyOpenMesh)->Arg(200000)->Unit(benchmark::kMillisecond)->Iterations(1);
 

@@ -142,8 +142,9 @@ TEST_F(PrepCli, BuildsARawVolume) {
     }
   }
   write("ball.raw", voxels);
-  auto r = prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
-                 path("ball.raw"), "--dims", "40,40,40", "--type", "u8", "--iso", "100", "--quiet"});
+  auto r =
+      prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+            path("ball.raw"), "--dims", "40,40,40", "--type", "u8", "--iso", "100", "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::exists(path("out/manifest.textproto")));
 }
@@ -217,14 +218,14 @@ TEST_F(PrepCli, RefusesBadWallFiles) {
 }
 
 TEST_F(PrepCli, RefusesUnknownSyntheticAndBadFlags) {
-  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"),
-                      "--synthetic", "teapot", "--triangles", "5000"}),
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
+                      "teapot", "--triangles", "5000"}),
                 "teapot");
-  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"),
-                      "--synthetic", "engine"}),
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
+                      "engine"}),
                 "--triangles");
-  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"),
-                      "--synthetic", "engine", "--triangles", "20000", "--cluster", "0"}),
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
+                      "engine", "--triangles", "20000", "--cluster", "0"}),
                 "--cluster");
 }
 

@@ -23,7 +23,9 @@ std::string slurp(const std::string& path) {
 
 }  // namespace
 
-std::string binPath(const std::string& name) { return std::string(METAWALL_BIN_DIR) + "/" + name; }
+std::string binPath(const std::string& name) {
+  return std::string(METAWALL_BIN_DIR) + "/" + name;
+}
 
 ProgramResult runProgram(const std::vector<std::string>& argv, double timeout_s) {
   ProgramResult result;
@@ -44,8 +46,7 @@ ProgramResult runProgram(const std::vector<std::string>& argv, double timeout_s)
     execv(args[0], args.data());
     _exit(127);
   }
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
   int status = 0;
   while (true) {
     const pid_t r = waitpid(pid, &status, WNOHANG);

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include "metawall/core/log.h"
 #include "metawall/core/wall_file.h"
@@ -57,7 +57,8 @@ int main(int argc, char** argv) {
   PrepOptions o;
   std::vector<int> dims;
   std::string simplifier = "meshoptimizer";
-  app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")->check(CLI::ExistingFile);
+  app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")
+      ->check(CLI::ExistingFile);
   app.add_option("--out", o.out_dir, "data set directory to create");
   auto* mesh_opt = app.add_option("--mesh", o.mesh_path, "mesh file: OFF, PLY, OBJ or STL");
   auto* volume_opt =

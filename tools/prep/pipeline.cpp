@@ -71,11 +71,11 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
     }
     if (!volume) return volume.error();
     const glm::ivec3 d = volume->dims();
-    read.finish(static_cast<uint64_t>(d.x) * static_cast<uint64_t>(d.y) * static_cast<uint64_t>(d.z),
-                "voxels");
+    read.finish(
+        static_cast<uint64_t>(d.x) * static_cast<uint64_t>(d.y) * static_cast<uint64_t>(d.z),
+        "voxels");
     StageProgress mc("marching cubes", o.quiet);
-    auto m = mesh::extractIsosurface(*volume, o.iso, threads,
-                                     [&](double f) { mc.update(f); });
+    auto m = mesh::extractIsosurface(*volume, o.iso, threads, [&](double f) { mc.update(f); });
     if (!m) return m.error().context(o.volume_path);
     mc.finish(m->triangleCount(), "triangles");
     source = fmt::format("volume:{} iso={}", fs::path(o.volume_path).filename().string(), o.iso);
@@ -149,25 +149,32 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   const wall::AcuityModel acuity = wall::acuityOf(w);
   const std::vector<wall::LevelSpec> levels = wall::levelSpecsOf(w);
   const int renderers = w.renderers_size();
-  const unsigned threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
+  const unsigned threads =
+      o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
 
   if (o.cluster_size < 1 || o.cluster_size > mesh::kMaxClusterTriangles) {
-    return Error(fmt::format("--cluster: {} is outside 1..{}", o.cluster_size,
-                             mesh::kMaxClusterTriangles));
+    return Error(
+        fmt::format("--cluster: {} is outside 1..{}", o.cluster_size, mesh::kMaxClusterTriangles));
   }
   const fs::path out = fs::absolute(o.out_dir).lexically_normal();
-  if (out.filename().empty()) return Error(fmt::format("--out: '{}' names no directory", o.out_dir));
+  if (out.filename().empty())
+    return Error(fmt::format("--out: '{}' names no directory", o.out_dir));
   std::error_code ec;
   if (fs::exists(out, ec) && !o.force) {
     return Error(fmt::format("--out: {} exists; pass --force to replace it", out.string()));
   }
   fs::create_directories(out.parent_path(), ec);
-  if (ec) return Error(fmt::format("--out: cannot create {}: {}", out.parent_path().string(), ec.message()));
-  StagingDir staging(out.parent_path() / fmt::format(".{}.tmp-{}", out.filename().string(), getpid()));
+  if (ec)
+    return Error(
+        fmt::format("--out: cannot create {}: {}", out.parent_path().string(), ec.message()));
+  StagingDir staging(out.parent_path() /
+                     fmt::format(".{}.tmp-{}", out.filename().string(), getpid()));
   fs::remove_all(staging.path(), ec);
   for (const char* sub : {"foveated", "fullres"}) {
     fs::create_directories(staging.path() / sub, ec);
-    if (ec) return Error(fmt::format("cannot create {}: {}", (staging.path() / sub).string(), ec.message()));
+    if (ec)
+      return Error(
+          fmt::format("cannot create {}: {}", (staging.path() / sub).string(), ec.message()));
   }
 
   v1::DatasetManifest manifest;
@@ -175,7 +182,8 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   manifest.set_wall_name(w.name());
   const uint64_t fingerprint = core::wallFingerprint(w);
   manifest.set_wall_fingerprint(fingerprint);
-  manifest.set_simplifier(o.simplifier == mesh::Simplifier::kOpenMesh ? "openmesh" : "meshoptimizer");
+  manifest.set_simplifier(o.simplifier == mesh::Simplifier::kOpenMesh ? "openmesh"
+                                                                      : "meshoptimizer");
   manifest.set_cluster_size(o.cluster_size);
   auto stageTime = [&](const std::string& name, double seconds) {
     auto* t = manifest.add_stage_times();
@@ -264,25 +272,31 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   // 4. The manifest, then the rename that makes the data set appear whole.
   std::string text;
   google::protobuf::TextFormat::PrintToString(manifest, &text);
-  if (auto s = writeText(staging.path() / "manifest.textproto",
-                         "# metawall data set manifest (proto/metawall/v1/manifest.proto)\n" + text);
+  if (auto s =
+          writeText(staging.path() / "manifest.textproto",
+                    "# metawall data set manifest (proto/metawall/v1/manifest.proto)\n" + text);
       !s) {
     return s.error();
   }
   if (fs::exists(out, ec)) {
-    const fs::path old = out.parent_path() / fmt::format(".{}.old-{}", out.filename().string(), getpid());
+    const fs::path old =
+        out.parent_path() / fmt::format(".{}.old-{}", out.filename().string(), getpid());
     fs::rename(out, old, ec);
-    if (ec) return Error(fmt::format("cannot move the old {} aside: {}", out.string(), ec.message()));
+    if (ec)
+      return Error(fmt::format("cannot move the old {} aside: {}", out.string(), ec.message()));
     fs::rename(staging.path(), out, ec);
     if (ec) {
       std::error_code ignored;
       fs::rename(old, out, ignored);
-      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(), ec.message()));
+      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(),
+                               ec.message()));
     }
     fs::remove_all(old, ec);
   } else {
     fs::rename(staging.path(), out, ec);
-    if (ec) return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(), ec.message()));
+    if (ec)
+      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(),
+                               ec.message()));
   }
   staging.committed();
 

@@ -21,18 +21,18 @@ struct PrepOptions {
   std::string wall_path;
   std::string out_dir;
   Source source = Source::kSynthetic;
-  std::string mesh_path;         // kMesh
-  std::string volume_path;       // kVolume: raw (with dims and type) or NRRD (.nrrd / .nhdr)
-  glm::ivec3 dims{0};            // kVolume raw: voxels per axis
-  std::string voxel_type;        // kVolume raw: u8 | u16 | f32
-  float iso = 0.0f;              // kVolume
-  std::string synthetic_name;    // kSynthetic
-  uint64_t triangles = 0;        // kSynthetic: requested size of the full mesh
-  uint32_t cluster_size = 128;   // triangles per cluster; 1 = the paper's per-triangle modulo
+  std::string mesh_path;        // kMesh
+  std::string volume_path;      // kVolume: raw (with dims and type) or NRRD (.nrrd / .nhdr)
+  glm::ivec3 dims{0};           // kVolume raw: voxels per axis
+  std::string voxel_type;       // kVolume raw: u8 | u16 | f32
+  float iso = 0.0f;             // kVolume
+  std::string synthetic_name;   // kSynthetic
+  uint64_t triangles = 0;       // kSynthetic: requested size of the full mesh
+  uint32_t cluster_size = 128;  // triangles per cluster; 1 = the paper's per-triangle modulo
   mesh::Simplifier simplifier = mesh::Simplifier::kMeshoptimizer;
-  unsigned threads = 0;          // 0 = all cores
-  bool force = false;            // replace an existing output directory
-  bool quiet = false;            // no progress lines
+  unsigned threads = 0;  // 0 = all cores
+  bool force = false;    // replace an existing output directory
+  bool quiet = false;    // no progress lines
 };
 
 // Runs the whole pipeline; returns the manifest it wrote to out_dir/manifest.textproto.

@@ -42,11 +42,11 @@ std::string formatPlanTable(const v1::WallFile& w, const wall::Plan& plan, doubl
     const auto& level = plan.levels[i];
     const auto& r = viewports[i].rect;
     const std::string vp = fmt::format("{}x{} at ({},{})", r.width, r.height, r.x, r.y);
-    out += fmt::format("{:<6} {:>5}  {:<24} {:>7.1f}% {:>12} {:>9}  {:<6} {:>23}\n", level.level,
-                       level.scale, vp, 100.0 * level.lod_fraction, withCommas(level.triangles),
-                       level.renderer_ids.size(), idRange(level.renderer_ids),
-                       perRenderer(level.min_triangles_per_renderer,
-                                   level.max_triangles_per_renderer));
+    out += fmt::format(
+        "{:<6} {:>5}  {:<24} {:>7.1f}% {:>12} {:>9}  {:<6} {:>23}\n", level.level, level.scale, vp,
+        100.0 * level.lod_fraction, withCommas(level.triangles), level.renderer_ids.size(),
+        idRange(level.renderer_ids),
+        perRenderer(level.min_triangles_per_renderer, level.max_triangles_per_renderer));
   }
   const uint64_t m = static_cast<uint64_t>(plan.renderer_count);
   const uint64_t lo = plan.full_triangles / m;

@@ -41,15 +41,20 @@ void initLogging(std::string_view program) {
   }
 }
 
-void setLogLevel(LogLevel level) { g_level.store(static_cast<int>(level)); }
+void setLogLevel(LogLevel level) {
+  g_level.store(static_cast<int>(level));
+}
 
-LogLevel logLevel() { return static_cast<LogLevel>(g_level.load(std::memory_order_relaxed)); }
+LogLevel logLevel() {
+  return static_cast<LogLevel>(g_level.load(std::memory_order_relaxed));
+}
 
 void logLine(LogLevel level, std::string_view message) {
   if (static_cast<int>(level) < g_level.load(std::memory_order_relaxed)) return;
   const double t =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - g_start).count();
-  const std::string line = fmt::format("{:10.3f} {} {}: {}\n", t, g_program, levelName(level), message);
+  const std::string line =
+      fmt::format("{:10.3f} {} {}: {}\n", t, g_program, levelName(level), message);
   // One write(2) per line keeps lines whole when threads or processes share stderr.
   const ssize_t n = ::write(STDERR_FILENO, line.data(), line.size());
   (void)n;

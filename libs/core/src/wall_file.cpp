@@ -5,10 +5,10 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <set>
-#include <cstring>
 #include <sstream>
 #include <vector>
 
@@ -61,7 +61,8 @@ class Validator {
       if (!has) return Error(fmt::format("{}: {}: required field is missing", file_, field));
       return {};
     };
-    if (wall.name().empty()) return Error(fmt::format("{}: name: required field is missing", file_));
+    if (wall.name().empty())
+      return Error(fmt::format("{}: name: required field is missing", file_));
     for (char c : wall.name()) {
       if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-')) {
         return fail(where(t, wall, "name"), "name", "use only letters, digits, '.', '_' and '-'");
@@ -83,7 +84,8 @@ class Validator {
     };
     if (auto s = inRange(wall.columns(), 1, kMaxTilesPerSide, "columns"); !s) return s;
     if (auto s = inRange(wall.rows(), 1, kMaxTilesPerSide, "rows"); !s) return s;
-    if (auto s = inRange(wall.tile_width_px(), kMinTilePx, kMaxTilePx, "tile_width_px"); !s) return s;
+    if (auto s = inRange(wall.tile_width_px(), kMinTilePx, kMaxTilePx, "tile_width_px"); !s)
+      return s;
     if (auto s = inRange(wall.tile_height_px(), kMinTilePx, kMaxTilePx, "tile_height_px"); !s) {
       return s;
     }
@@ -153,9 +155,9 @@ class Validator {
                     fmt::format("{} is outside 1..{}", level.scale(), 4 * kMaxTilesPerSide));
       }
       if (level.scale() <= previous) {
-        return fail(where(lt, level, "scale"), path + ".scale",
-                    fmt::format("{} must be larger than the previous level's {}", level.scale(),
-                                previous));
+        return fail(
+            where(lt, level, "scale"), path + ".scale",
+            fmt::format("{} must be larger than the previous level's {}", level.scale(), previous));
       }
       previous = level.scale();
       if (level.has_lod_fraction()) {
@@ -210,7 +212,8 @@ class Validator {
                     fmt::format("{} is outside 0..{}", r.id(), wall.renderers_size() - 1));
       }
       if (auto [it, fresh] = seen.emplace(r.id(), at); !fresh) {
-        return fail(at, path + ".id", fmt::format("{} is duplicated (first at {})", r.id(), it->second));
+        return fail(at, path + ".id",
+                    fmt::format("{} is duplicated (first at {})", r.id(), it->second));
       }
       if (r.host().empty()) r.set_host("127.0.0.1");
       if (r.metrics_port() > 65535) {
@@ -239,7 +242,8 @@ class Validator {
                     fmt::format("{} is outside 0..{}", c.id(), wall.compositors_size() - 1));
       }
       if (auto [it, fresh] = ids.emplace(c.id(), at); !fresh) {
-        return fail(at, path + ".id", fmt::format("{} is duplicated (first at {})", c.id(), it->second));
+        return fail(at, path + ".id",
+                    fmt::format("{} is duplicated (first at {})", c.id(), it->second));
       }
       if (!c.listen().empty()) {
         if (auto hp = parseHostPort(c.listen()); !hp) {
@@ -250,7 +254,8 @@ class Validator {
         return fail(where(ct, c, "metrics_port"), path + ".metrics_port",
                     fmt::format("{} is outside 0..65535", c.metrics_port()));
       }
-      if (c.tiles_size() == 0) return fail(block, path + ".tiles", "a compositor needs at least one tile");
+      if (c.tiles_size() == 0)
+        return fail(block, path + ".tiles", "a compositor needs at least one tile");
       for (int j = 0; j < c.tiles_size(); ++j) {
         const auto& tile = c.tiles(j);
         const auto* tt = nested(ct, c, "tiles", j);
@@ -266,7 +271,8 @@ class Validator {
           return fail(where(tt, tile, "row", -1, tblock), tpath + ".row",
                       fmt::format("{} is outside 0..{}", tile.row(), wall.rows() - 1));
         }
-        if (auto [it, fresh] = owner.emplace(std::pair{tile.column(), tile.row()}, tblock); !fresh) {
+        if (auto [it, fresh] = owner.emplace(std::pair{tile.column(), tile.row()}, tblock);
+            !fresh) {
           return fail(tblock, tpath,
                       fmt::format("tile ({}, {}) is duplicated (first at {})", tile.column(),
                                   tile.row(), it->second));
@@ -276,8 +282,9 @@ class Validator {
     for (uint32_t row = 0; row < wall.rows(); ++row) {
       for (uint32_t col = 0; col < wall.columns(); ++col) {
         if (!owner.contains({col, row})) {
-          return Error(fmt::format("{}: compositors: tile (column {}, row {}) belongs to no compositor",
-                                   file_, col, row));
+          return Error(
+              fmt::format("{}: compositors: tile (column {}, row {}) belongs to no compositor",
+                          file_, col, row));
         }
       }
     }
@@ -383,7 +390,8 @@ Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name)
   parser.RecordErrorsTo(&errors);
   parser.WriteLocationsTo(&tree);
   if (!parser.ParseFromString(std::string(text), &wall)) {
-    return Error(fmt::format("{}:{}", name, errors.first().empty() ? " cannot parse" : errors.first()));
+    return Error(
+        fmt::format("{}:{}", name, errors.first().empty() ? " cannot parse" : errors.first()));
   }
   Validator validator(name, tree);
   if (auto s = validator.validate(wall); !s) return s.error();
@@ -400,12 +408,11 @@ Result<v1::WallFile> loadWallFile(const std::string& path) {
 }
 
 uint64_t wallFingerprint(const v1::WallFile& wall) {
-  std::string canon = fmt::format("v1 {}x{} {}x{} bezel {}x{} {:.6f}x{:.6f}m d{:.6f} acuity {} {:.6f} r{}",
-                                  wall.columns(), wall.rows(), wall.tile_width_px(),
-                                  wall.tile_height_px(), wall.bezel_x_px(), wall.bezel_y_px(),
-                                  wall.width_m(), wall.height_m(), wall.viewer_distance_m(),
-                                  static_cast<int>(wall.acuity().preset()), wall.acuity().e2_deg(),
-                                  wall.renderers_size());
+  std::string canon = fmt::format(
+      "v1 {}x{} {}x{} bezel {}x{} {:.6f}x{:.6f}m d{:.6f} acuity {} {:.6f} r{}", wall.columns(),
+      wall.rows(), wall.tile_width_px(), wall.tile_height_px(), wall.bezel_x_px(),
+      wall.bezel_y_px(), wall.width_m(), wall.height_m(), wall.viewer_distance_m(),
+      static_cast<int>(wall.acuity().preset()), wall.acuity().e2_deg(), wall.renderers_size());
   for (const auto& level : wall.levels()) {
     canon += fmt::format(" L{}", level.scale());
     if (level.has_lod_fraction()) canon += fmt::format("/{:.6f}", level.lod_fraction());

@@ -260,7 +260,12 @@ Result<Expected> checkPly(std::string_view text) {
     }
     if (kw == "comment" || kw == "obj_info") continue;
     if (kw == "format") {
-      if (words.size() < 2) return Error(fmt::format("line {}: format needs a value", lines.number()));
+      // OpenMesh's header parser loops forever on some malformed format lines: accept only the
+      // canonical one.
+      if (words.size() != 3 || words[2] != "1.0") {
+        return Error(fmt::format("line {}: expected 'format ascii|binary_little_endian|binary_big_endian 1.0'",
+                                 lines.number()));
+      }
       if (words[1] == "ascii") {
         format = Format::kAscii;
       } else if (words[1] == "binary_little_endian") {

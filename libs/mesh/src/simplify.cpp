@@ -146,8 +146,10 @@ Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target)
     decimater.module(quadric).unset_max_err();
     if (!decimater.initialize()) return Error("openmesh: the decimater did not initialize");
     decimater.decimate_to_faces(0, static_cast<size_t>(target));
+    // While the decimater lives: it owns the status flags that mark what was collapsed, and
+    // releases them when it goes.
+    om.garbage_collection();
   }
-  om.garbage_collection();
   std::vector<glm::vec3> positions;
   positions.reserve(om.n_vertices());
   for (const auto v : om.vertices()) {

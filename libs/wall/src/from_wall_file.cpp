@@ -19,9 +19,8 @@ WallGeometry geometryOf(const v1::WallFile& file) {
 }
 
 AcuityModel acuityOf(const v1::WallFile& file) {
-  AcuityModel model = file.acuity().preset() == v1::Acuity::GUENTER2012
-                                ? AcuityModel::guenter2012()
-                                : AcuityModel::coren();
+  AcuityModel model = file.acuity().preset() == v1::Acuity::GUENTER2012 ? AcuityModel::guenter2012()
+                                                                        : AcuityModel::coren();
   if (file.acuity().e2_deg() > 0.0) model.e2_deg = file.acuity().e2_deg();
   return model;
 }

@@ -131,12 +131,14 @@ TEST(WallFile, LevelsMustGrowAndCoverTheWall) {
 
 TEST(WallFile, BadAddressesAreRefused) {
   const std::string base(kValid);
-  EXPECT_NE(errorOf(base + "stated { udp: \"localhost\" }\n").find("stated.udp: 'localhost' is not HOST:PORT"),
+  EXPECT_NE(errorOf(base + "stated { udp: \"localhost\" }\n")
+                .find("stated.udp: 'localhost' is not HOST:PORT"),
             std::string::npos);
   EXPECT_NE(errorOf(base + "stated { query: \"udp:1.2.3.4:5\" }\n").find("stated.query"),
             std::string::npos);
-  EXPECT_NE(errorOf(replace(kValid, "127.0.0.1:7000", "127.0.0.1:70000")).find("no port in 0..65535"),
-            std::string::npos);
+  EXPECT_NE(
+      errorOf(replace(kValid, "127.0.0.1:7000", "127.0.0.1:70000")).find("no port in 0..65535"),
+      std::string::npos);
 }
 
 TEST(WallFile, UsbPointersNeedIdsAndKind) {
@@ -147,11 +149,13 @@ TEST(WallFile, UsbPointersNeedIdsAndKind) {
   EXPECT_NE(errorOf(base + "usb_pointers { vendor_id: 0x46d device_id: 9 kind: RELATIVE_MOUSE }\n")
                 .find("usb_pointers[0].product_id: required"),
             std::string::npos);
-  EXPECT_NE(errorOf(base +
-                    "usb_pointers { vendor_id: 0x46d product_id: 1 device_id: 9 kind: RELATIVE_MOUSE }\n"
-                    "usb_pointers { vendor_id: 0x46d product_id: 2 device_id: 9 kind: ABSOLUTE_POINTER }\n")
-                .find("usb_pointers[1].device_id: 9 is duplicated"),
-            std::string::npos);
+  EXPECT_NE(
+      errorOf(
+          base +
+          "usb_pointers { vendor_id: 0x46d product_id: 1 device_id: 9 kind: RELATIVE_MOUSE }\n"
+          "usb_pointers { vendor_id: 0x46d product_id: 2 device_id: 9 kind: ABSOLUTE_POINTER }\n")
+          .find("usb_pointers[1].device_id: 9 is duplicated"),
+      std::string::npos);
 }
 
 TEST(WallFile, UnknownFieldAndGarbageAreParseErrors) {
@@ -163,7 +167,8 @@ TEST(WallFile, UnknownFieldAndGarbageAreParseErrors) {
 TEST(WallFile, MissingFileNamesThePath) {
   auto r = loadWallFile("/nonexistent/wall.textproto");
   ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.error().message().find("/nonexistent/wall.textproto: cannot open"), std::string::npos);
+  EXPECT_NE(r.error().message().find("/nonexistent/wall.textproto: cannot open"),
+            std::string::npos);
 }
 
 TEST(WallFile, FingerprintIgnoresAddressesButNotGeometry) {

@@ -3,9 +3,9 @@
 // that a flood of bad packets costs a counter, not a terminal.
 #pragma once
 
+#include <fmt/format.h>
 #include <chrono>
 #include <cstdint>
-#include <fmt/format.h>
 #include <string_view>
 
 namespace metawall::core {
@@ -25,7 +25,8 @@ void logLine(LogLevel level, std::string_view message);
 // next line that passes says how many were dropped. Not thread-safe: one per loop.
 class RateLimitedLog {
  public:
-  RateLimitedLog(double per_second, double burst) : rate_(per_second), burst_(burst), tokens_(burst) {}
+  RateLimitedLog(double per_second, double burst)
+      : rate_(per_second), burst_(burst), tokens_(burst) {}
   void log(LogLevel level, std::string_view message);
   uint64_t suppressed() const { return suppressed_total_; }
 
@@ -41,11 +42,11 @@ class RateLimitedLog {
 }  // namespace metawall::core
 
 // Formatting front ends; cheap when the level is filtered out.
-#define MW_LOG(level, ...)                                                             \
-  do {                                                                                 \
-    if (static_cast<int>(level) >= static_cast<int>(::metawall::core::logLevel())) {   \
-      ::metawall::core::logLine(level, ::fmt::format(__VA_ARGS__)); \
-    }                                                                                  \
+#define MW_LOG(level, ...)                                                           \
+  do {                                                                               \
+    if (static_cast<int>(level) >= static_cast<int>(::metawall::core::logLevel())) { \
+      ::metawall::core::logLine(level, ::fmt::format(__VA_ARGS__));                  \
+    }                                                                                \
   } while (0)
 #define MW_DEBUG(...) MW_LOG(::metawall::core::LogLevel::kDebug, __VA_ARGS__)
 #define MW_INFO(...) MW_LOG(::metawall::core::LogLevel::kInfo, __VA_ARGS__)

@@ -1,8 +1,8 @@
 // Result<T>: the value of an operation that can fail for expected reasons (I/O, parsing, bad
 // input, EGL), or the Error that says why. Errors gain context as they rise:
 //
-//   auto wall = loadWallFile(path);            // "deploy/walls/x.textproto:12:3: tile_width_px must be > 0"
-//   if (!wall) return wall.error().context("prep");
+//   auto wall = loadWallFile(path);            // "deploy/walls/x.textproto:12:3: tile_width_px
+//   must be > 0" if (!wall) return wall.error().context("prep");
 //
 // Asserts are for bugs only; nothing read from a file or the network may trip one.
 #pragma once

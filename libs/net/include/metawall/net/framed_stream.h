@@ -121,8 +121,7 @@ class FramedConnection {
   friend core::Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop&, const Address&,
                                                                        FramedCallbacks,
                                                                        FramedOptions);
-  FramedConnection(EventLoop& loop, bufferevent* bev, std::string peer, FramedOptions options,
-                   bool connected, bool is_tcp);
+  FramedConnection(bufferevent* bev, std::string peer, FramedOptions options, bool is_tcp);
 
   static void onRead(bufferevent*, void* self);
   static void onWrite(bufferevent*, void* self);
@@ -131,13 +130,15 @@ class FramedConnection {
   void fail(std::string reason, bool warn);
   void applyReadState();
 
-  EventLoop& loop_;
   bufferevent* bev_;
   std::string peer_;
   FramedOptions options_;
   FramedCallbacks callbacks_;
-  bool connected_;
+  bool connected_ = false;
   bool is_tcp_;
+  size_t read_low_water_ = 0;
+  // Why an outgoing connect failed before the bufferevent could say (reported from the loop).
+  std::string connect_error_;
   bool have_callbacks_ = false;
   bool reading_paused_ = false;
   bool above_high_water_ = false;
@@ -290,8 +291,10 @@ class BlockingFramedClient {
 
  private:
   BlockingFramedClient(int fd, std::string address, uint32_t max_message_bytes);
-  core::Status sendUntil(const google::protobuf::MessageLite& message, int64_t deadline_us);
-  core::Status receiveUntil(google::protobuf::MessageLite& message, int64_t deadline_us);
+  core::Status sendUntil(const google::protobuf::MessageLite& message, int64_t deadline_us,
+                         std::chrono::milliseconds timeout);
+  core::Status receiveUntil(google::protobuf::MessageLite& message, int64_t deadline_us,
+                            std::chrono::milliseconds timeout);
   core::Status readExactly(std::byte* out, size_t size, int64_t deadline_us, bool* timed_out);
 
   int fd_ = -1;

@@ -38,8 +38,9 @@ class MovieSink final : public Sink {
                                                        const wall::WallGeometry& geometry,
                                                        MovieSource source, int fps);
 
-  // present(): frames must increase ("frame 3 after frame 5: frames must come in order").
-  // A tile of the wrong size is an error. With a tile source, calls without that tile do nothing.
+  // present(): with a tile source, calls without that tile do nothing and frames of that tile
+  // must increase ("frame 3 after frame 5: frames must come in order"); with a wall source the
+  // FrameAssembler rules apply (late tiles are ignored). A tile of the wrong size is an error.
   core::Status present(uint64_t frame, std::span<const TileView> tiles) override;
   core::Status finish() override;
   std::string name() const override;

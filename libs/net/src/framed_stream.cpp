@@ -1,0 +1,453 @@
+// FramedConnection, connectFramed and FramedListener: the libevent side of framed streams.
+#include "metawall/net/framed_stream.h"
+
+#include <event2/buffer.h>
+#include <event2/bufferevent.h>
+#include <event2/event.h>
+#include <event2/listener.h>
+#include <fcntl.h>
+#include <google/protobuf/message_lite.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fmt/format.h>
+
+#include "metawall/core/log.h"
+#include "framing.h"
+
+namespace metawall::net {
+
+using core::Error;
+using core::Result;
+
+namespace {
+
+// Largest read or write one bufferevent pass does: big frames (fragments of a tile) move in few
+// system calls, and one busy stream still cannot starve the loop for long.
+constexpr ssize_t kMaxSingleIo = 256 << 10;
+
+core::RateLimitedLog& streamLog() {
+  // One per thread, i.e. per loop: RateLimitedLog is not thread-safe.
+  static thread_local core::RateLimitedLog log(2.0, 10.0);
+  return log;
+}
+
+// A read callback from the loop even below the read watermark (two flag enums of libevent's).
+constexpr int kTriggerDeferredIgnoringWatermarks =
+    static_cast<int>(BEV_TRIG_IGNORE_WATERMARKS) | static_cast<int>(BEV_OPT_DEFER_CALLBACKS);
+
+void setNoDelay(int fd) {
+  const int one = 1;
+  setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// FramedConnection
+
+FramedConnection::FramedConnection(bufferevent* bev, std::string peer, FramedOptions options,
+                                   bool is_tcp)
+    : bev_(bev),
+      peer_(std::move(peer)),
+      options_(options),
+      is_tcp_(is_tcp),
+      alive_(std::make_shared<bool>(true)) {
+  bufferevent_setcb(bev_, &FramedConnection::onRead, &FramedConnection::onWrite,
+                    &FramedConnection::onEvent, this);
+  bufferevent_set_max_single_read(bev_, kMaxSingleIo);
+  bufferevent_set_max_single_write(bev_, kMaxSingleIo);
+  bufferevent_setwatermark(bev_, EV_WRITE, options_.high_water_bytes / 2, 0);
+  bufferevent_enable(bev_, EV_WRITE);
+}
+
+FramedConnection::~FramedConnection() {
+  *alive_ = false;
+  if (bev_ != nullptr) bufferevent_free(bev_);
+}
+
+void FramedConnection::setCallbacks(FramedCallbacks callbacks) {
+  callbacks_ = std::move(callbacks);
+  have_callbacks_ = true;
+  applyReadState();
+  // Bytes that arrived before the callbacks did are delivered from the loop, not from here.
+  if (bev_ != nullptr && evbuffer_get_length(bufferevent_get_input(bev_)) > 0) {
+    bufferevent_trigger(bev_, EV_READ, kTriggerDeferredIgnoringWatermarks);
+  }
+}
+
+void FramedConnection::applyReadState() {
+  if (bev_ == nullptr) return;
+  if (have_callbacks_ && connected_ && !reading_paused_) {
+    bufferevent_enable(bev_, EV_READ);
+  } else {
+    bufferevent_disable(bev_, EV_READ);
+  }
+}
+
+void FramedConnection::pauseReading() {
+  reading_paused_ = true;
+  applyReadState();
+}
+
+void FramedConnection::resumeReading() {
+  reading_paused_ = false;
+  applyReadState();
+  if (bev_ != nullptr && have_callbacks_ &&
+      evbuffer_get_length(bufferevent_get_input(bev_)) > 0) {
+    bufferevent_trigger(bev_, EV_READ, kTriggerDeferredIgnoringWatermarks);
+  }
+}
+
+size_t FramedConnection::pendingBytes() const {
+  return bev_ == nullptr ? 0 : evbuffer_get_length(bufferevent_get_output(bev_));
+}
+
+bool FramedConnection::send(const google::protobuf::MessageLite& message) {
+  if (bev_ == nullptr) return false;
+  const size_t size = message.ByteSizeLong();
+  if (size > options_.max_message_bytes) {
+    streamLog().log(core::LogLevel::kWarn,
+                    fmt::format("stream to {}: not sending a {} of {} bytes: over the limit of {}",
+                                peer_, message.GetTypeName(), size, options_.max_message_bytes));
+    return false;
+  }
+  evbuffer* out = bufferevent_get_output(bev_);
+  evbuffer_iovec vec{};
+  // One vector: the space is contiguous, so the message serializes in place behind its prefix.
+  if (evbuffer_reserve_space(out, static_cast<ev_ssize_t>(kFrameHeaderBytes + size), &vec, 1) !=
+      1) {
+    streamLog().log(core::LogLevel::kWarn,
+                    fmt::format("stream to {}: cannot reserve {} bytes", peer_, size));
+    return false;
+  }
+  auto* p = static_cast<uint8_t*>(vec.iov_base);
+  encodeFrameHeader(static_cast<uint32_t>(size), p);
+  message.SerializeWithCachedSizesToArray(p + kFrameHeaderBytes);
+  vec.iov_len = kFrameHeaderBytes + size;
+  evbuffer_commit_space(out, &vec, 1);
+  ++stats_.messages_sent;
+  stats_.bytes_sent += vec.iov_len;
+  if (pendingBytes() > options_.high_water_bytes) above_high_water_ = true;
+  return true;
+}
+
+bool FramedConnection::sendBytes(std::span<const std::byte> message) {
+  if (bev_ == nullptr) return false;
+  if (message.size() > options_.max_message_bytes) {
+    streamLog().log(core::LogLevel::kWarn,
+                    fmt::format("stream to {}: not sending {} bytes: over the limit of {}", peer_,
+                                message.size(), options_.max_message_bytes));
+    return false;
+  }
+  uint8_t header[kFrameHeaderBytes];
+  encodeFrameHeader(static_cast<uint32_t>(message.size()), header);
+  evbuffer* out = bufferevent_get_output(bev_);
+  if (evbuffer_add(out, header, sizeof(header)) != 0 ||
+      evbuffer_add(out, message.data(), message.size()) != 0) {
+    return false;
+  }
+  ++stats_.messages_sent;
+  stats_.bytes_sent += kFrameHeaderBytes + message.size();
+  if (pendingBytes() > options_.high_water_bytes) above_high_water_ = true;
+  return true;
+}
+
+void FramedConnection::close(std::string_view reason) {
+  if (bev_ == nullptr) return;
+  MW_DEBUG("stream {}: closed: {}", peer_, reason);
+  bufferevent_free(bev_);
+  bev_ = nullptr;
+}
+
+void FramedConnection::fail(std::string reason, bool warn) {
+  if (bev_ == nullptr) return;
+  if (warn) {
+    streamLog().log(core::LogLevel::kWarn, fmt::format("stream {}: closing: {}", peer_, reason));
+  } else {
+    MW_DEBUG("stream {}: {}", peer_, reason);
+  }
+  bufferevent_free(bev_);
+  bev_ = nullptr;
+  // Last: the owner may destroy this connection from on_closed.
+  if (callbacks_.on_closed) {
+    auto on_closed = callbacks_.on_closed;
+    on_closed(reason);
+  }
+}
+
+void FramedConnection::onRead(bufferevent*, void* self) {
+  static_cast<FramedConnection*>(self)->processInput();
+}
+
+void FramedConnection::processInput() {
+  const std::shared_ptr<bool> alive = alive_;
+  while (bev_ != nullptr && !reading_paused_) {
+    evbuffer* in = bufferevent_get_input(bev_);
+    const size_t available = evbuffer_get_length(in);
+    size_t want = kFrameHeaderBytes;
+    if (available >= kFrameHeaderBytes) {
+      uint8_t header[kFrameHeaderBytes];
+      evbuffer_copyout(in, header, sizeof(header));
+      const uint32_t length = decodeFrameHeader(header);
+      if (length > options_.max_message_bytes) {
+        fail(fmt::format("length prefix of {} bytes exceeds the limit of {} bytes", length,
+                         options_.max_message_bytes),
+             true);
+        return;
+      }
+      want = kFrameHeaderBytes + static_cast<size_t>(length);
+      if (available >= want) {
+        const auto* frame = reinterpret_cast<const std::byte*>(evbuffer_pullup(in, want));
+        ++stats_.messages_received;
+        stats_.bytes_received += want;
+        if (callbacks_.on_message) {
+          callbacks_.on_message(std::span<const std::byte>(frame + kFrameHeaderBytes, length));
+          if (!*alive || bev_ == nullptr) return;  // destroyed or closed by the callback
+        }
+        evbuffer_drain(bufferevent_get_input(bev_), want);
+        continue;
+      }
+    }
+    // Wait for the rest of this frame without a callback per read.
+    const size_t low = want > kFrameHeaderBytes ? want : 0;
+    if (low != read_low_water_) {
+      bufferevent_setwatermark(bev_, EV_READ, low, 0);
+      read_low_water_ = low;
+    }
+    return;
+  }
+}
+
+void FramedConnection::onWrite(bufferevent*, void* self) {
+  auto* c = static_cast<FramedConnection*>(self);
+  if (c->above_high_water_ && c->pendingBytes() <= c->options_.high_water_bytes / 2) {
+    c->above_high_water_ = false;
+    if (c->callbacks_.on_drained) c->callbacks_.on_drained();
+  }
+}
+
+void FramedConnection::onEvent(bufferevent*, short what, void* self) {
+  auto* c = static_cast<FramedConnection*>(self);
+  const int err = EVUTIL_SOCKET_ERROR();
+  if ((what & BEV_EVENT_CONNECTED) != 0) {
+    if (!c->connect_error_.empty()) return;  // the failure event follows
+    c->connected_ = true;
+    bufferevent_set_timeouts(c->bev_, nullptr, nullptr);
+    c->applyReadState();
+    if (c->callbacks_.on_connected) c->callbacks_.on_connected();
+    return;
+  }
+  if (!c->connected_) {
+    std::string why = !c->connect_error_.empty()           ? c->connect_error_
+                      : (what & BEV_EVENT_TIMEOUT) != 0    ? fmt::format("timed out after {} ms",
+                                                                         c->options_.connect_timeout.count())
+                      : (what & BEV_EVENT_EOF) != 0        ? std::string("peer closed the stream")
+                                                           : std::string(std::strerror(err));
+    c->fail(fmt::format("connect to {} failed: {}", c->peer_, why), false);
+    return;
+  }
+  if ((what & BEV_EVENT_EOF) != 0) {
+    evbuffer* in = bufferevent_get_input(c->bev_);
+    const size_t pending = evbuffer_get_length(in);
+    if (pending == 0) {
+      c->fail("peer closed the stream", false);
+      return;
+    }
+    std::string total = "?";
+    if (pending >= kFrameHeaderBytes) {
+      uint8_t header[kFrameHeaderBytes];
+      evbuffer_copyout(in, header, sizeof(header));
+      total = std::to_string(kFrameHeaderBytes + static_cast<size_t>(decodeFrameHeader(header)));
+    }
+    c->fail(fmt::format("peer closed the stream in the middle of a frame ({} of {} bytes)",
+                        pending, total),
+            true);
+    return;
+  }
+  if ((what & BEV_EVENT_TIMEOUT) != 0) {
+    c->fail("timed out", true);
+    return;
+  }
+  c->fail(fmt::format("{} failed: {}", (what & BEV_EVENT_READING) != 0 ? "read" : "write",
+                      std::strerror(err)),
+          err != ECONNRESET && err != EPIPE);
+}
+
+// ---------------------------------------------------------------------------------------------
+// connectFramed
+
+Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop& loop, std::string_view address,
+                                                        FramedCallbacks callbacks,
+                                                        FramedOptions options) {
+  auto parsed = parseAddress(address);
+  if (!parsed) return parsed.error();
+  return connectFramed(loop, *parsed, std::move(callbacks), options);
+}
+
+Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop& loop, const Address& address,
+                                                        FramedCallbacks callbacks,
+                                                        FramedOptions options) {
+  const std::string text = formatAddress(address);
+  auto where = resolveAddress(address);
+  if (!where) return where.error().context("connect " + text);
+  const bool is_tcp = where->family() != AF_UNIX;
+  const int fd = ::socket(where->family(), SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd < 0) return Error(fmt::format("connect {}: socket: {}", text, std::strerror(errno)));
+  if (is_tcp) setNoDelay(fd);
+  const int rc = ::connect(fd, where->get(), where->length());
+  const int err = errno;
+  bufferevent* bev = bufferevent_socket_new(loop.base(), fd, BEV_OPT_CLOSE_ON_FREE);
+  if (bev == nullptr) {
+    ::close(fd);
+    return Error(fmt::format("connect {}: cannot create a bufferevent", text));
+  }
+  std::unique_ptr<FramedConnection> c(
+      new FramedConnection(bev, is_tcp ? where->toString() : text, options, is_tcp));
+  c->setCallbacks(std::move(callbacks));
+  if (rc == 0) {
+    // Connected at once (usual for UNIX sockets): still report it from the loop.
+    bufferevent_trigger_event(bev, BEV_EVENT_CONNECTED, BEV_OPT_DEFER_CALLBACKS);
+  } else if (err == EINPROGRESS) {
+    const timeval tv{static_cast<time_t>(options.connect_timeout.count() / 1000),
+                     static_cast<suseconds_t>((options.connect_timeout.count() % 1000) * 1000)};
+    bufferevent_set_timeouts(bev, nullptr, &tv);
+    // With the fd set and no address, libevent only waits for the connect in progress.
+    if (bufferevent_socket_connect(bev, nullptr, 0) != 0) {
+      c->connect_error_ = "cannot wait for the connection";
+      bufferevent_trigger_event(bev, BEV_EVENT_ERROR, BEV_OPT_DEFER_CALLBACKS);
+    }
+  } else {
+    c->connect_error_ = std::strerror(err);
+    bufferevent_disable(bev, EV_READ | EV_WRITE);
+    bufferevent_trigger_event(bev, BEV_EVENT_ERROR, BEV_OPT_DEFER_CALLBACKS);
+  }
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+// FramedListener
+
+FramedListener::FramedListener(EventLoop& loop, AcceptCallback on_accept, FramedOptions options)
+    : loop_(loop), on_accept_(std::move(on_accept)), options_(options) {}
+
+Result<std::unique_ptr<FramedListener>> FramedListener::listen(EventLoop& loop,
+                                                               std::string_view address,
+                                                               AcceptCallback on_accept,
+                                                               FramedOptions options) {
+  auto parsed = parseAddress(address);
+  if (!parsed) return parsed.error().context("listen");
+  const std::string text = formatAddress(*parsed);
+  auto where = resolveAddress(*parsed);
+  if (!where) return where.error().context("listen " + text);
+  const auto* unix_address = std::get_if<UnixAddress>(&*parsed);
+
+  if (unix_address != nullptr) {
+    struct stat st {};
+    if (lstat(unix_address->path.c_str(), &st) == 0) {
+      if (!S_ISSOCK(st.st_mode)) {
+        return Error(fmt::format("listen {}: the path exists and is not a socket", text));
+      }
+      // A socket file is stale when nothing accepts on it any more (its daemon died).
+      const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+      const bool live = probe >= 0 && (::connect(probe, where->get(), where->length()) == 0 ||
+                                       errno == EAGAIN || errno == EINPROGRESS);
+      if (probe >= 0) ::close(probe);
+      if (live) return Error(fmt::format("listen {}: another process is listening there", text));
+      if (unlink(unix_address->path.c_str()) != 0 && errno != ENOENT) {
+        return Error(fmt::format("listen {}: cannot remove the stale socket: {}", text,
+                                 std::strerror(errno)));
+      }
+      MW_INFO("listen {}: removed a stale socket file", text);
+    }
+  }
+
+  const int fd = ::socket(where->family(), SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd < 0) return Error(fmt::format("listen {}: socket: {}", text, std::strerror(errno)));
+  if (unix_address == nullptr) {
+    // A restarted daemon must get its port back while old connections sit in TIME_WAIT.
+    const int one = 1;
+    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
+  }
+  if (::bind(fd, where->get(), where->length()) != 0 || ::listen(fd, 128) != 0) {
+    const int e = errno;
+    ::close(fd);
+    return Error(fmt::format("listen {}: {}", text, std::strerror(e)));
+  }
+
+  std::unique_ptr<FramedListener> l(new FramedListener(loop, std::move(on_accept), options));
+  socklen_t len = SocketAddress::capacity();
+  getsockname(fd, l->local_.mutableGet(), &len);
+  l->local_.setLength(len);
+  if (unix_address != nullptr) {
+    l->unix_path_ = unix_address->path;
+    struct stat st {};
+    if (stat(l->unix_path_.c_str(), &st) == 0) l->unix_inode_ = st.st_ino;
+  }
+  // backlog 0: the socket is listening already.
+  l->listener_ = evconnlistener_new(loop.base(), &FramedListener::onAccept, l.get(),
+                                    LEV_OPT_CLOSE_ON_FREE | LEV_OPT_CLOSE_ON_EXEC, 0, fd);
+  if (l->listener_ == nullptr) {
+    ::close(fd);
+    return Error(fmt::format("listen {}: cannot register with the event loop", text));
+  }
+  evconnlistener_set_error_cb(l->listener_, &FramedListener::onAcceptError);
+  return l;
+}
+
+FramedListener::~FramedListener() {
+  if (listener_ != nullptr) evconnlistener_free(listener_);
+  if (!unix_path_.empty()) {
+    // Remove the file only if it is still ours: a successor may have replaced it.
+    struct stat st {};
+    if (lstat(unix_path_.c_str(), &st) == 0 && S_ISSOCK(st.st_mode) && st.st_ino == unix_inode_) {
+      unlink(unix_path_.c_str());
+    }
+  }
+}
+
+std::string FramedListener::localAddress() const {
+  if (!unix_path_.empty()) return "unix:" + unix_path_;
+  return "tcp:" + local_.toString();
+}
+
+void FramedListener::onAccept(evconnlistener*, int fd, sockaddr* addr, int len, void* self) {
+  auto* l = static_cast<FramedListener*>(self);
+  const bool is_tcp = addr != nullptr && (addr->sa_family == AF_INET || addr->sa_family == AF_INET6);
+  if (is_tcp) setNoDelay(fd);
+  bufferevent* bev = bufferevent_socket_new(l->loop_.base(), fd, BEV_OPT_CLOSE_ON_FREE);
+  if (bev == nullptr) {
+    ::close(fd);
+    streamLog().log(core::LogLevel::kWarn,
+                    fmt::format("{}: cannot create a bufferevent", l->localAddress()));
+    return;
+  }
+  const std::string peer = is_tcp ? SocketAddress(addr, static_cast<socklen_t>(len)).toString()
+                                  : l->localAddress();
+  std::unique_ptr<FramedConnection> c(new FramedConnection(bev, peer, l->options_, is_tcp));
+  c->connected_ = true;
+  ++l->accepted_;
+  l->on_accept_(std::move(c));
+}
+
+void FramedListener::onAcceptError(evconnlistener* listener, void* self) {
+  auto* l = static_cast<FramedListener*>(self);
+  const int err = EVUTIL_SOCKET_ERROR();
+  streamLog().log(core::LogLevel::kWarn,
+                  fmt::format("{}: accept: {}; pausing accepts for 100 ms", l->localAddress(),
+                              std::strerror(err)));
+  // Out of descriptors or memory: the pending connection keeps the socket readable, so accepting
+  // again at once would spin the loop.
+  evconnlistener_disable(listener);
+  if (!l->resume_timer_) {
+    l->resume_timer_ = std::make_unique<Timer>(l->loop_, [l] { evconnlistener_enable(l->listener_); });
+  }
+  l->resume_timer_->start(std::chrono::milliseconds(100));
+}
+
+}  // namespace metawall::net

@@ -1,0 +1,232 @@
+#include "metawall/net/metrics.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fmt/format.h>
+#include <variant>
+
+#include "metawall/core/log.h"
+
+namespace metawall::net {
+
+namespace {
+
+bool validName(std::string_view name, bool allow_colon) {
+  if (name.empty()) return false;
+  for (size_t i = 0; i < name.size(); ++i) {
+    const char c = name[i];
+    const bool alpha = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_' ||
+                       (allow_colon && c == ':');
+    const bool digit = c >= '0' && c <= '9';
+    if (!alpha && !(digit && i > 0)) return false;
+  }
+  return true;
+}
+
+// Numbers as Prometheus parses them: integers without a fraction, "+Inf", "NaN".
+std::string formatNumber(double v) {
+  if (std::isnan(v)) return "NaN";
+  if (std::isinf(v)) return v > 0 ? "+Inf" : "-Inf";
+  if (v == std::floor(v) && std::fabs(v) < 1e15) return fmt::format("{}", static_cast<int64_t>(v));
+  return fmt::format("{}", v);
+}
+
+std::string escapeHelp(std::string_view text) {
+  std::string out;
+  for (const char c : text) {
+    if (c == '\\') {
+      out += "\\\\";
+    } else if (c == '\n') {
+      out += "\\n";
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+std::string escapeLabelValue(std::string_view text) {
+  std::string out;
+  for (const char c : text) {
+    if (c == '\\') {
+      out += "\\\\";
+    } else if (c == '"') {
+      out += "\\\"";
+    } else if (c == '\n') {
+      out += "\\n";
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+Counter& CounterFamily::with(std::string_view value) {
+  auto it = counters_.find(value);
+  if (it == counters_.end()) it = counters_.emplace(std::string(value), Counter{}).first;
+  return it->second;
+}
+
+Histogram::Histogram(std::vector<double> upper_bounds)
+    : bounds_(std::move(upper_bounds)), counts_(bounds_.size() + 1, 0) {
+  assert(std::adjacent_find(bounds_.begin(), bounds_.end(), std::greater_equal<>()) ==
+         bounds_.end());
+}
+
+void Histogram::observe(double value) {
+  // le is inclusive: the first bound >= value.
+  const auto it = std::lower_bound(bounds_.begin(), bounds_.end(), value);
+  ++counts_[static_cast<size_t>(it - bounds_.begin())];
+  ++count_;
+  sum_ += value;
+}
+
+std::vector<double> Histogram::latencyBucketsUs() {
+  return {50,    100,    250,    500,    1000,   2500,   5000,   10000,
+          25000, 50000,  100000, 250000, 500000, 1000000};
+}
+
+struct MetricsRegistry::Entry {
+  std::string name;
+  std::string help;
+  std::variant<Counter, CounterFamily, Gauge, std::function<double()>, Histogram> metric;
+};
+
+namespace {
+enum Kind { kCounter = 0, kFamily = 1, kGauge = 2, kGaugeFunction = 3, kHistogram = 4 };
+const char* typeName(size_t kind) {
+  switch (kind) {
+    case kCounter:
+    case kFamily:
+      return "counter";
+    case kGauge:
+    case kGaugeFunction:
+      return "gauge";
+    default:
+      return "histogram";
+  }
+}
+}  // namespace
+
+MetricsRegistry::MetricsRegistry() = default;
+MetricsRegistry::~MetricsRegistry() = default;
+
+MetricsRegistry::Entry* MetricsRegistry::find(std::string_view name, int kind) {
+  if (!validName(name, true)) {
+    MW_ERROR("metrics: '{}' is not a valid metric name", name);
+    std::abort();
+  }
+  for (auto& e : entries_) {
+    if (e->name != name) continue;
+    if (static_cast<int>(e->metric.index()) != kind) {
+      MW_ERROR("metrics: '{}' is registered as a {} already", name, typeName(e->metric.index()));
+      std::abort();
+    }
+    return e.get();
+  }
+  return nullptr;
+}
+
+MetricsRegistry::Entry& MetricsRegistry::add(std::string_view name, std::string_view help) {
+  auto e = std::make_unique<Entry>();
+  e->name = std::string(name);
+  e->help = std::string(help);
+  entries_.push_back(std::move(e));
+  return *entries_.back();
+}
+
+Counter& MetricsRegistry::counter(std::string_view name, std::string_view help) {
+  Entry* e = find(name, kCounter);
+  if (e == nullptr) e = &add(name, help);  // a new Entry holds a Counter
+  return std::get<kCounter>(e->metric);
+}
+
+CounterFamily& MetricsRegistry::counterFamily(std::string_view name, std::string_view help,
+                                              std::string_view label) {
+  if (!validName(label, false) || label == "le") {
+    MW_ERROR("metrics: '{}' is not a valid label name", label);
+    std::abort();
+  }
+  Entry* e = find(name, kFamily);
+  if (e == nullptr) {
+    e = &add(name, help);
+    e->metric.emplace<kFamily>(std::string(label));
+  }
+  return std::get<kFamily>(e->metric);
+}
+
+Gauge& MetricsRegistry::gauge(std::string_view name, std::string_view help) {
+  Entry* e = find(name, kGauge);
+  if (e == nullptr) {
+    e = &add(name, help);
+    e->metric.emplace<kGauge>();
+  }
+  return std::get<kGauge>(e->metric);
+}
+
+void MetricsRegistry::gaugeFunction(std::string_view name, std::string_view help,
+                                    std::function<double()> read) {
+  Entry* e = find(name, kGaugeFunction);
+  if (e == nullptr) e = &add(name, help);
+  e->metric.emplace<kGaugeFunction>(std::move(read));
+}
+
+Histogram& MetricsRegistry::histogram(std::string_view name, std::string_view help,
+                                      std::vector<double> upper_bounds) {
+  Entry* e = find(name, kHistogram);
+  if (e == nullptr) {
+    e = &add(name, help);
+    e->metric.emplace<kHistogram>(std::move(upper_bounds));
+  }
+  return std::get<kHistogram>(e->metric);
+}
+
+std::string MetricsRegistry::render() const {
+  std::string out;
+  for (const auto& e : entries_) {
+    fmt::format_to(std::back_inserter(out), "# HELP {} {}\n# TYPE {} {}\n", e->name,
+                   escapeHelp(e->help), e->name, typeName(e->metric.index()));
+    switch (e->metric.index()) {
+      case kCounter:
+        fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
+                       std::get<kCounter>(e->metric).value());
+        break;
+      case kFamily: {
+        const auto& family = std::get<kFamily>(e->metric);
+        for (const auto& [value, c] : family.counters()) {
+          fmt::format_to(std::back_inserter(out), "{}{{{}=\"{}\"}} {}\n", e->name,
+                         family.label(), escapeLabelValue(value), c.value());
+        }
+        break;
+      }
+      case kGauge:
+        fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
+                       formatNumber(std::get<kGauge>(e->metric).value()));
+        break;
+      case kGaugeFunction:
+        fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
+                       formatNumber(std::get<kGaugeFunction>(e->metric)()));
+        break;
+      case kHistogram: {
+        const auto& h = std::get<kHistogram>(e->metric);
+        uint64_t cumulative = 0;
+        for (size_t i = 0; i < h.upperBounds().size(); ++i) {
+          cumulative += h.bucketCounts()[i];
+          fmt::format_to(std::back_inserter(out), "{}_bucket{{le=\"{}\"}} {}\n", e->name,
+                         formatNumber(h.upperBounds()[i]), cumulative);
+        }
+        fmt::format_to(std::back_inserter(out), "{}_bucket{{le=\"+Inf\"}} {}\n{}_sum {}\n{}_count {}\n",
+                       e->name, h.count(), e->name, formatNumber(h.sum()), e->name, h.count());
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace metawall::net

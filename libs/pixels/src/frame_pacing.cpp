@@ -1,0 +1,113 @@
+#include "metawall/pixels/frame_pacing.h"
+
+#include <algorithm>
+
+namespace metawall::pixels {
+
+GrantWindow::GrantWindow(uint32_t frames_in_flight, uint64_t last_frame)
+    : depth_(std::max<uint32_t>(1, frames_in_flight)), last_frame_(last_frame) {}
+
+std::optional<uint64_t> GrantWindow::grantNext() {
+  if (inFlight() >= depth_) return std::nullopt;
+  if (last_frame_ != 0 && last_granted_ >= last_frame_) return std::nullopt;
+  return ++last_granted_;
+}
+
+void GrantWindow::swapped(uint64_t frame) {
+  if (frame <= last_swapped_ || frame > last_granted_) return;
+  last_swapped_ = frame;
+}
+
+FrameAssembler::FrameAssembler(std::vector<uint32_t> renderers, uint32_t window)
+    : window_(std::max<uint32_t>(1, window)) {
+  setRenderers(std::move(renderers));
+}
+
+void FrameAssembler::setRenderers(std::vector<uint32_t> renderers) {
+  std::sort(renderers.begin(), renderers.end());
+  renderers.erase(std::unique(renderers.begin(), renderers.end()), renderers.end());
+  renderers_ = std::move(renderers);
+}
+
+bool FrameAssembler::isExpected(uint32_t renderer) const {
+  return std::binary_search(renderers_.begin(), renderers_.end(), renderer);
+}
+
+void FrameAssembler::granted(uint64_t frame, uint64_t deadline_us) {
+  if (frame <= last_completed_ || frame > last_completed_ + window_) return;
+  open_[frame].deadline_us = deadline_us;
+}
+
+AddResult FrameAssembler::add(v1::Fragment&& fragment) {
+  const uint64_t frame = fragment.frame();
+  const uint32_t renderer = fragment.renderer_id();
+  if (frame <= last_completed_) return AddResult::kLate;
+  if (frame > last_completed_ + window_) return AddResult::kTooFarAhead;
+  if (!isExpected(renderer)) return AddResult::kUnknownRenderer;
+  auto& slot = open_[frame];
+  const auto [it, fresh] = slot.fragments.try_emplace(renderer);
+  if (!fresh) return AddResult::kDuplicate;
+  it->second = std::move(fragment);
+  return AddResult::kAccepted;
+}
+
+std::optional<ReadyFrame> FrameAssembler::takeReady(uint64_t now_us) {
+  if (open_.empty()) return std::nullopt;
+  auto it = open_.begin();
+  // Frames leave in order, so the oldest open frame is always last_completed_ + 1; if that frame
+  // has neither fragments nor a grant yet, it is simply not open: wait for it.
+  if (it->first != last_completed_ + 1) return std::nullopt;
+  Slot& slot = it->second;
+  bool complete = true;
+  for (uint32_t r : renderers_) complete = complete && slot.fragments.contains(r);
+  const bool expired = slot.deadline_us.has_value() && now_us >= *slot.deadline_us;
+  if (!complete && !expired) return std::nullopt;
+
+  ReadyFrame ready;
+  ready.frame = it->first;
+  for (uint32_t r : renderers_) {
+    if (!slot.fragments.contains(r)) ready.missing_renderers.push_back(r);
+  }
+  ready.degraded = !ready.missing_renderers.empty();
+  ready.fragments.reserve(slot.fragments.size());
+  for (auto& [renderer, fragment] : slot.fragments) ready.fragments.push_back(std::move(fragment));
+  last_completed_ = it->first;
+  open_.erase(it);
+  return ready;
+}
+
+std::optional<uint64_t> FrameAssembler::nextDeadline() const {
+  if (open_.empty()) return std::nullopt;
+  const auto& [frame, slot] = *open_.begin();
+  if (frame != last_completed_ + 1) return std::nullopt;
+  return slot.deadline_us;
+}
+
+SwapBarrier::SwapBarrier(std::set<uint32_t> compositors) : live_(std::move(compositors)) {}
+
+void SwapBarrier::ready(uint64_t frame, uint32_t id) {
+  if (frame <= last_released_ || !live_.contains(id)) return;
+  reported_[frame].insert(id);
+}
+
+std::optional<uint64_t> SwapBarrier::takeReleasable() {
+  const uint64_t next = last_released_ + 1;
+  auto it = reported_.find(next);
+  if (it == reported_.end()) return std::nullopt;
+  for (uint32_t id : live_) {
+    if (!it->second.contains(id)) return std::nullopt;
+  }
+  reported_.erase(it);
+  last_released_ = next;
+  return next;
+}
+
+void SwapBarrier::remove(uint32_t id) {
+  live_.erase(id);
+}
+
+void SwapBarrier::add(uint32_t id) {
+  live_.insert(id);
+}
+
+}  // namespace metawall::pixels
