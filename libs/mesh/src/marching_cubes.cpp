@@ -370,11 +370,13 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
   }
   // Each slab copies its part into place; slabs are independent, so the copy runs on the pool.
   std::vector<uint64_t> index_base(slabs.size() + 1, 0);
-  for (size_t s = 0; s < slabs.size(); ++s) index_base[s + 1] = index_base[s] + slabs[s].indices.size();
+  for (size_t s = 0; s < slabs.size(); ++s)
+    index_base[s + 1] = index_base[s] + slabs[s].indices.size();
   auto assemble = [&](size_t s) {
     Slab& slab = slabs[s];
     glm::vec3* pos = mesh.positions.data() + base[s];
-    for (const auto& block : slab.positions.blocks()) pos = std::copy(block.begin(), block.end(), pos);
+    for (const auto& block : slab.positions.blocks())
+      pos = std::copy(block.begin(), block.end(), pos);
     const uint32_t own = static_cast<uint32_t>(base[s]);
     const uint32_t next = static_cast<uint32_t>(base[std::min(s + 1, slabs.size())]);
     uint32_t* out = mesh.indices.data() + index_base[s];

@@ -41,12 +41,15 @@ using core::Status;
 
 std::string lower(std::string_view s) {
   std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(),
-                 [](char c) { return static_cast<char>(std::tolower(static_cast<unsigned char>(c))); });
+  std::transform(out.begin(), out.end(), out.begin(), [](char c) {
+    return static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  });
   return out;
 }
 
-bool isSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
+bool isSpace(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
+}
 
 std::string_view trim(std::string_view s) {
   while (!s.empty() && isSpace(s.front())) s.remove_prefix(1);
@@ -138,7 +141,8 @@ Result<Expected> checkOff(std::string_view text) {
   if (lines.number() != 1) return Error("the first line must be the OFF header");
   const std::string_view magic = words[0];
   if (magic.size() < 3 || magic.substr(magic.size() - 3) != "OFF") {
-    return Error(fmt::format("not an OFF file (first word '{}', expected OFF)", magic.substr(0, 40)));
+    return Error(
+        fmt::format("not an OFF file (first word '{}', expected OFF)", magic.substr(0, 40)));
   }
   std::string_view prefix = magic.substr(0, magic.size() - 3);
   if (prefix.starts_with("ST")) prefix.remove_prefix(2);
@@ -146,17 +150,20 @@ Result<Expected> checkOff(std::string_view text) {
   if (colours) prefix.remove_prefix(1);
   if (prefix.starts_with("N")) prefix.remove_prefix(1);
   if (!prefix.empty()) {
-    return Error(fmt::format("OFF variant '{}' is not supported (OFF, COFF, NOFF, CNOFF, STOFF)", magic));
+    return Error(
+        fmt::format("OFF variant '{}' is not supported (OFF, COFF, NOFF, CNOFF, STOFF)", magic));
   }
   if (words.size() > 1) {
-    if (words[1] == "BINARY") return Error("binary OFF is not supported; use ASCII OFF or binary PLY");
+    if (words[1] == "BINARY")
+      return Error("binary OFF is not supported; use ASCII OFF or binary PLY");
     return Error("line 1: the counts must be on the line after the OFF header");
   }
   auto checkComment = [&]() -> Result<bool> {
     if (words[0].front() == '#') {
-      return Error(fmt::format("line {}: comments are not supported after the header (OpenMesh's OFF reader "
-                               "cannot skip them); remove the line",
-                               lines.number()));
+      return Error(
+          fmt::format("line {}: comments are not supported after the header (OpenMesh's OFF reader "
+                      "cannot skip them); remove the line",
+                      lines.number()));
     }
     return true;
   };
@@ -171,29 +178,36 @@ Result<Expected> checkOff(std::string_view text) {
   e.vertices = static_cast<uint64_t>(*nv);
   for (long long i = 0; i < *nv; ++i) {
     if (!nextData()) {
-      return Error(fmt::format("truncated: the header declares {} vertices but the file ends after {}", *nv, i));
+      return Error(fmt::format(
+          "truncated: the header declares {} vertices but the file ends after {}", *nv, i));
     }
     if (auto c = checkComment(); !c) return c.error();
-    if (words.size() < 3) return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
+    if (words.size() < 3)
+      return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
     for (int k = 0; k < 3; ++k) {
       auto x = parseNumber(words[static_cast<size_t>(k)]);
       if (!x) return Error(fmt::format("line {}: vertex {} needs 3 numbers", lines.number(), i));
-      if (!std::isfinite(*x)) return Error(fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(), i));
+      if (!std::isfinite(*x))
+        return Error(
+            fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(), i));
     }
   }
   for (long long i = 0; i < *nf; ++i) {
     if (!nextData()) {
-      return Error(fmt::format("truncated: the header declares {} faces but the file ends after {}", *nf, i));
+      return Error(fmt::format("truncated: the header declares {} faces but the file ends after {}",
+                               *nf, i));
     }
     if (auto c = checkComment(); !c) return c.error();
     auto k = parseInt(words[0]);
     if (!k || *k < 1 || static_cast<long long>(words.size()) < 1 + *k) {
-      return Error(fmt::format("line {}: face {} is incomplete (a count, then that many vertex indices)",
-                               lines.number(), i));
+      return Error(
+          fmt::format("line {}: face {} is incomplete (a count, then that many vertex indices)",
+                      lines.number(), i));
     }
     if (!colours && static_cast<long long>(words.size()) > 1 + *k) {
-      return Error(fmt::format("line {}: face {} has more values than its {} indices (face colours need a COFF header)",
-                               lines.number(), i, *k));
+      return Error(fmt::format(
+          "line {}: face {} has more values than its {} indices (face colours need a COFF header)",
+          lines.number(), i, *k));
     }
     for (long long j = 1; j <= *k; ++j) {
       auto v = parseInt(words[static_cast<size_t>(j)]);
@@ -228,12 +242,11 @@ int plyTypeSize(std::string_view t, bool* is_signed = nullptr) {
     int size;
     bool sign;
   };
-  static constexpr T kTypes[] = {{"char", 1, true},    {"int8", 1, true},    {"uchar", 1, false},
-                                 {"uint8", 1, false},  {"short", 2, true},   {"int16", 2, true},
-                                 {"ushort", 2, false}, {"uint16", 2, false}, {"int", 4, true},
-                                 {"int32", 4, true},   {"uint", 4, false},   {"uint32", 4, false},
-                                 {"float", 4, true},   {"float32", 4, true}, {"double", 8, true},
-                                 {"float64", 8, true}};
+  static constexpr T kTypes[] = {
+      {"char", 1, true},  {"int8", 1, true},    {"uchar", 1, false},  {"uint8", 1, false},
+      {"short", 2, true}, {"int16", 2, true},   {"ushort", 2, false}, {"uint16", 2, false},
+      {"int", 4, true},   {"int32", 4, true},   {"uint", 4, false},   {"uint32", 4, false},
+      {"float", 4, true}, {"float32", 4, true}, {"double", 8, true},  {"float64", 8, true}};
   for (const T& type : kTypes) {
     if (t == type.name) {
       if (is_signed) *is_signed = type.sign;
@@ -246,7 +259,8 @@ int plyTypeSize(std::string_view t, bool* is_signed = nullptr) {
 Result<Expected> checkPly(std::string_view text) {
   Lines lines(text);
   std::string_view line;
-  if (!lines.next(line) || trim(line) != "ply") return Error("not a PLY file (the first line must be 'ply')");
+  if (!lines.next(line) || trim(line) != "ply")
+    return Error("not a PLY file (the first line must be 'ply')");
   enum class Format { kNone, kAscii, kLittle, kBig } format = Format::kNone;
   std::vector<PlyElement> elements;
   bool ended = false;
@@ -263,8 +277,9 @@ Result<Expected> checkPly(std::string_view text) {
       // OpenMesh's header parser loops forever on some malformed format lines: accept only the
       // canonical one.
       if (words.size() != 3 || words[2] != "1.0") {
-        return Error(fmt::format("line {}: expected 'format ascii|binary_little_endian|binary_big_endian 1.0'",
-                                 lines.number()));
+        return Error(fmt::format(
+            "line {}: expected 'format ascii|binary_little_endian|binary_big_endian 1.0'",
+            lines.number()));
       }
       if (words[1] == "ascii") {
         format = Format::kAscii;
@@ -277,29 +292,34 @@ Result<Expected> checkPly(std::string_view text) {
       }
     } else if (kw == "element") {
       auto n = words.size() == 3 ? parseInt(words[2]) : std::nullopt;
-      if (!n || *n < 0) return Error(fmt::format("line {}: expected 'element NAME COUNT'", lines.number()));
+      if (!n || *n < 0)
+        return Error(fmt::format("line {}: expected 'element NAME COUNT'", lines.number()));
       elements.push_back({std::string(words[1]), static_cast<uint64_t>(*n), {}});
     } else if (kw == "property") {
-      if (elements.empty()) return Error(fmt::format("line {}: property before any element", lines.number()));
+      if (elements.empty())
+        return Error(fmt::format("line {}: property before any element", lines.number()));
       PlyProperty p;
       if (words.size() == 5 && words[1] == "list") {
         p.count_size = plyTypeSize(words[2], &p.count_signed);
         p.size = plyTypeSize(words[3]);
         p.name = std::string(words[4]);
         if (p.count_size == 0 || p.size == 0 || words[2].starts_with("f") || words[2] == "double") {
-          return Error(fmt::format("line {}: bad list types '{} {}'", lines.number(), words[2], words[3]));
+          return Error(
+              fmt::format("line {}: bad list types '{} {}'", lines.number(), words[2], words[3]));
         }
       } else if (words.size() == 3) {
         p.size = plyTypeSize(words[1]);
         p.name = std::string(words[2]);
-        if (p.size == 0) return Error(fmt::format("line {}: unknown type '{}'", lines.number(), words[1]));
+        if (p.size == 0)
+          return Error(fmt::format("line {}: unknown type '{}'", lines.number(), words[1]));
       } else {
-        return Error(fmt::format("line {}: expected 'property TYPE NAME' or 'property list T T NAME'",
-                                 lines.number()));
+        return Error(fmt::format(
+            "line {}: expected 'property TYPE NAME' or 'property list T T NAME'", lines.number()));
       }
       elements.back().props.push_back(p);
     } else {
-      return Error(fmt::format("line {}: unknown header keyword '{}'", lines.number(), kw.substr(0, 40)));
+      return Error(
+          fmt::format("line {}: unknown header keyword '{}'", lines.number(), kw.substr(0, 40)));
     }
   }
   if (!ended) return Error("truncated: the header has no end_header");
@@ -334,7 +354,8 @@ Result<Expected> checkPly(std::string_view text) {
       return Error(fmt::format("the vertex element has no property {}", axis));
     }
   }
-  if (!face || face_list == 0) return Error("the header has no face element with a vertex_indices list");
+  if (!face || face_list == 0)
+    return Error("the header has no face element with a vertex_indices list");
 
   Expected e;
   e.vertices = vertex->count;
@@ -354,8 +375,9 @@ Result<Expected> checkPly(std::string_view text) {
         for (size_t p = 0; p < el.props.size(); ++p) {
           const PlyProperty& prop = el.props[p];
           auto fail = [&] {
-            return Error(fmt::format("truncated or malformed: {} {} of {} (property {}) is incomplete",
-                                     el.name, i, el.count, prop.name));
+            return Error(
+                fmt::format("truncated or malformed: {} {} of {} (property {}) is incomplete",
+                            el.name, i, el.count, prop.name));
           };
           if (prop.count_size == 0) {
             if (!token(t)) return fail();
@@ -363,7 +385,9 @@ Result<Expected> checkPly(std::string_view text) {
             if (!x) return fail();
             if (&el == vertex && !std::isfinite(*x)) {
               return Error(fmt::format("vertex {} has a non-finite {}", i,
-                                       prop.name == "x" || prop.name == "y" || prop.name == "z" ? "coordinate" : prop.name));
+                                       prop.name == "x" || prop.name == "y" || prop.name == "z"
+                                           ? "coordinate"
+                                           : prop.name));
             }
             continue;
           }
@@ -373,7 +397,8 @@ Result<Expected> checkPly(std::string_view text) {
           for (long long j = 0; j < *k; ++j) {
             if (!token(t) || !isNumber(t)) return fail();
           }
-          if (&el == face && p + 1 == face_list && *k >= 3) e.triangles += static_cast<uint64_t>(*k - 2);
+          if (&el == face && p + 1 == face_list && *k >= 3)
+            e.triangles += static_cast<uint64_t>(*k - 2);
         }
       }
     }
@@ -400,13 +425,15 @@ Result<Expected> checkPly(std::string_view text) {
   uint64_t pos = data;
   const uint64_t size = text.size();
   for (const auto& el : elements) {
-    const bool fixed = std::all_of(el.props.begin(), el.props.end(), [](const PlyProperty& p) { return p.count_size == 0; });
+    const bool fixed = std::all_of(el.props.begin(), el.props.end(),
+                                   [](const PlyProperty& p) { return p.count_size == 0; });
     if (fixed) {
       uint64_t stride = 0;
       for (const auto& p : el.props) stride += static_cast<uint64_t>(p.size);
       if (stride != 0 && (size - pos) / stride < el.count) {
-        return Error(fmt::format("truncated: the header declares {} {}s ({} bytes) but only {} bytes follow",
-                                 el.count, el.name, el.count * stride, size - pos));
+        return Error(
+            fmt::format("truncated: the header declares {} {}s ({} bytes) but only {} bytes follow",
+                        el.count, el.name, el.count * stride, size - pos));
       }
       pos += stride * el.count;
       continue;
@@ -419,14 +446,18 @@ Result<Expected> checkPly(std::string_view text) {
           continue;
         }
         if (pos + static_cast<uint64_t>(prop.count_size) > size) {
-          return Error(fmt::format("truncated: the file ends in {} {} of {}", el.name, i, el.count));
+          return Error(
+              fmt::format("truncated: the file ends in {} {} of {}", el.name, i, el.count));
         }
         const long long k = readCount(static_cast<size_t>(pos), prop);
         if (k < 0) return Error(fmt::format("{} {} has a negative list length", el.name, i));
-        pos += static_cast<uint64_t>(prop.count_size) + static_cast<uint64_t>(k) * static_cast<uint64_t>(prop.size);
-        if (&el == face && p + 1 == face_list && k >= 3) e.triangles += static_cast<uint64_t>(k - 2);
+        pos += static_cast<uint64_t>(prop.count_size) +
+               static_cast<uint64_t>(k) * static_cast<uint64_t>(prop.size);
+        if (&el == face && p + 1 == face_list && k >= 3)
+          e.triangles += static_cast<uint64_t>(k - 2);
       }
-      if (pos > size) return Error(fmt::format("truncated: the file ends in {} {} of {}", el.name, i, el.count));
+      if (pos > size)
+        return Error(fmt::format("truncated: the file ends in {} {} of {}", el.name, i, el.count));
     }
   }
   if (pos > size) return Error("truncated: the file ends before the last element");
@@ -451,10 +482,11 @@ Result<Expected> checkStl(std::string_view text) {
   if (!(head.size() >= 5 && lower(head.substr(0, 5)) == "solid")) {
     uint32_t n = 0;
     if (text.size() >= 84) std::memcpy(&n, text.data() + 80, 4);
-    return Error(fmt::format(
-        "neither binary STL ({} bytes, but 84 + 50 × {} triangles = {} expected) nor ascii STL (no 'solid' at "
-        "the start)",
-        text.size(), n, 84 + 50 * static_cast<uint64_t>(n)));
+    return Error(
+        fmt::format("neither binary STL ({} bytes, but 84 + 50 × {} triangles = {} expected) nor "
+                    "ascii STL (no 'solid' at "
+                    "the start)",
+                    text.size(), n, 84 + 50 * static_cast<uint64_t>(n)));
   }
   // ASCII, line by line as OpenMesh reads it: "solid NAME", then per facet the lines
   // "facet normal x y z", "outer loop", three "vertex x y z", "endloop", "endfacet"; "endsolid".
@@ -471,23 +503,28 @@ Result<Expected> checkStl(std::string_view text) {
   std::vector<std::string_view> w;
   uint64_t facets = 0;
   while (true) {
-    if (!next(w)) return Error(fmt::format("truncated: the file ends after {} facets without endsolid", facets));
+    if (!next(w))
+      return Error(
+          fmt::format("truncated: the file ends after {} facets without endsolid", facets));
     if (lower(w[0]) == "endsolid") break;
     auto bad = [&](const char* what) {
-      return Error(fmt::format("line {}: facet {}: expected {} (truncated or malformed)", lines.number(), facets, what));
+      return Error(fmt::format("line {}: facet {}: expected {} (truncated or malformed)",
+                               lines.number(), facets, what));
     };
     if (w.size() != 5 || lower(w[0]) != "facet" || lower(w[1]) != "normal" || !parseNumber(w[2]) ||
         !parseNumber(w[3]) || !parseNumber(w[4])) {
       return bad("'facet normal x y z' or 'endsolid'");
     }
-    if (!next(w) || w.size() != 2 || lower(w[0]) != "outer" || lower(w[1]) != "loop") return bad("'outer loop'");
+    if (!next(w) || w.size() != 2 || lower(w[0]) != "outer" || lower(w[1]) != "loop")
+      return bad("'outer loop'");
     for (int v = 0; v < 3; ++v) {
       if (!next(w) || w.size() != 4 || lower(w[0]) != "vertex") return bad("'vertex x y z'");
       for (int i = 1; i <= 3; ++i) {
         auto x = parseNumber(w[static_cast<size_t>(i)]);
         if (!x) return bad("'vertex x y z'");
         if (!std::isfinite(*x)) {
-          return Error(fmt::format("line {}: facet {} has a non-finite coordinate", lines.number(), facets));
+          return Error(
+              fmt::format("line {}: facet {} has a non-finite coordinate", lines.number(), facets));
         }
       }
     }
@@ -538,21 +575,24 @@ Result<Expected> checkObj(std::string_view text) {
       }
       for (int k = 1; k <= 3; ++k) {
         if (!std::isfinite(*parseNumber(words[static_cast<size_t>(k)]))) {
-          return Error(fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(), e.vertices));
+          return Error(fmt::format("line {}: vertex {} has a non-finite coordinate", lines.number(),
+                                   e.vertices));
         }
       }
       ++e.vertices;
     } else if (words[0] == "f") {
       if (words.size() < 4) {
-        return Error(fmt::format("line {}: face {} needs at least 3 vertices (truncated or malformed)",
-                                 lines.number(), faces + 1));
+        return Error(
+            fmt::format("line {}: face {} needs at least 3 vertices (truncated or malformed)",
+                        lines.number(), faces + 1));
       }
       for (size_t i = 1; i < words.size(); ++i) {
         const std::string_view ref = words[i];
         auto v = parseInt(ref.substr(0, ref.find('/')));
-        if (!v || *v == 0 || (*v < 0 && static_cast<uint64_t>(-*v) > e.vertices) || !isObjRef(ref)) {
-          return Error(fmt::format("line {}: face {} has a bad vertex reference '{}'", lines.number(),
-                                   faces + 1, ref));
+        if (!v || *v == 0 || (*v < 0 && static_cast<uint64_t>(-*v) > e.vertices) ||
+            !isObjRef(ref)) {
+          return Error(fmt::format("line {}: face {} has a bad vertex reference '{}'",
+                                   lines.number(), faces + 1, ref));
         }
         if (*v > 0) positive.push_back({*v, lines.number()});
       }
@@ -562,7 +602,8 @@ Result<Expected> checkObj(std::string_view text) {
   }
   for (const Ref& r : positive) {
     if (static_cast<uint64_t>(r.index) > e.vertices) {
-      return Error(fmt::format("line {}: a face refers to vertex {} but the file has {}", r.line, r.index, e.vertices));
+      return Error(fmt::format("line {}: a face refers to vertex {} but the file has {}", r.line,
+                               r.index, e.vertices));
     }
   }
   return e;
@@ -590,7 +631,8 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
     return VH(static_cast<int>(positions.size() - 1));
   }
   VH add_vertex(const OpenMesh::Vec3d& p) override {
-    positions.emplace_back(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]));
+    positions.emplace_back(static_cast<float>(p[0]), static_cast<float>(p[1]),
+                           static_cast<float>(p[2]));
     return VH(static_cast<int>(positions.size() - 1));
   }
   VH add_vertex() override { return add_vertex(OpenMesh::Vec3f(0.0f, 0.0f, 0.0f)); }
@@ -702,7 +744,8 @@ Result<std::string> readWholeFile(const std::string& path) {
   char buf[1 << 16];
   size_t n;
   while ((n = std::fread(buf, 1, sizeof(buf), f.get())) > 0) data.append(buf, n);
-  if (std::ferror(f.get())) return Error(fmt::format("{}: read error: {}", path, std::strerror(errno)));
+  if (std::ferror(f.get()))
+    return Error(fmt::format("{}: read error: {}", path, std::strerror(errno)));
   return data;
 }
 
@@ -721,7 +764,8 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
   if (ext == ".obj") check = checkObj;
   if (ext == ".stl") check = checkStl;
   if (!check) {
-    return Error(fmt::format("{}: unknown mesh file extension '{}' (.off, .ply, .obj, .stl)", path, ext));
+    return Error(
+        fmt::format("{}: unknown mesh file extension '{}' (.off, .ply, .obj, .stl)", path, ext));
   }
   Expected expected;
   {
@@ -754,8 +798,9 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
   if (!importer.bad.empty()) return Error(fmt::format("{}: {}", path, importer.bad));
   const uint64_t got = importer.indices.size() / 3;
   if (expected.exact ? got + importer.dropped != expected.triangles : got > expected.triangles) {
-    return Error(fmt::format("{}: read {} of the {} triangles the file declares (truncated or malformed?){}",
-                             path, got + importer.dropped, expected.triangles, said));
+    return Error(
+        fmt::format("{}: read {} of the {} triangles the file declares (truncated or malformed?){}",
+                    path, got + importer.dropped, expected.triangles, said));
   }
   if (expected.exact && importer.positions.size() != expected.vertices) {
     return Error(fmt::format("{}: read {} of the {} vertices the file declares{}", path,
@@ -769,7 +814,8 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
     }
   }
   if (importer.positions.size() >= UINT32_MAX) {
-    return Error(fmt::format("{}: {} vertices are more than 32-bit indices hold", path, importer.positions.size()));
+    return Error(fmt::format("{}: {} vertices are more than 32-bit indices hold", path,
+                             importer.positions.size()));
   }
   TriangleMesh mesh;
   mesh.positions = std::move(importer.positions);
@@ -801,14 +847,15 @@ Status writeMeshFile(const std::string& path, const TriangleMesh& mesh) {
       }
     }
     for (size_t t = 0; t < nt; ++t) {
-      fmt::format_to(std::back_inserter(out), "3 {} {} {}\n", mesh.indices[3 * t], mesh.indices[3 * t + 1],
-                     mesh.indices[3 * t + 2]);
+      fmt::format_to(std::back_inserter(out), "3 {} {} {}\n", mesh.indices[3 * t],
+                     mesh.indices[3 * t + 1], mesh.indices[3 * t + 2]);
       if (out.size() > (1 << 20)) {
         if (auto s = flush(); !s) return fail(s.error());
       }
     }
   } else {
-    static_assert(std::endian::native == std::endian::little, "PLY writer assumes a little-endian host");
+    static_assert(std::endian::native == std::endian::little,
+                  "PLY writer assumes a little-endian host");
     const bool normals = mesh.normals.size() == nv && nv > 0;
     out = fmt::format(
         "ply\nformat binary_little_endian 1.0\ncomment metawall\nelement vertex {}\n"

@@ -45,8 +45,9 @@ Window windowOf(uint64_t target) {
 TriangleMesh finish(const std::vector<glm::vec3>& positions, std::vector<uint32_t> indices) {
   TriangleMesh out;
   out.positions.resize(positions.size());
-  const size_t used = meshopt_optimizeVertexFetch(out.positions.data(), indices.data(), indices.size(),
-                                                  positions.data(), positions.size(), sizeof(glm::vec3));
+  const size_t used =
+      meshopt_optimizeVertexFetch(out.positions.data(), indices.data(), indices.size(),
+                                  positions.data(), positions.size(), sizeof(glm::vec3));
   out.positions.resize(used);
   out.positions.shrink_to_fit();
   out.indices = std::move(indices);
@@ -56,14 +57,16 @@ TriangleMesh finish(const std::vector<glm::vec3>& positions, std::vector<uint32_
 
 // meshoptimizer on `indices` over `positions`; the result's indices still refer to `positions`.
 Result<std::vector<uint32_t>> meshoptIndices(const std::vector<glm::vec3>& positions,
-                                             const std::vector<uint32_t>& indices, uint64_t target) {
+                                             const std::vector<uint32_t>& indices,
+                                             uint64_t target) {
   const Window win = windowOf(target);
   const float* pos = &positions[0].x;
   const size_t nv = positions.size();
   const float no_limit = std::numeric_limits<float>::max();
   std::vector<uint32_t> dst(indices.size());
-  size_t n = meshopt_simplify(dst.data(), indices.data(), indices.size(), pos, nv, sizeof(glm::vec3),
-                              static_cast<size_t>(target) * 3, no_limit, 0, nullptr);
+  size_t n =
+      meshopt_simplify(dst.data(), indices.data(), indices.size(), pos, nv, sizeof(glm::vec3),
+                       static_cast<size_t>(target) * 3, no_limit, 0, nullptr);
   // Edge collapses remove two triangles at a time and stop at or just below the target; a small
   // undershoot out of the window is retried with the target raised by the overshoot.
   for (int retry = 0; retry < 3 && n / 3 < win.lo; ++retry) {
@@ -77,16 +80,19 @@ Result<std::vector<uint32_t>> meshoptIndices(const std::vector<glm::vec3>& posit
     // Topology stopped the collapses: finish with the sloppy (vertex clustering) simplifier,
     // searching the target it is given, because it lands at or below that target by a margin
     // that depends on its grid.
-    MW_DEBUG("meshopt_simplify stopped at {} triangles (target {}); finishing with meshopt_simplifySloppy",
-             n / 3, target);
+    MW_DEBUG(
+        "meshopt_simplify stopped at {} triangles (target {}); finishing with "
+        "meshopt_simplifySloppy",
+        n / 3, target);
     std::vector<uint32_t> sloppy(dst.size());
     uint64_t ask_lo = win.lo, ask_hi = n / 3;
     uint64_t ask = win.hi;
     std::vector<uint32_t> best;
     uint64_t best_miss = std::numeric_limits<uint64_t>::max();
     for (int it = 0; it < 24; ++it) {
-      const size_t m = meshopt_simplifySloppy(sloppy.data(), dst.data(), dst.size(), pos, nv, sizeof(glm::vec3),
-                                              static_cast<size_t>(ask) * 3, no_limit, nullptr);
+      const size_t m =
+          meshopt_simplifySloppy(sloppy.data(), dst.data(), dst.size(), pos, nv, sizeof(glm::vec3),
+                                 static_cast<size_t>(ask) * 3, no_limit, nullptr);
       const uint64_t got = m / 3;
       const uint64_t miss = got < target ? target - got : got - target;
       if (miss < best_miss) {
@@ -106,15 +112,17 @@ Result<std::vector<uint32_t>> meshoptIndices(const std::vector<glm::vec3>& posit
     // Sloppy's grid is too coarse a control here; collapse the rest of the way from just above.
     if (best.size() / 3 > win.hi) {
       std::vector<uint32_t> again(best.size());
-      const size_t m = meshopt_simplify(again.data(), best.data(), best.size(), pos, nv, sizeof(glm::vec3),
-                                        static_cast<size_t>(target) * 3, no_limit, 0, nullptr);
+      const size_t m =
+          meshopt_simplify(again.data(), best.data(), best.size(), pos, nv, sizeof(glm::vec3),
+                           static_cast<size_t>(target) * 3, no_limit, 0, nullptr);
       again.resize(m);
       if (win.contains(m / 3)) return again;
     }
     return Error(fmt::format("meshoptimizer could not bring {} triangles to {} ± 1% (closest {})",
                              indices.size() / 3, target, best.size() / 3));
   }
-  return Error(fmt::format("meshoptimizer undershot: {} triangles for a target of {}", n / 3, target));
+  return Error(
+      fmt::format("meshoptimizer undershot: {} triangles for a target of {}", n / 3, target));
 }
 
 using OmMesh = OpenMesh::TriMesh_ArrayKernelT<>;
@@ -124,20 +132,22 @@ Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target)
   om.reserve(mesh.positions.size(), mesh.indices.size() / 2 + 16, mesh.triangleCount());
   std::vector<OmMesh::VertexHandle> vh;
   vh.reserve(mesh.positions.size());
-  for (const glm::vec3& p : mesh.positions) vh.push_back(om.add_vertex(OmMesh::Point(p.x, p.y, p.z)));
+  for (const glm::vec3& p : mesh.positions)
+    vh.push_back(om.add_vertex(OmMesh::Point(p.x, p.y, p.z)));
   uint64_t skipped = 0;
   {
     // add_face reports every non-manifold face on omerr; they are counted instead.
     omerr().disable();
     for (size_t t = 0; t < mesh.indices.size(); t += 3) {
-      const auto f = om.add_face(vh[mesh.indices[t]], vh[mesh.indices[t + 1]], vh[mesh.indices[t + 2]]);
+      const auto f =
+          om.add_face(vh[mesh.indices[t]], vh[mesh.indices[t + 1]], vh[mesh.indices[t + 2]]);
       if (!f.is_valid()) ++skipped;
     }
     omerr().enable();
   }
   if (skipped > 0) {
-    MW_WARN("openmesh: {} of {} triangles are non-manifold and were left out of the decimation", skipped,
-            mesh.triangleCount());
+    MW_WARN("openmesh: {} of {} triangles are non-manifold and were left out of the decimation",
+            skipped, mesh.triangleCount());
   }
   {
     OpenMesh::Decimater::DecimaterT<OmMesh> decimater(om);
@@ -163,8 +173,8 @@ Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target)
   }
   const Window win = windowOf(target);
   if (!win.contains(indices.size() / 3)) {
-    MW_WARN("openmesh: the decimater stopped at {} triangles (target {}); meshoptimizer finishes", indices.size() / 3,
-            target);
+    MW_WARN("openmesh: the decimater stopped at {} triangles (target {}); meshoptimizer finishes",
+            indices.size() / 3, target);
     auto rest = meshoptIndices(positions, indices, target);
     if (!rest) return rest.error().context("openmesh");
     indices = std::move(*rest);
@@ -184,14 +194,16 @@ std::string_view simplifierName(Simplifier simplifier) {
   return simplifier == Simplifier::kOpenMesh ? "openmesh" : "meshoptimizer";
 }
 
-Result<TriangleMesh> simplifyTo(const TriangleMesh& mesh, uint64_t target_triangles, Simplifier simplifier) {
+Result<TriangleMesh> simplifyTo(const TriangleMesh& mesh, uint64_t target_triangles,
+                                Simplifier simplifier) {
   if (target_triangles == 0) return Error("simplify: the target must be at least 1 triangle");
   if (mesh.indices.empty() || mesh.indices.size() % 3 != 0) {
     return Error("simplify: the mesh has no triangles");
   }
   const size_t nv = mesh.positions.size();
   for (uint32_t v : mesh.indices) {
-    if (v >= nv) return Error(fmt::format("simplify: index {} is out of range ({} vertices)", v, nv));
+    if (v >= nv)
+      return Error(fmt::format("simplify: index {} is out of range ({} vertices)", v, nv));
   }
   if (target_triangles >= mesh.triangleCount()) {
     TriangleMesh copy = mesh;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <optional>
 
 #include <fmt/format.h>
 #include <glm/geometric.hpp>
@@ -421,7 +422,9 @@ class SceneField final : public ScalarField {
     lo -= margin;
     hi += margin;
     for (int i = 0; i < 3; ++i) dims_[i] = static_cast<int>(std::ceil((hi[i] - lo[i]) / h)) + 1;
-    origin_ = 0.5f * (lo + hi) - 0.5f * h * glm::vec3(dims_ - 1);
+    // Anchored at the low corner, so that the grid slides continuously with h (centring it would
+    // shift it by half a voxel whenever a dimension changes parity, and the count with it).
+    origin_ = lo;
     reach_.resize(ops_.size());
     zrange_.resize(ops_.size());
     for (size_t i = 0; i < ops_.size(); ++i) {
@@ -678,16 +681,16 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
                              kMaxSyntheticTriangles));
   }
   const double target = static_cast<double>(triangles);
-  // Triangles ≈ c / h². Start from a guess of c, measure at about a tenth of the target (cheap,
-  // but fine enough that the shape is resolved), then aim at the target; a third extraction
-  // fits the exponent from the two before it if the square law was not close enough.
-  double c = scene->density * boundsArea(*scene);
-  double exponent = 2.0;
+  // Triangles ≈ c / h^e with e ≈ 2. Start from a guess of c; for a large target, first measure at
+  // about a tenth of it (cheap, yet fine enough that the shape is resolved); then aim at the
+  // target, fitting c and e to the last two measurements, or interpolating between the closest
+  // measurements below and above the target once there are both (small surfaces count noisily).
   struct Sample {
     double h;
     double count;
   };
   std::vector<Sample> samples;
+  std::optional<Sample> below, above;  // closest under / over the target so far
   double reported = 0.0;
   auto report = [&](double f) {
     if (progress && f > reported) {
@@ -695,27 +698,38 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
       progress(f);
     }
   };
-  constexpr int kMaxExtractions = 6;
+  // Extraction time grows with the target; small ones can afford a longer search.
+  const int max_extractions = target <= 2e6 ? 12 : 5;
   TriangleMesh best;
   double best_error = 1e300;
-  for (int pass = 0; pass < kMaxExtractions; ++pass) {
+  for (int pass = 0; pass < max_extractions; ++pass) {
     const bool probe = pass == 0 && target > 200'000.0;
     const double want = probe ? target / 10.0 : target;
     double h;
-    if (samples.size() >= 2) {
-      // Fit count = c h^-exponent through the last two samples (the exponent kept sane).
+    if (below && above) {
+      const double e = std::log(below->count / above->count) / std::log(above->h / below->h);
+      h = std::isfinite(e) && e > 0.5 ? above->h * std::pow(above->count / target, 1.0 / e)
+                                      : std::sqrt(below->h * above->h);
+      // Stay inside the bracket, away from its ends (noise can make the bracket inverted; then
+      // any h between the two is as good a try as another).
+      const double lo_h = std::min(above->h, below->h), hi_h = std::max(above->h, below->h);
+      if (!(h > lo_h + 0.1 * (hi_h - lo_h) && h < hi_h - 0.1 * (hi_h - lo_h))) {
+        h = std::sqrt(lo_h * hi_h);
+      }
+    } else if (samples.size() >= 2) {
       const Sample& s0 = samples[samples.size() - 2];
       const Sample& s1 = samples.back();
-      const double e = std::log(s0.count / s1.count) / std::log(s1.h / s0.h);
-      exponent = std::isfinite(e) ? std::clamp(e, 1.2, 3.0) : 2.0;
-      c = s1.count * std::pow(s1.h, exponent);
+      double e = std::log(s0.count / s1.count) / std::log(s1.h / s0.h);
+      e = std::isfinite(e) ? std::clamp(e, 1.2, 3.0) : 2.0;
+      h = s1.h * std::pow(s1.count / want, 1.0 / e);
     } else if (samples.size() == 1) {
-      c = samples[0].count * std::pow(samples[0].h, exponent);
+      h = samples[0].h * std::sqrt(samples[0].count / want);
+    } else {
+      h = std::sqrt(scene->density * boundsArea(*scene) / want);
     }
-    h = std::pow(c / want, 1.0 / exponent);
     SceneField field(*scene, static_cast<float>(h));
-    const double lo = probe ? 0.0 : reported,
-                 hi = probe ? 0.1 : std::max(reported, 0.1) + 0.9 * (1.0 - std::max(reported, 0.1));
+    const double lo = probe ? 0.0 : reported;
+    const double hi = probe ? 0.1 : std::max(reported, 0.1) + 0.9 * (1.0 - std::max(reported, 0.1));
     auto mesh = extractIsosurface(field, 0.0f, threads,
                                   [&](double f) { report(lo + (hi - lo) * f * 0.999); });
     if (!mesh) return mesh.error().context(fmt::format("synthetic {}", name));
@@ -723,6 +737,12 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
     MW_DEBUG("synthetic {}: voxel {:.6f}, grid {}x{}x{}: {} triangles (target {})", name, h,
              field.dims().x, field.dims().y, field.dims().z, mesh->triangleCount(), triangles);
     samples.push_back({h, count});
+    if (!probe) {
+      // The bracket in h: the count falls as h grows, up to noise at coarse resolutions, so the
+      // smallest h that gave too few triangles and the largest that gave enough.
+      if (count < target && (!below || h < below->h)) below = Sample{h, count};
+      if (count >= target && (!above || h > above->h)) above = Sample{h, count};
+    }
     const double err = std::abs(count - target) / target;
     if (!probe && err < best_error) {
       best_error = err;

@@ -5,8 +5,8 @@
 #include <netinet/in.h>
 #include <sys/un.h>
 
-#include <cstring>
 #include <fmt/format.h>
+#include <cstring>
 
 #include "metawall/core/wall_file.h"
 
@@ -48,7 +48,9 @@ std::string formatAddress(const Address& address) {
   return fmt::format("tcp:{}:{}", t.host, t.port);
 }
 
-SocketAddress::SocketAddress() : length_(0) { std::memset(&storage_, 0, sizeof(storage_)); }
+SocketAddress::SocketAddress() : length_(0) {
+  std::memset(&storage_, 0, sizeof(storage_));
+}
 
 SocketAddress::SocketAddress(const sockaddr* addr, socklen_t length) : SocketAddress() {
   if (length > sizeof(storage_)) length = sizeof(storage_);

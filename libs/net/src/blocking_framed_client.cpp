@@ -5,9 +5,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <cerrno>
 #include <cstring>
-#include <fmt/format.h>
 #include <string>
 
 #include "framing.h"
@@ -91,7 +91,9 @@ BlockingFramedClient& BlockingFramedClient::operator=(BlockingFramedClient&& oth
   return *this;
 }
 
-BlockingFramedClient::~BlockingFramedClient() { close(); }
+BlockingFramedClient::~BlockingFramedClient() {
+  close();
+}
 
 void BlockingFramedClient::close() {
   if (fd_ >= 0) ::close(fd_);
@@ -191,18 +193,18 @@ Status BlockingFramedClient::receiveUntil(google::protobuf::MessageLite& message
   const uint32_t length = decodeFrameHeader(header);
   if (length > max_message_bytes_) {
     close();
-    return Error(fmt::format("{} sent a length prefix of {} bytes, over the limit of {}",
-                             address_, length, max_message_bytes_));
+    return Error(fmt::format("{} sent a length prefix of {} bytes, over the limit of {}", address_,
+                             length, max_message_bytes_));
   }
   std::string body(length, '\0');
-  if (auto s = readExactly(reinterpret_cast<std::byte*>(body.data()), length, deadline_us,
-                           &timed_out);
+  if (auto s =
+          readExactly(reinterpret_cast<std::byte*>(body.data()), length, deadline_us, &timed_out);
       !s) {
     return failed(s);
   }
   if (!message.ParseFromString(body)) {
-    return Error(fmt::format("message from {} does not parse as {}", address_,
-                             message.GetTypeName()));
+    return Error(
+        fmt::format("message from {} does not parse as {}", address_, message.GetTypeName()));
   }
   return {};
 }

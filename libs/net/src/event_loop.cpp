@@ -68,7 +68,9 @@ EventLoop::~EventLoop() {
   event_base_free(base_);
 }
 
-void EventLoop::run() { event_base_loop(base_, EVLOOP_NO_EXIT_ON_EMPTY); }
+void EventLoop::run() {
+  event_base_loop(base_, EVLOOP_NO_EXIT_ON_EMPTY);
+}
 
 void EventLoop::runFor(std::chrono::microseconds duration) {
   // An own event rather than event_base_loopexit(): a stop() that ends this run early must not
@@ -83,9 +85,13 @@ void EventLoop::runFor(std::chrono::microseconds duration) {
 // Both stops go through an activated event rather than event_base_loopbreak() directly: a
 // loopbreak before the loop starts is forgotten (event_base_loop clears the flag), while an
 // active event waits in the queue and breaks the loop on its first pass.
-void EventLoop::stop() { event_active(stop_event_, 0, 0); }
+void EventLoop::stop() {
+  event_active(stop_event_, 0, 0);
+}
 
-void EventLoop::stopFromAnyThread() { event_active(stop_event_, 0, 0); }
+void EventLoop::stopFromAnyThread() {
+  event_active(stop_event_, 0, 0);
+}
 
 void EventLoop::onStop(int, short, void* self) {
   event_base_loopbreak(static_cast<EventLoop*>(self)->base_);
@@ -119,7 +125,9 @@ Timer::Timer(EventLoop& loop, std::function<void()> callback) : callback_(std::m
   }
 }
 
-Timer::~Timer() { event_free(event_); }
+Timer::~Timer() {
+  event_free(event_);
+}
 
 void Timer::start(std::chrono::microseconds delay) {
   event_del(event_);
@@ -140,7 +148,9 @@ void Timer::startPeriodic(std::chrono::microseconds period) {
   event_add(event_, &tv);
 }
 
-void Timer::stop() { event_del(event_); }
+void Timer::stop() {
+  event_del(event_);
+}
 
 void Timer::restart() {
   if (periodic_) {
@@ -150,7 +160,9 @@ void Timer::restart() {
   }
 }
 
-bool Timer::active() const { return event_pending(event_, EV_TIMEOUT, nullptr) != 0; }
+bool Timer::active() const {
+  return event_pending(event_, EV_TIMEOUT, nullptr) != 0;
+}
 
 void Timer::onFire(int, short, void* self) {
   // Nothing of the Timer is touched after the callback: it may have destroyed the Timer.

@@ -13,12 +13,12 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <cerrno>
 #include <cstring>
-#include <fmt/format.h>
 
-#include "metawall/core/log.h"
 #include "framing.h"
+#include "metawall/core/log.h"
 
 namespace metawall::net {
 
@@ -98,8 +98,7 @@ void FramedConnection::pauseReading() {
 void FramedConnection::resumeReading() {
   reading_paused_ = false;
   applyReadState();
-  if (bev_ != nullptr && have_callbacks_ &&
-      evbuffer_get_length(bufferevent_get_input(bev_)) > 0) {
+  if (bev_ != nullptr && have_callbacks_ && evbuffer_get_length(bufferevent_get_input(bev_)) > 0) {
     bufferevent_trigger(bev_, EV_READ, kTriggerDeferredIgnoringWatermarks);
   }
 }
@@ -244,11 +243,12 @@ void FramedConnection::onEvent(bufferevent*, short what, void* self) {
     return;
   }
   if (!c->connected_) {
-    std::string why = !c->connect_error_.empty()           ? c->connect_error_
-                      : (what & BEV_EVENT_TIMEOUT) != 0    ? fmt::format("timed out after {} ms",
-                                                                         c->options_.connect_timeout.count())
-                      : (what & BEV_EVENT_EOF) != 0        ? std::string("peer closed the stream")
-                                                           : std::string(std::strerror(err));
+    std::string why =
+        !c->connect_error_.empty() ? c->connect_error_
+        : (what & BEV_EVENT_TIMEOUT) != 0
+            ? fmt::format("timed out after {} ms", c->options_.connect_timeout.count())
+        : (what & BEV_EVENT_EOF) != 0 ? std::string("peer closed the stream")
+                                      : std::string(std::strerror(err));
     c->fail(fmt::format("connect to {} failed: {}", c->peer_, why), false);
     return;
   }
@@ -265,8 +265,8 @@ void FramedConnection::onEvent(bufferevent*, short what, void* self) {
       evbuffer_copyout(in, header, sizeof(header));
       total = std::to_string(kFrameHeaderBytes + static_cast<size_t>(decodeFrameHeader(header)));
     }
-    c->fail(fmt::format("peer closed the stream in the middle of a frame ({} of {} bytes)",
-                        pending, total),
+    c->fail(fmt::format("peer closed the stream in the middle of a frame ({} of {} bytes)", pending,
+                        total),
             true);
     return;
   }
@@ -418,7 +418,8 @@ std::string FramedListener::localAddress() const {
 
 void FramedListener::onAccept(evconnlistener*, int fd, sockaddr* addr, int len, void* self) {
   auto* l = static_cast<FramedListener*>(self);
-  const bool is_tcp = addr != nullptr && (addr->sa_family == AF_INET || addr->sa_family == AF_INET6);
+  const bool is_tcp =
+      addr != nullptr && (addr->sa_family == AF_INET || addr->sa_family == AF_INET6);
   if (is_tcp) setNoDelay(fd);
   bufferevent* bev = bufferevent_socket_new(l->loop_.base(), fd, BEV_OPT_CLOSE_ON_FREE);
   if (bev == nullptr) {
@@ -427,8 +428,8 @@ void FramedListener::onAccept(evconnlistener*, int fd, sockaddr* addr, int len, 
                     fmt::format("{}: cannot create a bufferevent", l->localAddress()));
     return;
   }
-  const std::string peer = is_tcp ? SocketAddress(addr, static_cast<socklen_t>(len)).toString()
-                                  : l->localAddress();
+  const std::string peer =
+      is_tcp ? SocketAddress(addr, static_cast<socklen_t>(len)).toString() : l->localAddress();
   std::unique_ptr<FramedConnection> c(new FramedConnection(bev, peer, l->options_, is_tcp));
   c->connected_ = true;
   ++l->accepted_;
@@ -438,14 +439,14 @@ void FramedListener::onAccept(evconnlistener*, int fd, sockaddr* addr, int len, 
 void FramedListener::onAcceptError(evconnlistener* listener, void* self) {
   auto* l = static_cast<FramedListener*>(self);
   const int err = EVUTIL_SOCKET_ERROR();
-  streamLog().log(core::LogLevel::kWarn,
-                  fmt::format("{}: accept: {}; pausing accepts for 100 ms", l->localAddress(),
-                              std::strerror(err)));
+  streamLog().log(core::LogLevel::kWarn, fmt::format("{}: accept: {}; pausing accepts for 100 ms",
+                                                     l->localAddress(), std::strerror(err)));
   // Out of descriptors or memory: the pending connection keeps the socket readable, so accepting
   // again at once would spin the loop.
   evconnlistener_disable(listener);
   if (!l->resume_timer_) {
-    l->resume_timer_ = std::make_unique<Timer>(l->loop_, [l] { evconnlistener_enable(l->listener_); });
+    l->resume_timer_ =
+        std::make_unique<Timer>(l->loop_, [l] { evconnlistener_enable(l->listener_); });
   }
   l->resume_timer_->start(std::chrono::milliseconds(100));
 }

@@ -1,11 +1,11 @@
 #include "metawall/net/metrics.h"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fmt/format.h>
 #include <variant>
 
 #include "metawall/core/log.h"
@@ -18,8 +18,8 @@ bool validName(std::string_view name, bool allow_colon) {
   if (name.empty()) return false;
   for (size_t i = 0; i < name.size(); ++i) {
     const char c = name[i];
-    const bool alpha = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_' ||
-                       (allow_colon && c == ':');
+    const bool alpha =
+        (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '_' || (allow_colon && c == ':');
     const bool digit = c >= '0' && c <= '9';
     if (!alpha && !(digit && i > 0)) return false;
   }
@@ -87,8 +87,8 @@ void Histogram::observe(double value) {
 }
 
 std::vector<double> Histogram::latencyBucketsUs() {
-  return {50,    100,    250,    500,    1000,   2500,   5000,   10000,
-          25000, 50000,  100000, 250000, 500000, 1000000};
+  return {50,    100,   250,   500,    1000,   2500,   5000,
+          10000, 25000, 50000, 100000, 250000, 500000, 1000000};
 }
 
 struct MetricsRegistry::Entry {
@@ -199,8 +199,8 @@ std::string MetricsRegistry::render() const {
       case kFamily: {
         const auto& family = std::get<kFamily>(e->metric);
         for (const auto& [value, c] : family.counters()) {
-          fmt::format_to(std::back_inserter(out), "{}{{{}=\"{}\"}} {}\n", e->name,
-                         family.label(), escapeLabelValue(value), c.value());
+          fmt::format_to(std::back_inserter(out), "{}{{{}=\"{}\"}} {}\n", e->name, family.label(),
+                         escapeLabelValue(value), c.value());
         }
         break;
       }
@@ -220,8 +220,9 @@ std::string MetricsRegistry::render() const {
           fmt::format_to(std::back_inserter(out), "{}_bucket{{le=\"{}\"}} {}\n", e->name,
                          formatNumber(h.upperBounds()[i]), cumulative);
         }
-        fmt::format_to(std::back_inserter(out), "{}_bucket{{le=\"+Inf\"}} {}\n{}_sum {}\n{}_count {}\n",
-                       e->name, h.count(), e->name, formatNumber(h.sum()), e->name, h.count());
+        fmt::format_to(std::back_inserter(out),
+                       "{}_bucket{{le=\"+Inf\"}} {}\n{}_sum {}\n{}_count {}\n", e->name, h.count(),
+                       e->name, formatNumber(h.sum()), e->name, h.count());
         break;
       }
     }

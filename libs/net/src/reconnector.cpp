@@ -1,7 +1,7 @@
 #include <unistd.h>
 
-#include <algorithm>
 #include <fmt/format.h>
+#include <algorithm>
 
 #include "metawall/core/log.h"
 #include "metawall/net/framed_stream.h"
@@ -34,7 +34,9 @@ Reconnector::Reconnector(EventLoop& loop, Address address, FramedCallbacks callb
 
 Reconnector::~Reconnector() = default;
 
-FramedConnection* Reconnector::connection() { return isConnected() ? connection_.get() : nullptr; }
+FramedConnection* Reconnector::connection() {
+  return isConnected() ? connection_.get() : nullptr;
+}
 
 bool Reconnector::send(const google::protobuf::MessageLite& message) {
   FramedConnection* c = connection();
@@ -57,8 +59,8 @@ void Reconnector::attempt() {
   };
   cbs.on_closed = [this](const std::string& reason) {
     const bool was_connected = connected_at_us_ != 0;
-    if (was_connected && nowUs() - connected_at_us_ >=
-                             std::chrono::microseconds(options_.max_delay).count()) {
+    if (was_connected &&
+        nowUs() - connected_at_us_ >= std::chrono::microseconds(options_.max_delay).count()) {
       delay_ = options_.initial_delay;
     }
     connected_at_us_ = 0;

@@ -23,7 +23,9 @@ bool notify(const std::string& state) {
 
 }  // namespace
 
-bool notifyReady() { return notify("READY=1"); }
+bool notifyReady() {
+  return notify("READY=1");
+}
 
 bool notifyStatus(std::string_view text) {
   std::string state = "STATUS=";
@@ -34,7 +36,9 @@ bool notifyStatus(std::string_view text) {
   return notify(state);
 }
 
-bool notifyStopping() { return notify("STOPPING=1"); }
+bool notifyStopping() {
+  return notify("STOPPING=1");
+}
 
 WatchdogPinger::WatchdogPinger(EventLoop& loop, std::function<bool()> progressing)
     : progressing_(std::move(progressing)), timer_(loop, [this] { tick(); }) {

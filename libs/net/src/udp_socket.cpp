@@ -6,9 +6,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <cerrno>
 #include <cstring>
-#include <fmt/format.h>
 
 #include "metawall/core/log.h"
 
@@ -32,7 +32,7 @@ constexpr int kMaxBatchesPerWakeup = 16;
 }  // namespace
 
 Result<std::unique_ptr<UdpSocket>> UdpSocket::bind(EventLoop& loop, std::string_view host_port,
-                                                  DatagramCallback callback, UdpOptions options) {
+                                                   DatagramCallback callback, UdpOptions options) {
   auto where = resolveHostPort(host_port);
   if (!where) return where.error().context(fmt::format("udp {}", host_port));
   if (options.batch_size == 0) options.batch_size = 1;
@@ -56,8 +56,8 @@ Result<std::unique_ptr<UdpSocket>> UdpSocket::bind(EventLoop& loop, std::string_
   local.setLength(len);
 
   std::unique_ptr<UdpSocket> socket(new UdpSocket(fd, local, std::move(callback), options));
-  socket->event_ = event_new(loop.base(), fd, EV_READ | EV_PERSIST, &UdpSocket::onReadable,
-                             socket.get());
+  socket->event_ =
+      event_new(loop.base(), fd, EV_READ | EV_PERSIST, &UdpSocket::onReadable, socket.get());
   if (socket->event_ == nullptr || event_add(socket->event_, nullptr) != 0) {
     return Error(fmt::format("udp {}: cannot register with the event loop", host_port));
   }
@@ -98,7 +98,9 @@ Status UdpSocket::sendTo(std::span<const std::byte> data, const SocketAddress& d
   return {};
 }
 
-void UdpSocket::onReadable(int, short, void* self) { static_cast<UdpSocket*>(self)->drain(); }
+void UdpSocket::onReadable(int, short, void* self) {
+  static_cast<UdpSocket*>(self)->drain();
+}
 
 void UdpSocket::drain() {
   const size_t batch = options_.batch_size;

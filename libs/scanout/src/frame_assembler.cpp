@@ -17,15 +17,16 @@ core::Result<bool> FrameAssembler::add(uint64_t frame, std::span<const TileView>
   // Check everything first, so that an error places nothing.
   for (const TileView& view : tiles) {
     if (view.tile == nullptr) {
-      return core::Error(fmt::format("frame {}: tile c{}_r{} is null", frame, view.column, view.row));
+      return core::Error(
+          fmt::format("frame {}: tile c{}_r{} is null", frame, view.column, view.row));
     }
     if (view.column < 0 || view.column >= g.columns || view.row < 0 || view.row >= g.rows ||
         view.tile->width() != g.tile_width_px || view.tile->height() != g.tile_height_px) {
-      return core::Error(fmt::format("frame {}: tile c{}_r{} is {}x{}; the wall has {}x{} tiles of "
-                                     "{}x{}",
-                                     frame, view.column, view.row, view.tile->width(),
-                                     view.tile->height(), g.columns, g.rows, g.tile_width_px,
-                                     g.tile_height_px));
+      return core::Error(
+          fmt::format("frame {}: tile c{}_r{} is {}x{}; the wall has {}x{} tiles of "
+                      "{}x{}",
+                      frame, view.column, view.row, view.tile->width(), view.tile->height(),
+                      g.columns, g.rows, g.tile_width_px, g.tile_height_px));
     }
   }
   if (frame == 0) return core::Error("frame numbers start at 1, got frame 0");

@@ -21,7 +21,9 @@
 namespace metawall::scanout {
 namespace {
 
-std::string errnoText(int err) { return std::error_code(err, std::generic_category()).message(); }
+std::string errnoText(int err) {
+  return std::error_code(err, std::generic_category()).message();
+}
 
 std::string nameOf(const drmModeConnector& c) {
   const char* type = drmModeGetConnectorTypeName(c.connector_type);
@@ -81,8 +83,8 @@ struct KmsSink::Device {
     create_req.height = mode.vdisplay;
     create_req.bpp = 32;
     if (drmIoctl(fd, DRM_IOCTL_MODE_CREATE_DUMB, &create_req) != 0) {
-      return core::Error(fmt::format("{}: cannot create a {} dumb buffer: {}", path,
-                                     modeText(mode), errnoText(errno)));
+      return core::Error(fmt::format("{}: cannot create a {} dumb buffer: {}", path, modeText(mode),
+                                     errnoText(errno)));
     }
     b.handle = create_req.handle;
     b.pitch = create_req.pitch;
@@ -92,8 +94,8 @@ struct KmsSink::Device {
     const uint32_t offsets[4] = {0, 0, 0, 0};
     if (drmModeAddFB2(fd, mode.hdisplay, mode.vdisplay, DRM_FORMAT_XRGB8888, handles, pitches,
                       offsets, &b.fb, 0) != 0) {
-      return core::Error(fmt::format("{}: cannot add an XRGB8888 framebuffer: {}", path,
-                                     errnoText(errno)));
+      return core::Error(
+          fmt::format("{}: cannot add an XRGB8888 framebuffer: {}", path, errnoText(errno)));
     }
     drm_mode_map_dumb map_req{};
     map_req.handle = b.handle;
@@ -156,7 +158,10 @@ core::Result<std::unique_ptr<KmsSink>> KmsSink::open(const KmsOptions& options) 
     return core::Error(fmt::format("no KMS device: {}: {}", dev->path, errnoText(errno)));
   }
   uint64_t has_dumb = 0;
-  if (drmGetCap(dev->fd, DRM_CAP_DUMB_BUFFER, &has_dumb) != 0 || has_dumb == 0) {
+  if (drmGetCap(dev->fd, DRM_CAP_DUMB_BUFFER, &has_dumb) != 0) {
+    return core::Error(fmt::format("{}: not a DRM device: {}", dev->path, errnoText(errno)));
+  }
+  if (has_dumb == 0) {
     return core::Error(fmt::format("{}: the driver has no dumb buffers", dev->path));
   }
   drmModeRes* res = drmModeGetResources(dev->fd);
@@ -206,12 +211,13 @@ core::Result<std::unique_ptr<KmsSink>> KmsSink::open(const KmsOptions& options) 
   }
   if (mode == nullptr && !options.spec.mode && chosen->count_modes > 0) mode = &chosen->modes[0];
   if (mode == nullptr) {
-    const std::string want = options.spec.mode ? fmt::format("{}x{}{}", options.spec.mode->width,
-                                                             options.spec.mode->height,
-                                                             options.spec.mode->refresh_hz != 0
-                                                                 ? fmt::format("@{}", options.spec.mode->refresh_hz)
-                                                                 : "")
-                                               : "";
+    const std::string want =
+        options.spec.mode
+            ? fmt::format("{}x{}{}", options.spec.mode->width, options.spec.mode->height,
+                          options.spec.mode->refresh_hz != 0
+                              ? fmt::format("@{}", options.spec.mode->refresh_hz)
+                              : "")
+            : "";
     drmModeFreeConnector(chosen);
     drmModeFreeResources(res);
     return core::Error(fmt::format("{}: {} has no mode {} (have: {})", dev->path,

@@ -52,7 +52,8 @@ core::Result<ModeSpec> parseModeSpec(std::string_view text) {
 
 core::Result<TileCoord> parseTileCoord(std::string_view text) {
   const auto bad = [&] {
-    return core::Error(fmt::format("bad tile '{}': expected c{{column}}_r{{row}}, e.g. c1_r0", text));
+    return core::Error(
+        fmt::format("bad tile '{}': expected c{{column}}_r{{row}}, e.g. c1_r0", text));
   };
   if (text.size() < 5 || text[0] != 'c') return bad();
   const size_t sep = text.find("_r");

@@ -90,9 +90,10 @@ core::Result<std::unique_ptr<Sink>> makeWindow(std::string_view arg, const SinkC
     const std::vector<TileCoord> tiles = tilesOf(ctx);
     options.region = boundingRect(ctx.geometry, tiles);
   } else {
-    return core::Error(fmt::format("unknown window view '{}': expected window, window:wall, "
-                                   "window@WxH or window:wall@WxH",
-                                   what));
+    return core::Error(
+        fmt::format("unknown window view '{}': expected window, window:wall, "
+                    "window@WxH or window:wall@WxH",
+                    what));
   }
   auto window = WindowSink::open(ctx.geometry, std::move(options));
   if (!window) return window.error();
@@ -157,8 +158,8 @@ core::Result<std::unique_ptr<Sink>> makeSinkOf(std::string_view kind, std::strin
   }
   if (kind == "window") return makeWindow(arg, ctx);
   if (kind == "kms") return makeKms(arg, ctx);
-  return core::Error(fmt::format("unknown output kind '{}'; valid outputs: {}", kind,
-                                 sinkSpecHelp()));
+  return core::Error(
+      fmt::format("unknown output kind '{}'; valid outputs: {}", kind, sinkSpecHelp()));
 }
 
 }  // namespace
@@ -183,8 +184,8 @@ core::Result<std::unique_ptr<Sink>> makeSink(std::string_view spec, const SinkCo
     has_colon = spec[end] == ':';
     arg = has_colon ? spec.substr(end + 1) : spec.substr(end);  // keep a leading '@'
     if (!has_colon && kind != "window" && kind != "kms") {
-      return core::Error(fmt::format("--out '{}': unknown output; valid outputs: {}", spec,
-                                     sinkSpecHelp()));
+      return core::Error(
+          fmt::format("--out '{}': unknown output; valid outputs: {}", spec, sinkSpecHelp()));
     }
   }
   auto sink = makeSinkOf(kind, arg, has_colon, ctx);

@@ -32,7 +32,8 @@ core::Result<std::unique_ptr<MovieSink>> MovieSink::open(const std::filesystem::
 
 core::Status MovieSink::encode(uint64_t frame, std::span<const uint8_t> rgba, size_t stride) {
   if (first_frame_ == 0) first_frame_ = frame;
-  core::Status pushed = writer_->pushFrame(rgba, stride, static_cast<int64_t>(frame - first_frame_));
+  core::Status pushed =
+      writer_->pushFrame(rgba, stride, static_cast<int64_t>(frame - first_frame_));
   if (!pushed) return pushed.error().context(fmt::format("{}: frame {}", name(), frame));
   last_frame_ = frame;
   return {};

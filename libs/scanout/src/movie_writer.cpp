@@ -183,22 +183,26 @@ struct MovieWriter::State {
     err = avcodec_parameters_from_context(stream->codecpar, codec);
     if (err < 0) return core::Error(fmt::format("{}: {}", path.string(), avErrorText(err)));
     err = avio_open(&format->pb, tmpName().c_str(), AVIO_FLAG_WRITE);
-    if (err < 0) return core::Error(fmt::format("{}: cannot create: {}", tmpName(), avErrorText(err)));
+    if (err < 0)
+      return core::Error(fmt::format("{}: cannot create: {}", tmpName(), avErrorText(err)));
     io_open = true;
     err = avformat_write_header(format, nullptr);
     if (err < 0) {
-      return core::Error(fmt::format("{}: cannot write the MP4 header: {}", tmpName(), avErrorText(err)));
+      return core::Error(
+          fmt::format("{}: cannot write the MP4 header: {}", tmpName(), avErrorText(err)));
     }
     frame = av_frame_alloc();
     packet = av_packet_alloc();
-    if (frame == nullptr || packet == nullptr) return core::Error(path.string() + ": out of memory");
+    if (frame == nullptr || packet == nullptr)
+      return core::Error(path.string() + ": out of memory");
     frame->format = AV_PIX_FMT_YUV420P;
     frame->width = encoded_width;
     frame->height = encoded_height;
     err = av_frame_get_buffer(frame, 0);
     if (err < 0) return core::Error(fmt::format("{}: {}", path.string(), avErrorText(err)));
-    sws = sws_getContext(encoded_width, encoded_height, AV_PIX_FMT_RGBA, encoded_width,
-                         encoded_height, AV_PIX_FMT_YUV420P, SWS_BILINEAR, nullptr, nullptr, nullptr);
+    sws =
+        sws_getContext(encoded_width, encoded_height, AV_PIX_FMT_RGBA, encoded_width,
+                       encoded_height, AV_PIX_FMT_YUV420P, SWS_BILINEAR, nullptr, nullptr, nullptr);
     if (sws == nullptr) return core::Error(path.string() + ": no RGBA to yuv420p conversion");
     if (encoded_width != width || encoded_height != height) {
       padded.resize(static_cast<size_t>(encoded_width) * static_cast<size_t>(encoded_height) * 4);
@@ -209,15 +213,18 @@ struct MovieWriter::State {
   // Sends `f` (nullptr: flush) and writes every packet the encoder has ready.
   core::Status encode(const AVFrame* f) {
     int err = avcodec_send_frame(codec, f);
-    if (err < 0) return core::Error(fmt::format("{}: encoder: {}", path.string(), avErrorText(err)));
+    if (err < 0)
+      return core::Error(fmt::format("{}: encoder: {}", path.string(), avErrorText(err)));
     for (;;) {
       err = avcodec_receive_packet(codec, packet);
       if (err == AVERROR(EAGAIN) || err == AVERROR_EOF) return {};
-      if (err < 0) return core::Error(fmt::format("{}: encoder: {}", path.string(), avErrorText(err)));
+      if (err < 0)
+        return core::Error(fmt::format("{}: encoder: {}", path.string(), avErrorText(err)));
       av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
       packet->stream_index = stream->index;
       err = av_interleaved_write_frame(format, packet);  // takes the packet's reference
-      if (err < 0) return core::Error(fmt::format("{}: cannot write: {}", tmpName(), avErrorText(err)));
+      if (err < 0)
+        return core::Error(fmt::format("{}: cannot write: {}", tmpName(), avErrorText(err)));
     }
   }
 };
@@ -294,28 +301,43 @@ core::Status MovieWriter::finish() {
   if (core::Status flushed = s.encode(nullptr); !flushed) return flushed;
   int err = av_write_trailer(s.format);
   if (err < 0) {
-    return core::Error(fmt::format("{}: cannot write the MP4 trailer: {}", s.tmpName(),
-                                   avErrorText(err)));
+    return core::Error(
+        fmt::format("{}: cannot write the MP4 trailer: {}", s.tmpName(), avErrorText(err)));
   }
   err = avio_closep(&s.format->pb);
   s.io_open = false;
-  if (err < 0) return core::Error(fmt::format("{}: cannot close: {}", s.tmpName(), avErrorText(err)));
+  if (err < 0)
+    return core::Error(fmt::format("{}: cannot close: {}", s.tmpName(), avErrorText(err)));
   std::error_code ec;
   std::filesystem::rename(s.tmp, s.path, ec);
   if (ec) {
-    return core::Error(fmt::format("{}: cannot rename {} onto it: {}", s.path.string(),
-                                   s.tmpName(), ec.message()));
+    return core::Error(fmt::format("{}: cannot rename {} onto it: {}", s.path.string(), s.tmpName(),
+                                   ec.message()));
   }
   s.finished = true;
   return {};
 }
 
-int MovieWriter::width() const { return s_->width; }
-int MovieWriter::height() const { return s_->height; }
-int MovieWriter::encodedWidth() const { return s_->encoded_width; }
-int MovieWriter::encodedHeight() const { return s_->encoded_height; }
-std::string MovieWriter::codecName() const { return s_->codec->codec->name; }
-int64_t MovieWriter::framesPushed() const { return s_->pushed; }
-const std::filesystem::path& MovieWriter::path() const { return s_->path; }
+int MovieWriter::width() const {
+  return s_->width;
+}
+int MovieWriter::height() const {
+  return s_->height;
+}
+int MovieWriter::encodedWidth() const {
+  return s_->encoded_width;
+}
+int MovieWriter::encodedHeight() const {
+  return s_->encoded_height;
+}
+std::string MovieWriter::codecName() const {
+  return s_->codec->codec->name;
+}
+int64_t MovieWriter::framesPushed() const {
+  return s_->pushed;
+}
+const std::filesystem::path& MovieWriter::path() const {
+  return s_->path;
+}
 
 }  // namespace metawall::scanout

@@ -17,7 +17,9 @@
 namespace metawall::scanout {
 namespace {
 
-std::string errnoText(int err) { return std::error_code(err, std::generic_category()).message(); }
+std::string errnoText(int err) {
+  return std::error_code(err, std::generic_category()).message();
+}
 
 // What one libpng write needs. Plain data: it crosses setjmp/longjmp, which must not skip a
 // destructor, so the libpng calls live in writeRows() with no C++ object of their own.
@@ -39,8 +41,7 @@ void onPngError(png_structp png, png_const_charp message) {
 void onPngWarning(png_structp, png_const_charp) {}
 
 bool writeRows(WriteJob* job) {
-  png_structp png =
-      png_create_write_struct(PNG_LIBPNG_VER_STRING, job, onPngError, onPngWarning);
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, job, onPngError, onPngWarning);
   if (png == nullptr) {
     std::snprintf(job->error, sizeof job->error, "out of memory");
     return false;
@@ -77,7 +78,8 @@ bool writeRows(WriteJob* job) {
 }  // namespace
 
 uint32_t Image::pixel(int x, int y) const {
-  const size_t i = (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 4;
+  const size_t i =
+      (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 4;
   return uint32_t{rgba[i]} | uint32_t{rgba[i + 1]} << 8 | uint32_t{rgba[i + 2]} << 16 |
          uint32_t{rgba[i + 3]} << 24;
 }
@@ -89,10 +91,10 @@ core::Status writePngAtomic(const std::filesystem::path& path, int width, int he
     return core::Error(fmt::format("{}: cannot write a {}x{} PNG", path.string(), width, height));
   }
   const size_t row_bytes = static_cast<size_t>(width) * 4;
-  if (stride < row_bytes ||
-      rgba.size() < stride * static_cast<size_t>(height - 1) + row_bytes) {
-    return core::Error(fmt::format("{}: pixel buffer of {} bytes (stride {}) is too small for {}x{}",
-                                   path.string(), rgba.size(), stride, width, height));
+  if (stride < row_bytes || rgba.size() < stride * static_cast<size_t>(height - 1) + row_bytes) {
+    return core::Error(
+        fmt::format("{}: pixel buffer of {} bytes (stride {}) is too small for {}x{}",
+                    path.string(), rgba.size(), stride, width, height));
   }
   std::filesystem::path tmp = path;
   tmp += fmt::format(".tmp-{}", ::getpid());
@@ -102,8 +104,14 @@ core::Status writePngAtomic(const std::filesystem::path& path, int width, int he
   if (file == nullptr) {
     return core::Error(fmt::format("{}: cannot create: {}", tmp_name, errnoText(errno)));
   }
-  WriteJob job{file, width, height, rgba.data(), stride, options.drop_alpha,
-               std::clamp(options.compression_level, 0, 9), {}};
+  WriteJob job{file,
+               width,
+               height,
+               rgba.data(),
+               stride,
+               options.drop_alpha,
+               std::clamp(options.compression_level, 0, 9),
+               {}};
   const bool written = writeRows(&job);
   const bool flushed = std::fflush(file) == 0;
   const int flush_errno = errno;
@@ -133,8 +141,16 @@ core::Result<Image> readPng(const std::filesystem::path& path) {
                              std::istreambuf_iterator<char>());
   if (in.bad()) return core::Error(fmt::format("{}: cannot read: {}", name, errnoText(errno)));
   if (bytes.size() < 8 || png_sig_cmp(bytes.data(), 0, 8) != 0) {
-    return core::Error(fmt::format("{}: not a PNG file (bad signature, {} bytes)", name,
-                                   bytes.size()));
+    return core::Error(
+        fmt::format("{}: not a PNG file (bad signature, {} bytes)", name, bytes.size()));
+  }
+  // libpng decodes a file that lost its IEND chunk without complaint (the pixels are all there),
+  // but such a file was cut short, e.g. copied while it was being written: refuse it.
+  static constexpr uint8_t kIend[8] = {'I', 'E', 'N', 'D', 0xAE, 0x42, 0x60, 0x82};
+  if (std::search(bytes.begin() + 8, bytes.end(), std::begin(kIend), std::end(kIend)) ==
+      bytes.end()) {
+    return core::Error(
+        fmt::format("{}: truncated PNG: no IEND chunk in its {} bytes", name, bytes.size()));
   }
   // libpng's simplified API: every colour type and depth to RGBA8, errors as messages, no
   // setjmp in our code.
@@ -149,8 +165,8 @@ core::Result<Image> readPng(const std::filesystem::path& path) {
   image.format = PNG_FORMAT_RGBA;
   if (image.width > 1u << 15 || image.height > 1u << 15) {
     png_image_free(&image);
-    return core::Error(
-        fmt::format("{}: PNG of {}x{} is larger than 32768x32768", name, image.width, image.height));
+    return core::Error(fmt::format("{}: PNG of {}x{} is larger than 32768x32768", name, image.width,
+                                   image.height));
   }
   Image out;
   out.width = static_cast<int>(image.width);

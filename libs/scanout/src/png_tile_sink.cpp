@@ -10,7 +10,8 @@ namespace metawall::scanout {
 
 std::filesystem::path tileFramePath(const std::filesystem::path& dir, int column, int row,
                                     uint64_t frame) {
-  return dir / "tiles" / fmt::format("c{}_r{}", column, row) / fmt::format("frame_{:05}.png", frame);
+  return dir / "tiles" / fmt::format("c{}_r{}", column, row) /
+         fmt::format("frame_{:05}.png", frame);
 }
 
 PngTileSink::PngTileSink(std::filesystem::path dir) : dir_(std::move(dir)) {}
@@ -26,8 +27,8 @@ core::Status PngTileSink::present(uint64_t frame, std::span<const TileView> tile
     std::error_code ec;
     std::filesystem::create_directories(path.parent_path(), ec);
     if (ec) {
-      return core::Error(
-          fmt::format("{}: cannot create directory: {}", path.parent_path().string(), ec.message()));
+      return core::Error(fmt::format("{}: cannot create directory: {}", path.parent_path().string(),
+                                     ec.message()));
     }
     const auto bytes = view.tile->rgbaBytes();
     const std::span<const uint8_t> rgba(reinterpret_cast<const uint8_t*>(bytes.data()),
@@ -45,6 +46,8 @@ core::Status PngTileSink::finish() {
   return {};
 }
 
-std::string PngTileSink::name() const { return "png:" + dir_.string(); }
+std::string PngTileSink::name() const {
+  return "png:" + dir_.string();
+}
 
 }  // namespace metawall::scanout

@@ -33,7 +33,9 @@ class FirstError {
 
 SinkGroup::SinkGroup(std::vector<std::unique_ptr<Sink>> sinks) : sinks_(std::move(sinks)) {}
 
-void SinkGroup::add(std::unique_ptr<Sink> sink) { sinks_.push_back(std::move(sink)); }
+void SinkGroup::add(std::unique_ptr<Sink> sink) {
+  sinks_.push_back(std::move(sink));
+}
 
 core::Status SinkGroup::present(uint64_t frame, std::span<const TileView> tiles) {
   FirstError errors;

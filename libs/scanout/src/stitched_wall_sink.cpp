@@ -22,8 +22,8 @@ core::Status makeParent(const std::filesystem::path& path) {
 }
 
 core::Status writeCanvas(const std::filesystem::path& path, const WallCanvas& canvas) {
-  return writePngAtomic(path, canvas.width(), canvas.height(), canvas.bytes(),
-                        canvas.strideBytes(), {.drop_alpha = true});
+  return writePngAtomic(path, canvas.width(), canvas.height(), canvas.bytes(), canvas.strideBytes(),
+                        {.drop_alpha = true});
 }
 
 }  // namespace
@@ -58,11 +58,13 @@ core::Status StitchedWallSink::finish() {
   return {};
 }
 
-std::string StitchedWallSink::name() const { return "wall:" + dir_.string(); }
+std::string StitchedWallSink::name() const {
+  return "wall:" + dir_.string();
+}
 
 core::Status StitchedWallSink::stitchFromTileDir(const std::filesystem::path& dir,
-                                                 const wall::WallGeometry& geometry,
-                                                 uint64_t frame, uint32_t bezel_rgb) {
+                                                 const wall::WallGeometry& geometry, uint64_t frame,
+                                                 uint32_t bezel_rgb) {
   if (core::Status valid = wall::validateGeometry(geometry); !valid) {
     return valid.error().context("stitch");
   }

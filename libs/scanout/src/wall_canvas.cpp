@@ -30,7 +30,9 @@ WallCanvas::WallCanvas(const wall::WallGeometry& geometry, wall::Rect region, ui
                  bezel_rgba_);
 }
 
-void WallCanvas::clear() { std::fill(pixels_.begin(), pixels_.end(), bezel_rgba_); }
+void WallCanvas::clear() {
+  std::fill(pixels_.begin(), pixels_.end(), bezel_rgba_);
+}
 
 core::Status WallCanvas::check(int column, int row, int width, int height) const {
   if (column < 0 || column >= geometry_.columns || row < 0 || row >= geometry_.rows) {
@@ -38,8 +40,8 @@ core::Status WallCanvas::check(int column, int row, int width, int height) const
                                    geometry_.columns, geometry_.rows));
   }
   if (width != geometry_.tile_width_px || height != geometry_.tile_height_px) {
-    return core::Error(fmt::format("tile c{}_r{} is {}x{}, the wall's tiles are {}x{}", column,
-                                   row, width, height, geometry_.tile_width_px,
+    return core::Error(fmt::format("tile c{}_r{} is {}x{}, the wall's tiles are {}x{}", column, row,
+                                   width, height, geometry_.tile_width_px,
                                    geometry_.tile_height_px));
   }
   return {};

@@ -73,15 +73,14 @@ core::Result<std::unique_ptr<WindowSink>> WindowSink::open(const wall::WallGeome
     width = std::max(1, static_cast<int>(std::lround(options.region.width * scale)));
     height = std::max(1, static_cast<int>(std::lround(options.region.height * scale)));
   }
-  sdl->window = SDL_CreateWindow(options.title.c_str(), SDL_WINDOWPOS_UNDEFINED,
-                                 SDL_WINDOWPOS_UNDEFINED, width, height,
-                                 SDL_WINDOW_SHOWN | SDL_WINDOW_RESIZABLE);
+  sdl->window =
+      SDL_CreateWindow(options.title.c_str(), SDL_WINDOWPOS_UNDEFINED, SDL_WINDOWPOS_UNDEFINED,
+                       width, height, SDL_WINDOW_SHOWN | SDL_WINDOW_RESIZABLE);
   if (sdl->window == nullptr) {
-    return core::Error(fmt::format("window: cannot create a {}x{} window on {}: {}", width, height,
-                                   SDL_GetCurrentVideoDriver() != nullptr
-                                       ? SDL_GetCurrentVideoDriver()
-                                       : "?",
-                                   SDL_GetError()));
+    return core::Error(
+        fmt::format("window: cannot create a {}x{} window on {}: {}", width, height,
+                    SDL_GetCurrentVideoDriver() != nullptr ? SDL_GetCurrentVideoDriver() : "?",
+                    SDL_GetError()));
   }
   std::unique_ptr<WindowSink> sink(new WindowSink(geometry, std::move(options), std::move(sdl)));
   // SDL reads the canvas in place at each blit: the canvas never reallocates.
@@ -101,9 +100,11 @@ core::Result<std::unique_ptr<WindowSink>> WindowSink::open(const wall::WallGeome
 core::Status WindowSink::redraw() {
   if (closed_ || sdl_->window == nullptr) return {};
   SDL_Surface* screen = SDL_GetWindowSurface(sdl_->window);
-  if (screen == nullptr) return core::Error(fmt::format("{}: SDL_GetWindowSurface: {}", name(), SDL_GetError()));
+  if (screen == nullptr)
+    return core::Error(fmt::format("{}: SDL_GetWindowSurface: {}", name(), SDL_GetError()));
   const int cw = canvas_.width(), ch = canvas_.height();
-  const double scale = std::min(static_cast<double>(screen->w) / cw, static_cast<double>(screen->h) / ch);
+  const double scale =
+      std::min(static_cast<double>(screen->w) / cw, static_cast<double>(screen->h) / ch);
   SDL_Rect dst;
   dst.w = std::max(1, static_cast<int>(std::lround(cw * scale)));
   dst.h = std::max(1, static_cast<int>(std::lround(ch * scale)));
@@ -132,10 +133,15 @@ void WindowSink::pumpEvents() {
       closed_ = true;
     } else if (event.type == SDL_WINDOWEVENT && event.window.windowID == id) {
       switch (event.window.event) {
-        case SDL_WINDOWEVENT_CLOSE: closed_ = true; break;
+        case SDL_WINDOWEVENT_CLOSE:
+          closed_ = true;
+          break;
         case SDL_WINDOWEVENT_EXPOSED:
-        case SDL_WINDOWEVENT_SIZE_CHANGED: redraw_needed = true; break;
-        default: break;
+        case SDL_WINDOWEVENT_SIZE_CHANGED:
+          redraw_needed = true;
+          break;
+        default:
+          break;
       }
     }
   }
@@ -151,6 +157,7 @@ void WindowSink::pumpEvents() {
 }
 
 core::Status WindowSink::present(uint64_t /*frame*/, std::span<const TileView> tiles) {
+  if (finished_) return core::Error(name() + ": present() after finish()");
   pumpEvents();
   if (closed_) return {};
   for (const TileView& view : tiles) {
@@ -169,10 +176,13 @@ core::Status WindowSink::finish() {
   }
   closed_ = true;
   close_reported_ = true;  // closed by the program, not the user
+  finished_ = true;
   return {};
 }
 
-std::string WindowSink::name() const { return "window:" + options_.title; }
+std::string WindowSink::name() const {
+  return "window:" + options_.title;
+}
 
 uint32_t WindowSink::windowId() const {
   return sdl_->window != nullptr ? SDL_GetWindowID(sdl_->window) : 0;

@@ -1,8 +1,8 @@
 // Tests of computeBounds and computeVertexNormals (triangle_mesh.h).
 #include <cmath>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "metawall/mesh/triangle_mesh.h"
 
@@ -19,7 +19,8 @@ TriangleMesh cube() {
   // Quads (a, b, c, d) counter-clockwise from outside.
   const uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
                                 {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
-  for (const auto& q : quads) m.indices.insert(m.indices.end(), {q[0], q[1], q[2], q[0], q[2], q[3]});
+  for (const auto& q : quads)
+    m.indices.insert(m.indices.end(), {q[0], q[1], q[2], q[0], q[2], q[3]});
   return m;
 }
 

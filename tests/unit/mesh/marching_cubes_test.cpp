@@ -10,8 +10,8 @@
 #include <utility>
 #include <vector>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 namespace metawall::mesh {
 namespace {
@@ -19,14 +19,16 @@ namespace {
 // f = r - |p - c| on an n³ grid of spacing h (grid-centred coordinates): inside is high.
 class SphereField final : public ScalarField {
  public:
-  SphereField(int n, float h, float r, glm::vec3 c = glm::vec3(0.0f)) : n_(n), h_(h), r_(r), c_(c) {}
+  SphereField(int n, float h, float r, glm::vec3 c = glm::vec3(0.0f))
+      : n_(n), h_(h), r_(r), c_(c) {}
   glm::ivec3 dims() const override { return glm::ivec3(n_); }
   glm::vec3 spacing() const override { return glm::vec3(h_); }
   void sampleSlice(int z, std::span<float> out) const override {
     const float o = -0.5f * h_ * static_cast<float>(n_ - 1);
     for (int y = 0; y < n_; ++y) {
       for (int x = 0; x < n_; ++x) {
-        const glm::vec3 p(o + h_ * static_cast<float>(x), o + h_ * static_cast<float>(y), o + h_ * static_cast<float>(z));
+        const glm::vec3 p(o + h_ * static_cast<float>(x), o + h_ * static_cast<float>(y),
+                          o + h_ * static_cast<float>(z));
         out[static_cast<size_t>(x + n_ * y)] = r_ - glm::length(p - c_);
       }
     }
@@ -48,7 +50,8 @@ class NoiseField final : public ScalarField {
     for (int z = 0; z < d.z; ++z)
       for (int y = 0; y < d.y; ++y)
         for (int x = 0; x < d.x; ++x) {
-          const bool border = x == 0 || y == 0 || z == 0 || x == d.x - 1 || y == d.y - 1 || z == d.z - 1;
+          const bool border =
+              x == 0 || y == 0 || z == 0 || x == d.x - 1 || y == d.y - 1 || z == d.z - 1;
           v_[static_cast<size_t>(x + d.x * (y + d.y * z))] = border ? 0.0f : u(rng);
         }
   }
@@ -56,7 +59,8 @@ class NoiseField final : public ScalarField {
   glm::vec3 spacing() const override { return glm::vec3(1.0f, 2.0f, 0.5f); }
   void sampleSlice(int z, std::span<float> out) const override {
     const size_t n = static_cast<size_t>(d_.x * d_.y);
-    std::copy_n(v_.begin() + static_cast<std::ptrdiff_t>(n * static_cast<size_t>(z)), n, out.begin());
+    std::copy_n(v_.begin() + static_cast<std::ptrdiff_t>(n * static_cast<size_t>(z)), n,
+                out.begin());
   }
 
  private:
@@ -70,15 +74,18 @@ void expectClosedAndOriented(const TriangleMesh& m) {
   std::map<std::pair<uint32_t, uint32_t>, int> directed;
   for (size_t t = 0; t < m.indices.size(); t += 3) {
     for (int k = 0; k < 3; ++k) {
-      const uint32_t a = m.indices[t + static_cast<size_t>(k)], b = m.indices[t + static_cast<size_t>((k + 1) % 3)];
+      const uint32_t a = m.indices[t + static_cast<size_t>(k)],
+                     b = m.indices[t + static_cast<size_t>((k + 1) % 3)];
       ASSERT_NE(a, b);
       ++directed[{a, b}];
     }
   }
   for (const auto& [edge, count] : directed) {
-    ASSERT_EQ(count, 1) << "edge " << edge.first << "-" << edge.second << " used " << count << " times one way";
+    ASSERT_EQ(count, 1) << "edge " << edge.first << "-" << edge.second << " used " << count
+                        << " times one way";
     const auto back = directed.find({edge.second, edge.first});
-    ASSERT_TRUE(back != directed.end()) << "edge " << edge.first << "-" << edge.second << " is a border";
+    ASSERT_TRUE(back != directed.end())
+        << "edge " << edge.first << "-" << edge.second << " is a border";
   }
 }
 
@@ -91,8 +98,10 @@ void expectValid(const TriangleMesh& m) {
   }
   for (size_t i = 0; i < used.size(); ++i) ASSERT_TRUE(used[i]) << "vertex " << i << " unused";
   for (size_t t = 0; t < m.indices.size(); t += 3) {
-    const glm::vec3 a = m.positions[m.indices[t]], b = m.positions[m.indices[t + 1]], c = m.positions[m.indices[t + 2]];
-    ASSERT_GT(glm::length(glm::cross(b - a, c - a)), 0.0f) << "triangle " << t / 3 << " has zero area";
+    const glm::vec3 a = m.positions[m.indices[t]], b = m.positions[m.indices[t + 1]],
+                    c = m.positions[m.indices[t + 2]];
+    ASSERT_GT(glm::length(glm::cross(b - a, c - a)), 0.0f)
+        << "triangle " << t / 3 << " has zero area";
   }
 }
 
@@ -102,7 +111,8 @@ TEST(MarchingCubes, SphereIsClosedWelded) {
   expectValid(*m);
   expectClosedAndOriented(*m);
   // A closed genus-0 surface: V - E + F = 2, with E = 3F/2.
-  EXPECT_EQ(static_cast<int64_t>(m->vertexCount()) - static_cast<int64_t>(m->triangleCount()) / 2, 2);
+  EXPECT_EQ(static_cast<int64_t>(m->vertexCount()) - static_cast<int64_t>(m->triangleCount()) / 2,
+            2);
 }
 
 TEST(MarchingCubes, SphereAreaIsCloseToFourPiRSquared) {
@@ -127,7 +137,8 @@ TEST(MarchingCubes, NormalsPointTowardsDecreasingField) {
   for (size_t t = 0; t < m->indices.size(); t += 3) {
     const glm::vec3 a = m->positions[m->indices[t]], b = m->positions[m->indices[t + 1]],
                     cc = m->positions[m->indices[t + 2]];
-    ASSERT_GT(glm::dot(glm::cross(b - a, cc - a), (a + b + cc) / 3.0f - c), 0.0f) << "triangle " << t / 3;
+    ASSERT_GT(glm::dot(glm::cross(b - a, cc - a), (a + b + cc) / 3.0f - c), 0.0f)
+        << "triangle " << t / 3;
   }
   computeVertexNormals(*m);
   for (size_t i = 0; i < m->vertexCount(); ++i) {
@@ -148,7 +159,8 @@ TEST(MarchingCubes, PositionsAreCentredModelUnits) {
 TEST(MarchingCubes, OutputIsIdenticalForEveryThreadCount) {
   const SphereField sphere(45, 0.1f, 1.7f, glm::vec3(0.11f, 0.05f, -0.2f));
   const NoiseField noise({23, 17, 41}, 3);
-  for (const ScalarField* f : {static_cast<const ScalarField*>(&sphere), static_cast<const ScalarField*>(&noise)}) {
+  for (const ScalarField* f :
+       {static_cast<const ScalarField*>(&sphere), static_cast<const ScalarField*>(&noise)}) {
     const float iso = f == &sphere ? 0.0f : 0.5f;
     const auto one = extractIsosurface(*f, iso, 1);
     ASSERT_TRUE(one.ok());
@@ -206,13 +218,16 @@ TEST(MarchingCubes, ReportsAnEmptySurfaceWithTheFieldRange) {
 }
 
 TEST(MarchingCubes, RefusesTooSmallGridsAndNonFiniteIso) {
-  EXPECT_FALSE(extractIsosurface(Volume({1, 4, 4}, glm::vec3(1.0f), std::vector<float>(16, 1.0f)), 0.5f, 1).ok());
+  EXPECT_FALSE(
+      extractIsosurface(Volume({1, 4, 4}, glm::vec3(1.0f), std::vector<float>(16, 1.0f)), 0.5f, 1)
+          .ok());
   EXPECT_FALSE(extractIsosurface(SphereField(8, 1.0f, 2.0f), std::nanf(""), 1).ok());
 }
 
 TEST(MarchingCubes, ReportsMonotonicProgressEndingAtOne) {
   std::vector<double> seen;
-  const auto m = extractIsosurface(SphereField(60, 0.05f, 1.0f), 0.0f, 2, [&](double f) { seen.push_back(f); });
+  const auto m = extractIsosurface(SphereField(60, 0.05f, 1.0f), 0.0f, 2,
+                                   [&](double f) { seen.push_back(f); });
   ASSERT_TRUE(m.ok());
   ASSERT_FALSE(seen.empty());
   EXPECT_EQ(seen.back(), 1.0);

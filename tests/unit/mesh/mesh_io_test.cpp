@@ -16,8 +16,8 @@
 #include <vector>
 
 #include <fmt/format.h>
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 namespace metawall::mesh {
 namespace {
@@ -49,10 +49,12 @@ std::string write(const std::string& path, const std::string& bytes) {
 }
 
 // The unit cube: vertex i is (i&1, i>>1&1, i>>2&1); six quads counter-clockwise from outside.
-constexpr int kQuads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+constexpr int kQuads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                              {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
 
 glm::vec3 corner(int i) {
-  return glm::vec3(static_cast<float>(i & 1), static_cast<float>((i >> 1) & 1), static_cast<float>((i >> 2) & 1));
+  return glm::vec3(static_cast<float>(i & 1), static_cast<float>((i >> 1) & 1),
+                   static_cast<float>((i >> 2) & 1));
 }
 
 std::vector<std::array<int, 3>> cubeTriangles() {
@@ -72,7 +74,8 @@ std::string cubeOff() {
     s += fmt::format("{} {} {}\n", p.x, p.y, p.z);
   }
   for (int f = 0; f < 6; ++f) {
-    s += fmt::format("4 {} {} {} {}{}", kQuads[f][0], kQuads[f][1], kQuads[f][2], kQuads[f][3], f < 5 ? "\n" : "");
+    s += fmt::format("4 {} {} {} {}{}", kQuads[f][0], kQuads[f][1], kQuads[f][2], kQuads[f][3],
+                     f < 5 ? "\n" : "");
   }
   return s;
 }
@@ -87,7 +90,8 @@ std::string cubePlyAscii() {
   }
   const auto tris = cubeTriangles();
   for (size_t t = 0; t < tris.size(); ++t) {
-    s += fmt::format("3 {} {} {}{}", tris[t][0], tris[t][1], tris[t][2], t + 1 < tris.size() ? "\n" : "");
+    s += fmt::format("3 {} {} {}{}", tris[t][0], tris[t][1], tris[t][2],
+                     t + 1 < tris.size() ? "\n" : "");
   }
   return s;
 }
@@ -127,7 +131,8 @@ std::string cubeObj() {
   s += "vt 0 0\nvn 0 0 1\n";
   for (int f = 0; f < 6; ++f) {
     // Mix the reference forms: v, v/vt, v//vn, v/vt/vn.
-    s += fmt::format("f {} {}/1 {}//1 {}/1/1\n", kQuads[f][0] + 1, kQuads[f][1] + 1, kQuads[f][2] + 1, kQuads[f][3] + 1);
+    s += fmt::format("f {} {}/1 {}//1 {}/1/1\n", kQuads[f][0] + 1, kQuads[f][1] + 1,
+                     kQuads[f][2] + 1, kQuads[f][3] + 1);
   }
   return s;
 }
@@ -189,7 +194,8 @@ void expectCube(const core::Result<TriangleMesh>& m) {
   EXPECT_EQ(b.max, glm::vec3(1.0f));
 }
 
-void expectRefusedNaming(const core::Result<TriangleMesh>& m, const std::string& path, const std::string& what = "") {
+void expectRefusedNaming(const core::Result<TriangleMesh>& m, const std::string& path,
+                         const std::string& what = "") {
   ASSERT_FALSE(m.ok()) << path << " was accepted";
   EXPECT_NE(m.error().message().find(path), std::string::npos) << m.error().message();
   if (!what.empty()) {
@@ -230,14 +236,16 @@ TEST(MeshIo, ExtensionIsCaseInsensitive) {
 }
 
 // Every prefix of the file, except the ones that only drop trailing whitespace.
-void expectEveryPrefixRefused(const TempDir& dir, const std::string& name, const std::string& bytes) {
+void expectEveryPrefixRefused(const TempDir& dir, const std::string& name,
+                              const std::string& bytes) {
   size_t end = bytes.size();
   while (end > 0 && std::isspace(static_cast<unsigned char>(bytes[end - 1]))) --end;
   const std::string path = dir.file(name);
   for (size_t n = 0; n < end; ++n) {
     write(path, bytes.substr(0, n));
     const auto m = readMeshFile(path);
-    ASSERT_FALSE(m.ok()) << name << " cut to " << n << " of " << bytes.size() << " bytes was accepted";
+    ASSERT_FALSE(m.ok()) << name << " cut to " << n << " of " << bytes.size()
+                         << " bytes was accepted";
     ASSERT_NE(m.error().message().find(path), std::string::npos) << m.error().message();
   }
 }
@@ -298,9 +306,11 @@ TEST(MeshIo, RefusesGarbageOfEveryExtension) {
 
 TEST(MeshIo, RefusesNonFiniteCoordinates) {
   TempDir dir;
-  const std::string nan_path = write(dir.file("nan.ply"), cubePlyBinary(false, std::numeric_limits<float>::quiet_NaN(), 5));
+  const std::string nan_path =
+      write(dir.file("nan.ply"), cubePlyBinary(false, std::numeric_limits<float>::quiet_NaN(), 5));
   expectRefusedNaming(readMeshFile(nan_path), nan_path, "vertex 5 has a non-finite coordinate");
-  const std::string inf_path = write(dir.file("inf.ply"), cubePlyBinary(true, std::numeric_limits<float>::infinity(), 2));
+  const std::string inf_path =
+      write(dir.file("inf.ply"), cubePlyBinary(true, std::numeric_limits<float>::infinity(), 2));
   expectRefusedNaming(readMeshFile(inf_path), inf_path, "vertex 2 has a non-finite coordinate");
   std::string off = cubeOff();
   off.replace(off.find("1 0 0\n"), 5, "1 nan 0");
@@ -333,11 +343,15 @@ TEST(MeshIo, RefusesIndicesOutOfRange) {
 
 TEST(MeshIo, RefusesOffThatOpenMeshWouldMisread) {
   TempDir dir;
-  const std::string comment = write(dir.file("comment.off"), "OFF\n# made by hand\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  const std::string comment =
+      write(dir.file("comment.off"), "OFF\n# made by hand\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
   expectRefusedNaming(readMeshFile(comment), comment, "comments are not supported");
-  const std::string inline_counts = write(dir.file("inline.off"), "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
-  expectRefusedNaming(readMeshFile(inline_counts), inline_counts, "counts must be on the line after");
-  const std::string colours = write(dir.file("colours.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n");
+  const std::string inline_counts =
+      write(dir.file("inline.off"), "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  expectRefusedNaming(readMeshFile(inline_counts), inline_counts,
+                      "counts must be on the line after");
+  const std::string colours =
+      write(dir.file("colours.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n");
   expectRefusedNaming(readMeshFile(colours), colours, "COFF");
 }
 
@@ -352,7 +366,8 @@ TEST(MeshIo, RefusesOffWithFewerFacesThanDeclared) {
 TEST(MeshIo, WritesPlyAndOffThatReadBack) {
   TempDir dir;
   TriangleMesh cube;
-  for (int i = 0; i < 8; ++i) cube.positions.push_back(corner(i) * 0.1f + glm::vec3(1e-3f, -2.5f, 7.0f));
+  for (int i = 0; i < 8; ++i)
+    cube.positions.push_back(corner(i) * 0.1f + glm::vec3(1e-3f, -2.5f, 7.0f));
   for (const auto& t : cubeTriangles()) {
     for (int v : t) cube.indices.push_back(static_cast<uint32_t>(v));
   }

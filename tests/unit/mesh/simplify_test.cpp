@@ -6,8 +6,8 @@
 #include <random>
 #include <vector>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "metawall/mesh/synthetic.h"
 
@@ -31,7 +31,8 @@ void expectValidCompactWithNormals(const TriangleMesh& m) {
     ASSERT_LT(v, m.vertexCount());
     used[v] = true;
   }
-  for (size_t i = 0; i < used.size(); ++i) ASSERT_TRUE(used[i]) << "vertex " << i << " is unreferenced";
+  for (size_t i = 0; i < used.size(); ++i)
+    ASSERT_TRUE(used[i]) << "vertex " << i << " is unreferenced";
   for (const glm::vec3& n : m.normals) ASSERT_NEAR(glm::length(n), 1.0f, 1e-4f);
 }
 
@@ -64,7 +65,8 @@ INSTANTIATE_TEST_SUITE_P(BothAtHalfAndTenth, SimplifyTo,
                                            std::pair{Simplifier::kOpenMesh, 0.1}),
                          [](const auto& p) {
                            return std::string(simplifierName(p.param.first)) +
-                                  std::to_string(static_cast<int>(p.param.second * 100)) + "percent";
+                                  std::to_string(static_cast<int>(p.param.second * 100)) +
+                                  "percent";
                          });
 
 TEST(SimplifyTo, IsDeterministic) {
@@ -79,7 +81,8 @@ TEST(SimplifyTo, IsDeterministic) {
 
 TEST(SimplifyTo, ATargetAtOrAboveTheCountReturnsTheInput) {
   const TriangleMesh& in = bones();
-  for (uint64_t target : {static_cast<uint64_t>(in.triangleCount()), static_cast<uint64_t>(in.triangleCount()) * 2}) {
+  for (uint64_t target :
+       {static_cast<uint64_t>(in.triangleCount()), static_cast<uint64_t>(in.triangleCount()) * 2}) {
     const auto out = simplifyTo(in, target, Simplifier::kMeshoptimizer);
     ASSERT_TRUE(out.ok());
     EXPECT_EQ(out->positions, in.positions);

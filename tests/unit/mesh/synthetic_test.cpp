@@ -47,7 +47,9 @@ INSTANTIATE_TEST_SUITE_P(Sizes, SyntheticSize,
                                            std::pair<std::string, uint64_t>{"skeleton", 200'000},
                                            std::pair<std::string, uint64_t>{"engine", 20'000},
                                            std::pair<std::string, uint64_t>{"engine", 200'000}),
-                         [](const auto& p) { return p.param.first + std::to_string(p.param.second); });
+                         [](const auto& p) {
+                           return p.param.first + std::to_string(p.param.second);
+                         });
 
 TEST(Synthetic, IsDeterministicAcrossRunsAndThreadCounts) {
   for (const std::string name : {"skeleton", "engine"}) {
@@ -66,11 +68,13 @@ TEST(Synthetic, SurfacesAreClosed) {
     std::map<std::pair<uint32_t, uint32_t>, int> edges;
     for (size_t t = 0; t < m->indices.size(); t += 3) {
       for (int k = 0; k < 3; ++k) {
-        const uint32_t a = m->indices[t + static_cast<size_t>(k)], b = m->indices[t + static_cast<size_t>((k + 1) % 3)];
+        const uint32_t a = m->indices[t + static_cast<size_t>(k)],
+                       b = m->indices[t + static_cast<size_t>((k + 1) % 3)];
         ++edges[{std::min(a, b), std::max(a, b)}];
       }
     }
-    for (const auto& [e, n] : edges) ASSERT_EQ(n, 2) << name << ": edge " << e.first << "-" << e.second;
+    for (const auto& [e, n] : edges)
+      ASSERT_EQ(n, 2) << name << ": edge " << e.first << "-" << e.second;
   }
 }
 

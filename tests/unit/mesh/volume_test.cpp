@@ -118,8 +118,10 @@ TEST(VoxelType, ParsesTheThreeNames) {
 
 TEST(RawVolume, RoundTripsEveryVoxelType) {
   TempDir dir;
-  expectRamp(readRawVolume(write(dir.file("v.u8"), bytesOf(rampAs<uint8_t>())), {4, 3, 2}, VoxelType::kU8));
-  expectRamp(readRawVolume(write(dir.file("v.u16"), bytesOf(rampAs<uint16_t>())), {4, 3, 2}, VoxelType::kU16));
+  expectRamp(readRawVolume(write(dir.file("v.u8"), bytesOf(rampAs<uint8_t>())), {4, 3, 2},
+                           VoxelType::kU8));
+  expectRamp(readRawVolume(write(dir.file("v.u16"), bytesOf(rampAs<uint16_t>())), {4, 3, 2},
+                           VoxelType::kU16));
   expectRamp(readRawVolume(write(dir.file("v.f32"), bytesOf(ramp())), {4, 3, 2}, VoxelType::kF32));
 }
 
@@ -137,7 +139,8 @@ TEST(RawVolume, RefusesDimsBelowOneAndMissingFiles) {
   const std::string path = write(dir.file("v.raw"), std::string(8, '\0'));
   expectError(readRawVolume(path, {0, 2, 4}, VoxelType::kU8), "must all be >= 1");
   expectError(readRawVolume(path, {-2, -2, 2}, VoxelType::kU8), "must all be >= 1");
-  expectError(readRawVolume(dir.file("absent.raw"), {2, 2, 2}, VoxelType::kU8), "absent.raw: cannot open");
+  expectError(readRawVolume(dir.file("absent.raw"), {2, 2, 2}, VoxelType::kU8),
+              "absent.raw: cannot open");
 }
 
 TEST(RawVolume, RefusesNonFiniteFloats) {
@@ -151,44 +154,54 @@ TEST(RawVolume, RefusesNonFiniteFloats) {
   expectError(readRawVolume(path, {4, 3, 2}, VoxelType::kF32), "is infinite");
 }
 
-std::string header(const std::string& fields) { return "NRRD0004\n# test\n" + fields; }
+std::string header(const std::string& fields) {
+  return "NRRD0004\n# test\n" + fields;
+}
 
 TEST(Nrrd, ReadsInlineRaw) {
   TempDir dir;
-  const std::string h = header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: raw\nspacings: 0.5 0.5 2\n\n");
-  expectRamp(readNrrd(write(dir.file("v.nrrd"), h + bytesOf(rampAs<uint8_t>()))), {0.5f, 0.5f, 2.0f});
+  const std::string h =
+      header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: raw\nspacings: 0.5 0.5 2\n\n");
+  expectRamp(readNrrd(write(dir.file("v.nrrd"), h + bytesOf(rampAs<uint8_t>()))),
+             {0.5f, 0.5f, 2.0f});
 }
 
 TEST(Nrrd, ReadsInlineGzipOfBothByteOrders) {
   TempDir dir;
   for (bool big : {false, true}) {
-    const std::string h = header(fmt::format(
-        "type: unsigned short\ndimension: 3\nsizes: 4 3 2\nendian: {}\nencoding: gzip\n"
-        "space directions: (0.25,0,0) (0,0.5,0) (0,0,3)\nspace: left-posterior-superior\nkinds: domain domain domain\n"
-        "meta:=anything\n\n",
-        big ? "big" : "little"));
-    expectRamp(readNrrd(write(dir.file("v.nrrd"), h + gzip(bytesOf(rampAs<uint16_t>(), big)))), {0.25f, 0.5f, 3.0f});
+    const std::string h = header(
+        fmt::format("type: unsigned short\ndimension: 3\nsizes: 4 3 2\nendian: {}\nencoding: gzip\n"
+                    "space directions: (0.25,0,0) (0,0.5,0) (0,0,3)\nspace: "
+                    "left-posterior-superior\nkinds: domain domain domain\n"
+                    "meta:=anything\n\n",
+                    big ? "big" : "little"));
+    expectRamp(readNrrd(write(dir.file("v.nrrd"), h + gzip(bytesOf(rampAs<uint16_t>(), big)))),
+               {0.25f, 0.5f, 3.0f});
   }
 }
 
 TEST(Nrrd, ReadsDetachedRawAndGzipData) {
   TempDir dir;
   write(dir.file("v.raw"), bytesOf(ramp()));
-  expectRamp(readNrrd(write(dir.file("v.nhdr"),
-                            header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\nencoding: raw\ndata file: v.raw\n"))));
+  expectRamp(
+      readNrrd(write(dir.file("v.nhdr"), header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: "
+                                                "little\nencoding: raw\ndata file: v.raw\n"))));
   write(dir.file("v.raw.gz"), gzip(bytesOf(rampAs<int16_t>())));
-  expectRamp(readNrrd(write(dir.file("g.nhdr"),
-                            header("type: short\ndimension: 3\nsizes: 4 3 2\nendian: little\nencoding: gz\ndatafile: v.raw.gz\n"))));
+  expectRamp(
+      readNrrd(write(dir.file("g.nhdr"), header("type: short\ndimension: 3\nsizes: 4 3 2\nendian: "
+                                                "little\nencoding: gz\ndatafile: v.raw.gz\n"))));
 }
 
 TEST(Nrrd, HonoursByteSkipAndLineSkip) {
   TempDir dir;
   write(dir.file("skip.raw"), "line one\nline two\nXYZ" + bytesOf(rampAs<uint8_t>()));
-  expectRamp(readNrrd(write(dir.file("a.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
-                                                        "line skip: 2\nbyte skip: 3\ndata file: skip.raw\n"))));
+  expectRamp(readNrrd(
+      write(dir.file("a.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
+                                       "line skip: 2\nbyte skip: 3\ndata file: skip.raw\n"))));
   write(dir.file("tail.raw"), "any header of any length" + bytesOf(rampAs<uint8_t>()));
-  expectRamp(readNrrd(write(dir.file("b.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
-                                                        "byte skip: -1\ndata file: tail.raw\n"))));
+  expectRamp(readNrrd(
+      write(dir.file("b.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
+                                       "byte skip: -1\ndata file: tail.raw\n"))));
 }
 
 TEST(Nrrd, RefusesBadHeadersWithTheLine) {
@@ -201,20 +214,27 @@ TEST(Nrrd, RefusesBadHeadersWithTheLine) {
   const std::vector<Case> cases = {
       {"P5\n4 3\n255\n", "not a NRRD file"},
       {"NRRD0009\n", "not a NRRD file"},
-      {header("type: double\ndimension: 3\nsizes: 4 3 2\n\n"), ":3: type 'double' is not supported"},
-      {header("type: uchar\ndimension: 4\nsizes: 4 3 2 1\n\n"), ":4: dimension '4' is not supported"},
+      {header("type: double\ndimension: 3\nsizes: 4 3 2\n\n"),
+       ":3: type 'double' is not supported"},
+      {header("type: uchar\ndimension: 4\nsizes: 4 3 2 1\n\n"),
+       ":4: dimension '4' is not supported"},
       {header("type: uchar\ndimension: 3\nsizes: 4 3\n\n"), ":5: sizes '4 3' must be 3 numbers"},
       {header("type: uchar\ndimension: 3\nsizes: 4 0 2\n\n"), "positive integers"},
-      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: bzip2\n\n"), ":6: encoding 'bzip2' is not supported (raw, gzip)"},
+      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: bzip2\n\n"),
+       ":6: encoding 'bzip2' is not supported (raw, gzip)"},
       {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nendian: middle\n\n"), "endian 'middle'"},
       {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nspacings: 1 -1 1\n\n"), "positive number"},
-      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nspace directions: (1,0,0) none (0,0,1)\n\n"), "'none'"},
-      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nfrobnicate: yes\n\n"), ":6: field 'frobnicate' is not supported"},
+      {header(
+           "type: uchar\ndimension: 3\nsizes: 4 3 2\nspace directions: (1,0,0) none (0,0,1)\n\n"),
+       "'none'"},
+      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nfrobnicate: yes\n\n"),
+       ":6: field 'frobnicate' is not supported"},
       {header("type: uchar\ndimension: 3\nsizes: 4 3 2\ndata file: LIST\n\n"), "no LIST"},
       {header("dimension: 3\nsizes: 4 3 2\n\n"), "no 'type' field"},
       {header("type: uchar\ndimension: 3\n\n"), "no 'sizes' field"},
       {header("type: ushort\ndimension: 3\nsizes: 4 3 2\n\n"), "no 'endian' field"},
-      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nthis line has no colon\n\n"), "not a 'field: value' line"},
+      {header("type: uchar\ndimension: 3\nsizes: 4 3 2\nthis line has no colon\n\n"),
+       "not a 'field: value' line"},
   };
   for (const auto& c : cases) {
     const std::string path = write(dir.file("bad.nrrd"), c.text + data);
@@ -243,9 +263,10 @@ TEST(Nrrd, RefusesTruncatedAndOverlongData) {
   std::string corrupt = packed;
   corrupt[12] = static_cast<char>(corrupt[12] ^ 0x5a);
   EXPECT_FALSE(readNrrd(write(dir.file("bad.nrrd"), gz + corrupt)).ok());
-  expectError(readNrrd(write(dir.file("missing.nhdr"),
-                             header("type: uchar\ndimension: 3\nsizes: 4 3 2\ndata file: nowhere.raw\n"))),
-              "nowhere.raw: cannot open");
+  expectError(
+      readNrrd(write(dir.file("missing.nhdr"),
+                     header("type: uchar\ndimension: 3\nsizes: 4 3 2\ndata file: nowhere.raw\n"))),
+      "nowhere.raw: cannot open");
 }
 
 TEST(Nrrd, RefusesNonFiniteFloats) {
@@ -253,7 +274,8 @@ TEST(Nrrd, RefusesNonFiniteFloats) {
   auto v = ramp();
   v[5] = -std::numeric_limits<float>::infinity();
   const std::string path =
-      write(dir.file("inf.nrrd"), header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\n\n") + bytesOf(v));
+      write(dir.file("inf.nrrd"),
+            header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\n\n") + bytesOf(v));
   expectError(readNrrd(path), "voxel (1,1,0) is infinite");
 }
 

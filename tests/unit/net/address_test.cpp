@@ -29,8 +29,8 @@ TEST(Address, ParsesTcpUnixAndBareHostPort) {
 }
 
 TEST(Address, RejectsMalformedAddressesWithTheirText) {
-  for (const char* bad : {"", "tcp:", "tcp:host", "host:", "host:65536", "unix:", ":80",
-                          "[::1:80", "tcp:1.2.3.4:-1"}) {
+  for (const char* bad : {"", "tcp:", "tcp:host", "host:", "host:65536", "unix:", ":80", "[::1:80",
+                          "tcp:1.2.3.4:-1"}) {
     auto parsed = parseAddress(bad);
     EXPECT_FALSE(parsed) << bad;
     if (!parsed) {
@@ -58,7 +58,9 @@ TEST(Address, ResolvesLocalhostToIpv4Loopback) {
 }
 
 // (No test of an unknown name: it would ask DNS, whose speed the test machine does not promise.)
-TEST(Address, RejectsEmptyHost) { EXPECT_FALSE(resolveHost("", 5)); }
+TEST(Address, RejectsEmptyHost) {
+  EXPECT_FALSE(resolveHost("", 5));
+}
 
 TEST(Address, RejectsUnixPathLongerThanSunPath) {
   EXPECT_TRUE(unixSocketAddress("/tmp/x.sock"));

@@ -22,23 +22,24 @@ class QueryServerThread {
     auto ready = bound.get_future();
     thread_ = std::thread([this, address, bound = std::move(bound)]() mutable {
       std::vector<std::unique_ptr<FramedConnection>> connections;
-      auto listener = FramedListener::listen(loop_, address, [&](std::unique_ptr<FramedConnection> c) {
-        FramedConnection* raw = c.get();
-        FramedCallbacks cbs;
-        cbs.on_message = [raw](std::span<const std::byte> bytes) {
-          v1::QueryRequest request;
-          if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
-            raw->close("bad request");
-            return;
-          }
-          if (request.query_case() != v1::QueryRequest::kSnapshotFrame) return;  // silence
-          v1::QueryResponse response;
-          response.mutable_snapshot()->set_frame(request.snapshot_frame());
-          raw->send(response);
-        };
-        raw->setCallbacks(std::move(cbs));
-        connections.push_back(std::move(c));
-      });
+      auto listener =
+          FramedListener::listen(loop_, address, [&](std::unique_ptr<FramedConnection> c) {
+            FramedConnection* raw = c.get();
+            FramedCallbacks cbs;
+            cbs.on_message = [raw](std::span<const std::byte> bytes) {
+              v1::QueryRequest request;
+              if (!request.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+                raw->close("bad request");
+                return;
+              }
+              if (request.query_case() != v1::QueryRequest::kSnapshotFrame) return;  // silence
+              v1::QueryResponse response;
+              response.mutable_snapshot()->set_frame(request.snapshot_frame());
+              raw->send(response);
+            };
+            raw->setCallbacks(std::move(cbs));
+            connections.push_back(std::move(c));
+          });
       if (!listener) {
         bound.set_value("");
         return;

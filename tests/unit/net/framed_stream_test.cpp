@@ -148,7 +148,8 @@ TEST(FramedStream, DeliversTenMebibyteMessageSplitAcrossReads) {
   const auto big = fragment(7, 10u << 20);
   ASSERT_TRUE(client.connection->send(big));
   ASSERT_TRUE(client.connection->send(grant(8)));  // right behind it
-  EXPECT_TRUE(runUntil(loop, [&] { return client.received.size() == 2; }, 4000ms));
+  EXPECT_TRUE(runUntil(
+      loop, [&] { return client.received.size() == 2; }, 4000ms));
   ASSERT_EQ(client.received.size(), 2u);
   EXPECT_EQ(client.received[0].fragment().runs(0).rgba(), big.fragment().runs(0).rgba());
   EXPECT_EQ(client.received[1].grant().frame(), 8u);
@@ -215,20 +216,19 @@ TEST(FramedStream, CallerClosesStreamWhosePayloadDoesNotParse) {
   EventLoop loop;
   std::unique_ptr<FramedConnection> accepted;
   int bad = 0;
-  auto listener = FramedListener::listen(loop, "tcp:127.0.0.1:0",
-                                         [&](std::unique_ptr<FramedConnection> c) {
-                                           accepted = std::move(c);
-                                           FramedCallbacks cbs;
-                                           cbs.on_message = [&](std::span<const std::byte> b) {
-                                             v1::StreamMessage m;
-                                             if (!m.ParseFromArray(b.data(),
-                                                                   static_cast<int>(b.size()))) {
-                                               ++bad;
-                                               accepted->close("bad message");
-                                             }
-                                           };
-                                           accepted->setCallbacks(std::move(cbs));
-                                         });
+  auto listener =
+      FramedListener::listen(loop, "tcp:127.0.0.1:0", [&](std::unique_ptr<FramedConnection> c) {
+        accepted = std::move(c);
+        FramedCallbacks cbs;
+        cbs.on_message = [&](std::span<const std::byte> b) {
+          v1::StreamMessage m;
+          if (!m.ParseFromArray(b.data(), static_cast<int>(b.size()))) {
+            ++bad;
+            accepted->close("bad message");
+          }
+        };
+        accepted->setCallbacks(std::move(cbs));
+      });
   ASSERT_TRUE(listener);
   const int fd = rawConnect((*listener)->localPort());
   const uint8_t frame[] = {3, 0, 0, 0, 0xff, 0xff, 0xff};  // a valid prefix, invalid protobuf
@@ -361,21 +361,23 @@ TEST(FramedStream, BackpressureAccountsPendingBytesAndReportsDrain) {
   ASSERT_TRUE(runUntil(loop, [&] { return connected && !server.connections.empty(); }));
   server.connections[0]->pauseReading();  // the compositor stops reading
 
-  // Queue until the backlog stays above the mark although the kernel buffers take their share.
+  // Queue until the backlog is above the mark although the kernel buffers take their share,
+  // then some more, as the kernel may still grow its buffers a little.
   const auto chunk = fragment(1, 1u << 20);
   const size_t frame_bytes = chunk.ByteSizeLong() + kFrameHeaderBytes;
   int sent = 0;
-  for (; sent < 64 && !client.aboveHighWater(); ++sent) {
+  int extra = 4;
+  for (; sent < 64 && extra > 0; ++sent) {
     ASSERT_TRUE(client.send(chunk));
     loop.runFor(2ms);  // let it write what the socket takes
+    if (client.aboveHighWater()) --extra;
   }
   ASSERT_TRUE(client.aboveHighWater()) << "the kernel took everything";
   EXPECT_GT(client.pendingBytes(), options.high_water_bytes);
   EXPECT_LE(client.pendingBytes(), static_cast<size_t>(sent) * frame_bytes);
   EXPECT_EQ(client.stats().bytes_sent, static_cast<uint64_t>(sent) * frame_bytes);
-  const size_t before = client.pendingBytes();
-  loop.runFor(20ms);
-  EXPECT_EQ(client.pendingBytes(), before) << "nobody reads, so nothing moves";
+  loop.runFor(30ms);
+  EXPECT_TRUE(client.aboveHighWater()) << "nobody reads, so the backlog stays";
   EXPECT_FALSE(drained);
 
   server.connections[0]->resumeReading();
@@ -436,7 +438,9 @@ TEST(FramedStream, ReconnectorReconnectsAfterListenerRestartsOnSamePort) {
     self->send(grant(100 + connected));  // e.g. Hello after every (re)connect
   };
   cbs.on_closed = [&](const std::string& reason) { lost.push_back(reason); };
-  cbs.on_message = [&](std::span<const std::byte> b) { echoed.push_back(parse(b).grant().frame()); };
+  cbs.on_message = [&](std::span<const std::byte> b) {
+    echoed.push_back(parse(b).grant().frame());
+  };
   auto r = Reconnector::create(loop, address, std::move(cbs));
   ASSERT_TRUE(r) << r.error().message();
   self = r->get();
@@ -453,7 +457,8 @@ TEST(FramedStream, ReconnectorReconnectsAfterListenerRestartsOnSamePort) {
   server = std::make_unique<Server>(loop);  // restarted on the same port
   server->echo = true;
   ASSERT_TRUE(server->listen(address)) << address;
-  EXPECT_TRUE(runUntil(loop, [&] { return echoed.size() == 2; }, 4000ms));
+  EXPECT_TRUE(runUntil(
+      loop, [&] { return echoed.size() == 2; }, 4000ms));
   EXPECT_EQ(connected, 2);
   EXPECT_EQ((*r)->connects(), 2u);
   EXPECT_EQ(echoed, (std::vector<uint64_t>{101, 102}));

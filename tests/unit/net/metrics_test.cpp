@@ -25,8 +25,8 @@ TEST(Metrics, RendersPrometheusTextFormatExactly) {
   registry.gauge("stated_devices_active", "Devices heard from recently.").set(3);
   registry.gauge("compositord_skew_ms", "Swap skew.").set(-0.25);
   registry.gaugeFunction("renderd_pending_bytes", "Unsent bytes.", [] { return 4096.0; });
-  auto& latency = registry.histogram("stated_ingest_latency_us", "Send to accept, in us.",
-                                     {100, 1000, 10000});
+  auto& latency =
+      registry.histogram("stated_ingest_latency_us", "Send to accept, in us.", {100, 1000, 10000});
   latency.observe(50);
   latency.observe(100);  // le is inclusive
   latency.observe(500);

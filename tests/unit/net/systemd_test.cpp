@@ -83,7 +83,8 @@ TEST(Systemd, WatchdogPingsAtHalfTheIntervalOnlyWhileFramesProgress) {
   ASSERT_TRUE(pinger.enabled());
   EXPECT_EQ(pinger.watchdogTimeout(), 100ms);
   const int64_t start = nowUs();
-  EXPECT_TRUE(testing::runUntil(loop, [&] { return pings.size() >= 3; }, 2000ms));
+  EXPECT_TRUE(testing::runUntil(
+      loop, [&] { return pings.size() >= 3; }, 2000ms));
   ASSERT_GE(pings.size(), 3u);
   for (const auto& p : pings) EXPECT_EQ(p.first, "WATCHDOG=1");
   // First ping one half interval in, then every 50 ms (loose bounds: a shared machine).

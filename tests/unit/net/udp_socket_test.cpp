@@ -64,7 +64,8 @@ TEST(UdpSocket, BurstOfTenThousandDatagramsFromAnotherThreadAllArriveInBatches) 
       raw.sendTo(payload, sizeof(payload), *to);
     }
   });
-  const bool all = runUntil(loop, [&] { return received.load() == kCount; }, 4000ms);
+  const bool all = runUntil(
+      loop, [&] { return received.load() == kCount; }, 4000ms);
   sender.join();
   EXPECT_TRUE(all) << received.load() << " of " << kCount;
   EXPECT_FALSE(corrupt);

@@ -88,7 +88,7 @@ TEST(KmsSink, ANonKmsFileIsRefused) {
   options.device = "/dev/null";
   auto sink = KmsSink::open(options);
   ASSERT_FALSE(sink);
-  EXPECT_NE(sink.error().message().find("/dev/null: "), std::string::npos)
+  EXPECT_EQ(sink.error().message().rfind("/dev/null: not a DRM device: ", 0), 0u)
       << sink.error().message();
 }
 

@@ -83,8 +83,8 @@ TEST(MakeSink, MovieTileOfSeveralTilesNeedsPlaceholders) {
 
 TEST(MakeSink, UnknownKindsListTheValidOnes) {
   const std::string error = errorOf("tape:/dev/st0", context());
-  EXPECT_EQ(error, "--out 'tape:/dev/st0': unknown output kind 'tape'; valid outputs: " +
-                       sinkSpecHelp());
+  EXPECT_EQ(error,
+            "--out 'tape:/dev/st0': unknown output kind 'tape'; valid outputs: " + sinkSpecHelp());
   for (const char* spec : {"png", "movie", "wall:", "movie-tile"}) {
     EXPECT_NE(errorOf(spec, context()).find("needs an argument"), std::string::npos) << spec;
   }

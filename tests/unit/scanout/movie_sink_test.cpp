@@ -20,10 +20,9 @@ struct Probe {
 
 // ffprobe as a real process: decodes every frame and reports the stream's codec and size.
 std::optional<Probe> probe(const std::filesystem::path& file, std::string* raw) {
-  const test::ProcessResult r =
-      test::runProgram({"ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
-                        "-show_entries", "stream=nb_read_frames,width,height,codec_name", "-of",
-                        "csv=p=0", file.string()});
+  const test::ProcessResult r = test::runProgram(
+      {"ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries",
+       "stream=nb_read_frames,width,height,codec_name", "-of", "csv=p=0", file.string()});
   *raw = r.out;
   if (r.exit_code != 0) return std::nullopt;
   // ffprobe prints the fields in its own order: codec_name,width,height,nb_read_frames.
@@ -46,9 +45,10 @@ pixels::TileBuffer movingFrame(int width, int height, int frame) {
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
       const bool square = x >= frame * 8 && x < frame * 8 + 40 && y >= 60 && y < 100;
-      tile.rgbaRow(y)[x] = square ? pixels::packRgba(255, 255, 255)
-                                  : pixels::packRgba(static_cast<uint8_t>(x), static_cast<uint8_t>(y),
-                                                     static_cast<uint8_t>(frame * 8));
+      tile.rgbaRow(y)[x] = square
+                               ? pixels::packRgba(255, 255, 255)
+                               : pixels::packRgba(static_cast<uint8_t>(x), static_cast<uint8_t>(y),
+                                                  static_cast<uint8_t>(frame * 8));
     }
   }
   return tile;
@@ -58,7 +58,8 @@ class MovieSinkTest : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!test::findProgram("ffprobe")) {
-      GTEST_SKIP() << "ffprobe is not installed (Debian package ffmpeg; run deploy/install-deps.sh)";
+      GTEST_SKIP()
+          << "ffprobe is not installed (Debian package ffmpeg; run deploy/install-deps.sh)";
     }
   }
 
@@ -102,9 +103,13 @@ class MovieSinkTest : public ::testing::Test {
   }
 };
 
-TEST_F(MovieSinkTest, RecordsEveryFrameOfATileAsH264) { recordTile(320, 240, 320, 240); }
+TEST_F(MovieSinkTest, RecordsEveryFrameOfATileAsH264) {
+  recordTile(320, 240, 320, 240);
+}
 
-TEST_F(MovieSinkTest, PadsOddSizesToEven) { recordTile(321, 241, 322, 242); }
+TEST_F(MovieSinkTest, PadsOddSizesToEven) {
+  recordTile(321, 241, 322, 242);
+}
 
 TEST_F(MovieSinkTest, RecordsTheStitchedWallWhenFramesAreComplete) {
   ScratchDir dir;
@@ -117,8 +122,8 @@ TEST_F(MovieSinkTest, RecordsTheStitchedWallWhenFramesAreComplete) {
   for (uint64_t frame = 1; frame <= 12; ++frame) {
     std::vector<pixels::TileBuffer> tiles;
     for (int i = 0; i < 4; ++i) tiles.push_back(test::patternTile(64, 48, i % 2, i / 2, frame));
-    const TileView views[] = {{0, 0, &tiles[0]}, {1, 0, &tiles[1]}, {0, 1, &tiles[2]},
-                              {1, 1, &tiles[3]}};
+    const TileView views[] = {
+        {0, 0, &tiles[0]}, {1, 0, &tiles[1]}, {0, 1, &tiles[2]}, {1, 1, &tiles[3]}};
     // Two compositors' halves in two calls; frame 7 loses a tile and is not recorded.
     ASSERT_TRUE((*sink)->present(frame, std::span(views).first(2)));
     if (frame != 7) {
@@ -137,7 +142,8 @@ TEST_F(MovieSinkTest, RecordsTheStitchedWallWhenFramesAreComplete) {
 
 TEST(MovieSink, RejectsFramesOutOfOrder) {
   ScratchDir dir;
-  auto sink = MovieSink::open(dir / "a.mp4", test::makeWall(1, 1, 32, 32), MovieSource::tile(0, 0), 30);
+  auto sink =
+      MovieSink::open(dir / "a.mp4", test::makeWall(1, 1, 32, 32), MovieSource::tile(0, 0), 30);
   ASSERT_TRUE(sink) << sink.error().message();
   const pixels::TileBuffer tile = test::solidTile(32, 32, pixels::packRgba(1, 2, 3));
   const TileView views[] = {{0, 0, &tile}};
@@ -175,9 +181,7 @@ TEST(MovieSink, RejectsATileOutsideTheWallAndABadRate) {
 
 TEST(MovieSink, UnwritablePathIsAnErrorNamingTheFile) {
   ScratchDir dir;
-  {
-    std::ofstream blocker(dir / "file");
-  }
+  { std::ofstream blocker(dir / "file"); }
   auto sink = MovieWriter::open(dir / "file" / "a.mp4", 32, 32, 30);
   ASSERT_FALSE(sink);
   EXPECT_NE(sink.error().message().find((dir / "file").string()), std::string::npos)

@@ -40,7 +40,8 @@ std::vector<char> readBytes(const std::filesystem::path& path) {
 
 TEST(PngIo, RoundTripsRgbaOfOddSizesWithRowPadding) {
   ScratchDir dir;
-  for (const auto& [w, h] : {std::pair{1, 1}, std::pair{7, 3}, std::pair{33, 17}, std::pair{2, 41}}) {
+  for (const auto& [w, h] :
+       {std::pair{1, 1}, std::pair{7, 3}, std::pair{33, 17}, std::pair{2, 41}}) {
     const size_t stride = static_cast<size_t>(w) * 4 + 12;  // padding must not leak in
     const std::vector<uint8_t> bytes = patternBytes(w, h, stride);
     const auto path = dir / fmt::format("p{}x{}.png", w, h);
@@ -70,8 +71,8 @@ TEST(PngIo, DropAlphaWritesOpaqueRgb) {
   for (int y = 0; y < 4; ++y) {
     for (int x = 0; x < 5; ++x) {
       const uint8_t* src = bytes.data() + y * 20 + x * 4;
-      const uint32_t expected = uint32_t{src[0]} | uint32_t{src[1]} << 8 |
-                                uint32_t{src[2]} << 16 | 0xFF000000u;
+      const uint32_t expected =
+          uint32_t{src[0]} | uint32_t{src[1]} << 8 | uint32_t{src[2]} << 16 | 0xFF000000u;
       EXPECT_EQ(image->pixel(x, y), expected) << x << "," << y;
     }
   }
@@ -113,14 +114,12 @@ TEST(PngIo, RejectsEveryTruncationWithThePathInTheError) {
   const std::vector<char> whole = readBytes(dir / "whole.png");
   ASSERT_GT(whole.size(), 60u);
   const auto cut = dir / "cut.png";
-  // Every prefix up to the IEND chunk (its 12 bytes carry no pixels; libpng accepts a file whose
-  // IEND is lost, as browsers do).
-  for (size_t size = 0; size + 12 < whole.size(); ++size) {
+  // Every prefix, down to one that lacks only the last byte of the IEND chunk.
+  for (size_t size = 0; size < whole.size(); ++size) {
     writeBytes(cut, std::span(whole).first(size));
     auto image = readPng(cut);
     ASSERT_FALSE(image) << "a prefix of " << size << " of " << whole.size() << " bytes was read";
-    EXPECT_EQ(image.error().message().rfind(cut.string() + ": ", 0), 0u)
-        << image.error().message();
+    EXPECT_EQ(image.error().message().rfind(cut.string() + ": ", 0), 0u) << image.error().message();
   }
 }
 

@@ -14,7 +14,8 @@ using test::patternColour;
 using test::patternTile;
 
 TEST(PngTileSink, PathsFollowTheLaunchLayout) {
-  EXPECT_EQ(tileFramePath("out", 2, 1, 7), std::filesystem::path("out/tiles/c2_r1/frame_00007.png"));
+  EXPECT_EQ(tileFramePath("out", 2, 1, 7),
+            std::filesystem::path("out/tiles/c2_r1/frame_00007.png"));
   EXPECT_EQ(tileFramePath("out", 0, 0, 123456),
             std::filesystem::path("out/tiles/c0_r0/frame_123456.png"));
 }

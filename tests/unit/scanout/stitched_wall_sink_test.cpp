@@ -17,7 +17,9 @@ using test::patternTile;
 constexpr int kTileW = 16, kTileH = 12, kBezelX = 4, kBezelY = 3;
 constexpr uint32_t kBezelRgb = 0x10E020;
 
-wall::WallGeometry wall3x2() { return test::makeWall(3, 2, kTileW, kTileH, kBezelX, kBezelY); }
+wall::WallGeometry wall3x2() {
+  return test::makeWall(3, 2, kTileW, kTileH, kBezelX, kBezelY);
+}
 
 std::vector<pixels::TileBuffer> framesTiles(uint64_t frame) {
   std::vector<pixels::TileBuffer> tiles;
@@ -31,7 +33,8 @@ std::vector<pixels::TileBuffer> framesTiles(uint64_t frame) {
 
 std::vector<TileView> viewsOf(const std::vector<pixels::TileBuffer>& tiles) {
   std::vector<TileView> views;
-  for (int i = 0; i < static_cast<int>(tiles.size()); ++i) views.push_back({i % 3, i / 3, &tiles[i]});
+  for (int i = 0; i < static_cast<int>(tiles.size()); ++i)
+    views.push_back({i % 3, i / 3, &tiles[i]});
   return views;
 }
 
@@ -67,8 +70,7 @@ TEST(StitchedWallSink, PutsTilesInPlaceAndBezelsInTheirColour) {
   auto image = readPng(wallFramePath(dir.path(), 1));
   ASSERT_TRUE(image) << image.error().message();
   expectStitched(*image, 1);
-  std::filesystem::copy_file(wallFramePath(dir.path(), 1),
-                             test::artifactDir() / "stitched_3x2.png",
+  std::filesystem::copy_file(wallFramePath(dir.path(), 1), test::artifactDir() / "stitched_3x2.png",
                              std::filesystem::copy_options::overwrite_existing);
 }
 

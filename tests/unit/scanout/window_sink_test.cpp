@@ -13,9 +13,9 @@
 #include <fcntl.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <functional>
 #include <optional>
-#include <cstdlib>
 #include <thread>
 
 #include "metawall/scanout/png_io.h"
@@ -92,6 +92,7 @@ class Xvfb {
       int status = 0;
       ::waitpid(pid_, &status, 0);
     }
+    if (ready_fd_ >= 0) ::close(ready_fd_);
   }
   std::string display() const { return fmt::format(":{}", number_); }
 
@@ -104,8 +105,8 @@ class Xvfb {
     posix_spawn_file_actions_addclose(&actions, ready[0]);
     posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
     const std::string display = fmt::format(":{}", n), fd = std::to_string(ready[1]);
-    std::vector<std::string> args = {"Xvfb", display,  "-screen",   "0",  "1280x1024x24",
-                                     "-nolisten", "tcp", "-displayfd", fd};
+    std::vector<std::string> args = {"Xvfb",      display, "-screen",    "0", "1280x1024x24",
+                                     "-nolisten", "tcp",   "-displayfd", fd};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -118,23 +119,33 @@ class Xvfb {
       *why = "cannot start Xvfb";
       return false;
     }
-    // Xvfb writes the display number to the fd once it accepts connections.
-    pollfd p{ready[0], POLLIN, 0};
-    char text[16] = {};
-    const bool ok = ::poll(&p, 1, 5000) > 0 && ::read(ready[0], text, sizeof text - 1) > 0;
-    ::close(ready[0]);
-    if (!ok) {
+    // Xvfb writes the display number and a newline to the fd once it accepts connections, in
+    // two writes: the pipe stays open as long as Xvfb runs, or the second write kills it.
+    std::string text;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (text.find('\n') == std::string::npos && std::chrono::steady_clock::now() < deadline) {
+      pollfd p{ready[0], POLLIN, 0};
+      if (::poll(&p, 1, 100) <= 0) continue;
+      char buffer[16];
+      const ssize_t got = ::read(ready[0], buffer, sizeof buffer);
+      if (got <= 0) break;  // Xvfb exited, e.g. the display was taken meanwhile
+      text.append(buffer, static_cast<size_t>(got));
+    }
+    if (text.find('\n') == std::string::npos) {
+      ::close(ready[0]);
       ::kill(pid, SIGTERM);
       ::waitpid(pid, nullptr, 0);
       *why = fmt::format("Xvfb {} did not come up", display);
       return false;
     }
     pid_ = pid;
+    ready_fd_ = ready[0];
     number_ = n;
     return true;
   }
 
   pid_t pid_ = -1;
+  int ready_fd_ = -1;
   int number_ = -1;
 };
 
@@ -197,7 +208,8 @@ class WindowSinkXvfb : public ::testing::Test {
   }
 
   // Grabs until `check` passes (the server may lag the client a little) or 3 s pass.
-  Screenshot grabUntil(const WindowSink& sink, const std::function<bool(const Screenshot&)>& check) {
+  Screenshot grabUntil(const WindowSink& sink,
+                       const std::function<bool(const Screenshot&)>& check) {
     const ::Window window = x11WindowOf(sink);
     EXPECT_NE(window, 0u) << "no X11 window behind the SDL window";
     Screenshot last;
@@ -254,6 +266,8 @@ TEST_F(WindowSinkXvfb, ShowsTilesInPlaceWithBezelsOnTheScreen) {
   EXPECT_EQ(shot.at(72, 0), blue);
   EXPECT_EQ(shot.at(135, 47), blue);
   ASSERT_TRUE((*sink)->finish());
+  EXPECT_EQ((*sink)->windowId(), 0u);  // the window is gone
+  EXPECT_FALSE((*sink)->present(2, views));
 }
 
 TEST_F(WindowSinkXvfb, ScalesALargeWallDownToFit) {
@@ -265,10 +279,12 @@ TEST_F(WindowSinkXvfb, ScalesALargeWallDownToFit) {
   const uint32_t colours[] = {kBlue, pixels::packRgba(250, 250, 0), pixels::packRgba(0, 200, 200),
                               pixels::packRgba(90, 90, 90)};
   for (const uint32_t c : colours) tiles.push_back(test::solidTile(640, 400, c));
-  const TileView views[] = {{0, 0, &tiles[0]}, {1, 0, &tiles[1]}, {2, 0, &tiles[2]}, {3, 0, &tiles[3]}};
+  const TileView views[] = {
+      {0, 0, &tiles[0]}, {1, 0, &tiles[1]}, {2, 0, &tiles[2]}, {3, 0, &tiles[3]}};
   ASSERT_TRUE((*sink)->present(1, views));
-  const Screenshot shot = grabUntil(
-      **sink, [&](const Screenshot& s) { return s.width == 1280 && s.at(1279, 199) == colours[3]; });
+  const Screenshot shot = grabUntil(**sink, [&](const Screenshot& s) {
+    return s.width == 1280 && s.at(1279, 199) == colours[3];
+  });
   keep(shot, "window_scaled_4x1.png");
   ASSERT_EQ(shot.width, 1280);
   ASSERT_EQ(shot.height, 200);

@@ -36,7 +36,7 @@ std::vector<std::string> syntheticNames();
 //
 // Errors: an unknown name ("unknown synthetic data set 'x' (engine, skeleton)"), and `triangles`
 // outside [kMinSyntheticTriangles, kMaxSyntheticTriangles].
-core::Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, unsigned threads,
-                                         ProgressFn progress = {});
+core::Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles,
+                                         unsigned threads, ProgressFn progress = {});
 
 }  // namespace metawall::mesh

@@ -46,8 +46,8 @@ class EventLoop {
   // Runs like run() for at most `duration`, or less if stopped. For tests and tools.
   void runFor(std::chrono::microseconds duration);
 
-  // Makes run() return after the current callback. Loop thread only (typically from a signal
-  // handler's or a timer's callback).
+  // Makes run() return once the callbacks already due in this pass have run. Loop thread only
+  // (typically from a signal handler's or a timer's callback).
   void stop();
   // The same from any thread; wakes the loop if it sleeps.
   void stopFromAnyThread();

@@ -266,10 +266,9 @@ class Reconnector {
 class BlockingFramedClient {
  public:
   // Connects to "tcp:HOST:PORT", "unix:PATH" or "HOST:PORT" within `timeout`.
-  static core::Result<BlockingFramedClient> connect(std::string_view address,
-                                                    std::chrono::milliseconds timeout,
-                                                    uint32_t max_message_bytes =
-                                                        kDefaultMaxMessageBytes);
+  static core::Result<BlockingFramedClient> connect(
+      std::string_view address, std::chrono::milliseconds timeout,
+      uint32_t max_message_bytes = kDefaultMaxMessageBytes);
   BlockingFramedClient(BlockingFramedClient&& other) noexcept;
   BlockingFramedClient& operator=(BlockingFramedClient&& other) noexcept;
   ~BlockingFramedClient();

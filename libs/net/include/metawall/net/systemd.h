@@ -19,9 +19,9 @@ namespace metawall::net {
 
 // Each returns true when the notification was sent, false when there is no NOTIFY_SOCKET or
 // sending failed (logged as a warning: the daemon goes on either way).
-bool notifyReady();                       // "READY=1"
+bool notifyReady();                        // "READY=1"
 bool notifyStatus(std::string_view text);  // "STATUS=<text>" (a newline in text is replaced)
-bool notifyStopping();                    // "STOPPING=1"
+bool notifyStopping();                     // "STOPPING=1"
 
 // Pings the systemd watchdog ("WATCHDOG=1") every half WATCHDOG_USEC, from a periodic Timer on
 // the loop, but only when `progressing()` returns true at that tick, e.g. "the frame counter

@@ -44,10 +44,10 @@ class UdpSocket {
   using DatagramCallback = std::function<void(const Datagram& datagram)>;
 
   struct Stats {
-    uint64_t datagrams = 0;     // delivered to the callback, truncated ones included
-    uint64_t truncated = 0;     // of which truncated
-    uint64_t batches = 0;       // recvmmsg calls that returned at least one datagram
-    uint64_t largest_batch = 0; // most datagrams one recvmmsg call returned
+    uint64_t datagrams = 0;      // delivered to the callback, truncated ones included
+    uint64_t truncated = 0;      // of which truncated
+    uint64_t batches = 0;        // recvmmsg calls that returned at least one datagram
+    uint64_t largest_batch = 0;  // most datagrams one recvmmsg call returned
     uint64_t receive_errors = 0;
   };
 

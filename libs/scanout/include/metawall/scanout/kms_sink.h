@@ -15,8 +15,8 @@ namespace metawall::scanout {
 
 struct KmsOptions {
   std::filesystem::path device = "/dev/dri/card0";
-  KmsSpec spec;           // connector and mode
-  TileCoord tile;         // the tile it shows
+  KmsSpec spec;    // connector and mode
+  TileCoord tile;  // the tile it shows
 };
 
 // Opens `device`, finds the connector (the named one, else the first connected), the mode (the

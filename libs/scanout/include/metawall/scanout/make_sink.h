@@ -20,8 +20,8 @@ struct SinkContext {
   // The tiles this compositor scans out (for movie-tile, window, kms); empty means every tile of
   // the wall (the master compositor or a single-process run).
   std::vector<TileCoord> tiles;
-  int fps = 30;                          // movies
-  uint32_t bezel_rgb = 0x000000;         // stitched outputs, 0xRRGGBB
+  int fps = 30;                   // movies
+  uint32_t bezel_rgb = 0x000000;  // stitched outputs, 0xRRGGBB
   std::filesystem::path kms_device = "/dev/dri/card0";
   std::string window_title = "metawall";
   std::function<void()> on_window_close;  // see WindowOptions::on_close

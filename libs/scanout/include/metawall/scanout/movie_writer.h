@@ -43,7 +43,7 @@ class MovieWriter {
   // Flushes, writes the trailer, closes and renames. Call once; afterwards pushFrame() fails.
   core::Status finish();
 
-  int width() const;   // the source size given to open()
+  int width() const;  // the source size given to open()
   int height() const;
   int encodedWidth() const;  // even: the size in the file
   int encodedHeight() const;

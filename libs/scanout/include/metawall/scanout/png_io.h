@@ -49,8 +49,10 @@ core::Status writePngAtomic(const std::filesystem::path& path, int width, int he
 
 // Reads the PNG file `path`, whatever its colour type and bit depth, as RGBA8 (grey and palette
 // expanded, 16-bit reduced, missing alpha = 255). Errors name the file and say what is wrong:
-// "x.png: not a PNG file (bad signature)", "x.png: truncated or corrupt PNG: ...",
-// "x.png: cannot open: No such file or directory".
+// "x.png: not a PNG file (bad signature, 35 bytes)", "x.png: truncated PNG: no IEND chunk in its
+// 181 bytes", "x.png: truncated or corrupt PNG: <libpng's reason>",
+// "x.png: cannot open: No such file or directory". A file cut anywhere, even in its final IEND
+// chunk, is refused.
 core::Result<Image> readPng(const std::filesystem::path& path);
 
 }  // namespace metawall::scanout

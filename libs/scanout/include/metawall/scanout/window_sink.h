@@ -47,8 +47,8 @@ class WindowSink final : public Sink {
                                                         WindowOptions options);
   ~WindowSink() override;
 
-  // Tiles outside the region are skipped; a tile of the wrong size is an error. After the window
-  // was closed, present() does nothing and returns ok.
+  // Tiles outside the region are skipped; a tile of the wrong size is an error. After the user
+  // closed the window, present() does nothing and returns ok (the daemon may still be stopping).
   core::Status present(uint64_t frame, std::span<const TileView> tiles) override;
   // Closes the window.
   core::Status finish() override;
@@ -71,6 +71,7 @@ class WindowSink final : public Sink {
   std::unique_ptr<Sdl> sdl_;
   bool closed_ = false;
   bool close_reported_ = false;
+  bool finished_ = false;
 };
 
 }  // namespace metawall::scanout
