@@ -50,6 +50,7 @@ add_subdirectory(libs/mesh)
 add_subdirectory(libs/pixels)
 add_subdirectory(libs/scanout)
 add_subdirectory(tools/prep)
+add_subdirectory(daemons/compositord)
 
 enable_testing()
 add_subdirectory(tests)

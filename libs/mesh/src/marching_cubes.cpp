@@ -10,6 +10,7 @@
 #include <mutex>
 #include <new>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -107,13 +108,13 @@ class SlabExtractor {
     zid_.resize(n);
   }
 
-  void run(Slab& slab, std::atomic<uint64_t>& layers_done, const std::atomic<bool>& abort) {
+  void run(Slab& slab, std::atomic<uint64_t>& layers_done, const std::atomic<bool>& stop) {
     uint32_t foreign = 0;
     int cur = 0;
     sample(slab.z0, cur);
     planeVertices(slab.z0, cur, false, slab, foreign);
     for (int z = slab.z0; z < slab.z1; ++z) {
-      if (abort.load(std::memory_order_relaxed)) return;
+      if (stop.load(std::memory_order_relaxed)) return;
       const int nxt = 1 - cur;
       sample(z + 1, nxt);
       zVertices(z, cur, nxt, slab);
@@ -309,7 +310,7 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
 
   std::atomic<int> next_slab{0};
   std::atomic<uint64_t> layers_done{0};
-  std::atomic<bool> abort{false};
+  std::atomic<bool> stop{false};
   std::mutex mu;
   std::condition_variable cv;
   unsigned running = threads;
@@ -317,17 +318,17 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
   auto worker = [&] {
     try {
       SlabExtractor extractor(field, iso);
-      for (int s; (s = next_slab.fetch_add(1)) < slab_count && !abort.load();) {
-        extractor.run(slabs[static_cast<size_t>(s)], layers_done, abort);
+      for (int s; (s = next_slab.fetch_add(1)) < slab_count && !stop.load();) {
+        extractor.run(slabs[static_cast<size_t>(s)], layers_done, stop);
       }
     } catch (const std::bad_alloc&) {
       std::lock_guard lock(mu);
       error = "out of memory";
-      abort = true;
+      stop = true;
     } catch (const std::exception& e) {
       std::lock_guard lock(mu);
       error = e.what();
-      abort = true;
+      stop = true;
     }
     std::lock_guard lock(mu);
     --running;
@@ -335,7 +336,20 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
   };
   std::vector<std::thread> pool;
   pool.reserve(threads);
-  for (unsigned t = 0; t < threads; ++t) pool.emplace_back(worker);
+  for (unsigned t = 0; t < threads; ++t) {
+    try {
+      pool.emplace_back(worker);
+    } catch (const std::system_error&) {
+      // Go on with the threads that started; if none did, the calling thread does all the work.
+      std::lock_guard lock(mu);
+      running -= threads - t;
+      break;
+    }
+  }
+  if (pool.empty()) {
+    running = 1;
+    worker();
+  }
   {
     std::unique_lock lock(mu);
     while (running > 0) {

@@ -106,6 +106,8 @@ class Lines {
     return true;
   }
   int number() const { return number_; }
+  // Offset of the first byte after the last line returned.
+  size_t position() const { return pos_; }
 
  private:
   std::string_view text_;
@@ -324,13 +326,7 @@ Result<Expected> checkPly(std::string_view text) {
   }
   if (!ended) return Error("truncated: the header has no end_header");
   if (format == Format::kNone) return Error("the header has no format line");
-  // Where the data start: just after the end_header line.
-  size_t data = 0;
-  {
-    const size_t at = text.find("end_header");
-    data = text.find('\n', at);
-    data = data == std::string_view::npos ? text.size() : data + 1;
-  }
+  const size_t data = lines.position();  // just after the end_header line
 
   const PlyElement* vertex = nullptr;
   const PlyElement* face = nullptr;

@@ -1,3 +1,8 @@
+// GCC (with the sanitizers) warns that OpenMesh's PropertyT<Vec3f>::push_back copies an
+// uninitialized vector — a false positive inside libstdc++'s construct_at, where a pragma around
+// the OpenMesh includes does not reach; hence for the whole file.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include "metawall/mesh/simplify.h"
 
 #include <algorithm>

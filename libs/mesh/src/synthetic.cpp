@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <numbers>
 #include <optional>
 
@@ -405,7 +406,10 @@ struct SliceRect {
 
 class SceneField final : public ScalarField {
  public:
-  SceneField(const Scene& scene, float h) : ops_(scene.ops()), h_(h) {
+  // `shift` (in voxels, each component in [0, 1)) moves the grid against the shapes; the sizing
+  // search uses it where the count jumps over the target as h changes.
+  SceneField(const Scene& scene, float h, glm::vec3 shift = glm::vec3(0.0f))
+      : ops_(scene.ops()), h_(h) {
     glm::vec3 lo(1e30f), hi(-1e30f);
     float max_k = 0.0f;
     for (const Op& op : ops_) {
@@ -421,6 +425,7 @@ class SceneField final : public ScalarField {
     const float margin = 2.0f * h + 0.25f * max_k;
     lo -= margin;
     hi += margin;
+    lo -= shift * h;
     for (int i = 0; i < 3; ++i) dims_[i] = static_cast<int>(std::ceil((hi[i] - lo[i]) / h)) + 1;
     // Anchored at the low corner, so that the grid slides continuously with h (centring it would
     // shift it by half a voxel whenever a dimension changes parity, and the count with it).
@@ -699,7 +704,10 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
     }
   };
   // Extraction time grows with the target; small ones can afford a longer search.
-  const int max_extractions = target <= 2e6 ? 12 : 5;
+  const int max_extractions = target <= 2e6 ? 24 : 5;
+  constexpr glm::vec3 kShifts[] = {
+      {0.0f, 0.0f, 0.0f}, {0.5f, 0.5f, 0.5f}, {0.25f, 0.75f, 0.5f}, {0.75f, 0.25f, 0.25f}};
+  size_t shift_index = 0;
   TriangleMesh best;
   double best_error = 1e300;
   for (int pass = 0; pass < max_extractions; ++pass) {
@@ -727,7 +735,14 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
     } else {
       h = std::sqrt(scene->density * boundsArea(*scene) / want);
     }
-    SceneField field(*scene, static_cast<float>(h));
+    // A bracket narrower than this is a jump in the count, not a slope: move the grid instead.
+    if (below && above && std::abs(below->h - above->h) < 5e-3 * h) {
+      ++shift_index;
+      below.reset();
+      above.reset();
+    }
+    const glm::vec3 shift = kShifts[shift_index % std::size(kShifts)];
+    SceneField field(*scene, static_cast<float>(h), shift);
     const double lo = probe ? 0.0 : reported;
     const double hi = probe ? 0.1 : std::max(reported, 0.1) + 0.9 * (1.0 - std::max(reported, 0.1));
     auto mesh = extractIsosurface(field, 0.0f, threads,

@@ -44,9 +44,9 @@ TEST(Simplifier, ParsesTheTwoNames) {
   EXPECT_EQ(bad.error().message(), "unknown simplifier 'qslim' (meshoptimizer, openmesh)");
 }
 
-class SimplifyTo : public ::testing::TestWithParam<std::pair<Simplifier, double>> {};
+class SimplifyToFraction : public ::testing::TestWithParam<std::pair<Simplifier, double>> {};
 
-TEST_P(SimplifyTo, LandsWithinOnePercentOfTheTarget) {
+TEST_P(SimplifyToFraction, LandsWithinOnePercentOfTheTarget) {
   const auto [simplifier, fraction] = GetParam();
   const TriangleMesh& in = bones();
   const uint64_t target = static_cast<uint64_t>(fraction * static_cast<double>(in.triangleCount()));
@@ -58,7 +58,7 @@ TEST_P(SimplifyTo, LandsWithinOnePercentOfTheTarget) {
   EXPECT_LT(out->vertexCount(), in.vertexCount());
 }
 
-INSTANTIATE_TEST_SUITE_P(BothAtHalfAndTenth, SimplifyTo,
+INSTANTIATE_TEST_SUITE_P(BothAtHalfAndTenth, SimplifyToFraction,
                          ::testing::Values(std::pair{Simplifier::kMeshoptimizer, 0.5},
                                            std::pair{Simplifier::kMeshoptimizer, 0.1},
                                            std::pair{Simplifier::kOpenMesh, 0.5},

@@ -43,7 +43,9 @@ TEST_P(SyntheticSize, LandsWithinFivePercentOfTheTarget) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Sizes, SyntheticSize,
-                         ::testing::Values(std::pair<std::string, uint64_t>{"skeleton", 20'000},
+                         ::testing::Values(std::pair<std::string, uint64_t>{"skeleton", 1'000},
+                                           std::pair<std::string, uint64_t>{"engine", 1'274},
+                                           std::pair<std::string, uint64_t>{"skeleton", 20'000},
                                            std::pair<std::string, uint64_t>{"skeleton", 200'000},
                                            std::pair<std::string, uint64_t>{"engine", 20'000},
                                            std::pair<std::string, uint64_t>{"engine", 200'000}),

@@ -217,8 +217,9 @@ class WindowSinkXvfb : public ::testing::Test {
     while (window != 0) {
       if (auto shot = grabWindow(xvfb_.display(), window)) {
         last = std::move(*shot);
-        if (check(last) || std::chrono::steady_clock::now() > deadline) break;
+        if (check(last)) break;
       }
+      if (std::chrono::steady_clock::now() > deadline) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     return last;

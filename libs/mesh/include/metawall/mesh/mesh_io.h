@@ -11,20 +11,24 @@
 namespace metawall::mesh {
 
 // Reads the triangles of a mesh file, by extension (case-insensitive):
-//   .off  ASCII OFF (OFF, COFF, NOFF, CNOFF, STOFF headers; face colours allowed)
-//   .ply  PLY, ascii or binary (either byte order); needs vertex x, y, z and a face list
-//         vertex_indices (or vertex_index)
-//   .obj  Wavefront OBJ: v and f lines (f with v, v/vt, v//vn or v/vt/vn; negative indices)
-//   .stl  STL, binary or ascii (binary when the size is 84 + 50 × the header's count)
+//   .off  ASCII OFF (OFF, COFF, NOFF, CNOFF, STOFF headers). OpenMesh reads it as tokens, so the
+//         header word must be alone on the first line, the counts on the next, no '#' comments,
+//         and face colours only with COFF; other files are refused with the reason.
+//   .ply  PLY, ascii or binary (either byte order), "format … 1.0"; needs vertex x, y, z and a
+//         face list vertex_indices (or vertex_index)
+//   .obj  Wavefront OBJ: v and f lines (f with v, v/vt, v//vn or v/vt/vn); other lines ignored
+//   .stl  STL, binary or ascii (binary when the size is 84 + 50 × the header's count; ascii one
+//         keyword group per line, as written by every exporter)
 // Polygons are fanned into triangles; faces that repeat a vertex are dropped. Vertices are kept
-// as the file has them (STL's, which repeat per facet, are merged by position). Normals are left
-// empty. Thread-safe (reads are serialized: OpenMesh's readers report through global streams,
-// which are captured while a read runs and become part of the error message).
+// as the file has them (STL's, which repeat per facet, are merged by position; OpenMesh's STL
+// reader also drops facets whose corners coincide). Normals are left empty. Thread-safe: reads
+// are serialized, because OpenMesh's readers report through std::cerr / std::clog, which are
+// captured while a read runs and become part of the error message.
 //
 // Errors name the file and say what is wrong: a missing file, an unknown extension, a file that
-// is not of its format, a truncated file (fewer elements or bytes than the header declares), an
-// index out of range, no triangles, a non-finite coordinate ("bunny.ply: vertex 17 has a
-// non-finite coordinate").
+// is not of its format, a truncated file (fewer elements or bytes than the header declares; for
+// OBJ, which declares nothing, a line cut short), an index out of range, no triangles, a
+// non-finite coordinate ("bunny.ply: vertex 17 has a non-finite coordinate").
 core::Result<TriangleMesh> readMeshFile(const std::string& path);
 
 // Writes `mesh` to `path`: binary little-endian PLY (.ply; with vertex normals when the mesh has

@@ -21,7 +21,8 @@ core::Result<Simplifier> parseSimplifier(std::string_view text);
 // "meshoptimizer" or "openmesh".
 std::string_view simplifierName(Simplifier simplifier);
 
-// Returns `mesh` simplified to target_triangles within 1% (|count - target| <= 1% of target),
+// Returns `mesh` simplified to target_triangles within 1% (|count - target| <= max(1% of target,
+// 1 triangle)),
 // with its vertex buffer compacted (only referenced vertices, in first-use order) and area-
 // weighted unit normals per vertex. A target >= the input's triangle count returns the input
 // unchanged (its normals computed if it has none). Deterministic: the same input gives the same

@@ -28,11 +28,13 @@ inline constexpr uint64_t kMaxSyntheticTriangles = 200'000'000;
 std::vector<std::string> syntheticNames();
 
 // Builds data set `name` with `triangles` triangles ± 5%: marching cubes of the field (inside is
-// the solid; normals point out of it), sized by extracting at a small resolution, scaling the
-// resolution by the square root of the ratio of triangle counts (a surface's triangle count grows
-// with the square of the resolution) and extracting again, usually twice in all and rarely more.
-// The result is the same for every thread count; normals are left empty. `threads` as for
-// extractIsosurface; `progress`, if set, is called from the calling thread.
+// the solid; normals point out of it). A surface's triangle count grows with the square of the
+// resolution, so the size is found by extracting at a small resolution (a tenth of the target for
+// large targets), scaling the resolution by the square root of the ratio of counts and extracting
+// again: usually twice in all for large targets, more (cheap) passes for small ones, whose counts
+// are noisy. The result is the same for every thread count; normals are left empty. `threads` as
+// for extractIsosurface; `progress`, if set, is called from the calling thread. A 9M-triangle
+// data set takes a few seconds on two cores and about 350 MB.
 //
 // Errors: an unknown name ("unknown synthetic data set 'x' (engine, skeleton)"), and `triangles`
 // outside [kMinSyntheticTriangles, kMaxSyntheticTriangles].

@@ -1,0 +1,85 @@
+// CompositorDaemon: the loop of metawall-compositord (DESIGN.md data flow steps 2, 7, 8), a thin
+// shell around the pure libraries: libs/pixels' FrameAssembler, Compositor, GrantWindow and
+// SwapBarrier hold every rule; this class only wires them to sockets, timers and sinks.
+//
+// Roles. Every compositor listens for framed streams (proto/metawall/v1/stream.proto): renderers
+// open one to every compositor and send Fragments. Compositor 0 is the master: it also accepts
+// the other compositors' streams, grants frames (at most frames_in_flight in flight) to every
+// renderer and every compositor, and releases the swap barrier. The others keep one stream to
+// the master up (Reconnector) and get Grants and SwapReleases on it.
+//
+// Rejoining. A renderer or compositor whose stream closes is dropped at once: frames stop waiting
+// for it (a frame without a renderer's part is still marked degraded, that renderer named in the
+// stats), and the barrier goes on without a compositor. When it comes back (Hello again) the
+// master sends it the grants still in flight, so it can take part in them, and it is expected
+// again from then on. A compositor that finds a gap in the frames it was granted (it was away)
+// skips the frames it never got; one that sees the master grant a frame it already presented
+// (the master restarted) starts over.
+//
+// Threads: everything runs on the loop's thread except the compositing itself, which
+// pixels::Compositor spreads over its worker threads while the loop thread waits.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "metawall/core/result.h"
+#include "metawall/net/event_loop.h"
+
+namespace metawall::compositord {
+
+struct CompositorDaemonOptions {
+  std::string wall_path;  // the wall file (required)
+  uint32_t id = 0;        // compositor id; 0 is the master
+  // "HOST:PORT" to listen on; empty: the wall file's compositors[id].listen. Port 0 lets the
+  // kernel pick (see port_file).
+  std::string listen;
+  // Where the master listens; empty: the wall file's compositors[0].listen. Non-master only.
+  std::string master;
+  std::vector<std::string> outs;  // sink specs (scanout::makeSink), in order
+  // Frames to run: the master grants 1..frames and stops once the last is presented; another
+  // compositor stops after presenting frame `frames`. 0 = until SIGINT/SIGTERM.
+  uint64_t frames = 0;
+  // "/metrics" on "HOST:PORT"; empty: the wall file's metrics_port on the listen host, or none.
+  std::string metrics;
+  int threads = 1;           // compositing threads, >= 1
+  uint32_t deadline_ms = 0;  // master: overrides frame_deadline_ms when > 0
+  // Renderer ids every frame waits for; nullopt: every renderer of the wall file.
+  std::optional<std::vector<uint32_t>> renderers;
+  // Per-frame stats, one JSON object per presented frame per line (see frame_stats_log.h).
+  std::string stats_path;
+  // Written once listening: "listen PORT\nmetrics PORT\n" (0 without metrics), atomically.
+  std::string port_file;
+  // Master: the first grant waits until every expected renderer and every compositor is
+  // connected, but no longer than this.
+  uint32_t start_wait_ms = 10000;
+  int fps = 30;  // frame rate of movie sinks
+};
+
+class CompositorDaemon {
+ public:
+  // Loads and checks the wall file and the options, binds the listener and the metrics server,
+  // opens the sinks and (non-master) starts connecting to the master; then notifies systemd
+  // READY=1. Errors name what failed ("listen 127.0.0.1:7810: Address already in use").
+  // `loop` must outlive the daemon.
+  static core::Result<std::unique_ptr<CompositorDaemon>> create(net::EventLoop& loop,
+                                                                CompositorDaemonOptions options);
+  ~CompositorDaemon();
+  CompositorDaemon(const CompositorDaemon&) = delete;
+  CompositorDaemon& operator=(const CompositorDaemon&) = delete;
+
+  // Runs the loop until SIGINT/SIGTERM, the last frame (--frames) or a closed window; then
+  // finishes the sinks (movies get their trailer) and the stats file. An error from finishing a
+  // sink is returned; the run itself never fails on network input.
+  core::Status run();
+
+ private:
+  struct Impl;
+  explicit CompositorDaemon(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace metawall::compositord

@@ -1,0 +1,61 @@
+#include "frame_stats_log.h"
+
+#include <cerrno>
+#include <cstring>
+#include <utility>
+
+#include <fmt/format.h>
+
+namespace metawall::compositord {
+
+std::string formatFrameStats(const FrameStats& s) {
+  std::string out = fmt::format(
+      "{{\"frame\":{},\"compositor\":{},\"degraded\":{},\"missing_renderers\":[{}],"
+      "\"composite_ms\":{:.3f},\"bytes_in\":{},\"skew_us\":{},\"release_time_us\":{},"
+      "\"present_ms\":{:.3f},\"renderers\":[",
+      s.frame, s.compositor, s.degraded ? "true" : "false", fmt::join(s.missing_renderers, ","),
+      s.composite_ms, s.bytes_in, s.skew_us, s.release_time_us, s.present_ms);
+  for (size_t i = 0; i < s.renderers.size(); ++i) {
+    const auto& r = s.renderers[i];
+    out += fmt::format(
+        "{}{{\"id\":{},\"level\":{},\"render_us\":{},\"triangles_drawn\":{},\"bytes\":{}}}",
+        i == 0 ? "" : ",", r.id, r.level, r.render_us, r.triangles_drawn, r.bytes);
+  }
+  out += "]}";
+  return out;
+}
+
+core::Result<FrameStatsLog> FrameStatsLog::open(const std::string& path) {
+  std::FILE* file = std::fopen(path.c_str(), "w");
+  if (file == nullptr) {
+    return core::Error(fmt::format("{}: cannot create: {}", path, std::strerror(errno)));
+  }
+  return FrameStatsLog(file, path);
+}
+
+FrameStatsLog::FrameStatsLog(FrameStatsLog&& other) noexcept
+    : file_(std::exchange(other.file_, nullptr)), path_(std::move(other.path_)) {}
+
+FrameStatsLog& FrameStatsLog::operator=(FrameStatsLog&& other) noexcept {
+  if (this != &other) {
+    if (file_ != nullptr) std::fclose(file_);
+    file_ = std::exchange(other.file_, nullptr);
+    path_ = std::move(other.path_);
+  }
+  return *this;
+}
+
+FrameStatsLog::~FrameStatsLog() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+
+core::Status FrameStatsLog::append(const FrameStats& stats) {
+  std::string line = formatFrameStats(stats);
+  line += '\n';
+  if (std::fwrite(line.data(), 1, line.size(), file_) != line.size() || std::fflush(file_) != 0) {
+    return core::Error(fmt::format("{}: write failed: {}", path_, std::strerror(errno)));
+  }
+  return {};
+}
+
+}  // namespace metawall::compositord

@@ -1,0 +1,89 @@
+// metawall-compositord: one compositor of the wall (DESIGN.md data flow steps 2, 7, 8). It
+// composites the renderers' fragments into the tiles the wall file gives it, meets the other
+// compositors at the swap barrier and scans the tiles out to its sinks; compositor 0, the master,
+// also grants the frames and releases the barrier. The loop is CompositorDaemon.
+//
+//   metawall-compositord --wall FILE --id C [--listen HOST:PORT] [--master HOST:PORT]
+//                        [--out SPEC]... [--frames N] [--metrics HOST:PORT] [--threads N]
+//                        [--deadline-ms N] [--renderers LIST] [--stats FILE] [--port-file FILE]
+//                        [--start-wait-ms N] [--fps N]
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <CLI/CLI.hpp>
+
+#include "compositor_daemon.h"
+#include "metawall/core/log.h"
+#include "metawall/net/event_loop.h"
+#include "metawall/scanout/make_sink.h"
+
+namespace {
+
+constexpr int kExitFailure = 1;  // a sink failed to finish
+constexpr int kExitUsage = 2;
+constexpr int kExitSetup = 3;  // wall file, options, sockets or sinks
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  metawall::core::initLogging("metawall-compositord");
+  CLI::App app{
+      "metawall-compositord: composite renderers' fragments into this compositor's wall tiles,\n"
+      "meet the other compositors at the swap barrier and scan the tiles out.\n"
+      "Compositor 0 is the master: it grants frames and releases the barrier."};
+  app.set_version_flag("--version", std::string("metawall-compositord ") + METAWALL_VERSION);
+
+  metawall::compositord::CompositorDaemonOptions o;
+  std::vector<uint32_t> renderers;
+  app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--id", o.id, "compositor id (0 = master)")->required();
+  app.add_option("--listen", o.listen,
+                 "HOST:PORT for renderer (and, master, compositor) streams; overrides the wall "
+                 "file; port 0 lets the kernel pick");
+  app.add_option("--master", o.master, "where the master listens (default: the wall file)");
+  app.add_option("--out", o.outs, "output, repeatable: " + metawall::scanout::sinkSpecHelp());
+  app.add_option("--frames", o.frames,
+                 "stop after presenting frame N (the master grants 1..N); 0 = until signalled")
+      ->capture_default_str();
+  app.add_option("--metrics", o.metrics,
+                 "serve /metrics on HOST:PORT (default: the wall file's metrics_port)");
+  app.add_option("--threads", o.threads, "compositing threads")->capture_default_str();
+  app.add_option("--deadline-ms", o.deadline_ms,
+                 "master: compositing deadline after a grant (default: the wall file's)");
+  auto* renderers_opt =
+      app.add_option("--renderers", renderers,
+                     "renderer ids every frame waits for, e.g. 0,1,2 (default: all of the wall)")
+          ->delimiter(',');
+  app.add_option("--stats", o.stats_path,
+                 "per-frame stats, one JSON object per line, appended as frames are presented");
+  app.add_option("--port-file", o.port_file,
+                 "write 'listen PORT' and 'metrics PORT' lines here once listening");
+  app.add_option("--start-wait-ms", o.start_wait_ms,
+                 "master: wait at most this long for every renderer and compositor before the "
+                 "first grant")
+      ->capture_default_str();
+  app.add_option("--fps", o.fps, "frame rate of movie outputs")->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kExitUsage;
+  }
+  if (renderers_opt->count() > 0) o.renderers = renderers;
+
+  metawall::net::EventLoop loop;
+  auto daemon = metawall::compositord::CompositorDaemon::create(loop, std::move(o));
+  if (!daemon) {
+    fmt::print(stderr, "metawall-compositord: {}\n", daemon.error().message());
+    return kExitSetup;
+  }
+  if (auto s = (*daemon)->run(); !s) {
+    fmt::print(stderr, "metawall-compositord: {}\n", s.error().message());
+    return kExitFailure;
+  }
+  return 0;
+}

@@ -1,0 +1,615 @@
+// metawall-compositord as real processes on 127.0.0.1 (issue 5's tests): fake renderers send real
+// fragments; the daemon's PNGs, movie, stats lines and /metrics are checked. Every port is picked
+// by the kernel (--listen 127.0.0.1:0 and --port-file); every process is killed at the end.
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <regex>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "compositord_harness.h"
+#include "metawall/core/wall_file.h"
+#include "metawall/scanout/png_io.h"
+#include "metawall/scanout/png_tile_sink.h"
+#include "metawall/scanout/stitched_wall_sink.h"
+#include "metawall/wall/from_wall_file.h"
+#include "run_program.h"
+
+namespace metawall::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+// The fields of one stats line that the tests look at.
+struct StatsLine {
+  uint64_t frame = 0;
+  bool degraded = false;
+  std::vector<uint32_t> missing;
+  int64_t skew_us = 0;
+  uint64_t release_time_us = 0;
+};
+
+StatsLine parseStats(const std::string& line) {
+  StatsLine s;
+  std::smatch m;
+  if (std::regex_search(line, m, std::regex("\"frame\":(\\d+)"))) s.frame = std::stoull(m[1]);
+  s.degraded = line.find("\"degraded\":true") != std::string::npos;
+  if (std::regex_search(line, m, std::regex("\"missing_renderers\":\\[([0-9,]*)\\]"))) {
+    std::string list = m[1];
+    size_t pos = 0;
+    while (pos < list.size()) {
+      size_t comma = list.find(',', pos);
+      if (comma == std::string::npos) comma = list.size();
+      s.missing.push_back(static_cast<uint32_t>(std::stoul(list.substr(pos, comma - pos))));
+      pos = comma + 1;
+    }
+  }
+  if (std::regex_search(line, m, std::regex("\"skew_us\":(-?\\d+)"))) s.skew_us = std::stoll(m[1]);
+  if (std::regex_search(line, m, std::regex("\"release_time_us\":(\\d+)"))) {
+    s.release_time_us = std::stoull(m[1]);
+  }
+  return s;
+}
+
+std::vector<StatsLine> readStats(const fs::path& path) {
+  std::vector<StatsLine> out;
+  for (const auto& l : readLines(path)) out.push_back(parseStats(l));
+  return out;
+}
+
+// The pyramid of the 3×3 wall of 64×48 tiles (192×144 wall pixels): level 0 at (64, 48) s=1
+// over the centre tile, level 1 at (32, 24) s=2, level 2 at (0, 0) s=3 over the whole wall with
+// vacant holes that show the background.
+constexpr uint32_t kBackgroundRgb = 0x102030;
+FakeRenderer::Options levelOptions(uint32_t renderer) {
+  FakeRenderer::Options o;
+  o.id = renderer;
+  o.level = renderer;
+  switch (renderer) {
+    case 0:
+      o.placement = {64, 48, 1};
+      o.depth = 100;
+      break;
+    case 1:
+      o.placement = {32, 24, 2};
+      o.depth = 200;
+      break;
+    default:
+      o.placement = {0, 0, 3};
+      o.depth = 300;
+      o.holes = true;
+      break;
+  }
+  return o;
+}
+
+// What the foveated wall shows at wall pixel (x, y): the finest level that covers it.
+uint32_t expectedFoveated(int x, int y) {
+  if (x >= 64 && x < 128 && y >= 48 && y < 96) return syntheticColour(0, x - 64, y - 48);
+  if (x >= 32 && x < 160 && y >= 24 && y < 120)
+    return syntheticColour(1, (x - 32) / 2, (y - 24) / 2);
+  const int i = x / 3, j = y / 3;
+  if ((i + 2 * j) % 7 == 0) {
+    return pixels::packRgba(kBackgroundRgb >> 16, (kBackgroundRgb >> 8) & 0xFF,
+                            kBackgroundRgb & 0xFF);
+  }
+  return syntheticColour(2, i, j);
+}
+
+std::vector<wall::Rect> allTiles(const v1::WallFile& w) {
+  const auto g = wall::geometryOf(w);
+  std::vector<wall::Rect> rects;
+  for (int row = 0; row < g.rows; ++row) {
+    for (int col = 0; col < g.columns; ++col) rects.push_back(g.tileRect(col, row));
+  }
+  return rects;
+}
+
+// One compositor owning the whole wall, started in the background.
+class SingleCompositor {
+ public:
+  // `extra(dir)`: more flags, given the test's directory.
+  SingleCompositor(const TestWallSpec& spec,
+                   const std::function<std::vector<std::string>(const fs::path&)>& extra,
+                   std::vector<std::string> env = {}) {
+    wall = writeTestWall(spec, dir.path(), &wall_path);
+    std::vector<std::string> argv = {compositordPath(),
+                                     "--wall",
+                                     wall_path.string(),
+                                     "--id",
+                                     "0",
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--port-file",
+                                     (dir.path() / "ports").string(),
+                                     "--stats",
+                                     stats().string()};
+    const auto more = extra(dir.path());
+    argv.insert(argv.end(), more.begin(), more.end());
+    process = std::make_unique<DaemonProcess>(argv, dir.path() / "compositord.log", env);
+    auto p = waitForPortFile(dir.path() / "ports", 5s);
+    if (p) ports = *p;
+  }
+  fs::path stats() const { return dir.path() / "stats.jsonl"; }
+  std::unique_ptr<FakeRenderer> renderer(FakeRenderer::Options o) {
+    return std::make_unique<FakeRenderer>(wall, std::vector<uint16_t>{ports.listen},
+                                          std::vector<std::vector<wall::Rect>>{allTiles(wall)},
+                                          std::move(o));
+  }
+
+  TempDir dir;
+  fs::path wall_path;
+  v1::WallFile wall;
+  std::unique_ptr<DaemonProcess> process;
+  Ports ports;
+};
+
+void expectFoveatedImage(const scanout::Image& img, int origin_x, int origin_y,
+                         const std::string& what) {
+  int bad = 0;
+  for (int y = 0; y < img.height && bad < 5; ++y) {
+    for (int x = 0; x < img.width && bad < 5; ++x) {
+      const uint32_t want = expectedFoveated(origin_x + x, origin_y + y);
+      if (img.pixel(x, y) != want) {
+        ADD_FAILURE() << what << ": pixel (" << x << ", " << y << ") is " << std::hex
+                      << img.pixel(x, y) << ", expected " << want;
+        ++bad;
+      }
+    }
+  }
+}
+
+TEST(CompositordTest, CompositesAllLevelsIntoTheFoveatedImage) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path& d) {
+    return std::vector<std::string>{"--frames",        "2",
+                                    "--out",           "png:" + d.string(),
+                                    "--out",           "wall:" + d.string(),
+                                    "--start-wait-ms", "5000",
+                                    "--threads",       "2"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));
+  auto r2 = c.renderer(levelOptions(2));
+  ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+
+  const auto geometry = wall::geometryOf(c.wall);
+  for (uint64_t frame = 1; frame <= 2; ++frame) {
+    for (int row = 0; row < 3; ++row) {
+      for (int col = 0; col < 3; ++col) {
+        const auto path = scanout::tileFramePath(c.dir.path(), col, row, frame);
+        auto img = scanout::readPng(path);
+        ASSERT_TRUE(img.ok()) << img.error().message();
+        ASSERT_EQ(img->width, 64);
+        ASSERT_EQ(img->height, 48);
+        const auto rect = geometry.tileRect(col, row);
+        expectFoveatedImage(*img, rect.x, rect.y, path.string());
+      }
+    }
+    auto stitched = scanout::readPng(scanout::wallFramePath(c.dir.path(), frame));
+    ASSERT_TRUE(stitched.ok()) << stitched.error().message();
+    ASSERT_EQ(stitched->width, 192);
+    ASSERT_EQ(stitched->height, 144);
+    expectFoveatedImage(*stitched, 0, 0, "stitched frame");
+  }
+  const auto stats = readStats(c.stats());
+  ASSERT_EQ(stats.size(), 2u);
+  for (size_t i = 0; i < stats.size(); ++i) {
+    EXPECT_EQ(stats[i].frame, i + 1);
+    EXPECT_FALSE(stats[i].degraded);
+    EXPECT_TRUE(stats[i].missing.empty());
+  }
+  const auto lines = readLines(c.stats());
+  EXPECT_NE(lines[0].find("\"renderers\":[{\"id\":0,\"level\":0,\"render_us\":1000"),
+            std::string::npos)
+      << lines[0];
+}
+
+TEST(CompositordTest, MovieHoldsEveryFrameAndSigtermStopsCleanly) {
+  if (!fs::exists("/usr/bin/ffprobe")) GTEST_SKIP() << "ffprobe is not installed";
+  SingleCompositor c(TestWallSpec{}, [](const fs::path& d) {
+    return std::vector<std::string>{"--out", "movie:" + (d / "wall.mp4").string(),
+                                    "--start-wait-ms", "5000"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));
+  auto r2 = c.renderer(levelOptions(2));
+  ASSERT_TRUE(waitForLines(c.stats(), 5, 10s)) << c.process->log();
+  ASSERT_EQ(c.process->stop(SIGTERM, 10s), 0) << c.process->log();
+  const size_t presented = readLines(c.stats()).size();
+  const auto probe =
+      runProgram({"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                  "-show_entries", "stream=width,height,nb_read_frames", "-of", "csv=p=0",
+                  (c.dir.path() / "wall.mp4").string()},
+                 20.0);
+  ASSERT_EQ(probe.exit_code, 0) << probe.err;
+  EXPECT_EQ(probe.out, fmt::format("192,144,{}\n", presented));
+}
+
+TEST(CompositordTest, MissingRendererYieldsDegradedFrameOnTime) {
+  constexpr int kDeadlineMs = 300;
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{
+        "--frames", "2", "--start-wait-ms", "100", "--deadline-ms", std::to_string(kDeadlineMs)};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));  // renderer 2 never comes
+  ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+  const auto stats = readStats(c.stats());
+  const auto deadlines = r0->deadlines();
+  ASSERT_EQ(stats.size(), 2u);
+  for (const auto& s : stats) {
+    EXPECT_TRUE(s.degraded) << "frame " << s.frame;
+    EXPECT_EQ(s.missing, std::vector<uint32_t>{2}) << "frame " << s.frame;
+    ASSERT_TRUE(deadlines.contains(s.frame));
+    const int64_t late_us =
+        static_cast<int64_t>(s.release_time_us) - static_cast<int64_t>(deadlines.at(s.frame));
+    EXPECT_GE(late_us, -5000) << "frame " << s.frame << " did not wait for its deadline";
+    EXPECT_LE(late_us, 250000) << "frame " << s.frame << " came too late after its deadline";
+  }
+}
+
+TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{"--start-wait-ms", "5000",       "--deadline-ms", "5000",
+                                    "--metrics",       "127.0.0.1:0"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  const uint64_t fp = core::wallFingerprint(c.wall);
+
+  // Streams that must be closed: raw garbage (a huge length prefix), a frame that is no
+  // message, a Hello of another wall.
+  auto garbage = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(garbage->sendRaw("GET / HTTP/1.1\r\nHost: x\r\n\r\n"));
+  auto unparseable = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(unparseable->sendRaw(std::string("\x08\x00\x00\x00", 4) + std::string(8, '\xff')));
+  auto stranger = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(stranger->send(helloMessage(v1::Hello::RENDERER, 2, fp ^ 1)));
+  EXPECT_TRUE(garbage->waitClosed(3s));
+  EXPECT_TRUE(unparseable->waitClosed(3s));
+  EXPECT_TRUE(stranger->waitClosed(3s));
+
+  // Renderer 2 says Hello properly, then sends a run past the tile.
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));
+  auto bad = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(bad->send(helloMessage(v1::Hello::RENDERER, 2, fp)));
+  auto grant = bad->receive(5s);
+  ASSERT_TRUE(grant && grant->has_grant()) << c.process->log();
+  v1::StreamMessage m;
+  auto* f = m.mutable_fragment();
+  f->set_frame(grant->grant().frame());
+  f->set_renderer_id(2);
+  f->set_scale(3);
+  f->set_width(64);
+  f->set_height(48);
+  auto* run = f->add_runs();
+  run->set_y(10);
+  run->set_x(60);
+  run->set_rgba(std::string(4 * 8, '\x7f'));  // 8 pixels from x = 60: past the 64-pixel width
+  run->set_depth(std::string(4 * 8, '\0'));
+  ASSERT_TRUE(bad->send(m));
+  EXPECT_TRUE(bad->waitClosed(3s));
+
+  // Frames go on without waiting for renderer 2's 5 s deadline.
+  ASSERT_TRUE(waitForLines(c.stats(), 8, 4s)) << c.process->log();
+  const std::string metrics = fetchMetrics(c.ports.metrics);
+  auto closed = [&](const char* reason) {
+    return metricValue(
+        metrics, fmt::format("metawall_compositor_streams_closed_total{{reason=\"{}\"}}", reason));
+  };
+  EXPECT_GE(closed("framing"), 1) << metrics;
+  EXPECT_GE(closed("unparseable"), 1) << metrics;
+  EXPECT_GE(closed("bad_hello"), 1) << metrics;
+  EXPECT_GE(closed("bad_fragment"), 1) << metrics;
+  EXPECT_GE(
+      metricValue(metrics, "metawall_compositor_fragments_dropped_total{reason=\"bad_fragment\"}"),
+      1);
+  EXPECT_GE(metricValue(metrics, "metawall_compositor_frames_composited_total"), 8);
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 2);
+  EXPECT_GT(metricValue(metrics, "metawall_compositor_bytes_in_total"), 0);
+  EXPECT_NE(metrics.find("metawall_compositor_composite_us_bucket"), std::string::npos);
+  EXPECT_NE(metrics.find("metawall_compositor_swap_skew_us_count"), std::string::npos);
+  // Frames after the drop lack renderer 2's part: degraded, and it is named.
+  const auto stats = readStats(c.stats());
+  EXPECT_EQ(stats.back().missing, std::vector<uint32_t>{2});
+  EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
+}
+
+TEST(CompositordTest, LateFragmentIsCountedAndARendererRejoins) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{"--renderers",   "0,2", "--start-wait-ms", "5000",
+                                    "--deadline-ms", "250", "--metrics",       "127.0.0.1:0"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto o2 = levelOptions(2);
+  o2.should_send = [](uint64_t frame) { return frame != 1; };
+  o2.late_frames = [](uint64_t frame) {
+    return frame == 3 ? std::vector<uint64_t>{1} : std::vector<uint64_t>{};
+  };
+  auto r2 = c.renderer(o2);
+  ASSERT_TRUE(waitForLines(c.stats(), 4, 5s)) << c.process->log();
+  auto stats = readStats(c.stats());
+  EXPECT_TRUE(stats[0].degraded);
+  EXPECT_EQ(stats[0].missing, std::vector<uint32_t>{2});
+  EXPECT_FALSE(stats[1].degraded);
+  std::string metrics = fetchMetrics(c.ports.metrics);
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_fragments_dropped_total{reason=\"late\"}"), 1)
+      << metrics;
+
+  // Renderer 2 goes away: frames go on at once (deadline 250 ms, 6 frames well within 1 s).
+  r2.reset();
+  const size_t before = readLines(c.stats()).size();
+  ASSERT_TRUE(waitForLines(c.stats(), before + 6, 1s)) << c.process->log();
+  stats = readStats(c.stats());
+  EXPECT_TRUE(stats.back().degraded);
+  EXPECT_EQ(stats.back().missing, std::vector<uint32_t>{2});
+
+  // It comes back and takes part again: frames complete without it missing.
+  r2 = c.renderer(levelOptions(2));
+  const auto end = std::chrono::steady_clock::now() + 5s;
+  bool whole = false;
+  while (!whole && std::chrono::steady_clock::now() < end) {
+    std::this_thread::sleep_for(50ms);
+    stats = readStats(c.stats());
+    whole = stats.size() >= 3 && !stats.back().degraded && !stats[stats.size() - 2].degraded;
+  }
+  EXPECT_TRUE(whole) << c.process->log();
+  EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
+}
+
+TEST(CompositordTest, SwapBarrierAcrossNineCompositorProcesses) {
+  TempDir dir;
+  TestWallSpec spec;
+  spec.tile_w = 32;
+  spec.tile_h = 24;
+  spec.scales = {3};
+  spec.renderers = 1;
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 3; ++col) spec.compositors.push_back({{col, row}});
+  }
+  fs::path wall_path;
+  const auto w = writeTestWall(spec, dir.path(), &wall_path);
+  ASSERT_EQ(w.compositors_size(), 9);
+  const auto geometry = wall::geometryOf(w);
+  constexpr int kFrames = 5;
+
+  auto start = [&](int id, const std::string& master) {
+    std::vector<std::string> argv = {compositordPath(),
+                                     "--wall",
+                                     wall_path.string(),
+                                     "--id",
+                                     std::to_string(id),
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--port-file",
+                                     (dir.path() / fmt::format("ports{}", id)).string(),
+                                     "--stats",
+                                     (dir.path() / fmt::format("stats{}.jsonl", id)).string(),
+                                     "--frames",
+                                     std::to_string(kFrames),
+                                     "--out",
+                                     "png:" + dir.path().string(),
+                                     "--start-wait-ms",
+                                     "8000"};
+    if (!master.empty()) {
+      argv.push_back("--master");
+      argv.push_back(master);
+    }
+    return std::make_unique<DaemonProcess>(argv, dir.path() / fmt::format("log{}", id));
+  };
+  std::vector<std::unique_ptr<DaemonProcess>> procs;
+  procs.push_back(start(0, ""));
+  auto master_ports = waitForPortFile(dir.path() / "ports0", 5s);
+  ASSERT_TRUE(master_ports) << procs[0]->log();
+  std::vector<uint16_t> ports = {master_ports->listen};
+  for (int id = 1; id < 9; ++id) {
+    procs.push_back(start(id, fmt::format("127.0.0.1:{}", master_ports->listen)));
+  }
+  for (int id = 1; id < 9; ++id) {
+    auto p = waitForPortFile(dir.path() / fmt::format("ports{}", id), 5s);
+    ASSERT_TRUE(p) << procs[id]->log();
+    ports.push_back(p->listen);
+  }
+  std::vector<std::vector<wall::Rect>> tiles;
+  for (int id = 0; id < 9; ++id) tiles.push_back({geometry.tileRect(id % 3, id / 3)});
+  FakeRenderer::Options o;
+  o.placement = {0, 0, 3};
+  o.holes = true;
+  FakeRenderer renderer(w, ports, tiles, o);
+  for (int id = 0; id < 9; ++id) {
+    EXPECT_EQ(procs[id]->wait(15s), 0) << "compositor " << id << ":\n" << procs[id]->log();
+  }
+
+  // Every frame presented by all nine, released in order, the same release for all.
+  std::vector<std::vector<StatsLine>> stats;
+  for (int id = 0; id < 9; ++id) {
+    stats.push_back(readStats(dir.path() / fmt::format("stats{}.jsonl", id)));
+    ASSERT_EQ(stats[id].size(), static_cast<size_t>(kFrames)) << "compositor " << id;
+  }
+  int64_t worst_spread = 0;
+  for (int f = 0; f < kFrames; ++f) {
+    int64_t lo = INT64_MAX, hi = INT64_MIN;
+    for (int id = 0; id < 9; ++id) {
+      EXPECT_EQ(stats[id][f].frame, static_cast<uint64_t>(f + 1));
+      EXPECT_EQ(stats[id][f].release_time_us, stats[0][f].release_time_us);
+      EXPECT_FALSE(stats[id][f].degraded);
+      lo = std::min(lo, stats[id][f].skew_us);
+      hi = std::max(hi, stats[id][f].skew_us);
+    }
+    if (f > 0) {
+      EXPECT_GT(stats[0][f].release_time_us, stats[0][f - 1].release_time_us);
+    }
+    worst_spread = std::max(worst_spread, hi - lo);
+  }
+  std::printf("swap skew spread across 9 compositors: worst %lld us over %d frames\n",
+              static_cast<long long>(worst_spread), kFrames);
+  EXPECT_LT(worst_spread, 500000);
+
+  // The tiles stitch into the expected wall: renderer 0's picture magnified 3×, holes showing
+  // the background.
+  for (uint64_t frame = 1; frame <= kFrames; ++frame) {
+    ASSERT_TRUE(scanout::StitchedWallSink::stitchFromTileDir(dir.path(), geometry, frame).ok());
+    auto img = scanout::readPng(scanout::wallFramePath(dir.path(), frame));
+    ASSERT_TRUE(img.ok()) << img.error().message();
+    ASSERT_EQ(img->width, 96);
+    ASSERT_EQ(img->height, 72);
+    int bad = 0;
+    for (int y = 0; y < img->height; ++y) {
+      for (int x = 0; x < img->width; ++x) {
+        const int i = x / 3, j = y / 3;
+        const uint32_t want = (i + 2 * j) % 7 == 0 ? pixels::packRgba(kBackgroundRgb >> 16,
+                                                                      (kBackgroundRgb >> 8) & 0xFF,
+                                                                      kBackgroundRgb & 0xFF)
+                                                   : syntheticColour(0, i, j);
+        bad += img->pixel(x, y) != want;
+      }
+    }
+    EXPECT_EQ(bad, 0) << "frame " << frame;
+  }
+}
+
+TEST(CompositordTest, BarrierGoesOnWithoutALostCompositorAndTakesItBack) {
+  TempDir dir;
+  TestWallSpec spec;
+  spec.columns = 3;
+  spec.rows = 1;
+  spec.tile_w = 32;
+  spec.tile_h = 24;
+  spec.scales = {3};
+  spec.renderers = 1;
+  spec.deadline_ms = 300;
+  spec.compositors = {{{0, 0}}, {{1, 0}}, {{2, 0}}};
+  fs::path wall_path;
+  const auto w = writeTestWall(spec, dir.path(), &wall_path);
+  const auto geometry = wall::geometryOf(w);
+  auto stats = [&](int id, int run) {
+    return dir.path() / fmt::format("stats{}-{}.jsonl", id, run);
+  };
+  auto start = [&](int id, int run, const std::string& listen, const std::string& master) {
+    std::vector<std::string> argv = {compositordPath(),
+                                     "--wall",
+                                     wall_path.string(),
+                                     "--id",
+                                     std::to_string(id),
+                                     "--listen",
+                                     listen,
+                                     "--port-file",
+                                     (dir.path() / fmt::format("ports{}-{}", id, run)).string(),
+                                     "--stats",
+                                     stats(id, run).string(),
+                                     "--start-wait-ms",
+                                     "5000"};
+    if (!master.empty()) {
+      argv.push_back("--master");
+      argv.push_back(master);
+    }
+    return std::make_unique<DaemonProcess>(argv, dir.path() / fmt::format("log{}-{}", id, run));
+  };
+  auto master = start(0, 0, "127.0.0.1:0", "");
+  auto mp = waitForPortFile(dir.path() / "ports0-0", 5s);
+  ASSERT_TRUE(mp) << master->log();
+  const std::string master_addr = fmt::format("127.0.0.1:{}", mp->listen);
+  auto c1 = start(1, 0, "127.0.0.1:0", master_addr);
+  auto c2 = start(2, 0, "127.0.0.1:0", master_addr);
+  auto p1 = waitForPortFile(dir.path() / "ports1-0", 5s);
+  auto p2 = waitForPortFile(dir.path() / "ports2-0", 5s);
+  ASSERT_TRUE(p1 && p2);
+  FakeRenderer::Options o;
+  o.placement = {0, 0, 3};
+  o.frame_pause = 2ms;
+  FakeRenderer renderer(
+      w, {mp->listen, p1->listen, p2->listen},
+      {{geometry.tileRect(0, 0)}, {geometry.tileRect(1, 0)}, {geometry.tileRect(2, 0)}}, o);
+  ASSERT_TRUE(waitForLines(stats(2, 0), 3, 5s)) << master->log();
+
+  // Compositor 2 dies: the other two go on (well before 10 deadlines would pass).
+  c2.reset();  // SIGKILL
+  const size_t before = readLines(stats(0, 0)).size();
+  ASSERT_TRUE(waitForLines(stats(0, 0), before + 10, 3s)) << master->log();
+  ASSERT_TRUE(waitForLines(stats(1, 0), before + 5, 3s)) << c1->log();
+
+  // It comes back on the same port and presents frames in step with the others again.
+  c2 = start(2, 1, fmt::format("127.0.0.1:{}", p2->listen), master_addr);
+  ASSERT_TRUE(waitForLines(stats(2, 1), 5, 5s)) << c2->log() << master->log();
+  const auto back = readStats(stats(2, 1));
+  const auto masters = readStats(stats(0, 0));
+  const StatsLine& last = back.back();
+  bool matched = false;
+  for (const auto& m : masters) {
+    if (m.frame == last.frame) {
+      EXPECT_EQ(m.release_time_us, last.release_time_us);
+      matched = true;
+    }
+  }
+  EXPECT_TRUE(matched || masters.back().frame < last.frame);
+  EXPECT_FALSE(last.degraded);
+  EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
+  EXPECT_EQ(c1->stop(SIGTERM, 5s), 0);
+  EXPECT_EQ(c2->stop(SIGTERM, 5s), 0);
+}
+
+TEST(CompositordTest, WindowSinkUnderXvfb) {
+  if (!fs::exists("/usr/bin/Xvfb")) GTEST_SKIP() << "Xvfb is not installed";
+  TempDir xdir;
+  DaemonProcess xvfb(
+      {"/usr/bin/Xvfb", "-displayfd", "1", "-nolisten", "tcp", "-screen", "0", "640x480x24"},
+      xdir.path() / "xvfb.log");
+  std::string display;
+  const auto end = std::chrono::steady_clock::now() + 5s;
+  while (display.empty() && std::chrono::steady_clock::now() < end) {
+    std::this_thread::sleep_for(20ms);
+    std::istringstream in(xvfb.log());
+    std::string line;
+    while (std::getline(in, line)) {
+      if (!line.empty() && line.find_first_not_of("0123456789") == std::string::npos) {
+        display = ":" + line;
+      }
+    }
+  }
+  if (display.empty()) GTEST_SKIP() << "Xvfb did not start: " << xvfb.log();
+  SingleCompositor c(TestWallSpec{},
+                     [](const fs::path&) {
+                       return std::vector<std::string>{"--frames",        "3",   "--out", "window",
+                                                       "--start-wait-ms", "5000"};
+                     },
+                     {"DISPLAY=" + display, "SDL_VIDEODRIVER=x11"});
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));
+  auto r2 = c.renderer(levelOptions(2));
+  ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+  EXPECT_EQ(readLines(c.stats()).size(), 3u);
+}
+
+TEST(CompositordTest, CommandLine) {
+  auto help = runProgram({compositordPath(), "--help"}, 10.0);
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("--wall"), std::string::npos);
+  auto version = runProgram({compositordPath(), "--version"}, 10.0);
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_NE(version.out.find("metawall-compositord"), std::string::npos);
+  EXPECT_EQ(runProgram({compositordPath(), "--id", "0"}, 10.0).exit_code, 2);
+  TempDir dir;
+  fs::path wall_path;
+  writeTestWall(TestWallSpec{}, dir.path(), &wall_path);
+  auto unknown = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "7"}, 10.0);
+  EXPECT_EQ(unknown.exit_code, 3);
+  EXPECT_NE(unknown.err.find("no compositor 7"), std::string::npos) << unknown.err;
+  auto bad_out = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0",
+                             "--listen", "127.0.0.1:0", "--out", "nonsense:x"},
+                            10.0);
+  EXPECT_EQ(bad_out.exit_code, 3);
+}
+
+}  // namespace
+}  // namespace metawall::testing
