@@ -6,8 +6,9 @@
 
 BUILD     ?= build
 JOBS      ?= $(shell nproc)
-WERROR    ?= OFF
-SANITIZE  ?= OFF
+# Unset: the build directory keeps what it was configured with (no needless full rebuilds).
+WERROR    ?=
+SANITIZE  ?=
 BUILDTYPE ?= RelWithDebInfo
 CMAKE_ARGS ?=
 
@@ -19,8 +20,9 @@ deps:
 	./deploy/install-deps.sh
 
 configure: deps
-	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(BUILDTYPE) -DMETAWALL_WERROR=$(WERROR) \
-	  -DMETAWALL_SANITIZE=$(SANITIZE) $(CMAKE_ARGS)
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(BUILDTYPE) \
+	  $(if $(WERROR),-DMETAWALL_WERROR=$(WERROR)) $(if $(SANITIZE),-DMETAWALL_SANITIZE=$(SANITIZE)) \
+	  $(CMAKE_ARGS)
 
 build: configure
 	cmake --build $(BUILD) -j $(JOBS)

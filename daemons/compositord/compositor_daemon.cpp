@@ -268,6 +268,13 @@ core::Status CompositorDaemon::Impl::init() {
     return core::Error(fmt::format("{}: no compositor {} (the wall has {})", opt.wall_path, opt.id,
                                    wall.compositors_size()));
   }
+  // A bare `--out kms` takes the connector and mode from this compositor's wall-file entry.
+  for (auto& spec : opt.outs) {
+    if (spec == "kms" && !me->kms_connector().empty()) {
+      spec = "kms:" + me->kms_connector();
+      if (!me->kms_mode().empty()) spec += "@" + me->kms_mode();
+    }
+  }
   for (const auto& t : me->tiles()) {
     const int col = static_cast<int>(t.column()), row = static_cast<int>(t.row());
     tile_coords.push_back({col, row});

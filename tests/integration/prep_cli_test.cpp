@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "run_program.h"
+#include "temp_dir.h"
 
 namespace metawall::testing {
 namespace {
@@ -21,13 +22,7 @@ const std::string kWalls = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/";
 
 class PrepCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    char tmpl[] = "/tmp/mw-prep-XXXXXX";
-    dir_ = mkdtemp(tmpl);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  std::string path(const std::string& name) const { return (fs::path(dir_) / name).string(); }
+  std::string path(const std::string& name) const { return dir_.file(name); }
 
   void write(const std::string& name, const std::string& bytes) const {
     std::ofstream(path(name), std::ios::binary) << bytes;
@@ -78,12 +73,12 @@ class PrepCli : public ::testing::Test {
     EXPECT_NE(r.exit_code, 0) << r.err;
     EXPECT_NE(r.err.find(what), std::string::npos) << "stderr: " << r.err;
     EXPECT_FALSE(fs::exists(path("out")));
-    for (const auto& e : fs::directory_iterator(dir_)) {
+    for (const auto& e : fs::directory_iterator(dir_.path())) {
       EXPECT_EQ(e.path().filename().string().find(".out.tmp"), std::string::npos) << e.path();
     }
   }
 
-  std::string dir_;
+  TempDir dir_;
 };
 
 TEST_F(PrepCli, HasHelpAndVersion) {

@@ -101,8 +101,7 @@ Status writeText(const fs::path& path, const std::string& text) {
 // Deals `lod` over `ids` and writes one partition file per renderer into `dir/layout/`.
 Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t layout,
                    uint32_t level, const mesh::TriangleMesh& lod, const std::vector<int>& ids,
-                   uint32_t cluster_size, uint64_t fingerprint, bool quiet,
-                   v1::Layout& manifest_layout) {
+                   uint32_t cluster_size, uint64_t fingerprint, v1::Layout& manifest_layout) {
   auto parts = mesh::dealPartitions(lod, static_cast<uint32_t>(ids.size()), cluster_size);
   if (!parts) return parts.error().context(fmt::format("{} level {}", layout_name, level));
   for (size_t i = 0; i < parts->size(); ++i) {
@@ -131,7 +130,6 @@ Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t
     entry->set_bytes(check->sizeBytes());
     entry->set_payload_crc32(check->payloadCrc32());
   }
-  (void)quiet;
   return {};
 }
 
@@ -220,7 +218,8 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
     StageProgress stage(fmt::format("LOD level {} ({:.1f}%)", k, 100.0 * fractions[k]), o.quiet);
     auto lod = mesh::simplifyTo(lods.back(), target, o.simplifier);
     if (!lod) return lod.error().context(fmt::format("LOD of level {}", k));
-    stageTime(fmt::format("lod{}", k), stage.finish(lod->triangleCount(), "triangles"));
+    stageTime(fmt::format("lod{}", k),
+              stage.finish(lod->triangleCount(), "triangles", lods.back().triangleCount()));
     counts.push_back(lod->triangleCount());
     lods.push_back(std::move(*lod));
   }
@@ -246,7 +245,7 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
       const auto& lod = lods[static_cast<size_t>(level.level)];
       if (auto s = writeLayout(staging.path(), "foveated", mesh::kLayoutFoveated,
                                static_cast<uint32_t>(level.level), lod, level.renderer_ids,
-                               o.cluster_size, fingerprint, o.quiet, *layout);
+                               o.cluster_size, fingerprint, *layout);
           !s) {
         return s.error();
       }
@@ -262,7 +261,7 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
     std::vector<int> all(static_cast<size_t>(renderers));
     for (int i = 0; i < renderers; ++i) all[static_cast<size_t>(i)] = i;
     if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, lods[0], all,
-                             o.cluster_size, fingerprint, o.quiet, *layout);
+                             o.cluster_size, fingerprint, *layout);
         !s) {
       return s.error();
     }

@@ -25,12 +25,14 @@ void StageProgress::update(double fraction) {
   std::fflush(stderr);
 }
 
-double StageProgress::finish(uint64_t count, const std::string& unit) {
+double StageProgress::finish(uint64_t count, const std::string& unit, uint64_t processed) {
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   if (quiet_) return s;
-  const double rate = s > 0 ? static_cast<double>(count) / s : 0.0;
-  fmt::print(stderr, "{}  {:<28} {:>13} {:<10} {:7.2f} s  {:>12} {}/s\n", tty_ ? "\r" : "", stage_,
-             withCommas(count), unit, s, withCommas(static_cast<uint64_t>(rate)), unit);
+  const uint64_t rated = processed > 0 ? processed : count;
+  const double rate = s > 0 ? static_cast<double>(rated) / s : 0.0;
+  fmt::print(stderr, "{}  {:<28} {:>13} {:<10} {:7.2f} s  {:>12} {}/s{}\n", tty_ ? "\r" : "",
+             stage_, withCommas(count), unit, s, withCommas(static_cast<uint64_t>(rate)), unit,
+             processed > 0 ? " of input" : "");
   return s;
 }
 

@@ -17,8 +17,9 @@ class StageProgress {
   // Fraction done in [0, 1]; redraws at most 10 times a second.
   void update(double fraction);
 
-  // Prints "stage  count unit  seconds  rate unit/s" and returns the seconds the stage took.
-  double finish(uint64_t count, const std::string& unit);
+  // Prints "stage  count unit  seconds  rate unit/s" and returns the seconds the stage took. The
+  // rate is of `processed` when it is given (a simplifier's input, not its output).
+  double finish(uint64_t count, const std::string& unit, uint64_t processed = 0);
 
  private:
   std::string stage_;

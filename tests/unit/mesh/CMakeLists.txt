@@ -18,3 +18,4 @@ add_executable(metawall_mesh_tests ${METAWALL_MESH_TESTS})
 target_link_libraries(metawall_mesh_tests PRIVATE metawall_mesh ZLIB::ZLIB GTest::gtest_main)
 # The prefix makes `ctest -R '^mesh\.'` select exactly these tests.
 gtest_discover_tests(metawall_mesh_tests TEST_PREFIX "mesh.")
+target_include_directories(metawall_mesh_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)

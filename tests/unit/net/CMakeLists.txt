@@ -9,3 +9,4 @@ add_executable(metawall_net_tests
 )
 target_link_libraries(metawall_net_tests PRIVATE metawall_net metawall_proto GTest::gtest_main)
 gtest_discover_tests(metawall_net_tests TEST_PREFIX "net." PROPERTIES TIMEOUT 60)
+target_include_directories(metawall_net_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)

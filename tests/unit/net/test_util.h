@@ -12,6 +12,8 @@
 
 #include "metawall/net/event_loop.h"
 
+#include "temp_dir.h"
+
 namespace metawall::net::testing {
 
 using namespace std::chrono_literals;
@@ -29,23 +31,6 @@ inline bool runUntil(EventLoop& loop, const std::function<bool()>& done,
   return done();
 }
 
-// A fresh directory under /tmp (short paths: sun_path holds 107 bytes), removed at the end.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = "/tmp/mw-net-XXXXXX";
-    if (mkdtemp(pattern.data()) == nullptr) ADD_FAILURE() << "mkdtemp failed";
-    path_ = pattern;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return path_ + "/" + name; }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
+using metawall::testing::TempDir;
 
 }  // namespace metawall::net::testing
