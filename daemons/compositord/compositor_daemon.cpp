@@ -396,7 +396,7 @@ core::Status CompositorDaemon::Impl::initSinks() {
           spec, opt.id, tile_coords.size(), geometry.columns * geometry.rows);
     }
     auto sink = scanout::makeSink(spec, ctx);
-    if (!sink) return sink.error().context("--out " + spec);
+    if (!sink) return sink.error();  // the message already names the spec
     if (auto* w = dynamic_cast<scanout::WindowSink*>(sink->get())) windows.push_back(w);
     MW_INFO("output {}", (*sink)->name());
     sinks.push_back(std::move(*sink));

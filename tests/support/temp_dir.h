@@ -24,11 +24,12 @@ class TempDir {
   TempDir& operator=(const TempDir&) = delete;
 
   // Empty when the directory could not be made (the test's first file operation then fails).
-  const std::string& path() const { return path_; }
-  std::string file(const std::string& name) const { return path_ + "/" + name; }
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
 
  private:
-  std::string path_;
+  std::filesystem::path path_;
 };
 
 }  // namespace metawall::testing

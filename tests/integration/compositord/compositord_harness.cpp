@@ -26,17 +26,6 @@ namespace metawall::testing {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-TempDir::TempDir() {
-  std::random_device rd;
-  path_ = fs::temp_directory_path() / fmt::format("mw-compositord-{}-{:08x}", getpid(), rd());
-  fs::create_directories(path_);
-}
-
-TempDir::~TempDir() {
-  std::error_code ec;
-  fs::remove_all(path_, ec);
-}
-
 DaemonProcess::DaemonProcess(std::vector<std::string> argv, fs::path log,
                              std::vector<std::string> env)
     : log_(std::move(log)) {

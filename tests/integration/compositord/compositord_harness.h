@@ -24,19 +24,9 @@
 #include "metawall/v1/stream.pb.h"
 #include "metawall/v1/wall.pb.h"
 #include "metawall/wall/geometry.h"
+#include "temp_dir.h"
 
 namespace metawall::testing {
-
-// A fresh directory under the system temp dir, removed (recursively) on destruction.
-class TempDir {
- public:
-  TempDir();
-  ~TempDir();
-  const std::filesystem::path& path() const { return path_; }
-
- private:
-  std::filesystem::path path_;
-};
 
 // One program running in the background, its stdout and stderr going to `log`. The destructor
 // kills it (SIGKILL) if it still runs, so no test leaves a process behind.

@@ -6,6 +6,7 @@
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <regex>
 #include <string>
 #include <vector>
@@ -609,6 +610,24 @@ TEST(CompositordTest, CommandLine) {
                              "--listen", "127.0.0.1:0", "--out", "nonsense:x"},
                             10.0);
   EXPECT_EQ(bad_out.exit_code, 3);
+}
+
+TEST(CompositordTest, BareKmsOutputTakesConnectorAndModeFromTheWallFile) {
+  if (fs::exists("/dev/dri/card0")) GTEST_SKIP() << "this machine has a KMS device";
+  TempDir dir;
+  std::string text = testWallText(TestWallSpec{});
+  const std::string block = "compositors { id: 0";
+  ASSERT_NE(text.find(block), std::string::npos) << text;
+  text.replace(text.find(block), block.size(),
+               block + " kms_connector: \"HDMI-A-1\" kms_mode: \"1920x1080@60\"");
+  const fs::path wall_path = fs::path(dir.path()) / "kms.textproto";
+  std::ofstream(wall_path) << text;
+  auto r = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0", "--listen",
+                       "127.0.0.1:0", "--out", "kms"},
+                      10.0);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("kms:HDMI-A-1@1920x1080@60"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("no KMS device"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -23,3 +23,4 @@ target_compile_definitions(metawall_scanout_tests PRIVATE
   METAWALL_SCANOUT_ARTIFACT_DIR="${CMAKE_CURRENT_BINARY_DIR}/artifacts")
 # The prefix makes `ctest -R '^scanout\.'` select exactly these tests.
 gtest_discover_tests(metawall_scanout_tests TEST_PREFIX "scanout." DISCOVERY_TIMEOUT 30)
+target_include_directories(metawall_scanout_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)

@@ -16,23 +16,6 @@ extern char** environ;
 
 namespace metawall::scanout::test {
 
-ScratchDir::ScratchDir() {
-  static std::atomic<int> counter{0};
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string test = info != nullptr
-                               ? fmt::format("{}.{}", info->test_suite_name(), info->name())
-                               : std::string("none");
-  path_ = std::filesystem::path(::testing::TempDir()) /
-          fmt::format("metawall_scanout_{}_{}_{}", test, ::getpid(), counter++);
-  std::filesystem::remove_all(path_);
-  std::filesystem::create_directories(path_);
-}
-
-ScratchDir::~ScratchDir() {
-  std::error_code ec;
-  std::filesystem::remove_all(path_, ec);
-}
-
 std::vector<std::string> listDir(const std::filesystem::path& dir) {
   std::vector<std::string> names;
   std::error_code ec;

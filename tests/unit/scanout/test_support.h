@@ -10,22 +10,11 @@
 
 #include "metawall/pixels/image.h"
 #include "metawall/wall/geometry.h"
+#include "temp_dir.h"
 
 namespace metawall::scanout::test {
 
-// A fresh empty directory for the running test, removed by the destructor.
-class ScratchDir {
- public:
-  ScratchDir();
-  ~ScratchDir();
-  ScratchDir(const ScratchDir&) = delete;
-  ScratchDir& operator=(const ScratchDir&) = delete;
-  const std::filesystem::path& path() const { return path_; }
-  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  std::filesystem::path path_;
-};
+using ScratchDir = metawall::testing::TempDir;
 
 // The names of the files in `dir` (not recursive), sorted.
 std::vector<std::string> listDir(const std::filesystem::path& dir);
