@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# make demo: the part of the stack that exists today — metawall-prep builds the default data set
-# for the demo wall and prints the plan. The daemons (stated, renderd, compositord) and the
-# launcher are the next issues; until they land, this is what the demo runs.
+# make demo: the part of the stack that runs alone today — metawall-prep builds the default data set
+# for the demo wall and prints the plan. metawall-compositord exists but needs renderers; stated,
+# renderd and the launcher are the next issues; until they land, this is what the demo runs.
 set -euo pipefail
 build=${1:-build}
 bin="$build/bin"
@@ -10,7 +10,7 @@ data=data/demo-skeleton
 out=out/demo
 mkdir -p "$out"
 
-echo "== metawall demo: prep + plan (the rendering stack is not built yet) =="
+echo "== metawall demo: prep + plan (stated, renderd and the launcher are not built yet) =="
 if [ -f "$data/manifest.textproto" ]; then
   echo "data set $data exists (delete it to rebuild)"
 else
