@@ -9,6 +9,10 @@
 
 #include <fmt/format.h>
 
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/lsan_interface.h>
+#endif
+
 namespace metawall::scanout {
 
 struct WindowSink::Sdl {
@@ -59,6 +63,12 @@ core::Result<std::unique_ptr<WindowSink>> WindowSink::open(const wall::WallGeome
   // them into SDL_QUIT events.
   SDL_SetHint(SDL_HINT_NO_SIGNAL_HANDLERS, "1");
   auto sdl = std::make_unique<Sdl>();
+#if defined(__SANITIZE_ADDRESS__)
+  // SDL's X11 driver opens a D-Bus connection that libdbus keeps for the life of the process
+  // (SDL_Quit does not free it); without frame pointers in libdbus, LeakSanitizer cannot match it
+  // to a suppression, so what SDL allocates while starting up is not leak-checked.
+  __lsan::ScopedDisabler sdl_startup_is_not_ours;
+#endif
   if (SDL_InitSubSystem(SDL_INIT_VIDEO) != 0) {
     return core::Error(
         fmt::format("window: {}: SDL_Init(video): {}", noDisplayReason(), SDL_GetError()));
