@@ -25,7 +25,7 @@ class PrepCli : public ::testing::Test {
   std::string path(const std::string& name) const { return dir_.file(name); }
 
   void write(const std::string& name, const std::string& bytes) const {
-    std::ofstream(path(name), std::ios::binary) << bytes;
+    writeFile(path(name), bytes);
   }
 
   ProgramResult prep(std::vector<std::string> args) const {

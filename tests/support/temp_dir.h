@@ -1,11 +1,14 @@
 // A fresh directory for one test under /tmp (short paths: a UNIX socket path holds 107 bytes),
-// removed with everything in it when the object goes away. Header-only; shared by the tests.
+// removed with everything in it when the object goes away, and a helper that writes a test's
+// input files. Header-only; shared by the tests.
 #pragma once
 
 #include <stdlib.h>
 
 #include <filesystem>
+#include <fstream>
 #include <string>
+#include <string_view>
 #include <system_error>
 
 namespace metawall::testing {
@@ -31,5 +34,12 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// Writes `bytes` to `path` (replacing it) and returns `path`, for tests that build input files.
+inline std::string writeFile(const std::string& path, std::string_view bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  return path;
+}
 
 }  // namespace metawall::testing

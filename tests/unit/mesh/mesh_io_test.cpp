@@ -27,12 +27,7 @@ namespace {
 namespace fs = std::filesystem;
 
 using metawall::testing::TempDir;
-
-std::string write(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  return path;
-}
+using metawall::testing::writeFile;
 
 // The unit cube: vertex i is (i&1, i>>1&1, i>>2&1); six quads counter-clockwise from outside.
 constexpr int kQuads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
@@ -191,34 +186,34 @@ void expectRefusedNaming(const core::Result<TriangleMesh>& m, const std::string&
 
 TEST(MeshIo, ReadsAsciiOffAndTriangulatesQuads) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("cube.off"), cubeOff())));
+  expectCube(readMeshFile(writeFile(dir.file("cube.off"), cubeOff())));
 }
 
 TEST(MeshIo, ReadsAsciiPly) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("cube.ply"), cubePlyAscii())));
+  expectCube(readMeshFile(writeFile(dir.file("cube.ply"), cubePlyAscii())));
 }
 
 TEST(MeshIo, ReadsBinaryPlyOfEitherByteOrder) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("le.ply"), cubePlyBinary(false))));
-  expectCube(readMeshFile(write(dir.file("be.ply"), cubePlyBinary(true))));
+  expectCube(readMeshFile(writeFile(dir.file("le.ply"), cubePlyBinary(false))));
+  expectCube(readMeshFile(writeFile(dir.file("be.ply"), cubePlyBinary(true))));
 }
 
 TEST(MeshIo, ReadsObjWithEveryReferenceForm) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("cube.obj"), cubeObj())));
+  expectCube(readMeshFile(writeFile(dir.file("cube.obj"), cubeObj())));
 }
 
 TEST(MeshIo, ReadsAsciiAndBinaryStl) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("ascii.stl"), cubeStlAscii())));
-  expectCube(readMeshFile(write(dir.file("binary.stl"), cubeStlBinary())));
+  expectCube(readMeshFile(writeFile(dir.file("ascii.stl"), cubeStlAscii())));
+  expectCube(readMeshFile(writeFile(dir.file("binary.stl"), cubeStlBinary())));
 }
 
 TEST(MeshIo, ExtensionIsCaseInsensitive) {
   TempDir dir;
-  expectCube(readMeshFile(write(dir.file("CUBE.PLY"), cubePlyBinary(false))));
+  expectCube(readMeshFile(writeFile(dir.file("CUBE.PLY"), cubePlyBinary(false))));
 }
 
 // Every prefix of the file, except the ones that only drop trailing whitespace.
@@ -228,7 +223,7 @@ void expectEveryPrefixRefused(const TempDir& dir, const std::string& name,
   while (end > 0 && std::isspace(static_cast<unsigned char>(bytes[end - 1]))) --end;
   const std::string path = dir.file(name);
   for (size_t n = 0; n < end; ++n) {
-    write(path, bytes.substr(0, n));
+    writeFile(path, bytes.substr(0, n));
     const auto m = readMeshFile(path);
     ASSERT_FALSE(m.ok()) << name << " cut to " << n << " of " << bytes.size()
                          << " bytes was accepted";
@@ -261,7 +256,7 @@ TEST(MeshIo, RefusesTruncatedAsciiStl) {
   const std::string bytes = cubeStlAscii();
   for (double f : {0.05, 0.3, 0.5, 0.77, 0.95, 0.99}) {
     const size_t n = static_cast<size_t>(f * static_cast<double>(bytes.size()));
-    const std::string path = write(dir.file("cut.stl"), bytes.substr(0, n));
+    const std::string path = writeFile(dir.file("cut.stl"), bytes.substr(0, n));
     expectRefusedNaming(readMeshFile(path), path);
   }
 }
@@ -274,7 +269,7 @@ TEST(MeshIo, RefusesObjCutInsideALine) {
   const size_t v = bytes.find("v 1 0 0");
   const size_t f = bytes.find("f 2 4/1");
   for (size_t n : {v + 5, v + 6, f + 2, f + 7, f + 8, f + 10, f + 11, f + 15, f + 17}) {
-    const std::string path = write(dir.file("cut.obj"), bytes.substr(0, n));
+    const std::string path = writeFile(dir.file("cut.obj"), bytes.substr(0, n));
     expectRefusedNaming(readMeshFile(path), path);
   }
 }
@@ -285,59 +280,61 @@ TEST(MeshIo, RefusesGarbageOfEveryExtension) {
   std::string junk(4096, '\0');
   for (char& c : junk) c = static_cast<char>(rng() & 0xff);
   for (const char* ext : {"off", "ply", "obj", "stl"}) {
-    const std::string path = write(dir.file(std::string("junk.") + ext), junk);
+    const std::string path = writeFile(dir.file(std::string("junk.") + ext), junk);
     expectRefusedNaming(readMeshFile(path), path);
   }
 }
 
 TEST(MeshIo, RefusesNonFiniteCoordinates) {
   TempDir dir;
-  const std::string nan_path =
-      write(dir.file("nan.ply"), cubePlyBinary(false, std::numeric_limits<float>::quiet_NaN(), 5));
+  const std::string nan_path = writeFile(
+      dir.file("nan.ply"), cubePlyBinary(false, std::numeric_limits<float>::quiet_NaN(), 5));
   expectRefusedNaming(readMeshFile(nan_path), nan_path, "vertex 5 has a non-finite coordinate");
-  const std::string inf_path =
-      write(dir.file("inf.ply"), cubePlyBinary(true, std::numeric_limits<float>::infinity(), 2));
+  const std::string inf_path = writeFile(
+      dir.file("inf.ply"), cubePlyBinary(true, std::numeric_limits<float>::infinity(), 2));
   expectRefusedNaming(readMeshFile(inf_path), inf_path, "vertex 2 has a non-finite coordinate");
   std::string off = cubeOff();
   off.replace(off.find("1 0 0\n"), 5, "1 nan 0");
-  const std::string off_path = write(dir.file("nan.off"), off);
+  const std::string off_path = writeFile(dir.file("nan.off"), off);
   expectRefusedNaming(readMeshFile(off_path), off_path, "vertex 1 has a non-finite coordinate");
   std::string ply = cubePlyAscii();
   ply.replace(ply.find("0 1 1\n"), 5, "0 1 inf");
-  const std::string ply_path = write(dir.file("inf.ply"), ply);
+  const std::string ply_path = writeFile(dir.file("inf.ply"), ply);
   expectRefusedNaming(readMeshFile(ply_path), ply_path, "vertex 6 has a non-finite coordinate");
 }
 
 TEST(MeshIo, RefusesMissingFilesUnknownExtensionsAndEmptyMeshes) {
   TempDir dir;
   expectRefusedNaming(readMeshFile(dir.file("absent.ply")), dir.file("absent.ply"), "no such file");
-  const std::string xyz = write(dir.file("cube.xyz"), cubeOff());
+  const std::string xyz = writeFile(dir.file("cube.xyz"), cubeOff());
   expectRefusedNaming(readMeshFile(xyz), xyz, "unknown mesh file extension");
-  const std::string empty = write(dir.file("empty.off"), "");
+  const std::string empty = writeFile(dir.file("empty.off"), "");
   expectRefusedNaming(readMeshFile(empty), empty);
-  const std::string no_faces = write(dir.file("points.off"), "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n");
+  const std::string no_faces =
+      writeFile(dir.file("points.off"), "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n");
   expectRefusedNaming(readMeshFile(no_faces), no_faces, "no triangles");
 }
 
 TEST(MeshIo, RefusesIndicesOutOfRange) {
   TempDir dir;
-  const std::string off = write(dir.file("bad.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n");
+  const std::string off =
+      writeFile(dir.file("bad.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n");
   expectRefusedNaming(readMeshFile(off), off, "vertex '3' of 3");
-  const std::string obj = write(dir.file("bad.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
+  const std::string obj = writeFile(dir.file("bad.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
   expectRefusedNaming(readMeshFile(obj), obj, "vertex 4");
 }
 
 TEST(MeshIo, RefusesOffThatOpenMeshWouldMisread) {
   TempDir dir;
-  const std::string comment =
-      write(dir.file("comment.off"), "OFF\n# made by hand\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  const std::string comment = writeFile(
+      dir.file("comment.off"), "OFF\n# made by hand\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
   expectRefusedNaming(readMeshFile(comment), comment, "comments are not supported");
   const std::string inline_counts =
-      write(dir.file("inline.off"), "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+      writeFile(dir.file("inline.off"), "OFF 3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
   expectRefusedNaming(readMeshFile(inline_counts), inline_counts,
                       "counts must be on the line after");
   const std::string colours =
-      write(dir.file("colours.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n");
+      writeFile(dir.file("colours.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 255 0 0\n");
   expectRefusedNaming(readMeshFile(colours), colours, "COFF");
 }
 
@@ -345,7 +342,7 @@ TEST(MeshIo, RefusesOffWithFewerFacesThanDeclared) {
   TempDir dir;
   std::string off = cubeOff();
   off.replace(off.find("8 6 12"), 6, "8 7 12");
-  const std::string path = write(dir.file("short.off"), off);
+  const std::string path = writeFile(dir.file("short.off"), off);
   expectRefusedNaming(readMeshFile(path), path, "truncated");
 }
 

@@ -25,12 +25,7 @@ namespace {
 namespace fs = std::filesystem;
 
 using metawall::testing::TempDir;
-
-std::string write(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  return path;
-}
+using metawall::testing::writeFile;
 
 template <class T>
 std::string bytesOf(const std::vector<T>& v, bool big = false) {
@@ -104,16 +99,17 @@ TEST(VoxelType, ParsesTheThreeNames) {
 
 TEST(RawVolume, RoundTripsEveryVoxelType) {
   TempDir dir;
-  expectRamp(readRawVolume(write(dir.file("v.u8"), bytesOf(rampAs<uint8_t>())), {4, 3, 2},
+  expectRamp(readRawVolume(writeFile(dir.file("v.u8"), bytesOf(rampAs<uint8_t>())), {4, 3, 2},
                            VoxelType::kU8));
-  expectRamp(readRawVolume(write(dir.file("v.u16"), bytesOf(rampAs<uint16_t>())), {4, 3, 2},
+  expectRamp(readRawVolume(writeFile(dir.file("v.u16"), bytesOf(rampAs<uint16_t>())), {4, 3, 2},
                            VoxelType::kU16));
-  expectRamp(readRawVolume(write(dir.file("v.f32"), bytesOf(ramp())), {4, 3, 2}, VoxelType::kF32));
+  expectRamp(
+      readRawVolume(writeFile(dir.file("v.f32"), bytesOf(ramp())), {4, 3, 2}, VoxelType::kF32));
 }
 
 TEST(RawVolume, RefusesASizeThatDoesNotMatchTheDims) {
   TempDir dir;
-  const std::string path = write(dir.file("skull.raw"), std::string(1000, '\0'));
+  const std::string path = writeFile(dir.file("skull.raw"), std::string(1000, '\0'));
   const auto v = readRawVolume(path, {10, 10, 11}, VoxelType::kU8);
   ASSERT_FALSE(v.ok());
   EXPECT_EQ(v.error().message(), path + ": 1000 bytes but --dims 10,10,11 of u8 need 1100");
@@ -122,7 +118,7 @@ TEST(RawVolume, RefusesASizeThatDoesNotMatchTheDims) {
 
 TEST(RawVolume, RefusesDimsBelowOneAndMissingFiles) {
   TempDir dir;
-  const std::string path = write(dir.file("v.raw"), std::string(8, '\0'));
+  const std::string path = writeFile(dir.file("v.raw"), std::string(8, '\0'));
   expectError(readRawVolume(path, {0, 2, 4}, VoxelType::kU8), "must all be >= 1");
   expectError(readRawVolume(path, {-2, -2, 2}, VoxelType::kU8), "must all be >= 1");
   expectError(readRawVolume(dir.file("absent.raw"), {2, 2, 2}, VoxelType::kU8),
@@ -133,10 +129,10 @@ TEST(RawVolume, RefusesNonFiniteFloats) {
   TempDir dir;
   auto v = ramp();
   v[0 + 4 * 2 + 12 * 1] = std::numeric_limits<float>::quiet_NaN();  // (0, 2, 1)
-  const std::string path = write(dir.file("nan.f32"), bytesOf(v));
+  const std::string path = writeFile(dir.file("nan.f32"), bytesOf(v));
   expectError(readRawVolume(path, {4, 3, 2}, VoxelType::kF32), "voxel (0,2,1) is NaN");
   v[0 + 4 * 2 + 12 * 1] = std::numeric_limits<float>::infinity();
-  write(path, bytesOf(v));
+  writeFile(path, bytesOf(v));
   expectError(readRawVolume(path, {4, 3, 2}, VoxelType::kF32), "is infinite");
 }
 
@@ -148,7 +144,7 @@ TEST(Nrrd, ReadsInlineRaw) {
   TempDir dir;
   const std::string h =
       header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: raw\nspacings: 0.5 0.5 2\n\n");
-  expectRamp(readNrrd(write(dir.file("v.nrrd"), h + bytesOf(rampAs<uint8_t>()))),
+  expectRamp(readNrrd(writeFile(dir.file("v.nrrd"), h + bytesOf(rampAs<uint8_t>()))),
              {0.5f, 0.5f, 2.0f});
 }
 
@@ -161,32 +157,32 @@ TEST(Nrrd, ReadsInlineGzipOfBothByteOrders) {
                     "left-posterior-superior\nkinds: domain domain domain\n"
                     "meta:=anything\n\n",
                     big ? "big" : "little"));
-    expectRamp(readNrrd(write(dir.file("v.nrrd"), h + gzip(bytesOf(rampAs<uint16_t>(), big)))),
+    expectRamp(readNrrd(writeFile(dir.file("v.nrrd"), h + gzip(bytesOf(rampAs<uint16_t>(), big)))),
                {0.25f, 0.5f, 3.0f});
   }
 }
 
 TEST(Nrrd, ReadsDetachedRawAndGzipData) {
   TempDir dir;
-  write(dir.file("v.raw"), bytesOf(ramp()));
-  expectRamp(
-      readNrrd(write(dir.file("v.nhdr"), header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: "
-                                                "little\nencoding: raw\ndata file: v.raw\n"))));
-  write(dir.file("v.raw.gz"), gzip(bytesOf(rampAs<int16_t>())));
-  expectRamp(
-      readNrrd(write(dir.file("g.nhdr"), header("type: short\ndimension: 3\nsizes: 4 3 2\nendian: "
-                                                "little\nencoding: gz\ndatafile: v.raw.gz\n"))));
+  writeFile(dir.file("v.raw"), bytesOf(ramp()));
+  expectRamp(readNrrd(
+      writeFile(dir.file("v.nhdr"), header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: "
+                                           "little\nencoding: raw\ndata file: v.raw\n"))));
+  writeFile(dir.file("v.raw.gz"), gzip(bytesOf(rampAs<int16_t>())));
+  expectRamp(readNrrd(
+      writeFile(dir.file("g.nhdr"), header("type: short\ndimension: 3\nsizes: 4 3 2\nendian: "
+                                           "little\nencoding: gz\ndatafile: v.raw.gz\n"))));
 }
 
 TEST(Nrrd, HonoursByteSkipAndLineSkip) {
   TempDir dir;
-  write(dir.file("skip.raw"), "line one\nline two\nXYZ" + bytesOf(rampAs<uint8_t>()));
-  expectRamp(readNrrd(
-      write(dir.file("a.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
+  writeFile(dir.file("skip.raw"), "line one\nline two\nXYZ" + bytesOf(rampAs<uint8_t>()));
+  expectRamp(readNrrd(writeFile(dir.file("a.nhdr"),
+                                header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
                                        "line skip: 2\nbyte skip: 3\ndata file: skip.raw\n"))));
-  write(dir.file("tail.raw"), "any header of any length" + bytesOf(rampAs<uint8_t>()));
-  expectRamp(readNrrd(
-      write(dir.file("b.nhdr"), header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
+  writeFile(dir.file("tail.raw"), "any header of any length" + bytesOf(rampAs<uint8_t>()));
+  expectRamp(readNrrd(writeFile(dir.file("b.nhdr"),
+                                header("type: uint8\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n"
                                        "byte skip: -1\ndata file: tail.raw\n"))));
 }
 
@@ -223,7 +219,7 @@ TEST(Nrrd, RefusesBadHeadersWithTheLine) {
        "not a 'field: value' line"},
   };
   for (const auto& c : cases) {
-    const std::string path = write(dir.file("bad.nrrd"), c.text + data);
+    const std::string path = writeFile(dir.file("bad.nrrd"), c.text + data);
     const auto v = readNrrd(path);
     ASSERT_FALSE(v.ok()) << c.text;
     EXPECT_NE(v.error().message().find(c.error), std::string::npos) << v.error().message();
@@ -236,23 +232,23 @@ TEST(Nrrd, RefusesTruncatedAndOverlongData) {
   const std::string h = header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: raw\n\n");
   const std::string data = bytesOf(rampAs<uint8_t>());
   for (size_t n = 0; n < data.size(); ++n) {
-    const auto v = readNrrd(write(dir.file("cut.nrrd"), h + data.substr(0, n)));
+    const auto v = readNrrd(writeFile(dir.file("cut.nrrd"), h + data.substr(0, n)));
     ASSERT_FALSE(v.ok()) << n;
     EXPECT_NE(v.error().message().find("truncated"), std::string::npos) << v.error().message();
   }
-  expectError(readNrrd(write(dir.file("long.nrrd"), h + data + "x")), "more than the 24 bytes");
+  expectError(readNrrd(writeFile(dir.file("long.nrrd"), h + data + "x")), "more than the 24 bytes");
   const std::string gz = header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: gzip\n\n");
   const std::string packed = gzip(data);
   for (size_t n : {size_t{0}, size_t{5}, packed.size() / 2, packed.size() - 1}) {
-    EXPECT_FALSE(readNrrd(write(dir.file("cut.nrrd"), gz + packed.substr(0, n))).ok()) << n;
+    EXPECT_FALSE(readNrrd(writeFile(dir.file("cut.nrrd"), gz + packed.substr(0, n))).ok()) << n;
   }
   std::string corrupt = packed;
   corrupt[12] = static_cast<char>(corrupt[12] ^ 0x5a);
-  EXPECT_FALSE(readNrrd(write(dir.file("bad.nrrd"), gz + corrupt)).ok());
-  expectError(
-      readNrrd(write(dir.file("missing.nhdr"),
-                     header("type: uchar\ndimension: 3\nsizes: 4 3 2\ndata file: nowhere.raw\n"))),
-      "nowhere.raw: cannot open");
+  EXPECT_FALSE(readNrrd(writeFile(dir.file("bad.nrrd"), gz + corrupt)).ok());
+  expectError(readNrrd(writeFile(
+                  dir.file("missing.nhdr"),
+                  header("type: uchar\ndimension: 3\nsizes: 4 3 2\ndata file: nowhere.raw\n"))),
+              "nowhere.raw: cannot open");
 }
 
 TEST(Nrrd, RefusesNonFiniteFloats) {
@@ -260,8 +256,8 @@ TEST(Nrrd, RefusesNonFiniteFloats) {
   auto v = ramp();
   v[5] = -std::numeric_limits<float>::infinity();
   const std::string path =
-      write(dir.file("inf.nrrd"),
-            header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\n\n") + bytesOf(v));
+      writeFile(dir.file("inf.nrrd"),
+                header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\n\n") + bytesOf(v));
   expectError(readNrrd(path), "voxel (1,1,0) is infinite");
 }
 
