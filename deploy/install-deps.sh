@@ -39,6 +39,10 @@ packages=(
   libsdl2-dev xvfb xauth libx11-dev
   # scan-out to a display through KMS dumb buffers
   libdrm-dev
+  # the handheld's touch UI (Dear ImGui on SDL2's renderer); xdotool drives it under Xvfb in tests
+  libimgui-dev xdotool
+  # deploy/systemd: systemd-analyze verify of generated units; ip netns for the multi-host test
+  systemd iproute2
 )
 
 # make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).
