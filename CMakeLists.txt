@@ -51,6 +51,13 @@ add_subdirectory(libs/pixels)
 add_subdirectory(libs/scanout)
 add_subdirectory(tools/prep)
 add_subdirectory(daemons/compositord)
+# Parts being built this session; each is added once its CMakeLists.txt exists.
+foreach(part libs/state libs/usb libs/render daemons/stated daemons/renderd tools/ctl tools/launch
+        handheld)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
 
 enable_testing()
 add_subdirectory(tests)

@@ -52,3 +52,11 @@ print(f"prep end to end: {wall:.1f} s wall clock (goal < 60 s: {wall/60:.2f} of 
       f"peak memory {peak:.0f} MiB (goal < 4096 MiB: {peak/4096:.2f} of it)")
 PY
 rm -rf "$out/vh-size"
+
+# The daemons' benchmarks, one script per part (stated, render, launch), each given the build dir.
+for part in stated render launch; do
+  if [ -x "tests/bench/$part.sh" ]; then
+    echo
+    "tests/bench/$part.sh" "$build"
+  fi
+done
