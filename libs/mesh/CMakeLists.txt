@@ -11,6 +11,7 @@ add_library(metawall_mesh STATIC
   src/marching_cubes_tables.cpp
   src/synthetic.cpp
   src/simplify.cpp
+  src/culling.cpp
 )
 
 # The partitioner is written by another owner; its sources join this library when present.

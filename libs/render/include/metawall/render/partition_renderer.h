@@ -1,0 +1,149 @@
+// Rendering one renderer's partition of a level's LOD into its viewport (DESIGN.md data flow
+// step 5, "Render"; issue 4): cluster culling against the viewport's sub-frustum and normal cones,
+// stencil masking of the finer level's interior, screen-door seams in the border bands, and the
+// readback of colour and depth into a pixels::ViewportImage for the fragment codec (step 6).
+//
+// Seams (DESIGN.md step 5). Let H be the next finer level's viewport (wall pixels) and
+// b = border_band_px * higher_scale the width of its border band in wall pixels; H's interior is
+// H shrunk by b on every side.
+//  - Stencil: a pixel of this level whose footprint (s × s wall pixels) lies entirely inside H's
+//    interior is stencilled out before anything is drawn: it stays vacant (depth kFarDepth).
+//  - Pushed-back depth: a pixel whose footprint meets H but is not stencilled (H's band, and the
+//    pixels straddling the interior's edge) is drawn with its depth pushed back: the fragment's
+//    eye-space distance d becomes d·(1 + kBandDepthPush), re-projected with the request's own
+//    near/far planes and written through gl_FragDepth (clamped so it never reads as vacant). The
+//    push depends only on the fragment's depth and the shared near/far pair, so every renderer of
+//    a level pushes the same surface to the same depth and sort-last compositing stays exact.
+//  - Checkerboard: a level with own_border_band_px = n > 0 draws, in its outer band of n of its
+//    own pixels, only the pixels whose wall cell (floor(wall_x / s) + floor(wall_y / s)) is even,
+//    so the phase comes from wall coordinates and every renderer of the level agrees. The other
+//    half stays vacant and the coarser level's pushed-back pixels show through: half fine, half
+//    coarse pixels across the seam.
+//
+// Culling. A cluster is skipped when its bounding sphere or box lies outside one of the six
+// planes of projection·model_view (the sub-frustum, near and far included), or when its normal
+// cone faces away from the eye. Back faces are culled by GL too (counter-clockwise triangles are
+// front faces, as the partitioner's meshoptimizer cones assume), so culling changes nothing in
+// the image: a culled render equals the unculled one pixel for pixel.
+//
+// Colour. kShaded: a bone-white surface lit by a headlight (a light at the eye), Lambert on the
+// per-vertex normals plus ambient, both faces lit alike. kByRenderer: the same lighting on
+// rendererColour(renderer_id), a distinct hue per renderer (the paper's figures). Alpha is 255.
+//
+// Threads: everything here runs on the thread where the GlContext is current.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <glm/mat4x4.hpp>
+
+#include "metawall/core/result.h"
+#include "metawall/mesh/partition_file.h"
+#include "metawall/pixels/fragment_codec.h"
+#include "metawall/pixels/image.h"
+#include "metawall/render/gl_context.h"
+#include "metawall/wall/frustum.h"
+#include "metawall/wall/geometry.h"
+
+namespace metawall::render {
+
+enum class ColourMode { kShaded, kByRenderer };
+
+// Relative push-back of the eye-space distance in the band where a coarser level meets a finer
+// one (1%: more than the distance between two LODs' surfaces at the pyramid's fractions, far
+// less than the model's depth).
+inline constexpr double kBandDepthPush = 0.01;
+
+// A distinct, saturated colour per renderer id (RGBA8 as pixels::packRgba, alpha 255); ids that
+// differ by less than the palette's size (12) get different hues.
+uint32_t rendererColour(uint32_t renderer_id);
+
+struct ViewRequest {
+  int width = 0, height = 0;            // framebuffer = one tile's pixels (fullres: the whole wall)
+  pixels::ViewportPlacement placement;  // origin on the wall (may be negative) and scale s
+  wall::Frustum frustum;                // this viewport's off-axis sub-frustum (wall::subFrustum)
+  glm::dmat4 model_view{1.0};
+  // The next higher (finer) level's viewport in wall pixels, empty Rect for level 0 / fullres:
+  // its interior is stencilled out; in its outer band of `border_band_px` pixels of the higher
+  // level (band_wall_px = border_band_px * higher_scale) this level draws with depth pushed back.
+  wall::Rect higher_level_px;
+  int higher_scale = 1;
+  // The width of the higher level's band in its pixels: the wall file's border_band_px (the
+  // higher level's own_border_band_px). Only read when higher_level_px is not empty.
+  int border_band_px = 4;
+  // This level's own border band: when > 0 this (higher) level draws only a checkerboard of
+  // pixels in its outer band of that many of its own pixels (level 0 of a pyramid with >1 level,
+  // and every level that has a lower level around it).
+  int own_border_band_px = 0;
+  ColourMode colour = ColourMode::kShaded;
+  uint32_t renderer_id = 0;
+  bool cull = true;
+};
+
+struct RenderStats {
+  uint64_t triangles_drawn = 0;  // triangles of the clusters drawn (before GL's back-face cull)
+  uint64_t clusters_drawn = 0, clusters_total = 0;
+  double render_ms = 0;    // culling, drawing and glFinish
+  double readback_ms = 0;  // reading colour and depth into the image, row flip included
+};
+
+// What a renderer requires of the partition it is given; unset fields are not checked.
+struct PartitionExpectation {
+  std::optional<uint64_t> wall_fingerprint = std::nullopt;  // core::wallFingerprint of the wall
+  std::optional<uint32_t> layout = std::nullopt;  // mesh::kLayoutFoveated / kLayoutFullres
+  std::optional<uint32_t> level = std::nullopt;
+  std::optional<uint32_t> renderer_id = std::nullopt;
+};
+
+// Ok when `info` meets `expected`; otherwise an Error naming the field and both values, e.g.
+// "partition made for another wall (fingerprint 0x1234..., this wall 0xabcd...)". Pure.
+core::Status checkPartition(const mesh::PartitionInfo& info, const PartitionExpectation& expected);
+
+class PartitionRenderer {  // uploads one partition once; renders views of it
+ public:
+  // Checks `partition` against `expected` (nothing is uploaded when that fails), then uploads its
+  // positions, normals and indices once into immutable GL buffers and keeps a copy of its cluster
+  // records for culling; the file may be closed afterwards. Compiles the embedded shaders
+  // (shaders/*.glsl). Errors: a mismatched partition, a shader that does not compile or link,
+  // GL out of memory. `context` must be current and outlive the renderer.
+  static core::Result<std::unique_ptr<PartitionRenderer>> create(
+      GlContext& context, const mesh::PartitionFile& partition,
+      const PartitionExpectation& expected = {});
+
+  PartitionRenderer(const PartitionRenderer&) = delete;
+  PartitionRenderer& operator=(const PartitionRenderer&) = delete;
+  ~PartitionRenderer();
+
+  // Renders into `out` (resized to width x height): colour RGBA8 and 24-bit depth, vacant where
+  // nothing was drawn or stencilled out (pixels::ViewportImage conventions: row 0 is the top of
+  // the viewport, depth kFarDepth = vacant; the vacant mask is left off). The framebuffer is
+  // (re)allocated when width x height changes. Errors (out is then unspecified): width or height
+  // outside 1..pixels::kMaxViewportSize or above GL_MAX_RENDERBUFFER_SIZE, placement.scale
+  // outside 1..pixels::kMaxScale, a frustum that is not a valid perspective (left >= right,
+  // bottom >= top, not 0 < near < far), non-finite matrices, a GL error.
+  core::Result<RenderStats> render(const ViewRequest& request, pixels::ViewportImage& out);
+
+  const mesh::PartitionInfo& info() const;
+  uint64_t triangleCount() const;
+  uint64_t clusterCount() const;
+
+ private:
+  struct State;
+  explicit PartitionRenderer(std::unique_ptr<State> state);
+  std::unique_ptr<State> state_;
+};
+
+// One-shot, no sockets (tests, reference images, tools): opens the partition file, makes a
+// context (`context_options`), checks the partition against `expected`, renders `request` once.
+// Errors gain the file's path; nothing is written to `out` on error.
+core::Result<RenderStats> renderPartitionFile(const std::string& partition_path,
+                                              const ViewRequest& request,
+                                              pixels::ViewportImage& out,
+                                              const PartitionExpectation& expected = {},
+                                              const ContextOptions& context_options = {});
+
+}  // namespace metawall::render

@@ -1,0 +1,587 @@
+#include "metawall/render/partition_renderer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include <fmt/format.h>
+#include <glm/gtc/type_ptr.hpp>
+#include <glm/matrix.hpp>
+
+#include "gl_util.h"
+#include "metawall/mesh/culling.h"
+
+namespace metawall::render {
+namespace {
+
+using core::Error;
+
+// Stencil values: 0 draw normally, 1 never draw (the finer level's interior, the holes of this
+// level's own checkerboard band), 2 draw with pushed-back depth (the finer level's band).
+constexpr GLint kStencilMasked = 1;
+constexpr GLint kStencilPushed = 2;
+
+// Surface colour of kShaded: bone white.
+constexpr float kBoneColour[3] = {0.93f, 0.89f, 0.80f};
+
+int floorDiv(int a, int b) {
+  return a / b - ((a % b != 0) && ((a < 0) != (b < 0)) ? 1 : 0);
+}
+int ceilDiv(int a, int b) {
+  return -floorDiv(-a, b);
+}
+
+double msSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+      .count();
+}
+
+// A rectangle of framebuffer pixels in image coordinates (row 0 at the top), half-open.
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x0 >= x1 || y0 >= y1; }
+};
+
+// The pixels of a w x h viewport at `p` whose footprint meets wall rectangle `r` (outer) or lies
+// entirely inside it (inner), clipped to the image.
+PixelRect pixelsMeeting(const wall::Rect& r, const pixels::ViewportPlacement& p, int w, int h) {
+  if (r.empty()) return {};
+  PixelRect q{floorDiv(r.x - p.x, p.scale), floorDiv(r.y - p.y, p.scale),
+              ceilDiv(r.right() - p.x, p.scale), ceilDiv(r.bottom() - p.y, p.scale)};
+  q = {std::clamp(q.x0, 0, w), std::clamp(q.y0, 0, h), std::clamp(q.x1, 0, w),
+       std::clamp(q.y1, 0, h)};
+  return q;
+}
+PixelRect pixelsInside(const wall::Rect& r, const pixels::ViewportPlacement& p, int w, int h) {
+  if (r.empty()) return {};
+  PixelRect q{ceilDiv(r.x - p.x, p.scale), ceilDiv(r.y - p.y, p.scale),
+              floorDiv(r.right() - p.x, p.scale), floorDiv(r.bottom() - p.y, p.scale)};
+  q = {std::clamp(q.x0, 0, w), std::clamp(q.y0, 0, h), std::clamp(q.x1, 0, w),
+       std::clamp(q.y1, 0, h)};
+  return q;
+}
+
+// Scissor (GL coordinates: origin bottom-left) of an image rectangle.
+void scissorTo(const PixelRect& r, int height) {
+  glScissor(r.x0, height - r.y1, r.x1 - r.x0, r.y1 - r.y0);
+}
+
+bool finite(const glm::dmat4& m) {
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 4; ++r)
+      if (!std::isfinite(m[c][r])) return false;
+  return true;
+}
+
+// The matrix that maps the NDC rectangle of image rectangle `r` onto the whole NDC square, so
+// that frustumPlanes(sub · projection · model_view) is the frustum of just those pixels.
+glm::dmat4 subRectMatrix(const PixelRect& r, int w, int h) {
+  const double xa = 2.0 * r.x0 / w - 1.0, xb = 2.0 * r.x1 / w - 1.0;
+  // Image rows run down, NDC y up.
+  const double ya = 1.0 - 2.0 * r.y1 / h, yb = 1.0 - 2.0 * r.y0 / h;
+  glm::dmat4 m(1.0);
+  m[0][0] = 2.0 / (xb - xa);
+  m[3][0] = -(xa + xb) / (xb - xa);
+  m[1][1] = 2.0 / (yb - ya);
+  m[3][1] = -(ya + yb) / (yb - ya);
+  return m;
+}
+
+}  // namespace
+
+uint32_t rendererColour(uint32_t renderer_id) {
+  // Twelve hues 30 degrees apart, in an order that puts neighbours' hues far apart.
+  static constexpr uint32_t kPalette[12] = {
+      pixels::packRgba(230, 25, 75),  pixels::packRgba(60, 180, 75),
+      pixels::packRgba(0, 130, 200),  pixels::packRgba(255, 225, 25),
+      pixels::packRgba(145, 30, 180), pixels::packRgba(245, 130, 48),
+      pixels::packRgba(70, 240, 240), pixels::packRgba(240, 50, 230),
+      pixels::packRgba(210, 245, 60), pixels::packRgba(0, 128, 128),
+      pixels::packRgba(170, 110, 40), pixels::packRgba(128, 128, 255)};
+  return kPalette[renderer_id % 12];
+}
+
+core::Status checkPartition(const mesh::PartitionInfo& info, const PartitionExpectation& e) {
+  if (e.wall_fingerprint && info.wall_fingerprint != *e.wall_fingerprint)
+    return Error(
+        fmt::format("partition made for another wall (fingerprint {:#018x}, this wall "
+                    "{:#018x}); run metawall-prep again for this wall",
+                    info.wall_fingerprint, *e.wall_fingerprint));
+  if (e.layout && info.layout != *e.layout)
+    return Error(fmt::format("partition of layout {} ({}), want layout {}", info.layout,
+                             info.layout == mesh::kLayoutFullres ? "fullres" : "foveated",
+                             *e.layout));
+  if (e.level && info.level != *e.level)
+    return Error(fmt::format("partition of level {}, want level {}", info.level, *e.level));
+  if (e.renderer_id && info.renderer_id != *e.renderer_id)
+    return Error(fmt::format("partition of renderer {}, want renderer {}", info.renderer_id,
+                             *e.renderer_id));
+  return {};
+}
+
+struct PartitionRenderer::State {
+  GlContext* context = nullptr;
+  mesh::PartitionInfo info;
+  std::vector<mesh::ClusterRecord> clusters;
+  uint64_t triangle_count = 0;
+
+  GlBuffer positions, normals, indices;
+  GlVertexArray vao;
+  GlVertexArray empty_vao;  // for the full-screen checker triangle
+  GlProgram mesh_program, pushed_program, checker_program;
+  struct MeshUniforms {
+    GLint clip_from_model = -1, eye_from_model = -1, eye_normal_from_model = -1, base_colour = -1;
+    GLint near_plane = -1, far_plane = -1, push = -1;
+  } mesh_u, pushed_u;
+  GLint checker_inner = -1, checker_height = -1, checker_parity = -1;
+
+  int fb_width = 0, fb_height = 0;
+  GlFramebuffer fbo;
+  GlRenderbuffer colour_rb, depth_rb;
+  GlBuffer colour_pbo, depth_pbo;
+
+  // Scratch reused across frames.
+  std::vector<mesh::TriangleRange> ranges;       // pass 1: stencil 0, plain depth
+  std::vector<mesh::TriangleRange> band_ranges;  // pass 2: stencil 2, pushed-back depth
+  std::vector<GLsizei> counts;
+  std::vector<const void*> offsets;
+
+  core::Status ensureFramebuffer(int width, int height);
+  void cullForPasses(const ViewRequest& request, const glm::dmat4& projection,
+                     const glm::dmat4& clip_from_model, const PixelRect& band,
+                     const PixelRect& inner, int w, int h, RenderStats& stats);
+  // Draws `ranges` (already culled) with the bound program; returns the triangles submitted.
+  uint64_t draw(const std::vector<mesh::TriangleRange>& r);
+};
+
+core::Status PartitionRenderer::State::ensureFramebuffer(int width, int height) {
+  if (fbo.get() != 0 && width == fb_width && height == fb_height) return {};
+  fbo.reset();
+  colour_rb.reset();
+  depth_rb.reset();
+  colour_pbo.reset();
+  depth_pbo.reset();
+  GLuint name = 0;
+  glCreateRenderbuffers(1, &name);
+  colour_rb = GlRenderbuffer(name);
+  glNamedRenderbufferStorage(colour_rb.get(), GL_RGBA8, width, height);
+  glCreateRenderbuffers(1, &name);
+  depth_rb = GlRenderbuffer(name);
+  glNamedRenderbufferStorage(depth_rb.get(), GL_DEPTH24_STENCIL8, width, height);
+  glCreateFramebuffers(1, &name);
+  fbo = GlFramebuffer(name);
+  glNamedFramebufferRenderbuffer(fbo.get(), GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, colour_rb.get());
+  glNamedFramebufferRenderbuffer(fbo.get(), GL_DEPTH_STENCIL_ATTACHMENT, GL_RENDERBUFFER,
+                                 depth_rb.get());
+  const GLenum status = glCheckNamedFramebufferStatus(fbo.get(), GL_FRAMEBUFFER);
+  if (status != GL_FRAMEBUFFER_COMPLETE)
+    return Error(fmt::format("framebuffer {}x{} incomplete: 0x{:x}", width, height, status));
+  // Pixel pack buffers for the readback: both reads are queued before either is mapped.
+  const auto bytes = static_cast<GLsizeiptr>(width) * height * 4;
+  glCreateBuffers(1, &name);
+  colour_pbo = GlBuffer(name);
+  glNamedBufferStorage(colour_pbo.get(), bytes, nullptr, GL_MAP_READ_BIT);
+  glCreateBuffers(1, &name);
+  depth_pbo = GlBuffer(name);
+  glNamedBufferStorage(depth_pbo.get(), bytes, nullptr, GL_MAP_READ_BIT);
+  if (auto s = checkGl(fmt::format("framebuffer {}x{}", width, height)); !s) {
+    fbo.reset();
+    return s;
+  }
+  fb_width = width;
+  fb_height = height;
+  return {};
+}
+
+uint64_t PartitionRenderer::State::draw(const std::vector<mesh::TriangleRange>& r) {
+  counts.clear();
+  offsets.clear();
+  uint64_t triangles = 0;
+  for (const mesh::TriangleRange& range : r) {
+    counts.push_back(static_cast<GLsizei>(range.triangle_count * 3));
+    offsets.push_back(reinterpret_cast<const void*>(static_cast<uintptr_t>(range.first_triangle) *
+                                                    3 * sizeof(uint32_t)));
+    triangles += range.triangle_count;
+  }
+  if (!counts.empty()) {
+    glMultiDrawElements(GL_TRIANGLES, counts.data(), GL_UNSIGNED_INT, offsets.data(),
+                        static_cast<GLsizei>(counts.size()));
+  }
+  return triangles;
+}
+
+PartitionRenderer::PartitionRenderer(std::unique_ptr<State> state) : state_(std::move(state)) {}
+PartitionRenderer::~PartitionRenderer() = default;
+
+const mesh::PartitionInfo& PartitionRenderer::info() const {
+  return state_->info;
+}
+uint64_t PartitionRenderer::triangleCount() const {
+  return state_->triangle_count;
+}
+uint64_t PartitionRenderer::clusterCount() const {
+  return state_->clusters.size();
+}
+
+core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
+    GlContext& context, const mesh::PartitionFile& partition,
+    const PartitionExpectation& expected) {
+  const mesh::PartitionView& view = partition.view();
+  if (auto s = checkPartition(view.info, expected); !s) return s.error();
+  auto st = std::make_unique<State>();
+  st->context = &context;
+  st->info = view.info;
+  st->clusters.assign(view.clusters.begin(), view.clusters.end());
+  st->triangle_count = view.triangleCount();
+
+  auto mesh_program = buildProgram("mesh", "");
+  if (!mesh_program) return mesh_program.error();
+  auto pushed_program = buildProgram("mesh", "#define METAWALL_PUSH_BACK 1\n");
+  if (!pushed_program) return pushed_program.error().context("push-back variant");
+  auto checker_program = buildProgram("checker", "");
+  if (!checker_program) return checker_program.error();
+  st->mesh_program = std::move(*mesh_program);
+  st->pushed_program = std::move(*pushed_program);
+  st->checker_program = std::move(*checker_program);
+  auto uniforms = [](GLuint p) {
+    State::MeshUniforms u;
+    u.clip_from_model = glGetUniformLocation(p, "clip_from_model");
+    u.eye_from_model = glGetUniformLocation(p, "eye_from_model");
+    u.eye_normal_from_model = glGetUniformLocation(p, "eye_normal_from_model");
+    u.base_colour = glGetUniformLocation(p, "base_colour");
+    u.near_plane = glGetUniformLocation(p, "near_plane");
+    u.far_plane = glGetUniformLocation(p, "far_plane");
+    u.push = glGetUniformLocation(p, "push");
+    return u;
+  };
+  st->mesh_u = uniforms(st->mesh_program.get());
+  st->pushed_u = uniforms(st->pushed_program.get());
+  st->checker_inner = glGetUniformLocation(st->checker_program.get(), "inner_rect");
+  st->checker_height = glGetUniformLocation(st->checker_program.get(), "image_height");
+  st->checker_parity = glGetUniformLocation(st->checker_program.get(), "cell_parity");
+
+  GLuint name = 0;
+  glCreateVertexArrays(1, &name);
+  st->vao = GlVertexArray(name);
+  glCreateVertexArrays(1, &name);
+  st->empty_vao = GlVertexArray(name);
+  if (!view.positions.empty() && !view.indices.empty()) {
+    // Immutable buffers (no flags: never mapped or updated), straight from the file's mapping.
+    glCreateBuffers(1, &name);
+    st->positions = GlBuffer(name);
+    glNamedBufferStorage(name, static_cast<GLsizeiptr>(view.positions.size_bytes()),
+                         view.positions.data(), 0);
+    glCreateBuffers(1, &name);
+    st->normals = GlBuffer(name);
+    glNamedBufferStorage(name, static_cast<GLsizeiptr>(view.normals.size_bytes()),
+                         view.normals.data(), 0);
+    glCreateBuffers(1, &name);
+    st->indices = GlBuffer(name);
+    glNamedBufferStorage(name, static_cast<GLsizeiptr>(view.indices.size_bytes()),
+                         view.indices.data(), 0);
+    const GLuint vao = st->vao.get();
+    glVertexArrayVertexBuffer(vao, 0, st->positions.get(), 0, sizeof(glm::vec3));
+    glVertexArrayVertexBuffer(vao, 1, st->normals.get(), 0, sizeof(glm::vec3));
+    glVertexArrayAttribFormat(vao, 0, 3, GL_FLOAT, GL_FALSE, 0);
+    glVertexArrayAttribFormat(vao, 1, 3, GL_FLOAT, GL_FALSE, 0);
+    glVertexArrayAttribBinding(vao, 0, 0);
+    glVertexArrayAttribBinding(vao, 1, 1);
+    glEnableVertexArrayAttrib(vao, 0);
+    glEnableVertexArrayAttrib(vao, 1);
+    glVertexArrayElementBuffer(vao, st->indices.get());
+  }
+  if (auto s = checkGl(fmt::format("uploading {} triangles", st->triangle_count)); !s)
+    return s.error();
+  return std::unique_ptr<PartitionRenderer>(new PartitionRenderer(std::move(st)));
+}
+
+namespace {
+
+void appendCluster(std::vector<mesh::TriangleRange>& ranges, const mesh::ClusterRecord& c) {
+  if (!ranges.empty() &&
+      ranges.back().first_triangle + ranges.back().triangle_count == c.first_triangle) {
+    ranges.back().triangle_count += c.triangle_count;
+  } else {
+    ranges.push_back({c.first_triangle, c.triangle_count});
+  }
+}
+
+}  // namespace
+
+// Fills st.ranges (pass 1) and st.band_ranges (pass 2). Pass 1 keeps the clusters that can show
+// in the viewport (frustum and normal cone), less those whose box projects entirely into the
+// stencilled interior `inner` (they could only draw masked pixels). Pass 2 keeps the visible
+// clusters that reach one of the four strips of `band` around `inner` (each strip's own
+// sub-frustum), since only those pixels have stencil 2. Without culling both passes draw all.
+void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
+                                             const glm::dmat4& projection,
+                                             const glm::dmat4& clip_from_model,
+                                             const PixelRect& band, const PixelRect& inner, int w,
+                                             int h, RenderStats& stats) {
+  State& st = *this;
+  st.ranges.clear();
+  st.band_ranges.clear();
+  if (!request.cull) {
+    stats.clusters_drawn = mesh::cullClusters(st.clusters, nullptr, st.ranges).clusters_visible;
+    if (!band.empty()) st.band_ranges = st.ranges;
+    return;
+  }
+  const mesh::CullView view = mesh::makeCullView(projection, request.model_view);
+  // The band's strips: top, bottom, left, right of the interior (just `band` without one).
+  std::vector<PixelRect> strips;
+  if (!band.empty()) {
+    if (inner.empty()) {
+      strips.push_back(band);
+    } else {
+      strips = {{band.x0, band.y0, band.x1, inner.y0},
+                {band.x0, inner.y1, band.x1, band.y1},
+                {band.x0, inner.y0, inner.x0, inner.y1},
+                {inner.x1, inner.y0, band.x1, inner.y1}};
+      std::erase_if(strips, [](const PixelRect& r) { return r.empty(); });
+    }
+  }
+  std::vector<mesh::CullView> strip_views;
+  for (const PixelRect& r : strips) {
+    mesh::CullView v = view;
+    v.frustum = mesh::frustumPlanes(subRectMatrix(r, w, h) * clip_from_model);
+    strip_views.push_back(v);
+  }
+  // The interior in NDC, shrunk by a hundredth of a pixel against rounding.
+  mesh::NdcRect inner_ndc;
+  if (!inner.empty()) {
+    const double ex = 0.02 / w, ey = 0.02 / h;
+    inner_ndc = {2.0 * inner.x0 / w - 1.0 + ex, 1.0 - 2.0 * inner.y1 / h + ey,
+                 2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey};
+  }
+  for (const mesh::ClusterRecord& c : st.clusters) {
+    if (c.triangle_count == 0 || !mesh::clusterVisible(c, view)) continue;
+    const bool masked =
+        !inner.empty() && mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
+                                                  glm::dvec3(c.bounds_max), inner_ndc);
+    if (!masked) {
+      appendCluster(st.ranges, c);
+      ++stats.clusters_drawn;
+    }
+    for (const mesh::CullView& sv : strip_views) {
+      if (mesh::clusterVisible(c, sv)) {
+        appendCluster(st.band_ranges, c);
+        break;
+      }
+    }
+  }
+}
+
+core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
+                                                    pixels::ViewportImage& out) {
+  State& st = *state_;
+  const int w = request.width, h = request.height;
+  GLint max_rb = 0;
+  glGetIntegerv(GL_MAX_RENDERBUFFER_SIZE, &max_rb);
+  if (w < 1 || h < 1 || w > pixels::kMaxViewportSize || h > pixels::kMaxViewportSize ||
+      w > max_rb || h > max_rb)
+    return Error(fmt::format("viewport {}x{} outside 1..{}", w, h,
+                             std::min<int>(pixels::kMaxViewportSize, max_rb)));
+  const pixels::ViewportPlacement& place = request.placement;
+  if (place.scale < 1 || place.scale > static_cast<int>(pixels::kMaxScale))
+    return Error(fmt::format("scale {} outside 1..{}", place.scale, pixels::kMaxScale));
+  if (std::abs(place.x) > pixels::kMaxViewportOffset ||
+      std::abs(place.y) > pixels::kMaxViewportOffset)
+    return Error(fmt::format("viewport origin ({}, {}) too far out", place.x, place.y));
+  const wall::Frustum& f = request.frustum;
+  if (!(f.left < f.right) || !(f.bottom < f.top) || !(0 < f.near_plane) ||
+      !(f.near_plane < f.far_plane) || !std::isfinite(f.far_plane) || !std::isfinite(f.left) ||
+      !std::isfinite(f.right) || !std::isfinite(f.bottom) || !std::isfinite(f.top))
+    return Error(fmt::format("not a perspective frustum: l={} r={} b={} t={} n={} f={}", f.left,
+                             f.right, f.bottom, f.top, f.near_plane, f.far_plane));
+  if (!finite(request.model_view) || std::abs(glm::determinant(request.model_view)) < 1e-300)
+    return Error("model-view matrix is not finite or not invertible");
+  if (request.higher_scale < 1 || request.border_band_px < 0 || request.own_border_band_px < 0)
+    return Error(
+        fmt::format("bad seam parameters: higher_scale {}, border_band_px {}, "
+                    "own_border_band_px {}",
+                    request.higher_scale, request.border_band_px, request.own_border_band_px));
+
+  const auto start = std::chrono::steady_clock::now();
+  if (auto s = st.ensureFramebuffer(w, h); !s) return s.error();
+
+  // Matrices in double, uploaded as float: every renderer computes the same values.
+  const glm::dmat4 projection = f.projection();
+  const glm::dmat4 clip_from_model = projection * request.model_view;
+  const glm::mat4 clip_f(clip_from_model);
+  const glm::mat4 eye_f(request.model_view);
+  const glm::mat3 normal_f(glm::transpose(glm::inverse(glm::dmat3(request.model_view))));
+  float colour[3] = {kBoneColour[0], kBoneColour[1], kBoneColour[2]};
+  if (request.colour == ColourMode::kByRenderer) {
+    const uint32_t c = rendererColour(request.renderer_id);
+    for (int i = 0; i < 3; ++i) colour[i] = static_cast<float>((c >> (8 * i)) & 0xFF) / 255.0f;
+  }
+  for (auto [program, u] : {std::pair{st.mesh_program.get(), st.mesh_u},
+                            std::pair{st.pushed_program.get(), st.pushed_u}}) {
+    glProgramUniformMatrix4fv(program, u.clip_from_model, 1, GL_FALSE, glm::value_ptr(clip_f));
+    glProgramUniformMatrix4fv(program, u.eye_from_model, 1, GL_FALSE, glm::value_ptr(eye_f));
+    glProgramUniformMatrix3fv(program, u.eye_normal_from_model, 1, GL_FALSE,
+                              glm::value_ptr(normal_f));
+    glProgramUniform3fv(program, u.base_colour, 1, colour);
+  }
+  glProgramUniform1f(st.pushed_program.get(), st.pushed_u.near_plane,
+                     static_cast<float>(f.near_plane));
+  glProgramUniform1f(st.pushed_program.get(), st.pushed_u.far_plane,
+                     static_cast<float>(f.far_plane));
+  glProgramUniform1f(st.pushed_program.get(), st.pushed_u.push, static_cast<float>(kBandDepthPush));
+
+  RenderStats stats;
+  stats.clusters_total = st.clusters.size();
+
+  glBindFramebuffer(GL_FRAMEBUFFER, st.fbo.get());
+  glViewport(0, 0, w, h);
+  glDisable(GL_SCISSOR_TEST);
+  glDisable(GL_BLEND);
+  glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+  glDepthMask(GL_TRUE);
+  glStencilMask(0xFF);
+  glClearColor(0, 0, 0, 0);
+  glClearDepth(1.0);
+  glClearStencil(0);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+
+  // Stencil: the finer level's band (pushed back), then its interior (masked), by scissored
+  // clears; then the holes of this level's own checkerboard band, by a full-screen pass.
+  PixelRect band, inner;
+  if (!request.higher_level_px.empty()) {
+    const wall::Rect& hr = request.higher_level_px;
+    const int b = request.border_band_px * request.higher_scale;
+    const wall::Rect interior{hr.x + b, hr.y + b, hr.width - 2 * b, hr.height - 2 * b};
+    band = pixelsMeeting(hr, place, w, h);
+    inner = pixelsInside(interior, place, w, h);
+    glEnable(GL_SCISSOR_TEST);
+    if (!band.empty()) {
+      scissorTo(band, h);
+      glClearStencil(kStencilPushed);
+      glClear(GL_STENCIL_BUFFER_BIT);
+    }
+    if (!inner.empty()) {
+      scissorTo(inner, h);
+      glClearStencil(kStencilMasked);
+      glClear(GL_STENCIL_BUFFER_BIT);
+    }
+    glDisable(GL_SCISSOR_TEST);
+  }
+  if (request.own_border_band_px > 0) {
+    const int n = request.own_border_band_px;
+    glUseProgram(st.checker_program.get());
+    glProgramUniform4i(st.checker_program.get(), st.checker_inner, n, n, w - n, h - n);
+    glProgramUniform1i(st.checker_program.get(), st.checker_height, h);
+    const int parity =
+        (floorDiv(place.x, place.scale) + floorDiv(place.y, place.scale)) & 1;  // 0 or 1
+    glProgramUniform1i(st.checker_program.get(), st.checker_parity, parity);
+    glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+    glDepthMask(GL_FALSE);
+    glDisable(GL_DEPTH_TEST);
+    glDisable(GL_CULL_FACE);
+    glEnable(GL_STENCIL_TEST);
+    glStencilFunc(GL_ALWAYS, kStencilMasked, 0xFF);
+    glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
+    glBindVertexArray(st.empty_vao.get());
+    glDrawArrays(GL_TRIANGLES, 0, 3);
+    glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    glDepthMask(GL_TRUE);
+  }
+
+  // The geometry: stencil 0 with the plain program, then stencil 2 (the finer level's band) with
+  // the pushed-back one, culled to the band's pixels.
+  glEnable(GL_DEPTH_TEST);
+  glDepthFunc(GL_LESS);
+  glEnable(GL_CULL_FACE);
+  glCullFace(GL_BACK);
+  // Triangles wind counter-clockwise seen from outside (marching cubes, meshoptimizer's cones).
+  // A model-view with a reflection flips the winding on screen but not which side faces the eye.
+  glFrontFace(glm::determinant(glm::dmat3(request.model_view)) < 0 ? GL_CW : GL_CCW);
+  glEnable(GL_STENCIL_TEST);
+  glStencilOp(GL_KEEP, GL_KEEP, GL_KEEP);
+  glBindVertexArray(st.vao.get());
+  if (st.indices.get() != 0) {
+    st.cullForPasses(request, projection, clip_from_model, band, inner, w, h, stats);
+    glUseProgram(st.mesh_program.get());
+    glStencilFunc(GL_EQUAL, 0, 0xFF);
+    stats.triangles_drawn += st.draw(st.ranges);
+    if (!st.band_ranges.empty()) {
+      glUseProgram(st.pushed_program.get());
+      glStencilFunc(GL_EQUAL, kStencilPushed, 0xFF);
+      glEnable(GL_SCISSOR_TEST);
+      scissorTo(band, h);
+      stats.triangles_drawn += st.draw(st.band_ranges);
+      glDisable(GL_SCISSOR_TEST);
+    }
+  }
+  glDisable(GL_STENCIL_TEST);
+  glBindVertexArray(0);
+  glUseProgram(0);
+  glFinish();
+  if (auto s = checkGl("drawing"); !s) return s.error();
+  stats.render_ms = msSince(start);
+
+  // Readback: colour and depth-stencil into their pixel pack buffers, then both mapped and
+  // flipped (GL's row 0 is the bottom, the image's the top); depth is the top 24 bits of
+  // GL_UNSIGNED_INT_24_8. Stencilled pixels were never drawn, so their depth is the cleared far
+  // value and they read as vacant.
+  const auto readback_start = std::chrono::steady_clock::now();
+  glPixelStorei(GL_PACK_ALIGNMENT, 4);
+  glPixelStorei(GL_PACK_ROW_LENGTH, 0);
+  glNamedFramebufferReadBuffer(st.fbo.get(), GL_COLOR_ATTACHMENT0);
+  glBindBuffer(GL_PIXEL_PACK_BUFFER, st.colour_pbo.get());
+  glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
+  glBindBuffer(GL_PIXEL_PACK_BUFFER, st.depth_pbo.get());
+  glReadPixels(0, 0, w, h, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8, nullptr);
+  glBindBuffer(GL_PIXEL_PACK_BUFFER, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  const auto bytes = static_cast<GLsizeiptr>(w) * h * 4;
+  const auto* rgba = static_cast<const uint32_t*>(
+      glMapNamedBufferRange(st.colour_pbo.get(), 0, bytes, GL_MAP_READ_BIT));
+  const auto* depth = static_cast<const uint32_t*>(
+      glMapNamedBufferRange(st.depth_pbo.get(), 0, bytes, GL_MAP_READ_BIT));
+  if (rgba == nullptr || depth == nullptr) {
+    if (rgba) glUnmapNamedBuffer(st.colour_pbo.get());
+    if (depth) glUnmapNamedBuffer(st.depth_pbo.get());
+    auto s = checkGl("mapping the readback");
+    return Error(s ? "mapping the readback failed" : s.error().message());
+  }
+  out.resize(w, h);
+  const auto row_pixels = static_cast<size_t>(w);
+  for (int y = 0; y < h; ++y) {
+    const size_t src = static_cast<size_t>(h - 1 - y) * row_pixels;
+    const size_t dst = static_cast<size_t>(y) * row_pixels;
+    std::memcpy(out.rgba().data() + dst, rgba + src, row_pixels * 4);
+    uint32_t* out_depth = out.depth().data() + dst;
+    const uint32_t* in_depth = depth + src;
+    for (size_t x = 0; x < row_pixels; ++x) out_depth[x] = in_depth[x] >> 8;
+  }
+  if (out.maskEnabled()) std::fill(out.vacantMask().begin(), out.vacantMask().end(), uint8_t{0});
+  glUnmapNamedBuffer(st.colour_pbo.get());
+  glUnmapNamedBuffer(st.depth_pbo.get());
+  if (auto s = checkGl("reading back"); !s) return s.error();
+  stats.readback_ms = msSince(readback_start);
+  return stats;
+}
+
+core::Result<RenderStats> renderPartitionFile(const std::string& partition_path,
+                                              const ViewRequest& request,
+                                              pixels::ViewportImage& out,
+                                              const PartitionExpectation& expected,
+                                              const ContextOptions& context_options) {
+  auto file = mesh::PartitionFile::open(partition_path);
+  if (!file) return file.error();
+  if (auto s = checkPartition(file->view().info, expected); !s)
+    return s.error().context(partition_path);
+  auto context = GlContext::create(context_options);
+  if (!context) return context.error();
+  auto renderer = PartitionRenderer::create(**context, *file, expected);
+  if (!renderer) return renderer.error().context(partition_path);
+  pixels::ViewportImage image;
+  auto stats = (*renderer)->render(request, image);
+  if (!stats) return stats.error().context(partition_path);
+  out = std::move(image);
+  return stats;
+}
+
+}  // namespace metawall::render

@@ -1,0 +1,17 @@
+// Partition geometry: positions and per-vertex normals in model units. The eye-space position
+// and normal go to the fragment stage for the headlight.
+layout(location = 0) in vec3 position;
+layout(location = 1) in vec3 normal;
+
+uniform mat4 clip_from_model;
+uniform mat4 eye_from_model;
+uniform mat3 eye_normal_from_model;  // inverse transpose of eye_from_model's 3x3
+
+out vec3 eye_position;
+out vec3 eye_normal;
+
+void main() {
+  eye_position = (eye_from_model * vec4(position, 1.0)).xyz;
+  eye_normal = eye_normal_from_model * normal;
+  gl_Position = clip_from_model * vec4(position, 1.0);
+}

@@ -1,0 +1,19 @@
+# tests of libs/render (and of libs/mesh's culling): real OpenGL through EGL on llvmpipe.
+add_executable(metawall_render_tests
+  render_fixture.h
+  culling_test.cpp
+  context_test.cpp
+  sort_last_test.cpp
+  stencil_test.cpp
+  golden_test.cpp
+  bad_input_test.cpp
+)
+target_link_libraries(metawall_render_tests PRIVATE metawall_render metawall_mesh metawall_pixels
+  metawall_scanout GTest::gtest_main)
+target_include_directories(metawall_render_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_compile_definitions(metawall_render_tests PRIVATE
+  METAWALL_GOLDEN_DIR="${PROJECT_SOURCE_DIR}/tests/golden")
+# The prefix makes `ctest -R '^render\.'` select exactly these tests. Rendering on llvmpipe shares
+# 2 cores with everything else: a generous timeout per test.
+gtest_discover_tests(metawall_render_tests TEST_PREFIX "render." PROPERTIES TIMEOUT 120
+  DISCOVERY_TIMEOUT 60)

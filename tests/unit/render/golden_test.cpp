@@ -1,0 +1,106 @@
+// Golden images (tests/golden/): the synthetic skeleton seen on the whole test wall at full
+// resolution, shaded, and by renderer (dealt over three renderers and depth-composited), against
+// PNGs made by tests/golden/regenerate.sh. The tolerance absorbs rasterizer differences at edges
+// (another Mesa, another GPU): PSNR >= 35 dB and >= 97% of pixels within 3 levels per channel.
+// METAWALL_REGENERATE_GOLDEN=1 writes the PNGs instead of comparing (what regenerate.sh does).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "metawall/scanout/png_io.h"
+#include "render_fixture.h"
+
+namespace metawall::render {
+namespace {
+
+constexpr double kMinPsnrDb = 35.0;
+constexpr double kMinCloseFraction = 0.97;
+constexpr int kCloseLevels = 3;
+
+// The whole wall at scale 1 (576 x 432), as fullres mode draws it.
+ViewRequest fullWall(const testing::TestWall& wall) {
+  ViewRequest r;
+  r.width = wall.geometry.widthPx();
+  r.height = wall.geometry.heightPx();
+  r.placement = {0, 0, 1};
+  r.frustum =
+      wall::subFrustum(wall.geometry, wall.geometry.planeRect(), wall.near_plane, wall.far_plane);
+  r.model_view = wall.model_view;
+  return r;
+}
+
+void checkGolden(const std::string& name, const pixels::TileBuffer& image) {
+  const std::filesystem::path golden = std::filesystem::path(METAWALL_GOLDEN_DIR) / name;
+  const char* regenerate = std::getenv("METAWALL_REGENERATE_GOLDEN");
+  if (regenerate != nullptr && std::string(regenerate) == "1") {
+    const auto bytes = std::as_bytes(image.rgba());
+    auto s = scanout::writePngAtomic(
+        golden, image.width(), image.height(),
+        std::span(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()),
+        size_t(image.width()) * 4, {.drop_alpha = true, .compression_level = 9});
+    ASSERT_TRUE(s.ok()) << s.error().message();
+    std::cout << "wrote " << golden << "\n";
+    return;
+  }
+  auto png = scanout::readPng(golden);
+  ASSERT_TRUE(png.ok()) << png.error().message() << " (tests/golden/regenerate.sh makes it)";
+  ASSERT_EQ(png->width, image.width());
+  ASSERT_EQ(png->height, image.height());
+  size_t close = 0;
+  double sq = 0;
+  const size_t n = size_t(image.width()) * image.height();
+  for (int y = 0; y < image.height(); ++y) {
+    for (int x = 0; x < image.width(); ++x) {
+      // The golden PNG is RGB: compare R, G, B.
+      const uint32_t a = image.rgbaAt(x, y), b = png->pixel(x, y);
+      int worst = 0;
+      for (int ch = 0; ch < 3; ++ch) {
+        const int d = int((a >> (8 * ch)) & 0xFF) - int((b >> (8 * ch)) & 0xFF);
+        worst = std::max(worst, std::abs(d));
+        sq += double(d) * d;
+      }
+      close += worst <= kCloseLevels;
+    }
+  }
+  const double mse = sq / (3.0 * double(n));
+  const double psnr = mse == 0 ? INFINITY : 10 * std::log10(255.0 * 255.0 / mse);
+  EXPECT_GE(psnr, kMinPsnrDb) << name;
+  EXPECT_GE(double(close) / double(n), kMinCloseFraction) << name;
+}
+
+class Golden : public ::testing::Test {
+ protected:
+  const mesh::TriangleMesh& lod_ = testing::syntheticMesh("skeleton", 60'000);
+  testing::TestWall wall_{lod_, 25.0, 1.4};
+  metawall::testing::TempDir dir_;
+};
+
+TEST_F(Golden, ShadedSkeletonMatchesGoldenImage) {
+  const auto paths = testing::writePartitions(dir_, lod_, 1, 128);
+  const ViewRequest request = fullWall(wall_);
+  pixels::ViewportImage image;
+  ASSERT_GT(testing::renderFile(paths[0], request, image).triangles_drawn, 0u);
+  const pixels::TileBuffer tile = testing::compositeImages(
+      std::span(&image, 1), std::span(&request.placement, 1), wall_.geometry.planeRect());
+  checkGolden("skeleton_shaded.png", tile);
+}
+
+TEST_F(Golden, ByRendererSkeletonMatchesGoldenImage) {
+  const auto paths = testing::writePartitions(dir_, lod_, 3, 128);
+  std::vector<pixels::ViewportImage> images(3);
+  std::vector<pixels::ViewportPlacement> placements(3);
+  for (uint32_t r = 0; r < 3; ++r) {
+    ViewRequest request = fullWall(wall_);
+    request.colour = ColourMode::kByRenderer;
+    request.renderer_id = r;
+    placements[r] = request.placement;
+    ASSERT_GT(testing::renderFile(paths[r], request, images[r]).triangles_drawn, 0u);
+  }
+  const pixels::TileBuffer tile =
+      testing::compositeImages(images, placements, wall_.geometry.planeRect());
+  checkGolden("skeleton_by_renderer.png", tile);
+}
+
+}  // namespace
+}  // namespace metawall::render

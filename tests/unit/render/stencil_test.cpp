@@ -1,0 +1,143 @@
+// Stencil masks and seams (DESIGN.md step 5): a coarser level leaves exactly the finer level's
+// interior vacant and pushes its depth back in the finer level's band; the finer level draws only
+// a checkerboard, in wall-coordinate phase, in its own outer band; composited, the seam shows the
+// finer level where it drew and the coarser one in its holes.
+#include <gtest/gtest.h>
+
+#include "render_fixture.h"
+
+namespace metawall::render {
+namespace {
+
+int floorDiv(int a, int b) {
+  return (a >= 0) ? a / b : -((-a + b - 1) / b);
+}
+
+struct Levels {
+  const mesh::TriangleMesh& lod = testing::syntheticMesh("engine", 30'000);
+  metawall::testing::TempDir dir;
+  std::string path = testing::writePartitions(dir, lod, 1, 64)[0];
+  testing::TestWall wall{lod};
+  // The fine level (scale 1) at an odd origin, the coarse one (scale 2) around it, so the fine
+  // level's edges cut through coarse pixels.
+  wall::Rect fine = wall.rect(291, 217, 1);
+  wall::Rect coarse = wall.rect(192, 144, 2);
+  static constexpr int kBand = 4;
+};
+
+TEST(Stencil, CoarserLevelLeavesExactlyTheFinerInteriorVacantAndPushesItsBandBack) {
+  Levels t;
+  ViewRequest plain = t.wall.request(t.coarse.x, t.coarse.y, 2);
+  ViewRequest masked = plain;
+  masked.higher_level_px = t.fine;
+  masked.higher_scale = 1;
+  masked.border_band_px = Levels::kBand;
+  pixels::ViewportImage without, with;
+  testing::renderFile(t.path, plain, without);
+  testing::renderFile(t.path, masked, with);
+  ASSERT_EQ(with.width(), plain.width);
+
+  const wall::Rect interior{t.fine.x + Levels::kBand, t.fine.y + Levels::kBand,
+                            t.fine.width - 2 * Levels::kBand, t.fine.height - 2 * Levels::kBand};
+  size_t masked_drawn = 0, band_drawn = 0;
+  for (int y = 0; y < with.height(); ++y) {
+    for (int x = 0; x < with.width(); ++x) {
+      const wall::Rect footprint{t.coarse.x + 2 * x, t.coarse.y + 2 * y, 2, 2};
+      const size_t i = size_t(y) * with.width() + x;
+      if (interior.contains(footprint)) {
+        ASSERT_TRUE(with.vacant(x, y)) << "pixel " << x << "," << y << " inside the interior";
+        masked_drawn += without.vacant(x, y) ? 0 : 1;
+        continue;
+      }
+      ASSERT_EQ(with.vacant(x, y), without.vacant(x, y)) << "pixel " << x << "," << y;
+      if (without.vacant(x, y)) continue;
+      ASSERT_EQ(with.rgba()[i], without.rgba()[i]) << "pixel " << x << "," << y;
+      if (!wall::intersect(footprint, t.fine).empty()) {
+        ASSERT_GT(with.depth()[i], without.depth()[i]) << "band pixel " << x << "," << y;
+        ASSERT_LT(with.depth()[i], pixels::kFarDepth);
+        ++band_drawn;
+      } else {
+        ASSERT_EQ(with.depth()[i], without.depth()[i]) << "pixel " << x << "," << y;
+      }
+    }
+  }
+  // The model covers part of the interior and of the band, so both checks saw pixels.
+  EXPECT_GT(masked_drawn, 500u);
+  EXPECT_GT(band_drawn, 20u);
+}
+
+TEST(Stencil, FinerLevelDrawsACheckerboardInWallPhaseInItsOwnBand) {
+  Levels t;
+  // The fine level, and a scale-2 level overhanging the wall's top-left corner (negative origin).
+  for (auto [x, y, s] : {std::tuple{t.fine.x, t.fine.y, 1}, std::tuple{-3, -5, 2}}) {
+    SCOPED_TRACE(::testing::Message() << "origin " << x << "," << y << " scale " << s);
+    ViewRequest plain = t.wall.request(x, y, s);
+    ViewRequest banded = plain;
+    banded.own_border_band_px = Levels::kBand;
+    pixels::ViewportImage without, with;
+    testing::renderFile(t.path, plain, without);
+    testing::renderFile(t.path, banded, with);
+    size_t holes = 0, kept = 0;
+    for (int j = 0; j < with.height(); ++j) {
+      for (int i = 0; i < with.width(); ++i) {
+        const size_t k = size_t(j) * with.width() + i;
+        const bool in_band = i < Levels::kBand || j < Levels::kBand ||
+                             i >= with.width() - Levels::kBand ||
+                             j >= with.height() - Levels::kBand;
+        const int cell = floorDiv(x + s * i, s) + floorDiv(y + s * j, s);
+        if (in_band && (cell & 1) != 0) {
+          ASSERT_TRUE(with.vacant(i, j)) << "hole " << i << "," << j;
+          holes += without.vacant(i, j) ? 0 : 1;
+        } else {
+          ASSERT_EQ(with.rgba()[k], without.rgba()[k]) << "pixel " << i << "," << j;
+          ASSERT_EQ(with.depth()[k], without.depth()[k]) << "pixel " << i << "," << j;
+          kept += (in_band && !without.vacant(i, j)) ? 1 : 0;
+        }
+      }
+    }
+    EXPECT_GT(holes, 0u);
+    EXPECT_GT(kept, 0u);
+  }
+}
+
+TEST(Stencil, CompositedSeamShowsTheFinerLevelWhereItDrewAndTheCoarserInItsHoles) {
+  Levels t;
+  ViewRequest fine = t.wall.request(t.fine.x, t.fine.y, 1);
+  fine.own_border_band_px = Levels::kBand;
+  ViewRequest coarse = t.wall.request(t.coarse.x, t.coarse.y, 2);
+  coarse.higher_level_px = t.fine;
+  coarse.border_band_px = Levels::kBand;
+  std::vector<pixels::ViewportImage> images(2);
+  testing::renderFile(t.path, coarse, images[0]);
+  testing::renderFile(t.path, fine, images[1]);
+  const std::vector<pixels::ViewportPlacement> placements = {coarse.placement, fine.placement};
+  // The coarse level first, as compositors go in renderer-id order; depth decides anyway.
+  const pixels::TileBuffer tile = testing::compositeImages(images, placements, t.fine);
+  size_t fine_shown = 0, fine_drawn = 0, holes_checked = 0;
+  for (int j = 0; j < tile.height(); ++j) {
+    for (int i = 0; i < tile.width(); ++i) {
+      const bool in_band = i < Levels::kBand || j < Levels::kBand ||
+                           i >= tile.width() - Levels::kBand || j >= tile.height() - Levels::kBand;
+      const int ci = (t.fine.x + i - t.coarse.x) / 2, cj = (t.fine.y + j - t.coarse.y) / 2;
+      if (!images[1].vacant(i, j)) {
+        ++fine_drawn;
+        fine_shown += tile.rgbaAt(i, j) == images[1].rgba()[size_t(j) * tile.width() + i];
+      } else {
+        // A hole of the checkerboard, or the fine level drew nothing: the coarse level's pixel
+        // shows, or the background where that one is vacant (stencilled: the interior).
+        const uint32_t c =
+            images[0].vacant(ci, cj) ? 0u : images[0].rgba()[size_t(cj) * images[0].width() + ci];
+        ASSERT_EQ(tile.rgbaAt(i, j), c) << "pixel " << i << "," << j;
+        holes_checked += in_band && !images[0].vacant(ci, cj);
+      }
+    }
+  }
+  EXPECT_GT(holes_checked, 0u);
+  ASSERT_GT(fine_drawn, 1000u);
+  // The coarse level's pushed-back depth loses against the fine level almost everywhere (it can
+  // win only at silhouettes, where the coarse pixel covers a nearer surface).
+  EXPECT_GE(double(fine_shown) / double(fine_drawn), 0.99);
+}
+
+}  // namespace
+}  // namespace metawall::render
