@@ -8,6 +8,8 @@ add_library(metawall_wall STATIC
   src/frustum.cpp
   src/planner.cpp
   src/from_wall_file.cpp
+  src/hypervolume.cpp
+  src/frame_view.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
 # GLM is header-only and lives in the system include path (libglm-dev).

@@ -7,6 +7,8 @@ add_executable(metawall_wall_tests
   frustum_test.cpp
   planner_test.cpp
   from_wall_file_test.cpp
+  hypervolume_test.cpp
+  frame_view_test.cpp
 )
 target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)
 target_compile_definitions(metawall_wall_tests PRIVATE METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

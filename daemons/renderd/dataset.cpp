@@ -1,0 +1,162 @@
+#include "dataset.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include <fmt/format.h>
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+
+#include "metawall/core/wall_file.h"
+
+namespace metawall::renderd {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Keeps protobuf's first parse error with its position, for the message.
+class FirstError : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, google::protobuf::io::ColumnNumber column,
+                const std::string& message) override {
+    if (!message_.empty()) return;
+    message_ = fmt::format("{}:{}: {}", line + 1, column + 1, message);
+  }
+  const std::string& message() const { return message_; }
+
+ private:
+  std::string message_;
+};
+
+}  // namespace
+
+std::string_view layoutName(wall::ViewMode mode) {
+  return mode == wall::ViewMode::kFullres ? "fullres" : "foveated";
+}
+
+core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir) {
+  const std::string path = (fs::path(dataset_dir) / "manifest.textproto").string();
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return core::Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
+  std::stringstream text;
+  text << in.rdbuf();
+  if (in.bad()) return core::Error(fmt::format("{}: cannot read: {}", path, std::strerror(errno)));
+  v1::DatasetManifest manifest;
+  google::protobuf::TextFormat::Parser parser;
+  FirstError errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text.str(), &manifest)) {
+    return core::Error(fmt::format(
+        "{}:{}", path, errors.message().empty() ? " not a data set manifest" : errors.message()));
+  }
+  return manifest;
+}
+
+core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
+                                              const std::string& dataset_dir,
+                                              const v1::WallFile& wall, uint32_t renderer_id,
+                                              wall::ViewMode mode) {
+  const std::string name = (fs::path(dataset_dir) / "manifest.textproto").string();
+  auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
+  if (manifest.version() != kManifestVersion) {
+    return fail(fmt::format("manifest version {}, this build reads {}", manifest.version(),
+                            kManifestVersion));
+  }
+  const uint64_t fingerprint = core::wallFingerprint(wall);
+  if (manifest.wall_fingerprint() != fingerprint) {
+    return fail(fmt::format(
+        "data set made for wall '{}' (fingerprint {:#018x}), this is wall '{}' ({:#018x}); "
+        "run metawall-prep for this wall",
+        manifest.wall_name(), manifest.wall_fingerprint(), wall.name(), fingerprint));
+  }
+
+  PartitionChoice choice;
+  if (manifest.bounds_min_size() != 3 || manifest.bounds_max_size() != 3) {
+    return fail(fmt::format("bounds_min and bounds_max must have 3 values each, got {} and {}",
+                            manifest.bounds_min_size(), manifest.bounds_max_size()));
+  }
+  for (int i = 0; i < 3; ++i) {
+    const double lo = manifest.bounds_min(i), hi = manifest.bounds_max(i);
+    if (!std::isfinite(lo) || !std::isfinite(hi) || lo > hi) {
+      return fail(
+          fmt::format("model bounds axis {}: [{}, {}] is not a finite interval", i, lo, hi));
+    }
+    choice.bounds.min[i] = lo;
+    choice.bounds.max[i] = hi;
+  }
+
+  const std::vector<uint32_t> scales = core::levelScales(wall);
+  if (mode == wall::ViewMode::kFoveated) {
+    if (static_cast<size_t>(manifest.levels_size()) != scales.size()) {
+      return fail(fmt::format("the data set has {} levels, the wall {}", manifest.levels_size(),
+                              scales.size()));
+    }
+    for (int k = 0; k < manifest.levels_size(); ++k) {
+      if (manifest.levels(k).scale() != scales[static_cast<size_t>(k)]) {
+        return fail(fmt::format("level {} has scale {} in the data set, {} in the wall", k,
+                                manifest.levels(k).scale(), scales[static_cast<size_t>(k)]));
+      }
+    }
+  }
+
+  const std::string_view layout_name = layoutName(mode);
+  const v1::Layout* layout = nullptr;
+  std::vector<std::string> names;
+  for (const auto& l : manifest.layouts()) {
+    names.push_back(l.name());
+    if (l.name() == layout_name) layout = &l;
+  }
+  if (layout == nullptr) {
+    return fail(fmt::format(
+        "no layout '{}' (the data set has: {})", layout_name,
+        names.empty() ? std::string("none") : fmt::format("{}", fmt::join(names, ", "))));
+  }
+  const v1::PartitionEntry* entry = nullptr;
+  for (const auto& p : layout->partitions()) {
+    if (p.renderer_id() != renderer_id) continue;
+    if (entry != nullptr) {
+      return fail(fmt::format("layout '{}' lists renderer {} twice", layout_name, renderer_id));
+    }
+    entry = &p;
+  }
+  if (entry == nullptr) {
+    return fail(fmt::format("layout '{}' has no partition for renderer {} ({} partitions)",
+                            layout_name, renderer_id, layout->partitions_size()));
+  }
+  if (mode == wall::ViewMode::kFoveated && entry->level() >= scales.size()) {
+    return fail(fmt::format("renderer {}'s partition is of level {}, the pyramid has {} levels",
+                            renderer_id, entry->level(), scales.size()));
+  }
+  if (mode == wall::ViewMode::kFullres && entry->level() != 0) {
+    return fail(fmt::format("renderer {}'s fullres partition is of level {}, not 0", renderer_id,
+                            entry->level()));
+  }
+  const fs::path file(entry->file());
+  bool escapes = file.empty() || file.is_absolute();
+  for (const auto& part : file) escapes = escapes || part == "..";
+  if (escapes) {
+    return fail(fmt::format("renderer {}'s partition file '{}' is not a path inside the data set",
+                            renderer_id, entry->file()));
+  }
+  choice.entry = *entry;
+  choice.path = (fs::path(dataset_dir) / file).string();
+  return choice;
+}
+
+core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,
+                                  const std::string& path) {
+  if (file.sizeBytes() != entry.bytes() || file.payloadCrc32() != entry.payload_crc32()) {
+    return core::Error(fmt::format(
+        "{}: not the partition the manifest lists ({} bytes, CRC32 {:08x}; the manifest says {} "
+        "bytes, {:08x}): the data set is inconsistent, run metawall-prep again",
+        path, file.sizeBytes(), file.payloadCrc32(), entry.bytes(), entry.payload_crc32()));
+  }
+  return {};
+}
+
+}  // namespace metawall::renderd

@@ -1,0 +1,56 @@
+// Which partition of a data set one renderer opens (DESIGN.md "metawall-prep":
+// DIR/manifest.textproto lists the layouts and which renderer owns which file). Everything a
+// renderer must refuse before it says READY=1 is checked here, so that a wrong data set is a clear
+// error at start-up and never a wrong picture: a manifest of another format, a data set made for
+// another wall, a layout or a renderer the data set does not have, unusable model bounds, and a
+// partition file that is not the one the manifest lists.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "metawall/core/result.h"
+#include "metawall/mesh/partition_file.h"
+#include "metawall/v1/manifest.pb.h"
+#include "metawall/v1/wall.pb.h"
+#include "metawall/wall/frame_view.h"
+
+namespace metawall::renderd {
+
+// The manifest format version this build reads (DatasetManifest.version).
+inline constexpr uint32_t kManifestVersion = 1;
+
+// "foveated" or "fullres": the manifest's layout name of a view mode.
+std::string_view layoutName(wall::ViewMode mode);
+
+// Reads and parses DIR/manifest.textproto (protobuf text format). Errors name the file and, for a
+// parse error, the line and column: "data/manifest.textproto:3:7: Expected integer".
+core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir);
+
+// The entry a renderer opens, and what the frame view needs from the manifest.
+struct PartitionChoice {
+  v1::PartitionEntry entry;
+  std::string path;  // dataset_dir / entry.file
+  wall::ModelBounds bounds;
+};
+
+// Checks `manifest` against the running wall and picks renderer `renderer_id`'s partition in the
+// layout of `mode`. Pure (reads no file). Errors, each naming the values: version other than
+// kManifestVersion; wall_fingerprint not core::wallFingerprint(wall) ("data set made for wall
+// 'paper-3x3' (fingerprint 0x...), this is wall 'demo-3x3' (0x...)"); bounds not three finite
+// values each with min <= max; a foveated manifest whose levels differ from the wall's in number
+// or scale; no layout of that name; no or more than one entry for the renderer; an entry whose
+// level is outside the pyramid (foveated) or not 0 (fullres), or whose file name is empty,
+// absolute or leads out of the directory.
+core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
+                                              const std::string& dataset_dir,
+                                              const v1::WallFile& wall, uint32_t renderer_id,
+                                              wall::ViewMode mode);
+
+// Ok when the opened file is the one `entry` lists (size and payload CRC32); otherwise an Error
+// that says the data set is inconsistent (a partition replaced after the manifest was written).
+core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,
+                                  const std::string& path);
+
+}  // namespace metawall::renderd

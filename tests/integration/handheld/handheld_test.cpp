@@ -1,0 +1,510 @@
+// metawall-handheld as a real process against a real metawall-stated on 127.0.0.1: what the
+// handheld sends is what stated's query endpoint (QueryClient) and metawall-ctl report.
+#include <gtest/gtest.h>
+#include <stdlib.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "compositord_harness.h"
+#include "metawall/handheld/orbit.h"
+#include "metawall/handheld/script.h"
+#include "metawall/scanout/png_io.h"
+#include "metawall/state/query_client.h"
+#include "run_program.h"
+#include "temp_dir.h"
+
+namespace metawall::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using handheld::orbitState;
+
+constexpr std::string_view kKeyHex =
+    "00112233445566778899aabbccddeeff0123456789abcdef0011223344556677";
+constexpr std::string_view kOtherKeyHex =
+    "ffeeddccbbaa99887766554433221100ffeeddccbbaa99887766554433221100";
+
+// 3x2 tiles with wide bezels, so that the UI's miniature shows them.
+std::string wallText() {
+  std::string t =
+      "name: \"handheld-test\"\ncolumns: 3\nrows: 2\ntile_width_px: 640\ntile_height_px: 480\n"
+      "bezel_x_px: 40\nbezel_y_px: 40\nwidth_m: 3.0\nheight_m: 1.5\nviewer_distance_m: 2.0\n"
+      "stated { udp: \"127.0.0.1:0\" query: \"tcp:127.0.0.1:0\" http: \"127.0.0.1:0\" }\n"
+      "levels { scale: 1 }\nlevels { scale: 4 }\nrenderers { id: 0 }\nrenderers { id: 1 }\n";
+  t += "compositors { id: 0 listen: \"127.0.0.1:0\"";
+  for (int row = 0; row < 2; ++row) {
+    for (int col = 0; col < 3; ++col) t += fmt::format(" tiles {{ column: {} row: {} }}", col, row);
+  }
+  return t + " }\n";
+}
+
+struct StatedPorts {
+  std::string udp;    // HOST:PORT
+  std::string query;  // tcp:HOST:PORT
+};
+
+// A metawall-stated of its own: wall file, optional keys, ports from its --port-file.
+class Stated {
+ public:
+  Stated(const TempDir& dir, std::optional<std::string> keys_path = std::nullopt) {
+    wall_ = writeFile(dir.file("wall.textproto"), wallText());
+    std::vector<std::string> argv{binPath("metawall-stated"),
+                                  "--wall",
+                                  wall_,
+                                  "--udp",
+                                  "127.0.0.1:0",
+                                  "--query",
+                                  "tcp:127.0.0.1:0",
+                                  "--http",
+                                  "127.0.0.1:0",
+                                  "--port-file",
+                                  dir.file("stated.ports")};
+    if (keys_path) {
+      argv.push_back("--keys");
+      argv.push_back(*keys_path);
+    }
+    process_ = std::make_unique<DaemonProcess>(argv, dir.path() / "stated.log");
+    const auto end = std::chrono::steady_clock::now() + 20s;
+    while (std::chrono::steady_clock::now() < end && (ports_.udp.empty() || ports_.query.empty())) {
+      std::this_thread::sleep_for(20ms);
+      for (const std::string& line : readLines(dir.path() / "stated.ports")) {
+        if (line.rfind("udp=", 0) == 0) ports_.udp = line.substr(4);
+        if (line.rfind("query=tcp:", 0) == 0) ports_.query = line.substr(6);
+      }
+      if (!process_->running()) break;
+    }
+  }
+  ~Stated() { process_->stop(SIGTERM, 5s); }
+
+  bool up() const { return !ports_.udp.empty() && !ports_.query.empty(); }
+  const StatedPorts& ports() const { return ports_; }
+  const std::string& wall() const { return wall_; }
+  std::string log() const { return process_->log(); }
+
+  core::Result<state::QueryClient> client() const {
+    return state::QueryClient::connect(ports_.query, 5000);
+  }
+
+ private:
+  std::string wall_;
+  std::unique_ptr<DaemonProcess> process_;
+  StatedPorts ports_;
+};
+
+const v1::DeviceState* deviceIn(const v1::Snapshot& snapshot, uint32_t id) {
+  for (const v1::DeviceState& d : snapshot.devices()) {
+    if (d.device_id() == id) return &d;
+  }
+  return nullptr;
+}
+
+// Polls stated's current snapshot until `accept(device)` holds for device `id`, or 20 s pass.
+// Returns the last state seen (nullopt when the device never appeared).
+template <class F>
+std::optional<v1::DeviceState> waitForDevice(const Stated& stated, uint32_t id, F accept) {
+  auto client = stated.client();
+  if (!client) return std::nullopt;
+  std::optional<v1::DeviceState> last;
+  const auto end = std::chrono::steady_clock::now() + 20s;
+  while (std::chrono::steady_clock::now() < end) {
+    auto snapshot = client->current();
+    if (!snapshot) return last;
+    if (const v1::DeviceState* d = deviceIn(*snapshot, id)) {
+      last = *d;
+      if (accept(*d)) return last;
+    }
+    std::this_thread::sleep_for(20ms);
+  }
+  return last;
+}
+
+std::vector<std::string> handheldArgs(const Stated& stated, uint32_t device,
+                                      std::vector<std::string> more) {
+  std::vector<std::string> argv{binPath("metawall-handheld"), "--server", stated.ports().udp,
+                                "--device", std::to_string(device)};
+  argv.insert(argv.end(), more.begin(), more.end());
+  return argv;
+}
+
+// The first JSON object (depth-first) that has `device_id` (or `deviceId`) == id.
+const nlohmann::json* findDeviceJson(const nlohmann::json& j, uint32_t id) {
+  if (j.is_object()) {
+    for (const char* key : {"device_id", "deviceId"}) {
+      if (j.contains(key) && j[key].is_number() && j[key].get<uint32_t>() == id) {
+        if (j.contains("packet") || j.contains("gaze_x") || j.contains("gazeX")) return &j;
+      }
+    }
+  }
+  if (j.is_structured()) {
+    for (const auto& child : j) {
+      if (const nlohmann::json* found = findDeviceJson(child, id)) return found;
+    }
+  }
+  return nullptr;
+}
+
+double gazeFromJson(const nlohmann::json& device, const char* snake, const char* camel) {
+  const nlohmann::json& p = device.contains("packet") ? device["packet"] : device;
+  if (p.contains(snake)) return p[snake].get<double>();
+  if (p.contains(camel)) return p[camel].get<double>();
+  return std::nan("");
+}
+
+TEST(HandheldIntegration, ScriptStateReachesStatedAndCtl) {
+  TempDir dir;
+  Stated stated(dir);
+  ASSERT_TRUE(stated.up()) << stated.log();
+
+  std::vector<handheld::ScriptRow> rows(3);
+  rows[0].state.gaze_x = 0.2;
+  rows[0].state.gaze_y = 0.3;
+  rows[1].t_s = 0.15;
+  rows[1].state.gaze_x = 0.4;
+  rows[2].t_s = 0.3;
+  rows[2].state.gaze_x = 0.8;
+  rows[2].state.gaze_y = 0.65;
+  rows[2].state.axes = {{{0.6, 0.8}, {-0.8, 0.6}, {0.0, 0.0}}};  // turned 53 degrees about z
+  rows[2].state.zoom = 1.75;
+  const std::string script = writeFile(dir.file("gaze.csv"), handheld::formatScript(rows));
+
+  const ProgramResult run = runProgram(
+      handheldArgs(stated, 5, {"--script", script, "--rate", "50", "--exit-at-end"}), 60);
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+
+  // The last row is the state stated keeps.
+  const auto device = waitForDevice(
+      stated, 5, [](const v1::DeviceState& d) { return d.packet().gaze_x() == 0.8f; });
+  ASSERT_TRUE(device) << stated.log();
+  const v1::HandheldPacket& p = device->packet();
+  EXPECT_EQ(p.gaze_x(), 0.8f);
+  EXPECT_EQ(p.gaze_y(), 0.65f);
+  ASSERT_EQ(p.axes_size(), 3);
+  EXPECT_EQ(p.axes(0).x(), 0.6f);
+  EXPECT_EQ(p.axes(0).y(), 0.8f);
+  EXPECT_EQ(p.axes(1).x(), -0.8f);
+  EXPECT_EQ(p.zoom(), 1.75f);
+  EXPECT_EQ(p.frame(), 0u);
+  EXPECT_GE(p.sequence(), 3u);  // the script took at least 0.3 s at 50 Hz: ~16 packets
+  EXPECT_EQ(device->source(), "udp");
+
+  // metawall-ctl shows the same gaze.
+  const ProgramResult ctl =
+      runProgram({binPath("metawall-ctl"), "--query", stated.ports().query, "state"}, 30);
+  ASSERT_EQ(ctl.exit_code, 0) << ctl.err;
+  const nlohmann::json json = nlohmann::json::parse(ctl.out, nullptr, false);
+  ASSERT_FALSE(json.is_discarded()) << ctl.out;
+  const nlohmann::json* d = findDeviceJson(json, 5);
+  ASSERT_NE(d, nullptr) << ctl.out;
+  EXPECT_NEAR(gazeFromJson(*d, "gaze_x", "gazeX"), 0.8, 1e-6) << ctl.out;
+  EXPECT_NEAR(gazeFromJson(*d, "gaze_y", "gazeY"), 0.65, 1e-6) << ctl.out;
+}
+
+TEST(HandheldIntegration, SignedFrameLockedOrbitLatchesFrameForFrame) {
+  TempDir dir;
+  const std::string keys =
+      writeFile(dir.file("keys.txt"), fmt::format("# test keys\n3 {}\n", kKeyHex));
+  Stated stated(dir, keys);
+  ASSERT_TRUE(stated.up()) << stated.log();
+
+  const ProgramResult run =
+      runProgram(handheldArgs(stated, 3,
+                              {"--orbit", "--frame-locked", "--frames", "40", "--key", keys,
+                               "--rate", "100", "--exit-at-end"}),
+                 60);
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  // Frame-locked packets wait in stated until a snapshot latches their frame: wait until all 40
+  // were accepted.
+  auto client = stated.client();
+  ASSERT_TRUE(client) << client.error().message();
+  const auto end = std::chrono::steady_clock::now() + 20s;
+  uint64_t accepted = 0;
+  while (accepted < 40 && std::chrono::steady_clock::now() < end) {
+    auto stats = client->stats();
+    ASSERT_TRUE(stats) << stats.error().message();
+    accepted = stats->packets_accepted();
+    if (accepted < 40) std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_GE(accepted, 40u) << stated.log();
+  for (const uint64_t frame : {1, 10, 25, 40}) {
+    auto snapshot = client->snapshot(frame);
+    ASSERT_TRUE(snapshot) << snapshot.error().message();
+    const v1::DeviceState* d = deviceIn(*snapshot, 3);
+    ASSERT_NE(d, nullptr) << snapshot->DebugString();
+    const handheld::HandheldState expected = orbitState(static_cast<int>(frame) - 1);
+    EXPECT_EQ(d->packet().frame(), frame);
+    EXPECT_EQ(d->packet().gaze_x(), static_cast<float>(expected.gaze_x)) << frame;
+    EXPECT_EQ(d->packet().gaze_y(), static_cast<float>(expected.gaze_y)) << frame;
+    EXPECT_EQ(d->packet().zoom(), static_cast<float>(expected.zoom)) << frame;
+    EXPECT_EQ(d->packet().axes(1).y(), static_cast<float>(expected.axes[1].y)) << frame;
+  }
+  auto stats = client->stats();
+  ASSERT_TRUE(stats) << stats.error().message();
+  EXPECT_GE(stats->packets_accepted(), 40u);
+  EXPECT_EQ(stats->dropped().count("bad_mac") ? stats->dropped().at("bad_mac") : 0u, 0u);
+}
+
+TEST(HandheldIntegration, WrongKeyAndUnsignedPacketsAreDropped) {
+  TempDir dir;
+  const std::string keys = writeFile(dir.file("keys.txt"), fmt::format("3 {}\n", kKeyHex));
+  const std::string wrong = writeFile(dir.file("wrong.txt"), fmt::format("3 {}\n", kOtherKeyHex));
+  Stated stated(dir, keys);
+  ASSERT_TRUE(stated.up()) << stated.log();
+
+  for (const std::vector<std::string>& key_args :
+       {std::vector<std::string>{"--key", wrong}, std::vector<std::string>{}}) {
+    std::vector<std::string> args{"--orbit", "--frames", "5", "--rate", "100", "--exit-at-end"};
+    args.insert(args.end(), key_args.begin(), key_args.end());
+    const ProgramResult run = runProgram(handheldArgs(stated, 3, args), 60);
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+  }
+  auto client = stated.client();
+  ASSERT_TRUE(client);
+  std::map<std::string, uint64_t> dropped;
+  const auto end = std::chrono::steady_clock::now() + 20s;
+  while (std::chrono::steady_clock::now() < end) {
+    auto stats = client->stats();
+    ASSERT_TRUE(stats) << stats.error().message();
+    dropped = {stats->dropped().begin(), stats->dropped().end()};
+    if (dropped["bad_mac"] >= 5 && dropped["unsigned"] >= 5) break;
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_GE(dropped["bad_mac"], 5u);
+  EXPECT_GE(dropped["unsigned"], 5u);
+  auto current = client->current();
+  ASSERT_TRUE(current);
+  EXPECT_EQ(deviceIn(*current, 3), nullptr) << current->DebugString();
+}
+
+TEST(HandheldIntegration, SignalsEndAnEndlessOrbitCleanly) {
+  TempDir dir;
+  Stated stated(dir);
+  ASSERT_TRUE(stated.up()) << stated.log();
+  uint32_t device = 20;
+  for (const int signo : {SIGTERM, SIGINT}) {
+    DaemonProcess handheld(handheldArgs(stated, device, {"--orbit", "--rate", "100"}),
+                           dir.path() / fmt::format("handheld-{}.log", device));
+    // It keeps sending: the sequence grows past one orbit's start.
+    ASSERT_TRUE(waitForDevice(stated, device, [](const v1::DeviceState& d) {
+      return d.packet().sequence() >= 20;
+    })) << handheld.log();
+    EXPECT_EQ(handheld.stop(signo, 10s), 0) << handheld.log();
+    ++device;
+  }
+}
+
+TEST(HandheldIntegration, CommandLineErrorsAreClear) {
+  TempDir dir;
+  const std::string handheld = binPath("metawall-handheld");
+  const ProgramResult help = runProgram({handheld, "--help"}, 30);
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("--frame-locked"), std::string::npos) << help.out;
+  const ProgramResult version = runProgram({handheld, "--version"}, 30);
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_NE(version.out.find("metawall-handheld"), std::string::npos);
+
+  const std::vector<std::string> base{handheld, "--server", "127.0.0.1:9", "--device", "1"};
+  const auto run = [&](std::vector<std::string> more) {
+    std::vector<std::string> argv = base;
+    argv.insert(argv.end(), more.begin(), more.end());
+    return runProgram(argv, 30);
+  };
+  EXPECT_EQ(run({}).exit_code, 2);                                // no mode
+  EXPECT_EQ(run({"--orbit", "--script", "x.csv"}).exit_code, 2);  // two modes
+  const ProgramResult ui = run({"--ui"});
+  EXPECT_EQ(ui.exit_code, 2);
+  EXPECT_NE(ui.err.find("--ui needs --wall FILE"), std::string::npos) << ui.err;
+
+  const std::string bad = writeFile(
+      dir.file("bad.csv"), std::string(handheld::kScriptHeader) + "\n0,0.5,2,1,0,0,1,0,0,1\n");
+  const ProgramResult script = run({"--script", bad});
+  EXPECT_EQ(script.exit_code, 3);
+  EXPECT_NE(script.err.find(bad + ":2:7: gaze_y: 2 is outside [0, 1]"), std::string::npos)
+      << script.err;
+
+  const std::string keys = writeFile(dir.file("keys.txt"), fmt::format("4 {}\n", kKeyHex));
+  const ProgramResult key = run({"--orbit", "--key", keys});
+  EXPECT_EQ(key.exit_code, 3);
+  EXPECT_NE(key.err.find(keys + ": no key for device 1"), std::string::npos) << key.err;
+}
+
+// An Xvfb of its own (-displayfd picks a free display), killed at the end.
+class Xvfb {
+ public:
+  explicit Xvfb(const TempDir& dir)
+      : process_({"/usr/bin/Xvfb", "-displayfd", "1", "-nolisten", "tcp", "-screen", "0",
+                  "1280x1024x24"},
+                 dir.path() / "xvfb.log") {
+    const auto end = std::chrono::steady_clock::now() + 10s;
+    while (display_.empty() && std::chrono::steady_clock::now() < end) {
+      std::this_thread::sleep_for(20ms);
+      std::istringstream in(process_.log());
+      std::string line;
+      while (std::getline(in, line)) {
+        if (!line.empty() && line.find_first_not_of("0123456789") == std::string::npos) {
+          display_ = ":" + line;
+        }
+      }
+    }
+  }
+  const std::string& display() const { return display_; }
+  std::string log() const { return process_.log(); }
+
+ private:
+  DaemonProcess process_;
+  std::string display_;
+};
+
+// "NAME v1 v2 ..." lines of the UI's --ui-layout file.
+std::map<std::string, std::vector<double>> readLayout(const fs::path& path) {
+  std::map<std::string, std::vector<double>> layout;
+  for (const std::string& line : readLines(path)) {
+    std::istringstream in(line);
+    std::string name;
+    in >> name;
+    double v = 0;
+    while (in >> v) layout[name].push_back(v);
+  }
+  return layout;
+}
+
+TEST(HandheldIntegration, DragOnTheMiniatureMovesTheGazeStatedReports) {
+  if (!fs::exists("/usr/bin/Xvfb") || !fs::exists("/usr/bin/xdotool")) {
+    GTEST_SKIP() << "Xvfb or xdotool is not installed";
+  }
+  TempDir dir;
+  Xvfb xvfb(dir);
+  ASSERT_FALSE(xvfb.display().empty()) << xvfb.log();
+  // xdotool, run below, talks to this display too.
+  ASSERT_EQ(setenv("DISPLAY", xvfb.display().c_str(), 1), 0);
+  Stated stated(dir);
+  ASSERT_TRUE(stated.up()) << stated.log();
+
+  const fs::path artifacts = METAWALL_ARTIFACT_DIR;
+  fs::create_directories(artifacts);
+  const fs::path screenshot = artifacts / "handheld_ui.png";
+  fs::remove(screenshot);
+  const fs::path layout_path = dir.path() / "layout.txt";
+  DaemonProcess ui(
+      handheldArgs(stated, 2,
+                   {"--ui", "--wall", stated.wall(), "--rate", "30", "--ui-layout",
+                    layout_path.string(), "--screenshot", screenshot.string()}),
+      dir.path() / "handheld.log",
+      {"DISPLAY=" + xvfb.display(), "SDL_VIDEODRIVER=x11", "SDL_RENDER_DRIVER=software"});
+  const auto end = std::chrono::steady_clock::now() + 20s;
+  while (!fs::exists(layout_path) && ui.running() && std::chrono::steady_clock::now() < end) {
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_TRUE(fs::exists(layout_path)) << ui.log();
+  const auto layout = readLayout(layout_path);
+  ASSERT_EQ(layout.count("miniature"), 1u);
+  ASSERT_EQ(layout.at("miniature").size(), 4u);
+  ASSERT_EQ(layout.at("pad").size(), 3u);
+  const std::vector<double> m = layout.at("miniature");  // x y w h of the wall plane
+  const std::vector<double> pad = layout.at("pad");      // centre x, y, unit length
+
+  // Untouched, the handheld sends the wall's centre and the identity axes.
+  ASSERT_TRUE(waitForDevice(stated, 2, [](const v1::DeviceState& d) {
+    return d.packet().gaze_x() == 0.5f && d.packet().gaze_y() == 0.5f;
+  })) << ui.log();
+
+  const ProgramResult search = runProgram(
+      {"/usr/bin/xdotool", "search", "--sync", "--onlyvisible", "--name", "metawall-handheld"}, 30);
+  ASSERT_EQ(search.exit_code, 0) << search.err;
+  const std::string window = search.out.substr(0, search.out.find('\n'));
+  ASSERT_FALSE(window.empty());
+
+  // Drag the gaze icon from the centre of the wall towards (0.85, 0.2): right and up.
+  const auto at = [&](double gx, double gy) {
+    return std::vector<std::string>{"mousemove",
+                                    "--window",
+                                    window,
+                                    std::to_string(static_cast<int>(std::lround(m[0] + gx * m[2]))),
+                                    std::to_string(static_cast<int>(std::lround(m[1] + gy * m[3]))),
+                                    "sleep",
+                                    "0.15"};
+  };
+  std::vector<std::string> drag{"/usr/bin/xdotool"};
+  const auto append = [&](std::vector<std::string> more) {
+    drag.insert(drag.end(), more.begin(), more.end());
+  };
+  append(at(0.5, 0.5));
+  append({"mousedown", "1", "sleep", "0.2"});
+  for (int step = 1; step <= 5; ++step) {
+    const double t = step / 5.0;
+    append(at(0.5 + t * 0.35, 0.5 - t * 0.3));
+  }
+  append({"sleep", "0.5", "mouseup", "1", "sleep", "0.2"});
+  const ProgramResult dragged = runProgram(drag, 30);
+  ASSERT_EQ(dragged.exit_code, 0) << dragged.err;
+
+  const auto moved = waitForDevice(stated, 2, [](const v1::DeviceState& d) {
+    return std::abs(d.packet().gaze_x() - 0.85) < 0.02 &&
+           std::abs(d.packet().gaze_y() - 0.2) < 0.02;
+  });
+  ASSERT_TRUE(moved);
+  EXPECT_NEAR(moved->packet().gaze_x(), 0.85, 0.02) << ui.log();
+  EXPECT_NEAR(moved->packet().gaze_y(), 0.2, 0.02) << ui.log();
+
+  // Drag the X handle's tip (one unit right of the pad's centre) to one unit up: the data's X
+  // axis now shows pointing up.
+  const auto pad_at = [&](double ax, double ay) {
+    return std::vector<std::string>{
+        "mousemove",
+        "--window",
+        window,
+        std::to_string(static_cast<int>(std::lround(pad[0] + ax * pad[2]))),
+        std::to_string(static_cast<int>(std::lround(pad[1] - ay * pad[2]))),
+        "sleep",
+        "0.15"};
+  };
+  drag = {"/usr/bin/xdotool"};
+  append(pad_at(1, 0));
+  append({"mousedown", "1", "sleep", "0.2"});
+  append(pad_at(0.9, 0.5));
+  append(pad_at(0.5, 0.9));
+  append(pad_at(0, 1));
+  append({"sleep", "0.5", "mouseup", "1", "sleep", "0.2"});
+  const ProgramResult turned = runProgram(drag, 30);
+  ASSERT_EQ(turned.exit_code, 0) << turned.err;
+  const auto axes = waitForDevice(stated, 2, [](const v1::DeviceState& d) {
+    return d.packet().axes_size() == 3 && std::abs(d.packet().axes(0).y() - 1.0) < 0.05;
+  });
+  ASSERT_TRUE(axes);
+  ASSERT_EQ(axes->packet().axes_size(), 3);
+  EXPECT_NEAR(axes->packet().axes(0).x(), 0.0, 0.05);
+  EXPECT_NEAR(axes->packet().axes(0).y(), 1.0, 0.05);
+  EXPECT_NEAR(axes->packet().gaze_x(), 0.85, 0.02);  // the gaze stayed where it was put
+
+  // SIGTERM: the UI writes what the window shows and exits cleanly.
+  ASSERT_EQ(ui.stop(SIGTERM, 15s), 0) << ui.log();
+  auto png = scanout::readPng(screenshot);
+  ASSERT_TRUE(png) << png.error().message() << "\n" << ui.log();
+  EXPECT_EQ(png->width, static_cast<int>(layout.at("window")[0]));
+  EXPECT_EQ(png->height, static_cast<int>(layout.at("window")[1]));
+  // The gaze icon (yellow) is drawn where the gaze is now.
+  const int gx = static_cast<int>(m[0] + 0.85 * m[2]) + 6,
+            gy = static_cast<int>(m[1] + 0.2 * m[3]) + 6;
+  const uint32_t icon = png->pixel(gx, gy);
+  const uint8_t r = icon & 0xff, g = (icon >> 8) & 0xff, b = (icon >> 16) & 0xff;
+  EXPECT_GT(r, 150) << fmt::format("pixel ({}, {}) = {:08x}", gx, gy, icon);
+  EXPECT_GT(g, 100);
+  EXPECT_LT(b, 120);
+  std::printf("handheld UI screenshot: %s\n", screenshot.c_str());
+}
+
+}  // namespace
+}  // namespace metawall::testing

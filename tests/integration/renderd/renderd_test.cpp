@@ -1,0 +1,678 @@
+// metawall-renderd as real processes on 127.0.0.1 (issue 4's daemon tests): a small data set made
+// by metawall-prep for the demo-3x3 wall, a real metawall-stated, real metawall-compositord
+// processes writing png: tiles and per-frame stats, and six real renderers drawing with EGL on
+// llvmpipe. Every port is picked by the kernel; the wall file the renderers read is written once
+// the compositors and stated have bound (addresses are not part of the wall's fingerprint, so the
+// data set made for deploy/walls/demo-3x3.textproto stays valid). Every process is killed at the
+// end.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <google/protobuf/text_format.h>
+#include <gtest/gtest.h>
+
+#include "compositord_harness.h"
+#include "metawall/core/wall_file.h"
+#include "metawall/scanout/png_io.h"
+#include "metawall/scanout/png_tile_sink.h"
+#include "metawall/v1/handheld.pb.h"
+#include "metawall/v1/manifest.pb.h"
+#include "metawall/wall/from_wall_file.h"
+#include "run_program.h"
+
+namespace metawall::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+const std::string kDemoWall = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto";
+constexpr int kRenderers = 6;    // demo-3x3: 4 / 1 / 1 over the three levels
+constexpr int kCompositors = 3;  // one row of tiles each
+constexpr int kExitSetup = 3;
+constexpr uint32_t kVictim = 2;  // the renderer the rejoin test kills: one of the fovea's    //
+                                 // metawall-renderd's exit code for a start-up error
+
+std::string renderdPath() {
+  return binPath("metawall-renderd");
+}
+std::string statedPath() {
+  return binPath("metawall-stated");
+}
+
+// The data set every test shares: made once per test program (metawall-prep takes well under a
+// second for 20k triangles).
+class DataSet {
+ public:
+  static const DataSet& get() {
+    static DataSet d;
+    return d;
+  }
+  fs::path dir() const { return tmp_.path() / "data"; }
+  const std::string& error() const { return error_; }
+
+ private:
+  DataSet() {
+    auto r = runProgram({binPath("metawall-prep"), "--wall", kDemoWall, "--out", dir().string(),
+                         "--synthetic", "skeleton", "--triangles", "20000", "--quiet"},
+                        120);
+    if (r.exit_code != 0) error_ = "metawall-prep failed: " + r.err;
+  }
+  TempDir tmp_;
+  std::string error_;
+};
+
+// A datagram socket standing in for systemd's NOTIFY_SOCKET, to see READY=1.
+class NotifySocket {
+ public:
+  explicit NotifySocket(const fs::path& path) : path_(path) {
+    fd_ = socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    std::snprintf(addr.sun_path, sizeof(addr.sun_path), "%s", path.c_str());
+    bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+  }
+  ~NotifySocket() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  std::string env() const { return "NOTIFY_SOCKET=" + path_.string(); }
+  // Reads what arrived within `timeout`; true once some message held READY=1.
+  bool waitReady(std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (!ready_) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          end - std::chrono::steady_clock::now());
+      if (left.count() <= 0) break;
+      pollfd p{fd_, POLLIN, 0};
+      if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
+      receiveOne();
+    }
+    return ready_;
+  }
+  // Every message that arrived within `timeout`, in order.
+  std::vector<std::string> collect(std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      pollfd p{fd_, POLLIN, 0};
+      if (poll(&p, 1, 10) > 0) receiveOne();
+    }
+    return messages_;
+  }
+
+ private:
+  void receiveOne() {
+    char buf[4096];
+    const ssize_t n = recv(fd_, buf, sizeof(buf), MSG_DONTWAIT);
+    if (n <= 0) return;
+    messages_.emplace_back(buf, static_cast<size_t>(n));
+    if (messages_.back().find("READY=1") != std::string::npos) ready_ = true;
+  }
+
+  fs::path path_;
+  int fd_ = -1;
+  bool ready_ = false;
+  std::vector<std::string> messages_;
+};
+
+uint16_t freeTcpPort() {
+  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+  socklen_t len = sizeof(addr);
+  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  ::close(fd);
+  return ntohs(addr.sin_port);
+}
+
+// "key=value" lines of stated's --port-file.
+std::optional<std::string> waitForKey(const fs::path& path, const std::string& key,
+                                      std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    for (const auto& line : readLines(path)) {
+      if (line.starts_with(key + "=")) return line.substr(key.size() + 1);
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  return std::nullopt;
+}
+
+// renderd's --port-file: "metrics PORT".
+std::optional<uint16_t> waitForMetricsPort(const fs::path& path,
+                                           std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    std::ifstream in(path);
+    std::string key;
+    uint32_t port = 0;
+    if (in >> key >> port && key == "metrics") return static_cast<uint16_t>(port);
+    std::this_thread::sleep_for(10ms);
+  }
+  return std::nullopt;
+}
+
+struct StatsLine {
+  uint64_t frame = 0;
+  bool degraded = false;
+  std::vector<uint32_t> missing;
+  std::string gaze;  // "[x,y]" or "null"
+  uint64_t max_triangles = 0;
+};
+
+StatsLine parseStats(const std::string& line) {
+  StatsLine s;
+  std::smatch m;
+  if (std::regex_search(line, m, std::regex("\"frame\":(\\d+)"))) s.frame = std::stoull(m[1]);
+  s.degraded = line.find("\"degraded\":true") != std::string::npos;
+  if (std::regex_search(line, m, std::regex("\"missing_renderers\":\\[([0-9,]*)\\]"))) {
+    std::stringstream list(m[1].str());
+    std::string id;
+    while (std::getline(list, id, ',')) s.missing.push_back(static_cast<uint32_t>(std::stoul(id)));
+  }
+  if (std::regex_search(line, m, std::regex("\"gaze_px\":(\\[[^\\]]*\\]|null)"))) s.gaze = m[1];
+  const std::regex tri("\"triangles_drawn\":(\\d+)");
+  for (auto it = std::sregex_iterator(line.begin(), line.end(), tri); it != std::sregex_iterator();
+       ++it) {
+    s.max_triangles = std::max<uint64_t>(s.max_triangles, std::stoull((*it)[1]));
+  }
+  return s;
+}
+
+std::vector<StatsLine> readStats(const fs::path& path) {
+  std::vector<StatsLine> out;
+  for (const auto& l : readLines(path)) out.push_back(parseStats(l));
+  return out;
+}
+
+// Polls the stats file until `pred` holds for some line; returns that line.
+std::optional<StatsLine> waitForStats(const fs::path& path,
+                                      const std::function<bool(const StatsLine&)>& pred,
+                                      std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  do {
+    for (const auto& s : readStats(path)) {
+      if (pred(s)) return s;
+    }
+    std::this_thread::sleep_for(20ms);
+  } while (std::chrono::steady_clock::now() < end);
+  return std::nullopt;
+}
+
+// The whole stack on loopback: stated, three compositors, six renderers.
+class Stack {
+ public:
+  Stack() {
+    auto w = core::loadWallFile(kDemoWall);
+    if (w) wall = *w;
+  }
+
+  fs::path path(const std::string& name) const { return dir.path() / name; }
+
+  // Starts stated, its query endpoint on `query_port` (0: the kernel's pick).
+  bool startStated(uint16_t query_port = 0) {
+    stated = std::make_unique<DaemonProcess>(
+        std::vector<std::string>{statedPath(), "--wall", kDemoWall, "--udp", "127.0.0.1:0",
+                                 "--query", fmt::format("tcp:127.0.0.1:{}", query_port), "--http",
+                                 "127.0.0.1:0", "--port-file", path("stated.ports").string()},
+        path("stated.log"));
+    auto q = waitForKey(path("stated.ports"), "query", 10s);
+    auto u = waitForKey(path("stated.ports"), "udp", 10s);
+    if (!q || !u) return false;
+    stated_query = *q;
+    stated_udp = *u;
+    return true;
+  }
+
+  // Starts the compositors: the master grants `frames` frames (0: until stopped).
+  bool startCompositors(uint64_t frames, bool png) {
+    for (int c = 0; c < kCompositors; ++c) {
+      std::vector<std::string> argv = {compositordPath(),
+                                       "--wall",
+                                       kDemoWall,
+                                       "--id",
+                                       std::to_string(c),
+                                       "--listen",
+                                       "127.0.0.1:0",
+                                       "--port-file",
+                                       path(fmt::format("c{}.ports", c)).string(),
+                                       "--stats",
+                                       stats(c).string(),
+                                       "--frames",
+                                       std::to_string(frames),
+                                       "--mode",
+                                       mode};
+      if (png) argv.push_back("--out=png:" + tiles().string());
+      if (c > 0) argv.push_back(fmt::format("--master=127.0.0.1:{}", compositor_ports[0]));
+      compositors.push_back(
+          std::make_unique<DaemonProcess>(argv, path(fmt::format("compositord{}.log", c))));
+      auto p = waitForPortFile(path(fmt::format("c{}.ports", c)), 10s);
+      if (!p) return false;
+      compositor_ports.push_back(p->listen);
+    }
+    return true;
+  }
+
+  // The renderers' wall file: the demo wall with the bound compositor and stated addresses.
+  void writeRunWall(const std::string& query) {
+    v1::WallFile w = wall;
+    for (auto& c : *w.mutable_compositors()) {
+      c.set_listen(fmt::format("127.0.0.1:{}", compositor_ports[c.id()]));
+    }
+    w.mutable_stated()->set_query(query);
+    std::string text;
+    google::protobuf::TextFormat::PrintToString(w, &text);
+    writeFile(runWall().string(), text);
+  }
+
+  std::unique_ptr<DaemonProcess> startRenderer(int id, NotifySocket* notify = nullptr) {
+    std::vector<std::string> env;
+    if (notify != nullptr) env.push_back(notify->env());
+    return std::make_unique<DaemonProcess>(
+        std::vector<std::string>{renderdPath(), "--wall", runWall().string(), "--id",
+                                 std::to_string(id), "--dataset", DataSet::get().dir().string(),
+                                 "--metrics", "127.0.0.1:0", "--port-file",
+                                 path(fmt::format("r{}.ports", id)).string(), "--mode", mode},
+        path(fmt::format("renderd{}-{}.log", id, ++starts)), env);
+  }
+
+  void startRenderers() {
+    for (int r = 0; r < kRenderers; ++r) renderers.push_back(startRenderer(r));
+  }
+
+  std::string logs() const {
+    std::string all;
+    auto add = [&](const std::string& name, const std::unique_ptr<DaemonProcess>& p) {
+      if (p) all += "--- " + name + "\n" + p->log();
+    };
+    add("stated", stated);
+    for (size_t i = 0; i < compositors.size(); ++i)
+      add(fmt::format("compositor {}", i), compositors[i]);
+    for (size_t i = 0; i < renderers.size(); ++i) add(fmt::format("renderer {}", i), renderers[i]);
+    return all.size() > 20000 ? all.substr(all.size() - 20000) : all;
+  }
+
+  fs::path stats(int c) const { return path(fmt::format("stats{}.jsonl", c)); }
+  fs::path tiles() const { return path("tiles"); }
+  fs::path runWall() const { return path("run.textproto"); }
+
+  TempDir dir;
+  std::string mode = "foveated";  // of the compositors and renderers
+  v1::WallFile wall;
+  std::unique_ptr<DaemonProcess> stated;
+  std::string stated_query, stated_udp;
+  std::vector<std::unique_ptr<DaemonProcess>> compositors;
+  std::vector<uint16_t> compositor_ports;
+  std::vector<std::unique_ptr<DaemonProcess>> renderers;
+  int starts = 0;
+};
+
+// Pixels of a tile image that are not the background (demo-3x3: black).
+int nonBackground(const scanout::Image& img) {
+  int n = 0;
+  for (int y = 0; y < img.height; ++y) {
+    for (int x = 0; x < img.width; ++x) n += (img.pixel(x, y) & 0xFFFFFF) != 0 ? 1 : 0;
+  }
+  return n;
+}
+
+class RenderdTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(DataSet::get().error().empty()) << DataSet::get().error();
+    if (!fs::exists(statedPath())) GTEST_SKIP() << "metawall-stated is not built";
+  }
+};
+
+TEST_F(RenderdTest, WholeChainDrawsTheModelIntoTheTiles) {
+  Stack s;
+  ASSERT_TRUE(s.startStated()) << s.logs();
+  constexpr uint64_t kFrames = 4;
+  ASSERT_TRUE(s.startCompositors(kFrames, /*png=*/true)) << s.logs();
+  s.writeRunWall(s.stated_query);
+  s.startRenderers();
+  for (int c = 0; c < kCompositors; ++c) {
+    ASSERT_EQ(s.compositors[c]->wait(40s), 0) << s.logs();
+  }
+  for (int c = 0; c < kCompositors; ++c) {
+    const auto lines = readStats(s.stats(c));
+    ASSERT_EQ(lines.size(), kFrames) << s.logs();
+    for (const auto& l : lines) {
+      EXPECT_FALSE(l.degraded) << "compositor " << c << " frame " << l.frame << "\n" << s.logs();
+      // No device: the centre gaze of the 960 x 720 wall.
+      EXPECT_EQ(l.gaze, "[480.0,360.0]");
+      EXPECT_GT(l.max_triangles, 0u);
+    }
+  }
+  // The model sits at the wall's centre: the centre tile shows it, the corner tile does not.
+  auto centre = scanout::readPng(scanout::tileFramePath(s.tiles(), 1, 1, kFrames));
+  auto corner = scanout::readPng(scanout::tileFramePath(s.tiles(), 0, 0, kFrames));
+  ASSERT_TRUE(centre) << centre.error().message();
+  ASSERT_TRUE(corner) << corner.error().message();
+  const int centre_px = nonBackground(*centre);
+  EXPECT_GT(centre_px, 320 * 240 / 50) << "the centre tile is (nearly) background";
+  EXPECT_LT(nonBackground(*corner), centre_px);
+
+  // The renderers keep running without a master, waiting for the next grant; SIGTERM ends them.
+  for (auto& r : s.renderers) EXPECT_EQ(r->stop(SIGTERM, 10s), 0) << r->log();
+}
+
+// Runs the whole stack in `mode` for `frames` frames and returns the centre tile of the last one.
+std::optional<scanout::Image> centreTileOfRun(const std::string& mode, uint64_t frames,
+                                              std::string* failure) {
+  Stack s;
+  s.mode = mode;
+  if (!s.startStated() || !s.startCompositors(frames, /*png=*/true)) {
+    *failure = "start-up: " + s.logs();
+    return std::nullopt;
+  }
+  s.writeRunWall(s.stated_query);
+  s.startRenderers();
+  for (int c = 0; c < kCompositors; ++c) {
+    if (s.compositors[c]->wait(40s) != 0) {
+      *failure = fmt::format("compositor {} did not finish: {}", c, s.logs());
+      return std::nullopt;
+    }
+    const auto lines = readLines(s.stats(c));
+    // The last frame is whole, and in fullres every renderer's viewport is the wall at s = 1.
+    if (lines.size() != frames || parseStats(lines.back()).degraded ||
+        (mode == "fullres" && (lines.back().find("\"scale\":2") != std::string::npos ||
+                               lines.back().find("\"viewport_x\":320") != std::string::npos))) {
+      *failure = fmt::format("compositor {}: {}\n{}", c,
+                             lines.empty() ? std::string("no stats") : lines.back(), s.logs());
+      return std::nullopt;
+    }
+  }
+  auto img = scanout::readPng(scanout::tileFramePath(s.tiles(), 1, 1, frames));
+  if (!img) {
+    *failure = img.error().message();
+    return std::nullopt;
+  }
+  return *img;
+}
+
+TEST_F(RenderdTest, FullresRenderersDrawTheWholeWallAndAgreeWithTheFovea) {
+  // Sort-last exactness across modes: inside the fovea (the centre tile without its seam band)
+  // the foveated wall shows the full LOD, exactly what the fullres baseline composites from six
+  // partitions drawn over the whole wall.
+  std::string failure;
+  auto foveated = centreTileOfRun("foveated", 3, &failure);
+  ASSERT_TRUE(foveated) << failure;
+  auto fullres = centreTileOfRun("fullres", 3, &failure);
+  ASSERT_TRUE(fullres) << failure;
+  ASSERT_EQ(foveated->width, fullres->width);
+  ASSERT_EQ(foveated->height, fullres->height);
+  constexpr int kBand = 4;  // demo-3x3's border_band_px
+  int total = 0, differ = 0, model = 0;
+  for (int y = kBand; y < foveated->height - kBand; ++y) {
+    for (int x = kBand; x < foveated->width - kBand; ++x) {
+      const uint32_t a = foveated->pixel(x, y), b = fullres->pixel(x, y);
+      int worst = 0;
+      for (int c = 0; c < 3; ++c) {
+        worst = std::max(worst, std::abs(static_cast<int>((a >> (8 * c)) & 0xFF) -
+                                         static_cast<int>((b >> (8 * c)) & 0xFF)));
+      }
+      ++total;
+      differ += worst > 24 ? 1 : 0;
+      model += (a & 0xFFFFFF) != 0 ? 1 : 0;
+    }
+  }
+  RecordProperty("model_pixels", model);
+  RecordProperty("differing_pixels", differ);
+  EXPECT_GT(model, total / 50) << "the fovea shows (nearly) nothing";
+  EXPECT_LT(differ, total / 100) << differ << " of " << total << " pixels differ";
+}
+
+TEST_F(RenderdTest, GazeFromStatedReachesTheFragmentsAfterStatedComesUpLate) {
+  Stack s;
+  const uint16_t query_port = freeTcpPort();
+  const std::string query = fmt::format("tcp:127.0.0.1:{}", query_port);
+  ASSERT_TRUE(s.startCompositors(0, /*png=*/false)) << s.logs();
+  s.writeRunWall(query);
+  NotifySocket notify(s.path("notify.sock"));
+  s.renderers.push_back(s.startRenderer(0, &notify));
+  for (int r = 1; r < kRenderers; ++r) s.renderers.push_back(s.startRenderer(r));
+  // READY without stated: the renderer retries in the background and draws the default view.
+  ASSERT_TRUE(notify.waitReady(30s)) << s.logs();
+  ASSERT_TRUE(waitForStats(
+      s.stats(0), [](const StatsLine& l) { return l.frame >= 3; }, 30s))
+      << s.logs();
+  auto port = waitForMetricsPort(s.path("r0.ports"), 5s);
+  ASSERT_TRUE(port);
+  const std::string before = fetchMetrics(*port);
+  EXPECT_GT(metricValue(before,
+                        "metawall_renderer_frames_without_snapshot_total{reason=\"stated_"
+                        "unreachable\"}"),
+            0)
+      << before;
+  EXPECT_EQ(metricValue(before, "metawall_renderer_stated_connected"), 0);
+
+  ASSERT_TRUE(s.startStated(query_port)) << s.logs();
+  // A handheld looking at a quarter of the wall's width.
+  auto udp = core::parseHostPort(s.stated_udp);
+  ASSERT_TRUE(udp);
+  const int sock = socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(udp->port);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::optional<StatsLine> seen;
+  const auto end = std::chrono::steady_clock::now() + 30s;
+  for (uint64_t seq = 1; !seen && std::chrono::steady_clock::now() < end; ++seq) {
+    v1::HandheldPacket p;
+    p.set_version(1);
+    p.set_device_id(1);
+    p.set_boot_id(0x1234);
+    p.set_sequence(seq);
+    p.set_send_time_us(
+        static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                  std::chrono::system_clock::now().time_since_epoch())
+                                  .count()));
+    p.set_gaze_x(0.25f);
+    p.set_gaze_y(0.5f);
+    p.set_zoom(1.0f);
+    v1::SignedPacket sp;
+    sp.set_body(p.SerializeAsString());
+    const std::string bytes = sp.SerializeAsString();
+    sendto(sock, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof(to));
+    seen = waitForStats(
+        s.stats(0), [](const StatsLine& l) { return l.gaze == "[240.0,360.0]"; }, 100ms);
+  }
+  ::close(sock);
+  ASSERT_TRUE(seen) << "the handheld's gaze never reached the compositor's stats\n" << s.logs();
+  // Renderer 0 too is back on stated once its backoff (at most 2 s) has run out.
+  std::string after;
+  const auto until = std::chrono::steady_clock::now() + 20s;
+  do {
+    after = fetchMetrics(*port);
+    if (metricValue(after, "metawall_renderer_snapshots_total") > 0) break;
+    std::this_thread::sleep_for(50ms);
+  } while (std::chrono::steady_clock::now() < until);
+  EXPECT_EQ(metricValue(after, "metawall_renderer_stated_connected"), 1) << after;
+  EXPECT_GT(metricValue(after, "metawall_renderer_snapshots_total"), 0) << after;
+  EXPECT_GT(metricValue(after, "metawall_renderer_frames_total"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_bytes_sent_total"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_triangles_drawn_total"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_clusters_total"), 0);
+  EXPECT_NE(after.find("metawall_renderer_cull_ratio "), std::string::npos);
+  EXPECT_GT(metricValue(after, "metawall_renderer_render_us_count"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_readback_us_count"), 0);
+}
+
+TEST_F(RenderdTest, KilledRendererDegradesFramesAndRejoinsWhenRestarted) {
+  Stack s;
+  ASSERT_TRUE(s.startStated()) << s.logs();
+  ASSERT_TRUE(s.startCompositors(0, /*png=*/false)) << s.logs();
+  s.writeRunWall(s.stated_query);
+  s.startRenderers();
+  ASSERT_TRUE(waitForStats(
+      s.stats(0), [](const StatsLine& l) { return l.frame >= 3 && !l.degraded; }, 30s))
+      << s.logs();
+
+  ASSERT_EQ(s.renderers[kVictim]->stop(SIGKILL, 5s), -1);
+  auto degraded = waitForStats(
+      s.stats(1),
+      [](const StatsLine& l) {
+        return l.degraded &&
+               std::find(l.missing.begin(), l.missing.end(), kVictim) != l.missing.end();
+      },
+      20s);
+  ASSERT_TRUE(degraded) << s.logs();
+
+  NotifySocket notify(s.path("notify.sock"));
+  s.renderers[kVictim] = s.startRenderer(kVictim, &notify);
+  ASSERT_TRUE(notify.waitReady(30s)) << s.logs();
+  const uint64_t after = degraded->frame;
+  for (int c = 0; c < kCompositors; ++c) {
+    EXPECT_TRUE(waitForStats(
+        s.stats(c), [after](const StatsLine& l) { return l.frame > after && !l.degraded; }, 30s))
+        << "compositor " << c << "\n"
+        << s.logs();
+  }
+}
+
+TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
+  Stack s;
+  // Nothing listens at these addresses: the renderer waits for compositors and stated forever.
+  s.compositor_ports = {freeTcpPort(), freeTcpPort(), freeTcpPort()};
+  s.writeRunWall(fmt::format("tcp:127.0.0.1:{}", freeTcpPort()));
+  NotifySocket notify(s.path("notify.sock"));
+  auto r = std::make_unique<DaemonProcess>(
+      std::vector<std::string>{renderdPath(), "--wall", s.runWall().string(), "--id", "4",
+                               "--dataset", DataSet::get().dir().string()},
+      s.path("renderd.log"), std::vector<std::string>{notify.env(), "WATCHDOG_USEC=200000"});
+  ASSERT_TRUE(notify.waitReady(20s)) << r->log();
+  const auto messages = notify.collect(1500ms);
+  int pings = 0;
+  bool status = false;
+  for (const auto& m : messages) {
+    pings += m.find("WATCHDOG=1") != std::string::npos ? 1 : 0;
+    status = status || m.find("STATUS=frames 0") != std::string::npos;
+  }
+  EXPECT_GE(pings, 3) << "pings every 100 ms while idle";
+  EXPECT_TRUE(status);
+  EXPECT_EQ(r->stop(SIGINT, 10s), 0) << r->log();
+}
+
+// Start-up errors: a clear message and exit code 3, and never READY=1.
+class RenderdStartupTest : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_TRUE(DataSet::get().error().empty()) << DataSet::get().error(); }
+
+  // Runs renderd to its exit; expects the start-up error code, `message` in stderr, no READY.
+  void expectRefused(const std::vector<std::string>& args, const std::string& message) {
+    NotifySocket notify(dir.path() / fmt::format("n{}.sock", ++runs));
+    std::vector<std::string> argv = {renderdPath()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    DaemonProcess p(argv, dir.path() / fmt::format("refused{}.log", runs), {notify.env()});
+    const auto code = p.wait(30s);
+    ASSERT_TRUE(code) << "still running: " << p.log();
+    EXPECT_EQ(*code, kExitSetup) << p.log();
+    EXPECT_NE(p.log().find(message), std::string::npos) << "expected '" << message << "' in:\n"
+                                                        << p.log();
+    EXPECT_FALSE(notify.waitReady(0ms)) << p.log();
+  }
+
+  // A copy of the shared data set that a test may break.
+  fs::path copyDataSet() {
+    const fs::path copy = dir.path() / fmt::format("data{}", ++copies);
+    fs::copy(DataSet::get().dir(), copy, fs::copy_options::recursive);
+    return copy;
+  }
+
+  TempDir dir;
+  int runs = 0, copies = 0;
+};
+
+TEST_F(RenderdStartupTest, UnknownRendererIdIsRefused) {
+  expectRefused({"--wall", kDemoWall, "--id", "9", "--dataset", DataSet::get().dir().string()},
+                "renderer 9 is not in the wall file (ids 0..5)");
+}
+
+TEST_F(RenderdStartupTest, DataSetForAnotherWallIsRefused) {
+  // The same wall seen from further away: another fingerprint.
+  auto w = core::loadWallFile(kDemoWall);
+  ASSERT_TRUE(w);
+  w->set_viewer_distance_m(3.0);
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(*w, &text);
+  const std::string other = writeFile((dir.path() / "other.textproto").string(), text);
+  expectRefused({"--wall", other, "--id", "0", "--dataset", DataSet::get().dir().string()},
+                "data set made for wall 'demo-3x3'");
+}
+
+TEST_F(RenderdStartupTest, MissingPartitionIsRefused) {
+  const fs::path data = copyDataSet();
+  fs::remove(data / "foveated" / "renderer_03.mwpart");
+  expectRefused({"--wall", kDemoWall, "--id", "3", "--dataset", data.string()},
+                "renderer_03.mwpart: cannot open");
+}
+
+TEST_F(RenderdStartupTest, PartitionOfAnotherRendererIsRefused) {
+  const fs::path data = copyDataSet();
+  fs::copy_file(data / "foveated" / "renderer_01.mwpart", data / "foveated" / "renderer_00.mwpart",
+                fs::copy_options::overwrite_existing);
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", data.string()},
+                "not the partition the manifest lists");
+}
+
+TEST_F(RenderdStartupTest, FullresModeNeedsItsLayout) {
+  const fs::path data = copyDataSet();
+  auto text = readLines(data / "manifest.textproto");
+  // Rename the fullres layout: the manifest then has none.
+  std::string all;
+  for (auto& l : text) {
+    if (l.find("name: \"fullres\"") != std::string::npos) l = "  name: \"other\"";
+    all += l + "\n";
+  }
+  writeFile((data / "manifest.textproto").string(), all);
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", data.string(), "--mode", "fullres"},
+                "no layout 'fullres' (the data set has: foveated, other)");
+}
+
+TEST_F(RenderdStartupTest, BrokenManifestIsRefusedWithItsLine) {
+  const fs::path data = copyDataSet();
+  writeFile((data / "manifest.textproto").string(), "version: 1\nwall_fingerprint: banana\n");
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", data.string()},
+                "manifest.textproto:2:");
+}
+
+TEST_F(RenderdStartupTest, ContextThatCannotBeMadeIsRefused) {
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", DataSet::get().dir().string(),
+                 "--egl-device", "device:99"},
+                "GL context (--egl-device device:99)");
+}
+
+TEST_F(RenderdStartupTest, CommandLine) {
+  auto help = runProgram({renderdPath(), "--help"}, 10);
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("--dataset"), std::string::npos);
+  EXPECT_NE(help.out.find("--egl-device"), std::string::npos);
+  auto version = runProgram({renderdPath(), "--version"}, 10);
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_NE(version.out.find("metawall-renderd "), std::string::npos);
+  auto bad = runProgram({renderdPath(), "--wall", kDemoWall, "--id", "0", "--dataset",
+                         DataSet::get().dir().string(), "--mode", "sideways"},
+                        10);
+  EXPECT_EQ(bad.exit_code, 2);
+}
+
+}  // namespace
+}  // namespace metawall::testing

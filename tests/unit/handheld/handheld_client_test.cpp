@@ -1,0 +1,120 @@
+// HandheldClient over real UDP on loopback: a receiver socket on the same loop opens what arrives
+// with state::openPacket, as stated does.
+#include "metawall/handheld/handheld_client.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <vector>
+
+#include "metawall/handheld/orbit.h"
+#include "metawall/state/packet_codec.h"
+
+namespace metawall::handheld {
+namespace {
+
+using std::chrono::milliseconds;
+
+struct Receiver {
+  explicit Receiver(net::EventLoop& loop, const state::KeyTable* keys) {
+    auto bound = net::UdpSocket::bind(loop, "127.0.0.1:0", [this, keys](const net::Datagram& d) {
+      v1::HandheldPacket packet;
+      const state::DropReason reason = state::openPacket(d.data, keys, packet);
+      if (reason == state::DropReason::kNone) {
+        packets.push_back(packet);
+      } else {
+        ++dropped;
+      }
+    });
+    EXPECT_TRUE(bound) << bound.error().message();
+    socket = std::move(*bound);
+  }
+  std::string address() const { return "127.0.0.1:" + std::to_string(socket->localPort()); }
+
+  std::unique_ptr<net::UdpSocket> socket;
+  std::vector<v1::HandheldPacket> packets;
+  int dropped = 0;
+};
+
+// Runs the loop until `done` or 10 s.
+template <class F>
+void runUntil(net::EventLoop& loop, F done) {
+  const int64_t deadline = net::nowUs() + 10'000'000;
+  while (!done() && net::nowUs() < deadline) loop.runFor(milliseconds(5));
+}
+
+TEST(HandheldClient, SendsSignedNumberedPacketsAtItsRate) {
+  net::EventLoop loop;
+  const std::vector<uint8_t> key(20, 0x42);
+  const state::KeyTable keys{{9, key}};
+  Receiver receiver(loop, &keys);
+  HandheldClientOptions options;
+  options.server = receiver.address();
+  options.device_id = 9;
+  options.key = key;
+  options.rate_hz = 200;
+  auto client = HandheldClient::create(loop, options);
+  ASSERT_TRUE(client) << client.error().message();
+  (*client)->start([](uint64_t tick, double) { return orbitStep(tick, 0, true); });
+  runUntil(loop, [&] { return receiver.packets.size() >= 40; });
+  ASSERT_GE(receiver.packets.size(), 40u);
+  EXPECT_EQ(receiver.dropped, 0);
+  const uint64_t boot = receiver.packets[0].boot_id();
+  EXPECT_NE(boot, 0u);
+  for (size_t i = 0; i < 40; ++i) {
+    const v1::HandheldPacket& p = receiver.packets[i];
+    EXPECT_EQ(p.device_id(), 9u);
+    EXPECT_EQ(p.boot_id(), boot);
+    EXPECT_EQ(p.sequence(), i + 1);  // loopback keeps order
+    EXPECT_EQ(p.frame(), i + 1);
+    EXPECT_FLOAT_EQ(p.gaze_x(), static_cast<float>(orbitState(static_cast<int>(i)).gaze_x));
+  }
+  // 39 periods of 5 ms: generous bounds for a loaded machine, but not a burst and not stalled.
+  const double span_s = static_cast<double>(receiver.packets[39].send_time_us() -
+                                            receiver.packets[0].send_time_us()) *
+                        1e-6;
+  EXPECT_GT(span_s, 0.15);
+  EXPECT_LT(span_s, 2.0);
+  EXPECT_GE((*client)->counters().sent, 40u);
+}
+
+TEST(HandheldClient, SendNowGoesOutBetweenTicksWithTheNextSequence) {
+  net::EventLoop loop;
+  Receiver receiver(loop, nullptr);
+  HandheldClientOptions options;
+  options.server = receiver.address();
+  options.device_id = 1;
+  options.rate_hz = 1;
+  options.boot_id = 77;
+  auto client = HandheldClient::create(loop, options);
+  ASSERT_TRUE(client) << client.error().message();
+  (*client)->start([](uint64_t, double) { return PathStep{}; });
+  runUntil(loop, [&] { return receiver.packets.size() >= 1; });
+  HandheldState touched;
+  touched.gaze_x = 0.9;
+  (*client)->sendNow(touched);
+  runUntil(loop, [&] { return receiver.packets.size() >= 2; });
+  ASSERT_EQ(receiver.packets.size(), 2u);  // the 1 Hz timer has not fired again yet
+  EXPECT_EQ(receiver.packets[1].sequence(), 2u);
+  EXPECT_EQ(receiver.packets[1].boot_id(), 77u);
+  EXPECT_FLOAT_EQ(receiver.packets[1].gaze_x(), 0.9f);
+}
+
+TEST(HandheldClient, RejectsBadOptionsClearly) {
+  net::EventLoop loop;
+  HandheldClientOptions options;
+  options.server = "127.0.0.1:9";
+  options.rate_hz = 0;
+  auto bad_rate = HandheldClient::create(loop, options);
+  ASSERT_FALSE(bad_rate);
+  EXPECT_EQ(bad_rate.error().message(), "rate 0 Hz: must be in (0, 10000]");
+  options.server = "nohost:port";
+  options.rate_hz = 60;
+  auto bad_server = HandheldClient::create(loop, options);
+  ASSERT_FALSE(bad_server);
+  EXPECT_EQ(bad_server.error().message().rfind("server 'nohost:port': ", 0), 0u)
+      << bad_server.error().message();
+}
+
+}  // namespace
+}  // namespace metawall::handheld
