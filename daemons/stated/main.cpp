@@ -1,0 +1,90 @@
+// metawall-stated: the state server (DESIGN.md data flow steps 1 and 3). It receives handheld
+// packets over UDP and USB pointer reports, keeps the newest state per device, and latches one
+// snapshot per frame for the renderers. The loop is StatedDaemon; the rules are libs/state's.
+//
+//   metawall-stated --wall FILE [--udp HOST:PORT] [--query tcp:HOST:PORT] [--query unix:PATH]
+//                   [--http HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]
+//                   [--rate-limit PPS] [--rate-burst N] [--udp-batch N]
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <CLI/CLI.hpp>
+
+#include "metawall/core/log.h"
+#include "metawall/net/event_loop.h"
+#include "stated_daemon.h"
+
+namespace {
+
+constexpr int kExitFailure = 1;
+constexpr int kExitUsage = 2;
+constexpr int kExitSetup = 3;  // wall file, keys, options or sockets
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  metawall::core::initLogging("metawall-stated");
+  CLI::App app{
+      "metawall-stated: receive handheld packets (UDP, HMAC-SHA256 signed when keys are given)\n"
+      "and USB pointer reports, keep the newest state per device, and latch one snapshot per\n"
+      "frame for the renderers (queries: length-prefixed protobuf on TCP or a UNIX socket)."};
+  app.set_version_flag("--version", std::string("metawall-stated ") + METAWALL_VERSION);
+
+  metawall::stated::StatedDaemonOptions o;
+  uint32_t stale_ms = 0;
+  app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--udp", o.udp, "HOST:PORT for handheld packets (default: the wall file's)");
+  app.add_option("--query", o.queries,
+                 "query endpoint, repeatable: tcp:HOST:PORT or unix:PATH (default: the wall "
+                 "file's)");
+  app.add_option("--http", o.http, "serve /metrics on HOST:PORT (default: the wall file's)");
+  app.add_option("--keys", o.keys_path,
+                 "device keys file, lines 'DEVICE_ID HEXKEY' (default: the wall file's "
+                 "keys_file; none: unsigned packets are accepted)");
+  auto* stale_opt = app.add_option("--stale-ms", stale_ms,
+                                   "a device is stale after this long without a packet "
+                                   "(default: the wall file's stated.stale_after_ms, 2000)");
+  app.add_option("--port-file", o.port_file,
+                 "write 'udp=HOST:PORT', 'query=ADDR' and 'http=HOST:PORT' lines here once bound");
+  app.add_option("--rate-limit", o.rate_limit.packets_per_second,
+                 "packets per second allowed per source address; 0 = no limit")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--rate-burst", o.rate_limit.burst, "packets a quiet source may send at once")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--udp-batch", o.udp_batch, "datagrams per recvmmsg call")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
+  app.add_option("--run-ms", o.run_ms, "exit after this many milliseconds (tests); 0 = never")
+      ->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kExitUsage;
+  }
+  if (stale_opt->count() > 0) {
+    if (stale_ms == 0) {
+      fmt::print(stderr, "metawall-stated: --stale-ms must be > 0\n");
+      return kExitUsage;
+    }
+    o.stale_ms = stale_ms;
+  }
+
+  metawall::net::EventLoop loop;
+  auto daemon = metawall::stated::StatedDaemon::create(loop, std::move(o));
+  if (!daemon) {
+    fmt::print(stderr, "metawall-stated: {}\n", daemon.error().message());
+    return kExitSetup;
+  }
+  if (auto s = (*daemon)->run(); !s) {
+    fmt::print(stderr, "metawall-stated: {}\n", s.error().message());
+    return kExitFailure;
+  }
+  return 0;
+}

@@ -1,0 +1,342 @@
+#include "stated_daemon.h"
+
+#include <unistd.h>
+
+#include <fmt/format.h>
+
+#include <array>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+
+#include "metawall/core/log.h"
+#include "metawall/core/wall_file.h"
+#include "metawall/net/framed_stream.h"
+#include "metawall/net/metrics.h"
+#include "metawall/net/systemd.h"
+#include "metawall/net/udp_socket.h"
+#include "metawall/usb/pointer_service.h"
+#include "metawall/wall/from_wall_file.h"
+
+namespace metawall::stated {
+
+namespace {
+
+// Query requests are a few bytes; responses hold every device (about 100 bytes each).
+constexpr uint32_t kMaxQueryMessageBytes = 16u << 20;
+
+// Query handling times, microseconds: a query is answered within a few microseconds when the
+// loop is idle, so the buckets start far below net's frame-time buckets.
+std::vector<double> queryLatencyBucketsUs() {
+  return {2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, 50000};
+}
+
+core::Status writePortFile(const std::string& path, const std::vector<std::string>& lines) {
+  const std::string tmp = fmt::format("{}.tmp-{}", path, getpid());
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  if (f == nullptr) return core::Error(fmt::format("{}: cannot create: {}", tmp, strerror(errno)));
+  bool ok = true;
+  for (const auto& line : lines) ok = ok && std::fprintf(f, "%s\n", line.c_str()) >= 0;
+  if (std::fclose(f) != 0 || !ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return core::Error(fmt::format("{}: cannot write port file: {}", path, strerror(errno)));
+  }
+  return {};
+}
+
+std::string hostOf(std::string_view host_port) {
+  auto parsed = core::parseHostPort(host_port);
+  return parsed ? parsed->host : std::string("127.0.0.1");
+}
+
+}  // namespace
+
+class StatedDaemon::Impl {
+ public:
+  Impl(net::EventLoop& loop, StatedDaemonOptions options, const state::StateServiceOptions& so)
+      : loop_(loop), options_(std::move(options)), service_(so) {}
+
+  core::Status start(const v1::WallFile& wall);
+  core::Status run();
+
+  net::EventLoop& loop_;
+  StatedDaemonOptions options_;
+  state::StateService service_;
+  net::MetricsRegistry registry_;
+  net::Counter* received_ = nullptr;
+  net::Counter* accepted_ = nullptr;
+  std::array<net::Counter*, state::kDropReasonCount> dropped_{};
+  net::Counter* queries_ = nullptr;
+  net::Counter* query_errors_ = nullptr;
+  net::Histogram* query_latency_ = nullptr;
+  core::RateLimitedLog drop_log_{1, 5};
+
+  std::unique_ptr<net::UdpSocket> udp_;
+  std::vector<std::unique_ptr<net::FramedListener>> listeners_;
+  std::map<uint64_t, std::unique_ptr<net::FramedConnection>> connections_;
+  uint64_t next_connection_ = 0;
+  v1::QueryRequest request_;  // reused per query
+  std::unique_ptr<net::MetricsServer> metrics_;
+  std::unique_ptr<usb::PointerService> pointers_;
+  std::unique_ptr<net::SignalHandler> signals_;
+  std::unique_ptr<net::WatchdogPinger> watchdog_;
+  std::unique_ptr<net::Timer> status_timer_;
+  std::unique_ptr<net::Timer> run_timer_;
+  uint64_t status_accepted_ = 0;
+
+  void onDatagram(const net::Datagram& d);
+  void onAccept(std::unique_ptr<net::FramedConnection> connection);
+  void onQuery(uint64_t id, std::span<const std::byte> message);
+  void registerMetrics();
+  void reportStatus();
+};
+
+void StatedDaemon::Impl::registerMetrics() {
+  received_ = &registry_.counter("metawall_stated_packets_received_total",
+                                 "UDP datagrams received on the ingest socket");
+  accepted_ = &registry_.counter("metawall_stated_packets_accepted_total",
+                                 "Handheld packets accepted (applied or pending)");
+  auto& dropped = registry_.counterFamily("metawall_stated_packets_dropped_total",
+                                          "Datagrams dropped, by reason", "reason");
+  for (size_t i = 1; i < state::kDropReasonCount; ++i) {
+    dropped_[i] = &dropped.with(state::dropReasonName(static_cast<state::DropReason>(i)));
+  }
+  registry_.gaugeFunction("metawall_stated_devices_active", "Devices seen within the stale timeout",
+                          [this] { return service_.devices().counts(net::nowUs()).active; });
+  registry_.gaugeFunction("metawall_stated_devices_stale", "Devices not seen within the timeout",
+                          [this] { return service_.devices().counts(net::nowUs()).stale; });
+  registry_.gaugeFunction("metawall_stated_pending_packets", "Frame-locked packets waiting",
+                          [this] { return service_.devices().counts(net::nowUs()).pending; });
+  registry_.gaugeFunction("metawall_stated_snapshots_latched", "Snapshots latched since start",
+                          [this] { return static_cast<double>(service_.latches()); });
+  queries_ = &registry_.counter("metawall_stated_queries_total", "Query requests answered");
+  query_errors_ = &registry_.counter("metawall_stated_query_errors_total",
+                                     "Query streams closed for a request that did not parse");
+  query_latency_ =
+      &registry_.histogram("metawall_stated_query_latency_us",
+                           "Time to answer one query, microseconds", queryLatencyBucketsUs());
+  registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
+                          [this] { return static_cast<double>(connections_.size()); });
+  registry_.gaugeFunction("metawall_stated_usb_reports", "USB pointer reports received", [this] {
+    return pointers_ ? static_cast<double>(pointers_->counters().reports) : 0.0;
+  });
+  registry_.gaugeFunction("metawall_stated_usb_transfer_errors", "USB transfer errors", [this] {
+    return pointers_ ? static_cast<double>(pointers_->counters().transfer_errors) : 0.0;
+  });
+}
+
+void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
+  received_->inc();
+  const uint64_t source = state::SourceRateLimiter::keyOf(d.source.get(), d.source.length());
+  const state::DropReason reason =
+      service_.ingest(d.data, d.truncated ? d.original_size : d.data.size(), source, net::nowUs(),
+                      net::wallClockUs());
+  if (reason == state::DropReason::kNone) {
+    accepted_->inc();
+    return;
+  }
+  dropped_[static_cast<size_t>(reason)]->inc();
+  if (core::logLevel() <= core::LogLevel::kWarn) {
+    drop_log_.log(core::LogLevel::kWarn,
+                  fmt::format("dropped a {}-byte datagram from {}: {}", d.original_size,
+                              d.source.toString(), state::dropReasonName(reason)));
+  }
+}
+
+void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connection) {
+  const uint64_t id = next_connection_++;
+  net::FramedConnection* raw = connection.get();
+  connections_.emplace(id, std::move(connection));
+  raw->setCallbacks(net::FramedCallbacks{
+      .on_message = [this, id](std::span<const std::byte> m) { onQuery(id, m); },
+      .on_closed =
+          [this, id](const std::string& reason) {
+            MW_DEBUG("query connection closed: {}", reason);
+            connections_.erase(id);
+          },
+      .on_connected = {},
+      .on_drained = {},
+  });
+}
+
+void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message) {
+  const int64_t start_us = net::nowUs();
+  const auto it = connections_.find(id);
+  if (it == connections_.end()) return;
+  if (!request_.ParseFromArray(message.data(), static_cast<int>(message.size()))) {
+    query_errors_->inc();
+    drop_log_.log(core::LogLevel::kWarn,
+                  fmt::format("query from {} is not a QueryRequest; closing", it->second->peer()));
+    connections_.erase(it);
+    return;
+  }
+  const std::string_view response = service_.answer(request_, start_us, net::wallClockUs());
+  it->second->sendBytes(std::as_bytes(std::span(response.data(), response.size())));
+  queries_->inc();
+  query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
+}
+
+void StatedDaemon::Impl::reportStatus() {
+  const auto counts = service_.devices().counts(net::nowUs());
+  const uint64_t accepted = service_.accepted();
+  net::notifyStatus(fmt::format("{} devices active, {} stale; {} packets/s accepted", counts.active,
+                                counts.stale, accepted - status_accepted_));
+  status_accepted_ = accepted;
+}
+
+core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
+  registerMetrics();
+  const auto& block = wall.stated();
+  const std::string udp_address = options_.udp.empty() ? block.udp() : options_.udp;
+  if (udp_address.empty()) {
+    return core::Error("no UDP address: give --udp HOST:PORT or stated.udp in the wall file");
+  }
+  std::vector<std::string> queries = options_.queries;
+  if (queries.empty() && !block.query().empty()) queries.push_back(block.query());
+  if (queries.empty()) {
+    return core::Error(
+        "no query address: give --query tcp:HOST:PORT|unix:PATH or stated.query in the wall file");
+  }
+  const std::string http = options_.http.empty() ? block.http() : options_.http;
+
+  net::UdpOptions udp_options;
+  udp_options.batch_size = std::max<size_t>(1, options_.udp_batch);
+  udp_options.max_datagram_bytes = state::kMaxDatagramBytes + 1;
+  auto udp = net::UdpSocket::bind(
+      loop_, udp_address, [this](const net::Datagram& d) { onDatagram(d); }, udp_options);
+  if (!udp) return udp.error().context("udp");
+  udp_ = std::move(*udp);
+
+  net::FramedOptions framed;
+  framed.max_message_bytes = kMaxQueryMessageBytes;
+  for (const auto& address : queries) {
+    auto listener = net::FramedListener::listen(
+        loop_, address,
+        [this](std::unique_ptr<net::FramedConnection> c) { onAccept(std::move(c)); }, framed);
+    if (!listener) return listener.error().context("query " + address);
+    listeners_.push_back(std::move(*listener));
+  }
+  if (!http.empty()) {
+    auto metrics = net::MetricsServer::start(loop_, registry_, http);
+    if (!metrics) return metrics.error().context("http " + http);
+    metrics_ = std::move(*metrics);
+  }
+
+  if (wall.usb_pointers_size() > 0) {
+    usb::PointerCallbacks callbacks;
+    callbacks.on_update = [this](const usb::PointerUpdate& u) {
+      service_.pointerUpdate(u.device_id, u.gaze_x, u.gaze_y, u.buttons, u.time_us, net::nowUs(),
+                             net::wallClockUs());
+    };
+    callbacks.on_presence = [](uint32_t device_id, bool present) {
+      MW_INFO("USB pointer of device {} {}", device_id, present ? "plugged in" : "unplugged");
+    };
+    const std::vector<v1::UsbPointer> configured(wall.usb_pointers().begin(),
+                                                 wall.usb_pointers().end());
+    auto pointers =
+        usb::PointerService::start(loop_, configured, wall::geometryOf(wall), std::move(callbacks));
+    if (pointers) {
+      pointers_ = std::move(*pointers);
+    } else {
+      // Handheld ingest does not depend on USB; say why the pointers are missing and go on.
+      MW_WARN("USB pointers are off: {}", pointers.error().message());
+    }
+  }
+
+  signals_ = std::make_unique<net::SignalHandler>(
+      loop_, std::initializer_list<int>{SIGINT, SIGTERM}, [this](int signo) {
+        MW_INFO("signal {}: stopping", signo);
+        loop_.stop();
+      });
+  watchdog_ = std::make_unique<net::WatchdogPinger>(loop_, [] { return true; });
+  status_timer_ = std::make_unique<net::Timer>(loop_, [this] { reportStatus(); });
+  status_timer_->startPeriodic(std::chrono::seconds(1));
+  if (options_.run_ms > 0) {
+    run_timer_ = std::make_unique<net::Timer>(loop_, [this] { loop_.stop(); });
+    run_timer_->start(std::chrono::milliseconds(options_.run_ms));
+  }
+
+  std::vector<std::string> lines;
+  lines.push_back(fmt::format("udp={}:{}", hostOf(udp_address), udp_->localPort()));
+  for (const auto& l : listeners_) lines.push_back("query=" + l->localAddress());
+  if (metrics_) lines.push_back(fmt::format("http={}:{}", hostOf(http), metrics_->localPort()));
+  if (!options_.port_file.empty()) {
+    if (auto s = writePortFile(options_.port_file, lines); !s) return s;
+  }
+  for (const auto& line : lines) MW_INFO("listening: {}", line);
+  MW_INFO("{}", service_.requiresSignatures() ? "packets must be signed (HMAC-SHA256)"
+                                              : "no keys: unsigned packets are accepted");
+  net::notifyReady();
+  reportStatus();
+  return {};
+}
+
+core::Status StatedDaemon::Impl::run() {
+  loop_.run();
+  net::notifyStopping();
+  // Tear down in reverse order of start.
+  run_timer_.reset();
+  status_timer_.reset();
+  watchdog_.reset();
+  signals_.reset();
+  pointers_.reset();
+  metrics_.reset();
+  connections_.clear();
+  listeners_.clear();
+  udp_.reset();
+  MW_INFO("stopped: {} packets received, {} accepted", service_.received(), service_.accepted());
+  return {};
+}
+
+core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop& loop,
+                                                                 StatedDaemonOptions options) {
+  auto wall = core::loadWallFile(options.wall_path);
+  if (!wall) return wall.error();
+  state::StateServiceOptions so;
+  std::string keys_path = options.keys_path;
+  if (keys_path.empty() && !wall->keys_file().empty()) {
+    const std::filesystem::path file(wall->keys_file());
+    keys_path = file.is_absolute()
+                    ? file.string()
+                    : (std::filesystem::path(options.wall_path).parent_path() / file).string();
+  }
+  if (!keys_path.empty()) {
+    auto keys = state::loadKeysFile(keys_path);
+    if (!keys) return keys.error();
+    if (keys->empty()) {
+      return core::Error(fmt::format("{}: keys file lists no device", keys_path));
+    }
+    so.keys = std::move(*keys);
+  }
+  const uint32_t stale_ms = options.stale_ms.value_or(wall->stated().stale_after_ms());
+  so.devices.stale_after_us =
+      static_cast<int64_t>(stale_ms == 0 ? core::kDefaultStaleAfterMs : stale_ms) * 1000;
+  so.rate_limit = options.rate_limit;
+  auto impl = std::make_unique<Impl>(loop, std::move(options), so);
+  if (auto s = impl->start(*wall); !s) return s.error();
+  return std::unique_ptr<StatedDaemon>(new StatedDaemon(std::move(impl)));
+}
+
+StatedDaemon::StatedDaemon(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+StatedDaemon::~StatedDaemon() = default;
+core::Status StatedDaemon::run() {
+  return impl_->run();
+}
+const state::StateService& StatedDaemon::service() const {
+  return impl_->service_;
+}
+uint16_t StatedDaemon::udpPort() const {
+  return impl_->udp_->localPort();
+}
+uint16_t StatedDaemon::httpPort() const {
+  return impl_->metrics_ ? impl_->metrics_->localPort() : 0;
+}
+std::vector<std::string> StatedDaemon::queryAddresses() const {
+  std::vector<std::string> out;
+  for (const auto& l : impl_->listeners_) out.push_back(l->localAddress());
+  return out;
+}
+
+}  // namespace metawall::stated

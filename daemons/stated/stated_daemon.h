@@ -1,0 +1,66 @@
+// StatedDaemon: the loop of metawall-stated (DESIGN.md data flow steps 1 and 3), a thin shell
+// around libs/state's StateService, which holds every rule. This class wires it to sockets and
+// timers: UDP ingest (batched recvmmsg, net::UdpSocket), the query endpoints (framed protobuf on
+// TCP and/or UNIX sockets), /metrics, USB pointers (libs/usb PointerService, only when the wall
+// file lists some), systemd READY=1 / STATUS= / watchdog, and SIGINT/SIGTERM.
+//
+// Threads: everything runs on the loop's thread.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "metawall/core/result.h"
+#include "metawall/net/event_loop.h"
+#include "metawall/state/state_service.h"
+
+namespace metawall::stated {
+
+struct StatedDaemonOptions {
+  std::string wall_path;  // the wall file (required)
+  // Overrides of the wall file's stated {} block; empty / nullopt: the wall file's.
+  std::string udp;                   // "HOST:PORT"; port 0 lets the kernel pick
+  std::vector<std::string> queries;  // "tcp:HOST:PORT" or "unix:PATH", one listener each
+  std::string http;                  // "HOST:PORT" for /metrics; "" with the file's "" = off
+  std::string keys_path;             // keys file; relative wall keys_file is read beside the wall
+  std::optional<uint32_t> stale_ms;  // stale timeout
+  // Written once every socket is bound, atomically (temp name + rename): lines
+  // "udp=127.0.0.1:PORT", "query=tcp:127.0.0.1:PORT" (one per listener), "http=127.0.0.1:PORT".
+  std::string port_file;
+  state::RateLimit rate_limit;
+  size_t udp_batch = 16;  // datagrams per recvmmsg call
+  // Run for at most this long, then exit as if signalled (tests); 0 = until signalled.
+  uint32_t run_ms = 0;
+};
+
+class StatedDaemon {
+ public:
+  // Loads the wall file and the keys, binds UDP, the query listeners and /metrics, starts the USB
+  // pointers when the wall lists any, writes the port file and notifies READY=1. Errors name what
+  // failed ("keys.txt:3: ...", "udp 127.0.0.1:9: bind: Address already in use"). `loop` must
+  // outlive the daemon.
+  static core::Result<std::unique_ptr<StatedDaemon>> create(net::EventLoop& loop,
+                                                            StatedDaemonOptions options);
+  ~StatedDaemon();
+  StatedDaemon(const StatedDaemon&) = delete;
+  StatedDaemon& operator=(const StatedDaemon&) = delete;
+
+  // Runs the loop until SIGINT/SIGTERM (or run_ms), then tears down in reverse order.
+  core::Status run();
+
+  const state::StateService& service() const;
+  uint16_t udpPort() const;
+  std::vector<std::string> queryAddresses() const;
+  uint16_t httpPort() const;
+
+  class Impl;
+
+ private:
+  explicit StatedDaemon(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace metawall::stated

@@ -1,0 +1,126 @@
+// The newest state of every device (DESIGN.md data flow step 1), the sequence rules that keep
+// replayed and stale reordered packets out, staleness, and frame-locked packets. Pure: times come
+// in as arguments (monotonic microseconds for intervals, wall-clock microseconds for the wire).
+//
+// Sequence rules (handheld.proto): packets of one boot of a device must carry increasing
+// sequence numbers; one at or below the newest accepted of its boot is dropped as replayed. A
+// packet with a new boot id is a restarted handheld: accepted, and its sequence starts over. The
+// last kRetiredBoots boot ids a device left are remembered, so that a recorded packet of an
+// earlier boot cannot reset the device's sequence.
+//
+// Frame-locked packets (HandheldPacket.frame > 0, interfaces.md): kept pending per device (at
+// most max_pending_per_device, oldest dropped first; a newer packet for the same frame replaces
+// the older). applyPending(N), which latching snapshot N calls first, applies to each device the
+// newest pending packet with frame <= N and drops it and the older ones. Pending packets keep the
+// device fresh but are not its state until applied.
+//
+// Snapshots are written straight from each device's packet bytes as they arrived (the body of
+// its SignedPacket), so that a snapshot of 1,000 devices costs a copy of their bytes, not a
+// protobuf message tree. Not thread-safe: stated's loop thread owns it.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <span>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "metawall/state/packet_codec.h"
+#include "metawall/v1/handheld.pb.h"
+
+namespace metawall::state {
+
+enum class Source { kUdp, kUsb };
+// DeviceState.source: "udp" or "usb".
+std::string_view sourceName(Source source);
+
+inline constexpr int64_t kDefaultStaleAfterUs = 2'000'000;
+inline constexpr size_t kRetiredBoots = 8;
+
+struct DeviceTableOptions {
+  // A device without an accepted packet for longer than this is stale (snapshot says so, the
+  // last state is kept). Default 2 s (wall file stated.stale_after_ms).
+  int64_t stale_after_us = kDefaultStaleAfterUs;
+  size_t max_pending_per_device = 4096;
+  // Devices tracked at most: with keys the key table bounds them; without, this does, so that
+  // made-up device ids cost a bounded table. Packets of further devices are unknown_device.
+  size_t max_devices = 65536;
+};
+
+class DeviceTable {
+ public:
+  struct Device {
+    uint32_t id = 0;
+    // The applied state: a serialized HandheldPacket; empty until a first state is applied.
+    std::string body;
+    bool has_state = false;
+    uint64_t sequence = 0;  // of the applied state
+    uint64_t arrival_wall_us = 0;
+    Source source = Source::kUdp;
+    int64_t last_seen_us = 0;  // newest accepted packet, pending ones included
+    // Sequence checking of the current boot.
+    bool has_boot = false;
+    uint64_t boot_id = 0;
+    uint64_t newest_sequence = 0;
+    std::array<uint64_t, kRetiredBoots> retired_boots{};
+    size_t retired_count = 0;
+    struct Pending {
+      uint64_t frame;
+      uint64_t sequence;
+      std::string body;
+      uint64_t arrival_wall_us;
+    };
+    std::deque<Pending> pending;  // ascending by frame
+  };
+
+  explicit DeviceTable(DeviceTableOptions options = {});
+
+  // Offers an authenticated packet whose serialized form is `body`. Returns kNone when accepted
+  // (applied now, or pending when packet.frame > 0), kReplayed under the sequence rules, or
+  // kUnknownDevice when a new device would exceed max_devices. `now_us` is monotonic and
+  // non-decreasing; `wall_us` becomes DeviceState.arrival_time_us.
+  DropReason offer(const v1::HandheldPacket& packet, std::span<const std::byte> body, Source source,
+                   int64_t now_us, uint64_t wall_us);
+  // Applies a state without sequence checks (USB pointers, whose reports carry none).
+  void set(const v1::HandheldPacket& packet, Source source, int64_t now_us, uint64_t wall_us);
+
+  // Applies, per device, the newest pending packet with frame <= `frame` (see above).
+  void applyPending(uint64_t frame);
+
+  // Appends a serialized v1::Snapshot to `out`: `frame`, `latched_wall_us`, every device with a
+  // state in id order (stale as of `now_us`), and the primary device as snapshot.proto defines it
+  // (the lowest-numbered non-stale device, else the lowest-numbered stale one, else 0).
+  void writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
+                     std::string& out) const;
+
+  struct Counts {
+    uint32_t active = 0;  // devices seen within the stale timeout
+    uint32_t stale = 0;   // devices seen before it
+    size_t pending = 0;   // frame-locked packets waiting
+  };
+  Counts counts(int64_t now_us) const;
+
+  // The device, or nullptr when never seen.
+  const Device* find(uint32_t id) const;
+  size_t size() const { return by_id_.size(); }
+  const DeviceTableOptions& options() const { return options_; }
+  bool isStale(const Device& device, int64_t now_us) const {
+    return now_us - device.last_seen_us > options_.stale_after_us;
+  }
+
+ private:
+  Device* findOrAdd(uint32_t id);
+  void addPending(Device& device, const v1::HandheldPacket& packet, std::span<const std::byte> body,
+                  uint64_t wall_us);
+
+  DeviceTableOptions options_;
+  std::unordered_map<uint32_t, std::unique_ptr<Device>> by_id_;
+  std::vector<Device*> ordered_;  // ascending id, for snapshots
+  mutable std::string scratch_;   // one DeviceState while writing a snapshot
+};
+
+}  // namespace metawall::state

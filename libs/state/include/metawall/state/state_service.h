@@ -1,0 +1,84 @@
+// StateService: everything metawall-stated decides, without sockets (DESIGN.md: logic lives in
+// pure libraries, a daemon is a thin loop around them). The daemon hands it each datagram with its
+// source and the time, each USB pointer update, and each query; it answers with a DropReason, or
+// with the serialized QueryResponse to send.
+//
+// Packet path, in order (cheap checks first, so a flood costs as little as possible): size, the
+// source's rate limit, framing and version (PacketOpener), device key and mac, sequence rules
+// (DeviceTable). Counters per reason are kept here and read by stats() and the daemon's metrics.
+//
+// Not thread-safe: the loop thread owns it.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "metawall/state/device_table.h"
+#include "metawall/state/packet_codec.h"
+#include "metawall/state/rate_limiter.h"
+#include "metawall/state/snapshot_latch.h"
+#include "metawall/v1/snapshot.pb.h"
+
+namespace metawall::state {
+
+struct StateServiceOptions {
+  KeyTable keys;  // empty: unsigned packets are accepted
+  RateLimit rate_limit;
+  DeviceTableOptions devices;
+};
+
+class StateService {
+ public:
+  explicit StateService(const StateServiceOptions& options);
+
+  // One received datagram. `original_size` is its length on the wire (larger than data.size()
+  // when the socket cut it). `source_key` from SourceRateLimiter::keyOf. Returns why it was
+  // dropped, kNone when accepted. Allocates nothing per packet in the steady state.
+  DropReason ingest(std::span<const std::byte> data, size_t original_size, uint64_t source_key,
+                    int64_t now_us, uint64_t wall_us);
+
+  // A USB pointer's report (libs/usb PointerUpdate): becomes the device's state with source
+  // "usb", gaze as given (clamped to [0, 1]), the unturned axes X = (1, 0), Y = (0, 1),
+  // Z = (0, 0), zoom 1; staleness as for handhelds.
+  void pointerUpdate(uint32_t device_id, double gaze_x, double gaze_y, uint32_t buttons,
+                     uint64_t time_us, int64_t now_us, uint64_t wall_us);
+
+  // Answers one request; the returned bytes (a serialized v1::QueryResponse) stay valid until
+  // the next call. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0 or a
+  // frame too old; current: the state now, frame 0 (frame-locked packets still pending are not
+  // applied: only latching applies them); stats: stats(); nothing set: an error.
+  std::string_view answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
+
+  v1::StatedStats stats(int64_t now_us) const;
+
+  uint64_t received() const { return received_; }
+  uint64_t accepted() const { return accepted_; }
+  uint64_t dropped(DropReason reason) const { return dropped_[static_cast<size_t>(reason)]; }
+  uint64_t latches() const { return latches_; }
+  const DeviceTable& devices() const { return devices_; }
+  const SnapshotLatch& latched() const { return latch_; }
+  bool requiresSignatures() const { return opener_.requiresSignatures(); }
+
+ private:
+  std::string_view error(std::string_view message);
+
+  PacketOpener opener_;
+  SourceRateLimiter limiter_;
+  DeviceTable devices_;
+  SnapshotLatch latch_;
+  v1::HandheldPacket packet_;  // reused for every datagram
+  v1::HandheldPacket pointer_packet_;
+  uint64_t pointer_sequence_ = 0;
+  std::string response_;  // the last non-latched answer
+  std::string snapshot_scratch_;
+  uint64_t received_ = 0;
+  uint64_t accepted_ = 0;
+  uint64_t latches_ = 0;
+  std::array<uint64_t, kDropReasonCount> dropped_{};
+};
+
+}  // namespace metawall::state

@@ -1,0 +1,26 @@
+#include "metawall/state/snapshot_latch.h"
+
+namespace metawall::state {
+
+const std::string* SnapshotLatch::find(uint64_t frame) const {
+  const auto it = latched_.find(frame);
+  return it == latched_.end() ? nullptr : &it->second;
+}
+
+bool SnapshotLatch::tooOld(uint64_t frame) const {
+  const uint64_t latest = newest();
+  return latest >= kKeptSnapshots && frame <= latest - kKeptSnapshots;
+}
+
+const std::string& SnapshotLatch::store(uint64_t frame, std::string bytes) {
+  const auto it = latched_.insert_or_assign(frame, std::move(bytes)).first;
+  // Forget what is too old now (a jump ahead makes every older frame too old at once). With the
+  // preconditions the frame lies within the newest kKeptSnapshots frames, so what is erased here
+  // is always an older one and `it` stays valid.
+  while (latched_.size() > kKeptSnapshots || tooOld(latched_.begin()->first)) {
+    latched_.erase(latched_.begin());
+  }
+  return it->second;
+}
+
+}  // namespace metawall::state

@@ -1,0 +1,120 @@
+#include "metawall/state/state_service.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+
+#include "wire.h"
+
+namespace metawall::state {
+
+StateService::StateService(const StateServiceOptions& options)
+    : opener_(options.keys), limiter_(options.rate_limit), devices_(options.devices) {}
+
+DropReason StateService::ingest(std::span<const std::byte> data, size_t original_size,
+                                uint64_t source_key, int64_t now_us, uint64_t wall_us) {
+  ++received_;
+  DropReason reason = DropReason::kNone;
+  std::span<const std::byte> body;
+  if (original_size > kMaxDatagramBytes || data.size() > kMaxDatagramBytes) {
+    reason = DropReason::kOversized;
+  } else if (!limiter_.allow(source_key, now_us)) {
+    reason = DropReason::kRateLimited;
+  } else {
+    reason = opener_.open(data, packet_, &body);
+    if (reason == DropReason::kNone) {
+      reason = devices_.offer(packet_, body, Source::kUdp, now_us, wall_us);
+    }
+  }
+  if (reason == DropReason::kNone) {
+    ++accepted_;
+  } else {
+    ++dropped_[static_cast<size_t>(reason)];
+  }
+  return reason;
+}
+
+void StateService::pointerUpdate(uint32_t device_id, double gaze_x, double gaze_y, uint32_t buttons,
+                                 uint64_t time_us, int64_t now_us, uint64_t wall_us) {
+  v1::HandheldPacket& p = pointer_packet_;
+  p.Clear();
+  p.set_version(kWireVersion);
+  p.set_device_id(device_id);
+  p.set_sequence(++pointer_sequence_);
+  p.set_send_time_us(time_us);
+  p.set_gaze_x(static_cast<float>(std::clamp(gaze_x, 0.0, 1.0)));
+  p.set_gaze_y(static_cast<float>(std::clamp(gaze_y, 0.0, 1.0)));
+  const float axes[3][2] = {{1, 0}, {0, 1}, {0, 0}};
+  for (const auto& a : axes) {
+    auto* axis = p.add_axes();
+    axis->set_x(a[0]);
+    axis->set_y(a[1]);
+  }
+  p.set_zoom(1);
+  p.set_buttons(buttons);
+  devices_.set(p, Source::kUsb, now_us, wall_us);
+}
+
+std::string_view StateService::error(std::string_view message) {
+  response_.clear();
+  wire::appendBytesField(response_, 2, message, /*always=*/true);
+  return response_;
+}
+
+std::string_view StateService::answer(const v1::QueryRequest& request, int64_t now_us,
+                                      uint64_t wall_us) {
+  switch (request.query_case()) {
+    case v1::QueryRequest::kSnapshotFrame: {
+      const uint64_t frame = request.snapshot_frame();
+      if (frame == 0) return error("snapshot frames start at 1");
+      if (const std::string* latched = latch_.find(frame)) return *latched;
+      if (latch_.tooOld(frame)) {
+        return error(
+            fmt::format("frame {} is too old: latched snapshots are kept for {} frames (newest {})",
+                        frame, kKeptSnapshots, latch_.newest()));
+      }
+      devices_.applyPending(frame);
+      snapshot_scratch_.clear();
+      devices_.writeSnapshot(frame, wall_us, now_us, snapshot_scratch_);
+      std::string bytes;
+      bytes.reserve(snapshot_scratch_.size() + 8);
+      wire::appendBytesField(bytes, 1, snapshot_scratch_, /*always=*/true);
+      ++latches_;
+      return latch_.store(frame, std::move(bytes));
+    }
+    case v1::QueryRequest::kCurrent: {
+      snapshot_scratch_.clear();
+      devices_.writeSnapshot(0, wall_us, now_us, snapshot_scratch_);
+      response_.clear();
+      wire::appendBytesField(response_, 1, snapshot_scratch_, /*always=*/true);
+      return response_;
+    }
+    case v1::QueryRequest::kStats: {
+      v1::QueryResponse response;
+      *response.mutable_stats() = stats(now_us);
+      response.SerializeToString(&response_);
+      return response_;
+    }
+    case v1::QueryRequest::QUERY_NOT_SET:
+      break;
+  }
+  return error("empty request: set snapshot_frame, current or stats");
+}
+
+v1::StatedStats StateService::stats(int64_t now_us) const {
+  v1::StatedStats stats;
+  stats.set_packets_received(received_);
+  stats.set_packets_accepted(accepted_);
+  auto& dropped = *stats.mutable_dropped();
+  for (size_t i = 1; i < kDropReasonCount; ++i) {
+    if (dropped_[i] != 0) {
+      dropped[std::string(dropReasonName(static_cast<DropReason>(i)))] = dropped_[i];
+    }
+  }
+  const auto counts = devices_.counts(now_us);
+  stats.set_devices_active(counts.active);
+  stats.set_devices_stale(counts.stale);
+  return stats;
+}
+
+}  // namespace metawall::state

@@ -1,0 +1,53 @@
+// Protobuf wire-format writing for the few messages stated builds by hand on its hot paths
+// (SignedPacket, Snapshot, QueryResponse), byte for byte what protobuf's serializer writes: fields
+// in number order, proto3 defaults left out. Unit tests compare against protobuf's own output.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+
+namespace metawall::state::wire {
+
+constexpr uint32_t kVarint = 0;
+constexpr uint32_t kLengthDelimited = 2;
+
+inline void appendVarint(std::string& out, uint64_t value) {
+  while (value >= 0x80) {
+    out.push_back(static_cast<char>((value & 0x7f) | 0x80));
+    value >>= 7;
+  }
+  out.push_back(static_cast<char>(value));
+}
+
+inline size_t varintSize(uint64_t value) {
+  size_t n = 1;
+  while (value >= 0x80) {
+    value >>= 7;
+    ++n;
+  }
+  return n;
+}
+
+inline void appendTag(std::string& out, uint32_t field, uint32_t wire_type) {
+  appendVarint(out, (static_cast<uint64_t>(field) << 3) | wire_type);
+}
+
+// A varint field, left out when 0 (proto3).
+inline void appendVarintField(std::string& out, uint32_t field, uint64_t value) {
+  if (value == 0) return;
+  appendTag(out, field, kVarint);
+  appendVarint(out, value);
+}
+
+// A bytes / string / message field, left out when empty unless `always` (a set sub-message).
+inline void appendBytesField(std::string& out, uint32_t field, std::string_view bytes,
+                             bool always = false) {
+  if (bytes.empty() && !always) return;
+  appendTag(out, field, kLengthDelimited);
+  appendVarint(out, bytes.size());
+  out.append(bytes);
+}
+
+}  // namespace metawall::state::wire

@@ -1,0 +1,6 @@
+# stated benchmark (tests/bench/stated.sh runs it): a load generator simulating 1,000 handhelds on
+# loopback against a real metawall-stated, snapshot queries timed under that load.
+add_executable(metawall_stated_load EXCLUDE_FROM_ALL ${CMAKE_CURRENT_SOURCE_DIR}/stated_load.cpp)
+target_link_libraries(metawall_stated_load PRIVATE metawall_state metawall_net metawall_proto
+  fmt::fmt)
+add_dependencies(metawall_bench metawall_stated_load metawall-stated)

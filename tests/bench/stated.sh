@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# make bench, stated part: 1,000 simulated handhelds (metawall_stated_load, a second process)
+# sending as fast as they can on loopback to a real metawall-stated, snapshot queries (each
+# latching a new frame of all 1,000 devices) timed under that load. Goals on a 2-core machine:
+# >= 200,000 signed packets/s accepted, every device's newest state in the snapshot, query p99
+# <= 200 us. Baselines in the same run: the same load unsigned, and the queries without load.
+#   tests/bench/stated.sh [BUILD_DIR]   (METAWALL_BENCH_STATED_SECONDS overrides the 5 s per run)
+set -euo pipefail
+build=${1:-build}
+seconds=${METAWALL_BENCH_STATED_SECONDS:-5}
+out=out/bench/stated
+mkdir -p "$out"
+tmp=$(mktemp -d /tmp/mw-stated-bench.XXXXXX)
+stated_pid=
+cleanup() {
+  if [ -n "$stated_pid" ]; then kill "$stated_pid" 2>/dev/null || true; wait "$stated_pid" 2>/dev/null || true; fi
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+
+cat > "$tmp/wall.textproto" <<'WALL'
+name: "bench" columns: 1 rows: 1 tile_width_px: 1920 tile_height_px: 1080
+width_m: 2.0 height_m: 1.2 viewer_distance_m: 2.0
+renderers { id: 0 }
+compositors { id: 0 listen: "127.0.0.1:0" tiles { column: 0 row: 0 } }
+stated { udp: "127.0.0.1:0" query: "tcp:127.0.0.1:0" }
+WALL
+"$build/bin/metawall_stated_load" --write-keys "$tmp/keys.txt" --devices 1000
+
+# run MODE: starts a fresh stated (signed: with the keys), runs the load, prints its lines.
+run() {
+  local mode=$1; shift
+  local keys=()
+  [ "$mode" = signed ] && keys=(--keys "$tmp/keys.txt")
+  rm -f "$tmp/ports"
+  # The bench sends from 8 sockets at up to 200k+ packets/s in all: lift the per-source limit.
+  METAWALL_LOG=error "$build/bin/metawall-stated" --wall "$tmp/wall.textproto" "${keys[@]}" \
+    --rate-limit 0 --port-file "$tmp/ports" ${METAWALL_BENCH_STATED_ARGS:-} &
+  stated_pid=$!
+  for _ in $(seq 200); do [ -s "$tmp/ports" ] && break; sleep 0.05; done
+  local udp query
+  udp=$(sed -n 's/^udp=//p' "$tmp/ports")
+  query=$(sed -n 's/^query=//p' "$tmp/ports" | head -1)
+  "$build/bin/metawall_stated_load" --udp "$udp" --query "$query" "${keys[@]}" \
+    --seconds "$seconds" ${METAWALL_BENCH_STATED_LOAD_ARGS:-} "$@" | tee "$out/$mode.txt"
+  kill "$stated_pid"; wait "$stated_pid" || true; stated_pid=
+}
+
+echo "== stated: 1,000 handhelds on loopback, ${seconds} s per run =="
+run signed
+run unsigned
+run no-load --no-load
+python3 - "$out" <<'PY'
+import sys
+def read(name):
+    return dict(l.split(": ", 1) for l in open(f"{sys.argv[1]}/{name}.txt").read().splitlines() if ": " in l)
+s, u, n = read("signed"), read("unsigned"), read("no-load")
+acc, uacc = float(s["accepted_per_s"]), float(u["accepted_per_s"])
+print(f"stated signed: {acc:,.0f} packets/s accepted (goal >= 200,000: {acc/200000:.2f} of it), "
+      f"{acc/uacc:.2f} of the unsigned rate ({uacc:,.0f}/s); sent {float(s['sent_per_s']):,.0f}/s, "
+      f"lost in the kernel {s['lost_in_kernel']}")
+print(f"stated drops by reason (signed run):{s['dropped']}")
+print(f"stated newest state per device in the snapshot: {s['newest_state_ok']} (signed), {u['newest_state_ok']} (unsigned)")
+p50, p99, np99 = float(s["query_p50_us"]), float(s["query_p99_us"]), float(n["query_p99_us"])
+print(f"stated snapshot query under load: p50 {p50:.0f} us, p99 {p99:.0f} us (goal <= 200 us: "
+      f"{p99/200:.2f} of it); without load p50 {float(n['query_p50_us']):.0f} us, p99 {np99:.0f} us "
+      f"(under load / no load: {p99/np99:.1f}x); {s['queries']} queries, each latching "
+      f"{s['snapshot_bytes']} bytes of 1,000 devices; round trip to the response's last byte")
+print(f"stated snapshot parse on the client (protobuf, arena): p50 {float(s['client_parse_p50_us']):.0f} us per snapshot")
+PY

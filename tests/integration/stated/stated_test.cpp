@@ -1,0 +1,518 @@
+// metawall-stated as a real process on 127.0.0.1: packets sealed with libs/state over real UDP,
+// queries through QueryClient and metawall-ctl, /metrics over HTTP.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "compositord_harness.h"
+#include "metawall/state/packet_codec.h"
+#include "metawall/state/query_client.h"
+#include "run_program.h"
+#include "temp_dir.h"
+
+namespace metawall::testing {
+namespace {
+
+using namespace std::chrono_literals;
+
+const std::string kKeyHex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
+std::vector<uint8_t> keyBytes() {
+  std::vector<uint8_t> key;
+  for (size_t i = 0; i < kKeyHex.size(); i += 2) {
+    key.push_back(static_cast<uint8_t>(std::stoi(kKeyHex.substr(i, 2), nullptr, 16)));
+  }
+  return key;
+}
+
+v1::HandheldPacket packet(uint32_t device, uint64_t sequence, float gaze_x, float gaze_y = 0.5f,
+                          uint64_t boot = 1234, uint64_t frame = 0) {
+  v1::HandheldPacket p;
+  p.set_version(state::kWireVersion);
+  p.set_device_id(device);
+  p.set_boot_id(boot);
+  p.set_sequence(sequence);
+  p.set_gaze_x(gaze_x);
+  p.set_gaze_y(gaze_y);
+  p.set_zoom(1);
+  p.set_frame(frame);
+  return p;
+}
+
+template <class F>
+bool waitFor(F condition, std::chrono::milliseconds timeout = 10s) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    if (condition()) return true;
+    std::this_thread::sleep_for(10ms);
+  }
+  return condition();
+}
+
+// One stated on kernel-picked ports, with a UDP socket to feed it.
+class Stated {
+ public:
+  struct Setup {
+    bool keys = true;
+    uint32_t stale_ms = 2000;
+    std::vector<std::string> extra_args;
+    bool unix_query = false;
+    std::string wall_extra;  // more wall file text
+    std::vector<std::string> env;
+  };
+
+  explicit Stated(Setup setup) {
+    std::string wall = testWallText(TestWallSpec{});
+    wall += fmt::format(
+        "stated {{ udp: \"127.0.0.1:0\" query: \"tcp:127.0.0.1:0\" http: \"127.0.0.1:0\" "
+        "stale_after_ms: {} }}\n",
+        setup.stale_ms);
+    wall += setup.wall_extra;
+    wall_path_ = writeFile(dir_.file("wall.textproto"), wall);
+    std::vector<std::string> argv = {binPath("metawall-stated"), "--wall", wall_path_,
+                                     "--port-file", dir_.file("ports")};
+    if (setup.keys) {
+      argv.push_back("--keys");
+      argv.push_back(
+          writeFile(dir_.file("keys.txt"), "# test keys\n1 " + kKeyHex + "\n2 " + kKeyHex + "\n"));
+    }
+    if (setup.unix_query) {
+      argv.push_back("--query");
+      argv.push_back("tcp:127.0.0.1:0");
+      argv.push_back("--query");
+      argv.push_back("unix:" + dir_.file("q.sock"));
+    }
+    for (const auto& a : setup.extra_args) argv.push_back(a);
+    process_ = std::make_unique<DaemonProcess>(argv, dir_.path() / "stated.log", setup.env);
+    ready_ = waitFor([&] { return readPorts(); }, 20s);
+    fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+  }
+  ~Stated() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+  bool ready() const { return ready_; }
+  DaemonProcess& process() { return *process_; }
+  const std::string& query() const { return queries_.at(0); }
+  const std::vector<std::string>& queries() const { return queries_; }
+  uint16_t httpPort() const { return http_port_; }
+  std::string log() const { return process_->log(); }
+
+  void sendRaw(const std::string& bytes) {
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(udp_port_);
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::sendto(fd_, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof(to));
+  }
+  void send(const v1::HandheldPacket& p, bool sign = true) {
+    sendRaw(state::sealPacket(p, sign ? keyBytes() : std::vector<uint8_t>{}));
+  }
+
+  state::QueryClient client() {
+    auto c = state::QueryClient::connect(query(), 5000);
+    EXPECT_TRUE(c) << c.error().message();
+    return std::move(*c);
+  }
+  v1::StatedStats stats() {
+    auto s = client().stats();
+    EXPECT_TRUE(s) << s.error().message();
+    return s ? *s : v1::StatedStats();
+  }
+  uint64_t dropped(const std::string& reason) {
+    const auto s = stats();
+    const auto it = s.dropped().find(reason);
+    return it == s.dropped().end() ? 0 : it->second;
+  }
+  // Waits until stated has received `n` datagrams in all.
+  bool waitReceived(uint64_t n) {
+    return waitFor([&] { return stats().packets_received() >= n; });
+  }
+
+  std::string metrics() {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(http_port_);
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    std::string body;
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) == 0) {
+      const std::string req = "GET /metrics HTTP/1.0\r\nHost: x\r\n\r\n";
+      (void)::write(fd, req.data(), req.size());
+      char buf[4096];
+      pollfd p{fd, POLLIN, 0};
+      while (::poll(&p, 1, 5000) > 0) {
+        const ssize_t n = ::read(fd, buf, sizeof(buf));
+        if (n <= 0) break;
+        body.append(buf, static_cast<size_t>(n));
+      }
+    }
+    ::close(fd);
+    return body;
+  }
+
+  TempDir& dir() { return dir_; }
+
+ private:
+  bool readPorts() {
+    std::ifstream in(dir_.file("ports"));
+    if (!in) return false;
+    std::string line;
+    queries_.clear();
+    while (std::getline(in, line)) {
+      const auto eq = line.find('=');
+      if (eq == std::string::npos) continue;
+      const std::string key = line.substr(0, eq), value = line.substr(eq + 1);
+      if (key == "udp")
+        udp_port_ = static_cast<uint16_t>(std::stoi(value.substr(value.rfind(':') + 1)));
+      if (key == "http")
+        http_port_ = static_cast<uint16_t>(std::stoi(value.substr(value.rfind(':') + 1)));
+      if (key == "query") queries_.push_back(value);
+    }
+    return udp_port_ != 0 && !queries_.empty();
+  }
+
+  TempDir dir_;
+  std::string wall_path_;
+  std::unique_ptr<DaemonProcess> process_;
+  bool ready_ = false;
+  int fd_ = -1;
+  uint16_t udp_port_ = 0, http_port_ = 0;
+  std::vector<std::string> queries_;
+};
+
+TEST(Stated, SealedPacketRoundTripsToCtlJson) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(1, 1, 0.25f, 0.75f));
+  ASSERT_TRUE(stated.waitReceived(1)) << stated.log();
+  const auto result = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "state"}, 30);
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("\"gaze_x\": 0.25"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("\"gaze_y\": 0.75"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("\"primary_device_id\": 1"), std::string::npos) << result.out;
+  EXPECT_NE(result.out.find("\"source\": \"udp\""), std::string::npos) << result.out;
+  const auto stats = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "stats"}, 30);
+  ASSERT_EQ(stats.exit_code, 0) << stats.err;
+  EXPECT_NE(stats.out.find("\"packets_accepted\": \"1\""), std::string::npos) << stats.out;
+  const auto snap =
+      runProgram({binPath("metawall-ctl"), "--query", stated.query(), "snapshot", "7"}, 30);
+  ASSERT_EQ(snap.exit_code, 0) << snap.err;
+  EXPECT_NE(snap.out.find("\"frame\": \"7\""), std::string::npos) << snap.out;
+}
+
+TEST(Stated, ConcurrentClientsGetTheSameSnapshotForTheSameFrame) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  std::atomic<bool> sending{true};
+  std::thread sender([&] {
+    uint64_t seq = 0;
+    while (sending) {
+      ++seq;
+      stated.send(packet(1, seq, static_cast<float>(seq % 1000) / 1000.f));
+      stated.send(packet(2, seq, static_cast<float>((seq * 7) % 1000) / 1000.f));
+      std::this_thread::sleep_for(200us);
+    }
+  });
+  constexpr int kClients = 6;
+  constexpr uint64_t kFrames = 40;
+  std::vector<std::map<uint64_t, std::string>> seen(kClients);
+  std::vector<std::thread> clients;
+  std::atomic<int> failures{0};
+  for (int c = 0; c < kClients; ++c) {
+    clients.emplace_back([&, c] {
+      auto client = state::QueryClient::connect(stated.query(), 5000);
+      if (!client) {
+        ++failures;
+        return;
+      }
+      // Each client walks the frames in its own order, some asking twice.
+      std::vector<uint64_t> order;
+      for (uint64_t f = 1; f <= kFrames; ++f) order.push_back(f);
+      std::shuffle(order.begin(), order.end(), std::mt19937(c));
+      for (uint64_t f : order) {
+        auto s = client->snapshot(f);
+        if (!s) {
+          ++failures;
+          return;
+        }
+        seen[c][f] = s->SerializeAsString();
+        std::this_thread::sleep_for(100us);
+      }
+    });
+  }
+  for (auto& t : clients) t.join();
+  sending = false;
+  sender.join();
+  ASSERT_EQ(failures, 0);
+  std::set<std::string> distinct;
+  for (uint64_t f = 1; f <= kFrames; ++f) {
+    for (int c = 1; c < kClients; ++c) ASSERT_EQ(seen[c][f], seen[0][f]) << "frame " << f;
+    v1::Snapshot s;
+    ASSERT_TRUE(s.ParseFromString(seen[0][f]));
+    EXPECT_EQ(s.frame(), f);
+    distinct.insert(seen[0][f]);
+  }
+  EXPECT_EQ(distinct.size(), kFrames);  // frames differ (at least in frame number)
+  // Frames far behind the newest latched one are refused.
+  auto client = stated.client();
+  ASSERT_TRUE(client.snapshot(500));
+  auto old = client.snapshot(3);
+  ASSERT_FALSE(old);
+  EXPECT_NE(old.error().message().find("too old"), std::string::npos) << old.error().message();
+}
+
+TEST(Stated, DeviceGoesStaleAfterTimeoutAndKeepsItsState) {
+  Stated::Setup setup;
+  setup.stale_ms = 300;
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(2, 1, 0.4f));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto s = client.current();
+    return s && s->devices_size() == 1 && !s->devices(0).stale();
+  }));
+  ASSERT_TRUE(waitFor([&] {
+    auto s = client.current();
+    return s && s->devices_size() == 1 && s->devices(0).stale();
+  }));
+  auto s = client.current();
+  ASSERT_TRUE(s);
+  EXPECT_FLOAT_EQ(s->devices(0).packet().gaze_x(), 0.4f);
+  EXPECT_EQ(s->primary_device_id(), 2u);
+  EXPECT_EQ(stated.stats().devices_stale(), 1u);
+  stated.send(packet(2, 2, 0.6f));
+  ASSERT_TRUE(waitFor([&] {
+    auto c = client.current();
+    return c && !c->devices(0).stale() && c->devices(0).packet().gaze_x() == 0.6f;
+  }));
+}
+
+TEST(Stated, CountsEveryKindOfBadDatagramAndKeepsServing) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const auto key = keyBytes();
+  const std::string good = state::sealPacket(packet(1, 1, 0.5f), key);
+  stated.sendRaw(good);
+  stated.sendRaw(good);                             // replayed
+  stated.sendRaw(good.substr(0, good.size() / 2));  // truncated
+  stated.sendRaw(std::string(1500, '\x0a'));        // oversized
+  auto v9 = packet(1, 2, 0.5f);
+  v9.set_version(9);
+  stated.sendRaw(state::sealPacket(v9, key));  // bad_version
+  stated.sendRaw(state::sealPacket(packet(1, 3, 0.5f), std::vector<uint8_t>(32, 7)));  // bad_mac
+  stated.sendRaw(state::sealPacket(packet(1, 4, 0.5f), {}));                           // unsigned
+  stated.sendRaw(state::sealPacket(packet(99, 1, 0.5f), key));  // unknown_device
+  stated.sendRaw(std::string("\x0b\x0c", 2));                   // malformed
+  constexpr uint64_t kKinds = 9;
+  ASSERT_TRUE(stated.waitReceived(kKinds)) << stated.log();
+  auto stats = stated.stats();
+  EXPECT_EQ(stats.packets_received(), kKinds);
+  EXPECT_EQ(stats.packets_accepted(), 1u);
+  for (const char* reason : {"replayed", "truncated", "oversized", "bad_version", "bad_mac",
+                             "unsigned", "unknown_device", "malformed"}) {
+    ASSERT_TRUE(stats.dropped().count(reason)) << reason;
+    EXPECT_EQ(stats.dropped().at(reason), 1u) << reason;
+  }
+  // The same numbers on /metrics.
+  const std::string metrics = stated.metrics();
+  EXPECT_NE(metrics.find(fmt::format("metawall_stated_packets_received_total {}", kKinds)),
+            std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("metawall_stated_packets_accepted_total 1"), std::string::npos);
+  for (const char* reason : {"replayed", "truncated", "oversized", "bad_version", "bad_mac",
+                             "unsigned", "unknown_device", "malformed"}) {
+    EXPECT_NE(metrics.find(
+                  fmt::format("metawall_stated_packets_dropped_total{{reason=\"{}\"}} 1", reason)),
+              std::string::npos)
+        << reason << "\n"
+        << metrics;
+  }
+  EXPECT_NE(metrics.find("metawall_stated_packets_dropped_total{reason=\"rate_limited\"} 0"),
+            std::string::npos);
+  EXPECT_NE(metrics.find("metawall_stated_query_latency_us_count"), std::string::npos);
+  EXPECT_NE(metrics.find("metawall_stated_devices_active 1"), std::string::npos);
+  // Random datagrams: each dropped under some reason, none accepted.
+  constexpr int kRandom = 300;
+  std::mt19937 rng(42);
+  for (int i = 0; i < kRandom; ++i) {
+    std::string junk(1 + rng() % 200, '\0');
+    for (auto& ch : junk) ch = static_cast<char>(rng());
+    stated.sendRaw(junk);
+  }
+  ASSERT_TRUE(stated.waitReceived(kKinds + kRandom)) << stated.log();
+  stats = stated.stats();
+  EXPECT_EQ(stats.packets_accepted(), 1u);
+  uint64_t dropped = 0;
+  for (const auto& [reason, n] : stats.dropped()) dropped += n;
+  EXPECT_EQ(dropped, kKinds + kRandom - 1);
+  // Still serving: a good packet is accepted and shows.
+  stated.sendRaw(state::sealPacket(packet(1, 5, 0.125f), key));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto s = client.current();
+    return s && s->devices_size() == 1 && s->devices(0).packet().gaze_x() == 0.125f;
+  }));
+  EXPECT_TRUE(stated.process().running());
+}
+
+TEST(Stated, RateLimitsAFloodingSource) {
+  Stated::Setup setup;
+  setup.extra_args = {"--rate-limit", "50", "--rate-burst", "20"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  for (uint64_t s = 1; s <= 300; ++s) stated.send(packet(1, s, 0.5f));
+  ASSERT_TRUE(stated.waitReceived(300)) << stated.log();
+  const auto stats = stated.stats();
+  EXPECT_GE(stats.dropped().at("rate_limited"), 200u);
+  EXPECT_GE(stats.packets_accepted(), 20u);
+}
+
+TEST(Stated, RestartedHandheldIsAcceptedAgain) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  for (uint64_t s = 1; s <= 5; ++s) stated.send(packet(1, 100 + s, 0.1f, 0.5f, /*boot=*/111));
+  stated.send(packet(1, 1, 0.9f, 0.5f, /*boot=*/222));    // restarted: sequence starts over
+  stated.send(packet(1, 200, 0.3f, 0.5f, /*boot=*/111));  // the old boot's replay
+  ASSERT_TRUE(stated.waitReceived(7)) << stated.log();
+  auto s = stated.client().current();
+  ASSERT_TRUE(s);
+  EXPECT_FLOAT_EQ(s->devices(0).packet().gaze_x(), 0.9f);
+  EXPECT_EQ(s->devices(0).packet().boot_id(), 222u);
+  EXPECT_EQ(stated.stats().packets_accepted(), 6u);
+  EXPECT_EQ(stated.dropped("replayed"), 1u);
+}
+
+TEST(Stated, FrameLockedPacketsApplyAtTheirFrames) {
+  Stated::Setup setup;
+  setup.keys = false;
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  for (uint64_t f = 1; f <= 10; ++f) {
+    stated.send(packet(3, f, 0.1f * static_cast<float>(f), 0.5f, 7, /*frame=*/f), false);
+  }
+  ASSERT_TRUE(stated.waitReceived(10)) << stated.log();
+  auto client = stated.client();
+  auto s4 = client.snapshot(4);
+  ASSERT_TRUE(s4) << s4.error().message();
+  ASSERT_EQ(s4->devices_size(), 1);
+  EXPECT_FLOAT_EQ(s4->devices(0).packet().gaze_x(), 0.4f);
+  EXPECT_EQ(s4->devices(0).packet().frame(), 4u);
+  EXPECT_FLOAT_EQ(client.snapshot(5)->devices(0).packet().gaze_x(), 0.5f);
+  EXPECT_FLOAT_EQ(client.snapshot(20)->devices(0).packet().gaze_x(), 1.0f);
+  EXPECT_FLOAT_EQ(client.snapshot(4)->devices(0).packet().gaze_x(), 0.4f);  // still latched
+}
+
+TEST(Stated, ServesUnixAndTcpQueriesAndExitsCleanlyOnSigterm) {
+  Stated::Setup setup;
+  setup.unix_query = true;
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  ASSERT_EQ(stated.queries().size(), 2u);
+  EXPECT_EQ(stated.queries()[1].rfind("unix:", 0), 0u);
+  stated.send(packet(1, 1, 0.5f));
+  for (const auto& address : stated.queries()) {
+    ASSERT_TRUE(waitFor([&] {
+      auto c = state::QueryClient::connect(address, 2000);
+      if (!c) return false;
+      auto s = c->current();
+      return s && s->devices_size() == 1;
+    })) << address;
+  }
+  EXPECT_EQ(stated.process().stop(SIGTERM, 10s), std::optional<int>(0)) << stated.log();
+}
+
+TEST(Stated, WallWithUsbPointersStartsAndServesWithoutSuchDevices) {
+  Stated::Setup setup;
+  // A VID:PID no test machine has: the pointer service starts (or, without USB, says why not)
+  // and handheld ingest goes on either way.
+  setup.wall_extra =
+      "usb_pointers { vendor_id: 0xfffe product_id: 0xfffd kind: RELATIVE_MOUSE device_id: 40 "
+      "}\n";
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(1, 1, 0.5f));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto s = client.current();
+    return s && s->devices_size() == 1 && s->devices(0).device_id() == 1u;
+  })) << stated.log();
+  EXPECT_NE(stated.metrics().find("metawall_stated_usb_reports 0"), std::string::npos);
+}
+
+TEST(Stated, NotifiesSystemdReadyStatusAndWatchdog) {
+  TempDir dir;
+  const std::string path = dir.file("notify.sock");
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  sockaddr_un addr{};
+  addr.sun_family = AF_UNIX;
+  std::snprintf(addr.sun_path, sizeof(addr.sun_path), "%s", path.c_str());
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  Stated::Setup setup;
+  setup.env = {"NOTIFY_SOCKET=" + path, "WATCHDOG_USEC=200000"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  std::string all;
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < end &&
+         (all.find("READY=1") == std::string::npos || all.find("STATUS=") == std::string::npos ||
+          all.find("WATCHDOG=1") == std::string::npos)) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 100) <= 0) continue;
+    char buf[512];
+    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
+    if (n > 0) all.append(buf, static_cast<size_t>(n)).push_back('\n');
+  }
+  ::close(fd);
+  EXPECT_NE(all.find("READY=1"), std::string::npos) << all;
+  EXPECT_NE(all.find("STATUS=0 devices active"), std::string::npos) << all;
+  EXPECT_NE(all.find("WATCHDOG=1"), std::string::npos) << all;
+}
+
+TEST(Stated, BadCommandLinesAndKeysFilesSayWhatIsWrong) {
+  TempDir dir;
+  std::string wall = testWallText(TestWallSpec{});
+  wall += "stated { udp: \"127.0.0.1:0\" query: \"tcp:127.0.0.1:0\" }\n";
+  const auto wall_path = writeFile(dir.file("wall.textproto"), wall);
+  const auto bad_keys = writeFile(dir.file("keys.txt"), "# ok\n1 " + kKeyHex + "\n2 nothex\n");
+  auto r = runProgram({binPath("metawall-stated"), "--wall", wall_path, "--keys", bad_keys}, 30);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("keys.txt:3: key of device 2"), std::string::npos) << r.err;
+  r = runProgram({binPath("metawall-stated"), "--wall", wall_path, "--keys", dir.file("none")}, 30);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("none: cannot open keys file"), std::string::npos) << r.err;
+  r = runProgram({binPath("metawall-stated")}, 30);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--wall"), std::string::npos) << r.err;
+  r = runProgram({binPath("metawall-stated"), "--wall", wall_path, "--stale-ms", "0"}, 30);
+  EXPECT_EQ(r.exit_code, 2);
+  r = runProgram({binPath("metawall-stated"), "--wall", wall_path, "--udp", "nonsense"}, 30);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("nonsense"), std::string::npos) << r.err;
+  r = runProgram({binPath("metawall-stated"), "--version"}, 30);
+  EXPECT_EQ(r.exit_code, 0);
+  r = runProgram({binPath("metawall-ctl"), "--query", "tcp:127.0.0.1:1", "state"}, 30);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("127.0.0.1:1"), std::string::npos) << r.err;
+  r = runProgram({binPath("metawall-ctl"), "--query", "tcp:127.0.0.1:1", "frobnicate"}, 30);
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+}  // namespace
+}  // namespace metawall::testing

@@ -1,0 +1,153 @@
+#include "metawall/state/state_service.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+namespace metawall::state {
+namespace {
+
+const std::vector<uint8_t> kKey(32, 0x42);
+
+v1::HandheldPacket packet(uint32_t device, uint64_t sequence, float gaze_x = 0.5f,
+                          uint64_t frame = 0) {
+  v1::HandheldPacket p;
+  p.set_version(kWireVersion);
+  p.set_device_id(device);
+  p.set_boot_id(77);
+  p.set_sequence(sequence);
+  p.set_gaze_x(gaze_x);
+  p.set_zoom(1);
+  p.set_frame(frame);
+  return p;
+}
+
+class StateServiceTest : public ::testing::Test {
+ protected:
+  StateServiceTest() : service_(options()) {}
+  static StateServiceOptions options() {
+    StateServiceOptions o;
+    o.keys = {{1, kKey}, {2, kKey}};
+    o.rate_limit = RateLimit{.packets_per_second = 1000, .burst = 100};
+    return o;
+  }
+  DropReason send(const std::string& datagram, uint64_t source = 1) {
+    return service_.ingest(std::as_bytes(std::span(datagram.data(), datagram.size())),
+                           datagram.size(), source, now_us_, 5000);
+  }
+  v1::QueryResponse ask(const v1::QueryRequest& request) {
+    const auto bytes = service_.answer(request, now_us_, 6000 + now_us_);
+    v1::QueryResponse response;
+    EXPECT_TRUE(response.ParseFromArray(bytes.data(), static_cast<int>(bytes.size())));
+    return response;
+  }
+  v1::QueryResponse latch(uint64_t frame) {
+    v1::QueryRequest r;
+    r.set_snapshot_frame(frame);
+    return ask(r);
+  }
+  std::string latchBytes(uint64_t frame) {
+    v1::QueryRequest r;
+    r.set_snapshot_frame(frame);
+    return std::string(service_.answer(r, now_us_, 6000 + now_us_));
+  }
+
+  StateService service_;
+  int64_t now_us_ = 0;
+};
+
+TEST_F(StateServiceTest, CountsEveryDatagramUnderItsReason) {
+  EXPECT_EQ(send(sealPacket(packet(1, 1), kKey)), DropReason::kNone);
+  EXPECT_EQ(send(sealPacket(packet(1, 1), kKey)), DropReason::kReplayed);
+  EXPECT_EQ(send(sealPacket(packet(1, 2), {})), DropReason::kUnsigned);
+  EXPECT_EQ(send(sealPacket(packet(1, 3), std::vector<uint8_t>(32, 1))), DropReason::kBadMac);
+  EXPECT_EQ(send(sealPacket(packet(9, 1), kKey)), DropReason::kUnknownDevice);
+  EXPECT_EQ(send(std::string(2000, 'x')), DropReason::kOversized);
+  EXPECT_EQ(send(std::string("\x0a\x05\x01", 3)), DropReason::kTruncated);
+  auto v2 = packet(1, 4);
+  v2.set_version(2);
+  EXPECT_EQ(send(sealPacket(v2, kKey)), DropReason::kBadVersion);
+  const auto stats = service_.stats(now_us_);
+  EXPECT_EQ(stats.packets_received(), 8u);
+  EXPECT_EQ(stats.packets_accepted(), 1u);
+  for (const char* reason : {"replayed", "unsigned", "bad_mac", "unknown_device", "oversized",
+                             "truncated", "bad_version"}) {
+    ASSERT_EQ(stats.dropped().count(reason), 1u) << reason;
+    EXPECT_EQ(stats.dropped().at(reason), 1u) << reason;
+  }
+  EXPECT_EQ(stats.devices_active(), 1u);
+}
+
+TEST_F(StateServiceTest, RateLimitsEachSource) {
+  int limited = 0;
+  for (uint64_t s = 1; s <= 200; ++s) {
+    limited += send(sealPacket(packet(1, s), kKey), /*source=*/1) == DropReason::kRateLimited;
+  }
+  EXPECT_EQ(limited, 100);
+  EXPECT_EQ(send(sealPacket(packet(2, 1), kKey), /*source=*/2), DropReason::kNone);
+  EXPECT_EQ(service_.dropped(DropReason::kRateLimited), 100u);
+}
+
+TEST_F(StateServiceTest, LatchedSnapshotIsTheSameBytesForEveryRequest) {
+  ASSERT_EQ(send(sealPacket(packet(1, 1, 0.1f), kKey)), DropReason::kNone);
+  const std::string first = latchBytes(1);
+  now_us_ += 1000;
+  ASSERT_EQ(send(sealPacket(packet(1, 2, 0.9f), kKey)), DropReason::kNone);
+  EXPECT_EQ(latchBytes(1), first);
+  const auto one = latch(1);
+  ASSERT_TRUE(one.has_snapshot());
+  EXPECT_EQ(one.snapshot().frame(), 1u);
+  EXPECT_FLOAT_EQ(one.snapshot().devices(0).packet().gaze_x(), 0.1f);
+  const auto two = latch(2);
+  EXPECT_FLOAT_EQ(two.snapshot().devices(0).packet().gaze_x(), 0.9f);
+  EXPECT_EQ(service_.latches(), 2u);
+}
+
+TEST_F(StateServiceTest, RefusesFramesOlderThanTheKeptSnapshots) {
+  for (uint64_t f = 1; f <= 100; ++f) latch(f);
+  EXPECT_TRUE(latch(37).has_snapshot());
+  const auto old = latch(36);
+  ASSERT_TRUE(old.has_error());
+  EXPECT_NE(old.error().find("too old"), std::string::npos);
+  EXPECT_TRUE(latch(0).has_error());
+}
+
+TEST_F(StateServiceTest, CurrentAndEmptyRequests) {
+  ASSERT_EQ(send(sealPacket(packet(2, 1, 0.3f), kKey)), DropReason::kNone);
+  v1::QueryRequest r;
+  r.set_current(true);
+  const auto current = ask(r);
+  ASSERT_TRUE(current.has_snapshot());
+  EXPECT_EQ(current.snapshot().frame(), 0u);
+  EXPECT_EQ(current.snapshot().primary_device_id(), 2u);
+  EXPECT_TRUE(ask(v1::QueryRequest()).has_error());
+  r.set_stats(true);
+  EXPECT_EQ(ask(r).stats().packets_accepted(), 1u);
+}
+
+TEST_F(StateServiceTest, LatchingAppliesFrameLockedPackets) {
+  for (uint64_t f = 1; f <= 3; ++f) {
+    ASSERT_EQ(send(sealPacket(packet(1, f, 0.1f * static_cast<float>(f), f), kKey)),
+              DropReason::kNone);
+  }
+  EXPECT_FLOAT_EQ(latch(2).snapshot().devices(0).packet().gaze_x(), 0.2f);
+  EXPECT_FLOAT_EQ(latch(3).snapshot().devices(0).packet().gaze_x(), 0.3f);
+  EXPECT_FLOAT_EQ(latch(2).snapshot().devices(0).packet().gaze_x(), 0.2f);  // latched
+}
+
+TEST_F(StateServiceTest, PointerUpdatesBecomeUsbDevices) {
+  service_.pointerUpdate(50, 1.5, 0.25, 3, 999, now_us_, 1234);
+  const auto s = latch(1).snapshot();
+  ASSERT_EQ(s.devices_size(), 1);
+  EXPECT_EQ(s.devices(0).source(), "usb");
+  EXPECT_FLOAT_EQ(s.devices(0).packet().gaze_x(), 1.0f);  // clamped
+  EXPECT_FLOAT_EQ(s.devices(0).packet().gaze_y(), 0.25f);
+  EXPECT_EQ(s.devices(0).packet().buttons(), 3u);
+  EXPECT_EQ(s.devices(0).packet().axes_size(), 3);
+  now_us_ += 3'000'000;
+  EXPECT_TRUE(latch(2).snapshot().devices(0).stale());
+}
+
+}  // namespace
+}  // namespace metawall::state
