@@ -1,5 +1,6 @@
 # metawall: the two commands a new machine needs.
-#   make demo   install what is missing, build, generate the default data set, run what exists
+#   make demo   install what is missing, build, generate the default data set, run the whole
+#               stack on loopback (tools/demo.sh: out/demo/wall.mp4, wall/, stats.json)
 #   make test   the same set-up, then every test (ctest)
 #   make bench  the same set-up, then the benchmarks
 # CI sets WERROR=ON so that a warning fails the build.

@@ -43,6 +43,8 @@ packages=(
   libimgui-dev xdotool
   # deploy/systemd: systemd-analyze verify of generated units; ip netns for the multi-host test
   systemd iproute2
+  # metawall-launch: reading the compositors' stats lines and writing stats.json
+  nlohmann-json3-dev
 )
 
 # make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).

@@ -147,6 +147,7 @@ struct CompositorDaemon::Impl {
   void onRelease(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us);
   void present(Slot& slot, uint64_t release_time_us, uint64_t receipt_us);
   void fastForward(uint64_t through);
+  void noteGrant(uint64_t frame);
   void rearmDeadline();
   void sendOutstandingGrants(net::FramedConnection& conn);
   void startGranting(bool forced);
@@ -198,6 +199,7 @@ struct CompositorDaemon::Impl {
   std::optional<pixels::GrantWindow> grant_window;  // master
   std::optional<pixels::SwapBarrier> barrier;       // master
   std::map<uint64_t, uint64_t> outstanding;         // master: granted, not swapped → deadline
+  std::map<uint64_t, uint64_t> grant_times;         // frame → wall clock when granted (stats)
   std::unique_ptr<pixels::Compositor> compositor;
   std::vector<Slot> ring;
   std::vector<const v1::Fragment*> fragment_ptrs;
@@ -299,9 +301,23 @@ core::Status CompositorDaemon::Impl::init() {
   frames_in_flight = std::max<uint32_t>(1, wall.frames_in_flight());
   deadline_ms = opt.deadline_ms > 0 ? opt.deadline_ms : wall.frame_deadline_ms();
   background_rgba = scanout::opaqueFromRgb(wall.background_rgb());
-  limits.viewport_width = geometry.tile_width_px;
-  limits.viewport_height = geometry.tile_height_px;
-  limits.max_scale = pixels::kMaxScale;
+  if (opt.mode == CompositorDaemonOptions::Mode::kFullres) {
+    // The baseline: one viewport = the whole wall at s = 1 (see CompositorDaemonOptions::mode).
+    limits.viewport_width = geometry.widthPx();
+    limits.viewport_height = geometry.heightPx();
+    limits.max_scale = 1;
+    if (limits.viewport_width > pixels::kMaxViewportSize ||
+        limits.viewport_height > pixels::kMaxViewportSize) {
+      return core::Error(
+          fmt::format("--mode fullres: the wall's {}x{} pixels exceed the largest "
+                      "viewport a fragment may carry ({} per side)",
+                      limits.viewport_width, limits.viewport_height, pixels::kMaxViewportSize));
+    }
+  } else {
+    limits.viewport_width = geometry.tile_width_px;
+    limits.viewport_height = geometry.tile_height_px;
+    limits.max_scale = pixels::kMaxScale;
+  }
   listen_address = opt.listen.empty() ? me->listen() : opt.listen;
   master_address = opt.master.empty() ? master->listen() : opt.master;
 
@@ -466,11 +482,11 @@ core::Status CompositorDaemon::Impl::initNetwork() {
 
   MW_INFO(
       "compositor {}{} of wall '{}' listening on {}{}; tiles {}; renderers [{}]; D={}, "
-      "deadline {} ms, {} thread(s)",
+      "deadline {} ms, {} thread(s), {} mode",
       opt.id, is_master ? " (master)" : "", wall.name(), listener->localAddress(),
       metrics_server ? fmt::format(", /metrics on port {}", metrics_server->localPort()) : "",
       tile_coords.size(), fmt::join(configured_renderers, ","), frames_in_flight, deadline_ms,
-      opt.threads);
+      opt.threads, opt.mode == CompositorDaemonOptions::Mode::kFullres ? "fullres" : "foveated");
   if (!is_master) MW_INFO("connecting to the master at {}", master_address);
   net::notifyReady();
   return {};
@@ -760,6 +776,7 @@ void CompositorDaemon::Impl::onGrant(uint64_t frame, uint64_t deadline_us) {
   }
   last_grant_seen = std::max(last_grant_seen, frame);
   assembler->granted(frame, deadline_us);
+  noteGrant(frame);
   advance();
 }
 
@@ -807,6 +824,7 @@ bool CompositorDaemon::Impl::grantMore() {
       if (peer.role != Role::kUnknown && peer.conn->isOpen()) peer.conn->send(m);
     }
     assembler->granted(*frame, deadline);
+    noteGrant(*frame);
     MW_DEBUG("granted frame {}", *frame);
     any = true;
   }
@@ -880,8 +898,17 @@ void CompositorDaemon::Impl::compositeFrame(pixels::ReadyFrame& ready) {
   for (const auto& f : ready.fragments) {
     const uint64_t bytes = f.ByteSizeLong();
     st.bytes_in += bytes;
-    st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes});
+    st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
+                            f.viewport_x(), f.viewport_y(), f.scale()});
     sent.insert(f.renderer_id());
+    // Every renderer draws the same snapshot, so their gazes agree; the newest arrival is the
+    // one a late packet would show, and the conservative end of gaze-to-photon latency.
+    if (!st.has_gaze || f.gaze_arrival_time_us() > st.gaze_arrival_time_us) {
+      st.has_gaze = true;
+      st.gaze_x_px = f.gaze_x_px();
+      st.gaze_y_px = f.gaze_y_px();
+      st.gaze_arrival_time_us = f.gaze_arrival_time_us();
+    }
   }
   for (uint32_t r : absent_renderers) {
     if (!sent.contains(r)) missing.insert(r);
@@ -889,6 +916,9 @@ void CompositorDaemon::Impl::compositeFrame(pixels::ReadyFrame& ready) {
   st.missing_renderers.assign(missing.begin(), missing.end());
   st.degraded = !missing.empty();
   st.composite_ms = static_cast<double>(composite_us) / 1000.0;
+  if (auto g = grant_times.find(ready.frame); g != grant_times.end()) st.grant_time_us = g->second;
+  // Older grants can no longer be composited.
+  grant_times.erase(grant_times.begin(), grant_times.upper_bound(ready.frame));
 
   ++frames_composited;
   m_composited->inc();
@@ -970,6 +1000,8 @@ void CompositorDaemon::Impl::present(Slot& slot, uint64_t release_time_us, uint6
     }
   }
   const int64_t present_us = net::nowUs() - t0;
+  // The photons: the tiles have left for every sink (display, files) by now.
+  slot.stats.present_time_us = net::wallClockUs();
   slot.stats.skew_us = skew;
   slot.stats.release_time_us = release_time_us;
   slot.stats.present_ms = static_cast<double>(present_us) / 1000.0;
@@ -988,6 +1020,14 @@ void CompositorDaemon::Impl::present(Slot& slot, uint64_t release_time_us, uint6
   if (!is_master && opt.frames != 0 && frame >= opt.frames) {
     requestStop(fmt::format("frame {} is presented", frame));
   }
+}
+
+// The wall clock of a frame's grant (the master's own, another compositor's receipt), for the
+// stats: a frame-locked packet waiting at stated becomes the view only once its frame is granted.
+void CompositorDaemon::Impl::noteGrant(uint64_t frame) {
+  grant_times.insert_or_assign(frame, net::wallClockUs());  // a restarted master grants anew
+  // Bounded however the frames go: at most a window's worth of grants is still open.
+  while (grant_times.size() > 4 * (frames_in_flight + 1)) grant_times.erase(grant_times.begin());
 }
 
 // Completes every frame up to `through` without compositing it: frames this compositor was

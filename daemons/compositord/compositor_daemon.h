@@ -57,6 +57,13 @@ struct CompositorDaemonOptions {
   // connected, but no longer than this.
   uint32_t start_wait_ms = 10000;
   int fps = 30;  // frame rate of movie sinks
+  // kFoveated: every renderer draws one tile's pixels (tile_width_px x tile_height_px) at any
+  // level's scale, the pyramid of DESIGN.md. kFullres, the baseline of `metawall-launch --mode
+  // fullres`: every renderer draws its share of the full LOD over the whole wall at full
+  // resolution, so a fragment's viewport is the whole pixel plane (widthPx() x heightPx(), bezels
+  // included) at scale 1; fragments of any other size or scale are refused as bad input.
+  enum class Mode { kFoveated, kFullres };
+  Mode mode = Mode::kFoveated;
 };
 
 class CompositorDaemon {

@@ -1,6 +1,7 @@
 #include "frame_stats_log.h"
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <utility>
 
@@ -8,18 +9,35 @@
 
 namespace metawall::compositord {
 
+std::optional<int64_t> FrameStats::gazeToPhotonUs() const {
+  if (gaze_arrival_time_us == 0) return std::nullopt;
+  return static_cast<int64_t>(present_time_us) - static_cast<int64_t>(gaze_arrival_time_us);
+}
+
 std::string formatFrameStats(const FrameStats& s) {
+  // A float from the network may be NaN or infinite, which JSON cannot hold.
+  auto number = [](double v) {
+    return std::isfinite(v) ? fmt::format("{:.1f}", v) : std::string("null");
+  };
+  const auto g2p = s.gazeToPhotonUs();
   std::string out = fmt::format(
       "{{\"frame\":{},\"compositor\":{},\"degraded\":{},\"missing_renderers\":[{}],"
       "\"composite_ms\":{:.3f},\"bytes_in\":{},\"skew_us\":{},\"release_time_us\":{},"
-      "\"present_ms\":{:.3f},\"renderers\":[",
+      "\"present_ms\":{:.3f},\"present_time_us\":{},\"grant_time_us\":{},\"gaze_px\":{},"
+      "\"gaze_arrival_time_us\":{},\"gaze_to_photon_us\":{},\"renderers\":[",
       s.frame, s.compositor, s.degraded ? "true" : "false", fmt::join(s.missing_renderers, ","),
-      s.composite_ms, s.bytes_in, s.skew_us, s.release_time_us, s.present_ms);
+      s.composite_ms, s.bytes_in, s.skew_us, s.release_time_us, s.present_ms, s.present_time_us,
+      s.grant_time_us,
+      s.has_gaze ? fmt::format("[{},{}]", number(s.gaze_x_px), number(s.gaze_y_px))
+                 : std::string("null"),
+      s.gaze_arrival_time_us, g2p ? std::to_string(*g2p) : std::string("null"));
   for (size_t i = 0; i < s.renderers.size(); ++i) {
     const auto& r = s.renderers[i];
     out += fmt::format(
-        "{}{{\"id\":{},\"level\":{},\"render_us\":{},\"triangles_drawn\":{},\"bytes\":{}}}",
-        i == 0 ? "" : ",", r.id, r.level, r.render_us, r.triangles_drawn, r.bytes);
+        "{}{{\"id\":{},\"level\":{},\"render_us\":{},\"triangles_drawn\":{},\"bytes\":{},"
+        "\"viewport_x\":{},\"viewport_y\":{},\"scale\":{}}}",
+        i == 0 ? "" : ",", r.id, r.level, r.render_us, r.triangles_drawn, r.bytes, r.viewport_x,
+        r.viewport_y, r.scale);
   }
   out += "]}";
   return out;

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,6 +22,11 @@ struct FrameStats {
     uint32_t render_us = 0;
     uint64_t triangles_drawn = 0;
     uint64_t bytes = 0;  // serialized fragment bytes this compositor got from it
+    // Its viewport (Fragment fields 4-6): origin in wall pixels and scale s; the size is s x the
+    // tile size (foveated) or the whole wall (fullres).
+    int32_t viewport_x = 0;
+    int32_t viewport_y = 0;
+    uint32_t scale = 1;
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -31,15 +37,36 @@ struct FrameStats {
   // SwapRelease receipt time minus the master's release time (both wall clock), µs; the master's
   // own is about 0. Compositors' skews side by side give the spread of one frame's swap.
   int64_t skew_us = 0;
-  uint64_t release_time_us = 0;     // master's clock at release
-  double present_ms = 0;            // time the sinks took
+  uint64_t release_time_us = 0;  // master's clock at release
+  double present_ms = 0;         // time the sinks took
+  // This compositor's wall clock (µs since the Unix epoch) once the sinks presented the frame.
+  uint64_t present_time_us = 0;
+  // Its wall clock when the frame was granted (the master) or the grant arrived (the others);
+  // 0 when unknown. A frame-locked packet queued at stated ahead of its frame takes effect only
+  // from the grant on (the launcher's gaze-to-photon for such runs, tools/launch stats_merge.h).
+  uint64_t grant_time_us = 0;
+  // The frame's gaze in wall pixels, from the fragment with the newest gaze_arrival_time_us
+  // (Fragment fields 15-17); has_gaze is false when no fragment arrived.
+  bool has_gaze = false;
+  double gaze_x_px = 0, gaze_y_px = 0;
+  // When stated accepted the primary device's packet of this frame (stated's wall clock), the
+  // newest among the frame's fragments; 0 when no fragment names one (no device).
+  uint64_t gaze_arrival_time_us = 0;
   std::vector<Renderer> renderers;  // that sent a fragment, ascending id
+
+  // Gaze-to-photon latency: present_time_us - gaze_arrival_time_us, µs (negative only when the
+  // two hosts' clocks disagree); nullopt without an arrival time.
+  std::optional<int64_t> gazeToPhotonUs() const;
 };
 
 // One JSON object, no newline:
 // {"frame":3,"compositor":0,"degraded":true,"missing_renderers":[2],"composite_ms":0.41,
 //  "bytes_in":12345,"skew_us":12,"release_time_us":...,"present_ms":1.2,
-//  "renderers":[{"id":0,"level":0,"render_us":0,"triangles_drawn":0,"bytes":6000}]}
+//  "present_time_us":...,"grant_time_us":...,"gaze_px":[96.0,72.0],"gaze_arrival_time_us":...,
+//  "gaze_to_photon_us":5123,
+//  "renderers":[{"id":0,"level":0,"render_us":0,"triangles_drawn":0,"bytes":6000,
+//                "viewport_x":64,"viewport_y":48,"scale":1}]}
+// gaze_px is null without has_gaze; gaze_to_photon_us is null without an arrival time.
 std::string formatFrameStats(const FrameStats& stats);
 
 class FrameStatsLog {

@@ -6,7 +6,7 @@
 //   metawall-compositord --wall FILE --id C [--listen HOST:PORT] [--master HOST:PORT]
 //                        [--out SPEC]... [--frames N] [--metrics HOST:PORT] [--threads N]
 //                        [--deadline-ms N] [--renderers LIST] [--stats FILE] [--port-file FILE]
-//                        [--start-wait-ms N] [--fps N]
+//                        [--start-wait-ms N] [--fps N] [--mode foveated|fullres]
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -67,6 +67,12 @@ int main(int argc, char** argv) {
                  "first grant")
       ->capture_default_str();
   app.add_option("--fps", o.fps, "frame rate of movie outputs")->capture_default_str();
+  std::string mode = "foveated";
+  app.add_option("--mode", mode,
+                 "foveated: every renderer's viewport is one tile's pixels at its level's scale; "
+                 "fullres (the baseline): every renderer's viewport is the whole wall at scale 1")
+      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -74,6 +80,8 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : kExitUsage;
   }
   if (renderers_opt->count() > 0) o.renderers = renderers;
+  o.mode = mode == "fullres" ? metawall::compositord::CompositorDaemonOptions::Mode::kFullres
+                             : metawall::compositord::CompositorDaemonOptions::Mode::kFoveated;
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::compositord::CompositorDaemon::create(loop, std::move(o));

@@ -10,7 +10,7 @@ target_link_libraries(metawall_prep_cli_tests PRIVATE metawall_test_process fmt:
 add_dependencies(metawall_prep_cli_tests metawall-prep)
 gtest_discover_tests(metawall_prep_cli_tests PROPERTIES TIMEOUT 300)
 add_subdirectory(compositord)
-foreach(part stated usb handheld renderd launch)
+foreach(part stated usb handheld renderd launch stack)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})
   endif()

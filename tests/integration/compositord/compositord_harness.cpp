@@ -260,9 +260,10 @@ FakeRenderer::FakeRenderer(const v1::WallFile& wall, std::vector<uint16_t> ports
       ports_(std::move(ports)),
       tiles_(std::move(compositor_tiles)),
       options_(std::move(options)),
-      image_(syntheticImage(options_.id, static_cast<int>(wall.tile_width_px()),
-                            static_cast<int>(wall.tile_height_px()), options_.depth,
-                            options_.holes)) {
+      image_(syntheticImage(
+          options_.id, options_.width > 0 ? options_.width : static_cast<int>(wall.tile_width_px()),
+          options_.height > 0 ? options_.height : static_cast<int>(wall.tile_height_px()),
+          options_.depth, options_.holes)) {
   connectAll();
   thread_ = std::thread([this] { run(); });
 }
@@ -309,6 +310,13 @@ void FakeRenderer::sendFrame(uint64_t frame) {
     f->set_level(options_.level);
     f->set_render_us(1000 + options_.id);
     f->set_triangles_drawn(10 * (options_.id + 1));
+    f->set_gaze_x_px(options_.gaze_x_px);
+    f->set_gaze_y_px(options_.gaze_y_px);
+    if (options_.gaze_age) {
+      const auto now = std::chrono::duration_cast<std::chrono::microseconds>(
+          std::chrono::system_clock::now().time_since_epoch());
+      f->set_gaze_arrival_time_us(static_cast<uint64_t>((now - *options_.gaze_age).count()));
+    }
     if (streams_[k] && streams_[k]->send(m)) continue;
     // The compositor went away: try it again (a restarted one listens on the same port), as a
     // real renderer's Reconnector would. This frame's fragment for it is lost.

@@ -127,6 +127,14 @@ class FakeRenderer {
     std::function<std::vector<uint64_t>(uint64_t frame)> late_frames;
     // Pause after each frame, to keep a long-running test's frame rate (and its files) small.
     std::chrono::milliseconds frame_pause{0};
+    // The viewport's pixels; 0: one tile's (a foveated renderer). A fullres renderer draws the
+    // whole wall.
+    int width = 0, height = 0;
+    // Fragment fields 15-17, as a renderer copies them from its snapshot: the gaze in wall
+    // pixels and `gaze_age` before the fragment is sent as the packet's arrival at stated
+    // (no arrival time when nullopt).
+    float gaze_x_px = 0, gaze_y_px = 0;
+    std::optional<std::chrono::microseconds> gaze_age;
   };
   // `compositor_tiles[k]`: the tiles (wall pixels) of the compositor listening on ports[k].
   FakeRenderer(const v1::WallFile& wall, std::vector<uint16_t> ports,

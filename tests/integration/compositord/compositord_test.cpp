@@ -592,6 +592,123 @@ TEST(CompositordTest, WindowSinkUnderXvfb) {
   EXPECT_EQ(readLines(c.stats()).size(), 3u);
 }
 
+TEST(CompositordTest, StatsLinesCarryGazeViewportsAndGazeToPhotonLatency) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path& d) {
+    return std::vector<std::string>{"--frames",        "3",   "--out", "png:" + d.string(),
+                                    "--start-wait-ms", "5000"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  std::vector<std::unique_ptr<FakeRenderer>> renderers;
+  for (uint32_t r = 0; r < 3; ++r) {
+    auto o = levelOptions(r);
+    o.gaze_x_px = 96.5f;
+    o.gaze_y_px = 72.0f;
+    // Renderer 0 drew an older packet than the others (the newest arrival counts).
+    o.gaze_age = r == 0 ? 400ms : 30ms;
+    renderers.push_back(c.renderer(o));
+  }
+  ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+  const auto lines = readLines(c.stats());
+  ASSERT_EQ(lines.size(), 3u);
+  for (const auto& line : lines) {
+    EXPECT_NE(line.find("\"gaze_px\":[96.5,72.0]"), std::string::npos) << line;
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"gaze_to_photon_us\":(-?\\d+)"))) << line;
+    const int64_t g2p = std::stoll(m[1]);
+    EXPECT_GE(g2p, 30'000) << line;   // at least the age of the newest packet
+    EXPECT_LT(g2p, 400'000) << line;  // the older packet of renderer 0 does not count
+    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"present_time_us\":(\\d+)"))) << line;
+    const uint64_t present = std::stoull(m[1]);
+    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"grant_time_us\":(\\d+)"))) << line;
+    const uint64_t grant = std::stoull(m[1]);
+    EXPECT_GT(grant, 0u) << line;
+    EXPECT_LE(grant, present) << line;
+    EXPECT_LT(present - grant, 10'000'000u) << line;
+    EXPECT_NE(line.find("\"id\":0,\"level\":0,\"render_us\":1000,\"triangles_drawn\":10,"),
+              std::string::npos)
+        << line;
+    EXPECT_NE(line.find("\"viewport_x\":64,\"viewport_y\":48,\"scale\":1}"), std::string::npos)
+        << line;
+    EXPECT_NE(line.find("\"viewport_x\":32,\"viewport_y\":24,\"scale\":2}"), std::string::npos)
+        << line;
+  }
+}
+
+TEST(CompositordTest, StatsLinesWithoutADeviceHaveNoGazeToPhotonLatency) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{"--frames", "1", "--start-wait-ms", "5000"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(levelOptions(0));
+  auto r1 = c.renderer(levelOptions(1));
+  auto r2 = c.renderer(levelOptions(2));
+  ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+  const auto lines = readLines(c.stats());
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_NE(lines[0].find("\"gaze_arrival_time_us\":0,\"gaze_to_photon_us\":null"),
+            std::string::npos)
+      << lines[0];
+}
+
+// --mode fullres: every renderer's viewport is the whole 192 x 144 wall at s = 1 and they are
+// depth-composited as such; the default foveated mode refuses the same fragments.
+TEST(CompositordTest, FullresModeCompositesWholeWallViewports) {
+  TestWallSpec spec;
+  constexpr int kW = 192, kH = 144;
+  auto options = [&](uint32_t r) {
+    FakeRenderer::Options o;
+    o.id = r;
+    o.level = 0;
+    o.placement = {0, 0, 1};
+    o.width = kW;
+    o.height = kH;
+    o.depth = 100 * (r + 1);
+    o.holes = r == 0;  // renderer 0 is nearest; its holes show renderer 1
+    return o;
+  };
+  SingleCompositor c(spec, [](const fs::path& d) {
+    return std::vector<std::string>{"--frames", "2",       "--out",           "wall:" + d.string(),
+                                    "--mode",   "fullres", "--start-wait-ms", "5000"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  {
+    auto r0 = c.renderer(options(0));
+    auto r1 = c.renderer(options(1));
+    auto r2 = c.renderer(options(2));
+    ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
+  }
+  auto img = scanout::readPng(scanout::wallFramePath(c.dir.path(), 2));
+  ASSERT_TRUE(img.ok()) << img.error().message();
+  ASSERT_EQ(img->width, kW);
+  ASSERT_EQ(img->height, kH);
+  int bad = 0;
+  for (int y = 0; y < kH && bad < 5; ++y) {
+    for (int x = 0; x < kW && bad < 5; ++x) {
+      const uint32_t want =
+          (x + 2 * y) % 7 == 0 ? syntheticColour(1, x, y) : syntheticColour(0, x, y);
+      if (img->pixel(x, y) != want) {
+        ADD_FAILURE() << "pixel (" << x << ", " << y << ") is " << std::hex << img->pixel(x, y)
+                      << ", expected " << want;
+        ++bad;
+      }
+    }
+  }
+  for (const auto& s : readStats(c.stats())) EXPECT_FALSE(s.degraded);
+
+  // The same renderers against a foveated compositor: each stream is closed as bad input.
+  SingleCompositor f(spec, [](const fs::path&) {
+    return std::vector<std::string>{"--frames",      "1",   "--start-wait-ms", "5000",
+                                    "--deadline-ms", "300", "--renderers",     "0"};
+  });
+  ASSERT_NE(f.ports.listen, 0) << f.process->log();
+  auto r0 = f.renderer(options(0));
+  ASSERT_EQ(f.process->wait(15s), 0) << f.process->log();
+  EXPECT_NE(f.process->log().find("past the viewport"), std::string::npos) << f.process->log();
+  const auto stats = readStats(f.stats());
+  ASSERT_EQ(stats.size(), 1u);
+  EXPECT_TRUE(stats[0].degraded);
+}
+
 TEST(CompositordTest, CommandLine) {
   auto help = runProgram({compositordPath(), "--help"}, 10.0);
   EXPECT_EQ(help.exit_code, 0);
@@ -606,6 +723,9 @@ TEST(CompositordTest, CommandLine) {
   auto unknown = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "7"}, 10.0);
   EXPECT_EQ(unknown.exit_code, 3);
   EXPECT_NE(unknown.err.find("no compositor 7"), std::string::npos) << unknown.err;
+  auto bad_mode = runProgram(
+      {compositordPath(), "--wall", wall_path.string(), "--id", "0", "--mode", "tiled"}, 10.0);
+  EXPECT_EQ(bad_mode.exit_code, 2);
   auto bad_out = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0",
                              "--listen", "127.0.0.1:0", "--out", "nonsense:x"},
                             10.0);

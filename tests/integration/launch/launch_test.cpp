@@ -1,0 +1,442 @@
+// metawall-launch as a real process (issue 6): the whole stack — stated, six renderd, three
+// compositord and a frame-locked handheld — on demo-3x3 with a tiny data set made by
+// metawall-prep, a daemon that never comes up or keeps crashing, Ctrl-C, and `units` checked by
+// systemd-analyze verify. Every daemon picks free loopback ports; nothing is left running.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "compositord_harness.h"
+#include "metawall/scanout/png_io.h"
+#include "metawall/scanout/stitched_wall_sink.h"
+#include "run_program.h"
+#include "temp_dir.h"
+
+namespace metawall::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using nlohmann::json;
+
+const std::string kDemoWall = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto";
+
+bool haveStack() {
+  for (const char* b : {"metawall-stated", "metawall-renderd", "metawall-handheld"}) {
+    if (!fs::exists(binPath(b))) return false;
+  }
+  return true;
+}
+
+#define REQUIRE_STACK()                                                                      \
+  if (!haveStack())                                                                          \
+  GTEST_SKIP() << "metawall-stated, metawall-renderd or metawall-handheld is not built yet " \
+                  "(build/bin)"
+
+// The gaze script: four rows, the gaze walking from the top-left to the bottom-right.
+constexpr double kGaze[4][2] = {{0.2, 0.25}, {0.4, 0.4}, {0.6, 0.6}, {0.8, 0.75}};
+std::string gazeScript() {
+  std::string s = "t_s,gaze_x,gaze_y,x_axis_x,x_axis_y,y_axis_x,y_axis_y,z_axis_x,z_axis_y,zoom\n";
+  for (int i = 0; i < 4; ++i) {
+    s += fmt::format("{:.2f},{},{},1,0,0,1,0.3,0.3,1\n", 0.1 * i, kGaze[i][0], kGaze[i][1]);
+  }
+  return s;
+}
+
+// A tiny data set of the demo wall, made once for the tests of this process.
+class LaunchStackTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    data_ = new TempDir();
+    auto r = runProgram(
+        {binPath("metawall-prep"), "--wall", kDemoWall, "--out", (data_->path() / "data").string(),
+         "--synthetic", "skeleton", "--triangles", "20000", "--quiet"},
+        120);
+    prep_ok_ = r.exit_code == 0;
+    prep_err_ = r.err;
+  }
+  static void TearDownTestSuite() {
+    delete data_;
+    data_ = nullptr;
+  }
+  void SetUp() override { ASSERT_TRUE(prep_ok_) << prep_err_; }
+  static fs::path dataset() { return data_->path() / "data"; }
+
+  static TempDir* data_;
+  static bool prep_ok_;
+  static std::string prep_err_;
+};
+TempDir* LaunchStackTest::data_ = nullptr;
+bool LaunchStackTest::prep_ok_ = false;
+std::string LaunchStackTest::prep_err_;
+
+TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndStats) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
+  const fs::path out = dir.path() / "out";
+  auto r = runProgram(
+      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
+       out.string(), "--gaze", script, "--no-progress", "--ready-timeout", "90"},
+      200);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("4 frames, median frame"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("gaze-to-photon p50"), std::string::npos) << r.out;
+
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  EXPECT_EQ(stats["mode"], "foveated");
+  ASSERT_EQ(stats["frames"].size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    const json& f = stats["frames"][i];
+    SCOPED_TRACE(f.dump());
+    EXPECT_EQ(f["number"], i + 1);
+    // Row i drives frame i + 1 (frame-locked): the gaze in wall pixels of 960 x 720.
+    ASSERT_TRUE(f["gaze_px"].is_array());
+    EXPECT_NEAR(f["gaze_px"][0].get<double>(), kGaze[i][0] * 960, 1.0);
+    EXPECT_NEAR(f["gaze_px"][1].get<double>(), kGaze[i][1] * 720, 1.0);
+    ASSERT_EQ(f["viewports"].size(), 3u);
+    for (int level = 0; level < 3; ++level) {
+      const json& v = f["viewports"][level];
+      EXPECT_EQ(v["level"], level);
+      EXPECT_EQ(v["scale"], level + 1);
+      EXPECT_EQ(v["width"], 320 * (level + 1));
+      EXPECT_EQ(v["height"], 240 * (level + 1));
+    }
+    // Level 0 is centred on the gaze (clamped to the wall).
+    const int x0 = f["viewports"][0]["x"];
+    EXPECT_EQ(x0, std::clamp(static_cast<int>(std::lround(kGaze[i][0] * 960)) - 160, 0, 640));
+    EXPECT_TRUE(f["composite_ms"].is_number());
+    EXPECT_TRUE(f["gaze_to_photon_ms"].is_number());
+    EXPECT_GT(f["gaze_to_photon_ms"].get<double>(), 0.0);
+    EXPECT_TRUE(f["degraded"].is_boolean());
+    if (i > 0) {
+      EXPECT_GT(f["frame_ms"].get<double>(), 0.0);
+    }
+    ASSERT_EQ(f["renderers"].size(), 6u);
+    uint64_t bytes = 0;
+    for (const json& rj : f["renderers"]) {
+      for (const char* k : {"id", "level", "triangles_drawn", "render_ms", "bytes_sent"}) {
+        EXPECT_TRUE(rj.contains(k)) << k;
+      }
+      bytes += rj["bytes_sent"].get<uint64_t>();
+    }
+    EXPECT_GT(bytes, 0u);
+  }
+  const json& s = stats["summary"];
+  for (const char* k : {"frames", "frame_ms_median", "composite_ms_median", "gaze_to_photon_ms_p50",
+                        "gaze_to_photon_ms_p99", "bytes_per_frame", "levels"}) {
+    EXPECT_TRUE(s.contains(k)) << k;
+  }
+  EXPECT_EQ(s["frames"], 4);
+
+  for (uint64_t frame = 1; frame <= 4; ++frame) {
+    auto img = scanout::readPng(scanout::wallFramePath(out, frame));
+    ASSERT_TRUE(img.ok()) << img.error().message();
+    EXPECT_EQ(img->width, 960);
+    EXPECT_EQ(img->height, 720);
+  }
+  EXPECT_FALSE(fs::exists(scanout::wallFramePath(out, 5)));
+  ASSERT_TRUE(fs::exists(out / "wall.mp4"));
+  EXPECT_GT(fs::file_size(out / "wall.mp4"), 0u);
+  if (fs::exists("/usr/bin/ffprobe")) {
+    auto probe = runProgram(
+        {"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+         "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0", (out / "wall.mp4").string()},
+        60);
+    EXPECT_EQ(probe.exit_code, 0) << probe.err;
+    EXPECT_EQ(std::stoi(probe.out), 4) << probe.out;
+  }
+  for (const char* log :
+       {"stated", "renderd-0", "renderd-5", "compositord-0", "compositord-2", "handheld"}) {
+    EXPECT_TRUE(fs::exists(out / "logs" / (std::string(log) + ".log"))) << log;
+  }
+  EXPECT_TRUE(fs::exists(out / "wall.textproto"));
+}
+
+// The command lines of running processes that contain `text` (the daemons of one run name its
+// wall copy), for "nothing is left running".
+std::string processesMentioning(const std::string& text) {
+  std::string found;
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string pid = entry.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in(entry.path() / "cmdline", std::ios::binary);
+    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    if (cmd.find(text) != std::string::npos) found += pid + ": " + cmd + "\n";
+  }
+  return found;
+}
+
+// The baseline: the same renderers each draw their share of the full LOD over the whole wall at
+// s = 1, composited by the same compositors.
+TEST_F(LaunchStackTest, FullresRunHasOneWholeWallViewportPerFrame) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
+  const fs::path out = dir.path() / "out";
+  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
+                       dataset().string(), "--out", out.string(), "--gaze", script, "--frames", "2",
+                       "--mode", "fullres", "--no-progress", "--no-movie"},
+                      200);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  EXPECT_EQ(stats["mode"], "fullres");
+  ASSERT_EQ(stats["frames"].size(), 2u);
+  for (const json& f : stats["frames"]) {
+    EXPECT_EQ(
+        f["viewports"],
+        json::array({json(
+            {{"level", 0}, {"x", 0}, {"y", 0}, {"width", 960}, {"height", 720}, {"scale", 1}})}));
+    ASSERT_EQ(f["renderers"].size(), 6u);
+    for (const json& rj : f["renderers"]) EXPECT_GT(rj["bytes_sent"].get<uint64_t>(), 0u);
+  }
+  EXPECT_TRUE(fs::exists(scanout::wallFramePath(out, 2)));
+  EXPECT_FALSE(fs::exists(out / "wall.mp4"));
+}
+
+TEST_F(LaunchStackTest, SigintStopsEveryDaemonAndExitsNonZero) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const fs::path out = dir.path() / "out";
+  DaemonProcess launch(
+      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
+       out.string(), "--frames", "100000", "--no-progress"},
+      dir.path() / "launch.log");
+  // Wait until frames are presented, then Ctrl-C.
+  const auto stats0 = out / "stats" / "compositor-0.jsonl";
+  ASSERT_TRUE(waitForLines(stats0, 2, 120s)) << launch.log();
+  const auto code = launch.stop(SIGINT, 60s);
+  ASSERT_TRUE(code.has_value()) << "did not stop: " << launch.log();
+  EXPECT_EQ(*code, 130) << launch.log();
+  EXPECT_NE(launch.log().find("stopping every daemon"), std::string::npos) << launch.log();
+  // stats.json says how far it got; every daemon log ends (no daemon survives its launcher).
+  EXPECT_TRUE(fs::exists(out / "stats.json"));
+  EXPECT_EQ(processesMentioning((out / "wall.textproto").string()), "");
+}
+
+// The pid of the running process whose command line (arguments joined by spaces) contains
+// every one of `parts`; 0 when there is none.
+pid_t pidOf(const std::vector<std::string>& parts) {
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string pid = entry.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in(entry.path() / "cmdline", std::ios::binary);
+    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    bool all = !cmd.empty();
+    for (const auto& p : parts) all = all && cmd.find(p) != std::string::npos;
+    if (all) return static_cast<pid_t>(std::stol(pid));
+  }
+  return 0;
+}
+
+TEST_F(LaunchStackTest, KilledRendererIsRestartedAndRejoinsWhileFramesGoOn) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const fs::path out = dir.path() / "out";
+  DaemonProcess launch(
+      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
+       out.string(), "--frames", "300", "--no-progress", "--no-movie"},
+      dir.path() / "launch.log");
+  ASSERT_TRUE(waitForLines(out / "stats" / "compositor-0.jsonl", 5, 120s)) << launch.log();
+  const pid_t victim = pidOf({"metawall-renderd", "--id 2 ", out.string()});
+  ASSERT_GT(victim, 0);
+  ASSERT_EQ(::kill(victim, SIGKILL), 0);
+  const auto code = launch.wait(180s);
+  ASSERT_TRUE(code.has_value()) << launch.log();
+  EXPECT_EQ(*code, 0) << launch.log();
+  EXPECT_NE(launch.log().find("renderd-2 was killed by signal 9"), std::string::npos)
+      << launch.log();
+  EXPECT_NE(launch.log().find("restart 1/3"), std::string::npos) << launch.log();
+  std::ifstream log(out / "logs" / "renderd-2.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("start 2 of renderd-2"), std::string::npos);
+
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  ASSERT_EQ(stats["frames"].size(), 300u);
+  size_t without_2 = 0;
+  for (const json& f : stats["frames"]) {
+    for (const json& m : f["missing_renderers"]) without_2 += m == 2 ? 1 : 0;
+  }
+  EXPECT_GT(without_2, 0u) << "no frame was marked as lacking renderer 2";
+  // It came back: the last frames are whole again.
+  EXPECT_FALSE(stats["frames"].back()["degraded"].get<bool>()) << stats["frames"].back().dump();
+}
+
+// A bin dir of the real programs with one of them replaced by `script`.
+fs::path binDirWith(const TempDir& dir, const std::string& replaced, const std::string& script) {
+  const fs::path bin = dir.path() / "bin";
+  fs::create_directories(bin);
+  for (const char* b :
+       {"metawall-stated", "metawall-renderd", "metawall-compositord", "metawall-handheld"}) {
+    if (b == replaced) {
+      writeFile((bin / b).string(), script);
+      fs::permissions(bin / b, fs::perms::owner_all);
+    } else {
+      fs::create_symlink(binPath(b), bin / b);
+    }
+  }
+  return bin;
+}
+
+TEST_F(LaunchStackTest, NamesTheDaemonThatNeverSaysReadyAndShowsItsLog) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto bin = binDirWith(dir, "metawall-renderd",
+                              "#!/bin/sh\necho \"renderd: GPU wedged ($*)\"\nexec sleep 300\n");
+  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
+                       dataset().string(), "--out", (dir.path() / "out").string(), "--bin-dir",
+                       bin.string(), "--frames", "3", "--ready-timeout", "6", "--no-progress"},
+                      120);
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find("renderd-0 did not say READY=1"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("renderd: GPU wedged"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("compositord-0 did not say READY=1"), std::string::npos) << r.err;
+}
+
+TEST_F(LaunchStackTest, DaemonThatKeepsCrashingIsRestartedThenFailsTheRun) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto bin = binDirWith(dir, "metawall-renderd",
+                              "#!/bin/sh\necho 'renderd: cannot open the partition'\nexit 4\n");
+  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
+                       dataset().string(), "--out", (dir.path() / "out").string(), "--bin-dir",
+                       bin.string(), "--frames", "3", "--ready-timeout", "60", "--no-progress"},
+                      120);
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find("restart 3/3"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("failed for good: it exited with status 4 after 3 restart(s)"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("cannot open the partition"), std::string::npos) << r.err;
+}
+
+TEST(LaunchCliTest, HelpVersionAndBadArguments) {
+  auto help = runProgram({binPath("metawall-launch"), "--help"}, 10);
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.out.find("--dataset"), std::string::npos);
+  EXPECT_NE(help.out.find("units"), std::string::npos);
+  auto version = runProgram({binPath("metawall-launch"), "--version"}, 10);
+  EXPECT_EQ(version.exit_code, 0);
+  EXPECT_NE(version.out.find("metawall-launch"), std::string::npos);
+  EXPECT_EQ(runProgram({binPath("metawall-launch"), "--wall", kDemoWall}, 10).exit_code, 2);
+  EXPECT_EQ(runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", "/x", "--out",
+                        "/tmp/x", "--mode", "tiled"},
+                       10)
+                .exit_code,
+            2);
+  TempDir dir;
+  auto no_data = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
+                             dir.file("none"), "--out", dir.file("out")},
+                            10);
+  EXPECT_EQ(no_data.exit_code, 3);
+  EXPECT_NE(no_data.err.find("no manifest.textproto"), std::string::npos) << no_data.err;
+}
+
+// ---------------------------------------------------------------------------------------------
+// deploy/systemd
+
+// A wall over three hosts with a USB pointer.
+std::string clusterWallText() {
+  std::ifstream in(kDemoWall);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  auto replace = [&](const std::string& from, const std::string& to) {
+    for (size_t p = text.find(from); p != std::string::npos; p = text.find(from, p + to.size())) {
+      text.replace(p, from.size(), to);
+    }
+  };
+  replace("stated { udp: \"127.0.0.1:7700\" query: \"tcp:127.0.0.1:7701\"",
+          "stated { udp: \"10.0.0.1:7700\" query: \"tcp:10.0.0.1:7701\"");
+  replace("host: \"127.0.0.1\"", "host: \"10.0.0.2\"");
+  replace("listen: \"127.0.0.1:", "listen: \"10.0.0.1:");
+  text +=
+      "usb_pointers { vendor_id: 0x046d product_id: 0xc077 kind: RELATIVE_MOUSE device_id: 50 }\n";
+  return text;
+}
+
+TEST(LaunchUnitsTest, GeneratedUnitsPassSystemdAnalyzeVerify) {
+  auto probe = runProgram({"/usr/bin/env", "systemd-analyze", "--version"}, 20);
+  if (probe.exit_code != 0) {
+    GTEST_SKIP() << "systemd-analyze cannot run here: " << probe.err;
+  }
+  for (const char* b : {"metawall-stated", "metawall-renderd", "metawall-compositord"}) {
+    if (!fs::exists(binPath(b))) GTEST_SKIP() << binPath(b) << " is not built yet";
+  }
+  TempDir dir;
+  const auto wall = writeFile(dir.file("cluster.textproto"), clusterWallText());
+  const fs::path bin_dir = fs::path(binPath("metawall-launch")).parent_path();
+  for (const std::string node : {"10.0.0.1", "10.0.0.2"}) {
+    SCOPED_TRACE(node);
+    const fs::path out = dir.path() / node;
+    auto r = runProgram(
+        {binPath("metawall-launch"), "units", "--wall", wall, "--node", node, "--out", out.string(),
+         "--bin-dir", bin_dir.string(), "--config-dir", (out / "metawall").string()},
+        20);
+    ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+    std::vector<std::string> units;
+    if (node == "10.0.0.1") {
+      EXPECT_NE(r.out.find("metawall-stated.service metawall-compositord@0.service "
+                           "metawall-compositord@1.service metawall-compositord@2.service"),
+                std::string::npos)
+          << r.out;
+      EXPECT_TRUE(fs::exists(out / "udev/70-metawall-usb-pointers.rules"));
+      units = {"metawall-stated.service", "metawall-compositord@0.service",
+               "metawall-compositord@2.service"};
+    } else {
+      EXPECT_NE(r.out.find("metawall-renderd@5.service"), std::string::npos) << r.out;
+      EXPECT_FALSE(fs::exists(out / "systemd/metawall-compositord@.service"));
+      units = {"metawall-renderd@0.service", "metawall-renderd@5.service"};
+    }
+    EXPECT_TRUE(fs::exists(out / "metawall/wall.textproto"));
+    std::string cmd = fmt::format(
+        "cd '{}' && SYSTEMD_UNIT_PATH='{}:' systemd-analyze verify "
+        "--man=no metawall.target",
+        (out / "systemd").string(), (out / "systemd").string());
+    for (const auto& u : units) cmd += " " + u;
+    auto v = runProgram({"/bin/sh", "-c", cmd + " 2>&1"}, 60);
+    EXPECT_EQ(v.exit_code, 0) << cmd << "\n" << v.out;
+    // Warnings (an unknown directive, a bad value) do not fail verify: none may name our units.
+    EXPECT_EQ(v.out.find("metawall"), std::string::npos) << cmd << "\n" << v.out;
+  }
+  // The check is real: a broken unit fails it.
+  const fs::path broken = dir.path() / "10.0.0.2" / "systemd" / "metawall-renderd@.service";
+  std::string text;
+  {
+    std::ifstream in(broken);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    text = ss.str();
+  }
+  text.replace(text.find("Type=notify"), 11, "Type=notifyy");
+  writeFile(broken.string(), text);
+  auto v = runProgram({"/bin/sh", "-c",
+                       fmt::format("cd '{}' && systemd-analyze verify --man=no "
+                                   "metawall-renderd@1.service 2>&1",
+                                   broken.parent_path().string())},
+                      60);
+  EXPECT_NE(v.out.find("metawall-renderd@.service"), std::string::npos) << v.out;
+}
+
+}  // namespace
+}  // namespace metawall::testing

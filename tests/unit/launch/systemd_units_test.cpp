@@ -1,0 +1,141 @@
+// A node's systemd units from a wall file (tools/launch systemd_units.h): which instances run on
+// which host, what the environment files say, and the udev rule of the USB pointers.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <map>
+
+#include "metawall/core/wall_file.h"
+#include "metawall/launch/systemd_units.h"
+
+namespace metawall::launch {
+namespace {
+
+// Two render nodes, one display node that also runs stated, one USB pointer (twice listed).
+v1::WallFile clusterWall() {
+  auto w =
+      core::loadWallFile(std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto");
+  EXPECT_TRUE(w.ok()) << w.error().message();
+  for (auto& r : *w->mutable_renderers()) r.set_host(r.id() < 3 ? "render-a" : "render-b");
+  for (auto& c : *w->mutable_compositors()) {
+    c.set_listen(c.id() == 2 ? "render-b:7712" : "display:" + std::to_string(7710 + c.id()));
+  }
+  w->mutable_stated()->set_udp("display:7700");
+  w->mutable_stated()->set_query("tcp:display:7701");
+  for (int i = 0; i < 2; ++i) {
+    auto* p = w->add_usb_pointers();
+    p->set_vendor_id(0x046d);
+    p->set_product_id(0xc077);
+    p->set_device_id(100 + i);
+  }
+  return *w;
+}
+
+std::map<std::string, std::string> byPath(const NodeUnits& u) {
+  std::map<std::string, std::string> m;
+  for (const auto& f : u.files) m[f.path.string()] = f.content;
+  return m;
+}
+
+TEST(SystemdUnitsTest, RenderNodeGetsItsRendererInstancesAndEnvironmentFiles) {
+  UnitOptions o;
+  o.node = "render-a";
+  o.bin_dir = "/opt/metawall/bin";
+  auto u = nodeUnits(clusterWall(), "name: \"x\"", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_FALSE(u->stated);
+  EXPECT_EQ(u->renderers, (std::vector<uint32_t>{0, 1, 2}));
+  EXPECT_TRUE(u->compositors.empty());
+  EXPECT_EQ(u->instances,
+            (std::vector<std::string>{"metawall-renderd@0.service", "metawall-renderd@1.service",
+                                      "metawall-renderd@2.service"}));
+  const auto files = byPath(*u);
+  ASSERT_TRUE(files.contains("systemd/metawall-renderd@.service"));
+  EXPECT_FALSE(files.contains("systemd/metawall-compositord@.service"));
+  EXPECT_FALSE(files.contains("udev/70-metawall-usb-pointers.rules"));
+  const std::string& unit = files.at("systemd/metawall-renderd@.service");
+  EXPECT_NE(
+      unit.find("ExecStart=/opt/metawall/bin/metawall-renderd --wall ${METAWALL_WALL} --id %i"),
+      std::string::npos)
+      << unit;
+  EXPECT_NE(unit.find("EnvironmentFile=/etc/metawall/renderd-%i.env"), std::string::npos);
+  for (const char* key : {"Type=notify", "WatchdogSec=", "Restart=on-failure", "DynamicUser=yes",
+                          "ProtectSystem=strict", "NoNewPrivileges=yes", "PrivateTmp=yes",
+                          "RestrictAddressFamilies=", "ProtectHome=yes"}) {
+    EXPECT_NE(unit.find(key), std::string::npos) << key;
+  }
+  EXPECT_EQ(unit.find('@' + std::string("BIN_DIR@")), std::string::npos);
+  const std::string& env = files.at("metawall/renderd-1.env");
+  EXPECT_NE(env.find("METAWALL_WALL=\"/etc/metawall/wall.textproto\""), std::string::npos) << env;
+  EXPECT_NE(env.find("METAWALL_DATASET=\"/srv/metawall/dataset\""), std::string::npos);
+  EXPECT_NE(env.find("METAWALL_MODE=\"foveated\""), std::string::npos);
+  EXPECT_EQ(files.at("metawall/wall.textproto"), "name: \"x\"");
+  EXPECT_NE(files.at("systemd/metawall.target")
+                .find("Wants=metawall-renderd@0.service metawall-renderd@1.service "
+                      "metawall-renderd@2.service"),
+            std::string::npos);
+}
+
+TEST(SystemdUnitsTest, NodeWithRenderersAndACompositorGetsBoth) {
+  UnitOptions o;
+  o.node = "render-b";
+  o.mode = "fullres";
+  o.compositor_out = "png:/var/lib/metawall/out";
+  auto u = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_EQ(u->renderers, (std::vector<uint32_t>{3, 4, 5}));
+  EXPECT_EQ(u->compositors, (std::vector<uint32_t>{2}));
+  const auto files = byPath(*u);
+  const std::string& env = files.at("metawall/compositord-2.env");
+  EXPECT_NE(env.find("METAWALL_OUT=\"png:/var/lib/metawall/out\""), std::string::npos) << env;
+  EXPECT_NE(env.find("METAWALL_MODE=\"fullres\""), std::string::npos);
+  EXPECT_NE(
+      files.at("systemd/metawall-compositord@.service").find("--id %i --mode ${METAWALL_MODE}"),
+      std::string::npos);
+}
+
+TEST(SystemdUnitsTest, StatedNodeGetsTheUdevRuleForItsPointers) {
+  UnitOptions o;
+  o.node = "display";
+  o.usb_group = "wallusb";
+  auto u = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_TRUE(u->stated);
+  EXPECT_EQ(u->compositors, (std::vector<uint32_t>{0, 1}));
+  EXPECT_EQ(u->instances.front(), "metawall-stated.service");
+  const auto files = byPath(*u);
+  const std::string& rule = files.at("udev/70-metawall-usb-pointers.rules");
+  // One line per distinct VID:PID.
+  EXPECT_EQ(std::count(rule.begin(), rule.end(), '\n') - std::count(rule.begin(), rule.end(), '#'),
+            1)
+      << rule;
+  EXPECT_NE(rule.find("ATTR{idVendor}==\"046d\", ATTR{idProduct}==\"c077\", GROUP=\"wallusb\", "
+                      "MODE=\"0660\""),
+            std::string::npos)
+      << rule;
+  EXPECT_NE(files.at("systemd/metawall-stated.service").find("SupplementaryGroups=wallusb"),
+            std::string::npos);
+  EXPECT_NE(files.at("sysusers.d/metawall.conf").find("g wallusb -"), std::string::npos);
+}
+
+TEST(SystemdUnitsTest, NodeThatRunsNothingIsAnErrorNamingTheHosts) {
+  UnitOptions o;
+  o.node = "elsewhere";
+  auto u = nodeUnits(clusterWall(), "", o);
+  ASSERT_FALSE(u.ok());
+  EXPECT_NE(u.error().message().find("node elsewhere runs no daemon"), std::string::npos);
+  EXPECT_NE(u.error().message().find("display, render-a, render-b"), std::string::npos)
+      << u.error().message();
+  o.node = "display";
+  o.mode = "tiled";
+  EXPECT_FALSE(nodeUnits(clusterWall(), "", o).ok());
+}
+
+TEST(SystemdUnitsTest, WallWithoutPointersHasNoUdevRule) {
+  auto w = clusterWall();
+  w.clear_usb_pointers();
+  EXPECT_EQ(udevRule(w, "g"), "");
+}
+
+}  // namespace
+}  // namespace metawall::launch

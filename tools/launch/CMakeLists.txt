@@ -1,0 +1,30 @@
+# metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units, the
+# supervised run), unit-tested in tests/unit/launch, and the program around it.
+find_package(nlohmann_json 3 REQUIRED)
+
+# The unit templates of deploy/systemd/, embedded so the installed program needs no source tree.
+set(_units ${PROJECT_SOURCE_DIR}/deploy/systemd)
+file(READ ${_units}/metawall-stated.service.in STATED_UNIT)
+file(READ ${_units}/metawall-renderd@.service.in RENDERD_UNIT)
+file(READ ${_units}/metawall-compositord@.service.in COMPOSITORD_UNIT)
+file(READ ${_units}/metawall.target.in TARGET_UNIT)
+file(READ ${_units}/70-metawall-usb-pointers.rules.in UDEV_RULE)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+  ${_units}/metawall-stated.service.in ${_units}/metawall-renderd@.service.in
+  ${_units}/metawall-compositord@.service.in ${_units}/metawall.target.in
+  ${_units}/70-metawall-usb-pointers.rules.in)
+configure_file(unit_templates.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp @ONLY)
+
+add_library(metawall_launch STATIC
+  src/loopback_wall.cpp
+  src/stats_merge.cpp
+  src/systemd_units.cpp
+  src/launcher.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
+target_include_directories(metawall_launch PUBLIC include PRIVATE src)
+target_link_libraries(metawall_launch
+  PUBLIC metawall_core metawall_wall metawall_proto nlohmann_json::nlohmann_json
+  PRIVATE metawall_net metawall_state metawall_scanout fmt::fmt)
+
+add_executable(metawall-launch main.cpp)
+target_link_libraries(metawall-launch PRIVATE metawall_launch fmt::fmt)

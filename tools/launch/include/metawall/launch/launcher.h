@@ -1,0 +1,64 @@
+// metawall-launch's run (DESIGN.md "metawall-launch"): the whole stack on loopback, each daemon
+// its own process, supervised the way systemd would (Type=notify readiness through our own
+// NOTIFY_SOCKET, Restart=on-failure with backoff), then the run's products: stitched wall
+// frames, a movie and stats.json.
+//
+// Order. A copy of the wall file with free loopback ports (loopback_wall.h) goes to every
+// daemon. stated starts first; once it says READY=1 the handheld starts, frame-locked (row i of
+// the script, or orbit frame i, applies from frame i+1), at a rate far above the frame rate, and
+// the launcher waits until stated has accepted one packet per frame of the run, so every frame
+// finds its packet pending whatever the timing (two runs with one script see the same views).
+// Then every renderd and compositord start; the master compositor grants frames once every
+// renderer and compositor is connected. The run ends when every compositor has presented the
+// last frame and exited.
+//
+// Failure. A daemon that exits early is restarted (up to kMaxRestarts times, backoff 0.5 s
+// doubling); one that exits again after that, or one that does not say READY=1 within
+// ready_timeout_s, fails the run: the launcher names it and shows the end of its log. SIGINT and
+// SIGTERM (loop events) end the run too. Either way every daemon gets SIGTERM, then SIGKILL
+// after a grace period, stats.json is written from what was presented, and the exit code is
+// non-zero. Each daemon runs in its own process group (a terminal's Ctrl-C reaches only the
+// launcher, which stops them in order) and gets SIGTERM if the launcher dies (PR_SET_PDEATHSIG).
+//
+// Output (`out_dir`): wall.textproto (the copy), logs/<name>.log (stdout and stderr of
+// stated, renderd-R, compositord-C, handheld), stats/compositor-C.jsonl (one file per start),
+// tiles/ (png: sinks), wall/frame_NNNNN.png, wall.mp4, stats.json (stats_merge.h).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+namespace metawall::launch {
+
+inline constexpr int kMaxRestarts = 3;
+
+struct LaunchOptions {
+  std::filesystem::path wall_path;
+  std::filesystem::path dataset_dir;
+  std::filesystem::path out_dir;
+  uint64_t frames = 0;            // 0: the script's rows, or 120 for the orbit
+  std::string gaze = "orbit";     // "orbit" or a script file (CSV, DESIGN.md)
+  std::string mode = "foveated";  // or "fullres"
+  std::filesystem::path bin_dir;  // where metawall-* are; empty: next to this program
+  double ready_timeout_s = 120;   // per start phase
+  double grace_s = 5;             // SIGTERM to SIGKILL
+  int fps = 30;                   // of wall.mp4
+  // The compositing deadline after a grant (compositord --deadline-ms); 0: the wall file's.
+  uint32_t deadline_ms = 0;
+  bool progress = true;  // the progress bar (on a terminal; a line per 10% otherwise)
+  bool movie = true;
+};
+
+// Exit codes of run().
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailed = 1;         // a daemon failed for good, or an output failed
+inline constexpr int kExitSetup = 3;          // bad wall file, data set, script or binaries
+inline constexpr int kExitInterrupted = 130;  // SIGINT / SIGTERM
+
+// Runs the stack to the end and writes the outputs; prints progress and a summary to stdout
+// and problems to stderr. Returns one of the exit codes above. Main thread only (it owns
+// SIGINT/SIGTERM/SIGCHLD while it runs).
+int run(const LaunchOptions& options);
+
+}  // namespace metawall::launch

@@ -1,0 +1,80 @@
+// stats.json of a launcher run (DESIGN.md "metawall-launch"): every compositor's per-frame stats
+// lines (daemons/compositord/frame_stats_log.h) merged into one record per frame, and a summary.
+// Pure: the caller reads the files.
+//
+// Per frame (field names as DESIGN.md gives them):
+//   number            the frame number
+//   gaze_px           [x, y] wall pixels, from the frame's fragments (null when none came)
+//   viewports         each level's viewport rectangle in wall pixels: from the renderers'
+//                     fragments (origin and scale; size = scale x the tile, or the whole wall in
+//                     fullres), else (no fragment of that level reached any compositor) from the
+//                     pyramid laid out around gaze_px (wall::layoutPyramid)
+//   frame_ms          the master's swap (release_time_us) minus the previous frame's; null for
+//                     the first frame and after a frame the master did not present
+//   composite_ms      the slowest compositor's compositing time
+//   gaze_to_photon_ms the latest compositor's present time minus the moment the frame's gaze
+//                     packet took effect: its arrival at stated, or the frame's grant if that
+//                     came later — a frame-locked packet sent ahead of its frame waits at stated
+//                     until then (null without a device)
+//   packet_to_photon_ms present time minus the packet's arrival at stated, waiting included
+//                     (the compositors' gaze_to_photon_us; equals gaze_to_photon_ms for live input)
+//   degraded          true when any compositor says so (or a compositor's line is missing)
+//   missing_renderers union over compositors
+//   renderers         per renderer that sent anything: id, level, triangles_drawn, render_ms, and
+//                     bytes_sent = its fragment bytes summed over compositors
+//   compositors       how many compositors reported the frame
+// Summary: frames, frames_degraded, frame_ms_median / _mean / _p99 / _cv (standard deviation over
+// mean), fps (1000 / median), composite_ms_median, gaze_to_photon_ms_p50 / _p99 (nearest rank),
+// packet_to_photon_ms_p50 / _p99,
+// render_ms_median (per frame, the slowest renderer), bytes_per_frame (median of the frame's
+// bytes over all renderers), and per level: renderers, triangles_drawn_mean (the level's
+// triangles per frame, mean over frames) and triangles_max_over_mean (max over frames of that
+// total, over its mean: 1.0 is perfectly flat), renderer_balance (max over frames of the busiest
+// renderer of the level over the level's mean per renderer).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "metawall/core/result.h"
+#include "metawall/wall/geometry.h"
+
+namespace metawall::launch {
+
+struct StatsMergeOptions {
+  std::string mode = "foveated";  // "foveated" or "fullres"
+  wall::WallGeometry geometry;
+  std::vector<int> scales;  // the wall's level scales (core::levelScales)
+  uint32_t master = 0;      // the compositor whose swaps time the frames
+};
+
+// What one compositor wrote: its id and its stats lines, in file order.
+struct CompositorStats {
+  uint32_t compositor = 0;
+  std::vector<std::string> lines;
+};
+
+struct MergedStats {
+  nlohmann::json json;           // {"mode":..., "frames":[...], "summary":{...}}
+  size_t skipped_lines = 0;      // lines that were not a stats object (a cut last line)
+  std::vector<uint64_t> frames;  // the frame numbers, ascending
+};
+
+// Merges the compositors' lines. A line that is not valid JSON or lacks "frame" is skipped and
+// counted (a compositor killed mid-write leaves at most a partial last line); a frame that
+// appears twice for one compositor (a restarted compositor) keeps the later line.
+MergedStats mergeStats(const StatsMergeOptions& options, const std::vector<CompositorStats>& input);
+
+// Percentile of `values` by nearest rank (p in (0, 1]); 0 for no values. Sorts a copy.
+double percentile(std::vector<double> values, double p);
+// Median (mean of the middle two for an even count); 0 for no values.
+double median(std::vector<double> values);
+
+// "120 frames, median frame 41.2 ms (24.3 fps), gaze-to-photon p50 63.0 ms / p99 88.1 ms,
+// 2 degraded" from a merged summary.
+std::string summaryLine(const nlohmann::json& summary);
+
+}  // namespace metawall::launch

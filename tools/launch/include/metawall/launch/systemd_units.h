@@ -1,0 +1,65 @@
+// A node's share of a wall as systemd units (issue 6, deploy/systemd): which daemons of the wall
+// file run on a host, their unit instances and per-instance environment files, a udev rule that
+// lets stated open the configured USB pointers and a sysusers.d entry for the group that rule
+// names. The unit templates themselves are deploy/systemd/*.service; this fills them in for an
+// installation (binary directory, paths) so that `systemd-analyze verify` can check the result.
+//
+// Which daemons run on `node`: renderers whose `host` is node; compositors whose `listen` host
+// is node; stated when the host of stated.udp or of stated.query (tcp:HOST:PORT) is node. Node
+// names are compared as written (a wall file that says 10.0.0.5 wants --node 10.0.0.5).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "metawall/core/result.h"
+#include "metawall/v1/wall.pb.h"
+
+namespace metawall::launch {
+
+struct UnitOptions {
+  std::string node;                                  // host name as the wall file writes it
+  std::filesystem::path bin_dir = "/usr/local/bin";  // where metawall-* are installed
+  // Where the wall file, keys and environment files are installed on the node.
+  std::filesystem::path config_dir = "/etc/metawall";
+  // metawall-prep's output: readable by every (dynamic) user, outside any unit's StateDirectory.
+  std::filesystem::path dataset_dir = "/srv/metawall/dataset";
+  std::string mode = "foveated";  // renderd/compositord --mode
+  // Each compositor's --out; "kms" takes the connector and mode from its wall-file entry.
+  std::string compositor_out = "kms";
+  std::string usb_group = "metawall-usb";  // the group the udev rule gives the pointers to
+};
+
+struct GeneratedFile {
+  std::filesystem::path path;  // relative to the output directory
+  std::string content;
+};
+
+struct NodeUnits {
+  bool stated = false;
+  std::vector<uint32_t> renderers;    // ids on this node, ascending
+  std::vector<uint32_t> compositors;  // ids on this node, ascending
+  // Instance names to enable, e.g. "metawall-renderd@3.service".
+  std::vector<std::string> instances;
+  // systemd/ (units and metawall.target), metawall/ (wall file and environment files, for
+  // config_dir), udev/ (rule), sysusers.d/.
+  std::vector<GeneratedFile> files;
+};
+
+// The units of `node`. `wall_text` is the wall file as given, installed as
+// config_dir/wall.textproto. An Error when the node runs nothing, listing the hosts the wall
+// names, or when mode is neither foveated nor fullres.
+core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
+                                  const UnitOptions& options);
+
+// The udev rule for the wall's usb_pointers (empty when it has none): each VID:PID gets group
+// `group`, mode 0660, on the usb device node, so that stated (SupplementaryGroups=group) may open
+// it through libusb; hidraw/input nodes are left to the kernel's drivers.
+std::string udevRule(const v1::WallFile& wall, const std::string& group);
+
+// Writes every file under `dir` (created as needed), each through a temporary name and a rename.
+core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::filesystem::path& dir);
+
+}  // namespace metawall::launch

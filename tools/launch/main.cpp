@@ -1,0 +1,154 @@
+// metawall-launch: the whole stack on one machine (DESIGN.md "metawall-launch"), and the systemd
+// units of one node of a real wall (deploy/systemd).
+//
+//   metawall-launch --wall FILE --dataset DIR --out DIR [--frames N] [--gaze orbit|FILE]
+//                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
+//                   [--deadline-ms N] [--no-movie] [--no-progress]
+//   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
+//                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <fmt/format.h>
+#include <CLI/CLI.hpp>
+
+#include "metawall/core/log.h"
+#include "metawall/core/wall_file.h"
+#include "metawall/launch/launcher.h"
+#include "metawall/launch/systemd_units.h"
+
+namespace {
+
+constexpr int kExitUsage = 2;
+
+int runUnits(const std::string& wall_path, const std::string& out_dir,
+             const metawall::launch::UnitOptions& options) {
+  auto wall = metawall::core::loadWallFile(wall_path);
+  if (!wall) {
+    fmt::print(stderr, "metawall-launch units: {}\n", wall.error().message());
+    return metawall::launch::kExitSetup;
+  }
+  std::ifstream in(wall_path);
+  std::stringstream text;
+  text << in.rdbuf();
+  auto units = metawall::launch::nodeUnits(*wall, text.str(), options);
+  if (!units) {
+    fmt::print(stderr, "metawall-launch units: {}\n", units.error().message());
+    return metawall::launch::kExitSetup;
+  }
+  if (auto s = metawall::launch::writeFiles(units->files, out_dir); !s) {
+    fmt::print(stderr, "metawall-launch units: {}\n", s.error().message());
+    return metawall::launch::kExitFailed;
+  }
+  fmt::print("node {} of wall '{}': {}\n", options.node, wall->name(),
+             fmt::join(units->instances, " "));
+  fmt::print("wrote {}/: systemd/ (units, metawall.target), metawall/ (for {}){}\n", out_dir,
+             options.config_dir.string(), units->stated ? ", udev/, sysusers.d/" : "");
+  bool has_rule = false;
+  for (const auto& f : units->files) has_rule = has_rule || f.path.string().starts_with("udev/");
+  std::string install = fmt::format(
+      "cp {0}/systemd/* /etc/systemd/system/ && mkdir -p {1} && "
+      "cp {0}/metawall/* {1}/",
+      out_dir, options.config_dir.string());
+  if (units->stated) {
+    install += fmt::format(" && cp {}/sysusers.d/* /etc/sysusers.d/ && systemd-sysusers", out_dir);
+  }
+  if (has_rule) {
+    install += fmt::format(
+        " && cp {}/udev/* /etc/udev/rules.d/ && udevadm control --reload && "
+        "udevadm trigger --subsystem-match=usb",
+        out_dir);
+  }
+  install += " && systemctl daemon-reload && systemctl enable --now metawall.target";
+  fmt::print("install: {}\n", install);
+  if (!wall->keys_file().empty()) {
+    fmt::print("keys: copy {} to {}/ as the wall file names it, readable by metawall-stated\n",
+               wall->keys_file(), options.config_dir.string());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  metawall::core::initLogging("metawall-launch");
+  CLI::App app{
+      "metawall-launch: run the whole metawall stack on this machine (stated, every renderd, "
+      "every\n"
+      "compositord and a handheld, each its own process on loopback) and write tiles, stitched\n"
+      "wall frames, a movie and stats.json; or, with `units`, write a node's systemd units."};
+  app.set_version_flag("--version", std::string("metawall-launch ") + METAWALL_VERSION);
+  app.require_subcommand(0, 1);
+
+  metawall::launch::LaunchOptions o;
+  std::string wall, dataset, out, bin_dir;
+  app.add_option("--wall", wall, "wall file (protobuf text format)")->check(CLI::ExistingFile);
+  app.add_option("--dataset", dataset, "data set directory made by metawall-prep");
+  app.add_option("--out", out, "output directory");
+  app.add_option("--frames", o.frames,
+                 "frames to run (default: the script's rows, or 120 of the orbit)");
+  app.add_option("--gaze", o.gaze,
+                 "orbit (the handheld's deterministic orbit) or a gaze script (CSV); either way "
+                 "frame-locked: row i drives frame i+1")
+      ->capture_default_str();
+  app.add_option("--mode", o.mode, "foveated, or fullres (the full-resolution baseline)")
+      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->capture_default_str();
+  app.add_option("--bin-dir", bin_dir, "where metawall-* are (default: next to this program)");
+  app.add_option("--ready-timeout", o.ready_timeout_s,
+                 "seconds each start phase may take before the daemons that did not say READY=1 "
+                 "are named")
+      ->capture_default_str();
+  app.add_option("--fps", o.fps, "frame rate of wall.mp4")->capture_default_str();
+  app.add_option("--deadline-ms", o.deadline_ms,
+                 "compositing deadline after a grant, ms (default: the wall file's "
+                 "frame_deadline_ms); a renderer later than that leaves its frame degraded");
+  bool no_movie = false, no_progress = false;
+  app.add_flag("--no-movie", no_movie, "do not write wall.mp4");
+  app.add_flag("--no-progress", no_progress, "no progress bar");
+
+  auto* units = app.add_subcommand(
+      "units", "write the systemd units, environment files and udev rule of one node");
+  metawall::launch::UnitOptions uo;
+  std::string u_wall, u_out, u_bin, u_cfg, u_data;
+  units->add_option("--wall", u_wall, "wall file")->required()->check(CLI::ExistingFile);
+  units->add_option("--node", uo.node, "this node's host as the wall file writes it")->required();
+  units->add_option("--out", u_out, "output directory")->required();
+  units->add_option("--bin-dir", u_bin, "installed binaries")->default_str("/usr/local/bin");
+  units->add_option("--config-dir", u_cfg, "installed configuration")->default_str("/etc/metawall");
+  units->add_option("--dataset", u_data, "installed data set")
+      ->default_str("/srv/metawall/dataset");
+  units->add_option("--mode", uo.mode, "foveated or fullres")
+      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->capture_default_str();
+  units->add_option("--compositor-out", uo.compositor_out, "every compositor's --out")
+      ->capture_default_str();
+  units->add_option("--usb-group", uo.usb_group, "group of the USB pointers")
+      ->capture_default_str();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kExitUsage;
+  }
+
+  if (units->parsed()) {
+    if (!u_bin.empty()) uo.bin_dir = u_bin;
+    if (!u_cfg.empty()) uo.config_dir = u_cfg;
+    if (!u_data.empty()) uo.dataset_dir = u_data;
+    return runUnits(u_wall, u_out, uo);
+  }
+  if (wall.empty() || dataset.empty() || out.empty()) {
+    fmt::print(stderr, "metawall-launch: --wall, --dataset and --out are required\n{}", app.help());
+    return kExitUsage;
+  }
+  o.wall_path = wall;
+  o.dataset_dir = dataset;
+  o.out_dir = out;
+  o.bin_dir = bin_dir;
+  o.movie = !no_movie;
+  o.progress = !no_progress;
+  return metawall::launch::run(o);
+}

@@ -1,0 +1,332 @@
+#include "metawall/launch/stats_merge.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numeric>
+#include <optional>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "metawall/wall/pyramid.h"
+
+namespace metawall::launch {
+namespace {
+
+using nlohmann::json;
+
+double asDouble(const json& j, const char* key, double fallback = 0) {
+  auto it = j.find(key);
+  return it != j.end() && it->is_number() ? it->get<double>() : fallback;
+}
+
+uint64_t asU64(const json& j, const char* key) {
+  auto it = j.find(key);
+  if (it == j.end() || !it->is_number()) return 0;
+  if (it->is_number_unsigned()) return it->get<uint64_t>();
+  const double v = it->get<double>();
+  return v > 0 ? static_cast<uint64_t>(v) : 0;
+}
+
+double round3(double v) {
+  return std::round(v * 1000.0) / 1000.0;
+}
+
+struct RendererAcc {
+  uint32_t level = 0;
+  uint64_t triangles = 0;
+  double render_ms = 0;
+  uint64_t bytes = 0;
+};
+
+struct ViewportKey {
+  int x, y, scale;
+  auto operator<=>(const ViewportKey&) const = default;
+};
+
+}  // namespace
+
+double percentile(std::vector<double> values, double p) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::ceil(p * static_cast<double>(values.size()));
+  const size_t i = static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size())));
+  return values[i - 1];
+}
+
+double median(std::vector<double> values) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  return n % 2 == 1 ? values[n / 2] : (values[n / 2 - 1] + values[n / 2]) / 2.0;
+}
+
+MergedStats mergeStats(const StatsMergeOptions& options,
+                       const std::vector<CompositorStats>& input) {
+  MergedStats out;
+  // frame -> compositor -> line
+  std::map<uint64_t, std::map<uint32_t, json>> by_frame;
+  for (const auto& c : input) {
+    for (const auto& line : c.lines) {
+      if (line.empty()) continue;
+      json j = json::parse(line, nullptr, /*allow_exceptions=*/false);
+      if (j.is_discarded() || !j.is_object() || asU64(j, "frame") == 0) {
+        ++out.skipped_lines;
+        continue;
+      }
+      const uint64_t frame = asU64(j, "frame");
+      by_frame[frame][c.compositor] = std::move(j);
+    }
+  }
+  const bool fullres = options.mode == "fullres";
+  const int tile_w = options.geometry.tile_width_px, tile_h = options.geometry.tile_height_px;
+  const int wall_w = options.geometry.widthPx(), wall_h = options.geometry.heightPx();
+
+  json frames = json::array();
+  std::vector<double> frame_ms, composite_ms, g2p_ms, p2p_ms, render_ms, bytes_per_frame;
+  // level -> per-frame total triangles, per-frame busiest-renderer balance
+  std::map<uint32_t, std::vector<double>> level_triangles, level_balance;
+  std::map<uint32_t, std::set<uint32_t>> level_renderers;
+  size_t degraded_frames = 0;
+  std::optional<uint64_t> prev_frame, prev_release;
+
+  for (auto& [number, lines] : by_frame) {
+    out.frames.push_back(number);
+    json f = json::object();
+    f["number"] = number;
+
+    // The gaze: the line with the newest arrival time (they agree unless a packet raced).
+    json gaze = nullptr;
+    uint64_t newest_arrival = 0;
+    bool have_gaze = false;
+    for (const auto& [cid, j] : lines) {
+      auto g = j.find("gaze_px");
+      if (g == j.end() || !g->is_array() || g->size() != 2 || !(*g)[0].is_number() ||
+          !(*g)[1].is_number()) {
+        continue;
+      }
+      const uint64_t arrival = asU64(j, "gaze_arrival_time_us");
+      if (!have_gaze || arrival > newest_arrival) {
+        gaze = *g;
+        newest_arrival = arrival;
+        have_gaze = true;
+      }
+    }
+    f["gaze_px"] = gaze;
+
+    // Renderers and their viewports.
+    std::map<uint32_t, RendererAcc> renderers;
+    std::map<uint32_t, std::set<ViewportKey>> viewports;  // level -> placements seen
+    std::set<uint32_t> missing;
+    bool degraded = false;
+    double comp_ms = 0;
+    std::optional<double> g2p, p2p;
+    for (const auto& [cid, j] : lines) {
+      degraded = degraded || j.value("degraded", false);
+      comp_ms = std::max(comp_ms, asDouble(j, "composite_ms"));
+      if (auto m = j.find("missing_renderers"); m != j.end() && m->is_array()) {
+        for (const auto& r : *m) {
+          if (r.is_number_unsigned()) missing.insert(r.get<uint32_t>());
+        }
+      }
+      if (auto it = j.find("gaze_to_photon_us"); it != j.end() && it->is_number()) {
+        const double ms = it->get<double>() / 1000.0;
+        p2p = p2p ? std::max(*p2p, ms) : ms;
+        // A frame-locked packet waits at stated until its frame is granted: from then on.
+        const uint64_t present = asU64(j, "present_time_us");
+        const uint64_t from = std::max(asU64(j, "gaze_arrival_time_us"), asU64(j, "grant_time_us"));
+        if (present > 0 && from > 0) {
+          const double eff = (static_cast<double>(present) - static_cast<double>(from)) / 1000.0;
+          g2p = g2p ? std::max(*g2p, eff) : eff;
+        }
+      }
+      auto rs = j.find("renderers");
+      if (rs == j.end() || !rs->is_array()) continue;
+      for (const auto& r : *rs) {
+        if (!r.is_object()) continue;
+        const auto id = static_cast<uint32_t>(asU64(r, "id"));
+        auto& acc = renderers[id];
+        acc.level = static_cast<uint32_t>(asU64(r, "level"));
+        acc.triangles = std::max(acc.triangles, asU64(r, "triangles_drawn"));
+        acc.render_ms = std::max(acc.render_ms, asDouble(r, "render_us") / 1000.0);
+        acc.bytes += asU64(r, "bytes");
+        if (r.contains("scale")) {
+          viewports[acc.level].insert({static_cast<int>(asDouble(r, "viewport_x")),
+                                       static_cast<int>(asDouble(r, "viewport_y")),
+                                       static_cast<int>(asDouble(r, "scale", 1))});
+        }
+      }
+    }
+    // A compositor that did not report the frame (it was away) leaves its tiles out of it.
+    if (lines.size() < input.size()) degraded = true;
+
+    json vps = json::array();
+    if (fullres) {
+      vps.push_back(
+          {{"level", 0}, {"x", 0}, {"y", 0}, {"width", wall_w}, {"height", wall_h}, {"scale", 1}});
+    } else {
+      std::vector<wall::Viewport> planned;
+      if (have_gaze && !options.scales.empty() && wall_w > 0 && wall_h > 0) {
+        planned =
+            wall::layoutPyramid(options.geometry, options.scales, gaze[0].get<double>() / wall_w,
+                                gaze[1].get<double>() / wall_h);
+      }
+      const size_t levels = std::max(options.scales.size(),
+                                     viewports.empty() ? size_t{0} : viewports.rbegin()->first + 1);
+      for (size_t level = 0; level < levels; ++level) {
+        auto it = viewports.find(static_cast<uint32_t>(level));
+        if (it != viewports.end() && !it->second.empty()) {
+          const auto& v = *it->second.begin();
+          vps.push_back({{"level", level},
+                         {"x", v.x},
+                         {"y", v.y},
+                         {"width", v.scale * tile_w},
+                         {"height", v.scale * tile_h},
+                         {"scale", v.scale}});
+        } else if (level < planned.size()) {
+          const auto& v = planned[level];
+          vps.push_back({{"level", level},
+                         {"x", v.rect.x},
+                         {"y", v.rect.y},
+                         {"width", v.rect.width},
+                         {"height", v.rect.height},
+                         {"scale", v.scale}});
+        }
+      }
+    }
+    f["viewports"] = std::move(vps);
+
+    // Frame time from the master's consecutive swaps.
+    json fms = nullptr;
+    auto master = lines.find(options.master);
+    std::optional<uint64_t> release;
+    if (master != lines.end()) release = asU64(master->second, "release_time_us");
+    if (release && prev_release && prev_frame && *prev_frame + 1 == number &&
+        *release > *prev_release) {
+      const double ms = static_cast<double>(*release - *prev_release) / 1000.0;
+      fms = round3(ms);
+      frame_ms.push_back(ms);
+    }
+    prev_frame = number;
+    prev_release = release;
+    f["frame_ms"] = fms;
+    f["composite_ms"] = round3(comp_ms);
+    composite_ms.push_back(comp_ms);
+    if (g2p) {
+      f["gaze_to_photon_ms"] = round3(*g2p);
+      g2p_ms.push_back(*g2p);
+    } else {
+      f["gaze_to_photon_ms"] = nullptr;
+    }
+    if (p2p) {
+      f["packet_to_photon_ms"] = round3(*p2p);
+      p2p_ms.push_back(*p2p);
+    } else {
+      f["packet_to_photon_ms"] = nullptr;
+    }
+    f["degraded"] = degraded;
+    if (degraded) ++degraded_frames;
+    f["missing_renderers"] = missing;
+    f["compositors"] = lines.size();
+
+    json rj = json::array();
+    uint64_t frame_bytes = 0;
+    double slowest = 0;
+    std::map<uint32_t, std::vector<double>> tri_by_level;
+    for (const auto& [id, acc] : renderers) {
+      rj.push_back({{"id", id},
+                    {"level", acc.level},
+                    {"triangles_drawn", acc.triangles},
+                    {"render_ms", round3(acc.render_ms)},
+                    {"bytes_sent", acc.bytes}});
+      frame_bytes += acc.bytes;
+      slowest = std::max(slowest, acc.render_ms);
+      tri_by_level[acc.level].push_back(static_cast<double>(acc.triangles));
+      level_renderers[acc.level].insert(id);
+    }
+    f["renderers"] = std::move(rj);
+    if (!renderers.empty()) {
+      bytes_per_frame.push_back(static_cast<double>(frame_bytes));
+      render_ms.push_back(slowest);
+    }
+    for (const auto& [level, tris] : tri_by_level) {
+      const double total = std::accumulate(tris.begin(), tris.end(), 0.0);
+      level_triangles[level].push_back(total);
+      const double mean = total / static_cast<double>(tris.size());
+      const double busiest = *std::max_element(tris.begin(), tris.end());
+      level_balance[level].push_back(mean > 0 ? busiest / mean : 1.0);
+    }
+    frames.push_back(std::move(f));
+  }
+
+  json summary = json::object();
+  summary["frames"] = by_frame.size();
+  summary["frames_degraded"] = degraded_frames;
+  const double fmed = median(frame_ms);
+  summary["frame_ms_median"] = round3(fmed);
+  double mean = 0, cv = 0;
+  if (!frame_ms.empty()) {
+    mean = std::accumulate(frame_ms.begin(), frame_ms.end(), 0.0) /
+           static_cast<double>(frame_ms.size());
+    double var = 0;
+    for (double v : frame_ms) var += (v - mean) * (v - mean);
+    var /= static_cast<double>(frame_ms.size());
+    cv = mean > 0 ? std::sqrt(var) / mean : 0;
+  }
+  summary["frame_ms_mean"] = round3(mean);
+  summary["frame_ms_p99"] = round3(percentile(frame_ms, 0.99));
+  summary["frame_ms_cv"] = std::round(cv * 10000.0) / 10000.0;
+  summary["fps"] = fmed > 0 ? round3(1000.0 / fmed) : 0.0;
+  summary["composite_ms_median"] = round3(median(composite_ms));
+  if (g2p_ms.empty()) {
+    summary["gaze_to_photon_ms_p50"] = nullptr;
+    summary["gaze_to_photon_ms_p99"] = nullptr;
+  } else {
+    summary["gaze_to_photon_ms_p50"] = round3(percentile(g2p_ms, 0.5));
+    summary["gaze_to_photon_ms_p99"] = round3(percentile(g2p_ms, 0.99));
+  }
+  if (p2p_ms.empty()) {
+    summary["packet_to_photon_ms_p50"] = nullptr;
+    summary["packet_to_photon_ms_p99"] = nullptr;
+  } else {
+    summary["packet_to_photon_ms_p50"] = round3(percentile(p2p_ms, 0.5));
+    summary["packet_to_photon_ms_p99"] = round3(percentile(p2p_ms, 0.99));
+  }
+  summary["render_ms_median"] = round3(median(render_ms));
+  summary["bytes_per_frame"] = static_cast<uint64_t>(median(bytes_per_frame));
+  json levels = json::array();
+  for (const auto& [level, totals] : level_triangles) {
+    const double m =
+        std::accumulate(totals.begin(), totals.end(), 0.0) / static_cast<double>(totals.size());
+    const double mx = *std::max_element(totals.begin(), totals.end());
+    const auto& bal = level_balance[level];
+    levels.push_back({{"level", level},
+                      {"renderers", level_renderers[level].size()},
+                      {"triangles_drawn_mean", std::round(m)},
+                      {"triangles_max_over_mean", m > 0 ? round3(mx / m) : 1.0},
+                      {"renderer_balance", round3(*std::max_element(bal.begin(), bal.end()))}});
+  }
+  summary["levels"] = std::move(levels);
+
+  out.json = json::object();
+  out.json["mode"] = options.mode;
+  out.json["frames"] = std::move(frames);
+  out.json["summary"] = std::move(summary);
+  return out;
+}
+
+std::string summaryLine(const nlohmann::json& s) {
+  auto num = [&](const char* key) {
+    return s.contains(key) && s[key].is_number() ? s[key].get<double>() : 0.0;
+  };
+  std::string g2p = s.contains("gaze_to_photon_ms_p50") && s["gaze_to_photon_ms_p50"].is_number()
+                        ? fmt::format("gaze-to-photon p50 {:.1f} ms / p99 {:.1f} ms",
+                                      num("gaze_to_photon_ms_p50"), num("gaze_to_photon_ms_p99"))
+                        : std::string("gaze-to-photon n/a (no device)");
+  return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded",
+                     s.value("frames", 0), num("frame_ms_median"), num("fps"), g2p,
+                     s.value("frames_degraded", 0));
+}
+
+}  // namespace metawall::launch

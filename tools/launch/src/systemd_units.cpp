@@ -1,0 +1,176 @@
+#include "metawall/launch/systemd_units.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "metawall/core/wall_file.h"
+#include "unit_templates.h"
+
+namespace metawall::launch {
+namespace {
+
+std::string replaceAll(std::string text, std::string_view from, std::string_view to) {
+  for (size_t pos = text.find(from); pos != std::string::npos;
+       pos = text.find(from, pos + to.size())) {
+    text.replace(pos, from.size(), to);
+  }
+  return text;
+}
+
+// The host of "HOST:PORT", "tcp:HOST:PORT" or "[v6]:PORT"; empty for unix: or bad text.
+std::string hostOf(std::string_view address) {
+  if (address.starts_with("unix:")) return {};
+  if (address.starts_with("tcp:")) address.remove_prefix(4);
+  auto hp = core::parseHostPort(address);
+  return hp ? hp->host : std::string();
+}
+
+// An environment file line: systemd's EnvironmentFile= takes KEY=VALUE, quotes allowed.
+std::string envLine(std::string_view key, std::string_view value) {
+  std::string quoted;
+  for (char c : value) {
+    if (c == '"' || c == '\\') quoted += '\\';
+    quoted += c;
+  }
+  return fmt::format("{}=\"{}\"\n", key, quoted);
+}
+
+}  // namespace
+
+std::string udevRule(const v1::WallFile& wall, const std::string& group) {
+  if (wall.usb_pointers_size() == 0) return {};
+  std::set<std::pair<uint32_t, uint32_t>> seen;
+  std::string rules;
+  for (const auto& p : wall.usb_pointers()) {
+    if (!seen.insert({p.vendor_id(), p.product_id()}).second) continue;
+    rules += fmt::format(
+        "SUBSYSTEM==\"usb\", ENV{{DEVTYPE}}==\"usb_device\", ATTR{{idVendor}}==\"{:04x}\", "
+        "ATTR{{idProduct}}==\"{:04x}\", GROUP=\"{}\", MODE=\"0660\"\n",
+        p.vendor_id(), p.product_id(), group);
+  }
+  std::string text = replaceAll(kUdevRuleTemplate, "@WALL@", wall.name());
+  text = replaceAll(text, "@USB_GROUP@", group);
+  return replaceAll(text, "@RULES@\n", rules);
+}
+
+core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
+                                  const UnitOptions& o) {
+  if (o.mode != "foveated" && o.mode != "fullres") {
+    return core::Error(fmt::format("--mode {}: must be foveated or fullres", o.mode));
+  }
+  if (o.node.empty()) return core::Error("--node: a host name is required");
+  NodeUnits u;
+  std::set<std::string> hosts;
+  for (const auto& r : wall.renderers()) {
+    const std::string host = r.host().empty() ? "127.0.0.1" : r.host();
+    hosts.insert(host);
+    if (host == o.node) u.renderers.push_back(r.id());
+  }
+  for (const auto& c : wall.compositors()) {
+    const std::string host = hostOf(c.listen());
+    hosts.insert(host);
+    if (host == o.node) u.compositors.push_back(c.id());
+  }
+  const std::string udp_host = hostOf(wall.stated().udp());
+  const std::string query_host = hostOf(wall.stated().query());
+  if (!udp_host.empty()) hosts.insert(udp_host);
+  if (!query_host.empty()) hosts.insert(query_host);
+  u.stated = udp_host == o.node || query_host == o.node;
+  std::sort(u.renderers.begin(), u.renderers.end());
+  std::sort(u.compositors.begin(), u.compositors.end());
+  if (!u.stated && u.renderers.empty() && u.compositors.empty()) {
+    hosts.erase("");
+    return core::Error(fmt::format("node {} runs no daemon of wall '{}' (its hosts: {})", o.node,
+                                   wall.name(), fmt::join(hosts, ", ")));
+  }
+
+  const std::string bin = o.bin_dir.string();
+  const std::string cfg = o.config_dir.string();
+  const std::string wall_path = (o.config_dir / "wall.textproto").string();
+  auto fill = [&](std::string text) {
+    text = replaceAll(std::move(text), "@BIN_DIR@", bin);
+    text = replaceAll(std::move(text), "@CONFIG_DIR@", cfg);
+    return replaceAll(std::move(text), "@USB_GROUP@", o.usb_group);
+  };
+  auto header = [&](std::string_view what) {
+    return fmt::format("# {} on node {} of wall '{}' (written by metawall-launch units)\n", what,
+                       o.node, wall.name());
+  };
+
+  u.files.push_back({"metawall/wall.textproto", wall_text});
+  if (u.stated) {
+    u.instances.push_back("metawall-stated.service");
+    u.files.push_back({"systemd/metawall-stated.service", fill(kStatedUnitTemplate)});
+    u.files.push_back({"metawall/stated.env", header("metawall-stated") +
+                                                  envLine("METAWALL_WALL", wall_path) +
+                                                  envLine("METAWALL_ARGS", "")});
+    const std::string rule = udevRule(wall, o.usb_group);
+    if (!rule.empty()) u.files.push_back({"udev/70-metawall-usb-pointers.rules", rule});
+    u.files.push_back({"sysusers.d/metawall.conf",
+                       fmt::format("# The group of metawall's USB pointers (udev rule, "
+                                   "metawall-stated's SupplementaryGroups=)\ng {} -\n",
+                                   o.usb_group)});
+  }
+  if (!u.renderers.empty()) {
+    u.files.push_back({"systemd/metawall-renderd@.service", fill(kRenderdUnitTemplate)});
+  }
+  for (uint32_t id : u.renderers) {
+    u.instances.push_back(fmt::format("metawall-renderd@{}.service", id));
+    u.files.push_back({fmt::format("metawall/renderd-{}.env", id),
+                       header(fmt::format("metawall-renderd {}", id)) +
+                           envLine("METAWALL_WALL", wall_path) +
+                           envLine("METAWALL_DATASET", o.dataset_dir.string()) +
+                           envLine("METAWALL_MODE", o.mode) + envLine("METAWALL_ARGS", "")});
+  }
+  if (!u.compositors.empty()) {
+    u.files.push_back({"systemd/metawall-compositord@.service", fill(kCompositordUnitTemplate)});
+  }
+  for (uint32_t id : u.compositors) {
+    u.instances.push_back(fmt::format("metawall-compositord@{}.service", id));
+    u.files.push_back({fmt::format("metawall/compositord-{}.env", id),
+                       header(fmt::format("metawall-compositord {}", id)) +
+                           envLine("METAWALL_WALL", wall_path) + envLine("METAWALL_MODE", o.mode) +
+                           envLine("METAWALL_OUT", o.compositor_out) +
+                           envLine("METAWALL_ARGS", "")});
+  }
+  std::string target = replaceAll(kTargetTemplate, "@NODE@", o.node);
+  target = replaceAll(std::move(target), "@INSTANCES_COMMENT@",
+                      fmt::format("{} unit(s)", u.instances.size()));
+  target =
+      replaceAll(std::move(target), "@INSTANCES@", fmt::format("{}", fmt::join(u.instances, " ")));
+  u.files.push_back({"systemd/metawall.target", target});
+  return u;
+}
+
+core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::filesystem::path& dir) {
+  for (const auto& f : files) {
+    const auto path = dir / f.path;
+    std::error_code ec;
+    std::filesystem::create_directories(path.parent_path(), ec);
+    if (ec) return core::Error(fmt::format("{}: {}", path.parent_path().string(), ec.message()));
+    const std::string tmp = fmt::format("{}.tmp-{}", path.string(), getpid());
+    {
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      out << f.content;
+      out.close();
+      if (!out) {
+        std::remove(tmp.c_str());
+        return core::Error(fmt::format("{}: cannot write", tmp));
+      }
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+      std::remove(tmp.c_str());
+      return core::Error(fmt::format("{}: {}", path.string(), std::strerror(errno)));
+    }
+  }
+  return {};
+}
+
+}  // namespace metawall::launch
