@@ -4,6 +4,8 @@
 # latching a new frame of all 1,000 devices) timed under that load. Goals on a 2-core machine:
 # >= 200,000 signed packets/s accepted, every device's newest state in the snapshot, query p99
 # <= 200 us. Baselines in the same run: the same load unsigned, and the queries without load.
+# A third run paces the handhelds to 200,000 signed packets/s (METAWALL_BENCH_STATED_RATE): the
+# query latency at the load the goal names, with the cores not saturated by the sender.
 #   tests/bench/stated.sh [BUILD_DIR]   (METAWALL_BENCH_STATED_SECONDS overrides the 5 s per run)
 set -euo pipefail
 build=${1:-build}
@@ -31,7 +33,7 @@ WALL
 run() {
   local mode=$1; shift
   local keys=()
-  [ "$mode" = signed ] && keys=(--keys "$tmp/keys.txt")
+  if [ "$mode" = signed ] || [ "$mode" = paced ]; then keys=(--keys "$tmp/keys.txt"); fi
   rm -f "$tmp/ports"
   # The bench sends from 8 sockets at up to 200k+ packets/s in all: lift the per-source limit.
   METAWALL_LOG=error "$build/bin/metawall-stated" --wall "$tmp/wall.textproto" "${keys[@]}" \
@@ -47,14 +49,16 @@ run() {
 }
 
 echo "== stated: 1,000 handhelds on loopback, ${seconds} s per run =="
+rate=${METAWALL_BENCH_STATED_RATE:-200000}
 run signed
 run unsigned
+run paced --rate "$rate"
 run no-load --no-load
 python3 - "$out" <<'PY'
 import sys
 def read(name):
     return dict(l.split(": ", 1) for l in open(f"{sys.argv[1]}/{name}.txt").read().splitlines() if ": " in l)
-s, u, n = read("signed"), read("unsigned"), read("no-load")
+s, u, p, n = read("signed"), read("unsigned"), read("paced"), read("no-load")
 acc, uacc = float(s["accepted_per_s"]), float(u["accepted_per_s"])
 print(f"stated signed: {acc:,.0f} packets/s accepted (goal >= 200,000: {acc/200000:.2f} of it), "
       f"{acc/uacc:.2f} of the unsigned rate ({uacc:,.0f}/s); sent {float(s['sent_per_s']):,.0f}/s, "
@@ -66,5 +70,10 @@ print(f"stated snapshot query under load: p50 {p50:.0f} us, p99 {p99:.0f} us (go
       f"{p99/200:.2f} of it); without load p50 {float(n['query_p50_us']):.0f} us, p99 {np99:.0f} us "
       f"(under load / no load: {p99/np99:.1f}x); {s['queries']} queries, each latching "
       f"{s['snapshot_bytes']} bytes of 1,000 devices; round trip to the response's last byte")
+pp50, pp99 = float(p["query_p50_us"]), float(p["query_p99_us"])
+print(f"stated snapshot query at {float(p['accepted_per_s']):,.0f} signed packets/s accepted "
+      f"(handhelds paced to {float(p['sent_per_s']):,.0f}/s, {p['newest_state_ok']} newest states, "
+      f"drops:{p['dropped']}): p50 {pp50:.0f} us, p99 {pp99:.0f} us (goal <= 200 us: {pp99/200:.2f} of it; "
+      f"{pp99/np99:.1f}x the no-load p99)")
 print(f"stated snapshot parse on the client (protobuf, arena): p50 {float(s['client_parse_p50_us']):.0f} us per snapshot")
 PY

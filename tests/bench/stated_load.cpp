@@ -7,7 +7,9 @@
 //
 //   metawall_stated_load --write-keys FILE --devices N        writes a keys file and exits
 //   metawall_stated_load --udp HOST:PORT --query ADDR [--keys FILE] [--devices N] [--seconds S]
-//                        [--sockets K] [--batch B] [--no-load]
+//                        [--sockets K] [--batch B] [--no-load] [--rate PPS]
+// --rate paces the handhelds to PPS packets/s in all (the load a wall is sized for), so that the
+// query latency is measured under that load rather than with every core saturated.
 // Prints "key: value" lines.
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -49,6 +51,7 @@ struct Args {
   bool no_load = false;
   int threads = 1;
   int nice = 0;
+  double rate = 0;  // packets/s over all senders; 0 = as fast as they can
 };
 
 bool parse(int argc, char** argv, Args& a) {
@@ -75,6 +78,8 @@ bool parse(int argc, char** argv, Args& a) {
       a.no_load = true;
     else if (k == "--threads")
       a.threads = std::clamp(std::stoi(value()), 1, 16);
+    else if (k == "--rate")
+      a.rate = std::max(0.0, std::stod(value()));
     else if (k == "--nice")
       a.nice = std::clamp(std::stoi(value()), 0, 19);
     else {
@@ -234,7 +239,14 @@ int main(int argc, char** argv) {
     size_t next_device = t;
     size_t next_socket = t % fds.size();
     uint64_t my_sent = 0, my_errors = 0;
+    const double my_rate = args.rate / static_cast<double>(threads);
+    const auto started = Clock::now();
     while (running.load(std::memory_order_relaxed)) {
+      if (my_rate > 0) {
+        const auto due = started + std::chrono::duration_cast<Clock::duration>(
+                                       std::chrono::duration<double>(my_sent / my_rate));
+        if (due > Clock::now()) std::this_thread::sleep_until(due);
+      }
       for (size_t i = 0; i < batch; ++i) {
         seal(devices[next_device], bufs[i]);
         next_device += threads;
