@@ -8,6 +8,7 @@ add_library(metawall_pixels STATIC
   src/composite_kernels_x86.cpp
   src/compositor.cpp
   src/frame_pacing.cpp
+  src/image_compare.cpp
 )
 target_include_directories(metawall_pixels PUBLIC include)
 target_link_libraries(metawall_pixels PUBLIC metawall_core metawall_wall metawall_proto

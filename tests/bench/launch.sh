@@ -1,0 +1,140 @@
+#!/usr/bin/env bash
+# make bench, launch part (issue 6 item 6): end-to-end figures of the whole stack on paper-3x3
+# (3x3 tiles of 1024x768, 10 renderers 7/2/1, 9 compositors) with a synthetic skeleton of the
+# Visible Human's size (9,124,090 triangles), one run of each mode through metawall-launch:
+#   (a) frame time, foveated against the --mode fullres baseline (goal: foveated >= 6x faster)
+#   (b) flatness over the orbit: CV of frame time (goal <= 5%), per level max/mean triangles
+#       drawn (goal <= 1.05)
+#   (c) gaze-to-photon latency p50 / p99 (packet's arrival at stated to its frame's swap)
+#   (d) bytes per frame renderers -> compositors, against the baseline
+# The orbit is 720 frames; on a slow machine (2 cores, llvmpipe) the foveated run is cut to as
+# many orbit frames as fit METAWALL_BENCH_BUDGET_S seconds (default 480), measured by a short
+# probe run first, and says so; the baseline runs METAWALL_BENCH_BASELINE_FRAMES frames (default
+# 40) of the same orbit.
+#   tests/bench/launch.sh [BUILD_DIR]
+#   env: METAWALL_BENCH_TRIANGLES (9124090), METAWALL_BENCH_FRAMES (auto), _BASELINE_FRAMES,
+#        _BUDGET_S, METAWALL_BENCH_KEEP=1 (keep out/bench/launch/ and reuse its data set)
+set -euo pipefail
+build=${1:-build}
+bin="$build/bin"
+wall=deploy/walls/paper-3x3.textproto
+out=out/bench/launch
+tri=${METAWALL_BENCH_TRIANGLES:-9124090}
+budget=${METAWALL_BENCH_BUDGET_S:-480}
+baseline_frames=${METAWALL_BENCH_BASELINE_FRAMES:-40}
+mkdir -p "$out"
+echo "== the whole stack end to end: paper-3x3, synthetic skeleton of $tri triangles =="
+
+data="$out/data"
+stamp="$data/.bench-stamp"
+want="$tri $(sha256sum "$wall" | cut -c1-16)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  t0=$(date +%s)
+  "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic skeleton \
+    --triangles "$tri" --quiet
+  echo "$want" >"$stamp"
+  echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
+fi
+
+launch() {  # launch NAME MODE FRAMES
+  local t0 t1
+  t0=$(date +%s.%N)
+  "$bin/metawall-launch" --wall "$wall" --dataset "$data" --out "$out/$1" --mode "$2" \
+    --frames "$3" --gaze orbit --no-progress --no-movie --deadline-ms 120000 \
+    --ready-timeout 300 >"$out/$1.log" 2>&1 || {
+    echo "metawall-launch ($1) failed; the end of $out/$1.log:"
+    tail -20 "$out/$1.log"
+    exit 1
+  }
+  t1=$(date +%s.%N)
+  python3 -c "print(f'{\"$1\":>9}: {$3} frames in {$t1 - $t0:.0f} s ($(tail -1 "$out/$1.log" | sed 's/metawall-launch: //'))')"
+}
+
+frames=${METAWALL_BENCH_FRAMES:-auto}
+if [ "$frames" = auto ]; then
+  launch probe foveated 12
+  frames=$(python3 - "$out/probe/stats.json" "$budget" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+# Skip the first frames (start-up); the median of the rest, with a margin of 30%.
+ms = [f["frame_ms"] for f in s["frames"][4:] if f.get("frame_ms")]
+ms.sort()
+med = ms[len(ms) // 2] if ms else 1000.0
+print(max(30, min(720, int(float(sys.argv[2]) * 1000 / (1.3 * med)))))
+PY
+)
+  if [ "$frames" -lt 720 ]; then
+    echo "the probe's frames take too long for the whole 720-frame orbit in ${budget} s here:" \
+      "the foveated run covers its first $frames frames (METAWALL_BENCH_FRAMES=720 for all)"
+  fi
+fi
+[ "$baseline_frames" -gt "$frames" ] && baseline_frames=$frames
+launch fullres fullres "$baseline_frames"
+launch foveated foveated "$frames"
+
+python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" <<'PY'
+import json, statistics, sys
+fov = json.load(open(sys.argv[1]))
+full = json.load(open(sys.argv[2]))
+warm = 5  # frames at the start that include loading and the pipeline filling
+
+def frame_ms(s, first=0, last=None):
+    return [f["frame_ms"] for f in s["frames"][first:last] if f.get("frame_ms") is not None]
+
+def median(v):
+    return statistics.median(v) if v else float("nan")
+
+def cv(v):
+    return statistics.pstdev(v) / statistics.mean(v) if len(v) > 1 else float("nan")
+
+def pct(v, p):
+    v = sorted(v)
+    return v[max(0, min(len(v) - 1, int(-(-p * len(v) // 1)) - 1))] if v else float("nan")
+
+nf, nb = len(fov["frames"]), len(full["frames"])
+print(f"foveated: {nf} frames of the orbit; fullres baseline: {nb} frames of the same orbit; "
+      f"degraded {fov['summary']['frames_degraded']} / {full['summary']['frames_degraded']}")
+
+# (a) frame time
+fm, bm = median(frame_ms(fov, warm)), median(frame_ms(full, warm))
+fm_same = median(frame_ms(fov, warm, nb))
+print(f"(a) frame time: foveated median {fm:.1f} ms, fullres median {bm:.1f} ms: "
+      f"foveated {bm / fm:.2f}x faster (goal >= 6x: {bm / fm / 6:.2f} of it); "
+      f"over the baseline's frames only: {bm / fm_same:.2f}x")
+
+# (b) flatness
+all_ms = frame_ms(fov)
+steady = frame_ms(fov, warm)
+print(f"(b) flatness: CV of frame time {100 * cv(steady):.1f}% after the first {warm} frames, "
+      f"{100 * cv(all_ms):.1f}% over all (goal <= 5%: {cv(steady) / 0.05:.2f} of it)")
+for lv in fov["summary"]["levels"]:
+    tot = {}
+    for f in fov["frames"][warm:]:
+        s = sum(r["triangles_drawn"] for r in f["renderers"] if r["level"] == lv["level"])
+        tot[f["number"]] = s
+    vals = list(tot.values())
+    mean = statistics.mean(vals) if vals else 0
+    mom = max(vals) / mean if mean > 0 else float("nan")
+    print(f"    level {lv['level']} ({lv['renderers']} renderers): triangles drawn per frame mean "
+          f"{mean:,.0f}, max/mean {mom:.3f} (goal <= 1.05: {mom / 1.05:.2f} of it), busiest "
+          f"renderer over the level's mean {lv['renderer_balance']:.3f}")
+
+# (c) latency
+def lat(s, key="gaze_to_photon_ms"):
+    return [f[key] for f in s["frames"][warm:] if f.get(key) is not None]
+g = lat(fov)
+gb = lat(full)
+print(f"(c) gaze-to-photon (packet's effect at stated to its frame's swap): foveated p50 "
+      f"{pct(g, 0.5):.0f} ms, p99 {pct(g, 0.99):.0f} ms; fullres p50 {pct(gb, 0.5):.0f} ms, "
+      f"p99 {pct(gb, 0.99):.0f} ms (foveated p50 {pct(gb, 0.5) / pct(g, 0.5):.2f}x lower)")
+
+# (d) bytes per frame
+def bytes_pf(s):
+    return median([sum(r["bytes_sent"] for r in f["renderers"]) for f in s["frames"][warm:]])
+bf, bb = bytes_pf(fov), bytes_pf(full)
+print(f"(d) bytes per frame renderers -> compositors: foveated {bf / 1e6:.2f} MB, fullres "
+      f"{bb / 1e6:.2f} MB: {bb / bf:.1f}x fewer")
+PY
+if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
+  rm -rf "$out/probe" "$out"/{foveated,fullres}/{tiles,wall} "$data"
+fi

@@ -1,0 +1,445 @@
+// The whole stack on loopback (issue 6 item 4): metawall-launch runs 1 stated, 10 renderd and 9
+// compositord on the paper's 3x3 wall at 128 x 96 tiles with a frame-locked scripted handheld;
+// stats.json and the stitched frames are checked; then faults, each its own run: a renderer
+// killed with SIGKILL, a compositor killed and restarted, stated flooded with garbage, the
+// handheld stopped. Every wait is bounded; every run is stopped at the end.
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <set>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "metawall/state/query_client.h"
+#include "stack_support.h"
+
+namespace metawall::testing {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using nlohmann::json;
+
+constexpr int kTileW = 128, kTileH = 96;  // a 384 x 288 wall
+constexpr int kWallW = 3 * kTileW, kWallH = 3 * kTileH;
+
+// Rows of the scripts: gaze x, y, the three axis images, zoom.
+std::vector<double> row(double gx, double gy, double angle = 0, double zoom = 1) {
+  const double c = std::cos(angle), s = std::sin(angle);
+  return {gx, gy, c, s, -s, c, 0.3, 0.3, zoom};
+}
+
+std::vector<std::vector<double>> walkingScript(int n) {
+  std::vector<std::vector<double>> rows;
+  for (int i = 0; i < n; ++i) {
+    const double t = n > 1 ? static_cast<double>(i) / (n - 1) : 0;
+    rows.push_back(row(0.15 + 0.7 * t, 0.2 + 0.6 * t, 0.4 * t, 1.0 + 0.3 * t));
+  }
+  return rows;
+}
+
+class StackTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (haveStackBinaries()) data_ = new StackData(makeStackData(kTileW, kTileH, 20000));
+  }
+  static void TearDownTestSuite() {
+    delete data_;
+    data_ = nullptr;
+  }
+  void SetUp() override {
+    if (data_ == nullptr) GTEST_SKIP() << "the stack's programs are not all built (build/bin)";
+    ASSERT_TRUE(data_->error.empty()) << data_->error;
+  }
+  static const StackData& data() { return *data_; }
+  void killAndRestartCompositor(uint32_t id);
+  static StackData* data_;
+  TempDir dir_;
+};
+StackData* StackTest::data_ = nullptr;
+
+// A run that goes on until interrupted: the compositors wait for more frames than any test
+// reaches, the handheld holds the script's last row.
+std::unique_ptr<LaunchRun> openEndedRun(const StackData& data, const TempDir& dir, int rows,
+                                        int deadline_ms) {
+  const auto script = writeFile(dir.file("gaze.csv"), gazeScriptText(walkingScript(rows)));
+  return std::make_unique<LaunchRun>(
+      data, dir.path() / "out",
+      std::vector<std::string>{"--gaze", script, "--frames", "1000000", "--deadline-ms",
+                               std::to_string(deadline_ms)});
+}
+
+bool containsId(const json& ids, uint32_t id) {
+  if (!ids.is_array()) return false;
+  for (const auto& v : ids) {
+    if (v.get<uint32_t>() == id) return true;
+  }
+  return false;
+}
+
+// The master's lines from frame `from` on, in frame order.
+std::vector<json> linesFrom(const std::vector<json>& lines, uint64_t from) {
+  std::vector<json> out;
+  for (const auto& l : lines) {
+    if (l.value("frame", uint64_t{0}) >= from) out.push_back(l);
+  }
+  std::sort(out.begin(), out.end(), [](const json& a, const json& b) {
+    return a["frame"].get<uint64_t>() < b["frame"].get<uint64_t>();
+  });
+  return out;
+}
+
+// True when the last `n` master lines are whole frames (not degraded, every renderer present).
+bool lastFramesWhole(const std::vector<json>& lines, size_t n) {
+  if (lines.size() < n) return false;
+  for (size_t i = lines.size() - n; i < lines.size(); ++i) {
+    if (lines[i].value("degraded", true) || lines[i]["renderers"].size() != 10) return false;
+  }
+  return true;
+}
+
+TEST_F(StackTest, TenRenderersAndNineCompositorsRenderEveryScriptedFrameWhole) {
+  constexpr int kFrames = 12;
+  const auto rows = walkingScript(kFrames);
+  const auto script = writeFile(dir_.file("gaze.csv"), gazeScriptText(rows));
+  // A generous deadline: on a loaded machine a slow frame must not read as a degraded one.
+  LaunchRun run(data(), dir_.path() / "out", {"--gaze", script, "--deadline-ms", "20000"});
+  const auto code = run.wait(180s);
+  ASSERT_TRUE(code.has_value()) << "metawall-launch did not finish in 180 s:\n" << run.log();
+  ASSERT_EQ(*code, 0) << run.log();
+
+  const json stats = readStatsJson(run.out());
+  ASSERT_FALSE(stats.is_discarded());
+  EXPECT_EQ(stats["mode"], "foveated");
+  ASSERT_EQ(stats["frames"].size(), static_cast<size_t>(kFrames));
+  for (int i = 0; i < kFrames; ++i) {
+    const json& f = stats["frames"][i];
+    SCOPED_TRACE(fmt::format("frame {}", i + 1));
+    EXPECT_EQ(f["number"], i + 1);
+    EXPECT_EQ(f["degraded"], false);
+    EXPECT_EQ(f["compositors"], 9);
+    EXPECT_TRUE(f["missing_renderers"].empty());
+    // Row i drives frame i + 1.
+    ASSERT_TRUE(f["gaze_px"].is_array());
+    const double gx = rows[i][0] * kWallW, gy = rows[i][1] * kWallH;
+    EXPECT_NEAR(f["gaze_px"][0].get<double>(), gx, 0.5);
+    EXPECT_NEAR(f["gaze_px"][1].get<double>(), gy, 0.5);
+    ASSERT_EQ(f["viewports"].size(), 3u);
+    for (int level = 0; level < 3; ++level) {
+      const json& v = f["viewports"][level];
+      EXPECT_EQ(v["level"], level);
+      EXPECT_EQ(v["scale"], level + 1);
+      EXPECT_EQ(v["width"], kTileW * (level + 1));
+      EXPECT_EQ(v["height"], kTileH * (level + 1));
+    }
+    // The fovea is centred on the gaze, clamped to the wall.
+    const wall::Rect fovea = viewportRect(f["viewports"][0]);
+    EXPECT_NEAR(fovea.x, std::clamp(gx - kTileW / 2.0, 0.0, double{kWallW - kTileW}), 1.0);
+    EXPECT_NEAR(fovea.y, std::clamp(gy - kTileH / 2.0, 0.0, double{kWallH - kTileH}), 1.0);
+    EXPECT_GE(f["composite_ms"].get<double>(), 0.0);
+    EXPECT_GT(f["gaze_to_photon_ms"].get<double>(), 0.0);
+    if (i > 0) {
+      EXPECT_GT(f["frame_ms"].get<double>(), 0.0);
+    }
+    // Every renderer, 7/2/1 over the levels.
+    ASSERT_EQ(f["renderers"].size(), 10u);
+    std::map<int, int> per_level;
+    uint64_t bytes = 0, triangles = 0;
+    for (const json& r : f["renderers"]) {
+      per_level[r["level"].get<int>()]++;
+      bytes += r["bytes_sent"].get<uint64_t>();
+      triangles += r["triangles_drawn"].get<uint64_t>();
+      EXPECT_GE(r["render_ms"].get<double>(), 0.0);
+    }
+    EXPECT_EQ(per_level, (std::map<int, int>{{0, 7}, {1, 2}, {2, 1}}));
+    EXPECT_GT(bytes, 0u);
+    EXPECT_GT(triangles, 0u);
+    // The stitched frame: the whole wall, not only background.
+    auto img = wallFrame(run.out(), data().geometry, i + 1);
+    ASSERT_TRUE(img.has_value());
+    EXPECT_EQ(img->width, kWallW);
+    EXPECT_EQ(img->height, kWallH);
+    std::set<uint32_t> colours;
+    for (int y = 0; y < img->height; y += 3) {
+      for (int x = 0; x < img->width; x += 3) colours.insert(img->pixel(x, y));
+    }
+    EXPECT_GT(colours.size(), 20u) << "the stitched frame is nearly uniform";
+  }
+  const json& s = stats["summary"];
+  EXPECT_EQ(s["frames"], kFrames);
+  EXPECT_EQ(s["frames_degraded"], 0);
+  for (const char* k : {"frame_ms_median", "composite_ms_median", "gaze_to_photon_ms_p50",
+                        "gaze_to_photon_ms_p99", "bytes_per_frame"}) {
+    EXPECT_TRUE(s.contains(k)) << k;
+  }
+}
+
+TEST_F(StackTest, KilledRendererLeavesDegradedFramesThenRestartsAndRejoins) {
+  auto run = openEndedRun(data(), dir_, 8, 3000);
+  ASSERT_TRUE(run->waitForFrames(10, 120s)) << run->log();
+  const auto pid = run->daemonPid("metawall-renderd", 3);
+  ASSERT_TRUE(pid.has_value());
+  const uint64_t killed_at = run->masterFrames();
+  ASSERT_EQ(::kill(*pid, SIGKILL), 0);
+
+  // Frames keep coming, the ones without renderer 3 flagged degraded...
+  uint64_t first_degraded = 0;
+  ASSERT_TRUE(waitUntil(
+      [&] {
+        for (const auto& l : linesFrom(run->masterLines(), killed_at)) {
+          if (l.value("degraded", false) && containsId(l["missing_renderers"], 3)) {
+            first_degraded = l["frame"];
+            return true;
+          }
+        }
+        return false;
+      },
+      60s))
+      << "no degraded frame without renderer 3 after its SIGKILL\n"
+      << run->log();
+  // ...until it is back (the launcher restarts it) and later frames are whole again.
+  ASSERT_TRUE(waitUntil(
+      [&] {
+        const auto np = run->daemonPid("metawall-renderd", 3);
+        return np.has_value() && *np != *pid &&
+               lastFramesWhole(linesFrom(run->masterLines(), first_degraded), 10);
+      },
+      90s))
+      << "renderer 3 did not rejoin\n"
+      << run->log();
+  ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
+  EXPECT_NE(run->log().find("renderd-3 was killed by signal 9"), std::string::npos) << run->log();
+
+  const json stats = readStatsJson(run->out());
+  ASSERT_FALSE(stats.is_discarded());
+  // Frames every compositor reported (the interrupt may cut the last ones short).
+  size_t degraded = 0;
+  const json* last = nullptr;
+  for (const json& f : stats["frames"]) {
+    if (f["compositors"] != 9) continue;
+    last = &f;
+    if (!f["degraded"].get<bool>()) continue;
+    // A degraded frame says who was missing.
+    EXPECT_FALSE(f["missing_renderers"].empty()) << f.dump();
+    if (containsId(f["missing_renderers"], 3)) ++degraded;
+  }
+  EXPECT_GE(degraded, 1u);
+  ASSERT_NE(last, nullptr);
+  EXPECT_FALSE((*last)["degraded"].get<bool>()) << last->dump();
+  EXPECT_EQ((*last)["renderers"].size(), 10u) << last->dump();
+  fmt::print("renderer 3 killed after frame {}: {} frames without it, back by frame {}\n",
+             killed_at, degraded, (*last)["number"].get<uint64_t>());
+}
+
+// Kills compositor `id` with SIGKILL mid-run; the launcher restarts it, it rejoins the swap
+// barrier (the master: it grants again, numbering on from the renderers' frames), and the wall
+// goes on with every tile.
+void StackTest::killAndRestartCompositor(uint32_t id) {
+  auto run = openEndedRun(data(), dir_, 8, 3000);
+  ASSERT_TRUE(run->waitForFrames(10, 120s)) << run->log();
+  const auto pid = run->daemonPid("metawall-compositord", static_cast<int>(id));
+  ASSERT_TRUE(pid.has_value());
+  const uint64_t killed_at = run->masterFrames();
+  ASSERT_EQ(::kill(*pid, SIGKILL), 0);
+
+  // The launcher restarts it; it presents frames again, and the master's frames go on.
+  const fs::path restart_stats =
+      run->out() / "stats" / fmt::format("compositor-{}.restart1.jsonl", id);
+  ASSERT_TRUE(waitUntil([&] { return readJsonLines(restart_stats).size() >= 10; }, 120s))
+      << "compositor " << id << " did not come back\n"
+      << run->log();
+  const auto back = readJsonLines(restart_stats);
+  const uint64_t first_back = back.front()["frame"];
+  EXPECT_GT(first_back, killed_at);
+  ASSERT_TRUE(run->waitForFrames(back.back()["frame"].get<uint64_t>() + 1, 60s)) << run->log();
+  ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
+
+  // Every frame the master presented is in stats.json; the restarted compositor's frames have
+  // all nine tiles and can be stitched.
+  const json stats = readStatsJson(run->out());
+  ASSERT_FALSE(stats.is_discarded());
+  std::map<uint64_t, json> by_number;
+  for (const json& f : stats["frames"]) by_number[f["number"].get<uint64_t>()] = f;
+  size_t whole = 0;
+  for (const auto& l : back) {
+    const uint64_t n = l["frame"];
+    if (n == back.back()["frame"].get<uint64_t>()) break;  // may be cut by the interrupt
+    ASSERT_TRUE(by_number.count(n)) << n;
+    EXPECT_EQ(by_number[n]["compositors"], 9) << by_number[n].dump();
+    if (!by_number[n]["degraded"].get<bool>()) ++whole;
+    EXPECT_TRUE(wallFrame(run->out(), data().geometry, n).has_value()) << "frame " << n;
+  }
+  EXPECT_GE(whole, 5u);
+  // The master never stopped: frames before the kill and after the restart are all there.
+  for (uint64_t n = 1; n <= back.back()["frame"].get<uint64_t>(); ++n) {
+    EXPECT_TRUE(by_number.count(n)) << "frame " << n << " missing";
+  }
+  fmt::print("compositor {} killed after frame {}, back from frame {}\n", id, killed_at,
+             first_back);
+}
+
+TEST_F(StackTest, RestartedCompositorRejoinsAndTheWallGoesOn) {
+  killAndRestartCompositor(4);
+}
+
+// A restarted master grants again from frame 1 — compositord's rule: a follower that sees a grant
+// at or below its last presented frame starts over — so frame numbers repeat after the restart
+// (the renderers draw those frames with the last known state: stated has released their
+// snapshots). What must hold: the wall goes on, every follower presenting the new master's frames
+// with every renderer's fragments.
+TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
+  auto run = openEndedRun(data(), dir_, 8, 3000);
+  ASSERT_TRUE(run->waitForFrames(10, 120s)) << run->log();
+  const auto pid = run->daemonPid("metawall-compositord", 0);
+  ASSERT_TRUE(pid.has_value());
+  ASSERT_EQ(::kill(*pid, SIGKILL), 0);
+  const fs::path restart_stats = run->out() / "stats" / "compositor-0.restart1.jsonl";
+  ASSERT_TRUE(waitUntil([&] { return readJsonLines(restart_stats).size() >= 12; }, 120s))
+      << "the master did not come back\n"
+      << run->log();
+  // A follower's lines after it started over: from the last line whose frame is not above the
+  // one before it.
+  auto afterRestart = [](const std::vector<json>& lines) {
+    size_t from = 0;
+    for (size_t i = 1; i < lines.size(); ++i) {
+      if (lines[i]["frame"].get<uint64_t>() <= lines[i - 1]["frame"].get<uint64_t>()) from = i;
+    }
+    return std::vector<json>(lines.begin() + static_cast<std::ptrdiff_t>(from), lines.end());
+  };
+  for (uint32_t c = 1; c < 9; ++c) {
+    ASSERT_TRUE(waitUntil(
+        [&] {
+          const auto lines = afterRestart(run->compositorLines(c));
+          return lines.size() >= 10 && lines.front()["frame"].get<uint64_t>() <= 3 &&
+                 lastFramesWhole(lines, 3);
+        },
+        60s))
+        << "compositor " << c << " did not follow the restarted master\n"
+        << run->log();
+  }
+  const auto back = readJsonLines(restart_stats);
+  EXPECT_TRUE(lastFramesWhole(back, 3)) << back.back().dump();
+  ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
+  EXPECT_NE(run->log().find("compositord-0 was killed by signal 9"), std::string::npos);
+}
+
+// Garbage of every kind: random bytes, truncated and oversized datagrams, empty ones.
+void flood(const std::string& udp, int datagrams) {
+  const auto colon = udp.rfind(':');
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<uint16_t>(std::stoi(udp.substr(colon + 1))));
+  ::inet_pton(AF_INET, udp.substr(0, colon).c_str(), &to.sin_addr);
+  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  std::mt19937 rng(6);
+  std::vector<uint8_t> buf(9000);
+  for (int i = 0; i < datagrams; ++i) {
+    const size_t len = i % 17 == 0 ? 0 : i % 13 == 0 ? 8000 : rng() % 200;
+    for (size_t k = 0; k < len; ++k) buf[k] = static_cast<uint8_t>(rng());
+    if (i % 5 == 0 && len > 2) buf[0] = 0x0a;  // looks like SignedPacket.body
+    ::sendto(fd, buf.data(), len, 0, reinterpret_cast<const sockaddr*>(&to), sizeof(to));
+    if (i % 100 == 99) std::this_thread::sleep_for(1ms);  // let stated drain its socket buffer
+  }
+  ::close(fd);
+}
+
+TEST_F(StackTest, StatedFloodedWithGarbageCountsTheDropsAndFramesKeepComing) {
+  auto run = openEndedRun(data(), dir_, 8, 5000);
+  ASSERT_TRUE(run->waitForFrames(5, 120s)) << run->log();
+  auto client = state::QueryClient::connect(run->statedQuery(), 5000);
+  ASSERT_TRUE(client) << client.error().message();
+  auto before = client->stats();
+  ASSERT_TRUE(before);
+  const uint64_t frames_before = run->masterFrames();
+
+  constexpr int kDatagrams = 20000;
+  flood(run->statedUdp(), kDatagrams);
+
+  // Frames keep coming during and after the flood.
+  ASSERT_TRUE(run->waitForFrames(frames_before + 10, 60s)) << run->log();
+  auto after = client->stats();
+  ASSERT_TRUE(after) << after.error().message();
+  uint64_t dropped = 0;
+  for (const auto& [reason, n] : after->dropped()) {
+    const auto it = before->dropped().find(reason);
+    dropped += n - (it == before->dropped().end() ? 0 : it->second);
+  }
+  // Loopback loses datagrams when stated's socket buffer is full (a loaded machine); most arrive.
+  EXPECT_GE(dropped, kDatagrams / 10u) << after->DebugString();
+  EXPECT_GE(after->packets_received() - before->packets_received(), dropped);
+  // stated still answers, and the handheld's device is still there.
+  auto snap = client->current();
+  ASSERT_TRUE(snap) << snap.error().message();
+  EXPECT_EQ(snap->devices_size(), 1);
+  ASSERT_TRUE(run->interrupt(60s).has_value());
+  const json stats = readStatsJson(run->out());
+  ASSERT_FALSE(stats.is_discarded());
+  EXPECT_GE(stats["frames"].size(), frames_before + 10);
+  std::string reasons;
+  for (const auto& [reason, n] : after->dropped()) reasons += fmt::format(" {}={}", reason, n);
+  fmt::print("stated: {} garbage datagrams sent, {} dropped:{}\n", kDatagrams, dropped, reasons);
+}
+
+TEST_F(StackTest, StoppedHandheldGoesStaleAndTheWallKeepsItsLastView) {
+  constexpr int kRows = 6;
+  auto run = openEndedRun(data(), dir_, kRows, 5000);
+  ASSERT_TRUE(run->waitForFrames(kRows + 3, 120s)) << run->log();
+  const auto handheld = run->daemonPid("metawall-handheld");
+  ASSERT_TRUE(handheld.has_value());
+  ASSERT_EQ(::kill(*handheld, SIGSTOP), 0);  // silent, not gone: the launcher does not restart it
+
+  auto client = state::QueryClient::connect(run->statedQuery(), 5000);
+  ASSERT_TRUE(client) << client.error().message();
+  v1::Snapshot snap;
+  ASSERT_TRUE(waitUntil(
+      [&] {
+        auto s = client->current();
+        if (!s || s->devices_size() != 1) return false;
+        snap = *s;
+        return s->devices(0).stale();
+      },
+      60s))
+      << "the handheld's device did not go stale: " << snap.DebugString();
+  // The stale device still drives the view with its last state.
+  EXPECT_EQ(snap.primary_device_id(), snap.devices(0).device_id());
+  const auto last = walkingScript(kRows).back();
+  EXPECT_NEAR(snap.devices(0).packet().gaze_x(), last[0], 1e-6);
+  EXPECT_NEAR(snap.devices(0).packet().gaze_y(), last[1], 1e-6);
+
+  const uint64_t stale_from = run->masterFrames() + 1;
+  ASSERT_TRUE(run->waitForFrames(stale_from + 8, 60s)) << run->log();
+  const auto code = run->interrupt(60s);
+  ::kill(*handheld, SIGCONT);  // lets it take the launcher's SIGTERM
+  ASSERT_TRUE(code.has_value());
+
+  const json stats = readStatsJson(run->out());
+  ASSERT_FALSE(stats.is_discarded());
+  std::map<uint64_t, json> by_number;
+  for (const json& f : stats["frames"]) by_number[f["number"].get<uint64_t>()] = f;
+  // Frame kRows is the script's last row; every later frame, stale ones included, shows it.
+  ASSERT_TRUE(by_number.count(kRows));
+  const json& ref = by_number[kRows];
+  auto ref_img = wallFrame(run->out(), data().geometry, kRows);
+  ASSERT_TRUE(ref_img.has_value());
+  for (uint64_t n = stale_from; n < stale_from + 8; ++n) {
+    SCOPED_TRACE(fmt::format("frame {}", n));
+    ASSERT_TRUE(by_number.count(n));
+    EXPECT_EQ(by_number[n]["gaze_px"], ref["gaze_px"]);
+    EXPECT_EQ(by_number[n]["viewports"], ref["viewports"]);
+    EXPECT_EQ(by_number[n]["degraded"], false);
+    auto img = wallFrame(run->out(), data().geometry, n);
+    ASSERT_TRUE(img.has_value());
+    EXPECT_TRUE(img->rgba == ref_img->rgba) << "the wall changed while the handheld was silent";
+  }
+}
+
+}  // namespace
+}  // namespace metawall::testing
