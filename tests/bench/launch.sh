@@ -4,7 +4,8 @@
 # Visible Human's size (9,124,090 triangles), one run of each mode through metawall-launch:
 #   (a) frame time, foveated against the --mode fullres baseline (goal: foveated >= 6x faster)
 #   (b) flatness over the orbit: CV of frame time (goal <= 5%), per level max/mean triangles
-#       drawn (goal <= 1.05)
+#       drawn (goal <= 1.05) -- culled, and without culling as the paper measured (a third run,
+#       METAWALL_BENCH_NOCULL_FRAMES frames, default 120)
 #   (c) gaze-to-photon latency p50 / p99 (packet's arrival at stated to its frame's swap)
 #   (d) bytes per frame renderers -> compositors, against the baseline
 # The orbit is 720 frames; on a slow machine (2 cores, llvmpipe) the foveated run is cut to as
@@ -36,12 +37,12 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
 fi
 
-launch() {  # launch NAME MODE FRAMES
+launch() {  # launch NAME MODE FRAMES [metawall-launch flags...]
   local t0 t1
   t0=$(date +%s.%N)
   "$bin/metawall-launch" --wall "$wall" --dataset "$data" --out "$out/$1" --mode "$2" \
     --frames "$3" --gaze orbit --no-progress --no-movie --deadline-ms 120000 \
-    --ready-timeout 300 >"$out/$1.log" 2>&1 || {
+    --ready-timeout 300 "${@:4}" >"$out/$1.log" 2>&1 || {
     echo "metawall-launch ($1) failed; the end of $out/$1.log:"
     tail -20 "$out/$1.log"
     exit 1
@@ -69,13 +70,19 @@ PY
   fi
 fi
 [ "$baseline_frames" -gt "$frames" ] && baseline_frames=$frames
+nocull_frames=${METAWALL_BENCH_NOCULL_FRAMES:-120}
+[ "$nocull_frames" -gt "$frames" ] && nocull_frames=$frames
 launch fullres fullres "$baseline_frames"
 launch foveated foveated "$frames"
+# The paper's flat timings were measured with every renderer drawing its whole partition: the
+# same orbit without culling (fewer frames: each draws every triangle it has).
+launch nocull foveated "$nocull_frames" --no-cull
 
-python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" <<'PY'
+python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/nocull/stats.json" <<'PY'
 import json, statistics, sys
 fov = json.load(open(sys.argv[1]))
 full = json.load(open(sys.argv[2]))
+nocull = json.load(open(sys.argv[3]))
 warm = 5  # frames at the start that include loading and the pipeline filling
 
 def frame_ms(s, first=0, last=None):
@@ -102,22 +109,35 @@ print(f"(a) frame time: foveated median {fm:.1f} ms, fullres median {bm:.1f} ms:
       f"foveated {bm / fm:.2f}x faster (goal >= 6x: {bm / fm / 6:.2f} of it); "
       f"over the baseline's frames only: {bm / fm_same:.2f}x")
 
-# (b) flatness
-all_ms = frame_ms(fov)
-steady = frame_ms(fov, warm)
-print(f"(b) flatness: CV of frame time {100 * cv(steady):.1f}% after the first {warm} frames, "
-      f"{100 * cv(all_ms):.1f}% over all (goal <= 5%: {cv(steady) / 0.05:.2f} of it)")
-for lv in fov["summary"]["levels"]:
-    tot = {}
-    for f in fov["frames"][warm:]:
-        s = sum(r["triangles_drawn"] for r in f["renderers"] if r["level"] == lv["level"])
-        tot[f["number"]] = s
-    vals = list(tot.values())
-    mean = statistics.mean(vals) if vals else 0
-    mom = max(vals) / mean if mean > 0 else float("nan")
-    print(f"    level {lv['level']} ({lv['renderers']} renderers): triangles drawn per frame mean "
-          f"{mean:,.0f}, max/mean {mom:.3f} (goal <= 1.05: {mom / 1.05:.2f} of it), busiest "
-          f"renderer over the level's mean {lv['renderer_balance']:.3f}")
+# (b) flatness. Over frames: the CV of frame time and, per level, the triangles the level drew
+# per frame, max over mean. Within a frame: the busiest renderer of a level over the level's
+# mean, weighted by work (sum over frames of the max / sum of the means): the paper's balance,
+# which the round-robin dealing of clusters gives wherever the viewer looks.
+def flatness(name, s):
+    steady = frame_ms(s, warm)
+    print(f"(b) flatness, {name}: CV of frame time {100 * cv(steady):.1f}% over {len(steady)} "
+          f"frames after the first {warm} (goal <= 5%: {cv(steady) / 0.05:.2f} of it)")
+    for lv in s["summary"]["levels"]:
+        per_frame, smax, smean = [], 0.0, 0.0
+        for f in s["frames"][warm:]:
+            t = [r["triangles_drawn"] for r in f["renderers"] if r["level"] == lv["level"]]
+            if not t:
+                continue
+            per_frame.append(sum(t))
+            smax += max(t)
+            smean += statistics.mean(t)
+        mean = statistics.mean(per_frame) if per_frame else 0
+        mom = max(per_frame) / mean if mean > 0 else float("nan")
+        bal = smax / smean if smean > 0 else float("nan")
+        print(f"    level {lv['level']} ({lv['renderers']} renderers): triangles per frame mean "
+              f"{mean:,.0f}, max/mean over frames {mom:.3f} (goal <= 1.05: {mom / 1.05:.2f} of "
+              f"it); busiest renderer over the level's mean {bal:.3f} (goal <= 1.05)")
+
+flatness("culled (the product)", fov)
+flatness("without culling (the paper's method)", nocull)
+nm = median(frame_ms(nocull, warm))
+print(f"    without culling the median frame is {nm:.1f} ms: {nm / fm:.2f}x the culled one, "
+      f"{bm / nm:.2f}x faster than fullres")
 
 # (c) latency
 def lat(s, key="gaze_to_photon_ms"):
@@ -136,5 +156,5 @@ print(f"(d) bytes per frame renderers -> compositors: foveated {bf / 1e6:.2f} MB
       f"{bb / 1e6:.2f} MB: {bb / bf:.1f}x fewer")
 PY
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
-  rm -rf "$out/probe" "$out"/{foveated,fullres}/{tiles,wall} "$data"
+  rm -rf "$out/probe" "$out"/{foveated,fullres,nocull}/{tiles,wall} "$data"
 fi

@@ -104,8 +104,11 @@ int main(int argc, char** argv) {
   app.add_option("--deadline-ms", o.deadline_ms,
                  "compositing deadline after a grant, ms (default: the wall file's "
                  "frame_deadline_ms); a renderer later than that leaves its frame degraded");
-  bool no_movie = false, no_progress = false;
+  bool no_movie = false, no_progress = false, no_cull = false;
   app.add_flag("--no-movie", no_movie, "do not write wall.mp4");
+  app.add_flag("--no-cull", no_cull,
+               "renderers draw their whole partition every frame (the paper's flat timings); "
+               "the images are the same");
   app.add_flag("--no-progress", no_progress, "no progress bar");
 
   auto* units = app.add_subcommand(
@@ -149,6 +152,7 @@ int main(int argc, char** argv) {
   o.out_dir = out;
   o.bin_dir = bin_dir;
   o.movie = !no_movie;
+  o.cull = !no_cull;
   o.progress = !no_progress;
   return metawall::launch::run(o);
 }

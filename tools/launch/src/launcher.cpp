@@ -401,6 +401,9 @@ void Launch::addDaemons() {
   } else {
     hh.insert(hh.end(), {"--script", gaze_script_.string()});
   }
+  for (auto& d : daemons_) {
+    if (!opt_.cull && d->kind == Kind::kRenderer) d->argv.push_back("--no-cull");
+  }
   if (opt_.deadline_ms > 0) {
     for (auto& d : daemons_) {
       if (d->kind == Kind::kCompositor) {

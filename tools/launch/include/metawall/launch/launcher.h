@@ -48,6 +48,9 @@ struct LaunchOptions {
   uint32_t deadline_ms = 0;
   bool progress = true;  // the progress bar (on a terminal; a line per 10% otherwise)
   bool movie = true;
+  // false: every renderer draws its whole partition each frame (metawall-renderd --no-cull), as
+  // the paper measured its flat timings; the images are the same.
+  bool cull = true;
 };
 
 // Exit codes of run().
