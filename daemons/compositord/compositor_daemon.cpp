@@ -151,6 +151,7 @@ struct CompositorDaemon::Impl {
   void rearmDeadline();
   void sendOutstandingGrants(net::FramedConnection& conn);
   void startGranting(bool forced);
+  void noteLastFrame(const Peer& peer, uint64_t last_frame);
 
   // Life cycle.
   void requestStop(std::string_view why);
@@ -229,7 +230,8 @@ struct CompositorDaemon::Impl {
   uint64_t frames_composited = 0;
   uint64_t frames_degraded = 0;
   uint64_t watchdog_seen = 0;
-  bool started = false;  // master: granting
+  bool started = false;           // master: granting
+  uint64_t peers_last_frame = 0;  // master: largest Hello.last_frame seen
   bool stopping = false;
   bool advancing = false;
   bool advance_again = false;
@@ -620,6 +622,12 @@ void CompositorDaemon::Impl::handleHello(uint64_t key, Peer& peer, const v1::Hel
                          hello.wall_fingerprint(), fingerprint));
     return;
   }
+  if (hello.last_frame() > pixels::kMaxFrameNumber) {
+    dropPeer(key, peer, "bad_hello",
+             fmt::format("last frame {} is above the largest frame number {}", hello.last_frame(),
+                         pixels::kMaxFrameNumber));
+    return;
+  }
   const uint32_t id = hello.id();
   std::map<uint32_t, uint64_t>* index = nullptr;
   Role role = Role::kUnknown;
@@ -668,6 +676,7 @@ void CompositorDaemon::Impl::handleHello(uint64_t key, Peer& peer, const v1::Hel
   } else {
     barrier->add(id);
   }
+  if (is_master) noteLastFrame(peer, hello.last_frame());
   // It may take part in the frames already granted (a rejoin gets them at once).
   if (is_master && started) sendOutstandingGrants(*peer.conn);
   if (is_master) startGranting(/*forced=*/false);
@@ -712,6 +721,8 @@ void CompositorDaemon::Impl::onMasterConnected() {
   hello->set_id(opt.id);
   hello->set_wall_fingerprint(fingerprint);
   hello->set_version(kProtocolVersion);
+  // A restarted master numbers its grants after this (see Hello.last_frame).
+  hello->set_last_frame(std::max({last_presented, assembler->lastCompleted(), last_grant_seen}));
   master_link->send(m);
   // Frames composited while the link was down were never reported: the barrier waits for them.
   for (const auto& slot : ring) {
@@ -814,7 +825,18 @@ void CompositorDaemon::Impl::advance() {
 bool CompositorDaemon::Impl::grantMore() {
   if (!started || stopping) return false;
   bool any = false;
-  while (auto frame = grant_window->grantNext()) {
+  while (true) {
+    const uint64_t previous = grant_window->lastGranted();
+    const auto frame = grant_window->grantNext();
+    if (!frame) break;
+    if (*frame != previous + 1) {
+      // The window skipped the numbers a peer saw under an earlier master (skipPast): nothing of
+      // them is in flight, so the assembler and the barrier move past them too.
+      MW_INFO("granting from frame {}: frames up to {} were numbered before this master started",
+              *frame, *frame - 1);
+      assembler->skipPast(*frame - 1);
+      barrier->skipPast(*frame - 1);
+    }
     const uint64_t deadline = net::wallClockUs() + uint64_t{deadline_ms} * 1000;
     outstanding[*frame] = deadline;
     v1::StreamMessage m;
@@ -837,6 +859,20 @@ void CompositorDaemon::Impl::sendOutstandingGrants(net::FramedConnection& conn) 
     m.mutable_grant()->set_frame(frame);
     m.mutable_grant()->set_deadline_us(deadline);
     conn.send(m);
+  }
+}
+
+// Master: a peer said Hello having seen frames up to `last_frame`, under this master or one
+// before a restart. Grants must stay above it, or frame numbers would repeat.
+void CompositorDaemon::Impl::noteLastFrame(const Peer& peer, uint64_t last_frame) {
+  if (last_frame <= peers_last_frame) return;
+  peers_last_frame = last_frame;
+  grant_window->skipPast(last_frame);
+  if (started && last_frame > grant_window->lastGranted()) {
+    MW_WARN(
+        "{} saw frame {}, above this master's frame {}: the frames in flight finish, then "
+        "grants go on from frame {}",
+        peerName(peer), last_frame, grant_window->lastGranted(), last_frame + 1);
   }
 }
 
@@ -1033,17 +1069,13 @@ void CompositorDaemon::Impl::noteGrant(uint64_t frame) {
 // Completes every frame up to `through` without compositing it: frames this compositor was
 // never granted (it was away) or that the master released without it.
 void CompositorDaemon::Impl::fastForward(uint64_t through) {
-  uint64_t skipped = 0;
-  while (assembler->lastCompleted() < through) {
-    const uint64_t next = assembler->lastCompleted() + 1;
-    assembler->granted(next, 0);
-    if (!assembler->takeReady(net::wallClockUs())) break;  // cannot happen: deadline 0 passed
-    ++skipped;
-  }
-  if (skipped > 0) {
-    m_skipped->inc(skipped);
-    MW_INFO("skipped {} frame(s) up to {} that this compositor was not part of", skipped, through);
-  }
+  const uint64_t before = assembler->lastCompleted();
+  if (through <= before) return;
+  // O(1) however far the master jumped (a restarted master skips what its peers saw).
+  assembler->skipPast(through);
+  const uint64_t skipped = through - before;
+  m_skipped->inc(skipped);
+  MW_INFO("skipped {} frame(s) up to {} that this compositor was not part of", skipped, through);
 }
 
 void CompositorDaemon::Impl::rearmDeadline() {

@@ -14,7 +14,12 @@
 // master sends it the grants still in flight, so it can take part in them, and it is expected
 // again from then on. A compositor that finds a gap in the frames it was granted (it was away)
 // skips the frames it never got; one that sees the master grant a frame it already presented
-// (the master restarted) starts over.
+// (a restarted master that heard of no newer frame) starts over.
+//
+// Frame numbers. Every peer's Hello carries the newest frame it saw (Hello.last_frame). A master
+// that restarted grants its first frame after the largest of them, and when a peer that saw a
+// larger one joins later, grants past it once the frames in flight finish (pixels::GrantWindow::
+// skipPast), so frame numbers keep increasing across a master restart.
 //
 // Threads: everything runs on the loop's thread except the compositing itself, which
 // pixels::Compositor spreads over its worker threads while the loop thread waits.

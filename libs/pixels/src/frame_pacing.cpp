@@ -8,9 +8,17 @@ GrantWindow::GrantWindow(uint32_t frames_in_flight, uint64_t last_frame)
     : depth_(std::max<uint32_t>(1, frames_in_flight)), last_frame_(last_frame) {}
 
 std::optional<uint64_t> GrantWindow::grantNext() {
+  if (skip_past_ > last_granted_) {
+    if (inFlight() > 0) return std::nullopt;  // frames in flight swap first, in order
+    last_granted_ = last_swapped_ = skip_past_;
+  }
   if (inFlight() >= depth_) return std::nullopt;
   if (last_frame_ != 0 && last_granted_ >= last_frame_) return std::nullopt;
   return ++last_granted_;
+}
+
+void GrantWindow::skipPast(uint64_t frame) {
+  skip_past_ = std::max(skip_past_, std::min(frame, kMaxFrameNumber));
 }
 
 void GrantWindow::swapped(uint64_t frame) {
@@ -76,6 +84,12 @@ std::optional<ReadyFrame> FrameAssembler::takeReady(uint64_t now_us) {
   return ready;
 }
 
+void FrameAssembler::skipPast(uint64_t frame) {
+  if (frame <= last_completed_) return;
+  open_.erase(open_.begin(), open_.upper_bound(frame));
+  last_completed_ = frame;
+}
+
 std::optional<uint64_t> FrameAssembler::nextDeadline() const {
   if (open_.empty()) return std::nullopt;
   const auto& [frame, slot] = *open_.begin();
@@ -108,6 +122,12 @@ void SwapBarrier::remove(uint32_t id) {
 
 void SwapBarrier::add(uint32_t id) {
   live_.insert(id);
+}
+
+void SwapBarrier::skipPast(uint64_t frame) {
+  if (frame <= last_released_) return;
+  reported_.erase(reported_.begin(), reported_.upper_bound(frame));
+  last_released_ = frame;
 }
 
 }  // namespace metawall::pixels

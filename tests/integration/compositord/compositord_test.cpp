@@ -368,6 +368,80 @@ TEST(CompositordTest, LateFragmentIsCountedAndARendererRejoins) {
   EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
 }
 
+// A master that restarted numbers its frames after every frame its peers saw (Hello.last_frame):
+// before its first grant, and past a larger one that joins later, so numbers never repeat.
+TEST(CompositordTest, GrantsNumberFramesAfterTheNewestFrameItsPeersSaw) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{"--renderers", "0,1",           "--start-wait-ms",
+                                    "5000",        "--deadline-ms", "250"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  const uint64_t fp = core::wallFingerprint(c.wall);
+  auto hello = [&](uint32_t id, uint64_t last_frame) {
+    auto m = helloMessage(v1::Hello::RENDERER, id, fp);
+    m.mutable_hello()->set_last_frame(last_frame);
+    return m;
+  };
+  // The next grant on `s` within `timeout` (0: none).
+  auto nextGrant = [](TestStream& s, std::chrono::milliseconds timeout) -> uint64_t {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      auto m = s.receive(100ms);
+      if (m && m->has_grant()) return m->grant().frame();
+      if (s.closed()) return 0;
+    }
+    return 0;
+  };
+
+  // A claim beyond the largest frame number is refused, and moves nothing.
+  auto bad = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(bad);
+  ASSERT_TRUE(bad->send(hello(1, (uint64_t{1} << 53) + 1)));
+  EXPECT_TRUE(bad->waitClosed(5s)) << c.process->log();
+
+  auto r0 = TestStream::connect(c.ports.listen);
+  auto r1 = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(r0 && r1);
+  ASSERT_TRUE(r0->send(hello(0, 700)));
+  ASSERT_TRUE(r1->send(hello(1, 650)));
+  // Everyone is there: the first grant follows the largest frame seen.
+  EXPECT_EQ(nextGrant(*r0, 5s), 701u) << c.process->log();
+
+  // Renderer 1 comes back having seen frame 900 (another master numbered it): the frames in
+  // flight finish on their deadlines, then the grants jump past it.
+  r1->close();
+  r1 = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(r1);
+  ASSERT_TRUE(r1->send(hello(1, 900)));
+  std::vector<uint64_t> grants;
+  while (grants.empty() || grants.back() <= 900) {
+    const uint64_t g = nextGrant(*r0, 10s);
+    ASSERT_NE(g, 0u) << "no grant past frame 900; got " << fmt::format("{}", fmt::join(grants, ","))
+                     << "\n"
+                     << c.process->log();
+    grants.push_back(g);
+  }
+  EXPECT_EQ(grants.back(), 901u);
+  for (size_t i = 0; i + 1 < grants.size(); ++i) {
+    EXPECT_LT(grants[i], grants[i + 1]);
+    EXPECT_LT(grants[i], 710u) << "only the frames in flight before the jump";
+  }
+  // The stats lines follow: every number above 700, increasing, 901 among them.
+  ASSERT_TRUE(waitForLines(c.stats(), 3, 10s)) << c.process->log();
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  std::vector<StatsLine> stats;
+  while (std::chrono::steady_clock::now() < end) {
+    stats = readStats(c.stats());
+    if (!stats.empty() && stats.back().frame >= 901) break;
+    std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_FALSE(stats.empty());
+  EXPECT_EQ(stats.front().frame, 701u);
+  EXPECT_GE(stats.back().frame, 901u) << c.process->log();
+  for (size_t i = 0; i + 1 < stats.size(); ++i) EXPECT_LT(stats[i].frame, stats[i + 1].frame);
+  EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
+}
+
 TEST(CompositordTest, SwapBarrierAcrossNineCompositorProcesses) {
   TempDir dir;
   TestWallSpec spec;

@@ -295,31 +295,53 @@ TEST_F(StackTest, RestartedCompositorRejoinsAndTheWallGoesOn) {
 // (the renderers draw those frames with the last known state: stated has released their
 // snapshots). What must hold: the wall goes on, every follower presenting the new master's frames
 // with every renderer's fragments.
+// Frame numbers of `lines` (stats lines of one compositor, every start in order) that are not
+// above the one before: empty when the numbers only ever increase.
+std::vector<uint64_t> framesNotIncreasing(const std::vector<json>& lines) {
+  std::vector<uint64_t> out;
+  for (size_t i = 1; i < lines.size(); ++i) {
+    if (lines[i]["frame"].get<uint64_t>() <= lines[i - 1]["frame"].get<uint64_t>()) {
+      out.push_back(lines[i]["frame"].get<uint64_t>());
+    }
+  }
+  return out;
+}
+
 TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
   auto run = openEndedRun(data(), dir_, 8, 3000);
   ASSERT_TRUE(run->waitForFrames(10, 120s)) << run->log();
   const auto pid = run->daemonPid("metawall-compositord", 0);
   ASSERT_TRUE(pid.has_value());
   ASSERT_EQ(::kill(*pid, SIGKILL), 0);
+  // Every frame any compositor presented before the kill (a follower may still present one the
+  // dead master released just before: those only raise what the new master must stay above).
+  uint64_t before_kill = 0;
+  for (uint32_t c = 0; c < 9; ++c) {
+    for (const auto& l : run->compositorLines(c)) {
+      before_kill = std::max(before_kill, l["frame"].get<uint64_t>());
+    }
+  }
+  ASSERT_GE(before_kill, 10u);
   const fs::path restart_stats = run->out() / "stats" / "compositor-0.restart1.jsonl";
   ASSERT_TRUE(waitUntil([&] { return readJsonLines(restart_stats).size() >= 12; }, 120s))
       << "the master did not come back\n"
       << run->log();
-  // A follower's lines after it started over: from the last line whose frame is not above the
-  // one before it.
-  auto afterRestart = [](const std::vector<json>& lines) {
-    size_t from = 0;
-    for (size_t i = 1; i < lines.size(); ++i) {
-      if (lines[i]["frame"].get<uint64_t>() <= lines[i - 1]["frame"].get<uint64_t>()) from = i;
+  // The restarted master numbers its frames after every frame its peers saw: none repeats.
+  const auto first_back = readJsonLines(restart_stats).front()["frame"].get<uint64_t>();
+  EXPECT_GT(first_back, before_kill) << run->log();
+  // A follower's lines after the restart: those above every frame before the kill.
+  auto afterRestart = [&](const std::vector<json>& lines) {
+    std::vector<json> out;
+    for (const auto& l : lines) {
+      if (l["frame"].get<uint64_t>() > before_kill) out.push_back(l);
     }
-    return std::vector<json>(lines.begin() + static_cast<std::ptrdiff_t>(from), lines.end());
+    return out;
   };
   for (uint32_t c = 1; c < 9; ++c) {
     ASSERT_TRUE(waitUntil(
         [&] {
           const auto lines = afterRestart(run->compositorLines(c));
-          return lines.size() >= 10 && lines.front()["frame"].get<uint64_t>() <= 3 &&
-                 lastFramesWhole(lines, 3);
+          return lines.size() >= 10 && lastFramesWhole(lines, 3);
         },
         60s))
         << "compositor " << c << " did not follow the restarted master\n"
@@ -329,6 +351,27 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
   EXPECT_TRUE(lastFramesWhole(back, 3)) << back.back().dump();
   ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
   EXPECT_NE(run->log().find("compositord-0 was killed by signal 9"), std::string::npos);
+
+  // Frame numbers keep increasing across the restart on every compositor, the master's two
+  // starts together included.
+  for (uint32_t c = 0; c < 9; ++c) {
+    const auto lines = run->compositorLines(c);
+    const auto repeated = framesNotIncreasing(lines);
+    EXPECT_TRUE(repeated.empty()) << "compositor " << c << " presented frame " << repeated.front()
+                                  << " again or out of order";
+  }
+  // stats.json keeps one entry per frame number, so a repeated number would lose frames: it
+  // holds at least every frame the master presented (the numbers of its lines are distinct, see
+  // above), in increasing order.
+  const json stats = readStatsJson(run->out());
+  ASSERT_FALSE(stats.is_discarded());
+  EXPECT_GE(stats["frames"].size(), run->masterLines().size());
+  uint64_t previous = 0;
+  for (const auto& f : stats["frames"]) {
+    const auto n = f["number"].get<uint64_t>();
+    EXPECT_GT(n, previous) << "stats.json: frame " << n << " after frame " << previous;
+    previous = n;
+  }
 }
 
 // Garbage of every kind: random bytes, truncated and oversized datagrams, empty ones.

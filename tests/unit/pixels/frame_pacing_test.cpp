@@ -36,6 +36,73 @@ TEST(GrantWindow, StopsAtTheLastFrameAndIgnoresOldSwaps) {
   EXPECT_TRUE(w.finished());
 }
 
+TEST(GrantWindow, SkipBeforeTheFirstGrantStartsNumberingAfterIt) {
+  GrantWindow w(2, 0);
+  w.skipPast(500);  // a restarted master: its peers saw frames up to 500
+  EXPECT_EQ(w.grantNext(), 501u);
+  EXPECT_EQ(w.grantNext(), 502u);
+  EXPECT_EQ(w.grantNext(), std::nullopt);  // still D in flight
+  EXPECT_EQ(w.inFlight(), 2u);
+  w.swapped(501);
+  EXPECT_EQ(w.lastSwapped(), 501u);
+  EXPECT_EQ(w.grantNext(), 503u);
+}
+
+TEST(GrantWindow, SkipWhileFramesAreInFlightWaitsForThemThenJumps) {
+  GrantWindow w(2, 0);
+  EXPECT_EQ(w.grantNext(), 1u);
+  EXPECT_EQ(w.grantNext(), 2u);
+  w.skipPast(40);  // a peer with frame 40 joined late
+  w.swapped(1);
+  EXPECT_EQ(w.grantNext(), std::nullopt);  // frame 2 is still in flight: no jump past it yet
+  w.swapped(2);
+  EXPECT_EQ(w.grantNext(), 41u);
+  EXPECT_EQ(w.lastSwapped(), 40u);  // the skipped frames count as swapped
+  EXPECT_EQ(w.inFlight(), 1u);
+  w.swapped(20);  // skipped, never granted: ignored
+  EXPECT_EQ(w.inFlight(), 1u);
+}
+
+TEST(GrantWindow, SkipToAnOlderFrameChangesNothing) {
+  GrantWindow w(2, 0);
+  EXPECT_EQ(w.grantNext(), 1u);
+  EXPECT_EQ(w.grantNext(), 2u);
+  w.skipPast(2);
+  w.skipPast(0);
+  w.swapped(1);
+  EXPECT_EQ(w.grantNext(), 3u);
+}
+
+TEST(GrantWindow, SkipIsClampedSoNumbersNeverWrap) {
+  GrantWindow w(1, 0);
+  w.skipPast(UINT64_MAX);
+  EXPECT_EQ(w.grantNext(), kMaxFrameNumber + 1);
+}
+
+TEST(GrantWindow, SkipPastTheLastFrameFinishesTheRun) {
+  GrantWindow w(2, 10);
+  w.skipPast(10);
+  EXPECT_EQ(w.grantNext(), std::nullopt);
+  EXPECT_TRUE(w.finished());
+}
+
+TEST(FrameAssembler, SkipPastCompletesFramesWithoutCompositingThem) {
+  FrameAssembler a({0}, 2);
+  a.granted(1, 100);
+  ASSERT_EQ(a.add(fragment(1, 0)), AddResult::kAccepted);
+  a.skipPast(500);
+  EXPECT_EQ(a.lastCompleted(), 500u);
+  EXPECT_FALSE(a.takeReady(1'000'000));  // frame 1 was dropped, not composited
+  EXPECT_EQ(a.add(fragment(500, 0)), AddResult::kLate);
+  a.granted(501, 10);
+  EXPECT_EQ(a.add(fragment(501, 0)), AddResult::kAccepted);
+  auto ready = a.takeReady(0);
+  ASSERT_TRUE(ready);
+  EXPECT_EQ(ready->frame, 501u);
+  a.skipPast(3);  // older: nothing changes
+  EXPECT_EQ(a.lastCompleted(), 501u);
+}
+
 TEST(FrameAssembler, FrameIsReadyWhenEveryRendererSent) {
   FrameAssembler a({0, 1, 2}, 2);
   a.granted(1, 1000);
@@ -138,6 +205,20 @@ TEST(SwapBarrier, ADeadCompositorIsNotWaitedFor) {
   EXPECT_FALSE(b.takeReleasable());
   b.ready(2, 1);
   EXPECT_EQ(b.takeReleasable(), 2u);
+}
+
+TEST(SwapBarrier, SkipPastForgetsOldReportsAndReleasesTheNextFrame) {
+  SwapBarrier b({0, 1});
+  b.ready(3, 1);  // a report of a frame the restarted master skips
+  b.skipPast(10);
+  EXPECT_EQ(b.lastReleased(), 10u);
+  b.ready(3, 0);
+  EXPECT_FALSE(b.takeReleasable());
+  b.ready(11, 0);
+  b.ready(11, 1);
+  EXPECT_EQ(b.takeReleasable(), 11u);
+  b.skipPast(5);  // older: nothing changes
+  EXPECT_EQ(b.lastReleased(), 11u);
 }
 
 }  // namespace

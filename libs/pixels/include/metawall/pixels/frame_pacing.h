@@ -21,14 +21,29 @@
 
 namespace metawall::pixels {
 
+// The largest frame number a peer may claim (Hello.last_frame): 2^53, so every frame number stays
+// exact as a JSON number (a double) in stats.json, and a hostile Hello cannot wrap the count.
+inline constexpr uint64_t kMaxFrameNumber = uint64_t{1} << 53;
+
 class GrantWindow {
  public:
   // `frames_in_flight` >= 1 (D); `last_frame` is the last frame to grant, 0 = no end.
   GrantWindow(uint32_t frames_in_flight, uint64_t last_frame);
 
   // The next frame (1, 2, ...) if fewer than D frames are granted and not yet swapped, marking it
-  // granted; nullopt when the window is full or the last frame was granted.
+  // granted; nullopt when the window is full, the last frame was granted, or a skip (skipPast)
+  // waits for the frames in flight. After a skip the frame returned is not lastGranted() + 1:
+  // the caller moves its assembler and barrier past the frames in between.
   std::optional<uint64_t> grantNext();
+
+  // Frame numbers up to `frame` are taken: a peer rendered or presented them under a master that
+  // restarted since (Hello.last_frame), so granting them again would repeat numbers in stats,
+  // stitched frames and stated's latched snapshots. The next grant is then above `frame`. With
+  // nothing in flight it applies at once; otherwise no frame is granted until the frames in
+  // flight have swapped (they release in order), and the grant after them jumps. A `frame` at
+  // or below lastGranted() or an earlier skip changes nothing; one above kMaxFrameNumber is
+  // clamped to it. Frames skipped count as swapped (finished() may become true).
+  void skipPast(uint64_t frame);
 
   // Frame `frame` swapped: frees its slot. Swaps arrive in frame order; an old or unknown frame
   // is ignored.
@@ -45,6 +60,7 @@ class GrantWindow {
   uint64_t last_frame_;
   uint64_t last_granted_ = 0;
   uint64_t last_swapped_ = 0;
+  uint64_t skip_past_ = 0;  // pending skipPast target, applied once nothing is in flight
 };
 
 // A frame ready to composite: its fragments in renderer-id order (the precedence order of
@@ -88,6 +104,11 @@ class FrameAssembler {
   // The expected set changes (a renderer left or rejoined): applies to frames not yet complete.
   void setRenderers(std::vector<uint32_t> renderers);
 
+  // Frames up to `frame` are complete without being composited (never granted here, or numbered
+  // by a master before its restart): open frames up to it are dropped. An older `frame` changes
+  // nothing.
+  void skipPast(uint64_t frame);
+
   uint64_t lastCompleted() const { return last_completed_; }
 
  private:
@@ -120,6 +141,10 @@ class SwapBarrier {
   // one, so the rest of the wall goes on.
   void remove(uint32_t id);
   void add(uint32_t id);
+
+  // Frames up to `frame` count as released (the grant window skipped them): reports of them are
+  // forgotten and the next releasable frame is frame + 1. An older `frame` changes nothing.
+  void skipPast(uint64_t frame);
 
   uint64_t lastReleased() const { return last_released_; }
 
