@@ -363,6 +363,8 @@ void RenderDaemon::Impl::onCompositorConnected(Link& link) {
   hello->set_id(opt.id);
   hello->set_wall_fingerprint(fingerprint);
   hello->set_version(kProtocolVersion);
+  // A restarted master numbers its grants after this, so frame numbers never repeat.
+  hello->set_last_frame(std::max(last_grant, last_frame));
   link.stream->send(m);
   if (link.id == 0) {
     // The master sends the grants still in flight after our Hello; anything older is gone.
@@ -396,8 +398,9 @@ void RenderDaemon::Impl::onGrant(uint64_t frame, uint64_t deadline_us) {
     return;
   }
   if (fresh_master) {
-    // A master that restarted counts from 1 again; one that only lost our stream resends its
-    // outstanding grants. Either way its first grant now is where we stand.
+    // A master that restarted numbers on after the peers' Hello.last_frame (from 1 if it heard
+    // of none); one that only lost our stream resends its outstanding grants. Either way its
+    // first grant now is where we stand.
     fresh_master = false;
   } else if (frame <= last_grant) {
     m_input_dropped->with("grant_repeated").inc();
@@ -522,6 +525,9 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.height = lv.height;
   request.placement = pixels::ViewportPlacement{lv.viewport_px.x, lv.viewport_px.y, lv.scale};
   request.frustum = lv.frustum;
+  request.plane_frustum = lv.plane_frustum;
+  request.plane_width = lv.plane_width;
+  request.plane_height = lv.plane_height;
   request.model_view = view.model_view;
   request.higher_level_px = lv.higher_level_px;
   request.higher_scale = lv.higher_scale;

@@ -10,6 +10,7 @@
 #include <glm/matrix.hpp>
 
 #include "gl_util.h"
+#include "metawall/core/log.h"
 #include "metawall/mesh/culling.h"
 
 namespace metawall::render {
@@ -62,9 +63,15 @@ PixelRect pixelsInside(const wall::Rect& r, const pixels::ViewportPlacement& p, 
   return q;
 }
 
+// Where the w x h image lies in the framebuffer, in GL coordinates (origin bottom-left): (0, 0)
+// for a w x h framebuffer; the image's place on the plane when drawing on the whole plane.
+struct GlOrigin {
+  int x = 0, y = 0;
+};
+
 // Scissor (GL coordinates: origin bottom-left) of an image rectangle.
-void scissorTo(const PixelRect& r, int height) {
-  glScissor(r.x0, height - r.y1, r.x1 - r.x0, r.y1 - r.y0);
+void scissorTo(const PixelRect& r, int height, GlOrigin o) {
+  glScissor(o.x + r.x0, o.y + height - r.y1, r.x1 - r.x0, r.y1 - r.y0);
 }
 
 bool finite(const glm::dmat4& m) {
@@ -137,7 +144,9 @@ struct PartitionRenderer::State {
   GLint checker_inner = -1, checker_height = -1, checker_parity = -1;
 
   int fb_width = 0, fb_height = 0;
+  int rb_width = 0, rb_height = 0;  // the readback's size (the pixel pack buffers')
   GlFramebuffer fbo;
+  bool plane_fallback_logged = false;  // the note that a plane exceeds the viewport limits
   GlRenderbuffer colour_rb, depth_rb;
   GlBuffer colour_pbo, depth_pbo;
 
@@ -147,7 +156,8 @@ struct PartitionRenderer::State {
   std::vector<GLsizei> counts;
   std::vector<const void*> offsets;
 
-  core::Status ensureFramebuffer(int width, int height);
+  // The framebuffer fb_width x fb_height; the pixel pack buffers hold read_width x read_height.
+  core::Status ensureFramebuffer(int width, int height, int read_width, int read_height);
   void cullForPasses(const ViewRequest& request, const glm::dmat4& projection,
                      const glm::dmat4& clip_from_model, const PixelRect& band,
                      const PixelRect& inner, int w, int h, RenderStats& stats);
@@ -155,8 +165,11 @@ struct PartitionRenderer::State {
   uint64_t draw(const std::vector<mesh::TriangleRange>& r);
 };
 
-core::Status PartitionRenderer::State::ensureFramebuffer(int width, int height) {
-  if (fbo.get() != 0 && width == fb_width && height == fb_height) return {};
+core::Status PartitionRenderer::State::ensureFramebuffer(int width, int height, int read_width,
+                                                         int read_height) {
+  if (fbo.get() != 0 && width == fb_width && height == fb_height && read_width == rb_width &&
+      read_height == rb_height)
+    return {};
   fbo.reset();
   colour_rb.reset();
   depth_rb.reset();
@@ -178,7 +191,7 @@ core::Status PartitionRenderer::State::ensureFramebuffer(int width, int height) 
   if (status != GL_FRAMEBUFFER_COMPLETE)
     return Error(fmt::format("framebuffer {}x{} incomplete: 0x{:x}", width, height, status));
   // Pixel pack buffers for the readback: both reads are queued before either is mapped.
-  const auto bytes = static_cast<GLsizeiptr>(width) * height * 4;
+  const auto bytes = static_cast<GLsizeiptr>(read_width) * read_height * 4;
   glCreateBuffers(1, &name);
   colour_pbo = GlBuffer(name);
   glNamedBufferStorage(colour_pbo.get(), bytes, nullptr, GL_MAP_READ_BIT);
@@ -191,6 +204,8 @@ core::Status PartitionRenderer::State::ensureFramebuffer(int width, int height) 
   }
   fb_width = width;
   fb_height = height;
+  rb_width = read_width;
+  rb_height = read_height;
   return {};
 }
 
@@ -402,13 +417,62 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
                     "own_border_band_px {}",
                     request.higher_scale, request.border_band_px, request.own_border_band_px));
 
-  const auto start = std::chrono::steady_clock::now();
-  if (auto s = st.ensureFramebuffer(w, h); !s) return s.error();
+  // Drawing on the whole plane (ViewRequest::plane_frustum): the plane's projection and the
+  // viewport (0, 0, W, H) on a W x H framebuffer of which only the image's w x h pixels are
+  // cleared, drawn (scissored) and read. The window coordinates, and so every value the
+  // rasterizer interpolates, are then bit-identical to a whole-wall render's: an offset viewport
+  // on a w x h framebuffer gives the same clip coordinates but window coordinates shifted by
+  // (x, y) in float, and llvmpipe's attribute set-up (plane equations at the framebuffer's
+  // origin) then rounds differently, one unit of colour in about 1 of 1,000 pixels. Linux
+  // commits only the pages touched, so the large framebuffer costs about the image's memory.
+  bool draw_on_plane = false;
+  if (request.plane_width > 0 && request.plane_height > 0 && place.scale == 1) {
+    const wall::Frustum& pf = request.plane_frustum;
+    if (!(pf.left < pf.right) || !(pf.bottom < pf.top) || !(0 < pf.near_plane) ||
+        !(pf.near_plane < pf.far_plane) || !std::isfinite(pf.far_plane) ||
+        !std::isfinite(pf.left) || !std::isfinite(pf.right) || !std::isfinite(pf.bottom) ||
+        !std::isfinite(pf.top))
+      return Error(
+          fmt::format("plane frustum is not a perspective frustum: l={} r={} b={} t={} "
+                      "n={} f={}",
+                      pf.left, pf.right, pf.bottom, pf.top, pf.near_plane, pf.far_plane));
+    GLint max_rb_plane = 0;
+    glGetIntegerv(GL_MAX_RENDERBUFFER_SIZE, &max_rb_plane);
+    GLint max_dims[2] = {0, 0};
+    glGetIntegerv(GL_MAX_VIEWPORT_DIMS, max_dims);
+    const bool inside = place.x >= 0 && place.y >= 0 && place.x + w <= request.plane_width &&
+                        place.y + h <= request.plane_height;
+    draw_on_plane = inside && request.plane_width <= max_dims[0] &&
+                    request.plane_height <= max_dims[1] && request.plane_width <= max_rb_plane &&
+                    request.plane_height <= max_rb_plane &&
+                    request.plane_width <= pixels::kMaxViewportSize &&
+                    request.plane_height <= pixels::kMaxViewportSize;
+    if (!draw_on_plane && !st.plane_fallback_logged) {
+      st.plane_fallback_logged = true;
+      MW_INFO(
+          "plane {}x{} exceeds GL_MAX_VIEWPORT_DIMS {}x{} or GL_MAX_RENDERBUFFER_SIZE {}, or "
+          "the viewport {}x{} at ({}, {}) leaves it: drawing with the sub-frustum, so level 0 "
+          "may differ from a whole-wall render in the last bit of a few pixels",
+          request.plane_width, request.plane_height, max_dims[0], max_dims[1], max_rb_plane, w, h,
+          place.x, place.y);
+    }
+  }
+  const int fb_w = draw_on_plane ? request.plane_width : w;
+  const int fb_h = draw_on_plane ? request.plane_height : h;
+  const GlOrigin origin =
+      draw_on_plane ? GlOrigin{place.x, request.plane_height - place.y - h} : GlOrigin{};
 
-  // Matrices in double, uploaded as float: every renderer computes the same values.
+  const auto start = std::chrono::steady_clock::now();
+  if (auto s = st.ensureFramebuffer(fb_w, fb_h, w, h); !s) return s.error();
+
+  // Matrices in double, uploaded as float: every renderer computes the same values. Culling
+  // always uses the viewport's sub-frustum (the pixels it covers are the same).
   const glm::dmat4 projection = f.projection();
   const glm::dmat4 clip_from_model = projection * request.model_view;
-  const glm::mat4 clip_f(clip_from_model);
+
+  const glm::dmat4 draw_clip_from_model =
+      draw_on_plane ? request.plane_frustum.projection() * request.model_view : clip_from_model;
+  const glm::mat4 clip_f(draw_clip_from_model);
   const glm::mat4 eye_f(request.model_view);
   const glm::mat3 normal_f(glm::transpose(glm::inverse(glm::dmat3(request.model_view))));
   float colour[3] = {kBoneColour[0], kBoneColour[1], kBoneColour[2]};
@@ -434,8 +498,10 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   stats.clusters_total = st.clusters.size();
 
   glBindFramebuffer(GL_FRAMEBUFFER, st.fbo.get());
-  glViewport(0, 0, w, h);
-  glDisable(GL_SCISSOR_TEST);
+  glViewport(0, 0, fb_w, fb_h);
+  // Only the image's pixels are cleared (the whole framebuffer unless drawing on the plane).
+  glEnable(GL_SCISSOR_TEST);
+  glScissor(origin.x, origin.y, w, h);
   glDisable(GL_BLEND);
   glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
   glDepthMask(GL_TRUE);
@@ -444,6 +510,7 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glClearDepth(1.0);
   glClearStencil(0);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
+  glDisable(GL_SCISSOR_TEST);
 
   // Stencil: the finer level's band (pushed back), then its interior (masked), by scissored
   // clears; then the holes of this level's own checkerboard band, by a full-screen pass.
@@ -456,12 +523,12 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     inner = pixelsInside(interior, place, w, h);
     glEnable(GL_SCISSOR_TEST);
     if (!band.empty()) {
-      scissorTo(band, h);
+      scissorTo(band, h, origin);
       glClearStencil(kStencilPushed);
       glClear(GL_STENCIL_BUFFER_BIT);
     }
     if (!inner.empty()) {
-      scissorTo(inner, h);
+      scissorTo(inner, h, origin);
       glClearStencil(kStencilMasked);
       glClear(GL_STENCIL_BUFFER_BIT);
     }
@@ -470,10 +537,13 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   if (request.own_border_band_px > 0) {
     const int n = request.own_border_band_px;
     glUseProgram(st.checker_program.get());
-    glProgramUniform4i(st.checker_program.get(), st.checker_inner, n, n, w - n, h - n);
-    glProgramUniform1i(st.checker_program.get(), st.checker_height, h);
+    // The shader sees framebuffer pixels: shift the band's inside by the origin, count rows
+    // from the image's top, and fold the origin's column into the parity.
+    glProgramUniform4i(st.checker_program.get(), st.checker_inner, origin.x + n, origin.y + n,
+                       origin.x + w - n, origin.y + h - n);
+    glProgramUniform1i(st.checker_program.get(), st.checker_height, origin.y + h);
     const int parity =
-        (floorDiv(place.x, place.scale) + floorDiv(place.y, place.scale)) & 1;  // 0 or 1
+        (floorDiv(place.x, place.scale) + floorDiv(place.y, place.scale) + origin.x) & 1;  // 0 or 1
     glProgramUniform1i(st.checker_program.get(), st.checker_parity, parity);
     glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
     glDepthMask(GL_FALSE);
@@ -483,7 +553,10 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glStencilFunc(GL_ALWAYS, kStencilMasked, 0xFF);
     glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
     glBindVertexArray(st.empty_vao.get());
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(origin.x, origin.y, w, h);
     glDrawArrays(GL_TRIANGLES, 0, 3);
+    glDisable(GL_SCISSOR_TEST);
     glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
     glDepthMask(GL_TRUE);
   }
@@ -500,6 +573,11 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glEnable(GL_STENCIL_TEST);
   glStencilOp(GL_KEEP, GL_KEEP, GL_KEEP);
   glBindVertexArray(st.vao.get());
+  if (draw_on_plane) {
+    // Only the image's pixels of the plane are drawn.
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(origin.x, origin.y, w, h);
+  }
   if (st.indices.get() != 0) {
     st.cullForPasses(request, projection, clip_from_model, band, inner, w, h, stats);
     glUseProgram(st.mesh_program.get());
@@ -509,11 +587,12 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
       glUseProgram(st.pushed_program.get());
       glStencilFunc(GL_EQUAL, kStencilPushed, 0xFF);
       glEnable(GL_SCISSOR_TEST);
-      scissorTo(band, h);
+      scissorTo(band, h, origin);
       stats.triangles_drawn += st.draw(st.band_ranges);
       glDisable(GL_SCISSOR_TEST);
     }
   }
+  glDisable(GL_SCISSOR_TEST);
   glDisable(GL_STENCIL_TEST);
   glBindVertexArray(0);
   glUseProgram(0);
@@ -530,9 +609,9 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glPixelStorei(GL_PACK_ROW_LENGTH, 0);
   glNamedFramebufferReadBuffer(st.fbo.get(), GL_COLOR_ATTACHMENT0);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, st.colour_pbo.get());
-  glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
+  glReadPixels(origin.x, origin.y, w, h, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, st.depth_pbo.get());
-  glReadPixels(0, 0, w, h, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8, nullptr);
+  glReadPixels(origin.x, origin.y, w, h, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8, nullptr);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, 0);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
   const auto bytes = static_cast<GLsizeiptr>(w) * h * 4;

@@ -103,6 +103,11 @@ LevelView levelView(const FrameViewConfig& config, const FrameView& view, int le
   lv.scale = vp.scale;
   lv.viewport_px = vp.rect;
   lv.frustum = subFrustum(g, vp.rect, view.near_plane, view.far_plane);
+  if (vp.scale == 1) {
+    lv.plane_frustum = wallFrustum(g, view.near_plane, view.far_plane);
+    lv.plane_width = g.widthPx();
+    lv.plane_height = g.heightPx();
+  }
   if (config.mode == ViewMode::kFullres) {
     lv.width = g.widthPx();
     lv.height = g.heightPx();

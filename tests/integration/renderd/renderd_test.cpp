@@ -546,6 +546,18 @@ TEST_F(RenderdTest, KilledRendererDegradesFramesAndRejoinsWhenRestarted) {
         << "compositor " << c << "\n"
         << s.logs();
   }
+  // Connected and drawing granted frames, each renderer exits soon after SIGTERM: at most the
+  // frame it is drawing (milliseconds here) plus the tear-down; 2 s is the loaded machine's
+  // margin, well inside the launcher's and systemd's 5 s before SIGKILL.
+  for (int r = 0; r < kRenderers; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    EXPECT_EQ(s.renderers[r]->stop(SIGTERM, 10s), 0) << s.renderers[r]->log();
+    const auto took = std::chrono::steady_clock::now() - t0;
+    EXPECT_LT(took, 2s) << "renderer " << r << " took "
+                        << std::chrono::duration_cast<std::chrono::milliseconds>(took).count()
+                        << " ms to exit after SIGTERM\n"
+                        << s.renderers[r]->log();
+  }
 }
 
 TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
@@ -568,7 +580,13 @@ TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
   }
   EXPECT_GE(pings, 3) << "pings every 100 ms while idle";
   EXPECT_TRUE(status);
+  // Idle (reconnecting to compositors and stated that are not there), it exits at once.
+  const auto t0 = std::chrono::steady_clock::now();
   EXPECT_EQ(r->stop(SIGINT, 10s), 0) << r->log();
+  const auto took = std::chrono::steady_clock::now() - t0;
+  EXPECT_LT(took, 2s) << std::chrono::duration_cast<std::chrono::milliseconds>(took).count()
+                      << " ms to exit after SIGINT\n"
+                      << r->log();
 }
 
 // Start-up errors: a clear message and exit code 3, and never READY=1.

@@ -35,42 +35,17 @@ wall::Rect shrink(const wall::Rect& r, int by) {
   return {r.x + by, r.y + by, r.width - 2 * by, r.height - 2 * by};
 }
 
-// Pixels of `region` where `a` and `b` differ by more than one unit in some channel, split by
-// whether the reference `b` has an edge there: within the pixel's 3 x 3 neighbourhood, the
-// background and the model both, or two colours more than 24 apart in some channel.
-struct EdgeFlips {
-  size_t on_edges = 0;
-  size_t interior = 0;
-};
-EdgeFlips edgeFlips(const scanout::Image& a, const scanout::Image& b, const wall::Rect& region) {
-  auto channel = [](uint32_t c, int k) { return static_cast<int>((c >> (8 * k)) & 0xff); };
-  auto far = [&](uint32_t p, uint32_t q, int limit) {
-    for (int k = 0; k < 3; ++k) {
-      if (std::abs(channel(p, k) - channel(q, k)) > limit) return true;
-    }
-    return false;
-  };
-  EdgeFlips flips;
-  for (int y = region.y; y < region.bottom(); ++y) {
-    for (int x = region.x; x < region.right(); ++x) {
-      if (!far(a.pixel(x, y), b.pixel(x, y), 1)) continue;
-      int lo[3] = {255, 255, 255}, hi[3] = {0, 0, 0};
-      for (int dy = -1; dy <= 1; ++dy) {
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int nx = std::clamp(x + dx, 0, b.width - 1),
-                    ny = std::clamp(y + dy, 0, b.height - 1);
-          for (int k = 0; k < 3; ++k) {
-            lo[k] = std::min(lo[k], channel(b.pixel(nx, ny), k));
-            hi[k] = std::max(hi[k], channel(b.pixel(nx, ny), k));
-          }
-        }
-      }
-      bool edge = false;
-      for (int k = 0; k < 3; ++k) edge = edge || hi[k] - lo[k] > 24;
-      ++(edge ? flips.on_edges : flips.interior);
-    }
-  }
-  return flips;
+// `r` less a strip of `by` more pixels along every edge of `outer` (which holds `r`) that lies
+// on an edge of the plane.
+wall::Rect lessWallEdges(const wall::Rect& r, const wall::Rect& outer, int by,
+                         const wall::WallGeometry& g) {
+  wall::Rect q = r;
+  const wall::Rect& o = outer;
+  if (o.x <= 0) q = {q.x + by, q.y, q.width - by, q.height};
+  if (o.y <= 0) q = {q.x, q.y + by, q.width, q.height - by};
+  if (o.right() >= g.widthPx()) q.width -= by;
+  if (o.bottom() >= g.heightPx()) q.height -= by;
+  return q;
 }
 
 TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
@@ -118,28 +93,33 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
     for (const json& v : f["viewports"]) levels.push_back(viewportRect(v));
     ASSERT_EQ(levels.size(), 3u);
     const wall::Rect fovea = shrink(levels[0], band);
-    auto c = pixels::compareImages(viewOf(*a), viewOf(*b), {fovea, {}});
+    // Where the fovea lies on an edge of the wall, so do the coarser levels clamped with it, and
+    // their seam bands run along that edge too: level 1 draws its checkerboard there and level 2
+    // its pushed-back pixels, inside level 0's interior. Where level 0 has no surface, or the
+    // coarse LOD's silhouette stands out by more than the push, those coarse pixels show (measured:
+    // 2 and 11 silhouette pixels, 5-9 pixels from the wall's edge). That strip — the level-1 band
+    // plus one level-2 pixel — is left out of the exact comparison and reported; anywhere else the
+    // fovea must equal the full-resolution frame exactly.
+    const int scale1 = f["viewports"][1]["scale"].get<int>();
+    const int scale_last = f["viewports"][levels.size() - 1]["scale"].get<int>();
+    const wall::Rect exact =
+        lessWallEdges(fovea, levels[0], band * scale1 + scale_last - band, data.geometry);
+    auto c = pixels::compareImages(viewOf(*a), viewOf(*b), {exact, {}});
     ASSERT_TRUE(c) << c.error().message();
+    auto whole = pixels::compareImages(viewOf(*a), viewOf(*b), {fovea, {}});
+    ASSERT_TRUE(whole) << whole.error().message();
     // Not vacuous: the model covers a good part of the fovea in the reference.
     size_t model_px = 0;
     const uint32_t background = b->pixel(0, 0);
-    for (int y = fovea.y; y < fovea.bottom(); ++y) {
-      for (int x = fovea.x; x < fovea.right(); ++x) model_px += b->pixel(x, y) != background;
+    for (int y = exact.y; y < exact.bottom(); ++y) {
+      for (int x = exact.x; x < exact.right(); ++x) model_px += b->pixel(x, y) != background;
     }
     EXPECT_GT(model_px, c->pixels / 20) << "the model is hardly in the fovea";
-    // The level-0 renderer's sub-frustum and the whole wall's frustum are different matrices,
-    // so a vertex's window position differs in its last bits between the runs (measured here:
-    // 0-15 of ~10,000 fovea pixels differ). Two kinds of difference follow, and only those are
-    // allowed: a pixel's interpolated normal rounds the other way (one unit in one channel), and
-    // a pixel whose centre lies on a triangle's edge (within that rounding) falls on the other
-    // side of it — a silhouette or crease pixel, isolated. A missing renderer, a wrong LOD or a
-    // misplaced viewport would change whole areas, and fail below.
-    const EdgeFlips flips = edgeFlips(*a, *b, fovea);
-    EXPECT_EQ(flips.interior, 0u) << "fovea " << fovea.x << "," << fovea.y << " " << fovea.width
-                                  << "x" << fovea.height << ": " << flips.interior
-                                  << " pixels differ by more than one unit away from any edge";
-    EXPECT_LE(flips.on_edges, c->pixels / 500) << "too many edge pixels flipped";
-    EXPECT_LE(c->differing, c->pixels / 200) << c->differing << " of " << c->pixels << " differ";
+    // Level 0 draws with the whole wall's projection on a plane-sized framebuffer
+    // (render::ViewRequest::plane_frustum), so its pixels are the full-resolution render's.
+    EXPECT_EQ(c->differing, 0u) << "fovea " << exact.x << "," << exact.y << " " << exact.width
+                                << "x" << exact.height << ": " << c->differing << " of "
+                                << c->pixels << " pixels differ";
     std::string rings;
     for (size_t k = 1; k < levels.size(); ++k) {
       auto r = pixels::compareImages(viewOf(*a), viewOf(*b), {levels[k], levels[k - 1]});
@@ -148,10 +128,9 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
                            r->psnr_db, r->ssim, r->pixels, r->differing);
     }
     fmt::print(
-        "frame {}: fovea {} px ({} on the model): {} differ, {} by one unit, {} edge pixels "
-        "flipped{}\n",
-        n, c->pixels, model_px, c->differing, c->differing - flips.on_edges - flips.interior,
-        flips.on_edges, rings);
+        "frame {}: fovea {} px compared exactly ({} on the model): {} differ; {} px with "
+        "the wall-edge strip: {} differ{}\n",
+        n, c->pixels, model_px, c->differing, whole->pixels, whole->differing, rings);
   }
 }
 

@@ -67,6 +67,20 @@ struct ViewRequest {
   pixels::ViewportPlacement placement;  // origin on the wall (may be negative) and scale s
   wall::Frustum frustum;                // this viewport's off-axis sub-frustum (wall::subFrustum)
   glm::dmat4 model_view{1.0};
+  // Optional, for a scale-1 viewport (level 0; fullres): the whole plane's frustum
+  // (wall::wallFrustum with the same near/far) and the plane's size W x H in pixels. When
+  // plane_width > 0, scale is 1 and the viewport lies on the plane, the geometry is drawn with
+  // plane_frustum's projection and the GL viewport (0, 0, W, H) into a W x H framebuffer of
+  // which only the viewport's width x height pixels are cleared, drawn (scissored) and read back
+  // (memory is committed for those pages only). Every vertex then has the clip and window
+  // coordinates of a whole-wall render, bit for bit, so the fovea equals the full-resolution
+  // frame pixel for pixel (issue 6 item 5). The sub-frustum's different matrix, or the plane's
+  // matrix with an offset viewport on a width x height framebuffer (window coordinates shifted
+  // in float), leaves one-unit colour differences and flipped edge pixels. `frustum` still
+  // drives culling. A plane beyond GL_MAX_VIEWPORT_DIMS or GL_MAX_RENDERBUFFER_SIZE falls back to
+  // drawing with `frustum` on a width x height framebuffer, logged once.
+  wall::Frustum plane_frustum;
+  int plane_width = 0, plane_height = 0;
   // The next higher (finer) level's viewport in wall pixels, empty Rect for level 0 / fullres:
   // its interior is stencilled out; in its outer band of `border_band_px` pixels of the higher
   // level (band_wall_px = border_band_px * higher_scale) this level draws with depth pushed back.

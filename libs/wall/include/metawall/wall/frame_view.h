@@ -88,6 +88,11 @@ struct LevelView {
   // Framebuffer size in renderer pixels: one tile (foveated) or the whole plane (fullres).
   int width = 0, height = 0;
   Frustum frustum;  // subFrustum of viewport_px with the frame's near/far
+  // Scale 1 only (level 0, fullres): wallFrustum with the frame's near/far and the plane's size,
+  // which the renderer draws with through an offset viewport so that level 0's pixels equal the
+  // whole-wall render's (render::ViewRequest::plane_frustum). Scale > 1: plane_width = 0.
+  Frustum plane_frustum;
+  int plane_width = 0, plane_height = 0;
   // The next finer level's viewport and scale (level − 1): its interior is stencilled out of
   // this level. Empty Rect{} and 1 for level 0 and in fullres mode.
   Rect higher_level_px;
