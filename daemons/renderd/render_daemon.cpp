@@ -533,6 +533,7 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.higher_scale = lv.higher_scale;
   request.border_band_px = lv.border_band_px;
   request.own_border_band_px = lv.own_border_band_px;
+  request.wall_px = lv.wall_px;
   request.colour = opt.colour;
   request.renderer_id = opt.id;
   request.cull = opt.cull;

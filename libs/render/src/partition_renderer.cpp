@@ -63,6 +63,16 @@ PixelRect pixelsInside(const wall::Rect& r, const pixels::ViewportPlacement& p, 
   return q;
 }
 
+// Which sides of `r` lie on or beyond the edge of `wall` (ViewRequest::wall_px): those have no
+// seam band. None for an empty `wall`.
+struct OpenSides {
+  bool left = false, top = false, right = false, bottom = false;
+};
+OpenSides openSides(const wall::Rect& r, const wall::Rect& wall) {
+  if (wall.empty()) return {};
+  return {r.x <= wall.x, r.y <= wall.y, r.right() >= wall.right(), r.bottom() >= wall.bottom()};
+}
+
 // Where the w x h image lies in the framebuffer, in GL coordinates (origin bottom-left): (0, 0)
 // for a w x h framebuffer; the image's place on the plane when drawing on the whole plane.
 struct GlOrigin {
@@ -346,13 +356,17 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   // The band's strips: top, bottom, left, right of the interior (just `band` without one).
   std::vector<PixelRect> strips;
   if (!band.empty()) {
-    if (inner.empty()) {
+    // The interior reaches past the band along open sides (ViewRequest::wall_px): clip it to
+    // the band first.
+    const PixelRect in{std::max(inner.x0, band.x0), std::max(inner.y0, band.y0),
+                       std::min(inner.x1, band.x1), std::min(inner.y1, band.y1)};
+    if (in.empty()) {
       strips.push_back(band);
     } else {
-      strips = {{band.x0, band.y0, band.x1, inner.y0},
-                {band.x0, inner.y1, band.x1, band.y1},
-                {band.x0, inner.y0, inner.x0, inner.y1},
-                {inner.x1, inner.y0, band.x1, inner.y1}};
+      strips = {{band.x0, band.y0, band.x1, in.y0},
+                {band.x0, in.y1, band.x1, band.y1},
+                {band.x0, in.y0, in.x0, in.y1},
+                {in.x1, in.y0, band.x1, in.y1}};
       std::erase_if(strips, [](const PixelRect& r) { return r.empty(); });
     }
   }
@@ -518,7 +532,16 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   if (!request.higher_level_px.empty()) {
     const wall::Rect& hr = request.higher_level_px;
     const int b = request.border_band_px * request.higher_scale;
-    const wall::Rect interior{hr.x + b, hr.y + b, hr.width - 2 * b, hr.height - 2 * b};
+    // H shrunk by b on its inner sides; past its open sides the interior reaches one pixel
+    // beyond this image, so the pixels straddling the wall's edge there are masked too (H covers
+    // their part on the wall, and nothing lies beyond it).
+    const OpenSides open = openSides(hr, request.wall_px);
+    const int s = place.scale;
+    const int ix0 = open.left ? std::min(hr.x, place.x) - s : hr.x + b;
+    const int iy0 = open.top ? std::min(hr.y, place.y) - s : hr.y + b;
+    const int ix1 = open.right ? std::max(hr.right(), place.x + w * s) + s : hr.right() - b;
+    const int iy1 = open.bottom ? std::max(hr.bottom(), place.y + h * s) + s : hr.bottom() - b;
+    const wall::Rect interior{ix0, iy0, ix1 - ix0, iy1 - iy0};
     band = pixelsMeeting(hr, place, w, h);
     inner = pixelsInside(interior, place, w, h);
     glEnable(GL_SCISSOR_TEST);
@@ -536,11 +559,16 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   }
   if (request.own_border_band_px > 0) {
     const int n = request.own_border_band_px;
+    // No band along the open sides of this image's footprint: the inside reaches the image's
+    // edge there. GL rows count from the bottom: the image's top is the inside's y1.
+    const OpenSides open =
+        openSides(wall::Rect{place.x, place.y, w * place.scale, h * place.scale}, request.wall_px);
     glUseProgram(st.checker_program.get());
     // The shader sees framebuffer pixels: shift the band's inside by the origin, count rows
     // from the image's top, and fold the origin's column into the parity.
-    glProgramUniform4i(st.checker_program.get(), st.checker_inner, origin.x + n, origin.y + n,
-                       origin.x + w - n, origin.y + h - n);
+    glProgramUniform4i(st.checker_program.get(), st.checker_inner, origin.x + (open.left ? 0 : n),
+                       origin.y + (open.bottom ? 0 : n), origin.x + w - (open.right ? 0 : n),
+                       origin.y + h - (open.top ? 0 : n));
     glProgramUniform1i(st.checker_program.get(), st.checker_height, origin.y + h);
     const int parity =
         (floorDiv(place.x, place.scale) + floorDiv(place.y, place.scale) + origin.x) & 1;  // 0 or 1

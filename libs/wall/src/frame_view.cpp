@@ -103,6 +103,7 @@ LevelView levelView(const FrameViewConfig& config, const FrameView& view, int le
   lv.scale = vp.scale;
   lv.viewport_px = vp.rect;
   lv.frustum = subFrustum(g, vp.rect, view.near_plane, view.far_plane);
+  lv.wall_px = Rect{0, 0, g.widthPx(), g.heightPx()};
   if (vp.scale == 1) {
     lv.plane_frustum = wallFrustum(g, view.near_plane, view.far_plane);
     lv.plane_width = g.widthPx();

@@ -1,9 +1,9 @@
 // Correctness of foveation (issue 6 item 5): the same frame-locked gaze script drives a foveated
 // run and a `--mode fullres` run (every renderer its share of the full LOD over the whole wall at
-// s = 1); in every frame the fovea — the level-0 viewport less its border band, where level 0
-// draws only a checkerboard — of the foveated stitched frame equals the full-resolution frame
-// pixel for pixel. Each ring (level k's viewport less level k-1's) is reported as PSNR and SSIM
-// against that reference.
+// s = 1); in every frame the fovea — the level-0 viewport less its border band on its inner
+// sides, where level 0 draws only a checkerboard (along the wall's edge there is no band) — of
+// the foveated stitched frame equals the full-resolution frame pixel for pixel. Each ring (level
+// k's viewport less level k-1's) is reported as PSNR and SSIM against that reference.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -31,21 +31,14 @@ pixels::RgbaView viewOf(const scanout::Image& img) {
   return {img.width, img.height, img.rgba};
 }
 
-wall::Rect shrink(const wall::Rect& r, int by) {
-  return {r.x + by, r.y + by, r.width - 2 * by, r.height - 2 * by};
-}
-
-// `r` less a strip of `by` more pixels along every edge of `outer` (which holds `r`) that lies
-// on an edge of the plane.
-wall::Rect lessWallEdges(const wall::Rect& r, const wall::Rect& outer, int by,
-                         const wall::WallGeometry& g) {
-  wall::Rect q = r;
-  const wall::Rect& o = outer;
-  if (o.x <= 0) q = {q.x + by, q.y, q.width - by, q.height};
-  if (o.y <= 0) q = {q.x, q.y + by, q.width, q.height - by};
-  if (o.right() >= g.widthPx()) q.width -= by;
-  if (o.bottom() >= g.heightPx()) q.height -= by;
-  return q;
+// `r` shrunk by `by` on its inner sides: those not on an edge of the plane. Along the wall's
+// edge a level has no seam band (render::ViewRequest::wall_px), so the fovea's interior reaches it.
+wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& g) {
+  const int x0 = r.x <= 0 ? r.x : r.x + by;
+  const int y0 = r.y <= 0 ? r.y : r.y + by;
+  const int x1 = r.right() >= g.widthPx() ? r.right() : r.right() - by;
+  const int y1 = r.bottom() >= g.heightPx() ? r.bottom() : r.bottom() - by;
+  return {x0, y0, x1 - x0, y1 - y0};
 }
 
 TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
@@ -92,22 +85,11 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
     std::vector<wall::Rect> levels;
     for (const json& v : f["viewports"]) levels.push_back(viewportRect(v));
     ASSERT_EQ(levels.size(), 3u);
-    const wall::Rect fovea = shrink(levels[0], band);
-    // Where the fovea lies on an edge of the wall, so do the coarser levels clamped with it, and
-    // their seam bands run along that edge too: level 1 draws its checkerboard there and level 2
-    // its pushed-back pixels, inside level 0's interior. Where level 0 has no surface, or the
-    // coarse LOD's silhouette stands out by more than the push, those coarse pixels show (measured:
-    // 2 and 11 silhouette pixels, 5-9 pixels from the wall's edge). That strip — the level-1 band
-    // plus one level-2 pixel — is left out of the exact comparison and reported; anywhere else the
-    // fovea must equal the full-resolution frame exactly.
-    const int scale1 = f["viewports"][1]["scale"].get<int>();
-    const int scale_last = f["viewports"][levels.size() - 1]["scale"].get<int>();
-    const wall::Rect exact =
-        lessWallEdges(fovea, levels[0], band * scale1 + scale_last - band, data.geometry);
+    // The fovea less its seam band on its inner sides must equal the full-resolution frame
+    // exactly, right up to the wall's edge where it lies on one.
+    const wall::Rect exact = lessInnerBand(levels[0], band, data.geometry);
     auto c = pixels::compareImages(viewOf(*a), viewOf(*b), {exact, {}});
     ASSERT_TRUE(c) << c.error().message();
-    auto whole = pixels::compareImages(viewOf(*a), viewOf(*b), {fovea, {}});
-    ASSERT_TRUE(whole) << whole.error().message();
     // Not vacuous: the model covers a good part of the fovea in the reference.
     size_t model_px = 0;
     const uint32_t background = b->pixel(0, 0);
@@ -127,10 +109,8 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
       rings += fmt::format("  ring {}: PSNR {:.2f} dB, SSIM {:.4f} ({} px, {} differ)", k,
                            r->psnr_db, r->ssim, r->pixels, r->differing);
     }
-    fmt::print(
-        "frame {}: fovea {} px compared exactly ({} on the model): {} differ; {} px with "
-        "the wall-edge strip: {} differ{}\n",
-        n, c->pixels, model_px, c->differing, whole->pixels, whole->differing, rings);
+    fmt::print("frame {}: fovea {} px compared exactly ({} on the model): {} differ{}\n", n,
+               c->pixels, model_px, c->differing, rings);
   }
 }
 

@@ -173,6 +173,10 @@ TEST(FrameViewTest, LevelsStencilTheFinerLevelAndBandWhereACoarserOneSurrounds) 
   EXPECT_EQ(l2.higher_level_px, v.viewports[1].rect);
   EXPECT_EQ(l2.higher_scale, 2);
   EXPECT_EQ(l2.own_border_band_px, 0);  // nothing coarser around the last level
+  // The plane, so that the renderer leaves out the seam bands along the wall's edge.
+  for (const auto& lv : {l0, l1, l2}) {
+    EXPECT_EQ(lv.wall_px, (Rect{0, 0, config.geometry.widthPx(), config.geometry.heightPx()}));
+  }
 
   FrameViewConfig one;
   one.geometry = testing::singleTile();

@@ -5,7 +5,11 @@
 //
 // Seams (DESIGN.md step 5). Let H be the next finer level's viewport (wall pixels) and
 // b = border_band_px * higher_scale the width of its border band in wall pixels; H's interior is
-// H shrunk by b on every side.
+// H shrunk by b on every inner side. Wall edges: a side of a viewport that lies on or beyond the
+// edge of ViewRequest::wall_px (an open side) has nothing outside it to blend with, so it has no
+// seam band: H's interior reaches past H's open sides (to the image's edge), and a level's own
+// checkerboard band (below) runs along its inner sides only. An empty wall_px means no side is
+// open: bands on all four sides.
 //  - Stencil: a pixel of this level whose footprint (s × s wall pixels) lies entirely inside H's
 //    interior is stencilled out before anything is drawn: it stays vacant (depth kFarDepth).
 //  - Pushed-back depth: a pixel whose footprint meets H but is not stencilled (H's band, and the
@@ -15,10 +19,11 @@
 //    push depends only on the fragment's depth and the shared near/far pair, so every renderer of
 //    a level pushes the same surface to the same depth and sort-last compositing stays exact.
 //  - Checkerboard: a level with own_border_band_px = n > 0 draws, in its outer band of n of its
-//    own pixels, only the pixels whose wall cell (floor(wall_x / s) + floor(wall_y / s)) is even,
-//    so the phase comes from wall coordinates and every renderer of the level agrees. The other
-//    half stays vacant and the coarser level's pushed-back pixels show through: half fine, half
-//    coarse pixels across the seam.
+//    own pixels (on its inner sides; the image's footprint is placement's origin and
+//    width·s x height·s wall pixels), only the pixels whose wall cell (floor(wall_x / s) +
+//    floor(wall_y / s)) is even, so the phase comes from wall coordinates and every renderer of the
+//    level agrees. The other half stays vacant and the coarser level's pushed-back pixels show
+//    through: half fine, half coarse pixels across the seam.
 //
 // Culling. A cluster is skipped when its bounding sphere or box lies outside one of the six
 // planes of projection·model_view (the sub-frustum, near and far included), or when its normal
@@ -93,6 +98,11 @@ struct ViewRequest {
   // pixels in its outer band of that many of its own pixels (level 0 of a pyramid with >1 level,
   // and every level that has a lower level around it).
   int own_border_band_px = 0;
+  // The wall (the plane) in wall pixels, Rect{0, 0, W, H}: a side of this viewport's footprint or
+  // of higher_level_px with x <= wall_px.x, y <= wall_px.y, right() >= wall_px.right() or
+  // bottom() >= wall_px.bottom() lies on the wall's edge and gets no seam band (see the top of
+  // this file). Empty: no side lies on an edge, bands on every side.
+  wall::Rect wall_px;
   ColourMode colour = ColourMode::kShaded;
   uint32_t renderer_id = 0;
   bool cull = true;

@@ -103,6 +103,10 @@ struct LevelView {
   // border_band_px when a coarser level surrounds this one (every level but the last of a
   // pyramid with more than one level), else 0 (the last level, a one-level pyramid, fullres).
   int own_border_band_px = 0;
+  // The plane, Rect{0, 0, widthPx, heightPx} (render::ViewRequest::wall_px): the sides of
+  // viewport_px and higher_level_px on or beyond its edge have no seam band, as there is nothing
+  // outside them to blend with.
+  Rect wall_px;
 };
 
 // The request of `level` in `view`. Precondition: 0 <= level < view.viewports.size() (fullres:
