@@ -59,6 +59,9 @@ std::string hostPort(const std::string& host, uint32_t port) {
 
 }  // namespace
 
+// How long the master waits for our Hello at start-up while some compositor is unreachable.
+constexpr std::chrono::seconds kHelloWait{3};
+
 struct RenderDaemon::Impl {
   // One compositor: its stream and the tiles it scans out (wall pixels).
   struct Link {
@@ -81,6 +84,7 @@ struct RenderDaemon::Impl {
       : loop(event_loop),
         opt(std::move(options)),
         pump_timer(loop, [this] { pump(); }),
+        hello_timer(loop, [this] { helloMasterAnyway(); }),
         housekeeping_timer(loop, [this] { housekeeping(); }) {}
 
   core::Status init();
@@ -88,6 +92,8 @@ struct RenderDaemon::Impl {
   core::Status initNetwork();
 
   void onCompositorConnected(Link& link);
+  void sayHello(Link& link);
+  void helloMasterAnyway();
   void onCompositorMessage(Link& link, std::span<const std::byte> data);
   void onGrant(uint64_t frame, uint64_t deadline_us);
   void requestSnapshot(Pending& p);
@@ -154,9 +160,11 @@ struct RenderDaemon::Impl {
   core::RateLimitedLog problem_log{2.0, 10.0};
 
   // Loop registrations last, so that they go first on destruction.
-  std::vector<Link> links;  // by compositor id; links[0] is the master
+  std::vector<Link> links;               // by compositor id; links[0] is the master
+  bool all_compositors_reached = false;  // every link was connected at once, at least once
   std::unique_ptr<net::Reconnector> stated;
   net::Timer pump_timer;
+  net::Timer hello_timer;  // a compositor that never comes up must not keep us from the master
   net::Timer housekeeping_timer;
   std::unique_ptr<net::SignalHandler> signals;
   std::unique_ptr<net::MetricsServer> metrics_server;
@@ -357,6 +365,42 @@ core::Status RenderDaemon::Impl::initNetwork() {
 // Streams
 
 void RenderDaemon::Impl::onCompositorConnected(Link& link) {
+  if (link.id == 0) {
+    // The master sends the grants still in flight after our Hello; anything older is gone.
+    fresh_master = true;
+    pending.clear();
+  }
+  if (all_compositors_reached) {
+    sayHello(link);
+    return;
+  }
+  // At start-up the master hears from us only once every compositor can take our fragments:
+  // it grants frame 1 when every renderer said Hello to it, and a frame granted before we reach
+  // some compositor would be degraded there for no reason. Later (a compositor or the master
+  // restarted) every Hello goes at once, or a dead compositor would stop the wall.
+  if (link.id != 0) sayHello(link);
+  if (link.id == 0) hello_timer.start(kHelloWait);
+  if (std::all_of(links.begin(), links.end(),
+                  [](const Link& l) { return l.stream && l.stream->isConnected(); })) {
+    all_compositors_reached = true;
+    hello_timer.stop();
+    sayHello(links[0]);
+  }
+}
+
+void RenderDaemon::Impl::helloMasterAnyway() {
+  if (all_compositors_reached) return;
+  std::vector<uint32_t> missing;
+  for (const Link& l : links) {
+    if (!l.stream->isConnected()) missing.push_back(l.id);
+  }
+  MW_WARN("compositors [{}] still unreachable after {} s: joining the master without them",
+          fmt::join(missing, ","), std::chrono::duration<double>(kHelloWait).count());
+  all_compositors_reached = true;
+  if (links[0].stream->isConnected()) sayHello(links[0]);
+}
+
+void RenderDaemon::Impl::sayHello(Link& link) {
   v1::StreamMessage m;
   auto* hello = m.mutable_hello();
   hello->set_role(v1::Hello::RENDERER);
@@ -366,11 +410,6 @@ void RenderDaemon::Impl::onCompositorConnected(Link& link) {
   // A restarted master numbers its grants after this, so frame numbers never repeat.
   hello->set_last_frame(std::max(last_grant, last_frame));
   link.stream->send(m);
-  if (link.id == 0) {
-    // The master sends the grants still in flight after our Hello; anything older is gone.
-    fresh_master = true;
-    pending.clear();
-  }
   MW_DEBUG("said Hello to compositor {} at {}", link.id, link.address);
 }
 
