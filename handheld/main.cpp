@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/core/wall_file.h"
 #include "metawall/handheld/handheld_client.h"
@@ -22,11 +23,11 @@
 #include "metawall/wall/from_wall_file.h"
 #include "ui/handheld_ui.h"
 
-namespace {
+using metawall::core::kExitFailure;
+using metawall::core::kExitSetup;
+using metawall::core::kExitUsage;
 
-constexpr int kExitFailure = 1;  // the UI could not write its screenshot
-constexpr int kExitUsage = 2;
-constexpr int kExitSetup = 3;  // keys, script, wall file, socket or window
+namespace {
 
 using metawall::core::Error;
 using metawall::core::Result;

@@ -15,17 +15,14 @@
 #include <CLI/CLI.hpp>
 
 #include "compositor_daemon.h"
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/scanout/make_sink.h"
 
-namespace {
-
-constexpr int kExitFailure = 1;  // a sink failed to finish
-constexpr int kExitUsage = 2;
-constexpr int kExitSetup = 3;  // wall file, options, sockets or sinks
-
-}  // namespace
+using metawall::core::kExitFailure;
+using metawall::core::kExitSetup;
+using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-compositord");

@@ -13,16 +13,13 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/net/event_loop.h"
 #include "render_daemon.h"
 
-namespace {
-
-constexpr int kExitUsage = 2;
-constexpr int kExitSetup = 3;  // wall file, data set, partition, GL context or sockets
-
-}  // namespace
+using metawall::core::kExitSetup;
+using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-renderd");

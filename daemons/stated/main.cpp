@@ -12,17 +12,14 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/net/event_loop.h"
 #include "stated_daemon.h"
 
-namespace {
-
-constexpr int kExitFailure = 1;
-constexpr int kExitUsage = 2;
-constexpr int kExitSetup = 3;  // wall file, keys, options or sockets
-
-}  // namespace
+using metawall::core::kExitFailure;
+using metawall::core::kExitSetup;
+using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-stated");

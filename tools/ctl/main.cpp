@@ -13,13 +13,14 @@
 #include <google/protobuf/util/json_util.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/state/query_client.h"
 
-namespace {
+using metawall::core::kExitFailure;
+using metawall::core::kExitUsage;
 
-constexpr int kExitFailure = 1;  // stated refused or could not be reached
-constexpr int kExitUsage = 2;
+namespace {
 
 int printJson(const google::protobuf::Message& message) {
   std::string json;

@@ -13,14 +13,15 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/core/wall_file.h"
 #include "metawall/launch/launcher.h"
 #include "metawall/launch/systemd_units.h"
 
-namespace {
+using metawall::core::kExitUsage;
 
-constexpr int kExitUsage = 2;
+namespace {
 
 int runUnits(const std::string& wall_path, const std::string& out_dir,
              const metawall::launch::UnitOptions& options) {

@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/core/wall_file.h"
 #include "metawall/mesh/synthetic.h"
@@ -23,10 +24,10 @@
 
 namespace {
 
+using metawall::core::kExitUsage;
 using metawall::prep::PrepOptions;
 
-constexpr int kExitUsage = 2;
-constexpr int kExitInput = 3;
+constexpr int kExitInput = metawall::core::kExitSetup;  // bad input: nothing was written
 
 int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze) {
   auto w = metawall::core::loadWallFile(wall_path);

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -239,6 +240,9 @@ class Launch {
   void stopAll();
   int finish();
   Daemon* byPid(pid_t pid);
+  // Reaps every child that has exited, without blocking; each of ours gets pid -1 and is passed
+  // to `on_exit` with its wait status.
+  void reapExited(const std::function<void(Daemon&, int status)>& on_exit);
 
   LaunchOptions opt_;
   v1::WallFile wall_;
@@ -492,16 +496,20 @@ void Launch::onNotify(pid_t pid, const std::string& message) {
   checkPhase();
 }
 
-void Launch::onChild() {
+void Launch::reapExited(const std::function<void(Daemon&, int status)>& on_exit) {
   while (true) {
     int status = 0;
     const pid_t pid = ::waitpid(-1, &status, WNOHANG);
     if (pid <= 0) return;
     if (Daemon* d = byPid(pid)) {
       d->pid = -1;
-      onExit(*d, status);
+      on_exit(*d, status);
     }
   }
+}
+
+void Launch::onChild() {
+  reapExited([this](Daemon& d, int status) { onExit(d, status); });
 }
 
 void Launch::onExit(Daemon& d, int status) {
@@ -675,15 +683,7 @@ void Launch::stopAll() {
     if (d->pid > 0) ::kill(d->pid, SIGTERM);
   }
   const auto reap = [&] {
-    while (true) {
-      int status = 0;
-      const pid_t pid = ::waitpid(-1, &status, WNOHANG);
-      if (pid <= 0) return;
-      if (Daemon* d = byPid(pid)) {
-        d->pid = -1;
-        d->last_exit = describeStatus(status);
-      }
-    }
+    reapExited([](Daemon& d, int status) { d.last_exit = describeStatus(status); });
   };
   const auto deadline =
       std::chrono::steady_clock::now() + milliseconds(static_cast<int64_t>(opt_.grace_s * 1000));

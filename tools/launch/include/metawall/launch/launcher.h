@@ -29,6 +29,8 @@
 #include <filesystem>
 #include <string>
 
+#include "metawall/core/exit_codes.h"
+
 namespace metawall::launch {
 
 inline constexpr int kMaxRestarts = 3;
@@ -55,9 +57,10 @@ struct LaunchOptions {
 
 // Exit codes of run().
 inline constexpr int kExitOk = 0;
-inline constexpr int kExitFailed = 1;         // a daemon failed for good, or an output failed
-inline constexpr int kExitSetup = 3;          // bad wall file, data set, script or binaries
-inline constexpr int kExitInterrupted = 130;  // SIGINT / SIGTERM
+inline constexpr int kExitFailed =
+    core::kExitFailure;  // a daemon failed for good, or an output failed
+inline constexpr int kExitSetup = core::kExitSetup;  // bad wall file, data set, script or binaries
+inline constexpr int kExitInterrupted = 130;         // SIGINT / SIGTERM
 
 // Runs the stack to the end and writes the outputs; prints progress and a summary to stdout
 // and problems to stderr. Returns one of the exit codes above. Main thread only (it owns
