@@ -1,6 +1,6 @@
 // Absolute pointers (tablets, touch digitizers, touch screens): the layout of their input report
-// as the device's own HID report descriptor declares it (USB HID 1.11 section 6.2.2), so that no
-// device's layout is hard-coded. Pure: no libusb, no I/O.
+// as the device's own HID report descriptor declares it (USB HID 1.11 section 6.2.2), so that any
+// tablet works without a table of known devices. Pure: no libusb, no I/O.
 #pragma once
 
 #include <cstddef>
