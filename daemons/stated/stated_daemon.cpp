@@ -1,5 +1,6 @@
 #include "stated_daemon.h"
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <fmt/format.h>
@@ -44,6 +45,24 @@ core::Status writePortFile(const std::string& path, const std::vector<std::strin
     return core::Error(fmt::format("{}: cannot write port file: {}", path, strerror(errno)));
   }
   return {};
+}
+
+// Snapshot latching allocates each response (about 72 bytes per device) and keeps the last 64:
+// heap pages touched for the first time fault in on the query path, 10 us or more per 4 KiB page
+// on a virtual machine, so the first 64 latches of 1,000 devices took 250 us each instead of 10.
+// Keep freed memory in the heap (no trimming; no mmap below the largest threshold glibc allows)
+// and fault in kPrefaultHeapBytes of it at start, so latches reuse resident pages.
+constexpr size_t kPrefaultHeapBytes = 16u << 20;
+
+void prefaultHeap() {
+  mallopt(M_TRIM_THRESHOLD, static_cast<int>(4 * kPrefaultHeapBytes));
+  mallopt(M_MMAP_THRESHOLD, static_cast<int>(2 * kPrefaultHeapBytes));  // glibc's maximum
+  if (auto* p = static_cast<volatile char*>(std::malloc(kPrefaultHeapBytes))) {
+    // Volatile stores, one per page: a memset of a fresh block could become a calloc that
+    // touches nothing.
+    for (size_t i = 0; i < kPrefaultHeapBytes; i += 4096) p[i] = 1;
+    std::free(const_cast<char*>(p));
+  }
 }
 
 std::string hostOf(std::string_view host_port) {
@@ -172,8 +191,11 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
     connections_.erase(it);
     return;
   }
-  const std::string_view response = service_.answer(request_, start_us, net::wallClockUs());
-  it->second->sendBytes(std::as_bytes(std::span(response.data(), response.size())));
+  const state::StateService::Answer answer =
+      service_.answer(request_, start_us, net::wallClockUs());
+  // A latched snapshot (72 KB for 1,000 devices) goes out without a copy, held until written.
+  it->second->sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
+                         answer.latched);
   queries_->inc();
   query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
 }
@@ -187,6 +209,7 @@ void StatedDaemon::Impl::reportStatus() {
 }
 
 core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
+  prefaultHeap();
   registerMetrics();
   const auto& block = wall.stated();
   const std::string udp_address = options_.udp.empty() ? block.udp() : options_.udp;
@@ -204,6 +227,8 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   net::UdpOptions udp_options;
   udp_options.batch_size = std::max<size_t>(1, options_.udp_batch);
   udp_options.max_datagram_bytes = state::kMaxDatagramBytes + 1;
+  // One readiness event handles at most two batches before the loop looks at queries again.
+  udp_options.max_batches_per_wakeup = 2;
   auto udp = net::UdpSocket::bind(
       loop_, udp_address, [this](const net::Datagram& d) { onDatagram(d); }, udp_options);
   if (!udp) return udp.error().context("udp");
@@ -211,6 +236,8 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
 
   net::FramedOptions framed;
   framed.max_message_bytes = kMaxQueryMessageBytes;
+  // A renderer waits on its query: answered before any datagram that is waiting too.
+  framed.priority = net::Priority::kHigh;
   for (const auto& address : queries) {
     auto listener = net::FramedListener::listen(
         loop_, address,

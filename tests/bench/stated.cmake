@@ -4,3 +4,6 @@ add_executable(metawall_stated_load EXCLUDE_FROM_ALL ${CMAKE_CURRENT_SOURCE_DIR}
 target_link_libraries(metawall_stated_load PRIVATE metawall_state metawall_net metawall_proto
   fmt::fmt)
 add_dependencies(metawall_bench metawall_stated_load metawall-stated)
+add_executable(metawall_state_bench EXCLUDE_FROM_ALL ${CMAKE_CURRENT_SOURCE_DIR}/state_bench.cpp)
+target_link_libraries(metawall_state_bench PRIVATE metawall_state benchmark::benchmark)
+add_dependencies(metawall_bench metawall_state_bench)

@@ -5,7 +5,9 @@
 # >= 200,000 signed packets/s accepted, every device's newest state in the snapshot, query p99
 # <= 200 us. Baselines in the same run: the same load unsigned, and the queries without load.
 # A third run paces the handhelds to 200,000 signed packets/s (METAWALL_BENCH_STATED_RATE): the
-# query latency at the load the goal names, with the cores not saturated by the sender.
+# query latency at the load the goal names, with the cores not saturated by the sender. A fourth
+# run at that load asks for one frame over and over (--latched): bytes latched already, the round
+# trip of the transport alone, the floor under the latching queries' figure.
 #   tests/bench/stated.sh [BUILD_DIR]   (METAWALL_BENCH_STATED_SECONDS overrides the 5 s per run)
 set -euo pipefail
 build=${1:-build}
@@ -33,7 +35,7 @@ WALL
 run() {
   local mode=$1; shift
   local keys=()
-  if [ "$mode" = signed ] || [ "$mode" = paced ]; then keys=(--keys "$tmp/keys.txt"); fi
+  case $mode in signed|paced*|latched) keys=(--keys "$tmp/keys.txt") ;; esac
   rm -f "$tmp/ports"
   # The bench sends from 8 sockets at up to 200k+ packets/s in all: lift the per-source limit.
   METAWALL_LOG=error "$build/bin/metawall-stated" --wall "$tmp/wall.textproto" "${keys[@]}" \
@@ -52,13 +54,18 @@ echo "== stated: 1,000 handhelds on loopback, ${seconds} s per run =="
 rate=${METAWALL_BENCH_STATED_RATE:-200000}
 run signed
 run unsigned
-run paced --rate "$rate"
+# Three paced runs: a p99 on this shared machine moves with its neighbours; the median of three
+# is the figure, the three are printed.
+for i in 1 2 3; do run "paced$i" --rate "$rate"; done
+run latched --rate "$rate" --latched
 run no-load --no-load
 python3 - "$out" <<'PY'
 import sys
 def read(name):
     return dict(l.split(": ", 1) for l in open(f"{sys.argv[1]}/{name}.txt").read().splitlines() if ": " in l)
-s, u, p, n = read("signed"), read("unsigned"), read("paced"), read("no-load")
+s, u, n, l = read("signed"), read("unsigned"), read("no-load"), read("latched")
+runs = sorted((read(f"paced{i}") for i in (1, 2, 3)), key=lambda r: float(r["query_p99_us"]))
+p = runs[1]
 acc, uacc = float(s["accepted_per_s"]), float(u["accepted_per_s"])
 print(f"stated signed: {acc:,.0f} packets/s accepted (goal >= 200,000: {acc/200000:.2f} of it), "
       f"{acc/uacc:.2f} of the unsigned rate ({uacc:,.0f}/s); sent {float(s['sent_per_s']):,.0f}/s, "
@@ -74,6 +81,10 @@ pp50, pp99 = float(p["query_p50_us"]), float(p["query_p99_us"])
 print(f"stated snapshot query at {float(p['accepted_per_s']):,.0f} signed packets/s accepted "
       f"(handhelds paced to {float(p['sent_per_s']):,.0f}/s, {p['newest_state_ok']} newest states, "
       f"drops:{p['dropped']}): p50 {pp50:.0f} us, p99 {pp99:.0f} us (goal <= 200 us: {pp99/200:.2f} of it; "
-      f"{pp99/np99:.1f}x the no-load p99)")
+      f"{pp99/np99:.1f}x the no-load p99); median of 3 runs, p99s "
+      f"{', '.join(str(round(float(r['query_p99_us']))) for r in runs)} us")
+lp99 = float(l["query_p99_us"])
+print(f"stated query of a frame latched already (the transport alone), same load: p50 "
+      f"{float(l['query_p50_us']):.0f} us, p99 {lp99:.0f} us; latching queries' p99 is {pp99/lp99:.2f}x it")
 print(f"stated snapshot parse on the client (protobuf, arena): p50 {float(s['client_parse_p50_us']):.0f} us per snapshot")
 PY

@@ -7,9 +7,10 @@
 //
 //   metawall_stated_load --write-keys FILE --devices N        writes a keys file and exits
 //   metawall_stated_load --udp HOST:PORT --query ADDR [--keys FILE] [--devices N] [--seconds S]
-//                        [--sockets K] [--batch B] [--no-load] [--rate PPS]
+//                        [--sockets K] [--batch B] [--no-load] [--rate PPS] [--latched]
 // --rate paces the handhelds to PPS packets/s in all (the load a wall is sized for), so that the
-// query latency is measured under that load rather than with every core saturated.
+// query latency is measured under that load rather than with every core saturated. --latched
+// asks for frame 1 every time: the round trip of bytes latched already, the transport's part.
 // Prints "key: value" lines.
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -49,6 +50,7 @@ struct Args {
   int sockets = 8;
   int batch = 32;
   bool no_load = false;
+  bool latched = false;  // ask for one frame over and over: stated sends bytes already latched
   int threads = 1;
   int nice = 0;
   double rate = 0;  // packets/s over all senders; 0 = as fast as they can
@@ -76,6 +78,8 @@ bool parse(int argc, char** argv, Args& a) {
       a.batch = std::clamp(std::stoi(value()), 1, 1024);
     else if (k == "--no-load")
       a.no_load = true;
+    else if (k == "--latched")
+      a.latched = true;
     else if (k == "--threads")
       a.threads = std::clamp(std::stoi(value()), 1, 16);
     else if (k == "--rate")
@@ -302,7 +306,9 @@ int main(int argc, char** argv) {
     v1::QueryRequest request;
     const auto end = Clock::now() + std::chrono::duration<double>(args.seconds);
     while (Clock::now() < end) {
-      request.set_snapshot_frame(++frame);
+      // --latched: what the other renderers of a frame get, whose snapshot the first latched.
+      request.set_snapshot_frame(args.latched ? 1 : frame + 1);
+      ++frame;
       const auto t0 = Clock::now();
       if (!query.call(request, response)) {
         ++query_errors;

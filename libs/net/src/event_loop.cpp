@@ -50,7 +50,8 @@ uint64_t wallClockUs() {
 EventLoop::EventLoop() {
   initProcessOnce();
   base_ = event_base_new();
-  if (base_ == nullptr) {
+  // New events take the middle priority, kPriorityCount / 2 = kNormal.
+  if (base_ == nullptr || event_base_priority_init(base_, kPriorityCount) != 0) {
     MW_ERROR("libevent: cannot create an event base");
     std::abort();
   }

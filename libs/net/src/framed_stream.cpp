@@ -62,6 +62,7 @@ FramedConnection::FramedConnection(bufferevent* bev, std::string peer, FramedOpt
                     &FramedConnection::onEvent, this);
   bufferevent_set_max_single_read(bev_, kMaxSingleIo);
   bufferevent_set_max_single_write(bev_, kMaxSingleIo);
+  bufferevent_priority_set(bev_, static_cast<int>(options_.priority));
   bufferevent_setwatermark(bev_, EV_WRITE, options_.high_water_bytes / 2, 0);
   bufferevent_enable(bev_, EV_WRITE);
 }
@@ -137,6 +138,11 @@ bool FramedConnection::send(const google::protobuf::MessageLite& message) {
 }
 
 bool FramedConnection::sendBytes(std::span<const std::byte> message) {
+  return sendShared(message, nullptr);
+}
+
+bool FramedConnection::sendShared(std::span<const std::byte> message,
+                                  std::shared_ptr<const void> owner) {
   if (bev_ == nullptr) return false;
   if (message.size() > options_.max_message_bytes) {
     streamLog().log(core::LogLevel::kWarn,
@@ -147,9 +153,20 @@ bool FramedConnection::sendBytes(std::span<const std::byte> message) {
   uint8_t header[kFrameHeaderBytes];
   encodeFrameHeader(static_cast<uint32_t>(message.size()), header);
   evbuffer* out = bufferevent_get_output(bev_);
-  if (evbuffer_add(out, header, sizeof(header)) != 0 ||
-      evbuffer_add(out, message.data(), message.size()) != 0) {
-    return false;
+  if (evbuffer_add(out, header, sizeof(header)) != 0) return false;
+  if (owner == nullptr) {
+    if (evbuffer_add(out, message.data(), message.size()) != 0) return false;
+  } else {
+    // The buffer refers to the caller's bytes; its cleanup (after the write, or when the buffer
+    // is freed with the connection) lets go of the owner.
+    auto* held = new std::shared_ptr<const void>(std::move(owner));
+    const auto release = [](const void*, size_t, void* arg) {
+      delete static_cast<std::shared_ptr<const void>*>(arg);
+    };
+    if (evbuffer_add_reference(out, message.data(), message.size(), release, held) != 0) {
+      delete held;
+      return false;
+    }
   }
   ++stats_.messages_sent;
   stats_.bytes_sent += kFrameHeaderBytes + message.size();

@@ -23,19 +23,12 @@ struct UdpSocket::Headers {
   std::vector<iovec> iovecs;
 };
 
-namespace {
-
-// Batches one readiness event may drain before the loop gets to its other events; the socket
-// stays readable, so the rest comes on the next pass.
-constexpr int kMaxBatchesPerWakeup = 16;
-
-}  // namespace
-
 Result<std::unique_ptr<UdpSocket>> UdpSocket::bind(EventLoop& loop, std::string_view host_port,
                                                    DatagramCallback callback, UdpOptions options) {
   auto where = resolveHostPort(host_port);
   if (!where) return where.error().context(fmt::format("udp {}", host_port));
   if (options.batch_size == 0) options.batch_size = 1;
+  if (options.max_batches_per_wakeup < 1) options.max_batches_per_wakeup = 1;
   if (options.max_datagram_bytes == 0) options.max_datagram_bytes = 1;
 
   const int fd = ::socket(where->family(), SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
@@ -107,7 +100,7 @@ void UdpSocket::drain() {
   const size_t cap = options_.max_datagram_bytes;
   auto& msgs = headers_->messages;
   auto& iovs = headers_->iovecs;
-  for (int round = 0; round < kMaxBatchesPerWakeup; ++round) {
+  for (int round = 0; round < options_.max_batches_per_wakeup; ++round) {
     for (size_t i = 0; i < batch; ++i) {
       iovs[i].iov_base = buffers_.data() + i * cap;
       iovs[i].iov_len = cap;

@@ -55,6 +55,7 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
       }
     }
     // A restarted handheld's old frame-locked packets belong to a script that is gone.
+    pending_total_ -= device->pending.size();
     device->pending.clear();
     device->has_boot = true;
     device->boot_id = packet.boot_id();
@@ -66,11 +67,27 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
     addPending(*device, packet, body, wall_us);
     return DropReason::kNone;
   }
-  device->body.assign(reinterpret_cast<const char*>(body.data()), body.size());
-  device->has_state = true;
-  device->sequence = packet.sequence();
-  device->arrival_wall_us = wall_us;
+  applyState(*device, std::string_view(reinterpret_cast<const char*>(body.data()), body.size()),
+             packet.sequence(), wall_us);
   return DropReason::kNone;
+}
+
+void DeviceTable::applyState(Device& device, std::string_view body, uint64_t sequence,
+                             uint64_t wall_us) {
+  const size_t size = wire::varintFieldSize(1, device.id) +
+                      wire::bytesFieldSize(2, body.size(), /*always=*/true) +
+                      wire::varintFieldSize(3, wall_us);
+  device.encoded.resize(size);  // its capacity is kept from packet to packet
+  wire::RawWriter w(device.encoded.data());
+  w.varintField(1, device.id);
+  w.lengthPrefix(2, body.size());
+  device.body_offset = static_cast<uint32_t>(w.position() - device.encoded.data());
+  device.body_size = static_cast<uint32_t>(body.size());
+  w.raw(body);
+  w.varintField(3, wall_us);
+  device.has_state = true;
+  device.sequence = sequence;
+  device.arrival_wall_us = wall_us;
 }
 
 void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
@@ -92,42 +109,48 @@ void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
     return;
   }
   pending.insert(at, Device::Pending{frame, packet.sequence(), std::string(bytes), wall_us});
-  if (pending.size() > options_.max_pending_per_device) pending.pop_front();
+  ++pending_total_;
+  if (pending.size() > options_.max_pending_per_device) {
+    pending.pop_front();
+    --pending_total_;
+  }
 }
 
 void DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t now_us,
                       uint64_t wall_us) {
   Device* device = findOrAdd(packet.device_id());
   if (device == nullptr) return;
-  packet.SerializeToString(&device->body);
-  device->has_state = true;
-  device->sequence = packet.sequence();
-  device->arrival_wall_us = wall_us;
+  applyState(*device, packet.SerializeAsString(), packet.sequence(), wall_us);
   device->last_seen_us = now_us;
   device->source = source;
 }
 
 void DeviceTable::applyPending(uint64_t frame) {
+  if (pending_total_ == 0) return;  // no frame-locked handheld: nothing to look through
   for (Device* device : ordered_) {
     auto& pending = device->pending;
     if (pending.empty() || pending.front().frame > frame) continue;
     auto after = std::upper_bound(pending.begin(), pending.end(), frame,
                                   [](uint64_t f, const Device::Pending& p) { return f < p.frame; });
-    auto& newest = *std::prev(after);
-    device->body.swap(newest.body);
-    device->has_state = true;
-    device->sequence = newest.sequence;
-    device->arrival_wall_us = newest.arrival_wall_us;
+    const auto& newest = *std::prev(after);
+    applyState(*device, newest.body, newest.sequence, newest.arrival_wall_us);
+    pending_total_ -= static_cast<size_t>(after - pending.begin());
     pending.erase(pending.begin(), after);
   }
 }
 
+inline size_t DeviceTable::entrySize(const Device& device, bool stale) {
+  return device.encoded.size() + wire::varintFieldSize(4, stale ? 1 : 0) +
+         wire::bytesFieldSize(5, sourceName(device.source).size());
+}
+
 void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
-                                std::string& out) const {
-  wire::appendVarintField(out, 1, frame);
-  wire::appendVarintField(out, 2, latched_wall_us);
+                                std::string& out, uint32_t wrap_field) const {
+  // Two passes: the size first, then every byte written once into `out`, grown once.
   const Device* primary = nullptr;
   const Device* primary_stale = nullptr;
+  size_t snapshot_size =
+      wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us);
   for (const Device* device : ordered_) {
     if (!device->has_state) continue;
     const bool stale = isStale(*device, now_us);
@@ -136,27 +159,39 @@ void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_
     } else if (primary == nullptr) {
       primary = device;
     }
-    scratch_.clear();
-    wire::appendVarintField(scratch_, 1, device->id);
-    wire::appendBytesField(scratch_, 2, device->body, /*always=*/true);
-    wire::appendVarintField(scratch_, 3, device->arrival_wall_us);
-    wire::appendVarintField(scratch_, 4, stale ? 1 : 0);
-    wire::appendBytesField(scratch_, 5, sourceName(device->source));
-    wire::appendBytesField(out, 3, scratch_, /*always=*/true);
+    snapshot_size += wire::bytesFieldSize(3, entrySize(*device, stale), /*always=*/true);
   }
   if (primary == nullptr) primary = primary_stale;
-  if (primary != nullptr) wire::appendVarintField(out, 4, primary->id);
+  if (primary != nullptr) snapshot_size += wire::varintFieldSize(4, primary->id);
+  const size_t total =
+      wrap_field == 0 ? snapshot_size : wire::bytesFieldSize(wrap_field, snapshot_size, true);
+
+  const size_t at = out.size();
+  out.resize(at + total);
+  wire::RawWriter w(out.data() + at);
+  if (wrap_field != 0) w.lengthPrefix(wrap_field, snapshot_size);
+  w.varintField(1, frame);
+  w.varintField(2, latched_wall_us);
+  for (const Device* device : ordered_) {
+    if (!device->has_state) continue;
+    const bool stale = isStale(*device, now_us);
+    w.lengthPrefix(3, entrySize(*device, stale));
+    w.raw(device->encoded);
+    w.varintField(4, stale ? 1 : 0);
+    w.bytesField(5, sourceName(device->source));
+  }
+  if (primary != nullptr) w.varintField(4, primary->id);
 }
 
 DeviceTable::Counts DeviceTable::counts(int64_t now_us) const {
   Counts counts;
+  counts.pending = pending_total_;
   for (const Device* device : ordered_) {
     if (isStale(*device, now_us)) {
       ++counts.stale;
     } else {
       ++counts.active;
     }
-    counts.pending += device->pending.size();
   }
   return counts;
 }

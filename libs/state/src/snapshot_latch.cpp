@@ -2,9 +2,9 @@
 
 namespace metawall::state {
 
-const std::string* SnapshotLatch::find(uint64_t frame) const {
+LatchedBytes SnapshotLatch::find(uint64_t frame) const {
   const auto it = latched_.find(frame);
-  return it == latched_.end() ? nullptr : &it->second;
+  return it == latched_.end() ? nullptr : it->second;
 }
 
 bool SnapshotLatch::tooOld(uint64_t frame) const {
@@ -12,8 +12,9 @@ bool SnapshotLatch::tooOld(uint64_t frame) const {
   return latest >= kKeptSnapshots && frame <= latest - kKeptSnapshots;
 }
 
-const std::string& SnapshotLatch::store(uint64_t frame, std::string bytes) {
-  const auto it = latched_.insert_or_assign(frame, std::move(bytes)).first;
+LatchedBytes SnapshotLatch::store(uint64_t frame, std::string bytes) {
+  const auto it =
+      latched_.insert_or_assign(frame, std::make_shared<const std::string>(std::move(bytes))).first;
   // Forget what is too old now (a jump ahead makes every older frame too old at once). With the
   // preconditions the frame lies within the newest kKeptSnapshots frames, so what is erased here
   // is always an older one and `it` stays valid.

@@ -61,44 +61,41 @@ std::string_view StateService::error(std::string_view message) {
   return response_;
 }
 
-std::string_view StateService::answer(const v1::QueryRequest& request, int64_t now_us,
-                                      uint64_t wall_us) {
+StateService::Answer StateService::answer(const v1::QueryRequest& request, int64_t now_us,
+                                          uint64_t wall_us) {
   switch (request.query_case()) {
     case v1::QueryRequest::kSnapshotFrame: {
       const uint64_t frame = request.snapshot_frame();
-      if (frame == 0) return error("snapshot frames start at 1");
-      if (const std::string* latched = latch_.find(frame)) return *latched;
+      if (frame == 0) return {error("snapshot frames start at 1"), nullptr};
+      if (LatchedBytes latched = latch_.find(frame)) return {*latched, std::move(latched)};
       if (latch_.tooOld(frame)) {
-        return error(
-            fmt::format("frame {} is too old: latched snapshots are kept for {} frames (newest {})",
-                        frame, kKeptSnapshots, latch_.newest()));
+        return {error(fmt::format(
+                    "frame {} is too old: latched snapshots are kept for {} frames (newest {})",
+                    frame, kKeptSnapshots, latch_.newest())),
+                nullptr};
       }
       devices_.applyPending(frame);
-      snapshot_scratch_.clear();
-      devices_.writeSnapshot(frame, wall_us, now_us, snapshot_scratch_);
       std::string bytes;
-      bytes.reserve(snapshot_scratch_.size() + 8);
-      wire::appendBytesField(bytes, 1, snapshot_scratch_, /*always=*/true);
+      devices_.writeSnapshot(frame, wall_us, now_us, bytes, /*wrap_field=*/1);
       ++latches_;
-      return latch_.store(frame, std::move(bytes));
+      LatchedBytes latched = latch_.store(frame, std::move(bytes));
+      return {*latched, std::move(latched)};
     }
     case v1::QueryRequest::kCurrent: {
-      snapshot_scratch_.clear();
-      devices_.writeSnapshot(0, wall_us, now_us, snapshot_scratch_);
       response_.clear();
-      wire::appendBytesField(response_, 1, snapshot_scratch_, /*always=*/true);
-      return response_;
+      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1);
+      return {response_, nullptr};
     }
     case v1::QueryRequest::kStats: {
       v1::QueryResponse response;
       *response.mutable_stats() = stats(now_us);
       response.SerializeToString(&response_);
-      return response_;
+      return {response_, nullptr};
     }
     case v1::QueryRequest::QUERY_NOT_SET:
       break;
   }
-  return error("empty request: set snapshot_frame, current or stats");
+  return {error("empty request: set snapshot_frame, current or stats"), nullptr};
 }
 
 v1::StatedStats StateService::stats(int64_t now_us) const {

@@ -11,6 +11,9 @@
 #include <string>
 #include <vector>
 
+#include <event2/event.h>
+
+#include "metawall/net/udp_socket.h"
 #include "metawall/v1/stream.pb.h"
 #include "test_util.h"
 
@@ -154,6 +157,92 @@ TEST(FramedStream, DeliversTenMebibyteMessageSplitAcrossReads) {
   EXPECT_EQ(client.received[0].fragment().runs(0).rgba(), big.fragment().runs(0).rgba());
   EXPECT_EQ(client.received[1].grant().frame(), 8u);
   EXPECT_EQ(server.received.size(), 2u);
+}
+
+TEST(FramedStream, SendSharedWritesWithoutCopyAndLetsGoOfTheOwnerOnceWritten) {
+  EventLoop loop;
+  Server server(loop);
+  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0"));
+  Client client;
+  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
+  // 1 MiB: more than one write, so the buffer refers to the bytes across several passes.
+  auto bytes = std::make_shared<const std::string>(fragment(3, 1u << 20).SerializeAsString());
+  ASSERT_TRUE(
+      client.connection->sendShared(std::as_bytes(std::span(bytes->data(), bytes->size())), bytes));
+  EXPECT_GT(bytes.use_count(), 1);  // held by the output buffer
+  EXPECT_TRUE(runUntil(
+      loop, [&] { return server.received.size() == 1; }, 4000ms));
+  ASSERT_EQ(server.received.size(), 1u);
+  EXPECT_EQ(server.received[0].SerializeAsString(), *bytes);
+  EXPECT_TRUE(runUntil(loop, [&] { return bytes.use_count() == 1; }));
+}
+
+TEST(FramedStream, ClosingAConnectionReleasesSharedBytesNotYetWritten) {
+  EventLoop loop;
+  Server server(loop);
+  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0"));
+  Client client;
+  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
+  auto bytes = std::make_shared<const std::string>(64u << 20, 'x');
+  ASSERT_TRUE(
+      client.connection->sendShared(std::as_bytes(std::span(bytes->data(), bytes->size())), bytes));
+  loop.runFor(std::chrono::milliseconds(5));
+  client.connection.reset();
+  // libevent frees the bufferevent, and with it the buffer's reference, on its next pass.
+  EXPECT_TRUE(runUntil(loop, [&] { return bytes.use_count() == 1; }));
+}
+
+TEST(FramedStream, HighPriorityStreamIsServedBeforeDatagramsThatWereReadyFirst) {
+  // stated's case: a datagram is waiting (normal priority) when a query arrives on a
+  // high-priority stream. Without priorities the loop serves them in the order they became
+  // ready, the datagram first; with them the query goes first.
+  for (const Priority priority : {Priority::kNormal, Priority::kHigh}) {
+    EventLoop loop;
+    std::vector<std::string> order;
+    std::vector<std::unique_ptr<FramedConnection>> kept;
+    auto udp =
+        UdpSocket::bind(loop, "127.0.0.1:0", [&](const Datagram&) { order.push_back("datagram"); });
+    ASSERT_TRUE(udp);
+    FramedOptions options;
+    options.priority = priority;
+    auto listener = FramedListener::listen(
+        loop, "tcp:127.0.0.1:0",
+        [&](std::unique_ptr<FramedConnection> c) {
+          FramedConnection* raw = c.get();
+          raw->setCallbacks(FramedCallbacks{
+              .on_message = [&](std::span<const std::byte>) { order.push_back("query"); },
+              .on_closed = {},
+              .on_connected = {},
+              .on_drained = {},
+          });
+          kept.push_back(std::move(c));
+        },
+        options);
+    ASSERT_TRUE(listener);
+    const int tcp = rawConnect((*listener)->localPort());
+    ASSERT_TRUE(runUntil(loop, [&] { return (*listener)->accepted() == 1; }));
+    loop.runFor(std::chrono::milliseconds(5));  // the connection reads from here on
+
+    const int out = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons((*udp)->localPort());
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::sendto(out, "x", 1, 0, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 1);
+    const std::string body = grant(1).SerializeAsString();
+    std::string frame(4, '\0');
+    frame[0] = static_cast<char>(body.size());
+    frame += body;
+    rawSend(tcp, frame.data(), frame.size());
+    ::usleep(20000);  // both are in the kernel's queues, the datagram first
+    while (order.size() < 2) {
+      event_base_loop(loop.base(), EVLOOP_ONCE | EVLOOP_NONBLOCK);
+    }
+    EXPECT_EQ(order[0], priority == Priority::kHigh ? "query" : "datagram")
+        << "priority " << static_cast<int>(priority);
+    ::close(out);
+    ::close(tcp);
+  }
 }
 
 TEST(FramedStream, ZeroLengthFrameIsAnEmptyMessage) {

@@ -1,5 +1,6 @@
 #include "metawall/net/udp_socket.h"
 
+#include <event2/event.h>
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -73,6 +74,25 @@ TEST(UdpSocket, BurstOfTenThousandDatagramsFromAnotherThreadAllArriveInBatches) 
   EXPECT_EQ(stats.datagrams, kCount);
   EXPECT_GT(stats.largest_batch, 1u) << "recvmmsg never returned more than one datagram";
   EXPECT_LT(stats.batches, kCount);
+}
+
+TEST(UdpSocket, OneWakeupDrainsAtMostItsBatchesAndTheRestComesOnLaterPasses) {
+  EventLoop loop;
+  size_t got = 0;
+  UdpOptions options;
+  options.batch_size = 4;
+  options.max_batches_per_wakeup = 2;
+  auto socket = UdpSocket::bind(
+      loop, "127.0.0.1:0", [&](const Datagram&) { ++got; }, options);
+  ASSERT_TRUE(socket);
+  auto to = resolveHost("127.0.0.1", (*socket)->localPort());
+  RawUdp raw(AF_INET);
+  for (int i = 0; i < 40; ++i) ASSERT_TRUE(raw.sendTo("d", 1, *to));
+  ::usleep(20000);
+  event_base_loop(loop.base(), EVLOOP_ONCE | EVLOOP_NONBLOCK);
+  EXPECT_EQ(got, 8u);  // 2 batches of 4
+  EXPECT_TRUE(runUntil(loop, [&] { return got == 40; }));
+  EXPECT_EQ(got, 40u);
 }
 
 TEST(UdpSocket, OversizedDatagramIsDeliveredCutAndFlaggedTruncated) {

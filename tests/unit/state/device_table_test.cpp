@@ -43,7 +43,7 @@ v1::Snapshot snapshot(const DeviceTable& table, int64_t now_us, uint64_t frame =
 
 float gazeOf(const DeviceTable& table, uint32_t device) {
   v1::HandheldPacket p;
-  EXPECT_TRUE(p.ParseFromString(table.find(device)->body));
+  EXPECT_TRUE(p.ParseFromString(std::string(table.find(device)->body())));
   return p.gaze_x();
 }
 

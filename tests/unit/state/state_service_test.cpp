@@ -37,9 +37,11 @@ class StateServiceTest : public ::testing::Test {
                            datagram.size(), source, now_us_, 5000);
   }
   v1::QueryResponse ask(const v1::QueryRequest& request) {
-    const auto bytes = service_.answer(request, now_us_, 6000 + now_us_);
+    const auto bytes = service_.answer(request, now_us_, 6000 + now_us_).bytes;
     v1::QueryResponse response;
     EXPECT_TRUE(response.ParseFromArray(bytes.data(), static_cast<int>(bytes.size())));
+    // Written by hand (a snapshot in one go, wrapped in its response): what protobuf writes.
+    EXPECT_EQ(std::string(bytes), response.SerializeAsString());
     return response;
   }
   v1::QueryResponse latch(uint64_t frame) {
@@ -50,7 +52,7 @@ class StateServiceTest : public ::testing::Test {
   std::string latchBytes(uint64_t frame) {
     v1::QueryRequest r;
     r.set_snapshot_frame(frame);
-    return std::string(service_.answer(r, now_us_, 6000 + now_us_));
+    return std::string(service_.answer(r, now_us_, 6000 + now_us_).bytes);
   }
 
   StateService service_;
@@ -102,6 +104,24 @@ TEST_F(StateServiceTest, LatchedSnapshotIsTheSameBytesForEveryRequest) {
   const auto two = latch(2);
   EXPECT_FLOAT_EQ(two.snapshot().devices(0).packet().gaze_x(), 0.9f);
   EXPECT_EQ(service_.latches(), 2u);
+}
+
+TEST_F(StateServiceTest, LatchedBytesAreSharedAndOutliveTheLatch) {
+  ASSERT_EQ(send(sealPacket(packet(1, 1, 0.4f), kKey)), DropReason::kNone);
+  v1::QueryRequest r;
+  r.set_snapshot_frame(1);
+  const StateService::Answer first = service_.answer(r, now_us_, 6000);
+  ASSERT_NE(first.latched, nullptr);
+  EXPECT_EQ(first.bytes.data(), first.latched->data());  // the answer is the latched bytes
+  const StateService::Answer again = service_.answer(r, now_us_, 6000);
+  EXPECT_EQ(again.latched, first.latched);  // the same bytes, not a copy
+  const std::string kept(first.bytes);
+  // Latch far ahead: frame 1 is forgotten, but a holder (a connection still sending) keeps it.
+  for (uint64_t f = 2; f <= 200; ++f) latch(f);
+  EXPECT_EQ(first.latched.use_count(), 2);  // `first` and `again`, no longer the latch
+  EXPECT_EQ(*first.latched, kept);
+  r.set_current(true);
+  EXPECT_EQ(service_.answer(r, now_us_, 6000).latched, nullptr);  // not latched: not shared
 }
 
 TEST_F(StateServiceTest, RefusesFramesOlderThanTheKeptSnapshots) {

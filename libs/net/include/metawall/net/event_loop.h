@@ -28,6 +28,12 @@ int64_t nowUs();
 // (Grant.deadline_us, Snapshot.latched_time_us), which other hosts compare.
 uint64_t wallClockUs();
 
+// Event priorities (libevent runs every ready event of a higher priority before any of a lower
+// one). Everything is kNormal unless it asks: a stream whose replies someone is timing (stated's
+// queries) is kHigh, so that it is not served behind a burst of datagrams.
+enum class Priority : int { kHigh = 0, kNormal = 1 };
+inline constexpr int kPriorityCount = 2;
+
 class EventLoop {
  public:
   // Creates the event_base. The first EventLoop of the process also turns on libevent's pthread

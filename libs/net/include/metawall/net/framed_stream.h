@@ -48,6 +48,8 @@ struct FramedOptions {
   size_t high_water_bytes = 16u << 20;
   // An outgoing connection that is not established within this time fails.
   std::chrono::milliseconds connect_timeout{5000};
+  // The loop priority of the connection's reads and writes (event_loop.h).
+  Priority priority = Priority::kNormal;
 };
 
 // Callbacks of one connection; each runs on the loop thread and may be empty. Any of them may
@@ -95,6 +97,9 @@ class FramedConnection {
   bool send(const google::protobuf::MessageLite& message);
   // The same for a message already serialized by the caller.
   bool sendBytes(std::span<const std::byte> message);
+  // The same without copying the message: the output buffer refers to `message`, which `owner`
+  // keeps alive until it has been written (or the connection is gone).
+  bool sendShared(std::span<const std::byte> message, std::shared_ptr<const void> owner);
 
   // Bytes queued for the peer but not yet written to the socket.
   size_t pendingBytes() const;

@@ -20,6 +20,10 @@ namespace metawall::net {
 struct UdpOptions {
   // Datagrams received per recvmmsg call.
   size_t batch_size = 64;
+  // Batches one readiness event may drain before the loop gets to its other events; the socket
+  // stays readable, so the rest comes on the next pass. Fewer: other events wait less behind a
+  // burst of datagrams, for a few more trips through the loop.
+  int max_batches_per_wakeup = 16;
   // Bytes kept of each datagram; a longer one is delivered cut to this size and flagged truncated.
   size_t max_datagram_bytes = 2048;
   // Requested kernel receive buffer (SO_RCVBUFFORCE when privileged, else SO_RCVBUF, which the

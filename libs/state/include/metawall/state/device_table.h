@@ -14,9 +14,12 @@
 // newest pending packet with frame <= N and drops it and the older ones. Pending packets keep the
 // device fresh but are not its state until applied.
 //
-// Snapshots are written straight from each device's packet bytes as they arrived (the body of
-// its SignedPacket), so that a snapshot of 1,000 devices costs a copy of their bytes, not a
-// protobuf message tree. Not thread-safe: stated's loop thread owns it.
+// Each device keeps its state already encoded as the head of its snapshot entry (DeviceState
+// fields 1-3: id, the packet's bytes as they arrived in its SignedPacket's body, arrival time),
+// written when the state is applied. Latching a snapshot of 1,000 devices is then a copy of
+// those bytes plus a few per device (stale, source), not a protobuf message tree, nor an
+// encoding of every device at the moment a renderer waits for it. Not thread-safe: stated's loop
+// thread owns it.
 #pragma once
 
 #include <array>
@@ -55,8 +58,14 @@ class DeviceTable {
  public:
   struct Device {
     uint32_t id = 0;
-    // The applied state: a serialized HandheldPacket; empty until a first state is applied.
-    std::string body;
+    // The applied state encoded as DeviceState fields 1-3 (see above); empty until a first state
+    // is applied. The serialized HandheldPacket lies at [body_offset, body_offset + body_size).
+    std::string encoded;
+    uint32_t body_offset = 0;
+    uint32_t body_size = 0;
+    std::string_view body() const {
+      return std::string_view(encoded).substr(body_offset, body_size);
+    }
     bool has_state = false;
     uint64_t sequence = 0;  // of the applied state
     uint64_t arrival_wall_us = 0;
@@ -93,9 +102,11 @@ class DeviceTable {
 
   // Appends a serialized v1::Snapshot to `out`: `frame`, `latched_wall_us`, every device with a
   // state in id order (stale as of `now_us`), and the primary device as snapshot.proto defines it
-  // (the lowest-numbered non-stale device, else the lowest-numbered stale one, else 0).
-  void writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
-                     std::string& out) const;
+  // (the lowest-numbered non-stale device, else the lowest-numbered stale one, else 0). With
+  // `wrap_field` > 0 the snapshot is written as that length-delimited field of an enclosing
+  // message (1: QueryResponse.snapshot), so a query's response is built in one go.
+  void writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us, std::string& out,
+                     uint32_t wrap_field = 0) const;
 
   struct Counts {
     uint32_t active = 0;  // devices seen within the stale timeout
@@ -114,13 +125,17 @@ class DeviceTable {
 
  private:
   Device* findOrAdd(uint32_t id);
+  // A DeviceState's encoded size: the device's encoded head plus stale and source.
+  static size_t entrySize(const Device& device, bool stale);
+  static void applyState(Device& device, std::string_view body, uint64_t sequence,
+                         uint64_t wall_us);
   void addPending(Device& device, const v1::HandheldPacket& packet, std::span<const std::byte> body,
                   uint64_t wall_us);
 
   DeviceTableOptions options_;
   std::unordered_map<uint32_t, std::unique_ptr<Device>> by_id_;
   std::vector<Device*> ordered_;  // ascending id, for snapshots
-  mutable std::string scratch_;   // one DeviceState while writing a snapshot
+  size_t pending_total_ = 0;      // frame-locked packets waiting, over all devices
 };
 
 }  // namespace metawall::state

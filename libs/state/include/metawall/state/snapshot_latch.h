@@ -8,29 +8,34 @@
 #include <cstddef>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 
 namespace metawall::state {
 
 inline constexpr size_t kKeptSnapshots = 64;
 
+// Latched bytes are shared: a connection sending them holds them (without a copy) even after the
+// latch forgot them.
+using LatchedBytes = std::shared_ptr<const std::string>;
+
 class SnapshotLatch {
  public:
   // The bytes latched for `frame`, or nullptr when it was not latched (or has been forgotten).
-  const std::string* find(uint64_t frame) const;
+  LatchedBytes find(uint64_t frame) const;
   // True when `frame` is at least kKeptSnapshots frames behind the newest latched frame.
   bool tooOld(uint64_t frame) const;
   // Keeps `bytes` as frame's snapshot and forgets the oldest beyond kKeptSnapshots and every
   // frame that became tooOld. Precondition:
-  // find(frame) == nullptr and !tooOld(frame). The reference stays valid until the next store().
-  const std::string& store(uint64_t frame, std::string bytes);
+  // find(frame) == nullptr and !tooOld(frame).
+  LatchedBytes store(uint64_t frame, std::string bytes);
 
   size_t size() const { return latched_.size(); }
   // Newest latched frame, 0 when none.
   uint64_t newest() const { return latched_.empty() ? 0 : latched_.rbegin()->first; }
 
  private:
-  std::map<uint64_t, std::string> latched_;
+  std::map<uint64_t, LatchedBytes> latched_;
 };
 
 }  // namespace metawall::state

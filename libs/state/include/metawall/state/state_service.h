@@ -47,11 +47,16 @@ class StateService {
   void pointerUpdate(uint32_t device_id, double gaze_x, double gaze_y, uint32_t buttons,
                      uint64_t time_us, int64_t now_us, uint64_t wall_us);
 
-  // Answers one request; the returned bytes (a serialized v1::QueryResponse) stay valid until
-  // the next call. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0 or a
-  // frame too old; current: the state now, frame 0 (frame-locked packets still pending are not
-  // applied: only latching applies them); stats: stats(); nothing set: an error.
-  std::string_view answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
+  // A serialized v1::QueryResponse. A latched snapshot's bytes are held by `latched` (so that
+  // they can be sent without a copy); other answers' bytes stay valid until the next call.
+  struct Answer {
+    std::string_view bytes;
+    LatchedBytes latched;
+  };
+  // Answers one request. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0
+  // or a frame too old; current: the state now, frame 0 (frame-locked packets still pending are
+  // not applied: only latching applies them); stats: stats(); nothing set: an error.
+  Answer answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
 
   v1::StatedStats stats(int64_t now_us) const;
 
@@ -74,7 +79,6 @@ class StateService {
   v1::HandheldPacket pointer_packet_;
   uint64_t pointer_sequence_ = 0;
   std::string response_;  // the last non-latched answer
-  std::string snapshot_scratch_;
   uint64_t received_ = 0;
   uint64_t accepted_ = 0;
   uint64_t latches_ = 0;
