@@ -14,7 +14,8 @@
 # 40) of the same orbit.
 #   tests/bench/launch.sh [BUILD_DIR]
 #   env: METAWALL_BENCH_TRIANGLES (9124090), METAWALL_BENCH_FRAMES (auto), _BASELINE_FRAMES,
-#        _BUDGET_S, METAWALL_BENCH_KEEP=1 (keep out/bench/launch/ and reuse its data set)
+#        _BUDGET_S, METAWALL_BENCH_KEEP=1 (keep out/bench/launch/ and reuse its data set),
+#        METAWALL_BENCH_IMAGES=1 (the compositors write their tiles, as by default)
 set -euo pipefail
 build=${1:-build}
 bin="$build/bin"
@@ -37,11 +38,16 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
 fi
 
+# The compositors scan out to nothing (--no-images): a wall's display costs next to nothing, a PNG
+# encoder per tile per frame costs about an eighth of the foveated CPU here and would weigh on
+# both modes alike. METAWALL_BENCH_IMAGES=1 writes the tiles as metawall-launch does by default.
+images=--no-images
+[ "${METAWALL_BENCH_IMAGES:-0}" = 1 ] && images=
 launch() {  # launch NAME MODE FRAMES [metawall-launch flags...]
   local t0 t1
   t0=$(date +%s.%N)
   "$bin/metawall-launch" --wall "$wall" --dataset "$data" --out "$out/$1" --mode "$2" \
-    --frames "$3" --gaze orbit --no-progress --no-movie --deadline-ms 120000 \
+    --frames "$3" --gaze orbit --no-progress --no-movie $images --deadline-ms 120000 \
     --ready-timeout 300 "${@:4}" >"$out/$1.log" 2>&1 || {
     echo "metawall-launch ($1) failed; the end of $out/$1.log:"
     tail -20 "$out/$1.log"

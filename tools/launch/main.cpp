@@ -3,7 +3,7 @@
 //
 //   metawall-launch --wall FILE --dataset DIR --out DIR [--frames N] [--gaze orbit|FILE]
 //                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
-//                   [--deadline-ms N] [--no-movie] [--no-progress]
+//                   [--deadline-ms N] [--no-movie] [--no-images] [--no-progress]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 #include <fstream>
@@ -49,7 +49,7 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
   bool has_rule = false;
   for (const auto& f : units->files) has_rule = has_rule || f.path.string().starts_with("udev/");
   std::string install = fmt::format(
-      "cp {0}/systemd/* /etc/systemd/system/ && mkdir -p {1} && "
+      "cp -r {0}/systemd/* /etc/systemd/system/ && mkdir -p {1} && "
       "cp {0}/metawall/* {1}/",
       out_dir, options.config_dir.string());
   if (units->stated) {
@@ -64,8 +64,10 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
   install += " && systemctl daemon-reload && systemctl enable --now metawall.target";
   fmt::print("install: {}\n", install);
   if (!wall->keys_file().empty()) {
-    fmt::print("keys: copy {} to {}/ as the wall file names it, readable by metawall-stated\n",
-               wall->keys_file(), options.config_dir.string());
+    fmt::print(
+        "keys: install {} as the wall file names it (relative to {}/), mode 0600, owned by root: "
+        "metawall-stated gets it as its credential 'keys'\n",
+        wall->keys_file(), options.config_dir.string());
   }
   return 0;
 }
@@ -105,8 +107,11 @@ int main(int argc, char** argv) {
   app.add_option("--deadline-ms", o.deadline_ms,
                  "compositing deadline after a grant, ms (default: the wall file's "
                  "frame_deadline_ms); a renderer later than that leaves its frame degraded");
-  bool no_movie = false, no_progress = false, no_cull = false;
+  bool no_movie = false, no_progress = false, no_cull = false, no_images = false;
   app.add_flag("--no-movie", no_movie, "do not write wall.mp4");
+  app.add_flag("--no-images", no_images,
+               "compositors scan out to nothing: no tiles, frames or movie, only stats.json "
+               "(frame times of rendering and compositing without a PNG encoder)");
   app.add_flag("--no-cull", no_cull,
                "renderers draw their whole partition every frame (the paper's flat timings); "
                "the images are the same");
@@ -153,6 +158,7 @@ int main(int argc, char** argv) {
   o.out_dir = out;
   o.bin_dir = bin_dir;
   o.movie = !no_movie;
+  o.images = !no_images;
   o.cull = !no_cull;
   o.progress = !no_progress;
   return metawall::launch::run(o);

@@ -211,6 +211,28 @@ TEST_F(LaunchStackTest, FullresRunHasOneWholeWallViewportPerFrame) {
   EXPECT_FALSE(fs::exists(out / "wall.mp4"));
 }
 
+// --no-images: the compositors scan out to nothing; the frames are composited and counted.
+TEST_F(LaunchStackTest, NoImagesRunWritesStatsButNoTilesFramesOrMovie) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
+  const fs::path out = dir.path() / "out";
+  auto r = runProgram(
+      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
+       out.string(), "--gaze", script, "--frames", "3", "--no-progress", "--no-images"},
+      200);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  ASSERT_EQ(stats["frames"].size(), 3u);
+  EXPECT_EQ(stats["summary"]["frames_degraded"], 0);
+  for (const json& f : stats["frames"]) EXPECT_FALSE(f["degraded"].get<bool>());
+  EXPECT_FALSE(fs::exists(out / "tiles"));
+  EXPECT_FALSE(fs::exists(scanout::wallFramePath(out, 1)));
+  EXPECT_FALSE(fs::exists(out / "wall.mp4"));
+}
+
 TEST_F(LaunchStackTest, SigintStopsEveryDaemonAndExitsNonZero) {
   REQUIRE_STACK();
   TempDir dir;
@@ -372,6 +394,7 @@ std::string clusterWallText() {
   replace("listen: \"127.0.0.1:", "listen: \"10.0.0.1:");
   text +=
       "usb_pointers { vendor_id: 0x046d product_id: 0xc077 kind: RELATIVE_MOUSE device_id: 50 }\n";
+  text += "keys_file: \"keys.txt\"\n";  // signed: stated's drop-in loads it as a credential
   return text;
 }
 
@@ -401,6 +424,7 @@ TEST(LaunchUnitsTest, GeneratedUnitsPassSystemdAnalyzeVerify) {
                 std::string::npos)
           << r.out;
       EXPECT_TRUE(fs::exists(out / "udev/70-metawall-usb-pointers.rules"));
+      EXPECT_TRUE(fs::exists(out / "systemd/metawall-stated.service.d/keys.conf"));
       units = {"metawall-stated.service", "metawall-compositord@0.service",
                "metawall-compositord@2.service"};
     } else {

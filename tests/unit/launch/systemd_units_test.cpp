@@ -116,6 +116,36 @@ TEST(SystemdUnitsTest, StatedNodeGetsTheUdevRuleForItsPointers) {
   EXPECT_NE(files.at("systemd/metawall-stated.service").find("SupplementaryGroups=wallusb"),
             std::string::npos);
   EXPECT_NE(files.at("sysusers.d/metawall.conf").find("g wallusb -"), std::string::npos);
+  EXPECT_EQ(files.count("systemd/metawall-stated.service.d/keys.conf"), 0u);  // no keys_file
+}
+
+TEST(SystemdUnitsTest, SignedWallPassesTheKeysToStatedAsACredential) {
+  UnitOptions o;
+  o.node = "display";
+  o.bin_dir = "/opt/mw/bin";
+  o.config_dir = "/etc/wall";
+  v1::WallFile wall = clusterWall();
+  wall.set_keys_file("keys.txt");
+  auto u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  const std::string& dropin = byPath(*u).at("systemd/metawall-stated.service.d/keys.conf");
+  EXPECT_NE(dropin.find("LoadCredential=keys:/etc/wall/keys.txt\n"), std::string::npos) << dropin;
+  // The drop-in replaces the command line: the empty ExecStart= first, then one with --keys.
+  EXPECT_NE(dropin.find("ExecStart=\nExecStart=/opt/mw/bin/metawall-stated --wall "
+                        "${METAWALL_WALL} --keys %d/keys $METAWALL_ARGS"),
+            std::string::npos)
+      << dropin;
+  wall.set_keys_file("/srv/secret/keys.txt");
+  u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok());
+  EXPECT_NE(byPath(*u)
+                .at("systemd/metawall-stated.service.d/keys.conf")
+                .find("LoadCredential=keys:/srv/secret/keys.txt\n"),
+            std::string::npos);
+  o.node = "render-a";  // no stated there: no drop-in
+  u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok());
+  EXPECT_EQ(byPath(*u).count("systemd/metawall-stated.service.d/keys.conf"), 0u);
 }
 
 TEST(SystemdUnitsTest, NodeThatRunsNothingIsAnErrorNamingTheHosts) {

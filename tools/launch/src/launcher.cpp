@@ -380,11 +380,15 @@ void Launch::addDaemons() {
   for (const auto& c : wall_.compositors()) {
     // --stats is filled in per start (a restart must not truncate the earlier lines).
     add(fmt::format("compositord-{}", c.id()), Kind::kCompositor, c.id(),
-        {bin + "/metawall-compositord", "--wall", wall, "--id", std::to_string(c.id()), "--out",
-         "png:" + fs::absolute(opt_.out_dir).string(), "--frames", std::to_string(opt_.frames),
-         "--mode", opt_.mode, "--start-wait-ms",
+        {bin + "/metawall-compositord", "--wall", wall, "--id", std::to_string(c.id()), "--frames",
+         std::to_string(opt_.frames), "--mode", opt_.mode, "--start-wait-ms",
          std::to_string(static_cast<int>(opt_.ready_timeout_s * 1000)), "--fps",
          std::to_string(opt_.fps)});
+    if (opt_.images) {
+      auto& argv = daemons_.back()->argv;
+      argv.push_back("--out");
+      argv.push_back("png:" + fs::absolute(opt_.out_dir).string());
+    }
   }
   std::vector<std::string> hh = {bin + "/metawall-handheld",
                                  "--server",
@@ -738,6 +742,11 @@ int Launch::finish() {
     }
   }
   if (result_ != kExitOk) return result_;
+  if (!opt_.images) {
+    fmt::print("metawall-launch: wrote {}: stats.json, logs/ (no images: --no-images)\n",
+               opt_.out_dir.string());
+    return result_;
+  }
 
   // Stitched frames and the movie.
   size_t stitched = 0, incomplete = 0;

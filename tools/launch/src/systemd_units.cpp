@@ -111,6 +111,20 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
     u.files.push_back({"metawall/stated.env", header("metawall-stated") +
                                                   envLine("METAWALL_WALL", wall_path) +
                                                   envLine("METAWALL_ARGS", "")});
+    if (!wall.keys_file().empty()) {
+      // The device keys as a credential: with DynamicUser= no file can belong to stated's user,
+      // so the keys file stays root's alone (0600) and systemd hands stated a copy.
+      const std::filesystem::path keys = wall.keys_file();
+      const std::string source =
+          keys.is_absolute() ? keys.string() : (o.config_dir / keys).string();
+      u.files.push_back(
+          {"systemd/metawall-stated.service.d/keys.conf",
+           header("metawall-stated's device keys") +
+               fmt::format("[Service]\nLoadCredential=keys:{}\nExecStart=\n"
+                           "ExecStart={}/metawall-stated --wall ${{METAWALL_WALL}} --keys %d/keys "
+                           "$METAWALL_ARGS\n",
+                           source, bin)});
+    }
     const std::string rule = udevRule(wall, o.usb_group);
     if (!rule.empty()) u.files.push_back({"udev/70-metawall-usb-pointers.rules", rule});
     u.files.push_back({"sysusers.d/metawall.conf",

@@ -50,6 +50,10 @@ struct LaunchOptions {
   uint32_t deadline_ms = 0;
   bool progress = true;  // the progress bar (on a terminal; a line per 10% otherwise)
   bool movie = true;
+  // false: the compositors scan out to nothing (no tiles, no stitched frames, no movie; stats.json
+  // as ever), as a wall's display costs next to nothing beside a PNG encoder: for frame times of
+  // the rendering and compositing alone.
+  bool images = true;
   // false: every renderer draws its whole partition each frame (metawall-renderd --no-cull), as
   // the paper measured its flat timings; the images are the same.
   bool cull = true;
