@@ -50,6 +50,18 @@ run() {
   kill "$stated_pid"; wait "$stated_pid" || true; stated_pid=
 }
 
+echo "== stated: latching a snapshot in-process =="
+"$build/bin/metawall_state_bench" --benchmark_out="$out/state_bench.json" --benchmark_out_format=json \
+  >/dev/null
+python3 - "$out/state_bench.json" <<'PY'
+import json, sys
+b = {x["name"]: x for x in json.load(open(sys.argv[1]))["benchmarks"]}
+latch, copy = b["BM_LatchSnapshot/1000"]["real_time"], b["BM_CopySnapshotBytes"]["real_time"]
+print(f"stated latch of 1,000 devices: {latch:.1f} us, {latch/copy:.1f}x a copy of its "
+      f"{b['BM_LatchSnapshot/1000']['bytes']:,.0f} bytes ({copy:.1f} us); 10 devices "
+      f"{b['BM_LatchSnapshot/10']['real_time']:.2f} us")
+PY
+
 echo "== stated: 1,000 handhelds on loopback, ${seconds} s per run =="
 rate=${METAWALL_BENCH_STATED_RATE:-200000}
 run signed

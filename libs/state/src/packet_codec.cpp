@@ -9,6 +9,8 @@
 #include <set>
 #include <sstream>
 
+#include "wire.h"
+
 namespace metawall::state {
 
 namespace {
@@ -103,14 +105,6 @@ DropReason decode(std::span<const std::byte> datagram, SignedView& view, v1::Han
   if (out.version() != kWireVersion) return DropReason::kBadVersion;
   if (!finite(out)) return DropReason::kMalformed;
   return DropReason::kNone;
-}
-
-void appendVarint(std::string& out, uint64_t value) {
-  while (value >= 0x80) {
-    out.push_back(static_cast<char>((value & 0x7f) | 0x80));
-    value >>= 7;
-  }
-  out.push_back(static_cast<char>(value));
 }
 
 std::string_view trim(std::string_view s) {
@@ -225,7 +219,7 @@ void sealPacket(const v1::HandheldPacket& packet, const HmacSha256* key, std::st
   const size_t body_size = packet.ByteSizeLong();
   out.clear();
   out.push_back(static_cast<char>(kBodyTag));
-  appendVarint(out, body_size);
+  wire::appendVarint(out, body_size);
   const size_t body_at = out.size();
   out.resize(body_at + body_size);
   packet.SerializeWithCachedSizesToArray(reinterpret_cast<uint8_t*>(out.data() + body_at));

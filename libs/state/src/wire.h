@@ -35,13 +35,6 @@ inline void appendTag(std::string& out, uint32_t field, uint32_t wire_type) {
   appendVarint(out, (static_cast<uint64_t>(field) << 3) | wire_type);
 }
 
-// A varint field, left out when 0 (proto3).
-inline void appendVarintField(std::string& out, uint32_t field, uint64_t value) {
-  if (value == 0) return;
-  appendTag(out, field, kVarint);
-  appendVarint(out, value);
-}
-
 // A bytes / string / message field, left out when empty unless `always` (a set sub-message).
 inline void appendBytesField(std::string& out, uint32_t field, std::string_view bytes,
                              bool always = false) {
