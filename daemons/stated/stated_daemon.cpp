@@ -198,6 +198,9 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
                          answer.latched);
   queries_->inc();
   query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
+  // The copy into the latch's own memory waits until the reply has gone out (its write is a
+  // high-priority event of the next pass; posted functions run at normal priority).
+  if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
 }
 
 void StatedDaemon::Impl::reportStatus() {

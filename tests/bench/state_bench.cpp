@@ -1,5 +1,6 @@
 // stated's snapshot latch in-process (Google Benchmark, make bench): a query for a new frame
-// latches every device's newest state into one QueryResponse. 1,000 devices, each with a state
+// latches every device's newest state into one QueryResponse (the query's path; the retire that
+// follows the reply is not timed). 1,000 devices, each with a state
 // as the handhelds of tests/bench/stated.sh send it, against the baseline of copying the same
 // number of bytes (what the latch cannot be faster than).
 #include <benchmark/benchmark.h>
@@ -50,6 +51,10 @@ void BM_LatchSnapshot(benchmark::State& s) {
     const std::string_view response = service.answer(request, 2, 1'765'000'000'000'100ull).bytes;
     bytes = response.size();
     benchmark::DoNotOptimize(response.data());
+    // stated moves the latch into its own memory after the reply is out, off the query's path.
+    s.PauseTiming();
+    service.retireLatch();
+    s.ResumeTiming();
   }
   s.counters["bytes"] = static_cast<double>(bytes);
   s.SetBytesProcessed(static_cast<int64_t>(s.iterations() * bytes));

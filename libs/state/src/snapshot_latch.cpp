@@ -13,8 +13,15 @@ bool SnapshotLatch::tooOld(uint64_t frame) const {
 }
 
 LatchedBytes SnapshotLatch::store(uint64_t frame, std::string bytes) {
-  const auto it =
-      latched_.insert_or_assign(frame, std::make_shared<const std::string>(std::move(bytes))).first;
+  return store(frame, std::make_shared<const std::string>(std::move(bytes)));
+}
+
+void SnapshotLatch::replace(uint64_t frame, LatchedBytes bytes) {
+  if (auto it = latched_.find(frame); it != latched_.end()) it->second = std::move(bytes);
+}
+
+LatchedBytes SnapshotLatch::store(uint64_t frame, LatchedBytes bytes) {
+  const auto it = latched_.insert_or_assign(frame, std::move(bytes)).first;
   // Forget what is too old now (a jump ahead makes every older frame too old at once). With the
   // preconditions the frame lies within the newest kKeptSnapshots frames, so what is erased here
   // is always an older one and `it` stays valid.

@@ -75,11 +75,15 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
                 nullptr};
       }
       devices_.applyPending(frame);
-      std::string bytes;
-      devices_.writeSnapshot(frame, wall_us, now_us, bytes, /*wrap_field=*/1);
+      retireLatch();
+      // A connection may still be sending the buffer's last latch: then take a new one.
+      if (hot_ == nullptr || hot_.use_count() > 1) hot_ = std::make_shared<std::string>();
+      hot_->clear();
+      devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1);
       ++latches_;
-      LatchedBytes latched = latch_.store(frame, std::move(bytes));
-      return {*latched, std::move(latched)};
+      LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));
+      hot_frame_ = frame;
+      return {*latched, std::move(latched), true};
     }
     case v1::QueryRequest::kCurrent: {
       response_.clear();
@@ -96,6 +100,12 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
       break;
   }
   return {error("empty request: set snapshot_frame, current or stats"), nullptr};
+}
+
+void StateService::retireLatch() {
+  if (hot_frame_ == 0) return;
+  latch_.replace(hot_frame_, std::make_shared<const std::string>(*hot_));
+  hot_frame_ = 0;
 }
 
 v1::StatedStats StateService::stats(int64_t now_us) const {

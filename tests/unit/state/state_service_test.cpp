@@ -106,6 +106,38 @@ TEST_F(StateServiceTest, LatchedSnapshotIsTheSameBytesForEveryRequest) {
   EXPECT_EQ(service_.latches(), 2u);
 }
 
+TEST_F(StateServiceTest, RetiringALatchKeepsItsBytesAndFreesItsBufferForTheNext) {
+  ASSERT_EQ(send(sealPacket(packet(1, 1, 0.4f), kKey)), DropReason::kNone);
+  v1::QueryRequest r;
+  r.set_snapshot_frame(1);
+  const void* buffer = nullptr;
+  std::string one;
+  {
+    const StateService::Answer a = service_.answer(r, now_us_, 6000);
+    EXPECT_TRUE(a.latched_now);
+    buffer = a.latched.get();
+    one = std::string(a.bytes);
+  }
+  service_.retireLatch();
+  const StateService::Answer again = service_.answer(r, now_us_, 6000);
+  EXPECT_FALSE(again.latched_now);
+  EXPECT_NE(again.latched.get(), buffer);  // the latch holds a copy now
+  EXPECT_EQ(std::string(again.bytes), one);
+  ASSERT_EQ(send(sealPacket(packet(1, 2, 0.8f), kKey)), DropReason::kNone);
+  r.set_snapshot_frame(2);
+  const StateService::Answer two = service_.answer(r, now_us_, 6000);
+  EXPECT_TRUE(two.latched_now);
+  EXPECT_EQ(two.latched.get(), buffer);      // written into the same, warm buffer
+  EXPECT_EQ(std::string(again.bytes), one);  // frame 1's copy is untouched
+  EXPECT_NE(std::string(two.bytes), one);
+  // Latching again before a retire retires first: frame 2 keeps its bytes.
+  const std::string two_bytes(two.bytes);
+  r.set_snapshot_frame(3);
+  service_.answer(r, now_us_, 6000);
+  r.set_snapshot_frame(2);
+  EXPECT_EQ(std::string(service_.answer(r, now_us_, 6000).bytes), two_bytes);
+}
+
 TEST_F(StateServiceTest, LatchedBytesAreSharedAndOutliveTheLatch) {
   ASSERT_EQ(send(sealPacket(packet(1, 1, 0.4f), kKey)), DropReason::kNone);
   v1::QueryRequest r;

@@ -29,6 +29,10 @@ class SnapshotLatch {
   // frame that became tooOld. Precondition:
   // find(frame) == nullptr and !tooOld(frame).
   LatchedBytes store(uint64_t frame, std::string bytes);
+  LatchedBytes store(uint64_t frame, LatchedBytes bytes);
+  // Swaps a latched frame's bytes for an identical copy (nothing when the frame is gone); holders
+  // of the old bytes keep them.
+  void replace(uint64_t frame, LatchedBytes bytes);
 
   size_t size() const { return latched_.size(); }
   // Newest latched frame, 0 when none.

@@ -52,11 +52,18 @@ class StateService {
   struct Answer {
     std::string_view bytes;
     LatchedBytes latched;
+    bool latched_now = false;  // this request latched the frame: call retireLatch() soon
   };
   // Answers one request. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0
   // or a frame too old; current: the state now, frame 0 (frame-locked packets still pending are
   // not applied: only latching applies them); stats: stats(); nothing set: an error.
   Answer answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
+  // A new latch is written into one reused buffer, warm in the cache, and sent from there; the
+  // 64 kept snapshots live in memory last written 64 latches ago, which a 72 KB write would wait
+  // on (a p99 of 260-400 us instead of 155-210 us here). retireLatch() moves the newest latch
+  // into memory of its own (a copy, the same bytes) and frees the buffer for the next one. Call
+  // it once the reply is sent; a latch before that retires the previous one first.
+  void retireLatch();
 
   v1::StatedStats stats(int64_t now_us) const;
 
@@ -75,7 +82,9 @@ class StateService {
   SourceRateLimiter limiter_;
   DeviceTable devices_;
   SnapshotLatch latch_;
-  v1::HandheldPacket packet_;  // reused for every datagram
+  std::shared_ptr<std::string> hot_;  // the newest latch's buffer (see retireLatch)
+  uint64_t hot_frame_ = 0;            // the frame latched in hot_, not retired yet; 0: none
+  v1::HandheldPacket packet_;         // reused for every datagram
   v1::HandheldPacket pointer_packet_;
   uint64_t pointer_sequence_ = 0;
   std::string response_;  // the last non-latched answer
