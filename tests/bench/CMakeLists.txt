@@ -7,8 +7,6 @@ target_link_libraries(metawall_composite_bench PRIVATE metawall_pixels benchmark
 add_custom_target(metawall_bench DEPENDS metawall_prep_bench metawall-prep metawall_composite_bench)
 # Each part's benchmarks: tests/bench/<part>.cmake adds its targets to metawall_bench, and
 # tests/bench/<part>.sh is run by run.sh after the benchmarks above.
-foreach(part stated render launch)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
-    include(${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
-  endif()
-endforeach()
+include(${CMAKE_CURRENT_SOURCE_DIR}/stated.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/render.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/launch.cmake)
