@@ -179,6 +179,12 @@ int main(int argc, char** argv) {
     unculled_request.cull = false;
     const Measured unculled = measure(**renderer, unculled_request, geometry, frames);
     const Measured culled = measure(**renderer, request, geometry, frames);
+    // The same renderer with the model out of its viewport (moved a wall's width aside): what a
+    // renderer whose share lies outside its viewport pays per frame.
+    render::ViewRequest empty_request = request;
+    empty_request.model_view =
+        glm::translate(glm::dmat4(1.0), glm::dvec3(2 * geometry.width_m, 0, 0)) * mv;
+    const Measured empty = measure(**renderer, empty_request, geometry, frames);
     const double unculled_tps = double(unculled.triangles) / (unculled.render_ms / 1000);
     const double culled_tps = double(culled.triangles) / (culled.render_ms / 1000);
     const double cull_ratio = double(culled.clusters_drawn) / double(culled.clusters_total);
@@ -194,14 +200,21 @@ int main(int argc, char** argv) {
         culled.triangles, 100 * cull_ratio, culled.render_ms / unculled.render_ms,
         unculled.render_ms / culled.render_ms, culled.readback_ms, culled.encode_ms,
         culled.readback_ms / culled.render_ms, culled.encode_ms / culled.render_ms);
+    fmt::print(
+        "  nothing in view: {:.2f} ms/frame render and readback, encode {:.2f} ms/frame "
+        "({:.3f}x of the culled render)\n",
+        empty.render_ms + empty.readback_ms, empty.encode_ms,
+        (empty.render_ms + empty.readback_ms) / culled.render_ms);
     json += fmt::format(
         "{}{{\"level\": {}, \"scale\": {}, \"partition_triangles\": {}, "
         "\"unculled_ms\": {:.3f}, \"unculled_triangles_per_s\": {:.0f}, "
         "\"culled_ms\": {:.3f}, \"culled_triangles_per_s\": {:.0f}, \"cluster_ratio\": {:.4f}, "
-        "\"speedup\": {:.3f}, \"readback_ms\": {:.3f}, \"encode_ms\": {:.3f}}}",
+        "\"speedup\": {:.3f}, \"readback_ms\": {:.3f}, \"encode_ms\": {:.3f}, "
+        "\"empty_ms\": {:.3f}}}",
         level ? ", " : "", level, vp.scale, (*renderer)->triangleCount(), unculled.render_ms,
         unculled_tps, culled.render_ms, culled_tps, cull_ratio,
-        unculled.render_ms / culled.render_ms, culled.readback_ms, culled.encode_ms);
+        unculled.render_ms / culled.render_ms, culled.readback_ms, culled.encode_ms,
+        empty.render_ms + empty.readback_ms);
   }
   json += fmt::format("], \"gl\": \"{}\"}}\n", (*context)->description());
   std::filesystem::remove_all(dir);

@@ -477,12 +477,46 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
       draw_on_plane ? GlOrigin{place.x, request.plane_height - place.y - h} : GlOrigin{};
 
   const auto start = std::chrono::steady_clock::now();
-  if (auto s = st.ensureFramebuffer(fb_w, fb_h, w, h); !s) return s.error();
-
   // Matrices in double, uploaded as float: every renderer computes the same values. Culling
   // always uses the viewport's sub-frustum (the pixels it covers are the same).
   const glm::dmat4 projection = f.projection();
   const glm::dmat4 clip_from_model = projection * request.model_view;
+
+  // The finer level's band (stencil 2, pushed back) and interior (stencil 1, masked), in image
+  // pixels.
+  PixelRect band, inner;
+  if (!request.higher_level_px.empty()) {
+    const wall::Rect& hr = request.higher_level_px;
+    const int b = request.border_band_px * request.higher_scale;
+    // H shrunk by b on its inner sides; past its open sides the interior reaches one pixel
+    // beyond this image, so the pixels straddling the wall's edge there are masked too (H covers
+    // their part on the wall, and nothing lies beyond it).
+    const OpenSides open = openSides(hr, request.wall_px);
+    const int s = place.scale;
+    const int ix0 = open.left ? std::min(hr.x, place.x) - s : hr.x + b;
+    const int iy0 = open.top ? std::min(hr.y, place.y) - s : hr.y + b;
+    const int ix1 = open.right ? std::max(hr.right(), place.x + w * s) + s : hr.right() - b;
+    const int iy1 = open.bottom ? std::max(hr.bottom(), place.y + h * s) + s : hr.bottom() - b;
+    const wall::Rect interior{ix0, iy0, ix1 - ix0, iy1 - iy0};
+    band = pixelsMeeting(hr, place, w, h);
+    inner = pixelsInside(interior, place, w, h);
+  }
+
+  RenderStats stats;
+  stats.clusters_total = st.clusters.size();
+  if (st.indices.get() != 0)
+    st.cullForPasses(request, projection, clip_from_model, band, inner, w, h, stats);
+  if (st.ranges.empty() && st.band_ranges.empty()) {
+    // Nothing can reach a pixel: the image is all vacant whatever the stencil holds, so GL is
+    // left alone (no clear, no draw, no readback). A renderer whose share of the model lies
+    // outside its viewport -- most of level 0's, wherever the viewer looks -- then costs next
+    // to nothing.
+    out.resize(w, h);
+    out.clear();
+    stats.render_ms = msSince(start);
+    return stats;
+  }
+  if (auto s = st.ensureFramebuffer(fb_w, fb_h, w, h); !s) return s.error();
 
   const glm::dmat4 draw_clip_from_model =
       draw_on_plane ? request.plane_frustum.projection() * request.model_view : clip_from_model;
@@ -508,9 +542,6 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
                      static_cast<float>(f.far_plane));
   glProgramUniform1f(st.pushed_program.get(), st.pushed_u.push, static_cast<float>(kBandDepthPush));
 
-  RenderStats stats;
-  stats.clusters_total = st.clusters.size();
-
   glBindFramebuffer(GL_FRAMEBUFFER, st.fbo.get());
   glViewport(0, 0, fb_w, fb_h);
   // Only the image's pixels are cleared (the whole framebuffer unless drawing on the plane).
@@ -527,23 +558,8 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glDisable(GL_SCISSOR_TEST);
 
   // Stencil: the finer level's band (pushed back), then its interior (masked), by scissored
-  // clears; then the holes of this level's own checkerboard band, by a full-screen pass.
-  PixelRect band, inner;
+  // clears; then the holes of this level's own checkerboard band, by a pass over the band.
   if (!request.higher_level_px.empty()) {
-    const wall::Rect& hr = request.higher_level_px;
-    const int b = request.border_band_px * request.higher_scale;
-    // H shrunk by b on its inner sides; past its open sides the interior reaches one pixel
-    // beyond this image, so the pixels straddling the wall's edge there are masked too (H covers
-    // their part on the wall, and nothing lies beyond it).
-    const OpenSides open = openSides(hr, request.wall_px);
-    const int s = place.scale;
-    const int ix0 = open.left ? std::min(hr.x, place.x) - s : hr.x + b;
-    const int iy0 = open.top ? std::min(hr.y, place.y) - s : hr.y + b;
-    const int ix1 = open.right ? std::max(hr.right(), place.x + w * s) + s : hr.right() - b;
-    const int iy1 = open.bottom ? std::max(hr.bottom(), place.y + h * s) + s : hr.bottom() - b;
-    const wall::Rect interior{ix0, iy0, ix1 - ix0, iy1 - iy0};
-    band = pixelsMeeting(hr, place, w, h);
-    inner = pixelsInside(interior, place, w, h);
     glEnable(GL_SCISSOR_TEST);
     if (!band.empty()) {
       scissorTo(band, h, origin);
@@ -566,9 +582,10 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glUseProgram(st.checker_program.get());
     // The shader sees framebuffer pixels: shift the band's inside by the origin, count rows
     // from the image's top, and fold the origin's column into the parity.
-    glProgramUniform4i(st.checker_program.get(), st.checker_inner, origin.x + (open.left ? 0 : n),
-                       origin.y + (open.bottom ? 0 : n), origin.x + w - (open.right ? 0 : n),
-                       origin.y + h - (open.top ? 0 : n));
+    const int in_x0 = origin.x + (open.left ? 0 : n), in_y0 = origin.y + (open.bottom ? 0 : n);
+    const int in_x1 = origin.x + w - (open.right ? 0 : n),
+              in_y1 = origin.y + h - (open.top ? 0 : n);
+    glProgramUniform4i(st.checker_program.get(), st.checker_inner, in_x0, in_y0, in_x1, in_y1);
     glProgramUniform1i(st.checker_program.get(), st.checker_height, origin.y + h);
     const int parity =
         (floorDiv(place.x, place.scale) + floorDiv(place.y, place.scale) + origin.x) & 1;  // 0 or 1
@@ -582,8 +599,22 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glStencilOp(GL_KEEP, GL_KEEP, GL_REPLACE);
     glBindVertexArray(st.empty_vao.get());
     glEnable(GL_SCISSOR_TEST);
-    glScissor(origin.x, origin.y, w, h);
-    glDrawArrays(GL_TRIANGLES, 0, 3);
+    // The shader discards the inside: only the band's four strips (GL x, y, width, height) are
+    // rasterized, not the whole image.
+    const int strips[4][4] = {{origin.x, origin.y, w, in_y0 - origin.y},
+                              {origin.x, in_y1, w, origin.y + h - in_y1},
+                              {origin.x, in_y0, in_x0 - origin.x, in_y1 - in_y0},
+                              {in_x1, in_y0, origin.x + w - in_x1, in_y1 - in_y0}};
+    if (in_x0 >= in_x1 || in_y0 >= in_y1) {  // the band fills the image
+      glScissor(origin.x, origin.y, w, h);
+      glDrawArrays(GL_TRIANGLES, 0, 3);
+    } else {
+      for (const auto& r : strips) {
+        if (r[2] <= 0 || r[3] <= 0) continue;
+        glScissor(r[0], r[1], r[2], r[3]);
+        glDrawArrays(GL_TRIANGLES, 0, 3);
+      }
+    }
     glDisable(GL_SCISSOR_TEST);
     glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
     glDepthMask(GL_TRUE);
@@ -607,7 +638,6 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glScissor(origin.x, origin.y, w, h);
   }
   if (st.indices.get() != 0) {
-    st.cullForPasses(request, projection, clip_from_model, band, inner, w, h, stats);
     glUseProgram(st.mesh_program.get());
     glStencilFunc(GL_EQUAL, 0, 0xFF);
     stats.triangles_drawn += st.draw(st.ranges);

@@ -173,3 +173,50 @@ TEST(Culling, CulledRenderEqualsUnculledRenderWithStencilAndSeams) {
 
 }  // namespace
 }  // namespace metawall::render
+
+namespace metawall::render {
+namespace {
+
+// A renderer whose share lies outside its viewport skips GL altogether: the image is all vacant,
+// as the unculled render through GL leaves it, and the next frame with the model in view is drawn
+// as if the empty one had not happened.
+TEST(Culling, NothingInViewGivesAVacantImageWithoutDrawingAndTheNextFrameIsUnaffected) {
+  const mesh::TriangleMesh& lod = testing::syntheticMesh("skeleton", 20'000);
+  metawall::testing::TempDir dir;
+  const auto paths = testing::writePartitions(dir, lod, 1, 64);
+  auto file = mesh::PartitionFile::open(paths[0]);
+  ASSERT_TRUE(file.ok()) << file.error().message();
+  GlContext* context = testing::sharedContext();
+  ASSERT_NE(context, nullptr);
+  auto renderer = PartitionRenderer::create(*context, *file);
+  ASSERT_TRUE(renderer.ok()) << renderer.error().message();
+
+  const testing::TestWall wall(lod, 30.0, 1.0);
+  ViewRequest in_view = wall.request(wall.geometry.tile_width_px, wall.geometry.tile_height_px, 1);
+  in_view.own_border_band_px = 4;
+  ViewRequest aside = in_view;  // the model moved two walls' widths to the right
+  aside.model_view =
+      glm::translate(glm::dmat4(1.0), glm::dvec3(2 * wall.geometry.width_m, 0, 0)) *
+      in_view.model_view;
+
+  pixels::ViewportImage first, empty, unculled_empty, again;
+  ASSERT_TRUE((*renderer)->render(in_view, first).ok());
+  ASSERT_GT(testing::drawnPixels(first), 1000u);
+  auto skipped = (*renderer)->render(aside, empty);
+  ASSERT_TRUE(skipped.ok()) << skipped.error().message();
+  EXPECT_EQ(skipped->clusters_drawn, 0u);
+  EXPECT_EQ(skipped->triangles_drawn, 0u);
+  EXPECT_EQ(skipped->readback_ms, 0.0);  // nothing was read back
+  EXPECT_EQ(testing::drawnPixels(empty), 0u);
+  aside.cull = false;  // every cluster through GL, all clipped away
+  ASSERT_TRUE((*renderer)->render(aside, unculled_empty).ok());
+  EXPECT_TRUE(std::equal(empty.rgba().begin(), empty.rgba().end(), unculled_empty.rgba().begin()));
+  EXPECT_TRUE(
+      std::equal(empty.depth().begin(), empty.depth().end(), unculled_empty.depth().begin()));
+  ASSERT_TRUE((*renderer)->render(in_view, again).ok());
+  EXPECT_TRUE(std::equal(first.rgba().begin(), first.rgba().end(), again.rgba().begin()));
+  EXPECT_TRUE(std::equal(first.depth().begin(), first.depth().end(), again.depth().begin()));
+}
+
+}  // namespace
+}  // namespace metawall::render
