@@ -52,7 +52,7 @@ int main(int argc, char** argv) {
   metawall::handheld::HandheldClientOptions client_options;
   std::string key_path, script_path, wall_path, screenshot_path, layout_path, ui_size = "960x720";
   bool orbit = false, ui = false, frame_locked = false, exit_at_end = false;
-  uint64_t frames = 0;
+  uint64_t frames = 0, orbit_stride = 1;
   app.add_option("--server", client_options.server, "stated's UDP ingest, HOST:PORT")->required();
   app.add_option("--device", client_options.device_id, "this handheld's device id")->required();
   app.add_option("--key", key_path,
@@ -77,6 +77,11 @@ int main(int argc, char** argv) {
   app.add_option("--frames", frames,
                  "play only the first N orbit frames / script rows (orbit frame-locked: default "
                  "720; orbit: default endless)");
+  app.add_option("--orbit-stride", orbit_stride,
+                 "orbit: play every K-th orbit frame (frame i shows orbit frame i*K), a sample "
+                 "of the whole orbit in fewer frames")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, uint64_t{720}));
   app.add_option("--wall", wall_path, "wall file, for the UI's miniature of the tiles")
       ->check(CLI::ExistingFile);
   app.add_flag("--exit-at-end", exit_at_end,
@@ -151,7 +156,7 @@ int main(int argc, char** argv) {
     };
   } else if (orbit) {
     source = [&](uint64_t tick, double) {
-      return metawall::handheld::orbitStep(tick, frames, frame_locked);
+      return metawall::handheld::orbitStep(tick, frames, frame_locked, orbit_stride);
     };
   } else {
     source = [&](uint64_t tick, double elapsed_s) {

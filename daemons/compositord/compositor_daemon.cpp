@@ -935,7 +935,7 @@ void CompositorDaemon::Impl::compositeFrame(pixels::ReadyFrame& ready) {
     const uint64_t bytes = f.ByteSizeLong();
     st.bytes_in += bytes;
     st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
-                            f.viewport_x(), f.viewport_y(), f.scale()});
+                            f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us()});
     sent.insert(f.renderer_id());
     // Every renderer draws the same snapshot, so their gazes agree; the newest arrival is the
     // one a late packet would show, and the conservative end of gaze-to-photon latency.

@@ -35,9 +35,9 @@ std::string formatFrameStats(const FrameStats& s) {
     const auto& r = s.renderers[i];
     out += fmt::format(
         "{}{{\"id\":{},\"level\":{},\"render_us\":{},\"triangles_drawn\":{},\"bytes\":{},"
-        "\"viewport_x\":{},\"viewport_y\":{},\"scale\":{}}}",
+        "\"viewport_x\":{},\"viewport_y\":{},\"scale\":{},\"cpu_us\":{}}}",
         i == 0 ? "" : ",", r.id, r.level, r.render_us, r.triangles_drawn, r.bytes, r.viewport_x,
-        r.viewport_y, r.scale);
+        r.viewport_y, r.scale, r.cpu_us);
   }
   out += "]}";
   return out;

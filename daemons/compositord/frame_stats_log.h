@@ -27,6 +27,7 @@ struct FrameStats {
     int32_t viewport_x = 0;
     int32_t viewport_y = 0;
     uint32_t scale = 1;
+    uint32_t cpu_us = 0;  // its CPU time for the frame (Fragment field 18)
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -65,7 +66,7 @@ struct FrameStats {
 //  "present_time_us":...,"grant_time_us":...,"gaze_px":[96.0,72.0],"gaze_arrival_time_us":...,
 //  "gaze_to_photon_us":5123,
 //  "renderers":[{"id":0,"level":0,"render_us":0,"triangles_drawn":0,"bytes":6000,
-//                "viewport_x":64,"viewport_y":48,"scale":1}]}
+//                "viewport_x":64,"viewport_y":48,"scale":1,"cpu_us":0}]}
 // gaze_px is null without has_gaze; gaze_to_photon_us is null without an arrival time.
 std::string formatFrameStats(const FrameStats& stats);
 

@@ -8,6 +8,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <deque>
 #include <optional>
 #include <span>
@@ -35,6 +36,13 @@ namespace {
 
 using std::chrono::microseconds;
 using std::chrono::milliseconds;
+
+// CPU time of the whole process (every thread), microseconds.
+int64_t processCpuUs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
+}
 
 // The stream protocol this build speaks (stream.proto, Hello.version).
 constexpr uint32_t kProtocolVersion = 1;
@@ -69,6 +77,7 @@ struct RenderDaemon::Impl {
     std::string address;
     std::vector<wall::Rect> tiles;
     std::unique_ptr<net::Reconnector> stream;
+    v1::StreamMessage out;  // this frame's fragment for the link, reused from frame to frame
   };
   // A granted frame waiting to be drawn, oldest first.
   struct Pending {
@@ -142,7 +151,6 @@ struct RenderDaemon::Impl {
   std::unique_ptr<render::PartitionRenderer> renderer;
   pixels::ViewportImage image;
   pixels::FragmentEncoder encoder;
-  v1::StreamMessage out;
 
   // Frames.
   std::deque<Pending> pending;
@@ -598,6 +606,7 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
 
   const render::ViewRequest request = viewRequest(view, lv);
 
+  const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
   auto stats = renderer->render(request, image);
   const int64_t render_us = net::nowUs() - t0;
@@ -619,7 +628,7 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
 
   const int64_t t1 = net::nowUs();
   for (Link& link : links) {
-    auto* f = out.mutable_fragment();
+    auto* f = link.out.mutable_fragment();
     encoder.encode(image, request.placement, link.tiles, *f);
     f->set_frame(p.frame);
     f->set_renderer_id(opt.id);
@@ -629,6 +638,12 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
     f->set_gaze_x_px(static_cast<float>(view.gaze_x_px));
     f->set_gaze_y_px(static_cast<float>(view.gaze_y_px));
     f->set_gaze_arrival_time_us(input.arrival_time_us);
+  }
+  // The frame's CPU time (all threads: llvmpipe's too), what it would cost a node of its own.
+  const auto cpu_us =
+      static_cast<uint32_t>(std::clamp<int64_t>(processCpuUs() - cpu0, 0, UINT32_MAX));
+  for (Link& link : links) {
+    link.out.mutable_fragment()->set_cpu_us(cpu_us);
     net::FramedConnection* conn = link.stream->connection();
     if (conn == nullptr) {
       m_fragments_dropped->with("not_connected").inc();
@@ -639,8 +654,8 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
       m_fragments_dropped->with("backpressure").inc();
       continue;
     }
-    const size_t bytes = out.ByteSizeLong() + net::kFrameHeaderBytes;
-    if (conn->send(out)) {
+    const size_t bytes = link.out.ByteSizeLong() + net::kFrameHeaderBytes;
+    if (conn->send(link.out)) {
       m_fragments_sent->inc();
       m_bytes_sent->inc(bytes);
     } else {

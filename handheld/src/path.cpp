@@ -15,15 +15,16 @@ int orbitFrameOf(uint64_t i) {
 
 }  // namespace
 
-PathStep orbitStep(uint64_t tick, uint64_t frames, bool frame_locked) {
+PathStep orbitStep(uint64_t tick, uint64_t frames, bool frame_locked, uint64_t stride) {
+  const uint64_t k = std::max<uint64_t>(stride, 1);
   if (frame_locked) {
     const uint64_t count = frames > 0 ? frames : kOrbitFrames;
     const uint64_t i = std::min(tick, count - 1);
-    return PathStep{orbitState(orbitFrameOf(i)), i + 1, tick >= count - 1};
+    return PathStep{orbitState(orbitFrameOf(i * k)), i + 1, tick >= count - 1};
   }
-  if (frames == 0) return PathStep{orbitState(orbitFrameOf(tick)), 0, false};
+  if (frames == 0) return PathStep{orbitState(orbitFrameOf(tick * k)), 0, false};
   const uint64_t i = std::min(tick, frames - 1);
-  return PathStep{orbitState(orbitFrameOf(i)), 0, tick >= frames - 1};
+  return PathStep{orbitState(orbitFrameOf(i * k)), 0, tick >= frames - 1};
 }
 
 PathStep scriptStep(const std::vector<ScriptRow>& rows, uint64_t tick, double elapsed_s,

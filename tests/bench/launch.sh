@@ -11,7 +11,10 @@
 # The orbit is 720 frames; on a slow machine (2 cores, llvmpipe) the foveated run is cut to as
 # many orbit frames as fit METAWALL_BENCH_BUDGET_S seconds (default 480), measured by a short
 # probe run first, and says so; the baseline runs METAWALL_BENCH_BASELINE_FRAMES frames (default
-# 40) of the same orbit.
+# 40) and the unculled run METAWALL_BENCH_NOCULL_FRAMES (120), each sampling the foveated run's
+# stretch of the orbit evenly (metawall-launch --orbit-stride). Besides frame times, each
+# renderer's CPU time per frame (stats.json cpu_ms): summed, the work of a frame whatever the
+# scheduling; the busiest one, a frame's time on a wall with a node per renderer.
 #   tests/bench/launch.sh [BUILD_DIR]
 #   env: METAWALL_BENCH_TRIANGLES (9124090), METAWALL_BENCH_FRAMES (auto), _BASELINE_FRAMES,
 #        _BUDGET_S, METAWALL_BENCH_KEEP=1 (keep out/bench/launch/ and reuse its data set),
@@ -78,17 +81,23 @@ fi
 [ "$baseline_frames" -gt "$frames" ] && baseline_frames=$frames
 nocull_frames=${METAWALL_BENCH_NOCULL_FRAMES:-120}
 [ "$nocull_frames" -gt "$frames" ] && nocull_frames=$frames
-launch fullres fullres "$baseline_frames"
+# The shorter runs sample the foveated run's stretch of the orbit evenly (--orbit-stride): frame
+# i of the baseline shows orbit frame i * stride, as frame i * stride + 1 of the foveated run does.
+baseline_stride=$((frames / baseline_frames))
+nocull_stride=$((frames / nocull_frames))
+launch fullres fullres "$baseline_frames" --orbit-stride "$baseline_stride"
 launch foveated foveated "$frames"
 # The paper's flat timings were measured with every renderer drawing its whole partition: the
 # same orbit without culling (fewer frames: each draws every triangle it has).
-launch nocull foveated "$nocull_frames" --no-cull
+launch nocull foveated "$nocull_frames" --no-cull --orbit-stride "$nocull_stride"
 
-python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/nocull/stats.json" <<'PY'
+python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/nocull/stats.json" \
+  "$baseline_stride" "$nocull_stride" <<'PY'
 import json, statistics, sys
 fov = json.load(open(sys.argv[1]))
 full = json.load(open(sys.argv[2]))
 nocull = json.load(open(sys.argv[3]))
+baseline_stride, nocull_stride = int(sys.argv[4]), int(sys.argv[5])
 warm = 5  # frames at the start that include loading and the pipeline filling
 
 def frame_ms(s, first=0, last=None):
@@ -105,15 +114,26 @@ def pct(v, p):
     return v[max(0, min(len(v) - 1, int(-(-p * len(v) // 1)) - 1))] if v else float("nan")
 
 nf, nb = len(fov["frames"]), len(full["frames"])
-print(f"foveated: {nf} frames of the orbit; fullres baseline: {nb} frames of the same orbit; "
-      f"degraded {fov['summary']['frames_degraded']} / {full['summary']['frames_degraded']}")
+print(f"foveated: {nf} frames of the orbit; fullres baseline: {nb} frames sampling the same "
+      f"stretch (every {baseline_stride}th); degraded {fov['summary']['frames_degraded']} / "
+      f"{full['summary']['frames_degraded']}")
 
-# (a) frame time
+# (a) frame time; and the renderers' CPU time per frame, summed (the work a frame takes, which
+# the scheduling of 19 processes on this machine's cores does not move).
+def cpu_total(f):
+    return sum(r.get("cpu_ms", 0) for r in f["renderers"])
 fm, bm = median(frame_ms(fov, warm)), median(frame_ms(full, warm))
-fm_same = median(frame_ms(fov, warm, nb))
+# The foveated run's frames that show the baseline's views (orbit frame i * stride).
+same = [f for f in fov["frames"] if (f["number"] - 1) % baseline_stride == 0][:nb]
+fm_same = median([f["frame_ms"] for f in same[1:] if f.get("frame_ms") is not None])
 print(f"(a) frame time: foveated median {fm:.1f} ms, fullres median {bm:.1f} ms: "
       f"foveated {bm / fm:.2f}x faster (goal >= 6x: {bm / fm / 6:.2f} of it); "
-      f"over the baseline's frames only: {bm / fm_same:.2f}x")
+      f"over the baseline's views only: {bm / fm_same:.2f}x")
+fc = median([cpu_total(f) for f in fov["frames"][warm:]])
+bc = median([cpu_total(f) for f in full["frames"][1:]])
+fc_same = median([cpu_total(f) for f in same[1:]])
+print(f"    renderers' CPU time per frame, summed: foveated median {fc:.1f} ms, fullres "
+      f"{bc:.1f} ms: {bc / fc:.2f}x less (over the baseline's views: {bc / fc_same:.2f}x)")
 
 # (b) flatness. Over frames: the CV of frame time and, per level, the triangles the level drew
 # per frame, max over mean. Within a frame: the busiest renderer of a level over the level's
@@ -123,12 +143,19 @@ def flatness(name, s):
     steady = frame_ms(s, warm)
     print(f"(b) flatness, {name}: CV of frame time {100 * cv(steady):.1f}% over {len(steady)} "
           f"frames after the first {warm} (goal <= 5%: {cv(steady) / 0.05:.2f} of it)")
+    # A wall has a node per renderer: its frame takes as long as the busiest renderer's work.
+    busiest = [f["renderer_cpu_ms_max"] for f in s["frames"][warm:]
+               if f.get("renderer_cpu_ms_max") is not None]
+    print(f"    with a node per renderer (the frame's busiest renderer, its CPU time): median "
+          f"{median(busiest):.1f} ms, CV {100 * cv(busiest):.1f}% (goal <= 5%: "
+          f"{cv(busiest) / 0.05:.2f} of it)")
     for lv in s["summary"]["levels"]:
-        per_frame, smax, smean = [], 0.0, 0.0
+        per_frame, smax, smean, cpu = [], 0.0, 0.0, []
         for f in s["frames"][warm:]:
             t = [r["triangles_drawn"] for r in f["renderers"] if r["level"] == lv["level"]]
             if not t:
                 continue
+            cpu.append(max(r.get("cpu_ms", 0) for r in f["renderers"] if r["level"] == lv["level"]))
             per_frame.append(sum(t))
             smax += max(t)
             smean += statistics.mean(t)
@@ -137,7 +164,8 @@ def flatness(name, s):
         bal = smax / smean if smean > 0 else float("nan")
         print(f"    level {lv['level']} ({lv['renderers']} renderers): triangles per frame mean "
               f"{mean:,.0f}, max/mean over frames {mom:.3f} (goal <= 1.05: {mom / 1.05:.2f} of "
-              f"it); busiest renderer over the level's mean {bal:.3f} (goal <= 1.05)")
+              f"it); busiest renderer over the level's mean {bal:.3f} (goal <= 1.05); its CPU "
+              f"time per frame median {median(cpu):.1f} ms, max {max(cpu):.1f} ms")
 
 flatness("culled (the product)", fov)
 flatness("without culling (the paper's method)", nocull)

@@ -3,7 +3,8 @@
 //
 //   metawall-launch --wall FILE --dataset DIR --out DIR [--frames N] [--gaze orbit|FILE]
 //                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
-//                   [--deadline-ms N] [--no-movie] [--no-images] [--no-progress]
+//                   [--deadline-ms N] [--orbit-stride K] [--no-movie] [--no-images]
+//                   [--no-cull] [--no-progress]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 #include <fstream>
@@ -98,6 +99,11 @@ int main(int argc, char** argv) {
   app.add_option("--mode", o.mode, "foveated, or fullres (the full-resolution baseline)")
       ->check(CLI::IsMember({"foveated", "fullres"}))
       ->capture_default_str();
+  app.add_option("--orbit-stride", o.orbit_stride,
+                 "with --gaze orbit: frame i shows orbit frame i*K, the whole orbit sampled in "
+                 "fewer frames")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, uint64_t{720}));
   app.add_option("--bin-dir", bin_dir, "where metawall-* are (default: next to this program)");
   app.add_option("--ready-timeout", o.ready_timeout_s,
                  "seconds each start phase may take before the daemons that did not say READY=1 "
@@ -151,6 +157,10 @@ int main(int argc, char** argv) {
   }
   if (wall.empty() || dataset.empty() || out.empty()) {
     fmt::print(stderr, "metawall-launch: --wall, --dataset and --out are required\n{}", app.help());
+    return kExitUsage;
+  }
+  if (o.orbit_stride != 1 && o.gaze != "orbit") {
+    fmt::print(stderr, "metawall-launch: --orbit-stride goes with --gaze orbit\n");
     return kExitUsage;
   }
   o.wall_path = wall;

@@ -309,6 +309,7 @@ void FakeRenderer::sendFrame(uint64_t frame) {
     f->set_renderer_id(options_.id);
     f->set_level(options_.level);
     f->set_render_us(1000 + options_.id);
+    f->set_cpu_us(2000 + options_.id);
     f->set_triangles_drawn(10 * (options_.id + 1));
     f->set_gaze_x_px(options_.gaze_x_px);
     f->set_gaze_y_px(options_.gaze_y_px);

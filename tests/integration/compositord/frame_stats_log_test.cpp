@@ -34,7 +34,8 @@ FrameStats sampleStats() {
   s.gaze_x_px = 480.5;
   s.gaze_y_px = 360;
   s.gaze_arrival_time_us = 1'000'500;
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1}, {4, 1, 900, 200, 1096, -160, 0, 2}};
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800}};
   return s;
 }
 
@@ -58,6 +59,7 @@ TEST(FrameStatsLogTest, LineHoldsGazeLatencyAndRendererViewports) {
   EXPECT_EQ(j["renderers"][1]["viewport_x"], -160);
   EXPECT_EQ(j["renderers"][1]["scale"], 2);
   EXPECT_EQ(j["renderers"][0]["bytes"], 3000);
+  EXPECT_EQ(j["renderers"][0]["cpu_us"], 2100);
 }
 
 TEST(FrameStatsLogTest, NoArrivalTimeMeansNoLatencyAndNoFragmentMeansNoGaze) {

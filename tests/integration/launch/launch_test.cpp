@@ -128,13 +128,18 @@ TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndSta
     }
     ASSERT_EQ(f["renderers"].size(), 6u);
     uint64_t bytes = 0;
+    double busiest_cpu = 0;
     for (const json& rj : f["renderers"]) {
-      for (const char* k : {"id", "level", "triangles_drawn", "render_ms", "bytes_sent"}) {
+      for (const char* k : {"id", "level", "triangles_drawn", "render_ms", "cpu_ms", "bytes_sent"}) {
         EXPECT_TRUE(rj.contains(k)) << k;
       }
       bytes += rj["bytes_sent"].get<uint64_t>();
+      busiest_cpu = std::max(busiest_cpu, rj["cpu_ms"].get<double>());
     }
     EXPECT_GT(bytes, 0u);
+    // The renderers measured their own CPU time: someone drew something.
+    EXPECT_GT(busiest_cpu, 0.0);
+    EXPECT_DOUBLE_EQ(f["renderer_cpu_ms_max"].get<double>(), busiest_cpu);
   }
   const json& s = stats["summary"];
   for (const char* k : {"frames", "frame_ms_median", "composite_ms_median", "gaze_to_photon_ms_p50",

@@ -38,6 +38,19 @@ TEST(OrbitStep, FramesLimitTheFrameLockedPathAndMayWrap) {
   EXPECT_EQ(wrapped.state, orbitState(3));
 }
 
+TEST(OrbitStep, StrideSamplesTheWholeOrbitInFewerFrames) {
+  // 40 frames, every 18th orbit frame: frame i + 1 shows orbit frame 18 i, the last 702.
+  for (uint64_t tick = 0; tick < 40; ++tick) {
+    const PathStep s = orbitStep(tick, 40, true, 18);
+    ASSERT_EQ(s.frame, tick + 1);
+    ASSERT_EQ(s.state, orbitState(static_cast<int>(18 * tick)));
+  }
+  EXPECT_TRUE(orbitStep(39, 40, true, 18).at_end);
+  EXPECT_EQ(orbitStep(99, 40, true, 18).state, orbitState(702));
+  EXPECT_EQ(orbitStep(41, 0, false, 18).state, orbitState(18 * 41 - kOrbitFrames));
+  EXPECT_EQ(orbitStep(3, 0, true, 0).state, orbitState(3));  // 0 counts as 1
+}
+
 TEST(OrbitStep, FreeRunningOrbitLoopsWithoutFrameNumbers) {
   const PathStep s = orbitStep(kOrbitFrames + 7, 0, false);
   EXPECT_EQ(s.frame, 0u);

@@ -43,11 +43,11 @@ std::string line(uint64_t frame, uint32_t compositor, uint64_t release_us, doubl
       R"("grant_time_us":{},"gaze_px":[480.0,360.0],"gaze_arrival_time_us":{},)"
       R"("gaze_to_photon_us":{},"renderers":[)"
       R"({{"id":0,"level":0,"render_us":2000,"triangles_drawn":{},"bytes":{},"viewport_x":320,)"
-      R"("viewport_y":240,"scale":1}},)"
+      R"("viewport_y":240,"scale":1,"cpu_us":1500}},)"
       R"({{"id":5,"level":2,"render_us":3000,"triangles_drawn":700,"bytes":300,"viewport_x":0,)"
-      R"("viewport_y":0,"scale":3}}]}})",
+      R"("viewport_y":0,"scale":3,"cpu_us":{}}}]}})",
       frame, compositor, degraded ? "true" : "false", degraded ? "4" : "", composite_ms, release_us,
-      present, grant, arrival, g2p, tris0, bytes0);
+      present, grant, arrival, g2p, tris0, bytes0, 2500 + 500 * (frame % 2));
 }
 
 TEST(StatsMergeTest, MergesOneRecordPerFrameAcrossCompositors) {
@@ -84,6 +84,11 @@ TEST(StatsMergeTest, MergesOneRecordPerFrameAcrossCompositors) {
   EXPECT_DOUBLE_EQ(f1["renderers"][0]["render_ms"].get<double>(), 2.0);
   EXPECT_EQ(f1["renderers"][0]["bytes_sent"], 2000);
   EXPECT_EQ(f1["renderers"][1]["bytes_sent"], 600);
+  // CPU time as the renderer said; the frame's busiest renderer.
+  EXPECT_DOUBLE_EQ(f1["renderers"][0]["cpu_ms"].get<double>(), 1.5);
+  EXPECT_DOUBLE_EQ(f1["renderers"][1]["cpu_ms"].get<double>(), 3.0);
+  EXPECT_DOUBLE_EQ(f1["renderer_cpu_ms_max"].get<double>(), 3.0);
+  EXPECT_DOUBLE_EQ(j["frames"][1]["renderer_cpu_ms_max"].get<double>(), 2.5);
 
   // Viewports: levels 0 and 2 from fragments, level 1 (no fragment) from the pyramid at the gaze.
   ASSERT_EQ(f1["viewports"].size(), 3u);
@@ -104,6 +109,8 @@ TEST(StatsMergeTest, MergesOneRecordPerFrameAcrossCompositors) {
   EXPECT_DOUBLE_EQ(s["frame_ms_cv"].get<double>(), 0.0);
   EXPECT_DOUBLE_EQ(s["gaze_to_photon_ms_p50"].get<double>(), 25.0);
   EXPECT_DOUBLE_EQ(s["gaze_to_photon_ms_p99"].get<double>(), 25.0);
+  EXPECT_DOUBLE_EQ(s["renderer_cpu_ms_max_median"].get<double>(), 3.0);  // of 3, 2.5, 3
+  EXPECT_NEAR(s["renderer_cpu_ms_max_cv"].get<double>(), 0.0832, 1e-4);
   EXPECT_EQ(s["bytes_per_frame"], 2600);
   ASSERT_EQ(s["levels"].size(), 2u);
   EXPECT_EQ(s["levels"][0]["level"], 0);

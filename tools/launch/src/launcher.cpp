@@ -405,7 +405,8 @@ void Launch::addDaemons() {
     hh.push_back(handheld_key_);
   }
   if (gaze_script_.empty()) {
-    hh.insert(hh.end(), {"--orbit", "--frames", std::to_string(opt_.frames)});
+    hh.insert(hh.end(), {"--orbit", "--frames", std::to_string(opt_.frames), "--orbit-stride",
+                         std::to_string(opt_.orbit_stride)});
   } else {
     hh.insert(hh.end(), {"--script", gaze_script_.string()});
   }

@@ -37,6 +37,7 @@ struct RendererAcc {
   uint32_t level = 0;
   uint64_t triangles = 0;
   double render_ms = 0;
+  double cpu_ms = 0;
   uint64_t bytes = 0;
 };
 
@@ -53,6 +54,15 @@ double percentile(std::vector<double> values, double p) {
   const double rank = std::ceil(p * static_cast<double>(values.size()));
   const size_t i = static_cast<size_t>(std::clamp(rank, 1.0, static_cast<double>(values.size())));
   return values[i - 1];
+}
+
+double coefficientOfVariation(const std::vector<double>& values) {
+  if (values.empty()) return 0;
+  const double n = static_cast<double>(values.size());
+  const double mean = std::accumulate(values.begin(), values.end(), 0.0) / n;
+  double var = 0;
+  for (double v : values) var += (v - mean) * (v - mean);
+  return mean > 0 ? std::sqrt(var / n) / mean : 0;
 }
 
 double median(std::vector<double> values) {
@@ -84,7 +94,8 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   const int wall_w = options.geometry.widthPx(), wall_h = options.geometry.heightPx();
 
   json frames = json::array();
-  std::vector<double> frame_ms, composite_ms, g2p_ms, p2p_ms, render_ms, bytes_per_frame;
+  std::vector<double> frame_ms, composite_ms, g2p_ms, p2p_ms, render_ms, bytes_per_frame,
+      busiest_cpu_ms;
   // level -> per-frame total triangles, per-frame busiest-renderer balance
   std::map<uint32_t, std::vector<double>> level_triangles, level_balance;
   std::map<uint32_t, std::set<uint32_t>> level_renderers;
@@ -150,6 +161,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
         acc.level = static_cast<uint32_t>(asU64(r, "level"));
         acc.triangles = std::max(acc.triangles, asU64(r, "triangles_drawn"));
         acc.render_ms = std::max(acc.render_ms, asDouble(r, "render_us") / 1000.0);
+        acc.cpu_ms = std::max(acc.cpu_ms, asDouble(r, "cpu_us") / 1000.0);
         acc.bytes += asU64(r, "bytes");
         if (r.contains("scale")) {
           viewports[acc.level].insert({static_cast<int>(asDouble(r, "viewport_x")),
@@ -232,23 +244,27 @@ MergedStats mergeStats(const StatsMergeOptions& options,
 
     json rj = json::array();
     uint64_t frame_bytes = 0;
-    double slowest = 0;
+    double slowest = 0, busiest_cpu = 0;
     std::map<uint32_t, std::vector<double>> tri_by_level;
     for (const auto& [id, acc] : renderers) {
       rj.push_back({{"id", id},
                     {"level", acc.level},
                     {"triangles_drawn", acc.triangles},
                     {"render_ms", round3(acc.render_ms)},
+                    {"cpu_ms", round3(acc.cpu_ms)},
                     {"bytes_sent", acc.bytes}});
       frame_bytes += acc.bytes;
       slowest = std::max(slowest, acc.render_ms);
+      busiest_cpu = std::max(busiest_cpu, acc.cpu_ms);
       tri_by_level[acc.level].push_back(static_cast<double>(acc.triangles));
       level_renderers[acc.level].insert(id);
     }
     f["renderers"] = std::move(rj);
+    f["renderer_cpu_ms_max"] = renderers.empty() ? json(nullptr) : json(round3(busiest_cpu));
     if (!renderers.empty()) {
       bytes_per_frame.push_back(static_cast<double>(frame_bytes));
       render_ms.push_back(slowest);
+      busiest_cpu_ms.push_back(busiest_cpu);
     }
     for (const auto& [level, tris] : tri_by_level) {
       const double total = std::accumulate(tris.begin(), tris.end(), 0.0);
@@ -265,18 +281,12 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   summary["frames_degraded"] = degraded_frames;
   const double fmed = median(frame_ms);
   summary["frame_ms_median"] = round3(fmed);
-  double mean = 0, cv = 0;
-  if (!frame_ms.empty()) {
-    mean = std::accumulate(frame_ms.begin(), frame_ms.end(), 0.0) /
-           static_cast<double>(frame_ms.size());
-    double var = 0;
-    for (double v : frame_ms) var += (v - mean) * (v - mean);
-    var /= static_cast<double>(frame_ms.size());
-    cv = mean > 0 ? std::sqrt(var) / mean : 0;
-  }
+  const double mean = frame_ms.empty() ? 0.0
+                                      : std::accumulate(frame_ms.begin(), frame_ms.end(), 0.0) /
+                                            static_cast<double>(frame_ms.size());
   summary["frame_ms_mean"] = round3(mean);
   summary["frame_ms_p99"] = round3(percentile(frame_ms, 0.99));
-  summary["frame_ms_cv"] = std::round(cv * 10000.0) / 10000.0;
+  summary["frame_ms_cv"] = std::round(coefficientOfVariation(frame_ms) * 10000.0) / 10000.0;
   summary["fps"] = fmed > 0 ? round3(1000.0 / fmed) : 0.0;
   summary["composite_ms_median"] = round3(median(composite_ms));
   if (g2p_ms.empty()) {
@@ -294,6 +304,9 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     summary["packet_to_photon_ms_p99"] = round3(percentile(p2p_ms, 0.99));
   }
   summary["render_ms_median"] = round3(median(render_ms));
+  summary["renderer_cpu_ms_max_median"] = round3(median(busiest_cpu_ms));
+  summary["renderer_cpu_ms_max_cv"] =
+      std::round(coefficientOfVariation(busiest_cpu_ms) * 10000.0) / 10000.0;
   summary["bytes_per_frame"] = static_cast<uint64_t>(median(bytes_per_frame));
   json levels = json::array();
   for (const auto& [level, totals] : level_triangles) {

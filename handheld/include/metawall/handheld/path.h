@@ -23,8 +23,9 @@ struct PathStep {
 // (0: kOrbitFrames when frame-locked, endless otherwise). Frame-locked: tick i sends
 // orbitState(i) with frame i + 1 for i < frames; later ticks re-send frame `frames`. Not
 // frame-locked: tick i sends orbitState(i) (looping) with frame 0, until `frames` (if > 0) have
-// been sent; later ticks re-send the last.
-PathStep orbitStep(uint64_t tick, uint64_t frames, bool frame_locked);
+// been sent; later ticks re-send the last. `stride` k > 1 plays every k-th orbit frame: tick i
+// sends orbitState(i * k) (frame numbers as before), a sample of the whole orbit in fewer frames.
+PathStep orbitStep(uint64_t tick, uint64_t frames, bool frame_locked, uint64_t stride = 1);
 
 // Tick `tick`, `elapsed_s` seconds after the first tick, of a script (rows not empty). Only the
 // first `frames` rows are played when frames > 0. Frame-locked: tick i sends row i with frame

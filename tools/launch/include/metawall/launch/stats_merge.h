@@ -20,13 +20,17 @@
 //                     (the compositors' gaze_to_photon_us; equals gaze_to_photon_ms for live input)
 //   degraded          true when any compositor says so (or a compositor's line is missing)
 //   missing_renderers union over compositors
-//   renderers         per renderer that sent anything: id, level, triangles_drawn, render_ms, and
+//   renderers         per renderer that sent anything: id, level, triangles_drawn, render_ms,
+//                     cpu_ms (its process's CPU time for the frame, every thread), and
 //                     bytes_sent = its fragment bytes summed over compositors
+//   renderer_cpu_ms_max the busiest renderer's cpu_ms: the frame's time on a wall with a node
+//                     per renderer, drawing only (null without renderers)
 //   compositors       how many compositors reported the frame
 // Summary: frames, frames_degraded, frame_ms_median / _mean / _p99 / _cv (standard deviation over
 // mean), fps (1000 / median), composite_ms_median, gaze_to_photon_ms_p50 / _p99 (nearest rank),
 // packet_to_photon_ms_p50 / _p99,
-// render_ms_median (per frame, the slowest renderer), bytes_per_frame (median of the frame's
+// render_ms_median (per frame, the slowest renderer), renderer_cpu_ms_max_median / _cv (of the
+// frames' renderer_cpu_ms_max), bytes_per_frame (median of the frame's
 // bytes over all renderers), and per level: renderers, triangles_drawn_mean (the level's
 // triangles per frame, mean over frames) and triangles_max_over_mean (max over frames of that
 // total, over its mean: 1.0 is perfectly flat), renderer_balance (max over frames of the busiest
@@ -72,6 +76,8 @@ MergedStats mergeStats(const StatsMergeOptions& options, const std::vector<Compo
 double percentile(std::vector<double> values, double p);
 // Median (mean of the middle two for an even count); 0 for no values.
 double median(std::vector<double> values);
+// Population coefficient of variation (standard deviation over mean); 0 for no values.
+double coefficientOfVariation(const std::vector<double>& values);
 
 // "120 frames, median frame 41.2 ms (24.3 fps), gaze-to-photon p50 63.0 ms / p99 88.1 ms,
 // 2 degraded" from a merged summary.
