@@ -7,7 +7,8 @@
 # A third run paces the handhelds to 200,000 signed packets/s (METAWALL_BENCH_STATED_RATE): the
 # query latency at the load the goal names, with the cores not saturated by the sender. A fourth
 # run at that load asks for one frame over and over (--latched): bytes latched already, the round
-# trip of the transport alone, the floor under the latching queries' figure.
+# trip of the transport alone, the floor under the latching queries' figure. A fifth asks over
+# stated's UNIX socket instead of TCP loopback.
 #   tests/bench/stated.sh [BUILD_DIR]   (METAWALL_BENCH_STATED_SECONDS overrides the 5 s per run)
 set -euo pipefail
 build=${1:-build}
@@ -35,16 +36,20 @@ WALL
 run() {
   local mode=$1; shift
   local keys=()
-  case $mode in signed|paced*|latched) keys=(--keys "$tmp/keys.txt") ;; esac
+  case $mode in signed|paced*|latched|unix) keys=(--keys "$tmp/keys.txt") ;; esac
   rm -f "$tmp/ports"
   # The bench sends from 8 sockets at up to 200k+ packets/s in all: lift the per-source limit.
+  # The wall file's TCP endpoint, and a UNIX socket beside it (the unix run asks there).
   METAWALL_LOG=error "$build/bin/metawall-stated" --wall "$tmp/wall.textproto" "${keys[@]}" \
-    --rate-limit 0 --port-file "$tmp/ports" ${METAWALL_BENCH_STATED_ARGS:-} &
+    --rate-limit 0 --port-file "$tmp/ports" --query tcp:127.0.0.1:0 --query "unix:$tmp/q.sock" \
+    ${METAWALL_BENCH_STATED_ARGS:-} &
   stated_pid=$!
   for _ in $(seq 200); do [ -s "$tmp/ports" ] && break; sleep 0.05; done
   local udp query
   udp=$(sed -n 's/^udp=//p' "$tmp/ports")
-  query=$(sed -n 's/^query=//p' "$tmp/ports" | head -1)
+  local transport=tcp
+  [ "$mode" = unix ] && transport=unix
+  query=$(sed -n 's/^query=//p' "$tmp/ports" | grep "^$transport:" | head -1)
   "$build/bin/metawall_stated_load" --udp "$udp" --query "$query" "${keys[@]}" \
     --seconds "$seconds" ${METAWALL_BENCH_STATED_LOAD_ARGS:-} "$@" | tee "$out/$mode.txt"
   kill "$stated_pid"; wait "$stated_pid" || true; stated_pid=
@@ -70,12 +75,13 @@ run unsigned
 # is the figure, the three are printed.
 for i in 1 2 3; do run "paced$i" --rate "$rate"; done
 run latched --rate "$rate" --latched
+run unix --rate "$rate"
 run no-load --no-load
 python3 - "$out" <<'PY'
 import sys
 def read(name):
     return dict(l.split(": ", 1) for l in open(f"{sys.argv[1]}/{name}.txt").read().splitlines() if ": " in l)
-s, u, n, l = read("signed"), read("unsigned"), read("no-load"), read("latched")
+s, u, n, l, x = read("signed"), read("unsigned"), read("no-load"), read("latched"), read("unix")
 runs = sorted((read(f"paced{i}") for i in (1, 2, 3)), key=lambda r: float(r["query_p99_us"]))
 p = runs[1]
 acc, uacc = float(s["accepted_per_s"]), float(u["accepted_per_s"])
@@ -98,5 +104,7 @@ print(f"stated snapshot query at {float(p['accepted_per_s']):,.0f} signed packet
 lp99 = float(l["query_p99_us"])
 print(f"stated query of a frame latched already (the transport alone), same load: p50 "
       f"{float(l['query_p50_us']):.0f} us, p99 {lp99:.0f} us; latching queries' p99 is {pp99/lp99:.2f}x it")
+print(f"stated snapshot query over the UNIX socket, same load: p50 {float(x['query_p50_us']):.0f} us, "
+      f"p99 {float(x['query_p99_us']):.0f} us (one run; TCP loopback's median run above: p99 {pp99:.0f} us)")
 print(f"stated snapshot parse on the client (protobuf, arena): p50 {float(s['client_parse_p50_us']):.0f} us per snapshot")
 PY

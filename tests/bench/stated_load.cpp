@@ -17,6 +17,7 @@
 #include <netinet/tcp.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
+#include <sys/un.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
@@ -106,6 +107,15 @@ struct Device {
 class RawQuery {
  public:
   bool connect(const std::string& address) {
+    if (address.rfind("unix:", 0) == 0) {
+      fd_ = ::socket(AF_UNIX, SOCK_STREAM, 0);
+      sockaddr_un to{};
+      to.sun_family = AF_UNIX;
+      const std::string path = address.substr(5);
+      if (path.size() >= sizeof(to.sun_path)) return false;
+      std::memcpy(to.sun_path, path.c_str(), path.size() + 1);
+      return ::connect(fd_, reinterpret_cast<sockaddr*>(&to), sizeof(to)) == 0;
+    }
     auto hp = core::parseHostPort(address.rfind("tcp:", 0) == 0 ? address.substr(4) : address);
     if (!hp) return false;
     fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
