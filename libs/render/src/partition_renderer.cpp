@@ -338,7 +338,9 @@ void appendCluster(std::vector<mesh::TriangleRange>& ranges, const mesh::Cluster
 // in the viewport (frustum and normal cone), less those whose box projects entirely into the
 // stencilled interior `inner` (they could only draw masked pixels). Pass 2 keeps the visible
 // clusters that reach one of the four strips of `band` around `inner` (each strip's own
-// sub-frustum), since only those pixels have stencil 2. Without culling both passes draw all.
+// sub-frustum), since only those pixels have stencil 2. Without culling pass 1 draws every
+// cluster, and pass 2 still only those reaching the band: it could draw nothing elsewhere, and
+// drawing the whole partition twice would double the unculled frame's work.
 void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
                                              const glm::dmat4& projection,
                                              const glm::dmat4& clip_from_model,
@@ -349,8 +351,7 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   st.band_ranges.clear();
   if (!request.cull) {
     stats.clusters_drawn = mesh::cullClusters(st.clusters, nullptr, st.ranges).clusters_visible;
-    if (!band.empty()) st.band_ranges = st.ranges;
-    return;
+    if (band.empty()) return;
   }
   const mesh::CullView view = mesh::makeCullView(projection, request.model_view);
   // The band's strips: top, bottom, left, right of the interior (just `band` without one).
@@ -385,12 +386,14 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   }
   for (const mesh::ClusterRecord& c : st.clusters) {
     if (c.triangle_count == 0 || !mesh::clusterVisible(c, view)) continue;
-    const bool masked =
-        !inner.empty() && mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
-                                                  glm::dvec3(c.bounds_max), inner_ndc);
-    if (!masked) {
-      appendCluster(st.ranges, c);
-      ++stats.clusters_drawn;
+    if (request.cull) {  // without culling pass 1 holds every cluster already
+      const bool masked =
+          !inner.empty() && mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
+                                                    glm::dvec3(c.bounds_max), inner_ndc);
+      if (!masked) {
+        appendCluster(st.ranges, c);
+        ++stats.clusters_drawn;
+      }
     }
     for (const mesh::CullView& sv : strip_views) {
       if (mesh::clusterVisible(c, sv)) {

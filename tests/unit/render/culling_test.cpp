@@ -163,6 +163,10 @@ TEST(Culling, CulledRenderEqualsUnculledRenderWithStencilAndSeams) {
     const RenderStats without = testing::renderFile(paths[0], request, unculled);
     EXPECT_LT(with.clusters_drawn, without.clusters_drawn);
     EXPECT_LT(with.triangles_drawn, without.triangles_drawn);
+    // Unculled, pass 1 draws the whole partition and pass 2 only the clusters reaching the
+    // finer level's band, not the whole partition again.
+    EXPECT_GE(without.triangles_drawn, lod.triangleCount());
+    EXPECT_LT(without.triangles_drawn, lod.triangleCount() * 3 / 2);
     EXPECT_GT(testing::drawnPixels(culled), 1000u);
     EXPECT_TRUE(std::equal(culled.rgba().begin(), culled.rgba().end(), unculled.rgba().begin()))
         << "zoom " << zoom;
