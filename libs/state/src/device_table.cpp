@@ -1,6 +1,7 @@
 #include "metawall/state/device_table.h"
 
 #include <algorithm>
+#include <limits>
 
 #include "wire.h"
 
@@ -61,8 +62,7 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
     device->boot_id = packet.boot_id();
   }
   device->newest_sequence = packet.sequence();
-  device->last_seen_us = now_us;
-  device->source = source;
+  touch(*device, source, now_us);
   if (packet.frame() > 0) {
     addPending(*device, packet, body, wall_us);
     return DropReason::kNone;
@@ -88,6 +88,21 @@ void DeviceTable::applyState(Device& device, std::string_view body, uint64_t seq
   device.has_state = true;
   device.sequence = sequence;
   device.arrival_wall_us = wall_us;
+  if (!block_valid_) return;
+  if (!device.in_block ||
+      wire::bytesFieldSize(3, entrySize(device, device.block_stale), true) != device.block_size) {
+    block_valid_ = false;  // a new entry, or one of another size: the block is built anew
+    return;
+  }
+  wire::RawWriter entry(block_.data() + device.block_offset);
+  writeEntry(device, device.block_stale, entry);
+}
+
+void DeviceTable::touch(Device& device, Source source, int64_t now_us) {
+  // A stale device comes back, or one changes source: its entry changes.
+  if (device.in_block && (device.block_stale || device.source != source)) block_valid_ = false;
+  device.last_seen_us = now_us;
+  device.source = source;
 }
 
 void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
@@ -120,9 +135,8 @@ void DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t n
                       uint64_t wall_us) {
   Device* device = findOrAdd(packet.device_id());
   if (device == nullptr) return;
+  touch(*device, source, now_us);
   applyState(*device, packet.SerializeAsString(), packet.sequence(), wall_us);
-  device->last_seen_us = now_us;
-  device->source = source;
 }
 
 void DeviceTable::applyPending(uint64_t frame) {
@@ -144,43 +158,82 @@ inline size_t DeviceTable::entrySize(const Device& device, bool stale) {
          wire::bytesFieldSize(5, sourceName(device.source).size());
 }
 
-void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
-                                std::string& out, uint32_t wrap_field) const {
-  // Two passes: the size first, then every byte written once into `out`, grown once.
+void DeviceTable::writeEntry(const Device& device, bool stale, wire::RawWriter& w) {
+  w.lengthPrefix(3, entrySize(device, stale));
+  w.raw(device.encoded);
+  w.varintField(4, stale ? 1 : 0);
+  w.bytesField(5, sourceName(device.source));
+}
+
+void DeviceTable::refreshBlock(int64_t now_us) const {
+  if (block_valid_ && now_us > stale_check_after_us_) {
+    // A fresh device may have gone stale since the last check.
+    int64_t oldest_fresh = std::numeric_limits<int64_t>::max();
+    for (const Device* device : ordered_) {
+      if (!device->in_block) continue;
+      const bool stale = isStale(*device, now_us);
+      if (stale != device->block_stale) {
+        block_valid_ = false;
+        break;
+      }
+      if (!stale) oldest_fresh = std::min(oldest_fresh, device->last_seen_us);
+    }
+    if (block_valid_) {
+      stale_check_after_us_ = oldest_fresh == std::numeric_limits<int64_t>::max()
+                                  ? oldest_fresh
+                                  : oldest_fresh + options_.stale_after_us;
+    }
+  }
+  if (block_valid_) return;
+  // Built anew: sizes and offsets first, then every entry written once.
   const Device* primary = nullptr;
   const Device* primary_stale = nullptr;
-  size_t snapshot_size =
-      wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us);
-  for (const Device* device : ordered_) {
+  int64_t oldest_fresh = std::numeric_limits<int64_t>::max();
+  size_t total = 0;
+  for (Device* device : ordered_) {
+    device->in_block = device->has_state;
     if (!device->has_state) continue;
     const bool stale = isStale(*device, now_us);
     if (stale) {
       if (primary_stale == nullptr) primary_stale = device;
-    } else if (primary == nullptr) {
-      primary = device;
+    } else {
+      if (primary == nullptr) primary = device;
+      oldest_fresh = std::min(oldest_fresh, device->last_seen_us);
     }
-    snapshot_size += wire::bytesFieldSize(3, entrySize(*device, stale), /*always=*/true);
+    device->block_stale = stale;
+    device->block_offset = static_cast<uint32_t>(total);
+    device->block_size =
+        static_cast<uint32_t>(wire::bytesFieldSize(3, entrySize(*device, stale), true));
+    total += device->block_size;
   }
-  if (primary == nullptr) primary = primary_stale;
-  if (primary != nullptr) snapshot_size += wire::varintFieldSize(4, primary->id);
+  block_.resize(total);
+  wire::RawWriter w(block_.data());
+  for (const Device* device : ordered_) {
+    if (device->in_block) writeEntry(*device, device->block_stale, w);
+  }
+  block_primary_ = primary != nullptr ? primary : primary_stale;
+  stale_check_after_us_ = oldest_fresh == std::numeric_limits<int64_t>::max()
+                              ? oldest_fresh
+                              : oldest_fresh + options_.stale_after_us;
+  block_valid_ = true;
+}
+
+void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
+                                std::string& out, uint32_t wrap_field) const {
+  refreshBlock(now_us);
+  const size_t snapshot_size =
+      wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us) +
+      block_.size() + (block_primary_ != nullptr ? wire::varintFieldSize(4, block_primary_->id) : 0);
   const size_t total =
       wrap_field == 0 ? snapshot_size : wire::bytesFieldSize(wrap_field, snapshot_size, true);
-
   const size_t at = out.size();
   out.resize(at + total);
   wire::RawWriter w(out.data() + at);
   if (wrap_field != 0) w.lengthPrefix(wrap_field, snapshot_size);
   w.varintField(1, frame);
   w.varintField(2, latched_wall_us);
-  for (const Device* device : ordered_) {
-    if (!device->has_state) continue;
-    const bool stale = isStale(*device, now_us);
-    w.lengthPrefix(3, entrySize(*device, stale));
-    w.raw(device->encoded);
-    w.varintField(4, stale ? 1 : 0);
-    w.bytesField(5, sourceName(device->source));
-  }
-  if (primary != nullptr) w.varintField(4, primary->id);
+  w.raw(block_);
+  if (block_primary_ != nullptr) w.varintField(4, block_primary_->id);
 }
 
 DeviceTable::Counts DeviceTable::counts(int64_t now_us) const {

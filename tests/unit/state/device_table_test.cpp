@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <map>
+#include <random>
 #include <string>
 
 #include "metawall/v1/snapshot.pb.h"
@@ -180,6 +182,78 @@ TEST(DeviceTable, UsbStatesNeedNoSequence) {
   EXPECT_EQ(s.devices(0).source(), "usb");
   EXPECT_FLOAT_EQ(s.devices(0).packet().gaze_x(), 0.9f);
   EXPECT_EQ(s.devices(0).arrival_time_us(), 78u);
+}
+
+// What a snapshot must hold, built by protobuf from the table's devices (ids 0..max_id).
+std::string referenceSnapshot(const DeviceTable& table, uint32_t max_id, uint64_t frame,
+                              int64_t now_us) {
+  v1::Snapshot s;
+  s.set_frame(frame);
+  s.set_latched_time_us(123);
+  const DeviceTable::Device* primary = nullptr;
+  const DeviceTable::Device* primary_stale = nullptr;
+  for (uint32_t id = 0; id <= max_id; ++id) {
+    const DeviceTable::Device* d = table.find(id);
+    if (d == nullptr || !d->has_state) continue;
+    const bool stale = table.isStale(*d, now_us);
+    auto* ds = s.add_devices();
+    ds->set_device_id(id);
+    EXPECT_TRUE(ds->mutable_packet()->ParseFromString(std::string(d->body())));
+    ds->set_arrival_time_us(d->arrival_wall_us);
+    ds->set_stale(stale);
+    ds->set_source(std::string(sourceName(d->source)));
+    if (stale && primary_stale == nullptr) primary_stale = d;
+    if (!stale && primary == nullptr) primary = d;
+  }
+  if (primary == nullptr) primary = primary_stale;
+  if (primary != nullptr) s.set_primary_device_id(primary->id);
+  return s.SerializeAsString();
+}
+
+// The table keeps the snapshot's entries in one block and writes a state over its old entry.
+// Through every kind of change -- first states, states of another size (a gaze of 0 leaves its
+// field out, a sequence number grows a byte), frame-locked packets applied later, devices going
+// stale and coming back, USB states and a device changing source -- every snapshot is byte for
+// byte the one protobuf writes from the devices.
+TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
+  DeviceTableOptions options;
+  options.stale_after_us = 1000;
+  DeviceTable table(options);
+  std::mt19937 rng(7);
+  std::map<uint32_t, uint64_t> sequence;
+  int64_t now = 0;
+  uint64_t frame = 0;
+  constexpr uint32_t kMaxId = 40;
+  for (int step = 0; step < 6000; ++step) {
+    const uint32_t id = static_cast<uint32_t>(rng() % (kMaxId + 1));
+    const unsigned kind = rng() % 40;
+    now += static_cast<int64_t>(rng() % 10);
+    if (kind == 0) now += 1500;  // everyone not heard from since goes stale
+    uint64_t& seq = sequence[id];
+    seq += kind == 1 ? 200 : 1;
+    auto p = packet(id, 1, seq, static_cast<float>(rng() % 3) / 2.0f);
+    if (kind == 2) p.set_frame(frame + 1 + rng() % 3);
+    const uint64_t wall = 5000 + static_cast<uint64_t>(step);
+    if (kind == 3) {
+      table.set(p, Source::kUsb, now, wall);
+    } else {
+      offer(table, p, now, wall);
+    }
+    if (kind == 4) table.applyPending(++frame);
+    if (step % 5 == 0) {
+      std::string bytes;
+      table.writeSnapshot(frame, 123, now, bytes);
+      ASSERT_EQ(bytes, referenceSnapshot(table, kMaxId, frame, now)) << "step " << step;
+    }
+  }
+  // Time alone makes every device stale, and the block follows.
+  std::string bytes;
+  table.writeSnapshot(frame, 123, now + 5000, bytes);
+  EXPECT_EQ(bytes, referenceSnapshot(table, kMaxId, frame, now + 5000));
+  v1::Snapshot s;
+  ASSERT_TRUE(s.ParseFromString(bytes));
+  ASSERT_GT(s.devices_size(), 30);
+  for (const auto& d : s.devices()) EXPECT_TRUE(d.stale());
 }
 
 }  // namespace

@@ -16,9 +16,15 @@
 //
 // Each device keeps its state already encoded as the head of its snapshot entry (DeviceState
 // fields 1-3: id, the packet's bytes as they arrived in its SignedPacket's body, arrival time),
-// written when the state is applied. Latching a snapshot of 1,000 devices is then a copy of
-// those bytes plus a few per device (stale, source), not a protobuf message tree, nor an
-// encoding of every device at the moment a renderer waits for it. Not thread-safe: stated's loop
+// written when the state is applied. The table also keeps every device's whole entry (Snapshot
+// field 3: the head, stale, source) in one block in id order, the snapshot's body: a state whose
+// entry keeps its size is written over its old entry there as it is applied, so latching a
+// snapshot of 1,000 devices is a copy of one block, not a gather of 1,000 entries from as many
+// places in memory at the moment a renderer waits. What changes an entry's size (a device's
+// first state, a packet of another size, a device going stale or fresh again) has the block
+// built anew at the next snapshot. Staleness is checked against the block only once the first
+// fresh device in it can have gone stale (the oldest last_seen_us plus the timeout, as of the
+// last check), so a steady wall checks about once per timeout. Not thread-safe: stated's loop
 // thread owns it.
 #pragma once
 
@@ -36,6 +42,10 @@
 #include "metawall/v1/handheld.pb.h"
 
 namespace metawall::state {
+
+namespace wire {
+class RawWriter;
+}
 
 enum class Source { kUdp, kUsb };
 // DeviceState.source: "udp" or "usb".
@@ -84,6 +94,12 @@ class DeviceTable {
       uint64_t arrival_wall_us;
     };
     std::deque<Pending> pending;  // ascending by frame
+    // Its entry in the snapshot block (offset, size incl. tag and length, the stale flag it was
+    // written with), meaningful while the block is valid and in_block.
+    bool in_block = false;
+    bool block_stale = false;
+    uint32_t block_offset = 0;
+    uint32_t block_size = 0;
   };
 
   explicit DeviceTable(DeviceTableOptions options = {});
@@ -127,8 +143,14 @@ class DeviceTable {
   Device* findOrAdd(uint32_t id);
   // A DeviceState's encoded size: the device's encoded head plus stale and source.
   static size_t entrySize(const Device& device, bool stale);
-  static void applyState(Device& device, std::string_view body, uint64_t sequence,
-                         uint64_t wall_us);
+  void applyState(Device& device, std::string_view body, uint64_t sequence, uint64_t wall_us);
+  // A packet from `source` arrived for `device` at `now_us` (accepted, applied or pending).
+  void touch(Device& device, Source source, int64_t now_us);
+  // Writes the device's whole snapshot entry (Snapshot field 3) as of `stale`.
+  static void writeEntry(const Device& device, bool stale, wire::RawWriter& w);
+  // Makes the snapshot block current as of `now_us`: checks staleness when due, rebuilds the
+  // block when it is invalid.
+  void refreshBlock(int64_t now_us) const;
   void addPending(Device& device, const v1::HandheldPacket& packet, std::span<const std::byte> body,
                   uint64_t wall_us);
 
@@ -136,6 +158,11 @@ class DeviceTable {
   std::unordered_map<uint32_t, std::unique_ptr<Device>> by_id_;
   std::vector<Device*> ordered_;  // ascending id, for snapshots
   size_t pending_total_ = 0;      // frame-locked packets waiting, over all devices
+  // The snapshot block (see above): a cache that writeSnapshot brings up to date.
+  mutable std::string block_;
+  mutable bool block_valid_ = false;
+  mutable int64_t stale_check_after_us_ = 0;  // no fresh device in the block is stale before
+  mutable const Device* block_primary_ = nullptr;
 };
 
 }  // namespace metawall::state
