@@ -11,8 +11,9 @@
 # The orbit is 720 frames; on a slow machine (2 cores, llvmpipe) the foveated run is cut to as
 # many orbit frames as fit METAWALL_BENCH_BUDGET_S seconds (default 480), measured by a short
 # probe run first, and says so; the baseline runs METAWALL_BENCH_BASELINE_FRAMES frames (default
-# 40) and the unculled run METAWALL_BENCH_NOCULL_FRAMES (120), each sampling the foveated run's
-# stretch of the orbit evenly (metawall-launch --orbit-stride). Besides frame times, each
+# 40, in two halves of the same views, one before the foveated run and one after it) and the
+# unculled run METAWALL_BENCH_NOCULL_FRAMES (120), each sampling the foveated run's stretch of the
+# orbit evenly (metawall-launch --orbit-stride). Besides frame times, each
 # renderer's CPU time per frame (stats.json cpu_ms): summed, the work of a frame whatever the
 # scheduling; the busiest one, a frame's time on a wall with a node per renderer.
 #   tests/bench/launch.sh [BUILD_DIR]
@@ -83,22 +84,30 @@ nocull_frames=${METAWALL_BENCH_NOCULL_FRAMES:-120}
 [ "$nocull_frames" -gt "$frames" ] && nocull_frames=$frames
 # The shorter runs sample the foveated run's stretch of the orbit evenly (--orbit-stride): frame
 # i of the baseline shows orbit frame i * stride, as frame i * stride + 1 of the foveated run does.
-baseline_stride=$((frames / baseline_frames))
+# The baseline runs in two halves, one before the foveated run and one after it, the same views
+# each time: this shared machine's speed drifts over minutes, and a baseline on one side only
+# would carry that drift into the ratio.
+half=$(((baseline_frames + 1) / 2))
+baseline_stride=$((frames / half))
 nocull_stride=$((frames / nocull_frames))
-launch fullres fullres "$baseline_frames" --orbit-stride "$baseline_stride"
+launch fullres fullres "$half" --orbit-stride "$baseline_stride"
 launch foveated foveated "$frames"
+launch fullres2 fullres "$half" --orbit-stride "$baseline_stride"
 # The paper's flat timings were measured with every renderer drawing its whole partition: the
 # same orbit without culling (fewer frames: each draws every triangle it has).
 launch nocull foveated "$nocull_frames" --no-cull --orbit-stride "$nocull_stride"
 
-python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/nocull/stats.json" \
-  "$baseline_stride" "$nocull_stride" <<'PY'
+python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/fullres2/stats.json" \
+  "$out/nocull/stats.json" "$baseline_stride" <<'PY'
 import json, statistics, sys
 fov = json.load(open(sys.argv[1]))
-full = json.load(open(sys.argv[2]))
-nocull = json.load(open(sys.argv[3]))
-baseline_stride, nocull_stride = int(sys.argv[4]), int(sys.argv[5])
+before, after = json.load(open(sys.argv[2])), json.load(open(sys.argv[3]))
+nocull = json.load(open(sys.argv[4]))
+baseline_stride = int(sys.argv[5])
 warm = 5  # frames at the start that include loading and the pipeline filling
+warm_base = 2  # the baseline's halves: frame 1 has no frame time, frame 2 fills the pipeline
+# The baseline: both halves' frames after their start.
+full = {"frames": before["frames"][warm_base:] + after["frames"][warm_base:]}
 
 def frame_ms(s, first=0, last=None):
     return [f["frame_ms"] for f in s["frames"][first:last] if f.get("frame_ms") is not None]
@@ -113,25 +122,27 @@ def pct(v, p):
     v = sorted(v)
     return v[max(0, min(len(v) - 1, int(-(-p * len(v) // 1)) - 1))] if v else float("nan")
 
-nf, nb = len(fov["frames"]), len(full["frames"])
+nf, nb = len(fov["frames"]), len(before["frames"])
 print(f"foveated: {nf} frames of the orbit; fullres baseline: {nb} frames sampling the same "
-      f"stretch (every {baseline_stride}th); degraded {fov['summary']['frames_degraded']} / "
-      f"{full['summary']['frames_degraded']}")
+      f"stretch (every {baseline_stride}th), run before and again after it (medians "
+      f"{median(frame_ms(before, warm_base)):.1f} and {median(frame_ms(after, warm_base)):.1f} ms); "
+      f"degraded {fov['summary']['frames_degraded']} / "
+      f"{before['summary']['frames_degraded'] + after['summary']['frames_degraded']}")
 
 # (a) frame time; and the renderers' CPU time per frame, summed (the work a frame takes, which
 # the scheduling of 19 processes on this machine's cores does not move).
 def cpu_total(f):
     return sum(r.get("cpu_ms", 0) for r in f["renderers"])
-fm, bm = median(frame_ms(fov, warm)), median(frame_ms(full, warm))
+fm, bm = median(frame_ms(fov, warm)), median(frame_ms(full))
 # The foveated run's frames that show the baseline's views (orbit frame i * stride).
-same = [f for f in fov["frames"] if (f["number"] - 1) % baseline_stride == 0][:nb]
-fm_same = median([f["frame_ms"] for f in same[1:] if f.get("frame_ms") is not None])
+same = [f for f in fov["frames"] if (f["number"] - 1) % baseline_stride == 0][warm_base:nb]
+fm_same = median([f["frame_ms"] for f in same if f.get("frame_ms") is not None])
 print(f"(a) frame time: foveated median {fm:.1f} ms, fullres median {bm:.1f} ms: "
       f"foveated {bm / fm:.2f}x faster (goal >= 6x: {bm / fm / 6:.2f} of it); "
       f"over the baseline's views only: {bm / fm_same:.2f}x")
 fc = median([cpu_total(f) for f in fov["frames"][warm:]])
-bc = median([cpu_total(f) for f in full["frames"][1:]])
-fc_same = median([cpu_total(f) for f in same[1:]])
+bc = median([cpu_total(f) for f in full["frames"]])
+fc_same = median([cpu_total(f) for f in same])
 print(f"    renderers' CPU time per frame, summed: foveated median {fc:.1f} ms, fullres "
       f"{bc:.1f} ms: {bc / fc:.2f}x less (over the baseline's views: {bc / fc_same:.2f}x)")
 
@@ -177,18 +188,18 @@ print(f"    without culling the median frame is {nm:.1f} ms: {nm / fm:.2f}x the 
 def lat(s, key="gaze_to_photon_ms"):
     return [f[key] for f in s["frames"][warm:] if f.get(key) is not None]
 g = lat(fov)
-gb = lat(full)
+gb = [f["gaze_to_photon_ms"] for f in full["frames"] if f.get("gaze_to_photon_ms") is not None]
 print(f"(c) gaze-to-photon (packet's effect at stated to its frame's swap): foveated p50 "
       f"{pct(g, 0.5):.0f} ms, p99 {pct(g, 0.99):.0f} ms; fullres p50 {pct(gb, 0.5):.0f} ms, "
       f"p99 {pct(gb, 0.99):.0f} ms (foveated p50 {pct(gb, 0.5) / pct(g, 0.5):.2f}x lower)")
 
 # (d) bytes per frame
-def bytes_pf(s):
-    return median([sum(r["bytes_sent"] for r in f["renderers"]) for f in s["frames"][warm:]])
-bf, bb = bytes_pf(fov), bytes_pf(full)
+def bytes_pf(frames):
+    return median([sum(r["bytes_sent"] for r in f["renderers"]) for f in frames])
+bf, bb = bytes_pf(fov["frames"][warm:]), bytes_pf(full["frames"])
 print(f"(d) bytes per frame renderers -> compositors: foveated {bf / 1e6:.2f} MB, fullres "
       f"{bb / 1e6:.2f} MB: {bb / bf:.1f}x fewer")
 PY
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
-  rm -rf "$out/probe" "$out"/{foveated,fullres,nocull}/{tiles,wall} "$data"
+  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull}/{tiles,wall} "$data"
 fi
