@@ -65,6 +65,10 @@ void prefaultHeap() {
   }
 }
 
+// Queries served, at most, before pending datagrams get their turn (net::PriorityBudget): a
+// frame's worth of renderers asking at once fits many times over.
+constexpr size_t kQueriesBetweenDatagrams = 64;
+
 std::string hostOf(std::string_view host_port) {
   auto parsed = core::parseHostPort(host_port);
   return parsed ? parsed->host : std::string("127.0.0.1");
@@ -96,6 +100,11 @@ class StatedDaemon::Impl {
   std::vector<std::unique_ptr<net::FramedListener>> listeners_;
   std::map<uint64_t, std::unique_ptr<net::FramedConnection>> connections_;
   uint64_t next_connection_ = 0;
+  // Queries run at high priority; a flood of them must not hold UDP ingest back.
+  net::PriorityBudget query_budget_{loop_, kQueriesBetweenDatagrams, [this](uint64_t id) {
+                                      const auto it = connections_.find(id);
+                                      return it == connections_.end() ? nullptr : it->second.get();
+                                    }};
   v1::QueryRequest request_;  // reused per query
   std::unique_ptr<net::MetricsServer> metrics_;
   std::unique_ptr<usb::PointerService> pointers_;
@@ -138,6 +147,9 @@ void StatedDaemon::Impl::registerMetrics() {
                            "Time to answer one query, microseconds", queryLatencyBucketsUs());
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
+  registry_.gaugeFunction(
+      "metawall_stated_query_pauses", "Query streams paused so that waiting datagrams went first",
+      [this] { return static_cast<double>(query_budget_.pauses()); });
   registry_.gaugeFunction("metawall_stated_usb_reports", "USB pointer reports received", [this] {
     return pointers_ ? static_cast<double>(pointers_->counters().reports) : 0.0;
   });
@@ -147,6 +159,7 @@ void StatedDaemon::Impl::registerMetrics() {
 }
 
 void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
+  query_budget_.normalWorkRan();
   received_->inc();
   const uint64_t source = state::SourceRateLimiter::keyOf(d.source.get(), d.source.length());
   const state::DropReason reason =
@@ -201,6 +214,7 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   // The copy into the latch's own memory waits until the reply has gone out (its write is a
   // high-priority event of the next pass; posted functions run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
+  query_budget_.served(id);
 }
 
 void StatedDaemon::Impl::reportStatus() {

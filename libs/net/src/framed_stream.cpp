@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <fmt/format.h>
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -466,6 +467,28 @@ void FramedListener::onAcceptError(evconnlistener* listener, void* self) {
         std::make_unique<Timer>(l->loop_, [l] { evconnlistener_enable(l->listener_); });
   }
   l->resume_timer_->start(std::chrono::milliseconds(100));
+}
+
+PriorityBudget::PriorityBudget(EventLoop& loop, size_t budget,
+                               std::function<FramedConnection*(uint64_t id)> find)
+    : budget_(std::max<size_t>(budget, 1)), find_(std::move(find)), resume_(loop, [this] {
+        // Normal-priority work that was ready has had its turn.
+        spent_ = 0;
+        std::vector<uint64_t> ids;
+        ids.swap(paused_);
+        for (uint64_t id : ids) {
+          if (FramedConnection* c = find_(id)) c->resumeReading();
+        }
+      }) {}
+
+void PriorityBudget::served(uint64_t id) {
+  if (++spent_ < budget_) return;
+  if (FramedConnection* c = find_(id)) {
+    c->pauseReading();
+    paused_.push_back(id);
+    ++pauses_;
+  }
+  if (!resume_.active()) resume_.start(std::chrono::microseconds(0));
 }
 
 }  // namespace metawall::net

@@ -384,6 +384,98 @@ TEST(Stated, RateLimitsAFloodingSource) {
   EXPECT_GE(stats.packets_accepted(), 20u);
 }
 
+// Queries run before datagrams (high priority), but a client pipelining 50,000 requests must
+// not hold UDP ingest back until it is done: datagrams sent once the flood is under way are
+// ingested within the first half of what is left of it.
+TEST(Stated, AFloodOfPipelinedQueriesDoesNotHoldDatagramsBack) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const std::string& address = stated.query();
+  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(port);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 0);
+  const auto wall_us = [] {
+    return static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                     std::chrono::system_clock::now().time_since_epoch())
+                                     .count());
+  };
+
+  constexpr int kRequests = 50'000;
+  v1::QueryRequest request;
+  request.set_current(true);
+  const std::string body = request.SerializeAsString();
+  std::string flood;
+  for (int i = 0; i < kRequests; ++i) {
+    const auto n = static_cast<uint32_t>(body.size());
+    flood += {static_cast<char>(n), static_cast<char>(n >> 8), static_cast<char>(n >> 16),
+              static_cast<char>(n >> 24)};
+    flood += body;
+  }
+  std::vector<std::string> datagrams;  // sealed beforehand: sent in a burst
+  for (uint64_t seq = 1; seq <= 50; ++seq) {
+    datagrams.push_back(state::sealPacket(packet(1, seq, 0.25f), keyBytes()));
+  }
+  // The reader counts responses and notes when the last one came back.
+  std::atomic<int> answered{0};
+  std::atomic<uint64_t> last_answer_us{0};
+  std::thread reader([&] {
+    std::string in;
+    char buf[65536];
+    while (answered < kRequests) {
+      const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
+      if (n <= 0) return;
+      in.append(buf, static_cast<size_t>(n));
+      size_t at = 0;
+      while (in.size() - at >= 4) {
+        const auto* h = reinterpret_cast<const unsigned char*>(in.data() + at);
+        const size_t len = h[0] | h[1] << 8 | h[2] << 16 | static_cast<size_t>(h[3]) << 24;
+        if (in.size() - at < 4 + len) break;
+        at += 4 + len;
+        ++answered;
+      }
+      in.erase(0, at);
+    }
+    last_answer_us = wall_us();
+  });
+  std::thread writer([&] {
+    size_t sent = 0;
+    while (sent < flood.size()) {
+      const ssize_t n = ::send(fd, flood.data() + sent, flood.size() - sent, 0);
+      if (n <= 0) return;
+      sent += static_cast<size_t>(n);
+    }
+  });
+  const auto give_up = std::chrono::steady_clock::now() + 10s;
+  while (answered < 200 && std::chrono::steady_clock::now() < give_up) std::this_thread::yield();
+  for (const std::string& d : datagrams) stated.sendRaw(d);
+  const uint64_t sent_us = wall_us();
+  const int answered_when_sent = answered;
+  writer.join();
+  reader.join();
+  ::close(fd);
+  ASSERT_EQ(answered, kRequests);
+  ASSERT_LT(answered_when_sent, kRequests / 2) << "the flood was over too soon to tell";
+
+  auto s = stated.client().current();
+  ASSERT_TRUE(s);
+  ASSERT_EQ(s->devices_size(), 1);
+  EXPECT_EQ(s->devices(0).packet().sequence(), 50u);
+  const uint64_t ingested_us = s->devices(0).arrival_time_us();
+  EXPECT_LT(ingested_us - std::min(ingested_us, sent_us), (last_answer_us - sent_us) / 2)
+      << "the datagrams waited for the flood: sent " << sent_us << " (" << answered_when_sent
+      << " answered), ingested " << ingested_us << ", flood over " << last_answer_us;
+  EXPECT_EQ(stated.stats().packets_accepted(), 50u);
+  const std::string metrics = stated.metrics();
+  const std::string name = "\nmetawall_stated_query_pauses ";
+  const auto at = metrics.find(name);
+  ASSERT_NE(at, std::string::npos) << metrics;
+  EXPECT_GT(std::stod(metrics.substr(at + name.size())), 0.0);
+}
+
 TEST(Stated, RestartedHandheldIsAcceptedAgain) {
   Stated stated({});
   ASSERT_TRUE(stated.ready()) << stated.log();

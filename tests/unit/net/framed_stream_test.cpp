@@ -245,6 +245,74 @@ TEST(FramedStream, HighPriorityStreamIsServedBeforeDatagramsThatWereReadyFirst) 
   }
 }
 
+TEST(FramedStream, PriorityBudgetLetsDatagramsInBetweenAFloodOfHighPriorityMessages) {
+  // A client pipelines 100 requests on a high-priority stream while a datagram waits. Without a
+  // budget all 100 are served in one go before the datagram; with a budget of 4 the datagram
+  // gets its turn after at most 4, and every request is still served.
+  for (const bool with_budget : {false, true}) {
+    EventLoop loop;
+    std::vector<std::string> order;
+    std::vector<std::unique_ptr<FramedConnection>> kept;
+    PriorityBudget budget(loop, 4, [&](uint64_t id) {
+      return id < kept.size() ? kept[id].get() : nullptr;
+    });
+    auto udp = UdpSocket::bind(loop, "127.0.0.1:0", [&](const Datagram&) {
+      order.push_back("datagram");
+      budget.normalWorkRan();
+    });
+    ASSERT_TRUE(udp);
+    FramedOptions options;
+    options.priority = Priority::kHigh;
+    auto listener = FramedListener::listen(
+        loop, "tcp:127.0.0.1:0",
+        [&](std::unique_ptr<FramedConnection> c) {
+          const uint64_t id = kept.size();
+          c->setCallbacks(FramedCallbacks{
+              .on_message =
+                  [&, id](std::span<const std::byte>) {
+                    order.push_back("query");
+                    if (with_budget) budget.served(id);
+                  },
+              .on_closed = {},
+              .on_connected = {},
+              .on_drained = {},
+          });
+          kept.push_back(std::move(c));
+        },
+        options);
+    ASSERT_TRUE(listener);
+    const int tcp = rawConnect((*listener)->localPort());
+    ASSERT_TRUE(runUntil(loop, [&] { return (*listener)->accepted() == 1; }));
+    loop.runFor(std::chrono::milliseconds(5));
+
+    const int out = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons((*udp)->localPort());
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::sendto(out, "x", 1, 0, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 1);
+    const std::string body = grant(1).SerializeAsString();
+    std::string frames;
+    for (int i = 0; i < 100; ++i) {
+      frames += static_cast<char>(body.size());
+      frames += std::string(3, '\0');
+      frames += body;
+    }
+    rawSend(tcp, frames.data(), frames.size());
+    ::usleep(20000);
+    ASSERT_TRUE(runUntil(loop, [&] { return order.size() == 101; }));
+    const auto datagram_at = std::find(order.begin(), order.end(), "datagram") - order.begin();
+    if (with_budget) {
+      EXPECT_LE(datagram_at, 4) << "served after " << datagram_at << " queries";
+      EXPECT_GE(budget.pauses(), 1u);
+    } else {
+      EXPECT_EQ(datagram_at, 100);
+    }
+    ::close(out);
+    ::close(tcp);
+  }
+}
+
 TEST(FramedStream, ZeroLengthFrameIsAnEmptyMessage) {
   EventLoop loop;
   Server server(loop);

@@ -22,6 +22,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "metawall/core/result.h"
 #include "metawall/net/address.h"
@@ -205,6 +206,35 @@ class FramedListener {
   uint64_t unix_inode_ = 0;
   std::unique_ptr<Timer> resume_timer_;  // re-enables accepting after EMFILE and the like
   uint64_t accepted_ = 0;
+};
+
+// Keeps high-priority streams (Priority::kHigh) from starving the loop's normal-priority work:
+// stated serves queries before UDP ingest, so a client flooding its query port, or pipelining
+// thousands of requests on one connection, would otherwise hold every datagram back. At most
+// `budget` messages of high-priority streams are served between two passes of normal-priority
+// work; the stream whose message spends the last of it is paused (its further messages stay
+// buffered) and resumed, with every other paused one, by a normal-priority timer, which the loop
+// runs after the normal-priority events that were ready with it. A wall's renderers ask once a
+// frame each, far below any sensible budget.
+class PriorityBudget {
+ public:
+  // `find` gives the connection of an id, or nullptr once it is gone.
+  PriorityBudget(EventLoop& loop, size_t budget,
+                 std::function<FramedConnection*(uint64_t id)> find);
+  // After serving a message of connection `id`: spends one of the budget, and pauses the
+  // connection when that was the last.
+  void served(uint64_t id);
+  // Normal-priority work ran (stated: a datagram was ingested): the budget is whole again.
+  void normalWorkRan() { spent_ = 0; }
+  uint64_t pauses() const { return pauses_; }
+
+ private:
+  size_t budget_;
+  size_t spent_ = 0;
+  uint64_t pauses_ = 0;
+  std::function<FramedConnection*(uint64_t)> find_;
+  std::vector<uint64_t> paused_;
+  Timer resume_;
 };
 
 struct ReconnectOptions {
