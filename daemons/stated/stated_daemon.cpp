@@ -147,9 +147,9 @@ void StatedDaemon::Impl::registerMetrics() {
                            "Time to answer one query, microseconds", queryLatencyBucketsUs());
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
-  registry_.gaugeFunction(
-      "metawall_stated_query_pauses", "Query streams paused so that waiting datagrams went first",
-      [this] { return static_cast<double>(query_budget_.pauses()); });
+  registry_.gaugeFunction("metawall_stated_query_pauses",
+                          "Query streams paused so that waiting datagrams went first",
+                          [this] { return static_cast<double>(query_budget_.pauses()); });
   registry_.gaugeFunction("metawall_stated_usb_reports", "USB pointer reports received", [this] {
     return pointers_ ? static_cast<double>(pointers_->counters().reports) : 0.0;
   });

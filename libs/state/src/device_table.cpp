@@ -165,6 +165,14 @@ void DeviceTable::writeEntry(const Device& device, bool stale, wire::RawWriter& 
   w.bytesField(5, sourceName(device.source));
 }
 
+// When the block's staleness must be checked again: once its oldest fresh device (last seen
+// at `oldest_fresh`, max() for none) can have gone stale.
+int64_t DeviceTable::staleCheckAfter(int64_t oldest_fresh) const {
+  return oldest_fresh == std::numeric_limits<int64_t>::max()
+             ? oldest_fresh
+             : oldest_fresh + options_.stale_after_us;
+}
+
 void DeviceTable::refreshBlock(int64_t now_us) const {
   if (block_valid_ && now_us > stale_check_after_us_) {
     // A fresh device may have gone stale since the last check.
@@ -178,11 +186,7 @@ void DeviceTable::refreshBlock(int64_t now_us) const {
       }
       if (!stale) oldest_fresh = std::min(oldest_fresh, device->last_seen_us);
     }
-    if (block_valid_) {
-      stale_check_after_us_ = oldest_fresh == std::numeric_limits<int64_t>::max()
-                                  ? oldest_fresh
-                                  : oldest_fresh + options_.stale_after_us;
-    }
+    if (block_valid_) stale_check_after_us_ = staleCheckAfter(oldest_fresh);
   }
   if (block_valid_) return;
   // Built anew: sizes and offsets first, then every entry written once.
@@ -212,9 +216,7 @@ void DeviceTable::refreshBlock(int64_t now_us) const {
     if (device->in_block) writeEntry(*device, device->block_stale, w);
   }
   block_primary_ = primary != nullptr ? primary : primary_stale;
-  stale_check_after_us_ = oldest_fresh == std::numeric_limits<int64_t>::max()
-                              ? oldest_fresh
-                              : oldest_fresh + options_.stale_after_us;
+  stale_check_after_us_ = staleCheckAfter(oldest_fresh);
   block_valid_ = true;
 }
 
@@ -222,8 +224,8 @@ void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_
                                 std::string& out, uint32_t wrap_field) const {
   refreshBlock(now_us);
   const size_t snapshot_size =
-      wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us) +
-      block_.size() + (block_primary_ != nullptr ? wire::varintFieldSize(4, block_primary_->id) : 0);
+      wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us) + block_.size() +
+      (block_primary_ != nullptr ? wire::varintFieldSize(4, block_primary_->id) : 0);
   const size_t total =
       wrap_field == 0 ? snapshot_size : wire::bytesFieldSize(wrap_field, snapshot_size, true);
   const size_t at = out.size();

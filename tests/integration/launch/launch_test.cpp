@@ -130,7 +130,8 @@ TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndSta
     uint64_t bytes = 0;
     double busiest_cpu = 0;
     for (const json& rj : f["renderers"]) {
-      for (const char* k : {"id", "level", "triangles_drawn", "render_ms", "cpu_ms", "bytes_sent"}) {
+      for (const char* k :
+           {"id", "level", "triangles_drawn", "render_ms", "cpu_ms", "bytes_sent"}) {
         EXPECT_TRUE(rj.contains(k)) << k;
       }
       bytes += rj["bytes_sent"].get<uint64_t>();

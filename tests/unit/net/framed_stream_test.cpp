@@ -253,9 +253,8 @@ TEST(FramedStream, PriorityBudgetLetsDatagramsInBetweenAFloodOfHighPriorityMessa
     EventLoop loop;
     std::vector<std::string> order;
     std::vector<std::unique_ptr<FramedConnection>> kept;
-    PriorityBudget budget(loop, 4, [&](uint64_t id) {
-      return id < kept.size() ? kept[id].get() : nullptr;
-    });
+    PriorityBudget budget(loop, 4,
+                          [&](uint64_t id) { return id < kept.size() ? kept[id].get() : nullptr; });
     auto udp = UdpSocket::bind(loop, "127.0.0.1:0", [&](const Datagram&) {
       order.push_back("datagram");
       budget.normalWorkRan();

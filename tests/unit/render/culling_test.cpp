@@ -199,9 +199,8 @@ TEST(Culling, NothingInViewGivesAVacantImageWithoutDrawingAndTheNextFrameIsUnaff
   ViewRequest in_view = wall.request(wall.geometry.tile_width_px, wall.geometry.tile_height_px, 1);
   in_view.own_border_band_px = 4;
   ViewRequest aside = in_view;  // the model moved two walls' widths to the right
-  aside.model_view =
-      glm::translate(glm::dmat4(1.0), glm::dvec3(2 * wall.geometry.width_m, 0, 0)) *
-      in_view.model_view;
+  aside.model_view = glm::translate(glm::dmat4(1.0), glm::dvec3(2 * wall.geometry.width_m, 0, 0)) *
+                     in_view.model_view;
 
   pixels::ViewportImage first, empty, unculled_empty, again;
   ASSERT_TRUE((*renderer)->render(in_view, first).ok());

@@ -282,8 +282,8 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   const double fmed = median(frame_ms);
   summary["frame_ms_median"] = round3(fmed);
   const double mean = frame_ms.empty() ? 0.0
-                                      : std::accumulate(frame_ms.begin(), frame_ms.end(), 0.0) /
-                                            static_cast<double>(frame_ms.size());
+                                       : std::accumulate(frame_ms.begin(), frame_ms.end(), 0.0) /
+                                             static_cast<double>(frame_ms.size());
   summary["frame_ms_mean"] = round3(mean);
   summary["frame_ms_p99"] = round3(percentile(frame_ms, 0.99));
   summary["frame_ms_cv"] = std::round(coefficientOfVariation(frame_ms) * 10000.0) / 10000.0;

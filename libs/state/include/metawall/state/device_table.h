@@ -151,6 +151,7 @@ class DeviceTable {
   // Makes the snapshot block current as of `now_us`: checks staleness when due, rebuilds the
   // block when it is invalid.
   void refreshBlock(int64_t now_us) const;
+  int64_t staleCheckAfter(int64_t oldest_fresh) const;
   void addPending(Device& device, const v1::HandheldPacket& packet, std::span<const std::byte> body,
                   uint64_t wall_us);
 

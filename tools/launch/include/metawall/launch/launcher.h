@@ -39,8 +39,8 @@ struct LaunchOptions {
   std::filesystem::path wall_path;
   std::filesystem::path dataset_dir;
   std::filesystem::path out_dir;
-  uint64_t frames = 0;            // 0: the script's rows, or 120 for the orbit
-  std::string gaze = "orbit";     // "orbit" or a script file (CSV, DESIGN.md)
+  uint64_t frames = 0;         // 0: the script's rows, or 120 for the orbit
+  std::string gaze = "orbit";  // "orbit" or a script file (CSV, DESIGN.md)
   // The orbit: frame i shows orbit frame i * orbit_stride (metawall-handheld --orbit-stride), a
   // sample of the whole orbit in fewer frames (a baseline that cannot afford all 720).
   uint64_t orbit_stride = 1;
