@@ -160,6 +160,12 @@ def flatness(name, s):
     print(f"    with a node per renderer (the frame's busiest renderer, its CPU time): median "
           f"{median(busiest):.1f} ms, CV {100 * cv(busiest):.1f}% (goal <= 5%: "
           f"{cv(busiest) / 0.05:.2f} of it)")
+    # What bounds a geometry-bound GPU node's frame: the busiest renderer's triangles (a count,
+    # not a time; llvmpipe's time also follows where the triangles land).
+    most = [max(r["triangles_drawn"] for r in f["renderers"]) for f in s["frames"][warm:]
+            if f["renderers"]]
+    print(f"    the busiest renderer's triangles per frame: mean {statistics.mean(most):,.0f}, "
+          f"CV {100 * cv(most):.1f}%")
     for lv in s["summary"]["levels"]:
         per_frame, smax, smean, cpu = [], 0.0, 0.0, []
         for f in s["frames"][warm:]:
