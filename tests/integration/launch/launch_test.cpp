@@ -73,6 +73,13 @@ class LaunchStackTest : public ::testing::Test {
   }
   void SetUp() override { ASSERT_TRUE(prep_ok_) << prep_err_; }
   static fs::path dataset() { return data_->path() / "data"; }
+  // metawall-launch on the demo wall and this data set, writing to `out`, then `more`.
+  static std::vector<std::string> launchArgs(const fs::path& out, std::vector<std::string> more) {
+    std::vector<std::string> argv = {binPath("metawall-launch"), "--wall", kDemoWall,   "--dataset",
+                                     dataset().string(),         "--out",  out.string()};
+    argv.insert(argv.end(), more.begin(), more.end());
+    return argv;
+  }
 
   static TempDir* data_;
   static bool prep_ok_;
@@ -87,10 +94,8 @@ TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndSta
   TempDir dir;
   const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
   const fs::path out = dir.path() / "out";
-  auto r = runProgram(
-      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
-       out.string(), "--gaze", script, "--no-progress", "--ready-timeout", "90"},
-      200);
+  auto r = runProgram(launchArgs(out, {"--gaze", script, "--no-progress", "--ready-timeout", "90"}),
+                      200);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_NE(r.out.find("4 frames, median frame"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("gaze-to-photon p50"), std::string::npos) << r.out;
@@ -195,9 +200,8 @@ TEST_F(LaunchStackTest, FullresRunHasOneWholeWallViewportPerFrame) {
   TempDir dir;
   const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
   const fs::path out = dir.path() / "out";
-  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
-                       dataset().string(), "--out", out.string(), "--gaze", script, "--frames", "2",
-                       "--mode", "fullres", "--no-progress", "--no-movie"},
+  auto r = runProgram(launchArgs(out, {"--gaze", script, "--frames", "2", "--mode", "fullres",
+                                       "--no-progress", "--no-movie"}),
                       200);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   std::ifstream in(out / "stats.json");
@@ -224,9 +228,7 @@ TEST_F(LaunchStackTest, NoImagesRunWritesStatsButNoTilesFramesOrMovie) {
   const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
   const fs::path out = dir.path() / "out";
   auto r = runProgram(
-      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
-       out.string(), "--gaze", script, "--frames", "3", "--no-progress", "--no-images"},
-      200);
+      launchArgs(out, {"--gaze", script, "--frames", "3", "--no-progress", "--no-images"}), 200);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   std::ifstream in(out / "stats.json");
   const json stats = json::parse(in, nullptr, false);
@@ -243,10 +245,8 @@ TEST_F(LaunchStackTest, SigintStopsEveryDaemonAndExitsNonZero) {
   REQUIRE_STACK();
   TempDir dir;
   const fs::path out = dir.path() / "out";
-  DaemonProcess launch(
-      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
-       out.string(), "--frames", "100000", "--no-progress"},
-      dir.path() / "launch.log");
+  DaemonProcess launch(launchArgs(out, {"--frames", "100000", "--no-progress"}),
+                       dir.path() / "launch.log");
   // Wait until frames are presented, then Ctrl-C.
   const auto stats0 = out / "stats" / "compositor-0.jsonl";
   ASSERT_TRUE(waitForLines(stats0, 2, 120s)) << launch.log();
@@ -279,10 +279,8 @@ TEST_F(LaunchStackTest, KilledRendererIsRestartedAndRejoinsWhileFramesGoOn) {
   REQUIRE_STACK();
   TempDir dir;
   const fs::path out = dir.path() / "out";
-  DaemonProcess launch(
-      {binPath("metawall-launch"), "--wall", kDemoWall, "--dataset", dataset().string(), "--out",
-       out.string(), "--frames", "300", "--no-progress", "--no-movie"},
-      dir.path() / "launch.log");
+  DaemonProcess launch(launchArgs(out, {"--frames", "300", "--no-progress", "--no-movie"}),
+                       dir.path() / "launch.log");
   ASSERT_TRUE(waitForLines(out / "stats" / "compositor-0.jsonl", 5, 120s)) << launch.log();
   const pid_t victim = pidOf({"metawall-renderd", "--id 2 ", out.string()});
   ASSERT_GT(victim, 0);
@@ -331,9 +329,8 @@ TEST_F(LaunchStackTest, NamesTheDaemonThatNeverSaysReadyAndShowsItsLog) {
   TempDir dir;
   const auto bin = binDirWith(dir, "metawall-renderd",
                               "#!/bin/sh\necho \"renderd: GPU wedged ($*)\"\nexec sleep 300\n");
-  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
-                       dataset().string(), "--out", (dir.path() / "out").string(), "--bin-dir",
-                       bin.string(), "--frames", "3", "--ready-timeout", "6", "--no-progress"},
+  auto r = runProgram(launchArgs(dir.path() / "out", {"--bin-dir", bin.string(), "--frames", "3",
+                                                      "--ready-timeout", "6", "--no-progress"}),
                       120);
   EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
   EXPECT_NE(r.err.find("renderd-0 did not say READY=1"), std::string::npos) << r.err;
@@ -346,9 +343,8 @@ TEST_F(LaunchStackTest, DaemonThatKeepsCrashingIsRestartedThenFailsTheRun) {
   TempDir dir;
   const auto bin = binDirWith(dir, "metawall-renderd",
                               "#!/bin/sh\necho 'renderd: cannot open the partition'\nexit 4\n");
-  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
-                       dataset().string(), "--out", (dir.path() / "out").string(), "--bin-dir",
-                       bin.string(), "--frames", "3", "--ready-timeout", "60", "--no-progress"},
+  auto r = runProgram(launchArgs(dir.path() / "out", {"--bin-dir", bin.string(), "--frames", "3",
+                                                      "--ready-timeout", "60", "--no-progress"}),
                       120);
   EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
   EXPECT_NE(r.err.find("restart 3/3"), std::string::npos) << r.err;

@@ -192,85 +192,43 @@ TEST(FramedStream, ClosingAConnectionReleasesSharedBytesNotYetWritten) {
   EXPECT_TRUE(runUntil(loop, [&] { return bytes.use_count() == 1; }));
 }
 
-TEST(FramedStream, HighPriorityStreamIsServedBeforeDatagramsThatWereReadyFirst) {
-  // stated's case: a datagram is waiting (normal priority) when a query arrives on a
-  // high-priority stream. Without priorities the loop serves them in the order they became
-  // ready, the datagram first; with them the query goes first.
-  for (const Priority priority : {Priority::kNormal, Priority::kHigh}) {
-    EventLoop loop;
-    std::vector<std::string> order;
-    std::vector<std::unique_ptr<FramedConnection>> kept;
-    auto udp =
-        UdpSocket::bind(loop, "127.0.0.1:0", [&](const Datagram&) { order.push_back("datagram"); });
-    ASSERT_TRUE(udp);
+// stated's situation: a loop with a UDP socket and a framed listener of some priority, a client
+// connected to the listener, and a socket to send datagrams from. `order` records what the loop
+// served, "datagram" or "query"; the hooks run after each is recorded.
+struct PriorityRig {
+  EventLoop loop;
+  std::vector<std::string> order;
+  std::vector<std::unique_ptr<FramedConnection>> kept;  // accepted connections, by id
+  std::function<void(uint64_t id)> on_query = [](uint64_t) {};
+  std::function<void()> on_datagram = [] {};
+  std::unique_ptr<UdpSocket> udp;
+  std::unique_ptr<FramedListener> listener;
+  int tcp = -1;
+  int out = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+
+  ~PriorityRig() {
+    ::close(out);
+    if (tcp >= 0) ::close(tcp);
+  }
+  // Binds, listens, connects and lets the connection start reading; false if any of it fails.
+  bool start(Priority priority) {
+    auto u = UdpSocket::bind(loop, "127.0.0.1:0", [this](const Datagram&) {
+      order.push_back("datagram");
+      on_datagram();
+    });
+    if (!u) return false;
+    udp = std::move(*u);
     FramedOptions options;
     options.priority = priority;
-    auto listener = FramedListener::listen(
+    auto l = FramedListener::listen(
         loop, "tcp:127.0.0.1:0",
-        [&](std::unique_ptr<FramedConnection> c) {
-          FramedConnection* raw = c.get();
-          raw->setCallbacks(FramedCallbacks{
-              .on_message = [&](std::span<const std::byte>) { order.push_back("query"); },
-              .on_closed = {},
-              .on_connected = {},
-              .on_drained = {},
-          });
-          kept.push_back(std::move(c));
-        },
-        options);
-    ASSERT_TRUE(listener);
-    const int tcp = rawConnect((*listener)->localPort());
-    ASSERT_TRUE(runUntil(loop, [&] { return (*listener)->accepted() == 1; }));
-    loop.runFor(std::chrono::milliseconds(5));  // the connection reads from here on
-
-    const int out = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
-    sockaddr_in to{};
-    to.sin_family = AF_INET;
-    to.sin_port = htons((*udp)->localPort());
-    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::sendto(out, "x", 1, 0, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 1);
-    const std::string body = grant(1).SerializeAsString();
-    std::string frame(4, '\0');
-    frame[0] = static_cast<char>(body.size());
-    frame += body;
-    rawSend(tcp, frame.data(), frame.size());
-    ::usleep(20000);  // both are in the kernel's queues, the datagram first
-    while (order.size() < 2) {
-      event_base_loop(loop.base(), EVLOOP_ONCE | EVLOOP_NONBLOCK);
-    }
-    EXPECT_EQ(order[0], priority == Priority::kHigh ? "query" : "datagram")
-        << "priority " << static_cast<int>(priority);
-    ::close(out);
-    ::close(tcp);
-  }
-}
-
-TEST(FramedStream, PriorityBudgetLetsDatagramsInBetweenAFloodOfHighPriorityMessages) {
-  // A client pipelines 100 requests on a high-priority stream while a datagram waits. Without a
-  // budget all 100 are served in one go before the datagram; with a budget of 4 the datagram
-  // gets its turn after at most 4, and every request is still served.
-  for (const bool with_budget : {false, true}) {
-    EventLoop loop;
-    std::vector<std::string> order;
-    std::vector<std::unique_ptr<FramedConnection>> kept;
-    PriorityBudget budget(loop, 4,
-                          [&](uint64_t id) { return id < kept.size() ? kept[id].get() : nullptr; });
-    auto udp = UdpSocket::bind(loop, "127.0.0.1:0", [&](const Datagram&) {
-      order.push_back("datagram");
-      budget.normalWorkRan();
-    });
-    ASSERT_TRUE(udp);
-    FramedOptions options;
-    options.priority = Priority::kHigh;
-    auto listener = FramedListener::listen(
-        loop, "tcp:127.0.0.1:0",
-        [&](std::unique_ptr<FramedConnection> c) {
+        [this](std::unique_ptr<FramedConnection> c) {
           const uint64_t id = kept.size();
           c->setCallbacks(FramedCallbacks{
               .on_message =
-                  [&, id](std::span<const std::byte>) {
+                  [this, id](std::span<const std::byte>) {
                     order.push_back("query");
-                    if (with_budget) budget.served(id);
+                    on_query(id);
                   },
               .on_closed = {},
               .on_connected = {},
@@ -279,36 +237,77 @@ TEST(FramedStream, PriorityBudgetLetsDatagramsInBetweenAFloodOfHighPriorityMessa
           kept.push_back(std::move(c));
         },
         options);
-    ASSERT_TRUE(listener);
-    const int tcp = rawConnect((*listener)->localPort());
-    ASSERT_TRUE(runUntil(loop, [&] { return (*listener)->accepted() == 1; }));
-    loop.runFor(std::chrono::milliseconds(5));
-
-    const int out = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    if (!l) return false;
+    listener = std::move(*l);
+    tcp = rawConnect(listener->localPort());
+    if (!runUntil(loop, [&] { return listener->accepted() == 1; })) return false;
+    loop.runFor(std::chrono::milliseconds(5));  // the connection reads from here on
+    return true;
+  }
+  bool sendDatagram() {
     sockaddr_in to{};
     to.sin_family = AF_INET;
-    to.sin_port = htons((*udp)->localPort());
+    to.sin_port = htons(udp->localPort());
     to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::sendto(out, "x", 1, 0, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 1);
+    return ::sendto(out, "x", 1, 0, reinterpret_cast<sockaddr*>(&to), sizeof(to)) == 1;
+  }
+  // `n` requests (grants), pipelined in one send.
+  void sendRequests(int n) {
     const std::string body = grant(1).SerializeAsString();
     std::string frames;
-    for (int i = 0; i < 100; ++i) {
+    for (int i = 0; i < n; ++i) {
       frames += static_cast<char>(body.size());
       frames += std::string(3, '\0');
       frames += body;
     }
     rawSend(tcp, frames.data(), frames.size());
+  }
+};
+
+TEST(FramedStream, HighPriorityStreamIsServedBeforeDatagramsThatWereReadyFirst) {
+  // stated's case: a datagram is waiting (normal priority) when a query arrives on a
+  // high-priority stream. Without priorities the loop serves them in the order they became
+  // ready, the datagram first; with them the query goes first.
+  for (const Priority priority : {Priority::kNormal, Priority::kHigh}) {
+    PriorityRig rig;
+    ASSERT_TRUE(rig.start(priority));
+    ASSERT_TRUE(rig.sendDatagram());
+    rig.sendRequests(1);
+    ::usleep(20000);  // both are in the kernel's queues, the datagram first
+    while (rig.order.size() < 2) {
+      event_base_loop(rig.loop.base(), EVLOOP_ONCE | EVLOOP_NONBLOCK);
+    }
+    EXPECT_EQ(rig.order[0], priority == Priority::kHigh ? "query" : "datagram")
+        << "priority " << static_cast<int>(priority);
+  }
+}
+
+TEST(FramedStream, PriorityBudgetLetsDatagramsInBetweenAFloodOfHighPriorityMessages) {
+  // A client pipelines 100 requests on a high-priority stream while a datagram waits. Without a
+  // budget all 100 are served in one go before the datagram; with a budget of 4 the datagram
+  // gets its turn after at most 4, and every request is still served.
+  for (const bool with_budget : {false, true}) {
+    PriorityRig rig;
+    PriorityBudget budget(rig.loop, 4, [&](uint64_t id) {
+      return id < rig.kept.size() ? rig.kept[id].get() : nullptr;
+    });
+    rig.on_datagram = [&] { budget.normalWorkRan(); };
+    rig.on_query = [&](uint64_t id) {
+      if (with_budget) budget.served(id);
+    };
+    ASSERT_TRUE(rig.start(Priority::kHigh));
+    ASSERT_TRUE(rig.sendDatagram());
+    rig.sendRequests(100);
     ::usleep(20000);
-    ASSERT_TRUE(runUntil(loop, [&] { return order.size() == 101; }));
-    const auto datagram_at = std::find(order.begin(), order.end(), "datagram") - order.begin();
+    ASSERT_TRUE(runUntil(rig.loop, [&] { return rig.order.size() == 101; }));
+    const auto datagram_at =
+        std::find(rig.order.begin(), rig.order.end(), "datagram") - rig.order.begin();
     if (with_budget) {
       EXPECT_LE(datagram_at, 4) << "served after " << datagram_at << " queries";
       EXPECT_GE(budget.pauses(), 1u);
     } else {
       EXPECT_EQ(datagram_at, 100);
     }
-    ::close(out);
-    ::close(tcp);
   }
 }
 

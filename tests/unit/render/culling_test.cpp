@@ -96,12 +96,8 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
   const mesh::TriangleMesh& lod = testing::syntheticMesh("skeleton", 40'000);
   metawall::testing::TempDir dir;
   const auto paths = testing::writePartitions(dir, lod, 1, 64);
-  auto file = mesh::PartitionFile::open(paths[0]);
-  ASSERT_TRUE(file.ok()) << file.error().message();
-  GlContext* context = testing::sharedContext();
-  ASSERT_NE(context, nullptr);
-  auto renderer = PartitionRenderer::create(*context, *file);
-  ASSERT_TRUE(renderer.ok()) << renderer.error().message();
+  auto renderer = testing::makeRenderer(paths[0]);
+  ASSERT_NE(renderer, nullptr);
 
   for (auto [yaw, zoom] : {std::pair{30.0, 1.0}, std::pair{200.0, 1.0}, std::pair{-60.0, 2.5}}) {
     const testing::TestWall wall(lod, yaw, zoom);
@@ -113,10 +109,10 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
         const wall::Rect tile = wall.geometry.tileRect(col, row);
         ViewRequest request = wall.request(tile.x, tile.y, 1);
         pixels::ViewportImage culled, unculled;
-        auto with = (*renderer)->render(request, culled);
+        auto with = renderer->render(request, culled);
         ASSERT_TRUE(with.ok()) << with.error().message();
         request.cull = false;
-        auto without = (*renderer)->render(request, unculled);
+        auto without = renderer->render(request, unculled);
         ASSERT_TRUE(without.ok()) << without.error().message();
         EXPECT_EQ(without->clusters_drawn, without->clusters_total);
         EXPECT_LE(with->clusters_drawn, with->clusters_total);
@@ -188,12 +184,8 @@ TEST(Culling, NothingInViewGivesAVacantImageWithoutDrawingAndTheNextFrameIsUnaff
   const mesh::TriangleMesh& lod = testing::syntheticMesh("skeleton", 20'000);
   metawall::testing::TempDir dir;
   const auto paths = testing::writePartitions(dir, lod, 1, 64);
-  auto file = mesh::PartitionFile::open(paths[0]);
-  ASSERT_TRUE(file.ok()) << file.error().message();
-  GlContext* context = testing::sharedContext();
-  ASSERT_NE(context, nullptr);
-  auto renderer = PartitionRenderer::create(*context, *file);
-  ASSERT_TRUE(renderer.ok()) << renderer.error().message();
+  auto renderer = testing::makeRenderer(paths[0]);
+  ASSERT_NE(renderer, nullptr);
 
   const testing::TestWall wall(lod, 30.0, 1.0);
   ViewRequest in_view = wall.request(wall.geometry.tile_width_px, wall.geometry.tile_height_px, 1);
@@ -203,20 +195,20 @@ TEST(Culling, NothingInViewGivesAVacantImageWithoutDrawingAndTheNextFrameIsUnaff
                      in_view.model_view;
 
   pixels::ViewportImage first, empty, unculled_empty, again;
-  ASSERT_TRUE((*renderer)->render(in_view, first).ok());
+  ASSERT_TRUE(renderer->render(in_view, first).ok());
   ASSERT_GT(testing::drawnPixels(first), 1000u);
-  auto skipped = (*renderer)->render(aside, empty);
+  auto skipped = renderer->render(aside, empty);
   ASSERT_TRUE(skipped.ok()) << skipped.error().message();
   EXPECT_EQ(skipped->clusters_drawn, 0u);
   EXPECT_EQ(skipped->triangles_drawn, 0u);
   EXPECT_EQ(skipped->readback_ms, 0.0);  // nothing was read back
   EXPECT_EQ(testing::drawnPixels(empty), 0u);
   aside.cull = false;  // every cluster through GL, all clipped away
-  ASSERT_TRUE((*renderer)->render(aside, unculled_empty).ok());
+  ASSERT_TRUE(renderer->render(aside, unculled_empty).ok());
   EXPECT_TRUE(std::equal(empty.rgba().begin(), empty.rgba().end(), unculled_empty.rgba().begin()));
   EXPECT_TRUE(
       std::equal(empty.depth().begin(), empty.depth().end(), unculled_empty.depth().begin()));
-  ASSERT_TRUE((*renderer)->render(in_view, again).ok());
+  ASSERT_TRUE(renderer->render(in_view, again).ok());
   EXPECT_TRUE(std::equal(first.rgba().begin(), first.rgba().end(), again.rgba().begin()));
   EXPECT_TRUE(std::equal(first.depth().begin(), first.depth().end(), again.depth().begin()));
 }

@@ -137,18 +137,25 @@ struct TestWall {
   ViewRequest wholeWall() const { return request(0, 0, 3); }
 };
 
+// A renderer of the partition at `path` in the shared context; nullptr when there is no context,
+// or (with a failed expectation) when the file or the renderer cannot be made.
+inline std::unique_ptr<PartitionRenderer> makeRenderer(const std::string& path) {
+  GlContext* context = sharedContext();
+  if (context == nullptr) return nullptr;
+  auto file = mesh::PartitionFile::open(path);
+  EXPECT_TRUE(file.ok()) << file.error().message();
+  if (!file) return nullptr;
+  auto renderer = PartitionRenderer::create(*context, *file);
+  EXPECT_TRUE(renderer.ok()) << renderer.error().message();
+  return renderer ? std::move(*renderer) : nullptr;
+}
+
 // Opens `path` and renders `request` with a renderer made in the shared context.
 inline RenderStats renderFile(const std::string& path, const ViewRequest& request,
                               pixels::ViewportImage& out) {
-  GlContext* context = sharedContext();
-  if (context == nullptr) return {};
-  auto file = mesh::PartitionFile::open(path);
-  EXPECT_TRUE(file.ok()) << file.error().message();
-  if (!file) return {};
-  auto renderer = PartitionRenderer::create(*context, *file);
-  EXPECT_TRUE(renderer.ok()) << renderer.error().message();
-  if (!renderer) return {};
-  auto stats = (*renderer)->render(request, out);
+  auto renderer = makeRenderer(path);
+  if (renderer == nullptr) return {};
+  auto stats = renderer->render(request, out);
   EXPECT_TRUE(stats.ok()) << stats.error().message();
   return stats ? *stats : RenderStats{};
 }
