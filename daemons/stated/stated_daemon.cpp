@@ -206,13 +206,14 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   }
   const state::StateService::Answer answer =
       service_.answer(request_, start_us, net::wallClockUs());
-  // A latched snapshot (72 KB for 1,000 devices) goes out without a copy, held until written.
+  // A latched snapshot (72 KB for 1,000 devices) goes out without a copy: written to the socket
+  // here (write_at_once), what it did not take held until written.
   it->second->sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
                          answer.latched);
   queries_->inc();
   query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
-  // The copy into the latch's own memory waits until the reply has gone out (its write is a
-  // high-priority event of the next pass; posted functions run at normal priority).
+  // The copy into the latch's own memory runs after the queries waiting now (posted functions
+  // run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
   query_budget_.served(id);
 }
@@ -255,6 +256,8 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   framed.max_message_bytes = kMaxQueryMessageBytes;
   // A renderer waits on its query: answered before any datagram that is waiting too.
   framed.priority = net::Priority::kHigh;
+  // The answer goes out from the query's callback, not a loop pass later.
+  framed.write_at_once = true;
   for (const auto& address : queries) {
     auto listener = net::FramedListener::listen(
         loop_, address,

@@ -102,8 +102,9 @@ print(f"stated snapshot query at {float(p['accepted_per_s']):,.0f} signed packet
       f"{pp99/np99:.1f}x the no-load p99); median of 3 runs, p99s "
       f"{', '.join(str(round(float(r['query_p99_us']))) for r in runs)} us")
 lp99 = float(l["query_p99_us"])
-print(f"stated query of a frame latched already (the transport alone), same load: p50 "
-      f"{float(l['query_p50_us']):.0f} us, p99 {lp99:.0f} us; latching queries' p99 is {pp99/lp99:.2f}x it")
+print(f"stated query of a frame latched already (the transport alone, {int(l['last_response_bytes']):,} "
+      f"bytes a response), same load: p50 {float(l['query_p50_us']):.0f} us, p99 {lp99:.0f} us; "
+      f"latching queries' p99 is {pp99/lp99:.2f}x it")
 print(f"stated snapshot query over the UNIX socket, same load: p50 {float(x['query_p50_us']):.0f} us, "
       f"p99 {float(x['query_p99_us']):.0f} us (one run; TCP loopback's median run above: p99 {pp99:.0f} us)")
 print(f"stated snapshot parse on the client (protobuf, arena): p50 {float(s['client_parse_p50_us']):.0f} us per snapshot")

@@ -10,7 +10,8 @@
 //                        [--sockets K] [--batch B] [--no-load] [--rate PPS] [--latched]
 // --rate paces the handhelds to PPS packets/s in all (the load a wall is sized for), so that the
 // query latency is measured under that load rather than with every core saturated. --latched
-// asks for frame 1 every time: the round trip of bytes latched already, the transport's part.
+// asks for frame 1 every time, latched once every device has a state: the round trip of bytes
+// latched already, the transport's part.
 // Prints "key: value" lines.
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -295,6 +296,7 @@ int main(int argc, char** argv) {
   std::vector<double> latencies_us, parse_us;
   uint64_t query_errors = 0;
   uint64_t frame = 0;
+  size_t last_response_bytes = 0;
   {
     RawQuery query;
     if (!query.connect(args.query)) {
@@ -311,6 +313,10 @@ int main(int argc, char** argv) {
         if (d.id % 100 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    } else if (args.latched) {
+      // Frame 1 is latched by the first query: wait until the senders have given every device
+      // a state, so that the bytes sent over and over are a whole snapshot, not an empty one.
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
     }
     std::string response;
     v1::QueryRequest request;
@@ -326,6 +332,7 @@ int main(int argc, char** argv) {
       }
       const auto t1 = Clock::now();
       latencies_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      last_response_bytes = response.size();
       // What a renderer pays on top to parse it (into an arena, the cheaper way).
       if (frame % 16 == 0) {
         google::protobuf::Arena arena;
@@ -392,6 +399,7 @@ int main(int argc, char** argv) {
   fmt::print("query_p99_us: {:.1f}\n", percentile(latencies_us, 0.99));
   fmt::print("query_max_us: {:.1f}\n", percentile(latencies_us, 1.0));
   fmt::print("snapshot_bytes: {}\n", current->ByteSizeLong());
+  fmt::print("last_response_bytes: {}\n", last_response_bytes);
   fmt::print("client_parse_p50_us: {:.1f}\n", percentile(parse_us, 0.50));
   for (int fd : fds) ::close(fd);
   return 0;

@@ -154,7 +154,18 @@ bool FramedConnection::sendShared(std::span<const std::byte> message,
   uint8_t header[kFrameHeaderBytes];
   encodeFrameHeader(static_cast<uint32_t>(message.size()), header);
   evbuffer* out = bufferevent_get_output(bev_);
-  if (evbuffer_add(out, header, sizeof(header)) != 0) return false;
+  ++stats_.messages_sent;
+  stats_.bytes_sent += kFrameHeaderBytes + message.size();
+  size_t header_written = 0;
+  if (options_.write_at_once && connected_ && evbuffer_get_length(out) == 0) {
+    const size_t written = writeAtOnce(header, message);
+    header_written = std::min(written, sizeof(header));
+    message = message.subspan(written - header_written);
+    if (header_written == sizeof(header) && message.empty()) return true;
+  }
+  if (evbuffer_add(out, header + header_written, sizeof(header) - header_written) != 0) {
+    return false;
+  }
   if (owner == nullptr) {
     if (evbuffer_add(out, message.data(), message.size()) != 0) return false;
   } else {
@@ -169,10 +180,21 @@ bool FramedConnection::sendShared(std::span<const std::byte> message,
       return false;
     }
   }
-  ++stats_.messages_sent;
-  stats_.bytes_sent += kFrameHeaderBytes + message.size();
   if (pendingBytes() > options_.high_water_bytes) above_high_water_ = true;
   return true;
+}
+
+size_t FramedConnection::writeAtOnce(std::span<const uint8_t> header,
+                                     std::span<const std::byte> message) {
+  iovec iov[2] = {{const_cast<uint8_t*>(header.data()), header.size()},
+                  {const_cast<std::byte*>(message.data()), message.size()}};
+  msghdr msg{};
+  msg.msg_iov = iov;
+  msg.msg_iovlen = 2;
+  // Nothing written on a full socket or an error: the frame is queued, and the bufferevent's
+  // own write reports the error through on_closed as for any other write.
+  const ssize_t n = ::sendmsg(bufferevent_getfd(bev_), &msg, MSG_NOSIGNAL | MSG_DONTWAIT);
+  return n > 0 ? static_cast<size_t>(n) : 0;
 }
 
 void FramedConnection::close(std::string_view reason) {

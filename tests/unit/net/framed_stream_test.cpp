@@ -192,6 +192,79 @@ TEST(FramedStream, ClosingAConnectionReleasesSharedBytesNotYetWritten) {
   EXPECT_TRUE(runUntil(loop, [&] { return bytes.use_count() == 1; }));
 }
 
+// Sends from the accepted (server) side of a connection whose options say write_at_once.
+TEST(FramedStream, WriteAtOnceWritesAnIdleConnectionsFrameBeforeSendReturns) {
+  for (const bool at_once : {true, false}) {
+    SCOPED_TRACE(at_once ? "write_at_once" : "queued");
+    EventLoop loop;
+    Server server(loop);
+    FramedOptions options;
+    options.write_at_once = at_once;
+    ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
+    Client client;
+    ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
+    ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
+    FramedConnection& answer = *server.connections[0];
+    auto bytes = std::make_shared<const std::string>(grant(7).SerializeAsString());
+    ASSERT_TRUE(answer.sendShared(std::as_bytes(std::span(bytes->data(), bytes->size())), bytes));
+    // In the socket already, owner let go of; or queued until the loop's next pass.
+    EXPECT_EQ(answer.pendingBytes(), at_once ? 0u : bytes->size() + 4);
+    EXPECT_EQ(bytes.use_count(), at_once ? 1 : 2);
+    EXPECT_EQ(answer.stats().bytes_sent, bytes->size() + 4);
+    ASSERT_TRUE(runUntil(loop, [&] { return client.received.size() == 1; }));
+    EXPECT_EQ(client.received[0].grant().frame(), 7u);
+  }
+}
+
+TEST(FramedStream, WriteAtOnceQueuesWhatTheSocketDidNotTakeAndKeepsTheOrder) {
+  EventLoop loop;
+  Server server(loop);
+  FramedOptions options;
+  options.write_at_once = true;
+  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
+  Client client;
+  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
+  ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
+  FramedConnection& answer = *server.connections[0];
+  // 32 MiB: more than the socket buffers of both ends take at once.
+  auto big = std::make_shared<const std::string>(fragment(1, 32u << 20).SerializeAsString());
+  ASSERT_TRUE(answer.sendShared(std::as_bytes(std::span(big->data(), big->size())), big));
+  const size_t queued = answer.pendingBytes();
+  EXPECT_GT(queued, 0u);
+  EXPECT_LT(queued, big->size() + 4);  // part of it went out at once
+  EXPECT_EQ(big.use_count(), 2);       // the rest refers to the owner's bytes
+  // Behind a queue the next frame waits its turn, whole.
+  const std::string small = grant(2).SerializeAsString();
+  ASSERT_TRUE(answer.sendBytes(std::as_bytes(std::span(small.data(), small.size()))));
+  EXPECT_EQ(answer.pendingBytes(), queued + small.size() + 4);
+  ASSERT_TRUE(runUntil(
+      loop, [&] { return client.received.size() == 2; }, 10000ms));
+  EXPECT_EQ(client.received[0].SerializeAsString(), *big);
+  EXPECT_EQ(client.received[1].grant().frame(), 2u);
+  EXPECT_EQ(big.use_count(), 1);
+  EXPECT_EQ(answer.stats().bytes_sent, big->size() + small.size() + 8);
+}
+
+TEST(FramedStream, WriteAtOnceToAPeerThatIsGoneReportsTheCloseAsAQueuedWriteWould) {
+  EventLoop loop;
+  Server server(loop);
+  FramedOptions options;
+  options.write_at_once = true;
+  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
+  Client client;
+  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
+  ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
+  client.connection.reset();
+  const std::string bytes = grant(3).SerializeAsString();
+  // The first write may still go out (the peer answers it with a reset); later ones fail, are
+  // queued, and the bufferevent's write reports the error.
+  for (int i = 0; i < 3; ++i) {
+    server.connections[0]->sendBytes(std::as_bytes(std::span(bytes.data(), bytes.size())));
+    loop.runFor(2ms);
+  }
+  EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
+}
+
 // stated's situation: a loop with a UDP socket and a framed listener of some priority, a client
 // connected to the listener, and a socket to send datagrams from. `order` records what the loop
 // served, "datagram" or "query"; the hooks run after each is recorded.

@@ -51,6 +51,11 @@ struct FramedOptions {
   std::chrono::milliseconds connect_timeout{5000};
   // The loop priority of the connection's reads and writes (event_loop.h).
   Priority priority = Priority::kNormal;
+  // sendBytes/sendShared write to the socket at once when nothing is queued before them, and
+  // queue only what the socket did not take. A request-response server answers within the
+  // request's callback instead of a loop pass later (an epoll_wait and two epoll_ctl calls
+  // fewer per answer).
+  bool write_at_once = false;
 };
 
 // Callbacks of one connection; each runs on the loop thread and may be empty. Any of them may
@@ -99,7 +104,8 @@ class FramedConnection {
   // The same for a message already serialized by the caller.
   bool sendBytes(std::span<const std::byte> message);
   // The same without copying the message: the output buffer refers to `message`, which `owner`
-  // keeps alive until it has been written (or the connection is gone).
+  // keeps alive until it has been written (or the connection is gone). With write_at_once, what
+  // the socket takes at once is written before this returns.
   bool sendShared(std::span<const std::byte> message, std::shared_ptr<const void> owner);
 
   // Bytes queued for the peer but not yet written to the socket.
@@ -135,6 +141,8 @@ class FramedConnection {
   void processInput();
   void fail(std::string reason, bool warn);
   void applyReadState();
+  // sendmsg(2) of a frame without blocking; the bytes written (0 when none or on an error).
+  size_t writeAtOnce(std::span<const uint8_t> header, std::span<const std::byte> message);
 
   bufferevent* bev_;
   std::string peer_;
