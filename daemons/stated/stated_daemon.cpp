@@ -142,9 +142,9 @@ void StatedDaemon::Impl::registerMetrics() {
   queries_ = &registry_.counter("metawall_stated_queries_total", "Query requests answered");
   query_errors_ = &registry_.counter("metawall_stated_query_errors_total",
                                      "Query streams closed for a request that did not parse");
-  query_latency_ =
-      &registry_.histogram("metawall_stated_query_latency_us",
-                           "Time to answer one query, microseconds", queryLatencyBucketsUs());
+  query_latency_ = &registry_.histogram("metawall_stated_query_latency_us",
+                                        "Time to answer one query, up to its write, microseconds",
+                                        queryLatencyBucketsUs());
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
   registry_.gaugeFunction("metawall_stated_query_pauses",
@@ -206,12 +206,14 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   }
   const state::StateService::Answer answer =
       service_.answer(request_, start_us, net::wallClockUs());
+  // stated's own time, up to the answer's write: the write is the kernel's, and where the client
+  // shares the core it can include the client's own time reading the answer.
+  queries_->inc();
+  query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
   // A latched snapshot (72 KB for 1,000 devices) goes out without a copy: written to the socket
   // here (write_at_once), what it did not take held until written.
   it->second->sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
                          answer.latched);
-  queries_->inc();
-  query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
   // The copy into the latch's own memory runs after the queries waiting now (posted functions
   // run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });

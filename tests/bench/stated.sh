@@ -42,7 +42,7 @@ run() {
   # The wall file's TCP endpoint, and a UNIX socket beside it (the unix run asks there).
   METAWALL_LOG=error "$build/bin/metawall-stated" --wall "$tmp/wall.textproto" "${keys[@]}" \
     --rate-limit 0 --port-file "$tmp/ports" --query tcp:127.0.0.1:0 --query "unix:$tmp/q.sock" \
-    ${METAWALL_BENCH_STATED_ARGS:-} &
+    --http 127.0.0.1:0 ${METAWALL_BENCH_STATED_ARGS:-} &
   stated_pid=$!
   for _ in $(seq 200); do [ -s "$tmp/ports" ] && break; sleep 0.05; done
   local udp query
@@ -52,6 +52,18 @@ run() {
   query=$(sed -n 's/^query=//p' "$tmp/ports" | grep "^$transport:" | head -1)
   "$build/bin/metawall_stated_load" --udp "$udp" --query "$query" "${keys[@]}" \
     --seconds "$seconds" ${METAWALL_BENCH_STATED_LOAD_ARGS:-} "$@" | tee "$out/$mode.txt"
+  # stated's own time per query (its /metrics histogram): the part of the round trip that is
+  # stated's work rather than the kernel's and the scheduler's.
+  python3 - "http://$(sed -n 's/^http=//p' "$tmp/ports")/metrics" >>"$out/$mode.txt" <<'PY'
+import sys, urllib.request
+text = urllib.request.urlopen(sys.argv[1], timeout=5).read().decode()
+buckets = [(l.split('le="')[1].split('"')[0], float(l.split()[-1])) for l in text.splitlines()
+           if l.startswith("metawall_stated_query_latency_us_bucket")]
+total = buckets[-1][1]
+for le, n in buckets:
+    if le in ("10", "20", "50"):
+        print(f"stated_own_le_{le}_us: {n / total if total else 0:.4f}")
+PY
   kill "$stated_pid"; wait "$stated_pid" || true; stated_pid=
 }
 
@@ -101,6 +113,10 @@ print(f"stated snapshot query at {float(p['accepted_per_s']):,.0f} signed packet
       f"drops:{p['dropped']}): p50 {pp50:.0f} us, p99 {pp99:.0f} us (goal <= 200 us: {pp99/200:.2f} of it; "
       f"{pp99/np99:.1f}x the no-load p99); median of 3 runs, p99s "
       f"{', '.join(str(round(float(r['query_p99_us']))) for r in runs)} us")
+own = [float(p[f"stated_own_le_{b}_us"]) for b in (10, 20, 50)]
+print(f"stated's own time per query (to the answer's write; its /metrics histogram, median paced run): "
+      f"{own[0]:.1%} within 10 us, {own[1]:.1%} within 20 us, {own[2]:.1%} within 50 us; "
+      f"the rest of the round trip is the kernel's and the scheduler's")
 lp99 = float(l["query_p99_us"])
 print(f"stated query of a frame latched already (the transport alone, {int(l['last_response_bytes']):,} "
       f"bytes a response), same load: p50 {float(l['query_p50_us']):.0f} us, p99 {lp99:.0f} us; "
