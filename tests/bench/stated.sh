@@ -101,7 +101,10 @@ print(f"stated signed: {acc:,.0f} packets/s accepted (goal >= 200,000: {acc/2000
       f"{acc/uacc:.2f} of the unsigned rate ({uacc:,.0f}/s); sent {float(s['sent_per_s']):,.0f}/s, "
       f"lost in the kernel {s['lost_in_kernel']}")
 print(f"stated drops by reason (signed run):{s['dropped']}")
-print(f"stated newest state per device in the snapshot: {s['newest_state_ok']} (signed), {u['newest_state_ok']} (unsigned)")
+print(f"stated newest state per device in the snapshot, as the load stops: {s['newest_state_under_load']} "
+      f"(signed; the kernel dropped {s['lost_in_kernel']} datagrams), {u['newest_state_under_load']} (unsigned; "
+      f"{u['lost_in_kernel']}), paced: {', '.join(r['newest_state_under_load'] for r in runs)}; after one more "
+      f"paced packet each: {s['newest_state_ok']} (signed), {u['newest_state_ok']} (unsigned)")
 p50, p99, np99 = float(s["query_p50_us"]), float(s["query_p99_us"]), float(n["query_p99_us"])
 print(f"stated snapshot query under load: p50 {p50:.0f} us, p99 {p99:.0f} us (goal <= 200 us: "
       f"{p99/200:.2f} of it); without load p50 {float(n['query_p50_us']):.0f} us, p99 {np99:.0f} us "

@@ -2,8 +2,8 @@
 // (make bench, tests/bench/stated.sh). One thread seals packets (HMAC-SHA256 under each device's
 // key, or unsigned) and sends them as fast as it can over several UDP sockets with sendmmsg(2);
 // another times snapshot queries (a new frame each, so every query latches) under that load.
-// When the time is up it sends each device one last packet, paced so none is lost, and checks
-// that the current snapshot shows every device's last sequence number.
+// When the time is up it checks that the current snapshot shows every device's last packet sent
+// under load; then it sends each device one more, paced so none is lost, and checks again.
 //
 //   metawall_stated_load --write-keys FILE --devices N        writes a keys file and exits
 //   metawall_stated_load --udp HOST:PORT --query ADDR [--keys FILE] [--devices N] [--seconds S]
@@ -98,7 +98,8 @@ bool parse(int argc, char** argv, Args& a) {
 
 struct Device {
   uint32_t id;
-  uint64_t sequence = 0;
+  uint64_t sequence = 0;   // of the last packet sealed
+  uint64_t last_sent = 0;  // of the last packet the kernel took (sendmmsg counted it)
   std::unique_ptr<state::HmacSha256> key;  // nullptr: unsigned
   v1::HandheldPacket packet;
 };
@@ -251,6 +252,7 @@ int main(int argc, char** argv) {
     std::vector<std::string> bufs(batch);
     std::vector<iovec> iov(batch);
     std::vector<mmsghdr> msgs(batch);
+    std::vector<std::pair<Device*, uint64_t>> sealed(batch);
     size_t next_device = t;
     size_t next_socket = t % fds.size();
     uint64_t my_sent = 0, my_errors = 0;
@@ -264,6 +266,7 @@ int main(int argc, char** argv) {
       }
       for (size_t i = 0; i < batch; ++i) {
         seal(devices[next_device], bufs[i]);
+        sealed[i] = {&devices[next_device], devices[next_device].sequence};
         next_device += threads;
         if (next_device >= devices.size()) next_device = t;
         iov[i] = {bufs[i].data(), bufs[i].size()};
@@ -275,6 +278,8 @@ int main(int argc, char** argv) {
       next_socket += threads;
       if (next_socket >= fds.size()) next_socket = t % fds.size();
       if (n > 0) my_sent += static_cast<uint64_t>(n);
+      for (int i = 0; i < n; ++i)
+        sealed[static_cast<size_t>(i)].first->last_sent = sealed[static_cast<size_t>(i)].second;
       if (n < static_cast<int>(batch)) {
         ++my_errors;
         // Packets not sent keep their sequence numbers used: the next ones are higher anyway.
@@ -347,8 +352,39 @@ int main(int argc, char** argv) {
   join_senders();
   const double seconds = args.seconds;
 
-  // The last packet of every device, paced so that no socket buffer overflows.
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  auto client = state::QueryClient::connect(args.query, 5000);
+  if (!client) {
+    fmt::print(stderr, "metawall_stated_load: {}\n", client.error().message());
+    return 1;
+  }
+  // Each device's sequence numbers as the current snapshot shows them.
+  std::vector<uint64_t> shown(devices.size() + 1, 0);
+  size_t snapshot_bytes = 0;
+  const auto show = [&]() -> bool {
+    auto current = client->current();
+    if (!current) return false;
+    snapshot_bytes = current->ByteSizeLong();
+    std::fill(shown.begin(), shown.end(), 0);
+    for (const auto& ds : current->devices()) {
+      if (ds.device_id() >= 1 && ds.device_id() <= devices.size()) {
+        shown[ds.device_id()] = ds.packet().sequence();
+      }
+    }
+    return true;
+  };
+  // The newest state under load: what the snapshot shows once stated has read what was sent
+  // (100 ms) is each device's last packet that the kernel took. A datagram the kernel dropped
+  // for a full socket buffer (lost_in_kernel) can make a device show its previous one.
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  if (!show()) {
+    fmt::print(stderr, "metawall_stated_load: the query after the load failed\n");
+    return 1;
+  }
+  uint32_t newest_under_load = 0;
+  for (const auto& d : devices) newest_under_load += shown[d.id] == d.last_sent ? 1 : 0;
+
+  // Then the last packet of every device, paced so that no socket buffer overflows.
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
   std::string buf;
   for (auto& d : devices) {
     seal(d, buf);
@@ -358,24 +394,12 @@ int main(int argc, char** argv) {
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
 
-  auto client = state::QueryClient::connect(args.query, 5000);
-  if (!client) {
-    fmt::print(stderr, "metawall_stated_load: {}\n", client.error().message());
-    return 1;
-  }
-  auto current = client->current();
   auto stats = client->stats();
-  if (!current || !stats) {
+  if (!show() || !stats) {
     fmt::print(stderr, "metawall_stated_load: final queries failed\n");
     return 1;
   }
   uint32_t newest_ok = 0;
-  std::vector<uint64_t> shown(devices.size() + 1, 0);
-  for (const auto& ds : current->devices()) {
-    if (ds.device_id() >= 1 && ds.device_id() <= devices.size()) {
-      shown[ds.device_id()] = ds.packet().sequence();
-    }
-  }
   for (const auto& d : devices) newest_ok += shown[d.id] == d.sequence ? 1 : 0;
 
   fmt::print("mode: {}\n", args.no_load ? "no-load" : (keys.empty() ? "unsigned" : "signed"));
@@ -393,12 +417,15 @@ int main(int argc, char** argv) {
   for (const auto& [reason, n] : stats->dropped()) drops += fmt::format(" {}={}", reason, n);
   fmt::print("dropped:{}\n", drops.empty() ? " none" : drops);
   fmt::print("newest_state_ok: {}/{}\n", newest_ok, devices.size());
+  if (!args.no_load) {
+    fmt::print("newest_state_under_load: {}/{}\n", newest_under_load, devices.size());
+  }
   fmt::print("queries: {}\n", latencies_us.size());
   fmt::print("query_errors: {}\n", query_errors);
   fmt::print("query_p50_us: {:.1f}\n", percentile(latencies_us, 0.50));
   fmt::print("query_p99_us: {:.1f}\n", percentile(latencies_us, 0.99));
   fmt::print("query_max_us: {:.1f}\n", percentile(latencies_us, 1.0));
-  fmt::print("snapshot_bytes: {}\n", current->ByteSizeLong());
+  fmt::print("snapshot_bytes: {}\n", snapshot_bytes);
   fmt::print("last_response_bytes: {}\n", last_response_bytes);
   fmt::print("client_parse_p50_us: {:.1f}\n", percentile(parse_us, 0.50));
   for (int fd : fds) ::close(fd);
