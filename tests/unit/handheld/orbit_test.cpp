@@ -41,9 +41,53 @@ TEST(Orbit, GazeStaysOnTheWallAndCoversIt) {
   for (size_t i = 0; i < visits.size(); ++i) EXPECT_GT(visits[i], 0) << "cell " << i;
 }
 
-TEST(Orbit, IsDeterministicAndLoops) {
+TEST(Orbit, IsThePathTheMoviesWereMadeAlong) {
+  // Pinned frames of the path: benchmarks and movies from different builds and machines are
+  // comparable only if they show the same views (the frame-locked integration test checks that
+  // stated gets what orbitState computes, across processes).
+  struct Pinned {
+    int frame;
+    double gaze_x, gaze_y, zoom;
+    std::array<double, 6> axes;
+  };
+  const Pinned pinned[] = {
+      {0, 0.5, 0.565263096, 1.0, {1, 0, 0, 1, 0, 0}},
+      {90,
+       0.5,
+       0.804380715,
+       2.0,
+       {0.607193875, 0.539190281, -0.173769973, 0.806835097, 0.775319027, -0.241435224}},
+      {300,
+       0.5,
+       0.195619285,
+       0.548656308,
+       {-0.753975951, -0.493112358, -0.256514581, 0.829241907, 0.604748324, -0.263055245}},
+      {630,
+       0.5,
+       0.103323330,
+       0.5,
+       {0.775319027, 0.241435224, 0.173769973, 0.806835097, -0.607193875, 0.539190281}},
+      {719,
+       0.447735768,
+       0.620960948,
+       0.987975789,
+       {0.999931807, -0.007761330, 0.007852573, 0.999914341, -0.008644039, 0.010539060}},
+  };
+  for (const Pinned& p : pinned) {
+    SCOPED_TRACE(p.frame);
+    const HandheldState s = orbitState(p.frame);
+    EXPECT_NEAR(s.gaze_x, p.gaze_x, 1e-8);
+    EXPECT_NEAR(s.gaze_y, p.gaze_y, 1e-8);
+    EXPECT_NEAR(s.zoom, p.zoom, 1e-8);
+    for (size_t a = 0; a < 3; ++a) {
+      EXPECT_NEAR(s.axes[a].x, p.axes[2 * a], 1e-8);
+      EXPECT_NEAR(s.axes[a].y, p.axes[2 * a + 1], 1e-8);
+    }
+  }
+}
+
+TEST(Orbit, LoopsAndMovesSmoothly) {
   for (int f = 0; f < kOrbitFrames; f += 7) {
-    EXPECT_EQ(orbitState(f), orbitState(f));
     EXPECT_EQ(orbitState(f), orbitState(f + kOrbitFrames));
     EXPECT_EQ(orbitState(f), orbitState(f - kOrbitFrames));
   }
