@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <stdlib.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -23,6 +24,7 @@
 #include "metawall/handheld/script.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/state/query_client.h"
+#include "metawall/wall/hypervolume.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -459,8 +461,9 @@ TEST(HandheldIntegration, DragOnTheMiniatureMovesTheGazeStatedReports) {
   EXPECT_NEAR(moved->packet().gaze_x(), 0.85, 0.02) << ui.log();
   EXPECT_NEAR(moved->packet().gaze_y(), 0.2, 0.02) << ui.log();
 
-  // Drag the X handle's tip (one unit right of the pad's centre) to one unit up: the data's X
-  // axis now shows pointing up.
+  // A quarter turn about the view axis, as a user makes it: the Y handle's tip (one unit up from
+  // the pad's centre) dragged round to the left, then the X handle's tip (one unit right) round
+  // to the top.
   const auto pad_at = [&](double ax, double ay) {
     return std::vector<std::string>{
         "mousemove",
@@ -471,22 +474,41 @@ TEST(HandheldIntegration, DragOnTheMiniatureMovesTheGazeStatedReports) {
         "sleep",
         "0.15"};
   };
-  drag = {"/usr/bin/xdotool"};
-  append(pad_at(1, 0));
-  append({"mousedown", "1", "sleep", "0.2"});
-  append(pad_at(0.9, 0.5));
-  append(pad_at(0.5, 0.9));
-  append(pad_at(0, 1));
-  append({"sleep", "0.5", "mouseup", "1", "sleep", "0.2"});
-  const ProgramResult turned = runProgram(drag, 30);
-  ASSERT_EQ(turned.exit_code, 0) << turned.err;
+  const auto turn_handle = [&](double from_deg) {
+    drag = {"/usr/bin/xdotool"};
+    for (int step = 0; step <= 3; ++step) {
+      const double a = (from_deg + 30.0 * step) * M_PI / 180.0;
+      append(pad_at(std::cos(a), std::sin(a)));
+      if (step == 0) append({"mousedown", "1", "sleep", "0.2"});
+    }
+    append({"sleep", "0.5", "mouseup", "1", "sleep", "0.2"});
+    return runProgram(drag, 30);
+  };
+  const ProgramResult turned_y = turn_handle(90);
+  ASSERT_EQ(turned_y.exit_code, 0) << turned_y.err;
+  const ProgramResult turned_x = turn_handle(0);
+  ASSERT_EQ(turned_x.exit_code, 0) << turned_x.err;
   const auto axes = waitForDevice(stated, 2, [](const v1::DeviceState& d) {
-    return d.packet().axes_size() == 3 && std::abs(d.packet().axes(0).y() - 1.0) < 0.05;
+    return d.packet().axes_size() == 3 && std::abs(d.packet().axes(0).y() - 1.0) < 0.05 &&
+           std::abs(d.packet().axes(1).x() + 1.0) < 0.05;
   });
   ASSERT_TRUE(axes);
   ASSERT_EQ(axes->packet().axes_size(), 3);
-  EXPECT_NEAR(axes->packet().axes(0).x(), 0.0, 0.05);
-  EXPECT_NEAR(axes->packet().axes(0).y(), 1.0, 0.05);
+  std::array<wall::Axis2, 3> sent;
+  for (int a = 0; a < 3; ++a) sent[a] = {axes->packet().axes(a).x(), axes->packet().axes(a).y()};
+  EXPECT_NEAR(sent[0].x, 0.0, 0.05);
+  EXPECT_NEAR(sent[0].y, 1.0, 0.05);
+  EXPECT_NEAR(sent[1].x, -1.0, 0.05);
+  EXPECT_NEAR(sent[1].y, 0.0, 0.05);
+  EXPECT_EQ(sent[2], (wall::Axis2{0, 0}));  // Z untouched: it points at the viewer
+  // What the renderers make of it: the model turned a quarter turn anticlockwise, unscaled.
+  const wall::HypervolumeView view = wall::hypervolumeView(sent);
+  EXPECT_FALSE(view.degenerate);
+  EXPECT_NEAR(view.scale, 1.0, 0.05);
+  const glm::dmat3 quarter(0, 1, 0, -1, 0, 0, 0, 0, 1);  // columns: where X, Y, Z point
+  for (int c = 0; c < 3; ++c) {
+    for (int r = 0; r < 3; ++r) EXPECT_NEAR(view.rotation[c][r], quarter[c][r], 0.05) << c << r;
+  }
   EXPECT_NEAR(axes->packet().gaze_x(), 0.85, 0.02);  // the gaze stayed where it was put
 
   // SIGTERM: the UI writes what the window shows and exits cleanly.
