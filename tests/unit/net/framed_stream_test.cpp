@@ -192,19 +192,34 @@ TEST(FramedStream, ClosingAConnectionReleasesSharedBytesNotYetWritten) {
   EXPECT_TRUE(runUntil(loop, [&] { return bytes.use_count() == 1; }));
 }
 
-// Sends from the accepted (server) side of a connection whose options say write_at_once.
+// A client connected to a server whose accepted side (`answer`, from which the tests send) has
+// write_at_once set as asked.
+struct AnsweringPair {
+  EventLoop loop;
+  Server server{loop};
+  Client client;
+  FramedConnection* answer = nullptr;
+
+  bool start(bool write_at_once) {
+    FramedOptions options;
+    options.write_at_once = write_at_once;
+    if (!server.listen("tcp:127.0.0.1:0", options) ||
+        !client.connect(loop, server.listener->localAddress()) ||
+        !runUntil(loop, [&] { return client.connected && server.connections.size() == 1; })) {
+      return false;
+    }
+    answer = server.connections[0].get();
+    return true;
+  }
+};
+
 TEST(FramedStream, WriteAtOnceWritesAnIdleConnectionsFrameBeforeSendReturns) {
   for (const bool at_once : {true, false}) {
     SCOPED_TRACE(at_once ? "write_at_once" : "queued");
-    EventLoop loop;
-    Server server(loop);
-    FramedOptions options;
-    options.write_at_once = at_once;
-    ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
-    Client client;
-    ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
-    ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
-    FramedConnection& answer = *server.connections[0];
+    AnsweringPair pair;
+    ASSERT_TRUE(pair.start(at_once));
+    auto& [loop, server, client, answer_ptr] = pair;
+    FramedConnection& answer = *answer_ptr;
     auto bytes = std::make_shared<const std::string>(grant(7).SerializeAsString());
     ASSERT_TRUE(answer.sendShared(std::as_bytes(std::span(bytes->data(), bytes->size())), bytes));
     // In the socket already, owner let go of; or queued until the loop's next pass.
@@ -217,15 +232,10 @@ TEST(FramedStream, WriteAtOnceWritesAnIdleConnectionsFrameBeforeSendReturns) {
 }
 
 TEST(FramedStream, WriteAtOnceQueuesWhatTheSocketDidNotTakeAndKeepsTheOrder) {
-  EventLoop loop;
-  Server server(loop);
-  FramedOptions options;
-  options.write_at_once = true;
-  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
-  Client client;
-  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
-  ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
-  FramedConnection& answer = *server.connections[0];
+  AnsweringPair pair;
+  ASSERT_TRUE(pair.start(true));
+  auto& [loop, server, client, answer_ptr] = pair;
+  FramedConnection& answer = *answer_ptr;
   // 32 MiB: more than the socket buffers of both ends take at once.
   auto big = std::make_shared<const std::string>(fragment(1, 32u << 20).SerializeAsString());
   ASSERT_TRUE(answer.sendShared(std::as_bytes(std::span(big->data(), big->size())), big));
@@ -246,20 +256,15 @@ TEST(FramedStream, WriteAtOnceQueuesWhatTheSocketDidNotTakeAndKeepsTheOrder) {
 }
 
 TEST(FramedStream, WriteAtOnceToAPeerThatIsGoneReportsTheCloseAsAQueuedWriteWould) {
-  EventLoop loop;
-  Server server(loop);
-  FramedOptions options;
-  options.write_at_once = true;
-  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0", options));
-  Client client;
-  ASSERT_TRUE(client.connect(loop, server.listener->localAddress()));
-  ASSERT_TRUE(runUntil(loop, [&] { return client.connected && server.connections.size() == 1; }));
+  AnsweringPair pair;
+  ASSERT_TRUE(pair.start(true));
+  auto& [loop, server, client, answer_ptr] = pair;
   client.connection.reset();
   const std::string bytes = grant(3).SerializeAsString();
   // The first write may still go out (the peer answers it with a reset); later ones fail, are
   // queued, and the bufferevent's write reports the error.
   for (int i = 0; i < 3; ++i) {
-    server.connections[0]->sendBytes(std::as_bytes(std::span(bytes.data(), bytes.size())));
+    answer_ptr->sendBytes(std::as_bytes(std::span(bytes.data(), bytes.size())));
     loop.runFor(2ms);
   }
   EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
