@@ -145,6 +145,10 @@ void StatedDaemon::Impl::registerMetrics() {
   query_latency_ = &registry_.histogram("metawall_stated_query_latency_us",
                                         "Time to answer one query, up to its write, microseconds",
                                         queryLatencyBucketsUs());
+  registry_.gaugeFunction("metawall_stated_frame_runs_restarted",
+                          "Frames far below the newest latched one taken as a new run of frames "
+                          "(master and renderers restarted)",
+                          [this] { return static_cast<double>(service_.newRuns()); });
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
   registry_.gaugeFunction("metawall_stated_query_pauses",
@@ -217,6 +221,12 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   // The copy into the latch's own memory runs after the queries waiting now (posted functions
   // run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
+  if (answer.new_run) {
+    MW_INFO(
+        "frame {}, asked for after a pause, lies far below the newest latched frame: a new "
+        "run of frames (the master and the renderers restarted); older latches forgotten",
+        request_.snapshot_frame());
+  }
   query_budget_.served(id);
 }
 

@@ -68,11 +68,17 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
       const uint64_t frame = request.snapshot_frame();
       if (frame == 0) return {error("snapshot frames start at 1"), nullptr};
       if (LatchedBytes latched = latch_.find(frame)) return {*latched, std::move(latched)};
+      bool new_run = false;
       if (latch_.tooOld(frame)) {
-        return {error(fmt::format(
-                    "frame {} is too old: latched snapshots are kept for {} frames (newest {})",
-                    frame, kKeptSnapshots, latch_.newest())),
-                nullptr};
+        if (!startsNewRun(now_us)) {
+          return {error(fmt::format(
+                      "frame {} is too old: latched snapshots are kept for {} frames (newest {})",
+                      frame, kKeptSnapshots, latch_.newest())),
+                  nullptr};
+        }
+        latch_.clear();
+        ++new_runs_;
+        new_run = true;
       }
       devices_.applyPending(frame);
       retireLatch();
@@ -80,10 +86,12 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
       if (hot_ == nullptr || hot_.use_count() > 1) hot_ = std::make_shared<std::string>();
       hot_->clear();
       devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1);
+      last_latch_gap_us_ = latches_ == 0 ? 0 : now_us - last_latch_us_;
+      last_latch_us_ = now_us;
       ++latches_;
       LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));
       hot_frame_ = frame;
-      return {*latched, std::move(latched), true};
+      return {*latched, std::move(latched), true, new_run};
     }
     case v1::QueryRequest::kCurrent: {
       response_.clear();
@@ -100,6 +108,10 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
       break;
   }
   return {error("empty request: set snapshot_frame, current or stats"), nullptr};
+}
+
+bool StateService::startsNewRun(int64_t now_us) const {
+  return now_us - last_latch_us_ >= std::max(kNewRunAfterIdleUs, 4 * last_latch_gap_us_);
 }
 
 void StateService::retireLatch() {

@@ -11,14 +11,18 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <fstream>
 #include <random>
 #include <set>
 #include <thread>
 
 #include <fmt/format.h>
 
+#include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
+#include "metawall/state/snapshot_latch.h"
 #include "stack_support.h"
 
 namespace metawall::testing {
@@ -372,6 +376,89 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
     EXPECT_GT(n, previous) << "stats.json: frame " << n << " after frame " << previous;
     previous = n;
   }
+}
+
+// Every compositor and renderer restarts while stated runs on (after a new data set, say): the
+// frames are numbered from 1 again, far below what stated has latched. After a pause stated takes
+// them as a new run of frames: the wall shows the handheld's state of now, never a snapshot the
+// old run latched for the same frame number (nor, for as many frames as the old run lasted,
+// no snapshot at all).
+TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
+  constexpr int kRows = 8;
+  auto run = openEndedRun(data(), dir_, kRows, 3000);
+  // More frames than stated keeps latched, all showing the script's last row from frame kRows.
+  ASSERT_TRUE(run->waitForFrames(state::kKeptSnapshots + 10, 180s)) << run->log();
+  // The handheld moves on: stopped, and a packet of its device id with a new boot id (as if it
+  // restarted) puts the gaze elsewhere, sent again and again so the device stays fresh.
+  const auto handheld = run->daemonPid("metawall-handheld");
+  ASSERT_TRUE(handheld.has_value());
+  ASSERT_EQ(::kill(*handheld, SIGSTOP), 0);
+  constexpr double kNowX = 0.3, kNowY = 0.6;
+  std::atomic<bool> sending{true};
+  std::thread mover([&, udp = run->statedUdp()] {
+    const auto colon = udp.rfind(':');
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(static_cast<uint16_t>(std::stoi(udp.substr(colon + 1))));
+    ::inet_pton(AF_INET, udp.substr(0, colon).c_str(), &to.sin_addr);
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    v1::HandheldPacket packet;
+    packet.set_version(state::kWireVersion);
+    packet.set_device_id(1);
+    packet.set_boot_id(0x5eed);
+    packet.set_gaze_x(static_cast<float>(kNowX));
+    packet.set_gaze_y(static_cast<float>(kNowY));
+    packet.set_zoom(1);
+    std::string sealed;
+    for (uint64_t seq = 1; sending; ++seq) {
+      packet.set_sequence(seq);
+      state::sealPacket(packet, nullptr, sealed);
+      ::sendto(fd, sealed.data(), sealed.size(), 0, reinterpret_cast<const sockaddr*>(&to),
+               sizeof(to));
+      std::this_thread::sleep_for(100ms);
+    }
+    ::close(fd);
+  });
+  std::this_thread::sleep_for(300ms);
+  for (const auto& [program, count] :
+       {std::pair{"metawall-compositord", 9}, std::pair{"metawall-renderd", 10}}) {
+    for (int id = 0; id < count; ++id) {
+      const auto pid = run->daemonPid(program, id);
+      ASSERT_TRUE(pid.has_value()) << program << " " << id;
+      ASSERT_EQ(::kill(*pid, SIGKILL), 0);
+    }
+  }
+  const fs::path restart_stats = run->out() / "stats" / "compositor-0.restart1.jsonl";
+  const auto near = [](const json& l, double x, double y) {
+    return l["gaze_px"].is_array() && std::abs(l["gaze_px"][0].get<double>() - x * kWallW) < 0.5 &&
+           std::abs(l["gaze_px"][1].get<double>() - y * kWallH) < 0.5;
+  };
+  const auto follows = [&](const json& l) {
+    return !l.value("degraded", true) && l["renderers"].size() == 10 && near(l, kNowX, kNowY);
+  };
+  const bool back = waitUntil(
+      [&] {
+        const auto lines = readJsonLines(restart_stats);
+        return lines.size() >= 3 && std::all_of(lines.end() - 3, lines.end(), follows);
+      },
+      120s);
+  sending = false;
+  mover.join();
+  ::kill(*handheld, SIGCONT);  // lets it take the launcher's SIGTERM
+  ASSERT_TRUE(back) << "the restarted wall does not show the handheld's gaze\n" << run->log();
+  const auto lines = readJsonLines(restart_stats);
+  // Numbered from 1 again (no peer remembered the old frames), below what stated kept.
+  EXPECT_LT(lines.front()["frame"].get<uint64_t>(), state::kKeptSnapshots);
+  const auto old = walkingScript(kRows).back();
+  for (const json& l : lines) {
+    EXPECT_FALSE(near(l, old[0], old[1])) << "frame " << l["frame"] << " of the new run shows "
+                                          << "the old run's snapshot";
+  }
+  ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
+  std::ifstream stated_log(run->out() / "logs" / "stated.log");
+  const std::string log_text((std::istreambuf_iterator<char>(stated_log)),
+                             std::istreambuf_iterator<char>());
+  EXPECT_NE(log_text.find("a new run of frames"), std::string::npos) << log_text;
 }
 
 // Garbage of every kind: random bytes, truncated and oversized datagrams, empty ones.

@@ -23,6 +23,7 @@
 #include "compositord_harness.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
+#include "metawall/state/state_service.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -275,6 +276,34 @@ TEST(Stated, ConcurrentClientsGetTheSameSnapshotForTheSameFrame) {
   auto old = client.snapshot(3);
   ASSERT_FALSE(old);
   EXPECT_NE(old.error().message().find("too old"), std::string::npos) << old.error().message();
+}
+
+// The master compositor and the renderers restart while stated runs on: frames are numbered
+// from 1 again. After a pause they are served as a new run, with the state of now.
+TEST(Stated, FramesNumberedFromOneAgainAfterAPauseAreANewRun) {
+  Stated stated(Stated::Setup{});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(2, 1, 0.3f));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto c = client.current();
+    return c && c->devices_size() == 1;
+  }));
+  for (uint64_t f = 1; f <= 150; ++f) ASSERT_TRUE(client.snapshot(f)) << f;
+  ASSERT_FALSE(client.snapshot(1));  // the wall runs on: a laggard's frame, refused
+  stated.send(packet(2, 2, 0.7f));
+  std::this_thread::sleep_for(std::chrono::microseconds(state::kNewRunAfterIdleUs + 200'000));
+  auto first = client.snapshot(1);
+  ASSERT_TRUE(first) << first.error().message();
+  EXPECT_EQ(first->frame(), 1u);
+  ASSERT_EQ(first->devices_size(), 1);
+  EXPECT_FLOAT_EQ(first->devices(0).packet().gaze_x(), 0.7f);
+  auto second = client.snapshot(2);
+  ASSERT_TRUE(second);
+  EXPECT_EQ(second->frame(), 2u);
+  EXPECT_NE(stated.metrics().find("metawall_stated_frame_runs_restarted 1"), std::string::npos)
+      << stated.metrics();
+  EXPECT_NE(stated.log().find("a new run of frames"), std::string::npos) << stated.log();
 }
 
 TEST(Stated, DeviceGoesStaleAfterTimeoutAndKeepsItsState) {

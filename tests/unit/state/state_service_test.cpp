@@ -165,6 +165,49 @@ TEST_F(StateServiceTest, RefusesFramesOlderThanTheKeptSnapshots) {
   EXPECT_TRUE(latch(0).has_error());
 }
 
+TEST_F(StateServiceTest, AFrameTooOldAfterAPauseStartsANewRunOfFrames) {
+  // A wall at 30 frames/s: device 2 at gaze 0.3 in every frame up to 100.
+  ASSERT_EQ(send(sealPacket(packet(2, 1, 0.3f), kKey)), DropReason::kNone);
+  for (uint64_t f = 1; f <= 100; ++f, now_us_ += 33'333) latch(f);
+  EXPECT_TRUE(latch(3).has_error());  // a laggard while the wall runs: refused
+  ASSERT_EQ(send(sealPacket(packet(2, 2, 0.8f), kKey)), DropReason::kNone);
+  now_us_ += kNewRunAfterIdleUs / 2;
+  EXPECT_TRUE(latch(1).has_error());  // not paused long enough yet
+  EXPECT_EQ(service_.newRuns(), 0u);
+
+  // The master and the renderers restarted: frames from 1 again, with the state of now.
+  now_us_ += kNewRunAfterIdleUs / 2;
+  v1::QueryRequest first;
+  first.set_snapshot_frame(1);
+  const StateService::Answer answer = service_.answer(first, now_us_, 6000);
+  EXPECT_TRUE(answer.new_run);
+  EXPECT_TRUE(answer.latched_now);
+  EXPECT_EQ(service_.newRuns(), 1u);
+  const std::string frame1(answer.bytes);
+  service_.retireLatch();
+  const auto again = latch(1);
+  ASSERT_TRUE(again.has_snapshot());
+  EXPECT_EQ(again.SerializeAsString(), frame1);  // latched: the same bytes for every renderer
+  EXPECT_FLOAT_EQ(again.snapshot().devices(0).packet().gaze_x(), 0.8f);
+  // The old run's latches are forgotten: its frames 37-100 are latched anew when the new run
+  // gets there, not served from before the restart.
+  ASSERT_EQ(send(sealPacket(packet(2, 3, 0.9f), kKey)), DropReason::kNone);
+  for (uint64_t f = 2; f <= 40; ++f, now_us_ += 33'333) latch(f);
+  EXPECT_FLOAT_EQ(latch(40).snapshot().devices(0).packet().gaze_x(), 0.9f);
+  EXPECT_EQ(latch(40).snapshot().frame(), 40u);
+  EXPECT_EQ(service_.newRuns(), 1u);
+}
+
+TEST_F(StateServiceTest, ASlowWallsPauseMustLastFourOfItsFrames) {
+  // 3 s per frame (a big model on a software renderer): a pause of 5 s is a slow frame.
+  for (uint64_t f = 1; f <= 100; ++f, now_us_ += 3'000'000) latch(f);
+  now_us_ += 5'000'000 - 3'000'000;
+  EXPECT_TRUE(latch(3).has_error());
+  now_us_ += 8'000'000;  // 13 s: more than four frames
+  EXPECT_TRUE(latch(3).has_snapshot());
+  EXPECT_EQ(service_.newRuns(), 1u);
+}
+
 TEST_F(StateServiceTest, CurrentAndEmptyRequests) {
   ASSERT_EQ(send(sealPacket(packet(2, 1, 0.3f), kKey)), DropReason::kNone);
   v1::QueryRequest r;

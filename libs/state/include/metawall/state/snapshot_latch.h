@@ -33,6 +33,8 @@ class SnapshotLatch {
   // Swaps a latched frame's bytes for an identical copy (nothing when the frame is gone); holders
   // of the old bytes keep them.
   void replace(uint64_t frame, LatchedBytes bytes);
+  // Forgets every latched frame (holders keep their bytes).
+  void clear() { latched_.clear(); }
 
   size_t size() const { return latched_.size(); }
   // Newest latched frame, 0 when none.

@@ -25,6 +25,11 @@
 
 namespace metawall::state {
 
+// How long nothing must have been latched before a frame too old starts a new run of frames
+// (StateService::answer): dozens of frames of a running wall, and less than the new run takes to
+// number its frames into the old run's newest 64 after a restart of its renderers.
+inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
+
 struct StateServiceOptions {
   KeyTable keys;  // empty: unsigned packets are accepted
   RateLimit rate_limit;
@@ -53,10 +58,20 @@ class StateService {
     std::string_view bytes;
     LatchedBytes latched;
     bool latched_now = false;  // this request latched the frame: call retireLatch() soon
+    bool new_run = false;      // ... as the first frame of a new run of frames (see below)
   };
   // Answers one request. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0
   // or a frame too old; current: the state now, frame 0 (frame-locked packets still pending are
   // not applied: only latching applies them); stats: stats(); nothing set: an error.
+  //
+  // A new run of frames: when the master compositor and the renderers restart while stated runs
+  // on, frames are numbered from 1 again, far below the newest latched frame. A frame too old
+  // is then the first of a new run, not a renderer lagging behind the others, if nothing was
+  // latched for kNewRunAfterIdleUs and for 4 of the last gaps between two latches (a slow wall's
+  // frames come seconds apart): the old latches are forgotten and the frame is latched anew.
+  // Otherwise it is refused; a wall that restarted faster recovers once that time has passed.
+  // An old run of 64 frames or fewer leaves its latches for the new run's first frames: what the
+  // wall showed at most 64 frames before the restart.
   Answer answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
   // A new latch is written into one reused buffer, warm in the cache, and sent from there; the
   // 64 kept snapshots live in memory last written 64 latches ago, which a 72 KB write would wait
@@ -71,12 +86,14 @@ class StateService {
   uint64_t accepted() const { return accepted_; }
   uint64_t dropped(DropReason reason) const { return dropped_[static_cast<size_t>(reason)]; }
   uint64_t latches() const { return latches_; }
+  uint64_t newRuns() const { return new_runs_; }
   const DeviceTable& devices() const { return devices_; }
   const SnapshotLatch& latched() const { return latch_; }
   bool requiresSignatures() const { return opener_.requiresSignatures(); }
 
  private:
   std::string_view error(std::string_view message);
+  bool startsNewRun(int64_t now_us) const;
 
   PacketOpener opener_;
   SourceRateLimiter limiter_;
@@ -91,6 +108,9 @@ class StateService {
   uint64_t received_ = 0;
   uint64_t accepted_ = 0;
   uint64_t latches_ = 0;
+  uint64_t new_runs_ = 0;
+  int64_t last_latch_us_ = 0;      // when the newest latch was made
+  int64_t last_latch_gap_us_ = 0;  // between it and the one before
   std::array<uint64_t, kDropReasonCount> dropped_{};
 };
 
