@@ -378,6 +378,27 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
   }
 }
 
+// A UDP socket sending to stated's ingest address "HOST:PORT".
+class DatagramsTo {
+ public:
+  explicit DatagramsTo(const std::string& udp) {
+    const auto colon = udp.rfind(':');
+    to_.sin_family = AF_INET;
+    to_.sin_port = htons(static_cast<uint16_t>(std::stoi(udp.substr(colon + 1))));
+    ::inet_pton(AF_INET, udp.substr(0, colon).c_str(), &to_.sin_addr);
+  }
+  ~DatagramsTo() { ::close(fd_); }
+  DatagramsTo(const DatagramsTo&) = delete;
+  DatagramsTo& operator=(const DatagramsTo&) = delete;
+  void send(const void* data, size_t size) {
+    ::sendto(fd_, data, size, 0, reinterpret_cast<const sockaddr*>(&to_), sizeof(to_));
+  }
+
+ private:
+  int fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to_{};
+};
+
 // Every compositor and renderer restarts while stated runs on (after a new data set, say): the
 // frames are numbered from 1 again, far below what stated has latched. After a pause stated takes
 // them as a new run of frames: the wall shows the handheld's state of now, never a snapshot the
@@ -396,12 +417,7 @@ TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
   constexpr double kNowX = 0.3, kNowY = 0.6;
   std::atomic<bool> sending{true};
   std::thread mover([&, udp = run->statedUdp()] {
-    const auto colon = udp.rfind(':');
-    sockaddr_in to{};
-    to.sin_family = AF_INET;
-    to.sin_port = htons(static_cast<uint16_t>(std::stoi(udp.substr(colon + 1))));
-    ::inet_pton(AF_INET, udp.substr(0, colon).c_str(), &to.sin_addr);
-    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    DatagramsTo stated(udp);
     v1::HandheldPacket packet;
     packet.set_version(state::kWireVersion);
     packet.set_device_id(1);
@@ -413,11 +429,9 @@ TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
     for (uint64_t seq = 1; sending; ++seq) {
       packet.set_sequence(seq);
       state::sealPacket(packet, nullptr, sealed);
-      ::sendto(fd, sealed.data(), sealed.size(), 0, reinterpret_cast<const sockaddr*>(&to),
-               sizeof(to));
+      stated.send(sealed.data(), sealed.size());
       std::this_thread::sleep_for(100ms);
     }
-    ::close(fd);
   });
   std::this_thread::sleep_for(300ms);
   for (const auto& [program, count] :
@@ -463,22 +477,16 @@ TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
 
 // Garbage of every kind: random bytes, truncated and oversized datagrams, empty ones.
 void flood(const std::string& udp, int datagrams) {
-  const auto colon = udp.rfind(':');
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(static_cast<uint16_t>(std::stoi(udp.substr(colon + 1))));
-  ::inet_pton(AF_INET, udp.substr(0, colon).c_str(), &to.sin_addr);
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  DatagramsTo stated(udp);
   std::mt19937 rng(6);
   std::vector<uint8_t> buf(9000);
   for (int i = 0; i < datagrams; ++i) {
     const size_t len = i % 17 == 0 ? 0 : i % 13 == 0 ? 8000 : rng() % 200;
     for (size_t k = 0; k < len; ++k) buf[k] = static_cast<uint8_t>(rng());
     if (i % 5 == 0 && len > 2) buf[0] = 0x0a;  // looks like SignedPacket.body
-    ::sendto(fd, buf.data(), len, 0, reinterpret_cast<const sockaddr*>(&to), sizeof(to));
+    stated.send(buf.data(), len);
     if (i % 100 == 99) std::this_thread::sleep_for(1ms);  // let stated drain its socket buffer
   }
-  ::close(fd);
 }
 
 TEST_F(StackTest, StatedFloodedWithGarbageCountsTheDropsAndFramesKeepComing) {
