@@ -22,7 +22,7 @@
 
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
-#include "metawall/state/snapshot_latch.h"
+#include "metawall/state/state_service.h"
 #include "stack_support.h"
 
 namespace metawall::testing {
@@ -407,8 +407,11 @@ class DatagramsTo {
 TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
   constexpr int kRows = 8;
   auto run = openEndedRun(data(), dir_, kRows, 3000);
-  // More frames than stated keeps latched, all showing the script's last row from frame kRows.
-  ASSERT_TRUE(run->waitForFrames(state::kKeptSnapshots + 10, 180s)) << run->log();
+  // More frames than stated keeps latched, all showing the script's last row from frame kRows:
+  // 40 more, so that the restarted wall (after the launcher's 500 ms before a restart) takes
+  // longer than the pause that starts a new run (state::kNewRunAfterIdleUs) to number its
+  // frames up into the old run's newest 64.
+  ASSERT_TRUE(run->waitForFrames(state::kKeptSnapshots + 40, 180s)) << run->log();
   // The handheld moves on: stopped, and a packet of its device id with a new boot id (as if it
   // restarted) puts the gaze elsewhere, sent again and again so the device stays fresh.
   const auto handheld = run->daemonPid("metawall-handheld");
