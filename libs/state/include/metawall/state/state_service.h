@@ -70,8 +70,9 @@ class StateService {
   // latched for kNewRunAfterIdleUs and for 4 of the last gaps between two latches (a slow wall's
   // frames come seconds apart): the old latches are forgotten and the frame is latched anew.
   // Otherwise it is refused; a wall that restarted faster recovers once that time has passed.
-  // An old run of 64 frames or fewer leaves its latches for the new run's first frames: what the
-  // wall showed at most 64 frames before the restart.
+  // Frames of the new run that reach the old run's newest 64 before then (an old run of 64
+  // frames or fewer, or a restart within a second) get the old run's latches: what the wall
+  // showed at most 64 frames before the restart.
   Answer answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
   // A new latch is written into one reused buffer, warm in the cache, and sent from there; the
   // 64 kept snapshots live in memory last written 64 latches ago, which a 72 KB write would wait
