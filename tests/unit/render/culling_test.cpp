@@ -134,12 +134,6 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
   }
 }
 
-}  // namespace
-}  // namespace metawall::render
-
-namespace metawall::render {
-namespace {
-
 // With a finer level inside (its interior stencilled, its band pushed back) and this level's own
 // checkerboard band, culling also skips clusters that project into the interior and draws the
 // band pass only for clusters reaching the band: still pixel-identical to the unculled render.
@@ -170,12 +164,6 @@ TEST(Culling, CulledRenderEqualsUnculledRenderWithStencilAndSeams) {
         << "zoom " << zoom;
   }
 }
-
-}  // namespace
-}  // namespace metawall::render
-
-namespace metawall::render {
-namespace {
 
 // A renderer whose share lies outside its viewport skips GL altogether: the image is all vacant,
 // as the unculled render through GL leaves it, and the next frame with the model in view is drawn
