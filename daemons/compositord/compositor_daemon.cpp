@@ -29,6 +29,7 @@
 #include "metawall/scanout/window_sink.h"
 #include "metawall/v1/stream.pb.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/lod_governor.h"
 
 namespace metawall::compositord {
 namespace {
@@ -151,6 +152,7 @@ struct CompositorDaemon::Impl {
   void rearmDeadline();
   void sendOutstandingGrants(net::FramedConnection& conn);
   void startGranting(bool forced);
+  void feedGovernor(uint64_t frame, uint64_t release_time_us);
   void noteLastFrame(const Peer& peer, uint64_t last_frame);
 
   // Life cycle.
@@ -199,8 +201,18 @@ struct CompositorDaemon::Impl {
   std::unique_ptr<pixels::FrameAssembler> assembler;
   std::optional<pixels::GrantWindow> grant_window;  // master
   std::optional<pixels::SwapBarrier> barrier;       // master
-  std::map<uint64_t, uint64_t> outstanding;         // master: granted, not swapped → deadline
-  std::map<uint64_t, uint64_t> grant_times;         // frame → wall clock when granted (stats)
+  struct Outstanding {
+    uint64_t deadline_us = 0;
+    uint32_t quality_step = 0;
+  };
+  std::map<uint64_t, Outstanding> outstanding;  // master: granted, not swapped
+  // Master: the frame-time governor, fed the time between consecutive releases.
+  std::optional<wall::LodGovernor> governor;
+  uint64_t governor_last_release_us = 0, governor_last_frame = 0;
+  net::Gauge* m_quality_step = nullptr;
+  net::Gauge* m_governor_ms = nullptr;
+  net::Counter* m_quality_changes = nullptr;
+  std::map<uint64_t, uint64_t> grant_times;  // frame → wall clock when granted (stats)
   std::unique_ptr<pixels::Compositor> compositor;
   std::vector<Slot> ring;
   std::vector<const v1::Fragment*> fragment_ptrs;
@@ -372,6 +384,25 @@ core::Status CompositorDaemon::Impl::init() {
   if (is_master) {
     grant_window.emplace(frames_in_flight, opt.frames);
     barrier.emplace(std::set<uint32_t>{0});
+    wall::GovernorConfig gc;
+    gc.target_ms = opt.target_ms.value_or(wall.target_frame_ms());
+    gc.levels = opt.mode == CompositorDaemonOptions::Mode::kFullres
+                    ? 1
+                    : static_cast<int>(wall::levelSpecsOf(wall).size());
+    gc.quality_floor = wall.quality_floor();
+    gc.frames_in_flight = static_cast<int>(frames_in_flight);
+    governor.emplace(gc);
+    if (gc.target_ms > 0) {
+      MW_INFO("governor: target {:.1f} ms per frame, quality floor {}, up to step {}", gc.target_ms,
+              gc.quality_floor, wall::maxQualityStep(gc.levels, gc.quality_floor));
+    }
+    m_quality_step = &metrics.gauge("metawall_compositor_quality_step",
+                                    "Master: the governor's quality step of the newest grant "
+                                    "(0 = full quality)");
+    m_governor_ms = &metrics.gauge("metawall_compositor_governor_frame_ms",
+                                   "Master: the governor's smoothed frame time, milliseconds");
+    m_quality_changes = &metrics.counter("metawall_compositor_quality_changes_total",
+                                         "Master: changes of the governor's quality step");
   }
   compositor = std::make_unique<pixels::Compositor>(pixels::CompositorOptions{opt.threads, 0});
   ring.resize(frames_in_flight + 1);
@@ -838,10 +869,12 @@ bool CompositorDaemon::Impl::grantMore() {
       barrier->skipPast(*frame - 1);
     }
     const uint64_t deadline = net::wallClockUs() + uint64_t{deadline_ms} * 1000;
-    outstanding[*frame] = deadline;
+    const uint32_t step = governor->step();
+    outstanding[*frame] = {deadline, step};
     v1::StreamMessage m;
     m.mutable_grant()->set_frame(*frame);
     m.mutable_grant()->set_deadline_us(deadline);
+    m.mutable_grant()->set_quality_step(step);
     for (const auto& [key, peer] : peers) {
       if (peer.role != Role::kUnknown && peer.conn->isOpen()) peer.conn->send(m);
     }
@@ -854,10 +887,11 @@ bool CompositorDaemon::Impl::grantMore() {
 }
 
 void CompositorDaemon::Impl::sendOutstandingGrants(net::FramedConnection& conn) {
-  for (const auto& [frame, deadline] : outstanding) {
+  for (const auto& [frame, grant] : outstanding) {
     v1::StreamMessage m;
     m.mutable_grant()->set_frame(frame);
-    m.mutable_grant()->set_deadline_us(deadline);
+    m.mutable_grant()->set_deadline_us(grant.deadline_us);
+    m.mutable_grant()->set_quality_step(grant.quality_step);
     conn.send(m);
   }
 }
@@ -935,7 +969,15 @@ void CompositorDaemon::Impl::compositeFrame(pixels::ReadyFrame& ready) {
     const uint64_t bytes = f.ByteSizeLong();
     st.bytes_in += bytes;
     st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
-                            f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us()});
+                            f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us(),
+                            f.band_triangles()});
+    // The LOD of the frame: every renderer drew with the grant's step; tau is per level.
+    st.cluster_lod = f.cluster_lod();
+    st.quality_step = f.quality_step();
+    if (f.level() < 64) {
+      if (st.tau_px.size() <= f.level()) st.tau_px.resize(f.level() + 1, 0.0);
+      st.tau_px[f.level()] = f.tau_px();
+    }
     sent.insert(f.renderer_id());
     // Every renderer draws the same snapshot, so their gazes agree; the newest arrival is the
     // one a late packet would show, and the conservative end of gaze-to-photon latency.
@@ -998,12 +1040,33 @@ bool CompositorDaemon::Impl::releaseReady() {
     }
     grant_window->swapped(*frame);
     outstanding.erase(*frame);
+    feedGovernor(*frame, release_time);
     onRelease(*frame, release_time, net::wallClockUs());
   }
   if (grant_window->finished() && !stopping) {
     requestStop(fmt::format("the last frame ({}) is presented", grant_window->lastSwapped()));
   }
   return any;
+}
+
+// Master: a frame's time is the interval between its release and the one before (the rate the
+// wall shows frames at); a gap in the numbers (a restart, skipped frames) starts over.
+void CompositorDaemon::Impl::feedGovernor(uint64_t frame, uint64_t release_time_us) {
+  if (governor_last_frame != 0 && frame == governor_last_frame + 1 &&
+      release_time_us > governor_last_release_us) {
+    const uint32_t before = governor->step();
+    const uint32_t after =
+        governor->onFrame(static_cast<double>(release_time_us - governor_last_release_us) / 1000.0);
+    if (after != before) {
+      m_quality_changes->inc();
+      MW_DEBUG("governor: quality step {} -> {} (smoothed {:.1f} ms)", before, after,
+               governor->smoothedMs());
+    }
+    m_quality_step->set(after);
+    m_governor_ms->set(governor->smoothedMs());
+  }
+  governor_last_frame = frame;
+  governor_last_release_us = release_time_us;
 }
 
 void CompositorDaemon::Impl::onRelease(uint64_t frame, uint64_t release_time_us,

@@ -52,6 +52,9 @@ struct CompositorDaemonOptions {
   std::string metrics;
   int threads = 1;           // compositing threads, >= 1
   uint32_t deadline_ms = 0;  // master: overrides frame_deadline_ms when > 0
+  // Master: the governor's frame-time budget in ms, overriding the wall file's target_frame_ms
+  // (0: no governor).
+  std::optional<double> target_ms;
   // Renderer ids every frame waits for; nullopt: every renderer of the wall file.
   std::optional<std::vector<uint32_t>> renderers;
   // Per-frame stats, one JSON object per presented frame per line (see frame_stats_log.h).

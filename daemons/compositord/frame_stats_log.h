@@ -27,7 +27,8 @@ struct FrameStats {
     int32_t viewport_x = 0;
     int32_t viewport_y = 0;
     uint32_t scale = 1;
-    uint32_t cpu_us = 0;  // its CPU time for the frame (Fragment field 18)
+    uint32_t cpu_us = 0;          // its CPU time for the frame (Fragment field 18)
+    uint64_t band_triangles = 0;  // of triangles_drawn, the seam band's pass (Fragment field 19)
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -54,6 +55,11 @@ struct FrameStats {
   // newest among the frame's fragments; 0 when no fragment names one (no device).
   uint64_t gaze_arrival_time_us = 0;
   std::vector<Renderer> renderers;  // that sent a fragment, ascending id
+  // The LOD the frame was drawn with, from its fragments: the cluster cut (else the exact LOD),
+  // the governor's quality step, and tau per level (index = level; 0 for a level none sent).
+  bool cluster_lod = false;
+  uint32_t quality_step = 0;
+  std::vector<double> tau_px;
 
   // Gaze-to-photon latency: present_time_us - gaze_arrival_time_us, µs (negative only when the
   // two hosts' clocks disagree); nullopt without an arrival time.
@@ -64,9 +70,10 @@ struct FrameStats {
 // {"frame":3,"compositor":0,"degraded":true,"missing_renderers":[2],"composite_ms":0.41,
 //  "bytes_in":12345,"skew_us":12,"release_time_us":...,"present_ms":1.2,
 //  "present_time_us":...,"grant_time_us":...,"gaze_px":[96.0,72.0],"gaze_arrival_time_us":...,
-//  "gaze_to_photon_us":5123,
+//  "gaze_to_photon_us":5123,"lod":"cluster","quality_step":0,"tau_px":[0.5,0.62,0.41],
 //  "renderers":[{"id":0,"level":0,"render_us":0,"triangles_drawn":0,"bytes":6000,
-//                "viewport_x":64,"viewport_y":48,"scale":1,"cpu_us":0}]}
+//                "viewport_x":64,"viewport_y":48,"scale":1,"cpu_us":0,
+//                "partition_triangles":0,"band_triangles":0}]}
 // gaze_px is null without has_gaze; gaze_to_photon_us is null without an arrival time.
 std::string formatFrameStats(const FrameStats& stats);
 

@@ -51,6 +51,10 @@ int main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "compositing threads")->capture_default_str();
   app.add_option("--deadline-ms", o.deadline_ms,
                  "master: compositing deadline after a grant (default: the wall file's)");
+  app.add_option("--target-ms", o.target_ms,
+                 "master: the governor's frame-time budget in ms, coarsening the LOD cut while "
+                 "frames take longer (default: the wall file's target_frame_ms; 0: off)")
+      ->check(CLI::Range(0.0, 60000.0));
   auto* renderers_opt =
       app.add_option("--renderers", renderers,
                      "renderer ids every frame waits for, e.g. 0,1,2 (default: all of the wall)")

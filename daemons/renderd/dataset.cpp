@@ -64,8 +64,12 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
   const std::string name = (fs::path(dataset_dir) / "manifest.textproto").string();
   auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
   if (manifest.version() != kManifestVersion) {
-    return fail(fmt::format("manifest version {}, this build reads {}", manifest.version(),
-                            kManifestVersion));
+    return fail(fmt::format("manifest version {}, this build reads {}{}", manifest.version(),
+                            kManifestVersion,
+                            manifest.version() < kManifestVersion
+                                ? ": the data set predates the cluster LOD hierarchy, run "
+                                  "metawall-prep again"
+                                : ""));
   }
   const uint64_t fingerprint = core::wallFingerprint(wall);
   if (manifest.wall_fingerprint() != fingerprint) {

@@ -19,7 +19,8 @@
 namespace metawall::renderd {
 
 // The manifest format version this build reads (DatasetManifest.version).
-inline constexpr uint32_t kManifestVersion = 1;
+// 2: partitions carry a cluster LOD hierarchy (partition format 2).
+inline constexpr uint32_t kManifestVersion = 2;
 
 // "foveated" or "fullres": the manifest's layout name of a view mode.
 std::string_view layoutName(wall::ViewMode mode);

@@ -6,6 +6,7 @@
 //   metawall-renderd --wall FILE --id R --dataset DIR [--mode foveated|fullres] [--stated ADDR]
 //                    [--metrics HOST:PORT] [--colour shaded|renderer]
 //                    [--egl-device auto|surfaceless|device:N] [--no-cull]
+//                    [--lod cluster|exact]
 //                    [--snapshot-timeout-ms N] [--port-file FILE] [--verbose]
 #include <cstdio>
 #include <string>
@@ -34,6 +35,7 @@ int main(int argc, char** argv) {
   std::string colour = "shaded";
   bool no_cull = false;
   bool verbose = false;
+  std::string lod;
   app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")
       ->required()
       ->check(CLI::ExistingFile);
@@ -57,6 +59,10 @@ int main(int argc, char** argv) {
   app.add_option("--egl-device", o.egl_device,
                  "auto (a GPU's EGL device if there is one, else Mesa), surfaceless, or device:N")
       ->capture_default_str();
+  app.add_option("--lod", lod,
+                 "cluster: the view-dependent cut of the cluster LOD hierarchy; exact: the "
+                 "level's discrete LOD mesh (the paper's method); default: the wall file's lod")
+      ->check(CLI::IsMember({"cluster", "exact"}));
   app.add_flag("--no-cull", no_cull, "draw every cluster (for comparisons; the image is the same)");
   app.add_option("--snapshot-timeout-ms", o.snapshot_timeout_ms,
                  "how long a frame waits for its snapshot before it is drawn with the last "
@@ -76,6 +82,10 @@ int main(int argc, char** argv) {
   o.colour = colour == "renderer" ? metawall::render::ColourMode::kByRenderer
                                   : metawall::render::ColourMode::kShaded;
   o.cull = !no_cull;
+  if (!lod.empty()) {
+    o.lod =
+        lod == "exact" ? metawall::render::LodMode::kExact : metawall::render::LodMode::kCluster;
+  }
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::renderd::RenderDaemon::create(loop, std::move(o));

@@ -30,6 +30,8 @@
 #include "metawall/v1/snapshot.pb.h"
 #include "metawall/v1/stream.pb.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/lod_governor.h"
+#include "metawall/wall/lod_tau.h"
 
 namespace metawall::renderd {
 namespace {
@@ -82,8 +84,9 @@ struct RenderDaemon::Impl {
   // A granted frame waiting to be drawn, oldest first.
   struct Pending {
     uint64_t frame = 0;
-    uint64_t deadline_us = 0;  // master's wall clock
-    int64_t granted_us = 0;    // our monotonic clock
+    uint64_t deadline_us = 0;   // master's wall clock
+    uint32_t quality_step = 0;  // the governor's step (Grant.quality_step)
+    int64_t granted_us = 0;     // our monotonic clock
     enum class Snap { kWaiting, kHave, kNone } snap = Snap::kWaiting;
     std::string snap_problem;  // why kNone, for the log and the metric label
     v1::Snapshot snapshot;
@@ -104,14 +107,15 @@ struct RenderDaemon::Impl {
   void sayHello(Link& link);
   void helloMasterAnyway();
   void onCompositorMessage(Link& link, std::span<const std::byte> data);
-  void onGrant(uint64_t frame, uint64_t deadline_us);
+  void onGrant(const v1::Grant& grant);
   void requestSnapshot(Pending& p);
   void onStatedMessage(std::span<const std::byte> data);
   void onStatedClosed(const std::string& reason);
   Pending* findPending(uint64_t frame);
   void pump();
   void renderFrame(Pending& p);
-  render::ViewRequest viewRequest(const wall::FrameView& view, const wall::LevelView& lv) const;
+  render::ViewRequest viewRequest(const wall::FrameView& view, const wall::LevelView& lv,
+                                  uint32_t quality_step) const;
   void housekeeping();
   bool watchdogProgress();
 
@@ -124,6 +128,12 @@ struct RenderDaemon::Impl {
   wall::FrameViewConfig view_config;
   int level = 0;
   PartitionChoice choice;
+  // The LOD cut: the mode, this level's tau at full quality (its own pixels), and what the
+  // governor's steps scale it by (the pyramid's levels and the wall file's quality floor).
+  render::LodMode lod_mode = render::LodMode::kCluster;
+  double level_tau_px = 0.5;
+  int levels = 1;
+  double quality_floor = 0.25;
   std::string stated_address;
 
   // Metrics (the registry owns them).
@@ -138,6 +148,8 @@ struct RenderDaemon::Impl {
   net::Counter* m_bytes_sent = nullptr;
   net::Counter* m_fragments_sent = nullptr;
   net::Gauge* m_cull_ratio = nullptr;
+  net::Gauge* m_tau = nullptr;
+  net::Gauge* m_quality_step = nullptr;
   net::CounterFamily* m_no_snapshot = nullptr;
   net::CounterFamily* m_fragments_dropped = nullptr;
   net::CounterFamily* m_input_dropped = nullptr;
@@ -197,6 +209,16 @@ core::Status RenderDaemon::Impl::init() {
   view_config.scales = wall::scalesOf(wall::levelSpecsOf(wall));
   view_config.border_band_px = static_cast<int>(wall.border_band_px());
   view_config.mode = opt.mode;
+  lod_mode = opt.lod.value_or(wall.lod() == v1::LOD_EXACT ? render::LodMode::kExact
+                                                          : render::LodMode::kCluster);
+  quality_floor = wall.quality_floor();
+  if (opt.mode == wall::ViewMode::kFullres) {
+    // One level at scale 1 over the whole wall: the fovea's tau everywhere.
+    levels = 1;
+  } else {
+    const auto specs = wall::levelSpecsOf(wall);
+    levels = static_cast<int>(specs.size());
+  }
   stated_address = opt.stated.empty() ? wall.stated().query() : opt.stated;
   if (stated_address.empty()) {
     return core::Error(
@@ -217,6 +239,10 @@ core::Status RenderDaemon::Impl::init() {
                                       "Clusters that passed culling, summed over frames");
   m_clusters_total = &metrics.counter("metawall_renderer_clusters_total",
                                       "Clusters tested for culling, summed over frames");
+  m_tau = &metrics.gauge("metawall_renderer_tau_px",
+                         "The LOD cut's error threshold of the last frame, pixels of this level");
+  m_quality_step = &metrics.gauge("metawall_renderer_quality_step",
+                                  "The governor's quality step of the last frame (0 = full)");
   m_cull_ratio = &metrics.gauge("metawall_renderer_cull_ratio",
                                 "Share of the partition's clusters culled in the last frame");
   m_bytes_sent = &metrics.counter("metawall_renderer_bytes_sent_total",
@@ -269,6 +295,14 @@ core::Status RenderDaemon::Impl::initData() {
   choice = std::move(*chosen);
   view_config.bounds = choice.bounds;
   level = static_cast<int>(choice.entry.level());
+  if (opt.mode == wall::ViewMode::kFullres) {
+    level_tau_px = wall.fovea_tau_px();
+  } else {
+    const auto specs = wall::levelSpecsOf(wall);
+    const auto fractions = wall::lodFractions(view_config.geometry, wall::acuityOf(wall), specs);
+    level_tau_px = wall::levelTausPx(fractions, view_config.scales, wall.fovea_tau_px())
+                       .at(static_cast<size_t>(level));
+  }
 
   auto file = mesh::PartitionFile::open(choice.path);
   if (!file) return file.error();
@@ -293,14 +327,17 @@ core::Status RenderDaemon::Impl::initData() {
   // llvmpipe for a wall-sized fullres framebuffer) out of the first granted frame's deadline.
   const wall::FrameView view = wall::computeFrameView(view_config, wall::ViewInput{});
   const int64_t t0 = net::nowUs();
-  auto warm = renderer->render(viewRequest(view, wall::levelView(view_config, view, level)), image);
+  auto warm =
+      renderer->render(viewRequest(view, wall::levelView(view_config, view, level), 0), image);
   if (!warm) return warm.error().context(fmt::format("{}: first render", choice.path));
   MW_INFO("first render: {} of {} clusters, {} triangles, {:.1f} ms", warm->clusters_drawn,
           warm->clusters_total, warm->triangles_drawn,
           static_cast<double>(net::nowUs() - t0) / 1000.0);
-  MW_INFO("renderer {} ({} mode, level {}): {} ({} triangles, {} clusters) on {}", opt.id,
-          layoutName(opt.mode), level, choice.path, renderer->triangleCount(),
-          renderer->clusterCount(), context->description());
+  MW_INFO("renderer {} ({} mode, level {}, {} LOD{}): {} ({} triangles, {} clusters) on {}", opt.id,
+          layoutName(opt.mode), level, lod_mode == render::LodMode::kCluster ? "cluster" : "exact",
+          lod_mode == render::LodMode::kCluster ? fmt::format(" at tau {:.3f} px", level_tau_px)
+                                                : std::string(),
+          choice.path, renderer->triangleCount(), renderer->clusterCount(), context->description());
   return {};  // the file is unmapped here: the renderer holds its own copy
 }
 
@@ -429,7 +466,7 @@ void RenderDaemon::Impl::onCompositorMessage(Link& link, std::span<const std::by
     return;
   }
   if (link.id == 0 && scratch.has_grant()) {
-    onGrant(scratch.grant().frame(), scratch.grant().deadline_us());
+    onGrant(scratch.grant());
     return;
   }
   m_input_dropped->with("compositor_protocol").inc();
@@ -439,7 +476,8 @@ void RenderDaemon::Impl::onCompositorMessage(Link& link, std::span<const std::by
                               link.id));
 }
 
-void RenderDaemon::Impl::onGrant(uint64_t frame, uint64_t deadline_us) {
+void RenderDaemon::Impl::onGrant(const v1::Grant& grant) {
+  const uint64_t frame = grant.frame();
   if (frame == 0) {
     m_input_dropped->with("grant_frame_0").inc();
     return;
@@ -456,7 +494,8 @@ void RenderDaemon::Impl::onGrant(uint64_t frame, uint64_t deadline_us) {
   last_grant = frame;
   Pending& p = pending.emplace_back();
   p.frame = frame;
-  p.deadline_us = deadline_us;
+  p.deadline_us = grant.deadline_us();
+  p.quality_step = grant.quality_step();
   p.granted_us = net::nowUs();
   requestSnapshot(p);
   pump_timer.start(microseconds(0));
@@ -566,7 +605,8 @@ void RenderDaemon::Impl::pump() {
 }
 
 render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
-                                                    const wall::LevelView& lv) const {
+                                                    const wall::LevelView& lv,
+                                                    uint32_t quality_step) const {
   render::ViewRequest request;
   request.width = lv.width;
   request.height = lv.height;
@@ -584,6 +624,8 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.colour = opt.colour;
   request.renderer_id = opt.id;
   request.cull = opt.cull;
+  request.lod = lod_mode;
+  request.tau_px = level_tau_px * wall::tauMultiplier(quality_step, level, levels, quality_floor);
   return request;
 }
 
@@ -604,7 +646,7 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
   const wall::FrameView view = wall::computeFrameView(view_config, input);
   const wall::LevelView lv = wall::levelView(view_config, view, level);
 
-  const render::ViewRequest request = viewRequest(view, lv);
+  const render::ViewRequest request = viewRequest(view, lv, p.quality_step);
 
   const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
@@ -619,6 +661,8 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
   m_render_us->observe(stats->render_ms * 1000.0);
   m_readback_us->observe(stats->readback_ms * 1000.0);
   m_triangles->inc(stats->triangles_drawn);
+  m_tau->set(request.tau_px);
+  m_quality_step->set(p.quality_step);
   m_clusters_drawn->inc(stats->clusters_drawn);
   m_clusters_total->inc(stats->clusters_total);
   m_cull_ratio->set(stats->clusters_total == 0
@@ -629,12 +673,17 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
   const int64_t t1 = net::nowUs();
   for (Link& link : links) {
     auto* f = link.out.mutable_fragment();
-    encoder.encode(image, request.placement, link.tiles, *f);
+    // Nothing drawn: every pixel is vacant, and the encoder need not scan them to know.
+    encoder.encode(image, request.placement, link.tiles, *f, stats->triangles_drawn == 0);
     f->set_frame(p.frame);
     f->set_renderer_id(opt.id);
     f->set_level(static_cast<uint32_t>(level));
     f->set_render_us(static_cast<uint32_t>(std::clamp<int64_t>(render_us, 0, UINT32_MAX)));
     f->set_triangles_drawn(stats->triangles_drawn);
+    f->set_band_triangles(stats->band_triangles);
+    f->set_cluster_lod(request.lod == render::LodMode::kCluster);
+    f->set_tau_px(static_cast<float>(request.tau_px));
+    f->set_quality_step(p.quality_step);
     f->set_gaze_x_px(static_cast<float>(view.gaze_x_px));
     f->set_gaze_y_px(static_cast<float>(view.gaze_y_px));
     f->set_gaze_arrival_time_us(input.arrival_time_us);

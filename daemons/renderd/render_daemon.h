@@ -22,6 +22,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "metawall/core/result.h"
@@ -44,6 +45,8 @@ struct RenderDaemonOptions {
   render::ColourMode colour = render::ColourMode::kShaded;
   std::string egl_device = "auto";  // render::ContextOptions::device
   bool cull = true;
+  // The LOD to draw; unset: the wall file's `lod`.
+  std::optional<render::LodMode> lod;
   // How long a frame waits for its snapshot before it is drawn with the last known state.
   uint32_t snapshot_timeout_ms = 200;
   // Written once serving: "metrics PORT\n" (0 without metrics), atomically.

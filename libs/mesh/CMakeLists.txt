@@ -1,6 +1,6 @@
 # libs/mesh: the triangle mesh every prep stage passes along, mesh file I/O (OpenMesh), volumes
-# and marching cubes, synthetic data sets, LOD simplification (meshoptimizer, OpenMesh) and — in
-# the sources listed by partition_sources.cmake — partitioning and the partition file format.
+# and marching cubes, synthetic data sets, LOD simplification (meshoptimizer, OpenMesh), the
+# cluster LOD hierarchy, partitioning and the partition file format.
 find_package(glm CONFIG REQUIRED)
 
 add_library(metawall_mesh STATIC
@@ -12,21 +12,16 @@ add_library(metawall_mesh STATIC
   src/synthetic.cpp
   src/simplify.cpp
   src/culling.cpp
+  src/cluster_lod.cpp
+  src/morton.cpp
+  src/partitioner.cpp
+  src/partition_file.cpp
 )
-
-# The partitioner is written by another owner; its sources join this library when present.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/partition_sources.cmake)
-  include(${CMAKE_CURRENT_SOURCE_DIR}/partition_sources.cmake)
-  target_sources(metawall_mesh PRIVATE ${METAWALL_MESH_PARTITION_SOURCES})
-  if(METAWALL_MESH_PARTITION_LINK_LIBRARIES)
-    target_link_libraries(metawall_mesh PRIVATE ${METAWALL_MESH_PARTITION_LINK_LIBRARIES})
-  endif()
-endif()
 
 target_include_directories(metawall_mesh PUBLIC include)
 target_link_libraries(metawall_mesh
   PUBLIC metawall_core glm::glm
-  PRIVATE meshoptimizer::meshoptimizer OpenMeshCore OpenMeshTools ZLIB::ZLIB Threads::Threads)
+  PRIVATE meshoptimizer::meshoptimizer OpenMeshCore OpenMeshTools ZLIB::ZLIB fmt::fmt Threads::Threads)
 # OpenMesh's headers use M_PI and friends.
 target_compile_definitions(metawall_mesh PRIVATE _USE_MATH_DEFINES)
 

@@ -10,6 +10,8 @@ add_library(metawall_wall STATIC
   src/from_wall_file.cpp
   src/hypervolume.cpp
   src/frame_view.cpp
+  src/lod_governor.cpp
+  src/lod_tau.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
 # GLM is header-only and lives in the system include path (libglm-dev).

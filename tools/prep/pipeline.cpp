@@ -10,10 +10,10 @@
 #include <google/protobuf/text_format.h>
 
 #include "metawall/core/wall_file.h"
+#include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/marching_cubes.h"
 #include "metawall/mesh/mesh_io.h"
 #include "metawall/mesh/partition_file.h"
-#include "metawall/mesh/partitioner.h"
 #include "metawall/mesh/synthetic.h"
 #include "metawall/mesh/volume.h"
 #include "metawall/wall/from_wall_file.h"
@@ -98,21 +98,20 @@ Status writeText(const fs::path& path, const std::string& text) {
   return {};
 }
 
-// Deals `lod` over `ids` and writes one partition file per renderer into `dir/layout/`.
+// Writes one partition file per renderer of `ids` (parts[i] is ids[i]'s) into `dir/layout/`.
 Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t layout,
-                   uint32_t level, const mesh::TriangleMesh& lod, const std::vector<int>& ids,
-                   uint32_t cluster_size, uint64_t fingerprint, v1::Layout& manifest_layout) {
-  auto parts = mesh::dealPartitions(lod, static_cast<uint32_t>(ids.size()), cluster_size);
-  if (!parts) return parts.error().context(fmt::format("{} level {}", layout_name, level));
-  for (size_t i = 0; i < parts->size(); ++i) {
-    const auto& part = (*parts)[i];
+                   uint32_t level, const std::vector<mesh::Partition>& parts,
+                   const std::vector<int>& ids, const mesh::ClusterHierarchy& hierarchy,
+                   uint64_t fingerprint, v1::Layout& manifest_layout) {
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const auto& part = parts[i];
     mesh::PartitionInfo info;
     info.wall_fingerprint = fingerprint;
     info.layout = layout;
     info.level = level;
     info.renderer_id = static_cast<uint32_t>(ids[i]);
     info.renderers_in_level = static_cast<uint32_t>(ids.size());
-    info.level_triangles = lod.triangleCount();
+    info.level_triangles = hierarchy.triangleCount();
     const std::string name = partitionFileName(layout_name, info.renderer_id);
     const fs::path path = dir / name;
     if (auto s = mesh::writePartitionFile(path.string(), part, info); !s) return s;
@@ -120,6 +119,8 @@ Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t
     // went wrong is caught here rather than in a renderer.
     auto check = mesh::PartitionFile::open(path.string());
     if (!check) return check.error();
+    uint64_t leaf_triangles = 0;
+    for (const auto& c : part.clusters) leaf_triangles += c.depth == 0 ? c.triangle_count : 0;
     auto* entry = manifest_layout.add_partitions();
     entry->set_renderer_id(info.renderer_id);
     entry->set_level(level);
@@ -129,6 +130,7 @@ Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t
     entry->set_clusters(static_cast<uint32_t>(part.clusters.size()));
     entry->set_bytes(check->sizeBytes());
     entry->set_payload_crc32(check->payloadCrc32());
+    entry->set_leaf_triangles(leaf_triangles);
   }
   return {};
 }
@@ -150,9 +152,9 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   const unsigned threads =
       o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
 
-  if (o.cluster_size < 1 || o.cluster_size > mesh::kMaxClusterTriangles) {
-    return Error(
-        fmt::format("--cluster: {} is outside 1..{}", o.cluster_size, mesh::kMaxClusterTriangles));
+  if (o.cluster_size < 1 || o.cluster_size > mesh::kMaxLodClusterTriangles) {
+    return Error(fmt::format("--cluster: {} is outside 1..{}", o.cluster_size,
+                             mesh::kMaxLodClusterTriangles));
   }
   const fs::path out = fs::absolute(o.out_dir).lexically_normal();
   if (out.filename().empty())
@@ -176,7 +178,7 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   }
 
   v1::DatasetManifest manifest;
-  manifest.set_version(1);
+  manifest.set_version(2);  // renderd's kManifestVersion
   manifest.set_wall_name(w.name());
   const uint64_t fingerprint = core::wallFingerprint(w);
   manifest.set_wall_fingerprint(fingerprint);
@@ -236,20 +238,42 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
     ml->set_vertices(lods[static_cast<size_t>(level.level)].vertexCount());
     for (int id : level.renderer_ids) ml->add_renderer_ids(static_cast<uint32_t>(id));
   }
+  // 4. A cluster LOD hierarchy per level's LOD (its depth 0 is the LOD itself: the exact mode
+  // draws that), dealt to the level's renderers; level 0's also to every renderer (fullres).
+  std::vector<mesh::ClusterHierarchy> hierarchies;
+  for (const auto& level : plan->levels) {
+    const auto& lod = lods[static_cast<size_t>(level.level)];
+    StageProgress stage(fmt::format("cluster LOD level {}", level.level), o.quiet);
+    mesh::HierarchyOptions ho;
+    ho.cluster_triangles = o.cluster_size;
+    ho.threads = threads;
+    ho.progress = [&](double f) { stage.update(f); };
+    auto h = mesh::buildClusterHierarchy(lod, ho);
+    if (!h) return h.error().context(fmt::format("level {}", level.level));
+    stageTime(fmt::format("cluster_lod{}", level.level),
+              stage.finish(h->triangleCount(), "triangles", lod.triangleCount()));
+    auto* ml = manifest.mutable_levels(level.level);
+    ml->set_hierarchy_triangles(h->triangleCount());
+    ml->set_hierarchy_depths(static_cast<uint32_t>(h->depth_triangles.size()));
+    hierarchies.push_back(std::move(*h));
+  }
   {
     StageProgress stage("partitions foveated", o.quiet);
     auto* layout = manifest.add_layouts();
     layout->set_name("foveated");
     uint64_t dealt = 0;
     for (const auto& level : plan->levels) {
-      const auto& lod = lods[static_cast<size_t>(level.level)];
+      const auto k = static_cast<size_t>(level.level);
+      auto parts = mesh::dealHierarchy(lods[k], hierarchies[k],
+                                       static_cast<uint32_t>(level.renderer_ids.size()));
+      if (!parts) return parts.error().context(fmt::format("foveated level {}", k));
       if (auto s = writeLayout(staging.path(), "foveated", mesh::kLayoutFoveated,
-                               static_cast<uint32_t>(level.level), lod, level.renderer_ids,
-                               o.cluster_size, fingerprint, *layout);
+                               static_cast<uint32_t>(k), *parts, level.renderer_ids, hierarchies[k],
+                               fingerprint, *layout);
           !s) {
         return s.error();
       }
-      dealt += lod.triangleCount();
+      dealt += hierarchies[k].triangleCount();
       stage.update(static_cast<double>(level.level + 1) / static_cast<double>(plan->levels.size()));
     }
     stageTime("partitions_foveated", stage.finish(dealt, "triangles"));
@@ -260,15 +284,17 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
     layout->set_name("fullres");
     std::vector<int> all(static_cast<size_t>(renderers));
     for (int i = 0; i < renderers; ++i) all[static_cast<size_t>(i)] = i;
-    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, lods[0], all,
-                             o.cluster_size, fingerprint, *layout);
+    auto parts = mesh::dealHierarchy(lods[0], hierarchies[0], static_cast<uint32_t>(renderers));
+    if (!parts) return parts.error().context("fullres");
+    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, *parts, all,
+                             hierarchies[0], fingerprint, *layout);
         !s) {
       return s.error();
     }
-    stageTime("partitions_fullres", stage.finish(lods[0].triangleCount(), "triangles"));
+    stageTime("partitions_fullres", stage.finish(hierarchies[0].triangleCount(), "triangles"));
   }
 
-  // 4. The manifest, then the rename that makes the data set appear whole.
+  // 5. The manifest, then the rename that makes the data set appear whole.
   std::string text;
   google::protobuf::TextFormat::PrintToString(manifest, &text);
   if (auto s =

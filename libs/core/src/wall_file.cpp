@@ -128,6 +128,22 @@ class Validator {
       return fail(where(t, wall, "background_rgb"), "background_rgb",
                   fmt::format("{:#x} is not a 0xRRGGBB colour", wall.background_rgb()));
     }
+    if (wall.lod() == v1::LOD_DEFAULT) wall.set_lod(v1::LOD_CLUSTER);
+    if (wall.fovea_tau_px() == 0) wall.set_fovea_tau_px(kDefaultFoveaTauPx);
+    if (!(wall.fovea_tau_px() > 0 && wall.fovea_tau_px() <= 64)) {
+      return fail(where(t, wall, "fovea_tau_px"), "fovea_tau_px",
+                  fmt::format("{} must be in (0, 64] pixels", wall.fovea_tau_px()));
+    }
+    if (!(wall.target_frame_ms() >= 0 && wall.target_frame_ms() <= 60000)) {
+      return fail(
+          where(t, wall, "target_frame_ms"), "target_frame_ms",
+          fmt::format("{} must be in [0, 60000] ms (0: no governor)", wall.target_frame_ms()));
+    }
+    if (wall.quality_floor() == 0) wall.set_quality_floor(kDefaultQualityFloor);
+    if (!(wall.quality_floor() > 0 && wall.quality_floor() <= 1)) {
+      return fail(where(t, wall, "quality_floor"), "quality_floor",
+                  fmt::format("{} must be in (0, 1]", wall.quality_floor()));
+    }
     return {};
   }
 

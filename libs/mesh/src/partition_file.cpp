@@ -72,11 +72,19 @@ core::Status checkContent(std::span<const glm::vec3> positions, std::span<const 
     }
     if (!isFinite(c.bounds_min) || !isFinite(c.bounds_max) || !isFinite(c.sphere_center) ||
         !std::isfinite(c.sphere_radius) || !isFinite(c.cone_apex) || !isFinite(c.cone_axis) ||
-        !std::isfinite(c.cone_cutoff)) {
+        !std::isfinite(c.cone_cutoff) || !isFinite(c.self_center) ||
+        !std::isfinite(c.self_radius) || !std::isfinite(c.self_error) ||
+        !isFinite(c.parent_center) || !std::isfinite(c.parent_radius) ||
+        !std::isfinite(c.parent_error)) {
       return core::Error(fmt::format("cluster {} has a non-finite bound", i));
     }
-    if (c.reserved != 0) {
-      return core::Error(fmt::format("cluster {}: reserved field is {}, must be 0", i, c.reserved));
+    // The cut (cluster_lod.h) is only crack-free when no cluster's error exceeds its parent's.
+    if (!(c.self_error >= 0 && c.self_error <= c.parent_error && c.self_radius >= 0 &&
+          c.parent_radius >= 0)) {
+      return core::Error(fmt::format(
+          "cluster {}: LOD error {} (radius {}) against its parent's {} (radius {}): errors "
+          "must be >= 0 and grow towards the root",
+          i, c.self_error, c.self_radius, c.parent_error, c.parent_radius));
     }
   }
   return {};
@@ -105,7 +113,13 @@ ClusterRecord toRecord(const Cluster& c) {
   r.cone_apex = c.cone_apex;
   r.cone_axis = c.cone_axis;
   r.cone_cutoff = c.cone_cutoff;
-  r.reserved = 0;
+  r.depth = c.depth;
+  r.self_center = c.self.center;
+  r.self_radius = c.self.radius;
+  r.self_error = c.self.error;
+  r.parent_center = c.parent.center;
+  r.parent_radius = c.parent.radius;
+  r.parent_error = c.parent.error;
   return r;
 }
 
@@ -253,6 +267,11 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   if (size >= offsetof(PartitionFileHeader, version) + sizeof(uint32_t)) {
     uint32_t version = 0;
     std::memcpy(&version, bytes.data() + offsetof(PartitionFileHeader, version), sizeof(version));
+    if (version == 1) {
+      return core::Error(
+          "partition format version 1 (before the cluster LOD hierarchy), this build reads 2: "
+          "run metawall-prep again to rebuild the data set");
+    }
     if (version != kPartitionFormatVersion) {
       return core::Error(fmt::format("partition format version {}, this build reads {}", version,
                                      kPartitionFormatVersion));

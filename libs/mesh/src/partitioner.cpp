@@ -57,7 +57,8 @@ core::Status validateArguments(const TriangleMesh& lod, uint32_t renderer_count,
   return {};
 }
 
-// Fills the bounds of `cluster`, whose triangle range is set, from the partition's mesh.
+}  // namespace
+
 void computeClusterBounds(const TriangleMesh& mesh, Cluster& cluster) {
   const uint32_t* indices = mesh.indices.data() + size_t{3} * cluster.first_triangle;
   const size_t index_count = size_t{3} * cluster.triangle_count;
@@ -77,6 +78,8 @@ void computeClusterBounds(const TriangleMesh& mesh, Cluster& cluster) {
   cluster.cone_axis = glm::vec3(b.cone_axis[0], b.cone_axis[1], b.cone_axis[2]);
   cluster.cone_cutoff = b.cone_cutoff;
 }
+
+namespace {
 
 // Scratch of one worker thread, reused from partition to partition.
 struct Scratch {

@@ -38,7 +38,8 @@ wall::Rect fragmentRectFor(const ViewportPlacement& placement, int w, int h,
 }
 
 size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlacement& placement,
-                               std::span<const wall::Rect> tiles, v1::Fragment& out) {
+                               std::span<const wall::Rect> tiles, v1::Fragment& out,
+                               bool all_vacant) {
   // Clear() keeps the Run messages and their byte strings allocated; add_runs() and assign()
   // below reuse them, so a steady stream of similar frames allocates nothing.
   out.Clear();
@@ -70,6 +71,10 @@ size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlaceme
   out.set_y(static_cast<uint32_t>(box.y));
   out.set_width(static_cast<uint32_t>(box.width));
   out.set_height(static_cast<uint32_t>(box.height));
+  if (all_vacant) {
+    out.set_empty(true);
+    return 0;
+  }
 
   const uint32_t* rgba = image.rgba().data();
   const uint32_t* depth = image.depth().data();

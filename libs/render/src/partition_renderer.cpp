@@ -11,6 +11,7 @@
 
 #include "gl_util.h"
 #include "metawall/core/log.h"
+#include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/culling.h"
 
 namespace metawall::render {
@@ -349,11 +350,29 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   State& st = *this;
   st.ranges.clear();
   st.band_ranges.clear();
+  const mesh::CullView view = mesh::makeCullView(projection, request.model_view);
+  // The cut: pixels of this viewport per unit at unit distance, the near plane in model units.
+  const wall::Frustum& f = request.frustum;
+  mesh::LodView lod_view;
+  lod_view.eye = view.eye;
+  lod_view.projection_scale =
+      std::max(w * f.near_plane / (f.right - f.left), h * f.near_plane / (f.top - f.bottom));
+  const double mv_scale = std::cbrt(std::abs(glm::determinant(glm::dmat3(request.model_view))));
+  lod_view.min_distance = f.near_plane / std::max(mv_scale, 1e-300);
+  const bool cluster_lod = request.lod == LodMode::kCluster;
+  auto inCut = [&](const mesh::ClusterRecord& c) {
+    return cluster_lod ? mesh::lodSelected(c, lod_view, request.tau_px) : c.depth == 0;
+  };
   if (!request.cull) {
-    stats.clusters_drawn = mesh::cullClusters(st.clusters, nullptr, st.ranges).clusters_visible;
+    // No frustum or cone tests, but the LOD cut still holds: it decides what the surface is.
+    for (const mesh::ClusterRecord& c : st.clusters) {
+      if (c.triangle_count == 0 || !inCut(c)) continue;
+      appendCluster(st.ranges, c);
+      ++stats.clusters_drawn;
+    }
     if (band.empty()) return;
   }
-  const mesh::CullView view = mesh::makeCullView(projection, request.model_view);
+
   // The band's strips: top, bottom, left, right of the interior (just `band` without one).
   std::vector<PixelRect> strips;
   if (!band.empty()) {
@@ -385,7 +404,7 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
                  2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey};
   }
   for (const mesh::ClusterRecord& c : st.clusters) {
-    if (c.triangle_count == 0 || !mesh::clusterVisible(c, view)) continue;
+    if (c.triangle_count == 0 || !inCut(c) || !mesh::clusterVisible(c, view)) continue;
     if (request.cull) {  // without culling pass 1 holds every cluster already
       const bool masked =
           !inner.empty() && mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
@@ -643,13 +662,13 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   if (st.indices.get() != 0) {
     glUseProgram(st.mesh_program.get());
     glStencilFunc(GL_EQUAL, 0, 0xFF);
-    stats.triangles_drawn += st.draw(st.ranges);
+    stats.partition_triangles = st.draw(st.ranges);
     if (!st.band_ranges.empty()) {
       glUseProgram(st.pushed_program.get());
       glStencilFunc(GL_EQUAL, kStencilPushed, 0xFF);
       glEnable(GL_SCISSOR_TEST);
       scissorTo(band, h, origin);
-      stats.triangles_drawn += st.draw(st.band_ranges);
+      stats.band_triangles = st.draw(st.band_ranges);
       glDisable(GL_SCISSOR_TEST);
     }
   }
@@ -658,6 +677,7 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glBindVertexArray(0);
   glUseProgram(0);
   glFinish();
+  stats.triangles_drawn = stats.partition_triangles + stats.band_triangles;
   if (auto s = checkGl("drawing"); !s) return s.error();
   stats.render_ms = msSince(start);
 

@@ -22,7 +22,7 @@ class DatasetTest : public ::testing::Test {
     ASSERT_TRUE(w) << w.error().message();
     wall = *w;
     // What metawall-prep writes for demo-3x3: three levels, 4 / 1 / 1 renderers.
-    m.set_version(1);
+    m.set_version(2);
     m.set_wall_name(wall.name());
     m.set_wall_fingerprint(core::wallFingerprint(wall));
     for (int i = 0; i < 3; ++i) {
@@ -77,8 +77,11 @@ TEST_F(DatasetTest, PicksTheRenderersPartitionInTheModesLayout) {
 }
 
 TEST_F(DatasetTest, RefusesAnotherFormatVersion) {
-  m.set_version(2);
-  expectRefused(0, wall::ViewMode::kFoveated, "manifest version 2, this build reads 1");
+  m.set_version(3);
+  expectRefused(0, wall::ViewMode::kFoveated, "manifest version 3, this build reads 2");
+  m.set_version(1);
+  expectRefused(0, wall::ViewMode::kFoveated,
+                "predates the cluster LOD hierarchy, run metawall-prep again");
 }
 
 TEST_F(DatasetTest, RefusesADataSetMadeForAnotherWall) {

@@ -1,5 +1,5 @@
 # tests of libs/mesh: one binary with the tests of geometry, I/O, volumes, extraction, synthetic
-# data sets and simplification, plus the partitioner's tests (partition_tests.cmake) when present.
+# data sets, simplification, the cluster LOD hierarchy, partitioning and the partition format.
 set(METAWALL_MESH_TESTS
   geometry_test.cpp
   mesh_io_test.cpp
@@ -7,11 +7,10 @@ set(METAWALL_MESH_TESTS
   marching_cubes_test.cpp
   synthetic_test.cpp
   simplify_test.cpp
+  cluster_lod_test.cpp
+  partition_test.cpp
+  partition_file_test.cpp
 )
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/partition_tests.cmake)
-  include(${CMAKE_CURRENT_SOURCE_DIR}/partition_tests.cmake)
-  list(APPEND METAWALL_MESH_TESTS ${METAWALL_MESH_PARTITION_TESTS})
-endif()
 
 add_executable(metawall_mesh_tests ${METAWALL_MESH_TESTS})
 # ZLIB: the volume tests write gzip NRRDs and partition_file_test.cpp calls crc32 directly.

@@ -159,7 +159,41 @@ TEST_F(PartitionFileTest, RoundTripsEveryArrayAndTheInfo) {
     EXPECT_EQ(r.cone_apex, c.cone_apex);
     EXPECT_EQ(r.cone_axis, c.cone_axis);
     EXPECT_EQ(r.cone_cutoff, c.cone_cutoff);
+    EXPECT_EQ(r.depth, c.depth);
+    EXPECT_EQ(r.self_center, c.self.center);
+    EXPECT_EQ(r.self_radius, c.self.radius);
+    EXPECT_EQ(r.self_error, c.self.error);
+    EXPECT_EQ(r.parent_center, c.parent.center);
+    EXPECT_EQ(r.parent_radius, c.parent.radius);
+    EXPECT_EQ(r.parent_error, c.parent.error);
   }
+}
+
+TEST_F(PartitionFileTest, RoundTripsTheClusterLodFields) {
+  partition_.clusters[0].depth = 3;
+  partition_.clusters[0].self = {glm::vec3(1, 2, 3), 0.5f, 0.01f};
+  partition_.clusters[0].parent = {glm::vec3(1, 2, 4), 1.5f, 0.02f};
+  const AlignedBytes bytes = writeAndRead();
+  const auto view = parsePartition(bytes.span());
+  ASSERT_TRUE(view.ok()) << view.error().message();
+  const ClusterRecord& r = view->clusters[0];
+  EXPECT_EQ(r.depth, 3u);
+  EXPECT_EQ(r.self_center, glm::vec3(1, 2, 3));
+  EXPECT_EQ(r.self_error, 0.01f);
+  EXPECT_EQ(r.parent_radius, 1.5f);
+  EXPECT_EQ(r.parent_error, 0.02f);
+}
+
+TEST_F(PartitionFileTest, RefusesAnErrorAboveItsParentsBehindValidChecksums) {
+  AlignedBytes bytes = writeAndRead();
+  const PartitionFileHeader h = headerOf(bytes);
+  ClusterRecord r;
+  std::memcpy(&r, bytes.data() + h.clusters.offset, sizeof(r));
+  r.self_error = 2.0f;
+  r.parent_error = 1.0f;
+  std::memcpy(bytes.data() + h.clusters.offset, &r, sizeof(r));
+  resign(bytes);
+  expectRefused(bytes.span(), "errors must be >= 0 and grow towards the root");
 }
 
 TEST_F(PartitionFileTest, MovedFileKeepsItsMapping) {
@@ -178,7 +212,7 @@ TEST_F(PartitionFileTest, LaysOutAlignedSectionsAfterAFixedHeader) {
   const AlignedBytes bytes = writeAndRead();
   const PartitionFileHeader h = headerOf(bytes);
   EXPECT_EQ(std::memcmp(h.magic, "MWPART\r\n", 8), 0);
-  EXPECT_EQ(h.version, 1u);
+  EXPECT_EQ(h.version, 2u);
   EXPECT_EQ(h.header_size, 160u);
   EXPECT_EQ(h.file_size, bytes.size());
   EXPECT_EQ(h.triangle_count, partition_.mesh.triangleCount());
@@ -237,10 +271,18 @@ TEST_F(PartitionFileTest, RefusesWrongMagic) {
 
 TEST_F(PartitionFileTest, NamesAnUnsupportedVersion) {
   AlignedBytes bytes = writeAndRead();
-  const uint32_t version = 2;
+  const uint32_t version = 3;
   std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version, sizeof(version));
-  expectRefused(bytes.span(), "version 2, this build reads 1");
-  expectRefused(bytes.span(12), "version 2, this build reads 1");
+  expectRefused(bytes.span(), "version 3, this build reads 2");
+  expectRefused(bytes.span(12), "version 3, this build reads 2");
+}
+
+TEST_F(PartitionFileTest, RefusesTheOldFormatSayingToRunPrepAgain) {
+  AlignedBytes bytes = writeAndRead();
+  const uint32_t version = 1;
+  std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version, sizeof(version));
+  expectRefused(bytes.span(), "run metawall-prep again");
+  expectRefused(bytes.span(12), "partition format version 1");
 }
 
 TEST_F(PartitionFileTest, RefusesAMisalignedBuffer) {

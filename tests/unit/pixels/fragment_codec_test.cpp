@@ -152,6 +152,17 @@ TEST(FragmentEncoder, MarksEmptyWhenNothingLandsOnTheTiles) {
   EXPECT_EQ(f.width(), 6u);
 }
 
+TEST(FragmentEncoder, AnAllVacantImageNeedsNoScanAndGivesWhatTheScanGives) {
+  const ViewportImage vacant(6, 4);
+  const wall::Rect tiles[] = {{0, 0, 4, 4}, {4, 0, 4, 4}};
+  FragmentEncoder encoder;
+  v1::Fragment scanned, skipped;
+  EXPECT_EQ(encoder.encode(vacant, {1, 0, 1}, tiles, scanned), 0u);
+  EXPECT_EQ(encoder.encode(vacant, {1, 0, 1}, tiles, skipped, /*all_vacant=*/true), 0u);
+  EXPECT_EQ(skipped.SerializeAsString(), scanned.SerializeAsString());
+  EXPECT_TRUE(skipped.empty());
+}
+
 TEST(FragmentEncoder, ReusesRunsAcrossFrames) {
   const ViewportImage image = fullImage();
   const wall::Rect tiles[] = {{0, 0, 6, 4}};

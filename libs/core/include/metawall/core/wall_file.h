@@ -22,9 +22,12 @@ inline constexpr uint32_t kDefaultBorderBandPx = 4;
 inline constexpr uint32_t kDefaultFramesInFlight = 2;
 inline constexpr uint32_t kDefaultFrameDeadlineMs = 500;
 inline constexpr uint32_t kDefaultStaleAfterMs = 2000;
+inline constexpr double kDefaultFoveaTauPx = 0.5;
+inline constexpr double kDefaultQualityFloor = 0.25;
 
 // Reads `path`, parses it and validates it. The returned message has defaults filled in
-// (border_band_px, frames_in_flight, frame_deadline_ms, stale_after_ms, renderer hosts).
+// (border_band_px, frames_in_flight, frame_deadline_ms, stale_after_ms, renderer hosts, lod,
+// fovea_tau_px, quality_floor).
 Result<v1::WallFile> loadWallFile(const std::string& path);
 
 // The same from text already in memory; `name` is the file name used in messages. Pure: reads

@@ -3,12 +3,12 @@
 // every field is checked before the renderer trusts it: the file comes from disk, so nothing in
 // it may trip an assert or cause an out-of-bounds read.
 //
-// Layout (version 1, little-endian; this build supports only little-endian hosts):
+// Layout (version 2, little-endian; this build supports only little-endian hosts):
 //   [0, 160)        PartitionFileHeader
 //   positions       vertex_count × float3 (12 bytes)        } each section starts at an offset
 //   normals         vertex_count × float3                   } that is a multiple of 16, in this
 //   indices         3 × triangle_count × u32                } order; gaps between sections are
-//   clusters        cluster_count × ClusterRecord (80 bytes)} zero padding
+//   clusters        cluster_count × ClusterRecord (120 bytes)} zero padding
 // The payload CRC32 (zlib) covers [header_size, file_size), padding included; the header CRC32
 // covers the header up to its own field. So any single changed byte is detected.
 #pragma once
@@ -26,7 +26,9 @@
 namespace metawall::mesh {
 
 inline constexpr char kPartitionMagic[8] = {'M', 'W', 'P', 'A', 'R', 'T', '\r', '\n'};
-inline constexpr uint32_t kPartitionFormatVersion = 1;
+// Version 2 added the cluster LOD hierarchy to every cluster record; version 1 files are refused
+// with a message that says to run metawall-prep again.
+inline constexpr uint32_t kPartitionFormatVersion = 2;
 // Every section offset is a multiple of this, and parsePartition requires the buffer itself to be
 // aligned to it (mmap, operator new and malloc on 64-bit Linux all are).
 inline constexpr size_t kPartitionAlignment = 16;
@@ -48,7 +50,7 @@ struct PartitionInfo {
   friend bool operator==(const PartitionInfo&, const PartitionInfo&) = default;
 };
 
-// One Cluster as stored in the file: exact on-disk layout (80 bytes, 4-byte aligned, no padding
+// One Cluster as stored in the file: exact on-disk layout (120 bytes, 4-byte aligned, no padding
 // bytes), read in place. Fields mean what Cluster's do.
 struct ClusterRecord {
   uint32_t first_triangle;
@@ -60,10 +62,16 @@ struct ClusterRecord {
   glm::vec3 cone_apex;
   glm::vec3 cone_axis;
   float cone_cutoff;
-  uint32_t reserved;  // 0
+  uint32_t depth;
+  glm::vec3 self_center;  // Cluster::self and Cluster::parent (LodBound)
+  float self_radius;
+  float self_error;
+  glm::vec3 parent_center;
+  float parent_radius;
+  float parent_error;
 };
 static_assert(sizeof(glm::vec3) == 12 && alignof(glm::vec3) == 4, "float3 on disk is 12 bytes");
-static_assert(sizeof(ClusterRecord) == 80 && alignof(ClusterRecord) == 4);
+static_assert(sizeof(ClusterRecord) == 120 && alignof(ClusterRecord) == 4);
 
 // A byte range of the file: [offset, offset + size), offsets from the start of the file.
 struct PartitionSection {
@@ -77,7 +85,7 @@ struct PartitionFileHeader {
   char magic[8];                // kPartitionMagic
   uint32_t version;             // kPartitionFormatVersion
   uint32_t header_size;         // sizeof(PartitionFileHeader)
-  uint32_t flags;               // 0: version 1 defines no flags
+  uint32_t flags;               // 0: version 2 defines no flags
   uint32_t layout;              // PartitionInfo::layout
   uint64_t wall_fingerprint;    // PartitionInfo::wall_fingerprint
   uint32_t level;               // PartitionInfo::level
@@ -124,11 +132,11 @@ struct PartitionView {
 
 // Validates `bytes` as a partition file and returns a view into it (no copy; `bytes` must outlive
 // the view). Checks, in this order: the buffer is aligned to kPartitionAlignment; magic; version
-// ("version 2, this build reads 1"); the size holds a header; header size and header CRC; the
-// file size the header states equals bytes.size() ("truncated: header says 1234 bytes, file has
-// 1000"); flags and reserved fields are 0; info is consistent; every section lies inside the
-// buffer after the header, is 16-byte aligned, in order, and its size matches its count; the
-// payload CRC; every index < vertex count; every cluster range lies inside the triangles; every
+// ("partition format version 1 ... run metawall-prep again"); the size holds a header; header size
+// and header CRC; the file size the header states equals bytes.size() ("truncated: header says 1234
+// bytes, file has 1000"); flags and reserved fields are 0; info is consistent; every section lies
+// inside the buffer after the header, is 16-byte aligned, in order, and its size matches its count;
+// the payload CRC; every index < vertex count; every cluster range lies inside the triangles; every
 // float is finite. The error says which check failed and with which values. Reads every byte
 // once or twice; never reads outside `bytes`; thread-safe.
 core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes);

@@ -18,6 +18,19 @@ namespace metawall::mesh {
 // meshoptimizer's limit on the triangles of one cluster (meshopt_computeClusterBounds).
 inline constexpr uint32_t kMaxClusterTriangles = 512;
 
+// The error bound of one node of a cluster LOD hierarchy (cluster_lod.h): a sphere and the
+// geometric error, model units, of the group of clusters the node stands for. A renderer projects
+// the error at the sphere's nearest point to the eye to get the error in pixels.
+struct LodBound {
+  glm::vec3 center{0.0f};
+  float radius = 0.0f;
+  float error = 0.0f;
+};
+
+// The error of a cluster that nothing replaces: larger than any projected threshold, and finite
+// (every float of a partition file is).
+inline constexpr float kRootLodError = 3.0e38f;
+
 // A run of consecutive triangles of a Partition, with the bounds a renderer culls it by. All
 // positions are in model units, in the same space as the partition's vertices.
 struct Cluster {
@@ -36,6 +49,13 @@ struct Cluster {
   glm::vec3 cone_apex{0.0f};
   glm::vec3 cone_axis{0.0f};
   float cone_cutoff = 1.0f;
+  // Its place in the cluster LOD hierarchy (cluster_lod.h): depth 0 holds the LOD's own
+  // triangles; `self` bounds the error of this cluster's simplification (error 0 at depth 0),
+  // `parent` that of the group it was simplified into (kRootLodError when nothing replaces it).
+  // A flat partition (dealPartitions) is all depth 0 with root parents: every cut draws it whole.
+  uint32_t depth = 0;
+  LodBound self;
+  LodBound parent{glm::vec3(0.0f), 0.0f, kRootLodError};
 };
 
 // The share of one level's LOD that one renderer owns.
@@ -49,6 +69,10 @@ struct Partition {
   // the LOD triangle's corners, in the same order).
   std::vector<uint32_t> source_triangles;
 };
+
+// Fills the culling bounds of `cluster` (box, sphere, normal cone) from its triangles of `mesh`,
+// whose range is set: at most kMaxClusterTriangles, indices valid. Leaves its LOD fields alone.
+void computeClusterBounds(const TriangleMesh& mesh, Cluster& cluster);
 
 // Deals `lod` to `renderer_count` renderers and returns exactly renderer_count partitions;
 // partition r belongs to renderer r of the level. The LOD's triangles are sorted with

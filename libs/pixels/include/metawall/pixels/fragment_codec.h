@@ -64,9 +64,11 @@ class FragmentEncoder {
   // bezel, or a tile it does not own), are skipped. The caller sets frame, renderer_id, level,
   // render_us and triangles_drawn afterwards. Returns the number of pixels in the runs.
   // Preconditions: image sizes and placement as for fragmentRectFor; `image` and `tiles` are
-  // only read during the call.
+  // only read during the call. `all_vacant` says the caller knows that no pixel of `image` was
+  // drawn (a renderer whose cut left nothing in its viewport): the rows are then not scanned,
+  // and `out` is what a scan would give (the rectangle, no runs, empty set).
   size_t encode(const ViewportImage& image, const ViewportPlacement& placement,
-                std::span<const wall::Rect> tiles, v1::Fragment& out);
+                std::span<const wall::Rect> tiles, v1::Fragment& out, bool all_vacant = false);
 
  private:
   struct Span {

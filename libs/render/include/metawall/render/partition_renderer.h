@@ -25,6 +25,11 @@
 //    level agrees. The other half stays vacant and the coarser level's pushed-back pixels show
 //    through: half fine, half coarse pixels across the seam.
 //
+// LOD. With LodMode::kCluster each cluster is first tested against the cut (its own projected
+// error at most tau_px, its parent's above, in this viewport's pixels at the request's frustum);
+// with kExact only depth 0 is drawn. Every renderer of a level makes the same choice for the same
+// view, cluster by cluster, so their shares join into one crack-free surface.
+//
 // Culling. A cluster is skipped when its bounding sphere or box lies outside one of the six
 // planes of projection·model_view (the sub-frustum, near and far included), or when its normal
 // cone faces away from the eye. Back faces are culled by GL too (counter-clockwise triangles are
@@ -57,6 +62,11 @@
 namespace metawall::render {
 
 enum class ColourMode { kShaded, kByRenderer };
+
+// Which clusters of the partition's LOD hierarchy (metawall/mesh/cluster_lod.h) are drawn:
+// kExact draws depth 0, the level's own LOD mesh (the paper's discrete LODs); kCluster draws the
+// view-dependent cut for ViewRequest::tau_px.
+enum class LodMode { kExact, kCluster };
 
 // Relative push-back of the eye-space distance in the band where a coarser level meets a finer
 // one (1%: more than the distance between two LODs' surfaces at the pyramid's fractions, far
@@ -106,10 +116,17 @@ struct ViewRequest {
   ColourMode colour = ColourMode::kShaded;
   uint32_t renderer_id = 0;
   bool cull = true;
+  // The LOD cut: with kCluster a cluster is drawn when its projected error is at most tau_px of
+  // this viewport's own pixels (each placement.scale wall pixels wide) and its parent's is above.
+  LodMode lod = LodMode::kExact;
+  double tau_px = 0.5;
 };
 
 struct RenderStats {
-  uint64_t triangles_drawn = 0;  // triangles of the clusters drawn (before GL's back-face cull)
+  // Triangles of the clusters drawn (before GL's back-face cull): both passes, and each apart
+  // (the partition pass, and the seam band's pass with pushed-back depth).
+  uint64_t triangles_drawn = 0;
+  uint64_t partition_triangles = 0, band_triangles = 0;
   uint64_t clusters_drawn = 0, clusters_total = 0;
   double render_ms = 0;    // culling, drawing and glFinish
   double readback_ms = 0;  // reading colour and depth into the image, row flip included
