@@ -45,6 +45,8 @@ packages=(
   systemd iproute2
   # metawall-launch: reading the compositors' stats lines and writing stats.json
   nlohmann-json3-dev
+  # metawall-launch's frames.png and the bench's side-by-side plots (tools/launch/plot_frames.py)
+  python3-matplotlib
 )
 
 # make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).

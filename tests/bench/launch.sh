@@ -8,6 +8,9 @@
 #       METAWALL_BENCH_NOCULL_FRAMES frames, default 120)
 #   (c) gaze-to-photon latency p50 / p99 (packet's arrival at stated to its frame's swap)
 #   (d) bytes per frame renderers -> compositors, against the baseline
+# and the cluster LOD's figures (LOD a-e): flatness of the cluster LOD over the orbit, foveated
+# against fullres with exact and with cluster LOD, the governor at half the exact LOD's median,
+# gaze-to-photon p99 over p50.
 # The orbit is 720 frames; on a slow machine (2 cores, llvmpipe) the foveated run is cut to as
 # many orbit frames as fit METAWALL_BENCH_BUDGET_S seconds (default 480), measured by a short
 # probe run first, and says so; the baseline runs METAWALL_BENCH_BASELINE_FRAMES frames (default
@@ -90,12 +93,20 @@ nocull_frames=${METAWALL_BENCH_NOCULL_FRAMES:-120}
 half=$(((baseline_frames + 1) / 2))
 baseline_stride=$((frames / half))
 nocull_stride=$((frames / nocull_frames))
-launch fullres fullres "$half" --orbit-stride "$baseline_stride"
+# The baseline is the paper's: every renderer draws its share of the full mesh, exact LOD.
+launch fullres fullres "$half" --orbit-stride "$baseline_stride" --lod exact
 launch foveated foveated "$frames"
-launch fullres2 fullres "$half" --orbit-stride "$baseline_stride"
-# The paper's flat timings were measured with every renderer drawing its whole partition: the
-# same orbit without culling (fewer frames: each draws every triangle it has).
-launch nocull foveated "$nocull_frames" --no-cull --orbit-stride "$nocull_stride"
+launch fullres2 fullres "$half" --orbit-stride "$baseline_stride" --lod exact
+# The paper's flat timings were measured with every renderer drawing its whole partition of the
+# exact LODs: the same orbit without culling (fewer frames: each draws every triangle it has).
+launch nocull foveated "$nocull_frames" --no-cull --orbit-stride "$nocull_stride" --lod exact
+# The cluster LOD against the discrete one on the same views, and fullres with the cluster LOD
+# at the fovea's tau everywhere.
+launch exact foveated "$nocull_frames" --orbit-stride "$nocull_stride" --lod exact
+launch fullres_cluster fullres "$half" --orbit-stride "$baseline_stride" --lod cluster
+# The governor at half the exact LOD's median frame time.
+target=$(python3 -c "import json,statistics as s; f=json.load(open('$out/exact/stats.json'))['frames'][5:]; print(round(s.median([x['frame_ms'] for x in f if x.get('frame_ms')])/2, 1))")
+launch governor foveated "$nocull_frames" --orbit-stride "$nocull_stride" --lod cluster --target-ms "$target"
 
 python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/fullres2/stats.json" \
   "$out/nocull/stats.json" "$baseline_stride" <<'PY'
@@ -199,6 +210,30 @@ print(f"(c) gaze-to-photon (packet's effect at stated to its frame's swap): fove
       f"{pct(g, 0.5):.0f} ms, p99 {pct(g, 0.99):.0f} ms; fullres p50 {pct(gb, 0.5):.0f} ms, "
       f"p99 {pct(gb, 0.99):.0f} ms (foveated p50 {pct(gb, 0.5) / pct(g, 0.5):.2f}x lower)")
 
+# The cluster LOD (the foveated run) against the discrete LODs and against fullres at tau 0.5.
+exact = json.load(open(sys.argv[1].replace("/foveated/", "/exact/")))
+fcl = json.load(open(sys.argv[1].replace("/foveated/", "/fullres_cluster/")))
+gov = json.load(open(sys.argv[1].replace("/foveated/", "/governor/")))
+steady = sorted(frame_ms(fov, warm))
+fmed = median(steady)
+busiest = [f["renderer_cpu_ms_max"] for f in fov["frames"][warm:] if f.get("renderer_cpu_ms_max")]
+print(f"(LOD a) cluster LOD over the orbit: frame time p99/median {pct(steady, 0.99) / fmed:.2f} "
+      f"(goal <= 1.3), slowest/median {steady[-1] / fmed:.2f} (goal <= 2), CV {100 * cv(steady):.1f}%; "
+      f"busiest renderer's CPU time CV {100 * cv(busiest):.1f}% (goal <= 10%)")
+em = median(frame_ms(exact, warm_base))
+cm = median(frame_ms(fcl, warm_base))
+print(f"(LOD b) foveated cluster median {fmed:.1f} ms against fullres exact {bm:.1f} ms: "
+      f"{bm / fmed:.2f}x (goal >= 8x); against fullres cluster (tau 0.5 everywhere) {cm:.1f} ms: "
+      f"{cm / fmed:.2f}x; foveated exact {em:.1f} ms: {em / fmed:.2f}x")
+gt = [f["frame_ms"] for f in gov["frames"][warm:] if f.get("frame_ms")]
+target = em / 2
+changes = gov["summary"].get("quality_changes")
+print(f"(LOD d) governor at {target:.1f} ms (half the exact LOD's median): p95 frame "
+      f"{pct(gt, 0.95):.1f} ms = {pct(gt, 0.95) / target:.2f}x the target (goal <= 1.1), "
+      f"median {median(gt):.1f} ms, {changes} quality changes over {len(gov['frames'])} frames")
+gl = lat(fov)
+print(f"(LOD e) gaze-to-photon, cluster LOD: p99/p50 {pct(gl, 0.99) / pct(gl, 0.5):.2f} (goal <= 2)")
+
 # (d) bytes per frame
 def bytes_pf(frames):
     return median([sum(r["bytes_sent"] for r in f["renderers"]) for f in frames])
@@ -206,6 +241,32 @@ bf, bb = bytes_pf(fov["frames"][warm:]), bytes_pf(full["frames"])
 print(f"(d) bytes per frame renderers -> compositors: foveated {bf / 1e6:.2f} MB, fullres "
       f"{bb / 1e6:.2f} MB: {bb / bf:.1f}x fewer")
 PY
+
+# The runs side by side in one picture, one column each, in the order they ran (the probe only
+# sizes the others). A missing matplotlib costs the picture, not the bench.
+plot_args=()
+for run in fullres foveated fullres2 nocull exact fullres_cluster governor; do
+  [ -f "$out/$run/stats.json" ] || continue
+  case $run in
+    fullres) label="fullres (before)" ;;
+    fullres2) label="fullres (after)" ;;
+    nocull) label="foveated, no culling" ;;
+    exact) label="foveated, exact LOD" ;;
+    fullres_cluster) label="fullres, cluster LOD" ;;
+    governor) label="foveated, governor" ;;
+    *) label=$run ;;
+  esac
+  plot_args+=("$out/$run/stats.json" --label "$label")
+done
+if [ ${#plot_args[@]} -gt 0 ]; then
+  if python3 tools/launch/plot_frames.py --out "$out/frames.png" "${plot_args[@]}" \
+    2>"$out/frames.log"; then
+    echo "frames: $out/frames.png (frame time, busiest renderer, triangles per level; the runs" \
+      "side by side)"
+  else
+    echo "frames: no $out/frames.png: $(tail -1 "$out/frames.log")"
+  fi
+fi
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
-  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull}/{tiles,wall} "$data"
+  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull,exact,fullres_cluster,governor}/{tiles,wall} "$data"
 fi

@@ -28,3 +28,16 @@ target_link_libraries(metawall_launch
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch fmt::fmt)
+
+# frames.png of a run: the launcher runs plot_frames.py from next to itself (build/bin), where the
+# build copies it whenever it changes; the source tree's copy is the fallback for a program moved
+# elsewhere.
+set(_plot_frames ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/plot_frames.py)
+add_custom_command(OUTPUT ${_plot_frames}
+  COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_CURRENT_SOURCE_DIR}/plot_frames.py ${_plot_frames}
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/plot_frames.py
+  COMMENT "Copying plot_frames.py next to metawall-launch")
+add_custom_target(metawall_plot_frames DEPENDS ${_plot_frames})
+add_dependencies(metawall-launch metawall_plot_frames)
+target_compile_definitions(metawall_launch PRIVATE
+  METAWALL_PLOT_FRAMES_SOURCE="${CMAKE_CURRENT_SOURCE_DIR}/plot_frames.py")

@@ -4,7 +4,7 @@
 //   metawall-launch --wall FILE --dataset DIR --out DIR [--frames N] [--gaze orbit|FILE]
 //                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
 //                   [--deadline-ms N] [--orbit-stride K] [--no-movie] [--no-images]
-//                   [--no-cull] [--no-progress]
+//                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 #include <fstream>
@@ -113,6 +113,15 @@ int main(int argc, char** argv) {
   app.add_option("--deadline-ms", o.deadline_ms,
                  "compositing deadline after a grant, ms (default: the wall file's "
                  "frame_deadline_ms); a renderer later than that leaves its frame degraded");
+  app.add_option("--lod", o.lod,
+                 "cluster: every renderer draws the view-dependent cut of its cluster LOD "
+                 "hierarchy; exact: each level's discrete LOD (the paper's method); default: the "
+                 "wall file's lod")
+      ->check(CLI::IsMember({"cluster", "exact"}));
+  app.add_option("--target-ms", o.target_ms,
+                 "the governor's frame-time budget, ms: the master coarsens the LOD cut while "
+                 "frames take longer (default: the wall file's target_frame_ms; 0: off)")
+      ->check(CLI::Range(0.0, 60000.0));
   bool no_movie = false, no_progress = false, no_cull = false, no_images = false;
   app.add_flag("--no-movie", no_movie, "do not write wall.mp4");
   app.add_flag("--no-images", no_images,

@@ -701,10 +701,10 @@ TEST(CompositordTest, StatsLinesCarryGazeViewportsAndGazeToPhotonLatency) {
     EXPECT_NE(line.find("\"id\":0,\"level\":0,\"render_us\":1000,\"triangles_drawn\":10,"),
               std::string::npos)
         << line;
-    EXPECT_NE(line.find("\"viewport_x\":64,\"viewport_y\":48,\"scale\":1,\"cpu_us\":2000}"),
+    EXPECT_NE(line.find("\"viewport_x\":64,\"viewport_y\":48,\"scale\":1,\"cpu_us\":2000,"),
               std::string::npos)
         << line;
-    EXPECT_NE(line.find("\"viewport_x\":32,\"viewport_y\":24,\"scale\":2,\"cpu_us\":2001}"),
+    EXPECT_NE(line.find("\"viewport_x\":32,\"viewport_y\":24,\"scale\":2,\"cpu_us\":2001,"),
               std::string::npos)
         << line;
   }

@@ -64,6 +64,23 @@ TEST(WallFile, FillsDefaults) {
   EXPECT_EQ(wall->stated().stale_after_ms(), kDefaultStaleAfterMs);
   EXPECT_EQ(wall->renderers(0).host(), "127.0.0.1");
   EXPECT_EQ(levelScales(*wall), (std::vector<uint32_t>{1, 2}));
+  EXPECT_EQ(wall->lod(), v1::LOD_CLUSTER);
+  EXPECT_EQ(wall->fovea_tau_px(), kDefaultFoveaTauPx);
+  EXPECT_EQ(wall->target_frame_ms(), 0.0);
+  EXPECT_EQ(wall->quality_floor(), kDefaultQualityFloor);
+}
+
+TEST(WallFile, LodAndGovernorFieldsOutOfRangeNameTheirLine) {
+  const std::string head = "viewer_distance_m: 1.5";
+  EXPECT_EQ(errorOf(replace(kValid, head, head + "\nfovea_tau_px: -1")),
+            "w.textproto:9:1: fovea_tau_px: -1 must be in (0, 64] pixels");
+  EXPECT_EQ(errorOf(replace(kValid, head, head + "\ntarget_frame_ms: 70000")),
+            "w.textproto:9:1: target_frame_ms: 70000 must be in [0, 60000] ms (0: no governor)");
+  EXPECT_EQ(errorOf(replace(kValid, head, head + "\nquality_floor: 1.5")),
+            "w.textproto:9:1: quality_floor: 1.5 must be in (0, 1]");
+  auto exact = parseWallFile(replace(kValid, head, head + "\nlod: LOD_EXACT"), "w.textproto");
+  ASSERT_TRUE(exact.ok()) << exact.error().message();
+  EXPECT_EQ(exact->lod(), v1::LOD_EXACT);
 }
 
 TEST(WallFile, MissingFieldNamesFileAndField) {

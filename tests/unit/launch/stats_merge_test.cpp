@@ -173,6 +173,92 @@ TEST(StatsMergeTest, FullresHasOneWholeWallViewport) {
           {{"level", 0}, {"x", 0}, {"y", 0}, {"width", 960}, {"height", 720}, {"scale", 1}})}));
 }
 
+// A line with the governor's fields: `lod`, `quality_step` and `tau_px` at the top level (the
+// last two left out for "" / "null"), and for renderer 0 its partition and seam-band passes.
+std::string governedLine(uint64_t frame, uint32_t compositor, std::string lod, std::string quality,
+                         std::string tau, uint64_t partition, uint64_t band) {
+  std::string extra = fmt::format(R"("lod":"{}",)", lod);
+  if (quality != "null") extra += fmt::format(R"("quality_step":{},)", quality);
+  if (!tau.empty()) extra += fmt::format(R"("tau_px":{},)", tau);
+  return fmt::format(
+      R"({{"frame":{},"compositor":{},{}"degraded":false,"missing_renderers":[],)"
+      R"("composite_ms":1,"release_time_us":{},"present_time_us":0,"gaze_px":null,)"
+      R"("gaze_to_photon_us":null,"renderers":[)"
+      R"({{"id":0,"level":0,"render_us":0,"triangles_drawn":{},"partition_triangles":{},)"
+      R"("band_triangles":{},"bytes":10,"viewport_x":0,"viewport_y":0,"scale":1,"cpu_us":0}},)"
+      R"({{"id":5,"level":2,"render_us":0,"triangles_drawn":700,"bytes":10,"viewport_x":0,)"
+      R"("viewport_y":0,"scale":3,"cpu_us":0}}]}})",
+      frame, compositor, extra, 1'000'000 + frame * 40'000, partition + band, partition, band);
+}
+
+TEST(StatsMergeTest, GovernorFieldsComeFromTheMastersLineAndPassesFromTheRenderers) {
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  // The master (0) steps quality 0, 2, 2, 1 and says its renderer 0 drew 4000 + 100 x frame;
+  // compositor 1 says otherwise: its governor fields must not count, its smaller passes lose.
+  const std::vector<std::string> steps = {"0", "2", "2", "1"};
+  for (uint64_t f = 1; f <= 4; ++f) {
+    in[0].lines.push_back(governedLine(f, 0, f < 3 ? "cluster" : "exact", steps[f - 1],
+                                       "[1.5,3.0,6.25]", 4000, 100 * f));
+    in[1].lines.push_back(governedLine(f, 1, "exact", "7", "[9]", 3000, 50));
+  }
+  const auto m = mergeStats(demoOptions(), in);
+  const json& f1 = m.json["frames"][0];
+  EXPECT_EQ(f1["lod"], "cluster");
+  EXPECT_EQ(m.json["frames"][2]["lod"], "exact");
+  EXPECT_EQ(f1["quality"], 0);
+  EXPECT_EQ(m.json["frames"][1]["quality"], 2);
+  EXPECT_EQ(f1["tau_px"], json::array({1.5, 3.0, 6.25}));
+  // Each pass is the max over compositors, as triangles_drawn (their sum) is.
+  EXPECT_EQ(f1["renderers"][0]["partition_triangles"], 4000);
+  EXPECT_EQ(f1["renderers"][0]["band_triangles"], 100);
+  EXPECT_EQ(f1["renderers"][0]["triangles_drawn"], 4100);
+  EXPECT_EQ(m.json["frames"][3]["renderers"][0]["band_triangles"], 400);
+  // Renderer 5's lines have no passes: the keys are left out, not 0.
+  EXPECT_FALSE(f1["renderers"][1].contains("partition_triangles"));
+  EXPECT_FALSE(f1["renderers"][1].contains("band_triangles"));
+  const json& s = m.json["summary"];
+  EXPECT_EQ(s["quality_changes"], 2);  // 0 -> 2 and 2 -> 1
+  // The busiest renderer's triangles per frame: 4100, 4200, 4300, 4400.
+  EXPECT_EQ(s["busiest_triangles_median"], 4250);
+}
+
+TEST(StatsMergeTest, GovernorFieldsAreLeftOutWhereTheMastersLineLacksThem) {
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  // Frame 1: the master has no quality and an empty tau_px; frame 2: only compositor 1 reported
+  // it; frame 3: the master's quality 3 (the first one seen: no change).
+  in[0].lines = {governedLine(1, 0, "exact", "null", "[]", 10, 0),
+                 governedLine(3, 0, "exact", "3", "", 10, 0)};
+  in[1].lines = {governedLine(1, 1, "cluster", "1", "[2]", 10, 0),
+                 governedLine(2, 1, "cluster", "1", "[2]", 10, 0)};
+  const auto m = mergeStats(demoOptions(), in);
+  const json& frames = m.json["frames"];
+  ASSERT_EQ(frames.size(), 3u);
+  EXPECT_EQ(frames[0]["lod"], "exact");
+  EXPECT_FALSE(frames[0].contains("quality"));
+  EXPECT_FALSE(frames[0].contains("tau_px"));
+  EXPECT_FALSE(frames[1].contains("lod"));
+  EXPECT_FALSE(frames[1].contains("quality"));
+  EXPECT_FALSE(frames[1].contains("tau_px"));
+  EXPECT_EQ(frames[2]["quality"], 3);
+  EXPECT_FALSE(frames[2].contains("tau_px"));
+  EXPECT_EQ(m.json["summary"]["quality_changes"], 0);
+
+  // Lines from before the governor: no keys per frame, and no count of changes.
+  std::vector<CompositorStats> old(1);
+  old[0].lines = {line(1, 0, 1'000, 1, "null"), line(2, 0, 41'000, 1, "null")};
+  const auto o = mergeStats(demoOptions(), old);
+  for (const char* key : {"lod", "quality", "tau_px"}) {
+    EXPECT_FALSE(o.json["frames"][0].contains(key)) << key;
+  }
+  EXPECT_FALSE(o.json["frames"][0]["renderers"][0].contains("partition_triangles"));
+  EXPECT_TRUE(o.json["summary"]["quality_changes"].is_null());
+  EXPECT_EQ(o.json["summary"]["busiest_triangles_median"], 5000);
+}
+
 TEST(StatsMergeTest, PercentileAndMedian) {
   EXPECT_DOUBLE_EQ(percentile({}, 0.5), 0.0);
   EXPECT_DOUBLE_EQ(percentile({5, 1, 3}, 0.5), 3.0);

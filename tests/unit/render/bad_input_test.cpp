@@ -84,9 +84,17 @@ TEST_F(BadInput, RejectsWrongMagic) {
 
 TEST_F(BadInput, RejectsWrongVersion) {
   std::string bad = bytes_;
-  const uint32_t version = 2;
+  const uint32_t version = 3;
   std::memcpy(bad.data() + offsetof(mesh::PartitionFileHeader, version), &version, 4);
-  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad), "version 2");
+  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad), "version 3");
+}
+
+TEST_F(BadInput, RefusesAPartitionOfTheOldFormatSayingToRunPrepAgain) {
+  std::string old = bytes_;
+  const uint32_t version = 1;
+  std::memcpy(old.data() + offsetof(mesh::PartitionFileHeader, version), &version, 4);
+  expectRefused(metawall::testing::writeFile(dir_.file("old.mwpart"), old),
+                "run metawall-prep again");
 }
 
 TEST_F(BadInput, RejectsPartitionMadeForAnotherWall) {

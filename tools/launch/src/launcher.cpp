@@ -2,6 +2,7 @@
 
 #include <event2/event.h>
 #include <fcntl.h>
+#include <spawn.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -412,6 +413,12 @@ void Launch::addDaemons() {
   }
   for (auto& d : daemons_) {
     if (!opt_.cull && d->kind == Kind::kRenderer) d->argv.push_back("--no-cull");
+    if (!opt_.lod.empty() && d->kind == Kind::kRenderer) {
+      d->argv.insert(d->argv.end(), {"--lod", opt_.lod});
+    }
+    if (opt_.target_ms && d->kind == Kind::kCompositor && d->id == 0) {
+      d->argv.insert(d->argv.end(), {"--target-ms", fmt::format("{}", *opt_.target_ms)});
+    }
   }
   if (opt_.deadline_ms > 0) {
     for (auto& d : daemons_) {
@@ -713,6 +720,55 @@ void Launch::stopAll() {
   }
 }
 
+// DIR/frames.png from DIR/stats.json by tools/launch/plot_frames.py: copied next to this program
+// by the build, else the source tree's. A picture of the run, not part of its result: without
+// python3 or matplotlib the run goes on with a warning (the script's words in
+// logs/plot_frames.log).
+void plotFrames(const fs::path& out_dir) {
+  std::error_code ec;
+  fs::path script = selfDir() / "plot_frames.py";
+  if (!fs::exists(script, ec)) script = METAWALL_PLOT_FRAMES_SOURCE;
+  const fs::path png = out_dir / "frames.png", log = out_dir / "logs" / "plot_frames.log";
+  fs::remove(png, ec);  // a previous run's picture would pass for this one's
+  std::vector<std::string> args = {"python3", script.string(), "--out", png.string(),
+                                   (out_dir / "stats.json").string()};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t files;
+  posix_spawn_file_actions_init(&files);
+  posix_spawn_file_actions_addopen(&files, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&files, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&files, 1, 2);
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none, sigpipe;
+  sigemptyset(&none);
+  sigemptyset(&sigpipe);
+  sigaddset(&sigpipe, SIGPIPE);  // ignored dispositions survive exec
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setsigdefault(&attr, &sigpipe);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  pid_t pid = -1;
+  const int rc = ::posix_spawnp(&pid, "python3", &files, &attr, argv.data(), environ);
+  posix_spawnattr_destroy(&attr);
+  posix_spawn_file_actions_destroy(&files);
+  std::string why;
+  if (rc != 0) {
+    why = fmt::format("cannot run python3: {}", std::strerror(rc));
+  } else {
+    int status = 0;
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+      auto lines = readLines(log);
+      why = fmt::format("{} {} ({})", script.filename().string(), describeStatus(status),
+                        lines.empty() ? log.string() : lines.back());
+    }
+  }
+  if (!why.empty()) fmt::print(stderr, "metawall-launch: warning: no frames.png: {}\n", why);
+}
+
 int Launch::finish() {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
   StatsMergeOptions mo;
@@ -740,6 +796,8 @@ int Launch::finish() {
       fmt::print(stderr, "metawall-launch: {}: cannot write\n", stats_path.string());
       std::remove(tmp.c_str());
       if (result_ == kExitOk) result_ = kExitFailed;
+    } else {
+      plotFrames(opt_.out_dir);
     }
   }
   if (result_ != kExitOk) return result_;

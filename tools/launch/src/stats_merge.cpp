@@ -33,9 +33,17 @@ double round3(double v) {
   return std::round(v * 1000.0) / 1000.0;
 }
 
+// An unsigned count when the line has one; nullopt for lines written before the field existed.
+std::optional<uint64_t> optU64(const json& j, const char* key) {
+  auto it = j.find(key);
+  if (it == j.end() || !it->is_number()) return std::nullopt;
+  return asU64(j, key);
+}
+
 struct RendererAcc {
   uint32_t level = 0;
   uint64_t triangles = 0;
+  std::optional<uint64_t> partition_triangles, band_triangles;
   double render_ms = 0;
   double cpu_ms = 0;
   uint64_t bytes = 0;
@@ -95,12 +103,16 @@ MergedStats mergeStats(const StatsMergeOptions& options,
 
   json frames = json::array();
   std::vector<double> frame_ms, composite_ms, g2p_ms, p2p_ms, render_ms, bytes_per_frame,
-      busiest_cpu_ms;
+      busiest_cpu_ms, busiest_triangles;
   // level -> per-frame total triangles, per-frame busiest-renderer balance
   std::map<uint32_t, std::vector<double>> level_triangles, level_balance;
   std::map<uint32_t, std::set<uint32_t>> level_renderers;
   size_t degraded_frames = 0;
   std::optional<uint64_t> prev_frame, prev_release;
+  // The quality steps seen so far: a frame without one (the master's line is missing or older)
+  // neither counts as a change nor resets the comparison.
+  std::optional<uint64_t> prev_quality;
+  size_t quality_changes = 0;
 
   for (auto& [number, lines] : by_frame) {
     out.frames.push_back(number);
@@ -160,6 +172,10 @@ MergedStats mergeStats(const StatsMergeOptions& options,
         auto& acc = renderers[id];
         acc.level = static_cast<uint32_t>(asU64(r, "level"));
         acc.triangles = std::max(acc.triangles, asU64(r, "triangles_drawn"));
+        for (auto [key, field] : {std::pair{"partition_triangles", &acc.partition_triangles},
+                                  std::pair{"band_triangles", &acc.band_triangles}}) {
+          if (auto n = optU64(r, key)) *field = std::max(field->value_or(0), *n);
+        }
         acc.render_ms = std::max(acc.render_ms, asDouble(r, "render_us") / 1000.0);
         acc.cpu_ms = std::max(acc.cpu_ms, asDouble(r, "cpu_us") / 1000.0);
         acc.bytes += asU64(r, "bytes");
@@ -223,6 +239,22 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     prev_frame = number;
     prev_release = release;
     f["frame_ms"] = fms;
+    // The governor's choices for the frame are the master's; lines written before the governor
+    // said them leave the keys out rather than claim a default.
+    if (master != lines.end()) {
+      const json& mj = master->second;
+      if (auto lod = mj.find("lod"); lod != mj.end() && lod->is_string()) f["lod"] = *lod;
+      if (auto tau = mj.find("tau_px");
+          tau != mj.end() && tau->is_array() && !tau->empty() &&
+          std::all_of(tau->begin(), tau->end(), [](const json& t) { return t.is_number(); })) {
+        f["tau_px"] = *tau;
+      }
+      if (auto q = optU64(mj, "quality_step")) {
+        f["quality"] = *q;
+        if (prev_quality && *prev_quality != *q) ++quality_changes;
+        prev_quality = q;
+      }
+    }
     f["composite_ms"] = round3(comp_ms);
     composite_ms.push_back(comp_ms);
     if (g2p) {
@@ -245,14 +277,20 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     json rj = json::array();
     uint64_t frame_bytes = 0;
     double slowest = 0, busiest_cpu = 0;
+    uint64_t most_triangles = 0;
     std::map<uint32_t, std::vector<double>> tri_by_level;
     for (const auto& [id, acc] : renderers) {
-      rj.push_back({{"id", id},
-                    {"level", acc.level},
-                    {"triangles_drawn", acc.triangles},
-                    {"render_ms", round3(acc.render_ms)},
-                    {"cpu_ms", round3(acc.cpu_ms)},
-                    {"bytes_sent", acc.bytes}});
+      json r = {{"id", id},
+                {"level", acc.level},
+                {"triangles_drawn", acc.triangles},
+                {"render_ms", round3(acc.render_ms)},
+                {"cpu_ms", round3(acc.cpu_ms)},
+                {"bytes_sent", acc.bytes}};
+      // The two passes only where a renderer said them: 0 would read as "drew nothing".
+      if (acc.partition_triangles) r["partition_triangles"] = *acc.partition_triangles;
+      if (acc.band_triangles) r["band_triangles"] = *acc.band_triangles;
+      rj.push_back(std::move(r));
+      most_triangles = std::max(most_triangles, acc.triangles);
       frame_bytes += acc.bytes;
       slowest = std::max(slowest, acc.render_ms);
       busiest_cpu = std::max(busiest_cpu, acc.cpu_ms);
@@ -265,6 +303,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       bytes_per_frame.push_back(static_cast<double>(frame_bytes));
       render_ms.push_back(slowest);
       busiest_cpu_ms.push_back(busiest_cpu);
+      busiest_triangles.push_back(static_cast<double>(most_triangles));
     }
     for (const auto& [level, tris] : tri_by_level) {
       const double total = std::accumulate(tris.begin(), tris.end(), 0.0);
@@ -307,7 +346,10 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   summary["renderer_cpu_ms_max_median"] = round3(median(busiest_cpu_ms));
   summary["renderer_cpu_ms_max_cv"] =
       std::round(coefficientOfVariation(busiest_cpu_ms) * 10000.0) / 10000.0;
+  summary["busiest_triangles_median"] =
+      static_cast<uint64_t>(std::round(median(busiest_triangles)));
   summary["bytes_per_frame"] = static_cast<uint64_t>(median(bytes_per_frame));
+  summary["quality_changes"] = prev_quality ? json(quality_changes) : json(nullptr);
   json levels = json::array();
   for (const auto& [level, totals] : level_triangles) {
     const double m =

@@ -27,6 +27,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include "metawall/core/exit_codes.h"
@@ -51,6 +52,10 @@ struct LaunchOptions {
   int fps = 30;                   // of wall.mp4
   // The compositing deadline after a grant (compositord --deadline-ms); 0: the wall file's.
   uint32_t deadline_ms = 0;
+  // The LOD every renderer draws (renderd --lod): "cluster" or "exact"; empty: the wall file's.
+  std::string lod;
+  // The governor's frame-time budget (the master's --target-ms); unset: the wall file's.
+  std::optional<double> target_ms;
   bool progress = true;  // the progress bar (on a terminal; a line per 10% otherwise)
   bool movie = true;
   // false: the compositors scan out to nothing (no tiles, no stitched frames, no movie; stats.json

@@ -22,19 +22,32 @@
 //   missing_renderers union over compositors
 //   renderers         per renderer that sent anything: id, level, triangles_drawn, render_ms,
 //                     cpu_ms (its process's CPU time for the frame, every thread), and
-//                     bytes_sent = its fragment bytes summed over compositors
+//                     bytes_sent = its fragment bytes summed over compositors; and where its
+//                     lines say them, partition_triangles and band_triangles (the triangles of
+//                     its partition pass and of its seam-band pass, which triangles_drawn sums;
+//                     like it, the max over compositors), left out for lines without them
 //   renderer_cpu_ms_max the busiest renderer's cpu_ms: the frame's time on a wall with a node
 //                     per renderer, drawing only (null without renderers)
 //   compositors       how many compositors reported the frame
+//   lod               "cluster" or "exact", the master's line's "lod"
+//   tau_px            [t0, t1, ...] the master's line's tau in pixels per level, level 0 first
+//   quality           the governor's step of the frame (0 = full quality), the master's line's
+//                     "quality_step"
+//                     These three are the master's alone (it governs the frame) and each is left
+//                     out, not defaulted, when the master's line lacks it (older lines, a frame
+//                     the master did not present, an empty tau_px).
 // Summary: frames, frames_degraded, frame_ms_median / _mean / _p99 / _cv (standard deviation over
 // mean), fps (1000 / median), composite_ms_median, gaze_to_photon_ms_p50 / _p99 (nearest rank),
 // packet_to_photon_ms_p50 / _p99,
 // render_ms_median (per frame, the slowest renderer), renderer_cpu_ms_max_median / _cv (of the
-// frames' renderer_cpu_ms_max), bytes_per_frame (median of the frame's
-// bytes over all renderers), and per level: renderers, triangles_drawn_mean (the level's
-// triangles per frame, mean over frames) and triangles_max_over_mean (max over frames of that
-// total, over its mean: 1.0 is perfectly flat), renderer_balance (max over frames of the busiest
-// renderer of the level over the level's mean per renderer).
+// frames' renderer_cpu_ms_max), busiest_triangles_median (of the frame's largest
+// triangles_drawn of one renderer: what bounds a geometry-bound node's frame), bytes_per_frame
+// (median of the frame's bytes over all renderers), quality_changes (frames whose quality differs
+// from the last earlier frame that has one; null when no frame has a quality), and per level:
+// renderers, triangles_drawn_mean (the level's triangles per frame, mean over frames) and
+// triangles_max_over_mean (max over frames of that total, over its mean: 1.0 is perfectly flat),
+// renderer_balance (max over frames of the busiest renderer of the level over the level's mean per
+// renderer).
 #pragma once
 
 #include <cstdint>
