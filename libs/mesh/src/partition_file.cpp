@@ -102,27 +102,6 @@ core::Status checkInfo(const PartitionInfo& info, uint64_t triangle_count) {
   return {};
 }
 
-ClusterRecord toRecord(const Cluster& c) {
-  ClusterRecord r{};
-  r.first_triangle = c.first_triangle;
-  r.triangle_count = c.triangle_count;
-  r.bounds_min = c.bounds.min;
-  r.bounds_max = c.bounds.max;
-  r.sphere_center = c.sphere_center;
-  r.sphere_radius = c.sphere_radius;
-  r.cone_apex = c.cone_apex;
-  r.cone_axis = c.cone_axis;
-  r.cone_cutoff = c.cone_cutoff;
-  r.depth = c.depth;
-  r.self_center = c.self.center;
-  r.self_radius = c.self.radius;
-  r.self_error = c.self.error;
-  r.parent_center = c.parent.center;
-  r.parent_radius = c.parent.radius;
-  r.parent_error = c.parent.error;
-  return r;
-}
-
 // Writes all of [data, data + size) to fd, retrying short writes and EINTR. Returns 0 or errno.
 int writeAll(int fd, const void* data, size_t size) {
   const auto* p = static_cast<const std::byte*>(data);
@@ -175,6 +154,27 @@ std::span<const T> sectionSpan(std::span<const std::byte> bytes, const Partition
 
 }  // namespace
 
+ClusterRecord toClusterRecord(const Cluster& c) {
+  ClusterRecord r{};
+  r.first_triangle = c.first_triangle;
+  r.triangle_count = c.triangle_count;
+  r.bounds_min = c.bounds.min;
+  r.bounds_max = c.bounds.max;
+  r.sphere_center = c.sphere_center;
+  r.sphere_radius = c.sphere_radius;
+  r.cone_apex = c.cone_apex;
+  r.cone_axis = c.cone_axis;
+  r.cone_cutoff = c.cone_cutoff;
+  r.depth = c.depth;
+  r.self_center = c.self.center;
+  r.self_radius = c.self.radius;
+  r.self_error = c.self.error;
+  r.parent_center = c.parent.center;
+  r.parent_radius = c.parent.radius;
+  r.parent_error = c.parent.error;
+  return r;
+}
+
 core::Status writePartitionFile(const std::string& path, const Partition& partition,
                                 const PartitionInfo& info) {
   const TriangleMesh& mesh = partition.mesh;
@@ -190,7 +190,7 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   }
   std::vector<ClusterRecord> records;
   records.reserve(partition.clusters.size());
-  for (const Cluster& c : partition.clusters) records.push_back(toRecord(c));
+  for (const Cluster& c : partition.clusters) records.push_back(toClusterRecord(c));
   if (auto ok = checkInfo(info, mesh.triangleCount()); !ok) return fail(ok.error().message());
   if (auto ok = checkContent(mesh.positions, mesh.normals, mesh.indices, records); !ok) {
     return fail(ok.error().message());

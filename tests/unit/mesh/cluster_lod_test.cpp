@@ -37,16 +37,12 @@ const ClusterHierarchy& hierarchy() {
   return h;
 }
 
-ClusterRecord recordOf(const HierarchyCluster& c) {
-  ClusterRecord r{};
-  r.depth = c.depth;
-  r.self_center = c.self.center;
-  r.self_radius = c.self.radius;
-  r.self_error = c.self.error;
-  r.parent_center = c.parent.center;
-  r.parent_radius = c.parent.radius;
-  r.parent_error = c.parent.error;
-  return r;
+ClusterRecord recordOf(const HierarchyCluster& h) {
+  Cluster c;
+  c.depth = h.depth;
+  c.self = h.self;
+  c.parent = h.parent;
+  return toClusterRecord(c);
 }
 
 // A view from `eye` with a 1024-pixel-wide, 60-degree viewport.
@@ -211,14 +207,7 @@ TEST(ClusterLod, RenderersOfALevelTogetherDrawExactlyTheCut) {
     uint64_t got = 0;
     for (const Partition& p : *parts) {
       for (const Cluster& c : p.clusters) {
-        ClusterRecord r{};
-        r.self_center = c.self.center;
-        r.self_radius = c.self.radius;
-        r.self_error = c.self.error;
-        r.parent_center = c.parent.center;
-        r.parent_radius = c.parent.radius;
-        r.parent_error = c.parent.error;
-        if (lodSelected(r, view, tau)) got += c.triangle_count;
+        if (lodSelected(toClusterRecord(c), view, tau)) got += c.triangle_count;
       }
     }
     EXPECT_EQ(got, want);

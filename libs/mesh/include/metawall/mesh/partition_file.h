@@ -73,6 +73,9 @@ struct ClusterRecord {
 static_assert(sizeof(glm::vec3) == 12 && alignof(glm::vec3) == 4, "float3 on disk is 12 bytes");
 static_assert(sizeof(ClusterRecord) == 120 && alignof(ClusterRecord) == 4);
 
+// The record of `cluster` as the file stores it.
+ClusterRecord toClusterRecord(const Cluster& cluster);
+
 // A byte range of the file: [offset, offset + size), offsets from the start of the file.
 struct PartitionSection {
   uint64_t offset;
