@@ -54,7 +54,7 @@ launch() {  # launch NAME MODE FRAMES [metawall-launch flags...]
   local t0 t1
   t0=$(date +%s.%N)
   "$bin/metawall-launch" --wall "$wall" --dataset "$data" --out "$out/$1" --mode "$2" \
-    --frames "$3" --gaze orbit --no-progress --no-movie $images --deadline-ms 120000 \
+    --frames "$3" --gaze "${GAZE:-orbit}" --no-progress --no-movie $images --deadline-ms 120000 \
     --ready-timeout 300 "${@:4}" >"$out/$1.log" 2>&1 || {
     echo "metawall-launch ($1) failed; the end of $out/$1.log:"
     tail -20 "$out/$1.log"
@@ -107,6 +107,22 @@ launch fullres_cluster fullres "$half" --orbit-stride "$baseline_stride" --lod c
 # The governor at half the exact LOD's median frame time.
 target=$(python3 -c "import json,statistics as s; f=json.load(open('$out/exact/stats.json'))['frames'][5:]; print(round(s.median([x['frame_ms'] for x in f if x.get('frame_ms')])/2, 1))")
 launch governor foveated "$nocull_frames" --orbit-stride "$nocull_stride" --lod cluster --target-ms "$target"
+# The governor's answer to steps in load (zoom 2 -> 0.5 -> 2), at a target halfway between the
+# two loads' frame times without it.
+step_frames=${METAWALL_BENCH_STEP_FRAMES:-48}
+python3 tests/bench/governor_step.py script "$out/step.csv" "$step_frames"
+GAZE="$out/step.csv" launch step_free foveated $((3 * step_frames)) --lod cluster
+step_target=$(python3 tests/bench/governor_step.py target "$out/step_free/stats.json" "$step_frames")
+GAZE="$out/step.csv" launch step foveated $((3 * step_frames)) --lod cluster \
+  --target-ms "$step_target"
+# The fovea's pixels against the exact full-resolution frame: both with images, the same views.
+quality_frames=${METAWALL_BENCH_QUALITY_FRAMES:-8}
+quality_stride=$((720 / quality_frames))
+images_saved=$images
+images=
+launch quality_fov foveated "$quality_frames" --orbit-stride "$quality_stride" --lod cluster
+launch quality_full fullres "$quality_frames" --orbit-stride "$quality_stride" --lod exact
+images=$images_saved
 
 python3 - "$out/foveated/stats.json" "$out/fullres/stats.json" "$out/fullres2/stats.json" \
   "$out/nocull/stats.json" "$baseline_stride" <<'PY'
@@ -242,10 +258,14 @@ print(f"(d) bytes per frame renderers -> compositors: foveated {bf / 1e6:.2f} MB
       f"{bb / 1e6:.2f} MB: {bb / bf:.1f}x fewer")
 PY
 
+python3 tests/bench/governor_step.py analyse "$out/step/stats.json" "$step_frames" "$step_target"
+python3 tests/bench/fovea_quality.py "$out/quality_fov" "$out/quality_full" \
+  --band "$(sed -n 's/^border_band_px: *\([0-9]*\).*/\1/p' "$wall")"
+
 # The runs side by side in one picture, one column each, in the order they ran (the probe only
 # sizes the others). A missing matplotlib costs the picture, not the bench.
 plot_args=()
-for run in fullres foveated fullres2 nocull exact fullres_cluster governor; do
+for run in fullres foveated fullres2 nocull exact fullres_cluster governor step_free step; do
   [ -f "$out/$run/stats.json" ] || continue
   case $run in
     fullres) label="fullres (before)" ;;
@@ -254,6 +274,8 @@ for run in fullres foveated fullres2 nocull exact fullres_cluster governor; do
     exact) label="foveated, exact LOD" ;;
     fullres_cluster) label="fullres, cluster LOD" ;;
     governor) label="foveated, governor" ;;
+    step_free) label="zoom steps, no governor" ;;
+    step) label="zoom steps, governor" ;;
     *) label=$run ;;
   esac
   plot_args+=("$out/$run/stats.json" --label "$label")
@@ -268,5 +290,6 @@ if [ ${#plot_args[@]} -gt 0 ]; then
   fi
 fi
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
-  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull,exact,fullres_cluster,governor}/{tiles,wall} "$data"
+  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull,exact,fullres_cluster,governor,step_free,step}/{tiles,wall} \
+    "$out"/quality_{fov,full} "$data"
 fi

@@ -71,6 +71,11 @@ int main(int argc, char** argv) {
       "--synthetic", o.synthetic_name,
       fmt::format("synthetic data set: {}", fmt::join(metawall::mesh::syntheticNames(), ", ")));
   auto* tri_opt = app.add_option("--triangles", o.triangles, "triangles of the synthetic mesh");
+  app.add_option("--shading-weight", o.shading_weight,
+                 "level 0's cluster LOD keeps lit detail down to tau / W pixels (0: geometric "
+                 "error only; the other levels always use geometric error)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0f, 4.0f));
   app.add_option("--cluster", o.cluster_size,
                  "triangles per cluster (1 = the paper's per-triangle modulo)")
       ->capture_default_str();

@@ -2,8 +2,10 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <thread>
 
 #include <fmt/format.h>
@@ -212,8 +214,21 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   // 2. One LOD per level, each simplified from the one before (cheaper than from the full mesh).
   const std::vector<double> fractions = wall::lodFractions(geometry, acuity, levels);
   std::vector<mesh::TriangleMesh> lods;
+  lods.reserve(levels.size());  // lods[0] is read by the thread below while the others are added
   lods.push_back(std::move(*full));
   std::vector<uint64_t> counts{lods[0].triangleCount()};
+  // Level 0's cluster hierarchy, the largest piece of work, is built meanwhile on the other
+  // threads: the simplifier of the coarser LODs, and then their hierarchies, run on one thread.
+  // Its progress is not shown (the other stages print theirs); its time is recorded when it is
+  // collected.
+  const auto h0_start = std::chrono::steady_clock::now();
+  auto h0_future = std::async(std::launch::async, [&lods, &o, threads] {
+    mesh::HierarchyOptions ho;
+    ho.cluster_triangles = o.cluster_size;
+    ho.threads = threads;
+    ho.shading_weight = o.shading_weight;  // the fovea's: see HierarchyOptions::shading_weight
+    return mesh::buildClusterHierarchy(lods[0], ho);
+  });
   for (size_t k = 1; k < levels.size(); ++k) {
     const uint64_t target = std::max<uint64_t>(
         1, static_cast<uint64_t>(std::llround(fractions[k] * static_cast<double>(counts[0]))));
@@ -240,22 +255,35 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   }
   // 4. A cluster LOD hierarchy per level's LOD (its depth 0 is the LOD itself: the exact mode
   // draws that), dealt to the level's renderers; level 0's also to every renderer (fullres).
-  std::vector<mesh::ClusterHierarchy> hierarchies;
-  for (const auto& level : plan->levels) {
-    const auto& lod = lods[static_cast<size_t>(level.level)];
-    StageProgress stage(fmt::format("cluster LOD level {}", level.level), o.quiet);
+  // The coarser levels' first, on this thread alone (level 0's is still being built on the
+  // others), then level 0's is collected.
+  std::vector<mesh::ClusterHierarchy> hierarchies(plan->levels.size());
+  auto record = [&](size_t k, const mesh::ClusterHierarchy& h, double seconds) {
+    stageTime(fmt::format("cluster_lod{}", k), seconds);
+    auto* ml = manifest.mutable_levels(static_cast<int>(k));
+    ml->set_hierarchy_triangles(h.triangleCount());
+    ml->set_hierarchy_depths(static_cast<uint32_t>(h.depth_triangles.size()));
+  };
+  for (size_t k = 1; k < plan->levels.size(); ++k) {
+    StageProgress stage(fmt::format("cluster LOD level {}", k), o.quiet);
     mesh::HierarchyOptions ho;
     ho.cluster_triangles = o.cluster_size;
-    ho.threads = threads;
+    ho.threads = 1;
     ho.progress = [&](double f) { stage.update(f); };
-    auto h = mesh::buildClusterHierarchy(lod, ho);
-    if (!h) return h.error().context(fmt::format("level {}", level.level));
-    stageTime(fmt::format("cluster_lod{}", level.level),
-              stage.finish(h->triangleCount(), "triangles", lod.triangleCount()));
-    auto* ml = manifest.mutable_levels(level.level);
-    ml->set_hierarchy_triangles(h->triangleCount());
-    ml->set_hierarchy_depths(static_cast<uint32_t>(h->depth_triangles.size()));
-    hierarchies.push_back(std::move(*h));
+    ho.shading_weight = 0;  // the periphery: geometric error only
+    auto h = mesh::buildClusterHierarchy(lods[k], ho);
+    if (!h) return h.error().context(fmt::format("level {}", k));
+    record(k, *h, stage.finish(h->triangleCount(), "triangles", lods[k].triangleCount()));
+    hierarchies[k] = std::move(*h);
+  }
+  {
+    StageProgress stage("cluster LOD level 0", o.quiet);
+    auto h = h0_future.get();
+    if (!h) return h.error().context("level 0");
+    stage.finish(h->triangleCount(), "triangles", lods[0].triangleCount());
+    record(0, *h,
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - h0_start).count());
+    hierarchies[0] = std::move(*h);
   }
   {
     StageProgress stage("partitions foveated", o.quiet);

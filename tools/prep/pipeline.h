@@ -29,6 +29,8 @@ struct PrepOptions {
   std::string synthetic_name;   // kSynthetic
   uint64_t triangles = 0;       // kSynthetic: requested size of the full mesh
   uint32_t cluster_size = 128;  // triangles per cluster; 1 = the paper's per-triangle modulo
+  // Level 0's shading weight in the cluster LOD errors (mesh::HierarchyOptions::shading_weight).
+  float shading_weight = 0.25f;
   mesh::Simplifier simplifier = mesh::Simplifier::kMeshoptimizer;
   unsigned threads = 0;  // 0 = all cores
   bool force = false;    // replace an existing output directory

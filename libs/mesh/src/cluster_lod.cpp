@@ -279,9 +279,48 @@ struct GroupResult {
   std::vector<uint32_t> sizes;    // triangles per new cluster
 };
 
+// A normal that turns by this much (1 - cos of about 25 degrees) changes the shading visibly.
+constexpr float kVisibleNormalChange = 0.094f;
+
+// The simplifier's error is geometric: it does not see that a removed vertex may carry a normal
+// the kept ones do not (the terraces of a marching-cubes surface are far less than a pixel high
+// yet clearly lit). For each removed vertex whose normal differs visibly from its nearest kept
+// vertex's, the distance between the two is the size of a shading feature the simplification
+// erased; the largest such size (scaled down for smaller turns) is the group's shading error,
+// so the cut keeps the finer clusters until that feature is below tau on the screen.
+// Nothing without normals. O(removed x kept) per group, a few hundred each.
+float shadingError(const LocalMesh& local, const std::vector<uint32_t>& simplified,
+                   const TriangleMesh& mesh, float weight) {
+  if (weight <= 0 || mesh.normals.size() != mesh.positions.size()) return 0.0f;
+  std::vector<uint8_t> kept(local.positions.size(), 0);
+  for (uint32_t v : simplified) kept[v] = 1;
+  std::vector<uint32_t> kept_ids;
+  for (uint32_t v = 0; v < kept.size(); ++v)
+    if (kept[v]) kept_ids.push_back(v);
+  float error = 0.0f;
+  for (uint32_t v = 0; v < kept.size(); ++v) {
+    if (kept[v]) continue;
+    const glm::vec3 p = local.positions[v];
+    float best = std::numeric_limits<float>::max();
+    uint32_t nearest = 0;
+    for (uint32_t k : kept_ids) {
+      const glm::vec3 d = local.positions[k] - p;
+      const float d2 = glm::dot(d, d);
+      if (d2 < best) {
+        best = d2;
+        nearest = k;
+      }
+    }
+    const float turn =
+        1.0f - glm::dot(mesh.normals[local.global[v]], mesh.normals[local.global[nearest]]);
+    error = std::max(error, weight * std::sqrt(best) * std::min(1.0f, turn / kVisibleNormalChange));
+  }
+  return error;
+}
+
 // Simplifies one group with its border locked and cuts the result into clusters.
 void simplifyGroup(const ClusterHierarchy& h, const std::vector<uint32_t>& group,
-                   const TriangleMesh& mesh, uint32_t cluster_triangles,
+                   const TriangleMesh& mesh, uint32_t cluster_triangles, float shading_weight,
                    std::vector<uint32_t>& remap, LocalMesh& local, GroupResult& out) {
   std::vector<uint32_t> merged;
   std::vector<LodBound> spheres;
@@ -310,7 +349,8 @@ void simplifyGroup(const ClusterHierarchy& h, const std::vector<uint32_t>& group
   const float scale =
       meshopt_simplifyScale(&local.positions[0].x, local.positions.size(), sizeof(glm::vec3));
   out.bound = enclosingBound(spheres);
-  out.bound.error = std::max(member_error, relative_error * scale);
+  out.bound.error = std::max({member_error, relative_error * scale,
+                              shadingError(local, simplified, mesh, shading_weight)});
   // Cut the simplified triangles into clusters: on their own compact vertices.
   LocalMesh part;
   part.indices.reserve(count);
@@ -418,7 +458,8 @@ core::Result<ClusterHierarchy> buildClusterHierarchy(const TriangleMesh& mesh,
     std::vector<GroupResult> results(groups.size());
     parallelFor(groups.size(), threads, [&](size_t g, unsigned worker) {
       if (remaps[worker].empty()) remaps[worker].assign(mesh.positions.size(), ~0u);
-      simplifyGroup(h, groups[g], mesh, max_tris, remaps[worker], locals[worker], results[g]);
+      simplifyGroup(h, groups[g], mesh, max_tris, options.shading_weight, remaps[worker],
+                    locals[worker], results[g]);
     });
     std::vector<uint32_t> next_pool;
     uint64_t depth_triangles = 0;

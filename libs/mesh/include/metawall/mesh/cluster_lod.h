@@ -71,6 +71,17 @@ struct HierarchyOptions {
   // triangles in Morton order, the partitioner's clusters (1 is the paper's per-triangle rule,
   // with which no group can be simplified: the hierarchy is then the mesh alone).
   uint32_t cluster_triangles = kMaxLodClusterTriangles;
+  // Also count shading in a group's error: where a simplification removes a vertex whose normal
+  // turns visibly from its nearest kept vertex's, the distance between them (the size of the
+  // lit detail that went), times this weight, bounds the error too, so the cut keeps such detail
+  // until it is below tau / weight on the screen. Geometric error alone lets the terraces of a
+  // marching-cubes surface, far less than a pixel high but clearly lit, vanish at tau 0.5 (a
+  // close-up then differs from the exact mesh by up to 30 dB of PSNR); the weight trades that
+  // against triangles (1 keeps lit detail down to half a pixel at tau 0.5, about four times the
+  // triangles of 0.25, which keeps it down to two pixels). metawall-prep uses it for level 0 (the
+  // fovea, and the fullres layout), where the eye sees every pixel, and not for the periphery.
+  // 0: geometric error only. Needs one normal per vertex (nothing is added without).
+  float shading_weight = 0.25f;
   // Worker threads; 0: one per hardware thread.
   unsigned threads = 0;
   // Called from the calling thread with the share of the passes done (non-decreasing, ends at 1).
