@@ -10,8 +10,9 @@
         phase's median frame times of the run without the governor.
     governor_step.py analyse GOVERNED_STATS FRAMES_PER_PHASE TARGET_MS
         prints, for each step, how many frames the frame time took to come back within 10% of
-        the target (and stay there for 4 frames), the p95 over the steady frames of each phase,
-        and how often the quality changed in steady state.
+        the target, or under it at full quality (step 0) when even that is cheaper than the
+        target, and stay there for 4 frames; the p95 over the steady frames of each phase; and
+        how often the quality changed in steady state.
 """
 import json
 import statistics
@@ -46,11 +47,12 @@ def main():
     for start, name in ((n + 1, "zoom 2 -> 0.5 (lighter)"), (2 * n + 1, "zoom 0.5 -> 2 (heavier)")):
         settle = None
         for k in range(start, start + n - 4):
-            window = [by_frame.get(j, (None, None))[0] for j in range(k, k + 4)]
-            if all(ms is not None and abs(ms - target) <= 0.1 * target for ms in window):
+            window = [by_frame.get(j, (None, None)) for j in range(k, k + 4)]
+            if all(ms is not None and (abs(ms - target) <= 0.1 * target or
+                                       (q == 0 and ms <= 1.1 * target)) for ms, q in window):
                 settle = k - start
                 break
-        print(f"    {name}: back within 10% of the target after "
+        print(f"    {name}: back within 10% of the target (or under it at full quality) after "
               f"{settle if settle is not None else 'more than ' + str(n - 4)} frames (goal <= 16)")
     for first, last, name in ((17, n, "zoom 2"), (n + 17, 2 * n, "zoom 0.5"),
                               (2 * n + 17, 3 * n, "zoom 2 again")):

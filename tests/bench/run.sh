@@ -53,8 +53,9 @@ print(f"prep end to end: {wall:.1f} s wall clock (goal < 60 s: {wall/60:.2f} of 
 PY
 rm -rf "$out/vh-size"
 
-# The daemons' benchmarks, one script per part (stated, render, launch), each given the build dir.
-for part in stated render launch; do
+# The daemons' benchmarks, one script per part (stated, render, launch, launch_compact), each
+# given the build dir.
+for part in stated render launch launch_compact; do
   if [ -x "tests/bench/$part.sh" ]; then
     echo
     "tests/bench/$part.sh" "$build"

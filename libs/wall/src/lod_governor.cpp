@@ -136,7 +136,17 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
       changeTo(step_ + 1, Change::kSlowDrop);
     }
   } else if (smoothed_ms_ < config_.raise_below * target && step_ > 0) {
-    if (!raise_backoff_.forbids(step_ - 1, frame_index_)) changeTo(step_ - 1, Change::kRaise);
+    // As many steps as the room under the budget pays for, taking each step to cost the same
+    // share of the frame (time ~ 1/tau^2, one level's tau per step): aiming at 0.95 of the
+    // target and rounding down, so a load that fell by a lot gets its quality back within a
+    // few frames and a small one still rises one step at a time. Never onto a step the
+    // back-off forbids.
+    const double ratio = std::max(smoothed_ms_, 1e-6) / target;
+    const double fit = std::floor(static_cast<double>(config_.levels) * std::log(0.95 / ratio) /
+                                  (2.0 * std::log(kTauStepFactor)));
+    auto steps = static_cast<uint32_t>(std::clamp(fit, 1.0, static_cast<double>(step_)));
+    while (steps > 0 && raise_backoff_.forbids(step_ - steps, frame_index_)) --steps;
+    if (steps > 0) changeTo(step_ - steps, Change::kRaise);
   }
   return step_;
 }

@@ -342,27 +342,27 @@ TEST(LodGovernor, WaitsOutABackOffBeforeRetryingARaiseThatOvershot) {
   LodGovernor governor(configFor(Plant{}));
   // Frame numbers (1, 2, ...) in the comments; one frame is in flight after every change.
   feedExpecting(governor, 1, 1.5 * kTargetMs, 0);
-  feedExpecting(governor, 1, 1.5 * kTargetMs, 6);   // 2: fast drop by two rounds
-  feedExpecting(governor, 8, 0.7 * kTargetMs, 6);   // 3..10
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 5);   // 11: raise
-  feedExpecting(governor, 2, 1.1 * kTargetMs, 5);   // 12, 13
-  feedExpecting(governor, 1, 1.1 * kTargetMs, 8);   // 14: the raise to 5 overshot: raises to 5
-                                                    // or finer wait until frame 14 + 64
-  feedExpecting(governor, 8, 0.7 * kTargetMs, 8);   // 15..22
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 7);   // 23
-  feedExpecting(governor, 8, 0.7 * kTargetMs, 7);   // 24..31
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 6);   // 32
-  feedExpecting(governor, 45, 0.7 * kTargetMs, 6);  // 33..77: step 5 is forbidden
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 5);   // 78
+  feedExpecting(governor, 1, 1.5 * kTargetMs, 6);    // 2: fast drop by two rounds
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 6);   // 3..10
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 5);   // 11: raise
+  feedExpecting(governor, 2, 1.1 * kTargetMs, 5);    // 12, 13
+  feedExpecting(governor, 1, 1.1 * kTargetMs, 8);    // 14: the raise to 5 overshot: raises to 5
+                                                     // or finer wait until frame 14 + 64
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 8);   // 15..22
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 7);   // 23
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 7);   // 24..31
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 6);   // 32
+  feedExpecting(governor, 45, 0.78 * kTargetMs, 6);  // 33..77: step 5 is forbidden
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 5);   // 78
   // It overshoots again: now the period is 128 frames.
-  feedExpecting(governor, 2, 1.1 * kTargetMs, 5);    // 79, 80
-  feedExpecting(governor, 1, 1.1 * kTargetMs, 8);    // 81: until 81 + 128
-  feedExpecting(governor, 8, 0.7 * kTargetMs, 8);    // 82..89
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 7);    // 90
-  feedExpecting(governor, 8, 0.7 * kTargetMs, 7);    // 91..98
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 6);    // 99
-  feedExpecting(governor, 109, 0.7 * kTargetMs, 6);  // 100..208
-  feedExpecting(governor, 1, 0.7 * kTargetMs, 5);    // 209
+  feedExpecting(governor, 2, 1.1 * kTargetMs, 5);     // 79, 80
+  feedExpecting(governor, 1, 1.1 * kTargetMs, 8);     // 81: until 81 + 128
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 8);    // 82..89
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 7);    // 90
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 7);    // 91..98
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 6);    // 99
+  feedExpecting(governor, 109, 0.78 * kTargetMs, 6);  // 100..208
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 5);    // 209
 }
 
 TEST(LodGovernor, WaitsOutABackOffBeforeRepeatingASlowDropThatARaiseUndid) {
@@ -370,8 +370,8 @@ TEST(LodGovernor, WaitsOutABackOffBeforeRepeatingASlowDropThatARaiseUndid) {
     LodGovernor governor(configFor(Plant{}));
     feedExpecting(governor, 7, 1.02 * kTargetMs, 0);  // 1..7
     feedExpecting(governor, 1, 1.02 * kTargetMs, 1);  // 8: slow drop
-    feedExpecting(governor, 8, 0.7 * kTargetMs, 1);   // 9..16
-    feedExpecting(governor, 1, 0.7 * kTargetMs, 0);   // 17: raise, undoing the slow drop
+    feedExpecting(governor, 8, 0.78 * kTargetMs, 1);  // 9..16
+    feedExpecting(governor, 1, 0.78 * kTargetMs, 0);  // 17: raise, undoing the slow drop
     if (fast) {
       // Fast drops are never held back.
       feedExpecting(governor, 2, 1.2 * kTargetMs, 0);  // 18, 19
@@ -516,7 +516,7 @@ TEST(LodGovernor, BacksOffExponentiallyWhenARaiseKeepsOvershooting) {
   EXPECT_LT(over, static_cast<size_t>(kFrames / 50));
 }
 
-TEST(LodGovernor, RaisesQualityBackToStepZeroOneStepAtATime) {
+TEST(LodGovernor, RaisesQualityBackToStepZeroWithinSixteenFramesOfALoadDrop) {
   const Plant plant;
   for (double noise : {0.05, 0.15}) {
     Simulation sim(plant, configFor(plant), noise, 5);
@@ -527,10 +527,25 @@ TEST(LodGovernor, RaisesQualityBackToStepZeroOneStepAtATime) {
     for (int i = 0; i < 600; ++i) sim.run(sim.baseFor(0, 0.5));
     EXPECT_EQ(sim.governor().step(), 0u) << noise;
     const std::vector<Change> changes = changesOf(sim.frames(), light_from);
-    EXPECT_EQ(changes.size(), heavy_step) << noise;
-    for (const Change& c : changes) EXPECT_EQ(c.delta, -1) << c.frame;
+    // Only raises, the first a large one, the whole way back in 16 frames, none closer than 8.
+    ASSERT_FALSE(changes.empty());
+    for (const Change& c : changes) EXPECT_LT(c.delta, 0) << c.frame;
+    EXPECT_LT(changes.front().delta, -1) << noise;
+    EXPECT_LE(changes.back().frame - light_from, 16u) << noise;
     EXPECT_GE(smallestGap(changes), 8u) << noise;
   }
+}
+
+TEST(LodGovernor, RaisesOneStepWhenTheMarginIsSmall) {
+  LodGovernor governor(configFor(Plant{}));
+  feedExpecting(governor, 1, 1.5 * kTargetMs, 0);
+  feedExpecting(governor, 1, 1.5 * kTargetMs, 6);  // fast drop by two rounds
+  feedExpecting(governor, 8, 0.78 * kTargetMs, 6);
+  feedExpecting(governor, 1, 0.78 * kTargetMs, 5);  // just under raise_below: one step
+  feedExpecting(governor, 8, 0.4 * kTargetMs, 5);
+  // 0.4 of the budget pays for floor(3 * log(0.95 / 0.4) / (2 * log 2^(1/4))) = 7 steps, of
+  // which 5 are left.
+  feedExpecting(governor, 1, 0.4 * kTargetMs, 0);
 }
 
 }  // namespace

@@ -62,7 +62,10 @@ struct GovernorConfig {
 //  2. Slow drop: otherwise, with history full, smoothed > target_ms and min_interval_frames since
 //     the last change, the step rises by 1.
 //  3. Raise: with history full, smoothed < raise_below·target_ms and min_interval_frames since the
-//     last change, the step falls by exactly 1, unless the back-off forbids that step.
+//     last change, the step falls by floor(levels·log(0.95·target/smoothed) / (2·log
+//     kTauStepFactor)), at least 1 and at most to 0: the steps that, each costing an equal share
+//     of the frame, bring it to 0.95 of the budget. A small margin under the budget raises one
+//     step; a load that fell by half raises several at once. The back-off may shorten it.
 // Every change clears the history and the run of frames over budget, since those were measured
 // at the old quality. The step never leaves [0, maxQualityStep(levels, quality_floor)].
 //
