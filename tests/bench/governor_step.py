@@ -11,10 +11,12 @@
     governor_step.py analyse GOVERNED_STATS FRAMES_PER_PHASE TARGET_MS
         prints, for each step, how many frames the frame time took to come back within 10% of
         the target, or under it at full quality (step 0) when even that is cheaper than the
-        target, and stay there for 4 frames; the p95 over the steady frames of each phase; and
+        target, or over it at the quality floor (the last step) when even that is dearer, and
+        stay there for 4 frames; the p95 over the steady frames of each phase; and
         how often the quality changed in steady state.
 """
 import json
+import math
 import statistics
 import sys
 
@@ -41,6 +43,11 @@ def main():
         print(round((statistics.median(heavy) + statistics.median(light)) / 2, 1))
         return
     target = float(sys.argv[4])
+    # The last step: every level's tau at 1/quality_floor (wall file default 0.25: 8 steps of
+    # 2^(1/4) each), one round per level.
+    floor = float(sys.argv[5]) if len(sys.argv) > 5 else 0.25
+    levels = max((len(f.get("tau_px") or []) for f in stats["frames"]), default=1)
+    last_step = levels * math.ceil(math.log(1 / floor) / math.log(2 ** 0.25) - 1e-9)
     by_frame = {num: (ms, q) for num, ms, q in rows}
     print(f"(LOD d) governor, load steps (zoom 2 -> 0.5 at frame {n + 1}, 0.5 -> 2 at frame "
           f"{2 * n + 1}), target {target:.1f} ms:")
@@ -49,10 +56,13 @@ def main():
         for k in range(start, start + n - 4):
             window = [by_frame.get(j, (None, None)) for j in range(k, k + 4)]
             if all(ms is not None and (abs(ms - target) <= 0.1 * target or
-                                       (q == 0 and ms <= 1.1 * target)) for ms, q in window):
+                                       (q == 0 and ms <= 1.1 * target) or
+                                       (q == last_step and ms >= 0.9 * target))
+                   for ms, q in window):
                 settle = k - start
                 break
-        print(f"    {name}: back within 10% of the target (or under it at full quality) after "
+        print(f"    {name}: back within 10% of the target (or past it at full quality or at the "
+              f"floor, step {last_step}) after "
               f"{settle if settle is not None else 'more than ' + str(n - 4)} frames (goal <= 16)")
     for first, last, name in ((17, n, "zoom 2"), (n + 17, 2 * n, "zoom 0.5"),
                               (2 * n + 17, 3 * n, "zoom 2 again")):

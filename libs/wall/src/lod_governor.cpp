@@ -79,8 +79,18 @@ double tauMultiplier(uint32_t step, int level, int levels, double quality_floor)
   return std::pow(kTauStepFactor, static_cast<double>(taken));
 }
 
+// The bounds of the learnt sensitivity, as shares of the model's.
+constexpr double kMinSensitivityShare = 0.2;
+constexpr double kMaxSensitivityShare = 2.0;
+
+double modelSensitivity(int levels) {
+  return 2.0 * std::log(kTauStepFactor) / static_cast<double>(std::max(levels, 1));
+}
+
 LodGovernor::LodGovernor(const GovernorConfig& config)
-    : config_(sanitized(config)), max_step_(maxQualityStep(config_.levels, config_.quality_floor)) {
+    : config_(sanitized(config)),
+      max_step_(maxQualityStep(config_.levels, config_.quality_floor)),
+      sensitivity_(modelSensitivity(config_.levels)) {
   history_.reserve(static_cast<size_t>(config_.history_frames));
 }
 
@@ -105,6 +115,16 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
   history_.push_back(frame_ms);
   smoothed_ms_ = median(scratch_, history_);
   if (!enabled) return step_;
+  if (config_.learn_sensitivity && before_ms_ > 0 &&
+      history_.size() == static_cast<size_t>(config_.history_frames) && smoothed_ms_ > 0) {
+    // The first full median at this step: what the last change did per step.
+    const double observed = std::log(before_ms_ / smoothed_ms_) /
+                            (static_cast<double>(step_) - static_cast<double>(before_step_));
+    const double model = modelSensitivity(config_.levels);
+    sensitivity_ = std::clamp(0.5 * sensitivity_ + 0.5 * observed, kMinSensitivityShare * model,
+                              kMaxSensitivityShare * model);
+    before_ms_ = 0;
+  }
 
   const double target = config_.target_ms;
   if (frame_ms > config_.over_budget * target) {
@@ -122,7 +142,9 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
     over_run_ = 0;
     over_run_sum_ms_ = 0;
     const double rounds = ceilWithSlack(std::log(std::sqrt(ratio)) / std::log(kTauStepFactor));
-    const double steps = std::max(1.0, rounds * config_.levels);
+    // Scaled by what a step was seen to do against the model (1 until something was learnt).
+    const double scale = modelSensitivity(config_.levels) / sensitivity_;
+    const double steps = std::max(1.0, std::ceil(rounds * config_.levels * scale - 1e-9));
     const double room = static_cast<double>(max_step_ - step_);
     if (room > 0) changeTo(step_ + static_cast<uint32_t>(std::min(steps, room)), Change::kFastDrop);
     return step_;
@@ -142,8 +164,7 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
     // few frames and a small one still rises one step at a time. Never onto a step the
     // back-off forbids.
     const double ratio = std::max(smoothed_ms_, 1e-6) / target;
-    const double fit = std::floor(static_cast<double>(config_.levels) * std::log(0.95 / ratio) /
-                                  (2.0 * std::log(kTauStepFactor)));
+    const double fit = std::floor(std::log(0.95 / ratio) / sensitivity_);
     auto steps = static_cast<uint32_t>(std::clamp(fit, 1.0, static_cast<double>(step_)));
     while (steps > 0 && raise_backoff_.forbids(step_ - steps, frame_index_)) --steps;
     if (steps > 0) changeTo(step_ - steps, Change::kRaise);
@@ -180,6 +201,10 @@ void LodGovernor::changeTo(uint32_t new_step, Change change) {
     raise_backoff_.trigger(step_, frame_index_);
   }
   last_change_ = change;
+  // For learning what a step does: the median at the old step (a fast drop's run over budget
+  // when the history holds nothing else).
+  before_ms_ = smoothed_ms_;
+  before_step_ = step_;
   step_ = new_step;
   ++changes_;
   frames_since_change_ = 0;

@@ -339,7 +339,11 @@ void feedExpecting(LodGovernor& governor, int count, double ms, uint32_t step) {
 }
 
 TEST(LodGovernor, WaitsOutABackOffBeforeRetryingARaiseThatOvershot) {
-  LodGovernor governor(configFor(Plant{}));
+  // The hand-fed times below do not follow the steps, so the governor would learn that steps
+  // cost nothing; with the model's sensitivity every raise here is one step.
+  GovernorConfig config = configFor(Plant{});
+  config.learn_sensitivity = false;
+  LodGovernor governor(config);
   // Frame numbers (1, 2, ...) in the comments; one frame is in flight after every change.
   feedExpecting(governor, 1, 1.5 * kTargetMs, 0);
   feedExpecting(governor, 1, 1.5 * kTargetMs, 6);    // 2: fast drop by two rounds
@@ -367,7 +371,9 @@ TEST(LodGovernor, WaitsOutABackOffBeforeRetryingARaiseThatOvershot) {
 
 TEST(LodGovernor, WaitsOutABackOffBeforeRepeatingASlowDropThatARaiseUndid) {
   for (const bool fast : {false, true}) {
-    LodGovernor governor(configFor(Plant{}));
+    GovernorConfig config = configFor(Plant{});
+    config.learn_sensitivity = false;  // hand-fed times that do not follow the steps
+    LodGovernor governor(config);
     feedExpecting(governor, 7, 1.02 * kTargetMs, 0);  // 1..7
     feedExpecting(governor, 1, 1.02 * kTargetMs, 1);  // 8: slow drop
     feedExpecting(governor, 8, 0.78 * kTargetMs, 1);  // 9..16
@@ -536,8 +542,45 @@ TEST(LodGovernor, RaisesQualityBackToStepZeroWithinSixteenFramesOfALoadDrop) {
   }
 }
 
+// A frame that is mostly cost no tau moves (read-back, compositing, a shared machine): the
+// model's sensitivity makes small raises, the learnt one gets quality back in time.
+TEST(LodGovernor, LearnsThatStepsMoveLittleAndRaisesFurther) {
+  for (const bool learn : {false, true}) {
+    GovernorConfig config = configFor(Plant{});
+    config.learn_sensitivity = learn;
+    LodGovernor governor(config);
+    const Plant plant;
+    auto time = [&](uint32_t step, double load) {
+      return load * kTargetMs * (0.7 + 0.3 * plant.cost(step));
+    };
+    // Heavy: the governor goes to its floor; then a load at full quality well under budget.
+    uint32_t step = 0, granted = 0;
+    for (int i = 0; i < 64; ++i) {
+      const uint32_t next = governor.onFrame(time(granted, 2.0));
+      granted = step;
+      step = next;
+    }
+    ASSERT_GT(governor.step(), 12u);
+    int back = -1;
+    for (int i = 0; i < 64 && back < 0; ++i) {
+      const uint32_t next = governor.onFrame(time(granted, 0.6));
+      granted = step;
+      step = next;
+      if (step == 0) back = i;
+    }
+    if (learn) {
+      EXPECT_GE(back, 0);
+      EXPECT_LE(back, 16) << "frames to full quality";
+    } else {
+      EXPECT_TRUE(back < 0 || back > 16) << back;
+    }
+  }
+}
+
 TEST(LodGovernor, RaisesOneStepWhenTheMarginIsSmall) {
-  LodGovernor governor(configFor(Plant{}));
+  GovernorConfig config = configFor(Plant{});
+  config.learn_sensitivity = false;  // hand-fed times: the model's arithmetic below
+  LodGovernor governor(config);
   feedExpecting(governor, 1, 1.5 * kTargetMs, 0);
   feedExpecting(governor, 1, 1.5 * kTargetMs, 6);  // fast drop by two rounds
   feedExpecting(governor, 8, 0.78 * kTargetMs, 6);

@@ -48,6 +48,8 @@ struct GovernorConfig {
   // The wall file's frames_in_flight (D >= 1): when a step changes, D − 1 frames were already
   // granted at the old step, so the first D − 1 frames fed after a change are not counted.
   int frames_in_flight = 2;
+  // Learn what a step does from each change (see rule 3 below); false keeps the model's.
+  bool learn_sensitivity = true;
 };
 
 // The governor's rules, on every counted frame (one measured at the current step: a finite time
@@ -57,15 +59,22 @@ struct GovernorConfig {
 //  1. Fast drop: after over_budget_frames consecutive counted frames over budget, the step rises
 //     at once by levels·ceil(log(sqrt(r)) / log(kTauStepFactor)) (at least 1), r the mean of
 //     those frames over target_ms: the whole rounds of steps that, with time ~ 1/tau^2, bring r
-//     back to 1 (uncapped). This may come sooner than min_interval_frames after the last change;
+//     back to 1 (uncapped), times the model's sensitivity over the learnt one (rule 3), rounded
+//     up, when steps were seen to do less than the model says. This may come sooner than
+//     min_interval_frames after the last change;
 //     at maxQualityStep the run of frames over budget just starts again.
 //  2. Slow drop: otherwise, with history full, smoothed > target_ms and min_interval_frames since
 //     the last change, the step rises by 1.
 //  3. Raise: with history full, smoothed < raise_below·target_ms and min_interval_frames since the
-//     last change, the step falls by floor(levels·log(0.95·target/smoothed) / (2·log
-//     kTauStepFactor)), at least 1 and at most to 0: the steps that, each costing an equal share
-//     of the frame, bring it to 0.95 of the budget. A small margin under the budget raises one
-//     step; a load that fell by half raises several at once. The back-off may shorten it.
+//     last change, the step falls by floor(log(0.95·target/smoothed) / sensitivity), at least 1
+//     and at most to 0: the steps that bring the frame to 0.95 of the budget. The sensitivity
+//     (the log of the frame time's ratio per step) starts as the model's, time ~ 1/tau^2 with
+//     each step one level's tau, 2·log(kTauStepFactor)/levels, and is learnt from each change:
+//     half the old value plus half what the change did (the median before it against the first
+//     full median after it), kept within 0.2 and 2 times the model's. Where a frame is mostly
+//     cost that no tau moves (read-back, compositing, a shared machine), steps do little and
+//     the raises grow accordingly. A small margin under the budget raises one step; a load that
+//     fell by half several at once. The back-off may shorten it.
 // Every change clears the history and the run of frames over budget, since those were measured
 // at the old quality. The step never leaves [0, maxQualityStep(levels, quality_floor)].
 //
@@ -144,6 +153,13 @@ class LodGovernor {
     // reversal is recent.
     void trigger(uint32_t at, uint64_t frame);
   };
+  // What one step does to the frame time, as the log of the time ratio per step: the model's
+  // 2·log(kTauStepFactor)/levels to begin with, then learnt from every change (the median
+  // before it against the first full median after it), kept within [kMinSensitivityShare,
+  // kMaxSensitivityShare] times the model's.
+  double sensitivity_ = 0;
+  double before_ms_ = 0;      // the median before the last change (0: nothing to learn from)
+  uint32_t before_step_ = 0;  // the step before the last change
   Change last_change_ = Change::kNone;
   BackOff raise_backoff_{.for_raises = true};   // after raises that overshot
   BackOff drift_backoff_{.for_raises = false};  // after slow drops that a raise undid
