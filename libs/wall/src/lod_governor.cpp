@@ -81,7 +81,11 @@ double tauMultiplier(uint32_t step, int level, int levels, double quality_floor)
 
 // The bounds of the learnt sensitivity, as shares of the model's.
 constexpr double kMinSensitivityShare = 0.2;
-constexpr double kMaxSensitivityShare = 2.0;
+// Never more than the model: a change that met a load falling (or rising) by itself would make
+// steps look stronger than they are, and then the raises too small to catch up.
+constexpr double kMaxSensitivityShare = 1.0;
+// The weight of the newest observation against what was learnt before.
+constexpr double kLearnWeight = 0.75;
 
 double modelSensitivity(int levels) {
   return 2.0 * std::log(kTauStepFactor) / static_cast<double>(std::max(levels, 1));
@@ -121,8 +125,8 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
     const double observed = std::log(before_ms_ / smoothed_ms_) /
                             (static_cast<double>(step_) - static_cast<double>(before_step_));
     const double model = modelSensitivity(config_.levels);
-    sensitivity_ = std::clamp(0.5 * sensitivity_ + 0.5 * observed, kMinSensitivityShare * model,
-                              kMaxSensitivityShare * model);
+    sensitivity_ = std::clamp((1 - kLearnWeight) * sensitivity_ + kLearnWeight * observed,
+                              kMinSensitivityShare * model, kMaxSensitivityShare * model);
     before_ms_ = 0;
   }
 
@@ -143,7 +147,7 @@ uint32_t LodGovernor::onFrame(double frame_ms) {
     over_run_sum_ms_ = 0;
     const double rounds = ceilWithSlack(std::log(std::sqrt(ratio)) / std::log(kTauStepFactor));
     // Scaled by what a step was seen to do against the model (1 until something was learnt).
-    const double scale = modelSensitivity(config_.levels) / sensitivity_;
+    const double scale = modelSensitivity(config_.levels) / sensitivity_;  // >= 1
     const double steps = std::max(1.0, std::ceil(rounds * config_.levels * scale - 1e-9));
     const double room = static_cast<double>(max_step_ - step_);
     if (room > 0) changeTo(step_ + static_cast<uint32_t>(std::min(steps, room)), Change::kFastDrop);

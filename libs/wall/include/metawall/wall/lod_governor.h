@@ -60,9 +60,9 @@ struct GovernorConfig {
 //     at once by levels·ceil(log(sqrt(r)) / log(kTauStepFactor)) (at least 1), r the mean of
 //     those frames over target_ms: the whole rounds of steps that, with time ~ 1/tau^2, bring r
 //     back to 1 (uncapped), times the model's sensitivity over the learnt one (rule 3), rounded
-//     up, when steps were seen to do less than the model says. This may come sooner than
-//     min_interval_frames after the last change;
-//     at maxQualityStep the run of frames over budget just starts again.
+//     up, when steps were seen to do less than the model says. This
+//     may come sooner than min_interval_frames after the last change; at maxQualityStep the run of
+//     frames over budget just starts again.
 //  2. Slow drop: otherwise, with history full, smoothed > target_ms and min_interval_frames since
 //     the last change, the step rises by 1.
 //  3. Raise: with history full, smoothed < raise_below·target_ms and min_interval_frames since the
@@ -70,10 +70,11 @@ struct GovernorConfig {
 //     and at most to 0: the steps that bring the frame to 0.95 of the budget. The sensitivity
 //     (the log of the frame time's ratio per step) starts as the model's, time ~ 1/tau^2 with
 //     each step one level's tau, 2·log(kTauStepFactor)/levels, and is learnt from each change:
-//     half the old value plus half what the change did (the median before it against the first
-//     full median after it), kept within 0.2 and 2 times the model's. Where a frame is mostly
-//     cost that no tau moves (read-back, compositing, a shared machine), steps do little and
-//     the raises grow accordingly. A small margin under the budget raises one step; a load that
+//     a quarter of the old value plus three quarters of what the change did (the median before
+//     it against the first full median after it), kept within 0.2 and 1 times the model's (a
+//     change that met a load changing by itself must not make steps look stronger). Where a frame
+//     is mostly cost that no tau moves (read-back, compositing, a shared machine), steps do little
+//     and the raises grow accordingly. A small margin under the budget raises one step; a load that
 //     fell by half several at once. The back-off may shorten it.
 // Every change clears the history and the run of frames over budget, since those were measured
 // at the old quality. The step never leaves [0, maxQualityStep(levels, quality_floor)].
@@ -155,8 +156,7 @@ class LodGovernor {
   };
   // What one step does to the frame time, as the log of the time ratio per step: the model's
   // 2·log(kTauStepFactor)/levels to begin with, then learnt from every change (the median
-  // before it against the first full median after it), kept within [kMinSensitivityShare,
-  // kMaxSensitivityShare] times the model's.
+  // before it against the first full median after it), kept within 0.2 and 1 times the model's.
   double sensitivity_ = 0;
   double before_ms_ = 0;      // the median before the last change (0: nothing to learn from)
   uint32_t before_step_ = 0;  // the step before the last change
