@@ -1,4 +1,4 @@
-# handheld/: the handheld client (DESIGN.md data flow step 1): states -> numbered, signed
+# handheld/: the handheld client (docs/ARCHITECTURE.md data flow step 1): states -> numbered, signed
 # HandheldPackets -> UDP to metawall-stated at a steady rate; the orbit and gaze-script paths;
 # metawall-handheld with its touch UI (SDL2 + Dear ImGui, like the paper's Figure 4).
 add_library(metawall_handheld STATIC

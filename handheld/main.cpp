@@ -1,6 +1,6 @@
-// metawall-handheld: a handheld of the wall (DESIGN.md data flow step 1). It sends the viewer's
-// gaze and the hypervolume axes to metawall-stated as numbered, signed UDP packets at a steady
-// rate, from a scripted path (--orbit, --script) or from its touch UI (--ui).
+// metawall-handheld: a handheld of the wall (docs/ARCHITECTURE.md data flow step 1). It sends the
+// viewer's gaze and the hypervolume axes to metawall-stated as numbered, signed UDP packets at a
+// steady rate, from a scripted path (--orbit, --script) or from its touch UI (--ui).
 //
 //   metawall-handheld --server HOST:PORT --device N [--key FILE] [--rate HZ] [--frame-locked]
 //                     (--ui | --script FILE | --orbit) [--frames N] [--wall FILE]

@@ -1,6 +1,6 @@
-// CompositorDaemon: the loop of metawall-compositord (DESIGN.md data flow steps 2, 7, 8), a thin
-// shell around the pure libraries: libs/pixels' FrameAssembler, Compositor, GrantWindow and
-// SwapBarrier hold every rule; this class only wires them to sockets, timers and sinks.
+// CompositorDaemon: the loop of metawall-compositord (docs/ARCHITECTURE.md data flow steps 2, 7,
+// 8), a thin shell around the pure libraries: libs/pixels' FrameAssembler, Compositor, GrantWindow
+// and SwapBarrier hold every rule; this class only wires them to sockets, timers and sinks.
 //
 // Roles. Every compositor listens for framed streams (proto/metawall/v1/stream.proto): renderers
 // open one to every compositor and send Fragments. Compositor 0 is the master: it also accepts
@@ -66,8 +66,8 @@ struct CompositorDaemonOptions {
   uint32_t start_wait_ms = 10000;
   int fps = 30;  // frame rate of movie sinks
   // kFoveated: every renderer draws one tile's pixels (tile_width_px x tile_height_px) at any
-  // level's scale, the pyramid of DESIGN.md. kFullres, the baseline of `metawall-launch --mode
-  // fullres`: every renderer draws its share of the full LOD over the whole wall at full
+  // level's scale, the pyramid of docs/ARCHITECTURE.md. kFullres, the baseline of `metawall-launch
+  // --mode fullres`: every renderer draws its share of the full LOD over the whole wall at full
   // resolution, so a fragment's viewport is the whole pixel plane (widthPx() x heightPx(), bezels
   // included) at scale 1; fragments of any other size or scale are refused as bad input.
   enum class Mode { kFoveated, kFullres };

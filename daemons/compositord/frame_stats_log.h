@@ -1,5 +1,5 @@
 // FrameStatsLog: the per-frame stats of one compositor as JSON lines, for the launcher's
-// stats.json (DESIGN.md "metawall-launch"). One line per presented frame, appended and flushed as
+// stats.json (the README's "stats.json"). One line per presented frame, appended and flushed as
 // the frame is presented, so that a reader (or a killed run) sees only whole lines; the file is
 // truncated when opened, so one run writes one file.
 #pragma once

@@ -1,5 +1,5 @@
-// metawall-compositord: one compositor of the wall (DESIGN.md data flow steps 2, 7, 8). It
-// composites the renderers' fragments into the tiles the wall file gives it, meets the other
+// metawall-compositord: one compositor of the wall (docs/ARCHITECTURE.md data flow steps 2, 7, 8).
+// It composites the renderers' fragments into the tiles the wall file gives it, meets the other
 // compositors at the swap barrier and scans the tiles out to its sinks; compositor 0, the master,
 // also grants the frames and releases the barrier. The loop is CompositorDaemon.
 //

@@ -1,4 +1,4 @@
-// Which partition of a data set one renderer opens (DESIGN.md "metawall-prep":
+// Which partition of a data set one renderer opens (the README's "metawall-prep":
 // DIR/manifest.textproto lists the layouts and which renderer owns which file). Everything a
 // renderer must refuse before it says READY=1 is checked here, so that a wrong data set is a clear
 // error at start-up and never a wrong picture: a manifest of another format, a data set made for

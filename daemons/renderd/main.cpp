@@ -1,7 +1,7 @@
-// metawall-renderd: one render node of the wall (DESIGN.md data flow steps 3-6). For every frame
-// the master compositor grants, it pulls the latched snapshot from stated, draws its own partition
-// of its level's LOD into its viewport (headless EGL, OpenGL 4.5 core) and sends each compositor
-// the part that lands on its tiles. The loop is RenderDaemon.
+// metawall-renderd: one render node of the wall (docs/ARCHITECTURE.md data flow steps 3-6). For
+// every frame the master compositor grants, it pulls the latched snapshot from stated, draws its
+// own partition of its level's LOD into its viewport (headless EGL, OpenGL 4.5 core) and sends each
+// compositor the part that lands on its tiles. The loop is RenderDaemon.
 //
 //   metawall-renderd --wall FILE --id R --dataset DIR [--mode foveated|fullres] [--stated ADDR]
 //                    [--metrics HOST:PORT] [--colour shaded|renderer]

@@ -1,6 +1,6 @@
-// RenderDaemon: the loop of metawall-renderd (DESIGN.md data flow steps 3-6), a thin shell around
-// the libraries: libs/wall's frame view (what every renderer computes alike from the snapshot),
-// libs/render's PartitionRenderer (culling, stencil, seams, readback) and libs/pixels'
+// RenderDaemon: the loop of metawall-renderd (docs/ARCHITECTURE.md data flow steps 3-6), a thin
+// shell around the libraries: libs/wall's frame view (what every renderer computes alike from the
+// snapshot), libs/render's PartitionRenderer (culling, stencil, seams, readback) and libs/pixels'
 // FragmentEncoder (the crossbar's cut along tile lines).
 //
 // Per granted frame N (Grant from the master compositor, compositor 0): ask stated for snapshot N

@@ -1,6 +1,6 @@
-// metawall-stated: the state server (DESIGN.md data flow steps 1 and 3). It receives handheld
-// packets over UDP and USB pointer reports, keeps the newest state per device, and latches one
-// snapshot per frame for the renderers. The loop is StatedDaemon; the rules are libs/state's.
+// metawall-stated: the state server (docs/ARCHITECTURE.md data flow steps 1 and 3). It receives
+// handheld packets over UDP and USB pointer reports, keeps the newest state per device, and latches
+// one snapshot per frame for the renderers. The loop is StatedDaemon; the rules are libs/state's.
 //
 //   metawall-stated --wall FILE [--udp HOST:PORT] [--query tcp:HOST:PORT] [--query unix:PATH]
 //                   [--http HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]

@@ -1,7 +1,7 @@
-// StatedDaemon: the loop of metawall-stated (DESIGN.md data flow steps 1 and 3), a thin shell
-// around libs/state's StateService, which holds every rule. This class wires it to sockets and
-// timers: UDP ingest (batched recvmmsg, net::UdpSocket), the query endpoints (framed protobuf on
-// TCP and/or UNIX sockets), /metrics, USB pointers (libs/usb PointerService, only when the wall
+// StatedDaemon: the loop of metawall-stated (docs/ARCHITECTURE.md data flow steps 1 and 3), a thin
+// shell around libs/state's StateService, which holds every rule. This class wires it to sockets
+// and timers: UDP ingest (batched recvmmsg, net::UdpSocket), the query endpoints (framed protobuf
+// on TCP and/or UNIX sockets), /metrics, USB pointers (libs/usb PointerService, only when the wall
 // file lists some), systemd READY=1 / STATUS= / watchdog, and SIGINT/SIGTERM.
 //
 // Threads: everything runs on the loop's thread.

@@ -1,5 +1,5 @@
 # libs/pixels: the compositing path, pure (no I/O): pixel buffers, the fragment codec a renderer
-# uses to route its viewport to the compositors (DESIGN.md step 6) and the z-composite with pixel
+# uses to route its viewport to the compositors (docs/ARCHITECTURE.md step 6) and the z-composite with pixel
 # replication the compositors run (step 7), with scalar, SSE4.1 and AVX2 kernels picked at run time.
 add_library(metawall_pixels STATIC
   src/image.cpp

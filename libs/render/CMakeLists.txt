@@ -1,4 +1,4 @@
-# libs/render: headless OpenGL rendering of one renderer's partition (DESIGN.md step 5): EGL
+# libs/render: headless OpenGL rendering of one renderer's partition (docs/ARCHITECTURE.md step 5): EGL
 # context (surfaceless Mesa / llvmpipe, or a GPU's EGL device), cluster culling, stencil masks and
 # screen-door seams, readback into pixels::ViewportImage. Shaders live in shaders/ and are
 # embedded at build time into a generated source of string constants.

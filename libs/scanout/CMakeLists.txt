@@ -1,4 +1,4 @@
-# libs/scanout: the sinks a compositor scans its tiles out to after each swap barrier (DESIGN.md
+# libs/scanout: the sinks a compositor scans its tiles out to after each swap barrier (docs/ARCHITECTURE.md
 # data flow step 8): PNG tiles, stitched wall PNGs, H.264 movies (FFmpeg), a window (SDL2) and a
 # display through KMS dumb buffers (libdrm, only where found).
 find_package(PkgConfig REQUIRED)

@@ -1,4 +1,4 @@
-# libs/state: the pure logic of metawall-stated (DESIGN.md data flow steps 1 and 3): the handheld
+# libs/state: the pure logic of metawall-stated (docs/ARCHITECTURE.md data flow steps 1 and 3): the handheld
 # packet codec (HMAC-SHA256 through OpenSSL), the per-device table with sequence checks, staleness
 # and frame-locked packets, the per-source rate limit, snapshot latching, and the blocking client
 # of stated's query endpoint that renderers, tools and tests use.

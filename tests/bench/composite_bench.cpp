@@ -2,7 +2,7 @@
 // compositor per tile), one whole-wall frame per iteration: 7 level-0 renderers at s = 1 (the
 // partitions of the fovea, each covering the fovea viewport), 2 at s = 2 and 1 at s = 3, the
 // fovea centred, each outer level with the region of the level inside it stencilled out, as
-// DESIGN.md steps 5–7 produce them. Fragments are made by FragmentEncoder from synthetic
+// docs/ARCHITECTURE.md steps 5–7 produce them. Fragments are made by FragmentEncoder from synthetic
 // viewport images, so their runs are what a real frame sends.
 //
 // Throughput is "bytes touched": fragment bytes read (8 per source pixel that lands on a tile)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# make bench, launch part (issue 6 item 6): end-to-end figures of the whole stack on paper-3x3
+# make bench, launch part: end-to-end figures of the whole stack on paper-3x3
 # (3x3 tiles of 1024x768, 10 renderers 7/2/1, 9 compositors) with a synthetic skeleton of the
 # Visible Human's size (9,124,090 triangles), one run of each mode through metawall-launch:
 #   (a) frame time, foveated against the --mode fullres baseline (goal: foveated >= 6x faster)

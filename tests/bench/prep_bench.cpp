@@ -1,6 +1,6 @@
 // Prep kernels on the same meshes in one run, so that ratios between them hold on a noisy,
-// shared machine: meshoptimizer's simplifier against OpenMesh's decimater (DESIGN.md says about
-// 35x), marching cubes, and dealing partitions. End-to-end prep timing is in run.sh.
+// shared machine: meshoptimizer's simplifier against OpenMesh's decimater (docs/ARCHITECTURE.md
+// says about 35x), marching cubes, and dealing partitions. End-to-end prep timing is in run.sh.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>

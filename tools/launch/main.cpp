@@ -1,4 +1,4 @@
-// metawall-launch: the whole stack on one machine (DESIGN.md "metawall-launch"), and the systemd
+// metawall-launch: the whole stack on one machine (the README's "stats.json"), and the systemd
 // units of one node of a real wall (deploy/systemd).
 //
 //   metawall-launch --wall FILE --dataset DIR --out DIR [--frames N] [--gaze orbit|FILE]

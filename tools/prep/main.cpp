@@ -1,5 +1,5 @@
 // metawall-prep: turns a mesh, a scalar volume or a synthetic data set into the LOD partitions a
-// wall's renderers draw (DESIGN.md "Interfaces"), or prints the plan for a wall.
+// wall's renderers draw (docs/ARCHITECTURE.md "Interfaces"), or prints the plan for a wall.
 //
 //   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
 //                 | --synthetic NAME --triangles N) [--cluster N] [--simplifier S] [--threads N]

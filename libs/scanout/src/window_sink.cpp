@@ -59,8 +59,8 @@ core::Result<std::unique_ptr<WindowSink>> WindowSink::open(const wall::WallGeome
                                    options.region.width, options.region.height, options.region.x,
                                    options.region.y, geometry.widthPx(), geometry.heightPx()));
   }
-  // The daemon handles SIGINT and SIGTERM in its own loop (DESIGN.md "Style"); SDL must not turn
-  // them into SDL_QUIT events.
+  // The daemon handles SIGINT and SIGTERM in its own loop (docs/ARCHITECTURE.md "Style"); SDL must
+  // not turn them into SDL_QUIT events.
   SDL_SetHint(SDL_HINT_NO_SIGNAL_HANDLERS, "1");
   auto sdl = std::make_unique<Sdl>();
 #if defined(__SANITIZE_ADDRESS__)

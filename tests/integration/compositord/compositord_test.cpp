@@ -1,4 +1,4 @@
-// metawall-compositord as real processes on 127.0.0.1 (issue 5's tests): fake renderers send real
+// metawall-compositord as real processes on 127.0.0.1: fake renderers send real
 // fragments; the daemon's PNGs, movie, stats lines and /metrics are checked. Every port is picked
 // by the kernel (--listen 127.0.0.1:0 and --port-file); every process is killed at the end.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// metawall-launch as a real process (issue 6): the whole stack — stated, six renderd, three
+// metawall-launch as a real process: the whole stack — stated, six renderd, three
 // compositord and a frame-locked handheld — on demo-3x3 with a tiny data set made by
 // metawall-prep, a daemon that never comes up or keeps crashing, Ctrl-C, and `units` checked by
 // systemd-analyze verify. Every daemon picks free loopback ports; nothing is left running.

@@ -1,4 +1,4 @@
-// metawall-renderd as real processes on 127.0.0.1 (issue 4's daemon tests): a small data set made
+// metawall-renderd as real processes on 127.0.0.1: a small data set made
 // by metawall-prep for the demo-3x3 wall, a real metawall-stated, real metawall-compositord
 // processes writing png: tiles and per-frame stats, and six real renderers drawing with EGL on
 // llvmpipe. Every port is picked by the kernel; the wall file the renderers read is written once

@@ -1,4 +1,4 @@
-// Correctness of foveation (issue 6 item 5): the same frame-locked gaze script drives a foveated
+// Correctness of foveation: the same frame-locked gaze script drives a foveated
 // run and a `--mode fullres` run (every renderer its share of the full LOD over the whole wall at
 // s = 1); in every frame the fovea — the level-0 viewport less its border band on its inner
 // sides, where level 0 draws only a checkerboard (along the wall's edge there is no band) — of

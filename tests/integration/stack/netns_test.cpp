@@ -1,4 +1,4 @@
-// The whole stack across network namespaces (issue 6 item 4): every daemon — stated, the
+// The whole stack across network namespaces: every daemon — stated, the
 // handheld, 10 renderd and 9 compositord — is its own host in its own network namespace, on one
 // bridge (in a namespace of its own) with an address in 10.77.0.0/24 that exists only inside
 // those namespaces, so nothing reaches or leaves the machine. The wall file names each daemon's

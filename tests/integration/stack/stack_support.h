@@ -1,4 +1,4 @@
-// Support for the whole-stack tests (issue 6 items 4-5): the paper's 3x3 wall at a reduced tile
+// Support for the whole-stack tests: the paper's 3x3 wall at a reduced tile
 // size with a small data set made by metawall-prep, a metawall-launch run in the background that
 // a test can watch (the compositors' stats lines as they appear), find the daemons of and
 // interrupt, and the products of a run (stats.json, stitched frames).
@@ -28,7 +28,7 @@ namespace metawall::testing {
 // paper's wall: 10 renderers 7/2/1 over three levels, 9 compositors, border band 4).
 std::string paperWallText(int tile_w, int tile_h);
 
-// A frame-locked gaze script (DESIGN.md CSV): one row per entry of `rows`, each
+// A frame-locked gaze script (docs/ARCHITECTURE.md CSV): one row per entry of `rows`, each
 // {gaze_x, gaze_y, x_axis_x, x_axis_y, y_axis_x, y_axis_y, z_axis_x, z_axis_y, zoom}.
 std::string gazeScriptText(const std::vector<std::vector<double>>& rows);
 

@@ -1,4 +1,4 @@
-// The whole stack on loopback (issue 6 item 4): metawall-launch runs 1 stated, 10 renderd and 9
+// The whole stack on loopback: metawall-launch runs 1 stated, 10 renderd and 9
 // compositord on the paper's 3x3 wall at 128 x 96 tiles with a frame-locked scripted handheld;
 // stats.json and the stitched frames are checked; then faults, each its own run: a renderer
 // killed with SIGKILL, a compositor killed and restarted, stated flooded with garbage, the

@@ -1,6 +1,6 @@
 // Merging the compositors' stats lines into stats.json (tools/launch stats_merge.h): per-frame
-// fields as DESIGN.md names them, the maxima, sums and unions across compositors, frame time
-// from the master's swaps, and a summary with medians and percentiles.
+// fields as docs/ARCHITECTURE.md names them, the maxima, sums and unions across compositors, frame
+// time from the master's swaps, and a summary with medians and percentiles.
 #include <gtest/gtest.h>
 
 #include <string>

@@ -1,5 +1,5 @@
-// Tests of the partition file: round trip, and refusal of every damaged input (DESIGN.md, "Style":
-// truncation loops over every byte of an input catch over-reads).
+// Tests of the partition file: round trip, and refusal of every damaged input
+// (docs/ARCHITECTURE.md, "Style": truncation loops over every byte of an input catch over-reads).
 #include "metawall/mesh/partition_file.h"
 
 #include <sys/stat.h>

@@ -1,4 +1,4 @@
-// Tests of Morton ordering and dealPartitions (DESIGN.md, "Partitioning").
+// Tests of Morton ordering and dealPartitions (docs/ARCHITECTURE.md, "Partitioning").
 #include "metawall/mesh/partitioner.h"
 
 #include <algorithm>

@@ -1,6 +1,6 @@
-// Encode -> validate -> composite of a whole foveated frame (DESIGN.md data flow steps 5–7): a
-// 3-level pyramid — fovea s = 1 inside s = 2 inside s = 3 — on a 3 × 3 wall of small tiles, with
-// the inner region stencilled out of the outer levels, gives on every tile the foveated image
+// Encode -> validate -> composite of a whole foveated frame (docs/ARCHITECTURE.md data flow steps
+// 5–7): a 3-level pyramid — fovea s = 1 inside s = 2 inside s = 3 — on a 3 × 3 wall of small tiles,
+// with the inner region stencilled out of the outer levels, gives on every tile the foveated image
 // computed directly from the renderers' images.
 #include <gtest/gtest.h>
 
@@ -42,7 +42,8 @@ wall::Rect footprint(const ViewportPlacement& p) {
 // Renderers 0 and 1 share level 0 (two partitions of the fovea), 2 draws level 1, 3 level 2.
 // Each level has its own colour (red channel) and depth band; colours also encode the renderer
 // pixel so that replication errors show. Finer levels are nearer, as the renderer's push-back of
-// coarse depth makes them (DESIGN.md step 5). The last level overhangs the wall's top-left edge.
+// coarse depth makes them (docs/ARCHITECTURE.md step 5). The last level overhangs the wall's
+// top-left edge.
 std::vector<Renderer> makeRenderers(uint32_t seed) {
   const ViewportPlacement l0{14, 5, 1}, l1{8, 3, 2}, l2{-2, -1, 3};
   std::vector<Renderer> rs;

@@ -1,4 +1,4 @@
-// Sort-last exactness (issue 4): a mesh dealt over k renderers and depth-composited by the
+// Sort-last exactness: a mesh dealt over k renderers and depth-composited by the
 // compositor's code equals one renderer drawing the whole mesh in the same viewport, except
 // where two triangles tie in depth.
 #include <gtest/gtest.h>

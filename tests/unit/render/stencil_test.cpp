@@ -1,7 +1,7 @@
-// Stencil masks and seams (DESIGN.md step 5): a coarser level leaves exactly the finer level's
-// interior vacant and pushes its depth back in the finer level's band; the finer level draws only
-// a checkerboard, in wall-coordinate phase, in its own outer band; composited, the seam shows the
-// finer level where it drew and the coarser one in its holes.
+// Stencil masks and seams (docs/ARCHITECTURE.md step 5): a coarser level leaves exactly the finer
+// level's interior vacant and pushes its depth back in the finer level's band; the finer level
+// draws only a checkerboard, in wall-coordinate phase, in its own outer band; composited, the seam
+// shows the finer level where it drew and the coarser one in its holes.
 #include <gtest/gtest.h>
 
 #include "render_fixture.h"

@@ -1,5 +1,6 @@
-// What a handheld tells the wall (DESIGN.md "Wire", proto HandheldPacket): where the viewer looks
-// and how the model is turned, before it is numbered, stamped and signed for one packet.
+// What a handheld tells the wall (docs/ARCHITECTURE.md "Interfaces that stay stable", proto
+// HandheldPacket): where the viewer looks and how the model is turned, before it is numbered,
+// stamped and signed for one packet.
 #pragma once
 
 #include <array>

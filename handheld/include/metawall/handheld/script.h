@@ -1,4 +1,5 @@
-// Gaze scripts (DESIGN.md "Binaries", metawall-handheld --script): CSV with the header
+// Gaze scripts (docs/ARCHITECTURE.md "Interfaces that stay stable", metawall-handheld --script):
+// CSV with the header
 //   t_s,gaze_x,gaze_y,x_axis_x,x_axis_y,y_axis_x,y_axis_y,z_axis_x,z_axis_y,zoom
 // and one row per state: time in seconds from the start, gaze in normalized wall coordinates
 // (origin top-left), the X, Y, Z axis vectors as the handheld shows them, the zoom.

@@ -1,8 +1,9 @@
-// Cluster culling (DESIGN.md "Culling"): which clusters of a partition can show in a viewport.
-// A cluster is skipped when its bounds lie outside the viewport's sub-frustum or when its normal
-// cone says every triangle faces away from the eye. Every test is conservative: a cluster that
-// could put a front-facing fragment inside the frustum is always kept, so drawing only the kept
-// clusters (with back faces culled by the rasterizer) gives the same image as drawing them all.
+// Cluster culling (docs/ARCHITECTURE.md "Culling"): which clusters of a partition can show in a
+// viewport. A cluster is skipped when its bounds lie outside the viewport's sub-frustum or when its
+// normal cone says every triangle faces away from the eye. Every test is conservative: a cluster
+// that could put a front-facing fragment inside the frustum is always kept, so drawing only the
+// kept clusters (with back faces culled by the rasterizer) gives the same image as drawing them
+// all.
 //
 // Spaces: everything is in model units; the planes come from clip_from_model = projection ·
 // model_view, so they are the frustum seen in model space. model_view must be a rigid motion times

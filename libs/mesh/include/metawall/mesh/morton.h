@@ -1,7 +1,7 @@
 // Morton (Z-order) codes: the space-filling curve that orders a level's triangles before they are
-// cut into clusters and dealt to renderers (DESIGN.md, "Partitioning"). Consecutive codes are
-// close in space, so a run of consecutive triangles is a compact cluster. Pure functions, no
-// state; safe to call from any thread.
+// cut into clusters and dealt to renderers (docs/ARCHITECTURE.md, "Partitioning"). Consecutive
+// codes are close in space, so a run of consecutive triangles is a compact cluster. Pure functions,
+// no state; safe to call from any thread.
 #pragma once
 
 #include <cstdint>

@@ -1,7 +1,8 @@
-// Partitioning of one level's LOD over the level's renderers (DESIGN.md, "Partitioning"): the
-// triangles are sorted along the Morton curve, cut into clusters of consecutive triangles and the
-// clusters are dealt round-robin, so every renderer's share is spread over the whole model
-// (balanced wherever the viewer looks) while each cluster stays compact enough to cull
+// Partitioning of one level's LOD over the level's renderers (docs/ARCHITECTURE.md,
+// "Partitioning"): the triangles are sorted along the Morton curve, cut into clusters of
+// consecutive triangles and the clusters are dealt round-robin, so every renderer's share is spread
+// over the whole model (balanced wherever the viewer looks) while each cluster stays compact enough
+// to cull
 // ("Culling"). No node ever holds more than its partition.
 #pragma once
 

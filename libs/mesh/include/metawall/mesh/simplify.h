@@ -1,5 +1,5 @@
-// Level-of-detail simplification to a triangle budget (the LOD of a foveation level; DESIGN.md,
-// "LOD fraction of a level").
+// Level-of-detail simplification to a triangle budget (the LOD of a foveation level;
+// docs/ARCHITECTURE.md, "LOD fraction of a level").
 #pragma once
 
 #include <cstdint>

@@ -1,6 +1,7 @@
-// Endpoint addresses as the wall file and the command lines spell them (DESIGN.md "Binaries"):
-// "tcp:HOST:PORT", "unix:PATH", or a bare "HOST:PORT" (TCP). IPv6 hosts go in brackets:
-// "tcp:[::1]:7000". Parsing is pure; resolving turns a host into a socket address.
+// Endpoint addresses as the wall file and the command lines spell them (docs/ARCHITECTURE.md
+// "Interfaces that stay stable"): "tcp:HOST:PORT", "unix:PATH", or a bare "HOST:PORT" (TCP). IPv6
+// hosts go in brackets: "tcp:[::1]:7000". Parsing is pure; resolving turns a host into a socket
+// address.
 #pragma once
 
 #include <sys/socket.h>

@@ -1,5 +1,5 @@
-// The event loop every daemon is a thin shell around (DESIGN.md "Style": signals are loop
-// events, init in order and tear down in reverse). An EventLoop owns one libevent event_base;
+// The event loop every daemon is a thin shell around (docs/ARCHITECTURE.md "Style": signals are
+// loop events, init in order and tear down in reverse). An EventLoop owns one libevent event_base;
 // Timer and SignalHandler are RAII registrations on it.
 //
 // Threads: an EventLoop, and everything registered on it (timers, signal handlers, sockets,

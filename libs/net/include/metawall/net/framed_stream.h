@@ -1,5 +1,6 @@
-// Length-prefixed protobuf streams between daemons (DESIGN.md "Interfaces that stay stable":
-// streams between daemons are length-prefixed protobuf messages), over TCP or UNIX sockets.
+// Length-prefixed protobuf streams between daemons (docs/ARCHITECTURE.md "Interfaces that stay
+// stable": streams between daemons are length-prefixed protobuf messages), over TCP or UNIX
+// sockets.
 //
 // Frame format: a 4-byte little-endian unsigned length N, then N bytes of one serialized
 // message. N = 0 is a valid frame: it is how an all-default message serializes (e.g. an empty
@@ -257,7 +258,7 @@ struct ReconnectOptions {
 
 // Keeps one outgoing framed stream up: connects, and after every failure or loss tries again
 // with exponential backoff, for renderers that must survive a compositor or stated restart
-// (DESIGN.md: a restarted process rejoins at the next grant). The backoff restarts from
+// (docs/ARCHITECTURE.md: a restarted process rejoins at the next grant). The backoff restarts from
 // initial_delay once a connection has stayed up for max_delay.
 class Reconnector {
  public:

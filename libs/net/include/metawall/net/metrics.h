@@ -1,5 +1,6 @@
 // Counters, gauges and histograms of a daemon, rendered in the Prometheus text exposition format
-// (version 0.0.4) and served on GET /metrics (DESIGN.md: bad input is dropped and *counted*).
+// (version 0.0.4) and served on GET /metrics (docs/ARCHITECTURE.md: bad input is dropped and
+// *counted*).
 //
 // Threads: a registry and its metrics belong to the loop thread; increments are plain,
 // unsynchronized adds, cheap enough for the per-packet path. A thread that must count keeps its

@@ -1,8 +1,8 @@
 // Service readiness and liveness for systemd (sd_notify(3), sd_watchdog_enabled(3)); see
-// DESIGN.md "Style": READY=1 only once sockets are bound (and, for renderers and compositors,
-// the GL context exists); watchdog pings from a loop timer at half of WATCHDOG_USEC, only while
-// frames progress, so that a daemon whose pipeline is stuck is restarted although its loop
-// still spins.
+// docs/ARCHITECTURE.md "Style": READY=1 only once sockets are bound (and, for renderers and
+// compositors, the GL context exists); watchdog pings from a loop timer at half of WATCHDOG_USEC,
+// only while frames progress, so that a daemon whose pipeline is stuck is restarted although its
+// loop still spins.
 //
 // Without NOTIFY_SOCKET in the environment (not run by systemd, or Type= not notify) every
 // notification is a no-op. The functions are thread-safe; WatchdogPinger is a loop object.

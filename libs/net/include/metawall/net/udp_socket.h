@@ -1,6 +1,7 @@
-// A bound UDP socket on a loop, for handheld ingest (DESIGN.md data flow step 1). Readiness
-// drains the socket with recvmmsg(2) in batches into buffers allocated once, so that a burst of
-// small packets costs a few system calls, not one per packet, and no allocation per packet.
+// A bound UDP socket on a loop, for handheld ingest (docs/ARCHITECTURE.md data flow step 1).
+// Readiness drains the socket with recvmmsg(2) in batches into buffers allocated once, so that a
+// burst of small packets costs a few system calls, not one per packet, and no allocation per
+// packet.
 #pragma once
 
 #include <cstddef>
@@ -37,8 +38,8 @@ struct Datagram {
   std::span<const std::byte> data;
   const SocketAddress& source;
   // The datagram was longer than max_datagram_bytes; `data` holds its first bytes and
-  // `original_size` its real length. Callers count and drop these (DESIGN.md: bad network input
-  // is dropped and counted).
+  // `original_size` its real length. Callers count and drop these (docs/ARCHITECTURE.md: bad
+  // network input is dropped and counted).
   bool truncated;
   size_t original_size;
 };

@@ -1,6 +1,6 @@
-// The Metabuffer's z-composite in software (DESIGN.md data flow step 7): a compositor keeps, per
-// tile pixel, the fragment pixel with the smallest depth, replicating each fragment pixel s × s
-// times (pixel replication is how the Metabuffer magnifies a coarse level).
+// The Metabuffer's z-composite in software (docs/ARCHITECTURE.md data flow step 7): a compositor
+// keeps, per tile pixel, the fragment pixel with the smallest depth, replicating each fragment
+// pixel s × s times (pixel replication is how the Metabuffer magnifies a coarse level).
 //
 // Ties. A fragment pixel replaces the tile's pixel only when its depth is strictly less than the
 // tile's, so on equal depth the pixel composited earlier stays. Compositors composite a frame's

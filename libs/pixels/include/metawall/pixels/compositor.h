@@ -1,7 +1,7 @@
-// A whole frame's composite for one compositor (DESIGN.md data flow step 7): clear each tile it
-// scans out to the background, then composite that tile's fragments in order, split by rows over
-// a pool of threads created once. The result is byte-identical to compositing on one thread with
-// compositeFragment, whatever the number of threads.
+// A whole frame's composite for one compositor (docs/ARCHITECTURE.md data flow step 7): clear each
+// tile it scans out to the background, then composite that tile's fragments in order, split by rows
+// over a pool of threads created once. The result is byte-identical to compositing on one thread
+// with compositeFragment, whatever the number of threads.
 #pragma once
 
 #include <atomic>

@@ -1,7 +1,7 @@
-// The Metabuffer's crossbar in software (DESIGN.md data flow step 6, "Route"): a renderer cuts its
-// viewport along tile lines into one v1::Fragment per compositor, holding only the rows and spans
-// of non-vacant pixels that land on that compositor's tiles; the compositor checks every fragment
-// before it composites it (step 7), because it comes from the network.
+// The Metabuffer's crossbar in software (docs/ARCHITECTURE.md data flow step 6, "Route"): a
+// renderer cuts its viewport along tile lines into one v1::Fragment per compositor, holding only
+// the rows and spans of non-vacant pixels that land on that compositor's tiles; the compositor
+// checks every fragment before it composites it (step 7), because it comes from the network.
 //
 // Coordinates. The wall plane is in wall pixels (origin top-left, y down; see wall/geometry.h).
 // A viewport of scale s (integer >= 1) with origin (ox, oy) maps renderer pixel (i, j) of its
@@ -37,7 +37,7 @@ inline constexpr int kMaxViewportOffset = 1 << 24;
 inline constexpr int kMaxViewportSize = 1 << 15;
 
 // Where a renderer's viewport lies on the wall: origin in wall pixels (may be negative) and
-// magnification, as the pyramid planner gives them (DESIGN.md step 4).
+// magnification, as the pyramid planner gives them (docs/ARCHITECTURE.md step 4).
 struct ViewportPlacement {
   int x = 0, y = 0;  // wall pixels of renderer pixel (0, 0)'s top-left corner
   int scale = 1;     // s: one renderer pixel covers s × s wall pixels; 1 <= s <= kMaxScale

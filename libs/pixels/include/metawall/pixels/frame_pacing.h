@@ -1,6 +1,6 @@
-// Frame pacing of the Metabuffer emulation (DESIGN.md data flow steps 2, 7, 8), as pure state
-// machines the compositor daemon drives from its loop; no clocks or sockets of their own (times
-// are passed in), so every rule is unit-tested without processes.
+// Frame pacing of the Metabuffer emulation (docs/ARCHITECTURE.md data flow steps 2, 7, 8), as pure
+// state machines the compositor daemon drives from its loop; no clocks or sockets of their own
+// (times are passed in), so every rule is unit-tested without processes.
 //
 //   GrantWindow     master: which frame may be granted next (at most D in flight).
 //   FrameAssembler  every compositor: collects each frame's fragments per renderer and says when

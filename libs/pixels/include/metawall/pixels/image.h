@@ -1,5 +1,5 @@
-// Pixel buffers of the compositing path (DESIGN.md data flow steps 5–7): the readback of one
-// renderer's viewport, and the colour and depth of one display tile.
+// Pixel buffers of the compositing path (docs/ARCHITECTURE.md data flow steps 5–7): the readback of
+// one renderer's viewport, and the colour and depth of one display tile.
 //
 // Both hold one RGBA8 colour and one depth value per pixel, row-major, top row first, no padding
 // between rows (stride = width). Colour is a uint32 whose bytes in memory are R, G, B, A (this
@@ -46,7 +46,7 @@ class TileBuffer {
   void resize(int width, int height);
 
   // Every pixel: colour = background_rgba, depth = kFarDepth. So a pixel no fragment covers, or
-  // covers only with vacant pixels, shows the background (DESIGN.md step 7).
+  // covers only with vacant pixels, shows the background (docs/ARCHITECTURE.md step 7).
   void clear(uint32_t background_rgba);
   // Same as clear() for rows [row_begin, row_end) only; 0 <= row_begin <= row_end <= height().
   void clearRows(int row_begin, int row_end, uint32_t background_rgba);
@@ -80,8 +80,9 @@ class TileBuffer {
   std::vector<uint32_t> depth_;
 };
 
-// One renderer's readback (DESIGN.md step 5): w × h colour and depth, plus an optional vacant
-// mask, owned. Every renderer draws exactly one tile's pixel count, w × h, whatever its scale.
+// One renderer's readback (docs/ARCHITECTURE.md step 5): w × h colour and depth, plus an optional
+// vacant mask, owned. Every renderer draws exactly one tile's pixel count, w × h, whatever its
+// scale.
 //
 // A pixel is vacant — not sent, so the tile's background or another renderer shows there — when
 // its depth is >= kFarDepth (never drawn: cleared depth) or, with a mask, when its mask byte is

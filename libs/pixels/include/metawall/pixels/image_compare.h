@@ -1,4 +1,4 @@
-// Image comparison for checks of the composited wall (issue 6 "Correctness"): how close a
+// Image comparison for checks of the composited wall: how close a
 // foveated frame is to the full-resolution, full-LOD frame of the same view, pixel for pixel
 // inside the fovea and as PSNR / SSIM in each ring of the pyramid. Pure: no I/O, no allocation
 // beyond the returned values.

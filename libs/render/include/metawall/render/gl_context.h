@@ -1,4 +1,4 @@
-// A headless OpenGL 4.5 core context through EGL (DESIGN.md data flow step 5; issue 4 item 1):
+// A headless OpenGL 4.5 core context through EGL (docs/ARCHITECTURE.md data flow step 5):
 // no window, no display server. Rendering goes into framebuffer objects the renderer owns.
 //
 // Which EGL platform:

@@ -1,9 +1,9 @@
-// Rendering one renderer's partition of a level's LOD into its viewport (DESIGN.md data flow
-// step 5, "Render"; issue 4): cluster culling against the viewport's sub-frustum and normal cones,
+// Rendering one renderer's partition of a level's LOD into its viewport (docs/ARCHITECTURE.md data
+// flow step 5, "Render"): cluster culling against the viewport's sub-frustum and normal cones,
 // stencil masking of the finer level's interior, screen-door seams in the border bands, and the
 // readback of colour and depth into a pixels::ViewportImage for the fragment codec (step 6).
 //
-// Seams (DESIGN.md step 5). Let H be the next finer level's viewport (wall pixels) and
+// Seams (docs/ARCHITECTURE.md step 5). Let H be the next finer level's viewport (wall pixels) and
 // b = border_band_px * higher_scale the width of its border band in wall pixels; H's interior is
 // H shrunk by b on every inner side. Wall edges: a side of a viewport that lies on or beyond the
 // edge of ViewRequest::wall_px (an open side) has nothing outside it to blend with, so it has no
@@ -89,7 +89,7 @@ struct ViewRequest {
   // which only the viewport's width x height pixels are cleared, drawn (scissored) and read back
   // (memory is committed for those pages only). Every vertex then has the clip and window
   // coordinates of a whole-wall render, bit for bit, so the fovea equals the full-resolution
-  // frame pixel for pixel (issue 6 item 5). The sub-frustum's different matrix, or the plane's
+  // frame pixel for pixel. The sub-frustum's different matrix, or the plane's
   // matrix with an offset viewport on a width x height framebuffer (window coordinates shifted
   // in float), leaves one-unit colour differences and flipped edge pixels. `frustum` still
   // drives culling. A plane beyond GL_MAX_VIEWPORT_DIMS or GL_MAX_RENDERBUFFER_SIZE falls back to

@@ -14,10 +14,11 @@ namespace metawall::scanout {
 
 // Holds one frame at a time: the newest one that has tiles. Not thread-safe; a plain value.
 //
-// Rules, for a stack that goes on when a renderer or compositor misses a frame (DESIGN.md): a
-// tile of a newer frame while the current one lacks tiles abandons the current one (logged,
-// counted in framesDropped()); tiles of a frame older than the current one, or of one already
-// complete, are ignored (logged, counted in tilesIgnored()). Bezels keep their colour throughout.
+// Rules, for a stack that goes on when a renderer or compositor misses a frame
+// (docs/ARCHITECTURE.md): a tile of a newer frame while the current one lacks tiles abandons the
+// current one (logged, counted in framesDropped()); tiles of a frame older than the current one, or
+// of one already complete, are ignored (logged, counted in tilesIgnored()). Bezels keep their
+// colour throughout.
 class FrameAssembler {
  public:
   // Precondition: wall::validateGeometry(geometry) is ok. The canvas covers the whole plane.

@@ -1,6 +1,6 @@
-// KmsSink: one tile straight to a display through the kernel's mode setting (DESIGN.md step 8,
-// "to the display (KMS ...)"), with libdrm dumb buffers: no GPU, no window system. Built only
-// where libdrm was found; then METAWALL_HAVE_KMS is defined for every user of this library.
+// KmsSink: one tile straight to a display through the kernel's mode setting (docs/ARCHITECTURE.md
+// step 8, "to the display (KMS ...)"), with libdrm dumb buffers: no GPU, no window system. Built
+// only where libdrm was found; then METAWALL_HAVE_KMS is defined for every user of this library.
 #pragma once
 
 #ifdef METAWALL_HAVE_KMS

@@ -1,5 +1,5 @@
-// MovieSink: a compositor's output as an H.264 MP4 movie (DESIGN.md step 8, "to a movie"), of one
-// tile or of the whole wall stitched.
+// MovieSink: a compositor's output as an H.264 MP4 movie (docs/ARCHITECTURE.md step 8, "to a
+// movie"), of one tile or of the whole wall stitched.
 #pragma once
 
 #include <filesystem>

@@ -1,6 +1,6 @@
-// PNG files of tiles and wall frames (DESIGN.md step 8, `metawall-launch`'s DIR/tiles/ and
-// DIR/wall/): an atomic writer, so that a reader polling a directory never sees half a file, and a
-// reader that turns any PNG into RGBA8, for tests and tools.
+// PNG files of tiles and wall frames (docs/ARCHITECTURE.md step 8, `metawall-launch`'s DIR/tiles/
+// and DIR/wall/): an atomic writer, so that a reader polling a directory never sees half a file,
+// and a reader that turns any PNG into RGBA8, for tests and tools.
 //
 // Threads: both functions are reentrant; they share no state. Two writers of the same path in the
 // same process at once are a bug (their temporary files would collide).

@@ -1,5 +1,6 @@
-// Sinks: where a compositor's finished tiles go after each frame's swap barrier (DESIGN.md data
-// flow step 8: "scan out: to the display (KMS or a window), to PNG files, to a movie").
+// Sinks: where a compositor's finished tiles go after each frame's swap barrier
+// (docs/ARCHITECTURE.md data flow step 8: "scan out: to the display (KMS or a window), to PNG
+// files, to a movie").
 //
 // A compositor daemon owns one or several display tiles of the wall. After swap N it hands every
 // sink the tiles it scans out, fully composited, in one present() call; the master compositor,

@@ -1,6 +1,6 @@
 // WallCanvas: an RGBA8 picture of a rectangle of the wall plane, into which display tiles are
-// copied at their place; the pixels between tiles (bezels, DESIGN.md "wall") show a bezel colour.
-// The stitched sinks (PNG, movie, window) draw into one.
+// copied at their place; the pixels between tiles (bezels, docs/ARCHITECTURE.md "Vocabulary") show
+// a bezel colour. The stitched sinks (PNG, movie, window) draw into one.
 #pragma once
 
 #include <cstddef>

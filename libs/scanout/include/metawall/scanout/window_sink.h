@@ -1,6 +1,6 @@
 // WindowSink: a compositor's tiles, or the stitched wall, in one desktop window through SDL2
-// (DESIGN.md step 8, "to the display (... a window)"), for development without a wall. Works on
-// any SDL video driver, including X11 under Xvfb (SDL_VIDEODRIVER=x11, DISPLAY set).
+// (docs/ARCHITECTURE.md step 8, "to the display (... a window)"), for development without a wall.
+// Works on any SDL video driver, including X11 under Xvfb (SDL_VIDEODRIVER=x11, DISPLAY set).
 #pragma once
 
 #include <functional>

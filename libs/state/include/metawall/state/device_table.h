@@ -1,6 +1,7 @@
-// The newest state of every device (DESIGN.md data flow step 1), the sequence rules that keep
-// replayed and stale reordered packets out, staleness, and frame-locked packets. Pure: times come
-// in as arguments (monotonic microseconds for intervals, wall-clock microseconds for the wire).
+// The newest state of every device (docs/ARCHITECTURE.md data flow step 1), the sequence rules that
+// keep replayed and stale reordered packets out, staleness, and frame-locked packets. Pure: times
+// come in as arguments (monotonic microseconds for intervals, wall-clock microseconds for the
+// wire).
 //
 // Sequence rules (handheld.proto): packets of one boot of a device must carry increasing
 // sequence numbers; one at or below the newest accepted of its boot is dropped as replayed. A

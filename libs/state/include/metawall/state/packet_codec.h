@@ -1,11 +1,12 @@
-// The handheld wire format (DESIGN.md "Wire"; proto/metawall/v1/handheld.proto): a UDP datagram is
-// one serialized v1::SignedPacket whose `body` is a serialized v1::HandheldPacket and whose `mac`
-// is HMAC-SHA256(key of the device, body), empty when the wall runs without keys.
+// The handheld wire format (docs/ARCHITECTURE.md "Interfaces that stay stable";
+// proto/metawall/v1/handheld.proto): a UDP datagram is one serialized v1::SignedPacket whose `body`
+// is a serialized v1::HandheldPacket and whose `mac` is HMAC-SHA256(key of the device, body), empty
+// when the wall runs without keys.
 //
 // Handhelds seal packets (sealPacket); metawall-stated opens them (PacketOpener on its hot path,
 // openPacket elsewhere). Opening never trusts the datagram: every way it can be wrong maps to a
-// DropReason that stated counts under dropReasonName() (DESIGN.md: bad network input is dropped
-// and counted, never fatal).
+// DropReason that stated counts under dropReasonName() (docs/ARCHITECTURE.md: bad network input is
+// dropped and counted, never fatal).
 #pragma once
 
 #include <cstddef>

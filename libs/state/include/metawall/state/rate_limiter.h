@@ -1,4 +1,4 @@
-// Per-source rate limit for handheld ingest (issue 3: "a per-source rate limit"): one token bucket
+// Per-source rate limit for handheld ingest: one token bucket
 // per source address, so that one flooding sender (or a stuck handheld) cannot crowd the others out
 // of stated's single loop. A handheld sends at 60..1000 Hz; the default allows 10,000 packets/s per
 // source with a burst of 2,000, far above any honest sender.

@@ -1,8 +1,8 @@
-// Snapshot latching (DESIGN.md data flow step 3): the first request for frame N latches the state
-// of that moment; every later request for N gets the same bytes, so every renderer draws the same
-// gaze and view. The last kKeptSnapshots frames are kept; a request for a frame that far behind
-// the newest latched one is refused (its snapshot is gone, and latching it anew would give two
-// renderers different states for one frame).
+// Snapshot latching (docs/ARCHITECTURE.md data flow step 3): the first request for frame N latches
+// the state of that moment; every later request for N gets the same bytes, so every renderer draws
+// the same gaze and view. The last kKeptSnapshots frames are kept; a request for a frame that far
+// behind the newest latched one is refused (its snapshot is gone, and latching it anew would give
+// two renderers different states for one frame).
 #pragma once
 
 #include <cstddef>

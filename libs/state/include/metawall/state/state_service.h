@@ -1,7 +1,7 @@
-// StateService: everything metawall-stated decides, without sockets (DESIGN.md: logic lives in
-// pure libraries, a daemon is a thin loop around them). The daemon hands it each datagram with its
-// source and the time, each USB pointer update, and each query; it answers with a DropReason, or
-// with the serialized QueryResponse to send.
+// StateService: everything metawall-stated decides, without sockets (docs/ARCHITECTURE.md: logic
+// lives in pure libraries, a daemon is a thin loop around them). The daemon hands it each datagram
+// with its source and the time, each USB pointer update, and each query; it answers with a
+// DropReason, or with the serialized QueryResponse to send.
 //
 // Packet path, in order (cheap checks first, so a flood costs as little as possible): size, the
 // source's rate limit, framing and version (PacketOpener), device key and mac, sequence rules

@@ -1,7 +1,7 @@
-// USB HID pointers read through libusb 1.0 on a daemon's libevent loop (DESIGN.md data flow step
-// 1, "USB pointer ─libusb─▶ stated"). The wall file's usb_pointers choose devices by VID:PID and
-// give each the device id it reports as, like a handheld's. Relative mice (HID boot protocol) are
-// integrated into a gaze point on the wall (libs/usb/boot_mouse.h); absolute pointers
+// USB HID pointers read through libusb 1.0 on a daemon's libevent loop (docs/ARCHITECTURE.md data
+// flow step 1, "USB pointer ─libusb─▶ stated"). The wall file's usb_pointers choose devices by
+// VID:PID and give each the device id it reports as, like a handheld's. Relative mice (HID boot
+// protocol) are integrated into a gaze point on the wall (libs/usb/boot_mouse.h); absolute pointers
 // (tablets, touch digitizers) are decoded by the layout their report descriptor declares
 // (libs/usb/hid_descriptor.h).
 //

@@ -1,4 +1,4 @@
-// Visual acuity as a function of eccentricity (DESIGN.md "Acuity"). The minimum angle of
+// Visual acuity as a function of eccentricity (docs/ARCHITECTURE.md "Acuity"). The minimum angle of
 // resolution grows linearly away from the fovea, ω(e) = ω0 + m·e, so the relative acuity is
 // A(e) = ω0 / ω(e) = e2 / (e2 + e) with e2 = ω0 / m: the eccentricity, in degrees, at which acuity
 // has halved. Only e2 matters for relative acuity.

@@ -1,7 +1,7 @@
-// Off-axis projection for a wall (DESIGN.md "Projection"): one frustum spans the whole pixel plane,
-// seen from an eye on the normal through the plane's centre at viewer_distance_m; a viewport uses
-// the sub-frustum of its rectangle. Bezel pixels are part of the plane, so lines stay straight
-// across bezels. Eye coordinates are OpenGL's: x right, y up, looking down −z.
+// Off-axis projection for a wall (docs/ARCHITECTURE.md "Projection"): one frustum spans the whole
+// pixel plane, seen from an eye on the normal through the plane's centre at viewer_distance_m; a
+// viewport uses the sub-frustum of its rectangle. Bezel pixels are part of the plane, so lines stay
+// straight across bezels. Eye coordinates are OpenGL's: x right, y up, looking down −z.
 #pragma once
 
 #include <glm/mat4x4.hpp>

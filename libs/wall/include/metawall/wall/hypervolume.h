@@ -1,6 +1,6 @@
-// Hypervolume control (DESIGN.md "Hypervolume control", after Bajaj et al. 1998 as the paper's
-// handheld uses it): the handheld shows one 2-D vector per data dimension, the screen image of
-// that axis. For 3-D the 2 x 3 matrix of the X, Y, Z images (rows = screen x, y) is completed to
+// Hypervolume control (docs/ARCHITECTURE.md "Hypervolume control", after Bajaj et al. 1998 as the
+// paper's handheld uses it): the handheld shows one 2-D vector per data dimension, the screen image
+// of that axis. For 3-D the 2 x 3 matrix of the X, Y, Z images (rows = screen x, y) is completed to
 // the nearest rotation times a uniform scale, which gives the model-view matrix. Pure and
 // deterministic: every renderer computes the same matrix from the same snapshot.
 #pragma once

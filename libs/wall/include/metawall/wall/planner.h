@@ -1,5 +1,5 @@
-// The renderer planner (DESIGN.md "Algorithms"): the LOD fraction of each pyramid level, how many
-// renderers each level gets, and how a level's triangles are dealt among them. Pure and
+// The renderer planner (docs/ARCHITECTURE.md "Algorithms"): the LOD fraction of each pyramid level,
+// how many renderers each level gets, and how a level's triangles are dealt among them. Pure and
 // deterministic: every daemon and metawall-prep compute the same plan from the same wall file.
 #pragma once
 

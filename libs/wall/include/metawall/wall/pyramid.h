@@ -1,6 +1,7 @@
-// The foveated pyramid (DESIGN.md "Vocabulary", data flow step 4): one viewport per level, each
-// w·s × h·s wall pixels (w × h the tile size, s the level's integer scale), centred on the gaze and
-// clamped to the wall. Every renderer draws w × h pixels; the compositor replicates each s × s.
+// The foveated pyramid (docs/ARCHITECTURE.md "Vocabulary", data flow step 4): one viewport per
+// level, each w·s × h·s wall pixels (w × h the tile size, s the level's integer scale), centred on
+// the gaze and clamped to the wall. Every renderer draws w × h pixels; the compositor replicates
+// each s × s.
 #pragma once
 
 #include <span>

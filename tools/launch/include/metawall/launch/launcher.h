@@ -1,4 +1,4 @@
-// metawall-launch's run (DESIGN.md "metawall-launch"): the whole stack on loopback, each daemon
+// metawall-launch's run (the README's "stats.json"): the whole stack on loopback, each daemon
 // its own process, supervised the way systemd would (Type=notify readiness through our own
 // NOTIFY_SOCKET, Restart=on-failure with backoff), then the run's products: stitched wall
 // frames, a movie and stats.json.
@@ -41,7 +41,7 @@ struct LaunchOptions {
   std::filesystem::path dataset_dir;
   std::filesystem::path out_dir;
   uint64_t frames = 0;         // 0: the script's rows, or 120 for the orbit
-  std::string gaze = "orbit";  // "orbit" or a script file (CSV, DESIGN.md)
+  std::string gaze = "orbit";  // "orbit" or a script file (CSV, docs/ARCHITECTURE.md)
   // The orbit: frame i shows orbit frame i * orbit_stride (metawall-handheld --orbit-stride), a
   // sample of the whole orbit in fewer frames (a baseline that cannot afford all 720).
   uint64_t orbit_stride = 1;

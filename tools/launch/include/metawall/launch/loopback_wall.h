@@ -1,4 +1,4 @@
-// The wall file a launcher run gives every daemon (DESIGN.md "metawall-launch"): a copy of the
+// The wall file a launcher run gives every daemon (the README's "stats.json"): a copy of the
 // user's wall file with every address on 127.0.0.1 and every port one the kernel said was free,
 // so that several runs (or a run beside a test) never collide, and every daemon still reads one
 // file with one fingerprint (stream Hello.wall_fingerprint).

@@ -1,8 +1,8 @@
-// stats.json of a launcher run (DESIGN.md "metawall-launch"): every compositor's per-frame stats
+// stats.json of a launcher run (the README's "stats.json"): every compositor's per-frame stats
 // lines (daemons/compositord/frame_stats_log.h) merged into one record per frame, and a summary.
 // Pure: the caller reads the files.
 //
-// Per frame (field names as DESIGN.md gives them):
+// Per frame (field names as docs/ARCHITECTURE.md gives them):
 //   number            the frame number
 //   gaze_px           [x, y] wall pixels, from the frame's fragments (null when none came)
 //   viewports         each level's viewport rectangle in wall pixels: from the renderers'

@@ -1,4 +1,4 @@
-// A node's share of a wall as systemd units (issue 6, deploy/systemd): which daemons of the wall
+// A node's share of a wall as systemd units (deploy/systemd): which daemons of the wall
 // file run on a host, their unit instances and per-instance environment files, a udev rule that
 // lets stated open the configured USB pointers and a sysusers.d entry for the group that rule
 // names. The unit templates themselves are deploy/systemd/*.service; this fills them in for an
