@@ -41,8 +41,14 @@ wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& 
   return {x0, y0, x1 - x0, y1 - y0};
 }
 
-TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
+// Both LODs: the exact one (each level's discrete LOD; the fovea draws the full mesh) and the
+// cluster cut (the fovea and fullres draw the same cut of level 0's hierarchy: the cut depends
+// only on each cluster and on the pixels per unit, which are the wall's in both modes).
+class FoveatedStack : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
   if (!haveStackBinaries()) GTEST_SKIP() << "the stack's programs are not all built (build/bin)";
+  const std::string lod = GetParam();
   const StackData data = makeStackData(128, 96, 20000);
   ASSERT_TRUE(data.error.empty()) << data.error;
   // The gaze on the model: centred, off centre, and with the fovea clamped at the top and the
@@ -54,7 +60,8 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
   const fs::path fov_out = data.dir->path() / "foveated";
   const fs::path full_out = data.dir->path() / "fullres";
   for (const auto& [out, mode] : {std::pair{fov_out, "foveated"}, std::pair{full_out, "fullres"}}) {
-    LaunchRun run(data, out, {"--gaze", script, "--mode", mode, "--deadline-ms", "20000"});
+    LaunchRun run(data, out,
+                  {"--gaze", script, "--mode", mode, "--deadline-ms", "20000", "--lod", lod});
     const auto code = run.wait(180s);
     ASSERT_TRUE(code.has_value()) << mode << " run did not finish in 180 s:\n" << run.log();
     ASSERT_EQ(*code, 0) << mode << ":\n" << run.log();
@@ -74,6 +81,8 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
     const json& f = fov["frames"][i];
     ASSERT_EQ(f["number"], n);
     ASSERT_EQ(full["frames"][i]["number"], n);
+    EXPECT_EQ(f["lod"], lod);
+    EXPECT_EQ(full["frames"][i]["lod"], lod);
     EXPECT_FALSE(f["degraded"].get<bool>());
     EXPECT_FALSE(full["frames"][i]["degraded"].get<bool>());
     // Both runs saw the same gaze for this frame.
@@ -113,6 +122,11 @@ TEST(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
                c->pixels, model_px, c->differing, rings);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Lod, FoveatedStack, ::testing::Values("cluster", "exact"),
+                         [](const ::testing::TestParamInfo<const char*>& p) {
+                           return std::string(p.param);
+                         });
 
 }  // namespace
 }  // namespace metawall::testing
