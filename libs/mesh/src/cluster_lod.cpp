@@ -88,11 +88,22 @@ void makeLocal(std::span<const uint32_t> indices, const TriangleMesh& mesh,
   for (uint32_t v : local.global) remap[v] = ~0u;
 }
 
-// Cuts the local triangles into connected clusters of at most max_triangles (a multiple of 4),
-// appending each cluster's triangles (as mesh vertex ids) to `out` and its size to `sizes`.
+// Cuts the local triangles into connected clusters of at most max_triangles (runs in their order
+// for a size that is not a multiple of 4), appending each cluster's triangles (as mesh vertex
+// ids) to `out` and its size to `sizes`.
 void appendMeshlets(const LocalMesh& local, uint32_t max_triangles, std::vector<uint32_t>& out,
                     std::vector<uint32_t>& sizes) {
   if (local.indices.empty()) return;
+  if (max_triangles % 4 != 0) {
+    // The meshlet builder takes multiples of 4 only: runs of the triangles in their order.
+    const size_t triangles = local.indices.size() / 3;
+    for (size_t t = 0; t < triangles; t += max_triangles) {
+      const size_t n = std::min<size_t>(max_triangles, triangles - t);
+      for (size_t i = 3 * t; i < 3 * (t + n); ++i) out.push_back(local.global[local.indices[i]]);
+      sizes.push_back(static_cast<uint32_t>(n));
+    }
+    return;
+  }
   const size_t max_vertices = std::min<size_t>(255, max_triangles + 2);
   const size_t bound =
       meshopt_buildMeshletsBound(local.indices.size(), max_vertices, max_triangles);

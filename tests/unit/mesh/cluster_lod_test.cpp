@@ -285,6 +285,22 @@ TEST(ClusterLod, PerTriangleClustersMakeAFlatHierarchy) {
   }
 }
 
+TEST(ClusterLod, AnyClusterSizeBuildsAValidHierarchy) {
+  static auto small = makeSynthetic("skeleton", 5000, 2);
+  ASSERT_TRUE(small.ok());
+  for (uint32_t size : {1u, 3u, 16u, 100u}) {
+    HierarchyOptions o;
+    o.cluster_triangles = size;
+    auto h = buildClusterHierarchy(*small, o);
+    ASSERT_TRUE(h.ok()) << size << ": " << h.error().message();
+    EXPECT_EQ(h->depth_triangles.at(0), small->triangleCount()) << size;
+    for (const HierarchyCluster& c : h->clusters) {
+      EXPECT_LE(c.triangle_count, size);
+      EXPECT_LE(c.self.error, c.parent.error);
+    }
+  }
+}
+
 TEST(ClusterLod, RefusesBadInput) {
   EXPECT_FALSE(buildClusterHierarchy(TriangleMesh{}, {}).ok());
   TriangleMesh bad;

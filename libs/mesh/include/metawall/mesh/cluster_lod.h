@@ -68,8 +68,9 @@ struct ClusterHierarchy {
 struct HierarchyOptions {
   // Triangles per cluster, 1..kMaxLodClusterTriangles. A multiple of 4 cuts the mesh into
   // connected clusters (meshopt_buildMeshlets); any other size takes runs of that many
-  // triangles in Morton order, the partitioner's clusters (1 is the paper's per-triangle rule,
-  // with which no group can be simplified: the hierarchy is then the mesh alone).
+  // triangles in Morton order, the partitioner's clusters (1 is the paper's per-triangle rule;
+  // its groups of 8 neighbouring triangles simplify little, so the hierarchy has many small
+  // clusters).
   uint32_t cluster_triangles = kMaxLodClusterTriangles;
   // Also count shading in a group's error: where a simplification removes a vertex whose normal
   // turns visibly from its nearest kept vertex's, the distance between them (the size of the
