@@ -212,13 +212,8 @@ core::Status RenderDaemon::Impl::init() {
   lod_mode = opt.lod.value_or(wall.lod() == v1::LOD_EXACT ? render::LodMode::kExact
                                                           : render::LodMode::kCluster);
   quality_floor = wall.quality_floor();
-  if (opt.mode == wall::ViewMode::kFullres) {
-    // One level at scale 1 over the whole wall: the fovea's tau everywhere.
-    levels = 1;
-  } else {
-    const auto specs = wall::levelSpecsOf(wall);
-    levels = static_cast<int>(specs.size());
-  }
+  // Fullres is one level at scale 1 over the whole wall: the fovea's tau everywhere.
+  levels = opt.mode == wall::ViewMode::kFullres ? 1 : static_cast<int>(view_config.scales.size());
   stated_address = opt.stated.empty() ? wall.stated().query() : opt.stated;
   if (stated_address.empty()) {
     return core::Error(
@@ -298,8 +293,8 @@ core::Status RenderDaemon::Impl::initData() {
   if (opt.mode == wall::ViewMode::kFullres) {
     level_tau_px = wall.fovea_tau_px();
   } else {
-    const auto specs = wall::levelSpecsOf(wall);
-    const auto fractions = wall::lodFractions(view_config.geometry, wall::acuityOf(wall), specs);
+    const auto fractions =
+        wall::lodFractions(view_config.geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
     level_tau_px = wall::levelTausPx(fractions, view_config.scales, wall.fovea_tau_px())
                        .at(static_cast<size_t>(level));
   }

@@ -145,7 +145,8 @@ LodBound enclosingBound(std::span<const LodBound> spheres) {
   return b;
 }
 
-// The bounding sphere of some triangles' vertices (meshoptimizer's cluster sphere).
+// The bounding sphere of a cluster's vertices (meshoptimizer's cluster sphere; clusters are
+// within its limit of 512 triangles).
 LodBound sphereOf(std::span<const uint32_t> indices, const TriangleMesh& mesh) {
   const meshopt_Bounds b =
       meshopt_computeClusterBounds(indices.data(), indices.size(), &mesh.positions[0].x,
@@ -155,19 +156,6 @@ LodBound sphereOf(std::span<const uint32_t> indices, const TriangleMesh& mesh) {
   s.radius = b.radius;
   s.error = 0.0f;
   return s;
-}
-
-// meshopt_computeClusterBounds takes at most this many triangles at once.
-constexpr size_t kBoundsTriangles = 512;
-
-LodBound clusterSphere(std::span<const uint32_t> indices, const TriangleMesh& mesh) {
-  if (indices.size() <= kBoundsTriangles * 3) return sphereOf(indices, mesh);
-  std::vector<LodBound> parts;
-  for (size_t i = 0; i < indices.size(); i += kBoundsTriangles * 3) {
-    parts.push_back(
-        sphereOf(indices.subspan(i, std::min(indices.size() - i, kBoundsTriangles * 3)), mesh));
-  }
-  return enclosingBound(parts);
 }
 
 // Groups of up to kLodGroupClusters clusters of `pool` (ids into h.clusters) that share the most
@@ -363,19 +351,30 @@ void simplifyGroup(const ClusterHierarchy& h, const std::vector<uint32_t>& group
   out.bound.error = std::max({member_error, relative_error * scale,
                               shadingError(local, simplified, mesh, shading_weight)});
   // Cut the simplified triangles into clusters: on their own compact vertices.
+  for (uint32_t& v : simplified) v = local.global[v];
   LocalMesh part;
-  part.indices.reserve(count);
-  std::vector<uint32_t> back(local.positions.size(), ~0u);
-  for (uint32_t lv : simplified) {
-    uint32_t& l = back[lv];
-    if (l == ~0u) {
-      l = static_cast<uint32_t>(part.global.size());
-      part.global.push_back(local.global[lv]);
-      part.positions.push_back(local.positions[lv]);
-    }
-    part.indices.push_back(l);
-  }
+  makeLocal(simplified, mesh, remap, part);
   appendMeshlets(part, cluster_triangles, out.indices, out.sizes);
+}
+
+// Appends clusters to `h`: sizes[i] triangles each, taken in turn from `indices` (mesh vertex
+// ids), at `depth` with `self`; their ids go to `ids` when given.
+void appendClusters(ClusterHierarchy& h, const std::vector<uint32_t>& indices,
+                    const std::vector<uint32_t>& sizes, uint32_t depth, const LodBound& self,
+                    std::vector<uint32_t>* ids) {
+  size_t offset = 0;
+  for (uint32_t size : sizes) {
+    HierarchyCluster c;
+    c.first_triangle = static_cast<uint32_t>(h.indices.size() / 3);
+    c.triangle_count = size;
+    c.depth = depth;
+    c.self = self;
+    h.indices.insert(h.indices.end(), indices.begin() + offset,
+                     indices.begin() + offset + size_t{3} * size);
+    offset += size_t{3} * size;
+    if (ids) ids->push_back(static_cast<uint32_t>(h.clusters.size()));
+    h.clusters.push_back(c);
+  }
 }
 
 core::Status validate(const TriangleMesh& mesh, uint32_t cluster_triangles) {
@@ -424,33 +423,17 @@ core::Result<ClusterHierarchy> buildClusterHierarchy(const TriangleMesh& mesh,
       tri.reserve((end - begin) * 3);
       for (size_t i = begin; i < end; ++i)
         for (int c = 0; c < 3; ++c) tri.push_back(mesh.indices[size_t{3} * order[i] + c]);
-      if (max_tris % 4 != 0) {
-        chunk_indices[k] = std::move(tri);
-        for (size_t t = 0; t < end - begin; t += max_tris)
-          chunk_sizes[k].push_back(
-              static_cast<uint32_t>(std::min<size_t>(max_tris, end - begin - t)));
-        return;
-      }
       LocalMesh local;
       makeLocal(tri, mesh, remap, local);
       appendMeshlets(local, max_tris, chunk_indices[k], chunk_sizes[k]);
     });
     for (size_t k = 0; k < chunks; ++k) {
-      size_t offset = 0;
-      for (uint32_t size : chunk_sizes[k]) {
-        HierarchyCluster c;
-        c.first_triangle = static_cast<uint32_t>(h.indices.size() / 3);
-        c.triangle_count = size;
-        h.indices.insert(h.indices.end(), chunk_indices[k].begin() + offset,
-                         chunk_indices[k].begin() + offset + size_t{3} * size);
-        offset += size_t{3} * size;
-        h.clusters.push_back(c);
-      }
+      appendClusters(h, chunk_indices[k], chunk_sizes[k], 0, LodBound{}, nullptr);
     }
   }
   parallelFor(h.clusters.size(), threads, [&](size_t i, unsigned) {
     HierarchyCluster& c = h.clusters[i];
-    c.self = clusterSphere(
+    c.self = sphereOf(
         {h.indices.data() + size_t{3} * c.first_triangle, size_t{3} * c.triangle_count}, mesh);
   });
   h.depth_triangles.push_back(h.triangleCount());
@@ -461,7 +444,6 @@ core::Result<ClusterHierarchy> buildClusterHierarchy(const TriangleMesh& mesh,
   std::vector<uint8_t> stuck(h.clusters.size(), 0);
   // The passes halve the triangles: about log2(clusters) of them; progress counts triangles.
   const double total = static_cast<double>(h.triangleCount());
-  double remaining = total;
   std::vector<std::vector<uint32_t>> remaps(threads);
   std::vector<LocalMesh> locals(threads);
   for (uint32_t depth = 1; pool.size() > 1; ++depth) {
@@ -485,27 +467,16 @@ core::Result<ClusterHierarchy> buildClusterHierarchy(const TriangleMesh& mesh,
       }
       progressed = true;
       for (uint32_t id : groups[g]) h.clusters[id].parent = r.bound;
-      size_t offset = 0;
-      for (uint32_t size : r.sizes) {
-        HierarchyCluster c;
-        c.first_triangle = static_cast<uint32_t>(h.indices.size() / 3);
-        c.triangle_count = size;
-        c.depth = depth;
-        c.self = r.bound;
-        h.indices.insert(h.indices.end(), r.indices.begin() + offset,
-                         r.indices.begin() + offset + size_t{3} * size);
-        offset += size_t{3} * size;
-        next_pool.push_back(static_cast<uint32_t>(h.clusters.size()));
-        h.clusters.push_back(c);
-        stuck.push_back(0);
-        depth_triangles += size;
-      }
+      appendClusters(h, r.indices, r.sizes, depth, r.bound, &next_pool);
+      for (uint32_t size : r.sizes) depth_triangles += size;
     }
+    stuck.resize(h.clusters.size(), 0);
     if (!progressed) break;
     h.depth_triangles.push_back(depth_triangles);
     pool = std::move(next_pool);
-    remaining = static_cast<double>(depth_triangles);
-    if (options.progress) options.progress(std::min(0.99, 1.0 - remaining / total));
+    if (options.progress) {
+      options.progress(std::min(0.99, 1.0 - static_cast<double>(depth_triangles) / total));
+    }
   }
   if (options.progress) options.progress(1.0);
   return h;
