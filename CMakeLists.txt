@@ -16,19 +16,27 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
-add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
-if(METAWALL_WERROR)
-  add_compile_options(-Werror)
-endif()
+option(BUILD_TESTING "Build the tests, fuzz replays and benchmarks (make test needs them)" ON)
 option(METAWALL_FUZZ "Build libFuzzer targets with clang (make fuzz)" OFF)
+include(GNUInstallDirs)
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+
+# Warnings and sanitizers of every target of ours, in one place: metawall_build_flags is linked
+# into each library and program below (metawall_use_build_flags at the end of this file), never
+# into the third-party code they compile or import.
+add_library(metawall_build_flags INTERFACE)
+target_compile_options(metawall_build_flags INTERFACE
+  -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor $<$<BOOL:${METAWALL_WERROR}>:-Werror>)
 if(METAWALL_FUZZ)
   # Coverage instrumentation for the libraries under test; the fuzz binaries add the driver.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
+  target_compile_options(metawall_build_flags INTERFACE
+    -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  target_link_options(metawall_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 if(METAWALL_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
+  target_compile_options(metawall_build_flags INTERFACE
+    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(metawall_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
 find_package(Threads REQUIRED)
@@ -37,7 +45,6 @@ find_package(OpenMesh REQUIRED)
 find_package(meshoptimizer REQUIRED)
 find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
-find_package(GTest REQUIRED)
 find_package(fmt REQUIRED)
 
 add_compile_definitions(METAWALL_VERSION="${PROJECT_VERSION}")
@@ -45,9 +52,11 @@ add_compile_definitions(METAWALL_VERSION="${PROJECT_VERSION}")
 add_subdirectory(proto)
 add_subdirectory(libs/core)
 add_subdirectory(libs/net)
+add_subdirectory(libs/daemon)
 add_subdirectory(libs/wall)
 add_subdirectory(libs/mesh)
 add_subdirectory(libs/pixels)
+add_subdirectory(libs/pacing)
 add_subdirectory(libs/scanout)
 add_subdirectory(tools/prep)
 add_subdirectory(daemons/compositord)
@@ -60,5 +69,33 @@ add_subdirectory(tools/ctl)
 add_subdirectory(tools/launch)
 add_subdirectory(handheld)
 
-enable_testing()
-add_subdirectory(tests)
+if(BUILD_TESTING)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+# Every target defined in this tree gets the build flags above.
+function(metawall_use_build_flags dir)
+  get_property(targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(t IN LISTS targets)
+    get_target_property(type ${t} TYPE)
+    if(type MATCHES "^(STATIC_LIBRARY|SHARED_LIBRARY|OBJECT_LIBRARY|EXECUTABLE)$")
+      target_link_libraries(${t} PRIVATE metawall_build_flags)
+    endif()
+  endforeach()
+  get_property(subdirs DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+  foreach(d IN LISTS subdirs)
+    metawall_use_build_flags(${d})
+  endforeach()
+endfunction()
+metawall_use_build_flags(${PROJECT_SOURCE_DIR})
+
+# What `cmake --install` puts on a wall node: the programs (the systemd units that
+# `metawall-launch units` writes run them from CMAKE_INSTALL_FULL_BINDIR), the example walls and
+# the deployment notes.
+install(TARGETS metawall-stated metawall-renderd metawall-compositord metawall-prep metawall-launch
+                metawall-ctl metawall-handheld
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY deploy/walls/ DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall/walls)
+install(FILES deploy/systemd/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME systemd.md)

@@ -13,14 +13,26 @@ SANITIZE  ?=
 BUILDTYPE ?= RelWithDebInfo
 CMAKE_ARGS ?=
 
-.PHONY: all deps configure build demo test bench fuzz format clean
+# What the demo runs (tools/demo.sh): make demo builds only these, not the tests.
+DEMO_TARGETS := metawall-prep metawall-launch metawall-stated metawall-renderd \
+                metawall-compositord metawall-handheld
+# install-deps.sh runs again only when it changed since it last succeeded for this build tree
+# (it installs only what is missing; `make deps` runs it whatever the stamp says).
+DEPS_STAMP := $(BUILD)/.install-deps.stamp
+
+.PHONY: all deps configure build build-demo demo test bench fuzz format clean
 
 all: build
 
+$(DEPS_STAMP): deploy/install-deps.sh
+	./deploy/install-deps.sh
+	@mkdir -p $(BUILD) && touch $@
+
 deps:
 	./deploy/install-deps.sh
+	@mkdir -p $(BUILD) && touch $(DEPS_STAMP)
 
-configure: deps
+configure: $(DEPS_STAMP)
 	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(BUILDTYPE) \
 	  $(if $(WERROR),-DMETAWALL_WERROR=$(WERROR)) $(if $(SANITIZE),-DMETAWALL_SANITIZE=$(SANITIZE)) \
 	  $(CMAKE_ARGS)
@@ -28,7 +40,10 @@ configure: deps
 build: configure
 	cmake --build $(BUILD) -j $(JOBS)
 
-demo: build
+build-demo: configure
+	cmake --build $(BUILD) -j $(JOBS) --target $(DEMO_TARGETS)
+
+demo: build-demo
 	./tools/demo.sh $(BUILD)
 
 test: build

@@ -14,18 +14,14 @@ target_link_libraries(metawall_handheld
   PUBLIC metawall_core metawall_net metawall_wall metawall_state metawall_proto
   PRIVATE fmt::fmt)
 
-# The UI: Debian's libimgui-dev ships the SDL backends as sources only; they are compiled here,
-# with their warnings (third-party code) silenced for those two files alone.
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(HANDHELD_UI REQUIRED IMPORTED_TARGET sdl2 imgui)
-set(METAWALL_IMGUI_BACKENDS /usr/share/doc/libimgui-dev/examples/backends)
-set(handheld_imgui_backends
-  ${METAWALL_IMGUI_BACKENDS}/imgui_impl_sdl.cpp
-  ${METAWALL_IMGUI_BACKENDS}/imgui_impl_sdlrenderer.cpp)
-set_source_files_properties(${handheld_imgui_backends} PROPERTIES COMPILE_OPTIONS "-w")
+# The UI: SDL2 and Dear ImGui (cmake/FindImGui.cmake). The SDL backends come as sources; they are
+# compiled here, with their warnings (third-party code) silenced for those two files alone.
+find_package(SDL2 CONFIG REQUIRED)
+find_package(ImGui REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+set_source_files_properties(${ImGui_SDL_BACKEND_SOURCES} PROPERTIES COMPILE_OPTIONS "-w")
 
-add_executable(metawall-handheld main.cpp ui/handheld_ui.cpp ${handheld_imgui_backends})
-target_include_directories(metawall-handheld PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
-  /usr/include/imgui/backends)
-target_link_libraries(metawall-handheld PRIVATE metawall_handheld metawall_scanout
-  PkgConfig::HANDHELD_UI fmt::fmt)
+add_executable(metawall-handheld main.cpp ui/handheld_ui.cpp ${ImGui_SDL_BACKEND_SOURCES})
+target_include_directories(metawall-handheld PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(metawall-handheld PRIVATE metawall_handheld metawall_daemon metawall_scanout
+  ImGui::ImGui SDL2::SDL2 CLI11::CLI11 fmt::fmt)

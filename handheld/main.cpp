@@ -14,17 +14,17 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
-#include "metawall/core/wall_file.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/handheld/handheld_client.h"
 #include "metawall/handheld/path.h"
 #include "metawall/handheld/script.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "ui/handheld_ui.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitSetup;
 using metawall::core::kExitUsage;
 
 namespace {
@@ -91,12 +91,7 @@ int main(int argc, char** argv) {
   app.add_option("--ui-layout", layout_path,
                  "UI: write the window layout (miniature, pad, slider rectangles) here once shown");
   app.add_option("--ui-size", ui_size, "UI: window size WxH")->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   const auto usage = [](const std::string& message) {
     fmt::print(stderr, "metawall-handheld: {}\n", message);
     return kExitUsage;
@@ -113,8 +108,7 @@ int main(int argc, char** argv) {
   }
 
   const auto setupError = [](const Error& error) {
-    fmt::print(stderr, "metawall-handheld: {}\n", error.message());
-    return kExitSetup;
+    return metawall::daemon::setupFailed("metawall-handheld", error);
   };
   if (!key_path.empty()) {
     auto key = keyOf(key_path, client_options.device_id);
@@ -136,7 +130,7 @@ int main(int argc, char** argv) {
   std::unique_ptr<metawall::handheld::HandheldUi> window;
   metawall::handheld::HandheldClient::Source source;
   if (ui) {
-    auto wall = metawall::core::loadWallFile(wall_path);
+    auto wall = metawall::wall::loadWallFile(wall_path);
     if (!wall) return setupError(wall.error());
     metawall::handheld::UiOptions ui_options;
     ui_options.geometry = metawall::wall::geometryOf(*wall);

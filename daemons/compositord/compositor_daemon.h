@@ -1,6 +1,13 @@
 // CompositorDaemon: the loop of metawall-compositord (docs/ARCHITECTURE.md data flow steps 2, 7,
-// 8), a thin shell around the pure libraries: libs/pixels' FrameAssembler, Compositor, GrantWindow
-// and SwapBarrier hold every rule; this class only wires them to sockets, timers and sinks.
+// 8), a thin shell that wires the daemon's parts to the loop, its timers and sinks:
+//   compositor_config.h  the options resolved against the wall file (tiles, renderers, sinks);
+//   peer_table.h         the accepted streams: Hello checks, replacement, silent streams;
+//   master_pacing.h      the master's rules: start wait, grants, releases, numbering, governor;
+//   follower_pacing.h    how the other compositors take the master's grants (restarts, gaps);
+//   follower_link.h      their stream to the master;
+//   frame_ring.h         every compositor's frames from grant to composite to present.
+// The pacing parts are pure (no sockets or clocks) and lean on libs/pacing's FrameAssembler,
+// GrantWindow and SwapBarrier; the compositing itself is libs/pixels'.
 //
 // Roles. Every compositor listens for framed streams (proto/metawall/v1/stream.proto): renderers
 // open one to every compositor and send Fragments. Compositor 0 is the master: it also accepts
@@ -18,7 +25,7 @@
 //
 // Frame numbers. Every peer's Hello carries the newest frame it saw (Hello.last_frame). A master
 // that restarted grants its first frame after the largest of them, and when a peer that saw a
-// larger one joins later, grants past it once the frames in flight finish (pixels::GrantWindow::
+// larger one joins later, grants past it once the frames in flight finish (pacing::GrantWindow::
 // skipPast), so frame numbers keep increasing across a master restart.
 //
 // Threads: everything runs on the loop's thread except the compositing itself, which

@@ -17,12 +17,11 @@
 #include "compositor_daemon.h"
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/scanout/make_sink.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitSetup;
-using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-compositord");
@@ -74,22 +73,14 @@ int main(int argc, char** argv) {
                  "fullres (the baseline): every renderer's viewport is the whole wall at scale 1")
       ->check(CLI::IsMember({"foveated", "fullres"}))
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (renderers_opt->count() > 0) o.renderers = renderers;
   o.mode = mode == "fullres" ? metawall::compositord::CompositorDaemonOptions::Mode::kFullres
                              : metawall::compositord::CompositorDaemonOptions::Mode::kFoveated;
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::compositord::CompositorDaemon::create(loop, std::move(o));
-  if (!daemon) {
-    fmt::print(stderr, "metawall-compositord: {}\n", daemon.error().message());
-    return kExitSetup;
-  }
+  if (!daemon) return metawall::daemon::setupFailed("metawall-compositord", daemon.error());
   if (auto s = (*daemon)->run(); !s) {
     fmt::print(stderr, "metawall-compositord: {}\n", s.error().message());
     return kExitFailure;

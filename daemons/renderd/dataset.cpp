@@ -12,7 +12,7 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 namespace metawall::renderd {
 namespace {
@@ -71,7 +71,7 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
                                   "metawall-prep again"
                                 : ""));
   }
-  const uint64_t fingerprint = core::wallFingerprint(wall);
+  const uint64_t fingerprint = wall::wallFingerprint(wall);
   if (manifest.wall_fingerprint() != fingerprint) {
     return fail(fmt::format(
         "data set made for wall '{}' (fingerprint {:#018x}), this is wall '{}' ({:#018x}); "
@@ -94,7 +94,7 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
     choice.bounds.max[i] = hi;
   }
 
-  const std::vector<uint32_t> scales = core::levelScales(wall);
+  const std::vector<uint32_t> scales = wall::levelScales(wall);
   if (mode == wall::ViewMode::kFoveated) {
     if (static_cast<size_t>(manifest.levels_size()) != scales.size()) {
       return fail(fmt::format("the data set has {} levels, the wall {}", manifest.levels_size(),

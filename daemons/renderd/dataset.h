@@ -38,7 +38,7 @@ struct PartitionChoice {
 
 // Checks `manifest` against the running wall and picks renderer `renderer_id`'s partition in the
 // layout of `mode`. Pure (reads no file). Errors, each naming the values: version other than
-// kManifestVersion; wall_fingerprint not core::wallFingerprint(wall) ("data set made for wall
+// kManifestVersion; wall_fingerprint not wall::wallFingerprint(wall) ("data set made for wall
 // 'paper-3x3' (fingerprint 0x...), this is wall 'demo-3x3' (0x...)"); bounds not three finite
 // values each with min <= max; a foveated manifest whose levels differ from the wall's in number
 // or scale; no layout of that name; no or more than one entry for the renderer; an entry whose

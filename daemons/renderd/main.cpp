@@ -16,11 +16,9 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/net/event_loop.h"
 #include "render_daemon.h"
-
-using metawall::core::kExitSetup;
-using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-renderd");
@@ -70,12 +68,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--port-file", o.port_file, "write 'metrics PORT' here once serving");
   app.add_flag("--verbose", verbose, "debug log lines (one per frame)");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (verbose) metawall::core::setLogLevel(metawall::core::LogLevel::kDebug);
   o.mode =
       mode == "fullres" ? metawall::wall::ViewMode::kFullres : metawall::wall::ViewMode::kFoveated;
@@ -89,10 +82,7 @@ int main(int argc, char** argv) {
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::renderd::RenderDaemon::create(loop, std::move(o));
-  if (!daemon) {
-    fmt::print(stderr, "metawall-renderd: {}\n", daemon.error().message());
-    return kExitSetup;
-  }
+  if (!daemon) return metawall::daemon::setupFailed("metawall-renderd", daemon.error());
   (*daemon)->run();
   return 0;
 }

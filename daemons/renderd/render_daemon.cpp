@@ -1,15 +1,12 @@
+// RenderDaemon's wiring (render_daemon.h): set-up, the loop's callbacks and the frame's render
+// step. The policies live in parts of their own: grant_queue.h (which granted frame to draw, skip
+// or wait for), snapshot_fetcher.h (stated's snapshot of each frame), hello_gate.h (when the
+// master hears our Hello) and fragment_sender.h (the fragments and their backpressure).
 #include "render_daemon.h"
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
-#include <csignal>
-#include <cstdio>
-#include <cstring>
 #include <ctime>
-#include <deque>
 #include <optional>
 #include <span>
 #include <utility>
@@ -18,8 +15,13 @@
 #include <fmt/format.h>
 
 #include "dataset.h"
+#include "fragment_sender.h"
+#include "grant_queue.h"
+#include "hello_gate.h"
+#include "metawall/core/host_port.h"
 #include "metawall/core/log.h"
-#include "metawall/core/wall_file.h"
+#include "metawall/daemon/daemon_shell.h"
+#include "metawall/daemon/hello.h"
 #include "metawall/mesh/partition_file.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
@@ -32,12 +34,13 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/lod_governor.h"
 #include "metawall/wall/lod_tau.h"
+#include "metawall/wall/wall_file.h"
+#include "snapshot_fetcher.h"
 
 namespace metawall::renderd {
 namespace {
 
 using std::chrono::microseconds;
-using std::chrono::milliseconds;
 
 // CPU time of the whole process (every thread), microseconds.
 int64_t processCpuUs() {
@@ -46,55 +49,13 @@ int64_t processCpuUs() {
   return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
 }
 
-// The stream protocol this build speaks (stream.proto, Hello.version).
-constexpr uint32_t kProtocolVersion = 1;
-
-core::Status writePortFile(const std::string& path, uint16_t metrics_port) {
-  const std::string tmp = fmt::format("{}.tmp-{}", path, getpid());
-  std::FILE* f = std::fopen(tmp.c_str(), "w");
-  if (f == nullptr) return core::Error(fmt::format("{}: cannot create: {}", tmp, strerror(errno)));
-  const std::string text = fmt::format("metrics {}\n", metrics_port);
-  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  if (std::fclose(f) != 0 || !ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return core::Error(fmt::format("{}: cannot write: {}", path, strerror(errno)));
-  }
-  return {};
-}
-
-std::string hostPort(const std::string& host, uint32_t port) {
-  return host.find(':') != std::string::npos ? fmt::format("[{}]:{}", host, port)
-                                             : fmt::format("{}:{}", host, port);
-}
-
 }  // namespace
 
-// How long the master waits for our Hello at start-up while some compositor is unreachable.
-constexpr std::chrono::seconds kHelloWait{3};
-
 struct RenderDaemon::Impl {
-  // One compositor: its stream and the tiles it scans out (wall pixels).
-  struct Link {
-    uint32_t id = 0;
-    std::string address;
-    std::vector<wall::Rect> tiles;
-    std::unique_ptr<net::Reconnector> stream;
-    v1::StreamMessage out;  // this frame's fragment for the link, reused from frame to frame
-  };
-  // A granted frame waiting to be drawn, oldest first.
-  struct Pending {
-    uint64_t frame = 0;
-    uint64_t deadline_us = 0;   // master's wall clock
-    uint32_t quality_step = 0;  // the governor's step (Grant.quality_step)
-    int64_t granted_us = 0;     // our monotonic clock
-    enum class Snap { kWaiting, kHave, kNone } snap = Snap::kWaiting;
-    std::string snap_problem;  // why kNone, for the log and the metric label
-    v1::Snapshot snapshot;
-  };
-
   Impl(net::EventLoop& event_loop, RenderDaemonOptions options)
       : loop(event_loop),
         opt(std::move(options)),
+        grants(int64_t{opt.snapshot_timeout_ms} * 1000),
         pump_timer(loop, [this] { pump(); }),
         hello_timer(loop, [this] { helloMasterAnyway(); }),
         housekeeping_timer(loop, [this] { housekeeping(); }) {}
@@ -103,17 +64,15 @@ struct RenderDaemon::Impl {
   core::Status initData();
   core::Status initNetwork();
 
-  void onCompositorConnected(Link& link);
-  void sayHello(Link& link);
+  void onCompositorConnected(CompositorLink& link);
+  void sayHello(CompositorLink& link);
   void helloMasterAnyway();
-  void onCompositorMessage(Link& link, std::span<const std::byte> data);
+  void onCompositorMessage(CompositorLink& link, std::span<const std::byte> data);
   void onGrant(const v1::Grant& grant);
-  void requestSnapshot(Pending& p);
-  void onStatedMessage(std::span<const std::byte> data);
-  void onStatedClosed(const std::string& reason);
-  Pending* findPending(uint64_t frame);
+  void requestSnapshot(GrantedFrame& f);
+  void onSnapshotAnswer(const SnapshotFetcher::Answer& answer);
   void pump();
-  void renderFrame(Pending& p);
+  void renderFrame(GrantedFrame& f);
   render::ViewRequest viewRequest(const wall::FrameView& view, const wall::LevelView& lv,
                                   uint32_t quality_step) const;
   void housekeeping();
@@ -162,16 +121,12 @@ struct RenderDaemon::Impl {
   std::unique_ptr<render::GlContext> context;
   std::unique_ptr<render::PartitionRenderer> renderer;
   pixels::ViewportImage image;
-  pixels::FragmentEncoder encoder;
+  std::optional<FragmentSender> sender;  // made once its counters are registered
 
   // Frames.
-  std::deque<Pending> pending;
-  uint64_t last_grant = 0;               // newest frame accepted from the master
-  bool fresh_master = false;             // the master link just (re)connected
-  v1::Snapshot last_snapshot;            // newest snapshot that arrived (default view before any)
-  std::deque<uint64_t> stated_inflight;  // frames asked of stated, in order
-  v1::QueryResponse response;            // parsed input, reused
-  v1::StreamMessage scratch;             // parsed input, reused
+  GrantQueue grants;
+  HelloGate hello_gate;
+  v1::StreamMessage scratch;  // parsed input, reused
   uint64_t frames_rendered = 0;
   uint64_t frames_without_snapshot = 0;
   uint64_t frames_skipped = 0;
@@ -180,25 +135,22 @@ struct RenderDaemon::Impl {
   core::RateLimitedLog problem_log{2.0, 10.0};
 
   // Loop registrations last, so that they go first on destruction.
-  std::vector<Link> links;               // by compositor id; links[0] is the master
-  bool all_compositors_reached = false;  // every link was connected at once, at least once
-  std::unique_ptr<net::Reconnector> stated;
+  std::vector<CompositorLink> links;  // by compositor id; links[0] is the master
+  std::unique_ptr<SnapshotFetcher> stated;
   net::Timer pump_timer;
   net::Timer hello_timer;  // a compositor that never comes up must not keep us from the master
   net::Timer housekeeping_timer;
-  std::unique_ptr<net::SignalHandler> signals;
-  std::unique_ptr<net::MetricsServer> metrics_server;
-  std::unique_ptr<net::WatchdogPinger> watchdog;
+  daemon::DaemonShell shell{loop};
 };
 
 // ---------------------------------------------------------------------------------------------
 // Set-up
 
 core::Status RenderDaemon::Impl::init() {
-  auto loaded = core::loadWallFile(opt.wall_path);
+  auto loaded = wall::loadWallFile(opt.wall_path);
   if (!loaded) return loaded.error();
   wall = std::move(*loaded);
-  fingerprint = core::wallFingerprint(wall);
+  fingerprint = wall::wallFingerprint(wall);
   bool known = false;
   for (const auto& r : wall.renderers()) known = known || r.id() == opt.id;
   if (!known) {
@@ -274,9 +226,10 @@ core::Status RenderDaemon::Impl::init() {
   metrics.gaugeFunction("metawall_renderer_stated_connected", "1 while stated's stream is up",
                         [this] { return stated && stated->isConnected() ? 1.0 : 0.0; });
   metrics.gaugeFunction("metawall_renderer_pending_grants", "Granted frames not drawn yet",
-                        [this] { return static_cast<double>(pending.size()); });
+                        [this] { return static_cast<double>(grants.size()); });
   metrics.gaugeFunction("metawall_renderer_last_frame", "Newest frame sent",
                         [this] { return static_cast<double>(last_frame); });
+  sender.emplace(*m_fragments_sent, *m_bytes_sent, *m_fragments_dropped);
 
   if (auto s = initData(); !s) return s;
   return initNetwork();
@@ -341,35 +294,29 @@ core::Status RenderDaemon::Impl::initNetwork() {
   if (metrics_address.empty()) {
     for (const auto& r : wall.renderers()) {
       if (r.id() == opt.id && r.metrics_port() != 0) {
-        metrics_address = hostPort(r.host().empty() ? "127.0.0.1" : r.host(), r.metrics_port());
+        metrics_address = core::formatHostPort(r.host().empty() ? "127.0.0.1" : r.host(),
+                                               static_cast<uint16_t>(r.metrics_port()));
       }
     }
   }
-  if (!metrics_address.empty()) {
-    auto m = net::MetricsServer::start(loop, metrics, metrics_address);
-    if (!m) return m.error().context("--metrics " + metrics_address);
-    metrics_server = std::move(*m);
-  }
-  if (!opt.port_file.empty()) {
-    if (auto s = writePortFile(opt.port_file, metrics_server ? metrics_server->localPort() : 0);
-        !s) {
-      return s.error().context("--port-file");
-    }
-  }
+  if (auto s = shell.serveMetrics(metrics, metrics_address); !s) return s;
+  daemon::PortFile ports;
+  ports.add("metrics", std::to_string(shell.metricsPort()));
+  if (auto s = shell.writePortFile(opt.port_file, ports); !s) return s;
 
   const wall::WallGeometry& g = view_config.geometry;
   links.resize(static_cast<size_t>(wall.compositors_size()));
   for (const auto& c : wall.compositors()) {
-    Link& link = links[c.id()];  // ids are 0..c-1, each once (validated)
+    CompositorLink& link = links[c.id()];  // ids are 0..c-1, each once (validated)
     link.id = c.id();
     link.address = c.listen();
     for (const auto& t : c.tiles()) {
       link.tiles.push_back(g.tileRect(static_cast<int>(t.column()), static_cast<int>(t.row())));
     }
   }
-  for (Link& link : links) {
+  for (CompositorLink& link : links) {
     net::FramedCallbacks cb;
-    Link* l = &link;
+    CompositorLink* l = &link;
     cb.on_connected = [this, l] { onCompositorConnected(*l); };
     cb.on_message = [this, l](std::span<const std::byte> d) { onCompositorMessage(*l, d); };
     // The Reconnector logs the loss and the attempts; frames just go on without this stream.
@@ -378,82 +325,59 @@ core::Status RenderDaemon::Impl::initNetwork() {
     link.stream = std::move(*r);
   }
   {
-    net::FramedCallbacks cb;
-    cb.on_message = [this](std::span<const std::byte> d) { onStatedMessage(d); };
-    cb.on_closed = [this](const std::string& reason) { onStatedClosed(reason); };
-    auto r = net::Reconnector::create(loop, stated_address, std::move(cb));
-    if (!r) return r.error().context("stated " + stated_address);
-    stated = std::move(*r);
+    auto f = SnapshotFetcher::create(
+        loop, stated_address, *m_input_dropped, problem_log,
+        [this](const SnapshotFetcher::Answer& answer) { onSnapshotAnswer(answer); });
+    if (!f) return f.error().context("stated " + stated_address);
+    stated = std::move(*f);
   }
 
-  signals = std::make_unique<net::SignalHandler>(loop, std::initializer_list<int>{SIGINT, SIGTERM},
-                                                 [this](int signo) {
-                                                   MW_INFO("signal {}: stopping", signo);
-                                                   net::notifyStopping();
-                                                   loop.stop();
-                                                 });
+  shell.stopOnSignals({});
   housekeeping_timer.startPeriodic(std::chrono::seconds(1));
-  watchdog = std::make_unique<net::WatchdogPinger>(loop, [this] { return watchdogProgress(); });
-  MW_INFO("renderer {} of wall '{}': {} compositor(s), stated at {}{}", opt.id, wall.name(),
-          links.size(), stated_address,
-          metrics_server ? fmt::format(", /metrics on port {}", metrics_server->localPort()) : "");
-  net::notifyReady();
+  shell.startWatchdog([this] { return watchdogProgress(); });
+  MW_INFO(
+      "renderer {} of wall '{}': {} compositor(s), stated at {}{}", opt.id, wall.name(),
+      links.size(), stated_address,
+      shell.metricsPort() != 0 ? fmt::format(", /metrics on port {}", shell.metricsPort()) : "");
+  shell.ready();
   return {};
 }
 
 // ---------------------------------------------------------------------------------------------
 // Streams
 
-void RenderDaemon::Impl::onCompositorConnected(Link& link) {
-  if (link.id == 0) {
-    // The master sends the grants still in flight after our Hello; anything older is gone.
-    fresh_master = true;
-    pending.clear();
-  }
-  if (all_compositors_reached) {
-    sayHello(link);
-    return;
-  }
-  // At start-up the master hears from us only once every compositor can take our fragments:
-  // it grants frame 1 when every renderer said Hello to it, and a frame granted before we reach
-  // some compositor would be degraded there for no reason. Later (a compositor or the master
-  // restarted) every Hello goes at once, or a dead compositor would stop the wall.
-  if (link.id != 0) sayHello(link);
-  if (link.id == 0) hello_timer.start(kHelloWait);
-  if (std::all_of(links.begin(), links.end(),
-                  [](const Link& l) { return l.stream && l.stream->isConnected(); })) {
-    all_compositors_reached = true;
-    hello_timer.stop();
-    sayHello(links[0]);
-  }
+void RenderDaemon::Impl::onCompositorConnected(CompositorLink& link) {
+  // The master sends the grants still in flight after our Hello; anything older is gone.
+  if (link.id == 0) grants.masterConnected();
+  const bool all_connected = std::all_of(links.begin(), links.end(), [](const CompositorLink& l) {
+    return l.stream && l.stream->isConnected();
+  });
+  const HelloGate::Action action = hello_gate.connected(link.id, all_connected);
+  if (action.wait == HelloGate::Action::Wait::kStart) hello_timer.start(kHelloWait);
+  if (action.wait == HelloGate::Action::Wait::kStop) hello_timer.stop();
+  for (uint32_t id : action.hello) sayHello(links[id]);
 }
 
 void RenderDaemon::Impl::helloMasterAnyway() {
-  if (all_compositors_reached) return;
+  if (!hello_gate.waitOver()) return;
   std::vector<uint32_t> missing;
-  for (const Link& l : links) {
+  for (const CompositorLink& l : links) {
     if (!l.stream->isConnected()) missing.push_back(l.id);
   }
   MW_WARN("compositors [{}] still unreachable after {} s: joining the master without them",
           fmt::join(missing, ","), std::chrono::duration<double>(kHelloWait).count());
-  all_compositors_reached = true;
   if (links[0].stream->isConnected()) sayHello(links[0]);
 }
 
-void RenderDaemon::Impl::sayHello(Link& link) {
-  v1::StreamMessage m;
-  auto* hello = m.mutable_hello();
-  hello->set_role(v1::Hello::RENDERER);
-  hello->set_id(opt.id);
-  hello->set_wall_fingerprint(fingerprint);
-  hello->set_version(kProtocolVersion);
-  // A restarted master numbers its grants after this, so frame numbers never repeat.
-  hello->set_last_frame(std::max(last_grant, last_frame));
-  link.stream->send(m);
+void RenderDaemon::Impl::sayHello(CompositorLink& link) {
+  // A restarted master numbers its grants after last_frame, so frame numbers never repeat.
+  link.stream->send(daemon::helloMessage(v1::Hello::RENDERER, opt.id, fingerprint,
+                                         std::max(grants.lastGrant(), last_frame)));
   MW_DEBUG("said Hello to compositor {} at {}", link.id, link.address);
 }
 
-void RenderDaemon::Impl::onCompositorMessage(Link& link, std::span<const std::byte> data) {
+void RenderDaemon::Impl::onCompositorMessage(CompositorLink& link,
+                                             std::span<const std::byte> data) {
   if (!scratch.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
     m_input_dropped->with("compositor_unparseable").inc();
     problem_log.log(core::LogLevel::kWarn,
@@ -472,96 +396,35 @@ void RenderDaemon::Impl::onCompositorMessage(Link& link, std::span<const std::by
 }
 
 void RenderDaemon::Impl::onGrant(const v1::Grant& grant) {
-  const uint64_t frame = grant.frame();
-  if (frame == 0) {
-    m_input_dropped->with("grant_frame_0").inc();
-    return;
+  switch (grants.accept(grant, net::nowUs())) {
+    case GrantQueue::Verdict::kFrameZero:
+      m_input_dropped->with("grant_frame_0").inc();
+      return;
+    case GrantQueue::Verdict::kRepeated:
+      m_input_dropped->with("grant_repeated").inc();
+      return;
+    case GrantQueue::Verdict::kQueued:
+      break;
   }
-  if (fresh_master) {
-    // A master that restarted numbers on after the peers' Hello.last_frame (from 1 if it heard
-    // of none); one that only lost our stream resends its outstanding grants. Either way its
-    // first grant now is where we stand.
-    fresh_master = false;
-  } else if (frame <= last_grant) {
-    m_input_dropped->with("grant_repeated").inc();
-    return;
-  }
-  last_grant = frame;
-  Pending& p = pending.emplace_back();
-  p.frame = frame;
-  p.deadline_us = grant.deadline_us();
-  p.quality_step = grant.quality_step();
-  p.granted_us = net::nowUs();
-  requestSnapshot(p);
+  requestSnapshot(grants.back());
   pump_timer.start(microseconds(0));
 }
 
-void RenderDaemon::Impl::requestSnapshot(Pending& p) {
-  if (!stated->isConnected()) {
-    p.snap = Pending::Snap::kNone;
-    p.snap_problem = "stated_unreachable";
-    return;
+void RenderDaemon::Impl::requestSnapshot(GrantedFrame& f) {
+  if (!stated->request(f.frame)) {
+    f.snapshot_state = SnapshotState::kNone;
+    f.snapshot_problem = "stated_unreachable";
   }
-  v1::QueryRequest request;
-  request.set_snapshot_frame(p.frame);
-  if (!stated->send(request)) {
-    p.snap = Pending::Snap::kNone;
-    p.snap_problem = "stated_unreachable";
-    return;
-  }
-  stated_inflight.push_back(p.frame);
 }
 
-RenderDaemon::Impl::Pending* RenderDaemon::Impl::findPending(uint64_t frame) {
-  for (auto& p : pending) {
-    if (p.frame == frame) return &p;
-  }
-  return nullptr;
-}
-
-void RenderDaemon::Impl::onStatedMessage(std::span<const std::byte> data) {
-  if (stated_inflight.empty()) {
-    m_input_dropped->with("stated_unexpected").inc();
-    problem_log.log(core::LogLevel::kWarn, "stated: a response nobody asked for, dropped");
-    return;
-  }
-  // stated answers in request order: the response is for the oldest frame asked.
-  const uint64_t frame = stated_inflight.front();
-  stated_inflight.pop_front();
-  Pending* p = findPending(frame);
-  if (!response.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
-    m_input_dropped->with("stated_unparseable").inc();
-    if (p != nullptr && p->snap == Pending::Snap::kWaiting) {
-      p->snap = Pending::Snap::kNone;
-      p->snap_problem = "stated_unparseable";
-    }
-  } else if (response.has_snapshot()) {
-    // A late answer (the frame was drawn or skipped already) still updates the last known state.
-    if (response.snapshot().frame() >= last_snapshot.frame()) last_snapshot = response.snapshot();
-    if (p != nullptr && p->snap == Pending::Snap::kWaiting) {
-      p->snapshot = response.snapshot();
-      p->snap = Pending::Snap::kHave;
-    }
-  } else if (p != nullptr && p->snap == Pending::Snap::kWaiting) {
-    p->snap = Pending::Snap::kNone;
-    p->snap_problem = "stated_refused";
+void RenderDaemon::Impl::onSnapshotAnswer(const SnapshotFetcher::Answer& answer) {
+  if (answer.snapshot != nullptr) {
+    grants.settleWith(answer.frame, *answer.snapshot);
+  } else if (grants.settleWithout(answer.frame, std::string(answer.problem)) &&
+             answer.problem == "stated_refused") {
     problem_log.log(core::LogLevel::kWarn,
-                    fmt::format("stated refused snapshot {}: {}", frame,
-                                response.has_error() ? response.error() : "no snapshot"));
+                    fmt::format("stated refused snapshot {}: {}", answer.frame, answer.detail));
   }
-  pump_timer.start(microseconds(0));
-}
-
-void RenderDaemon::Impl::onStatedClosed(const std::string& reason) {
-  // The Reconnector logs the loss; the frames asked of this stream will get no answer.
-  MW_DEBUG("stated stream closed ({}): {} request(s) unanswered", reason, stated_inflight.size());
-  for (uint64_t frame : stated_inflight) {
-    if (Pending* p = findPending(frame); p != nullptr && p->snap == Pending::Snap::kWaiting) {
-      p->snap = Pending::Snap::kNone;
-      p->snap_problem = "stated_unreachable";
-    }
-  }
-  stated_inflight.clear();
   pump_timer.start(microseconds(0));
 }
 
@@ -569,33 +432,31 @@ void RenderDaemon::Impl::onStatedClosed(const std::string& reason) {
 // Frames
 
 // Draws the oldest granted frame once its snapshot is settled, one frame per loop pass, so that
-// grants and snapshots that arrive meanwhile are read between frames.
+// grants and snapshots that arrive meanwhile are read between frames. What to draw, skip or wait
+// for is GrantQueue's policy.
 void RenderDaemon::Impl::pump() {
-  while (!pending.empty()) {
-    Pending& p = pending.front();
-    if (p.snap == Pending::Snap::kWaiting) {
-      const int64_t waited = net::nowUs() - p.granted_us;
-      const int64_t limit = int64_t{opt.snapshot_timeout_ms} * 1000;
-      if (waited < limit) {
-        pump_timer.start(microseconds(limit - waited));
+  while (true) {
+    const GrantQueue::Step step = grants.next(net::nowUs(), net::wallClockUs());
+    switch (step.action) {
+      case GrantQueue::Step::Action::kIdle:
         return;
-      }
-      p.snap = Pending::Snap::kNone;
-      p.snap_problem = "stated_timeout";
+      case GrantQueue::Step::Action::kWait:
+        pump_timer.start(microseconds(step.wait_us));
+        return;
+      case GrantQueue::Step::Action::kSkip:
+        // Too late to count, and a newer frame waits: catch up rather than fall further behind.
+        ++frames_skipped;
+        m_skipped->inc();
+        problem_log.log(core::LogLevel::kWarn,
+                        fmt::format("frame {} skipped: its deadline passed", grants.front().frame));
+        grants.pop();
+        continue;
+      case GrantQueue::Step::Action::kDraw:
+        renderFrame(grants.front());
+        grants.pop();
+        if (!grants.empty()) pump_timer.start(microseconds(0));
+        return;
     }
-    if (pending.size() > 1 && p.deadline_us != 0 && net::wallClockUs() > p.deadline_us) {
-      // Too late to count, and a newer frame waits: catch up rather than fall further behind.
-      ++frames_skipped;
-      m_skipped->inc();
-      problem_log.log(core::LogLevel::kWarn,
-                      fmt::format("frame {} skipped: its deadline passed", p.frame));
-      pending.pop_front();
-      continue;
-    }
-    renderFrame(p);
-    pending.pop_front();
-    if (!pending.empty()) pump_timer.start(microseconds(0));
-    return;
   }
 }
 
@@ -624,24 +485,24 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   return request;
 }
 
-void RenderDaemon::Impl::renderFrame(Pending& p) {
-  if (p.snap == Pending::Snap::kHave) {
+void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
+  const bool own = f.snapshot_state == SnapshotState::kHave;
+  if (own) {
     m_snapshots->inc();
-    if (p.snapshot.frame() >= last_snapshot.frame()) last_snapshot = p.snapshot;
   } else {
     ++frames_without_snapshot;
-    m_no_snapshot->with(p.snap_problem).inc();
+    m_no_snapshot->with(f.snapshot_problem).inc();
     problem_log.log(core::LogLevel::kWarn,
                     fmt::format("frame {}: no snapshot ({}); drawing with the last known state "
                                 "(frame {})",
-                                p.frame, p.snap_problem, last_snapshot.frame()));
+                                f.frame, f.snapshot_problem, stated->lastSnapshot().frame()));
   }
-  const v1::Snapshot& snapshot = p.snap == Pending::Snap::kHave ? p.snapshot : last_snapshot;
+  const v1::Snapshot& snapshot = own ? f.snapshot : stated->lastSnapshot();
   const wall::ViewInput input = wall::viewInputOf(snapshot);
   const wall::FrameView view = wall::computeFrameView(view_config, input);
   const wall::LevelView lv = wall::levelView(view_config, view, level);
 
-  const render::ViewRequest request = viewRequest(view, lv, p.quality_step);
+  const render::ViewRequest request = viewRequest(view, lv, f.quality_step);
 
   const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
@@ -649,7 +510,7 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
   const int64_t render_us = net::nowUs() - t0;
   if (!stats) {
     m_render_errors->inc();
-    problem_log.log(core::LogLevel::kError, fmt::format("frame {}: rendering failed: {}", p.frame,
+    problem_log.log(core::LogLevel::kError, fmt::format("frame {}: rendering failed: {}", f.frame,
                                                         stats.error().message()));
     return;
   }
@@ -657,7 +518,7 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
   m_readback_us->observe(stats->readback_ms * 1000.0);
   m_triangles->inc(stats->triangles_drawn);
   m_tau->set(request.tau_px);
-  m_quality_step->set(p.quality_step);
+  m_quality_step->set(f.quality_step);
   m_clusters_drawn->inc(stats->clusters_drawn);
   m_clusters_total->inc(stats->clusters_total);
   m_cull_ratio->set(stats->clusters_total == 0
@@ -666,53 +527,32 @@ void RenderDaemon::Impl::renderFrame(Pending& p) {
                                     static_cast<double>(stats->clusters_total));
 
   const int64_t t1 = net::nowUs();
-  for (Link& link : links) {
-    auto* f = link.out.mutable_fragment();
-    // Nothing drawn: every pixel is vacant, and the encoder need not scan them to know.
-    encoder.encode(image, request.placement, link.tiles, *f, stats->triangles_drawn == 0);
-    f->set_frame(p.frame);
-    f->set_renderer_id(opt.id);
-    f->set_level(static_cast<uint32_t>(level));
-    f->set_render_us(static_cast<uint32_t>(std::clamp<int64_t>(render_us, 0, UINT32_MAX)));
-    f->set_triangles_drawn(stats->triangles_drawn);
-    f->set_band_triangles(stats->band_triangles);
-    f->set_cluster_lod(request.lod == render::LodMode::kCluster);
-    f->set_tau_px(static_cast<float>(request.tau_px));
-    f->set_quality_step(p.quality_step);
-    f->set_gaze_x_px(static_cast<float>(view.gaze_x_px));
-    f->set_gaze_y_px(static_cast<float>(view.gaze_y_px));
-    f->set_gaze_arrival_time_us(input.arrival_time_us);
-  }
+  FragmentHeader header;
+  header.frame = f.frame;
+  header.renderer_id = opt.id;
+  header.level = static_cast<uint32_t>(level);
+  header.render_us = render_us;
+  header.triangles_drawn = stats->triangles_drawn;
+  header.band_triangles = stats->band_triangles;
+  header.cluster_lod = request.lod == render::LodMode::kCluster;
+  header.tau_px = request.tau_px;
+  header.quality_step = f.quality_step;
+  header.gaze_x_px = view.gaze_x_px;
+  header.gaze_y_px = view.gaze_y_px;
+  header.gaze_arrival_time_us = input.arrival_time_us;
+  // Nothing drawn: every pixel is vacant, and the encoder need not scan them to know.
+  sender->encode(image, request.placement, stats->triangles_drawn == 0, header, links);
   // The frame's CPU time (all threads: llvmpipe's too), what it would cost a node of its own.
   const auto cpu_us =
       static_cast<uint32_t>(std::clamp<int64_t>(processCpuUs() - cpu0, 0, UINT32_MAX));
-  for (Link& link : links) {
-    link.out.mutable_fragment()->set_cpu_us(cpu_us);
-    net::FramedConnection* conn = link.stream->connection();
-    if (conn == nullptr) {
-      m_fragments_dropped->with("not_connected").inc();
-      continue;
-    }
-    if (conn->aboveHighWater()) {
-      // Queueing behind older frames would only make this one late too.
-      m_fragments_dropped->with("backpressure").inc();
-      continue;
-    }
-    const size_t bytes = link.out.ByteSizeLong() + net::kFrameHeaderBytes;
-    if (conn->send(link.out)) {
-      m_fragments_sent->inc();
-      m_bytes_sent->inc(bytes);
-    } else {
-      m_fragments_dropped->with("send_failed").inc();
-    }
-  }
+  sender->send(cpu_us, links);
   const int64_t t2 = net::nowUs();
   m_encode_us->observe(static_cast<double>(t2 - t1));
-  m_frame_us->observe(static_cast<double>(t2 - p.granted_us));
+  m_frame_us->observe(static_cast<double>(t2 - f.granted_us));
   ++frames_rendered;
   m_frames->inc();
-  last_frame = p.frame;
-  MW_DEBUG("frame {}: {} triangles, render {} us, encode {} us", p.frame, stats->triangles_drawn,
+  last_frame = f.frame;
+  MW_DEBUG("frame {}: {} triangles, render {} us, encode {} us", f.frame, stats->triangles_drawn,
            render_us, t2 - t1);
 }
 
@@ -733,7 +573,7 @@ void RenderDaemon::Impl::housekeeping() {
 bool RenderDaemon::Impl::watchdogProgress() {
   const bool moved = frames_rendered + frames_skipped != watchdog_seen;
   watchdog_seen = frames_rendered + frames_skipped;
-  return moved || pending.empty();
+  return moved || grants.empty();
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -14,11 +14,11 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/net/event_loop.h"
 #include "stated_daemon.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitSetup;
 using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
@@ -59,12 +59,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1024));
   app.add_option("--run-ms", o.run_ms, "exit after this many milliseconds (tests); 0 = never")
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (stale_opt->count() > 0) {
     if (stale_ms == 0) {
       fmt::print(stderr, "metawall-stated: --stale-ms must be > 0\n");
@@ -75,10 +70,7 @@ int main(int argc, char** argv) {
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::stated::StatedDaemon::create(loop, std::move(o));
-  if (!daemon) {
-    fmt::print(stderr, "metawall-stated: {}\n", daemon.error().message());
-    return kExitSetup;
-  }
+  if (!daemon) return metawall::daemon::setupFailed("metawall-stated", daemon.error());
   if (auto s = (*daemon)->run(); !s) {
     fmt::print(stderr, "metawall-stated: {}\n", s.error().message());
     return kExitFailure;

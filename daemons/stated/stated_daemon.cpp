@@ -1,25 +1,21 @@
 #include "stated_daemon.h"
 
 #include <malloc.h>
-#include <unistd.h>
 
 #include <fmt/format.h>
 
 #include <array>
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <map>
 
 #include "metawall/core/log.h"
-#include "metawall/core/wall_file.h"
+#include "metawall/daemon/daemon_shell.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
-#include "metawall/net/systemd.h"
 #include "metawall/net/udp_socket.h"
 #include "metawall/usb/pointer_service.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 namespace metawall::stated {
 
@@ -32,19 +28,6 @@ constexpr uint32_t kMaxQueryMessageBytes = 16u << 20;
 // loop is idle, so the buckets start far below net's frame-time buckets.
 std::vector<double> queryLatencyBucketsUs() {
   return {2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, 50000};
-}
-
-core::Status writePortFile(const std::string& path, const std::vector<std::string>& lines) {
-  const std::string tmp = fmt::format("{}.tmp-{}", path, getpid());
-  std::FILE* f = std::fopen(tmp.c_str(), "w");
-  if (f == nullptr) return core::Error(fmt::format("{}: cannot create: {}", tmp, strerror(errno)));
-  bool ok = true;
-  for (const auto& line : lines) ok = ok && std::fprintf(f, "%s\n", line.c_str()) >= 0;
-  if (std::fclose(f) != 0 || !ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return core::Error(fmt::format("{}: cannot write port file: {}", path, strerror(errno)));
-  }
-  return {};
 }
 
 // Snapshot latching allocates each response (about 72 bytes per device) and keeps the last 64:
@@ -106,10 +89,8 @@ class StatedDaemon::Impl {
                                       return it == connections_.end() ? nullptr : it->second.get();
                                     }};
   v1::QueryRequest request_;  // reused per query
-  std::unique_ptr<net::MetricsServer> metrics_;
+  daemon::DaemonShell shell_{loop_};
   std::unique_ptr<usb::PointerService> pointers_;
-  std::unique_ptr<net::SignalHandler> signals_;
-  std::unique_ptr<net::WatchdogPinger> watchdog_;
   std::unique_ptr<net::Timer> status_timer_;
   std::unique_ptr<net::Timer> run_timer_;
   uint64_t status_accepted_ = 0;
@@ -277,11 +258,7 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     if (!listener) return listener.error().context("query " + address);
     listeners_.push_back(std::move(*listener));
   }
-  if (!http.empty()) {
-    auto metrics = net::MetricsServer::start(loop_, registry_, http);
-    if (!metrics) return metrics.error().context("http " + http);
-    metrics_ = std::move(*metrics);
-  }
+  if (auto st = shell_.serveMetrics(registry_, http); !st) return st;
 
   if (wall.usb_pointers_size() > 0) {
     usb::PointerCallbacks callbacks;
@@ -304,12 +281,9 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     }
   }
 
-  signals_ = std::make_unique<net::SignalHandler>(
-      loop_, std::initializer_list<int>{SIGINT, SIGTERM}, [this](int signo) {
-        MW_INFO("signal {}: stopping", signo);
-        loop_.stop();
-      });
-  watchdog_ = std::make_unique<net::WatchdogPinger>(loop_, [] { return true; });
+  shell_.stopOnSignals({});
+  // stated has no frames; a loop that turns is progress.
+  shell_.startWatchdog([] { return true; });
   status_timer_ = std::make_unique<net::Timer>(loop_, [this] { reportStatus(); });
   status_timer_->startPeriodic(std::chrono::seconds(1));
   if (options_.run_ms > 0) {
@@ -317,31 +291,27 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     run_timer_->start(std::chrono::milliseconds(options_.run_ms));
   }
 
-  std::vector<std::string> lines;
-  lines.push_back(fmt::format("udp={}:{}", hostOf(udp_address), udp_->localPort()));
-  for (const auto& l : listeners_) lines.push_back("query=" + l->localAddress());
-  if (metrics_) lines.push_back(fmt::format("http={}:{}", hostOf(http), metrics_->localPort()));
-  if (!options_.port_file.empty()) {
-    if (auto s = writePortFile(options_.port_file, lines); !s) return s;
+  daemon::PortFile ports;
+  ports.add("udp", fmt::format("{}:{}", hostOf(udp_address), udp_->localPort()));
+  for (const auto& l : listeners_) ports.add("query", l->localAddress());
+  if (shell_.metricsPort() != 0) {
+    ports.add("metrics", fmt::format("{}:{}", hostOf(http), shell_.metricsPort()));
   }
-  for (const auto& line : lines) MW_INFO("listening: {}", line);
+  if (auto st = shell_.writePortFile(options_.port_file, ports); !st) return st;
+  for (const auto& [key, value] : ports.entries()) MW_INFO("listening: {} {}", key, value);
   MW_INFO("{}", service_.requiresSignatures() ? "packets must be signed (HMAC-SHA256)"
                                               : "no keys: unsigned packets are accepted");
-  net::notifyReady();
+  shell_.ready();
   reportStatus();
   return {};
 }
 
 core::Status StatedDaemon::Impl::run() {
   loop_.run();
-  net::notifyStopping();
   // Tear down in reverse order of start.
   run_timer_.reset();
   status_timer_.reset();
-  watchdog_.reset();
-  signals_.reset();
   pointers_.reset();
-  metrics_.reset();
   connections_.clear();
   listeners_.clear();
   udp_.reset();
@@ -351,7 +321,7 @@ core::Status StatedDaemon::Impl::run() {
 
 core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop& loop,
                                                                  StatedDaemonOptions options) {
-  auto wall = core::loadWallFile(options.wall_path);
+  auto wall = wall::loadWallFile(options.wall_path);
   if (!wall) return wall.error();
   state::StateServiceOptions so;
   std::string keys_path = options.keys_path;
@@ -371,7 +341,7 @@ core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop&
   }
   const uint32_t stale_ms = options.stale_ms.value_or(wall->stated().stale_after_ms());
   so.devices.stale_after_us =
-      static_cast<int64_t>(stale_ms == 0 ? core::kDefaultStaleAfterMs : stale_ms) * 1000;
+      static_cast<int64_t>(stale_ms == 0 ? wall::kDefaultStaleAfterMs : stale_ms) * 1000;
   so.rate_limit = options.rate_limit;
   auto impl = std::make_unique<Impl>(loop, std::move(options), so);
   if (auto s = impl->start(*wall); !s) return s.error();
@@ -390,7 +360,7 @@ uint16_t StatedDaemon::udpPort() const {
   return impl_->udp_->localPort();
 }
 uint16_t StatedDaemon::httpPort() const {
-  return impl_->metrics_ ? impl_->metrics_->localPort() : 0;
+  return impl_->shell_.metricsPort();
 }
 std::vector<std::string> StatedDaemon::queryAddresses() const {
   std::vector<std::string> out;

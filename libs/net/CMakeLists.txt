@@ -1,5 +1,6 @@
-# libs/net: the libevent layer every daemon is a thin loop around: event loop, timers, signals,
-# UDP ingest, length-prefixed protobuf streams, /metrics, sd_notify and the watchdog.
+# libs/net: the libevent layer every daemon is a thin loop around: event loop, timers, fd
+# watchers, signals, UDP ingest, length-prefixed protobuf streams, /metrics, sd_notify and the
+# watchdog. Links core; the other libraries reach libevent only through it.
 find_package(PkgConfig REQUIRED)
 # GLOBAL: these imported targets travel in metawall_net's link interface to other directories.
 pkg_check_modules(LIBEVENT REQUIRED IMPORTED_TARGET GLOBAL libevent_core libevent_extra libevent_pthreads)

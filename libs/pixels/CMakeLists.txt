@@ -1,13 +1,13 @@
 # libs/pixels: the compositing path, pure (no I/O): pixel buffers, the fragment codec a renderer
-# uses to route its viewport to the compositors (docs/ARCHITECTURE.md step 6) and the z-composite with pixel
-# replication the compositors run (step 7), with scalar, SSE4.1 and AVX2 kernels picked at run time.
+# uses to route its viewport to the compositors (docs/ARCHITECTURE.md step 6) and the z-composite
+# with pixel replication the compositors run (step 7), with scalar, SSE4.1 and AVX2 kernels picked
+# at run time. Frame pacing is libs/pacing's.
 add_library(metawall_pixels STATIC
   src/image.cpp
   src/fragment_codec.cpp
   src/composite.cpp
   src/composite_kernels_x86.cpp
   src/compositor.cpp
-  src/frame_pacing.cpp
   src/image_compare.cpp
 )
 target_include_directories(metawall_pixels PUBLIC include)

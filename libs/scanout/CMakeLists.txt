@@ -15,7 +15,7 @@ add_library(metawall_scanout STATIC
   src/sink.cpp
   src/png_io.cpp
   src/wall_canvas.cpp
-  src/frame_assembler.cpp
+  src/wall_stitcher.cpp
   src/png_tile_sink.cpp
   src/stitched_wall_sink.cpp
   src/movie_writer.cpp

@@ -1,11 +1,9 @@
 # libs/usb: USB HID pointers (boot-protocol mice, absolute tablets / digitizers) read through
-# libusb 1.0 on a libevent loop. The report parsing (hid_descriptor, boot_mouse, mouse_integrator)
-# is pure and unit-tested on its own; pointer_service is the libusb adapter.
+# libusb 1.0 on the net event loop (its fds through net::FdWatcher). The report parsing
+# (hid_descriptor, boot_mouse, mouse_integrator) is pure and unit-tested on its own;
+# pointer_service is the libusb adapter.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET GLOBAL libusb-1.0)
-if(NOT TARGET PkgConfig::LIBEVENT)
-  pkg_check_modules(LIBEVENT REQUIRED IMPORTED_TARGET GLOBAL libevent_core)
-endif()
 
 add_library(metawall_usb STATIC
   src/hid_descriptor.cpp
@@ -15,4 +13,4 @@ add_library(metawall_usb STATIC
 target_include_directories(metawall_usb PUBLIC include)
 target_link_libraries(metawall_usb
   PUBLIC metawall_net metawall_wall metawall_proto metawall_core
-  PRIVATE PkgConfig::LIBUSB PkgConfig::LIBEVENT)
+  PRIVATE PkgConfig::LIBUSB)

@@ -1,7 +1,9 @@
-# libs/wall: wall geometry, visual acuity, the foveated pyramid, off-axis frusta and the renderer
-# planner. Pure and deterministic (no I/O): every daemon computes the same plan. from_wall_file
-# turns a validated wall file (protobuf) into these types.
+# libs/wall: the wall file (loading and validation, protobuf text format), wall geometry, visual
+# acuity, the foveated pyramid, off-axis frusta and the renderer planner. Pure and deterministic
+# (no I/O but reading the wall file): every daemon computes the same plan. from_wall_file turns a
+# validated wall file into these types. Links core and proto (the wall file's schema).
 add_library(metawall_wall STATIC
+  src/wall_file.cpp
   src/geometry.cpp
   src/acuity.cpp
   src/pyramid.cpp
@@ -15,4 +17,4 @@ add_library(metawall_wall STATIC
 )
 target_include_directories(metawall_wall PUBLIC include)
 # GLM is header-only and lives in the system include path (libglm-dev).
-target_link_libraries(metawall_wall PUBLIC metawall_core metawall_proto)
+target_link_libraries(metawall_wall PUBLIC metawall_core metawall_proto PRIVATE fmt::fmt)

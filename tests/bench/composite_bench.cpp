@@ -82,7 +82,6 @@ struct WallScene {
     fragments.resize(9 * renderers.size());
     FragmentEncoder encoder;
     ViewportImage image(w, h);
-    image.setMaskEnabled(true);
     for (size_t r = 0; r < renderers.size(); ++r) {
       const RendererSetup& rs = renderers[r];
       const int s = rs.placement.scale;
@@ -94,7 +93,6 @@ struct WallScene {
           const size_t k = static_cast<size_t>(j) * static_cast<size_t>(w) + static_cast<size_t>(i);
           if (rs.level > 0 &&
               inner[rs.level].contains(fp)) {  // stencilled: a finer level covers it
-            image.vacantMask()[k] = 1;
             continue;
           }
           // The model: an ellipse over 90% of the wall's width and height.

@@ -54,7 +54,7 @@ run() {
     --seconds "$seconds" ${METAWALL_BENCH_STATED_LOAD_ARGS:-} "$@" | tee "$out/$mode.txt"
   # stated's own time per query (its /metrics histogram): the part of the round trip that is
   # stated's work rather than the kernel's and the scheduler's.
-  python3 - "http://$(sed -n 's/^http=//p' "$tmp/ports")/metrics" >>"$out/$mode.txt" <<'PY'
+  python3 - "http://$(sed -n 's/^metrics=//p' "$tmp/ports")/metrics" >>"$out/$mode.txt" <<'PY'
 import sys, urllib.request
 text = urllib.request.urlopen(sys.argv[1], timeout=5).read().decode()
 buckets = [(l.split('le="')[1].split('"')[0], float(l.split()[-1])) for l in text.splitlines()

@@ -36,9 +36,9 @@
 
 #include <google/protobuf/arena.h>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
+#include "metawall/wall/wall_file.h"
 
 namespace {
 

@@ -17,7 +17,7 @@ function(metawall_fuzz_target name)
   endif()
 endfunction()
 
-metawall_fuzz_target(wall_file metawall_core)
+metawall_fuzz_target(wall_file metawall_wall)
 metawall_fuzz_target(partition_file metawall_mesh)
 metawall_fuzz_target(mesh_file metawall_mesh)
 if(TARGET metawall_pixels)

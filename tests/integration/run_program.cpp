@@ -69,4 +69,20 @@ ProgramResult runProgram(const std::vector<std::string>& argv, double timeout_s)
   return result;
 }
 
+std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& path,
+                                                std::initializer_list<std::string_view> keys,
+                                                std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    // The daemon renames the file into place whole: a file that parses is the final one.
+    if (auto ports = daemon::PortFile::read(path)) {
+      bool all = true;
+      for (std::string_view key : keys) all = all && ports->get(key).has_value();
+      if (all) return *ports;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return std::nullopt;
+}
+
 }  // namespace metawall::testing

@@ -2,8 +2,15 @@
 // program is killed and reported, never hangs the test) and returns its exit code and output.
 #pragma once
 
+#include <chrono>
+#include <filesystem>
+#include <initializer_list>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
+
+#include "metawall/daemon/port_file.h"
 
 namespace metawall::testing {
 
@@ -19,5 +26,11 @@ ProgramResult runProgram(const std::vector<std::string>& argv, double timeout_s 
 
 // build/bin/<name>; METAWALL_BIN_DIR is set by CMake.
 std::string binPath(const std::string& name);
+
+// Waits until a daemon's --port-file exists and names every key in `keys`, and returns it;
+// nullopt after `timeout`.
+std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& path,
+                                                std::initializer_list<std::string_view> keys,
+                                                std::chrono::milliseconds timeout);
 
 }  // namespace metawall::testing

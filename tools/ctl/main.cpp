@@ -15,10 +15,10 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/state/query_client.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitUsage;
 
 namespace {
 
@@ -57,12 +57,7 @@ int main(int argc, char** argv) {
   uint64_t frame = 0;
   snapshot->add_option("N", frame, "frame number, >= 1")->required()->check(CLI::PositiveNumber);
   app.add_subcommand("stats", "print stated's counters as JSON");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
 
   auto client = metawall::state::QueryClient::connect(address, timeout_ms);
   if (!client) {

@@ -1,5 +1,7 @@
-# metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units, the
-# supervised run), unit-tested in tests/unit/launch, and the program around it.
+# metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units, each
+# daemon's command line, the notify socket, the process supervisor, the progress bar, the run's
+# outputs, and the supervised run that wires them), unit-tested in tests/unit/launch, and the
+# program around it.
 find_package(nlohmann_json 3 REQUIRED)
 
 # The unit templates of deploy/systemd/, embedded so the installed program needs no source tree.
@@ -19,15 +21,21 @@ add_library(metawall_launch STATIC
   src/loopback_wall.cpp
   src/stats_merge.cpp
   src/systemd_units.cpp
+  src/daemon_argv.cpp
+  src/gaze_script.cpp
+  src/notify_socket.cpp
+  src/supervisor.cpp
+  src/progress_bar.cpp
+  src/run_outputs.cpp
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
 target_link_libraries(metawall_launch
-  PUBLIC metawall_core metawall_wall metawall_proto nlohmann_json::nlohmann_json
-  PRIVATE metawall_net metawall_state metawall_scanout fmt::fmt)
+  PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
+  PRIVATE metawall_state metawall_state_client metawall_scanout fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
-target_link_libraries(metawall-launch PRIVATE metawall_launch fmt::fmt)
+target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)
 
 # frames.png of a run: the launcher runs plot_frames.py from next to itself (build/bin), where the
 # build copies it whenever it changes; the source tree's copy is the fallback for a program moved

@@ -16,9 +16,10 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
-#include "metawall/core/wall_file.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/launch/launcher.h"
 #include "metawall/launch/systemd_units.h"
+#include "metawall/wall/wall_file.h"
 
 using metawall::core::kExitUsage;
 
@@ -26,7 +27,7 @@ namespace {
 
 int runUnits(const std::string& wall_path, const std::string& out_dir,
              const metawall::launch::UnitOptions& options) {
-  auto wall = metawall::core::loadWallFile(wall_path);
+  auto wall = metawall::wall::loadWallFile(wall_path);
   if (!wall) {
     fmt::print(stderr, "metawall-launch units: {}\n", wall.error().message());
     return metawall::launch::kExitSetup;
@@ -151,12 +152,7 @@ int main(int argc, char** argv) {
   units->add_option("--usb-group", uo.usb_group, "group of the USB pointers")
       ->capture_default_str();
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : kExitUsage;
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
 
   if (units->parsed()) {
     if (!u_bin.empty()) uo.bin_dir = u_bin;

@@ -4,4 +4,4 @@ target_include_directories(metawall_prep PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(metawall_prep PUBLIC metawall_core metawall_wall metawall_mesh)
 
 add_executable(metawall-prep main.cpp)
-target_link_libraries(metawall-prep PRIVATE metawall_prep)
+target_link_libraries(metawall-prep PRIVATE metawall_prep metawall_daemon)

@@ -15,10 +15,11 @@
 
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
-#include "metawall/core/wall_file.h"
+#include "metawall/daemon/command_line.h"
 #include "metawall/mesh/synthetic.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
+#include "metawall/wall/wall_file.h"
 #include "pipeline.h"
 #include "plan_table.h"
 
@@ -30,7 +31,7 @@ using metawall::prep::PrepOptions;
 constexpr int kExitInput = metawall::core::kExitSetup;  // bad input: nothing was written
 
 int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze) {
-  auto w = metawall::core::loadWallFile(wall_path);
+  auto w = metawall::wall::loadWallFile(wall_path);
   if (!w) {
     fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
     return kExitInput;
@@ -99,11 +100,7 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->expected(2);
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  }
+  if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (*plan) return runPlan(plan_wall, plan_triangles, gaze);
 
   auto usage = [&](const std::string& what) {

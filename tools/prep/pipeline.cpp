@@ -6,12 +6,11 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
-#include <thread>
 
 #include <fmt/format.h>
 #include <google/protobuf/text_format.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/core/parallel_for.h"
 #include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/marching_cubes.h"
 #include "metawall/mesh/mesh_io.h"
@@ -20,6 +19,7 @@
 #include "metawall/mesh/volume.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
+#include "metawall/wall/wall_file.h"
 #include "plan_table.h"
 #include "progress.h"
 
@@ -70,6 +70,11 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
       auto type = mesh::parseVoxelType(o.voxel_type);
       if (!type) return type.error().context("--type");
       volume = mesh::readRawVolume(o.volume_path, o.dims, *type);
+      // The reader knows dims and type only as its arguments; they came from these flags.
+      if (!volume) {
+        return volume.error().context(
+            fmt::format("--dims {},{},{} --type {}", o.dims.x, o.dims.y, o.dims.z, o.voxel_type));
+      }
     }
     if (!volume) return volume.error();
     const glm::ivec3 d = volume->dims();
@@ -86,7 +91,10 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
   StageProgress stage("synthetic " + o.synthetic_name, o.quiet);
   auto m = mesh::makeSynthetic(o.synthetic_name, o.triangles, threads,
                                [&](double f) { stage.update(f); });
-  if (!m) return m.error();
+  if (!m) {
+    return m.error().context(
+        fmt::format("--synthetic {} --triangles {}", o.synthetic_name, o.triangles));
+  }
   stage.finish(m->triangleCount(), "triangles");
   source = "synthetic:" + o.synthetic_name;
   return m;
@@ -144,15 +152,14 @@ std::string partitionFileName(const std::string& layout, uint32_t renderer_id) {
 }
 
 Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
-  auto wall_file = core::loadWallFile(o.wall_path);
+  auto wall_file = wall::loadWallFile(o.wall_path);
   if (!wall_file) return wall_file.error();
   const v1::WallFile& w = *wall_file;
   const wall::WallGeometry geometry = wall::geometryOf(w);
   const wall::AcuityModel acuity = wall::acuityOf(w);
   const std::vector<wall::LevelSpec> levels = wall::levelSpecsOf(w);
   const int renderers = w.renderers_size();
-  const unsigned threads =
-      o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
+  const unsigned threads = o.threads > 0 ? o.threads : core::hardwareThreads();
 
   if (o.cluster_size < 1 || o.cluster_size > mesh::kMaxLodClusterTriangles) {
     return Error(fmt::format("--cluster: {} is outside 1..{}", o.cluster_size,
@@ -182,7 +189,7 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   v1::DatasetManifest manifest;
   manifest.set_version(2);  // renderd's kManifestVersion
   manifest.set_wall_name(w.name());
-  const uint64_t fingerprint = core::wallFingerprint(w);
+  const uint64_t fingerprint = wall::wallFingerprint(w);
   manifest.set_wall_fingerprint(fingerprint);
   manifest.set_simplifier(o.simplifier == mesh::Simplifier::kOpenMesh ? "openmesh"
                                                                       : "meshoptimizer");

@@ -2,9 +2,9 @@
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/pyramid.h"
+#include "metawall/wall/wall_file.h"
 #include "progress.h"
 
 namespace metawall::prep {

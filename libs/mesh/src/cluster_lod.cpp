@@ -1,13 +1,8 @@
 #include "metawall/mesh/cluster_lod.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <exception>
 #include <limits>
-#include <mutex>
-#include <system_error>
-#include <thread>
 #include <utility>
 
 #include <fmt/format.h>
@@ -15,6 +10,7 @@
 #include <glm/common.hpp>
 #include <glm/geometric.hpp>
 
+#include "metawall/core/parallel_for.h"
 #include "metawall/mesh/morton.h"
 
 namespace metawall::mesh {
@@ -29,37 +25,7 @@ constexpr uint8_t kStuckPasses = 2;
 // compact copy of each chunk (its cost grows with the vertex buffer it is given).
 constexpr size_t kChunkTriangles = 1u << 14;
 
-// Runs work(i, worker) for i in [0, count) on up to `threads` threads (the caller's included),
-// worker in [0, threads) naming the thread (for its scratch); the first exception is rethrown on
-// the caller's thread once every thread stopped.
-template <class Work>
-void parallelFor(size_t count, unsigned threads, Work&& work) {
-  std::atomic<size_t> next{0};
-  std::exception_ptr failure;
-  std::mutex failure_mutex;
-  auto run = [&](unsigned worker) {
-    try {
-      for (size_t i = next++; i < count; i = next++) work(i, worker);
-    } catch (...) {
-      std::lock_guard lock(failure_mutex);
-      if (!failure) failure = std::current_exception();
-      next = count;
-    }
-  };
-  std::vector<std::thread> pool;
-  const size_t extra = std::min<size_t>(threads > 0 ? threads - 1 : 0, count > 0 ? count - 1 : 0);
-  pool.reserve(extra);
-  for (size_t i = 0; i < extra; ++i) {
-    try {
-      pool.emplace_back(run, static_cast<unsigned>(i + 1));
-    } catch (const std::system_error&) {
-      break;  // the threads running share the work
-    }
-  }
-  run(0);
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-}
+using core::parallelFor;
 
 // A compact copy of some triangles: local vertices in first-use order and local indices.
 struct LocalMesh {
@@ -401,8 +367,7 @@ core::Result<ClusterHierarchy> buildClusterHierarchy(const TriangleMesh& mesh,
                                                      const HierarchyOptions& options) {
   if (auto s = validate(mesh, options.cluster_triangles); !s)
     return s.error().context("cluster hierarchy");
-  const unsigned threads =
-      options.threads > 0 ? options.threads : std::max(1u, std::thread::hardware_concurrency());
+  const unsigned threads = options.threads > 0 ? options.threads : core::hardwareThreads();
   const uint32_t max_tris = options.cluster_triangles;
   ClusterHierarchy h;
   h.indices.reserve(mesh.indices.size() * 2);
@@ -526,7 +491,7 @@ core::Result<std::vector<Partition>> dealHierarchy(const TriangleMesh& mesh,
   }
 
   std::vector<Partition> parts(renderer_count);
-  const unsigned threads = std::clamp(std::thread::hardware_concurrency(), 1u, renderer_count);
+  const unsigned threads = std::min(core::hardwareThreads(), renderer_count);
   std::vector<std::vector<uint32_t>> remaps(threads);
   parallelFor(renderer_count, threads, [&](size_t r, unsigned worker) {
     std::vector<uint32_t>& remap = remaps[worker];

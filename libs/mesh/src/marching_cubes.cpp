@@ -18,6 +18,7 @@
 #include <glm/geometric.hpp>
 
 #include "marching_cubes_tables.h"
+#include "metawall/core/parallel_for.h"
 
 namespace metawall::mesh {
 namespace {
@@ -294,7 +295,7 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
   if (!(sp.x > 0.0f && sp.y > 0.0f && sp.z > 0.0f)) {
     return Error(fmt::format("spacing {},{},{} must be positive", sp.x, sp.y, sp.z));
   }
-  if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  if (threads == 0) threads = core::hardwareThreads();
   const int layers = d.z - 1;
   // Several slabs per thread balance fields whose cost varies along z; each extra slab costs one
   // more sampled plane.
@@ -315,6 +316,8 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
   std::condition_variable cv;
   unsigned running = threads;
   std::string error;
+  // Not core::parallelFor: the calling thread takes no slab but reports progress while the
+  // workers extract, and an error stops the others between layers, not only between slabs.
   auto worker = [&] {
     try {
       SlabExtractor extractor(field, iso);
@@ -400,16 +403,7 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
     slab.positions.clear();
     slab.indices.clear();
   };
-  {
-    std::atomic<size_t> next_assembly{0};
-    auto assembler = [&] {
-      for (size_t s; (s = next_assembly.fetch_add(1)) < slabs.size();) assemble(s);
-    };
-    std::vector<std::thread> helpers;
-    for (unsigned t = 1; t < threads; ++t) helpers.emplace_back(assembler);
-    assembler();
-    for (auto& t : helpers) t.join();
-  }
+  core::parallelFor(slabs.size(), threads, assemble);
 
   // Drop zero-area triangles, then any vertex that only they used.
   size_t kept = 0;

@@ -2,9 +2,7 @@
 
 #include <algorithm>
 #include <bit>
-#include <cctype>
 #include <cerrno>
-#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -32,6 +30,8 @@
 #include <OpenMesh/Core/IO/importer/BaseImporter.hh>
 #pragma GCC diagnostic pop
 
+#include "metawall/core/text.h"
+
 namespace metawall::mesh {
 namespace {
 
@@ -39,57 +39,20 @@ using core::Error;
 using core::Result;
 using core::Status;
 
-std::string lower(std::string_view s) {
-  std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(), [](char c) {
-    return static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  });
-  return out;
-}
+using core::splitWords;
+using core::trim;
 
-bool isSpace(char c) {
-  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && isSpace(s.front())) s.remove_prefix(1);
-  while (!s.empty() && isSpace(s.back())) s.remove_suffix(1);
-  return s;
-}
-
-std::vector<std::string_view> splitWords(std::string_view s) {
-  std::vector<std::string_view> words;
-  size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && isSpace(s[i])) ++i;
-    const size_t start = i;
-    while (i < s.size() && !isSpace(s[i])) ++i;
-    if (i > start) words.push_back(s.substr(start, i - start));
-  }
-  return words;
+// Mesh files written by other programs may sign their numbers with '+'.
+std::optional<double> parseNumber(std::string_view t) {
+  return core::parseDouble(t, core::PlusSign::kAccepted);
 }
 
 bool isNumber(std::string_view t) {
-  if (!t.empty() && t.front() == '+') t.remove_prefix(1);
-  double v;
-  const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
-  return !t.empty() && r.ec == std::errc() && r.ptr == t.data() + t.size();
-}
-
-std::optional<double> parseNumber(std::string_view t) {
-  if (!t.empty() && t.front() == '+') t.remove_prefix(1);
-  double v;
-  const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
-  if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size()) return std::nullopt;
-  return v;
+  return parseNumber(t).has_value();
 }
 
 std::optional<long long> parseInt(std::string_view t) {
-  if (!t.empty() && t.front() == '+') t.remove_prefix(1);
-  long long v;
-  const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
-  if (t.empty() || r.ec != std::errc() || r.ptr != t.data() + t.size()) return std::nullopt;
-  return v;
+  return core::parseInt<long long>(t, core::PlusSign::kAccepted);
 }
 
 // Splits text into lines, counting them from 1; the last line need not end with a newline.
@@ -359,9 +322,8 @@ Result<Expected> checkPly(std::string_view text) {
     // Values are whitespace-separated tokens; lines do not matter.
     size_t pos = data;
     auto token = [&](std::string_view& t) {
-      while (pos < text.size() && isSpace(text[pos])) ++pos;
-      const size_t start = pos;
-      while (pos < text.size() && !isSpace(text[pos])) ++pos;
+      const size_t start = std::min(text.find_first_not_of(core::kAsciiSpace, pos), text.size());
+      pos = std::min(text.find_first_of(core::kAsciiSpace, start), text.size());
       t = text.substr(start, pos - start);
       return pos > start;
     };
@@ -475,7 +437,7 @@ Result<Expected> checkStl(std::string_view text) {
     }
   }
   const std::string_view head = trim(text.substr(0, std::min<size_t>(text.size(), 256)));
-  if (!(head.size() >= 5 && lower(head.substr(0, 5)) == "solid")) {
+  if (!(head.size() >= 5 && core::lowerAscii(head.substr(0, 5)) == "solid")) {
     uint32_t n = 0;
     if (text.size() >= 84) std::memcpy(&n, text.data() + 80, 4);
     return Error(
@@ -502,19 +464,21 @@ Result<Expected> checkStl(std::string_view text) {
     if (!next(w))
       return Error(
           fmt::format("truncated: the file ends after {} facets without endsolid", facets));
-    if (lower(w[0]) == "endsolid") break;
+    if (core::lowerAscii(w[0]) == "endsolid") break;
     auto bad = [&](const char* what) {
       return Error(fmt::format("line {}: facet {}: expected {} (truncated or malformed)",
                                lines.number(), facets, what));
     };
-    if (w.size() != 5 || lower(w[0]) != "facet" || lower(w[1]) != "normal" || !parseNumber(w[2]) ||
-        !parseNumber(w[3]) || !parseNumber(w[4])) {
+    if (w.size() != 5 || core::lowerAscii(w[0]) != "facet" || core::lowerAscii(w[1]) != "normal" ||
+        !parseNumber(w[2]) || !parseNumber(w[3]) || !parseNumber(w[4])) {
       return bad("'facet normal x y z' or 'endsolid'");
     }
-    if (!next(w) || w.size() != 2 || lower(w[0]) != "outer" || lower(w[1]) != "loop")
+    if (!next(w) || w.size() != 2 || core::lowerAscii(w[0]) != "outer" ||
+        core::lowerAscii(w[1]) != "loop")
       return bad("'outer loop'");
     for (int v = 0; v < 3; ++v) {
-      if (!next(w) || w.size() != 4 || lower(w[0]) != "vertex") return bad("'vertex x y z'");
+      if (!next(w) || w.size() != 4 || core::lowerAscii(w[0]) != "vertex")
+        return bad("'vertex x y z'");
       for (int i = 1; i <= 3; ++i) {
         auto x = parseNumber(w[static_cast<size_t>(i)]);
         if (!x) return bad("'vertex x y z'");
@@ -524,8 +488,8 @@ Result<Expected> checkStl(std::string_view text) {
         }
       }
     }
-    if (!next(w) || w.size() != 1 || lower(w[0]) != "endloop") return bad("'endloop'");
-    if (!next(w) || w.size() != 1 || lower(w[0]) != "endfacet") return bad("'endfacet'");
+    if (!next(w) || w.size() != 1 || core::lowerAscii(w[0]) != "endloop") return bad("'endloop'");
+    if (!next(w) || w.size() != 1 || core::lowerAscii(w[0]) != "endfacet") return bad("'endfacet'");
     ++facets;
   }
   e.triangles = facets;
@@ -753,7 +717,7 @@ Status writeAll(std::FILE* f, const void* data, size_t n) {
 }  // namespace
 
 Result<TriangleMesh> readMeshFile(const std::string& path) {
-  const std::string ext = lower(std::filesystem::path(path).extension().string());
+  const std::string ext = core::lowerAscii(std::filesystem::path(path).extension().string());
   Result<Expected> (*check)(std::string_view) = nullptr;
   if (ext == ".off") check = checkOff;
   if (ext == ".ply") check = checkPly;
@@ -820,7 +784,7 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
 }
 
 Status writeMeshFile(const std::string& path, const TriangleMesh& mesh) {
-  const std::string ext = lower(std::filesystem::path(path).extension().string());
+  const std::string ext = core::lowerAscii(std::filesystem::path(path).extension().string());
   if (ext != ".ply" && ext != ".off") {
     return Error(fmt::format("{}: cannot write extension '{}' (.ply, .off)", path, ext));
   }

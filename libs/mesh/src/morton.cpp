@@ -6,11 +6,11 @@
 #include <cstddef>
 #include <limits>
 #include <memory>
-#include <system_error>
-#include <thread>
 #include <utility>
 
 #include <glm/common.hpp>
+
+#include "metawall/core/parallel_for.h"
 
 namespace metawall::mesh {
 namespace {
@@ -57,23 +57,6 @@ size_t digit(uint64_t key, int pass) {
 constexpr size_t kParallelThreshold = size_t{1} << 18;
 constexpr unsigned kMaxThreads = 8;
 
-// Runs fn(0), ..., fn(n − 1), each exactly once, on up to n threads (the caller's included), and
-// returns when all have finished. If the system runs out of threads, the caller runs the rest.
-// fn must not throw.
-template <class F>
-void parallelFor(unsigned n, const F& fn) {
-  std::vector<std::thread> pool;
-  pool.reserve(n);  // so that only the thread constructor can throw below
-  unsigned spawned = 1;
-  try {
-    for (; spawned < n; ++spawned) pool.emplace_back(fn, spawned);
-  } catch (const std::system_error&) {
-  }
-  fn(0u);
-  for (unsigned t = spawned; t < n; ++t) fn(t);
-  for (std::thread& thread : pool) thread.join();
-}
-
 }  // namespace
 
 uint64_t mortonCode3(glm::vec3 p, const Bounds& b) {
@@ -98,9 +81,8 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
 
   // Each sweep below is split into `threads` contiguous ranges; the result does not depend on
   // the split. Small meshes stay on the calling thread.
-  const unsigned threads = triangle_count < kParallelThreshold
-                               ? 1u
-                               : std::clamp(std::thread::hardware_concurrency(), 1u, kMaxThreads);
+  const unsigned threads =
+      triangle_count < kParallelThreshold ? 1u : std::min(core::hardwareThreads(), kMaxThreads);
   auto range = [&](unsigned t) {
     return std::pair<size_t, size_t>{triangle_count * t / threads,
                                      triangle_count * (t + 1) / threads};
@@ -110,7 +92,7 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
   // storing 12 bytes per triangle.
   constexpr float kInf = std::numeric_limits<float>::infinity();
   std::vector<Bounds> partial(threads, Bounds{glm::vec3(kInf), glm::vec3(-kInf)});
-  parallelFor(threads, [&](unsigned t) {
+  core::parallelFor(threads, threads, [&](unsigned t) {
     Bounds b = partial[t];
     for (auto [i, end] = range(t); i < end; ++i) {
       glm::vec3 c;
@@ -132,7 +114,7 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
   auto keys_tmp = std::make_unique_for_overwrite<uint64_t[]>(triangle_count);
   std::vector<uint32_t> order(triangle_count), order_tmp(triangle_count);
   std::vector<std::array<std::array<size_t, kBuckets>, kPasses>> digit_counts(threads);
-  parallelFor(threads, [&](unsigned t) {
+  core::parallelFor(threads, threads, [&](unsigned t) {
     auto& counts = digit_counts[t];
     for (auto& c : counts) c.fill(0);
     for (auto [i, end] = range(t); i < end; ++i) {
@@ -158,7 +140,7 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
     }
     if (trivial) continue;
 
-    parallelFor(threads, [&](unsigned t) {  // this pass's digit counts per range
+    core::parallelFor(threads, threads, [&](unsigned t) {  // this pass's digit counts per range
       offsets[t].fill(0);
       for (auto [i, end] = range(t); i < end; ++i) ++offsets[t][digit(keys[i], p)];
     });
@@ -166,7 +148,7 @@ std::vector<uint32_t> mortonOrderTriangles(const TriangleMesh& mesh) {
     for (size_t d = 0; d < kBuckets; ++d) {
       for (unsigned t = 0; t < threads; ++t) next += std::exchange(offsets[t][d], next);
     }
-    parallelFor(threads, [&](unsigned t) {
+    core::parallelFor(threads, threads, [&](unsigned t) {
       auto& at = offsets[t];
       for (auto [i, end] = range(t); i < end; ++i) {
         const uint64_t key = keys[i];

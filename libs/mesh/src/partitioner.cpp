@@ -1,19 +1,16 @@
 #include "metawall/mesh/partitioner.h"
 
 #include <algorithm>
-#include <atomic>
-#include <exception>
 #include <limits>
-#include <mutex>
+#include <optional>
 #include <string>
-#include <system_error>
-#include <thread>
 #include <utility>
 
 #include <fmt/format.h>
 #include <meshoptimizer.h>
 #include <glm/common.hpp>
 
+#include "metawall/core/parallel_for.h"
 #include "metawall/mesh/morton.h"
 
 namespace metawall::mesh {
@@ -158,35 +155,15 @@ core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod,
   const std::vector<uint32_t> order = mortonOrderTriangles(lod);
 
   std::vector<Partition> partitions(renderer_count);
-  const unsigned threads = std::clamp(std::thread::hardware_concurrency(), 1u, renderer_count);
-  std::atomic<uint64_t> next{0};  // 64 bits: never wraps back to a renderer already built
-  std::exception_ptr failure;
-  std::mutex failure_mutex;
-  auto work = [&] {
-    try {
-      Scratch scratch(lod.positions.size());
-      for (uint64_t r = next++; r < renderer_count; r = next++) {
-        partitions[r] = buildPartition(lod, order, static_cast<uint32_t>(r), renderer_count,
-                                       cluster_size, scratch);
-      }
-    } catch (...) {  // std::bad_alloc: hand it to the caller's thread instead of terminating
-      std::lock_guard lock(failure_mutex);
-      if (!failure) failure = std::current_exception();
-      next = renderer_count;
-    }
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(threads);  // so that only the thread constructor can throw below
-  for (unsigned i = 1; i < threads; ++i) {
-    try {
-      pool.emplace_back(work);
-    } catch (const std::system_error&) {
-      break;  // no more threads to be had: the ones running (and this one) share the work
-    }
-  }
-  work();
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
+  const unsigned threads = std::min(core::hardwareThreads(), renderer_count);
+  // One scratch per thread, made by the thread on its first partition. std::bad_alloc in a
+  // thread reaches the caller through parallelFor.
+  std::vector<std::optional<Scratch>> scratch(threads);
+  core::parallelFor(renderer_count, threads, [&](size_t r, unsigned worker) {
+    if (!scratch[worker]) scratch[worker].emplace(lod.positions.size());
+    partitions[r] = buildPartition(lod, order, static_cast<uint32_t>(r), renderer_count,
+                                   cluster_size, *scratch[worker]);
+  });
   return partitions;
 }
 

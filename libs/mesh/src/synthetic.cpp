@@ -682,8 +682,8 @@ Result<TriangleMesh> makeSynthetic(std::string_view name, uint64_t triangles, un
   auto scene = sceneByName(name);
   if (!scene) return scene.error();
   if (triangles < kMinSyntheticTriangles || triangles > kMaxSyntheticTriangles) {
-    return Error(fmt::format("--triangles {} is outside {}..{}", triangles, kMinSyntheticTriangles,
-                             kMaxSyntheticTriangles));
+    return Error(fmt::format("triangle count {} is outside {}..{}", triangles,
+                             kMinSyntheticTriangles, kMaxSyntheticTriangles));
   }
   const double target = static_cast<double>(triangles);
   // Triangles ≈ c / h^e with e ≈ 2. Start from a guess of c; for a large target, first measure at

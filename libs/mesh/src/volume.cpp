@@ -17,6 +17,8 @@
 
 #include <fmt/format.h>
 
+#include "metawall/core/text.h"
+
 namespace metawall::mesh {
 namespace {
 
@@ -192,7 +194,7 @@ class GzipSource final : public ByteSource {
 };
 
 // Reads exactly `voxels` samples of `e` from `src` into floats, then checks that the data end
-// there. `need_text` describes the expected size for messages ("--dims 10,10,11 of u8").
+// there. `need_text` describes the expected size for messages ("dims 10,10,11 of u8").
 Result<std::vector<float>> readSamples(ByteSource& src, glm::ivec3 dims, uint64_t voxels, Elem e,
                                        bool swap, const std::string& need_text) {
   std::vector<float> out;
@@ -235,41 +237,23 @@ Result<std::vector<float>> readSamples(ByteSource& src, glm::ivec3 dims, uint64_
   return out;
 }
 
+// NRRD headers separate words with spaces and tabs; a header written on Windows ends its lines
+// with "\r\n".
 std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
-    s.remove_suffix(1);
-  return s;
+  return core::trim(s, " \t\r");
 }
 
 std::vector<std::string_view> splitWords(std::string_view s) {
-  std::vector<std::string_view> words;
-  size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && (s[i] == ' ' || s[i] == '\t')) ++i;
-    const size_t start = i;
-    while (i < s.size() && s[i] != ' ' && s[i] != '\t') ++i;
-    if (i > start) words.push_back(s.substr(start, i - start));
-  }
-  return words;
+  return core::splitWords(s, " \t");
 }
 
+// Header values written by other programs may sign their numbers with '+'.
 std::optional<double> parseNumber(std::string_view s) {
-  std::string text(s);
-  char* end = nullptr;
-  errno = 0;
-  const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size() || errno == ERANGE) return std::nullopt;
-  return v;
+  return core::parseDouble(s, core::PlusSign::kAccepted);
 }
 
 std::optional<long long> parseInteger(std::string_view s) {
-  std::string text(s);
-  char* end = nullptr;
-  errno = 0;
-  const long long v = std::strtoll(text.c_str(), &end, 10);
-  if (text.empty() || end != text.c_str() + text.size() || errno == ERANGE) return std::nullopt;
-  return v;
+  return core::parseInt<long long>(s, core::PlusSign::kAccepted);
 }
 
 std::optional<Elem> parseNrrdType(std::string_view t) {
@@ -410,7 +394,7 @@ float Volume::at(int x, int y, int z) const {
 }
 
 Result<Volume> readRawVolume(const std::string& path, glm::ivec3 dims, VoxelType type) {
-  auto voxels = voxelCount(dims, "--dims");
+  auto voxels = voxelCount(dims, "dims");
   if (!voxels) return voxels.error().context(path);
   const Elem elem = type == VoxelType::kU8    ? Elem::kU8
                     : type == VoxelType::kU16 ? Elem::kU16
@@ -420,7 +404,7 @@ Result<Volume> readRawVolume(const std::string& path, glm::ivec3 dims, VoxelType
   auto size = fileSize(path);
   if (!size) return size.error();
   const uint64_t need = *voxels * voxelBytes(type);
-  const std::string need_text = fmt::format("--dims {} of {}", dimsText(dims), voxelTypeName(type));
+  const std::string need_text = fmt::format("dims {} of {}", dimsText(dims), voxelTypeName(type));
   if (*size != need) {
     return Error(fmt::format("{}: {} bytes but {} need {}", path, *size, need_text, need));
   }
@@ -483,10 +467,7 @@ Result<Volume> readNrrd(const std::string& path) {
     if (colon == std::string_view::npos) {
       return lineError(fmt::format("'{}' is not a 'field: value' line", l.substr(0, 80)));
     }
-    std::string field(l.substr(0, colon));
-    std::transform(field.begin(), field.end(), field.begin(), [](char c) {
-      return static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    });
+    const std::string field = core::lowerAscii(l.substr(0, colon));
     const std::string_view value = trim(l.substr(colon + 2));
     if (field == "type") {
       elem = parseNrrdType(value);

@@ -8,7 +8,7 @@
 #include <fmt/format.h>
 #include <cstring>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/core/host_port.h"
 
 namespace metawall::net {
 

@@ -8,6 +8,8 @@
 #include <cstdlib>
 #include <ctime>
 
+#include <fmt/format.h>
+
 #include "metawall/core/log.h"
 
 namespace metawall::net {
@@ -168,6 +170,46 @@ bool Timer::active() const {
 void Timer::onFire(int, short, void* self) {
   // Nothing of the Timer is touched after the callback: it may have destroyed the Timer.
   static_cast<Timer*>(self)->callback_();
+}
+
+// ---------------------------------------------------------------------------------------------
+
+FdWatcher::FdWatcher(EventLoop& loop, int fd, FdReady interest,
+                     std::function<void(FdReady)> callback)
+    : fd_(fd), callback_(std::move(callback)) {
+  short what = EV_PERSIST;
+  if (interest.read) what |= EV_READ;
+  if (interest.write) what |= EV_WRITE;
+  event_ = event_new(loop.base(), fd, what, &FdWatcher::onReady, this);
+  if (event_ == nullptr) {
+    MW_ERROR("libevent: cannot create a watcher for fd {}", fd);
+    std::abort();
+  }
+}
+
+FdWatcher::~FdWatcher() {
+  event_free(event_);
+}
+
+core::Status FdWatcher::start() {
+  if (active()) return {};
+  if (event_add(event_, nullptr) != 0) {
+    return core::Error(fmt::format("fd {}: the event loop cannot watch it", fd_));
+  }
+  return {};
+}
+
+void FdWatcher::stop() {
+  event_del(event_);
+}
+
+bool FdWatcher::active() const {
+  return event_pending(event_, EV_READ | EV_WRITE, nullptr) != 0;
+}
+
+void FdWatcher::onReady(int, short what, void* self) {
+  // Nothing of the watcher is touched after the callback: it may have destroyed the watcher.
+  static_cast<FdWatcher*>(self)->callback_(FdReady{(what & EV_READ) != 0, (what & EV_WRITE) != 0});
 }
 
 // ---------------------------------------------------------------------------------------------

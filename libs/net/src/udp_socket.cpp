@@ -1,6 +1,5 @@
 #include "metawall/net/udp_socket.h"
 
-#include <event2/event.h>
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -49,9 +48,10 @@ Result<std::unique_ptr<UdpSocket>> UdpSocket::bind(EventLoop& loop, std::string_
   local.setLength(len);
 
   std::unique_ptr<UdpSocket> socket(new UdpSocket(fd, local, std::move(callback), options));
-  socket->event_ =
-      event_new(loop.base(), fd, EV_READ | EV_PERSIST, &UdpSocket::onReadable, socket.get());
-  if (socket->event_ == nullptr || event_add(socket->event_, nullptr) != 0) {
+  UdpSocket* self = socket.get();
+  socket->watcher_ = std::make_unique<FdWatcher>(loop, fd, FdReady{.read = true},
+                                                 [self](FdReady) { self->drain(); });
+  if (!socket->watcher_->start()) {
     return Error(fmt::format("udp {}: cannot register with the event loop", host_port));
   }
   return socket;
@@ -71,7 +71,7 @@ UdpSocket::UdpSocket(int fd, SocketAddress local, DatagramCallback callback,
 }
 
 UdpSocket::~UdpSocket() {
-  if (event_ != nullptr) event_free(event_);
+  watcher_.reset();  // stop watching before the fd is closed (and maybe reused)
   if (fd_ >= 0) ::close(fd_);
 }
 
@@ -89,10 +89,6 @@ Status UdpSocket::sendTo(std::span<const std::byte> data, const SocketAddress& d
     return Error(fmt::format("udp sendto {}: {}", destination.toString(), std::strerror(errno)));
   }
   return {};
-}
-
-void UdpSocket::onReadable(int, short, void* self) {
-  static_cast<UdpSocket*>(self)->drain();
 }
 
 void UdpSocket::drain() {

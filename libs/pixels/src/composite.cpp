@@ -7,8 +7,12 @@
 #include <vector>
 
 #include "composite_kernels.h"
+#include "metawall/core/int_math.h"
 
 namespace metawall::pixels {
+
+using core::ceilDiv;
+using core::floorDiv;
 namespace detail {
 
 void zRowScalar(const unsigned char* src_rgba, const unsigned char* src_depth, uint32_t* dst_rgba,
@@ -73,13 +77,6 @@ struct KernelChoice {
 KernelChoice& choice() {
   static KernelChoice c{resolve(Kernel::kAuto), rowFunction(resolve(Kernel::kAuto))};
   return c;
-}
-
-int64_t floorDiv(int64_t a, int64_t b) {
-  return a >= 0 ? a / b : -((-a + b - 1) / b);
-}
-int64_t ceilDiv(int64_t a, int64_t b) {
-  return a >= 0 ? (a + b - 1) / b : -((-a) / b);
 }
 
 // One thread's row buffer for s > 1: the replicated colour and depth of one clipped source run.

@@ -7,16 +7,13 @@
 
 #include <fmt/format.h>
 
+#include "metawall/core/int_math.h"
+
 namespace metawall::pixels {
 namespace {
 
-// Floor and ceiling of a / b for b > 0, rounding towards −∞ / +∞ (C++ division truncates).
-int64_t floorDiv(int64_t a, int64_t b) {
-  return a >= 0 ? a / b : -((-a + b - 1) / b);
-}
-int64_t ceilDiv(int64_t a, int64_t b) {
-  return a >= 0 ? (a + b - 1) / b : -((-a) / b);
-}
+using core::ceilDiv;
+using core::floorDiv;
 
 }  // namespace
 
@@ -78,7 +75,6 @@ size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlaceme
 
   const uint32_t* rgba = image.rgba().data();
   const uint32_t* depth = image.depth().data();
-  const std::span<const uint8_t> mask = image.vacantMask();
   size_t pixels = 0;
   for (int y = box.y; y < box.bottom(); ++y) {
     // The columns of this row that land on some tile: the union of the tiles' column ranges.
@@ -101,14 +97,13 @@ size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlaceme
 
     const size_t row = static_cast<size_t>(y) * static_cast<size_t>(w);
     const uint32_t* d = depth + row;
-    const uint8_t* m = mask.empty() ? nullptr : mask.data() + row;
     for (const Span& span : spans_) {
       int x = span.begin;
       while (x < span.end) {
-        // Vacant: never drawn (far depth) or stencilled out (mask).
-        while (x < span.end && (d[x] >= kFarDepth || (m && m[x]))) ++x;
+        // Vacant: never drawn, or stencilled out (far depth either way).
+        while (x < span.end && d[x] >= kFarDepth) ++x;
         const int start = x;
-        while (x < span.end && d[x] < kFarDepth && !(m && m[x])) ++x;
+        while (x < span.end && d[x] < kFarDepth) ++x;
         if (x == start) continue;
         const size_t n = static_cast<size_t>(x - start);
         v1::Run* run = out.add_runs();

@@ -43,20 +43,11 @@ void ViewportImage::resize(int width, int height) {
   height_ = height;
   rgba_.resize(pixelCount());
   depth_.resize(pixelCount());
-  if (mask_enabled_) mask_.resize(pixelCount());
 }
 
 void ViewportImage::clear() {
   std::fill(rgba_.begin(), rgba_.end(), 0u);
   std::fill(depth_.begin(), depth_.end(), kFarDepth);
-  std::fill(mask_.begin(), mask_.end(), uint8_t{0});
-}
-
-void ViewportImage::setMaskEnabled(bool enabled) {
-  mask_enabled_ = enabled;
-  if (enabled) {
-    mask_.assign(pixelCount(), 0);
-  }
 }
 
 }  // namespace metawall::pixels

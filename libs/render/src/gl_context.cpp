@@ -1,6 +1,5 @@
 #include "metawall/render/gl_context.h"
 
-#include <charconv>
 #include <map>
 #include <mutex>
 #include <vector>
@@ -10,6 +9,8 @@
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/glcorearb.h>
 #include <fmt/format.h>
+
+#include "metawall/core/text.h"
 
 namespace metawall::render {
 namespace {
@@ -206,11 +207,10 @@ core::Result<std::unique_ptr<GlContext>> GlContext::create(const ContextOptions&
     made = makeSurfaceless();
     platform = "surfaceless";
   } else if (device.starts_with("device:")) {
-    size_t index = 0;
-    const std::string_view digits = std::string_view(device).substr(7);
-    auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), index);
-    if (digits.empty() || ec != std::errc() || ptr != digits.data() + digits.size())
+    const std::optional<size_t> parsed = core::parseInt<size_t>(std::string_view(device).substr(7));
+    if (!parsed)
       return Error(fmt::format("bad EGL device '{}': want auto, surfaceless or device:N", device));
+    const size_t index = *parsed;
     std::string why;
     auto devices = queryDevices(why);
     if (devices.empty()) return Error(fmt::format("EGL device {}: {}", index, why));

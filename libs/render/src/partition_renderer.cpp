@@ -10,12 +10,16 @@
 #include <glm/matrix.hpp>
 
 #include "gl_util.h"
+#include "metawall/core/int_math.h"
 #include "metawall/core/log.h"
 #include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/culling.h"
 
 namespace metawall::render {
 namespace {
+
+using core::ceilDiv;
+using core::floorDiv;
 
 using core::Error;
 
@@ -26,13 +30,6 @@ constexpr GLint kStencilPushed = 2;
 
 // Surface colour of kShaded: bone white.
 constexpr float kBoneColour[3] = {0.93f, 0.89f, 0.80f};
-
-int floorDiv(int a, int b) {
-  return a / b - ((a % b != 0) && ((a < 0) != (b < 0)) ? 1 : 0);
-}
-int ceilDiv(int a, int b) {
-  return -floorDiv(-a, b);
-}
 
 double msSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
@@ -716,7 +713,6 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     const uint32_t* in_depth = depth + src;
     for (size_t x = 0; x < row_pixels; ++x) out_depth[x] = in_depth[x] >> 8;
   }
-  if (out.maskEnabled()) std::fill(out.vacantMask().begin(), out.vacantMask().end(), uint8_t{0});
   glUnmapNamedBuffer(st.colour_pbo.get());
   glUnmapNamedBuffer(st.depth_pbo.get());
   if (auto s = checkGl("reading back"); !s) return s.error();

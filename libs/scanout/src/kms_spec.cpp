@@ -1,9 +1,10 @@
 #include "metawall/scanout/kms_spec.h"
 
 #include <cctype>
-#include <charconv>
 
 #include <fmt/format.h>
+
+#include "metawall/core/text.h"
 
 namespace metawall::scanout {
 namespace {
@@ -13,12 +14,8 @@ constexpr std::string_view kKmsGrammar =
 
 // The whole of `text` as a decimal int in [lo, hi].
 std::optional<int> parseInt(std::string_view text, int lo, int hi) {
-  int value = 0;
-  const char* end = text.data() + text.size();
-  auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (text.empty() || ec != std::errc() || ptr != end || value < lo || value > hi) {
-    return std::nullopt;
-  }
+  const std::optional<int> value = core::parseInt<int>(text);
+  if (!value || *value < lo || *value > hi) return std::nullopt;
   return value;
 }
 

@@ -184,13 +184,10 @@ core::Result<std::unique_ptr<Sink>> makeSink(std::string_view spec, const SinkCo
     has_colon = spec[end] == ':';
     arg = has_colon ? spec.substr(end + 1) : spec.substr(end);  // keep a leading '@'
     if (!has_colon && kind != "window" && kind != "kms") {
-      return core::Error(
-          fmt::format("--out '{}': unknown output; valid outputs: {}", spec, sinkSpecHelp()));
+      return core::Error(fmt::format("unknown output; valid outputs: {}", sinkSpecHelp()));
     }
   }
-  auto sink = makeSinkOf(kind, arg, has_colon, ctx);
-  if (!sink) return sink.error().context(fmt::format("--out '{}'", spec));
-  return sink;
+  return makeSinkOf(kind, arg, has_colon, ctx);
 }
 
 }  // namespace metawall::scanout

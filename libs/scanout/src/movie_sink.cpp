@@ -9,7 +9,7 @@ namespace metawall::scanout {
 MovieSink::MovieSink(std::unique_ptr<MovieWriter> writer, const wall::WallGeometry& geometry,
                      MovieSource source)
     : writer_(std::move(writer)), geometry_(geometry), source_(source) {
-  if (source_.stitched) assembler_.emplace(geometry_, opaqueFromRgb(source_.bezel_rgb));
+  if (source_.stitched) stitcher_.emplace(geometry_, opaqueFromRgb(source_.bezel_rgb));
 }
 
 core::Result<std::unique_ptr<MovieSink>> MovieSink::open(const std::filesystem::path& path,
@@ -43,10 +43,10 @@ core::Status MovieSink::present(uint64_t frame, std::span<const TileView> tiles)
   if (finished_) return core::Error(name() + ": present() after finish()");
   if (frame == 0) return core::Error(name() + ": frame numbers start at 1, got frame 0");
   if (source_.stitched) {
-    core::Result<bool> complete = assembler_->add(frame, tiles);
+    core::Result<bool> complete = stitcher_->add(frame, tiles);
     if (!complete) return complete.error().context(name());
     if (!*complete) return {};
-    const WallCanvas& canvas = assembler_->canvas();
+    const WallCanvas& canvas = stitcher_->canvas();
     return encode(frame, canvas.bytes(), canvas.strideBytes());
   }
   for (const TileView& view : tiles) {
@@ -73,9 +73,9 @@ core::Status MovieSink::present(uint64_t frame, std::span<const TileView> tiles)
 core::Status MovieSink::finish() {
   if (finished_) return core::Error(name() + ": finish() called twice");
   finished_ = true;
-  if (assembler_ && assembler_->pendingTiles() > 0) {
+  if (stitcher_ && stitcher_->pendingTiles() > 0) {
     MW_WARN("{}: frame {} has only {} of {} tiles at the end; not in the movie", name(),
-            assembler_->pendingFrame(), assembler_->pendingTiles(), assembler_->tileCount());
+            stitcher_->pendingFrame(), stitcher_->pendingTiles(), stitcher_->tileCount());
   }
   if (writer_->framesPushed() == 0) {
     MW_WARN("{}: no frame reached the movie; it will have no frames", name());

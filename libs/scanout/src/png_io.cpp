@@ -1,7 +1,6 @@
 #include "metawall/scanout/png_io.h"
 
 #include <png.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -10,9 +9,13 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <new>
+#include <string>
 #include <system_error>
 
 #include <fmt/format.h>
+
+#include "metawall/core/file_io.h"
 
 namespace metawall::scanout {
 namespace {
@@ -24,7 +27,7 @@ std::string errnoText(int err) {
 // What one libpng write needs. Plain data: it crosses setjmp/longjmp, which must not skip a
 // destructor, so the libpng calls live in writeRows() with no C++ object of their own.
 struct WriteJob {
-  FILE* file;
+  std::string* out;  // the encoded file, appended to
   int width, height;
   const uint8_t* rgba;
   size_t stride;
@@ -39,6 +42,19 @@ void onPngError(png_structp png, png_const_charp message) {
   png_longjmp(png, 1);
 }
 void onPngWarning(png_structp, png_const_charp) {}
+
+void onPngWrite(png_structp png, png_bytep data, png_size_t length) {
+  auto* job = static_cast<WriteJob*>(png_get_io_ptr(png));
+  bool appended = true;
+  try {
+    job->out->append(reinterpret_cast<const char*>(data), length);
+  } catch (const std::bad_alloc&) {
+    appended = false;
+  }
+  // Outside the catch block: png_error longjmps, which must not leave a handler.
+  if (!appended) png_error(png, "out of memory");
+}
+void onPngFlush(png_structp) {}
 
 bool writeRows(WriteJob* job) {
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, job, onPngError, onPngWarning);
@@ -56,7 +72,7 @@ bool writeRows(WriteJob* job) {
     png_destroy_write_struct(&png, &info);
     return false;
   }
-  png_init_io(png, job->file);
+  png_set_write_fn(png, job, onPngWrite, onPngFlush);
   png_set_IHDR(png, info, static_cast<png_uint_32>(job->width),
                static_cast<png_uint_32>(job->height), 8,
                job->drop_alpha ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_RGB_ALPHA, PNG_INTERLACE_NONE,
@@ -96,15 +112,9 @@ core::Status writePngAtomic(const std::filesystem::path& path, int width, int he
         fmt::format("{}: pixel buffer of {} bytes (stride {}) is too small for {}x{}",
                     path.string(), rgba.size(), stride, width, height));
   }
-  std::filesystem::path tmp = path;
-  tmp += fmt::format(".tmp-{}", ::getpid());
-  const std::string tmp_name = tmp.string();
-
-  FILE* file = std::fopen(tmp_name.c_str(), "wb");
-  if (file == nullptr) {
-    return core::Error(fmt::format("{}: cannot create: {}", tmp_name, errnoText(errno)));
-  }
-  WriteJob job{file,
+  // Encoded in memory, then written whole through a temporary name (core::writeFileAtomic).
+  std::string encoded;
+  WriteJob job{&encoded,
                width,
                height,
                rgba.data(),
@@ -112,25 +122,10 @@ core::Status writePngAtomic(const std::filesystem::path& path, int width, int he
                options.drop_alpha,
                std::clamp(options.compression_level, 0, 9),
                {}};
-  const bool written = writeRows(&job);
-  const bool flushed = std::fflush(file) == 0;
-  const int flush_errno = errno;
-  const bool closed = std::fclose(file) == 0;
-  const int close_errno = errno;
-  if (!written || !flushed || !closed) {
-    std::remove(tmp_name.c_str());
-    if (!written) return core::Error(fmt::format("{}: cannot write PNG: {}", tmp_name, job.error));
-    return core::Error(fmt::format("{}: cannot write: {}", tmp_name,
-                                   errnoText(!flushed ? flush_errno : close_errno)));
+  if (!writeRows(&job)) {
+    return core::Error(fmt::format("{}: cannot write PNG: {}", path.string(), job.error));
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::remove(tmp_name.c_str());
-    return core::Error(
-        fmt::format("{}: cannot rename {} onto it: {}", path.string(), tmp_name, ec.message()));
-  }
-  return {};
+  return core::writeFileAtomic(path, encoded);
 }
 
 core::Result<Image> readPng(const std::filesystem::path& path) {

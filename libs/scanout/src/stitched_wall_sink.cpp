@@ -34,11 +34,11 @@ std::filesystem::path wallFramePath(const std::filesystem::path& dir, uint64_t f
 
 StitchedWallSink::StitchedWallSink(std::filesystem::path dir, const wall::WallGeometry& geometry,
                                    uint32_t bezel_rgb)
-    : dir_(std::move(dir)), assembler_(geometry, opaqueFromRgb(bezel_rgb)) {}
+    : dir_(std::move(dir)), stitcher_(geometry, opaqueFromRgb(bezel_rgb)) {}
 
 core::Status StitchedWallSink::present(uint64_t frame, std::span<const TileView> tiles) {
   if (finished_) return core::Error(name() + ": present() after finish()");
-  core::Result<bool> complete = assembler_.add(frame, tiles);
+  core::Result<bool> complete = stitcher_.add(frame, tiles);
   if (!complete) return complete.error().context(name());
   if (!*complete) return {};
   const std::filesystem::path path = wallFramePath(dir_, frame);
@@ -46,13 +46,13 @@ core::Status StitchedWallSink::present(uint64_t frame, std::span<const TileView>
     if (core::Status made = makeParent(path); !made) return made;
     dir_made_ = true;
   }
-  return writeCanvas(path, assembler_.canvas());
+  return writeCanvas(path, stitcher_.canvas());
 }
 
 core::Status StitchedWallSink::finish() {
-  if (!finished_ && assembler_.pendingTiles() > 0) {
+  if (!finished_ && stitcher_.pendingTiles() > 0) {
     MW_WARN("{}: frame {} has only {} of {} tiles at the end; not written", name(),
-            assembler_.pendingFrame(), assembler_.pendingTiles(), assembler_.tileCount());
+            stitcher_.pendingFrame(), stitcher_.pendingTiles(), stitcher_.tileCount());
   }
   finished_ = true;
   return {};

@@ -3,12 +3,12 @@
 #include <fmt/format.h>
 
 #include <array>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <set>
 #include <sstream>
 
+#include "metawall/core/text.h"
 #include "wire.h"
 
 namespace metawall::state {
@@ -107,13 +107,6 @@ DropReason decode(std::span<const std::byte> datagram, SignedView& view, v1::Han
   return DropReason::kNone;
 }
 
-std::string_view trim(std::string_view s) {
-  const auto first = s.find_first_not_of(" \t\r");
-  if (first == std::string_view::npos) return {};
-  const auto last = s.find_last_not_of(" \t\r");
-  return s.substr(first, last - first + 1);
-}
-
 int hexDigit(char c) {
   if (c >= '0' && c <= '9') return c - '0';
   if (c >= 'a' && c <= 'f') return c - 'a' + 10;
@@ -163,7 +156,7 @@ core::Result<KeyTable> parseKeys(std::string_view text, std::string_view name) {
     ++line_number;
     if (const auto hash = line.find('#'); hash != std::string_view::npos)
       line = line.substr(0, hash);
-    line = trim(line);
+    line = core::trim(line, " \t\r");
     if (line.empty()) continue;
     const auto where = [&](const std::string& what) {
       return core::Error(fmt::format("{}:{}: {}", name, line_number, what));
@@ -173,15 +166,15 @@ core::Result<KeyTable> parseKeys(std::string_view text, std::string_view name) {
       return where(fmt::format("expected 'DEVICE_ID HEXKEY', got '{}'", line));
     }
     const std::string_view id_text = line.substr(0, space);
-    const std::string_view hex = trim(line.substr(space));
+    const std::string_view hex = core::trim(line.substr(space), " \t\r");
     if (hex.find_first_of(" \t") != std::string_view::npos) {
       return where(fmt::format("expected 'DEVICE_ID HEXKEY', got '{}'", line));
     }
-    uint32_t id = 0;
-    const auto [ptr, ec] = std::from_chars(id_text.data(), id_text.data() + id_text.size(), id);
-    if (ec != std::errc() || ptr != id_text.data() + id_text.size()) {
+    const std::optional<uint32_t> parsed_id = core::parseInt<uint32_t>(id_text);
+    if (!parsed_id) {
       return where(fmt::format("device id '{}' is not a number in 0..4294967295", id_text));
     }
+    const uint32_t id = *parsed_id;
     if (hex.size() % 2 != 0) {
       return where(fmt::format("key of device {} has an odd number of hex digits", id));
     }

@@ -1,6 +1,5 @@
 #include "metawall/usb/pointer_service.h"
 
-#include <event2/event.h>
 #include <fmt/format.h>
 #include <libusb.h>
 #include <poll.h>
@@ -119,7 +118,6 @@ class PointerService::Impl {
  private:
   static void LIBUSB_CALL onPollfdAdded(int fd, short events, void* self);
   static void LIBUSB_CALL onPollfdRemoved(int fd, void* self);
-  static void onFdReady(evutil_socket_t fd, short what, void* self);
   static int LIBUSB_CALL onHotplug(libusb_context* ctx, libusb_device* device,
                                    libusb_hotplug_event event, void* self);
   static void LIBUSB_CALL onInterruptDone(libusb_transfer* transfer);
@@ -163,7 +161,7 @@ class PointerService::Impl {
   libusb_hotplug_callback_handle hotplug_handle_ = 0;
   bool tearing_down_ = false;
 
-  std::map<int, event*> fd_events_;
+  std::map<int, std::unique_ptr<net::FdWatcher>> fd_watchers_;
   net::Timer timeout_timer_;
   net::Timer pending_timer_;
   net::Timer rescan_timer_;
@@ -188,21 +186,15 @@ void LIBUSB_CALL PointerService::Impl::onPollfdRemoved(int fd, void* self) {
   static_cast<Impl*>(self)->unwatchFd(fd);
 }
 
-void PointerService::Impl::onFdReady(evutil_socket_t, short, void* self) {
-  static_cast<Impl*>(self)->handleEvents();
-}
-
 void PointerService::Impl::watchFd(int fd, short events) {
   unwatchFd(fd);
-  short what = EV_PERSIST;
-  if (events & POLLIN) what |= EV_READ;
-  if (events & POLLOUT) what |= EV_WRITE;
-  event* ev = event_new(loop_.base(), fd, what, &Impl::onFdReady, this);
-  if (ev != nullptr && event_add(ev, nullptr) == 0) {
-    fd_events_[fd] = ev;
+  const net::FdReady interest{.read = (events & POLLIN) != 0, .write = (events & POLLOUT) != 0};
+  auto watcher = std::make_unique<net::FdWatcher>(loop_, fd, interest,
+                                                  [this](net::FdReady) { handleEvents(); });
+  if (watcher->start()) {
+    fd_watchers_[fd] = std::move(watcher);
     return;
   }
-  if (ev) event_free(ev);
   // epoll refuses regular files (EPERM); poll() calls them always ready. Real usbfs nodes are
   // character devices, but an emulated one (umockdev) is a file: serve it from a short periodic
   // timer instead, which is what poll() would amount to.
@@ -214,10 +206,7 @@ void PointerService::Impl::watchFd(int fd, short events) {
 
 void PointerService::Impl::unwatchFd(int fd) {
   if (always_ready_fds_.erase(fd) && always_ready_fds_.empty()) always_ready_timer_.stop();
-  auto it = fd_events_.find(fd);
-  if (it == fd_events_.end()) return;
-  event_free(it->second);
-  fd_events_.erase(it);
+  fd_watchers_.erase(fd);
 }
 
 void PointerService::Impl::handleEvents() {
@@ -737,8 +726,7 @@ PointerService::Impl::~Impl() {
   for (libusb_device* dev : pending_removals_) libusb_unref_device(dev);
   for (libusb_device* dev : failed_) libusb_unref_device(dev);
   libusb_set_pollfd_notifiers(ctx_, nullptr, nullptr, nullptr);
-  for (auto& [fd, ev] : fd_events_) event_free(ev);
-  fd_events_.clear();
+  fd_watchers_.clear();
   always_ready_timer_.stop();
   always_ready_fds_.clear();
   // Devices whose transfers never came back would be freed under libusb's feet; libusb_exit

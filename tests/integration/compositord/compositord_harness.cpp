@@ -19,7 +19,8 @@
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
+#include "run_program.h"
 
 namespace metawall::testing {
 
@@ -84,21 +85,11 @@ std::string DaemonProcess::log() const {
 }
 
 std::optional<Ports> waitForPortFile(const fs::path& path, std::chrono::milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    std::ifstream in(path);
-    std::string key;
-    Ports p;
-    int found = 0;
-    uint32_t value = 0;
-    while (in >> key >> value) {
-      if (key == "listen") p.listen = static_cast<uint16_t>(value), ++found;
-      if (key == "metrics") p.metrics = static_cast<uint16_t>(value), ++found;
-    }
-    if (found == 2) return p;
-    std::this_thread::sleep_for(10ms);
-  }
-  return std::nullopt;
+  auto file = waitForPortFile(path, {"listen", "metrics"}, timeout);
+  if (!file) return std::nullopt;
+  const auto listen = file->port("listen"), metrics = file->port("metrics");
+  if (!listen || !metrics) return std::nullopt;
+  return Ports{*listen, *metrics};
 }
 
 std::string testWallText(const TestWallSpec& s) {
@@ -129,7 +120,7 @@ std::string testWallText(const TestWallSpec& s) {
 v1::WallFile writeTestWall(const TestWallSpec& spec, const fs::path& dir, fs::path* path) {
   *path = dir / "wall.textproto";
   std::ofstream(*path) << testWallText(spec);
-  auto wall = core::loadWallFile(path->string());
+  auto wall = wall::loadWallFile(path->string());
   if (!wall) {
     fmt::print(stderr, "test wall: {}\n", wall.error().message());
     return {};
@@ -280,7 +271,7 @@ void FakeRenderer::stop() {
 }
 
 bool FakeRenderer::connectAll() {
-  const uint64_t fp = core::wallFingerprint(wall_);
+  const uint64_t fp = wall::wallFingerprint(wall_);
   for (uint16_t port : ports_) {
     auto s = TestStream::connect(port);
     if (!s || !s->send(helloMessage(v1::Hello::RENDERER, options_.id, fp))) return false;
@@ -324,7 +315,7 @@ void FakeRenderer::sendFrame(uint64_t frame) {
     streams_[k] = TestStream::connect(ports_[k]);
     if (streams_[k]) {
       streams_[k]->send(
-          helloMessage(v1::Hello::RENDERER, options_.id, core::wallFingerprint(wall_)));
+          helloMessage(v1::Hello::RENDERER, options_.id, wall::wallFingerprint(wall_)));
     }
   }
 }

@@ -14,11 +14,11 @@
 #include <fmt/format.h>
 
 #include "compositord_harness.h"
-#include "metawall/core/wall_file.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "run_program.h"
 
 namespace metawall::testing {
@@ -264,7 +264,7 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
                                     "--metrics",       "127.0.0.1:0"};
   });
   ASSERT_NE(c.ports.listen, 0) << c.process->log();
-  const uint64_t fp = core::wallFingerprint(c.wall);
+  const uint64_t fp = wall::wallFingerprint(c.wall);
 
   // Streams that must be closed: raw garbage (a huge length prefix), a frame that is no
   // message, a Hello of another wall.
@@ -376,7 +376,7 @@ TEST(CompositordTest, GrantsNumberFramesAfterTheNewestFrameItsPeersSaw) {
                                     "5000",        "--deadline-ms", "250"};
   });
   ASSERT_NE(c.ports.listen, 0) << c.process->log();
-  const uint64_t fp = core::wallFingerprint(c.wall);
+  const uint64_t fp = wall::wallFingerprint(c.wall);
   auto hello = [&](uint32_t id, uint64_t last_frame) {
     auto m = helloMessage(v1::Hello::RENDERER, id, fp);
     m.mutable_hello()->set_last_frame(last_frame);

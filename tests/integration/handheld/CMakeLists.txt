@@ -8,7 +8,7 @@ add_executable(metawall_handheld_integration_tests
 target_include_directories(metawall_handheld_integration_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)
 target_link_libraries(metawall_handheld_integration_tests PRIVATE metawall_test_process
-  metawall_handheld metawall_state metawall_scanout metawall_pixels metawall_wall metawall_core
+  metawall_handheld metawall_state metawall_state_client metawall_scanout metawall_pixels metawall_wall metawall_core
   metawall_proto nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
 target_compile_definitions(metawall_handheld_integration_tests PRIVATE
   METAWALL_ARTIFACT_DIR="${CMAKE_BINARY_DIR}/test-artifacts")

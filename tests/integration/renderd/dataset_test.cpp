@@ -8,7 +8,7 @@
 
 #include <gtest/gtest.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 namespace metawall::renderd {
 namespace {
@@ -18,13 +18,13 @@ const std::string kDemoWall = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/
 class DatasetTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    auto w = core::loadWallFile(kDemoWall);
+    auto w = wall::loadWallFile(kDemoWall);
     ASSERT_TRUE(w) << w.error().message();
     wall = *w;
     // What metawall-prep writes for demo-3x3: three levels, 4 / 1 / 1 renderers.
     m.set_version(2);
     m.set_wall_name(wall.name());
-    m.set_wall_fingerprint(core::wallFingerprint(wall));
+    m.set_wall_fingerprint(wall::wallFingerprint(wall));
     for (int i = 0; i < 3; ++i) {
       m.add_bounds_min(-1.0f - static_cast<float>(i));
       m.add_bounds_max(2.0f);

@@ -28,12 +28,12 @@
 #include <gtest/gtest.h>
 
 #include "compositord_harness.h"
-#include "metawall/core/wall_file.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/v1/handheld.pb.h"
 #include "metawall/v1/manifest.pb.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "run_program.h"
 
 namespace metawall::testing {
@@ -142,33 +142,6 @@ uint16_t freeTcpPort() {
   return ntohs(addr.sin_port);
 }
 
-// "key=value" lines of stated's --port-file.
-std::optional<std::string> waitForKey(const fs::path& path, const std::string& key,
-                                      std::chrono::milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    for (const auto& line : readLines(path)) {
-      if (line.starts_with(key + "=")) return line.substr(key.size() + 1);
-    }
-    std::this_thread::sleep_for(10ms);
-  }
-  return std::nullopt;
-}
-
-// renderd's --port-file: "metrics PORT".
-std::optional<uint16_t> waitForMetricsPort(const fs::path& path,
-                                           std::chrono::milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    std::ifstream in(path);
-    std::string key;
-    uint32_t port = 0;
-    if (in >> key >> port && key == "metrics") return static_cast<uint16_t>(port);
-    std::this_thread::sleep_for(10ms);
-  }
-  return std::nullopt;
-}
-
 struct StatsLine {
   uint64_t frame = 0;
   bool degraded = false;
@@ -220,7 +193,7 @@ std::optional<StatsLine> waitForStats(const fs::path& path,
 class Stack {
  public:
   Stack() {
-    auto w = core::loadWallFile(kDemoWall);
+    auto w = wall::loadWallFile(kDemoWall);
     if (w) wall = *w;
   }
 
@@ -233,8 +206,9 @@ class Stack {
                                  "--query", fmt::format("tcp:127.0.0.1:{}", query_port), "--http",
                                  "127.0.0.1:0", "--port-file", path("stated.ports").string()},
         path("stated.log"));
-    auto q = waitForKey(path("stated.ports"), "query", 10s);
-    auto u = waitForKey(path("stated.ports"), "udp", 10s);
+    auto ports = waitForPortFile(path("stated.ports"), {"query", "udp"}, 10s);
+    auto q = ports ? ports->get("query") : std::nullopt;
+    auto u = ports ? ports->get("udp") : std::nullopt;
     if (!q || !u) return false;
     stated_query = *q;
     stated_udp = *u;
@@ -454,7 +428,8 @@ TEST_F(RenderdTest, GazeFromStatedReachesTheFragmentsAfterStatedComesUpLate) {
   ASSERT_TRUE(waitForStats(
       s.stats(0), [](const StatsLine& l) { return l.frame >= 3; }, 30s))
       << s.logs();
-  auto port = waitForMetricsPort(s.path("r0.ports"), 5s);
+  auto ports = waitForPortFile(s.path("r0.ports"), {"metrics"}, 5s);
+  auto port = ports ? ports->port("metrics") : std::nullopt;
   ASSERT_TRUE(port);
   const std::string before = fetchMetrics(*port);
   EXPECT_GT(metricValue(before,
@@ -626,7 +601,7 @@ TEST_F(RenderdStartupTest, UnknownRendererIdIsRefused) {
 
 TEST_F(RenderdStartupTest, DataSetForAnotherWallIsRefused) {
   // The same wall seen from further away: another fingerprint.
-  auto w = core::loadWallFile(kDemoWall);
+  auto w = wall::loadWallFile(kDemoWall);
   ASSERT_TRUE(w);
   w->set_viewer_distance_m(3.0);
   std::string text;

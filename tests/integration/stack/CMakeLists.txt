@@ -7,7 +7,7 @@ add_executable(metawall_stack_tests stack_support.cpp stack_test.cpp correctness
 target_include_directories(metawall_stack_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)
 target_link_libraries(metawall_stack_tests PRIVATE metawall_test_process metawall_core
-  metawall_pixels metawall_wall metawall_scanout metawall_state metawall_launch metawall_proto
+  metawall_pixels metawall_wall metawall_scanout metawall_state metawall_state_client metawall_launch metawall_proto
   nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
 add_dependencies(metawall_stack_tests metawall-launch metawall-prep metawall-compositord)
 foreach(t metawall-stated metawall-renderd metawall-handheld metawall-ctl)

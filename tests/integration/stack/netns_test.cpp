@@ -12,9 +12,9 @@
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "run_program.h"
 #include "stack_support.h"
 
@@ -169,7 +169,7 @@ TEST(StackAcrossNamespaces, EveryDaemonOnItsOwnHostRendersEveryFrameWhole) {
 
   TempDir dir;
   const fs::path wall = writeFile(dir.file("wall.textproto"), netnsWallText());
-  auto wall_file = core::loadWallFile(wall.string());
+  auto wall_file = wall::loadWallFile(wall.string());
   ASSERT_TRUE(wall_file) << wall_file.error().message();
   ASSERT_EQ(wall_file->stated().udp(), hostAddress(0) + ":7800");
   const auto geometry = wall::geometryOf(*wall_file);

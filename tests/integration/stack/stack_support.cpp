@@ -12,9 +12,9 @@
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "run_program.h"
 
 namespace metawall::testing {
@@ -49,7 +49,7 @@ StackData makeStackData(int tile_w, int tile_h, int triangles) {
   d.dir = std::make_unique<TempDir>();
   d.wall = writeFile(d.dir->file("paper-small.textproto"), paperWallText(tile_w, tile_h));
   d.dataset = d.dir->path() / "data";
-  auto wall = core::loadWallFile(d.wall.string());
+  auto wall = wall::loadWallFile(d.wall.string());
   if (!wall) {
     d.error = wall.error().message();
     return d;
@@ -180,12 +180,12 @@ std::optional<pid_t> LaunchRun::daemonPid(const std::string& program, int id) co
 }
 
 std::string LaunchRun::statedQuery() const {
-  auto wall = core::loadWallFile((out_ / "wall.textproto").string());
+  auto wall = wall::loadWallFile((out_ / "wall.textproto").string());
   return wall ? wall->stated().query() : std::string();
 }
 
 std::string LaunchRun::statedUdp() const {
-  auto wall = core::loadWallFile((out_ / "wall.textproto").string());
+  auto wall = wall::loadWallFile((out_ / "wall.textproto").string());
   return wall ? wall->stated().udp() : std::string();
 }
 

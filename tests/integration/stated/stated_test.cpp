@@ -171,20 +171,15 @@ class Stated {
 
  private:
   bool readPorts() {
-    std::ifstream in(dir_.file("ports"));
-    if (!in) return false;
-    std::string line;
-    queries_.clear();
-    while (std::getline(in, line)) {
-      const auto eq = line.find('=');
-      if (eq == std::string::npos) continue;
-      const std::string key = line.substr(0, eq), value = line.substr(eq + 1);
-      if (key == "udp")
-        udp_port_ = static_cast<uint16_t>(std::stoi(value.substr(value.rfind(':') + 1)));
-      if (key == "http")
-        http_port_ = static_cast<uint16_t>(std::stoi(value.substr(value.rfind(':') + 1)));
-      if (key == "query") queries_.push_back(value);
-    }
+    auto ports = daemon::PortFile::read(dir_.file("ports"));
+    if (!ports) return false;
+    const auto portOf = [](const std::optional<std::string>& address) -> uint16_t {
+      return address ? static_cast<uint16_t>(std::stoi(address->substr(address->rfind(':') + 1)))
+                     : 0;
+    };
+    udp_port_ = portOf(ports->get("udp"));
+    http_port_ = portOf(ports->get("metrics"));
+    queries_ = ports->all("query");
     return udp_port_ != 0 && !queries_.empty();
   }
 

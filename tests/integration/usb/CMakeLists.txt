@@ -24,7 +24,7 @@ if(TARGET metawall-stated AND TARGET metawall_state)
   target_include_directories(metawall_usb_stated_tests PRIVATE
     ${PROJECT_SOURCE_DIR}/tests/integration/compositord ${PROJECT_SOURCE_DIR}/tests/unit/usb)
   target_link_libraries(metawall_usb_stated_tests PRIVATE metawall_usb_testbed
-    metawall_test_process metawall_state metawall_core metawall_pixels metawall_wall
+    metawall_test_process metawall_state metawall_state_client metawall_core metawall_pixels metawall_wall
     metawall_proto fmt::fmt GTest::gtest)
   add_dependencies(metawall_usb_stated_tests metawall-stated metawall-ctl)
   gtest_discover_tests(metawall_usb_stated_tests TEST_PREFIX "usb_stated."

@@ -50,12 +50,8 @@ bool sleepingWait(const std::function<bool()>& condition, std::chrono::milliseco
 }
 
 std::optional<std::string> queryAddress(const std::string& port_file) {
-  std::ifstream in(port_file);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("query=", 0) == 0) return line.substr(6);
-  }
-  return std::nullopt;
+  auto ports = daemon::PortFile::read(port_file);
+  return ports ? ports->get("query") : std::nullopt;
 }
 
 // The device's state in stated's current snapshot, if it has one.

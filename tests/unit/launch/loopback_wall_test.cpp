@@ -4,8 +4,8 @@
 
 #include <set>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/launch/loopback_wall.h"
+#include "metawall/wall/wall_file.h"
 #include "temp_dir.h"
 
 namespace metawall::launch {
@@ -13,7 +13,7 @@ namespace {
 
 v1::WallFile demoWall() {
   auto w =
-      core::loadWallFile(std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto");
+      wall::loadWallFile(std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto");
   EXPECT_TRUE(w.ok()) << w.error().message();
   return *w;
 }
@@ -74,11 +74,11 @@ TEST(LoopbackWallTest, WrittenCopyLoadsWithTheSameFingerprintForEveryReader) {
   const auto copy = loopbackWall(wall, *ports, METAWALL_SOURCE_DIR);
   const auto path = dir.path() / "wall.textproto";
   ASSERT_TRUE(writeWallFile(copy, path).ok());
-  auto a = core::loadWallFile(path.string());
-  auto b = core::loadWallFile(path.string());
+  auto a = wall::loadWallFile(path.string());
+  auto b = wall::loadWallFile(path.string());
   ASSERT_TRUE(a.ok()) << a.error().message();
   ASSERT_TRUE(b.ok());
-  EXPECT_EQ(core::wallFingerprint(*a), core::wallFingerprint(*b));
+  EXPECT_EQ(wall::wallFingerprint(*a), wall::wallFingerprint(*b));
   EXPECT_EQ(a->stated().query(), copy.stated().query());
   EXPECT_FALSE(writeWallFile(copy, dir.path() / "no/such/dir/wall.textproto").ok());
 }

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <map>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/launch/systemd_units.h"
+#include "metawall/wall/wall_file.h"
 
 namespace metawall::launch {
 namespace {
@@ -14,7 +14,7 @@ namespace {
 // Two render nodes, one display node that also runs stated, one USB pointer (twice listed).
 v1::WallFile clusterWall() {
   auto w =
-      core::loadWallFile(std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto");
+      wall::loadWallFile(std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto");
   EXPECT_TRUE(w.ok()) << w.error().message();
   for (auto& r : *w->mutable_renderers()) r.set_host(r.id() < 3 ? "render-a" : "render-b");
   for (auto& c : *w->mutable_compositors()) {

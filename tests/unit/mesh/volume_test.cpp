@@ -112,7 +112,7 @@ TEST(RawVolume, RefusesASizeThatDoesNotMatchTheDims) {
   const std::string path = writeFile(dir.file("skull.raw"), std::string(1000, '\0'));
   const auto v = readRawVolume(path, {10, 10, 11}, VoxelType::kU8);
   ASSERT_FALSE(v.ok());
-  EXPECT_EQ(v.error().message(), path + ": 1000 bytes but --dims 10,10,11 of u8 need 1100");
+  EXPECT_EQ(v.error().message(), path + ": 1000 bytes but dims 10,10,11 of u8 need 1100");
   expectError(readRawVolume(path, {10, 10, 10}, VoxelType::kU16), "need 2000");
 }
 

@@ -4,7 +4,10 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <fcntl.h>
+
 #include <atomic>
+#include <fstream>
 #include <memory>
 #include <thread>
 #include <vector>
@@ -148,6 +151,101 @@ TEST(EventLoop, SigintFromAnotherThreadStopsTheLoopAsAnEvent) {
   killer.join();
   EXPECT_EQ(got, SIGINT);
   EXPECT_EQ(handled_on, std::this_thread::get_id());
+}
+
+// A pipe whose ends close with the test.
+struct Pipe {
+  Pipe() {
+    int fds[2] = {-1, -1};
+    EXPECT_EQ(::pipe2(fds, O_NONBLOCK | O_CLOEXEC), 0);
+    read_fd = fds[0];
+    write_fd = fds[1];
+  }
+  ~Pipe() {
+    ::close(read_fd);
+    ::close(write_fd);
+  }
+  void put(char c) const { EXPECT_EQ(::write(write_fd, &c, 1), 1); }
+  int read_fd, write_fd;
+};
+
+TEST(FdWatcher, CallsBackWhileReadableUntilDrainedOrStopped) {
+  EventLoop loop;
+  Pipe pipe;
+  std::string got;
+  std::vector<FdReady> wakeups;
+  FdWatcher watcher(loop, pipe.read_fd, FdReady{.read = true}, [&](FdReady ready) {
+    wakeups.push_back(ready);
+    char c = 0;
+    if (::read(pipe.read_fd, &c, 1) == 1) got += c;
+  });
+  EXPECT_FALSE(watcher.active());
+  ASSERT_TRUE(watcher.start());
+  EXPECT_TRUE(watcher.active());
+  EXPECT_TRUE(watcher.start());  // started already: nothing changes
+  EXPECT_EQ(watcher.fd(), pipe.read_fd);
+  loop.runFor(20ms);
+  EXPECT_TRUE(wakeups.empty());  // nothing to read yet
+  pipe.put('a');
+  pipe.put('b');
+  // Level-triggered: one byte per wakeup, so two wakeups for two bytes.
+  EXPECT_TRUE(runUntil(loop, [&] { return got == "ab"; }));
+  ASSERT_GE(wakeups.size(), 2u);
+  EXPECT_TRUE(wakeups[0].read);
+  EXPECT_FALSE(wakeups[0].write);
+  watcher.stop();
+  EXPECT_FALSE(watcher.active());
+  pipe.put('c');
+  loop.runFor(20ms);
+  EXPECT_EQ(got, "ab");
+  ASSERT_TRUE(watcher.start());
+  EXPECT_TRUE(runUntil(loop, [&] { return got == "abc"; }));
+}
+
+TEST(FdWatcher, WatchesForWritability) {
+  EventLoop loop;
+  Pipe pipe;
+  int wakeups = 0;
+  FdWatcher watcher(loop, pipe.write_fd, FdReady{.write = true}, [&](FdReady ready) {
+    EXPECT_TRUE(ready.write);
+    EXPECT_FALSE(ready.read);
+    if (++wakeups == 3) loop.stop();
+  });
+  ASSERT_TRUE(watcher.start());
+  loop.runFor(3s);
+  EXPECT_EQ(wakeups, 3);  // an empty pipe stays writable: a wakeup on every pass
+}
+
+TEST(FdWatcher, MayDestroyItselfFromItsCallback) {
+  EventLoop loop;
+  Pipe pipe;
+  int fired = 0;
+  std::unique_ptr<FdWatcher> watcher;
+  watcher = std::make_unique<FdWatcher>(loop, pipe.read_fd, FdReady{.read = true}, [&](FdReady) {
+    ++fired;
+    watcher.reset();
+  });
+  ASSERT_TRUE(watcher->start());
+  pipe.put('x');  // never read: a watcher still there would fire on every pass
+  EXPECT_TRUE(runUntil(loop, [&] { return watcher == nullptr; }));
+  loop.runFor(20ms);
+  EXPECT_EQ(fired, 1);
+}
+
+TEST(FdWatcher, RefusesWhatTheLoopCannotWatch) {
+  // epoll refuses regular files (EPERM); the watcher says so and stays stopped.
+  testing::TempDir dir;
+  const std::string path = dir.file("plain");
+  std::ofstream(path) << "x";
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  ASSERT_GE(fd, 0);
+  EventLoop loop;
+  FdWatcher watcher(loop, fd, FdReady{.read = true}, [](FdReady) {});
+  const core::Status s = watcher.start();
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().message(), "fd " + std::to_string(fd) + ": the event loop cannot watch it");
+  EXPECT_FALSE(watcher.active());
+  ::close(fd);
 }
 
 TEST(EventLoop, ClocksAreMonotonicMicrosecondsAndUnixEpoch) {

@@ -7,7 +7,6 @@ add_executable(metawall_pixels_tests
   composite_kernel_test.cpp
   compositor_test.cpp
   pyramid_round_trip_test.cpp
-  frame_pacing_test.cpp
   image_compare_test.cpp
 )
 target_link_libraries(metawall_pixels_tests PRIVATE metawall_pixels GTest::gtest_main)

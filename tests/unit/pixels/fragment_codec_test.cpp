@@ -87,12 +87,11 @@ TEST(FragmentEncoder, SendsOnlyRowsAndColumnsOnTheTiles) {
   EXPECT_TRUE(validateFragment(f, {6, 4}).ok());
 }
 
-TEST(FragmentEncoder, SkipsVacantPixelsByDepthAndByMask) {
+TEST(FragmentEncoder, SkipsVacantPixels) {
   ViewportImage image = fullImage();
-  image.setMaskEnabled(true);
   image.set(1, 0, 0, kFarDepth);  // never drawn
-  image.vacantMask()[3] = 1;      // (3, 0) stencilled
-  image.vacantMask()[4] = 1;      // (4, 0) stencilled
+  image.set(3, 0, 7, kFarDepth);  // stencilled out: colour left, depth cleared
+  image.set(4, 0, 7, kFarDepth);
   const wall::Rect tiles[] = {{0, 0, 6, 1}};
   FragmentEncoder encoder;
   v1::Fragment f;

@@ -53,21 +53,20 @@ TEST(ViewportImage, StartsVacantEverywhere) {
   for (int y = 0; y < 2; ++y) {
     for (int x = 0; x < 3; ++x) EXPECT_TRUE(image.vacant(x, y));
   }
-  EXPECT_TRUE(image.vacantMask().empty());
 }
 
-TEST(ViewportImage, PixelIsVacantByFarDepthOrByMask) {
-  ViewportImage image(3, 1);
+TEST(ViewportImage, PixelIsVacantByFarDepth) {
+  ViewportImage image(4, 1);
   image.set(0, 0, 1, 10);
   image.set(1, 0, 1, kFarDepth);
-  image.set(2, 0, 1, 10);
+  image.set(2, 0, 1, 0);
+  image.set(3, 0, 1, kFarDepth - 1);
   EXPECT_FALSE(image.vacant(0, 0));
   EXPECT_TRUE(image.vacant(1, 0));
-  image.setMaskEnabled(true);
-  ASSERT_EQ(image.vacantMask().size(), 3u);
-  image.vacantMask()[2] = 1;
-  EXPECT_FALSE(image.vacant(0, 0));
-  EXPECT_TRUE(image.vacant(2, 0));
+  EXPECT_FALSE(image.vacant(2, 0));
+  EXPECT_FALSE(image.vacant(3, 0));
+  image.clear();
+  EXPECT_TRUE(image.vacant(0, 0));
 }
 
 }  // namespace

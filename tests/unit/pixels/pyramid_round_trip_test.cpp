@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "metawall/core/int_math.h"
 #include "metawall/pixels/composite.h"
 #include "metawall/pixels/compositor.h"
 #include "metawall/pixels/fragment_codec.h"
@@ -20,10 +21,6 @@ namespace {
 constexpr int kW = 10, kH = 6;  // tile = viewport size
 constexpr uint32_t kBackground = packRgba(1, 2, 3);
 constexpr uint32_t kGarbage = packRgba(255, 0, 255);  // colour of pixels that must never show
-
-int floorDiv(int a, int b) {
-  return a >= 0 ? a / b : -((-a + b - 1) / b);
-}
 
 struct Renderer {
   int level;
@@ -55,7 +52,6 @@ std::vector<Renderer> makeRenderers(uint32_t seed) {
   for (size_t r = 0; r < rs.size(); ++r) {
     Renderer& ren = rs[r];
     const uint8_t red = static_cast<uint8_t>(40 + 50 * r);
-    if (ren.level > 0) ren.image.setMaskEnabled(true);
     const wall::Rect inner = ren.level == 1 ? footprint(l0) : footprint(l1);
     for (int j = 0; j < kH; ++j) {
       for (int i = 0; i < kW; ++i) {
@@ -66,9 +62,9 @@ std::vector<Renderer> makeRenderers(uint32_t seed) {
           continue;
         }
         if (footprintInside(ren.placement, i, j, inner)) {
-          // Stencilled out: whatever the buffers hold there must not be sent.
-          ren.image.set(i, j, kGarbage, 0);
-          ren.image.vacantMask()[static_cast<size_t>(j * kW + i)] = 1;
+          // Stencilled out: never drawn, so the depth is cleared; whatever colour the buffer holds
+          // there must not be sent.
+          ren.image.set(i, j, kGarbage, kFarDepth);
         } else if (rng() % 20 == 0) {
           ren.image.set(i, j, kGarbage, kFarDepth);  // never drawn
         } else {
@@ -88,8 +84,8 @@ uint32_t expectedPixel(const std::vector<Renderer>& rs, int X, int Y) {
     uint32_t best_depth = 0, best_colour = 0;
     for (const Renderer& r : rs) {
       if (r.level != level) continue;
-      const int i = floorDiv(X - r.placement.x, r.placement.scale);
-      const int j = floorDiv(Y - r.placement.y, r.placement.scale);
+      const int i = core::floorDiv(X - r.placement.x, r.placement.scale);
+      const int j = core::floorDiv(Y - r.placement.y, r.placement.scale);
       if (i < 0 || i >= kW || j < 0 || j >= kH || r.image.vacant(i, j)) continue;
       const size_t k = static_cast<size_t>(j * kW + i);
       const uint32_t d = r.image.depth()[k];

@@ -4,14 +4,11 @@
 // shows the finer level where it drew and the coarser one in its holes.
 #include <gtest/gtest.h>
 
+#include "metawall/core/int_math.h"
 #include "render_fixture.h"
 
 namespace metawall::render {
 namespace {
-
-int floorDiv(int a, int b) {
-  return (a >= 0) ? a / b : -((-a + b - 1) / b);
-}
 
 struct Levels {
   const mesh::TriangleMesh& lod = testing::syntheticMesh("engine", 30'000);
@@ -84,7 +81,7 @@ TEST(Stencil, FinerLevelDrawsACheckerboardInWallPhaseInItsOwnBand) {
         const bool in_band = i < Levels::kBand || j < Levels::kBand ||
                              i >= with.width() - Levels::kBand ||
                              j >= with.height() - Levels::kBand;
-        const int cell = floorDiv(x + s * i, s) + floorDiv(y + s * j, s);
+        const int cell = core::floorDiv(x + s * i, s) + core::floorDiv(y + s * j, s);
         if (in_band && (cell & 1) != 0) {
           ASSERT_TRUE(with.vacant(i, j)) << "hole " << i << "," << j;
           holes += without.vacant(i, j) ? 0 : 1;

@@ -4,6 +4,8 @@
 
 #include <cstdlib>
 
+#include <fmt/format.h>
+
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "test_support.h"
@@ -17,10 +19,11 @@ SinkContext context() {
   return ctx;
 }
 
+// The message as metawall-compositord reports it, with its flag in front.
 std::string errorOf(std::string_view spec, const SinkContext& ctx) {
   auto sink = makeSink(spec, ctx);
   if (sink) return "(no error)";
-  return sink.error().message();
+  return sink.error().context(fmt::format("--out '{}'", spec)).message();
 }
 
 TEST(MakeSink, MakesPngAndWallSinksThatWriteTheirFiles) {

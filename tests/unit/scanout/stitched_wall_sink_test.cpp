@@ -107,8 +107,8 @@ TEST(StitchedWallSink, DropsAnIncompleteFrameWhenTheNextBegins) {
   ASSERT_TRUE(sink.present(1, std::span(views1).last(1)));  // too late: ignored
   ASSERT_TRUE(sink.finish());
   EXPECT_EQ(test::listDir(dir / "wall"), std::vector<std::string>{"frame_00002.png"});
-  EXPECT_EQ(sink.assembler().framesDropped(), 1u);
-  EXPECT_EQ(sink.assembler().tilesIgnored(), 1u);
+  EXPECT_EQ(sink.stitcher().framesDropped(), 1u);
+  EXPECT_EQ(sink.stitcher().tilesIgnored(), 1u);
   auto image = readPng(wallFramePath(dir.path(), 2));
   ASSERT_TRUE(image) << image.error().message();
   expectStitched(*image, 2);
@@ -126,7 +126,7 @@ TEST(StitchedWallSink, RejectsATileOfTheWrongSizeOrPlace) {
   const pixels::TileBuffer tile = patternTile(kTileW, kTileH, 0, 0, 1);
   const TileView outside[] = {{3, 0, &tile}};
   EXPECT_FALSE(sink.present(1, outside));
-  EXPECT_EQ(sink.assembler().pendingTiles(), 0);
+  EXPECT_EQ(sink.stitcher().pendingTiles(), 0);
 }
 
 TEST(StitchedWallSink, StitchesFromATileDirectoryLikeTheSinkDoes) {

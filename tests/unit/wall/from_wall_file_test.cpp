@@ -2,8 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include "metawall/core/wall_file.h"
 #include "metawall/wall/planner.h"
+#include "metawall/wall/wall_file.h"
 
 namespace metawall::wall {
 namespace {
@@ -11,7 +11,7 @@ namespace {
 const std::string kWalls = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/";
 
 TEST(FromWallFile, PaperWallGivesTheTableOneGeometryAndSevenTwoOne) {
-  auto file = core::loadWallFile(kWalls + "paper-3x3.textproto");
+  auto file = wall::loadWallFile(kWalls + "paper-3x3.textproto");
   ASSERT_TRUE(file) << file.error().message();
   const WallGeometry g = geometryOf(*file);
   EXPECT_EQ(g.widthPx(), 3072);
@@ -30,7 +30,7 @@ TEST(FromWallFile, PaperWallGivesTheTableOneGeometryAndSevenTwoOne) {
 }
 
 TEST(FromWallFile, ExplicitLevelsAndAcuityPresetAreRead) {
-  auto file = core::loadWallFile(kWalls + "ccv-5x2.textproto");
+  auto file = wall::loadWallFile(kWalls + "ccv-5x2.textproto");
   ASSERT_TRUE(file) << file.error().message();
   EXPECT_EQ(scalesOf(levelSpecsOf(*file)), (std::vector<int>{1, 2, 3, 5}));
   v1::WallFile guenter = *file;

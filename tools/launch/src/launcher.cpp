@@ -1,43 +1,35 @@
+// The launcher's run (launcher.h): its phases and the wiring of its parts. The parts live in
+// files of their own: daemon_argv.h (each daemon's command line), supervisor.h (the child
+// processes, their restarts and their stop), notify_socket.h (READY=1 from the children),
+// progress_bar.h, gaze_script.h and run_outputs.h (stats.json, frames.png, wall frames, movie).
 #include "metawall/launch/launcher.h"
 
-#include <event2/event.h>
-#include <fcntl.h>
-#include <spawn.h>
-#include <sys/prctl.h>
-#include <sys/socket.h>
-#include <sys/stat.h>
-#include <sys/types.h>
-#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
-#include <cstring>
-#include <fstream>
-#include <functional>
 #include <map>
 #include <memory>
-#include <optional>
-#include <sstream>
-#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/launch/daemon_argv.h"
+#include "metawall/launch/gaze_script.h"
 #include "metawall/launch/loopback_wall.h"
+#include "metawall/launch/notify_socket.h"
+#include "metawall/launch/progress_bar.h"
+#include "metawall/launch/run_outputs.h"
 #include "metawall/launch/stats_merge.h"
+#include "metawall/launch/supervisor.h"
 #include "metawall/net/event_loop.h"
-#include "metawall/scanout/movie_writer.h"
-#include "metawall/scanout/png_io.h"
-#include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 extern char** environ;
 
@@ -52,214 +44,44 @@ constexpr uint64_t kDefaultOrbitFrames = 120;
 // shorter run); the handheld stays far ahead of the frames after that (it sends hundreds a
 // second even on a loaded machine, frames come at tens), and stated keeps 4096 per device.
 constexpr uint64_t kPacketsAhead = 240;
-// Frame-locked packets a second: far above any frame rate here, so that every row is pending at
-// stated long before its frame (stated keeps 4096 per device, and allows 10,000/s per source).
-constexpr int kHandheldRate = 1000;
 // How long the run waits for stated to accept a packet per frame before starting anyway.
 constexpr double kPacketWaitS = 30;
 // After the master presented the last frame, the other compositors get this long to follow.
 constexpr double kFollowerGraceS = 15;
 
-enum class Kind { kStated, kRenderer, kCompositor, kHandheld };
-
-struct Daemon {
-  std::string name;  // "renderd-3": its log is logs/<name>.log
-  Kind kind = Kind::kStated;
-  uint32_t id = 0;
-  std::vector<std::string> argv;
-  pid_t pid = -1;
-  bool ready = false;
-  bool finished = false;  // a compositor that presented its last frame and exited 0
-  int restarts = 0;
-  int starts = 0;
-  std::string last_exit;
-  std::unique_ptr<net::Timer> restart_timer;
-  fs::path log;
-};
-
-std::string describeStatus(int status) {
-  if (WIFEXITED(status)) return fmt::format("exited with status {}", WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) {
-    return fmt::format("was killed by signal {} ({})", WTERMSIG(status),
-                       strsignal(WTERMSIG(status)));
-  }
-  return fmt::format("ended with wait status {}", status);
-}
-
-// The last `n` lines of a log file, indented, for an error message.
-std::string logTail(const fs::path& path, size_t n = 15) {
-  std::ifstream in(path);
-  std::vector<std::string> lines;
-  std::string line;
-  while (std::getline(in, line)) lines.push_back(line);
-  std::string out;
-  const size_t from = lines.size() > n ? lines.size() - n : 0;
-  for (size_t i = from; i < lines.size(); ++i) out += "    " + lines[i] + "\n";
-  if (out.empty()) out = "    (empty)\n";
-  return out;
-}
-
-std::vector<std::string> readLines(const fs::path& path) {
-  std::vector<std::string> lines;
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line)) lines.push_back(line);
-  return lines;
-}
-
-size_t countLines(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  size_t n = 0;
-  char buf[65536];
-  while (in.read(buf, sizeof(buf)) || in.gcount() > 0) {
-    n += static_cast<size_t>(std::count(buf, buf + in.gcount(), '\n'));
-    if (!in) break;
-  }
-  return n;
-}
-
-// Rows of a gaze script: lines after the header that are not blank or comments.
-core::Result<uint64_t> scriptRows(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) return core::Error(fmt::format("{}: cannot open the gaze script", path.string()));
-  std::string line;
-  uint64_t rows = 0;
-  bool header = true;
-  while (std::getline(in, line)) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
-    if (header) {
-      header = false;
-      if (line.find("gaze_x") == std::string::npos) {
-        return core::Error(fmt::format("{}: the first line must be the CSV header (t_s,gaze_x,...)",
-                                       path.string()));
-      }
-      continue;
-    }
-    ++rows;
-  }
-  if (rows == 0) return core::Error(fmt::format("{}: the gaze script has no rows", path.string()));
-  return rows;
-}
-
-fs::path selfDir() {
-  std::error_code ec;
-  auto exe = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::path(".") : exe.parent_path();
-}
-
-// Our NOTIFY_SOCKET: an abstract unix datagram socket with SO_PASSCRED, so the kernel stamps
-// every notification with the sender's pid (as systemd's own socket does).
-class NotifySocket {
- public:
-  static core::Result<std::unique_ptr<NotifySocket>> open(
-      net::EventLoop& loop, std::function<void(pid_t, const std::string&)> on_message) {
-    auto s = std::unique_ptr<NotifySocket>(new NotifySocket(std::move(on_message)));
-    s->fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
-    if (s->fd_ < 0) return core::Error(fmt::format("notify socket: {}", std::strerror(errno)));
-    const int one = 1;
-    if (::setsockopt(s->fd_, SOL_SOCKET, SO_PASSCRED, &one, sizeof(one)) != 0) {
-      return core::Error(fmt::format("notify socket: SO_PASSCRED: {}", std::strerror(errno)));
-    }
-    static int counter = 0;
-    s->name_ = fmt::format("metawall-launch-{}-{}", getpid(), counter++);
-    sockaddr_un addr{};
-    addr.sun_family = AF_UNIX;
-    std::memcpy(addr.sun_path + 1, s->name_.data(), s->name_.size());
-    const auto len = static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + 1 + s->name_.size());
-    if (::bind(s->fd_, reinterpret_cast<sockaddr*>(&addr), len) != 0) {
-      return core::Error(
-          fmt::format("notify socket @{}: bind: {}", s->name_, std::strerror(errno)));
-    }
-    s->event_ =
-        event_new(loop.base(), s->fd_, EV_READ | EV_PERSIST, &NotifySocket::onReadable, s.get());
-    if (s->event_ == nullptr || event_add(s->event_, nullptr) != 0) {
-      return core::Error("notify socket: cannot watch it on the loop");
-    }
-    return s;
-  }
-  ~NotifySocket() {
-    if (event_ != nullptr) event_free(event_);
-    if (fd_ >= 0) ::close(fd_);
-  }
-  // The value of NOTIFY_SOCKET ("@" = the abstract namespace, sd_notify(3)).
-  std::string address() const { return "@" + name_; }
-
- private:
-  explicit NotifySocket(std::function<void(pid_t, const std::string&)> on_message)
-      : on_message_(std::move(on_message)) {}
-  static void onReadable(int, short, void* self) {
-    auto* s = static_cast<NotifySocket*>(self);
-    while (true) {
-      char buf[4096];
-      alignas(cmsghdr) char control[CMSG_SPACE(sizeof(ucred))];
-      iovec iov{buf, sizeof(buf)};
-      msghdr msg{};
-      msg.msg_iov = &iov;
-      msg.msg_iovlen = 1;
-      msg.msg_control = control;
-      msg.msg_controllen = sizeof(control);
-      const ssize_t n = ::recvmsg(s->fd_, &msg, MSG_DONTWAIT);
-      if (n < 0) return;  // EAGAIN: drained
-      pid_t pid = 0;
-      for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
-        if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_CREDENTIALS) {
-          ucred cred{};
-          std::memcpy(&cred, CMSG_DATA(c), sizeof(cred));
-          pid = cred.pid;
-        }
-      }
-      s->on_message_(pid, std::string(buf, static_cast<size_t>(n)));
-    }
-  }
-
-  int fd_ = -1;
-  std::string name_;
-  event* event_ = nullptr;
-  std::function<void(pid_t, const std::string&)> on_message_;
-};
-
 class Launch {
  public:
-  explicit Launch(const LaunchOptions& o) : opt_(o) {}
+  explicit Launch(const LaunchOptions& o)
+      : opt_(o), supervisor_(loop_, [this](SupervisedDaemon& d) { restartDue(d); }) {}
   int run();
 
  private:
   enum class Phase { kStated, kPackets, kWall, kRunning, kDone };
 
   core::Status setUp();
-  void addDaemons();
-  core::Status start(Daemon& d);
+  core::Status start(SupervisedDaemon& d);
+  void restartDue(SupervisedDaemon& d);
   void onNotify(pid_t pid, const std::string& message);
   void onChild();
-  void onExit(Daemon& d, int status);
+  void onExit(SupervisedDaemon& d, int status);
   void enterPhase(Phase phase);
   void checkPhase();
   void pollPackets();
   void onTimeout();
   void fail(std::string message);
   void progressTick(bool final = false);
-  void stopAll();
   int finish();
-  Daemon* byPid(pid_t pid);
-  // Reaps every child that has exited, without blocking; each of ours gets pid -1 and is passed
-  // to `on_exit` with its wait status.
-  void reapExited(const std::function<void(Daemon&, int status)>& on_exit);
 
   LaunchOptions opt_;
   v1::WallFile wall_;
   wall::WallGeometry geometry_;
-  fs::path wall_copy_;
-  fs::path gaze_script_;
-  std::string handheld_key_;
-  uint32_t handheld_device_ = 1;
+  RunSetup setup_;               // what the daemons' command lines are built from
   uint64_t packets_needed_ = 0;  // frame-locked packets stated must hold before frame 1
   std::string stated_query_;
-  std::string stated_udp_;
-  std::vector<std::string> child_env_;
   std::map<uint32_t, std::vector<fs::path>> stats_files_;  // compositor -> one per start
 
   net::EventLoop loop_;
-  std::vector<std::unique_ptr<Daemon>> daemons_;
+  Supervisor supervisor_;
   std::unique_ptr<NotifySocket> notify_;
   std::unique_ptr<net::SignalHandler> signals_;
   std::unique_ptr<net::Timer> phase_timer_;
@@ -272,12 +94,11 @@ class Launch {
   int result_ = kExitOk;
   std::string failure_;
   bool tty_ = false;
-  size_t last_progress_ = 0;
-  int last_decile_ = -1;
+  ProgressBar progress_{false};
 };
 
 core::Status Launch::setUp() {
-  auto loaded = core::loadWallFile(opt_.wall_path.string());
+  auto loaded = wall::loadWallFile(opt_.wall_path.string());
   if (!loaded) return loaded.error();
   if (opt_.mode != "foveated" && opt_.mode != "fullres") {
     return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
@@ -298,8 +119,8 @@ core::Status Launch::setUp() {
     }
   }
   if (opt_.gaze != "orbit") {
-    gaze_script_ = fs::absolute(opt_.gaze);
-    auto rows = scriptRows(gaze_script_);
+    setup_.gaze_script = fs::absolute(opt_.gaze);
+    auto rows = scriptRows(setup_.gaze_script);
     if (!rows) return rows.error().context("--gaze");
     if (opt_.frames == 0) opt_.frames = *rows;
     packets_needed_ = std::min(*rows, opt_.frames);
@@ -323,246 +144,99 @@ core::Status Launch::setUp() {
   auto ports = pickLoopbackPorts(*loaded);
   if (!ports) return ports.error();
   wall_ = loopbackWall(*loaded, *ports, fs::absolute(opt_.wall_path).parent_path());
-  wall_copy_ = fs::absolute(opt_.out_dir / "wall.textproto");
-  if (auto s = writeWallFile(wall_, wall_copy_); !s) return s;
+  setup_.wall_copy = fs::absolute(opt_.out_dir / "wall.textproto");
+  if (auto s = writeWallFile(wall_, setup_.wall_copy); !s) return s;
   // Read back the copy as the daemons will: it must load, and its checks are theirs.
-  auto copy = core::loadWallFile(wall_copy_.string());
+  auto copy = wall::loadWallFile(setup_.wall_copy.string());
   if (!copy) return copy.error().context("the wall copy");
   wall_ = std::move(*copy);
   geometry_ = wall::geometryOf(wall_);
   stated_query_ = wall_.stated().query();
-  stated_udp_ = wall_.stated().udp();
 
   if (!wall_.keys_file().empty()) {
     // A signed wall: the handheld signs with the first device of the keys file.
     auto keys = state::loadKeysFile(wall_.keys_file());
     if (!keys) return keys.error().context("keys_file");
     if (keys->empty()) return core::Error(fmt::format("{}: no device keys", wall_.keys_file()));
-    handheld_device_ = keys->begin()->first;
-    handheld_key_ = wall_.keys_file();
+    setup_.handheld_device = keys->begin()->first;
+    setup_.handheld_keys_file = wall_.keys_file();
   }
 
-  // The children's environment: ours, with our NOTIFY_SOCKET and without a watchdog of ours.
-  for (char** e = environ; *e != nullptr; ++e) {
-    const std::string_view v(*e);
-    if (v.starts_with("NOTIFY_SOCKET=") || v.starts_with("WATCHDOG_USEC=") ||
-        v.starts_with("WATCHDOG_PID=") || v.starts_with("LISTEN_")) {
-      continue;
-    }
-    child_env_.emplace_back(v);
-  }
   auto n = NotifySocket::open(loop_, [this](pid_t pid, const std::string& m) { onNotify(pid, m); });
   if (!n) return n.error();
   notify_ = std::move(*n);
-  child_env_.push_back("NOTIFY_SOCKET=" + notify_->address());
-  addDaemons();
+  // The children's environment: ours, with our NOTIFY_SOCKET and without a watchdog of ours.
+  supervisor_.setEnvironment(childEnvironment(environ, notify_->address()));
+
+  setup_.bin_dir = opt_.bin_dir;
+  setup_.dataset_dir = fs::absolute(opt_.dataset_dir);
+  setup_.out_dir = fs::absolute(opt_.out_dir);
+  for (DaemonSpec& spec : runDaemons(wall_, opt_, setup_)) {
+    fs::path log = opt_.out_dir / "logs" / (spec.name + ".log");
+    supervisor_.add(std::move(spec), std::move(log));
+  }
   return {};
 }
 
-void Launch::addDaemons() {
-  const std::string bin = opt_.bin_dir.string();
-  const std::string wall = wall_copy_.string();
-  const std::string dataset = fs::absolute(opt_.dataset_dir).string();
-  auto add = [&](std::string name, Kind kind, uint32_t id, std::vector<std::string> argv) {
-    auto d = std::make_unique<Daemon>();
-    d->name = std::move(name);
-    d->kind = kind;
-    d->id = id;
-    d->argv = std::move(argv);
-    d->log = opt_.out_dir / "logs" / (d->name + ".log");
-    daemons_.push_back(std::move(d));
-  };
-  add("stated", Kind::kStated, 0, {bin + "/metawall-stated", "--wall", wall});
-  for (const auto& r : wall_.renderers()) {
-    add(fmt::format("renderd-{}", r.id()), Kind::kRenderer, r.id(),
-        {bin + "/metawall-renderd", "--wall", wall, "--id", std::to_string(r.id()), "--dataset",
-         dataset, "--mode", opt_.mode});
+// A compositor's start gets a --stats file of its own, so that a restart does not truncate the
+// lines of the start before.
+core::Status Launch::start(SupervisedDaemon& d) {
+  std::vector<std::string> extra;
+  if (d.spec.kind == DaemonKind::kCompositor) {
+    const fs::path path = compositorStatsPath(setup_.out_dir, d.spec.id, d.starts);
+    stats_files_[d.spec.id].push_back(path);
+    extra = {"--stats", path.string()};
   }
-  for (const auto& c : wall_.compositors()) {
-    // --stats is filled in per start (a restart must not truncate the earlier lines).
-    add(fmt::format("compositord-{}", c.id()), Kind::kCompositor, c.id(),
-        {bin + "/metawall-compositord", "--wall", wall, "--id", std::to_string(c.id()), "--frames",
-         std::to_string(opt_.frames), "--mode", opt_.mode, "--start-wait-ms",
-         std::to_string(static_cast<int>(opt_.ready_timeout_s * 1000)), "--fps",
-         std::to_string(opt_.fps)});
-    if (opt_.images) {
-      auto& argv = daemons_.back()->argv;
-      argv.push_back("--out");
-      argv.push_back("png:" + fs::absolute(opt_.out_dir).string());
-    }
-  }
-  std::vector<std::string> hh = {bin + "/metawall-handheld",
-                                 "--server",
-                                 stated_udp_,
-                                 "--device",
-                                 std::to_string(handheld_device_),
-                                 "--rate",
-                                 std::to_string(kHandheldRate),
-                                 "--frame-locked",
-                                 "--wall",
-                                 wall};
-  if (!handheld_key_.empty()) {
-    hh.push_back("--key");
-    hh.push_back(handheld_key_);
-  }
-  if (gaze_script_.empty()) {
-    hh.insert(hh.end(), {"--orbit", "--frames", std::to_string(opt_.frames), "--orbit-stride",
-                         std::to_string(opt_.orbit_stride)});
-  } else {
-    hh.insert(hh.end(), {"--script", gaze_script_.string()});
-  }
-  for (auto& d : daemons_) {
-    if (!opt_.cull && d->kind == Kind::kRenderer) d->argv.push_back("--no-cull");
-    if (!opt_.lod.empty() && d->kind == Kind::kRenderer) {
-      d->argv.insert(d->argv.end(), {"--lod", opt_.lod});
-    }
-    if (opt_.target_ms && d->kind == Kind::kCompositor && d->id == 0) {
-      d->argv.insert(d->argv.end(), {"--target-ms", fmt::format("{}", *opt_.target_ms)});
-    }
-  }
-  if (opt_.deadline_ms > 0) {
-    for (auto& d : daemons_) {
-      if (d->kind == Kind::kCompositor) {
-        d->argv.insert(d->argv.end(), {"--deadline-ms", std::to_string(opt_.deadline_ms)});
-      }
-    }
-  }
-  add("handheld", Kind::kHandheld, 0, std::move(hh));
+  return supervisor_.start(d, extra);
 }
 
-core::Status Launch::start(Daemon& d) {
-  std::vector<std::string> argv = d.argv;
-  if (d.kind == Kind::kCompositor) {
-    const auto path = fs::absolute(
-        opt_.out_dir / "stats" /
-        (d.starts == 0 ? fmt::format("compositor-{}.jsonl", d.id)
-                       : fmt::format("compositor-{}.restart{}.jsonl", d.id, d.starts)));
-    stats_files_[d.id].push_back(path);
-    argv.push_back("--stats");
-    argv.push_back(path.string());
-  }
-  const int log_fd = ::open(d.log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (log_fd < 0) return core::Error(fmt::format("{}: {}", d.log.string(), std::strerror(errno)));
-  {
-    const std::string banner = fmt::format("==== metawall-launch: start {} of {}: {}\n",
-                                           d.starts + 1, d.name, fmt::join(argv, " "));
-    [[maybe_unused]] auto w = ::write(log_fd, banner.data(), banner.size());
-  }
-  const int null_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
-  // Everything the child needs is built before fork: after it only async-signal-safe calls.
-  std::vector<char*> cargv, cenv;
-  for (auto& a : argv) cargv.push_back(a.data());
-  cargv.push_back(nullptr);
-  for (auto& e : child_env_) cenv.push_back(e.data());
-  cenv.push_back(nullptr);
-  const pid_t parent = getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(log_fd);
-    if (null_fd >= 0) ::close(null_fd);
-    return core::Error(fmt::format("fork for {}: {}", d.name, std::strerror(errno)));
-  }
-  if (pid == 0) {
-    ::setpgid(0, 0);
-    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-    if (::getppid() != parent) _exit(127);  // the launcher is already gone
-    ::signal(SIGPIPE, SIG_DFL);             // ignored dispositions survive exec
-    sigset_t none;
-    sigemptyset(&none);
-    ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    if (null_fd >= 0) ::dup2(null_fd, 0);
-    ::dup2(log_fd, 1);
-    ::dup2(log_fd, 2);
-    ::execve(cargv[0], cargv.data(), cenv.data());
-    const char msg[] = "metawall-launch: execve failed\n";
-    [[maybe_unused]] auto w = ::write(2, msg, sizeof(msg) - 1);
-    _exit(127);
-  }
-  ::close(log_fd);
-  if (null_fd >= 0) ::close(null_fd);
-  ::setpgid(pid, pid);  // also from here, so that it holds before either side goes on
-  d.pid = pid;
-  d.ready = false;
-  ++d.starts;
-  return {};
-}
-
-Daemon* Launch::byPid(pid_t pid) {
-  for (auto& d : daemons_) {
-    if (d->pid == pid) return d.get();
-  }
-  return nullptr;
+void Launch::restartDue(SupervisedDaemon& d) {
+  if (phase_ == Phase::kDone) return;
+  if (auto s = start(d); !s) fail(s.error().message());
 }
 
 void Launch::onNotify(pid_t pid, const std::string& message) {
-  Daemon* d = byPid(pid);
-  if (d == nullptr) return;  // a grandchild, or one already reaped
-  std::istringstream lines(message);
-  std::string line;
-  while (std::getline(lines, line)) {
-    if (line == "READY=1" && !d->ready) {
-      d->ready = true;
-      if (d->starts > 1) fmt::print(stderr, "metawall-launch: {} is back (READY=1)\n", d->name);
-    }
-  }
-  checkPhase();
-}
-
-void Launch::reapExited(const std::function<void(Daemon&, int status)>& on_exit) {
-  while (true) {
-    int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
-    if (pid <= 0) return;
-    if (Daemon* d = byPid(pid)) {
-      d->pid = -1;
-      on_exit(*d, status);
-    }
-  }
+  if (supervisor_.notified(pid, message) != nullptr) checkPhase();
 }
 
 void Launch::onChild() {
-  reapExited([this](Daemon& d, int status) { onExit(d, status); });
+  supervisor_.reapExited([this](SupervisedDaemon& d, int status) { onExit(d, status); });
 }
 
-void Launch::onExit(Daemon& d, int status) {
+void Launch::onExit(SupervisedDaemon& d, int status) {
   d.last_exit = describeStatus(status);
   if (phase_ == Phase::kDone) return;
-  if (d.kind == Kind::kCompositor && WIFEXITED(status) && WEXITSTATUS(status) == 0 &&
+  if (d.spec.kind == DaemonKind::kCompositor && WIFEXITED(status) && WEXITSTATUS(status) == 0 &&
       phase_ == Phase::kRunning) {
     d.finished = true;
-    if (d.id == 0 && !follower_timer_->active()) {
+    if (d.spec.id == 0 && !follower_timer_->active()) {
       follower_timer_->start(milliseconds(static_cast<int64_t>(kFollowerGraceS * 1000)));
     }
     bool all = true;
-    for (const auto& x : daemons_) all = all && (x->kind != Kind::kCompositor || x->finished);
+    for (const auto& x : supervisor_.daemons()) {
+      all = all && (x->spec.kind != DaemonKind::kCompositor || x->finished);
+    }
     if (all) enterPhase(Phase::kDone);
     return;
   }
-  if (d.restarts >= kMaxRestarts) {
-    fail(fmt::format("{} failed for good: it {} after {} restart(s); the end of {}:\n{}", d.name,
-                     d.last_exit, d.restarts, d.log.string(), logTail(d.log)));
+  const auto delay = restartDelay(d.restarts);
+  if (!delay) {
+    fail(fmt::format("{} failed for good: it {} after {} restart(s); the end of {}:\n{}",
+                     d.spec.name, d.last_exit, d.restarts, d.log.string(), logTail(d.log)));
     return;
   }
-  const auto delay = milliseconds(500 << d.restarts);
   ++d.restarts;
-  fmt::print(stderr, "metawall-launch: {} {}; restart {}/{} in {} ms (log {})\n", d.name,
-             d.last_exit, d.restarts, kMaxRestarts, delay.count(), d.log.string());
-  if (!d.restart_timer) {
-    Daemon* p = &d;
-    d.restart_timer = std::make_unique<net::Timer>(loop_, [this, p] {
-      if (phase_ == Phase::kDone) return;
-      if (auto s = start(*p); !s) fail(s.error().message());
-    });
-  }
-  d.restart_timer->start(delay);
+  fmt::print(stderr, "metawall-launch: {} {}; restart {}/{} in {} ms (log {})\n", d.spec.name,
+             d.last_exit, d.restarts, kMaxRestarts, delay->count(), d.log.string());
+  supervisor_.restartLater(d, *delay);
 }
 
 void Launch::enterPhase(Phase phase) {
   phase_ = phase;
   phase_started_us_ = net::nowUs();
-  auto startKind = [&](Kind k) {
-    for (auto& d : daemons_) {
-      if (d->kind != k || result_ != kExitOk) continue;
+  auto startKind = [&](DaemonKind k) {
+    for (const auto& d : supervisor_.daemons()) {
+      if (d->spec.kind != k || result_ != kExitOk) continue;
       if (auto s = start(*d); !s) {
         fail(s.error().message());
         return;
@@ -571,16 +245,16 @@ void Launch::enterPhase(Phase phase) {
   };
   switch (phase) {
     case Phase::kStated:
-      startKind(Kind::kStated);
+      startKind(DaemonKind::kStated);
       break;
     case Phase::kPackets:
-      startKind(Kind::kHandheld);
+      startKind(DaemonKind::kHandheld);
       packet_timer_->startPeriodic(milliseconds(100));
       break;
     case Phase::kWall:
       packet_timer_->stop();
-      startKind(Kind::kRenderer);
-      startKind(Kind::kCompositor);
+      startKind(DaemonKind::kRenderer);
+      startKind(DaemonKind::kCompositor);
       break;
     case Phase::kRunning:
       run_started_us_ = net::nowUs();
@@ -598,13 +272,16 @@ void Launch::enterPhase(Phase phase) {
 
 void Launch::checkPhase() {
   if (phase_ == Phase::kStated) {
-    for (auto& d : daemons_) {
-      if (d->kind == Kind::kStated && !d->ready) return;
+    for (const auto& d : supervisor_.daemons()) {
+      if (d->spec.kind == DaemonKind::kStated && !d->ready) return;
     }
     enterPhase(Phase::kPackets);
   } else if (phase_ == Phase::kWall) {
-    for (auto& d : daemons_) {
-      if ((d->kind == Kind::kRenderer || d->kind == Kind::kCompositor) && !d->ready) return;
+    for (const auto& d : supervisor_.daemons()) {
+      if ((d->spec.kind == DaemonKind::kRenderer || d->spec.kind == DaemonKind::kCompositor) &&
+          !d->ready) {
+        return;
+      }
     }
     phase_timer_->stop();
     fmt::print("metawall-launch: {} renderers and {} compositors are up; {} frames of {} ({})\n",
@@ -637,12 +314,13 @@ void Launch::pollPackets() {
 void Launch::onTimeout() {
   if (phase_ == Phase::kRunning || phase_ == Phase::kDone || phase_ == Phase::kPackets) return;
   std::string who;
-  for (auto& d : daemons_) {
+  for (const auto& d : supervisor_.daemons()) {
+    const DaemonKind k = d->spec.kind;
     const bool due = phase_ == Phase::kStated
-                         ? d->kind == Kind::kStated
-                         : (d->kind == Kind::kRenderer || d->kind == Kind::kCompositor);
+                         ? k == DaemonKind::kStated
+                         : (k == DaemonKind::kRenderer || k == DaemonKind::kCompositor);
     if (due && !d->ready) {
-      who += fmt::format("  {} did not say READY=1 ({}); the end of {}:\n{}", d->name,
+      who += fmt::format("  {} did not say READY=1 ({}); the end of {}:\n{}", d->spec.name,
                          d->pid > 0 ? "still running" : d->last_exit, d->log.string(),
                          logTail(d->log));
     }
@@ -661,144 +339,22 @@ void Launch::fail(std::string message) {
 void Launch::progressTick(bool final) {
   if (phase_ != Phase::kRunning && !final) return;
   if (run_started_us_ == 0) return;  // never got to the frames
-  const auto& files = stats_files_[0];
-  size_t done = 0;
-  for (const auto& f : files) done = std::max(done, countLines(f));
-  done = std::min<size_t>(done, opt_.frames);
+  const size_t done = framesPresented(stats_files_[0]);
   const double secs = static_cast<double>(net::nowUs() - run_started_us_) / 1e6;
-  const double fps = secs > 0 ? static_cast<double>(done) / secs : 0;
-  if (tty_) {
-    if (done == last_progress_ && done != 0 && !final) return;
-    constexpr int kWidth = 40;
-    const int fill = static_cast<int>(kWidth * done / std::max<uint64_t>(opt_.frames, 1));
-    fmt::print("\r  frames [{}{}] {}/{}  {:.1f} fps ", std::string(fill, '#'),
-               std::string(kWidth - fill, '.'), done, opt_.frames, fps);
+  const std::string text = progress_.update(done, opt_.frames, secs, final);
+  if (!text.empty()) {
+    fmt::print("{}", text);
     std::fflush(stdout);
-  } else {
-    const int decile = static_cast<int>(10 * done / std::max<uint64_t>(opt_.frames, 1));
-    if (decile != last_decile_) {
-      fmt::print("  frames {}/{} ({:.1f} fps)\n", done, opt_.frames, fps);
-      std::fflush(stdout);
-      last_decile_ = decile;
-    }
   }
-  last_progress_ = done;
-}
-
-void Launch::stopAll() {
-  auto alive = [&] {
-    size_t n = 0;
-    for (auto& d : daemons_) n += d->pid > 0 ? 1 : 0;
-    return n;
-  };
-  for (auto& d : daemons_) {
-    if (d->pid > 0) ::kill(d->pid, SIGTERM);
-  }
-  const auto reap = [&] {
-    reapExited([](Daemon& d, int status) { d.last_exit = describeStatus(status); });
-  };
-  const auto deadline =
-      std::chrono::steady_clock::now() + milliseconds(static_cast<int64_t>(opt_.grace_s * 1000));
-  while (alive() > 0 && std::chrono::steady_clock::now() < deadline) {
-    reap();
-    if (alive() > 0) std::this_thread::sleep_for(milliseconds(20));
-  }
-  for (auto& d : daemons_) {
-    if (d->pid > 0) {
-      fmt::print(stderr, "metawall-launch: {} did not stop within {:.0f} s of SIGTERM: SIGKILL\n",
-                 d->name, opt_.grace_s);
-      ::kill(d->pid, SIGKILL);
-      // Its whole process group: anything it started.
-      ::kill(-d->pid, SIGKILL);
-    }
-  }
-  while (alive() > 0) {
-    int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, 0);
-    if (pid < 0) break;
-    if (Daemon* d = byPid(pid)) d->pid = -1;
-  }
-}
-
-// DIR/frames.png from DIR/stats.json by tools/launch/plot_frames.py: copied next to this program
-// by the build, else the source tree's. A picture of the run, not part of its result: without
-// python3 or matplotlib the run goes on with a warning (the script's words in
-// logs/plot_frames.log).
-void plotFrames(const fs::path& out_dir) {
-  std::error_code ec;
-  fs::path script = selfDir() / "plot_frames.py";
-  if (!fs::exists(script, ec)) script = METAWALL_PLOT_FRAMES_SOURCE;
-  const fs::path png = out_dir / "frames.png", log = out_dir / "logs" / "plot_frames.log";
-  fs::remove(png, ec);  // a previous run's picture would pass for this one's
-  std::vector<std::string> args = {"python3", script.string(), "--out", png.string(),
-                                   (out_dir / "stats.json").string()};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t files;
-  posix_spawn_file_actions_init(&files);
-  posix_spawn_file_actions_addopen(&files, 0, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&files, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&files, 1, 2);
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none, sigpipe;
-  sigemptyset(&none);
-  sigemptyset(&sigpipe);
-  sigaddset(&sigpipe, SIGPIPE);  // ignored dispositions survive exec
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &sigpipe);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
-  pid_t pid = -1;
-  const int rc = ::posix_spawnp(&pid, "python3", &files, &attr, argv.data(), environ);
-  posix_spawnattr_destroy(&attr);
-  posix_spawn_file_actions_destroy(&files);
-  std::string why;
-  if (rc != 0) {
-    why = fmt::format("cannot run python3: {}", std::strerror(rc));
-  } else {
-    int status = 0;
-    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-    }
-    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-      auto lines = readLines(log);
-      why = fmt::format("{} {} ({})", script.filename().string(), describeStatus(status),
-                        lines.empty() ? log.string() : lines.back());
-    }
-  }
-  if (!why.empty()) fmt::print(stderr, "metawall-launch: warning: no frames.png: {}\n", why);
 }
 
 int Launch::finish() {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
-  StatsMergeOptions mo;
-  mo.mode = opt_.mode;
-  mo.geometry = geometry_;
-  for (uint32_t s : core::levelScales(wall_)) mo.scales.push_back(static_cast<int>(s));
-  std::vector<CompositorStats> input;
-  for (const auto& c : wall_.compositors()) {
-    CompositorStats cs;
-    cs.compositor = c.id();
-    for (const auto& f : stats_files_[c.id()]) {
-      auto lines = readLines(f);
-      cs.lines.insert(cs.lines.end(), lines.begin(), lines.end());
-    }
-    input.push_back(std::move(cs));
-  }
-  MergedStats merged = mergeStats(mo, input);
-  const fs::path stats_path = opt_.out_dir / "stats.json";
-  {
-    const std::string tmp = stats_path.string() + fmt::format(".tmp-{}", getpid());
-    std::ofstream out(tmp, std::ios::trunc);
-    out << merged.json.dump(1) << "\n";
-    out.close();
-    if (!out || std::rename(tmp.c_str(), stats_path.c_str()) != 0) {
-      fmt::print(stderr, "metawall-launch: {}: cannot write\n", stats_path.string());
-      std::remove(tmp.c_str());
-      if (result_ == kExitOk) result_ = kExitFailed;
-    } else {
-      plotFrames(opt_.out_dir);
-    }
+  const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_);
+  if (!writeStatsJson(opt_.out_dir, merged)) {
+    if (result_ == kExitOk) result_ = kExitFailed;
+  } else {
+    plotFrames(opt_.out_dir);
   }
   if (result_ != kExitOk) return result_;
   if (!opt_.images) {
@@ -806,77 +362,28 @@ int Launch::finish() {
                opt_.out_dir.string());
     return result_;
   }
-
-  // Stitched frames and the movie.
-  size_t stitched = 0, incomplete = 0;
-  std::vector<uint64_t> wall_frames;
-  for (uint64_t frame : merged.frames) {
-    if (auto s = scanout::StitchedWallSink::stitchFromTileDir(opt_.out_dir, geometry_, frame); !s) {
-      if (++incomplete <= 3) {
-        fmt::print(stderr, "metawall-launch: frame {} not stitched: {}\n", frame,
-                   s.error().message());
-      }
-      continue;
-    }
-    ++stitched;
-    wall_frames.push_back(frame);
-  }
-  if (stitched != opt_.frames) {
-    fmt::print(stderr, "metawall-launch: {} of {} frames stitched\n", stitched, opt_.frames);
+  if (!writeWallFramesAndMovie(opt_.out_dir, geometry_, merged.frames, opt_.frames, opt_.movie,
+                               opt_.fps)) {
     result_ = kExitFailed;
   }
-  std::string movie_note;
-  if (opt_.movie && !wall_frames.empty()) {
-    const fs::path movie_path = opt_.out_dir / "wall.mp4";
-    auto writer =
-        scanout::MovieWriter::open(movie_path, geometry_.widthPx(), geometry_.heightPx(), opt_.fps);
-    core::Status st;
-    if (!writer) {
-      st = writer.error();
-    } else {
-      for (uint64_t frame : wall_frames) {
-        auto img = scanout::readPng(scanout::wallFramePath(opt_.out_dir, frame));
-        if (!img) {
-          st = img.error();
-          break;
-        }
-        if (auto s = (*writer)->pushFrame(img->rgba, static_cast<size_t>(img->width) * 4,
-                                          static_cast<int64_t>(frame - wall_frames.front()));
-            !s) {
-          st = s;
-          break;
-        }
-      }
-      if (st) st = (*writer)->finish();
-      if (st) {
-        movie_note = fmt::format(", wall.mp4 ({}, {} frames at {} fps)", (*writer)->codecName(),
-                                 wall_frames.size(), opt_.fps);
-      }
-    }
-    if (!st) {
-      fmt::print(stderr, "metawall-launch: wall.mp4: {}\n", st.error().message());
-      result_ = kExitFailed;
-    }
-  }
-  fmt::print("metawall-launch: wrote {}: wall/ ({} frames){}, stats.json, tiles/, logs/\n",
-             opt_.out_dir.string(), stitched, movie_note);
   return result_;
 }
 
 int Launch::run() {
   tty_ = ::isatty(STDOUT_FILENO) == 1;
+  progress_ = ProgressBar(tty_);
   phase_timer_ = std::make_unique<net::Timer>(loop_, [this] { onTimeout(); });
   packet_timer_ = std::make_unique<net::Timer>(loop_, [this] { pollPackets(); });
   progress_timer_ = std::make_unique<net::Timer>(loop_, [this] { progressTick(); });
   follower_timer_ = std::make_unique<net::Timer>(loop_, [this] {
     // The master is done; a compositor that missed the last frame (it was away) would wait for
     // it forever: the run is over without it.
-    for (auto& d : daemons_) {
-      if (d->kind == Kind::kCompositor && !d->finished) {
+    for (const auto& d : supervisor_.daemons()) {
+      if (d->spec.kind == DaemonKind::kCompositor && !d->finished) {
         fmt::print(stderr,
                    "metawall-launch: {} did not finish {:.0f} s after the master; "
                    "stopping it\n",
-                   d->name, kFollowerGraceS);
+                   d->spec.name, kFollowerGraceS);
       }
     }
     enterPhase(Phase::kDone);
@@ -913,17 +420,12 @@ int Launch::run() {
     if (tty_) fmt::print("\n");
   }
   phase_ = Phase::kDone;
-  stopAll();
+  supervisor_.stopAll(opt_.grace_s);
   signals_.reset();
   if (interrupted && result_ == kExitOk) result_ = kExitInterrupted;
   if (!failure_.empty()) fmt::print(stderr, "metawall-launch: {}\n", failure_);
   const int code = finish();
-  auto summary = [&]() -> std::string {
-    std::ifstream in(opt_.out_dir / "stats.json");
-    auto j = nlohmann::json::parse(in, nullptr, false);
-    if (j.is_discarded() || !j.contains("summary")) return {};
-    return summaryLine(j["summary"]);
-  }();
+  const std::string summary = runSummary(opt_.out_dir);
   if (!summary.empty()) fmt::print("metawall-launch: {}\n", summary);
   return code;
 }

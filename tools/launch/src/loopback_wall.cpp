@@ -1,4 +1,5 @@
 #include "metawall/launch/loopback_wall.h"
+#include "metawall/core/file_io.h"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -8,7 +9,6 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
-#include <fstream>
 
 #include <fmt/format.h>
 #include <google/protobuf/text_format.h>
@@ -106,22 +106,7 @@ core::Status writeWallFile(const v1::WallFile& wall, const std::filesystem::path
     return core::Error(fmt::format("{}: cannot print the wall file", path.string()));
   }
   text = "# Written by metawall-launch: a copy of the wall file with loopback ports.\n" + text;
-  const auto tmp = path.string() + fmt::format(".tmp-{}", getpid());
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    f.close();
-    if (!f) {
-      std::remove(tmp.c_str());
-      return core::Error(fmt::format("{}: cannot write", tmp));
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return core::Error(
-        fmt::format("{}: cannot rename into place: {}", path.string(), std::strerror(errno)));
-  }
-  return {};
+  return core::writeFileAtomic(path, text);
 }
 
 }  // namespace metawall::launch

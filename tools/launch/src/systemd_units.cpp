@@ -1,16 +1,12 @@
 #include "metawall/launch/systemd_units.h"
-
-#include <unistd.h>
+#include "metawall/core/file_io.h"
 
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
-#include <fstream>
 #include <set>
 
 #include <fmt/format.h>
 
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
 #include "unit_templates.h"
 
 namespace metawall::launch {
@@ -169,20 +165,7 @@ core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::file
     std::error_code ec;
     std::filesystem::create_directories(path.parent_path(), ec);
     if (ec) return core::Error(fmt::format("{}: {}", path.parent_path().string(), ec.message()));
-    const std::string tmp = fmt::format("{}.tmp-{}", path.string(), getpid());
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      out << f.content;
-      out.close();
-      if (!out) {
-        std::remove(tmp.c_str());
-        return core::Error(fmt::format("{}: cannot write", tmp));
-      }
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-      std::remove(tmp.c_str());
-      return core::Error(fmt::format("{}: {}", path.string(), std::strerror(errno)));
-    }
+    if (auto s = core::writeFileAtomic(path, f.content); !s) return s;
   }
   return {};
 }

@@ -88,8 +88,8 @@ void computeClusterBounds(const TriangleMesh& mesh, Cluster& cluster);
 // of 3; an index >= lod.vertexCount(); 2^32 or more triangles. Positions must be finite (the
 // TriangleMesh contract; not checked here, writePartitionFile refuses them).
 //
-// Uses up to std::thread::hardware_concurrency() threads: for the Morton sort, then one
-// partition at a time per thread. Scratch memory is about 24 bytes per LOD triangle plus 4 bytes
+// Uses up to core::hardwareThreads() threads: for the Morton sort, then one partition at a time
+// per thread (core::parallelFor). Scratch memory is about 24 bytes per LOD triangle plus 4 bytes
 // per LOD vertex per thread. About 3 s for 9M triangles over 10 renderers on 2 cores. The caller
 // keeps ownership of lod, which is only read. Throws std::bad_alloc when memory runs out.
 core::Result<std::vector<Partition>> dealPartitions(const TriangleMesh& lod,

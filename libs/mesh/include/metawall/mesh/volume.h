@@ -69,7 +69,8 @@ class Volume final : public ScalarField {
 // Reads a headerless little-endian volume of dims.x × dims.y × dims.z voxels of `type`, x fastest,
 // with spacing 1. The file size must equal the voxel count times the voxel size exactly, every
 // component of dims must be >= 1 (>= 2 to extract a surface), and f32 samples must be finite.
-// Errors name the file: "skull.raw: 1000 bytes but --dims 10,10,11 of u8 need 1100".
+// Errors name the file: "skull.raw: 1000 bytes but dims 10,10,11 of u8 need 1100"; a program
+// that took dims and type from its flags adds them as context.
 core::Result<Volume> readRawVolume(const std::string& path, glm::ivec3 dims, VoxelType type);
 
 // Reads a NRRD volume (magic NRRD0001 … NRRD0005; http://teem.sourceforge.net/nrrd/format.html).

@@ -1,6 +1,6 @@
 // The event loop every daemon is a thin shell around (docs/ARCHITECTURE.md "Style": signals are
 // loop events, init in order and tear down in reverse). An EventLoop owns one libevent event_base;
-// Timer and SignalHandler are RAII registrations on it.
+// Timer, FdWatcher and SignalHandler are RAII registrations on it.
 //
 // Threads: an EventLoop, and everything registered on it (timers, signal handlers, sockets,
 // streams, the metrics server), belongs to one thread, the one that calls run(). They are
@@ -16,6 +16,8 @@
 #include <memory>
 #include <mutex>
 #include <vector>
+
+#include "metawall/core/result.h"
 
 struct event_base;
 struct event;
@@ -105,6 +107,43 @@ class Timer {
   std::function<void()> callback_;
   std::chrono::microseconds delay_{0};
   bool periodic_ = false;
+};
+
+// What an FdWatcher waits for, and what its callback was woken for.
+struct FdReady {
+  bool read = false;
+  bool write = false;
+};
+
+// Watches a file descriptor the caller owns for read and/or write readiness. While started,
+// `callback(ready)` runs on the loop thread whenever the fd is ready for what was asked, again on
+// every loop pass while it stays ready (level-triggered: drain it, or stop()). The callback may
+// call stop() or start() on its own watcher, and may destroy the FdWatcher as its last action.
+// Destroying an FdWatcher stops it; the fd is never closed here, and must stay open while the
+// watcher is started. Precondition for every method: called on the loop thread.
+class FdWatcher {
+ public:
+  // Registers nothing yet. Aborts the process with a log line if libevent cannot allocate the
+  // event (out of memory), like Timer.
+  FdWatcher(EventLoop& loop, int fd, FdReady interest, std::function<void(FdReady)> callback);
+  ~FdWatcher();
+  FdWatcher(const FdWatcher&) = delete;
+  FdWatcher& operator=(const FdWatcher&) = delete;
+
+  // Starts watching; a no-op when started. Fails, leaving it stopped, when the loop cannot watch
+  // this fd: "fd 7: the event loop cannot watch it" (epoll refuses regular files, for one).
+  core::Status start();
+  // Stops watching; the callback does not run again until a start().
+  void stop();
+  bool active() const;
+  int fd() const { return fd_; }
+
+ private:
+  static void onReady(int fd, short what, void* self);
+
+  event* event_ = nullptr;
+  int fd_;
+  std::function<void(FdReady)> callback_;
 };
 
 // Delivers POSIX signals as loop events (libevent evsignal): the OS-level handler only wakes the

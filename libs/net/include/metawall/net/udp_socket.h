@@ -82,14 +82,13 @@ class UdpSocket {
 
  private:
   UdpSocket(int fd, SocketAddress local, DatagramCallback callback, const UdpOptions& options);
-  static void onReadable(int, short, void* self);
   void drain();
 
   int fd_ = -1;
   SocketAddress local_;
   DatagramCallback callback_;
   UdpOptions options_;
-  event* event_ = nullptr;
+  std::unique_ptr<FdWatcher> watcher_;
   // Storage for one batch: batch_size buffers of max_datagram_bytes, plus per-message headers.
   std::vector<std::byte> buffers_;
   std::vector<SocketAddress> sources_;

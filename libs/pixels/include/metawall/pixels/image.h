@@ -80,28 +80,23 @@ class TileBuffer {
   std::vector<uint32_t> depth_;
 };
 
-// One renderer's readback (docs/ARCHITECTURE.md step 5): w × h colour and depth, plus an optional
-// vacant mask, owned. Every renderer draws exactly one tile's pixel count, w × h, whatever its
-// scale.
+// One renderer's readback (docs/ARCHITECTURE.md step 5): w × h colour and depth, owned. Every
+// renderer draws exactly one tile's pixel count, w × h, whatever its scale.
 //
 // A pixel is vacant — not sent, so the tile's background or another renderer shows there — when
-// its depth is >= kFarDepth (never drawn: cleared depth) or, with a mask, when its mask byte is
-// non-zero (stencilled out because a finer level covers it). The renderer reuses one image per
-// frame: resize() allocates only when the pixel count grows.
+// its depth is >= kFarDepth: never drawn, which includes pixels stencilled out because a finer
+// level covers them (their depth stays cleared). The renderer reuses one image per frame:
+// resize() allocates only when the pixel count grows.
 class ViewportImage {
  public:
   ViewportImage() = default;
-  // Precondition: width, height >= 0. Starts all vacant (depth kFarDepth), without a mask.
+  // Precondition: width, height >= 0. Starts all vacant (depth kFarDepth).
   ViewportImage(int width, int height);
 
-  // Changes the size; contents become unspecified. Keeps the mask enabled if it was.
+  // Changes the size; contents become unspecified.
   void resize(int width, int height);
-  // Sets every pixel's colour to 0, depth to kFarDepth and (with a mask) mask byte to 0.
+  // Sets every pixel's colour to 0 and depth to kFarDepth.
   void clear();
-
-  // Turns the vacant mask on (every byte 0: nothing masked) or off (vacancy by depth alone).
-  void setMaskEnabled(bool enabled);
-  bool maskEnabled() const { return mask_enabled_; }
 
   int width() const { return width_; }
   int height() const { return height_; }
@@ -111,21 +106,13 @@ class ViewportImage {
   std::span<const uint32_t> rgba() const { return {rgba_.data(), pixelCount()}; }
   std::span<uint32_t> depth() { return {depth_.data(), pixelCount()}; }
   std::span<const uint32_t> depth() const { return {depth_.data(), pixelCount()}; }
-  // width() × height() bytes, non-zero = vacant; empty when the mask is off.
-  std::span<uint8_t> vacantMask() { return {mask_.data(), mask_enabled_ ? pixelCount() : 0}; }
-  std::span<const uint8_t> vacantMask() const {
-    return {mask_.data(), mask_enabled_ ? pixelCount() : 0};
-  }
 
   // Pixel (x, y), 0 <= x < width(), 0 <= y < height().
   void set(int x, int y, uint32_t rgba, uint32_t depth) {
     rgba_[index(x, y)] = rgba;
     depth_[index(x, y)] = depth;
   }
-  bool vacant(int x, int y) const {
-    const size_t i = index(x, y);
-    return depth_[i] >= kFarDepth || (mask_enabled_ && mask_[i] != 0);
-  }
+  bool vacant(int x, int y) const { return depth_[index(x, y)] >= kFarDepth; }
 
  private:
   size_t pixelCount() const { return static_cast<size_t>(width_) * static_cast<size_t>(height_); }
@@ -134,10 +121,8 @@ class ViewportImage {
   }
 
   int width_ = 0, height_ = 0;
-  bool mask_enabled_ = false;
   std::vector<uint32_t> rgba_;
   std::vector<uint32_t> depth_;
-  std::vector<uint8_t> mask_;
 };
 
 }  // namespace metawall::pixels

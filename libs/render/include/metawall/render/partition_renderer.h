@@ -134,7 +134,7 @@ struct RenderStats {
 
 // What a renderer requires of the partition it is given; unset fields are not checked.
 struct PartitionExpectation {
-  std::optional<uint64_t> wall_fingerprint = std::nullopt;  // core::wallFingerprint of the wall
+  std::optional<uint64_t> wall_fingerprint = std::nullopt;  // wall::wallFingerprint of the wall
   std::optional<uint32_t> layout = std::nullopt;  // mesh::kLayoutFoveated / kLayoutFullres
   std::optional<uint32_t> level = std::nullopt;
   std::optional<uint32_t> renderer_id = std::nullopt;
@@ -161,7 +161,7 @@ class PartitionRenderer {  // uploads one partition once; renders views of it
 
   // Renders into `out` (resized to width x height): colour RGBA8 and 24-bit depth, vacant where
   // nothing was drawn or stencilled out (pixels::ViewportImage conventions: row 0 is the top of
-  // the viewport, depth kFarDepth = vacant; the vacant mask is left off). The framebuffer is
+  // the viewport, depth kFarDepth = vacant). The framebuffer is
   // (re)allocated when width x height changes. Errors (out is then unspecified): width or height
   // outside 1..pixels::kMaxViewportSize or above GL_MAX_RENDERBUFFER_SIZE, placement.scale
   // outside 1..pixels::kMaxScale, a frustum that is not a valid perspective (left >= right,

@@ -37,8 +37,9 @@ struct SinkContext {
 //                              window size WxH (default: fit in 1280×720)
 //   kms[:SPEC]                 KmsSink on ctx.kms_device, SPEC as in parseKmsSpec
 //                              (only where built with libdrm)
-// Errors quote the spec; an unknown kind lists the valid ones. Opening errors come from the sink
-// (e.g. no display, no KMS device) with the spec in front.
+// Errors say what is wrong with the spec (the caller puts the spec, and its flag, in front); an
+// unknown kind lists the valid ones. Opening errors come from the sink (e.g. no display, no KMS
+// device).
 core::Result<std::unique_ptr<Sink>> makeSink(std::string_view spec, const SinkContext& ctx);
 
 // The valid spec forms as one line, for --help and error messages.

@@ -6,9 +6,9 @@
 #include <memory>
 #include <optional>
 
-#include "metawall/scanout/frame_assembler.h"
 #include "metawall/scanout/movie_writer.h"
 #include "metawall/scanout/sink.h"
+#include "metawall/scanout/wall_stitcher.h"
 #include "metawall/wall/geometry.h"
 
 namespace metawall::scanout {
@@ -18,7 +18,7 @@ struct MovieSource {
   // One tile, (column, row) of the grid: each present() that holds it adds a movie frame.
   static MovieSource tile(int column, int row) { return MovieSource{false, {column, row}, 0}; }
   // The whole wall stitched, bezels in `bezel_rgb` (0xRRGGBB): a movie frame is added when a
-  // frame has all its tiles (FrameAssembler rules: incomplete frames are skipped).
+  // frame has all its tiles (WallStitcher rules: incomplete frames are skipped).
   static MovieSource wall(uint32_t bezel_rgb = 0) { return MovieSource{true, {}, bezel_rgb}; }
 
   bool stitched = false;
@@ -40,7 +40,7 @@ class MovieSink final : public Sink {
 
   // present(): with a tile source, calls without that tile do nothing and frames of that tile
   // must increase ("frame 3 after frame 5: frames must come in order"); with a wall source the
-  // FrameAssembler rules apply (late tiles are ignored). A tile of the wrong size is an error.
+  // WallStitcher rules apply (late tiles are ignored). A tile of the wrong size is an error.
   core::Status present(uint64_t frame, std::span<const TileView> tiles) override;
   core::Status finish() override;
   std::string name() const override;
@@ -55,8 +55,8 @@ class MovieSink final : public Sink {
   std::unique_ptr<MovieWriter> writer_;
   wall::WallGeometry geometry_;
   MovieSource source_;
-  std::optional<FrameAssembler> assembler_;  // wall source only
-  uint64_t first_frame_ = 0;                 // 0: nothing encoded yet
+  std::optional<WallStitcher> stitcher_;  // wall source only
+  uint64_t first_frame_ = 0;              // 0: nothing encoded yet
   uint64_t last_frame_ = 0;
   bool finished_ = false;
 };

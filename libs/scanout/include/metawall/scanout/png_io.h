@@ -37,12 +37,13 @@ struct PngWriteOptions {
 };
 
 // Writes `width × height` pixels of RGBA8 (`rgba`, rows `stride` bytes apart, stride >= 4·width,
-// rgba.size() >= stride·(height − 1) + 4·width) as the PNG file `path`. The bytes go to
-// `path.tmp-PID` (PID of this process) first, which is then renamed onto `path`, so `path` either
-// does not exist, holds its old content, or holds the complete new file; it never holds part of
-// one. On failure the temporary file is removed and the Error names the file, e.g.
-// "out/x.png.tmp-42: cannot create: No such file or directory". The parent directory must exist.
-// No fsync: the guarantee is against readers and crashes of this process, not power loss.
+// rgba.size() >= stride·(height − 1) + 4·width) as the PNG file `path`. The file is encoded in
+// memory and written with core::writeFileAtomic: to `path.tmp-PID` (PID of this process) first,
+// which is then renamed onto `path`, so `path` either does not exist, holds its old content, or
+// holds the complete new file; it never holds part of one. On failure the temporary file is
+// removed and the Error names the file, e.g. "out/x.png.tmp-42: cannot create: No such file or
+// directory". The parent directory must exist. No fsync: the guarantee is against readers and
+// crashes of this process, not power loss.
 core::Status writePngAtomic(const std::filesystem::path& path, int width, int height,
                             std::span<const uint8_t> rgba, size_t stride,
                             const PngWriteOptions& options = {});

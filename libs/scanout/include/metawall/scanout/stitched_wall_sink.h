@@ -4,8 +4,8 @@
 
 #include <filesystem>
 
-#include "metawall/scanout/frame_assembler.h"
 #include "metawall/scanout/sink.h"
+#include "metawall/scanout/wall_stitcher.h"
 #include "metawall/wall/geometry.h"
 
 namespace metawall::scanout {
@@ -13,10 +13,10 @@ namespace metawall::scanout {
 // The stitched file of frame `frame`: DIR/wall/frame_{frame:05}.png.
 std::filesystem::path wallFramePath(const std::filesystem::path& dir, uint64_t frame);
 
-// Keeps one wall-sized canvas (FrameAssembler). The file wallFramePath(dir, N), an RGB PNG of
+// Keeps one wall-sized canvas (WallStitcher). The file wallFramePath(dir, N), an RGB PNG of
 // geometry.widthPx() × heightPx() pixels, appears atomically during the present() call that
 // brings the last missing tile of frame N; a frame that never gets all its tiles is not written
-// (see FrameAssembler for the rules), and finish() logs one that is still incomplete.
+// (see WallStitcher for the rules), and finish() logs one that is still incomplete.
 class StitchedWallSink final : public Sink {
  public:
   // Precondition: wall::validateGeometry(geometry) is ok. `bezel_rgb` is 0xRRGGBB.
@@ -27,7 +27,7 @@ class StitchedWallSink final : public Sink {
   core::Status finish() override;
   std::string name() const override;
 
-  const FrameAssembler& assembler() const { return assembler_; }
+  const WallStitcher& stitcher() const { return stitcher_; }
 
   // For a launcher whose compositors run as separate processes, each with a PngTileSink on the
   // same `dir`: reads tileFramePath(dir, c, r, frame) of every tile of the wall, stitches them
@@ -39,7 +39,7 @@ class StitchedWallSink final : public Sink {
 
  private:
   std::filesystem::path dir_;
-  FrameAssembler assembler_;
+  WallStitcher stitcher_;
   bool dir_made_ = false;
   bool finished_ = false;
 };

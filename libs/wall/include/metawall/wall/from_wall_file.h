@@ -1,4 +1,4 @@
-// The libs/wall types of a validated wall file (core::loadWallFile): geometry, acuity model and
+// The libs/wall types of a validated wall file (wall::loadWallFile): geometry, acuity model and
 // level specs. Every program that plans or lays out the pyramid starts here, so that all of them
 // read the file the same way.
 #pragma once
@@ -12,7 +12,7 @@
 
 namespace metawall::wall {
 
-// Preconditions: `wall` passed core::parseWallFile's validation.
+// Preconditions: `wall` passed wall::parseWallFile's validation.
 WallGeometry geometryOf(const v1::WallFile& wall);
 AcuityModel acuityOf(const v1::WallFile& wall);
 // The file's levels, or the default pyramid's scales with no overrides.

@@ -64,7 +64,7 @@ namespace metawall::launch {
 struct StatsMergeOptions {
   std::string mode = "foveated";  // "foveated" or "fullres"
   wall::WallGeometry geometry;
-  std::vector<int> scales;  // the wall's level scales (core::levelScales)
+  std::vector<int> scales;  // the wall's level scales (wall::levelScales)
   uint32_t master = 0;      // the compositor whose swaps time the frames
 };
 

@@ -19,7 +19,7 @@
 
 #include "metawall/v1/stream.pb.h"
 
-namespace metawall::pixels {
+namespace metawall::pacing {
 
 // The largest frame number a peer may claim (Hello.last_frame): 2^53, so every frame number stays
 // exact as a JSON number (a double) in stats.json, and a hostile Hello cannot wrap the count.
@@ -64,7 +64,7 @@ class GrantWindow {
 };
 
 // A frame ready to composite: its fragments in renderer-id order (the precedence order of
-// compositeFrame), and which expected renderers sent nothing in time.
+// pixels::compositeFrame), and which expected renderers sent nothing in time.
 struct ReadyFrame {
   uint64_t frame = 0;
   bool degraded = false;
@@ -154,4 +154,4 @@ class SwapBarrier {
   uint64_t last_released_ = 0;
 };
 
-}  // namespace metawall::pixels
+}  // namespace metawall::pacing

@@ -1,8 +1,8 @@
-#include "metawall/pixels/frame_pacing.h"
+#include "metawall/pacing/frame_pacing.h"
 
 #include <gtest/gtest.h>
 
-namespace metawall::pixels {
+namespace metawall::pacing {
 namespace {
 
 v1::Fragment fragment(uint64_t frame, uint32_t renderer) {
@@ -222,4 +222,4 @@ TEST(SwapBarrier, SkipPastForgetsOldReportsAndReleasesTheNextFrame) {
 }
 
 }  // namespace
-}  // namespace metawall::pixels
+}  // namespace metawall::pacing

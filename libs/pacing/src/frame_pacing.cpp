@@ -1,8 +1,8 @@
-#include "metawall/pixels/frame_pacing.h"
+#include "metawall/pacing/frame_pacing.h"
 
 #include <algorithm>
 
-namespace metawall::pixels {
+namespace metawall::pacing {
 
 GrantWindow::GrantWindow(uint32_t frames_in_flight, uint64_t last_frame)
     : depth_(std::max<uint32_t>(1, frames_in_flight)), last_frame_(last_frame) {}
@@ -130,4 +130,4 @@ void SwapBarrier::skipPast(uint64_t frame) {
   last_released_ = frame;
 }
 
-}  // namespace metawall::pixels
+}  // namespace metawall::pacing

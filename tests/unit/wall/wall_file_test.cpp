@@ -1,10 +1,10 @@
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 #include <gtest/gtest.h>
 
 #include <string>
 
-namespace metawall::core {
+namespace metawall::wall {
 namespace {
 
 const std::string kWalls = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/";
@@ -197,18 +197,5 @@ TEST(WallFile, FingerprintIgnoresAddressesButNotGeometry) {
   EXPECT_NE(wallFingerprint(*a), wallFingerprint(*c));
 }
 
-TEST(HostPort, ParsesIpv4AndIpv6) {
-  auto a = parseHostPort("127.0.0.1:80");
-  ASSERT_TRUE(a);
-  EXPECT_EQ(a->host, "127.0.0.1");
-  EXPECT_EQ(a->port, 80);
-  auto b = parseHostPort("[::1]:0");
-  ASSERT_TRUE(b);
-  EXPECT_EQ(b->host, "::1");
-  EXPECT_FALSE(parseHostPort(":80"));
-  EXPECT_FALSE(parseHostPort("h:"));
-  EXPECT_FALSE(parseHostPort("h:8x"));
-}
-
 }  // namespace
-}  // namespace metawall::core
+}  // namespace metawall::wall

@@ -1,4 +1,4 @@
-// FrameAssembler: gathers the tiles of one frame of the whole wall, which may arrive in several
+// WallStitcher: gathers the tiles of one frame of the whole wall, which may arrive in several
 // present() calls (the master compositor receives the other compositors' tiles), into one
 // wall-sized canvas, and says when the frame is complete.
 #pragma once
@@ -19,10 +19,10 @@ namespace metawall::scanout {
 // current one (logged, counted in framesDropped()); tiles of a frame older than the current one, or
 // of one already complete, are ignored (logged, counted in tilesIgnored()). Bezels keep their
 // colour throughout.
-class FrameAssembler {
+class WallStitcher {
  public:
   // Precondition: wall::validateGeometry(geometry) is ok. The canvas covers the whole plane.
-  FrameAssembler(const wall::WallGeometry& geometry, uint32_t bezel_rgba);
+  WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba);
 
   // Places `tiles` of frame `frame` on the canvas. Returns true when frame `frame` now has every
   // tile of the wall; canvas() then shows exactly that frame until the next add(). Errors, with

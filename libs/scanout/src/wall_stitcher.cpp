@@ -1,4 +1,4 @@
-#include "metawall/scanout/frame_assembler.h"
+#include "metawall/scanout/wall_stitcher.h"
 
 #include <algorithm>
 
@@ -8,11 +8,11 @@
 
 namespace metawall::scanout {
 
-FrameAssembler::FrameAssembler(const wall::WallGeometry& geometry, uint32_t bezel_rgba)
+WallStitcher::WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba)
     : canvas_(geometry, geometry.planeRect(), bezel_rgba),
       received_(static_cast<size_t>(geometry.columns) * static_cast<size_t>(geometry.rows)) {}
 
-core::Result<bool> FrameAssembler::add(uint64_t frame, std::span<const TileView> tiles) {
+core::Result<bool> WallStitcher::add(uint64_t frame, std::span<const TileView> tiles) {
   const wall::WallGeometry& g = canvas_.geometry();
   // Check everything first, so that an error places nothing.
   for (const TileView& view : tiles) {

@@ -8,11 +8,15 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
+// The wall file's addresses (stated.udp, stated.http, compositors[].listen) are HOST:PORT text;
+// validation accepts what parseHostPort accepts, and the users of those fields parse them with it.
+#include "metawall/core/host_port.h"
 #include "metawall/core/result.h"
 #include "metawall/v1/wall.pb.h"
 
-namespace metawall::core {
+namespace metawall::wall {
 
 // Most tiles across or down, and the range of tile pixel sizes, that a wall file may ask for.
 inline constexpr uint32_t kMaxTilesPerSide = 64;
@@ -28,11 +32,11 @@ inline constexpr double kDefaultQualityFloor = 0.25;
 // Reads `path`, parses it and validates it. The returned message has defaults filled in
 // (border_band_px, frames_in_flight, frame_deadline_ms, stale_after_ms, renderer hosts, lod,
 // fovea_tau_px, quality_floor).
-Result<v1::WallFile> loadWallFile(const std::string& path);
+core::Result<v1::WallFile> loadWallFile(const std::string& path);
 
 // The same from text already in memory; `name` is the file name used in messages. Pure: reads
 // no files (keys_file is only checked for form).
-Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name);
+core::Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name);
 
 // Pixel size of the whole plane, bezels included. Precondition: a validated wall.
 uint32_t wallWidthPx(const v1::WallFile& wall);
@@ -47,11 +51,4 @@ std::vector<uint32_t> levelScales(const v1::WallFile& wall);
 // so a launcher may move daemons without invalidating data sets. FNV-1a over a canonical text.
 uint64_t wallFingerprint(const v1::WallFile& wall);
 
-// Splits "HOST:PORT" (IPv6 as "[::1]:PORT"); port 0..65535. Errors name the text.
-struct HostPort {
-  std::string host;
-  uint16_t port = 0;
-};
-Result<HostPort> parseHostPort(std::string_view text);
-
-}  // namespace metawall::core
+}  // namespace metawall::wall

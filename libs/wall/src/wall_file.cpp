@@ -1,9 +1,8 @@
-#include "metawall/core/wall_file.h"
+#include "metawall/wall/wall_file.h"
 
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
-#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -14,10 +13,14 @@
 
 #include <fmt/format.h>
 
-namespace metawall::core {
+namespace metawall::wall {
 namespace {
 
 namespace pb = google::protobuf;
+using core::Error;
+using core::parseHostPort;
+using core::Result;
+using core::Status;
 
 // Collects the parser's first error as "line:col: message" (1-based, as editors count).
 class FirstErrorCollector : public pb::io::ErrorCollector {
@@ -441,29 +444,4 @@ uint64_t wallFingerprint(const v1::WallFile& wall) {
   return h;
 }
 
-Result<HostPort> parseHostPort(std::string_view text) {
-  std::string_view host;
-  std::string_view port;
-  if (text.starts_with("[")) {
-    const size_t close = text.find(']');
-    if (close == std::string_view::npos || close + 1 >= text.size() || text[close + 1] != ':') {
-      return Error(fmt::format("'{}' is not [IPv6]:PORT", text));
-    }
-    host = text.substr(1, close - 1);
-    port = text.substr(close + 2);
-  } else {
-    const size_t colon = text.rfind(':');
-    if (colon == std::string_view::npos) return Error(fmt::format("'{}' is not HOST:PORT", text));
-    host = text.substr(0, colon);
-    port = text.substr(colon + 1);
-  }
-  if (host.empty()) return Error(fmt::format("'{}' has no host", text));
-  unsigned value = 0;
-  const auto [end, ec] = std::from_chars(port.data(), port.data() + port.size(), value);
-  if (ec != std::errc() || end != port.data() + port.size() || port.empty() || value > 65535) {
-    return Error(fmt::format("'{}' has no port in 0..65535", text));
-  }
-  return HostPort{std::string(host), static_cast<uint16_t>(value)};
-}
-
-}  // namespace metawall::core
+}  // namespace metawall::wall

@@ -1,0 +1,41 @@
+// CompositorMetrics: the counters and histograms of metawall-compositord's "/metrics", registered
+// in one place so that every part of the daemon (peer table, follower link, frame ring) counts
+// into the same ones and the page lists them in one order. The gauges read from a part's state
+// (connected renderers and compositors, the newest frame presented) and the master's governor
+// metrics are registered by the daemon after these.
+//
+// Threads: the loop's thread, like the registry.
+#pragma once
+
+#include <string_view>
+
+#include "metawall/net/metrics.h"
+
+namespace metawall::compositord {
+
+// The label of streams_closed_total for a stream that ended by itself, from the reason
+// net::FramedCallbacks::on_closed gives (the daemon's closeLabel).
+using CloseLabel = std::string_view (*)(std::string_view reason);
+
+struct CompositorMetrics {
+  // Registers every metric below in `registry`, which must outlive this object.
+  explicit CompositorMetrics(net::MetricsRegistry& registry);
+
+  // The frame ring.
+  net::Counter& composited;
+  net::Counter& degraded;
+  net::Counter& presented;
+  net::Counter& skipped;
+  net::Counter& unpresented;
+  // Streams (the peer table's and the link to the master).
+  net::Counter& bytes_in;
+  net::Counter& fragments;
+  net::Counter& sink_errors;
+  net::CounterFamily& dropped;  // fragments and master messages dropped, by reason
+  net::CounterFamily& closed;   // streams closed, by reason
+  net::Histogram& composite_us;
+  net::Histogram& skew_us;
+  net::Histogram& present_us;
+};
+
+}  // namespace metawall::compositord

@@ -1,0 +1,116 @@
+#include "master_pacing.h"
+
+#include <utility>
+
+namespace metawall::compositord {
+
+MasterPacing::MasterPacing(MasterPacingConfig config)
+    : config_(std::move(config)),
+      window_(config_.frames_in_flight, config_.last_frame),
+      // Only the master itself until the others say Hello.
+      barrier_(std::set<uint32_t>{0}),
+      governor_(config_.governor) {}
+
+bool MasterPacing::rendererJoined(uint32_t id, uint64_t last_frame) {
+  renderers_present_.insert(id);
+  return joined(last_frame);
+}
+
+bool MasterPacing::compositorJoined(uint32_t id, uint64_t last_frame) {
+  compositors_present_.insert(id);
+  barrier_.add(id);
+  return joined(last_frame);
+}
+
+void MasterPacing::rendererLeft(uint32_t id) {
+  renderers_present_.erase(id);
+}
+
+void MasterPacing::compositorLeft(uint32_t id) {
+  compositors_present_.erase(id);
+  // The rest of the wall goes on without it.
+  barrier_.remove(id);
+}
+
+// Grants must stay above every frame a peer saw, or frame numbers would repeat in stats,
+// stitched frames and stated's latched snapshots.
+bool MasterPacing::joined(uint64_t last_frame) {
+  if (last_frame <= peers_last_frame_) return false;
+  peers_last_frame_ = last_frame;
+  window_.skipPast(last_frame);
+  return started_ && last_frame > window_.lastGranted();
+}
+
+std::vector<Grant> MasterPacing::grantsInFlight() const {
+  std::vector<Grant> grants;
+  grants.reserve(in_flight_.size());
+  for (const auto& [frame, grant] : in_flight_) grants.push_back(grant);
+  return grants;
+}
+
+std::optional<StartReport> MasterPacing::tryStart(bool forced) {
+  if (started_) return std::nullopt;
+  StartReport report;
+  for (uint32_t r : config_.renderers) {
+    if (!renderers_present_.contains(r)) report.missing_renderers.push_back(r);
+  }
+  for (uint32_t c : config_.compositors) {
+    if (!compositors_present_.contains(c)) report.missing_compositors.push_back(c);
+  }
+  const bool everyone = report.missing_renderers.empty() && report.missing_compositors.empty();
+  if (!forced && !everyone) return std::nullopt;
+  started_ = true;
+  return report;
+}
+
+std::optional<NewGrant> MasterPacing::nextGrant(uint64_t now_us) {
+  if (!started_) return std::nullopt;
+  const uint64_t previous = window_.lastGranted();
+  const auto frame = window_.grantNext();
+  if (!frame) return std::nullopt;
+  NewGrant out;
+  if (*frame != previous + 1) {
+    // The window skipped numbers a peer saw under an earlier master: nothing of them is in
+    // flight, so the barrier moves past them too.
+    out.renumbered_through = *frame - 1;
+    barrier_.skipPast(*frame - 1);
+  }
+  out.grant.frame = *frame;
+  out.grant.deadline_us = now_us + uint64_t{config_.deadline_ms} * 1000;
+  out.grant.quality_step = governor_.step();
+  in_flight_[*frame] = out.grant;
+  return out;
+}
+
+void MasterPacing::swapReady(uint64_t frame, uint32_t id) {
+  barrier_.ready(frame, id);
+}
+
+std::optional<Release> MasterPacing::nextRelease(uint64_t now_us) {
+  const auto frame = barrier_.takeReleasable();
+  if (!frame) return std::nullopt;
+  Release release;
+  release.frame = *frame;
+  release.release_time_us = now_us;
+  window_.swapped(*frame);
+  in_flight_.erase(*frame);
+  release.governor = feedGovernor(*frame, now_us);
+  return release;
+}
+
+std::optional<GovernorFeed> MasterPacing::feedGovernor(uint64_t frame, uint64_t release_time_us) {
+  std::optional<GovernorFeed> feed;
+  if (governor_last_frame_ != 0 && frame == governor_last_frame_ + 1 &&
+      release_time_us > governor_last_release_us_) {
+    feed.emplace();
+    feed->step_before = governor_.step();
+    feed->step_after = governor_.onFrame(
+        static_cast<double>(release_time_us - governor_last_release_us_) / 1000.0);
+    feed->smoothed_ms = governor_.smoothedMs();
+  }
+  governor_last_frame_ = frame;
+  governor_last_release_us_ = release_time_us;
+  return feed;
+}
+
+}  // namespace metawall::compositord

@@ -1,0 +1,145 @@
+// MasterPacing: the master compositor's pacing rules (docs/ARCHITECTURE.md data flow steps 2 and
+// 8, and "Governor"), pure: no sockets, no event loop, no clock of its own. The daemon tells it
+// who joined and who left, which compositor composited which frame, and what time it is; it
+// answers with the grants and the releases to send. It drives libs/pacing's GrantWindow and
+// SwapBarrier and libs/wall's LodGovernor, and holds the rules that join them:
+//
+//   Start wait. No frame is granted until every expected renderer and every other compositor
+//   has said Hello, or until the daemon forces the start (its start wait ran out).
+//   Rejoining. A peer that joins while frames are in flight is sent those grants at once
+//   (grantsInFlight), so it takes part in them. A compositor that leaves is not waited for at
+//   the barrier, and is again from the moment it is back.
+//   Frame numbers. Every peer's Hello carries the newest frame it saw (Hello.last_frame), under
+//   this master or one before a restart. Grants stay above the largest: before the first grant
+//   at once; later, once the frames in flight have been released, the next grant jumps past it
+//   (GrantWindow::skipPast) and the barrier moves past the numbers skipped. So frame numbers
+//   keep increasing across a master restart.
+//   Governor. A frame's time is the interval between its release and the release of the frame
+//   before it (the rate the wall shows frames at); a gap in the numbers starts the measure over.
+//
+// Threads: single-threaded (the loop's thread).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <set>
+#include <vector>
+
+#include "metawall/pacing/frame_pacing.h"
+#include "metawall/wall/lod_governor.h"
+
+namespace metawall::compositord {
+
+struct MasterPacingConfig {
+  uint32_t frames_in_flight = 2;  // D >= 1 (a smaller value is taken as 1)
+  uint64_t last_frame = 0;        // the last frame to grant; 0 = no end
+  uint32_t deadline_ms = 500;     // a grant's compositing deadline, after the grant
+  // The start waits for each of these: every renderer a frame waits for, and the wall's other
+  // compositors (every id but 0).
+  std::vector<uint32_t> renderers;
+  std::vector<uint32_t> compositors;
+  wall::GovernorConfig governor;  // target_ms <= 0: no governor, every grant at step 0
+};
+
+// One grant as it goes on the wire (v1::Grant).
+struct Grant {
+  uint64_t frame = 0;
+  uint64_t deadline_us = 0;  // wall clock
+  uint32_t quality_step = 0;
+};
+
+// A new grant, to send to every renderer and compositor that said Hello.
+struct NewGrant {
+  Grant grant;
+  // Nonzero when the grant jumped: frames up to this number were numbered before this master
+  // started (a peer's Hello.last_frame). None of them is in flight; the barrier has moved past
+  // them and the caller's frame assembler must too. 0 when the grant follows the one before.
+  uint64_t renumbered_through = 0;
+};
+
+// What one frame's time did to the governor (fed only between consecutive frames).
+struct GovernorFeed {
+  uint32_t step_before = 0;
+  uint32_t step_after = 0;
+  double smoothed_ms = 0;
+};
+
+// A swap release, to send to every other compositor.
+struct Release {
+  uint64_t frame = 0;
+  uint64_t release_time_us = 0;  // wall clock, the `now_us` it was taken at
+  std::optional<GovernorFeed> governor;
+};
+
+// Granting has just started: who was still missing (empty unless forced).
+struct StartReport {
+  std::vector<uint32_t> missing_renderers;    // ascending
+  std::vector<uint32_t> missing_compositors;  // ascending
+};
+
+class MasterPacing {
+ public:
+  explicit MasterPacing(MasterPacingConfig config);
+
+  // Renderer or compositor `id` said Hello having seen frames up to `last_frame` (the peer table
+  // has checked it against pacing::kMaxFrameNumber). A compositor is waited for at the barrier
+  // from now on. A peer that joins again (a new stream) joins once more; no leave comes between.
+  // Returns true when `last_frame` is above the newest grant of a master that already started:
+  // the frames in flight finish, then grants go on from last_frame + 1 (worth a warning).
+  bool rendererJoined(uint32_t id, uint64_t last_frame);
+  bool compositorJoined(uint32_t id, uint64_t last_frame);
+  // Its stream closed. A compositor that left is no longer waited for at the barrier; either is
+  // waited for again by a start wait that has not ended.
+  void rendererLeft(uint32_t id);
+  void compositorLeft(uint32_t id);
+
+  // The grants in flight, oldest first, each as it was first sent, for a peer that just joined;
+  // empty before the start.
+  std::vector<Grant> grantsInFlight() const;
+
+  // Starts granting once every renderer and compositor of the config has joined (and not left
+  // since), or at once when `forced`. The report when granting started in this call; nullopt when
+  // it had started before or still waits.
+  std::optional<StartReport> tryStart(bool forced);
+  bool started() const { return started_; }
+
+  // The next grant at wall clock `now_us` (its deadline is now_us + deadline_ms), at the
+  // governor's current step; nullopt before the start, with D frames in flight, after the last
+  // frame, or while a jump past a peer's last_frame waits for the frames in flight.
+  std::optional<NewGrant> nextGrant(uint64_t now_us);
+
+  // Compositor `id` (0: the master itself) composited `frame`. Compositors not waited for and
+  // frames already released are ignored.
+  void swapReady(uint64_t frame, uint32_t id);
+
+  // The next frame, in order, that every compositor waited for has composited, released at wall
+  // clock `now_us`: its slot in the grant window is free again and the governor has been fed.
+  // nullopt when there is none.
+  std::optional<Release> nextRelease(uint64_t now_us);
+
+  // True once the last frame (config.last_frame) has been released; never for an endless run.
+  bool finished() const { return window_.finished(); }
+  uint64_t inFlight() const { return window_.inFlight(); }
+  uint64_t lastGranted() const { return window_.lastGranted(); }
+  uint64_t lastReleased() const { return window_.lastSwapped(); }
+  uint32_t qualityStep() const { return governor_.step(); }
+
+ private:
+  bool joined(uint64_t last_frame);
+  std::optional<GovernorFeed> feedGovernor(uint64_t frame, uint64_t release_time_us);
+
+  MasterPacingConfig config_;
+  pacing::GrantWindow window_;
+  pacing::SwapBarrier barrier_;
+  wall::LodGovernor governor_;
+  std::set<uint32_t> renderers_present_;
+  std::set<uint32_t> compositors_present_;
+  std::map<uint64_t, Grant> in_flight_;  // granted, not released
+  bool started_ = false;
+  uint64_t peers_last_frame_ = 0;  // the largest Hello.last_frame so far
+  uint64_t governor_last_frame_ = 0;
+  uint64_t governor_last_release_us_ = 0;
+};
+
+}  // namespace metawall::compositord

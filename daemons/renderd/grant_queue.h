@@ -1,0 +1,109 @@
+// The frames the master compositor granted a renderer and it has not drawn yet, and the policy
+// that says which to draw, which to skip and how long to wait (docs/ARCHITECTURE.md data flow
+// steps 2-3, and "a renderer that misses the deadline leaves its part out").
+//
+// A frame is drawn only when granted, at most once, in grant order. The oldest frame waits for
+// its snapshot up to the snapshot timeout; after that it is drawn with the last known state. A
+// frame whose deadline passed while a newer one waits is skipped, so that a renderer that fell
+// behind catches up instead of falling further back.
+//
+// Pure: no sockets, no loop, no clocks. Every time is passed in: `now_us` is the caller's
+// monotonic clock (net::nowUs), `wall_clock_us` the wall clock the master's deadlines are on
+// (net::wallClockUs). Threads: one owner; not thread-safe.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <string>
+
+#include "metawall/v1/snapshot.pb.h"
+#include "metawall/v1/stream.pb.h"
+
+namespace metawall::renderd {
+
+// Where a granted frame's snapshot stands.
+enum class SnapshotState {
+  kWaiting,  // asked of stated, no answer yet
+  kHave,     // stated's answer arrived: GrantedFrame::snapshot holds it
+  kNone,     // none will come (GrantedFrame::snapshot_problem says why)
+};
+
+// One granted frame waiting to be drawn.
+struct GrantedFrame {
+  uint64_t frame = 0;
+  uint64_t deadline_us = 0;   // the master's wall clock; 0: no deadline
+  uint32_t quality_step = 0;  // the governor's step (Grant.quality_step)
+  int64_t granted_us = 0;     // the caller's monotonic clock when the grant was accepted
+  SnapshotState snapshot_state = SnapshotState::kWaiting;
+  // Why kNone, for the log and the metric label: "stated_unreachable", "stated_timeout", ...
+  std::string snapshot_problem;
+  v1::Snapshot snapshot;  // valid when kHave
+};
+
+class GrantQueue {
+ public:
+  // `snapshot_timeout_us`: how long the oldest frame waits for its snapshot (>= 0).
+  explicit GrantQueue(int64_t snapshot_timeout_us) : snapshot_timeout_us_(snapshot_timeout_us) {}
+
+  // What accept() did with a grant.
+  enum class Verdict {
+    kQueued,     // back() is the new frame, its snapshot kWaiting
+    kFrameZero,  // frame 0 is no frame (frames are numbered from 1): dropped
+    kRepeated,   // not newer than the last grant accepted: dropped
+  };
+  // Queues `grant`'s frame, granted at `now_us`. A grant must be newer than the last one
+  // accepted, except the first after masterConnected(), which is taken whatever its number.
+  Verdict accept(const v1::Grant& grant, int64_t now_us);
+
+  // The master's stream (re)connected. A restarted master numbers its grants after the peers'
+  // Hello.last_frame (from 1 if it heard of none); one that only lost our stream resends its
+  // outstanding grants. Either way what is queued is gone, and its first grant now is where we
+  // stand.
+  void masterConnected();
+
+  // Frame `frame`'s snapshot arrived. True when a queued frame was waiting for it (it is kHave
+  // now); false when the frame is not queued (drawn, skipped, dropped) or was settled already.
+  bool settleWith(uint64_t frame, const v1::Snapshot& snapshot);
+  // No snapshot will come for `frame`, for the reason `problem` (a metric label). True when a
+  // queued frame was waiting for it (it is kNone now), false as for settleWith.
+  bool settleWithout(uint64_t frame, std::string problem);
+
+  // What to do about the oldest frame.
+  struct Step {
+    enum class Action {
+      kIdle,  // nothing is queued
+      kWait,  // its snapshot is awaited: ask again in `wait_us`
+      kSkip,  // its deadline passed and a newer frame waits: pop it without drawing
+      kDraw,  // draw front(), then pop it
+    };
+    Action action = Action::kIdle;
+    int64_t wait_us = 0;  // kWait only, > 0
+  };
+  // The policy, for the oldest frame at `now_us` / `wall_clock_us`. A frame still waiting for
+  // its snapshot once snapshot_timeout_us has passed since its grant becomes kNone
+  // ("stated_timeout") here and is then judged like any other; one still within its timeout
+  // is waited for, whatever its deadline.
+  Step next(int64_t now_us, uint64_t wall_clock_us);
+
+  // The oldest and the newest queued frame. Precondition: !empty().
+  GrantedFrame& front() { return frames_.front(); }
+  GrantedFrame& back() { return frames_.back(); }
+  // Drops the oldest frame. Precondition: !empty().
+  void pop() { frames_.pop_front(); }
+
+  bool empty() const { return frames_.empty(); }
+  size_t size() const { return frames_.size(); }
+  // The newest frame accepted (0 before any): what Hello.last_frame reports.
+  uint64_t lastGrant() const { return last_grant_; }
+
+ private:
+  GrantedFrame* find(uint64_t frame);
+
+  int64_t snapshot_timeout_us_;
+  std::deque<GrantedFrame> frames_;  // oldest first
+  uint64_t last_grant_ = 0;
+  bool fresh_master_ = false;
+};
+
+}  // namespace metawall::renderd

@@ -1,0 +1,30 @@
+#include "hello_gate.h"
+
+namespace metawall::renderd {
+
+HelloGate::Action HelloGate::connected(uint32_t id, bool all_connected) {
+  Action a;
+  if (open_) {
+    a.hello.push_back(id);
+    return a;
+  }
+  if (id != 0) {
+    a.hello.push_back(id);
+  } else {
+    a.wait = Action::Wait::kStart;
+  }
+  if (all_connected) {
+    open_ = true;
+    a.wait = Action::Wait::kStop;
+    a.hello.push_back(0);
+  }
+  return a;
+}
+
+bool HelloGate::waitOver() {
+  if (open_) return false;
+  open_ = true;
+  return true;
+}
+
+}  // namespace metawall::renderd

@@ -1,0 +1,336 @@
+// The compositor's peer table (daemons/compositord peer_table.h): the Hello checks as a pure
+// function, and the table itself over loopback streams in this process (one event loop, no
+// other processes): joining, a reconnecting peer replacing its old stream, streams that never
+// say Hello, bad input that closes only its own stream, and who gets what is sent.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "compositor_metrics.h"
+#include "metawall/net/event_loop.h"
+#include "metawall/net/framed_stream.h"
+#include "metawall/net/metrics.h"
+#include "metawall/pacing/frame_pacing.h"
+#include "peer_table.h"
+
+namespace metawall::compositord {
+namespace {
+
+using namespace std::chrono_literals;
+
+constexpr uint64_t kFingerprint = 0x1234'5678'9abc'def0;
+
+HelloPolicy masterPolicy() {
+  HelloPolicy p;
+  p.wall_fingerprint = kFingerprint;
+  p.renderers = {0, 2};
+  p.compositors = 3;
+  p.accepts_compositors = true;
+  return p;
+}
+
+v1::Hello hello(v1::Hello::Role role, uint32_t id, uint64_t last_frame = 0) {
+  v1::Hello h;
+  h.set_role(role);
+  h.set_id(id);
+  h.set_version(1);
+  h.set_wall_fingerprint(kFingerprint);
+  h.set_last_frame(last_frame);
+  return h;
+}
+
+std::string refusal(const v1::Hello& h, const HelloPolicy& policy) {
+  auto r = checkHello(h, policy);
+  return r.ok() ? std::string("accepted") : r.error().message();
+}
+
+TEST(CheckHelloTest, AcceptsExpectedRenderersAndTheWallsOtherCompositors) {
+  auto r = checkHello(hello(v1::Hello::RENDERER, 2, pacing::kMaxFrameNumber), masterPolicy());
+  ASSERT_TRUE(r.ok()) << r.error().message();
+  EXPECT_EQ(*r, (PeerId{PeerRole::kRenderer, 2}));
+  auto c = checkHello(hello(v1::Hello::COMPOSITOR, 2), masterPolicy());
+  ASSERT_TRUE(c.ok()) << c.error().message();
+  EXPECT_EQ(*c, (PeerId{PeerRole::kCompositor, 2}));
+}
+
+TEST(CheckHelloTest, RefusalsSayWhy) {
+  const HelloPolicy policy = masterPolicy();
+  auto h = hello(v1::Hello::RENDERER, 0);
+  h.set_version(7);
+  EXPECT_EQ(refusal(h, policy), "protocol version 7, this build speaks 1");
+  h = hello(v1::Hello::RENDERER, 0);
+  h.set_wall_fingerprint(1);
+  EXPECT_EQ(refusal(h, policy),
+            "wall fingerprint 0000000000000001 is not this wall's 123456789abcdef0");
+  EXPECT_EQ(refusal(hello(v1::Hello::RENDERER, 0, pacing::kMaxFrameNumber + 1), policy),
+            fmt::format("last frame {} is above the largest frame number {}",
+                        pacing::kMaxFrameNumber + 1, pacing::kMaxFrameNumber));
+  EXPECT_EQ(refusal(hello(v1::Hello::RENDERER, 1), policy), "renderer 1 is not expected here");
+  EXPECT_EQ(refusal(hello(v1::Hello::COMPOSITOR, 0), policy), "compositor 0 is not one of 1..2");
+  EXPECT_EQ(refusal(hello(v1::Hello::COMPOSITOR, 3), policy), "compositor 3 is not one of 1..2");
+  v1::Hello no_role = hello(v1::Hello::RENDERER, 0);
+  no_role.clear_role();
+  EXPECT_EQ(refusal(no_role, policy), "Hello without a role");
+
+  HelloPolicy follower = policy;
+  follower.accepts_compositors = false;
+  EXPECT_EQ(refusal(hello(v1::Hello::COMPOSITOR, 1), follower),
+            "only the master (compositor 0) accepts compositors");
+  EXPECT_EQ(refusal(hello(v1::Hello::RENDERER, 0), follower), "accepted");
+}
+
+// Runs `loop` until `done()` holds or `timeout` passes; returns done().
+bool runUntil(net::EventLoop& loop, const std::function<bool()>& done,
+              std::chrono::milliseconds timeout = 3000ms) {
+  if (done()) return true;
+  net::Timer poll(loop, [&] {
+    if (done()) loop.stop();
+  });
+  poll.startPeriodic(1ms);
+  loop.runFor(timeout);
+  return done();
+}
+
+// A peer's end of one stream: what it received, and whether the table closed it.
+struct Client {
+  std::unique_ptr<net::FramedConnection> stream;
+  std::vector<v1::StreamMessage> received;
+  bool closed = false;
+};
+
+class PeerTableTest : public ::testing::Test {
+ protected:
+  PeerTableTest() : m(registry) {
+    PeerTable::Events events;
+    events.on_joined = [this](PeerId p, uint64_t last_frame, net::FramedConnection& s) {
+      joined.push_back(p);
+      last_frames.push_back(last_frame);
+      if (send_on_join) s.send(*send_on_join);
+    };
+    events.on_left = [this](PeerId p) { left.push_back(p); };
+    events.on_fragment = [this](v1::Fragment& f, size_t) { fragments.push_back(f.frame()); };
+    events.on_swap_ready = [this](uint32_t id, uint64_t frame) {
+      swap_ready.push_back({id, frame});
+    };
+    pixels::FragmentLimits limits;
+    limits.viewport_width = 16;
+    limits.viewport_height = 16;
+    table = std::make_unique<PeerTable>(
+        loop, masterPolicy(), limits,
+        [](std::string_view) -> std::string_view { return "peer_closed"; }, m, std::move(events));
+    auto l = net::FramedListener::listen(
+        loop, "127.0.0.1:0",
+        [this](std::unique_ptr<net::FramedConnection> c) { table->accept(std::move(c), now_us); });
+    EXPECT_TRUE(l.ok()) << l.error().message();
+    if (l) listener = std::move(*l);
+  }
+
+  // A new stream to the table, connected.
+  std::unique_ptr<Client> connect() {
+    auto c = std::make_unique<Client>();
+    Client* raw = c.get();
+    net::FramedCallbacks cb;
+    cb.on_message = [raw](std::span<const std::byte> d) {
+      v1::StreamMessage msg;
+      EXPECT_TRUE(msg.ParseFromArray(d.data(), static_cast<int>(d.size())));
+      raw->received.push_back(msg);
+    };
+    cb.on_closed = [raw](const std::string&) { raw->closed = true; };
+    bool connected = false;
+    cb.on_connected = [&connected] { connected = true; };
+    auto s =
+        net::connectFramed(loop, fmt::format("127.0.0.1:{}", listener->localPort()), std::move(cb));
+    EXPECT_TRUE(s.ok()) << s.error().message();
+    if (!s) return c;
+    c->stream = std::move(*s);
+    const uint64_t accepted = listener->accepted();
+    EXPECT_TRUE(runUntil(loop, [&] { return connected && listener->accepted() > accepted; }));
+    return c;
+  }
+  std::unique_ptr<Client> join(v1::Hello::Role role, uint32_t id, uint64_t last_frame = 0) {
+    auto c = connect();
+    v1::StreamMessage msg;
+    *msg.mutable_hello() = hello(role, id, last_frame);
+    const size_t before = joined.size();
+    c->stream->send(msg);
+    EXPECT_TRUE(runUntil(loop, [&] { return joined.size() > before; }));
+    return c;
+  }
+  uint64_t closedBy(std::string_view reason) { return m.closed.with(reason).value(); }
+
+  net::EventLoop loop;
+  net::MetricsRegistry registry;
+  CompositorMetrics m;
+  int64_t now_us = 1'000'000;
+  std::optional<v1::StreamMessage> send_on_join;
+  std::vector<PeerId> joined, left;
+  std::vector<uint64_t> last_frames;
+  std::vector<uint64_t> fragments;
+  std::vector<std::pair<uint32_t, uint64_t>> swap_ready;
+  std::unique_ptr<PeerTable> table;
+  std::unique_ptr<net::FramedListener> listener;
+};
+
+TEST_F(PeerTableTest, HelloJoinsAndAClosedStreamLeaves) {
+  send_on_join.emplace();
+  send_on_join->mutable_grant()->set_frame(41);
+  auto r = join(v1::Hello::RENDERER, 2, 40);
+  ASSERT_EQ(joined.size(), 1u);
+  EXPECT_EQ(joined[0], (PeerId{PeerRole::kRenderer, 2}));
+  EXPECT_EQ(last_frames[0], 40u);
+  EXPECT_EQ(table->renderers(), 1u);
+  EXPECT_TRUE(runUntil(loop, [&] { return !r->received.empty(); }))
+      << "what the daemon sends on join arrives";
+  EXPECT_EQ(r->received[0].grant().frame(), 41u);
+
+  auto c = join(v1::Hello::COMPOSITOR, 1);
+  EXPECT_EQ(table->compositors(), 1u);
+  r->stream.reset();  // the renderer goes away
+  EXPECT_TRUE(runUntil(loop, [&] { return !left.empty(); }));
+  EXPECT_EQ(left[0], (PeerId{PeerRole::kRenderer, 2}));
+  EXPECT_EQ(table->renderers(), 0u);
+  EXPECT_EQ(table->compositors(), 1u);
+  EXPECT_EQ(closedBy("peer_closed"), 1u);
+}
+
+TEST_F(PeerTableTest, PeerThatReconnectsReplacesItsOldStreamWithoutLeaving) {
+  auto first = join(v1::Hello::RENDERER, 0);
+  auto second = join(v1::Hello::RENDERER, 0, 12);
+  ASSERT_EQ(joined.size(), 2u);
+  EXPECT_EQ(joined[1], (PeerId{PeerRole::kRenderer, 0}));
+  EXPECT_EQ(last_frames[1], 12u);
+  EXPECT_TRUE(runUntil(loop, [&] { return first->closed; })) << "the old stream is closed";
+  EXPECT_TRUE(left.empty()) << "the renderer never left";
+  EXPECT_EQ(table->renderers(), 1u);
+  EXPECT_EQ(closedBy("replaced"), 1u);
+
+  // Grants reach the new stream only.
+  v1::StreamMessage grant;
+  grant.mutable_grant()->set_frame(5);
+  table->sendToAll(grant);
+  EXPECT_TRUE(runUntil(loop, [&] { return !second->received.empty(); }));
+  EXPECT_TRUE(first->received.empty());
+
+  second->stream.reset();
+  EXPECT_TRUE(runUntil(loop, [&] { return !left.empty(); }));
+  EXPECT_EQ(left.size(), 1u);
+  EXPECT_EQ(table->renderers(), 0u);
+}
+
+TEST_F(PeerTableTest, StreamThatNeverSaysHelloIsClosedAfterFiveSeconds) {
+  auto silent = connect();
+  auto renderer = join(v1::Hello::RENDERER, 0);
+  table->reapSilent(now_us + 4'900'000);
+  loop.runFor(20ms);
+  EXPECT_FALSE(silent->closed);
+  table->reapSilent(now_us + 5'100'000);
+  EXPECT_TRUE(runUntil(loop, [&] { return silent->closed; }));
+  EXPECT_FALSE(renderer->closed) << "a stream that said Hello stays";
+  EXPECT_EQ(closedBy("no_hello"), 1u);
+  EXPECT_TRUE(left.empty());
+}
+
+TEST_F(PeerTableTest, BadInputClosesOnlyItsOwnStream) {
+  auto good = join(v1::Hello::RENDERER, 0);
+
+  // A first message that is not Hello.
+  auto no_hello = connect();
+  v1::StreamMessage fragment;
+  fragment.mutable_fragment()->set_frame(1);
+  no_hello->stream->send(fragment);
+  EXPECT_TRUE(runUntil(loop, [&] { return no_hello->closed; }));
+  EXPECT_EQ(closedBy("no_hello"), 1u);
+
+  // A Hello the policy refuses.
+  auto stranger = connect();
+  v1::StreamMessage bad_hello;
+  *bad_hello.mutable_hello() = hello(v1::Hello::RENDERER, 1);
+  stranger->stream->send(bad_hello);
+  EXPECT_TRUE(runUntil(loop, [&] { return stranger->closed; }));
+  EXPECT_EQ(closedBy("bad_hello"), 1u);
+
+  // Bytes that are no StreamMessage.
+  auto garbage = join(v1::Hello::RENDERER, 2);
+  const std::byte junk[] = {std::byte{0xff}, std::byte{0xff}, std::byte{0xff}};
+  garbage->stream->sendBytes(junk);
+  EXPECT_TRUE(runUntil(loop, [&] { return garbage->closed; }));
+  EXPECT_EQ(closedBy("unparseable"), 1u);
+  ASSERT_EQ(left.size(), 1u);
+  EXPECT_EQ(left[0], (PeerId{PeerRole::kRenderer, 2}));
+
+  // A compositor's SwapReady under another compositor's id.
+  auto liar = join(v1::Hello::COMPOSITOR, 1);
+  v1::StreamMessage ready;
+  ready.mutable_swap_ready()->set_frame(3);
+  ready.mutable_swap_ready()->set_compositor_id(2);
+  liar->stream->send(ready);
+  EXPECT_TRUE(runUntil(loop, [&] { return liar->closed; }));
+  EXPECT_EQ(closedBy("protocol"), 1u);
+  EXPECT_TRUE(swap_ready.empty());
+
+  EXPECT_FALSE(good->closed);
+  EXPECT_EQ(table->renderers(), 1u);
+  EXPECT_EQ(table->compositors(), 0u);
+}
+
+TEST_F(PeerTableTest, FragmentsPassOnlyFromTheirOwnRendererAndValid) {
+  auto r0 = join(v1::Hello::RENDERER, 0);
+  v1::StreamMessage msg;
+  v1::Fragment* f = msg.mutable_fragment();
+  f->set_frame(7);
+  f->set_renderer_id(0);
+  f->set_scale(1);
+  f->set_width(16);
+  f->set_height(16);
+  f->set_empty(true);
+  r0->stream->send(msg);
+  EXPECT_TRUE(runUntil(loop, [&] { return !fragments.empty(); }));
+  EXPECT_EQ(fragments, (std::vector<uint64_t>{7}));
+
+  // Past the viewport of the limits: the stream is closed.
+  f->set_frame(8);
+  f->set_width(17);
+  r0->stream->send(msg);
+  EXPECT_TRUE(runUntil(loop, [&] { return r0->closed; }));
+  EXPECT_EQ(m.dropped.with("bad_fragment").value(), 1u);
+
+  // Another renderer's fragment on renderer 2's stream.
+  auto r2 = join(v1::Hello::RENDERER, 2);
+  f->set_frame(9);
+  f->set_width(16);
+  f->set_renderer_id(0);
+  r2->stream->send(msg);
+  EXPECT_TRUE(runUntil(loop, [&] { return r2->closed; }));
+  EXPECT_EQ(m.dropped.with("bad_fragment").value(), 2u);
+  EXPECT_EQ(closedBy("bad_fragment"), 2u);
+  EXPECT_EQ(fragments, (std::vector<uint64_t>{7}));
+  EXPECT_EQ(left.size(), 2u);
+}
+
+TEST_F(PeerTableTest, SwapReadysAndReleasesGoBetweenTheMasterAndItsCompositors) {
+  auto renderer = join(v1::Hello::RENDERER, 0);
+  auto c1 = join(v1::Hello::COMPOSITOR, 1);
+  v1::StreamMessage ready;
+  ready.mutable_swap_ready()->set_frame(3);
+  ready.mutable_swap_ready()->set_compositor_id(1);
+  c1->stream->send(ready);
+  EXPECT_TRUE(runUntil(loop, [&] { return !swap_ready.empty(); }));
+  EXPECT_EQ(swap_ready[0], (std::pair<uint32_t, uint64_t>{1, 3}));
+
+  v1::StreamMessage release;
+  release.mutable_swap_release()->set_frame(3);
+  table->sendToCompositors(release);
+  EXPECT_TRUE(runUntil(loop, [&] { return !c1->received.empty(); }));
+  loop.runFor(20ms);
+  EXPECT_TRUE(renderer->received.empty()) << "renderers get no releases";
+  EXPECT_EQ(table->pendingBytes(), 0u);
+}
+
+}  // namespace
+}  // namespace metawall::compositord

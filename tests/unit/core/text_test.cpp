@@ -1,0 +1,66 @@
+#include "metawall/core/text.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <string_view>
+#include <vector>
+
+namespace metawall::core {
+namespace {
+
+using Words = std::vector<std::string_view>;
+
+TEST(Text, TrimsTheGivenCharactersAtBothEnds) {
+  EXPECT_EQ(trim(" \t a b \r\n\f\v"), "a b");
+  EXPECT_EQ(trim("   "), "");
+  EXPECT_EQ(trim(""), "");
+  EXPECT_EQ(trim("\ra b\r\n", " \t\r"), "a b\r\n");
+  EXPECT_EQ(trim("xxaxx", "x"), "a");
+}
+
+TEST(Text, SplitsWordsSkippingEmptyRuns) {
+  EXPECT_EQ(splitWords("  a \tbc  d"), (Words{"a", "bc", "d"}));
+  EXPECT_EQ(splitWords("a\nb"), (Words{"a", "b"}));
+  EXPECT_EQ(splitWords("a\nb", " \t"), (Words{"a\nb"}));
+  EXPECT_EQ(splitWords(" \t "), Words{});
+  EXPECT_EQ(splitWords("x"), Words{"x"});
+}
+
+TEST(Text, LowersAsciiLettersOnly) {
+  EXPECT_EQ(lowerAscii("SoLiD 12_Z\xc3\x89"), "solid 12_z\xc3\x89");
+  EXPECT_EQ(lowerAscii(""), "");
+}
+
+TEST(Text, ParsesWholeIntegersInTheirTypesRange) {
+  EXPECT_EQ(parseInt<int>("-12"), -12);
+  EXPECT_EQ(parseInt<uint16_t>("65535"), 65535);
+  EXPECT_FALSE(parseInt<uint16_t>("65536"));
+  EXPECT_FALSE(parseInt<uint32_t>("-1"));
+  EXPECT_FALSE(parseInt<int>(""));
+  EXPECT_FALSE(parseInt<int>(" 1"));
+  EXPECT_FALSE(parseInt<int>("1 "));
+  EXPECT_FALSE(parseInt<int>("1x"));
+  EXPECT_FALSE(parseInt<int>("+1"));
+  EXPECT_EQ(parseInt<int>("+1", PlusSign::kAccepted), 1);
+  EXPECT_FALSE(parseInt<int>("+", PlusSign::kAccepted));
+  EXPECT_FALSE(parseInt<int>("+-1", PlusSign::kAccepted));
+  EXPECT_FALSE(parseInt<int>("++1", PlusSign::kAccepted));
+}
+
+TEST(Text, ParsesWholeDoubles) {
+  EXPECT_EQ(parseDouble("0.5"), 0.5);
+  EXPECT_EQ(parseDouble("-2e3"), -2000.0);
+  EXPECT_EQ(parseDouble("+0.25", PlusSign::kAccepted), 0.25);
+  EXPECT_FALSE(parseDouble("+0.25"));
+  EXPECT_FALSE(parseDouble("+-0.25", PlusSign::kAccepted));
+  EXPECT_TRUE(std::isinf(*parseDouble("inf")));
+  EXPECT_FALSE(parseDouble("1e999"));
+  EXPECT_FALSE(parseDouble("0.5 "));
+  EXPECT_FALSE(parseDouble(""));
+  EXPECT_FALSE(parseDouble("0x10"));
+}
+
+}  // namespace
+}  // namespace metawall::core

@@ -1,0 +1,72 @@
+#include "metawall/daemon/daemon_shell.h"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+
+#include <gtest/gtest.h>
+
+#include "temp_dir.h"
+
+namespace metawall::daemon {
+namespace {
+
+using namespace std::chrono_literals;
+
+TEST(DaemonShell, SigtermRunsTheHookAndStopsTheLoop) {
+  net::EventLoop loop;
+  DaemonShell shell(loop);
+  bool hooked = false;
+  shell.stopOnSignals([&] { hooked = true; });
+  net::Timer raiser(loop, [] { kill(getpid(), SIGTERM); });
+  raiser.start(1ms);
+  const auto t0 = std::chrono::steady_clock::now();
+  loop.runFor(10s);
+  EXPECT_TRUE(hooked);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, 5s);
+}
+
+TEST(DaemonShell, ServesMetricsOnAKernelPickedPortAndWritesItToThePortFile) {
+  net::EventLoop loop;
+  DaemonShell shell(loop);
+  net::MetricsRegistry registry;
+  EXPECT_EQ(shell.metricsPort(), 0);
+  ASSERT_TRUE(shell.serveMetrics(registry, "127.0.0.1:0"));
+  EXPECT_NE(shell.metricsPort(), 0);
+
+  testing::TempDir dir;
+  PortFile ports;
+  ports.add("metrics", std::to_string(shell.metricsPort()));
+  ASSERT_TRUE(shell.writePortFile(dir / "ports", ports));
+  auto read = PortFile::read(dir / "ports");
+  ASSERT_TRUE(read);
+  EXPECT_EQ(read->port("metrics"), shell.metricsPort());
+  // No path: nothing is written and that is not an error.
+  EXPECT_TRUE(shell.writePortFile({}, ports));
+}
+
+TEST(DaemonShell, NoAddressServesNothingAndABadOneNamesItself) {
+  net::EventLoop loop;
+  DaemonShell shell(loop);
+  net::MetricsRegistry registry;
+  EXPECT_TRUE(shell.serveMetrics(registry, ""));
+  EXPECT_EQ(shell.metricsPort(), 0);
+  auto s = shell.serveMetrics(registry, "not-an-address");
+  ASSERT_FALSE(s);
+  EXPECT_NE(s.error().message().find("not-an-address"), std::string::npos);
+}
+
+TEST(DaemonShell, WatchdogIsOffWithoutSystemd) {
+  unsetenv("WATCHDOG_USEC");
+  net::EventLoop loop;
+  DaemonShell shell(loop);
+  EXPECT_EQ(shell.watchdog(), nullptr);
+  shell.startWatchdog([] { return true; });
+  ASSERT_NE(shell.watchdog(), nullptr);
+  EXPECT_FALSE(shell.watchdog()->enabled());
+  shell.ready("test");  // no NOTIFY_SOCKET: a no-op
+}
+
+}  // namespace
+}  // namespace metawall::daemon

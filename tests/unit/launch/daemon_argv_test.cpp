@@ -1,0 +1,144 @@
+// Each daemon's command line in a launcher run (tools/launch daemon_argv.h): which daemons, in
+// which order, and every flag the options and the set-up put on each.
+#include "metawall/launch/daemon_argv.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+namespace metawall::launch {
+namespace {
+
+using Argv = std::vector<std::string>;
+
+// Two renderers and two compositors, ids deliberately not in file order.
+v1::WallFile smallWall() {
+  v1::WallFile w;
+  w.mutable_stated()->set_udp("127.0.0.1:40001");
+  w.mutable_stated()->set_query("tcp:127.0.0.1:40002");
+  w.add_renderers()->set_id(1);
+  w.add_renderers()->set_id(0);
+  w.add_compositors()->set_id(1);
+  w.add_compositors()->set_id(0);
+  return w;
+}
+
+RunSetup setup() {
+  RunSetup s;
+  s.bin_dir = "/opt/mw/bin";
+  s.wall_copy = "/runs/a/wall.textproto";
+  s.dataset_dir = "/data/skeleton";
+  s.out_dir = "/runs/a";
+  return s;
+}
+
+LaunchOptions options() {
+  LaunchOptions o;
+  o.frames = 48;
+  o.ready_timeout_s = 7.5;
+  o.fps = 24;
+  return o;
+}
+
+TEST(DaemonArgvTest, EveryDaemonInStartOrderReadsTheWallCopy) {
+  const auto daemons = runDaemons(smallWall(), options(), setup());
+  ASSERT_EQ(daemons.size(), 6u);
+  const std::vector<std::string> names = {"stated",        "renderd-1",     "renderd-0",
+                                          "compositord-1", "compositord-0", "handheld"};
+  const std::vector<DaemonKind> kinds = {DaemonKind::kStated,     DaemonKind::kRenderer,
+                                         DaemonKind::kRenderer,   DaemonKind::kCompositor,
+                                         DaemonKind::kCompositor, DaemonKind::kHandheld};
+  const std::vector<uint32_t> ids = {0, 1, 0, 1, 0, 0};
+  const std::vector<std::string> programs = {
+      "/opt/mw/bin/metawall-stated",      "/opt/mw/bin/metawall-renderd",
+      "/opt/mw/bin/metawall-renderd",     "/opt/mw/bin/metawall-compositord",
+      "/opt/mw/bin/metawall-compositord", "/opt/mw/bin/metawall-handheld"};
+  for (size_t i = 0; i < daemons.size(); ++i) {
+    SCOPED_TRACE(daemons[i].name);
+    EXPECT_EQ(daemons[i].name, names[i]);
+    EXPECT_EQ(daemons[i].kind, kinds[i]);
+    EXPECT_EQ(daemons[i].id, ids[i]);
+    ASSERT_FALSE(daemons[i].argv.empty());
+    EXPECT_EQ(daemons[i].argv[0], programs[i]);
+    const auto& a = daemons[i].argv;
+    const auto wall = std::find(a.begin(), a.end(), "--wall");
+    ASSERT_NE(wall, a.end());
+    ASSERT_NE(wall + 1, a.end());
+    EXPECT_EQ(*(wall + 1), "/runs/a/wall.textproto");
+  }
+  EXPECT_EQ(daemons[0].argv,
+            (Argv{"/opt/mw/bin/metawall-stated", "--wall", "/runs/a/wall.textproto"}));
+  // The handheld sends to the copy's stated.
+  EXPECT_EQ(daemons[5].argv[2], "127.0.0.1:40001");
+}
+
+TEST(DaemonArgvTest, RendererGetsItsIdDataSetAndModeAndCullAndLodOnlyWhenAsked) {
+  LaunchOptions o = options();
+  o.mode = "fullres";
+  EXPECT_EQ(rendererArgv(o, setup(), 4),
+            (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
+                  "--dataset", "/data/skeleton", "--mode", "fullres"}));
+  o.cull = false;
+  o.lod = "exact";
+  EXPECT_EQ(
+      rendererArgv(o, setup(), 4),
+      (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
+            "--dataset", "/data/skeleton", "--mode", "fullres", "--no-cull", "--lod", "exact"}));
+}
+
+TEST(DaemonArgvTest, CompositorGetsTheRunsFramesWaitFpsAndTilesUnderTheOutput) {
+  EXPECT_EQ(compositorArgv(options(), setup(), 1),
+            (Argv{"/opt/mw/bin/metawall-compositord", "--wall", "/runs/a/wall.textproto", "--id",
+                  "1", "--frames", "48", "--mode", "foveated", "--start-wait-ms", "7500", "--fps",
+                  "24", "--out", "png:/runs/a"}));
+  LaunchOptions o = options();
+  o.images = false;
+  const Argv a = compositorArgv(o, setup(), 1);
+  EXPECT_EQ(std::find(a.begin(), a.end(), "--out"), a.end());
+  EXPECT_EQ(a.back(), "24");
+}
+
+TEST(DaemonArgvTest, OnlyTheMasterGetsTheGovernorsBudgetAndEveryCompositorTheDeadline) {
+  LaunchOptions o = options();
+  o.target_ms = 12.5;
+  o.deadline_ms = 80;
+  const Argv master = compositorArgv(o, setup(), 0);
+  const Argv follower = compositorArgv(o, setup(), 1);
+  const Argv tail_master(master.end() - 6, master.end());
+  EXPECT_EQ(tail_master,
+            (Argv{"--out", "png:/runs/a", "--target-ms", "12.5", "--deadline-ms", "80"}));
+  const Argv tail_follower(follower.end() - 4, follower.end());
+  EXPECT_EQ(tail_follower, (Argv{"--out", "png:/runs/a", "--deadline-ms", "80"}));
+  EXPECT_EQ(std::find(follower.begin(), follower.end(), "--target-ms"), follower.end());
+  // --stats is each start's own (compositorStatsPath), never in the daemon's argv.
+  EXPECT_EQ(std::find(master.begin(), master.end(), "--stats"), master.end());
+}
+
+TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
+  LaunchOptions o = options();
+  o.orbit_stride = 6;
+  EXPECT_EQ(handheldArgv(o, setup(), "127.0.0.1:40001"),
+            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "1",
+                  "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
+                  "/runs/a/wall.textproto", "--orbit", "--frames", "48", "--orbit-stride", "6"}));
+  RunSetup s = setup();
+  s.gaze_script = "/scripts/look.csv";
+  s.handheld_device = 7;
+  s.handheld_keys_file = "/etc/mw/keys.txt";
+  EXPECT_EQ(handheldArgv(o, s, "127.0.0.1:40001"),
+            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "7",
+                  "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
+                  "/runs/a/wall.textproto", "--key", "/etc/mw/keys.txt", "--script",
+                  "/scripts/look.csv"}));
+}
+
+TEST(DaemonArgvTest, EachCompositorStartHasAStatsFileOfItsOwn) {
+  EXPECT_EQ(compositorStatsPath("/runs/a", 2, 0), "/runs/a/stats/compositor-2.jsonl");
+  EXPECT_EQ(compositorStatsPath("/runs/a", 2, 1), "/runs/a/stats/compositor-2.restart1.jsonl");
+  EXPECT_EQ(compositorStatsPath("/runs/a", 0, 3), "/runs/a/stats/compositor-0.restart3.jsonl");
+}
+
+}  // namespace
+}  // namespace metawall::launch

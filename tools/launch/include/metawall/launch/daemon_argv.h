@@ -1,0 +1,73 @@
+// The command line of every daemon of a launcher run (launcher.h): stated, each renderd and
+// compositord of the wall file, and the frame-locked handheld, in the order the run knows them.
+// Flags are the README's, per program; every daemon reads the same wall copy.
+//
+// Pure: the wall, the options and what set-up decided (paths, the handheld's identity) in, argv
+// vectors out; no files are read and no path is made absolute here. Thread-safe.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "metawall/launch/launcher.h"
+#include "metawall/v1/wall.pb.h"
+
+namespace metawall::launch {
+
+// Frame-locked packets a second: far above any frame rate here, so that every row is pending at
+// stated long before its frame (stated keeps 4096 per device, and allows 10,000/s per source).
+inline constexpr int kHandheldRate = 1000;
+
+enum class DaemonKind { kStated, kRenderer, kCompositor, kHandheld };
+
+// One daemon of the run.
+struct DaemonSpec {
+  std::string name;  // "renderd-3": its log is logs/<name>.log
+  DaemonKind kind = DaemonKind::kStated;
+  uint32_t id = 0;                // renderer or compositor id; 0 for stated and the handheld
+  std::vector<std::string> argv;  // argv[0] is the program's path
+};
+
+// What set-up decided for the run. The paths should be absolute: the daemons may resolve them
+// from another directory.
+struct RunSetup {
+  std::filesystem::path bin_dir;      // where metawall-* are
+  std::filesystem::path wall_copy;    // the loopback wall copy every daemon reads
+  std::filesystem::path dataset_dir;  // metawall-prep's output
+  std::filesystem::path out_dir;      // the run's output directory (the compositors' png: sink)
+  std::filesystem::path gaze_script;  // empty: the orbit
+  uint32_t handheld_device = 1;       // the device the handheld sends as
+  std::string handheld_keys_file;     // a signed wall's keys file (--key); empty: unsigned
+};
+
+// metawall-stated.
+std::vector<std::string> statedArgv(const RunSetup& setup);
+// metawall-renderd for renderer `id`: --mode, and --no-cull / --lod when the options ask.
+std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSetup& setup,
+                                      uint32_t id);
+// metawall-compositord for compositor `id`: the run's frames, --start-wait-ms from
+// ready_timeout_s, png: tiles under out_dir unless images is off, the governor's --target-ms for
+// the master (id 0) only, and --deadline-ms when set. Without --stats: each start adds its own
+// (compositorStatsPath), so that a restart does not truncate the earlier lines.
+std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunSetup& setup,
+                                        uint32_t id);
+// metawall-handheld, frame-locked at kHandheldRate to stated's UDP address `stated_udp`: the
+// orbit for options.frames frames at options.orbit_stride, or the gaze script; --key on a
+// signed wall.
+std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
+                                      const std::string& stated_udp);
+
+// Every daemon of `wall` (the loopback copy), in the order above: stated, the renderers and the
+// compositors in wall-file order, the handheld. `options.frames` must be resolved already (not
+// 0).
+std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions& options,
+                                   const RunSetup& setup);
+
+// The --stats file of compositor `id`'s start number `start` (0 for the first):
+// out_dir/stats/compositor-ID.jsonl, then compositor-ID.restartN.jsonl.
+std::filesystem::path compositorStatsPath(const std::filesystem::path& out_dir, uint32_t id,
+                                          int start);
+
+}  // namespace metawall::launch

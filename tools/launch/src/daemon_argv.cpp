@@ -1,0 +1,101 @@
+#include "metawall/launch/daemon_argv.h"
+
+#include <fmt/format.h>
+
+namespace metawall::launch {
+
+std::vector<std::string> statedArgv(const RunSetup& setup) {
+  return {setup.bin_dir.string() + "/metawall-stated", "--wall", setup.wall_copy.string()};
+}
+
+std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSetup& setup,
+                                      uint32_t id) {
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-renderd",
+                                   "--wall",
+                                   setup.wall_copy.string(),
+                                   "--id",
+                                   std::to_string(id),
+                                   "--dataset",
+                                   setup.dataset_dir.string(),
+                                   "--mode",
+                                   options.mode};
+  if (!options.cull) argv.push_back("--no-cull");
+  if (!options.lod.empty()) argv.insert(argv.end(), {"--lod", options.lod});
+  return argv;
+}
+
+std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunSetup& setup,
+                                        uint32_t id) {
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-compositord",
+                                   "--wall",
+                                   setup.wall_copy.string(),
+                                   "--id",
+                                   std::to_string(id),
+                                   "--frames",
+                                   std::to_string(options.frames),
+                                   "--mode",
+                                   options.mode,
+                                   "--start-wait-ms",
+                                   std::to_string(static_cast<int>(options.ready_timeout_s * 1000)),
+                                   "--fps",
+                                   std::to_string(options.fps)};
+  if (options.images) argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});
+  // The governor runs in the master alone; the others follow its grants.
+  if (options.target_ms && id == 0) {
+    argv.insert(argv.end(), {"--target-ms", fmt::format("{}", *options.target_ms)});
+  }
+  if (options.deadline_ms > 0) {
+    argv.insert(argv.end(), {"--deadline-ms", std::to_string(options.deadline_ms)});
+  }
+  return argv;
+}
+
+std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
+                                      const std::string& stated_udp) {
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-handheld",
+                                   "--server",
+                                   stated_udp,
+                                   "--device",
+                                   std::to_string(setup.handheld_device),
+                                   "--rate",
+                                   std::to_string(kHandheldRate),
+                                   "--frame-locked",
+                                   "--wall",
+                                   setup.wall_copy.string()};
+  if (!setup.handheld_keys_file.empty()) {
+    argv.insert(argv.end(), {"--key", setup.handheld_keys_file});
+  }
+  if (setup.gaze_script.empty()) {
+    argv.insert(argv.end(), {"--orbit", "--frames", std::to_string(options.frames),
+                             "--orbit-stride", std::to_string(options.orbit_stride)});
+  } else {
+    argv.insert(argv.end(), {"--script", setup.gaze_script.string()});
+  }
+  return argv;
+}
+
+std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions& options,
+                                   const RunSetup& setup) {
+  std::vector<DaemonSpec> daemons;
+  daemons.push_back({"stated", DaemonKind::kStated, 0, statedArgv(setup)});
+  for (const auto& r : wall.renderers()) {
+    daemons.push_back({fmt::format("renderd-{}", r.id()), DaemonKind::kRenderer, r.id(),
+                       rendererArgv(options, setup, r.id())});
+  }
+  for (const auto& c : wall.compositors()) {
+    daemons.push_back({fmt::format("compositord-{}", c.id()), DaemonKind::kCompositor, c.id(),
+                       compositorArgv(options, setup, c.id())});
+  }
+  daemons.push_back(
+      {"handheld", DaemonKind::kHandheld, 0, handheldArgv(options, setup, wall.stated().udp())});
+  return daemons;
+}
+
+std::filesystem::path compositorStatsPath(const std::filesystem::path& out_dir, uint32_t id,
+                                          int start) {
+  return out_dir / "stats" /
+         (start == 0 ? fmt::format("compositor-{}.jsonl", id)
+                     : fmt::format("compositor-{}.restart{}.jsonl", id, start));
+}
+
+}  // namespace metawall::launch
