@@ -14,8 +14,8 @@ add_library(metawall_compositord STATIC
 )
 target_include_directories(metawall_compositord PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(metawall_compositord
-  PUBLIC metawall_core metawall_net metawall_pacing
-  PRIVATE metawall_daemon metawall_pixels metawall_wall metawall_scanout metawall_proto fmt::fmt)
+  PUBLIC metawall_core metawall_net metawall_pacing metawall_wall
+  PRIVATE metawall_daemon metawall_pixels metawall_scanout metawall_proto fmt::fmt)
 
 add_executable(metawall-compositord main.cpp)
 target_link_libraries(metawall-compositord PRIVATE metawall_compositord metawall_daemon metawall_scanout fmt::fmt)

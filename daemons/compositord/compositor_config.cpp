@@ -67,7 +67,7 @@ core::Result<CompositorConfig> resolveConfig(const CompositorDaemonOptions& opt)
   c.frames_in_flight = std::max<uint32_t>(1, wall.frames_in_flight());
   c.deadline_ms = opt.deadline_ms > 0 ? opt.deadline_ms : wall.frame_deadline_ms();
   c.background_rgba = scanout::opaqueFromRgb(wall.background_rgb());
-  const bool fullres = opt.mode == CompositorDaemonOptions::Mode::kFullres;
+  const bool fullres = opt.mode == wall::ViewMode::kFullres;
   if (fullres) {
     // The baseline: one viewport = the whole wall at s = 1 (see CompositorDaemonOptions::mode).
     c.limits.viewport_width = c.geometry.widthPx();

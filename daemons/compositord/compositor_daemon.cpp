@@ -34,15 +34,6 @@ using std::chrono::milliseconds;
 // At the end of a run the master waits this long at most for its last releases to leave.
 constexpr int64_t kFlushTimeoutUs = 2'000'000;
 
-// A metric label for FramedCallbacks::on_closed's reason (framed_stream.cpp's wording).
-std::string_view closeLabel(std::string_view reason) {
-  if (reason.starts_with("length prefix")) return "framing";
-  if (reason.starts_with("peer closed the stream in the middle")) return "truncated";
-  if (reason.starts_with("peer closed")) return "peer_closed";
-  if (reason.starts_with("timed out")) return "timeout";
-  return "error";
-}
-
 v1::StreamMessage grantMessage(const Grant& grant) {
   v1::StreamMessage m;
   m.mutable_grant()->set_frame(grant.frame);
@@ -302,8 +293,7 @@ class CompositorDaemon::Impl::Follower final : public Role {
       if (d_.ring->release(frame, release_time_us, receipt_us)) presented(frame);
       d_.advance();
     };
-    auto link =
-        FollowerLink::connect(d_.loop, d_.cfg.master_address, closeLabel, d_.m, std::move(cb));
+    auto link = FollowerLink::connect(d_.loop, d_.cfg.master_address, d_.m, std::move(cb));
     if (!link) return link.error().context("--master " + d_.cfg.master_address);
     link_ = std::move(*link);
     MW_INFO("connecting to the master at {}", d_.cfg.master_address);
@@ -428,7 +418,7 @@ core::Status CompositorDaemon::Impl::init() {
   peers = std::make_unique<PeerTable>(loop,
                                       HelloPolicy{cfg.fingerprint, cfg.renderers, cfg.compositors,
                                                   /*accepts_compositors=*/cfg.is_master},
-                                      cfg.limits, closeLabel, m, std::move(events));
+                                      cfg.limits, m, std::move(events));
   if (cfg.is_master) {
     role = std::make_unique<Master>(*this);
   } else {
@@ -476,7 +466,7 @@ core::Status CompositorDaemon::Impl::initNetwork() {
       opt.id, cfg.is_master ? " (master)" : "", cfg.wall.name(), listener->localAddress(),
       shell.metricsPort() != 0 ? fmt::format(", /metrics on port {}", shell.metricsPort()) : "",
       cfg.tile_coords.size(), fmt::join(cfg.renderers, ","), cfg.frames_in_flight, cfg.deadline_ms,
-      opt.threads, opt.mode == CompositorDaemonOptions::Mode::kFullres ? "fullres" : "foveated");
+      opt.threads, wall::viewModeName(opt.mode));
   shell.ready();
   return {};
 }

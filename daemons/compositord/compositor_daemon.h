@@ -40,6 +40,7 @@
 
 #include "metawall/core/result.h"
 #include "metawall/net/event_loop.h"
+#include "metawall/wall/frame_view.h"
 
 namespace metawall::compositord {
 
@@ -77,8 +78,7 @@ struct CompositorDaemonOptions {
   // --mode fullres`: every renderer draws its share of the full LOD over the whole wall at full
   // resolution, so a fragment's viewport is the whole pixel plane (widthPx() x heightPx(), bezels
   // included) at scale 1; fragments of any other size or scale are refused as bad input.
-  enum class Mode { kFoveated, kFullres };
-  Mode mode = Mode::kFoveated;
+  wall::ViewMode mode = wall::ViewMode::kFoveated;
 };
 
 class CompositorDaemon {

@@ -13,10 +13,6 @@
 
 namespace metawall::compositord {
 
-// The label of streams_closed_total for a stream that ended by itself, from the reason
-// net::FramedCallbacks::on_closed gives (the daemon's closeLabel).
-using CloseLabel = std::string_view (*)(std::string_view reason);
-
 struct CompositorMetrics {
   // Registers every metric below in `registry`, which must outlive this object.
   explicit CompositorMetrics(net::MetricsRegistry& registry);

@@ -4,29 +4,28 @@
 
 namespace metawall::compositord {
 
-FollowerLink::FollowerLink(std::string master_address, CloseLabel close_label,
-                           CompositorMetrics& metrics, Callbacks callbacks)
+FollowerLink::FollowerLink(std::string master_address, CompositorMetrics& metrics,
+                           Callbacks callbacks)
     : master_address_(std::move(master_address)),
-      close_label_(close_label),
       metrics_(metrics),
       callbacks_(std::move(callbacks)) {}
 
 core::Result<std::unique_ptr<FollowerLink>> FollowerLink::connect(net::EventLoop& loop,
                                                                   std::string master_address,
-                                                                  CloseLabel close_label,
                                                                   CompositorMetrics& metrics,
                                                                   Callbacks callbacks) {
   std::unique_ptr<FollowerLink> link(
-      new FollowerLink(std::move(master_address), close_label, metrics, std::move(callbacks)));
+      new FollowerLink(std::move(master_address), metrics, std::move(callbacks)));
   FollowerLink* self = link.get();
   net::FramedCallbacks cb;
   cb.on_connected = [self] {
     if (self->callbacks_.on_connected) self->callbacks_.on_connected();
   };
   cb.on_message = [self](std::span<const std::byte> d) { self->onMessage(d); };
-  cb.on_closed = [self](const std::string& reason) {
-    MW_WARN("lost the master {}: {}; reconnecting", self->master_address_, reason);
-    self->metrics_.closed.with(std::string("master_") + std::string(self->close_label_(reason)))
+  cb.on_closed = [self](const net::StreamClosed& closed) {
+    MW_WARN("lost the master {}: {}; reconnecting", self->master_address_, closed.detail);
+    self->metrics_.closed
+        .with(std::string("master_") + std::string(net::closeReasonName(closed.reason)))
         .inc();
   };
   auto r = net::Reconnector::create(loop, self->master_address_, std::move(cb));

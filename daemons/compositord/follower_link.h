@@ -42,7 +42,6 @@ class FollowerLink {
   // when the address does not parse. `loop` and `metrics` must outlive the link.
   static core::Result<std::unique_ptr<FollowerLink>> connect(net::EventLoop& loop,
                                                              std::string master_address,
-                                                             CloseLabel close_label,
                                                              CompositorMetrics& metrics,
                                                              Callbacks callbacks);
   FollowerLink(const FollowerLink&) = delete;
@@ -56,12 +55,10 @@ class FollowerLink {
   const std::string& masterAddress() const { return master_address_; }
 
  private:
-  FollowerLink(std::string master_address, CloseLabel close_label, CompositorMetrics& metrics,
-               Callbacks callbacks);
+  FollowerLink(std::string master_address, CompositorMetrics& metrics, Callbacks callbacks);
   void onMessage(std::span<const std::byte> data);
 
   std::string master_address_;
-  CloseLabel close_label_;
   CompositorMetrics& metrics_;
   Callbacks callbacks_;
   v1::StreamMessage scratch_;  // parsed input, reused

@@ -3,50 +3,83 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <string_view>
 #include <utility>
 
 #include <fmt/format.h>
+#include <google/protobuf/util/json_util.h>
 
 namespace metawall::compositord {
 
-std::optional<int64_t> FrameStats::gazeToPhotonUs() const {
-  if (gaze_arrival_time_us == 0) return std::nullopt;
-  return static_cast<int64_t>(present_time_us) - static_cast<int64_t>(gaze_arrival_time_us);
+namespace {
+
+uint32_t saturate32(uint64_t v) {
+  return static_cast<uint32_t>(std::min<uint64_t>(v, UINT32_MAX));
+}
+
+// The value a line printed with `format` had, so that rounding stays what it was when the lines
+// were written by hand. A non-finite value is kept as it is.
+double rounded(double v, std::string_view format) {
+  if (!std::isfinite(v)) return v;
+  return std::strtod(fmt::format(fmt::runtime(format), v).c_str(), nullptr);
+}
+
+}  // namespace
+
+std::optional<int64_t> gazeToPhotonUs(const FrameStats& s) {
+  if (s.gaze_arrival_time_us == 0) return std::nullopt;
+  return static_cast<int64_t>(s.present_time_us) - static_cast<int64_t>(s.gaze_arrival_time_us);
+}
+
+v1::FrameStats toProto(const FrameStats& s) {
+  v1::FrameStats m;
+  m.set_frame(s.frame);
+  m.set_compositor(s.compositor);
+  m.set_degraded(s.degraded);
+  for (uint32_t r : s.missing_renderers) m.add_missing_renderers(r);
+  m.set_composite_ms(rounded(s.composite_ms, "{:.3f}"));
+  m.set_bytes_in(saturate32(s.bytes_in));
+  m.set_skew_us(s.skew_us);
+  m.set_release_time_us(s.release_time_us);
+  m.set_present_ms(rounded(s.present_ms, "{:.3f}"));
+  m.set_present_time_us(s.present_time_us);
+  m.set_grant_time_us(s.grant_time_us);
+  if (s.has_gaze) {
+    m.add_gaze_px(rounded(s.gaze_x_px, "{:.1f}"));
+    m.add_gaze_px(rounded(s.gaze_y_px, "{:.1f}"));
+  }
+  m.set_gaze_arrival_time_us(s.gaze_arrival_time_us);
+  if (s.gaze_to_photon_us) m.set_gaze_to_photon_us(*s.gaze_to_photon_us);
+  m.set_lod(s.cluster_lod ? "cluster" : "exact");
+  m.set_quality_step(s.quality_step);
+  for (double t : s.tau_px) m.add_tau_px(rounded(t, "{:.4g}"));
+  for (const auto& r : s.renderers) {
+    auto* out = m.add_renderers();
+    out->set_id(r.id);
+    out->set_level(r.level);
+    out->set_render_us(r.render_us);
+    out->set_triangles_drawn(saturate32(r.triangles_drawn));
+    out->set_bytes(saturate32(r.bytes));
+    out->set_viewport_x(r.viewport_x);
+    out->set_viewport_y(r.viewport_y);
+    out->set_scale(r.scale);
+    out->set_cpu_us(r.cpu_us);
+    out->set_partition_triangles(saturate32(r.partition_triangles));
+    out->set_band_triangles(saturate32(r.band_triangles));
+  }
+  return m;
 }
 
 std::string formatFrameStats(const FrameStats& s) {
-  // A float from the network may be NaN or infinite, which JSON cannot hold.
-  auto number = [](double v) {
-    return std::isfinite(v) ? fmt::format("{:.1f}", v) : std::string("null");
-  };
-  const auto g2p = s.gazeToPhotonUs();
-  std::vector<std::string> taus;
-  for (double t : s.tau_px) taus.push_back(std::isfinite(t) ? fmt::format("{:.4g}", t) : "null");
-  std::string out = fmt::format(
-      "{{\"frame\":{},\"compositor\":{},\"degraded\":{},\"missing_renderers\":[{}],"
-      "\"composite_ms\":{:.3f},\"bytes_in\":{},\"skew_us\":{},\"release_time_us\":{},"
-      "\"present_ms\":{:.3f},\"present_time_us\":{},\"grant_time_us\":{},\"gaze_px\":{},"
-      "\"gaze_arrival_time_us\":{},\"gaze_to_photon_us\":{},\"lod\":\"{}\",\"quality_step\":{},"
-      "\"tau_px\":[{}],\"renderers\":[",
-      s.frame, s.compositor, s.degraded ? "true" : "false", fmt::join(s.missing_renderers, ","),
-      s.composite_ms, s.bytes_in, s.skew_us, s.release_time_us, s.present_ms, s.present_time_us,
-      s.grant_time_us,
-      s.has_gaze ? fmt::format("[{},{}]", number(s.gaze_x_px), number(s.gaze_y_px))
-                 : std::string("null"),
-      s.gaze_arrival_time_us, g2p ? std::to_string(*g2p) : std::string("null"),
-      s.cluster_lod ? "cluster" : "exact", s.quality_step, fmt::join(taus, ","));
-  for (size_t i = 0; i < s.renderers.size(); ++i) {
-    const auto& r = s.renderers[i];
-    out += fmt::format(
-        "{}{{\"id\":{},\"level\":{},\"render_us\":{},\"triangles_drawn\":{},\"bytes\":{},"
-        "\"viewport_x\":{},\"viewport_y\":{},\"scale\":{},\"cpu_us\":{},"
-        "\"partition_triangles\":{},\"band_triangles\":{}}}",
-        i == 0 ? "" : ",", r.id, r.level, r.render_us, r.triangles_drawn, r.bytes, r.viewport_x,
-        r.viewport_y, r.scale, r.cpu_us,
-        r.triangles_drawn - std::min(r.band_triangles, r.triangles_drawn), r.band_triangles);
-  }
-  out += "]}";
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  // Printing a message we built cannot fail (no Any, no unknown enum values); an empty line
+  // would be skipped by every reader, as a cut line is.
+  if (!google::protobuf::util::MessageToJsonString(toProto(s), &out, options).ok()) out.clear();
   return out;
 }
 

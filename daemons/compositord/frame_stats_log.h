@@ -1,7 +1,8 @@
 // FrameStatsLog: the per-frame stats of one compositor as JSON lines, for the launcher's
-// stats.json (the README's "stats.json"). One line per presented frame, appended and flushed as
-// the frame is presented, so that a reader (or a killed run) sees only whole lines; the file is
-// truncated when opened, so one run writes one file.
+// stats.json (the README's "stats.json"). Each line is a v1::FrameStats message
+// (proto/metawall/v1/frame_stats.proto) in protobuf's JSON mapping. One line per presented frame,
+// appended and flushed as the frame is presented, so that a reader (or a killed run) sees only
+// whole lines; the file is truncated when opened, so one run writes one file.
 #pragma once
 
 #include <cstdint>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "metawall/core/result.h"
+#include "metawall/v1/frame_stats.pb.h"
 
 namespace metawall::compositord {
 
@@ -29,6 +31,7 @@ struct FrameStats {
     uint32_t scale = 1;
     uint32_t cpu_us = 0;          // its CPU time for the frame (Fragment field 18)
     uint64_t band_triangles = 0;  // of triangles_drawn, the seam band's pass (Fragment field 19)
+    uint64_t partition_triangles = 0;  // the rest of triangles_drawn: the partition pass's
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -60,21 +63,28 @@ struct FrameStats {
   bool cluster_lod = false;
   uint32_t quality_step = 0;
   std::vector<double> tau_px;
-
   // Gaze-to-photon latency: present_time_us - gaze_arrival_time_us, µs (negative only when the
-  // two hosts' clocks disagree); nullopt without an arrival time.
-  std::optional<int64_t> gazeToPhotonUs() const;
+  // two hosts' clocks disagree); nullopt without an arrival time. The compositor fills it when
+  // it presents the frame (gazeToPhotonUs).
+  std::optional<int64_t> gaze_to_photon_us;
 };
 
-// One JSON object, no newline:
-// {"frame":3,"compositor":0,"degraded":true,"missing_renderers":[2],"composite_ms":0.41,
-//  "bytes_in":12345,"skew_us":12,"release_time_us":...,"present_ms":1.2,
-//  "present_time_us":...,"grant_time_us":...,"gaze_px":[96.0,72.0],"gaze_arrival_time_us":...,
-//  "gaze_to_photon_us":5123,"lod":"cluster","quality_step":0,"tau_px":[0.5,0.62,0.41],
-//  "renderers":[{"id":0,"level":0,"render_us":0,"triangles_drawn":0,"bytes":6000,
-//                "viewport_x":64,"viewport_y":48,"scale":1,"cpu_us":0,
-//                "partition_triangles":0,"band_triangles":0}]}
-// gaze_px is null without has_gaze; gaze_to_photon_us is null without an arrival time.
+// present_time_us - gaze_arrival_time_us of `stats`, nullopt when gaze_arrival_time_us is 0.
+std::optional<int64_t> gazeToPhotonUs(const FrameStats& stats);
+
+// The message of one line. Counts and byte sizes saturate at the message's 32 bits; times keep
+// theirs. Doubles are rounded as the lines always had them (composite_ms and present_ms to 1 µs,
+// gaze_px to 0.1 px, tau_px to 4 significant digits), so the merged stats.json reads the same.
+// gaze_px is empty without has_gaze; gaze_to_photon_us is unset without a value.
+v1::FrameStats toProto(const FrameStats& stats);
+
+// One line's text, no newline: toProto(stats) in protobuf's JSON mapping with the proto's field
+// names and every field printed (64-bit integers as strings, non-finite doubles as "NaN" or
+// "Infinity"; an unset gaze_to_photon_us is left out):
+// {"frame":"3","compositor":0,"degraded":true,"missing_renderers":[2],"composite_ms":0.41,
+//  "bytes_in":12345,"skew_us":"12","release_time_us":"...","present_ms":1.2,...,
+//  "gaze_px":[96,72],...,"gaze_to_photon_us":"5123","lod":"cluster","quality_step":0,
+//  "tau_px":[0.5,0.62,0.41],"renderers":[{"id":0,"level":0,...,"band_triangles":0}]}
 std::string formatFrameStats(const FrameStats& stats);
 
 class FrameStatsLog {

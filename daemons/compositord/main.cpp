@@ -20,6 +20,7 @@
 #include "metawall/daemon/command_line.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/scanout/make_sink.h"
+#include "metawall/wall/frame_view.h"
 
 using metawall::core::kExitFailure;
 
@@ -67,16 +68,16 @@ int main(int argc, char** argv) {
                  "first grant")
       ->capture_default_str();
   app.add_option("--fps", o.fps, "frame rate of movie outputs")->capture_default_str();
-  std::string mode = "foveated";
+  std::string mode(metawall::wall::viewModeName(metawall::wall::ViewMode::kFoveated));
   app.add_option("--mode", mode,
                  "foveated: every renderer's viewport is one tile's pixels at its level's scale; "
                  "fullres (the baseline): every renderer's viewport is the whole wall at scale 1")
-      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (renderers_opt->count() > 0) o.renderers = renderers;
-  o.mode = mode == "fullres" ? metawall::compositord::CompositorDaemonOptions::Mode::kFullres
-                             : metawall::compositord::CompositorDaemonOptions::Mode::kFoveated;
+  // --mode's check admits only the names parseViewMode knows.
+  o.mode = metawall::wall::parseViewMode(mode).value_or(metawall::wall::ViewMode::kFoveated);
 
   metawall::net::EventLoop loop;
   auto daemon = metawall::compositord::CompositorDaemon::create(loop, std::move(o));

@@ -42,10 +42,9 @@ core::Result<PeerId> checkHello(const v1::Hello& hello, const HelloPolicy& polic
 }
 
 PeerTable::PeerTable(net::EventLoop& loop, HelloPolicy policy, pixels::FragmentLimits limits,
-                     CloseLabel close_label, CompositorMetrics& metrics, Events events)
+                     CompositorMetrics& metrics, Events events)
     : policy_(std::move(policy)),
       limits_(limits),
-      close_label_(close_label),
       metrics_(metrics),
       events_(std::move(events)),
       erase_timer_(loop, [this] { eraseDead(); }) {}
@@ -71,7 +70,7 @@ void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t no
   peer.accepted_us = now_us;
   net::FramedCallbacks cb;
   cb.on_message = [this, key](std::span<const std::byte> d) { onMessage(key, d); };
-  cb.on_closed = [this, key](const std::string& reason) { onClosed(key, reason); };
+  cb.on_closed = [this, key](const net::StreamClosed& closed) { onClosed(key, closed); };
   peer.stream->setCallbacks(std::move(cb));
 }
 
@@ -158,15 +157,15 @@ void PeerTable::drop(uint64_t key, Peer& peer, std::string_view label, std::stri
   forget(key, peer);
 }
 
-void PeerTable::onClosed(uint64_t key, const std::string& reason) {
+void PeerTable::onClosed(uint64_t key, const net::StreamClosed& closed) {
   auto it = peers_.find(key);
   if (it == peers_.end()) return;
-  const std::string_view label = close_label_(reason);
-  metrics_.closed.with(label).inc();
-  if (label == "peer_closed") {
+  metrics_.closed.with(net::closeReasonName(closed.reason)).inc();
+  if (closed.reason == net::CloseReason::kPeerClosed) {
     MW_INFO("{}: stream closed", nameOf(it->second));
   } else {
-    bad_input_log_.log(core::LogLevel::kWarn, fmt::format("{}: {}", nameOf(it->second), reason));
+    bad_input_log_.log(core::LogLevel::kWarn,
+                       fmt::format("{}: {}", nameOf(it->second), closed.detail));
   }
   forget(key, it->second);
 }

@@ -84,10 +84,11 @@ class PeerTable {
     std::function<void(uint32_t id, uint64_t frame)> on_swap_ready;
   };
 
-  // `limits`: what a fragment may carry (validateFragment). `close_label` names the reason a
-  // stream ended by itself in streams_closed_total. `loop` and `metrics` must outlive the table.
+  // `limits`: what a fragment may carry (validateFragment). A stream that ends by itself is
+  // counted in streams_closed_total under net::closeReasonName of its reason. `loop` and
+  // `metrics` must outlive the table.
   PeerTable(net::EventLoop& loop, HelloPolicy policy, pixels::FragmentLimits limits,
-            CloseLabel close_label, CompositorMetrics& metrics, Events events);
+            CompositorMetrics& metrics, Events events);
   PeerTable(const PeerTable&) = delete;
   PeerTable& operator=(const PeerTable&) = delete;
 
@@ -116,7 +117,7 @@ class PeerTable {
   };
 
   void onMessage(uint64_t key, std::span<const std::byte> data);
-  void onClosed(uint64_t key, const std::string& reason);
+  void onClosed(uint64_t key, const net::StreamClosed& closed);
   void onHello(uint64_t key, Peer& peer, const v1::Hello& hello);
   void onFragment(uint64_t key, Peer& peer, v1::Fragment& fragment, size_t bytes);
   // Closes `peer`'s stream for bad input, counted under `label`.
@@ -131,7 +132,6 @@ class PeerTable {
 
   HelloPolicy policy_;
   pixels::FragmentLimits limits_;
-  CloseLabel close_label_;
   CompositorMetrics& metrics_;
   Events events_;
   std::map<uint64_t, Peer> peers_;

@@ -35,8 +35,14 @@ class FirstError : public google::protobuf::io::ErrorCollector {
 
 }  // namespace
 
-std::string_view layoutName(wall::ViewMode mode) {
-  return mode == wall::ViewMode::kFullres ? "fullres" : "foveated";
+uint32_t partitionLayout(wall::ViewMode mode) {
+  switch (mode) {
+    case wall::ViewMode::kFoveated:
+      return mesh::kLayoutFoveated;
+    case wall::ViewMode::kFullres:
+      return mesh::kLayoutFullres;
+  }
+  return mesh::kLayoutFoveated;  // not reached: every mode is handled above
 }
 
 core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir) {
@@ -108,7 +114,7 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
     }
   }
 
-  const std::string_view layout_name = layoutName(mode);
+  const std::string_view layout_name = wall::viewModeName(mode);
   const v1::Layout* layout = nullptr;
   std::vector<std::string> names;
   for (const auto& l : manifest.layouts()) {

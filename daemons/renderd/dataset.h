@@ -22,8 +22,11 @@ namespace metawall::renderd {
 // 2: partitions carry a cluster LOD hierarchy (partition format 2).
 inline constexpr uint32_t kManifestVersion = 2;
 
-// "foveated" or "fullres": the manifest's layout name of a view mode.
-std::string_view layoutName(wall::ViewMode mode);
+// The partition file's layout code of a view mode (mesh::kLayoutFoveated or kLayoutFullres).
+// libs/mesh may link only core (docs/ARCHITECTURE.md "Libraries"), so the file format keeps its
+// own on-disk constants and this is the one place that maps a wall::ViewMode onto them. A
+// manifest names its layouts by wall::viewModeName instead.
+uint32_t partitionLayout(wall::ViewMode mode);
 
 // Reads and parses DIR/manifest.textproto (protobuf text format). Errors name the file and, for a
 // parse error, the line and column: "data/manifest.textproto:3:7: Expected integer".

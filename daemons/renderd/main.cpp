@@ -18,6 +18,7 @@
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
 #include "metawall/net/event_loop.h"
+#include "metawall/wall/frame_view.h"
 #include "render_daemon.h"
 
 int main(int argc, char** argv) {
@@ -29,7 +30,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("metawall-renderd ") + METAWALL_VERSION);
 
   metawall::renderd::RenderDaemonOptions o;
-  std::string mode = "foveated";
+  std::string mode(metawall::wall::viewModeName(metawall::wall::ViewMode::kFoveated));
   std::string colour = "shaded";
   bool no_cull = false;
   bool verbose = false;
@@ -44,7 +45,7 @@ int main(int argc, char** argv) {
   app.add_option("--mode", mode,
                  "foveated: draw this renderer's level of the pyramid; fullres (the baseline): "
                  "draw its share of the full LOD over the whole wall at scale 1")
-      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   app.add_option("--stated", o.stated,
                  "stated's query address, tcp:HOST:PORT or unix:PATH (default: the wall file's)");
@@ -70,8 +71,8 @@ int main(int argc, char** argv) {
   app.add_flag("--verbose", verbose, "debug log lines (one per frame)");
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (verbose) metawall::core::setLogLevel(metawall::core::LogLevel::kDebug);
-  o.mode =
-      mode == "fullres" ? metawall::wall::ViewMode::kFullres : metawall::wall::ViewMode::kFoveated;
+  // --mode's check admits only the names parseViewMode knows.
+  o.mode = metawall::wall::parseViewMode(mode).value_or(metawall::wall::ViewMode::kFoveated);
   o.colour = colour == "renderer" ? metawall::render::ColourMode::kByRenderer
                                   : metawall::render::ColourMode::kShaded;
   o.cull = !no_cull;

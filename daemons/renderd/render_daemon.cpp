@@ -261,8 +261,7 @@ core::Status RenderDaemon::Impl::initData() {
   context = std::move(*ctx);
   render::PartitionExpectation expect;
   expect.wall_fingerprint = fingerprint;
-  expect.layout =
-      opt.mode == wall::ViewMode::kFullres ? mesh::kLayoutFullres : mesh::kLayoutFoveated;
+  expect.layout = partitionLayout(opt.mode);
   expect.level = choice.entry.level();
   expect.renderer_id = opt.id;
   auto r = render::PartitionRenderer::create(*context, *file, expect);
@@ -282,7 +281,8 @@ core::Status RenderDaemon::Impl::initData() {
           warm->clusters_total, warm->triangles_drawn,
           static_cast<double>(net::nowUs() - t0) / 1000.0);
   MW_INFO("renderer {} ({} mode, level {}, {} LOD{}): {} ({} triangles, {} clusters) on {}", opt.id,
-          layoutName(opt.mode), level, lod_mode == render::LodMode::kCluster ? "cluster" : "exact",
+          wall::viewModeName(opt.mode), level,
+          lod_mode == render::LodMode::kCluster ? "cluster" : "exact",
           lod_mode == render::LodMode::kCluster ? fmt::format(" at tau {:.3f} px", level_tau_px)
                                                 : std::string(),
           choice.path, renderer->triangleCount(), renderer->clusterCount(), context->description());

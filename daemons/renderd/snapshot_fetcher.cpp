@@ -18,7 +18,7 @@ core::Result<std::unique_ptr<SnapshotFetcher>> SnapshotFetcher::create(
   net::FramedCallbacks cb;
   SnapshotFetcher* self = f.get();
   cb.on_message = [self](std::span<const std::byte> d) { self->onMessage(d); };
-  cb.on_closed = [self](const std::string& reason) { self->onClosed(reason); };
+  cb.on_closed = [self](const net::StreamClosed& closed) { self->onClosed(closed); };
   auto r = net::Reconnector::create(loop, address, std::move(cb));
   if (!r) return r.error();
   f->stream_ = std::move(*r);
@@ -60,9 +60,9 @@ void SnapshotFetcher::onMessage(std::span<const std::byte> data) {
   on_answer_(answer);
 }
 
-void SnapshotFetcher::onClosed(const std::string& reason) {
+void SnapshotFetcher::onClosed(const net::StreamClosed& closed) {
   // The Reconnector logs the loss; the frames asked of this stream will get no answer.
-  MW_DEBUG("stated stream closed ({}): {} request(s) unanswered", reason, inflight_.size());
+  MW_DEBUG("stated stream closed ({}): {} request(s) unanswered", closed.detail, inflight_.size());
   // Taken out first, so that the callback may ask again without disturbing the iteration.
   std::deque<uint64_t> unanswered;
   unanswered.swap(inflight_);

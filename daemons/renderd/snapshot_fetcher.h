@@ -74,7 +74,7 @@ class SnapshotFetcher {
   SnapshotFetcher(net::CounterFamily& input_dropped, core::RateLimitedLog& problem_log,
                   OnAnswer on_answer);
   void onMessage(std::span<const std::byte> data);
-  void onClosed(const std::string& reason);
+  void onClosed(const net::StreamClosed& closed);
 
   net::CounterFamily& input_dropped_;
   core::RateLimitedLog& problem_log_;

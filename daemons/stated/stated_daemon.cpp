@@ -169,8 +169,8 @@ void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connect
   raw->setCallbacks(net::FramedCallbacks{
       .on_message = [this, id](std::span<const std::byte> m) { onQuery(id, m); },
       .on_closed =
-          [this, id](const std::string& reason) {
-            MW_DEBUG("query connection closed: {}", reason);
+          [this, id](const net::StreamClosed& closed) {
+            MW_DEBUG("query connection closed: {}", closed.detail);
             connections_.erase(id);
           },
       .on_connected = {},

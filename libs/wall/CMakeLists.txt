@@ -16,5 +16,5 @@ add_library(metawall_wall STATIC
   src/lod_tau.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
-# GLM is header-only and lives in the system include path (libglm-dev).
-target_link_libraries(metawall_wall PUBLIC metawall_core metawall_proto PRIVATE fmt::fmt)
+find_package(glm CONFIG REQUIRED)
+target_link_libraries(metawall_wall PUBLIC metawall_core metawall_proto glm::glm PRIVATE fmt::fmt)

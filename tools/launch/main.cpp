@@ -19,6 +19,7 @@
 #include "metawall/daemon/command_line.h"
 #include "metawall/launch/launcher.h"
 #include "metawall/launch/systemd_units.h"
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/wall_file.h"
 
 using metawall::core::kExitUsage;
@@ -98,7 +99,7 @@ int main(int argc, char** argv) {
                  "frame-locked: row i drives frame i+1")
       ->capture_default_str();
   app.add_option("--mode", o.mode, "foveated, or fullres (the full-resolution baseline)")
-      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   app.add_option("--orbit-stride", o.orbit_stride,
                  "with --gaze orbit: frame i shows orbit frame i*K, the whole orbit sampled in "
@@ -145,7 +146,7 @@ int main(int argc, char** argv) {
   units->add_option("--dataset", u_data, "installed data set")
       ->default_str("/srv/metawall/dataset");
   units->add_option("--mode", uo.mode, "foveated or fullres")
-      ->check(CLI::IsMember({"foveated", "fullres"}))
+      ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   units->add_option("--compositor-out", uo.compositor_out, "every compositor's --out")
       ->capture_default_str();

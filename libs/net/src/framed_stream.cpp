@@ -49,6 +49,22 @@ void setNoDelay(int fd) {
 
 }  // namespace
 
+std::string_view closeReasonName(CloseReason reason) {
+  switch (reason) {
+    case CloseReason::kPeerClosed:
+      return "peer_closed";
+    case CloseReason::kTruncated:
+      return "truncated";
+    case CloseReason::kFraming:
+      return "framing";
+    case CloseReason::kTimeout:
+      return "timeout";
+    case CloseReason::kError:
+      return "error";
+  }
+  return "error";  // not reached: every enumerator is handled above
+}
+
 // ---------------------------------------------------------------------------------------------
 // FramedConnection
 
@@ -204,19 +220,19 @@ void FramedConnection::close(std::string_view reason) {
   bev_ = nullptr;
 }
 
-void FramedConnection::fail(std::string reason, bool warn) {
+void FramedConnection::fail(CloseReason reason, std::string detail, bool warn) {
   if (bev_ == nullptr) return;
   if (warn) {
-    streamLog().log(core::LogLevel::kWarn, fmt::format("stream {}: closing: {}", peer_, reason));
+    streamLog().log(core::LogLevel::kWarn, fmt::format("stream {}: closing: {}", peer_, detail));
   } else {
-    MW_DEBUG("stream {}: {}", peer_, reason);
+    MW_DEBUG("stream {}: {}", peer_, detail);
   }
   bufferevent_free(bev_);
   bev_ = nullptr;
   // Last: the owner may destroy this connection from on_closed.
   if (callbacks_.on_closed) {
     auto on_closed = callbacks_.on_closed;
-    on_closed(reason);
+    on_closed(StreamClosed{reason, std::move(detail)});
   }
 }
 
@@ -235,7 +251,8 @@ void FramedConnection::processInput() {
       evbuffer_copyout(in, header, sizeof(header));
       const uint32_t length = decodeFrameHeader(header);
       if (length > options_.max_message_bytes) {
-        fail(fmt::format("length prefix of {} bytes exceeds the limit of {} bytes", length,
+        fail(CloseReason::kFraming,
+             fmt::format("length prefix of {} bytes exceeds the limit of {} bytes", length,
                          options_.max_message_bytes),
              true);
         return;
@@ -289,14 +306,14 @@ void FramedConnection::onEvent(bufferevent*, short what, void* self) {
             ? fmt::format("timed out after {} ms", c->options_.connect_timeout.count())
         : (what & BEV_EVENT_EOF) != 0 ? std::string("peer closed the stream")
                                       : std::string(std::strerror(err));
-    c->fail(fmt::format("connect to {} failed: {}", c->peer_, why), false);
+    c->fail(CloseReason::kError, fmt::format("connect to {} failed: {}", c->peer_, why), false);
     return;
   }
   if ((what & BEV_EVENT_EOF) != 0) {
     evbuffer* in = bufferevent_get_input(c->bev_);
     const size_t pending = evbuffer_get_length(in);
     if (pending == 0) {
-      c->fail("peer closed the stream", false);
+      c->fail(CloseReason::kPeerClosed, "peer closed the stream", false);
       return;
     }
     std::string total = "?";
@@ -305,16 +322,18 @@ void FramedConnection::onEvent(bufferevent*, short what, void* self) {
       evbuffer_copyout(in, header, sizeof(header));
       total = std::to_string(kFrameHeaderBytes + static_cast<size_t>(decodeFrameHeader(header)));
     }
-    c->fail(fmt::format("peer closed the stream in the middle of a frame ({} of {} bytes)", pending,
+    c->fail(CloseReason::kTruncated,
+            fmt::format("peer closed the stream in the middle of a frame ({} of {} bytes)", pending,
                         total),
             true);
     return;
   }
   if ((what & BEV_EVENT_TIMEOUT) != 0) {
-    c->fail("timed out", true);
+    c->fail(CloseReason::kTimeout, "timed out", true);
     return;
   }
-  c->fail(fmt::format("{} failed: {}", (what & BEV_EVENT_READING) != 0 ? "read" : "write",
+  c->fail(CloseReason::kError,
+          fmt::format("{} failed: {}", (what & BEV_EVENT_READING) != 0 ? "read" : "write",
                       std::strerror(err)),
           err != ECONNRESET && err != EPIPE);
 }

@@ -57,7 +57,7 @@ void Reconnector::attempt() {
     MW_INFO("connected to {}", address_text_);
     if (callbacks_.on_connected) callbacks_.on_connected();
   };
-  cbs.on_closed = [this](const std::string& reason) {
+  cbs.on_closed = [this](const StreamClosed& closed) {
     const bool was_connected = connected_at_us_ != 0;
     if (was_connected &&
         nowUs() - connected_at_us_ >= std::chrono::microseconds(options_.max_delay).count()) {
@@ -68,11 +68,11 @@ void Reconnector::attempt() {
     const std::unique_ptr<FramedConnection> dying = std::move(connection_);
     scheduleRetry();
     if (was_connected) {
-      MW_WARN("lost the stream to {}: {}; reconnecting", address_text_, reason);
-      if (callbacks_.on_closed) callbacks_.on_closed(reason);
+      MW_WARN("lost the stream to {}: {}; reconnecting", address_text_, closed.detail);
+      if (callbacks_.on_closed) callbacks_.on_closed(closed);
     } else {
       static thread_local core::RateLimitedLog log(0.5, 3.0);
-      log.log(core::LogLevel::kInfo, fmt::format("{}; retrying", reason));
+      log.log(core::LogLevel::kInfo, fmt::format("{}; retrying", closed.detail));
     }
   };
   auto c = connectFramed(loop_, address_, std::move(cbs), options_.framed);

@@ -30,6 +30,21 @@ bool finite(const glm::dvec3& v) {
 
 }  // namespace
 
+std::string_view viewModeName(ViewMode mode) {
+  return mode == ViewMode::kFullres ? "fullres" : "foveated";
+}
+
+std::optional<ViewMode> parseViewMode(std::string_view name) {
+  if (name == "foveated") return ViewMode::kFoveated;
+  if (name == "fullres") return ViewMode::kFullres;
+  return std::nullopt;
+}
+
+std::vector<std::string> viewModeNames() {
+  return {std::string(viewModeName(ViewMode::kFoveated)),
+          std::string(viewModeName(ViewMode::kFullres))};
+}
+
 ViewInput viewInputOf(const v1::Snapshot& snapshot) {
   ViewInput in;
   for (const auto& device : snapshot.devices()) {

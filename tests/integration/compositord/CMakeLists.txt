@@ -6,11 +6,10 @@ add_dependencies(metawall_compositord_tests metawall-compositord)
 # Each test starts its own processes on kernel-picked ports, so they may run in parallel.
 gtest_discover_tests(metawall_compositord_tests PROPERTIES TIMEOUT 60 LABELS integration)
 
-# FrameStatsLog's JSON lines (no processes), read back with nlohmann/json as the launcher does.
-find_package(nlohmann_json 3 REQUIRED)
+# FrameStatsLog's JSON lines (no processes), read back into v1::FrameStats as the launcher does.
 add_executable(metawall_compositord_stats_tests frame_stats_log_test.cpp)
 target_link_libraries(metawall_compositord_stats_tests PRIVATE metawall_compositord
-  nlohmann_json::nlohmann_json GTest::gtest_main)
+  metawall_proto GTest::gtest_main)
 target_include_directories(metawall_compositord_stats_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/support)
 gtest_discover_tests(metawall_compositord_stats_tests PROPERTIES TIMEOUT 30)

@@ -7,16 +7,17 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
+#include <google/protobuf/util/json_util.h>
 
 #include "compositord_harness.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/scanout/stitched_wall_sink.h"
+#include "metawall/v1/frame_stats.pb.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
 #include "run_program.h"
@@ -26,6 +27,15 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
+
+// One stats line, read as the launcher reads it (frame_stats.proto in the JSON mapping); a line
+// that is not one fails the test.
+v1::FrameStats parseLine(const std::string& line) {
+  v1::FrameStats m;
+  const auto status = google::protobuf::util::JsonStringToMessage(line, &m);
+  EXPECT_TRUE(status.ok()) << status.ToString() << "\n" << line;
+  return m;
+}
 
 // The fields of one stats line that the tests look at.
 struct StatsLine {
@@ -37,25 +47,12 @@ struct StatsLine {
 };
 
 StatsLine parseStats(const std::string& line) {
-  StatsLine s;
-  std::smatch m;
-  if (std::regex_search(line, m, std::regex("\"frame\":(\\d+)"))) s.frame = std::stoull(m[1]);
-  s.degraded = line.find("\"degraded\":true") != std::string::npos;
-  if (std::regex_search(line, m, std::regex("\"missing_renderers\":\\[([0-9,]*)\\]"))) {
-    std::string list = m[1];
-    size_t pos = 0;
-    while (pos < list.size()) {
-      size_t comma = list.find(',', pos);
-      if (comma == std::string::npos) comma = list.size();
-      s.missing.push_back(static_cast<uint32_t>(std::stoul(list.substr(pos, comma - pos))));
-      pos = comma + 1;
-    }
-  }
-  if (std::regex_search(line, m, std::regex("\"skew_us\":(-?\\d+)"))) s.skew_us = std::stoll(m[1]);
-  if (std::regex_search(line, m, std::regex("\"release_time_us\":(\\d+)"))) {
-    s.release_time_us = std::stoull(m[1]);
-  }
-  return s;
+  const v1::FrameStats m = parseLine(line);
+  return {m.frame(),
+          m.degraded(),
+          {m.missing_renderers().begin(), m.missing_renderers().end()},
+          m.skew_us(),
+          m.release_time_us()};
 }
 
 std::vector<StatsLine> readStats(const fs::path& path) {
@@ -685,28 +682,34 @@ TEST(CompositordTest, StatsLinesCarryGazeViewportsAndGazeToPhotonLatency) {
   const auto lines = readLines(c.stats());
   ASSERT_EQ(lines.size(), 3u);
   for (const auto& line : lines) {
-    EXPECT_NE(line.find("\"gaze_px\":[96.5,72.0]"), std::string::npos) << line;
-    std::smatch m;
-    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"gaze_to_photon_us\":(-?\\d+)"))) << line;
-    const int64_t g2p = std::stoll(m[1]);
+    const v1::FrameStats m = parseLine(line);
+    ASSERT_EQ(m.gaze_px_size(), 2) << line;
+    EXPECT_DOUBLE_EQ(m.gaze_px(0), 96.5) << line;
+    EXPECT_DOUBLE_EQ(m.gaze_px(1), 72.0) << line;
+    ASSERT_TRUE(m.has_gaze_to_photon_us()) << line;
+    const int64_t g2p = m.gaze_to_photon_us();
     EXPECT_GE(g2p, 30'000) << line;   // at least the age of the newest packet
     EXPECT_LT(g2p, 400'000) << line;  // the older packet of renderer 0 does not count
-    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"present_time_us\":(\\d+)"))) << line;
-    const uint64_t present = std::stoull(m[1]);
-    ASSERT_TRUE(std::regex_search(line, m, std::regex("\"grant_time_us\":(\\d+)"))) << line;
-    const uint64_t grant = std::stoull(m[1]);
+    const uint64_t present = m.present_time_us();
+    const uint64_t grant = m.grant_time_us();
     EXPECT_GT(grant, 0u) << line;
     EXPECT_LE(grant, present) << line;
     EXPECT_LT(present - grant, 10'000'000u) << line;
-    EXPECT_NE(line.find("\"id\":0,\"level\":0,\"render_us\":1000,\"triangles_drawn\":10,"),
-              std::string::npos)
-        << line;
-    EXPECT_NE(line.find("\"viewport_x\":64,\"viewport_y\":48,\"scale\":1,\"cpu_us\":2000,"),
-              std::string::npos)
-        << line;
-    EXPECT_NE(line.find("\"viewport_x\":32,\"viewport_y\":24,\"scale\":2,\"cpu_us\":2001,"),
-              std::string::npos)
-        << line;
+    ASSERT_GE(m.renderers_size(), 2) << line;
+    const auto& r0 = m.renderers(0);
+    EXPECT_EQ(r0.id(), 0u) << line;
+    EXPECT_EQ(r0.level(), 0u) << line;
+    EXPECT_EQ(r0.render_us(), 1000u) << line;
+    EXPECT_EQ(r0.triangles_drawn(), 10u) << line;
+    EXPECT_EQ(r0.viewport_x(), 64) << line;
+    EXPECT_EQ(r0.viewport_y(), 48) << line;
+    EXPECT_EQ(r0.scale(), 1u) << line;
+    EXPECT_EQ(r0.cpu_us(), 2000u) << line;
+    const auto& r1 = m.renderers(1);
+    EXPECT_EQ(r1.viewport_x(), 32) << line;
+    EXPECT_EQ(r1.viewport_y(), 24) << line;
+    EXPECT_EQ(r1.scale(), 2u) << line;
+    EXPECT_EQ(r1.cpu_us(), 2001u) << line;
   }
 }
 
@@ -721,9 +724,10 @@ TEST(CompositordTest, StatsLinesWithoutADeviceHaveNoGazeToPhotonLatency) {
   ASSERT_EQ(c.process->wait(10s), 0) << c.process->log();
   const auto lines = readLines(c.stats());
   ASSERT_EQ(lines.size(), 1u);
-  EXPECT_NE(lines[0].find("\"gaze_arrival_time_us\":0,\"gaze_to_photon_us\":null"),
-            std::string::npos)
-      << lines[0];
+  const v1::FrameStats m = parseLine(lines[0]);
+  EXPECT_EQ(m.gaze_arrival_time_us(), 0u) << lines[0];
+  EXPECT_FALSE(m.has_gaze_to_photon_us()) << lines[0];
+  EXPECT_EQ(lines[0].find("gaze_to_photon_us"), std::string::npos) << lines[0];
 }
 
 // --mode fullres: every renderer's viewport is the whole 192 x 144 wall at s = 1 and they are

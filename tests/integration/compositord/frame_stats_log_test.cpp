@@ -1,15 +1,16 @@
-// FrameStatsLog's JSON lines (daemons/compositord/frame_stats_log.h), read back with a real JSON
-// parser: every field the launcher merges into stats.json, and input from the network (NaN gaze)
-// that must not make the line invalid JSON.
+// FrameStatsLog's JSON lines (daemons/compositord/frame_stats_log.h), read back as the launcher
+// reads them, into v1::FrameStats with JsonStringToMessage: every field the launcher merges into
+// stats.json, and input from the network (NaN gaze) that must not make the line unreadable.
 #include <gtest/gtest.h>
 
+#include <google/protobuf/util/json_util.h>
+
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
-
-#include <nlohmann/json.hpp>
 
 #include "frame_stats_log.h"
 #include "temp_dir.h"
@@ -34,54 +35,128 @@ FrameStats sampleStats() {
   s.gaze_x_px = 480.5;
   s.gaze_y_px = 360;
   s.gaze_arrival_time_us = 1'000'500;
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100},
-                 {4, 1, 900, 200, 1096, -160, 0, 2, 800}};
+  s.gaze_to_photon_us = gazeToPhotonUs(s);
+  s.cluster_lod = true;
+  s.quality_step = 2;
+  s.tau_px = {0.5, 0.625};
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, 900},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, 200}};
   return s;
 }
 
+v1::FrameStats parseLine(const std::string& line) {
+  v1::FrameStats m;
+  const auto status = google::protobuf::util::JsonStringToMessage(line, &m);
+  EXPECT_TRUE(status.ok()) << status.ToString() << "\n" << line;
+  return m;
+}
+
 TEST(FrameStatsLogTest, LineHoldsGazeLatencyAndRendererViewports) {
-  const auto j = nlohmann::json::parse(formatFrameStats(sampleStats()));
-  EXPECT_EQ(j["frame"], 7);
-  EXPECT_EQ(j["compositor"], 2);
-  EXPECT_EQ(j["degraded"], true);
-  EXPECT_EQ(j["missing_renderers"], nlohmann::json::array({3}));
-  EXPECT_DOUBLE_EQ(j["composite_ms"].get<double>(), 1.25);
-  EXPECT_EQ(j["skew_us"], -3);
-  EXPECT_EQ(j["present_time_us"], 1'020'000);
-  EXPECT_EQ(j["grant_time_us"], 990'000);
-  EXPECT_DOUBLE_EQ(j["gaze_px"][0].get<double>(), 480.5);
-  EXPECT_DOUBLE_EQ(j["gaze_px"][1].get<double>(), 360.0);
-  EXPECT_EQ(j["gaze_arrival_time_us"], 1'000'500);
-  EXPECT_EQ(j["gaze_to_photon_us"], 19'500);
-  ASSERT_EQ(j["renderers"].size(), 2u);
-  EXPECT_EQ(j["renderers"][1]["id"], 4);
-  EXPECT_EQ(j["renderers"][1]["level"], 1);
-  EXPECT_EQ(j["renderers"][1]["viewport_x"], -160);
-  EXPECT_EQ(j["renderers"][1]["scale"], 2);
-  EXPECT_EQ(j["renderers"][0]["bytes"], 3000);
-  EXPECT_EQ(j["renderers"][0]["cpu_us"], 2100);
+  const auto m = parseLine(formatFrameStats(sampleStats()));
+  EXPECT_EQ(m.frame(), 7u);
+  EXPECT_EQ(m.compositor(), 2u);
+  EXPECT_TRUE(m.degraded());
+  ASSERT_EQ(m.missing_renderers_size(), 1);
+  EXPECT_EQ(m.missing_renderers(0), 3u);
+  EXPECT_DOUBLE_EQ(m.composite_ms(), 1.25);
+  EXPECT_EQ(m.bytes_in(), 4096u);
+  EXPECT_EQ(m.skew_us(), -3);
+  EXPECT_EQ(m.release_time_us(), 1'000'000u);
+  EXPECT_DOUBLE_EQ(m.present_ms(), 0.5);
+  EXPECT_EQ(m.present_time_us(), 1'020'000u);
+  EXPECT_EQ(m.grant_time_us(), 990'000u);
+  ASSERT_EQ(m.gaze_px_size(), 2);
+  EXPECT_DOUBLE_EQ(m.gaze_px(0), 480.5);
+  EXPECT_DOUBLE_EQ(m.gaze_px(1), 360.0);
+  EXPECT_EQ(m.gaze_arrival_time_us(), 1'000'500u);
+  ASSERT_TRUE(m.has_gaze_to_photon_us());
+  EXPECT_EQ(m.gaze_to_photon_us(), 19'500);
+  EXPECT_EQ(m.lod(), "cluster");
+  EXPECT_EQ(m.quality_step(), 2u);
+  ASSERT_EQ(m.tau_px_size(), 2);
+  EXPECT_DOUBLE_EQ(m.tau_px(1), 0.625);
+  ASSERT_EQ(m.renderers_size(), 2);
+  EXPECT_EQ(m.renderers(1).id(), 4u);
+  EXPECT_EQ(m.renderers(1).level(), 1u);
+  EXPECT_EQ(m.renderers(1).viewport_x(), -160);
+  EXPECT_EQ(m.renderers(1).scale(), 2u);
+  EXPECT_EQ(m.renderers(0).render_us(), 1500u);
+  EXPECT_EQ(m.renderers(0).triangles_drawn(), 1000u);
+  EXPECT_EQ(m.renderers(0).bytes(), 3000u);
+  EXPECT_EQ(m.renderers(0).cpu_us(), 2100u);
+  EXPECT_EQ(m.renderers(0).band_triangles(), 100u);
+  EXPECT_EQ(m.renderers(0).partition_triangles(), 900u);
+}
+
+TEST(FrameStatsLogTest, LineIsTheJsonMappingWithEveryFieldAndTheProtoNames) {
+  FrameStats s = sampleStats();
+  s.degraded = false;
+  s.quality_step = 0;
+  s.cluster_lod = false;
+  const std::string line = formatFrameStats(s);
+  EXPECT_EQ(line.find('\n'), std::string::npos);
+  // 64-bit integers are strings in the mapping; 32-bit ones and doubles are numbers.
+  EXPECT_NE(line.find("\"frame\":\"7\""), std::string::npos) << line;
+  EXPECT_NE(line.find("\"skew_us\":\"-3\""), std::string::npos) << line;
+  EXPECT_NE(line.find("\"gaze_to_photon_us\":\"19500\""), std::string::npos) << line;
+  EXPECT_NE(line.find("\"compositor\":2"), std::string::npos) << line;
+  EXPECT_NE(line.find("\"composite_ms\":1.25"), std::string::npos) << line;
+  // Defaults are printed, not left out, and names are the proto's (not lowerCamelCase).
+  EXPECT_NE(line.find("\"degraded\":false"), std::string::npos) << line;
+  EXPECT_NE(line.find("\"quality_step\":0"), std::string::npos) << line;
+  EXPECT_NE(line.find("\"lod\":\"exact\""), std::string::npos) << line;
+  EXPECT_NE(line.find("\"band_triangles\":0"), std::string::npos) << line;
+  EXPECT_EQ(line.find("qualityStep"), std::string::npos) << line;
+}
+
+TEST(FrameStatsLogTest, DoublesKeepTheRoundingTheLinesAlwaysHad) {
+  FrameStats s = sampleStats();
+  s.composite_ms = 0.123456;
+  s.present_ms = 2.0004;
+  s.gaze_x_px = 96.54;
+  s.gaze_y_px = 71.96;
+  s.tau_px = {0.623456, 12.34567};
+  const auto m = parseLine(formatFrameStats(s));
+  EXPECT_DOUBLE_EQ(m.composite_ms(), 0.123);
+  EXPECT_DOUBLE_EQ(m.present_ms(), 2.0);
+  EXPECT_DOUBLE_EQ(m.gaze_px(0), 96.5);
+  EXPECT_DOUBLE_EQ(m.gaze_px(1), 72.0);
+  EXPECT_DOUBLE_EQ(m.tau_px(0), 0.6235);
+  EXPECT_DOUBLE_EQ(m.tau_px(1), 12.35);
+}
+
+TEST(FrameStatsLogTest, CountsSaturateAtThirtyTwoBits) {
+  FrameStats s = sampleStats();
+  s.bytes_in = uint64_t{1} << 40;
+  s.renderers[0].triangles_drawn = uint64_t{5} << 32;
+  const auto m = parseLine(formatFrameStats(s));
+  EXPECT_EQ(m.bytes_in(), UINT32_MAX);
+  EXPECT_EQ(m.renderers(0).triangles_drawn(), UINT32_MAX);
+  EXPECT_EQ(m.renderers(0).bytes(), 3000u);
 }
 
 TEST(FrameStatsLogTest, NoArrivalTimeMeansNoLatencyAndNoFragmentMeansNoGaze) {
   FrameStats s = sampleStats();
   s.gaze_arrival_time_us = 0;
-  EXPECT_FALSE(s.gazeToPhotonUs().has_value());
-  auto j = nlohmann::json::parse(formatFrameStats(s));
-  EXPECT_TRUE(j["gaze_to_photon_us"].is_null());
+  EXPECT_FALSE(gazeToPhotonUs(s).has_value());
+  s.gaze_to_photon_us = gazeToPhotonUs(s);
+  auto m = parseLine(formatFrameStats(s));
+  EXPECT_FALSE(m.has_gaze_to_photon_us());
   s.has_gaze = false;
   s.renderers.clear();
-  j = nlohmann::json::parse(formatFrameStats(s));
-  EXPECT_TRUE(j["gaze_px"].is_null());
-  EXPECT_TRUE(j["renderers"].empty());
+  m = parseLine(formatFrameStats(s));
+  EXPECT_EQ(m.gaze_px_size(), 0);
+  EXPECT_EQ(m.renderers_size(), 0);
 }
 
-TEST(FrameStatsLogTest, NonFiniteGazeFromTheNetworkStaysValidJson) {
+TEST(FrameStatsLogTest, NonFiniteGazeFromTheNetworkStaysReadable) {
   FrameStats s = sampleStats();
   s.gaze_x_px = std::numeric_limits<double>::quiet_NaN();
   s.gaze_y_px = std::numeric_limits<double>::infinity();
-  const auto j = nlohmann::json::parse(formatFrameStats(s));
-  EXPECT_TRUE(j["gaze_px"][0].is_null());
-  EXPECT_TRUE(j["gaze_px"][1].is_null());
+  const auto m = parseLine(formatFrameStats(s));
+  ASSERT_EQ(m.gaze_px_size(), 2);
+  EXPECT_TRUE(std::isnan(m.gaze_px(0)));
+  EXPECT_TRUE(std::isinf(m.gaze_px(1)));
 }
 
 TEST(FrameStatsLogTest, AppendWritesOneWholeLinePerFrame) {
@@ -95,12 +170,12 @@ TEST(FrameStatsLogTest, AppendWritesOneWholeLinePerFrame) {
   ASSERT_TRUE(log->append(s).ok());
   std::ifstream in(path);
   std::string line;
-  int n = 0;
+  uint64_t n = 0;
   while (std::getline(in, line)) {
-    EXPECT_EQ(nlohmann::json::parse(line)["frame"], 7 + n);
+    EXPECT_EQ(parseLine(line).frame(), 7 + n);
     ++n;
   }
-  EXPECT_EQ(n, 2);
+  EXPECT_EQ(n, 2u);
   EXPECT_FALSE(FrameStatsLog::open((dir.path() / "no/such/dir/x").string()).ok());
 }
 

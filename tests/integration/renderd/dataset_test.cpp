@@ -76,6 +76,14 @@ TEST_F(DatasetTest, PicksTheRenderersPartitionInTheModesLayout) {
   EXPECT_EQ(f->entry.level(), 0u);
 }
 
+TEST(DatasetLayoutTest, ViewModesMapOntoThePartitionFilesOnDiskLayoutCodes) {
+  // The partition file format stores the layout as a number; these must never change.
+  EXPECT_EQ(partitionLayout(wall::ViewMode::kFoveated), 0u);
+  EXPECT_EQ(partitionLayout(wall::ViewMode::kFullres), 1u);
+  EXPECT_EQ(partitionLayout(wall::ViewMode::kFoveated), mesh::kLayoutFoveated);
+  EXPECT_EQ(partitionLayout(wall::ViewMode::kFullres), mesh::kLayoutFullres);
+}
+
 TEST_F(DatasetTest, RefusesAnotherFormatVersion) {
   m.set_version(3);
   expectRefused(0, wall::ViewMode::kFoveated, "manifest version 3, this build reads 2");

@@ -18,18 +18,19 @@
 #include <fstream>
 #include <memory>
 #include <optional>
-#include <regex>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include <fmt/format.h>
 #include <google/protobuf/text_format.h>
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
 
 #include "compositord_harness.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
+#include "metawall/v1/frame_stats.pb.h"
 #include "metawall/v1/handheld.pb.h"
 #include "metawall/v1/manifest.pb.h"
 #include "metawall/wall/from_wall_file.h"
@@ -146,25 +147,24 @@ struct StatsLine {
   uint64_t frame = 0;
   bool degraded = false;
   std::vector<uint32_t> missing;
-  std::string gaze;  // "[x,y]" or "null"
+  std::string gaze;  // "[x,y]" with one decimal each, or "null"
   uint64_t max_triangles = 0;
 };
 
+// One stats line, read as the launcher reads it (frame_stats.proto in the JSON mapping). A line
+// that is not one (the last line while it is being written) gives frame 0, which no test waits
+// for.
 StatsLine parseStats(const std::string& line) {
   StatsLine s;
-  std::smatch m;
-  if (std::regex_search(line, m, std::regex("\"frame\":(\\d+)"))) s.frame = std::stoull(m[1]);
-  s.degraded = line.find("\"degraded\":true") != std::string::npos;
-  if (std::regex_search(line, m, std::regex("\"missing_renderers\":\\[([0-9,]*)\\]"))) {
-    std::stringstream list(m[1].str());
-    std::string id;
-    while (std::getline(list, id, ',')) s.missing.push_back(static_cast<uint32_t>(std::stoul(id)));
-  }
-  if (std::regex_search(line, m, std::regex("\"gaze_px\":(\\[[^\\]]*\\]|null)"))) s.gaze = m[1];
-  const std::regex tri("\"triangles_drawn\":(\\d+)");
-  for (auto it = std::sregex_iterator(line.begin(), line.end(), tri); it != std::sregex_iterator();
-       ++it) {
-    s.max_triangles = std::max<uint64_t>(s.max_triangles, std::stoull((*it)[1]));
+  v1::FrameStats m;
+  if (!google::protobuf::util::JsonStringToMessage(line, &m).ok()) return s;
+  s.frame = m.frame();
+  s.degraded = m.degraded();
+  s.missing.assign(m.missing_renderers().begin(), m.missing_renderers().end());
+  s.gaze = m.gaze_px_size() == 2 ? fmt::format("[{:.1f},{:.1f}]", m.gaze_px(0), m.gaze_px(1))
+                                 : std::string("null");
+  for (const auto& r : m.renderers()) {
+    s.max_triangles = std::max<uint64_t>(s.max_triangles, r.triangles_drawn());
   }
   return s;
 }

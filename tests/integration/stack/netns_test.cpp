@@ -249,13 +249,14 @@ TEST(StackAcrossNamespaces, EveryDaemonOnItsOwnHostRendersEveryFrameWhole) {
     ASSERT_EQ(lines.size(), static_cast<size_t>(kFrames)) << "compositor " << c;
     for (int i = 0; i < kFrames; ++i) {
       SCOPED_TRACE(fmt::format("compositor {} frame {}", c, i + 1));
-      EXPECT_EQ(lines[i]["frame"], i + 1);
-      EXPECT_EQ(lines[i]["degraded"], false);
-      EXPECT_EQ(lines[i]["renderers"].size(), 10u);
+      EXPECT_EQ(lines[i].frame(), static_cast<uint64_t>(i + 1));
+      EXPECT_FALSE(lines[i].degraded());
+      EXPECT_EQ(lines[i].renderers_size(), 10);
       if (c == 0) {
         // The gaze of row i crossed two bridges' worth of hosts to reach the frame.
-        EXPECT_NEAR(lines[i]["gaze_px"][0].get<double>(), rows[i][0] * 384, 0.5);
-        EXPECT_NEAR(lines[i]["gaze_px"][1].get<double>(), rows[i][1] * 288, 0.5);
+        ASSERT_EQ(lines[i].gaze_px_size(), 2);
+        EXPECT_NEAR(lines[i].gaze_px(0), rows[i][0] * 384, 0.5);
+        EXPECT_NEAR(lines[i].gaze_px(1), rows[i][1] * 288, 0.5);
       }
     }
   }

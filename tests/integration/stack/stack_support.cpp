@@ -11,6 +11,7 @@
 #include <thread>
 
 #include <fmt/format.h>
+#include <google/protobuf/util/json_util.h>
 
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
@@ -81,13 +82,13 @@ bool waitUntil(const std::function<bool()>& done, std::chrono::milliseconds time
   }
 }
 
-std::vector<json> readJsonLines(const fs::path& path) {
-  std::vector<json> out;
+std::vector<v1::FrameStats> readJsonLines(const fs::path& path) {
+  std::vector<v1::FrameStats> out;
   std::ifstream in(path);
   std::string line;
   while (std::getline(in, line)) {
-    auto j = json::parse(line, nullptr, false);
-    if (!j.is_discarded() && j.is_object()) out.push_back(std::move(j));
+    v1::FrameStats m;
+    if (google::protobuf::util::JsonStringToMessage(line, &m).ok()) out.push_back(std::move(m));
   }
   return out;
 }
@@ -116,8 +117,8 @@ LaunchRun::~LaunchRun() {
   if (process_->running()) process_->stop(SIGINT, std::chrono::seconds(30));
 }
 
-std::vector<json> LaunchRun::compositorLines(uint32_t id) const {
-  std::vector<json> all;
+std::vector<v1::FrameStats> LaunchRun::compositorLines(uint32_t id) const {
+  std::vector<v1::FrameStats> all;
   std::vector<fs::path> files;
   const fs::path first = out_ / "stats" / fmt::format("compositor-{}.jsonl", id);
   if (fs::exists(first)) files.push_back(first);
@@ -132,13 +133,13 @@ std::vector<json> LaunchRun::compositorLines(uint32_t id) const {
   return all;
 }
 
-std::vector<json> LaunchRun::masterLines() const {
+std::vector<v1::FrameStats> LaunchRun::masterLines() const {
   return compositorLines(0);
 }
 
 uint64_t LaunchRun::masterFrames() const {
   uint64_t n = 0;
-  for (const auto& l : masterLines()) n = std::max<uint64_t>(n, l.value("frame", 0));
+  for (const auto& l : masterLines()) n = std::max<uint64_t>(n, l.frame());
   return n;
 }
 

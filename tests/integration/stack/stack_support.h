@@ -18,6 +18,7 @@
 
 #include "compositord_harness.h"
 #include "metawall/scanout/png_io.h"
+#include "metawall/v1/frame_stats.pb.h"
 #include "metawall/v1/wall.pb.h"
 #include "metawall/wall/geometry.h"
 #include "temp_dir.h"
@@ -50,8 +51,9 @@ bool haveStackBinaries();
 // Polls `done` every 50 ms until it holds or `timeout` passes; returns its last value.
 bool waitUntil(const std::function<bool()>& done, std::chrono::milliseconds timeout);
 
-// The JSON objects of a JSON-lines file (a cut last line is skipped).
-std::vector<nlohmann::json> readJsonLines(const std::filesystem::path& path);
+// The lines of a compositor's stats file, each read with JsonStringToMessage as the launcher
+// reads them (frame_stats.proto in the JSON mapping); a cut last line is skipped.
+std::vector<v1::FrameStats> readJsonLines(const std::filesystem::path& path);
 
 // metawall-launch running in the background on `out`, killed (with its daemons, which die with
 // it through PR_SET_PDEATHSIG) if the test ends without stopping it.
@@ -63,9 +65,9 @@ class LaunchRun {
 
   const std::filesystem::path& out() const { return out_; }
   // Master compositor 0's stats lines so far, every start of it.
-  std::vector<nlohmann::json> masterLines() const;
+  std::vector<v1::FrameStats> masterLines() const;
   // Stats lines of compositor `id`, every start, in order.
-  std::vector<nlohmann::json> compositorLines(uint32_t id) const;
+  std::vector<v1::FrameStats> compositorLines(uint32_t id) const;
   // Highest frame the master presented so far (0: none).
   uint64_t masterFrames() const;
   // Waits until the master presented at least `frames` frames.

@@ -90,22 +90,21 @@ bool containsId(const json& ids, uint32_t id) {
 }
 
 // The master's lines from frame `from` on, in frame order.
-std::vector<json> linesFrom(const std::vector<json>& lines, uint64_t from) {
-  std::vector<json> out;
+std::vector<v1::FrameStats> linesFrom(const std::vector<v1::FrameStats>& lines, uint64_t from) {
+  std::vector<v1::FrameStats> out;
   for (const auto& l : lines) {
-    if (l.value("frame", uint64_t{0}) >= from) out.push_back(l);
+    if (l.frame() >= from) out.push_back(l);
   }
-  std::sort(out.begin(), out.end(), [](const json& a, const json& b) {
-    return a["frame"].get<uint64_t>() < b["frame"].get<uint64_t>();
-  });
+  std::sort(out.begin(), out.end(),
+            [](const v1::FrameStats& a, const v1::FrameStats& b) { return a.frame() < b.frame(); });
   return out;
 }
 
 // True when the last `n` master lines are whole frames (not degraded, every renderer present).
-bool lastFramesWhole(const std::vector<json>& lines, size_t n) {
+bool lastFramesWhole(const std::vector<v1::FrameStats>& lines, size_t n) {
   if (lines.size() < n) return false;
   for (size_t i = lines.size() - n; i < lines.size(); ++i) {
-    if (lines[i].value("degraded", true) || lines[i]["renderers"].size() != 10) return false;
+    if (lines[i].degraded() || lines[i].renderers_size() != 10) return false;
   }
   return true;
 }
@@ -199,8 +198,9 @@ TEST_F(StackTest, KilledRendererLeavesDegradedFramesThenRestartsAndRejoins) {
   ASSERT_TRUE(waitUntil(
       [&] {
         for (const auto& l : linesFrom(run->masterLines(), killed_at)) {
-          if (l.value("degraded", false) && containsId(l["missing_renderers"], 3)) {
-            first_degraded = l["frame"];
+          if (l.degraded() && std::find(l.missing_renderers().begin(), l.missing_renderers().end(),
+                                        3u) != l.missing_renderers().end()) {
+            first_degraded = l.frame();
             return true;
           }
         }
@@ -261,9 +261,9 @@ void StackTest::killAndRestartCompositor(uint32_t id) {
       << "compositor " << id << " did not come back\n"
       << run->log();
   const auto back = readJsonLines(restart_stats);
-  const uint64_t first_back = back.front()["frame"];
+  const uint64_t first_back = back.front().frame();
   EXPECT_GT(first_back, killed_at);
-  ASSERT_TRUE(run->waitForFrames(back.back()["frame"].get<uint64_t>() + 1, 60s)) << run->log();
+  ASSERT_TRUE(run->waitForFrames(back.back().frame() + 1, 60s)) << run->log();
   ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
 
   // Every frame the master presented is in stats.json; the restarted compositor's frames have
@@ -274,8 +274,8 @@ void StackTest::killAndRestartCompositor(uint32_t id) {
   for (const json& f : stats["frames"]) by_number[f["number"].get<uint64_t>()] = f;
   size_t whole = 0;
   for (const auto& l : back) {
-    const uint64_t n = l["frame"];
-    if (n == back.back()["frame"].get<uint64_t>()) break;  // may be cut by the interrupt
+    const uint64_t n = l.frame();
+    if (n == back.back().frame()) break;  // may be cut by the interrupt
     ASSERT_TRUE(by_number.count(n)) << n;
     EXPECT_EQ(by_number[n]["compositors"], 9) << by_number[n].dump();
     if (!by_number[n]["degraded"].get<bool>()) ++whole;
@@ -283,7 +283,7 @@ void StackTest::killAndRestartCompositor(uint32_t id) {
   }
   EXPECT_GE(whole, 5u);
   // The master never stopped: frames before the kill and after the restart are all there.
-  for (uint64_t n = 1; n <= back.back()["frame"].get<uint64_t>(); ++n) {
+  for (uint64_t n = 1; n <= back.back().frame(); ++n) {
     EXPECT_TRUE(by_number.count(n)) << "frame " << n << " missing";
   }
   fmt::print("compositor {} killed after frame {}, back from frame {}\n", id, killed_at,
@@ -301,11 +301,11 @@ TEST_F(StackTest, RestartedCompositorRejoinsAndTheWallGoesOn) {
 // with every renderer's fragments.
 // Frame numbers of `lines` (stats lines of one compositor, every start in order) that are not
 // above the one before: empty when the numbers only ever increase.
-std::vector<uint64_t> framesNotIncreasing(const std::vector<json>& lines) {
+std::vector<uint64_t> framesNotIncreasing(const std::vector<v1::FrameStats>& lines) {
   std::vector<uint64_t> out;
   for (size_t i = 1; i < lines.size(); ++i) {
-    if (lines[i]["frame"].get<uint64_t>() <= lines[i - 1]["frame"].get<uint64_t>()) {
-      out.push_back(lines[i]["frame"].get<uint64_t>());
+    if (lines[i].frame() <= lines[i - 1].frame()) {
+      out.push_back(lines[i].frame());
     }
   }
   return out;
@@ -322,7 +322,7 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
   uint64_t before_kill = 0;
   for (uint32_t c = 0; c < 9; ++c) {
     for (const auto& l : run->compositorLines(c)) {
-      before_kill = std::max(before_kill, l["frame"].get<uint64_t>());
+      before_kill = std::max(before_kill, l.frame());
     }
   }
   ASSERT_GE(before_kill, 10u);
@@ -331,13 +331,13 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
       << "the master did not come back\n"
       << run->log();
   // The restarted master numbers its frames after every frame its peers saw: none repeats.
-  const auto first_back = readJsonLines(restart_stats).front()["frame"].get<uint64_t>();
+  const auto first_back = readJsonLines(restart_stats).front().frame();
   EXPECT_GT(first_back, before_kill) << run->log();
   // A follower's lines after the restart: those above every frame before the kill.
-  auto afterRestart = [&](const std::vector<json>& lines) {
-    std::vector<json> out;
+  auto afterRestart = [&](const std::vector<v1::FrameStats>& lines) {
+    std::vector<v1::FrameStats> out;
     for (const auto& l : lines) {
-      if (l["frame"].get<uint64_t>() > before_kill) out.push_back(l);
+      if (l.frame() > before_kill) out.push_back(l);
     }
     return out;
   };
@@ -352,7 +352,7 @@ TEST_F(StackTest, RestartedMasterCompositorGrantsAgainAndEveryTileFollows) {
         << run->log();
   }
   const auto back = readJsonLines(restart_stats);
-  EXPECT_TRUE(lastFramesWhole(back, 3)) << back.back().dump();
+  EXPECT_TRUE(lastFramesWhole(back, 3)) << back.back().ShortDebugString();
   ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";
   EXPECT_NE(run->log().find("compositord-0 was killed by signal 9"), std::string::npos);
 
@@ -446,12 +446,12 @@ TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
     }
   }
   const fs::path restart_stats = run->out() / "stats" / "compositor-0.restart1.jsonl";
-  const auto near = [](const json& l, double x, double y) {
-    return l["gaze_px"].is_array() && std::abs(l["gaze_px"][0].get<double>() - x * kWallW) < 0.5 &&
-           std::abs(l["gaze_px"][1].get<double>() - y * kWallH) < 0.5;
+  const auto near = [](const v1::FrameStats& l, double x, double y) {
+    return l.gaze_px_size() == 2 && std::abs(l.gaze_px(0) - x * kWallW) < 0.5 &&
+           std::abs(l.gaze_px(1) - y * kWallH) < 0.5;
   };
-  const auto follows = [&](const json& l) {
-    return !l.value("degraded", true) && l["renderers"].size() == 10 && near(l, kNowX, kNowY);
+  const auto follows = [&](const v1::FrameStats& l) {
+    return !l.degraded() && l.renderers_size() == 10 && near(l, kNowX, kNowY);
   };
   const bool back = waitUntil(
       [&] {
@@ -465,10 +465,10 @@ TEST_F(StackTest, WallRestartedUnderARunningStatedShowsTheStateOfNow) {
   ASSERT_TRUE(back) << "the restarted wall does not show the handheld's gaze\n" << run->log();
   const auto lines = readJsonLines(restart_stats);
   // Numbered from 1 again (no peer remembered the old frames), below what stated kept.
-  EXPECT_LT(lines.front()["frame"].get<uint64_t>(), state::kKeptSnapshots);
+  EXPECT_LT(lines.front().frame(), state::kKeptSnapshots);
   const auto old = walkingScript(kRows).back();
-  for (const json& l : lines) {
-    EXPECT_FALSE(near(l, old[0], old[1])) << "frame " << l["frame"] << " of the new run shows "
+  for (const auto& l : lines) {
+    EXPECT_FALSE(near(l, old[0], old[1])) << "frame " << l.frame() << " of the new run shows "
                                           << "the old run's snapshot";
   }
   ASSERT_TRUE(run->interrupt(60s).has_value()) << "metawall-launch did not stop on SIGINT";

@@ -109,7 +109,7 @@ TEST_F(CompositorConfigTest, MasterTargetOptionOverridesTheWallsBudget) {
 
 TEST_F(CompositorConfigTest, FullresTakesWholeWallViewportsAtScaleOne) {
   auto o = options(0);
-  o.mode = CompositorDaemonOptions::Mode::kFullres;
+  o.mode = wall::ViewMode::kFullres;
   auto c = resolveConfig(o);
   ASSERT_TRUE(c.ok()) << c.error().message();
   EXPECT_EQ(c->limits.viewport_width, 192);
@@ -164,13 +164,13 @@ TEST(CompositorConfigFullresTest, WallTooLargeForOneFragmentIsRefused) {
   const std::string path = testing::writeFile(dir.file("wall.textproto"), text);
   CompositorDaemonOptions o;
   o.wall_path = path;
-  o.mode = CompositorDaemonOptions::Mode::kFullres;
+  o.mode = wall::ViewMode::kFullres;
   auto c = resolveConfig(o);
   ASSERT_FALSE(c.ok());
   EXPECT_NE(c.error().message().find("--mode fullres: the wall's 49152x48 pixels exceed"),
             std::string::npos)
       << c.error().message();
-  o.mode = CompositorDaemonOptions::Mode::kFoveated;
+  o.mode = wall::ViewMode::kFoveated;
   EXPECT_TRUE(resolveConfig(o).ok());
 }
 

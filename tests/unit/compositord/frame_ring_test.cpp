@@ -5,6 +5,8 @@
 // the stats log.
 #include <gtest/gtest.h>
 
+#include <google/protobuf/util/json_util.h>
+
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +20,7 @@
 #include "metawall/pixels/image.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
+#include "metawall/v1/frame_stats.pb.h"
 #include "temp_dir.h"
 
 namespace metawall::compositord {
@@ -301,8 +304,13 @@ class FrameRingOutputTest : public ::testing::Test {
 
 TEST_F(FrameRingOutputTest, PresentedFramesReachTheSinksAndTheStatsLog) {
   // Frame 1: renderer 0 red at depth 100 in front of renderer 1 blue at depth 200.
+  // Renderer 0 drew 50 triangles, 20 of them in the seam band, from a packet stated accepted.
   ring.granted(1, kFar, kT0);
-  ASSERT_TRUE(ring.add(fragment(1, 0, kRed, 100), 0));
+  v1::Fragment first = fragment(1, 0, kRed, 100);
+  first.set_triangles_drawn(50);
+  first.set_band_triangles(20);
+  first.set_gaze_arrival_time_us(kT0 + 500);
+  ASSERT_TRUE(ring.add(std::move(first), 0));
   ASSERT_TRUE(ring.add(fragment(1, 1, kBlue, 200), 0));
   ASSERT_NE(ring.compositeNext(kT0), nullptr);
   // Frame 2: renderer 1 alone drew something; frame 3 composited, never released here.
@@ -327,12 +335,26 @@ TEST_F(FrameRingOutputTest, PresentedFramesReachTheSinksAndTheStatsLog) {
   EXPECT_EQ(two->pixel(5, 5), kBlue);
   EXPECT_FALSE(fs::exists(scanout::tileFramePath(dir.path(), 0, 0, 3)));
 
+  // The lines read back as the launcher reads them (frame_stats.proto in the JSON mapping).
   const auto stats = lines(dir.path() / "stats.jsonl");
   ASSERT_EQ(stats.size(), 2u);
-  EXPECT_NE(stats[0].find("\"frame\":1,"), std::string::npos) << stats[0];
-  EXPECT_NE(stats[0].find("\"skew_us\":40,"), std::string::npos) << stats[0];
-  EXPECT_NE(stats[0].find("\"compositor\":3,"), std::string::npos) << stats[0];
-  EXPECT_NE(stats[1].find("\"frame\":2,"), std::string::npos) << stats[1];
+  v1::FrameStats s1, s2;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(stats[0], &s1).ok()) << stats[0];
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(stats[1], &s2).ok()) << stats[1];
+  EXPECT_EQ(s1.frame(), 1u);
+  EXPECT_EQ(s1.skew_us(), 40);
+  EXPECT_EQ(s1.compositor(), 3u);
+  EXPECT_EQ(s1.release_time_us(), kT0 + 1000);
+  ASSERT_EQ(s1.renderers_size(), 2);
+  EXPECT_EQ(s1.renderers(0).triangles_drawn(), 50u);
+  EXPECT_EQ(s1.renderers(0).band_triangles(), 20u);
+  EXPECT_EQ(s1.renderers(0).partition_triangles(), 30u);
+  // The compositor fills gaze-to-photon when it presents: from the packet's arrival on.
+  ASSERT_TRUE(s1.has_gaze_to_photon_us()) << stats[0];
+  EXPECT_EQ(s1.gaze_to_photon_us(), static_cast<int64_t>(s1.present_time_us() - (kT0 + 500)));
+  EXPECT_EQ(s2.frame(), 2u);
+  EXPECT_EQ(s2.skew_us(), 0);
+  EXPECT_FALSE(s2.has_gaze_to_photon_us()) << stats[1];
   EXPECT_EQ(m.skew_us.count(), 2u);
 }
 

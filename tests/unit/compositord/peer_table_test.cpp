@@ -2,11 +2,16 @@
 // function, and the table itself over loopback streams in this process (one event loop, no
 // other processes): joining, a reconnecting peer replacing its old stream, streams that never
 // say Hello, bad input that closes only its own stream, and who gets what is sent.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -121,9 +126,7 @@ class PeerTableTest : public ::testing::Test {
     pixels::FragmentLimits limits;
     limits.viewport_width = 16;
     limits.viewport_height = 16;
-    table = std::make_unique<PeerTable>(
-        loop, masterPolicy(), limits,
-        [](std::string_view) -> std::string_view { return "peer_closed"; }, m, std::move(events));
+    table = std::make_unique<PeerTable>(loop, masterPolicy(), limits, m, std::move(events));
     auto l = net::FramedListener::listen(
         loop, "127.0.0.1:0",
         [this](std::unique_ptr<net::FramedConnection> c) { table->accept(std::move(c), now_us); });
@@ -141,7 +144,7 @@ class PeerTableTest : public ::testing::Test {
       EXPECT_TRUE(msg.ParseFromArray(d.data(), static_cast<int>(d.size())));
       raw->received.push_back(msg);
     };
-    cb.on_closed = [raw](const std::string&) { raw->closed = true; };
+    cb.on_closed = [raw](const net::StreamClosed&) { raw->closed = true; };
     bool connected = false;
     cb.on_connected = [&connected] { connected = true; };
     auto s =
@@ -277,6 +280,34 @@ TEST_F(PeerTableTest, BadInputClosesOnlyItsOwnStream) {
   EXPECT_FALSE(good->closed);
   EXPECT_EQ(table->renderers(), 1u);
   EXPECT_EQ(table->compositors(), 0u);
+}
+
+// A TCP connection to the table's listener that writes `bytes` and closes: input that no
+// FramedConnection of ours would send.
+void sendRawAndClose(uint16_t port, std::span<const unsigned char> bytes) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  ASSERT_EQ(::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL),
+            static_cast<ssize_t>(bytes.size()));
+  ::close(fd);
+}
+
+TEST_F(PeerTableTest, StreamThatEndsByItselfIsCountedUnderItsCloseReason) {
+  // A length prefix of 100 bytes, then 3 of them: the peer hangs up in the middle of a frame.
+  const unsigned char truncated[] = {100, 0, 0, 0, 1, 2, 3};
+  sendRawAndClose(listener->localPort(), truncated);
+  EXPECT_TRUE(runUntil(loop, [&] { return closedBy("truncated") == 1; }));
+  // A length prefix far above any message of ours.
+  const unsigned char oversized[] = {0xff, 0xff, 0xff, 0xff};
+  sendRawAndClose(listener->localPort(), oversized);
+  EXPECT_TRUE(runUntil(loop, [&] { return closedBy("framing") == 1; }));
+  EXPECT_EQ(closedBy("peer_closed"), 0u);
+  EXPECT_EQ(closedBy("error"), 0u);
 }
 
 TEST_F(PeerTableTest, FragmentsPassOnlyFromTheirOwnRendererAndValid) {

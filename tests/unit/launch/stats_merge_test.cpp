@@ -3,12 +3,16 @@
 // time from the master's swaps, and a summary with medians and percentiles.
 #include <gtest/gtest.h>
 
+#include <google/protobuf/util/json_util.h>
+
+#include <cmath>
 #include <string>
 #include <vector>
 
 #include <fmt/format.h>
 
 #include "metawall/launch/stats_merge.h"
+#include "metawall/v1/frame_stats.pb.h"
 
 namespace metawall::launch {
 namespace {
@@ -257,6 +261,65 @@ TEST(StatsMergeTest, GovernorFieldsAreLeftOutWhereTheMastersLineLacksThem) {
   EXPECT_FALSE(o.json["frames"][0]["renderers"][0].contains("partition_triangles"));
   EXPECT_TRUE(o.json["summary"]["quality_changes"].is_null());
   EXPECT_EQ(o.json["summary"]["busiest_triangles_median"], 5000);
+}
+
+// A line as the compositor writes it: v1::FrameStats in protobuf's JSON mapping, every field
+// printed, 64-bit integers as strings.
+std::string protoLine(const v1::FrameStats& m) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  EXPECT_TRUE(google::protobuf::util::MessageToJsonString(m, &out, options).ok());
+  return out;
+}
+
+TEST(StatsMergeTest, ReadsTheCompositorsJsonMappingWithIntegersAsStrings) {
+  // Microsecond times beyond 2^32 (today's wall clock), which the mapping writes as strings.
+  constexpr uint64_t kT0 = 1'765'000'000'000'000;
+  std::vector<CompositorStats> in(1);
+  for (uint64_t f = 1; f <= 2; ++f) {
+    v1::FrameStats m;
+    m.set_frame(f);
+    m.set_composite_ms(1.5);
+    m.set_release_time_us(kT0 + f * 40'000);
+    m.set_present_time_us(kT0 + f * 40'000 + 1000);
+    m.set_grant_time_us(kT0 + f * 40'000 - 29'000);
+    m.set_gaze_arrival_time_us(kT0 + f * 40'000 - 9000);
+    m.set_gaze_to_photon_us(10'000);
+    m.set_lod("cluster");
+    m.set_quality_step(static_cast<uint32_t>(f));
+    m.add_tau_px(1.0);
+    m.add_tau_px(0.625);
+    // Frame 2's gaze is not finite (network input): no gaze, as a null was.
+    m.add_gaze_px(f == 1 ? 480.0 : std::nan(""));
+    m.add_gaze_px(360.0);
+    auto* r = m.add_renderers();
+    r->set_id(0);
+    r->set_triangles_drawn(5000);
+    r->set_partition_triangles(4000);
+    r->set_band_triangles(1000);
+    r->set_bytes(100);
+    r->set_scale(1);
+    in[0].lines.push_back(protoLine(m));
+  }
+  ASSERT_NE(in[0].lines[0].find("\"frame\":\"1\""), std::string::npos) << in[0].lines[0];
+  const auto m = mergeStats(demoOptions(), in);
+  EXPECT_EQ(m.skipped_lines, 0u);
+  ASSERT_EQ(m.frames, (std::vector<uint64_t>{1, 2}));
+  const json& f = m.json["frames"];
+  EXPECT_DOUBLE_EQ(f[1]["frame_ms"].get<double>(), 40.0);
+  EXPECT_DOUBLE_EQ(f[0]["gaze_to_photon_ms"].get<double>(), 10.0);
+  EXPECT_DOUBLE_EQ(f[0]["packet_to_photon_ms"].get<double>(), 10.0);
+  EXPECT_EQ(f[0]["gaze_px"], json::array({480.0, 360.0}));
+  EXPECT_TRUE(f[1]["gaze_px"].is_null());
+  EXPECT_EQ(f[0]["lod"], "cluster");
+  EXPECT_EQ(f[0]["quality"], 1);
+  // tau as the lines used to hold it: a whole number stays an integer in stats.json.
+  EXPECT_EQ(f[0]["tau_px"].dump(), "[1,0.625]");
+  EXPECT_EQ(f[0]["renderers"][0]["partition_triangles"], 4000);
+  EXPECT_EQ(f[0]["renderers"][0]["band_triangles"], 1000);
+  EXPECT_EQ(m.json["summary"]["quality_changes"], 1);
 }
 
 TEST(StatsMergeTest, PercentileAndMedian) {

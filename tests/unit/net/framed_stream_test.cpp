@@ -53,7 +53,7 @@ struct Server {
   std::unique_ptr<FramedListener> listener;
   std::vector<std::unique_ptr<FramedConnection>> connections;
   std::vector<v1::StreamMessage> received;
-  std::vector<std::string> closed;
+  std::vector<StreamClosed> closed;
   bool echo = false;
 
   explicit Server(EventLoop& l) : loop(l) {}
@@ -69,7 +69,7 @@ struct Server {
             received.push_back(parse(bytes));
             if (echo) raw->sendBytes(bytes);
           };
-          cbs.on_closed = [this](const std::string& reason) { closed.push_back(reason); };
+          cbs.on_closed = [this](const StreamClosed& why) { closed.push_back(why); };
           raw->setCallbacks(std::move(cbs));
         },
         options);
@@ -82,14 +82,14 @@ struct Server {
 // A client side that records messages and the close reason.
 struct Client {
   std::vector<v1::StreamMessage> received;
-  std::vector<std::string> closed;
+  std::vector<StreamClosed> closed;
   bool connected = false;
   std::unique_ptr<FramedConnection> connection;
 
   core::Status connect(EventLoop& loop, const std::string& address, FramedOptions options = {}) {
     FramedCallbacks cbs;
     cbs.on_message = [this](std::span<const std::byte> b) { received.push_back(parse(b)); };
-    cbs.on_closed = [this](const std::string& reason) { closed.push_back(reason); };
+    cbs.on_closed = [this](const StreamClosed& why) { closed.push_back(why); };
     cbs.on_connected = [this] { connected = true; };
     auto c = connectFramed(loop, address, std::move(cbs), options);
     if (!c) return c.error();
@@ -111,6 +111,15 @@ int rawConnect(uint16_t port) {
 
 void rawSend(int fd, const void* data, size_t size) {
   EXPECT_EQ(::send(fd, data, size, MSG_NOSIGNAL), static_cast<ssize_t>(size));
+}
+
+TEST(FramedStream, CloseReasonNamesAreTheMetricLabels) {
+  // Daemons count closed streams under these labels; dashboards know them by name.
+  EXPECT_EQ(closeReasonName(CloseReason::kPeerClosed), "peer_closed");
+  EXPECT_EQ(closeReasonName(CloseReason::kTruncated), "truncated");
+  EXPECT_EQ(closeReasonName(CloseReason::kFraming), "framing");
+  EXPECT_EQ(closeReasonName(CloseReason::kTimeout), "timeout");
+  EXPECT_EQ(closeReasonName(CloseReason::kError), "error");
 }
 
 TEST(FramedStream, RoundTripsManyMessagesBothWays) {
@@ -417,8 +426,9 @@ TEST(FramedStream, OversizedLengthPrefixClosesStreamAndListenerKeepsAccepting) {
   rawSend(fd, prefix, sizeof(prefix));
   EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
   ASSERT_EQ(server.closed.size(), 1u);
-  EXPECT_NE(server.closed[0].find("1048577"), std::string::npos) << server.closed[0];
-  EXPECT_NE(server.closed[0].find("limit"), std::string::npos) << server.closed[0];
+  EXPECT_EQ(server.closed[0].reason, CloseReason::kFraming);
+  EXPECT_NE(server.closed[0].detail.find("1048577"), std::string::npos) << server.closed[0].detail;
+  EXPECT_NE(server.closed[0].detail.find("limit"), std::string::npos) << server.closed[0].detail;
   EXPECT_FALSE(server.connections[0]->isOpen());
   // The offender sees the stream end.
   char byte = 0;
@@ -441,6 +451,8 @@ TEST(FramedStream, GarbageBytesCloseTheStream) {
   const std::string http = "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n";
   rawSend(fd, http.data(), http.size());
   EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
+  ASSERT_EQ(server.closed.size(), 1u);
+  EXPECT_EQ(server.closed[0].reason, CloseReason::kFraming) << server.closed[0].detail;
   EXPECT_TRUE(server.received.empty());
   ::close(fd);
 }
@@ -481,8 +493,9 @@ TEST(FramedStream, PeerDisconnectingMidMessageIsReported) {
   ::close(fd);
   EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
   ASSERT_EQ(server.closed.size(), 1u);
-  EXPECT_NE(server.closed[0].find("middle of a frame (14 of 104 bytes)"), std::string::npos)
-      << server.closed[0];
+  EXPECT_EQ(server.closed[0].reason, CloseReason::kTruncated);
+  EXPECT_NE(server.closed[0].detail.find("middle of a frame (14 of 104 bytes)"), std::string::npos)
+      << server.closed[0].detail;
   EXPECT_TRUE(server.received.empty());
 }
 
@@ -496,7 +509,8 @@ TEST(FramedStream, OrderlyCloseIsReportedToThePeer) {
   client.connection->close("done");
   EXPECT_FALSE(client.connection->send(grant(1)));
   EXPECT_TRUE(runUntil(loop, [&] { return server.closed.size() == 1; }));
-  EXPECT_EQ(server.closed[0], "peer closed the stream");
+  EXPECT_EQ(server.closed[0].reason, CloseReason::kPeerClosed);
+  EXPECT_EQ(server.closed[0].detail, "peer closed the stream");
   EXPECT_TRUE(client.closed.empty());  // close() does not call on_closed
 }
 
@@ -512,7 +526,8 @@ TEST(FramedStream, ConnectToPortWithoutListenerFailsWithReason) {
   ASSERT_TRUE(client.connect(loop, "127.0.0.1:" + std::to_string(port)));
   EXPECT_TRUE(client.closed.empty());  // never from inside connectFramed
   EXPECT_TRUE(runUntil(loop, [&] { return client.closed.size() == 1; }));
-  EXPECT_NE(client.closed[0].find("refused"), std::string::npos) << client.closed[0];
+  EXPECT_EQ(client.closed[0].reason, CloseReason::kError);
+  EXPECT_NE(client.closed[0].detail.find("refused"), std::string::npos) << client.closed[0].detail;
   EXPECT_FALSE(client.connected);
   EXPECT_FALSE(client.connection->isOpen());
 }
@@ -662,7 +677,7 @@ TEST(FramedStream, ReconnectorReconnectsAfterListenerRestartsOnSamePort) {
   const std::string address = server->listener->localAddress();
 
   int connected = 0;
-  std::vector<std::string> lost;
+  std::vector<StreamClosed> lost;
   std::vector<uint64_t> echoed;
   Reconnector* self = nullptr;
   FramedCallbacks cbs;
@@ -670,7 +685,7 @@ TEST(FramedStream, ReconnectorReconnectsAfterListenerRestartsOnSamePort) {
     ++connected;
     self->send(grant(100 + connected));  // e.g. Hello after every (re)connect
   };
-  cbs.on_closed = [&](const std::string& reason) { lost.push_back(reason); };
+  cbs.on_closed = [&](const StreamClosed& why) { lost.push_back(why); };
   cbs.on_message = [&](std::span<const std::byte> b) {
     echoed.push_back(parse(b).grant().frame());
   };
@@ -695,7 +710,8 @@ TEST(FramedStream, ReconnectorReconnectsAfterListenerRestartsOnSamePort) {
   EXPECT_EQ(connected, 2);
   EXPECT_EQ((*r)->connects(), 2u);
   EXPECT_EQ(echoed, (std::vector<uint64_t>{101, 102}));
-  EXPECT_NE(lost[0].find("peer closed"), std::string::npos) << lost[0];
+  EXPECT_EQ(lost[0].reason, CloseReason::kPeerClosed) << lost[0].detail;
+  EXPECT_NE(lost[0].detail.find("peer closed"), std::string::npos) << lost[0].detail;
 }
 
 TEST(FramedStream, ReconnectorBacksOffExponentiallyUpToTheMaximum) {

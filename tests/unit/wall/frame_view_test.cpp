@@ -44,6 +44,19 @@ std::vector<std::vector<Axis2>> poses() {
   };
 }
 
+TEST(FrameViewTest, ViewModeNamesRoundTripAndNothingElseParses) {
+  for (ViewMode mode : {ViewMode::kFoveated, ViewMode::kFullres}) {
+    EXPECT_EQ(parseViewMode(viewModeName(mode)), mode) << viewModeName(mode);
+  }
+  // The spellings command lines, stats.json and data set layouts have always used.
+  EXPECT_EQ(viewModeName(ViewMode::kFoveated), "foveated");
+  EXPECT_EQ(viewModeName(ViewMode::kFullres), "fullres");
+  EXPECT_EQ(parseViewMode(""), std::nullopt);
+  EXPECT_EQ(parseViewMode("Fullres"), std::nullopt);
+  EXPECT_EQ(parseViewMode("fullres "), std::nullopt);
+  EXPECT_EQ(viewModeNames(), (std::vector<std::string>{"foveated", "fullres"}));
+}
+
 TEST(FrameViewTest, GazeMapsToWallPixelsClampedLikeThePyramid) {
   const auto config = paperConfig();
   ViewInput in;

@@ -28,6 +28,7 @@
 #include "metawall/net/event_loop.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
 
@@ -100,7 +101,7 @@ class Launch {
 core::Status Launch::setUp() {
   auto loaded = wall::loadWallFile(opt_.wall_path.string());
   if (!loaded) return loaded.error();
-  if (opt_.mode != "foveated" && opt_.mode != "fullres") {
+  if (!wall::parseViewMode(opt_.mode)) {
     return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
   }
   if (!fs::exists(opt_.dataset_dir / "manifest.textproto")) {

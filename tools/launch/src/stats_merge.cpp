@@ -8,7 +8,10 @@
 #include <set>
 
 #include <fmt/format.h>
+#include <google/protobuf/util/json_util.h>
 
+#include "metawall/v1/frame_stats.pb.h"
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/pyramid.h"
 
 namespace metawall::launch {
@@ -16,28 +19,28 @@ namespace {
 
 using nlohmann::json;
 
-double asDouble(const json& j, const char* key, double fallback = 0) {
-  auto it = j.find(key);
-  return it != j.end() && it->is_number() ? it->get<double>() : fallback;
-}
-
-uint64_t asU64(const json& j, const char* key) {
-  auto it = j.find(key);
-  if (it == j.end() || !it->is_number()) return 0;
-  if (it->is_number_unsigned()) return it->get<uint64_t>();
-  const double v = it->get<double>();
-  return v > 0 ? static_cast<uint64_t>(v) : 0;
-}
-
 double round3(double v) {
   return std::round(v * 1000.0) / 1000.0;
 }
 
-// An unsigned count when the line has one; nullopt for lines written before the field existed.
-std::optional<uint64_t> optU64(const json& j, const char* key) {
-  auto it = j.find(key);
-  if (it == j.end() || !it->is_number()) return std::nullopt;
-  return asU64(j, key);
+// One stats line as the compositor wrote it (frame_stats.proto in protobuf's JSON mapping);
+// nullopt for a line that is not one (a cut last line) or has no frame number. Unknown fields
+// are ignored, so lines of a newer compositor still merge.
+std::optional<v1::FrameStats> parseLine(const std::string& line) {
+  google::protobuf::util::JsonParseOptions options;
+  options.ignore_unknown_fields = true;
+  v1::FrameStats m;
+  if (!google::protobuf::util::JsonStringToMessage(line, &m, options).ok() || m.frame() == 0) {
+    return std::nullopt;
+  }
+  return m;
+}
+
+// tau as the lines used to hold it (4 significant digits): a whole number was an integer there,
+// and stats.json keeps it one.
+json tauValue(double t) {
+  if (std::abs(t) < 1e4 && t == std::trunc(t)) return static_cast<int64_t>(t);
+  return t;
 }
 
 struct RendererAcc {
@@ -84,20 +87,20 @@ MergedStats mergeStats(const StatsMergeOptions& options,
                        const std::vector<CompositorStats>& input) {
   MergedStats out;
   // frame -> compositor -> line
-  std::map<uint64_t, std::map<uint32_t, json>> by_frame;
+  std::map<uint64_t, std::map<uint32_t, v1::FrameStats>> by_frame;
   for (const auto& c : input) {
     for (const auto& line : c.lines) {
       if (line.empty()) continue;
-      json j = json::parse(line, nullptr, /*allow_exceptions=*/false);
-      if (j.is_discarded() || !j.is_object() || asU64(j, "frame") == 0) {
+      auto m = parseLine(line);
+      if (!m) {
         ++out.skipped_lines;
         continue;
       }
-      const uint64_t frame = asU64(j, "frame");
-      by_frame[frame][c.compositor] = std::move(j);
+      const uint64_t frame = m->frame();
+      by_frame[frame][c.compositor] = std::move(*m);
     }
   }
-  const bool fullres = options.mode == "fullres";
+  const bool fullres = wall::parseViewMode(options.mode) == wall::ViewMode::kFullres;
   const int tile_w = options.geometry.tile_width_px, tile_h = options.geometry.tile_height_px;
   const int wall_w = options.geometry.widthPx(), wall_h = options.geometry.heightPx();
 
@@ -120,22 +123,24 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     f["number"] = number;
 
     // The gaze: the line with the newest arrival time (they agree unless a packet raced).
+    // A non-finite coordinate (network input) is no gaze, as JSON's null was.
     json gaze = nullptr;
+    double gaze_x = 0, gaze_y = 0;
     uint64_t newest_arrival = 0;
     bool have_gaze = false;
-    for (const auto& [cid, j] : lines) {
-      auto g = j.find("gaze_px");
-      if (g == j.end() || !g->is_array() || g->size() != 2 || !(*g)[0].is_number() ||
-          !(*g)[1].is_number()) {
+    for (const auto& [cid, m] : lines) {
+      if (m.gaze_px_size() != 2 || !std::isfinite(m.gaze_px(0)) || !std::isfinite(m.gaze_px(1))) {
         continue;
       }
-      const uint64_t arrival = asU64(j, "gaze_arrival_time_us");
+      const uint64_t arrival = m.gaze_arrival_time_us();
       if (!have_gaze || arrival > newest_arrival) {
-        gaze = *g;
+        gaze_x = m.gaze_px(0);
+        gaze_y = m.gaze_px(1);
         newest_arrival = arrival;
         have_gaze = true;
       }
     }
+    if (have_gaze) gaze = json::array({gaze_x, gaze_y});
     f["gaze_px"] = gaze;
 
     // Renderers and their viewports.
@@ -145,44 +150,39 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     bool degraded = false;
     double comp_ms = 0;
     std::optional<double> g2p, p2p;
-    for (const auto& [cid, j] : lines) {
-      degraded = degraded || j.value("degraded", false);
-      comp_ms = std::max(comp_ms, asDouble(j, "composite_ms"));
-      if (auto m = j.find("missing_renderers"); m != j.end() && m->is_array()) {
-        for (const auto& r : *m) {
-          if (r.is_number_unsigned()) missing.insert(r.get<uint32_t>());
-        }
-      }
-      if (auto it = j.find("gaze_to_photon_us"); it != j.end() && it->is_number()) {
-        const double ms = it->get<double>() / 1000.0;
+    for (const auto& [cid, m] : lines) {
+      degraded = degraded || m.degraded();
+      comp_ms = std::max(comp_ms, m.composite_ms());
+      missing.insert(m.missing_renderers().begin(), m.missing_renderers().end());
+      if (m.has_gaze_to_photon_us()) {
+        const double ms = static_cast<double>(m.gaze_to_photon_us()) / 1000.0;
         p2p = p2p ? std::max(*p2p, ms) : ms;
         // A frame-locked packet waits at stated until its frame is granted: from then on.
-        const uint64_t present = asU64(j, "present_time_us");
-        const uint64_t from = std::max(asU64(j, "gaze_arrival_time_us"), asU64(j, "grant_time_us"));
+        const uint64_t present = m.present_time_us();
+        const uint64_t from = std::max(m.gaze_arrival_time_us(), m.grant_time_us());
         if (present > 0 && from > 0) {
           const double eff = (static_cast<double>(present) - static_cast<double>(from)) / 1000.0;
           g2p = g2p ? std::max(*g2p, eff) : eff;
         }
       }
-      auto rs = j.find("renderers");
-      if (rs == j.end() || !rs->is_array()) continue;
-      for (const auto& r : *rs) {
-        if (!r.is_object()) continue;
-        const auto id = static_cast<uint32_t>(asU64(r, "id"));
-        auto& acc = renderers[id];
-        acc.level = static_cast<uint32_t>(asU64(r, "level"));
-        acc.triangles = std::max(acc.triangles, asU64(r, "triangles_drawn"));
-        for (auto [key, field] : {std::pair{"partition_triangles", &acc.partition_triangles},
-                                  std::pair{"band_triangles", &acc.band_triangles}}) {
-          if (auto n = optU64(r, key)) *field = std::max(field->value_or(0), *n);
+      for (const auto& r : m.renderers()) {
+        auto& acc = renderers[r.id()];
+        acc.level = r.level();
+        acc.triangles = std::max<uint64_t>(acc.triangles, r.triangles_drawn());
+        if (r.has_partition_triangles()) {
+          acc.partition_triangles =
+              std::max<uint64_t>(acc.partition_triangles.value_or(0), r.partition_triangles());
         }
-        acc.render_ms = std::max(acc.render_ms, asDouble(r, "render_us") / 1000.0);
-        acc.cpu_ms = std::max(acc.cpu_ms, asDouble(r, "cpu_us") / 1000.0);
-        acc.bytes += asU64(r, "bytes");
-        if (r.contains("scale")) {
-          viewports[acc.level].insert({static_cast<int>(asDouble(r, "viewport_x")),
-                                       static_cast<int>(asDouble(r, "viewport_y")),
-                                       static_cast<int>(asDouble(r, "scale", 1))});
+        if (r.has_band_triangles()) {
+          acc.band_triangles =
+              std::max<uint64_t>(acc.band_triangles.value_or(0), r.band_triangles());
+        }
+        acc.render_ms = std::max(acc.render_ms, static_cast<double>(r.render_us()) / 1000.0);
+        acc.cpu_ms = std::max(acc.cpu_ms, static_cast<double>(r.cpu_us()) / 1000.0);
+        acc.bytes += r.bytes();
+        if (r.has_scale()) {
+          viewports[acc.level].insert(
+              {r.viewport_x(), r.viewport_y(), static_cast<int>(r.scale())});
         }
       }
     }
@@ -197,8 +197,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       std::vector<wall::Viewport> planned;
       if (have_gaze && !options.scales.empty() && wall_w > 0 && wall_h > 0) {
         planned =
-            wall::layoutPyramid(options.geometry, options.scales, gaze[0].get<double>() / wall_w,
-                                gaze[1].get<double>() / wall_h);
+            wall::layoutPyramid(options.geometry, options.scales, gaze_x / wall_w, gaze_y / wall_h);
       }
       const size_t levels = std::max(options.scales.size(),
                                      viewports.empty() ? size_t{0} : viewports.rbegin()->first + 1);
@@ -229,7 +228,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     json fms = nullptr;
     auto master = lines.find(options.master);
     std::optional<uint64_t> release;
-    if (master != lines.end()) release = asU64(master->second, "release_time_us");
+    if (master != lines.end()) release = master->second.release_time_us();
     if (release && prev_release && prev_frame && *prev_frame + 1 == number &&
         *release > *prev_release) {
       const double ms = static_cast<double>(*release - *prev_release) / 1000.0;
@@ -242,16 +241,19 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     // The governor's choices for the frame are the master's; lines written before the governor
     // said them leave the keys out rather than claim a default.
     if (master != lines.end()) {
-      const json& mj = master->second;
-      if (auto lod = mj.find("lod"); lod != mj.end() && lod->is_string()) f["lod"] = *lod;
-      if (auto tau = mj.find("tau_px");
-          tau != mj.end() && tau->is_array() && !tau->empty() &&
-          std::all_of(tau->begin(), tau->end(), [](const json& t) { return t.is_number(); })) {
-        f["tau_px"] = *tau;
+      const v1::FrameStats& mm = master->second;
+      if (!mm.lod().empty()) f["lod"] = mm.lod();
+      // A non-finite tau (network input) leaves tau out, as JSON's null did.
+      if (!mm.tau_px().empty() && std::all_of(mm.tau_px().begin(), mm.tau_px().end(),
+                                              [](double t) { return std::isfinite(t); })) {
+        json tau = json::array();
+        for (double t : mm.tau_px()) tau.push_back(tauValue(t));
+        f["tau_px"] = std::move(tau);
       }
-      if (auto q = optU64(mj, "quality_step")) {
-        f["quality"] = *q;
-        if (prev_quality && *prev_quality != *q) ++quality_changes;
+      if (mm.has_quality_step()) {
+        const uint64_t q = mm.quality_step();
+        f["quality"] = q;
+        if (prev_quality && *prev_quality != q) ++quality_changes;
         prev_quality = q;
       }
     }

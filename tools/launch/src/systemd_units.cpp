@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/wall_file.h"
 #include "unit_templates.h"
 
@@ -58,7 +59,7 @@ std::string udevRule(const v1::WallFile& wall, const std::string& group) {
 
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& o) {
-  if (o.mode != "foveated" && o.mode != "fullres") {
+  if (!wall::parseViewMode(o.mode)) {
     return core::Error(fmt::format("--mode {}: must be foveated or fullres", o.mode));
   }
   if (o.node.empty()) return core::Error("--node: a host name is required");

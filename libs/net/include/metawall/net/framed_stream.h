@@ -39,6 +39,28 @@ class MessageLite;
 namespace metawall::net {
 
 inline constexpr uint32_t kFrameHeaderBytes = 4;
+
+// Why a stream ended without its owner asking (FramedCallbacks::on_closed).
+enum class CloseReason {
+  kPeerClosed,  // the peer closed the stream cleanly, between frames
+  kTruncated,   // the peer closed the stream in the middle of a frame
+  kFraming,     // a length prefix above max_message_bytes: nothing after it can be framed
+  kTimeout,     // the stream timed out
+  // Anything else: a read or write failed (a reset included), or an outgoing connect failed
+  // (its detail says which; Reconnector reports only losses of established streams).
+  kError,
+};
+
+// The reason's metric label: "peer_closed", "truncated", "framing", "timeout" or "error".
+// Daemons count closed streams under these, so they must not change.
+std::string_view closeReasonName(CloseReason reason);
+
+// What on_closed receives: the reason, for counting and branching, and a sentence for the log
+// ("peer closed the stream in the middle of a frame (7 of 12 bytes)"), never to be parsed.
+struct StreamClosed {
+  CloseReason reason = CloseReason::kError;
+  std::string detail;
+};
 inline constexpr uint32_t kDefaultMaxMessageBytes = 64u << 20;
 
 struct FramedOptions {
@@ -69,7 +91,7 @@ struct FramedCallbacks {
   // The stream ended without the owner asking: the peer closed or reset it, a read or write
   // failed, the framing was violated, or an outgoing connect failed. Called at most once; the
   // connection is closed by then (sends fail) and the owner may destroy it. Not called by close().
-  std::function<void(const std::string& reason)> on_closed;
+  std::function<void(const StreamClosed& closed)> on_closed;
   // An outgoing connection is established (connectFramed, Reconnector only).
   std::function<void()> on_connected;
   // The output backlog fell to high_water_bytes / 2 after having exceeded high_water_bytes.
@@ -140,7 +162,7 @@ class FramedConnection {
   static void onWrite(bufferevent*, void* self);
   static void onEvent(bufferevent*, short what, void* self);
   void processInput();
-  void fail(std::string reason, bool warn);
+  void fail(CloseReason reason, std::string detail, bool warn);
   void applyReadState();
   // sendmsg(2) of a frame without blocking; the bytes written (0 when none or on an error).
   size_t writeAtOnce(std::span<const uint8_t> header, std::span<const std::byte> message);
@@ -164,7 +186,7 @@ class FramedConnection {
 
 // Connects asynchronously to "tcp:HOST:PORT", "unix:PATH" or "HOST:PORT". Returns the
 // connection at once, still connecting (send() may queue already); callbacks.on_connected runs
-// when it is established, or callbacks.on_closed with the reason when it fails, always later
+// when it is established, or callbacks.on_closed (CloseReason::kError) when it fails, always later
 // from the loop, never from inside this call. Fails immediately only when the address does not
 // parse or resolve, or no socket can be created. Resolving a host name may block (address.h).
 core::Result<std::unique_ptr<FramedConnection>> connectFramed(EventLoop& loop,

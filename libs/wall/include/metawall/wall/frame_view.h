@@ -9,7 +9,10 @@
 // and far planes are shared by every level, not fitted per viewport). No I/O; thread-safe.
 #pragma once
 
+#include <optional>
 #include <span>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include <glm/mat4x4.hpp>
@@ -27,6 +30,15 @@ namespace metawall::wall {
 // renderer draws the whole wall at scale 1 (a W × H framebuffer, origin (0, 0)) and the
 // compositor depth-composites their partitions of the full LOD.
 enum class ViewMode { kFoveated, kFullres };
+
+// "foveated" or "fullres": the mode's name on every command line (renderd, compositord,
+// metawall-launch --mode), in stats.json's "mode" and as the data set's layout name.
+std::string_view viewModeName(ViewMode mode);
+// The mode of such a name, exactly as viewModeName spells it; nullopt for anything else (the
+// caller says which flag or field held it).
+std::optional<ViewMode> parseViewMode(std::string_view name);
+// Every mode's name, foveated first: the choices of a --mode flag.
+std::vector<std::string> viewModeNames();
 
 // The model's axis-aligned bounds in model units (DatasetManifest.bounds_min / bounds_max).
 struct ModelBounds {

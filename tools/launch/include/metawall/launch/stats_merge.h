@@ -1,5 +1,6 @@
 // stats.json of a launcher run (the README's "stats.json"): every compositor's per-frame stats
-// lines (daemons/compositord/frame_stats_log.h) merged into one record per frame, and a summary.
+// lines (daemons/compositord/frame_stats_log.h: each a v1::FrameStats, proto/metawall/v1/
+// frame_stats.proto, in protobuf's JSON mapping) merged into one record per frame, and a summary.
 // Pure: the caller reads the files.
 //
 // Per frame (field names as docs/ARCHITECTURE.md gives them):
@@ -80,9 +81,10 @@ struct MergedStats {
   std::vector<uint64_t> frames;  // the frame numbers, ascending
 };
 
-// Merges the compositors' lines. A line that is not valid JSON or lacks "frame" is skipped and
-// counted (a compositor killed mid-write leaves at most a partial last line); a frame that
-// appears twice for one compositor (a restarted compositor) keeps the later line.
+// Merges the compositors' lines, each read with JsonStringToMessage (unknown fields ignored). A
+// line that is not a FrameStats message or has no frame number is skipped and counted (a compositor
+// killed mid-write leaves at most a partial last line); a frame that appears twice for one
+// compositor (a restarted compositor) keeps the later line.
 MergedStats mergeStats(const StatsMergeOptions& options, const std::vector<CompositorStats>& input);
 
 // Percentile of `values` by nearest rank (p in (0, 1]); 0 for no values. Sorts a copy.
