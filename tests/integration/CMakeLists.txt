@@ -17,3 +17,9 @@ add_subdirectory(handheld)
 add_subdirectory(renderd)
 add_subdirectory(launch)
 add_subdirectory(stack)
+
+# cmake --install puts the programs, walls and notes where a wall node expects them.
+add_test(NAME install.ProgramsWallsAndNotesLandUnderThePrefix
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(install.ProgramsWallsAndNotesLandUnderThePrefix PROPERTIES TIMEOUT 120
+  LABELS integration)

@@ -30,6 +30,9 @@ add_library(metawall_launch STATIC
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
+# The units it writes run the programs from where `cmake --install` puts them.
+target_compile_definitions(metawall_launch PUBLIC
+  METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}")
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_state metawall_state_client metawall_scanout fmt::fmt)

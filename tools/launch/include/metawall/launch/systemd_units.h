@@ -21,7 +21,9 @@ namespace metawall::launch {
 
 struct UnitOptions {
   std::string node;                                  // host name as the wall file writes it
-  std::filesystem::path bin_dir = "/usr/local/bin";  // where metawall-* are installed
+  // Where metawall-* are installed: by default where `cmake --install` puts them
+  // (CMAKE_INSTALL_FULL_BINDIR of this build, /usr/local/bin unless the prefix was changed).
+  std::filesystem::path bin_dir = METAWALL_INSTALL_BINDIR;
   // Where the wall file, keys and environment files are installed on the node.
   std::filesystem::path config_dir = "/etc/metawall";
   // metawall-prep's output: readable by every (dynamic) user, outside any unit's StateDirectory.

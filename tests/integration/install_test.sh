@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# cmake --install into a scratch prefix: every program, the example walls and the deployment notes
+# land where a wall node expects them, and the installed programs run from there.
+#   install_test.sh BUILD_DIR
+set -euo pipefail
+build=$1
+prefix=$(mktemp -d /tmp/metawall-install-XXXXXX)
+trap 'rm -rf "$prefix"' EXIT
+cmake --install "$build" --prefix "$prefix" >/dev/null
+for p in metawall-stated metawall-renderd metawall-compositord metawall-prep metawall-launch \
+         metawall-ctl metawall-handheld; do
+  [ -x "$prefix/bin/$p" ] || { echo "install: $prefix/bin/$p is missing" >&2; exit 1; }
+  "$prefix/bin/$p" --version >/dev/null || { echo "install: $p --version failed" >&2; exit 1; }
+done
+[ -f "$prefix/share/metawall/walls/paper-3x3.textproto" ] || { echo "install: no walls" >&2; exit 1; }
+[ -f "$prefix/share/doc/metawall/systemd.md" ] || { echo "install: no systemd notes" >&2; exit 1; }
+# The installed launcher writes units that run the installed programs when told where they are.
+"$prefix/bin/metawall-launch" units --wall "$prefix/share/metawall/walls/paper-3x3.textproto" \
+  --node 127.0.0.1 --out "$prefix/units" --bin-dir "$prefix/bin" >/dev/null
+grep -q "ExecStart=$prefix/bin/metawall-" "$prefix"/units/systemd/*.service || {
+  echo "install: the units do not run $prefix/bin" >&2; exit 1; }
+echo "install: ok"
