@@ -20,7 +20,7 @@
 namespace metawall::launch {
 
 struct UnitOptions {
-  std::string node;                                  // host name as the wall file writes it
+  std::string node;  // host name as the wall file writes it
   // Where metawall-* are installed: by default where `cmake --install` puts them
   // (CMAKE_INSTALL_FULL_BINDIR of this build, /usr/local/bin unless the prefix was changed).
   std::filesystem::path bin_dir = METAWALL_INSTALL_BINDIR;
