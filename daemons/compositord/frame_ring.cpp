@@ -125,12 +125,9 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
   for (const auto& f : ready.fragments) {
     const uint64_t bytes = f.ByteSizeLong();
     st.bytes_in += bytes;
-    // triangles_drawn sums the two passes; a band count above it (a bad fragment) leaves the
-    // partition pass 0 rather than wrapping.
-    st.renderers.push_back(
-        {f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes, f.viewport_x(),
-         f.viewport_y(), f.scale(), f.cpu_us(), f.band_triangles(),
-         f.triangles_drawn() - std::min(f.band_triangles(), f.triangles_drawn())});
+    st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
+                            f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us(),
+                            f.band_triangles()});
     // The LOD of the frame: every renderer drew with the grant's step; tau is per level.
     st.cluster_lod = f.cluster_lod();
     st.quality_step = f.quality_step();
@@ -212,7 +209,6 @@ void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_u
   const int64_t present_us = net::nowUs() - t0;
   // The photons: the tiles have left for every sink (display, files) by now.
   slot.stats.present_time_us = net::wallClockUs();
-  slot.stats.gaze_to_photon_us = gazeToPhotonUs(slot.stats);
   slot.stats.skew_us = skew;
   slot.stats.release_time_us = release_time_us;
   slot.stats.present_ms = static_cast<double>(present_us) / 1000.0;

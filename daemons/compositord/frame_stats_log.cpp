@@ -51,7 +51,7 @@ v1::FrameStats toProto(const FrameStats& s) {
     m.add_gaze_px(rounded(s.gaze_y_px, "{:.1f}"));
   }
   m.set_gaze_arrival_time_us(s.gaze_arrival_time_us);
-  if (s.gaze_to_photon_us) m.set_gaze_to_photon_us(*s.gaze_to_photon_us);
+  if (const auto g2p = gazeToPhotonUs(s)) m.set_gaze_to_photon_us(*g2p);
   m.set_lod(s.cluster_lod ? "cluster" : "exact");
   m.set_quality_step(s.quality_step);
   for (double t : s.tau_px) m.add_tau_px(rounded(t, "{:.4g}"));
@@ -66,7 +66,9 @@ v1::FrameStats toProto(const FrameStats& s) {
     out->set_viewport_y(r.viewport_y);
     out->set_scale(r.scale);
     out->set_cpu_us(r.cpu_us);
-    out->set_partition_triangles(saturate32(r.partition_triangles));
+    // triangles_drawn sums the two passes; a band count above it (a bad fragment) leaves none.
+    out->set_partition_triangles(
+        saturate32(r.triangles_drawn - std::min(r.band_triangles, r.triangles_drawn)));
     out->set_band_triangles(saturate32(r.band_triangles));
   }
   return m;

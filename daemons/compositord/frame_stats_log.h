@@ -31,7 +31,6 @@ struct FrameStats {
     uint32_t scale = 1;
     uint32_t cpu_us = 0;          // its CPU time for the frame (Fragment field 18)
     uint64_t band_triangles = 0;  // of triangles_drawn, the seam band's pass (Fragment field 19)
-    uint64_t partition_triangles = 0;  // the rest of triangles_drawn: the partition pass's
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -63,13 +62,12 @@ struct FrameStats {
   bool cluster_lod = false;
   uint32_t quality_step = 0;
   std::vector<double> tau_px;
-  // Gaze-to-photon latency: present_time_us - gaze_arrival_time_us, µs (negative only when the
-  // two hosts' clocks disagree); nullopt without an arrival time. The compositor fills it when
-  // it presents the frame (gazeToPhotonUs).
-  std::optional<int64_t> gaze_to_photon_us;
 };
 
-// present_time_us - gaze_arrival_time_us of `stats`, nullopt when gaze_arrival_time_us is 0.
+// Gaze-to-photon latency: present_time_us - gaze_arrival_time_us of `stats`, µs (negative only
+// when the two hosts' clocks disagree); nullopt when gaze_arrival_time_us is 0. The line's
+// gaze_to_photon_us, and each renderer's partition_triangles (triangles_drawn less the band's),
+// are derived from the fields above when it is formatted.
 std::optional<int64_t> gazeToPhotonUs(const FrameStats& stats);
 
 // The message of one line. Counts and byte sizes saturate at the message's 32 bits; times keep

@@ -35,12 +35,11 @@ FrameStats sampleStats() {
   s.gaze_x_px = 480.5;
   s.gaze_y_px = 360;
   s.gaze_arrival_time_us = 1'000'500;
-  s.gaze_to_photon_us = gazeToPhotonUs(s);
   s.cluster_lod = true;
   s.quality_step = 2;
   s.tau_px = {0.5, 0.625};
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, 900},
-                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, 200}};
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0}};
   return s;
 }
 
@@ -139,7 +138,6 @@ TEST(FrameStatsLogTest, NoArrivalTimeMeansNoLatencyAndNoFragmentMeansNoGaze) {
   FrameStats s = sampleStats();
   s.gaze_arrival_time_us = 0;
   EXPECT_FALSE(gazeToPhotonUs(s).has_value());
-  s.gaze_to_photon_us = gazeToPhotonUs(s);
   auto m = parseLine(formatFrameStats(s));
   EXPECT_FALSE(m.has_gaze_to_photon_us());
   s.has_gaze = false;

@@ -18,7 +18,8 @@ GrantPlan plan(FollowerPacing& p, uint64_t frame, uint64_t last_presented,
   return out.value_or(GrantPlan{});
 }
 
-bool nothingToDo(const GrantPlan& g) {
+// A grant that goes into the ring as it is: no start over, nothing dropped, nothing skipped.
+bool isPlainGrant(const GrantPlan& g) {
   return !g.start_over && g.drop_before == 0 && g.skip_through == 0;
 }
 
@@ -29,8 +30,8 @@ TEST(FollowerPacingTest, FirstGrantsOfARunNeedNothing) {
   EXPECT_FALSE(first.start_over);
   EXPECT_EQ(first.drop_before, 1u) << "nothing older is held, so nothing drops";
   EXPECT_EQ(first.skip_through, 0u);
-  EXPECT_TRUE(nothingToDo(plan(p, 2, 0, 0)));
-  EXPECT_TRUE(nothingToDo(plan(p, 3, 0, 1)));
+  EXPECT_TRUE(isPlainGrant(plan(p, 2, 0, 0)));
+  EXPECT_TRUE(isPlainGrant(plan(p, 3, 0, 1)));
   EXPECT_EQ(p.lastGrantSeen(), 3u);
 }
 
@@ -58,7 +59,7 @@ TEST(FollowerPacingTest, CompositorBackInTheBarrierDropsWhatWasReleasedWithoutIt
   EXPECT_EQ(g.skip_through, 11u) << "frames 10 and 11 were never granted here";
   EXPECT_EQ(p.lastGrantSeen(), 12u);
   // The next grant on the same stream follows on.
-  EXPECT_TRUE(nothingToDo(plan(p, 13, 8, 11)));
+  EXPECT_TRUE(isPlainGrant(plan(p, 13, 8, 11)));
 }
 
 TEST(FollowerPacingTest, ReconnectionToTheSameRunContinuesWhereItWas) {
@@ -86,7 +87,7 @@ TEST(FollowerPacingTest, RestartedMasterThatHeardOfNoNewerFrameStartsOver) {
   EXPECT_EQ(g.drop_before, 0u);
   EXPECT_EQ(g.skip_through, 0u);
   EXPECT_EQ(p.lastGrantSeen(), 1u) << "numbering starts over";
-  EXPECT_TRUE(nothingToDo(plan(p, 2, 0, 0)));
+  EXPECT_TRUE(isPlainGrant(plan(p, 2, 0, 0)));
 }
 
 TEST(FollowerPacingTest, StartOverBeyondTheWindowMovesTheWindowToo) {
@@ -131,7 +132,7 @@ TEST(FollowerPacingTest, GrantBeyondTheWindowSkipsTheFramesBeforeIt) {
   const GrantPlan g = plan(p, 3, 0, 0);
   EXPECT_EQ(g.skip_through, 1u);
   // Inside the window nothing moves.
-  EXPECT_TRUE(nothingToDo(plan(p, 4, 0, 2)));
+  EXPECT_TRUE(isPlainGrant(plan(p, 4, 0, 2)));
 }
 
 TEST(FollowerPacingTest, ADepthBelowOneIsTakenAsOne) {
