@@ -56,6 +56,7 @@ add_compile_definitions(METAWALL_VERSION="${PROJECT_VERSION}")
 
 add_subdirectory(proto)
 add_subdirectory(libs/core)
+add_subdirectory(libs/auth)
 add_subdirectory(libs/net)
 add_subdirectory(libs/daemon)
 add_subdirectory(libs/wall)

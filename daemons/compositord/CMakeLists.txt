@@ -14,7 +14,7 @@ add_library(metawall_compositord STATIC
 )
 target_include_directories(metawall_compositord PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(metawall_compositord
-  PUBLIC metawall_core metawall_net metawall_pacing metawall_wall
+  PUBLIC metawall_core metawall_auth metawall_net metawall_pacing metawall_wall
   PRIVATE metawall_daemon metawall_pixels metawall_scanout metawall_proto fmt::fmt)
 
 add_executable(metawall-compositord main.cpp)

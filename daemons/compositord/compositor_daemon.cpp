@@ -13,10 +13,10 @@
 #include "frame_ring.h"
 #include "frame_stats_log.h"
 #include "master_pacing.h"
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/host_port.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/daemon_shell.h"
-#include "metawall/daemon/hello.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
 #include "metawall/net/systemd.h"
@@ -71,6 +71,9 @@ class Role {
   virtual bool idle() const = 0;
   // Bytes queued on the role's own stream (the follower's link), for the flush at the end.
   virtual size_t pendingBytes() = 0;
+  // When the role must run again without any input (the master's swap barrier deadline), wall
+  // clock; nullopt when never.
+  virtual std::optional<uint64_t> nextDeadline() const = 0;
 };
 
 }  // namespace
@@ -113,6 +116,8 @@ struct CompositorDaemon::Impl {
   net::EventLoop& loop;
   CompositorDaemonOptions opt;
   CompositorConfig cfg;
+  // The wall's stream key, which every stream proves (docs/SECURITY.md); set in init().
+  std::optional<auth::StreamKey> key;
 
   // Metrics (the registry owns them).
   net::MetricsRegistry metrics;
@@ -157,6 +162,9 @@ class CompositorDaemon::Impl::Master final : public Role {
                              "Master: the governor's smoothed frame time, milliseconds")),
         m_quality_changes_(d_.metrics.counter("metawall_compositor_quality_changes_total",
                                               "Master: changes of the governor's quality step")),
+        m_barrier_timeouts_(d_.metrics.counter(
+            "metawall_compositor_barrier_timeouts_total",
+            "Master: compositors the swap barrier went on without at a frame's deadline")),
         start_timer_(d_.loop, [this] { tryStart(/*forced=*/true); }) {
     const wall::GovernorConfig& gc = d_.cfg.governor;
     if (gc.target_ms > 0) {
@@ -194,8 +202,19 @@ class CompositorDaemon::Impl::Master final : public Role {
     }
   }
 
+  // A report of a frame never granted, or of no frame, is out of protocol (master_pacing.h):
+  // dropped, counted, and the stream closed; an old one is ignored.
   void swapReady(uint32_t compositor, uint64_t frame) override {
-    pacing_.swapReady(frame, compositor);
+    const SwapReadyCheck check = pacing_.swapReady(frame, compositor);
+    if (check != SwapReadyCheck::kNotGranted && check != SwapReadyCheck::kNoFrame) return;
+    d_.m.dropped.with("swap_ready_frame").inc();
+    d_.peers->closePeer(
+        PeerId{PeerRole::kCompositor, compositor}, "swap_ready_frame",
+        check == SwapReadyCheck::kNoFrame
+            ? fmt::format("SwapReady of frame {}, no frame number (1..{})", frame,
+                          pacing::kMaxFrameNumber)
+            : fmt::format("SwapReady of frame {}, never granted (the newest grant is {})", frame,
+                          pacing_.lastGranted()));
   }
 
   bool grant() override {
@@ -233,7 +252,15 @@ class CompositorDaemon::Impl::Master final : public Role {
         m_quality_step_.set(r->governor->step_after);
         m_governor_ms_.set(r->governor->smoothed_ms);
       }
-      d_.ring->release(r->frame, r->release_time_us, net::wallClockUs());
+      if (!r->timed_out.empty()) {
+        m_barrier_timeouts_.inc(r->timed_out.size());
+        barrier_log_.log(core::LogLevel::kWarn,
+                         fmt::format("frame {} released without compositor(s) [{}]: no SwapReady "
+                                     "by the barrier's deadline; frames go on without them until "
+                                     "they report in step",
+                                     r->frame, fmt::join(r->timed_out, ",")));
+      }
+      d_.ring->release(r->frame, r->release_time_us, net::wallClockUs(), r->missing_compositors);
     }
     if (pacing_.finished() && !d_.stopping) {
       d_.requestStop(fmt::format("the last frame ({}) is presented", pacing_.lastReleased()));
@@ -255,10 +282,18 @@ class CompositorDaemon::Impl::Master final : public Role {
 
   size_t pendingBytes() override { return 0; }
 
+  std::optional<uint64_t> nextDeadline() const override { return pacing_.nextBarrierDeadline(); }
+
  private:
   void tryStart(bool forced) {
     const auto report = pacing_.tryStart(forced);
-    if (!report) return;
+    if (!report) {
+      if (forced && pacing_.waitingForARenderer()) {
+        MW_WARN("no renderer connected after {} ms: the first grant waits for one",
+                d_.opt.start_wait_ms);
+      }
+      return;
+    }
     if (!report->missing_renderers.empty() || !report->missing_compositors.empty()) {
       MW_WARN("starting after {} ms without renderers [{}] and compositors [{}]",
               d_.opt.start_wait_ms, fmt::join(report->missing_renderers, ","),
@@ -275,6 +310,8 @@ class CompositorDaemon::Impl::Master final : public Role {
   net::Gauge& m_quality_step_;
   net::Gauge& m_governor_ms_;
   net::Counter& m_quality_changes_;
+  net::Counter& m_barrier_timeouts_;
+  core::RateLimitedLog barrier_log_{1.0, 5.0};
   net::Timer start_timer_;  // last, so it goes first on destruction
 };
 
@@ -287,13 +324,19 @@ class CompositorDaemon::Impl::Follower final : public Role {
 
   core::Status start() override {
     FollowerLink::Callbacks cb;
-    cb.on_connected = [this] { onMasterConnected(); };
+    // A restarted master numbers its grants after last_frame (see Hello.last_frame).
+    cb.last_frame = [this] {
+      return std::max(
+          {d_.ring->lastPresented(), d_.ring->lastCompleted(), pacing_.lastGrantSeen()});
+    };
+    cb.on_established = [this] { onMasterConnected(); };
     cb.on_grant = [this](uint64_t frame, uint64_t deadline_us) { onGrant(frame, deadline_us); };
     cb.on_release = [this](uint64_t frame, uint64_t release_time_us, uint64_t receipt_us) {
-      if (d_.ring->release(frame, release_time_us, receipt_us)) presented(frame);
-      d_.advance();
+      onRelease(frame, release_time_us, receipt_us);
     };
-    auto link = FollowerLink::connect(d_.loop, d_.cfg.master_address, d_.m, std::move(cb));
+    auto link = FollowerLink::connect(
+        d_.loop, d_.cfg.master_address,
+        FollowerLink::Identity{&*d_.key, d_.opt.id, d_.cfg.fingerprint}, d_.m, std::move(cb));
     if (!link) return link.error().context("--master " + d_.cfg.master_address);
     link_ = std::move(*link);
     MW_INFO("connecting to the master at {}", d_.cfg.master_address);
@@ -331,12 +374,11 @@ class CompositorDaemon::Impl::Follower final : public Role {
 
   size_t pendingBytes() override { return link_ ? link_->pendingBytes() : 0; }
 
+  std::optional<uint64_t> nextDeadline() const override { return std::nullopt; }
+
  private:
+  // The master proved itself on a new stream (the link said Hello at connect).
   void onMasterConnected() {
-    // A restarted master numbers its grants after last_frame (see Hello.last_frame).
-    link_->send(daemon::helloMessage(
-        v1::Hello::COMPOSITOR, d_.opt.id, d_.cfg.fingerprint,
-        std::max({d_.ring->lastPresented(), d_.ring->lastCompleted(), pacing_.lastGrantSeen()})));
     // Frames composited while the link was down were never reported: the barrier waits for them.
     for (const FrameRing::Slot* slot : d_.ring->heldSlots()) link_->send(slot->swap_ready);
     pacing_.connected();
@@ -346,7 +388,10 @@ class CompositorDaemon::Impl::Follower final : public Role {
   void onGrant(uint64_t frame, uint64_t deadline_us) {
     const uint64_t last_presented = d_.ring->lastPresented();
     const auto plan = pacing_.onGrant(frame, last_presented, d_.ring->lastCompleted());
-    if (!plan) return;
+    if (!plan) {
+      refused("master_grant_frame", plan.error());
+      return;
+    }
     if (plan->start_over) {
       MW_WARN(
           "the master grants frame {} after frame {} was presented: it restarted; "
@@ -360,6 +405,22 @@ class CompositorDaemon::Impl::Follower final : public Role {
     d_.advance();
   }
 
+  void onRelease(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us) {
+    if (auto s = pacing_.onRelease(frame); !s) {
+      refused("master_release_frame", s.error());
+      return;
+    }
+    if (d_.ring->release(frame, release_time_us, receipt_us)) presented(frame);
+    d_.advance();
+  }
+
+  // A grant or release that FollowerPacing refused: dropped, counted, logged rate-limited.
+  void refused(std::string_view label, const core::Error& why) {
+    d_.m.dropped.with(label).inc();
+    bad_master_log_.log(core::LogLevel::kWarn, fmt::format("master {}: dropped: {}",
+                                                           d_.cfg.master_address, why.message()));
+  }
+
   // --frames: a follower stops once it presented the last frame (the master stops on its own).
   void presented(uint64_t frame) {
     if (d_.opt.frames != 0 && frame >= d_.opt.frames) {
@@ -369,6 +430,7 @@ class CompositorDaemon::Impl::Follower final : public Role {
 
   Impl& d_;
   FollowerPacing pacing_;
+  core::RateLimitedLog bad_master_log_{5.0, 20.0};
   std::unique_ptr<FollowerLink> link_;
 };
 
@@ -379,13 +441,18 @@ core::Status CompositorDaemon::Impl::init() {
   auto resolved = resolveConfig(opt);
   if (!resolved) return resolved.error();
   cfg = std::move(*resolved);
+  auto loaded_key = auth::loadRequiredStreamKey(opt.stream_key, "metawall-compositord");
+  if (!loaded_key) {
+    return opt.stream_key.empty() ? loaded_key.error() : loaded_key.error().context("--stream-key");
+  }
+  key.emplace(std::move(*loaded_key));
 
   metrics.gaugeFunction("metawall_compositor_connected_renderers",
-                        "Renderer streams that said Hello",
+                        "Renderer streams that proved themselves",
                         [this] { return static_cast<double>(peers ? peers->renderers() : 0); });
   metrics.gaugeFunction("metawall_compositor_connected_compositors",
-                        "Master: compositor streams that said Hello; others: 1 while connected "
-                        "to the master",
+                        "Master: compositor streams that proved themselves; others: 1 while the "
+                        "link to the master is established",
                         [this] { return role ? role->connectedCompositors() : 0.0; });
   metrics.gaugeFunction("metawall_compositor_last_presented_frame", "Newest frame presented",
                         [this] { return static_cast<double>(ring ? ring->lastPresented() : 0); });
@@ -415,7 +482,7 @@ core::Status CompositorDaemon::Impl::init() {
     role->swapReady(id, frame);
     advance();
   };
-  peers = std::make_unique<PeerTable>(loop,
+  peers = std::make_unique<PeerTable>(loop, *key, opt.id,
                                       HelloPolicy{cfg.fingerprint, cfg.renderers, cfg.compositors,
                                                   /*accepts_compositors=*/cfg.is_master},
                                       cfg.limits, m, std::move(events));
@@ -528,8 +595,12 @@ bool CompositorDaemon::Impl::compositeReady() {
   return any;
 }
 
+// The earlier of the frame ring's compositing deadline and the role's own (the master's barrier).
 void CompositorDaemon::Impl::rearmDeadline() {
-  const auto deadline = ring->nextDeadline();
+  auto deadline = ring->nextDeadline();
+  if (const auto own = role->nextDeadline(); own && (!deadline || *own < *deadline)) {
+    deadline = own;
+  }
   if (!deadline) {
     deadline_timer.stop();
     return;
@@ -560,7 +631,7 @@ void CompositorDaemon::Impl::flushTick() {
 }
 
 void CompositorDaemon::Impl::housekeeping() {
-  peers->reapSilent(net::nowUs());
+  peers->reapUnproven(net::nowUs());
   net::notifyStatus(fmt::format("frames {} (degraded {}), presented {}, renderers {}/{}, {}",
                                 ring->framesComposited(), ring->framesDegraded(),
                                 ring->lastPresented(), peers->renderers(), cfg.renderers.size(),

@@ -1,7 +1,7 @@
 // CompositorDaemon: the loop of metawall-compositord (docs/ARCHITECTURE.md data flow steps 2, 7,
 // 8), a thin shell that wires the daemon's parts to the loop, its timers and sinks:
 //   compositor_config.h  the options resolved against the wall file (tiles, renderers, sinks);
-//   peer_table.h         the accepted streams: Hello checks, replacement, silent streams;
+//   peer_table.h         the accepted streams: the handshake, whom it accepts, replacement;
 //   master_pacing.h      the master's rules: start wait, grants, releases, numbering, governor;
 //   follower_pacing.h    how the other compositors take the master's grants (restarts, gaps);
 //   follower_link.h      their stream to the master;
@@ -10,18 +10,23 @@
 // GrantWindow and SwapBarrier; the compositing itself is libs/pixels'.
 //
 // Roles. Every compositor listens for framed streams (proto/metawall/v1/stream.proto): renderers
-// open one to every compositor and send Fragments. Compositor 0 is the master: it also accepts
+// open one to every compositor and send Fragments. Every stream, both ways, opens with the
+// handshake on the wall's stream key (libs/auth handshake.h, docs/SECURITY.md); a peer takes part
+// only once it proved itself. Compositor 0 is the master: it also accepts
 // the other compositors' streams, grants frames (at most frames_in_flight in flight) to every
 // renderer and every compositor, and releases the swap barrier. The others keep one stream to
 // the master up (Reconnector) and get Grants and SwapReleases on it.
 //
 // Rejoining. A renderer or compositor whose stream closes is dropped at once: frames stop waiting
 // for it (a frame without a renderer's part is still marked degraded, that renderer named in the
-// stats), and the barrier goes on without a compositor. When it comes back (Hello again) the
+// stats), and the barrier goes on without a compositor. When it comes back (proved again) the
 // master sends it the grants still in flight, so it can take part in them, and it is expected
 // again from then on. A compositor that finds a gap in the frames it was granted (it was away)
 // skips the frames it never got; one that sees the master grant a frame it already presented
-// (a restarted master that heard of no newer frame) starts over.
+// (a restarted master that heard of no newer frame) starts over. A compositor whose stream stays
+// open but that does not report a frame by the barrier's deadline is dropped from the barrier
+// until it reports in step again (master_pacing.h "Barrier deadline"); the master's stats name
+// it (FrameStats.missing_compositors).
 //
 // Frame numbers. Every peer's Hello carries the newest frame it saw (Hello.last_frame). A master
 // that restarted grants its first frame after the largest of them, and when a peer that saw a
@@ -79,11 +84,16 @@ struct CompositorDaemonOptions {
   // resolution, so a fragment's viewport is the whole pixel plane (widthPx() x heightPx(), bezels
   // included) at scale 1; fragments of any other size or scale are refused as bad input.
   wall::ViewMode mode = wall::ViewMode::kFoveated;
+  // The wall's stream key file (auth::loadStreamKey); empty: the systemd credential
+  // "stream-key". Without either, create() fails: every stream is authenticated
+  // (docs/SECURITY.md).
+  std::string stream_key;
 };
 
 class CompositorDaemon {
  public:
-  // Loads and checks the wall file and the options, binds the listener and the metrics server,
+  // Loads and checks the wall file and the options, loads the stream key
+  // (auth::loadRequiredStreamKey), binds the listener and the metrics server,
   // opens the sinks and (non-master) starts connecting to the master; then notifies systemd
   // READY=1. Errors name what failed ("listen 127.0.0.1:7810: Address already in use").
   // `loop` must outlive the daemon.

@@ -33,6 +33,11 @@ CompositorMetrics::CompositorMetrics(net::MetricsRegistry& registry)
                                      "Fragments dropped, by reason", "reason")),
       closed(registry.counterFamily("metawall_compositor_streams_closed_total",
                                     "Streams closed, by reason", "reason")),
+      // Not compositor-specific: every daemon that speaks the handshake counts under this name.
+      auth_failures(registry.counterFamily(
+          "metawall_auth_failures_total",
+          "Stream handshakes refused (bad key, replay, wrong wall or version), by reason",
+          "reason")),
       composite_us(registry.histogram("metawall_compositor_composite_us",
                                       "Time to composite one frame's tiles, microseconds",
                                       net::Histogram::latencyBucketsUs())),

@@ -29,6 +29,9 @@ struct CompositorMetrics {
   net::Counter& sink_errors;
   net::CounterFamily& dropped;  // fragments and master messages dropped, by reason
   net::CounterFamily& closed;   // streams closed, by reason
+  // Stream handshakes refused (docs/SECURITY.md), by auth::Refusal::label, on either side:
+  // the streams this compositor accepts and its link to the master.
+  net::CounterFamily& auth_failures;
   net::Histogram& composite_us;
   net::Histogram& skew_us;
   net::Histogram& present_us;

@@ -182,12 +182,15 @@ std::optional<uint64_t> FrameRing::nextDeadline() const {
   return assembler_.nextDeadline();
 }
 
-bool FrameRing::release(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us) {
+bool FrameRing::release(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us,
+                        std::span<const uint32_t> missing_compositors) {
   if (frame <= released_through_) return false;
   released_through_ = frame;
   dropBefore(frame);
   Slot& slot = ring_[frame % ring_.size()];
   if (slot.frame != frame) return false;
+  slot.stats.missing_compositors.assign(missing_compositors.begin(), missing_compositors.end());
+  if (!missing_compositors.empty()) slot.stats.degraded = true;
   present(slot, release_time_us, receipt_us);
   return true;
 }

@@ -103,8 +103,10 @@ class FrameRing {
   // compositor's when it learnt of it). Composited frames older than it were released without
   // this compositor and are dropped unshown; `frame` itself is presented if it is composited
   // here. Returns true when it presented `frame`. A frame at or below releasedThrough() changes
-  // nothing.
-  bool release(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us);
+  // nothing. `missing_compositors` (the master's barrier released the frame without them) go
+  // into the frame's stats, which are then degraded.
+  bool release(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us,
+               std::span<const uint32_t> missing_compositors = {});
   // Presents `slot` (composited, not yet presented) to every sink and frees it. A sink's error
   // is counted and logged (rate-limited); the frame counts as presented all the same.
   void present(Slot& slot, uint64_t release_time_us, uint64_t receipt_us);

@@ -39,6 +39,7 @@ v1::FrameStats toProto(const FrameStats& s) {
   m.set_compositor(s.compositor);
   m.set_degraded(s.degraded);
   for (uint32_t r : s.missing_renderers) m.add_missing_renderers(r);
+  for (uint32_t c : s.missing_compositors) m.add_missing_compositors(c);
   m.set_composite_ms(rounded(s.composite_ms, "{:.3f}"));
   m.set_bytes_in(saturate32(s.bytes_in));
   m.set_skew_us(s.skew_us);

@@ -36,6 +36,8 @@ struct FrameStats {
   uint32_t compositor = 0;
   bool degraded = false;
   std::vector<uint32_t> missing_renderers;  // ascending
+  // The master's line only: compositors the swap barrier released the frame without, ascending.
+  std::vector<uint32_t> missing_compositors;
   double composite_ms = 0;
   uint64_t bytes_in = 0;  // fragment bytes of this frame
   // SwapRelease receipt time minus the master's release time (both wall clock), µs; the master's

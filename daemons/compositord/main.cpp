@@ -7,6 +7,7 @@
 //                        [--out SPEC]... [--frames N] [--metrics HOST:PORT] [--threads N]
 //                        [--deadline-ms N] [--renderers LIST] [--stats FILE] [--port-file FILE]
 //                        [--start-wait-ms N] [--fps N] [--mode foveated|fullres]
+//                        [--stream-key FILE]
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -74,6 +75,9 @@ int main(int argc, char** argv) {
                  "fullres (the baseline): every renderer's viewport is the whole wall at scale 1")
       ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
+  app.add_option("--stream-key", o.stream_key,
+                 "the wall's stream key (one line of 64 hex digits, mode 0600) that every stream "
+                 "proves (default: the systemd credential stream-key)");
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (renderers_opt->count() > 0) o.renderers = renderers;
   // --mode's check admits only the names parseViewMode knows.

@@ -1,5 +1,6 @@
 #include "master_pacing.h"
 
+#include <algorithm>
 #include <utility>
 
 namespace metawall::compositord {
@@ -7,8 +8,9 @@ namespace metawall::compositord {
 MasterPacing::MasterPacing(MasterPacingConfig config)
     : config_(std::move(config)),
       window_(config_.frames_in_flight, config_.last_frame),
-      // Only the master itself until the others say Hello.
-      barrier_(std::set<uint32_t>{0}),
+      // Only the master itself until the others say Hello. No frame beyond the D after the last
+      // release is ever granted, so the barrier needs to hold no more.
+      barrier_(std::set<uint32_t>{0}, std::max<uint32_t>(1, config_.frames_in_flight)),
       governor_(config_.governor) {}
 
 bool MasterPacing::rendererJoined(uint32_t id, uint64_t last_frame) {
@@ -48,8 +50,13 @@ std::vector<Grant> MasterPacing::grantsInFlight() const {
   return grants;
 }
 
+bool MasterPacing::waitingForARenderer() const {
+  return !started_ && start_forced_ && !config_.renderers.empty() && renderers_present_.empty();
+}
+
 std::optional<StartReport> MasterPacing::tryStart(bool forced) {
   if (started_) return std::nullopt;
+  start_forced_ = start_forced_ || forced;
   StartReport report;
   for (uint32_t r : config_.renderers) {
     if (!renderers_present_.contains(r)) report.missing_renderers.push_back(r);
@@ -58,7 +65,7 @@ std::optional<StartReport> MasterPacing::tryStart(bool forced) {
     if (!compositors_present_.contains(c)) report.missing_compositors.push_back(c);
   }
   const bool everyone = report.missing_renderers.empty() && report.missing_compositors.empty();
-  if (!forced && !everyone) return std::nullopt;
+  if (!everyone && (!start_forced_ || waitingForARenderer())) return std::nullopt;
   started_ = true;
   return report;
 }
@@ -79,28 +86,50 @@ std::optional<NewGrant> MasterPacing::nextGrant(uint64_t now_us) {
   out.grant.deadline_us = now_us + uint64_t{config_.deadline_ms} * 1000;
   out.grant.quality_step = governor_.step();
   in_flight_[*frame] = out.grant;
+  const uint64_t grace_ms = std::max(config_.deadline_ms, kMinBarrierGraceMs);
+  barrier_.setDeadline(*frame, out.grant.deadline_us + grace_ms * 1000);
   return out;
 }
 
-void MasterPacing::swapReady(uint64_t frame, uint32_t id) {
-  barrier_.ready(frame, id);
+SwapReadyCheck MasterPacing::swapReady(uint64_t frame, uint32_t id) {
+  if (frame == 0 || frame > pacing::kMaxFrameNumber) return SwapReadyCheck::kNoFrame;
+  if (frame > window_.lastGranted()) {
+    // A compositor back from a master before this one holds frames of its numbering (it said
+    // so in its Hello): harmless, and the grants will jump past them.
+    return frame <= peers_last_frame_ ? SwapReadyCheck::kIgnored : SwapReadyCheck::kNotGranted;
+  }
+  switch (barrier_.ready(frame, id)) {
+    case pacing::ReadyResult::kAccepted:
+      return SwapReadyCheck::kAccepted;
+    case pacing::ReadyResult::kReleased:
+    case pacing::ReadyResult::kUnknown:
+      return SwapReadyCheck::kIgnored;
+    case pacing::ReadyResult::kBeyondWindow:
+      break;
+  }
+  // Granted frames are never beyond the barrier's window; this is the barrier's own bound.
+  return SwapReadyCheck::kNotGranted;
 }
 
 std::optional<Release> MasterPacing::nextRelease(uint64_t now_us) {
-  const auto frame = barrier_.takeReleasable();
-  if (!frame) return std::nullopt;
+  auto barrier = barrier_.takeReleasable(now_us);
+  if (!barrier) return std::nullopt;
+  const uint64_t frame = barrier->frame;
   Release release;
-  release.frame = *frame;
+  release.frame = frame;
   release.release_time_us = now_us;
-  window_.swapped(*frame);
-  in_flight_.erase(*frame);
-  release.governor = feedGovernor(*frame, now_us);
+  release.missing_compositors = std::move(barrier->missing);
+  release.timed_out = std::move(barrier->timed_out);
+  window_.swapped(frame);
+  in_flight_.erase(frame);
+  release.governor = feedGovernor(frame, now_us, release.timed_out.empty());
   return release;
 }
 
-std::optional<GovernorFeed> MasterPacing::feedGovernor(uint64_t frame, uint64_t release_time_us) {
+std::optional<GovernorFeed> MasterPacing::feedGovernor(uint64_t frame, uint64_t release_time_us,
+                                                       bool on_time) {
   std::optional<GovernorFeed> feed;
-  if (governor_last_frame_ != 0 && frame == governor_last_frame_ + 1 &&
+  if (on_time && governor_last_frame_ != 0 && frame == governor_last_frame_ + 1 &&
       release_time_us > governor_last_release_us_) {
     feed.emplace();
     feed->step_before = governor_.step();

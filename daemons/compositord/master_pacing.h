@@ -5,10 +5,25 @@
 // SwapBarrier and libs/wall's LodGovernor, and holds the rules that join them:
 //
 //   Start wait. No frame is granted until every expected renderer and every other compositor
-//   has said Hello, or until the daemon forces the start (its start wait ran out).
+//   has said Hello, or until the daemon forces the start (its start wait ran out) and at least
+//   one renderer has joined: the timeout means "start with whoever is there", not "number
+//   frames for nobody" (a wall without renderers in its config starts at once).
 //   Rejoining. A peer that joins while frames are in flight is sent those grants at once
 //   (grantsInFlight), so it takes part in them. A compositor that leaves is not waited for at
 //   the barrier, and is again from the moment it is back.
+//   Barrier deadline. A frame's swap barrier waits until its compositing deadline (the grant's
+//   deadline_us) plus a grace of max(deadline_ms, kMinBarrierGraceMs), i.e. at least twice the
+//   compositing deadline after the grant. Every live compositor composites a frame at its
+//   compositing deadline at the latest; the grace covers compositing, the sinks of the frame
+//   before and the trip to the master on a slow, shared machine. A compositor that has not
+//   reported the frame by then is dropped from the barrier (pacing::SwapBarrier): the frame is
+//   released without it (Release::missing_compositors), as are the following frames, until it
+//   reports a frame in step again; then it rejoins the frames after that one.
+//   SwapReady checks. A report of a frame never granted (above the newest grant, and above
+//   every number a peer's Hello claimed) or of no frame at all (0, above
+//   pacing::kMaxFrameNumber) is out of protocol: the daemon drops it and closes the stream. A
+//   report of a frame released already, or numbered before this master started, is ignored.
+//   The barrier keeps reports of the D frames in flight only (D = frames_in_flight).
 //   Frame numbers. Every peer's Hello carries the newest frame it saw (Hello.last_frame), under
 //   this master or one before a restart. Grants stay above the largest: before the first grant
 //   at once; later, once the frames in flight have been released, the next grant jumps past it
@@ -30,6 +45,10 @@
 #include "metawall/wall/lod_governor.h"
 
 namespace metawall::compositord {
+
+// The least grace after a frame's compositing deadline before its barrier goes on without a
+// compositor that did not report it.
+inline constexpr uint32_t kMinBarrierGraceMs = 2000;
 
 struct MasterPacingConfig {
   uint32_t frames_in_flight = 2;  // D >= 1 (a smaller value is taken as 1)
@@ -69,7 +88,22 @@ struct GovernorFeed {
 struct Release {
   uint64_t frame = 0;
   uint64_t release_time_us = 0;  // wall clock, the `now_us` it was taken at
+  // Not fed for a frame released at its barrier deadline: its time is the wait for a silent
+  // compositor, not what the renderers' quality costs.
   std::optional<GovernorFeed> governor;
+  // Connected compositors the frame was released without (they had not reported it), ascending;
+  // empty for a whole swap. `timed_out`: of them, those dropped at this frame's deadline.
+  std::vector<uint32_t> missing_compositors;
+  std::vector<uint32_t> timed_out;
+};
+
+// What swapReady did with a report.
+enum class SwapReadyCheck {
+  kAccepted,    // counted at the barrier
+  kIgnored,     // released already, numbered before this master, or from a compositor not
+                // waited for (it left)
+  kNotGranted,  // above the newest grant: out of protocol
+  kNoFrame,     // frame 0 or above pacing::kMaxFrameNumber: out of protocol
 };
 
 // Granting has just started: who was still missing (empty unless forced).
@@ -99,24 +133,35 @@ class MasterPacing {
   std::vector<Grant> grantsInFlight() const;
 
   // Starts granting once every renderer and compositor of the config has joined (and not left
-  // since), or at once when `forced`. The report when granting started in this call; nullopt when
-  // it had started before or still waits.
+  // since), or once it has been `forced` (in this call or an earlier one) and a renderer is
+  // connected (or the config names none). The report when granting started in this call;
+  // nullopt when it had started before or still waits.
   std::optional<StartReport> tryStart(bool forced);
   bool started() const { return started_; }
+  // True while a forced start waits for its first renderer.
+  bool waitingForARenderer() const;
 
-  // The next grant at wall clock `now_us` (its deadline is now_us + deadline_ms), at the
-  // governor's current step; nullopt before the start, with D frames in flight, after the last
-  // frame, or while a jump past a peer's last_frame waits for the frames in flight.
+  // The next grant at wall clock `now_us` (its deadline is now_us + deadline_ms, its barrier's
+  // that plus the grace), at the governor's current step; nullopt before the start, with D
+  // frames in flight, after the last frame, or while a jump past a peer's last_frame waits for
+  // the frames in flight.
   std::optional<NewGrant> nextGrant(uint64_t now_us);
 
-  // Compositor `id` (0: the master itself) composited `frame`. Compositors not waited for and
-  // frames already released are ignored.
-  void swapReady(uint64_t frame, uint32_t id);
+  // Compositor `id` (0: the master itself) composited `frame`: checked as the header says.
+  SwapReadyCheck swapReady(uint64_t frame, uint32_t id);
 
-  // The next frame, in order, that every compositor waited for has composited, released at wall
-  // clock `now_us`: its slot in the grant window is free again and the governor has been fed.
-  // nullopt when there is none.
+  // The next frame, in order, that every compositor waited for has composited, or whose barrier
+  // deadline has passed at wall clock `now_us`, released then: its slot in the grant window is
+  // free again and the governor has been fed. nullopt when there is none.
   std::optional<Release> nextRelease(uint64_t now_us);
+
+  // When the oldest frame in flight stops waiting for compositors that have not reported it
+  // (wall clock), for the daemon's timer; nullopt when nothing is in flight.
+  std::optional<uint64_t> nextBarrierDeadline() const { return barrier_.nextDeadline(); }
+  // Compositors dropped from the barrier at a deadline that have not reported in step since.
+  std::vector<uint32_t> droppedCompositors() const { return barrier_.dropped(); }
+  // Frames the barrier holds reports of (at most D).
+  size_t barrierFramesHeld() const { return barrier_.framesHeld(); }
 
   // True once the last frame (config.last_frame) has been released; never for an endless run.
   bool finished() const { return window_.finished(); }
@@ -127,7 +172,7 @@ class MasterPacing {
 
  private:
   bool joined(uint64_t last_frame);
-  std::optional<GovernorFeed> feedGovernor(uint64_t frame, uint64_t release_time_us);
+  std::optional<GovernorFeed> feedGovernor(uint64_t frame, uint64_t release_time_us, bool on_time);
 
   MasterPacingConfig config_;
   pacing::GrantWindow window_;
@@ -137,6 +182,7 @@ class MasterPacing {
   std::set<uint32_t> compositors_present_;
   std::map<uint64_t, Grant> in_flight_;  // granted, not released
   bool started_ = false;
+  bool start_forced_ = false;      // the start wait ran out
   uint64_t peers_last_frame_ = 0;  // the largest Hello.last_frame so far
   uint64_t governor_last_frame_ = 0;
   uint64_t governor_last_release_us_ = 0;

@@ -6,21 +6,26 @@
 
 #include <fmt/format.h>
 
-#include "metawall/daemon/hello.h"
 #include "metawall/pacing/frame_pacing.h"
 
 namespace metawall::compositord {
 namespace {
 
-// A stream that has not said Hello by then is closed.
-constexpr int64_t kHelloTimeoutUs = 5'000'000;
+// A stream that has not proved itself by then is closed.
+constexpr int64_t kHandshakeTimeoutUs = 5'000'000;
+// A refused stream is closed once its Refused has been written, or after this at the latest (a
+// peer that does not read must not hold the stream open).
+constexpr int64_t kRefusedFlushUs = 500'000;
+// A hostile peer's Refused may be as long as a stream message; the log needs no more than this.
+constexpr size_t kMaxLoggedReason = 200;
+
+std::string_view shortened(std::string_view text) {
+  return text.substr(0, std::min(text.size(), kMaxLoggedReason));
+}
 
 }  // namespace
 
-core::Result<PeerId> checkHello(const v1::Hello& hello, const HelloPolicy& policy) {
-  if (auto s = daemon::checkHello(hello, policy.wall_fingerprint, pacing::kMaxFrameNumber); !s) {
-    return s.error();
-  }
+core::Result<PeerId> checkPeer(const v1::Hello& hello, const HelloPolicy& policy) {
   const uint32_t id = hello.id();
   if (hello.role() == v1::Hello::RENDERER) {
     if (!std::binary_search(policy.renderers.begin(), policy.renderers.end(), id)) {
@@ -38,15 +43,21 @@ core::Result<PeerId> checkHello(const v1::Hello& hello, const HelloPolicy& polic
     }
     return PeerId{PeerRole::kCompositor, id};
   }
-  return core::Error("Hello without a role");
+  if (hello.role() == v1::Hello::ROLE_UNSPECIFIED) return core::Error("Hello without a role");
+  return core::Error(fmt::format("a compositor takes no streams from {}",
+                                 auth::partyName({hello.role(), hello.id()})));
 }
 
-PeerTable::PeerTable(net::EventLoop& loop, HelloPolicy policy, pixels::FragmentLimits limits,
-                     CompositorMetrics& metrics, Events events)
-    : policy_(std::move(policy)),
+PeerTable::PeerTable(net::EventLoop& loop, const auth::StreamKey& key, uint32_t self_id,
+                     HelloPolicy policy, pixels::FragmentLimits limits, CompositorMetrics& metrics,
+                     Events events)
+    : key_(key),
+      self_{v1::Hello::COMPOSITOR, self_id},
+      policy_(std::move(policy)),
       limits_(limits),
       metrics_(metrics),
       events_(std::move(events)),
+      flush_timer_(loop, [this] { closeRefused(); }),
       erase_timer_(loop, [this] { eraseDead(); }) {}
 
 std::map<uint32_t, uint64_t>& PeerTable::keysOf(PeerRole role) {
@@ -59,8 +70,17 @@ std::string peerName(PeerId peer, const net::FramedConnection& stream) {
 }
 
 std::string PeerTable::nameOf(const Peer& peer) const {
-  if (!peer.joined) return fmt::format("stream {}", peer.stream->peer());
-  return peerName(peer.id, *peer.stream);
+  switch (peer.stage) {
+    case Stage::kJoined:
+      return peerName(peer.id, *peer.stream);
+    case Stage::kProof:
+      // Not proven: the name is only what the stream claims.
+      return fmt::format("stream {} (says {} {})", peer.stream->peer(),
+                         peer.id.role == PeerRole::kRenderer ? "renderer" : "compositor",
+                         peer.id.id);
+    default:
+      return fmt::format("stream {}", peer.stream->peer());
+  }
 }
 
 void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t now_us) {
@@ -68,6 +88,7 @@ void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t no
   Peer& peer = peers_[key];
   peer.stream = std::move(stream);
   peer.accepted_us = now_us;
+  peer.handshake.emplace(key_, self_, policy_.wall_fingerprint, pacing::kMaxFrameNumber);
   net::FramedCallbacks cb;
   cb.on_message = [this, key](std::span<const std::byte> d) { onMessage(key, d); };
   cb.on_closed = [this, key](const net::StreamClosed& closed) { onClosed(key, closed); };
@@ -79,57 +100,102 @@ void PeerTable::onMessage(uint64_t key, std::span<const std::byte> data) {
   auto it = peers_.find(key);
   if (it == peers_.end() || !it->second.stream->isOpen()) return;
   Peer& peer = it->second;
+  // A refused stream is read only so that closing it later does not reset the connection under
+  // its Refused (a socket closed with unread input sends RST, and the peer may lose the Refused).
+  if (peer.stage == Stage::kClosing || peer.stage == Stage::kGone) return;
   if (!scratch_.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
     drop(key, peer, "unparseable", fmt::format("unparseable message of {} bytes", data.size()));
     return;
   }
-  if (!peer.joined) {
+  if (peer.stage != Stage::kJoined && scratch_.has_refused()) {
+    // The client found this compositor's Challenge wanting (another key, or not the compositor
+    // it dialled). Nothing to answer: count it and close.
+    metrics_.auth_failures.with("refused").inc();
+    metrics_.closed.with("refused").inc();
+    bad_input_log_.log(core::LogLevel::kWarn, fmt::format("{} refused us: {}", nameOf(peer),
+                                                          shortened(scratch_.refused().reason())));
+    closeLater(peer);
+    return;
+  }
+  if (peer.stage == Stage::kHello) {
     if (!scratch_.has_hello()) {
-      drop(key, peer, "no_hello", "the first message is not Hello");
+      refuse(peer, auth::Refusal{"protocol", "the first message is not Hello"});
       return;
     }
-    onHello(key, peer, scratch_.hello());
+    onHello(peer, scratch_.hello());
+    return;
+  }
+  if (peer.stage == Stage::kProof) {
+    if (!scratch_.has_proof()) {
+      refuse(peer, auth::Refusal{"protocol", "the answer to the Challenge is not Proof"});
+      return;
+    }
+    onProof(key, peer, scratch_.proof());
     return;
   }
   if (peer.id.role == PeerRole::kRenderer) {
     if (!scratch_.has_fragment()) {
-      drop(key, peer, "protocol", "a renderer sends only Fragments after Hello");
+      drop(key, peer, "protocol", "a renderer sends only Fragments after the handshake");
       return;
     }
     onFragment(key, peer, *scratch_.mutable_fragment(), data.size());
     return;
   }
   if (!scratch_.has_swap_ready() || scratch_.swap_ready().compositor_id() != peer.id.id) {
-    drop(key, peer, "protocol", "a compositor sends only its own SwapReady after Hello");
+    drop(key, peer, "protocol", "a compositor sends only its own SwapReady after the handshake");
     return;
   }
   if (events_.on_swap_ready) events_.on_swap_ready(peer.id.id, scratch_.swap_ready().frame());
 }
 
-void PeerTable::onHello(uint64_t key, Peer& peer, const v1::Hello& hello) {
-  auto checked = checkHello(hello, policy_);
-  if (!checked) {
-    drop(key, peer, "bad_hello", checked.error().message());
+void PeerTable::onHello(Peer& peer, const v1::Hello& hello) {
+  v1::StreamMessage challenge;
+  if (auto refusal = peer.handshake->onHello(hello, *challenge.mutable_challenge())) {
+    refuse(peer, *refusal);
     return;
   }
-  const PeerId id = *checked;
+  auto checked = checkPeer(hello, policy_);
+  if (!checked) {
+    refuse(peer, auth::Refusal{"unexpected_peer", checked.error().message()});
+    return;
+  }
+  peer.id = *checked;
+  peer.stage = Stage::kProof;
+  peer.stream->send(challenge);
+}
+
+void PeerTable::onProof(uint64_t key, Peer& peer, const v1::Proof& proof) {
+  if (auto refusal = peer.handshake->onProof(proof)) {
+    refuse(peer, *refusal);
+    return;
+  }
+  join(key, peer);
+}
+
+void PeerTable::join(uint64_t key, Peer& peer) {
+  const PeerId id = peer.id;
   auto& keys = keysOf(id.role);
-  // A restarted peer may come back before its old stream timed out: the new stream wins.
+  // A restarted peer may come back before its old stream timed out: the new stream wins, now
+  // that it has shown it holds the key (so a stranger cannot push a live peer off the wall).
   if (auto old = keys.find(id.id); old != keys.end()) {
     auto old_peer = peers_.find(old->second);
     keys.erase(old);
     if (old_peer != peers_.end()) {
+      MW_WARN("{}: a new stream proved itself; it replaces the one from {}",
+              peerName(id, *peer.stream), old_peer->second.stream->peer());
       metrics_.closed.with("replaced").inc();
       old_peer->second.stream->close("replaced by a new stream");
-      old_peer->second.joined = false;
+      old_peer->second.stage = Stage::kGone;
       eraseLater(old_peer->first);
     }
   }
-  peer.joined = true;
-  peer.id = id;
+  peer.stage = Stage::kJoined;
   keys[id.id] = key;
   MW_INFO("{} joined", nameOf(peer));
-  if (events_.on_joined) events_.on_joined(id, hello.last_frame(), *peer.stream);
+  const uint64_t last_frame = peer.handshake->hello().last_frame();
+  // The handshake's part is done; its Hello is not needed any more.
+  peer.handshake.reset();
+  if (events_.on_joined) events_.on_joined(id, last_frame, *peer.stream);
 }
 
 void PeerTable::onFragment(uint64_t key, Peer& peer, v1::Fragment& fragment, size_t bytes) {
@@ -157,23 +223,62 @@ void PeerTable::drop(uint64_t key, Peer& peer, std::string_view label, std::stri
   forget(key, peer);
 }
 
+void PeerTable::refuse(Peer& peer, const auth::Refusal& refusal) {
+  metrics_.auth_failures.with(refusal.label).inc();
+  metrics_.closed.with(refusal.label).inc();
+  bad_input_log_.log(
+      core::LogLevel::kWarn,
+      fmt::format("{}: handshake refused ({}): {}", nameOf(peer), refusal.label, refusal.message));
+  peer.stream->send(auth::refusedMessage(refusal.message));
+  closeLater(peer);
+}
+
+// Never joined, so nothing leaves; the stream stays in the table until closeRefused.
+void PeerTable::closeLater(Peer& peer) {
+  peer.stage = Stage::kClosing;
+  peer.closing_since_us = net::nowUs();
+  peer.handshake.reset();
+  if (closing_++ == 0) flush_timer_.startPeriodic(std::chrono::milliseconds(2));
+}
+
+void PeerTable::closeRefused() {
+  const int64_t now = net::nowUs();
+  for (auto& [key, peer] : peers_) {
+    if (peer.stage != Stage::kClosing) continue;
+    if (peer.stream->isOpen() && peer.stream->pendingBytes() > 0 &&
+        now - peer.closing_since_us < kRefusedFlushUs) {
+      continue;
+    }
+    peer.stream->close("handshake refused");
+    --closing_;
+    forget(key, peer);
+  }
+  if (closing_ == 0) flush_timer_.stop();
+}
+
 void PeerTable::onClosed(uint64_t key, const net::StreamClosed& closed) {
   auto it = peers_.find(key);
   if (it == peers_.end()) return;
+  Peer& peer = it->second;
+  if (peer.stage == Stage::kClosing) {
+    // Refused and counted already; the peer hung up first.
+    --closing_;
+    forget(key, peer);
+    return;
+  }
   metrics_.closed.with(net::closeReasonName(closed.reason)).inc();
   if (closed.reason == net::CloseReason::kPeerClosed) {
-    MW_INFO("{}: stream closed", nameOf(it->second));
+    MW_INFO("{}: stream closed", nameOf(peer));
   } else {
-    bad_input_log_.log(core::LogLevel::kWarn,
-                       fmt::format("{}: {}", nameOf(it->second), closed.detail));
+    bad_input_log_.log(core::LogLevel::kWarn, fmt::format("{}: {}", nameOf(peer), closed.detail));
   }
-  forget(key, it->second);
+  forget(key, peer);
 }
 
 // The stream object may be inside its own callback now, so it is destroyed from a timer.
 void PeerTable::forget(uint64_t key, Peer& peer) {
-  const bool was_joined = peer.joined;
-  peer.joined = false;
+  const bool was_joined = peer.stage == Stage::kJoined;
+  peer.stage = Stage::kGone;
   eraseLater(key);
   if (!was_joined) return;
   auto& keys = keysOf(peer.id.role);
@@ -193,26 +298,42 @@ void PeerTable::eraseDead() {
   dead_.clear();
 }
 
-void PeerTable::reapSilent(int64_t now_us) {
+void PeerTable::reapUnproven(int64_t now_us) {
   for (auto& [key, peer] : peers_) {
-    if (!peer.joined && peer.stream->isOpen() && now_us - peer.accepted_us > kHelloTimeoutUs) {
-      drop(key, peer, "no_hello", "no Hello within 5 s");
+    if ((peer.stage != Stage::kHello && peer.stage != Stage::kProof) || !peer.stream->isOpen() ||
+        now_us - peer.accepted_us <= kHandshakeTimeoutUs) {
+      continue;
+    }
+    if (peer.stage == Stage::kHello) {
+      refuse(peer, auth::Refusal{"no_hello", "no Hello within 5 s"});
+    } else {
+      refuse(peer, auth::Refusal{"timeout", "no Proof within 5 s of the accept"});
     }
   }
 }
 
 void PeerTable::sendToAll(const v1::StreamMessage& message) {
   for (const auto& [key, peer] : peers_) {
-    if (peer.joined && peer.stream->isOpen()) peer.stream->send(message);
+    if (peer.stage == Stage::kJoined && peer.stream->isOpen()) peer.stream->send(message);
   }
 }
 
 void PeerTable::sendToCompositors(const v1::StreamMessage& message) {
   for (const auto& [key, peer] : peers_) {
-    if (peer.joined && peer.id.role == PeerRole::kCompositor && peer.stream->isOpen()) {
+    if (peer.stage == Stage::kJoined && peer.id.role == PeerRole::kCompositor &&
+        peer.stream->isOpen()) {
       peer.stream->send(message);
     }
   }
+}
+
+void PeerTable::closePeer(PeerId peer, std::string_view label, std::string_view reason) {
+  auto& keys = keysOf(peer.role);
+  auto key = keys.find(peer.id);
+  if (key == keys.end()) return;
+  auto it = peers_.find(key->second);
+  if (it == peers_.end() || it->second.stage != Stage::kJoined) return;
+  drop(it->first, it->second, label, reason);
 }
 
 size_t PeerTable::pendingBytes() const {

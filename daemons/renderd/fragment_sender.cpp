@@ -35,7 +35,7 @@ void FragmentSender::encode(const pixels::ViewportImage& image,
 void FragmentSender::send(uint32_t cpu_us, std::span<CompositorLink> links) {
   for (CompositorLink& link : links) {
     link.out.mutable_fragment()->set_cpu_us(cpu_us);
-    net::FramedConnection* conn = link.stream ? link.stream->connection() : nullptr;
+    net::FramedConnection* conn = link.stream && link.up ? link.stream->connection() : nullptr;
     if (conn == nullptr) {
       fragments_dropped_.with("not_connected").inc();
       continue;

@@ -3,10 +3,14 @@
 // that compositor's tiles (an empty one when none land there, so the compositor need not wait
 // for the deadline), and each fragment queued on its compositor's stream.
 //
-// Backpressure: a fragment is dropped, never queued, when its compositor's stream is not
-// connected or already holds more than its high-water mark: queueing behind older frames would
-// only make this one late too. Each drop is counted by reason ("not_connected", "backpressure",
-// "send_failed").
+// A fragment goes only on a stream that is up: connected, and its handshake done (the compositor
+// proved itself and our Proof is sent; compositor_session.h). On any other it is dropped as for
+// a stream that is down, so a compositor that cannot prove the wall's key never sees a pixel.
+//
+// Backpressure: a fragment is dropped, never queued, when its compositor's stream is not up or
+// already holds more than its high-water mark: queueing behind older frames would only make this
+// one late too. Each drop is counted by reason ("not_connected" for a stream that is not up,
+// "backpressure", "send_failed").
 //
 // Threads: the loop's (the streams are the loop's); one sender per renderer.
 #pragma once
@@ -32,6 +36,9 @@ struct CompositorLink {
   std::string address;                       // its listen address, for logs
   std::vector<wall::Rect> tiles;             // the tiles it scans out, wall pixels
   std::unique_ptr<net::Reconnector> stream;  // may be null: nothing is sent then
+  // The stream's handshake is done (CompositorSession::up()): fragments may go on it. Cleared
+  // whenever the stream (re)connects or closes.
+  bool up = false;
   v1::StreamMessage out;  // this frame's fragment for the link, reused from frame to frame
 };
 
@@ -65,8 +72,8 @@ class FragmentSender {
   void encode(const pixels::ViewportImage& image, const pixels::ViewportPlacement& placement,
               bool nothing_drawn, const FragmentHeader& header, std::span<CompositorLink> links);
 
-  // Sets each link's fragment's cpu_us and queues it on the link's stream, or drops it (see
-  // above). Never blocks.
+  // Sets each link's fragment's cpu_us and queues it on the link's stream if the link is up, or
+  // drops it (see above). Never blocks.
   void send(uint32_t cpu_us, std::span<CompositorLink> links);
 
  private:

@@ -2,11 +2,14 @@
 
 #include <utility>
 
+#include "metawall/pacing/frame_pacing.h"
+
 namespace metawall::renderd {
 
 GrantQueue::Verdict GrantQueue::accept(const v1::Grant& grant, int64_t now_us) {
   const uint64_t frame = grant.frame();
   if (frame == 0) return Verdict::kFrameZero;
+  if (frame > pacing::kMaxFrameNumber) return Verdict::kTooLarge;
   if (fresh_master_) {
     fresh_master_ = false;
   } else if (frame <= last_grant_) {

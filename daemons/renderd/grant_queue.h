@@ -50,13 +50,18 @@ class GrantQueue {
   enum class Verdict {
     kQueued,     // back() is the new frame, its snapshot kWaiting
     kFrameZero,  // frame 0 is no frame (frames are numbered from 1): dropped
+    kTooLarge,   // above pacing::kMaxFrameNumber, which no master grants: dropped
     kRepeated,   // not newer than the last grant accepted: dropped
   };
   // Queues `grant`'s frame, granted at `now_us`. A grant must be newer than the last one
-  // accepted, except the first after masterConnected(), which is taken whatever its number.
+  // accepted, except the first after masterConnected(), which is taken whatever its number
+  // within 1..pacing::kMaxFrameNumber. A dropped grant changes nothing: above all not
+  // lastGrant(), which the next Hello reports (a master refuses a Hello.last_frame above
+  // kMaxFrameNumber, so one bad grant taken would keep this renderer out of the wall).
   Verdict accept(const v1::Grant& grant, int64_t now_us);
 
-  // The master's stream (re)connected. A restarted master numbers its grants after the peers'
+  // The master's stream (re)connected and its handshake is done (no grant is taken from it
+  // before: compositor_session.h). A restarted master numbers its grants after the peers'
   // Hello.last_frame (from 1 if it heard of none); one that only lost our stream resends its
   // outstanding grants. Either way what is queued is gone, and its first grant now is where we
   // stand.

@@ -3,7 +3,8 @@
 // own partition of its level's LOD into its viewport (headless EGL, OpenGL 4.5 core) and sends each
 // compositor the part that lands on its tiles. The loop is RenderDaemon.
 //
-//   metawall-renderd --wall FILE --id R --dataset DIR [--mode foveated|fullres] [--stated ADDR]
+//   metawall-renderd --wall FILE --id R --dataset DIR [--stream-key FILE]
+//                    [--mode foveated|fullres] [--stated ADDR]
 //                    [--metrics HOST:PORT] [--colour shaded|renderer]
 //                    [--egl-device auto|surfaceless|device:N] [--no-cull]
 //                    [--lod cluster|exact]
@@ -47,6 +48,9 @@ int main(int argc, char** argv) {
                  "draw its share of the full LOD over the whole wall at scale 1")
       ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
+  app.add_option("--stream-key", o.stream_key,
+                 "the wall's stream key, one line of 64 hex digits, mode 0600 (default: the "
+                 "systemd credential stream-key); required");
   app.add_option("--stated", o.stated,
                  "stated's query address, tcp:HOST:PORT or unix:PATH (default: the wall file's)");
   app.add_option("--metrics", o.metrics,

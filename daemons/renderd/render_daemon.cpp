@@ -1,7 +1,8 @@
 // RenderDaemon's wiring (render_daemon.h): set-up, the loop's callbacks and the frame's render
 // step. The policies live in parts of their own: grant_queue.h (which granted frame to draw, skip
 // or wait for), snapshot_fetcher.h (stated's snapshot of each frame), hello_gate.h (when the
-// master hears our Hello) and fragment_sender.h (the fragments and their backpressure).
+// master hears our Hello), compositor_session.h (each compositor stream's handshake and what its
+// messages mean) and fragment_sender.h (the fragments and their backpressure).
 #include "render_daemon.h"
 
 #include <algorithm>
@@ -14,18 +15,20 @@
 
 #include <fmt/format.h>
 
+#include "compositor_session.h"
 #include "dataset.h"
 #include "fragment_sender.h"
 #include "grant_queue.h"
 #include "hello_gate.h"
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/host_port.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/daemon_shell.h"
-#include "metawall/daemon/hello.h"
 #include "metawall/mesh/partition_file.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
 #include "metawall/net/systemd.h"
+#include "metawall/pacing/frame_pacing.h"
 #include "metawall/pixels/fragment_codec.h"
 #include "metawall/pixels/image.h"
 #include "metawall/render/gl_context.h"
@@ -65,9 +68,11 @@ struct RenderDaemon::Impl {
   core::Status initNetwork();
 
   void onCompositorConnected(CompositorLink& link);
+  void onCompositorClosed(CompositorLink& link);
   void sayHello(CompositorLink& link);
   void helloMasterAnyway();
   void onCompositorMessage(CompositorLink& link, std::span<const std::byte> data);
+  void dropCompositorStream(CompositorLink& link, std::string_view why);
   void onGrant(const v1::Grant& grant);
   void requestSnapshot(GrantedFrame& f);
   void onSnapshotAnswer(const SnapshotFetcher::Answer& answer);
@@ -84,6 +89,8 @@ struct RenderDaemon::Impl {
   // The wall, the data set and what this renderer draws.
   v1::WallFile wall;
   uint64_t fingerprint = 0;
+  // The wall's stream key, proved on every compositor stream (set before the sessions exist).
+  std::optional<auth::StreamKey> key;
   wall::FrameViewConfig view_config;
   int level = 0;
   PartitionChoice choice;
@@ -112,6 +119,7 @@ struct RenderDaemon::Impl {
   net::CounterFamily* m_no_snapshot = nullptr;
   net::CounterFamily* m_fragments_dropped = nullptr;
   net::CounterFamily* m_input_dropped = nullptr;
+  net::CounterFamily* m_auth_failures = nullptr;
   net::Histogram* m_render_us = nullptr;
   net::Histogram* m_readback_us = nullptr;
   net::Histogram* m_encode_us = nullptr;
@@ -133,6 +141,9 @@ struct RenderDaemon::Impl {
   uint64_t last_frame = 0;
   uint64_t watchdog_seen = 0;
   core::RateLimitedLog problem_log{2.0, 10.0};
+
+  // Each compositor stream's handshake, by compositor id, beside its link.
+  std::vector<CompositorSession> sessions;
 
   // Loop registrations last, so that they go first on destruction.
   std::vector<CompositorLink> links;  // by compositor id; links[0] is the master
@@ -157,6 +168,11 @@ core::Status RenderDaemon::Impl::init() {
     return core::Error(fmt::format("{}: renderer {} is not in the wall file (ids 0..{})",
                                    opt.wall_path, opt.id, wall.renderers_size() - 1));
   }
+  // Before the slow part of the set-up (the data set, the GL context): a renderer that could
+  // never join its wall should say so at once.
+  auto loaded_key = auth::loadRequiredStreamKey(opt.stream_key, "metawall-renderd");
+  if (!loaded_key) return loaded_key.error();
+  key.emplace(std::move(*loaded_key));
   view_config.geometry = wall::geometryOf(wall);
   view_config.scales = wall::scalesOf(wall::levelSpecsOf(wall));
   view_config.border_band_px = static_cast<int>(wall.border_band_px());
@@ -205,6 +221,11 @@ core::Status RenderDaemon::Impl::init() {
   m_input_dropped =
       &metrics.counterFamily("metawall_renderer_input_dropped_total",
                              "Messages from compositors or stated dropped, by reason", "reason");
+  m_auth_failures = &metrics.counterFamily(
+      "metawall_auth_failures_total",
+      "Stream handshakes that failed, by reason (bad_server: a compositor or stated that could "
+      "not prove the wall's stream key; refused: a compositor or stated refused us)",
+      "reason");
   m_render_us = &metrics.histogram("metawall_renderer_render_us",
                                    "Culling, drawing and glFinish per frame, microseconds",
                                    net::Histogram::latencyBucketsUs());
@@ -218,11 +239,12 @@ core::Status RenderDaemon::Impl::init() {
       &metrics.histogram("metawall_renderer_grant_to_send_us",
                          "From a frame's grant to its fragments being queued, microseconds",
                          net::Histogram::latencyBucketsUs());
-  metrics.gaugeFunction("metawall_renderer_connected_compositors", "Compositor streams up", [this] {
-    double n = 0;
-    for (const auto& l : links) n += l.stream && l.stream->isConnected() ? 1 : 0;
-    return n;
-  });
+  metrics.gaugeFunction("metawall_renderer_connected_compositors",
+                        "Compositor streams up (connected, handshake done)", [this] {
+                          double n = 0;
+                          for (const auto& l : links) n += l.up ? 1 : 0;
+                          return n;
+                        });
   metrics.gaugeFunction("metawall_renderer_stated_connected", "1 while stated's stream is up",
                         [this] { return stated && stated->isConnected() ? 1.0 : 0.0; });
   metrics.gaugeFunction("metawall_renderer_pending_grants", "Granted frames not drawn yet",
@@ -306,6 +328,9 @@ core::Status RenderDaemon::Impl::initNetwork() {
 
   const wall::WallGeometry& g = view_config.geometry;
   links.resize(static_cast<size_t>(wall.compositors_size()));
+  sessions.reserve(links.size());
+  for (uint32_t id = 0; id < links.size(); ++id)
+    sessions.emplace_back(*key, opt.id, id, fingerprint);
   for (const auto& c : wall.compositors()) {
     CompositorLink& link = links[c.id()];  // ids are 0..c-1, each once (validated)
     link.id = c.id();
@@ -318,15 +343,22 @@ core::Status RenderDaemon::Impl::initNetwork() {
     net::FramedCallbacks cb;
     CompositorLink* l = &link;
     cb.on_connected = [this, l] { onCompositorConnected(*l); };
+    cb.on_closed = [this, l](const net::StreamClosed&) { onCompositorClosed(*l); };
     cb.on_message = [this, l](std::span<const std::byte> d) { onCompositorMessage(*l, d); };
+    // A Refused is written to the socket as it is sent, so that closing the stream right after
+    // it does not drop it (the stream's output is empty during the handshake: nothing but the
+    // Hello went out, and the compositor answered that). Fragments are queued as before.
+    net::ReconnectOptions options;
+    options.framed.write_at_once = true;
     // The Reconnector logs the loss and the attempts; frames just go on without this stream.
-    auto r = net::Reconnector::create(loop, link.address, std::move(cb));
+    auto r = net::Reconnector::create(loop, link.address, std::move(cb), options);
     if (!r) return r.error().context(fmt::format("compositor {} {}", link.id, link.address));
     link.stream = std::move(*r);
   }
   {
     auto f = SnapshotFetcher::create(
-        loop, stated_address, *m_input_dropped, problem_log,
+        loop, stated_address, SnapshotFetcher::Identity{&*key, opt.id, fingerprint},
+        SnapshotFetcher::Counters{*m_input_dropped, *m_auth_failures}, problem_log,
         [this](const SnapshotFetcher::Answer& answer) { onSnapshotAnswer(answer); });
     if (!f) return f.error().context("stated " + stated_address);
     stated = std::move(*f);
@@ -347,8 +379,9 @@ core::Status RenderDaemon::Impl::initNetwork() {
 // Streams
 
 void RenderDaemon::Impl::onCompositorConnected(CompositorLink& link) {
-  // The master sends the grants still in flight after our Hello; anything older is gone.
-  if (link.id == 0) grants.masterConnected();
+  // A new stream proves nothing yet: no fragments and no grants on it before its handshake.
+  sessions[link.id].reset();
+  link.up = false;
   const bool all_connected = std::all_of(links.begin(), links.end(), [](const CompositorLink& l) {
     return l.stream && l.stream->isConnected();
   });
@@ -356,6 +389,11 @@ void RenderDaemon::Impl::onCompositorConnected(CompositorLink& link) {
   if (action.wait == HelloGate::Action::Wait::kStart) hello_timer.start(kHelloWait);
   if (action.wait == HelloGate::Action::Wait::kStop) hello_timer.stop();
   for (uint32_t id : action.hello) sayHello(links[id]);
+}
+
+void RenderDaemon::Impl::onCompositorClosed(CompositorLink& link) {
+  sessions[link.id].reset();
+  link.up = false;
 }
 
 void RenderDaemon::Impl::helloMasterAnyway() {
@@ -371,34 +409,84 @@ void RenderDaemon::Impl::helloMasterAnyway() {
 
 void RenderDaemon::Impl::sayHello(CompositorLink& link) {
   // A restarted master numbers its grants after last_frame, so frame numbers never repeat.
-  link.stream->send(daemon::helloMessage(v1::Hello::RENDERER, opt.id, fingerprint,
-                                         std::max(grants.lastGrant(), last_frame)));
+  link.stream->send(sessions[link.id].hello(std::max(grants.lastGrant(), last_frame)));
   MW_DEBUG("said Hello to compositor {} at {}", link.id, link.address);
+}
+
+// Closes the link's stream; it is dialled again after its backoff (a compositor that keeps
+// failing is not redialled in a tight loop).
+void RenderDaemon::Impl::dropCompositorStream(CompositorLink& link, std::string_view why) {
+  sessions[link.id].reset();
+  link.up = false;
+  link.stream->reconnect(why);
 }
 
 void RenderDaemon::Impl::onCompositorMessage(CompositorLink& link,
                                              std::span<const std::byte> data) {
+  CompositorSession& session = sessions[link.id];
   if (!scratch.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
     m_input_dropped->with("compositor_unparseable").inc();
     problem_log.log(core::LogLevel::kWarn,
-                    fmt::format("compositor {}: unparseable message dropped", link.id));
+                    fmt::format("{} at {}: unparseable message; closing the stream", session.name(),
+                                link.address));
+    dropCompositorStream(link, "unparseable message");
     return;
   }
-  if (link.id == 0 && scratch.has_grant()) {
-    onGrant(scratch.grant());
-    return;
+  CompositorSession::Outcome o = session.onMessage(scratch);
+  using Action = CompositorSession::Outcome::Action;
+  switch (o.action) {
+    case Action::kSendProof:
+      link.stream->send(o.reply);
+      link.up = true;
+      MW_INFO("{} at {} proved itself: joined", session.name(), link.address);
+      // The master sends the grants still in flight after our Proof; anything older is gone.
+      if (link.id == 0) grants.masterConnected();
+      return;
+    case Action::kGrant:
+      onGrant(*o.grant);
+      return;
+    case Action::kDrop:
+      m_input_dropped->with(o.label).inc();
+      problem_log.log(core::LogLevel::kWarn,
+                      fmt::format("{} at {}: {}; dropped", session.name(), link.address, o.detail));
+      return;
+    case Action::kClose:
+      m_input_dropped->with(o.label).inc();
+      problem_log.log(core::LogLevel::kWarn, fmt::format("{} at {}: {}; closing the stream",
+                                                         session.name(), link.address, o.detail));
+      dropCompositorStream(link, o.detail);
+      return;
+    case Action::kRefuse: {
+      m_auth_failures->with(o.label).inc();
+      problem_log.log(core::LogLevel::kWarn, fmt::format("{} at {}: {}; refused, reconnecting",
+                                                         session.name(), link.address, o.detail));
+      const std::string bytes = o.reply.SerializeAsString();
+      if (net::FramedConnection* conn = link.stream->connection()) {
+        conn->sendBytes(std::as_bytes(std::span(bytes)));
+      }
+      dropCompositorStream(link, o.detail);
+      return;
+    }
+    case Action::kRefused:
+      m_auth_failures->with(o.label).inc();
+      problem_log.log(core::LogLevel::kWarn,
+                      fmt::format("{} refused us: {}; reconnecting", session.name(), o.detail));
+      dropCompositorStream(link, "refused");
+      return;
   }
-  m_input_dropped->with("compositor_protocol").inc();
-  problem_log.log(core::LogLevel::kWarn,
-                  fmt::format("compositor {}: unexpected message dropped (only the master "
-                              "sends Grants to renderers)",
-                              link.id));
 }
 
 void RenderDaemon::Impl::onGrant(const v1::Grant& grant) {
   switch (grants.accept(grant, net::nowUs())) {
     case GrantQueue::Verdict::kFrameZero:
       m_input_dropped->with("grant_frame_0").inc();
+      return;
+    case GrantQueue::Verdict::kTooLarge:
+      m_input_dropped->with("grant_frame_too_large").inc();
+      problem_log.log(core::LogLevel::kWarn,
+                      fmt::format("master: a grant of frame {}, above the largest frame number "
+                                  "{}; dropped",
+                                  grant.frame(), pacing::kMaxFrameNumber));
       return;
     case GrantQueue::Verdict::kRepeated:
       m_input_dropped->with("grant_repeated").inc();
@@ -561,7 +649,7 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
 
 void RenderDaemon::Impl::housekeeping() {
   size_t up = 0;
-  for (const auto& l : links) up += l.stream->isConnected() ? 1 : 0;
+  for (const auto& l : links) up += l.up ? 1 : 0;
   net::notifyStatus(fmt::format(
       "frames {} (without snapshot {}, skipped {}), last {}, compositors {}/{}, stated {}",
       frames_rendered, frames_without_snapshot, frames_skipped, last_frame, up, links.size(),

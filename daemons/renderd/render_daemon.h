@@ -12,9 +12,15 @@
 // refused the frame) the frame is drawn with the last snapshot that arrived (the default view
 // before any) and counted; a frame whose deadline passed while a newer one waits is skipped.
 //
-// Streams: one Reconnector per compositor (Hello{RENDERER, id, fingerprint, 1} on every
-// connection) and one to stated's query endpoint; each reconnects with backoff, so the daemon
-// survives restarts of either, and a restarted renderer rejoins at the next grant.
+// Streams: one Reconnector per compositor and one to stated's query endpoint; each reconnects
+// with backoff, so the daemon survives restarts of either, and a restarted renderer rejoins at
+// the next grant. Every compositor stream opens with the handshake on the wall's stream key
+// (stream.proto; compositor_session.h): the renderer says Hello, checks that the compositor's
+// Challenge comes from the compositor it dialled and proves the key, and answers Proof. Only
+// then does the stream carry fragments and (from the master) grants. A compositor that fails its
+// proof, or refuses us, is counted (metawall_auth_failures_total{reason}), logged at a limited
+// rate and dialled again after the backoff; nothing it sent is used. stated's query stream opens
+// with the same handshake (snapshot_fetcher.h), as renderer <id> proving the same key.
 //
 // Threads: one. The GL context is current on the loop thread and rendering runs there; the loop
 // goes back to its sockets between frames.
@@ -39,6 +45,9 @@ struct RenderDaemonOptions {
   wall::ViewMode mode = wall::ViewMode::kFoveated;
   // stated's query address ("tcp:HOST:PORT" or "unix:PATH"); empty: the wall file's stated.query.
   std::string stated;
+  // The wall's stream key file (auth::loadRequiredStreamKey); empty: the systemd credential
+  // "stream-key". Required: without a key, create() fails.
+  std::string stream_key;
   // "/metrics" on "HOST:PORT"; empty: the wall file's renderers[id].metrics_port on its host, or
   // none. Port 0 lets the kernel pick (see port_file).
   std::string metrics;
@@ -55,12 +64,12 @@ struct RenderDaemonOptions {
 
 class RenderDaemon {
  public:
-  // Loads and checks the wall file, the data set's manifest and this renderer's partition (see
-  // dataset.h), makes the GL context, uploads the partition, binds /metrics and starts connecting
-  // to the compositors and stated; then notifies systemd READY=1. Every failure before that is an
-  // Error naming what failed, e.g. "renderer 9 is not in the wall file (ids 0..5)". `loop` must
-  // outlive the daemon; the GL context is made current on the calling thread, which must be the
-  // loop's.
+  // Loads and checks the wall file, the stream key, the data set's manifest and this renderer's
+  // partition (see dataset.h), makes the GL context, uploads the partition, binds /metrics and
+  // starts connecting to the compositors and stated; then notifies systemd READY=1. Every failure
+  // before that is an Error naming what failed, e.g. "renderer 9 is not in the wall file (ids
+  // 0..5)". `loop` must outlive the daemon; the GL context is made current on the calling thread,
+  // which must be the loop's.
   static core::Result<std::unique_ptr<RenderDaemon>> create(net::EventLoop& loop,
                                                             RenderDaemonOptions options);
   ~RenderDaemon();

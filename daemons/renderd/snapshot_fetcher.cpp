@@ -6,17 +6,24 @@
 
 namespace metawall::renderd {
 
-SnapshotFetcher::SnapshotFetcher(net::CounterFamily& input_dropped,
+SnapshotFetcher::SnapshotFetcher(Identity identity, Counters counters,
                                  core::RateLimitedLog& problem_log, OnAnswer on_answer)
-    : input_dropped_(input_dropped), problem_log_(problem_log), on_answer_(std::move(on_answer)) {}
+    : handshake_(*identity.key, auth::Party{v1::Hello::RENDERER, identity.renderer_id},
+                 identity.wall_fingerprint, auth::Party{v1::Hello::STATED, 0}),
+      input_dropped_(counters.input_dropped),
+      auth_failures_(counters.auth_failures),
+      problem_log_(problem_log),
+      on_answer_(std::move(on_answer)) {}
 
 core::Result<std::unique_ptr<SnapshotFetcher>> SnapshotFetcher::create(
-    net::EventLoop& loop, const std::string& address, net::CounterFamily& input_dropped,
+    net::EventLoop& loop, const std::string& address, Identity identity, Counters counters,
     core::RateLimitedLog& problem_log, OnAnswer on_answer) {
   auto f = std::unique_ptr<SnapshotFetcher>(
-      new SnapshotFetcher(input_dropped, problem_log, std::move(on_answer)));
+      new SnapshotFetcher(identity, counters, problem_log, std::move(on_answer)));
+  f->address_ = address;
   net::FramedCallbacks cb;
   SnapshotFetcher* self = f.get();
+  cb.on_connected = [self] { self->onConnected(); };
   cb.on_message = [self](std::span<const std::byte> d) { self->onMessage(d); };
   cb.on_closed = [self](const net::StreamClosed& closed) { self->onClosed(closed); };
   auto r = net::Reconnector::create(loop, address, std::move(cb));
@@ -25,8 +32,52 @@ core::Result<std::unique_ptr<SnapshotFetcher>> SnapshotFetcher::create(
   return f;
 }
 
+void SnapshotFetcher::onConnected() {
+  v1::QueryRequest request;
+  // A renderer asking stated names no frame of its own (the transcript binds whatever it says).
+  *request.mutable_hello() = std::move(*handshake_.hello(0).mutable_hello());
+  stage_ = stream_->send(request) ? Stage::kHelloSent : Stage::kDown;
+}
+
+void SnapshotFetcher::failHandshake(std::string_view label, const std::string& why) {
+  auth_failures_.with(label).inc();
+  problem_log_.log(core::LogLevel::kWarn, why + "; reconnecting");
+  stage_ = Stage::kDown;
+  stream_->reconnect(label);
+}
+
+// One response during the handshake (response_ holds it, parsed).
+void SnapshotFetcher::onHandshakeMessage() {
+  if (response_.has_error()) {
+    // stated closes the stream after it; so do we, and dial again after the backoff.
+    failHandshake("refused", fmt::format("stated refused us: {}", response_.error()));
+    return;
+  }
+  if (stage_ == Stage::kHelloSent && response_.has_challenge()) {
+    v1::QueryRequest request;
+    if (auto refusal = handshake_.onChallenge(response_.challenge(), *request.mutable_proof())) {
+      failHandshake(refusal->label, fmt::format("stated at {}: {}", address_, refusal->message));
+      return;
+    }
+    stage_ = stream_->send(request) ? Stage::kProofSent : Stage::kDown;
+    return;
+  }
+  if (stage_ == Stage::kProofSent && response_.has_authenticated() && response_.authenticated()) {
+    stage_ = Stage::kUp;
+    MW_INFO("stated at {} proved itself: querying snapshots", address_);
+    return;
+  }
+  input_dropped_.with("stated_protocol").inc();
+  problem_log_.log(core::LogLevel::kWarn,
+                   fmt::format("stated at {}: a response out of turn in the handshake; closing "
+                               "the stream",
+                               address_));
+  stage_ = Stage::kDown;
+  stream_->reconnect("protocol");
+}
+
 bool SnapshotFetcher::request(uint64_t frame) {
-  if (!stream_->isConnected()) return false;
+  if (!isConnected()) return false;
   v1::QueryRequest request;
   request.set_snapshot_frame(frame);
   if (!stream_->send(request)) return false;
@@ -35,6 +86,20 @@ bool SnapshotFetcher::request(uint64_t frame) {
 }
 
 void SnapshotFetcher::onMessage(std::span<const std::byte> data) {
+  if (stage_ != Stage::kUp) {
+    if (!response_.ParseFromArray(data.data(), static_cast<int>(data.size()))) {
+      input_dropped_.with("stated_unparseable").inc();
+      problem_log_.log(core::LogLevel::kWarn,
+                       fmt::format("stated at {}: unparseable response in the handshake; closing "
+                                   "the stream",
+                                   address_));
+      stage_ = Stage::kDown;
+      stream_->reconnect("unparseable");
+      return;
+    }
+    onHandshakeMessage();
+    return;
+  }
   if (inflight_.empty()) {
     input_dropped_.with("stated_unexpected").inc();
     problem_log_.log(core::LogLevel::kWarn, "stated: a response nobody asked for, dropped");
@@ -63,6 +128,7 @@ void SnapshotFetcher::onMessage(std::span<const std::byte> data) {
 void SnapshotFetcher::onClosed(const net::StreamClosed& closed) {
   // The Reconnector logs the loss; the frames asked of this stream will get no answer.
   MW_DEBUG("stated stream closed ({}): {} request(s) unanswered", closed.detail, inflight_.size());
+  stage_ = Stage::kDown;
   // Taken out first, so that the callback may ask again without disturbing the iteration.
   std::deque<uint64_t> unanswered;
   unanswered.swap(inflight_);

@@ -8,6 +8,13 @@
 // answer is for the oldest frame asked and not yet answered; when the stream is lost, every
 // request still open gets "stated_unreachable" at once.
 //
+// Each stream opens with the streams' handshake on the wall's stream key (snapshot.proto; libs/auth
+// handshake.h): our Hello as renderer <id>, stated's Challenge, checked to come from stated and
+// to prove the key, our Proof, stated's "authenticated". Nothing is asked before that: the stream
+// counts as up only then. A stated that fails its proof, or refuses us (a stated without a key
+// refuses every Hello), is counted in metawall_auth_failures_total{reason} (the refusal's label,
+// or "refused"), logged at a limited rate, and dialled again after the backoff.
+//
 // Bad input never stops the daemon: a response nobody asked for is dropped, counted
 // ("stated_unexpected") and logged at a limited rate; one that does not parse is counted
 // ("stated_unparseable") and answers its frame with no snapshot.
@@ -24,6 +31,8 @@
 #include <string>
 #include <string_view>
 
+#include "metawall/auth/handshake.h"
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/log.h"
 #include "metawall/core/result.h"
 #include "metawall/net/event_loop.h"
@@ -47,23 +56,38 @@ class SnapshotFetcher {
   // Runs once per request() that returned true. It must not destroy the fetcher.
   using OnAnswer = std::function<void(const Answer& answer)>;
 
+  // Whom the fetcher says it is on the query stream: renderer `renderer_id` of the wall with
+  // `wall_fingerprint`, proving `key` (which must outlive the fetcher).
+  struct Identity {
+    const auth::StreamKey* key = nullptr;
+    uint32_t renderer_id = 0;
+    uint64_t wall_fingerprint = 0;
+  };
+  // The counters the fetcher adds to; they must outlive it.
+  struct Counters {
+    net::CounterFamily& input_dropped;  // metawall_renderer_input_dropped_total{reason}
+    net::CounterFamily& auth_failures;  // metawall_auth_failures_total{reason}
+  };
+
   // Starts connecting to `address` ("tcp:HOST:PORT" or "unix:PATH"). Input problems are counted
-  // in `input_dropped` (metawall_renderer_input_dropped_total) and logged through `problem_log`;
-  // both must outlive the fetcher, as must `loop`. Fails only when the address does not parse.
+  // in `counters` and logged through `problem_log`; both must outlive the fetcher, as must
+  // `loop`. Precondition: identity.key is not null. Fails only when the address does not parse.
   static core::Result<std::unique_ptr<SnapshotFetcher>> create(net::EventLoop& loop,
                                                                const std::string& address,
-                                                               net::CounterFamily& input_dropped,
+                                                               Identity identity, Counters counters,
                                                                core::RateLimitedLog& problem_log,
                                                                OnAnswer on_answer);
   SnapshotFetcher(const SnapshotFetcher&) = delete;
   SnapshotFetcher& operator=(const SnapshotFetcher&) = delete;
 
   // Asks stated for frame `frame`'s snapshot; the answer comes through the callback, later.
-  // False, asking nothing, when stated's stream is not up or will not take the request: then no
-  // answer comes, and the frame has no snapshot ("stated_unreachable").
+  // False, asking nothing, when stated's stream is not up (not connected, or its handshake not
+  // done) or will not take the request: then no answer comes, and the frame has no snapshot
+  // ("stated_unreachable").
   bool request(uint64_t frame);
 
-  bool isConnected() const { return stream_ && stream_->isConnected(); }
+  // The stream is connected and its handshake done.
+  bool isConnected() const { return stage_ == Stage::kUp && stream_ && stream_->isConnected(); }
   // The newest snapshot that arrived (by frame number), also one that came too late for its own
   // frame; the default (frame 0, the default view) before any.
   const v1::Snapshot& lastSnapshot() const { return last_snapshot_; }
@@ -71,12 +95,22 @@ class SnapshotFetcher {
   size_t unanswered() const { return inflight_.size(); }
 
  private:
-  SnapshotFetcher(net::CounterFamily& input_dropped, core::RateLimitedLog& problem_log,
+  // Where the stream's handshake stands.
+  enum class Stage { kDown, kHelloSent, kProofSent, kUp };
+
+  SnapshotFetcher(Identity identity, Counters counters, core::RateLimitedLog& problem_log,
                   OnAnswer on_answer);
+  void onConnected();
   void onMessage(std::span<const std::byte> data);
+  void onHandshakeMessage();
+  void failHandshake(std::string_view label, const std::string& why);
   void onClosed(const net::StreamClosed& closed);
 
+  auth::ClientHandshake handshake_;
+  Stage stage_ = Stage::kDown;
+  std::string address_;
   net::CounterFamily& input_dropped_;
+  net::CounterFamily& auth_failures_;
   core::RateLimitedLog& problem_log_;
   OnAnswer on_answer_;
   v1::Snapshot last_snapshot_;

@@ -5,6 +5,7 @@
 //   metawall-stated --wall FILE [--udp HOST:PORT] [--query tcp:HOST:PORT] [--query unix:PATH]
 //                   [--http HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]
 //                   [--rate-limit PPS] [--rate-burst N] [--udp-batch N]
+//                   [--stream-key FILE] [--open-queries] [--max-clock-skew-ms N]
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -45,6 +46,19 @@ int main(int argc, char** argv) {
   auto* stale_opt = app.add_option("--stale-ms", stale_ms,
                                    "a device is stale after this long without a packet "
                                    "(default: the wall file's stated.stale_after_ms, 2000)");
+  app.add_option("--stream-key", o.stream_key_path,
+                 "the wall's stream key (a file of 64 hex digits, mode 0600); default: the systemd "
+                 "credential stream-key ($CREDENTIALS_DIRECTORY/stream-key). Where stated has a "
+                 "key, every query stream must prove it first; without one the query endpoint "
+                 "is open")
+      ->check(CLI::ExistingFile);
+  app.add_flag("--open-queries", o.open_queries,
+               "serve queries without the stream key's handshake; the handshake is on by "
+               "default where the wall has a key");
+  app.add_option("--max-clock-skew-ms", o.max_clock_skew_ms,
+                 "with device keys, a packet's send_time_us must be within this of stated's "
+                 "clock, else it is dropped as clock_skew; 0 = unchecked")
+      ->capture_default_str();
   app.add_option("--port-file", o.port_file,
                  "write 'udp=HOST:PORT', 'query=ADDR' and 'http=HOST:PORT' lines here once bound");
   app.add_option("--rate-limit", o.rate_limit.packets_per_second,

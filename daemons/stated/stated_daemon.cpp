@@ -8,11 +8,13 @@
 #include <filesystem>
 #include <map>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/daemon_shell.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
 #include "metawall/net/udp_socket.h"
+#include "metawall/state/query_gate.h"
 #include "metawall/usb/pointer_service.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
@@ -52,6 +54,16 @@ void prefaultHeap() {
 // frame's worth of renderers asking at once fits many times over.
 constexpr size_t kQueriesBetweenDatagrams = 64;
 
+// A refused stream's error is written before the stream is closed; one whose peer does not read
+// it is closed anyway after this long.
+constexpr int64_t kRefusedLingerUs = 1'000'000;
+constexpr auto kRefusedSweep = std::chrono::milliseconds(20);
+
+// A query stream that has not finished the handshake within this is closed (docs/SECURITY.md:
+// nothing before the proof), so that idle strangers cannot hold connections open.
+constexpr int64_t kHandshakeTimeoutUs = 5'000'000;
+constexpr auto kHandshakeSweep = std::chrono::milliseconds(500);
+
 std::string hostOf(std::string_view host_port) {
   auto parsed = core::parseHostPort(host_port);
   return parsed ? parsed->host : std::string("127.0.0.1");
@@ -61,8 +73,15 @@ std::string hostOf(std::string_view host_port) {
 
 class StatedDaemon::Impl {
  public:
-  Impl(net::EventLoop& loop, StatedDaemonOptions options, const state::StateServiceOptions& so)
-      : loop_(loop), options_(std::move(options)), service_(so) {}
+  Impl(net::EventLoop& loop, StatedDaemonOptions options, const state::StateServiceOptions& so,
+       std::optional<auth::StreamKey> stream_key, state::QueryAccess access)
+      : loop_(loop),
+        options_(std::move(options)),
+        service_(so),
+        stream_key_(std::move(stream_key)),
+        access_(std::move(access)) {
+    access_.key = stream_key_ ? &*stream_key_ : nullptr;
+  }
 
   core::Status start(const v1::WallFile& wall);
   core::Status run();
@@ -77,18 +96,41 @@ class StatedDaemon::Impl {
   net::Counter* queries_ = nullptr;
   net::Counter* query_errors_ = nullptr;
   net::Histogram* query_latency_ = nullptr;
+  net::CounterFamily* auth_failures_ = nullptr;
+  net::Counter* refused_too_old_ = nullptr;
+  net::Counter* refused_ahead_ = nullptr;
   core::RateLimitedLog drop_log_{1, 5};
+  core::RateLimitedLog auth_log_{1, 5};
 
+  // The wall's stream key (nullopt: none) and whom the query streams accept; access_.key points
+  // into stream_key_.
+  std::optional<auth::StreamKey> stream_key_;
+  state::QueryAccess access_;
+
+  // One query stream: its connection and its gate.
+  struct QueryStream {
+    std::unique_ptr<net::FramedConnection> connection;
+    state::QueryGate gate;
+    int64_t close_after_us = 0;   // refused: closed once its error is written or after this
+    int64_t handshake_by_us = 0;  // where the key is required: closed unless proven by then
+  };
   std::unique_ptr<net::UdpSocket> udp_;
   std::vector<std::unique_ptr<net::FramedListener>> listeners_;
-  std::map<uint64_t, std::unique_ptr<net::FramedConnection>> connections_;
+  std::map<uint64_t, QueryStream> connections_;
   uint64_t next_connection_ = 0;
   // Queries run at high priority; a flood of them must not hold UDP ingest back.
   net::PriorityBudget query_budget_{loop_, kQueriesBetweenDatagrams, [this](uint64_t id) {
                                       const auto it = connections_.find(id);
-                                      return it == connections_.end() ? nullptr : it->second.get();
+                                      return it == connections_.end() ||
+                                                     it->second.close_after_us != 0
+                                                 ? nullptr
+                                                 : it->second.connection.get();
                                     }};
   v1::QueryRequest request_;  // reused per query
+  v1::QueryResponse reply_;   // the gate's answers
+  std::string reply_bytes_;
+  std::unique_ptr<net::Timer> refused_timer_;    // closes refused streams (see kRefusedLingerUs)
+  std::unique_ptr<net::Timer> handshake_timer_;  // closes streams slow to prove the key
   daemon::DaemonShell shell_{loop_};
   std::unique_ptr<usb::PointerService> pointers_;
   std::unique_ptr<net::Timer> status_timer_;
@@ -98,6 +140,10 @@ class StatedDaemon::Impl {
   void onDatagram(const net::Datagram& d);
   void onAccept(std::unique_ptr<net::FramedConnection> connection);
   void onQuery(uint64_t id, std::span<const std::byte> message);
+  // Sends the gate's reply on stream `it`; with `close`, closes the stream once it is written.
+  void sendReply(std::map<uint64_t, QueryStream>::iterator it, bool close);
+  void closeRefused();
+  void closeUnproven();
   void registerMetrics();
   void reportStatus();
 };
@@ -130,6 +176,13 @@ void StatedDaemon::Impl::registerMetrics() {
                           "Frames far below the newest latched one taken as a new run of frames "
                           "(master and renderers restarted)",
                           [this] { return static_cast<double>(service_.newRuns()); });
+  auth_failures_ = &registry_.counterFamily(
+      "metawall_auth_failures_total",
+      "Query streams refused by the handshake (docs/SECURITY.md), by reason", "reason");
+  auto& refused = registry_.counterFamily("metawall_stated_snapshots_refused_total",
+                                          "Snapshot requests refused, by reason", "reason");
+  refused_too_old_ = &refused.with("too_old");
+  refused_ahead_ = &refused.with("too_far_ahead");
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
   registry_.gaugeFunction("metawall_stated_query_pauses",
@@ -165,7 +218,9 @@ void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
 void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connection) {
   const uint64_t id = next_connection_++;
   net::FramedConnection* raw = connection.get();
-  connections_.emplace(id, std::move(connection));
+  const bool required = access_.key != nullptr && access_.require_key;
+  connections_.emplace(id, QueryStream{std::move(connection), state::QueryGate(access_), 0,
+                                       required ? net::nowUs() + kHandshakeTimeoutUs : 0});
   raw->setCallbacks(net::FramedCallbacks{
       .on_message = [this, id](std::span<const std::byte> m) { onQuery(id, m); },
       .on_closed =
@@ -181,14 +236,32 @@ void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connect
 void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message) {
   const int64_t start_us = net::nowUs();
   const auto it = connections_.find(id);
-  if (it == connections_.end()) return;
+  if (it == connections_.end() || it->second.close_after_us != 0) return;
+  net::FramedConnection& connection = *it->second.connection;
   if (!request_.ParseFromArray(message.data(), static_cast<int>(message.size()))) {
     query_errors_->inc();
     drop_log_.log(core::LogLevel::kWarn,
-                  fmt::format("query from {} is not a QueryRequest; closing", it->second->peer()));
+                  fmt::format("query from {} is not a QueryRequest; closing", connection.peer()));
     connections_.erase(it);
     return;
   }
+  const state::QueryGate::Decision decision = it->second.gate.onRequest(request_, reply_);
+  if (decision.action != state::QueryGate::Action::kServe) {
+    queries_->inc();
+    if (decision.refusal) {
+      auth_failures_->with(decision.refusal->label).inc();
+      auth_log_.log(core::LogLevel::kWarn,
+                    fmt::format("query stream from {} refused ({}): {}", connection.peer(),
+                                decision.refusal->label, decision.refusal->message));
+    } else if (it->second.gate.authenticated()) {
+      MW_DEBUG("query stream from {}: {} authenticated", connection.peer(),
+               auth::partyName(it->second.gate.client()));
+    }
+    sendReply(it, decision.action == state::QueryGate::Action::kReplyAndClose);
+    return;
+  }
+  const uint64_t refused_too_old = service_.refusedTooOld();
+  const uint64_t refused_ahead = service_.refusedAhead();
   const state::StateService::Answer answer =
       service_.answer(request_, start_us, net::wallClockUs());
   // stated's own time, up to the answer's write: the write is the kernel's, and where the client
@@ -197,8 +270,8 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
   // A latched snapshot (72 KB for 1,000 devices) goes out without a copy: written to the socket
   // here (write_at_once), what it did not take held until written.
-  it->second->sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
-                         answer.latched);
+  connection.sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
+                        answer.latched);
   // The copy into the latch's own memory runs after the queries waiting now (posted functions
   // run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
@@ -208,7 +281,69 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
         "run of frames (the master and the renderers restarted); older latches forgotten",
         request_.snapshot_frame());
   }
+  if (service_.refusedAhead() != refused_ahead) {
+    refused_ahead_->inc();
+    drop_log_.log(
+        core::LogLevel::kWarn,
+        fmt::format("query from {}: snapshot {} refused: too far ahead of the newest "
+                    "latched frame {}",
+                    connection.peer(), request_.snapshot_frame(), service_.latched().newest()));
+  } else if (service_.refusedTooOld() != refused_too_old) {
+    refused_too_old_->inc();
+  }
   query_budget_.served(id);
+}
+
+void StatedDaemon::Impl::sendReply(std::map<uint64_t, QueryStream>::iterator it, bool close) {
+  net::FramedConnection& connection = *it->second.connection;
+  reply_.SerializeToString(&reply_bytes_);
+  connection.sendBytes(std::as_bytes(std::span(reply_bytes_.data(), reply_bytes_.size())));
+  if (!close) return;
+  // Written at once (write_at_once) unless the peer's window is full: then read nothing more
+  // and close once it is written, or after kRefusedLingerUs.
+  if (connection.pendingBytes() == 0) {
+    connections_.erase(it);
+    return;
+  }
+  connection.pauseReading();
+  it->second.close_after_us = net::nowUs() + kRefusedLingerUs;
+  if (!refused_timer_) {
+    refused_timer_ = std::make_unique<net::Timer>(loop_, [this] { closeRefused(); });
+  }
+  refused_timer_->startPeriodic(kRefusedSweep);
+}
+
+void StatedDaemon::Impl::closeRefused() {
+  const int64_t now = net::nowUs();
+  bool waiting = false;
+  for (auto it = connections_.begin(); it != connections_.end();) {
+    QueryStream& stream = it->second;
+    if (stream.close_after_us != 0 &&
+        (stream.connection->pendingBytes() == 0 || now >= stream.close_after_us)) {
+      it = connections_.erase(it);
+      continue;
+    }
+    waiting = waiting || stream.close_after_us != 0;
+    ++it;
+  }
+  if (!waiting) refused_timer_->stop();
+}
+
+void StatedDaemon::Impl::closeUnproven() {
+  const int64_t now = net::nowUs();
+  for (auto it = connections_.begin(); it != connections_.end();) {
+    QueryStream& stream = it->second;
+    if (stream.handshake_by_us != 0 && now >= stream.handshake_by_us &&
+        stream.close_after_us == 0 && !stream.gate.authenticated()) {
+      auth_failures_->with("timeout").inc();
+      auth_log_.log(core::LogLevel::kWarn,
+                    fmt::format("query stream from {} closed: no handshake within {} s",
+                                stream.connection->peer(), kHandshakeTimeoutUs / 1'000'000));
+      it = connections_.erase(it);
+      continue;
+    }
+    ++it;
+  }
 }
 
 void StatedDaemon::Impl::reportStatus() {
@@ -301,6 +436,17 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   for (const auto& [key, value] : ports.entries()) MW_INFO("listening: {} {}", key, value);
   MW_INFO("{}", service_.requiresSignatures() ? "packets must be signed (HMAC-SHA256)"
                                               : "no keys: unsigned packets are accepted");
+  if (!stream_key_) {
+    MW_WARN(
+        "no stream key (--stream-key, or the systemd credential stream-key): the query "
+        "endpoint is open to whoever can reach it");
+  } else if (!access_.require_key) {
+    MW_WARN("--open-queries: queries need no handshake, though stated has the wall's stream key");
+  } else {
+    MW_INFO("query streams must prove the wall's stream key");
+    handshake_timer_ = std::make_unique<net::Timer>(loop_, [this] { closeUnproven(); });
+    handshake_timer_->startPeriodic(kHandshakeSweep);
+  }
   shell_.ready();
   reportStatus();
   return {};
@@ -310,6 +456,8 @@ core::Status StatedDaemon::Impl::run() {
   loop_.run();
   // Tear down in reverse order of start.
   run_timer_.reset();
+  refused_timer_.reset();
+  handshake_timer_.reset();
   status_timer_.reset();
   pointers_.reset();
   connections_.clear();
@@ -343,7 +491,20 @@ core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop&
   so.devices.stale_after_us =
       static_cast<int64_t>(stale_ms == 0 ? wall::kDefaultStaleAfterMs : stale_ms) * 1000;
   so.rate_limit = options.rate_limit;
-  auto impl = std::make_unique<Impl>(loop, std::move(options), so);
+  so.devices.max_clock_skew_us = static_cast<int64_t>(options.max_clock_skew_ms) * 1000;
+
+  std::optional<auth::StreamKey> stream_key;
+  if (const auto path = auth::resolveStreamKeyPath(options.stream_key_path)) {
+    auto key = auth::loadStreamKey(*path);
+    if (!key) return key.error().context("stream key");
+    stream_key.emplace(std::move(*key));
+  }
+  state::QueryAccess access;
+  access.require_key = !options.open_queries;
+  access.wall_fingerprint = wall::wallFingerprint(*wall);
+  for (const auto& renderer : wall->renderers()) access.renderer_ids.push_back(renderer.id());
+  auto impl = std::make_unique<Impl>(loop, std::move(options), so, std::move(stream_key),
+                                     std::move(access));
   if (auto s = impl->start(*wall); !s) return s.error();
   return std::unique_ptr<StatedDaemon>(new StatedDaemon(std::move(impl)));
 }

@@ -1,8 +1,14 @@
 // StatedDaemon: the loop of metawall-stated (docs/ARCHITECTURE.md data flow steps 1 and 3), a thin
 // shell around libs/state's StateService, which holds every rule. This class wires it to sockets
 // and timers: UDP ingest (batched recvmmsg, net::UdpSocket), the query endpoints (framed protobuf
-// on TCP and/or UNIX sockets), /metrics, USB pointers (libs/usb PointerService, only when the wall
-// file lists some), systemd READY=1 / STATUS= / watchdog, and SIGINT/SIGTERM.
+// on TCP and/or UNIX sockets; each stream judged by a state::QueryGate, which holds the
+// handshake's rules, docs/SECURITY.md), /metrics, USB pointers (libs/usb PointerService, only when
+// the wall file lists some), systemd READY=1 / STATUS= / watchdog, and SIGINT/SIGTERM.
+//
+// A query stream that the gate refuses (a failed handshake, a query before it) gets its error,
+// is counted in metawall_auth_failures_total{reason}, logged at a limited rate, and closed once
+// the error is written; nothing else is affected. Where the key is required, a stream that has
+// not proved it within 5 s is closed too (counted as reason "timeout").
 //
 // Threads: everything runs on the loop's thread.
 #pragma once
@@ -27,6 +33,14 @@ struct StatedDaemonOptions {
   std::string http;                  // "HOST:PORT" for /metrics; "" with the file's "" = off
   std::string keys_path;             // keys file; relative wall keys_file is read beside the wall
   std::optional<uint32_t> stale_ms;  // stale timeout
+  // The wall's stream key file; "" : the systemd credential (auth::resolveStreamKeyPath), else
+  // none, and the query endpoints are open (logged once at start).
+  std::string stream_key_path;
+  // With a key: serve queries without the handshake (a client may still make it).
+  bool open_queries = false;
+  // Signed packets must be stamped within this of stated's clock (device_table.h time rules);
+  // 0: unchecked.
+  uint32_t max_clock_skew_ms = 30'000;
   // Written once every socket is bound, atomically (temp name + rename): lines
   // "udp=127.0.0.1:PORT", "query=tcp:127.0.0.1:PORT" (one per listener), "http=127.0.0.1:PORT".
   std::string port_file;
@@ -38,10 +52,11 @@ struct StatedDaemonOptions {
 
 class StatedDaemon {
  public:
-  // Loads the wall file and the keys, binds UDP, the query listeners and /metrics, starts the USB
-  // pointers when the wall lists any, writes the port file and notifies READY=1. Errors name what
-  // failed ("keys.txt:3: ...", "udp 127.0.0.1:9: bind: Address already in use"). `loop` must
-  // outlive the daemon.
+  // Loads the wall file, the device keys and the stream key, binds UDP, the query listeners and
+  // /metrics, starts the USB pointers when the wall lists any, writes the port file and notifies
+  // READY=1. Errors name what failed ("keys.txt:3: ...", "run/stream.key: mode 0644 lets others
+  // read it; chmod 600 it", "udp 127.0.0.1:9: bind: Address already in use"). `loop` must outlive
+  // the daemon.
   static core::Result<std::unique_ptr<StatedDaemon>> create(net::EventLoop& loop,
                                                             StatedDaemonOptions options);
   ~StatedDaemon();

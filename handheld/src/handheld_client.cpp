@@ -36,7 +36,7 @@ HandheldClient::HandheldClient(net::EventLoop& loop, HandheldClientOptions optio
     : options_(std::move(options)),
       server_(server),
       socket_(std::move(socket)),
-      hmac_(options_.key.empty() ? nullptr : std::make_unique<state::HmacSha256>(options_.key)),
+      hmac_(options_.key.empty() ? nullptr : std::make_unique<auth::HmacSha256>(options_.key)),
       sequencer_(options_.device_id, options_.boot_id),
       timer_(loop, [this] { onTick(); }) {}
 

@@ -1,11 +1,10 @@
 # libs/daemon: the shell every daemon is a thin loop inside (signals, /metrics, the port file,
-# the systemd watchdog and readiness), the Hello every stream opens with, and main()'s command
-# line and exit codes. Links net (the loop) and proto (Hello); nothing below links it.
+# the systemd watchdog and readiness) and main()'s command
+# line and exit codes. Links net (the loop); nothing below links it.
 find_package(CLI11 CONFIG REQUIRED)
 add_library(metawall_daemon STATIC
   src/command_line.cpp
   src/daemon_shell.cpp
-  src/hello.cpp
   src/port_file.cpp
 )
 target_include_directories(metawall_daemon PUBLIC include)

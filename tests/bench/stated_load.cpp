@@ -100,7 +100,7 @@ struct Device {
   uint32_t id;
   uint64_t sequence = 0;   // of the last packet sealed
   uint64_t last_sent = 0;  // of the last packet the kernel took (sendmmsg counted it)
-  std::unique_ptr<state::HmacSha256> key;  // nullptr: unsigned
+  std::unique_ptr<auth::HmacSha256> key;  // nullptr: unsigned
   v1::HandheldPacket packet;
 };
 
@@ -203,7 +203,7 @@ int main(int argc, char** argv) {
     Device& d = devices[i];
     d.id = i + 1;
     if (auto it = keys.find(d.id); it != keys.end()) {
-      d.key = std::make_unique<state::HmacSha256>(it->second);
+      d.key = std::make_unique<auth::HmacSha256>(it->second);
     }
     d.packet.set_version(state::kWireVersion);
     d.packet.set_device_id(d.id);
@@ -232,7 +232,12 @@ int main(int argc, char** argv) {
 
   const auto seal = [&](Device& d, std::string& out) {
     d.packet.set_sequence(++d.sequence);
-    d.packet.set_send_time_us(static_cast<uint64_t>(d.sequence));
+    // Stamped with the wall clock, as a handheld stamps it: signed packets must be within
+    // stated's clock skew (device_table.h).
+    d.packet.set_send_time_us(
+        static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                  std::chrono::system_clock::now().time_since_epoch())
+                                  .count()));
     d.packet.set_gaze_x(static_cast<float>(d.sequence % 1000) / 1000.f);
     d.packet.set_gaze_y(static_cast<float>(d.id % 1000) / 1000.f);
     state::sealPacket(d.packet, d.key.get(), out);

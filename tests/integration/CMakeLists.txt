@@ -1,6 +1,7 @@
 # Tests that run the programs as real processes.
 add_library(metawall_test_process STATIC run_program.cpp)
-target_link_libraries(metawall_test_process PUBLIC metawall_daemon)
+# The harnesses make stream keys and speak the stream handshake (libs/auth).
+target_link_libraries(metawall_test_process PUBLIC metawall_daemon metawall_auth)
 target_include_directories(metawall_test_process PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(metawall_test_process PUBLIC METAWALL_BIN_DIR="${CMAKE_BINARY_DIR}/bin"

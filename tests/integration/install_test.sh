@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # cmake --install into a scratch prefix: every program, the example walls and the deployment notes
-# land where a wall node expects them, and the installed programs run from there.
+# land where a wall node expects them, and the installed programs run from there; the installed
+# launcher's units load the wall's stream key it made.
 #   install_test.sh BUILD_DIR
 set -euo pipefail
 build=$1
@@ -19,4 +20,12 @@ done
   --node 127.0.0.1 --out "$prefix/units" --bin-dir "$prefix/bin" >/dev/null
 grep -q "ExecStart=$prefix/bin/metawall-" "$prefix"/units/systemd/*.service || {
   echo "install: the units do not run $prefix/bin" >&2; exit 1; }
+# One stream key for the wall, owner-only, that every daemon unit hands its daemon as a credential.
+key="$prefix/units/metawall/stream.key"
+[ "$(stat -c %a "$key" 2>/dev/null)" = 600 ] || { echo "install: no 0600 $key" >&2; exit 1; }
+grep -Eqx '[0-9a-f]{64}' "$key" || { echo "install: $key is not 64 hex digits" >&2; exit 1; }
+for u in "$prefix"/units/systemd/*.service; do
+  grep -qx "LoadCredential=stream-key:/etc/metawall/stream.key" "$u" || {
+    echo "install: $u does not load the stream key" >&2; exit 1; }
+done
 echo "install: ok"

@@ -1,5 +1,6 @@
 # One test binary per library; each subdirectory is owned by its library.
 add_subdirectory(core)
+add_subdirectory(auth)
 add_subdirectory(net)
 add_subdirectory(daemon)
 add_subdirectory(wall)

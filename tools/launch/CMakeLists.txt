@@ -1,7 +1,7 @@
-# metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units, each
-# daemon's command line, the notify socket, the process supervisor, the progress bar, the run's
-# outputs, and the supervised run that wires them), unit-tested in tests/unit/launch, and the
-# program around it.
+# metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units and the
+# wall's stream key, each daemon's command line, the notify socket, the process supervisor, the
+# progress bar, the run's outputs, and the supervised run that wires them), unit-tested in
+# tests/unit/launch, and the program around it.
 find_package(nlohmann_json 3 REQUIRED)
 
 # The unit templates of deploy/systemd/, embedded so the installed program needs no source tree.
@@ -35,7 +35,7 @@ target_compile_definitions(metawall_launch PUBLIC
   METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}")
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
-  PRIVATE metawall_state metawall_state_client metawall_scanout fmt::fmt)
+  PRIVATE metawall_auth metawall_state metawall_state_client metawall_scanout fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)

@@ -7,6 +7,7 @@
 //                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -45,16 +46,30 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
     fmt::print(stderr, "metawall-launch units: {}\n", s.error().message());
     return metawall::launch::kExitFailed;
   }
+  // One key per wall, beside the wall copy: made on the first run into this directory, kept on
+  // every later one (the wall's other nodes hold a copy of it).
+  const std::filesystem::path key =
+      std::filesystem::path(out_dir) / "metawall" / metawall::launch::kStreamKeyFile;
+  auto made = metawall::launch::ensureStreamKey(key);
+  if (!made) {
+    fmt::print(stderr, "metawall-launch units: {}\n", made.error().message());
+    return metawall::launch::kExitFailed;
+  }
   fmt::print("node {} of wall '{}': {}\n", options.node, wall->name(),
              fmt::join(units->instances, " "));
-  fmt::print("wrote {}/: systemd/ (units, metawall.target), metawall/ (for {}){}\n", out_dir,
-             options.config_dir.string(), units->stated ? ", udev/, sysusers.d/" : "");
+  fmt::print(
+      "wrote {}/: systemd/ (units, metawall.target), metawall/ (for {}: the wall copy, "
+      "environment files, stream.key){}\n",
+      out_dir, options.config_dir.string(), units->stated ? ", udev/, sysusers.d/" : "");
   bool has_rule = false;
   for (const auto& f : units->files) has_rule = has_rule || f.path.string().starts_with("udev/");
+  // The key is installed only where the node has none: an installed key is the wall's, shared
+  // with its other nodes, and a copy of this directory's must not replace it.
   std::string install = fmt::format(
       "cp -r {0}/systemd/* /etc/systemd/system/ && mkdir -p {1} && "
-      "cp {0}/metawall/* {1}/",
-      out_dir, options.config_dir.string());
+      "cp {0}/metawall/wall.textproto {0}/metawall/*.env {1}/ && "
+      "{{ [ -e {1}/{2} ] || install -m 0600 {0}/metawall/{2} {1}/; }}",
+      out_dir, options.config_dir.string(), metawall::launch::kStreamKeyFile);
   if (units->stated) {
     install += fmt::format(" && cp {}/sysusers.d/* /etc/sysusers.d/ && systemd-sysusers", out_dir);
   }
@@ -66,6 +81,14 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
   }
   install += " && systemctl daemon-reload && systemctl enable --now metawall.target";
   fmt::print("install: {}\n", install);
+  const std::string installed_key =
+      (options.config_dir / metawall::launch::kStreamKeyFile).string();
+  fmt::print(
+      "stream key: {} {}; every node of wall '{}' needs this same key as {} (mode 0600, owned by "
+      "root): copy it there on the other nodes. To rotate it: delete {} and run units again, copy "
+      "the new key to {} on every node, then restart metawall.target on all of them together\n",
+      *made ? "made" : "kept", key.string(), wall->name(), installed_key, key.string(),
+      installed_key);
   if (!wall->keys_file().empty()) {
     fmt::print(
         "keys: install {} as the wall file names it (relative to {}/), mode 0600, owned by root: "

@@ -43,6 +43,19 @@ bool Reconnector::send(const google::protobuf::MessageLite& message) {
   return c != nullptr && c->send(message);
 }
 
+void Reconnector::reconnect(std::string_view reason) {
+  if (!connection_ || !connection_->isOpen()) return;  // lost already: a retry is due
+  if (connected_at_us_ != 0 &&
+      nowUs() - connected_at_us_ >= std::chrono::microseconds(options_.max_delay).count()) {
+    delay_ = options_.initial_delay;
+  }
+  connected_at_us_ = 0;
+  // Closed but not destroyed: this may run inside one of its callbacks. The next attempt
+  // replaces it.
+  connection_->close(reason);
+  scheduleRetry();
+}
+
 void Reconnector::attempt() {
   FramedCallbacks cbs;
   cbs.on_message = [this](std::span<const std::byte> m) {

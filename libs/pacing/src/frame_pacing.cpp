@@ -14,6 +14,8 @@ std::optional<uint64_t> GrantWindow::grantNext() {
   }
   if (inFlight() >= depth_) return std::nullopt;
   if (last_frame_ != 0 && last_granted_ >= last_frame_) return std::nullopt;
+  // Every peer refuses a frame number above the largest: granting one would stop the wall anyway.
+  if (last_granted_ >= kMaxFrameNumber) return std::nullopt;
   return ++last_granted_;
 }
 
@@ -97,37 +99,84 @@ std::optional<uint64_t> FrameAssembler::nextDeadline() const {
   return slot.deadline_us;
 }
 
-SwapBarrier::SwapBarrier(std::set<uint32_t> compositors) : live_(std::move(compositors)) {}
-
-void SwapBarrier::ready(uint64_t frame, uint32_t id) {
-  if (frame <= last_released_ || !live_.contains(id)) return;
-  reported_[frame].insert(id);
+SwapBarrier::SwapBarrier(std::set<uint32_t> compositors, uint32_t window)
+    : window_(std::max<uint32_t>(1, window)) {
+  for (uint32_t id : compositors) waited_from_[id] = 0;
 }
 
-std::optional<uint64_t> SwapBarrier::takeReleasable() {
+bool SwapBarrier::inWindow(uint64_t frame) const {
+  // Written so that no sum can wrap, whatever `frame` a peer named.
+  return frame > last_released_ && frame - last_released_ <= window_;
+}
+
+ReadyResult SwapBarrier::ready(uint64_t frame, uint32_t id) {
+  auto live = waited_from_.find(id);
+  if (live == waited_from_.end()) return ReadyResult::kUnknown;
+  if (frame <= last_released_) return ReadyResult::kReleased;
+  if (!inWindow(frame)) return ReadyResult::kBeyondWindow;
+  pending_[frame].reported.insert(id);
+  // Dropped at a deadline and in step again: waited for from this frame on.
+  if (live->second == kNever) live->second = frame;
+  return ReadyResult::kAccepted;
+}
+
+void SwapBarrier::setDeadline(uint64_t frame, uint64_t deadline_us) {
+  if (!inWindow(frame)) return;
+  pending_[frame].deadline_us = deadline_us;
+}
+
+std::optional<BarrierRelease> SwapBarrier::takeReleasable(uint64_t now_us) {
   const uint64_t next = last_released_ + 1;
-  auto it = reported_.find(next);
-  if (it == reported_.end()) return std::nullopt;
-  for (uint32_t id : live_) {
-    if (!it->second.contains(id)) return std::nullopt;
+  auto it = pending_.find(next);
+  if (it == pending_.end()) return std::nullopt;
+  const Pending& head = it->second;
+  BarrierRelease release;
+  release.frame = next;
+  bool waits_for_anyone = false;
+  for (const auto& [id, from] : waited_from_) {
+    const bool reported = head.reported.contains(id);
+    if (!reported) release.missing.push_back(id);
+    // Not waited for: dropped at a deadline, or back only from a later frame.
+    if (from > next) continue;
+    waits_for_anyone = true;
+    if (!reported) release.timed_out.push_back(id);
   }
-  reported_.erase(it);
+  const bool expired = head.deadline_us.has_value() && now_us >= *head.deadline_us;
+  const bool complete = waits_for_anyone && release.timed_out.empty();
+  if (!complete && !expired) return std::nullopt;
+  // The ones that missed the deadline are not waited for again until they report in step.
+  for (uint32_t id : release.timed_out) waited_from_[id] = kNever;
+  pending_.erase(it);
   last_released_ = next;
-  return next;
+  return release;
+}
+
+std::optional<uint64_t> SwapBarrier::nextDeadline() const {
+  auto it = pending_.find(last_released_ + 1);
+  if (it == pending_.end()) return std::nullopt;
+  return it->second.deadline_us;
 }
 
 void SwapBarrier::remove(uint32_t id) {
-  live_.erase(id);
+  waited_from_.erase(id);
 }
 
 void SwapBarrier::add(uint32_t id) {
-  live_.insert(id);
+  waited_from_[id] = 0;
 }
 
 void SwapBarrier::skipPast(uint64_t frame) {
   if (frame <= last_released_) return;
-  reported_.erase(reported_.begin(), reported_.upper_bound(frame));
+  pending_.erase(pending_.begin(), pending_.upper_bound(frame));
   last_released_ = frame;
+}
+
+std::vector<uint32_t> SwapBarrier::dropped() const {
+  std::vector<uint32_t> ids;
+  for (const auto& [id, from] : waited_from_) {
+    if (from == kNever) ids.push_back(id);
+  }
+  return ids;
 }
 
 }  // namespace metawall::pacing

@@ -33,35 +33,42 @@ const DeviceTable::Device* DeviceTable::find(uint32_t id) const {
   return it == by_id_.end() ? nullptr : it->second.get();
 }
 
+namespace {
+
+// |a - b| > limit, without overflow for any two stamps.
+bool fartherApart(uint64_t a, uint64_t b, int64_t limit) {
+  const uint64_t apart = a > b ? a - b : b - a;
+  return apart > static_cast<uint64_t>(limit);
+}
+
+}  // namespace
+
 DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const std::byte> body,
                               Source source, int64_t now_us, uint64_t wall_us) {
+  const bool timed = options_.signed_times;
+  // Before the device is looked up: a packet out of time costs no table entry.
+  if (timed && options_.max_clock_skew_us > 0 &&
+      fartherApart(packet.send_time_us(), wall_us, options_.max_clock_skew_us)) {
+    return DropReason::kClockSkew;
+  }
   Device* device = findOrAdd(packet.device_id());
   if (device == nullptr) return DropReason::kUnknownDevice;
   if (device->has_boot && packet.boot_id() == device->boot_id) {
     if (packet.sequence() <= device->newest_sequence) return DropReason::kReplayed;
   } else {
-    const auto retired_end =
-        device->retired_boots.begin() + static_cast<std::ptrdiff_t>(device->retired_count);
-    if (std::find(device->retired_boots.begin(), retired_end, packet.boot_id()) != retired_end) {
-      return DropReason::kReplayed;
-    }
-    if (device->has_boot) {
-      // Retire the boot being left, forgetting the oldest when all slots are used.
-      if (device->retired_count < kRetiredBoots) {
-        device->retired_boots[device->retired_count++] = device->boot_id;
-      } else {
-        std::rotate(device->retired_boots.begin(), device->retired_boots.begin() + 1,
-                    device->retired_boots.end());
-        device->retired_boots.back() = device->boot_id;
-      }
+    // Another boot: a restart only when sent after everything accepted of the device so far.
+    if (timed && device->has_boot && packet.send_time_us() <= device->newest_send_us) {
+      return DropReason::kOldBoot;
     }
     // A restarted handheld's old frame-locked packets belong to a script that is gone.
     pending_total_ -= device->pending.size();
     device->pending.clear();
+    device->applied_pending_sequence = 0;
     device->has_boot = true;
     device->boot_id = packet.boot_id();
   }
   device->newest_sequence = packet.sequence();
+  device->newest_send_us = std::max(device->newest_send_us, packet.send_time_us());
   touch(*device, source, now_us);
   if (packet.frame() > 0) {
     addPending(*device, packet, body, wall_us);
@@ -139,17 +146,28 @@ void DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t n
   applyState(*device, packet.SerializeAsString(), packet.sequence(), wall_us);
 }
 
-void DeviceTable::applyPending(uint64_t frame) {
+void DeviceTable::applyPending(uint64_t frame, uint64_t floor) {
   if (pending_total_ == 0) return;  // no frame-locked handheld: nothing to look through
+  const auto after = [](std::deque<Device::Pending>& pending, uint64_t f) {
+    return std::upper_bound(pending.begin(), pending.end(), f,
+                            [](uint64_t v, const Device::Pending& p) { return v < p.frame; });
+  };
   for (Device* device : ordered_) {
     auto& pending = device->pending;
     if (pending.empty() || pending.front().frame > frame) continue;
-    auto after = std::upper_bound(pending.begin(), pending.end(), frame,
-                                  [](uint64_t f, const Device::Pending& p) { return f < p.frame; });
-    const auto& newest = *std::prev(after);
-    applyState(*device, newest.body, newest.sequence, newest.arrival_wall_us);
-    pending_total_ -= static_cast<size_t>(after - pending.begin());
-    pending.erase(pending.begin(), after);
+    const auto& chosen = *std::prev(after(pending, frame));
+    // Latching frames in order chooses the same packet for many frames: applied once.
+    if (chosen.sequence != device->applied_pending_sequence) {
+      applyState(*device, chosen.body, chosen.sequence, chosen.arrival_wall_us);
+      device->applied_pending_sequence = chosen.sequence;
+    }
+    // Of the packets at or below the floor only the newest can still be chosen (by the frames
+    // from the floor on up to the next packet's frame).
+    auto keep = after(pending, std::min(floor, frame));
+    if (keep == pending.begin()) continue;
+    --keep;
+    pending_total_ -= static_cast<size_t>(keep - pending.begin());
+    pending.erase(pending.begin(), keep);
   }
 }
 

@@ -136,6 +136,10 @@ std::string_view dropReasonName(DropReason reason) {
       return "unknown_device";
     case DropReason::kReplayed:
       return "replayed";
+    case DropReason::kOldBoot:
+      return "old_boot";
+    case DropReason::kClockSkew:
+      return "clock_skew";
     case DropReason::kRateLimited:
       return "rate_limited";
     case DropReason::kCount:

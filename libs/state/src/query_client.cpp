@@ -4,10 +4,45 @@
 
 namespace metawall::state {
 
-core::Result<QueryClient> QueryClient::connect(const std::string& address, int timeout_ms) {
+core::Result<QueryClient> QueryClient::connect(const std::string& address, int timeout_ms,
+                                               std::optional<QueryAuth> auth) {
   auto client = net::BlockingFramedClient::connect(address, std::chrono::milliseconds(timeout_ms));
   if (!client) return client.error().context("stated query");
-  return QueryClient(std::move(*client), timeout_ms);
+  QueryClient query(std::move(*client), timeout_ms);
+  if (auth && auth->key != nullptr) {
+    if (auto s = query.handshake(*auth); !s) return s.error();
+  }
+  return query;
+}
+
+core::Status QueryClient::handshake(const QueryAuth& auth) {
+  auth::ClientHandshake handshake(*auth.key, auth.self, auth.wall_fingerprint,
+                                  auth::Party{v1::Hello::STATED, 0});
+  const auto refused = [&](const std::string& why) {
+    core::Error error(fmt::format("stated {} refused the handshake: {}", address(), why));
+    client_.close();
+    return error;
+  };
+  v1::QueryRequest request;
+  // A tool or a renderer asking stated names no frame of its own.
+  *request.mutable_hello() = std::move(*handshake.hello(0).mutable_hello());
+  if (auto s = client_.call(request, response_, std::chrono::milliseconds(timeout_ms_)); !s) {
+    return s.error().context("stated query handshake");
+  }
+  if (response_.has_error()) return refused(response_.error());
+  if (!response_.has_challenge()) return refused("its answer to the hello holds no challenge");
+  request.Clear();
+  if (auto refusal = handshake.onChallenge(response_.challenge(), *request.mutable_proof())) {
+    core::Error error(fmt::format("stated {}: {}", address(), refusal->message));
+    client_.close();
+    return error;
+  }
+  if (auto s = client_.call(request, response_, std::chrono::milliseconds(timeout_ms_)); !s) {
+    return s.error().context("stated query handshake");
+  }
+  if (response_.has_error()) return refused(response_.error());
+  if (!response_.authenticated()) return refused("its answer to the proof is not authenticated");
+  return {};
 }
 
 core::Result<v1::QueryResponse> QueryClient::call(const v1::QueryRequest& request) {
@@ -37,6 +72,13 @@ core::Result<v1::Snapshot> QueryClient::snapshot(uint64_t frame) {
   if (frame == 0) return core::Error("stated query: snapshot frames start at 1");
   v1::QueryRequest request;
   request.set_snapshot_frame(frame);
+  return snapshotFor(request);
+}
+
+core::Result<v1::Snapshot> QueryClient::peek(uint64_t frame) {
+  if (frame == 0) return core::Error("stated query: snapshot frames start at 1");
+  v1::QueryRequest request;
+  request.set_peek_frame(frame);
   return snapshotFor(request);
 }
 

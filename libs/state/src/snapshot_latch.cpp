@@ -1,5 +1,7 @@
 #include "metawall/state/snapshot_latch.h"
 
+#include <algorithm>
+
 namespace metawall::state {
 
 LatchedBytes SnapshotLatch::find(uint64_t frame) const {
@@ -10,6 +12,17 @@ LatchedBytes SnapshotLatch::find(uint64_t frame) const {
 bool SnapshotLatch::tooOld(uint64_t frame) const {
   const uint64_t latest = newest();
   return latest >= kKeptSnapshots && frame <= latest - kKeptSnapshots;
+}
+
+bool SnapshotLatch::tooFarAhead(uint64_t frame) const {
+  if (frame > kMaxFrameNumber) return true;
+  const uint64_t latest = newest();
+  return latest != 0 && frame > latest + kLatchAhead;
+}
+
+uint64_t SnapshotLatch::floorAfter(uint64_t frame) const {
+  const uint64_t latest = std::max(newest(), frame);
+  return latest >= kKeptSnapshots ? latest - kKeptSnapshots + 1 : 1;
 }
 
 LatchedBytes SnapshotLatch::store(uint64_t frame, std::string bytes) {

@@ -8,8 +8,18 @@
 
 namespace metawall::state {
 
+namespace {
+
+DeviceTableOptions deviceOptions(const StateServiceOptions& options) {
+  DeviceTableOptions devices = options.devices;
+  devices.signed_times = !options.keys.empty();
+  return devices;
+}
+
+}  // namespace
+
 StateService::StateService(const StateServiceOptions& options)
-    : opener_(options.keys), limiter_(options.rate_limit), devices_(options.devices) {}
+    : opener_(options.keys), limiter_(options.rate_limit), devices_(deviceOptions(options)) {}
 
 DropReason StateService::ingest(std::span<const std::byte> data, size_t original_size,
                                 uint64_t source_key, int64_t now_us, uint64_t wall_us) {
@@ -64,34 +74,15 @@ std::string_view StateService::error(std::string_view message) {
 StateService::Answer StateService::answer(const v1::QueryRequest& request, int64_t now_us,
                                           uint64_t wall_us) {
   switch (request.query_case()) {
-    case v1::QueryRequest::kSnapshotFrame: {
-      const uint64_t frame = request.snapshot_frame();
+    case v1::QueryRequest::kSnapshotFrame:
+      return latchedAnswer(request.snapshot_frame(), now_us, wall_us);
+    case v1::QueryRequest::kPeekFrame: {
+      const uint64_t frame = request.peek_frame();
       if (frame == 0) return {error("snapshot frames start at 1"), nullptr};
       if (LatchedBytes latched = latch_.find(frame)) return {*latched, std::move(latched)};
-      bool new_run = false;
-      if (latch_.tooOld(frame)) {
-        if (!startsNewRun(now_us)) {
-          return {error(fmt::format(
-                      "frame {} is too old: latched snapshots are kept for {} frames (newest {})",
-                      frame, kKeptSnapshots, latch_.newest())),
-                  nullptr};
-        }
-        latch_.clear();
-        ++new_runs_;
-        new_run = true;
-      }
-      devices_.applyPending(frame);
-      retireLatch();
-      // A connection may still be sending the buffer's last latch: then take a new one.
-      if (hot_ == nullptr || hot_.use_count() > 1) hot_ = std::make_shared<std::string>();
-      hot_->clear();
-      devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1);
-      last_latch_gap_us_ = latches_ == 0 ? 0 : now_us - last_latch_us_;
-      last_latch_us_ = now_us;
-      ++latches_;
-      LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));
-      hot_frame_ = frame;
-      return {*latched, std::move(latched), true, new_run};
+      response_.clear();
+      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1);
+      return {response_, nullptr};
     }
     case v1::QueryRequest::kCurrent: {
       response_.clear();
@@ -104,10 +95,55 @@ StateService::Answer StateService::answer(const v1::QueryRequest& request, int64
       response.SerializeToString(&response_);
       return {response_, nullptr};
     }
+    case v1::QueryRequest::kHello:
+    case v1::QueryRequest::kProof:
+      return {error("a handshake message out of place: it opens a query stream"), nullptr};
     case v1::QueryRequest::QUERY_NOT_SET:
       break;
   }
-  return {error("empty request: set snapshot_frame, current or stats"), nullptr};
+  return {error("empty request: set snapshot_frame, peek_frame, current or stats"), nullptr};
+}
+
+StateService::Answer StateService::latchedAnswer(uint64_t frame, int64_t now_us, uint64_t wall_us) {
+  if (frame == 0) return {error("snapshot frames start at 1"), nullptr};
+  if (LatchedBytes latched = latch_.find(frame)) return {*latched, std::move(latched)};
+  if (latch_.tooFarAhead(frame)) {
+    ++refused_ahead_;
+    if (frame > kMaxFrameNumber) {
+      return {error(fmt::format("frame {} is above the largest frame number {}", frame,
+                                kMaxFrameNumber)),
+              nullptr};
+    }
+    return {error(fmt::format("frame {} is too far ahead: at most {} frames past the newest "
+                              "latched frame {}",
+                              frame, kLatchAhead, latch_.newest())),
+            nullptr};
+  }
+  bool new_run = false;
+  if (latch_.tooOld(frame)) {
+    if (!startsNewRun(now_us)) {
+      ++refused_too_old_;
+      return {error(fmt::format(
+                  "frame {} is too old: latched snapshots are kept for {} frames (newest {})",
+                  frame, kKeptSnapshots, latch_.newest())),
+              nullptr};
+    }
+    latch_.clear();
+    ++new_runs_;
+    new_run = true;
+  }
+  devices_.applyPending(frame, latch_.floorAfter(frame));
+  retireLatch();
+  // A connection may still be sending the buffer's last latch: then take a new one.
+  if (hot_ == nullptr || hot_.use_count() > 1) hot_ = std::make_shared<std::string>();
+  hot_->clear();
+  devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1);
+  last_latch_gap_us_ = latches_ == 0 ? 0 : now_us - last_latch_us_;
+  last_latch_us_ = now_us;
+  ++latches_;
+  LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));
+  hot_frame_ = frame;
+  return {*latched, std::move(latched), true, new_run};
 }
 
 bool StateService::startsNewRun(int64_t now_us) const {

@@ -1,7 +1,9 @@
-# metawall-compositord as real processes: fake renderers, PNG/movie/window outputs, swap barrier.
-add_executable(metawall_compositord_tests compositord_test.cpp compositord_harness.cpp)
+# metawall-compositord as real processes: fake renderers, PNG/movie/window outputs, swap barrier,
+# and the stream handshake as outsiders try it.
+add_executable(metawall_compositord_tests compositord_test.cpp compositord_harness.cpp
+  pacing_fault_test.cpp)
 target_link_libraries(metawall_compositord_tests PRIVATE metawall_test_process metawall_core
-  metawall_pixels metawall_wall metawall_scanout metawall_proto fmt::fmt GTest::gtest_main)
+  metawall_auth metawall_pixels metawall_wall metawall_scanout metawall_proto fmt::fmt GTest::gtest_main)
 add_dependencies(metawall_compositord_tests metawall-compositord)
 # Each test starts its own processes on kernel-picked ports, so they may run in parallel.
 gtest_discover_tests(metawall_compositord_tests PROPERTIES TIMEOUT 60 LABELS integration)

@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -128,7 +129,22 @@ v1::WallFile writeTestWall(const TestWallSpec& spec, const fs::path& dir, fs::pa
   return *wall;
 }
 
+std::shared_ptr<const auth::StreamKey> writeTestStreamKey(const fs::path& path) {
+  auto key = auth::writeNewStreamKey(path);
+  if (!key) {
+    fmt::print(stderr, "test stream key: {}\n", key.error().message());
+    return nullptr;
+  }
+  return std::make_shared<const auth::StreamKey>(std::move(*key));
+}
+
 // ---------------------------------------------------------------------------------------------
+
+std::unique_ptr<TestStream> TestStream::adopt(int fd) {
+  const int one = 1;
+  setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+  return std::unique_ptr<TestStream>(new TestStream(fd));
+}
 
 std::unique_ptr<TestStream> TestStream::connect(uint16_t port) {
   const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
@@ -180,6 +196,7 @@ bool TestStream::send(const v1::StreamMessage& message) {
 
 std::optional<v1::StreamMessage> TestStream::receive(std::chrono::milliseconds timeout) {
   const auto end = std::chrono::steady_clock::now() + timeout;
+  bool polled = false;
   while (true) {
     if (buffer_.size() >= 4) {
       uint32_t n = 0;
@@ -193,9 +210,12 @@ std::optional<v1::StreamMessage> TestStream::receive(std::chrono::milliseconds t
       }
     }
     if (fd_ < 0 || closed_) return std::nullopt;
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-        end - std::chrono::steady_clock::now());
-    if (left.count() <= 0) return std::nullopt;
+    // The socket is polled at least once, so that a zero timeout still reads what has arrived.
+    const auto left = std::max(
+        std::chrono::milliseconds(0),
+        std::chrono::ceil<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()));
+    if (polled && left.count() == 0) return std::nullopt;
+    polled = true;
     pollfd p{fd_, POLLIN, 0};
     if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
     char chunk[65536];
@@ -217,6 +237,33 @@ bool TestStream::waitClosed(std::chrono::milliseconds timeout) {
   return closed_;
 }
 
+std::unique_ptr<TestListener> TestListener::listen() {
+  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return nullptr;
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(addr);
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 || ::listen(fd, 8) != 0 ||
+      getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+    ::close(fd);
+    return nullptr;
+  }
+  return std::unique_ptr<TestListener>(new TestListener(fd, ntohs(addr.sin_port)));
+}
+
+TestListener::~TestListener() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+std::unique_ptr<TestStream> TestListener::accept(std::chrono::milliseconds timeout) {
+  pollfd p{fd_, POLLIN, 0};
+  if (poll(&p, 1, static_cast<int>(timeout.count())) <= 0) return nullptr;
+  const int fd = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
+  if (fd < 0) return nullptr;
+  return TestStream::adopt(fd);
+}
+
 v1::StreamMessage helloMessage(v1::Hello::Role role, uint32_t id, uint64_t fingerprint,
                                uint32_t version) {
   v1::StreamMessage m;
@@ -224,7 +271,61 @@ v1::StreamMessage helloMessage(v1::Hello::Role role, uint32_t id, uint64_t finge
   m.mutable_hello()->set_id(id);
   m.mutable_hello()->set_wall_fingerprint(fingerprint);
   m.mutable_hello()->set_version(version);
+  const auto nonce = auth::randomNonce();
+  m.mutable_hello()->set_nonce(
+      std::string(reinterpret_cast<const char*>(nonce.data()), nonce.size()));
   return m;
+}
+
+HandshakeRecord shakeHands(TestStream& stream, const auth::StreamKey& key, uint64_t fingerprint,
+                           auth::Party self, auth::Party server, uint64_t last_frame,
+                           std::chrono::milliseconds timeout) {
+  HandshakeRecord record;
+  auth::ClientHandshake handshake(key, self, fingerprint, server);
+  record.hello = handshake.hello(last_frame);
+  if (!stream.send(record.hello)) {
+    record.error = "could not send the Hello";
+    return record;
+  }
+  record.answer = stream.receive(timeout);
+  if (!record.answer) {
+    record.error = stream.closed() ? "the stream closed instead of a Challenge" : "no Challenge";
+    return record;
+  }
+  if (record.answer->has_refused()) {
+    record.error = "refused: " + record.answer->refused().reason();
+    return record;
+  }
+  if (!record.answer->has_challenge()) {
+    record.error = "the answer to Hello is no Challenge: " + record.answer->ShortDebugString();
+    return record;
+  }
+  v1::StreamMessage proof;
+  if (auto refusal = handshake.onChallenge(record.answer->challenge(), *proof.mutable_proof())) {
+    stream.send(auth::refusedMessage(refusal->message));
+    record.error = refusal->label + ": " + refusal->message;
+    return record;
+  }
+  record.proof = proof;
+  if (!stream.send(proof)) record.error = "could not send the Proof";
+  return record;
+}
+
+std::unique_ptr<TestStream> connectProven(uint16_t port, const auth::StreamKey& key,
+                                          uint64_t fingerprint, auth::Party self,
+                                          auth::Party server, uint64_t last_frame) {
+  auto stream = TestStream::connect(port);
+  if (!stream) {
+    fmt::print(stderr, "{}: cannot connect to port {}\n", auth::partyName(self), port);
+    return nullptr;
+  }
+  const HandshakeRecord record = shakeHands(*stream, key, fingerprint, self, server, last_frame);
+  if (!record.ok()) {
+    fmt::print(stderr, "{} -> {} on port {}: {}\n", auth::partyName(self), auth::partyName(server),
+               port, record.error);
+    return nullptr;
+  }
+  return stream;
 }
 
 uint32_t syntheticColour(uint32_t renderer, int i, int j) {
@@ -271,10 +372,15 @@ void FakeRenderer::stop() {
 }
 
 bool FakeRenderer::connectAll() {
+  if (!options_.key) {
+    fmt::print(stderr, "FakeRenderer {}: no stream key in its options\n", options_.id);
+    return false;
+  }
   const uint64_t fp = wall::wallFingerprint(wall_);
-  for (uint16_t port : ports_) {
-    auto s = TestStream::connect(port);
-    if (!s || !s->send(helloMessage(v1::Hello::RENDERER, options_.id, fp))) return false;
+  for (size_t k = 0; k < ports_.size(); ++k) {
+    auto s = connectProven(ports_[k], *options_.key, fp, {v1::Hello::RENDERER, options_.id},
+                           {v1::Hello::COMPOSITOR, static_cast<uint32_t>(k)});
+    if (!s) return false;
     streams_.push_back(std::move(s));
   }
   connected_ = true;
@@ -312,21 +418,25 @@ void FakeRenderer::sendFrame(uint64_t frame) {
     if (streams_[k] && streams_[k]->send(m)) continue;
     // The compositor went away: try it again (a restarted one listens on the same port), as a
     // real renderer's Reconnector would. This frame's fragment for it is lost.
-    streams_[k] = TestStream::connect(ports_[k]);
-    if (streams_[k]) {
-      streams_[k]->send(
-          helloMessage(v1::Hello::RENDERER, options_.id, wall::wallFingerprint(wall_)));
-    }
+    streams_[k] = connectProven(ports_[k], *options_.key, wall::wallFingerprint(wall_),
+                                {v1::Hello::RENDERER, options_.id},
+                                {v1::Hello::COMPOSITOR, static_cast<uint32_t>(k)});
   }
 }
 
 void FakeRenderer::run() {
   if (!connected_) return;
   while (!stop_) {
-    if (!streams_[0]) return;  // the master is gone and could not be reached again
+    if (!streams_[0]) {  // the master is gone and could not be reached again
+      connected_ = false;
+      return;
+    }
     auto m = streams_[0]->receive(20ms);
     if (!m) {
-      if (streams_[0]->closed()) return;
+      if (streams_[0]->closed()) {
+        connected_ = false;
+        return;
+      }
       continue;
     }
     if (!m->has_grant()) continue;

@@ -1,7 +1,9 @@
 // Test harness for metawall-compositord as real processes on 127.0.0.1: a daemon started in the
-// background (always killed at the end), a wall file written for the test, a raw framed stream
-// that can wait for a message without giving up the stream, and a fake renderer that answers
-// grants with real fragments (pixels::FragmentEncoder) from a synthetic viewport image.
+// background (always killed at the end), a wall file and a stream key written for the test, a
+// raw framed stream that can wait for a message without giving up the stream, the stream
+// handshake spoken on it by libs/auth's ClientHandshake (the daemons' own code), and a fake
+// renderer that proves itself to every compositor and answers grants with real fragments
+// (pixels::FragmentEncoder) from a synthetic viewport image.
 #pragma once
 
 #include <sys/types.h>
@@ -19,6 +21,8 @@
 #include <thread>
 #include <vector>
 
+#include "metawall/auth/handshake.h"
+#include "metawall/auth/stream_key.h"
 #include "metawall/pixels/fragment_codec.h"
 #include "metawall/pixels/image.h"
 #include "metawall/v1/stream.pb.h"
@@ -77,15 +81,23 @@ std::string testWallText(const TestWallSpec& spec);
 v1::WallFile writeTestWall(const TestWallSpec& spec, const std::filesystem::path& dir,
                            std::filesystem::path* path);
 
+// A fresh stream key written to `path` (auth::writeNewStreamKey, mode 0600), for a daemon's
+// --stream-key and for the test's own peers. nullptr when it cannot be written (why goes to
+// stderr).
+std::shared_ptr<const auth::StreamKey> writeTestStreamKey(const std::filesystem::path& path);
+
 // A framed stream over a blocking TCP socket with its own receive buffer: receive() with a
 // timeout leaves the stream usable.
 class TestStream {
  public:
   static std::unique_ptr<TestStream> connect(uint16_t port);
+  // Takes over a connected socket (TestListener's accept).
+  static std::unique_ptr<TestStream> adopt(int fd);
   ~TestStream();
   bool send(const v1::StreamMessage& message);
   bool sendRaw(const std::string& bytes);
   // One message within `timeout`; nullopt on timeout, end of stream or a bad frame (see closed()).
+  // The socket is read at least once, so a zero timeout still takes what has arrived.
   std::optional<v1::StreamMessage> receive(std::chrono::milliseconds timeout);
   // True once the peer closed the stream (read returned 0 or an error).
   bool closed() const { return closed_; }
@@ -100,8 +112,48 @@ class TestStream {
   std::string buffer_;
 };
 
+// A TCP listener on 127.0.0.1 with a kernel-picked port, for a test that plays a daemon's
+// accepting side (a fake master).
+class TestListener {
+ public:
+  static std::unique_ptr<TestListener> listen();
+  ~TestListener();
+  uint16_t port() const { return port_; }
+  // The next connection within `timeout`, or nullptr.
+  std::unique_ptr<TestStream> accept(std::chrono::milliseconds timeout);
+
+ private:
+  TestListener(int fd, uint16_t port) : fd_(fd), port_(port) {}
+  int fd_ = -1;
+  uint16_t port_ = 0;
+};
+
+// A Hello made by hand, not by a ClientHandshake: what a process that has the wall's fingerprint
+// but not its key can say. It carries a fresh 32-byte nonce, so a compositor answers it with a
+// Challenge when `version` is this build's.
 v1::StreamMessage helloMessage(v1::Hello::Role role, uint32_t id, uint64_t fingerprint,
-                               uint32_t version = 1);
+                               uint32_t version = auth::kStreamProtocolVersion);
+
+// One stream handshake as the connecting side (auth::ClientHandshake), and what was said.
+struct HandshakeRecord {
+  v1::StreamMessage hello;                  // this side's Hello
+  std::optional<v1::StreamMessage> answer;  // the server's first answer, if one came
+  std::optional<v1::StreamMessage> proof;   // this side's Proof, when the Challenge was good
+  std::string error;                        // why the handshake did not complete; empty if it did
+  bool ok() const { return error.empty(); }
+};
+// Says Hello on `stream` as `self` (with `key` and the wall's `fingerprint`) to `server`, waits up
+// to `timeout` for its Challenge and answers Proof. A Challenge that fails (another key, another
+// party) is answered with Refused, as a daemon does; a Refused from the server ends it too.
+HandshakeRecord shakeHands(TestStream& stream, const auth::StreamKey& key, uint64_t fingerprint,
+                           auth::Party self, auth::Party server, uint64_t last_frame = 0,
+                           std::chrono::milliseconds timeout = std::chrono::seconds(5));
+// Connects to `port` and completes the handshake as above: the stream, ready for Fragments (a
+// renderer) or SwapReadys (a compositor), or nullptr (why goes to stderr).
+std::unique_ptr<TestStream> connectProven(uint16_t port, const auth::StreamKey& key,
+                                          uint64_t fingerprint, auth::Party self,
+                                          auth::Party server = {v1::Hello::COMPOSITOR, 0},
+                                          uint64_t last_frame = 0);
 
 // The synthetic picture of renderer `id`: a colour that depends on the renderer and the pixel
 // (so that replication and placement show), depth `depth`, and pixels with (i + 2j) % 7 == 0
@@ -109,14 +161,18 @@ v1::StreamMessage helloMessage(v1::Hello::Role role, uint32_t id, uint64_t finge
 uint32_t syntheticColour(uint32_t renderer, int i, int j);
 pixels::ViewportImage syntheticImage(uint32_t renderer, int w, int h, uint32_t depth, bool holes);
 
-// A renderer on its own thread: connects to every compositor (ports), says Hello, and answers
-// each Grant from the master (the first port) with one fragment per compositor, encoded from
+// A renderer on its own thread: connects to every compositor (ports[k] is compositor k's, the
+// master's first), completes the handshake with each (connectProven with options.key), and
+// answers each Grant from the master with one fragment per compositor, encoded from
 // syntheticImage at `placement`. `should_send(frame)` may withhold a frame (a missing or late
-// renderer). A stream whose send fails is reconnected (with Hello) at the next frame. Stops
-// (closing its streams) on stop() or destruction.
+// renderer). A stream whose send fails is reconnected (with the handshake) at the next frame.
+// Stops (closing its streams) on stop() or destruction, or when the master closes its stream
+// (connected() turns false).
 class FakeRenderer {
  public:
   struct Options {
+    // The wall's stream key (writeTestStreamKey); required.
+    std::shared_ptr<const auth::StreamKey> key;
     uint32_t id = 0;
     uint32_t level = 0;
     pixels::ViewportPlacement placement;

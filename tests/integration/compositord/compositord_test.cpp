@@ -1,13 +1,18 @@
 // metawall-compositord as real processes on 127.0.0.1: fake renderers send real
-// fragments; the daemon's PNGs, movie, stats lines and /metrics are checked. Every port is picked
-// by the kernel (--listen 127.0.0.1:0 and --port-file); every process is killed at the end.
+// fragments; the daemon's PNGs, movie, stats lines and /metrics are checked, and the stream
+// handshake is tried as an outsider would (no key, a wrong key, a replay, a second stream, an
+// old protocol, a fake master). Every port is picked by the kernel (--listen 127.0.0.1:0 and
+// --port-file); every process is killed at the end.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
@@ -117,7 +122,10 @@ class SingleCompositor {
                    const std::function<std::vector<std::string>(const fs::path&)>& extra,
                    std::vector<std::string> env = {}) {
     wall = writeTestWall(spec, dir.path(), &wall_path);
+    key = writeTestStreamKey(key_path());
     std::vector<std::string> argv = {compositordPath(),
+                                     "--stream-key",
+                                     key_path().string(),
                                      "--wall",
                                      wall_path.string(),
                                      "--id",
@@ -135,7 +143,10 @@ class SingleCompositor {
     if (p) ports = *p;
   }
   fs::path stats() const { return dir.path() / "stats.jsonl"; }
+  fs::path key_path() const { return dir.path() / "stream.key"; }
+  // A fake renderer that proves itself with the wall's key (unless `o` brings another).
   std::unique_ptr<FakeRenderer> renderer(FakeRenderer::Options o) {
+    if (!o.key) o.key = key;
     return std::make_unique<FakeRenderer>(wall, std::vector<uint16_t>{ports.listen},
                                           std::vector<std::vector<wall::Rect>>{allTiles(wall)},
                                           std::move(o));
@@ -144,6 +155,7 @@ class SingleCompositor {
   TempDir dir;
   fs::path wall_path;
   v1::WallFile wall;
+  std::shared_ptr<const auth::StreamKey> key;
   std::unique_ptr<DaemonProcess> process;
   Ports ports;
 };
@@ -264,7 +276,7 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
   const uint64_t fp = wall::wallFingerprint(c.wall);
 
   // Streams that must be closed: raw garbage (a huge length prefix), a frame that is no
-  // message, a Hello of another wall.
+  // message, a Hello of another wall (refused by the handshake).
   auto garbage = TestStream::connect(c.ports.listen);
   ASSERT_TRUE(garbage->sendRaw("GET / HTTP/1.1\r\nHost: x\r\n\r\n"));
   auto unparseable = TestStream::connect(c.ports.listen);
@@ -275,11 +287,11 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
   EXPECT_TRUE(unparseable->waitClosed(3s));
   EXPECT_TRUE(stranger->waitClosed(3s));
 
-  // Renderer 2 says Hello properly, then sends a run past the tile.
+  // Renderer 2 proves itself properly, then sends a run past the tile.
   auto r0 = c.renderer(levelOptions(0));
   auto r1 = c.renderer(levelOptions(1));
-  auto bad = TestStream::connect(c.ports.listen);
-  ASSERT_TRUE(bad->send(helloMessage(v1::Hello::RENDERER, 2, fp)));
+  auto bad = connectProven(c.ports.listen, *c.key, fp, {v1::Hello::RENDERER, 2});
+  ASSERT_TRUE(bad) << c.process->log();
   auto grant = bad->receive(5s);
   ASSERT_TRUE(grant && grant->has_grant()) << c.process->log();
   v1::StreamMessage m;
@@ -306,7 +318,8 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
   };
   EXPECT_GE(closed("framing"), 1) << metrics;
   EXPECT_GE(closed("unparseable"), 1) << metrics;
-  EXPECT_GE(closed("bad_hello"), 1) << metrics;
+  EXPECT_GE(closed("wall"), 1) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_auth_failures_total{reason=\"wall\"}"), 1) << metrics;
   EXPECT_GE(closed("bad_fragment"), 1) << metrics;
   EXPECT_GE(
       metricValue(metrics, "metawall_compositor_fragments_dropped_total{reason=\"bad_fragment\"}"),
@@ -374,10 +387,10 @@ TEST(CompositordTest, GrantsNumberFramesAfterTheNewestFrameItsPeersSaw) {
   });
   ASSERT_NE(c.ports.listen, 0) << c.process->log();
   const uint64_t fp = wall::wallFingerprint(c.wall);
-  auto hello = [&](uint32_t id, uint64_t last_frame) {
-    auto m = helloMessage(v1::Hello::RENDERER, id, fp);
-    m.mutable_hello()->set_last_frame(last_frame);
-    return m;
+  // A renderer's stream that proved itself, having seen frames up to `last_frame`.
+  auto renderer = [&](uint32_t id, uint64_t last_frame) {
+    return connectProven(c.ports.listen, *c.key, fp, {v1::Hello::RENDERER, id},
+                         {v1::Hello::COMPOSITOR, 0}, last_frame);
   };
   // The next grant on `s` within `timeout` (0: none).
   auto nextGrant = [](TestStream& s, std::chrono::milliseconds timeout) -> uint64_t {
@@ -393,23 +406,24 @@ TEST(CompositordTest, GrantsNumberFramesAfterTheNewestFrameItsPeersSaw) {
   // A claim beyond the largest frame number is refused, and moves nothing.
   auto bad = TestStream::connect(c.ports.listen);
   ASSERT_TRUE(bad);
-  ASSERT_TRUE(bad->send(hello(1, (uint64_t{1} << 53) + 1)));
+  const HandshakeRecord refused = shakeHands(*bad, *c.key, fp, {v1::Hello::RENDERER, 1},
+                                             {v1::Hello::COMPOSITOR, 0}, (uint64_t{1} << 53) + 1);
+  EXPECT_EQ(refused.error,
+            fmt::format("refused: last frame {} is above the largest frame number {}",
+                        (uint64_t{1} << 53) + 1, uint64_t{1} << 53));
   EXPECT_TRUE(bad->waitClosed(5s)) << c.process->log();
 
-  auto r0 = TestStream::connect(c.ports.listen);
-  auto r1 = TestStream::connect(c.ports.listen);
-  ASSERT_TRUE(r0 && r1);
-  ASSERT_TRUE(r0->send(hello(0, 700)));
-  ASSERT_TRUE(r1->send(hello(1, 650)));
+  auto r0 = renderer(0, 700);
+  auto r1 = renderer(1, 650);
+  ASSERT_TRUE(r0 && r1) << c.process->log();
   // Everyone is there: the first grant follows the largest frame seen.
   EXPECT_EQ(nextGrant(*r0, 5s), 701u) << c.process->log();
 
   // Renderer 1 comes back having seen frame 900 (another master numbered it): the frames in
   // flight finish on their deadlines, then the grants jump past it.
   r1->close();
-  r1 = TestStream::connect(c.ports.listen);
-  ASSERT_TRUE(r1);
-  ASSERT_TRUE(r1->send(hello(1, 900)));
+  r1 = renderer(1, 900);
+  ASSERT_TRUE(r1) << c.process->log();
   std::vector<uint64_t> grants;
   while (grants.empty() || grants.back() <= 900) {
     const uint64_t g = nextGrant(*r0, 10s);
@@ -454,9 +468,13 @@ TEST(CompositordTest, SwapBarrierAcrossNineCompositorProcesses) {
   ASSERT_EQ(w.compositors_size(), 9);
   const auto geometry = wall::geometryOf(w);
   constexpr int kFrames = 5;
+  const auto key = writeTestStreamKey(dir.path() / "stream.key");
+  ASSERT_TRUE(key);
 
   auto start = [&](int id, const std::string& master) {
     std::vector<std::string> argv = {compositordPath(),
+                                     "--stream-key",
+                                     (dir.path() / "stream.key").string(),
                                      "--wall",
                                      wall_path.string(),
                                      "--id",
@@ -495,6 +513,7 @@ TEST(CompositordTest, SwapBarrierAcrossNineCompositorProcesses) {
   std::vector<std::vector<wall::Rect>> tiles;
   for (int id = 0; id < 9; ++id) tiles.push_back({geometry.tileRect(id % 3, id / 3)});
   FakeRenderer::Options o;
+  o.key = key;
   o.placement = {0, 0, 3};
   o.holes = true;
   FakeRenderer renderer(w, ports, tiles, o);
@@ -567,8 +586,12 @@ TEST(CompositordTest, BarrierGoesOnWithoutALostCompositorAndTakesItBack) {
   auto stats = [&](int id, int run) {
     return dir.path() / fmt::format("stats{}-{}.jsonl", id, run);
   };
+  const auto key = writeTestStreamKey(dir.path() / "stream.key");
+  ASSERT_TRUE(key);
   auto start = [&](int id, int run, const std::string& listen, const std::string& master) {
     std::vector<std::string> argv = {compositordPath(),
+                                     "--stream-key",
+                                     (dir.path() / "stream.key").string(),
                                      "--wall",
                                      wall_path.string(),
                                      "--id",
@@ -597,6 +620,7 @@ TEST(CompositordTest, BarrierGoesOnWithoutALostCompositorAndTakesItBack) {
   auto p2 = waitForPortFile(dir.path() / "ports2-0", 5s);
   ASSERT_TRUE(p1 && p2);
   FakeRenderer::Options o;
+  o.key = key;
   o.placement = {0, 0, 3};
   o.frame_pause = 2ms;
   FakeRenderer renderer(
@@ -806,10 +830,13 @@ TEST(CompositordTest, CommandLine) {
   auto bad_mode = runProgram(
       {compositordPath(), "--wall", wall_path.string(), "--id", "0", "--mode", "tiled"}, 10.0);
   EXPECT_EQ(bad_mode.exit_code, 2);
-  auto bad_out = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0",
-                             "--listen", "127.0.0.1:0", "--out", "nonsense:x"},
-                            10.0);
+  ASSERT_TRUE(writeTestStreamKey(dir.path() / "stream.key"));
+  auto bad_out = runProgram(
+      {compositordPath(), "--wall", wall_path.string(), "--id", "0", "--stream-key",
+       (dir.path() / "stream.key").string(), "--listen", "127.0.0.1:0", "--out", "nonsense:x"},
+      10.0);
   EXPECT_EQ(bad_out.exit_code, 3);
+  EXPECT_NE(bad_out.err.find("nonsense:x"), std::string::npos) << bad_out.err;
 }
 
 TEST(CompositordTest, BareKmsOutputTakesConnectorAndModeFromTheWallFile) {
@@ -822,12 +849,549 @@ TEST(CompositordTest, BareKmsOutputTakesConnectorAndModeFromTheWallFile) {
                block + " kms_connector: \"HDMI-A-1\" kms_mode: \"1920x1080@60\"");
   const fs::path wall_path = fs::path(dir.path()) / "kms.textproto";
   std::ofstream(wall_path) << text;
-  auto r = runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0", "--listen",
-                       "127.0.0.1:0", "--out", "kms"},
-                      10.0);
+  ASSERT_TRUE(writeTestStreamKey(dir.path() / "stream.key"));
+  auto r =
+      runProgram({compositordPath(), "--wall", wall_path.string(), "--id", "0", "--stream-key",
+                  (dir.path() / "stream.key").string(), "--listen", "127.0.0.1:0", "--out", "kms"},
+                 10.0);
   EXPECT_EQ(r.exit_code, 3);
   EXPECT_NE(r.err.find("kms:HDMI-A-1@1920x1080@60"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("no KMS device"), std::string::npos) << r.err;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The stream handshake, as an outsider would try it against a running wall (docs/SECURITY.md).
+
+// Every message `s` receives until the compositor closes it (at most `timeout`).
+std::vector<v1::StreamMessage> untilClosed(TestStream& s, std::chrono::milliseconds timeout) {
+  std::vector<v1::StreamMessage> got;
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (!s.closed() && std::chrono::steady_clock::now() < end) {
+    if (auto m = s.receive(50ms)) got.push_back(*m);
+  }
+  return got;
+}
+
+// The reason of the Refused among `messages` ("" if none); fails the test if a Grant is among
+// them (nothing but the handshake's answers may reach a stream that did not prove itself).
+std::string refusedAmong(const std::vector<v1::StreamMessage>& messages) {
+  std::string reason;
+  for (const auto& m : messages) {
+    EXPECT_FALSE(m.has_grant()) << "a grant reached a stream that did not prove itself";
+    if (m.has_refused()) reason = m.refused().reason();
+  }
+  return reason;
+}
+
+std::string randomBytes(size_t n) {
+  const auto nonce = auth::randomNonce();  // 32 random bytes, repeated as needed
+  std::string out;
+  while (out.size() < n) out.append(reinterpret_cast<const char*>(nonce.data()), nonce.size());
+  out.resize(n);
+  return out;
+}
+
+double authFailures(const std::string& metrics, const std::string& reason) {
+  return metricValue(metrics, fmt::format("metawall_auth_failures_total{{reason=\"{}\"}}", reason));
+}
+
+// The foveated wall of three fake renderers on one compositor, running until the test ends,
+// and the check that it ran on undisturbed: frames still complete, none degraded, every real
+// renderer still on its own stream.
+class RunningWall {
+ public:
+  RunningWall()
+      : c(TestWallSpec{}, [](const fs::path&) {
+          return std::vector<std::string>{"--start-wait-ms", "5000", "--metrics", "127.0.0.1:0"};
+        }) {
+    fp = wall::wallFingerprint(c.wall);
+    if (c.ports.listen == 0) return;
+    for (uint32_t r = 0; r < 3; ++r) renderers.push_back(c.renderer(levelOptions(r)));
+  }
+  // Waits for the first frames; call before the attack.
+  bool started() { return c.ports.listen != 0 && waitForLines(c.stats(), 3, 10s); }
+  // The frames after `mark` (a count of stats lines): at least 5 more, none degraded, and
+  // renderers 0..n-1 still connected (their streams were not displaced).
+  void expectUndisturbed(size_t mark, uint32_t n = 3) {
+    ASSERT_TRUE(waitForLines(c.stats(), mark + 5, 10s)) << c.process->log();
+    const auto stats = readStats(c.stats());
+    for (size_t i = mark; i < stats.size(); ++i) {
+      EXPECT_FALSE(stats[i].degraded) << "frame " << stats[i].frame << "\n" << c.process->log();
+    }
+    for (uint32_t r = 0; r < n; ++r) EXPECT_TRUE(renderers[r]->connected()) << "renderer " << r;
+    EXPECT_EQ(c.process->log().find("replaces"), std::string::npos) << c.process->log();
+  }
+  size_t mark() const { return readLines(c.stats()).size(); }
+  std::string metrics() const { return fetchMetrics(c.ports.metrics); }
+
+  SingleCompositor c;
+  uint64_t fp = 0;
+  std::vector<std::unique_ptr<FakeRenderer>> renderers;
+};
+
+TEST(CompositordHandshakeTest, ForeignProcessWithTheFingerprintButNoKeyIsRefused) {
+  RunningWall w;
+  ASSERT_TRUE(w.started()) << w.c.process->log();
+  const size_t mark = w.mark();
+
+  // It says Hello as renderer 0 (the compositor answers with its Challenge), then sends
+  // Fragments without a Proof.
+  auto eager = TestStream::connect(w.c.ports.listen);
+  ASSERT_TRUE(eager->send(helloMessage(v1::Hello::RENDERER, 0, w.fp)));
+  auto challenge = eager->receive(5s);
+  ASSERT_TRUE(challenge && challenge->has_challenge()) << w.c.process->log();
+  v1::StreamMessage fragment;
+  auto* f = fragment.mutable_fragment();
+  f->set_frame(challenge->challenge().id() + 1);
+  f->set_renderer_id(0);
+  f->set_scale(1);
+  f->set_width(64);
+  f->set_height(48);
+  f->set_empty(true);
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(eager->send(fragment));
+  EXPECT_EQ(refusedAmong(untilClosed(*eager, 5s)), "the answer to the Challenge is not Proof");
+  EXPECT_TRUE(eager->closed());
+
+  // It answers the Challenge with a Proof of random bytes.
+  auto forger = TestStream::connect(w.c.ports.listen);
+  ASSERT_TRUE(forger->send(helloMessage(v1::Hello::RENDERER, 0, w.fp)));
+  challenge = forger->receive(5s);
+  ASSERT_TRUE(challenge && challenge->has_challenge()) << w.c.process->log();
+  v1::StreamMessage proof;
+  proof.mutable_proof()->set_mac(randomBytes(32));
+  ASSERT_TRUE(forger->send(proof));
+  EXPECT_EQ(refusedAmong(untilClosed(*forger, 5s)),
+            "authentication failed: the proof is not the wall's stream key's");
+  EXPECT_TRUE(forger->closed());
+
+  w.expectUndisturbed(mark);
+  const std::string metrics = w.metrics();
+  EXPECT_EQ(authFailures(metrics, "protocol"), 1) << metrics;
+  EXPECT_EQ(authFailures(metrics, "bad_proof"), 1) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 3) << metrics;
+  EXPECT_NE(w.c.process->log().find("handshake refused (bad_proof)"), std::string::npos)
+      << w.c.process->log();
+  EXPECT_EQ(w.c.process->stop(SIGTERM, 5s), 0) << w.c.process->log();
+}
+
+TEST(CompositordHandshakeTest, ClientWithAWrongKeyFindsTheCompositorWantingAndIsNotJoined) {
+  RunningWall w;
+  ASSERT_TRUE(w.started()) << w.c.process->log();
+  const size_t mark = w.mark();
+  TempDir other_dir;
+  const auto wrong = writeTestStreamKey(other_dir.path() / "other.key");
+  ASSERT_TRUE(wrong);
+
+  // Its ClientHandshake checks the compositor's proof first, finds it is not its key's, and
+  // answers Refused; it never gets to prove anything, and no grant reaches it.
+  auto s = TestStream::connect(w.c.ports.listen);
+  const HandshakeRecord record =
+      shakeHands(*s, *wrong, w.fp, {v1::Hello::RENDERER, 1}, {v1::Hello::COMPOSITOR, 0});
+  EXPECT_EQ(record.error,
+            "bad_server: authentication failed: compositor 0 does not hold the wall's stream key");
+  EXPECT_FALSE(record.proof);
+  refusedAmong(untilClosed(*s, 5s));
+  EXPECT_TRUE(s->closed());
+
+  w.expectUndisturbed(mark);
+  const std::string metrics = w.metrics();
+  EXPECT_EQ(authFailures(metrics, "refused"), 1) << metrics;
+  EXPECT_NE(w.c.process->log().find("refused us: authentication failed"), std::string::npos)
+      << w.c.process->log();
+  EXPECT_EQ(w.c.process->stop(SIGTERM, 5s), 0) << w.c.process->log();
+}
+
+// A relay between a client and a compositor on loopback that records what the client sends,
+// as someone on the wall's network would see it.
+class RecordingRelay {
+ public:
+  explicit RecordingRelay(uint16_t target) : target_(target), listener_(TestListener::listen()) {
+    thread_ = std::thread([this] { run(); });
+  }
+  ~RecordingRelay() {
+    stop_ = true;
+    thread_.join();
+  }
+  uint16_t port() const { return listener_->port(); }
+  // The client's first `n` messages, once it has sent them (within 5 s).
+  std::vector<v1::StreamMessage> clientMessages(size_t n) {
+    const auto end = std::chrono::steady_clock::now() + 5s;
+    while (std::chrono::steady_clock::now() < end) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (recorded_.size() >= n) return {recorded_.begin(), recorded_.begin() + n};
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    return {};
+  }
+
+ private:
+  void run() {
+    std::unique_ptr<TestStream> client;
+    while (!stop_ && !client) client = listener_->accept(50ms);
+    auto server = TestStream::connect(target_);
+    if (!client || !server) return;
+    // Message by message both ways (a relay that reframes what it forwards is still byte-exact:
+    // a StreamMessage serializes back to the bytes it was parsed from for our messages).
+    while (!stop_ && !client->closed() && !server->closed()) {
+      if (auto m = client->receive(1ms)) {
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          recorded_.push_back(*m);
+        }
+        server->send(*m);
+      }
+      while (auto m = server->receive(0ms)) client->send(*m);
+    }
+  }
+
+  uint16_t target_;
+  std::unique_ptr<TestListener> listener_;
+  std::mutex mutex_;
+  std::vector<v1::StreamMessage> recorded_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+TEST(CompositordHandshakeTest, ReplayedHandshakeIsRefusedAsBadProof) {
+  SingleCompositor c(TestWallSpec{}, [](const fs::path&) {
+    return std::vector<std::string>{"--start-wait-ms", "5000", "--metrics", "127.0.0.1:0"};
+  });
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  // Renderer 0 reaches the compositor through the relay, which records its Hello and Proof.
+  RecordingRelay relay(c.ports.listen);
+  std::vector<std::unique_ptr<FakeRenderer>> renderers;
+  renderers.push_back(
+      std::make_unique<FakeRenderer>(c.wall, std::vector<uint16_t>{relay.port()},
+                                     std::vector<std::vector<wall::Rect>>{allTiles(c.wall)}, [&] {
+                                       auto o = levelOptions(0);
+                                       o.key = c.key;
+                                       return o;
+                                     }()));
+  for (uint32_t r = 1; r < 3; ++r) renderers.push_back(c.renderer(levelOptions(r)));
+  ASSERT_TRUE(waitForLines(c.stats(), 3, 10s)) << c.process->log();
+  const auto recorded = relay.clientMessages(2);
+  ASSERT_EQ(recorded.size(), 2u);
+  ASSERT_TRUE(recorded[0].has_hello());
+  ASSERT_TRUE(recorded[1].has_proof());
+  const size_t mark = readLines(c.stats()).size();
+
+  // The replay on a new stream: the Hello passes (the compositor answers with a fresh
+  // Challenge), the recorded Proof does not, since it proves the old stream's nonces.
+  auto replay = TestStream::connect(c.ports.listen);
+  ASSERT_TRUE(replay->send(recorded[0]));
+  auto challenge = replay->receive(5s);
+  ASSERT_TRUE(challenge && challenge->has_challenge()) << c.process->log();
+  ASSERT_TRUE(replay->send(recorded[1]));
+  EXPECT_EQ(refusedAmong(untilClosed(*replay, 5s)),
+            "authentication failed: the proof is not the wall's stream key's");
+
+  ASSERT_TRUE(waitForLines(c.stats(), mark + 5, 10s)) << c.process->log();
+  const auto stats = readStats(c.stats());
+  for (size_t i = mark; i < stats.size(); ++i) EXPECT_FALSE(stats[i].degraded);
+  EXPECT_TRUE(renderers[0]->connected());
+  const std::string metrics = fetchMetrics(c.ports.metrics);
+  EXPECT_EQ(authFailures(metrics, "bad_proof"), 1) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 3) << metrics;
+  EXPECT_EQ(c.process->log().find("replaces"), std::string::npos) << c.process->log();
+  EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
+}
+
+TEST(CompositordHandshakeTest, SecondStreamForALiveIdReplacesItOnlyOnceItProvedItself) {
+  RunningWall w;
+  ASSERT_TRUE(w.started()) << w.c.process->log();
+  const size_t mark = w.mark();
+
+  // A second stream for renderer 2 that says Hello and stays, and one that answers with a
+  // forged Proof: neither displaces the real renderer 2.
+  auto waiting = TestStream::connect(w.c.ports.listen);
+  ASSERT_TRUE(waiting->send(helloMessage(v1::Hello::RENDERER, 2, w.fp)));
+  auto challenge = waiting->receive(5s);
+  ASSERT_TRUE(challenge && challenge->has_challenge());
+  auto forger = TestStream::connect(w.c.ports.listen);
+  ASSERT_TRUE(forger->send(helloMessage(v1::Hello::RENDERER, 2, w.fp)));
+  ASSERT_TRUE(forger->receive(5s));
+  v1::StreamMessage proof;
+  proof.mutable_proof()->set_mac(randomBytes(32));
+  ASSERT_TRUE(forger->send(proof));
+  EXPECT_EQ(refusedAmong(untilClosed(*forger, 5s)),
+            "authentication failed: the proof is not the wall's stream key's");
+  w.expectUndisturbed(mark);
+  // Nothing but its Challenge reached the waiting stream meanwhile.
+  EXPECT_FALSE(waiting->receive(0ms));
+  EXPECT_FALSE(waiting->closed());
+
+  // One that proves itself replaces the live stream of renderer 2, and the log says so. (The
+  // live stream is the test's own here: a FakeRenderer would reconnect at its next frame, as a
+  // real renderer does, and replace the replacement.)
+  w.renderers[2]->stop();
+  const auto left_by = std::chrono::steady_clock::now() + 5s;
+  while (metricValue(w.metrics(), "metawall_compositor_connected_renderers") != 2 &&
+         std::chrono::steady_clock::now() < left_by) {
+    std::this_thread::sleep_for(10ms);
+  }
+  auto live = connectProven(w.c.ports.listen, *w.c.key, w.fp, {v1::Hello::RENDERER, 2});
+  ASSERT_TRUE(live) << w.c.process->log();
+  auto proven = connectProven(w.c.ports.listen, *w.c.key, w.fp, {v1::Hello::RENDERER, 2});
+  ASSERT_TRUE(proven) << w.c.process->log();
+  EXPECT_TRUE(live->waitClosed(5s)) << "the old stream is closed";
+  bool granted = false;
+  for (int i = 0; i < 50 && !granted; ++i) {
+    auto m = proven->receive(100ms);
+    granted = m && m->has_grant();
+  }
+  EXPECT_TRUE(granted) << "the new stream takes part in the frames";
+  EXPECT_FALSE(proven->closed());
+  const std::string log = w.c.process->log();
+  EXPECT_NE(log.find("renderer 2 (127.0.0.1:"), std::string::npos) << log;
+  EXPECT_NE(log.find("a new stream proved itself; it replaces the one from 127.0.0.1:"),
+            std::string::npos)
+      << log;
+  const std::string metrics = w.metrics();
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_streams_closed_total{reason=\"replaced\"}"),
+            1)
+      << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 3) << metrics;
+  EXPECT_EQ(w.c.process->stop(SIGTERM, 5s), 0) << log;
+}
+
+// Two compositors (one tile each) and one renderer drawing the whole wall at s = 2.
+struct TwoCompositorWall {
+  TwoCompositorWall() {
+    spec.columns = 2;
+    spec.rows = 1;
+    spec.tile_w = 32;
+    spec.tile_h = 24;
+    spec.scales = {2};
+    spec.renderers = 1;
+    spec.compositors = {{{0, 0}}, {{1, 0}}};
+    wall = writeTestWall(spec, dir.path(), &wall_path);
+    fp = wall::wallFingerprint(wall);
+    key = writeTestStreamKey(dir.path() / "stream.key");
+  }
+  // Compositor `id` with `key_path`'s key (the wall's when empty); `name` names its files.
+  std::unique_ptr<DaemonProcess> start(uint32_t id, const std::string& name,
+                                       const std::string& master, fs::path key_path = {}) {
+    if (key_path.empty()) key_path = dir.path() / "stream.key";
+    std::vector<std::string> argv = {compositordPath(),
+                                     "--wall",
+                                     wall_path.string(),
+                                     "--id",
+                                     std::to_string(id),
+                                     "--stream-key",
+                                     key_path.string(),
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--metrics",
+                                     "127.0.0.1:0",
+                                     "--port-file",
+                                     (dir.path() / ("ports-" + name)).string(),
+                                     "--stats",
+                                     stats(name).string(),
+                                     "--start-wait-ms",
+                                     "5000"};
+    if (!master.empty()) {
+      argv.push_back("--master");
+      argv.push_back(master);
+    }
+    return std::make_unique<DaemonProcess>(argv, dir.path() / ("log-" + name));
+  }
+  std::optional<Ports> ports(const std::string& name) {
+    return waitForPortFile(dir.path() / ("ports-" + name), 5s);
+  }
+  fs::path stats(const std::string& name) const { return dir.path() / ("stats-" + name); }
+
+  TempDir dir;
+  TestWallSpec spec;
+  fs::path wall_path;
+  v1::WallFile wall;
+  uint64_t fp = 0;
+  std::shared_ptr<const auth::StreamKey> key;
+};
+
+TEST(CompositordHandshakeTest, CompositorWithAWrongKeyIsRefusedAndTheRealOneRunsOn) {
+  TwoCompositorWall t;
+  ASSERT_TRUE(t.key);
+  auto master = t.start(0, "master", "");
+  auto mp = t.ports("master");
+  ASSERT_TRUE(mp) << master->log();
+  const std::string master_addr = fmt::format("127.0.0.1:{}", mp->listen);
+  auto follower = t.start(1, "follower", master_addr);
+  auto fp1 = t.ports("follower");
+  ASSERT_TRUE(fp1) << follower->log();
+  const auto geometry = wall::geometryOf(t.wall);
+  FakeRenderer::Options o;
+  o.key = t.key;
+  o.placement = {0, 0, 2};
+  FakeRenderer renderer(t.wall, {mp->listen, fp1->listen},
+                        {{geometry.tileRect(0, 0)}, {geometry.tileRect(1, 0)}}, o);
+  ASSERT_TRUE(waitForLines(t.stats("follower"), 3, 10s)) << master->log() << follower->log();
+  const size_t mark = readLines(t.stats("follower")).size();
+
+  // An impostor compositor 1 with another wall's key: it finds the master's proof wanting,
+  // says so, and tries again after its backoff.
+  ASSERT_TRUE(writeTestStreamKey(t.dir.path() / "other.key"));
+  auto impostor = t.start(1, "impostor", master_addr, t.dir.path() / "other.key");
+  auto ip = t.ports("impostor");
+  ASSERT_TRUE(ip) << impostor->log();
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  while (authFailures(fetchMetrics(ip->metrics), "bad_server") < 2 &&
+         std::chrono::steady_clock::now() < end) {
+    std::this_thread::sleep_for(50ms);
+  }
+  const std::string impostor_metrics = fetchMetrics(ip->metrics);
+  EXPECT_GE(authFailures(impostor_metrics, "bad_server"), 2) << "it reconnects after a failure";
+  EXPECT_EQ(metricValue(impostor_metrics, "metawall_compositor_connected_compositors"), 0);
+  EXPECT_NE(impostor->log().find("handshake refused (bad_server): authentication failed: "
+                                 "compositor 0 does not hold the wall's stream key"),
+            std::string::npos)
+      << impostor->log();
+
+  // The real follower is undisturbed: frames presented in step, none degraded.
+  ASSERT_TRUE(waitForLines(t.stats("follower"), mark + 5, 10s)) << follower->log();
+  for (const auto& s : readStats(t.stats("follower"))) EXPECT_FALSE(s.degraded);
+  const std::string metrics = fetchMetrics(mp->metrics);
+  EXPECT_GE(authFailures(metrics, "refused"), 2) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_compositors"), 1) << metrics;
+  EXPECT_NE(master->log().find("refused us: authentication failed"), std::string::npos)
+      << master->log();
+  EXPECT_EQ(master->log().find("replaces"), std::string::npos) << master->log();
+  EXPECT_TRUE(renderer.connected());
+  EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
+  EXPECT_EQ(follower->stop(SIGTERM, 5s), 0) << follower->log();
+}
+
+TEST(CompositordHandshakeTest, CompositorSayingVersionOneIsRefusedWithTheReason) {
+  TwoCompositorWall t;
+  ASSERT_TRUE(t.key);
+  auto master = t.start(0, "master", "");
+  auto mp = t.ports("master");
+  ASSERT_TRUE(mp) << master->log();
+  auto old = TestStream::connect(mp->listen);
+  ASSERT_TRUE(old->send(helloMessage(v1::Hello::COMPOSITOR, 1, t.fp, /*version=*/1)));
+  EXPECT_EQ(refusedAmong(untilClosed(*old, 5s)), "protocol version 1, this build speaks 2");
+  EXPECT_TRUE(old->closed());
+  const std::string metrics = fetchMetrics(mp->metrics);
+  EXPECT_EQ(authFailures(metrics, "version"), 1) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_compositors"), 0) << metrics;
+  EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
+}
+
+TEST(CompositordHandshakeTest, FollowerRefusesAMasterThatCannotProveItself) {
+  TwoCompositorWall t;
+  ASSERT_TRUE(t.key);
+  auto fake_master = TestListener::listen();
+  ASSERT_TRUE(fake_master);
+  auto follower = t.start(1, "follower", fmt::format("127.0.0.1:{}", fake_master->port()));
+  auto fp1 = t.ports("follower");
+  ASSERT_TRUE(fp1) << follower->log();
+
+  // It says Hello as compositor 1 of this wall, with a fresh nonce.
+  auto s = fake_master->accept(5s);
+  ASSERT_TRUE(s) << follower->log();
+  auto hello = s->receive(5s);
+  ASSERT_TRUE(hello && hello->has_hello()) << follower->log();
+  EXPECT_EQ(hello->hello().role(), v1::Hello::COMPOSITOR);
+  EXPECT_EQ(hello->hello().id(), 1u);
+  EXPECT_EQ(hello->hello().version(), auth::kStreamProtocolVersion);
+  EXPECT_EQ(hello->hello().wall_fingerprint(), t.fp);
+  EXPECT_EQ(hello->hello().nonce().size(), auth::kNonceBytes);
+
+  // A Challenge with a proof of random bytes: refused, and the stream dropped.
+  v1::StreamMessage challenge;
+  challenge.mutable_challenge()->set_role(v1::Hello::COMPOSITOR);
+  challenge.mutable_challenge()->set_id(0);
+  challenge.mutable_challenge()->set_nonce(randomBytes(32));
+  challenge.mutable_challenge()->set_mac(randomBytes(32));
+  ASSERT_TRUE(s->send(challenge));
+  auto got = untilClosed(*s, 5s);
+  ASSERT_FALSE(got.empty());
+  EXPECT_TRUE(got[0].has_refused());
+  EXPECT_EQ(got[0].refused().reason(),
+            "authentication failed: compositor 0 does not hold the wall's stream key");
+  EXPECT_TRUE(s->closed());
+
+  // It comes back with a new Hello; a Grant before any Challenge is refused too.
+  auto again = fake_master->accept(5s);
+  ASSERT_TRUE(again) << follower->log();
+  auto hello2 = again->receive(5s);
+  ASSERT_TRUE(hello2 && hello2->has_hello());
+  EXPECT_NE(hello2->hello().nonce(), hello->hello().nonce()) << "a fresh nonce per stream";
+  v1::StreamMessage grant;
+  grant.mutable_grant()->set_frame(1);
+  grant.mutable_grant()->set_deadline_us(1);
+  ASSERT_TRUE(again->send(grant));
+  got = untilClosed(*again, 5s);
+  ASSERT_FALSE(got.empty());
+  EXPECT_EQ(got[0].refused().reason(), "a Grant before the master proved itself");
+
+  const std::string metrics = fetchMetrics(fp1->metrics);
+  EXPECT_EQ(authFailures(metrics, "bad_server"), 1) << metrics;
+  EXPECT_EQ(authFailures(metrics, "protocol"), 1) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_compositors"), 0) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_frames_composited_total"), 0) << metrics;
+  EXPECT_EQ(follower->stop(SIGTERM, 5s), 0) << follower->log();
+}
+
+TEST(CompositordHandshakeTest, RefusesToStartWithoutAUsableStreamKey) {
+  TempDir dir;
+  fs::path wall_path;
+  writeTestWall(TestWallSpec{}, dir.path(), &wall_path);
+  const std::vector<std::string> base = {compositordPath(),
+                                         "--wall",
+                                         wall_path.string(),
+                                         "--id",
+                                         "0",
+                                         "--listen",
+                                         "127.0.0.1:0",
+                                         "--port-file",
+                                         (dir.path() / "ports").string()};
+  {
+    // No flag, and no systemd credential (an empty $CREDENTIALS_DIRECTORY counts as none).
+    DaemonProcess p(base, dir.path() / "none.log", {"CREDENTIALS_DIRECTORY="});
+    EXPECT_EQ(p.wait(10s), 3) << p.log();
+    EXPECT_NE(p.log().find("metawall-compositord needs the wall's stream key: give --stream-key "
+                           "FILE, or run it under systemd with LoadCredential=stream-key:FILE"),
+              std::string::npos)
+        << p.log();
+  }
+  // A key file that others may read.
+  const fs::path key = dir.path() / "stream.key";
+  ASSERT_TRUE(writeTestStreamKey(key));
+  fs::permissions(key, fs::perms::others_read, fs::perm_options::add);
+  auto args = base;
+  args.insert(args.end(), {"--stream-key", key.string()});
+  auto loose = runProgram(args, 10.0);
+  EXPECT_EQ(loose.exit_code, 3);
+  EXPECT_NE(loose.err.find("--stream-key: " + key.string() + ": mode 0604 lets others read it"),
+            std::string::npos)
+      << loose.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "ports"));
+
+  // The systemd credential: started without the flag, it finishes a frame with a renderer that
+  // proves the credential's key.
+  const fs::path credentials = dir.path() / "credentials";
+  fs::create_directory(credentials);
+  const auto credential_key = writeTestStreamKey(credentials / "stream-key");
+  ASSERT_TRUE(credential_key);
+  auto with_frames = base;
+  with_frames.insert(with_frames.end(),
+                     {"--frames", "1", "--start-wait-ms", "100", "--renderers", "0"});
+  DaemonProcess p(with_frames, dir.path() / "credential.log",
+                  {"CREDENTIALS_DIRECTORY=" + credentials.string()});
+  auto ports = waitForPortFile(dir.path() / "ports", 5s);
+  ASSERT_TRUE(ports) << p.log();
+  auto o = levelOptions(0);
+  o.key = credential_key;
+  v1::WallFile w;
+  {
+    auto loaded = wall::loadWallFile(wall_path.string());
+    ASSERT_TRUE(loaded.ok());
+    w = *loaded;
+  }
+  FakeRenderer r(w, {ports->listen}, {allTiles(w)}, o);
+  EXPECT_EQ(p.wait(10s), 0) << p.log();
 }
 
 }  // namespace

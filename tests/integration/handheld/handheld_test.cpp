@@ -1,9 +1,15 @@
 // metawall-handheld as a real process against a real metawall-stated on 127.0.0.1: what the
 // handheld sends is what stated's query endpoint (QueryClient) and metawall-ctl report.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <stdlib.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -289,6 +295,156 @@ TEST(HandheldIntegration, WrongKeyAndUnsignedPacketsAreDropped) {
   auto current = client->current();
   ASSERT_TRUE(current);
   EXPECT_EQ(deviceIn(*current, 3), nullptr) << current->DebugString();
+}
+
+// A UDP tap between handhelds and stated: forwards every datagram and keeps the first one, as
+// an outsider on the wall's network would record it.
+class Tap {
+ public:
+  explicit Tap(const std::string& stated_udp) {
+    in_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+    out_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in any{};
+    any.sin_family = AF_INET;
+    any.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(in_, reinterpret_cast<sockaddr*>(&any), sizeof(any));
+    socklen_t length = sizeof(any);
+    ::getsockname(in_, reinterpret_cast<sockaddr*>(&any), &length);
+    port_ = ntohs(any.sin_port);
+    stated_ =
+        loopback(static_cast<uint16_t>(std::stoi(stated_udp.substr(stated_udp.rfind(':') + 1))));
+    thread_ = std::thread([this] {
+      char buf[2048];
+      while (running_) {
+        pollfd p{in_, POLLIN, 0};
+        if (::poll(&p, 1, 50) <= 0) continue;
+        const ssize_t n = ::recv(in_, buf, sizeof(buf), 0);
+        if (n <= 0) continue;
+        if (first_.empty()) first_.assign(buf, static_cast<size_t>(n));
+        ++forwarded_;
+        send(std::string(buf, static_cast<size_t>(n)));
+      }
+    });
+  }
+  ~Tap() {
+    running_ = false;
+    thread_.join();
+    ::close(in_);
+    ::close(out_);
+  }
+  std::string address() const { return fmt::format("127.0.0.1:{}", port_); }
+  uint64_t forwarded() const { return forwarded_; }
+  // The first datagram seen; call once forwarded() > 0.
+  const std::string& first() const { return first_; }
+  void send(const std::string& datagram) {
+    ::sendto(out_, datagram.data(), datagram.size(), 0, reinterpret_cast<const sockaddr*>(&stated_),
+             sizeof(stated_));
+  }
+
+ private:
+  static sockaddr_in loopback(uint16_t port) {
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    return a;
+  }
+  int in_ = -1, out_ = -1;
+  uint16_t port_ = 0;
+  sockaddr_in stated_{};
+  std::atomic<bool> running_{true};
+  std::atomic<uint64_t> forwarded_{0};
+  std::string first_;
+  std::thread thread_;
+};
+
+uint64_t droppedFor(const v1::StatedStats& stats, const std::string& reason) {
+  const auto it = stats.dropped().find(reason);
+  return it == stats.dropped().end() ? 0 : it->second;
+}
+
+// On a wall with device keys: a signed packet recorded from the handheld and replayed after the
+// handheld has restarted 9 times (each run of metawall-handheld is a boot of its own) is refused
+// as an old boot, and the live handheld goes on being accepted.
+TEST(HandheldIntegration, ARecordedPacketReplayedAfterNineRebootsStaysAReplay) {
+  TempDir dir;
+  const std::string keys = writeFile(dir.file("keys.txt"), fmt::format("3 {}\n", kKeyHex));
+  Stated stated(dir, keys);
+  ASSERT_TRUE(stated.up()) << stated.log();
+  auto client = stated.client();
+  ASSERT_TRUE(client) << client.error().message();
+  const auto accepted = [&] {
+    auto stats = client->stats();
+    EXPECT_TRUE(stats) << stats.error().message();
+    return stats ? stats->packets_accepted() : 0;
+  };
+
+  // Boot 1, through the tap, which records its first packet.
+  std::string recorded;
+  {
+    Tap tap(stated.ports().udp);
+    std::vector<std::string> args{binPath("metawall-handheld"),
+                                  "--server",
+                                  tap.address(),
+                                  "--device",
+                                  "3",
+                                  "--orbit",
+                                  "--frames",
+                                  "5",
+                                  "--key",
+                                  keys,
+                                  "--rate",
+                                  "100",
+                                  "--exit-at-end"};
+    const ProgramResult run = runProgram(args, 60);
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+    const auto end = std::chrono::steady_clock::now() + 10s;
+    while (tap.forwarded() < 5 && std::chrono::steady_clock::now() < end) {
+      std::this_thread::sleep_for(10ms);
+    }
+    ASSERT_GE(tap.forwarded(), 5u);
+    recorded = tap.first();
+  }
+  // Nine restarts of the handheld.
+  for (int boot = 2; boot <= 10; ++boot) {
+    const ProgramResult run = runProgram(
+        handheldArgs(stated, 3,
+                     {"--orbit", "--frames", "3", "--key", keys, "--rate", "100", "--exit-at-end"}),
+        60);
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+  }
+  // The live handheld: an endless orbit.
+  DaemonProcess live(handheldArgs(stated, 3, {"--orbit", "--key", keys, "--rate", "100"}),
+                     dir.path() / "live.log");
+  const auto first_live = waitForDevice(
+      stated, 3, [](const v1::DeviceState& d) { return d.packet().sequence() >= 10; });
+  ASSERT_TRUE(first_live && first_live->packet().sequence() >= 10) << live.log();
+  const uint64_t live_boot = first_live->packet().boot_id();
+  const uint64_t before = accepted();
+
+  // The replay, sent straight to stated.
+  Tap replay(stated.ports().udp);
+  replay.send(recorded);
+  v1::StatedStats stats;
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  while (std::chrono::steady_clock::now() < end) {
+    auto s = client->stats();
+    ASSERT_TRUE(s) << s.error().message();
+    stats = *s;
+    if (droppedFor(stats, "old_boot") > 0) break;
+    std::this_thread::sleep_for(20ms);
+  }
+  EXPECT_EQ(droppedFor(stats, "old_boot"), 1u) << stated.log();
+  EXPECT_EQ(droppedFor(stats, "replayed"), 0u);
+  EXPECT_EQ(droppedFor(stats, "clock_skew"), 0u);
+  // The live handheld keeps being accepted, its boot unchanged.
+  const uint64_t seen = first_live->packet().sequence();
+  const auto later = waitForDevice(
+      stated, 3, [&](const v1::DeviceState& d) { return d.packet().sequence() >= seen + 20; });
+  ASSERT_TRUE(later && later->packet().sequence() >= seen + 20) << live.log();
+  EXPECT_EQ(later->packet().boot_id(), live_boot);
+  EXPECT_GT(accepted(), before);
+  EXPECT_EQ(live.stop(SIGTERM, 10s), 0) << live.log();
 }
 
 TEST(HandheldIntegration, SignalsEndAnEndlessOrbitCleanly) {

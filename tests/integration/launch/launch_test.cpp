@@ -1,7 +1,8 @@
 // metawall-launch as a real process: the whole stack — stated, six renderd, three
 // compositord and a frame-locked handheld — on demo-3x3 with a tiny data set made by
-// metawall-prep, a daemon that never comes up or keeps crashing, Ctrl-C, and `units` checked by
-// systemd-analyze verify. Every daemon picks free loopback ports; nothing is left running.
+// metawall-prep, each run's own stream key, a daemon that never comes up or keeps crashing,
+// Ctrl-C, and `units` (one stream key per wall) checked by systemd-analyze verify. Every daemon
+// picks free loopback ports; nothing is left running.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -53,6 +54,18 @@ std::string gazeScript() {
     s += fmt::format("{:.2f},{},{},1,0,0,1,0.3,0.3,1\n", 0.1 * i, kGaze[i][0], kGaze[i][1]);
   }
   return s;
+}
+
+// The whole text of a file ("" when it cannot be read).
+std::string fileText(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// The permission bits of a file (0 when it does not exist).
+unsigned modeOf(const fs::path& path) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) == 0 ? st.st_mode & 07777 : 0;
 }
 
 // A tiny data set of the demo wall, made once for the tests of this process.
@@ -176,6 +189,9 @@ TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndSta
     EXPECT_TRUE(fs::exists(out / "logs" / (std::string(log) + ".log"))) << log;
   }
   EXPECT_TRUE(fs::exists(out / "wall.textproto"));
+  // The run's stream key, readable by its owner only.
+  EXPECT_EQ(modeOf(out / "stream.key"), 0600u);
+  EXPECT_EQ(fileText(out / "stream.key").size(), 65u);  // 64 hex digits and a newline
 }
 
 // The command lines of running processes that contain `text` (the daemons of one run name its
@@ -195,11 +211,16 @@ std::string processesMentioning(const std::string& text) {
 
 // The baseline: the same renderers each draw their share of the full LOD over the whole wall at
 // s = 1, composited by the same compositors.
+// Also: a run into an output directory of an earlier run makes a stream key of its own.
 TEST_F(LaunchStackTest, FullresRunHasOneWholeWallViewportPerFrame) {
   REQUIRE_STACK();
   TempDir dir;
   const auto script = writeFile(dir.file("gaze.csv"), gazeScript());
   const fs::path out = dir.path() / "out";
+  fs::create_directories(out);
+  const std::string earlier_key = std::string(64, '7') + "\n";
+  writeFile((out / "stream.key").string(), earlier_key);
+  fs::permissions(out / "stream.key", fs::perms::owner_read | fs::perms::owner_write);
   auto r = runProgram(launchArgs(out, {"--gaze", script, "--frames", "2", "--mode", "fullres",
                                        "--no-progress", "--no-movie"}),
                       200);
@@ -219,6 +240,11 @@ TEST_F(LaunchStackTest, FullresRunHasOneWholeWallViewportPerFrame) {
   }
   EXPECT_TRUE(fs::exists(scanout::wallFramePath(out, 2)));
   EXPECT_FALSE(fs::exists(out / "wall.mp4"));
+  // The daemons ran on a new key (they proved it to each other: the frames are whole).
+  const std::string key = fileText(out / "stream.key");
+  EXPECT_EQ(key.size(), 65u) << key;
+  EXPECT_NE(key, earlier_key);
+  EXPECT_EQ(modeOf(out / "stream.key"), 0600u);
 }
 
 // --no-images: the compositors scan out to nothing; the frames are composited and counted.
@@ -435,6 +461,26 @@ TEST(LaunchUnitsTest, GeneratedUnitsPassSystemdAnalyzeVerify) {
       units = {"metawall-renderd@0.service", "metawall-renderd@5.service"};
     }
     EXPECT_TRUE(fs::exists(out / "metawall/wall.textproto"));
+    // The wall's stream key beside the wall copy, and every daemon unit loads it.
+    const fs::path key = out / "metawall" / "stream.key";
+    EXPECT_EQ(modeOf(key), 0600u);
+    const std::string key_text = fileText(key);
+    EXPECT_EQ(key_text.size(), 65u);
+    EXPECT_NE(r.out.find("stream key: made " + key.string()), std::string::npos) << r.out;
+    for (const auto& entry : fs::directory_iterator(out / "systemd")) {
+      if (entry.path().extension() != ".service") continue;
+      EXPECT_NE(fileText(entry.path()).find("LoadCredential=stream-key:" + key.string() + "\n"),
+                std::string::npos)
+          << entry.path();
+    }
+    // Run again: the wall's key is kept (its other nodes hold a copy), the units written anew.
+    auto again = runProgram(
+        {binPath("metawall-launch"), "units", "--wall", wall, "--node", node, "--out", out.string(),
+         "--bin-dir", bin_dir.string(), "--config-dir", (out / "metawall").string()},
+        20);
+    ASSERT_EQ(again.exit_code, 0) << again.out << again.err;
+    EXPECT_NE(again.out.find("stream key: kept " + key.string()), std::string::npos) << again.out;
+    EXPECT_EQ(fileText(key), key_text);
     std::string cmd = fmt::format(
         "cd '{}' && SYSTEMD_UNIT_PATH='{}:' systemd-analyze verify "
         "--man=no metawall.target",

@@ -1,10 +1,14 @@
 // metawall-renderd as real processes on 127.0.0.1: a small data set made
 // by metawall-prep for the demo-3x3 wall, a real metawall-stated, real metawall-compositord
 // processes writing png: tiles and per-frame stats, and six real renderers drawing with EGL on
-// llvmpipe. Every port is picked by the kernel; the wall file the renderers read is written once
-// the compositors and stated have bound (addresses are not part of the wall's fingerprint, so the
-// data set made for deploy/walls/demo-3x3.textproto stays valid). Every process is killed at the
-// end.
+// llvmpipe, every one holding the run's stream key. Every port is picked by the kernel; the wall
+// file the renderers read is written once the compositors and stated have bound (addresses are
+// not part of the wall's fingerprint, so the data set made for deploy/walls/demo-3x3.textproto
+// stays valid). Every process is killed at the end.
+//
+// The handshake tests put one real renderer between compositors of the test's own: listening
+// sockets on the test's thread that speak the accepting side of the handshake with the real
+// auth::ServerHandshake, or fail it as a fake master would.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -28,6 +32,9 @@
 #include <gtest/gtest.h>
 
 #include "compositord_harness.h"
+#include "metawall/auth/handshake.h"
+#include "metawall/auth/stream_key.h"
+#include "metawall/pacing/frame_pacing.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/v1/frame_stats.pb.h"
@@ -189,13 +196,17 @@ std::optional<StatsLine> waitForStats(const fs::path& path,
   return std::nullopt;
 }
 
-// The whole stack on loopback: stated, three compositors, six renderers.
+// The whole stack on loopback: stated, three compositors, six renderers, one stream key.
 class Stack {
  public:
   Stack() {
     auto w = wall::loadWallFile(kDemoWall);
     if (w) wall = *w;
+    auto k = auth::writeNewStreamKey(keyPath());
+    if (!k) key_error = k.error().message();
   }
+
+  fs::path keyPath() const { return path("stream.key"); }
 
   fs::path path(const std::string& name) const { return dir.path() / name; }
 
@@ -204,7 +215,8 @@ class Stack {
     stated = std::make_unique<DaemonProcess>(
         std::vector<std::string>{statedPath(), "--wall", kDemoWall, "--udp", "127.0.0.1:0",
                                  "--query", fmt::format("tcp:127.0.0.1:{}", query_port), "--http",
-                                 "127.0.0.1:0", "--port-file", path("stated.ports").string()},
+                                 "127.0.0.1:0", "--port-file", path("stated.ports").string(),
+                                 "--stream-key", keyPath().string()},
         path("stated.log"));
     auto ports = waitForPortFile(path("stated.ports"), {"query", "udp"}, 10s);
     auto q = ports ? ports->get("query") : std::nullopt;
@@ -232,7 +244,9 @@ class Stack {
                                        "--frames",
                                        std::to_string(frames),
                                        "--mode",
-                                       mode};
+                                       mode,
+                                       "--stream-key",
+                                       keyPath().string()};
       if (png) argv.push_back("--out=png:" + tiles().string());
       if (c > 0) argv.push_back(fmt::format("--master=127.0.0.1:{}", compositor_ports[0]));
       compositors.push_back(
@@ -263,7 +277,8 @@ class Stack {
         std::vector<std::string>{renderdPath(), "--wall", runWall().string(), "--id",
                                  std::to_string(id), "--dataset", DataSet::get().dir().string(),
                                  "--metrics", "127.0.0.1:0", "--port-file",
-                                 path(fmt::format("r{}.ports", id)).string(), "--mode", mode},
+                                 path(fmt::format("r{}.ports", id)).string(), "--mode", mode,
+                                 "--stream-key", keyPath().string()},
         path(fmt::format("renderd{}-{}.log", id, ++starts)), env);
   }
 
@@ -288,6 +303,7 @@ class Stack {
   fs::path runWall() const { return path("run.textproto"); }
 
   TempDir dir;
+  std::string key_error;          // why the stream key could not be written
   std::string mode = "foveated";  // of the compositors and renderers
   v1::WallFile wall;
   std::unique_ptr<DaemonProcess> stated;
@@ -317,6 +333,7 @@ class RenderdTest : public ::testing::Test {
 
 TEST_F(RenderdTest, WholeChainDrawsTheModelIntoTheTiles) {
   Stack s;
+  ASSERT_TRUE(s.key_error.empty()) << s.key_error;
   ASSERT_TRUE(s.startStated()) << s.logs();
   constexpr uint64_t kFrames = 4;
   ASSERT_TRUE(s.startCompositors(kFrames, /*png=*/true)) << s.logs();
@@ -353,7 +370,7 @@ std::optional<scanout::Image> centreTileOfRun(const std::string& mode, uint64_t 
                                               std::string* failure) {
   Stack s;
   s.mode = mode;
-  if (!s.startStated() || !s.startCompositors(frames, /*png=*/true)) {
+  if (!s.key_error.empty() || !s.startStated() || !s.startCompositors(frames, /*png=*/true)) {
     *failure = "start-up: " + s.logs();
     return std::nullopt;
   }
@@ -416,6 +433,7 @@ TEST_F(RenderdTest, FullresRenderersDrawTheWholeWallAndAgreeWithTheFovea) {
 
 TEST_F(RenderdTest, GazeFromStatedReachesTheFragmentsAfterStatedComesUpLate) {
   Stack s;
+  ASSERT_TRUE(s.key_error.empty()) << s.key_error;
   const uint16_t query_port = freeTcpPort();
   const std::string query = fmt::format("tcp:127.0.0.1:{}", query_port);
   ASSERT_TRUE(s.startCompositors(0, /*png=*/false)) << s.logs();
@@ -493,6 +511,7 @@ TEST_F(RenderdTest, GazeFromStatedReachesTheFragmentsAfterStatedComesUpLate) {
 
 TEST_F(RenderdTest, KilledRendererDegradesFramesAndRejoinsWhenRestarted) {
   Stack s;
+  ASSERT_TRUE(s.key_error.empty()) << s.key_error;
   ASSERT_TRUE(s.startStated()) << s.logs();
   ASSERT_TRUE(s.startCompositors(0, /*png=*/false)) << s.logs();
   s.writeRunWall(s.stated_query);
@@ -537,13 +556,15 @@ TEST_F(RenderdTest, KilledRendererDegradesFramesAndRejoinsWhenRestarted) {
 
 TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
   Stack s;
+  ASSERT_TRUE(s.key_error.empty()) << s.key_error;
   // Nothing listens at these addresses: the renderer waits for compositors and stated forever.
   s.compositor_ports = {freeTcpPort(), freeTcpPort(), freeTcpPort()};
   s.writeRunWall(fmt::format("tcp:127.0.0.1:{}", freeTcpPort()));
   NotifySocket notify(s.path("notify.sock"));
   auto r = std::make_unique<DaemonProcess>(
       std::vector<std::string>{renderdPath(), "--wall", s.runWall().string(), "--id", "4",
-                               "--dataset", DataSet::get().dir().string()},
+                               "--dataset", DataSet::get().dir().string(), "--stream-key",
+                               s.keyPath().string()},
       s.path("renderd.log"), std::vector<std::string>{notify.env(), "WATCHDOG_USEC=200000"});
   ASSERT_TRUE(notify.waitReady(20s)) << r->log();
   const auto messages = notify.collect(1500ms);
@@ -564,17 +585,404 @@ TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
                       << r->log();
 }
 
+// A compositor of the test's own for the handshake tests: a listening socket on 127.0.0.1 and
+// the one stream renderd opens to it, read and written from the test's thread with timeouts.
+// handshake() is the accepting side as compositord does it (auth::ServerHandshake, and the
+// renderer it accepts); a test may instead answer anything else, as a fake master would.
+class FakeCompositor {
+ public:
+  explicit FakeCompositor(uint32_t id) : id_(id) {
+    listen_fd_ = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+    ::listen(listen_fd_, 8);
+    socklen_t len = sizeof(addr);
+    getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
+    port_ = ntohs(addr.sin_port);
+  }
+  ~FakeCompositor() {
+    closeStream();
+    if (listen_fd_ >= 0) ::close(listen_fd_);
+  }
+  FakeCompositor(const FakeCompositor&) = delete;
+  FakeCompositor& operator=(const FakeCompositor&) = delete;
+
+  uint32_t id() const { return id_; }
+  uint16_t port() const { return port_; }
+
+  // Takes renderd's next connection, closing the one before.
+  bool accept(std::chrono::milliseconds timeout) {
+    closeStream();
+    pollfd p{listen_fd_, POLLIN, 0};
+    if (poll(&p, 1, static_cast<int>(timeout.count())) <= 0) return false;
+    fd_ = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
+    return fd_ >= 0;
+  }
+
+  bool send(const v1::StreamMessage& m) {
+    const std::string body = m.SerializeAsString();
+    std::string frame(4, '\0');
+    for (int i = 0; i < 4; ++i) frame[i] = static_cast<char>((body.size() >> (8 * i)) & 0xff);
+    frame += body;
+    return fd_ >= 0 && ::send(fd_, frame.data(), frame.size(), MSG_NOSIGNAL) ==
+                           static_cast<ssize_t>(frame.size());
+  }
+
+  // The next message within `timeout`; nullopt on timeout or once renderd closed the stream.
+  std::optional<v1::StreamMessage> receive(std::chrono::milliseconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (true) {
+      if (buffer_.size() >= 4) {
+        uint32_t n = 0;
+        for (int i = 0; i < 4; ++i) n |= uint32_t{static_cast<uint8_t>(buffer_[i])} << (8 * i);
+        if (buffer_.size() >= 4 + size_t{n}) {
+          v1::StreamMessage m;
+          const bool ok = m.ParseFromArray(buffer_.data() + 4, static_cast<int>(n));
+          buffer_.erase(0, 4 + size_t{n});
+          if (ok) return m;
+          ADD_FAILURE() << "compositor " << id_ << ": renderd sent an unparseable message";
+          return std::nullopt;
+        }
+      }
+      if (fd_ < 0 || closed_) return std::nullopt;
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          end - std::chrono::steady_clock::now());
+      if (left.count() <= 0) return std::nullopt;
+      pollfd p{fd_, POLLIN, 0};
+      if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
+      char chunk[65536];
+      const ssize_t got = ::recv(fd_, chunk, sizeof(chunk), 0);
+      if (got <= 0) {
+        closed_ = true;
+        continue;  // what arrived before the end is still delivered
+      }
+      buffer_.append(chunk, static_cast<size_t>(got));
+    }
+  }
+
+  // Every message until renderd closes the stream or `timeout` passes; `closed` says which.
+  std::vector<v1::StreamMessage> receiveUntilClosed(std::chrono::milliseconds timeout,
+                                                    bool* closed) {
+    std::vector<v1::StreamMessage> out;
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < end) {
+      auto m = receive(std::chrono::duration_cast<std::chrono::milliseconds>(
+          end - std::chrono::steady_clock::now()));
+      if (m) {
+        out.push_back(std::move(*m));
+      } else if (closed_) {
+        break;
+      }
+    }
+    *closed = closed_ && buffer_.empty();
+    return out;
+  }
+
+  // The accepting side of the handshake, as compositord does it: renderd's Hello (checked by
+  // auth::ServerHandshake, and that it is `renderer`), our Challenge, renderd's Proof. The Hello
+  // it accepted; nullopt (the test failed) when any step fails.
+  std::optional<v1::Hello> handshake(const auth::StreamKey& key, uint64_t fingerprint,
+                                     uint32_t renderer) {
+    auto hello = receive(20s);
+    if (!hello || !hello->has_hello()) {
+      ADD_FAILURE() << "compositor " << id_ << ": no Hello";
+      return std::nullopt;
+    }
+    auth::ServerHandshake server(key, auth::Party{v1::Hello::COMPOSITOR, id_}, fingerprint,
+                                 pacing::kMaxFrameNumber);
+    v1::StreamMessage challenge;
+    if (auto refusal = server.onHello(hello->hello(), *challenge.mutable_challenge())) {
+      ADD_FAILURE() << "compositor " << id_ << " refused renderd's Hello: " << refusal->message;
+      return std::nullopt;
+    }
+    EXPECT_EQ(hello->hello().role(), v1::Hello::RENDERER);
+    EXPECT_EQ(hello->hello().id(), renderer);
+    send(challenge);
+    auto proof = receive(10s);
+    if (!proof || !proof->has_proof()) {
+      ADD_FAILURE() << "compositor " << id_ << ": no Proof after the Challenge";
+      return std::nullopt;
+    }
+    if (auto refusal = server.onProof(proof->proof())) {
+      ADD_FAILURE() << "compositor " << id_ << ": renderd's Proof: " << refusal->message;
+      return std::nullopt;
+    }
+    return hello->hello();
+  }
+
+  void closeStream() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+    closed_ = false;
+    buffer_.clear();
+  }
+
+ private:
+  uint32_t id_;
+  int listen_fd_ = -1;
+  uint16_t port_ = 0;
+  int fd_ = -1;
+  bool closed_ = false;
+  std::string buffer_;
+};
+
+v1::StreamMessage grantOf(uint64_t frame) {
+  v1::StreamMessage m;
+  m.mutable_grant()->set_frame(frame);
+  return m;
+}
+
+// One real renderer (renderer 0, of the fovea) between three compositors of the test's own.
+// stated's address is one nobody listens on, so frames are drawn with the default view.
+class RenderdHandshakeTest : public ::testing::Test {
+ protected:
+  static constexpr uint32_t kRenderer = 0;
+  static constexpr uint32_t kLinks = kCompositors;
+
+  void SetUp() override {
+    ASSERT_TRUE(DataSet::get().error().empty()) << DataSet::get().error();
+    auto k = auth::writeNewStreamKey(dir / "stream.key");
+    ASSERT_TRUE(k) << k.error().message();
+    key.emplace(std::move(*k));
+    auto w = wall::loadWallFile(kDemoWall);
+    ASSERT_TRUE(w) << w.error().message();
+    fingerprint = wall::wallFingerprint(*w);
+    for (uint32_t c = 0; c < kLinks; ++c) {
+      compositors.push_back(std::make_unique<FakeCompositor>(c));
+      w->mutable_compositors(static_cast<int>(c))
+          ->set_listen(fmt::format("127.0.0.1:{}", compositors.back()->port()));
+    }
+    w->mutable_stated()->set_query(fmt::format("tcp:127.0.0.1:{}", freeTcpPort()));
+    std::string text;
+    google::protobuf::TextFormat::PrintToString(*w, &text);
+    writeFile((dir / "run.textproto").string(), text);
+    renderer = std::make_unique<DaemonProcess>(
+        std::vector<std::string>{renderdPath(), "--wall", (dir / "run.textproto").string(), "--id",
+                                 std::to_string(kRenderer), "--dataset",
+                                 DataSet::get().dir().string(), "--metrics", "127.0.0.1:0",
+                                 "--port-file", (dir / "r.ports").string(), "--stream-key",
+                                 (dir / "stream.key").string()},
+        dir / "renderd.log");
+  }
+
+  FakeCompositor& master() { return *compositors[0]; }
+
+  // Compositors 1 and 2 accept renderd's streams and shake hands (renderd says Hello to them
+  // first: the master hears from it once every compositor is reached).
+  void joinFollowers() {
+    for (uint32_t c = 1; c < kLinks; ++c) {
+      ASSERT_TRUE(compositors[c]->accept(30s)) << "compositor " << c << "\n" << renderer->log();
+      ASSERT_TRUE(compositors[c]->handshake(*key, fingerprint, kRenderer)) << renderer->log();
+    }
+  }
+  // The master accepts renderd's next stream and shakes hands; the Hello it accepted.
+  std::optional<v1::Hello> joinMaster() {
+    if (!master().accept(30s)) {
+      ADD_FAILURE() << "renderd never dialled the master\n" << renderer->log();
+      return std::nullopt;
+    }
+    return master().handshake(*key, fingerprint, kRenderer);
+  }
+
+  // The next Fragment compositor `c` receives within `timeout`, skipping nothing else (renderd
+  // sends compositors nothing but fragments after the handshake).
+  std::optional<v1::Fragment> nextFragment(uint32_t c, std::chrono::milliseconds timeout) {
+    auto m = compositors[c]->receive(timeout);
+    if (!m) return std::nullopt;
+    EXPECT_TRUE(m->has_fragment()) << m->DebugString();
+    return m->has_fragment() ? std::optional<v1::Fragment>(m->fragment()) : std::nullopt;
+  }
+
+  std::string metrics() {
+    auto ports = waitForPortFile(dir / "r.ports", {"metrics"}, 30s);
+    auto port = ports ? ports->port("metrics") : std::nullopt;
+    return port ? fetchMetrics(*port) : std::string();
+  }
+
+  // Polls renderd's /metrics until `sample` is at least `at_least`; its last value.
+  double waitForMetric(const std::string& sample, double at_least) {
+    double v = 0;
+    const auto end = std::chrono::steady_clock::now() + 10s;
+    do {
+      v = metricValue(metrics(), sample);
+      if (v >= at_least) break;
+      std::this_thread::sleep_for(20ms);
+    } while (std::chrono::steady_clock::now() < end);
+    return v;
+  }
+
+  bool logHas(const std::string& text) {
+    const auto end = std::chrono::steady_clock::now() + 10s;
+    do {
+      if (renderer->log().find(text) != std::string::npos) return true;
+      std::this_thread::sleep_for(20ms);
+    } while (std::chrono::steady_clock::now() < end);
+    return false;
+  }
+
+  TempDir dir;
+  std::optional<auth::StreamKey> key;
+  uint64_t fingerprint = 0;
+  std::vector<std::unique_ptr<FakeCompositor>> compositors;
+  std::unique_ptr<DaemonProcess> renderer;
+};
+
+TEST_F(RenderdHandshakeTest, JoinsWithTheKeyAndSendsEveryCompositorItsFragments) {
+  joinFollowers();
+  const auto hello = joinMaster();
+  ASSERT_TRUE(hello) << renderer->log();
+  EXPECT_EQ(hello->last_frame(), 0u);
+  EXPECT_EQ(waitForMetric("metawall_renderer_connected_compositors", 3), 3) << renderer->log();
+  for (uint64_t frame = 1; frame <= 2; ++frame) {
+    ASSERT_TRUE(master().send(grantOf(frame)));
+    for (uint32_t c = 0; c < kLinks; ++c) {
+      const auto f = nextFragment(c, 30s);
+      ASSERT_TRUE(f) << "compositor " << c << " frame " << frame << "\n" << renderer->log();
+      EXPECT_EQ(f->frame(), frame);
+      EXPECT_EQ(f->renderer_id(), kRenderer);
+      // The fovea's viewport is the centre tile, compositor 1's row: the model is drawn there.
+      EXPECT_EQ(f->empty(), c != 1) << "compositor " << c;
+    }
+  }
+  EXPECT_EQ(metricValue(metrics(), "metawall_auth_failures_total{reason=\"bad_server\"}"), 0);
+}
+
+TEST_F(RenderdHandshakeTest, FakeMasterWithoutTheKeyGetsNoProofAndNoFragment) {
+  joinFollowers();
+  ASSERT_TRUE(master().accept(30s)) << renderer->log();
+  auto hello = master().receive(20s);
+  ASSERT_TRUE(hello && hello->has_hello()) << renderer->log();
+  // All a master without the key can answer: a Challenge of random bytes, and a grant.
+  v1::StreamMessage fake;
+  fake.mutable_challenge()->set_role(v1::Hello::COMPOSITOR);
+  fake.mutable_challenge()->set_id(0);
+  const auto nonce = auth::randomNonce();
+  const auto mac = auth::randomNonce();
+  fake.mutable_challenge()->set_nonce(std::string(nonce.begin(), nonce.end()));
+  fake.mutable_challenge()->set_mac(std::string(mac.begin(), mac.end()));
+  ASSERT_TRUE(master().send(fake));
+  master().send(grantOf(1));
+  bool closed = false;
+  const auto answers = master().receiveUntilClosed(10s, &closed);
+  EXPECT_TRUE(closed) << renderer->log();
+  ASSERT_EQ(answers.size(), 1u) << renderer->log();
+  ASSERT_TRUE(answers[0].has_refused()) << answers[0].DebugString();  // a Refused, no Proof
+  EXPECT_NE(answers[0].refused().reason().find("does not hold the wall's stream key"),
+            std::string::npos)
+      << answers[0].refused().reason();
+  EXPECT_EQ(waitForMetric("metawall_auth_failures_total{reason=\"bad_server\"}", 1), 1);
+  EXPECT_TRUE(logHas("compositor 0 at 127.0.0.1:" + std::to_string(master().port()) +
+                     ": authentication failed"))
+      << renderer->log();
+  // Its grant was never drawn: the other compositors get nothing.
+  for (uint32_t c = 1; c < kLinks; ++c) {
+    EXPECT_FALSE(compositors[c]->receive(1500ms)) << "compositor " << c;
+  }
+
+  // The real master comes: renderd dials again after its backoff and joins it.
+  const auto joined = joinMaster();
+  ASSERT_TRUE(joined) << renderer->log();
+  EXPECT_EQ(joined->last_frame(), 0u);
+  ASSERT_TRUE(master().send(grantOf(1)));
+  for (uint32_t c = 0; c < kLinks; ++c) {
+    const auto f = nextFragment(c, 30s);
+    ASSERT_TRUE(f) << "compositor " << c << "\n" << renderer->log();
+    EXPECT_EQ(f->frame(), 1u);
+  }
+}
+
+TEST_F(RenderdHandshakeTest, GrantBeyondTheLargestFrameOrNotFromTheMasterIsIgnored) {
+  joinFollowers();
+  ASSERT_TRUE(joinMaster()) << renderer->log();
+  // Compositor 1, proven but not the master, grants a frame: dropped.
+  ASSERT_TRUE(compositors[1]->send(grantOf(3)));
+  // The master (it proved itself) grants 2^64 - 1, then a normal frame.
+  ASSERT_TRUE(master().send(grantOf(UINT64_MAX)));
+  ASSERT_TRUE(master().send(grantOf(pacing::kMaxFrameNumber + 1)));
+  ASSERT_TRUE(master().send(grantOf(5)));
+  for (uint32_t c = 0; c < kLinks; ++c) {
+    const auto f = nextFragment(c, 30s);
+    ASSERT_TRUE(f) << "compositor " << c << "\n" << renderer->log();
+    EXPECT_EQ(f->frame(), 5u) << "compositor " << c;
+  }
+  const std::string text = metrics();
+  EXPECT_EQ(
+      metricValue(text, "metawall_renderer_input_dropped_total{reason=\"grant_frame_too_large\"}"),
+      2)
+      << text;
+  EXPECT_EQ(metricValue(text, "metawall_renderer_input_dropped_total{reason=\"grant_not_master\"}"),
+            1)
+      << text;
+
+  // The master restarts: renderd's Hello names the newest frame it was given, which a master
+  // accepts (a Hello naming 2^64 - 1 would be refused for good).
+  master().closeStream();
+  const auto again = joinMaster();
+  ASSERT_TRUE(again) << renderer->log();
+  EXPECT_EQ(again->last_frame(), 5u);
+  ASSERT_TRUE(master().send(grantOf(6)));
+  for (uint32_t c = 0; c < kLinks; ++c) {
+    const auto f = nextFragment(c, 30s);
+    ASSERT_TRUE(f) << "compositor " << c << "\n" << renderer->log();
+    EXPECT_EQ(f->frame(), 6u);
+  }
+}
+
+TEST_F(RenderdHandshakeTest, CompositorThatRefusesUsIsLoggedWithItsReasonAndDialledAgain) {
+  joinFollowers();
+  ASSERT_TRUE(master().accept(30s)) << renderer->log();
+  auto hello = master().receive(20s);
+  ASSERT_TRUE(hello && hello->has_hello()) << renderer->log();
+  ASSERT_TRUE(master().send(auth::refusedMessage("protocol version 1, this build speaks 2")));
+  EXPECT_TRUE(logHas("compositor 0 refused us: protocol version 1, this build speaks 2"))
+      << renderer->log();
+  EXPECT_EQ(waitForMetric("metawall_auth_failures_total{reason=\"refused\"}", 1), 1);
+
+  // Dialled again after the backoff. This time the master grants before its Challenge: a
+  // protocol error, the stream is closed and nothing is drawn.
+  ASSERT_TRUE(master().accept(10s)) << renderer->log();
+  hello = master().receive(20s);
+  ASSERT_TRUE(hello && hello->has_hello()) << renderer->log();
+  ASSERT_TRUE(master().send(grantOf(1)));
+  bool closed = false;
+  const auto answers = master().receiveUntilClosed(10s, &closed);
+  EXPECT_TRUE(closed) << renderer->log();
+  EXPECT_TRUE(answers.empty()) << answers.front().DebugString();
+  EXPECT_EQ(
+      waitForMetric("metawall_renderer_input_dropped_total{reason=\"grant_before_proof\"}", 1), 1);
+  for (uint32_t c = 1; c < kLinks; ++c) {
+    EXPECT_FALSE(compositors[c]->receive(1000ms)) << "compositor " << c;
+  }
+  // And the next stream, that shakes hands, is joined.
+  ASSERT_TRUE(joinMaster()) << renderer->log();
+  ASSERT_TRUE(master().send(grantOf(1)));
+  const auto f = nextFragment(1, 30s);
+  ASSERT_TRUE(f) << renderer->log();
+  EXPECT_EQ(f->frame(), 1u);
+}
+
 // Start-up errors: a clear message and exit code 3, and never READY=1.
 class RenderdStartupTest : public ::testing::Test {
  protected:
-  void SetUp() override { ASSERT_TRUE(DataSet::get().error().empty()) << DataSet::get().error(); }
+  void SetUp() override {
+    ASSERT_TRUE(DataSet::get().error().empty()) << DataSet::get().error();
+    auto k = auth::writeNewStreamKey(key);
+    ASSERT_TRUE(k) << k.error().message();
+    fs::create_directories(no_credentials);
+  }
 
   // Runs renderd to its exit; expects the start-up error code, `message` in stderr, no READY.
-  void expectRefused(const std::vector<std::string>& args, const std::string& message) {
+  // The renderer gets the stream key unless `with_key` is false; never a systemd credential.
+  void expectRefused(const std::vector<std::string>& args, const std::string& message,
+                     bool with_key = true) {
     NotifySocket notify(dir.path() / fmt::format("n{}.sock", ++runs));
     std::vector<std::string> argv = {renderdPath()};
     argv.insert(argv.end(), args.begin(), args.end());
-    DaemonProcess p(argv, dir.path() / fmt::format("refused{}.log", runs), {notify.env()});
+    if (with_key) argv.insert(argv.end(), {"--stream-key", key.string()});
+    DaemonProcess p(argv, dir.path() / fmt::format("refused{}.log", runs),
+                    {notify.env(), "CREDENTIALS_DIRECTORY=" + no_credentials.string()});
     const auto code = p.wait(30s);
     ASSERT_TRUE(code) << "still running: " << p.log();
     EXPECT_EQ(*code, kExitSetup) << p.log();
@@ -591,8 +999,24 @@ class RenderdStartupTest : public ::testing::Test {
   }
 
   TempDir dir;
+  const fs::path key = dir / "stream.key";
+  const fs::path no_credentials = dir / "credentials";  // holds no stream-key
   int runs = 0, copies = 0;
 };
+
+TEST_F(RenderdStartupTest, RendererWithoutTheStreamKeyRefusesToStart) {
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", DataSet::get().dir().string()},
+                "metawall-renderd needs the wall's stream key: give --stream-key FILE",
+                /*with_key=*/false);
+  // A key file others may read is no key.
+  const fs::path loose = dir / "loose.key";
+  writeFile(loose.string(), std::string(64, 'a') + "\n");
+  fs::permissions(loose, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read |
+                             fs::perms::others_read);
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", DataSet::get().dir().string(),
+                 "--stream-key", loose.string()},
+                "loose.key: mode 0644 lets others read it", /*with_key=*/false);
+}
 
 TEST_F(RenderdStartupTest, UnknownRendererIdIsRefused) {
   expectRefused({"--wall", kDemoWall, "--id", "9", "--dataset", DataSet::get().dir().string()},

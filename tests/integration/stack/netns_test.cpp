@@ -2,8 +2,9 @@
 // handheld, 10 renderd and 9 compositord — is its own host in its own network namespace, on one
 // bridge (in a namespace of its own) with an address in 10.77.0.0/24 that exists only inside
 // those namespaces, so nothing reaches or leaves the machine. The wall file names each daemon's
-// address, as on a real wall. Skipped, saying why, where namespaces cannot be made (not root, or
-// a container without CAP_SYS_ADMIN / CAP_NET_ADMIN).
+// address, as on a real wall, and every daemon and tool of it holds the wall's stream key, so
+// every stream across the bridge opens with the handshake (docs/SECURITY.md). Skipped, saying why,
+// where namespaces cannot be made (not root, or a container without CAP_SYS_ADMIN / CAP_NET_ADMIN).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -12,6 +13,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
@@ -187,18 +189,26 @@ TEST(StackAcrossNamespaces, EveryDaemonOnItsOwnHostRendersEveryFrameWhole) {
   }
   const auto script = writeFile(dir.file("gaze.csv"), gazeScriptText(rows));
   const fs::path out = dir.path() / "out";
+  // The wall's key, as `metawall-launch units` makes one for a real wall's nodes.
+  const fs::path key_file = dir.path() / "stream.key";
+  auto key = auth::writeNewStreamKey(key_file);
+  ASSERT_TRUE(key) << key.error().message();
+  const std::string key_path = key_file.string();
   fs::create_directories(dir.path() / "logs");
   auto log = [&](const std::string& name) { return dir.path() / "logs" / (name + ".log"); };
 
   std::vector<std::unique_ptr<DaemonProcess>> procs;
   procs.push_back(std::make_unique<DaemonProcess>(
-      NetnsLab::inNs(ns[0], {binPath("metawall-stated"), "--wall", wall.string()}), log("stated")));
+      NetnsLab::inNs(
+          ns[0], {binPath("metawall-stated"), "--wall", wall.string(), "--stream-key", key_path}),
+      log("stated")));
   // The handheld sends from its own host; the run starts once stated holds every row.
   ASSERT_TRUE(waitUntil(
       [&] {
-        auto r = runProgram(NetnsLab::inNs(ns[1], {binPath("metawall-ctl"), "--query",
-                                                   wall_file->stated().query(), "stats"}),
-                            10);
+        auto r = runProgram(
+            NetnsLab::inNs(ns[1], {binPath("metawall-ctl"), "--query", wall_file->stated().query(),
+                                   "--stream-key", key_path, "--wall", wall.string(), "stats"}),
+            10);
         return r.exit_code == 0;
       },
       60s))
@@ -211,9 +221,10 @@ TEST(StackAcrossNamespaces, EveryDaemonOnItsOwnHostRendersEveryFrameWhole) {
       log("handheld")));
   ASSERT_TRUE(waitUntil(
       [&] {
-        auto r = runProgram(NetnsLab::inNs(ns[1], {binPath("metawall-ctl"), "--query",
-                                                   wall_file->stated().query(), "stats"}),
-                            10);
+        auto r = runProgram(
+            NetnsLab::inNs(ns[1], {binPath("metawall-ctl"), "--query", wall_file->stated().query(),
+                                   "--stream-key", key_path, "--wall", wall.string(), "stats"}),
+            10);
         return packetsAccepted(r.out) >= kFrames;
       },
       60s))
@@ -223,18 +234,20 @@ TEST(StackAcrossNamespaces, EveryDaemonOnItsOwnHostRendersEveryFrameWhole) {
   std::vector<DaemonProcess*> compositors;
   for (int c = 0; c < 9; ++c) {
     procs.push_back(std::make_unique<DaemonProcess>(
-        NetnsLab::inNs(ns[30 + c],
-                       {binPath("metawall-compositord"), "--wall", wall.string(), "--id",
-                        std::to_string(c), "--out", "png:" + out.string(), "--frames",
-                        std::to_string(kFrames), "--deadline-ms", "20000", "--start-wait-ms",
-                        "120000", "--stats", (dir.path() / fmt::format("c{}.jsonl", c)).string()}),
+        NetnsLab::inNs(
+            ns[30 + c],
+            {binPath("metawall-compositord"), "--wall", wall.string(), "--id", std::to_string(c),
+             "--out", "png:" + out.string(), "--frames", std::to_string(kFrames), "--deadline-ms",
+             "20000", "--start-wait-ms", "120000", "--stream-key", key_path, "--stats",
+             (dir.path() / fmt::format("c{}.jsonl", c)).string()}),
         log(fmt::format("compositord-{}", c))));
     compositors.push_back(procs.back().get());
   }
   for (int r = 0; r < 10; ++r) {
     procs.push_back(std::make_unique<DaemonProcess>(
         NetnsLab::inNs(ns[10 + r], {binPath("metawall-renderd"), "--wall", wall.string(), "--id",
-                                    std::to_string(r), "--dataset", dataset.string()}),
+                                    std::to_string(r), "--dataset", dataset.string(),
+                                    "--stream-key", key_path}),
         log(fmt::format("renderd-{}", r))));
   }
   for (int c = 0; c < 9; ++c) {

@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 #include <google/protobuf/util/json_util.h>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
@@ -188,6 +189,16 @@ std::string LaunchRun::statedQuery() const {
 std::string LaunchRun::statedUdp() const {
   auto wall = wall::loadWallFile((out_ / "wall.textproto").string());
   return wall ? wall->stated().udp() : std::string();
+}
+
+core::Result<state::QueryClient> LaunchRun::queryStated(int timeout_ms) const {
+  auto key = auth::loadStreamKey(streamKeyPath());
+  if (!key) return key.error();
+  auto wall = wall::loadWallFile((out_ / "wall.textproto").string());
+  if (!wall) return wall.error();
+  return state::QueryClient::connect(
+      wall->stated().query(), timeout_ms,
+      state::QueryAuth{&*key, {v1::Hello::TOOL, 0}, wall::wallFingerprint(*wall)});
 }
 
 std::optional<int> LaunchRun::interrupt(std::chrono::milliseconds timeout) {

@@ -1,7 +1,8 @@
 // Support for the whole-stack tests: the paper's 3x3 wall at a reduced tile
 // size with a small data set made by metawall-prep, a metawall-launch run in the background that
 // a test can watch (the compositors' stats lines as they appear), find the daemons of and
-// interrupt, and the products of a run (stats.json, stitched frames).
+// interrupt, its stream key and an authenticated query client to its stated, and the products of
+// a run (stats.json, stitched frames).
 #pragma once
 
 #include <sys/types.h>
@@ -17,7 +18,9 @@
 #include <nlohmann/json.hpp>
 
 #include "compositord_harness.h"
+#include "metawall/core/result.h"
 #include "metawall/scanout/png_io.h"
+#include "metawall/state/query_client.h"
 #include "metawall/v1/frame_stats.pb.h"
 #include "metawall/v1/wall.pb.h"
 #include "metawall/wall/geometry.h"
@@ -79,6 +82,11 @@ class LaunchRun {
   // The wall copy's address of stated's query endpoint / UDP ingest.
   std::string statedQuery() const;
   std::string statedUdp() const;
+  // The run's stream key (out/stream.key, which the launcher writes before any daemon starts).
+  std::filesystem::path streamKeyPath() const { return out_ / "stream.key"; }
+  // A client of this run's stated, proven as {TOOL, 0} with the run's key (stated refuses every
+  // query of a stream that has not proven it).
+  core::Result<state::QueryClient> queryStated(int timeout_ms) const;
 
   // SIGINT (as Ctrl-C), then waits; the launcher's exit code (nullopt: it did not exit).
   std::optional<int> interrupt(std::chrono::milliseconds timeout);

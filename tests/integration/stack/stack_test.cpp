@@ -495,7 +495,7 @@ void flood(const std::string& udp, int datagrams) {
 TEST_F(StackTest, StatedFloodedWithGarbageCountsTheDropsAndFramesKeepComing) {
   auto run = openEndedRun(data(), dir_, 8, 5000);
   ASSERT_TRUE(run->waitForFrames(5, 120s)) << run->log();
-  auto client = state::QueryClient::connect(run->statedQuery(), 5000);
+  auto client = run->queryStated(5000);
   ASSERT_TRUE(client) << client.error().message();
   auto before = client->stats();
   ASSERT_TRUE(before);
@@ -537,7 +537,7 @@ TEST_F(StackTest, StoppedHandheldGoesStaleAndTheWallKeepsItsLastView) {
   ASSERT_TRUE(handheld.has_value());
   ASSERT_EQ(::kill(*handheld, SIGSTOP), 0);  // silent, not gone: the launcher does not restart it
 
-  auto client = state::QueryClient::connect(run->statedQuery(), 5000);
+  auto client = run->queryStated(5000);
   ASSERT_TRUE(client) << client.error().message();
   v1::Snapshot snap;
   ASSERT_TRUE(waitUntil(

@@ -1,5 +1,6 @@
 // metawall-stated as a real process on 127.0.0.1: packets sealed with libs/state over real UDP,
-// queries through QueryClient and metawall-ctl, /metrics over HTTP.
+// queries through QueryClient and metawall-ctl (with and without the wall's stream key), /metrics
+// over HTTP.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -21,9 +22,14 @@
 #include <thread>
 
 #include "compositord_harness.h"
+#include "metawall/auth/handshake.h"
+#include "metawall/auth/stream_key.h"
+#include "metawall/net/framed_stream.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
+#include "metawall/state/query_gate.h"
 #include "metawall/state/state_service.h"
+#include "metawall/wall/wall_file.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -41,9 +47,17 @@ std::vector<uint8_t> keyBytes() {
   return key;
 }
 
+uint64_t wallNowUs() {
+  return static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                   std::chrono::system_clock::now().time_since_epoch())
+                                   .count());
+}
+
+// A packet stamped now, as a handheld stamps it (stated checks signed packets' stamps).
 v1::HandheldPacket packet(uint32_t device, uint64_t sequence, float gaze_x, float gaze_y = 0.5f,
                           uint64_t boot = 1234, uint64_t frame = 0) {
   v1::HandheldPacket p;
+  p.set_send_time_us(wallNowUs());
   p.set_version(state::kWireVersion);
   p.set_device_id(device);
   p.set_boot_id(boot);
@@ -113,6 +127,7 @@ class Stated {
   const std::vector<std::string>& queries() const { return queries_; }
   uint16_t httpPort() const { return http_port_; }
   std::string log() const { return process_->log(); }
+  const std::string& wallPath() const { return wall_path_; }
 
   void sendRaw(const std::string& bytes) {
     sockaddr_in to{};
@@ -206,10 +221,48 @@ TEST(Stated, SealedPacketRoundTripsToCtlJson) {
   const auto stats = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "stats"}, 30);
   ASSERT_EQ(stats.exit_code, 0) << stats.err;
   EXPECT_NE(stats.out.find("\"packets_accepted\": \"1\""), std::string::npos) << stats.out;
+  // `snapshot N` peeks: frame 7 is not latched, so it prints the current state (frame 0) and
+  // latches nothing.
   const auto snap =
       runProgram({binPath("metawall-ctl"), "--query", stated.query(), "snapshot", "7"}, 30);
   ASSERT_EQ(snap.exit_code, 0) << snap.err;
-  EXPECT_NE(snap.out.find("\"frame\": \"7\""), std::string::npos) << snap.out;
+  EXPECT_NE(snap.out.find("\"frame\": \"0\""), std::string::npos) << snap.out;
+  EXPECT_NE(snap.out.find("\"gaze_x\": 0.25"), std::string::npos) << snap.out;
+  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched 0"), std::string::npos);
+}
+
+// metawall-ctl snapshot N never latches: the renderers' first request for N latches the state
+// of their moment, not of the tool's; once N is latched, ctl shows what they got.
+TEST(Stated, CtlSnapshotReadsWithoutLatching) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(1, 1, 0.25f));
+  ASSERT_TRUE(stated.waitReceived(1)) << stated.log();
+  const auto ctl = [&](const char* frame) {
+    return runProgram({binPath("metawall-ctl"), "--query", stated.query(), "snapshot", frame}, 30);
+  };
+  for (const char* frame : {"5", "18446744073709551615"}) {
+    const auto peek = ctl(frame);
+    ASSERT_EQ(peek.exit_code, 0) << peek.err;
+    EXPECT_NE(peek.out.find("\"frame\": \"0\""), std::string::npos) << peek.out;
+  }
+  stated.send(packet(1, 2, 0.75f));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto c = client.current();
+    return c && c->devices_size() == 1 && c->devices(0).packet().gaze_x() == 0.75f;
+  }));
+  auto five = client.snapshot(5);  // the renderers' request: the state of now
+  ASSERT_TRUE(five) << five.error().message();
+  EXPECT_FLOAT_EQ(five->devices(0).packet().gaze_x(), 0.75f);
+  auto six = client.snapshot(6);  // 2^64-1 was only peeked at: frame 6 is no laggard
+  ASSERT_TRUE(six) << six.error().message();
+  const auto latched = ctl("5");
+  ASSERT_EQ(latched.exit_code, 0) << latched.err;
+  EXPECT_NE(latched.out.find("\"frame\": \"5\""), std::string::npos) << latched.out;
+  EXPECT_NE(latched.out.find("\"gaze_x\": 0.75"), std::string::npos) << latched.out;
+  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched 2"), std::string::npos)
+      << stated.metrics();
 }
 
 TEST(Stated, ConcurrentClientsGetTheSameSnapshotForTheSameFrame) {
@@ -267,7 +320,8 @@ TEST(Stated, ConcurrentClientsGetTheSameSnapshotForTheSameFrame) {
   EXPECT_EQ(distinct.size(), kFrames);  // frames differ (at least in frame number)
   // Frames far behind the newest latched one are refused.
   auto client = stated.client();
-  ASSERT_TRUE(client.snapshot(500));
+  EXPECT_FALSE(client.snapshot(500));  // too far ahead of frame 40
+  ASSERT_TRUE(client.snapshot(kFrames + state::kLatchAhead));
   auto old = client.snapshot(3);
   ASSERT_FALSE(old);
   EXPECT_NE(old.error().message().find("too old"), std::string::npos) << old.error().message();
@@ -503,16 +557,62 @@ TEST(Stated, AFloodOfPipelinedQueriesDoesNotHoldDatagramsBack) {
 TEST(Stated, RestartedHandheldIsAcceptedAgain) {
   Stated stated({});
   ASSERT_TRUE(stated.ready()) << stated.log();
+  const auto old_packet = packet(1, 200, 0.3f, 0.5f, /*boot=*/111);  // recorded before the restart
   for (uint64_t s = 1; s <= 5; ++s) stated.send(packet(1, 100 + s, 0.1f, 0.5f, /*boot=*/111));
-  stated.send(packet(1, 1, 0.9f, 0.5f, /*boot=*/222));    // restarted: sequence starts over
-  stated.send(packet(1, 200, 0.3f, 0.5f, /*boot=*/111));  // the old boot's replay
+  std::this_thread::sleep_for(2ms);
+  stated.send(packet(1, 1, 0.9f, 0.5f, /*boot=*/222));  // restarted: sequence starts over
+  stated.send(old_packet);                              // the old boot's replay
   ASSERT_TRUE(stated.waitReceived(7)) << stated.log();
   auto s = stated.client().current();
   ASSERT_TRUE(s);
   EXPECT_FLOAT_EQ(s->devices(0).packet().gaze_x(), 0.9f);
   EXPECT_EQ(s->devices(0).packet().boot_id(), 222u);
   EXPECT_EQ(stated.stats().packets_accepted(), 6u);
-  EXPECT_EQ(stated.dropped("replayed"), 1u);
+  EXPECT_EQ(stated.dropped("old_boot"), 1u);
+}
+
+// On a wall with device keys: a signed packet recorded from the live handheld and replayed after
+// it has rebooted 9 times is refused as an old boot, and the live handheld goes on being
+// accepted; a packet stamped far from stated's clock is refused as clock_skew.
+TEST(Stated, ASignedPacketReplayedAfterNineRebootsIsRefused) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const std::string recorded = state::sealPacket(packet(1, 5, 0.1f, 0.5f, /*boot=*/1), keyBytes());
+  stated.sendRaw(recorded);
+  uint64_t received = 1;
+  for (uint64_t boot = 2; boot <= 10; ++boot) {
+    std::this_thread::sleep_for(2ms);
+    for (uint64_t seq = 1; seq <= 3; ++seq, ++received) {
+      stated.send(packet(1, seq, 0.5f, 0.5f, boot));
+    }
+  }
+  ASSERT_TRUE(stated.waitReceived(received)) << stated.log();
+  EXPECT_EQ(stated.stats().packets_accepted(), received);
+  stated.sendRaw(recorded);  // the replay
+  ++received;
+  auto stale = packet(1, 4, 0.2f, 0.5f, /*boot=*/10);
+  stale.set_send_time_us(wallNowUs() - 120'000'000);  // two minutes behind stated's clock
+  stated.send(stale);
+  ++received;
+  ASSERT_TRUE(stated.waitReceived(received)) << stated.log();
+  EXPECT_EQ(stated.dropped("old_boot"), 1u);
+  EXPECT_EQ(stated.dropped("clock_skew"), 1u);
+  // The live handheld (boot 10) is accepted as before.
+  stated.send(packet(1, 5, 0.875f, 0.5f, /*boot=*/10));
+  auto client = stated.client();
+  ASSERT_TRUE(waitFor([&] {
+    auto c = client.current();
+    return c && c->devices_size() == 1 && c->devices(0).packet().gaze_x() == 0.875f;
+  })) << stated.log();
+  EXPECT_EQ(client.current()->devices(0).packet().boot_id(), 10u);
+  EXPECT_EQ(stated.dropped("replayed"), 0u);
+  const std::string metrics = stated.metrics();
+  EXPECT_NE(metrics.find("metawall_stated_packets_dropped_total{reason=\"old_boot\"} 1"),
+            std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("metawall_stated_packets_dropped_total{reason=\"clock_skew\"} 1"),
+            std::string::npos)
+      << metrics;
 }
 
 TEST(Stated, FrameLockedPacketsApplyAtTheirFrames) {
@@ -533,6 +633,345 @@ TEST(Stated, FrameLockedPacketsApplyAtTheirFrames) {
   EXPECT_FLOAT_EQ(client.snapshot(5)->devices(0).packet().gaze_x(), 0.5f);
   EXPECT_FLOAT_EQ(client.snapshot(20)->devices(0).packet().gaze_x(), 1.0f);
   EXPECT_FLOAT_EQ(client.snapshot(4)->devices(0).packet().gaze_x(), 0.4f);  // still latched
+}
+
+// What a frame's snapshot says of its devices, without the times of one process (latched and
+// arrival times differ between two stated processes).
+std::string devicesOf(const v1::Snapshot& snapshot) {
+  std::string out =
+      fmt::format("frame {} primary {}:", snapshot.frame(), snapshot.primary_device_id());
+  for (const auto& d : snapshot.devices()) {
+    v1::HandheldPacket p = d.packet();
+    p.clear_send_time_us();  // stamped when each run sent its script
+    out += fmt::format(" [{} {} {}]", d.device_id(), p.ShortDebugString(), d.stale());
+  }
+  return out;
+}
+
+// An outsider's query for snapshot 2^64-1 (and one just past the window ahead) in the middle of
+// a frame-locked run is refused and counted, and every frame's snapshot after it is the one a
+// clean run of the same script gets, even with a latch at the window's edge and a peek between.
+TEST(Stated, ASnapshotFarAheadIsRefusedAndTheFrameLockedRunStaysAsAClean) {
+  constexpr uint64_t kFrames = 120;
+  const auto run = [&](bool attacked, std::string* log) {
+    std::vector<std::string> seen;
+    Stated::Setup setup;
+    setup.stale_ms = 60'000;  // the device stays fresh for the whole run, however slow
+    Stated stated(setup);
+    if (!stated.ready()) {
+      *log = stated.log();
+      return seen;
+    }
+    // The script: one row per frame, every third frame a row of its own (the others hold the
+    // previous row), all sent before the run, as metawall-launch --gaze does.
+    uint64_t sent = 0;
+    for (uint64_t f = 1; f <= kFrames; f += (f % 3 == 0 ? 1 : 2)) {
+      stated.send(packet(1, f, static_cast<float>(f) / kFrames, 0.5f, /*boot=*/77, /*frame=*/f));
+      ++sent;
+    }
+    if (!stated.waitReceived(sent)) {
+      *log = stated.log();
+      return seen;
+    }
+    auto client = stated.client();
+    for (uint64_t f = 1; f <= kFrames; ++f) {
+      if (attacked && f == 30) {
+        auto far = stated.client().snapshot(UINT64_MAX);
+        EXPECT_FALSE(far);
+        if (!far) {
+          EXPECT_NE(far.error().message().find("largest frame"), std::string::npos);
+        }
+        auto ahead = stated.client().snapshot(f - 1 + state::kLatchAhead + 1);
+        EXPECT_FALSE(ahead);
+        if (!ahead) {
+          EXPECT_NE(ahead.error().message().find("too far ahead"), std::string::npos);
+        }
+        const auto ctl =
+            runProgram({binPath("metawall-ctl"), "--query", stated.query(), "snapshot", "90"}, 30);
+        EXPECT_EQ(ctl.exit_code, 0) << ctl.err;
+        // At the edge of the window: latched, yet the frames between keep their rows.
+        auto edge = stated.client().snapshot(f - 1 + state::kLatchAhead);
+        EXPECT_TRUE(edge) << edge.error().message();
+      }
+      auto snapshot = client.snapshot(f);
+      if (!snapshot) {
+        ADD_FAILURE() << "frame " << f << ": " << snapshot.error().message();
+        break;
+      }
+      seen.push_back(devicesOf(*snapshot));
+    }
+    if (attacked) {
+      const std::string metrics = stated.metrics();
+      EXPECT_NE(metrics.find("metawall_stated_snapshots_refused_total{reason=\"too_far_ahead\"} 2"),
+                std::string::npos)
+          << metrics;
+      EXPECT_NE(metrics.find(fmt::format("metawall_stated_snapshots_latched {}", kFrames)),
+                std::string::npos)
+          << metrics;
+      EXPECT_NE(stated.log().find("too far ahead"), std::string::npos) << stated.log();
+    }
+    *log = stated.log();
+    return seen;
+  };
+  std::string clean_log, attacked_log;
+  const std::vector<std::string> clean = run(false, &clean_log);
+  ASSERT_EQ(clean.size(), kFrames) << clean_log;
+  const std::vector<std::string> attacked = run(true, &attacked_log);
+  ASSERT_EQ(attacked.size(), kFrames) << attacked_log;
+  size_t differ = 0;
+  for (uint64_t f = 0; f < kFrames; ++f) differ += clean[f] != attacked[f];
+  EXPECT_EQ(differ, 0u) << "frames that differ from the clean run's";
+  EXPECT_NE(clean[kFrames - 1], clean[0]);  // the script moves
+}
+
+// Where stated has the wall's stream key, a query stream must shake hands first.
+class KeyedStated {
+ public:
+  explicit KeyedStated(std::vector<std::string> more_args = {}) {
+    key_path_ = dir_.file("stream.key");
+    auto key = auth::writeNewStreamKey(key_path_);
+    EXPECT_TRUE(key) << key.error().message();
+    if (key) key_.emplace(std::move(*key));
+    Stated::Setup setup;
+    setup.extra_args = {"--stream-key", key_path_};
+    setup.extra_args.insert(setup.extra_args.end(), more_args.begin(), more_args.end());
+    stated_ = std::make_unique<Stated>(setup);
+    auto wall = wall::loadWallFile(stated_->wallPath());
+    EXPECT_TRUE(wall) << wall.error().message();
+    if (wall) fingerprint_ = wall::wallFingerprint(*wall);
+  }
+
+  Stated& stated() { return *stated_; }
+  const std::string& keyPath() const { return key_path_; }
+  const auth::StreamKey& key() const { return *key_; }
+  state::QueryAuth as(auth::Party party, const auth::StreamKey* key = nullptr) const {
+    return state::QueryAuth{key != nullptr ? key : &*key_, party, fingerprint_};
+  }
+  uint64_t fingerprint() const { return fingerprint_; }
+
+ private:
+  TempDir dir_;
+  std::string key_path_;
+  std::optional<auth::StreamKey> key_;
+  std::unique_ptr<Stated> stated_;
+  uint64_t fingerprint_ = 0;
+};
+
+constexpr auth::Party kTool{v1::Hello::TOOL, 0};
+
+// One request and its answer on a raw query stream (net::BlockingFramedClient), as a client that
+// writes its own messages would.
+v1::QueryResponse call(net::BlockingFramedClient& client, const v1::QueryRequest& request) {
+  v1::QueryResponse response;
+  auto s = client.call(request, response, 5000ms);
+  EXPECT_TRUE(s) << s.error().message();
+  return response;
+}
+
+TEST(Stated, QueriesWithoutTheStreamKeyAreRefusedAndCounted) {
+  KeyedStated keyed;
+  Stated& stated = keyed.stated();
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(1, 1, 0.25f));
+  // No handshake: the first query is answered with an error, then the stream is closed.
+  auto bare = state::QueryClient::connect(stated.query(), 5000);
+  ASSERT_TRUE(bare) << bare.error().message();
+  auto refused = bare->current();
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message().find(state::kAuthenticateFirst), std::string::npos)
+      << refused.error().message();
+  EXPECT_FALSE(bare->current());  // closed
+  const auto ctl = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "state"}, 30);
+  EXPECT_EQ(ctl.exit_code, 1);
+  EXPECT_NE(ctl.err.find("authenticate first"), std::string::npos) << ctl.err;
+  // With the key: served, as a tool and as one of the wall's renderers.
+  for (const auth::Party party : {kTool, auth::Party{v1::Hello::RENDERER, 1}}) {
+    auto client = state::QueryClient::connect(stated.query(), 5000, keyed.as(party));
+    ASSERT_TRUE(client) << client.error().message();
+    ASSERT_TRUE(waitFor([&] {
+      auto c = client->current();
+      return c && c->devices_size() == 1;
+    })) << auth::partyName(party);
+  }
+  const auto ok = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "--stream-key",
+                              keyed.keyPath(), "--wall", stated.wallPath(), "state"},
+                             30);
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_NE(ok.out.find("\"gaze_x\": 0.25"), std::string::npos) << ok.out;
+  const auto no_wall = runProgram({binPath("metawall-ctl"), "--query", stated.query(),
+                                   "--stream-key", keyed.keyPath(), "state"},
+                                  30);
+  EXPECT_EQ(no_wall.exit_code, 2);
+  EXPECT_NE(no_wall.err.find("--wall"), std::string::npos) << no_wall.err;
+  // A party stated does not accept: a compositor, or a renderer the wall does not have.
+  for (const auth::Party party :
+       {auth::Party{v1::Hello::COMPOSITOR, 0}, auth::Party{v1::Hello::RENDERER, 99}}) {
+    auto client = state::QueryClient::connect(stated.query(), 5000, keyed.as(party));
+    ASSERT_FALSE(client);
+    EXPECT_NE(client.error().message().find("may not query stated"), std::string::npos)
+        << client.error().message();
+  }
+  const std::string metrics = stated.metrics();
+  EXPECT_NE(metrics.find("metawall_auth_failures_total{reason=\"unauthenticated\"} 2"),
+            std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("metawall_auth_failures_total{reason=\"role\"} 2"), std::string::npos)
+      << metrics;
+  EXPECT_NE(stated.log().find("refused (unauthenticated)"), std::string::npos) << stated.log();
+  EXPECT_TRUE(stated.process().running());
+}
+
+TEST(Stated, AWrongKeyAndAReplayedHandshakeAreRefused) {
+  KeyedStated keyed;
+  Stated& stated = keyed.stated();
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  // A client of another key: stated's challenge fails the client's own check.
+  TempDir dir;
+  auto other = auth::writeNewStreamKey(dir.file("other.key"));
+  ASSERT_TRUE(other) << other.error().message();
+  auto wrong = state::QueryClient::connect(stated.query(), 5000, keyed.as(kTool, &*other));
+  ASSERT_FALSE(wrong);
+  EXPECT_NE(wrong.error().message().find("does not hold the wall's stream key"), std::string::npos)
+      << wrong.error().message();
+  const auto ctl = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "--stream-key",
+                               dir.file("other.key"), "--wall", stated.wallPath(), "stats"},
+                              30);
+  EXPECT_EQ(ctl.exit_code, 1);
+  EXPECT_NE(ctl.err.find("authentication failed"), std::string::npos) << ctl.err;
+
+  // A client that answers anyway, with a proof of another key: refused by stated.
+  auto raw = net::BlockingFramedClient::connect(stated.query(), 5000ms);
+  ASSERT_TRUE(raw) << raw.error().message();
+  auth::ClientHandshake guess(*other, kTool, keyed.fingerprint(), {v1::Hello::STATED, 0});
+  v1::QueryRequest hello;
+  *hello.mutable_hello() = guess.hello(0).hello();
+  ASSERT_TRUE(call(*raw, hello).has_challenge());
+  v1::QueryRequest bad_proof;
+  bad_proof.mutable_proof()->set_mac(std::string(auth::kMacBytes, '\x5a'));
+  const auto refused = call(*raw, bad_proof);
+  EXPECT_NE(refused.error().find("authentication failed"), std::string::npos) << refused.error();
+
+  // A recorded handshake of an accepted stream, replayed on a new stream: refused.
+  auto first = net::BlockingFramedClient::connect(stated.query(), 5000ms);
+  ASSERT_TRUE(first) << first.error().message();
+  auth::ClientHandshake honest(keyed.key(), kTool, keyed.fingerprint(), {v1::Hello::STATED, 0});
+  v1::QueryRequest recorded_hello;
+  *recorded_hello.mutable_hello() = honest.hello(0).hello();
+  const auto challenge = call(*first, recorded_hello);
+  ASSERT_TRUE(challenge.has_challenge()) << challenge.error();
+  v1::QueryRequest recorded_proof;
+  ASSERT_FALSE(honest.onChallenge(challenge.challenge(), *recorded_proof.mutable_proof()));
+  ASSERT_TRUE(call(*first, recorded_proof).authenticated());
+  v1::QueryRequest stats;
+  stats.set_stats(true);
+  EXPECT_TRUE(call(*first, stats).has_stats());
+  auto replay = net::BlockingFramedClient::connect(stated.query(), 5000ms);
+  ASSERT_TRUE(replay) << replay.error().message();
+  ASSERT_TRUE(call(*replay, recorded_hello).has_challenge());  // a fresh nonce of stated's
+  const auto replayed = call(*replay, recorded_proof);
+  EXPECT_FALSE(replayed.authenticated());
+  EXPECT_NE(replayed.error().find("authentication failed"), std::string::npos) << replayed.error();
+  v1::QueryResponse none;
+  EXPECT_FALSE(replay->call(stats, none, 2000ms));  // stated closed the stream
+
+  const std::string metrics = stated.metrics();
+  EXPECT_NE(metrics.find("metawall_auth_failures_total{reason=\"bad_proof\"} 2"), std::string::npos)
+      << metrics;
+  EXPECT_TRUE(stated.process().running());
+  // The authenticated stream is unaffected by the others' refusals.
+  EXPECT_TRUE(call(*first, stats).has_stats());
+}
+
+// docs/SECURITY.md: nothing before the proof, and a stream that has not proved the key within
+// 5 s is closed, so idle strangers hold no connections.
+TEST(Stated, AStreamThatNeverShakesHandsIsClosedAfterFiveSeconds) {
+  KeyedStated keyed;
+  Stated& stated = keyed.stated();
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  auto idle = net::BlockingFramedClient::connect(stated.query(), 5000ms);
+  ASSERT_TRUE(idle) << idle.error().message();
+  auto proven = state::QueryClient::connect(stated.query(), 5000, keyed.as(kTool));
+  ASSERT_TRUE(proven) << proven.error().message();
+  const auto start = std::chrono::steady_clock::now();
+  v1::QueryResponse response;
+  const auto s = idle->receive(response, 9000ms);
+  const auto waited = std::chrono::steady_clock::now() - start;
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().message().find("within"), std::string::npos) << s.error().message();
+  EXPECT_GT(waited, 3s);
+  EXPECT_LT(waited, 8s);
+  EXPECT_TRUE(proven->stats());  // the proven stream stays
+  EXPECT_NE(stated.metrics().find("metawall_auth_failures_total{reason=\"timeout\"} 1"),
+            std::string::npos)
+      << stated.metrics();
+}
+
+TEST(Stated, OpenQueriesAndAStatedWithoutAKey) {
+  {
+    KeyedStated keyed({"--open-queries"});
+    Stated& stated = keyed.stated();
+    ASSERT_TRUE(stated.ready()) << stated.log();
+    EXPECT_TRUE(stated.client().stats());  // no handshake needed
+    auto client = state::QueryClient::connect(stated.query(), 5000, keyed.as(kTool));
+    ASSERT_TRUE(client) << client.error().message();  // and one made is answered
+    EXPECT_TRUE(client->stats());
+    EXPECT_NE(stated.log().find("--open-queries"), std::string::npos) << stated.log();
+  }
+  Stated plain({});
+  ASSERT_TRUE(plain.ready()) << plain.log();
+  EXPECT_NE(plain.log().find("no stream key"), std::string::npos) << plain.log();
+  TempDir dir;
+  auto key = auth::writeNewStreamKey(dir.file("stream.key"));
+  ASSERT_TRUE(key);
+  auto wall = wall::loadWallFile(plain.wallPath());
+  ASSERT_TRUE(wall);
+  auto client = state::QueryClient::connect(
+      plain.query(), 5000, state::QueryAuth{&*key, kTool, wall::wallFingerprint(*wall)});
+  ASSERT_FALSE(client);
+  EXPECT_NE(client.error().message().find(state::kNoStreamKey), std::string::npos)
+      << client.error().message();
+  EXPECT_NE(plain.metrics().find("metawall_auth_failures_total{reason=\"no_key\"} 1"),
+            std::string::npos);
+}
+
+TEST(Stated, CtlWritesAStreamKeyAndKeepsAnExistingOne) {
+  TempDir dir;
+  const std::string path = dir.file("wall.key");
+  const auto first = runProgram({binPath("metawall-ctl"), "stream-key", path}, 30);
+  ASSERT_EQ(first.exit_code, 0) << first.err;
+  auto key = auth::loadStreamKey(path);  // 64 hex digits, mode 0600
+  ASSERT_TRUE(key) << key.error().message();
+  std::ifstream in(path);
+  std::string text;
+  std::getline(in, text);
+  const auto again = runProgram({binPath("metawall-ctl"), "stream-key", path}, 30);
+  EXPECT_EQ(again.exit_code, 1);
+  EXPECT_NE(again.err.find("--force"), std::string::npos) << again.err;
+  std::ifstream kept(path);
+  std::string kept_text;
+  std::getline(kept, kept_text);
+  EXPECT_EQ(kept_text, text);
+  const auto forced = runProgram({binPath("metawall-ctl"), "stream-key", path, "--force"}, 30);
+  EXPECT_EQ(forced.exit_code, 0) << forced.err;
+  std::ifstream replaced(path);
+  std::string replaced_text;
+  std::getline(replaced, replaced_text);
+  EXPECT_EQ(replaced_text.size(), 64u);
+  EXPECT_NE(replaced_text, text);
+  // A stated of that key accepts ctl with it.
+  Stated::Setup setup;
+  setup.extra_args = {"--stream-key", path};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const auto stats = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "--stream-key",
+                                 path, "--wall", stated.wallPath(), "stats"},
+                                30);
+  EXPECT_EQ(stats.exit_code, 0) << stats.err;
+  const auto help = runProgram({binPath("metawall-ctl"), "--help"}, 30);
+  EXPECT_NE(help.out.find("without"), std::string::npos) << help.out;
+  const auto stated_help = runProgram({binPath("metawall-stated"), "--help"}, 30);
+  EXPECT_NE(stated_help.out.find("on by default where the wall has a key"), std::string::npos)
+      << stated_help.out;
 }
 
 TEST(Stated, ServesUnixAndTcpQueriesAndExitsCleanlyOnSigterm) {

@@ -1,10 +1,14 @@
 // How a follower compositor takes the master's grants (daemons/compositord follower_pacing.h),
 // without processes: the first grant on a new stream (frames released without it are dropped,
 // frames never granted to it skipped), a restarted master that grants a frame already presented
-// (start over), and gaps and grants beyond the window on one stream.
+// (start over), gaps and grants beyond the window on one stream, and the frame numbers of grants
+// and releases that are refused.
 #include <gtest/gtest.h>
 
+#include <cstdint>
+
 #include "follower_pacing.h"
+#include "metawall/pacing/frame_pacing.h"
 
 namespace metawall::compositord {
 namespace {
@@ -14,8 +18,8 @@ namespace {
 GrantPlan plan(FollowerPacing& p, uint64_t frame, uint64_t last_presented,
                uint64_t last_completed) {
   const auto out = p.onGrant(frame, last_presented, last_completed);
-  EXPECT_TRUE(out.has_value()) << "frame " << frame;
-  return out.value_or(GrantPlan{});
+  EXPECT_TRUE(out.ok()) << "frame " << frame << ": " << (out ? "" : out.error().message());
+  return out ? *out : GrantPlan{};
 }
 
 // A grant that goes into the ring as it is: no start over, nothing dropped, nothing skipped.
@@ -38,7 +42,9 @@ TEST(FollowerPacingTest, FirstGrantsOfARunNeedNothing) {
 TEST(FollowerPacingTest, FrameZeroIsNoGrant) {
   FollowerPacing p(2);
   p.connected();
-  EXPECT_FALSE(p.onGrant(0, 0, 0).has_value());
+  const auto zero = p.onGrant(0, 0, 0);
+  ASSERT_FALSE(zero.ok());
+  EXPECT_EQ(zero.error().message(), "grant: frame 0 (frames are numbered from 1)");
   EXPECT_EQ(p.lastGrantSeen(), 0u);
   // The stream's first real grant is still planned as the oldest in flight.
   const GrantPlan g = plan(p, 4, 0, 0);
@@ -140,6 +146,64 @@ TEST(FollowerPacingTest, ADepthBelowOneIsTakenAsOne) {
   p.connected();
   plan(p, 1, 0, 0);
   EXPECT_EQ(plan(p, 2, 0, 0).skip_through, 1u);
+}
+
+TEST(FollowerPacingTest, GrantAboveTheLargestFrameNumberIsRefusedAndChangesNothing) {
+  FollowerPacing p(2);
+  p.connected();
+  plan(p, 1, 0, 0);
+  for (uint64_t absurd : {pacing::kMaxFrameNumber + 1, UINT64_MAX}) {
+    const auto g = p.onGrant(absurd, 0, 0);
+    ASSERT_FALSE(g.ok()) << absurd;
+    EXPECT_NE(g.error().message().find("above the largest frame number"), std::string::npos)
+        << g.error().message();
+  }
+  EXPECT_EQ(p.lastGrantSeen(), 1u) << "not seen: the next Hello does not claim it";
+  // The stream goes on as if the grant had never come.
+  EXPECT_TRUE(isPlainGrant(plan(p, 2, 0, 0)));
+  // The largest number itself is a frame (a jump, skipped like any gap).
+  EXPECT_EQ(plan(p, pacing::kMaxFrameNumber, 0, 1).skip_through, pacing::kMaxFrameNumber - 1);
+}
+
+TEST(FollowerPacingTest, GrantThatGoesBackOnTheSameStreamIsRefused) {
+  FollowerPacing p(2);
+  p.connected();
+  plan(p, 1, 0, 0);
+  plan(p, 2, 0, 0);
+  EXPECT_FALSE(p.onGrant(2, 0, 0).ok()) << "a repeat";
+  EXPECT_FALSE(p.onGrant(1, 0, 1).ok()) << "an older frame";
+  EXPECT_EQ(p.lastGrantSeen(), 2u);
+  // A new stream starts with the grants in flight again: that is no going back.
+  p.connected();
+  const GrantPlan again = plan(p, 2, 0, 1);
+  EXPECT_FALSE(again.start_over);
+  EXPECT_TRUE(isPlainGrant(plan(p, 3, 0, 1)));
+}
+
+TEST(FollowerPacingTest, ReleaseOfAFrameNeverGrantedIsRefused) {
+  FollowerPacing p(2);
+  p.connected();
+  EXPECT_FALSE(p.onRelease(1).ok()) << "nothing granted yet";
+  plan(p, 1, 0, 0);
+  plan(p, 2, 0, 0);
+  EXPECT_TRUE(p.onRelease(1).ok());
+  EXPECT_TRUE(p.onRelease(2).ok());
+  EXPECT_TRUE(p.onRelease(1).ok()) << "an old release is the frame ring's to ignore";
+  const auto ahead = p.onRelease(3);
+  ASSERT_FALSE(ahead.ok());
+  EXPECT_EQ(ahead.error().message(), "release of frame 3, never granted (the newest grant is 2)");
+  EXPECT_FALSE(p.onRelease(0).ok());
+  EXPECT_FALSE(p.onRelease(UINT64_MAX).ok());
+}
+
+TEST(FollowerPacingTest, AfterAStartOverOnlyTheNewMastersGrantsCountForReleases) {
+  FollowerPacing p(2);
+  p.connected();
+  for (uint64_t f = 1; f <= 10; ++f) plan(p, f, f - 1, f - 1);
+  p.connected();
+  ASSERT_TRUE(plan(p, 1, 10, 10).start_over);
+  EXPECT_TRUE(p.onRelease(1).ok());
+  EXPECT_FALSE(p.onRelease(5).ok()) << "frame 5 of the new numbering was never granted";
 }
 
 }  // namespace

@@ -1,7 +1,8 @@
 // The master compositor's pacing rules (daemons/compositord master_pacing.h), without processes:
 // the start wait, D frames in flight and in-order releases, a renderer or compositor that
 // leaves and comes back, frame numbering above every peer's Hello.last_frame (a restarted
-// master), and the governor fed the time between releases.
+// master), the governor fed the time between releases, the SwapReady checks and the bounded
+// barrier, and the barrier deadline that goes on without a silent compositor.
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "master_pacing.h"
+#include "metawall/pacing/frame_pacing.h"
 
 namespace metawall::compositord {
 namespace {
@@ -355,6 +357,182 @@ TEST(MasterPacingTest, WithoutABudgetEveryGrantIsAtFullQuality) {
     ASSERT_TRUE(p.nextRelease(now).has_value());
     now += 1000 * kMs;
   }
+}
+
+TEST(MasterPacingTest, ForcedStartWaitsForTheFirstRenderer) {
+  MasterPacing p(twoByTwo());
+  p.compositorJoined(1, 0);
+  EXPECT_FALSE(p.tryStart(/*forced=*/true).has_value()) << "no renderer has joined";
+  EXPECT_FALSE(p.started());
+  EXPECT_TRUE(p.waitingForARenderer());
+  EXPECT_FALSE(p.nextGrant(kT0).has_value()) << "no frame is numbered for nobody";
+  p.compositorJoined(2, 0);
+  EXPECT_FALSE(p.tryStart(false).has_value()) << "compositors alone are not enough";
+  // The first renderer's Hello starts the wall: the forced start is remembered.
+  p.rendererJoined(1, 0);
+  const auto report = p.tryStart(false);
+  ASSERT_TRUE(report.has_value());
+  EXPECT_EQ(report->missing_renderers, (std::vector<uint32_t>{0}));
+  EXPECT_TRUE(report->missing_compositors.empty());
+  EXPECT_FALSE(p.waitingForARenderer());
+  EXPECT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+}
+
+TEST(MasterPacingTest, ForcedStartCountsOnlyARendererStillConnected) {
+  MasterPacing p(twoByTwo());
+  p.rendererJoined(0, 0);
+  p.rendererLeft(0);
+  EXPECT_FALSE(p.tryStart(/*forced=*/true).has_value());
+  EXPECT_TRUE(p.waitingForARenderer());
+  p.rendererJoined(0, 0);
+  EXPECT_TRUE(p.tryStart(false).has_value());
+}
+
+TEST(MasterPacingTest, ForcedStartOfAWallWithoutRenderersIsAtOnce) {
+  auto c = twoByTwo();
+  c.renderers = {};
+  MasterPacing p(c);
+  const auto report = p.tryStart(/*forced=*/true);
+  ASSERT_TRUE(report.has_value());
+  EXPECT_EQ(report->missing_compositors, (std::vector<uint32_t>{1, 2}));
+  EXPECT_FALSE(p.waitingForARenderer());
+}
+
+TEST(MasterPacingTest, SwapReadyOfAFrameNeverGrantedOrOfNoFrameIsOutOfProtocol) {
+  const auto c = twoByTwo();
+  MasterPacing p(c);
+  joinEveryone(p, c);
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+  EXPECT_EQ(p.swapReady(3, 1), SwapReadyCheck::kNotGranted);
+  EXPECT_EQ(p.swapReady(0, 1), SwapReadyCheck::kNoFrame);
+  EXPECT_EQ(p.swapReady(pacing::kMaxFrameNumber + 1, 1), SwapReadyCheck::kNoFrame);
+  EXPECT_EQ(p.swapReady(UINT64_MAX, 2), SwapReadyCheck::kNoFrame);
+  EXPECT_EQ(p.barrierFramesHeld(), 2u) << "the frames in flight only";
+  EXPECT_EQ(p.swapReady(1, 0), SwapReadyCheck::kAccepted);
+  EXPECT_EQ(p.swapReady(1, 1), SwapReadyCheck::kAccepted);
+  EXPECT_EQ(p.swapReady(1, 2), SwapReadyCheck::kAccepted);
+  EXPECT_EQ(releaseAll(p), (std::vector<uint64_t>{1}));
+  EXPECT_EQ(p.swapReady(1, 2), SwapReadyCheck::kIgnored) << "released already";
+  p.compositorLeft(2);
+  EXPECT_EQ(p.swapReady(2, 2), SwapReadyCheck::kIgnored) << "not waited for";
+  EXPECT_EQ(grantAll(p), (std::vector<uint64_t>{3}));
+  EXPECT_EQ(p.swapReady(3, 1), SwapReadyCheck::kAccepted) << "granted now";
+}
+
+TEST(MasterPacingTest, SwapReadyOfAFrameNumberedBeforeThisMasterIsIgnored) {
+  auto c = twoByTwo();
+  c.compositors = {1};
+  MasterPacing p(c);
+  p.rendererJoined(0, 0);
+  p.rendererJoined(1, 0);
+  p.compositorJoined(1, 700);
+  ASSERT_TRUE(p.tryStart(false).has_value());
+  // Before the first grant: it resends what it holds of the old numbering.
+  EXPECT_EQ(p.swapReady(699, 1), SwapReadyCheck::kIgnored);
+  EXPECT_EQ(p.swapReady(700, 1), SwapReadyCheck::kIgnored);
+  EXPECT_EQ(p.swapReady(701, 1), SwapReadyCheck::kNotGranted);
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{701, 702}));
+  EXPECT_EQ(p.swapReady(700, 1), SwapReadyCheck::kIgnored);
+  EXPECT_EQ(p.swapReady(701, 1), SwapReadyCheck::kAccepted);
+  EXPECT_EQ(p.swapReady(703, 1), SwapReadyCheck::kNotGranted);
+}
+
+TEST(MasterPacingTest, FloodOfRisingSwapReadysHoldsNoMoreThanTheFramesInFlight) {
+  const auto c = twoByTwo();
+  MasterPacing p(c);
+  joinEveryone(p, c);
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+  uint64_t refused = 0;
+  for (uint64_t frame = 1; frame <= 100'000; ++frame) {
+    if (p.swapReady(frame, 1) == SwapReadyCheck::kNotGranted) ++refused;
+    ASSERT_LE(p.barrierFramesHeld(), 2u) << "frame " << frame;
+  }
+  EXPECT_EQ(refused, 100'000u - 2);
+  // The wall goes on: frames 1 and 2 wait only for the others.
+  everyoneReady(p, 1, {2});
+  everyoneReady(p, 2, {2});
+  EXPECT_EQ(releaseAll(p), (std::vector<uint64_t>{1, 2}));
+}
+
+TEST(MasterPacingTest, SilentCompositorIsDroppedAtTheBarrierDeadlineAndRejoinsWhenInStep) {
+  const auto c = twoByTwo();  // deadline 500 ms: the barrier waits 500 + 2000 ms after a grant
+  MasterPacing p(c);
+  joinEveryone(p, c);
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+  const uint64_t barrier_deadline = kT0 + (500 + kMinBarrierGraceMs) * kMs;
+  EXPECT_EQ(p.nextBarrierDeadline(), barrier_deadline);
+
+  // Compositor 2 proved itself and then says nothing.
+  everyoneReady(p, 1, {1});
+  EXPECT_FALSE(p.nextRelease(barrier_deadline - 1).has_value()) << "it still has time";
+  const auto r1 = p.nextRelease(barrier_deadline);
+  ASSERT_TRUE(r1.has_value());
+  EXPECT_EQ(r1->frame, 1u);
+  EXPECT_EQ(r1->missing_compositors, (std::vector<uint32_t>{2}));
+  EXPECT_EQ(r1->timed_out, (std::vector<uint32_t>{2}));
+  EXPECT_FALSE(r1->governor.has_value());
+  EXPECT_EQ(p.droppedCompositors(), (std::vector<uint32_t>{2}));
+
+  // The frames after it do not wait: frame 2 goes as soon as the others composited it.
+  everyoneReady(p, 2, {1});
+  const auto r2 = p.nextRelease(barrier_deadline + 1);
+  ASSERT_TRUE(r2.has_value());
+  EXPECT_EQ(r2->frame, 2u);
+  EXPECT_EQ(r2->missing_compositors, (std::vector<uint32_t>{2}));
+  EXPECT_TRUE(r2->timed_out.empty());
+  ASSERT_EQ(grantAll(p, barrier_deadline + 1), (std::vector<uint64_t>{3, 4}));
+
+  // It answers again, in step: frame 3 is whole, and frame 4 waits for it once more.
+  EXPECT_EQ(p.swapReady(3, 2), SwapReadyCheck::kAccepted);
+  EXPECT_TRUE(p.droppedCompositors().empty());
+  everyoneReady(p, 3, {1});
+  const auto r3 = p.nextRelease(barrier_deadline + 2);
+  ASSERT_TRUE(r3.has_value());
+  EXPECT_TRUE(r3->missing_compositors.empty());
+  everyoneReady(p, 4, {1});
+  EXPECT_FALSE(p.nextRelease(barrier_deadline + 2).has_value());
+  p.swapReady(4, 2);
+  EXPECT_EQ(releaseAll(p, barrier_deadline + 2), (std::vector<uint64_t>{4}));
+}
+
+TEST(MasterPacingTest, SlowButLiveCompositorIsWaitedForThroughTheGrace) {
+  auto c = twoByTwo();
+  c.compositors = {1};
+  c.deadline_ms = 3000;  // a long compositing deadline: the grace is that long too
+  MasterPacing p(c);
+  p.rendererJoined(0, 0);
+  p.rendererJoined(1, 0);
+  p.compositorJoined(1, 0);
+  ASSERT_TRUE(p.tryStart(false).has_value());
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+  EXPECT_EQ(p.nextBarrierDeadline(), kT0 + 6000 * kMs);
+  p.swapReady(1, 0);
+  EXPECT_FALSE(p.nextRelease(kT0 + 5999 * kMs).has_value());
+  p.swapReady(1, 1);  // composited long after its compositing deadline, within the grace
+  const auto r = p.nextRelease(kT0 + 5999 * kMs);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_TRUE(r->missing_compositors.empty());
+  EXPECT_TRUE(p.droppedCompositors().empty());
+}
+
+TEST(MasterPacingTest, GovernorIsNotFedAFrameThatWaitedForItsBarrierDeadline) {
+  auto c = twoByTwo();
+  c.compositors = {1};
+  c.governor.target_ms = 10;
+  MasterPacing p(c);
+  p.rendererJoined(0, 0);
+  p.rendererJoined(1, 0);
+  p.compositorJoined(1, 0);
+  ASSERT_TRUE(p.tryStart(false).has_value());
+  ASSERT_EQ(grantAll(p), (std::vector<uint64_t>{1, 2}));
+  everyoneReady(p, 1, {1});
+  ASSERT_EQ(releaseAll(p, kT0), (std::vector<uint64_t>{1}));
+  p.swapReady(2, 0);  // compositor 1 goes silent
+  const auto r2 = p.nextRelease(kT0 + (500 + kMinBarrierGraceMs) * kMs);
+  ASSERT_TRUE(r2.has_value());
+  EXPECT_EQ(r2->timed_out, (std::vector<uint32_t>{1}));
+  EXPECT_FALSE(r2->governor.has_value()) << "its time is the wait, not the quality's cost";
+  EXPECT_EQ(p.qualityStep(), 0u);
 }
 
 }  // namespace

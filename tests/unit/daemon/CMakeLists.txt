@@ -1,7 +1,6 @@
 add_executable(metawall_daemon_tests
   command_line_test.cpp
   daemon_shell_test.cpp
-  hello_test.cpp
   port_file_test.cpp
 )
 target_link_libraries(metawall_daemon_tests PRIVATE metawall_daemon GTest::gtest_main)

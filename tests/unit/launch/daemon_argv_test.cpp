@@ -31,6 +31,7 @@ RunSetup setup() {
   s.wall_copy = "/runs/a/wall.textproto";
   s.dataset_dir = "/data/skeleton";
   s.out_dir = "/runs/a";
+  s.stream_key = "/runs/a/stream.key";
   return s;
 }
 
@@ -69,7 +70,8 @@ TEST(DaemonArgvTest, EveryDaemonInStartOrderReadsTheWallCopy) {
     EXPECT_EQ(*(wall + 1), "/runs/a/wall.textproto");
   }
   EXPECT_EQ(daemons[0].argv,
-            (Argv{"/opt/mw/bin/metawall-stated", "--wall", "/runs/a/wall.textproto"}));
+            (Argv{"/opt/mw/bin/metawall-stated", "--wall", "/runs/a/wall.textproto", "--stream-key",
+                  "/runs/a/stream.key"}));
   // The handheld sends to the copy's stated.
   EXPECT_EQ(daemons[5].argv[2], "127.0.0.1:40001");
 }
@@ -79,25 +81,26 @@ TEST(DaemonArgvTest, RendererGetsItsIdDataSetAndModeAndCullAndLodOnlyWhenAsked) 
   o.mode = "fullres";
   EXPECT_EQ(rendererArgv(o, setup(), 4),
             (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
-                  "--dataset", "/data/skeleton", "--mode", "fullres"}));
+                  "--dataset", "/data/skeleton", "--mode", "fullres", "--stream-key",
+                  "/runs/a/stream.key"}));
   o.cull = false;
   o.lod = "exact";
-  EXPECT_EQ(
-      rendererArgv(o, setup(), 4),
-      (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
-            "--dataset", "/data/skeleton", "--mode", "fullres", "--no-cull", "--lod", "exact"}));
+  EXPECT_EQ(rendererArgv(o, setup(), 4),
+            (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
+                  "--dataset", "/data/skeleton", "--mode", "fullres", "--stream-key",
+                  "/runs/a/stream.key", "--no-cull", "--lod", "exact"}));
 }
 
 TEST(DaemonArgvTest, CompositorGetsTheRunsFramesWaitFpsAndTilesUnderTheOutput) {
   EXPECT_EQ(compositorArgv(options(), setup(), 1),
             (Argv{"/opt/mw/bin/metawall-compositord", "--wall", "/runs/a/wall.textproto", "--id",
                   "1", "--frames", "48", "--mode", "foveated", "--start-wait-ms", "7500", "--fps",
-                  "24", "--out", "png:/runs/a"}));
+                  "24", "--stream-key", "/runs/a/stream.key", "--out", "png:/runs/a"}));
   LaunchOptions o = options();
   o.images = false;
   const Argv a = compositorArgv(o, setup(), 1);
   EXPECT_EQ(std::find(a.begin(), a.end(), "--out"), a.end());
-  EXPECT_EQ(a.back(), "24");
+  EXPECT_EQ(a.back(), "/runs/a/stream.key");
 }
 
 TEST(DaemonArgvTest, OnlyTheMasterGetsTheGovernorsBudgetAndEveryCompositorTheDeadline) {
@@ -132,6 +135,31 @@ TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
                   "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
                   "/runs/a/wall.textproto", "--key", "/etc/mw/keys.txt", "--script",
                   "/scripts/look.csv"}));
+}
+
+// The run's key goes to every daemon that opens or accepts a stream, and to no other: the
+// handheld's packets are signed with the device keys, not the stream key.
+TEST(DaemonArgvTest, StatedRenderersAndCompositorsGetTheStreamKeyAndTheHandheldDoesNot) {
+  const auto daemons = runDaemons(smallWall(), options(), setup());
+  for (const auto& d : daemons) {
+    SCOPED_TRACE(d.name);
+    const auto flag = std::find(d.argv.begin(), d.argv.end(), "--stream-key");
+    if (d.kind == DaemonKind::kHandheld) {
+      EXPECT_EQ(flag, d.argv.end());
+      continue;
+    }
+    ASSERT_NE(flag, d.argv.end());
+    ASSERT_NE(flag + 1, d.argv.end());
+    EXPECT_EQ(*(flag + 1), "/runs/a/stream.key");
+    EXPECT_EQ(std::count(d.argv.begin(), d.argv.end(), "--stream-key"), 1);
+  }
+  // Without a key in the set-up no flag is made up: the daemons look for their credential.
+  RunSetup s = setup();
+  s.stream_key.clear();
+  for (const Argv& a :
+       {statedArgv(s), rendererArgv(options(), s, 0), compositorArgv(options(), s, 0)}) {
+    EXPECT_EQ(std::find(a.begin(), a.end(), "--stream-key"), a.end());
+  }
 }
 
 TEST(DaemonArgvTest, EachCompositorStartHasAStatsFileOfItsOwn) {

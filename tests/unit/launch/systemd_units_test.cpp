@@ -1,12 +1,18 @@
 // A node's systemd units from a wall file (tools/launch systemd_units.h): which instances run on
 // which host, what the environment files say, and the udev rule of the USB pointers.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <algorithm>
+#include <filesystem>
+#include <fstream>
 #include <map>
+#include <sstream>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/launch/systemd_units.h"
 #include "metawall/wall/wall_file.h"
+#include "temp_dir.h"
 
 namespace metawall::launch {
 namespace {
@@ -146,6 +152,78 @@ TEST(SystemdUnitsTest, SignedWallPassesTheKeysToStatedAsACredential) {
   u = nodeUnits(wall, "", o);
   ASSERT_TRUE(u.ok());
   EXPECT_EQ(byPath(*u).count("systemd/metawall-stated.service.d/keys.conf"), 0u);
+}
+
+// Every daemon unit of every node loads the one key of the wall from config_dir, and says so where
+// an operator reads it; metawall.target and the environment files carry no key.
+TEST(SystemdUnitsTest, EveryDaemonUnitLoadsTheWallsStreamKeyAsACredential) {
+  UnitOptions o;
+  o.config_dir = "/etc/wall";
+  size_t units = 0;
+  for (const char* node : {"display", "render-a", "render-b"}) {
+    SCOPED_TRACE(node);
+    o.node = node;
+    auto u = nodeUnits(clusterWall(), "", o);
+    ASSERT_TRUE(u.ok()) << u.error().message();
+    for (const auto& [path, content] : byPath(*u)) {
+      SCOPED_TRACE(path);
+      const bool daemon_unit = path.starts_with("systemd/") && path.ends_with(".service");
+      const size_t at = content.find("LoadCredential=stream-key:");
+      if (!daemon_unit) {
+        EXPECT_EQ(at, std::string::npos);
+        continue;
+      }
+      ++units;
+      // In [Service], once, naming config_dir's key.
+      EXPECT_NE(content.find("[Service]\nLoadCredential=stream-key:/etc/wall/stream.key\n"),
+                std::string::npos)
+          << content;
+      EXPECT_EQ(content.find("LoadCredential=stream-key:", at + 1), std::string::npos);
+      // The header: the same key on every node, at that path.
+      EXPECT_EQ(content.find("# "), 0u);
+      const std::string head = content.substr(0, content.find("\n[Unit]"));
+      EXPECT_NE(head.find("hands the daemon /etc/wall/stream.key as its credential"),
+                std::string::npos)
+          << head;
+      EXPECT_NE(head.find("The key must be copied to every node of the\n# wall, at that same path"),
+                std::string::npos)
+          << head;
+      EXPECT_NE(head.find("To rotate it"), std::string::npos) << head;
+    }
+  }
+  // stated and compositord@ on display, renderd@ on render-a, renderd@ and compositord@ on
+  // render-b.
+  EXPECT_EQ(units, 5u);
+}
+
+TEST(SystemdUnitsTest, StreamKeyIsMadeOnceAndNeverReplaced) {
+  testing::TempDir dir;
+  const std::filesystem::path key = dir.path() / "metawall" / kStreamKeyFile;
+  auto made = ensureStreamKey(key);
+  ASSERT_TRUE(made.ok()) << made.error().message();
+  EXPECT_TRUE(*made);
+  struct stat st {};
+  ASSERT_EQ(::stat(key.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 0600u);
+  ASSERT_TRUE(auth::loadStreamKey(key).ok());
+  auto text = [&] {
+    std::ifstream in(key);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  const std::string first = text();
+  // Again: kept, byte for byte (the wall's other nodes hold a copy of it).
+  made = ensureStreamKey(key);
+  ASSERT_TRUE(made.ok()) << made.error().message();
+  EXPECT_FALSE(*made);
+  EXPECT_EQ(text(), first);
+  // A key the daemons would refuse is an error, and is left as it is.
+  ::chmod(key.c_str(), 0644);
+  made = ensureStreamKey(key);
+  ASSERT_FALSE(made.ok());
+  EXPECT_NE(made.error().message().find("chmod 600"), std::string::npos) << made.error().message();
+  EXPECT_EQ(text(), first);
 }
 
 TEST(SystemdUnitsTest, NodeThatRunsNothingIsAnErrorNamingTheHosts) {

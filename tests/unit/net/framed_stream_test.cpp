@@ -735,5 +735,39 @@ TEST(FramedStream, ReconnectorBacksOffExponentiallyUpToTheMaximum) {
   EXPECT_FALSE(Reconnector::create(loop, "tcp:nope", {}));
 }
 
+TEST(FramedStream, ReconnectorDropsAStreamItsOwnerRefusesAndDialsAgainAfterTheBackoff) {
+  EventLoop loop;
+  Server server(loop);
+  server.echo = true;
+  ASSERT_TRUE(server.listen("tcp:127.0.0.1:0"));
+  ReconnectOptions options;
+  options.initial_delay = 20ms;
+  Reconnector* self = nullptr;
+  int connected = 0, lost = 0;
+  std::vector<int64_t> connected_at;
+  FramedCallbacks cbs;
+  cbs.on_connected = [&] {
+    ++connected;
+    connected_at.push_back(nowUs());
+    self->send(grant(1));
+  };
+  cbs.on_closed = [&](const StreamClosed&) { ++lost; };
+  // The owner refuses the peer's answer, from inside the stream's own callback.
+  cbs.on_message = [&](std::span<const std::byte>) { self->reconnect("refused"); };
+  auto r = Reconnector::create(loop, server.listener->localAddress(), std::move(cbs), options);
+  ASSERT_TRUE(r);
+  self = r->get();
+  ASSERT_TRUE(runUntil(loop, [&] { return connected == 1 && !(*r)->isConnected(); }));
+  EXPECT_EQ((*r)->connection(), nullptr);
+  EXPECT_FALSE((*r)->send(grant(2)));
+  (*r)->reconnect("again");  // nothing to drop: the retry already due stays as it is
+  EXPECT_TRUE(runUntil(loop, [&] { return connected == 3; }));
+  EXPECT_EQ(lost, 0);  // the owner dropped it: not a loss to report
+  // Each drop waits out the backoff, which grows as after failed attempts.
+  ASSERT_EQ(connected_at.size(), 3u);
+  EXPECT_GE(connected_at[1] - connected_at[0], 15'000);  // 20 ms, less the jitter
+  EXPECT_GE(connected_at[2] - connected_at[1], 30'000);  // 40 ms, less the jitter
+}
+
 }  // namespace
 }  // namespace metawall::net

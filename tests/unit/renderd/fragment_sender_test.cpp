@@ -1,6 +1,6 @@
 // The fragments a renderer's frame becomes (daemons/renderd fragment_sender.h): one per
 // compositor with the runs on its tiles and the frame's fields, and how each is sent or dropped:
-// not connected, backed up, or queued and counted.
+// not up (not connected, or its handshake not done), backed up, or queued and counted.
 #include "fragment_sender.h"
 
 #include <gtest/gtest.h>
@@ -177,6 +177,12 @@ TEST(FragmentSenderTest, QueuesOnAConnectedStreamAndDropsWhileItIsBackedUp) {
   pixels::ViewportImage image(8, 4);
   image.set(0, 0, 0xff0000ffu, 5);
   sender.encode(image, pixels::ViewportPlacement{0, 0, 1}, false, header(), links);
+  // Connected, but its handshake not done: the compositor has not proved the wall's key, so it
+  // gets nothing, as if the stream were down.
+  sender.send(30, links);
+  EXPECT_EQ(c.droppedFor("not_connected"), 1u);
+  EXPECT_EQ(c.sent.value(), 0u);
+  links[0].up = true;
   sender.send(31, links);
   const uint64_t expected_bytes = links[0].out.ByteSizeLong() + net::kFrameHeaderBytes;
   EXPECT_EQ(c.sent.value(), 1u);

@@ -4,6 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdint>
+
+#include "metawall/pacing/frame_pacing.h"
+
 namespace metawall::renderd {
 namespace {
 
@@ -43,6 +47,24 @@ TEST(GrantQueueTest, QueuesNewerGrantsInOrderAndDropsFrameZeroAndRepeats) {
   EXPECT_EQ(q.front().frame, 1u);
   EXPECT_EQ(q.back().frame, 3u);
   EXPECT_EQ(q.lastGrant(), 3u);
+}
+
+TEST(GrantQueueTest, GrantAboveTheLargestFrameNumberIsDroppedAndMovesNothing) {
+  GrantQueue q(kTimeoutUs);
+  ASSERT_EQ(q.accept(grant(5), 0), GrantQueue::Verdict::kQueued);
+  EXPECT_EQ(q.accept(grant(UINT64_MAX), 10), GrantQueue::Verdict::kTooLarge);
+  EXPECT_EQ(q.accept(grant(pacing::kMaxFrameNumber + 1), 20), GrantQueue::Verdict::kTooLarge);
+  EXPECT_EQ(q.size(), 1u);
+  EXPECT_EQ(q.lastGrant(), 5u);  // what the next Hello reports stays one a master accepts
+  EXPECT_EQ(q.accept(grant(6), 30), GrantQueue::Verdict::kQueued);
+  // Not even as the first grant after the master reconnected, which is otherwise taken
+  // whatever its number: that one is still waited for.
+  q.masterConnected();
+  EXPECT_EQ(q.accept(grant(UINT64_MAX), 40), GrantQueue::Verdict::kTooLarge);
+  EXPECT_TRUE(q.empty());
+  EXPECT_EQ(q.lastGrant(), 6u);
+  EXPECT_EQ(q.accept(grant(pacing::kMaxFrameNumber), 50), GrantQueue::Verdict::kQueued);
+  EXPECT_EQ(q.lastGrant(), pacing::kMaxFrameNumber);
 }
 
 TEST(GrantQueueTest, FirstGrantAfterTheMasterReconnectsIsTakenWhateverItsNumber) {

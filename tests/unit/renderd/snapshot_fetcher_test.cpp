@@ -1,20 +1,25 @@
 // The snapshot fetcher (daemons/renderd snapshot_fetcher.h) against a peer that speaks stated's
-// query protocol on a loopback socket and answers as each test says: answers in request order,
-// the newest snapshot kept, refusals, garbage, responses nobody asked for, and a lost stream.
+// query protocol on a loopback socket, its handshake through stated's own gate (state::QueryGate),
+// and answers as each test says: answers in request order, the newest snapshot kept, refusals,
+// garbage, responses nobody asked for, a lost stream, and a stated that fails the handshake or
+// has no key.
 #include "snapshot_fetcher.h"
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <memory>
 #include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/log.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
+#include "metawall/state/query_gate.h"
 #include "run_until.h"
 
 namespace metawall::renderd {
@@ -30,24 +35,50 @@ struct Seen {
   std::string detail;
 };
 
-// stated's side of the stream: records the frames asked and answers when told.
+constexpr uint64_t kFingerprint = 0x5eed;
+constexpr uint32_t kRenderer = 2;
+
+auth::StreamKey keyOf(uint8_t fill) {
+  std::array<uint8_t, auth::kStreamKeyBytes> bytes{};
+  bytes.fill(fill);
+  return auth::StreamKey(bytes);
+}
+
+// stated's side of the stream: the handshake as stated's gate judges it, then records the frames
+// asked and answers when told.
 struct StatedPeer {
   net::EventLoop& loop;
+  state::QueryAccess access;
   std::unique_ptr<net::FramedListener> listener;
   std::unique_ptr<net::FramedConnection> conn;
+  std::optional<state::QueryGate> gate;  // the current stream's
+  int accepted = 0;
   std::vector<uint64_t> asked;
 
-  explicit StatedPeer(net::EventLoop& l) : loop(l) {
+  StatedPeer(net::EventLoop& l, const auth::StreamKey* key) : loop(l) {
+    access.key = key;
+    access.wall_fingerprint = kFingerprint;
+    access.renderer_ids = {0, 1, kRenderer};
     auto r = net::FramedListener::listen(
         loop, "tcp:127.0.0.1:0", [this](std::unique_ptr<net::FramedConnection> c) {
           net::FramedCallbacks cb;
           cb.on_message = [this](std::span<const std::byte> d) {
             v1::QueryRequest request;
             EXPECT_TRUE(request.ParseFromArray(d.data(), static_cast<int>(d.size())));
-            asked.push_back(request.snapshot_frame());
+            v1::QueryResponse reply;
+            const auto decision = gate->onRequest(request, reply);
+            if (decision.action == state::QueryGate::Action::kServe) {
+              asked.push_back(request.snapshot_frame());
+            } else {
+              // stated closes after a refusal; the fetcher closes on reading it, which is what
+              // the tests look at.
+              EXPECT_TRUE(conn->send(reply));
+            }
           };
           c->setCallbacks(std::move(cb));
           conn = std::move(c);
+          gate.emplace(access);
+          ++accepted;
         });
     EXPECT_TRUE(r) << r.error().message();
     if (r) listener = std::move(*r);
@@ -70,16 +101,31 @@ struct StatedPeer {
 };
 
 struct Fixture {
+  // `stated_key_fill`: the bytes of the key stated holds (the renderer's is all 7s); nullopt:
+  // stated has none.
+  explicit Fixture(std::optional<uint8_t> stated_key_fill = 7)
+      : stated_key(stated_key_fill ? std::optional<auth::StreamKey>(keyOf(*stated_key_fill))
+                                   : std::nullopt),
+        stated(loop, stated_key ? &*stated_key : nullptr) {
+    start();
+  }
+
   net::EventLoop loop;
-  StatedPeer stated{loop};
+  const auth::StreamKey key = keyOf(7);  // the renderer's
+  const std::optional<auth::StreamKey> stated_key;
+  StatedPeer stated;
   net::MetricsRegistry registry;
   net::CounterFamily& dropped = registry.counterFamily("dropped_total", "dropped", "reason");
+  net::CounterFamily& auth_failures =
+      registry.counterFamily("auth_failures_total", "failed handshakes", "reason");
   core::RateLimitedLog log{2.0, 10.0};
   std::vector<Seen> seen;
   std::unique_ptr<SnapshotFetcher> fetcher;
 
-  Fixture() {
-    auto f = SnapshotFetcher::create(loop, stated.address(), dropped, log,
+  void start() {
+    auto f = SnapshotFetcher::create(loop, stated.address(),
+                                     SnapshotFetcher::Identity{&key, kRenderer, kFingerprint},
+                                     SnapshotFetcher::Counters{dropped, auth_failures}, log,
                                      [this](const SnapshotFetcher::Answer& a) {
                                        Seen s;
                                        s.frame = a.frame;
@@ -96,12 +142,48 @@ struct Fixture {
   bool connect() {
     return runUntil(loop, [&] { return fetcher->isConnected() && stated.conn != nullptr; });
   }
-  uint64_t droppedFor(const std::string& reason) {
-    const auto& c = dropped.counters();
+
+  static uint64_t valueFor(const net::CounterFamily& family, const std::string& reason) {
+    const auto& c = family.counters();
     const auto it = c.find(reason);
     return it == c.end() ? 0 : it->second.value();
   }
+  uint64_t droppedFor(const std::string& reason) { return valueFor(dropped, reason); }
+  uint64_t authFailuresFor(const std::string& reason) { return valueFor(auth_failures, reason); }
 };
+
+TEST(SnapshotFetcherTest, AsksNothingBeforeTheHandshakeAndIsUpOnceStatedAuthenticatedIt) {
+  Fixture t;
+  ASSERT_TRUE(t.fetcher);
+  ASSERT_TRUE(t.connect());
+  ASSERT_TRUE(t.stated.gate->authenticated());  // stated checked our Proof before we asked
+  EXPECT_EQ(t.stated.gate->client(), (auth::Party{v1::Hello::RENDERER, kRenderer}));
+  ASSERT_TRUE(t.fetcher->request(3));
+  ASSERT_TRUE(runUntil(t.loop, [&] { return t.stated.asked.size() == 1; }));
+  EXPECT_EQ(t.stated.asked, std::vector<uint64_t>{3});
+  EXPECT_TRUE(t.auth_failures.counters().empty());
+}
+
+TEST(SnapshotFetcherTest, StatedWithAnotherKeyFailsItsProofAndIsDialledAgain) {
+  Fixture t(8);
+  ASSERT_TRUE(t.fetcher);
+  ASSERT_TRUE(runUntil(t.loop, [&] { return t.authFailuresFor("bad_server") >= 1; }));
+  EXPECT_FALSE(t.fetcher->isConnected());
+  EXPECT_FALSE(t.fetcher->request(1));
+  EXPECT_FALSE(t.stated.gate->authenticated());  // no Proof went to it
+  // Dialled again, after the backoff, and refused again: never up.
+  ASSERT_TRUE(runUntil(t.loop, [&] { return t.stated.accepted >= 2; }));
+  EXPECT_TRUE(t.stated.asked.empty());
+}
+
+TEST(SnapshotFetcherTest, StatedWithoutAKeyRefusesUsAndNothingIsAsked) {
+  Fixture t(std::nullopt);
+  ASSERT_TRUE(t.fetcher);
+  ASSERT_TRUE(runUntil(t.loop, [&] { return t.authFailuresFor("refused") >= 1; }));
+  EXPECT_FALSE(t.fetcher->isConnected());
+  EXPECT_FALSE(t.fetcher->request(1));
+  EXPECT_TRUE(t.stated.asked.empty());
+}
 
 TEST(SnapshotFetcherTest, RequestBeforeStatedIsReachedAsksNothing) {
   Fixture t;

@@ -1,7 +1,7 @@
 add_executable(metawall_state_tests
   device_table_test.cpp
-  hmac_sha256_test.cpp
   packet_codec_test.cpp
+  query_gate_test.cpp
   rate_limiter_test.cpp
   snapshot_latch_test.cpp
   state_service_test.cpp

@@ -75,8 +75,83 @@ TEST(DeviceTable, AcceptsRestartedHandheldWithNewBootId) {
   EXPECT_EQ(offer(table, packet(1, 10, 1, 0.7f)), DropReason::kNone);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.7f);
   EXPECT_EQ(offer(table, packet(1, 10, 1)), DropReason::kReplayed);
-  // A recorded packet of the boot it left cannot reset its sequence.
-  EXPECT_EQ(offer(table, packet(1, 9, 5000)), DropReason::kReplayed);
+}
+
+// The time rules (signed packets): stated's clock is `kNow` microseconds since the epoch.
+constexpr uint64_t kNow = 1'765'000'000'000'000ull;
+constexpr int64_t kSkew = 30'000'000;
+
+DeviceTableOptions signedOptions() {
+  DeviceTableOptions options;
+  options.signed_times = true;
+  options.max_clock_skew_us = kSkew;
+  return options;
+}
+
+v1::HandheldPacket sent(v1::HandheldPacket p, uint64_t send_time_us) {
+  p.set_send_time_us(send_time_us);
+  return p;
+}
+
+// A recorded packet of boot 1, replayed after 9 restarts of the handheld (more boots than any
+// list of left boots would hold), is refused; the live boot goes on being accepted.
+TEST(DeviceTable, ABootTheDeviceLeftIsRefusedWhateverTheRebootsSince) {
+  DeviceTable table(signedOptions());
+  uint64_t t = kNow - 20'000'000;
+  const v1::HandheldPacket recorded = sent(packet(1, 1, 5, 0.1f), t);
+  ASSERT_EQ(offer(table, recorded, 0, kNow), DropReason::kNone);
+  for (uint64_t boot = 2; boot <= 10; ++boot) {
+    t += 1'000'000;
+    ASSERT_EQ(offer(table, sent(packet(1, boot, 1, 0.5f), t), 0, kNow), DropReason::kNone) << boot;
+  }
+  EXPECT_EQ(offer(table, recorded, 0, kNow), DropReason::kOldBoot);
+  // A packet of an older boot numbered far ahead, or one of a boot between: refused too.
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 9000, 0.2f), t - 15'000'000), 0, kNow),
+            DropReason::kOldBoot);
+  EXPECT_EQ(offer(table, sent(packet(1, 5, 9000, 0.2f), t - 5'000'000), 0, kNow),
+            DropReason::kOldBoot);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.5f);
+  EXPECT_EQ(offer(table, sent(packet(1, 10, 2, 0.9f), t + 10'000), 0, kNow), DropReason::kNone);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.9f);
+  EXPECT_EQ(table.find(1)->boot_id, 10u);
+  // Another restart, sent later than anything so far: accepted.
+  EXPECT_EQ(offer(table, sent(packet(1, 11, 1, 0.3f), t + 20'000), 0, kNow), DropReason::kNone);
+  // The same boot at the same send time as the newest packet is no restart.
+  EXPECT_EQ(offer(table, sent(packet(1, 12, 1, 0.3f), t + 20'000), 0, kNow), DropReason::kOldBoot);
+}
+
+// After stated restarts (a new table) a replay within the skew is accepted, but it cannot keep
+// the device: the live handheld's next packet, sent later, is accepted as its newest boot.
+TEST(DeviceTable, AReplayNeverLocksTheLiveHandheldOut) {
+  DeviceTable table(signedOptions());
+  const v1::HandheldPacket recorded = sent(packet(1, 1, 50, 0.1f), kNow - 10'000'000);
+  ASSERT_EQ(offer(table, recorded, 0, kNow), DropReason::kNone);
+  EXPECT_EQ(offer(table, sent(packet(1, 7, 300, 0.6f), kNow), 0, kNow), DropReason::kNone);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.6f);
+  EXPECT_EQ(offer(table, recorded, 0, kNow), DropReason::kOldBoot);
+  EXPECT_EQ(offer(table, sent(packet(1, 7, 301, 0.7f), kNow + 1000), 0, kNow), DropReason::kNone);
+}
+
+TEST(DeviceTable, SignedPacketsMustBeStampedWithinTheSkewOfStatedsClock) {
+  DeviceTable table(signedOptions());
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 1), kNow - kSkew - 1), 0, kNow), DropReason::kClockSkew);
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 2), kNow + kSkew + 1), 0, kNow), DropReason::kClockSkew);
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 3), 0), 0, kNow), DropReason::kClockSkew);
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 4), UINT64_MAX), 0, kNow), DropReason::kClockSkew);
+  EXPECT_EQ(table.find(1), nullptr);  // a packet out of time costs no entry
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 5), kNow - kSkew), 0, kNow), DropReason::kNone);
+  EXPECT_EQ(offer(table, sent(packet(1, 1, 6), kNow + kSkew), 0, kNow), DropReason::kNone);
+  // Skew 0 leaves the clock unchecked; the boots are still ordered by their stamps.
+  DeviceTableOptions unchecked = signedOptions();
+  unchecked.max_clock_skew_us = 0;
+  DeviceTable any(unchecked);
+  EXPECT_EQ(offer(any, sent(packet(1, 1, 1), 5), 0, kNow), DropReason::kNone);
+  EXPECT_EQ(offer(any, sent(packet(1, 2, 1), 4), 0, kNow), DropReason::kOldBoot);
+  // Unsigned (no time rules): any stamp, any boot.
+  DeviceTable open;
+  EXPECT_EQ(offer(open, sent(packet(1, 1, 1), 0), 0, kNow), DropReason::kNone);
+  EXPECT_EQ(offer(open, sent(packet(1, 2, 1), 0), 0, kNow), DropReason::kNone);
+  EXPECT_EQ(offer(open, sent(packet(1, 1, 1), 0), 0, kNow), DropReason::kNone);
 }
 
 TEST(DeviceTable, DeviceGoesStaleAfterTimeoutAndKeepsLastState) {
@@ -120,14 +195,40 @@ TEST(DeviceTable, FrameLockedPacketsApplyAtTheirFrame) {
   // Pending packets are not the state yet.
   EXPECT_EQ(snapshot(table, 0).devices_size(), 0);
   EXPECT_EQ(table.counts(0).pending, 5u);
-  table.applyPending(3);
+  table.applyPending(3, 3);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.3f);
-  EXPECT_EQ(table.counts(0).pending, 2u);
-  table.applyPending(3);  // nothing new for frame 3
+  // Frames 1 and 2 can no longer be latched: their packets are gone; frame 3's stays, since
+  // frame 3 is still latchable.
+  EXPECT_EQ(table.counts(0).pending, 3u);
+  table.applyPending(3, 3);  // nothing new for frame 3
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.3f);
-  table.applyPending(100);
+  table.applyPending(100, 100);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.5f);
-  EXPECT_EQ(table.counts(0).pending, 0u);
+  EXPECT_EQ(table.counts(0).pending, 1u);
+}
+
+// A latch far ahead of the renderers (here frame 8 first) takes no packet from the frames
+// between: each frame still gets the newest packet at or below it, as in a run latched in order.
+TEST(DeviceTable, LatchingAheadLeavesTheFramesBetweenTheirPackets) {
+  DeviceTable table;
+  for (uint64_t f = 2; f <= 10; f += 2) {
+    ASSERT_EQ(offer(table, packet(1, 9, f, 0.1f * static_cast<float>(f), f)), DropReason::kNone);
+  }
+  table.applyPending(8, 1);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.8f);
+  table.applyPending(3, 1);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.2f);
+  table.applyPending(5, 1);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.4f);
+  table.applyPending(1, 1);  // nothing at or below frame 1: the state stays
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.4f);
+  EXPECT_EQ(table.counts(0).pending, 5u);
+  // Once the floor passes frame 7, frames 2-6's packets are of no frame that can be latched.
+  table.applyPending(9, 7);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.8f);
+  EXPECT_EQ(table.counts(0).pending, 3u);  // frames 6 (for frame 7), 8 and 10
+  table.applyPending(7, 7);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.6f);
 }
 
 TEST(DeviceTable, FrameLockedResendOfSameFrameReplacesAndOutOfOrderFramesSort) {
@@ -136,9 +237,9 @@ TEST(DeviceTable, FrameLockedResendOfSameFrameReplacesAndOutOfOrderFramesSort) {
   ASSERT_EQ(offer(table, packet(1, 9, 2, 0.2f, 2)), DropReason::kNone);
   ASSERT_EQ(offer(table, packet(1, 9, 3, 0.4f, 4)), DropReason::kNone);
   EXPECT_EQ(table.counts(0).pending, 2u);
-  table.applyPending(2);
+  table.applyPending(2, 2);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.2f);
-  table.applyPending(4);
+  table.applyPending(4, 4);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.4f);
 }
 
@@ -148,9 +249,9 @@ TEST(DeviceTable, PendingPacketsAreBoundedOldestDroppedFirst) {
     ASSERT_EQ(offer(table, packet(1, 9, f, 0.01f * static_cast<float>(f), f)), DropReason::kNone);
   }
   EXPECT_EQ(table.counts(0).pending, 4u);
-  table.applyPending(6);
+  table.applyPending(6, 6);
   EXPECT_FALSE(table.find(1)->has_state);  // frames 1..6 were dropped
-  table.applyPending(7);
+  table.applyPending(7, 7);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.07f);
 }
 
@@ -159,7 +260,7 @@ TEST(DeviceTable, NewBootDropsPendingPacketsOfTheOldOne) {
   ASSERT_EQ(offer(table, packet(1, 9, 1, 0.1f, 10)), DropReason::kNone);
   ASSERT_EQ(offer(table, packet(1, 10, 1, 0.2f, 0)), DropReason::kNone);
   EXPECT_EQ(table.counts(0).pending, 0u);
-  table.applyPending(20);
+  table.applyPending(20, 20);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.2f);
 }
 
@@ -239,7 +340,10 @@ TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
     } else {
       offer(table, p, now, wall);
     }
-    if (kind == 4) table.applyPending(++frame);
+    if (kind == 4) {
+      ++frame;
+      table.applyPending(frame, frame > 8 ? frame - 8 : 1);
+    }
     if (step % 5 == 0) {
       std::string bytes;
       table.writeSnapshot(frame, 123, now, bytes);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <string>
 
 namespace metawall::state {
@@ -47,6 +48,35 @@ TEST(SnapshotLatch, FramesMayBeLatchedOutOfOrderWithinTheWindow) {
   latch.store(5, "five");
   EXPECT_EQ(*latch.find(5), "five");
   EXPECT_EQ(latch.newest(), 10u);
+}
+
+// The window ahead: a first frame when nothing is latched may be any frame number of the wall
+// (stated started while the wall ran); after that at most kLatchAhead frames past the newest.
+TEST(SnapshotLatch, FramesTooFarAheadOfTheNewestAreRefused) {
+  SnapshotLatch latch;
+  EXPECT_FALSE(latch.tooFarAhead(1));
+  EXPECT_FALSE(latch.tooFarAhead(kMaxFrameNumber));
+  EXPECT_TRUE(latch.tooFarAhead(kMaxFrameNumber + 1));
+  EXPECT_TRUE(latch.tooFarAhead(UINT64_MAX));
+  latch.store(1'000'000, "a million");
+  EXPECT_FALSE(latch.tooFarAhead(1'000'000 + kLatchAhead));
+  EXPECT_TRUE(latch.tooFarAhead(1'000'000 + kLatchAhead + 1));
+  EXPECT_TRUE(latch.tooFarAhead(UINT64_MAX));
+  EXPECT_FALSE(latch.tooFarAhead(999'999));  // behind is tooOld's business
+  latch.store(kMaxFrameNumber - 1, "near the end");
+  EXPECT_FALSE(latch.tooFarAhead(kMaxFrameNumber));
+  EXPECT_TRUE(latch.tooFarAhead(kMaxFrameNumber + 1));
+}
+
+TEST(SnapshotLatch, FloorIsTheOldestFrameStillLatchable) {
+  SnapshotLatch latch;
+  EXPECT_EQ(latch.floorAfter(1), 1u);
+  EXPECT_EQ(latch.floorAfter(kKeptSnapshots), 1u);
+  EXPECT_EQ(latch.floorAfter(100), 100 - kKeptSnapshots + 1);
+  latch.store(200, "x");
+  EXPECT_EQ(latch.floorAfter(150), 200 - kKeptSnapshots + 1);
+  EXPECT_FALSE(latch.tooOld(latch.floorAfter(150)));
+  EXPECT_TRUE(latch.tooOld(latch.floorAfter(150) - 1));
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -229,6 +230,101 @@ TEST_F(StateServiceTest, LatchingAppliesFrameLockedPackets) {
   EXPECT_FLOAT_EQ(latch(2).snapshot().devices(0).packet().gaze_x(), 0.2f);
   EXPECT_FLOAT_EQ(latch(3).snapshot().devices(0).packet().gaze_x(), 0.3f);
   EXPECT_FLOAT_EQ(latch(2).snapshot().devices(0).packet().gaze_x(), 0.2f);  // latched
+}
+
+// A request for frame 2^64-1 (or anything past the window ahead of the newest latched frame) is
+// refused and counted, and it takes nothing from the frame-locked packets still to be latched:
+// frames 6-20 get the same snapshots as in a run without it.
+TEST_F(StateServiceTest, AFrameTooFarAheadIsRefusedAndLeavesFrameLockedPacketsAlone) {
+  const auto script = [&](StateService& service) {
+    for (uint64_t f = 1; f <= 20; ++f) {
+      const std::string d = sealPacket(packet(1, f, 0.01f * static_cast<float>(f), f), kKey);
+      EXPECT_EQ(service.ingest(std::as_bytes(std::span(d.data(), d.size())), d.size(), 1, 0, 5000),
+                DropReason::kNone);
+    }
+  };
+  StateService clean(options());
+  script(clean);
+  script(service_);
+  for (uint64_t f = 1; f <= 5; ++f) latch(f);
+  const auto far = latch(UINT64_MAX);
+  ASSERT_TRUE(far.has_error());
+  EXPECT_NE(far.error().find("above the largest frame number"), std::string::npos) << far.error();
+  const auto ahead = latch(5 + kLatchAhead + 1);
+  ASSERT_TRUE(ahead.has_error());
+  EXPECT_NE(ahead.error().find("too far ahead"), std::string::npos) << ahead.error();
+  EXPECT_EQ(service_.refusedAhead(), 2u);
+  EXPECT_EQ(service_.latches(), 5u);
+  // Within the window: latched, and still the frames between keep their packets.
+  EXPECT_TRUE(latch(5 + kLatchAhead).has_snapshot());
+  v1::QueryRequest r;
+  for (uint64_t f = 6; f <= 20; ++f) {
+    r.set_snapshot_frame(f);
+    const std::string expected(clean.answer(r, now_us_, 6000 + now_us_).bytes);
+    EXPECT_EQ(latchBytes(f), expected) << "frame " << f;
+  }
+  EXPECT_EQ(service_.refusedTooOld(), 0u);
+}
+
+TEST_F(StateServiceTest, AFirstFrameWhenNothingIsLatchedMayBeAnyFrameOfTheWall) {
+  EXPECT_TRUE(latch(5'000'000).has_snapshot());  // stated started while the wall ran
+  EXPECT_TRUE(latch(5'000'001).has_snapshot());
+  StateService fresh(options());
+  v1::QueryRequest r;
+  r.set_snapshot_frame(kMaxFrameNumber + 1);
+  v1::QueryResponse response;
+  ASSERT_TRUE(response.ParseFromString(std::string(fresh.answer(r, 0, 6000).bytes)));
+  EXPECT_TRUE(response.has_error());
+  EXPECT_EQ(fresh.refusedAhead(), 1u);
+}
+
+// peek_frame: the latched snapshot if there is one, else the current state; never latching, and
+// never applying a frame-locked packet.
+TEST_F(StateServiceTest, PeekNeverLatches) {
+  ASSERT_EQ(send(sealPacket(packet(1, 1, 0.1f), kKey)), DropReason::kNone);
+  ASSERT_EQ(send(sealPacket(packet(1, 2, 0.3f, /*frame=*/3), kKey)), DropReason::kNone);
+  v1::QueryRequest peek;
+  peek.set_peek_frame(3);
+  const auto before = ask(peek);
+  ASSERT_TRUE(before.has_snapshot());
+  EXPECT_EQ(before.snapshot().frame(), 0u);  // not latched: the current state
+  EXPECT_FLOAT_EQ(before.snapshot().devices(0).packet().gaze_x(), 0.1f);
+  EXPECT_EQ(service_.latches(), 0u);
+  EXPECT_EQ(service_.latched().size(), 0u);
+  EXPECT_EQ(service_.devices().counts(now_us_).pending, 1u);
+  const std::string latched = latchBytes(3);
+  const auto after = ask(peek);
+  EXPECT_EQ(after.SerializeAsString(), latched);
+  EXPECT_FLOAT_EQ(after.snapshot().devices(0).packet().gaze_x(), 0.3f);
+  peek.set_peek_frame(0);
+  EXPECT_TRUE(ask(peek).has_error());
+  EXPECT_EQ(service_.latches(), 1u);
+}
+
+// With device keys: the time rules of device_table.h, counted under their reasons.
+TEST_F(StateServiceTest, SignedPacketsOutOfTimeOrOfAnOldBootAreCounted) {
+  constexpr uint64_t kNow = 1'765'000'000'000'000ull;
+  const auto at = [&](v1::HandheldPacket p, uint64_t boot, uint64_t send_us) {
+    p.set_boot_id(boot);
+    p.set_send_time_us(send_us);
+    const std::string d = sealPacket(p, kKey);
+    return service_.ingest(std::as_bytes(std::span(d.data(), d.size())), d.size(), 1, now_us_,
+                           kNow);
+  };
+  EXPECT_EQ(at(packet(1, 1), 1, kNow - 40'000'000), DropReason::kClockSkew);
+  EXPECT_EQ(at(packet(1, 1), 1, kNow - 1'000'000), DropReason::kNone);
+  EXPECT_EQ(at(packet(1, 1), 2, kNow), DropReason::kNone);
+  EXPECT_EQ(at(packet(1, 7), 1, kNow - 500'000), DropReason::kOldBoot);
+  EXPECT_EQ(service_.dropped(DropReason::kClockSkew), 1u);
+  EXPECT_EQ(service_.dropped(DropReason::kOldBoot), 1u);
+  const auto stats = service_.stats(now_us_);
+  EXPECT_EQ(stats.dropped().at("clock_skew"), 1u);
+  EXPECT_EQ(stats.dropped().at("old_boot"), 1u);
+  // Without keys the stamps are not checked.
+  StateService open(StateServiceOptions{});
+  const std::string d = sealPacket(packet(1, 1), {});
+  EXPECT_EQ(open.ingest(std::as_bytes(std::span(d.data(), d.size())), d.size(), 1, 0, kNow),
+            DropReason::kNone);
 }
 
 TEST_F(StateServiceTest, PointerUpdatesBecomeUsbDevices) {

@@ -3,9 +3,20 @@
 #include <fmt/format.h>
 
 namespace metawall::launch {
+namespace {
+
+void addStreamKey(const RunSetup& setup, std::vector<std::string>& argv) {
+  if (!setup.stream_key.empty())
+    argv.insert(argv.end(), {"--stream-key", setup.stream_key.string()});
+}
+
+}  // namespace
 
 std::vector<std::string> statedArgv(const RunSetup& setup) {
-  return {setup.bin_dir.string() + "/metawall-stated", "--wall", setup.wall_copy.string()};
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-stated", "--wall",
+                                   setup.wall_copy.string()};
+  addStreamKey(setup, argv);
+  return argv;
 }
 
 std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSetup& setup,
@@ -19,6 +30,7 @@ std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSet
                                    setup.dataset_dir.string(),
                                    "--mode",
                                    options.mode};
+  addStreamKey(setup, argv);
   if (!options.cull) argv.push_back("--no-cull");
   if (!options.lod.empty()) argv.insert(argv.end(), {"--lod", options.lod});
   return argv;
@@ -39,6 +51,7 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
                                    std::to_string(static_cast<int>(options.ready_timeout_s * 1000)),
                                    "--fps",
                                    std::to_string(options.fps)};
+  addStreamKey(setup, argv);
   if (options.images) argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});
   // The governor runs in the master alone; the others follow its grants.
   if (options.target_ms && id == 0) {

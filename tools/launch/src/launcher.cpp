@@ -13,10 +13,12 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include <fmt/format.h>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/launch/daemon_argv.h"
 #include "metawall/launch/gaze_script.h"
 #include "metawall/launch/loopback_wall.h"
@@ -79,6 +81,9 @@ class Launch {
   RunSetup setup_;               // what the daemons' command lines are built from
   uint64_t packets_needed_ = 0;  // frame-locked packets stated must hold before frame 1
   std::string stated_query_;
+  // The run's stream key (out_dir/stream.key): the launcher's own queries to stated prove it.
+  std::optional<auth::StreamKey> stream_key_;
+  uint64_t wall_fingerprint_ = 0;
   std::map<uint32_t, std::vector<fs::path>> stats_files_;  // compositor -> one per start
 
   net::EventLoop loop_;
@@ -141,6 +146,12 @@ core::Status Launch::setUp() {
     fs::create_directories(opt_.out_dir / sub, ec);
     if (ec) return core::Error(fmt::format("{}: {}", (opt_.out_dir / sub).string(), ec.message()));
   }
+  // A key of this run's own, never a previous run's: a daemon left over from another run into
+  // the same directory (or anyone who read its key) cannot join this one.
+  setup_.stream_key = fs::absolute(opt_.out_dir / "stream.key");
+  auto key = auth::writeNewStreamKey(setup_.stream_key);
+  if (!key) return key.error().context("the run's stream key");
+  stream_key_.emplace(std::move(*key));
 
   auto ports = pickLoopbackPorts(*loaded);
   if (!ports) return ports.error();
@@ -153,6 +164,7 @@ core::Status Launch::setUp() {
   wall_ = std::move(*copy);
   geometry_ = wall::geometryOf(wall_);
   stated_query_ = wall_.stated().query();
+  wall_fingerprint_ = wall::wallFingerprint(wall_);
 
   if (!wall_.keys_file().empty()) {
     // A signed wall: the handheld signs with the first device of the keys file.
@@ -297,16 +309,26 @@ void Launch::checkPhase() {
 void Launch::pollPackets() {
   if (phase_ != Phase::kPackets) return;
   uint64_t accepted = 0;
-  if (auto client = state::QueryClient::connect(stated_query_, 500)) {
-    if (auto stats = client->stats()) accepted = stats->packets_accepted();
+  const state::QueryAuth as_tool{&*stream_key_, {v1::Hello::TOOL, 0}, wall_fingerprint_};
+  // Why the last query failed, for the warning below: a refused handshake reads like silence.
+  std::string query_error;
+  if (auto client = state::QueryClient::connect(stated_query_, 500, as_tool)) {
+    if (auto stats = client->stats()) {
+      accepted = stats->packets_accepted();
+    } else {
+      query_error = stats.error().message();
+    }
+  } else {
+    query_error = client.error().message();
   }
   const double waited = static_cast<double>(net::nowUs() - phase_started_us_) / 1e6;
   if (accepted >= packets_needed_ || waited > kPacketWaitS) {
     if (accepted < packets_needed_) {
       fmt::print(stderr,
                  "metawall-launch: stated accepted only {} of {} handheld packets in {:.0f} s; "
-                 "starting anyway (see {})\n",
-                 accepted, packets_needed_, waited, (opt_.out_dir / "logs/handheld.log").string());
+                 "starting anyway (see {}){}\n",
+                 accepted, packets_needed_, waited, (opt_.out_dir / "logs/handheld.log").string(),
+                 query_error.empty() ? "" : "; the last query to stated failed: " + query_error);
     }
     enterPhase(Phase::kWall);
   }

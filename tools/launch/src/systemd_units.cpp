@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/wall/frame_view.h"
 #include "metawall/wall/wall_file.h"
 #include "unit_templates.h"
@@ -100,11 +101,34 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
     return fmt::format("# {} on node {} of wall '{}' (written by metawall-launch units)\n", what,
                        o.node, wall.name());
   };
+  // Every daemon unit: where its stream key comes from, said where an operator reads the unit.
+  const std::string key_path = (o.config_dir / kStreamKeyFile).string();
+  auto unit = [&](std::string_view what, std::string text) {
+    text = fill(std::move(text));
+    const std::string service = "[Service]\n";
+    // Every template has one (deploy/systemd); the unit tests check that each unit loads the key.
+    const size_t at = text.find(service);
+    if (at != std::string::npos) {
+      text.insert(at + service.size(),
+                  fmt::format("LoadCredential={}:{}\n", auth::kStreamKeyCredential, key_path));
+    }
+    return header(what) +
+           fmt::format(
+               "# Stream key: LoadCredential= below hands the daemon {0} as its credential\n"
+               "# '{1}' ($CREDENTIALS_DIRECTORY/{1}). The key must be copied to every node of the\n"
+               "# wall, at that same path, mode 0600, owned by root: the daemons prove it to each\n"
+               "# other on every stream and refuse one with another key. To rotate it: delete it,\n"
+               "# run metawall-launch units again, copy the new key to every node, then restart\n"
+               "# metawall.target on all nodes together.\n",
+               key_path, auth::kStreamKeyCredential) +
+           text;
+  };
 
   u.files.push_back({"metawall/wall.textproto", wall_text});
   if (u.stated) {
     u.instances.push_back("metawall-stated.service");
-    u.files.push_back({"systemd/metawall-stated.service", fill(kStatedUnitTemplate)});
+    u.files.push_back(
+        {"systemd/metawall-stated.service", unit("metawall-stated", kStatedUnitTemplate)});
     u.files.push_back({"metawall/stated.env", header("metawall-stated") +
                                                   envLine("METAWALL_WALL", wall_path) +
                                                   envLine("METAWALL_ARGS", "")});
@@ -130,7 +154,8 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
                                    o.usb_group)});
   }
   if (!u.renderers.empty()) {
-    u.files.push_back({"systemd/metawall-renderd@.service", fill(kRenderdUnitTemplate)});
+    u.files.push_back(
+        {"systemd/metawall-renderd@.service", unit("metawall-renderd@", kRenderdUnitTemplate)});
   }
   for (uint32_t id : u.renderers) {
     u.instances.push_back(fmt::format("metawall-renderd@{}.service", id));
@@ -141,7 +166,8 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
                            envLine("METAWALL_MODE", o.mode) + envLine("METAWALL_ARGS", "")});
   }
   if (!u.compositors.empty()) {
-    u.files.push_back({"systemd/metawall-compositord@.service", fill(kCompositordUnitTemplate)});
+    u.files.push_back({"systemd/metawall-compositord@.service",
+                       unit("metawall-compositord@", kCompositordUnitTemplate)});
   }
   for (uint32_t id : u.compositors) {
     u.instances.push_back(fmt::format("metawall-compositord@{}.service", id));
@@ -169,6 +195,22 @@ core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::file
     if (auto s = core::writeFileAtomic(path, f.content); !s) return s;
   }
   return {};
+}
+
+core::Result<bool> ensureStreamKey(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec)) {
+    // Kept, but only if the daemons will take it: a key they would refuse is said now, not at
+    // their first start on every node.
+    auto key = auth::loadStreamKey(path);
+    if (!key) return key.error().context("the wall's stream key (kept; fix or remove it)");
+    return false;
+  }
+  std::filesystem::create_directories(path.parent_path(), ec);
+  if (ec) return core::Error(fmt::format("{}: {}", path.parent_path().string(), ec.message()));
+  auto key = auth::writeNewStreamKey(path);
+  if (!key) return key.error();
+  return true;
 }
 
 }  // namespace metawall::launch

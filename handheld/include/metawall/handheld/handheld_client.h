@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "metawall/auth/hmac_sha256.h"
 #include "metawall/core/log.h"
 #include "metawall/core/result.h"
 #include "metawall/handheld/handheld_state.h"
@@ -22,7 +23,6 @@
 #include "metawall/net/address.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/net/udp_socket.h"
-#include "metawall/state/hmac_sha256.h"
 
 namespace metawall::handheld {
 
@@ -76,7 +76,7 @@ class HandheldClient {
   HandheldClientOptions options_;
   net::SocketAddress server_;
   std::unique_ptr<net::UdpSocket> socket_;
-  std::unique_ptr<state::HmacSha256> hmac_;  // null: unsigned
+  std::unique_ptr<auth::HmacSha256> hmac_;  // null: unsigned
   PacketSequencer sequencer_;
   net::Timer timer_;
   Source source_;

@@ -302,6 +302,11 @@ class Reconnector {
   bool isConnected() const { return connection_ && connection_->isConnected(); }
   // Sends on the established connection; false (nothing queued) when there is none.
   bool send(const google::protobuf::MessageLite& message);
+  // Closes the connection (established or still connecting; on_closed is not called) and dials
+  // again after the backoff, as after a loss: for an owner that refuses what the peer said (a
+  // failed handshake), so that a peer that keeps failing is not redialled in a tight loop. May
+  // be called from the connection's callbacks. Does nothing while a retry is already due.
+  void reconnect(std::string_view reason);
 
   // Successful connections so far, and the delay before the next attempt.
   uint64_t connects() const { return connects_; }

@@ -6,8 +6,12 @@
 //   FrameAssembler  every compositor: collects each frame's fragments per renderer and says when
 //                   a frame is ready — every expected fragment arrived, or its deadline passed
 //                   (then degraded, with the missing renderers named).
-//   SwapBarrier     master: releases swap N once every live compositor reported N ready.
-// All three are single-threaded (the loop's thread).
+//   SwapBarrier     master: releases swap N once every compositor it waits for reported N
+//                   ready, or at N's deadline without the ones that did not (then degraded,
+//                   with the missing compositors named).
+// All three are single-threaded (the loop's thread). Each holds state for a bounded window of
+// frames only, whatever numbers its input names: a peer that claims frames far ahead costs no
+// memory (the bounds are in each class's comment).
 #pragma once
 
 #include <cstdint>
@@ -21,8 +25,10 @@
 
 namespace metawall::pacing {
 
-// The largest frame number a peer may claim (Hello.last_frame): 2^53, so every frame number stays
-// exact as a JSON number (a double) in stats.json, and a hostile Hello cannot wrap the count.
+// The largest frame number: 2^53, so every frame number stays exact as a JSON number (a double)
+// in stats.json, and no count can wrap. No frame above it is granted (GrantWindow), and a peer
+// that names one (Hello.last_frame, a Grant, a SwapReady, a SwapRelease) is out of protocol.
+// 2^53 frames are 9.5 million years at 30 Hz: only a peer's claim gets near it.
 inline constexpr uint64_t kMaxFrameNumber = uint64_t{1} << 53;
 
 class GrantWindow {
@@ -31,9 +37,10 @@ class GrantWindow {
   GrantWindow(uint32_t frames_in_flight, uint64_t last_frame);
 
   // The next frame (1, 2, ...) if fewer than D frames are granted and not yet swapped, marking it
-  // granted; nullopt when the window is full, the last frame was granted, or a skip (skipPast)
-  // waits for the frames in flight. After a skip the frame returned is not lastGranted() + 1:
-  // the caller moves its assembler and barrier past the frames in between.
+  // granted; nullopt when the window is full, the last frame was granted, frame kMaxFrameNumber
+  // was granted (the numbers are used up), or a skip (skipPast) waits for the frames in flight.
+  // After a skip the frame returned is not lastGranted() + 1: the caller moves its assembler and
+  // barrier past the frames in between.
   std::optional<uint64_t> grantNext();
 
   // Frame numbers up to `frame` are taken: a peer rendered or presented them under a master that
@@ -42,7 +49,8 @@ class GrantWindow {
   // nothing in flight it applies at once; otherwise no frame is granted until the frames in
   // flight have swapped (they release in order), and the grant after them jumps. A `frame` at
   // or below lastGranted() or an earlier skip changes nothing; one above kMaxFrameNumber is
-  // clamped to it. Frames skipped count as swapped (finished() may become true).
+  // clamped to it (and then nothing more is granted). Frames skipped count as swapped
+  // (finished() may become true).
   void skipPast(uint64_t frame);
 
   // Frame `frame` swapped: frees its slot. Swaps arrive in frame order; an old or unknown frame
@@ -124,21 +132,67 @@ class FrameAssembler {
   std::map<uint64_t, Slot> open_;
 };
 
+// What SwapBarrier::ready did with a report.
+enum class ReadyResult {
+  kAccepted,      // counted towards the frame's release
+  kReleased,      // the frame was released (or skipped) already: ignored
+  kUnknown,       // not a compositor of the barrier (never added, or removed since): ignored
+  kBeyondWindow,  // more than `window` frames past the last released one: dropped
+};
+
+// A frame the barrier let go.
+struct BarrierRelease {
+  uint64_t frame = 0;
+  // The compositors of the barrier that had not reported the frame, ascending: released without
+  // them (a degraded swap), because they missed this frame's deadline or an earlier one and are
+  // not back yet. Empty when every one reported.
+  std::vector<uint32_t> missing;
+  // Of `missing`, those dropped at this frame's deadline (they were waited for until then).
+  std::vector<uint32_t> timed_out;
+};
+
+// The swap barrier (docs/ARCHITECTURE.md data flow step 8).
+//
+// Deadlines. A frame may carry a deadline (setDeadline). A compositor that has not reported the
+// frame when its deadline passes is dropped from the barrier: the frame is released without it
+// (BarrierRelease::missing), and the frames after it do not wait for it either, so one silent
+// compositor costs the wall one deadline, not one per frame. It rejoins with its next report of
+// a frame not yet released: it is waited for again from that frame on. A report of a frame
+// already released does not bring it back (it is still behind the wall). A frame without a
+// deadline waits for every compositor as long as it takes.
+//
+// Bound. Reports and deadlines are kept only for the `window` frames after the last released
+// one; ready() drops a report beyond them. So the barrier never holds more than `window` frames
+// of at most one report per compositor, whatever frame numbers it is told of. The master passes
+// its grant depth D (frames_in_flight): no frame beyond the D after the last release is ever
+// granted, so none can be composited.
 class SwapBarrier {
  public:
-  // `compositors`: the ids that must report each frame ready.
-  explicit SwapBarrier(std::set<uint32_t> compositors);
+  // `compositors`: the ids that must report each frame ready. `window`: how many frames past the
+  // last released one it keeps (a smaller value than 1 is taken as 1).
+  SwapBarrier(std::set<uint32_t> compositors, uint32_t window);
 
-  // Compositor `id` reports frame `frame` composited. Unknown ids and frames already released are
-  // ignored.
-  void ready(uint64_t frame, uint32_t id);
+  // Compositor `id` reports frame `frame` composited; a compositor dropped at a deadline rejoins
+  // with it (see above). A second report of the same frame changes nothing.
+  ReadyResult ready(uint64_t frame, uint32_t id);
 
-  // The next frame, in order, that every live compositor reported; nullopt if none. Frames
-  // release in order: frame N+1 waits for N.
-  std::optional<uint64_t> takeReleasable();
+  // Frame `frame` is released at `deadline_us` at the latest (a time on the caller's clock, the
+  // one takeReleasable is given). Ignored for a frame released already or beyond the window.
+  void setDeadline(uint64_t frame, uint64_t deadline_us);
+
+  // The next frame, in order, that every compositor waited for has reported, or whose deadline
+  // has passed at `now_us`; nullopt if none. Frames release in order: frame N+1 waits for N. A
+  // frame with no compositor left to wait for (every one was dropped) waits for a report or its
+  // deadline, so frames never release faster than someone composites them or time passes.
+  std::optional<BarrierRelease> takeReleasable(uint64_t now_us);
+
+  // The deadline of the next frame to release (the head of the barrier), for the caller's timer;
+  // nullopt when it has none.
+  std::optional<uint64_t> nextDeadline() const;
 
   // A compositor died (its stream closed) or came back. The barrier stops waiting for a removed
-  // one, so the rest of the wall goes on.
+  // one, so the rest of the wall goes on; one added is waited for in every frame not yet
+  // released, even if it was dropped at a deadline before.
   void remove(uint32_t id);
   void add(uint32_t id);
 
@@ -147,10 +201,23 @@ class SwapBarrier {
   void skipPast(uint64_t frame);
 
   uint64_t lastReleased() const { return last_released_; }
+  // Compositors dropped at a deadline that have not rejoined since, ascending.
+  std::vector<uint32_t> dropped() const;
+  // Frames the barrier holds reports or a deadline of (at most `window`).
+  size_t framesHeld() const { return pending_.size(); }
 
  private:
-  std::set<uint32_t> live_;
-  std::map<uint64_t, std::set<uint32_t>> reported_;
+  struct Pending {
+    std::set<uint32_t> reported;
+    std::optional<uint64_t> deadline_us;
+  };
+  // A compositor is waited for at frame N while N >= its entry; kNever: dropped at a deadline.
+  static constexpr uint64_t kNever = UINT64_MAX;
+  bool inWindow(uint64_t frame) const;
+
+  uint32_t window_;
+  std::map<uint32_t, uint64_t> waited_from_;  // the live compositors
+  std::map<uint64_t, Pending> pending_;       // frames after last_released_, within the window
   uint64_t last_released_ = 0;
 };
 

@@ -5,15 +5,44 @@
 //
 // Sequence rules (handheld.proto): packets of one boot of a device must carry increasing
 // sequence numbers; one at or below the newest accepted of its boot is dropped as replayed. A
-// packet with a new boot id is a restarted handheld: accepted, and its sequence starts over. The
-// last kRetiredBoots boot ids a device left are remembered, so that a recorded packet of an
-// earlier boot cannot reset the device's sequence.
+// packet with another boot id is a restarted handheld: accepted, and its sequence starts over.
+//
+// Time rules, where packets are signed (DeviceTableOptions::signed_times; stated turns them on
+// with device keys, docs/SECURITY.md): a signed send_time_us is the handheld's word, so it can
+// be held to it.
+//   - Every packet's send_time_us must lie within max_clock_skew_us of stated's clock (the
+//     offer's wall_us), else it is dropped as clock_skew. A recorded packet is of use to whoever
+//     replays it for that long at most.
+//   - A packet whose boot id is not the device's newest boot is accepted (as a restart) only if
+//     it was sent later than the device's newest accepted packet, of any boot; else it is dropped
+//     as old_boot. A boot the device left is thus refused whatever the number of boots since
+//     (the sends of a later boot come after every send of an earlier one), and a replay can
+//     never make the device leave its live boot, so the live handheld is never locked out.
+//     Without keys a new boot id is taken as a restart at once: anyone may then forge any boot,
+//     sequence and time, so holding unsigned senders to their clocks would only turn away
+//     honest handhelds whose clock is unset.
+// What these rules cost an honest handheld: its clock must be within the skew of stated's
+// (handheld/ stamps each packet with its wall clock as it sends it; frame-locked scripts are sent
+// as they run, so their stamps are fresh too; USB pointers take no such checks, set() below), and
+// a handheld whose clock is stepped back across a reboot is refused until its clock passes its
+// previous boot's newest stamp, at most the skew later.
+//
+// Why the newest send times need not outlive stated (nothing is written to disk): after a
+// restart of stated a device is new, and the first packet of any boot is accepted. A replay then
+// needs a packet recorded within the skew (30 s by default), and it holds the device only until
+// the live handheld's next packet: that one is sent later (a new boot's time rule) or numbered
+// higher (the same boot's sequence), so it is accepted and the replay is superseded within one
+// packet interval. It cannot lock the handheld out, which is what an outlived record would guard
+// against.
 //
 // Frame-locked packets (HandheldPacket.frame > 0, interfaces.md): kept pending per device (at
 // most max_pending_per_device, oldest dropped first; a newer packet for the same frame replaces
-// the older). applyPending(N), which latching snapshot N calls first, applies to each device the
-// newest pending packet with frame <= N and drops it and the older ones. Pending packets keep the
-// device fresh but are not its state until applied.
+// the older). applyPending(N, floor), which latching snapshot N calls first, applies to each
+// device the newest pending packet with frame <= N: the state as of frame N whatever the order
+// in which frames are latched. It forgets only the packets no frame from `floor` on can choose
+// (the latch's oldest frame that can still be latched), so a request that latches a frame ahead
+// of the renderers takes nothing from the frames between: they get what a clean run gives them.
+// Pending packets keep the device fresh but are not its state until applied.
 //
 // Each device keeps its state already encoded as the head of its snapshot entry (DeviceState
 // fields 1-3: id, the packet's bytes as they arrived in its SignedPacket's body, arrival time),
@@ -29,7 +58,6 @@
 // thread owns it.
 #pragma once
 
-#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -53,7 +81,7 @@ enum class Source { kUdp, kUsb };
 std::string_view sourceName(Source source);
 
 inline constexpr int64_t kDefaultStaleAfterUs = 2'000'000;
-inline constexpr size_t kRetiredBoots = 8;
+inline constexpr int64_t kDefaultMaxClockSkewUs = 30'000'000;
 
 struct DeviceTableOptions {
   // A device without an accepted packet for longer than this is stale (snapshot says so, the
@@ -63,6 +91,10 @@ struct DeviceTableOptions {
   // Devices tracked at most: with keys the key table bounds them; without, this does, so that
   // made-up device ids cost a bounded table. Packets of further devices are unknown_device.
   size_t max_devices = 65536;
+  // The time rules above (stated: where the wall has device keys). max_clock_skew_us 0 leaves
+  // the skew unchecked; the boots are still ordered by their send times.
+  bool signed_times = false;
+  int64_t max_clock_skew_us = kDefaultMaxClockSkewUs;
 };
 
 class DeviceTable {
@@ -86,8 +118,10 @@ class DeviceTable {
     bool has_boot = false;
     uint64_t boot_id = 0;
     uint64_t newest_sequence = 0;
-    std::array<uint64_t, kRetiredBoots> retired_boots{};
-    size_t retired_count = 0;
+    // send_time_us of the newest accepted packet, any boot (the time rules).
+    uint64_t newest_send_us = 0;
+    // The pending packet (its sequence) that the applied state came from; 0: none.
+    uint64_t applied_pending_sequence = 0;
     struct Pending {
       uint64_t frame;
       uint64_t sequence;
@@ -106,16 +140,19 @@ class DeviceTable {
   explicit DeviceTable(DeviceTableOptions options = {});
 
   // Offers an authenticated packet whose serialized form is `body`. Returns kNone when accepted
-  // (applied now, or pending when packet.frame > 0), kReplayed under the sequence rules, or
-  // kUnknownDevice when a new device would exceed max_devices. `now_us` is monotonic and
-  // non-decreasing; `wall_us` becomes DeviceState.arrival_time_us.
+  // (applied now, or pending when packet.frame > 0), kReplayed under the sequence rules,
+  // kClockSkew or kOldBoot under the time rules, or kUnknownDevice when a new device would
+  // exceed max_devices. `now_us` is monotonic and non-decreasing; `wall_us` is stated's clock
+  // (microseconds since the Unix epoch): what the time rules compare with, and
+  // DeviceState.arrival_time_us.
   DropReason offer(const v1::HandheldPacket& packet, std::span<const std::byte> body, Source source,
                    int64_t now_us, uint64_t wall_us);
   // Applies a state without sequence checks (USB pointers, whose reports carry none).
   void set(const v1::HandheldPacket& packet, Source source, int64_t now_us, uint64_t wall_us);
 
-  // Applies, per device, the newest pending packet with frame <= `frame` (see above).
-  void applyPending(uint64_t frame);
+  // Applies, per device, the newest pending packet with frame <= `frame`, and forgets the
+  // pending packets that no frame >= `floor` can choose (see above). `floor` <= `frame`.
+  void applyPending(uint64_t frame, uint64_t floor);
 
   // Appends a serialized v1::Snapshot to `out`: `frame`, `latched_wall_us`, every device with a
   // state in id order (stale as of `now_us`), and the primary device as snapshot.proto defines it
@@ -128,7 +165,7 @@ class DeviceTable {
   struct Counts {
     uint32_t active = 0;  // devices seen within the stale timeout
     uint32_t stale = 0;   // devices seen before it
-    size_t pending = 0;   // frame-locked packets waiting
+    size_t pending = 0;   // frame-locked packets kept (waiting, or the state of a latchable frame)
   };
   Counts counts(int64_t now_us) const;
 

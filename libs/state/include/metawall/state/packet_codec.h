@@ -19,11 +19,16 @@
 #include <unordered_map>
 #include <vector>
 
+#include "metawall/auth/hmac_sha256.h"
 #include "metawall/core/result.h"
-#include "metawall/state/hmac_sha256.h"
 #include "metawall/v1/handheld.pb.h"
 
 namespace metawall::state {
+
+// The packet MAC is auth's HMAC-SHA256.
+using auth::HmacSha256;
+using auth::kMacBytes;
+using auth::Mac;
 
 // The wire version this build speaks (HandheldPacket.version).
 inline constexpr uint32_t kWireVersion = 1;
@@ -61,14 +66,17 @@ enum class DropReason {
   kUnsigned,       // keys configured, but the packet has no mac
   kBadMac,         // keys configured, and the mac is not the device key's HMAC of the body
   kUnknownDevice,  // keys configured, and the device has no key
-  kReplayed,       // sequence not above the newest of its boot, or a boot the device left
+  kReplayed,       // sequence not above the newest of its boot
+  kOldBoot,        // keys configured: a boot id other than the device's newest, sent no later
+                   // than the device's newest accepted packet (device_table.h)
+  kClockSkew,      // keys configured: send_time_us farther from stated's clock than the skew
   kRateLimited,    // its source address sent more than its share
   kCount,          // number of reasons, not a reason
 };
 inline constexpr size_t kDropReasonCount = static_cast<size_t>(DropReason::kCount);
 
 // Metric label of a reason: "none", "truncated", "oversized", "malformed", "bad_version",
-// "unsigned", "bad_mac", "unknown_device", "replayed", "rate_limited".
+// "unsigned", "bad_mac", "unknown_device", "replayed", "old_boot", "clock_skew", "rate_limited".
 std::string_view dropReasonName(DropReason reason);
 
 // Decodes and authenticates one datagram into `out` (cleared first; on a drop its contents are

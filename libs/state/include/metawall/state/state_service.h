@@ -4,8 +4,9 @@
 // DropReason, or with the serialized QueryResponse to send.
 //
 // Packet path, in order (cheap checks first, so a flood costs as little as possible): size, the
-// source's rate limit, framing and version (PacketOpener), device key and mac, sequence rules
-// (DeviceTable). Counters per reason are kept here and read by stats() and the daemon's metrics.
+// source's rate limit, framing and version (PacketOpener), device key and mac, sequence and time
+// rules (DeviceTable; the time rules where there are device keys). Counters per reason are kept
+// here and read by stats() and the daemon's metrics.
 //
 // Not thread-safe: the loop thread owns it.
 #pragma once
@@ -33,6 +34,8 @@ inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
 struct StateServiceOptions {
   KeyTable keys;  // empty: unsigned packets are accepted
   RateLimit rate_limit;
+  // devices.signed_times is set from `keys` (device_table.h's time rules hold where packets are
+  // signed); its max_clock_skew_us is used as given.
   DeviceTableOptions devices;
 };
 
@@ -60,9 +63,15 @@ class StateService {
     bool latched_now = false;  // this request latched the frame: call retireLatch() soon
     bool new_run = false;      // ... as the first frame of a new run of frames (see below)
   };
-  // Answers one request. snapshot_frame N: latched as snapshot_latch.h says, an error for N = 0
-  // or a frame too old; current: the state now, frame 0 (frame-locked packets still pending are
-  // not applied: only latching applies them); stats: stats(); nothing set: an error.
+  // Answers one request. snapshot_frame N: latched as snapshot_latch.h says; an error for N = 0,
+  // a frame too old, or a frame too far ahead (counted: refusedTooOld(), refusedAhead()).
+  // Latching never takes a pending frame-locked packet from a frame still to be latched
+  // (device_table.h applyPending). peek_frame N: the snapshot latched for N if there is one,
+  // else the current state (frame 0); it latches nothing and applies nothing, so a tool that
+  // peeks leaves the renderers' view as it was. current: the state now, frame 0 (frame-locked
+  // packets still pending are not applied: only latching applies them); stats: stats();
+  // hello / proof: an error (the stream's handshake is the caller's: query_gate.h); nothing
+  // set: an error.
   //
   // A new run of frames: when the master compositor and the renderers restart while stated runs
   // on, frames are numbered from 1 again, far below the newest latched frame. A frame too old
@@ -72,7 +81,8 @@ class StateService {
   // Otherwise it is refused; a wall that restarted faster recovers once that time has passed.
   // Frames of the new run that reach the old run's newest 64 before then (an old run of 64
   // frames or fewer, or a restart within a second) get the old run's latches: what the wall
-  // showed at most 64 frames before the restart.
+  // showed at most 64 frames before the restart. A frame too far ahead never starts a new run:
+  // a running wall never jumps, and one request must not be able to stall it.
   Answer answer(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
   // A new latch is written into one reused buffer, warm in the cache, and sent from there; the
   // 64 kept snapshots live in memory last written 64 latches ago, which a 72 KB write would wait
@@ -88,12 +98,16 @@ class StateService {
   uint64_t dropped(DropReason reason) const { return dropped_[static_cast<size_t>(reason)]; }
   uint64_t latches() const { return latches_; }
   uint64_t newRuns() const { return new_runs_; }
+  // Snapshot requests refused: for a frame too old / too far ahead (or above kMaxFrameNumber).
+  uint64_t refusedTooOld() const { return refused_too_old_; }
+  uint64_t refusedAhead() const { return refused_ahead_; }
   const DeviceTable& devices() const { return devices_; }
   const SnapshotLatch& latched() const { return latch_; }
   bool requiresSignatures() const { return opener_.requiresSignatures(); }
 
  private:
   std::string_view error(std::string_view message);
+  Answer latchedAnswer(uint64_t frame, int64_t now_us, uint64_t wall_us);
   bool startsNewRun(int64_t now_us) const;
 
   PacketOpener opener_;
@@ -110,6 +124,8 @@ class StateService {
   uint64_t accepted_ = 0;
   uint64_t latches_ = 0;
   uint64_t new_runs_ = 0;
+  uint64_t refused_too_old_ = 0;
+  uint64_t refused_ahead_ = 0;
   int64_t last_latch_us_ = 0;      // when the newest latch was made
   int64_t last_latch_gap_us_ = 0;  // between it and the one before
   std::array<uint64_t, kDropReasonCount> dropped_{};

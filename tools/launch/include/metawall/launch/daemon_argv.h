@@ -1,6 +1,7 @@
 // The command line of every daemon of a launcher run (launcher.h): stated, each renderd and
 // compositord of the wall file, and the frame-locked handheld, in the order the run knows them.
-// Flags are the README's, per program; every daemon reads the same wall copy.
+// Flags are the README's, per program; every daemon reads the same wall copy, and stated, every
+// renderd and every compositord the run's stream key (--stream-key; docs/SECURITY.md).
 //
 // Pure: the wall, the options and what set-up decided (paths, the handheld's identity) in, argv
 // vectors out; no files are read and no path is made absolute here. Thread-safe.
@@ -38,19 +39,24 @@ struct RunSetup {
   std::filesystem::path dataset_dir;  // metawall-prep's output
   std::filesystem::path out_dir;      // the run's output directory (the compositors' png: sink)
   std::filesystem::path gaze_script;  // empty: the orbit
-  uint32_t handheld_device = 1;       // the device the handheld sends as
-  std::string handheld_keys_file;     // a signed wall's keys file (--key); empty: unsigned
+  // The run's stream key (out_dir/stream.key), given to stated, every renderd and every
+  // compositord as --stream-key; empty: no flag (a daemon then looks for the systemd credential,
+  // and renderd and compositord refuse to start without one).
+  std::filesystem::path stream_key;
+  uint32_t handheld_device = 1;    // the device the handheld sends as
+  std::string handheld_keys_file;  // a signed wall's keys file (--key); empty: unsigned
 };
 
-// metawall-stated.
+// metawall-stated, with --stream-key.
 std::vector<std::string> statedArgv(const RunSetup& setup);
-// metawall-renderd for renderer `id`: --mode, and --no-cull / --lod when the options ask.
+// metawall-renderd for renderer `id`: --mode, --stream-key, and --no-cull / --lod when the
+// options ask.
 std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSetup& setup,
                                       uint32_t id);
 // metawall-compositord for compositor `id`: the run's frames, --start-wait-ms from
-// ready_timeout_s, png: tiles under out_dir unless images is off, the governor's --target-ms for
-// the master (id 0) only, and --deadline-ms when set. Without --stats: each start adds its own
-// (compositorStatsPath), so that a restart does not truncate the earlier lines.
+// ready_timeout_s, --stream-key, png: tiles under out_dir unless images is off, the governor's
+// --target-ms for the master (id 0) only, and --deadline-ms when set. Without --stats: each start
+// adds its own (compositorStatsPath), so that a restart does not truncate the earlier lines.
 std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunSetup& setup,
                                         uint32_t id);
 // metawall-handheld, frame-locked at kHandheldRate to stated's UDP address `stated_udp`: the

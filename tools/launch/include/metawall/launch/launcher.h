@@ -4,12 +4,15 @@
 // frames, a movie and stats.json.
 //
 // Order. A copy of the wall file with free loopback ports (loopback_wall.h) goes to every
-// daemon. stated starts first; once it says READY=1 the handheld starts, frame-locked (row i of
-// the script, or orbit frame i, applies from frame i+1), at a rate far above the frame rate, and
-// the launcher waits until stated has accepted one packet per frame of the run, so every frame
-// finds its packet pending whatever the timing (two runs with one script see the same views).
-// Then every renderd and compositord start; the master compositor grants frames once every
-// renderer and compositor is connected. The run ends when every compositor has presented the
+// daemon, and a stream key made for this run (stream.key, before any daemon starts; a rerun into
+// the same out_dir makes a new one) to stated, every renderd and every compositord, so that
+// their streams authenticate as a wall's do (docs/SECURITY.md); the launcher's own queries to
+// stated prove it as {TOOL, 0}. stated starts first; once it says READY=1 the handheld starts,
+// frame-locked (row i of the script, or orbit frame i, applies from frame i+1), at a rate far above
+// the frame rate, and the launcher waits until stated has accepted one packet per frame of the run,
+// so every frame finds its packet pending whatever the timing (two runs with one script see the
+// same views). Then every renderd and compositord start; the master compositor grants frames once
+// every renderer and compositor is connected. The run ends when every compositor has presented the
 // last frame and exited.
 //
 // Failure. A daemon that exits early is restarted (up to kMaxRestarts times, backoff 0.5 s
@@ -20,9 +23,11 @@
 // non-zero. Each daemon runs in its own process group (a terminal's Ctrl-C reaches only the
 // launcher, which stops them in order) and gets SIGTERM if the launcher dies (PR_SET_PDEATHSIG).
 //
-// Output (`out_dir`): wall.textproto (the copy), logs/<name>.log (stdout and stderr of
-// stated, renderd-R, compositord-C, handheld), stats/compositor-C.jsonl (one file per start),
-// tiles/ (png: sinks), wall/frame_NNNNN.png, wall.mp4, stats.json (stats_merge.h).
+// Output (`out_dir`): wall.textproto (the copy), stream.key (the run's stream key, mode 0600:
+// what a tool that queries this run's stated needs, e.g. metawall-ctl --stream-key),
+// logs/<name>.log (stdout and stderr of stated, renderd-R, compositord-C, handheld),
+// stats/compositor-C.jsonl (one file per start), tiles/ (png: sinks), wall/frame_NNNNN.png,
+// wall.mp4, stats.json (stats_merge.h).
 #pragma once
 
 #include <cstdint>

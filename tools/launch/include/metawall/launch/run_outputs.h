@@ -1,7 +1,8 @@
 // The products of a launcher run (launcher.h "Output"), made after its daemons stopped from what
 // the compositors presented: stats.json (stats_merge.h) and its picture frames.png, then the
 // stitched wall frames wall/frame_NNNNN.png and the movie wall.mp4 from the tiles under tiles/.
-// Problems are said on stderr; what was written on stdout.
+// Problems are said on stderr; what was written on stdout. The run's other outputs (the wall
+// copy, stream.key, logs/, stats/) are made before and while its daemons run (launcher.h).
 //
 // Threads: the caller's (the launcher's main thread, after the loop ended); each function runs
 // to its end.

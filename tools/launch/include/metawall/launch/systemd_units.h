@@ -4,6 +4,12 @@
 // names. The unit templates themselves are deploy/systemd/*.service; this fills them in for an
 // installation (binary directory, paths) so that `systemd-analyze verify` can check the result.
 //
+// The wall's stream key (docs/SECURITY.md) is one file for the whole wall, config_dir/stream.key
+// on every node: each unit hands it to its daemon as the systemd credential "stream-key"
+// (LoadCredential=), which the daemon reads from $CREDENTIALS_DIRECTORY with no flag
+// (auth::resolveStreamKeyPath). ensureStreamKey makes it once, beside the wall copy; it is never
+// replaced, since every node of the wall must hold the same one.
+//
 // Which daemons run on `node`: renderers whose `host` is node; compositors whose `listen` host
 // is node; stated when the host of stated.udp or of stated.query (tcp:HOST:PORT) is node. Node
 // names are compared as written (a wall file that says 10.0.0.5 wants --node 10.0.0.5).
@@ -34,6 +40,9 @@ struct UnitOptions {
   std::string usb_group = "metawall-usb";  // the group the udev rule gives the pointers to
 };
 
+// The stream key's name in config_dir (and in the output's metawall/).
+inline constexpr const char* kStreamKeyFile = "stream.key";
+
 struct GeneratedFile {
   std::filesystem::path path;  // relative to the output directory
   std::string content;
@@ -46,13 +55,16 @@ struct NodeUnits {
   // Instance names to enable, e.g. "metawall-renderd@3.service".
   std::vector<std::string> instances;
   // systemd/ (units and metawall.target), metawall/ (wall file and environment files, for
-  // config_dir), udev/ (rule), sysusers.d/.
+  // config_dir), udev/ (rule), sysusers.d/. Not the stream key: it is made once per wall
+  // (ensureStreamKey), not with each node's files.
   std::vector<GeneratedFile> files;
 };
 
 // The units of `node`. `wall_text` is the wall file as given, installed as
-// config_dir/wall.textproto. An Error when the node runs nothing, listing the hosts the wall
-// names, or when mode is neither foveated nor fullres.
+// config_dir/wall.textproto. Every unit (stated, renderd@, compositord@) loads
+// config_dir/stream.key as its credential "stream-key", and its header says that the key must be
+// on every node of the wall at that path. An Error when the node runs nothing, listing the hosts
+// the wall names, or when mode is neither foveated nor fullres.
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& options);
 
@@ -63,5 +75,11 @@ std::string udevRule(const v1::WallFile& wall, const std::string& group);
 
 // Writes every file under `dir` (created as needed), each through a temporary name and a rename.
 core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::filesystem::path& dir);
+
+// Makes the wall's stream key at `path` (mode 0600, a fresh random one: auth::writeNewStreamKey)
+// unless a file is there already, which is kept as it is: true when it made one. An Error when
+// the file there is not a usable key (its words say why: mode, length) or when it cannot be
+// written; a bad key is never replaced, so that a wall's key is only ever changed on purpose.
+core::Result<bool> ensureStreamKey(const std::filesystem::path& path);
 
 }  // namespace metawall::launch

@@ -4,14 +4,14 @@
 // runs OpenSSL's SHA-NI / AVX2 code.
 #define OPENSSL_SUPPRESS_DEPRECATED 1
 
-#include "metawall/state/hmac_sha256.h"
+#include "metawall/auth/hmac_sha256.h"
 
 #include <openssl/crypto.h>
 #include <openssl/sha.h>
 
 #include <cstring>
 
-namespace metawall::state {
+namespace metawall::auth {
 
 namespace {
 constexpr size_t kBlockBytes = 64;
@@ -64,4 +64,4 @@ bool HmacSha256::verify(std::span<const std::byte> data, std::span<const std::by
   return CRYPTO_memcmp(expected.data(), mac.data(), kMacBytes) == 0;
 }
 
-}  // namespace metawall::state
+}  // namespace metawall::auth

@@ -9,7 +9,7 @@
 #include <memory>
 #include <span>
 
-namespace metawall::state {
+namespace metawall::auth {
 
 inline constexpr size_t kMacBytes = 32;
 using Mac = std::array<uint8_t, kMacBytes>;
@@ -37,4 +37,4 @@ class HmacSha256 {
   std::unique_ptr<States> states_;
 };
 
-}  // namespace metawall::state
+}  // namespace metawall::auth

@@ -1,11 +1,11 @@
-#include "metawall/state/hmac_sha256.h"
+#include "metawall/auth/hmac_sha256.h"
 
 #include <gtest/gtest.h>
 
 #include <string>
 #include <vector>
 
-namespace metawall::state {
+namespace metawall::auth {
 namespace {
 
 std::string hex(const Mac& mac) {
@@ -65,4 +65,4 @@ TEST(HmacSha256, VerifyRejectsWrongLengthAndFlippedBits) {
 }
 
 }  // namespace
-}  // namespace metawall::state
+}  // namespace metawall::auth
