@@ -11,27 +11,6 @@ namespace {
 // A refused stream is dropped this long after its Refused was sent: a socket closed at once, with
 // the master's input unread, would reset the connection under the Refused.
 constexpr std::chrono::milliseconds kRefusedFlush{200};
-// A hostile master's Refused may be as long as a stream message; the log needs no more than this.
-constexpr size_t kMaxLoggedReason = 200;
-
-std::string_view messageName(const v1::StreamMessage& m) {
-  switch (m.message_case()) {
-    case v1::StreamMessage::kHello:
-      return "Hello";
-    case v1::StreamMessage::kGrant:
-      return "a Grant";
-    case v1::StreamMessage::kFragment:
-      return "a Fragment";
-    case v1::StreamMessage::kSwapReady:
-      return "a SwapReady";
-    case v1::StreamMessage::kSwapRelease:
-      return "a SwapRelease";
-    case v1::StreamMessage::kProof:
-      return "a Proof";
-    default:
-      return "an empty message";
-  }
-}
 
 }  // namespace
 
@@ -115,17 +94,15 @@ void FollowerLink::onMessage(std::span<const std::byte> data) {
   }
   if (stage_ == Stage::kChallenge) {
     if (scratch_.has_refused()) {
-      const std::string& reason = scratch_.refused().reason();
       fail("refused",
-           fmt::format(
-               "the master {} refused us: {}", master_address_,
-               std::string_view(reason).substr(0, std::min(reason.size(), kMaxLoggedReason))),
+           fmt::format("the master {} refused us: {}", master_address_,
+                       auth::loggableReason(scratch_.refused())),
            false);
       return;
     }
     if (!scratch_.has_challenge()) {
-      fail("protocol", fmt::format("{} before the master proved itself", messageName(scratch_)),
-           true);
+      fail("protocol",
+           fmt::format("a {} before the master proved itself", auth::messageKind(scratch_)), true);
       return;
     }
     v1::StreamMessage proof;

@@ -16,13 +16,6 @@ constexpr int64_t kHandshakeTimeoutUs = 5'000'000;
 // A refused stream is closed once its Refused has been written, or after this at the latest (a
 // peer that does not read must not hold the stream open).
 constexpr int64_t kRefusedFlushUs = 500'000;
-// A hostile peer's Refused may be as long as a stream message; the log needs no more than this.
-constexpr size_t kMaxLoggedReason = 200;
-
-std::string_view shortened(std::string_view text) {
-  return text.substr(0, std::min(text.size(), kMaxLoggedReason));
-}
-
 }  // namespace
 
 core::Result<PeerId> checkPeer(const v1::Hello& hello, const HelloPolicy& policy) {
@@ -112,8 +105,9 @@ void PeerTable::onMessage(uint64_t key, std::span<const std::byte> data) {
     // it dialled). Nothing to answer: count it and close.
     metrics_.auth_failures.with("refused").inc();
     metrics_.closed.with("refused").inc();
-    bad_input_log_.log(core::LogLevel::kWarn, fmt::format("{} refused us: {}", nameOf(peer),
-                                                          shortened(scratch_.refused().reason())));
+    bad_input_log_.log(
+        core::LogLevel::kWarn,
+        fmt::format("{} refused us: {}", nameOf(peer), auth::loggableReason(scratch_.refused())));
     closeLater(peer);
     return;
   }

@@ -5,33 +5,6 @@
 namespace metawall::renderd {
 namespace {
 
-// A hostile peer's Refused may be as long as a stream message; the log needs no more than this.
-constexpr size_t kMaxReasonChars = 200;
-
-std::string_view kindOf(const v1::StreamMessage& m) {
-  switch (m.message_case()) {
-    case v1::StreamMessage::kHello:
-      return "Hello";
-    case v1::StreamMessage::kGrant:
-      return "Grant";
-    case v1::StreamMessage::kFragment:
-      return "Fragment";
-    case v1::StreamMessage::kSwapReady:
-      return "SwapReady";
-    case v1::StreamMessage::kSwapRelease:
-      return "SwapRelease";
-    case v1::StreamMessage::kChallenge:
-      return "Challenge";
-    case v1::StreamMessage::kProof:
-      return "Proof";
-    case v1::StreamMessage::kRefused:
-      return "Refused";
-    case v1::StreamMessage::MESSAGE_NOT_SET:
-      break;
-  }
-  return "empty message";
-}
-
 CompositorSession::Outcome outcome(CompositorSession::Outcome::Action action, std::string label,
                                    std::string detail) {
   CompositorSession::Outcome o;
@@ -83,9 +56,8 @@ CompositorSession::Outcome CompositorSession::onMessage(const v1::StreamMessage&
       return o;
     }
     case v1::StreamMessage::kRefused: {
-      std::string reason = message.refused().reason();
-      if (reason.size() > kMaxReasonChars) reason = reason.substr(0, kMaxReasonChars) + "...";
-      return outcome(Action::kRefused, "refused", std::move(reason));
+      return outcome(Action::kRefused, "refused",
+                     std::string(auth::loggableReason(message.refused())));
     }
     case v1::StreamMessage::kGrant: {
       if (!up_) {
@@ -106,10 +78,11 @@ CompositorSession::Outcome CompositorSession::onMessage(const v1::StreamMessage&
   }
   if (!up_) {
     return outcome(Action::kClose, "compositor_protocol",
-                   fmt::format("a {} before the handshake was done", kindOf(message)));
+                   fmt::format("a {} before the handshake was done", auth::messageKind(message)));
   }
-  return outcome(Action::kDrop, "compositor_protocol",
-                 fmt::format("a {}, which compositors do not send renderers", kindOf(message)));
+  return outcome(
+      Action::kDrop, "compositor_protocol",
+      fmt::format("a {}, which compositors do not send renderers", auth::messageKind(message)));
 }
 
 }  // namespace metawall::renderd

@@ -83,6 +83,34 @@ v1::StreamMessage refusedMessage(std::string_view reason) {
   return m;
 }
 
+std::string_view loggableReason(const v1::Refused& refused) {
+  return std::string_view(refused.reason()).substr(0, kMaxLoggedReason);
+}
+
+std::string_view messageKind(const v1::StreamMessage& message) {
+  switch (message.message_case()) {
+    case v1::StreamMessage::kHello:
+      return "Hello";
+    case v1::StreamMessage::kGrant:
+      return "Grant";
+    case v1::StreamMessage::kFragment:
+      return "Fragment";
+    case v1::StreamMessage::kSwapReady:
+      return "SwapReady";
+    case v1::StreamMessage::kSwapRelease:
+      return "SwapRelease";
+    case v1::StreamMessage::kChallenge:
+      return "Challenge";
+    case v1::StreamMessage::kProof:
+      return "Proof";
+    case v1::StreamMessage::kRefused:
+      return "Refused";
+    case v1::StreamMessage::MESSAGE_NOT_SET:
+      break;
+  }
+  return "empty message";
+}
+
 ServerHandshake::ServerHandshake(const StreamKey& key, Party self, uint64_t wall_fingerprint,
                                  uint64_t max_last_frame)
     : key_(key),

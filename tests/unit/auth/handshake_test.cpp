@@ -172,6 +172,20 @@ TEST(Handshake, MessagesOutOfTurnAreRefused) {
   EXPECT_EQ(server.onHello(client.hello(0).hello(), challenge)->label, "protocol");
 }
 
+TEST(Handshake, PeersRefusalsAreCutForTheLogAndMessagesNamed) {
+  v1::Refused refused;
+  refused.set_reason(std::string(5000, 'x'));
+  EXPECT_EQ(loggableReason(refused).size(), kMaxLoggedReason);
+  refused.set_reason("authentication failed");
+  EXPECT_EQ(loggableReason(refused), "authentication failed");
+  v1::StreamMessage m;
+  EXPECT_EQ(messageKind(m), "empty message");
+  m.mutable_grant();
+  EXPECT_EQ(messageKind(m), "Grant");
+  m.mutable_challenge();
+  EXPECT_EQ(messageKind(m), "Challenge");
+}
+
 TEST(Handshake, PartyNames) {
   EXPECT_EQ(partyName(kRenderer), "renderer 3");
   EXPECT_EQ(partyName(kMaster), "compositor 0");

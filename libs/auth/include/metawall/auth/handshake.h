@@ -66,6 +66,15 @@ struct Refusal {
 // A StreamMessage holding a Refused with `reason`.
 v1::StreamMessage refusedMessage(std::string_view reason);
 
+// A peer's Refused reason for our log: at most kMaxLoggedReason characters of it, since a hostile
+// peer's may be as long as a stream message.
+inline constexpr size_t kMaxLoggedReason = 200;
+std::string_view loggableReason(const v1::Refused& refused);
+
+// "Hello", "Grant", "Challenge", ... ("empty message" for none): for log lines about a message
+// that came out of turn.
+std::string_view messageKind(const v1::StreamMessage& message);
+
 // The accepting side of one stream.
 class ServerHandshake {
  public:
