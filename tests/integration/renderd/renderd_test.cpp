@@ -591,75 +591,22 @@ TEST_F(RenderdTest, PingsTheWatchdogWhileWaitingForGrantsAndStopsOnSigint) {
 // renderer it accepts); a test may instead answer anything else, as a fake master would.
 class FakeCompositor {
  public:
-  explicit FakeCompositor(uint32_t id) : id_(id) {
-    listen_fd_ = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
-    ::listen(listen_fd_, 8);
-    socklen_t len = sizeof(addr);
-    getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
-    port_ = ntohs(addr.sin_port);
-  }
-  ~FakeCompositor() {
-    closeStream();
-    if (listen_fd_ >= 0) ::close(listen_fd_);
-  }
-  FakeCompositor(const FakeCompositor&) = delete;
-  FakeCompositor& operator=(const FakeCompositor&) = delete;
+  explicit FakeCompositor(uint32_t id) : id_(id), listener_(TestListener::listen()) {}
 
   uint32_t id() const { return id_; }
-  uint16_t port() const { return port_; }
+  uint16_t port() const { return listener_ ? listener_->port() : 0; }
 
   // Takes renderd's next connection, closing the one before.
   bool accept(std::chrono::milliseconds timeout) {
-    closeStream();
-    pollfd p{listen_fd_, POLLIN, 0};
-    if (poll(&p, 1, static_cast<int>(timeout.count())) <= 0) return false;
-    fd_ = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-    return fd_ >= 0;
+    stream_ = listener_ ? listener_->accept(timeout) : nullptr;
+    return stream_ != nullptr;
   }
 
-  bool send(const v1::StreamMessage& m) {
-    const std::string body = m.SerializeAsString();
-    std::string frame(4, '\0');
-    for (int i = 0; i < 4; ++i) frame[i] = static_cast<char>((body.size() >> (8 * i)) & 0xff);
-    frame += body;
-    return fd_ >= 0 && ::send(fd_, frame.data(), frame.size(), MSG_NOSIGNAL) ==
-                           static_cast<ssize_t>(frame.size());
-  }
+  bool send(const v1::StreamMessage& m) { return stream_ && stream_->send(m); }
 
   // The next message within `timeout`; nullopt on timeout or once renderd closed the stream.
   std::optional<v1::StreamMessage> receive(std::chrono::milliseconds timeout) {
-    const auto end = std::chrono::steady_clock::now() + timeout;
-    while (true) {
-      if (buffer_.size() >= 4) {
-        uint32_t n = 0;
-        for (int i = 0; i < 4; ++i) n |= uint32_t{static_cast<uint8_t>(buffer_[i])} << (8 * i);
-        if (buffer_.size() >= 4 + size_t{n}) {
-          v1::StreamMessage m;
-          const bool ok = m.ParseFromArray(buffer_.data() + 4, static_cast<int>(n));
-          buffer_.erase(0, 4 + size_t{n});
-          if (ok) return m;
-          ADD_FAILURE() << "compositor " << id_ << ": renderd sent an unparseable message";
-          return std::nullopt;
-        }
-      }
-      if (fd_ < 0 || closed_) return std::nullopt;
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now());
-      if (left.count() <= 0) return std::nullopt;
-      pollfd p{fd_, POLLIN, 0};
-      if (poll(&p, 1, static_cast<int>(left.count())) <= 0) continue;
-      char chunk[65536];
-      const ssize_t got = ::recv(fd_, chunk, sizeof(chunk), 0);
-      if (got <= 0) {
-        closed_ = true;
-        continue;  // what arrived before the end is still delivered
-      }
-      buffer_.append(chunk, static_cast<size_t>(got));
-    }
+    return stream_ ? stream_->receive(timeout) : std::nullopt;
   }
 
   // Every message until renderd closes the stream or `timeout` passes; `closed` says which.
@@ -667,16 +614,18 @@ class FakeCompositor {
                                                     bool* closed) {
     std::vector<v1::StreamMessage> out;
     const auto end = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < end) {
+    while (stream_ && !stream_->closed() && std::chrono::steady_clock::now() < end) {
       auto m = receive(std::chrono::duration_cast<std::chrono::milliseconds>(
           end - std::chrono::steady_clock::now()));
-      if (m) {
-        out.push_back(std::move(*m));
-      } else if (closed_) {
-        break;
-      }
+      if (m) out.push_back(std::move(*m));
     }
-    *closed = closed_ && buffer_.empty();
+    // What arrived before the end of the stream is delivered first.
+    while (stream_) {
+      auto m = stream_->receive(0ms);
+      if (!m) break;
+      out.push_back(std::move(*m));
+    }
+    *closed = stream_ && stream_->closed();
     return out;
   }
 
@@ -712,20 +661,12 @@ class FakeCompositor {
     return hello->hello();
   }
 
-  void closeStream() {
-    if (fd_ >= 0) ::close(fd_);
-    fd_ = -1;
-    closed_ = false;
-    buffer_.clear();
-  }
+  void closeStream() { stream_.reset(); }
 
  private:
   uint32_t id_;
-  int listen_fd_ = -1;
-  uint16_t port_ = 0;
-  int fd_ = -1;
-  bool closed_ = false;
-  std::string buffer_;
+  std::unique_ptr<TestListener> listener_;
+  std::unique_ptr<TestStream> stream_;
 };
 
 v1::StreamMessage grantOf(uint64_t frame) {
