@@ -2,7 +2,7 @@
 
 namespace metawall::renderd {
 
-HelloGate::Action HelloGate::connected(uint32_t id, bool all_connected) {
+HelloGate::Action HelloGate::connected(uint32_t id, bool all_ready) {
   Action a;
   if (open_) {
     a.hello.push_back(id);
@@ -13,12 +13,20 @@ HelloGate::Action HelloGate::connected(uint32_t id, bool all_connected) {
   } else {
     a.wait = Action::Wait::kStart;
   }
-  if (all_connected) {
-    open_ = true;
-    a.wait = Action::Wait::kStop;
-    a.hello.push_back(0);
-  }
+  if (all_ready) open(a);
   return a;
+}
+
+HelloGate::Action HelloGate::proven(bool all_ready) {
+  Action a;
+  if (!open_ && all_ready) open(a);
+  return a;
+}
+
+void HelloGate::open(Action& a) {
+  open_ = true;
+  a.wait = Action::Wait::kStop;
+  a.hello.push_back(0);
 }
 
 bool HelloGate::waitOver() {

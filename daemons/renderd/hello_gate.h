@@ -3,11 +3,12 @@
 //
 // At start-up the master hears from us only once every compositor can take our fragments: a
 // frame granted before we reach some compositor would be degraded there for no reason. So the
-// Hello to the master is held back until every compositor's stream is up, or until kHelloWait
-// has passed since the master's stream came up (a compositor that never comes up must not keep
-// us from the master). The other compositors get their Hello as soon as they connect. Once the
-// gate has opened, every Hello goes at once on every (re)connection: a compositor or the master
-// restarted, and waiting for a dead compositor would stop the wall.
+// Hello to the master is held back until every other compositor has proved itself on its
+// stream (the handshake, libs/auth handshake.h: only then do fragments go on it) and the master's
+// stream is up, or until kHelloWait has passed since the master's stream came up (a compositor that
+// never comes up must not keep us from the master). The other compositors get their Hello as soon
+// as they connect. Once the gate has opened, every Hello goes at once on every (re)connection: a
+// compositor or the master restarted, and waiting for a dead compositor would stop the wall.
 //
 // Pure: the caller owns the streams, sends the Hellos and runs the kHelloWait timer as told.
 // Threads: one owner.
@@ -30,9 +31,11 @@ class HelloGate {
     enum class Wait { kKeep, kStart, kStop } wait = Wait::kKeep;  // the kHelloWait timer
   };
 
-  // Compositor `id` (0: the master) connected; `all_connected` says every compositor's stream
-  // is up now, this one's included.
-  Action connected(uint32_t id, bool all_connected);
+  // Compositor `id` (0: the master) connected. `all_ready`: the master's stream is up (this one's
+  // included) and every other compositor has proved itself.
+  Action connected(uint32_t id, bool all_ready);
+  // A compositor other than the master proved itself; `all_ready` as above.
+  Action proven(bool all_ready);
 
   // The kHelloWait timer fired. True when this opened the gate: the caller says Hello to the
   // master if its stream is up (and may log who is missing); false when it was open already.
@@ -42,6 +45,9 @@ class HelloGate {
   bool open() const { return open_; }
 
  private:
+  // Opens the gate: the master hears our Hello now and the timer stops.
+  void open(Action& a);
+
   bool open_ = false;
 };
 

@@ -71,6 +71,10 @@ struct RenderDaemon::Impl {
   void onCompositorClosed(CompositorLink& link);
   void sayHello(CompositorLink& link);
   void helloMasterAnyway();
+  // The master's stream is up and every other compositor proved itself (HelloGate's all_ready).
+  bool allReady() const;
+  // Does what the gate says: the kHelloWait timer, and the Hellos on streams that are up.
+  void follow(const HelloGate::Action& action);
   void onCompositorMessage(CompositorLink& link, std::span<const std::byte> data);
   void dropCompositorStream(CompositorLink& link, std::string_view why);
   void onGrant(const v1::Grant& grant);
@@ -382,13 +386,20 @@ void RenderDaemon::Impl::onCompositorConnected(CompositorLink& link) {
   // A new stream proves nothing yet: no fragments and no grants on it before its handshake.
   sessions[link.id].reset();
   link.up = false;
-  const bool all_connected = std::all_of(links.begin(), links.end(), [](const CompositorLink& l) {
-    return l.stream && l.stream->isConnected();
-  });
-  const HelloGate::Action action = hello_gate.connected(link.id, all_connected);
+  follow(hello_gate.connected(link.id, allReady()));
+}
+
+bool RenderDaemon::Impl::allReady() const {
+  return links[0].stream->isConnected() &&
+         std::all_of(links.begin() + 1, links.end(), [](const CompositorLink& l) { return l.up; });
+}
+
+void RenderDaemon::Impl::follow(const HelloGate::Action& action) {
   if (action.wait == HelloGate::Action::Wait::kStart) hello_timer.start(kHelloWait);
   if (action.wait == HelloGate::Action::Wait::kStop) hello_timer.stop();
-  for (uint32_t id : action.hello) sayHello(links[id]);
+  for (uint32_t id : action.hello) {
+    if (links[id].stream->isConnected()) sayHello(links[id]);
+  }
 }
 
 void RenderDaemon::Impl::onCompositorClosed(CompositorLink& link) {
@@ -400,10 +411,12 @@ void RenderDaemon::Impl::helloMasterAnyway() {
   if (!hello_gate.waitOver()) return;
   std::vector<uint32_t> missing;
   for (const CompositorLink& l : links) {
-    if (!l.stream->isConnected()) missing.push_back(l.id);
+    if (l.id != 0 && !l.up) missing.push_back(l.id);
   }
-  MW_WARN("compositors [{}] still unreachable after {} s: joining the master without them",
-          fmt::join(missing, ","), std::chrono::duration<double>(kHelloWait).count());
+  MW_WARN(
+      "compositors [{}] still not joined (unreachable, or not proven) after {} s: joining the "
+      "master without them",
+      fmt::join(missing, ","), std::chrono::duration<double>(kHelloWait).count());
   if (links[0].stream->isConnected()) sayHello(links[0]);
 }
 
@@ -441,6 +454,7 @@ void RenderDaemon::Impl::onCompositorMessage(CompositorLink& link,
       MW_INFO("{} at {} proved itself: joined", session.name(), link.address);
       // The master sends the grants still in flight after our Proof; anything older is gone.
       if (link.id == 0) grants.masterConnected();
+      if (link.id != 0) follow(hello_gate.proven(allReady()));
       return;
     case Action::kGrant:
       onGrant(*o.grant);

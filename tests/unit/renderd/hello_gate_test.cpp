@@ -61,6 +61,23 @@ TEST(HelloGateTest, WaitRunningOutOpensTheGateOnce) {
   EXPECT_FALSE(gate.waitOver());
 }
 
+TEST(HelloGateTest, MasterHearsHelloOnceTheLastOtherCompositorProvedItself) {
+  HelloGate gate;
+  EXPECT_EQ(gate.connected(1, false).hello, Ids{1});
+  EXPECT_EQ(gate.connected(0, false).wait, Wait::kStart);  // compositor 1 has not proved itself
+  auto a = gate.proven(false);                             // a compositor, not the last one
+  EXPECT_EQ(a.hello, Ids{});
+  EXPECT_FALSE(gate.open());
+  a = gate.proven(true);
+  EXPECT_EQ(a.hello, Ids{0});
+  EXPECT_EQ(a.wait, Wait::kStop);
+  EXPECT_TRUE(gate.open());
+  // Once open, a proof changes nothing: the Hellos go at connect.
+  a = gate.proven(true);
+  EXPECT_EQ(a.hello, Ids{});
+  EXPECT_EQ(a.wait, Wait::kKeep);
+}
+
 TEST(HelloGateTest, OnceOpenEveryReconnectionSaysHelloAtOnce) {
   HelloGate gate;
   gate.connected(0, false);
