@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -638,16 +639,20 @@ TEST(CompositordTest, BarrierGoesOnWithoutALostCompositorAndTakesItBack) {
   c2 = start(2, 1, fmt::format("127.0.0.1:{}", p2->listen), master_addr);
   ASSERT_TRUE(waitForLines(stats(2, 1), 5, 5s)) << c2->log() << master->log();
   const auto back = readStats(stats(2, 1));
-  const auto masters = readStats(stats(0, 0));
   const StatsLine& last = back.back();
-  bool matched = false;
-  for (const auto& m : masters) {
-    if (m.frame == last.frame) {
-      EXPECT_EQ(m.release_time_us, last.release_time_us);
-      matched = true;
+  // The master presents the same frame on the same release: wait for its line of that frame
+  // (it may be written a moment after compositor 2's), then compare the releases.
+  std::optional<StatsLine> masters_line;
+  const auto until = std::chrono::steady_clock::now() + 5s;
+  while (!masters_line && std::chrono::steady_clock::now() < until) {
+    for (const auto& m : readStats(stats(0, 0))) {
+      if (m.frame == last.frame) masters_line = m;
     }
+    if (!masters_line) std::this_thread::sleep_for(20ms);
   }
-  EXPECT_TRUE(matched || masters.back().frame < last.frame);
+  ASSERT_TRUE(masters_line) << "the master never presented frame " << last.frame << "\n"
+                            << master->log();
+  EXPECT_EQ(masters_line->release_time_us, last.release_time_us);
   EXPECT_FALSE(last.degraded);
   EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
   EXPECT_EQ(c1->stop(SIGTERM, 5s), 0);

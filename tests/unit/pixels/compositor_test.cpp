@@ -98,9 +98,20 @@ TEST(Compositor, FrameWithoutFragmentsIsBackground) {
   }
 }
 
-TEST(Compositor, NoTargetsIsANoOp) {
-  Compositor compositor({3, 0});
-  compositor.compositeFrame({}, kBackground);
+// A frame with nothing to composite returns at once and leaves the workers ready: the next
+// frames are whole (a job of no bands must not be left for them, nor wait for them).
+TEST(Compositor, FrameWithoutTargetsLeavesTheNextFramesWhole) {
+  Compositor compositor({3, 2});
+  for (uint32_t frame = 1; frame <= 3; ++frame) {
+    compositor.compositeFrame({}, kBackground);
+    const Scene scene(frame);
+    const std::vector<TileBuffer> expected = scene.sequential();
+    const std::vector<TileBuffer> tiles = scene.withCompositor(compositor);
+    ASSERT_EQ(tiles.size(), expected.size());
+    for (size_t i = 0; i < tiles.size(); ++i) {
+      ASSERT_TRUE(sameTile(tiles[i], expected[i])) << "frame " << frame << " tile " << i;
+    }
+  }
 }
 
 }  // namespace
