@@ -161,6 +161,10 @@ class Validator {
   Status validateLevels(const v1::WallFile& wall) {
     const uint32_t w = wallWidthPx(wall);
     const uint32_t h = wallHeightPx(wall);
+    if (wall.levels_size() > static_cast<int>(kMaxLevels)) {
+      return fail(where(root_, wall, "levels", static_cast<int>(kMaxLevels)), "levels",
+                  fmt::format("{} levels, at most {}", wall.levels_size(), kMaxLevels));
+    }
     uint32_t previous = 0;
     double previous_fraction = 1.0;
     for (int i = 0; i < wall.levels_size(); ++i) {
@@ -211,6 +215,11 @@ class Validator {
 
   Status validateRenderers(v1::WallFile& wall) {
     const size_t levels = levelScales(wall).size();
+    if (wall.renderers_size() > static_cast<int>(kMaxRenderers)) {
+      return fail(where(root_, wall, "renderers", static_cast<int>(kMaxRenderers)), "renderers",
+                  fmt::format("{} renderers, at most {} (one process each)", wall.renderers_size(),
+                              kMaxRenderers));
+    }
     if (static_cast<size_t>(wall.renderers_size()) < levels) {
       return fail(wall.renderers_size() > 0 ? where(root_, wall, "renderers", 0) : file_,
                   "renderers",
@@ -296,6 +305,15 @@ class Validator {
                       fmt::format("tile ({}, {}) is duplicated (first at {})", tile.column(),
                                   tile.row(), it->second));
         }
+      }
+      const uint64_t pixels = uint64_t{wall.tile_width_px()} * wall.tile_height_px() *
+                              static_cast<uint64_t>(c.tiles_size());
+      if (pixels > kMaxCompositorPixels) {
+        return fail(block, path + ".tiles",
+                    fmt::format("{} tiles of {}x{} are {} Mpx, more than one compositor takes "
+                                "({} Mpx): give the tiles to more compositors",
+                                c.tiles_size(), wall.tile_width_px(), wall.tile_height_px(),
+                                pixels >> 20, kMaxCompositorPixels >> 20));
       }
     }
     for (uint32_t row = 0; row < wall.rows(); ++row) {

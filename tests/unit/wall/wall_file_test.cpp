@@ -120,6 +120,33 @@ TEST(WallFile, TooFewRenderersForTheLevels) {
   EXPECT_NE(e.find("1 renderers for 2 levels"), std::string::npos) << e;
 }
 
+// A wall that validates must also be one its machines can run: a compositor of 64x64 tiles of
+// 16384^2 pixels would allocate until it aborts, 10,000 renderers would be 10,000 processes.
+TEST(WallFile, WallsBeyondWhatTheMachinesTakeAreRefusedBeforeAnythingRuns) {
+  std::string big = replace(kValid, "tile_width_px: 64", "tile_width_px: 16384");
+  big = replace(big, "tile_height_px: 48", "tile_height_px: 16384");
+  EXPECT_EQ(errorOf(big),
+            "w.textproto:11:1: compositors[0].tiles: 2 tiles of 16384x16384 are 512 Mpx, more than "
+            "one compositor takes (256 Mpx): give the tiles to more compositors");
+
+  std::string renderers;
+  for (uint32_t i = 0; i <= kMaxRenderers; ++i) {
+    renderers += "renderers { id: " + std::to_string(i) + " }\n";
+  }
+  const std::string many = replace(kValid, "renderers { id: 0 }\nrenderers { id: 1 }\n", renderers);
+  const std::string e = errorOf(many);
+  EXPECT_NE(e.find("renderers: 1025 renderers, at most 1024 (one process each)"), std::string::npos)
+      << e;
+  EXPECT_NE(e.find("w.textproto:1033:"), std::string::npos) << e;  // the first one too many
+
+  std::string levels;
+  for (uint32_t i = 1; i <= kMaxLevels + 1; ++i)
+    levels += "levels { scale: " + std::to_string(i) + " }\n";
+  const std::string deep = replace(kValid, "renderers { id: 0 }", levels + "renderers { id: 0 }");
+  const std::string le = errorOf(deep);
+  EXPECT_NE(le.find("levels: 17 levels, at most 16"), std::string::npos) << le;
+}
+
 TEST(WallFile, TileOutOfRangeAndDuplicatedAndMissing) {
   EXPECT_EQ(errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 2 row: 0 }")),
             "w.textproto:11:81: compositors[0].tiles[1].column: 2 is outside 0..1");
