@@ -22,7 +22,6 @@ add_library(metawall_launch STATIC
   src/stats_merge.cpp
   src/systemd_units.cpp
   src/daemon_argv.cpp
-  src/gaze_script.cpp
   src/notify_socket.cpp
   src/supervisor.cpp
   src/progress_bar.cpp
@@ -35,7 +34,8 @@ target_compile_definitions(metawall_launch PUBLIC
   METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}")
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
-  PRIVATE metawall_auth metawall_state metawall_state_client metawall_scanout fmt::fmt)
+  PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout
+    fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)

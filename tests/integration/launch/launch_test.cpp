@@ -402,6 +402,26 @@ TEST(LaunchCliTest, HelpVersionAndBadArguments) {
   EXPECT_NE(no_data.err.find("no manifest.textproto"), std::string::npos) << no_data.err;
 }
 
+// A gaze script is read with the handheld's parser before anything starts: a row the handheld
+// would refuse stops the launcher with its place and field, and no daemon runs.
+TEST(LaunchCliTest, BadScriptRowStopsTheRunBeforeAnyDaemonStarts) {
+  TempDir dir;
+  fs::create_directories(dir.path() / "data");
+  writeFile(dir.file("data/manifest.textproto"), "");
+  writeFile(dir.file("gaze.csv"),
+            "t_s,gaze_x,gaze_y,x_axis_x,x_axis_y,y_axis_x,y_axis_y,z_axis_x,z_axis_y,zoom\n"
+            "  # an indented comment\n"
+            "0,0.5,0.5,1,0,0,1,0,0,1\n"
+            "0.1,0.5,1.5,1,0,0,1,0,0,1\n");
+  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
+                       dir.file("data"), "--out", dir.file("out"), "--gaze", dir.file("gaze.csv")},
+                      20);
+  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
+  EXPECT_NE(r.err.find("gaze.csv:4:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("gaze_y: 1.5 is outside [0, 1]"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "out" / "logs")) << "a daemon was started";
+}
+
 // ---------------------------------------------------------------------------------------------
 // deploy/systemd
 

@@ -1,7 +1,7 @@
 // The launcher's run (launcher.h): its phases and the wiring of its parts. The parts live in
 // files of their own: daemon_argv.h (each daemon's command line), supervisor.h (the child
 // processes, their restarts and their stop), notify_socket.h (READY=1 from the children),
-// progress_bar.h, gaze_script.h and run_outputs.h (stats.json, frames.png, wall frames, movie).
+// progress_bar.h and run_outputs.h (stats.json, frames.png, wall frames, movie).
 #include "metawall/launch/launcher.h"
 
 #include <sys/wait.h>
@@ -19,8 +19,8 @@
 #include <fmt/format.h>
 
 #include "metawall/auth/stream_key.h"
+#include "metawall/handheld/script.h"
 #include "metawall/launch/daemon_argv.h"
-#include "metawall/launch/gaze_script.h"
 #include "metawall/launch/loopback_wall.h"
 #include "metawall/launch/notify_socket.h"
 #include "metawall/launch/progress_bar.h"
@@ -126,10 +126,13 @@ core::Status Launch::setUp() {
   }
   if (opt_.gaze != "orbit") {
     setup_.gaze_script = fs::absolute(opt_.gaze);
-    auto rows = scriptRows(setup_.gaze_script);
-    if (!rows) return rows.error().context("--gaze");
-    if (opt_.frames == 0) opt_.frames = *rows;
-    packets_needed_ = std::min(*rows, opt_.frames);
+    // Read with the handheld's own parser, so that a row the handheld would refuse stops the run
+    // here, with its file, line and field, before any daemon starts.
+    auto script = handheld::loadScriptFile(setup_.gaze_script.string());
+    if (!script) return script.error().context("--gaze");
+    const uint64_t rows = script->size();
+    if (opt_.frames == 0) opt_.frames = rows;
+    packets_needed_ = std::min(rows, opt_.frames);
   } else {
     if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
     packets_needed_ = std::min(opt_.frames, kPacketsAhead);
