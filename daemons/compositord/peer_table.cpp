@@ -82,6 +82,9 @@ void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t no
   peer.stream = std::move(stream);
   peer.accepted_us = now_us;
   peer.handshake.emplace(key_, self_, policy_.wall_fingerprint, pacing::kMaxFrameNumber);
+  // Until the handshake is done, a message is at most a handshake message.
+  peer.max_message_bytes = peer.stream->maxMessageBytes();
+  peer.stream->setMaxMessageBytes(auth::kMaxHandshakeMessageBytes);
   net::FramedCallbacks cb;
   cb.on_message = [this, key](std::span<const std::byte> d) { onMessage(key, d); };
   cb.on_closed = [this, key](const net::StreamClosed& closed) { onClosed(key, closed); };
@@ -184,6 +187,7 @@ void PeerTable::join(uint64_t key, Peer& peer) {
     }
   }
   peer.stage = Stage::kJoined;
+  peer.stream->setMaxMessageBytes(peer.max_message_bytes);
   keys[id.id] = key;
   MW_INFO("{} joined", nameOf(peer));
   const uint64_t last_frame = peer.handshake->hello().last_frame();

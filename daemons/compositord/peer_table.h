@@ -140,7 +140,8 @@ class PeerTable {
     PeerId id;  // from the Hello on (kProof)
     std::optional<auth::ServerHandshake> handshake;
     int64_t accepted_us = 0;
-    int64_t closing_since_us = 0;  // kClosing
+    int64_t closing_since_us = 0;    // kClosing
+    uint32_t max_message_bytes = 0;  // the stream's own limit, restored once it joined
   };
 
   void onMessage(uint64_t key, std::span<const std::byte> data);

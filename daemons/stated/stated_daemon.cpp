@@ -219,6 +219,8 @@ void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connect
   const uint64_t id = next_connection_++;
   net::FramedConnection* raw = connection.get();
   const bool required = access_.key != nullptr && access_.require_key;
+  // Until the handshake is done, a request is at most a handshake message.
+  if (required) raw->setMaxMessageBytes(auth::kMaxHandshakeMessageBytes);
   connections_.emplace(id, QueryStream{std::move(connection), state::QueryGate(access_), 0,
                                        required ? net::nowUs() + kHandshakeTimeoutUs : 0});
   raw->setCallbacks(net::FramedCallbacks{
@@ -254,6 +256,7 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
                     fmt::format("query stream from {} refused ({}): {}", connection.peer(),
                                 decision.refusal->label, decision.refusal->message));
     } else if (it->second.gate.authenticated()) {
+      connection.setMaxMessageBytes(kMaxQueryMessageBytes);
       MW_DEBUG("query stream from {}: {} authenticated", connection.peer(),
                auth::partyName(it->second.gate.client()));
     }

@@ -1283,6 +1283,32 @@ TEST(CompositordHandshakeTest, CompositorSayingVersionOneIsRefusedWithTheReason)
   EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
 }
 
+// A stream that has not proved itself may send only handshake-sized messages: one that announces
+// a large message is closed at its length prefix, not after the compositor buffered the body
+// (40 such strangers used to pin 1.9 GB), and one that has joined may send fragments as before.
+TEST(CompositordHandshakeTest, UnprovenStreamAnnouncingALargeMessageIsClosedAtItsPrefix) {
+  TwoCompositorWall t;
+  ASSERT_TRUE(t.key);
+  auto master = t.start(0, "master", "");
+  auto mp = t.ports("master");
+  ASSERT_TRUE(mp) << master->log();
+  for (const bool after_hello : {false, true}) {
+    auto stranger = TestStream::connect(mp->listen);
+    if (after_hello) {
+      ASSERT_TRUE(stranger->send(helloMessage(v1::Hello::RENDERER, 0, t.fp)));
+      auto challenge = stranger->receive(5s);
+      ASSERT_TRUE(challenge && challenge->has_challenge()) << master->log();
+    }
+    const uint32_t announced = 8u << 20;
+    std::string prefix(4, '\0');
+    for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>(announced >> (8 * i) & 0xff);
+    ASSERT_TRUE(stranger->sendRaw(prefix + std::string(1000, 'x')));
+    // Well before the 5 s handshake timeout, and with the 8 MiB never sent.
+    EXPECT_TRUE(stranger->waitClosed(2s)) << "after_hello " << after_hello << "\n" << master->log();
+  }
+  EXPECT_EQ(master->stop(SIGTERM, 5s), 0) << master->log();
+}
+
 TEST(CompositordHandshakeTest, FollowerRefusesAMasterThatCannotProveItself) {
   TwoCompositorWall t;
   ASSERT_TRUE(t.key);

@@ -768,6 +768,37 @@ v1::QueryResponse call(net::BlockingFramedClient& client, const v1::QueryRequest
   return response;
 }
 
+// Before its handshake a query stream may send only handshake-sized messages: one that announces
+// a large request is closed at its length prefix, not after stated buffered the body.
+TEST(Stated, AnUnauthenticatedQueryAnnouncingALargeRequestIsClosedAtItsPrefix) {
+  KeyedStated keyed;
+  Stated& stated = keyed.stated();
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const std::string& address = stated.query();
+  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(port);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 0);
+  const uint32_t announced = 8u << 20;
+  std::string prefix(4, '\0');
+  for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>(announced >> (8 * i) & 0xff);
+  const std::string bytes = prefix + std::string(1000, 'x');
+  ASSERT_EQ(::write(fd, bytes.data(), bytes.size()), static_cast<ssize_t>(bytes.size()));
+  // Closed within 2 s (well before the 5 s handshake timeout), the 8 MiB never sent.
+  pollfd p{fd, POLLIN, 0};
+  char buf[256];
+  bool closed = false;
+  const auto end = std::chrono::steady_clock::now() + 2s;
+  while (!closed && std::chrono::steady_clock::now() < end && ::poll(&p, 1, 100) >= 0) {
+    if ((p.revents & (POLLIN | POLLHUP | POLLERR)) != 0) closed = ::read(fd, buf, sizeof(buf)) <= 0;
+  }
+  ::close(fd);
+  EXPECT_TRUE(closed) << stated.log();
+}
+
 TEST(Stated, QueriesWithoutTheStreamKeyAreRefusedAndCounted) {
   KeyedStated keyed;
   Stated& stated = keyed.stated();

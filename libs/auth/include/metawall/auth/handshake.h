@@ -38,6 +38,11 @@ namespace metawall::auth {
 // The stream protocol this build speaks (Hello.version). 1 had no handshake.
 inline constexpr uint32_t kStreamProtocolVersion = 2;
 inline constexpr size_t kNonceBytes = 32;
+// A handshake message (Hello, Challenge, Proof, Refused, or a query stream's) is under 300 bytes;
+// a daemon takes no larger message on a stream that has not finished its handshake, so that a
+// stranger's connections cannot pin a large buffer each
+// (net::FramedConnection::setMaxMessageBytes).
+inline constexpr uint32_t kMaxHandshakeMessageBytes = 4096;
 
 // One end of a stream: what it says it is.
 struct Party {

@@ -131,6 +131,12 @@ class FramedConnection {
   // the socket takes at once is written before this returns.
   bool sendShared(std::span<const std::byte> message, std::shared_ptr<const void> owner);
 
+  // The largest message accepted or sent from now on (FramedOptions::max_message_bytes at
+  // first): a daemon keeps it small while a stream has not proved who it is, so that a stranger
+  // cannot make it buffer a large message it would refuse anyway.
+  void setMaxMessageBytes(uint32_t bytes) { options_.max_message_bytes = bytes; }
+  uint32_t maxMessageBytes() const { return options_.max_message_bytes; }
+
   // Bytes queued for the peer but not yet written to the socket.
   size_t pendingBytes() const;
   bool aboveHighWater() const { return pendingBytes() > options_.high_water_bytes; }
