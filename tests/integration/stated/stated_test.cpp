@@ -69,6 +69,22 @@ v1::HandheldPacket packet(uint32_t device, uint64_t sequence, float gaze_x, floa
   return p;
 }
 
+// A plain TCP socket connected to stated's query address "tcp:127.0.0.1:PORT", for tests that
+// write bytes no QueryClient would; -1 when the connect fails.
+int connectRaw(const std::string& address) {
+  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(port);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
 template <class F>
 bool waitFor(F condition, std::chrono::milliseconds timeout = 10s) {
   const auto end = std::chrono::steady_clock::now() + timeout;
@@ -468,14 +484,8 @@ TEST(Stated, RateLimitsAFloodingSource) {
 TEST(Stated, AFloodOfPipelinedQueriesDoesNotHoldDatagramsBack) {
   Stated stated({});
   ASSERT_TRUE(stated.ready()) << stated.log();
-  const std::string& address = stated.query();
-  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(port);
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 0);
+  const int fd = connectRaw(stated.query());
+  ASSERT_GE(fd, 0);
   const auto wall_us = [] {
     return static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
                                      std::chrono::system_clock::now().time_since_epoch())
@@ -774,14 +784,8 @@ TEST(Stated, AnUnauthenticatedQueryAnnouncingALargeRequestIsClosedAtItsPrefix) {
   KeyedStated keyed;
   Stated& stated = keyed.stated();
   ASSERT_TRUE(stated.ready()) << stated.log();
-  const std::string& address = stated.query();
-  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(port);
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 0);
+  const int fd = connectRaw(stated.query());
+  ASSERT_GE(fd, 0);
   const uint32_t announced = 8u << 20;
   std::string prefix(4, '\0');
   for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>(announced >> (8 * i) & 0xff);
