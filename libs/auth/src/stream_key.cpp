@@ -16,13 +16,6 @@
 namespace metawall::auth {
 namespace {
 
-int hexDigit(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
-
 std::string toHex(std::span<const uint8_t> bytes) {
   std::string out;
   out.reserve(bytes.size() * 2 + 1);
@@ -55,13 +48,8 @@ core::Result<StreamKey> loadStreamKey(const std::filesystem::path& path) {
         fmt::format("{}: expected {} hex digits, got {}", name, 2 * kStreamKeyBytes, hex.size()));
   }
   std::vector<uint8_t> key;
-  for (size_t i = 0; i < hex.size(); i += 2) {
-    const int hi = hexDigit(hex[i]);
-    const int lo = hexDigit(hex[i + 1]);
-    if (hi < 0 || lo < 0) {
-      return core::Error(fmt::format("{}: not hex at digit {}", name, i + 1));
-    }
-    key.push_back(static_cast<uint8_t>(hi << 4 | lo));
+  if (const size_t bad = core::appendHexBytes(hex, key); bad != std::string::npos) {
+    return core::Error(fmt::format("{}: not hex at digit {}", name, bad + 1));
   }
   return StreamKey(key);
 }

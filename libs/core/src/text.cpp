@@ -41,4 +41,21 @@ std::optional<double> parseDouble(std::string_view text, PlusSign plus) {
   return value;
 }
 
+size_t appendHexBytes(std::string_view hex, std::vector<uint8_t>& out) {
+  const auto digit = [](char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+  };
+  out.reserve(out.size() + hex.size() / 2);
+  for (size_t i = 0; i + 1 < hex.size(); i += 2) {
+    const int hi = digit(hex[i]);
+    const int lo = digit(hex[i + 1]);
+    if (hi < 0 || lo < 0) return i;
+    out.push_back(static_cast<uint8_t>(hi << 4 | lo));
+  }
+  return std::string::npos;
+}
+
 }  // namespace metawall::core

@@ -107,13 +107,6 @@ DropReason decode(std::span<const std::byte> datagram, SignedView& view, v1::Han
   return DropReason::kNone;
 }
 
-int hexDigit(char c) {
-  if (c >= '0' && c <= '9') return c - '0';
-  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
-  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
-  return -1;
-}
-
 }  // namespace
 
 std::string_view dropReasonName(DropReason reason) {
@@ -183,14 +176,8 @@ core::Result<KeyTable> parseKeys(std::string_view text, std::string_view name) {
       return where(fmt::format("key of device {} has an odd number of hex digits", id));
     }
     std::vector<uint8_t> key;
-    key.reserve(hex.size() / 2);
-    for (size_t i = 0; i < hex.size(); i += 2) {
-      const int hi = hexDigit(hex[i]);
-      const int lo = hexDigit(hex[i + 1]);
-      if (hi < 0 || lo < 0) {
-        return where(fmt::format("key of device {} is not hex: '{}'", id, hex.substr(i, 2)));
-      }
-      key.push_back(static_cast<uint8_t>(hi << 4 | lo));
+    if (const size_t bad = core::appendHexBytes(hex, key); bad != std::string::npos) {
+      return where(fmt::format("key of device {} is not hex: '{}'", id, hex.substr(bad, 2)));
     }
     if (key.size() < kMinKeyBytes || key.size() > kMaxKeyBytes) {
       return where(fmt::format("key of device {} is {} bytes, expected {}..{}", id, key.size(),

@@ -62,5 +62,14 @@ TEST(Text, ParsesWholeDoubles) {
   EXPECT_FALSE(parseDouble("0x10"));
 }
 
+TEST(Text, AppendHexBytesDecodesPairsAndNamesTheFirstBadOne) {
+  std::vector<uint8_t> out = {7};
+  EXPECT_EQ(appendHexBytes("00aBfF", out), std::string::npos);
+  EXPECT_EQ(out, (std::vector<uint8_t>{7, 0x00, 0xab, 0xff}));
+  out.clear();
+  EXPECT_EQ(appendHexBytes("01x2", out), 2u);
+  EXPECT_EQ(out, std::vector<uint8_t>{0x01});
+}
+
 }  // namespace
 }  // namespace metawall::core

@@ -5,6 +5,7 @@
 
 #include <charconv>
 #include <concepts>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -22,6 +23,11 @@ std::string_view trim(std::string_view text, std::string_view chars = kAsciiSpac
 // "  a \tb " gives {"a", "b"}.
 std::vector<std::string_view> splitWords(std::string_view text,
                                          std::string_view separators = kAsciiSpace);
+
+// Appends the bytes of the hex digits `hex` (upper or lower case; an even count) to `out`.
+// Returns the offset in `hex` of the first pair that is not two hex digits, std::string::npos
+// when all were; on failure `out` holds the bytes before that pair. For key files.
+size_t appendHexBytes(std::string_view hex, std::vector<uint8_t>& out);
 
 // `text` with ASCII letters in lower case (other bytes unchanged), for keywords that files may
 // write in any case ("solid", "Type: uchar").
