@@ -85,4 +85,13 @@ std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& pat
   return std::nullopt;
 }
 
+long vmRssKb(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.starts_with("VmRSS:")) return std::stol(line.substr(6));
+  }
+  return -1;
+}
+
 }  // namespace metawall::testing

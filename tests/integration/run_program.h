@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <initializer_list>
 #include <optional>
+#include <sys/types.h>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -32,5 +33,9 @@ std::string binPath(const std::string& name);
 std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& path,
                                                 std::initializer_list<std::string_view> keys,
                                                 std::chrono::milliseconds timeout);
+
+// VmRSS of process `pid` in kB (/proc/PID/status); -1 when it cannot be read. Tests hold a
+// daemon to its memory budget with it while a hostile client runs.
+long vmRssKb(pid_t pid);
 
 }  // namespace metawall::testing

@@ -106,16 +106,6 @@ pid_t pidWithArgument(const std::string& needle) {
   return found;
 }
 
-// VmRSS of `pid` in kB (/proc/PID/status); -1 when it cannot be read.
-long vmRssKb(pid_t pid) {
-  std::ifstream in(fmt::format("/proc/{}/status", pid));
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.starts_with("VmRSS:")) return std::stol(line.substr(6));
-  }
-  return -1;
-}
-
 v1::StreamMessage swapReady(uint64_t frame, uint32_t compositor) {
   v1::StreamMessage m;
   m.mutable_swap_ready()->set_frame(frame);
