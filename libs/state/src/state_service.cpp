@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <random>
 
 #include "wire.h"
 
@@ -19,7 +20,10 @@ DeviceTableOptions deviceOptions(const StateServiceOptions& options) {
 }  // namespace
 
 StateService::StateService(const StateServiceOptions& options)
-    : opener_(options.keys), limiter_(options.rate_limit), devices_(deviceOptions(options)) {}
+    : opener_(options.keys),
+      limiter_(options.rate_limit),
+      devices_(deviceOptions(options)),
+      instance_((uint64_t{std::random_device{}()} << 32) | std::random_device{}()) {}
 
 DropReason StateService::ingest(std::span<const std::byte> data, size_t original_size,
                                 uint64_t source_key, int64_t now_us, uint64_t wall_us) {
@@ -169,6 +173,8 @@ v1::StatedStats StateService::stats(int64_t now_us) const {
   const auto counts = devices_.counts(now_us);
   stats.set_devices_active(counts.active);
   stats.set_devices_stale(counts.stale);
+  stats.set_newest_latched_frame(latch_.newest());
+  stats.set_instance(instance_);
   return stats;
 }
 

@@ -126,6 +126,7 @@ class StateService {
   uint64_t new_runs_ = 0;
   uint64_t refused_too_old_ = 0;
   uint64_t refused_ahead_ = 0;
+  uint64_t instance_;              // StatedStats.instance: random per StateService
   int64_t last_latch_us_ = 0;      // when the newest latch was made
   int64_t last_latch_gap_us_ = 0;  // between it and the one before
   std::array<uint64_t, kDropReasonCount> dropped_{};
