@@ -36,6 +36,7 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/geometry.h"
 #include "metawall/wall/wall_file.h"
+#include "run_program.h"
 
 namespace metawall::testing {
 namespace {
