@@ -2,6 +2,7 @@
 #   make demo   install what is missing, build, generate the default data set, run the whole
 #               stack on loopback (tools/demo.sh: out/demo/wall.mp4, wall/, stats.json)
 #   make test   the same set-up, then every test (ctest)
+#   make sanitize  the unit tests and fuzz replays under ASan and UBSan (build-asan/)
 #   make bench  the same set-up, then the benchmarks
 # CI sets WERROR=ON so that a warning fails the build.
 
@@ -20,7 +21,7 @@ DEMO_TARGETS := metawall-prep metawall-launch metawall-stated metawall-renderd \
 # (it installs only what is missing; `make deps` runs it whatever the stamp says).
 DEPS_STAMP := $(BUILD)/.install-deps.stamp
 
-.PHONY: all deps configure build build-demo demo test bench fuzz format clean
+.PHONY: all deps configure build build-demo demo test sanitize bench fuzz format clean
 
 all: build
 
@@ -48,6 +49,16 @@ demo: build-demo
 
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE 'bench|soak'
+
+# The unit tests and the fuzz replays built with AddressSanitizer and UBSan in their own tree
+# (the daemons' integration tests stay in make test: under ASan they would take most of CI's time).
+SAN_BUILD ?= build-asan
+sanitize: $(DEPS_STAMP)
+	cmake -S . -B $(SAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMETAWALL_SANITIZE=ON \
+	  $(if $(WERROR),-DMETAWALL_WERROR=$(WERROR)) $(CMAKE_ARGS)
+	cmake --build $(SAN_BUILD) -j $(JOBS) --target metawall_unit_tests
+	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	  ctest --test-dir $(SAN_BUILD) --output-on-failure -j $(JOBS) -L 'unit|fuzz' -LE 'bench|soak'
 
 bench: build
 	cmake --build $(BUILD) -j $(JOBS) --target metawall_bench

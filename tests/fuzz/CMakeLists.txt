@@ -14,6 +14,7 @@ function(metawall_fuzz_target name)
     add_test(NAME fuzz.${name}
              COMMAND ${name}_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name} 3000)
     set_tests_properties(fuzz.${name} PROPERTIES TIMEOUT 300 LABELS fuzz)
+    add_dependencies(metawall_unit_tests ${name}_replay)  # make sanitize runs them too
   endif()
 endfunction()
 

@@ -1,4 +1,7 @@
-# One test binary per library; each subdirectory is owned by its library.
+# One test binary per library; each subdirectory is owned by its library. Every test here is
+# labelled "unit": `make sanitize` (and CI) builds only these and the fuzz replays under ASan and
+# UBSan (target metawall_unit_tests) and runs them by that label.
+set_property(DIRECTORY PROPERTY LABELS unit)
 add_subdirectory(core)
 add_subdirectory(auth)
 add_subdirectory(net)
@@ -15,3 +18,16 @@ add_subdirectory(handheld)
 add_subdirectory(launch)
 add_subdirectory(renderd)
 add_subdirectory(compositord)
+
+# Every executable the subdirectories above define, for metawall_unit_tests.
+add_custom_target(metawall_unit_tests)
+get_property(unit_dirs DIRECTORY PROPERTY SUBDIRECTORIES)
+foreach(dir IN LISTS unit_dirs)
+  get_property(dir_targets DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(target IN LISTS dir_targets)
+    get_target_property(type ${target} TYPE)
+    if(type STREQUAL "EXECUTABLE")
+      add_dependencies(metawall_unit_tests ${target})
+    endif()
+  endforeach()
+endforeach()
