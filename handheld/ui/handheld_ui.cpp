@@ -15,6 +15,7 @@
 
 #include "metawall/core/log.h"
 #include "metawall/scanout/png_io.h"
+#include "metawall/scanout/window_sink.h"
 #include "metawall/wall/hypervolume.h"
 
 namespace metawall::handheld {
@@ -64,8 +65,12 @@ core::Result<std::unique_ptr<HandheldUi>> HandheldUi::create(net::EventLoop& loo
   if (SDL_Init(SDL_INIT_VIDEO) != 0)
     return core::Error(fmt::format("SDL_Init: {}", SDL_GetError()));
   sdl->sdl_started = true;
-  // Without a display SDL may fall back to an invisible driver (offscreen): say which one it is.
   MW_INFO("ui: SDL video driver '{}'", SDL_GetCurrentVideoDriver());
+  // Without a display SDL falls back to a driver that shows nothing (offscreen): a touch UI no one
+  // can touch, unless the user asked for that driver by name (SDL_VIDEODRIVER=offscreen).
+  if (core::Status visible = scanout::requireVisibleVideoDriver(); !visible) {
+    return visible.error();
+  }
   sdl->window = SDL_CreateWindow(ui->options_.title.c_str(), SDL_WINDOWPOS_CENTERED,
                                  SDL_WINDOWPOS_CENTERED, ui->options_.width, ui->options_.height,
                                  SDL_WINDOW_SHOWN | SDL_WINDOW_RESIZABLE);

@@ -38,7 +38,11 @@ class HandheldUi {
 
   // Opens the window and starts drawing on `loop`. `on_change` runs (on the loop thread) after a
   // UI frame in which the user changed the state; `on_quit` when the window is closed. Errors
-  // name the SDL call: "SDL_Init: No available video device".
+  // name the SDL call: "SDL_Init: No available video device"; without a display, SDL's fallback
+  // to a driver that shows nothing is refused unless SDL_VIDEODRIVER names it
+  // (scanout::requireVisibleVideoDriver: "no display (DISPLAY is not set): SDL fell back to its
+  // 'offscreen' video driver, ...; ... or SDL_VIDEODRIVER=offscreen to run without a display on
+  // purpose").
   static core::Result<std::unique_ptr<HandheldUi>> create(net::EventLoop& loop, UiOptions options,
                                                           ChangeCallback on_change,
                                                           QuitCallback on_quit);

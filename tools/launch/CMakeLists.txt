@@ -1,7 +1,9 @@
 # metawall-launch: the logic as a library (loopback wall copy, stats merging, systemd units and the
 # wall's stream key, each daemon's command line, the notify socket, the process supervisor, the
-# progress bar, the run's outputs, and the supervised run that wires them), unit-tested in
-# tests/unit/launch, and the program around it.
+# progress bar, the run's outputs, the checks before any daemon starts, and the supervised run that
+# wires them), unit-tested in tests/unit/launch, and the program around it. The data set check is
+# the renderers' own (daemons/renderd dataset.h, in the metawall_renderd library), so that the
+# launcher refuses exactly the data sets a renderer would.
 find_package(nlohmann_json 3 REQUIRED)
 
 # The unit templates of deploy/systemd/, embedded so the installed program needs no source tree.
@@ -26,6 +28,7 @@ add_library(metawall_launch STATIC
   src/supervisor.cpp
   src/progress_bar.cpp
   src/run_outputs.cpp
+  src/preflight.cpp
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
@@ -35,7 +38,7 @@ target_compile_definitions(metawall_launch PUBLIC
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout
-    fmt::fmt)
+    metawall_renderd fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)

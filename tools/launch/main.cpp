@@ -7,6 +7,11 @@
 //                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
+//
+// Exit codes (the --help footer says the same): 0 done; 1 a daemon failed for good or an output
+// failed; 2 a bad command line; 3 a bad wall file, data set, gaze script, option or binary, found
+// before any daemon starts, or a daemon's own set-up error (not restarted); 130 / 143 ended by
+// SIGINT / SIGTERM, after the outputs of the frames made so far were written.
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -107,6 +112,13 @@ int main(int argc, char** argv) {
       "every\n"
       "compositord and a handheld, each its own process on loopback) and write tiles, stitched\n"
       "wall frames, a movie and stats.json; or, with `units`, write a node's systemd units."};
+  app.footer(
+      "Exit codes: 0 done; 1 a daemon failed for good or an output failed; 2 bad command line;\n"
+      "3 bad wall file, data set (checked against the wall as the renderers do), gaze script,\n"
+      "option or binary, found before any daemon starts, or a daemon's own set-up error (not\n"
+      "restarted); 130 / 143 ended by SIGINT / SIGTERM: every daemon is stopped within 2 s, and\n"
+      "stats.json, the stitched frames and wall.mp4 of the frames made so far are written (a\n"
+      "second signal meanwhile ends the launcher at once).");
   app.set_version_flag("--version", std::string("metawall-launch ") + METAWALL_VERSION);
   app.require_subcommand(0, 1);
 

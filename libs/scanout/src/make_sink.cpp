@@ -167,7 +167,8 @@ core::Result<std::unique_ptr<Sink>> makeSinkOf(std::string_view kind, std::strin
 std::string sinkSpecHelp() {
   std::string help =
       "png:DIR, wall:DIR, movie:FILE.mp4, movie-tile:FILE.mp4, window[:wall][@WxH], "
-      "kms[:CONNECTOR][@WxH[@HZ]][:cC_rR]";
+      "kms[:CONNECTOR][@WxH[@HZ]][:cC_rR] (window needs a display; SDL_VIDEODRIVER=offscreen "
+      "runs it without one on purpose)";
 #ifndef METAWALL_HAVE_KMS
   help += " (kms: not in this build)";
 #endif

@@ -4,8 +4,10 @@
 #include <SDL.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
+#include <string_view>
 
 #include <fmt/format.h>
 
@@ -41,7 +43,32 @@ std::string noDisplayReason() {
                      display != nullptr ? display : "", driver != nullptr ? driver : "");
 }
 
+// True when `list` (SDL_VIDEODRIVER's comma-separated driver names) names `driver`.
+bool namesDriver(std::string_view list, std::string_view driver) {
+  while (!list.empty()) {
+    const size_t end = list.find(',');
+    if (list.substr(0, end) == driver) return true;
+    if (end == std::string_view::npos) break;
+    list.remove_prefix(end + 1);
+  }
+  return false;
+}
+
 }  // namespace
+
+core::Status requireVisibleVideoDriver() {
+  const char* current = SDL_GetCurrentVideoDriver();
+  const std::string_view driver = current != nullptr ? current : "";
+  constexpr std::array<std::string_view, 3> kInvisible{"offscreen", "dummy", "evdev"};
+  if (std::find(kInvisible.begin(), kInvisible.end(), driver) == kInvisible.end()) return {};
+  // SDL_GetHint falls back to the environment variable of the same name.
+  const char* asked = SDL_GetHint(SDL_HINT_VIDEODRIVER);
+  if (asked != nullptr && namesDriver(asked, driver)) return {};
+  return core::Error(fmt::format(
+      "{}: SDL fell back to its '{}' video driver, where no one sees the window; set DISPLAY (or "
+      "WAYLAND_DISPLAY), or SDL_VIDEODRIVER={} to run without a display on purpose",
+      noDisplayReason(), driver, driver));
+}
 
 WindowSink::WindowSink(const wall::WallGeometry& geometry, WindowOptions options,
                        std::unique_ptr<Sdl> sdl)
@@ -74,6 +101,9 @@ core::Result<std::unique_ptr<WindowSink>> WindowSink::open(const wall::WallGeome
         fmt::format("window: {}: SDL_Init(video): {}", noDisplayReason(), SDL_GetError()));
   }
   sdl->video = true;
+  if (core::Status visible = requireVisibleVideoDriver(); !visible) {
+    return visible.error().context("window");
+  }
 
   int width = options.width, height = options.height;
   if (width <= 0 || height <= 0) {

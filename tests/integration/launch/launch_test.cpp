@@ -1,19 +1,25 @@
 // metawall-launch as a real process: the whole stack — stated, six renderd, three
 // compositord and a frame-locked handheld — on demo-3x3 with a tiny data set made by
-// metawall-prep, each run's own stream key, a daemon that never comes up or keeps crashing,
-// Ctrl-C, and `units` (one stream key per wall) checked by systemd-analyze verify. Every daemon
-// picks free loopback ports; nothing is left running.
+// metawall-prep, each run's own stream key, a daemon that never comes up, keeps crashing or
+// refuses its configuration, Ctrl-C while frames run and SIGTERM during start-up (every daemon
+// gone within 2 s, the frames made so far written), what is refused before any daemon starts (a
+// data set of another wall, a bad script row), a window without a display, and `units` (one
+// stream key per wall) checked by systemd-analyze verify. Every daemon picks free loopback
+// ports; nothing is left running.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
@@ -267,24 +273,6 @@ TEST_F(LaunchStackTest, NoImagesRunWritesStatsButNoTilesFramesOrMovie) {
   EXPECT_FALSE(fs::exists(out / "wall.mp4"));
 }
 
-TEST_F(LaunchStackTest, SigintStopsEveryDaemonAndExitsNonZero) {
-  REQUIRE_STACK();
-  TempDir dir;
-  const fs::path out = dir.path() / "out";
-  DaemonProcess launch(launchArgs(out, {"--frames", "100000", "--no-progress"}),
-                       dir.path() / "launch.log");
-  // Wait until frames are presented, then Ctrl-C.
-  const auto stats0 = out / "stats" / "compositor-0.jsonl";
-  ASSERT_TRUE(waitForLines(stats0, 2, 120s)) << launch.log();
-  const auto code = launch.stop(SIGINT, 60s);
-  ASSERT_TRUE(code.has_value()) << "did not stop: " << launch.log();
-  EXPECT_EQ(*code, 130) << launch.log();
-  EXPECT_NE(launch.log().find("stopping every daemon"), std::string::npos) << launch.log();
-  // stats.json says how far it got; every daemon log ends (no daemon survives its launcher).
-  EXPECT_TRUE(fs::exists(out / "stats.json"));
-  EXPECT_EQ(processesMentioning((out / "wall.textproto").string()), "");
-}
-
 // The pid of the running process whose command line (arguments joined by spaces) contains
 // every one of `parts`; 0 when there is none.
 pid_t pidOf(const std::vector<std::string>& parts) {
@@ -299,6 +287,127 @@ pid_t pidOf(const std::vector<std::string>& parts) {
     if (all) return static_cast<pid_t>(std::stol(pid));
   }
   return 0;
+}
+
+// The child processes of `parent` (/proc/PID/stat's ppid): a launcher's daemons.
+std::vector<pid_t> childrenOf(pid_t parent) {
+  std::vector<pid_t> found;
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string pid = entry.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in(entry.path() / "stat");
+    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    // "PID (comm) STATE PPID ...": the name may hold spaces and parentheses, the last ')' ends it.
+    const size_t close = stat.rfind(')');
+    if (close == std::string::npos) continue;
+    std::istringstream rest(stat.substr(close + 1));
+    char state = 0;
+    long ppid = 0;
+    if (rest >> state >> ppid && ppid == parent)
+      found.push_back(static_cast<pid_t>(std::stol(pid)));
+  }
+  return found;
+}
+
+// True while `pid` runs: it exists and is not a zombie (dead, not yet reaped).
+bool isRunning(pid_t pid) {
+  std::ifstream in(fmt::format("/proc/{}/stat", pid));
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t close = stat.rfind(')');
+  if (close == std::string::npos || close + 2 >= stat.size()) return false;
+  return stat[close + 2] != 'Z' && stat[close + 2] != 'X';
+}
+
+// Waits up to `timeout` until none of `pids` runs; the time it took, or nullopt.
+std::optional<double> secondsUntilGone(const std::vector<pid_t>& pids,
+                                       std::chrono::milliseconds timeout) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (true) {
+    const bool any = std::any_of(pids.begin(), pids.end(), isRunning);
+    const auto now = std::chrono::steady_clock::now();
+    if (!any) return std::chrono::duration<double>(now - t0).count();
+    if (now - t0 > timeout) return std::nullopt;
+    std::this_thread::sleep_for(5ms);
+  }
+}
+
+// The command lines of `pids` still running, for a failure message.
+std::string describeRunning(const std::vector<pid_t>& pids) {
+  std::string out;
+  for (pid_t p : pids) {
+    if (!isRunning(p)) continue;
+    std::ifstream in(fmt::format("/proc/{}/cmdline", p), std::ios::binary);
+    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    out += fmt::format("{}: {}\n", p, cmd);
+  }
+  return out;
+}
+
+// The pid of the launcher writing to `out`.
+pid_t launcherPid(const fs::path& out) {
+  return pidOf({binPath("metawall-launch") + " ", "--out " + out.string()});
+}
+
+// Ctrl-C while frames run: every daemon exits within 2 s of it, by SIGTERM (none needs SIGKILL:
+// the launcher reads their STOPPING=1 on the way out), and the frames made so far are written as a
+// finished run's are: stats.json, the stitched frames and their movie.
+TEST_F(LaunchStackTest, SigintStopsEveryDaemonWithinTwoSecondsAndWritesTheFramesMadeSoFar) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const fs::path out = dir.path() / "out";
+  DaemonProcess launch(launchArgs(out, {"--frames", "100000", "--no-progress"}),
+                       dir.path() / "launch.log");
+  // Wait until frames are presented, then Ctrl-C.
+  const auto stats0 = out / "stats" / "compositor-0.jsonl";
+  ASSERT_TRUE(waitForLines(stats0, 3, 120s)) << launch.log();
+  const pid_t launcher = launcherPid(out);
+  ASSERT_GT(launcher, 0);
+  const std::vector<pid_t> daemons = childrenOf(launcher);
+  // stated, six renderd, three compositord and the handheld.
+  ASSERT_EQ(daemons.size(), 11u) << launch.log();
+  ASSERT_EQ(::kill(launcher, SIGINT), 0);
+  const auto gone = secondsUntilGone(daemons, 2s);
+  EXPECT_TRUE(gone.has_value()) << "still running 2 s after SIGINT:\n"
+                                << describeRunning(daemons) << launch.log();
+  const auto code = launch.wait(120s);
+  ASSERT_TRUE(code.has_value()) << "did not stop: " << launch.log();
+  EXPECT_EQ(*code, 130) << launch.log();
+  const std::string log = launch.log();
+  EXPECT_NE(log.find("stopping every daemon"), std::string::npos) << log;
+  EXPECT_EQ(log.find("SIGKILL"), std::string::npos) << log;
+  EXPECT_EQ(processesMentioning((out / "wall.textproto").string()), "");
+
+  // stats.json says how far it got; the frames every compositor presented are stitched and in
+  // the movie.
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  ASSERT_GE(stats["frames"].size(), 3u);
+  size_t complete = 0;
+  for (const json& f : stats["frames"]) {
+    if (f["compositors"] != 3) continue;
+    ++complete;
+    const uint64_t n = f["number"];
+    EXPECT_TRUE(fs::exists(scanout::wallFramePath(out, n))) << n;
+  }
+  EXPECT_GE(complete, 3u);
+  EXPECT_NE(log.find(fmt::format("interrupted by SIGINT after {} of 100000 frames",
+                                 stats["frames"].size())),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find(fmt::format("wall/ ({} frames), wall.mp4", complete)), std::string::npos)
+      << log;
+  ASSERT_TRUE(fs::exists(out / "wall.mp4"));
+  EXPECT_GT(fs::file_size(out / "wall.mp4"), 0u);
+  if (fs::exists("/usr/bin/ffprobe")) {
+    auto probe = runProgram(
+        {"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+         "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0", (out / "wall.mp4").string()},
+        60);
+    EXPECT_EQ(probe.exit_code, 0) << probe.err;
+    EXPECT_EQ(static_cast<size_t>(std::stoi(probe.out)), complete) << probe.out;
+  }
 }
 
 TEST_F(LaunchStackTest, KilledRendererIsRestartedAndRejoinsWhileFramesGoOn) {
@@ -380,6 +489,192 @@ TEST_F(LaunchStackTest, DaemonThatKeepsCrashingIsRestartedThenFailsTheRun) {
   EXPECT_NE(r.err.find("cannot open the partition"), std::string::npos) << r.err;
 }
 
+// SIGTERM while the launcher waits for a daemon's READY=1 (stated's phase, then the renderers'
+// and compositors', which come after the handheld's packets): every daemon it started is gone
+// within 2 s, and it exits 143.
+TEST_F(LaunchStackTest, SigtermDuringStartUpStopsEveryDaemonWithinTwoSeconds) {
+  REQUIRE_STACK();
+  struct Case {
+    const char* never_ready;  // the program replaced by one that never says READY=1
+    const char* last_log;     // the log of the last daemon the phase starts
+    size_t daemons;           // the launcher's children by then
+  };
+  for (const Case& c : {Case{"metawall-stated", "stated.log", 1},
+                        Case{"metawall-renderd", "compositord-2.log", 11}}) {
+    SCOPED_TRACE(c.never_ready);
+    TempDir dir;
+    const auto bin =
+        binDirWith(dir, c.never_ready, "#!/bin/sh\necho \"up ($*)\"\nexec sleep 300\n");
+    const fs::path out = dir.path() / "out";
+    DaemonProcess launch(launchArgs(out, {"--bin-dir", bin.string(), "--frames", "3",
+                                          "--ready-timeout", "200", "--no-progress"}),
+                         dir.path() / "launch.log");
+    const auto by = std::chrono::steady_clock::now() + 90s;
+    while (!fs::exists(out / "logs" / c.last_log) && std::chrono::steady_clock::now() < by) {
+      std::this_thread::sleep_for(10ms);
+    }
+    ASSERT_TRUE(fs::exists(out / "logs" / c.last_log)) << launch.log();
+    const pid_t launcher = launcherPid(out);
+    ASSERT_GT(launcher, 0);
+    std::vector<pid_t> daemons = childrenOf(launcher);
+    const auto all_by = std::chrono::steady_clock::now() + 10s;
+    while (daemons.size() < c.daemons && std::chrono::steady_clock::now() < all_by) {
+      std::this_thread::sleep_for(10ms);
+      daemons = childrenOf(launcher);
+    }
+    ASSERT_EQ(daemons.size(), c.daemons) << launch.log();
+    ASSERT_EQ(::kill(launcher, SIGTERM), 0);
+    const auto gone = secondsUntilGone(daemons, 2s);
+    EXPECT_TRUE(gone.has_value()) << "still running 2 s after SIGTERM:\n"
+                                  << describeRunning(daemons) << launch.log();
+    const auto code = launch.wait(60s);
+    ASSERT_TRUE(code.has_value()) << "did not stop: " << launch.log();
+    EXPECT_EQ(*code, 143) << launch.log();
+    EXPECT_NE(launch.log().find("interrupted by SIGTERM after 0 of 3 frames"), std::string::npos)
+        << launch.log();
+    EXPECT_EQ(launch.log().find("did not say READY=1"), std::string::npos) << launch.log();
+  }
+}
+
+// A wall of many renderers: the launcher forks them a few per loop pass, so SIGTERM stops the
+// starts at once (the rest are never forked) and every daemon started so far is gone within 2 s.
+TEST_F(LaunchStackTest, SigtermWhileManyRenderersAreForkedStopsTheStarts) {
+  REQUIRE_STACK();
+  constexpr int kRenderers = 512;
+  TempDir dir;
+  std::string wall_text;
+  {
+    std::istringstream in(fileText(kDemoWall));
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("renderers {", 0) == 0) continue;
+      wall_text += line + "\n";
+    }
+    for (int i = 0; i < kRenderers; ++i) {
+      wall_text += fmt::format("renderers {{ id: {} host: \"127.0.0.1\" }}\n", i);
+    }
+  }
+  const auto wall = writeFile(dir.file("many.textproto"), wall_text);
+  const fs::path data = dir.path() / "data";
+  auto prep = runProgram({binPath("metawall-prep"), "--wall", wall, "--out", data.string(),
+                          "--synthetic", "skeleton", "--triangles", "20000", "--quiet"},
+                         120);
+  ASSERT_EQ(prep.exit_code, 0) << prep.err;
+  const auto bin = binDirWith(dir, "metawall-renderd", "#!/bin/sh\nexec sleep 300\n");
+  const fs::path out = dir.path() / "out";
+  DaemonProcess launch(
+      {binPath("metawall-launch"), "--wall", wall, "--dataset", data.string(), "--out",
+       out.string(), "--bin-dir", bin.string(), "--frames", "3", "--no-progress"},
+      dir.path() / "launch.log");
+  const auto by = std::chrono::steady_clock::now() + 90s;
+  while (!fs::exists(out / "logs" / "renderd-0.log") && std::chrono::steady_clock::now() < by) {
+    std::this_thread::sleep_for(2ms);
+  }
+  ASSERT_TRUE(fs::exists(out / "logs" / "renderd-0.log")) << launch.log();
+  const pid_t launcher = launcherPid(out);
+  ASSERT_GT(launcher, 0);
+  ASSERT_EQ(::kill(launcher, SIGTERM), 0);
+  // The daemons it had started when the signal came, and any it forked in the same pass.
+  std::vector<pid_t> daemons = childrenOf(launcher);
+  const auto gone = secondsUntilGone(daemons, 2s);
+  EXPECT_TRUE(gone.has_value()) << "still running 2 s after SIGTERM:\n"
+                                << describeRunning(daemons) << launch.log();
+  const auto code = launch.wait(60s);
+  ASSERT_TRUE(code.has_value()) << "did not stop: " << launch.log();
+  EXPECT_EQ(*code, 143) << launch.log();
+  size_t started = 0;
+  for (const auto& entry : fs::directory_iterator(out / "logs")) {
+    started += entry.path().filename().string().rfind("renderd-", 0) == 0 ? 1 : 0;
+  }
+  EXPECT_LT(started, static_cast<size_t>(kRenderers)) << "every renderer was forked first";
+  EXPECT_EQ(processesMentioning((out / "wall.textproto").string()), "");
+}
+
+// A daemon that refuses its configuration at set-up (exit code 3, libs/daemon setupFailed) is not
+// restarted: the same configuration would fail the same way. The run stops with its message.
+TEST_F(LaunchStackTest, DaemonWithASetUpErrorStopsTheRunWithoutRestarts) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const auto bin = binDirWith(dir, "metawall-renderd",
+                              "#!/bin/sh\necho 'metawall-renderd: 127.0.0.1:1: bind: Address "
+                              "already in use' >&2\nexit 3\n");
+  auto r = runProgram(launchArgs(dir.path() / "out", {"--bin-dir", bin.string(), "--frames", "3",
+                                                      "--ready-timeout", "60", "--no-progress"}),
+                      120);
+  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
+  EXPECT_EQ(r.err.find("restart 1/"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("renderd-0 exited with status 3, a set-up error"), std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("Address already in use"), std::string::npos) << r.err;
+}
+
+// A data set made for another wall is refused by the renderers' own check before any daemon
+// starts: one message, no restarts.
+TEST_F(LaunchStackTest, DatasetOfAnotherWallIsRefusedBeforeAnyDaemonStarts) {
+  TempDir dir;
+  std::string text = fileText(kDemoWall);
+  const std::string from = "viewer_distance_m: 2.0";
+  ASSERT_NE(text.find(from), std::string::npos);
+  text.replace(text.find(from), from.size(), "viewer_distance_m: 2.5");
+  text.replace(text.find("name: \"demo-3x3\""), 16, "name: \"near-3x3\"");
+  const auto wall = writeFile(dir.file("near.textproto"), text);
+  const fs::path out = dir.path() / "out";
+  auto r = runProgram({binPath("metawall-launch"), "--wall", wall, "--dataset", dataset().string(),
+                       "--out", out.string(), "--no-progress"},
+                      30);
+  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
+  EXPECT_NE(r.err.find("data set made for wall 'demo-3x3'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("this is wall 'near-3x3'"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("restart 1/"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out / "logs")) << "a daemon was started";
+}
+
+// A gaze script is read with the handheld's parser before anything starts: a row the handheld
+// would refuse stops the launcher with its place and field, and no daemon runs.
+TEST_F(LaunchStackTest, BadScriptRowStopsTheRunBeforeAnyDaemonStarts) {
+  TempDir dir;
+  writeFile(dir.file("gaze.csv"),
+            "t_s,gaze_x,gaze_y,x_axis_x,x_axis_y,y_axis_x,y_axis_y,z_axis_x,z_axis_y,zoom\n"
+            "  # an indented comment\n"
+            "0,0.5,0.5,1,0,0,1,0,0,1\n"
+            "0.1,0.5,1.5,1,0,0,1,0,0,1\n");
+  auto r = runProgram(launchArgs(dir.path() / "out", {"--gaze", dir.file("gaze.csv")}), 30);
+  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
+  EXPECT_NE(r.err.find("--gaze: " + dir.file("gaze.csv") + ":4:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("gaze_y: 1.5 is outside [0, 1]"), std::string::npos) << r.err;
+  EXPECT_EQ(r.out.find("frames, median"), std::string::npos) << r.out;
+  EXPECT_EQ(r.err.find("restart 1/"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir.path() / "out" / "logs")) << "a daemon was started";
+}
+
+// Without a display, a window (compositord --out window) and the handheld's touch UI (--ui) are
+// a clear error, not a run on SDL's offscreen driver that shows nothing.
+TEST(LaunchCliTest, WindowAndTouchUiWithoutADisplayAreAnError) {
+  const std::vector<std::string> no_display = {"/usr/bin/env",    "-u", "DISPLAY",        "-u",
+                                               "WAYLAND_DISPLAY", "-u", "SDL_VIDEODRIVER"};
+  const auto with = [&](std::vector<std::string> argv) {
+    argv.insert(argv.begin(), no_display.begin(), no_display.end());
+    return runProgram(argv, 30);
+  };
+  const std::string expected = "no display (DISPLAY is not set)";
+  TempDir dir;
+  const auto key = writeFile(dir.file("stream.key"), std::string(64, '7') + "\n");
+  fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write);
+  auto window = with({binPath("metawall-compositord"), "--wall", kDemoWall, "--id", "0", "--out",
+                      "window", "--stream-key", key, "--port-file", dir.file("ports")});
+  EXPECT_EQ(window.exit_code, 3) << window.out << window.err;
+  EXPECT_NE(window.err.find("--out 'window': window: " + expected), std::string::npos)
+      << window.err;
+  EXPECT_FALSE(fs::exists(dir.file("ports"))) << "it started without its window";
+  EXPECT_NE(window.err.find("SDL_VIDEODRIVER=offscreen"), std::string::npos) << window.err;
+  if (!fs::exists(binPath("metawall-handheld"))) GTEST_SKIP() << "metawall-handheld is not built";
+  auto ui = with({binPath("metawall-handheld"), "--server", "127.0.0.1:9", "--device", "1", "--ui",
+                  "--wall", kDemoWall});
+  EXPECT_EQ(ui.exit_code, 3) << ui.out << ui.err;
+  EXPECT_NE(ui.err.find("ui: " + expected), std::string::npos) << ui.err;
+  EXPECT_NE(ui.err.find("SDL_VIDEODRIVER=offscreen"), std::string::npos) << ui.err;
+}
+
 TEST(LaunchCliTest, HelpVersionAndBadArguments) {
   auto help = runProgram({binPath("metawall-launch"), "--help"}, 10);
   EXPECT_EQ(help.exit_code, 0);
@@ -400,26 +695,6 @@ TEST(LaunchCliTest, HelpVersionAndBadArguments) {
                             10);
   EXPECT_EQ(no_data.exit_code, 3);
   EXPECT_NE(no_data.err.find("no manifest.textproto"), std::string::npos) << no_data.err;
-}
-
-// A gaze script is read with the handheld's parser before anything starts: a row the handheld
-// would refuse stops the launcher with its place and field, and no daemon runs.
-TEST(LaunchCliTest, BadScriptRowStopsTheRunBeforeAnyDaemonStarts) {
-  TempDir dir;
-  fs::create_directories(dir.path() / "data");
-  writeFile(dir.file("data/manifest.textproto"), "");
-  writeFile(dir.file("gaze.csv"),
-            "t_s,gaze_x,gaze_y,x_axis_x,x_axis_y,y_axis_x,y_axis_y,z_axis_x,z_axis_y,zoom\n"
-            "  # an indented comment\n"
-            "0,0.5,0.5,1,0,0,1,0,0,1\n"
-            "0.1,0.5,1.5,1,0,0,1,0,0,1\n");
-  auto r = runProgram({binPath("metawall-launch"), "--wall", kDemoWall, "--dataset",
-                       dir.file("data"), "--out", dir.file("out"), "--gaze", dir.file("gaze.csv")},
-                      20);
-  EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
-  EXPECT_NE(r.err.find("gaze.csv:4:"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("gaze_y: 1.5 is outside [0, 1]"), std::string::npos) << r.err;
-  EXPECT_FALSE(fs::exists(dir.path() / "out" / "logs")) << "a daemon was started";
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,15 +1,25 @@
-// The pure parts of the launcher's supervisor (tools/launch supervisor.h): the restart backoff,
-// wait statuses in words, the children's environment and the log tail of an error message.
+// The launcher's supervisor (tools/launch supervisor.h): its pure parts (the restart backoff,
+// which exits a restart cannot mend, wait statuses in words, the children's environment and the
+// log tail of an error message), and stopAll with real children: those that talk on the notify
+// socket on their way out stop at once, one that ignores SIGTERM is killed after the grace period.
 #include "metawall/launch/supervisor.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <csignal>
+#include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "metawall/core/exit_codes.h"
+#include "metawall/launch/notify_socket.h"
+#include "metawall/net/event_loop.h"
 #include "temp_dir.h"
 
 namespace metawall::launch {
@@ -24,6 +34,18 @@ TEST(SupervisorTest, RestartsBackOffFromHalfASecondDoublingUntilTheyAreUsedUp) {
   EXPECT_EQ(restartDelay(2), milliseconds(2000));
   EXPECT_FALSE(restartDelay(3).has_value());
   EXPECT_FALSE(restartDelay(10).has_value());
+}
+
+TEST(SupervisorTest, SetUpAndUsageErrorsAreNotWorthARestart) {
+  // Wait statuses as the kernel encodes them: exit code in the second byte, signal in the first.
+  EXPECT_TRUE(isSetupFailure(core::kExitSetup << 8));
+  EXPECT_TRUE(isSetupFailure(core::kExitUsage << 8));
+  EXPECT_FALSE(isSetupFailure(0));
+  EXPECT_FALSE(isSetupFailure(core::kExitFailure << 8));
+  EXPECT_FALSE(isSetupFailure(4 << 8));
+  EXPECT_FALSE(isSetupFailure(127 << 8));  // an exec that failed
+  EXPECT_FALSE(isSetupFailure(SIGKILL));
+  EXPECT_FALSE(isSetupFailure(SIGSEGV));
 }
 
 TEST(SupervisorTest, WaitStatusesInWords) {
@@ -63,6 +85,109 @@ TEST(SupervisorTest, LogTailIsTheLastLinesIndented) {
   EXPECT_EQ(all.rfind("    line 6\n", 0), 0u);
   EXPECT_EQ(std::count(all.begin(), all.end(), '\n'), 15);
   EXPECT_EQ(logTail(dir.path() / "missing.log"), "    (empty)\n");
+}
+
+// A child that says READY=1 on NOTIFY_SOCKET and, on SIGTERM, 40 more notifications and
+// STOPPING=1 before it exits 0: more than the socket's queue holds (net.unix.max_dgram_qlen, 10 by
+// default), so each send blocks until the supervisor reads the socket.
+constexpr const char* kTalkativeChild = R"(
+import os, signal, socket, sys, time
+address = os.environ["NOTIFY_SOCKET"]
+if address.startswith("@"):
+    address = "\0" + address[1:]
+s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+s.connect(address)
+def stop(signo, frame):
+    for i in range(40):
+        s.send(b"STATUS=stopping %d" % i)
+    s.send(b"STOPPING=1")
+    sys.exit(0)
+signal.signal(signal.SIGTERM, stop)
+s.send(b"READY=1")
+while True:
+    time.sleep(1)
+)";
+
+constexpr const char* kPython = "/usr/bin/python3";
+
+TEST(SupervisorTest, StopAllReadsTheNotifySocketSoThatTalkativeChildrenStopAtOnce) {
+  if (::access(kPython, X_OK) != 0) GTEST_SKIP() << kPython << " is not installed";
+  metawall::testing::TempDir dir;
+  net::EventLoop loop;
+  Supervisor supervisor(loop, [](SupervisedDaemon&) {});
+  size_t messages = 0, ready = 0;
+  auto socket = NotifySocket::open(loop, [&](pid_t pid, const std::string& message) {
+    ++messages;
+    if (SupervisedDaemon* d = supervisor.notified(pid, message);
+        d != nullptr && saysReady(message)) {
+      ++ready;
+    }
+  });
+  ASSERT_TRUE(socket.ok()) << socket.error().message();
+  const char* env[] = {nullptr};
+  supervisor.setEnvironment(childEnvironment(env, (*socket)->address()));
+  constexpr int kChildren = 4;
+  for (int i = 0; i < kChildren; ++i) {
+    DaemonSpec spec{"child-" + std::to_string(i),
+                    DaemonKind::kRenderer,
+                    static_cast<uint32_t>(i),
+                    {kPython, "-c", kTalkativeChild}};
+    SupervisedDaemon& d = supervisor.add(std::move(spec), dir.path() / ("child.log"));
+    ASSERT_TRUE(supervisor.start(d).ok());
+  }
+  const auto ready_by = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (ready < kChildren && std::chrono::steady_clock::now() < ready_by) {
+    loop.runFor(std::chrono::milliseconds(20));
+  }
+  ASSERT_EQ(ready, static_cast<size_t>(kChildren)) << logTail(dir.path() / "child.log");
+
+  constexpr double kGraceS = 5;
+  const auto t0 = std::chrono::steady_clock::now();
+  supervisor.stopAll(kGraceS, [&] { (*socket)->drain(); });
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(supervisor.alive(), 0u);
+  for (const auto& d : supervisor.daemons()) {
+    EXPECT_EQ(d->last_exit, "exited with status 0") << d->spec.name;
+  }
+  // Every notification was read: READY=1, then 41 on the way out, from each child.
+  EXPECT_EQ(messages, static_cast<size_t>(kChildren * 42));
+  EXPECT_LT(took, kGraceS) << "a child waited for SIGKILL";
+}
+
+TEST(SupervisorTest, StopAllKillsAChildThatIgnoresSigtermAfterTheGracePeriod) {
+  metawall::testing::TempDir dir;
+  net::EventLoop loop;
+  Supervisor supervisor(loop, [](SupervisedDaemon&) {});
+  const char* env[] = {nullptr};
+  supervisor.setEnvironment(childEnvironment(env, "@none"));
+  // The shell ignores SIGTERM and waits for its sleep (which inherits the ignored disposition):
+  // only SIGKILL, to it and its process group, ends them.
+  SupervisedDaemon& stubborn =
+      supervisor.add({"stubborn",
+                      DaemonKind::kRenderer,
+                      0,
+                      {"/bin/sh", "-c", "trap '' TERM; echo $((40 + 2)); sleep 30; echo never"}},
+                     dir.path() / "stubborn.log");
+  SupervisedDaemon& polite = supervisor.add(
+      {"polite", DaemonKind::kRenderer, 1, {"/bin/sleep", "30"}}, dir.path() / "polite.log");
+  ASSERT_TRUE(supervisor.start(stubborn).ok());
+  ASSERT_TRUE(supervisor.start(polite).ok());
+  // Until the shell has set its trap (it prints 42, which its command line, at the top of the
+  // log, does not hold).
+  const auto up_by = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (logTail(stubborn.log).find("    42\n") == std::string::npos &&
+         std::chrono::steady_clock::now() < up_by) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  supervisor.stopAll(0.3);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(supervisor.alive(), 0u);
+  EXPECT_EQ(polite.last_exit, "was killed by signal 15 (Terminated)");
+  EXPECT_EQ(stubborn.last_exit, "was killed by signal 9 (Killed)");
+  EXPECT_GE(took, 0.3);
+  EXPECT_LT(took, 3.0);
+  EXPECT_EQ(logTail(stubborn.log).find("    never\n"), std::string::npos);
 }
 
 }  // namespace

@@ -69,6 +69,37 @@ TEST(WindowSink, WithoutADisplayTheErrorSaysSo) {
       << sink.error().message();
 }
 
+// With no display and no driver asked for, SDL falls back to its offscreen driver, which shows
+// nothing: a window there would be a run that looks fine. It is refused, saying how to ask for it.
+TEST(WindowSink, WithoutADisplaySdlsInvisibleFallbackIsRefused) {
+  ScopedEnv display("DISPLAY", nullptr);
+  ScopedEnv wayland("WAYLAND_DISPLAY", nullptr);
+  ScopedEnv driver("SDL_VIDEODRIVER", nullptr);
+  auto sink = WindowSink::open(test::makeWall(1, 1, 32, 32), {});
+  ASSERT_FALSE(sink) << "a window opened without a display on "
+                     << "an invisible driver";
+  const std::string& m = sink.error().message();
+  EXPECT_EQ(m.rfind("window: no display (DISPLAY is not set)", 0), 0u) << m;
+  if (m.find("SDL fell back") != std::string::npos) {
+    EXPECT_NE(m.find("SDL_VIDEODRIVER=offscreen to run without a display on purpose"),
+              std::string::npos)
+        << m;
+  }
+}
+
+// Asked for by name, the offscreen driver is the user's choice: the window opens and takes tiles.
+TEST(WindowSink, OffscreenAskedForByNameOpens) {
+  ScopedEnv display("DISPLAY", nullptr);
+  ScopedEnv wayland("WAYLAND_DISPLAY", nullptr);
+  ScopedEnv driver("SDL_VIDEODRIVER", "offscreen");
+  auto sink = WindowSink::open(test::makeWall(1, 1, 32, 32), {});
+  if (!sink && sink.error().message().find("SDL_Init") != std::string::npos) {
+    GTEST_SKIP() << "this SDL has no offscreen driver: " << sink.error().message();
+  }
+  ASSERT_TRUE(sink) << sink.error().message();
+  EXPECT_TRUE((*sink)->finish().ok());
+}
+
 #ifdef METAWALL_TEST_HAVE_X11
 
 // An Xvfb server of its own on a free display number, killed at the end.

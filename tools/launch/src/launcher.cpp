@@ -1,7 +1,8 @@
 // The launcher's run (launcher.h): its phases and the wiring of its parts. The parts live in
 // files of their own: daemon_argv.h (each daemon's command line), supervisor.h (the child
 // processes, their restarts and their stop), notify_socket.h (READY=1 from the children),
-// progress_bar.h and run_outputs.h (stats.json, frames.png, wall frames, movie).
+// progress_bar.h and run_outputs.h (stats.json, frames.png, wall frames, movie), preflight.h
+// (what is checked before any daemon starts).
 #include "metawall/launch/launcher.h"
 
 #include <sys/wait.h>
@@ -11,6 +12,8 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -23,6 +26,7 @@
 #include "metawall/launch/daemon_argv.h"
 #include "metawall/launch/loopback_wall.h"
 #include "metawall/launch/notify_socket.h"
+#include "metawall/launch/preflight.h"
 #include "metawall/launch/progress_bar.h"
 #include "metawall/launch/run_outputs.h"
 #include "metawall/launch/stats_merge.h"
@@ -51,6 +55,16 @@ constexpr uint64_t kPacketsAhead = 240;
 constexpr double kPacketWaitS = 30;
 // After the master presented the last frame, the other compositors get this long to follow.
 constexpr double kFollowerGraceS = 15;
+// Daemons forked per loop pass: between passes the loop handles SIGINT and SIGTERM, so a wall of
+// a thousand renderers is interruptible while they start (a fork and exec take about a
+// millisecond each).
+constexpr size_t kStartsPerPass = 8;
+// Each query while waiting for stated's packets blocks the loop up to three times this (connect,
+// handshake, stats): short, so that a signal is still handled at once.
+constexpr int kPacketQueryTimeoutMs = 250;
+
+static_assert(interruptedExitCode(SIGINT) == kExitSigint &&
+              interruptedExitCode(SIGTERM) == kExitSigterm);
 
 class Launch {
  public:
@@ -63,6 +77,10 @@ class Launch {
 
   core::Status setUp();
   core::Status start(SupervisedDaemon& d);
+  // Queues every daemon of kind `k` to start; startPending() forks them a few per loop pass.
+  void queueStarts(DaemonKind k);
+  void startPending();
+  void onSignal(int signo);
   void restartDue(SupervisedDaemon& d);
   void onNotify(pid_t pid, const std::string& message);
   void onChild();
@@ -71,9 +89,10 @@ class Launch {
   void checkPhase();
   void pollPackets();
   void onTimeout();
-  void fail(std::string message);
+  void fail(std::string message, int code = kExitFailed);
   void progressTick(bool final = false);
-  int finish();
+  // Writes the run's outputs; `interrupted`: of the frames made before a signal ended it.
+  int finish(bool interrupted);
 
   LaunchOptions opt_;
   v1::WallFile wall_;
@@ -94,10 +113,15 @@ class Launch {
   std::unique_ptr<net::Timer> packet_timer_;
   std::unique_ptr<net::Timer> progress_timer_;
   std::unique_ptr<net::Timer> follower_timer_;
+  std::unique_ptr<net::Timer> start_timer_;
+  std::deque<SupervisedDaemon*> pending_starts_;
   Phase phase_ = Phase::kStated;
   int64_t phase_started_us_ = 0;
   int64_t run_started_us_ = 0;
   int result_ = kExitOk;
+  int signal_ = 0;               // the first SIGINT or SIGTERM, 0 while none came
+  size_t frames_presented_ = 0;  // in stats.json, once finish() wrote it
+  size_t frames_whole_ = 0;      // of those, stitched into wall/ (an interrupted run's whole ones)
   std::string failure_;
   bool tty_ = false;
   ProgressBar progress_{false};
@@ -106,15 +130,21 @@ class Launch {
 core::Status Launch::setUp() {
   auto loaded = wall::loadWallFile(opt_.wall_path.string());
   if (!loaded) return loaded.error();
-  if (!wall::parseViewMode(opt_.mode)) {
-    return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
-  }
+  const auto mode = wall::parseViewMode(opt_.mode);
+  if (!mode) return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
+  if (auto s = checkRunOptions(opt_); !s) return s;
   if (!fs::exists(opt_.dataset_dir / "manifest.textproto")) {
     return core::Error(
         fmt::format("--dataset {}: no manifest.textproto (make one with "
                     "metawall-prep --wall {} --out {} --synthetic skeleton "
                     "--triangles 300000)",
                     opt_.dataset_dir.string(), opt_.wall_path.string(), opt_.dataset_dir.string()));
+  }
+  // The renderers' own check, once here: a data set made for another wall is one message, not
+  // every renderer failing in turn. The wall copy the renderers read differs from this file only
+  // in addresses and ports, which the wall's fingerprint leaves out.
+  if (auto s = checkDataset(*loaded, opt_.dataset_dir, *mode); !s) {
+    return s.error().context("--dataset");
   }
   if (opt_.bin_dir.empty()) opt_.bin_dir = selfDir();
   for (const char* b :
@@ -211,6 +241,42 @@ void Launch::restartDue(SupervisedDaemon& d) {
   if (auto s = start(d); !s) fail(s.error().message());
 }
 
+void Launch::queueStarts(DaemonKind k) {
+  for (const auto& d : supervisor_.daemons()) {
+    if (d->spec.kind == k) pending_starts_.push_back(d.get());
+  }
+  if (!pending_starts_.empty() && !start_timer_->active()) start_timer_->start(milliseconds(0));
+}
+
+void Launch::startPending() {
+  for (size_t n = 0; n < kStartsPerPass && !pending_starts_.empty(); ++n) {
+    if (phase_ == Phase::kDone || result_ != kExitOk) {
+      pending_starts_.clear();
+      return;
+    }
+    SupervisedDaemon& d = *pending_starts_.front();
+    pending_starts_.pop_front();
+    if (auto s = start(d); !s) {
+      pending_starts_.clear();
+      fail(s.error().message());
+      return;
+    }
+  }
+  // The rest in the next pass, after the loop has seen any signal that came meanwhile.
+  if (!pending_starts_.empty()) start_timer_->start(milliseconds(0));
+}
+
+void Launch::onSignal(int signo) {
+  if (signal_ == 0) {
+    signal_ = signo;
+    fmt::print(stderr, "\nmetawall-launch: signal {} ({}): stopping every daemon\n", signo,
+               strsignal(signo));
+  }
+  pending_starts_.clear();
+  phase_ = Phase::kDone;
+  loop_.stop();
+}
+
 void Launch::onNotify(pid_t pid, const std::string& message) {
   if (supervisor_.notified(pid, message) != nullptr) checkPhase();
 }
@@ -235,6 +301,13 @@ void Launch::onExit(SupervisedDaemon& d, int status) {
     if (all) enterPhase(Phase::kDone);
     return;
   }
+  if (isSetupFailure(status)) {
+    fail(fmt::format("{} {}, a set-up error: its configuration is refused, and a restart would "
+                     "fail the same way (not restarted); the end of {}:\n{}",
+                     d.spec.name, d.last_exit, d.log.string(), logTail(d.log, 6)),
+         kExitSetup);
+    return;
+  }
   const auto delay = restartDelay(d.restarts);
   if (!delay) {
     fail(fmt::format("{} failed for good: it {} after {} restart(s); the end of {}:\n{}",
@@ -250,27 +323,18 @@ void Launch::onExit(SupervisedDaemon& d, int status) {
 void Launch::enterPhase(Phase phase) {
   phase_ = phase;
   phase_started_us_ = net::nowUs();
-  auto startKind = [&](DaemonKind k) {
-    for (const auto& d : supervisor_.daemons()) {
-      if (d->spec.kind != k || result_ != kExitOk) continue;
-      if (auto s = start(*d); !s) {
-        fail(s.error().message());
-        return;
-      }
-    }
-  };
   switch (phase) {
     case Phase::kStated:
-      startKind(DaemonKind::kStated);
+      queueStarts(DaemonKind::kStated);
       break;
     case Phase::kPackets:
-      startKind(DaemonKind::kHandheld);
+      queueStarts(DaemonKind::kHandheld);
       packet_timer_->startPeriodic(milliseconds(100));
       break;
     case Phase::kWall:
       packet_timer_->stop();
-      startKind(DaemonKind::kRenderer);
-      startKind(DaemonKind::kCompositor);
+      queueStarts(DaemonKind::kRenderer);
+      queueStarts(DaemonKind::kCompositor);
       break;
     case Phase::kRunning:
       run_started_us_ = net::nowUs();
@@ -315,7 +379,7 @@ void Launch::pollPackets() {
   const state::QueryAuth as_tool{&*stream_key_, {v1::Hello::TOOL, 0}, wall_fingerprint_};
   // Why the last query failed, for the warning below: a refused handshake reads like silence.
   std::string query_error;
-  if (auto client = state::QueryClient::connect(stated_query_, 500, as_tool)) {
+  if (auto client = state::QueryClient::connect(stated_query_, kPacketQueryTimeoutMs, as_tool)) {
     if (auto stats = client->stats()) {
       accepted = stats->packets_accepted();
     } else {
@@ -354,9 +418,9 @@ void Launch::onTimeout() {
   fail(fmt::format("not ready within {:.0f} s:\n{}", opt_.ready_timeout_s, who));
 }
 
-void Launch::fail(std::string message) {
+void Launch::fail(std::string message, int code) {
   if (result_ != kExitOk) return;
-  result_ = kExitFailed;
+  result_ = code;
   failure_ = std::move(message);
   phase_ = Phase::kDone;
   loop_.stop();
@@ -374,11 +438,17 @@ void Launch::progressTick(bool final) {
   }
 }
 
-int Launch::finish() {
+int Launch::finish(bool interrupted) {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
   const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_);
+  frames_presented_ = merged.frames.size();
   if (!writeStatsJson(opt_.out_dir, merged)) {
     if (result_ == kExitOk) result_ = kExitFailed;
+  } else if (merged.frames.empty()) {
+    // Nothing to draw (a run stopped before its first frame); a previous run's picture must not
+    // pass for this one's.
+    std::error_code ec;
+    fs::remove(opt_.out_dir / "frames.png", ec);
   } else {
     plotFrames(opt_.out_dir);
   }
@@ -388,8 +458,15 @@ int Launch::finish() {
                opt_.out_dir.string());
     return result_;
   }
-  if (!writeWallFramesAndMovie(opt_.out_dir, geometry_, merged.frames, opt_.frames, opt_.movie,
-                               opt_.fps)) {
+  // An interrupted run has the frames every compositor presented; the few still under way when
+  // it stopped lack some compositor's tiles and are left out, not counted as failures.
+  const std::vector<uint64_t> frames =
+      interrupted ? framesEveryCompositorReported(merged.json,
+                                                  static_cast<size_t>(wall_.compositors_size()))
+                  : merged.frames;
+  frames_whole_ = frames.size();
+  const uint64_t expected = interrupted ? frames.size() : opt_.frames;
+  if (!writeWallFramesAndMovie(opt_.out_dir, geometry_, frames, expected, opt_.movie, opt_.fps)) {
     result_ = kExitFailed;
   }
   return result_;
@@ -401,6 +478,7 @@ int Launch::run() {
   phase_timer_ = std::make_unique<net::Timer>(loop_, [this] { onTimeout(); });
   packet_timer_ = std::make_unique<net::Timer>(loop_, [this] { pollPackets(); });
   progress_timer_ = std::make_unique<net::Timer>(loop_, [this] { progressTick(); });
+  start_timer_ = std::make_unique<net::Timer>(loop_, [this] { startPending(); });
   follower_timer_ = std::make_unique<net::Timer>(loop_, [this] {
     // The master is done; a compositor that missed the last frame (it was away) would wait for
     // it forever: the run is over without it.
@@ -414,24 +492,20 @@ int Launch::run() {
     }
     enterPhase(Phase::kDone);
   });
+  // From before the checks on: a signal that comes while they run ends the run once the loop
+  // starts, before any daemon does.
+  signals_ = std::make_unique<net::SignalHandler>(
+      loop_, std::initializer_list<int>{SIGINT, SIGTERM, SIGCHLD}, [this](int signo) {
+        if (signo == SIGCHLD) {
+          onChild();
+        } else {
+          onSignal(signo);
+        }
+      });
   if (auto s = setUp(); !s) {
     fmt::print(stderr, "metawall-launch: {}\n", s.error().message());
     return kExitSetup;
   }
-  bool interrupted = false;
-  signals_ = std::make_unique<net::SignalHandler>(
-      loop_, std::initializer_list<int>{SIGINT, SIGTERM, SIGCHLD}, [&](int signo) {
-        if (signo == SIGCHLD) {
-          onChild();
-          return;
-        }
-        if (!interrupted) {
-          interrupted = true;
-          fmt::print(stderr, "\nmetawall-launch: signal {}: stopping every daemon\n", signo);
-        }
-        phase_ = Phase::kDone;
-        loop_.stop();
-      });
   fmt::print(
       "metawall-launch: wall {} ({} x {} tiles of {} x {}), {} renderers, {} compositors, "
       "logs in {}\n",
@@ -439,20 +513,43 @@ int Launch::run() {
       geometry_.tile_height_px, wall_.renderers_size(), wall_.compositors_size(),
       (opt_.out_dir / "logs").string());
   std::fflush(stdout);
-  loop_.post([this] { enterPhase(Phase::kStated); });
+  loop_.post([this] {
+    if (phase_ != Phase::kDone) enterPhase(Phase::kStated);
+  });
   loop_.run();
   if (opt_.progress && run_started_us_ != 0) {
     progressTick(/*final=*/true);
     if (tty_) fmt::print("\n");
   }
   phase_ = Phase::kDone;
-  supervisor_.stopAll(opt_.grace_s);
+  pending_starts_.clear();
+  // The notify socket is read while they stop: a daemon that says STOPPING=1 on its way out
+  // must not wait on a full socket queue until SIGKILL.
+  supervisor_.stopAll(opt_.grace_s, [this] { notify_->drain(); });
+  // From here a second signal ends the launcher at once (the default disposition), without the
+  // outputs.
   signals_.reset();
-  if (interrupted && result_ == kExitOk) result_ = kExitInterrupted;
+  const bool interrupted = signal_ != 0 && result_ == kExitOk;
   if (!failure_.empty()) fmt::print(stderr, "metawall-launch: {}\n", failure_);
-  const int code = finish();
+  if (interrupted) {
+    fmt::print(stderr, "metawall-launch: writing the outputs of the frames made so far\n");
+  }
+  int code = finish(interrupted);
+  if (interrupted && code == kExitOk) code = interruptedExitCode(signal_);
   const std::string summary = runSummary(opt_.out_dir);
-  if (!summary.empty()) fmt::print("metawall-launch: {}\n", summary);
+  if (interrupted) {
+    // How far it got; the summary of no frames would be a row of zeros.
+    const std::string whole =
+        opt_.images && frames_presented_ > 0
+            ? fmt::format(" ({} presented by every compositor, in wall/)", frames_whole_)
+            : "";
+    const bool summed = frames_presented_ > 0 && !summary.empty();
+    fmt::print("metawall-launch: interrupted by {} after {} of {} frames{}{}{}\n",
+               signal_ == SIGINT ? "SIGINT" : "SIGTERM", frames_presented_, opt_.frames, whole,
+               summed ? ": " : "", summed ? summary : "");
+  } else if (!summary.empty()) {
+    fmt::print("metawall-launch: {}\n", summary);
+  }
   return code;
 }
 

@@ -46,7 +46,10 @@ NotifySocket::~NotifySocket() {
 }
 
 void NotifySocket::onReadable(int, short, void* self) {
-  auto* s = static_cast<NotifySocket*>(self);
+  static_cast<NotifySocket*>(self)->drain();
+}
+
+void NotifySocket::drain() {
   while (true) {
     char buf[4096];
     alignas(cmsghdr) char control[CMSG_SPACE(sizeof(ucred))];
@@ -56,7 +59,7 @@ void NotifySocket::onReadable(int, short, void* self) {
     msg.msg_iovlen = 1;
     msg.msg_control = control;
     msg.msg_controllen = sizeof(control);
-    const ssize_t n = ::recvmsg(s->fd_, &msg, MSG_DONTWAIT);
+    const ssize_t n = ::recvmsg(fd_, &msg, MSG_DONTWAIT);
     if (n < 0) return;  // EAGAIN: drained
     pid_t pid = 0;
     for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
@@ -66,7 +69,7 @@ void NotifySocket::onReadable(int, short, void* self) {
         pid = cred.pid;
       }
     }
-    s->on_message_(pid, std::string(buf, static_cast<size_t>(n)));
+    on_message_(pid, std::string(buf, static_cast<size_t>(n)));
   }
 }
 

@@ -6,11 +6,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -167,6 +169,25 @@ bool writeWallFramesAndMovie(const fs::path& out_dir, const wall::WallGeometry& 
   fmt::print("metawall-launch: wrote {}: wall/ ({} frames){}, stats.json, tiles/, logs/\n",
              out_dir.string(), stitched, movie_note);
   return ok;
+}
+
+std::vector<uint64_t> framesEveryCompositorReported(const nlohmann::json& merged,
+                                                    size_t compositors) {
+  // A count or a frame number: a whole number >= 0 (JSON has no unsigned type of its own).
+  const auto whole = [](const nlohmann::json& f, const char* key) -> std::optional<uint64_t> {
+    if (!f.is_object() || !f.contains(key) || !f[key].is_number_integer()) return std::nullopt;
+    if (f[key].is_number_unsigned()) return f[key].get<uint64_t>();
+    const int64_t v = f[key].get<int64_t>();
+    return v >= 0 ? std::optional<uint64_t>(static_cast<uint64_t>(v)) : std::nullopt;
+  };
+  std::vector<uint64_t> frames;
+  if (!merged.contains("frames") || !merged["frames"].is_array()) return frames;
+  for (const auto& f : merged["frames"]) {
+    const auto number = whole(f, "number"), reported = whole(f, "compositors");
+    if (number && reported && *reported >= compositors) frames.push_back(*number);
+  }
+  std::sort(frames.begin(), frames.end());
+  return frames;
 }
 
 std::string runSummary(const fs::path& out_dir) {

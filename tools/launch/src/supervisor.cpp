@@ -16,6 +16,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/core/exit_codes.h"
 #include "metawall/launch/notify_socket.h"
 
 namespace metawall::launch {
@@ -122,7 +123,7 @@ size_t Supervisor::alive() const {
   return n;
 }
 
-void Supervisor::stopAll(double grace_s) {
+void Supervisor::stopAll(double grace_s, const std::function<void()>& while_waiting) {
   for (auto& d : daemons_) {
     if (d->pid > 0) ::kill(d->pid, SIGTERM);
   }
@@ -132,12 +133,13 @@ void Supervisor::stopAll(double grace_s) {
   const auto deadline =
       std::chrono::steady_clock::now() + milliseconds(static_cast<int64_t>(grace_s * 1000));
   while (alive() > 0 && std::chrono::steady_clock::now() < deadline) {
+    if (while_waiting) while_waiting();
     reap();
-    if (alive() > 0) std::this_thread::sleep_for(milliseconds(20));
+    if (alive() > 0) std::this_thread::sleep_for(milliseconds(5));
   }
   for (auto& d : daemons_) {
     if (d->pid > 0) {
-      fmt::print(stderr, "metawall-launch: {} did not stop within {:.0f} s of SIGTERM: SIGKILL\n",
+      fmt::print(stderr, "metawall-launch: {} did not stop within {:.1f} s of SIGTERM: SIGKILL\n",
                  d->spec.name, grace_s);
       ::kill(d->pid, SIGKILL);
       // Its whole process group: anything it started.
@@ -148,13 +150,21 @@ void Supervisor::stopAll(double grace_s) {
     int status = 0;
     const pid_t pid = ::waitpid(-1, &status, 0);
     if (pid < 0) break;
-    if (SupervisedDaemon* d = byPid(pid)) d->pid = -1;
+    if (SupervisedDaemon* d = byPid(pid)) {
+      d->pid = -1;
+      d->last_exit = describeStatus(status);
+    }
   }
 }
 
 std::optional<milliseconds> restartDelay(int restarts) {
   if (restarts >= kMaxRestarts) return std::nullopt;
   return milliseconds(500 << restarts);
+}
+
+bool isSetupFailure(int status) {
+  return WIFEXITED(status) &&
+         (WEXITSTATUS(status) == core::kExitSetup || WEXITSTATUS(status) == core::kExitUsage);
 }
 
 std::string describeStatus(int status) {

@@ -1,5 +1,6 @@
 // Exit codes every metawall program uses, so that scripts, the launcher and systemd read them
-// alike. A program may add its own above these (metawall-launch: 130 after SIGINT/SIGTERM).
+// alike. A program may add its own above these (metawall-launch: 128 + the signal, 130 / 143
+// after SIGINT / SIGTERM).
 #pragma once
 
 namespace metawall::core {

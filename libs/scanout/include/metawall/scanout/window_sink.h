@@ -1,11 +1,15 @@
 // WindowSink: a compositor's tiles, or the stitched wall, in one desktop window through SDL2
 // (docs/ARCHITECTURE.md step 8, "to the display (... a window)"), for development without a wall.
 // Works on any SDL video driver, including X11 under Xvfb (SDL_VIDEODRIVER=x11, DISPLAY set).
+// Without a display SDL falls back to a driver that shows nothing (offscreen): that is an error
+// here unless the user asked for it by name (SDL_VIDEODRIVER=offscreen), so that a window nobody
+// can see is never a run that looks fine (requireVisibleVideoDriver).
 #pragma once
 
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "metawall/scanout/sink.h"
 #include "metawall/scanout/wall_canvas.h"
@@ -42,7 +46,7 @@ class WindowSink final : public Sink {
  public:
   // Opens the window, shown. Precondition: wall::validateGeometry(geometry) is ok. Errors say why
   // no window could be made, e.g. "window: no display (DISPLAY is not set): SDL_Init(video): No
-  // available video device".
+  // available video device", or requireVisibleVideoDriver's error after "window: ".
   static core::Result<std::unique_ptr<WindowSink>> open(const wall::WallGeometry& geometry,
                                                         WindowOptions options);
   ~WindowSink() override;
@@ -73,5 +77,16 @@ class WindowSink final : public Sink {
   bool close_reported_ = false;
   bool finished_ = false;
 };
+
+// Ok when the video driver SDL initialised shows its windows to someone, or when the user named
+// it in SDL_VIDEODRIVER (a comma-separated list, or the SDL_HINT_VIDEODRIVER hint). SDL, finding
+// no display, falls back to drivers that show nothing ("offscreen", "dummy", "evdev"); a window
+// there is a run that looks fine and shows nothing, so without SDL_VIDEODRIVER naming the driver
+// this is an error that says so and how to ask for it: "no display (DISPLAY is not set): SDL fell
+// back to its 'offscreen' video driver, where no one sees the window; set DISPLAY (or
+// WAYLAND_DISPLAY), or SDL_VIDEODRIVER=offscreen to run without a display on purpose".
+// Precondition: SDL's video subsystem is initialised, on this thread. Used by the window sink and
+// the handheld's touch UI.
+core::Status requireVisibleVideoDriver();
 
 }  // namespace metawall::scanout

@@ -17,11 +17,25 @@
 //
 // Failure. A daemon that exits early is restarted (up to kMaxRestarts times, backoff 0.5 s
 // doubling); one that exits again after that, or one that does not say READY=1 within
-// ready_timeout_s, fails the run: the launcher names it and shows the end of its log. SIGINT and
-// SIGTERM (loop events) end the run too. Either way every daemon gets SIGTERM, then SIGKILL
-// after a grace period, stats.json is written from what was presented, and the exit code is
-// non-zero. Each daemon runs in its own process group (a terminal's Ctrl-C reaches only the
-// launcher, which stops them in order) and gets SIGTERM if the launcher dies (PR_SET_PDEATHSIG).
+// ready_timeout_s, fails the run: the launcher names it and shows the end of its log. A daemon
+// that exits with a set-up error (libs/daemon setupFailed: exit code 3, or 2 for a command line it
+// refuses) is not restarted, as the same configuration fails the same way: the run stops with
+// its message. Before any daemon starts, the launcher checks everything it can itself
+// (preflight.h): the wall file, the options, the data set against the wall (the renderers' own
+// check) and the gaze script (the handheld's parser); the first problem stops it with exit code 3.
+//
+// Interruption. SIGINT and SIGTERM are loop events, honoured in every phase: daemons start a few
+// per loop pass, so a wall of many renderers stays interruptible while they are forked. The run
+// then stops every daemon: SIGTERM, the notify socket drained meanwhile (a daemon blocked in
+// sd_notify("STOPPING=1") would otherwise never exit), SIGKILL after grace_s to one that really
+// hangs, so every daemon is gone within 2 s of the signal. The frames every compositor presented
+// so far are then written as a finished run's are (stats.json, wall/frame_NNNNN.png, wall.mp4),
+// the summary says the run was interrupted after how many frames, and the exit code is 128 + the
+// signal (130 for SIGINT, 143 for SIGTERM). A second signal while those are written ends the
+// launcher at once. A failure also stops every daemon the same way and writes stats.json from
+// what was presented, with a non-zero exit code. Each daemon runs in its own process group (a
+// terminal's Ctrl-C reaches only the launcher, which stops them in order) and gets SIGTERM if the
+// launcher dies (PR_SET_PDEATHSIG).
 //
 // Output (`out_dir`): wall.textproto (the copy), stream.key (the run's stream key, mode 0600:
 // what a tool that queries this run's stated needs, e.g. metawall-ctl --stream-key),
@@ -53,8 +67,10 @@ struct LaunchOptions {
   std::string mode = "foveated";  // or "fullres"
   std::filesystem::path bin_dir;  // where metawall-* are; empty: next to this program
   double ready_timeout_s = 120;   // per start phase
-  double grace_s = 5;             // SIGTERM to SIGKILL
-  int fps = 30;                   // of wall.mp4
+  // SIGTERM to SIGKILL when the daemons are stopped: short enough that every daemon is gone
+  // within 2 s of a Ctrl-C, long enough for a daemon to flush its last frame's stats line.
+  double grace_s = 1.5;
+  int fps = 30;  // of wall.mp4
   // The compositing deadline after a grant (compositord --deadline-ms); 0: the wall file's.
   uint32_t deadline_ms = 0;
   // The LOD every renderer draws (renderd --lod): "cluster" or "exact"; empty: the wall file's.
@@ -76,8 +92,16 @@ struct LaunchOptions {
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailed =
     core::kExitFailure;  // a daemon failed for good, or an output failed
-inline constexpr int kExitSetup = core::kExitSetup;  // bad wall file, data set, script or binaries
-inline constexpr int kExitInterrupted = 130;         // SIGINT / SIGTERM
+// Bad wall file, data set, script, option or binaries; or a daemon's own set-up error.
+inline constexpr int kExitSetup = core::kExitSetup;
+// Ended by a signal (SIGINT, SIGTERM): 128 + the signal, as a shell reports a program it killed.
+inline constexpr int kExitInterruptedBase = 128;
+inline constexpr int kExitSigint = kExitInterruptedBase + 2;    // 130
+inline constexpr int kExitSigterm = kExitInterruptedBase + 15;  // 143
+// The exit code after signal `signo`.
+constexpr int interruptedExitCode(int signo) {
+  return kExitInterruptedBase + signo;
+}
 
 // Runs the stack to the end and writes the outputs; prints progress and a summary to stdout
 // and problems to stderr. Returns one of the exit codes above. Main thread only (it owns

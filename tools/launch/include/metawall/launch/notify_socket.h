@@ -33,6 +33,11 @@ class NotifySocket {
   NotifySocket(const NotifySocket&) = delete;
   NotifySocket& operator=(const NotifySocket&) = delete;
 
+  // Reads every datagram waiting on the socket now, passing each to the callback, without
+  // waiting for more. The loop does this whenever the socket is readable; a caller that blocks
+  // the loop while children still talk (stopping them) calls it itself.
+  void drain();
+
   // The value of NOTIFY_SOCKET ("@" = the abstract namespace, sd_notify(3)).
   std::string address() const { return "@" + name_; }
 

@@ -8,6 +8,7 @@
 // to its end.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -43,6 +44,12 @@ bool writeWallFramesAndMovie(const std::filesystem::path& out_dir,
                              const wall::WallGeometry& geometry,
                              const std::vector<uint64_t>& frames, uint64_t expected_frames,
                              bool movie, int fps);
+
+// Pure: the numbers of the frames in `merged` (mergeStats' json: "frames", each with "number"
+// and "compositors") that all `compositors` compositors reported, ascending: what an interrupted
+// run finished (a frame still under way when it stopped lacks some compositor's tiles).
+std::vector<uint64_t> framesEveryCompositorReported(const nlohmann::json& merged,
+                                                    size_t compositors);
 
 // The one-line summary of out_dir/stats.json (summaryLine), or "" when it has none.
 std::string runSummary(const std::filesystem::path& out_dir);

@@ -3,7 +3,9 @@
 // a process group of its own (a terminal's Ctrl-C reaches only the launcher, which stops them in
 // order), with SIGTERM if the launcher dies (PR_SET_PDEATHSIG); READY=1 from our NOTIFY_SOCKET
 // marks it ready; restarts wait restartDelay(); stopAll() is SIGTERM, then SIGKILL after a grace
-// period. What an exit means for the run (a restart, the end, a failure) is the launcher's.
+// period, reading the notify socket all the while (a daemon's sd_notify("STOPPING=1") blocks
+// while the socket's queue is full). What an exit means for the run (a restart, the end, a
+// failure) is the launcher's; isSetupFailure() says which exits a restart cannot mend.
 //
 // Threads: the loop's (the main thread): it reaps children and owns their restart timers.
 #pragma once
@@ -74,8 +76,10 @@ class Supervisor {
   void restartLater(SupervisedDaemon& d, std::chrono::milliseconds delay);
   // Stops every running daemon: SIGTERM, up to `grace_s` seconds for them to exit (each one's
   // last_exit is recorded), then SIGKILL to those left and their process groups, said on stderr.
-  // Blocks until every one is reaped.
-  void stopAll(double grace_s);
+  // Blocks until every one is reaped, calling `while_waiting` (when set) every few milliseconds
+  // meanwhile: the launcher drains its notify socket there, so that no daemon blocks in
+  // sd_notify on its way out and SIGKILL is left to one that really hangs.
+  void stopAll(double grace_s, const std::function<void()>& while_waiting = {});
   // Daemons running now.
   size_t alive() const;
 
@@ -89,6 +93,12 @@ class Supervisor {
 // Pure: the delay before restart number `restarts` + 1 of a daemon restarted `restarts` times,
 // 0.5 s doubling; nullopt once kMaxRestarts are used up (the run fails).
 std::optional<std::chrono::milliseconds> restartDelay(int restarts);
+
+// Pure: true when a daemon exited with core::kExitSetup or core::kExitUsage: it refused its
+// configuration (libs/daemon setupFailed: a wall file, data set, key or option it cannot use, a
+// port it cannot bind), and a restart with the same configuration fails the same way, so the run
+// stops with its message instead.
+bool isSetupFailure(int status);
 
 // Pure: a wait status in words: "exited with status 1", "was killed by signal 9 (Killed)".
 std::string describeStatus(int status);

@@ -1,0 +1,34 @@
+#include "metawall/launch/preflight.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "dataset.h"
+
+namespace metawall::launch {
+
+core::Status checkRunOptions(const LaunchOptions& options) {
+  if (options.fps < 1 || options.fps > 1000) {
+    return core::Error(fmt::format("--fps {}: must be in [1, 1000]", options.fps));
+  }
+  if (!std::isfinite(options.ready_timeout_s) || options.ready_timeout_s <= 0 ||
+      options.ready_timeout_s > 86400) {
+    return core::Error(fmt::format("--ready-timeout {}: must be a number of seconds in (0, 86400]",
+                                   options.ready_timeout_s));
+  }
+  return {};
+}
+
+core::Status checkDataset(const v1::WallFile& wall, const std::filesystem::path& dataset_dir,
+                          wall::ViewMode mode) {
+  auto manifest = renderd::loadManifest(dataset_dir.string());
+  if (!manifest) return manifest.error();
+  for (const auto& r : wall.renderers()) {
+    auto chosen = renderd::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode);
+    if (!chosen) return chosen.error();
+  }
+  return {};
+}
+
+}  // namespace metawall::launch
