@@ -7,6 +7,7 @@ add_library(metawall_mesh STATIC
   src/triangle_mesh.cpp
   src/mesh_io.cpp
   src/volume.cpp
+  src/memory_estimate.cpp
   src/marching_cubes.cpp
   src/marching_cubes_tables.cpp
   src/synthetic.cpp

@@ -1,12 +1,20 @@
 // metawall-prep as a user runs it: real processes, real files. Every bad input must give a clear
 // message, a non-zero exit and no output directory.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <sstream>
 #include <string>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -17,8 +25,129 @@ namespace metawall::testing {
 namespace {
 
 namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
 
 const std::string kWalls = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/";
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A metawall-prep process that a test can watch and signal while it runs, and whose peak RSS it
+// reads when it ends (wait4). Its address space may be capped (RLIMIT_AS), so that a regression
+// that allocates what a file declares fails the test instead of the machine.
+class PrepProcess {
+ public:
+  struct Ended {
+    int exit_code = -1;  // -1 when killed by a signal or the timeout
+    bool timed_out = false;
+    long max_rss_kb = 0;
+    std::string err;
+  };
+
+  PrepProcess(const std::vector<std::string>& args, const fs::path& err_path,
+              uint64_t address_space_cap = 0)
+      : err_path_(err_path) {
+    std::vector<std::string> argv{binPath("metawall-prep")};
+    argv.insert(argv.end(), args.begin(), args.end());
+    pid_ = fork();
+    if (pid_ == 0) {
+      if (address_space_cap > 0) {
+        const rlimit cap{address_space_cap, address_space_cap};
+        setrlimit(RLIMIT_AS, &cap);
+      }
+      std::FILE* null = std::freopen("/dev/null", "r", stdin);
+      std::FILE* err = std::freopen(err_path.c_str(), "w", stderr);
+      if (null == nullptr || err == nullptr) _exit(126);
+      std::vector<char*> cargs;
+      for (auto& a : argv) cargs.push_back(a.data());
+      cargs.push_back(nullptr);
+      execv(cargs[0], cargs.data());
+      _exit(127);
+    }
+  }
+  ~PrepProcess() {
+    if (pid_ > 0 && !ended_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  PrepProcess(const PrepProcess&) = delete;
+  PrepProcess& operator=(const PrepProcess&) = delete;
+
+  bool started() const { return pid_ > 0; }
+  void signal(int sig) const { kill(pid_, sig); }
+  std::string err() const { return slurp(err_path_); }
+
+  // Polls `done` every 10 ms until it holds (true) or the process ends or `timeout` passes.
+  bool waitUntil(const std::function<bool()>& done, std::chrono::milliseconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      if (done()) return true;
+      if (!ended_ && waitpid(pid_, &status_, WNOHANG) == pid_) {
+        ended_ = true;
+        return done();
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
+
+  // Waits for the end (killing the process after `timeout`).
+  Ended wait(std::chrono::milliseconds timeout) {
+    Ended r;
+    rusage usage{};
+    const auto end = Clock::now() + timeout;
+    while (!ended_) {
+      if (wait4(pid_, &status_, WNOHANG, &usage) == pid_) {
+        ended_ = true;
+        r.max_rss_kb = usage.ru_maxrss;
+        break;
+      }
+      if (Clock::now() > end) {
+        kill(pid_, SIGKILL);
+        wait4(pid_, &status_, 0, &usage);
+        ended_ = true;
+        r.timed_out = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    if (!r.timed_out && WIFEXITED(status_)) r.exit_code = WEXITSTATUS(status_);
+    r.err = err();
+    return r;
+  }
+
+ private:
+  fs::path err_path_;
+  pid_t pid_ = -1;
+  int status_ = 0;
+  bool ended_ = false;
+};
+
+// MemAvailable of this machine in bytes; 0 when unknown.
+uint64_t memAvailable() {
+  std::istringstream in(slurp("/proc/meminfo"));
+  std::string key;
+  uint64_t kb = 0;
+  std::string unit;
+  while (in >> key >> kb >> unit) {
+    if (key == "MemAvailable:") return kb << 10;
+  }
+  return 0;
+}
+
+// A gzip NRRD of a few bytes whose header declares `sizes` of uint8 (the stream is gzip of
+// nothing: that the data fall short is never reached).
+std::string hugeGzipNrrd(const std::string& sizes) {
+  static const char kEmptyGzip[] =
+      "\x1f\x8b\x08\x00\x00\x00\x00\x00\x02\x03\x03\x00\x00\x00\x00\x00\x00\x00\x00\x00";
+  return "NRRD0004\ntype: uint8\ndimension: 3\nsizes: " + sizes + "\nencoding: gzip\n\n" +
+         std::string(kEmptyGzip, sizeof(kEmptyGzip) - 1);
+}
 
 class PrepCli : public ::testing::Test {
  protected:
@@ -73,9 +202,63 @@ class PrepCli : public ::testing::Test {
     EXPECT_NE(r.exit_code, 0) << r.err;
     EXPECT_NE(r.err.find(what), std::string::npos) << "stderr: " << r.err;
     EXPECT_FALSE(fs::exists(path("out")));
+    expectNoLeftovers();
+  }
+
+  // No staging directory (.out.tmp-PID) nor old data set (.out.old-PID) next to the output.
+  void expectNoLeftovers() const {
     for (const auto& e : fs::directory_iterator(dir_.path())) {
-      EXPECT_EQ(e.path().filename().string().find(".out.tmp"), std::string::npos) << e.path();
+      const std::string name = e.path().filename().string();
+      EXPECT_EQ(name.find(".out.tmp"), std::string::npos) << e.path();
+      EXPECT_EQ(name.find(".out.old"), std::string::npos) << e.path();
     }
+  }
+
+  // Starts a prep that takes several seconds (a synthetic data set of 3M triangles; about 20 s
+  // and 600 MB on two cores; its address space capped at 4 GiB), waits until it has begun
+  // building, and signals it when `ready(stderr)` holds. Expects an exit of 128 + `sig` soon
+  // after, with nothing left behind.
+  void expectCleanExitOnSignal(int sig, const std::function<bool(const std::string&)>& ready) {
+    PrepProcess p({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
+                   "engine", "--triangles", "3000000", "--threads", "2"},
+                  path("err.txt"), uint64_t{4} << 30);
+    ASSERT_TRUE(p.started());
+    const bool building = p.waitUntil(
+        [&] {
+          bool staging = false;
+          for (const auto& e : fs::directory_iterator(dir_.path())) {
+            staging = staging || e.path().filename().string().starts_with(".out.tmp-");
+          }
+          return staging && ready(p.err());
+        },
+        std::chrono::seconds(120));
+    ASSERT_TRUE(building) << "prep ended or never got there: " << p.err();
+    const auto signalled = Clock::now();
+    p.signal(sig);
+    const auto r = p.wait(std::chrono::seconds(30));
+    const double seconds = std::chrono::duration<double>(Clock::now() - signalled).count();
+    EXPECT_FALSE(r.timed_out);
+    EXPECT_EQ(r.exit_code, 128 + sig) << r.err;
+    // The stages do not poll for it: the signal is acted on at once, whatever stage runs.
+    EXPECT_LT(seconds, 5.0);
+    EXPECT_NE(r.err.find(sig == SIGINT ? "interrupted by SIGINT; removed "
+                                       : "interrupted by SIGTERM; removed "),
+              std::string::npos)
+        << r.err;
+    EXPECT_LT(r.max_rss_kb, 2'000'000);
+    EXPECT_FALSE(fs::exists(path("out")));
+    expectNoLeftovers();
+  }
+
+  // Writes a data set into `out` (a small sphere) and expects it to succeed.
+  void buildSphere(std::vector<std::string> extra = {}) {
+    if (!fs::exists(path("sphere.off"))) write("sphere.off", sphereOff(20, 30));
+    std::vector<std::string> args{
+        "--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--mesh", path("sphere.off"),
+        "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    auto r = prep(args);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
   }
 
   TempDir dir_;
@@ -222,6 +405,140 @@ TEST_F(PrepCli, RefusesUnknownSyntheticAndBadFlags) {
   expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
                       "engine", "--triangles", "20000", "--cluster", "0"}),
                 "--cluster");
+}
+
+// A gzip NRRD of 4 KB may declare 2048 x 2048 x 1024 voxels (16 GiB as floats): refused from its
+// header at once, with the figures, before anything is allocated or written. The child's address
+// space is capped at 2 GiB, so a prep that allocated what the header declares fails to, and says
+// something else.
+TEST_F(PrepCli, RefusesAHugeDeclaredVolumeAtOnce) {
+  write("huge.nrrd", hugeGzipNrrd("2048 2048 1024"));
+  const auto start = Clock::now();
+  PrepProcess p({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+                 path("huge.nrrd"), "--iso", "1"},
+                path("err.txt"), uint64_t{2} << 30);
+  const auto r = p.wait(std::chrono::seconds(60));
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - start).count(), 10.0);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find(path("huge.nrrd") + ": sizes 2048 2048 1024 (4,294,967,296 voxels of uint8, "
+                                           "gzip): needs about "),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("16.0 GiB of samples"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("more than the 4.0 GiB of --max-memory"), std::string::npos) << r.err;
+  EXPECT_LT(r.max_rss_kb, 200'000);
+  EXPECT_FALSE(fs::exists(path("out")));
+  expectNoLeftovers();
+}
+
+// With the cap lifted, MemAvailable still refuses what the machine cannot hold (4096^3 voxels:
+// 256 GiB of samples).
+TEST_F(PrepCli, RefusesAVolumeBeyondMemAvailableWhateverTheCap) {
+  const uint64_t available = memAvailable();
+  if (available == 0 || available > (uint64_t{250} << 30)) {
+    GTEST_SKIP() << "MemAvailable unknown or above 250 GiB";
+  }
+  write("huge.nrrd", hugeGzipNrrd("4096 4096 4096"));
+  PrepProcess p({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+                 path("huge.nrrd"), "--iso", "1", "--max-memory", "0"},
+                path("err.txt"), uint64_t{2} << 30);
+  const auto r = p.wait(std::chrono::seconds(60));
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("256.0 GiB of samples"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("available (MemAvailable)"), std::string::npos) << r.err;
+  EXPECT_LT(r.max_rss_kb, 200'000);
+  EXPECT_FALSE(fs::exists(path("out")));
+  expectNoLeftovers();
+  // A raw volume's --dims are held to the same estimate.
+  write("small.raw", std::string(8, '\0'));
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+                      path("small.raw"), "--dims", "2048,2048,1024", "--type", "u8", "--iso", "1"}),
+                "small.raw: --dims 2048,2048,1024: needs about");
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+                      path("small.raw"), "--dims", "2,2,2", "--type", "u8", "--iso", "1",
+                      "--max-memory", "lots"}),
+                "--max-memory: 'lots' is not a size");
+}
+
+// SIGTERM while the synthetic mesh is being built, and SIGINT during the LOD build (after the
+// "normals" stage has reported: the simplifier and the cluster hierarchies run then, with no
+// point where they look for a signal): each removes the staging directory and exits 128 + signo.
+TEST_F(PrepCli, SigtermDuringARunLeavesNothingAndExits143) {
+  expectCleanExitOnSignal(SIGTERM, [](const std::string&) { return true; });
+}
+
+TEST_F(PrepCli, SigintDuringTheLodBuildLeavesNothingAndExits130) {
+  expectCleanExitOnSignal(
+      SIGINT, [](const std::string& err) { return err.find("normals") != std::string::npos; });
+}
+
+// --force replaces a data set, never anything else: a directory with a stray file (alone or
+// beside a data set's files), a regular file and a symbolic link are refused and left as they
+// are.
+TEST_F(PrepCli, ForceRefusesWhatIsNotADataSet) {
+  write("sphere.off", sphereOff(20, 30));
+  const std::vector<std::string> args{"--wall",  kWalls + "demo-3x3.textproto",
+                                      "--out",   path("out"),
+                                      "--mesh",  path("sphere.off"),
+                                      "--quiet", "--force"};
+  fs::create_directory(path("out"));
+  write("out/thesis.tex", "years of work");
+  auto r = prep(args);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find(path("out") + " is not a metawall data set (thesis.tex); it is not "
+                                     "replaced, even with --force"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(slurp(path("out/thesis.tex")), "years of work");
+  expectNoLeftovers();
+
+  // A data set with something of the user's put into it.
+  fs::remove(path("out/thesis.tex"));
+  fs::remove(path("out"));
+  buildSphere();
+  write("out/fullres/notes.txt", "mine");
+  r = prep(args);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("(fullres/notes.txt)"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(path("out/fullres/notes.txt")), "mine");
+  EXPECT_TRUE(fs::exists(path("out/manifest.textproto")));
+  expectNoLeftovers();
+
+  // A directory of partition files without a manifest is not a data set either.
+  fs::remove(path("out/fullres/notes.txt"));
+  fs::remove(path("out/manifest.textproto"));
+  r = prep(args);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("(no manifest.textproto)"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(path("out/fullres/renderer_00.mwpart")));
+
+  // A file, and a link to a directory.
+  fs::remove_all(path("out"));
+  write("out", "a file");
+  r = prep(args);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("exists and is not a directory"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(path("out")), "a file");
+  fs::remove(path("out"));
+  fs::create_directory(path("elsewhere"));
+  fs::create_directory_symlink(path("elsewhere"), path("out"));
+  r = prep(args);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("is a symbolic link"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::is_symlink(path("out")));
+  expectNoLeftovers();
+}
+
+// --force replaces a previous data set whole; an empty directory is used without it.
+TEST_F(PrepCli, ForceReplacesAPreviousDataSetAndAnEmptyDirectoryIsUsed) {
+  fs::create_directory(path("out"));
+  buildSphere({"--cluster", "16"});
+  EXPECT_NE(slurp(path("out/manifest.textproto")).find("cluster_size: 16"), std::string::npos);
+  buildSphere({"--cluster", "32", "--force"});
+  const std::string manifest = slurp(path("out/manifest.textproto"));
+  EXPECT_NE(manifest.find("cluster_size: 32"), std::string::npos) << manifest;
+  EXPECT_TRUE(fs::exists(path("out/fullres/renderer_05.mwpart")));
+  expectNoLeftovers();
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 //
 //   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
 //                 | --synthetic NAME --triangles N) [--cluster N] [--simplifier S] [--threads N]
+//                 [--max-memory SIZE] [--force]
 //   metawall-prep plan --wall FILE --triangles N [--gaze X,Y]
 #include <sys/resource.h>
 
@@ -13,9 +14,11 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "interrupt.h"
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
+#include "metawall/mesh/memory_estimate.h"
 #include "metawall/mesh/synthetic.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
@@ -50,6 +53,8 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
 }  // namespace
 
 int main(int argc, char** argv) {
+  // First, before any thread exists: every thread must inherit the blocked signals.
+  metawall::prep::installInterruptCleanup();
   metawall::core::initLogging("metawall-prep");
   CLI::App app{
       "metawall-prep: build a data set's LOD meshes and per-renderer partitions for a wall,\n"
@@ -83,7 +88,14 @@ int main(int argc, char** argv) {
   app.add_option("--simplifier", simplifier, "LOD simplifier: meshoptimizer or openmesh")
       ->capture_default_str();
   app.add_option("--threads", o.threads, "threads for extraction (0 = all cores)");
-  app.add_flag("--force", o.force, "replace DIR if it exists");
+  std::string max_memory = "4G";
+  app.add_option("--max-memory", max_memory,
+                 "refuse a volume whose estimated peak memory (from its declared dims) is more "
+                 "than SIZE (K, M, G or T; 0: no cap; every job is also held to MemAvailable)")
+      ->capture_default_str();
+  app.add_flag("--force", o.force,
+               "replace DIR if it is a data set (a directory holding anything else is never "
+               "replaced)");
   app.add_flag("--quiet", o.quiet, "no progress lines");
   mesh_opt->excludes(volume_opt)->excludes(synth_opt);
   volume_opt->excludes(synth_opt);
@@ -126,6 +138,9 @@ int main(int argc, char** argv) {
   } else {
     return usage("say what to prepare: --mesh FILE, --volume FILE or --synthetic NAME");
   }
+  auto bytes = metawall::mesh::parseByteSize(max_memory);
+  if (!bytes) return usage("--max-memory: " + bytes.error().message());
+  o.max_memory = *bytes;
   auto s = metawall::mesh::parseSimplifier(simplifier);
   if (!s) return usage("--simplifier: " + s.error().message());
   o.simplifier = *s;

@@ -6,13 +6,17 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <new>
+#include <optional>
 
 #include <fmt/format.h>
 #include <google/protobuf/text_format.h>
 
+#include "interrupt.h"
 #include "metawall/core/parallel_for.h"
 #include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/marching_cubes.h"
+#include "metawall/mesh/memory_estimate.h"
 #include "metawall/mesh/mesh_io.h"
 #include "metawall/mesh/partition_file.h"
 #include "metawall/mesh/synthetic.h"
@@ -22,6 +26,7 @@
 #include "metawall/wall/wall_file.h"
 #include "plan_table.h"
 #include "progress.h"
+#include "system_memory.h"
 
 namespace metawall::prep {
 namespace {
@@ -31,25 +36,110 @@ using core::Error;
 using core::Result;
 using core::Status;
 
-// Removes the staging directory unless it was renamed into place.
+// Removes the staging directory unless it was renamed into place, on an error here and on a
+// signal (interrupt.h) alike.
 class StagingDir {
  public:
-  explicit StagingDir(fs::path path) : path_(std::move(path)) {}
+  explicit StagingDir(fs::path path) : on_interrupt_(std::move(path)) {}
   ~StagingDir() {
     if (!committed_) {
       std::error_code ec;
-      fs::remove_all(path_, ec);
+      fs::remove_all(path(), ec);
     }
   }
   StagingDir(const StagingDir&) = delete;
   StagingDir& operator=(const StagingDir&) = delete;
-  const fs::path& path() const { return path_; }
+  const fs::path& path() const { return on_interrupt_.path(); }
   void committed() { committed_ = true; }
 
  private:
-  fs::path path_;
+  RemoveOnInterrupt on_interrupt_;
   bool committed_ = false;
 };
+
+bool isNrrdPath(const std::string& path) {
+  const std::string ext = fs::path(path).extension().string();
+  return ext == ".nrrd" || ext == ".nhdr";
+}
+
+// The first entry of `dir` that a data set does not have ("notes.txt", "fullres/x.bin"), or
+// "no manifest.textproto" when that is missing; nullopt for a data set.
+std::optional<std::string> notADataSet(const fs::path& dir) {
+  bool manifest = false;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const fs::file_type type = it->symlink_status(ec).type();
+    if (name == "manifest.textproto" && type == fs::file_type::regular) {
+      manifest = true;
+      continue;
+    }
+    if ((name != "foveated" && name != "fullres") || type != fs::file_type::directory) {
+      return name;
+    }
+    for (fs::directory_iterator part(it->path(), ec); !ec && part != end; part.increment(ec)) {
+      const std::string file = part->path().filename().string();
+      const bool renderer = file.starts_with("renderer_") && file.ends_with(".mwpart") &&
+                            file.size() > 16 &&
+                            file.find_first_not_of("0123456789", 9) == file.size() - 7;
+      if (!renderer || part->symlink_status(ec).type() != fs::file_type::regular) {
+        return name + "/" + file;
+      }
+    }
+    if (ec) break;
+  }
+  if (ec) return fmt::format("cannot list it: {}", ec.message());
+  if (!manifest) return "no manifest.textproto";
+  return std::nullopt;
+}
+
+// Checks the job's estimated memory (mesh/memory_estimate.h) before anything is read: a volume's
+// from its declared dims (raw: the flags; NRRD: the header, which is all that is read), against
+// --max-memory and MemAvailable; a synthetic one's from its triangle count, against MemAvailable.
+// A mesh file's size is known only once it is read (checkMeshMemory).
+Status checkSourceMemory(const PrepOptions& o, unsigned threads) {
+  mesh::MemoryLimits limits;
+  limits.available_bytes = memAvailableBytes();
+  if (o.source == PrepOptions::Source::kVolume) {
+    glm::ivec3 dims = o.dims;
+    std::string what;
+    if (isNrrdPath(o.volume_path)) {
+      auto info = mesh::readNrrdInfo(o.volume_path);
+      if (!info) return info.error();
+      dims = info->dims;
+      what = fmt::format("{}: sizes {} {} {} ({} voxels of {}, {})", o.volume_path, dims.x, dims.y,
+                         dims.z,
+                         withCommas(static_cast<uint64_t>(dims.x) * static_cast<uint64_t>(dims.y) *
+                                    static_cast<uint64_t>(dims.z)),
+                         info->type, info->encoding);
+    } else {
+      what = fmt::format("{}: --dims {},{},{}", o.volume_path, dims.x, dims.y, dims.z);
+    }
+    limits.cap_bytes = o.max_memory;
+    limits.cap_name = "--max-memory";
+    limits.cap_hint = "; raise --max-memory if the machine has the memory to spare";
+    return mesh::checkMemory(what, mesh::estimateVolumeMemory(dims, threads), limits);
+  }
+  if (o.source == PrepOptions::Source::kSynthetic) {
+    return mesh::checkMemory(
+        fmt::format("--synthetic {} --triangles {}", o.synthetic_name, withCommas(o.triangles)),
+        mesh::estimateMeshMemory(o.triangles), limits);
+  }
+  return {};
+}
+
+// Checks the LOD build of the source mesh, now that its size is known, against MemAvailable (to
+// which the mesh already held counts).
+Status checkMeshMemory(const mesh::TriangleMesh& m, const std::string& source) {
+  mesh::MemoryLimits limits;
+  if (auto available = memAvailableBytes()) {
+    const uint64_t held =
+        m.vertexCount() * sizeof(glm::vec3) + m.triangleCount() * 3 * sizeof(uint32_t);
+    limits.available_bytes = *available + held;
+  }
+  return mesh::checkMemory(fmt::format("{}: {} triangles", source, withCommas(m.triangleCount())),
+                           mesh::estimateMeshMemory(m.triangleCount()), limits);
+}
 
 Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, std::string& source) {
   if (o.source == PrepOptions::Source::kMesh) {
@@ -62,9 +152,8 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
   }
   if (o.source == PrepOptions::Source::kVolume) {
     StageProgress read("read volume", o.quiet);
-    const std::string ext = fs::path(o.volume_path).extension().string();
     Result<mesh::Volume> volume = Error("");
-    if (ext == ".nrrd" || ext == ".nhdr") {
+    if (isNrrdPath(o.volume_path)) {
       volume = mesh::readNrrd(o.volume_path);
     } else {
       auto type = mesh::parseVoxelType(o.voxel_type);
@@ -151,7 +240,35 @@ std::string partitionFileName(const std::string& layout, uint32_t renderer_id) {
   return fmt::format("{}/renderer_{:02}.mwpart", layout, renderer_id);
 }
 
-Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
+Status checkOutDir(const std::string& out_dir, bool force) {
+  const fs::path out(out_dir);
+  std::error_code ec;
+  const fs::file_status st = fs::symlink_status(out, ec);
+  if (st.type() == fs::file_type::not_found) return {};
+  if (ec) return Error(fmt::format("--out: cannot read {}: {}", out_dir, ec.message()));
+  if (st.type() == fs::file_type::symlink) {
+    return Error(fmt::format(
+        "--out: {} is a symbolic link; it is not replaced (name the directory it points to)",
+        out_dir));
+  }
+  if (st.type() != fs::file_type::directory) {
+    return Error(
+        fmt::format("--out: {} exists and is not a directory; it is not replaced", out_dir));
+  }
+  if (fs::is_empty(out, ec) && !ec) return {};
+  if (!force) return Error(fmt::format("--out: {} exists; pass --force to replace it", out_dir));
+  if (auto why = notADataSet(out)) {
+    return Error(fmt::format(
+        "--out: {} is not a metawall data set ({}); it is not replaced, even with --force: remove "
+        "it yourself or choose another --out",
+        out_dir, *why));
+  }
+  return {};
+}
+
+namespace {
+
+Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   auto wall_file = wall::loadWallFile(o.wall_path);
   if (!wall_file) return wall_file.error();
   const v1::WallFile& w = *wall_file;
@@ -168,10 +285,9 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   const fs::path out = fs::absolute(o.out_dir).lexically_normal();
   if (out.filename().empty())
     return Error(fmt::format("--out: '{}' names no directory", o.out_dir));
+  if (auto s = checkOutDir(out.string(), o.force); !s) return s.error();
+  if (auto s = checkSourceMemory(o, threads); !s) return s.error();
   std::error_code ec;
-  if (fs::exists(out, ec) && !o.force) {
-    return Error(fmt::format("--out: {} exists; pass --force to replace it", out.string()));
-  }
   fs::create_directories(out.parent_path(), ec);
   if (ec)
     return Error(
@@ -205,6 +321,7 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
   std::string source;
   auto full = loadSource(o, threads, source);
   if (!full) return full.error();
+  if (auto s = checkMeshMemory(*full, source); !s) return s.error();
   manifest.set_source(source);
   stageTime("source", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   {
@@ -338,32 +455,54 @@ Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
       !s) {
     return s.error();
   }
-  if (fs::exists(out, ec)) {
-    const fs::path old =
-        out.parent_path() / fmt::format(".{}.old-{}", out.filename().string(), getpid());
-    fs::rename(out, old, ec);
-    if (ec)
-      return Error(fmt::format("cannot move the old {} aside: {}", out.string(), ec.message()));
-    fs::rename(staging.path(), out, ec);
-    if (ec) {
-      std::error_code ignored;
-      fs::rename(old, out, ignored);
-      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(),
-                               ec.message()));
+  // What is at `out` now is checked again: it may have changed during the run. A signal waits
+  // for the renames (CommitGuard); the old data set, once aside, is removed on a signal too.
+  std::optional<RemoveOnInterrupt> old_on_interrupt;
+  {
+    CommitGuard guard;
+    if (auto s = checkOutDir(out.string(), o.force); !s) return s.error();
+    if (fs::exists(fs::symlink_status(out, ec))) {
+      const fs::path old =
+          out.parent_path() / fmt::format(".{}.old-{}", out.filename().string(), getpid());
+      fs::rename(out, old, ec);
+      if (ec)
+        return Error(fmt::format("cannot move the old {} aside: {}", out.string(), ec.message()));
+      old_on_interrupt.emplace(old);
+      fs::rename(staging.path(), out, ec);
+      if (ec) {
+        std::error_code ignored;
+        fs::rename(old, out, ignored);
+        return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(),
+                                 out.string(), ec.message()));
+      }
+    } else {
+      fs::rename(staging.path(), out, ec);
+      if (ec)
+        return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(),
+                                 out.string(), ec.message()));
     }
-    fs::remove_all(old, ec);
-  } else {
-    fs::rename(staging.path(), out, ec);
-    if (ec)
-      return Error(fmt::format("cannot rename {} to {}: {}", staging.path().string(), out.string(),
-                               ec.message()));
+    staging.committed();
   }
-  staging.committed();
+  if (old_on_interrupt) fs::remove_all(old_on_interrupt->path(), ec);
 
   if (!o.quiet) {
     fmt::print(stderr, "\n{}", formatPlanTable(w, *plan, 0.5, 0.5));
   }
   return manifest;
+}
+
+}  // namespace
+
+Result<v1::DatasetManifest> runPrep(const PrepOptions& o) {
+  // The estimates leave room but are estimates: memory that runs out anyway is an error like the
+  // others (and the staging directory goes with the stack that unwinds).
+  try {
+    return runPrepUnguarded(o);
+  } catch (const std::bad_alloc&) {
+    return Error(
+        "out of memory (the estimate before the run was too low for this input); free memory, "
+        "or use fewer --threads");
+  }
 }
 
 }  // namespace metawall::prep

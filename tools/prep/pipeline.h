@@ -1,7 +1,8 @@
 // metawall-prep's pipeline, callable without the command line: source mesh (file, volume or
 // synthetic) -> LOD per level -> partitions (foveated and fullres layouts) -> manifest. It
 // builds everything in a temporary directory next to the output and renames it into place, so
-// on any error there is no partial output.
+// on any error there is no partial output (nor on SIGTERM or SIGINT in metawall-prep, whose
+// main installs interrupt.h's cleanup).
 #pragma once
 
 #include <cstdint>
@@ -14,6 +15,10 @@
 #include "metawall/v1/manifest.pb.h"
 
 namespace metawall::prep {
+
+// --max-memory's default: a volume of up to about a gigavoxel (4 bytes a sample as floats) with
+// a surface of a few tens of millions of triangles.
+inline constexpr uint64_t kDefaultMaxMemory = uint64_t{4} << 30;
 
 struct PrepOptions {
   enum class Source { kMesh, kVolume, kSynthetic };
@@ -33,12 +38,26 @@ struct PrepOptions {
   float shading_weight = 0.25f;
   mesh::Simplifier simplifier = mesh::Simplifier::kMeshoptimizer;
   unsigned threads = 0;  // 0 = all cores
-  bool force = false;    // replace an existing output directory
+  bool force = false;    // replace an existing data set directory (never anything else)
   bool quiet = false;    // no progress lines
+  // The largest estimated peak memory of a volume job (mesh/memory_estimate.h), checked against
+  // the declared dims before anything is read; every job is also held to MemAvailable.
+  uint64_t max_memory = kDefaultMaxMemory;
 };
 
-// Runs the whole pipeline; returns the manifest it wrote to out_dir/manifest.textproto.
+// Runs the whole pipeline; returns the manifest it wrote to out_dir/manifest.textproto. Before
+// anything is written it checks that out_dir may be used (absent, empty, or with `force` a data
+// set: see checkOutDir) and that the job's estimated memory fits (max_memory for a volume's
+// declared size, MemAvailable for all); after the source mesh is built, that its LOD build fits
+// MemAvailable. Running out of memory anyway (std::bad_alloc) is an error like the others.
 core::Result<v1::DatasetManifest> runPrep(const PrepOptions& options);
+
+// OK when `out` may receive a new data set: it does not exist, it is an empty directory, or
+// `force` is set and it is a data set that prep wrote: a directory holding manifest.textproto and
+// nothing but the foveated/ and fullres/ directories of renderer_NN.mwpart files. Anything else
+// (a file, a symbolic link, a directory with other entries) is refused, even with `force`, and
+// left as it is; the error names the first unexpected entry.
+core::Status checkOutDir(const std::string& out, bool force);
 
 // Name of a partition file inside the data set directory, e.g. "foveated/renderer_03.mwpart".
 std::string partitionFileName(const std::string& layout, uint32_t renderer_id);

@@ -197,9 +197,11 @@ class GzipSource final : public ByteSource {
 // there. `need_text` describes the expected size for messages ("dims 10,10,11 of u8").
 Result<std::vector<float>> readSamples(ByteSource& src, glm::ivec3 dims, uint64_t voxels, Elem e,
                                        bool swap, const std::string& need_text) {
+  // Reserved, not resized: the pages are touched only as samples arrive, so data that end early
+  // (a header that declares more than the file holds) cost only what they hold.
   std::vector<float> out;
   try {
-    out.resize(voxels);
+    out.reserve(voxels);
   } catch (const std::bad_alloc&) {
     return Error(fmt::format("not enough memory for {} voxels", voxels));
   }
@@ -212,6 +214,7 @@ Result<std::vector<float>> readSamples(ByteSource& src, glm::ivec3 dims, uint64_
         static_cast<size_t>(std::min<uint64_t>(voxels - done, kChunkBytes / eb)) * eb;
     auto got = src.read(buf.data(), want);
     if (!got) return got.error();
+    out.resize(done + *got / eb);  // within the reservation: never moves
     convert(buf.data(), *got / eb, e, swap, out.data() + done);
     done += *got / eb;
     if (*got < want) {
@@ -415,15 +418,28 @@ Result<Volume> readRawVolume(const std::string& path, glm::ivec3 dims, VoxelType
   return Volume(dims, glm::vec3(1.0f), std::move(*samples));
 }
 
-Result<Volume> readNrrd(const std::string& path) {
-  auto f = openFile(path);
-  if (!f) return f.error();
+namespace {
 
+// A NRRD header as far as reading the samples needs it.
+struct NrrdHeader {
+  Elem elem = Elem::kU8;
+  glm::ivec3 sizes{0};
+  uint64_t voxels = 0;
+  std::string encoding = "raw";
+  std::optional<bool> big_endian;
+  glm::vec3 spacing{1.0f};
+  std::string data_file;  // empty: the data follow the header in the same file
+  long long byte_skip = 0;
+  long long line_skip = 0;
+};
+
+// Reads the header from `f` (left just after it) and checks it; nothing of the data is read.
+Result<NrrdHeader> parseNrrdHeader(std::FILE* f, const std::string& path) {
   // The header: text lines up to a blank line (inline data follow) or the end of the file.
   auto readLine = [&](std::string& line) -> bool {
     line.clear();
     int c;
-    while ((c = std::fgetc(f->get())) != EOF) {
+    while ((c = std::fgetc(f)) != EOF) {
       if (c == '\n') return true;
       line.push_back(static_cast<char>(c));
       if (line.size() > 1'000'000) return true;  // not a text header; the parse below says so
@@ -568,20 +584,54 @@ Result<Volume> readNrrd(const std::string& path) {
   if (encoding == "gzip" && byte_skip == -1) {
     return Error(path + ": byte skip -1 is only allowed with encoding raw");
   }
-  const glm::vec3 spacing = spacings ? *spacings : directions ? *directions : glm::vec3(1.0f);
   auto voxels = voxelCount(*sizes, "sizes");
   if (!voxels) return voxels.error().context(path);
-  const uint64_t need = *voxels * elemBytes(*elem);
+  NrrdHeader h;
+  h.elem = *elem;
+  h.sizes = *sizes;
+  h.voxels = *voxels;
+  h.encoding = encoding;
+  h.big_endian = big_endian;
+  h.spacing = spacings ? *spacings : directions ? *directions : glm::vec3(1.0f);
+  h.data_file = data_file;
+  h.byte_skip = byte_skip;
+  h.line_skip = line_skip;
+  return h;
+}
+
+}  // namespace
+
+Result<NrrdInfo> readNrrdInfo(const std::string& path) {
+  auto f = openFile(path);
+  if (!f) return f.error();
+  auto h = parseNrrdHeader(f->get(), path);
+  if (!h) return h.error();
+  NrrdInfo info;
+  info.dims = h->sizes;
+  info.spacing = h->spacing;
+  info.type = elemName(h->elem);
+  info.sample_bytes = elemBytes(h->elem);
+  info.encoding = h->encoding;
+  return info;
+}
+
+Result<Volume> readNrrd(const std::string& path) {
+  auto f = openFile(path);
+  if (!f) return f.error();
+  auto header = parseNrrdHeader(f->get(), path);
+  if (!header) return header.error();
+  const NrrdHeader& h = *header;
+  const uint64_t need = h.voxels * elemBytes(h.elem);
   const std::string need_text =
-      fmt::format("sizes {} {} {} of {}", sizes->x, sizes->y, sizes->z, elemName(*elem));
+      fmt::format("sizes {} {} {} of {}", h.sizes.x, h.sizes.y, h.sizes.z, elemName(h.elem));
 
   // Position a stream at the first sample.
   FilePtr detached;
   std::FILE* data = f->get();
   std::string data_path = path;
-  if (!data_file.empty()) {
-    if (data_file == "LIST") return Error(path + ": data file LIST is not supported");
-    std::filesystem::path p(data_file);
+  if (!h.data_file.empty()) {
+    if (h.data_file == "LIST") return Error(path + ": data file LIST is not supported");
+    std::filesystem::path p(h.data_file);
     if (p.is_relative()) p = std::filesystem::path(path).parent_path() / p;
     data_path = p.string();
     auto df = openFile(data_path);
@@ -589,17 +639,17 @@ Result<Volume> readNrrd(const std::string& path) {
     detached = std::move(*df);
     data = detached.get();
   }
-  for (long long i = 0; i < line_skip; ++i) {
+  for (long long i = 0; i < h.line_skip; ++i) {
     int c;
     while ((c = std::fgetc(data)) != EOF && c != '\n') {
     }
     if (c == EOF)
       return Error(
-          fmt::format("{}: line skip {} passes the end of the data", data_path, line_skip));
+          fmt::format("{}: line skip {} passes the end of the data", data_path, h.line_skip));
   }
   std::unique_ptr<ByteSource> src;
-  if (encoding == "raw") {
-    if (byte_skip == -1) {
+  if (h.encoding == "raw") {
+    if (h.byte_skip == -1) {
       auto size = fileSize(data_path);
       if (!size) return size.error();
       const long here = std::ftell(data);
@@ -612,7 +662,7 @@ Result<Volume> readNrrd(const std::string& path) {
       if (std::fseek(data, static_cast<long>(*size - need), SEEK_SET) != 0) {
         return Error(fmt::format("{}: cannot seek: {}", data_path, std::strerror(errno)));
       }
-    } else if (byte_skip > 0 && std::fseek(data, static_cast<long>(byte_skip), SEEK_CUR) != 0) {
+    } else if (h.byte_skip > 0 && std::fseek(data, static_cast<long>(h.byte_skip), SEEK_CUR) != 0) {
       return Error(fmt::format("{}: cannot seek: {}", data_path, std::strerror(errno)));
     }
     src = std::make_unique<FileSource>(data);
@@ -620,22 +670,22 @@ Result<Volume> readNrrd(const std::string& path) {
     src = std::make_unique<GzipSource>(data);
     // For compressed data the byte skip counts decompressed bytes (as teem reads it).
     std::vector<uint8_t> skip(
-        std::min<size_t>(kChunkBytes, static_cast<size_t>(std::max(0LL, byte_skip))));
-    for (long long left = byte_skip; left > 0;) {
+        std::min<size_t>(kChunkBytes, static_cast<size_t>(std::max(0LL, h.byte_skip))));
+    for (long long left = h.byte_skip; left > 0;) {
       const size_t n =
           static_cast<size_t>(std::min<long long>(left, static_cast<long long>(skip.size())));
       auto got = src->read(skip.data(), n);
       if (!got) return got.error().context(data_path);
       if (*got < n)
         return Error(
-            fmt::format("{}: byte skip {} passes the end of the data", data_path, byte_skip));
+            fmt::format("{}: byte skip {} passes the end of the data", data_path, h.byte_skip));
       left -= static_cast<long long>(n);
     }
   }
-  const bool swap = big_endian.value_or(false) != (std::endian::native == std::endian::big);
-  auto samples = readSamples(*src, *sizes, *voxels, *elem, swap, need_text);
+  const bool swap = h.big_endian.value_or(false) != (std::endian::native == std::endian::big);
+  auto samples = readSamples(*src, h.sizes, h.voxels, h.elem, swap, need_text);
   if (!samples) return samples.error().context(data_path);
-  return Volume(*sizes, spacing, std::move(*samples));
+  return Volume(h.sizes, h.spacing, std::move(*samples));
 }
 
 }  // namespace metawall::mesh

@@ -4,6 +4,7 @@ set(METAWALL_MESH_TESTS
   geometry_test.cpp
   mesh_io_test.cpp
   volume_test.cpp
+  memory_estimate_test.cpp
   marching_cubes_test.cpp
   synthetic_test.cpp
   simplify_test.cpp

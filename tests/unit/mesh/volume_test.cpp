@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -17,6 +18,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "metawall/mesh/memory_estimate.h"
 #include "temp_dir.h"
 
 namespace metawall::mesh {
@@ -259,6 +261,70 @@ TEST(Nrrd, RefusesNonFiniteFloats) {
       writeFile(dir.file("inf.nrrd"),
                 header("type: float\ndimension: 3\nsizes: 4 3 2\nendian: little\n\n") + bytesOf(v));
   expectError(readNrrd(path), "voxel (1,1,0) is infinite");
+}
+
+TEST(Nrrd, InfoReadsTheHeaderAlone) {
+  TempDir dir;
+  // The data are missing altogether: readNrrdInfo does not look at them.
+  const auto info = readNrrdInfo(
+      writeFile(dir.file("v.nhdr"),
+                header("type: ushort\ndimension: 3\nsizes: 40 30 20\nendian: big\nencoding: gzip\n"
+                       "spacings: 1 2 3\ndata file: nowhere.raw.gz\n")));
+  ASSERT_TRUE(info.ok()) << info.error().message();
+  EXPECT_EQ(info->dims, glm::ivec3(40, 30, 20));
+  EXPECT_EQ(info->spacing, glm::vec3(1, 2, 3));
+  EXPECT_EQ(info->type, "uint16");
+  EXPECT_EQ(info->sample_bytes, 2u);
+  EXPECT_EQ(info->encoding, "gzip");
+  // Its errors are readNrrd's.
+  const std::string bad = writeFile(
+      dir.file("bad.nrrd"), header("type: uchar\ndimension: 3\nsizes: 4 3 2\nencoding: bzip2\n\n"));
+  const auto refused = readNrrdInfo(bad);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.error().message(), readNrrd(bad).error().message());
+  EXPECT_NE(refused.error().message().find(bad + ":6: encoding 'bzip2'"), std::string::npos)
+      << refused.error().message();
+}
+
+// A gzip header may declare far more than its data hold. Reading stops where the data end (and
+// the samples are reserved, not filled in advance, so the attempt costs what the data hold).
+TEST(Nrrd, RefusesGzipDataShortOfTheirSizes) {
+  TempDir dir;
+  const std::string path =
+      writeFile(dir.file("liar.nrrd"),
+                header("type: uchar\ndimension: 3\nsizes: 1024 1024 256\nencoding: gzip\n\n") +
+                    gzip(std::string(size_t{1} << 20, '\x01')));
+  expectError(readNrrd(path),
+              "1048576 bytes of data but sizes 1024 1024 256 of uint8 need 268435456");
+}
+
+// What metawall-prep does before reading a volume: the header's sizes against memory. A gzip
+// NRRD of a few kilobytes that declares 2048 x 2048 x 1024 voxels (16 GiB as floats) is refused
+// from its header alone, at once, with the file, the sizes and the figures.
+TEST(Nrrd, HugeDeclaredSizesAreRefusedFromTheHeader) {
+  TempDir dir;
+  const std::string path =
+      writeFile(dir.file("huge.nrrd"),
+                header("type: uchar\ndimension: 3\nsizes: 2048 2048 1024\nencoding: gzip\n\n") +
+                    gzip(std::string(size_t{1} << 16, '\0')));
+  const auto start = std::chrono::steady_clock::now();
+  const auto info = readNrrdInfo(path);
+  ASSERT_TRUE(info.ok()) << info.error().message();
+  EXPECT_EQ(info->dims, glm::ivec3(2048, 2048, 1024));
+  MemoryLimits limits;
+  limits.cap_bytes = uint64_t{4} << 30;
+  limits.cap_name = "--max-memory";
+  limits.available_bytes = uint64_t{64} << 30;
+  const auto estimate = estimateVolumeMemory(info->dims, 4);
+  EXPECT_EQ(estimate.sample_bytes, uint64_t{16} << 30);
+  const auto s = checkMemory(fmt::format("{}: sizes 2048 2048 1024", path), estimate, limits);
+  ASSERT_FALSE(s.ok());
+  const std::string& m = s.error().message();
+  EXPECT_NE(m.find(path + ": sizes 2048 2048 1024: needs about "), std::string::npos) << m;
+  EXPECT_NE(m.find("16.0 GiB of samples"), std::string::npos) << m;
+  EXPECT_NE(m.find("more than the 4.0 GiB of --max-memory"), std::string::npos) << m;
+  // A header, not a read: far below what even a slow machine takes to fill 16 GiB.
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 2.0);
 }
 
 }  // namespace

@@ -85,4 +85,19 @@ core::Result<Volume> readRawVolume(const std::string& path, glm::ivec3 dims, Vox
 // exactly the voxels the sizes call for; float samples must be finite.
 core::Result<Volume> readNrrd(const std::string& path);
 
+// What a NRRD header declares, read without the data: a gzip file of a few megabytes may declare
+// gigavoxels, so a caller checks the declared size against memory (memory_estimate.h) before
+// readNrrd allocates the samples.
+struct NrrdInfo {
+  glm::ivec3 dims{0};
+  glm::vec3 spacing{1.0f};
+  std::string type;  // the sample type as readNrrd names it: "uint8", "uint16", "int16", "float"
+  size_t sample_bytes = 0;  // of the type in the file: 1, 2 or 4
+  std::string encoding;     // "raw" or "gzip"
+};
+
+// Reads and checks the header of `path` as readNrrd does, with the same errors, but no data: it
+// reads only up to the blank line that ends the header (or the end of a detached header).
+core::Result<NrrdInfo> readNrrdInfo(const std::string& path);
+
 }  // namespace metawall::mesh
