@@ -88,6 +88,15 @@ core::Result<CompositorConfig> resolveConfig(const CompositorDaemonOptions& opt)
   c.listen_address = opt.listen.empty() ? me->listen() : opt.listen;
   c.master_address = opt.master.empty() ? master->listen() : opt.master;
 
+  c.max_unproven_streams = std::max<uint32_t>(1, opt.max_unproven_streams);
+  // Tools that query a compositor's stream port (none today) and slack for a burst of reconnects.
+  constexpr size_t kSpareStreams = 16;
+  const size_t peers = static_cast<size_t>(wall.renderers_size()) +
+                       (c.is_master ? static_cast<size_t>(c.compositors) : 0);
+  c.max_streams =
+      opt.max_streams > 0 ? opt.max_streams : 2 * peers + c.max_unproven_streams + kSpareStreams;
+  c.peer_output_budget_bytes = peerOutputBudget(c.frames_in_flight);
+
   if (c.is_master) {
     c.governor.target_ms = opt.target_ms.value_or(wall.target_frame_ms());
     // Fullres has one level: the whole wall at full resolution.
@@ -96,6 +105,14 @@ core::Result<CompositorConfig> resolveConfig(const CompositorDaemonOptions& opt)
     c.governor.frames_in_flight = static_cast<int>(c.frames_in_flight);
   }
   return c;
+}
+
+size_t peerOutputBudget(uint32_t frames_in_flight) {
+  constexpr size_t kControlMessageBound = 1024;  // a Grant or SwapRelease is about 30 bytes
+  constexpr size_t kMessagesPerFrame = 2;        // a Grant, and to a compositor a SwapRelease
+  constexpr size_t kSlack = 256;
+  return std::max<size_t>(256u << 10, static_cast<size_t>(std::max<uint32_t>(1, frames_in_flight)) *
+                                          kMessagesPerFrame * kControlMessageBound * kSlack);
 }
 
 core::Result<Sinks> openSinks(const CompositorConfig& config, int fps,

@@ -47,7 +47,25 @@ struct CompositorConfig {
   std::vector<std::string> outs;
   // The master's governor (--target-ms, else the wall's target_frame_ms); unused by the others.
   wall::GovernorConfig governor;
+
+  // Bounds on the streams (docs/SECURITY.md), from the options and the wall:
+  // streams not yet proven (--max-unproven-streams);
+  size_t max_unproven_streams = 64;
+  // streams in all (--max-streams, else twice the wall's renderers and compositors, for
+  // restarted peers whose old streams have not timed out yet, plus the unproven ones and a few
+  // tools);
+  size_t max_streams = 0;
+  // the unsent bytes a peer stream may hold before it is closed as a slow reader
+  // (net::FramedOptions::max_pending_bytes, peerOutputBudget).
+  size_t peer_output_budget_bytes = 0;
 };
+
+// What a compositor may leave unsent on one peer stream. It sends only handshake answers,
+// Grants and SwapReleases (a follower: SwapReadys), each far below 1 KiB, about one of each per
+// frame, and at most `frames_in_flight` frames are in flight; so a healthy peer never has more
+// than a few KiB waiting. The budget is that bound 256 times over (at least 256 KiB), on top of
+// the kernel's socket buffers: only a peer that stopped reading for minutes reaches it.
+size_t peerOutputBudget(uint32_t frames_in_flight);
 
 // Loads and validates the wall file and resolves `options` against it. Errors name what is wrong:
 // the wall file's own errors (file, line, column, field), "--threads 0 must be >= 1",

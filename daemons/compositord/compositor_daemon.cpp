@@ -95,6 +95,12 @@ struct CompositorDaemon::Impl {
 
   core::Status init();
   core::Status initNetwork();
+  // Every peer stream's options: the output budget (CompositorConfig::peer_output_budget_bytes).
+  net::FramedOptions peerOptions() const {
+    net::FramedOptions o;
+    o.max_pending_bytes = cfg.peer_output_budget_bytes;
+    return o;
+  }
 
   // The peer table's events.
   void onJoined(PeerId peer, uint64_t last_frame, net::FramedConnection& stream);
@@ -334,9 +340,10 @@ class CompositorDaemon::Impl::Follower final : public Role {
     cb.on_release = [this](uint64_t frame, uint64_t release_time_us, uint64_t receipt_us) {
       onRelease(frame, release_time_us, receipt_us);
     };
-    auto link = FollowerLink::connect(
-        d_.loop, d_.cfg.master_address,
-        FollowerLink::Identity{&*d_.key, d_.opt.id, d_.cfg.fingerprint}, d_.m, std::move(cb));
+    auto link =
+        FollowerLink::connect(d_.loop, d_.cfg.master_address,
+                              FollowerLink::Identity{&*d_.key, d_.opt.id, d_.cfg.fingerprint}, d_.m,
+                              std::move(cb), d_.peerOptions());
     if (!link) return link.error().context("--master " + d_.cfg.master_address);
     link_ = std::move(*link);
     MW_INFO("connecting to the master at {}", d_.cfg.master_address);
@@ -454,6 +461,12 @@ core::Status CompositorDaemon::Impl::init() {
                         "Master: compositor streams that proved themselves; others: 1 while the "
                         "link to the master is established",
                         [this] { return role ? role->connectedCompositors() : 0.0; });
+  metrics.gaugeFunction("metawall_compositor_unproven_streams",
+                        "Accepted streams that have not proved the stream key (yet)",
+                        [this] { return static_cast<double>(peers ? peers->unproven() : 0); });
+  metrics.gaugeFunction(
+      "metawall_compositor_open_streams", "Accepted streams whose sockets are open",
+      [this] { return static_cast<double>(listener ? listener->openConnections() : 0); });
   metrics.gaugeFunction("metawall_compositor_last_presented_frame", "Newest frame presented",
                         [this] { return static_cast<double>(ring ? ring->lastPresented() : 0); });
 
@@ -485,7 +498,7 @@ core::Status CompositorDaemon::Impl::init() {
   peers = std::make_unique<PeerTable>(loop, *key, opt.id,
                                       HelloPolicy{cfg.fingerprint, cfg.renderers, cfg.compositors,
                                                   /*accepts_compositors=*/cfg.is_master},
-                                      cfg.limits, m, std::move(events));
+                                      cfg.limits, m, std::move(events), cfg.max_unproven_streams);
   if (cfg.is_master) {
     role = std::make_unique<Master>(*this);
   } else {
@@ -496,10 +509,17 @@ core::Status CompositorDaemon::Impl::init() {
 
 core::Status CompositorDaemon::Impl::initNetwork() {
   const std::string& listen_address = cfg.listen_address;
-  auto l = net::FramedListener::listen(loop, listen_address,
-                                       [this](std::unique_ptr<net::FramedConnection> c) {
-                                         peers->accept(std::move(c), net::nowUs());
-                                       });
+  net::ListenerOptions limits;
+  limits.max_connections = cfg.max_streams;
+  limits.on_failure = [this](net::AcceptFailure failure) {
+    m.refused.with(net::acceptFailureName(failure)).inc();
+  };
+  auto l = net::FramedListener::listen(
+      loop, listen_address,
+      [this](std::unique_ptr<net::FramedConnection> c) {
+        peers->accept(std::move(c), net::nowUs());
+      },
+      peerOptions(), std::move(limits));
   if (!l) return l.error().context("listen " + listen_address);
   listener = std::move(*l);
 
@@ -529,11 +549,13 @@ core::Status CompositorDaemon::Impl::initNetwork() {
 
   MW_INFO(
       "compositor {}{} of wall '{}' listening on {}{}; tiles {}; renderers [{}]; D={}, "
-      "deadline {} ms, {} thread(s), {} mode",
+      "deadline {} ms, {} thread(s), {} mode; at most {} streams ({} unproven), {} KiB unsent "
+      "each",
       opt.id, cfg.is_master ? " (master)" : "", cfg.wall.name(), listener->localAddress(),
       shell.metricsPort() != 0 ? fmt::format(", /metrics on port {}", shell.metricsPort()) : "",
       cfg.tile_coords.size(), fmt::join(cfg.renderers, ","), cfg.frames_in_flight, cfg.deadline_ms,
-      opt.threads, wall::viewModeName(opt.mode));
+      opt.threads, wall::viewModeName(opt.mode), cfg.max_streams, cfg.max_unproven_streams,
+      cfg.peer_output_budget_bytes >> 10);
   shell.ready();
   return {};
 }

@@ -88,6 +88,14 @@ struct CompositorDaemonOptions {
   // "stream-key". Without either, create() fails: every stream is authenticated
   // (docs/SECURITY.md).
   std::string stream_key;
+  // Streams that have not proved the key yet, held at once: a stream beyond them is closed at
+  // its accept and counted (connections_refused_total{reason="unproven_cap"}). Each is closed
+  // 5 s after its accept anyway (peer_table.h); this keeps a flood of strangers from taking the
+  // descriptors the wall's own peers need.
+  uint32_t max_unproven_streams = 64;
+  // Streams held at once in all, at the listener (connections_refused_total{reason=
+  // "connection_cap"}); 0: sized from the wall (CompositorConfig::max_streams).
+  uint32_t max_streams = 0;
 };
 
 class CompositorDaemon {

@@ -33,6 +33,11 @@ CompositorMetrics::CompositorMetrics(net::MetricsRegistry& registry)
                                      "Fragments dropped, by reason", "reason")),
       closed(registry.counterFamily("metawall_compositor_streams_closed_total",
                                     "Streams closed, by reason", "reason")),
+      refused(registry.counterFamily(
+          "metawall_compositor_connections_refused_total",
+          "Incoming connections closed at their accept (a cap) or not accepted (out of "
+          "descriptors), by reason",
+          "reason")),
       // Not compositor-specific: every daemon that speaks the handshake counts under this name.
       auth_failures(registry.counterFamily(
           "metawall_auth_failures_total",

@@ -28,7 +28,10 @@ struct CompositorMetrics {
   net::Counter& fragments;
   net::Counter& sink_errors;
   net::CounterFamily& dropped;  // fragments and master messages dropped, by reason
-  net::CounterFamily& closed;   // streams closed, by reason
+  net::CounterFamily& closed;   // streams closed, by reason (slow_reader: over the output budget)
+  // Incoming connections not taken: by the listener (net::acceptFailureName: connection_cap,
+  // no_descriptors, accept_error) or by the peer table (unproven_cap).
+  net::CounterFamily& refused;
   // Stream handshakes refused (docs/SECURITY.md), by auth::Refusal::label, on either side:
   // the streams this compositor accepts and its link to the master.
   net::CounterFamily& auth_failures;

@@ -23,11 +23,9 @@ FollowerLink::FollowerLink(net::EventLoop& loop, std::string master_address, Ide
                  identity.wall_fingerprint, auth::Party{v1::Hello::COMPOSITOR, 0}),
       drop_timer_(loop, [this] { drop(); }) {}
 
-core::Result<std::unique_ptr<FollowerLink>> FollowerLink::connect(net::EventLoop& loop,
-                                                                  std::string master_address,
-                                                                  Identity identity,
-                                                                  CompositorMetrics& metrics,
-                                                                  Callbacks callbacks) {
+core::Result<std::unique_ptr<FollowerLink>> FollowerLink::connect(
+    net::EventLoop& loop, std::string master_address, Identity identity, CompositorMetrics& metrics,
+    Callbacks callbacks, net::FramedOptions framed) {
   std::unique_ptr<FollowerLink> link(
       new FollowerLink(loop, std::move(master_address), identity, metrics, std::move(callbacks)));
   FollowerLink* l = link.get();
@@ -35,7 +33,9 @@ core::Result<std::unique_ptr<FollowerLink>> FollowerLink::connect(net::EventLoop
   cb.on_connected = [l] { l->onConnected(); };
   cb.on_message = [l](std::span<const std::byte> d) { l->onMessage(d); };
   cb.on_closed = [l](const net::StreamClosed& closed) { l->onClosed(closed); };
-  auto r = net::Reconnector::create(loop, l->master_address_, std::move(cb));
+  net::ReconnectOptions options;
+  options.framed = framed;
+  auto r = net::Reconnector::create(loop, l->master_address_, std::move(cb), options);
   if (!r) return r.error();
   link->reconnector_ = std::move(*r);
   return link;

@@ -63,12 +63,12 @@ class FollowerLink {
   };
 
   // Starts connecting to `master_address` (the first attempt is made from the loop). Fails only
-  // when the address does not parse. `loop` and `metrics` must outlive the link.
-  static core::Result<std::unique_ptr<FollowerLink>> connect(net::EventLoop& loop,
-                                                             std::string master_address,
-                                                             Identity identity,
-                                                             CompositorMetrics& metrics,
-                                                             Callbacks callbacks);
+  // when the address does not parse. `loop` and `metrics` must outlive the link. `framed`: the
+  // stream's options (the daemon's output budget: a master that stops reading SwapReadys is
+  // dropped as "master_slow_reader" and dialled again).
+  static core::Result<std::unique_ptr<FollowerLink>> connect(
+      net::EventLoop& loop, std::string master_address, Identity identity,
+      CompositorMetrics& metrics, Callbacks callbacks, net::FramedOptions framed = {});
   FollowerLink(const FollowerLink&) = delete;
   FollowerLink& operator=(const FollowerLink&) = delete;
 

@@ -78,6 +78,14 @@ int main(int argc, char** argv) {
   app.add_option("--stream-key", o.stream_key,
                  "the wall's stream key (one line of 64 hex digits, mode 0600) that every stream "
                  "proves (default: the systemd credential stream-key)");
+  app.add_option("--max-unproven-streams", o.max_unproven_streams,
+                 "streams that have not proved the stream key yet, held at once; more are closed "
+                 "at their accept")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--max-streams", o.max_streams,
+                 "streams held at once in all (default: twice the wall's renderers and "
+                 "compositors, plus the unproven ones and 16)");
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (renderers_opt->count() > 0) o.renderers = renderers;
   // --mode's check admits only the names parseViewMode knows.

@@ -43,13 +43,14 @@ core::Result<PeerId> checkPeer(const v1::Hello& hello, const HelloPolicy& policy
 
 PeerTable::PeerTable(net::EventLoop& loop, const auth::StreamKey& key, uint32_t self_id,
                      HelloPolicy policy, pixels::FragmentLimits limits, CompositorMetrics& metrics,
-                     Events events)
+                     Events events, size_t max_unproven)
     : key_(key),
       self_{v1::Hello::COMPOSITOR, self_id},
       policy_(std::move(policy)),
       limits_(limits),
       metrics_(metrics),
       events_(std::move(events)),
+      max_unproven_(std::max<size_t>(1, max_unproven)),
       flush_timer_(loop, [this] { closeRefused(); }),
       erase_timer_(loop, [this] { eraseDead(); }) {}
 
@@ -77,6 +78,17 @@ std::string PeerTable::nameOf(const Peer& peer) const {
 }
 
 void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t now_us) {
+  if (const size_t held = unproven(); held >= max_unproven_) {
+    // Before anything is read or allocated for it: strangers must not crowd out the wall's own
+    // peers (each held one is reaped within 5 s, making room).
+    metrics_.refused.with("unproven_cap").inc();
+    refused_log_.log(core::LogLevel::kWarn,
+                     fmt::format("stream {}: refused at its accept: {} streams that have not "
+                                 "proved themselves are held, the cap",
+                                 stream->peer(), held));
+    stream->close("too many unproven streams");
+    return;
+  }
   const uint64_t key = next_key_++;
   Peer& peer = peers_[key];
   peer.stream = std::move(stream);
@@ -332,6 +344,16 @@ void PeerTable::closePeer(PeerId peer, std::string_view label, std::string_view 
   auto it = peers_.find(key->second);
   if (it == peers_.end() || it->second.stage != Stage::kJoined) return;
   drop(it->first, it->second, label, reason);
+}
+
+size_t PeerTable::unproven() const {
+  size_t n = 0;
+  for (const auto& [key, peer] : peers_) {
+    const bool unproven =
+        peer.stage == Stage::kHello || peer.stage == Stage::kProof || peer.stage == Stage::kClosing;
+    if (unproven && peer.stream->isOpen()) ++n;
+  }
+  return n;
 }
 
 size_t PeerTable::pendingBytes() const {

@@ -15,6 +15,15 @@
 //   a message out of turn, "unexpected_peer" for a peer this compositor does not take
 //   (checkPeer), "refused" when the client refused our Challenge (nothing is answered), and
 //   "no_hello" / "timeout" for a stream reapUnproven closes.
+//   Strangers held at once. At most `max_unproven` streams that have not proved themselves
+//   (waiting for Hello or Proof, or closing after a refusal) are held at once; a stream accepted
+//   beyond them is closed at once, before it is read, counted in connections_refused_total as
+//   "unproven_cap" and logged rate-limited. A joined peer never counts against it: a flood of
+//   strangers cannot touch the streams of peers that joined, though a peer that connects anew
+//   meanwhile is one more stranger, refused until its Reconnector's next try finds room.
+//   Output. Every stream is accepted with the daemon's output budget
+//   (net::FramedOptions::max_pending_bytes): a peer that stops reading its grants is closed as
+//   "slow_reader" (streams_closed_total) and leaves like any closed peer.
 //   Replacement. A restarted peer may come back before its old stream timed out: a second stream
 //   for an id already joined replaces the old one (closed, with no leave in between) only once
 //   it has proved itself, and the log says so. An unproven stream displaces nothing.
@@ -98,13 +107,17 @@ class PeerTable {
   // `key`: the wall's stream key every peer must prove; `self_id`: this compositor's id, which
   // its Challenges name. `limits`: what a fragment may carry (validateFragment). A stream that
   // ends by itself is counted in streams_closed_total under net::closeReasonName of its reason.
-  // `loop`, `key` and `metrics` must outlive the table.
+  // `loop`, `key` and `metrics` must outlive the table. `max_unproven` (>= 1): the streams held
+  // at once that have not proved themselves (see above).
   PeerTable(net::EventLoop& loop, const auth::StreamKey& key, uint32_t self_id, HelloPolicy policy,
-            pixels::FragmentLimits limits, CompositorMetrics& metrics, Events events);
+            pixels::FragmentLimits limits, CompositorMetrics& metrics, Events events,
+            size_t max_unproven = kDefaultMaxUnproven);
+  static constexpr size_t kDefaultMaxUnproven = 64;
   PeerTable(const PeerTable&) = delete;
   PeerTable& operator=(const PeerTable&) = delete;
 
-  // A stream the listener accepted at monotonic time `now_us` (net::nowUs()).
+  // A stream the listener accepted at monotonic time `now_us` (net::nowUs()); closed at once
+  // when `max_unproven` unproven streams are held already.
   void accept(std::unique_ptr<net::FramedConnection> stream, int64_t now_us);
   // Refuses every stream that has not finished the handshake within 5 s of its accept, at
   // `now_us`: counted as "no_hello" when it said nothing, "timeout" when it gave no Proof.
@@ -125,6 +138,8 @@ class PeerTable {
   size_t compositors() const { return compositor_keys_.size(); }
   // Bytes queued on every open stream, not yet written.
   size_t pendingBytes() const;
+  // Open streams that have not proved themselves (waiting for Hello or Proof, or closing).
+  size_t unproven() const;
 
  private:
   enum class Stage {
@@ -182,6 +197,8 @@ class PeerTable {
   std::vector<uint64_t> dead_;                    // closed, erased from the loop
   v1::StreamMessage scratch_;                     // parsed input, reused
   core::RateLimitedLog bad_input_log_{5.0, 20.0};
+  size_t max_unproven_;
+  core::RateLimitedLog refused_log_{1.0, 5.0};
   size_t closing_ = 0;      // peers in Stage::kClosing
   net::Timer flush_timer_;  // runs while closing_ > 0
   net::Timer erase_timer_;  // last, so it goes first on destruction

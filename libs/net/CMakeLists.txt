@@ -7,6 +7,7 @@ pkg_check_modules(LIBEVENT REQUIRED IMPORTED_TARGET GLOBAL libevent_core libeven
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET GLOBAL libsystemd)
 
 add_library(metawall_net STATIC
+  src/acceptor.cpp
   src/address.cpp
   src/blocking_framed_client.cpp
   src/event_loop.cpp

@@ -18,6 +18,7 @@
 #include <cerrno>
 #include <cstring>
 
+#include "acceptor.h"
 #include "framing.h"
 #include "metawall/core/log.h"
 
@@ -59,6 +60,8 @@ std::string_view closeReasonName(CloseReason reason) {
       return "framing";
     case CloseReason::kTimeout:
       return "timeout";
+    case CloseReason::kSlowReader:
+      return "slow_reader";
     case CloseReason::kError:
       return "error";
   }
@@ -86,7 +89,46 @@ FramedConnection::FramedConnection(bufferevent* bev, std::string peer, FramedOpt
 
 FramedConnection::~FramedConnection() {
   *alive_ = false;
+  release();
+}
+
+void FramedConnection::release() {
   if (bev_ != nullptr) bufferevent_free(bev_);
+  bev_ = nullptr;
+  slot_.reset();
+}
+
+void FramedConnection::applyTimeouts() {
+  if (bev_ == nullptr) return;
+  if (options_.idle_timeout.count() <= 0) {
+    bufferevent_set_timeouts(bev_, nullptr, nullptr);
+    return;
+  }
+  // A read timeout: libevent arms it while reading is enabled and restarts it on every read.
+  const timeval tv{static_cast<time_t>(options_.idle_timeout.count() / 1000),
+                   static_cast<suseconds_t>((options_.idle_timeout.count() % 1000) * 1000)};
+  bufferevent_set_timeouts(bev_, &tv, nullptr);
+}
+
+bool FramedConnection::overBudget(size_t frame_bytes) {
+  if (options_.max_pending_bytes == 0) return false;
+  const size_t pending = pendingBytes();
+  if (pending + frame_bytes <= options_.max_pending_bytes) return false;
+  // Not from inside the send: the owner may be walking its streams (a grant to every renderer).
+  doomed_ = true;
+  doom_ = StreamClosed{CloseReason::kSlowReader,
+                       fmt::format("the peer does not read: {} bytes are unsent, and {} more "
+                                   "would exceed the output budget of {} bytes",
+                                   pending, frame_bytes, options_.max_pending_bytes)};
+  evbuffer* out = bufferevent_get_output(bev_);
+  // Lets go of the backlog (and shared bytes) now. A socket bufferevent freezes the start of its
+  // output buffer for everyone but its own writes.
+  evbuffer_unfreeze(out, 1);
+  evbuffer_drain(out, evbuffer_get_length(out));
+  evbuffer_freeze(out, 1);
+  bufferevent_disable(bev_, EV_READ | EV_WRITE);
+  bufferevent_trigger_event(bev_, BEV_EVENT_ERROR, BEV_OPT_DEFER_CALLBACKS);
+  return true;
 }
 
 void FramedConnection::setCallbacks(FramedCallbacks callbacks) {
@@ -100,7 +142,7 @@ void FramedConnection::setCallbacks(FramedCallbacks callbacks) {
 }
 
 void FramedConnection::applyReadState() {
-  if (bev_ == nullptr) return;
+  if (bev_ == nullptr || doomed_) return;
   if (have_callbacks_ && connected_ && !reading_paused_) {
     bufferevent_enable(bev_, EV_READ);
   } else {
@@ -126,7 +168,7 @@ size_t FramedConnection::pendingBytes() const {
 }
 
 bool FramedConnection::send(const google::protobuf::MessageLite& message) {
-  if (bev_ == nullptr) return false;
+  if (!isOpen()) return false;
   const size_t size = message.ByteSizeLong();
   if (size > options_.max_message_bytes) {
     streamLog().log(core::LogLevel::kWarn,
@@ -134,6 +176,7 @@ bool FramedConnection::send(const google::protobuf::MessageLite& message) {
                                 peer_, message.GetTypeName(), size, options_.max_message_bytes));
     return false;
   }
+  if (overBudget(kFrameHeaderBytes + size)) return false;
   evbuffer* out = bufferevent_get_output(bev_);
   evbuffer_iovec vec{};
   // One vector: the space is contiguous, so the message serializes in place behind its prefix.
@@ -160,13 +203,14 @@ bool FramedConnection::sendBytes(std::span<const std::byte> message) {
 
 bool FramedConnection::sendShared(std::span<const std::byte> message,
                                   std::shared_ptr<const void> owner) {
-  if (bev_ == nullptr) return false;
+  if (!isOpen()) return false;
   if (message.size() > options_.max_message_bytes) {
     streamLog().log(core::LogLevel::kWarn,
                     fmt::format("stream to {}: not sending {} bytes: over the limit of {}", peer_,
                                 message.size(), options_.max_message_bytes));
     return false;
   }
+  if (overBudget(kFrameHeaderBytes + message.size())) return false;
   uint8_t header[kFrameHeaderBytes];
   encodeFrameHeader(static_cast<uint32_t>(message.size()), header);
   evbuffer* out = bufferevent_get_output(bev_);
@@ -216,8 +260,7 @@ size_t FramedConnection::writeAtOnce(std::span<const uint8_t> header,
 void FramedConnection::close(std::string_view reason) {
   if (bev_ == nullptr) return;
   MW_DEBUG("stream {}: closed: {}", peer_, reason);
-  bufferevent_free(bev_);
-  bev_ = nullptr;
+  release();
 }
 
 void FramedConnection::fail(CloseReason reason, std::string detail, bool warn) {
@@ -227,8 +270,7 @@ void FramedConnection::fail(CloseReason reason, std::string detail, bool warn) {
   } else {
     MW_DEBUG("stream {}: {}", peer_, detail);
   }
-  bufferevent_free(bev_);
-  bev_ = nullptr;
+  release();
   // Last: the owner may destroy this connection from on_closed.
   if (callbacks_.on_closed) {
     auto on_closed = callbacks_.on_closed;
@@ -242,7 +284,7 @@ void FramedConnection::onRead(bufferevent*, void* self) {
 
 void FramedConnection::processInput() {
   const std::shared_ptr<bool> alive = alive_;
-  while (bev_ != nullptr && !reading_paused_) {
+  while (bev_ != nullptr && !doomed_ && !reading_paused_) {
     evbuffer* in = bufferevent_get_input(bev_);
     const size_t available = evbuffer_get_length(in);
     size_t want = kFrameHeaderBytes;
@@ -291,10 +333,16 @@ void FramedConnection::onWrite(bufferevent*, void* self) {
 void FramedConnection::onEvent(bufferevent*, short what, void* self) {
   auto* c = static_cast<FramedConnection*>(self);
   const int err = EVUTIL_SOCKET_ERROR();
+  if (c->doomed_) {
+    // A budget closed the stream (overBudget); this is its report from the loop.
+    StreamClosed doom = std::move(c->doom_);
+    c->fail(doom.reason, std::move(doom.detail), true);
+    return;
+  }
   if ((what & BEV_EVENT_CONNECTED) != 0) {
     if (!c->connect_error_.empty()) return;  // the failure event follows
     c->connected_ = true;
-    bufferevent_set_timeouts(c->bev_, nullptr, nullptr);
+    c->applyTimeouts();
     c->applyReadState();
     if (c->callbacks_.on_connected) c->callbacks_.on_connected();
     return;
@@ -329,7 +377,11 @@ void FramedConnection::onEvent(bufferevent*, short what, void* self) {
     return;
   }
   if ((what & BEV_EVENT_TIMEOUT) != 0) {
-    c->fail(CloseReason::kTimeout, "timed out", true);
+    c->fail(CloseReason::kTimeout,
+            (what & BEV_EVENT_READING) != 0
+                ? fmt::format("received nothing for {} ms", c->options_.idle_timeout.count())
+                : std::string("timed out"),
+            true);
     return;
   }
   c->fail(CloseReason::kError,
@@ -398,7 +450,8 @@ FramedListener::FramedListener(EventLoop& loop, AcceptCallback on_accept, Framed
 Result<std::unique_ptr<FramedListener>> FramedListener::listen(EventLoop& loop,
                                                                std::string_view address,
                                                                AcceptCallback on_accept,
-                                                               FramedOptions options) {
+                                                               FramedOptions options,
+                                                               ListenerOptions limits) {
   auto parsed = parseAddress(address);
   if (!parsed) return parsed.error().context("listen");
   const std::string text = formatAddress(*parsed);
@@ -448,19 +501,19 @@ Result<std::unique_ptr<FramedListener>> FramedListener::listen(EventLoop& loop,
     struct stat st {};
     if (stat(l->unix_path_.c_str(), &st) == 0) l->unix_inode_ = st.st_ino;
   }
-  // backlog 0: the socket is listening already.
-  l->listener_ = evconnlistener_new(loop.base(), &FramedListener::onAccept, l.get(),
-                                    LEV_OPT_CLOSE_ON_FREE | LEV_OPT_CLOSE_ON_EXEC, 0, fd);
-  if (l->listener_ == nullptr) {
-    ::close(fd);
-    return Error(fmt::format("listen {}: cannot register with the event loop", text));
-  }
-  evconnlistener_set_error_cb(l->listener_, &FramedListener::onAcceptError);
+  FramedListener* raw = l.get();
+  auto acceptor =
+      Acceptor::create(loop, fd, l->localAddress(), std::move(limits),
+                       [raw](int client, const sockaddr* addr, int addr_len, AcceptSlot slot) {
+                         raw->onAccept(client, addr, addr_len, std::move(slot));
+                       });
+  if (!acceptor) return acceptor.error().context("listen " + text);
+  l->acceptor_ = std::move(*acceptor);
   return l;
 }
 
 FramedListener::~FramedListener() {
-  if (listener_ != nullptr) evconnlistener_free(listener_);
+  acceptor_.reset();
   if (!unix_path_.empty()) {
     // Remove the file only if it is still ours: a successor may have replaced it.
     struct stat st {};
@@ -475,39 +528,34 @@ std::string FramedListener::localAddress() const {
   return "tcp:" + local_.toString();
 }
 
-void FramedListener::onAccept(evconnlistener*, int fd, sockaddr* addr, int len, void* self) {
-  auto* l = static_cast<FramedListener*>(self);
+uint64_t FramedListener::accepted() const {
+  return acceptor_->stats().accepted;
+}
+const ListenerStats& FramedListener::stats() const {
+  return acceptor_->stats();
+}
+size_t FramedListener::openConnections() const {
+  return acceptor_->open();
+}
+
+void FramedListener::onAccept(int fd, const sockaddr* addr, int len, AcceptSlot slot) {
   const bool is_tcp =
       addr != nullptr && (addr->sa_family == AF_INET || addr->sa_family == AF_INET6);
   if (is_tcp) setNoDelay(fd);
-  bufferevent* bev = bufferevent_socket_new(l->loop_.base(), fd, BEV_OPT_CLOSE_ON_FREE);
+  bufferevent* bev = bufferevent_socket_new(loop_.base(), fd, BEV_OPT_CLOSE_ON_FREE);
   if (bev == nullptr) {
     ::close(fd);
     streamLog().log(core::LogLevel::kWarn,
-                    fmt::format("{}: cannot create a bufferevent", l->localAddress()));
+                    fmt::format("{}: cannot create a bufferevent", localAddress()));
     return;
   }
   const std::string peer =
-      is_tcp ? SocketAddress(addr, static_cast<socklen_t>(len)).toString() : l->localAddress();
-  std::unique_ptr<FramedConnection> c(new FramedConnection(bev, peer, l->options_, is_tcp));
+      is_tcp ? SocketAddress(addr, static_cast<socklen_t>(len)).toString() : localAddress();
+  std::unique_ptr<FramedConnection> c(new FramedConnection(bev, peer, options_, is_tcp));
   c->connected_ = true;
-  ++l->accepted_;
-  l->on_accept_(std::move(c));
-}
-
-void FramedListener::onAcceptError(evconnlistener* listener, void* self) {
-  auto* l = static_cast<FramedListener*>(self);
-  const int err = EVUTIL_SOCKET_ERROR();
-  streamLog().log(core::LogLevel::kWarn, fmt::format("{}: accept: {}; pausing accepts for 100 ms",
-                                                     l->localAddress(), std::strerror(err)));
-  // Out of descriptors or memory: the pending connection keeps the socket readable, so accepting
-  // again at once would spin the loop.
-  evconnlistener_disable(listener);
-  if (!l->resume_timer_) {
-    l->resume_timer_ =
-        std::make_unique<Timer>(l->loop_, [l] { evconnlistener_enable(l->listener_); });
-  }
-  l->resume_timer_->start(std::chrono::milliseconds(100));
+  c->slot_ = std::move(slot);
+  c->applyTimeouts();
+  on_accept_(std::move(c));
 }
 
 PriorityBudget::PriorityBudget(EventLoop& loop, size_t budget,

@@ -1,7 +1,7 @@
 # metawall-compositord as real processes: fake renderers, PNG/movie/window outputs, swap barrier,
-# and the stream handshake as outsiders try it.
+# the stream handshake as outsiders try it, and the caps on what strangers can make it hold.
 add_executable(metawall_compositord_tests compositord_test.cpp compositord_harness.cpp
-  pacing_fault_test.cpp)
+  pacing_fault_test.cpp bounds_test.cpp)
 target_link_libraries(metawall_compositord_tests PRIVATE metawall_test_process metawall_core
   metawall_auth metawall_pixels metawall_wall metawall_scanout metawall_proto fmt::fmt GTest::gtest_main)
 add_dependencies(metawall_compositord_tests metawall-compositord)

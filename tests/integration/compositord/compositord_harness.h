@@ -48,6 +48,9 @@ class DaemonProcess {
   std::optional<int> stop(int signo, std::chrono::milliseconds timeout);
   bool running();
   std::string log() const;  // what it wrote so far
+  // The process (for vmRssKb and /proc); a program started through prlimit(1) keeps it, as
+  // prlimit execs the program.
+  pid_t pid() const { return pid_; }
 
  private:
   pid_t pid_ = -1;

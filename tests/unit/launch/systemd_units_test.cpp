@@ -134,7 +134,7 @@ TEST(SystemdUnitsTest, SignedWallPassesTheKeysToStatedAsACredential) {
   wall.set_keys_file("keys.txt");
   auto u = nodeUnits(wall, "", o);
   ASSERT_TRUE(u.ok()) << u.error().message();
-  const std::string& dropin = byPath(*u).at("systemd/metawall-stated.service.d/keys.conf");
+  const std::string dropin = byPath(*u).at("systemd/metawall-stated.service.d/keys.conf");
   EXPECT_NE(dropin.find("LoadCredential=keys:/etc/wall/keys.txt\n"), std::string::npos) << dropin;
   // The drop-in replaces the command line: the empty ExecStart= first, then one with --keys.
   EXPECT_NE(dropin.find("ExecStart=\nExecStart=/opt/mw/bin/metawall-stated --wall "
@@ -179,6 +179,15 @@ TEST(SystemdUnitsTest, EveryDaemonUnitLoadsTheWallsStreamKeyAsACredential) {
                 std::string::npos)
           << content;
       EXPECT_EQ(content.find("LoadCredential=stream-key:", at + 1), std::string::npos);
+      // Room for the wall's streams and a flood the daemon refuses, once, in [Service].
+      const size_t service = content.find("\n[Service]\n");
+      const size_t limit = content.find("\nLimitNOFILE=65536\n");
+      EXPECT_NE(limit, std::string::npos) << content;
+      EXPECT_GT(limit, service) << content;
+      EXPECT_EQ(content.find("LimitNOFILE=", limit + 2), std::string::npos);
+      // A set-up error (exit 3) or a bad command line (2) is not restarted in a loop.
+      EXPECT_NE(content.find("\nRestart=on-failure\n"), std::string::npos) << content;
+      EXPECT_NE(content.find("\nRestartPreventExitStatus=2 3\n"), std::string::npos) << content;
       // The header: the same key on every node, at that path.
       EXPECT_EQ(content.find("# "), 0u);
       const std::string head = content.substr(0, content.find("\n[Unit]"));

@@ -6,6 +6,7 @@ add_executable(metawall_net_tests
   blocking_framed_client_test.cpp
   metrics_test.cpp
   systemd_test.cpp
+  stream_limits_test.cpp
 )
 target_link_libraries(metawall_net_tests PRIVATE metawall_net metawall_proto GTest::gtest_main)
 gtest_discover_tests(metawall_net_tests TEST_PREFIX "net." PROPERTIES TIMEOUT 60)

@@ -125,7 +125,12 @@ TEST(Metrics, ServesMetricsOverHttpAndAnswers404Otherwise) {
   scraper.join();
   EXPECT_TRUE(metrics.starts_with("HTTP/1.1 200")) << metrics;
   EXPECT_NE(metrics.find("Content-Type: text/plain; version=0.0.4"), std::string::npos) << metrics;
-  EXPECT_TRUE(metrics.ends_with("\r\n\r\n" + registry.render())) << metrics;
+  // The registry's page, then the server's own counter.
+  EXPECT_NE(
+      metrics.find("\r\n\r\n" + registry.render() + "# HELP metawall_metrics_http_rejected_total "),
+      std::string::npos)
+      << metrics;
+  EXPECT_NE(metrics.find("Connection: close\r\n"), std::string::npos) << metrics;
   EXPECT_TRUE(other.starts_with("HTTP/1.1 404")) << other;
   EXPECT_TRUE(with_query.starts_with("HTTP/1.1 200")) << with_query;
   EXPECT_EQ((*server)->requests(), 3u);

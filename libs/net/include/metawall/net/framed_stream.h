@@ -9,6 +9,11 @@
 // reason, since nothing after it could be framed again. That is also how most garbage (an HTTP
 // request, random bytes) ends a stream: its first four bytes read as a huge length.
 //
+// Budgets (FramedOptions, all off by default): a peer that does not read must not make us buffer
+// without bound (max_pending_bytes), a peer that says nothing must not hold a stream forever
+// (idle_timeout), and a listener takes at most so many connections at once and backs off when
+// descriptors run out (ListenerOptions, accept_limits.h).
+//
 // Threads: FramedConnection, FramedListener and Reconnector belong to their loop's thread
 // (see event_loop.h); their callbacks run there. BlockingFramedClient needs no loop and belongs
 // to whichever thread uses it.
@@ -26,17 +31,19 @@
 #include <vector>
 
 #include "metawall/core/result.h"
+#include "metawall/net/accept_limits.h"
 #include "metawall/net/address.h"
 #include "metawall/net/event_loop.h"
 
 struct bufferevent;
-struct evconnlistener;
 
 namespace google::protobuf {
 class MessageLite;
 }
 
 namespace metawall::net {
+
+class Acceptor;
 
 inline constexpr uint32_t kFrameHeaderBytes = 4;
 
@@ -45,13 +52,17 @@ enum class CloseReason {
   kPeerClosed,  // the peer closed the stream cleanly, between frames
   kTruncated,   // the peer closed the stream in the middle of a frame
   kFraming,     // a length prefix above max_message_bytes: nothing after it can be framed
-  kTimeout,     // the stream timed out
+  kTimeout,     // the stream timed out (FramedOptions::idle_timeout, connect_timeout)
+  // A send would have taken the unsent backlog above FramedOptions::max_pending_bytes: the peer
+  // does not read what it is sent.
+  kSlowReader,
   // Anything else: a read or write failed (a reset included), or an outgoing connect failed
   // (its detail says which; Reconnector reports only losses of established streams).
   kError,
 };
 
-// The reason's metric label: "peer_closed", "truncated", "framing", "timeout" or "error".
+// The reason's metric label: "peer_closed", "truncated", "framing", "timeout", "slow_reader" or
+// "error".
 // Daemons count closed streams under these, so they must not change.
 std::string_view closeReasonName(CloseReason reason);
 
@@ -79,6 +90,17 @@ struct FramedOptions {
   // request's callback instead of a loop pass later (an epoll_wait and two epoll_ctl calls
   // fewer per answer).
   bool write_at_once = false;
+  // Output budget (0 = none): a send that would take the unsent backlog (pendingBytes(), the
+  // new frame included) above this many bytes queues nothing, returns false and closes the
+  // stream, dropping what was queued; on_closed follows from the loop, never from inside the
+  // send, with CloseReason::kSlowReader. Size it well above what a healthy peer can have
+  // waiting (the largest message times the messages in flight, with slack), and above
+  // high_water_bytes where the owner uses backpressure.
+  size_t max_pending_bytes = 0;
+  // Idle timeout (0 = none): a connected stream from which nothing arrived for this long is
+  // closed with CloseReason::kTimeout. It runs only while the stream reads: a stream whose
+  // owner paused reading (or has not set its callbacks yet) does not time out.
+  std::chrono::milliseconds idle_timeout{0};
 };
 
 // Callbacks of one connection; each runs on the loop thread and may be empty. Any of them may
@@ -89,8 +111,9 @@ struct FramedCallbacks {
   // on a parse failure, counts it and closes the stream).
   std::function<void(std::span<const std::byte> message)> on_message;
   // The stream ended without the owner asking: the peer closed or reset it, a read or write
-  // failed, the framing was violated, or an outgoing connect failed. Called at most once; the
-  // connection is closed by then (sends fail) and the owner may destroy it. Not called by close().
+  // failed, the framing was violated, a budget of FramedOptions was exceeded, or an outgoing
+  // connect failed. Called at most once; the connection is closed by then (sends fail) and the
+  // owner may destroy it. Not called by close().
   std::function<void(const StreamClosed& closed)> on_closed;
   // An outgoing connection is established (connectFramed, Reconnector only).
   std::function<void()> on_connected;
@@ -121,8 +144,9 @@ class FramedConnection {
 
   // Serializes `message` straight into the output buffer behind its prefix (no intermediate
   // copy) and returns true. Returns false, queueing nothing, when the connection is closed or
-  // the message exceeds max_message_bytes (logged, rate-limited). On a connection still
-  // connecting, the frame waits in the buffer until the connection is established.
+  // the message exceeds max_message_bytes (logged, rate-limited), or when the frame would take
+  // the backlog over max_pending_bytes (the stream is then closed as kSlowReader). On a connection
+  // still connecting, the frame waits in the buffer until the connection is established.
   bool send(const google::protobuf::MessageLite& message);
   // The same for a message already serialized by the caller.
   bool sendBytes(std::span<const std::byte> message);
@@ -150,8 +174,9 @@ class FramedConnection {
   // at debug level. Idempotent.
   void close(std::string_view reason);
 
-  bool isOpen() const { return bev_ != nullptr; }
-  bool isConnected() const { return bev_ != nullptr && connected_; }
+  // False from the moment a budget closed the stream, although on_closed comes a loop pass later.
+  bool isOpen() const { return bev_ != nullptr && !doomed_; }
+  bool isConnected() const { return isOpen() && connected_; }
   // The peer as "127.0.0.1:5000", "[::1]:5000" or "unix:/path", for logs.
   const std::string& peer() const { return peer_; }
   const Stats& stats() const { return stats_; }
@@ -169,7 +194,14 @@ class FramedConnection {
   static void onEvent(bufferevent*, short what, void* self);
   void processInput();
   void fail(CloseReason reason, std::string detail, bool warn);
+  // Frees the bufferevent (closing the socket) and gives back the listener's slot.
+  void release();
+  // True, and the stream closing as kSlowReader, when `frame_bytes` more would exceed the
+  // output budget.
+  bool overBudget(size_t frame_bytes);
   void applyReadState();
+  // The idle timeout on reads, once connected.
+  void applyTimeouts();
   // sendmsg(2) of a frame without blocking; the bytes written (0 when none or on an error).
   size_t writeAtOnce(std::span<const uint8_t> header, std::span<const std::byte> message);
 
@@ -185,6 +217,11 @@ class FramedConnection {
   bool have_callbacks_ = false;
   bool reading_paused_ = false;
   bool above_high_water_ = false;
+  // A budget closed the stream: the bufferevent stays until the loop reports it (doom_).
+  bool doomed_ = false;
+  StreamClosed doom_;
+  // Counts against the accepting listener's cap while the socket is open.
+  AcceptSlot slot_;
   // Cleared by the destructor, so that a callback can tell it destroyed its own connection.
   std::shared_ptr<bool> alive_;
   Stats stats_;
@@ -214,10 +251,15 @@ class FramedListener {
   // callback owns it from then on; dropping it closes it.
   using AcceptCallback = std::function<void(std::unique_ptr<FramedConnection> connection)>;
 
+  // `options` go to every accepted connection; `limits` bound the listener itself
+  // (accept_limits.h): a connection counts against max_connections until its socket is closed
+  // (close(), on_closed, or its destruction), whoever owns it by then. An owner may also refuse
+  // a connection by dropping it from the accept callback.
   static core::Result<std::unique_ptr<FramedListener>> listen(EventLoop& loop,
                                                               std::string_view address,
                                                               AcceptCallback on_accept,
-                                                              FramedOptions options = {});
+                                                              FramedOptions options = {},
+                                                              ListenerOptions limits = {});
   // Stops accepting; connections already handed out live on.
   ~FramedListener();
   FramedListener(const FramedListener&) = delete;
@@ -227,22 +269,23 @@ class FramedListener {
   uint16_t localPort() const { return local_.port(); }
   // Where clients connect: "tcp:127.0.0.1:40123" or "unix:/run/x.sock".
   std::string localAddress() const;
-  uint64_t accepted() const { return accepted_; }
+  uint64_t accepted() const;
+  // What the limits did so far, for the owner's /metrics.
+  const ListenerStats& stats() const;
+  // Connections handed out whose sockets are still open.
+  size_t openConnections() const;
 
  private:
   FramedListener(EventLoop& loop, AcceptCallback on_accept, FramedOptions options);
-  static void onAccept(evconnlistener*, int fd, struct sockaddr* addr, int len, void* self);
-  static void onAcceptError(evconnlistener*, void* self);
+  void onAccept(int fd, const struct sockaddr* addr, int len, AcceptSlot slot);
 
   EventLoop& loop_;
   AcceptCallback on_accept_;
   FramedOptions options_;
-  evconnlistener* listener_ = nullptr;
+  std::unique_ptr<Acceptor> acceptor_;
   SocketAddress local_;
   std::string unix_path_;  // non-empty for a UNIX socket we created
   uint64_t unix_inode_ = 0;
-  std::unique_ptr<Timer> resume_timer_;  // re-enables accepting after EMFILE and the like
-  uint64_t accepted_ = 0;
 };
 
 // Keeps high-priority streams (Priority::kHigh) from starving the loop's normal-priority work:

@@ -7,6 +7,8 @@
 // own numbers and hands them to the loop (EventLoop::post).
 #pragma once
 
+#include <chrono>
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -16,11 +18,12 @@
 #include <vector>
 
 #include "metawall/core/result.h"
+#include "metawall/net/accept_limits.h"
 #include "metawall/net/event_loop.h"
 
-struct evhttp;
-
 namespace metawall::net {
+
+class Acceptor;
 
 class Counter {
  public:
@@ -115,28 +118,65 @@ class MetricsRegistry {
   std::vector<std::unique_ptr<Entry>> entries_;
 };
 
-// Serves the registry over HTTP with evhttp: GET (or HEAD) /metrics answers 200 with
+// What a client can make the metrics endpoint hold (MetricsServer::start). A scrape is one short
+// request; anything else is closed early, so a client cannot pin descriptors or memory.
+struct MetricsServerOptions {
+  MetricsServerOptions() { listener.max_connections = 16; }
+  // Connections open at once, and the back-off when accept fails for lack of descriptors
+  // (accept_limits.h). A wall's scrapers are a Prometheus or two and a person with curl.
+  ListenerOptions listener;
+  // From the accept to the end of the request's headers, and again for the answer to leave: a
+  // client that sends or reads slower than this is dropped (a trickle does not keep it alive).
+  std::chrono::milliseconds request_timeout{5000};
+  // The request line and headers; a longer request is answered 431 and closed. A request that
+  // announces a body (GET and HEAD carry none) is answered 413 and closed.
+  size_t max_request_bytes = 8192;
+};
+
+// Serves the registry over HTTP/1.1: GET (or HEAD) /metrics answers 200 with
 // "Content-Type: text/plain; version=0.0.4" and registry.render(); any other path 404; other
-// methods on /metrics 405. The registry must outlive the server. Loop thread only.
+// methods on /metrics 405; a malformed request 400. One request per connection: every answer
+// says "Connection: close" (Prometheus and curl take that). The page ends with the server's own
+// counter, metawall_metrics_http_rejected_total{reason=...}: connections and requests it refused
+// (the AcceptFailure labels "connection_cap", "no_descriptors", "accept_error"; "timeout",
+// "header_too_large", "body", "bad_request"). The registry must outlive the server. Loop thread
+// only.
 class MetricsServer {
  public:
   // Binds "HOST:PORT" (port 0 lets the kernel pick).
   static core::Result<std::unique_ptr<MetricsServer>> start(EventLoop& loop,
                                                             const MetricsRegistry& registry,
-                                                            std::string_view host_port);
+                                                            std::string_view host_port,
+                                                            MetricsServerOptions options = {});
   ~MetricsServer();
   MetricsServer(const MetricsServer&) = delete;
   MetricsServer& operator=(const MetricsServer&) = delete;
 
   uint16_t localPort() const { return port_; }
   uint64_t requests() const { return requests_; }
+  // Connections or requests refused under `reason` (the labels above) so far.
+  uint64_t rejected(std::string_view reason) const;
+  size_t openConnections() const { return connections_.size(); }
 
  private:
-  explicit MetricsServer(const MetricsRegistry& registry) : registry_(registry) {}
-  static void onRequest(struct evhttp_request* request, void* self);
+  struct Connection;
+  MetricsServer(EventLoop& loop, const MetricsRegistry& registry, MetricsServerOptions options);
+  void onAccept(int fd, AcceptSlot slot);
+  void onInput(Connection& c);
+  // Queues the answer and closes the connection once it has been written.
+  void answer(Connection& c, int status, std::string_view reason, std::string_view extra_headers,
+              std::string_view body, bool head);
+  void reject(Connection& c, std::string_view label, int status, std::string_view reason);
+  void drop(uint64_t id);
+  std::string render() const;
 
+  EventLoop& loop_;
   const MetricsRegistry& registry_;
-  evhttp* http_ = nullptr;
+  MetricsServerOptions options_;
+  std::unique_ptr<Acceptor> acceptor_;
+  std::map<uint64_t, std::unique_ptr<Connection>> connections_;
+  uint64_t next_id_ = 1;
+  std::map<std::string, uint64_t, std::less<>> rejected_;
   uint16_t port_ = 0;
   uint64_t requests_ = 0;
 };
