@@ -1,12 +1,29 @@
 #include "metawall/daemon/daemon_shell.h"
 
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <csignal>
 
 #include "metawall/core/log.h"
 
 namespace metawall::daemon {
 
-DaemonShell::DaemonShell(net::EventLoop& loop) : loop_(loop) {}
+void raiseDescriptorLimit() {
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur >= kWantedDescriptors) return;
+  const rlim_t wanted = std::min<rlim_t>(limit.rlim_max, kWantedDescriptors);
+  if (wanted <= limit.rlim_cur) return;
+  const rlim_t was = limit.rlim_cur;
+  limit.rlim_cur = wanted;
+  if (setrlimit(RLIMIT_NOFILE, &limit) == 0) {
+    MW_DEBUG("descriptor limit raised from {} to {}", was, wanted);
+  }
+}
+
+DaemonShell::DaemonShell(net::EventLoop& loop) : loop_(loop) {
+  raiseDescriptorLimit();
+}
 
 DaemonShell::~DaemonShell() = default;
 

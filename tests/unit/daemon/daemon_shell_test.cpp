@@ -1,8 +1,10 @@
 #include "metawall/daemon/daemon_shell.h"
 
 #include <signal.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 
 #include <gtest/gtest.h>
@@ -13,6 +15,31 @@ namespace metawall::daemon {
 namespace {
 
 using namespace std::chrono_literals;
+
+TEST(DaemonShell, RaisesTheDescriptorLimitToWhatTheUnitsSetButNeverLowersIt) {
+  rlimit original{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &original), 0);
+  ASSERT_GE(original.rlim_max, rlim_t{256});
+  rlimit low = original;
+  low.rlim_cur = 256;  // a login session's limit, or lower
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &low), 0);
+  {
+    net::EventLoop loop;
+    DaemonShell shell(loop);
+  }
+  rlimit now{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &now), 0);
+  EXPECT_EQ(now.rlim_cur, std::min<rlim_t>(original.rlim_max, kWantedDescriptors));
+  EXPECT_EQ(now.rlim_max, original.rlim_max);
+  // Already above what a daemon wants (the hard limit, when it is higher): left as it is.
+  rlimit high = original;
+  high.rlim_cur = original.rlim_max;
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &high), 0);
+  raiseDescriptorLimit();
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &now), 0);
+  EXPECT_EQ(now.rlim_cur, original.rlim_max);
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &original), 0);
+}
 
 TEST(DaemonShell, SigtermRunsTheHookAndStopsTheLoop) {
   net::EventLoop loop;

@@ -16,5 +16,13 @@ target_compile_definitions(metawall_render_tests PRIVATE
   METAWALL_GOLDEN_DIR="${PROJECT_SOURCE_DIR}/tests/golden")
 # The prefix makes `ctest -R '^render\.'` select exactly these tests. Rendering on llvmpipe shares
 # 2 cores with everything else: a generous timeout per test.
-gtest_discover_tests(metawall_render_tests TEST_PREFIX "render." PROPERTIES TIMEOUT 120
-  DISCOVERY_TIMEOUT 60)
+# Under the sanitizers (make sanitize) LeakSanitizer finds 112 bytes in 2 callocs that Mesa's
+# driver leaves behind once it is unloaded, with no frame of ours (and none it could name, the
+# module being gone): leaks are not checked here; every other ASan and UBSan check is.
+set(render_test_properties TIMEOUT 120)
+if(METAWALL_SANITIZE)
+  list(APPEND render_test_properties ENVIRONMENT
+    "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
+gtest_discover_tests(metawall_render_tests TEST_PREFIX "render." PROPERTIES
+  ${render_test_properties} DISCOVERY_TIMEOUT 60)

@@ -15,6 +15,8 @@
 // loop; it owns the signal handler, the metrics server and the watchdog pinger.
 #pragma once
 
+#include <sys/resource.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -30,8 +32,19 @@
 
 namespace metawall::daemon {
 
+// The descriptors a daemon wants: what the units set (LimitNOFILE=). Each daemon caps the
+// connections it holds far below it; the margin is for a wall's peers, files and the kernel's
+// pace at closing sockets.
+inline constexpr rlim_t kWantedDescriptors = 65536;
+
+// Raises the soft RLIMIT_NOFILE to kWantedDescriptors, or to the hard limit when that is lower:
+// a daemon started from a shell (metawall-launch, by hand) gets the 1,024 of a login session,
+// which a wall's idle strangers could use up before any cap of ours bites. Never lowers it.
+void raiseDescriptorLimit();
+
 class DaemonShell {
  public:
+  // Raises the descriptor limit (raiseDescriptorLimit) first.
   explicit DaemonShell(net::EventLoop& loop);
   ~DaemonShell();
   DaemonShell(const DaemonShell&) = delete;
