@@ -9,7 +9,7 @@ packages=(
   build-essential cmake pkg-config clang-format
   # wire, streams, wall files
   protobuf-compiler libprotobuf-dev
-  # event loops, evhttp for /metrics
+  # event loops and framed streams
   libevent-dev
   # rendering: EGL + OpenGL 4.5 core (Mesa llvmpipe here)
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libglm-dev

@@ -3,7 +3,7 @@
 # watchdog. Links core; the other libraries reach libevent only through it.
 find_package(PkgConfig REQUIRED)
 # GLOBAL: these imported targets travel in metawall_net's link interface to other directories.
-pkg_check_modules(LIBEVENT REQUIRED IMPORTED_TARGET GLOBAL libevent_core libevent_extra libevent_pthreads)
+pkg_check_modules(LIBEVENT REQUIRED IMPORTED_TARGET GLOBAL libevent_core libevent_pthreads)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET GLOBAL libsystemd)
 
 add_library(metawall_net STATIC
