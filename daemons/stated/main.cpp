@@ -6,6 +6,8 @@
 //                   [--http HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]
 //                   [--rate-limit PPS] [--rate-burst N] [--udp-batch N]
 //                   [--stream-key FILE] [--open-queries] [--max-clock-skew-ms N]
+//                   [--max-devices N] [--max-pending N] [--max-query-connections N]
+//                   [--query-idle-timeout-ms N]
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -58,6 +60,27 @@ int main(int argc, char** argv) {
   app.add_option("--max-clock-skew-ms", o.max_clock_skew_ms,
                  "with device keys, a packet's send_time_us must be within this of stated's "
                  "clock, else it is dropped as clock_skew; 0 = unchecked")
+      ->capture_default_str();
+  app.add_option("--max-devices", o.max_devices,
+                 "devices tracked at most; a new device then takes the place of the stale device "
+                 "seen longest ago, or its packets are dropped as too_many_devices. A snapshot of "
+                 "this many devices must fit a query answer (16 MiB: at most 15917)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-pending", o.max_pending,
+                 "frame-locked packets kept at most, all devices together (4096 per device, and "
+                 "once a frame is latched none over 4096 frames beyond it); beyond it stale "
+                 "devices' packets go first, then those furthest ahead")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-query-connections", o.max_query_connections,
+                 "query streams open at once; a new one then replaces one silent for a second "
+                 "or more, or is closed at once")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--query-idle-timeout-ms", o.query_idle_timeout_ms,
+                 "close a query stream that sends nothing for this long (renderers ask every "
+                 "frame and dial again); 0 = never")
       ->capture_default_str();
   app.add_option("--port-file", o.port_file,
                  "write 'udp=HOST:PORT', 'query=ADDR' and 'http=HOST:PORT' lines here once bound");

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <array>
 #include <filesystem>
 #include <map>
@@ -23,8 +24,30 @@ namespace metawall::stated {
 
 namespace {
 
-// Query requests are a few bytes; responses hold every device (about 100 bytes each).
-constexpr uint32_t kMaxQueryMessageBytes = 16u << 20;
+// Query requests are a few bytes, a handshake message the largest of them: every query stream,
+// proven or not, reads at most that, so a client cannot make stated buffer a large message (150
+// streams announcing 16 MiB each held 2.35 GB when proven streams took 16 MiB). Answers may be
+// as large as the service's limit (a snapshot of every device).
+constexpr uint32_t kMaxRequestBytes = auth::kMaxHandshakeMessageBytes;
+
+// The output budget of one query stream: a renderer reads each answer before it needs the next
+// (at most frames_in_flight requests open), so 4 of the largest snapshots are plenty, and a
+// client that pipelines requests and never reads is closed instead of having its answers queued
+// without end (300,000 unread answers held 6.4 GB). All streams together get 8 such budgets.
+constexpr size_t kMinOutputBudgetBytes = 32u << 20;
+constexpr size_t kOutputBudgetsInAll = 8;
+
+// At the connection cap, a stream that has said nothing for this long gives its place to a new
+// one: a renderer asks every frame, so the stream silent the longest is an idle one.
+constexpr int64_t kEvictIdleAfterUs = 1'000'000;
+
+// A closed stream that held at least this much unsent output has the heap trimmed (see
+// prefaultHeap): freed memory is otherwise kept, up to the trim threshold.
+constexpr size_t kTrimAfterReleaseBytes = 1u << 20;
+// The same for pending frame-locked packets freed within a second (status report to report).
+constexpr size_t kTrimAfterPendingFreedBytes = 4u << 20;
+constexpr int64_t kMinTrimIntervalUs = 1'000'000;
+constexpr auto kTrimDelay = std::chrono::milliseconds(200);
 
 // Query handling times, microseconds: a query is answered within a few microseconds when the
 // loop is idle, so the buckets start far below net's frame-time buckets.
@@ -39,15 +62,27 @@ std::vector<double> queryLatencyBucketsUs() {
 // and fault in kPrefaultHeapBytes of it at start, so latches reuse resident pages.
 constexpr size_t kPrefaultHeapBytes = 16u << 20;
 
-void prefaultHeap() {
-  mallopt(M_TRIM_THRESHOLD, static_cast<int>(4 * kPrefaultHeapBytes));
-  mallopt(M_MMAP_THRESHOLD, static_cast<int>(2 * kPrefaultHeapBytes));  // glibc's maximum
+void touchHeap() {
   if (auto* p = static_cast<volatile char*>(std::malloc(kPrefaultHeapBytes))) {
     // Volatile stores, one per page: a memset of a fresh block could become a calloc that
     // touches nothing.
     for (size_t i = 0; i < kPrefaultHeapBytes; i += 4096) p[i] = 1;
     std::free(const_cast<char*>(p));
   }
+}
+
+void prefaultHeap() {
+  mallopt(M_TRIM_THRESHOLD, static_cast<int>(4 * kPrefaultHeapBytes));
+  mallopt(M_MMAP_THRESHOLD, static_cast<int>(2 * kPrefaultHeapBytes));  // glibc's maximum
+  touchHeap();
+}
+
+// After a hostile client's backlog was freed: the kept heap goes back to the system (free pages
+// anywhere in it, the top beyond kPrefaultHeapBytes), then kPrefaultHeapBytes are faulted in
+// again for the latches, as at start.
+void trimHeap() {
+  malloc_trim(kPrefaultHeapBytes);
+  touchHeap();
 }
 
 // Queries served, at most, before pending datagrams get their turn (net::PriorityBudget): a
@@ -99,8 +134,17 @@ class StatedDaemon::Impl {
   net::CounterFamily* auth_failures_ = nullptr;
   net::Counter* refused_too_old_ = nullptr;
   net::Counter* refused_ahead_ = nullptr;
+  net::Counter* refused_too_large_ = nullptr;
+  net::Counter* devices_evicted_ = nullptr;
+  std::array<net::Counter*, state::kPendingDropCount> pending_dropped_{};
+  net::CounterFamily* streams_closed_ = nullptr;
+  // What the counters above last took from the device table (it counts on its own).
+  uint64_t synced_evicted_ = 0;
+  std::array<uint64_t, state::kPendingDropCount> synced_pending_dropped_{};
+  uint64_t synced_pointers_dropped_ = 0;
   core::RateLimitedLog drop_log_{1, 5};
   core::RateLimitedLog auth_log_{1, 5};
+  core::RateLimitedLog stream_log_{1, 5};
 
   // The wall's stream key (nullopt: none) and whom the query streams accept; access_.key points
   // into stream_key_.
@@ -113,11 +157,20 @@ class StatedDaemon::Impl {
     state::QueryGate gate;
     int64_t close_after_us = 0;   // refused: closed once its error is written or after this
     int64_t handshake_by_us = 0;  // where the key is required: closed unless proven by then
+    int64_t last_request_us = 0;  // its newest message (the accept before any): idle since
+    size_t counted_unsent = 0;    // its unsent bytes as unsent_estimate_ holds them
   };
   std::unique_ptr<net::UdpSocket> udp_;
   std::vector<std::unique_ptr<net::FramedListener>> listeners_;
   std::map<uint64_t, QueryStream> connections_;
   uint64_t next_connection_ = 0;
+  size_t output_budget_ = kMinOutputBudgetBytes;  // per stream, set at start
+  // The streams' unsent bytes as last seen at a send: at least what they hold now (a backlog only
+  // shrinks between sends), so the exact sum is taken only when this exceeds the total budget.
+  size_t unsent_estimate_ = 0;
+  int64_t last_trim_us_ = 0;
+  std::unique_ptr<net::Timer> trim_timer_;  // trims the heap after a large backlog was freed
+  std::unique_ptr<net::Timer> idle_timer_;  // closes query streams idle too long
   // Queries run at high priority; a flood of them must not hold UDP ingest back.
   net::PriorityBudget query_budget_{loop_, kQueriesBetweenDatagrams, [this](uint64_t id) {
                                       const auto it = connections_.find(id);
@@ -136,14 +189,36 @@ class StatedDaemon::Impl {
   std::unique_ptr<net::Timer> status_timer_;
   std::unique_ptr<net::Timer> run_timer_;
   uint64_t status_accepted_ = 0;
+  size_t status_pending_bytes_ = 0;  // pending packets' bytes at the last status report
 
+  using StreamIt = std::map<uint64_t, QueryStream>::iterator;
   void onDatagram(const net::Datagram& d);
   void onAccept(std::unique_ptr<net::FramedConnection> connection);
   void onQuery(uint64_t id, std::span<const std::byte> message);
   // Sends the gate's reply on stream `it`; with `close`, closes the stream once it is written.
-  void sendReply(std::map<uint64_t, QueryStream>::iterator it, bool close);
+  void sendReply(StreamIt it, bool close);
+  // Sends `message` on stream `it` (`owner` keeps its bytes alive until written, as
+  // FramedConnection::sendShared). False when the stream was closed for its backlog: `it` is
+  // gone then.
+  bool sendAnswer(StreamIt it, std::span<const std::byte> message,
+                  std::shared_ptr<const void> owner);
+  // The output budgets after a send on `it`; false when `it` was closed.
+  bool checkBacklog(StreamIt it);
+  // Closes streams, most unsent first, until all together are within their budget; false when
+  // stream `id` was among them.
+  bool enforceTotalBudget(uint64_t id);
+  void closeSlowReader(StreamIt it, size_t unsent);
+  // Closes the stream that has said nothing the longest if that is over kEvictIdleAfterUs;
+  // false when every stream spoke more recently.
+  bool evictIdle();
+  // Forgets stream `it` (closing it), and has the heap trimmed when it held a large backlog.
+  StreamIt eraseStream(StreamIt it);
+  void scheduleTrim();
   void closeRefused();
   void closeUnproven();
+  void closeIdle();
+  // Brings the counters the device table keeps on its own (evictions, pending drops) to /metrics.
+  void syncTableCounters();
   void registerMetrics();
   void reportStatus();
 };
@@ -183,6 +258,29 @@ void StatedDaemon::Impl::registerMetrics() {
                                           "Snapshot requests refused, by reason", "reason");
   refused_too_old_ = &refused.with("too_old");
   refused_ahead_ = &refused.with("too_far_ahead");
+  refused_too_large_ = &refused.with("too_large");
+  devices_evicted_ = &registry_.counter(
+      "metawall_stated_devices_evicted_total",
+      "Stale devices evicted to make room for new ones (the device table was full)");
+  auto& pending_dropped = registry_.counterFamily(
+      "metawall_stated_pending_dropped_total",
+      "Frame-locked packets dropped before their frames came, by reason", "reason");
+  for (size_t i = 0; i < state::kPendingDropCount; ++i) {
+    pending_dropped_[i] =
+        &pending_dropped.with(state::pendingDropName(static_cast<state::PendingDrop>(i)));
+  }
+  registry_.gaugeFunction(
+      "metawall_stated_pending_bytes", "Bytes of the frame-locked packets waiting",
+      [this] { return static_cast<double>(service_.devices().pendingBytes()); });
+  registry_.gaugeFunction("metawall_stated_devices", "Devices in the table (at most --max-devices)",
+                          [this] { return static_cast<double>(service_.devices().size()); });
+  streams_closed_ =
+      &registry_.counterFamily("metawall_stated_query_streams_closed_total",
+                               "Query streams closed by stated's limits, by reason", "reason");
+  for (const char* reason :
+       {"oversized_request", "slow_reader", "connection_limit", "evicted_idle", "idle"}) {
+    streams_closed_->with(reason);
+  }
   registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
                           [this] { return static_cast<double>(connections_.size()); });
   registry_.gaugeFunction("metawall_stated_query_pauses",
@@ -203,6 +301,7 @@ void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
   const state::DropReason reason =
       service_.ingest(d.data, d.truncated ? d.original_size : d.data.size(), source, net::nowUs(),
                       net::wallClockUs());
+  syncTableCounters();
   if (reason == state::DropReason::kNone) {
     accepted_->inc();
     return;
@@ -216,35 +315,172 @@ void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
 }
 
 void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connection) {
+  if (connections_.size() >= options_.max_query_connections && !evictIdle()) {
+    streams_closed_->with("connection_limit").inc();
+    stream_log_.log(core::LogLevel::kWarn,
+                    fmt::format("query connection from {} refused: {} query streams are open, "
+                                "the most --max-query-connections allows, none of them idle",
+                                connection->peer(), connections_.size()));
+    return;  // dropped: closed
+  }
   const uint64_t id = next_connection_++;
   net::FramedConnection* raw = connection.get();
   const bool required = access_.key != nullptr && access_.require_key;
-  // Until the handshake is done, a request is at most a handshake message.
-  if (required) raw->setMaxMessageBytes(auth::kMaxHandshakeMessageBytes);
+  const int64_t now = net::nowUs();
   connections_.emplace(id, QueryStream{std::move(connection), state::QueryGate(access_), 0,
-                                       required ? net::nowUs() + kHandshakeTimeoutUs : 0});
+                                       required ? now + kHandshakeTimeoutUs : 0, now, 0});
   raw->setCallbacks(net::FramedCallbacks{
       .on_message = [this, id](std::span<const std::byte> m) { onQuery(id, m); },
       .on_closed =
           [this, id](const net::StreamClosed& closed) {
-            MW_DEBUG("query connection closed: {}", closed.detail);
-            connections_.erase(id);
+            const auto it = connections_.find(id);
+            if (it == connections_.end()) return;
+            if (closed.reason == net::CloseReason::kFraming) {
+              streams_closed_->with("oversized_request").inc();
+              stream_log_.log(
+                  core::LogLevel::kWarn,
+                  fmt::format("query stream from {} closed: {} (requests are at most "
+                              "{} bytes)",
+                              it->second.connection->peer(), closed.detail, kMaxRequestBytes));
+            } else {
+              MW_DEBUG("query connection closed: {}", closed.detail);
+            }
+            eraseStream(it);
           },
       .on_connected = {},
       .on_drained = {},
   });
 }
 
+bool StatedDaemon::Impl::evictIdle() {
+  const int64_t now = net::nowUs();
+  auto oldest = connections_.end();
+  for (auto it = connections_.begin(); it != connections_.end(); ++it) {
+    if (oldest == connections_.end() ||
+        it->second.last_request_us < oldest->second.last_request_us) {
+      oldest = it;
+    }
+  }
+  if (oldest == connections_.end() || now - oldest->second.last_request_us < kEvictIdleAfterUs) {
+    return false;
+  }
+  streams_closed_->with("evicted_idle").inc();
+  stream_log_.log(core::LogLevel::kInfo,
+                  fmt::format("query stream from {} closed after {} ms without a request, to make "
+                              "room for a new one (--max-query-connections)",
+                              oldest->second.connection->peer(),
+                              (now - oldest->second.last_request_us) / 1000));
+  eraseStream(oldest);
+  return true;
+}
+
+StatedDaemon::Impl::StreamIt StatedDaemon::Impl::eraseStream(StreamIt it) {
+  QueryStream& stream = it->second;
+  const size_t unsent = stream.connection ? stream.connection->pendingBytes() : 0;
+  unsent_estimate_ -= std::min(unsent_estimate_, stream.counted_unsent);
+  auto next = connections_.erase(it);
+  if (unsent >= kTrimAfterReleaseBytes) scheduleTrim();
+  return next;
+}
+
+void StatedDaemon::Impl::scheduleTrim() {
+  if (!trim_timer_) {
+    trim_timer_ = std::make_unique<net::Timer>(loop_, [this] {
+      trimHeap();
+      last_trim_us_ = net::nowUs();
+    });
+  }
+  if (trim_timer_->active()) return;
+  // A burst of closes is trimmed once; trims stay a second apart (each faults the prefaulted
+  // pages in again).
+  const int64_t due = std::max(net::nowUs() + std::chrono::microseconds(kTrimDelay).count(),
+                               last_trim_us_ + kMinTrimIntervalUs);
+  trim_timer_->start(std::chrono::microseconds(due - net::nowUs()));
+}
+
+bool StatedDaemon::Impl::sendAnswer(StreamIt it, std::span<const std::byte> message,
+                                    std::shared_ptr<const void> owner) {
+  net::FramedConnection& connection = *it->second.connection;
+  // FramedConnection has one limit for what it reads and what it sends: the stream's is
+  // kMaxRequestBytes for its requests, raised for this send alone (nothing is read meanwhile).
+  connection.setMaxMessageBytes(static_cast<uint32_t>(service_.maxAnswerBytes()));
+  connection.sendShared(message, std::move(owner));
+  connection.setMaxMessageBytes(kMaxRequestBytes);
+  return checkBacklog(it);
+}
+
+bool StatedDaemon::Impl::checkBacklog(StreamIt it) {
+  QueryStream& stream = it->second;
+  const size_t unsent = stream.connection->pendingBytes();
+  unsent_estimate_ += unsent;
+  unsent_estimate_ -= std::min(unsent_estimate_, stream.counted_unsent);
+  stream.counted_unsent = unsent;
+  if (unsent > output_budget_) {
+    closeSlowReader(it, unsent);
+    return false;
+  }
+  if (unsent_estimate_ > kOutputBudgetsInAll * output_budget_) return enforceTotalBudget(it->first);
+  return true;
+}
+
+bool StatedDaemon::Impl::enforceTotalBudget(uint64_t id) {
+  size_t total = 0;
+  for (auto& [stream_id, stream] : connections_) {
+    stream.counted_unsent = stream.connection->pendingBytes();
+    total += stream.counted_unsent;
+  }
+  unsent_estimate_ = total;
+  while (unsent_estimate_ > kOutputBudgetsInAll * output_budget_) {
+    auto most = connections_.begin();
+    for (auto it = connections_.begin(); it != connections_.end(); ++it) {
+      if (it->second.counted_unsent > most->second.counted_unsent) most = it;
+    }
+    closeSlowReader(most, most->second.counted_unsent);
+  }
+  return connections_.count(id) > 0;
+}
+
+void StatedDaemon::Impl::closeSlowReader(StreamIt it, size_t unsent) {
+  streams_closed_->with("slow_reader").inc();
+  stream_log_.log(core::LogLevel::kWarn,
+                  fmt::format("query stream from {} closed: {} bytes of answers unread (a stream "
+                              "may hold {}, all together {})",
+                              it->second.connection->peer(), unsent, output_budget_,
+                              kOutputBudgetsInAll * output_budget_));
+  eraseStream(it);
+}
+
+void StatedDaemon::Impl::syncTableCounters() {
+  const state::DeviceTable& devices = service_.devices();
+  if (devices.evicted() != synced_evicted_) {
+    devices_evicted_->inc(devices.evicted() - synced_evicted_);
+    synced_evicted_ = devices.evicted();
+  }
+  for (size_t i = 0; i < state::kPendingDropCount; ++i) {
+    const uint64_t n = devices.pendingDropped(static_cast<state::PendingDrop>(i));
+    if (n != synced_pending_dropped_[i]) {
+      pending_dropped_[i]->inc(n - synced_pending_dropped_[i]);
+      synced_pending_dropped_[i] = n;
+    }
+  }
+  if (service_.pointersDropped() != synced_pointers_dropped_) {
+    dropped_[static_cast<size_t>(state::DropReason::kTooManyDevices)]->inc(
+        service_.pointersDropped() - synced_pointers_dropped_);
+    synced_pointers_dropped_ = service_.pointersDropped();
+  }
+}
+
 void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message) {
   const int64_t start_us = net::nowUs();
   const auto it = connections_.find(id);
   if (it == connections_.end() || it->second.close_after_us != 0) return;
+  it->second.last_request_us = start_us;
   net::FramedConnection& connection = *it->second.connection;
   if (!request_.ParseFromArray(message.data(), static_cast<int>(message.size()))) {
     query_errors_->inc();
     drop_log_.log(core::LogLevel::kWarn,
                   fmt::format("query from {} is not a QueryRequest; closing", connection.peer()));
-    connections_.erase(it);
+    eraseStream(it);
     return;
   }
   const state::QueryGate::Decision decision = it->second.gate.onRequest(request_, reply_);
@@ -256,7 +492,6 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
                     fmt::format("query stream from {} refused ({}): {}", connection.peer(),
                                 decision.refusal->label, decision.refusal->message));
     } else if (it->second.gate.authenticated()) {
-      connection.setMaxMessageBytes(kMaxQueryMessageBytes);
       MW_DEBUG("query stream from {}: {} authenticated", connection.peer(),
                auth::partyName(it->second.gate.client()));
     }
@@ -265,47 +500,63 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   }
   const uint64_t refused_too_old = service_.refusedTooOld();
   const uint64_t refused_ahead = service_.refusedAhead();
+  const uint64_t refused_too_large = service_.refusedTooLarge();
   const state::StateService::Answer answer =
       service_.answer(request_, start_us, net::wallClockUs());
   // stated's own time, up to the answer's write: the write is the kernel's, and where the client
   // shares the core it can include the client's own time reading the answer.
   queries_->inc();
   query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
+  // Kept for the logs below only when they will need it: the send may close the stream.
+  const bool ahead = service_.refusedAhead() != refused_ahead;
+  const bool too_large = service_.refusedTooLarge() != refused_too_large;
+  const std::string peer = ahead || too_large ? connection.peer() : std::string();
   // A latched snapshot (72 KB for 1,000 devices) goes out without a copy: written to the socket
   // here (write_at_once), what it did not take held until written.
-  connection.sendShared(std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
-                        answer.latched);
+  // (Closed if that took its backlog over the budget: `connection` is gone then.)
+  sendAnswer(it, std::as_bytes(std::span(answer.bytes.data(), answer.bytes.size())),
+             answer.latched);
   // The copy into the latch's own memory runs after the queries waiting now (posted functions
   // run at normal priority).
   if (answer.latched_now) loop_.post([this] { service_.retireLatch(); });
+  syncTableCounters();
+  if (too_large) {
+    refused_too_large_->inc();
+    drop_log_.log(core::LogLevel::kWarn,
+                  fmt::format("query from {}: the snapshot is over the answer limit of {} bytes; "
+                              "answered with an error",
+                              peer, service_.maxAnswerBytes()));
+  }
   if (answer.new_run) {
     MW_INFO(
         "frame {}, asked for after a pause, lies far below the newest latched frame: a new "
         "run of frames (the master and the renderers restarted); older latches forgotten",
         request_.snapshot_frame());
   }
-  if (service_.refusedAhead() != refused_ahead) {
+  if (ahead) {
     refused_ahead_->inc();
-    drop_log_.log(
-        core::LogLevel::kWarn,
-        fmt::format("query from {}: snapshot {} refused: too far ahead of the newest "
-                    "latched frame {}",
-                    connection.peer(), request_.snapshot_frame(), service_.latched().newest()));
+    drop_log_.log(core::LogLevel::kWarn,
+                  fmt::format("query from {}: snapshot {} refused: too far ahead of the newest "
+                              "latched frame {}",
+                              peer, request_.snapshot_frame(), service_.latched().newest()));
   } else if (service_.refusedTooOld() != refused_too_old) {
     refused_too_old_->inc();
   }
-  query_budget_.served(id);
+  query_budget_.served(id);  // a stream gone meanwhile spends the budget all the same
 }
 
-void StatedDaemon::Impl::sendReply(std::map<uint64_t, QueryStream>::iterator it, bool close) {
-  net::FramedConnection& connection = *it->second.connection;
+void StatedDaemon::Impl::sendReply(StreamIt it, bool close) {
   reply_.SerializeToString(&reply_bytes_);
-  connection.sendBytes(std::as_bytes(std::span(reply_bytes_.data(), reply_bytes_.size())));
+  if (!sendAnswer(it, std::as_bytes(std::span(reply_bytes_.data(), reply_bytes_.size())),
+                  nullptr)) {
+    return;
+  }
   if (!close) return;
+  net::FramedConnection& connection = *it->second.connection;
   // Written at once (write_at_once) unless the peer's window is full: then read nothing more
   // and close once it is written, or after kRefusedLingerUs.
   if (connection.pendingBytes() == 0) {
-    connections_.erase(it);
+    eraseStream(it);
     return;
   }
   connection.pauseReading();
@@ -323,7 +574,7 @@ void StatedDaemon::Impl::closeRefused() {
     QueryStream& stream = it->second;
     if (stream.close_after_us != 0 &&
         (stream.connection->pendingBytes() == 0 || now >= stream.close_after_us)) {
-      it = connections_.erase(it);
+      it = eraseStream(it);
       continue;
     }
     waiting = waiting || stream.close_after_us != 0;
@@ -342,14 +593,39 @@ void StatedDaemon::Impl::closeUnproven() {
       auth_log_.log(core::LogLevel::kWarn,
                     fmt::format("query stream from {} closed: no handshake within {} s",
                                 stream.connection->peer(), kHandshakeTimeoutUs / 1'000'000));
-      it = connections_.erase(it);
+      it = eraseStream(it);
       continue;
     }
     ++it;
   }
 }
 
+void StatedDaemon::Impl::closeIdle() {
+  const int64_t now = net::nowUs();
+  const int64_t idle_us = int64_t{options_.query_idle_timeout_ms} * 1000;
+  for (auto it = connections_.begin(); it != connections_.end();) {
+    QueryStream& stream = it->second;
+    if (stream.close_after_us == 0 && now - stream.last_request_us >= idle_us) {
+      streams_closed_->with("idle").inc();
+      MW_DEBUG("query stream from {} closed: no request for {} ms", stream.connection->peer(),
+               options_.query_idle_timeout_ms);
+      it = eraseStream(it);
+      continue;
+    }
+    // The backlogs drain between sends: the estimate follows them here too.
+    unsent_estimate_ -= std::min(unsent_estimate_, stream.counted_unsent);
+    stream.counted_unsent = stream.connection->pendingBytes();
+    unsent_estimate_ += stream.counted_unsent;
+    ++it;
+  }
+}
+
 void StatedDaemon::Impl::reportStatus() {
+  // Pending packets freed in bulk (a flood's devices evicted, its frames far ahead forgotten at a
+  // latch) are thousands of small blocks the heap would keep: trimmed as a closed backlog is.
+  const size_t pending_bytes = service_.devices().pendingBytes();
+  if (pending_bytes + kTrimAfterPendingFreedBytes <= status_pending_bytes_) scheduleTrim();
+  status_pending_bytes_ = pending_bytes;
   const auto counts = service_.devices().counts(net::nowUs());
   const uint64_t accepted = service_.accepted();
   net::notifyStatus(fmt::format("{} devices active, {} stale; {} packets/s accepted", counts.active,
@@ -383,8 +659,10 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   if (!udp) return udp.error().context("udp");
   udp_ = std::move(*udp);
 
+  output_budget_ = std::max(kMinOutputBudgetBytes,
+                            4 * state::maxSnapshotBytes(service_.devices().options().max_devices));
   net::FramedOptions framed;
-  framed.max_message_bytes = kMaxQueryMessageBytes;
+  framed.max_message_bytes = kMaxRequestBytes;
   // A renderer waits on its query: answered before any datagram that is waiting too.
   framed.priority = net::Priority::kHigh;
   // The answer goes out from the query's callback, not a loop pass later.
@@ -403,6 +681,7 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     callbacks.on_update = [this](const usb::PointerUpdate& u) {
       service_.pointerUpdate(u.device_id, u.gaze_x, u.gaze_y, u.buttons, u.time_us, net::nowUs(),
                              net::wallClockUs());
+      syncTableCounters();
     };
     callbacks.on_presence = [](uint32_t device_id, bool present) {
       MW_INFO("USB pointer of device {} {}", device_id, present ? "plugged in" : "unplugged");
@@ -450,6 +729,20 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     handshake_timer_ = std::make_unique<net::Timer>(loop_, [this] { closeUnproven(); });
     handshake_timer_->startPeriodic(kHandshakeSweep);
   }
+  if (options_.query_idle_timeout_ms > 0) {
+    idle_timer_ = std::make_unique<net::Timer>(loop_, [this] { closeIdle(); });
+    idle_timer_->startPeriodic(std::chrono::milliseconds(
+        std::clamp<uint32_t>(options_.query_idle_timeout_ms / 4, 10, 1000)));
+  }
+  MW_INFO(
+      "limits: {} devices, {} pending frame-locked packets, {} query streams ({}), {} bytes "
+      "of unsent answers per stream",
+      service_.devices().options().max_devices, service_.devices().options().max_pending_total,
+      options_.max_query_connections,
+      options_.query_idle_timeout_ms > 0
+          ? fmt::format("closed after {} ms without a request", options_.query_idle_timeout_ms)
+          : std::string("never closed for idling"),
+      output_budget_);
   shell_.ready();
   reportStatus();
   return {};
@@ -461,6 +754,8 @@ core::Status StatedDaemon::Impl::run() {
   run_timer_.reset();
   refused_timer_.reset();
   handshake_timer_.reset();
+  idle_timer_.reset();
+  trim_timer_.reset();
   status_timer_.reset();
   pointers_.reset();
   connections_.clear();
@@ -495,6 +790,11 @@ core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop&
       static_cast<int64_t>(stale_ms == 0 ? wall::kDefaultStaleAfterMs : stale_ms) * 1000;
   so.rate_limit = options.rate_limit;
   so.devices.max_clock_skew_us = static_cast<int64_t>(options.max_clock_skew_ms) * 1000;
+  so.devices.max_devices = options.max_devices;
+  so.devices.max_pending_total = options.max_pending;
+  if (auto fits = state::checkSnapshotFits(options.max_devices, so.max_answer_bytes); !fits) {
+    return fits.error().context(fmt::format("--max-devices {}", options.max_devices));
+  }
 
   std::optional<auth::StreamKey> stream_key;
   if (const auto path = auth::resolveStreamKeyPath(options.stream_key_path)) {

@@ -10,6 +10,21 @@
 // the error is written; nothing else is affected. Where the key is required, a stream that has
 // not proved it within 5 s is closed too (counted as reason "timeout").
 //
+// What a query client can make stated hold is bounded, proven or not (each close counted in
+// metawall_stated_query_streams_closed_total{reason}, logged at a limited rate):
+//   - a request is at most 4 KiB (a handshake message): a larger length prefix closes the
+//     stream before its body is buffered ("oversized_request");
+//   - a stream whose unsent answers exceed its output budget (4 of the largest snapshots, at
+//     least 32 MiB) is closed, and so is the stream with the most unsent when all streams
+//     together exceed 8 budgets ("slow_reader"): a client that asks and never reads;
+//   - at most max_query_connections streams are open: a new one then takes the place of the
+//     stream silent the longest if that one has said nothing for a second ("evicted_idle"), else
+//     it is closed at once ("connection_limit");
+//   - a stream that sends nothing for query_idle_timeout_ms is closed ("idle"; a renderer asks
+//     every frame, and dials again when its stream is closed).
+// When a stream that held a large backlog is closed, the heap is trimmed (at most once a
+// second), so that stated's memory returns to what it was.
+//
 // Threads: everything runs on the loop's thread.
 #pragma once
 
@@ -41,6 +56,15 @@ struct StatedDaemonOptions {
   // Signed packets must be stamped within this of stated's clock (device_table.h time rules);
   // 0: unchecked.
   uint32_t max_clock_skew_ms = 30'000;
+  // Devices tracked at most (device_table.h); a snapshot of this many must fit a query answer
+  // (create() refuses a larger number, saying how many fit).
+  size_t max_devices = state::kDefaultMaxDevices;
+  // Frame-locked packets pending at most, all devices together.
+  size_t max_pending = state::kDefaultMaxPendingTotal;
+  // Query streams open at once, over all listeners.
+  size_t max_query_connections = 512;
+  // A query stream that sends nothing for this long is closed; 0: never.
+  uint32_t query_idle_timeout_ms = 60'000;
   // Written once every socket is bound, atomically (temp name + rename): lines
   // "udp=127.0.0.1:PORT", "query=tcp:127.0.0.1:PORT" (one per listener), "http=127.0.0.1:PORT".
   std::string port_file;

@@ -1,6 +1,8 @@
 #include "metawall/state/device_table.h"
 
 #include <algorithm>
+#include <functional>
+#include <iterator>
 #include <limits>
 
 #include "wire.h"
@@ -11,21 +13,104 @@ std::string_view sourceName(Source source) {
   return source == Source::kUsb ? "usb" : "udp";
 }
 
-DeviceTable::DeviceTable(DeviceTableOptions options) : options_(options) {
-  options_.max_pending_per_device = std::max<size_t>(1, options_.max_pending_per_device);
+std::string_view pendingDropName(PendingDrop reason) {
+  switch (reason) {
+    case PendingDrop::kDeviceCap:
+      return "device_cap";
+    case PendingDrop::kTotalCapStale:
+      return "total_cap_stale";
+    case PendingDrop::kTotalCapAhead:
+      return "total_cap_ahead";
+    case PendingDrop::kTooFarAhead:
+      return "too_far_ahead";
+    case PendingDrop::kEvicted:
+      return "evicted";
+    case PendingDrop::kNewBoot:
+      return "new_boot";
+    case PendingDrop::kCount:
+      break;
+  }
+  return "unknown";
 }
 
-DeviceTable::Device* DeviceTable::findOrAdd(uint32_t id) {
+size_t maxSnapshotEntryBytes() {
+  // Stale and source as written by writeEntry: "udp" and "usb" are of one length.
+  const size_t entry = wire::varintFieldSize(1, std::numeric_limits<uint32_t>::max()) +
+                       wire::bytesFieldSize(2, kMaxDatagramBytes, true) +
+                       wire::varintFieldSize(3, std::numeric_limits<uint64_t>::max()) +
+                       wire::varintFieldSize(4, 1) +
+                       wire::bytesFieldSize(5, sourceName(Source::kUdp).size());
+  return wire::bytesFieldSize(3, entry, true);
+}
+
+size_t maxSnapshotBytes(size_t devices) {
+  const size_t snapshot = wire::varintFieldSize(1, std::numeric_limits<uint64_t>::max()) +
+                          wire::varintFieldSize(2, std::numeric_limits<uint64_t>::max()) +
+                          devices * maxSnapshotEntryBytes() +
+                          wire::varintFieldSize(4, std::numeric_limits<uint32_t>::max());
+  return wire::bytesFieldSize(1, snapshot, true);  // QueryResponse.snapshot
+}
+
+DeviceTable::DeviceTable(DeviceTableOptions options) : options_(options) {
+  options_.max_pending_per_device = std::max<size_t>(1, options_.max_pending_per_device);
+  options_.max_pending_total = std::max<size_t>(1, options_.max_pending_total);
+  options_.max_devices = std::max<size_t>(1, options_.max_devices);
+}
+
+DeviceTable::Device* DeviceTable::findOrAdd(uint32_t id, int64_t now_us) {
   if (auto it = by_id_.find(id); it != by_id_.end()) return it->second.get();
-  if (by_id_.size() >= options_.max_devices) return nullptr;
+  if (by_id_.size() >= options_.max_devices) {
+    // The device seen longest ago, if it is stale, makes room; a fresh one is never evicted,
+    // so made-up ids cannot push out a live handheld.
+    if (seen_first_ == nullptr || !isStale(*seen_first_, now_us)) return nullptr;
+    evict(*seen_first_);
+  }
   auto device = std::make_unique<Device>();
   device->id = id;
+  device->last_seen_us = now_us;
   Device* raw = device.get();
   by_id_.emplace(id, std::move(device));
   const auto at = std::lower_bound(ordered_.begin(), ordered_.end(), id,
                                    [](const Device* d, uint32_t v) { return d->id < v; });
   ordered_.insert(at, raw);
+  linkSeenLast(*raw);
   return raw;
+}
+
+void DeviceTable::unlinkSeen(Device& device) {
+  (device.seen_before != nullptr ? device.seen_before->seen_after : seen_first_) =
+      device.seen_after;
+  (device.seen_after != nullptr ? device.seen_after->seen_before : seen_last_) = device.seen_before;
+  device.seen_before = device.seen_after = nullptr;
+}
+
+void DeviceTable::linkSeenLast(Device& device) {
+  device.seen_before = seen_last_;
+  device.seen_after = nullptr;
+  (seen_last_ != nullptr ? seen_last_->seen_after : seen_first_) = &device;
+  seen_last_ = &device;
+}
+
+void DeviceTable::evict(Device& device) {
+  erasePending(device, device.pending.begin(), device.pending.end(), PendingDrop::kEvicted);
+  unlinkSeen(device);
+  if (device.in_block) block_valid_ = false;  // its entry leaves the block
+  const auto at = std::lower_bound(ordered_.begin(), ordered_.end(), device.id,
+                                   [](const Device* d, uint32_t v) { return d->id < v; });
+  ordered_.erase(at);
+  ++evicted_;
+  by_id_.erase(device.id);  // last: destroys the device
+}
+
+void DeviceTable::erasePending(Device& device, std::deque<Device::Pending>::iterator first,
+                               std::deque<Device::Pending>::iterator last, PendingDrop why) {
+  size_t bytes = 0;
+  for (auto it = first; it != last; ++it) bytes += it->body.size();
+  const auto n = static_cast<size_t>(last - first);
+  pending_total_ -= n;
+  pending_bytes_ -= bytes;
+  if (why != PendingDrop::kCount) pending_dropped_[static_cast<size_t>(why)] += n;
+  device.pending.erase(first, last);
 }
 
 const DeviceTable::Device* DeviceTable::find(uint32_t id) const {
@@ -51,8 +136,15 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
       fartherApart(packet.send_time_us(), wall_us, options_.max_clock_skew_us)) {
     return DropReason::kClockSkew;
   }
-  Device* device = findOrAdd(packet.device_id());
-  if (device == nullptr) return DropReason::kUnknownDevice;
+  // Before the device is looked up too: neither costs a table entry.
+  if (body.size() > kMaxDatagramBytes) return DropReason::kOversized;
+  const uint64_t frame = packet.frame();
+  if (frame > 0 && newest_latched_ > 0 && frame > newest_latched_ &&
+      frame - newest_latched_ > options_.max_frames_ahead) {
+    return DropReason::kFrameTooFarAhead;
+  }
+  Device* device = findOrAdd(packet.device_id(), now_us);
+  if (device == nullptr) return DropReason::kTooManyDevices;
   if (device->has_boot && packet.boot_id() == device->boot_id) {
     if (packet.sequence() <= device->newest_sequence) return DropReason::kReplayed;
   } else {
@@ -61,8 +153,7 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
       return DropReason::kOldBoot;
     }
     // A restarted handheld's old frame-locked packets belong to a script that is gone.
-    pending_total_ -= device->pending.size();
-    device->pending.clear();
+    erasePending(*device, device->pending.begin(), device->pending.end(), PendingDrop::kNewBoot);
     device->applied_pending_sequence = 0;
     device->has_boot = true;
     device->boot_id = packet.boot_id();
@@ -70,8 +161,8 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
   device->newest_sequence = packet.sequence();
   device->newest_send_us = std::max(device->newest_send_us, packet.send_time_us());
   touch(*device, source, now_us);
-  if (packet.frame() > 0) {
-    addPending(*device, packet, body, wall_us);
+  if (frame > 0) {
+    addPending(*device, packet, body, now_us, wall_us);
     return DropReason::kNone;
   }
   applyState(*device, std::string_view(reinterpret_cast<const char*>(body.data()), body.size()),
@@ -110,10 +201,14 @@ void DeviceTable::touch(Device& device, Source source, int64_t now_us) {
   if (device.in_block && (device.block_stale || device.source != source)) block_valid_ = false;
   device.last_seen_us = now_us;
   device.source = source;
+  if (seen_last_ != &device) {
+    unlinkSeen(device);
+    linkSeenLast(device);
+  }
 }
 
 void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
-                             std::span<const std::byte> body, uint64_t wall_us) {
+                             std::span<const std::byte> body, int64_t now_us, uint64_t wall_us) {
   const std::string_view bytes(reinterpret_cast<const char*>(body.data()), body.size());
   auto& pending = device.pending;
   const uint64_t frame = packet.frame();
@@ -125,6 +220,8 @@ void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
   }
   if (at != pending.begin() && std::prev(at)->frame == frame) {
     auto& same = *std::prev(at);
+    pending_bytes_ += bytes.size();
+    pending_bytes_ -= same.body.size();
     same.sequence = packet.sequence();
     same.body.assign(bytes);
     same.arrival_wall_us = wall_us;
@@ -132,18 +229,89 @@ void DeviceTable::addPending(Device& device, const v1::HandheldPacket& packet,
   }
   pending.insert(at, Device::Pending{frame, packet.sequence(), std::string(bytes), wall_us});
   ++pending_total_;
+  pending_bytes_ += bytes.size();
+  pending_frame_bound_ = std::max(pending_frame_bound_, frame);
   if (pending.size() > options_.max_pending_per_device) {
-    pending.pop_front();
-    --pending_total_;
+    // The frames the wall reaches last go first (the new packet itself when it is the furthest).
+    erasePending(device, std::prev(pending.end()), pending.end(), PendingDrop::kDeviceCap);
   }
+  if (pending_total_ > options_.max_pending_total) shedPending(now_us);
 }
 
-void DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t now_us,
+void DeviceTable::shedPending(int64_t now_us) {
+  const size_t keep = options_.max_pending_total - options_.max_pending_total / 8;
+  const auto excess = [&] { return pending_total_ > keep ? pending_total_ - keep : 0; };
+  // A stale device's packets first: a handheld that stopped sending (or a sender that made up
+  // devices and left) loses what no live handheld needs.
+  dropFurthestAhead(
+      excess(), [&](const Device& d) { return isStale(d, now_us); }, PendingDrop::kTotalCapStale);
+  dropFurthestAhead(
+      excess(), [](const Device&) { return true; }, PendingDrop::kTotalCapAhead);
+}
+
+template <class Which>
+void DeviceTable::dropFurthestAhead(size_t count, Which which, PendingDrop why) {
+  if (count == 0) return;
+  shed_frames_.clear();
+  for (const Device* device : ordered_) {
+    if (device->pending.empty() || !which(*device)) continue;
+    for (const auto& p : device->pending) shed_frames_.push_back(p.frame);
+  }
+  if (shed_frames_.empty()) return;
+  // Drop every frame above `threshold`, and frames at it while `ties` last (a device holds one
+  // packet per frame, so each device has at most one at the threshold, its last after the
+  // ones above are gone).
+  // Threshold 0 drops them all (pending frames are >= 1).
+  uint64_t threshold = 0;
+  size_t ties = 0;
+  if (count < shed_frames_.size()) {
+    const auto nth = shed_frames_.begin() + static_cast<std::ptrdiff_t>(count - 1);
+    std::nth_element(shed_frames_.begin(), nth, shed_frames_.end(), std::greater<>());
+    threshold = *nth;
+    const auto above = static_cast<size_t>(std::count_if(
+        shed_frames_.begin(), shed_frames_.end(), [&](uint64_t f) { return f > threshold; }));
+    ties = count - above;
+  }
+  for (Device* device : ordered_) {
+    auto& pending = device->pending;
+    if (pending.empty() || !which(*device)) continue;
+    auto from = std::upper_bound(pending.begin(), pending.end(), threshold,
+                                 [](uint64_t v, const Device::Pending& p) { return v < p.frame; });
+    if (ties > 0 && from != pending.begin() && std::prev(from)->frame == threshold) {
+      --from;
+      --ties;
+    }
+    erasePending(*device, from, pending.end(), why);
+  }
+  shed_frames_.clear();
+}
+
+void DeviceTable::setNewestLatched(uint64_t frame) {
+  newest_latched_ = frame;
+  if (frame == 0 || pending_total_ == 0) return;
+  const uint64_t limit = frame > std::numeric_limits<uint64_t>::max() - options_.max_frames_ahead
+                             ? std::numeric_limits<uint64_t>::max()
+                             : frame + options_.max_frames_ahead;
+  if (pending_frame_bound_ <= limit) return;
+  uint64_t bound = 0;
+  for (Device* device : ordered_) {
+    auto& pending = device->pending;
+    if (pending.empty()) continue;
+    auto from = std::upper_bound(pending.begin(), pending.end(), limit,
+                                 [](uint64_t v, const Device::Pending& p) { return v < p.frame; });
+    erasePending(*device, from, pending.end(), PendingDrop::kTooFarAhead);
+    if (!pending.empty()) bound = std::max(bound, pending.back().frame);
+  }
+  pending_frame_bound_ = bound;
+}
+
+bool DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t now_us,
                       uint64_t wall_us) {
-  Device* device = findOrAdd(packet.device_id());
-  if (device == nullptr) return;
+  Device* device = findOrAdd(packet.device_id(), now_us);
+  if (device == nullptr) return false;
   touch(*device, source, now_us);
   applyState(*device, packet.SerializeAsString(), packet.sequence(), wall_us);
+  return true;
 }
 
 void DeviceTable::applyPending(uint64_t frame, uint64_t floor) {
@@ -166,8 +334,7 @@ void DeviceTable::applyPending(uint64_t frame, uint64_t floor) {
     auto keep = after(pending, std::min(floor, frame));
     if (keep == pending.begin()) continue;
     --keep;
-    pending_total_ -= static_cast<size_t>(keep - pending.begin());
-    pending.erase(pending.begin(), keep);
+    erasePending(*device, pending.begin(), keep, PendingDrop::kCount);
   }
 }
 

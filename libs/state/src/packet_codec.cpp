@@ -135,6 +135,10 @@ std::string_view dropReasonName(DropReason reason) {
       return "clock_skew";
     case DropReason::kRateLimited:
       return "rate_limited";
+    case DropReason::kTooManyDevices:
+      return "too_many_devices";
+    case DropReason::kFrameTooFarAhead:
+      return "frame_too_far_ahead";
     case DropReason::kCount:
       break;
   }

@@ -19,10 +19,21 @@ DeviceTableOptions deviceOptions(const StateServiceOptions& options) {
 
 }  // namespace
 
+core::Status checkSnapshotFits(size_t max_devices, size_t max_answer_bytes) {
+  if (maxSnapshotBytes(max_devices) <= max_answer_bytes) return {};
+  size_t fit = max_answer_bytes / maxSnapshotEntryBytes();
+  while (fit > 0 && maxSnapshotBytes(fit) > max_answer_bytes) --fit;
+  return core::Error(fmt::format(
+      "a snapshot of {} devices may take {} bytes ({} per device), over the query answer limit "
+      "of {} bytes: at most {} devices fit",
+      max_devices, maxSnapshotBytes(max_devices), maxSnapshotEntryBytes(), max_answer_bytes, fit));
+}
+
 StateService::StateService(const StateServiceOptions& options)
     : opener_(options.keys),
       limiter_(options.rate_limit),
       devices_(deviceOptions(options)),
+      max_answer_bytes_(options.max_answer_bytes),
       instance_((uint64_t{std::random_device{}()} << 32) | std::random_device{}()) {}
 
 DropReason StateService::ingest(std::span<const std::byte> data, size_t original_size,
@@ -66,7 +77,7 @@ void StateService::pointerUpdate(uint32_t device_id, double gaze_x, double gaze_
   }
   p.set_zoom(1);
   p.set_buttons(buttons);
-  devices_.set(p, Source::kUsb, now_us, wall_us);
+  if (!devices_.set(p, Source::kUsb, now_us, wall_us)) ++pointers_dropped_;
 }
 
 std::string_view StateService::error(std::string_view message) {
@@ -77,6 +88,21 @@ std::string_view StateService::error(std::string_view message) {
 
 StateService::Answer StateService::answer(const v1::QueryRequest& request, int64_t now_us,
                                           uint64_t wall_us) {
+  Answer answer = answerAnySize(request, now_us, wall_us);
+  if (answer.bytes.size() <= max_answer_bytes_) return answer;
+  // Only a snapshot can be this large (an error or the stats are a few hundred bytes).
+  ++refused_too_large_;
+  const auto counts = devices_.counts(now_us);
+  const size_t size = answer.bytes.size();
+  answer.bytes = error(
+      fmt::format("the snapshot of {} devices is {} bytes, over the query answer limit of {} bytes",
+                  counts.active + counts.stale, size, max_answer_bytes_));
+  answer.latched = nullptr;
+  return answer;
+}
+
+StateService::Answer StateService::answerAnySize(const v1::QueryRequest& request, int64_t now_us,
+                                                 uint64_t wall_us) {
   switch (request.query_case()) {
     case v1::QueryRequest::kSnapshotFrame:
       return latchedAnswer(request.snapshot_frame(), now_us, wall_us);
@@ -147,6 +173,7 @@ StateService::Answer StateService::latchedAnswer(uint64_t frame, int64_t now_us,
   ++latches_;
   LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));
   hot_frame_ = frame;
+  devices_.setNewestLatched(latch_.newest());
   return {*latched, std::move(latched), true, new_run};
 }
 
@@ -175,6 +202,13 @@ v1::StatedStats StateService::stats(int64_t now_us) const {
   stats.set_devices_stale(counts.stale);
   stats.set_newest_latched_frame(latch_.newest());
   stats.set_instance(instance_);
+  stats.set_devices_evicted(devices_.evicted());
+  auto& pending_dropped = *stats.mutable_pending_dropped();
+  for (size_t i = 0; i < kPendingDropCount; ++i) {
+    const uint64_t n = devices_.pendingDropped(static_cast<PendingDrop>(i));
+    if (n != 0) pending_dropped[std::string(pendingDropName(static_cast<PendingDrop>(i)))] = n;
+  }
+  stats.set_pending_packets(counts.pending);
   return stats;
 }
 

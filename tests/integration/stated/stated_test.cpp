@@ -2,6 +2,7 @@
 // queries through QueryClient and metawall-ctl (with and without the wall's stream key), /metrics
 // over HTTP.
 #include <arpa/inet.h>
+#include <dirent.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -16,6 +17,7 @@
 #include <csignal>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 #include <set>
 #include <sstream>
@@ -200,6 +202,36 @@ class Stated {
 
   TempDir& dir() { return dir_; }
 
+  // stated's pid: the process whose command line names this test's port file.
+  pid_t pid() {
+    if (pid_ > 0) return pid_;
+    const std::string needle = dir_.file("ports");
+    DIR* proc = opendir("/proc");
+    if (proc == nullptr) return -1;
+    while (dirent* e = readdir(proc)) {
+      const std::string name = e->d_name;
+      if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+      std::ifstream in("/proc/" + name + "/cmdline", std::ios::binary);
+      std::stringstream cmdline;
+      cmdline << in.rdbuf();
+      if (cmdline.str().find(needle) != std::string::npos) {
+        pid_ = static_cast<pid_t>(std::stol(name));
+        break;
+      }
+    }
+    closedir(proc);
+    return pid_;
+  }
+  long rssKb() { return vmRssKb(pid()); }
+
+  // One sample of /metrics, "NAME{LABELS}" as written there; -1 when absent.
+  double metric(const std::string& name) {
+    const std::string text = metrics();
+    const std::string line = "\n" + name + " ";
+    const auto at = text.find(line);
+    return at == std::string::npos ? -1 : std::stod(text.substr(at + line.size()));
+  }
+
  private:
   bool readPorts() {
     auto ports = daemon::PortFile::read(dir_.file("ports"));
@@ -221,6 +253,7 @@ class Stated {
   int fd_ = -1;
   uint16_t udp_port_ = 0, http_port_ = 0;
   std::vector<std::string> queries_;
+  pid_t pid_ = -1;
 };
 
 TEST(Stated, SealedPacketRoundTripsToCtlJson) {
@@ -1102,6 +1135,403 @@ TEST(Stated, BadCommandLinesAndKeysFilesSayWhatIsWrong) {
   EXPECT_NE(r.err.find("127.0.0.1:1"), std::string::npos) << r.err;
   r = runProgram({binPath("metawall-ctl"), "--query", "tcp:127.0.0.1:1", "frobnicate"}, 30);
   EXPECT_EQ(r.exit_code, 2);
+}
+
+// What hostile or broken clients can make stated hold is bounded (docs/SECURITY.md). Each test
+// below runs the real stated and a hostile client for a few seconds, holds stated's VmRSS to a
+// budget meanwhile, and checks that a well-behaved query is still answered promptly.
+
+// A handheld packet padded with axes to about 1 KB, near the datagram limit.
+v1::HandheldPacket padded(uint32_t device, uint64_t sequence, uint64_t frame = 0) {
+  v1::HandheldPacket p = packet(device, sequence, 0.5f, 0.5f, /*boot=*/1234, frame);
+  while (p.ByteSizeLong() < 980) {
+    auto* axis = p.add_axes();
+    axis->set_x(0.25f);
+    axis->set_y(0.75f);
+  }
+  return p;
+}
+
+// A message as it goes on a framed stream: its 4-byte little-endian length, then its bytes.
+std::string framed(const google::protobuf::MessageLite& message) {
+  const std::string body = message.SerializeAsString();
+  std::string out(4, '\0');
+  for (int i = 0; i < 4; ++i) out[i] = static_cast<char>((body.size() >> (8 * i)) & 0xff);
+  return out + body;
+}
+
+// Whether stated closed `fd` within `timeout` (end of stream or a reset on read).
+bool closedByPeer(int fd, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  char buf[65536];
+  while (std::chrono::steady_clock::now() < end) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 50) <= 0) continue;
+    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
+    if (n <= 0) return true;
+  }
+  return false;
+}
+
+// The largest VmRSS of a process, sampled every few milliseconds from a thread of its own while
+// it lives (a backlog can come and go between two samples of a slower loop).
+class PeakRss {
+ public:
+  explicit PeakRss(pid_t pid) : pid_(pid), peak_kb_(vmRssKb(pid)) {
+    thread_ = std::thread([this] {
+      while (running_) {
+        const long kb = vmRssKb(pid_);
+        if (kb > peak_kb_) peak_kb_ = kb;
+        std::this_thread::sleep_for(2ms);
+      }
+    });
+  }
+  ~PeakRss() { stop(); }
+  long stop() {
+    running_ = false;
+    if (thread_.joinable()) thread_.join();
+    return peak_kb_;
+  }
+
+ private:
+  pid_t pid_;
+  std::atomic<long> peak_kb_;
+  std::atomic<bool> running_{true};
+  std::thread thread_;
+};
+
+// A fresh client's stats query: how long it took, or nullopt when it failed.
+std::optional<std::chrono::milliseconds> timedStats(const std::string& query) {
+  const auto start = std::chrono::steady_clock::now();
+  auto client = state::QueryClient::connect(query, 5000);
+  if (!client || !client->stats()) return std::nullopt;
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() -
+                                                               start);
+}
+
+// Made-up devices (a wall without keys) flooding padded frame-locked packets for frames near
+// 10^15, which no wall reaches: stated keeps at most --max-devices devices and --max-pending
+// packets, so its memory stays within that many datagrams while queries are answered. Once a
+// frame is latched the far frames are forgotten and refused; once the flood's devices are
+// stale, new devices evict them.
+TEST(Stated, AFloodOfDevicesWithPaddedPacketsFarAheadStaysWithinItsBound) {
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.stale_ms = 500;
+  setup.extra_args = {"--rate-limit", "0", "--max-devices", "1000", "--max-pending", "8192"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const long baseline_kb = stated.rssKb();
+  ASSERT_GT(baseline_kb, 0);
+  constexpr uint32_t kDevices = 1200;  // 200 more than the table takes
+  constexpr uint64_t kFar = 1'000'000'000'000'000;
+  std::atomic<bool> flooding{true};
+  std::thread sender([&] {
+    v1::HandheldPacket p = padded(1, 1, kFar);  // padded once, renumbered for each datagram
+    std::string sealed;
+    for (uint64_t round = 1; flooding; ++round) {
+      for (uint32_t d = 1; d <= kDevices && flooding; ++d) {
+        p.set_device_id(d);
+        p.set_sequence(round);
+        p.set_frame(kFar + round);
+        state::sealPacket(p, nullptr, sealed);
+        stated.sendRaw(sealed);
+      }
+    }
+  });
+  PeakRss peak(stated.pid());
+  uint64_t accepted = 0;
+  std::chrono::milliseconds slowest{0};
+  const auto end = std::chrono::steady_clock::now() + 10s;
+  // 200 MB of bodies, more than twenty times what the bound lets stated keep.
+  while (std::chrono::steady_clock::now() < end && accepted < 200'000) {
+    std::this_thread::sleep_for(200ms);
+    const auto start = std::chrono::steady_clock::now();
+    auto client = state::QueryClient::connect(stated.query(), 5000);
+    ASSERT_TRUE(client) << client.error().message();
+    auto stats = client->stats();
+    ASSERT_TRUE(stats) << stats.error().message();
+    slowest = std::max(slowest, std::chrono::duration_cast<std::chrono::milliseconds>(
+                                    std::chrono::steady_clock::now() - start));
+    accepted = stats->packets_accepted();
+  }
+  flooding = false;
+  sender.join();
+  const long peak_kb = peak.stop();
+  // Kept, 50,000 packets would have taken 55 MB.
+  ASSERT_GT(accepted, 50'000u) << "the flood was too small to tell";
+  // 8,192 bodies of 1 KB and their bookkeeping, 9 MB (in part in the heap stated prefaults).
+  EXPECT_LT(peak_kb - baseline_kb, 24 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB, " << accepted << " accepted";
+  EXPECT_LT(slowest, 2s);
+  EXPECT_EQ(stated.metric("metawall_stated_devices"), 1000);
+  EXPECT_LE(stated.metric("metawall_stated_pending_packets"), 8192);
+  EXPECT_LE(stated.metric("metawall_stated_pending_bytes"), 8192.0 * state::kMaxDatagramBytes);
+  EXPECT_GT(stated.metric("metawall_stated_packets_dropped_total{reason=\"too_many_devices\"}"), 0);
+  EXPECT_GT(stated.metric("metawall_stated_pending_dropped_total{reason=\"total_cap_ahead\"}") +
+                stated.metric("metawall_stated_pending_dropped_total{reason=\"total_cap_stale\"}"),
+            0);
+
+  // The flood's devices go stale: ten new ones take the places of ten of them, and their
+  // pending packets go with them.
+  std::this_thread::sleep_for(700ms);
+  const double pending_before = stated.metric("metawall_stated_pending_packets");
+  for (uint32_t d = 5001; d <= 5010; ++d) stated.send(packet(d, 1, 0.5f), false);
+  ASSERT_TRUE(waitFor([&] { return stated.metric("metawall_stated_devices_evicted_total") == 10; }))
+      << stated.metrics();
+  EXPECT_GT(stated.metric("metawall_stated_pending_dropped_total{reason=\"evicted\"}"), 0);
+  EXPECT_LT(stated.metric("metawall_stated_pending_packets"), pending_before);
+  // A latch: every frame near 10^15 is forgotten, and refused from now on.
+  auto client = stated.client();
+  ASSERT_TRUE(client.snapshot(1));
+  EXPECT_EQ(stated.metric("metawall_stated_pending_packets"), 0);
+  EXPECT_GT(stated.metric("metawall_stated_pending_dropped_total{reason=\"too_far_ahead\"}"), 0);
+  stated.send(padded(5001, 2, kFar), false);
+  ASSERT_TRUE(waitFor([&] {
+    return stated.metric("metawall_stated_packets_dropped_total{reason=\"frame_too_far_ahead\"}") ==
+           1;
+  })) << stated.metrics();
+  auto current = client.current();
+  ASSERT_TRUE(current) << current.error().message();
+  EXPECT_EQ(current->devices_size(), 10);
+  // The pending packets' memory is given back.
+  std::this_thread::sleep_for(2500ms);
+  const long after_kb = stated.rssKb();
+  EXPECT_LT(after_kb - baseline_kb, 8 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB -> " << after_kb << " kB";
+  EXPECT_TRUE(stated.process().running());
+}
+
+// A client that pipelines requests for the current state and never reads the answers: closed
+// once its unsent answers pass the output budget (32 MiB), counted as slow_reader, and the
+// memory they took given back, while another client is answered at once meanwhile.
+TEST(Stated, AQueryClientThatNeverReadsIsClosedAsASlowReader) {
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.stale_ms = 60'000;
+  setup.extra_args = {"--rate-limit", "0"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  constexpr int kDevices = 300;  // an answer of about 300 KB
+  auto client = stated.client();
+  uint64_t sequence = 0;
+  ASSERT_TRUE(waitFor([&] {
+    ++sequence;
+    for (uint32_t d = 1; d <= kDevices; ++d) stated.send(padded(d, sequence), false);
+    auto c = client.current();
+    return c && c->devices_size() == kDevices;
+  }));
+  const long baseline_kb = stated.rssKb();
+  ASSERT_GT(baseline_kb, 0);
+
+  const int fd = connectRaw(stated.query());
+  ASSERT_GE(fd, 0);
+  v1::QueryRequest request;
+  request.set_current(true);
+  const std::string one = framed(request);
+  std::string flood;
+  for (int i = 0; i < 20'000; ++i) flood += one;  // 6 GB of answers, were they all queued
+  std::thread writer([&] {
+    size_t sent = 0;
+    while (sent < flood.size()) {
+      const ssize_t n = ::send(fd, flood.data() + sent, flood.size() - sent, MSG_NOSIGNAL);
+      if (n <= 0) return;  // stated closed the stream
+      sent += static_cast<size_t>(n);
+    }
+  });
+  PeakRss peak(stated.pid());
+  std::optional<std::chrono::milliseconds> slowest = std::chrono::milliseconds(0);
+  const bool closed = waitFor(
+      [&] {
+        const auto took = timedStats(stated.query());
+        if (!took) {
+          slowest.reset();
+        } else if (slowest) {
+          slowest = std::max(*slowest, *took);
+        }
+        return stated.metric(
+                   "metawall_stated_query_streams_closed_total{reason=\"slow_reader\"}") == 1;
+      },
+      15s);
+  writer.join();
+  ::close(fd);
+  const long peak_kb = peak.stop();
+  ASSERT_TRUE(closed) << stated.metrics();
+  EXPECT_LT(peak_kb - baseline_kb, 100 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB";
+  ASSERT_TRUE(slowest.has_value()) << "a well-behaved query failed meanwhile";
+  EXPECT_LT(*slowest, 2s);
+  EXPECT_NE(stated.log().find("bytes of answers unread"), std::string::npos) << stated.log();
+  // The backlog's memory goes back: the heap is trimmed after such a close (it would keep up to
+  // 64 MiB of freed memory otherwise, see prefaultHeap).
+  std::this_thread::sleep_for(1500ms);
+  const long after_kb = stated.rssKb();
+  EXPECT_LT(after_kb - baseline_kb, 6 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB -> " << after_kb << " kB";
+  auto c = client.current();
+  ASSERT_TRUE(c) << c.error().message();
+  EXPECT_EQ(c->devices_size(), kDevices);
+}
+
+// 150 open query streams each announcing a 16 MiB request and sending a megabyte of it: each
+// is closed at its length prefix (requests are at most 4 KiB), so nothing large is buffered;
+// a stream that proved the key is held to the same limit.
+TEST(Stated, StreamsAnnouncingHugeRequestsAreClosedAtTheirPrefixProvenOrNot) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  const long baseline_kb = stated.rssKb();
+  constexpr int kStreams = 150;
+  std::string prefix(4, '\0');
+  const uint32_t announced = (16u << 20) - 1;
+  for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>(announced >> (8 * i) & 0xff);
+  const std::string chunk(64 << 10, 'x');
+  std::vector<int> fds;
+  for (int i = 0; i < kStreams; ++i) {
+    const int fd = connectRaw(stated.query());
+    ASSERT_GE(fd, 0);
+    fds.push_back(fd);
+    ::send(fd, prefix.data(), prefix.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  }
+  PeakRss peak(stated.pid());
+  for (int round = 0; round < 16; ++round) {  // a megabyte each, as far as stated takes it
+    for (const int fd : fds) ::send(fd, chunk.data(), chunk.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  }
+  int closed = 0;
+  for (const int fd : fds) {
+    closed += closedByPeer(fd, 3s);
+    ::close(fd);
+  }
+  const long peak_kb = peak.stop();
+  EXPECT_EQ(closed, kStreams);
+  EXPECT_LT(peak_kb - baseline_kb, 16 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB";
+  EXPECT_EQ(
+      stated.metric("metawall_stated_query_streams_closed_total{reason=\"oversized_request\"}"),
+      kStreams);
+  const auto took = timedStats(stated.query());
+  ASSERT_TRUE(took);
+  EXPECT_LT(*took, 2s);
+
+  // A proven stream: after its handshake a request of 100 KB closes it all the same.
+  KeyedStated keyed;
+  ASSERT_TRUE(keyed.stated().ready()) << keyed.stated().log();
+  auto proven = net::BlockingFramedClient::connect(keyed.stated().query(), 5000ms);
+  ASSERT_TRUE(proven) << proven.error().message();
+  auth::ClientHandshake handshake(keyed.key(), kTool, keyed.fingerprint(), {v1::Hello::STATED, 0});
+  v1::QueryRequest hello;
+  *hello.mutable_hello() = handshake.hello(0).hello();
+  const auto challenge = call(*proven, hello);
+  ASSERT_TRUE(challenge.has_challenge()) << challenge.error();
+  v1::QueryRequest proof;
+  ASSERT_FALSE(handshake.onChallenge(challenge.challenge(), *proof.mutable_proof()));
+  ASSERT_TRUE(call(*proven, proof).authenticated());
+  v1::QueryRequest stats;
+  stats.set_stats(true);
+  ASSERT_TRUE(call(*proven, stats).has_stats());
+  v1::QueryRequest large;
+  large.mutable_hello()->set_nonce(std::string(100 << 10, 'n'));
+  ASSERT_TRUE(proven->send(large, 5000ms));
+  v1::QueryResponse none;
+  EXPECT_FALSE(proven->call(stats, none, 2000ms));  // closed
+  EXPECT_EQ(keyed.stated().metric(
+                "metawall_stated_query_streams_closed_total{reason=\"oversized_request\"}"),
+            1);
+}
+
+// At --max-query-connections a new connection is closed at once, unless a stream has been
+// silent for a second: that one then gives its place to the new one.
+TEST(Stated, ConnectionsBeyondTheCapAreClosedUnlessAnIdleStreamGivesWay) {
+  Stated::Setup setup;
+  setup.extra_args = {"--max-query-connections", "8"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  std::vector<int> idle;
+  for (int i = 0; i < 8; ++i) {
+    idle.push_back(connectRaw(stated.query()));
+    ASSERT_GE(idle.back(), 0);
+  }
+  ASSERT_TRUE(waitFor([&] { return stated.metric("metawall_stated_query_connections") == 8; }))
+      << stated.metrics();
+  const int refused = connectRaw(stated.query());
+  ASSERT_GE(refused, 0);
+  EXPECT_TRUE(closedByPeer(refused, 2s));
+  ::close(refused);
+  EXPECT_EQ(
+      stated.metric("metawall_stated_query_streams_closed_total{reason=\"connection_limit\"}"), 1);
+  EXPECT_NE(stated.log().find("--max-query-connections"), std::string::npos) << stated.log();
+  // A second later the idle streams may give way: a client is served.
+  std::this_thread::sleep_for(1100ms);
+  const auto took = timedStats(stated.query());
+  ASSERT_TRUE(took) << stated.log();
+  EXPECT_LT(*took, 2s);
+  EXPECT_EQ(stated.metric("metawall_stated_query_streams_closed_total{reason=\"evicted_idle\"}"),
+            1);
+  int gone = 0;
+  for (const int fd : idle) {
+    gone += closedByPeer(fd, 200ms);
+    ::close(fd);
+  }
+  EXPECT_EQ(gone, 1);
+}
+
+// A query stream that sends nothing for --query-idle-timeout-ms is closed; one that asks
+// stays, and a client that dials again is served.
+TEST(Stated, AQueryStreamSilentForTheIdleTimeoutIsClosed) {
+  Stated::Setup setup;
+  setup.extra_args = {"--query-idle-timeout-ms", "400"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  auto quiet = stated.client();
+  auto busy = stated.client();
+  ASSERT_TRUE(quiet.stats());
+  for (int i = 0; i < 12; ++i) {
+    std::this_thread::sleep_for(100ms);
+    auto s = busy.stats();
+    ASSERT_TRUE(s) << "request " << i << ": " << s.error().message();
+  }
+  EXPECT_FALSE(quiet.stats());  // closed after 400 ms without a request
+  EXPECT_GE(stated.metric("metawall_stated_query_streams_closed_total{reason=\"idle\"}"), 1);
+  EXPECT_TRUE(stated.client().stats());
+}
+
+// 20,000 devices of padded packets: stated keeps --max-devices (4,096 by default), whose
+// snapshot always fits a query answer, so snapshots come at once instead of never; a cap whose
+// snapshot might not fit is refused at start, saying what fits.
+TEST(Stated, TwentyThousandPaddedDevicesStillGetTheirSnapshotAtOnce) {
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.stale_ms = 60'000;
+  setup.extra_args = {"--rate-limit", "0"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  uint64_t sequence = 0;
+  ASSERT_TRUE(waitFor([&] {
+    ++sequence;
+    for (uint32_t d = 1; d <= 20'000; ++d) {
+      stated.send(padded(d, sequence), false);
+      if (d % 2000 == 0) std::this_thread::sleep_for(5ms);  // within the socket's buffer
+    }
+    return stated.metric("metawall_stated_devices") == state::kDefaultMaxDevices;
+  })) << stated.metrics();
+  EXPECT_GT(stated.metric("metawall_stated_packets_dropped_total{reason=\"too_many_devices\"}"), 0);
+  auto client = state::QueryClient::connect(stated.query(), 5000);
+  ASSERT_TRUE(client) << client.error().message();
+  const auto start = std::chrono::steady_clock::now();
+  auto current = client->current();
+  ASSERT_TRUE(current) << current.error().message();
+  EXPECT_EQ(current->devices_size(), static_cast<int>(state::kDefaultMaxDevices));
+  auto latched = client->snapshot(1);
+  ASSERT_TRUE(latched) << latched.error().message();
+  EXPECT_EQ(latched->devices_size(), static_cast<int>(state::kDefaultMaxDevices));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, 2s);
+
+  const auto r = runProgram(
+      {binPath("metawall-stated"), "--wall", stated.wallPath(), "--max-devices", "20000"}, 30);
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("--max-devices 20000: a snapshot of 20000 devices may take"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("at most 15917 devices fit"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -2,9 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <limits>
 #include <map>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "metawall/v1/snapshot.pb.h"
 
@@ -243,16 +246,30 @@ TEST(DeviceTable, FrameLockedResendOfSameFrameReplacesAndOutOfOrderFramesSort) {
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.4f);
 }
 
-TEST(DeviceTable, PendingPacketsAreBoundedOldestDroppedFirst) {
+// The frames a device's packets are for, in order.
+std::vector<uint64_t> pendingFrames(const DeviceTable& table, uint32_t device) {
+  std::vector<uint64_t> frames;
+  for (const auto& p : table.find(device)->pending) frames.push_back(p.frame);
+  return frames;
+}
+
+// A device's cap keeps the frames the wall reaches first: what goes is the packet furthest
+// ahead, the newest one itself when it is the furthest.
+TEST(DeviceTable, PendingPacketsPerDeviceAreBoundedFurthestAheadDroppedFirst) {
   DeviceTable table(DeviceTableOptions{.max_pending_per_device = 4});
   for (uint64_t f = 1; f <= 10; ++f) {
-    ASSERT_EQ(offer(table, packet(1, 9, f, 0.01f * static_cast<float>(f), f)), DropReason::kNone);
+    ASSERT_EQ(offer(table, packet(1, 9, f, 0.01f * static_cast<float>(f), f + 10)),
+              DropReason::kNone);
   }
+  EXPECT_EQ(pendingFrames(table, 1), (std::vector<uint64_t>{11, 12, 13, 14}));
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kDeviceCap), 6u);
+  // One for an earlier frame still gets in, at the cost of the furthest.
+  ASSERT_EQ(offer(table, packet(1, 9, 11, 0.5f, 5)), DropReason::kNone);
+  EXPECT_EQ(pendingFrames(table, 1), (std::vector<uint64_t>{5, 11, 12, 13}));
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kDeviceCap), 7u);
   EXPECT_EQ(table.counts(0).pending, 4u);
-  table.applyPending(6, 6);
-  EXPECT_FALSE(table.find(1)->has_state);  // frames 1..6 were dropped
-  table.applyPending(7, 7);
-  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.07f);
+  table.applyPending(12, 12);
+  EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.02f);
 }
 
 TEST(DeviceTable, NewBootDropsPendingPacketsOfTheOldOne) {
@@ -260,6 +277,8 @@ TEST(DeviceTable, NewBootDropsPendingPacketsOfTheOldOne) {
   ASSERT_EQ(offer(table, packet(1, 9, 1, 0.1f, 10)), DropReason::kNone);
   ASSERT_EQ(offer(table, packet(1, 10, 1, 0.2f, 0)), DropReason::kNone);
   EXPECT_EQ(table.counts(0).pending, 0u);
+  EXPECT_EQ(table.pendingBytes(), 0u);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kNewBoot), 1u);
   table.applyPending(20, 20);
   EXPECT_FLOAT_EQ(gazeOf(table, 1), 0.2f);
 }
@@ -268,8 +287,176 @@ TEST(DeviceTable, BoundsTheNumberOfDevices) {
   DeviceTable table(DeviceTableOptions{.max_devices = 2});
   EXPECT_EQ(offer(table, packet(1, 1, 1)), DropReason::kNone);
   EXPECT_EQ(offer(table, packet(2, 1, 1)), DropReason::kNone);
-  EXPECT_EQ(offer(table, packet(3, 1, 1)), DropReason::kUnknownDevice);
+  // Both are fresh: neither is evicted for a newcomer.
+  EXPECT_EQ(offer(table, packet(3, 1, 1)), DropReason::kTooManyDevices);
+  EXPECT_EQ(table.find(3), nullptr);
+  EXPECT_EQ(table.evicted(), 0u);
   EXPECT_EQ(offer(table, packet(1, 1, 2)), DropReason::kNone);
+  EXPECT_FALSE(table.set(packet(4, 0, 0), Source::kUsb, 0, 1000));
+  EXPECT_EQ(table.size(), 2u);
+}
+
+// A full table makes room by evicting the stale device seen longest ago, with its pending
+// packets; a fresh device is never evicted.
+TEST(DeviceTable, ANewDeviceEvictsTheStaleDeviceSeenLongestAgo) {
+  DeviceTable table(DeviceTableOptions{.stale_after_us = 100, .max_devices = 3});
+  ASSERT_EQ(offer(table, packet(1, 1, 1), 0), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(2, 1, 1, 0.5f, /*frame=*/7), 10), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(2, 1, 2, 0.5f, /*frame=*/8), 15), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(3, 1, 1), 20), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(1, 1, 2), 30), DropReason::kNone);  // 1 seen again: 2 is oldest
+  const size_t bytes_of_2 = table.pendingBytes();
+  ASSERT_GT(bytes_of_2, 0u);
+  // Only a replay of device 3 later: a dropped packet does not count as seeing the device.
+  ASSERT_EQ(offer(table, packet(3, 1, 1), 110), DropReason::kReplayed);
+  EXPECT_EQ(offer(table, packet(4, 1, 1), 114), DropReason::kTooManyDevices);  // 2 is not stale
+  ASSERT_EQ(offer(table, packet(4, 1, 1), 200), DropReason::kNone);            // now everyone is
+  EXPECT_EQ(table.find(2), nullptr);
+  EXPECT_EQ(table.evicted(), 1u);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kEvicted), 2u);
+  EXPECT_EQ(table.counts(200).pending, 0u);
+  EXPECT_EQ(table.pendingBytes(), 0u);
+  ASSERT_EQ(offer(table, packet(5, 1, 1), 201), DropReason::kNone);  // 3 (seen at 20) goes
+  EXPECT_EQ(table.find(3), nullptr);
+  EXPECT_NE(table.find(1), nullptr);
+  EXPECT_EQ(offer(table, packet(6, 1, 1), 202), DropReason::kNone);  // then 1 (seen at 30)
+  EXPECT_EQ(table.find(1), nullptr);
+  EXPECT_EQ(offer(table, packet(7, 1, 1), 203), DropReason::kTooManyDevices);  // 4, 5, 6 fresh
+  EXPECT_EQ(table.evicted(), 3u);
+  const auto s = snapshot(table, 203);
+  ASSERT_EQ(s.devices_size(), 3);
+  EXPECT_EQ(s.devices(0).device_id(), 4u);
+  EXPECT_EQ(s.devices(2).device_id(), 6u);
+  EXPECT_EQ(s.primary_device_id(), 4u);
+  // An evicted device that comes back is a new device.
+  ASSERT_EQ(offer(table, packet(2, 1, 1), 400), DropReason::kNone);
+  EXPECT_EQ(table.find(2)->sequence, 1u);
+}
+
+// The total cap: stale devices' packets go first, then the packets furthest ahead of any device;
+// every drop is counted, and the bodies held never exceed the cap's worth of datagrams.
+TEST(DeviceTable, TotalPendingCapDropsStaleDevicesPacketsFirstThenTheFurthestAhead) {
+  DeviceTable table(DeviceTableOptions{.stale_after_us = 100, .max_pending_total = 8});
+  ASSERT_EQ(offer(table, packet(1, 1, 1, 0.5f, 1), 0), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(1, 1, 2, 0.5f, 2), 0), DropReason::kNone);
+  for (uint64_t f = 1; f <= 6; ++f) {
+    ASSERT_EQ(offer(table, packet(2, 1, f, 0.5f, f), 500), DropReason::kNone);
+  }
+  EXPECT_EQ(table.counts(500).pending, 8u);
+  // The ninth: over the cap, which frees an eighth of itself, from the stale device 1 first.
+  ASSERT_EQ(offer(table, packet(3, 1, 1, 0.5f, 50), 500), DropReason::kNone);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kTotalCapStale), 2u);
+  EXPECT_TRUE(table.find(1)->pending.empty());
+  EXPECT_EQ(table.counts(500).pending, 7u);
+  ASSERT_EQ(offer(table, packet(3, 1, 2, 0.5f, 51), 500), DropReason::kNone);
+  EXPECT_EQ(table.counts(500).pending, 8u);
+  // No stale device holds any: the furthest ahead of all go, device 3's frames 51 and 50.
+  ASSERT_EQ(offer(table, packet(2, 1, 7, 0.5f, 7), 500), DropReason::kNone);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kTotalCapAhead), 2u);
+  EXPECT_TRUE(table.find(3)->pending.empty());
+  EXPECT_EQ(pendingFrames(table, 2), (std::vector<uint64_t>{1, 2, 3, 4, 5, 6, 7}));
+  EXPECT_EQ(table.counts(500).pending, 7u);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kDeviceCap), 0u);
+}
+
+TEST(DeviceTable, TotalPendingCapBreaksTiesAtTheThresholdFrame) {
+  DeviceTable table(DeviceTableOptions{.max_pending_total = 4});
+  ASSERT_EQ(offer(table, packet(1, 1, 1, 0.5f, 1)), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(1, 1, 2, 0.5f, 5)), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(2, 1, 1, 0.5f, 1)), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(2, 1, 2, 0.5f, 5)), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(1, 1, 3, 0.5f, 3)), DropReason::kNone);
+  // One of the two packets of frame 5 went, no more.
+  EXPECT_EQ(table.counts(0).pending, 4u);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kTotalCapAhead), 1u);
+  EXPECT_EQ(table.find(1)->pending.size() + table.find(2)->pending.size(), 4u);
+  EXPECT_EQ(table.find(1)->pending.front().frame, 1u);
+  EXPECT_EQ(table.find(2)->pending.front().frame, 1u);
+}
+
+// Once a frame is latched, a packet for a frame more than max_frames_ahead beyond the newest
+// latched one is refused (costing no table entry), and those kept from before are forgotten.
+TEST(DeviceTable, FramesFarAheadOfTheNewestLatchedOneAreRefusedOnceAFrameIsLatched) {
+  DeviceTable table(DeviceTableOptions{.max_frames_ahead = 100});
+  constexpr uint64_t kFar = 1'000'000'000'000'000;
+  ASSERT_EQ(offer(table, packet(1, 1, 1, 0.5f, kFar)), DropReason::kNone);  // nothing latched
+  ASSERT_EQ(offer(table, packet(1, 1, 2, 0.5f, 150)), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(1, 1, 3, 0.5f, 40)), DropReason::kNone);
+  table.applyPending(50, 50);
+  table.setNewestLatched(50);
+  EXPECT_EQ(pendingFrames(table, 1), (std::vector<uint64_t>{40, 150}));
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kTooFarAhead), 1u);
+  EXPECT_EQ(offer(table, packet(1, 1, 4, 0.5f, 151)), DropReason::kFrameTooFarAhead);
+  EXPECT_EQ(offer(table, packet(9, 1, 1, 0.5f, kFar)), DropReason::kFrameTooFarAhead);
+  EXPECT_EQ(table.find(9), nullptr);
+  EXPECT_EQ(offer(table, packet(1, 1, 5, 0.5f, 149)), DropReason::kNone);
+  EXPECT_EQ(offer(table, packet(1, 1, 6, 0.5f, 3)), DropReason::kNone);  // behind: kept
+  // A new run (nothing latched) takes any frame again.
+  table.setNewestLatched(0);
+  EXPECT_EQ(offer(table, packet(1, 1, 7, 0.5f, kFar)), DropReason::kNone);
+  table.setNewestLatched(1);
+  EXPECT_EQ(table.pendingDropped(PendingDrop::kTooFarAhead), 4u);  // kFar twice, 150, 149
+  EXPECT_EQ(pendingFrames(table, 1), (std::vector<uint64_t>{3, 40}));
+}
+
+// A flood of made-up devices with padded bodies and frames far ahead: the table holds at most
+// max_devices devices and max_pending_total bodies of at most a datagram each.
+TEST(DeviceTable, PendingBodiesStayWithinTheTotalCapTimesTheDatagramSize) {
+  constexpr size_t kCap = 256;
+  DeviceTable table(DeviceTableOptions{.max_pending_total = kCap, .max_devices = 100});
+  std::mt19937 rng(3);
+  const std::string padding(kMaxDatagramBytes, 'p');
+  uint64_t offered = 0;
+  for (uint32_t round = 1; round <= 30; ++round) {
+    for (uint32_t id = 1; id <= 150; ++id) {
+      const auto p = packet(id, 1, round, 0.5f, 999'999'999'999'000 + rng() % 1000);
+      const std::string body = padding.substr(0, kMaxDatagramBytes - rng() % 100);
+      const auto reason = table.offer(p, std::as_bytes(std::span(body.data(), body.size())),
+                                      Source::kUdp, round, 1000);
+      ASSERT_TRUE(reason == DropReason::kNone || reason == DropReason::kTooManyDevices);
+      offered += reason == DropReason::kNone;
+      ASSERT_LE(table.counts(round).pending, kCap);
+      ASSERT_LE(table.pendingBytes(), kCap * kMaxDatagramBytes);
+    }
+  }
+  EXPECT_EQ(table.size(), 100u);
+  uint64_t dropped = 0;
+  for (size_t i = 0; i < kPendingDropCount; ++i) {
+    dropped += table.pendingDropped(static_cast<PendingDrop>(i));
+  }
+  // Every packet is either still pending, replaced one for its frame, or counted as dropped.
+  EXPECT_LE(table.counts(30).pending + dropped, offered);
+  EXPECT_GT(dropped, offered / 2);
+  size_t bytes = 0;
+  for (uint32_t id = 1; id <= 150; ++id) {
+    if (const auto* d = table.find(id)) {
+      for (const auto& p : d->pending) bytes += p.body.size();
+    }
+  }
+  EXPECT_EQ(table.pendingBytes(), bytes);
+  const std::string big(kMaxDatagramBytes + 1, 'b');
+  EXPECT_EQ(table.offer(packet(1, 1, 100, 0.5f, 5),
+                        std::as_bytes(std::span(big.data(), big.size())), Source::kUdp, 31, 1000),
+            DropReason::kOversized);
+}
+
+// maxSnapshotBytes bounds a snapshot of devices at their largest, and closely.
+TEST(DeviceTable, TheLargestSnapshotIsWithinMaxSnapshotBytes) {
+  constexpr size_t kDevices = 50;
+  DeviceTable table(DeviceTableOptions{.stale_after_us = 10, .max_devices = kDevices});
+  const std::string body(kMaxDatagramBytes, 'b');
+  for (uint32_t i = 0; i < kDevices; ++i) {
+    const auto p = packet(std::numeric_limits<uint32_t>::max() - i, 1, 1);
+    ASSERT_EQ(table.offer(p, std::as_bytes(std::span(body.data(), body.size())), Source::kUdp, 0,
+                          std::numeric_limits<uint64_t>::max()),
+              DropReason::kNone);
+  }
+  std::string bytes;
+  table.writeSnapshot(std::numeric_limits<uint64_t>::max(), std::numeric_limits<uint64_t>::max(),
+                      100, bytes, /*wrap_field=*/1);
+  EXPECT_LE(bytes.size(), maxSnapshotBytes(kDevices));
+  EXPECT_GE(bytes.size() + 8, maxSnapshotBytes(kDevices));
+  EXPECT_EQ(maxSnapshotBytes(kDevices) - maxSnapshotBytes(kDevices - 1), maxSnapshotEntryBytes());
 }
 
 TEST(DeviceTable, UsbStatesNeedNoSequence) {
@@ -316,9 +503,8 @@ std::string referenceSnapshot(const DeviceTable& table, uint32_t max_id, uint64_
 // field out, a sequence number grows a byte), frame-locked packets applied later, devices going
 // stale and coming back, USB states and a device changing source -- every snapshot is byte for
 // byte the one protobuf writes from the devices.
-TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
-  DeviceTableOptions options;
-  options.stale_after_us = 1000;
+// Returns the devices evicted meanwhile.
+uint64_t checkSnapshotBlockThroughEveryKindOfChange(DeviceTableOptions options) {
   DeviceTable table(options);
   std::mt19937 rng(7);
   std::map<uint32_t, uint64_t> sequence;
@@ -347,7 +533,10 @@ TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
     if (step % 5 == 0) {
       std::string bytes;
       table.writeSnapshot(frame, 123, now, bytes);
-      ASSERT_EQ(bytes, referenceSnapshot(table, kMaxId, frame, now)) << "step " << step;
+      if (bytes != referenceSnapshot(table, kMaxId, frame, now)) {
+        ADD_FAILURE() << "step " << step << ": the snapshot is not protobuf's";
+        return table.evicted();
+      }
     }
   }
   // Time alone makes every device stale, and the block follows.
@@ -355,9 +544,21 @@ TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
   table.writeSnapshot(frame, 123, now + 5000, bytes);
   EXPECT_EQ(bytes, referenceSnapshot(table, kMaxId, frame, now + 5000));
   v1::Snapshot s;
-  ASSERT_TRUE(s.ParseFromString(bytes));
-  ASSERT_GT(s.devices_size(), 30);
+  EXPECT_TRUE(s.ParseFromString(bytes));
+  EXPECT_GT(s.devices_size(), static_cast<int>(std::min<size_t>(30, options.max_devices - 8)));
   for (const auto& d : s.devices()) EXPECT_TRUE(d.stale());
+  return table.evicted();
+}
+
+TEST(DeviceTable, SnapshotBlockStaysExactThroughEveryKindOfChange) {
+  checkSnapshotBlockThroughEveryKindOfChange(DeviceTableOptions{.stale_after_us = 1000});
+}
+
+// The same with devices evicted and pending packets shed all along.
+TEST(DeviceTable, SnapshotBlockStaysExactWhileDevicesAreEvicted) {
+  EXPECT_GT(checkSnapshotBlockThroughEveryKindOfChange(DeviceTableOptions{
+                .stale_after_us = 1000, .max_pending_total = 6, .max_devices = 32}),
+            10u);
 }
 
 }  // namespace

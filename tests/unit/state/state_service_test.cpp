@@ -1,5 +1,6 @@
 #include "metawall/state/state_service.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -338,6 +339,83 @@ TEST_F(StateServiceTest, PointerUpdatesBecomeUsbDevices) {
   EXPECT_EQ(s.devices(0).packet().axes_size(), 3);
   now_us_ += 3'000'000;
   EXPECT_TRUE(latch(2).snapshot().devices(0).stale());
+}
+
+// A snapshot over the answer limit is answered with an error at once (a renderer is told, not
+// left to time out), counted, and the same for every request of a frame latched so.
+TEST(StateService, ASnapshotOverTheAnswerLimitIsAnsweredWithAnError) {
+  StateServiceOptions o;
+  o.max_answer_bytes = 300;
+  StateService service(o);
+  for (uint32_t id = 1; id <= 20; ++id) {
+    const std::string d = sealPacket(packet(id, 1), {});
+    ASSERT_EQ(service.ingest(std::as_bytes(std::span(d.data(), d.size())), d.size(), 1, 0, 5000),
+              DropReason::kNone);
+  }
+  const auto ask = [&](const v1::QueryRequest& request) {
+    const auto answer = service.answer(request, 0, 6000);
+    EXPECT_LE(answer.bytes.size(), o.max_answer_bytes);
+    v1::QueryResponse response;
+    EXPECT_TRUE(
+        response.ParseFromArray(answer.bytes.data(), static_cast<int>(answer.bytes.size())));
+    return response;
+  };
+  v1::QueryRequest current;
+  current.set_current(true);
+  const auto now = ask(current);
+  ASSERT_TRUE(now.has_error());
+  EXPECT_NE(now.error().find("the snapshot of 20 devices is"), std::string::npos) << now.error();
+  EXPECT_NE(now.error().find("over the query answer limit of 300 bytes"), std::string::npos);
+  v1::QueryRequest frame;
+  frame.set_snapshot_frame(1);
+  EXPECT_TRUE(ask(frame).has_error());
+  EXPECT_TRUE(ask(frame).has_error());
+  EXPECT_EQ(service.latches(), 1u);  // latched once: the renderers stay in step
+  EXPECT_EQ(service.refusedTooLarge(), 3u);
+  v1::QueryRequest stats;
+  stats.set_stats(true);
+  EXPECT_TRUE(ask(stats).has_stats());
+  // Within the limit, the same service answers as ever.
+  StateService roomy(StateServiceOptions{});
+  EXPECT_EQ(roomy.refusedTooLarge(), 0u);
+}
+
+TEST(StateService, ADeviceCapWhoseSnapshotCannotFitIsRefusedSayingWhatFits) {
+  EXPECT_TRUE(checkSnapshotFits(kDefaultMaxDevices, kDefaultMaxAnswerBytes));
+  EXPECT_LE(maxSnapshotBytes(kDefaultMaxDevices), kDefaultMaxAnswerBytes);
+  size_t fit = 1;
+  while (maxSnapshotBytes(fit + 1) <= kDefaultMaxAnswerBytes) ++fit;
+  EXPECT_TRUE(checkSnapshotFits(fit, kDefaultMaxAnswerBytes));
+  const auto too_many = checkSnapshotFits(fit + 1, kDefaultMaxAnswerBytes);
+  ASSERT_FALSE(too_many);
+  EXPECT_NE(too_many.error().message().find(fmt::format("at most {} devices fit", fit)),
+            std::string::npos)
+      << too_many.error().message();
+  const auto twenty_k = checkSnapshotFits(20'000, kDefaultMaxAnswerBytes);
+  ASSERT_FALSE(twenty_k);
+  EXPECT_NE(twenty_k.error().message().find("a snapshot of 20000 devices may take"),
+            std::string::npos)
+      << twenty_k.error().message();
+}
+
+// Once frames are latched, a frame-locked packet far beyond the newest is dropped and counted
+// like any other datagram; the table's own drops and evictions show in the stats.
+TEST_F(StateServiceTest, AFrameLockedPacketFarAheadOfTheWallIsDroppedAndCounted) {
+  ASSERT_EQ(send(sealPacket(packet(1, 1, 0.5f, 1'000'000'000'000), kKey)), DropReason::kNone);
+  EXPECT_EQ(service_.devices().counts(now_us_).pending, 1u);
+  ASSERT_TRUE(latch(10).has_snapshot());
+  EXPECT_EQ(service_.devices().newestLatched(), 10u);
+  EXPECT_EQ(service_.devices().counts(now_us_).pending, 0u);  // forgotten at the latch
+  EXPECT_EQ(send(sealPacket(packet(1, 2, 0.5f, 10 + kDefaultMaxPendingPerDevice + 1), kKey)),
+            DropReason::kFrameTooFarAhead);
+  EXPECT_EQ(send(sealPacket(packet(1, 3, 0.5f, 10 + kDefaultMaxPendingPerDevice), kKey)),
+            DropReason::kNone);
+  const auto stats = service_.stats(now_us_);
+  EXPECT_EQ(stats.dropped().at("frame_too_far_ahead"), 1u);
+  EXPECT_EQ(stats.pending_dropped().at("too_far_ahead"), 1u);
+  EXPECT_EQ(stats.pending_packets(), 1u);
+  EXPECT_EQ(stats.devices_evicted(), 0u);
+  EXPECT_EQ(stats.newest_latched_frame(), 10u);
 }
 
 }  // namespace

@@ -59,24 +59,29 @@ void sealPacket(const v1::HandheldPacket& packet, const HmacSha256* key, std::st
 // state (DeviceTable, SourceRateLimiter), not by opening.
 enum class DropReason {
   kNone,
-  kTruncated,      // empty, or a field runs past the end of the datagram
-  kOversized,      // longer than kMaxDatagramBytes
-  kMalformed,      // not a SignedPacket / HandheldPacket, or a non-finite number in it
-  kBadVersion,     // HandheldPacket.version != kWireVersion
-  kUnsigned,       // keys configured, but the packet has no mac
-  kBadMac,         // keys configured, and the mac is not the device key's HMAC of the body
-  kUnknownDevice,  // keys configured, and the device has no key
-  kReplayed,       // sequence not above the newest of its boot
-  kOldBoot,        // keys configured: a boot id other than the device's newest, sent no later
-                   // than the device's newest accepted packet (device_table.h)
-  kClockSkew,      // keys configured: send_time_us farther from stated's clock than the skew
-  kRateLimited,    // its source address sent more than its share
-  kCount,          // number of reasons, not a reason
+  kTruncated,         // empty, or a field runs past the end of the datagram
+  kOversized,         // longer than kMaxDatagramBytes
+  kMalformed,         // not a SignedPacket / HandheldPacket, or a non-finite number in it
+  kBadVersion,        // HandheldPacket.version != kWireVersion
+  kUnsigned,          // keys configured, but the packet has no mac
+  kBadMac,            // keys configured, and the mac is not the device key's HMAC of the body
+  kUnknownDevice,     // keys configured, and the device has no key
+  kReplayed,          // sequence not above the newest of its boot
+  kOldBoot,           // keys configured: a boot id other than the device's newest, sent no later
+                      // than the device's newest accepted packet (device_table.h)
+  kClockSkew,         // keys configured: send_time_us farther from stated's clock than the skew
+  kRateLimited,       // its source address sent more than its share
+  kTooManyDevices,    // a new device while the table is full and none of its devices is stale
+                      // (DeviceTableOptions::max_devices)
+  kFrameTooFarAhead,  // a frame-locked packet for a frame too far ahead of the newest latched
+                      // one (DeviceTableOptions::max_frames_ahead)
+  kCount,             // number of reasons, not a reason
 };
 inline constexpr size_t kDropReasonCount = static_cast<size_t>(DropReason::kCount);
 
 // Metric label of a reason: "none", "truncated", "oversized", "malformed", "bad_version",
-// "unsigned", "bad_mac", "unknown_device", "replayed", "old_boot", "clock_skew", "rate_limited".
+// "unsigned", "bad_mac", "unknown_device", "replayed", "old_boot", "clock_skew", "rate_limited",
+// "too_many_devices", "frame_too_far_ahead".
 std::string_view dropReasonName(DropReason reason);
 
 // Decodes and authenticates one datagram into `out` (cleared first; on a drop its contents are

@@ -18,6 +18,7 @@
 #include <string>
 #include <string_view>
 
+#include "metawall/core/result.h"
 #include "metawall/state/device_table.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/rate_limiter.h"
@@ -31,13 +32,26 @@ namespace metawall::state {
 // number its frames into the old run's newest 64 after a restart of its renderers.
 inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
 
+// The largest answer a query stream carries (stated's limit on the messages it sends; renderers
+// and QueryClient take up to 64 MiB): 15,917 devices of the largest packets.
+inline constexpr size_t kDefaultMaxAnswerBytes = 16u << 20;
+
 struct StateServiceOptions {
   KeyTable keys;  // empty: unsigned packets are accepted
   RateLimit rate_limit;
   // devices.signed_times is set from `keys` (device_table.h's time rules hold where packets are
   // signed); its max_clock_skew_us is used as given.
   DeviceTableOptions devices;
+  // An answer larger than this is replaced by an error (answer()); checkSnapshotFits says
+  // whether one can be.
+  size_t max_answer_bytes = kDefaultMaxAnswerBytes;
 };
+
+// Whether a snapshot of `max_devices` devices always fits an answer of `max_answer_bytes`
+// (maxSnapshotBytes); the error says how many devices do ("a snapshot of 20000 devices may take
+// 21080033 bytes (1054 per device), over the query answer limit of 16777216 bytes: at most 15917
+// devices fit").
+core::Status checkSnapshotFits(size_t max_devices, size_t max_answer_bytes);
 
 class StateService {
  public:
@@ -64,7 +78,10 @@ class StateService {
     bool new_run = false;      // ... as the first frame of a new run of frames (see below)
   };
   // Answers one request. snapshot_frame N: latched as snapshot_latch.h says; an error for N = 0,
-  // a frame too old, or a frame too far ahead (counted: refusedTooOld(), refusedAhead()).
+  // a frame too old, or a frame too far ahead (counted: refusedTooOld(), refusedAhead()). Any
+  // snapshot larger than max_answer_bytes is answered with an error instead, at once, so that
+  // a renderer is told rather than left to time out (counted: refusedTooLarge(); the frame stays
+  // latched, and every request for it gets the same error).
   // Latching never takes a pending frame-locked packet from a frame still to be latched
   // (device_table.h applyPending). peek_frame N: the snapshot latched for N if there is one,
   // else the current state (frame 0); it latches nothing and applies nothing, so a tool that
@@ -101,12 +118,18 @@ class StateService {
   // Snapshot requests refused: for a frame too old / too far ahead (or above kMaxFrameNumber).
   uint64_t refusedTooOld() const { return refused_too_old_; }
   uint64_t refusedAhead() const { return refused_ahead_; }
+  // Snapshots answered with an error for their size (see answer()).
+  uint64_t refusedTooLarge() const { return refused_too_large_; }
+  // USB pointer reports of a new device dropped because the device table was full.
+  uint64_t pointersDropped() const { return pointers_dropped_; }
+  size_t maxAnswerBytes() const { return max_answer_bytes_; }
   const DeviceTable& devices() const { return devices_; }
   const SnapshotLatch& latched() const { return latch_; }
   bool requiresSignatures() const { return opener_.requiresSignatures(); }
 
  private:
   std::string_view error(std::string_view message);
+  Answer answerAnySize(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
   Answer latchedAnswer(uint64_t frame, int64_t now_us, uint64_t wall_us);
   bool startsNewRun(int64_t now_us) const;
 
@@ -126,6 +149,9 @@ class StateService {
   uint64_t new_runs_ = 0;
   uint64_t refused_too_old_ = 0;
   uint64_t refused_ahead_ = 0;
+  uint64_t refused_too_large_ = 0;
+  uint64_t pointers_dropped_ = 0;
+  size_t max_answer_bytes_;
   uint64_t instance_;              // StatedStats.instance: random per StateService
   int64_t last_latch_us_ = 0;      // when the newest latch was made
   int64_t last_latch_gap_us_ = 0;  // between it and the one before
