@@ -400,12 +400,7 @@ void StatedDaemon::Impl::scheduleTrim() {
 
 bool StatedDaemon::Impl::sendAnswer(StreamIt it, std::span<const std::byte> message,
                                     std::shared_ptr<const void> owner) {
-  net::FramedConnection& connection = *it->second.connection;
-  // FramedConnection has one limit for what it reads and what it sends: the stream's is
-  // kMaxRequestBytes for its requests, raised for this send alone (nothing is read meanwhile).
-  connection.setMaxMessageBytes(static_cast<uint32_t>(service_.maxAnswerBytes()));
-  connection.sendShared(message, std::move(owner));
-  connection.setMaxMessageBytes(kMaxRequestBytes);
+  it->second.connection->sendShared(message, std::move(owner));
   return checkBacklog(it);
 }
 
@@ -662,7 +657,9 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   output_budget_ = std::max(kMinOutputBudgetBytes,
                             4 * state::maxSnapshotBytes(service_.devices().options().max_devices));
   net::FramedOptions framed;
-  framed.max_message_bytes = kMaxRequestBytes;
+  // Requests are handshake-sized; answers as large as a snapshot of every device may be.
+  framed.max_incoming_bytes = kMaxRequestBytes;
+  framed.max_message_bytes = static_cast<uint32_t>(service_.maxAnswerBytes());
   // A renderer waits on its query: answered before any datagram that is waiting too.
   framed.priority = net::Priority::kHigh;
   // The answer goes out from the query's callback, not a loop pass later.

@@ -292,10 +292,12 @@ void FramedConnection::processInput() {
       uint8_t header[kFrameHeaderBytes];
       evbuffer_copyout(in, header, sizeof(header));
       const uint32_t length = decodeFrameHeader(header);
-      if (length > options_.max_message_bytes) {
+      const uint32_t limit = options_.max_incoming_bytes > 0
+                                 ? std::min(options_.max_incoming_bytes, options_.max_message_bytes)
+                                 : options_.max_message_bytes;
+      if (length > limit) {
         fail(CloseReason::kFraming,
-             fmt::format("length prefix of {} bytes exceeds the limit of {} bytes", length,
-                         options_.max_message_bytes),
+             fmt::format("length prefix of {} bytes exceeds the limit of {} bytes", length, limit),
              true);
         return;
       }

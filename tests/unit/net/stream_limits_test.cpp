@@ -249,6 +249,45 @@ TEST(StreamLimits, PeerThatDoesNotReadIsClosedAsSlowReaderOnceTheBacklogPassesTh
   ::close(client);
 }
 
+// A query server: requests of a few bytes, answers of megabytes. The incoming limit closes a
+// stream at a larger request's length prefix, and leaves what it sends alone.
+TEST(StreamLimits, IncomingLimitRefusesLargeRequestsButNotLargeAnswers) {
+  EventLoop loop;
+  std::unique_ptr<FramedConnection> server;
+  std::vector<StreamClosed> closed;
+  size_t requests = 0;
+  FramedOptions options;
+  options.max_incoming_bytes = 4096;
+  auto l = FramedListener::listen(
+      loop, "tcp:127.0.0.1:0",
+      [&](std::unique_ptr<FramedConnection> c) {
+        FramedCallbacks cb;
+        cb.on_message = [&](std::span<const std::byte>) { ++requests; };
+        cb.on_closed = [&](const StreamClosed& why) { closed.push_back(why); };
+        c->setCallbacks(std::move(cb));
+        server = std::move(c);
+      },
+      options);
+  ASSERT_TRUE(l);
+  const int client = rawConnect((*l)->localPort());
+  ASSERT_TRUE(runUntil(loop, [&] { return server != nullptr; }));
+  // A small request arrives; a 1 MiB answer goes out.
+  const uint8_t small[] = {3, 0, 0, 0, 0x0a, 0x01, 0x41};
+  ASSERT_EQ(::write(client, small, sizeof(small)), static_cast<ssize_t>(sizeof(small)));
+  ASSERT_TRUE(runUntil(loop, [&] { return requests == 1; }));
+  EXPECT_TRUE(server->send(bigMessage(1 << 20)));
+  // A request that announces 4097 bytes ends the stream at its prefix.
+  const uint8_t large[] = {0x01, 0x10, 0, 0};
+  ASSERT_EQ(::write(client, large, sizeof(large)), static_cast<ssize_t>(sizeof(large)));
+  ASSERT_TRUE(runUntil(loop, [&] { return !closed.empty(); }));
+  EXPECT_EQ(closed[0].reason, CloseReason::kFraming);
+  EXPECT_NE(closed[0].detail.find("length prefix of 4097 bytes exceeds the limit of 4096 bytes"),
+            std::string::npos)
+      << closed[0].detail;
+  EXPECT_EQ(requests, 1u);
+  ::close(client);
+}
+
 TEST(StreamLimits, ReadingPeerIsNeverCutOffByTheOutputBudget) {
   EventLoop loop;
   std::unique_ptr<FramedConnection> server;

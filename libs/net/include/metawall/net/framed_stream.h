@@ -77,6 +77,10 @@ inline constexpr uint32_t kDefaultMaxMessageBytes = 64u << 20;
 struct FramedOptions {
   // Largest message accepted or sent; a bigger length prefix closes the stream.
   uint32_t max_message_bytes = kDefaultMaxMessageBytes;
+  // Largest message accepted from the peer where it must be smaller than what is sent (0: the
+  // same as max_message_bytes): a query server answers megabytes to requests of a few bytes,
+  // and a stranger must not make it buffer a megabyte request it would refuse anyway.
+  uint32_t max_incoming_bytes = 0;
   // Output backpressure: above this many unsent bytes aboveHighWater() is true; on_drained
   // fires once the backlog falls to half of it again. send() never drops: the caller decides
   // (a renderer skips a frame rather than queue it behind older ones).
