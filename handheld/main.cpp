@@ -3,21 +3,34 @@
 // steady rate, from a scripted path (--orbit, --script) or from its touch UI (--ui).
 //
 //   metawall-handheld --server HOST:PORT --device N [--key FILE] [--rate HZ] [--frame-locked]
+//                     [--follow ADDRESS [--stream-key FILE] [--window N]]
 //                     (--ui | --script FILE | --orbit) [--frames N] [--wall FILE]
 //                     [--exit-at-end] [--screenshot FILE] [--ui-layout FILE] [--ui-size WxH]
+//
+// Frame-locked with --follow, it sends only the frames up to stated's newest latched frame plus
+// a window, and sends the window again when stated restarts (handheld/ frame_window.h), so that
+// a run of any length finds every frame's packet pending at stated.
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
+#include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include "metawall/auth/stream_key.h"
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
+#include "metawall/handheld/frame_window.h"
 #include "metawall/handheld/handheld_client.h"
+#include "metawall/handheld/orbit.h"
 #include "metawall/handheld/path.h"
 #include "metawall/handheld/script.h"
+#include "metawall/handheld/stated_follower.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/wall/from_wall_file.h"
@@ -40,6 +53,16 @@ Result<std::vector<uint8_t>> keyOf(const std::string& path, uint32_t device) {
   return it->second;
 }
 
+// Frames a following handheld sends ahead of the wall by default: a quarter of a second even of
+// a tiny wall at 2,000 frames a second (the handheld learns the wall's progress every 25 ms), and
+// far below the 4,096 stated keeps pending per device.
+constexpr uint64_t kDefaultWindow = 512;
+constexpr uint64_t kMaxWindow = 1024;
+// Packets one tick sends at most while the window fills: a window of 512 goes out in 16 ticks,
+// within stated's per-source burst (2,000 packets by default) and its socket buffer; the
+// largest, 1,024, too.
+constexpr uint64_t kMaxPacketsPerTick = 32;
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -51,8 +74,9 @@ int main(int argc, char** argv) {
 
   metawall::handheld::HandheldClientOptions client_options;
   std::string key_path, script_path, wall_path, screenshot_path, layout_path, ui_size = "960x720";
+  std::string follow_address, stream_key_path;
   bool orbit = false, ui = false, frame_locked = false, exit_at_end = false;
-  uint64_t frames = 0, orbit_stride = 1;
+  uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
   app.add_option("--server", client_options.server, "stated's UDP ingest, HOST:PORT")->required();
   app.add_option("--device", client_options.device_id, "this handheld's device id")->required();
   app.add_option("--key", key_path,
@@ -74,6 +98,18 @@ int main(int argc, char** argv) {
   app.add_flag("--frame-locked", frame_locked,
                "row i (orbit frame i) is sent with frame = i+1, one per tick; then the last is "
                "re-sent until killed");
+  app.add_option("--follow", follow_address,
+                 "frame-locked: stated's query address (tcp:HOST:PORT or unix:PATH); send only "
+                 "the frames up to its newest latched frame + --window, and the window again "
+                 "when stated restarts");
+  app.add_option("--stream-key", stream_key_path,
+                 "--follow: the wall's stream key file, for the query stream's handshake "
+                 "(default: the systemd credential stream-key, else no handshake); needs --wall")
+      ->check(CLI::ExistingFile);
+  app.add_option("--window", frame_window_size,
+                 "--follow: frames sent ahead of stated's newest latched one")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t{1}, kMaxWindow));
   app.add_option("--frames", frames,
                  "play only the first N orbit frames / script rows (orbit frame-locked: default "
                  "720; orbit: default endless)");
@@ -98,6 +134,10 @@ int main(int argc, char** argv) {
   };
   if (ui && wall_path.empty()) return usage("--ui needs --wall FILE");
   if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
+  if (!follow_address.empty() && !frame_locked) return usage("--follow goes with --frame-locked");
+  if (follow_address.empty() && !stream_key_path.empty()) {
+    return usage("--stream-key goes with --follow");
+  }
   if (!ui && (!screenshot_path.empty() || !layout_path.empty())) {
     return usage("--screenshot and --ui-layout go with --ui");
   }
@@ -120,6 +160,21 @@ int main(int argc, char** argv) {
     auto rows = metawall::handheld::loadScriptFile(script_path);
     if (!rows) return setupError(rows.error());
     script = std::move(*rows);
+  }
+
+  // The stream key of the follower's handshake, which needs the wall's fingerprint.
+  std::optional<metawall::auth::StreamKey> stream_key;
+  uint64_t wall_fingerprint = 0;
+  if (!follow_address.empty()) {
+    if (const auto path = metawall::auth::resolveStreamKeyPath(stream_key_path)) {
+      if (wall_path.empty()) return usage("--follow with a stream key needs --wall FILE");
+      auto key = metawall::auth::loadStreamKey(*path);
+      if (!key) return setupError(key.error().context("--stream-key"));
+      stream_key.emplace(std::move(*key));
+      auto wall = metawall::wall::loadWallFile(wall_path);
+      if (!wall) return setupError(wall.error());
+      wall_fingerprint = metawall::wall::wallFingerprint(*wall);
+    }
   }
 
   metawall::net::EventLoop loop;
@@ -157,9 +212,44 @@ int main(int argc, char** argv) {
       return metawall::handheld::scriptStep(script, tick, elapsed_s, frames, frame_locked);
     };
   }
-  (*client)->start(source, [&](const metawall::handheld::PathStep& step, uint64_t) {
+  const auto on_sent = [&](const metawall::handheld::PathStep& step, uint64_t) {
     if (exit_at_end && step.at_end) loop.stop();
-  });
+  };
+  std::optional<metawall::handheld::FrameWindow> frame_window;
+  std::unique_ptr<metawall::handheld::StatedFollower> follower;
+  if (follow_address.empty()) {
+    (*client)->start(source, on_sent);
+  } else {
+    // Frame f is the path's tick f - 1 (path.h); the last frame is the one it ends on, which
+    // every later frame shows.
+    const uint64_t last_frame =
+        orbit ? (frames > 0 ? frames : metawall::handheld::kOrbitFrames)
+              : (frames > 0 ? std::min<uint64_t>(frames, script.size()) : script.size());
+    frame_window.emplace(metawall::handheld::FrameWindowOptions{
+        .last_frame = last_frame, .window = frame_window_size, .max_per_tick = kMaxPacketsPerTick});
+    metawall::handheld::StatedFollower::Options follow_options;
+    follow_options.address = follow_address;
+    follow_options.key = stream_key ? &*stream_key : nullptr;
+    follow_options.tool_id = client_options.device_id;
+    follow_options.wall_fingerprint = wall_fingerprint;
+    metawall::handheld::StatedFollower::Callbacks callbacks;
+    callbacks.on_stats = [&](const metawall::v1::StatedStats& stats) {
+      frame_window->onStats(stats.newest_latched_frame(), stats.instance());
+    };
+    callbacks.on_up = [&] { frame_window->reconnected(); };
+    callbacks.on_down = [&] { frame_window->reconnected(); };
+    auto created =
+        metawall::handheld::StatedFollower::create(loop, follow_options, std::move(callbacks));
+    if (!created) return setupError(created.error().context("--follow"));
+    follower = std::move(*created);
+    std::vector<uint64_t> due;
+    (*client)->startBatch(
+        [&](uint64_t, double elapsed_s, std::vector<metawall::handheld::PathStep>& out) {
+          frame_window->tick(due);
+          for (uint64_t frame : due) out.push_back(source(frame - 1, elapsed_s));
+        },
+        on_sent);
+  }
   MW_INFO("device {} boot {:016x}: sending to {} at {} Hz, {}", client_options.device_id,
           (*client)->sequencer().bootId(), (*client)->serverAddress().toString(),
           client_options.rate_hz, client_options.key.empty() ? "unsigned" : "signed");
@@ -167,6 +257,13 @@ int main(int argc, char** argv) {
 
   const auto& counters = (*client)->counters();
   MW_INFO("sent {} packets ({} refused by the kernel)", counters.sent, counters.send_errors);
+  if (follower) {
+    const auto& f = follower->counters();
+    MW_INFO(
+        "followed stated: {} stream(s), {} stats, {} problem(s); the window started {} time(s), "
+        "newest latched frame {}",
+        f.streams, f.answers, f.problems, frame_window->restarts(), frame_window->newestLatched());
+  }
   if (window && !screenshot_path.empty()) {
     if (auto s = window->writeScreenshot(screenshot_path); !s) {
       fmt::print(stderr, "metawall-handheld: {}\n", s.error().message());

@@ -144,6 +144,11 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
       st.gaze_y_px = f.gaze_y_px();
       st.gaze_arrival_time_us = f.gaze_arrival_time_us();
     }
+    // They agree on the state too, unless one drew an older state for want of its snapshot: the
+    // smallest is the frame's stalest part, what an off-script check must see.
+    st.state_frame =
+        st.has_state_frame ? std::min(st.state_frame, f.state_frame()) : f.state_frame();
+    st.has_state_frame = true;
   }
   for (uint32_t r : absent_renderers_) {
     if (!sent.contains(r)) missing.insert(r);

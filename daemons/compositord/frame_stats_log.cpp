@@ -55,6 +55,7 @@ v1::FrameStats toProto(const FrameStats& s) {
   if (const auto g2p = gazeToPhotonUs(s)) m.set_gaze_to_photon_us(*g2p);
   m.set_lod(s.cluster_lod ? "cluster" : "exact");
   m.set_quality_step(s.quality_step);
+  if (s.has_state_frame) m.set_state_frame(s.state_frame);
   for (double t : s.tau_px) m.add_tau_px(rounded(t, "{:.4g}"));
   for (const auto& r : s.renderers) {
     auto* out = m.add_renderers();

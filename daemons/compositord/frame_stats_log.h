@@ -58,6 +58,10 @@ struct FrameStats {
   // When stated accepted the primary device's packet of this frame (stated's wall clock), the
   // newest among the frame's fragments; 0 when no fragment names one (no device).
   uint64_t gaze_arrival_time_us = 0;
+  // HandheldPacket.frame of the state the frame was drawn with (Fragment.state_frame), the
+  // smallest among its fragments; has_state_frame is false when no fragment arrived.
+  bool has_state_frame = false;
+  uint64_t state_frame = 0;
   std::vector<Renderer> renderers;  // that sent a fragment, ascending id
   // The LOD the frame was drawn with, from its fragments: the cluster cut (else the exact LOD),
   // the governor's quality step, and tau per level (index = level; 0 for a level none sent).
@@ -80,11 +84,12 @@ v1::FrameStats toProto(const FrameStats& stats);
 
 // One line's text, no newline: toProto(stats) in protobuf's JSON mapping with the proto's field
 // names and every field printed (64-bit integers as strings, non-finite doubles as "NaN" or
-// "Infinity"; an unset gaze_to_photon_us is left out):
+// "Infinity"; an unset gaze_to_photon_us, and state_frame without has_state_frame, are left out):
 // {"frame":"3","compositor":0,"degraded":true,"missing_renderers":[2],"composite_ms":0.41,
 //  "bytes_in":12345,"skew_us":"12","release_time_us":"...","present_ms":1.2,...,
 //  "gaze_px":[96,72],...,"gaze_to_photon_us":"5123","lod":"cluster","quality_step":0,
-//  "tau_px":[0.5,0.62,0.41],"renderers":[{"id":0,"level":0,...,"band_triangles":0}]}
+//  "tau_px":[0.5,0.62,0.41],"renderers":[{"id":0,"level":0,...,"band_triangles":0}],
+//  "state_frame":"3"}
 std::string formatFrameStats(const FrameStats& stats);
 
 class FrameStatsLog {

@@ -29,6 +29,7 @@ void FragmentSender::encode(const pixels::ViewportImage& image,
     f->set_gaze_x_px(static_cast<float>(header.gaze_x_px));
     f->set_gaze_y_px(static_cast<float>(header.gaze_y_px));
     f->set_gaze_arrival_time_us(header.gaze_arrival_time_us);
+    f->set_state_frame(header.state_frame);
   }
 }
 

@@ -56,6 +56,9 @@ struct FragmentHeader {
   double gaze_x_px = 0;
   double gaze_y_px = 0;
   uint64_t gaze_arrival_time_us = 0;
+  // HandheldPacket.frame of the primary device's state in the snapshot drawn (0: not
+  // frame-locked, or no device), so the run can tell a frame drawn with its script's state.
+  uint64_t state_frame = 0;
 };
 
 class FragmentSender {

@@ -1,14 +1,17 @@
 // When a renderer says Hello on its compositor streams (docs/ARCHITECTURE.md data flow step 2:
 // the master compositor grants frame 1 once every renderer said Hello to it).
 //
-// At start-up the master hears from us only once every compositor can take our fragments: a
-// frame granted before we reach some compositor would be degraded there for no reason. So the
-// Hello to the master is held back until every other compositor has proved itself on its
-// stream (the handshake, libs/auth handshake.h: only then do fragments go on it) and the master's
-// stream is up, or until kHelloWait has passed since the master's stream came up (a compositor that
-// never comes up must not keep us from the master). The other compositors get their Hello as soon
-// as they connect. Once the gate has opened, every Hello goes at once on every (re)connection: a
-// compositor or the master restarted, and waiting for a dead compositor would stop the wall.
+// At start-up the master hears from us only once every compositor can take our fragments and we
+// can ask stated for snapshots: a frame granted before we reach some compositor would be
+// degraded there for no reason, and one granted before our query stream to stated is up would be
+// drawn without its snapshot (the default view, not the frame's state). So the Hello to the
+// master is held back until every other compositor has proved itself on its stream (the
+// handshake, libs/auth handshake.h: only then do fragments go on it), stated's query stream is up
+// and the master's stream is up, or until kHelloWait has passed since the master's stream came up
+// (a compositor or stated that never comes up must not keep us from the master). The other
+// compositors get their Hello as soon as they connect. Once the gate has opened, every Hello goes
+// at once on every (re)connection: a compositor or the master restarted, and waiting for a dead
+// compositor would stop the wall.
 //
 // Pure: the caller owns the streams, sends the Hellos and runs the kHelloWait timer as told.
 // Threads: one owner.
@@ -32,9 +35,10 @@ class HelloGate {
   };
 
   // Compositor `id` (0: the master) connected. `all_ready`: the master's stream is up (this one's
-  // included) and every other compositor has proved itself.
+  // included), every other compositor has proved itself, and stated's query stream is up.
   Action connected(uint32_t id, bool all_ready);
-  // A compositor other than the master proved itself; `all_ready` as above.
+  // A compositor other than the master proved itself, or stated's query stream came up;
+  // `all_ready` as above.
   Action proven(bool all_ready);
 
   // The kHelloWait timer fired. True when this opened the gate: the caller says Hello to the

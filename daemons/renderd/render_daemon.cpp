@@ -52,6 +52,15 @@ int64_t processCpuUs() {
   return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
 }
 
+// HandheldPacket.frame of the snapshot's primary device (the one wall::viewInputOf draws), 0
+// without one: which script frame's state this frame shows.
+uint64_t primaryStateFrame(const v1::Snapshot& snapshot) {
+  for (const auto& device : snapshot.devices()) {
+    if (device.device_id() == snapshot.primary_device_id()) return device.packet().frame();
+  }
+  return 0;
+}
+
 }  // namespace
 
 struct RenderDaemon::Impl {
@@ -366,6 +375,8 @@ core::Status RenderDaemon::Impl::initNetwork() {
         [this](const SnapshotFetcher::Answer& answer) { onSnapshotAnswer(answer); });
     if (!f) return f.error().context("stated " + stated_address);
     stated = std::move(*f);
+    // The master may grant once it heard our Hello: not before we can ask stated for snapshots.
+    stated->onUp([this] { follow(hello_gate.proven(allReady())); });
   }
 
   shell.stopOnSignals({});
@@ -390,7 +401,7 @@ void RenderDaemon::Impl::onCompositorConnected(CompositorLink& link) {
 }
 
 bool RenderDaemon::Impl::allReady() const {
-  return links[0].stream->isConnected() &&
+  return stated && stated->isConnected() && links[0].stream->isConnected() &&
          std::all_of(links.begin() + 1, links.end(), [](const CompositorLink& l) { return l.up; });
 }
 
@@ -414,9 +425,13 @@ void RenderDaemon::Impl::helloMasterAnyway() {
     if (l.id != 0 && !l.up) missing.push_back(l.id);
   }
   MW_WARN(
-      "compositors [{}] still not joined (unreachable, or not proven) after {} s: joining the "
+      "compositors [{}] still not joined (unreachable, or not proven){} after {} s: joining the "
       "master without them",
-      fmt::join(missing, ","), std::chrono::duration<double>(kHelloWait).count());
+      fmt::join(missing, ","),
+      stated->isConnected() ? ""
+                            : ", and stated's query stream not up (frames without a snapshot "
+                              "show the last known state)",
+      std::chrono::duration<double>(kHelloWait).count());
   if (links[0].stream->isConnected()) sayHello(links[0]);
 }
 
@@ -642,6 +657,7 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   header.gaze_x_px = view.gaze_x_px;
   header.gaze_y_px = view.gaze_y_px;
   header.gaze_arrival_time_us = input.arrival_time_us;
+  header.state_frame = primaryStateFrame(snapshot);
   // Nothing drawn: every pixel is vacant, and the encoder need not scan them to know.
   sender->encode(image, request.placement, stats->triangles_drawn == 0, header, links);
   // The frame's CPU time (all threads: llvmpipe's too), what it would cost a node of its own.

@@ -1,10 +1,20 @@
 #include "snapshot_fetcher.h"
 
+#include <chrono>
 #include <utility>
 
 #include <fmt/format.h>
 
 namespace metawall::renderd {
+
+namespace {
+
+// Every frame drawn while stated is away shows the last known state, not its own: the stream is
+// dialled again sooner than a compositor's (one small stream per renderer, a few connection
+// attempts a second at most while stated is down).
+constexpr std::chrono::milliseconds kRetryFirst{20}, kRetryMax{250};
+
+}  // namespace
 
 SnapshotFetcher::SnapshotFetcher(Identity identity, Counters counters,
                                  core::RateLimitedLog& problem_log, OnAnswer on_answer)
@@ -26,7 +36,10 @@ core::Result<std::unique_ptr<SnapshotFetcher>> SnapshotFetcher::create(
   cb.on_connected = [self] { self->onConnected(); };
   cb.on_message = [self](std::span<const std::byte> d) { self->onMessage(d); };
   cb.on_closed = [self](const net::StreamClosed& closed) { self->onClosed(closed); };
-  auto r = net::Reconnector::create(loop, address, std::move(cb));
+  net::ReconnectOptions reconnect;
+  reconnect.initial_delay = kRetryFirst;
+  reconnect.max_delay = kRetryMax;
+  auto r = net::Reconnector::create(loop, address, std::move(cb), reconnect);
   if (!r) return r.error();
   f->stream_ = std::move(*r);
   return f;
@@ -65,6 +78,7 @@ void SnapshotFetcher::onHandshakeMessage() {
   if (stage_ == Stage::kProofSent && response_.has_authenticated() && response_.authenticated()) {
     stage_ = Stage::kUp;
     MW_INFO("stated at {} proved itself: querying snapshots", address_);
+    if (on_up_) on_up_();
     return;
   }
   input_dropped_.with("stated_protocol").inc();

@@ -3,8 +3,9 @@
 // renderer draws the same gaze and view) and keeps the newest snapshot that arrived, the state a
 // frame without its own snapshot is drawn with (the default view before any).
 //
-// One framed stream (QueryRequest out, QueryResponse in) that reconnects with backoff, so the
-// renderer survives restarts of stated. stated answers a stream's requests in order, so each
+// One framed stream (QueryRequest out, QueryResponse in) that reconnects with backoff (20 ms
+// doubling to 250 ms: frames drawn meanwhile lack their state), so the renderer survives restarts
+// of stated. stated answers a stream's requests in order, so each
 // answer is for the oldest frame asked and not yet answered; when the stream is lost, every
 // request still open gets "stated_unreachable" at once.
 //
@@ -80,6 +81,10 @@ class SnapshotFetcher {
   SnapshotFetcher(const SnapshotFetcher&) = delete;
   SnapshotFetcher& operator=(const SnapshotFetcher&) = delete;
 
+  // Runs each time a stream to stated is up (its handshake done), after it logged so; it must
+  // not destroy the fetcher.
+  void onUp(std::function<void()> on_up) { on_up_ = std::move(on_up); }
+
   // Asks stated for frame `frame`'s snapshot; the answer comes through the callback, later.
   // False, asking nothing, when stated's stream is not up (not connected, or its handshake not
   // done) or will not take the request: then no answer comes, and the frame has no snapshot
@@ -113,6 +118,7 @@ class SnapshotFetcher {
   net::CounterFamily& auth_failures_;
   core::RateLimitedLog& problem_log_;
   OnAnswer on_answer_;
+  std::function<void()> on_up_;
   v1::Snapshot last_snapshot_;
   std::deque<uint64_t> inflight_;  // frames asked, in order
   v1::QueryResponse response_;     // parsed input, reused

@@ -44,11 +44,17 @@ HandheldClient::~HandheldClient() = default;
 
 void HandheldClient::start(Source source, SentCallback on_sent) {
   source_ = std::move(source);
+  batch_source_ = nullptr;
   on_sent_ = std::move(on_sent);
   tick_ = 0;
   first_tick_us_ = 0;
   // The first packet goes out on the next pass; the periodic schedule takes over after it.
   timer_.start(std::chrono::microseconds(0));
+}
+
+void HandheldClient::startBatch(BatchSource source, SentCallback on_sent) {
+  start(nullptr, std::move(on_sent));
+  batch_source_ = std::move(source);
 }
 
 void HandheldClient::stop() {
@@ -62,11 +68,19 @@ void HandheldClient::onTick() {
     timer_.startPeriodic(
         std::chrono::microseconds(std::max<int64_t>(1, std::llround(1e6 / options_.rate_hz))));
   }
-  const PathStep step = source_(tick_, static_cast<double>(now - first_tick_us_) * 1e-6);
+  const double elapsed_s = static_cast<double>(now - first_tick_us_) * 1e-6;
+  batch_.clear();
+  if (batch_source_) {
+    batch_source_(tick_, elapsed_s, batch_);
+  } else {
+    batch_.push_back(source_(tick_, elapsed_s));
+  }
   ++tick_;
-  send(step.state, step.frame);
-  // The callback may stop the loop, or this client's timer.
-  if (on_sent_) on_sent_(step, sequencer_.nextSequence() - 1);
+  for (const PathStep& step : batch_) {
+    send(step.state, step.frame);
+    // The callback may stop the loop, or this client's timer; the tick's packets all go out.
+    if (on_sent_) on_sent_(step, sequencer_.nextSequence() - 1);
+  }
 }
 
 void HandheldClient::sendNow(const HandheldState& state, uint64_t frame) {

@@ -147,6 +147,27 @@ TEST(FrameStatsLogTest, NoArrivalTimeMeansNoLatencyAndNoFragmentMeansNoGaze) {
   EXPECT_EQ(m.renderers_size(), 0);
 }
 
+// The script frame of the state drawn: said as a 64-bit string where a fragment came (0 too: a
+// frame drawn without a frame-locked state is not a frame of the script), left out where none did.
+TEST(FrameStatsLogTest, StateFrameIsSaidWhereAFragmentCameAndLeftOutOtherwise) {
+  FrameStats s = sampleStats();
+  s.has_state_frame = true;
+  s.state_frame = 4097;
+  std::string line = formatFrameStats(s);
+  EXPECT_NE(line.find("\"state_frame\":\"4097\""), std::string::npos) << line;
+  auto m = parseLine(line);
+  ASSERT_TRUE(m.has_state_frame());
+  EXPECT_EQ(m.state_frame(), 4097u);
+  s.state_frame = 0;
+  m = parseLine(formatFrameStats(s));
+  ASSERT_TRUE(m.has_state_frame());
+  EXPECT_EQ(m.state_frame(), 0u);
+  s.has_state_frame = false;
+  line = formatFrameStats(s);
+  EXPECT_EQ(line.find("state_frame"), std::string::npos) << line;
+  EXPECT_FALSE(parseLine(line).has_state_frame());
+}
+
 TEST(FrameStatsLogTest, NonFiniteGazeFromTheNetworkStaysReadable) {
   FrameStats s = sampleStats();
   s.gaze_x_px = std::numeric_limits<double>::quiet_NaN();

@@ -1,9 +1,11 @@
 # metawall-handheld against a real metawall-stated, read back through QueryClient and
-# metawall-ctl: --script, --orbit (frame-locked, signed), bad keys, signals, and the touch UI
-# driven by xdotool under Xvfb (its screenshot is kept in build/test-artifacts/).
+# metawall-ctl: --script, --orbit (frame-locked, signed), bad keys, signals, --follow (the window
+# ahead of the latched frames, and a restarted stated), and the touch UI driven by xdotool under
+# Xvfb (its screenshot is kept in build/test-artifacts/).
 find_package(nlohmann_json 3 REQUIRED)
 add_executable(metawall_handheld_integration_tests
   handheld_test.cpp
+  follow_test.cpp
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord/compositord_harness.cpp)
 target_include_directories(metawall_handheld_integration_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)

@@ -3,6 +3,7 @@
 find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(metawall_launch_integration_tests launch_test.cpp
+  frame_locked_test.cpp
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord/compositord_harness.cpp)
 target_include_directories(metawall_launch_integration_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)

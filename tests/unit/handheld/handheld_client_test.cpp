@@ -100,6 +100,37 @@ TEST(HandheldClient, SendNowGoesOutBetweenTicksWithTheNextSequence) {
   EXPECT_FLOAT_EQ(receiver.packets[1].gaze_x(), 0.9f);
 }
 
+// A following handheld's tick sends what its frame window says: several packets, in order, each
+// numbered, and the SentCallback sees each.
+TEST(HandheldClient, ABatchTickSendsEveryStepInOrder) {
+  net::EventLoop loop;
+  Receiver receiver(loop, nullptr);
+  HandheldClientOptions options;
+  options.server = receiver.address();
+  options.device_id = 3;
+  options.rate_hz = 100;
+  auto client = HandheldClient::create(loop, options);
+  ASSERT_TRUE(client) << client.error().message();
+  std::vector<uint64_t> seen;
+  (*client)->startBatch(
+      [](uint64_t tick, double, std::vector<PathStep>& out) {
+        // Tick 0: frames 1..3; later ticks: frame 3 again.
+        for (uint64_t f = tick == 0 ? 1 : 3; f <= 3; ++f) out.push_back(orbitStep(f - 1, 3, true));
+      },
+      [&](const PathStep& step, uint64_t sequence) {
+        seen.push_back(step.frame);
+        EXPECT_EQ(sequence, seen.size());
+      });
+  runUntil(loop, [&] { return receiver.packets.size() >= 5; });
+  ASSERT_GE(receiver.packets.size(), 5u);
+  for (size_t i = 0; i < 5; ++i) {
+    EXPECT_EQ(receiver.packets[i].sequence(), i + 1);
+    EXPECT_EQ(receiver.packets[i].frame(), i < 3 ? i + 1 : 3u);
+  }
+  EXPECT_EQ(std::vector<uint64_t>(seen.begin(), seen.begin() + 5),
+            (std::vector<uint64_t>{1, 2, 3, 3, 3}));
+}
+
 TEST(HandheldClient, RejectsBadOptionsClearly) {
   net::EventLoop loop;
   HandheldClientOptions options;

@@ -137,17 +137,37 @@ TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
                   "/scripts/look.csv"}));
 }
 
-// The run's key goes to every daemon that opens or accepts a stream, and to no other: the
-// handheld's packets are signed with the device keys, not the stream key.
-TEST(DaemonArgvTest, StatedRenderersAndCompositorsGetTheStreamKeyAndTheHandheldDoesNot) {
+// In a run the handheld follows the copy's stated through its query address, proving the run's
+// key there, so that it keeps a window ahead of the latched frames and resends it after a
+// restart of stated. Without a query address it plays as before, with no key.
+TEST(DaemonArgvTest, TheRunsHandheldFollowsStatedsQueryAddressWithTheRunsKey) {
+  const LaunchOptions o = options();
+  EXPECT_EQ(handheldArgv(o, setup(), "127.0.0.1:40001", "tcp:127.0.0.1:40002"),
+            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "1",
+                  "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
+                  "/runs/a/wall.textproto", "--follow", "tcp:127.0.0.1:40002", "--stream-key",
+                  "/runs/a/stream.key", "--orbit", "--frames", "48", "--orbit-stride", "1"}));
+  const auto daemons = runDaemons(smallWall(), o, setup());
+  const Argv& handheld = daemons.back().argv;
+  const auto follow = std::find(handheld.begin(), handheld.end(), "--follow");
+  ASSERT_NE(follow, handheld.end());
+  ASSERT_NE(follow + 1, handheld.end());
+  EXPECT_EQ(*(follow + 1), "tcp:127.0.0.1:40002");
+  // A set-up without a key: --follow alone (the handheld then looks for its credential).
+  RunSetup s = setup();
+  s.stream_key.clear();
+  const Argv keyless = handheldArgv(o, s, "127.0.0.1:40001", "tcp:127.0.0.1:40002");
+  EXPECT_NE(std::find(keyless.begin(), keyless.end(), "--follow"), keyless.end());
+  EXPECT_EQ(std::find(keyless.begin(), keyless.end(), "--stream-key"), keyless.end());
+}
+
+// The run's key goes to every daemon that opens or accepts a stream: the handheld's too, for its
+// queries to stated (its packets are signed with the device keys, not the stream key).
+TEST(DaemonArgvTest, EveryDaemonGetsTheStreamKeyOnce) {
   const auto daemons = runDaemons(smallWall(), options(), setup());
   for (const auto& d : daemons) {
     SCOPED_TRACE(d.name);
     const auto flag = std::find(d.argv.begin(), d.argv.end(), "--stream-key");
-    if (d.kind == DaemonKind::kHandheld) {
-      EXPECT_EQ(flag, d.argv.end());
-      continue;
-    }
     ASSERT_NE(flag, d.argv.end());
     ASSERT_NE(flag + 1, d.argv.end());
     EXPECT_EQ(*(flag + 1), "/runs/a/stream.key");

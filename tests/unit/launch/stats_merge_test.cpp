@@ -5,6 +5,7 @@
 
 #include <google/protobuf/util/json_util.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -333,6 +334,128 @@ TEST(StatsMergeTest, PercentileAndMedian) {
   EXPECT_DOUBLE_EQ(median({7}), 7.0);
 }
 
+// A frame-locked line for `frame` whose state came from script frame `state_frame` ("" leaves
+// the field out, as lines written before it did).
+std::string stateLine(uint64_t frame, uint32_t compositor, std::string state_frame) {
+  std::string extra;
+  if (!state_frame.empty()) extra = fmt::format(R"("state_frame":"{}",)", state_frame);
+  return fmt::format(
+      R"({{"frame":"{}","compositor":{},{}"degraded":false,"missing_renderers":[],)"
+      R"("composite_ms":1,"release_time_us":"{}","present_time_us":"0","gaze_px":[1,1],)"
+      R"("renderers":[{{"id":0,"level":0,"bytes":10,"viewport_x":0,"viewport_y":0,"scale":1}}]}})",
+      frame, compositor, extra, 1'000'000 + frame * 40'000);
+}
+
+// Frame N of a frame-locked run shows script frame N: a frame that shows another (stated lost
+// its packet, a renderer drew an older state) is off-script and degraded, and the summary counts
+// it. One compositor that saw an older state is enough.
+TEST(StatsMergeTest, AFrameLockedFrameThatDidNotShowItsScriptFrameIsOffScriptAndDegraded) {
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  // Frames 1..8: frame 4 shows frame 3's state (its packet was lost), frame 5 shows no script
+  // state at all (a restarted stated without the device), frame 6 is right on compositor 0 only.
+  const std::vector<std::string> seen0 = {"1", "2", "3", "3", "0", "6", "7", "8"};
+  const std::vector<std::string> seen1 = {"1", "2", "3", "3", "0", "5", "7", "8"};
+  for (uint64_t f = 1; f <= 8; ++f) {
+    in[0].lines.push_back(stateLine(f, 0, seen0[f - 1]));
+    in[1].lines.push_back(stateLine(f, 1, seen1[f - 1]));
+  }
+  const auto m = mergeStats(demoOptions(), in);
+  const json& frames = m.json["frames"];
+  ASSERT_EQ(frames.size(), 8u);
+  for (size_t i = 0; i < 8; ++i) {
+    SCOPED_TRACE(frames[i].dump());
+    const bool off = i == 3 || i == 4 || i == 5;
+    EXPECT_EQ(frames[i]["off_script"].get<bool>(), off);
+    EXPECT_EQ(frames[i]["degraded"].get<bool>(), off);
+  }
+  EXPECT_EQ(frames[3]["state_frame"], 3);
+  EXPECT_EQ(frames[4]["state_frame"], 0);
+  EXPECT_EQ(frames[5]["state_frame"], 5);  // the stalest compositor's
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 3);
+  EXPECT_EQ(m.json["summary"]["frames_degraded"], 3);
+  const std::string summary = summaryLine(m.json["summary"]);
+  EXPECT_NE(summary.find("3 degraded (3 off-script)"), std::string::npos) << summary;
+}
+
+// After the script's last frame the handheld sends that frame's state for every later frame: those
+// frames expect it, not their own number.
+TEST(StatsMergeTest, FramesAfterTheScriptsEndExpectItsLastFrame) {
+  std::vector<CompositorStats> in(1);
+  for (uint64_t f = 1; f <= 6; ++f) {
+    in[0].lines.push_back(stateLine(f, 0, std::to_string(std::min<uint64_t>(f, 4))));
+  }
+  StatsMergeOptions o = demoOptions();
+  o.script_frames = 4;
+  auto m = mergeStats(o, in);
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 0);
+  EXPECT_EQ(m.json["summary"]["frames_degraded"], 0);
+  for (const json& f : m.json["frames"]) EXPECT_FALSE(f["off_script"].get<bool>()) << f.dump();
+  EXPECT_NE(summaryLine(m.json["summary"]).find("0 degraded (0 off-script)"), std::string::npos);
+  // Told a longer path, frames 5 and 6 expect themselves.
+  o.script_frames = 6;
+  m = mergeStats(o, in);
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 2);
+  EXPECT_TRUE(m.json["frames"][4]["off_script"].get<bool>());
+  EXPECT_TRUE(m.json["frames"][5]["degraded"].get<bool>());
+  // Not told: the path may have ended at the newest state shown (4), so frames 5 and 6 are not
+  // judged; the others are.
+  o.script_frames = 0;
+  m = mergeStats(o, in);
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 0);
+  EXPECT_EQ(m.json["summary"]["frames_degraded"], 0);
+  EXPECT_FALSE(m.json["frames"][3]["off_script"].get<bool>());
+  EXPECT_FALSE(m.json["frames"][4].contains("off_script"));
+  EXPECT_EQ(m.json["frames"][5]["state_frame"], 4);
+}
+
+// Not told the path's end, a frame that showed an older state before the newest state of the run
+// is still judged: a stale stretch in the middle of a run is off-script.
+TEST(StatsMergeTest, WithoutThePathsEndAStaleStretchBeforeTheNewestStateIsOffScript) {
+  std::vector<CompositorStats> in(1);
+  const std::vector<uint64_t> shown = {1, 2, 2, 2, 5, 6};
+  for (uint64_t f = 1; f <= 6; ++f)
+    in[0].lines.push_back(stateLine(f, 0, std::to_string(shown[f - 1])));
+  const auto m = mergeStats(demoOptions(), in);
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 2);
+  EXPECT_TRUE(m.json["frames"][2]["off_script"].get<bool>());
+  EXPECT_TRUE(m.json["frames"][3]["off_script"].get<bool>());
+  EXPECT_FALSE(m.json["frames"][4]["off_script"].get<bool>());
+}
+
+// A run whose frames never had the handheld's state (none reached stated) is off-script
+// throughout, told the path's end or not.
+TEST(StatsMergeTest, FramesWithoutAnyFrameLockedStateAreOffScript) {
+  std::vector<CompositorStats> in(1);
+  for (uint64_t f = 1; f <= 5; ++f) in[0].lines.push_back(stateLine(f, 0, "0"));
+  const auto m = mergeStats(demoOptions(), in);
+  EXPECT_EQ(m.json["summary"]["frames_off_script"], 5);
+  EXPECT_EQ(m.json["summary"]["frames_degraded"], 5);
+}
+
+// Lines without state_frame (older compositors) and runs that are not frame-locked judge no
+// frame: the summary says so with null, not with 0, and its line says nothing of the script.
+TEST(StatsMergeTest, FramesWithoutAStateFrameOrARunNotFrameLockedAreNotJudged) {
+  std::vector<CompositorStats> in(1);
+  for (uint64_t f = 1; f <= 3; ++f) in[0].lines.push_back(stateLine(f, 0, ""));
+  auto m = mergeStats(demoOptions(), in);
+  EXPECT_TRUE(m.json["summary"]["frames_off_script"].is_null());
+  EXPECT_FALSE(m.json["frames"][0].contains("off_script"));
+  EXPECT_FALSE(m.json["frames"][0].contains("state_frame"));
+  EXPECT_EQ(summaryLine(m.json["summary"]).find("off-script"), std::string::npos);
+
+  in[0].lines.clear();
+  for (uint64_t f = 1; f <= 3; ++f) in[0].lines.push_back(stateLine(f, 0, "0"));
+  StatsMergeOptions o = demoOptions();
+  o.frame_locked = false;
+  m = mergeStats(o, in);
+  EXPECT_TRUE(m.json["summary"]["frames_off_script"].is_null());
+  EXPECT_EQ(m.json["summary"]["frames_degraded"], 0);
+  EXPECT_EQ(m.json["frames"][0]["state_frame"], 0);
+  EXPECT_FALSE(m.json["frames"][0].contains("off_script"));
+}
+
 TEST(StatsMergeTest, SummaryLineSaysFramesFrameTimeAndLatency) {
   json s = {{"frames", 120},
             {"frame_ms_median", 41.25},
@@ -343,6 +466,10 @@ TEST(StatsMergeTest, SummaryLineSaysFramesFrameTimeAndLatency) {
   EXPECT_EQ(summaryLine(s),
             "120 frames, median frame 41.2 ms (24.2 fps), gaze-to-photon p50 63.0 ms / p99 "
             "88.1 ms, 2 degraded");
+  s["frames_off_script"] = 1;
+  EXPECT_EQ(summaryLine(s),
+            "120 frames, median frame 41.2 ms (24.2 fps), gaze-to-photon p50 63.0 ms / p99 "
+            "88.1 ms, 2 degraded (1 off-script)");
 }
 
 }  // namespace

@@ -64,7 +64,8 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
 }
 
 std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
-                                      const std::string& stated_udp) {
+                                      const std::string& stated_udp,
+                                      const std::string& stated_query) {
   std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-handheld",
                                    "--server",
                                    stated_udp,
@@ -75,6 +76,12 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
                                    "--frame-locked",
                                    "--wall",
                                    setup.wall_copy.string()};
+  // It keeps within a window of the frames stated latched, and sends it again when stated
+  // restarts: a run of any length, or one whose stated was restarted, finds every frame's packet.
+  if (!stated_query.empty()) {
+    argv.insert(argv.end(), {"--follow", stated_query});
+    addStreamKey(setup, argv);
+  }
   if (!setup.handheld_keys_file.empty()) {
     argv.insert(argv.end(), {"--key", setup.handheld_keys_file});
   }
@@ -99,8 +106,8 @@ std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions
     daemons.push_back({fmt::format("compositord-{}", c.id()), DaemonKind::kCompositor, c.id(),
                        compositorArgv(options, setup, c.id())});
   }
-  daemons.push_back(
-      {"handheld", DaemonKind::kHandheld, 0, handheldArgv(options, setup, wall.stated().udp())});
+  daemons.push_back({"handheld", DaemonKind::kHandheld, 0,
+                     handheldArgv(options, setup, wall.stated().udp(), wall.stated().query())});
   return daemons;
 }
 

@@ -111,11 +111,22 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   std::map<uint32_t, std::vector<double>> level_triangles, level_balance;
   std::map<uint32_t, std::set<uint32_t>> level_renderers;
   size_t degraded_frames = 0;
+  // Frames judged against the script (their state_frame known), and those not the script's.
+  size_t judged_frames = 0, off_script_frames = 0;
   std::optional<uint64_t> prev_frame, prev_release;
   // The quality steps seen so far: a frame without one (the master's line is missing or older)
   // neither counts as a change nor resets the comparison.
   std::optional<uint64_t> prev_quality;
   size_t quality_changes = 0;
+
+  // Without the path's last frame from the caller: the newest state any frame showed, the path's
+  // end as far as the lines tell (see stats_merge.h).
+  uint64_t newest_state = 0;
+  for (const auto& [number, lines] : by_frame) {
+    for (const auto& [cid, m] : lines) {
+      if (m.has_state_frame()) newest_state = std::max(newest_state, m.state_frame());
+    }
+  }
 
   for (auto& [number, lines] : by_frame) {
     out.frames.push_back(number);
@@ -271,6 +282,30 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     } else {
       f["packet_to_photon_ms"] = nullptr;
     }
+    // The state the frame showed: the stalest any compositor saw (their lines agree unless a
+    // renderer drew without its snapshot).
+    std::optional<uint64_t> state_frame;
+    for (const auto& [cid, m] : lines) {
+      if (m.has_state_frame()) {
+        state_frame = state_frame ? std::min(*state_frame, m.state_frame()) : m.state_frame();
+      }
+    }
+    if (state_frame) {
+      f["state_frame"] = *state_frame;
+      // A frame without a frame-locked state (0) showed no frame of any path.
+      if (options.frame_locked &&
+          (options.script_frames > 0 || number <= newest_state || *state_frame == 0)) {
+        const uint64_t expected =
+            options.script_frames > 0 ? std::min(number, options.script_frames) : number;
+        const bool off = *state_frame != expected;
+        f["off_script"] = off;
+        ++judged_frames;
+        if (off) {
+          ++off_script_frames;
+          degraded = true;
+        }
+      }
+    }
     f["degraded"] = degraded;
     if (degraded) ++degraded_frames;
     f["missing_renderers"] = missing;
@@ -320,6 +355,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   json summary = json::object();
   summary["frames"] = by_frame.size();
   summary["frames_degraded"] = degraded_frames;
+  summary["frames_off_script"] = judged_frames > 0 ? json(off_script_frames) : json(nullptr);
   const double fmed = median(frame_ms);
   summary["frame_ms_median"] = round3(fmed);
   const double mean = frame_ms.empty() ? 0.0
@@ -381,9 +417,13 @@ std::string summaryLine(const nlohmann::json& s) {
                         ? fmt::format("gaze-to-photon p50 {:.1f} ms / p99 {:.1f} ms",
                                       num("gaze_to_photon_ms_p50"), num("gaze_to_photon_ms_p99"))
                         : std::string("gaze-to-photon n/a (no device)");
-  return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded",
+  const std::string off_script =
+      s.contains("frames_off_script") && s["frames_off_script"].is_number()
+          ? fmt::format(" ({} off-script)", s["frames_off_script"].get<uint64_t>())
+          : std::string();
+  return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded{}",
                      s.value("frames", 0), num("frame_ms_median"), num("fps"), g2p,
-                     s.value("frames_degraded", 0));
+                     s.value("frames_degraded", 0), off_script);
 }
 
 }  // namespace metawall::launch

@@ -40,6 +40,10 @@ class HandheldClient {
   // Called once per tick, `tick` = 0, 1, 2, ..., `elapsed_s` since the first tick; returns what to
   // send. The tick's packet goes out right after it returns.
   using Source = std::function<PathStep(uint64_t tick, double elapsed_s)>;
+  // Instead of a Source: fills `out` (cleared by the caller) with what the tick sends, in order:
+  // one packet or a few (a frame-locked handheld that follows the wall, frame_window.h).
+  using BatchSource =
+      std::function<void(uint64_t tick, double elapsed_s, std::vector<PathStep>& out)>;
   // Called after each packet of a tick was handed to the kernel (or failed to be).
   using SentCallback = std::function<void(const PathStep& step, uint64_t sequence)>;
 
@@ -52,6 +56,8 @@ class HandheldClient {
   // Starts the send timer: the first tick fires on the next loop pass, then every 1 / rate_hz
   // seconds (periodic from the due time, so the rate does not drift with latency).
   void start(Source source, SentCallback on_sent = {});
+  // As start(), each tick sending every step `source` gives it (none: nothing that tick).
+  void startBatch(BatchSource source, SentCallback on_sent = {});
   void stop();
 
   // Sends `state` now, outside the timer (the UI sends as you touch); the timer keeps its rhythm.
@@ -80,6 +86,8 @@ class HandheldClient {
   PacketSequencer sequencer_;
   net::Timer timer_;
   Source source_;
+  BatchSource batch_source_;  // set instead of source_ by startBatch
+  std::vector<PathStep> batch_;
   SentCallback on_sent_;
   uint64_t tick_ = 0;
   int64_t first_tick_us_ = 0;

@@ -1,7 +1,8 @@
 // The command line of every daemon of a launcher run (launcher.h): stated, each renderd and
 // compositord of the wall file, and the frame-locked handheld, in the order the run knows them.
 // Flags are the README's, per program; every daemon reads the same wall copy, and stated, every
-// renderd and every compositord the run's stream key (--stream-key; docs/SECURITY.md).
+// renderd, every compositord and the handheld (for its queries to stated) the run's stream key
+// (--stream-key; docs/SECURITY.md).
 //
 // Pure: the wall, the options and what set-up decided (paths, the handheld's identity) in, argv
 // vectors out; no files are read and no path is made absolute here. Thread-safe.
@@ -18,7 +19,8 @@
 namespace metawall::launch {
 
 // Frame-locked packets a second: far above any frame rate here, so that every row is pending at
-// stated long before its frame (stated keeps 4096 per device, and allows 10,000/s per source).
+// stated long before its frame (stated keeps 4096 per device, and allows 10,000/s per source);
+// the handheld follows stated (--follow), so it sends no more than a window ahead of the wall.
 inline constexpr int kHandheldRate = 1000;
 
 enum class DaemonKind { kStated, kRenderer, kCompositor, kHandheld };
@@ -61,9 +63,13 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
                                         uint32_t id);
 // metawall-handheld, frame-locked at kHandheldRate to stated's UDP address `stated_udp`: the
 // orbit for options.frames frames at options.orbit_stride, or the gaze script; --key on a
-// signed wall.
+// signed wall; and, with stated's query address
+// `stated_query` (not empty), --follow it with the run's --stream-key, so that it sends only a
+// window ahead of the frames stated latched and sends it again after a restart of stated (handheld/
+// frame_window.h).
 std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
-                                      const std::string& stated_udp);
+                                      const std::string& stated_udp,
+                                      const std::string& stated_query = {});
 
 // Every daemon of `wall` (the loopback copy), in the order above: stated, the renderers and the
 // compositors in wall-file order, the handheld. `options.frames` must be resolved already (not

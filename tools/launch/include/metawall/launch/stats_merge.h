@@ -37,15 +37,22 @@
 //                     These three are the master's alone (it governs the frame) and each is left
 //                     out, not defaulted, when the master's line lacks it (older lines, a frame
 //                     the master did not present, an empty tau_px).
-// Summary: frames, frames_degraded, frame_ms_median / _mean / _p99 / _cv (standard deviation over
-// mean), fps (1000 / median), composite_ms_median, gaze_to_photon_ms_p50 / _p99 (nearest rank),
-// packet_to_photon_ms_p50 / _p99,
-// render_ms_median (per frame, the slowest renderer), renderer_cpu_ms_max_median / _cv (of the
-// frames' renderer_cpu_ms_max), busiest_triangles_median (of the frame's largest
-// triangles_drawn of one renderer: what bounds a geometry-bound node's frame), bytes_per_frame
-// (median of the frame's bytes over all renderers), quality_changes (frames whose quality differs
-// from the last earlier frame that has one; null when no frame has a quality), and per level:
-// renderers, triangles_drawn_mean (the level's triangles per frame, mean over frames) and
+//   state_frame       HandheldPacket.frame of the state the frame was drawn with (the smallest
+//                     over compositors; left out when no line says it)
+//   off_script        frame-locked runs, where state_frame is known: true when it is not the
+//                     script's frame for this frame (frame N expects N, or the script's last
+//                     frame after it; StatsMergeOptions::script_frames); such a frame is
+//                     degraded too. Left out for a frame not judged
+// Summary: frames, frames_degraded (off-script frames included), frames_off_script (null when
+// no frame was judged: not frame-locked, or lines without state_frame), frame_ms_median / _mean /
+// _p99 / _cv (standard deviation over mean), fps (1000 / median), composite_ms_median,
+// gaze_to_photon_ms_p50 / _p99 (nearest rank), packet_to_photon_ms_p50 / _p99, render_ms_median
+// (per frame, the slowest renderer), renderer_cpu_ms_max_median / _cv (of the frames'
+// renderer_cpu_ms_max), busiest_triangles_median (of the frame's largest triangles_drawn of one
+// renderer: what bounds a geometry-bound node's frame), bytes_per_frame (median of the frame's
+// bytes over all renderers), quality_changes (frames whose quality differs from the last earlier
+// frame that has one; null when no frame has a quality), and per level: renderers,
+// triangles_drawn_mean (the level's triangles per frame, mean over frames) and
 // triangles_max_over_mean (max over frames of that total, over its mean: 1.0 is perfectly flat),
 // renderer_balance (max over frames of the busiest renderer of the level over the level's mean per
 // renderer).
@@ -67,6 +74,16 @@ struct StatsMergeOptions {
   wall::WallGeometry geometry;
   std::vector<int> scales;  // the wall's level scales (wall::levelScales)
   uint32_t master = 0;      // the compositor whose swaps time the frames
+  // A frame-locked run (every launcher run is one): each frame whose state_frame is known is
+  // judged against the script. Frame N expects min(N, script_frames), as the handheld sends its
+  // last frame's packet for every frame after it (handheld/ path.h): script_frames is the frame
+  // the handheld's path ends on (a gaze script's rows, the orbit's --frames). 0: not known; then
+  // frame N expects N, and past the newest state_frame of the run only frames without a
+  // frame-locked state (0) are judged, as the path may have ended there (a short script in a
+  // longer run). That misses only a run's last frames when every one of them showed an older
+  // frame's state (stated away until the end).
+  bool frame_locked = true;
+  uint64_t script_frames = 0;
 };
 
 // What one compositor wrote: its id and its stats lines, in file order.
@@ -95,7 +112,8 @@ double median(std::vector<double> values);
 double coefficientOfVariation(const std::vector<double>& values);
 
 // "120 frames, median frame 41.2 ms (24.3 fps), gaze-to-photon p50 63.0 ms / p99 88.1 ms,
-// 2 degraded" from a merged summary.
+// 2 degraded" from a merged summary; "..., 2 degraded (1 off-script)" where the summary has
+// frames_off_script.
 std::string summaryLine(const nlohmann::json& summary);
 
 }  // namespace metawall::launch
