@@ -47,9 +47,9 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 
 constexpr uint64_t kDefaultOrbitFrames = 120;
-// An orbit run starts once stated holds this many frame-locked packets (or one per frame of a
-// shorter run); the handheld stays far ahead of the frames after that (it sends hundreds a
-// second even on a loaded machine, frames come at tens), and stated keeps 4096 per device.
+// A run starts once stated holds this many frame-locked packets (or one per frame of a shorter
+// path); the handheld then keeps its window of frames ahead of the newest latched one (it
+// follows stated, --follow), far more than the wall makes between two of its polls.
 constexpr uint64_t kPacketsAhead = 240;
 // How long the run waits for stated to accept a packet per frame before starting anyway.
 constexpr double kPacketWaitS = 30;
@@ -99,6 +99,9 @@ class Launch {
   wall::WallGeometry geometry_;
   RunSetup setup_;               // what the daemons' command lines are built from
   uint64_t packets_needed_ = 0;  // frame-locked packets stated must hold before frame 1
+  // The frame the handheld's path ends on (a script's rows, the orbit's frames): every later
+  // frame shows its state (stats_merge.h judges the frames against it).
+  uint64_t path_frames_ = 0;
   std::string stated_query_;
   // The run's stream key (out_dir/stream.key): the launcher's own queries to stated prove it.
   std::optional<auth::StreamKey> stream_key_;
@@ -162,11 +165,12 @@ core::Status Launch::setUp() {
     if (!script) return script.error().context("--gaze");
     const uint64_t rows = script->size();
     if (opt_.frames == 0) opt_.frames = rows;
-    packets_needed_ = std::min(rows, opt_.frames);
+    path_frames_ = std::min(rows, opt_.frames);
   } else {
     if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
-    packets_needed_ = std::min(opt_.frames, kPacketsAhead);
+    path_frames_ = opt_.frames;
   }
+  packets_needed_ = std::min(path_frames_, kPacketsAhead);
 
   std::error_code ec;
   fs::create_directories(opt_.out_dir, ec);
@@ -372,16 +376,17 @@ void Launch::checkPhase() {
   }
 }
 
-// Waits until stated has accepted one packet per frame: every frame's row is pending there.
+// Waits until stated holds the first frames' packets (packets_needed_): every early frame finds
+// its row pending there; the handheld keeps its window ahead of the frames from then on.
 void Launch::pollPackets() {
   if (phase_ != Phase::kPackets) return;
-  uint64_t accepted = 0;
+  uint64_t accepted = 0;  // frame-locked packets pending at stated
   const state::QueryAuth as_tool{&*stream_key_, {v1::Hello::TOOL, 0}, wall_fingerprint_};
   // Why the last query failed, for the warning below: a refused handshake reads like silence.
   std::string query_error;
   if (auto client = state::QueryClient::connect(stated_query_, kPacketQueryTimeoutMs, as_tool)) {
     if (auto stats = client->stats()) {
-      accepted = stats->packets_accepted();
+      accepted = stats->pending_packets();
     } else {
       query_error = stats.error().message();
     }
@@ -392,7 +397,7 @@ void Launch::pollPackets() {
   if (accepted >= packets_needed_ || waited > kPacketWaitS) {
     if (accepted < packets_needed_) {
       fmt::print(stderr,
-                 "metawall-launch: stated accepted only {} of {} handheld packets in {:.0f} s; "
+                 "metawall-launch: stated holds only {} of {} handheld packets after {:.0f} s; "
                  "starting anyway (see {}){}\n",
                  accepted, packets_needed_, waited, (opt_.out_dir / "logs/handheld.log").string(),
                  query_error.empty() ? "" : "; the last query to stated failed: " + query_error);
@@ -440,7 +445,7 @@ void Launch::progressTick(bool final) {
 
 int Launch::finish(bool interrupted) {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
-  const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_);
+  const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_, path_frames_);
   frames_presented_ = merged.frames.size();
   if (!writeStatsJson(opt_.out_dir, merged)) {
     if (result_ == kExitOk) result_ = kExitFailed;

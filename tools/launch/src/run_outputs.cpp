@@ -38,9 +38,11 @@ std::vector<std::string> readLines(const fs::path& path) {
 
 MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
                           const std::string& mode,
-                          const std::map<uint32_t, std::vector<fs::path>>& stats_files) {
+                          const std::map<uint32_t, std::vector<fs::path>>& stats_files,
+                          uint64_t script_frames) {
   StatsMergeOptions mo;
   mo.mode = mode;
+  mo.script_frames = script_frames;
   mo.geometry = geometry;
   for (uint32_t s : wall::levelScales(wall)) mo.scales.push_back(static_cast<int>(s));
   std::vector<CompositorStats> input;

@@ -8,12 +8,13 @@
 // the same out_dir makes a new one) to stated, every renderd and every compositord, so that
 // their streams authenticate as a wall's do (docs/SECURITY.md); the launcher's own queries to
 // stated prove it as {TOOL, 0}. stated starts first; once it says READY=1 the handheld starts,
-// frame-locked (row i of the script, or orbit frame i, applies from frame i+1), at a rate far above
-// the frame rate, and the launcher waits until stated has accepted one packet per frame of the run,
-// so every frame finds its packet pending whatever the timing (two runs with one script see the
-// same views). Then every renderd and compositord start; the master compositor grants frames once
-// every renderer and compositor is connected. The run ends when every compositor has presented the
-// last frame and exited.
+// frame-locked (row i of the script, or orbit frame i, applies from frame i+1) and following
+// stated (it keeps its packets within a window ahead of the newest latched frame, and sends them
+// again when stated restarts), and the launcher waits until stated holds the first frames'
+// packets, so every frame finds its packet pending whatever the timing (two runs with one script
+// see the same views; a frame that did not is counted off-script in stats.json). Then every renderd
+// and compositord start; the master compositor grants frames once every renderer and compositor is
+// connected. The run ends when every compositor has presented the last frame and exited.
 //
 // Failure. A daemon that exits early is restarted (up to kMaxRestarts times, backoff 0.5 s
 // doubling); one that exits again after that, or one that does not say READY=1 within

@@ -22,10 +22,12 @@
 namespace metawall::launch {
 
 // Every compositor's stats lines (`stats_files`: compositor id -> its files, one per start, in
-// start order) merged for a run of `wall` in `mode` ("foveated" or "fullres").
-MergedStats mergeRunStats(
-    const v1::WallFile& wall, const wall::WallGeometry& geometry, const std::string& mode,
-    const std::map<uint32_t, std::vector<std::filesystem::path>>& stats_files);
+// start order) merged for a run of `wall` in `mode` ("foveated" or "fullres"), its frames judged
+// against a handheld path that ends on frame `script_frames` (StatsMergeOptions; 0: unknown).
+MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
+                          const std::string& mode,
+                          const std::map<uint32_t, std::vector<std::filesystem::path>>& stats_files,
+                          uint64_t script_frames = 0);
 
 // Writes out_dir/stats.json from `merged` through a temporary file and a rename. False, after
 // saying so on stderr, when it cannot be written.
