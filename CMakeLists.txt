@@ -39,8 +39,11 @@ if(METAWALL_FUZZ)
   target_link_options(metawall_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 if(METAWALL_SANITIZE)
+  # Without UBSan's vptr check: it probes memory through a pipe, so in the tests that use up every
+  # descriptor on purpose (a daemon at EMFILE) each virtual call reads as "invalid vptr".
   target_compile_options(metawall_build_flags INTERFACE
-    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+    -fsanitize=address,undefined -fno-sanitize=vptr -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
   target_link_options(metawall_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
