@@ -16,7 +16,6 @@
 #include <fmt/format.h>
 
 #include "compositor_session.h"
-#include "dataset.h"
 #include "fragment_sender.h"
 #include "grant_queue.h"
 #include "hello_gate.h"
@@ -24,6 +23,7 @@
 #include "metawall/core/host_port.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/daemon_shell.h"
+#include "metawall/dataset/dataset.h"
 #include "metawall/mesh/partition_file.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
@@ -106,7 +106,7 @@ struct RenderDaemon::Impl {
   std::optional<auth::StreamKey> key;
   wall::FrameViewConfig view_config;
   int level = 0;
-  PartitionChoice choice;
+  dataset::PartitionChoice choice;
   // The LOD cut: the mode, this level's tau at full quality (its own pixels), and what the
   // governor's steps scale it by (the pyramid's levels and the wall file's quality floor).
   render::LodMode lod_mode = render::LodMode::kCluster;
@@ -271,9 +271,9 @@ core::Status RenderDaemon::Impl::init() {
 }
 
 core::Status RenderDaemon::Impl::initData() {
-  auto manifest = loadManifest(opt.dataset_dir);
+  auto manifest = dataset::loadManifest(opt.dataset_dir);
   if (!manifest) return manifest.error();
-  auto chosen = choosePartition(*manifest, opt.dataset_dir, wall, opt.id, opt.mode);
+  auto chosen = dataset::choosePartition(*manifest, opt.dataset_dir, wall, opt.id, opt.mode);
   if (!chosen) return chosen.error();
   choice = std::move(*chosen);
   view_config.bounds = choice.bounds;
@@ -289,14 +289,14 @@ core::Status RenderDaemon::Impl::initData() {
 
   auto file = mesh::PartitionFile::open(choice.path);
   if (!file) return file.error();
-  if (auto s = checkAgainstManifest(*file, choice.entry, choice.path); !s) return s;
+  if (auto s = dataset::checkAgainstManifest(*file, choice.entry, choice.path); !s) return s;
 
   auto ctx = render::GlContext::create(render::ContextOptions{opt.egl_device});
   if (!ctx) return ctx.error().context(fmt::format("GL context (--egl-device {})", opt.egl_device));
   context = std::move(*ctx);
   render::PartitionExpectation expect;
   expect.wall_fingerprint = fingerprint;
-  expect.layout = partitionLayout(opt.mode);
+  expect.layout = dataset::partitionLayout(opt.mode);
   expect.level = choice.entry.level();
   expect.renderer_id = opt.id;
   auto r = render::PartitionRenderer::create(*context, *file, expect);

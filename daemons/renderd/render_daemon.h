@@ -65,7 +65,7 @@ struct RenderDaemonOptions {
 class RenderDaemon {
  public:
   // Loads and checks the wall file, the stream key, the data set's manifest and this renderer's
-  // partition (see dataset.h), makes the GL context, uploads the partition, binds /metrics and
+  // partition (libs/dataset), makes the GL context, uploads the partition, binds /metrics and
   // starts connecting to the compositors and stated; then notifies systemd READY=1. Every failure
   // before that is an Error naming what failed, e.g. "renderer 9 is not in the wall file (ids
   // 0..5)". `loop` must outlive the daemon; the GL context is made current on the calling thread,

@@ -2,8 +2,8 @@
 # wall's stream key, each daemon's command line, the notify socket, the process supervisor, the
 # progress bar, the run's outputs, the checks before any daemon starts, and the supervised run that
 # wires them), unit-tested in tests/unit/launch, and the program around it. The data set check is
-# the renderers' own (daemons/renderd dataset.h, in the metawall_renderd library), so that the
-# launcher refuses exactly the data sets a renderer would.
+# the renderers' own (libs/dataset), so that the launcher refuses exactly the data sets a renderer
+# would.
 find_package(nlohmann_json 3 REQUIRED)
 
 # The unit templates of deploy/systemd/, embedded so the installed program needs no source tree.
@@ -38,7 +38,7 @@ target_compile_definitions(metawall_launch PUBLIC
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout
-    metawall_renderd fmt::fmt)
+    metawall_dataset fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)

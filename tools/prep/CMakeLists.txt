@@ -3,7 +3,7 @@ add_library(metawall_prep STATIC
   pipeline.cpp plan_table.cpp progress.cpp interrupt.cpp system_memory.cpp)
 target_include_directories(metawall_prep PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(metawall_prep PUBLIC metawall_core metawall_wall metawall_mesh
-  PRIVATE Threads::Threads)
+  PRIVATE metawall_dataset Threads::Threads)
 
 add_executable(metawall-prep main.cpp)
 target_link_libraries(metawall-prep PRIVATE metawall_prep metawall_daemon)

@@ -14,6 +14,7 @@
 
 #include "interrupt.h"
 #include "metawall/core/parallel_for.h"
+#include "metawall/dataset/dataset.h"
 #include "metawall/mesh/cluster_lod.h"
 #include "metawall/mesh/marching_cubes.h"
 #include "metawall/mesh/memory_estimate.h"
@@ -70,7 +71,7 @@ std::optional<std::string> notADataSet(const fs::path& dir) {
   for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
     const std::string name = it->path().filename().string();
     const fs::file_type type = it->symlink_status(ec).type();
-    if (name == "manifest.textproto" && type == fs::file_type::regular) {
+    if (name == dataset::kManifestFile && type == fs::file_type::regular) {
       manifest = true;
       continue;
     }
@@ -303,7 +304,7 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   }
 
   v1::DatasetManifest manifest;
-  manifest.set_version(2);  // renderd's kManifestVersion
+  manifest.set_version(dataset::kManifestVersion);
   manifest.set_wall_name(w.name());
   const uint64_t fingerprint = wall::wallFingerprint(w);
   manifest.set_wall_fingerprint(fingerprint);
@@ -450,7 +451,7 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   std::string text;
   google::protobuf::TextFormat::PrintToString(manifest, &text);
   if (auto s =
-          writeText(staging.path() / "manifest.textproto",
+          writeText(staging.path() / dataset::kManifestFile,
                     "# metawall data set manifest (proto/metawall/v1/manifest.proto)\n" + text);
       !s) {
     return s.error();

@@ -17,10 +17,3 @@ endif()
 # six GL contexts), so they do not run beside each other.
 gtest_discover_tests(metawall_renderd_tests PROPERTIES TIMEOUT 90 LABELS integration
   RUN_SERIAL TRUE)
-
-# The data set checks, in process (no processes, no GL).
-add_executable(metawall_renderd_dataset_tests dataset_test.cpp)
-target_link_libraries(metawall_renderd_dataset_tests PRIVATE metawall_renderd GTest::gtest_main)
-target_compile_definitions(metawall_renderd_dataset_tests PRIVATE
-  METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-gtest_discover_tests(metawall_renderd_dataset_tests TEST_PREFIX "renderd." PROPERTIES TIMEOUT 30)

@@ -4,7 +4,7 @@
 
 #include <fmt/format.h>
 
-#include "dataset.h"
+#include "metawall/dataset/dataset.h"
 
 namespace metawall::launch {
 
@@ -22,10 +22,10 @@ core::Status checkRunOptions(const LaunchOptions& options) {
 
 core::Status checkDataset(const v1::WallFile& wall, const std::filesystem::path& dataset_dir,
                           wall::ViewMode mode) {
-  auto manifest = renderd::loadManifest(dataset_dir.string());
+  auto manifest = dataset::loadManifest(dataset_dir.string());
   if (!manifest) return manifest.error();
   for (const auto& r : wall.renderers()) {
-    auto chosen = renderd::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode);
+    auto chosen = dataset::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode);
     if (!chosen) return chosen.error();
   }
   return {};

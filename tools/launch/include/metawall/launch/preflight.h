@@ -1,7 +1,7 @@
 // What metawall-launch checks before any daemon starts (launcher.h "Order"), so that a run that
 // cannot work stops at once with the first problem and its message, never with a daemon that
 // fails, restarts and fails again: the run's options, and the data set against the wall (the
-// renderers' own check, daemons/renderd dataset.h, for every renderer of the wall). The wall file
+// renderers' own check, libs/dataset, for every renderer of the wall). The wall file
 // and the gaze script are read by their own loaders (wall_file.h, handheld script.h).
 //
 // Threads: any; each function reads at most the data set's manifest.
@@ -22,7 +22,7 @@ namespace metawall::launch {
 core::Status checkRunOptions(const LaunchOptions& options);
 
 // Reads `dataset_dir`/manifest.textproto and checks it as every renderer of `wall` will before it
-// says READY=1 (renderd::loadManifest and renderd::choosePartition, one call per renderer id): a
+// says READY=1 (dataset::loadManifest and dataset::choosePartition, one call per renderer id): a
 // manifest of another format, a data set made for another wall ("data set made for wall 'x'
 // (fingerprint ...), this is wall 'y' (...); run metawall-prep for this wall"), levels other than
 // the wall's, no layout for `mode`, a renderer without its partition. Errors are renderd's own,

@@ -1,4 +1,4 @@
-#include "dataset.h"
+#include "metawall/dataset/dataset.h"
 
 #include <cerrno>
 #include <cmath>
@@ -14,7 +14,7 @@
 
 #include "metawall/wall/wall_file.h"
 
-namespace metawall::renderd {
+namespace metawall::dataset {
 namespace {
 
 namespace fs = std::filesystem;
@@ -46,7 +46,7 @@ uint32_t partitionLayout(wall::ViewMode mode) {
 }
 
 core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir) {
-  const std::string path = (fs::path(dataset_dir) / "manifest.textproto").string();
+  const std::string path = (fs::path(dataset_dir) / kManifestFile).string();
   std::ifstream in(path, std::ios::binary);
   if (!in) return core::Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
   std::stringstream text;
@@ -67,7 +67,7 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
                                               const std::string& dataset_dir,
                                               const v1::WallFile& wall, uint32_t renderer_id,
                                               wall::ViewMode mode) {
-  const std::string name = (fs::path(dataset_dir) / "manifest.textproto").string();
+  const std::string name = (fs::path(dataset_dir) / kManifestFile).string();
   auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
   if (manifest.version() != kManifestVersion) {
     return fail(fmt::format("manifest version {}, this build reads {}{}", manifest.version(),
@@ -169,4 +169,4 @@ core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::Par
   return {};
 }
 
-}  // namespace metawall::renderd
+}  // namespace metawall::dataset

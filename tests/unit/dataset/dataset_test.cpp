@@ -1,6 +1,6 @@
-// The data set checks of metawall-renderd (daemons/renderd/dataset.h), in process: which partition
-// a renderer opens, and every manifest it must refuse before READY=1.
-#include "dataset.h"
+// The data set checks (libs/dataset): which partition a renderer opens, and every manifest it
+// must refuse before READY=1.
+#include "metawall/dataset/dataset.h"
 
 #include <cmath>
 #include <limits>
@@ -10,7 +10,7 @@
 
 #include "metawall/wall/wall_file.h"
 
-namespace metawall::renderd {
+namespace metawall::dataset {
 namespace {
 
 const std::string kDemoWall = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto";
@@ -138,4 +138,4 @@ TEST_F(DatasetTest, RefusesPartitionPathsOutsideTheDataSet) {
 }
 
 }  // namespace
-}  // namespace metawall::renderd
+}  // namespace metawall::dataset

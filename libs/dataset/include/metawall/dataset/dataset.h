@@ -1,9 +1,10 @@
-// Which partition of a data set one renderer opens (the README's "metawall-prep":
-// DIR/manifest.textproto lists the layouts and which renderer owns which file). Everything a
-// renderer must refuse before it says READY=1 is checked here, so that a wrong data set is a clear
-// error at start-up and never a wrong picture: a manifest of another format, a data set made for
-// another wall, a layout or a renderer the data set does not have, unusable model bounds, and a
-// partition file that is not the one the manifest lists.
+// A data set as metawall-prep writes it and renderd and metawall-launch read it (the README's
+// "metawall-prep": DIR/manifest.textproto lists the layouts and which renderer owns which file):
+// which partition one renderer opens. Everything a renderer must refuse before it says READY=1 is
+// checked here, so that a wrong data set is a clear error at start-up and never a wrong picture: a
+// manifest of another format, a data set made for another wall, a layout or a renderer the data set
+// does not have, unusable model bounds, and a partition file that is not the one the manifest
+// lists.
 #pragma once
 
 #include <cstdint>
@@ -16,11 +17,13 @@
 #include "metawall/v1/wall.pb.h"
 #include "metawall/wall/frame_view.h"
 
-namespace metawall::renderd {
+namespace metawall::dataset {
 
 // The manifest format version this build reads (DatasetManifest.version).
 // 2: partitions carry a cluster LOD hierarchy (partition format 2).
 inline constexpr uint32_t kManifestVersion = 2;
+// The manifest's name in a data set's directory.
+inline constexpr std::string_view kManifestFile = "manifest.textproto";
 
 // The partition file's layout code of a view mode (mesh::kLayoutFoveated or kLayoutFullres).
 // libs/mesh may link only core (docs/ARCHITECTURE.md "Libraries"), so the file format keeps its
@@ -57,4 +60,4 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
 core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,
                                   const std::string& path);
 
-}  // namespace metawall::renderd
+}  // namespace metawall::dataset
