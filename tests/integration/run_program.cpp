@@ -1,5 +1,6 @@
 #include "run_program.h"
 
+#include <dirent.h>
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -83,6 +84,25 @@ std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& pat
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return std::nullopt;
+}
+
+pid_t pidWithArgument(const std::string& needle) {
+  DIR* proc = opendir("/proc");
+  if (proc == nullptr) return -1;
+  pid_t found = -1;
+  while (dirent* e = readdir(proc)) {
+    const std::string name = e->d_name;
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in("/proc/" + name + "/cmdline", std::ios::binary);
+    std::stringstream cmdline;
+    cmdline << in.rdbuf();
+    if (cmdline.str().find(needle) != std::string::npos) {
+      found = static_cast<pid_t>(std::stol(name));
+      break;
+    }
+  }
+  closedir(proc);
+  return found;
 }
 
 long vmRssKb(pid_t pid) {

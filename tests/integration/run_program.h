@@ -2,11 +2,11 @@
 // program is killed and reported, never hangs the test) and returns its exit code and output.
 #pragma once
 
+#include <sys/types.h>
 #include <chrono>
 #include <filesystem>
 #include <initializer_list>
 #include <optional>
-#include <sys/types.h>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -33,6 +33,10 @@ std::string binPath(const std::string& name);
 std::optional<daemon::PortFile> waitForPortFile(const std::filesystem::path& path,
                                                 std::initializer_list<std::string_view> keys,
                                                 std::chrono::milliseconds timeout);
+
+// The pid of the running process whose command line holds `needle` (a path only one test's
+// process names, such as its port file), or -1: for a daemon a test did not fork itself.
+pid_t pidWithArgument(const std::string& needle);
 
 // VmRSS of process `pid` in kB (/proc/PID/status); -1 when it cannot be read. Tests hold a
 // daemon to its memory budget with it while a hostile client runs.

@@ -14,7 +14,6 @@
 // Every port is picked by the kernel; every process is killed at the end.
 #include <gtest/gtest.h>
 
-#include <dirent.h>
 #include <sys/types.h>
 
 #include <atomic>
@@ -23,7 +22,6 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -84,27 +82,6 @@ std::vector<v1::FrameStats> readStats(const fs::path& path) {
 
 std::vector<uint32_t> missingCompositors(const v1::FrameStats& s) {
   return {s.missing_compositors().begin(), s.missing_compositors().end()};
-}
-
-// The pid of the running process whose command line holds `needle` (a path only one test's
-// process names), or -1.
-pid_t pidWithArgument(const std::string& needle) {
-  DIR* proc = opendir("/proc");
-  if (proc == nullptr) return -1;
-  pid_t found = -1;
-  while (dirent* e = readdir(proc)) {
-    const std::string name = e->d_name;
-    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::ifstream in("/proc/" + name + "/cmdline", std::ios::binary);
-    std::stringstream cmdline;
-    cmdline << in.rdbuf();
-    if (cmdline.str().find(needle) != std::string::npos) {
-      found = static_cast<pid_t>(std::stol(name));
-      break;
-    }
-  }
-  closedir(proc);
-  return found;
 }
 
 v1::StreamMessage swapReady(uint64_t frame, uint32_t compositor) {

@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "compositord_harness.h"
+#include "launch_support.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -51,23 +52,6 @@ compositors { id: 0 listen: "127.0.0.1:7710" tiles { column: 0 row: 0 } }
 frames_in_flight: 2
 frame_deadline_ms: 500
 )";
-
-bool haveStack() {
-  for (const char* b : {"metawall-stated", "metawall-renderd", "metawall-handheld"}) {
-    if (!fs::exists(binPath(b))) return false;
-  }
-  return true;
-}
-
-#define REQUIRE_STACK()                                                                      \
-  if (!haveStack())                                                                          \
-  GTEST_SKIP() << "metawall-stated, metawall-renderd or metawall-handheld is not built yet " \
-                  "(build/bin)"
-
-std::string fileText(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
 
 size_t countOf(const std::string& text, const std::string& what) {
   size_t n = 0;

@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "compositord_harness.h"
+#include "launch_support.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/stitched_wall_sink.h"
 #include "run_program.h"
@@ -40,18 +41,6 @@ using nlohmann::json;
 
 const std::string kDemoWall = std::string(METAWALL_SOURCE_DIR) + "/deploy/walls/demo-3x3.textproto";
 
-bool haveStack() {
-  for (const char* b : {"metawall-stated", "metawall-renderd", "metawall-handheld"}) {
-    if (!fs::exists(binPath(b))) return false;
-  }
-  return true;
-}
-
-#define REQUIRE_STACK()                                                                      \
-  if (!haveStack())                                                                          \
-  GTEST_SKIP() << "metawall-stated, metawall-renderd or metawall-handheld is not built yet " \
-                  "(build/bin)"
-
 // The gaze script: four rows, the gaze walking from the top-left to the bottom-right.
 constexpr double kGaze[4][2] = {{0.2, 0.25}, {0.4, 0.4}, {0.6, 0.6}, {0.8, 0.75}};
 std::string gazeScript() {
@@ -63,12 +52,20 @@ std::string gazeScript() {
 }
 
 // The whole text of a file ("" when it cannot be read).
-std::string fileText(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
 
 // The permission bits of a file (0 when it does not exist).
+// The frames ffprobe counts in a movie; -1 where ffprobe is not installed (a failed probe fails
+// the test).
+int movieFrames(const fs::path& movie) {
+  if (!fs::exists("/usr/bin/ffprobe")) return -1;
+  auto probe =
+      runProgram({"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                  "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0", movie.string()},
+                 60);
+  EXPECT_EQ(probe.exit_code, 0) << probe.err;
+  return probe.exit_code == 0 ? std::stoi(probe.out) : 0;
+}
+
 unsigned modeOf(const fs::path& path) {
   struct stat st {};
   return ::stat(path.c_str(), &st) == 0 ? st.st_mode & 07777 : 0;
@@ -182,13 +179,8 @@ TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndSta
   EXPECT_FALSE(fs::exists(scanout::wallFramePath(out, 5)));
   ASSERT_TRUE(fs::exists(out / "wall.mp4"));
   EXPECT_GT(fs::file_size(out / "wall.mp4"), 0u);
-  if (fs::exists("/usr/bin/ffprobe")) {
-    auto probe = runProgram(
-        {"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
-         "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0", (out / "wall.mp4").string()},
-        60);
-    EXPECT_EQ(probe.exit_code, 0) << probe.err;
-    EXPECT_EQ(std::stoi(probe.out), 4) << probe.out;
+  if (const int frames = movieFrames(out / "wall.mp4"); frames >= 0) {
+    EXPECT_EQ(frames, 4);
   }
   for (const char* log :
        {"stated", "renderd-0", "renderd-5", "compositord-0", "compositord-2", "handheld"}) {
@@ -400,13 +392,8 @@ TEST_F(LaunchStackTest, SigintStopsEveryDaemonWithinTwoSecondsAndWritesTheFrames
       << log;
   ASSERT_TRUE(fs::exists(out / "wall.mp4"));
   EXPECT_GT(fs::file_size(out / "wall.mp4"), 0u);
-  if (fs::exists("/usr/bin/ffprobe")) {
-    auto probe = runProgram(
-        {"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
-         "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0", (out / "wall.mp4").string()},
-        60);
-    EXPECT_EQ(probe.exit_code, 0) << probe.err;
-    EXPECT_EQ(static_cast<size_t>(std::stoi(probe.out)), complete) << probe.out;
+  if (const int frames = movieFrames(out / "wall.mp4"); frames >= 0) {
+    EXPECT_EQ(static_cast<size_t>(frames), complete);
   }
 }
 

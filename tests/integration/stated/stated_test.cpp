@@ -2,7 +2,6 @@
 // queries through QueryClient and metawall-ctl (with and without the wall's stream key), /metrics
 // over HTTP.
 #include <arpa/inet.h>
-#include <dirent.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -20,7 +19,6 @@
 #include <optional>
 #include <random>
 #include <set>
-#include <sstream>
 #include <thread>
 
 #include "compositord_harness.h"
@@ -204,22 +202,7 @@ class Stated {
 
   // stated's pid: the process whose command line names this test's port file.
   pid_t pid() {
-    if (pid_ > 0) return pid_;
-    const std::string needle = dir_.file("ports");
-    DIR* proc = opendir("/proc");
-    if (proc == nullptr) return -1;
-    while (dirent* e = readdir(proc)) {
-      const std::string name = e->d_name;
-      if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
-      std::ifstream in("/proc/" + name + "/cmdline", std::ios::binary);
-      std::stringstream cmdline;
-      cmdline << in.rdbuf();
-      if (cmdline.str().find(needle) != std::string::npos) {
-        pid_ = static_cast<pid_t>(std::stol(name));
-        break;
-      }
-    }
-    closedir(proc);
+    if (pid_ <= 0) pid_ = pidWithArgument(dir_.file("ports"));
     return pid_;
   }
   long rssKb() { return vmRssKb(pid()); }
