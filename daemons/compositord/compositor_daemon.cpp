@@ -534,6 +534,7 @@ core::Status CompositorDaemon::Impl::initNetwork() {
       }
     }
   }
+  daemon::registerBuildInfo(metrics);
   if (auto s = shell.serveMetrics(metrics, metrics_address); !s) return s;
   daemon::PortFile ports;
   ports.add("listen", std::to_string(listener->localPort()));

@@ -671,6 +671,7 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
     if (!listener) return listener.error().context("query " + address);
     listeners_.push_back(std::move(*listener));
   }
+  daemon::registerBuildInfo(registry_);
   if (auto st = shell_.serveMetrics(registry_, http); !st) return st;
 
   if (wall.usb_pointers_size() > 0) {

@@ -1,9 +1,10 @@
-# libs/wall: the wall file (loading and validation, protobuf text format), wall geometry, visual
-# acuity, the foveated pyramid, off-axis frusta and the renderer planner. Pure and deterministic
-# (no I/O but reading the wall file): every daemon computes the same plan. from_wall_file turns a
-# validated wall file into these types. Links core and proto (the wall file's schema).
+# libs/wall: the wall file (loading, validation and warnings, protobuf text format), wall
+# geometry, visual acuity, the foveated pyramid, off-axis frusta and the renderer planner. Pure
+# and deterministic (no I/O but reading the wall file): every daemon computes the same plan.
+# from_wall_file turns a validated wall file into these types. Links core and proto (the wall file's schema).
 add_library(metawall_wall STATIC
   src/wall_file.cpp
+  src/wall_warnings.cpp
   src/geometry.cpp
   src/acuity.cpp
   src/pyramid.cpp

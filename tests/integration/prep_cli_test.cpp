@@ -283,6 +283,35 @@ TEST_F(PrepCli, PlanPrintsThePapersPartitionSizes) {
   EXPECT_NE(r.out.find("912,409 each"), std::string::npos) << r.out;
 }
 
+// A wall that validates but runs badly (the fovea's one renderer draws the whole model while
+// the others idle): the plan is printed, with a warning that says so, and nothing is refused.
+TEST_F(PrepCli, PlanWarnsOfARendererSplitThatSetsTheFrameTime) {
+  std::string wall = R"(name: "t"
+columns: 3
+rows: 3
+tile_width_px: 64
+tile_height_px: 48
+width_m: 2.6
+height_m: 1.95
+viewer_distance_m: 2.0
+compositors { id: 0 listen: "127.0.0.1:7000"
+  tiles { column: 0 row: 0 } tiles { column: 1 row: 0 } tiles { column: 2 row: 0 }
+  tiles { column: 0 row: 1 } tiles { column: 1 row: 1 } tiles { column: 2 row: 1 }
+  tiles { column: 0 row: 2 } tiles { column: 1 row: 2 } tiles { column: 2 row: 2 } }
+)";
+  for (int i = 0; i < 3; ++i) wall += "renderers { id: " + std::to_string(i) + " }\n";
+  write("t.textproto", wall);
+  auto r = prep({"plan", "--wall", path("t.textproto"), "--triangles", "100000"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("100,000"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("t.textproto: warning: levels: 3 levels"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("at least 5 renderers"), std::string::npos) << r.err;
+  // The example walls plan without a warning.
+  auto paper = prep({"plan", "--wall", kWalls + "paper-3x3.textproto", "--triangles", "9124090"});
+  ASSERT_EQ(paper.exit_code, 0) << paper.err;
+  EXPECT_EQ(paper.err.find("warning"), std::string::npos) << paper.err;
+}
+
 TEST_F(PrepCli, BuildsAMeshIntoBothLayouts) {
   write("sphere.off", sphereOff(40, 60));
   auto r = prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--mesh",

@@ -23,6 +23,7 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/planner.h"
 #include "metawall/wall/wall_file.h"
+#include "metawall/wall/wall_warnings.h"
 #include "pipeline.h"
 #include "plan_table.h"
 
@@ -47,6 +48,9 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
     return kExitInput;
   }
   fmt::print("{}", metawall::prep::formatPlanTable(*w, *plan, gaze[0], gaze[1]));
+  for (const std::string& warning : metawall::wall::wallWarnings(*w)) {
+    fmt::print(stderr, "metawall-prep: {}: warning: {}\n", wall_path, warning);
+  }
   return 0;
 }
 

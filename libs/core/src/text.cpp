@@ -41,6 +41,43 @@ std::optional<double> parseDouble(std::string_view text, PlusSign plus) {
   return value;
 }
 
+size_t editDistance(std::string_view a, std::string_view b) {
+  // Three rows of the dynamic programme suffice: a swap looks two rows back.
+  std::vector<size_t> before(b.size() + 1), previous(b.size() + 1), current(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) previous[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    current[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t cost = a[i - 1] == b[j - 1] ? 0 : 1;
+      current[j] = std::min({previous[j] + 1, current[j - 1] + 1, previous[j - 1] + cost});
+      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
+        current[j] = std::min(current[j], before[j - 2] + 1);
+      }
+    }
+    std::swap(before, previous);
+    std::swap(previous, current);
+  }
+  return previous[b.size()];
+}
+
+std::optional<std::string_view> closestMatch(std::string_view word,
+                                             const std::vector<std::string_view>& candidates,
+                                             size_t max_distance) {
+  std::optional<std::string_view> best;
+  size_t best_distance = max_distance + 1;
+  for (std::string_view c : candidates) {
+    // Lengths further apart than the bound cannot be within it; skip the table.
+    const size_t gap = c.size() > word.size() ? c.size() - word.size() : word.size() - c.size();
+    if (gap >= best_distance) continue;
+    const size_t d = editDistance(word, c);
+    if (d < best_distance) {
+      best = c;
+      best_distance = d;
+    }
+  }
+  return best;
+}
+
 size_t appendHexBytes(std::string_view hex, std::vector<uint8_t>& out) {
   const auto digit = [](char c) {
     if (c >= '0' && c <= '9') return c - '0';

@@ -21,6 +21,11 @@ void raiseDescriptorLimit() {
   }
 }
 
+void registerBuildInfo(net::MetricsRegistry& registry) {
+  registry.info("metawall_build_info", "Always 1; labelled with the metawall version and program",
+                {{"version", METAWALL_VERSION}, {"program", std::string(core::logProgram())}});
+}
+
 DaemonShell::DaemonShell(net::EventLoop& loop) : loop_(loop) {
   raiseDescriptorLimit();
 }

@@ -94,11 +94,11 @@ std::vector<double> Histogram::latencyBucketsUs() {
 struct MetricsRegistry::Entry {
   std::string name;
   std::string help;
-  std::variant<Counter, CounterFamily, Gauge, std::function<double()>, Histogram> metric;
+  std::variant<Counter, CounterFamily, Gauge, std::function<double()>, Histogram, Labels> metric;
 };
 
 namespace {
-enum Kind { kCounter = 0, kFamily = 1, kGauge = 2, kGaugeFunction = 3, kHistogram = 4 };
+enum Kind { kCounter = 0, kFamily = 1, kGauge = 2, kGaugeFunction = 3, kHistogram = 4, kInfo = 5 };
 const char* typeName(size_t kind) {
   switch (kind) {
     case kCounter:
@@ -106,6 +106,7 @@ const char* typeName(size_t kind) {
       return "counter";
     case kGauge:
     case kGaugeFunction:
+    case kInfo:
       return "gauge";
     default:
       return "histogram";
@@ -186,6 +187,13 @@ Histogram& MetricsRegistry::histogram(std::string_view name, std::string_view he
   return std::get<kHistogram>(e->metric);
 }
 
+void MetricsRegistry::info(std::string_view name, std::string_view help, Labels labels) {
+  for ([[maybe_unused]] const auto& [label, value] : labels) assert(validName(label, false));
+  Entry* e = find(name, kInfo);
+  if (e == nullptr) e = &add(name, help);
+  e->metric.emplace<kInfo>(std::move(labels));
+}
+
 std::string MetricsRegistry::render() const {
   std::string out;
   for (const auto& e : entries_) {
@@ -212,6 +220,15 @@ std::string MetricsRegistry::render() const {
         fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
                        formatNumber(std::get<kGaugeFunction>(e->metric)()));
         break;
+      case kInfo: {
+        std::string labels;
+        for (const auto& [label, value] : std::get<kInfo>(e->metric)) {
+          if (!labels.empty()) labels += ',';
+          fmt::format_to(std::back_inserter(labels), "{}=\"{}\"", label, escapeLabelValue(value));
+        }
+        fmt::format_to(std::back_inserter(out), "{}{{{}}} 1\n", e->name, labels);
+        break;
+      }
       case kHistogram: {
         const auto& h = std::get<kHistogram>(e->metric);
         uint64_t cumulative = 0;

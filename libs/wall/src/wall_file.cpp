@@ -9,9 +9,13 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
 #include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "metawall/core/text.h"
 
 namespace metawall::wall {
 namespace {
@@ -21,6 +25,14 @@ using core::Error;
 using core::parseHostPort;
 using core::Result;
 using core::Status;
+
+// A tile as the scan-out sinks and their output directories name it.
+std::string tileName(uint32_t column, uint32_t row) {
+  return fmt::format("c{}_r{}", column, row);
+}
+
+// How many tiles without a compositor one error lists by name.
+constexpr size_t kNamedOrphans = 8;
 
 // Collects the parser's first error as "line:col: message" (1-based, as editors count).
 class FirstErrorCollector : public pb::io::ErrorCollector {
@@ -117,6 +129,7 @@ class Validator {
     if (auto s = validateRenderers(wall); !s) return s;
     if (auto s = validateCompositors(wall); !s) return s;
     if (auto s = validateStated(wall); !s) return s;
+    if (auto s = validateAddresses(wall); !s) return s;
     if (auto s = validateUsb(wall); !s) return s;
 
     if (wall.border_band_px() == 0) wall.set_border_band_px(kDefaultBorderBandPx);
@@ -257,7 +270,8 @@ class Validator {
       return Error(fmt::format("{}: compositors: at least one compositor is required", file_));
     }
     std::map<uint32_t, std::string> ids;
-    std::map<std::pair<uint32_t, uint32_t>, std::string> owner;
+    // Who owns each tile: compositor id and where its tile entry was written.
+    std::map<std::pair<uint32_t, uint32_t>, std::pair<uint32_t, std::string>> owner;
     for (int i = 0; i < wall.compositors_size(); ++i) {
       const auto& c = wall.compositors(i);
       const auto* ct = nested(root_, wall, "compositors", i);
@@ -299,11 +313,17 @@ class Validator {
           return fail(where(tt, tile, "row", -1, tblock), tpath + ".row",
                       fmt::format("{} is outside 0..{}", tile.row(), wall.rows() - 1));
         }
-        if (auto [it, fresh] = owner.emplace(std::pair{tile.column(), tile.row()}, tblock);
+        if (auto [it, fresh] =
+                owner.emplace(std::pair{tile.column(), tile.row()}, std::pair{c.id(), tblock});
             !fresh) {
-          return fail(tblock, tpath,
-                      fmt::format("tile ({}, {}) is duplicated (first at {})", tile.column(),
-                                  tile.row(), it->second));
+          const auto& [first_id, first_at] = it->second;
+          return fail(
+              tblock, tpath,
+              first_id == c.id()
+                  ? fmt::format("tile {} is listed twice by compositor {} (first at {})",
+                                tileName(tile.column(), tile.row()), c.id(), first_at)
+                  : fmt::format("tile {} is owned by compositors {} (at {}) and {}: give it to one",
+                                tileName(tile.column(), tile.row()), first_id, first_at, c.id()));
         }
       }
       const uint64_t pixels = uint64_t{wall.tile_width_px()} * wall.tile_height_px() *
@@ -316,14 +336,23 @@ class Validator {
                                 pixels >> 20, kMaxCompositorPixels >> 20));
       }
     }
+    // Every tile left over is named at once, so that a wall being split among compositors is
+    // fixed in one edit; a long list is cut, as its start shows the pattern.
+    std::vector<std::string> orphans;
+    size_t orphan_count = 0;
     for (uint32_t row = 0; row < wall.rows(); ++row) {
       for (uint32_t col = 0; col < wall.columns(); ++col) {
-        if (!owner.contains({col, row})) {
-          return Error(
-              fmt::format("{}: compositors: tile (column {}, row {}) belongs to no compositor",
-                          file_, col, row));
-        }
+        if (owner.contains({col, row})) continue;
+        if (++orphan_count <= kNamedOrphans) orphans.push_back(tileName(col, row));
       }
+    }
+    if (orphan_count > 0) {
+      std::string list = fmt::format("{}", fmt::join(orphans, ", "));
+      if (orphan_count > orphans.size())
+        list += fmt::format(" and {} more", orphan_count - orphans.size());
+      return Error(fmt::format("{}: compositors: {} {} {} no compositor: every tile needs one",
+                               file_, orphan_count == 1 ? "tile" : "tiles", list,
+                               orphan_count == 1 ? "belongs to" : "belong to"));
     }
     return {};
   }
@@ -353,6 +382,77 @@ class Validator {
       }
     }
     if (st->stale_after_ms() == 0) st->set_stale_after_ms(kDefaultStaleAfterMs);
+    return {};
+  }
+
+  // No two listeners of the wall may share an address: the second daemon to start would fail to
+  // bind, and the wall would not come up. Called once every address has been checked for form
+  // and renderer hosts have their default. Port 0 asks the kernel for a free port, so it never
+  // clashes. TCP and UDP have separate ports, so stated.udp only clashes with another UDP
+  // endpoint. Hosts compare as written (names case-insensitively): without resolving them,
+  // "localhost" and "127.0.0.1" are not known to be one machine.
+  Status validateAddresses(const v1::WallFile& wall) {
+    struct Endpoint {
+      std::string path;
+      std::string at;
+    };
+    std::map<std::tuple<bool, std::string, uint16_t>, Endpoint> seen;
+    auto add = [&](bool udp, std::string_view host, uint32_t port, std::string path,
+                   std::string at) -> Status {
+      if (port == 0) return {};
+      const auto key = std::tuple{udp, core::lowerAscii(host), static_cast<uint16_t>(port)};
+      Endpoint here{std::move(path), std::move(at)};
+      if (auto [it, fresh] = seen.emplace(key, here); !fresh) {
+        return fail(here.at, here.path,
+                    fmt::format("{} is also the address of {} (at {}): only one listener "
+                                "can bind it",
+                                core::formatHostPort(host, static_cast<uint16_t>(port)),
+                                it->second.path, it->second.at));
+      }
+      return {};
+    };
+    auto addText = [&](bool udp, std::string_view text, std::string path,
+                       std::string at) -> Status {
+      auto hp = parseHostPort(text);  // form already checked: every text here parses
+      if (!hp) return {};
+      return add(udp, hp->host, hp->port, std::move(path), std::move(at));
+    };
+    const auto& st = wall.stated();
+    const auto* stree = nested(root_, wall, "stated", -1);
+    if (!st.udp().empty()) {
+      if (auto s = addText(true, st.udp(), "stated.udp", where(stree, st, "udp")); !s) return s;
+    }
+    if (std::string_view q = st.query(); q.starts_with("tcp:")) {
+      if (auto s = addText(false, q.substr(4), "stated.query", where(stree, st, "query")); !s)
+        return s;
+    }
+    if (!st.http().empty()) {
+      if (auto s = addText(false, st.http(), "stated.http", where(stree, st, "http")); !s) return s;
+    }
+    for (int i = 0; i < wall.compositors_size(); ++i) {
+      const auto& c = wall.compositors(i);
+      const auto* ct = nested(root_, wall, "compositors", i);
+      const std::string path = fmt::format("compositors[{}]", i);
+      // With no listen address the command line gives it, and the metrics host with it.
+      if (c.listen().empty()) continue;
+      auto hp = parseHostPort(c.listen());
+      if (!hp) continue;
+      if (auto s = add(false, hp->host, hp->port, path + ".listen", where(ct, c, "listen")); !s)
+        return s;
+      // The compositor serves /metrics on its listen host (compositord).
+      if (auto s = add(false, hp->host, c.metrics_port(), path + ".metrics_port",
+                       where(ct, c, "metrics_port"));
+          !s)
+        return s;
+    }
+    for (int i = 0; i < wall.renderers_size(); ++i) {
+      const auto& r = wall.renderers(i);
+      const auto* rt = nested(root_, wall, "renderers", i);
+      if (auto s = add(false, r.host(), r.metrics_port(),
+                       fmt::format("renderers[{}].metrics_port", i), where(rt, r, "metrics_port"));
+          !s)
+        return s;
+    }
     return {};
   }
 
@@ -419,6 +519,38 @@ std::vector<uint32_t> levelScales(const v1::WallFile& wall) {
   return scales;
 }
 
+namespace {
+
+// The parser's message for a mistyped field, `Message type "metawall.v1.WallFile" has no field
+// named "colums".`, with `; did you mean "columns"?` in place of the full stop when one of that
+// message's fields is within two edits. Any other message is returned as it is.
+std::string withFieldSuggestion(const std::string& message) {
+  constexpr std::string_view kType = "Message type \"";
+  constexpr std::string_view kField = "\" has no field named \"";
+  const size_t type_at = message.find(kType);
+  if (type_at == std::string::npos) return message;
+  const size_t type_begin = type_at + kType.size();
+  const size_t field_at = message.find(kField, type_begin);
+  if (field_at == std::string::npos) return message;
+  const size_t field_begin = field_at + kField.size();
+  const size_t field_end = message.find('"', field_begin);
+  if (field_end == std::string::npos) return message;
+  const std::string type = message.substr(type_begin, field_at - type_begin);
+  const std::string_view word =
+      std::string_view(message).substr(field_begin, field_end - field_begin);
+  const pb::Descriptor* d = v1::WallFile::descriptor()->file()->pool()->FindMessageTypeByName(type);
+  if (d == nullptr) return message;
+  std::vector<std::string_view> fields;
+  for (int i = 0; i < d->field_count(); ++i) fields.push_back(d->field(i)->name());
+  const auto match = core::closestMatch(word, fields);
+  if (!match) return message;
+  std::string out = message;
+  if (out.ends_with('.')) out.pop_back();
+  return fmt::format("{}; did you mean \"{}\"?", out, *match);
+}
+
+}  // namespace
+
 Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name) {
   v1::WallFile wall;
   pb::TextFormat::Parser parser;
@@ -427,8 +559,9 @@ Result<v1::WallFile> parseWallFile(std::string_view text, std::string_view name)
   parser.RecordErrorsTo(&errors);
   parser.WriteLocationsTo(&tree);
   if (!parser.ParseFromString(std::string(text), &wall)) {
-    return Error(
-        fmt::format("{}:{}", name, errors.first().empty() ? " cannot parse" : errors.first()));
+    return Error(fmt::format(
+        "{}:{}", name,
+        errors.first().empty() ? " cannot parse" : withFieldSuggestion(errors.first())));
   }
   Validator validator(name, tree);
   if (auto s = validator.validate(wall); !s) return s.error();

@@ -1,6 +1,7 @@
 add_executable(metawall_core_tests
   file_io_test.cpp
   host_port_test.cpp
+  log_test.cpp
   int_math_test.cpp
   parallel_for_test.cpp
   result_test.cpp

@@ -71,5 +71,38 @@ TEST(Text, AppendHexBytesDecodesPairsAndNamesTheFirstBadOne) {
   EXPECT_EQ(out, std::vector<uint8_t>{0x01});
 }
 
+TEST(Text, EditDistanceCountsInsertionsDeletionsSubstitutionsAndSwaps) {
+  EXPECT_EQ(editDistance("", ""), 0u);
+  EXPECT_EQ(editDistance("", "abc"), 3u);
+  EXPECT_EQ(editDistance("abc", ""), 3u);
+  EXPECT_EQ(editDistance("columns", "columns"), 0u);
+  EXPECT_EQ(editDistance("colums", "columns"), 1u);    // deletion
+  EXPECT_EQ(editDistance("columnss", "columns"), 1u);  // insertion
+  EXPECT_EQ(editDistance("colunns", "columns"), 1u);   // substitution
+  EXPECT_EQ(editDistance("cloumns", "columns"), 1u);   // adjacent swap
+  EXPECT_EQ(editDistance("kitten", "sitting"), 3u);
+  EXPECT_EQ(editDistance("ca", "abc"), 3u);  // optimal string alignment: no edit of a swapped pair
+}
+
+TEST(Text, ClosestMatchPicksTheNearestWithinTheBound) {
+  const std::vector<std::string_view> fields = {"columns", "rows", "tile_width_px",
+                                                "tile_height_px", "renderers"};
+  EXPECT_EQ(closestMatch("colums", fields), "columns");
+  EXPECT_EQ(closestMatch("rws", fields), "rows");
+  EXPECT_EQ(closestMatch("tile_widht_px", fields), "tile_width_px");
+  EXPECT_EQ(closestMatch("renderer", fields), "renderers");
+  EXPECT_EQ(closestMatch("rows", fields), "rows");
+  EXPECT_EQ(closestMatch("clmns", fields), "columns");
+  EXPECT_FALSE(closestMatch("clmn", fields));  // 3 edits from "columns"
+  EXPECT_EQ(closestMatch("clmn", fields, 3), "columns");
+  EXPECT_FALSE(closestMatch("colour", fields));
+  EXPECT_FALSE(closestMatch("", fields));
+  EXPECT_FALSE(closestMatch("rows", {}));
+  // The nearer candidate wins wherever it stands; of two as near, the first.
+  EXPECT_EQ(closestMatch("tile_hight_px", fields), "tile_height_px");
+  EXPECT_EQ(closestMatch("ab", {"xb", "ax", "ab"}), "ab");
+  EXPECT_EQ(closestMatch("ab", {"xb", "ax"}), "xb");
+}
+
 }  // namespace
 }  // namespace metawall::core

@@ -6,15 +6,30 @@
 
 #include <algorithm>
 #include <chrono>
+#include <string>
 
 #include <gtest/gtest.h>
 
+#include "metawall/core/log.h"
 #include "temp_dir.h"
 
 namespace metawall::daemon {
 namespace {
 
 using namespace std::chrono_literals;
+
+TEST(BuildInfo, ExportsOneGaugeSampleLabelledWithTheVersionAndProgram) {
+  core::initLogging("metawall-test");
+  net::MetricsRegistry registry;
+  registerBuildInfo(registry);
+  registerBuildInfo(registry);  // a second module's call must not make it 2
+  const std::string page = registry.render();
+  EXPECT_NE(page.find("# TYPE metawall_build_info gauge\n"), std::string::npos) << page;
+  const std::string sample = std::string("\nmetawall_build_info{version=\"") + METAWALL_VERSION +
+                             "\",program=\"metawall-test\"} 1\n";
+  EXPECT_NE(page.find(sample), std::string::npos) << page;
+  EXPECT_EQ(page.find(sample, page.find(sample) + 1), std::string::npos) << page;
+}
 
 TEST(DaemonShell, RaisesTheDescriptorLimitToWhatTheUnitsSetButNeverLowersIt) {
   rlimit original{};

@@ -8,6 +8,7 @@ add_executable(metawall_wall_tests
   planner_test.cpp
   from_wall_file_test.cpp
   wall_file_test.cpp
+  wall_warnings_test.cpp
   hypervolume_test.cpp
   frame_view_test.cpp
   lod_governor_test.cpp

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <set>
 #include <string>
 
 namespace metawall::wall {
@@ -37,12 +39,17 @@ std::string errorOf(std::string_view text) {
   return r.ok() ? std::string() : r.error().message();
 }
 
+// Every wall in deploy/walls, so that a new example cannot ship broken.
 TEST(WallFile, LoadsEveryExampleWall) {
-  for (const char* name : {"demo-3x3", "paper-3x3", "ccv-5x2"}) {
-    auto wall = loadWallFile(kWalls + name + ".textproto");
+  std::set<std::string> names;
+  for (const auto& entry : std::filesystem::directory_iterator(kWalls)) {
+    if (entry.path().extension() != ".textproto") continue;
+    auto wall = loadWallFile(entry.path().string());
     ASSERT_TRUE(wall.ok()) << wall.error().message();
-    EXPECT_EQ(wall->name(), name);
+    EXPECT_EQ(wall->name(), entry.path().stem().string());
+    names.insert(wall->name());
   }
+  for (const char* name : {"demo-3x3", "paper-3x3", "ccv-5x2"}) EXPECT_TRUE(names.contains(name));
 }
 
 TEST(WallFile, PaperWallHasTheTableOneSetup) {
@@ -150,11 +157,81 @@ TEST(WallFile, WallsBeyondWhatTheMachinesTakeAreRefusedBeforeAnythingRuns) {
 TEST(WallFile, TileOutOfRangeAndDuplicatedAndMissing) {
   EXPECT_EQ(errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 2 row: 0 }")),
             "w.textproto:11:81: compositors[0].tiles[1].column: 2 is outside 0..1");
-  EXPECT_NE(errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 0 row: 0 }"))
-                .find("tile (0, 0) is duplicated"),
-            std::string::npos);
+  EXPECT_EQ(
+      errorOf(replace(kValid, "tiles { column: 1 row: 0 }", "tiles { column: 0 row: 0 }")),
+      "w.textproto:11:73: compositors[0].tiles[1]: tile c0_r0 is listed twice by compositor 0 "
+      "(first at w.textproto:11:46)");
   EXPECT_EQ(errorOf(replace(kValid, " tiles { column: 1 row: 0 }", "")),
-            "w.textproto: compositors: tile (column 1, row 0) belongs to no compositor");
+            "w.textproto: compositors: tile c1_r0 belongs to no compositor: every tile needs one");
+}
+
+TEST(WallFile, TileOfTwoCompositorsNamesTheTileAndBoth) {
+  const std::string two =
+      std::string(kValid) +
+      "compositors { id: 1 listen: \"127.0.0.1:7001\" tiles { column: 1 row: 0 } }\n";
+  EXPECT_EQ(errorOf(two),
+            "w.textproto:12:46: compositors[1].tiles[0]: tile c1_r0 is owned by compositors 0 (at "
+            "w.textproto:11:73) and 1: give it to one");
+}
+
+TEST(WallFile, TilesWithoutACompositorAreAllNamed) {
+  std::string wide = replace(kValid, "columns: 2", "columns: 12");
+  wide = replace(wide, "width_m: 1.0", "width_m: 6.0");
+  wide = replace(wide, "rows: 1", "rows: 2");
+  wide += "levels { scale: 1 }\nlevels { scale: 12 }\n";  // two levels for the two renderers
+  EXPECT_EQ(errorOf(wide),
+            "w.textproto: compositors: tiles c2_r0, c3_r0, c4_r0, c5_r0, c6_r0, c7_r0, c8_r0, "
+            "c9_r0 and 14 more belong to no compositor: every tile needs one");
+  std::string two_missing = replace(kValid, "rows: 1", "rows: 2");
+  two_missing = replace(two_missing, "height_m: 0.4", "height_m: 0.8");
+  EXPECT_EQ(errorOf(two_missing),
+            "w.textproto: compositors: tiles c0_r1, c1_r1 belong to no compositor: every tile "
+            "needs one");
+}
+
+TEST(WallFile, TwoDaemonsOnOneAddressNameBothFields) {
+  const std::string base(kValid);
+  // A compositor on stated's metrics address.
+  EXPECT_EQ(errorOf(base + "stated { udp: \"127.0.0.1:7100\" http: \"127.0.0.1:7000\" }\n"),
+            "w.textproto:11:21: compositors[0].listen: 127.0.0.1:7000 is also the address of "
+            "stated.http (at w.textproto:12:32): only one listener can bind it");
+  // stated's query port on its own metrics port.
+  EXPECT_EQ(errorOf(base + "stated { query: \"tcp:127.0.0.1:7100\" http: \"127.0.0.1:7100\" }\n"),
+            "w.textproto:12:38: stated.http: 127.0.0.1:7100 is also the address of stated.query "
+            "(at w.textproto:12:10): only one listener can bind it");
+  // A compositor's metrics on its own listen port: metrics are served on the listen host.
+  EXPECT_EQ(errorOf(replace(kValid, "listen: \"127.0.0.1:7000\"",
+                            "listen: \"127.0.0.1:7000\" metrics_port: 7000")),
+            "w.textproto:11:46: compositors[0].metrics_port: 127.0.0.1:7000 is also the address "
+            "of compositors[0].listen (at w.textproto:11:21): only one listener can bind it");
+  // Two renderers on one host with one metrics port; host names compare case-insensitively.
+  EXPECT_EQ(errorOf(replace(replace(kValid, "renderers { id: 0 }",
+                                    "renderers { id: 0 host: \"node1\" metrics_port: 9100 }"),
+                            "renderers { id: 1 }",
+                            "renderers { id: 1 host: \"NODE1\" metrics_port: 9100 }")),
+            "w.textproto:10:33: renderers[1].metrics_port: NODE1:9100 is also the address of "
+            "renderers[0].metrics_port (at w.textproto:9:33): only one listener can bind it");
+  // A renderer's metrics on the compositor's listen address.
+  EXPECT_NE(
+      errorOf(replace(kValid, "renderers { id: 1 }", "renderers { id: 1 metrics_port: 7000 }"))
+          .find("renderers[1].metrics_port: 127.0.0.1:7000 is also the address of "
+                "compositors[0].listen"),
+      std::string::npos);
+}
+
+TEST(WallFile, AddressesMayShareOnlyWhatTheKernelKeepsApart) {
+  // Port 0 is picked by the kernel; another host, or UDP against TCP, is another address.
+  std::string ok = replace(kValid, "renderers { id: 0 }",
+                           "renderers { id: 0 host: \"node2\" metrics_port: 7000 }");
+  ok = replace(ok, "listen: \"127.0.0.1:7000\"", "listen: \"127.0.0.1:7000\" metrics_port: 0");
+  ok += "stated { udp: \"127.0.0.1:7000\" query: \"tcp:127.0.0.1:0\" http: \"127.0.0.1:0\" }\n";
+  auto wall = parseWallFile(ok, "w.textproto");
+  EXPECT_TRUE(wall.ok()) << wall.error().message();
+  // A query on a unix socket has no port.
+  auto unix_query = parseWallFile(
+      std::string(kValid) + "stated { query: \"unix:/run/q\" http: \"127.0.0.1:7100\" }\n",
+      "w.textproto");
+  EXPECT_TRUE(unix_query.ok()) << unix_query.error().message();
 }
 
 TEST(WallFile, LevelsMustGrowAndCoverTheWall) {
@@ -205,7 +282,21 @@ TEST(WallFile, UsbPointersNeedIdsAndKind) {
 TEST(WallFile, UnknownFieldAndGarbageAreParseErrors) {
   const std::string e = errorOf(std::string(kValid) + "colour: 3\n");
   EXPECT_NE(e.find("w.textproto:12:"), std::string::npos) << e;
+  EXPECT_EQ(e.find("did you mean"), std::string::npos) << e;  // nothing within two edits
   EXPECT_FALSE(parseWallFile("\x01\x02 {{{", "g.textproto").ok());
+}
+
+TEST(WallFile, MistypedFieldGetsTheNearestName) {
+  EXPECT_EQ(errorOf(replace(kValid, "columns: 2", "colums: 2")),
+            "w.textproto:2:7: Message type \"metawall.v1.WallFile\" has no field named "
+            "\"colums\"; did you mean \"columns\"?");
+  // In a nested message the candidates are that message's fields.
+  EXPECT_EQ(errorOf(replace(kValid, "listen:", "lisetn:")),
+            "w.textproto:11:27: Message type \"metawall.v1.Compositor\" has no field named "
+            "\"lisetn\"; did you mean \"listen\"?");
+  EXPECT_NE(errorOf(replace(kValid, "tile_height_px: 48", "tile_hieght_px: 48"))
+                .find("; did you mean \"tile_height_px\"?"),
+            std::string::npos);
 }
 
 TEST(WallFile, MissingFileNamesThePath) {

@@ -37,6 +37,7 @@
 #include "metawall/wall/frame_view.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/wall_file.h"
+#include "metawall/wall/wall_warnings.h"
 
 extern char** environ;
 
@@ -133,6 +134,10 @@ class Launch {
 core::Status Launch::setUp() {
   auto loaded = wall::loadWallFile(opt_.wall_path.string());
   if (!loaded) return loaded.error();
+  // A wall that runs, but not well: said, not refused.
+  for (const std::string& warning : wall::wallWarnings(*loaded)) {
+    fmt::print(stderr, "metawall-launch: {}: warning: {}\n", opt_.wall_path.string(), warning);
+  }
   const auto mode = wall::parseViewMode(opt_.mode);
   if (!mode) return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
   if (auto s = checkRunOptions(opt_); !s) return s;

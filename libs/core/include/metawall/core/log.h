@@ -1,11 +1,15 @@
 // Logging to stderr with a level, a monotonic timestamp and the program name. Thread-safe: a line
-// is written with one write(2). Rate-limited logging for input from the network lives here too, so
-// that a flood of bad packets costs a counter, not a terminal.
+// is written with one write(2). When stderr is the journal (a systemd service), each line starts
+// with its sd-daemon priority ("<4>" for a warning), so that `journalctl -p warning` filters it.
+// Rate-limited logging for input from the network lives here too, so that a flood of bad packets
+// costs a counter, not a terminal.
 #pragma once
 
 #include <fmt/format.h>
+#include <sys/types.h>
 #include <chrono>
 #include <cstdint>
+#include <string>
 #include <string_view>
 
 namespace metawall::core {
@@ -13,13 +17,27 @@ namespace metawall::core {
 enum class LogLevel { kDebug = 0, kInfo = 1, kWarn = 2, kError = 3 };
 
 // Sets the program name shown on each line and the lowest level printed (default kInfo;
-// METAWALL_LOG=debug|info|warn|error overrides). Call once from main() before any thread starts.
+// METAWALL_LOG=debug|info|warn|error overrides), and checks whether stderr is the journal
+// (journalStream). Call once from main() before any thread starts.
 void initLogging(std::string_view program);
+// The program name initLogging set ("metawall" before it).
+const std::string& logProgram();
 void setLogLevel(LogLevel level);
 LogLevel logLevel();
 
 // Writes one line if `level` is at or above the current level.
 void logLine(LogLevel level, std::string_view message);
+
+// Whether a stream whose fstat(2) says (`dev`, `ino`) is the journal, given $JOURNAL_STREAM
+// ("DEV:INODE" in decimal, set by systemd; null when unset). Comparing the descriptor, not just
+// testing the variable, keeps a child whose stderr was redirected from taking the prefix.
+bool journalStream(const char* journal_stream, dev_t dev, ino_t ino);
+// The sd-daemon priority prefix of a level: "<7>" debug, "<6>" info, "<4>" warning, "<3>" error.
+std::string_view journalPrefix(LogLevel level);
+// One line as logLine writes it, ending in '\n': "<seconds> <program> <level>: <message>",
+// preceded by journalPrefix(level) when `journal`.
+std::string formatLogLine(LogLevel level, double seconds, std::string_view program,
+                          std::string_view message, bool journal);
 
 // Allows at most `burst` lines, refilled at `per_second`; counts what it suppressed so that the
 // next line that passes says how many were dropped. Not thread-safe: one per loop.

@@ -63,4 +63,16 @@ std::optional<T> parseInt(std::string_view text, PlusSign plus = PlusSign::kRefu
 // and "nan" too; no hexadecimal). nullopt when anything is left over or the value is out of range.
 std::optional<double> parseDouble(std::string_view text, PlusSign plus = PlusSign::kRefused);
 
+// Edit distance between `a` and `b`: the fewest single-character insertions, deletions,
+// substitutions and swaps of two adjacent characters that turn one into the other (optimal
+// string alignment), so that "colums" and "cloumns" are each one edit from "columns".
+size_t editDistance(std::string_view a, std::string_view b);
+
+// The candidate nearest to `word` within `max_distance` edits, for "did you mean" hints on
+// mistyped field names and subcommands. Ties go to the earlier candidate; an exact match is
+// returned as is. nullopt when none is near enough.
+std::optional<std::string_view> closestMatch(std::string_view word,
+                                             const std::vector<std::string_view>& candidates,
+                                             size_t max_distance = 2);
+
 }  // namespace metawall::core

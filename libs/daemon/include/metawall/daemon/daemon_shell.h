@@ -42,6 +42,11 @@ inline constexpr rlim_t kWantedDescriptors = 65536;
 // which a wall's idle strangers could use up before any cap of ours bites. Never lowers it.
 void raiseDescriptorLimit();
 
+// Adds metawall_build_info{version="<METAWALL_VERSION>"} 1 to `registry`, so that a dashboard
+// shows which build each daemon runs (Prometheus's job and instance labels tell the daemons
+// apart). Every daemon calls it where it registers its metrics; calling it again changes nothing.
+void registerBuildInfo(net::MetricsRegistry& registry);
+
 class DaemonShell {
  public:
   // Raises the descriptor limit (raiseDescriptorLimit) first.

@@ -15,6 +15,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "metawall/core/result.h"
@@ -105,6 +106,11 @@ class MetricsRegistry {
   void gaugeFunction(std::string_view name, std::string_view help, std::function<double()> read);
   Histogram& histogram(std::string_view name, std::string_view help,
                        std::vector<double> upper_bounds);
+  // An info metric: one gauge sample, always 1, that carries `labels` (name, value) in order,
+  // e.g. metawall_build_info{version="0.9.0",program="metawall-stated"} 1. Registering it again
+  // replaces the labels.
+  using Labels = std::vector<std::pair<std::string, std::string>>;
+  void info(std::string_view name, std::string_view help, Labels labels);
 
   // The text exposition format: per metric "# HELP", "# TYPE", then its samples; histograms as
   // cumulative name_bucket{le="..."} lines ending with le="+Inf", then name_sum and name_count.

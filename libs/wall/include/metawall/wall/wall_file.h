@@ -2,7 +2,12 @@
 // Every error names the file, the line and column where protobuf's parser put the field, and the
 // field's path: "paper-3x3.textproto:12:3: compositors[2].tiles[0].column: 3 is outside 0..2".
 // A field that is missing is reported at the block that should hold it (or the file for the top
-// level). Validation covers everything a daemon relies on, so no daemon checks it again.
+// level). Validation covers everything a daemon relies on, so no daemon checks it again: among
+// the rest, every tile ("c2_r1") has exactly one compositor, and no two listeners (stated's
+// addresses, compositors' listen and metrics, renderers' metrics; port 0 aside) share a
+// HOST:PORT, either error naming both fields. A mistyped field name gets the nearest of its
+// message's fields: '... has no field named "colums"; did you mean "columns"?'. What a valid wall
+// may still do badly is wall_warnings.h's.
 #pragma once
 
 #include <cstdint>
