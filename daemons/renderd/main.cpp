@@ -6,7 +6,7 @@
 //   metawall-renderd --wall FILE --id R --dataset DIR [--stream-key FILE]
 //                    [--mode foveated|fullres] [--stated ADDR]
 //                    [--metrics HOST:PORT] [--colour shaded|renderer]
-//                    [--egl-device auto|surfaceless|device:N] [--no-cull]
+//                    [--egl-device auto|gpu|surfaceless|device:N] [--no-cull]
 //                    [--lod cluster|exact]
 //                    [--snapshot-timeout-ms N] [--port-file FILE] [--verbose]
 #include <cstdio>
@@ -60,7 +60,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"shaded", "renderer"}))
       ->capture_default_str();
   app.add_option("--egl-device", o.egl_device,
-                 "auto (a GPU's EGL device if there is one, else Mesa), surfaceless, or device:N")
+                 "auto (a GPU's EGL device if there is one, else Mesa's software renderer), gpu "
+                 "(a GPU's or refuse to start), surfaceless, or device:N")
       ->capture_default_str();
   app.add_option("--lod", lod,
                  "cluster: the view-dependent cut of the cluster LOD hierarchy; exact: the "

@@ -294,6 +294,19 @@ core::Status RenderDaemon::Impl::initData() {
   auto ctx = render::GlContext::create(render::ContextOptions{opt.egl_device});
   if (!ctx) return ctx.error().context(fmt::format("GL context (--egl-device {})", opt.egl_device));
   context = std::move(*ctx);
+  MW_INFO("GL context: {}", context->summary());
+  if (context->info().software && opt.egl_device == "auto") {
+    // A wall node drawing on the CPU is a frame-rate problem nobody sees in the log otherwise:
+    // the GPU's driver is missing from the EGL vendor list, or the unit may not open its nodes.
+    const auto nodes = render::gpuDeviceNodes();
+    if (!nodes.empty()) {
+      MW_WARN(
+          "--egl-device auto fell back to Mesa's software renderer although this machine has "
+          "GPU device nodes ({}): check the GPU's EGL driver and the unit's DeviceAllow=; "
+          "--egl-device gpu refuses to start instead",
+          fmt::join(nodes, ", "));
+    }
+  }
   render::PartitionExpectation expect;
   expect.wall_fingerprint = fingerprint;
   expect.layout = dataset::partitionLayout(opt.mode);
@@ -334,6 +347,7 @@ core::Status RenderDaemon::Impl::initNetwork() {
       }
     }
   }
+  daemon::registerBuildInfo(metrics);
   if (auto s = shell.serveMetrics(metrics, metrics_address); !s) return s;
   daemon::PortFile ports;
   ports.add("metrics", std::to_string(shell.metricsPort()));

@@ -32,9 +32,11 @@ add_library(metawall_launch STATIC
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
-# The units it writes run the programs from where `cmake --install` puts them.
+# The units it writes run the programs from where `cmake --install` puts them and point their
+# Documentation= at the README it installs (the top CMakeLists: DOCDIR/systemd.md).
 target_compile_definitions(metawall_launch PUBLIC
-  METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}")
+  METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}"
+  METAWALL_INSTALL_DOCDIR="${CMAKE_INSTALL_FULL_DOCDIR}")
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout

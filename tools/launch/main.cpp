@@ -7,6 +7,7 @@
 //                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
+//                   [--gpu mesa|nvidia|none] [--nvidia-gpus N]
 //
 // Exit codes (the --help footer says the same): 0 done; 1 a daemon failed for good or an output
 // failed; 2 a bad command line; 3 a bad wall file, data set, gaze script, option or binary, found
@@ -62,6 +63,10 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
   }
   fmt::print("node {} of wall '{}': {}\n", options.node, wall->name(),
              fmt::join(units->instances, " "));
+  if (!units->renderers.empty()) {
+    fmt::print("renderd may open the devices of GPU '{}'{} (--gpu mesa|nvidia|none)\n", options.gpu,
+               options.gpu == "nvidia" ? fmt::format(", {} of them", options.nvidia_gpus) : "");
+  }
   fmt::print(
       "wrote {}/: systemd/ (units, metawall.target), metawall/ (for {}: the wall copy, "
       "environment files, stream.key){}\n",
@@ -94,7 +99,8 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
       "the new key to {} on every node, then restart metawall.target on all of them together\n",
       *made ? "made" : "kept", key.string(), wall->name(), installed_key, key.string(),
       installed_key);
-  if (!wall->keys_file().empty()) {
+  // Only stated reads the keys: other nodes need no copy.
+  if (units->stated && !wall->keys_file().empty()) {
     fmt::print(
         "keys: install {} as the wall file names it (relative to {}/), mode 0600, owned by root: "
         "metawall-stated gets it as its credential 'keys'\n",
@@ -187,6 +193,19 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   units->add_option("--usb-group", uo.usb_group, "group of the USB pointers")
       ->capture_default_str();
+  std::string u_gpu;
+  int u_nvidia_gpus = 0;
+  units
+      ->add_option("--gpu", u_gpu,
+                   "the node's GPU, for renderd's DeviceAllow=: mesa (/dev/dri), nvidia "
+                   "(/dev/dri and /dev/nvidia*) or none (llvmpipe); default: what this machine's "
+                   "/dev has when --node is this machine, else mesa")
+      ->check(CLI::IsMember({"mesa", "nvidia", "none"}));
+  units
+      ->add_option("--nvidia-gpus", u_nvidia_gpus,
+                   "with --gpu nvidia: how many GPUs (/dev/nvidia0..N-1); default: this "
+                   "machine's count when --node is this machine, else 1")
+      ->check(CLI::Range(1, 64));
 
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
 
@@ -194,6 +213,13 @@ int main(int argc, char** argv) {
     if (!u_bin.empty()) uo.bin_dir = u_bin;
     if (!u_cfg.empty()) uo.config_dir = u_cfg;
     if (!u_data.empty()) uo.dataset_dir = u_data;
+    // The local /dev tells only about this machine: another node's GPU must be said.
+    const bool local = metawall::launch::isLocalNode(uo.node);
+    int detected_gpus = 1;
+    const std::string detected =
+        local ? metawall::launch::detectGpu("/dev", detected_gpus) : "mesa";
+    uo.gpu = u_gpu.empty() ? detected : u_gpu;
+    uo.nvidia_gpus = u_nvidia_gpus > 0 ? u_nvidia_gpus : (local ? detected_gpus : 1);
     return runUnits(u_wall, u_out, uo);
   }
   if (wall.empty() || dataset.empty() || out.empty()) {

@@ -1,7 +1,9 @@
 #include "metawall/render/gl_context.h"
 
+#include <algorithm>
 #include <map>
 #include <mutex>
+#include <system_error>
 #include <vector>
 
 #include <EGL/egl.h>
@@ -193,79 +195,167 @@ std::string glString(GLenum name) {
   return s ? s : "?";
 }
 
+// The EGL device behind `display` (EGL_EXT_device_query), whichever platform made it; Mesa's
+// surfaceless display has one too (its software device, or the GPU it picked).
+EGLDeviceEXT deviceOf(EGLDisplay display) {
+  const char* client = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
+  if (!hasExtension(client, "EGL_EXT_device_query") && !hasExtension(client, "EGL_EXT_device_base"))
+    return EGL_NO_DEVICE_EXT;
+  auto query = reinterpret_cast<PFNEGLQUERYDISPLAYATTRIBEXTPROC>(
+      eglGetProcAddress("eglQueryDisplayAttribEXT"));
+  EGLAttrib device = 0;
+  if (query == nullptr || !query(display, EGL_DEVICE_EXT, &device) || device == 0)
+    return EGL_NO_DEVICE_EXT;
+  return reinterpret_cast<EGLDeviceEXT>(device);
+}
+
+// The device's render node if the driver names one (EGL_EXT_device_drm_render_node), else its
+// primary node (EGL_EXT_device_drm); empty when it has neither.
+std::string drmNodeOf(EGLDeviceEXT device) {
+  if (device == EGL_NO_DEVICE_EXT) return {};
+  auto query = reinterpret_cast<PFNEGLQUERYDEVICESTRINGEXTPROC>(
+      eglGetProcAddress("eglQueryDeviceStringEXT"));
+  if (query == nullptr) return {};
+  const char* extensions = query(device, EGL_EXTENSIONS);
+  if (hasExtension(extensions, "EGL_EXT_device_drm_render_node")) {
+    if (const char* node = query(device, EGL_DRM_RENDER_NODE_FILE_EXT)) return node;
+  }
+  if (hasExtension(extensions, "EGL_EXT_device_drm")) {
+    if (const char* node = query(device, EGL_DRM_DEVICE_FILE_EXT)) return node;
+  }
+  return {};
+}
+
+bool softwareRenderer(std::string_view gl_renderer) {
+  return gl_renderer.find("llvmpipe") != std::string_view::npos ||
+         gl_renderer.find("softpipe") != std::string_view::npos;
+}
+
 }  // namespace
+
+std::vector<std::string> gpuDeviceNodes(const std::filesystem::path& dev) {
+  std::vector<std::string> nodes;
+  auto scan = [&](const std::filesystem::path& dir, std::string_view prefix) {
+    std::error_code ec;
+    for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+      if (it->path().filename().string().starts_with(prefix)) nodes.push_back(it->path().string());
+    }
+  };
+  scan(dev / "dri", "renderD");
+  scan(dev, "nvidia");
+  std::sort(nodes.begin(), nodes.end());
+  return nodes;
+}
 
 core::Result<std::unique_ptr<GlContext>> GlContext::create(const ContextOptions& options) {
   EGLDisplay previous_display = eglGetCurrentDisplay();
   EGLContext previous_context = eglGetCurrentContext();
   EGLSurface previous_draw = eglGetCurrentSurface(EGL_DRAW);
   EGLSurface previous_read = eglGetCurrentSurface(EGL_READ);
-  std::string platform;
-  core::Result<Made> made = Error("unset");
+  // Wraps a made (current) context; from here the destructor cleans up on every error.
+  auto wrap = [&](const Made& made, std::string platform,
+                  bool software_device) -> core::Result<std::unique_ptr<GlContext>> {
+    auto context = std::unique_ptr<GlContext>(new GlContext());
+    context->display_ = made.display;
+    context->context_ = made.context;
+    context->platform_ = std::move(platform);
+    if (previous_context != EGL_NO_CONTEXT) {
+      context->previous_display_ = previous_display;
+      context->previous_context_ = previous_context;
+      context->previous_draw_ = previous_draw;
+      context->previous_read_ = previous_read;
+    }
+    ContextInfo& info = context->info_;
+    const char* vendor = eglQueryString(made.display, EGL_VENDOR);
+    info.egl_vendor = vendor ? vendor : "?";
+    info.gl_renderer = glString(GL_RENDERER);
+    info.gl_version = glString(GL_VERSION);
+    const EGLDeviceEXT device = deviceOf(made.display);
+    info.drm_node = drmNodeOf(device);
+    info.software = software_device || softwareRenderer(info.gl_renderer) ||
+                    (device != EGL_NO_DEVICE_EXT &&
+                     hasExtension(deviceExtensions(device), "EGL_MESA_device_software"));
+    GLint major = 0, minor = 0;
+    glGetIntegerv(GL_MAJOR_VERSION, &major);
+    glGetIntegerv(GL_MINOR_VERSION, &minor);
+    context->description_ =
+        fmt::format("{} / {} via EGL {}", info.gl_renderer, info.gl_version, context->platform_);
+    if (major < 4 || (major == 4 && minor < 5))
+      return Error(
+          fmt::format("OpenGL {}.{} is older than 4.5: {}", major, minor, context->description_));
+    return context;
+  };
+
   const std::string& device = options.device;
+  const auto bad_name = [&] {
+    return Error(
+        fmt::format("bad EGL device '{}': want auto, gpu, surfaceless or device:N", device));
+  };
   if (device == "surfaceless") {
-    made = makeSurfaceless();
-    platform = "surfaceless";
-  } else if (device.starts_with("device:")) {
+    auto made = makeSurfaceless();
+    if (!made) return made.error().context("no OpenGL 4.5 core context");
+    return wrap(*made, "surfaceless", false);
+  }
+  if (device.starts_with("device:")) {
     const std::optional<size_t> parsed = core::parseInt<size_t>(std::string_view(device).substr(7));
-    if (!parsed)
-      return Error(fmt::format("bad EGL device '{}': want auto, surfaceless or device:N", device));
+    if (!parsed) return bad_name();
     const size_t index = *parsed;
     std::string why;
     auto devices = queryDevices(why);
     if (devices.empty()) return Error(fmt::format("EGL device {}: {}", index, why));
     if (index >= devices.size())
       return Error(fmt::format("EGL device {} does not exist ({} devices)", index, devices.size()));
-    made = makeOnDevice(devices[index], index);
-    platform = fmt::format("device:{}", index);
-  } else if (device == "auto") {
-    std::vector<std::string> tried;
-    std::string why;
-    auto devices = queryDevices(why);
-    if (devices.empty()) tried.push_back("devices: " + why);
-    for (size_t i = 0; i < devices.size(); ++i) {
-      if (hasExtension(deviceExtensions(devices[i]), "EGL_MESA_device_software")) continue;
-      made = makeOnDevice(devices[i], i);
-      if (made) {
-        platform = fmt::format("device:{}", i);
-        break;
-      }
-      tried.push_back(made.error().message());
-    }
-    if (platform.empty()) {
-      made = makeSurfaceless();
-      platform = "surfaceless";
-      if (!made) {
-        tried.push_back(made.error().message());
-        std::string all;
-        for (const auto& t : tried) all += (all.empty() ? "" : "; ") + t;
-        return Error("no OpenGL 4.5 core context: " + all);
-      }
-    }
-  } else {
-    return Error(fmt::format("bad EGL device '{}': want auto, surfaceless or device:N", device));
+    auto made = makeOnDevice(devices[index], index);
+    if (!made) return made.error().context("no OpenGL 4.5 core context");
+    return wrap(*made, fmt::format("device:{}", index),
+                hasExtension(deviceExtensions(devices[index]), "EGL_MESA_device_software"));
   }
-  if (!made) return made.error().context("no OpenGL 4.5 core context");
+  if (device != "auto" && device != "gpu") return bad_name();
 
-  auto context = std::unique_ptr<GlContext>(new GlContext());
-  context->display_ = made->display;
-  context->context_ = made->context;
-  context->platform_ = platform;
-  if (previous_context != EGL_NO_CONTEXT) {
-    context->previous_display_ = previous_display;
-    context->previous_context_ = previous_context;
-    context->previous_draw_ = previous_draw;
-    context->previous_read_ = previous_read;
+  // auto and gpu: the first device that is not software and gives a 4.5 core context.
+  std::vector<std::string> tried;
+  std::string why;
+  auto devices = queryDevices(why);
+  if (devices.empty()) tried.push_back("devices: " + why);
+  for (size_t i = 0; i < devices.size(); ++i) {
+    if (hasExtension(deviceExtensions(devices[i]), "EGL_MESA_device_software")) {
+      tried.push_back(fmt::format("EGL device {}: Mesa's software renderer", i));
+      continue;
+    }
+    auto made = makeOnDevice(devices[i], i);
+    if (!made) {
+      tried.push_back(made.error().message());
+      continue;
+    }
+    auto context = wrap(*made, fmt::format("device:{}", i), false);
+    if (!context) {
+      tried.push_back(fmt::format("EGL device {}: {}", i, context.error().message()));
+    } else if (device == "gpu" && (*context)->info().software) {
+      // A device that claims to be hardware but renders with llvmpipe (Mesa's swrast DRI
+      // driver on a virtual GPU's node, say): not what "gpu" promises.
+      tried.push_back(
+          fmt::format("EGL device {}: software ({})", i, (*context)->info().gl_renderer));
+    } else {
+      return context;
+    }
   }
-  GLint major = 0, minor = 0;
-  glGetIntegerv(GL_MAJOR_VERSION, &major);
-  glGetIntegerv(GL_MINOR_VERSION, &minor);
-  context->description_ =
-      fmt::format("{} / {} via EGL {}", glString(GL_RENDERER), glString(GL_VERSION), platform);
-  if (major < 4 || (major == 4 && minor < 5))
-    return Error(
-        fmt::format("OpenGL {}.{} is older than 4.5: {}", major, minor, context->description_));
-  return context;
+  auto all = [&] {
+    std::string text;
+    for (const auto& t : tried) text += (text.empty() ? "" : "; ") + t;
+    return text;
+  };
+  if (device == "gpu") {
+    return Error(fmt::format(
+        "no GPU: only Mesa's software renderer (llvmpipe/softpipe) or nothing is there ({}); "
+        "use --egl-device auto to accept software rendering",
+        all()));
+  }
+  auto made = makeSurfaceless();
+  if (!made) {
+    tried.push_back(made.error().message());
+    return Error("no OpenGL 4.5 core context: " + all());
+  }
+  return wrap(*made, "surfaceless", false);
 }
 
 GlContext::~GlContext() {
@@ -284,6 +374,13 @@ GlContext::~GlContext() {
 
 std::string GlContext::description() const {
   return description_;
+}
+
+std::string GlContext::summary() const {
+  return fmt::format("EGL vendor '{}', GL_RENDERER '{}', GL_VERSION '{}', EGL {}, DRM node {}{}",
+                     info_.egl_vendor, info_.gl_renderer, info_.gl_version, platform_,
+                     info_.drm_node.empty() ? "none" : info_.drm_node,
+                     info_.software ? " (software)" : "");
 }
 
 core::Status GlContext::makeCurrent() {

@@ -1018,6 +1018,44 @@ TEST_F(RenderdStartupTest, ContextThatCannotBeMadeIsRefused) {
                 "GL context (--egl-device device:99)");
 }
 
+// Whether this machine has a GPU's device nodes: the software-renderer tests below are only
+// meaningful on one that has none (CI, the development machine: llvmpipe).
+bool hasGpuNodes() {
+  std::error_code ec;
+  for (fs::directory_iterator it("/dev/dri", ec), end; !ec && it != end; it.increment(ec)) {
+    if (it->path().filename().string().starts_with("renderD")) return true;
+  }
+  return fs::exists("/dev/nvidiactl", ec);
+}
+
+TEST_F(RenderdStartupTest, GpuDeviceIsRefusedWhereOnlyTheSoftwareRendererIs) {
+  if (hasGpuNodes()) GTEST_SKIP() << "this machine has a GPU";
+  expectRefused({"--wall", kDemoWall, "--id", "0", "--dataset", DataSet::get().dir().string(),
+                 "--egl-device", "gpu"},
+                "GL context (--egl-device gpu): no GPU: only Mesa's software renderer");
+}
+
+TEST_F(RenderdStartupTest, LogsWhichRendererTheContextGot) {
+  if (hasGpuNodes()) GTEST_SKIP() << "this machine has a GPU";
+  NotifySocket notify(dir.path() / "n.sock");
+  DaemonProcess p({renderdPath(), "--wall", kDemoWall, "--id", "0", "--dataset",
+                   DataSet::get().dir().string(), "--stream-key", key.string()},
+                  dir.path() / "context.log",
+                  {notify.env(), "CREDENTIALS_DIRECTORY=" + no_credentials.string()});
+  // READY=1 comes after the context is made and its line logged.
+  ASSERT_TRUE(notify.waitReady(60s)) << p.log();
+  const std::string log = p.log();
+  const size_t at = log.find("GL context: EGL vendor '");
+  ASSERT_NE(at, std::string::npos) << log;
+  const std::string line = log.substr(at, log.find('\n', at) - at);
+  EXPECT_NE(line.find("GL_RENDERER 'llvmpipe"), std::string::npos) << line;
+  EXPECT_NE(line.find("GL_VERSION '4.5"), std::string::npos) << line;
+  EXPECT_NE(line.find("(software)"), std::string::npos) << line;
+  // No GPU nodes here: falling back to llvmpipe is expected, not warned about.
+  EXPECT_EQ(log.find("fell back to Mesa's software renderer"), std::string::npos) << log;
+  EXPECT_EQ(p.stop(SIGTERM, 10s), std::optional<int>(0)) << p.log();
+}
+
 TEST_F(RenderdStartupTest, CommandLine) {
   auto help = runProgram({renderdPath(), "--help"}, 10);
   EXPECT_EQ(help.exit_code, 0);

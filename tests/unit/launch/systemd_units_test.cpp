@@ -136,11 +136,15 @@ TEST(SystemdUnitsTest, SignedWallPassesTheKeysToStatedAsACredential) {
   ASSERT_TRUE(u.ok()) << u.error().message();
   const std::string dropin = byPath(*u).at("systemd/metawall-stated.service.d/keys.conf");
   EXPECT_NE(dropin.find("LoadCredential=keys:/etc/wall/keys.txt\n"), std::string::npos) << dropin;
-  // The drop-in replaces the command line: the empty ExecStart= first, then one with --keys.
-  EXPECT_NE(dropin.find("ExecStart=\nExecStart=/opt/mw/bin/metawall-stated --wall "
-                        "${METAWALL_WALL} --keys %d/keys $METAWALL_ARGS"),
-            std::string::npos)
+  // The drop-in only sets the variable the main unit's command line takes: it does not repeat it.
+  EXPECT_NE(dropin.find("\nEnvironment=\"METAWALL_KEYS_ARGS=--keys %d/keys\"\n"), std::string::npos)
       << dropin;
+  EXPECT_EQ(dropin.find("ExecStart="), std::string::npos) << dropin;
+  EXPECT_NE(byPath(*u)
+                .at("systemd/metawall-stated.service")
+                .find("\nExecStart=/opt/mw/bin/metawall-stated --wall ${METAWALL_WALL} "
+                      "$METAWALL_KEYS_ARGS $METAWALL_ARGS\n"),
+            std::string::npos);
   wall.set_keys_file("/srv/secret/keys.txt");
   u = nodeUnits(wall, "", o);
   ASSERT_TRUE(u.ok());
@@ -152,6 +156,94 @@ TEST(SystemdUnitsTest, SignedWallPassesTheKeysToStatedAsACredential) {
   u = nodeUnits(wall, "", o);
   ASSERT_TRUE(u.ok());
   EXPECT_EQ(byPath(*u).count("systemd/metawall-stated.service.d/keys.conf"), 0u);
+}
+
+// renderd@ may open the GPU the node has, and no other device.
+TEST(SystemdUnitsTest, RenderdUnitOpensTheDevicesOfTheNodesGpu) {
+  UnitOptions o;
+  o.node = "render-a";
+  auto unitFor = [&](const std::string& gpu, int gpus) {
+    o.gpu = gpu;
+    o.nvidia_gpus = gpus;
+    auto u = nodeUnits(clusterWall(), "", o);
+    EXPECT_TRUE(u.ok()) << u.error().message();
+    return u.ok() ? byPath(*u).at("systemd/metawall-renderd@.service") : std::string();
+  };
+  const std::string mesa = unitFor("mesa", 1);
+  EXPECT_NE(mesa.find("\nDevicePolicy=closed\nSupplementaryGroups=render video\n"
+                      "DeviceAllow=char-drm rw\n"),
+            std::string::npos)
+      << mesa;
+  EXPECT_EQ(mesa.find("DeviceAllow=/dev/nvidia"), std::string::npos) << mesa;
+  const std::string nvidia = unitFor("nvidia", 2);
+  EXPECT_NE(nvidia.find("DeviceAllow=char-drm rw\nDeviceAllow=/dev/nvidiactl rw\n"
+                        "DeviceAllow=/dev/nvidia0 rw\nDeviceAllow=/dev/nvidia1 rw\n"
+                        "DeviceAllow=/dev/nvidia-uvm rw\nDeviceAllow=/dev/nvidia-modeset rw\n"),
+            std::string::npos)
+      << nvidia;
+  EXPECT_EQ(nvidia.find("/dev/nvidia2"), std::string::npos);
+  const std::string none = unitFor("none", 1);
+  EXPECT_NE(none.find("DevicePolicy=closed\n"), std::string::npos) << none;
+  EXPECT_EQ(none.find("DeviceAllow="), std::string::npos) << none;
+  EXPECT_EQ(none.find("SupplementaryGroups="), std::string::npos) << none;
+  for (const std::string& unit : {mesa, nvidia, none})
+    EXPECT_EQ(unit.find('@' + std::string("GPU_DEVICES@")), std::string::npos) << unit;
+
+  o.gpu = "amd";
+  auto bad = nodeUnits(clusterWall(), "", o);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().message(), "--gpu amd: must be mesa, nvidia or none");
+  o.gpu = "nvidia";
+  o.nvidia_gpus = 0;
+  bad = nodeUnits(clusterWall(), "", o);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().message(), "--nvidia-gpus 0: must be 1 to 64");
+}
+
+TEST(SystemdUnitsTest, DetectsTheGpuFromTheDeviceNodes) {
+  const auto dev = std::filesystem::path(::testing::TempDir()) / "units_gpu_dev";
+  std::filesystem::remove_all(dev);
+  std::filesystem::create_directories(dev / "dri");
+  std::ofstream(dev / "dri" / "renderD128").put('x');
+  int gpus = 0;
+  EXPECT_EQ(detectGpu(dev, gpus), "mesa");
+  for (const char* name : {"nvidiactl", "nvidia0", "nvidia1", "nvidia-uvm", "nvidia-modeset"})
+    std::ofstream(dev / name).put('x');
+  EXPECT_EQ(detectGpu(dev, gpus), "nvidia");
+  EXPECT_EQ(gpus, 2);
+  EXPECT_EQ(detectGpu(dev / "missing", gpus), "mesa");
+  std::filesystem::remove_all(dev);
+  EXPECT_TRUE(isLocalNode("127.0.0.1"));
+  EXPECT_TRUE(isLocalNode("localhost"));
+  EXPECT_FALSE(isLocalNode("192.0.2.77"));  // TEST-NET-1: no machine has it
+}
+
+// Two compositors of one node never share a state directory (png output, say); every unit points
+// at the installed README.
+TEST(SystemdUnitsTest, EachCompositorHasItsOwnStateDirectoryAndUnitsTheirDocumentation) {
+  UnitOptions o;
+  o.node = "display";
+  o.doc_dir = "/usr/share/doc/metawall";
+  auto u = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  const auto files = byPath(*u);
+  const std::string& compositord = files.at("systemd/metawall-compositord@.service");
+  EXPECT_NE(compositord.find("\nStateDirectory=metawall/compositord-%i\n"), std::string::npos)
+      << compositord;
+  EXPECT_EQ(compositord.find("StateDirectory=metawall\n"), std::string::npos);
+  o.node = "render-a";
+  auto r = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(r.ok()) << r.error().message();
+  for (const auto& [path, content] :
+       {std::pair{"stated", files.at("systemd/metawall-stated.service")},
+        std::pair{"compositord", compositord},
+        std::pair{"renderd", byPath(*r).at("systemd/metawall-renderd@.service")}}) {
+    EXPECT_NE(content.find("\nDocumentation=file:/usr/share/doc/metawall/systemd.md\n"),
+              std::string::npos)
+        << path << ":\n"
+        << content;
+    EXPECT_EQ(content.find("https://"), std::string::npos) << path;
+  }
 }
 
 // Every daemon unit of every node loads the one key of the wall from config_dir, and says so where

@@ -1,8 +1,14 @@
 #include "metawall/launch/systemd_units.h"
 #include "metawall/core/file_io.h"
 
+#include <ifaddrs.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <set>
+#include <system_error>
 
 #include <fmt/format.h>
 
@@ -40,7 +46,60 @@ std::string envLine(std::string_view key, std::string_view value) {
   return fmt::format("{}=\"{}\"\n", key, quoted);
 }
 
+// renderd's device lines for `gpu` (UnitOptions::gpu, already checked). char-drm is the DRM
+// class: every /dev/dri/renderD* (what EGL opens) and card*. NVIDIA's EGL driver also opens its
+// own character devices, which systemd names by path.
+std::string gpuDeviceLines(const UnitOptions& o) {
+  if (o.gpu == "none") return "# none: Mesa's llvmpipe draws on the CPU\n";
+  std::string lines = "SupplementaryGroups=render video\nDeviceAllow=char-drm rw\n";
+  if (o.gpu == "nvidia") {
+    lines += "DeviceAllow=/dev/nvidiactl rw\n";
+    for (int i = 0; i < o.nvidia_gpus; ++i)
+      lines += fmt::format("DeviceAllow=/dev/nvidia{} rw\n", i);
+    lines += "DeviceAllow=/dev/nvidia-uvm rw\nDeviceAllow=/dev/nvidia-modeset rw\n";
+  }
+  return lines;
+}
+
 }  // namespace
+
+std::string detectGpu(const std::filesystem::path& dev, int& nvidia_gpus) {
+  nvidia_gpus = 0;
+  std::error_code ec;
+  for (std::filesystem::directory_iterator it(dev, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() > 6 && name.starts_with("nvidia") &&
+        std::all_of(name.begin() + 6, name.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+      ++nvidia_gpus;
+    }
+  }
+  if (std::filesystem::exists(dev / "nvidiactl", ec)) {
+    nvidia_gpus = std::max(nvidia_gpus, 1);
+    return "nvidia";
+  }
+  nvidia_gpus = 1;
+  return "mesa";
+}
+
+bool isLocalNode(const std::string& node) {
+  if (node == "localhost" || node.starts_with("127.") || node == "::1") return true;
+  char host[256] = {};
+  if (gethostname(host, sizeof(host) - 1) == 0 && node == host) return true;
+  ifaddrs* addrs = nullptr;
+  if (getifaddrs(&addrs) != 0) return false;
+  bool local = false;
+  for (ifaddrs* a = addrs; a != nullptr && !local; a = a->ifa_next) {
+    if (a->ifa_addr == nullptr) continue;
+    const int family = a->ifa_addr->sa_family;
+    if (family != AF_INET && family != AF_INET6) continue;
+    char text[NI_MAXHOST] = {};
+    const socklen_t size = family == AF_INET ? sizeof(sockaddr_in) : sizeof(sockaddr_in6);
+    if (getnameinfo(a->ifa_addr, size, text, sizeof(text), nullptr, 0, NI_NUMERICHOST) == 0)
+      local = node == text;
+  }
+  freeifaddrs(addrs);
+  return local;
+}
 
 std::string udevRule(const v1::WallFile& wall, const std::string& group) {
   if (wall.usb_pointers_size() == 0) return {};
@@ -64,6 +123,12 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
     return core::Error(fmt::format("--mode {}: must be foveated or fullres", o.mode));
   }
   if (o.node.empty()) return core::Error("--node: a host name is required");
+  if (o.gpu != "mesa" && o.gpu != "nvidia" && o.gpu != "none") {
+    return core::Error(fmt::format("--gpu {}: must be mesa, nvidia or none", o.gpu));
+  }
+  if (o.gpu == "nvidia" && (o.nvidia_gpus < 1 || o.nvidia_gpus > 64)) {
+    return core::Error(fmt::format("--nvidia-gpus {}: must be 1 to 64", o.nvidia_gpus));
+  }
   NodeUnits u;
   std::set<std::string> hosts;
   for (const auto& r : wall.renderers()) {
@@ -95,6 +160,8 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   auto fill = [&](std::string text) {
     text = replaceAll(std::move(text), "@BIN_DIR@", bin);
     text = replaceAll(std::move(text), "@CONFIG_DIR@", cfg);
+    text = replaceAll(std::move(text), "@DOC_DIR@", o.doc_dir.string());
+    text = replaceAll(std::move(text), "@GPU_DEVICES@\n", gpuDeviceLines(o));
     return replaceAll(std::move(text), "@USB_GROUP@", o.usb_group);
   };
   auto header = [&](std::string_view what) {
@@ -138,13 +205,13 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
       const std::filesystem::path keys = wall.keys_file();
       const std::string source =
           keys.is_absolute() ? keys.string() : (o.config_dir / keys).string();
-      u.files.push_back(
-          {"systemd/metawall-stated.service.d/keys.conf",
-           header("metawall-stated's device keys") +
-               fmt::format("[Service]\nLoadCredential=keys:{}\nExecStart=\n"
-                           "ExecStart={}/metawall-stated --wall ${{METAWALL_WALL}} --keys %d/keys "
-                           "$METAWALL_ARGS\n",
-                           source, bin)});
+      u.files.push_back({"systemd/metawall-stated.service.d/keys.conf",
+                         header("metawall-stated's device keys") +
+                             // The main unit's ExecStart= takes $METAWALL_KEYS_ARGS, so the drop-in
+                             // does not repeat (and drift from) its command line.
+                             fmt::format("[Service]\nLoadCredential=keys:{}\n"
+                                         "Environment=\"METAWALL_KEYS_ARGS=--keys %d/keys\"\n",
+                                         source)});
     }
     const std::string rule = udevRule(wall, o.usb_group);
     if (!rule.empty()) u.files.push_back({"udev/70-metawall-usb-pointers.rules", rule});

@@ -8,6 +8,9 @@
 //    surfaceless platform (EGL_MESA_platform_surfaceless), which is llvmpipe on a machine without
 //    a GPU (CI, this development machine).
 //  - "surfaceless": Mesa's surfaceless platform only.
+//  - "gpu": like "auto" but never Mesa's software renderer: the first EGL device that is not
+//    software and gives an OpenGL 4.5 core context whose GL_RENDERER is not llvmpipe/softpipe;
+//    an Error when there is none, so that a wall node never draws on the CPU without saying so.
 //  - "device:N": EGL device N of eglQueryDevicesEXT, and nothing else.
 //
 // GL functions: called directly through GLVND's libOpenGL (linked as OpenGL::OpenGL, declared with
@@ -19,17 +22,38 @@
 // renderers using it must come from that thread (makeCurrent() moves it to another thread).
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "metawall/core/result.h"
 
 namespace metawall::render {
 
 struct ContextOptions {
-  // "auto", "surfaceless" or "device:N" (see above).
+  // "auto", "gpu", "surfaceless" or "device:N" (see above).
   std::string device = "auto";
 };
+
+// What the context runs on, for the start-up log and for telling a GPU from llvmpipe.
+struct ContextInfo {
+  std::string egl_vendor;   // EGL_VENDOR of the display, e.g. "Mesa Project" or "NVIDIA"
+  std::string gl_renderer;  // GL_RENDERER, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)"
+  std::string gl_version;   // GL_VERSION, e.g. "4.5 (Core Profile) Mesa 22.3.6"
+  // The EGL device's DRM node (EGL_EXT_device_query + EGL_EXT_device_drm:
+  // EGL_DRM_DEVICE_FILE_EXT), e.g. "/dev/dri/card0"; empty when the device has none (llvmpipe)
+  // or the driver does not say.
+  std::string drm_node;
+  // Mesa's software renderer: GL_RENDERER names llvmpipe or softpipe, or the EGL device has
+  // EGL_MESA_device_software. A device without a DRM node is not taken for software by itself:
+  // NVIDIA's EGL device has none unless nvidia-drm is loaded.
+  bool software = false;
+};
+
+// The GPU device nodes under `dev`: dri/renderD* and nvidia* (nvidiactl, nvidia0, ...), sorted;
+// what tells a machine that should not be drawing on llvmpipe.
+std::vector<std::string> gpuDeviceNodes(const std::filesystem::path& dev = "/dev");
 
 class GlContext {
  public:
@@ -53,6 +77,10 @@ class GlContext {
   std::string description() const;
   // "surfaceless" or "device:N": what "auto" chose.
   const std::string& platform() const { return platform_; }
+  const ContextInfo& info() const { return info_; }
+  // One line for the start-up log: "EGL vendor 'Mesa Project', GL_RENDERER 'llvmpipe (...)',
+  // GL_VERSION '4.5 (Core Profile) Mesa 22.3.6', EGL surfaceless, DRM node none (software)".
+  std::string summary() const;
 
   // Makes the context current on the calling thread (it must not be current on another one).
   core::Status makeCurrent();
@@ -69,6 +97,7 @@ class GlContext {
   void* previous_read_ = nullptr;
   std::string platform_;
   std::string description_;
+  ContextInfo info_;
 };
 
 }  // namespace metawall::render

@@ -38,7 +38,24 @@ struct UnitOptions {
   // Each compositor's --out; "kms" takes the connector and mode from its wall-file entry.
   std::string compositor_out = "kms";
   std::string usb_group = "metawall-usb";  // the group the udev rule gives the pointers to
+  // Where the README of deploy/systemd is installed (CMAKE_INSTALL_FULL_DOCDIR of this build, as
+  // systemd.md): each unit's Documentation=.
+  std::filesystem::path doc_dir = METAWALL_INSTALL_DOCDIR;
+  // The node's GPU, for renderd's DeviceAllow=: "mesa" (a Mesa driver: the DRM nodes,
+  // /dev/dri/renderD*), "nvidia" (the DRM nodes and /dev/nvidiactl, /dev/nvidia0..N-1,
+  // /dev/nvidia-uvm, /dev/nvidia-modeset) or "none" (llvmpipe: no device at all).
+  std::string gpu = "mesa";
+  int nvidia_gpus = 1;  // N of /dev/nvidia0..N-1 with gpu "nvidia"
 };
+
+// The GPU of this machine as UnitOptions::gpu says it, from the nodes under `dev`: "nvidia" when
+// there is a /dev/nvidiactl, else "mesa" (a DRM render node, or none: llvmpipe works either way).
+// `nvidia_gpus` gets the number of /dev/nvidiaN.
+std::string detectGpu(const std::filesystem::path& dev, int& nvidia_gpus);
+
+// Whether `node` (as the wall file writes it) names this machine: its host name, "localhost",
+// or one of its interface addresses.
+bool isLocalNode(const std::string& node);
 
 // The stream key's name in config_dir (and in the output's metawall/).
 inline constexpr const char* kStreamKeyFile = "stream.key";
@@ -61,10 +78,11 @@ struct NodeUnits {
 };
 
 // The units of `node`. `wall_text` is the wall file as given, installed as
-// config_dir/wall.textproto. Every unit (stated, renderd@, compositord@) loads
-// config_dir/stream.key as its credential "stream-key", and its header says that the key must be
-// on every node of the wall at that path. An Error when the node runs nothing, listing the hosts
-// the wall names, or when mode is neither foveated nor fullres.
+// config_dir/wall.textproto. renderd's unit may open the devices of options.gpu. Every unit
+// (stated, renderd@, compositord@) loads config_dir/stream.key as its credential "stream-key", and
+// its header says that the key must be on every node of the wall at that path. An Error when the
+// node runs nothing, listing the hosts the wall names, when mode is neither foveated nor fullres,
+// or gpu is none of mesa, nvidia, none.
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& options);
 
