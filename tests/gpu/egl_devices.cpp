@@ -1,9 +1,10 @@
-// metawall_egl_devices: lists the EGL devices this machine's EGL offers (EGL_EXT_device_enumeration)
-// as one JSON object on stdout, for tests/gpu/check.sh: per device its index (renderd's
+// metawall_egl_devices: lists the EGL devices this machine's EGL offers
+// (EGL_EXT_device_enumeration) as one JSON object on stdout, for tests/gpu/check.sh: per device its
+// index (renderd's
 // --egl-device device:N), its extensions, its DRM node, whether it is a software renderer
 // (EGL_MESA_device_software: renderd's "auto" skips those) and, where a display on it initialises,
-// EGL_VENDOR and EGL_VERSION. Also the client extensions and what Mesa's surfaceless platform gives.
-// Exit status 0 when the listing was made (even with no devices), 1 when EGL has no device
+// EGL_VENDOR and EGL_VERSION. Also the client extensions and what Mesa's surfaceless platform
+// gives. Exit status 0 when the listing was made (even with no devices), 1 when EGL has no device
 // enumeration at all.
 #include <cstdio>
 #include <string>
@@ -72,19 +73,18 @@ int main() {
     const char* drm = hasWord(ext, "EGL_EXT_device_drm")
                           ? query_device_string(devices[size_t(i)], EGL_DRM_DEVICE_FILE_EXT)
                           : nullptr;
-    EGLDisplay display =
-        get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[size_t(i)], nullptr);
+    EGLDisplay display = get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[size_t(i)], nullptr);
     json += std::string(i ? ", " : "") + "{\"index\": " + std::to_string(i) +
-            ", \"egl_device\": \"device:" + std::to_string(i) + "\", \"extensions\": " +
-            quoted(ext) + ", \"drm_device_file\": " + quoted(drm) +
+            ", \"egl_device\": \"device:" + std::to_string(i) +
+            "\", \"extensions\": " + quoted(ext) + ", \"drm_device_file\": " + quoted(drm) +
             ", \"software\": " + (hasWord(ext, "EGL_MESA_device_software") ? "true" : "false") +
             ", " + describeDisplay(display) + "}";
   }
   json += "]";
   if (hasWord(client, "EGL_MESA_platform_surfaceless")) {
     json += ", \"surfaceless\": {" +
-            describeDisplay(get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY,
-                                                 nullptr)) +
+            describeDisplay(
+                get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr)) +
             "}";
   }
   std::printf("%s}\n", json.c_str());
