@@ -47,9 +47,11 @@ def ms(key):
 def why(*lines):
     for line in lines:
         print(f"      {line}")
-print(f"  frames presented    {s['frames']} ({s['frames_degraded']} degraded)")
-why("degraded: a renderer's part was missing at the compositing deadline, or a compositor",
-    "did not show the frame. Ideal 0; see missing_renderers in stats.json and logs/.")
+print(f"  frames presented    {s['frames']} ({s['frames_degraded']} degraded, "
+      f"{s.get('frames_off_script') or 0} of them off-script)")
+why("degraded: a renderer's part was missing at the compositing deadline, a compositor did not",
+    "show the frame, or the frame showed another frame's state (off_script: stated was away).",
+    "Ideal 0; see missing_renderers and off_script in stats.json, and logs/.")
 print(f"  median frame time   {ms('frame_ms_median')}  ({s['fps']:.1f} fps, "
       f"CV {s['frame_ms_cv']:.1%} over the run)")
 why("The master compositor's swap to swap. Every daemon shares this machine's cores, so a frame",
