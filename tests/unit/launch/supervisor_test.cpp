@@ -162,20 +162,20 @@ TEST(SupervisorTest, StopAllKillsAChildThatIgnoresSigtermAfterTheGracePeriod) {
   supervisor.setEnvironment(childEnvironment(env, "@none"));
   // The shell ignores SIGTERM and waits for its sleep (which inherits the ignored disposition):
   // only SIGKILL, to it and its process group, ends them.
-  SupervisedDaemon& stubborn =
-      supervisor.add({"stubborn",
+  SupervisedDaemon& deaf =
+      supervisor.add({"deaf",
                       DaemonKind::kRenderer,
                       0,
                       {"/bin/sh", "-c", "trap '' TERM; echo $((40 + 2)); sleep 30; echo never"}},
-                     dir.path() / "stubborn.log");
+                     dir.path() / "deaf.log");
   SupervisedDaemon& polite = supervisor.add(
       {"polite", DaemonKind::kRenderer, 1, {"/bin/sleep", "30"}}, dir.path() / "polite.log");
-  ASSERT_TRUE(supervisor.start(stubborn).ok());
+  ASSERT_TRUE(supervisor.start(deaf).ok());
   ASSERT_TRUE(supervisor.start(polite).ok());
   // Until the shell has set its trap (it prints 42, which its command line, at the top of the
   // log, does not hold).
   const auto up_by = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-  while (logTail(stubborn.log).find("    42\n") == std::string::npos &&
+  while (logTail(deaf.log).find("    42\n") == std::string::npos &&
          std::chrono::steady_clock::now() < up_by) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
@@ -184,10 +184,10 @@ TEST(SupervisorTest, StopAllKillsAChildThatIgnoresSigtermAfterTheGracePeriod) {
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(supervisor.alive(), 0u);
   EXPECT_EQ(polite.last_exit, "was killed by signal 15 (Terminated)");
-  EXPECT_EQ(stubborn.last_exit, "was killed by signal 9 (Killed)");
+  EXPECT_EQ(deaf.last_exit, "was killed by signal 9 (Killed)");
   EXPECT_GE(took, 0.3);
   EXPECT_LT(took, 3.0);
-  EXPECT_EQ(logTail(stubborn.log).find("    never\n"), std::string::npos);
+  EXPECT_EQ(logTail(deaf.log).find("    never\n"), std::string::npos);
 }
 
 }  // namespace
