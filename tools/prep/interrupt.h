@@ -36,7 +36,8 @@ class RemoveOnInterrupt {
 };
 
 // Holds a signal off while it lives: the signal is acted on when it goes (the renames that put a
-// data set in place happen whole or not at all). RemoveOnInterrupt may be used inside it.
+// data set in place happen whole or not at all, and a registered directory is not created again
+// after the signal removed it). RemoveOnInterrupt may be used inside it.
 class CommitGuard {
  public:
   CommitGuard();

@@ -295,12 +295,17 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
         fmt::format("--out: cannot create {}: {}", out.parent_path().string(), ec.message()));
   StagingDir staging(out.parent_path() /
                      fmt::format(".{}.tmp-{}", out.filename().string(), getpid()));
-  fs::remove_all(staging.path(), ec);
-  for (const char* sub : {"foveated", "fullres"}) {
-    fs::create_directories(staging.path() / sub, ec);
-    if (ec)
-      return Error(
-          fmt::format("cannot create {}: {}", (staging.path() / sub).string(), ec.message()));
+  {
+    // Created under the guard: a signal that removed the staging directory a moment before
+    // would otherwise see it made again as the process exits.
+    CommitGuard guard;
+    fs::remove_all(staging.path(), ec);
+    for (const char* sub : {"foveated", "fullres"}) {
+      fs::create_directories(staging.path() / sub, ec);
+      if (ec)
+        return Error(
+            fmt::format("cannot create {}: {}", (staging.path() / sub).string(), ec.message()));
+    }
   }
 
   v1::DatasetManifest manifest;
