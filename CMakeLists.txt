@@ -108,4 +108,5 @@ install(TARGETS metawall-stated metawall-renderd metawall-compositord metawall-p
                 metawall-ctl metawall-handheld
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY deploy/walls/ DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall/walls)
+install(FILES tools/launch/plot_frames.py DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall)
 install(FILES deploy/systemd/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME systemd.md)

@@ -15,11 +15,16 @@ for p in metawall-stated metawall-renderd metawall-compositord metawall-prep met
 done
 [ -f "$prefix/share/metawall/walls/paper-3x3.textproto" ] || { echo "install: no walls" >&2; exit 1; }
 [ -f "$prefix/share/doc/metawall/systemd.md" ] || { echo "install: no systemd notes" >&2; exit 1; }
-# The installed launcher writes units that run the installed programs when told where they are.
+[ -f "$prefix/share/metawall/plot_frames.py" ] || { echo "install: no plot_frames.py" >&2; exit 1; }
+# The installed launcher writes units that run the programs beside it and name the notes
+# installed with it, wherever the prefix is.
 "$prefix/bin/metawall-launch" units --wall "$prefix/share/metawall/walls/paper-3x3.textproto" \
-  --node 127.0.0.1 --out "$prefix/units" --bin-dir "$prefix/bin" >/dev/null
+  --node 127.0.0.1 --out "$prefix/units" >/dev/null
 grep -q "ExecStart=$prefix/bin/metawall-" "$prefix"/units/systemd/*.service || {
   echo "install: the units do not run $prefix/bin" >&2; exit 1; }
+grep -q "Documentation=file:$prefix/share/doc/metawall/systemd.md" \
+  "$prefix"/units/systemd/*.service || {
+  echo "install: the units' Documentation= is not $prefix/share/doc/metawall/systemd.md" >&2; exit 1; }
 # One stream key for the wall, owner-only, that every daemon unit hands its daemon as a credential.
 key="$prefix/units/metawall/stream.key"
 [ "$(stat -c %a "$key" 2>/dev/null)" = 600 ] || { echo "install: no 0600 $key" >&2; exit 1; }

@@ -32,11 +32,13 @@ add_library(metawall_launch STATIC
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
-# The units it writes run the programs from where `cmake --install` puts them and point their
-# Documentation= at the README it installs (the top CMakeLists: DOCDIR/systemd.md).
+# Where the installed tree keeps its notes and data, relative to the prefix (the directory above
+# the one metawall-launch runs from), so that one build serves `cmake --install --prefix ANY` and
+# the Debian package (/usr) alike: the units it writes run the programs that sit beside it and
+# point their Documentation= at the notes installed with it (the top CMakeLists: DOCDIR/systemd.md).
 target_compile_definitions(metawall_launch PUBLIC
-  METAWALL_INSTALL_BINDIR="${CMAKE_INSTALL_FULL_BINDIR}"
-  METAWALL_INSTALL_DOCDIR="${CMAKE_INSTALL_FULL_DOCDIR}")
+  METAWALL_INSTALL_REL_DOCDIR="${CMAKE_INSTALL_DOCDIR}"
+  METAWALL_INSTALL_REL_DATADIR="${CMAKE_INSTALL_DATADIR}")
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout

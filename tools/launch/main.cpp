@@ -182,7 +182,7 @@ int main(int argc, char** argv) {
   units->add_option("--wall", u_wall, "wall file")->required()->check(CLI::ExistingFile);
   units->add_option("--node", uo.node, "this node's host as the wall file writes it")->required();
   units->add_option("--out", u_out, "output directory")->required();
-  units->add_option("--bin-dir", u_bin, "installed binaries")->default_str(METAWALL_INSTALL_BINDIR);
+  units->add_option("--bin-dir", u_bin, "installed binaries")->default_str(uo.bin_dir.string());
   units->add_option("--config-dir", u_cfg, "installed configuration")->default_str("/etc/metawall");
   units->add_option("--dataset", u_data, "installed data set")
       ->default_str("/srv/metawall/dataset");

@@ -71,7 +71,11 @@ bool writeStatsJson(const fs::path& out_dir, const MergedStats& merged) {
 
 void plotFrames(const fs::path& out_dir) {
   std::error_code ec;
+  // Beside the program in a build tree, in the data directory where it is installed, else the
+  // source tree's.
   fs::path script = selfDir() / "plot_frames.py";
+  if (!fs::exists(script, ec))
+    script = selfDir().parent_path() / METAWALL_INSTALL_REL_DATADIR / "metawall/plot_frames.py";
   if (!fs::exists(script, ec)) script = METAWALL_PLOT_FRAMES_SOURCE;
   const fs::path png = out_dir / "frames.png", log = out_dir / "logs" / "plot_frames.log";
   fs::remove(png, ec);  // a previous run's picture would pass for this one's

@@ -21,15 +21,17 @@
 #include <vector>
 
 #include "metawall/core/result.h"
+#include "metawall/launch/supervisor.h"
 #include "metawall/v1/wall.pb.h"
 
 namespace metawall::launch {
 
 struct UnitOptions {
   std::string node;  // host name as the wall file writes it
-  // Where metawall-* are installed: by default where `cmake --install` puts them
-  // (CMAKE_INSTALL_FULL_BINDIR of this build, /usr/local/bin unless the prefix was changed).
-  std::filesystem::path bin_dir = METAWALL_INSTALL_BINDIR;
+  // Where metawall-* are installed: by default beside this program (the installed
+  // metawall-launch runs the node's units: /usr/bin for the package, PREFIX/bin for
+  // `cmake --install`).
+  std::filesystem::path bin_dir = selfDir();
   // Where the wall file, keys and environment files are installed on the node.
   std::filesystem::path config_dir = "/etc/metawall";
   // metawall-prep's output: readable by every (dynamic) user, outside any unit's StateDirectory.
@@ -38,9 +40,9 @@ struct UnitOptions {
   // Each compositor's --out; "kms" takes the connector and mode from its wall-file entry.
   std::string compositor_out = "kms";
   std::string usb_group = "metawall-usb";  // the group the udev rule gives the pointers to
-  // Where the README of deploy/systemd is installed (CMAKE_INSTALL_FULL_DOCDIR of this build, as
-  // systemd.md): each unit's Documentation=.
-  std::filesystem::path doc_dir = METAWALL_INSTALL_DOCDIR;
+  // Where the README of deploy/systemd is installed (as systemd.md, in the documentation
+  // directory of the prefix this program runs from): each unit's Documentation=.
+  std::filesystem::path doc_dir = selfDir().parent_path() / METAWALL_INSTALL_REL_DOCDIR;
   // The node's GPU, for renderd's DeviceAllow=: "mesa" (a Mesa driver: the DRM nodes,
   // /dev/dri/renderD*), "nvidia" (the DRM nodes and /dev/nvidiactl, /dev/nvidia0..N-1,
   // /dev/nvidia-uvm, /dev/nvidia-modeset) or "none" (llvmpipe: no device at all).
