@@ -2,14 +2,16 @@
 // viewer's gaze and the hypervolume axes to metawall-stated as numbered, signed UDP packets at a
 // steady rate, from a scripted path (--orbit, --script) or from its touch UI (--ui).
 //
-//   metawall-handheld --server HOST:PORT --device N [--key FILE] [--rate HZ] [--frame-locked]
-//                     [--follow ADDRESS [--stream-key FILE] [--window N]]
-//                     (--ui | --script FILE | --orbit) [--frames N] [--wall FILE]
+//   metawall-handheld (--wall FILE | --udp HOST:PORT) --device N [--keys FILE] [--rate HZ]
+//                     [--frame-locked [--follow [--stated ADDRESS] [--stream-key FILE]
+//                     [--window N]]] (--ui | --script FILE | --orbit) [--frames N]
 //                     [--exit-at-end] [--screenshot FILE] [--ui-layout FILE] [--ui-size WxH]
 //
-// Frame-locked with --follow, it sends only the frames up to stated's newest latched frame plus
-// a window, and sends the window again when stated restarts (handheld/ frame_window.h), so that
-// a run of any length finds every frame's packet pending at stated.
+// stated's addresses come from the wall file (stated.udp, stated.query) unless --udp and
+// --stated say otherwise; the flags are the ones every metawall program uses for them. Frame-
+// locked with --follow, it sends only the frames up to stated's newest latched frame plus a
+// window, and sends the window again when stated restarts (handheld/ frame_window.h), so that a
+// run of any length finds every frame's packet pending at stated.
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
@@ -38,7 +40,6 @@
 #include "ui/handheld_ui.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitUsage;
 
 namespace {
 
@@ -77,9 +78,10 @@ int main(int argc, char** argv) {
   std::string follow_address, stream_key_path;
   bool orbit = false, ui = false, frame_locked = false, exit_at_end = false;
   uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
-  app.add_option("--server", client_options.server, "stated's UDP ingest, HOST:PORT")->required();
+  app.add_option("--udp,--server", client_options.server,
+                 "stated's UDP ingest, HOST:PORT (default: the wall file's stated.udp)");
   app.add_option("--device", client_options.device_id, "this handheld's device id")->required();
-  app.add_option("--key", key_path,
+  app.add_option("--keys,--key", key_path,
                  "keys file (lines 'DEVICE_ID HEXKEY'); the line of --device signs the packets "
                  "(without it they go unsigned)")
       ->check(CLI::ExistingFile);
@@ -98,10 +100,14 @@ int main(int argc, char** argv) {
   app.add_flag("--frame-locked", frame_locked,
                "row i (orbit frame i) is sent with frame = i+1, one per tick; then the last is "
                "re-sent until killed");
-  app.add_option("--follow", follow_address,
-                 "frame-locked: stated's query address (tcp:HOST:PORT or unix:PATH); send only "
-                 "the frames up to its newest latched frame + --window, and the window again "
-                 "when stated restarts");
+  bool follow = false;
+  app.add_flag("--follow", follow,
+               "frame-locked: send only the frames up to stated's newest latched frame + "
+               "--window, and the window again when stated restarts (asks stated's query "
+               "address, --stated)");
+  app.add_option("--stated", follow_address,
+                 "--follow: stated's query address, tcp:HOST:PORT or unix:PATH (default: the "
+                 "wall file's stated.query)");
   app.add_option("--stream-key", stream_key_path,
                  "--follow: the wall's stream key file, for the query stream's handshake "
                  "(default: the systemd credential stream-key, else no handshake); needs --wall")
@@ -118,7 +124,9 @@ int main(int argc, char** argv) {
                  "of the whole orbit in fewer frames")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t{1}, uint64_t{720}));
-  app.add_option("--wall", wall_path, "wall file, for the UI's miniature of the tiles")
+  app.add_option("--wall", wall_path,
+                 "wall file: stated's addresses, the fingerprint of --follow's handshake, the "
+                 "UI's miniature of the tiles")
       ->check(CLI::ExistingFile);
   app.add_flag("--exit-at-end", exit_at_end,
                "exit once the path's last state was sent, instead of re-sending it until killed");
@@ -129,15 +137,30 @@ int main(int argc, char** argv) {
   app.add_option("--ui-size", ui_size, "UI: window size WxH")->capture_default_str();
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   const auto usage = [](const std::string& message) {
-    fmt::print(stderr, "metawall-handheld: {}\n", message);
-    return kExitUsage;
+    return metawall::daemon::usageFailed("metawall-handheld", message);
   };
-  if (ui && wall_path.empty()) return usage("--ui needs --wall FILE");
-  if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
-  if (!follow_address.empty() && !frame_locked) return usage("--follow goes with --frame-locked");
-  if (follow_address.empty() && !stream_key_path.empty()) {
-    return usage("--stream-key goes with --follow");
+  const auto setupError = [](const Error& error) {
+    return metawall::daemon::setupFailed("metawall-handheld", error);
+  };
+  std::optional<metawall::v1::WallFile> wall;
+  if (!wall_path.empty()) {
+    auto loaded = metawall::wall::loadWallFile(wall_path);
+    if (!loaded) return setupError(loaded.error());
+    wall.emplace(std::move(*loaded));
+    if (client_options.server.empty()) client_options.server = wall->stated().udp();
+    if (follow && follow_address.empty()) follow_address = wall->stated().query();
   }
+  if (client_options.server.empty()) {
+    return usage("where is stated? Give --wall FILE (its stated.udp) or --udp HOST:PORT");
+  }
+  if (ui && !wall) return usage("--ui needs --wall FILE");
+  if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
+  if (follow && !frame_locked) return usage("--follow goes with --frame-locked");
+  if (!follow && !follow_address.empty()) return usage("--stated goes with --follow");
+  if (follow && follow_address.empty()) {
+    return usage("--follow: where is stated's query address? Give --wall FILE or --stated ADDR");
+  }
+  if (!follow && !stream_key_path.empty()) return usage("--stream-key goes with --follow");
   if (!ui && (!screenshot_path.empty() || !layout_path.empty())) {
     return usage("--screenshot and --ui-layout go with --ui");
   }
@@ -147,9 +170,6 @@ int main(int argc, char** argv) {
     return usage(fmt::format("--ui-size '{}': expected WxH, each 200..8192", ui_size));
   }
 
-  const auto setupError = [](const Error& error) {
-    return metawall::daemon::setupFailed("metawall-handheld", error);
-  };
   if (!key_path.empty()) {
     auto key = keyOf(key_path, client_options.device_id);
     if (!key) return setupError(key.error());
@@ -165,14 +185,12 @@ int main(int argc, char** argv) {
   // The stream key of the follower's handshake, which needs the wall's fingerprint.
   std::optional<metawall::auth::StreamKey> stream_key;
   uint64_t wall_fingerprint = 0;
-  if (!follow_address.empty()) {
+  if (follow) {
     if (const auto path = metawall::auth::resolveStreamKeyPath(stream_key_path)) {
-      if (wall_path.empty()) return usage("--follow with a stream key needs --wall FILE");
+      if (!wall) return usage("--follow with a stream key needs --wall FILE");
       auto key = metawall::auth::loadStreamKey(*path);
       if (!key) return setupError(key.error().context("--stream-key"));
       stream_key.emplace(std::move(*key));
-      auto wall = metawall::wall::loadWallFile(wall_path);
-      if (!wall) return setupError(wall.error());
       wall_fingerprint = metawall::wall::wallFingerprint(*wall);
     }
   }
@@ -185,8 +203,6 @@ int main(int argc, char** argv) {
   std::unique_ptr<metawall::handheld::HandheldUi> window;
   metawall::handheld::HandheldClient::Source source;
   if (ui) {
-    auto wall = metawall::wall::loadWallFile(wall_path);
-    if (!wall) return setupError(wall.error());
     metawall::handheld::UiOptions ui_options;
     ui_options.geometry = metawall::wall::geometryOf(*wall);
     ui_options.title = fmt::format("metawall-handheld: device {} -> {}", client_options.device_id,
@@ -217,7 +233,7 @@ int main(int argc, char** argv) {
   };
   std::optional<metawall::handheld::FrameWindow> frame_window;
   std::unique_ptr<metawall::handheld::StatedFollower> follower;
-  if (follow_address.empty()) {
+  if (!follow) {
     (*client)->start(source, on_sent);
   } else {
     // Frame f is the path's tick f - 1 (path.h); the last frame is the one it ends on, which

@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
   app.add_option("--stats", o.stats_path,
                  "per-frame stats, one JSON object per line, appended as frames are presented");
   app.add_option("--port-file", o.port_file,
-                 "write 'listen PORT' and 'metrics PORT' lines here once listening");
+                 "write 'listen=PORT' and 'metrics=PORT' lines here once listening");
   app.add_option("--start-wait-ms", o.start_wait_ms,
                  "master: wait at most this long for every renderer and compositor before the "
                  "first grant")

@@ -72,7 +72,7 @@ int main(int argc, char** argv) {
                  "how long a frame waits for its snapshot before it is drawn with the last "
                  "known state")
       ->capture_default_str();
-  app.add_option("--port-file", o.port_file, "write 'metrics PORT' here once serving");
+  app.add_option("--port-file", o.port_file, "write 'metrics=PORT' here once serving");
   app.add_flag("--verbose", verbose, "debug log lines (one per frame)");
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (verbose) metawall::core::setLogLevel(metawall::core::LogLevel::kDebug);

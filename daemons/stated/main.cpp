@@ -3,7 +3,7 @@
 // one snapshot per frame for the renderers. The loop is StatedDaemon; the rules are libs/state's.
 //
 //   metawall-stated --wall FILE [--udp HOST:PORT] [--query tcp:HOST:PORT] [--query unix:PATH]
-//                   [--http HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]
+//                   [--metrics HOST:PORT] [--keys FILE] [--stale-ms N] [--port-file FILE]
 //                   [--rate-limit PPS] [--rate-burst N] [--udp-batch N]
 //                   [--stream-key FILE] [--open-queries] [--max-clock-skew-ms N]
 //                   [--max-devices N] [--max-pending N] [--max-query-connections N]
@@ -22,7 +22,6 @@
 #include "stated_daemon.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitUsage;
 
 int main(int argc, char** argv) {
   metawall::core::initLogging("metawall-stated");
@@ -41,7 +40,10 @@ int main(int argc, char** argv) {
   app.add_option("--query", o.queries,
                  "query endpoint, repeatable: tcp:HOST:PORT or unix:PATH (default: the wall "
                  "file's)");
-  app.add_option("--http", o.http, "serve /metrics on HOST:PORT (default: the wall file's)");
+  // --http: its first name, before every daemon's /metrics address was --metrics.
+  app.add_option("--metrics,--http", o.http,
+                 "serve /metrics on HOST:PORT (default: the wall file's stated.http); port 0 lets "
+                 "the kernel pick");
   app.add_option("--keys", o.keys_path,
                  "device keys file, lines 'DEVICE_ID HEXKEY' (default: the wall file's "
                  "keys_file; none: unsigned packets are accepted)");
@@ -83,7 +85,8 @@ int main(int argc, char** argv) {
                  "frame and dial again); 0 = never")
       ->capture_default_str();
   app.add_option("--port-file", o.port_file,
-                 "write 'udp=HOST:PORT', 'query=ADDR' and 'http=HOST:PORT' lines here once bound");
+                 "write 'udp=HOST:PORT', 'query=ADDR' (one per address) and 'metrics=HOST:PORT' "
+                 "lines here once bound");
   app.add_option("--rate-limit", o.rate_limit.packets_per_second,
                  "packets per second allowed per source address; 0 = no limit")
       ->capture_default_str()
@@ -98,10 +101,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   if (stale_opt->count() > 0) {
-    if (stale_ms == 0) {
-      fmt::print(stderr, "metawall-stated: --stale-ms must be > 0\n");
-      return kExitUsage;
-    }
+    if (stale_ms == 0)
+      return metawall::daemon::usageFailed("metawall-stated", "--stale-ms must be > 0");
     o.stale_ms = stale_ms;
   }
 

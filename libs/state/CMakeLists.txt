@@ -17,10 +17,12 @@ target_link_libraries(metawall_state
   PRIVATE fmt::fmt)
 
 # metawall_state_client: the blocking client of stated's query endpoint (query_client.h) that
-# renderers, tools and tests use. Its own target because it is the one part that needs sockets:
-# it links net, which the state logic does not. It links auth for the query stream's handshake.
-add_library(metawall_state_client STATIC src/query_client.cpp)
+# renderers, tools and tests use, and the JSON metawall-ctl prints of its answers
+# (message_json.h). Its own target because it is the one part that needs sockets: it links net,
+# which the state logic does not. It links auth for the query stream's handshake.
+find_package(nlohmann_json 3 REQUIRED)
+add_library(metawall_state_client STATIC src/query_client.cpp src/message_json.cpp)
 target_include_directories(metawall_state_client PUBLIC include)
 target_link_libraries(metawall_state_client
-  PUBLIC metawall_core metawall_auth metawall_net metawall_proto
+  PUBLIC metawall_core metawall_auth metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE fmt::fmt)

@@ -1,51 +1,45 @@
 // metawall-ctl: a small tool around stated's query endpoint (libs/state QueryClient).
 //
-//   metawall-ctl --query ADDR state         the current snapshot as JSON
-//   metawall-ctl --query ADDR snapshot N    the snapshot latched for frame N, else the current
-//                                           state; latches nothing (a tool must not steer what
-//                                           the renderers see)
-//   metawall-ctl --query ADDR stats         stated's counters as JSON
-//   metawall-ctl stream-key FILE [--force]  writes a fresh stream key for a wall
+//   metawall-ctl [--wall FILE | --stated ADDR] state        the current snapshot as JSON
+//   metawall-ctl [--wall FILE | --stated ADDR] snapshot N   the snapshot latched for frame N, else
+//                                                           the current state; latches nothing (a
+//                                                           tool must not steer what the
+//                                                           renderers see)
+//   metawall-ctl [--wall FILE | --stated ADDR] stats        stated's counters as JSON
+//   metawall-ctl stream-key FILE [--force]                  writes a fresh stream key for a wall
 //
-// ADDR is "tcp:HOST:PORT", "HOST:PORT" or "unix:PATH". Where stated requires the wall's stream key,
-// give it with --stream-key FILE (or the systemd credential stream-key) and the wall file with
-// --wall FILE: the handshake names the wall's fingerprint, and ctl says it is a tool (role TOOL).
-// JSON is protobuf's JSON printer's, field names as in snapshot.proto
-// (preserving_proto_field_names), so scripts read the schema's names.
+// stated's address comes from --stated (tcp:HOST:PORT, HOST:PORT or unix:PATH), else from the
+// wall file's stated.query: --wall FILE, else the wall a node's units install
+// (/etc/metawall/wall.textproto) where there is one. Where stated requires the wall's stream
+// key, ctl proves it (role TOOL, the handshake naming the wall's fingerprint): --stream-key FILE,
+// else the systemd credential stream-key, else the stream.key beside the wall file. Options go
+// before or after the subcommand. JSON: libs/state message_json.h (numbers as numbers, times as
+// ISO 8601 beside the raw microseconds).
 #include <cstdio>
 #include <filesystem>
 #include <optional>
 #include <string>
 
 #include <fmt/format.h>
-#include <google/protobuf/util/json_util.h>
 #include <CLI/CLI.hpp>
 
 #include "metawall/auth/stream_key.h"
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
+#include "metawall/state/message_json.h"
 #include "metawall/state/query_client.h"
 #include "metawall/wall/wall_file.h"
 
 using metawall::core::kExitFailure;
-using metawall::core::kExitUsage;
 
 namespace {
 
+// Where a node's units install the wall file (metawall-launch units --config-dir's default).
+constexpr const char* kNodeWall = "/etc/metawall/wall.textproto";
+
 int printJson(const google::protobuf::Message& message) {
-  std::string json;
-  google::protobuf::util::JsonPrintOptions options;
-  options.add_whitespace = true;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  if (const auto status = google::protobuf::util::MessageToJsonString(message, &json, options);
-      !status.ok()) {
-    fmt::print(stderr, "metawall-ctl: cannot print JSON: {}\n", status.ToString());
-    return kExitFailure;
-  }
-  fmt::print("{}", json);
-  if (json.empty() || json.back() != '\n') fmt::print("\n");
+  fmt::print("{}\n", metawall::state::messageJson(message).dump(2));
   return 0;
 }
 
@@ -81,17 +75,24 @@ int main(int argc, char** argv) {
   std::string stream_key_path;
   std::string wall_path;
   int timeout_ms = 2000;
-  app.add_option("--query", address,
-                 "stated's query endpoint: tcp:HOST:PORT or unix:PATH (state, snapshot, stats)");
+  app.add_option("--stated,--query", address,
+                 "stated's query address: tcp:HOST:PORT, HOST:PORT or unix:PATH (default: the wall "
+                 "file's stated.query)");
+  app.add_option("--wall", wall_path,
+                 std::string("the wall file: where stated is, and the fingerprint the handshake "
+                             "names (default: ") +
+                     kNodeWall + " where it exists)")
+      ->check(CLI::ExistingFile);
   app.add_option("--stream-key", stream_key_path,
                  "the wall's stream key, for a stated that requires it (default: the systemd "
-                 "credential stream-key, if any); needs --wall")
-      ->check(CLI::ExistingFile);
-  app.add_option("--wall", wall_path, "the wall file, whose fingerprint the handshake names")
+                 "credential stream-key, else stream.key beside the wall file, if any)")
       ->check(CLI::ExistingFile);
   app.add_option("--timeout-ms", timeout_ms, "connect and answer timeout")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  // The options may follow the subcommand too (metawall-ctl state --wall FILE); set before the
+  // subcommands are made, which take it over then.
+  app.fallthrough();
   app.require_subcommand(1);
   app.add_subcommand("state", "print the current snapshot as JSON");
   auto* snapshot = app.add_subcommand(
@@ -111,26 +112,37 @@ int main(int argc, char** argv) {
 
   const std::string command = app.get_subcommands().front()->get_name();
   if (command == "stream-key") return writeStreamKey(key_out, force);
+  const std::string usage = "metawall-ctl " + command;
+  std::error_code ec;
+  if (wall_path.empty() && std::filesystem::exists(kNodeWall, ec)) wall_path = kNodeWall;
+  std::optional<metawall::v1::WallFile> wall;
+  if (!wall_path.empty()) {
+    auto loaded = metawall::wall::loadWallFile(wall_path);
+    if (!loaded) return failed(loaded.error());
+    wall.emplace(std::move(*loaded));
+    if (address.empty()) address = wall->stated().query();
+  }
   if (address.empty()) {
-    fmt::print(stderr, "metawall-ctl: {} needs --query ADDR (stated's query endpoint)\n", command);
-    return kExitUsage;
+    return metawall::daemon::usageFailed(
+        usage, "where is stated? Give --wall FILE (its stated.query) or --stated ADDR");
   }
 
   // The stream key, where one is given or configured, and with it the wall's fingerprint.
   std::optional<metawall::auth::StreamKey> key;
   std::optional<metawall::state::QueryAuth> auth;
-  if (const auto path = metawall::auth::resolveStreamKeyPath(stream_key_path)) {
-    if (wall_path.empty()) {
-      fmt::print(stderr,
-                 "metawall-ctl: the stream key needs --wall FILE: the handshake names the wall's "
-                 "fingerprint\n");
-      return kExitUsage;
+  auto key_path = metawall::auth::resolveStreamKeyPath(stream_key_path);
+  if (!key_path && wall) {
+    const auto beside = std::filesystem::path(wall_path).parent_path() / "stream.key";
+    if (std::filesystem::exists(beside, ec)) key_path = beside;
+  }
+  if (key_path) {
+    if (!wall) {
+      return metawall::daemon::usageFailed(
+          usage, "the stream key needs --wall FILE: the handshake names the wall's fingerprint");
     }
-    auto loaded = metawall::auth::loadStreamKey(*path);
+    auto loaded = metawall::auth::loadStreamKey(*key_path);
     if (!loaded) return failed(loaded.error());
     key.emplace(std::move(*loaded));
-    auto wall = metawall::wall::loadWallFile(wall_path);
-    if (!wall) return failed(wall.error());
     auth = metawall::state::QueryAuth{
         &*key, {metawall::v1::Hello::TOOL, 0}, metawall::wall::wallFingerprint(*wall)};
   }

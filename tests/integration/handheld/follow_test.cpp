@@ -95,8 +95,8 @@ TEST(HandheldFollow, KeepsItsWindowAheadOfTheLatchedFramesAndSendsItAgainAfterAR
   const std::string udp = stated->udp, query = stated->query;
   DaemonProcess handheld(
       {binPath("metawall-handheld"), "--server", udp, "--device", std::to_string(kDevice), "--rate",
-       "500", "--frame-locked", "--orbit", "--frames", "1000", "--follow", query, "--window",
-       std::to_string(kWindow)},
+       "500", "--frame-locked", "--orbit", "--frames", "1000", "--follow", "--stated", query,
+       "--window", std::to_string(kWindow)},
       dir.path() / "handheld.log");
   {
     auto client = state::QueryClient::connect(query, 5000);
@@ -136,8 +136,8 @@ TEST(HandheldFollow, KeepsItsWindowAheadOfTheLatchedFramesAndSendsItAgainAfterAR
   EXPECT_NE(log.find("2 stream(s)"), std::string::npos) << log;
 }
 
-// --follow is a frame-locked handheld's, and --stream-key goes with it; a key needs the wall
-// file (the handshake names the wall's fingerprint).
+// --follow is a frame-locked handheld's, and --stated and --stream-key go with it; a key needs
+// the wall file (the handshake names the wall's fingerprint).
 TEST(HandheldFollow, CommandLineErrorsAreClear) {
   TempDir dir;
   const std::string key(64, 'a');
@@ -150,7 +150,7 @@ TEST(HandheldFollow, CommandLineErrorsAreClear) {
     argv.insert(argv.end(), more.begin(), more.end());
     return runProgram(argv, 30);
   };
-  const ProgramResult not_locked = run({"--follow", "tcp:127.0.0.1:9"});
+  const ProgramResult not_locked = run({"--follow", "--stated", "tcp:127.0.0.1:9"});
   EXPECT_EQ(not_locked.exit_code, 2);
   EXPECT_NE(not_locked.err.find("--follow goes with --frame-locked"), std::string::npos)
       << not_locked.err;
@@ -159,13 +159,21 @@ TEST(HandheldFollow, CommandLineErrorsAreClear) {
   EXPECT_NE(key_alone.err.find("--stream-key goes with --follow"), std::string::npos)
       << key_alone.err;
   const ProgramResult no_wall =
-      run({"--frame-locked", "--follow", "tcp:127.0.0.1:9", "--stream-key", key_file});
+      run({"--frame-locked", "--follow", "--stated", "tcp:127.0.0.1:9", "--stream-key", key_file});
   EXPECT_EQ(no_wall.exit_code, 2);
   EXPECT_NE(no_wall.err.find("--follow with a stream key needs --wall FILE"), std::string::npos)
       << no_wall.err;
   const ProgramResult window =
-      run({"--frame-locked", "--follow", "tcp:127.0.0.1:9", "--window", "5000"});
+      run({"--frame-locked", "--follow", "--stated", "tcp:127.0.0.1:9", "--window", "5000"});
   EXPECT_EQ(window.exit_code, 2) << window.err;
+  // --stated is where --follow asks; without --wall nothing says where stated's queries are.
+  const ProgramResult stated_alone = run({"--frame-locked", "--stated", "tcp:127.0.0.1:9"});
+  EXPECT_EQ(stated_alone.exit_code, 2);
+  EXPECT_NE(stated_alone.err.find("--stated goes with --follow"), std::string::npos)
+      << stated_alone.err;
+  const ProgramResult nowhere = run({"--frame-locked", "--follow"});
+  EXPECT_EQ(nowhere.exit_code, 2);
+  EXPECT_NE(nowhere.err.find("where is stated's query address?"), std::string::npos) << nowhere.err;
 }
 
 }  // namespace

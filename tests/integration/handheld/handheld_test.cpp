@@ -142,7 +142,7 @@ std::optional<v1::DeviceState> waitForDevice(const Stated& stated, uint32_t id, 
 
 std::vector<std::string> handheldArgs(const Stated& stated, uint32_t device,
                                       std::vector<std::string> more) {
-  std::vector<std::string> argv{binPath("metawall-handheld"), "--server", stated.ports().udp,
+  std::vector<std::string> argv{binPath("metawall-handheld"), "--udp", stated.ports().udp,
                                 "--device", std::to_string(device)};
   argv.insert(argv.end(), more.begin(), more.end());
   return argv;
@@ -211,7 +211,7 @@ TEST(HandheldIntegration, ScriptStateReachesStatedAndCtl) {
 
   // metawall-ctl shows the same gaze.
   const ProgramResult ctl =
-      runProgram({binPath("metawall-ctl"), "--query", stated.ports().query, "state"}, 30);
+      runProgram({binPath("metawall-ctl"), "--stated", stated.ports().query, "state"}, 30);
   ASSERT_EQ(ctl.exit_code, 0) << ctl.err;
   const nlohmann::json json = nlohmann::json::parse(ctl.out, nullptr, false);
   ASSERT_FALSE(json.is_discarded()) << ctl.out;
@@ -219,6 +219,33 @@ TEST(HandheldIntegration, ScriptStateReachesStatedAndCtl) {
   ASSERT_NE(d, nullptr) << ctl.out;
   EXPECT_NEAR(gazeFromJson(*d, "gaze_x", "gazeX"), 0.8, 1e-6) << ctl.out;
   EXPECT_NEAR(gazeFromJson(*d, "gaze_y", "gazeY"), 0.65, 1e-6) << ctl.out;
+}
+
+// Given the wall file alone, the handheld sends where the wall says stated is (stated.udp); the
+// old spellings of the flags (--server, --key) still work.
+TEST(HandheldIntegration, FindsStatedFromTheWallFile) {
+  TempDir dir;
+  Stated stated(dir);
+  ASSERT_TRUE(stated.up()) << stated.log();
+  std::string wall = wallText();
+  const std::string unbound = "udp: \"127.0.0.1:0\"";
+  wall.replace(wall.find(unbound), unbound.size(), "udp: \"" + stated.ports().udp + "\"");
+  const std::string wall_path = writeFile(dir.file("bound.textproto"), wall);
+  const ProgramResult run =
+      runProgram({binPath("metawall-handheld"), "--wall", wall_path, "--device", "6", "--orbit",
+                  "--frames", "3", "--rate", "100", "--exit-at-end"},
+                 60);
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_TRUE(waitForDevice(stated, 6, [](const v1::DeviceState&) { return true; }))
+      << stated.log();
+  const std::string keys = writeFile(dir.file("keys.txt"), fmt::format("7 {}\n", kKeyHex));
+  const ProgramResult old =
+      runProgram({binPath("metawall-handheld"), "--server", stated.ports().udp, "--key", keys,
+                  "--device", "7", "--orbit", "--frames", "3", "--rate", "100", "--exit-at-end"},
+                 60);
+  ASSERT_EQ(old.exit_code, 0) << old.err;
+  EXPECT_TRUE(waitForDevice(stated, 7, [](const v1::DeviceState&) { return true; }))
+      << stated.log();
 }
 
 TEST(HandheldIntegration, SignedFrameLockedOrbitLatchesFrameForFrame) {
@@ -230,7 +257,7 @@ TEST(HandheldIntegration, SignedFrameLockedOrbitLatchesFrameForFrame) {
 
   const ProgramResult run =
       runProgram(handheldArgs(stated, 3,
-                              {"--orbit", "--frame-locked", "--frames", "40", "--key", keys,
+                              {"--orbit", "--frame-locked", "--frames", "40", "--keys", keys,
                                "--rate", "100", "--exit-at-end"}),
                  60);
   ASSERT_EQ(run.exit_code, 0) << run.err;
@@ -273,7 +300,7 @@ TEST(HandheldIntegration, WrongKeyAndUnsignedPacketsAreDropped) {
   ASSERT_TRUE(stated.up()) << stated.log();
 
   for (const std::vector<std::string>& key_args :
-       {std::vector<std::string>{"--key", wrong}, std::vector<std::string>{}}) {
+       {std::vector<std::string>{"--keys", wrong}, std::vector<std::string>{}}) {
     std::vector<std::string> args{"--orbit", "--frames", "5", "--rate", "100", "--exit-at-end"};
     args.insert(args.end(), key_args.begin(), key_args.end());
     const ProgramResult run = runProgram(handheldArgs(stated, 3, args), 60);
@@ -407,14 +434,14 @@ TEST(HandheldIntegration, ARecordedPacketReplayedAfterNineRebootsStaysAReplay) {
   }
   // Nine restarts of the handheld.
   for (int boot = 2; boot <= 10; ++boot) {
-    const ProgramResult run = runProgram(
-        handheldArgs(stated, 3,
-                     {"--orbit", "--frames", "3", "--key", keys, "--rate", "100", "--exit-at-end"}),
-        60);
+    const ProgramResult run = runProgram(handheldArgs(stated, 3,
+                                                      {"--orbit", "--frames", "3", "--keys", keys,
+                                                       "--rate", "100", "--exit-at-end"}),
+                                         60);
     ASSERT_EQ(run.exit_code, 0) << run.err;
   }
   // The live handheld: an endless orbit.
-  DaemonProcess live(handheldArgs(stated, 3, {"--orbit", "--key", keys, "--rate", "100"}),
+  DaemonProcess live(handheldArgs(stated, 3, {"--orbit", "--keys", keys, "--rate", "100"}),
                      dir.path() / "live.log");
   const auto first_live = waitForDevice(
       stated, 3, [](const v1::DeviceState& d) { return d.packet().sequence() >= 10; });
@@ -474,7 +501,14 @@ TEST(HandheldIntegration, CommandLineErrorsAreClear) {
   EXPECT_EQ(version.exit_code, 0);
   EXPECT_NE(version.out.find("metawall-handheld"), std::string::npos);
 
-  const std::vector<std::string> base{handheld, "--server", "127.0.0.1:9", "--device", "1"};
+  const ProgramResult nowhere = runProgram({handheld, "--device", "1", "--orbit"}, 30);
+  EXPECT_EQ(nowhere.exit_code, 2);
+  EXPECT_NE(nowhere.err.find("metawall-handheld: where is stated? Give --wall FILE (its "
+                             "stated.udp) or --udp HOST:PORT\nRun 'metawall-handheld --help'"),
+            std::string::npos)
+      << nowhere.err;
+
+  const std::vector<std::string> base{handheld, "--udp", "127.0.0.1:9", "--device", "1"};
   const auto run = [&](std::vector<std::string> more) {
     std::vector<std::string> argv = base;
     argv.insert(argv.end(), more.begin(), more.end());
@@ -494,7 +528,7 @@ TEST(HandheldIntegration, CommandLineErrorsAreClear) {
       << script.err;
 
   const std::string keys = writeFile(dir.file("keys.txt"), fmt::format("4 {}\n", kKeyHex));
-  const ProgramResult key = run({"--orbit", "--key", keys});
+  const ProgramResult key = run({"--orbit", "--keys", keys});
   EXPECT_EQ(key.exit_code, 3);
   EXPECT_NE(key.err.find(keys + ": no key for device 1"), std::string::npos) << key.err;
 }

@@ -123,18 +123,18 @@ TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
   LaunchOptions o = options();
   o.orbit_stride = 6;
   EXPECT_EQ(handheldArgv(o, setup(), "127.0.0.1:40001"),
-            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "1",
+            (Argv{"/opt/mw/bin/metawall-handheld", "--udp", "127.0.0.1:40001", "--device", "1",
                   "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
                   "/runs/a/wall.textproto", "--orbit", "--frames", "48", "--orbit-stride", "6"}));
   RunSetup s = setup();
   s.gaze_script = "/scripts/look.csv";
   s.handheld_device = 7;
   s.handheld_keys_file = "/etc/mw/keys.txt";
-  EXPECT_EQ(handheldArgv(o, s, "127.0.0.1:40001"),
-            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "7",
-                  "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
-                  "/runs/a/wall.textproto", "--key", "/etc/mw/keys.txt", "--script",
-                  "/scripts/look.csv"}));
+  EXPECT_EQ(
+      handheldArgv(o, s, "127.0.0.1:40001"),
+      (Argv{"/opt/mw/bin/metawall-handheld", "--udp", "127.0.0.1:40001", "--device", "7", "--rate",
+            std::to_string(kHandheldRate), "--frame-locked", "--wall", "/runs/a/wall.textproto",
+            "--keys", "/etc/mw/keys.txt", "--script", "/scripts/look.csv"}));
 }
 
 // In a run the handheld follows the copy's stated through its query address, proving the run's
@@ -143,16 +143,33 @@ TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
 TEST(DaemonArgvTest, TheRunsHandheldFollowsStatedsQueryAddressWithTheRunsKey) {
   const LaunchOptions o = options();
   EXPECT_EQ(handheldArgv(o, setup(), "127.0.0.1:40001", "tcp:127.0.0.1:40002"),
-            (Argv{"/opt/mw/bin/metawall-handheld", "--server", "127.0.0.1:40001", "--device", "1",
-                  "--rate", std::to_string(kHandheldRate), "--frame-locked", "--wall",
-                  "/runs/a/wall.textproto", "--follow", "tcp:127.0.0.1:40002", "--stream-key",
-                  "/runs/a/stream.key", "--orbit", "--frames", "48", "--orbit-stride", "1"}));
+            (Argv{"/opt/mw/bin/metawall-handheld",
+                  "--udp",
+                  "127.0.0.1:40001",
+                  "--device",
+                  "1",
+                  "--rate",
+                  std::to_string(kHandheldRate),
+                  "--frame-locked",
+                  "--wall",
+                  "/runs/a/wall.textproto",
+                  "--follow",
+                  "--stated",
+                  "tcp:127.0.0.1:40002",
+                  "--stream-key",
+                  "/runs/a/stream.key",
+                  "--orbit",
+                  "--frames",
+                  "48",
+                  "--orbit-stride",
+                  "1"}));
   const auto daemons = runDaemons(smallWall(), o, setup());
   const Argv& handheld = daemons.back().argv;
-  const auto follow = std::find(handheld.begin(), handheld.end(), "--follow");
-  ASSERT_NE(follow, handheld.end());
-  ASSERT_NE(follow + 1, handheld.end());
-  EXPECT_EQ(*(follow + 1), "tcp:127.0.0.1:40002");
+  ASSERT_NE(std::find(handheld.begin(), handheld.end(), "--follow"), handheld.end());
+  const auto stated = std::find(handheld.begin(), handheld.end(), "--stated");
+  ASSERT_NE(stated, handheld.end());
+  ASSERT_NE(stated + 1, handheld.end());
+  EXPECT_EQ(*(stated + 1), "tcp:127.0.0.1:40002");
   // A set-up without a key: --follow alone (the handheld then looks for its credential).
   RunSetup s = setup();
   s.stream_key.clear();

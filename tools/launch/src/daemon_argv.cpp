@@ -67,7 +67,7 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
                                       const std::string& stated_udp,
                                       const std::string& stated_query) {
   std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-handheld",
-                                   "--server",
+                                   "--udp",
                                    stated_udp,
                                    "--device",
                                    std::to_string(setup.handheld_device),
@@ -79,11 +79,11 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
   // It keeps within a window of the frames stated latched, and sends it again when stated
   // restarts: a run of any length, or one whose stated was restarted, finds every frame's packet.
   if (!stated_query.empty()) {
-    argv.insert(argv.end(), {"--follow", stated_query});
+    argv.insert(argv.end(), {"--follow", "--stated", stated_query});
     addStreamKey(setup, argv);
   }
   if (!setup.handheld_keys_file.empty()) {
-    argv.insert(argv.end(), {"--key", setup.handheld_keys_file});
+    argv.insert(argv.end(), {"--keys", setup.handheld_keys_file});
   }
   if (setup.gaze_script.empty()) {
     argv.insert(argv.end(), {"--orbit", "--frames", std::to_string(options.frames),

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <optional>
+#include <string>
 #include <string_view>
 
 #include <CLI/CLI.hpp>
@@ -14,8 +15,19 @@ namespace metawall::daemon {
 
 // Parses argv into `app`. Returns nullopt when the program should go on; otherwise the code
 // main() returns: 0 after --help or --version (printed by CLI11), core::kExitUsage after a bad
-// command line (CLI11's message on stderr).
+// command line, with usageMessage() on stderr: CLI11's reason, or, for a word near a known one,
+// "unknown subcommand 'stat'; did you mean 'state'?" (likewise for a long option).
 std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv);
+
+// The one style of every program's usage error:
+//   metawall-ctl: unknown subcommand 'stat'; did you mean 'state'?
+//   Run 'metawall-ctl --help' for the options.
+// `command` is the program, or the program and its subcommand ("metawall-ctl snapshot").
+std::string usageMessage(std::string_view command, std::string_view error);
+
+// For the checks a program makes after parsing (options that need each other): prints
+// usageMessage() on stderr and returns core::kExitUsage.
+int usageFailed(std::string_view command, std::string_view error);
 
 // Prints "<program>: <error>" on stderr and returns core::kExitSetup, for the errors a program
 // meets before it runs (files, options, sockets, GL).
