@@ -1,6 +1,8 @@
 # libs/wall: the wall file (loading, validation and warnings, protobuf text format), wall
 # geometry, visual acuity, the foveated pyramid, off-axis frusta and the renderer planner. Pure
 # and deterministic (no I/O but reading the wall file): every daemon computes the same plan.
+# gaze_motion and gaze_trace: eye movements classified and the gaze predicted from a device's
+# samples, and synthetic eye-tracker traces to test and measure that with.
 # from_wall_file turns a validated wall file into these types. Links core and proto (the wall file's schema).
 add_library(metawall_wall STATIC
   src/wall_file.cpp
@@ -15,6 +17,8 @@ add_library(metawall_wall STATIC
   src/frame_view.cpp
   src/lod_governor.cpp
   src/lod_tau.cpp
+  src/gaze_motion.cpp
+  src/gaze_trace.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
 find_package(glm CONFIG REQUIRED)

@@ -13,6 +13,7 @@ add_executable(metawall_wall_tests
   frame_view_test.cpp
   lod_governor_test.cpp
   lod_tau_test.cpp
+  gaze_motion_test.cpp
 )
 target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)
 target_compile_definitions(metawall_wall_tests PRIVATE METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
