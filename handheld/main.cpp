@@ -5,7 +5,8 @@
 //   metawall-handheld (--wall FILE | --udp HOST:PORT) --device N [--keys FILE] [--rate HZ]
 //                     [--frame-locked [--follow [--stated ADDRESS] [--stream-key FILE]
 //                     [--window N]]] (--ui | --script FILE | --orbit) [--frames N]
-//                     [--exit-at-end] [--screenshot FILE] [--ui-layout FILE] [--ui-size WxH]
+//                     [--realtime] [--exit-at-end] [--screenshot FILE] [--ui-layout FILE]
+//                     [--ui-size WxH]
 //
 // stated's addresses come from the wall file (stated.udp, stated.query) unless --udp and
 // --stated say otherwise; the flags are the ones every metawall program uses for them. Frame-
@@ -76,7 +77,7 @@ int main(int argc, char** argv) {
   metawall::handheld::HandheldClientOptions client_options;
   std::string key_path, script_path, wall_path, screenshot_path, layout_path, ui_size = "960x720";
   std::string follow_address, stream_key_path;
-  bool orbit = false, ui = false, frame_locked = false, exit_at_end = false;
+  bool orbit = false, ui = false, frame_locked = false, exit_at_end = false, realtime = false;
   uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
   app.add_option("--udp,--server", client_options.server,
                  "stated's UDP ingest, HOST:PORT (default: the wall file's stated.udp)");
@@ -97,6 +98,9 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   mode->add_flag("--ui", ui, "touch UI (needs --wall)");
   mode->require_option(1);
+  app.add_flag("--realtime", realtime,
+               "script: send each row at its own t_s (an eye tracker's trace at its own sample "
+               "rate), not one per --rate tick; --rate then only re-sends the last row");
   app.add_flag("--frame-locked", frame_locked,
                "row i (orbit frame i) is sent with frame = i+1, one per tick; then the last is "
                "re-sent until killed");
@@ -156,6 +160,10 @@ int main(int argc, char** argv) {
   if (ui && !wall) return usage("--ui needs --wall FILE");
   if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
   if (follow && !frame_locked) return usage("--follow goes with --frame-locked");
+  if (realtime && script_path.empty()) return usage("--realtime plays a --script");
+  if (realtime && frame_locked) {
+    return usage("--realtime plays the script's own times; --frame-locked plays a row a frame");
+  }
   if (!follow && !follow_address.empty()) return usage("--stated goes with --follow");
   if (follow && follow_address.empty()) {
     return usage("--follow: where is stated's query address? Give --wall FILE or --stated ADDR");
@@ -223,6 +231,10 @@ int main(int argc, char** argv) {
     source = [&](uint64_t tick, double) {
       return metawall::handheld::orbitStep(tick, frames, frame_locked, orbit_stride);
     };
+  } else if (realtime) {
+    source = [&](uint64_t tick, double) {
+      return metawall::handheld::realtimeStep(script, tick, frames);
+    };
   } else {
     source = [&](uint64_t tick, double elapsed_s) {
       return metawall::handheld::scriptStep(script, tick, elapsed_s, frames, frame_locked);
@@ -233,7 +245,11 @@ int main(int argc, char** argv) {
   };
   std::optional<metawall::handheld::FrameWindow> frame_window;
   std::unique_ptr<metawall::handheld::StatedFollower> follower;
-  if (!follow) {
+  if (realtime) {
+    (*client)->startScheduled(
+        [&](uint64_t tick) { return metawall::handheld::realtimeDue(script, tick, frames); },
+        source, on_sent);
+  } else if (!follow) {
     (*client)->start(source, on_sent);
   } else {
     // Frame f is the path's tick f - 1 (path.h); the last frame is the one it ends on, which

@@ -45,6 +45,7 @@ HandheldClient::~HandheldClient() = default;
 void HandheldClient::start(Source source, SentCallback on_sent) {
   source_ = std::move(source);
   batch_source_ = nullptr;
+  schedule_ = nullptr;
   on_sent_ = std::move(on_sent);
   tick_ = 0;
   first_tick_us_ = 0;
@@ -57,16 +58,36 @@ void HandheldClient::startBatch(BatchSource source, SentCallback on_sent) {
   batch_source_ = std::move(source);
 }
 
+void HandheldClient::startScheduled(Schedule schedule, Source source, SentCallback on_sent) {
+  start(std::move(source), std::move(on_sent));
+  schedule_ = std::move(schedule);
+  first_tick_us_ = net::nowUs();
+  scheduleNext();
+}
+
+std::chrono::microseconds HandheldClient::period() const {
+  return std::chrono::microseconds(std::max<int64_t>(1, std::llround(1e6 / options_.rate_hz)));
+}
+
+void HandheldClient::scheduleNext() {
+  if (const auto due = schedule_(tick_)) {
+    const int64_t at = first_tick_us_ + std::llround(*due * 1e6);
+    timer_.start(std::chrono::microseconds(std::max<int64_t>(0, at - net::nowUs())));
+  } else {
+    schedule_ = nullptr;
+    timer_.startPeriodic(period());
+  }
+}
+
 void HandheldClient::stop() {
   timer_.stop();
 }
 
 void HandheldClient::onTick() {
   const int64_t now = net::nowUs();
-  if (tick_ == 0) {
+  if (tick_ == 0 && !schedule_) {
     first_tick_us_ = now;
-    timer_.startPeriodic(
-        std::chrono::microseconds(std::max<int64_t>(1, std::llround(1e6 / options_.rate_hz))));
+    timer_.startPeriodic(period());
   }
   const double elapsed_s = static_cast<double>(now - first_tick_us_) * 1e-6;
   batch_.clear();
@@ -81,6 +102,7 @@ void HandheldClient::onTick() {
     // The callback may stop the loop, or this client's timer; the tick's packets all go out.
     if (on_sent_) on_sent_(step, sequencer_.nextSequence() - 1);
   }
+  if (schedule_) scheduleNext();
 }
 
 void HandheldClient::sendNow(const HandheldState& state, uint64_t frame) {

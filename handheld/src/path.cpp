@@ -43,4 +43,23 @@ PathStep scriptStep(const std::vector<ScriptRow>& rows, uint64_t tick, double el
   return PathStep{rows[i].state, 0, i == count - 1 && elapsed_s >= rows[i].t_s};
 }
 
+namespace {
+size_t playedRows(const std::vector<ScriptRow>& rows, uint64_t frames) {
+  return frames > 0 ? std::min<uint64_t>(frames, rows.size()) : rows.size();
+}
+}  // namespace
+
+PathStep realtimeStep(const std::vector<ScriptRow>& rows, uint64_t tick, uint64_t frames) {
+  assert(!rows.empty());
+  const size_t count = playedRows(rows, frames);
+  const size_t i = static_cast<size_t>(std::min<uint64_t>(tick, count - 1));
+  return PathStep{rows[i].state, 0, tick >= count - 1};
+}
+
+std::optional<double> realtimeDue(const std::vector<ScriptRow>& rows, uint64_t tick,
+                                  uint64_t frames) {
+  if (tick >= playedRows(rows, frames)) return std::nullopt;
+  return rows[static_cast<size_t>(tick)].t_s;
+}
+
 }  // namespace metawall::handheld

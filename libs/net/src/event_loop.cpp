@@ -51,7 +51,13 @@ uint64_t wallClockUs() {
 
 EventLoop::EventLoop() {
   initProcessOnce();
-  base_ = event_base_new();
+  // Precise timers: by default libevent reads CLOCK_MONOTONIC_COARSE, whose ticks (4 ms with a
+  // 250 Hz kernel) put timers up to a tick early or late; a trace played at an eye tracker's
+  // 250 Hz, frame deadlines and the watchdog want the real time.
+  event_config* config = event_config_new();
+  if (config != nullptr) event_config_set_flag(config, EVENT_BASE_FLAG_PRECISE_TIMER);
+  base_ = config != nullptr ? event_base_new_with_config(config) : nullptr;
+  if (config != nullptr) event_config_free(config);
   // New events take the middle priority, kPriorityCount / 2 = kNormal.
   if (base_ == nullptr || event_base_priority_init(base_, kPriorityCount) != 0) {
     MW_ERROR("libevent: cannot create an event base");

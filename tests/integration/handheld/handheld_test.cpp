@@ -516,6 +516,9 @@ TEST(HandheldIntegration, CommandLineErrorsAreClear) {
   };
   EXPECT_EQ(run({}).exit_code, 2);                                // no mode
   EXPECT_EQ(run({"--orbit", "--script", "x.csv"}).exit_code, 2);  // two modes
+  const ProgramResult realtime = run({"--orbit", "--realtime"});
+  EXPECT_EQ(realtime.exit_code, 2);
+  EXPECT_NE(realtime.err.find("--realtime plays a --script"), std::string::npos) << realtime.err;
   const ProgramResult ui = run({"--ui"});
   EXPECT_EQ(ui.exit_code, 2);
   EXPECT_NE(ui.err.find("--ui needs --wall FILE"), std::string::npos) << ui.err;

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <chrono>
 #include <vector>
 
@@ -129,6 +131,51 @@ TEST(HandheldClient, ABatchTickSendsEveryStepInOrder) {
   }
   EXPECT_EQ(std::vector<uint64_t>(seen.begin(), seen.begin() + 5),
             (std::vector<uint64_t>{1, 2, 3, 3, 3}));
+}
+
+// A trace played in real time: each row goes out at its own time after the start (a 250 Hz
+// eye tracker's rows, with a blink's gap), measured by the packets' own send times; after the
+// last row the client re-sends it at its rate.
+TEST(HandheldClient, AScheduledStartSendsEachTickAtItsOwnTime) {
+  net::EventLoop loop;
+  Receiver receiver(loop, nullptr);
+  HandheldClientOptions options;
+  options.server = receiver.address();
+  options.device_id = 4;
+  options.rate_hz = 50;
+  auto client = HandheldClient::create(loop, options);
+  ASSERT_TRUE(client) << client.error().message();
+  std::vector<ScriptRow> rows;
+  for (int i = 0; i < 100; ++i) {
+    ScriptRow row;
+    row.t_s = 0.1 + i * 0.004 + (i >= 50 ? 0.2 : 0.0);  // 200 ms without samples after row 49
+    row.state.gaze_x = i / 100.0;
+    rows.push_back(row);
+  }
+  const int64_t started = net::wallClockUs();
+  (*client)->startScheduled([&](uint64_t tick) { return realtimeDue(rows, tick, 0); },
+                            [&](uint64_t tick, double) { return realtimeStep(rows, tick, 0); });
+  runUntil(loop, [&] { return receiver.packets.size() >= 103; });
+  ASSERT_GE(receiver.packets.size(), 103u);
+  std::vector<double> late_ms;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const v1::HandheldPacket& p = receiver.packets[i];
+    EXPECT_FLOAT_EQ(p.gaze_x(), static_cast<float>(rows[i].state.gaze_x));
+    const double at_s = static_cast<double>(p.send_time_us() - started) * 1e-6;
+    EXPECT_GE(at_s, rows[i].t_s - 0.001) << i;  // never early
+    late_ms.push_back((at_s - rows[i].t_s) * 1e3);
+  }
+  std::sort(late_ms.begin(), late_ms.end());
+  // Within 2 ms of their times; the scheduler of a busy machine (ctest -j on two cores) may hold
+  // a few back.
+  EXPECT_LT(late_ms[late_ms.size() / 2], 1.0);
+  EXPECT_LT(late_ms[late_ms.size() * 9 / 10], 2.0)
+      << "p50 " << late_ms[late_ms.size() / 2] << " ms, p99 " << late_ms[late_ms.size() * 99 / 100];
+  EXPECT_LT(late_ms.back(), 25.0);
+  // Then the last row again, at 50 Hz.
+  EXPECT_FLOAT_EQ(receiver.packets[101].gaze_x(), static_cast<float>(rows.back().state.gaze_x));
+  const int64_t gap = receiver.packets[102].send_time_us() - receiver.packets[101].send_time_us();
+  EXPECT_NEAR(static_cast<double>(gap), 20'000.0, 8'000.0);
 }
 
 TEST(HandheldClient, RejectsBadOptionsClearly) {

@@ -92,5 +92,23 @@ TEST(ScriptStep, RowsAtTheSameTimeResolveToTheLast) {
   EXPECT_EQ(scriptStep(rows, 0, rows[0].t_s, 0, false).state, rows[1].state);
 }
 
+TEST(Path, RealtimePlaysEachRowAtItsOwnTimeThenHoldsTheLast) {
+  std::vector<ScriptRow> rows(3);
+  rows[0].t_s = 0.5;
+  rows[1].t_s = 0.504;
+  rows[2].t_s = 0.9;
+  for (int i = 0; i < 3; ++i) rows[static_cast<size_t>(i)].state.gaze_x = 0.1 * (i + 1);
+  EXPECT_EQ(realtimeDue(rows, 0, 0), 0.5);
+  EXPECT_EQ(realtimeDue(rows, 2, 0), 0.9);
+  EXPECT_EQ(realtimeDue(rows, 3, 0), std::nullopt);
+  EXPECT_EQ(realtimeDue(rows, 2, 2), std::nullopt);  // --frames 2
+  EXPECT_DOUBLE_EQ(realtimeStep(rows, 1, 0).state.gaze_x, 0.2);
+  EXPECT_EQ(realtimeStep(rows, 1, 0).frame, 0u);
+  EXPECT_FALSE(realtimeStep(rows, 1, 0).at_end);
+  EXPECT_TRUE(realtimeStep(rows, 2, 0).at_end);
+  EXPECT_DOUBLE_EQ(realtimeStep(rows, 7, 0).state.gaze_x, 0.3);
+  EXPECT_DOUBLE_EQ(realtimeStep(rows, 7, 2).state.gaze_x, 0.2);
+}
+
 }  // namespace
 }  // namespace metawall::handheld

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -58,6 +59,13 @@ class HandheldClient {
   void start(Source source, SentCallback on_sent = {});
   // As start(), each tick sending every step `source` gives it (none: nothing that tick).
   void startBatch(BatchSource source, SentCallback on_sent = {});
+  // The seconds after the start at which tick `tick` is due; nullopt once no tick has a time of
+  // its own.
+  using Schedule = std::function<std::optional<double>(uint64_t tick)>;
+  // As start(), but each tick at its own time (a recorded trace played at its own sample rate):
+  // tick i fires `schedule(i)` seconds after this call, measured from the start so that the
+  // timing does not drift; once `schedule` says nullopt, ticks go on every 1 / rate_hz.
+  void startScheduled(Schedule schedule, Source source, SentCallback on_sent = {});
   void stop();
 
   // Sends `state` now, outside the timer (the UI sends as you touch); the timer keeps its rhythm.
@@ -77,6 +85,8 @@ class HandheldClient {
   HandheldClient(net::EventLoop& loop, HandheldClientOptions options, net::SocketAddress server,
                  std::unique_ptr<net::UdpSocket> socket);
   void onTick();
+  void scheduleNext();
+  std::chrono::microseconds period() const;
   void send(const HandheldState& state, uint64_t frame);
 
   HandheldClientOptions options_;
@@ -87,6 +97,7 @@ class HandheldClient {
   net::Timer timer_;
   Source source_;
   BatchSource batch_source_;  // set instead of source_ by startBatch
+  Schedule schedule_;         // set by startScheduled until it runs out
   std::vector<PathStep> batch_;
   SentCallback on_sent_;
   uint64_t tick_ = 0;

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "metawall/handheld/handheld_state.h"
@@ -34,5 +35,12 @@ PathStep orbitStep(uint64_t tick, uint64_t frames, bool frame_locked, uint64_t s
 // at_end once the last row's time has come.
 PathStep scriptStep(const std::vector<ScriptRow>& rows, uint64_t tick, double elapsed_s,
                     uint64_t frames, bool frame_locked);
+
+// A script played in real time (--realtime: an eye tracker's trace at its own sample rate, not
+// frame-locked): tick i sends row i, due at its t_s (scriptDue, for HandheldClient's schedule);
+// after the last of the first `frames` rows (all when 0) the last is re-sent, at_end.
+PathStep realtimeStep(const std::vector<ScriptRow>& rows, uint64_t tick, uint64_t frames);
+std::optional<double> realtimeDue(const std::vector<ScriptRow>& rows, uint64_t tick,
+                                  uint64_t frames);
 
 }  // namespace metawall::handheld
