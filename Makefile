@@ -4,6 +4,7 @@
 #   make test   the same set-up, then every test (ctest)
 #   make sanitize  the unit tests and fuzz replays under ASan and UBSan (build-asan/)
 #   make bench  the same set-up, then the benchmarks
+#   make package  the same set-up, then the Debian package (cpack: $(BUILD)/package/metawall_*.deb)
 # CI sets WERROR=ON so that a warning fails the build.
 
 BUILD     ?= build
@@ -21,7 +22,7 @@ DEMO_TARGETS := metawall-prep metawall-launch metawall-stated metawall-renderd \
 # (it installs only what is missing; `make deps` runs it whatever the stamp says).
 DEPS_STAMP := $(BUILD)/.install-deps.stamp
 
-.PHONY: all deps configure build build-demo demo test sanitize bench fuzz format clean
+.PHONY: all deps configure build build-demo demo test sanitize bench fuzz format package clean
 
 all: build
 
@@ -63,6 +64,10 @@ sanitize: $(DEPS_STAMP)
 bench: build
 	cmake --build $(BUILD) -j $(JOBS) --target metawall_bench
 	./tests/bench/run.sh $(BUILD)
+
+# The Debian package of the install rules (cmake/Packaging.cmake), from the built tree.
+package: build
+	cd $(BUILD) && cpack --config CPackConfig.cmake
 
 # Coverage-guided fuzzing of every decoder with clang's libFuzzer, FUZZ_SECONDS each.
 FUZZ_SECONDS ?= 60

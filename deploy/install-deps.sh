@@ -47,6 +47,10 @@ packages=(
   nlohmann-json3-dev
   # metawall-launch's frames.png and the bench's side-by-side plots (tools/launch/plot_frames.py)
   python3-matplotlib
+  # make package: cpack's DEB generator runs dpkg-shlibdeps (dpkg-dev) for Depends:; its test
+  # (tests/integration/package_test.sh) runs lintian on it and renders the man pages as lintian
+  # does (man-db, groff-base; col from bsdextrautils)
+  dpkg-dev lintian man-db groff-base bsdextrautils
 )
 
 # make fuzz: clang's libFuzzer and its sanitizer runtimes (not needed for demo or test).

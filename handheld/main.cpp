@@ -26,6 +26,7 @@
 
 #include "metawall/auth/stream_key.h"
 #include "metawall/core/exit_codes.h"
+#include "metawall/core/file_io.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
 #include "metawall/handheld/frame_window.h"
@@ -37,6 +38,7 @@
 #include "metawall/net/event_loop.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/wall/from_wall_file.h"
+#include "metawall/wall/gaze_trace.h"
 #include "metawall/wall/wall_file.h"
 #include "ui/handheld_ui.h"
 
@@ -81,7 +83,8 @@ int main(int argc, char** argv) {
   uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
   app.add_option("--udp,--server", client_options.server,
                  "stated's UDP ingest, HOST:PORT (default: the wall file's stated.udp)");
-  app.add_option("--device", client_options.device_id, "this handheld's device id")->required();
+  auto* device_opt =
+      app.add_option("--device", client_options.device_id, "this handheld's device id");
   app.add_option("--keys,--key", key_path,
                  "keys file (lines 'DEVICE_ID HEXKEY'); the line of --device signs the packets "
                  "(without it they go unsigned)")
@@ -97,7 +100,7 @@ int main(int argc, char** argv) {
                    "gaze script CSV: " + std::string(metawall::handheld::kScriptHeader))
       ->check(CLI::ExistingFile);
   mode->add_flag("--ui", ui, "touch UI (needs --wall)");
-  mode->require_option(1);
+  mode->require_option(0, 1);  // and exactly one without the trace subcommand (checked below)
   app.add_flag("--realtime", realtime,
                "script: send each row at its own t_s (an eye tracker's trace at its own sample "
                "rate), not one per --rate tick; --rate then only re-sends the last row");
@@ -139,6 +142,26 @@ int main(int argc, char** argv) {
   app.add_option("--ui-layout", layout_path,
                  "UI: write the window layout (miniature, pad, slider rectangles) here once shown");
   app.add_option("--ui-size", ui_size, "UI: window size WxH")->capture_default_str();
+  // `trace`: a synthetic eye-tracker trace, as a script for --script FILE --realtime.
+  app.fallthrough();
+  auto* trace = app.add_subcommand(
+      "trace",
+      "write a synthetic eye-tracker trace of the wall (fixations with drift and microsaccades, "
+      "main-sequence saccades, smooth pursuit, blinks) as a gaze script, then exit");
+  metawall::wall::EyeTraceOptions trace_options;
+  std::string trace_out;
+  trace->add_option("--out", trace_out, "the script to write (CSV)")->required();
+  trace->add_option("--seconds", trace_options.seconds, "length of the trace")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 86400.0));
+  trace->add_option("--rate", trace_options.rate_hz, "samples per second, as an eye tracker's")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 2000.0));
+  trace->add_option("--seed", trace_options.seed, "random seed (the same seed, the same trace)")
+      ->capture_default_str();
+  trace->add_option("--noise-deg", trace_options.noise_deg, "the tracker's noise, RMS per axis")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 5.0));
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
   const auto usage = [](const std::string& message) {
     return metawall::daemon::usageFailed("metawall-handheld", message);
@@ -146,6 +169,26 @@ int main(int argc, char** argv) {
   const auto setupError = [](const Error& error) {
     return metawall::daemon::setupFailed("metawall-handheld", error);
   };
+  if (trace->parsed()) {
+    if (wall_path.empty()) return usage("trace needs --wall FILE: its angles are the wall's");
+    auto loaded = metawall::wall::loadWallFile(wall_path);
+    if (!loaded) return setupError(loaded.error());
+    const auto geometry = metawall::wall::geometryOf(*loaded);
+    const auto rows = metawall::handheld::scriptOfTrace(
+        metawall::wall::generateEyeTrace(geometry, trace_options));
+    if (rows.empty()) return usage("trace: --seconds and --rate give no sample");
+    if (auto s = metawall::core::writeFileAtomic(trace_out, metawall::handheld::formatScript(rows));
+        !s) {
+      return setupError(s.error());
+    }
+    fmt::print("wrote {} samples ({} s at {} Hz, seed {}) to {}\n", rows.size(),
+               trace_options.seconds, trace_options.rate_hz, trace_options.seed, trace_out);
+    return 0;
+  }
+  if (orbit + ui + !script_path.empty() != 1) {
+    return usage("where do the states come from? Give one of --orbit, --script FILE, --ui");
+  }
+  if (device_opt->count() == 0) return usage("--device is required");
   std::optional<metawall::v1::WallFile> wall;
   if (!wall_path.empty()) {
     auto loaded = metawall::wall::loadWallFile(wall_path);

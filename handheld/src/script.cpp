@@ -1,5 +1,7 @@
 #include "metawall/handheld/script.h"
 
+#include <algorithm>
+
 #include <array>
 #include <cerrno>
 #include <charconv>
@@ -151,6 +153,19 @@ std::string formatScript(const std::vector<ScriptRow>& rows) {
                        s.axes[0].y, s.axes[1].x, s.axes[1].y, s.axes[2].x, s.axes[2].y, s.zoom);
   }
   return out;
+}
+
+std::vector<ScriptRow> scriptOfTrace(const wall::EyeTrace& trace) {
+  std::vector<ScriptRow> rows;
+  rows.reserve(trace.samples.size());
+  for (const wall::EyeTraceSample& s : trace.samples) {
+    ScriptRow row;
+    row.t_s = s.t_s;
+    row.state.gaze_x = std::clamp(s.gaze.x, 0.0, 1.0);
+    row.state.gaze_y = std::clamp(s.gaze.y, 0.0, 1.0);
+    rows.push_back(row);
+  }
+  return rows;
 }
 
 }  // namespace metawall::handheld

@@ -9,7 +9,7 @@ target_compile_definitions(metawall_test_process PUBLIC METAWALL_BIN_DIR="${CMAK
 
 add_executable(metawall_prep_cli_tests prep_cli_test.cpp)
 target_link_libraries(metawall_prep_cli_tests PRIVATE metawall_test_process fmt::fmt GTest::gtest_main)
-add_dependencies(metawall_prep_cli_tests metawall-prep)
+add_dependencies(metawall_prep_cli_tests metawall-prep metawall-renderd metawall-launch)
 gtest_discover_tests(metawall_prep_cli_tests PROPERTIES TIMEOUT 300)
 add_subdirectory(compositord)
 add_subdirectory(stated)
@@ -23,4 +23,11 @@ add_subdirectory(stack)
 add_test(NAME install.ProgramsWallsAndNotesLandUnderThePrefix
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR})
 set_tests_properties(install.ProgramsWallsAndNotesLandUnderThePrefix PROPERTIES TIMEOUT 120
+  LABELS integration)
+
+# The Debian package (make package) holds what the install rules put under /usr, lintian finds
+# nothing it does not explain, its units verify and its man pages cover every option.
+add_test(NAME package.DebIsLintianCleanAndItsUnitsVerify
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(package.DebIsLintianCleanAndItsUnitsVerify PROPERTIES TIMEOUT 180
   LABELS integration)

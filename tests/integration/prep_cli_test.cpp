@@ -18,6 +18,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/auth/stream_key.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -218,10 +219,15 @@ class PrepCli : public ::testing::Test {
   // and 600 MB on two cores; its address space capped at 4 GiB), waits until it has begun
   // building, and signals it when `ready(stderr)` holds. Expects an exit of 128 + `sig` soon
   // after, with nothing left behind.
-  void expectCleanExitOnSignal(int sig, const std::function<bool(const std::string&)>& ready) {
-    PrepProcess p({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--synthetic",
-                   "engine", "--triangles", "3000000", "--threads", "2"},
-                  path("err.txt"), uint64_t{4} << 30);
+  void expectCleanExitOnSignal(int sig, const std::function<bool(const std::string&)>& ready,
+                               const std::vector<std::string>& extra = {}) {
+    std::vector<std::string> args{"--wall",      kWalls + "demo-3x3.textproto",
+                                  "--out",       path("out"),
+                                  "--synthetic", "engine",
+                                  "--triangles", "3000000",
+                                  "--threads",   "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    PrepProcess p(args, path("err.txt"), uint64_t{4} << 30);
     ASSERT_TRUE(p.started());
     const bool building = p.waitUntil(
         [&] {
@@ -501,6 +507,13 @@ TEST_F(PrepCli, SigintDuringTheLodBuildLeavesNothingAndExits130) {
       SIGINT, [](const std::string& err) { return err.find("normals") != std::string::npos; });
 }
 
+// A node's data set is built in the same staging directory, and a signal removes it the same way.
+TEST_F(PrepCli, SigtermDuringANodesRunLeavesNothing) {
+  expectCleanExitOnSignal(
+      SIGTERM, [](const std::string& err) { return err.find("normals") != std::string::npos; },
+      {"--node", "127.0.0.1"});
+}
+
 // --force replaces a data set, never anything else: a directory with a stray file (alone or
 // beside a data set's files), a regular file and a symbolic link are refused and left as they
 // are.
@@ -568,6 +581,202 @@ TEST_F(PrepCli, ForceReplacesAPreviousDataSetAndAnEmptyDirectoryIsUsed) {
   EXPECT_NE(manifest.find("cluster_size: 32"), std::string::npos) << manifest;
   EXPECT_TRUE(fs::exists(path("out/fullres/renderer_05.mwpart")));
   expectNoLeftovers();
+}
+
+// demo-3x3 with its renderers on two nodes: 0..2 on render-a, 3..5 on render-b. Hosts are not in
+// the wall's fingerprint, so a data set of this wall also serves demo-3x3.
+std::string twoNodeWall() {
+  std::string text = slurp(kWalls + "demo-3x3.textproto");
+  for (int id = 0; id < 6; ++id) {
+    const std::string from = fmt::format("renderers {{ id: {} host: \"127.0.0.1\" }}", id);
+    const size_t at = text.find(from);
+    if (at == std::string::npos) return {};
+    text.replace(
+        at, from.size(),
+        fmt::format("renderers {{ id: {} host: \"{}\" }}", id, id < 3 ? "render-a" : "render-b"));
+  }
+  return text;
+}
+
+class PrepNodeCli : public PrepCli {
+ protected:
+  void SetUp() override {
+    const std::string text = twoNodeWall();
+    ASSERT_FALSE(text.empty()) << "demo-3x3 no longer lists its renderers as this test expects";
+    write("two-node.textproto", text);
+    write("sphere.off", sphereOff(20, 30));
+  }
+
+  // prep of the sphere for the two-node wall into `out`, with `extra` (--node ...).
+  ProgramResult prepNodes(const std::string& out, std::vector<std::string> extra) const {
+    std::vector<std::string> args{"--wall", path("two-node.textproto"), "--out",  path(out),
+                                  "--mesh", path("sphere.off"),         "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return prep(args);
+  }
+
+  // The renderer ids whose partition files a data set holds in `layout`.
+  std::vector<int> filesOf(const std::string& out, const std::string& layout) const {
+    std::vector<int> ids;
+    for (int id = 0; id < 6; ++id) {
+      if (fs::exists(path(fmt::format("{}/{}/renderer_{:02}.mwpart", out, layout, id)))) {
+        ids.push_back(id);
+      }
+    }
+    return ids;
+  }
+
+  // Runs metawall-renderd to its exit; it stops at its first start-up error.
+  ProgramResult renderd(const std::string& dataset, int id) const {
+    return runProgram({binPath("metawall-renderd"), "--wall", path("two-node.textproto"), "--id",
+                       std::to_string(id), "--dataset", path(dataset), "--stream-key",
+                       path("stream.key"), "--egl-device", "device:99"},
+                      60);
+  }
+};
+
+TEST_F(PrepNodeCli, NodeDataSetHoldsOnlyThatNodesPartitionsAndTheWholeWallsBytes) {
+  auto r = prepNodes("out", {"--node", "render-a"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(filesOf("out", "foveated"), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(filesOf("out", "fullres"), (std::vector<int>{0, 1, 2}));
+  const std::string manifest = slurp(path("out/manifest.textproto"));
+  EXPECT_NE(manifest.find("nodes: \"render-a\""), std::string::npos) << manifest;
+  EXPECT_EQ(manifest.find("render-b"), std::string::npos) << manifest;
+  // The manifest lists the partitions present, and only those.
+  size_t listed = 0;
+  for (size_t p = manifest.find("file: \""); p != std::string::npos;
+       p = manifest.find("file: \"", p + 1)) {
+    ++listed;
+  }
+  EXPECT_EQ(listed, 6u) << manifest;
+  EXPECT_EQ(manifest.find("renderer_03"), std::string::npos) << manifest;
+  expectNoLeftovers();
+
+  // The same bytes as the whole wall's data set: a node's files are a copy of those.
+  auto whole = prepNodes("whole", {});
+  ASSERT_EQ(whole.exit_code, 0) << whole.err;
+  EXPECT_EQ(filesOf("whole", "foveated").size(), 6u);
+  EXPECT_EQ(slurp(path("whole/manifest.textproto")).find("nodes:"), std::string::npos);
+  for (const char* file : {"foveated/renderer_01.mwpart", "fullres/renderer_02.mwpart"}) {
+    EXPECT_EQ(slurp(path(std::string("out/") + file)), slurp(path(std::string("whole/") + file)))
+        << file;
+  }
+
+  // --node repeated: both nodes' partitions; with --force a node's data set replaces another.
+  auto both = prepNodes(
+      "out", {"--node", "render-b", "--node", "render-a", "--node", "render-b", "--force"});
+  ASSERT_EQ(both.exit_code, 0) << both.err;
+  EXPECT_EQ(filesOf("out", "fullres"), (std::vector<int>{0, 1, 2, 3, 4, 5}));
+  const std::string both_manifest = slurp(path("out/manifest.textproto"));
+  EXPECT_NE(both_manifest.find("nodes: \"render-b\"\nnodes: \"render-a\"\n"), std::string::npos)
+      << both_manifest;
+  auto b = prepNodes("out", {"--node", "render-b", "--force"});
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  EXPECT_EQ(filesOf("out", "foveated"), (std::vector<int>{3, 4, 5}));
+  EXPECT_EQ(filesOf("out", "fullres"), (std::vector<int>{3, 4, 5}));
+  // Without --force an existing data set is kept, --node or not.
+  auto again = prepNodes("out", {"--node", "render-a"});
+  EXPECT_NE(again.exit_code, 0);
+  EXPECT_NE(again.err.find("pass --force"), std::string::npos) << again.err;
+  EXPECT_EQ(filesOf("out", "foveated"), (std::vector<int>{3, 4, 5}));
+  expectNoLeftovers();
+}
+
+TEST_F(PrepNodeCli, UnknownNodeIsRefusedBeforeAnythingIsWritten) {
+  auto r = prepNodes("out", {"--node", "render-a", "--node", "render-c"});
+  expectRefused(r, "--node render-c: no renderer of wall 'demo-3x3' (" +
+                       path("two-node.textproto") +
+                       ") runs on that host; its renderers run on: render-a, render-b");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  // A data set already there is left as it is, even with --force.
+  ASSERT_EQ(prepNodes("out", {"--node", "render-a"}).exit_code, 0);
+  const std::string before = slurp(path("out/manifest.textproto"));
+  auto forced = prepNodes("out", {"--node", "display", "--force"});
+  EXPECT_EQ(forced.exit_code, 2) << forced.err;
+  EXPECT_NE(forced.err.find("--node display: no renderer"), std::string::npos) << forced.err;
+  EXPECT_EQ(slurp(path("out/manifest.textproto")), before);
+  EXPECT_EQ(filesOf("out", "foveated"), (std::vector<int>{0, 1, 2}));
+  expectNoLeftovers();
+  // The plan refuses it too.
+  auto plan = prep(
+      {"plan", "--wall", path("two-node.textproto"), "--triangles", "1000", "--node", "render-c"});
+  EXPECT_EQ(plan.exit_code, 2) << plan.err;
+  EXPECT_NE(plan.err.find("--node render-c: no renderer"), std::string::npos) << plan.err;
+}
+
+TEST_F(PrepNodeCli, PlanSaysWhatEachNodeGets) {
+  auto r = prep({"plan", "--wall", path("two-node.textproto"), "--triangles", "100000"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("  node render-a: renderers 0, 1, 2 (3 of level 0); 6 files"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("  node render-b: renderers 3, 4, 5 (1 of level 0, 1 of level 1, 1 of "
+                       "level 2); 6 files"),
+            std::string::npos)
+      << r.out;
+  auto one = prep({"plan", "--wall", path("two-node.textproto"), "--triangles", "100000", "--node",
+                   "render-b"});
+  ASSERT_EQ(one.exit_code, 0) << one.err;
+  EXPECT_EQ(one.out.find("node render-a"), std::string::npos) << one.out;
+  EXPECT_NE(one.out.find("node render-b"), std::string::npos) << one.out;
+}
+
+// The renderers' own check (libs/dataset) takes a node's data set for that node's renderers and
+// refuses it, naming the data set, its node and the renderer's host, for another node's.
+TEST_F(PrepNodeCli, RenderdTakesItsNodesDataSetAndRefusesAnotherNodes) {
+  ASSERT_TRUE(fs::exists(binPath("metawall-renderd")));
+  ASSERT_TRUE(auth::writeNewStreamKey(path("stream.key")));
+  ASSERT_EQ(prepNodes("out", {"--node", "render-a"}).exit_code, 0);
+  for (int id : {0, 2}) {
+    // Past the data set and its partition file, it stops at the GPU context it cannot make.
+    auto r = renderd("out", id);
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_NE(r.err.find("GL context (--egl-device device:99)"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("data set"), std::string::npos) << r.err;
+  }
+  for (int id : {3, 5}) {
+    auto r = renderd("out", id);
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_NE(r.err.find(fmt::format("data set {} was written for node render-a by metawall-prep "
+                                     "--node and has no partition for renderer {}, which runs on "
+                                     "host render-b",
+                                     path("out"), id)),
+              std::string::npos)
+        << r.err;
+    EXPECT_EQ(r.err.find("cannot open"), std::string::npos) << r.err;
+  }
+  // A whole-wall data set is as before: every renderer takes it.
+  ASSERT_EQ(prepNodes("whole", {}).exit_code, 0);
+  auto r = renderd("whole", 5);
+  EXPECT_NE(r.err.find("GL context (--egl-device device:99)"), std::string::npos) << r.err;
+}
+
+// metawall-launch runs every renderer of the wall on one machine: its check before any daemon
+// starts (the renderers' own) takes a data set that covers every node and refuses one node's.
+TEST_F(PrepNodeCli, LaunchPreflightTakesADataSetOfEveryNodeAndRefusesOneNodes) {
+  ASSERT_TRUE(fs::exists(binPath("metawall-launch")));
+  fs::create_directory(path("no-bin"));  // the launcher stops at the programs, after the data set
+  auto launch = [&](const std::string& dataset) {
+    return runProgram(
+        {binPath("metawall-launch"), "--wall", path("two-node.textproto"), "--dataset",
+         path(dataset), "--out", path("run"), "--bin-dir", path("no-bin"), "--no-progress"},
+        60);
+  };
+  ASSERT_EQ(prepNodes("a", {"--node", "render-a"}).exit_code, 0);
+  auto one = launch("a");
+  EXPECT_EQ(one.exit_code, 3) << one.err;
+  EXPECT_NE(one.err.find("--dataset: " + path("a") + "/manifest.textproto: data set " + path("a") +
+                         " was written for node render-a by metawall-prep --node and has no "
+                         "partition for renderer 3, which runs on host render-b"),
+            std::string::npos)
+      << one.err;
+  ASSERT_EQ(prepNodes("ab", {"--node", "render-a", "--node", "render-b"}).exit_code, 0);
+  auto both = launch("ab");
+  EXPECT_EQ(both.exit_code, 3) << both.err;
+  EXPECT_NE(both.err.find(path("no-bin") + "/metawall-stated is missing"), std::string::npos)
+      << both.err;
+  EXPECT_EQ(both.err.find("data set"), std::string::npos) << both.err;
 }
 
 }  // namespace

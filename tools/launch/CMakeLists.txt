@@ -29,6 +29,7 @@ add_library(metawall_launch STATIC
   src/progress_bar.cpp
   src/run_outputs.cpp
   src/preflight.cpp
+  src/node_check.cpp
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
@@ -59,3 +60,8 @@ add_custom_target(metawall_plot_frames DEPENDS ${_plot_frames})
 add_dependencies(metawall-launch metawall_plot_frames)
 target_compile_definitions(metawall_launch PRIVATE
   METAWALL_PLOT_FRAMES_SOURCE="${CMAKE_CURRENT_SOURCE_DIR}/plot_frames.py")
+
+# The packaged defaults (units, udev rule, sysusers.d entry) for an install prefix: the top
+# CMakeLists runs it at install time. Not installed itself.
+add_executable(metawall_packaged_units packaged_units.cpp)
+target_link_libraries(metawall_packaged_units PRIVATE metawall_launch fmt::fmt)

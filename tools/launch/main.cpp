@@ -8,6 +8,8 @@
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 //                   [--gpu mesa|nvidia|none] [--nvidia-gpus N]
+//   metawall-launch units --wall FILE --node HOST --check [--root DIR] [--out DIR] [the options
+//                   above]: checks what the node must have (NODE-NEEDS.txt) on this machine
 //
 // Exit codes (the --help footer says the same): 0 done; 1 a daemon failed for good or an output
 // failed; 2 a bad command line; 3 a bad wall file, data set, gaze script, option or binary, found
@@ -25,11 +27,10 @@
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
 #include "metawall/launch/launcher.h"
+#include "metawall/launch/node_check.h"
 #include "metawall/launch/systemd_units.h"
 #include "metawall/wall/frame_view.h"
 #include "metawall/wall/wall_file.h"
-
-using metawall::core::kExitUsage;
 
 namespace {
 
@@ -91,6 +92,18 @@ int runUnits(const std::string& wall_path, const std::string& out_dir,
   }
   install += " && systemctl daemon-reload && systemctl enable --now metawall.target";
   fmt::print("install: {}\n", install);
+  // What the node must have besides these files, and the command that checks it there.
+  const auto needs = metawall::launch::nodeNeeds(*wall, *units, options);
+  const std::string needs_text =
+      metawall::launch::formatNodeNeeds(needs, metawall::launch::checkCommand(wall_path, options));
+  const auto needs_path = std::filesystem::path(out_dir) / metawall::launch::kNodeNeedsFile;
+  if (auto s =
+          metawall::launch::writeFiles({{metawall::launch::kNodeNeedsFile, needs_text}}, out_dir);
+      !s) {
+    fmt::print(stderr, "metawall-launch units: {}\n", s.error().message());
+    return metawall::launch::kExitFailed;
+  }
+  fmt::print("node needs ({}):\n{}", needs_path.string(), needs_text);
   const std::string installed_key =
       (options.config_dir / metawall::launch::kStreamKeyFile).string();
   fmt::print(
@@ -176,12 +189,26 @@ int main(int argc, char** argv) {
   app.add_flag("--no-progress", no_progress, "no progress bar");
 
   auto* units = app.add_subcommand(
-      "units", "write the systemd units, environment files and udev rule of one node");
+      "units",
+      "write the systemd units, environment files and udev rule of one node, and the list of "
+      "what the node must have (NODE-NEEDS.txt); with --check, check that list on this machine");
   metawall::launch::UnitOptions uo;
   std::string u_wall, u_out, u_bin, u_cfg, u_data;
   units->add_option("--wall", u_wall, "wall file")->required()->check(CLI::ExistingFile);
   units->add_option("--node", uo.node, "this node's host as the wall file writes it")->required();
-  units->add_option("--out", u_out, "output directory")->required();
+  // Required to write; with --check optional (its stream key is then the wall's reference).
+  units->add_option("--out", u_out,
+                    "output directory (with --check, optional: the node's stream key must be "
+                    "the one in its metawall/)");
+  bool u_check = false;
+  std::string u_root;
+  units->add_flag("--check", u_check,
+                  "write nothing: check that this machine has what the node needs (programs, "
+                  "configuration, stream key, data set, GPU devices, installed units), one line "
+                  "each; exit 0 when all are ok, 1 when any is not");
+  units->add_option("--root", u_root,
+                    "with --check: look for every absolute path under DIR (like systemd-analyze "
+                    "--root)");
   units->add_option("--bin-dir", u_bin, "installed binaries")->default_str(uo.bin_dir.string());
   units->add_option("--config-dir", u_cfg, "installed configuration")->default_str("/etc/metawall");
   units->add_option("--dataset", u_data, "installed data set")
@@ -217,18 +244,29 @@ int main(int argc, char** argv) {
     const bool local = metawall::launch::isLocalNode(uo.node);
     int detected_gpus = 1;
     const std::string detected =
-        local ? metawall::launch::detectGpu("/dev", detected_gpus) : "mesa";
+        local ? metawall::launch::detectGpu(u_root.empty() ? std::filesystem::path("/dev")
+                                                           : std::filesystem::path(u_root) / "dev",
+                                            detected_gpus)
+              : "mesa";
     uo.gpu = u_gpu.empty() ? detected : u_gpu;
     uo.nvidia_gpus = u_nvidia_gpus > 0 ? u_nvidia_gpus : (local ? detected_gpus : 1);
+    if (u_check) return metawall::launch::runNodeCheck(u_wall, uo, u_root, u_out);
+    if (!u_root.empty()) {
+      return metawall::daemon::usageFailed("metawall-launch units", "--root goes with --check");
+    }
+    if (u_out.empty()) {
+      return metawall::daemon::usageFailed("metawall-launch units",
+                                           "--out is required (or --check)");
+    }
     return runUnits(u_wall, u_out, uo);
   }
   if (wall.empty() || dataset.empty() || out.empty()) {
-    fmt::print(stderr, "metawall-launch: --wall, --dataset and --out are required\n{}", app.help());
-    return kExitUsage;
+    return metawall::daemon::usageFailed("metawall-launch",
+                                         "--wall, --dataset and --out are required");
   }
   if (o.orbit_stride != 1 && o.gaze != "orbit") {
-    fmt::print(stderr, "metawall-launch: --orbit-stride goes with --gaze orbit\n");
-    return kExitUsage;
+    return metawall::daemon::usageFailed("metawall-launch",
+                                         "--orbit-stride goes with --gaze orbit");
   }
   o.wall_path = wall;
   o.dataset_dir = dataset;

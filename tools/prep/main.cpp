@@ -3,10 +3,11 @@
 //
 //   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
 //                 | --synthetic NAME --triangles N) [--cluster N] [--simplifier S] [--threads N]
-//                 [--max-memory SIZE] [--force]
-//   metawall-prep plan --wall FILE --triangles N [--gaze X,Y]
+//                 [--max-memory SIZE] [--force] [--node HOST ...]
+//   metawall-prep plan --wall FILE --triangles N [--gaze X,Y] [--node HOST ...]
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -29,16 +30,19 @@
 
 namespace {
 
-using metawall::core::kExitUsage;
 using metawall::prep::PrepOptions;
 
 constexpr int kExitInput = metawall::core::kExitSetup;  // bad input: nothing was written
 
-int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze) {
+int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze,
+            const std::vector<std::string>& nodes) {
   auto w = metawall::wall::loadWallFile(wall_path);
   if (!w) {
     fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
     return kExitInput;
+  }
+  if (auto ids = metawall::prep::nodeRenderers(*w, wall_path, nodes); !ids) {
+    return metawall::daemon::usageFailed("metawall-prep", ids.error().message());
   }
   const auto levels = metawall::wall::levelSpecsOf(*w);
   auto plan = metawall::wall::makePlan(metawall::wall::geometryOf(*w), metawall::wall::acuityOf(*w),
@@ -48,6 +52,7 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
     return kExitInput;
   }
   fmt::print("{}", metawall::prep::formatPlanTable(*w, *plan, gaze[0], gaze[1]));
+  fmt::print("\n{}", metawall::prep::formatNodePlan(*w, *plan, nodes));
   for (const std::string& warning : metawall::wall::wallWarnings(*w)) {
     fmt::print(stderr, "metawall-prep: {}: warning: {}\n", wall_path, warning);
   }
@@ -101,6 +106,10 @@ int main(int argc, char** argv) {
                "replace DIR if it is a data set (a directory holding anything else is never "
                "replaced)");
   app.add_flag("--quiet", o.quiet, "no progress lines");
+  app.add_option("--node", o.nodes,
+                 "write only what the renderers on HOST (renderers { host } of the wall file) "
+                 "read: their partitions in both layouts and a manifest that lists just those "
+                 "(repeatable; default: the whole wall)");
   mesh_opt->excludes(volume_opt)->excludes(synth_opt);
   volume_opt->excludes(synth_opt);
 
@@ -115,13 +124,16 @@ int main(int argc, char** argv) {
   plan->add_option("--gaze", gaze, "gaze for the viewports, normalized X,Y (default 0.5,0.5)")
       ->delimiter(',')
       ->expected(2);
+  std::vector<std::string> plan_nodes;
+  plan->add_option("--node", plan_nodes,
+                   "show what metawall-prep --node HOST would write for these hosts only "
+                   "(repeatable; default: every node)");
 
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
-  if (*plan) return runPlan(plan_wall, plan_triangles, gaze);
+  if (*plan) return runPlan(plan_wall, plan_triangles, gaze, plan_nodes);
 
   auto usage = [&](const std::string& what) {
-    fmt::print(stderr, "metawall-prep: {}\nRun with --help for usage.\n", what);
-    return kExitUsage;
+    return metawall::daemon::usageFailed("metawall-prep", what);
   };
   if (o.wall_path.empty()) return usage("--wall is required");
   if (o.out_dir.empty()) return usage("--out is required");
@@ -149,6 +161,18 @@ int main(int argc, char** argv) {
   if (!s) return usage("--simplifier: " + s.error().message());
   o.simplifier = *s;
 
+  // An unknown --node is a mistake in the command line: refused with the usage code, before the
+  // pipeline reads or writes anything.
+  if (!o.nodes.empty()) {
+    auto w = metawall::wall::loadWallFile(o.wall_path);
+    if (!w) {
+      fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
+      return kExitInput;
+    }
+    if (auto ids = metawall::prep::nodeRenderers(*w, o.wall_path, o.nodes); !ids) {
+      return usage(ids.error().message());
+    }
+  }
   auto manifest = metawall::prep::runPrep(o);
   if (!manifest) {
     fmt::print(stderr, "metawall-prep: {}\n", manifest.error().message());
@@ -161,6 +185,16 @@ int main(int argc, char** argv) {
     for (const auto& t : manifest->stage_times()) total += t.seconds();
     fmt::print(stderr, "\nwrote {} ({:.1f} s, peak memory {:.0f} MiB)\n", o.out_dir, total,
                static_cast<double>(usage_now.ru_maxrss) / 1024.0);
+    if (!manifest->nodes().empty()) {
+      std::vector<uint32_t> ids;
+      for (const auto& p : manifest->layouts(0).partitions()) ids.push_back(p.renderer_id());
+      std::sort(ids.begin(), ids.end());
+      fmt::print(stderr,
+                 "for {} only: the partitions of renderers {} (both layouts); copy it to the "
+                 "data set directory of {}\n",
+                 fmt::join(manifest->nodes(), ", "), fmt::join(ids, ", "),
+                 manifest->nodes_size() == 1 ? "that node" : "those nodes");
+    }
   }
   return 0;
 }

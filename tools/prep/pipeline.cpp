@@ -2,12 +2,14 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <future>
 #include <new>
 #include <optional>
+#include <set>
 
 #include <fmt/format.h>
 #include <google/protobuf/text_format.h>
@@ -198,12 +200,16 @@ Status writeText(const fs::path& path, const std::string& text) {
   return {};
 }
 
-// Writes one partition file per renderer of `ids` (parts[i] is ids[i]'s) into `dir/layout/`.
+// Writes one partition file per renderer of `ids` (parts[i] is ids[i]'s) into `dir/layout/`,
+// but only for the renderers in `keep` (a node's, or all of them): the others' partitions are
+// dealt all the same, since each renderer's share depends on the whole deal.
 Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t layout,
                    uint32_t level, const std::vector<mesh::Partition>& parts,
-                   const std::vector<int>& ids, const mesh::ClusterHierarchy& hierarchy,
-                   uint64_t fingerprint, v1::Layout& manifest_layout) {
+                   const std::vector<int>& ids, const std::set<uint32_t>& keep,
+                   const mesh::ClusterHierarchy& hierarchy, uint64_t fingerprint,
+                   v1::Layout& manifest_layout) {
   for (size_t i = 0; i < parts.size(); ++i) {
+    if (!keep.contains(static_cast<uint32_t>(ids[i]))) continue;
     const auto& part = parts[i];
     mesh::PartitionInfo info;
     info.wall_fingerprint = fingerprint;
@@ -236,6 +242,29 @@ Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t
 }
 
 }  // namespace
+
+Result<std::vector<uint32_t>> nodeRenderers(const v1::WallFile& wall, const std::string& wall_path,
+                                            const std::vector<std::string>& nodes) {
+  std::vector<uint32_t> ids;
+  std::vector<std::string> hosts;  // the wall's renderer hosts, in the order the file has them
+  for (const auto& r : wall.renderers()) {
+    const std::string host = dataset::rendererHost(r);
+    if (std::find(hosts.begin(), hosts.end(), host) == hosts.end()) hosts.push_back(host);
+    if (nodes.empty() || std::find(nodes.begin(), nodes.end(), host) != nodes.end()) {
+      ids.push_back(r.id());
+    }
+  }
+  for (const std::string& node : nodes) {
+    if (std::find(hosts.begin(), hosts.end(), node) == hosts.end()) {
+      return Error(fmt::format(
+          "--node {}: no renderer of wall '{}' ({}) runs on that host; its renderers run on: {} "
+          "(a node without renderers needs no data set)",
+          node, wall.name(), wall_path, fmt::join(hosts, ", ")));
+    }
+  }
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
 
 std::string partitionFileName(const std::string& layout, uint32_t renderer_id) {
   return fmt::format("{}/renderer_{:02}.mwpart", layout, renderer_id);
@@ -283,6 +312,11 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
     return Error(fmt::format("--cluster: {} is outside 1..{}", o.cluster_size,
                              mesh::kMaxLodClusterTriangles));
   }
+  // The nodes first: a host that is not the wall's is a mistake in the command, said before the
+  // output is looked at or anything is read.
+  auto node_ids = nodeRenderers(w, o.wall_path, o.nodes);
+  if (!node_ids) return node_ids.error();
+  const std::set<uint32_t> keep(node_ids->begin(), node_ids->end());
   const fs::path out = fs::absolute(o.out_dir).lexically_normal();
   if (out.filename().empty())
     return Error(fmt::format("--out: '{}' names no directory", o.out_dir));
@@ -316,6 +350,12 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   manifest.set_simplifier(o.simplifier == mesh::Simplifier::kOpenMesh ? "openmesh"
                                                                       : "meshoptimizer");
   manifest.set_cluster_size(o.cluster_size);
+  {
+    std::set<std::string> seen;
+    for (const std::string& node : o.nodes) {
+      if (seen.insert(node).second) manifest.add_nodes(node);
+    }
+  }
   auto stageTime = [&](const std::string& name, double seconds) {
     auto* t = manifest.add_stage_times();
     t->set_stage(name);
@@ -426,8 +466,8 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
                                        static_cast<uint32_t>(level.renderer_ids.size()));
       if (!parts) return parts.error().context(fmt::format("foveated level {}", k));
       if (auto s = writeLayout(staging.path(), "foveated", mesh::kLayoutFoveated,
-                               static_cast<uint32_t>(k), *parts, level.renderer_ids, hierarchies[k],
-                               fingerprint, *layout);
+                               static_cast<uint32_t>(k), *parts, level.renderer_ids, keep,
+                               hierarchies[k], fingerprint, *layout);
           !s) {
         return s.error();
       }
@@ -444,7 +484,7 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
     for (int i = 0; i < renderers; ++i) all[static_cast<size_t>(i)] = i;
     auto parts = mesh::dealHierarchy(lods[0], hierarchies[0], static_cast<uint32_t>(renderers));
     if (!parts) return parts.error().context("fullres");
-    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, *parts, all,
+    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, *parts, all, keep,
                              hierarchies[0], fingerprint, *layout);
         !s) {
       return s.error();

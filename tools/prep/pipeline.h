@@ -7,12 +7,14 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <glm/vec3.hpp>
 
 #include "metawall/core/result.h"
 #include "metawall/mesh/simplify.h"
 #include "metawall/v1/manifest.pb.h"
+#include "metawall/v1/wall.pb.h"
 
 namespace metawall::prep {
 
@@ -43,13 +45,27 @@ struct PrepOptions {
   // The largest estimated peak memory of a volume job (mesh/memory_estimate.h), checked against
   // the declared dims before anything is read; every job is also held to MemAvailable.
   uint64_t max_memory = kDefaultMaxMemory;
+  // --node HOST (repeatable): write only the partitions of the renderers on these hosts (both
+  // layouts) and a manifest that lists just those and names the hosts (DatasetManifest.nodes).
+  // Empty: the whole wall. Everything is still built for the whole wall, so that a node's files
+  // are the same bytes as a whole-wall data set's.
+  std::vector<std::string> nodes;
 };
 
+// The renderer ids (ascending) that run on `nodes` (hosts as renderers { host } writes them,
+// dataset::rendererHost); all of the wall's when `nodes` is empty. An Error naming the wall file
+// and the wall's renderer hosts when a node runs no renderer, so that a typo is refused before
+// anything is built.
+core::Result<std::vector<uint32_t>> nodeRenderers(const v1::WallFile& wall,
+                                                  const std::string& wall_path,
+                                                  const std::vector<std::string>& nodes);
+
 // Runs the whole pipeline; returns the manifest it wrote to out_dir/manifest.textproto. Before
-// anything is written it checks that out_dir may be used (absent, empty, or with `force` a data
-// set: see checkOutDir) and that the job's estimated memory fits (max_memory for a volume's
-// declared size, MemAvailable for all); after the source mesh is built, that its LOD build fits
-// MemAvailable. Running out of memory anyway (std::bad_alloc) is an error like the others.
+// anything is written it checks options.nodes (nodeRenderers), that out_dir may be used (absent,
+// empty, or with `force` a data set: see checkOutDir) and that the job's estimated memory fits
+// (max_memory for a volume's declared size, MemAvailable for all); after the source mesh is built,
+// that its LOD build fits MemAvailable. Running out of memory anyway (std::bad_alloc) is an error
+// like the others.
 core::Result<v1::DatasetManifest> runPrep(const PrepOptions& options);
 
 // OK when `out` may receive a new data set: it does not exist, it is an empty directory, or

@@ -1,7 +1,11 @@
 #include "plan_table.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <fmt/format.h>
 
+#include "metawall/dataset/dataset.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/pyramid.h"
 #include "metawall/wall/wall_file.h"
@@ -53,6 +57,52 @@ std::string formatPlanTable(const v1::WallFile& w, const wall::Plan& plan, doubl
   const uint64_t hi = lo + (plan.full_triangles % m != 0 ? 1 : 0);
   out += fmt::format("\nfullres baseline: {} triangles over all {} renderers: {} each\n",
                      withCommas(plan.full_triangles), plan.renderer_count, perRenderer(lo, hi));
+  return out;
+}
+
+std::string formatNodePlan(const v1::WallFile& w, const wall::Plan& plan,
+                           const std::vector<std::string>& nodes) {
+  std::vector<std::string> hosts = nodes;
+  if (hosts.empty()) {
+    for (const auto& r : w.renderers()) {
+      const std::string host = dataset::rendererHost(r);
+      if (std::find(hosts.begin(), hosts.end(), host) == hosts.end()) hosts.push_back(host);
+    }
+  }
+  // A renderer's share of its level's LOD, and of the full mesh in the fullres layout: the
+  // triangles are dealt as evenly as possible, so the mean is within one of every share.
+  auto share = [](uint64_t triangles, size_t renderers) {
+    return static_cast<double>(triangles) / static_cast<double>(std::max<size_t>(renderers, 1));
+  };
+  std::string out =
+      "per node (metawall-prep --node HOST writes only these partitions, in both layouts, and a "
+      "manifest that lists them):\n";
+  for (const std::string& host : hosts) {
+    std::vector<uint32_t> ids;
+    for (const auto& r : w.renderers()) {
+      if (dataset::rendererHost(r) == host) ids.push_back(r.id());
+    }
+    std::sort(ids.begin(), ids.end());
+    double foveated = 0;
+    std::vector<std::string> levels;
+    for (const auto& level : plan.levels) {
+      int here = 0;
+      for (int id : level.renderer_ids) {
+        here += std::find(ids.begin(), ids.end(), static_cast<uint32_t>(id)) != ids.end() ? 1 : 0;
+      }
+      if (here == 0) continue;
+      foveated += here * share(level.triangles, level.renderer_ids.size());
+      levels.push_back(fmt::format("{} of level {}", here, level.level));
+    }
+    const double fullres = static_cast<double>(ids.size()) *
+                           share(plan.full_triangles, static_cast<size_t>(plan.renderer_count));
+    out += fmt::format(
+        "  node {}: renderers {} ({}); {} files: foveated/ and fullres/renderer_NN.mwpart; about "
+        "{} + {} LOD triangles\n",
+        host, fmt::join(ids, ", "), fmt::join(levels, ", "), 2 * ids.size(),
+        withCommas(static_cast<uint64_t>(std::llround(foveated))),
+        withCommas(static_cast<uint64_t>(std::llround(fullres))));
+  }
   return out;
 }
 

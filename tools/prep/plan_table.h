@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "metawall/v1/wall.pb.h"
 #include "metawall/wall/planner.h"
@@ -12,5 +13,12 @@ namespace metawall::prep {
 // `gaze_x`, `gaze_y`: normalized wall coordinates of the gaze the viewports are shown for.
 std::string formatPlanTable(const v1::WallFile& wall, const wall::Plan& plan, double gaze_x,
                             double gaze_y);
+
+// What metawall-prep --node HOST writes for each of `nodes` (all of the wall's renderer hosts,
+// in the wall file's order, when empty): the host's renderers, their partition files in both
+// layouts and the LOD triangles those hold (before the cluster hierarchy). Precondition: every
+// node runs a renderer (prep::nodeRenderers).
+std::string formatNodePlan(const v1::WallFile& wall, const wall::Plan& plan,
+                           const std::vector<std::string>& nodes);
 
 }  // namespace metawall::prep

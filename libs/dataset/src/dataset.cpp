@@ -63,10 +63,19 @@ core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir) {
   return manifest;
 }
 
-core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
+std::string rendererHost(const v1::Renderer& renderer) {
+  return renderer.host().empty() ? std::string("127.0.0.1") : renderer.host();
+}
+
+std::string describeCoverage(const v1::DatasetManifest& manifest) {
+  if (manifest.nodes().empty()) return "the whole wall";
+  return fmt::format("node{} {}", manifest.nodes_size() == 1 ? "" : "s",
+                     fmt::join(manifest.nodes(), ", "));
+}
+
+core::Result<wall::ModelBounds> checkManifest(const v1::DatasetManifest& manifest,
                                               const std::string& dataset_dir,
-                                              const v1::WallFile& wall, uint32_t renderer_id,
-                                              wall::ViewMode mode) {
+                                              const v1::WallFile& wall, wall::ViewMode mode) {
   const std::string name = (fs::path(dataset_dir) / kManifestFile).string();
   auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
   if (manifest.version() != kManifestVersion) {
@@ -85,7 +94,7 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
         manifest.wall_name(), manifest.wall_fingerprint(), wall.name(), fingerprint));
   }
 
-  PartitionChoice choice;
+  wall::ModelBounds bounds;
   if (manifest.bounds_min_size() != 3 || manifest.bounds_max_size() != 3) {
     return fail(fmt::format("bounds_min and bounds_max must have 3 values each, got {} and {}",
                             manifest.bounds_min_size(), manifest.bounds_max_size()));
@@ -96,8 +105,8 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
       return fail(
           fmt::format("model bounds axis {}: [{}, {}] is not a finite interval", i, lo, hi));
     }
-    choice.bounds.min[i] = lo;
-    choice.bounds.max[i] = hi;
+    bounds.min[i] = lo;
+    bounds.max[i] = hi;
   }
 
   const std::vector<uint32_t> scales = wall::levelScales(wall);
@@ -113,6 +122,20 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
       }
     }
   }
+  return bounds;
+}
+
+core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
+                                              const std::string& dataset_dir,
+                                              const v1::WallFile& wall, uint32_t renderer_id,
+                                              wall::ViewMode mode) {
+  const std::string name = (fs::path(dataset_dir) / kManifestFile).string();
+  auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
+  auto bounds = checkManifest(manifest, dataset_dir, wall, mode);
+  if (!bounds) return bounds.error();
+  PartitionChoice choice;
+  choice.bounds = *bounds;
+  const std::vector<uint32_t> scales = wall::levelScales(wall);
 
   const std::string_view layout_name = wall::viewModeName(mode);
   const v1::Layout* layout = nullptr;
@@ -133,6 +156,19 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
       return fail(fmt::format("layout '{}' lists renderer {} twice", layout_name, renderer_id));
     }
     entry = &p;
+  }
+  if (entry == nullptr && !manifest.nodes().empty()) {
+    // A node's subset: the renderer belongs to another node, which is a deployment mistake (the
+    // wrong node's copy) rather than a broken data set, and the message says which is which.
+    std::string host = "no host: it is not in the wall file";
+    for (const auto& r : wall.renderers()) {
+      if (r.id() == renderer_id) host = "host " + rendererHost(r);
+    }
+    return fail(fmt::format(
+        "data set {} was written for {} by metawall-prep --node and has no partition for renderer "
+        "{}, which runs on {}: give this renderer the data set of its own node (metawall-prep "
+        "--node HOST) or the whole wall's",
+        dataset_dir, describeCoverage(manifest), renderer_id, host));
   }
   if (entry == nullptr) {
     return fail(fmt::format("layout '{}' has no partition for renderer {} ({} partitions)",
@@ -167,6 +203,12 @@ core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::Par
         path, file.sizeBytes(), file.payloadCrc32(), entry.bytes(), entry.payload_crc32()));
   }
   return {};
+}
+
+core::Status checkPartitionFile(const PartitionChoice& choice) {
+  auto file = mesh::PartitionFile::open(choice.path);
+  if (!file) return file.error();
+  return checkAgainstManifest(*file, choice.entry, choice.path);
 }
 
 }  // namespace metawall::dataset

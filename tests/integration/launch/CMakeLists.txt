@@ -1,9 +1,11 @@
 # metawall-launch as a real process: the whole stack on demo-3x3 with a tiny data set, its
-# failure paths, and `units` checked by systemd-analyze verify.
+# failure paths, `units` checked by systemd-analyze verify, and `units --check` on a node tree
+# installed from `units` and a `metawall-prep --node` data set.
 find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(metawall_launch_integration_tests launch_test.cpp
   frame_locked_test.cpp
+  units_check_test.cpp
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord/compositord_harness.cpp)
 target_include_directories(metawall_launch_integration_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)

@@ -137,5 +137,63 @@ TEST_F(DatasetTest, RefusesPartitionPathsOutsideTheDataSet) {
   }
 }
 
+// metawall-prep --node: renderers 0..2 on render-a, 3..5 on render-b, and a data set of
+// render-a's partitions only.
+TEST_F(DatasetTest, NodeDataSetServesItsNodesRenderersAndNamesTheNodeToAnyOther) {
+  for (auto& r : *wall.mutable_renderers()) r.set_host(r.id() < 3 ? "render-a" : "render-b");
+  m.add_nodes("render-a");
+  for (auto& layout : *m.mutable_layouts()) {
+    layout.mutable_partitions()->DeleteSubrange(3, 3);
+  }
+  for (uint32_t r = 0; r < 3; ++r) {
+    for (auto mode : {wall::ViewMode::kFoveated, wall::ViewMode::kFullres}) {
+      auto c = choosePartition(m, "/data", wall, r, mode);
+      ASSERT_TRUE(c) << c.error().message();
+      EXPECT_EQ(c->entry.renderer_id(), r);
+    }
+  }
+  for (auto mode : {wall::ViewMode::kFoveated, wall::ViewMode::kFullres}) {
+    expectRefused(4, mode,
+                  "data set /data was written for node render-a by metawall-prep --node and has "
+                  "no partition for renderer 4, which runs on host render-b");
+  }
+  m.add_nodes("render-c");
+  expectRefused(3, wall::ViewMode::kFoveated, "written for nodes render-a, render-c");
+  // The wall's other checks come first: a node's data set of another wall says that.
+  m.set_wall_fingerprint(m.wall_fingerprint() ^ 1);
+  expectRefused(4, wall::ViewMode::kFoveated, "data set made for wall 'demo-3x3'");
+}
+
+TEST_F(DatasetTest, WholeWallDataSetWithoutARenderersEntryIsBrokenNotAnotherNodes) {
+  m.mutable_layouts(0)->mutable_partitions()->DeleteSubrange(3, 1);
+  auto c = choosePartition(m, "/data", wall, 3, wall::ViewMode::kFoveated);
+  ASSERT_FALSE(c);
+  EXPECT_EQ(c.error().message().find("--node"), std::string::npos) << c.error().message();
+  EXPECT_EQ(describeCoverage(m), "the whole wall");
+}
+
+TEST_F(DatasetTest, RendererHostDefaultsToTheWallFilesDefault) {
+  v1::Renderer r;
+  EXPECT_EQ(rendererHost(r), "127.0.0.1");
+  r.set_host("render-a");
+  EXPECT_EQ(rendererHost(r), "render-a");
+}
+
+TEST_F(DatasetTest, CheckManifestMakesTheRendererIndependentChecks) {
+  auto b = checkManifest(m, "/data", wall, wall::ViewMode::kFoveated);
+  ASSERT_TRUE(b) << b.error().message();
+  EXPECT_DOUBLE_EQ(b->min.y, -2.0);
+  m.mutable_levels()->RemoveLast();
+  // The pyramid matters to the foveated layout only.
+  EXPECT_FALSE(checkManifest(m, "/data", wall, wall::ViewMode::kFoveated));
+  EXPECT_TRUE(checkManifest(m, "/data", wall, wall::ViewMode::kFullres));
+  m.set_version(1);
+  auto v = checkManifest(m, "/data", wall, wall::ViewMode::kFullres);
+  ASSERT_FALSE(v);
+  EXPECT_NE(v.error().message().find("/data/manifest.textproto: manifest version 1"),
+            std::string::npos)
+      << v.error().message();
+}
+
 }  // namespace
 }  // namespace metawall::dataset

@@ -9,6 +9,8 @@
 #include <map>
 #include <sstream>
 
+#include <fmt/format.h>
+
 #include "metawall/auth/stream_key.h"
 #include "metawall/launch/systemd_units.h"
 #include "metawall/wall/wall_file.h"
@@ -59,6 +61,7 @@ TEST(SystemdUnitsTest, RenderNodeGetsItsRendererInstancesAndEnvironmentFiles) {
   ASSERT_TRUE(files.contains("systemd/metawall-renderd@.service"));
   EXPECT_FALSE(files.contains("systemd/metawall-compositord@.service"));
   EXPECT_FALSE(files.contains("udev/70-metawall-usb-pointers.rules"));
+  EXPECT_FALSE(files.contains("udev/71-metawall-usb-group.rules"));
   const std::string& unit = files.at("systemd/metawall-renderd@.service");
   EXPECT_NE(
       unit.find("ExecStart=/opt/metawall/bin/metawall-renderd --wall ${METAWALL_WALL} --id %i"),
@@ -111,14 +114,23 @@ TEST(SystemdUnitsTest, StatedNodeGetsTheUdevRuleForItsPointers) {
   EXPECT_EQ(u->instances.front(), "metawall-stated.service");
   const auto files = byPath(*u);
   const std::string& rule = files.at("udev/70-metawall-usb-pointers.rules");
-  // One line per distinct VID:PID.
+  // One line per distinct VID:PID, which only marks the device: no group, no mode.
   EXPECT_EQ(std::count(rule.begin(), rule.end(), '\n') - std::count(rule.begin(), rule.end(), '#'),
             1)
       << rule;
-  EXPECT_NE(rule.find("ATTR{idVendor}==\"046d\", ATTR{idProduct}==\"c077\", GROUP=\"wallusb\", "
-                      "MODE=\"0660\""),
+  EXPECT_NE(rule.find("SUBSYSTEM==\"usb\", ENV{DEVTYPE}==\"usb_device\", ATTR{idVendor}==\"046d\", "
+                      "ATTR{idProduct}==\"c077\", ENV{METAWALL_USB_POINTER}=\"1\"\n"),
             std::string::npos)
       << rule;
+  EXPECT_EQ(rule.find("GROUP="), std::string::npos) << rule;
+  // The rule that gives marked devices to the group comes with it, after it (udev orders the
+  // rules by file name), naming --usb-group: in /etc it takes the packaged one's place.
+  const std::string& group = files.at("udev/71-metawall-usb-group.rules");
+  EXPECT_NE(group.find("\nSUBSYSTEM==\"usb\", ENV{DEVTYPE}==\"usb_device\", "
+                       "ENV{METAWALL_USB_POINTER}==\"1\", GROUP=\"wallusb\", MODE=\"0660\"\n"),
+            std::string::npos)
+      << group;
+  EXPECT_LT(std::string(kUdevMarkRuleFile), std::string(kUdevGroupRuleFile));
   EXPECT_NE(files.at("systemd/metawall-stated.service").find("SupplementaryGroups=wallusb"),
             std::string::npos);
   EXPECT_NE(files.at("sysusers.d/metawall.conf").find("g wallusb -"), std::string::npos);
@@ -238,7 +250,9 @@ TEST(SystemdUnitsTest, EachCompositorHasItsOwnStateDirectoryAndUnitsTheirDocumen
        {std::pair{"stated", files.at("systemd/metawall-stated.service")},
         std::pair{"compositord", compositord},
         std::pair{"renderd", byPath(*r).at("systemd/metawall-renderd@.service")}}) {
-    EXPECT_NE(content.find("\nDocumentation=file:/usr/share/doc/metawall/systemd.md\n"),
+    EXPECT_NE(content.find(fmt::format("\nDocumentation=man:metawall-{}(8) "
+                                       "file:/usr/share/doc/metawall/systemd.md\n",
+                                       path)),
               std::string::npos)
         << path << ":\n"
         << content;
@@ -344,6 +358,90 @@ TEST(SystemdUnitsTest, WallWithoutPointersHasNoUdevRule) {
   auto w = clusterWall();
   w.clear_usb_pointers();
   EXPECT_EQ(udevRule(w, "g"), "");
+  UnitOptions o;
+  o.node = "display";
+  auto u = nodeUnits(w, "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  for (const auto& f : u->files) EXPECT_FALSE(f.path.string().starts_with("udev/")) << f.path;
+}
+
+// The package's defaults come from the same templates and substitutions as a node's units: for
+// the prefix, with no wall, and metawall.target without instances.
+TEST(SystemdUnitsTest, PackagedUnitsAreTheTemplatesForThePrefixWithoutAWall) {
+  const auto files = packagedUnits("/usr");
+  std::map<std::string, std::string> by_path;
+  for (const auto& f : files) by_path[f.path.string()] = f.content;
+  EXPECT_EQ(by_path.size(), 6u);
+  for (const char* path :
+       {"lib/systemd/system/metawall-stated.service",
+        "lib/systemd/system/metawall-renderd@.service",
+        "lib/systemd/system/metawall-compositord@.service", "lib/systemd/system/metawall.target",
+        "lib/udev/rules.d/71-metawall-usb-group.rules", "lib/sysusers.d/metawall.conf"}) {
+    ASSERT_TRUE(by_path.contains(path)) << path;
+    const std::string& content = by_path.at(path);
+    // Filled in: no placeholder is left, and nothing names a node or a wall.
+    EXPECT_EQ(content.find('@' + std::string("BIN_DIR@")), std::string::npos) << path;
+    EXPECT_EQ(content.find("_DIR@"), std::string::npos) << path;
+    EXPECT_EQ(content.find("@NODE@"), std::string::npos) << path;
+    EXPECT_EQ(content.find("@INSTANCES"), std::string::npos) << path;
+    EXPECT_EQ(content.find("@GPU_DEVICES@"), std::string::npos) << path;
+    EXPECT_EQ(content.find("@USB_GROUP@"), std::string::npos) << path;
+    EXPECT_EQ(content.find("of wall"), std::string::npos) << path;
+  }
+  // The daemon units are what nodeUnits writes for a node with the same paths, but for their
+  // header: the same templates, the same substitutions.
+  UnitOptions o;
+  o.node = "display";
+  o.bin_dir = "/usr/bin";
+  o.doc_dir = "/usr/share/doc/metawall";
+  o.gpu = "mesa";
+  auto display = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(display.ok()) << display.error().message();
+  o.node = "render-a";
+  auto render = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(render.ok()) << render.error().message();
+  auto body = [](const std::string& unit) { return unit.substr(unit.find("\n[Unit]\n")); };
+  EXPECT_EQ(body(by_path.at("lib/systemd/system/metawall-stated.service")),
+            body(byPath(*display).at("systemd/metawall-stated.service")));
+  EXPECT_EQ(body(by_path.at("lib/systemd/system/metawall-compositord@.service")),
+            body(byPath(*display).at("systemd/metawall-compositord@.service")));
+  EXPECT_EQ(body(by_path.at("lib/systemd/system/metawall-renderd@.service")),
+            body(byPath(*render).at("systemd/metawall-renderd@.service")));
+  for (const char* unit :
+       {"metawall-stated.service", "metawall-renderd@.service", "metawall-compositord@.service"}) {
+    const std::string& content = by_path.at(std::string("lib/systemd/system/") + unit);
+    EXPECT_NE(content.find("[Service]\nLoadCredential=stream-key:/etc/metawall/stream.key\n"),
+              std::string::npos)
+        << content;
+    EXPECT_NE(content.find("\nExecStart=/usr/bin/metawall-"), std::string::npos) << content;
+    EXPECT_NE(content.find("\nWantedBy=metawall.target\n"), std::string::npos) << content;
+    EXPECT_NE(content.find("the packaged default"), std::string::npos) << content;
+  }
+  EXPECT_NE(by_path.at("lib/systemd/system/metawall-renderd@.service")
+                .find("\nSupplementaryGroups=render video\nDeviceAllow=char-drm rw\n"),
+            std::string::npos);
+  const std::string& target = by_path.at("lib/systemd/system/metawall.target");
+  EXPECT_EQ(target.find("Wants="), std::string::npos) << target;
+  EXPECT_NE(target.find("\nDescription=metawall daemons of this node\n"), std::string::npos)
+      << target;
+  EXPECT_NE(target.find("\nWantedBy=multi-user.target\n"), std::string::npos) << target;
+  EXPECT_NE(target.find("\nDocumentation=man:metawall-launch(1) "
+                        "file:/usr/share/doc/metawall/systemd.md\n"),
+            std::string::npos)
+      << target;
+  EXPECT_EQ(by_path.at("lib/udev/rules.d/71-metawall-usb-group.rules"),
+            usbGroupRule("metawall-usb"));
+  EXPECT_NE(by_path.at("lib/sysusers.d/metawall.conf").find("\ng metawall-usb -\n"),
+            std::string::npos);
+  // Another prefix: its programs and its notes.
+  const auto local = packagedUnits("/opt/mw");
+  const auto stated = std::find_if(local.begin(), local.end(), [](const GeneratedFile& f) {
+    return f.path == "lib/systemd/system/metawall-stated.service";
+  });
+  ASSERT_NE(stated, local.end());
+  EXPECT_NE(stated->content.find("\nExecStart=/opt/mw/bin/metawall-stated "), std::string::npos);
+  EXPECT_NE(stated->content.find(" file:/opt/mw/share/doc/metawall/systemd.md\n"),
+            std::string::npos);
 }
 
 }  // namespace

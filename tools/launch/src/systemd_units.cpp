@@ -61,6 +61,49 @@ std::string gpuDeviceLines(const UnitOptions& o) {
   return lines;
 }
 
+// A template with the installation's paths, the GPU's device lines and the USB group filled in.
+std::string fillTemplate(std::string text, const UnitOptions& o) {
+  text = replaceAll(std::move(text), "@BIN_DIR@", o.bin_dir.string());
+  text = replaceAll(std::move(text), "@CONFIG_DIR@", o.config_dir.string());
+  text = replaceAll(std::move(text), "@DOC_DIR@", o.doc_dir.string());
+  text = replaceAll(std::move(text), "@GPU_DEVICES@\n", gpuDeviceLines(o));
+  return replaceAll(std::move(text), "@USB_GROUP@", o.usb_group);
+}
+
+// A daemon unit from its template: filled in, with the LoadCredential= of the wall's stream key
+// first in [Service], and after `header` the comment that says where the key comes from, where an
+// operator reads the unit. The node's units and the packaged defaults both come through here, so
+// that they differ only in their header and paths.
+std::string daemonUnit(const std::string& header, std::string text, const UnitOptions& o) {
+  const std::string key_path = (o.config_dir / kStreamKeyFile).string();
+  text = fillTemplate(std::move(text), o);
+  const std::string service = "[Service]\n";
+  // Every template has one (deploy/systemd); the unit tests check that each unit loads the key.
+  const size_t at = text.find(service);
+  if (at != std::string::npos) {
+    text.insert(at + service.size(),
+                fmt::format("LoadCredential={}:{}\n", auth::kStreamKeyCredential, key_path));
+  }
+  return header +
+         fmt::format(
+             "# Stream key: LoadCredential= below hands the daemon {0} as its credential\n"
+             "# '{1}' ($CREDENTIALS_DIRECTORY/{1}). The key must be copied to every node of the\n"
+             "# wall, at that same path, mode 0600, owned by root: the daemons prove it to each\n"
+             "# other on every stream and refuse one with another key. To rotate it: delete it,\n"
+             "# run metawall-launch units again, copy the new key to every node, then restart\n"
+             "# metawall.target on all nodes together.\n",
+             key_path, auth::kStreamKeyCredential) +
+         text;
+}
+
+// The sysusers.d entry of the USB pointers' group.
+std::string sysusersEntry(const std::string& group) {
+  return fmt::format(
+      "# The group of metawall's USB pointers (udev rule, metawall-stated's SupplementaryGroups=)\n"
+      "g {} -\n",
+      group);
+}
+
 }  // namespace
 
 std::string detectGpu(const std::filesystem::path& dev, int& nvidia_gpus) {
@@ -109,12 +152,59 @@ std::string udevRule(const v1::WallFile& wall, const std::string& group) {
     if (!seen.insert({p.vendor_id(), p.product_id()}).second) continue;
     rules += fmt::format(
         "SUBSYSTEM==\"usb\", ENV{{DEVTYPE}}==\"usb_device\", ATTR{{idVendor}}==\"{:04x}\", "
-        "ATTR{{idProduct}}==\"{:04x}\", GROUP=\"{}\", MODE=\"0660\"\n",
-        p.vendor_id(), p.product_id(), group);
+        "ATTR{{idProduct}}==\"{:04x}\", ENV{{{}}}=\"1\"\n",
+        p.vendor_id(), p.product_id(), kUsbPointerProperty);
   }
   std::string text = replaceAll(kUdevRuleTemplate, "@WALL@", wall.name());
   text = replaceAll(text, "@USB_GROUP@", group);
   return replaceAll(text, "@RULES@\n", rules);
+}
+
+std::string usbGroupRule(const std::string& group) {
+  return fmt::format(
+      "# metawall: the USB devices marked {0}=1 belong to group {1}, mode 0660, so that\n"
+      "# metawall-stated (SupplementaryGroups={1}) can open them through libusb without root.\n"
+      "# The marks come from {2} (written by `metawall-launch units` for a\n"
+      "# wall's usb_pointers) or from a rule of the node's own that sets {0}=1 on a VID:PID;\n"
+      "# its number orders this rule after them.\n"
+      "SUBSYSTEM==\"usb\", ENV{{DEVTYPE}}==\"usb_device\", ENV{{{0}}}==\"1\", GROUP=\"{1}\", "
+      "MODE=\"0660\"\n",
+      kUsbPointerProperty, group, kUdevMarkRuleFile);
+}
+
+std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix) {
+  UnitOptions o;
+  o.node = "";
+  o.bin_dir = prefix / "bin";
+  o.config_dir = "/etc/metawall";
+  o.doc_dir = prefix / METAWALL_INSTALL_REL_DOCDIR;
+  o.gpu = "mesa";  // the DRM nodes: what every GPU driver's EGL opens (nvidia's needs more)
+  o.nvidia_gpus = 1;
+  auto header = [](std::string_view what) {
+    return fmt::format(
+        "# {}: the packaged default (no wall: each instance reads its environment file in\n"
+        "# /etc/metawall). `metawall-launch units` writes a node's own units for its wall into\n"
+        "# /etc/systemd/system, which take the place of these (same names).\n",
+        what);
+  };
+  const std::filesystem::path units = "lib/systemd/system";
+  std::vector<GeneratedFile> files;
+  files.push_back({units / "metawall-stated.service",
+                   daemonUnit(header("metawall-stated"), kStatedUnitTemplate, o)});
+  files.push_back({units / "metawall-renderd@.service",
+                   daemonUnit(header("metawall-renderd@"), kRenderdUnitTemplate, o)});
+  files.push_back({units / "metawall-compositord@.service",
+                   daemonUnit(header("metawall-compositord@"), kCompositordUnitTemplate, o)});
+  // No Wants= of instances: which ones run is the node's, and `systemctl enable
+  // metawall-renderd@0` adds it to the target through the instance's WantedBy=metawall.target.
+  std::string target = replaceAll(fillTemplate(kTargetTemplate, o), "Wants=@INSTANCES@\n", "");
+  target = replaceAll(std::move(target), " of node @NODE@", " of this node");
+  target = replaceAll(std::move(target), "@INSTANCES_COMMENT@", "the instances enabled on it");
+  files.push_back({units / "metawall.target", target});
+  files.push_back(
+      {std::filesystem::path("lib/udev/rules.d") / kUdevGroupRuleFile, usbGroupRule(o.usb_group)});
+  files.push_back({"lib/sysusers.d/metawall.conf", sysusersEntry(o.usb_group)});
+  return files;
 }
 
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
@@ -154,41 +244,13 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
                                    wall.name(), fmt::join(hosts, ", ")));
   }
 
-  const std::string bin = o.bin_dir.string();
-  const std::string cfg = o.config_dir.string();
   const std::string wall_path = (o.config_dir / "wall.textproto").string();
-  auto fill = [&](std::string text) {
-    text = replaceAll(std::move(text), "@BIN_DIR@", bin);
-    text = replaceAll(std::move(text), "@CONFIG_DIR@", cfg);
-    text = replaceAll(std::move(text), "@DOC_DIR@", o.doc_dir.string());
-    text = replaceAll(std::move(text), "@GPU_DEVICES@\n", gpuDeviceLines(o));
-    return replaceAll(std::move(text), "@USB_GROUP@", o.usb_group);
-  };
   auto header = [&](std::string_view what) {
     return fmt::format("# {} on node {} of wall '{}' (written by metawall-launch units)\n", what,
                        o.node, wall.name());
   };
-  // Every daemon unit: where its stream key comes from, said where an operator reads the unit.
-  const std::string key_path = (o.config_dir / kStreamKeyFile).string();
-  auto unit = [&](std::string_view what, std::string text) {
-    text = fill(std::move(text));
-    const std::string service = "[Service]\n";
-    // Every template has one (deploy/systemd); the unit tests check that each unit loads the key.
-    const size_t at = text.find(service);
-    if (at != std::string::npos) {
-      text.insert(at + service.size(),
-                  fmt::format("LoadCredential={}:{}\n", auth::kStreamKeyCredential, key_path));
-    }
-    return header(what) +
-           fmt::format(
-               "# Stream key: LoadCredential= below hands the daemon {0} as its credential\n"
-               "# '{1}' ($CREDENTIALS_DIRECTORY/{1}). The key must be copied to every node of the\n"
-               "# wall, at that same path, mode 0600, owned by root: the daemons prove it to each\n"
-               "# other on every stream and refuse one with another key. To rotate it: delete it,\n"
-               "# run metawall-launch units again, copy the new key to every node, then restart\n"
-               "# metawall.target on all nodes together.\n",
-               key_path, auth::kStreamKeyCredential) +
-           text;
+  auto unit = [&](std::string_view what, const char* text) {
+    return daemonUnit(header(what), text, o);
   };
 
   u.files.push_back({"metawall/wall.textproto", wall_text});
@@ -214,11 +276,15 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
                                          source)});
     }
     const std::string rule = udevRule(wall, o.usb_group);
-    if (!rule.empty()) u.files.push_back({"udev/70-metawall-usb-pointers.rules", rule});
-    u.files.push_back({"sysusers.d/metawall.conf",
-                       fmt::format("# The group of metawall's USB pointers (udev rule, "
-                                   "metawall-stated's SupplementaryGroups=)\ng {} -\n",
-                                   o.usb_group)});
+    if (!rule.empty()) {
+      u.files.push_back({std::filesystem::path("udev") / kUdevMarkRuleFile, rule});
+      // The node's own copy of the packaged rule that gives marked pointers to the group: with
+      // --usb-group it names that group, and an installation outside /usr (whose packaged rule
+      // udev does not read) has one all the same. Same name: in /etc it masks the packaged one.
+      u.files.push_back(
+          {std::filesystem::path("udev") / kUdevGroupRuleFile, usbGroupRule(o.usb_group)});
+    }
+    u.files.push_back({"sysusers.d/metawall.conf", sysusersEntry(o.usb_group)});
   }
   if (!u.renderers.empty()) {
     u.files.push_back(
@@ -244,7 +310,7 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
                            envLine("METAWALL_OUT", o.compositor_out) +
                            envLine("METAWALL_ARGS", "")});
   }
-  std::string target = replaceAll(kTargetTemplate, "@NODE@", o.node);
+  std::string target = replaceAll(fillTemplate(kTargetTemplate, o), "@NODE@", o.node);
   target = replaceAll(std::move(target), "@INSTANCES_COMMENT@",
                       fmt::format("{} unit(s)", u.instances.size()));
   target =

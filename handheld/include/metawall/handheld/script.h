@@ -11,6 +11,7 @@
 
 #include "metawall/core/result.h"
 #include "metawall/handheld/handheld_state.h"
+#include "metawall/wall/gaze_trace.h"
 
 namespace metawall::handheld {
 
@@ -37,5 +38,10 @@ core::Result<std::vector<ScriptRow>> loadScriptFile(const std::string& path);
 // Writes rows in the format parseScript reads (the header, then one row per line, numbers with
 // enough digits to read back the same doubles). For tools that generate scripts, and tests.
 std::string formatScript(const std::vector<ScriptRow>& rows);
+
+// A synthetic eye-tracker trace as a script: one row per sample, at its time, the gaze the
+// tracker reported (clamped to the wall), the axes at rest and zoom 1. For `metawall-handheld
+// trace` and the tests and benchmarks that play traces with --realtime.
+std::vector<ScriptRow> scriptOfTrace(const wall::EyeTrace& trace);
 
 }  // namespace metawall::handheld

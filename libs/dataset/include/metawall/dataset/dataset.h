@@ -5,6 +5,12 @@
 // manifest of another format, a data set made for another wall, a layout or a renderer the data set
 // does not have, unusable model bounds, and a partition file that is not the one the manifest
 // lists.
+//
+// A data set is either the whole wall's (every renderer's partitions) or, from metawall-prep
+// --node HOST, a node's: DatasetManifest.nodes names the hosts it was written for and its layouts
+// list only their renderers' partitions. Such a subset is accepted exactly like a whole-wall data
+// set by the renderers it lists; any other renderer is refused with a message naming the data set,
+// its nodes and the renderer's host, instead of a missing file.
 #pragma once
 
 #include <cstdint>
@@ -35,6 +41,21 @@ uint32_t partitionLayout(wall::ViewMode mode);
 // parse error, the line and column: "data/manifest.textproto:3:7: Expected integer".
 core::Result<v1::DatasetManifest> loadManifest(const std::string& dataset_dir);
 
+// The host a renderer runs on as the wall file writes it: renderers { host }, 127.0.0.1 when
+// empty (the wall file's default). metawall-prep --node and metawall-launch units match nodes
+// against this.
+std::string rendererHost(const v1::Renderer& renderer);
+
+// Pure: the checks of `manifest` that do not depend on the renderer (choosePartition makes them
+// first): the version, the wall's fingerprint, the model bounds and, for the foveated mode, the
+// pyramid's levels. Errors are choosePartition's, naming the manifest. Returns the bounds.
+core::Result<wall::ModelBounds> checkManifest(const v1::DatasetManifest& manifest,
+                                              const std::string& dataset_dir,
+                                              const v1::WallFile& wall, wall::ViewMode mode);
+
+// "the whole wall" or "node(s) a, b" (DatasetManifest.nodes), for messages about a data set.
+std::string describeCoverage(const v1::DatasetManifest& manifest);
+
 // The entry a renderer opens, and what the frame view needs from the manifest.
 struct PartitionChoice {
   v1::PartitionEntry entry;
@@ -49,7 +70,11 @@ struct PartitionChoice {
 // values each with min <= max; a foveated manifest whose levels differ from the wall's in number
 // or scale; no layout of that name; no or more than one entry for the renderer; an entry whose
 // level is outside the pyramid (foveated) or not 0 (fullres), or whose file name is empty,
-// absolute or leads out of the directory.
+// absolute or leads out of the directory. A node's data set (manifest.nodes not empty) without an
+// entry for the renderer: "data set /data was written for node(s) render-a by metawall-prep
+// --node and has no partition for renderer 3, which runs on host render-b: ...". The renderer is
+// matched by its entry, not its host, because the partition's bytes depend on its id alone and
+// metawall-launch moves every renderer to 127.0.0.1 for a run on one machine.
 core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
                                               const std::string& dataset_dir,
                                               const v1::WallFile& wall, uint32_t renderer_id,
@@ -59,5 +84,10 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
 // that says the data set is inconsistent (a partition replaced after the manifest was written).
 core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,
                                   const std::string& path);
+
+// What renderd does with its choice before any GL: opens choice.path (mesh::PartitionFile, which
+// checks the header and the payload CRC32) and checkAgainstManifest. For tools that check a node
+// without starting its renderers (metawall-launch units --check).
+core::Status checkPartitionFile(const PartitionChoice& choice);
 
 }  // namespace metawall::dataset

@@ -74,8 +74,8 @@ struct NodeUnits {
   // Instance names to enable, e.g. "metawall-renderd@3.service".
   std::vector<std::string> instances;
   // systemd/ (units and metawall.target), metawall/ (wall file and environment files, for
-  // config_dir), udev/ (rule), sysusers.d/. Not the stream key: it is made once per wall
-  // (ensureStreamKey), not with each node's files.
+  // config_dir), udev/ (the wall's marking rule and the group rule), sysusers.d/. Not the stream
+  // key: it is made once per wall (ensureStreamKey), not with each node's files.
   std::vector<GeneratedFile> files;
 };
 
@@ -88,10 +88,32 @@ struct NodeUnits {
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& options);
 
-// The udev rule for the wall's usb_pointers (empty when it has none): each VID:PID gets group
-// `group`, mode 0660, on the usb device node, so that stated (SupplementaryGroups=group) may open
-// it through libusb; hidraw/input nodes are left to the kernel's drivers.
+// The udev property that marks a USB device as a pointer of the wall, and the two rules: the
+// wall's (which devices: its usb_pointers' VID:PID get the mark) and the generic one that the
+// package installs in /usr/lib/udev/rules.d (marked devices get the group). Numbered so that the
+// marks are set first; udev reads both directories in the order of the files' names.
+inline constexpr const char* kUsbPointerProperty = "METAWALL_USB_POINTER";
+inline constexpr const char* kUdevMarkRuleFile = "70-metawall-usb-pointers.rules";
+inline constexpr const char* kUdevGroupRuleFile = "71-metawall-usb-group.rules";
+
+// The udev rule for the wall's usb_pointers (empty when it has none): each VID:PID's usb device
+// node gets the property kUsbPointerProperty=1. It names `group` only in its comment: the group
+// comes from usbGroupRule. hidraw/input nodes are left to the kernel's drivers.
 std::string udevRule(const v1::WallFile& wall, const std::string& group);
+
+// The rule that gives every usb device marked kUsbPointerProperty=1 to `group`, mode 0660, so that
+// stated (SupplementaryGroups=group) may open it through libusb.
+std::string usbGroupRule(const std::string& group);
+
+// The packaged defaults for an installation under `prefix` (/usr for the Debian package), paths
+// relative to the prefix: lib/systemd/system/ (the three daemon units and metawall.target),
+// lib/udev/rules.d/ (usbGroupRule of metawall-usb) and lib/sysusers.d/metawall.conf (that group).
+// The same templates and substitutions as nodeUnits, for no wall: programs in PREFIX/bin,
+// configuration in /etc/metawall, notes in PREFIX/share/doc/metawall, renderd's devices as for
+// --gpu mesa, every daemon unit loading /etc/metawall/stream.key, and a metawall.target without
+// Wants= (each enabled instance joins it through its WantedBy=metawall.target). A node's own units
+// from nodeUnits, installed in /etc, take their place by name.
+std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix);
 
 // Writes every file under `dir` (created as needed), each through a temporary name and a rename.
 core::Status writeFiles(const std::vector<GeneratedFile>& files, const std::filesystem::path& dir);
