@@ -163,9 +163,9 @@ class CompositorDaemon::Impl::Master final : public Role {
         m_quality_step_(d_.metrics.gauge("metawall_compositor_quality_step",
                                          "Master: the governor's quality step of the newest grant "
                                          "(0 = full quality)")),
-        m_governor_ms_(
-            d_.metrics.gauge("metawall_compositor_governor_frame_ms",
-                             "Master: the governor's smoothed frame time, milliseconds")),
+        m_governor_seconds_(
+            d_.metrics.gauge("metawall_compositor_governor_frame_seconds",
+                             "Master: the governor's smoothed frame time, seconds")),
         m_quality_changes_(d_.metrics.counter("metawall_compositor_quality_changes_total",
                                               "Master: changes of the governor's quality step")),
         m_barrier_timeouts_(d_.metrics.counter(
@@ -256,7 +256,7 @@ class CompositorDaemon::Impl::Master final : public Role {
                    r->governor->step_after, r->governor->smoothed_ms);
         }
         m_quality_step_.set(r->governor->step_after);
-        m_governor_ms_.set(r->governor->smoothed_ms);
+        m_governor_seconds_.set(r->governor->smoothed_ms / 1000.0);
       }
       if (!r->timed_out.empty()) {
         m_barrier_timeouts_.inc(r->timed_out.size());
@@ -314,7 +314,7 @@ class CompositorDaemon::Impl::Master final : public Role {
   Impl& d_;
   MasterPacing pacing_;
   net::Gauge& m_quality_step_;
-  net::Gauge& m_governor_ms_;
+  net::Gauge& m_governor_seconds_;
   net::Counter& m_quality_changes_;
   net::Counter& m_barrier_timeouts_;
   core::RateLimitedLog barrier_log_{1.0, 5.0};
@@ -464,9 +464,11 @@ core::Status CompositorDaemon::Impl::init() {
   metrics.gaugeFunction("metawall_compositor_unproven_streams",
                         "Accepted streams that have not proved the stream key (yet)",
                         [this] { return static_cast<double>(peers ? peers->unproven() : 0); });
-  metrics.gaugeFunction(
-      "metawall_compositor_open_streams", "Accepted streams whose sockets are open",
-      [this] { return static_cast<double>(listener ? listener->openConnections() : 0); });
+  // The listener's counts under the names stated's query listener uses too.
+  net::shared_metrics::connectionsAccepted(
+      metrics, [this] { return static_cast<double>(listener ? listener->accepted() : 0); });
+  net::shared_metrics::connectionsOpen(
+      metrics, [this] { return static_cast<double>(listener ? listener->openConnections() : 0); });
   metrics.gaugeFunction("metawall_compositor_last_presented_frame", "Newest frame presented",
                         [this] { return static_cast<double>(ring ? ring->lastPresented() : 0); });
 

@@ -5,9 +5,10 @@
 namespace metawall::compositord {
 namespace {
 
-// Swap skew on one host is tens of microseconds; across hosts, NTP's milliseconds.
-std::vector<double> skewBucketsUs() {
-  return {5, 10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 50000, 100000};
+// Swap skew on one host is tens of microseconds; across hosts, NTP's milliseconds. In seconds.
+std::vector<double> skewBucketsSeconds() {
+  return {0.000005, 0.00001, 0.000025, 0.00005, 0.0001, 0.00025, 0.0005,
+          0.001,    0.0025,  0.005,    0.01,    0.025,  0.05,    0.1};
 }
 
 }  // namespace
@@ -23,35 +24,31 @@ CompositorMetrics::CompositorMetrics(net::MetricsRegistry& registry)
                                "Frames never granted to this compositor (it was away), skipped")),
       unpresented(registry.counter("metawall_compositor_frames_unpresented_total",
                                    "Composited frames released without this compositor")),
-      bytes_in(registry.counter("metawall_compositor_bytes_in_total",
-                                "Stream bytes received, length prefixes included")),
-      fragments(registry.counter("metawall_compositor_fragments_total",
+      bytes_received(registry.counter("metawall_compositor_bytes_received_total",
+                                      "Stream bytes received, length prefixes included")),
+      fragments(registry.counter("metawall_compositor_fragments_accepted_total",
                                  "Fragments accepted into a frame")),
       sink_errors(registry.counter("metawall_compositor_sink_errors_total",
                                    "Failed present() calls of a sink")),
-      dropped(registry.counterFamily("metawall_compositor_fragments_dropped_total",
-                                     "Fragments dropped, by reason", "reason")),
-      closed(registry.counterFamily("metawall_compositor_streams_closed_total",
-                                    "Streams closed, by reason", "reason")),
-      refused(registry.counterFamily(
-          "metawall_compositor_connections_refused_total",
-          "Incoming connections closed at their accept (a cap) or not accepted (out of "
-          "descriptors), by reason",
-          "reason")),
-      // Not compositor-specific: every daemon that speaks the handshake counts under this name.
-      auth_failures(registry.counterFamily(
-          "metawall_auth_failures_total",
-          "Stream handshakes refused (bad key, replay, wrong wall or version), by reason",
-          "reason")),
-      composite_us(registry.histogram("metawall_compositor_composite_us",
-                                      "Time to composite one frame's tiles, microseconds",
-                                      net::Histogram::latencyBucketsUs())),
-      skew_us(registry.histogram(
-          "metawall_compositor_swap_skew_us",
-          "SwapRelease receipt time minus the master's release time, microseconds",
-          skewBucketsUs())),
-      present_us(registry.histogram("metawall_compositor_present_us",
-                                    "Time the sinks took for one frame, microseconds",
-                                    net::Histogram::latencyBucketsUs())) {}
+      // "input", as the renderer's: what came in (fragments, the master's messages) and was not
+      // used.
+      dropped(registry.counterFamily("metawall_compositor_input_dropped_total",
+                                     "Fragments and master messages received and dropped, by "
+                                     "reason",
+                                     "reason")),
+      // Not compositor-specific: the names every daemon with such streams counts under.
+      closed(net::shared_metrics::streamsClosed(registry)),
+      refused(net::shared_metrics::connectionsRefused(registry)),
+      auth_failures(net::shared_metrics::authFailures(registry)),
+      composite_seconds(registry.histogram("metawall_compositor_composite_seconds",
+                                           "Time to composite one frame's tiles, seconds",
+                                           net::Histogram::latencyBucketsSeconds())),
+      skew_seconds(
+          registry.histogram("metawall_compositor_swap_skew_seconds",
+                             "SwapRelease receipt time minus the master's release time, seconds",
+                             skewBucketsSeconds())),
+      present_seconds(registry.histogram("metawall_compositor_present_seconds",
+                                         "Time the sinks took for one frame, seconds",
+                                         net::Histogram::latencyBucketsSeconds())) {}
 
 }  // namespace metawall::compositord

@@ -24,20 +24,24 @@ struct CompositorMetrics {
   net::Counter& skipped;
   net::Counter& unpresented;
   // Streams (the peer table's and the link to the master).
-  net::Counter& bytes_in;
+  net::Counter& bytes_received;
   net::Counter& fragments;
   net::Counter& sink_errors;
-  net::CounterFamily& dropped;  // fragments and master messages dropped, by reason
-  net::CounterFamily& closed;   // streams closed, by reason (slow_reader: over the output budget)
+  // Fragments and master messages dropped, by reason (metawall_compositor_input_dropped_total).
+  net::CounterFamily& dropped;
+  // Streams closed, by reason (slow_reader: over the output budget; master_*: the link to the
+  // master), under the name every daemon uses (net::shared_metrics::streamsClosed).
+  net::CounterFamily& closed;
   // Incoming connections not taken: by the listener (net::acceptFailureName: connection_cap,
-  // no_descriptors, accept_error) or by the peer table (unproven_cap).
+  // no_descriptors, accept_error) or by the peer table (unproven_cap); shared name too.
   net::CounterFamily& refused;
   // Stream handshakes refused (docs/SECURITY.md), by auth::Refusal::label, on either side:
   // the streams this compositor accepts and its link to the master.
   net::CounterFamily& auth_failures;
-  net::Histogram& composite_us;
-  net::Histogram& skew_us;
-  net::Histogram& present_us;
+  // Durations in seconds (Prometheus' base unit): observe(us / 1e6).
+  net::Histogram& composite_seconds;
+  net::Histogram& skew_seconds;
+  net::Histogram& present_seconds;
 };
 
 }  // namespace metawall::compositord

@@ -80,7 +80,7 @@ void FollowerLink::onClosed(const net::StreamClosed& closed) {
 }
 
 void FollowerLink::onMessage(std::span<const std::byte> data) {
-  metrics_.bytes_in.inc(data.size() + net::kFrameHeaderBytes);
+  metrics_.bytes_received.inc(data.size() + net::kFrameHeaderBytes);
   // A refused stream's input is read and ignored until it is dropped.
   if (stage_ == Stage::kConnecting || stage_ == Stage::kFailed) return;
   if (!scratch_.ParseFromArray(data.data(), static_cast<int>(data.size()))) {

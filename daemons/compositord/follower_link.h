@@ -16,7 +16,7 @@
 // Reconnector's backoff (net::Reconnector::reconnect), which doubles with each failure in a row.
 //
 // Bad input from the master once established (an unparseable or unexpected message) is dropped,
-// counted in fragments_dropped_total ("master_unparseable", "master_protocol") and logged
+// counted in input_dropped_total ("master_unparseable", "master_protocol") and logged
 // rate-limited; a lost stream is counted in streams_closed_total as "master_" + its close label.
 //
 // Threads: the loop's thread; the callbacks run there.

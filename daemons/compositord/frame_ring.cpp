@@ -164,7 +164,7 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
 
   ++frames_composited_;
   metrics_.composited.inc();
-  metrics_.composite_us.observe(static_cast<double>(composite_us));
+  metrics_.composite_seconds.observe(static_cast<double>(composite_us) / 1e6);
   if (st.degraded) {
     ++frames_degraded_;
     metrics_.degraded.inc();
@@ -220,8 +220,8 @@ void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_u
   slot.stats.skew_us = skew;
   slot.stats.release_time_us = release_time_us;
   slot.stats.present_ms = static_cast<double>(present_us) / 1000.0;
-  metrics_.skew_us.observe(static_cast<double>(std::max<int64_t>(skew, 0)));
-  metrics_.present_us.observe(static_cast<double>(present_us));
+  metrics_.skew_seconds.observe(static_cast<double>(std::max<int64_t>(skew, 0)) / 1e6);
+  metrics_.present_seconds.observe(static_cast<double>(present_us) / 1e6);
   metrics_.presented.inc();
   if (stats_log_) {
     if (auto s = stats_log_->append(slot.stats); !s) {

@@ -104,7 +104,7 @@ void PeerTable::accept(std::unique_ptr<net::FramedConnection> stream, int64_t no
 }
 
 void PeerTable::onMessage(uint64_t key, std::span<const std::byte> data) {
-  metrics_.bytes_in.inc(data.size() + net::kFrameHeaderBytes);
+  metrics_.bytes_received.inc(data.size() + net::kFrameHeaderBytes);
   auto it = peers_.find(key);
   if (it == peers_.end() || !it->second.stream->isOpen()) return;
   Peer& peer = it->second;

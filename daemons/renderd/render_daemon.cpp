@@ -123,7 +123,7 @@ struct RenderDaemon::Impl {
   net::Counter* m_render_errors = nullptr;
   net::Counter* m_triangles = nullptr;
   net::Counter* m_clusters_drawn = nullptr;
-  net::Counter* m_clusters_total = nullptr;
+  net::Counter* m_clusters_tested = nullptr;
   net::Counter* m_bytes_sent = nullptr;
   net::Counter* m_fragments_sent = nullptr;
   net::Gauge* m_cull_ratio = nullptr;
@@ -133,10 +133,12 @@ struct RenderDaemon::Impl {
   net::CounterFamily* m_fragments_dropped = nullptr;
   net::CounterFamily* m_input_dropped = nullptr;
   net::CounterFamily* m_auth_failures = nullptr;
-  net::Histogram* m_render_us = nullptr;
-  net::Histogram* m_readback_us = nullptr;
-  net::Histogram* m_encode_us = nullptr;
-  net::Histogram* m_frame_us = nullptr;
+  net::CounterFamily* m_streams_closed = nullptr;
+  // Durations in seconds (Prometheus' base unit).
+  net::Histogram* m_render_seconds = nullptr;
+  net::Histogram* m_readback_seconds = nullptr;
+  net::Histogram* m_encode_seconds = nullptr;
+  net::Histogram* m_frame_seconds = nullptr;
 
   // Rendering: the context before the renderer, so that the renderer goes first.
   std::unique_ptr<render::GlContext> context;
@@ -201,7 +203,8 @@ core::Status RenderDaemon::Impl::init() {
         fmt::format("{}: no stated query address (stated {{ query }} or --stated)", opt.wall_path));
   }
 
-  m_frames = &metrics.counter("metawall_renderer_frames_total", "Frames rendered and sent");
+  m_frames =
+      &metrics.counter("metawall_renderer_frames_rendered_total", "Frames rendered and sent");
   m_skipped = &metrics.counter("metawall_renderer_frames_skipped_total",
                                "Granted frames skipped: their deadline passed while a newer one "
                                "waited");
@@ -213,9 +216,9 @@ core::Status RenderDaemon::Impl::init() {
                                  "Triangles of the clusters drawn, summed over frames");
   m_clusters_drawn = &metrics.counter("metawall_renderer_clusters_drawn_total",
                                       "Clusters that passed culling, summed over frames");
-  m_clusters_total = &metrics.counter("metawall_renderer_clusters_total",
-                                      "Clusters tested for culling, summed over frames");
-  m_tau = &metrics.gauge("metawall_renderer_tau_px",
+  m_clusters_tested = &metrics.counter("metawall_renderer_clusters_tested_total",
+                                       "Clusters tested for culling, summed over frames");
+  m_tau = &metrics.gauge("metawall_renderer_tau_pixels",
                          "The LOD cut's error threshold of the last frame, pixels of this level");
   m_quality_step = &metrics.gauge("metawall_renderer_quality_step",
                                   "The governor's quality step of the last frame (0 = full)");
@@ -234,24 +237,24 @@ core::Status RenderDaemon::Impl::init() {
   m_input_dropped =
       &metrics.counterFamily("metawall_renderer_input_dropped_total",
                              "Messages from compositors or stated dropped, by reason", "reason");
-  m_auth_failures = &metrics.counterFamily(
-      "metawall_auth_failures_total",
-      "Stream handshakes that failed, by reason (bad_server: a compositor or stated that could "
-      "not prove the wall's stream key; refused: a compositor or stated refused us)",
-      "reason");
-  m_render_us = &metrics.histogram("metawall_renderer_render_us",
-                                   "Culling, drawing and glFinish per frame, microseconds",
-                                   net::Histogram::latencyBucketsUs());
-  m_readback_us = &metrics.histogram("metawall_renderer_readback_us",
-                                     "Colour and depth readback per frame, microseconds",
-                                     net::Histogram::latencyBucketsUs());
-  m_encode_us = &metrics.histogram("metawall_renderer_encode_us",
-                                   "Cutting and encoding the fragments of a frame, microseconds",
-                                   net::Histogram::latencyBucketsUs());
-  m_frame_us =
-      &metrics.histogram("metawall_renderer_grant_to_send_us",
-                         "From a frame's grant to its fragments being queued, microseconds",
-                         net::Histogram::latencyBucketsUs());
+  // bad_server: a compositor or stated that could not prove the wall's stream key; refused: a
+  // compositor or stated refused us.
+  m_auth_failures = &net::shared_metrics::authFailures(metrics);
+  // The links' own ends, "compositor_<reason>" and "stated_<reason>" (net::closeReasonName).
+  m_streams_closed = &net::shared_metrics::streamsClosed(metrics);
+  m_render_seconds = &metrics.histogram("metawall_renderer_render_seconds",
+                                        "Culling, drawing and glFinish per frame, seconds",
+                                        net::Histogram::latencyBucketsSeconds());
+  m_readback_seconds = &metrics.histogram("metawall_renderer_readback_seconds",
+                                          "Colour and depth readback per frame, seconds",
+                                          net::Histogram::latencyBucketsSeconds());
+  m_encode_seconds = &metrics.histogram("metawall_renderer_encode_seconds",
+                                        "Cutting and encoding the fragments of a frame, seconds",
+                                        net::Histogram::latencyBucketsSeconds());
+  m_frame_seconds =
+      &metrics.histogram("metawall_renderer_grant_to_send_seconds",
+                         "From a frame's grant to its fragments being queued, seconds",
+                         net::Histogram::latencyBucketsSeconds());
   metrics.gaugeFunction("metawall_renderer_connected_compositors",
                         "Compositor streams up (connected, handshake done)", [this] {
                           double n = 0;
@@ -262,7 +265,7 @@ core::Status RenderDaemon::Impl::init() {
                         [this] { return stated && stated->isConnected() ? 1.0 : 0.0; });
   metrics.gaugeFunction("metawall_renderer_pending_grants", "Granted frames not drawn yet",
                         [this] { return static_cast<double>(grants.size()); });
-  metrics.gaugeFunction("metawall_renderer_last_frame", "Newest frame sent",
+  metrics.gaugeFunction("metawall_renderer_last_sent_frame", "Newest frame sent",
                         [this] { return static_cast<double>(last_frame); });
   sender.emplace(*m_fragments_sent, *m_bytes_sent, *m_fragments_dropped);
 
@@ -370,7 +373,11 @@ core::Status RenderDaemon::Impl::initNetwork() {
     net::FramedCallbacks cb;
     CompositorLink* l = &link;
     cb.on_connected = [this, l] { onCompositorConnected(*l); };
-    cb.on_closed = [this, l](const net::StreamClosed&) { onCompositorClosed(*l); };
+    cb.on_closed = [this, l](const net::StreamClosed& closed) {
+      m_streams_closed->with(fmt::format("compositor_{}", net::closeReasonName(closed.reason)))
+          .inc();
+      onCompositorClosed(*l);
+    };
     cb.on_message = [this, l](std::span<const std::byte> d) { onCompositorMessage(*l, d); };
     // A Refused is written to the socket as it is sent, so that closing the stream right after
     // it does not drop it (the stream's output is empty during the handshake: nothing but the
@@ -385,8 +392,8 @@ core::Status RenderDaemon::Impl::initNetwork() {
   {
     auto f = SnapshotFetcher::create(
         loop, stated_address, SnapshotFetcher::Identity{&*key, opt.id, fingerprint},
-        SnapshotFetcher::Counters{*m_input_dropped, *m_auth_failures}, problem_log,
-        [this](const SnapshotFetcher::Answer& answer) { onSnapshotAnswer(answer); });
+        SnapshotFetcher::Counters{*m_input_dropped, *m_auth_failures, *m_streams_closed},
+        problem_log, [this](const SnapshotFetcher::Answer& answer) { onSnapshotAnswer(answer); });
     if (!f) return f.error().context("stated " + stated_address);
     stated = std::move(*f);
     // The master may grant once it heard our Hello: not before we can ask stated for snapshots.
@@ -645,13 +652,13 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
                                                         stats.error().message()));
     return;
   }
-  m_render_us->observe(stats->render_ms * 1000.0);
-  m_readback_us->observe(stats->readback_ms * 1000.0);
+  m_render_seconds->observe(stats->render_ms / 1000.0);
+  m_readback_seconds->observe(stats->readback_ms / 1000.0);
   m_triangles->inc(stats->triangles_drawn);
   m_tau->set(request.tau_px);
   m_quality_step->set(f.quality_step);
   m_clusters_drawn->inc(stats->clusters_drawn);
-  m_clusters_total->inc(stats->clusters_total);
+  m_clusters_tested->inc(stats->clusters_total);
   m_cull_ratio->set(stats->clusters_total == 0
                         ? 0.0
                         : 1.0 - static_cast<double>(stats->clusters_drawn) /
@@ -679,8 +686,8 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
       static_cast<uint32_t>(std::clamp<int64_t>(processCpuUs() - cpu0, 0, UINT32_MAX));
   sender->send(cpu_us, links);
   const int64_t t2 = net::nowUs();
-  m_encode_us->observe(static_cast<double>(t2 - t1));
-  m_frame_us->observe(static_cast<double>(t2 - f.granted_us));
+  m_encode_seconds->observe(static_cast<double>(t2 - t1) / 1e6);
+  m_frame_seconds->observe(static_cast<double>(t2 - f.granted_us) / 1e6);
   ++frames_rendered;
   m_frames->inc();
   last_frame = f.frame;

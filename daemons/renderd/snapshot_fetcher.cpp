@@ -22,6 +22,7 @@ SnapshotFetcher::SnapshotFetcher(Identity identity, Counters counters,
                  identity.wall_fingerprint, auth::Party{v1::Hello::STATED, 0}),
       input_dropped_(counters.input_dropped),
       auth_failures_(counters.auth_failures),
+      streams_closed_(counters.streams_closed),
       problem_log_(problem_log),
       on_answer_(std::move(on_answer)) {}
 
@@ -140,6 +141,7 @@ void SnapshotFetcher::onMessage(std::span<const std::byte> data) {
 }
 
 void SnapshotFetcher::onClosed(const net::StreamClosed& closed) {
+  streams_closed_.with(fmt::format("stated_{}", net::closeReasonName(closed.reason))).inc();
   // The Reconnector logs the loss; the frames asked of this stream will get no answer.
   MW_DEBUG("stated stream closed ({}): {} request(s) unanswered", closed.detail, inflight_.size());
   stage_ = Stage::kDown;

@@ -68,6 +68,8 @@ class SnapshotFetcher {
   struct Counters {
     net::CounterFamily& input_dropped;  // metawall_renderer_input_dropped_total{reason}
     net::CounterFamily& auth_failures;  // metawall_auth_failures_total{reason}
+    // metawall_streams_closed_total{reason}: the stream's ends, as "stated_<reason>".
+    net::CounterFamily& streams_closed;
   };
 
   // Starts connecting to `address` ("tcp:HOST:PORT" or "unix:PATH"). Input problems are counted
@@ -116,6 +118,7 @@ class SnapshotFetcher {
   std::string address_;
   net::CounterFamily& input_dropped_;
   net::CounterFamily& auth_failures_;
+  net::CounterFamily& streams_closed_;
   core::RateLimitedLog& problem_log_;
   OnAnswer on_answer_;
   std::function<void()> on_up_;

@@ -49,10 +49,11 @@ constexpr size_t kTrimAfterPendingFreedBytes = 4u << 20;
 constexpr int64_t kMinTrimIntervalUs = 1'000'000;
 constexpr auto kTrimDelay = std::chrono::milliseconds(200);
 
-// Query handling times, microseconds: a query is answered within a few microseconds when the
-// loop is idle, so the buckets start far below net's frame-time buckets.
-std::vector<double> queryLatencyBucketsUs() {
-  return {2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, 50000};
+// Query handling times, seconds (2 µs .. 50 ms): a query is answered within a few microseconds
+// when the loop is idle, so the buckets start far below net's frame-time buckets.
+std::vector<double> queryLatencyBucketsSeconds() {
+  return {0.000002, 0.000005, 0.00001, 0.00002, 0.00005, 0.0001, 0.0002,
+          0.0005,   0.001,    0.002,   0.005,   0.01,    0.05};
 }
 
 // Snapshot latching allocates each response (about 72 bytes per device) and keeps the last 64:
@@ -138,6 +139,7 @@ class StatedDaemon::Impl {
   net::Counter* devices_evicted_ = nullptr;
   std::array<net::Counter*, state::kPendingDropCount> pending_dropped_{};
   net::CounterFamily* streams_closed_ = nullptr;
+  net::Counter* refused_connection_cap_ = nullptr;
   // What the counters above last took from the device table (it counts on its own).
   uint64_t synced_evicted_ = 0;
   std::array<uint64_t, state::kPendingDropCount> synced_pending_dropped_{};
@@ -239,21 +241,21 @@ void StatedDaemon::Impl::registerMetrics() {
                           [this] { return service_.devices().counts(net::nowUs()).stale; });
   registry_.gaugeFunction("metawall_stated_pending_packets", "Frame-locked packets waiting",
                           [this] { return service_.devices().counts(net::nowUs()).pending; });
-  registry_.gaugeFunction("metawall_stated_snapshots_latched", "Snapshots latched since start",
-                          [this] { return static_cast<double>(service_.latches()); });
+  // Counts the service keeps on its own, read at each scrape: counters, so that rate() is right.
+  registry_.counterFunction("metawall_stated_snapshots_latched_total", "Snapshots latched",
+                            [this] { return static_cast<double>(service_.latches()); });
   queries_ = &registry_.counter("metawall_stated_queries_total", "Query requests answered");
   query_errors_ = &registry_.counter("metawall_stated_query_errors_total",
                                      "Query streams closed for a request that did not parse");
-  query_latency_ = &registry_.histogram("metawall_stated_query_latency_us",
-                                        "Time to answer one query, up to its write, microseconds",
-                                        queryLatencyBucketsUs());
-  registry_.gaugeFunction("metawall_stated_frame_runs_restarted",
-                          "Frames far below the newest latched one taken as a new run of frames "
-                          "(master and renderers restarted)",
-                          [this] { return static_cast<double>(service_.newRuns()); });
-  auth_failures_ = &registry_.counterFamily(
-      "metawall_auth_failures_total",
-      "Query streams refused by the handshake (docs/SECURITY.md), by reason", "reason");
+  query_latency_ = &registry_.histogram("metawall_stated_query_latency_seconds",
+                                        "Time to answer one query, up to its write, seconds",
+                                        queryLatencyBucketsSeconds());
+  registry_.counterFunction("metawall_stated_frame_runs_restarted_total",
+                            "Frames far below the newest latched one taken as a new run of frames "
+                            "(master and renderers restarted)",
+                            [this] { return static_cast<double>(service_.newRuns()); });
+  // The query streams' handshakes, under the name every daemon counts them by.
+  auth_failures_ = &net::shared_metrics::authFailures(registry_);
   auto& refused = registry_.counterFamily("metawall_stated_snapshots_refused_total",
                                           "Snapshot requests refused, by reason", "reason");
   refused_too_old_ = &refused.with("too_old");
@@ -270,28 +272,41 @@ void StatedDaemon::Impl::registerMetrics() {
         &pending_dropped.with(state::pendingDropName(static_cast<state::PendingDrop>(i)));
   }
   registry_.gaugeFunction(
-      "metawall_stated_pending_bytes", "Bytes of the frame-locked packets waiting",
+      "metawall_stated_pending_bytes", "Frame-locked packets waiting, bytes",
       [this] { return static_cast<double>(service_.devices().pendingBytes()); });
   registry_.gaugeFunction("metawall_stated_devices", "Devices in the table (at most --max-devices)",
                           [this] { return static_cast<double>(service_.devices().size()); });
-  streams_closed_ =
-      &registry_.counterFamily("metawall_stated_query_streams_closed_total",
-                               "Query streams closed by stated's limits, by reason", "reason");
-  for (const char* reason :
-       {"oversized_request", "slow_reader", "connection_limit", "evicted_idle", "idle"}) {
+  // The query streams' ends and the query listeners' connections, under the names the
+  // compositors use for theirs: a request over kMaxRequestBytes is "framing" (the stream cannot
+  // be framed past it), a stream over its output budget "slow_reader", as net names them;
+  // evicted_idle and idle are stated's own limits.
+  streams_closed_ = &net::shared_metrics::streamsClosed(registry_);
+  for (const char* reason : {"framing", "slow_reader", "evicted_idle", "idle"}) {
     streams_closed_->with(reason);
   }
-  registry_.gaugeFunction("metawall_stated_query_connections", "Open query connections",
-                          [this] { return static_cast<double>(connections_.size()); });
-  registry_.gaugeFunction("metawall_stated_query_pauses",
-                          "Query streams paused so that waiting datagrams went first",
-                          [this] { return static_cast<double>(query_budget_.pauses()); });
-  registry_.gaugeFunction("metawall_stated_usb_reports", "USB pointer reports received", [this] {
-    return pointers_ ? static_cast<double>(pointers_->counters().reports) : 0.0;
+  // connection_cap: --max-query-connections were open, none of them idle.
+  refused_connection_cap_ =
+      &net::shared_metrics::connectionsRefused(registry_).with("connection_cap");
+  net::shared_metrics::connectionsAccepted(registry_, [this] {
+    double n = 0;
+    for (const auto& l : listeners_) n += static_cast<double>(l->accepted());
+    return n;
   });
-  registry_.gaugeFunction("metawall_stated_usb_transfer_errors", "USB transfer errors", [this] {
-    return pointers_ ? static_cast<double>(pointers_->counters().transfer_errors) : 0.0;
+  net::shared_metrics::connectionsOpen(registry_, [this] {
+    double n = 0;
+    for (const auto& l : listeners_) n += static_cast<double>(l->openConnections());
+    return n;
   });
+  registry_.counterFunction("metawall_stated_query_pauses_total",
+                            "Query streams paused so that waiting datagrams went first",
+                            [this] { return static_cast<double>(query_budget_.pauses()); });
+  registry_.counterFunction(
+      "metawall_stated_usb_reports_total", "USB pointer reports received",
+      [this] { return pointers_ ? static_cast<double>(pointers_->counters().reports) : 0.0; });
+  registry_.counterFunction(
+      "metawall_stated_usb_transfer_errors_total", "USB transfer errors", [this] {
+        return pointers_ ? static_cast<double>(pointers_->counters().transfer_errors) : 0.0;
+      });
 }
 
 void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
@@ -316,7 +331,7 @@ void StatedDaemon::Impl::onDatagram(const net::Datagram& d) {
 
 void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connection) {
   if (connections_.size() >= options_.max_query_connections && !evictIdle()) {
-    streams_closed_->with("connection_limit").inc();
+    refused_connection_cap_->inc();
     stream_log_.log(core::LogLevel::kWarn,
                     fmt::format("query connection from {} refused: {} query streams are open, "
                                 "the most --max-query-connections allows, none of them idle",
@@ -335,8 +350,8 @@ void StatedDaemon::Impl::onAccept(std::unique_ptr<net::FramedConnection> connect
           [this, id](const net::StreamClosed& closed) {
             const auto it = connections_.find(id);
             if (it == connections_.end()) return;
+            streams_closed_->with(net::closeReasonName(closed.reason)).inc();
             if (closed.reason == net::CloseReason::kFraming) {
-              streams_closed_->with("oversized_request").inc();
               stream_log_.log(
                   core::LogLevel::kWarn,
                   fmt::format("query stream from {} closed: {} (requests are at most "
@@ -501,7 +516,7 @@ void StatedDaemon::Impl::onQuery(uint64_t id, std::span<const std::byte> message
   // stated's own time, up to the answer's write: the write is the kernel's, and where the client
   // shares the core it can include the client's own time reading the answer.
   queries_->inc();
-  query_latency_->observe(static_cast<double>(net::nowUs() - start_us));
+  query_latency_->observe(static_cast<double>(net::nowUs() - start_us) / 1e6);
   // Kept for the logs below only when they will need it: the send may close the stream.
   const bool ahead = service_.refusedAhead() != refused_ahead;
   const bool too_large = service_.refusedTooLarge() != refused_too_large;
@@ -664,10 +679,17 @@ core::Status StatedDaemon::Impl::start(const v1::WallFile& wall) {
   framed.priority = net::Priority::kHigh;
   // The answer goes out from the query's callback, not a loop pass later.
   framed.write_at_once = true;
+  // The cap is stated's own (onAccept, which may evict an idle stream first); the listener only
+  // counts accepts that failed, as the compositors' listeners do.
+  net::ListenerOptions limits;
+  limits.on_failure = [this](net::AcceptFailure failure) {
+    net::shared_metrics::connectionsRefused(registry_).with(net::acceptFailureName(failure)).inc();
+  };
   for (const auto& address : queries) {
     auto listener = net::FramedListener::listen(
         loop_, address,
-        [this](std::unique_ptr<net::FramedConnection> c) { onAccept(std::move(c)); }, framed);
+        [this](std::unique_ptr<net::FramedConnection> c) { onAccept(std::move(c)); }, framed,
+        limits);
     if (!listener) return listener.error().context("query " + address);
     listeners_.push_back(std::move(*listener));
   }

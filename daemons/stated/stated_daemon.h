@@ -11,15 +11,17 @@
 // not proved it within 5 s is closed too (counted as reason "timeout").
 //
 // What a query client can make stated hold is bounded, proven or not (each close counted in
-// metawall_stated_query_streams_closed_total{reason}, logged at a limited rate):
+// metawall_streams_closed_total{reason}, the name the compositors count theirs under, logged at a
+// limited rate):
 //   - a request is at most 4 KiB (a handshake message): a larger length prefix closes the
-//     stream before its body is buffered ("oversized_request");
+//     stream before its body is buffered ("framing", as net names a prefix it cannot frame);
 //   - a stream whose unsent answers exceed its output budget (4 of the largest snapshots, at
 //     least 32 MiB) is closed, and so is the stream with the most unsent when all streams
 //     together exceed 8 budgets ("slow_reader"): a client that asks and never reads;
 //   - at most max_query_connections streams are open: a new one then takes the place of the
 //     stream silent the longest if that one has said nothing for a second ("evicted_idle"), else
-//     it is closed at once ("connection_limit");
+//     it is closed at once (counted in
+//     metawall_connections_refused_total{reason="connection_cap"});
 //   - a stream that sends nothing for query_idle_timeout_ms is closed ("idle"; a renderer asks
 //     every frame, and dials again when its stream is closed).
 // When a stream that held a large backlog is closed, the heap is trimmed (at most once a

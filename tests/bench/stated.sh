@@ -58,11 +58,13 @@ run() {
 import sys, urllib.request
 text = urllib.request.urlopen(sys.argv[1], timeout=5).read().decode()
 buckets = [(l.split('le="')[1].split('"')[0], float(l.split()[-1])) for l in text.splitlines()
-           if l.startswith("metawall_stated_query_latency_us_bucket")]
+           if l.startswith("metawall_stated_query_latency_seconds_bucket")]
 total = buckets[-1][1]
 for le, n in buckets:
-    if le in ("10", "20", "50"):
-        print(f"stated_own_le_{le}_us: {n / total if total else 0:.4f}")
+    # The bounds are seconds; the report's keys stay in microseconds.
+    us = round(float(le) * 1e6) if le != "+Inf" else None
+    if us in (10, 20, 50):
+        print(f"stated_own_le_{us}_us: {n / total if total else 0:.4f}")
 PY
   kill "$stated_pid"; wait "$stated_pid" || true; stated_pid=
 }

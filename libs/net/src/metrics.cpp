@@ -86,23 +86,34 @@ void Histogram::observe(double value) {
   sum_ += value;
 }
 
-std::vector<double> Histogram::latencyBucketsUs() {
-  return {50,    100,   250,   500,    1000,   2500,   5000,
-          10000, 25000, 50000, 100000, 250000, 500000, 1000000};
+std::vector<double> Histogram::latencyBucketsSeconds() {
+  return {0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005,
+          0.01,    0.025,  0.05,    0.1,    0.25,  0.5,    1};
 }
 
 struct MetricsRegistry::Entry {
   std::string name;
   std::string help;
-  std::variant<Counter, CounterFamily, Gauge, std::function<double()>, Histogram, Labels> metric;
+  std::variant<Counter, CounterFamily, Gauge, std::function<double()>, Histogram, Labels,
+               std::function<double()>>
+      metric;
 };
 
 namespace {
-enum Kind { kCounter = 0, kFamily = 1, kGauge = 2, kGaugeFunction = 3, kHistogram = 4, kInfo = 5 };
+enum Kind {
+  kCounter = 0,
+  kFamily = 1,
+  kGauge = 2,
+  kGaugeFunction = 3,
+  kHistogram = 4,
+  kInfo = 5,
+  kCounterFunction = 6
+};
 const char* typeName(size_t kind) {
   switch (kind) {
     case kCounter:
     case kFamily:
+    case kCounterFunction:
       return "counter";
     case kGauge:
     case kGaugeFunction:
@@ -177,6 +188,13 @@ void MetricsRegistry::gaugeFunction(std::string_view name, std::string_view help
   e->metric.emplace<kGaugeFunction>(std::move(read));
 }
 
+void MetricsRegistry::counterFunction(std::string_view name, std::string_view help,
+                                      std::function<double()> read) {
+  Entry* e = find(name, kCounterFunction);
+  if (e == nullptr) e = &add(name, help);
+  e->metric.emplace<kCounterFunction>(std::move(read));
+}
+
 Histogram& MetricsRegistry::histogram(std::string_view name, std::string_view help,
                                       std::vector<double> upper_bounds) {
   Entry* e = find(name, kHistogram);
@@ -220,6 +238,10 @@ std::string MetricsRegistry::render() const {
         fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
                        formatNumber(std::get<kGaugeFunction>(e->metric)()));
         break;
+      case kCounterFunction:
+        fmt::format_to(std::back_inserter(out), "{} {}\n", e->name,
+                       formatNumber(std::get<kCounterFunction>(e->metric)()));
+        break;
       case kInfo: {
         std::string labels;
         for (const auto& [label, value] : std::get<kInfo>(e->metric)) {
@@ -246,5 +268,42 @@ std::string MetricsRegistry::render() const {
   }
   return out;
 }
+
+namespace shared_metrics {
+
+CounterFamily& streamsClosed(MetricsRegistry& registry) {
+  return registry.counterFamily("metawall_streams_closed_total",
+                                "Streams between daemons that ended, by reason (the stream's own "
+                                "end, or the daemon's limit that closed it)",
+                                "reason");
+}
+
+CounterFamily& connectionsRefused(MetricsRegistry& registry) {
+  return registry.counterFamily(
+      "metawall_connections_refused_total",
+      "Incoming stream connections closed at their accept (a cap) or not accepted (out of "
+      "descriptors), by reason",
+      "reason");
+}
+
+void connectionsAccepted(MetricsRegistry& registry, std::function<double()> read) {
+  registry.counterFunction("metawall_connections_accepted_total",
+                           "Incoming stream connections accepted", std::move(read));
+}
+
+void connectionsOpen(MetricsRegistry& registry, std::function<double()> read) {
+  registry.gaugeFunction("metawall_connections_open",
+                         "Accepted stream connections whose sockets are open", std::move(read));
+}
+
+CounterFamily& authFailures(MetricsRegistry& registry) {
+  return registry.counterFamily(
+      "metawall_auth_failures_total",
+      "Stream handshakes refused or failed (bad key, replay, wrong wall or version; bad_server: "
+      "the other side could not prove the wall's stream key; refused: it refused us), by reason",
+      "reason");
+}
+
+}  // namespace shared_metrics
 
 }  // namespace metawall::net

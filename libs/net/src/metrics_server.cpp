@@ -28,6 +28,7 @@ using core::Result;
 
 namespace {
 
+constexpr std::string_view kRequestsName = "metawall_metrics_http_requests_total";
 constexpr std::string_view kRejectedName = "metawall_metrics_http_rejected_total";
 
 bool equalsIgnoringCase(std::string_view a, std::string_view b) {
@@ -278,6 +279,10 @@ void MetricsServer::drop(uint64_t id) {
 
 std::string MetricsServer::render() const {
   std::string text = registry_.render();
+  fmt::format_to(std::back_inserter(text),
+                 "# HELP {} HTTP requests the /metrics endpoint read, whatever their path or "
+                 "answer\n# TYPE {} counter\n{} {}\n",
+                 kRequestsName, kRequestsName, kRequestsName, requests_);
   fmt::format_to(std::back_inserter(text),
                  "# HELP {} Connections and requests the /metrics endpoint refused, by reason\n"
                  "# TYPE {} counter\n",

@@ -152,8 +152,7 @@ TEST(CompositordBoundsTest, StrangersBeyondTheUnprovenCapAreRefusedWhileRenderer
   ASSERT_EQ(flood.size(), 300u);
   std::this_thread::sleep_for(500ms);
   const std::string metrics = fetchMetrics(c.ports.metrics);
-  EXPECT_EQ(metricValue(metrics,
-                        "metawall_compositor_connections_refused_total{reason=\"unproven_cap\"}"),
+  EXPECT_EQ(metricValue(metrics, "metawall_connections_refused_total{reason=\"unproven_cap\"}"),
             284)
       << metrics;
   EXPECT_EQ(metricValue(metrics, "metawall_compositor_unproven_streams"), 16) << metrics;
@@ -170,8 +169,7 @@ TEST(CompositordBoundsTest, StrangersBeyondTheUnprovenCapAreRefusedWhileRenderer
   const long rss_after = vmRssKb(c.process->pid());
   EXPECT_LT(rss_after - rss_before, 16 * 1024) << rss_before << " kB before, " << rss_after;
   const std::string later = fetchMetrics(c.ports.metrics);
-  EXPECT_EQ(metricValue(later, "metawall_compositor_streams_closed_total{reason=\"slow_reader\"}"),
-            0);
+  EXPECT_EQ(metricValue(later, "metawall_streams_closed_total{reason=\"slow_reader\"}"), 0);
   EXPECT_EQ(metricValue(later, "metawall_compositor_connected_renderers"), 3) << later;
   // The log says it, rate-limited: not a line per refusal.
   const std::string log = c.process->log();
@@ -194,11 +192,10 @@ TEST(CompositordBoundsTest, StreamsBeyondTheTotalCapAreClosedAtTheAccept) {
   ASSERT_EQ(flood.size(), 50u);
   std::this_thread::sleep_for(500ms);
   const std::string metrics = fetchMetrics(c.ports.metrics);
-  EXPECT_EQ(metricValue(metrics,
-                        "metawall_compositor_connections_refused_total{reason=\"connection_cap\"}"),
+  EXPECT_EQ(metricValue(metrics, "metawall_connections_refused_total{reason=\"connection_cap\"}"),
             43)
       << metrics;
-  EXPECT_EQ(metricValue(metrics, "metawall_compositor_open_streams"), 10) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_connections_open"), 10) << metrics;
   const size_t presented = readLines(c.stats()).size();
   ASSERT_TRUE(waitForLines(c.stats(), presented + 10, 5s)) << c.process->log();
   // Once the handshake timeout has reaped the strangers, there is room again.
@@ -257,9 +254,7 @@ TEST(CompositordBoundsTest, OutOfDescriptorsAPendingScrapeNeitherSpinsNorFloodsT
   EXPECT_GE(metricValue(answer, "metawall_metrics_http_rejected_total{reason=\"no_descriptors\"}"),
             1)
       << answer;
-  EXPECT_GE(metricValue(answer,
-                        "metawall_compositor_connections_refused_total{reason=\"no_descriptors\"}"),
-            1)
+  EXPECT_GE(metricValue(answer, "metawall_connections_refused_total{reason=\"no_descriptors\"}"), 1)
       << answer;
   EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
 }

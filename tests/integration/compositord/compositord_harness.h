@@ -227,7 +227,7 @@ class FakeRenderer {
 // GET /metrics from 127.0.0.1:port; the body, or empty on failure.
 std::string fetchMetrics(uint16_t port);
 // The value of one sample line of the text format, e.g.
-// metricValue(text, "metawall_compositor_streams_closed_total{reason=\"framing\"}"); 0 if absent.
+// metricValue(text, "metawall_streams_closed_total{reason=\"framing\"}"); 0 if absent.
 double metricValue(const std::string& text, const std::string& sample);
 
 // The lines of a text file (empty when it does not exist).

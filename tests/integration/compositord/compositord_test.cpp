@@ -314,8 +314,8 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
   ASSERT_TRUE(waitForLines(c.stats(), 8, 4s)) << c.process->log();
   const std::string metrics = fetchMetrics(c.ports.metrics);
   auto closed = [&](const char* reason) {
-    return metricValue(
-        metrics, fmt::format("metawall_compositor_streams_closed_total{{reason=\"{}\"}}", reason));
+    return metricValue(metrics,
+                       fmt::format("metawall_streams_closed_total{{reason=\"{}\"}}", reason));
   };
   EXPECT_GE(closed("framing"), 1) << metrics;
   EXPECT_GE(closed("unparseable"), 1) << metrics;
@@ -323,13 +323,12 @@ TEST(CompositordTest, GarbageOnOneStreamClosesOnlyThatStream) {
   EXPECT_EQ(metricValue(metrics, "metawall_auth_failures_total{reason=\"wall\"}"), 1) << metrics;
   EXPECT_GE(closed("bad_fragment"), 1) << metrics;
   EXPECT_GE(
-      metricValue(metrics, "metawall_compositor_fragments_dropped_total{reason=\"bad_fragment\"}"),
-      1);
+      metricValue(metrics, "metawall_compositor_input_dropped_total{reason=\"bad_fragment\"}"), 1);
   EXPECT_GE(metricValue(metrics, "metawall_compositor_frames_composited_total"), 8);
   EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 2);
-  EXPECT_GT(metricValue(metrics, "metawall_compositor_bytes_in_total"), 0);
-  EXPECT_NE(metrics.find("metawall_compositor_composite_us_bucket"), std::string::npos);
-  EXPECT_NE(metrics.find("metawall_compositor_swap_skew_us_count"), std::string::npos);
+  EXPECT_GT(metricValue(metrics, "metawall_compositor_bytes_received_total"), 0);
+  EXPECT_NE(metrics.find("metawall_compositor_composite_seconds_bucket"), std::string::npos);
+  EXPECT_NE(metrics.find("metawall_compositor_swap_skew_seconds_count"), std::string::npos);
   // Frames after the drop lack renderer 2's part: degraded, and it is named.
   const auto stats = readStats(c.stats());
   EXPECT_EQ(stats.back().missing, std::vector<uint32_t>{2});
@@ -355,7 +354,7 @@ TEST(CompositordTest, LateFragmentIsCountedAndARendererRejoins) {
   EXPECT_EQ(stats[0].missing, std::vector<uint32_t>{2});
   EXPECT_FALSE(stats[1].degraded);
   std::string metrics = fetchMetrics(c.ports.metrics);
-  EXPECT_EQ(metricValue(metrics, "metawall_compositor_fragments_dropped_total{reason=\"late\"}"), 1)
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_input_dropped_total{reason=\"late\"}"), 1)
       << metrics;
 
   // Renderer 2 goes away: frames go on at once (deadline 250 ms, 6 frames well within 1 s).
@@ -1154,8 +1153,7 @@ TEST(CompositordHandshakeTest, SecondStreamForALiveIdReplacesItOnlyOnceItProvedI
             std::string::npos)
       << log;
   const std::string metrics = w.metrics();
-  EXPECT_EQ(metricValue(metrics, "metawall_compositor_streams_closed_total{reason=\"replaced\"}"),
-            1)
+  EXPECT_EQ(metricValue(metrics, "metawall_streams_closed_total{reason=\"replaced\"}"), 1)
       << metrics;
   EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 3) << metrics;
   EXPECT_EQ(w.c.process->stop(SIGTERM, 5s), 0) << log;

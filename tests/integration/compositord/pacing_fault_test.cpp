@@ -262,9 +262,8 @@ TEST(PacingFaultTest, FloodOfRisingSwapReadysClosesTheStreamAndLeavesTheMastersM
   EXPECT_LT(after_kb - before_kb, 4 * 1024)
       << "VmRSS " << before_kb << " kB -> " << after_kb << " kB";
 
-  EXPECT_EQ(m.metric("metawall_compositor_fragments_dropped_total{reason=\"swap_ready_frame\"}"),
-            1);
-  EXPECT_EQ(m.metric("metawall_compositor_streams_closed_total{reason=\"swap_ready_frame\"}"), 1);
+  EXPECT_EQ(m.metric("metawall_compositor_input_dropped_total{reason=\"swap_ready_frame\"}"), 1);
+  EXPECT_EQ(m.metric("metawall_streams_closed_total{reason=\"swap_ready_frame\"}"), 1);
   EXPECT_EQ(m.metric("metawall_compositor_connected_compositors"), 0);
   EXPECT_NE(m.process->log().find("never granted"), std::string::npos) << m.process->log();
   // The rest of the wall goes on without it.
@@ -367,15 +366,13 @@ TEST(PacingFaultTest, FollowerDropsGrantsAndReleasesOfAbsurdOrUngrantedFrames) {
   EXPECT_EQ(lines[0].frame(), 1u);
 
   const std::string metrics = fetchMetrics(ports->metrics);
-  EXPECT_EQ(
-      metricValue(metrics,
-                  "metawall_compositor_fragments_dropped_total{reason=\"master_grant_frame\"}"),
-      2)
+  EXPECT_EQ(metricValue(metrics,
+                        "metawall_compositor_input_dropped_total{reason=\"master_grant_frame\"}"),
+            2)
       << metrics;
-  EXPECT_EQ(
-      metricValue(metrics,
-                  "metawall_compositor_fragments_dropped_total{reason=\"master_release_frame\"}"),
-      1)
+  EXPECT_EQ(metricValue(metrics,
+                        "metawall_compositor_input_dropped_total{reason=\"master_release_frame\"}"),
+            1)
       << metrics;
   EXPECT_TRUE(follower.running());
   EXPECT_NE(follower.log().find("above the largest frame number"), std::string::npos)

@@ -500,13 +500,13 @@ TEST_F(RenderdTest, GazeFromStatedReachesTheFragmentsAfterStatedComesUpLate) {
   } while (std::chrono::steady_clock::now() < until);
   EXPECT_EQ(metricValue(after, "metawall_renderer_stated_connected"), 1) << after;
   EXPECT_GT(metricValue(after, "metawall_renderer_snapshots_total"), 0) << after;
-  EXPECT_GT(metricValue(after, "metawall_renderer_frames_total"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_frames_rendered_total"), 0);
   EXPECT_GT(metricValue(after, "metawall_renderer_bytes_sent_total"), 0);
   EXPECT_GT(metricValue(after, "metawall_renderer_triangles_drawn_total"), 0);
-  EXPECT_GT(metricValue(after, "metawall_renderer_clusters_total"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_clusters_tested_total"), 0);
   EXPECT_NE(after.find("metawall_renderer_cull_ratio "), std::string::npos);
-  EXPECT_GT(metricValue(after, "metawall_renderer_render_us_count"), 0);
-  EXPECT_GT(metricValue(after, "metawall_renderer_readback_us_count"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_render_seconds_count"), 0);
+  EXPECT_GT(metricValue(after, "metawall_renderer_readback_seconds_count"), 0);
 }
 
 TEST_F(RenderdTest, KilledRendererDegradesFramesAndRejoinsWhenRestarted) {

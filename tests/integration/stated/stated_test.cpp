@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <atomic>
 #include <chrono>
@@ -18,6 +19,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <regex>
 #include <set>
 #include <thread>
 
@@ -252,15 +254,62 @@ TEST(Stated, SealedPacketRoundTripsToCtlJson) {
   EXPECT_NE(result.out.find("\"source\": \"udp\""), std::string::npos) << result.out;
   const auto stats = runProgram({binPath("metawall-ctl"), "--query", stated.query(), "stats"}, 30);
   ASSERT_EQ(stats.exit_code, 0) << stats.err;
-  EXPECT_NE(stats.out.find("\"packets_accepted\": \"1\""), std::string::npos) << stats.out;
+  EXPECT_NE(stats.out.find("\"packets_accepted\": 1"), std::string::npos) << stats.out;
   // `snapshot N` peeks: frame 7 is not latched, so it prints the current state (frame 0) and
   // latches nothing.
   const auto snap =
       runProgram({binPath("metawall-ctl"), "--query", stated.query(), "snapshot", "7"}, 30);
   ASSERT_EQ(snap.exit_code, 0) << snap.err;
-  EXPECT_NE(snap.out.find("\"frame\": \"0\""), std::string::npos) << snap.out;
+  EXPECT_NE(snap.out.find("\"frame\": 0"), std::string::npos) << snap.out;
   EXPECT_NE(snap.out.find("\"gaze_x\": 0.25"), std::string::npos) << snap.out;
-  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched 0"), std::string::npos);
+  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched_total 0"), std::string::npos);
+}
+
+// The face an operator meets: ctl finds stated from the wall file (options before or after the
+// subcommand), prints numbers as numbers and times as ISO 8601 beside their microseconds, and a
+// mistyped subcommand is a usage error that says what was meant.
+TEST(Stated, CtlFindsStatedFromTheWallAndPrintsNumbersAndTimes) {
+  Stated stated({});
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  stated.send(packet(1, 1, 0.25f, 0.75f));
+  ASSERT_TRUE(stated.waitReceived(1)) << stated.log();
+  std::ifstream in(stated.wallPath());
+  std::string wall((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string unbound = "tcp:127.0.0.1:0";
+  wall.replace(wall.find(unbound), unbound.size(), stated.query());
+  const std::string wall_path = writeFile(stated.dir().file("bound.textproto"), wall);
+
+  const auto state = runProgram({binPath("metawall-ctl"), "state", "--wall", wall_path}, 30);
+  ASSERT_EQ(state.exit_code, 0) << state.err;
+  const auto j = nlohmann::json::parse(state.out);
+  EXPECT_TRUE(j["frame"].is_number_unsigned()) << state.out;
+  EXPECT_EQ(j["frame"], 0);
+  const auto& device = j["devices"].at(0);
+  EXPECT_EQ(device["packet"]["gaze_x"], 0.25);
+  EXPECT_TRUE(device["arrival_time_us"].is_number_unsigned()) << state.out;
+  EXPECT_TRUE(std::regex_match(device["arrival_time"].get<std::string>(),
+                               std::regex(R"(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z)")))
+      << state.out;
+
+  const auto stats = runProgram({binPath("metawall-ctl"), "--wall", wall_path, "stats"}, 30);
+  ASSERT_EQ(stats.exit_code, 0) << stats.err;
+  EXPECT_EQ(nlohmann::json::parse(stats.out)["packets_accepted"], 1) << stats.out;
+
+  const auto typo = runProgram({binPath("metawall-ctl"), "--wall", wall_path, "stat"}, 30);
+  EXPECT_EQ(typo.exit_code, 2);
+  EXPECT_NE(typo.err.find("metawall-ctl: unknown subcommand 'stat'; did you mean 'state'?\n"
+                          "Run 'metawall-ctl --help' for the options."),
+            std::string::npos)
+      << typo.err;
+  const auto option = runProgram({binPath("metawall-ctl"), "state", "--wal", wall_path}, 30);
+  EXPECT_EQ(option.exit_code, 2);
+  EXPECT_NE(option.err.find("unknown option '--wal'; did you mean '--wall'?"), std::string::npos)
+      << option.err;
+  if (!std::filesystem::exists("/etc/metawall/wall.textproto")) {
+    const auto nowhere = runProgram({binPath("metawall-ctl"), "state"}, 30);
+    EXPECT_EQ(nowhere.exit_code, 2);
+    EXPECT_NE(nowhere.err.find("metawall-ctl: where is stated?"), std::string::npos) << nowhere.err;
+  }
 }
 
 // metawall-ctl snapshot N never latches: the renderers' first request for N latches the state
@@ -276,7 +325,7 @@ TEST(Stated, CtlSnapshotReadsWithoutLatching) {
   for (const char* frame : {"5", "18446744073709551615"}) {
     const auto peek = ctl(frame);
     ASSERT_EQ(peek.exit_code, 0) << peek.err;
-    EXPECT_NE(peek.out.find("\"frame\": \"0\""), std::string::npos) << peek.out;
+    EXPECT_NE(peek.out.find("\"frame\": 0"), std::string::npos) << peek.out;
   }
   stated.send(packet(1, 2, 0.75f));
   auto client = stated.client();
@@ -291,9 +340,9 @@ TEST(Stated, CtlSnapshotReadsWithoutLatching) {
   ASSERT_TRUE(six) << six.error().message();
   const auto latched = ctl("5");
   ASSERT_EQ(latched.exit_code, 0) << latched.err;
-  EXPECT_NE(latched.out.find("\"frame\": \"5\""), std::string::npos) << latched.out;
+  EXPECT_NE(latched.out.find("\"frame\": 5"), std::string::npos) << latched.out;
   EXPECT_NE(latched.out.find("\"gaze_x\": 0.75"), std::string::npos) << latched.out;
-  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched 2"), std::string::npos)
+  EXPECT_NE(stated.metrics().find("metawall_stated_snapshots_latched_total 2"), std::string::npos)
       << stated.metrics();
 }
 
@@ -382,7 +431,8 @@ TEST(Stated, FramesNumberedFromOneAgainAfterAPauseAreANewRun) {
   auto second = client.snapshot(2);
   ASSERT_TRUE(second);
   EXPECT_EQ(second->frame(), 2u);
-  EXPECT_NE(stated.metrics().find("metawall_stated_frame_runs_restarted 1"), std::string::npos)
+  EXPECT_NE(stated.metrics().find("metawall_stated_frame_runs_restarted_total 1"),
+            std::string::npos)
       << stated.metrics();
   EXPECT_NE(stated.log().find("a new run of frames"), std::string::npos) << stated.log();
 }
@@ -456,7 +506,7 @@ TEST(Stated, CountsEveryKindOfBadDatagramAndKeepsServing) {
   }
   EXPECT_NE(metrics.find("metawall_stated_packets_dropped_total{reason=\"rate_limited\"} 0"),
             std::string::npos);
-  EXPECT_NE(metrics.find("metawall_stated_query_latency_us_count"), std::string::npos);
+  EXPECT_NE(metrics.find("metawall_stated_query_latency_seconds_count"), std::string::npos);
   EXPECT_NE(metrics.find("metawall_stated_devices_active 1"), std::string::npos);
   // Random datagrams: each dropped under some reason, none accepted.
   constexpr int kRandom = 300;
@@ -574,7 +624,7 @@ TEST(Stated, AFloodOfPipelinedQueriesDoesNotHoldDatagramsBack) {
       << " answered), ingested " << ingested_us << ", flood over " << last_answer_us;
   EXPECT_EQ(stated.stats().packets_accepted(), 50u);
   const std::string metrics = stated.metrics();
-  const std::string name = "\nmetawall_stated_query_pauses ";
+  const std::string name = "\nmetawall_stated_query_pauses_total ";
   const auto at = metrics.find(name);
   ASSERT_NE(at, std::string::npos) << metrics;
   EXPECT_GT(std::stod(metrics.substr(at + name.size())), 0.0);
@@ -731,7 +781,7 @@ TEST(Stated, ASnapshotFarAheadIsRefusedAndTheFrameLockedRunStaysAsAClean) {
       EXPECT_NE(metrics.find("metawall_stated_snapshots_refused_total{reason=\"too_far_ahead\"} 2"),
                 std::string::npos)
           << metrics;
-      EXPECT_NE(metrics.find(fmt::format("metawall_stated_snapshots_latched {}", kFrames)),
+      EXPECT_NE(metrics.find(fmt::format("metawall_stated_snapshots_latched_total {}", kFrames)),
                 std::string::npos)
           << metrics;
       EXPECT_NE(stated.log().find("too far ahead"), std::string::npos) << stated.log();
@@ -1059,7 +1109,7 @@ TEST(Stated, WallWithUsbPointersStartsAndServesWithoutSuchDevices) {
     auto s = client.current();
     return s && s->devices_size() == 1 && s->devices(0).device_id() == 1u;
   })) << stated.log();
-  EXPECT_NE(stated.metrics().find("metawall_stated_usb_reports 0"), std::string::npos);
+  EXPECT_NE(stated.metrics().find("metawall_stated_usb_reports_total 0"), std::string::npos);
 }
 
 TEST(Stated, NotifiesSystemdReadyStatusAndWatchdog) {
@@ -1332,8 +1382,7 @@ TEST(Stated, AQueryClientThatNeverReadsIsClosedAsASlowReader) {
         } else if (slowest) {
           slowest = std::max(*slowest, *took);
         }
-        return stated.metric(
-                   "metawall_stated_query_streams_closed_total{reason=\"slow_reader\"}") == 1;
+        return stated.metric("metawall_streams_closed_total{reason=\"slow_reader\"}") == 1;
       },
       15s);
   writer.join();
@@ -1388,9 +1437,7 @@ TEST(Stated, StreamsAnnouncingHugeRequestsAreClosedAtTheirPrefixProvenOrNot) {
   EXPECT_EQ(closed, kStreams);
   EXPECT_LT(peak_kb - baseline_kb, 16 * 1024)
       << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB";
-  EXPECT_EQ(
-      stated.metric("metawall_stated_query_streams_closed_total{reason=\"oversized_request\"}"),
-      kStreams);
+  EXPECT_EQ(stated.metric("metawall_streams_closed_total{reason=\"framing\"}"), kStreams);
   const auto took = timedStats(stated.query());
   ASSERT_TRUE(took);
   EXPECT_LT(*took, 2s);
@@ -1416,9 +1463,7 @@ TEST(Stated, StreamsAnnouncingHugeRequestsAreClosedAtTheirPrefixProvenOrNot) {
   ASSERT_TRUE(proven->send(large, 5000ms));
   v1::QueryResponse none;
   EXPECT_FALSE(proven->call(stats, none, 2000ms));  // closed
-  EXPECT_EQ(keyed.stated().metric(
-                "metawall_stated_query_streams_closed_total{reason=\"oversized_request\"}"),
-            1);
+  EXPECT_EQ(keyed.stated().metric("metawall_streams_closed_total{reason=\"framing\"}"), 1);
 }
 
 // At --max-query-connections a new connection is closed at once, unless a stream has been
@@ -1433,22 +1478,20 @@ TEST(Stated, ConnectionsBeyondTheCapAreClosedUnlessAnIdleStreamGivesWay) {
     idle.push_back(connectRaw(stated.query()));
     ASSERT_GE(idle.back(), 0);
   }
-  ASSERT_TRUE(waitFor([&] { return stated.metric("metawall_stated_query_connections") == 8; }))
+  ASSERT_TRUE(waitFor([&] { return stated.metric("metawall_connections_open") == 8; }))
       << stated.metrics();
   const int refused = connectRaw(stated.query());
   ASSERT_GE(refused, 0);
   EXPECT_TRUE(closedByPeer(refused, 2s));
   ::close(refused);
-  EXPECT_EQ(
-      stated.metric("metawall_stated_query_streams_closed_total{reason=\"connection_limit\"}"), 1);
+  EXPECT_EQ(stated.metric("metawall_connections_refused_total{reason=\"connection_cap\"}"), 1);
   EXPECT_NE(stated.log().find("--max-query-connections"), std::string::npos) << stated.log();
   // A second later the idle streams may give way: a client is served.
   std::this_thread::sleep_for(1100ms);
   const auto took = timedStats(stated.query());
   ASSERT_TRUE(took) << stated.log();
   EXPECT_LT(*took, 2s);
-  EXPECT_EQ(stated.metric("metawall_stated_query_streams_closed_total{reason=\"evicted_idle\"}"),
-            1);
+  EXPECT_EQ(stated.metric("metawall_streams_closed_total{reason=\"evicted_idle\"}"), 1);
   int gone = 0;
   for (const int fd : idle) {
     gone += closedByPeer(fd, 200ms);
@@ -1473,7 +1516,7 @@ TEST(Stated, AQueryStreamSilentForTheIdleTimeoutIsClosed) {
     ASSERT_TRUE(s) << "request " << i << ": " << s.error().message();
   }
   EXPECT_FALSE(quiet.stats());  // closed after 400 ms without a request
-  EXPECT_GE(stated.metric("metawall_stated_query_streams_closed_total{reason=\"idle\"}"), 1);
+  EXPECT_GE(stated.metric("metawall_streams_closed_total{reason=\"idle\"}"), 1);
   EXPECT_TRUE(stated.client().stats());
 }
 

@@ -355,7 +355,7 @@ TEST_F(FrameRingOutputTest, PresentedFramesReachTheSinksAndTheStatsLog) {
   EXPECT_EQ(s2.frame(), 2u);
   EXPECT_EQ(s2.skew_us(), 0);
   EXPECT_FALSE(s2.has_gaze_to_photon_us()) << stats[1];
-  EXPECT_EQ(m.skew_us.count(), 2u);
+  EXPECT_EQ(m.skew_seconds.count(), 2u);
 }
 
 }  // namespace

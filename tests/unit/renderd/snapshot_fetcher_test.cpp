@@ -118,24 +118,26 @@ struct Fixture {
   net::CounterFamily& dropped = registry.counterFamily("dropped_total", "dropped", "reason");
   net::CounterFamily& auth_failures =
       registry.counterFamily("auth_failures_total", "failed handshakes", "reason");
+  net::CounterFamily& streams_closed =
+      registry.counterFamily("streams_closed_total", "streams closed", "reason");
   core::RateLimitedLog log{2.0, 10.0};
   std::vector<Seen> seen;
   std::unique_ptr<SnapshotFetcher> fetcher;
 
   void start() {
-    auto f = SnapshotFetcher::create(loop, stated.address(),
-                                     SnapshotFetcher::Identity{&key, kRenderer, kFingerprint},
-                                     SnapshotFetcher::Counters{dropped, auth_failures}, log,
-                                     [this](const SnapshotFetcher::Answer& a) {
-                                       Seen s;
-                                       s.frame = a.frame;
-                                       if (a.snapshot != nullptr) {
-                                         s.snapshot_frame = a.snapshot->frame();
-                                       }
-                                       s.problem = std::string(a.problem);
-                                       s.detail = a.detail;
-                                       seen.push_back(s);
-                                     });
+    auto f = SnapshotFetcher::create(
+        loop, stated.address(), SnapshotFetcher::Identity{&key, kRenderer, kFingerprint},
+        SnapshotFetcher::Counters{dropped, auth_failures, streams_closed}, log,
+        [this](const SnapshotFetcher::Answer& a) {
+          Seen s;
+          s.frame = a.frame;
+          if (a.snapshot != nullptr) {
+            s.snapshot_frame = a.snapshot->frame();
+          }
+          s.problem = std::string(a.problem);
+          s.detail = a.detail;
+          seen.push_back(s);
+        });
     EXPECT_TRUE(f) << f.error().message();
     if (f) fetcher = std::move(*f);
   }
@@ -150,6 +152,7 @@ struct Fixture {
   }
   uint64_t droppedFor(const std::string& reason) { return valueFor(dropped, reason); }
   uint64_t authFailuresFor(const std::string& reason) { return valueFor(auth_failures, reason); }
+  uint64_t closedFor(const std::string& reason) { return valueFor(streams_closed, reason); }
 };
 
 TEST(SnapshotFetcherTest, AsksNothingBeforeTheHandshakeAndIsUpOnceStatedAuthenticatedIt) {
@@ -255,6 +258,9 @@ TEST(SnapshotFetcherTest, LostStreamAnswersEveryOpenRequestAsUnreachable) {
   EXPECT_EQ(t.seen[1].frame, 2u);
   EXPECT_EQ(t.seen[1].problem, "stated_unreachable");
   EXPECT_EQ(t.fetcher->unanswered(), 0u);
+  // Counted under the stream's own end, named for the peer as every daemon names its links.
+  EXPECT_EQ(t.closedFor("stated_peer_closed"), 1u);
+  EXPECT_EQ(t.streams_closed.counters().size(), 1u);
   // The stream comes back by itself and asks again.
   ASSERT_TRUE(t.connect());
   EXPECT_TRUE(t.fetcher->request(3));

@@ -75,8 +75,9 @@ class Histogram {
   uint64_t count() const { return count_; }
   double sum() const { return sum_; }
 
-  // 50 µs .. 1 s, roughly 1-2.5-5 per decade: frame, render, composite and latency times in µs.
-  static std::vector<double> latencyBucketsUs();
+  // 50 µs .. 1 s in seconds, roughly 1-2.5-5 per decade: frame, render, composite and latency
+  // times. Durations are observed in seconds (Prometheus' base unit), e.g. observe(us / 1e6).
+  static std::vector<double> latencyBucketsSeconds();
 
  private:
   std::vector<double> bounds_;
@@ -104,6 +105,10 @@ class MetricsRegistry {
   // A gauge read when rendered (e.g. a connection's pendingBytes()); `read` runs on the loop
   // thread during render() and must stay callable for the registry's lifetime.
   void gaugeFunction(std::string_view name, std::string_view help, std::function<double()> read);
+  // A counter read when rendered, for a count some part keeps on its own (e.g. a listener's
+  // accepted connections): TYPE counter, so that rate() over it is right; `read` must never
+  // decrease, and must stay callable for the registry's lifetime.
+  void counterFunction(std::string_view name, std::string_view help, std::function<double()> read);
   Histogram& histogram(std::string_view name, std::string_view help,
                        std::vector<double> upper_bounds);
   // An info metric: one gauge sample, always 1, that carries `labels` (name, value) in order,
@@ -124,6 +129,30 @@ class MetricsRegistry {
   std::vector<std::unique_ptr<Entry>> entries_;
 };
 
+// Metrics that more than one daemon exports. Each has one name (no metawall_<daemon>_ prefix) and
+// one HELP text everywhere, so that a dashboard sums or compares them across the wall with one
+// query and tells the daemons apart by Prometheus' job and instance labels. Registering them
+// through these functions, rather than by name in each daemon, keeps the spelling from drifting.
+// Label values that mean the same in every daemon are spelled the same too: a stream's own end
+// is net::closeReasonName (peer_closed, timeout, slow_reader, ...), prefixed with the peer's
+// role for an outgoing link ("master_timeout", "stated_peer_closed"); a connection refused for a
+// cap is "connection_cap" whichever cap it was.
+namespace shared_metrics {
+// metawall_streams_closed_total{reason}: streams between daemons that ended, by reason.
+CounterFamily& streamsClosed(MetricsRegistry& registry);
+// metawall_connections_refused_total{reason}: incoming connections closed at their accept,
+// by reason (net::acceptFailureName, or the daemon's own cap).
+CounterFamily& connectionsRefused(MetricsRegistry& registry);
+// metawall_connections_accepted_total: incoming stream connections accepted; `read` returns the
+// daemon's listeners' FramedListener::accepted() (summed).
+void connectionsAccepted(MetricsRegistry& registry, std::function<double()> read);
+// metawall_connections_open: accepted stream connections whose sockets are open now.
+void connectionsOpen(MetricsRegistry& registry, std::function<double()> read);
+// metawall_auth_failures_total{reason}: stream handshakes refused or failed (docs/SECURITY.md),
+// by auth::Refusal::label, on either side of a stream.
+CounterFamily& authFailures(MetricsRegistry& registry);
+}  // namespace shared_metrics
+
 // What a client can make the metrics endpoint hold (MetricsServer::start). A scrape is one short
 // request; anything else is closed early, so a client cannot pin descriptors or memory.
 struct MetricsServerOptions {
@@ -143,7 +172,8 @@ struct MetricsServerOptions {
 // "Content-Type: text/plain; version=0.0.4" and registry.render(); any other path 404; other
 // methods on /metrics 405; a malformed request 400. One request per connection: every answer
 // says "Connection: close" (Prometheus and curl take that). The page ends with the server's own
-// counter, metawall_metrics_http_rejected_total{reason=...}: connections and requests it refused
+// counters, metawall_metrics_http_requests_total (requests read, whatever their path or answer)
+// and metawall_metrics_http_rejected_total{reason=...}: connections and requests it refused
 // (the AcceptFailure labels "connection_cap", "no_descriptors", "accept_error"; "timeout",
 // "header_too_large", "body", "bad_request"). The registry must outlive the server. Loop thread
 // only.
