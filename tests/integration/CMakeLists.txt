@@ -25,6 +25,14 @@ add_test(NAME install.ProgramsWallsAndNotesLandUnderThePrefix
 set_tests_properties(install.ProgramsWallsAndNotesLandUnderThePrefix PROPERTIES TIMEOUT 120
   LABELS integration)
 
+# The README's deployment walk-through for every node of deploy/walls/lab-3x3.textproto, each node
+# installed into a directory of its own and checked with metawall-launch units --check.
+add_test(NAME deployment.EveryNodeOfTheLabWallChecksAfterTheWalkThrough
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deployment_test.sh ${CMAKE_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR})
+set_tests_properties(deployment.EveryNodeOfTheLabWallChecksAfterTheWalkThrough PROPERTIES
+  TIMEOUT 300 LABELS integration)
+
 # The Debian package (make package) holds what the install rules put under /usr, lintian finds
 # nothing it does not explain, its units verify and its man pages cover every option.
 add_test(NAME package.DebIsLintianCleanAndItsUnitsVerify

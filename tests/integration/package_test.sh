@@ -62,6 +62,7 @@ expected=(
   /usr/share/metawall/walls/demo-3x3.textproto
   /usr/share/metawall/walls/paper-3x3.textproto
   /usr/share/metawall/walls/ccv-5x2.textproto
+  /usr/share/metawall/walls/lab-3x3.textproto
   /usr/share/metawall/plot_frames.py
   /usr/share/doc/metawall/copyright
   /usr/share/doc/metawall/changelog.Debian.gz
