@@ -80,6 +80,7 @@ int main(int argc, char** argv) {
   std::string key_path, script_path, wall_path, screenshot_path, layout_path, ui_size = "960x720";
   std::string follow_address, stream_key_path;
   bool orbit = false, ui = false, frame_locked = false, exit_at_end = false, realtime = false;
+  uint64_t start_at_us = 0;
   uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
   app.add_option("--udp,--server", client_options.server,
                  "stated's UDP ingest, HOST:PORT (default: the wall file's stated.udp)");
@@ -104,6 +105,9 @@ int main(int argc, char** argv) {
   app.add_flag("--realtime", realtime,
                "script: send each row at its own t_s (an eye tracker's trace at its own sample "
                "rate), not one per --rate tick; --rate then only re-sends the last row");
+  app.add_option("--start-at-us", start_at_us,
+                 "--realtime: the script's time 0 is this wall-clock instant, microseconds since "
+                 "the Unix epoch (default: when it starts)");
   app.add_flag("--frame-locked", frame_locked,
                "row i (orbit frame i) is sent with frame = i+1, one per tick; then the last is "
                "re-sent until killed");
@@ -204,6 +208,7 @@ int main(int argc, char** argv) {
   if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
   if (follow && !frame_locked) return usage("--follow goes with --frame-locked");
   if (realtime && script_path.empty()) return usage("--realtime plays a --script");
+  if (start_at_us != 0 && !realtime) return usage("--start-at-us goes with --realtime");
   if (realtime && frame_locked) {
     return usage("--realtime plays the script's own times; --frame-locked plays a row a frame");
   }
@@ -291,7 +296,7 @@ int main(int argc, char** argv) {
   if (realtime) {
     (*client)->startScheduled(
         [&](uint64_t tick) { return metawall::handheld::realtimeDue(script, tick, frames); },
-        source, on_sent);
+        source, on_sent, start_at_us);
   } else if (!follow) {
     (*client)->start(source, on_sent);
   } else {

@@ -58,10 +58,16 @@ void HandheldClient::startBatch(BatchSource source, SentCallback on_sent) {
   batch_source_ = std::move(source);
 }
 
-void HandheldClient::startScheduled(Schedule schedule, Source source, SentCallback on_sent) {
+void HandheldClient::startScheduled(Schedule schedule, Source source, SentCallback on_sent,
+                                    uint64_t start_wall_us) {
   start(std::move(source), std::move(on_sent));
   schedule_ = std::move(schedule);
   first_tick_us_ = net::nowUs();
+  // The same instant on the monotonic clock the timer runs on.
+  if (start_wall_us != 0) {
+    first_tick_us_ +=
+        static_cast<int64_t>(start_wall_us) - static_cast<int64_t>(net::wallClockUs());
+  }
   scheduleNext();
 }
 

@@ -5,6 +5,7 @@
 //                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
 //                   [--deadline-ms N] [--orbit-stride K] [--no-movie] [--no-images]
 //                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
+//                   [--realtime]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 //                   [--gpu mesa|nvidia|none] [--nvidia-gpus N]
@@ -147,11 +148,16 @@ int main(int argc, char** argv) {
   app.add_option("--dataset", dataset, "data set directory made by metawall-prep");
   app.add_option("--out", out, "output directory");
   app.add_option("--frames", o.frames,
-                 "frames to run (default: the script's rows, or 120 of the orbit)");
+                 "frames to run (default: the script's rows, or 120 of the orbit or of a "
+                 "--realtime script)");
   app.add_option("--gaze", o.gaze,
                  "orbit (the handheld's deterministic orbit) or a gaze script (CSV); either way "
-                 "frame-locked: row i drives frame i+1")
+                 "frame-locked: row i drives frame i+1 (but see --realtime)")
       ->capture_default_str();
+  app.add_flag("--realtime", o.realtime,
+               "with --gaze FILE: play the script at its rows' own times (an eye tracker's trace, "
+               "metawall-handheld trace), the stack running free; stats.json then says where the "
+               "trace's gaze was at each frame's swap (--frames: default 120)");
   app.add_option("--mode", o.mode, "foveated, or fullres (the full-resolution baseline)")
       ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
@@ -263,6 +269,9 @@ int main(int argc, char** argv) {
   if (wall.empty() || dataset.empty() || out.empty()) {
     return metawall::daemon::usageFailed("metawall-launch",
                                          "--wall, --dataset and --out are required");
+  }
+  if (o.realtime && o.gaze == "orbit") {
+    return metawall::daemon::usageFailed("metawall-launch", "--realtime plays a --gaze FILE");
   }
   if (o.orbit_stride != 1 && o.gaze != "orbit") {
     return metawall::daemon::usageFailed("metawall-launch",

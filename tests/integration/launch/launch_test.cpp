@@ -265,6 +265,49 @@ TEST_F(LaunchStackTest, NoImagesRunWritesStatsButNoTilesFramesOrMovie) {
   EXPECT_FALSE(fs::exists(out / "wall.mp4"));
 }
 
+// --realtime: the handheld plays a trace (metawall-handheld trace) at its own times while the
+// stack runs free, and stats.json says for each frame after the trace began where its gaze was
+// at the swap, how far the drawn gaze was from it, and whether the fovea held it.
+TEST_F(LaunchStackTest, ARealtimeRunRecordsTheTracesGazeAtEverySwap) {
+  REQUIRE_STACK();
+  TempDir dir;
+  const std::string trace = dir.file("trace.csv");
+  const auto made = runProgram({binPath("metawall-handheld"), "trace", "--wall", kDemoWall, "--out",
+                                trace, "--seconds", "30", "--rate", "250"},
+                               60);
+  ASSERT_EQ(made.exit_code, 0) << made.err;
+  const fs::path out = dir.path() / "out";
+  // 200 frames: the demo wall runs at up to 200 fps here, and the trace begins 0.3 s into the
+  // frames.
+  auto r = runProgram(launchArgs(out, {"--gaze", trace, "--realtime", "--frames", "200",
+                                       "--no-progress", "--no-images"}),
+                      200);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("the trace's gaze at the swap in the fovea in "), std::string::npos)
+      << r.out;
+  std::ifstream in(out / "stats.json");
+  const json stats = json::parse(in, nullptr, false);
+  ASSERT_FALSE(stats.is_discarded());
+  ASSERT_EQ(stats["frames"].size(), 200u);
+  const json& rt = stats["summary"]["realtime"];
+  ASSERT_TRUE(rt.is_object()) << stats["summary"].dump();
+  EXPECT_GT(rt["frames"].get<int>(), 0);
+  EXPECT_TRUE(rt["in_fovea_share"].is_number());
+  size_t with_truth = 0;
+  for (const json& f : stats["frames"]) {
+    EXPECT_FALSE(f.contains("off_script"));  // nothing is frame-locked
+    if (!f.contains("true_gaze_px")) continue;
+    ++with_truth;
+    EXPECT_TRUE(f["true_gaze_in_fovea"].is_boolean());
+  }
+  EXPECT_EQ(with_truth, rt["frames"].get<size_t>());
+  // Started with the frames, on the launcher's clock, at its own times.
+  std::ifstream log_in(out / "logs" / "handheld.log");
+  const std::string handheld_log((std::istreambuf_iterator<char>(log_in)),
+                                 std::istreambuf_iterator<char>());
+  EXPECT_NE(handheld_log.find("sending to"), std::string::npos) << handheld_log;
+}
+
 // The pid of the running process whose command line (arguments joined by spaces) contains
 // every one of `parts`; 0 when there is none.
 pid_t pidOf(const std::vector<std::string>& parts) {

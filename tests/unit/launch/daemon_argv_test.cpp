@@ -137,6 +137,19 @@ TEST(DaemonArgvTest, HandheldIsFrameLockedAndPlaysTheOrbitOrTheScript) {
             "--keys", "/etc/mw/keys.txt", "--script", "/scripts/look.csv"}));
 }
 
+// A real-time run's handheld plays the script at its own times: not frame-locked, following
+// nothing (the launcher adds --start-at-us when the frames begin).
+TEST(DaemonArgvTest, ARealtimeRunsHandheldPlaysTheScriptAtItsOwnTimes) {
+  LaunchOptions o = options();
+  o.realtime = true;
+  RunSetup s = setup();
+  s.gaze_script = "/scripts/trace.csv";
+  EXPECT_EQ(handheldArgv(o, s, "127.0.0.1:40001", "tcp:127.0.0.1:40002"),
+            (Argv{"/opt/mw/bin/metawall-handheld", "--udp", "127.0.0.1:40001", "--device", "1",
+                  "--rate", std::to_string(kHandheldRate), "--wall", "/runs/a/wall.textproto",
+                  "--script", "/scripts/trace.csv", "--realtime"}));
+}
+
 // In a run the handheld follows the copy's stated through its query address, proving the run's
 // key there, so that it keeps a window ahead of the latched frames and resends it after a
 // restart of stated. Without a query address it plays as before, with no key.

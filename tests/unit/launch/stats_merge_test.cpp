@@ -472,5 +472,44 @@ TEST(StatsMergeTest, SummaryLineSaysFramesFrameTimeAndLatency) {
             "88.1 ms, 2 degraded (1 off-script)");
 }
 
+// A real-time run: each frame records where the trace's gaze was at its swap (its newest row by
+// the latest present time), how far that was from the gaze it was drawn for, and whether the
+// fovea (level 0's viewport less the seam band) held it; frames before the trace began, none.
+TEST(StatsMergeTest, ARealtimeRunSaysWhereTheTracesGazeWasAtEachSwap) {
+  StatsMergeOptions o = demoOptions();
+  o.geometry.width_m = 2.6;
+  o.geometry.height_m = 1.95;
+  o.geometry.viewer_distance_m = 2.0;
+  o.frame_locked = false;
+  o.border_band_px = 4;
+  o.trace = {{0.0, 0.5, 0.5}, {0.05, 0.9, 0.5}};
+  o.trace_start_us = 1'002'000;
+  std::vector<CompositorStats> in(1);
+  // Swaps (presents) at 1.001 s (before the trace), 1.034 s and 1.067 s.
+  for (uint64_t f = 1; f <= 3; ++f)
+    in[0].lines.push_back(line(f, 0, 1'000'000 + (f - 1) * 33'000, 1.0, "20000"));
+  const auto m = mergeStats(o, in);
+  const json& frames = m.json["frames"];
+  ASSERT_EQ(frames.size(), 3u);
+  EXPECT_FALSE(frames[0].contains("true_gaze_px"));
+  EXPECT_EQ(frames[1]["true_gaze_px"], json::array({480.0, 360.0}));  // row 0: the drawn gaze
+  EXPECT_DOUBLE_EQ(frames[1]["gaze_error_deg"].get<double>(), 0.0);
+  EXPECT_TRUE(frames[1]["true_gaze_in_fovea"].get<bool>());
+  EXPECT_NEAR(frames[2]["true_gaze_px"][0].get<double>(), 864.0, 1e-9);  // row 1, off level 0
+  EXPECT_NEAR(frames[2]["gaze_error_deg"].get<double>(), std::atan(0.4 * 2.6 / 2.0) * 180 / M_PI,
+              1e-3);
+  EXPECT_FALSE(frames[2]["true_gaze_in_fovea"].get<bool>());
+  const json& r = m.json["summary"]["realtime"];
+  EXPECT_EQ(r["frames"], 2);
+  EXPECT_DOUBLE_EQ(r["in_fovea_share"].get<double>(), 0.5);
+  EXPECT_NEAR(r["gaze_error_deg_p99"].get<double>(), 27.474, 1e-3);
+  EXPECT_FALSE(frames[1].contains("off_script"));  // nothing is frame-locked
+  EXPECT_NE(summaryLine(m.json["summary"])
+                .find("the trace's gaze at the swap in the fovea in "
+                      "50.0% of 2 frames"),
+            std::string::npos)
+      << summaryLine(m.json["summary"]);
+}
+
 }  // namespace
 }  // namespace metawall::launch

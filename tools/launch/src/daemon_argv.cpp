@@ -72,10 +72,18 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
                                    "--device",
                                    std::to_string(setup.handheld_device),
                                    "--rate",
-                                   std::to_string(kHandheldRate),
-                                   "--frame-locked",
-                                   "--wall",
-                                   setup.wall_copy.string()};
+                                   std::to_string(kHandheldRate)};
+  // A real-time trace plays at its own times (the launcher adds --start-at-us when the frames
+  // begin); every other path is frame-locked.
+  if (options.realtime) {
+    argv.insert(argv.end(), {"--wall", setup.wall_copy.string(), "--script",
+                             setup.gaze_script.string(), "--realtime"});
+    if (!setup.handheld_keys_file.empty()) {
+      argv.insert(argv.end(), {"--keys", setup.handheld_keys_file});
+    }
+    return argv;
+  }
+  argv.insert(argv.end(), {"--frame-locked", "--wall", setup.wall_copy.string()});
   // It keeps within a window of the frames stated latched, and sends it again when stated
   // restarts: a run of any length, or one whose stated was restarted, finds every frame's packet.
   if (!stated_query.empty()) {

@@ -48,6 +48,9 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 
 constexpr uint64_t kDefaultOrbitFrames = 120;
+// A real-time trace's time 0 this far after the frames begin: the handheld is started then and
+// must be up, with its socket, before its first row is due.
+constexpr uint64_t kRealtimeLeadUs = 300'000;
 // A run starts once stated holds this many frame-locked packets (or one per frame of a shorter
 // path); the handheld then keeps its window of frames ahead of the newest latched one (it
 // follows stated, --follow), far more than the wall makes between two of its polls.
@@ -103,6 +106,9 @@ class Launch {
   // The frame the handheld's path ends on (a script's rows, the orbit's frames): every later
   // frame shows its state (stats_merge.h judges the frames against it).
   uint64_t path_frames_ = 0;
+  // A real-time run: the trace and the wall-clock instant of its time 0 (stats_merge.h).
+  std::vector<StatsMergeOptions::TraceRow> trace_;
+  uint64_t trace_start_us_ = 0;
   std::string stated_query_;
   // The run's stream key (out_dir/stream.key): the launcher's own queries to stated prove it.
   std::optional<auth::StreamKey> stream_key_;
@@ -169,8 +175,17 @@ core::Status Launch::setUp() {
     auto script = handheld::loadScriptFile(setup_.gaze_script.string());
     if (!script) return script.error().context("--gaze");
     const uint64_t rows = script->size();
-    if (opt_.frames == 0) opt_.frames = rows;
-    path_frames_ = std::min(rows, opt_.frames);
+    if (opt_.realtime) {
+      // The trace runs at its own times, so its rows are no frame count; nor is any frame a
+      // row's (path_frames_ 0: nothing judged against the script).
+      if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
+      for (const auto& row : *script) {
+        trace_.push_back({row.t_s, row.state.gaze_x, row.state.gaze_y});
+      }
+    } else {
+      if (opt_.frames == 0) opt_.frames = rows;
+      path_frames_ = std::min(rows, opt_.frames);
+    }
   } else {
     if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
     path_frames_ = opt_.frames;
@@ -337,6 +352,11 @@ void Launch::enterPhase(Phase phase) {
       queueStarts(DaemonKind::kStated);
       break;
     case Phase::kPackets:
+      // A real-time trace starts with the frames (kRunning), and nothing waits at stated.
+      if (opt_.realtime) {
+        enterPhase(Phase::kWall);
+        return;
+      }
       queueStarts(DaemonKind::kHandheld);
       packet_timer_->startPeriodic(milliseconds(100));
       break;
@@ -347,6 +367,17 @@ void Launch::enterPhase(Phase phase) {
       break;
     case Phase::kRunning:
       run_started_us_ = net::nowUs();
+      if (opt_.realtime) {
+        // The trace's time 0 a moment ahead, time for the handheld to start; a restarted
+        // handheld keeps it, so the trace stays on the same clock.
+        trace_start_us_ = net::wallClockUs() + kRealtimeLeadUs;
+        for (auto& d : supervisor_.daemons()) {
+          if (d->spec.kind != DaemonKind::kHandheld) continue;
+          d->spec.argv.insert(d->spec.argv.end(),
+                              {"--start-at-us", std::to_string(trace_start_us_)});
+        }
+        queueStarts(DaemonKind::kHandheld);
+      }
       if (opt_.progress) progress_timer_->startPeriodic(milliseconds(250));
       break;
     case Phase::kDone:
@@ -450,7 +481,8 @@ void Launch::progressTick(bool final) {
 
 int Launch::finish(bool interrupted) {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
-  const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_, path_frames_);
+  const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_, path_frames_,
+                                           trace_, trace_start_us_);
   frames_presented_ = merged.frames.size();
   if (!writeStatsJson(opt_.out_dir, merged)) {
     if (result_ == kExitOk) result_ = kExitFailed;

@@ -39,10 +39,16 @@ std::vector<std::string> readLines(const fs::path& path) {
 MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
                           const std::string& mode,
                           const std::map<uint32_t, std::vector<fs::path>>& stats_files,
-                          uint64_t script_frames) {
+                          uint64_t script_frames,
+                          const std::vector<StatsMergeOptions::TraceRow>& trace,
+                          uint64_t trace_start_us) {
   StatsMergeOptions mo;
   mo.mode = mode;
   mo.script_frames = script_frames;
+  mo.frame_locked = trace.empty();
+  mo.trace = trace;
+  mo.trace_start_us = trace_start_us;
+  mo.border_band_px = static_cast<int>(wall.border_band_px());
   mo.geometry = geometry;
   for (uint32_t s : wall::levelScales(wall)) mo.scales.push_back(static_cast<int>(s));
   std::vector<CompositorStats> input;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <numeric>
 #include <optional>
@@ -12,6 +13,7 @@
 
 #include "metawall/v1/frame_stats.pb.h"
 #include "metawall/wall/frame_view.h"
+#include "metawall/wall/gaze_motion.h"
 #include "metawall/wall/pyramid.h"
 
 namespace metawall::launch {
@@ -118,6 +120,9 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   // neither counts as a change nor resets the comparison.
   std::optional<uint64_t> prev_quality;
   size_t quality_changes = 0;
+  // Real-time runs: the frames with a true gaze, those whose true gaze the fovea held, the errors.
+  size_t true_gaze_frames = 0, in_fovea_frames = 0;
+  std::vector<double> gaze_error_deg;
 
   // Without the path's last frame from the caller: the newest state any frame showed, the path's
   // end as far as the lines tell (see stats_merge.h).
@@ -231,6 +236,38 @@ MergedStats mergeStats(const StatsMergeOptions& options,
                          {"height", v.rect.height},
                          {"scale", v.scale}});
         }
+      }
+    }
+    // Real-time runs: where the trace's gaze was when the frame reached the wall.
+    uint64_t swap_us = 0;
+    for (const auto& [cid, m] : lines) swap_us = std::max(swap_us, m.present_time_us());
+    if (!options.trace.empty() && swap_us >= options.trace_start_us && wall_w > 0 && wall_h > 0) {
+      const double t = static_cast<double>(swap_us - options.trace_start_us) * 1e-6;
+      const auto after = std::upper_bound(
+          options.trace.begin(), options.trace.end(), t,
+          [](double at, const StatsMergeOptions::TraceRow& row) { return at < row.t_s; });
+      if (after != options.trace.begin()) {
+        const auto& row = *std::prev(after);
+        const double tx = row.x * wall_w, ty = row.y * wall_h;
+        f["true_gaze_px"] = json::array({tx, ty});
+        ++true_gaze_frames;
+        if (have_gaze) {
+          const double error = wall::gazeAngleDeg(
+              options.geometry, {gaze_x / wall_w, gaze_y / wall_h}, {row.x, row.y});
+          f["gaze_error_deg"] = round3(error);
+          gaze_error_deg.push_back(error);
+        }
+        bool inside = false;
+        if (!vps.empty()) {
+          const auto& v0 = vps[0];
+          const double b = options.border_band_px;
+          inside = tx >= v0["x"].get<double>() + b &&
+                   tx < v0["x"].get<double>() + v0["width"].get<double>() - b &&
+                   ty >= v0["y"].get<double>() + b &&
+                   ty < v0["y"].get<double>() + v0["height"].get<double>() - b;
+        }
+        f["true_gaze_in_fovea"] = inside;
+        if (inside) ++in_fovea_frames;
       }
     }
     f["viewports"] = std::move(vps);
@@ -356,6 +393,19 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   summary["frames"] = by_frame.size();
   summary["frames_degraded"] = degraded_frames;
   summary["frames_off_script"] = judged_frames > 0 ? json(off_script_frames) : json(nullptr);
+  if (!options.trace.empty()) {
+    summary["realtime"] = {
+        {"frames", true_gaze_frames},
+        {"in_fovea_share", true_gaze_frames > 0
+                               ? json(std::round(static_cast<double>(in_fovea_frames) /
+                                                 static_cast<double>(true_gaze_frames) * 10000.0) /
+                                      10000.0)
+                               : json(nullptr)},
+        {"gaze_error_deg_p50",
+         gaze_error_deg.empty() ? json(nullptr) : json(round3(percentile(gaze_error_deg, 0.5)))},
+        {"gaze_error_deg_p99",
+         gaze_error_deg.empty() ? json(nullptr) : json(round3(percentile(gaze_error_deg, 0.99)))}};
+  }
   const double fmed = median(frame_ms);
   summary["frame_ms_median"] = round3(fmed);
   const double mean = frame_ms.empty() ? 0.0
@@ -421,9 +471,21 @@ std::string summaryLine(const nlohmann::json& s) {
       s.contains("frames_off_script") && s["frames_off_script"].is_number()
           ? fmt::format(" ({} off-script)", s["frames_off_script"].get<uint64_t>())
           : std::string();
-  return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded{}",
+  // A real-time run: how often the fovea held the trace's gaze when the frame reached the wall.
+  std::string realtime;
+  if (s.contains("realtime") && s["realtime"]["in_fovea_share"].is_number()) {
+    const auto& r = s["realtime"];
+    realtime = fmt::format("; the trace's gaze at the swap in the fovea in {:.1f}% of {} frames",
+                           r["in_fovea_share"].get<double>() * 100, r["frames"].get<uint64_t>());
+    if (r["gaze_error_deg_p50"].is_number()) {
+      realtime +=
+          fmt::format(", {:.2f}° / {:.2f}° from the drawn gaze (p50 / p99)",
+                      r["gaze_error_deg_p50"].get<double>(), r["gaze_error_deg_p99"].get<double>());
+    }
+  }
+  return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded{}{}",
                      s.value("frames", 0), num("frame_ms_median"), num("fps"), g2p,
-                     s.value("frames_degraded", 0), off_script);
+                     s.value("frames_degraded", 0), off_script, realtime);
 }
 
 }  // namespace metawall::launch

@@ -63,9 +63,12 @@ class HandheldClient {
   // its own.
   using Schedule = std::function<std::optional<double>(uint64_t tick)>;
   // As start(), but each tick at its own time (a recorded trace played at its own sample rate):
-  // tick i fires `schedule(i)` seconds after this call, measured from the start so that the
-  // timing does not drift; once `schedule` says nullopt, ticks go on every 1 / rate_hz.
-  void startScheduled(Schedule schedule, Source source, SentCallback on_sent = {});
+  // tick i fires `schedule(i)` seconds after the start, measured from it so that the timing does
+  // not drift; once `schedule` says nullopt, ticks go on every 1 / rate_hz. The start is this call,
+  // or the wall-clock instant `start_wall_us` (microseconds since the Unix epoch, e.g. one a
+  // launcher chose so that the trace's time 0 is known to it) when that is not 0.
+  void startScheduled(Schedule schedule, Source source, SentCallback on_sent = {},
+                      uint64_t start_wall_us = 0);
   void stop();
 
   // Sends `state` now, outside the timer (the UI sends as you touch); the timer keeps its rhythm.

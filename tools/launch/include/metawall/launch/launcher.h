@@ -62,6 +62,10 @@ struct LaunchOptions {
   std::filesystem::path out_dir;
   uint64_t frames = 0;         // 0: the script's rows, or 120 for the orbit
   std::string gaze = "orbit";  // "orbit" or a script file (CSV, docs/ARCHITECTURE.md)
+  // The script played in real time, at its rows' own times (an eye tracker's trace), not frame
+  // by frame: the stack runs free, the handheld starts with the frames, and stats.json says where
+  // the trace's gaze was at each frame's swap. frames 0 then means 120.
+  bool realtime = false;
   // The orbit: frame i shows orbit frame i * orbit_stride (metawall-handheld --orbit-stride), a
   // sample of the whole orbit in fewer frames (a baseline that cannot afford all 720).
   uint64_t orbit_stride = 1;

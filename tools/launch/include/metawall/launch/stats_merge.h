@@ -39,6 +39,13 @@
 //                     the master did not present, an empty tau_px).
 //   state_frame       HandheldPacket.frame of the state the frame was drawn with (the smallest
 //                     over compositors; left out when no line says it)
+//   true_gaze_px      real-time runs (StatsMergeOptions::trace): [x, y] wall pixels, where the
+//                     trace's gaze was at the frame's swap (the latest compositor's present
+//                     time): its newest row by then; left out before the trace began
+//   gaze_error_deg    real-time runs: the angle, at the viewer, between the gaze the frame was
+//                     drawn for (gaze_px) and true_gaze_px (wall::gazeAngleDeg)
+//   true_gaze_in_fovea real-time runs: true_gaze_px lies inside the level-0 viewport less its
+//                     seam band (border_band_px on each side): the viewer saw full detail
 //   off_script        frame-locked runs, where state_frame is known: true when it is not the
 //                     script's frame for this frame (frame N expects N, or the script's last
 //                     frame after it; StatsMergeOptions::script_frames); such a frame is
@@ -55,7 +62,8 @@
 // triangles_drawn_mean (the level's triangles per frame, mean over frames) and
 // triangles_max_over_mean (max over frames of that total, over its mean: 1.0 is perfectly flat),
 // renderer_balance (max over frames of the busiest renderer of the level over the level's mean per
-// renderer).
+// renderer). Real-time runs add realtime: frames (those with a true gaze), in_fovea_share (of
+// those, the share with true_gaze_in_fovea), gaze_error_deg_p50 / _p99.
 #pragma once
 
 #include <cstdint>
@@ -84,6 +92,16 @@ struct StatsMergeOptions {
   // frame's state (stated away until the end).
   bool frame_locked = true;
   uint64_t script_frames = 0;
+  // A run played in real time (metawall-launch --realtime): the gaze trace the handheld played
+  // (its rows' times, seconds from its start, and gazes, normalized) and the wall-clock instant
+  // of its time 0 (microseconds since the Unix epoch). Each frame then records where the trace's
+  // gaze was at its swap; empty: not such a run.
+  struct TraceRow {
+    double t_s = 0, x = 0.5, y = 0.5;
+  };
+  std::vector<TraceRow> trace;
+  uint64_t trace_start_us = 0;
+  int border_band_px = 0;  // the wall's seam band, which the fovea's usable part leaves out
 };
 
 // What one compositor wrote: its id and its stats lines, in file order.
