@@ -338,14 +338,18 @@ TEST(DashboardTest, EveryDaemonsMetricsFollowThePrometheusConventions) {
     for (const auto& [name, m] : metrics) {
       EXPECT_FALSE(m.type.empty()) << name << " has samples but no # TYPE";
       EXPECT_FALSE(m.help.empty()) << name << " has no # HELP";
-      if (m.type == "counter") EXPECT_TRUE(name.ends_with("_total")) << "counter " << name;
+      if (m.type == "counter") {
+        EXPECT_TRUE(name.ends_with("_total")) << "counter " << name;
+      }
       for (const std::string unit :
            {"_us", "_ms", "_microseconds", "_milliseconds", "_kib", "_kb", "_mb", "_px"}) {
         EXPECT_FALSE(name.ends_with(unit) || name.find(unit + "_") != std::string::npos)
             << name << ": not a base unit (seconds, bytes, ...)";
       }
       // Every histogram of the stack is a duration.
-      if (m.type == "histogram") EXPECT_TRUE(name.ends_with("_seconds")) << "histogram " << name;
+      if (m.type == "histogram") {
+        EXPECT_TRUE(name.ends_with("_seconds")) << "histogram " << name;
+      }
       if (name.ends_with("_seconds")) {
         EXPECT_NE(m.help.find("seconds"), std::string::npos) << name << ": " << m.help;
       }
