@@ -815,6 +815,17 @@ core::Result<std::unique_ptr<StatedDaemon>> StatedDaemon::create(net::EventLoop&
   if (auto fits = state::checkSnapshotFits(options.max_devices, so.max_answer_bytes); !fits) {
     return fits.error().context(fmt::format("--max-devices {}", options.max_devices));
   }
+  // The wall file's gaze prediction, with the wall's geometry for its angles.
+  if (wall->gaze_prediction().enabled()) {
+    so.prediction.enabled = true;
+    so.prediction.geometry = wall::geometryOf(*wall);
+    so.prediction.lead_ms = wall->gaze_prediction().lead_ms();
+    so.prediction.frames_in_flight = wall->frames_in_flight();
+    MW_INFO("gaze prediction on: {}",
+            so.prediction.lead_ms > 0
+                ? fmt::format("{} ms past each latch", so.prediction.lead_ms)
+                : std::string("measured lead (frames in flight x frame time)"));
+  }
 
   std::optional<auth::StreamKey> stream_key;
   if (const auto path = auth::resolveStreamKeyPath(options.stream_key_path)) {

@@ -1,8 +1,8 @@
 # libs/state: the pure logic of metawall-stated (docs/ARCHITECTURE.md data flow steps 1 and 3): the
 # handheld packet codec (HMAC-SHA256 from libs/auth), the per-device table with sequence checks,
 # staleness and frame-locked packets, the per-source rate limit, snapshot latching and the query
-# streams' gate (query_gate.h: the handshake from libs/auth). Links core, auth and proto; no
-# sockets.
+# streams' gate (query_gate.h: the handshake from libs/auth) and the gaze prediction (libs/wall
+# gaze_motion.h, per device). Links core, auth, proto and wall; no sockets.
 add_library(metawall_state STATIC
   src/device_table.cpp
   src/packet_codec.cpp
@@ -13,7 +13,7 @@ add_library(metawall_state STATIC
 )
 target_include_directories(metawall_state PUBLIC include)
 target_link_libraries(metawall_state
-  PUBLIC metawall_core metawall_auth metawall_proto
+  PUBLIC metawall_core metawall_auth metawall_proto metawall_wall
   PRIVATE fmt::fmt)
 
 # metawall_state_client: the blocking client of stated's query endpoint (query_client.h) that

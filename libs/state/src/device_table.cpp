@@ -406,11 +406,12 @@ void DeviceTable::refreshBlock(int64_t now_us) const {
 }
 
 void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us,
-                                std::string& out, uint32_t wrap_field) const {
+                                std::string& out, uint32_t wrap_field,
+                                std::string_view extra) const {
   refreshBlock(now_us);
   const size_t snapshot_size =
       wire::varintFieldSize(1, frame) + wire::varintFieldSize(2, latched_wall_us) + block_.size() +
-      (block_primary_ != nullptr ? wire::varintFieldSize(4, block_primary_->id) : 0);
+      (block_primary_ != nullptr ? wire::varintFieldSize(4, block_primary_->id) : 0) + extra.size();
   const size_t total =
       wrap_field == 0 ? snapshot_size : wire::bytesFieldSize(wrap_field, snapshot_size, true);
   const size_t at = out.size();
@@ -421,6 +422,7 @@ void DeviceTable::writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_
   w.varintField(2, latched_wall_us);
   w.raw(block_);
   if (block_primary_ != nullptr) w.varintField(4, block_primary_->id);
+  w.raw(extra);
 }
 
 DeviceTable::Counts DeviceTable::counts(int64_t now_us) const {

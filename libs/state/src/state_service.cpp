@@ -34,7 +34,10 @@ StateService::StateService(const StateServiceOptions& options)
       limiter_(options.rate_limit),
       devices_(deviceOptions(options)),
       max_answer_bytes_(options.max_answer_bytes),
-      instance_((uint64_t{std::random_device{}()} << 32) | std::random_device{}()) {}
+      instance_((uint64_t{std::random_device{}()} << 32) | std::random_device{}()),
+      prediction_(options.prediction),
+      stale_after_us_(options.devices.stale_after_us),
+      max_devices_(options.devices.max_devices) {}
 
 DropReason StateService::ingest(std::span<const std::byte> data, size_t original_size,
                                 uint64_t source_key, int64_t now_us, uint64_t wall_us) {
@@ -49,6 +52,7 @@ DropReason StateService::ingest(std::span<const std::byte> data, size_t original
     reason = opener_.open(data, packet_, &body);
     if (reason == DropReason::kNone) {
       reason = devices_.offer(packet_, body, Source::kUdp, now_us, wall_us);
+      if (reason == DropReason::kNone) observeGaze(packet_, wall_us);
     }
   }
   if (reason == DropReason::kNone) {
@@ -77,7 +81,65 @@ void StateService::pointerUpdate(uint32_t device_id, double gaze_x, double gaze_
   }
   p.set_zoom(1);
   p.set_buttons(buttons);
-  if (!devices_.set(p, Source::kUsb, now_us, wall_us)) ++pointers_dropped_;
+  if (!devices_.set(p, Source::kUsb, now_us, wall_us)) {
+    ++pointers_dropped_;
+  } else {
+    observeGaze(p, wall_us);
+  }
+}
+
+void StateService::observeGaze(const v1::HandheldPacket& packet, uint64_t wall_us) {
+  // A frame-locked packet is a script's state for its frame: predicting it would change the run.
+  if (!prediction_.enabled || packet.frame() != 0) return;
+  auto it = motions_.find(packet.device_id());
+  if (it == motions_.end()) {
+    // As many as the device table holds: the one heard from longest ago makes room.
+    if (motions_.size() >= max_devices_ && !motions_.empty()) {
+      motions_.erase(
+          std::min_element(motions_.begin(), motions_.end(), [](const auto& a, const auto& b) {
+            return a.second.arrival_wall_us < b.second.arrival_wall_us;
+          }));
+    }
+    it = motions_.emplace(packet.device_id(), Motion{wall::GazeMotion(prediction_.geometry), 0})
+             .first;
+  }
+  // The device's own clock times its samples: the gaps between its packets are what it saw.
+  it->second.motion.add(static_cast<double>(packet.send_time_us()) * 1e-6,
+                        {packet.gaze_x(), packet.gaze_y()});
+  it->second.arrival_wall_us = wall_us;
+}
+
+std::string_view StateService::predictions(uint64_t wall_us) {
+  predicted_bytes_.clear();
+  if (!prediction_.enabled) return predicted_bytes_;
+  const double lead_s = prediction_.lead_ms > 0
+                            ? prediction_.lead_ms * 1e-3
+                            : prediction_.frames_in_flight * latch_gap_smoothed_us_ * 1e-6;
+  predicted_.clear_predicted();
+  for (auto it = motions_.begin(); it != motions_.end();) {
+    const Motion& m = it->second;
+    const auto last_t = m.motion.lastTime();
+    // A device gone quiet is stale: its last gaze stands, nothing is carried on.
+    if (!last_t || static_cast<int64_t>(wall_us - m.arrival_wall_us) > stale_after_us_) {
+      it = motions_.erase(it);
+      continue;
+    }
+    if (predicted_.predicted_size() < static_cast<int>(kMaxPredictedDevices)) {
+      const double age_s =
+          wall_us > m.arrival_wall_us ? static_cast<double>(wall_us - m.arrival_wall_us) * 1e-6 : 0;
+      const double ahead_s = age_s + lead_s;
+      const wall::GazePoint p = m.motion.predict(*last_t + ahead_s);
+      auto* e = predicted_.add_predicted();
+      e->set_device_id(it->first);
+      e->set_gaze_x(static_cast<float>(p.x));
+      e->set_gaze_y(static_cast<float>(p.y));
+      e->set_movement(wall::eyeMovementName(m.motion.movement()));
+      e->set_ahead_ms(ahead_s * 1e3);
+    }
+    ++it;
+  }
+  predicted_.SerializeToString(&predicted_bytes_);
+  return predicted_bytes_;
 }
 
 std::string_view StateService::error(std::string_view message) {
@@ -111,12 +173,12 @@ StateService::Answer StateService::answerAnySize(const v1::QueryRequest& request
       if (frame == 0) return {error("snapshot frames start at 1"), nullptr};
       if (LatchedBytes latched = latch_.find(frame)) return {*latched, std::move(latched)};
       response_.clear();
-      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1);
+      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1, predictions(wall_us));
       return {response_, nullptr};
     }
     case v1::QueryRequest::kCurrent: {
       response_.clear();
-      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1);
+      devices_.writeSnapshot(0, wall_us, now_us, response_, /*wrap_field=*/1, predictions(wall_us));
       return {response_, nullptr};
     }
     case v1::QueryRequest::kStats: {
@@ -167,8 +229,15 @@ StateService::Answer StateService::latchedAnswer(uint64_t frame, int64_t now_us,
   // A connection may still be sending the buffer's last latch: then take a new one.
   if (hot_ == nullptr || hot_.use_count() > 1) hot_ = std::make_shared<std::string>();
   hot_->clear();
-  devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1);
+  devices_.writeSnapshot(frame, wall_us, now_us, *hot_, /*wrap_field=*/1, predictions(wall_us));
   last_latch_gap_us_ = latches_ == 0 ? 0 : now_us - last_latch_us_;
+  // The frame time, for the measured lead; a pause of the wall (a second or more) is no frame.
+  if (latches_ > 0 && last_latch_gap_us_ > 0 && last_latch_gap_us_ < 1'000'000) {
+    latch_gap_smoothed_us_ =
+        latch_gap_smoothed_us_ == 0
+            ? static_cast<double>(last_latch_gap_us_)
+            : 0.9 * latch_gap_smoothed_us_ + 0.1 * static_cast<double>(last_latch_gap_us_);
+  }
   last_latch_us_ = now_us;
   ++latches_;
   LatchedBytes latched = latch_.store(frame, LatchedBytes(hot_));

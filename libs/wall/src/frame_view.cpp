@@ -59,6 +59,13 @@ ViewInput viewInputOf(const v1::Snapshot& snapshot) {
     in.arrival_time_us = device.arrival_time_us();
     break;
   }
+  // Where stated predicts the primary device's gaze at the frame's swap, the frame is drawn there.
+  for (const auto& p : snapshot.predicted()) {
+    if (!in.has_device || p.device_id() != snapshot.primary_device_id()) continue;
+    in.gaze_x = p.gaze_x();
+    in.gaze_y = p.gaze_y();
+    break;
+  }
   return in;
 }
 

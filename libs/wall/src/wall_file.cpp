@@ -160,6 +160,11 @@ class Validator {
       return fail(where(t, wall, "quality_floor"), "quality_floor",
                   fmt::format("{} must be in (0, 1]", wall.quality_floor()));
     }
+    const double lead = wall.gaze_prediction().lead_ms();
+    if (!(lead >= 0 && lead <= 1000)) {
+      return fail(where(t, wall, "gaze_prediction"), "gaze_prediction.lead_ms",
+                  fmt::format("{} must be in [0, 1000] ms (0: measured)", lead));
+    }
     return {};
   }
 

@@ -312,6 +312,36 @@ TEST(Stated, CtlFindsStatedFromTheWallAndPrintsNumbersAndTimes) {
   }
 }
 
+// With the wall file's gaze prediction on, a moving gaze is answered with where stated expects
+// it (Snapshot.predicted: the device, the gaze carried on, what the eye does), and metawall-ctl
+// shows it beside the packet's.
+TEST(Stated, WithGazePredictionOnSnapshotsCarryThePredictedGaze) {
+  Stated::Setup setup;
+  setup.wall_extra = "gaze_prediction { enabled: true lead_ms: 100 }\n";
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  // A pursuit to the right, a packet every 5 ms.
+  for (uint64_t k = 0; k < 40; ++k) {
+    stated.send(packet(1, k + 1, static_cast<float>(0.3 + 0.0005 * k)));
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_TRUE(stated.waitReceived(40)) << stated.log();
+  auto client = stated.client();
+  auto current = client.current();
+  ASSERT_TRUE(current) << current.error().message();
+  ASSERT_EQ(current->predicted_size(), 1) << current->DebugString();
+  const auto& p = current->predicted(0);
+  EXPECT_EQ(p.device_id(), 1u);
+  EXPECT_EQ(p.movement(), "pursuit");
+  EXPECT_GE(p.ahead_ms(), 100.0);
+  EXPECT_GT(p.gaze_x(), current->devices(0).packet().gaze_x());  // ahead of the last packet
+  EXPECT_NE(stated.log().find("gaze prediction on: 100 ms past each latch"), std::string::npos)
+      << stated.log();
+  const auto ctl = runProgram({binPath("metawall-ctl"), "--stated", stated.query(), "state"}, 30);
+  ASSERT_EQ(ctl.exit_code, 0) << ctl.err;
+  EXPECT_EQ(nlohmann::json::parse(ctl.out)["predicted"][0]["movement"], "pursuit") << ctl.out;
+}
+
 // metawall-ctl snapshot N never latches: the renderers' first request for N latches the state
 // of their moment, not of the tool's; once N is latched, ctl shows what they got.
 TEST(Stated, CtlSnapshotReadsWithoutLatching) {

@@ -341,6 +341,78 @@ TEST_F(StateServiceTest, PointerUpdatesBecomeUsbDevices) {
   EXPECT_TRUE(latch(2).snapshot().devices(0).stale());
 }
 
+// Gaze prediction on: a live device's packets feed its motion, and every snapshot carries where
+// its gaze will be the lead past the snapshot (the newest packet carried on by its age and the
+// lead), the bytes as protobuf writes them; frame-locked devices and quiet ones are not predicted.
+class GazePredictionTest : public ::testing::Test {
+ protected:
+  static StateServiceOptions options(bool enabled) {
+    StateServiceOptions o;
+    o.prediction.enabled = enabled;
+    o.prediction.geometry = wall::WallGeometry{.columns = 3,
+                                               .rows = 3,
+                                               .tile_width_px = 1024,
+                                               .tile_height_px = 768,
+                                               .width_m = 2.6,
+                                               .height_m = 1.95,
+                                               .viewer_distance_m = 2.0};
+    o.prediction.lead_ms = 50;
+    return o;
+  }
+  // A pursuit of a tenth of the wall a second to the right, a packet every 4 ms from the
+  // device's clock's 1 s, arriving 1 ms after it was sent.
+  static void pursue(StateService& s, uint32_t device, uint64_t frame = 0) {
+    for (uint64_t k = 0; k < 50; ++k) {
+      v1::HandheldPacket p =
+          packet(device, k + 1, static_cast<float>(0.3 + 0.1 * 0.004 * k), frame);
+      p.set_send_time_us(1'000'000 + 4'000 * k);
+      const std::string d = sealPacket(p, {});
+      ASSERT_EQ(s.ingest(std::as_bytes(std::span(d.data(), d.size())), d.size(), 1,
+                         static_cast<int64_t>(4'000 * k), 1'001'000 + 4'000 * k),
+                DropReason::kNone);
+    }
+  }
+  static v1::QueryResponse latch(StateService& s, uint64_t frame, uint64_t wall_us) {
+    v1::QueryRequest r;
+    r.set_snapshot_frame(frame);
+    const auto bytes = s.answer(r, 200'000, wall_us).bytes;
+    v1::QueryResponse response;
+    EXPECT_TRUE(response.ParseFromArray(bytes.data(), static_cast<int>(bytes.size())));
+    EXPECT_EQ(std::string(bytes), response.SerializeAsString());
+    return response;
+  }
+  static constexpr uint64_t kLastArrival = 1'001'000 + 4'000 * 49;
+};
+
+TEST_F(GazePredictionTest, ALiveDevicesGazeIsCarriedOnByItsAgeAndTheLead) {
+  StateService s(options(true));
+  pursue(s, 3);
+  const auto snapshot = latch(s, 1, kLastArrival + 10'000).snapshot();
+  ASSERT_EQ(snapshot.predicted_size(), 1);
+  const v1::PredictedGaze& p = snapshot.predicted(0);
+  EXPECT_EQ(p.device_id(), 3u);
+  EXPECT_EQ(p.movement(), "pursuit");
+  EXPECT_NEAR(p.ahead_ms(), 60.0, 1e-6);  // 10 ms old, 50 ms of lead
+  const float last = snapshot.devices(0).packet().gaze_x();
+  EXPECT_NEAR(p.gaze_x(), last + 0.1 * 0.060, 2e-4);
+  EXPECT_NEAR(p.gaze_y(), snapshot.devices(0).packet().gaze_y(), 1e-6);
+  // The measured gaze is still the device's, in its packet.
+  EXPECT_FLOAT_EQ(last, static_cast<float>(0.3 + 0.1 * 0.004 * 49));
+  // A device heard from no more for longer than the stale timeout is not predicted.
+  EXPECT_EQ(latch(s, 2, kLastArrival + 3'000'000).snapshot().predicted_size(), 0);
+}
+
+TEST_F(GazePredictionTest, OffByDefaultAndNeverForFrameLockedPackets) {
+  StateService off(options(false));
+  pursue(off, 3);
+  EXPECT_EQ(latch(off, 1, kLastArrival).snapshot().predicted_size(), 0);
+  StateService locked(options(true));
+  pursue(locked, 4, /*frame=*/7);  // a script's packets for frame 7
+  const auto snapshot = latch(locked, 7, kLastArrival).snapshot();
+  EXPECT_EQ(snapshot.devices_size(), 1);
+  EXPECT_EQ(snapshot.predicted_size(), 0);
+}
+
 // A snapshot over the answer limit is answered with an error at once (a renderer is told, not
 // left to time out), counted, and the same for every request of a frame latched so.
 TEST(StateService, ASnapshotOverTheAnswerLimitIsAnsweredWithAnError) {

@@ -287,6 +287,21 @@ TEST(FrameViewTest, ViewInputComesFromThePrimaryDevice) {
   EXPECT_DOUBLE_EQ(in.axes[0].x, 7.0);
   EXPECT_EQ(in.arrival_time_us, 1007u);
 
+  // With gaze prediction on, the primary device's predicted gaze is the frame's; another
+  // device's prediction changes nothing.
+  auto* other = snap.add_predicted();
+  other->set_device_id(3);
+  other->set_gaze_x(0.9f);
+  EXPECT_FLOAT_EQ(static_cast<float>(viewInputOf(snap).gaze_x), 0.7f);
+  auto* predicted = snap.add_predicted();
+  predicted->set_device_id(7);
+  predicted->set_gaze_x(0.75f);
+  predicted->set_gaze_y(0.3f);
+  const auto ahead = viewInputOf(snap);
+  EXPECT_FLOAT_EQ(static_cast<float>(ahead.gaze_x), 0.75f);
+  EXPECT_FLOAT_EQ(static_cast<float>(ahead.gaze_y), 0.3f);
+  EXPECT_DOUBLE_EQ(ahead.zoom, 2.0);  // the rest is the packet's
+
   snap.set_primary_device_id(9);  // names no device: the default view
   EXPECT_FALSE(viewInputOf(snap).has_device);
 }

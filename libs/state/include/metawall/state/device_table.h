@@ -227,9 +227,10 @@ class DeviceTable {
   // state in id order (stale as of `now_us`), and the primary device as snapshot.proto defines it
   // (the lowest-numbered non-stale device, else the lowest-numbered stale one, else 0). With
   // `wrap_field` > 0 the snapshot is written as that length-delimited field of an enclosing
-  // message (1: QueryResponse.snapshot), so a query's response is built in one go.
+  // message (1: QueryResponse.snapshot), so a query's response is built in one go. `extra` is
+  // more of the snapshot's fields, serialized (Snapshot.predicted), written after the devices.
   void writeSnapshot(uint64_t frame, uint64_t latched_wall_us, int64_t now_us, std::string& out,
-                     uint32_t wrap_field = 0) const;
+                     uint32_t wrap_field = 0, std::string_view extra = {}) const;
 
   struct Counts {
     uint32_t active = 0;  // devices seen within the stale timeout

@@ -14,6 +14,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <span>
 #include <string>
 #include <string_view>
@@ -24,6 +25,8 @@
 #include "metawall/state/rate_limiter.h"
 #include "metawall/state/snapshot_latch.h"
 #include "metawall/v1/snapshot.pb.h"
+#include "metawall/wall/gaze_motion.h"
+#include "metawall/wall/geometry.h"
 
 namespace metawall::state {
 
@@ -36,6 +39,21 @@ inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
 // and QueryClient take up to 64 MiB): 15,917 devices of the largest packets.
 inline constexpr size_t kDefaultMaxAnswerBytes = 16u << 20;
 
+// Gaze prediction (wall file gaze_prediction; snapshot.proto Snapshot.predicted): each live gaze
+// device's samples (its packets' send times and gazes, frame-locked ones never) feed a
+// wall::GazeMotion, and every snapshot carries where it expects the gaze `lead` past the
+// snapshot's moment: the device's newest packet, carried on by the packet's age, plus the lead.
+struct GazePredictionOptions {
+  bool enabled = false;
+  wall::WallGeometry geometry;  // the wall's, for the angles (validateGeometry is ok)
+  double lead_ms = 0;           // 0: frames_in_flight times the smoothed time between latches
+  uint32_t frames_in_flight = 2;
+};
+
+// Devices predicted at most, the lowest ids first: a wall has a few viewers, and a snapshot must
+// stay within its answer's size whatever the device table holds.
+inline constexpr size_t kMaxPredictedDevices = 64;
+
 struct StateServiceOptions {
   KeyTable keys;  // empty: unsigned packets are accepted
   RateLimit rate_limit;
@@ -45,6 +63,7 @@ struct StateServiceOptions {
   // An answer larger than this is replaced by an error (answer()); checkSnapshotFits says
   // whether one can be.
   size_t max_answer_bytes = kDefaultMaxAnswerBytes;
+  GazePredictionOptions prediction;
 };
 
 // Whether a snapshot of `max_devices` devices always fits an answer of `max_answer_bytes`
@@ -132,6 +151,10 @@ class StateService {
   Answer answerAnySize(const v1::QueryRequest& request, int64_t now_us, uint64_t wall_us);
   Answer latchedAnswer(uint64_t frame, int64_t now_us, uint64_t wall_us);
   bool startsNewRun(int64_t now_us) const;
+  // Gaze prediction: a live packet's gaze into its device's motion, and the serialized
+  // Snapshot.predicted entries as of `wall_us` (empty when prediction is off).
+  void observeGaze(const v1::HandheldPacket& packet, uint64_t wall_us);
+  std::string_view predictions(uint64_t wall_us);
 
   PacketOpener opener_;
   SourceRateLimiter limiter_;
@@ -156,6 +179,17 @@ class StateService {
   int64_t last_latch_us_ = 0;      // when the newest latch was made
   int64_t last_latch_gap_us_ = 0;  // between it and the one before
   std::array<uint64_t, kDropReasonCount> dropped_{};
+  GazePredictionOptions prediction_;
+  struct Motion {
+    wall::GazeMotion motion;
+    uint64_t arrival_wall_us = 0;  // when its newest sample arrived
+  };
+  std::map<uint32_t, Motion> motions_;  // live gaze devices by id
+  double latch_gap_smoothed_us_ = 0;    // the time between latches, smoothed
+  int64_t stale_after_us_ = 0;
+  size_t max_devices_ = 0;
+  v1::Snapshot predicted_;       // reused: only its `predicted` entries are set
+  std::string predicted_bytes_;  // ... serialized
 };
 
 }  // namespace metawall::state

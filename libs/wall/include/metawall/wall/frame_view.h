@@ -57,7 +57,9 @@ struct ViewInput {
 };
 
 // The primary device of `snapshot` (Snapshot.primary_device_id, looked up in its devices) as a
-// ViewInput; the default ViewInput when the snapshot has no devices or the id names none.
+// ViewInput, with its predicted gaze where the snapshot has one (Snapshot.predicted, gaze
+// prediction on) and its packet's gaze elsewhere; the default ViewInput when the snapshot has no
+// devices or the id names none.
 // Values are taken as sent: layoutPyramid and modelViewMatrix sanitize NaN, out-of-range gaze and
 // bad zoom.
 ViewInput viewInputOf(const v1::Snapshot& snapshot);
