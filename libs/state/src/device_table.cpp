@@ -43,11 +43,18 @@ size_t maxSnapshotEntryBytes() {
   return wire::bytesFieldSize(3, entry, true);
 }
 
+size_t maxPredictedEntryBytes() {
+  // Tag and length, device id, two floats, the longest movement name ("fixation", 8 bytes) and
+  // a double.
+  return 2 + (1 + 5) + 2 * (1 + 4) + (1 + 1 + 8) + (1 + 8);
+}
+
 size_t maxSnapshotBytes(size_t devices) {
   const size_t snapshot = wire::varintFieldSize(1, std::numeric_limits<uint64_t>::max()) +
                           wire::varintFieldSize(2, std::numeric_limits<uint64_t>::max()) +
                           devices * maxSnapshotEntryBytes() +
-                          wire::varintFieldSize(4, std::numeric_limits<uint32_t>::max());
+                          wire::varintFieldSize(4, std::numeric_limits<uint32_t>::max()) +
+                          kMaxPredictedDevices * maxPredictedEntryBytes();
   return wire::bytesFieldSize(1, snapshot, true);  // QueryResponse.snapshot
 }
 

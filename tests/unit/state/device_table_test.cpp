@@ -451,9 +451,21 @@ TEST(DeviceTable, TheLargestSnapshotIsWithinMaxSnapshotBytes) {
                           std::numeric_limits<uint64_t>::max()),
               DropReason::kNone);
   }
+  // With the predicted gaze of as many devices as a snapshot carries, at their largest.
+  v1::Snapshot predicted;
+  for (size_t i = 0; i < kMaxPredictedDevices; ++i) {
+    auto* e = predicted.add_predicted();
+    e->set_device_id(std::numeric_limits<uint32_t>::max());
+    e->set_gaze_x(0.5f);
+    e->set_gaze_y(0.5f);
+    e->set_movement("fixation");
+    e->set_ahead_ms(1e300);
+  }
+  const std::string extra = predicted.SerializeAsString();
+  EXPECT_EQ(extra.size(), kMaxPredictedDevices * maxPredictedEntryBytes());
   std::string bytes;
   table.writeSnapshot(std::numeric_limits<uint64_t>::max(), std::numeric_limits<uint64_t>::max(),
-                      100, bytes, /*wrap_field=*/1);
+                      100, bytes, /*wrap_field=*/1, extra);
   EXPECT_LE(bytes.size(), maxSnapshotBytes(kDevices));
   EXPECT_GE(bytes.size() + 8, maxSnapshotBytes(kDevices));
   EXPECT_EQ(maxSnapshotBytes(kDevices) - maxSnapshotBytes(kDevices - 1), maxSnapshotEntryBytes());

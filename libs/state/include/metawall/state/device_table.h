@@ -118,6 +118,13 @@ inline constexpr size_t kDefaultMaxPendingTotal = 65536;
 // its largest: a packet of kMaxDatagramBytes, the largest id, times and source): what a query
 // stream must be able to carry (stated checks its device cap against its answer limit).
 size_t maxSnapshotBytes(size_t devices);
+
+// Devices whose predicted gaze a snapshot carries at most (Snapshot.predicted, gaze prediction
+// on; state_service.h), the lowest ids first: a wall has a few viewers, and maxSnapshotBytes
+// keeps room for them whatever the table holds.
+inline constexpr size_t kMaxPredictedDevices = 64;
+// The largest Snapshot.predicted entry (field 5, tag and length included).
+size_t maxPredictedEntryBytes();
 // The largest entry (Snapshot field 3, tag and length included) of one device.
 size_t maxSnapshotEntryBytes();
 

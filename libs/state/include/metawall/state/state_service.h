@@ -36,7 +36,8 @@ namespace metawall::state {
 inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
 
 // The largest answer a query stream carries (stated's limit on the messages it sends; renderers
-// and QueryClient take up to 64 MiB): 15,917 devices of the largest packets.
+// and QueryClient take up to 64 MiB): 15,915 devices of the largest packets (and the predicted gaze
+// of 64).
 inline constexpr size_t kDefaultMaxAnswerBytes = 16u << 20;
 
 // Gaze prediction (wall file gaze_prediction; snapshot.proto Snapshot.predicted): each live gaze
@@ -49,10 +50,6 @@ struct GazePredictionOptions {
   double lead_ms = 0;           // 0: frames_in_flight times the smoothed time between latches
   uint32_t frames_in_flight = 2;
 };
-
-// Devices predicted at most, the lowest ids first: a wall has a few viewers, and a snapshot must
-// stay within its answer's size whatever the device table holds.
-inline constexpr size_t kMaxPredictedDevices = 64;
 
 struct StateServiceOptions {
   KeyTable keys;  // empty: unsigned packets are accepted
@@ -68,7 +65,7 @@ struct StateServiceOptions {
 
 // Whether a snapshot of `max_devices` devices always fits an answer of `max_answer_bytes`
 // (maxSnapshotBytes); the error says how many devices do ("a snapshot of 20000 devices may take
-// 21080033 bytes (1054 per device), over the query answer limit of 16777216 bytes: at most 15917
+// 21082401 bytes (1054 per device), over the query answer limit of 16777216 bytes: at most 15915
 // devices fit").
 core::Status checkSnapshotFits(size_t max_devices, size_t max_answer_bytes);
 
