@@ -85,9 +85,9 @@ TEST(WallFile, LodAndGovernorFieldsOutOfRangeNameTheirLine) {
             "w.textproto:9:1: target_frame_ms: 70000 must be in [0, 60000] ms (0: no governor)");
   EXPECT_EQ(errorOf(replace(kValid, head, head + "\nquality_floor: 1.5")),
             "w.textproto:9:1: quality_floor: 1.5 must be in (0, 1]");
-  EXPECT_EQ(errorOf(replace(kValid, head,
-                            head + "\ngaze_prediction { enabled: true lead_ms: 2000 }")),
-            "w.textproto:9:1: gaze_prediction.lead_ms: 2000 must be in [0, 1000] ms (0: measured)");
+  EXPECT_EQ(
+      errorOf(replace(kValid, head, head + "\ngaze_prediction { enabled: true lead_ms: 2000 }")),
+      "w.textproto:9:1: gaze_prediction.lead_ms: 2000 must be in [0, 1000] ms (0: measured)");
   auto exact = parseWallFile(replace(kValid, head, head + "\nlod: LOD_EXACT"), "w.textproto");
   ASSERT_TRUE(exact.ok()) << exact.error().message();
   EXPECT_EQ(exact->lod(), v1::LOD_EXACT);
