@@ -87,6 +87,8 @@ class RawWriter {
     raw(bytes);
   }
   void raw(std::string_view bytes) {
+    // An empty view may have no data at all, which memcpy must not be given even for 0 bytes.
+    if (bytes.empty()) return;
     std::memcpy(p_, bytes.data(), bytes.size());
     p_ += bytes.size();
   }
