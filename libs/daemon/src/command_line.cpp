@@ -14,8 +14,8 @@ namespace metawall::daemon {
 namespace {
 
 // The subcommand the parse reached (the deepest one given), else the program itself.
-const CLI::App& innermost(const CLI::App& app) {
-  const CLI::App* at = &app;
+CLI::App& innermost(CLI::App& app) {
+  CLI::App* at = &app;
   for (;;) {
     const auto given = at->get_subcommands();
     if (given.empty()) return *at;
@@ -25,11 +25,11 @@ const CLI::App& innermost(const CLI::App& app) {
 
 // A hint for the first word CLI11 could not place: a mistyped subcommand ("stat": did you mean
 // 'state'?) or a mistyped long option ("--wal": did you mean '--wall'?). Empty when none is near.
-std::string didYouMean(const CLI::App& app) {
-  const CLI::App& at = innermost(app);
+std::string didYouMean(CLI::App& app) {
+  CLI::App& at = innermost(app);
   std::vector<std::string> names;
-  for (const CLI::App* sub : const_cast<CLI::App&>(at).get_subcommands(
-           [](CLI::App*) { return true; })) {  // every subcommand, given or not
+  for (const CLI::App* sub : at.get_subcommands([](CLI::App*) { return true; })) {
+    // every subcommand, given or not
     names.push_back(sub->get_name());
   }
   std::vector<std::string> options;
@@ -56,7 +56,7 @@ std::string didYouMean(const CLI::App& app) {
   return {};
 }
 
-std::string commandName(const CLI::App& app, std::string_view program) {
+std::string commandName(CLI::App& app, std::string_view program) {
   std::string name(program);
   std::vector<std::string> subs;
   for (const CLI::App* a = &innermost(app); a != &app; a = a->get_parent()) {

@@ -9,5 +9,7 @@ add_executable(metawall_state_tests
 )
 target_link_libraries(metawall_state_tests PRIVATE metawall_state metawall_state_client metawall_proto fmt::fmt
   GTest::gtest_main)
-target_include_directories(metawall_state_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+# tests/unit/wall: its test walls (test_walls.h), for the gaze prediction's geometry.
+target_include_directories(metawall_state_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support
+  ${PROJECT_SOURCE_DIR}/tests/unit/wall)
 gtest_discover_tests(metawall_state_tests TEST_PREFIX "state." PROPERTIES TIMEOUT 60)

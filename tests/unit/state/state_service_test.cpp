@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "test_walls.h"
+
 namespace metawall::state {
 namespace {
 
@@ -349,13 +351,7 @@ class GazePredictionTest : public ::testing::Test {
   static StateServiceOptions options(bool enabled) {
     StateServiceOptions o;
     o.prediction.enabled = enabled;
-    o.prediction.geometry = wall::WallGeometry{.columns = 3,
-                                               .rows = 3,
-                                               .tile_width_px = 1024,
-                                               .tile_height_px = 768,
-                                               .width_m = 2.6,
-                                               .height_m = 1.95,
-                                               .viewer_distance_m = 2.0};
+    o.prediction.geometry = wall::testing::paperWall();
     o.prediction.lead_ms = 50;
     return o;
   }
