@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include "metawall/wall/gaze_trace.h"
@@ -89,6 +90,9 @@ TEST(GazeMotion, FindsEverySaccadeOnsetWithinTwoSamplesAndNoneDuringFixations) {
         ADD_FAILURE() << rate << " Hz: missed " << s.amplitude_deg << "° at " << s.onset_t_s;
     }
     EXPECT_GE(found, trace.saccades.size() - 1);
+    // The figure (README, Performance): how many were found, and how many reports in all.
+    std::printf("%.0f Hz: %zu of %zu saccades found, %zu reported\n", rate, found,
+                trace.saccades.size(), r.onsets.size());
     for (double t : r.onsets) {
       const bool real = std::any_of(
           trace.saccades.begin(), trace.saccades.end(),
@@ -140,6 +144,12 @@ TEST(GazeMotion, PredictionBeatsTheLastSampleOnSaccadeLandings) {
   std::sort(relative.begin(), relative.end());
   ASSERT_FALSE(relative.empty());
   EXPECT_LT(relative[relative.size() / 2], 0.1);  // the median: within 10% of the amplitude
+  // The figure (README, Performance), against the newest sample in the same run.
+  std::printf(
+      "in flight: predicted %.2f°, newest sample %.2f° from the landing (%.2fx); after "
+      "the peak: median %.1f%% of the amplitude\n",
+      predicted_sum / static_cast<double>(n), last_sum / static_cast<double>(n),
+      predicted_sum / last_sum, 100 * relative[relative.size() / 2]);
 }
 
 TEST(GazeMotion, PursuitIsExtrapolatedAndAFixationHoldsStill) {
