@@ -66,7 +66,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-devices", o.max_devices,
                  "devices tracked at most; a new device then takes the place of the stale device "
                  "seen longest ago, or its packets are dropped as too_many_devices. A snapshot of "
-                 "this many devices must fit a query answer (16 MiB: at most 15915)")
+                 "this many devices must fit a query answer (16 MiB: at most 15751)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   app.add_option("--max-pending", o.max_pending,

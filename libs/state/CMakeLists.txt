@@ -1,9 +1,11 @@
 # libs/state: the pure logic of metawall-stated (docs/ARCHITECTURE.md data flow steps 1 and 3): the
 # handheld packet codec (HMAC-SHA256 from libs/auth), the per-device table with sequence checks,
 # staleness and frame-locked packets, the per-source rate limit, snapshot latching and the query
-# streams' gate (query_gate.h: the handshake from libs/auth) and the gaze prediction (libs/wall
-# gaze_motion.h, per device). Links core, auth, proto and wall; no sockets.
+# streams' gate (query_gate.h: the handshake from libs/auth), the gaze prediction (libs/wall
+# gaze_motion.h, per device) and each device's clock offset (clock_offset.h). Links core, auth,
+# proto and wall; no sockets.
 add_library(metawall_state STATIC
+  src/clock_offset.cpp
   src/device_table.cpp
   src/packet_codec.cpp
   src/query_gate.cpp

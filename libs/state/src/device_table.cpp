@@ -34,12 +34,14 @@ std::string_view pendingDropName(PendingDrop reason) {
 }
 
 size_t maxSnapshotEntryBytes() {
-  // Stale and source as written by writeEntry: "udp" and "usb" are of one length.
+  // Stale, source and clock offset as written by writeEntry: "udp" and "usb" are of one length,
+  // and the offset's zigzag varint is at most 10 bytes (any int64).
   const size_t entry = wire::varintFieldSize(1, std::numeric_limits<uint32_t>::max()) +
                        wire::bytesFieldSize(2, kMaxDatagramBytes, true) +
                        wire::varintFieldSize(3, std::numeric_limits<uint64_t>::max()) +
                        wire::varintFieldSize(4, 1) +
-                       wire::bytesFieldSize(5, sourceName(Source::kUdp).size());
+                       wire::bytesFieldSize(5, sourceName(Source::kUdp).size()) +
+                       wire::varintFieldSize(6, std::numeric_limits<uint64_t>::max());
   return wire::bytesFieldSize(3, entry, true);
 }
 
@@ -152,6 +154,7 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
   }
   Device* device = findOrAdd(packet.device_id(), now_us);
   if (device == nullptr) return DropReason::kTooManyDevices;
+  const int64_t offset_before = device->clock.offsetUs();  // as the device's entry shows it
   if (device->has_boot && packet.boot_id() == device->boot_id) {
     if (packet.sequence() <= device->newest_sequence) return DropReason::kReplayed;
   } else {
@@ -159,8 +162,10 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
     if (timed && device->has_boot && packet.send_time_us() <= device->newest_send_us) {
       return DropReason::kOldBoot;
     }
-    // A restarted handheld's old frame-locked packets belong to a script that is gone.
+    // A restarted handheld's old frame-locked packets belong to a script that is gone, and its
+    // clock may have been set anew.
     erasePending(*device, device->pending.begin(), device->pending.end(), PendingDrop::kNewBoot);
+    device->clock.reset();
     device->applied_pending_sequence = 0;
     device->has_boot = true;
     device->boot_id = packet.boot_id();
@@ -168,8 +173,11 @@ DropReason DeviceTable::offer(const v1::HandheldPacket& packet, std::span<const 
   device->newest_sequence = packet.sequence();
   device->newest_send_us = std::max(device->newest_send_us, packet.send_time_us());
   touch(*device, source, now_us);
+  device->clock.add(packet.send_time_us(), wall_us);
   if (frame > 0) {
     addPending(*device, packet, body, now_us, wall_us);
+    // The applied state stays; its entry shows the offset as of now.
+    if (device->has_state && device->clock.offsetUs() != offset_before) rewriteEntry(*device);
     return DropReason::kNone;
   }
   applyState(*device, std::string_view(reinterpret_cast<const char*>(body.data()), body.size()),
@@ -193,6 +201,10 @@ void DeviceTable::applyState(Device& device, std::string_view body, uint64_t seq
   device.has_state = true;
   device.sequence = sequence;
   device.arrival_wall_us = wall_us;
+  rewriteEntry(device);
+}
+
+void DeviceTable::rewriteEntry(Device& device) {
   if (!block_valid_) return;
   if (!device.in_block ||
       wire::bytesFieldSize(3, entrySize(device, device.block_stale), true) != device.block_size) {
@@ -317,6 +329,8 @@ bool DeviceTable::set(const v1::HandheldPacket& packet, Source source, int64_t n
   Device* device = findOrAdd(packet.device_id(), now_us);
   if (device == nullptr) return false;
   touch(*device, source, now_us);
+  // Its send time is stated's own clock (a USB pointer's report): no device clock to place.
+  device->clock.reset();
   applyState(*device, packet.SerializeAsString(), packet.sequence(), wall_us);
   return true;
 }
@@ -347,7 +361,8 @@ void DeviceTable::applyPending(uint64_t frame, uint64_t floor) {
 
 inline size_t DeviceTable::entrySize(const Device& device, bool stale) {
   return device.encoded.size() + wire::varintFieldSize(4, stale ? 1 : 0) +
-         wire::bytesFieldSize(5, sourceName(device.source).size());
+         wire::bytesFieldSize(5, sourceName(device.source).size()) +
+         wire::varintFieldSize(6, wire::zigzag(device.clock.offsetUs()));
 }
 
 void DeviceTable::writeEntry(const Device& device, bool stale, wire::RawWriter& w) {
@@ -355,6 +370,7 @@ void DeviceTable::writeEntry(const Device& device, bool stale, wire::RawWriter& 
   w.raw(device.encoded);
   w.varintField(4, stale ? 1 : 0);
   w.bytesField(5, sourceName(device.source));
+  w.varintField(6, wire::zigzag(device.clock.offsetUs()));
 }
 
 // When the block's staleness must be checked again: once its oldest fresh device (last seen

@@ -44,6 +44,12 @@ inline void appendBytesField(std::string& out, uint32_t field, std::string_view 
   out.append(bytes);
 }
 
+// A sint64 field's varint (zigzag: 0, -1, 1, -2, ... as 0, 1, 2, 3, ...), without signed
+// overflow for any value.
+inline uint64_t zigzag(int64_t value) {
+  return (static_cast<uint64_t>(value) << 1) ^ static_cast<uint64_t>(value >> 63);
+}
+
 // Encoded sizes, so that a large message can be written into a buffer sized once.
 inline size_t tagSize(uint32_t field) {
   return varintSize(static_cast<uint64_t>(field) << 3);

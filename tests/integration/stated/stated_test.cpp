@@ -1587,7 +1587,7 @@ TEST(Stated, TwentyThousandPaddedDevicesStillGetTheirSnapshotAtOnce) {
   EXPECT_NE(r.err.find("--max-devices 20000: a snapshot of 20000 devices may take"),
             std::string::npos)
       << r.err;
-  EXPECT_NE(r.err.find("at most 15915 devices fit"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("at most 15751 devices fit"), std::string::npos) << r.err;
 }
 
 }  // namespace

@@ -1,4 +1,5 @@
 add_executable(metawall_state_tests
+  clock_offset_test.cpp
   device_table_test.cpp
   message_json_test.cpp
   packet_codec_test.cpp

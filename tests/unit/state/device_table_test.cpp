@@ -446,7 +446,8 @@ TEST(DeviceTable, TheLargestSnapshotIsWithinMaxSnapshotBytes) {
   DeviceTable table(DeviceTableOptions{.stale_after_us = 10, .max_devices = kDevices});
   const std::string body(kMaxDatagramBytes, 'b');
   for (uint32_t i = 0; i < kDevices; ++i) {
-    const auto p = packet(std::numeric_limits<uint32_t>::max() - i, 1, 1);
+    auto p = packet(std::numeric_limits<uint32_t>::max() - i, 1, 1);
+    p.set_send_time_us(1);  // the largest clock offset (saturated): a 10-byte varint
     ASSERT_EQ(table.offer(p, std::as_bytes(std::span(body.data(), body.size())), Source::kUdp, 0,
                           std::numeric_limits<uint64_t>::max()),
               DropReason::kNone);
@@ -482,6 +483,62 @@ TEST(DeviceTable, UsbStatesNeedNoSequence) {
   EXPECT_EQ(s.devices(0).source(), "usb");
   EXPECT_FLOAT_EQ(s.devices(0).packet().gaze_x(), 0.9f);
   EXPECT_EQ(s.devices(0).arrival_time_us(), 78u);
+  // Its send time is stated's own clock: no device clock to place.
+  EXPECT_EQ(s.devices(0).clock_offset_us(), 0);
+  EXPECT_FALSE(table.find(4)->clock.known());
+}
+
+// A device whose clock is 7 s behind stated's: every snapshot carries stated's estimate of the
+// offset (plus the smallest delay), and the device's send times placed on stated's clock by it
+// lie at or before their arrivals.
+TEST(DeviceTable, SnapshotCarriesEachDevicesClockOffset) {
+  DeviceTable table;
+  constexpr uint64_t kWall = 1'780'000'000'000'000;
+  constexpr int64_t kBehind = 7'000'000;
+  const uint64_t delays[] = {900, 300, 2500, 450};
+  for (uint64_t i = 0; i < 4; ++i) {
+    auto p = packet(3, 1, i + 1);
+    const uint64_t stated_send = kWall + i * 10'000;
+    p.set_send_time_us(stated_send - kBehind);
+    ASSERT_EQ(offer(table, p, static_cast<int64_t>(i) * 10'000, stated_send + delays[i]),
+              DropReason::kNone);
+  }
+  // Another device, 3 s ahead, one packet of 120 µs; a third with no send time at all.
+  auto ahead = packet(5, 1, 1);
+  ahead.set_send_time_us(kWall + 3'000'000);
+  ASSERT_EQ(offer(table, ahead, 40'000, kWall + 120), DropReason::kNone);
+  ASSERT_EQ(offer(table, packet(6, 1, 1), 40'000, kWall + 130), DropReason::kNone);
+
+  std::string bytes;
+  table.writeSnapshot(0, kWall, 40'000, bytes, /*wrap_field=*/1);
+  v1::QueryResponse response;
+  ASSERT_TRUE(response.ParseFromString(bytes));
+  ASSERT_TRUE(response.has_snapshot());
+  EXPECT_EQ(bytes, response.SerializeAsString());  // byte for byte protobuf's
+  const auto& devices = response.snapshot().devices();
+  ASSERT_EQ(devices.size(), 3);
+  EXPECT_EQ(devices[0].device_id(), 3u);
+  EXPECT_EQ(devices[0].clock_offset_us(), kBehind + 300);  // the smallest delay: 300 µs
+  const auto& last = devices[0].packet();
+  EXPECT_EQ(table.find(3)->clock.toLocalUs(last.send_time_us()), kWall + 30'000 + 300);
+  EXPECT_LE(table.find(3)->clock.toLocalUs(last.send_time_us()), devices[0].arrival_time_us());
+  EXPECT_EQ(devices[1].device_id(), 5u);
+  EXPECT_EQ(devices[1].clock_offset_us(), -3'000'000 + 120);
+  EXPECT_EQ(devices[2].device_id(), 6u);
+  EXPECT_EQ(devices[2].clock_offset_us(), 0);
+  EXPECT_FALSE(table.find(6)->clock.known());
+
+  // A frame-locked packet moves the offset too, before its frame's state is applied.
+  auto locked = packet(3, 1, 10, 0.5f, /*frame=*/5);
+  locked.set_send_time_us(kWall + 50'000 - kBehind);
+  ASSERT_EQ(offer(table, locked, 50'000, kWall + 50'000 + 100), DropReason::kNone);
+  EXPECT_EQ(snapshot(table, 50'000).devices(0).clock_offset_us(), kBehind + 100);
+
+  // A restart (new boot id) forgets the old boot's clock: now 1 s ahead.
+  auto restarted = packet(3, 2, 1);
+  restarted.set_send_time_us(kWall + 60'000 + 1'000'000);
+  ASSERT_EQ(offer(table, restarted, 60'000, kWall + 60'000 + 700), DropReason::kNone);
+  EXPECT_EQ(snapshot(table, 60'000).devices(0).clock_offset_us(), -1'000'000 + 700);
 }
 
 // What a snapshot must hold, built by protobuf from the table's devices (ids 0..max_id).
@@ -502,6 +559,7 @@ std::string referenceSnapshot(const DeviceTable& table, uint32_t max_id, uint64_
     ds->set_arrival_time_us(d->arrival_wall_us);
     ds->set_stale(stale);
     ds->set_source(std::string(sourceName(d->source)));
+    ds->set_clock_offset_us(d->clock.offsetUs());
     if (stale && primary_stale == nullptr) primary_stale = d;
     if (!stale && primary == nullptr) primary = d;
   }
@@ -513,8 +571,9 @@ std::string referenceSnapshot(const DeviceTable& table, uint32_t max_id, uint64_
 // The table keeps the snapshot's entries in one block and writes a state over its old entry.
 // Through every kind of change -- first states, states of another size (a gaze of 0 leaves its
 // field out, a sequence number grows a byte), frame-locked packets applied later, devices going
-// stale and coming back, USB states and a device changing source -- every snapshot is byte for
-// byte the one protobuf writes from the devices.
+// stale and coming back, USB states and a device changing source, clock offsets moving (varints
+// of another length among them), restarts resetting them -- every snapshot is byte for byte the
+// one protobuf writes from the devices.
 // Returns the devices evicted meanwhile.
 uint64_t checkSnapshotBlockThroughEveryKindOfChange(DeviceTableOptions options) {
   DeviceTable table(options);
@@ -530,9 +589,17 @@ uint64_t checkSnapshotBlockThroughEveryKindOfChange(DeviceTableOptions options) 
     if (kind == 0) now += 1500;  // everyone not heard from since goes stale
     uint64_t& seq = sequence[id];
     seq += kind == 1 ? 200 : 1;
-    auto p = packet(id, 1, seq, static_cast<float>(rng() % 3) / 2.0f);
+    // kind 6: another boot id, a restart (and the next packet of boot 1 another).
+    auto p = packet(id, kind == 6 ? 2 : 1, seq, static_cast<float>(rng() % 3) / 2.0f);
     if (kind == 2) p.set_frame(frame + 1 + rng() % 3);
-    const uint64_t wall = 5000 + static_cast<uint64_t>(step);
+    // 1 ms a step: the clock offsets' 2 s window moves on every 2,000 steps.
+    const uint64_t wall = 10'000'000'000 + static_cast<uint64_t>(step) * 1000;
+    // Offsets from -50 to 150 µs (1- and 2-byte varints), now and then 10^9 µs off either way
+    // (5 bytes), or no send time at all.
+    uint64_t send = wall + 50 - rng() % 200;
+    if (kind == 7) send -= 1'000'000'000;
+    if (kind == 9) send += 1'000'000'000;
+    p.set_send_time_us(kind == 8 ? 0 : send);
     if (kind == 3) {
       table.set(p, Source::kUsb, now, wall);
     } else {

@@ -70,15 +70,16 @@
 // Each device keeps its state already encoded as the head of its snapshot entry (DeviceState
 // fields 1-3: id, the packet's bytes as they arrived in its SignedPacket's body, arrival time),
 // written when the state is applied. The table also keeps every device's whole entry (Snapshot
-// field 3: the head, stale, source) in one block in id order, the snapshot's body: a state whose
-// entry keeps its size is written over its old entry there as it is applied, so latching a
-// snapshot of 1,000 devices is a copy of one block, not a gather of 1,000 entries from as many
-// places in memory at the moment a renderer waits. What changes an entry's size (a device's
-// first state, a packet of another size, a device going stale or fresh again) has the block
-// built anew at the next snapshot. Staleness is checked against the block only once the first
-// fresh device in it can have gone stale (the oldest last_seen_us plus the timeout, as of the
-// last check), so a steady wall checks about once per timeout. Not thread-safe: stated's loop
-// thread owns it.
+// field 3: the head, stale, source, clock offset) in one block in id order, the snapshot's body: a
+// state whose entry keeps its size is written over its old entry there as it is applied (and an
+// entry whose clock offset moved, as a pending packet moves it), so latching a snapshot of 1,000
+// devices is a copy of one block, not a gather of 1,000 entries from as many places in memory at
+// the moment a renderer waits. What changes an entry's size (a device's first state, a packet of
+// another size, a device going stale or fresh again, a clock offset of another varint length:
+// seldom, its minimum moves by microseconds) has the block built anew at the next snapshot.
+// Staleness is checked against the block only once the first fresh device in it can have gone stale
+// (the oldest last_seen_us plus the timeout, as of the last check), so a steady wall checks about
+// once per timeout. Not thread-safe: stated's loop thread owns it.
 #pragma once
 
 #include <array>
@@ -92,6 +93,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "metawall/state/clock_offset.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/v1/handheld.pb.h"
 
@@ -107,8 +109,8 @@ std::string_view sourceName(Source source);
 
 inline constexpr int64_t kDefaultStaleAfterUs = 2'000'000;
 inline constexpr int64_t kDefaultMaxClockSkewUs = 30'000'000;
-// A wall has a few handhelds; 4,096 devices of the largest packets make a snapshot of 4.3 MB, and
-// the 64 latched snapshots a running wall keeps 276 MB at most.
+// A wall has a few handhelds; 4,096 devices of the largest packets make a snapshot of 4.4 MB, and
+// the 64 latched snapshots a running wall keeps 279 MB at most.
 inline constexpr size_t kDefaultMaxDevices = 4096;
 // 68 s of frames at 60 Hz per device; 64 MiB of bodies at most in all.
 inline constexpr size_t kDefaultMaxPendingPerDevice = 4096;
@@ -184,6 +186,11 @@ class DeviceTable {
     uint64_t newest_sequence = 0;
     // send_time_us of the newest accepted packet, any boot (the time rules).
     uint64_t newest_send_us = 0;
+    // The device's clock against stated's (clock_offset.h; DeviceState.clock_offset_us): fed by
+    // every accepted packet with a send time, pending ones included, at the arrival time the
+    // table records; reset by a new boot. A USB pointer's state (set()) is stamped with stated's
+    // own clock: it resets the estimate, which a snapshot then leaves out.
+    ClockOffsetEstimator clock;
     // The pending packet (its sequence) that the applied state came from; 0: none.
     uint64_t applied_pending_sequence = 0;
     struct Pending {
@@ -278,9 +285,12 @@ class DeviceTable {
   // Drops `count` pending packets of the devices `which` accepts, the furthest ahead first.
   template <class Which>
   void dropFurthestAhead(size_t count, Which which, PendingDrop why);
-  // A DeviceState's encoded size: the device's encoded head plus stale and source.
+  // A DeviceState's encoded size: the device's encoded head plus stale, source and clock offset.
   static size_t entrySize(const Device& device, bool stale);
   void applyState(Device& device, std::string_view body, uint64_t sequence, uint64_t wall_us);
+  // Writes the device's entry over its old one in the block when it keeps its size; else the
+  // block is built anew at the next snapshot.
+  void rewriteEntry(Device& device);
   // A packet from `source` arrived for `device` at `now_us` (accepted, applied or pending).
   void touch(Device& device, Source source, int64_t now_us);
   // Writes the device's whole snapshot entry (Snapshot field 3) as of `stale`.

@@ -36,7 +36,7 @@ namespace metawall::state {
 inline constexpr int64_t kNewRunAfterIdleUs = 1'000'000;
 
 // The largest answer a query stream carries (stated's limit on the messages it sends; renderers
-// and QueryClient take up to 64 MiB): 15,915 devices of the largest packets (and the predicted gaze
+// and QueryClient take up to 64 MiB): 15,751 devices of the largest packets (and the predicted gaze
 // of 64).
 inline constexpr size_t kDefaultMaxAnswerBytes = 16u << 20;
 
@@ -65,7 +65,7 @@ struct StateServiceOptions {
 
 // Whether a snapshot of `max_devices` devices always fits an answer of `max_answer_bytes`
 // (maxSnapshotBytes); the error says how many devices do ("a snapshot of 20000 devices may take
-// 21082401 bytes (1054 per device), over the query answer limit of 16777216 bytes: at most 15915
+// 21302401 bytes (1065 per device), over the query answer limit of 16777216 bytes: at most 15751
 // devices fit").
 core::Status checkSnapshotFits(size_t max_devices, size_t max_answer_bytes);
 
