@@ -585,7 +585,7 @@ void CompositorDaemon::Impl::onLeft(PeerId peer) {
 }
 
 void CompositorDaemon::Impl::onFragment(v1::Fragment& fragment, size_t bytes) {
-  if (ring->add(std::move(fragment), bytes)) advance();
+  if (ring->add(std::move(fragment), bytes, net::wallClockUs())) advance();
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -78,12 +78,13 @@ void FrameRing::granted(uint64_t frame, uint64_t deadline_us, uint64_t grant_tim
   }
 }
 
-bool FrameRing::add(v1::Fragment&& fragment, size_t bytes) {
+bool FrameRing::add(v1::Fragment&& fragment, size_t bytes, uint64_t arrival_us) {
   const uint64_t frame = fragment.frame();
   const uint32_t renderer = fragment.renderer_id();
   const pacing::AddResult r = assembler_.add(std::move(fragment));
   if (r == pacing::AddResult::kAccepted) {
     metrics_.fragments.inc();
+    arrival_times_[frame][renderer] = arrival_us;
     return true;
   }
   metrics_.dropped.with(addResultLabel(r)).inc();
@@ -117,6 +118,8 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
 
   FrameStats& st = slot.stats;
   st = FrameStats{};
+  st.composite_done_time_us = net::wallClockUs();
+  const auto arrivals = arrival_times_.find(ready.frame);
   st.frame = ready.frame;
   st.compositor = config_.compositor_id;
   // Renderers that left are not waited for, but the frame still lacks their part.
@@ -125,9 +128,15 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
   for (const auto& f : ready.fragments) {
     const uint64_t bytes = f.ByteSizeLong();
     st.bytes_in += bytes;
+    uint64_t arrival_us = 0;
+    if (arrivals != arrival_times_.end()) {
+      if (auto a = arrivals->second.find(f.renderer_id()); a != arrivals->second.end()) {
+        arrival_us = a->second;
+      }
+    }
     st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
                             f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us(),
-                            f.band_triangles()});
+                            f.band_triangles(), f.times(), arrival_us});
     // The LOD of the frame: every renderer drew with the grant's step; tau is per level.
     st.cluster_lod = f.cluster_lod();
     st.quality_step = f.quality_step();
@@ -161,6 +170,7 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
   }
   // Older grants can no longer be composited.
   grant_times_.erase(grant_times_.begin(), grant_times_.upper_bound(ready.frame));
+  arrival_times_.erase(arrival_times_.begin(), arrival_times_.upper_bound(ready.frame));
 
   ++frames_composited_;
   metrics_.composited.inc();
@@ -248,6 +258,7 @@ void FrameRing::fastForward(uint64_t through) {
   if (through <= before) return;
   // O(1) however far the master jumped (a restarted master skips what its peers saw).
   assembler_.skipPast(through);
+  arrival_times_.erase(arrival_times_.begin(), arrival_times_.upper_bound(through));
   const uint64_t skipped = through - before;
   metrics_.skipped.inc(skipped);
   MW_INFO("skipped {} frame(s) up to {} that this compositor was not part of", skipped, through);
@@ -255,10 +266,12 @@ void FrameRing::fastForward(uint64_t through) {
 
 void FrameRing::skipPast(uint64_t through) {
   assembler_.skipPast(through);
+  arrival_times_.erase(arrival_times_.begin(), arrival_times_.upper_bound(through));
 }
 
 void FrameRing::startOver() {
   assembler_ = pacing::FrameAssembler(expectedRenderers(), config_.frames_in_flight);
+  arrival_times_.clear();
   for (auto& slot : ring_) slot.frame = 0;
   released_through_ = 0;
   last_presented_ = 0;

@@ -83,9 +83,10 @@ class FrameRing {
   // last completed one is not opened (its fragments are refused as late or too far ahead).
   void granted(uint64_t frame, uint64_t deadline_us, uint64_t grant_time_us);
 
-  // Takes a validated fragment (pixels::validateFragment) of `bytes` serialized bytes; true when
-  // it is accepted into its frame. A dropped one is counted by reason and logged at debug level.
-  bool add(v1::Fragment&& fragment, size_t bytes);
+  // Takes a validated fragment (pixels::validateFragment) of `bytes` serialized bytes, whole at
+  // `arrival_us` (wall clock, for the stats; 0: unknown); true when it is accepted into its
+  // frame. A dropped one is counted by reason and logged at debug level.
+  bool add(v1::Fragment&& fragment, size_t bytes, uint64_t arrival_us = 0);
 
   // Composites the next frame, in order, if it is ready at `now_us` and its slot is free: its
   // stats and SwapReady are filled in and the slot is returned, holding the frame until it is
@@ -147,6 +148,9 @@ class FrameRing {
   std::unique_ptr<pixels::Compositor> compositor_;
   std::vector<Slot> ring_;
   std::map<uint64_t, uint64_t> grant_times_;  // frame → wall clock when granted (stats)
+  // frame → renderer → wall clock when its fragment was accepted (stats); only frames the
+  // assembler holds, so at most D frames of the configured renderers.
+  std::map<uint64_t, std::map<uint32_t, uint64_t>> arrival_times_;
   std::vector<std::unique_ptr<scanout::Sink>> sinks_;
   std::optional<FrameStatsLog> stats_log_;
   core::RateLimitedLog error_log_{5.0, 20.0};

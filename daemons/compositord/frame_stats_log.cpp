@@ -47,6 +47,7 @@ v1::FrameStats toProto(const FrameStats& s) {
   m.set_present_ms(rounded(s.present_ms, "{:.3f}"));
   m.set_present_time_us(s.present_time_us);
   m.set_grant_time_us(s.grant_time_us);
+  m.set_composite_done_time_us(s.composite_done_time_us);
   if (s.has_gaze) {
     m.add_gaze_px(rounded(s.gaze_x_px, "{:.1f}"));
     m.add_gaze_px(rounded(s.gaze_y_px, "{:.1f}"));
@@ -72,6 +73,8 @@ v1::FrameStats toProto(const FrameStats& s) {
     out->set_partition_triangles(
         saturate32(r.triangles_drawn - std::min(r.band_triangles, r.triangles_drawn)));
     out->set_band_triangles(saturate32(r.band_triangles));
+    *out->mutable_times() = r.times;
+    out->set_arrival_time_us(r.arrival_time_us);
   }
   return m;
 }

@@ -29,8 +29,10 @@ struct FrameStats {
     int32_t viewport_x = 0;
     int32_t viewport_y = 0;
     uint32_t scale = 1;
-    uint32_t cpu_us = 0;          // its CPU time for the frame (Fragment field 18)
-    uint64_t band_triangles = 0;  // of triangles_drawn, the seam band's pass (Fragment field 19)
+    uint32_t cpu_us = 0;           // its CPU time for the frame (Fragment field 18)
+    uint64_t band_triangles = 0;   // of triangles_drawn, the seam band's pass (Fragment field 19)
+    v1::FrameTimes times;          // its fragment's path (Fragment field 24)
+    uint64_t arrival_time_us = 0;  // this compositor's wall clock when its fragment was whole
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -47,6 +49,8 @@ struct FrameStats {
   double present_ms = 0;         // time the sinks took
   // This compositor's wall clock (µs since the Unix epoch) once the sinks presented the frame.
   uint64_t present_time_us = 0;
+  // Its wall clock once it had composited the frame.
+  uint64_t composite_done_time_us = 0;
   // Its wall clock when the frame was granted (the master) or the grant arrived (the others);
   // 0 when unknown. A frame-locked packet queued at stated ahead of its frame takes effect only
   // from the grant on (the launcher's gaze-to-photon for such runs, tools/launch stats_merge.h).

@@ -30,12 +30,14 @@ void FragmentSender::encode(const pixels::ViewportImage& image,
     f->set_gaze_y_px(static_cast<float>(header.gaze_y_px));
     f->set_gaze_arrival_time_us(header.gaze_arrival_time_us);
     f->set_state_frame(header.state_frame);
+    *f->mutable_times() = header.times;
   }
 }
 
-void FragmentSender::send(uint32_t cpu_us, std::span<CompositorLink> links) {
+void FragmentSender::send(uint32_t cpu_us, uint64_t sent_us, std::span<CompositorLink> links) {
   for (CompositorLink& link : links) {
     link.out.mutable_fragment()->set_cpu_us(cpu_us);
+    link.out.mutable_fragment()->mutable_times()->set_sent_us(sent_us);
     net::FramedConnection* conn = link.stream && link.up ? link.stream->connection() : nullptr;
     if (conn == nullptr) {
       fragments_dropped_.with("not_connected").inc();

@@ -59,6 +59,8 @@ struct FragmentHeader {
   // HandheldPacket.frame of the primary device's state in the snapshot drawn (0: not
   // frame-locked, or no device), so the run can tell a frame drawn with its script's state.
   uint64_t state_frame = 0;
+  // The frame's path so far (stream.proto FrameTimes); send() sets sent_us.
+  v1::FrameTimes times;
 };
 
 class FragmentSender {
@@ -75,9 +77,9 @@ class FragmentSender {
   void encode(const pixels::ViewportImage& image, const pixels::ViewportPlacement& placement,
               bool nothing_drawn, const FragmentHeader& header, std::span<CompositorLink> links);
 
-  // Sets each link's fragment's cpu_us and queues it on the link's stream if the link is up, or
-  // drops it (see above). Never blocks.
-  void send(uint32_t cpu_us, std::span<CompositorLink> links);
+  // Sets each link's fragment's cpu_us and times.sent_us (wall clock, µs) and queues it on the
+  // link's stream if the link is up, or drops it (see above). Never blocks.
+  void send(uint32_t cpu_us, uint64_t sent_us, std::span<CompositorLink> links);
 
  private:
   pixels::FragmentEncoder encoder_;

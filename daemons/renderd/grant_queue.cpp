@@ -29,6 +29,11 @@ void GrantQueue::masterConnected() {
   frames_.clear();
 }
 
+void GrantQueue::asked(GrantedFrame& f, int64_t now_us) {
+  f.snapshot_state = SnapshotState::kWaiting;
+  f.asked_us = now_us;
+}
+
 GrantedFrame* GrantQueue::find(uint64_t frame) {
   for (auto& f : frames_) {
     if (f.frame == frame) return &f;
@@ -56,16 +61,16 @@ GrantQueue::Step GrantQueue::next(int64_t now_us, uint64_t wall_clock_us) {
   using Action = Step::Action;
   if (frames_.empty()) return {Action::kIdle, 0};
   GrantedFrame& f = frames_.front();
+  const bool late = frames_.size() > 1 && f.deadline_us != 0 && wall_clock_us > f.deadline_us;
+  if (f.snapshot_state == SnapshotState::kNotAsked)
+    return {late ? Action::kSkip : Action::kLatch, 0};
   if (f.snapshot_state == SnapshotState::kWaiting) {
-    const int64_t waited = now_us - f.granted_us;
+    const int64_t waited = now_us - f.asked_us;
     if (waited < snapshot_timeout_us_) return {Action::kWait, snapshot_timeout_us_ - waited};
     f.snapshot_state = SnapshotState::kNone;
     f.snapshot_problem = "stated_timeout";
   }
-  if (frames_.size() > 1 && f.deadline_us != 0 && wall_clock_us > f.deadline_us) {
-    return {Action::kSkip, 0};
-  }
-  return {Action::kDraw, 0};
+  return {late ? Action::kSkip : Action::kDraw, 0};
 }
 
 }  // namespace metawall::renderd

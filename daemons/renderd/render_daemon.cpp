@@ -544,11 +544,14 @@ void RenderDaemon::Impl::onGrant(const v1::Grant& grant) {
     case GrantQueue::Verdict::kQueued:
       break;
   }
-  requestSnapshot(grants.back());
+  // Late latching asks for the snapshot when the frame is about to be drawn (pump); the wall
+  // file's LATCH_GRANT asks now.
+  if (wall.latch() == v1::LATCH_GRANT) requestSnapshot(grants.back());
   pump_timer.start(microseconds(0));
 }
 
 void RenderDaemon::Impl::requestSnapshot(GrantedFrame& f) {
+  grants.asked(f, net::nowUs());
   if (!stated->request(f.frame)) {
     f.snapshot_state = SnapshotState::kNone;
     f.snapshot_problem = "stated_unreachable";
@@ -578,6 +581,9 @@ void RenderDaemon::Impl::pump() {
     switch (step.action) {
       case GrantQueue::Step::Action::kIdle:
         return;
+      case GrantQueue::Step::Action::kLatch:
+        requestSnapshot(grants.front());
+        continue;
       case GrantQueue::Step::Action::kWait:
         pump_timer.start(microseconds(step.wait_us));
         return;
@@ -644,8 +650,10 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
 
   const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
+  const uint64_t start_wall_us = net::wallClockUs();
   auto stats = renderer->render(request, image);
   const int64_t render_us = net::nowUs() - t0;
+  const uint64_t readback_end_us = net::wallClockUs();
   if (!stats) {
     m_render_errors->inc();
     problem_log.log(core::LogLevel::kError, fmt::format("frame {}: rendering failed: {}", f.frame,
@@ -679,12 +687,21 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   header.gaze_y_px = view.gaze_y_px;
   header.gaze_arrival_time_us = input.arrival_time_us;
   header.state_frame = primaryStateFrame(snapshot);
+  header.times.set_gaze_send_us(input.send_time_us);
+  header.times.set_latch_us(own ? snapshot.latched_time_us() : 0);
+  header.times.set_render_start_us(start_wall_us);
+  header.times.set_readback_end_us(readback_end_us);
+  // The read-back ends the render call: the GPU finished its length before.
+  const auto readback_us = static_cast<uint64_t>(std::max(0.0, stats->readback_ms * 1000.0));
+  header.times.set_render_end_us(readback_end_us >= start_wall_us + readback_us
+                                     ? readback_end_us - readback_us
+                                     : start_wall_us);
   // Nothing drawn: every pixel is vacant, and the encoder need not scan them to know.
   sender->encode(image, request.placement, stats->triangles_drawn == 0, header, links);
   // The frame's CPU time (all threads: llvmpipe's too), what it would cost a node of its own.
   const auto cpu_us =
       static_cast<uint32_t>(std::clamp<int64_t>(processCpuUs() - cpu0, 0, UINT32_MAX));
-  sender->send(cpu_us, links);
+  sender->send(cpu_us, net::wallClockUs(), links);
   const int64_t t2 = net::nowUs();
   m_encode_seconds->observe(static_cast<double>(t2 - t1) / 1e6);
   m_frame_seconds->observe(static_cast<double>(t2 - f.granted_us) / 1e6);

@@ -144,6 +144,9 @@ void Timer::start(std::chrono::microseconds delay) {
   delay_ = delay;
   periodic_ = false;
   const timeval tv = toTimeval(delay);
+  // libevent counts a delay from the time it cached when this loop pass woke, so a timer
+  // armed late in a long callback would fire early by the callback's length; count from now.
+  event_base_update_cache_time(event_get_base(event_));
   event_add(event_, &tv);
 }
 
@@ -154,6 +157,7 @@ void Timer::startPeriodic(std::chrono::microseconds period) {
   delay_ = period;
   periodic_ = true;
   const timeval tv = toTimeval(period);
+  event_base_update_cache_time(event_get_base(event_));
   event_add(event_, &tv);
 }
 

@@ -145,6 +145,7 @@ class Validator {
                   fmt::format("{:#x} is not a 0xRRGGBB colour", wall.background_rgb()));
     }
     if (wall.lod() == v1::LOD_DEFAULT) wall.set_lod(v1::LOD_CLUSTER);
+    if (wall.latch() == v1::LATCH_DEFAULT) wall.set_latch(v1::LATCH_DRAW);
     if (wall.fovea_tau_px() == 0) wall.set_fovea_tau_px(kDefaultFoveaTauPx);
     if (!(wall.fovea_tau_px() > 0 && wall.fovea_tau_px() <= 64)) {
       return fail(where(t, wall, "fovea_tau_px"), "fovea_tau_px",

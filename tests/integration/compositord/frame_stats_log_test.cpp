@@ -38,8 +38,15 @@ FrameStats sampleStats() {
   s.cluster_lod = true;
   s.quality_step = 2;
   s.tau_px = {0.5, 0.625};
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100},
-                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0}};
+  s.composite_done_time_us = 1'019'000;
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, {}, 1'010'000},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, {}, 1'012'000}};
+  s.renderers[1].times.set_gaze_send_us(999'000);
+  s.renderers[1].times.set_latch_us(1'001'000);
+  s.renderers[1].times.set_render_start_us(1'002'000);
+  s.renderers[1].times.set_render_end_us(1'006'000);
+  s.renderers[1].times.set_readback_end_us(1'007'000);
+  s.renderers[1].times.set_sent_us(1'008'000);
   return s;
 }
 
@@ -85,6 +92,15 @@ TEST(FrameStatsLogTest, LineHoldsGazeLatencyAndRendererViewports) {
   EXPECT_EQ(m.renderers(0).cpu_us(), 2100u);
   EXPECT_EQ(m.renderers(0).band_triangles(), 100u);
   EXPECT_EQ(m.renderers(0).partition_triangles(), 900u);
+  // The frame's path: the renderer's times as its fragment said them, when this compositor had
+  // each fragment, and when it had composited the frame.
+  EXPECT_EQ(m.composite_done_time_us(), 1'019'000u);
+  EXPECT_EQ(m.renderers(0).arrival_time_us(), 1'010'000u);
+  EXPECT_EQ(m.renderers(1).arrival_time_us(), 1'012'000u);
+  EXPECT_EQ(m.renderers(1).times().gaze_send_us(), 999'000u);
+  EXPECT_EQ(m.renderers(1).times().latch_us(), 1'001'000u);
+  EXPECT_EQ(m.renderers(1).times().render_end_us(), 1'006'000u);
+  EXPECT_EQ(m.renderers(1).times().sent_us(), 1'008'000u);
 }
 
 TEST(FrameStatsLogTest, LineIsTheJsonMappingWithEveryFieldAndTheProtoNames) {

@@ -511,5 +511,83 @@ TEST(StatsMergeTest, ARealtimeRunSaysWhereTheTracesGazeWasAtEachSwap) {
       << summaryLine(m.json["summary"]);
 }
 
+// Where the time goes: the stages along the renderer whose fragment came last to the compositor
+// that presented last, each from one point to the next, adding up to send-to-photon.
+TEST(StatsMergeTest, StagesFollowTheCriticalRendererAndAddUpToSendToPhoton) {
+  constexpr uint64_t kT0 = 1'765'000'000'000'000;
+  auto frameLine = [&](uint64_t frame, uint32_t compositor, uint64_t late_us) {
+    const uint64_t t = kT0 + frame * 40'000;
+    v1::FrameStats m;
+    m.set_frame(frame);
+    m.set_compositor(compositor);
+    m.set_release_time_us(t + 28'000);
+    m.set_skew_us(static_cast<int64_t>(late_us) + 500);
+    m.set_gaze_arrival_time_us(t + 1'000);
+    m.set_composite_done_time_us(t + 25'000 + late_us);
+    m.set_present_time_us(t + 31'000 + late_us);
+    for (uint32_t id : {0u, 1u}) {
+      auto* r = m.add_renderers();
+      r->set_id(id);
+      v1::FrameTimes& times = *r->mutable_times();
+      times.set_gaze_send_us(t);
+      times.set_latch_us(t + 3'000);
+      times.set_render_start_us(t + 4'000);
+      // Renderer 1 draws 6 ms longer: its fragment is the one the frame waited for.
+      times.set_render_end_us(t + 10'000 + id * 6'000);
+      times.set_readback_end_us(t + 12'000 + id * 6'000);
+      times.set_sent_us(t + 13'000 + id * 6'000);
+      r->set_arrival_time_us(t + 14'000 + id * 6'000 + late_us);
+    }
+    return protoLine(m);
+  };
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  for (uint64_t f = 1; f <= 4; ++f) {
+    in[0].lines.push_back(frameLine(f, 0, 0));
+    // Compositor 1 presents frame 4 a millisecond later: its line is the one that counts.
+    in[1].lines.push_back(frameLine(f, 1, f == 4 ? 1'000 : 0));
+  }
+  // An older line without times: no stages rather than made-up ones.
+  v1::FrameStats old;
+  old.set_frame(5);
+  old.set_present_time_us(kT0 + 5 * 40'000);
+  old.add_renderers()->set_id(0);
+  in[0].lines.push_back(protoLine(old));
+
+  const auto m = mergeStats(demoOptions(), in);
+  const json& frames = m.json["frames"];
+  ASSERT_EQ(frames.size(), 5u);
+  const json& st = frames[3]["stages_ms"];
+  EXPECT_EQ(frames[3]["critical_renderer"], 1);
+  EXPECT_DOUBLE_EQ(st["to_stated"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(st["at_stated"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(st["to_render"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(st["render"].get<double>(), 12.0);
+  EXPECT_DOUBLE_EQ(st["readback"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(st["encode"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(st["transfer"].get<double>(), 2.0);  // compositor 1's, a millisecond late
+  EXPECT_DOUBLE_EQ(st["composite"].get<double>(), 5.0);
+  EXPECT_DOUBLE_EQ(st["release"].get<double>(), 3.5);  // at 28.5 ms on its clock
+  EXPECT_DOUBLE_EQ(st["scanout"].get<double>(), 2.5);
+  double sum = 0;
+  for (const auto& [name, ms] : st.items()) sum += ms.get<double>();
+  EXPECT_DOUBLE_EQ(sum, 32.0);  // present - send
+  EXPECT_FALSE(frames[4].contains("stages_ms"));
+  EXPECT_FALSE(frames[4].contains("critical_renderer"));
+
+  const json& s = m.json["summary"]["stages_ms"];
+  ASSERT_EQ(s.size(), kStageNames.size());
+  EXPECT_DOUBLE_EQ(s["transfer"]["p50"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(s["transfer"]["p99"].get<double>(), 2.0);
+  const std::string stages = stagesLine(m.json["summary"]);
+  EXPECT_EQ(stages.rfind("where the time goes, p50 / p99 ms: to_stated 1.0/1.0 at_stated", 0), 0u)
+      << stages;
+  EXPECT_NE(stages.find("transfer 1.0/2.0 composite 5.0/5.0 release 3.5/3.5 scanout 2.5/2.5"),
+            std::string::npos)
+      << stages;
+  EXPECT_EQ(stagesLine(json::object()), "");
+}
+
 }  // namespace
 }  // namespace metawall::launch

@@ -57,6 +57,11 @@ FragmentHeader header() {
   h.gaze_x_px = 10.5;
   h.gaze_y_px = 2.25;
   h.gaze_arrival_time_us = 1'700'000'000'000'000;
+  h.times.set_gaze_send_us(1'699'999'999'990'000);
+  h.times.set_latch_us(1'700'000'000'050'000);
+  h.times.set_render_start_us(1'700'000'000'100'000);
+  h.times.set_render_end_us(1'700'000'000'104'000);
+  h.times.set_readback_end_us(1'700'000'000'105'000);
   return h;
 }
 
@@ -97,6 +102,12 @@ TEST(FragmentSenderTest, EachCompositorGetsTheRunsOnItsTilesAndTheFramesFields) 
     EXPECT_FLOAT_EQ(f.gaze_y_px(), 2.25f);
     EXPECT_EQ(f.gaze_arrival_time_us(), 1'700'000'000'000'000u);
     EXPECT_EQ(f.cpu_us(), 0u);  // send()'s to set
+    EXPECT_EQ(f.times().gaze_send_us(), 1'699'999'999'990'000u);
+    EXPECT_EQ(f.times().latch_us(), 1'700'000'000'050'000u);
+    EXPECT_EQ(f.times().render_start_us(), 1'700'000'000'100'000u);
+    EXPECT_EQ(f.times().render_end_us(), 1'700'000'000'104'000u);
+    EXPECT_EQ(f.times().readback_end_us(), 1'700'000'000'105'000u);
+    EXPECT_EQ(f.times().sent_us(), 0u);  // send()'s to set
   }
   // Encoding touches no stream.
   EXPECT_EQ(c.sent.value(), 0u);
@@ -140,12 +151,15 @@ TEST(FragmentSenderTest, FragmentsForCompositorsNotConnectedAreDroppedAndCounted
   links[1].stream = std::move(*r);
   pixels::ViewportImage image(8, 4);
   sender.encode(image, pixels::ViewportPlacement{0, 0, 1}, true, header(), links);
-  sender.send(777, links);
+  sender.send(777, 1'700'000'000'123'456u, links);
   EXPECT_EQ(c.droppedFor("not_connected"), 2u);
   EXPECT_EQ(c.sent.value(), 0u);
   EXPECT_EQ(c.bytes.value(), 0u);
   EXPECT_EQ(links[0].out.fragment().cpu_us(), 777u);
   EXPECT_EQ(links[1].out.fragment().cpu_us(), 777u);
+  // The send time goes with it, beside the path the header carried.
+  EXPECT_EQ(links[1].out.fragment().times().sent_us(), 1'700'000'000'123'456u);
+  EXPECT_EQ(links[1].out.fragment().times().render_start_us(), 1'700'000'000'100'000u);
 }
 
 TEST(FragmentSenderTest, QueuesOnAConnectedStreamAndDropsWhileItIsBackedUp) {
@@ -179,15 +193,15 @@ TEST(FragmentSenderTest, QueuesOnAConnectedStreamAndDropsWhileItIsBackedUp) {
   sender.encode(image, pixels::ViewportPlacement{0, 0, 1}, false, header(), links);
   // Connected, but its handshake not done: the compositor has not proved the wall's key, so it
   // gets nothing, as if the stream were down.
-  sender.send(30, links);
+  sender.send(30, 1, links);
   EXPECT_EQ(c.droppedFor("not_connected"), 1u);
   EXPECT_EQ(c.sent.value(), 0u);
   links[0].up = true;
-  sender.send(31, links);
+  sender.send(31, 2, links);
   const uint64_t expected_bytes = links[0].out.ByteSizeLong() + net::kFrameHeaderBytes;
   EXPECT_EQ(c.sent.value(), 1u);
   EXPECT_EQ(c.bytes.value(), expected_bytes);
-  sender.send(32, links);  // the first is still queued: this one would only be late too
+  sender.send(32, 3, links);  // the first is still queued: this one would only be late too
   EXPECT_EQ(c.droppedFor("backpressure"), 1u);
   EXPECT_EQ(c.sent.value(), 1u);
 
@@ -201,7 +215,7 @@ TEST(FragmentSenderTest, QueuesOnAConnectedStreamAndDropsWhileItIsBackedUp) {
     auto* conn = links[0].stream->connection();
     return conn != nullptr && conn->pendingBytes() == 0;
   }));
-  sender.send(33, links);
+  sender.send(33, 4, links);
   EXPECT_EQ(c.sent.value(), 2u);
   ASSERT_TRUE(runUntil(loop, [&] { return received.size() == 2; }));
   EXPECT_EQ(received[1].fragment().cpu_us(), 33u);

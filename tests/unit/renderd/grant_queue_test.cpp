@@ -38,7 +38,7 @@ TEST(GrantQueueTest, QueuesNewerGrantsInOrderAndDropsFrameZeroAndRepeats) {
   EXPECT_EQ(q.back().deadline_us, 5000u);
   EXPECT_EQ(q.back().quality_step, 2u);
   EXPECT_EQ(q.back().granted_us, 100);
-  EXPECT_EQ(q.back().snapshot_state, SnapshotState::kWaiting);
+  EXPECT_EQ(q.back().snapshot_state, SnapshotState::kNotAsked);
   EXPECT_EQ(q.accept(grant(0), 110), GrantQueue::Verdict::kFrameZero);
   EXPECT_EQ(q.accept(grant(3), 120), GrantQueue::Verdict::kQueued);
   EXPECT_EQ(q.accept(grant(3), 130), GrantQueue::Verdict::kRepeated);
@@ -85,6 +85,9 @@ TEST(GrantQueueTest, OldestFrameWaitsForItsSnapshotUntilTheTimeoutThenIsDrawnWit
   GrantQueue q(kTimeoutUs);
   ASSERT_EQ(q.accept(grant(1), 1'000), GrantQueue::Verdict::kQueued);
   auto step = q.next(1'000, 0);
+  ASSERT_EQ(step.action, Action::kLatch);
+  q.asked(q.front(), 1'000);
+  step = q.next(1'000, 0);
   EXPECT_EQ(step.action, Action::kWait);
   EXPECT_EQ(step.wait_us, kTimeoutUs);
   step = q.next(1'000 + 150'000, 0);
@@ -103,6 +106,8 @@ TEST(GrantQueueTest, FrameWhoseSnapshotIsSettledIsDrawnAtOnce) {
   GrantQueue q(kTimeoutUs);
   ASSERT_EQ(q.accept(grant(1), 0), GrantQueue::Verdict::kQueued);
   ASSERT_EQ(q.accept(grant(2), 0), GrantQueue::Verdict::kQueued);
+  q.asked(q.front(), 0);
+  q.asked(q.back(), 0);  // asked at the grant, as LATCH_GRANT does
   EXPECT_TRUE(q.settleWith(1, snapshotOf(1)));
   EXPECT_TRUE(q.settleWithout(2, "stated_refused"));
   EXPECT_EQ(q.next(10, 0).action, Action::kDraw);
@@ -120,6 +125,8 @@ TEST(GrantQueueTest, LateFrameIsSkippedOnlyWhileANewerOneWaits) {
   GrantQueue q(kTimeoutUs);
   ASSERT_EQ(q.accept(grant(1, /*deadline_us=*/1'000), 0), GrantQueue::Verdict::kQueued);
   ASSERT_EQ(q.accept(grant(2, /*deadline_us=*/2'000), 0), GrantQueue::Verdict::kQueued);
+  q.asked(q.front(), 0);
+  q.asked(q.back(), 0);
   ASSERT_TRUE(q.settleWithout(1, "stated_unreachable"));
   ASSERT_TRUE(q.settleWithout(2, "stated_unreachable"));
   // At its deadline a frame still counts; just past it, with a newer one queued, it is skipped.
@@ -135,6 +142,8 @@ TEST(GrantQueueTest, FrameWithoutADeadlineIsNeverSkipped) {
   GrantQueue q(kTimeoutUs);
   ASSERT_EQ(q.accept(grant(1, /*deadline_us=*/0), 0), GrantQueue::Verdict::kQueued);
   ASSERT_EQ(q.accept(grant(2, /*deadline_us=*/10), 0), GrantQueue::Verdict::kQueued);
+  EXPECT_EQ(q.next(0, 1'000'000).action, Action::kLatch);
+  q.asked(q.front(), 0);
   ASSERT_TRUE(q.settleWithout(1, "stated_unreachable"));
   EXPECT_EQ(q.next(0, 1'000'000).action, Action::kDraw);
 }
@@ -143,6 +152,7 @@ TEST(GrantQueueTest, FrameWaitingForItsSnapshotIsWaitedForEvenPastItsDeadline) {
   GrantQueue q(kTimeoutUs);
   ASSERT_EQ(q.accept(grant(1, /*deadline_us=*/1'000), 0), GrantQueue::Verdict::kQueued);
   ASSERT_EQ(q.accept(grant(2, /*deadline_us=*/2'000), 0), GrantQueue::Verdict::kQueued);
+  q.asked(q.front(), 0);
   auto step = q.next(50'000, 5'000);
   EXPECT_EQ(step.action, Action::kWait);
   EXPECT_EQ(step.wait_us, kTimeoutUs - 50'000);
@@ -155,6 +165,9 @@ TEST(GrantQueueTest, SettlingAFrameThatIsNotWaitingChangesNothing) {
   GrantQueue q(kTimeoutUs);
   EXPECT_FALSE(q.settleWith(5, snapshotOf(5)));  // never granted
   ASSERT_EQ(q.accept(grant(5), 0), GrantQueue::Verdict::kQueued);
+  EXPECT_FALSE(q.settleWith(5, snapshotOf(5)));  // not asked for yet: a stray answer
+  EXPECT_EQ(q.front().snapshot_state, SnapshotState::kNotAsked);
+  q.asked(q.front(), 0);
   EXPECT_TRUE(q.settleWithout(5, "stated_unparseable"));
   EXPECT_FALSE(q.settleWith(5, snapshotOf(5)));
   EXPECT_FALSE(q.settleWithout(5, "stated_unreachable"));
@@ -162,6 +175,42 @@ TEST(GrantQueueTest, SettlingAFrameThatIsNotWaitingChangesNothing) {
   EXPECT_EQ(q.front().snapshot_problem, "stated_unparseable");
   q.masterConnected();
   EXPECT_FALSE(q.settleWith(5, snapshotOf(5)));  // dropped with the old master's grants
+}
+
+// Late latching: a frame's snapshot is asked for when it is the oldest and about to be drawn,
+// not when it is granted, and its timeout counts from that request.
+TEST(GrantQueueTest, AFrameIsLatchedWhenItIsAboutToBeDrawnAndItsTimeoutCountsFromThere) {
+  GrantQueue q(kTimeoutUs);
+  ASSERT_EQ(q.accept(grant(1), 0), GrantQueue::Verdict::kQueued);
+  ASSERT_EQ(q.accept(grant(2), 0), GrantQueue::Verdict::kQueued);
+  ASSERT_EQ(q.next(0, 0).action, Action::kLatch);
+  q.asked(q.front(), 0);
+  EXPECT_EQ(q.back().snapshot_state, SnapshotState::kNotAsked);  // 2 waits for its turn
+  ASSERT_TRUE(q.settleWith(1, snapshotOf(1)));
+  EXPECT_EQ(q.next(1'000, 0).action, Action::kDraw);
+  q.pop();
+  // Frame 2 is asked for once frame 1 is drawn, 300 ms after its grant: long past the timeout
+  // counted from the grant, yet it waits its whole timeout from the request.
+  ASSERT_EQ(q.next(300'000, 0).action, Action::kLatch);
+  q.asked(q.front(), 300'000);
+  EXPECT_EQ(q.front().asked_us, 300'000);
+  const auto step = q.next(350'000, 0);
+  EXPECT_EQ(step.action, Action::kWait);
+  EXPECT_EQ(step.wait_us, kTimeoutUs - 50'000);
+  ASSERT_TRUE(q.settleWith(2, snapshotOf(2)));
+  EXPECT_EQ(q.next(360'000, 0).action, Action::kDraw);
+}
+
+TEST(GrantQueueTest, ALateFrameNotYetAskedForIsSkippedWithoutAsking) {
+  GrantQueue q(kTimeoutUs);
+  ASSERT_EQ(q.accept(grant(1, /*deadline_us=*/1'000), 0), GrantQueue::Verdict::kQueued);
+  ASSERT_EQ(q.accept(grant(2, /*deadline_us=*/2'000), 0), GrantQueue::Verdict::kQueued);
+  // Past frame 1's deadline with frame 2 queued: skipped, and stated never asked for it.
+  EXPECT_EQ(q.next(0, 1'500).action, Action::kSkip);
+  EXPECT_EQ(q.front().snapshot_state, SnapshotState::kNotAsked);
+  q.pop();
+  // The newest is latched however late.
+  EXPECT_EQ(q.next(0, 9'000).action, Action::kLatch);
 }
 
 }  // namespace

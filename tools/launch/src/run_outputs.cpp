@@ -206,7 +206,8 @@ std::string runSummary(const fs::path& out_dir) {
   std::ifstream in(out_dir / "stats.json");
   auto j = nlohmann::json::parse(in, nullptr, false);
   if (j.is_discarded() || !j.contains("summary")) return {};
-  return summaryLine(j["summary"]);
+  const std::string stages = stagesLine(j["summary"]);
+  return summaryLine(j["summary"]) + (stages.empty() ? "" : "\nmetawall-launch: " + stages);
 }
 
 }  // namespace metawall::launch

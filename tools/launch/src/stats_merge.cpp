@@ -59,6 +59,39 @@ struct ViewportKey {
   auto operator<=>(const ViewportKey&) const = default;
 };
 
+// The frame's path on its critical renderer (stats_merge.h "stages_ms"): each stage ends where
+// the next begins, so they add up to the packet's send time to the photons. A stage with either
+// end unknown (0) is left out.
+std::vector<std::pair<std::string_view, double>> frameStages(const v1::FrameStats& line,
+                                                             const v1::FrameStats::Renderer& r) {
+  const v1::FrameTimes& t = r.times();
+  // The release reached this compositor skew_us after the master's clock said it.
+  const uint64_t receipt =
+      line.release_time_us() == 0
+          ? 0
+          : static_cast<uint64_t>(static_cast<int64_t>(line.release_time_us()) + line.skew_us());
+  const uint64_t points[] = {t.gaze_send_us(),
+                             line.gaze_arrival_time_us(),
+                             t.latch_us(),
+                             t.render_start_us(),
+                             t.render_end_us(),
+                             t.readback_end_us(),
+                             t.sent_us(),
+                             r.arrival_time_us(),
+                             line.composite_done_time_us(),
+                             receipt,
+                             line.present_time_us()};
+  static_assert(std::size(points) == kStageNames.size() + 1);
+  std::vector<std::pair<std::string_view, double>> out;
+  for (size_t i = 0; i < kStageNames.size(); ++i) {
+    if (points[i] == 0 || points[i + 1] == 0) continue;
+    out.emplace_back(
+        kStageNames[i],
+        (static_cast<double>(points[i + 1]) - static_cast<double>(points[i])) / 1000.0);
+  }
+  return out;
+}
+
 }  // namespace
 
 double percentile(std::vector<double> values, double p) {
@@ -123,6 +156,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   // Real-time runs: the frames with a true gaze, those whose true gaze the fovea held, the errors.
   size_t true_gaze_frames = 0, in_fovea_frames = 0;
   std::vector<double> gaze_error_deg;
+  std::map<std::string_view, std::vector<double>> stage_ms;
 
   // Without the path's last frame from the caller: the newest state any frame showed, the path's
   // end as far as the lines tell (see stats_merge.h).
@@ -271,6 +305,33 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       }
     }
     f["viewports"] = std::move(vps);
+
+    // Where the time went: along the renderer whose fragment came last to the compositor that
+    // presented last, the one that held the photons back.
+    const v1::FrameStats* last_line = nullptr;
+    for (const auto& [cid, m] : lines) {
+      if (last_line == nullptr || m.present_time_us() > last_line->present_time_us()) {
+        last_line = &m;
+      }
+    }
+    const v1::FrameStats::Renderer* critical = nullptr;
+    if (last_line != nullptr) {
+      for (const auto& r : last_line->renderers()) {
+        if (r.has_arrival_time_us() &&
+            (critical == nullptr || r.arrival_time_us() > critical->arrival_time_us())) {
+          critical = &r;
+        }
+      }
+    }
+    if (critical != nullptr) {
+      json stages = json::object();
+      for (const auto& [name, ms] : frameStages(*last_line, *critical)) {
+        stages[std::string(name)] = round3(ms);
+        stage_ms[name].push_back(ms);
+      }
+      f["critical_renderer"] = critical->id();
+      f["stages_ms"] = std::move(stages);
+    }
 
     // Frame time from the master's consecutive swaps.
     json fms = nullptr;
@@ -430,6 +491,16 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     summary["packet_to_photon_ms_p50"] = round3(percentile(p2p_ms, 0.5));
     summary["packet_to_photon_ms_p99"] = round3(percentile(p2p_ms, 0.99));
   }
+  if (!stage_ms.empty()) {
+    json stages = json::object();
+    for (std::string_view name : kStageNames) {
+      auto it = stage_ms.find(name);
+      if (it == stage_ms.end()) continue;
+      stages[std::string(name)] = {{"p50", round3(percentile(it->second, 0.5))},
+                                   {"p99", round3(percentile(it->second, 0.99))}};
+    }
+    summary["stages_ms"] = std::move(stages);
+  }
   summary["render_ms_median"] = round3(median(render_ms));
   summary["renderer_cpu_ms_max_median"] = round3(median(busiest_cpu_ms));
   summary["renderer_cpu_ms_max_cv"] =
@@ -486,6 +557,18 @@ std::string summaryLine(const nlohmann::json& s) {
   return fmt::format("{} frames, median frame {:.1f} ms ({:.1f} fps), {}, {} degraded{}{}",
                      s.value("frames", 0), num("frame_ms_median"), num("fps"), g2p,
                      s.value("frames_degraded", 0), off_script, realtime);
+}
+
+std::string stagesLine(const nlohmann::json& s) {
+  if (!s.contains("stages_ms") || !s["stages_ms"].is_object() || s["stages_ms"].empty()) return {};
+  std::string out = "where the time goes, p50 / p99 ms:";
+  for (std::string_view name : kStageNames) {
+    const std::string key(name);
+    if (!s["stages_ms"].contains(key)) continue;
+    const auto& st = s["stages_ms"][key];
+    out += fmt::format(" {} {:.1f}/{:.1f}", name, st.value("p50", 0.0), st.value("p99", 0.0));
+  }
+  return out;
 }
 
 }  // namespace metawall::launch

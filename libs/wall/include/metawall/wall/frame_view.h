@@ -54,6 +54,9 @@ struct ViewInput {
   double zoom = 1.0;             // <= 0 or non-finite reads as 1
   bool has_device = false;       // a primary device was found in the snapshot
   uint64_t arrival_time_us = 0;  // its DeviceState.arrival_time_us; 0 without a device
+  // Its packet's send_time_us on stated's clock (plus DeviceState.clock_offset_us, saturating);
+  // 0 without a device or a send time.
+  uint64_t send_time_us = 0;
 };
 
 // The primary device of `snapshot` (Snapshot.primary_device_id, looked up in its devices) as a

@@ -56,7 +56,8 @@ bool writeWallFramesAndMovie(const std::filesystem::path& out_dir,
 std::vector<uint64_t> framesEveryCompositorReported(const nlohmann::json& merged,
                                                     size_t compositors);
 
-// The one-line summary of out_dir/stats.json (summaryLine), or "" when it has none.
+// The summary of out_dir/stats.json (summaryLine, then stagesLine on a line of its own where it
+// has stages), or "" when it has none.
 std::string runSummary(const std::filesystem::path& out_dir);
 
 // The lines of a text file; none when it cannot be read.

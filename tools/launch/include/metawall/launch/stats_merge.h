@@ -46,6 +46,27 @@
 //                     drawn for (gaze_px) and true_gaze_px (wall::gazeAngleDeg)
 //   true_gaze_in_fovea real-time runs: true_gaze_px lies inside the level-0 viewport less its
 //                     seam band (border_band_px on each side): the viewer saw full detail
+//   stages_ms         where the frame's time went, ms: along its critical renderer (the one
+//                     whose fragment reached the compositor that presented last the latest;
+//                     critical_renderer is its id), each stage from one point to the next:
+//                       to_stated  the device's send (on stated's clock, by stated's estimate
+//                                  of the device's) to stated's arrival
+//                       at_stated  arrival to the latch of the frame's snapshot (a frame-locked
+//                                  packet waits here for its frame)
+//                       to_render  latch to the renderer starting to draw
+//                       render     drawing, until the GPU finished
+//                       readback   reading the pixels back
+//                       encode     encoding the fragments and handing them to the streams
+//                       transfer   to the compositor having the whole fragment
+//                       composite  to the frame composited (waiting for the frame before it
+//                                  included)
+//                       release    to the master's swap release reaching that compositor
+//                                  (the barrier: every compositor composited the frame, and
+//                                  the frame before it was released)
+//                       scanout    to the photons: the sinks showed (or wrote) the frame
+//                     They add up to the send-to-photon time. A stage whose end points one of
+//                     the lines lacks (no device, no snapshot, older lines) is left out, and so
+//                     is stages_ms for a frame without the renderers' times.
 //   off_script        frame-locked runs, where state_frame is known: true when it is not the
 //                     script's frame for this frame (frame N expects N, or the script's last
 //                     frame after it; StatsMergeOptions::script_frames); such a frame is
@@ -62,12 +83,15 @@
 // triangles_drawn_mean (the level's triangles per frame, mean over frames) and
 // triangles_max_over_mean (max over frames of that total, over its mean: 1.0 is perfectly flat),
 // renderer_balance (max over frames of the busiest renderer of the level over the level's mean per
-// renderer). Real-time runs add realtime: frames (those with a true gaze), in_fovea_share (of
+// renderer), stages_ms: {stage: {p50, p99}} over the frames that have the stage. Real-time runs
+// add realtime: frames (those with a true gaze), in_fovea_share (of
 // those, the share with true_gaze_in_fovea), gaze_error_deg_p50 / _p99.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -76,6 +100,11 @@
 #include "metawall/wall/geometry.h"
 
 namespace metawall::launch {
+
+// The stages of stages_ms, in the order the gaze passes them.
+inline constexpr std::array<std::string_view, 10> kStageNames = {
+    "to_stated", "at_stated", "to_render", "render",  "readback",
+    "encode",    "transfer",  "composite", "release", "scanout"};
 
 struct StatsMergeOptions {
   std::string mode = "foveated";  // "foveated" or "fullres"
@@ -133,5 +162,8 @@ double coefficientOfVariation(const std::vector<double>& values);
 // 2 degraded" from a merged summary; "..., 2 degraded (1 off-script)" where the summary has
 // frames_off_script.
 std::string summaryLine(const nlohmann::json& summary);
+// "where the time goes, p50 / p99 ms: to_stated 0.1/0.3 at_stated 2.0/9.1 ..." from a merged
+// summary's stages_ms; empty without them.
+std::string stagesLine(const nlohmann::json& summary);
 
 }  // namespace metawall::launch
