@@ -66,6 +66,7 @@ core::Result<CompositorConfig> resolveConfig(const CompositorDaemonOptions& opt)
 
   c.frames_in_flight = std::max<uint32_t>(1, wall.frames_in_flight());
   c.deadline_ms = opt.deadline_ms > 0 ? opt.deadline_ms : wall.frame_deadline_ms();
+  c.pace_starts = wall.latch() != v1::LATCH_GRANT;
   c.background_rgba = scanout::opaqueFromRgb(wall.background_rgb());
   const bool fullres = opt.mode == wall::ViewMode::kFullres;
   if (fullres) {

@@ -39,6 +39,8 @@ struct CompositorConfig {
   uint32_t compositors = 0;       // the wall's number of compositors
   uint32_t frames_in_flight = 2;  // D, at least 1
   uint32_t deadline_ms = 500;     // --deadline-ms, else the wall's frame_deadline_ms
+  // The master paces the renderers' starts (Grant.start_at_us): the wall latches at draw.
+  bool pace_starts = true;
   uint32_t background_rgba = 0;
   pixels::FragmentLimits limits;  // what a fragment may carry in this mode
   std::string listen_address;     // --listen, else the wall's compositors[id].listen

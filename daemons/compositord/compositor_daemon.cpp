@@ -39,6 +39,7 @@ v1::StreamMessage grantMessage(const Grant& grant) {
   m.mutable_grant()->set_frame(grant.frame);
   m.mutable_grant()->set_deadline_us(grant.deadline_us);
   m.mutable_grant()->set_quality_step(grant.quality_step);
+  m.mutable_grant()->set_start_at_us(grant.start_at_us);
   return m;
 }
 
@@ -159,7 +160,8 @@ class CompositorDaemon::Impl::Master final : public Role {
   explicit Master(Impl& daemon)
       : d_(daemon),
         pacing_(MasterPacingConfig{d_.cfg.frames_in_flight, d_.opt.frames, d_.cfg.deadline_ms,
-                                   d_.cfg.renderers, d_.cfg.followers, d_.cfg.governor}),
+                                   d_.cfg.renderers, d_.cfg.followers, d_.cfg.governor,
+                                   d_.cfg.pace_starts}),
         m_quality_step_(d_.metrics.gauge("metawall_compositor_quality_step",
                                          "Master: the governor's quality step of the newest grant "
                                          "(0 = full quality)")),
@@ -266,7 +268,10 @@ class CompositorDaemon::Impl::Master final : public Role {
                                      "they report in step",
                                      r->frame, fmt::join(r->timed_out, ",")));
       }
-      d_.ring->release(r->frame, r->release_time_us, net::wallClockUs(), r->missing_compositors);
+      if (d_.ring->release(r->frame, r->release_time_us, net::wallClockUs(),
+                           r->missing_compositors)) {
+        pacing_.shown(r->frame, net::wallClockUs());
+      }
     }
     if (pacing_.finished() && !d_.stopping) {
       d_.requestStop(fmt::format("the last frame ({}) is presented", pacing_.lastReleased()));
@@ -274,7 +279,14 @@ class CompositorDaemon::Impl::Master final : public Role {
     return any;
   }
 
-  void composited(FrameRing::Slot& slot) override { pacing_.swapReady(slot.frame, 0); }
+  void composited(FrameRing::Slot& slot) override {
+    pacing_.swapReady(slot.frame, 0);
+    if (!slot.stats.degraded) {
+      uint64_t assembled = 0;
+      for (const auto& r : slot.stats.renderers) assembled = std::max(assembled, r.arrival_time_us);
+      if (assembled != 0) pacing_.assembled(slot.frame, assembled);
+    }
+  }
 
   double connectedCompositors() const override {
     return static_cast<double>(d_.peers->compositors());

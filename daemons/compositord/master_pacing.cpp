@@ -11,7 +11,9 @@ MasterPacing::MasterPacing(MasterPacingConfig config)
       // Only the master itself until the others say Hello. No frame beyond the D after the last
       // release is ever granted, so the barrier needs to hold no more.
       barrier_(std::set<uint32_t>{0}, std::max<uint32_t>(1, config_.frames_in_flight)),
-      governor_(config_.governor) {}
+      governor_(config_.governor),
+      // Without pacing the pacer still measures, but holds nothing (one frame "in flight").
+      starts_(config_.pace_starts ? config_.frames_in_flight : 1) {}
 
 bool MasterPacing::rendererJoined(uint32_t id, uint64_t last_frame) {
   renderers_present_.insert(id);
@@ -85,6 +87,7 @@ std::optional<NewGrant> MasterPacing::nextGrant(uint64_t now_us) {
   out.grant.frame = *frame;
   out.grant.deadline_us = now_us + uint64_t{config_.deadline_ms} * 1000;
   out.grant.quality_step = governor_.step();
+  out.grant.start_at_us = starts_.grant(*frame, now_us);
   in_flight_[*frame] = out.grant;
   const uint64_t grace_ms = std::max(config_.deadline_ms, kMinBarrierGraceMs);
   barrier_.setDeadline(*frame, out.grant.deadline_us + grace_ms * 1000);
@@ -122,6 +125,7 @@ std::optional<Release> MasterPacing::nextRelease(uint64_t now_us) {
   release.timed_out = std::move(barrier->timed_out);
   window_.swapped(frame);
   in_flight_.erase(frame);
+  starts_.released(frame, now_us);
   release.governor = feedGovernor(frame, now_us, release.timed_out.empty());
   return release;
 }

@@ -42,6 +42,7 @@
 #include <vector>
 
 #include "metawall/pacing/frame_pacing.h"
+#include "metawall/pacing/start_pacer.h"
 #include "metawall/wall/lod_governor.h"
 
 namespace metawall::compositord {
@@ -59,6 +60,7 @@ struct MasterPacingConfig {
   std::vector<uint32_t> renderers;
   std::vector<uint32_t> compositors;
   wall::GovernorConfig governor;  // target_ms <= 0: no governor, every grant at step 0
+  bool pace_starts = false;       // Grant.start_at_us from a pacing::StartPacer, else 0
 };
 
 // One grant as it goes on the wire (v1::Grant).
@@ -66,6 +68,7 @@ struct Grant {
   uint64_t frame = 0;
   uint64_t deadline_us = 0;  // wall clock
   uint32_t quality_step = 0;
+  uint64_t start_at_us = 0;  // wall clock; 0: at once
 };
 
 // A new grant, to send to every renderer and compositor that said Hello.
@@ -147,6 +150,12 @@ class MasterPacing {
   // the frames in flight.
   std::optional<NewGrant> nextGrant(uint64_t now_us);
 
+  // For the start pacer: the master's own compositor held every fragment of `frame` at
+  // `assembled_us` (a frame composited whole), and its sinks had shown it at `shown_us`.
+  void assembled(uint64_t frame, uint64_t assembled_us) { starts_.assembled(frame, assembled_us); }
+  void shown(uint64_t frame, uint64_t shown_us) { starts_.shown(frame, shown_us); }
+  const pacing::StartPacer& startPacer() const { return starts_; }
+
   // Compositor `id` (0: the master itself) composited `frame`: checked as the header says.
   SwapReadyCheck swapReady(uint64_t frame, uint32_t id);
 
@@ -178,6 +187,7 @@ class MasterPacing {
   pacing::GrantWindow window_;
   pacing::SwapBarrier barrier_;
   wall::LodGovernor governor_;
+  pacing::StartPacer starts_;
   std::set<uint32_t> renderers_present_;
   std::set<uint32_t> compositors_present_;
   std::map<uint64_t, Grant> in_flight_;  // granted, not released

@@ -1,5 +1,6 @@
 #include "grant_queue.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "metawall/pacing/frame_pacing.h"
@@ -20,6 +21,7 @@ GrantQueue::Verdict GrantQueue::accept(const v1::Grant& grant, int64_t now_us) {
   f.frame = frame;
   f.deadline_us = grant.deadline_us();
   f.quality_step = grant.quality_step();
+  f.start_at_us = grant.start_at_us();
   f.granted_us = now_us;
   return Verdict::kQueued;
 }
@@ -62,8 +64,14 @@ GrantQueue::Step GrantQueue::next(int64_t now_us, uint64_t wall_clock_us) {
   if (frames_.empty()) return {Action::kIdle, 0};
   GrantedFrame& f = frames_.front();
   const bool late = frames_.size() > 1 && f.deadline_us != 0 && wall_clock_us > f.deadline_us;
-  if (f.snapshot_state == SnapshotState::kNotAsked)
-    return {late ? Action::kSkip : Action::kLatch, 0};
+  if (f.snapshot_state == SnapshotState::kNotAsked) {
+    if (late) return {Action::kSkip, 0};
+    // The master's pacer asks for a later start; a deadline before it wins.
+    const uint64_t start =
+        f.deadline_us != 0 ? std::min(f.start_at_us, f.deadline_us) : f.start_at_us;
+    if (start > wall_clock_us) return {Action::kWait, static_cast<int64_t>(start - wall_clock_us)};
+    return {Action::kLatch, 0};
+  }
   if (f.snapshot_state == SnapshotState::kWaiting) {
     const int64_t waited = now_us - f.asked_us;
     if (waited < snapshot_timeout_us_) return {Action::kWait, snapshot_timeout_us_ - waited};

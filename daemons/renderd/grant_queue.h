@@ -40,6 +40,7 @@ struct GrantedFrame {
   uint64_t frame = 0;
   uint64_t deadline_us = 0;   // the master's wall clock; 0: no deadline
   uint32_t quality_step = 0;  // the governor's step (Grant.quality_step)
+  uint64_t start_at_us = 0;   // the master's wall clock: not started before (Grant.start_at_us)
   int64_t granted_us = 0;     // the caller's monotonic clock when the grant was accepted
   int64_t asked_us = 0;       // ... and when its snapshot was asked of stated (kWaiting on)
   SnapshotState snapshot_state = SnapshotState::kNotAsked;
@@ -99,7 +100,8 @@ class GrantQueue {
     int64_t wait_us = 0;  // kWait only, > 0
   };
   // The policy, for the oldest frame at `now_us` / `wall_clock_us`. A frame not asked for yet is
-  // skipped if it is late (as below), else latched. A frame still waiting for its snapshot once
+  // skipped if it is late (as below), waited for until its start_at_us (never past its
+  // deadline), and then latched. A frame still waiting for its snapshot once
   // snapshot_timeout_us has passed since it was asked for becomes kNone ("stated_timeout") here
   // and is then judged like any other; one still within its timeout is waited for, whatever its
   // deadline.

@@ -6,9 +6,14 @@
 Rows, over the frame number: (1) frame time (frame_ms), with a line at --target-ms and the
 governor's quality step on a second axis where the frames carry one; (2) the busiest renderer's
 CPU time (renderer_cpu_ms_max); (3) triangles drawn per level (per level, the most any one of its
-renderers drew). One column per input, side by side, each row on one y scale so that runs (the
-bench's modes) compare at a glance. Frames without a value are skipped; a field no frame has
-leaves its panel empty. metawall-launch writes DIR/frames.png with it after DIR/stats.json.
+renderers drew); (4) where the time goes: per frame, the stages of its gaze from the device's
+packet send to the photons (stages_ms: to_stated, at_stated, to_render, render, readback, encode,
+transfer, composite, release, scanout) stacked in that order, so that the stack's height is the
+send-to-photon time (a stage a little below 0, two hosts' clocks disagreeing, counts as 0; the p50
+of the sum is in the panel's title). One column per input, side by side, each row on one y scale
+so that runs (the bench's modes) compare at a glance. Frames without a value are skipped (a gap
+in row 4); a field no frame has leaves its panel empty. metawall-launch writes DIR/frames.png
+with it after DIR/stats.json.
 
 Exit status: 0 written, 1 an input that is not a stats.json (or the PNG cannot be written),
 2 bad arguments, 3 no matplotlib.
@@ -113,6 +118,40 @@ def level_triangles(frames):
     return dict(sorted(out.items()))
 
 
+# The stages of a frame's gaze from the device's packet send to the photons, in their order: they
+# add up to the send-to-photon time. Colours: one per stage, the same in every column.
+STAGES = ("to_stated", "at_stated", "to_render", "render", "readback", "encode", "transfer",
+          "composite", "release", "scanout")
+
+
+def stage_names(runs):
+    """The stages any frame of any run has: STAGES' order, then (a stats.json of another version)
+    the others by name, so that the stack still adds up to what the frames carry."""
+    seen = set()
+    for _, stats in runs:
+        for f in stats["frames"]:
+            if isinstance(f, dict) and isinstance(f.get("stages_ms"), dict):
+                seen.update(k for k, v in f["stages_ms"].items() if number(v) is not None)
+    return [k for k in STAGES if k in seen] + sorted(seen - set(STAGES))
+
+
+def stages(frames, names):
+    """(numbers, {stage: ms clipped at 0}, how many frames have stages) over the frames: a stage a
+    frame lacks counts 0 there, a frame without any is NaN in every stage (a gap)."""
+    xs, ms, have = [], {k: [] for k in names}, 0
+    for i, f in enumerate(frames):
+        if not isinstance(f, dict):
+            continue
+        got = f.get("stages_ms") if isinstance(f.get("stages_ms"), dict) else {}
+        got = {k: number(v) for k, v in got.items()}
+        some = any(v is not None for v in got.values())
+        have += some
+        xs.append(number(f.get("number")) or i + 1)
+        for k in names:
+            ms[k].append(max(0.0, got.get(k) or 0.0) if some else math.nan)
+    return xs, ms, have
+
+
 def title(stats, label):
     """The label (default: the run's mode), and the levels of detail its frames were drawn at."""
     name = label or (stats.get("mode") if isinstance(stats.get("mode"), str) else "run")
@@ -148,7 +187,7 @@ def plot(runs, out, target_ms):
     plt, MaxNLocator, EngFormatter = import_pyplot()
     cols = len(runs)
     fig, axes = plt.subplots(
-        3, cols, figsize=(6.0 * cols, 9.0), sharex="col", sharey="row", squeeze=False,
+        4, cols, figsize=(6.0 * cols, 12.0), sharex="col", sharey="row", squeeze=False,
         layout="constrained",
     )
 
@@ -166,11 +205,16 @@ def plot(runs, out, target_ms):
     # Levels differ by orders of magnitude (a fine level against the whole coarse model): a linear
     # axis would flatten all but the largest.
     log_tris = bool(all_tris) and max(all_tris) / min(all_tris) > 20
+    names = stage_names(runs)
+    palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
+    colour = {k: palette[i % len(palette)] for i, k in
+              enumerate(list(STAGES) + [k for k in names if k not in STAGES])}
+    stage_max = 0.0
 
     for c, (label, stats) in enumerate(runs):
         frames = stats["frames"]
         dots = len(frames) <= 40
-        top, mid, bottom = axes[0][c], axes[1][c], axes[2][c]
+        top, mid, tris, bottom = axes[0][c], axes[1][c], axes[2][c], axes[3][c]
         top.set_title(f"{title(stats, label)}\n{subtitle(stats)}", fontsize=11)
 
         xs, ys = series(frames, "frame_ms")
@@ -210,15 +254,43 @@ def plot(runs, out, target_ms):
 
         levels = level_triangles(frames)
         for level, (lx, ly) in levels.items():
-            line(bottom, lx, ly, dots, label=f"level {level}")
+            line(tris, lx, ly, dots, label=f"level {level}")
         if levels:
-            bottom.legend(loc="upper right", fontsize=8, ncol=len(levels))
+            tris.legend(loc="upper right", fontsize=8, ncol=len(levels))
         else:
-            empty(bottom)
+            empty(tris)
         if c == 0:
-            bottom.set_ylabel("triangles drawn\n(busiest renderer of the level)")
+            tris.set_ylabel("triangles drawn\n(busiest renderer of the level)")
+
+        sx, ms, have = stages(frames, names)
+        if have:
+            layers = [ms[k] for k in names]
+            sums = [sum(col) for col in zip(*layers) if not math.isnan(col[0])]
+            stage_max = max([stage_max] + sums)
+            if dots:
+                keep = [j for j, v in enumerate(layers[0]) if not math.isnan(v)]
+                bx, below = [sx[j] for j in keep], [0.0] * len(keep)
+                for k, ys in zip(names, layers):
+                    ys = [ys[j] for j in keep]
+                    bottom.bar(bx, ys, bottom=below, width=0.8, color=colour[k], label=k)
+                    below = [b + y for b, y in zip(below, ys)]
+            else:
+                # NaN, a frame without stages: a gap in every layer.
+                bottom.stackplot(sx, layers, colors=[colour[k] for k in names], labels=names,
+                                 lw=0)
+            ordered = sorted(sums)
+            half = len(ordered) // 2
+            p50 = ordered[half] if len(ordered) % 2 else (ordered[half - 1] + ordered[half]) / 2
+            bottom.set_title(f"where the time goes: send to photon p50 {p50:.1f} ms, "
+                             f"{have} of {len(frames)} frames", fontsize=9)
+            bottom.legend(loc="upper right", fontsize=7, ncol=5)
+        else:
+            bottom.set_title("where the time goes", fontsize=9)
+            empty(bottom, "no stages (older stats.json)")
+        if c == 0:
+            bottom.set_ylabel("send to photon (ms)")
         bottom.set_xlabel("frame")
-        for ax in (top, mid, bottom):
+        for ax in (top, mid, tris, bottom):
             ax.grid(True, alpha=0.3)
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         numbers = [n for n in (number(f.get("number")) for f in frames if isinstance(f, dict))
@@ -241,6 +313,9 @@ def plot(runs, out, target_ms):
         else:
             axes[2][0].set_ylim(0, hi * headroom)
             axes[2][0].yaxis.set_major_formatter(EngFormatter(sep=" "))
+    if stage_max > 0:
+        # Two rows of legend above the stacks.
+        axes[3][0].set_ylim(0, stage_max * 1.5)
 
     tmp = f"{out}.tmp-{os.getpid()}"
     try:
@@ -256,7 +331,8 @@ def plot(runs, out, target_ms):
 def main():
     p = argparse.ArgumentParser(
         prog=PROG, description="frames.png of metawall-launch runs: frame time, the busiest "
-        "renderer's CPU time and triangles per level over the frames, one column per stats.json")
+        "renderer's CPU time, triangles per level and the stages of send to photon over the "
+        "frames, one column per stats.json")
     p.add_argument("--out", required=True, help="the PNG to write")
     p.add_argument("stats", nargs="+", help="stats.json of a run; several: side by side")
     p.add_argument("--label", action="append", default=[],

@@ -213,5 +213,29 @@ TEST(GrantQueueTest, ALateFrameNotYetAskedForIsSkippedWithoutAsking) {
   EXPECT_EQ(q.next(0, 9'000).action, Action::kLatch);
 }
 
+// The master's start pacer: a frame is not started (nor its snapshot asked for) before its
+// start_at_us, nor waited for past its deadline.
+TEST(GrantQueueTest, AFrameStartsAtItsStartTimeButNotAfterItsDeadline) {
+  GrantQueue q(kTimeoutUs);
+  v1::Grant g = grant(1, /*deadline_us=*/50'000);
+  g.set_start_at_us(20'000);
+  ASSERT_EQ(q.accept(g, 0), GrantQueue::Verdict::kQueued);
+  EXPECT_EQ(q.front().start_at_us, 20'000u);
+  auto step = q.next(0, 12'000);
+  EXPECT_EQ(step.action, Action::kWait);
+  EXPECT_EQ(step.wait_us, 8'000);
+  EXPECT_EQ(q.front().snapshot_state, SnapshotState::kNotAsked);
+  EXPECT_EQ(q.next(0, 20'000).action, Action::kLatch);
+  q.pop();
+  // A start after the deadline (a confused master) is cut to the deadline.
+  g = grant(2, /*deadline_us=*/60'000);
+  g.set_start_at_us(10'000'000);
+  ASSERT_EQ(q.accept(g, 0), GrantQueue::Verdict::kQueued);
+  step = q.next(0, 55'000);
+  EXPECT_EQ(step.action, Action::kWait);
+  EXPECT_EQ(step.wait_us, 5'000);
+  EXPECT_EQ(q.next(0, 60'000).action, Action::kLatch);
+}
+
 }  // namespace
 }  // namespace metawall::renderd
