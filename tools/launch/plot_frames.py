@@ -125,14 +125,13 @@ STAGES = ("to_stated", "at_stated", "to_render", "render", "readback", "encode",
 
 
 def stage_names(runs):
-    """The stages any frame of any run has: STAGES' order, then (a stats.json of another version)
-    the others by name, so that the stack still adds up to what the frames carry."""
+    """The stages any frame of any run has, in STAGES' order."""
     seen = set()
     for _, stats in runs:
         for f in stats["frames"]:
             if isinstance(f, dict) and isinstance(f.get("stages_ms"), dict):
                 seen.update(k for k, v in f["stages_ms"].items() if number(v) is not None)
-    return [k for k in STAGES if k in seen] + sorted(seen - set(STAGES))
+    return [k for k in STAGES if k in seen]
 
 
 def stages(frames, names):
@@ -206,9 +205,7 @@ def plot(runs, out, target_ms):
     # axis would flatten all but the largest.
     log_tris = bool(all_tris) and max(all_tris) / min(all_tris) > 20
     names = stage_names(runs)
-    palette = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors
-    colour = {k: palette[i % len(palette)] for i, k in
-              enumerate(list(STAGES) + [k for k in names if k not in STAGES])}
+    colour = dict(zip(STAGES, plt.get_cmap("tab10").colors))
     stage_max = 0.0
 
     for c, (label, stats) in enumerate(runs):
