@@ -154,7 +154,6 @@ class MasterPacing {
   // `assembled_us` (a frame composited whole), and its sinks had shown it at `shown_us`.
   void assembled(uint64_t frame, uint64_t assembled_us) { starts_.assembled(frame, assembled_us); }
   void shown(uint64_t frame, uint64_t shown_us) { starts_.shown(frame, shown_us); }
-  const pacing::StartPacer& startPacer() const { return starts_; }
 
   // Compositor `id` (0: the master itself) composited `frame`: checked as the header says.
   SwapReadyCheck swapReady(uint64_t frame, uint32_t id);

@@ -1,7 +1,7 @@
 #include "metawall/pacing/start_pacer.h"
 
 #include <algorithm>
-#include <cmath>
+#include <cstddef>
 #include <vector>
 
 namespace metawall::pacing {
@@ -35,16 +35,17 @@ uint64_t StartPacer::grant(uint64_t frame, uint64_t now_us) {
     const auto now = static_cast<int64_t>(now_us);
     if (at > now) start = static_cast<uint64_t>(std::min(at, now + 2 * period));
   }
-  granted_[frame] = Granted{start != 0 ? start : now_us};
+  granted_from_us_[frame] = start != 0 ? start : now_us;
   // Bounded whatever the caller does: frames never released are forgotten after a window.
-  while (granted_.size() > kStartPacerWindow) granted_.erase(granted_.begin());
+  while (granted_from_us_.size() > kStartPacerWindow)
+    granted_from_us_.erase(granted_from_us_.begin());
   return start;
 }
 
 void StartPacer::assembled(uint64_t frame, uint64_t assembled_us) {
-  const auto g = granted_.find(frame);
-  if (g == granted_.end()) return;
-  push(lead_us_, static_cast<int64_t>(assembled_us) - static_cast<int64_t>(g->second.from_us));
+  const auto g = granted_from_us_.find(frame);
+  if (g == granted_from_us_.end()) return;
+  push(lead_us_, static_cast<int64_t>(assembled_us) - static_cast<int64_t>(g->second));
 }
 
 void StartPacer::released(uint64_t frame, uint64_t release_us) {
@@ -53,7 +54,7 @@ void StartPacer::released(uint64_t frame, uint64_t release_us) {
   }
   releases_[frame] = release_us;
   while (releases_.size() > 4) releases_.erase(releases_.begin());
-  granted_.erase(granted_.begin(), granted_.upper_bound(frame));
+  granted_from_us_.erase(granted_from_us_.begin(), granted_from_us_.upper_bound(frame));
 }
 
 void StartPacer::shown(uint64_t frame, uint64_t shown_us) {
@@ -63,7 +64,7 @@ void StartPacer::shown(uint64_t frame, uint64_t shown_us) {
 }
 
 void StartPacer::reset() {
-  granted_.clear();
+  granted_from_us_.clear();
   releases_.clear();
   lead_us_.clear();
   scanout_us_.clear();

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <limits>
 
+#include "metawall/core/int_math.h"
+
 namespace metawall::state {
 
 namespace {
@@ -59,16 +61,7 @@ void ClockOffsetEstimator::reset() {
 }
 
 uint64_t ClockOffsetEstimator::toLocalUs(uint64_t send_time_us) const {
-  const int64_t offset = offsetUs();
-  if (offset >= 0) {
-    const auto up = static_cast<uint64_t>(offset);
-    return send_time_us > std::numeric_limits<uint64_t>::max() - up
-               ? std::numeric_limits<uint64_t>::max()
-               : send_time_us + up;
-  }
-  // offset >= -(2^63 - 1) (saturatedDiff), so its negation fits.
-  const auto down = static_cast<uint64_t>(-offset);
-  return send_time_us < down ? 0 : send_time_us - down;
+  return core::addSaturating(send_time_us, offsetUs());
 }
 
 }  // namespace metawall::state

@@ -7,6 +7,8 @@
 #include <glm/geometric.hpp>
 #include <glm/vec4.hpp>
 
+#include "metawall/core/int_math.h"
+
 namespace metawall::wall {
 namespace {
 
@@ -58,17 +60,7 @@ ViewInput viewInputOf(const v1::Snapshot& snapshot) {
     in.has_device = true;
     in.arrival_time_us = device.arrival_time_us();
     if (p.send_time_us() != 0) {
-      // Both are network input: saturate rather than wrap.
-      const int64_t offset = device.clock_offset_us();
-      const uint64_t send = p.send_time_us();
-      if (offset >= 0) {
-        const auto up = static_cast<uint64_t>(offset);
-        in.send_time_us = send > UINT64_MAX - up ? UINT64_MAX : send + up;
-      } else {
-        const uint64_t down =
-            offset == INT64_MIN ? uint64_t{1} << 63 : static_cast<uint64_t>(-offset);
-        in.send_time_us = send > down ? send - down : 0;
-      }
+      in.send_time_us = core::addSaturating(p.send_time_us(), device.clock_offset_us());
     }
     break;
   }

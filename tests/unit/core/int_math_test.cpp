@@ -28,5 +28,15 @@ TEST(IntMath, WorksAtTheEndsOfTheRange) {
   static_assert(floorDiv(-1, 4) == -1 && ceilDiv(1, 4) == 1 && floorDiv(-8, 4) == -2);
 }
 
+TEST(IntMath, AddSaturatingNeverWraps) {
+  EXPECT_EQ(addSaturating(1000, 250), 1250u);
+  EXPECT_EQ(addSaturating(1000, -250), 750u);
+  EXPECT_EQ(addSaturating(100, -250), 0u);
+  EXPECT_EQ(addSaturating(UINT64_MAX - 1, 5), UINT64_MAX);
+  EXPECT_EQ(addSaturating(UINT64_MAX, INT64_MIN), (uint64_t{1} << 63) - 1);
+  EXPECT_EQ(addSaturating(5, INT64_MIN), 0u);
+  EXPECT_EQ(addSaturating(0, INT64_MAX), static_cast<uint64_t>(INT64_MAX));
+}
+
 }  // namespace
 }  // namespace metawall::core

@@ -64,14 +64,13 @@ class StartPacer {
   double periodMs() const;
 
  private:
-  struct Granted {
-    uint64_t from_us = 0;  // the start given, else the grant
-  };
   static void push(std::deque<int64_t>& window, int64_t value);
   static int64_t quantile(const std::deque<int64_t>& window, double q);
 
   uint32_t frames_in_flight_;
-  std::map<uint64_t, Granted> granted_;    // frames granted, not yet released
+  // Frames granted, not yet released -> the start given, else the grant (what the lead counts
+  // from).
+  std::map<uint64_t, uint64_t> granted_from_us_;
   std::map<uint64_t, uint64_t> releases_;  // the newest releases (a few), frame -> time
   std::deque<int64_t> lead_us_, scanout_us_, period_us_;
 };
