@@ -125,6 +125,9 @@ class Validator {
       }
     }
 
+    // Before the compositors: a compositor holds frames_in_flight + 1 frames of its tiles.
+    if (wall.frames_in_flight() == 0) wall.set_frames_in_flight(kDefaultFramesInFlight);
+    if (auto s = inRange(wall.frames_in_flight(), 1, 16, "frames_in_flight"); !s) return s;
     if (auto s = validateLevels(wall); !s) return s;
     if (auto s = validateRenderers(wall); !s) return s;
     if (auto s = validateCompositors(wall); !s) return s;
@@ -137,8 +140,6 @@ class Validator {
       return fail(where(t, wall, "border_band_px"), "border_band_px",
                   fmt::format("{} must be less than half a tile", wall.border_band_px()));
     }
-    if (wall.frames_in_flight() == 0) wall.set_frames_in_flight(kDefaultFramesInFlight);
-    if (auto s = inRange(wall.frames_in_flight(), 1, 16, "frames_in_flight"); !s) return s;
     if (wall.frame_deadline_ms() == 0) wall.set_frame_deadline_ms(kDefaultFrameDeadlineMs);
     if (wall.background_rgb() > 0xffffff) {
       return fail(where(t, wall, "background_rgb"), "background_rgb",
@@ -332,14 +333,19 @@ class Validator {
                                 tileName(tile.column(), tile.row()), first_id, first_at, c.id()));
         }
       }
-      const uint64_t pixels = uint64_t{wall.tile_width_px()} * wall.tile_height_px() *
-                              static_cast<uint64_t>(c.tiles_size());
-      if (pixels > kMaxCompositorPixels) {
-        return fail(block, path + ".tiles",
-                    fmt::format("{} tiles of {}x{} are {} Mpx, more than one compositor takes "
-                                "({} Mpx): give the tiles to more compositors",
-                                c.tiles_size(), wall.tile_width_px(), wall.tile_height_px(),
-                                pixels >> 20, kMaxCompositorPixels >> 20));
+      const uint64_t frame_pixels = uint64_t{wall.tile_width_px()} * wall.tile_height_px() *
+                                    static_cast<uint64_t>(c.tiles_size());
+      const uint64_t ring = uint64_t{wall.frames_in_flight()} + 1;
+      if (frame_pixels * ring > kMaxCompositorRingPixels) {
+        return fail(
+            block, path + ".tiles",
+            fmt::format("{} tiles of {}x{} are {} Mpx a frame, {} Mpx in its ring of {} "
+                        "frames (frames_in_flight + 1), more than one compositor holds "
+                        "({} Mpx): give the tiles to more compositors{}",
+                        c.tiles_size(), wall.tile_width_px(), wall.tile_height_px(),
+                        frame_pixels >> 20, (frame_pixels * ring) >> 20, ring,
+                        kMaxCompositorRingPixels >> 20,
+                        ring > kDefaultFramesInFlight + 1 ? " or lower frames_in_flight" : ""));
       }
     }
     // Every tile left over is named at once, so that a wall being split among compositors is

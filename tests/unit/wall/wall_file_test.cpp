@@ -136,8 +136,19 @@ TEST(WallFile, WallsBeyondWhatTheMachinesTakeAreRefusedBeforeAnythingRuns) {
   std::string big = replace(kValid, "tile_width_px: 64", "tile_width_px: 16384");
   big = replace(big, "tile_height_px: 48", "tile_height_px: 16384");
   EXPECT_EQ(errorOf(big),
-            "w.textproto:11:1: compositors[0].tiles: 2 tiles of 16384x16384 are 512 Mpx, more than "
-            "one compositor takes (256 Mpx): give the tiles to more compositors");
+            "w.textproto:11:1: compositors[0].tiles: 2 tiles of 16384x16384 are 512 Mpx a frame, "
+            "1536 Mpx in its ring of 3 frames (frames_in_flight + 1), more than one compositor "
+            "holds (768 Mpx): give the tiles to more compositors");
+  // The ring holds frames_in_flight + 1 frames: tiles that fit at the default 2 frames in flight
+  // (192 Mpx) are refused at 16 (1088 Mpx), with the other way out named.
+  std::string wide = replace(kValid, "tile_width_px: 64", "tile_width_px: 8192");
+  wide = replace(wide, "tile_height_px: 48", "tile_height_px: 4096");
+  EXPECT_TRUE(parseWallFile(wide, "w.textproto").ok());
+  EXPECT_EQ(
+      errorOf(replace(wide, "renderers { id: 0 }", "frames_in_flight: 16\nrenderers { id: 0 }")),
+      "w.textproto:12:1: compositors[0].tiles: 2 tiles of 8192x4096 are 64 Mpx a frame, "
+      "1088 Mpx in its ring of 17 frames (frames_in_flight + 1), more than one compositor "
+      "holds (768 Mpx): give the tiles to more compositors or lower frames_in_flight");
 
   std::string renderers;
   for (uint32_t i = 0; i <= kMaxRenderers; ++i) {

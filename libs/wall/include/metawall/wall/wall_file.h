@@ -28,12 +28,13 @@ inline constexpr uint32_t kMaxTilesPerSide = 64;
 inline constexpr uint32_t kMinTilePx = 16;
 inline constexpr uint32_t kMaxTilePx = 16384;
 // Bounds on what one wall may ask of the machines that run it, checked before any daemon
-// allocates or forks: renderers (each one process), levels, and the pixels of one compositor's
-// tiles (a compositor holds colour and depth, 8 bytes, per pixel for every frame in flight: 256
-// Mpx is 2 GiB a frame). A wall above them is refused with what to change.
+// allocates or forks: renderers (each one process), levels, and the pixels one compositor holds:
+// colour and depth, 8 bytes per pixel, of its tiles in every slot of its frame ring
+// (frames_in_flight + 1 frames). 768 Mpx is 6 GiB: 256 Mpx of tiles at the default 2 frames in
+// flight. A wall above them is refused with what to change.
 inline constexpr uint32_t kMaxRenderers = 1024;
 inline constexpr uint32_t kMaxLevels = 16;
-inline constexpr uint64_t kMaxCompositorPixels = uint64_t{256} << 20;
+inline constexpr uint64_t kMaxCompositorRingPixels = uint64_t{768} << 20;
 inline constexpr uint32_t kDefaultBorderBandPx = 4;
 inline constexpr uint32_t kDefaultFramesInFlight = 2;
 inline constexpr uint32_t kDefaultFrameDeadlineMs = 500;
