@@ -34,16 +34,9 @@ baseline_frames=${METAWALL_BENCH_BASELINE_FRAMES:-40}
 mkdir -p "$out"
 echo "== the whole stack end to end: paper-3x3, synthetic skeleton of $tri triangles =="
 
-data="$out/data"
-stamp="$data/.bench-stamp"
-want="$tri $(sha256sum "$wall" | cut -c1-16)"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  t0=$(date +%s)
-  "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic skeleton \
-    --triangles "$tri" --quiet
-  echo "$want" >"$stamp"
-  echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
-fi
+# shellcheck source=paper_data.sh
+. "$(dirname "$0")/paper_data.sh"
+data=$(paper_data "$bin" "$wall" "$tri")
 
 # The compositors scan out to nothing (--no-images): a wall's display costs next to nothing, a PNG
 # encoder per tile per frame costs about an eighth of the foveated CPU here and would weigh on
