@@ -53,9 +53,9 @@ print(f"prep end to end: {wall:.1f} s wall clock (goal < 60 s: {wall/60:.2f} of 
 PY
 rm -rf "$out/vh-size"
 
-# The daemons' benchmarks, one script per part (stated, render, launch, launch_compact), each
-# given the build dir.
-for part in stated render launch launch_compact; do
+# The daemons' benchmarks, one script per part, each given the build dir. latency runs before
+# launch: both use the paper-3x3 data set, which launch.sh removes when it is done.
+for part in stated render latency launch launch_compact; do
   if [ -x "tests/bench/$part.sh" ]; then
     echo
     "tests/bench/$part.sh" "$build"
