@@ -114,4 +114,20 @@ long vmRssKb(pid_t pid) {
   return -1;
 }
 
+PeakRss::PeakRss(pid_t pid) : pid_(pid), peak_kb_(vmRssKb(pid)) {
+  thread_ = std::thread([this] {
+    while (running_) {
+      const long kb = vmRssKb(pid_);
+      if (kb > peak_kb_) peak_kb_ = kb;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  });
+}
+
+long PeakRss::stop() {
+  running_ = false;
+  if (thread_.joinable()) thread_.join();
+  return peak_kb_;
+}
+
 }  // namespace metawall::testing

@@ -3,12 +3,14 @@
 #pragma once
 
 #include <sys/types.h>
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <initializer_list>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <thread>
 #include <vector>
 
 #include "metawall/daemon/port_file.h"
@@ -41,5 +43,23 @@ pid_t pidWithArgument(const std::string& needle);
 // VmRSS of process `pid` in kB (/proc/PID/status); -1 when it cannot be read. Tests hold a
 // daemon to its memory budget with it while a hostile client runs.
 long vmRssKb(pid_t pid);
+
+// The largest VmRSS of a process, in kB, sampled every 2 ms from a thread of its own from
+// construction to stop() (a backlog can come and go between two samples of a slower loop).
+class PeakRss {
+ public:
+  explicit PeakRss(pid_t pid);
+  ~PeakRss() { stop(); }
+  PeakRss(const PeakRss&) = delete;
+  PeakRss& operator=(const PeakRss&) = delete;
+  // Stops sampling; the peak so far.
+  long stop();
+
+ private:
+  pid_t pid_;
+  std::atomic<long> peak_kb_;
+  std::atomic<bool> running_{true};
+  std::thread thread_;
+};
 
 }  // namespace metawall::testing

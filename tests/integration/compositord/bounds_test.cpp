@@ -3,13 +3,18 @@
 // accept while real renderers go on compositing, within a memory budget; and out of
 // descriptors (a low RLIMIT_NOFILE through prlimit(1)), a pending /metrics scrape and pending
 // streams neither spin the daemon nor flood its log. Real processes on 127.0.0.1, kernel-picked
-// ports.
+// ports. Strangers that announce a huge first message and stream megabytes of it are closed at
+// its length prefix, before anything of it is buffered.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -137,6 +142,35 @@ size_t closedWithin(std::vector<std::unique_ptr<TestStream>>& streams,
   return closed;
 }
 
+// A non-blocking TCP socket connected to 127.0.0.1:port, or -1.
+int connectNonBlocking(uint16_t port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  const int flags = ::fcntl(fd, F_GETFL);
+  ::fcntl(fd, F_SETFL, flags | O_NONBLOCK);
+  return fd;
+}
+
+// Whether the peer closed `fd` (end of stream or a reset on read) within `timeout`.
+bool closedByPeer(int fd, std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  char buf[65536];
+  while (std::chrono::steady_clock::now() < end) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 50) <= 0) continue;
+    const ssize_t n = ::recv(fd, buf, sizeof(buf), MSG_DONTWAIT);
+    if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK)) return true;
+  }
+  return false;
+}
+
 TEST(CompositordBoundsTest, StrangersBeyondTheUnprovenCapAreRefusedWhileRenderersGoOn) {
   Compositor c({"--max-unproven-streams", "16"});
   ASSERT_NE(c.ports.listen, 0) << c.process->log();
@@ -204,6 +238,79 @@ TEST(CompositordBoundsTest, StreamsBeyondTheTotalCapAreClosedAtTheAccept) {
   auto late = strangers(c.ports.listen, 1);
   ASSERT_EQ(late.size(), 1u);
   EXPECT_FALSE(late[0]->waitClosed(300ms));
+  EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
+}
+
+// 40 strangers each announce a first message of 60 MiB, before any Hello, and write as much of
+// it as compositord takes for 2 s, as a client pinning memory before the handshake would. Before
+// the handshake a message is at most a handshake message (4 KiB), so each stream is closed at
+// its length prefix and counted as framing; nothing of the 2.4 GB announced is buffered, and the
+// renderers go on compositing.
+TEST(CompositordBoundsTest, StrangersAnnouncingHugeMessagesBeforeHelloAreClosedAtTheirPrefix) {
+  Compositor c({});
+  ASSERT_NE(c.ports.listen, 0) << c.process->log();
+  auto r0 = c.renderer(0);
+  auto r1 = c.renderer(1);
+  auto r2 = c.renderer(2);
+  ASSERT_TRUE(waitForLines(c.stats(), 5, 10s)) << c.process->log();
+  const long baseline_kb = vmRssKb(c.process->pid());
+  ASSERT_GT(baseline_kb, 0);
+
+  constexpr int kStrangers = 40;
+  constexpr uint32_t kAnnounced = 60u << 20;
+  constexpr size_t kEach = 4u << 20;  // what each tries to write of it
+  std::string prefix(4, '\0');
+  for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>((kAnnounced >> (8 * i)) & 0xff);
+  const std::string chunk(256 << 10, 'x');
+  std::vector<int> fds;
+  for (int i = 0; i < kStrangers; ++i) {
+    const int fd = connectNonBlocking(c.ports.listen);
+    ASSERT_GE(fd, 0);
+    fds.push_back(fd);
+    ASSERT_EQ(::send(fd, prefix.data(), prefix.size(), MSG_NOSIGNAL), 4);
+  }
+  PeakRss peak(c.process->pid());
+  std::vector<size_t> written(fds.size(), 0);
+  std::vector<bool> failed(fds.size(), false);
+  const auto end = std::chrono::steady_clock::now() + 2s;
+  while (std::chrono::steady_clock::now() < end) {
+    for (size_t i = 0; i < fds.size(); ++i) {
+      if (failed[i] || written[i] >= kEach) continue;
+      const ssize_t n = ::send(fds[i], chunk.data(), chunk.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        written[i] += static_cast<size_t>(n);
+      } else if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+        failed[i] = true;  // reset by compositord
+      }
+    }
+    std::this_thread::sleep_for(5ms);
+  }
+  const long during_kb = peak.stop();
+  int closed = 0;
+  for (const int fd : fds) {
+    closed += closedByPeer(fd, 3s) ? 1 : 0;
+    ::close(fd);
+  }
+  size_t total_written = 0;
+  for (const size_t n : written) total_written += n;
+  EXPECT_EQ(closed, kStrangers);
+  EXPECT_LT(during_kb - baseline_kb, 32 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << during_kb << " kB; the strangers wrote "
+      << total_written << " bytes";
+  const std::string metrics = fetchMetrics(c.ports.metrics);
+  EXPECT_EQ(metricValue(metrics, "metawall_streams_closed_total{reason=\"framing\"}"), kStrangers)
+      << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_unproven_streams"), 0) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_compositor_connected_renderers"), 3) << metrics;
+  EXPECT_EQ(metricValue(metrics, "metawall_streams_closed_total{reason=\"slow_reader\"}"), 0);
+
+  // Frames go on, and the memory stays where it was once the strangers are gone.
+  const size_t presented = readLines(c.stats()).size();
+  ASSERT_TRUE(waitForLines(c.stats(), presented + 10, 5s)) << c.process->log();
+  const long after_kb = vmRssKb(c.process->pid());
+  EXPECT_LT(after_kb - baseline_kb, 32 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << during_kb << " kB -> " << after_kb << " kB";
+  EXPECT_LT(countLines(c.process->log()), 100u) << c.process->log();
   EXPECT_EQ(c.process->stop(SIGTERM, 5s), 0) << c.process->log();
 }
 

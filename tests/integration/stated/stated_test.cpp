@@ -1236,33 +1236,6 @@ bool closedByPeer(int fd, std::chrono::milliseconds timeout) {
   return false;
 }
 
-// The largest VmRSS of a process, sampled every few milliseconds from a thread of its own while
-// it lives (a backlog can come and go between two samples of a slower loop).
-class PeakRss {
- public:
-  explicit PeakRss(pid_t pid) : pid_(pid), peak_kb_(vmRssKb(pid)) {
-    thread_ = std::thread([this] {
-      while (running_) {
-        const long kb = vmRssKb(pid_);
-        if (kb > peak_kb_) peak_kb_ = kb;
-        std::this_thread::sleep_for(2ms);
-      }
-    });
-  }
-  ~PeakRss() { stop(); }
-  long stop() {
-    running_ = false;
-    if (thread_.joinable()) thread_.join();
-    return peak_kb_;
-  }
-
- private:
-  pid_t pid_;
-  std::atomic<long> peak_kb_;
-  std::atomic<bool> running_{true};
-  std::thread thread_;
-};
-
 // A fresh client's stats query: how long it took, or nullopt when it failed.
 std::optional<std::chrono::milliseconds> timedStats(const std::string& query) {
   const auto start = std::chrono::steady_clock::now();
@@ -1588,6 +1561,154 @@ TEST(Stated, TwentyThousandPaddedDevicesStillGetTheirSnapshotAtOnce) {
             std::string::npos)
       << r.err;
   EXPECT_NE(r.err.find("at most 15751 devices fit"), std::string::npos) << r.err;
+}
+
+// The largest snapshot --max-devices allows: 15,751 devices (the most that fit, see above),
+// each with a packet padded to the datagram limit (1,024 bytes sealed). It still fits a query
+// answer, so it is served at once and never refused as too large: the bound checked at the
+// start (state::maxSnapshotBytes) holds for the worst packets a client can send. (The refusal
+// itself, snapshots_refused_total{reason="too_large"}, cannot be reached through the daemon:
+// no flag lowers the 16 MiB answer limit, and a cap whose snapshot might not fit is refused.)
+TEST(Stated, AFullTableOfTheLargestPacketsStillFitsAnAnswerAndIsNotRefusedAsTooLarge) {
+  constexpr uint32_t kDevices = 15'751;
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.stale_ms = 60'000;
+  setup.extra_args = {"--rate-limit", "0", "--max-devices", std::to_string(kDevices)};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  // Padded to the datagram limit: one more axis would not be a datagram stated takes.
+  v1::HandheldPacket largest = padded(1, 1);
+  for (;;) {
+    v1::HandheldPacket more = largest;
+    auto* axis = more.add_axes();
+    axis->set_x(0.25f);
+    axis->set_y(0.75f);
+    if (state::sealPacket(more, {}).size() > state::kMaxDatagramBytes) break;
+    largest = std::move(more);
+  }
+  ASSERT_GE(state::sealPacket(largest, {}).size(), state::kMaxDatagramBytes - 12);
+  uint64_t sequence = 0;
+  std::string sealed;
+  ASSERT_TRUE(waitFor([&] {
+    ++sequence;
+    for (uint32_t d = 1; d <= kDevices; ++d) {
+      largest.set_device_id(d);
+      largest.set_sequence(sequence);
+      largest.set_send_time_us(wallNowUs());
+      state::sealPacket(largest, nullptr, sealed);
+      stated.sendRaw(sealed);
+      if (d % 2000 == 0) std::this_thread::sleep_for(5ms);  // within the socket's buffer
+    }
+    return stated.metric("metawall_stated_devices") == kDevices;
+  })) << stated.metrics();
+  auto client = state::QueryClient::connect(stated.query(), 5000);
+  ASSERT_TRUE(client) << client.error().message();
+  const auto start = std::chrono::steady_clock::now();
+  auto current = client->current();
+  ASSERT_TRUE(current) << current.error().message();
+  EXPECT_EQ(current->devices_size(), static_cast<int>(kDevices));
+  auto latched = client->snapshot(1);
+  ASSERT_TRUE(latched) << latched.error().message();
+  EXPECT_EQ(latched->devices_size(), static_cast<int>(kDevices));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, 2s);
+  EXPECT_EQ(stated.metric("metawall_stated_snapshots_refused_total{reason=\"too_large\"}"), 0)
+      << stated.metrics();
+}
+
+// Sixteen clients each ask 14 times for the same latched snapshot of 2,000 padded devices
+// (2 MB) and never read: each backlog (under 30 MB) stays within a stream's output budget
+// (32 MiB), but together they pass the budget of all streams (8 of those). stated closes the
+// largest backlogs until the rest fit, counting each as slow_reader, and keeps the others. The
+// answers are references to the one latched snapshot, so its memory hardly moves meanwhile, and
+// a well-behaved query is answered at once.
+TEST(Stated, ClientsThatNeverReadAreClosedOnceTheirBacklogsTogetherPassTheTotalBudget) {
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.stale_ms = 60'000;
+  setup.extra_args = {"--rate-limit", "0"};
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  constexpr int kDevices = 2000;
+  auto client = stated.client();
+  uint64_t sequence = 0;
+  ASSERT_TRUE(waitFor([&] {
+    ++sequence;
+    for (uint32_t d = 1; d <= kDevices; ++d) {
+      stated.send(padded(d, sequence), false);
+      if (d % 500 == 0) std::this_thread::sleep_for(2ms);  // within the socket's buffer
+    }
+    auto c = client.current();
+    return c && c->devices_size() == kDevices;
+  }));
+  auto first = client.snapshot(1);
+  ASSERT_TRUE(first) << first.error().message();
+  ASSERT_EQ(first->devices_size(), kDevices);
+  const size_t answer_bytes = first->ByteSizeLong();
+  ASSERT_GT(answer_bytes, 2'000'000u);
+  constexpr int kAsks = 14;
+  ASSERT_LT(kAsks * (answer_bytes + 16), size_t{32} << 20) << "over a stream's own budget";
+  const long baseline_kb = stated.rssKb();
+  ASSERT_GT(baseline_kb, 0);
+
+  constexpr int kClients = 16;  // 16 x 14 x 2 MB: about 470 MB asked for, 268 MB allowed
+  v1::QueryRequest request;
+  request.set_snapshot_frame(1);
+  std::string asks;
+  for (int i = 0; i < kAsks; ++i) asks += framed(request);
+  PeakRss peak(stated.pid());
+  std::vector<int> fds;
+  for (int i = 0; i < kClients; ++i) {
+    const int fd = connectRaw(stated.query());
+    ASSERT_GE(fd, 0);
+    ASSERT_EQ(::send(fd, asks.data(), asks.size(), MSG_NOSIGNAL),
+              static_cast<ssize_t>(asks.size()));
+    fds.push_back(fd);
+  }
+  std::optional<std::chrono::milliseconds> slowest = std::chrono::milliseconds(0);
+  double closed_metric = 0;
+  const bool closed = waitFor(
+      [&] {
+        const auto took = timedStats(stated.query());
+        if (!took) {
+          slowest.reset();
+        } else if (slowest) {
+          slowest = std::max(*slowest, *took);
+        }
+        closed_metric = stated.metric("metawall_streams_closed_total{reason=\"slow_reader\"}");
+        return closed_metric >= 1;
+      },
+      10s);
+  ASSERT_TRUE(closed) << stated.metrics();
+  // Let every request be answered before the streams are looked at.
+  std::this_thread::sleep_for(500ms);
+  closed_metric = stated.metric("metawall_streams_closed_total{reason=\"slow_reader\"}");
+  int gone = 0;
+  for (const int fd : fds) gone += closedByPeer(fd, 100ms) ? 1 : 0;
+  const long peak_kb = peak.stop();
+  EXPECT_GE(gone, 1);
+  EXPECT_LT(gone, kClients) << "the streams within the total budget are kept";
+  EXPECT_EQ(closed_metric, gone) << stated.metrics();
+  // Copies would have taken 470 MB. (The trim after the closes faults its 16 MiB back in for
+  // the latches, see trimHeap, and may find them beyond pages the latches hold now.)
+  EXPECT_LT(peak_kb - baseline_kb, 32 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB";
+  ASSERT_TRUE(slowest.has_value()) << "a well-behaved query failed meanwhile";
+  EXPECT_LT(*slowest, 2s);
+  EXPECT_NE(stated.log().find("bytes of answers unread (a stream may hold"), std::string::npos)
+      << stated.log();
+  for (const int fd : fds) ::close(fd);
+  // The other backlogs go with their streams; `client`'s stays.
+  ASSERT_TRUE(waitFor([&] { return stated.metric("metawall_connections_open") == 1; }, 3s))
+      << stated.metrics();
+  std::this_thread::sleep_for(1500ms);
+  const long after_kb = stated.rssKb();
+  EXPECT_LT(after_kb - baseline_kb, 24 * 1024)
+      << "VmRSS " << baseline_kb << " kB -> " << peak_kb << " kB -> " << after_kb << " kB";
+  auto again = client.snapshot(1);
+  ASSERT_TRUE(again) << again.error().message();
+  EXPECT_EQ(again->devices_size(), kDevices);
+  EXPECT_TRUE(stated.process().running());
 }
 
 }  // namespace
