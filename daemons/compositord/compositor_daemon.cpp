@@ -460,7 +460,8 @@ core::Status CompositorDaemon::Impl::init() {
   auto resolved = resolveConfig(opt);
   if (!resolved) return resolved.error();
   cfg = std::move(*resolved);
-  auto loaded_key = auth::loadRequiredStreamKey(opt.stream_key, "metawall-compositord");
+  auto loaded_key =
+      auth::loadRequiredStreamKey(opt.stream_key, "metawall-compositord", "--stream-key FILE");
   if (!loaded_key) {
     return opt.stream_key.empty() ? loaded_key.error() : loaded_key.error().context("--stream-key");
   }

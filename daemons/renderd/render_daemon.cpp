@@ -43,6 +43,10 @@
 namespace metawall::renderd {
 namespace {
 
+// Added to dataset::choosePartition's refusal of another node's data set (kOtherNode): how the
+// right one is made, in metawall-prep's options, which the library does not name.
+constexpr char kPrepNodeHint[] = " (metawall-prep --node HOST writes a node's data set)";
+
 using std::chrono::microseconds;
 
 // CPU time of the whole process (every thread), microseconds.
@@ -185,7 +189,8 @@ core::Status RenderDaemon::Impl::init() {
   }
   // Before the slow part of the set-up (the data set, the GL context): a renderer that could
   // never join its wall should say so at once.
-  auto loaded_key = auth::loadRequiredStreamKey(opt.stream_key, "metawall-renderd");
+  auto loaded_key =
+      auth::loadRequiredStreamKey(opt.stream_key, "metawall-renderd", "--stream-key FILE");
   if (!loaded_key) return loaded_key.error();
   key.emplace(std::move(*loaded_key));
   view_config.geometry = wall::geometryOf(wall);
@@ -276,8 +281,16 @@ core::Status RenderDaemon::Impl::init() {
 core::Status RenderDaemon::Impl::initData() {
   auto manifest = dataset::loadManifest(opt.dataset_dir);
   if (!manifest) return manifest.error();
-  auto chosen = dataset::choosePartition(*manifest, opt.dataset_dir, wall, opt.id, opt.mode);
-  if (!chosen) return chosen.error();
+  dataset::PartitionRefusal why{};
+  auto chosen = dataset::choosePartition(*manifest, opt.dataset_dir, wall, opt.id, opt.mode, &why);
+  if (!chosen) {
+    // Another node's data set: how to make the right one is metawall-prep's option (the same
+    // words as metawall-launch's check, launch::checkDataset).
+    if (why == dataset::PartitionRefusal::kOtherNode) {
+      return core::Error(chosen.error().message() + kPrepNodeHint);
+    }
+    return chosen.error();
+  }
   choice = std::move(*chosen);
   view_config.bounds = choice.bounds;
   level = static_cast<int>(choice.entry.level());
@@ -295,7 +308,13 @@ core::Status RenderDaemon::Impl::initData() {
   if (auto s = dataset::checkAgainstManifest(*file, choice.entry, choice.path); !s) return s;
 
   auto ctx = render::GlContext::create(render::ContextOptions{opt.egl_device});
-  if (!ctx) return ctx.error().context(fmt::format("GL context (--egl-device {})", opt.egl_device));
+  if (!ctx) {
+    // "gpu" fails only where no GPU is; the library does not know the option that says otherwise.
+    const std::string hint =
+        opt.egl_device == "gpu" ? "; use --egl-device auto to accept software rendering" : "";
+    return core::Error(ctx.error().message() + hint)
+        .context(fmt::format("GL context (--egl-device {})", opt.egl_device));
+  }
   context = std::move(*ctx);
   MW_INFO("GL context: {}", context->summary());
   if (context->info().software && opt.egl_device == "auto") {

@@ -12,6 +12,8 @@
 
 #include <fmt/format.h>
 
+#include "metawall/core/text.h"
+
 namespace metawall::handheld {
 
 namespace {
@@ -26,9 +28,8 @@ struct Field {
   size_t column;          // 1-based column of the trimmed text (of the field if it is empty)
 };
 
-bool isSpace(char c) {
-  return c == ' ' || c == '\t';
-}
+// The white space around a line and its fields.
+constexpr std::string_view kBlank = " \t";
 
 // Splits one line at commas; columns count from 1.
 std::vector<Field> splitFields(std::string_view line) {
@@ -37,20 +38,13 @@ std::vector<Field> splitFields(std::string_view line) {
   while (true) {
     const size_t comma = line.find(',', start);
     const size_t stop = comma == std::string_view::npos ? line.size() : comma;
-    size_t b = start, e = stop;
-    while (b < e && isSpace(line[b])) ++b;
-    while (e > b && isSpace(line[e - 1])) --e;
-    fields.push_back({line.substr(b, e - b), (b < e ? b : start) + 1});
+    const std::string_view text = core::trim(line.substr(start, stop - start), kBlank);
+    const size_t at = text.empty() ? start : static_cast<size_t>(text.data() - line.data());
+    fields.push_back({text, at + 1});
     if (comma == std::string_view::npos) break;
     start = comma + 1;
   }
   return fields;
-}
-
-std::string_view trimmed(std::string_view s) {
-  while (!s.empty() && isSpace(s.front())) s.remove_prefix(1);
-  while (!s.empty() && isSpace(s.back())) s.remove_suffix(1);
-  return s;
 }
 
 }  // namespace
@@ -67,7 +61,7 @@ core::Result<std::vector<ScriptRow>> parseScript(std::string_view text, std::str
     pos = newline == std::string_view::npos ? text.size() : newline + 1;
     ++line_number;
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    const std::string_view content = trimmed(line);
+    const std::string_view content = core::trim(line, kBlank);
     if (content.empty() || content.front() == '#') continue;
 
     const auto where = [&](size_t column) {

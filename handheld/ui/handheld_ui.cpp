@@ -4,15 +4,12 @@
 #include <imgui.h>
 #include <imgui_impl_sdl.h>
 #include <imgui_impl_sdlrenderer.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <cstdio>
-#include <filesystem>
-#include <fstream>
 
 #include <fmt/format.h>
 
+#include "metawall/core/file_io.h"
 #include "metawall/core/log.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/window_sink.h"
@@ -260,24 +257,17 @@ void HandheldUi::writeLayout() {
   const RectF& p = l.miniature.plane;
   int width = 0, height = 0;
   SDL_GetWindowSize(sdl_->window, &width, &height);
-  const std::string tmp = fmt::format("{}.tmp-{}", options_.layout_path, getpid());
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << fmt::format("window {} {}\n", width, height)
-        << fmt::format("miniature {} {} {} {}\n", p.x, p.y, p.w, p.h)
-        << fmt::format("pad {} {} {}\n", l.pad.center_x, l.pad.center_y, l.pad.unit_px)
-        << fmt::format("zoom {} {} {} {}\n", l.zoom_slider.x, l.zoom_slider.y, l.zoom_slider.w,
-                       l.zoom_slider.h)
-        << fmt::format("reset {} {} {} {}\n", l.reset_button.x, l.reset_button.y, l.reset_button.w,
-                       l.reset_button.h);
-    if (!out) {
-      MW_ERROR("ui: cannot write {}", tmp);
-      return;
-    }
+  const std::string text =
+      fmt::format("window {} {}\n", width, height) +
+      fmt::format("miniature {} {} {} {}\n", p.x, p.y, p.w, p.h) +
+      fmt::format("pad {} {} {}\n", l.pad.center_x, l.pad.center_y, l.pad.unit_px) +
+      fmt::format("zoom {} {} {} {}\n", l.zoom_slider.x, l.zoom_slider.y, l.zoom_slider.w,
+                  l.zoom_slider.h) +
+      fmt::format("reset {} {} {} {}\n", l.reset_button.x, l.reset_button.y, l.reset_button.w,
+                  l.reset_button.h);
+  if (auto s = core::writeFileAtomic(options_.layout_path, text); !s) {
+    MW_ERROR("ui: {}", s.error().message());
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, options_.layout_path, ec);
-  if (ec) MW_ERROR("ui: rename {}: {}", tmp, ec.message());
 }
 
 core::Status HandheldUi::writeScreenshot(const std::string& path) {

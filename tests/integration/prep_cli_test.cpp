@@ -738,9 +738,11 @@ TEST_F(PrepNodeCli, RenderdTakesItsNodesDataSetAndRefusesAnotherNodes) {
   for (int id : {3, 5}) {
     auto r = renderd("out", id);
     EXPECT_EQ(r.exit_code, 3) << r.err;
-    EXPECT_NE(r.err.find(fmt::format("data set {} was written for node render-a by metawall-prep "
-                                     "--node and has no partition for renderer {}, which runs on "
-                                     "host render-b",
+    EXPECT_NE(r.err.find(fmt::format("data set {} was written for node render-a and has no "
+                                     "partition for renderer {}, which runs on host render-b: "
+                                     "give this renderer the data set of its own node or the "
+                                     "whole wall's (metawall-prep --node HOST writes a node's "
+                                     "data set)",
                                      path("out"), id)),
               std::string::npos)
         << r.err;
@@ -767,8 +769,10 @@ TEST_F(PrepNodeCli, LaunchPreflightTakesADataSetOfEveryNodeAndRefusesOneNodes) {
   auto one = launch("a");
   EXPECT_EQ(one.exit_code, 3) << one.err;
   EXPECT_NE(one.err.find("--dataset: " + path("a") + "/manifest.textproto: data set " + path("a") +
-                         " was written for node render-a by metawall-prep --node and has no "
-                         "partition for renderer 3, which runs on host render-b"),
+                         " was written for node render-a and has no partition for renderer 3, "
+                         "which runs on host render-b: give this renderer the data set of its own "
+                         "node or the whole wall's (metawall-prep --node HOST writes a node's data "
+                         "set)"),
             std::string::npos)
       << one.err;
   ASSERT_EQ(prepNodes("ab", {"--node", "render-a", "--node", "render-b"}).exit_code, 0);

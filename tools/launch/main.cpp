@@ -158,7 +158,9 @@ int main(int argc, char** argv) {
                "with --gaze FILE: play the script at its rows' own times (an eye tracker's trace, "
                "metawall-handheld trace), the stack running free; stats.json then says where the "
                "trace's gaze was at each frame's swap (--frames: default 120)");
-  app.add_option("--mode", o.mode, "foveated, or fullres (the full-resolution baseline)")
+  // The modes as text here only (IsMember: nothing else gets through); ViewMode inside.
+  std::string mode(metawall::wall::viewModeName(o.mode));
+  app.add_option("--mode", mode, "foveated, or fullres (the full-resolution baseline)")
       ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   app.add_option("--orbit-stride", o.orbit_stride,
@@ -219,7 +221,8 @@ int main(int argc, char** argv) {
   units->add_option("--config-dir", u_cfg, "installed configuration")->default_str("/etc/metawall");
   units->add_option("--dataset", u_data, "installed data set")
       ->default_str("/srv/metawall/dataset");
-  units->add_option("--mode", uo.mode, "foveated or fullres")
+  std::string u_mode(metawall::wall::viewModeName(uo.mode));
+  units->add_option("--mode", u_mode, "foveated or fullres")
       ->check(CLI::IsMember(metawall::wall::viewModeNames()))
       ->capture_default_str();
   units->add_option("--compositor-out", uo.compositor_out, "every compositor's --out")
@@ -246,6 +249,7 @@ int main(int argc, char** argv) {
     if (!u_bin.empty()) uo.bin_dir = u_bin;
     if (!u_cfg.empty()) uo.config_dir = u_cfg;
     if (!u_data.empty()) uo.dataset_dir = u_data;
+    uo.mode = metawall::wall::parseViewMode(u_mode).value();
     // The local /dev tells only about this machine: another node's GPU must be said.
     const bool local = metawall::launch::isLocalNode(uo.node);
     int detected_gpus = 1;
@@ -277,6 +281,7 @@ int main(int argc, char** argv) {
     return metawall::daemon::usageFailed("metawall-launch",
                                          "--orbit-stride goes with --gaze orbit");
   }
+  o.mode = metawall::wall::parseViewMode(mode).value();
   o.wall_path = wall;
   o.dataset_dir = dataset;
   o.out_dir = out;

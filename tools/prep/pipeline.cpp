@@ -77,7 +77,7 @@ std::optional<std::string> notADataSet(const fs::path& dir) {
       manifest = true;
       continue;
     }
-    if ((name != "foveated" && name != "fullres") || type != fs::file_type::directory) {
+    if (!wall::parseViewMode(name) || type != fs::file_type::directory) {
       return name;
     }
     for (fs::directory_iterator part(it->path(), ec); !ec && part != end; part.increment(ec)) {
@@ -203,22 +203,24 @@ Status writeText(const fs::path& path, const std::string& text) {
 // Writes one partition file per renderer of `ids` (parts[i] is ids[i]'s) into `dir/layout/`,
 // but only for the renderers in `keep` (a node's, or all of them): the others' partitions are
 // dealt all the same, since each renderer's share depends on the whole deal.
-Status writeLayout(const fs::path& dir, const std::string& layout_name, uint32_t layout,
-                   uint32_t level, const std::vector<mesh::Partition>& parts,
-                   const std::vector<int>& ids, const std::set<uint32_t>& keep,
-                   const mesh::ClusterHierarchy& hierarchy, uint64_t fingerprint,
-                   v1::Layout& manifest_layout) {
+// Writes the partitions of `mode`'s layout that `keep` names and lists them in `manifest_layout`,
+// which it names.
+Status writeLayout(const fs::path& dir, wall::ViewMode mode, uint32_t level,
+                   const std::vector<mesh::Partition>& parts, const std::vector<int>& ids,
+                   const std::set<uint32_t>& keep, const mesh::ClusterHierarchy& hierarchy,
+                   uint64_t fingerprint, v1::Layout& manifest_layout) {
+  manifest_layout.set_name(std::string(wall::viewModeName(mode)));
   for (size_t i = 0; i < parts.size(); ++i) {
     if (!keep.contains(static_cast<uint32_t>(ids[i]))) continue;
     const auto& part = parts[i];
     mesh::PartitionInfo info;
     info.wall_fingerprint = fingerprint;
-    info.layout = layout;
+    info.layout = dataset::partitionLayout(mode);
     info.level = level;
     info.renderer_id = static_cast<uint32_t>(ids[i]);
     info.renderers_in_level = static_cast<uint32_t>(ids.size());
     info.level_triangles = hierarchy.triangleCount();
-    const std::string name = partitionFileName(layout_name, info.renderer_id);
+    const std::string name = partitionFileName(mode, info.renderer_id);
     const fs::path path = dir / name;
     if (auto s = mesh::writePartitionFile(path.string(), part, info); !s) return s;
     // Re-open what was written: the manifest records the header's checksum, and a write that
@@ -266,8 +268,8 @@ Result<std::vector<uint32_t>> nodeRenderers(const v1::WallFile& wall, const std:
   return ids;
 }
 
-std::string partitionFileName(const std::string& layout, uint32_t renderer_id) {
-  return fmt::format("{}/renderer_{:02}.mwpart", layout, renderer_id);
+std::string partitionFileName(wall::ViewMode mode, uint32_t renderer_id) {
+  return fmt::format("{}/renderer_{:02}.mwpart", wall::viewModeName(mode), renderer_id);
 }
 
 Status checkOutDir(const std::string& out_dir, bool force) {
@@ -334,7 +336,8 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
     // would otherwise see it made again as the process exits.
     CommitGuard guard;
     fs::remove_all(staging.path(), ec);
-    for (const char* sub : {"foveated", "fullres"}) {
+    for (const wall::ViewMode mode : {wall::ViewMode::kFoveated, wall::ViewMode::kFullres}) {
+      const std::string_view sub = wall::viewModeName(mode);
       fs::create_directories(staging.path() / sub, ec);
       if (ec)
         return Error(
@@ -458,16 +461,15 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   {
     StageProgress stage("partitions foveated", o.quiet);
     auto* layout = manifest.add_layouts();
-    layout->set_name("foveated");
     uint64_t dealt = 0;
     for (const auto& level : plan->levels) {
       const auto k = static_cast<size_t>(level.level);
       auto parts = mesh::dealHierarchy(lods[k], hierarchies[k],
                                        static_cast<uint32_t>(level.renderer_ids.size()));
       if (!parts) return parts.error().context(fmt::format("foveated level {}", k));
-      if (auto s = writeLayout(staging.path(), "foveated", mesh::kLayoutFoveated,
-                               static_cast<uint32_t>(k), *parts, level.renderer_ids, keep,
-                               hierarchies[k], fingerprint, *layout);
+      if (auto s =
+              writeLayout(staging.path(), wall::ViewMode::kFoveated, static_cast<uint32_t>(k),
+                          *parts, level.renderer_ids, keep, hierarchies[k], fingerprint, *layout);
           !s) {
         return s.error();
       }
@@ -479,12 +481,11 @@ Result<v1::DatasetManifest> runPrepUnguarded(const PrepOptions& o) {
   {
     StageProgress stage("partitions fullres", o.quiet);
     auto* layout = manifest.add_layouts();
-    layout->set_name("fullres");
     std::vector<int> all(static_cast<size_t>(renderers));
     for (int i = 0; i < renderers; ++i) all[static_cast<size_t>(i)] = i;
     auto parts = mesh::dealHierarchy(lods[0], hierarchies[0], static_cast<uint32_t>(renderers));
     if (!parts) return parts.error().context("fullres");
-    if (auto s = writeLayout(staging.path(), "fullres", mesh::kLayoutFullres, 0, *parts, all, keep,
+    if (auto s = writeLayout(staging.path(), wall::ViewMode::kFullres, 0, *parts, all, keep,
                              hierarchies[0], fingerprint, *layout);
         !s) {
       return s.error();

@@ -15,6 +15,7 @@
 #include "metawall/mesh/simplify.h"
 #include "metawall/v1/manifest.pb.h"
 #include "metawall/v1/wall.pb.h"
+#include "metawall/wall/frame_view.h"
 
 namespace metawall::prep {
 
@@ -75,7 +76,8 @@ core::Result<v1::DatasetManifest> runPrep(const PrepOptions& options);
 // left as it is; the error names the first unexpected entry.
 core::Status checkOutDir(const std::string& out, bool force);
 
-// Name of a partition file inside the data set directory, e.g. "foveated/renderer_03.mwpart".
-std::string partitionFileName(const std::string& layout, uint32_t renderer_id);
+// Name of a partition file inside the data set directory, e.g. "foveated/renderer_03.mwpart": the
+// directory and the manifest's layout are the mode's wall::viewModeName.
+std::string partitionFileName(wall::ViewMode mode, uint32_t renderer_id);
 
 }  // namespace metawall::prep

@@ -64,13 +64,14 @@ std::optional<std::filesystem::path> resolveStreamKeyPath(const std::string& fla
   return std::nullopt;
 }
 
-core::Result<StreamKey> loadRequiredStreamKey(const std::string& flag, std::string_view program) {
+core::Result<StreamKey> loadRequiredStreamKey(const std::string& flag, std::string_view program,
+                                              std::string_view program_option) {
   const auto path = resolveStreamKeyPath(flag);
   if (!path) {
-    return core::Error(fmt::format(
-        "{} needs the wall's stream key: give --stream-key FILE, or run it under systemd with "
-        "LoadCredential={}:FILE (metawall-ctl stream-key FILE writes a new one)",
-        program, kStreamKeyCredential));
+    return core::Error(
+        fmt::format("{} needs the wall's stream key: give {}, or run it under systemd with "
+                    "LoadCredential={}:FILE (metawall-ctl stream-key FILE writes a new one)",
+                    program, program_option, kStreamKeyCredential));
   }
   return loadStreamKey(*path);
 }

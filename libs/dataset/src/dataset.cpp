@@ -128,7 +128,8 @@ core::Result<wall::ModelBounds> checkManifest(const v1::DatasetManifest& manifes
 core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
                                               const std::string& dataset_dir,
                                               const v1::WallFile& wall, uint32_t renderer_id,
-                                              wall::ViewMode mode) {
+                                              wall::ViewMode mode, PartitionRefusal* why) {
+  if (why != nullptr) *why = PartitionRefusal::kOther;
   const std::string name = (fs::path(dataset_dir) / kManifestFile).string();
   auto fail = [&](std::string what) { return core::Error(fmt::format("{}: {}", name, what)); };
   auto bounds = checkManifest(manifest, dataset_dir, wall, mode);
@@ -164,10 +165,10 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
     for (const auto& r : wall.renderers()) {
       if (r.id() == renderer_id) host = "host " + rendererHost(r);
     }
+    if (why != nullptr) *why = PartitionRefusal::kOtherNode;
     return fail(fmt::format(
-        "data set {} was written for {} by metawall-prep --node and has no partition for renderer "
-        "{}, which runs on {}: give this renderer the data set of its own node (metawall-prep "
-        "--node HOST) or the whole wall's",
+        "data set {} was written for {} and has no partition for renderer {}, which runs on {}: "
+        "give this renderer the data set of its own node or the whole wall's",
         dataset_dir, describeCoverage(manifest), renderer_id, host));
   }
   if (entry == nullptr) {

@@ -4,14 +4,12 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstring>
+#include <functional>
 #include <limits>
-#include <mutex>
 #include <new>
+#include <optional>
 #include <string>
-#include <system_error>
-#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
@@ -109,7 +107,10 @@ class SlabExtractor {
     zid_.resize(n);
   }
 
-  void run(Slab& slab, std::atomic<uint64_t>& layers_done, const std::atomic<bool>& stop) {
+  // Extracts the slab's layers; stops before the next layer once `stop` is set. `on_layer`, if
+  // set, is called after each layer.
+  void run(Slab& slab, std::atomic<uint64_t>& layers_done, const std::atomic<bool>& stop,
+           const std::function<void()>& on_layer) {
     uint32_t foreign = 0;
     int cur = 0;
     sample(slab.z0, cur);
@@ -124,6 +125,7 @@ class SlabExtractor {
       cells(cur, nxt, slab);
       cur = nxt;
       layers_done.fetch_add(1, std::memory_order_relaxed);
+      if (on_layer) on_layer();
     }
   }
 
@@ -309,64 +311,39 @@ Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsi
         static_cast<int>(static_cast<int64_t>(layers) * (s + 1) / slab_count);
   }
 
-  std::atomic<int> next_slab{0};
   std::atomic<uint64_t> layers_done{0};
   std::atomic<bool> stop{false};
-  std::mutex mu;
-  std::condition_variable cv;
-  unsigned running = threads;
-  std::string error;
-  // Not core::parallelFor: the calling thread takes no slab but reports progress while the
-  // workers extract, and an error stops the others between layers, not only between slabs.
-  auto worker = [&] {
-    try {
-      SlabExtractor extractor(field, iso);
-      for (int s; (s = next_slab.fetch_add(1)) < slab_count && !stop.load();) {
-        extractor.run(slabs[static_cast<size_t>(s)], layers_done, stop);
+  // Progress comes from worker 0, the calling thread, between its layers (at most every 100 ms).
+  const auto progress_step = std::chrono::milliseconds(100);
+  auto next_report = std::chrono::steady_clock::now() + progress_step;
+  std::function<void()> report;
+  if (progress) {
+    report = [&] {
+      const auto now = std::chrono::steady_clock::now();
+      if (now < next_report) return;
+      next_report = now + progress_step;
+      progress(0.95 * static_cast<double>(layers_done.load()) / layers);
+    };
+  }
+  const std::function<void()> no_report;
+  // One extractor per thread, made by the thread on its first slab. An exception in a thread
+  // (std::bad_alloc) also stops the slabs already running, between layers; parallelFor hands it
+  // to this thread once all have joined.
+  std::vector<std::optional<SlabExtractor>> extractors(threads);
+  try {
+    core::parallelFor(slabs.size(), threads, [&](size_t s, unsigned worker) {
+      try {
+        if (!extractors[worker]) extractors[worker].emplace(field, iso);
+        extractors[worker]->run(slabs[s], layers_done, stop, worker == 0 ? report : no_report);
+      } catch (...) {
+        stop = true;
+        throw;
       }
-    } catch (const std::bad_alloc&) {
-      std::lock_guard lock(mu);
-      error = "out of memory";
-      stop = true;
-    } catch (const std::exception& e) {
-      std::lock_guard lock(mu);
-      error = e.what();
-      stop = true;
-    }
-    std::lock_guard lock(mu);
-    --running;
-    cv.notify_all();
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(threads);
-  for (unsigned t = 0; t < threads; ++t) {
-    try {
-      pool.emplace_back(worker);
-    } catch (const std::system_error&) {
-      // Go on with the threads that started; if none did, the calling thread does all the work.
-      std::lock_guard lock(mu);
-      running -= threads - t;
-      break;
-    }
+    });
+  } catch (const std::bad_alloc&) {
+    return Error("marching cubes: out of memory");
   }
-  if (pool.empty()) {
-    running = 1;
-    worker();
-  }
-  {
-    std::unique_lock lock(mu);
-    while (running > 0) {
-      cv.wait_for(lock, std::chrono::milliseconds(100), [&] { return running == 0; });
-      if (progress && running > 0) {
-        const double f = 0.95 * static_cast<double>(layers_done.load()) / layers;
-        lock.unlock();
-        progress(f);
-        lock.lock();
-      }
-    }
-  }
-  for (auto& t : pool) t.join();
-  if (!error.empty()) return Error("marching cubes: " + error);
+  extractors.clear();
 
   // Assemble: slab s's ids start at base[s]; foreign ids point at the start of slab s+1.
   std::vector<uint64_t> base(slabs.size() + 1, 0);

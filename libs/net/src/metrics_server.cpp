@@ -18,6 +18,7 @@
 
 #include "acceptor.h"
 #include "metawall/core/log.h"
+#include "metawall/core/text.h"
 #include "metawall/net/address.h"
 #include "metawall/net/metrics.h"
 
@@ -38,12 +39,9 @@ bool equalsIgnoringCase(std::string_view a, std::string_view b) {
          });
 }
 
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
-    s.remove_suffix(1);
-  return s;
-}
+// What core::trim takes off a request's lines and header values: HTTP's optional white space and
+// the CR of a CRLF line end.
+constexpr std::string_view kLineSpace = " \t\r";
 
 // The end of the headers: the offset after the blank line, or npos.
 size_t headersEnd(std::string_view s) {
@@ -67,7 +65,7 @@ std::optional<Request> parseRequest(std::string_view text) {
   Request r;
   size_t eol = text.find('\n');
   if (eol == std::string_view::npos) return std::nullopt;
-  const std::string_view line = trim(text.substr(0, eol));
+  const std::string_view line = core::trim(text.substr(0, eol), kLineSpace);
   const size_t sp1 = line.find(' ');
   const size_t sp2 = sp1 == std::string_view::npos ? sp1 : line.find(' ', sp1 + 1);
   if (sp1 == 0 || sp2 == std::string_view::npos || sp2 == sp1 + 1) return std::nullopt;
@@ -79,13 +77,13 @@ std::optional<Request> parseRequest(std::string_view text) {
   while (at < text.size()) {
     eol = text.find('\n', at);
     if (eol == std::string_view::npos) eol = text.size();
-    const std::string_view header = trim(text.substr(at, eol - at));
+    const std::string_view header = core::trim(text.substr(at, eol - at), kLineSpace);
     at = eol + 1;
     if (header.empty()) break;
     const size_t colon = header.find(':');
     if (colon == std::string_view::npos || colon == 0) return std::nullopt;
     const std::string_view name = header.substr(0, colon);
-    const std::string_view value = trim(header.substr(colon + 1));
+    const std::string_view value = core::trim(header.substr(colon + 1), kLineSpace);
     if (equalsIgnoringCase(name, "Transfer-Encoding")) r.has_body = true;
     if (equalsIgnoringCase(name, "Content-Length")) {
       uint64_t length = 0;

@@ -346,8 +346,7 @@ core::Result<std::unique_ptr<GlContext>> GlContext::create(const ContextOptions&
   };
   if (device == "gpu") {
     return Error(fmt::format(
-        "no GPU: only Mesa's software renderer (llvmpipe/softpipe) or nothing is there ({}); "
-        "use --egl-device auto to accept software rendering",
+        "no GPU: only Mesa's software renderer (llvmpipe/softpipe) or nothing is there ({})",
         all()));
   }
   auto made = makeSurfaceless();

@@ -184,8 +184,8 @@ TEST_F(UnitsCheckTest, ChecksARenderNodeInstalledFromUnitsAndAPrepNodeDataSet) {
   ASSERT_EQ(prepNode("10.0.0.3").exit_code, 0);
   auto other = check("10.0.0.2");
   EXPECT_EQ(other.exit_code, 1) << other.out << other.err;
-  EXPECT_NE(other.out.find("was written for node 10.0.0.3 by metawall-prep --node and has no "
-                           "partition for renderer 0, which runs on host 10.0.0.2"),
+  EXPECT_NE(other.out.find("was written for node 10.0.0.3 and has no partition for renderer 0, "
+                           "which runs on host 10.0.0.2"),
             std::string::npos)
       << other.out;
   EXPECT_NE(other.out.find("3 of "), std::string::npos) << other.out;

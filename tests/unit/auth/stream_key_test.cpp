@@ -69,16 +69,17 @@ TEST(StreamKey, TheFlagWinsOverTheCredentialAndNeitherMeansNone) {
   TempDir dir;
   ::unsetenv("CREDENTIALS_DIRECTORY");
   EXPECT_FALSE(resolveStreamKeyPath(""));
-  auto none = loadRequiredStreamKey("", "metawall-renderd");
+  auto none = loadRequiredStreamKey("", "metawall-renderd", "--stream-key FILE");
   ASSERT_FALSE(none);
-  EXPECT_NE(none.error().message().find("metawall-renderd needs the wall's stream key"),
+  EXPECT_NE(none.error().message().find(
+                "metawall-renderd needs the wall's stream key: give --stream-key FILE, or"),
             std::string::npos);
   ::setenv("CREDENTIALS_DIRECTORY", dir.path().c_str(), 1);
   EXPECT_FALSE(resolveStreamKeyPath(""));  // the directory holds no stream-key yet
   privateFile(dir.file("stream-key"), std::string(64, '1'));
   EXPECT_EQ(resolveStreamKeyPath(""), dir / "stream-key");
   EXPECT_EQ(resolveStreamKeyPath("/etc/x.key"), std::filesystem::path("/etc/x.key"));
-  EXPECT_TRUE(loadRequiredStreamKey("", "metawall-renderd"));
+  EXPECT_TRUE(loadRequiredStreamKey("", "metawall-renderd", "--stream-key FILE"));
   ::unsetenv("CREDENTIALS_DIRECTORY");
 }
 

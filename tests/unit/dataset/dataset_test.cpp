@@ -154,8 +154,12 @@ TEST_F(DatasetTest, NodeDataSetServesItsNodesRenderersAndNamesTheNodeToAnyOther)
   }
   for (auto mode : {wall::ViewMode::kFoveated, wall::ViewMode::kFullres}) {
     expectRefused(4, mode,
-                  "data set /data was written for node render-a by metawall-prep --node and has "
-                  "no partition for renderer 4, which runs on host render-b");
+                  "data set /data was written for node render-a and has no partition for "
+                  "renderer 4, which runs on host render-b: give this renderer the data set of "
+                  "its own node or the whole wall's");
+    PartitionRefusal why = PartitionRefusal::kOther;
+    EXPECT_FALSE(choosePartition(m, "/data", wall, 4, mode, &why));
+    EXPECT_EQ(why, PartitionRefusal::kOtherNode);
   }
   m.add_nodes("render-c");
   expectRefused(3, wall::ViewMode::kFoveated, "written for nodes render-a, render-c");
@@ -166,8 +170,10 @@ TEST_F(DatasetTest, NodeDataSetServesItsNodesRenderersAndNamesTheNodeToAnyOther)
 
 TEST_F(DatasetTest, WholeWallDataSetWithoutARenderersEntryIsBrokenNotAnotherNodes) {
   m.mutable_layouts(0)->mutable_partitions()->DeleteSubrange(3, 1);
-  auto c = choosePartition(m, "/data", wall, 3, wall::ViewMode::kFoveated);
+  PartitionRefusal why = PartitionRefusal::kOtherNode;
+  auto c = choosePartition(m, "/data", wall, 3, wall::ViewMode::kFoveated, &why);
   ASSERT_FALSE(c);
+  EXPECT_EQ(why, PartitionRefusal::kOther);
   EXPECT_EQ(c.error().message().find("--node"), std::string::npos) << c.error().message();
   EXPECT_EQ(describeCoverage(m), "the whole wall");
 }

@@ -78,7 +78,7 @@ TEST(DaemonArgvTest, EveryDaemonInStartOrderReadsTheWallCopy) {
 
 TEST(DaemonArgvTest, RendererGetsItsIdDataSetAndModeAndCullAndLodOnlyWhenAsked) {
   LaunchOptions o = options();
-  o.mode = "fullres";
+  o.mode = wall::ViewMode::kFullres;
   EXPECT_EQ(rendererArgv(o, setup(), 4),
             (Argv{"/opt/mw/bin/metawall-renderd", "--wall", "/runs/a/wall.textproto", "--id", "4",
                   "--dataset", "/data/skeleton", "--mode", "fullres", "--stream-key",

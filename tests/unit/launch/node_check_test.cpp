@@ -395,9 +395,11 @@ TEST_F(NodeCheckTest, AnotherNodesDataSetLacksThisNodesPartitions) {
   for (uint32_t id = 0; id < 3; ++id) {
     const NeedCheck p = find(checks, NeedKind::kPartitions, "dataset", id);
     EXPECT_EQ(p.state, CheckState::kMissing) << formatNodeCheck(needs, checks);
-    EXPECT_NE(p.reason.find(fmt::format("was written for node render-b by metawall-prep --node "
-                                        "and has no partition for renderer {}, which runs on host "
-                                        "render-a",
+    EXPECT_NE(p.reason.find(fmt::format("was written for node render-b and has no partition for "
+                                        "renderer {}, which runs on host render-a: give this "
+                                        "renderer the data set of its own node or the whole "
+                                        "wall's (metawall-prep --node HOST writes a node's data "
+                                        "set)",
                                         id)),
               std::string::npos)
         << p.reason;

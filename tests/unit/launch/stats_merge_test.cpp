@@ -21,9 +21,9 @@ namespace {
 using nlohmann::json;
 
 // demo-3x3: 3 x 3 tiles of 320 x 240, scales 1, 2, 3.
-StatsMergeOptions demoOptions(std::string mode = "foveated") {
+StatsMergeOptions demoOptions(wall::ViewMode mode = wall::ViewMode::kFoveated) {
   StatsMergeOptions o;
-  o.mode = std::move(mode);
+  o.mode = mode;
   o.geometry.columns = 3;
   o.geometry.rows = 3;
   o.geometry.tile_width_px = 320;
@@ -170,7 +170,7 @@ TEST(StatsMergeTest, CutLinesAreSkippedAndARestartedCompositorsLaterLineWins) {
 TEST(StatsMergeTest, FullresHasOneWholeWallViewport) {
   std::vector<CompositorStats> in(1);
   in[0].lines = {line(1, 0, 1'000, 1, "5000")};
-  const auto m = mergeStats(demoOptions("fullres"), in);
+  const auto m = mergeStats(demoOptions(wall::ViewMode::kFullres), in);
   EXPECT_EQ(m.json["mode"], "fullres");
   EXPECT_EQ(
       m.json["frames"][0]["viewports"],

@@ -88,7 +88,7 @@ TEST(SystemdUnitsTest, RenderNodeGetsItsRendererInstancesAndEnvironmentFiles) {
 TEST(SystemdUnitsTest, NodeWithRenderersAndACompositorGetsBoth) {
   UnitOptions o;
   o.node = "render-b";
-  o.mode = "fullres";
+  o.mode = wall::ViewMode::kFullres;
   o.compositor_out = "png:/var/lib/metawall/out";
   auto u = nodeUnits(clusterWall(), "", o);
   ASSERT_TRUE(u.ok()) << u.error().message();
@@ -349,9 +349,6 @@ TEST(SystemdUnitsTest, NodeThatRunsNothingIsAnErrorNamingTheHosts) {
   EXPECT_NE(u.error().message().find("node elsewhere runs no daemon"), std::string::npos);
   EXPECT_NE(u.error().message().find("display, render-a, render-b"), std::string::npos)
       << u.error().message();
-  o.node = "display";
-  o.mode = "tiled";
-  EXPECT_FALSE(nodeUnits(clusterWall(), "", o).ok());
 }
 
 TEST(SystemdUnitsTest, WallWithoutPointersHasNoUdevRule) {

@@ -29,7 +29,7 @@ std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSet
                                    "--dataset",
                                    setup.dataset_dir.string(),
                                    "--mode",
-                                   options.mode};
+                                   std::string(wall::viewModeName(options.mode))};
   addStreamKey(setup, argv);
   if (!options.cull) argv.push_back("--no-cull");
   if (!options.lod.empty()) argv.insert(argv.end(), {"--lod", options.lod});
@@ -46,7 +46,7 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
                                    "--frames",
                                    std::to_string(options.frames),
                                    "--mode",
-                                   options.mode,
+                                   std::string(wall::viewModeName(options.mode)),
                                    "--start-wait-ms",
                                    std::to_string(static_cast<int>(options.ready_timeout_s * 1000)),
                                    "--fps",

@@ -144,8 +144,6 @@ core::Status Launch::setUp() {
   for (const std::string& warning : wall::wallWarnings(*loaded)) {
     fmt::print(stderr, "metawall-launch: {}: warning: {}\n", opt_.wall_path.string(), warning);
   }
-  const auto mode = wall::parseViewMode(opt_.mode);
-  if (!mode) return core::Error(fmt::format("--mode {}: must be foveated or fullres", opt_.mode));
   if (auto s = checkRunOptions(opt_); !s) return s;
   if (!fs::exists(opt_.dataset_dir / "manifest.textproto")) {
     return core::Error(
@@ -157,7 +155,7 @@ core::Status Launch::setUp() {
   // The renderers' own check, once here: a data set made for another wall is one message, not
   // every renderer failing in turn. The wall copy the renderers read differs from this file only
   // in addresses and ports, which the wall's fingerprint leaves out.
-  if (auto s = checkDataset(*loaded, opt_.dataset_dir, *mode); !s) {
+  if (auto s = checkDataset(*loaded, opt_.dataset_dir, opt_.mode); !s) {
     return s.error().context("--dataset");
   }
   if (opt_.bin_dir.empty()) opt_.bin_dir = selfDir();
@@ -406,7 +404,7 @@ void Launch::checkPhase() {
     phase_timer_->stop();
     fmt::print("metawall-launch: {} renderers and {} compositors are up; {} frames of {} ({})\n",
                wall_.renderers_size(), wall_.compositors_size(), opt_.frames, wall_.name(),
-               opt_.mode);
+               wall::viewModeName(opt_.mode));
     std::fflush(stdout);
     enterPhase(Phase::kRunning);
   }

@@ -17,6 +17,7 @@
 #include "metawall/state/packet_codec.h"
 #include "metawall/wall/frame_view.h"
 #include "metawall/wall/wall_file.h"
+#include "prep_node_hint.h"
 
 namespace metawall::launch {
 namespace {
@@ -279,7 +280,8 @@ class Checker {
     std::vector<std::string> files;
     for (auto mode : {wall::ViewMode::kFoveated, wall::ViewMode::kFullres}) {
       const std::string_view layout = wall::viewModeName(mode);
-      auto choice = dataset::choosePartition(*manifest_, dir.string(), wall_, id, mode);
+      dataset::PartitionRefusal why{};
+      auto choice = dataset::choosePartition(*manifest_, dir.string(), wall_, id, mode, &why);
       if (!choice) {
         // No entry at all is a partition that is not there; anything else a broken manifest.
         bool listed = false;
@@ -287,7 +289,8 @@ class Checker {
           if (l.name() != layout) continue;
           for (const auto& p : l.partitions()) listed = listed || p.renderer_id() == id;
         }
-        return set(c, listed ? CheckState::kWrong : CheckState::kMissing, choice.error().message());
+        return set(c, listed ? CheckState::kWrong : CheckState::kMissing,
+                   withPrepNodeHint(choice.error(), why).message());
       }
       std::error_code ec;
       if (!fs::exists(choice->path, ec)) {
@@ -460,8 +463,8 @@ std::string checkCommand(const std::string& wall_path, const UnitOptions& o) {
   std::string cmd = fmt::format(
       "metawall-launch units --wall {} --node {} --check --bin-dir {} --config-dir {} --dataset "
       "{} --mode {} --gpu {}",
-      wall_path, o.node, o.bin_dir.string(), o.config_dir.string(), o.dataset_dir.string(), o.mode,
-      o.gpu);
+      wall_path, o.node, o.bin_dir.string(), o.config_dir.string(), o.dataset_dir.string(),
+      wall::viewModeName(o.mode), o.gpu);
   if (o.gpu == "nvidia") cmd += fmt::format(" --nvidia-gpus {}", o.nvidia_gpus);
   const UnitOptions defaults;
   if (o.compositor_out != defaults.compositor_out) {

@@ -1,6 +1,5 @@
 #include "metawall/launch/notify_socket.h"
 
-#include <event2/event.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
@@ -32,21 +31,17 @@ core::Result<std::unique_ptr<NotifySocket>> NotifySocket::open(net::EventLoop& l
   if (::bind(s->fd_, reinterpret_cast<sockaddr*>(&addr), len) != 0) {
     return core::Error(fmt::format("notify socket @{}: bind: {}", s->name_, std::strerror(errno)));
   }
-  s->event_ =
-      event_new(loop.base(), s->fd_, EV_READ | EV_PERSIST, &NotifySocket::onReadable, s.get());
-  if (s->event_ == nullptr || event_add(s->event_, nullptr) != 0) {
-    return core::Error("notify socket: cannot watch it on the loop");
+  s->watcher_ = std::make_unique<net::FdWatcher>(loop, s->fd_, net::FdReady{.read = true},
+                                                 [self = s.get()](net::FdReady) { self->drain(); });
+  if (auto started = s->watcher_->start(); !started) {
+    return started.error().context("notify socket");
   }
   return s;
 }
 
 NotifySocket::~NotifySocket() {
-  if (event_ != nullptr) event_free(event_);
+  watcher_.reset();  // before the fd it watches closes
   if (fd_ >= 0) ::close(fd_);
-}
-
-void NotifySocket::onReadable(int, short, void* self) {
-  static_cast<NotifySocket*>(self)->drain();
 }
 
 void NotifySocket::drain() {

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "metawall/dataset/dataset.h"
+#include "prep_node_hint.h"
 
 namespace metawall::launch {
 
@@ -25,8 +26,10 @@ core::Status checkDataset(const v1::WallFile& wall, const std::filesystem::path&
   auto manifest = dataset::loadManifest(dataset_dir.string());
   if (!manifest) return manifest.error();
   for (const auto& r : wall.renderers()) {
-    auto chosen = dataset::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode);
-    if (!chosen) return chosen.error();
+    dataset::PartitionRefusal why{};
+    auto chosen =
+        dataset::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode, &why);
+    if (!chosen) return withPrepNodeHint(chosen.error(), why);
   }
   return {};
 }

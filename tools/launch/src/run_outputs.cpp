@@ -37,7 +37,7 @@ std::vector<std::string> readLines(const fs::path& path) {
 }
 
 MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
-                          const std::string& mode,
+                          wall::ViewMode mode,
                           const std::map<uint32_t, std::vector<fs::path>>& stats_files,
                           uint64_t script_frames,
                           const std::vector<StatsMergeOptions::TraceRow>& trace,

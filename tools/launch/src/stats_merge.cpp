@@ -135,7 +135,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       by_frame[frame][c.compositor] = std::move(*m);
     }
   }
-  const bool fullres = wall::parseViewMode(options.mode) == wall::ViewMode::kFullres;
+  const bool fullres = options.mode == wall::ViewMode::kFullres;
   const int tile_w = options.geometry.tile_width_px, tile_h = options.geometry.tile_height_px;
   const int wall_w = options.geometry.widthPx(), wall_h = options.geometry.heightPx();
 
@@ -524,7 +524,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   summary["levels"] = std::move(levels);
 
   out.json = json::object();
-  out.json["mode"] = options.mode;
+  out.json["mode"] = std::string(wall::viewModeName(options.mode));
   out.json["frames"] = std::move(frames);
   out.json["summary"] = std::move(summary);
   return out;

@@ -209,9 +209,6 @@ std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix) {
 
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& o) {
-  if (!wall::parseViewMode(o.mode)) {
-    return core::Error(fmt::format("--mode {}: must be foveated or fullres", o.mode));
-  }
   if (o.node.empty()) return core::Error("--node: a host name is required");
   if (o.gpu != "mesa" && o.gpu != "nvidia" && o.gpu != "none") {
     return core::Error(fmt::format("--gpu {}: must be mesa, nvidia or none", o.gpu));
@@ -292,11 +289,11 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   }
   for (uint32_t id : u.renderers) {
     u.instances.push_back(fmt::format("metawall-renderd@{}.service", id));
-    u.files.push_back({fmt::format("metawall/renderd-{}.env", id),
-                       header(fmt::format("metawall-renderd {}", id)) +
-                           envLine("METAWALL_WALL", wall_path) +
-                           envLine("METAWALL_DATASET", o.dataset_dir.string()) +
-                           envLine("METAWALL_MODE", o.mode) + envLine("METAWALL_ARGS", "")});
+    u.files.push_back(
+        {fmt::format("metawall/renderd-{}.env", id),
+         header(fmt::format("metawall-renderd {}", id)) + envLine("METAWALL_WALL", wall_path) +
+             envLine("METAWALL_DATASET", o.dataset_dir.string()) +
+             envLine("METAWALL_MODE", wall::viewModeName(o.mode)) + envLine("METAWALL_ARGS", "")});
   }
   if (!u.compositors.empty()) {
     u.files.push_back({"systemd/metawall-compositord@.service",
@@ -304,11 +301,11 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   }
   for (uint32_t id : u.compositors) {
     u.instances.push_back(fmt::format("metawall-compositord@{}.service", id));
-    u.files.push_back({fmt::format("metawall/compositord-{}.env", id),
-                       header(fmt::format("metawall-compositord {}", id)) +
-                           envLine("METAWALL_WALL", wall_path) + envLine("METAWALL_MODE", o.mode) +
-                           envLine("METAWALL_OUT", o.compositor_out) +
-                           envLine("METAWALL_ARGS", "")});
+    u.files.push_back(
+        {fmt::format("metawall/compositord-{}.env", id),
+         header(fmt::format("metawall-compositord {}", id)) + envLine("METAWALL_WALL", wall_path) +
+             envLine("METAWALL_MODE", wall::viewModeName(o.mode)) +
+             envLine("METAWALL_OUT", o.compositor_out) + envLine("METAWALL_ARGS", "")});
   }
   std::string target = replaceAll(fillTemplate(kTargetTemplate, o), "@NODE@", o.node);
   target = replaceAll(std::move(target), "@INSTANCES_COMMENT@",

@@ -45,8 +45,10 @@ core::Result<StreamKey> loadStreamKey(const std::filesystem::path& path);
 std::optional<std::filesystem::path> resolveStreamKeyPath(const std::string& flag);
 
 // resolveStreamKeyPath then loadStreamKey; an error when no key is configured, saying where a
-// key may come from (`program` names the daemon in that sentence).
-core::Result<StreamKey> loadRequiredStreamKey(const std::string& flag, std::string_view program);
+// key may come from: `program` names the daemon in that sentence and `program_option` its own
+// command-line option for the file ("--stream-key FILE"), which the library does not know.
+core::Result<StreamKey> loadRequiredStreamKey(const std::string& flag, std::string_view program,
+                                              std::string_view program_option);
 
 // Writes a fresh random key (OpenSSL's RAND_bytes) to `path`, mode 0600, atomically (a
 // temporary name renamed onto it). Returns the key.

@@ -71,14 +71,20 @@ struct PartitionChoice {
 // or scale; no layout of that name; no or more than one entry for the renderer; an entry whose
 // level is outside the pyramid (foveated) or not 0 (fullres), or whose file name is empty,
 // absolute or leads out of the directory. A node's data set (manifest.nodes not empty) without an
-// entry for the renderer: "data set /data was written for node(s) render-a by metawall-prep
-// --node and has no partition for renderer 3, which runs on host render-b: ...". The renderer is
-// matched by its entry, not its host, because the partition's bytes depend on its id alone and
-// metawall-launch moves every renderer to 127.0.0.1 for a run on one machine.
+// entry for the renderer: "data set /data was written for node(s) render-a and has no partition
+// for renderer 3, which runs on host render-b: ..." (kOtherNode; the programs add how a node's
+// data set is made, since the library names no program's options). The renderer is matched by
+// its entry, not its host, because the partition's bytes depend on its id alone and
+// metawall-launch moves every renderer to 127.0.0.1 for a run on one machine. `why`, if given,
+// says which kind of refusal it was (kOther on success).
+enum class PartitionRefusal {
+  kOther,
+  kOtherNode,  // a node's data set without the renderer: another node's copy
+};
 core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifest,
                                               const std::string& dataset_dir,
                                               const v1::WallFile& wall, uint32_t renderer_id,
-                                              wall::ViewMode mode);
+                                              wall::ViewMode mode, PartitionRefusal* why = nullptr);
 
 // Ok when the opened file is the one `entry` lists (size and payload CRC32); otherwise an Error
 // that says the data set is inconsistent (a partition replaced after the manifest was written).

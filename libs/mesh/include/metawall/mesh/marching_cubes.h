@@ -27,12 +27,15 @@ using ProgressFn = std::function<void(double fraction)>;
 // never placed exactly on a grid point, so they are rare. Normals are left empty
 // (computeVertexNormals fills them).
 //
-// `threads` std::threads (0: one per hardware thread) each extract slabs of z-layers; the result
+// `threads` threads (core::parallelFor; 0: one per hardware thread, the calling thread among
+// them) each extract slabs of z-layers; the result
 // is identical for every thread count: same vertices, same triangles, same order. Memory besides
 // the output is a few slices of samples and edge-vertex ids per thread. `field.sampleSlice` is
-// called concurrently for different z. `progress`, if set, is called from the calling thread.
+// called concurrently for different z. `progress`, if set, is called from the calling thread
+// while it extracts its own slabs.
 //
-// Errors: a dimension < 2, a non-finite iso value, and an empty surface:
+// Errors: a dimension < 2, a non-finite iso value, running out of memory ("marching cubes: out of
+// memory"), and an empty surface:
 // "iso value 0.5 yields no surface (field range [0, 0.25])".
 core::Result<TriangleMesh> extractIsosurface(const ScalarField& field, float iso, unsigned threads,
                                              ProgressFn progress = {});

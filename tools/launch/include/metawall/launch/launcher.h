@@ -51,6 +51,7 @@
 #include <string>
 
 #include "metawall/core/exit_codes.h"
+#include "metawall/wall/frame_view.h"
 
 namespace metawall::launch {
 
@@ -69,7 +70,7 @@ struct LaunchOptions {
   // The orbit: frame i shows orbit frame i * orbit_stride (metawall-handheld --orbit-stride), a
   // sample of the whole orbit in fewer frames (a baseline that cannot afford all 720).
   uint64_t orbit_stride = 1;
-  std::string mode = "foveated";  // or "fullres"
+  wall::ViewMode mode = wall::ViewMode::kFoveated;  // --mode, as wall::viewModeName spells it
   std::filesystem::path bin_dir;  // where metawall-* are; empty: next to this program
   double ready_timeout_s = 120;   // per start phase
   // SIGTERM to SIGKILL when the daemons are stopped: short enough that every daemon is gone

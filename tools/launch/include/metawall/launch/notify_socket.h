@@ -16,8 +16,6 @@
 #include "metawall/core/result.h"
 #include "metawall/net/event_loop.h"
 
-struct event;
-
 namespace metawall::launch {
 
 class NotifySocket {
@@ -43,11 +41,10 @@ class NotifySocket {
 
  private:
   explicit NotifySocket(OnMessage on_message) : on_message_(std::move(on_message)) {}
-  static void onReadable(int, short, void* self);
 
   int fd_ = -1;
   std::string name_;
-  event* event_ = nullptr;
+  std::unique_ptr<net::FdWatcher> watcher_;
   OnMessage on_message_;
 };
 

@@ -17,6 +17,7 @@
 
 #include "metawall/launch/stats_merge.h"
 #include "metawall/v1/wall.pb.h"
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/geometry.h"
 
 namespace metawall::launch {
@@ -26,7 +27,7 @@ namespace metawall::launch {
 // against a handheld path that ends on frame `script_frames` (StatsMergeOptions; 0: unknown),
 // or, for a real-time run, against the trace played from `trace_start_us` (not frame-locked).
 MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
-                          const std::string& mode,
+                          wall::ViewMode mode,
                           const std::map<uint32_t, std::vector<std::filesystem::path>>& stats_files,
                           uint64_t script_frames = 0,
                           const std::vector<StatsMergeOptions::TraceRow>& trace = {},

@@ -97,6 +97,7 @@
 #include <nlohmann/json.hpp>
 
 #include "metawall/core/result.h"
+#include "metawall/wall/frame_view.h"
 #include "metawall/wall/geometry.h"
 
 namespace metawall::launch {
@@ -107,7 +108,7 @@ inline constexpr std::array<std::string_view, 10> kStageNames = {
     "encode",    "transfer",  "composite", "release", "scanout"};
 
 struct StatsMergeOptions {
-  std::string mode = "foveated";  // "foveated" or "fullres"
+  wall::ViewMode mode = wall::ViewMode::kFoveated;  // stats.json "mode": its viewModeName
   wall::WallGeometry geometry;
   std::vector<int> scales;  // the wall's level scales (wall::levelScales)
   uint32_t master = 0;      // the compositor whose swaps time the frames

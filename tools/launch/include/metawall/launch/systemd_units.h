@@ -23,6 +23,7 @@
 #include "metawall/core/result.h"
 #include "metawall/launch/supervisor.h"
 #include "metawall/v1/wall.pb.h"
+#include "metawall/wall/frame_view.h"
 
 namespace metawall::launch {
 
@@ -36,7 +37,7 @@ struct UnitOptions {
   std::filesystem::path config_dir = "/etc/metawall";
   // metawall-prep's output: readable by every (dynamic) user, outside any unit's StateDirectory.
   std::filesystem::path dataset_dir = "/srv/metawall/dataset";
-  std::string mode = "foveated";  // renderd/compositord --mode
+  wall::ViewMode mode = wall::ViewMode::kFoveated;  // renderd/compositord --mode
   // Each compositor's --out; "kms" takes the connector and mode from its wall-file entry.
   std::string compositor_out = "kms";
   std::string usb_group = "metawall-usb";  // the group the udev rule gives the pointers to
