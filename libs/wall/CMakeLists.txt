@@ -3,6 +3,8 @@
 # and deterministic (no I/O but reading the wall file): every daemon computes the same plan.
 # gaze_motion and gaze_trace: eye movements classified and the gaze predicted from a device's
 # samples, and synthetic eye-tracker traces to test and measure that with.
+# roles: which device drives the gaze, the orientation and the head; head_frame: a head
+# tracker's frame tied to the wall's.
 # from_wall_file turns a validated wall file into these types. Links core and proto (the wall file's schema).
 add_library(metawall_wall STATIC
   src/wall_file.cpp
@@ -19,6 +21,8 @@ add_library(metawall_wall STATIC
   src/lod_tau.cpp
   src/gaze_motion.cpp
   src/gaze_trace.cpp
+  src/roles.cpp
+  src/head_frame.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
 find_package(glm CONFIG REQUIRED)

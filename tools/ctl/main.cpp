@@ -1,6 +1,8 @@
 // metawall-ctl: a small tool around stated's query endpoint (libs/state QueryClient).
 //
-//   metawall-ctl [--wall FILE | --stated ADDR] state        the current snapshot as JSON
+//   metawall-ctl [--wall FILE | --stated ADDR] state        the current snapshot as JSON, with
+//                                                           the devices driving the gaze, the
+//                                                           orientation and the head
 //   metawall-ctl [--wall FILE | --stated ADDR] snapshot N   the snapshot latched for frame N, else
 //                                                           the current state; latches nothing (a
 //                                                           tool must not steer what the
@@ -29,6 +31,7 @@
 #include "metawall/daemon/command_line.h"
 #include "metawall/state/message_json.h"
 #include "metawall/state/query_client.h"
+#include "metawall/wall/roles.h"
 #include "metawall/wall/wall_file.h"
 
 using metawall::core::kExitFailure;
@@ -40,6 +43,22 @@ constexpr const char* kNodeWall = "/etc/metawall/wall.textproto";
 
 int printJson(const google::protobuf::Message& message) {
   fmt::print("{}\n", metawall::state::messageJson(message).dump(2));
+  return 0;
+}
+
+// A snapshot with who drives what beside it: "drivers": {"gaze": ID, "orientation": ID, "head":
+// ID}, null where no device does (libs/wall roles.h, with the wall file's roles where one is
+// known, as the renderers pick them).
+int printSnapshot(const metawall::v1::Snapshot& snapshot, const metawall::v1::Roles& roles) {
+  nlohmann::json json = metawall::state::messageJson(snapshot);
+  const auto drivers = metawall::wall::driversOf(snapshot, roles);
+  const auto id = [](const metawall::v1::DeviceState* d) {
+    return d == nullptr ? nlohmann::json(nullptr) : nlohmann::json(d->device_id());
+  };
+  json["drivers"] = {{"gaze", id(drivers.gaze)},
+                     {"orientation", id(drivers.orientation)},
+                     {"head", id(drivers.head)}};
+  fmt::print("{}\n", json.dump(2));
   return 0;
 }
 
@@ -156,5 +175,5 @@ int main(int argc, char** argv) {
   }
   auto result = command == "state" ? client->current() : client->peek(frame);
   if (!result) return failed(result.error());
-  return printJson(*result);
+  return printSnapshot(*result, wall ? wall->roles() : metawall::v1::Roles::default_instance());
 }

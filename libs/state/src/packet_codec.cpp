@@ -93,6 +93,12 @@ bool finite(const v1::HandheldPacket& packet) {
   for (const auto& axis : packet.axes()) {
     if (!std::isfinite(axis.x()) || !std::isfinite(axis.y())) return false;
   }
+  if (packet.has_head()) {
+    const auto& h = packet.head();
+    for (const float v : {h.x_m(), h.y_m(), h.z_m(), h.yaw_deg(), h.pitch_deg(), h.roll_deg()}) {
+      if (!std::isfinite(v)) return false;
+    }
+  }
   return true;
 }
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <random>
 
+#include "metawall/wall/roles.h"
 #include "wire.h"
 
 namespace metawall::state {
@@ -91,6 +92,8 @@ void StateService::pointerUpdate(uint32_t device_id, double gaze_x, double gaze_
 void StateService::observeGaze(const v1::HandheldPacket& packet, uint64_t wall_us) {
   // A frame-locked packet is a script's state for its frame: predicting it would change the run.
   if (!prediction_.enabled || packet.frame() != 0) return;
+  // A head tracker's packets have no gaze to predict.
+  if (!wall::carriesRole(packet, wall::Role::kGaze)) return;
   auto it = motions_.find(packet.device_id());
   if (it == motions_.end()) {
     // As many as the device table holds: the one heard from longest ago makes room.

@@ -8,6 +8,7 @@
 #include <glm/vec4.hpp>
 
 #include "metawall/core/int_math.h"
+#include "metawall/wall/roles.h"
 
 namespace metawall::wall {
 namespace {
@@ -47,31 +48,45 @@ std::vector<std::string> viewModeNames() {
           std::string(viewModeName(ViewMode::kFullres))};
 }
 
-ViewInput viewInputOf(const v1::Snapshot& snapshot) {
+ViewInput viewInputOf(const v1::Snapshot& snapshot, const v1::Roles& roles) {
   ViewInput in;
-  for (const auto& device : snapshot.devices()) {
-    if (device.device_id() != snapshot.primary_device_id()) continue;
-    const auto& p = device.packet();
+  const RoleDrivers drivers = driversOf(snapshot, roles);
+  if (const v1::DeviceState* device = drivers.gaze) {
+    const auto& p = device->packet();
     in.gaze_x = p.gaze_x();
     in.gaze_y = p.gaze_y();
+    in.has_device = true;
+    in.arrival_time_us = device->arrival_time_us();
+    if (p.send_time_us() != 0) {
+      in.send_time_us = core::addSaturating(p.send_time_us(), device->clock_offset_us());
+    }
+    // Where stated predicts the gaze device's gaze at the frame's swap, the frame is drawn there.
+    for (const auto& predicted : snapshot.predicted()) {
+      if (predicted.device_id() != device->device_id()) continue;
+      in.gaze_x = predicted.gaze_x();
+      in.gaze_y = predicted.gaze_y();
+      break;
+    }
+  }
+  if (const v1::DeviceState* device = drivers.orientation) {
+    const auto& p = device->packet();
     in.axes.reserve(static_cast<size_t>(p.axes_size()));
     for (const auto& a : p.axes()) in.axes.push_back(Axis2{a.x(), a.y()});
     in.zoom = p.zoom();
-    in.has_device = true;
-    in.arrival_time_us = device.arrival_time_us();
-    if (p.send_time_us() != 0) {
-      in.send_time_us = core::addSaturating(p.send_time_us(), device.clock_offset_us());
-    }
-    break;
   }
-  // Where stated predicts the primary device's gaze at the frame's swap, the frame is drawn there.
-  for (const auto& p : snapshot.predicted()) {
-    if (!in.has_device || p.device_id() != snapshot.primary_device_id()) continue;
-    in.gaze_x = p.gaze_x();
-    in.gaze_y = p.gaze_y();
-    break;
+  if (const v1::DeviceState* device = drivers.head) {
+    const auto& h = device->packet().head();
+    const glm::dvec3 eye(h.x_m(), h.y_m(), h.z_m());
+    if (finite(eye) && eye.z >= kMinEyeDistanceM && eye.z <= kMaxEyeDistanceM &&
+        std::abs(eye.x) <= kMaxEyeDistanceM && std::abs(eye.y) <= kMaxEyeDistanceM) {
+      in.eye_m = eye;
+    }
   }
   return in;
+}
+
+ViewInput viewInputOf(const v1::Snapshot& snapshot) {
+  return viewInputOf(snapshot, v1::Roles::default_instance());
 }
 
 FrameView computeFrameView(const FrameViewConfig& config, const ViewInput& input) {
@@ -100,7 +115,12 @@ FrameView computeFrameView(const FrameViewConfig& config, const ViewInput& input
   } else {
     view.hypervolume = hypervolumeView(input.axes);
   }
+  // The eye moves, the model stays: eye coordinates are the wall's less the eye, so the model's
+  // place for the default eye is moved by that eye less this one.
+  view.eye_m = input.eye_m.value_or(defaultEye(g));
+  const glm::dvec3 offset = view.eye_m - defaultEye(g);
   view.model_view = modelViewMatrix(view.hypervolume, input.zoom, centre, radius, g);
+  view.model_view[3] -= glm::dvec4(offset, 0.0);
 
   // The sphere after the model-view: its centre maps by the matrix, its radius by the largest
   // column scale of the linear part (a rotation times a uniform scale: all three are equal).
@@ -129,10 +149,10 @@ LevelView levelView(const FrameViewConfig& config, const FrameView& view, int le
   lv.level = vp.level;
   lv.scale = vp.scale;
   lv.viewport_px = vp.rect;
-  lv.frustum = subFrustum(g, vp.rect, view.near_plane, view.far_plane);
+  lv.frustum = subFrustum(g, vp.rect, view.near_plane, view.far_plane, view.eye_m);
   lv.wall_px = Rect{0, 0, g.widthPx(), g.heightPx()};
   if (vp.scale == 1) {
-    lv.plane_frustum = wallFrustum(g, view.near_plane, view.far_plane);
+    lv.plane_frustum = wallFrustum(g, view.near_plane, view.far_plane, view.eye_m);
     lv.plane_width = g.widthPx();
     lv.plane_height = g.heightPx();
   }

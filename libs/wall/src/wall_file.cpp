@@ -3,6 +3,7 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -16,6 +17,8 @@
 #include <fmt/ranges.h>
 
 #include "metawall/core/text.h"
+#include "metawall/wall/head_frame.h"
+#include "metawall/wall/roles.h"
 
 namespace metawall::wall {
 namespace {
@@ -134,6 +137,7 @@ class Validator {
     if (auto s = validateStated(wall); !s) return s;
     if (auto s = validateAddresses(wall); !s) return s;
     if (auto s = validateUsb(wall); !s) return s;
+    if (auto s = validateRoles(wall); !s) return s;
 
     if (wall.border_band_px() == 0) wall.set_border_band_px(kDefaultBorderBandPx);
     if (wall.border_band_px() * 2 >= std::min(wall.tile_width_px(), wall.tile_height_px())) {
@@ -365,6 +369,38 @@ class Validator {
       return Error(fmt::format("{}: compositors: {} {} {} no compositor: every tile needs one",
                                file_, orphan_count == 1 ? "tile" : "tiles", list,
                                orphan_count == 1 ? "belongs to" : "belong to"));
+    }
+    return {};
+  }
+
+  // Each role's list: at most kMaxRoleDevices ids, none twice; the head frame's origin and axes.
+  Status validateRoles(const v1::WallFile& wall) {
+    const auto* tree = nested(root_, wall, "roles", -1);
+    const auto& roles = wall.roles();
+    const std::array<std::pair<const google::protobuf::RepeatedField<uint32_t>*, const char*>, 3>
+        lists{{{&roles.gaze(), "gaze"},
+               {&roles.orientation(), "orientation"},
+               {&roles.head(), "head"}}};
+    for (const auto& [ids, name] : lists) {
+      const std::string path = fmt::format("roles.{}", name);
+      if (ids->size() > kMaxRoleDevices) {
+        return fail(where(tree, roles, name, kMaxRoleDevices), path,
+                    fmt::format("{} devices, at most {}", ids->size(), kMaxRoleDevices));
+      }
+      for (int i = 0; i < ids->size(); ++i) {
+        for (int j = 0; j < i; ++j) {
+          if (ids->Get(i) == ids->Get(j)) {
+            return fail(where(tree, roles, name, i), path,
+                        fmt::format("device {} is listed twice", ids->Get(i)));
+          }
+        }
+      }
+    }
+    if (wall.has_head_frame()) {
+      if (auto t = headTransformOf(wall.head_frame()); !t) {
+        // The transform's error names the field (head_frame.axes: ...).
+        return Error(fmt::format("{}: {}", where(root_, wall, "head_frame"), t.error().message()));
+      }
     }
     return {};
   }

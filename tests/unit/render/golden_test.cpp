@@ -102,5 +102,35 @@ TEST_F(Golden, ByRendererSkeletonMatchesGoldenImage) {
   checkGolden("skeleton_by_renderer.png", tile);
 }
 
+// Head-tracked perspective: the viewer's head 50 cm left of the wall's normal. The eye moves, the
+// model stays where it is in front of the wall (wall::computeFrameView moves the model-view by the
+// eye's offset and draws each viewport's sub-frustum from the eye): the skeleton is seen from
+// the left, and differs from the centred view far beyond the tolerance.
+TEST_F(Golden, HeadMovedLeftMatchesGoldenImageAndDiffersFromTheCentredView) {
+  const auto paths = testing::writePartitions(dir_, lod_, 1, 128);
+  ViewRequest request = fullWall(wall_);
+  const glm::dvec3 eye(-0.5, 0.0, wall_.geometry.viewer_distance_m);
+  request.model_view[3] -= glm::dvec4(eye - wall::defaultEye(wall_.geometry), 0.0);
+  request.frustum = wall::subFrustum(wall_.geometry, wall_.geometry.planeRect(), wall_.near_plane,
+                                     wall_.far_plane, eye);
+  pixels::ViewportImage image;
+  ASSERT_GT(testing::renderFile(paths[0], request, image).triangles_drawn, 0u);
+  const pixels::TileBuffer tile = testing::compositeImages(
+      std::span(&image, 1), std::span(&request.placement, 1), wall_.geometry.planeRect());
+  checkGolden("skeleton_head_left.png", tile);
+
+  pixels::ViewportImage centred_image;
+  const ViewRequest centred = fullWall(wall_);
+  ASSERT_GT(testing::renderFile(paths[0], centred, centred_image).triangles_drawn, 0u);
+  const pixels::TileBuffer centred_tile = testing::compositeImages(
+      std::span(&centred_image, 1), std::span(&centred.placement, 1), wall_.geometry.planeRect());
+  size_t differ = 0;
+  for (int y = 0; y < tile.height(); ++y) {
+    for (int x = 0; x < tile.width(); ++x) differ += tile.rgbaAt(x, y) != centred_tile.rgbaAt(x, y);
+  }
+  EXPECT_GT(double(differ) / (double(tile.width()) * tile.height()), 0.05)
+      << "a head 50 cm to the left must change the image";
+}
+
 }  // namespace
 }  // namespace metawall::render

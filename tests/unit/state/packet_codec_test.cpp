@@ -160,6 +160,14 @@ TEST(PacketCodec, RejectsGarbageAndNonFiniteNumbers) {
   packet = samplePacket();
   packet.mutable_axes(2)->set_y(std::numeric_limits<float>::infinity());
   EXPECT_EQ(openPacket(bytes(sealPacket(packet, {})), nullptr, out), DropReason::kMalformed);
+  // A head tracker's pose, as a bridge sends it: finite passes, NaN anywhere in it is dropped.
+  packet = samplePacket();
+  packet.set_carries(v1::CARRIES_HEAD);
+  packet.mutable_head()->set_z_m(2.0f);
+  EXPECT_EQ(openPacket(bytes(sealPacket(packet, {})), nullptr, out), DropReason::kNone);
+  EXPECT_FLOAT_EQ(out.head().z_m(), 2.0f);
+  packet.mutable_head()->set_roll_deg(std::numeric_limits<float>::quiet_NaN());
+  EXPECT_EQ(openPacket(bytes(sealPacket(packet, {})), nullptr, out), DropReason::kMalformed);
 }
 
 TEST(PacketCodec, DropReasonsHaveMetricLabels) {

@@ -14,6 +14,8 @@ add_executable(metawall_wall_tests
   lod_governor_test.cpp
   lod_tau_test.cpp
   gaze_motion_test.cpp
+  roles_test.cpp
+  head_frame_test.cpp
 )
 target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)
 target_compile_definitions(metawall_wall_tests PRIVATE METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

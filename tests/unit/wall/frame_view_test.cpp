@@ -256,7 +256,9 @@ TEST(FrameViewTest, BadBoundsAndZoomStillGiveAFiniteView) {
   }
 }
 
-TEST(FrameViewTest, ViewInputComesFromThePrimaryDevice) {
+// Without roles the lowest-numbered live device drives (as stated's primary device): device 3 is
+// stale, so device 7's gaze, axes and zoom are the frame's.
+TEST(FrameViewTest, ViewInputComesFromTheDrivingDevice) {
   v1::Snapshot snap;
   EXPECT_FALSE(viewInputOf(snap).has_device);
   EXPECT_DOUBLE_EQ(viewInputOf(snap).gaze_x, 0.5);
@@ -265,6 +267,7 @@ TEST(FrameViewTest, ViewInputComesFromThePrimaryDevice) {
   for (uint32_t id : {3u, 7u}) {
     auto* d = snap.add_devices();
     d->set_device_id(id);
+    d->set_stale(id == 3);
     d->set_arrival_time_us(1000 + id);
     auto* p = d->mutable_packet();
     p->set_device_id(id);
@@ -287,7 +290,7 @@ TEST(FrameViewTest, ViewInputComesFromThePrimaryDevice) {
   EXPECT_DOUBLE_EQ(in.axes[0].x, 7.0);
   EXPECT_EQ(in.arrival_time_us, 1007u);
 
-  // With gaze prediction on, the primary device's predicted gaze is the frame's; another
+  // With gaze prediction on, the gaze device's predicted gaze is the frame's; another
   // device's prediction changes nothing.
   auto* other = snap.add_predicted();
   other->set_device_id(3);
@@ -302,8 +305,64 @@ TEST(FrameViewTest, ViewInputComesFromThePrimaryDevice) {
   EXPECT_FLOAT_EQ(static_cast<float>(ahead.gaze_y), 0.3f);
   EXPECT_DOUBLE_EQ(ahead.zoom, 2.0);  // the rest is the packet's
 
-  snap.set_primary_device_id(9);  // names no device: the default view
-  EXPECT_FALSE(viewInputOf(snap).has_device);
+  // A device that carries only a head drives no gaze: the default view.
+  v1::Snapshot head_only;
+  auto* h = head_only.add_devices();
+  h->set_device_id(2);
+  h->mutable_packet()->set_carries(v1::CARRIES_HEAD);
+  EXPECT_FALSE(viewInputOf(head_only).has_device);
+  EXPECT_DOUBLE_EQ(viewInputOf(head_only).gaze_x, 0.5);
+}
+
+// A head device puts the eye where it is; a pose behind the wall, too far or NaN is ignored.
+TEST(FrameViewTest, TheHeadDevicePlacesTheEye) {
+  v1::Snapshot snap;
+  auto* d = snap.add_devices();
+  d->set_device_id(20);
+  auto* p = d->mutable_packet();
+  p->set_carries(v1::CARRIES_HEAD);
+  p->mutable_head()->set_x_m(-0.5f);
+  p->mutable_head()->set_y_m(0.25f);
+  p->mutable_head()->set_z_m(1.5f);
+  auto in = viewInputOf(snap);
+  ASSERT_TRUE(in.eye_m.has_value());
+  EXPECT_EQ(*in.eye_m, glm::dvec3(-0.5, 0.25, 1.5));
+  for (const float z : {0.0f, -1.0f, 1e6f, std::numeric_limits<float>::quiet_NaN()}) {
+    p->mutable_head()->set_z_m(z);
+    EXPECT_FALSE(viewInputOf(snap).eye_m.has_value()) << z;
+  }
+  // A stale head is no head.
+  p->mutable_head()->set_z_m(1.5f);
+  d->set_stale(true);
+  EXPECT_FALSE(viewInputOf(snap).eye_m.has_value());
+}
+
+// The viewer moves, the model stays: with the eye 50 cm to the left, every model point lies at the
+// same place in the wall's frame (eye coordinates plus the eye), and every level's frustum leans
+// as subFrustum from that eye says; with no head the view is exactly the one without.
+TEST(FrameViewTest, AMovedHeadMovesTheEyeNotTheModel) {
+  const FrameViewConfig config = paperConfig();
+  ViewInput centred;
+  ViewInput moved;
+  moved.eye_m = glm::dvec3(-0.5, 0.0, 2.0);
+  const FrameView a = computeFrameView(config, centred);
+  const FrameView b = computeFrameView(config, moved);
+  EXPECT_EQ(a.eye_m, defaultEye(config.geometry));
+  EXPECT_EQ(b.eye_m, *moved.eye_m);
+  for (const glm::dvec3& corner : corners(config.bounds)) {
+    const glm::dvec3 wa = glm::dvec3(a.model_view * glm::dvec4(corner, 1.0)) + a.eye_m;
+    const glm::dvec3 wb = glm::dvec3(b.model_view * glm::dvec4(corner, 1.0)) + b.eye_m;
+    EXPECT_NEAR(glm::length(wa - wb), 0.0, 1e-12);
+  }
+  for (size_t level = 0; level < b.viewports.size(); ++level) {
+    const LevelView la = levelView(config, a, static_cast<int>(level));
+    const LevelView lb = levelView(config, b, static_cast<int>(level));
+    EXPECT_EQ(lb.frustum,
+              subFrustum(config.geometry, lb.viewport_px, b.near_plane, b.far_plane, b.eye_m));
+    EXPECT_GT(lb.frustum.left * la.frustum.near_plane, la.frustum.left * lb.frustum.near_plane);
+  }
+  EXPECT_EQ(levelView(config, a, 0).frustum,
+            subFrustum(config.geometry, a.viewports[0].rect, a.near_plane, a.far_plane));
 }
 
 }  // namespace

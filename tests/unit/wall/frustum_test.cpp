@@ -95,6 +95,31 @@ TEST(SubFrustum, ViewportCornersOnTheWallProjectToNdcCorners) {
   EXPECT_NEAR(bottom_right.y / bottom_right.w, -1.0, 1e-12);
 }
 
+// A head 50 cm to the left of the wall's normal: every edge moves right by 0.5 m at the wall
+// plane (scaled to the near plane), the frustum leans right, and shared edges still agree bit for
+// bit. The eye on the normal gives exactly the frustum without one.
+TEST(SubFrustum, AnEyeOffTheNormalShiftsEveryEdgeAsTheGeometrySays) {
+  const WallGeometry g = paperWall();  // 2.6 m x 1.95 m at 2 m
+  const glm::dvec3 left_eye(-0.5, 0.0, 2.0);
+  const Frustum centred = wallFrustum(g, kNear, kFar);
+  const Frustum moved = wallFrustum(g, kNear, kFar, left_eye);
+  EXPECT_EQ(wallFrustum(g, kNear, kFar, defaultEye(g)), centred);
+  EXPECT_DOUBLE_EQ(moved.left, (-1.3 + 0.5) * kNear / 2.0);
+  EXPECT_DOUBLE_EQ(moved.right, (1.3 + 0.5) * kNear / 2.0);
+  EXPECT_DOUBLE_EQ(moved.top, centred.top);
+  EXPECT_DOUBLE_EQ(moved.bottom, centred.bottom);
+  // Nearer the wall, the same wall fills a wider angle.
+  const Frustum near_eye = wallFrustum(g, kNear, kFar, {0.0, 0.0, 1.0});
+  EXPECT_DOUBLE_EQ(near_eye.right, 1.3 * kNear / 1.0);
+  // Two tiles that share an edge share it exactly, from any eye.
+  const glm::dvec3 odd_eye(-0.37, 0.21, 1.63);
+  const Frustum a = subFrustum(g, g.tileRect(0, 0), kNear, kFar, odd_eye);
+  const Frustum b = subFrustum(g, g.tileRect(1, 0), kNear, kFar, odd_eye);
+  const Frustum c = subFrustum(g, g.tileRect(0, 1), kNear, kFar, odd_eye);
+  EXPECT_EQ(a.right, b.left);
+  EXPECT_EQ(a.bottom, c.top);
+}
+
 TEST(Frustum, ProjectionIsTheGlFrustumMatrix) {
   const Frustum f{
       .left = -0.2, .right = 0.6, .bottom = -0.1, .top = 0.3, .near_plane = 0.5, .far_plane = 50.0};

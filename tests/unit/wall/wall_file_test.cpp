@@ -6,6 +6,8 @@
 #include <set>
 #include <string>
 
+#include "metawall/wall/roles.h"
+
 namespace metawall::wall {
 namespace {
 
@@ -327,6 +329,28 @@ TEST(WallFile, FingerprintIgnoresAddressesButNotGeometry) {
   ASSERT_TRUE(a && b && c);
   EXPECT_EQ(wallFingerprint(*a), wallFingerprint(*b));
   EXPECT_NE(wallFingerprint(*a), wallFingerprint(*c));
+}
+
+}  // namespace
+}  // namespace metawall::wall
+
+namespace metawall::wall {
+namespace {
+
+// Roles list device ids once each, at most 16; a head frame's axes name every wall axis once.
+TEST(WallFile, RolesAndTheHeadFrameAreChecked) {
+  const std::string roles = std::string(kValid) + "roles { gaze: 9 gaze: 7 head: 20 }\n" +
+                            "head_frame { origin_z_m: 0.5 axes: \"x,-z,y\" }\n";
+  auto ok = parseWallFile(roles, "w.textproto");
+  ASSERT_TRUE(ok.ok()) << ok.error().message();
+  EXPECT_EQ(ok->roles().gaze_size(), 2);
+  EXPECT_EQ(errorOf(std::string(kValid) + "roles { gaze: 9 gaze: 7 gaze: 9 }\n"),
+            "w.textproto:12:25: roles.gaze: device 9 is listed twice");
+  std::string many = std::string(kValid) + "roles {";
+  for (int i = 0; i <= kMaxRoleDevices; ++i) many += " head: " + std::to_string(i);
+  EXPECT_NE(errorOf(many + " }\n").find("roles.head: 17 devices, at most 16"), std::string::npos);
+  EXPECT_EQ(errorOf(std::string(kValid) + "head_frame { axes: \"x,y,y\" }\n"),
+            "w.textproto:12:1: head_frame.axes: wall axis y is named twice in \"x,y,y\"");
 }
 
 }  // namespace

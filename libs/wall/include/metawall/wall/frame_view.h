@@ -19,6 +19,7 @@
 #include <glm/vec3.hpp>
 
 #include "metawall/v1/snapshot.pb.h"
+#include "metawall/v1/wall.pb.h"
 #include "metawall/wall/frustum.h"
 #include "metawall/wall/geometry.h"
 #include "metawall/wall/hypervolume.h"
@@ -45,26 +46,38 @@ struct ModelBounds {
   glm::dvec3 min{-1.0}, max{1.0};
 };
 
-// What the frame's snapshot says about the view: the primary device's gaze (normalized wall
-// coordinates, origin top-left), its axis images and zoom. The defaults are the view without a
-// device: centre gaze, identity axes (an empty list), zoom 1.
+// What the frame's snapshot says about the view: the gaze device's gaze (normalized wall
+// coordinates, origin top-left), the orientation device's axis images and zoom, the head
+// device's eye point. The defaults are the view without devices: centre gaze, identity axes (an
+// empty list), zoom 1, the eye at the wall's viewing position.
 struct ViewInput {
   double gaze_x = 0.5, gaze_y = 0.5;
   std::vector<Axis2> axes;       // empty: identity rotation, scale 1
   double zoom = 1.0;             // <= 0 or non-finite reads as 1
-  bool has_device = false;       // a primary device was found in the snapshot
+  bool has_device = false;       // a gaze device was found in the snapshot
   uint64_t arrival_time_us = 0;  // its DeviceState.arrival_time_us; 0 without a device
   // Its packet's send_time_us on stated's clock (plus DeviceState.clock_offset_us, saturating);
   // 0 without a device or a send time.
   uint64_t send_time_us = 0;
+  // The eye in the wall's frame (HeadPose: metres from the plane's centre, z towards the
+  // viewer) where a head device drives it; none: defaultEye, on the normal at viewer_distance_m.
+  std::optional<glm::dvec3> eye_m;
 };
 
-// The primary device of `snapshot` (Snapshot.primary_device_id, looked up in its devices) as a
-// ViewInput, with its predicted gaze where the snapshot has one (Snapshot.predicted, gaze
-// prediction on) and its packet's gaze elsewhere; the default ViewInput when the snapshot has no
-// devices or the id names none.
+// The eye positions a head pose may give: in front of the wall by [kMinEyeDistanceM,
+// kMaxEyeDistanceM] and at most kMaxEyeDistanceM to either side. A pose outside (or NaN) is
+// not drawn from: the eye stays at the wall's viewing position.
+inline constexpr double kMinEyeDistanceM = 0.05;
+inline constexpr double kMaxEyeDistanceM = 100.0;
+
+// `snapshot` as a ViewInput, each part from the device that drives it (roles.h driversOf with
+// `roles`): the gaze device's predicted gaze where the snapshot has one (Snapshot.predicted, gaze
+// prediction on) and its packet's gaze elsewhere, the orientation device's axes and zoom, the
+// head device's position; the defaults where no device drives a part.
 // Values are taken as sent: layoutPyramid and modelViewMatrix sanitize NaN, out-of-range gaze and
-// bad zoom.
+// bad zoom; a head outside the bounds above is ignored.
+ViewInput viewInputOf(const v1::Snapshot& snapshot, const v1::Roles& roles);
+// The same with the default roles (every role to the lowest-numbered live device carrying it).
 ViewInput viewInputOf(const v1::Snapshot& snapshot);
 
 // The wall-wide part of a frame's view configuration, fixed for a run.
@@ -85,7 +98,11 @@ struct FrameView {
   // level 0, scale 1, the whole plane.
   std::vector<Viewport> viewports;
   HypervolumeView hypervolume;  // from the axes (identity for none)
-  glm::dmat4 model_view{1.0};   // modelViewMatrix(hypervolume, zoom, centre, radius, geometry)
+  // The eye in the wall's frame: ViewInput.eye_m, else defaultEye(geometry).
+  glm::dvec3 eye_m{0.0};
+  // modelViewMatrix(hypervolume, zoom, centre, radius, geometry), then moved by the eye's offset
+  // from defaultEye: the model stays where it is in front of the wall while the viewer moves.
+  glm::dmat4 model_view{1.0};
   // Eye-space distances along −z enclosing the model's bounding sphere after the model-view
   // transform, with a margin of 1% of its radius on either side; near is at least far / 1000
   // (the sphere may hold the eye when zoomed in). Shared by every level: one depth mapping.
@@ -104,8 +121,9 @@ struct LevelView {
   Rect viewport_px;  // wall pixels; the framebuffer's footprint (may overhang the wall)
   // Framebuffer size in renderer pixels: one tile (foveated) or the whole plane (fullres).
   int width = 0, height = 0;
-  Frustum frustum;  // subFrustum of viewport_px with the frame's near/far
-  // Scale 1 only (level 0, fullres): wallFrustum with the frame's near/far and the plane's size,
+  Frustum frustum;  // subFrustum of viewport_px with the frame's near/far, from its eye
+  // Scale 1 only (level 0, fullres): wallFrustum with the frame's near/far, from its eye, and the
+  // plane's size,
   // which the renderer draws with through an offset viewport so that level 0's pixels equal the
   // whole-wall render's (render::ViewRequest::plane_frustum). Scale > 1: plane_width = 0.
   Frustum plane_frustum;
