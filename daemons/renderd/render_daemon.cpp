@@ -37,6 +37,7 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/lod_governor.h"
 #include "metawall/wall/lod_tau.h"
+#include "metawall/wall/roles.h"
 #include "metawall/wall/wall_file.h"
 #include "snapshot_fetcher.h"
 
@@ -56,13 +57,23 @@ int64_t processCpuUs() {
   return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
 }
 
-// HandheldPacket.frame of the snapshot's primary device (the one wall::viewInputOf draws), 0
-// without one: which script frame's state this frame shows.
-uint64_t primaryStateFrame(const v1::Snapshot& snapshot) {
-  for (const auto& device : snapshot.devices()) {
-    if (device.device_id() == snapshot.primary_device_id()) return device.packet().frame();
-  }
-  return 0;
+// HandheldPacket.frame of the device driving the gaze (the one wall::viewInputOf draws the
+// fovea for), 0 without one: which script frame's state this frame shows.
+uint64_t gazeStateFrame(const v1::Snapshot& snapshot, const v1::Roles& roles) {
+  const v1::DeviceState* gaze = wall::driversOf(snapshot, roles).gaze;
+  return gaze == nullptr ? 0 : gaze->packet().frame();
+}
+
+// This level's tau at full quality, in its own pixels, for a viewer `viewer_distance_m` from the
+// wall: the acuity model's angles, and with them the levels' LOD fractions, follow the distance.
+double levelTauAt(const v1::WallFile& wall, wall::WallGeometry geometry,
+                  std::span<const int> scales, int level, wall::ViewMode mode,
+                  double viewer_distance_m) {
+  if (mode == wall::ViewMode::kFullres) return wall.fovea_tau_px();
+  geometry.viewer_distance_m = viewer_distance_m;
+  const auto fractions =
+      wall::lodFractions(geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
+  return wall::levelTausPx(fractions, scales, wall.fovea_tau_px()).at(static_cast<size_t>(level));
 }
 
 }  // namespace
@@ -96,7 +107,7 @@ struct RenderDaemon::Impl {
   void pump();
   void renderFrame(GrantedFrame& f);
   render::ViewRequest viewRequest(const wall::FrameView& view, const wall::LevelView& lv,
-                                  uint32_t quality_step) const;
+                                  double tau_px, uint32_t quality_step) const;
   void housekeeping();
   bool watchdogProgress();
 
@@ -115,6 +126,10 @@ struct RenderDaemon::Impl {
   // governor's steps scale it by (the pyramid's levels and the wall file's quality floor).
   render::LodMode lod_mode = render::LodMode::kCluster;
   double level_tau_px = 0.5;
+  // The same for the viewer's distance of the latest frame (a head tracker's), kept while it
+  // stays the same.
+  double tau_distance_m = 0;
+  double tau_at_distance_px = 0.5;
   int levels = 1;
   double quality_floor = 0.25;
   std::string stated_address;
@@ -294,14 +309,10 @@ core::Status RenderDaemon::Impl::initData() {
   choice = std::move(*chosen);
   view_config.bounds = choice.bounds;
   level = static_cast<int>(choice.entry.level());
-  if (opt.mode == wall::ViewMode::kFullres) {
-    level_tau_px = wall.fovea_tau_px();
-  } else {
-    const auto fractions =
-        wall::lodFractions(view_config.geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
-    level_tau_px = wall::levelTausPx(fractions, view_config.scales, wall.fovea_tau_px())
-                       .at(static_cast<size_t>(level));
-  }
+  level_tau_px = levelTauAt(wall, view_config.geometry, view_config.scales, level, opt.mode,
+                            view_config.geometry.viewer_distance_m);
+  tau_distance_m = view_config.geometry.viewer_distance_m;
+  tau_at_distance_px = level_tau_px;
 
   auto file = mesh::PartitionFile::open(choice.path);
   if (!file) return file.error();
@@ -344,8 +355,8 @@ core::Status RenderDaemon::Impl::initData() {
   // llvmpipe for a wall-sized fullres framebuffer) out of the first granted frame's deadline.
   const wall::FrameView view = wall::computeFrameView(view_config, wall::ViewInput{});
   const int64_t t0 = net::nowUs();
-  auto warm =
-      renderer->render(viewRequest(view, wall::levelView(view_config, view, level), 0), image);
+  auto warm = renderer->render(
+      viewRequest(view, wall::levelView(view_config, view, level), level_tau_px, 0), image);
   if (!warm) return warm.error().context(fmt::format("{}: first render", choice.path));
   MW_INFO("first render: {} of {} clusters, {} triangles, {:.1f} ms", warm->clusters_drawn,
           warm->clusters_total, warm->triangles_drawn,
@@ -624,7 +635,7 @@ void RenderDaemon::Impl::pump() {
 }
 
 render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
-                                                    const wall::LevelView& lv,
+                                                    const wall::LevelView& lv, double tau_px,
                                                     uint32_t quality_step) const {
   render::ViewRequest request;
   request.width = lv.width;
@@ -644,7 +655,7 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.renderer_id = opt.id;
   request.cull = opt.cull;
   request.lod = lod_mode;
-  request.tau_px = level_tau_px * wall::tauMultiplier(quality_step, level, levels, quality_floor);
+  request.tau_px = tau_px * wall::tauMultiplier(quality_step, level, levels, quality_floor);
   return request;
 }
 
@@ -661,11 +672,16 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
                                 f.frame, f.snapshot_problem, stated->lastSnapshot().frame()));
   }
   const v1::Snapshot& snapshot = own ? f.snapshot : stated->lastSnapshot();
-  const wall::ViewInput input = wall::viewInputOf(snapshot);
+  const wall::ViewInput input = wall::viewInputOf(snapshot, wall.roles());
   const wall::FrameView view = wall::computeFrameView(view_config, input);
   const wall::LevelView lv = wall::levelView(view_config, view, level);
+  if (view.eye_m.z != tau_distance_m) {
+    tau_distance_m = view.eye_m.z;
+    tau_at_distance_px =
+        levelTauAt(wall, view_config.geometry, view_config.scales, level, opt.mode, tau_distance_m);
+  }
 
-  const render::ViewRequest request = viewRequest(view, lv, f.quality_step);
+  const render::ViewRequest request = viewRequest(view, lv, tau_at_distance_px, f.quality_step);
 
   const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
@@ -705,7 +721,7 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   header.gaze_x_px = view.gaze_x_px;
   header.gaze_y_px = view.gaze_y_px;
   header.gaze_arrival_time_us = input.arrival_time_us;
-  header.state_frame = primaryStateFrame(snapshot);
+  header.state_frame = gazeStateFrame(snapshot, wall.roles());
   header.times.set_gaze_send_us(input.send_time_us);
   header.times.set_latch_us(own ? snapshot.latched_time_us() : 0);
   header.times.set_render_start_us(start_wall_us);

@@ -312,6 +312,47 @@ TEST(Stated, CtlFindsStatedFromTheWallAndPrintsNumbersAndTimes) {
   }
 }
 
+// An eye tracker's bridge (device 9, gaze only), a handheld (device 1) and a head tracker (device
+// 20, head only) at one stated: every packet is kept as it came, and metawall-ctl state says who
+// drives what under the wall file's roles, with a stale-free fallback: the head pose stays in the
+// snapshot, and a head tracker never drives the gaze.
+TEST(Stated, CtlShowsWhichDeviceDrivesEachRole) {
+  Stated::Setup setup;
+  setup.keys = false;
+  setup.wall_extra = "roles { gaze: 9 gaze: 1 orientation: 1 head: 20 }\n";
+  Stated stated(setup);
+  ASSERT_TRUE(stated.ready()) << stated.log();
+  auto tracker = packet(9, 1, 0.3f, 0.6f);
+  tracker.set_carries(v1::CARRIES_GAZE);
+  auto head = packet(20, 1, 0.0f);
+  head.set_carries(v1::CARRIES_HEAD);
+  head.mutable_head()->set_x_m(-0.5f);
+  head.mutable_head()->set_z_m(1.8f);
+  stated.send(tracker, false);
+  stated.send(packet(1, 1, 0.7f), false);
+  stated.send(head, false);
+  ASSERT_TRUE(stated.waitReceived(3)) << stated.log();
+  std::ifstream in(stated.wallPath());
+  std::string wall((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string unbound = "tcp:127.0.0.1:0";
+  wall.replace(wall.find(unbound), unbound.size(), stated.query());
+  const std::string wall_path = writeFile(stated.dir().file("bound.textproto"), wall);
+  const auto state = runProgram({binPath("metawall-ctl"), "state", "--wall", wall_path}, 30);
+  ASSERT_EQ(state.exit_code, 0) << state.err;
+  const auto j = nlohmann::json::parse(state.out);
+  EXPECT_EQ(j["drivers"]["gaze"], 9) << state.out;
+  EXPECT_EQ(j["drivers"]["orientation"], 1) << state.out;
+  EXPECT_EQ(j["drivers"]["head"], 20) << state.out;
+  EXPECT_EQ(j["devices"].at(2)["packet"]["head"]["x_m"], -0.5) << state.out;
+  EXPECT_EQ(j["devices"].at(2)["packet"]["carries"], 4) << state.out;
+  // The same snapshot without the wall's roles: the lowest live device carrying each role.
+  const auto plain = runProgram({binPath("metawall-ctl"), "state", "--stated", stated.query()}, 30);
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  const auto p = nlohmann::json::parse(plain.out);
+  EXPECT_EQ(p["drivers"]["gaze"], 1) << plain.out;
+  EXPECT_EQ(p["drivers"]["head"], 20) << plain.out;
+}
+
 // With the wall file's gaze prediction on, a moving gaze is answered with where stated expects
 // it (Snapshot.predicted: the device, the gaze carried on, what the eye does), and metawall-ctl
 // shows it beside the packet's.
