@@ -78,6 +78,8 @@ add_subdirectory(daemons/renderd)
 add_subdirectory(tools/ctl)
 add_subdirectory(tools/launch)
 add_subdirectory(handheld)
+add_subdirectory(libs/trackers)
+add_subdirectory(tools/bridge)
 
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
@@ -107,7 +109,7 @@ metawall_use_build_flags(${PROJECT_SOURCE_DIR})
 # and lintian overrides, and below the packaged units, udev rule, sysusers.d entry, man pages and
 # Debian changelog.
 install(TARGETS metawall-stated metawall-renderd metawall-compositord metawall-prep metawall-launch
-                metawall-ctl metawall-handheld
+                metawall-ctl metawall-handheld metawall-bridge
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY deploy/walls/ DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall/walls)
 install(FILES tools/launch/plot_frames.py DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall)
@@ -126,7 +128,8 @@ install(FILES deploy/debian/lintian-overrides DESTINATION ${CMAKE_INSTALL_DATADI
 # directory. Also here: the man pages and the Debian changelog, gzipped (-9n: no name or time
 # stamp in them, so that the package is reproducible) as Debian installs them.
 set(_mw_man_pages metawall-stated.8 metawall-renderd.8 metawall-compositord.8 metawall-prep.1
-                  metawall-launch.1 metawall-ctl.1 metawall-handheld.1 metawall-wall.5)
+                  metawall-launch.1 metawall-ctl.1 metawall-handheld.1 metawall-wall.5
+                  metawall-bridge.1)
 list(TRANSFORM _mw_man_pages PREPEND ${PROJECT_SOURCE_DIR}/docs/man/ OUTPUT_VARIABLE _mw_man_paths)
 install(CODE "
 set(_mw_packaged_units \"$<TARGET_FILE:metawall_packaged_units>\")

@@ -23,8 +23,10 @@ packages=(
   libfmt-dev
   # command lines: --help, --version, validation of flags
   libcli11-dev
-  # PNG tiles and frames
+  # PNG tiles and frames; PNG image stacks of metawall-prep
   libpng-dev zlib1g-dev
+  # metawall-prep: DICOM series (GDCM) and TIFF image stacks
+  libgdcm-dev libtiff-dev
   # HMAC-SHA256 of handheld packets
   libssl-dev
   # tests and benchmarks
@@ -43,6 +45,9 @@ packages=(
   libimgui-dev xdotool
   # deploy/systemd: systemd-analyze verify of generated units; ip netns for the multi-host test
   systemd iproute2
+  # metawall-bridge: Pupil Labs Core through ZeroMQ and msgpack; the fake Pupil Capture of its
+  # integration tests (tests/integration/bridge) in Debian's Python
+  libzmq3-dev libmsgpack-cxx-dev python3-zmq python3-msgpack
   # metawall-launch: reading the compositors' stats lines and writing stats.json
   nlohmann-json3-dev
   # metawall-launch's frames.png and the bench's side-by-side plots (tools/launch/plot_frames.py)

@@ -31,3 +31,8 @@ endif()
 if(TARGET metawall_usb)
   metawall_fuzz_target(usb_report metawall_usb)
 endif()
+if(TARGET metawall_trackers)
+  # metawall-bridge's decoders of what trackers send (tools/bridge).
+  metawall_fuzz_target(pupil_surface metawall_trackers)
+  metawall_fuzz_target(opentrack_datagram metawall_trackers)
+endif()

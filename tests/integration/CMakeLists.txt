@@ -18,6 +18,7 @@ add_subdirectory(handheld)
 add_subdirectory(renderd)
 add_subdirectory(launch)
 add_subdirectory(stack)
+add_subdirectory(bridge)
 
 # cmake --install puts the programs, walls and notes where a wall node expects them.
 add_test(NAME install.ProgramsWallsAndNotesLandUnderThePrefix

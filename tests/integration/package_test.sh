@@ -104,8 +104,13 @@ for u in "$root"/usr/lib/systemd/system/metawall*; do
   ! grep -En '@[A-Z_]+@' "$u" || fail "$u keeps a template placeholder"
 done
 for u in "$root"/usr/lib/systemd/system/*.service; do
-  grep -qx 'LoadCredential=stream-key:/etc/metawall/stream.key' "$u" ||
-    fail "$u does not load the stream key"
+  # A tracker's bridge opens no stream: it must not hold the wall's stream key.
+  if [[ $u == */metawall-bridge@.service ]]; then
+    ! grep -q '^LoadCredential=stream-key' "$u" || fail "$u hands a bridge the stream key"
+  else
+    grep -qx 'LoadCredential=stream-key:/etc/metawall/stream.key' "$u" ||
+      fail "$u does not load the stream key"
+  fi
   grep -q '^ExecStart=/usr/bin/metawall-' "$u" || fail "$u does not run /usr/bin/metawall-*"
   grep -q '^Documentation=man:metawall-' "$u" || fail "$u does not name its man page"
 done

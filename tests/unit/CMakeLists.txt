@@ -19,6 +19,7 @@ add_subdirectory(handheld)
 add_subdirectory(launch)
 add_subdirectory(renderd)
 add_subdirectory(compositord)
+add_subdirectory(trackers)
 
 # Every executable the subdirectories above define, for metawall_unit_tests.
 add_custom_target(metawall_unit_tests)

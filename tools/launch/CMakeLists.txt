@@ -11,11 +11,13 @@ set(_units ${PROJECT_SOURCE_DIR}/deploy/systemd)
 file(READ ${_units}/metawall-stated.service.in STATED_UNIT)
 file(READ ${_units}/metawall-renderd@.service.in RENDERD_UNIT)
 file(READ ${_units}/metawall-compositord@.service.in COMPOSITORD_UNIT)
+file(READ ${_units}/metawall-bridge@.service.in BRIDGE_UNIT)
 file(READ ${_units}/metawall.target.in TARGET_UNIT)
 file(READ ${_units}/70-metawall-usb-pointers.rules.in UDEV_RULE)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
   ${_units}/metawall-stated.service.in ${_units}/metawall-renderd@.service.in
-  ${_units}/metawall-compositord@.service.in ${_units}/metawall.target.in
+  ${_units}/metawall-compositord@.service.in ${_units}/metawall-bridge@.service.in
+  ${_units}/metawall.target.in
   ${_units}/70-metawall-usb-pointers.rules.in)
 configure_file(unit_templates.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp @ONLY)
 

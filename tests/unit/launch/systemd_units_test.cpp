@@ -368,11 +368,12 @@ TEST(SystemdUnitsTest, PackagedUnitsAreTheTemplatesForThePrefixWithoutAWall) {
   const auto files = packagedUnits("/usr");
   std::map<std::string, std::string> by_path;
   for (const auto& f : files) by_path[f.path.string()] = f.content;
-  EXPECT_EQ(by_path.size(), 6u);
+  EXPECT_EQ(by_path.size(), 7u);
   for (const char* path :
        {"lib/systemd/system/metawall-stated.service",
         "lib/systemd/system/metawall-renderd@.service",
-        "lib/systemd/system/metawall-compositord@.service", "lib/systemd/system/metawall.target",
+        "lib/systemd/system/metawall-compositord@.service",
+        "lib/systemd/system/metawall-bridge@.service", "lib/systemd/system/metawall.target",
         "lib/udev/rules.d/71-metawall-usb-group.rules", "lib/sysusers.d/metawall.conf"}) {
     ASSERT_TRUE(by_path.contains(path)) << path;
     const std::string& content = by_path.at(path);

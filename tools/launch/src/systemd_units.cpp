@@ -195,6 +195,10 @@ std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix) {
                    daemonUnit(header("metawall-renderd@"), kRenderdUnitTemplate, o)});
   files.push_back({units / "metawall-compositord@.service",
                    daemonUnit(header("metawall-compositord@"), kCompositordUnitTemplate, o)});
+  // A tracker's bridge opens no stream, so it gets no stream key: it reads untrusted datagrams
+  // and needs only its device's key (a drop-in, as its template says).
+  files.push_back({units / "metawall-bridge@.service",
+                   header("metawall-bridge@") + fillTemplate(kBridgeUnitTemplate, o)});
   // No Wants= of instances: which ones run is the node's, and `systemctl enable
   // metawall-renderd@0` adds it to the target through the instance's WantedBy=metawall.target.
   std::string target = replaceAll(fillTemplate(kTargetTemplate, o), "Wants=@INSTANCES@\n", "");

@@ -7,6 +7,7 @@ namespace metawall::launch {
 extern const char* const kStatedUnitTemplate;
 extern const char* const kRenderdUnitTemplate;
 extern const char* const kCompositordUnitTemplate;
+extern const char* const kBridgeUnitTemplate;
 extern const char* const kTargetTemplate;
 extern const char* const kUdevRuleTemplate;
 

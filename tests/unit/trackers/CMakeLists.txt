@@ -1,0 +1,6 @@
+# tests of libs/trackers (the Pupil surface and OpenTrack decoders of metawall-bridge)
+find_package(msgpack CONFIG REQUIRED)
+add_executable(metawall_trackers_tests pupil_decoder_test.cpp opentrack_decoder_test.cpp)
+target_link_libraries(metawall_trackers_tests PRIVATE metawall_trackers msgpackc-cxx GTest::gtest_main)
+target_compile_definitions(metawall_trackers_tests PRIVATE MSGPACK_NO_BOOST)
+gtest_discover_tests(metawall_trackers_tests TEST_PREFIX "trackers." PROPERTIES TIMEOUT 60)
