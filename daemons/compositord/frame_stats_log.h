@@ -59,7 +59,7 @@ struct FrameStats {
   // (Fragment fields 15-17); has_gaze is false when no fragment arrived.
   bool has_gaze = false;
   double gaze_x_px = 0, gaze_y_px = 0;
-  // When stated accepted the primary device's packet of this frame (stated's wall clock), the
+  // When stated accepted the gaze device's packet of this frame (stated's wall clock), the
   // newest among the frame's fragments; 0 when no fragment names one (no device).
   uint64_t gaze_arrival_time_us = 0;
   // HandheldPacket.frame of the state the frame was drawn with (Fragment.state_frame), the

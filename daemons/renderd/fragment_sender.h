@@ -56,7 +56,7 @@ struct FragmentHeader {
   double gaze_x_px = 0;
   double gaze_y_px = 0;
   uint64_t gaze_arrival_time_us = 0;
-  // HandheldPacket.frame of the primary device's state in the snapshot drawn (0: not
+  // HandheldPacket.frame of the gaze device's state in the snapshot drawn (0: not
   // frame-locked, or no device), so the run can tell a frame drawn with its script's state.
   uint64_t state_frame = 0;
   // The frame's path so far (stream.proto FrameTimes); send() sets sent_us.

@@ -1,8 +1,8 @@
 // The view of one frame (docs/ARCHITECTURE.md data flow step 4, "Plan"): from the wall, the
-// pyramid's level scales, the snapshot's primary device and the model's bounds, everything a
-// renderer needs to draw its level — the gaze in wall pixels, every level's viewport, one
-// model-view matrix and one near/far pair — and, per level, the fields of its render request (its
-// sub-frustum, the finer level it must leave to, its own seam band).
+// pyramid's level scales, the snapshot's devices (by their roles) and the model's bounds,
+// everything a renderer needs to draw its level — the gaze in wall pixels, every level's viewport,
+// one model-view matrix and one near/far pair — and, per level, the fields of its render request
+// (its sub-frustum, the finer level it must leave to, its own seam band).
 //
 // Pure and deterministic: every renderer of a wall computes bit-identical results from the same
 // snapshot, so viewports abut exactly and depths compare across renderers and levels (the near
