@@ -725,6 +725,32 @@ TEST(LaunchCliTest, HelpVersionAndBadArguments) {
                             10);
   EXPECT_EQ(no_data.exit_code, 3);
   EXPECT_NE(no_data.err.find("no manifest.textproto"), std::string::npos) << no_data.err;
+  EXPECT_EQ(no_data.err.find("warning"), std::string::npos) << no_data.err;
+}
+
+// A wall that runs, but not well (three levels on three renderers), is said before anything else:
+// the warning with its plan, then the run goes on to its own checks.
+TEST(LaunchCliTest, AWallThatRunsPoorlyIsWarnedWithItsPlan) {
+  TempDir dir;
+  std::string text =
+      "name: \"t\" columns: 3 rows: 3 tile_width_px: 64 tile_height_px: 48\n"
+      "width_m: 2.6 height_m: 1.95 viewer_distance_m: 2.0\n"
+      "compositors { id: 0 listen: \"127.0.0.1:0\" tiles { column: 0 row: 0 } tiles { column: 1 "
+      "row: 0 } tiles { column: 2 row: 0 } tiles { column: 0 row: 1 } tiles { column: 1 row: 1 } "
+      "tiles { column: 2 row: 1 } tiles { column: 0 row: 2 } tiles { column: 1 row: 2 } tiles { "
+      "column: 2 row: 2 } }\n";
+  for (int i = 0; i < 3; ++i) text += "renderers { id: " + std::to_string(i) + " }\n";
+  const auto wall = writeFile(dir.file("t.textproto"), text);
+  auto r = runProgram({binPath("metawall-launch"), "--wall", wall, "--dataset", dir.file("none"),
+                       "--out", dir.file("out")},
+                      10);
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("metawall-launch: " + wall +
+                       ": warning: levels: 3 levels (scales 1/2/3, LOD 100/20/11 %) on 3 "
+                       "renderers are planned 1/1/1"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("no manifest.textproto"), std::string::npos) << r.err;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -778,11 +804,15 @@ TEST(LaunchUnitsTest, GeneratedUnitsPassSystemdAnalyzeVerify) {
           << r.out;
       EXPECT_TRUE(fs::exists(out / "udev/70-metawall-usb-pointers.rules"));
       EXPECT_TRUE(fs::exists(out / "systemd/metawall-stated.service.d/keys.conf"));
+      // Only stated reads the device keys: the hint to install them is for its node alone.
+      EXPECT_NE(r.out.find("keys: install keys.txt"), std::string::npos) << r.out;
       units = {"metawall-stated.service", "metawall-compositord@0.service",
                "metawall-compositord@2.service"};
     } else {
       EXPECT_NE(r.out.find("metawall-renderd@5.service"), std::string::npos) << r.out;
       EXPECT_FALSE(fs::exists(out / "systemd/metawall-compositord@.service"));
+      EXPECT_EQ(r.out.find("keys:"), std::string::npos) << r.out;
+      EXPECT_FALSE(fs::exists(out / "systemd/metawall-stated.service.d"));
       units = {"metawall-renderd@0.service", "metawall-renderd@5.service"};
     }
     EXPECT_TRUE(fs::exists(out / "metawall/wall.textproto"));
