@@ -57,29 +57,6 @@ uint16_t portOf(const std::optional<std::string>& address) {
   return address ? static_cast<uint16_t>(std::stoi(address->substr(address->rfind(':') + 1))) : 0;
 }
 
-// GET /metrics on 127.0.0.1:port; empty when nothing answers.
-std::string httpMetrics(uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(port);
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  std::string body;
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) == 0) {
-    const std::string req = "GET /metrics HTTP/1.0\r\nHost: x\r\n\r\n";
-    (void)::write(fd, req.data(), req.size());
-    char buf[4096];
-    pollfd p{fd, POLLIN, 0};
-    while (::poll(&p, 1, 5000) > 0) {
-      const ssize_t n = ::read(fd, buf, sizeof(buf));
-      if (n <= 0) break;
-      body.append(buf, static_cast<size_t>(n));
-    }
-  }
-  ::close(fd);
-  return body;
-}
-
 void sendUdp(uint16_t port, const std::string& bytes) {
   const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
   sockaddr_in to{};
@@ -164,7 +141,7 @@ class Bridge {
 
   // One sample of its /metrics ("NAME" or "NAME{LABELS}"); -1 when absent.
   double metric(const std::string& sample) {
-    const std::string text = httpMetrics(portOf(ports_->get("metrics")));
+    const std::string text = "\n" + fetchMetrics(portOf(ports_->get("metrics")));
     const std::string line = "\n" + sample + " ";
     const auto at = text.find(line);
     return at == std::string::npos ? -1 : std::stod(text.substr(at + line.size()));

@@ -146,6 +146,15 @@ class Stated {
   uint16_t httpPort() const { return http_port_; }
   std::string log() const { return process_->log(); }
   const std::string& wallPath() const { return wall_path_; }
+  // A copy of the wall file naming the query port stated bound, for tools that find stated from
+  // the wall (metawall-ctl --wall).
+  std::string boundWallPath() {
+    std::ifstream in(wall_path_);
+    std::string wall((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string unbound = "tcp:127.0.0.1:0";
+    wall.replace(wall.find(unbound), unbound.size(), query());
+    return writeFile(dir_.file("bound.textproto"), wall);
+  }
 
   void sendRaw(const std::string& bytes) {
     sockaddr_in to{};
@@ -178,27 +187,7 @@ class Stated {
     return waitFor([&] { return stats().packets_received() >= n; });
   }
 
-  std::string metrics() {
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in to{};
-    to.sin_family = AF_INET;
-    to.sin_port = htons(http_port_);
-    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    std::string body;
-    if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) == 0) {
-      const std::string req = "GET /metrics HTTP/1.0\r\nHost: x\r\n\r\n";
-      (void)::write(fd, req.data(), req.size());
-      char buf[4096];
-      pollfd p{fd, POLLIN, 0};
-      while (::poll(&p, 1, 5000) > 0) {
-        const ssize_t n = ::read(fd, buf, sizeof(buf));
-        if (n <= 0) break;
-        body.append(buf, static_cast<size_t>(n));
-      }
-    }
-    ::close(fd);
-    return body;
-  }
+  std::string metrics() { return fetchMetrics(http_port_); }
 
   TempDir& dir() { return dir_; }
 
@@ -273,11 +262,7 @@ TEST(Stated, CtlFindsStatedFromTheWallAndPrintsNumbersAndTimes) {
   ASSERT_TRUE(stated.ready()) << stated.log();
   stated.send(packet(1, 1, 0.25f, 0.75f));
   ASSERT_TRUE(stated.waitReceived(1)) << stated.log();
-  std::ifstream in(stated.wallPath());
-  std::string wall((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const std::string unbound = "tcp:127.0.0.1:0";
-  wall.replace(wall.find(unbound), unbound.size(), stated.query());
-  const std::string wall_path = writeFile(stated.dir().file("bound.textproto"), wall);
+  const std::string wall_path = stated.boundWallPath();
 
   const auto state = runProgram({binPath("metawall-ctl"), "state", "--wall", wall_path}, 30);
   ASSERT_EQ(state.exit_code, 0) << state.err;
@@ -332,11 +317,7 @@ TEST(Stated, CtlShowsWhichDeviceDrivesEachRole) {
   stated.send(packet(1, 1, 0.7f), false);
   stated.send(head, false);
   ASSERT_TRUE(stated.waitReceived(3)) << stated.log();
-  std::ifstream in(stated.wallPath());
-  std::string wall((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const std::string unbound = "tcp:127.0.0.1:0";
-  wall.replace(wall.find(unbound), unbound.size(), stated.query());
-  const std::string wall_path = writeFile(stated.dir().file("bound.textproto"), wall);
+  const std::string wall_path = stated.boundWallPath();
   const auto state = runProgram({binPath("metawall-ctl"), "state", "--wall", wall_path}, 30);
   ASSERT_EQ(state.exit_code, 0) << state.err;
   const auto j = nlohmann::json::parse(state.out);
