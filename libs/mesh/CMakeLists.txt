@@ -2,11 +2,26 @@
 # and marching cubes, synthetic data sets, LOD simplification (meshoptimizer, OpenMesh), the
 # cluster LOD hierarchy, partitioning and the partition file format.
 find_package(glm CONFIG REQUIRED)
+# GDCM (Debian libgdcm-dev) reads DICOM series. Its GDCMConfig.cmake imports the gdcm command-line
+# tools too, which are in another package (libgdcm-tools), and prints a page of warnings where
+# they are missing; the libraries and headers are found directly instead.
+find_path(METAWALL_GDCM_INCLUDE_DIR gdcmImageReader.h PATH_SUFFIXES gdcm-3.0 REQUIRED)
+foreach(lib gdcmMSFF gdcmIOD gdcmDSED gdcmDICT gdcmCommon)
+  find_library(METAWALL_${lib}_LIBRARY ${lib} REQUIRED)
+  list(APPEND METAWALL_GDCM_LIBRARIES ${METAWALL_${lib}_LIBRARY})
+endforeach()
+add_library(metawall_gdcm INTERFACE IMPORTED)
+target_include_directories(metawall_gdcm SYSTEM INTERFACE ${METAWALL_GDCM_INCLUDE_DIR})
+target_link_libraries(metawall_gdcm INTERFACE ${METAWALL_GDCM_LIBRARIES})
+# libtiff (libtiff-dev) reads TIFF image stacks; libpng (found at the top) PNG ones.
+find_package(TIFF REQUIRED)
 
 add_library(metawall_mesh STATIC
   src/triangle_mesh.cpp
   src/mesh_io.cpp
   src/volume.cpp
+  src/dicom_series.cpp
+  src/image_stack.cpp
   src/memory_estimate.cpp
   src/marching_cubes.cpp
   src/marching_cubes_tables.cpp
@@ -22,7 +37,8 @@ add_library(metawall_mesh STATIC
 target_include_directories(metawall_mesh PUBLIC include)
 target_link_libraries(metawall_mesh
   PUBLIC metawall_core glm::glm
-  PRIVATE meshoptimizer::meshoptimizer OpenMeshCore OpenMeshTools ZLIB::ZLIB fmt::fmt Threads::Threads)
+  PRIVATE meshoptimizer::meshoptimizer OpenMeshCore OpenMeshTools ZLIB::ZLIB fmt::fmt Threads::Threads
+          metawall_gdcm PNG::PNG TIFF::TIFF)
 # OpenMesh's headers use M_PI and friends.
 target_compile_definitions(metawall_mesh PRIVATE _USE_MATH_DEFINES)
 

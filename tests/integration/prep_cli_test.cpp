@@ -783,5 +783,153 @@ TEST_F(PrepNodeCli, LaunchPreflightTakesADataSetOfEveryNodeAndRefusesOneNodes) {
   EXPECT_EQ(both.err.find("data set"), std::string::npos) << both.err;
 }
 
+// DICOM series and image stacks (--volume DIR, --dicom DIR). The test writes its CT phantom's
+// slices byte by byte (explicit VR little endian, as scanners' exports are), so that it needs no
+// DICOM library of its own.
+class PrepDicomCli : public PrepCli {
+ protected:
+  // One DICOM element in explicit VR little endian; string values padded to an even length.
+  static void element(std::string& out, uint16_t group, uint16_t elem, const char* vr,
+                      std::string value) {
+    const std::string v(vr);
+    if (value.size() % 2 == 1) value.push_back(v == "UI" ? '\0' : ' ');
+    auto le16 = [&](uint32_t x) {
+      out.push_back(static_cast<char>(x & 0xff));
+      out.push_back(static_cast<char>((x >> 8) & 0xff));
+    };
+    le16(group);
+    le16(elem);
+    out += v;
+    if (v == "OB" || v == "OW") {
+      le16(0);
+      le16(static_cast<uint32_t>(value.size()) & 0xffff);
+      le16(static_cast<uint32_t>(value.size()) >> 16);
+    } else {
+      le16(static_cast<uint32_t>(value.size()));
+    }
+    out += value;
+  }
+  static std::string us(uint16_t x) {
+    return std::string{static_cast<char>(x & 0xff), static_cast<char>(x >> 8)};
+  }
+
+  // Writes a CT series into folder `name`: n x n x slices voxels, 1 mm apart, a sphere of
+  // +1000 HU (radius n/3) in air of -1000 HU, stored as int16 with slope 1 and intercept -1024.
+  // Slice z is ct_{(z * 5) % slices}.dcm: name order is not position order.
+  void writeSeries(const std::string& name, const std::string& uid, int n, int slices,
+                   const std::string& description = "phantom") const {
+    fs::create_directories(path(name));
+    const std::string ct = "1.2.840.10008.5.1.4.1.1.2";
+    for (int z = 0; z < slices; ++z) {
+      std::string pixels;
+      for (int y = 0; y < n; ++y) {
+        for (int x = 0; x < n; ++x) {
+          const double d = std::hypot(x - n / 2.0, y - n / 2.0, z - slices / 2.0);
+          const int16_t stored = static_cast<int16_t>((d < n / 3.0 ? 1000 : -1000) + 1024);
+          pixels += us(static_cast<uint16_t>(stored));
+        }
+      }
+      const std::string instance = fmt::format("{}.{}", uid, z + 1);
+      std::string meta;
+      element(meta, 0x0002, 0x0001, "OB", std::string("\0\1", 2));
+      element(meta, 0x0002, 0x0002, "UI", ct);
+      element(meta, 0x0002, 0x0003, "UI", instance);
+      element(meta, 0x0002, 0x0010, "UI", "1.2.840.10008.1.2.1");
+      std::string file(128, '\0');
+      file += "DICM";
+      const uint32_t meta_length = static_cast<uint32_t>(meta.size());
+      element(file, 0x0002, 0x0000, "UL",
+              std::string{static_cast<char>(meta_length & 0xff),
+                          static_cast<char>((meta_length >> 8) & 0xff), '\0', '\0'});
+      file += meta;
+      element(file, 0x0008, 0x0016, "UI", ct);
+      element(file, 0x0008, 0x0018, "UI", instance);
+      element(file, 0x0008, 0x0060, "CS", "CT");
+      element(file, 0x0008, 0x103e, "LO", description);
+      element(file, 0x0020, 0x000d, "UI", "1.2.3.4");
+      element(file, 0x0020, 0x000e, "UI", uid);
+      element(file, 0x0020, 0x0013, "IS", std::to_string(z + 1));
+      element(file, 0x0020, 0x0032, "DS", fmt::format("0\\0\\{}", z - 100));
+      element(file, 0x0020, 0x0037, "DS", "1\\0\\0\\0\\1\\0");
+      element(file, 0x0028, 0x0002, "US", us(1));
+      element(file, 0x0028, 0x0004, "CS", "MONOCHROME2");
+      element(file, 0x0028, 0x0010, "US", us(static_cast<uint16_t>(n)));
+      element(file, 0x0028, 0x0011, "US", us(static_cast<uint16_t>(n)));
+      element(file, 0x0028, 0x0030, "DS", "1\\1");
+      element(file, 0x0028, 0x0100, "US", us(16));
+      element(file, 0x0028, 0x0101, "US", us(16));
+      element(file, 0x0028, 0x0102, "US", us(15));
+      element(file, 0x0028, 0x0103, "US", us(1));
+      element(file, 0x0028, 0x1052, "DS", "-1024");
+      element(file, 0x0028, 0x1053, "DS", "1");
+      element(file, 0x7fe0, 0x0010, "OW", pixels);
+      write(fmt::format("{}/ct_{}.dcm", name, (z * 5) % slices), file);
+    }
+  }
+
+  ProgramResult prepVolume(const std::vector<std::string>& extra) const {
+    std::vector<std::string> args{"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"),
+                                  "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return prep(args);
+  }
+};
+
+TEST_F(PrepDicomCli, BuildsADicomSeriesWithIsoInHounsfieldUnits) {
+  writeSeries("ct", "1.2.3.4.1", 32, 24);
+  auto r = prepVolume({"--volume", path("ct"), "--iso", "300"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(path("out/manifest.textproto")));
+  EXPECT_TRUE(fs::exists(path("out/fullres/renderer_00.mwpart")));
+  // The stored values reach 2024; in HU (stored - 1024) nothing is above 1000.
+  fs::remove_all(path("out"));
+  expectRefused(prepVolume({"--dicom", path("ct"), "--iso", "1500"}), "no surface");
+  auto dicom = prepVolume({"--dicom", path("ct"), "--iso", "300"});
+  EXPECT_EQ(dicom.exit_code, 0) << dicom.err;
+}
+
+TEST_F(PrepDicomCli, TwoSeriesAreRefusedWithTheirListAndSeriesChoosesOne) {
+  writeSeries("ct", "1.2.3.4.1", 32, 24);
+  writeSeries("scout", "1.2.3.4.2", 16, 3, "scout");
+  for (const auto& e : fs::directory_iterator(path("scout"))) {
+    fs::rename(e.path(), path("ct/scout_" + e.path().filename().string()));
+  }
+  auto r = prepVolume({"--volume", path("ct"), "--iso", "300"});
+  expectRefused(r, "2 series; choose one with --series UID");
+  EXPECT_NE(r.err.find("1.2.3.4.1 (CT, \"phantom\", 24 slices)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("1.2.3.4.2 (CT, \"scout\", 3 slices)"), std::string::npos) << r.err;
+  auto chosen = prepVolume({"--volume", path("ct"), "--series", "1.2.3.4.1", "--iso", "300"});
+  EXPECT_EQ(chosen.exit_code, 0) << chosen.err;
+}
+
+TEST_F(PrepDicomCli, RefusesAMissingSliceAndAStrayFileBeforeWriting) {
+  writeSeries("ct", "1.2.3.4.1", 16, 12);
+  write("ct/notes.txt", "patient moved\n");
+  expectRefused(prepVolume({"--volume", path("ct"), "--iso", "300"}),
+                path("ct/notes.txt") + ": not a DICOM file");
+  fs::remove(path("ct/notes.txt"));
+  fs::remove(path("ct/ct_5.dcm"));  // slice 1 (1 * 5 % 12)
+  expectRefused(prepVolume({"--volume", path("ct"), "--iso", "300"}),
+                "a slice is missing between ct_0.dcm (position -100.00 mm) and ct_10.dcm");
+}
+
+TEST_F(PrepDicomCli, MemoryCapIsCheckedFromTheHeadersBeforeThePixelsAreRead) {
+  writeSeries("ct", "1.2.3.4.1", 32, 24);
+  expectRefused(prepVolume({"--volume", path("ct"), "--iso", "300", "--max-memory", "1M"}),
+                path("ct") + ": DICOM series of 32 x 32 x 24 voxels: needs about");
+}
+
+TEST_F(PrepDicomCli, AnImageStackNeedsSpacingAndItsSlicesArePngs) {
+  fs::create_directories(path("stack"));
+  write("stack/slice_1.png", "not really a PNG");
+  write("stack/slice_2.png", "not really a PNG");
+  expectRefused(prepVolume({"--volume", path("stack"), "--iso", "100"}),
+                "an image stack needs --spacing X,Y,Z");
+  expectRefused(prepVolume({"--volume", path("stack"), "--spacing", "1,1,2", "--iso", "100"}),
+                path("stack/slice_1.png") + ": not a PNG or TIFF file");
+  expectRefused(prepVolume({"--dicom", path("stack"), "--iso", "100"}),
+                path("stack/slice_1.png") + ": not a DICOM file");
+}
+
 }  // namespace
 }  // namespace metawall::testing

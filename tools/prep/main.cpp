@@ -2,6 +2,8 @@
 // wall's renderers draw (docs/ARCHITECTURE.md "Interfaces"), or prints the plan for a wall.
 //
 //   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
+//                 | --volume FILE.nrrd --iso V | --volume DIR [--series UID] --iso V
+//                 | --dicom DIR [--series UID] --iso V | --volume DIR --spacing X,Y,Z --iso V
 //                 | --synthetic NAME --triangles N) [--cluster N] [--simplifier S] [--threads N]
 //                 [--max-memory SIZE] [--force] [--node HOST ...]
 //   metawall-prep plan --wall FILE --triangles N [--gaze X,Y] [--node HOST ...]
@@ -9,6 +11,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -19,6 +22,7 @@
 #include "metawall/core/exit_codes.h"
 #include "metawall/core/log.h"
 #include "metawall/daemon/command_line.h"
+#include "metawall/mesh/image_stack.h"
 #include "metawall/mesh/memory_estimate.h"
 #include "metawall/mesh/synthetic.h"
 #include "metawall/wall/from_wall_file.h"
@@ -77,8 +81,23 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--out", o.out_dir, "data set directory to create");
   auto* mesh_opt = app.add_option("--mesh", o.mesh_path, "mesh file: OFF, PLY, OBJ or STL");
-  auto* volume_opt =
-      app.add_option("--volume", o.volume_path, "scalar volume: raw (with --dims, --type) or NRRD");
+  auto* volume_opt = app.add_option(
+      "--volume", o.volume_path,
+      "scalar volume: raw (with --dims, --type), NRRD, a folder of a DICOM series, or a folder of "
+      "greyscale PNG or TIFF slices (with --spacing)");
+  std::string dicom_dir;
+  auto* dicom_opt = app.add_option("--dicom", dicom_dir,
+                                   "a folder of a DICOM series (as --volume DIR, never read as "
+                                   "an image stack); --iso is in the rescaled units (CT: HU)");
+  auto* series_opt = app.add_option(
+      "--series", o.series_uid,
+      "SeriesInstanceUID of the series to read where the DICOM folder holds several");
+  std::vector<float> spacing;
+  auto* spacing_opt = app.add_option("--spacing", spacing,
+                                     "image stack voxel spacing X,Y,Z (model units; required "
+                                     "for a folder of PNG or TIFF slices)")
+                          ->delimiter(',')
+                          ->expected(3);
   app.add_option("--dims", dims, "raw volume size in voxels, X,Y,Z")->delimiter(',')->expected(3);
   app.add_option("--type", o.voxel_type, "raw voxel type: u8, u16 or f32");
   auto* iso_opt = app.add_option("--iso", o.iso, "iso value of the surface to extract");
@@ -110,8 +129,9 @@ int main(int argc, char** argv) {
                  "write only what the renderers on HOST (renderers { host } of the wall file) "
                  "read: their partitions in both layouts and a manifest that lists just those "
                  "(repeatable; default: the whole wall)");
-  mesh_opt->excludes(volume_opt)->excludes(synth_opt);
-  volume_opt->excludes(synth_opt);
+  mesh_opt->excludes(volume_opt)->excludes(synth_opt)->excludes(dicom_opt);
+  volume_opt->excludes(synth_opt)->excludes(dicom_opt);
+  dicom_opt->excludes(synth_opt);
 
   std::string plan_wall;
   uint64_t plan_triangles = 0;
@@ -139,11 +159,37 @@ int main(int argc, char** argv) {
   if (o.out_dir.empty()) return usage("--out is required");
   if (*mesh_opt) {
     o.source = PrepOptions::Source::kMesh;
-  } else if (*volume_opt) {
+  } else if (*volume_opt || *dicom_opt) {
     o.source = PrepOptions::Source::kVolume;
-    if (!*iso_opt) return usage("--volume needs --iso");
+    if (*dicom_opt) {
+      o.volume_path = dicom_dir;
+      o.dicom = true;
+      if (!*iso_opt) return usage("--dicom needs --iso");
+    } else if (!*iso_opt) {
+      return usage("--volume needs --iso");
+    }
+    std::error_code ec;
+    const bool folder = std::filesystem::is_directory(o.volume_path, ec);
+    const bool stack = folder && !o.dicom && metawall::mesh::isImageStackDir(o.volume_path);
+    if (o.dicom && !folder) return usage("--dicom " + o.volume_path + ": not a folder");
+    if (stack) {
+      if (spacing.size() != 3) {
+        return usage("--volume " + o.volume_path +
+                     " is a folder of PNG or TIFF slices: an image stack needs --spacing X,Y,Z");
+      }
+      if (!(spacing[0] > 0 && spacing[1] > 0 && spacing[2] > 0)) {
+        return usage("--spacing: every component must be > 0");
+      }
+      o.stack_spacing = {spacing[0], spacing[1], spacing[2]};
+      if (*series_opt) return usage("--series is for DICOM series, not image stacks");
+    } else if (*spacing_opt) {
+      return usage(
+          "--spacing is for image stacks (folders of PNG or TIFF slices); a DICOM series, "
+          "raw or NRRD volume gives its own");
+    }
+    if (*series_opt && !folder) return usage("--series is for DICOM series (folders)");
     const bool nrrd = o.volume_path.ends_with(".nrrd") || o.volume_path.ends_with(".nhdr");
-    if (!nrrd) {
+    if (!nrrd && !folder) {
       if (dims.size() != 3) return usage("a raw --volume needs --dims X,Y,Z");
       if (o.voxel_type.empty()) return usage("a raw --volume needs --type u8|u16|f32");
       o.dims = {dims[0], dims[1], dims[2]};
@@ -152,7 +198,8 @@ int main(int argc, char** argv) {
     o.source = PrepOptions::Source::kSynthetic;
     if (!*tri_opt) return usage("--synthetic needs --triangles N");
   } else {
-    return usage("say what to prepare: --mesh FILE, --volume FILE or --synthetic NAME");
+    return usage(
+        "say what to prepare: --mesh FILE, --volume FILE|DIR, --dicom DIR or --synthetic NAME");
   }
   auto bytes = metawall::mesh::parseByteSize(max_memory);
   if (!bytes) return usage("--max-memory: " + bytes.error().message());

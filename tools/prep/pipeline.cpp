@@ -18,6 +18,8 @@
 #include "metawall/core/parallel_for.h"
 #include "metawall/dataset/dataset.h"
 #include "metawall/mesh/cluster_lod.h"
+#include "metawall/mesh/dicom_series.h"
+#include "metawall/mesh/image_stack.h"
 #include "metawall/mesh/marching_cubes.h"
 #include "metawall/mesh/memory_estimate.h"
 #include "metawall/mesh/mesh_io.h"
@@ -60,9 +62,17 @@ class StagingDir {
   bool committed_ = false;
 };
 
-bool isNrrdPath(const std::string& path) {
-  const std::string ext = fs::path(path).extension().string();
-  return ext == ".nrrd" || ext == ".nhdr";
+// What kind of file (or folder) --volume names.
+enum class VolumeKind { kRaw, kNrrd, kDicom, kImageStack };
+
+VolumeKind volumeKind(const PrepOptions& o) {
+  if (o.dicom) return VolumeKind::kDicom;
+  std::error_code ec;
+  if (fs::is_directory(o.volume_path, ec)) {
+    return mesh::isImageStackDir(o.volume_path) ? VolumeKind::kImageStack : VolumeKind::kDicom;
+  }
+  const std::string ext = fs::path(o.volume_path).extension().string();
+  return ext == ".nrrd" || ext == ".nhdr" ? VolumeKind::kNrrd : VolumeKind::kRaw;
 }
 
 // The first entry of `dir` that a data set does not have ("notes.txt", "fullres/x.bin"), or
@@ -106,7 +116,22 @@ Status checkSourceMemory(const PrepOptions& o, unsigned threads) {
   if (o.source == PrepOptions::Source::kVolume) {
     glm::ivec3 dims = o.dims;
     std::string what;
-    if (isNrrdPath(o.volume_path)) {
+    const VolumeKind kind = volumeKind(o);
+    if (kind == VolumeKind::kDicom) {
+      // Every header is read and checked here (sizes, series, missing slices), before the pixel
+      // data are allocated and before anything is written.
+      auto info = mesh::scanDicomSeries(o.volume_path, o.series_uid);
+      if (!info) return info.error();
+      dims = info->dims;
+      what = fmt::format("{}: DICOM series of {} x {} x {} voxels", o.volume_path, dims.x, dims.y,
+                         dims.z);
+    } else if (kind == VolumeKind::kImageStack) {
+      auto info = mesh::scanImageStack(o.volume_path, o.stack_spacing);
+      if (!info) return info.error();
+      dims = info->dims;
+      what = fmt::format("{}: image stack of {} x {} x {} voxels", o.volume_path, dims.x, dims.y,
+                         dims.z);
+    } else if (kind == VolumeKind::kNrrd) {
       auto info = mesh::readNrrdInfo(o.volume_path);
       if (!info) return info.error();
       dims = info->dims;
@@ -156,7 +181,17 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
   if (o.source == PrepOptions::Source::kVolume) {
     StageProgress read("read volume", o.quiet);
     Result<mesh::Volume> volume = Error("");
-    if (isNrrdPath(o.volume_path)) {
+    const VolumeKind kind = volumeKind(o);
+    if (kind == VolumeKind::kDicom) {
+      auto info = mesh::scanDicomSeries(o.volume_path, o.series_uid);
+      if (info) {
+        volume = mesh::readDicomSeries(*info, threads);
+      } else {
+        volume = info.error();
+      }
+    } else if (kind == VolumeKind::kImageStack) {
+      volume = mesh::readImageStack(o.volume_path, o.stack_spacing, threads);
+    } else if (kind == VolumeKind::kNrrd) {
       volume = mesh::readNrrd(o.volume_path);
     } else {
       auto type = mesh::parseVoxelType(o.voxel_type);

@@ -29,8 +29,13 @@ struct PrepOptions {
   std::string wall_path;
   std::string out_dir;
   Source source = Source::kSynthetic;
-  std::string mesh_path;        // kMesh
-  std::string volume_path;      // kVolume: raw (with dims and type) or NRRD (.nrrd / .nhdr)
+  std::string mesh_path;  // kMesh
+  // kVolume: raw (with dims and type), NRRD (.nrrd / .nhdr), a folder of a DICOM series, or a
+  // folder of PNG slices (an image stack, with stack_spacing).
+  std::string volume_path;
+  bool dicom = false;           // kVolume: volume_path is a DICOM series folder (--dicom)
+  std::string series_uid;       // kVolume DICOM: the series to read where the folder holds several
+  glm::vec3 stack_spacing{0};   // kVolume image stack: --spacing X,Y,Z (every component > 0)
   glm::ivec3 dims{0};           // kVolume raw: voxels per axis
   std::string voxel_type;       // kVolume raw: u8 | u16 | f32
   float iso = 0.0f;             // kVolume

@@ -4,6 +4,8 @@ set(METAWALL_MESH_TESTS
   geometry_test.cpp
   mesh_io_test.cpp
   volume_test.cpp
+  dicom_series_test.cpp
+  image_stack_test.cpp
   memory_estimate_test.cpp
   marching_cubes_test.cpp
   synthetic_test.cpp
