@@ -582,5 +582,78 @@ TEST_F(StackTest, StoppedHandheldGoesStaleAndTheWallKeepsItsLastView) {
   }
 }
 
+// A head tracker joins a running wall as a device of its own (a bridge's packets: the head only,
+// in the wall's frame): every renderer draws from the tracked eye, so the wall's image changes
+// while the gaze and the model stay the handheld's; when the tracker goes quiet its device goes
+// stale and the wall is drawn from the viewing position again, pixel for pixel as before.
+TEST_F(StackTest, AHeadTrackerMovesThePerspectiveAndItsSilenceBringsItBack) {
+  constexpr int kRows = 6;
+  auto run = openEndedRun(data(), dir_, kRows, 5000);
+  ASSERT_TRUE(run->waitForFrames(kRows + 3, 120s)) << run->log();
+  const uint64_t before = run->masterFrames();
+
+  // 50 cm to the left of the wall's centre, at the wall's viewing distance, 50 packets a second
+  // for as long as 6 frames take.
+  DatagramsTo stated(run->statedUdp());
+  v1::HandheldPacket head;
+  head.set_version(state::kWireVersion);
+  head.set_device_id(40);
+  head.set_boot_id(99);
+  head.set_carries(v1::CARRIES_HEAD);
+  head.mutable_head()->set_x_m(-0.5f);
+  head.mutable_head()->set_z_m(static_cast<float>(data().geometry.viewer_distance_m));
+  uint64_t tracked_from = 0, tracked_to = 0;
+  const auto until = std::chrono::steady_clock::now() + 60s;
+  for (uint64_t sequence = 1; std::chrono::steady_clock::now() < until; ++sequence) {
+    head.set_sequence(sequence);
+    head.set_send_time_us(
+        static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                  std::chrono::system_clock::now().time_since_epoch())
+                                  .count()));
+    const std::string bytes = state::sealPacket(head, {});
+    stated.send(bytes.data(), bytes.size());
+    // Frames granted a moment after the first packet are drawn with it.
+    if (sequence == 10) tracked_from = run->masterFrames() + 3;
+    if (tracked_from != 0 && run->masterFrames() >= tracked_from + 3) {
+      tracked_to = run->masterFrames();
+      break;
+    }
+    std::this_thread::sleep_for(20ms);
+  }
+  ASSERT_NE(tracked_to, 0u) << run->log();
+  // Silent now: once the device is stale (the wall's stale_after_ms), frames are drawn without it.
+  auto client = run->queryStated(5000);
+  ASSERT_TRUE(client) << client.error().message();
+  ASSERT_TRUE(waitUntil(
+      [&] {
+        auto snap = client->current();
+        if (!snap) return false;
+        for (const auto& d : snap->devices()) {
+          if (d.device_id() == 40) return d.stale();
+        }
+        return false;
+      },
+      60s));
+  const uint64_t untracked_from = run->masterFrames() + 3;
+  ASSERT_TRUE(run->waitForFrames(untracked_from + 1, 60s)) << run->log();
+  ASSERT_TRUE(run->interrupt(60s).has_value());
+
+  auto ref = wallFrame(run->out(), data().geometry, before);
+  auto tracked = wallFrame(run->out(), data().geometry, tracked_from);
+  auto back = wallFrame(run->out(), data().geometry, untracked_from);
+  ASSERT_TRUE(ref && tracked && back);
+  size_t differ = 0;
+  for (size_t i = 0; i < ref->rgba.size(); ++i) differ += ref->rgba[i] != tracked->rgba[i];
+  EXPECT_GT(differ, ref->rgba.size() / 100) << "the tracked head did not change the wall";
+  EXPECT_TRUE(back->rgba == ref->rgba) << "the wall did not go back to the viewing position";
+  const json stats = readStatsJson(run->out());
+  for (const json& f : stats["frames"]) {
+    const uint64_t n = f["number"].get<uint64_t>();
+    if (n == before || n == tracked_from || n == untracked_from) {
+      EXPECT_EQ(f["degraded"], false) << n;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace metawall::testing
