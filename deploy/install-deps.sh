@@ -15,6 +15,8 @@ packages=(
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libgbm1 libglm-dev
   # meshes: I/O and topology, simplification and clustering
   libopenmesh-dev libmeshoptimizer-dev
+  # metawall-prep: glTF 2.0 meshes (.gltf, .glb), read with tinygltf (header-only; JSON by nlohmann)
+  libtinygltf-dev
   # USB pointers, and umockdev to drive them in tests
   libusb-1.0-0-dev umockdev libumockdev-dev
   # sd_notify and watchdog

@@ -15,10 +15,16 @@ target_include_directories(metawall_gdcm SYSTEM INTERFACE ${METAWALL_GDCM_INCLUD
 target_link_libraries(metawall_gdcm INTERFACE ${METAWALL_GDCM_LIBRARIES})
 # libtiff (libtiff-dev) reads TIFF image stacks; libpng (found at the top) PNG ones.
 find_package(TIFF REQUIRED)
+# tinygltf (Debian libtinygltf-dev) reads glTF 2.0; its implementation is compiled into
+# src/gltf_reader.cpp (not Debian's shared libtinygltf, which decodes images), with nlohmann json
+# (nlohmann-json3-dev).
+find_path(METAWALL_TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
 
 add_library(metawall_mesh STATIC
   src/triangle_mesh.cpp
   src/mesh_io.cpp
+  src/gltf_reader.cpp
   src/volume.cpp
   src/dicom_series.cpp
   src/image_stack.cpp
@@ -38,7 +44,8 @@ target_include_directories(metawall_mesh PUBLIC include)
 target_link_libraries(metawall_mesh
   PUBLIC metawall_core glm::glm
   PRIVATE meshoptimizer::meshoptimizer OpenMeshCore OpenMeshTools ZLIB::ZLIB fmt::fmt Threads::Threads
-          metawall_gdcm PNG::PNG TIFF::TIFF)
+          metawall_gdcm PNG::PNG TIFF::TIFF nlohmann_json::nlohmann_json)
+target_include_directories(metawall_mesh SYSTEM PRIVATE ${METAWALL_TINYGLTF_INCLUDE_DIR})
 # OpenMesh's headers use M_PI and friends.
 target_compile_definitions(metawall_mesh PRIVATE _USE_MATH_DEFINES)
 

@@ -8,7 +8,9 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -929,6 +931,80 @@ TEST_F(PrepDicomCli, AnImageStackNeedsSpacingAndItsSlicesArePngs) {
                 path("stack/slice_1.png") + ": not a PNG or TIFF file");
   expectRefused(prepVolume({"--dicom", path("stack"), "--iso", "100"}),
                 path("stack/slice_1.png") + ": not a DICOM file");
+}
+
+// A UV sphere as binary glTF (.glb): u32 indices, and a node that rotates and moves it, so that
+// prep reads it through the glTF reader's node walk. Built here, byte by byte.
+std::string sphereGlb(int rings, int segments) {
+  std::string bin;
+  auto put32 = [](std::string& s, uint32_t v) {
+    for (int b = 0; b < 4; ++b) s += static_cast<char>((v >> (8 * b)) & 0xff);
+  };
+  auto putF = [&](float f) {
+    uint32_t u;
+    std::memcpy(&u, &f, 4);
+    put32(bin, u);
+  };
+  int nv = 0;
+  for (int r = 0; r <= rings; ++r) {
+    for (int s = 0; s < segments; ++s, ++nv) {
+      const double th = M_PI * r / rings;
+      const double ph = 2 * M_PI * s / segments;
+      putF(static_cast<float>(std::sin(th) * std::cos(ph)));
+      putF(static_cast<float>(std::sin(th) * std::sin(ph)));
+      putF(static_cast<float>(std::cos(th)));
+    }
+  }
+  const size_t pos_bytes = bin.size();
+  int ni = 0;
+  for (int r = 0; r < rings; ++r) {
+    for (int s = 0; s < segments; ++s) {
+      const auto a = static_cast<uint32_t>(r * segments + s);
+      const auto b = static_cast<uint32_t>(r * segments + (s + 1) % segments);
+      const uint32_t c = a + static_cast<uint32_t>(segments);
+      const uint32_t d = b + static_cast<uint32_t>(segments);
+      for (uint32_t i : {a, c, b, b, c, d}) put32(bin, i);
+      ni += 6;
+    }
+  }
+  std::string json = fmt::format(
+      R"({{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],)"
+      R"("nodes":[{{"rotation":[0,0.7071068,0,0.7071068],"children":[1]}},)"
+      R"({{"translation":[0,0,2],"mesh":0}}],)"
+      R"("meshes":[{{"name":"sphere","primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],)"
+      R"("accessors":[{{"bufferView":0,"componentType":5126,"count":{},"type":"VEC3"}},)"
+      R"({{"bufferView":1,"componentType":5125,"count":{},"type":"SCALAR"}}],)"
+      R"("bufferViews":[{{"buffer":0,"byteLength":{}}},{{"buffer":0,"byteOffset":{},"byteLength":{}}}],)"
+      R"("buffers":[{{"byteLength":{}}}]}})",
+      nv, ni, pos_bytes, pos_bytes, bin.size() - pos_bytes, bin.size());
+  while (json.size() % 4 != 0) json += ' ';
+  std::string glb = "glTF";
+  put32(glb, 2);
+  put32(glb, static_cast<uint32_t>(28 + json.size() + bin.size()));
+  put32(glb, static_cast<uint32_t>(json.size()));
+  put32(glb, 0x4E4F534A);  // JSON
+  glb += json;
+  put32(glb, static_cast<uint32_t>(bin.size()));
+  put32(glb, 0x004E4942);  // BIN
+  glb += bin;
+  return glb;
+}
+
+TEST_F(PrepCli, BuildsAGlbMeshAndRefusesATruncatedOne) {
+  const std::string glb = sphereGlb(30, 40);
+  write("sphere.glb", glb);
+  auto r = prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--mesh",
+                 path("sphere.glb"), "--cluster", "16", "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(path("out/manifest.textproto")));
+  for (int id = 0; id < 6; ++id) {
+    EXPECT_TRUE(fs::exists(path(fmt::format("out/fullres/renderer_{:02}.mwpart", id))));
+  }
+  fs::remove_all(path("out"));
+  write("cut.glb", glb.substr(0, glb.size() / 2));
+  expectRefused(prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--mesh",
+                      path("cut.glb"), "--quiet"}),
+                path("cut.glb") + ": truncated glTF binary");
 }
 
 }  // namespace

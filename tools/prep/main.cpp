@@ -80,7 +80,8 @@ int main(int argc, char** argv) {
   app.add_option("--wall", o.wall_path, "wall file (protobuf text format)")
       ->check(CLI::ExistingFile);
   app.add_option("--out", o.out_dir, "data set directory to create");
-  auto* mesh_opt = app.add_option("--mesh", o.mesh_path, "mesh file: OFF, PLY, OBJ or STL");
+  auto* mesh_opt = app.add_option("--mesh", o.mesh_path,
+                                  "mesh file: OFF, PLY, OBJ, STL or glTF 2.0 (.gltf, .glb)");
   auto* volume_opt = app.add_option(
       "--volume", o.volume_path,
       "scalar volume: raw (with --dims, --type), NRRD, a folder of a DICOM series, or a folder of "

@@ -31,6 +31,7 @@
 #pragma GCC diagnostic pop
 
 #include "metawall/core/text.h"
+#include "metawall/mesh/gltf_reader.h"
 
 namespace metawall::mesh {
 namespace {
@@ -718,14 +719,15 @@ Status writeAll(std::FILE* f, const void* data, size_t n) {
 
 Result<TriangleMesh> readMeshFile(const std::string& path) {
   const std::string ext = core::lowerAscii(std::filesystem::path(path).extension().string());
+  if (ext == ".gltf" || ext == ".glb") return readGltfFile(path);
   Result<Expected> (*check)(std::string_view) = nullptr;
   if (ext == ".off") check = checkOff;
   if (ext == ".ply") check = checkPly;
   if (ext == ".obj") check = checkObj;
   if (ext == ".stl") check = checkStl;
   if (!check) {
-    return Error(
-        fmt::format("{}: unknown mesh file extension '{}' (.off, .ply, .obj, .stl)", path, ext));
+    return Error(fmt::format(
+        "{}: unknown mesh file extension '{}' (.off, .ply, .obj, .stl, .gltf, .glb)", path, ext));
   }
   Expected expected;
   {

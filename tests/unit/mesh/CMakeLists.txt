@@ -3,6 +3,7 @@
 set(METAWALL_MESH_TESTS
   geometry_test.cpp
   mesh_io_test.cpp
+  gltf_reader_test.cpp
   volume_test.cpp
   dicom_series_test.cpp
   image_stack_test.cpp

@@ -1,6 +1,7 @@
 // Mesh files in and out. Reading goes through OpenMesh's readers (OFF, PLY, OBJ, STL) into a
-// triangle soup; before it, a structural check of the file refuses what OpenMesh would read
-// "successfully" but wrongly (truncated files, counts that do not match the header).
+// triangle soup (glTF 2.0 goes through tinygltf, gltf_reader.h); before it, a structural check of
+// the file refuses what OpenMesh would read "successfully" but wrongly (truncated files, counts
+// that do not match the header).
 #pragma once
 
 #include <string>
@@ -19,6 +20,8 @@ namespace metawall::mesh {
 //   .obj  Wavefront OBJ: v and f lines (f with v, v/vt, v//vn or v/vt/vn); other lines ignored
 //   .stl  STL, binary or ascii (binary when the size is 84 + 50 × the header's count; ascii one
 //         keyword group per line, as written by every exporter)
+//   .gltf .glb  glTF 2.0, JSON or binary: the triangles of the default scene's meshes, node
+//         transforms applied (readGltfFile in gltf_reader.h says what is read and refused)
 // Polygons are fanned into triangles; faces that repeat a vertex are dropped. Vertices are kept
 // as the file has them (STL's, which repeat per facet, are merged by position; OpenMesh's STL
 // reader also drops facets whose corners coincide). Normals are left empty. Thread-safe: reads
