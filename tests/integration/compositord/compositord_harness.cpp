@@ -495,7 +495,10 @@ std::vector<std::string> readLines(const fs::path& path) {
   std::vector<std::string> lines;
   std::ifstream in(path);
   std::string line;
+  // A daemon may be writing its next line as the test reads: a last line without its newline is
+  // not written yet, and is left for the next read.
   while (std::getline(in, line)) {
+    if (in.eof()) break;
     if (!line.empty()) lines.push_back(line);
   }
   return lines;

@@ -230,7 +230,8 @@ std::string fetchMetrics(uint16_t port);
 // metricValue(text, "metawall_streams_closed_total{reason=\"framing\"}"); 0 if absent.
 double metricValue(const std::string& text, const std::string& sample);
 
-// The lines of a text file (empty when it does not exist).
+// The complete lines of a text file, empty lines left out (a last line without its newline is
+// still being written and is left out too; none when the file does not exist).
 std::vector<std::string> readLines(const std::filesystem::path& path);
 // Polls until `path` has at least `n` lines or the timeout passes.
 bool waitForLines(const std::filesystem::path& path, size_t n, std::chrono::milliseconds timeout);

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iterator>
 #include <optional>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -393,9 +394,12 @@ TEST_F(LaunchStackTest, SigintStopsEveryDaemonWithinTwoSecondsAndWritesTheFrames
   const fs::path out = dir.path() / "out";
   DaemonProcess launch(launchArgs(out, {"--frames", "100000", "--no-progress"}),
                        dir.path() / "launch.log");
-  // Wait until frames are presented, then Ctrl-C.
-  const auto stats0 = out / "stats" / "compositor-0.jsonl";
-  ASSERT_TRUE(waitForLines(stats0, 3, 120s)) << launch.log();
+  // Wait until every compositor presented 3 frames (one may run a frame ahead of the others),
+  // then Ctrl-C.
+  for (int c = 0; c < 3; ++c) {
+    const auto stats = out / "stats" / fmt::format("compositor-{}.jsonl", c);
+    ASSERT_TRUE(waitForLines(stats, 3, 120s)) << launch.log();
+  }
   const pid_t launcher = launcherPid(out);
   ASSERT_GT(launcher, 0);
   const std::vector<pid_t> daemons = childrenOf(launcher);
@@ -633,7 +637,9 @@ TEST_F(LaunchStackTest, DaemonWithASetUpErrorStopsTheRunWithoutRestarts) {
                       120);
   EXPECT_EQ(r.exit_code, 3) << r.out << r.err;
   EXPECT_EQ(r.err.find("restart 1/"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("renderd-0 exited with status 3, a set-up error"), std::string::npos)
+  // Every renderer fails alike; whichever the supervisor hears first stops the run.
+  EXPECT_TRUE(std::regex_search(r.err, std::regex("renderd-[0-9]+ exited with status 3, a set-up "
+                                                  "error")))
       << r.err;
   EXPECT_NE(r.err.find("Address already in use"), std::string::npos) << r.err;
 }
