@@ -2,6 +2,7 @@
 // slices named so that name order is not position order, read back; and the refusals.
 #include "metawall/mesh/dicom_series.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -11,7 +12,10 @@
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <glm/common.hpp>
+#include <glm/geometric.hpp>
 
+#include "metawall/mesh/marching_cubes.h"
 #include "temp_dir.h"
 
 namespace metawall::mesh {
@@ -88,6 +92,56 @@ TEST(DicomSeries, ReadsThePhantomInPositionOrderWithHounsfieldUnits) {
   EXPECT_NEAR(sum.x / n, kCentre.x, 0.01);
   EXPECT_NEAR(sum.y / n, kCentre.y, 0.01);
   EXPECT_NEAR(sum.z / n, kCentre.z, 0.01);
+}
+
+// The surface prep extracts from a CT series is the phantom's: a sphere of 15 mm radius whose HU
+// fall linearly through 0 at its surface, in slices of 0.8 x 0.6 x 1.5 mm written in shuffled
+// order; at --iso 0 the mesh's bounding box and enclosed volume are the sphere's within 1%.
+TEST(DicomSeries, TheExtractedSurfaceIsThePhantomsWithinOnePercent) {
+  constexpr glm::ivec3 dims{48, 64, 28};
+  constexpr glm::vec3 spacing{0.8f, 0.6f, 1.5f};
+  constexpr double radius = 15.0;
+  const glm::dvec3 centre = glm::dvec3(dims - 1) * glm::dvec3(spacing) * 0.5;
+  DicomWriteSpec spec;
+  spec.dims = dims;
+  spec.spacing = spacing;
+  spec.file_name = [&](int z) { return fmt::format("ct{}.dcm", (z * 11) % dims.z); };
+  spec.slice = [&](int z, std::vector<float>& hu) {
+    for (int y = 0; y < dims.y; ++y) {
+      for (int x = 0; x < dims.x; ++x) {
+        const glm::dvec3 p = glm::dvec3(x, y, z) * glm::dvec3(spacing);
+        const double r = glm::length(p - centre);
+        hu[static_cast<size_t>(x + dims.x * y)] =
+            static_cast<float>(std::clamp(100.0 * (radius - r), -1000.0, 1000.0));
+      }
+    }
+  };
+  TempDir dir;
+  ASSERT_TRUE(writeDicomSeries(dir.path().string(), spec));
+  auto volume = readDicomSeries(dir.path().string());
+  ASSERT_TRUE(volume) << volume.error().message();
+  auto mesh = extractIsosurface(*volume, 0.0f, 2);
+  ASSERT_TRUE(mesh) << mesh.error().message();
+  ASSERT_GT(mesh->triangleCount(), 1000u);
+  glm::dvec3 lo(1e30), hi(-1e30);
+  for (const glm::vec3& p : mesh->positions) {
+    lo = glm::min(lo, glm::dvec3(p));
+    hi = glm::max(hi, glm::dvec3(p));
+  }
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_NEAR(hi[axis] - lo[axis], 2 * radius, 0.01 * 2 * radius) << "axis " << axis;
+  }
+  // The enclosed volume by the divergence theorem: the sum of the signed tetrahedra each triangle
+  // spans with the origin.
+  double six_volume = 0;
+  for (size_t t = 0; t < mesh->triangleCount(); ++t) {
+    const glm::dvec3 a(mesh->positions[mesh->indices[3 * t]]);
+    const glm::dvec3 b(mesh->positions[mesh->indices[3 * t + 1]]);
+    const glm::dvec3 c(mesh->positions[mesh->indices[3 * t + 2]]);
+    six_volume += glm::dot(a, glm::cross(b, c));
+  }
+  const double sphere = 4.0 / 3.0 * M_PI * radius * radius * radius;
+  EXPECT_NEAR(std::abs(six_volume) / 6.0, sphere, 0.01 * sphere);
 }
 
 TEST(DicomSeries, AppliesSlopeAndIntercept) {
