@@ -166,10 +166,11 @@ TEST(HandheldClient, AScheduledStartSendsEachTickAtItsOwnTime) {
     late_ms.push_back((at_s - rows[i].t_s) * 1e3);
   }
   std::sort(late_ms.begin(), late_ms.end());
-  // Within 2 ms of their times, and never drifting: the lateness does not add up. The scheduler
-  // of a busy machine (ctest -j on two cores) holds a few back by some milliseconds; the figure
+  // At their own times, and never drifting: the lateness does not add up. A sender that waited
+  // for its 50 Hz tick would be some 10 ms late at the median; the scheduler of a busy machine
+  // (ctest -j on two cores, a sanitizer build) holds rows back by a few milliseconds; the figure
   // of a quiet machine (a p99 well under a millisecond) is for the benchmarks.
-  EXPECT_LT(late_ms[late_ms.size() / 2], 2.0)
+  EXPECT_LT(late_ms[late_ms.size() / 2], 5.0)
       << "p50 " << late_ms[late_ms.size() / 2] << " ms, p90 " << late_ms[late_ms.size() * 9 / 10];
   EXPECT_LT(late_ms.back(), 50.0);
   // Then the last row again, at 50 Hz.

@@ -49,7 +49,8 @@ TEST(Roles, WithoutRolesTheLowestLiveDeviceDrivesAsBefore) {
   d = driversOf(s, none);
   EXPECT_EQ(idOf(d.gaze), 1u);
   EXPECT_EQ(idOf(d.orientation), 1u);
-  EXPECT_EQ(driversOf(v1::Snapshot{}, none).gaze, nullptr);
+  const v1::Snapshot empty;
+  EXPECT_EQ(driversOf(empty, none).gaze, nullptr);
 }
 
 // An eye tracker's bridge (gaze only), a handheld and a head tracker: each role goes to the one
@@ -72,21 +73,22 @@ TEST(Roles, TheFirstLiveDeviceOfTheListDrivesWithFallbacks) {
   roles.add_gaze(7);
   roles.add_orientation(7);
   roles.add_head(2);
-  auto d = driversOf(snapshotOf({device(2, false, v1::CARRIES_HEAD), device(7, false),
-                                 device(9, false, v1::CARRIES_GAZE)}),
-                     roles);
+  // The drivers point into their snapshot, which outlives them here.
+  const auto all_live = snapshotOf(
+      {device(2, false, v1::CARRIES_HEAD), device(7, false), device(9, false, v1::CARRIES_GAZE)});
+  auto d = driversOf(all_live, roles);
   EXPECT_EQ(idOf(d.gaze), 9u);
   EXPECT_EQ(idOf(d.orientation), 7u);
   EXPECT_EQ(idOf(d.head), 2u);
 
-  d = driversOf(snapshotOf({device(2, false, v1::CARRIES_HEAD), device(7, false),
-                            device(9, true, v1::CARRIES_GAZE)}),
-                roles);
+  const auto tracker_lost = snapshotOf(
+      {device(2, false, v1::CARRIES_HEAD), device(7, false), device(9, true, v1::CARRIES_GAZE)});
+  d = driversOf(tracker_lost, roles);
   EXPECT_EQ(idOf(d.gaze), 7u) << "the eye tracker lost: the handheld's gaze";
 
-  d = driversOf(snapshotOf({device(2, true, v1::CARRIES_HEAD), device(7, true),
-                            device(9, true, v1::CARRIES_GAZE)}),
-                roles);
+  const auto all_stale = snapshotOf(
+      {device(2, true, v1::CARRIES_HEAD), device(7, true), device(9, true, v1::CARRIES_GAZE)});
+  d = driversOf(all_stale, roles);
   EXPECT_EQ(idOf(d.gaze), 9u) << "none live: the first listed device's last gaze";
   EXPECT_EQ(idOf(d.orientation), 7u);
   EXPECT_EQ(d.head, nullptr) << "no live head: the wall's viewing position";
@@ -99,8 +101,8 @@ TEST(Roles, OnlyListedDevicesThatCarryTheRoleDrive) {
   roles.add_gaze(4);   // unknown
   roles.add_gaze(2);   // a head tracker: no gaze
   roles.add_head(20);  // unknown
-  const auto d =
-      driversOf(snapshotOf({device(1, false), device(2, false, v1::CARRIES_HEAD)}), roles);
+  const auto snapshot = snapshotOf({device(1, false), device(2, false, v1::CARRIES_HEAD)});
+  const auto d = driversOf(snapshot, roles);
   EXPECT_EQ(d.gaze, nullptr);
   EXPECT_EQ(idOf(d.orientation), 1u);  // an empty list: every device
   EXPECT_EQ(d.head, nullptr);

@@ -41,5 +41,7 @@ struct RoleDrivers {
 // and the head has none (the wall's viewing position). The pointers point into `snapshot`.
 // Precondition: snapshot.devices() ordered by id (as stated writes them).
 RoleDrivers driversOf(const v1::Snapshot& snapshot, const v1::Roles& roles);
+// Not of a temporary snapshot: the pointers would dangle at the end of the statement.
+RoleDrivers driversOf(const v1::Snapshot&& snapshot, const v1::Roles& roles) = delete;
 
 }  // namespace metawall::wall
