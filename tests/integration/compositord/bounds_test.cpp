@@ -5,16 +5,12 @@
 // streams neither spin the daemon nor flood its log. Real processes on 127.0.0.1, kernel-picked
 // ports. Strangers that announce a huge first message and stream megabytes of it are closed at
 // its length prefix, before anything of it is buffered.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
-#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
-#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -142,35 +138,6 @@ size_t closedWithin(std::vector<std::unique_ptr<TestStream>>& streams,
   return closed;
 }
 
-// A non-blocking TCP socket connected to 127.0.0.1:port, or -1.
-int connectNonBlocking(uint16_t port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  const int flags = ::fcntl(fd, F_GETFL);
-  ::fcntl(fd, F_SETFL, flags | O_NONBLOCK);
-  return fd;
-}
-
-// Whether the peer closed `fd` (end of stream or a reset on read) within `timeout`.
-bool closedByPeer(int fd, std::chrono::milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  char buf[65536];
-  while (std::chrono::steady_clock::now() < end) {
-    pollfd p{fd, POLLIN, 0};
-    if (::poll(&p, 1, 50) <= 0) continue;
-    const ssize_t n = ::recv(fd, buf, sizeof(buf), MSG_DONTWAIT);
-    if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK)) return true;
-  }
-  return false;
-}
-
 TEST(CompositordBoundsTest, StrangersBeyondTheUnprovenCapAreRefusedWhileRenderersGoOn) {
   Compositor c({"--max-unproven-streams", "16"});
   ASSERT_NE(c.ports.listen, 0) << c.process->log();
@@ -262,24 +229,23 @@ TEST(CompositordBoundsTest, StrangersAnnouncingHugeMessagesBeforeHelloAreClosedA
   std::string prefix(4, '\0');
   for (int i = 0; i < 4; ++i) prefix[i] = static_cast<char>((kAnnounced >> (8 * i)) & 0xff);
   const std::string chunk(256 << 10, 'x');
-  std::vector<int> fds;
+  std::vector<std::unique_ptr<TestStream>> streams;
   for (int i = 0; i < kStrangers; ++i) {
-    const int fd = connectNonBlocking(c.ports.listen);
-    ASSERT_GE(fd, 0);
-    fds.push_back(fd);
-    ASSERT_EQ(::send(fd, prefix.data(), prefix.size(), MSG_NOSIGNAL), 4);
+    streams.push_back(TestStream::connect(c.ports.listen));
+    ASSERT_TRUE(streams.back());
+    ASSERT_TRUE(streams.back()->sendRaw(prefix));
   }
   PeakRss peak(c.process->pid());
-  std::vector<size_t> written(fds.size(), 0);
-  std::vector<bool> failed(fds.size(), false);
+  std::vector<size_t> written(streams.size(), 0);
+  std::vector<bool> failed(streams.size(), false);
   const auto end = std::chrono::steady_clock::now() + 2s;
   while (std::chrono::steady_clock::now() < end) {
-    for (size_t i = 0; i < fds.size(); ++i) {
+    for (size_t i = 0; i < streams.size(); ++i) {
       if (failed[i] || written[i] >= kEach) continue;
-      const ssize_t n = ::send(fds[i], chunk.data(), chunk.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+      const ssize_t n = streams[i]->sendSome(chunk);
       if (n > 0) {
         written[i] += static_cast<size_t>(n);
-      } else if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+      } else if (n < 0) {
         failed[i] = true;  // reset by compositord
       }
     }
@@ -287,9 +253,9 @@ TEST(CompositordBoundsTest, StrangersAnnouncingHugeMessagesBeforeHelloAreClosedA
   }
   const long during_kb = peak.stop();
   int closed = 0;
-  for (const int fd : fds) {
-    closed += closedByPeer(fd, 3s) ? 1 : 0;
-    ::close(fd);
+  for (auto& stream : streams) {
+    closed += stream->waitClosed(3s) ? 1 : 0;
+    stream->close();
   }
   size_t total_written = 0;
   for (const size_t n : written) total_written += n;

@@ -186,6 +186,13 @@ bool TestStream::sendRaw(const std::string& bytes) {
   return done == bytes.size();
 }
 
+ssize_t TestStream::sendSome(std::string_view bytes) {
+  if (fd_ < 0) return -1;
+  const ssize_t n = ::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+  if (n >= 0) return n;
+  return errno == EAGAIN || errno == EWOULDBLOCK ? 0 : -1;
+}
+
 bool TestStream::send(const v1::StreamMessage& message) {
   const std::string body = message.SerializeAsString();
   std::string frame(4, '\0');

@@ -18,6 +18,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -99,6 +100,9 @@ class TestStream {
   ~TestStream();
   bool send(const v1::StreamMessage& message);
   bool sendRaw(const std::string& bytes);
+  // One send that does not wait: how many of `bytes` the socket took (0 when its buffer is
+  // full), or -1 once the peer has closed or reset the stream.
+  ssize_t sendSome(std::string_view bytes);
   // One message within `timeout`; nullopt on timeout, end of stream or a bad frame (see closed()).
   // The socket is read at least once, so a zero timeout still takes what has arrived.
   std::optional<v1::StreamMessage> receive(std::chrono::milliseconds timeout);

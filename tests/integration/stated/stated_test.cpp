@@ -166,6 +166,9 @@ class Stated {
   void send(const v1::HandheldPacket& p, bool sign = true) {
     sendRaw(state::sealPacket(p, sign ? keyBytes() : std::vector<uint8_t>{}));
   }
+  // Devices 1..count send one padded, unsigned packet each (numbered `sequence`), with a pause
+  // now and then so that they stay within the socket's buffer.
+  void sendPaddedDevices(uint32_t count, uint64_t sequence);
 
   state::QueryClient client() {
     auto c = state::QueryClient::connect(query(), 5000);
@@ -1237,6 +1240,13 @@ v1::HandheldPacket padded(uint32_t device, uint64_t sequence, uint64_t frame = 0
   return p;
 }
 
+void Stated::sendPaddedDevices(uint32_t count, uint64_t sequence) {
+  for (uint32_t d = 1; d <= count; ++d) {
+    send(padded(d, sequence), false);
+    if (d % 500 == 0) std::this_thread::sleep_for(2ms);
+  }
+}
+
 // A message as it goes on a framed stream: its 4-byte little-endian length, then its bytes.
 std::string framed(const google::protobuf::MessageLite& message) {
   const std::string body = message.SerializeAsString();
@@ -1374,8 +1384,7 @@ TEST(Stated, AQueryClientThatNeverReadsIsClosedAsASlowReader) {
   auto client = stated.client();
   uint64_t sequence = 0;
   ASSERT_TRUE(waitFor([&] {
-    ++sequence;
-    for (uint32_t d = 1; d <= kDevices; ++d) stated.send(padded(d, sequence), false);
+    stated.sendPaddedDevices(kDevices, ++sequence);
     auto c = client.current();
     return c && c->devices_size() == kDevices;
   }));
@@ -1557,11 +1566,7 @@ TEST(Stated, TwentyThousandPaddedDevicesStillGetTheirSnapshotAtOnce) {
   ASSERT_TRUE(stated.ready()) << stated.log();
   uint64_t sequence = 0;
   ASSERT_TRUE(waitFor([&] {
-    ++sequence;
-    for (uint32_t d = 1; d <= 20'000; ++d) {
-      stated.send(padded(d, sequence), false);
-      if (d % 2000 == 0) std::this_thread::sleep_for(5ms);  // within the socket's buffer
-    }
+    stated.sendPaddedDevices(20'000, ++sequence);
     return stated.metric("metawall_stated_devices") == state::kDefaultMaxDevices;
   })) << stated.metrics();
   EXPECT_GT(stated.metric("metawall_stated_packets_dropped_total{reason=\"too_many_devices\"}"), 0);
@@ -1655,11 +1660,7 @@ TEST(Stated, ClientsThatNeverReadAreClosedOnceTheirBacklogsTogetherPassTheTotalB
   auto client = stated.client();
   uint64_t sequence = 0;
   ASSERT_TRUE(waitFor([&] {
-    ++sequence;
-    for (uint32_t d = 1; d <= kDevices; ++d) {
-      stated.send(padded(d, sequence), false);
-      if (d % 500 == 0) std::this_thread::sleep_for(2ms);  // within the socket's buffer
-    }
+    stated.sendPaddedDevices(kDevices, ++sequence);
     auto c = client.current();
     return c && c->devices_size() == kDevices;
   }));
