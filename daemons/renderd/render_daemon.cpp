@@ -37,7 +37,6 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/lod_governor.h"
 #include "metawall/wall/lod_tau.h"
-#include "metawall/wall/roles.h"
 #include "metawall/wall/wall_file.h"
 #include "snapshot_fetcher.h"
 
@@ -55,13 +54,6 @@ int64_t processCpuUs() {
   timespec ts{};
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
-}
-
-// HandheldPacket.frame of the device driving the gaze (the one wall::viewInputOf draws the
-// fovea for), 0 without one: which script frame's state this frame shows.
-uint64_t gazeStateFrame(const v1::Snapshot& snapshot, const v1::Roles& roles) {
-  const v1::DeviceState* gaze = wall::driversOf(snapshot, roles).gaze;
-  return gaze == nullptr ? 0 : gaze->packet().frame();
 }
 
 // This level's tau at full quality, in its own pixels, for a viewer `viewer_distance_m` from the
@@ -721,7 +713,7 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   header.gaze_x_px = view.gaze_x_px;
   header.gaze_y_px = view.gaze_y_px;
   header.gaze_arrival_time_us = input.arrival_time_us;
-  header.state_frame = gazeStateFrame(snapshot, wall.roles());
+  header.state_frame = input.state_frame;
   header.times.set_gaze_send_us(input.send_time_us);
   header.times.set_latch_us(own ? snapshot.latched_time_us() : 0);
   header.times.set_render_start_us(start_wall_us);

@@ -57,6 +57,7 @@ ViewInput viewInputOf(const v1::Snapshot& snapshot, const v1::Roles& roles) {
     in.gaze_y = p.gaze_y();
     in.has_device = true;
     in.arrival_time_us = device->arrival_time_us();
+    in.state_frame = p.frame();
     if (p.send_time_us() != 0) {
       in.send_time_us = core::addSaturating(p.send_time_us(), device->clock_offset_us());
     }

@@ -59,6 +59,9 @@ struct ViewInput {
   // Its packet's send_time_us on stated's clock (plus DeviceState.clock_offset_us, saturating);
   // 0 without a device or a send time.
   uint64_t send_time_us = 0;
+  // Its packet's frame (HandheldPacket.frame: the script frame a frame-locked handheld sent
+  // that state for); 0 without a device or when not frame-locked.
+  uint64_t state_frame = 0;
   // The eye in the wall's frame (HeadPose: metres from the plane's centre, z towards the
   // viewer) where a head device drives it; none: defaultEye, on the normal at viewer_distance_m.
   std::optional<glm::dvec3> eye_m;
