@@ -454,6 +454,9 @@ core::Result<std::vector<Partition>> dealHierarchy(const TriangleMesh& mesh,
   if (mesh.normals.size() != mesh.positions.size())
     return core::Error(fmt::format("dealHierarchy: mesh has {} normals for {} vertices",
                                    mesh.normals.size(), mesh.positions.size()));
+  if (mesh.hasColors() && mesh.colors.size() != mesh.positions.size())
+    return core::Error(fmt::format("dealHierarchy: mesh has {} colours for {} vertices",
+                                   mesh.colors.size(), mesh.positions.size()));
   for (uint32_t v : h.indices)
     if (v >= mesh.positions.size())
       return core::Error(fmt::format("dealHierarchy: vertex index {} out of range ({} vertices)", v,
@@ -522,6 +525,7 @@ core::Result<std::vector<Partition>> dealHierarchy(const TriangleMesh& mesh,
     for (uint32_t v : used) {
       part.mesh.positions.push_back(mesh.positions[v]);
       part.mesh.normals.push_back(mesh.normals[v]);
+      if (mesh.hasColors()) part.mesh.colors.push_back(mesh.colors[v]);
       remap[v] = ~0u;
     }
     for (Cluster& c : part.clusters) computeClusterBounds(part.mesh, c);

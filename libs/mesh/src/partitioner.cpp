@@ -31,6 +31,10 @@ core::Status validateArguments(const TriangleMesh& lod, uint32_t renderer_count,
     return core::Error(fmt::format("mesh has {} normals for {} vertices", lod.normals.size(),
                                    lod.positions.size()));
   }
+  if (lod.hasColors() && lod.colors.size() != lod.positions.size()) {
+    return core::Error(fmt::format("mesh has {} colours for {} vertices", lod.colors.size(),
+                                   lod.positions.size()));
+  }
   if (lod.indices.size() % 3 != 0) {
     return core::Error(fmt::format("mesh has {} indices, not a multiple of 3", lod.indices.size()));
   }
@@ -137,6 +141,7 @@ Partition buildPartition(const TriangleMesh& lod, const std::vector<uint32_t>& o
   for (uint32_t global : used) {
     part.mesh.positions.push_back(lod.positions[global]);
     part.mesh.normals.push_back(lod.normals[global]);
+    if (lod.hasColors()) part.mesh.colors.push_back(lod.colors[global]);
     remap[global] = Scratch::kUnused;  // leave the scratch clean for the next partition
   }
 

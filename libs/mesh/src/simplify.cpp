@@ -46,15 +46,23 @@ Window windowOf(uint64_t target) {
   return {target - slack, target + slack};
 }
 
-// Keeps only referenced vertices (first-use order), then computes normals.
-TriangleMesh finish(const std::vector<glm::vec3>& positions, std::vector<uint32_t> indices) {
+// Keeps only referenced vertices (first-use order), then computes normals. `colors` (one per
+// position, or empty) follow their vertices.
+TriangleMesh finish(const std::vector<glm::vec3>& positions, const std::vector<uint32_t>& colors,
+                    std::vector<uint32_t> indices) {
   TriangleMesh out;
-  out.positions.resize(positions.size());
-  const size_t used =
-      meshopt_optimizeVertexFetch(out.positions.data(), indices.data(), indices.size(),
-                                  positions.data(), positions.size(), sizeof(glm::vec3));
+  std::vector<uint32_t> remap(positions.size());
+  const size_t used = meshopt_optimizeVertexFetchRemap(remap.data(), indices.data(), indices.size(),
+                                                       positions.size());
   out.positions.resize(used);
-  out.positions.shrink_to_fit();
+  meshopt_remapVertexBuffer(out.positions.data(), positions.data(), positions.size(),
+                            sizeof(glm::vec3), remap.data());
+  if (colors.size() == positions.size()) {
+    out.colors.resize(used);
+    meshopt_remapVertexBuffer(out.colors.data(), colors.data(), colors.size(), sizeof(uint32_t),
+                              remap.data());
+  }
+  meshopt_remapIndexBuffer(indices.data(), indices.data(), indices.size(), remap.data());
   out.indices = std::move(indices);
   computeVertexNormals(out);
   return out;
@@ -135,10 +143,18 @@ using OmMesh = OpenMesh::TriMesh_ArrayKernelT<>;
 Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target) {
   OmMesh om;
   om.reserve(mesh.positions.size(), mesh.indices.size() / 2 + 16, mesh.triangleCount());
+  // The colours ride along as a vertex property: garbage_collection keeps properties with their
+  // vertices. A collapse keeps one of the edge's two vertices, never blends them.
+  const bool colored = mesh.colors.size() == mesh.positions.size();
+  OpenMesh::VPropHandleT<uint32_t> color_prop;
+  if (colored) om.add_property(color_prop);
   std::vector<OmMesh::VertexHandle> vh;
   vh.reserve(mesh.positions.size());
   for (const glm::vec3& p : mesh.positions)
     vh.push_back(om.add_vertex(OmMesh::Point(p.x, p.y, p.z)));
+  if (colored) {
+    for (size_t v = 0; v < vh.size(); ++v) om.property(color_prop, vh[v]) = mesh.colors[v];
+  }
   uint64_t skipped = 0;
   {
     // add_face reports every non-manifold face on omerr; they are counted instead.
@@ -166,10 +182,12 @@ Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target)
     om.garbage_collection();
   }
   std::vector<glm::vec3> positions;
+  std::vector<uint32_t> colors;
   positions.reserve(om.n_vertices());
   for (const auto v : om.vertices()) {
     const auto& p = om.point(v);
     positions.emplace_back(p[0], p[1], p[2]);
+    if (colored) colors.push_back(om.property(color_prop, v));
   }
   std::vector<uint32_t> indices;
   indices.reserve(3 * om.n_faces());
@@ -184,7 +202,7 @@ Result<TriangleMesh> simplifyOpenMesh(const TriangleMesh& mesh, uint64_t target)
     if (!rest) return rest.error().context("openmesh");
     indices = std::move(*rest);
   }
-  return finish(positions, std::move(indices));
+  return finish(positions, colors, std::move(indices));
 }
 
 }  // namespace
@@ -206,6 +224,9 @@ Result<TriangleMesh> simplifyTo(const TriangleMesh& mesh, uint64_t target_triang
     return Error("simplify: the mesh has no triangles");
   }
   const size_t nv = mesh.positions.size();
+  if (mesh.hasColors() && mesh.colors.size() != nv) {
+    return Error(fmt::format("simplify: {} colours for {} vertices", mesh.colors.size(), nv));
+  }
   for (uint32_t v : mesh.indices) {
     if (v >= nv)
       return Error(fmt::format("simplify: index {} is out of range ({} vertices)", v, nv));
@@ -219,7 +240,7 @@ Result<TriangleMesh> simplifyTo(const TriangleMesh& mesh, uint64_t target_triang
     if (simplifier == Simplifier::kOpenMesh) return simplifyOpenMesh(mesh, target_triangles);
     auto indices = meshoptIndices(mesh.positions, mesh.indices, target_triangles);
     if (!indices) return indices.error().context("simplify");
-    return finish(mesh.positions, std::move(*indices));
+    return finish(mesh.positions, mesh.colors, std::move(*indices));
   } catch (const std::bad_alloc&) {
     return Error(fmt::format("simplify: out of memory for {} triangles", mesh.triangleCount()));
   }

@@ -20,6 +20,12 @@ struct TriangleMesh {
   std::vector<glm::vec3> positions;  // model units; every component finite
   std::vector<glm::vec3> normals;    // one unit normal per vertex, or empty until computed
   std::vector<uint32_t> indices;     // 3 per triangle, each < positions.size()
+  // One RGBA8 colour per vertex, packed as the renderer's pixels are (R in the low byte:
+  // 0xAABBGGRR, the byte order R, G, B, A in memory), or empty: no colours, the renderer's
+  // default surface colour. Every stage that makes a mesh from a mesh carries them along.
+  std::vector<uint32_t> colors;
+
+  bool hasColors() const { return !colors.empty(); }
 
   size_t vertexCount() const { return positions.size(); }
   size_t triangleCount() const { return indices.size() / 3; }
