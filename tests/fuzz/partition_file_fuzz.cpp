@@ -31,6 +31,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const metawall::mesh::PartitionView& v = *view;
   volatile float sink = 0.0f;
   for (uint32_t index : v.indices) sink = sink + v.positions[index].x + v.normals[index].y;
+  if (!v.colors.empty()) {
+    for (uint32_t index : v.indices) sink = sink + static_cast<float>(v.colors[index] & 0xff);
+  }
   for (const auto& c : v.clusters) {
     for (uint64_t t = c.first_triangle; t < uint64_t{c.first_triangle} + c.triangle_count; ++t) {
       sink = sink + static_cast<float>(v.indices[3 * t]);

@@ -185,6 +185,10 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
     return fail(fmt::format("partition has {} normals for {} vertices", mesh.normals.size(),
                             mesh.positions.size()));
   }
+  if (mesh.hasColors() && mesh.colors.size() != mesh.positions.size()) {
+    return fail(fmt::format("partition has {} colours for {} vertices", mesh.colors.size(),
+                            mesh.positions.size()));
+  }
   if (mesh.indices.size() % 3 != 0) {
     return fail(fmt::format("partition has {} indices, not a multiple of 3", mesh.indices.size()));
   }
@@ -200,7 +204,7 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   std::memcpy(h.magic, kPartitionMagic, sizeof(h.magic));
   h.version = kPartitionFormatVersion;
   h.header_size = sizeof(PartitionFileHeader);
-  h.flags = 0;
+  h.flags = mesh.hasColors() ? kPartitionHasColors : 0;
   h.layout = info.layout;
   h.wall_fingerprint = info.wall_fingerprint;
   h.level = info.level;
@@ -230,6 +234,7 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   place(h.normals, mesh.normals.data(), mesh.normals.size() * sizeof(glm::vec3));
   place(h.indices, mesh.indices.data(), mesh.indices.size() * sizeof(uint32_t));
   place(h.clusters, records.data(), records.size() * sizeof(ClusterRecord));
+  if (mesh.hasColors()) place(h.colors, mesh.colors.data(), mesh.colors.size() * sizeof(uint32_t));
   h.file_size = end;
 
   uint32_t crc = 0;  // zlib: crc32(0, NULL, 0) == 0
@@ -267,10 +272,12 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   if (size >= offsetof(PartitionFileHeader, version) + sizeof(uint32_t)) {
     uint32_t version = 0;
     std::memcpy(&version, bytes.data() + offsetof(PartitionFileHeader, version), sizeof(version));
-    if (version == 1) {
-      return core::Error(
-          "partition format version 1 (before the cluster LOD hierarchy), this build reads 2: "
-          "run metawall-prep again to rebuild the data set");
+    if (version == 1 || version == 2) {
+      return core::Error(fmt::format(
+          "partition format version {} ({}), this build reads {}: run metawall-prep again to "
+          "rebuild the data set",
+          version, version == 1 ? "before the cluster LOD hierarchy" : "before vertex colours",
+          kPartitionFormatVersion));
     }
     if (version != kPartitionFormatVersion) {
       return core::Error(fmt::format("partition format version {}, this build reads {}", version,
@@ -300,7 +307,15 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
     return core::Error(
         fmt::format("trailing bytes: header says {} bytes, file has {}", h.file_size, size));
   }
-  if (h.flags != 0) return core::Error(fmt::format("unknown flags {:#x}", h.flags));
+  if ((h.flags & ~kPartitionHasColors) != 0) {
+    return core::Error(fmt::format("unknown flags {:#x}", h.flags & ~kPartitionHasColors));
+  }
+  const bool has_colors = (h.flags & kPartitionHasColors) != 0;
+  if (!has_colors && (h.colors.offset != 0 || h.colors.size != 0)) {
+    return core::Error(
+        fmt::format("colors section ({} bytes at offset {}) without the colours flag",
+                    h.colors.size, h.colors.offset));
+  }
   if (h.reserved != 0) return core::Error(fmt::format("reserved header field is {}", h.reserved));
 
   PartitionView view;
@@ -329,6 +344,11 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
     if (!section_end) return section_end.error();
     end = *section_end;
   }
+  if (has_colors) {
+    auto section_end =
+        checkSection("colors", h.colors, h.vertex_count, sizeof(uint32_t), end, size);
+    if (!section_end) return section_end.error();
+  }
 
   const uint32_t payload_crc = crc32Of(0, bytes.data() + h.header_size, size - h.header_size);
   if (payload_crc != h.payload_crc32) {
@@ -340,6 +360,7 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   view.normals = sectionSpan<glm::vec3>(bytes, h.normals);
   view.indices = sectionSpan<uint32_t>(bytes, h.indices);
   view.clusters = sectionSpan<ClusterRecord>(bytes, h.clusters);
+  if (has_colors) view.colors = sectionSpan<uint32_t>(bytes, h.colors);
   view.payload_crc32 = payload_crc;
   if (auto ok = checkContent(view.positions, view.normals, view.indices, view.clusters); !ok) {
     return ok.error();

@@ -212,15 +212,15 @@ TEST_F(PartitionFileTest, LaysOutAlignedSectionsAfterAFixedHeader) {
   const AlignedBytes bytes = writeAndRead();
   const PartitionFileHeader h = headerOf(bytes);
   EXPECT_EQ(std::memcmp(h.magic, "MWPART\r\n", 8), 0);
-  EXPECT_EQ(h.version, 2u);
-  EXPECT_EQ(h.header_size, 160u);
+  EXPECT_EQ(h.version, 3u);
+  EXPECT_EQ(h.header_size, 176u);
   EXPECT_EQ(h.file_size, bytes.size());
   EXPECT_EQ(h.triangle_count, partition_.mesh.triangleCount());
   EXPECT_EQ(h.vertex_count, partition_.mesh.vertexCount());
   EXPECT_EQ(h.cluster_count, partition_.clusters.size());
   for (const PartitionSection& s : {h.positions, h.normals, h.indices, h.clusters}) {
     EXPECT_EQ(s.offset % 16, 0u);
-    EXPECT_GE(s.offset, 160u);
+    EXPECT_GE(s.offset, 176u);
   }
   EXPECT_EQ(h.clusters.size, h.cluster_count * sizeof(ClusterRecord));
 }
@@ -235,7 +235,7 @@ TEST_F(PartitionFileTest, RefusesEveryTruncation) {
     const std::string& message = view.error().message();
     if (n < sizeof(PartitionFileHeader)) {
       EXPECT_EQ(message, "truncated: file has " + std::to_string(n) +
-                             " bytes, less than the 160-byte header");
+                             " bytes, less than the 176-byte header");
     } else {
       EXPECT_EQ(message, "truncated: header says " + std::to_string(bytes.size()) +
                              " bytes, file has " + std::to_string(n));
@@ -271,10 +271,10 @@ TEST_F(PartitionFileTest, RefusesWrongMagic) {
 
 TEST_F(PartitionFileTest, NamesAnUnsupportedVersion) {
   AlignedBytes bytes = writeAndRead();
-  const uint32_t version = 3;
+  const uint32_t version = 4;
   std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version, sizeof(version));
-  expectRefused(bytes.span(), "version 3, this build reads 2");
-  expectRefused(bytes.span(12), "version 3, this build reads 2");
+  expectRefused(bytes.span(), "version 4, this build reads 3");
+  expectRefused(bytes.span(12), "version 4, this build reads 3");
 }
 
 TEST_F(PartitionFileTest, RefusesTheOldFormatSayingToRunPrepAgain) {
@@ -283,6 +283,11 @@ TEST_F(PartitionFileTest, RefusesTheOldFormatSayingToRunPrepAgain) {
   std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version, sizeof(version));
   expectRefused(bytes.span(), "run metawall-prep again");
   expectRefused(bytes.span(12), "partition format version 1");
+  const uint32_t version2 = 2;  // before vertex colours
+  std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version2, sizeof(version2));
+  expectRefused(bytes.span(),
+                "partition format version 2 (before vertex colours), this build "
+                "reads 3: run metawall-prep again");
 }
 
 TEST_F(PartitionFileTest, RefusesAMisalignedBuffer) {
@@ -390,7 +395,7 @@ TEST_F(PartitionFileTest, OpenPrefixesParseErrorsWithThePath) {
   const auto opened = PartitionFile::open(file);
   ASSERT_FALSE(opened.ok());
   EXPECT_EQ(opened.error().message(),
-            file + ": truncated: file has 8 bytes, less than the 160-byte header");
+            file + ": truncated: file has 8 bytes, less than the 176-byte header");
 
   std::ofstream(path("empty"), std::ios::binary).flush();
   const auto empty = PartitionFile::open(path("empty"));

@@ -84,9 +84,9 @@ TEST_F(BadInput, RejectsWrongMagic) {
 
 TEST_F(BadInput, RejectsWrongVersion) {
   std::string bad = bytes_;
-  const uint32_t version = 3;
+  const uint32_t version = 4;
   std::memcpy(bad.data() + offsetof(mesh::PartitionFileHeader, version), &version, 4);
-  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad), "version 3");
+  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad), "version 4");
 }
 
 TEST_F(BadInput, RefusesAPartitionOfTheOldFormatSayingToRunPrepAgain) {

@@ -3,12 +3,14 @@
 // every field is checked before the renderer trusts it: the file comes from disk, so nothing in
 // it may trip an assert or cause an out-of-bounds read.
 //
-// Layout (version 2, little-endian; this build supports only little-endian hosts):
-//   [0, 160)        PartitionFileHeader
+// Layout (version 3, little-endian; this build supports only little-endian hosts):
+//   [0, 176)        PartitionFileHeader
 //   positions       vertex_count × float3 (12 bytes)        } each section starts at an offset
 //   normals         vertex_count × float3                   } that is a multiple of 16, in this
 //   indices         3 × triangle_count × u32                } order; gaps between sections are
 //   clusters        cluster_count × ClusterRecord (120 bytes)} zero padding
+//   colors          vertex_count × u32 RGBA8 (0xAABBGGRR), only with kPartitionHasColors; without
+//                   it the section is {0, 0}
 // The payload CRC32 (zlib) covers [header_size, file_size), padding included; the header CRC32
 // covers the header up to its own field. So any single changed byte is detected.
 #pragma once
@@ -26,9 +28,12 @@
 namespace metawall::mesh {
 
 inline constexpr char kPartitionMagic[8] = {'M', 'W', 'P', 'A', 'R', 'T', '\r', '\n'};
-// Version 2 added the cluster LOD hierarchy to every cluster record; version 1 files are refused
-// with a message that says to run metawall-prep again.
-inline constexpr uint32_t kPartitionFormatVersion = 2;
+// Version 2 added the cluster LOD hierarchy to every cluster record, version 3 the optional
+// per-vertex colours (and the header's colors section); version 1 and 2 files are refused with a
+// message that says to run metawall-prep again.
+inline constexpr uint32_t kPartitionFormatVersion = 3;
+// PartitionFileHeader::flags: the file has a colors section (one RGBA8 per vertex).
+inline constexpr uint32_t kPartitionHasColors = 1u << 0;
 // Every section offset is a multiple of this, and parsePartition requires the buffer itself to be
 // aligned to it (mmap, operator new and malloc on 64-bit Linux all are).
 inline constexpr size_t kPartitionAlignment = 16;
@@ -82,13 +87,13 @@ struct PartitionSection {
   uint64_t size;
 };
 
-// The fixed header at the start of every partition file: exact on-disk layout (160 bytes).
+// The fixed header at the start of every partition file: exact on-disk layout (176 bytes).
 // Read with memcpy; exposed for tools and tests that inspect or patch files.
 struct PartitionFileHeader {
   char magic[8];                // kPartitionMagic
   uint32_t version;             // kPartitionFormatVersion
   uint32_t header_size;         // sizeof(PartitionFileHeader)
-  uint32_t flags;               // 0: version 2 defines no flags
+  uint32_t flags;               // kPartitionHasColors or 0; no other bit is defined
   uint32_t layout;              // PartitionInfo::layout
   uint64_t wall_fingerprint;    // PartitionInfo::wall_fingerprint
   uint32_t level;               // PartitionInfo::level
@@ -103,20 +108,21 @@ struct PartitionFileHeader {
   PartitionSection normals;
   PartitionSection indices;
   PartitionSection clusters;
-  uint64_t file_size;      // bytes of the whole file
-  uint32_t payload_crc32;  // zlib crc32 of bytes [header_size, file_size)
-  uint32_t header_crc32;   // zlib crc32 of bytes [0, offsetof(PartitionFileHeader, header_crc32))
+  PartitionSection colors;  // {0, 0} unless flags has kPartitionHasColors
+  uint64_t file_size;       // bytes of the whole file
+  uint32_t payload_crc32;   // zlib crc32 of bytes [header_size, file_size)
+  uint32_t header_crc32;    // zlib crc32 of bytes [0, offsetof(PartitionFileHeader, header_crc32))
 };
-static_assert(sizeof(PartitionFileHeader) == 160);
+static_assert(sizeof(PartitionFileHeader) == 176);
 
 // Writes `partition` and `info` as a partition file at `path`, replacing any file there. The
 // caller writes into a temporary directory and renames the directory when every file is
 // complete; this function does not fsync. Refuses (and writes nothing) a partition that
-// parsePartition would refuse: normals not one per vertex, an index count not a multiple of 3,
-// an index >= vertex count, a cluster range outside the triangles, a non-finite float, or info
-// with renderers_in_level 0, an unknown layout or level_triangles below the partition's
-// triangle count. I/O errors name the path and the errno
-// text; a failed write may leave a partial file behind.
+// parsePartition would refuse: normals (or colours, when present) not one per vertex, an index
+// count not a multiple of 3, an index >= vertex count, a cluster range outside the triangles, a
+// non-finite float, or info with renderers_in_level 0, an unknown layout or level_triangles below
+// the partition's triangle count. I/O errors name the path and the errno text; a failed write may
+// leave a partial file behind.
 core::Status writePartitionFile(const std::string& path, const Partition& partition,
                                 const PartitionInfo& info);
 
@@ -128,17 +134,20 @@ struct PartitionView {
   std::span<const glm::vec3> positions, normals;  // model units
   std::span<const uint32_t> indices;              // 3 per triangle, each < positions.size()
   std::span<const ClusterRecord> clusters;        // ranges inside the triangles
-  uint32_t payload_crc32 = 0;  // the header's payload CRC32, verified; manifests record it
+  std::span<const uint32_t> colors;  // one RGBA8 (0xAABBGGRR) per vertex, or empty: no colours
+  uint32_t payload_crc32 = 0;        // the header's payload CRC32, verified; manifests record it
 
   size_t triangleCount() const { return indices.size() / 3; }
 };
 
 // Validates `bytes` as a partition file and returns a view into it (no copy; `bytes` must outlive
 // the view). Checks, in this order: the buffer is aligned to kPartitionAlignment; magic; version
-// ("partition format version 1 ... run metawall-prep again"); the size holds a header; header size
-// and header CRC; the file size the header states equals bytes.size() ("truncated: header says 1234
-// bytes, file has 1000"); flags and reserved fields are 0; info is consistent; every section lies
-// inside the buffer after the header, is 16-byte aligned, in order, and its size matches its count;
+// ("partition format version 1 ... run metawall-prep again", the same for 2); the size holds a
+// header; header size and header CRC; the file size the header states equals bytes.size()
+// ("truncated: header says 1234 bytes, file has 1000"); no flag but kPartitionHasColors is set and
+// the reserved field is 0; info is consistent; every section lies inside the buffer after the
+// header, is 16-byte aligned, in order, and its size matches its count (the colors section {0, 0}
+// without the flag, vertex_count u32 after the clusters with it);
 // the payload CRC; every index < vertex count; every cluster range lies inside the triangles; every
 // float is finite. The error says which check failed and with which values. Reads every byte
 // once or twice; never reads outside `bytes`; thread-safe.
