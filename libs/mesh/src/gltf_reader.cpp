@@ -313,8 +313,7 @@ class Reader {
     }
     const auto pos_it = prim.attributes.find("POSITION");
     if (pos_it == prim.attributes.end()) return Error("has no POSITION attribute");
-    // COLOR_0, NORMAL and TEXCOORD_n are ignored: TriangleMesh has positions only (normals are
-    // computed later; vertex colours are another change's).
+    // NORMAL and TEXCOORD_n are ignored (normals are computed later); COLOR_0 is read below.
     auto pv = view(pos_it->second, TINYGLTF_TYPE_VEC3, {TINYGLTF_COMPONENT_TYPE_FLOAT}, "POSITION");
     if (!pv) return pv.error();
     const size_t nv = pv->count;
@@ -393,13 +392,81 @@ class Reader {
     } else {
       for (size_t i = 1; i + 1 < corners.size(); ++i) add(corners[0], corners[i], corners[i + 1]);
     }
+    std::vector<uint32_t> colors;
+    if (const auto col_it = prim.attributes.find("COLOR_0"); col_it != prim.attributes.end()) {
+      auto c = readColors(col_it->second, nv);
+      if (!c) return c.error();
+      colors = std::move(*c);
+    }
+    // Once any primitive has colours, the vertices of those without are white (glTF's default
+    // for a missing COLOR_0 multiplies the material by 1).
+    if (!colors.empty() && !coloured_) {
+      out_.colors.assign(out_.positions.size(), kWhite);
+      coloured_ = true;
+    }
+    if (coloured_) {
+      if (colors.empty()) colors.assign(nv, kWhite);
+      out_.colors.insert(out_.colors.end(), colors.begin(), colors.end());
+    }
     out_.positions.insert(out_.positions.end(), positions.begin(), positions.end());
     out_.indices.insert(out_.indices.end(), tris.begin(), tris.end());
     return {};
   }
 
+  static constexpr uint32_t kWhite = 0xffffffffu;
+
+  // COLOR_0 as RGBA8 (0xAABBGGRR): VEC3 or VEC4 of float, normalized unsigned byte or short.
+  // Linear glTF colours are stored as they are (no sRGB conversion): the renderer multiplies its
+  // lighting by them as it does with its default colour.
+  Result<std::vector<uint32_t>> readColors(int accessor, size_t nv) const {
+    if (accessor < 0 || size_t(accessor) >= m_.accessors.size())
+      return Error(fmt::format("accessor {} (COLOR_0) is not one of the {} accessors", accessor,
+                               m_.accessors.size()));
+    const tinygltf::Accessor& a = m_.accessors[size_t(accessor)];
+    const int type = a.type == TINYGLTF_TYPE_VEC4 ? TINYGLTF_TYPE_VEC4 : TINYGLTF_TYPE_VEC3;
+    auto cv = view(accessor, type,
+                   {TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
+                    TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT},
+                   "COLOR_0");
+    if (!cv) return cv.error();
+    if (cv->count != nv)
+      return Error(fmt::format("accessor {} (COLOR_0) has {} elements, POSITION has {}", accessor,
+                               cv->count, nv));
+    if (a.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT && !a.normalized)
+      return Error(fmt::format(
+          "accessor {} (COLOR_0): integer colours must be normalized (glTF 2.0, 3.7.2.1)",
+          accessor));
+    const int components = type == TINYGLTF_TYPE_VEC4 ? 4 : 3;
+    std::vector<uint32_t> out(nv);
+    for (size_t i = 0; i < nv; ++i) {
+      const unsigned char* e = cv->data + i * cv->stride;
+      uint32_t rgba = 0;
+      for (int k = 0; k < 4; ++k) {
+        uint32_t byte = 255;
+        if (k < components) {
+          if (a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE) {
+            byte = e[k];
+          } else if (a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT) {
+            const uint32_t v = uint32_t(e[2 * k] | e[2 * k + 1] << 8);
+            byte = (v * 255 + 32767) / 65535;
+          } else {
+            const float f = readF32(e + 4 * k);
+            if (!std::isfinite(f))
+              return Error(fmt::format("accessor {} (COLOR_0): vertex {} has a non-finite colour",
+                                       accessor, i));
+            byte = f <= 0 ? 0 : f >= 1 ? 255 : uint32_t(std::lround(f * 255.0f));
+          }
+        }
+        rgba |= byte << (8 * k);
+      }
+      out[i] = rgba;
+    }
+    return out;
+  }
+
   const tinygltf::Model& m_;
   TriangleMesh out_;
+  bool coloured_ = false;  // some primitive so far had COLOR_0: out_.colors is one per vertex
 };
 
 // `base_dir` empty: no external files may be read.

@@ -583,6 +583,7 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
 
   std::vector<glm::vec3> positions;
   std::vector<uint32_t> indices;
+  std::vector<uint32_t> colors;  // RGBA8 (0xAABBGGRR) per vertex once any vertex has one
   uint64_t faces = 0;
   uint64_t dropped = 0;  // triangles that repeat a vertex
   std::string bad;       // first bad face, if any
@@ -641,10 +642,29 @@ class SoupImporter final : public OpenMesh::IO::BaseImporter {
   void set_halfedge(VH, HH) override {}
   void set_normal(VH, const OpenMesh::Vec3f&) override {}
   void set_normal(VH, const OpenMesh::Vec3d&) override {}
-  void set_color(VH, const OpenMesh::Vec3uc&) override {}
-  void set_color(VH, const OpenMesh::Vec4uc&) override {}
-  void set_color(VH, const OpenMesh::Vec3f&) override {}
-  void set_color(VH, const OpenMesh::Vec4f&) override {}
+  // Vertex colours (PLY red/green/blue[/alpha], bytes or floats in [0, 1]).
+  void set_color(VH vh, const OpenMesh::Vec3uc& c) override { setColor(vh, c[0], c[1], c[2], 255); }
+  void set_color(VH vh, const OpenMesh::Vec4uc& c) override {
+    setColor(vh, c[0], c[1], c[2], c[3]);
+  }
+  void set_color(VH vh, const OpenMesh::Vec3f& c) override {
+    setColor(vh, unitToByte(c[0]), unitToByte(c[1]), unitToByte(c[2]), 255);
+  }
+  void set_color(VH vh, const OpenMesh::Vec4f& c) override {
+    setColor(vh, unitToByte(c[0]), unitToByte(c[1]), unitToByte(c[2]), unitToByte(c[3]));
+  }
+  static uint8_t unitToByte(float v) {
+    if (!(v > 0.0f)) return 0;  // NaN too
+    if (v >= 1.0f) return 255;
+    return static_cast<uint8_t>(std::lround(v * 255.0f));
+  }
+  void setColor(VH vh, uint8_t r, uint8_t g, uint8_t b, uint8_t a) {
+    if (vh.idx() < 0 || static_cast<size_t>(vh.idx()) >= positions.size()) return;
+    // Vertices without a colour of their own (none in a well-formed PLY) stay opaque white.
+    if (colors.size() < positions.size()) colors.resize(positions.size(), 0xffffffffu);
+    colors[static_cast<size_t>(vh.idx())] =
+        uint32_t{r} | uint32_t{g} << 8 | uint32_t{b} << 16 | uint32_t{a} << 24;
+  }
   void set_texcoord(VH, const OpenMesh::Vec2f&) override {}
   void set_status(VH, const OpenMesh::Attributes::StatusInfo&) override {}
   void set_next(HH, HH) override {}
@@ -748,6 +768,7 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
     CaptureStreams capture;
     try {
       OpenMesh::IO::Options opt;
+      if (ext == ".ply") opt += OpenMesh::IO::Options::VertexColor;
       ok = OpenMesh::IO::IOManager().read(path, importer, opt);
     } catch (const std::exception& ex) {
       ok = false;
@@ -782,6 +803,10 @@ Result<TriangleMesh> readMeshFile(const std::string& path) {
   TriangleMesh mesh;
   mesh.positions = std::move(importer.positions);
   mesh.indices = std::move(importer.indices);
+  if (!importer.colors.empty()) {
+    importer.colors.resize(mesh.positions.size(), 0xffffffffu);
+    mesh.colors = std::move(importer.colors);
+  }
   return mesh;
 }
 

@@ -343,4 +343,101 @@ TEST_F(GltfReader, RefusesNoTrianglesCyclesAndGarbage) {
 }
 
 }  // namespace
+// COLOR_0 (glTF 2.0 3.7.2.1): VEC3 or VEC4 of float, or of normalized unsigned bytes or shorts,
+// becomes one RGBA8 (0xAABBGGRR) per vertex; alpha is 255 for VEC3.
+TEST_F(GltfReader, ReadsColor0OfEveryComponentTypeAsRgba8) {
+  struct Case {
+    int component;
+    const char* type;
+    std::string bytes;
+    uint32_t want0, want1, want2;
+  };
+  auto floats = [](std::initializer_list<float> f) {
+    std::string b(f.size() * 4, '\0');
+    std::memcpy(b.data(), std::data(f), b.size());
+    return b;
+  };
+  auto shorts = [](std::initializer_list<uint16_t> v) {
+    std::string b;
+    for (uint16_t x : v) b += {char(x & 0xff), char(x >> 8)};
+    return b;
+  };
+  const std::vector<Case> cases = {
+      {kFloat, "VEC3", floats({1, 0, 0, 0, 1, 0, 0, 0, 0.5f}), 0xff0000ffu, 0xff00ff00u,
+       0xff800000u},
+      {kFloat, "VEC4", floats({1, 0, 0, 0.5f, 0, 1, 0, 1, 0, 0, 1, 0}), 0x800000ffu, 0xff00ff00u,
+       0x00ff0000u},
+      {kU8, "VEC4", std::string("\x10\x20\x30\x40\xff\x00\x00\xff\x00\x00\xff\x80", 12),
+       0x40302010u, 0xff0000ffu, 0x80ff0000u},
+      {kU8, "VEC3", std::string("\x10\x20\x30\x00\xff\x00\x00\x00\xff", 9), 0xff302010u,
+       0xff00ff00u, 0xffff0000u},
+      {kU16, "VEC3", shorts({65535, 0, 0, 0, 65535, 0, 0, 0, 32896}), 0xff0000ffu, 0xff00ff00u,
+       0xff800000u},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(::testing::Message() << c.component << " " << c.type);
+    Gltf g;
+    const int pos = g.positions(kTriangle);
+    const int view = g.view(c.bytes);
+    g.accessors.push_back(fmt::format(
+        R"({{"bufferView": {}, "componentType": {}, "count": 3, "type": "{}"{}}})", view,
+        c.component, c.type, c.component == kFloat ? "" : R"(, "normalized": true)"));
+    const int col = int(g.accessors.size()) - 1;
+    g.meshes.push_back(fmt::format(
+        R"({{"primitives": [{{"attributes": {{"POSITION": {}, "COLOR_0": {}}}}}]}})", pos, col));
+    g.nodes.push_back(R"({"mesh": 0})");
+    const TriangleMesh m = readBoth(g);
+    ASSERT_EQ(m.colors.size(), 3u);
+    EXPECT_EQ(m.colors[0], c.want0);
+    EXPECT_EQ(m.colors[1], c.want1);
+    EXPECT_EQ(m.colors[2], c.want2);
+  }
+}
+
+TEST_F(GltfReader, WithoutColor0ThereAreNoColoursAndAPrimitiveWithoutThemIsWhite) {
+  EXPECT_TRUE(readBoth(simple(kTriangle, "")).colors.empty());
+  Gltf g;
+  const int pos = g.positions(kTriangle);
+  std::string rgb(9, '\0');
+  rgb[0] = rgb[4] = rgb[8] = '\xff';
+  const int view = g.view(rgb);
+  g.accessors.push_back(fmt::format(
+      R"({{"bufferView": {}, "componentType": {}, "count": 3, "type": "VEC3", "normalized": true}})",
+      view, kU8));
+  const int col = int(g.accessors.size()) - 1;
+  g.meshes.push_back(fmt::format(R"({{"primitives": [{{"attributes": {{"POSITION": {}}}}}, )"
+                                 R"({{"attributes": {{"POSITION": {}, "COLOR_0": {}}}}}]}})",
+                                 pos, pos, col));
+  g.nodes.push_back(R"({"mesh": 0})");
+  const TriangleMesh m = readBoth(g);
+  ASSERT_EQ(m.positions.size(), 6u);
+  EXPECT_EQ(m.colors, (std::vector<uint32_t>{0xffffffffu, 0xffffffffu, 0xffffffffu, 0xff0000ffu,
+                                             0xff00ff00u, 0xffff0000u}));
+}
+
+TEST_F(GltfReader, RefusesBadColor0) {
+  Gltf g;
+  const int pos = g.positions(kTriangle);
+  const int view = g.view(std::string(8, '\x7f'));
+  g.accessors.push_back(fmt::format(
+      R"({{"bufferView": {}, "componentType": {}, "count": 2, "type": "VEC4", "normalized": true}})",
+      view, kU8));
+  g.meshes.push_back(
+      fmt::format(R"({{"primitives": [{{"attributes": {{"POSITION": {}, "COLOR_0": {}}}}}]}})", pos,
+                  int(g.accessors.size()) - 1));
+  g.nodes.push_back(R"({"mesh": 0})");
+  expectRefused(g, "(COLOR_0) has 2 elements, POSITION has 3");
+
+  Gltf h;
+  const int pos2 = h.positions(kTriangle);
+  const int view2 = h.view(std::string(12, '\x7f'));
+  h.accessors.push_back(fmt::format(
+      R"({{"bufferView": {}, "componentType": {}, "count": 3, "type": "VEC4"}})", view2, kU8));
+  h.meshes.push_back(
+      fmt::format(R"({{"primitives": [{{"attributes": {{"POSITION": {}, "COLOR_0": {}}}}}]}})",
+                  pos2, int(h.accessors.size()) - 1));
+  h.nodes.push_back(R"({"mesh": 0})");
+  expectRefused(h, "integer colours must be normalized");
+}
+
 }  // namespace metawall::mesh
