@@ -5,8 +5,12 @@
 // level pushes the same surface to the same depth.
 in vec3 eye_position;
 in vec3 eye_normal;
+in vec3 vertex_colour;
 
 uniform vec3 base_colour;
+// Nonzero: the surface colour is base_colour times the vertex colour (a partition with colours,
+// shaded); zero: base_colour alone, bit for bit what it was before vertex colours.
+uniform int use_vertex_colour;
 
 #ifdef METAWALL_PUSH_BACK
 uniform float near_plane;
@@ -22,7 +26,8 @@ void main() {
   vec3 n = normalize(eye_normal);
   vec3 to_eye = normalize(-eye_position);
   float diffuse = abs(dot(n, to_eye));
-  colour = vec4(base_colour * (0.2 + 0.8 * diffuse), 1.0);
+  vec3 surface = use_vertex_colour != 0 ? base_colour * vertex_colour : base_colour;
+  colour = vec4(surface * (0.2 + 0.8 * diffuse), 1.0);
 #ifdef METAWALL_PUSH_BACK
   // glFrustum's depth: z_ndc = (f + n) / (f - n) - 2 f n / ((f - n) d), window z = (z_ndc + 1) / 2.
   float n_ = near_plane, f_ = far_plane;

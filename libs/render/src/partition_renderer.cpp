@@ -141,12 +141,14 @@ struct PartitionRenderer::State {
   std::vector<mesh::ClusterRecord> clusters;
   uint64_t triangle_count = 0;
 
-  GlBuffer positions, normals, indices;
+  GlBuffer positions, normals, indices, colors;  // colors: only when the partition has them
+  bool has_colors = false;
   GlVertexArray vao;
   GlVertexArray empty_vao;  // for the full-screen checker triangle
   GlProgram mesh_program, pushed_program, checker_program;
   struct MeshUniforms {
-    GLint clip_from_model = -1, eye_from_model = -1, eye_normal_from_model = -1, base_colour = -1;
+    GLint clip_from_model = -1, eye_from_model = -1, eye_normal_from_model = -1, base_colour = -1,
+          use_vertex_colour = -1;
     GLint near_plane = -1, far_plane = -1, push = -1;
   } mesh_u, pushed_u;
   GLint checker_inner = -1, checker_height = -1, checker_parity = -1;
@@ -273,6 +275,7 @@ core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
     u.eye_from_model = glGetUniformLocation(p, "eye_from_model");
     u.eye_normal_from_model = glGetUniformLocation(p, "eye_normal_from_model");
     u.base_colour = glGetUniformLocation(p, "base_colour");
+    u.use_vertex_colour = glGetUniformLocation(p, "use_vertex_colour");
     u.near_plane = glGetUniformLocation(p, "near_plane");
     u.far_plane = glGetUniformLocation(p, "far_plane");
     u.push = glGetUniformLocation(p, "push");
@@ -313,6 +316,18 @@ core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
     glEnableVertexArrayAttrib(vao, 0);
     glEnableVertexArrayAttrib(vao, 1);
     glVertexArrayElementBuffer(vao, st->indices.get());
+    if (!view.colors.empty()) {
+      glCreateBuffers(1, &name);
+      st->colors = GlBuffer(name);
+      glNamedBufferStorage(name, static_cast<GLsizeiptr>(view.colors.size_bytes()),
+                           view.colors.data(), 0);
+      // RGBA8 in memory order R, G, B, A (0xAABBGGRR little-endian), normalized to [0, 1].
+      glVertexArrayVertexBuffer(vao, 2, st->colors.get(), 0, sizeof(uint32_t));
+      glVertexArrayAttribFormat(vao, 2, 4, GL_UNSIGNED_BYTE, GL_TRUE, 0);
+      glVertexArrayAttribBinding(vao, 2, 2);
+      glEnableVertexArrayAttrib(vao, 2);
+      st->has_colors = true;
+    }
   }
   if (auto s = checkGl(fmt::format("uploading {} triangles", st->triangle_count)); !s)
     return s.error();
@@ -543,6 +558,10 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   const glm::mat4 eye_f(request.model_view);
   const glm::mat3 normal_f(glm::transpose(glm::inverse(glm::dmat3(request.model_view))));
   float colour[3] = {kBoneColour[0], kBoneColour[1], kBoneColour[2]};
+  // kShaded with vertex colours: the lighting times the vertex colour (base 1, 1, 1) instead of
+  // bone white; kByRenderer ignores the vertex colours.
+  const bool vertex_colours = st.has_colors && request.colour == ColourMode::kShaded;
+  if (vertex_colours) colour[0] = colour[1] = colour[2] = 1.0f;
   if (request.colour == ColourMode::kByRenderer) {
     const uint32_t c = rendererColour(request.renderer_id);
     for (int i = 0; i < 3; ++i) colour[i] = static_cast<float>((c >> (8 * i)) & 0xFF) / 255.0f;
@@ -554,6 +573,7 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glProgramUniformMatrix3fv(program, u.eye_normal_from_model, 1, GL_FALSE,
                               glm::value_ptr(normal_f));
     glProgramUniform3fv(program, u.base_colour, 1, colour);
+    glProgramUniform1i(program, u.use_vertex_colour, vertex_colours ? 1 : 0);
   }
   glProgramUniform1f(st.pushed_program.get(), st.pushed_u.near_plane,
                      static_cast<float>(f.near_plane));

@@ -37,8 +37,11 @@
 // the image: a culled render equals the unculled one pixel for pixel.
 //
 // Colour. kShaded: a bone-white surface lit by a headlight (a light at the eye), Lambert on the
-// per-vertex normals plus ambient, both faces lit alike. kByRenderer: the same lighting on
-// rendererColour(renderer_id), a distinct hue per renderer (the paper's figures). Alpha is 255.
+// per-vertex normals plus ambient, both faces lit alike; a partition with vertex colours
+// (mesh::PartitionView::colors) has the lighting multiplied by its interpolated vertex colour
+// instead of bone white (their alpha is not used: pixels stay opaque). kByRenderer: the same
+// lighting on rendererColour(renderer_id), a distinct hue per renderer (the paper's figures). Alpha
+// is 255.
 //
 // Threads: everything here runs on the thread where the GlContext is current.
 #pragma once
