@@ -8,7 +8,8 @@ target_compile_definitions(metawall_test_process PUBLIC METAWALL_BIN_DIR="${CMAK
   METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(metawall_prep_cli_tests prep_cli_test.cpp)
-target_link_libraries(metawall_prep_cli_tests PRIVATE metawall_test_process fmt::fmt GTest::gtest_main)
+target_link_libraries(metawall_prep_cli_tests PRIVATE metawall_test_process metawall_mesh fmt::fmt
+  GTest::gtest_main)
 add_dependencies(metawall_prep_cli_tests metawall-prep metawall-renderd metawall-launch)
 gtest_discover_tests(metawall_prep_cli_tests PROPERTIES TIMEOUT 300)
 add_subdirectory(compositord)

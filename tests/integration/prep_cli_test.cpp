@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -17,10 +18,12 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <fmt/format.h>
 
 #include "metawall/auth/stream_key.h"
+#include "metawall/mesh/partition_file.h"
 #include "run_program.h"
 #include "temp_dir.h"
 
@@ -362,6 +365,87 @@ TEST_F(PrepCli, BuildsARawVolume) {
             path("ball.raw"), "--dims", "40,40,40", "--type", "u8", "--iso", "100", "--quiet"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::exists(path("out/manifest.textproto")));
+}
+
+// Two isosurfaces of one volume, each extracted on its own and in its own colour: a float volume
+// with a ball of +200 on the left and one of -200 on the right (0 elsewhere), so --iso 100 finds
+// only the left ball and --iso -100 only the right one. Every partition of both layouts carries
+// colours, every triangle has one colour, and the data set holds both.
+TEST_F(PrepCli, TwoColouredIsosurfacesReachThePartitions) {
+  const int nx = 60, ny = 30, nz = 30;
+  std::vector<float> voxels(static_cast<size_t>(nx * ny * nz), 0.0f);
+  for (int z = 0; z < nz; ++z) {
+    for (int y = 0; y < ny; ++y) {
+      for (int x = 0; x < nx; ++x) {
+        const double left = std::hypot(x - 15.0, y - 15.0, z - 15.0);
+        const double right = std::hypot(x - 45.0, y - 15.0, z - 15.0);
+        float& v = voxels[static_cast<size_t>(x + nx * (y + ny * z))];
+        if (left < 9) v = 200.0f;
+        if (right < 9) v = -200.0f;
+      }
+    }
+  }
+  std::string bytes(voxels.size() * sizeof(float), '\0');
+  std::memcpy(bytes.data(), voxels.data(), bytes.size());
+  write("two.raw", bytes);
+  auto r = prep({"--wall", kWalls + "demo-3x3.textproto", "--out", path("out"), "--volume",
+                 path("two.raw"), "--dims", "60,30,30", "--type", "f32", "--iso",
+                 "100:bone=#e8dcc8", "--iso", "-100:skin=#c08060", "--quiet"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  constexpr uint32_t kBone = 0xffc8dce8u, kSkin = 0xff6080c0u;  // RGBA8, R in the low byte
+  uint64_t bone = 0, skin = 0;
+  float bone_max_x = -INFINITY, skin_min_x = INFINITY;
+  for (const char* layout : {"foveated", "fullres"}) {
+    for (int id = 0; id < 6; ++id) {
+      const std::string file = path(fmt::format("out/{}/renderer_{:02}.mwpart", layout, id));
+      auto part = metawall::mesh::PartitionFile::open(file);
+      ASSERT_TRUE(part.ok()) << part.error().message();
+      const auto& v = part->view();
+      if (v.positions.empty()) continue;
+      ASSERT_EQ(v.colors.size(), v.positions.size()) << file;
+      for (uint32_t c : v.colors) {
+        ASSERT_TRUE(c == kBone || c == kSkin) << file << fmt::format(": colour {:#010x}", c);
+        (c == kBone ? bone : skin) += 1;
+      }
+      for (size_t t = 0; t < v.indices.size(); t += 3) {
+        const uint32_t c = v.colors[v.indices[t]];
+        ASSERT_EQ(v.colors[v.indices[t + 1]], c) << file << ": triangle " << t / 3;
+        ASSERT_EQ(v.colors[v.indices[t + 2]], c) << file << ": triangle " << t / 3;
+        // The bone ball is the left one, the skin ball the right one.
+        for (int k = 0; k < 3; ++k) {
+          const float x = v.positions[v.indices[t + k]].x;
+          if (c == kBone) bone_max_x = std::max(bone_max_x, x);
+          if (c == kSkin) skin_min_x = std::min(skin_min_x, x);
+        }
+      }
+    }
+  }
+  EXPECT_GT(bone, 0u);
+  EXPECT_GT(skin, 0u);
+  EXPECT_LT(bone_max_x, skin_min_x);
+  std::ifstream in(path("out/manifest.textproto"));
+  const std::string manifest((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_NE(manifest.find("iso=100,-100"), std::string::npos) << manifest;
+}
+
+TEST_F(PrepCli, RefusesATranslucentIsosurfaceAndABadColour) {
+  write("ball.raw", std::string(1000, '\x10'));
+  const std::vector<std::string> base = {"--wall",   kWalls + "demo-3x3.textproto",
+                                         "--out",    path("out"),
+                                         "--volume", path("ball.raw"),
+                                         "--dims",   "10,10,10",
+                                         "--type",   "u8",
+                                         "--iso"};
+  auto with = [&](const std::string& iso) {
+    std::vector<std::string> args = base;
+    args.push_back(iso);
+    return prep(args);
+  };
+  expectRefused(with("100:skin=#c08060@0.35"), "sort-last depth compositing");
+  expectRefused(with("100=#c0806"), "is not #RRGGBB");
+  expectRefused(with("abc"), "is not a number");
+  // Opaque is allowed (and this flat volume then has no surface).
+  expectRefused(with("100:skin=#c08060@1"), "no surface");
 }
 
 TEST_F(PrepCli, BuildsASyntheticDataSetAndPrintsThePlan) {

@@ -1,6 +1,7 @@
 // metawall-prep: turns a mesh, a scalar volume or a synthetic data set into the LOD partitions a
 // wall's renderers draw (docs/ARCHITECTURE.md "Interfaces"), or prints the plan for a wall.
 //
+//   (--iso V[:NAME][=#RRGGBB] is repeatable: several surfaces, each in its colour)
 //   metawall-prep --wall FILE --out DIR (--mesh FILE | --volume FILE --dims X,Y,Z --type T --iso V
 //                 | --volume FILE.nrrd --iso V | --volume DIR [--series UID] --iso V
 //                 | --dicom DIR [--series UID] --iso V | --volume DIR --spacing X,Y,Z --iso V
@@ -101,7 +102,11 @@ int main(int argc, char** argv) {
                           ->expected(3);
   app.add_option("--dims", dims, "raw volume size in voxels, X,Y,Z")->delimiter(',')->expected(3);
   app.add_option("--type", o.voxel_type, "raw voxel type: u8, u16 or f32");
-  auto* iso_opt = app.add_option("--iso", o.iso, "iso value of the surface to extract");
+  std::vector<std::string> iso_specs;
+  auto* iso_opt = app.add_option(
+      "--iso", iso_specs,
+      "surface to extract: VALUE[:NAME][=#RRGGBB] (repeatable: each surface extracted on its own, "
+      "in its colour; plain VALUE: the default colour; @OPACITY below 1 is refused)");
   auto* synth_opt = app.add_option(
       "--synthetic", o.synthetic_name,
       fmt::format("synthetic data set: {}", fmt::join(metawall::mesh::syntheticNames(), ", ")));
@@ -201,6 +206,11 @@ int main(int argc, char** argv) {
   } else {
     return usage(
         "say what to prepare: --mesh FILE, --volume FILE|DIR, --dicom DIR or --synthetic NAME");
+  }
+  for (const std::string& spec : iso_specs) {
+    auto iso = metawall::prep::parseIsoSurface(spec);
+    if (!iso) return usage(iso.error().message());
+    o.isos.push_back(*iso);
   }
   auto bytes = metawall::mesh::parseByteSize(max_memory);
   if (!bytes) return usage("--max-memory: " + bytes.error().message());

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -12,6 +14,7 @@
 #include <set>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <google/protobuf/text_format.h>
 
 #include "interrupt.h"
@@ -208,12 +211,48 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
     read.finish(
         static_cast<uint64_t>(d.x) * static_cast<uint64_t>(d.y) * static_cast<uint64_t>(d.z),
         "voxels");
-    StageProgress mc("marching cubes", o.quiet);
-    auto m = mesh::extractIsosurface(*volume, o.iso, threads, [&](double f) { mc.update(f); });
-    if (!m) return m.error().context(o.volume_path);
-    mc.finish(m->triangleCount(), "triangles");
-    source = fmt::format("volume:{} iso={}", fs::path(o.volume_path).filename().string(), o.iso);
-    return m;
+    if (o.isos.empty()) return Error("a volume needs at least one --iso");
+    const bool coloured = o.isos.size() > 1 || o.isos[0].has_colour;
+    mesh::TriangleMesh merged;
+    std::vector<std::string> values;
+    for (size_t i = 0; i < o.isos.size(); ++i) {
+      const IsoSurface& iso = o.isos[i];
+      const std::string label =
+          o.isos.size() == 1 ? std::string("marching cubes")
+                             : fmt::format("marching cubes {}/{} ({}{})", i + 1, o.isos.size(),
+                                           iso.value, iso.name.empty() ? "" : " " + iso.name);
+      StageProgress mc(label, o.quiet);
+      auto m =
+          mesh::extractIsosurface(*volume, iso.value, threads, [&](double f) { mc.update(f); });
+      if (!m) {
+        return m.error().context(o.isos.size() == 1
+                                     ? o.volume_path
+                                     : fmt::format("{}: --iso {}", o.volume_path, iso.value));
+      }
+      mc.finish(m->triangleCount(), "triangles");
+      values.push_back(fmt::format("{}", iso.value));
+      if (o.isos.size() == 1 && !coloured) {
+        merged = std::move(*m);
+        break;
+      }
+      // Surfaces stay separate components: each keeps its own vertices, none is welded to
+      // another's.
+      const size_t base = merged.positions.size();
+      if (base + m->positions.size() >= UINT32_MAX) {
+        return Error(
+            fmt::format("{}: the surfaces together have more vertices than 32-bit "
+                        "indices hold",
+                        o.volume_path));
+      }
+      merged.positions.insert(merged.positions.end(), m->positions.begin(), m->positions.end());
+      merged.colors.insert(merged.colors.end(), m->positions.size(),
+                           iso.has_colour ? iso.colour : kDefaultSurfaceColour);
+      for (uint32_t v : m->indices) merged.indices.push_back(static_cast<uint32_t>(base + v));
+    }
+    if (merged.normals.size() != merged.positions.size()) merged.normals.clear();
+    source = fmt::format("volume:{} iso={}", fs::path(o.volume_path).filename().string(),
+                         fmt::join(values, ","));
+    return merged;
   }
   StageProgress stage("synthetic " + o.synthetic_name, o.quiet);
   auto m = mesh::makeSynthetic(o.synthetic_name, o.triangles, threads,
@@ -226,6 +265,57 @@ Result<mesh::TriangleMesh> loadSource(const PrepOptions& o, unsigned threads, st
   source = "synthetic:" + o.synthetic_name;
   return m;
 }
+
+}  // namespace
+
+core::Result<IsoSurface> parseIsoSurface(std::string_view text) {
+  const std::string all(text);
+  auto bad = [&](const std::string& why) {
+    return Error(fmt::format("--iso {}: {} (VALUE[:NAME][=#RRGGBB][@OPACITY])", all, why));
+  };
+  IsoSurface iso;
+  if (const size_t at = text.find('@'); at != std::string_view::npos) {
+    const std::string opacity(text.substr(at + 1));
+    text = text.substr(0, at);
+    char* end = nullptr;
+    const double a = std::strtod(opacity.c_str(), &end);
+    if (opacity.empty() || end != opacity.c_str() + opacity.size() || !(a >= 0 && a <= 1)) {
+      return bad(fmt::format("opacity '{}' is not a number in [0, 1]", opacity));
+    }
+    if (a < 1) {
+      return bad(fmt::format(
+          "opacity {} < 1 is not supported: sort-last depth compositing keeps the nearest "
+          "fragment of each pixel, so a translucent surface cannot be composited exactly across "
+          "renderers",
+          opacity));
+    }
+  }
+  if (const size_t eq = text.find('='); eq != std::string_view::npos) {
+    std::string_view c = text.substr(eq + 1);
+    text = text.substr(0, eq);
+    if (c.starts_with('#')) c.remove_prefix(1);
+    if (c.size() != 6 || c.find_first_not_of("0123456789abcdefABCDEF") != std::string_view::npos) {
+      return bad(fmt::format("colour '{}' is not #RRGGBB", std::string(c)));
+    }
+    const uint32_t rgb = static_cast<uint32_t>(std::stoul(std::string(c), nullptr, 16));
+    iso.has_colour = true;
+    iso.colour = ((rgb >> 16) & 0xff) | (rgb & 0xff00) | ((rgb & 0xff) << 16) | 0xff000000u;
+  }
+  if (const size_t colon = text.find(':'); colon != std::string_view::npos) {
+    iso.name = std::string(text.substr(colon + 1));
+    text = text.substr(0, colon);
+    if (iso.name.empty()) return bad("empty name after ':'");
+  }
+  const std::string value(text);
+  char* end = nullptr;
+  iso.value = std::strtof(value.c_str(), &end);
+  if (value.empty() || end != value.c_str() + value.size() || !std::isfinite(iso.value)) {
+    return bad(fmt::format("value '{}' is not a number", value));
+  }
+  return iso;
+}
+
+namespace {
 
 Status writeText(const fs::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);

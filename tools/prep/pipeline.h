@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <glm/vec3.hpp>
@@ -23,6 +24,25 @@ namespace metawall::prep {
 // a surface of a few tens of millions of triangles.
 inline constexpr uint64_t kDefaultMaxMemory = uint64_t{4} << 30;
 
+// One --iso surface: `--iso VALUE[:NAME][=#RRGGBB][@OPACITY]`.
+struct IsoSurface {
+  float value = 0.0f;
+  std::string name;         // empty: unnamed
+  bool has_colour = false;  // false: the renderer's default colour
+  uint32_t colour = 0;      // RGBA8, 0xAABBGGRR (mesh::TriangleMesh::colors), alpha 255
+  friend bool operator==(const IsoSurface&, const IsoSurface&) = default;
+};
+
+// Parses one --iso argument: "300", "300:bone", "300:bone=#e8dcc8", "-500=#c08060",
+// "300:bone=#e8dcc8@1". An opacity below 1 is refused: sort-last depth compositing keeps the
+// nearest fragment of each pixel, so a translucent surface cannot be composited exactly across
+// renderers (what lies behind it may be on another renderer).
+core::Result<IsoSurface> parseIsoSurface(std::string_view text);
+
+// The default surface colour when some surfaces have colours and this one has none: the
+// renderer's bone white (0.93, 0.89, 0.80), RGBA8.
+inline constexpr uint32_t kDefaultSurfaceColour = 0xffcce3edu;
+
 struct PrepOptions {
   enum class Source { kMesh, kVolume, kSynthetic };
 
@@ -33,12 +53,16 @@ struct PrepOptions {
   // kVolume: raw (with dims and type), NRRD (.nrrd / .nhdr), a folder of a DICOM series, or a
   // folder of PNG slices (an image stack, with stack_spacing).
   std::string volume_path;
-  bool dicom = false;           // kVolume: volume_path is a DICOM series folder (--dicom)
-  std::string series_uid;       // kVolume DICOM: the series to read where the folder holds several
-  glm::vec3 stack_spacing{0};   // kVolume image stack: --spacing X,Y,Z (every component > 0)
-  glm::ivec3 dims{0};           // kVolume raw: voxels per axis
-  std::string voxel_type;       // kVolume raw: u8 | u16 | f32
-  float iso = 0.0f;             // kVolume
+  bool dicom = false;          // kVolume: volume_path is a DICOM series folder (--dicom)
+  std::string series_uid;      // kVolume DICOM: the series to read where the folder holds several
+  glm::vec3 stack_spacing{0};  // kVolume image stack: --spacing X,Y,Z (every component > 0)
+  glm::ivec3 dims{0};          // kVolume raw: voxels per axis
+  std::string voxel_type;      // kVolume raw: u8 | u16 | f32
+  // kVolume: the surfaces to extract, each with marching cubes on its own and merged into one
+  // mesh (separate components). One surface without a colour (plain --iso V): a mesh without
+  // colours, as before; otherwise every vertex gets its surface's colour (or
+  // kDefaultSurfaceColour).
+  std::vector<IsoSurface> isos;
   std::string synthetic_name;   // kSynthetic
   uint64_t triangles = 0;       // kSynthetic: requested size of the full mesh
   uint32_t cluster_size = 128;  // triangles per cluster; 1 = the paper's per-triangle modulo
