@@ -184,7 +184,7 @@ TEST(MortonOrderTriangles, IsDeterministic) {
 
 TEST(MortonOrderTriangles, HandlesEmptyAndSingleTriangleMeshes) {
   EXPECT_TRUE(mortonOrderTriangles(TriangleMesh{}).empty());
-  const TriangleMesh one{{glm::vec3(0), glm::vec3(1, 0, 0), glm::vec3(0, 1, 0)}, {}, {0, 1, 2}};
+  const TriangleMesh one{{glm::vec3(0), glm::vec3(1, 0, 0), glm::vec3(0, 1, 0)}, {}, {0, 1, 2}, {}};
   EXPECT_EQ(mortonOrderTriangles(one), std::vector<uint32_t>{0});
 }
 
