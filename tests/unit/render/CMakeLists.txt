@@ -11,10 +11,11 @@ add_executable(metawall_render_tests
   colour_test.cpp
 )
 target_link_libraries(metawall_render_tests PRIVATE metawall_render metawall_mesh metawall_pixels
-  metawall_scanout GTest::gtest_main)
+  metawall_scanout metawall_prep GTest::gtest_main)
 target_include_directories(metawall_render_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(metawall_render_tests PRIVATE
-  METAWALL_GOLDEN_DIR="${PROJECT_SOURCE_DIR}/tests/golden")
+  METAWALL_GOLDEN_DIR="${PROJECT_SOURCE_DIR}/tests/golden"
+  METAWALL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The prefix makes `ctest -R '^render\.'` select exactly these tests. Rendering on llvmpipe shares
 # 2 cores with everything else: a generous timeout per test.
 # Under the sanitizers (make sanitize) LeakSanitizer finds 112 bytes in 2 callocs that Mesa's
