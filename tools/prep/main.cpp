@@ -11,6 +11,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -231,6 +232,7 @@ int main(int argc, char** argv) {
       return usage(ids.error().message());
     }
   }
+  const auto started = std::chrono::steady_clock::now();
   auto manifest = metawall::prep::runPrep(o);
   if (!manifest) {
     fmt::print(stderr, "metawall-prep: {}\n", manifest.error().message());
@@ -239,8 +241,9 @@ int main(int argc, char** argv) {
   rusage usage_now{};
   getrusage(RUSAGE_SELF, &usage_now);
   if (!o.quiet) {
-    double total = 0;
-    for (const auto& t : manifest->stage_times()) total += t.seconds();
+    // Wall clock: some stages run side by side, so their times add up to more.
+    const double total =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     fmt::print(stderr, "\nwrote {} ({:.1f} s, peak memory {:.0f} MiB)\n", o.out_dir, total,
                static_cast<double>(usage_now.ru_maxrss) / 1024.0);
     if (!manifest->nodes().empty()) {
