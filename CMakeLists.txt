@@ -80,6 +80,8 @@ add_subdirectory(tools/launch)
 add_subdirectory(handheld)
 add_subdirectory(libs/trackers)
 add_subdirectory(tools/bridge)
+add_subdirectory(libs/web)
+add_subdirectory(daemons/webd)
 
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
@@ -109,7 +111,7 @@ metawall_use_build_flags(${PROJECT_SOURCE_DIR})
 # and lintian overrides, and below the packaged units, udev rule, sysusers.d entry, man pages and
 # Debian changelog.
 install(TARGETS metawall-stated metawall-renderd metawall-compositord metawall-prep metawall-launch
-                metawall-ctl metawall-handheld metawall-bridge
+                metawall-ctl metawall-handheld metawall-bridge metawall-webd
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY deploy/walls/ DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall/walls)
 install(FILES tools/launch/plot_frames.py DESTINATION ${CMAKE_INSTALL_DATADIR}/metawall)
@@ -129,7 +131,7 @@ install(FILES deploy/debian/lintian-overrides DESTINATION ${CMAKE_INSTALL_DATADI
 # stamp in them, so that the package is reproducible) as Debian installs them.
 set(_mw_man_pages metawall-stated.8 metawall-renderd.8 metawall-compositord.8 metawall-prep.1
                   metawall-launch.1 metawall-ctl.1 metawall-handheld.1 metawall-wall.5
-                  metawall-bridge.1)
+                  metawall-bridge.1 metawall-webd.1)
 list(TRANSFORM _mw_man_pages PREPEND ${PROJECT_SOURCE_DIR}/docs/man/ OUTPUT_VARIABLE _mw_man_paths)
 install(CODE "
 set(_mw_packaged_units \"$<TARGET_FILE:metawall_packaged_units>\")

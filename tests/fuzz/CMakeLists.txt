@@ -38,3 +38,7 @@ if(TARGET metawall_trackers)
   metawall_fuzz_target(pupil_surface metawall_trackers)
   metawall_fuzz_target(opentrack_datagram metawall_trackers)
 endif()
+if(TARGET metawall_web)
+  # metawall-webd's decoder of the page's WebSocket messages (daemons/webd).
+  metawall_fuzz_target(web_message metawall_web)
+endif()

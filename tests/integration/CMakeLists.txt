@@ -20,6 +20,7 @@ add_subdirectory(renderd)
 add_subdirectory(launch)
 add_subdirectory(stack)
 add_subdirectory(bridge)
+add_subdirectory(webd)
 
 # cmake --install puts the programs, walls and notes where a wall node expects them.
 add_test(NAME install.ProgramsWallsAndNotesLandUnderThePrefix

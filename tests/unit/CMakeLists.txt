@@ -20,6 +20,7 @@ add_subdirectory(launch)
 add_subdirectory(renderd)
 add_subdirectory(compositord)
 add_subdirectory(trackers)
+add_subdirectory(web)
 
 # Every executable the subdirectories above define, for metawall_unit_tests.
 add_custom_target(metawall_unit_tests)

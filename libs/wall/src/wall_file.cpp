@@ -138,6 +138,7 @@ class Validator {
     if (auto s = validateAddresses(wall); !s) return s;
     if (auto s = validateUsb(wall); !s) return s;
     if (auto s = validateRoles(wall); !s) return s;
+    if (auto s = validateWeb(wall); !s) return s;
 
     if (wall.border_band_px() == 0) wall.set_border_band_px(kDefaultBorderBandPx);
     if (wall.border_band_px() * 2 >= std::min(wall.tile_width_px(), wall.tile_height_px())) {
@@ -405,6 +406,60 @@ class Validator {
     return {};
   }
 
+  // The web handheld: its address and URL for form, its defaults filled in, and its range of
+  // device ids within max_phones and clear of the USB pointers' ids. Whether each of those
+  // devices has a key in keys_file is metawall-webd's check (it reads the keys file).
+  Status validateWeb(v1::WallFile& wall) {
+    if (!wall.has_web()) return {};
+    auto* web = wall.mutable_web();
+    const auto* tree = nested(root_, wall, "web", -1);
+    const std::string block = where(root_, wall, "web");
+    if (!web->listen().empty()) {
+      if (auto hp = parseHostPort(web->listen()); !hp) {
+        return fail(where(tree, *web, "listen", -1, block), "web.listen", hp.error().message());
+      }
+    }
+    const std::string_view url = web->public_url();
+    if (!url.empty()) {
+      const bool scheme = url.starts_with("http://") || url.starts_with("https://");
+      const size_t host_at = url.find("://") + 3;
+      bool clean = true;
+      for (const char c : url) {
+        clean = clean && c > ' ' && c < 0x7f && c != '#' && c != '?';
+      }
+      if (!scheme || !clean || host_at >= url.size() || url[host_at] == '/') {
+        return fail(where(tree, *web, "public_url", -1, block), "web.public_url",
+                    fmt::format("'{}' is not an http:// or https:// URL without a query or "
+                                "fragment (the page's token goes in the fragment)",
+                                url));
+      }
+    }
+    if (web->first_device() == 0) web->set_first_device(kDefaultWebFirstDevice);
+    if (web->max_phones() == 0) web->set_max_phones(kDefaultWebMaxPhones);
+    if (web->max_phones() > kMaxWebPhones) {
+      return fail(where(tree, *web, "max_phones", -1, block), "web.max_phones",
+                  fmt::format("{} is outside 1..{}", web->max_phones(), kMaxWebPhones));
+    }
+    const uint64_t last = uint64_t{web->first_device()} + web->max_phones() - 1;
+    if (last > UINT32_MAX) {
+      return fail(where(tree, *web, "first_device", -1, block), "web.first_device",
+                  fmt::format("{} + {} phones runs past the last device id", web->first_device(),
+                              web->max_phones()));
+    }
+    for (int i = 0; i < wall.usb_pointers_size(); ++i) {
+      const uint32_t id = wall.usb_pointers(i).device_id();
+      if (id >= web->first_device() && id <= last) {
+        return fail(where(tree, *web, "first_device", -1, block), "web.first_device",
+                    fmt::format("the web devices {}..{} include device {} of usb_pointers[{}] "
+                                "(at {}): give the phones other ids",
+                                web->first_device(), last, id, i,
+                                where(nested(root_, wall, "usb_pointers", i), wall.usb_pointers(i),
+                                      "device_id", -1, where(root_, wall, "usb_pointers", i))));
+      }
+    }
+    return {};
+  }
+
   Status validateStated(v1::WallFile& wall) {
     auto* st = wall.mutable_stated();
     const auto* tree = nested(root_, wall, "stated", -1);
@@ -490,6 +545,13 @@ class Validator {
       // The compositor serves /metrics on its listen host (compositord).
       if (auto s = add(false, hp->host, c.metrics_port(), path + ".metrics_port",
                        where(ct, c, "metrics_port"));
+          !s)
+        return s;
+    }
+    if (wall.has_web() && !wall.web().listen().empty()) {
+      const auto* wt = nested(root_, wall, "web", -1);
+      if (auto s = addText(false, wall.web().listen(), "web.listen",
+                           where(wt, wall.web(), "listen", -1, where(root_, wall, "web")));
           !s)
         return s;
     }

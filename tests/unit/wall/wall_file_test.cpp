@@ -353,5 +353,50 @@ TEST(WallFile, RolesAndTheHeadFrameAreChecked) {
             "w.textproto:12:1: head_frame.axes: wall axis y is named twice in \"x,y,y\"");
 }
 
+// The web handheld's section: defaults, and each refusal naming the file, line and field.
+TEST(WallFile, WebSectionGetsItsDefaults) {
+  auto none = parseWallFile(kValid, "w.textproto");
+  ASSERT_TRUE(none.ok()) << none.error().message();
+  EXPECT_FALSE(none->has_web());
+  auto web =
+      parseWallFile(std::string(kValid) + "web { listen: \"0.0.0.0:8080\" }\n", "w.textproto");
+  ASSERT_TRUE(web.ok()) << web.error().message();
+  EXPECT_EQ(web->web().first_device(), kDefaultWebFirstDevice);
+  EXPECT_EQ(web->web().max_phones(), kDefaultWebMaxPhones);
+  auto set = parseWallFile(std::string(kValid) +
+                               "web { first_device: 200 max_phones: 64 public_url: "
+                               "\"https://wall.lab:8443/steer\" }\n",
+                           "w.textproto");
+  ASSERT_TRUE(set.ok()) << set.error().message();
+  EXPECT_EQ(set->web().first_device(), 200u);
+  EXPECT_EQ(set->web().max_phones(), 64u);
+}
+
+TEST(WallFile, WebSectionRefusalsNameTheirLineAndField) {
+  const std::string base(kValid);
+  EXPECT_EQ(errorOf(base + "web {\n  max_phones: 65\n}\n"),
+            "w.textproto:13:3: web.max_phones: 65 is outside 1..64");
+  EXPECT_EQ(errorOf(base + "web {\n  listen: \"nowhere\"\n}\n").substr(0, 30),
+            "w.textproto:13:3: web.listen: ");
+  EXPECT_EQ(errorOf(base + "web {\n  public_url: \"ftp://wall\"\n}\n"),
+            "w.textproto:13:3: web.public_url: 'ftp://wall' is not an http:// or https:// URL "
+            "without a query or fragment (the page's token goes in the fragment)");
+  EXPECT_NE(errorOf(base + "web { public_url: \"http://wall/#x\" }\n").find("web.public_url"),
+            std::string::npos);
+  EXPECT_NE(errorOf(base + "web { public_url: \"http:// wall\" }\n").find("web.public_url"),
+            std::string::npos);
+  EXPECT_EQ(errorOf(base + "web {\n  first_device: 4294967290\n}\n"),
+            "w.textproto:13:3: web.first_device: 4294967290 + 8 phones runs past the last "
+            "device id");
+  EXPECT_EQ(errorOf(base + "usb_pointers { vendor_id: 0x46d product_id: 0xc077 device_id: 103 "
+                           "kind: RELATIVE_MOUSE }\nweb {\n  first_device: 100\n}\n"),
+            "w.textproto:14:3: web.first_device: the web devices 100..107 include device 103 of "
+            "usb_pointers[0] (at w.textproto:12:52): give the phones other ids");
+  EXPECT_NE(errorOf(base + "web {\n  listen: \"127.0.0.1:7000\"\n}\n")
+                .find("w.textproto:13:3: web.listen: 127.0.0.1:7000 is also the address of "
+                      "compositors[0].listen"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace metawall::wall

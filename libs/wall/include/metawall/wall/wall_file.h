@@ -41,10 +41,15 @@ inline constexpr uint32_t kDefaultFrameDeadlineMs = 500;
 inline constexpr uint32_t kDefaultStaleAfterMs = 2000;
 inline constexpr double kDefaultFoveaTauPx = 0.5;
 inline constexpr double kDefaultQualityFloor = 0.25;
+// The web handheld's phones (WebHandheld): devices first_device .. first_device + max_phones - 1.
+inline constexpr uint32_t kDefaultWebFirstDevice = 100;
+inline constexpr uint32_t kDefaultWebMaxPhones = 8;
+inline constexpr uint32_t kMaxWebPhones = 64;
 
 // Reads `path`, parses it and validates it. The returned message has defaults filled in
 // (border_band_px, frames_in_flight, frame_deadline_ms, stale_after_ms, renderer hosts, lod,
-// fovea_tau_px, quality_floor).
+// fovea_tau_px, quality_floor, and where there is a web section its first_device and
+// max_phones).
 core::Result<v1::WallFile> loadWallFile(const std::string& path);
 
 // The same from text already in memory; `name` is the file name used in messages. Pure: reads
