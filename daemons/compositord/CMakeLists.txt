@@ -7,6 +7,7 @@ add_library(metawall_compositord STATIC
   compositor_metrics.cpp
   follower_link.cpp
   follower_pacing.cpp
+  frame_overlay.cpp
   frame_ring.cpp
   frame_stats_log.cpp
   master_pacing.cpp

@@ -117,7 +117,8 @@ size_t peerOutputBudget(uint32_t frames_in_flight) {
 }
 
 core::Result<Sinks> openSinks(const CompositorConfig& config, int fps,
-                              std::function<void()> on_window_close) {
+                              std::function<void()> on_window_close,
+                              std::function<void(char)> on_window_key) {
   const auto& geometry = config.geometry;
   scanout::SinkContext ctx;
   ctx.geometry = geometry;
@@ -127,10 +128,11 @@ core::Result<Sinks> openSinks(const CompositorConfig& config, int fps,
   ctx.fps = fps;
   ctx.window_title = fmt::format("metawall compositor {}", config.id);
   ctx.on_window_close = std::move(on_window_close);
+  ctx.on_window_key = std::move(on_window_key);
   Sinks out;
   for (const auto& spec : config.outs) {
-    const bool stitched =
-        spec.starts_with("wall:") || spec.starts_with("movie:") || spec.starts_with("window:wall");
+    const bool stitched = spec.starts_with("wall:") || spec.starts_with("movie:") ||
+                          spec.starts_with("thumb:") || spec.starts_with("window:wall");
     if (stitched && !owns_all) {
       // A stitched output needs every tile; separate processes each write png: tiles and the
       // launcher stitches them (scanout::StitchedWallSink::stitchFromTileDir).

@@ -81,10 +81,11 @@ struct Sinks {
 };
 
 // Opens a sink per config.outs (scanout::makeSink), movies at `fps` frames per second; a window's
-// close calls `on_window_close`. A stitched output (wall:, movie:, window:wall) on a compositor
-// that owns only some tiles shows only those (a warning says so). The first sink that fails to
-// open is the error, naming its spec.
+// close calls `on_window_close`, a key typed in a window `on_window_key` (may be empty). A stitched
+// output (wall:, movie:, window:wall) on a compositor that owns only some tiles shows only those (a
+// warning says so). The first sink that fails to open is the error, naming its spec.
 core::Result<Sinks> openSinks(const CompositorConfig& config, int fps,
-                              std::function<void()> on_window_close);
+                              std::function<void()> on_window_close,
+                              std::function<void(char)> on_window_key = {});
 
 }  // namespace metawall::compositord

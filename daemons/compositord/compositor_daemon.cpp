@@ -485,7 +485,13 @@ core::Status CompositorDaemon::Impl::init() {
   metrics.gaugeFunction("metawall_compositor_last_presented_frame", "Newest frame presented",
                         [this] { return static_cast<double>(ring ? ring->lastPresented() : 0); });
 
-  auto sinks = openSinks(cfg, opt.fps, [this] { requestStop("window closed"); });
+  auto sinks = openSinks(
+      cfg, opt.fps, [this] { requestStop("window closed"); },
+      [this](char typed) {
+        if (typed != 'o' || !ring) return;
+        ring->setOverlay(!ring->overlay());
+        MW_INFO("overlay {} (key 'o' in the window)", ring->overlay() ? "on" : "off");
+      });
   if (!sinks) return sinks.error();
   windows = sinks->windows;
   std::optional<FrameStatsLog> stats_log;
@@ -497,7 +503,8 @@ core::Status CompositorDaemon::Impl::init() {
   ring = std::make_unique<FrameRing>(
       FrameRingConfig{opt.id, cfg.geometry.tile_width_px, cfg.geometry.tile_height_px,
                       cfg.tile_coords, cfg.tile_rects, cfg.renderers, cfg.frames_in_flight,
-                      cfg.background_rgba, opt.threads},
+                      cfg.background_rgba, opt.threads, cfg.geometry.planeRect(),
+                      cfg.limits.viewport_width, cfg.limits.viewport_height, opt.overlay},
       std::move(sinks->sinks), std::move(stats_log), m);
 
   PeerTable::Events events;

@@ -58,6 +58,9 @@ struct CompositorDaemonOptions {
   // Where the master listens; empty: the wall file's compositors[0].listen. Non-master only.
   std::string master;
   std::vector<std::string> outs;  // sink specs (scanout::makeSink), in order
+  // The overlay (libs/pixels overlay.h: the gaze and each level's viewport) drawn into the tiles
+  // of every presented frame from the start; the key 'o' in a window output toggles it.
+  bool overlay = false;
   // Frames to run: the master grants 1..frames and stops once the last is presented; another
   // compositor stops after presenting frame `frames`. 0 = until SIGINT/SIGTERM.
   uint64_t frames = 0;

@@ -7,7 +7,9 @@
 
 #include <fmt/format.h>
 
+#include "frame_overlay.h"
 #include "metawall/net/event_loop.h"
+#include "metawall/pixels/overlay.h"
 
 namespace metawall::compositord {
 namespace {
@@ -212,6 +214,17 @@ bool FrameRing::release(uint64_t frame, uint64_t release_time_us, uint64_t recei
 
 void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_us) {
   const int64_t skew = static_cast<int64_t>(receipt_us) - static_cast<int64_t>(release_time_us);
+  if (config_.overlay) {
+    // After compositing, before the sinks: every output shows it (the slot's tiles are composited
+    // anew for its next frame).
+    const std::vector<pixels::OverlayViewport> viewports =
+        overlayViewports(slot.stats, config_.viewport_width_px, config_.viewport_height_px);
+    const pixels::FrameOverlay overlay{slot.stats.has_gaze, slot.stats.gaze_x_px,
+                                       slot.stats.gaze_y_px, viewports};
+    for (size_t i = 0; i < config_.tile_rects.size(); ++i) {
+      pixels::drawOverlay(overlay, config_.plane, config_.tile_rects[i], slot.tiles[i]);
+    }
+  }
   views_.clear();
   for (size_t i = 0; i < config_.tile_coords.size(); ++i) {
     views_.push_back({config_.tile_coords[i].column, config_.tile_coords[i].row, &slot.tiles[i]});

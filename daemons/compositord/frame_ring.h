@@ -55,6 +55,11 @@ struct FrameRingConfig {
   uint32_t frames_in_flight = 2;    // D >= 1
   uint32_t background_rgba = 0;
   int threads = 1;  // compositing threads, >= 1
+  // The overlay (setOverlay): the wall plane, and a viewport's size at scale 1 (the tile size
+  // when foveated, the plane when fullres: CompositorConfig::limits).
+  wall::Rect plane;
+  int viewport_width_px = 0, viewport_height_px = 0;
+  bool overlay = false;  // drawn from the start
 };
 
 class FrameRing {
@@ -108,8 +113,9 @@ class FrameRing {
   // into the frame's stats, which are then degraded.
   bool release(uint64_t frame, uint64_t release_time_us, uint64_t receipt_us,
                std::span<const uint32_t> missing_compositors = {});
-  // Presents `slot` (composited, not yet presented) to every sink and frees it. A sink's error
-  // is counted and logged (rate-limited); the frame counts as presented all the same.
+  // Presents `slot` (composited, not yet presented) to every sink and frees it, with the overlay
+  // drawn into its tiles first while it is on. A sink's error is counted and logged
+  // (rate-limited); the frame counts as presented all the same.
   void present(Slot& slot, uint64_t release_time_us, uint64_t receipt_us);
 
   // Frames composited here and older than `frame` were released without this compositor: they
@@ -124,6 +130,11 @@ class FrameRing {
   // The master restarted: every frame is forgotten, open, composited, released and presented
   // alike, and numbering starts over from the next grant.
   void startOver();
+
+  // The overlay (libs/pixels overlay.h) of the frame's gaze and of each level's viewport, drawn
+  // into every tile of each frame presented from now on while on.
+  void setOverlay(bool on) { config_.overlay = on; }
+  bool overlay() const { return config_.overlay; }
 
   // Each slot that holds a composited frame waiting for its release, in slot order.
   std::vector<const Slot*> heldSlots() const;

@@ -4,7 +4,8 @@
 // also grants the frames and releases the barrier. The loop is CompositorDaemon.
 //
 //   metawall-compositord --wall FILE --id C [--listen HOST:PORT] [--master HOST:PORT]
-//                        [--out SPEC]... [--frames N] [--metrics HOST:PORT] [--threads N]
+//                        [--out SPEC]... [--overlay] [--frames N] [--metrics HOST:PORT] [--threads
+//                        N]
 //                        [--deadline-ms N] [--renderers LIST] [--stats FILE] [--port-file FILE]
 //                        [--start-wait-ms N] [--fps N] [--mode foveated|fullres]
 //                        [--stream-key FILE]
@@ -44,6 +45,10 @@ int main(int argc, char** argv) {
                  "file; port 0 lets the kernel pick");
   app.add_option("--master", o.master, "where the master listens (default: the wall file)");
   app.add_option("--out", o.outs, "output, repeatable: " + metawall::scanout::sinkSpecHelp());
+  app.add_flag("--overlay", o.overlay,
+               "draw the overlay into every output: a marker at the gaze and the outline of each "
+               "level's viewport, a colour per level (green: the fovea); the key 'o' in a window "
+               "output toggles it");
   app.add_option("--frames", o.frames,
                  "stop after presenting frame N (the master grants 1..N); 0 = until signalled")
       ->capture_default_str();

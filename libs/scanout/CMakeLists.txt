@@ -1,6 +1,6 @@
 # libs/scanout: the sinks a compositor scans its tiles out to after each swap barrier (docs/ARCHITECTURE.md
-# data flow step 8): PNG tiles, stitched wall PNGs, H.264 movies (FFmpeg), a window (SDL2) and a
-# display through KMS dumb buffers (libdrm, only where found).
+# data flow step 8): PNG tiles, stitched wall PNGs, a wall thumbnail PNG, H.264 movies (FFmpeg), a
+# window (SDL2) and a display through KMS dumb buffers (libdrm, only where found).
 find_package(PkgConfig REQUIRED)
 # FFmpeg's libraries (libavformat/libavcodec/libswscale): MP4 muxing, H.264 encoding, RGBA → YUV.
 pkg_check_modules(METAWALL_FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil
@@ -18,6 +18,8 @@ add_library(metawall_scanout STATIC
   src/wall_stitcher.cpp
   src/png_tile_sink.cpp
   src/stitched_wall_sink.cpp
+  src/image_scale.cpp
+  src/thumbnail_sink.cpp
   src/movie_writer.cpp
   src/movie_sink.cpp
   src/window_sink.cpp

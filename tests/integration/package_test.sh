@@ -43,12 +43,13 @@ done
 # 2. Its contents.
 dpkg-deb -c "$deb" | awk '{print $6}' | sed 's|^\./|/|' >"$scratch/contents"
 programs=(metawall-stated metawall-renderd metawall-compositord metawall-prep metawall-launch
-          metawall-ctl metawall-handheld)
+          metawall-ctl metawall-handheld metawall-bridge metawall-webd)
 expected=(
   /usr/lib/systemd/system/metawall-stated.service
   /usr/lib/systemd/system/metawall-renderd@.service
   /usr/lib/systemd/system/metawall-compositord@.service
   /usr/lib/systemd/system/metawall.target
+  /usr/lib/systemd/system/metawall-webd.service
   /usr/lib/udev/rules.d/71-metawall-usb-group.rules
   /usr/lib/sysusers.d/metawall.conf
   /usr/share/man/man8/metawall-stated.8.gz
@@ -58,6 +59,8 @@ expected=(
   /usr/share/man/man1/metawall-launch.1.gz
   /usr/share/man/man1/metawall-ctl.1.gz
   /usr/share/man/man1/metawall-handheld.1.gz
+  /usr/share/man/man1/metawall-bridge.1.gz
+  /usr/share/man/man1/metawall-webd.1.gz
   /usr/share/man/man5/metawall-wall.5.gz
   /usr/share/metawall/walls/demo-3x3.textproto
   /usr/share/metawall/walls/paper-3x3.textproto
@@ -95,7 +98,7 @@ dpkg-deb -x "$deb" "$root"
 mkdir -p "$root/lib/systemd"
 cp -a /lib/systemd/system "$root/lib/systemd/system"
 units=(metawall.target metawall-stated.service metawall-renderd@0.service
-       metawall-compositord@0.service)
+       metawall-compositord@0.service metawall-webd.service)
 verify() { (cd "$scratch" && systemd-analyze verify --root="$root" --man=no "$@" 2>&1); }
 out=$(verify "${units[@]}") || fail "systemd-analyze verify --root failed: $out"
 # Warnings (an unknown directive, a bad value) do not fail verify: none may name our units.

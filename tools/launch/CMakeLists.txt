@@ -12,11 +12,13 @@ file(READ ${_units}/metawall-stated.service.in STATED_UNIT)
 file(READ ${_units}/metawall-renderd@.service.in RENDERD_UNIT)
 file(READ ${_units}/metawall-compositord@.service.in COMPOSITORD_UNIT)
 file(READ ${_units}/metawall-bridge@.service.in BRIDGE_UNIT)
+file(READ ${_units}/metawall-webd.service.in WEBD_UNIT)
 file(READ ${_units}/metawall.target.in TARGET_UNIT)
 file(READ ${_units}/70-metawall-usb-pointers.rules.in UDEV_RULE)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
   ${_units}/metawall-stated.service.in ${_units}/metawall-renderd@.service.in
   ${_units}/metawall-compositord@.service.in ${_units}/metawall-bridge@.service.in
+  ${_units}/metawall-webd.service.in
   ${_units}/metawall.target.in
   ${_units}/70-metawall-usb-pointers.rules.in)
 configure_file(unit_templates.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp @ONLY)
@@ -32,6 +34,7 @@ add_library(metawall_launch STATIC
   src/run_outputs.cpp
   src/preflight.cpp
   src/node_check.cpp
+  src/web_url.cpp
   src/launcher.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/unit_templates.cpp)
 target_include_directories(metawall_launch PUBLIC include PRIVATE src)
@@ -45,7 +48,7 @@ target_compile_definitions(metawall_launch PUBLIC
 target_link_libraries(metawall_launch
   PUBLIC metawall_core metawall_wall metawall_net metawall_proto nlohmann_json::nlohmann_json
   PRIVATE metawall_auth metawall_handheld metawall_state metawall_state_client metawall_scanout
-    metawall_dataset fmt::fmt)
+    metawall_dataset metawall_daemon fmt::fmt)
 
 add_executable(metawall-launch main.cpp)
 target_link_libraries(metawall-launch PRIVATE metawall_launch metawall_daemon fmt::fmt)

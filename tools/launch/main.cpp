@@ -5,7 +5,10 @@
 //                   [--mode foveated|fullres] [--bin-dir DIR] [--ready-timeout S] [--fps N]
 //                   [--deadline-ms N] [--orbit-stride K] [--no-movie] [--no-images]
 //                   [--no-cull] [--no-progress] [--lod cluster|exact] [--target-ms T]
-//                   [--realtime]
+//                   [--realtime] [--overlay]
+//   metawall-launch --live --wall FILE --dataset DIR --out DIR [--overlay] [--ui]
+//                   [--web-listen HOST:PORT] [--no-web] [--mode M] [--lod L] [the options above
+//                   that are not about frames]
 //   metawall-launch units --wall FILE --node HOST --out DIR [--bin-dir DIR] [--config-dir DIR]
 //                   [--dataset DIR] [--mode M] [--compositor-out SPEC] [--usb-group NAME]
 //                   [--gpu mesa|nvidia|none] [--nvidia-gpus N]
@@ -20,6 +23,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
@@ -195,6 +199,23 @@ int main(int argc, char** argv) {
                "renderers draw their whole partition every frame (the paper's flat timings); "
                "the images are the same");
   app.add_flag("--no-progress", no_progress, "no progress bar");
+  app.add_flag("--overlay", o.overlay,
+               "every compositor draws the overlay into its outputs: a marker at the gaze and the "
+               "outline of each level's viewport, a colour per level (in a window the key 'o' "
+               "toggles it)");
+  app.add_flag("--live", o.live,
+               "run free until Ctrl-C, the whole wall in one window (scaled to fit 1280x720) and "
+               "in OUT/thumbnail.png, steered by the web handheld (metawall-webd), the desktop UI "
+               "(--ui) or the wall file's USB pointers; prints the handheld page's address with a "
+               "QR code and the command that shows the state");
+  app.add_flag("--ui", o.ui,
+               "with --live: also the desktop touch UI (metawall-handheld --ui) on a device of its "
+               "own");
+  app.add_option("--web-listen", o.web_listen,
+                 "with --live: where metawall-webd listens, HOST:PORT (port 0: the kernel picks)")
+      ->capture_default_str();
+  bool no_web = false;
+  app.add_flag("--no-web", no_web, "with --live: no web handheld (no metawall-webd)");
 
   auto* units = app.add_subcommand(
       "units",
@@ -274,6 +295,31 @@ int main(int argc, char** argv) {
     return metawall::daemon::usageFailed("metawall-launch",
                                          "--wall, --dataset and --out are required");
   }
+  if (o.live) {
+    for (const auto& [flag, given] :
+         {std::pair<const char*, bool>{"--frames", app.count("--frames") > 0},
+          {"--gaze", app.count("--gaze") > 0},
+          {"--realtime", o.realtime},
+          {"--orbit-stride", app.count("--orbit-stride") > 0},
+          {"--no-movie", no_movie},
+          {"--no-images", no_images}}) {
+      if (given) {
+        return metawall::daemon::usageFailed(
+            "metawall-launch",
+            fmt::format("--live runs until Ctrl-C, steered live: {} does not go with it", flag));
+      }
+    }
+  } else {
+    for (const auto& [flag, given] : {std::pair<const char*, bool>{"--ui", o.ui},
+                                      {"--web-listen", app.count("--web-listen") > 0},
+                                      {"--no-web", no_web}}) {
+      if (given) {
+        return metawall::daemon::usageFailed("metawall-launch",
+                                             fmt::format("{} goes with --live", flag));
+      }
+    }
+  }
+  o.web = !no_web;
   if (o.realtime && o.gaze == "orbit") {
     return metawall::daemon::usageFailed("metawall-launch", "--realtime plays a --gaze FILE");
   }

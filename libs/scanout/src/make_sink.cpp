@@ -10,6 +10,7 @@
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/scanout/sink_group.h"
 #include "metawall/scanout/stitched_wall_sink.h"
+#include "metawall/scanout/thumbnail_sink.h"
 #include "metawall/scanout/window_sink.h"
 
 namespace metawall::scanout {
@@ -75,6 +76,7 @@ core::Result<std::unique_ptr<Sink>> makeWindow(std::string_view arg, const SinkC
   options.title = ctx.window_title;
   options.bezel_rgb = ctx.bezel_rgb;
   options.on_close = ctx.on_window_close;
+  options.on_key = ctx.on_window_key;
   std::string_view what = arg;
   if (const size_t at = arg.find('@'); at != std::string_view::npos) {
     auto size = parseModeSpec(arg.substr(at + 1));
@@ -152,6 +154,20 @@ core::Result<std::unique_ptr<Sink>> makeSinkOf(std::string_view kind, std::strin
     if (!movie) return movie.error();
     return std::unique_ptr<Sink>(std::move(*movie));
   }
+  if (kind == "thumb") {
+    if (!has_colon || arg.empty()) return needs("thumb:FILE[@WxH]");
+    auto spec = parseThumbnailSpec(arg);
+    if (!spec) return spec.error();
+    ThumbnailOptions options;
+    options.path = spec->path;
+    options.max_width = spec->width;
+    options.max_height = spec->height;
+    options.bezel_rgb = ctx.bezel_rgb;
+    options.tiles = ctx.tiles;
+    auto thumb = ThumbnailSink::open(ctx.geometry, std::move(options));
+    if (!thumb) return thumb.error();
+    return std::unique_ptr<Sink>(std::move(*thumb));
+  }
   if (kind == "movie-tile") {
     if (!has_colon || arg.empty()) return needs("movie-tile:FILE.mp4");
     return makeMovieTiles(std::string(arg), ctx);
@@ -166,7 +182,8 @@ core::Result<std::unique_ptr<Sink>> makeSinkOf(std::string_view kind, std::strin
 
 std::string sinkSpecHelp() {
   std::string help =
-      "png:DIR, wall:DIR, movie:FILE.mp4, movie-tile:FILE.mp4, window[:wall][@WxH], "
+      "png:DIR, wall:DIR, thumb:FILE.png[@WxH], movie:FILE.mp4, movie-tile:FILE.mp4, "
+      "window[:wall][@WxH], "
       "kms[:CONNECTOR][@WxH[@HZ]][:cC_rR] (window needs a display; SDL_VIDEODRIVER=offscreen "
       "runs it without one on purpose)";
 #ifndef METAWALL_HAVE_KMS

@@ -9,8 +9,19 @@
 namespace metawall::scanout {
 
 WallStitcher::WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba)
+    : WallStitcher(geometry, bezel_rgba, {}) {}
+
+WallStitcher::WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba,
+                           std::span<const TileCoord> expected)
     : canvas_(geometry, geometry.planeRect(), bezel_rgba),
-      received_(static_cast<size_t>(geometry.columns) * static_cast<size_t>(geometry.rows)) {}
+      received_(static_cast<size_t>(geometry.columns) * static_cast<size_t>(geometry.rows)),
+      expected_(received_.size(), expected.empty()) {
+  for (const TileCoord& t : expected) {
+    expected_[static_cast<size_t>(t.row) * static_cast<size_t>(geometry.columns) +
+              static_cast<size_t>(t.column)] = true;
+  }
+  expected_count_ = static_cast<int>(std::count(expected_.begin(), expected_.end(), true));
+}
 
 core::Result<bool> WallStitcher::add(uint64_t frame, std::span<const TileView> tiles) {
   const wall::WallGeometry& g = canvas_.geometry();
@@ -50,7 +61,7 @@ core::Result<bool> WallStitcher::add(uint64_t frame, std::span<const TileView> t
     if (!placed) return placed.error();  // checked above; cannot happen
     const size_t index = static_cast<size_t>(view.row) * static_cast<size_t>(g.columns) +
                          static_cast<size_t>(view.column);
-    if (!received_[index]) {
+    if (expected_[index] && !received_[index]) {
       received_[index] = true;
       ++received_count_;
     }

@@ -171,6 +171,9 @@ void WindowSink::pumpEvents() {
   while (SDL_PollEvent(&event) != 0) {
     if (event.type == SDL_QUIT) {
       closed_ = true;
+    } else if (event.type == SDL_KEYDOWN && event.key.windowID == id && event.key.repeat == 0) {
+      const SDL_Keycode key = event.key.keysym.sym;
+      if (key >= 0x20 && key < 0x7F && options_.on_key) options_.on_key(static_cast<char>(key));
     } else if (event.type == SDL_WINDOWEVENT && event.window.windowID == id) {
       switch (event.window.event) {
         case SDL_WINDOWEVENT_CLOSE:

@@ -762,7 +762,7 @@ TEST(LaunchCliTest, AWallThatRunsPoorlyIsWarnedWithItsPlan) {
 // ---------------------------------------------------------------------------------------------
 // deploy/systemd
 
-// A wall over three hosts with a USB pointer.
+// A wall over three hosts with a USB pointer and the web handheld (beside the master).
 std::string clusterWallText() {
   std::ifstream in(kDemoWall);
   std::stringstream ss;
@@ -780,6 +780,7 @@ std::string clusterWallText() {
   text +=
       "usb_pointers { vendor_id: 0x046d product_id: 0xc077 kind: RELATIVE_MOUSE device_id: 50 }\n";
   text += "keys_file: \"keys.txt\"\n";  // signed: stated's drop-in loads it as a credential
+  text += "web { listen: \"0.0.0.0:8080\" }\n";
   return text;
 }
 
@@ -814,11 +815,18 @@ TEST(LaunchUnitsTest, GeneratedUnitsPassSystemdAnalyzeVerify) {
       EXPECT_NE(r.out.find("keys: install keys.txt"), std::string::npos) << r.out;
       units = {"metawall-stated.service", "metawall-compositord@0.service",
                "metawall-compositord@2.service"};
+      // The web handheld beside the master, which writes it the wall's thumbnail.
+      EXPECT_NE(r.out.find("metawall-webd.service"), std::string::npos) << r.out;
+      EXPECT_TRUE(fs::exists(out / "systemd/metawall-compositord@0.service.d/thumbnail.conf"));
+      EXPECT_NE(r.out.find("executable: webd"), std::string::npos) << r.out;
+      // systemd-analyze verify wants the program the unit runs.
+      if (fs::exists(binPath("metawall-webd"))) units.push_back("metawall-webd.service");
     } else {
       EXPECT_NE(r.out.find("metawall-renderd@5.service"), std::string::npos) << r.out;
       EXPECT_FALSE(fs::exists(out / "systemd/metawall-compositord@.service"));
       EXPECT_EQ(r.out.find("keys:"), std::string::npos) << r.out;
       EXPECT_FALSE(fs::exists(out / "systemd/metawall-stated.service.d"));
+      EXPECT_FALSE(fs::exists(out / "systemd/metawall-webd.service"));
       units = {"metawall-renderd@0.service", "metawall-renderd@5.service"};
     }
     EXPECT_TRUE(fs::exists(out / "metawall/wall.textproto"));

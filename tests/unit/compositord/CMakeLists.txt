@@ -4,6 +4,7 @@
 add_executable(metawall_compositord_unit_tests
   compositor_config_test.cpp
   follower_pacing_test.cpp
+  frame_overlay_test.cpp
   frame_ring_test.cpp
   master_pacing_test.cpp
   peer_table_test.cpp

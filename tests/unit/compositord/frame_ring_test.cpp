@@ -18,6 +18,7 @@
 #include "metawall/net/metrics.h"
 #include "metawall/pixels/fragment_codec.h"
 #include "metawall/pixels/image.h"
+#include "metawall/pixels/overlay.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/scanout/png_tile_sink.h"
 #include "metawall/v1/frame_stats.pb.h"
@@ -356,6 +357,43 @@ TEST_F(FrameRingOutputTest, PresentedFramesReachTheSinksAndTheStatsLog) {
   EXPECT_EQ(s2.skew_us(), 0);
   EXPECT_FALSE(s2.has_gaze_to_photon_us()) << stats[1];
   EXPECT_EQ(m.skew_seconds.count(), 2u);
+}
+
+// The overlay goes into the tiles after compositing, before the sinks, only while it is on.
+TEST(FrameRingOverlayTest, IsDrawnIntoPresentedTilesWhileOn) {
+  testing::TempDir dir;
+  net::MetricsRegistry registry;
+  CompositorMetrics m{registry};
+  FrameRingConfig config = oneTile();
+  config.plane = {0, 0, kTile, kTile};
+  config.viewport_width_px = kTile;
+  config.viewport_height_px = kTile;
+  std::vector<std::unique_ptr<scanout::Sink>> sinks;
+  sinks.push_back(std::make_unique<scanout::PngTileSink>(dir.path()));
+  FrameRing ring{config, std::move(sinks), std::nullopt, m};
+  EXPECT_FALSE(ring.overlay());
+  for (uint64_t frame = 1; frame <= 2; ++frame) {
+    ring.setOverlay(frame == 2);
+    ring.granted(frame, kFar, kT0);
+    v1::Fragment f = fragment(frame, 0, kRed, 100);
+    f.set_gaze_x_px(8.5f);
+    f.set_gaze_y_px(7.0f);
+    ASSERT_TRUE(ring.add(std::move(f), 0));
+    ASSERT_TRUE(ring.add(fragment(frame, 1, kBlue, 200), 0));
+    ASSERT_NE(ring.compositeNext(kT0), nullptr);
+    ASSERT_TRUE(ring.release(frame, kT0, kT0));
+  }
+  auto off = scanout::readPng(scanout::tileFramePath(dir.path(), 0, 0, 1));
+  ASSERT_TRUE(off.ok()) << off.error().message();
+  EXPECT_EQ(off->pixel(0, 0), kRed);
+  EXPECT_EQ(off->pixel(8, 7), kRed);
+  auto on = scanout::readPng(scanout::tileFramePath(dir.path(), 0, 0, 2));
+  ASSERT_TRUE(on.ok()) << on.error().message();
+  // Renderer 1 (level 1) shares renderer 0's viewport here: the finer level's colour is on top.
+  EXPECT_EQ(on->pixel(0, 0), pixels::overlayLevelRgba(0));
+  EXPECT_EQ(on->pixel(15, 15), pixels::overlayLevelRgba(0));
+  EXPECT_EQ(on->pixel(8, 7), pixels::kOverlayGazeRgba);
+  EXPECT_EQ(on->pixel(3, 12), kRed);  // the picture itself, away from lines and marker
 }
 
 }  // namespace

@@ -218,5 +218,65 @@ TEST(DaemonArgvTest, EachCompositorStartHasAStatsFileOfItsOwn) {
   EXPECT_EQ(compositorStatsPath("/runs/a", 0, 3), "/runs/a/stats/compositor-0.restart3.jsonl");
 }
 
+// A live run: stated with open queries, the master's window and thumbnail instead of tiles, no
+// frame count, no frame-locked handheld; the desktop UI and webd when asked.
+TEST(DaemonArgvTest, ALiveRunShowsTheWallInAWindowAndIsSteeredByTheUiAndWebd) {
+  LaunchOptions o = options();
+  o.live = true;
+  o.frames = 0;
+  o.overlay = true;
+  o.ui = true;
+  RunSetup s = setup();
+  s.thumbnail = "/runs/a/thumbnail.png";
+  s.webd_port_file = "/runs/a/webd.ports";
+  s.handheld_device = 7;
+  v1::WallFile w = smallWall();
+  w.mutable_web()->set_listen("127.0.0.1:0");
+  const auto daemons = runDaemons(w, o, s);
+  std::vector<std::string> names;
+  for (const auto& d : daemons) names.push_back(d.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"stated", "renderd-1", "renderd-0", "compositord-1",
+                                             "compositord-0", "handheld", "webd"}));
+  const Argv& stated = daemons[0].argv;
+  EXPECT_NE(std::find(stated.begin(), stated.end(), "--open-queries"), stated.end());
+  const Argv& master = daemons[4].argv;
+  const auto flag = [](const Argv& a, const std::string& f) {
+    const auto it = std::find(a.begin(), a.end(), f);
+    return it == a.end() || it + 1 == a.end() ? std::string("(none)") : *(it + 1);
+  };
+  EXPECT_EQ(flag(master, "--frames"), "0");
+  EXPECT_NE(std::find(master.begin(), master.end(), "window:wall"), master.end());
+  EXPECT_NE(std::find(master.begin(), master.end(), "thumb:/runs/a/thumbnail.png"), master.end());
+  EXPECT_NE(std::find(master.begin(), master.end(), "--overlay"), master.end());
+  for (const auto& a : master) EXPECT_FALSE(a.starts_with("png:")) << a;
+  const Argv& follower = daemons[3].argv;
+  EXPECT_EQ(std::count(follower.begin(), follower.end(), "--out"), 0);
+  EXPECT_EQ(daemons[5].kind, DaemonKind::kHandheld);
+  EXPECT_EQ(daemons[5].argv,
+            (Argv{"/opt/mw/bin/metawall-handheld", "--wall", "/runs/a/wall.textproto", "--udp",
+                  "127.0.0.1:40001", "--device", "7", "--ui"}));
+  EXPECT_EQ(daemons[6].kind, DaemonKind::kWebd);
+  EXPECT_EQ(daemons[6].argv,
+            (Argv{"/opt/mw/bin/metawall-webd", "--wall", "/runs/a/wall.textproto", "--stream-key",
+                  "/runs/a/stream.key", "--listen", "127.0.0.1:0", "--port-file",
+                  "/runs/a/webd.ports", "--thumbnail", "/runs/a/thumbnail.png"}));
+  // Without --ui and with --no-web: neither.
+  o.ui = false;
+  o.web = false;
+  EXPECT_EQ(runDaemons(w, o, s).size(), 5u);
+}
+
+TEST(DaemonArgvTest, OverlayReachesEveryCompositorOfAnyRun) {
+  LaunchOptions o = options();
+  o.overlay = true;
+  for (const auto& d : runDaemons(smallWall(), o, setup())) {
+    if (d.kind != DaemonKind::kCompositor) continue;
+    EXPECT_NE(std::find(d.argv.begin(), d.argv.end(), "--overlay"), d.argv.end()) << d.name;
+  }
+  for (const auto& d : runDaemons(smallWall(), options(), setup())) {
+    EXPECT_EQ(std::find(d.argv.begin(), d.argv.end(), "--overlay"), d.argv.end()) << d.name;
+  }
+}
+
 }  // namespace
 }  // namespace metawall::launch

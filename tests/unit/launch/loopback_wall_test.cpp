@@ -83,5 +83,50 @@ TEST(LoopbackWallTest, WrittenCopyLoadsWithTheSameFingerprintForEveryReader) {
   EXPECT_FALSE(writeWallFile(copy, dir.path() / "no/such/dir/wall.textproto").ok());
 }
 
+// A live run's copy: compositor 0 owns every tile, so that its window shows the whole wall, and
+// the data set made for the wall still matches it.
+TEST(LoopbackWallTest, LiveCopyGivesEveryTileToTheMasterAndKeepsTheFingerprint) {
+  testing::TempDir dir;
+  const auto wall = demoWall();
+  auto ports = pickLoopbackPorts(wall);
+  ASSERT_TRUE(ports) << ports.error().message();
+  const auto copy = loopbackWall(wall, *ports, "/etc/walls");
+  const auto live = liveWall(copy, /*web=*/true, "127.0.0.1:0");
+  ASSERT_EQ(live.compositors_size(), 1);
+  EXPECT_EQ(live.compositors(0).id(), 0u);
+  EXPECT_EQ(live.compositors(0).listen(), copy.compositors(0).listen());
+  ASSERT_EQ(live.compositors(0).tiles_size(), 9);
+  std::set<std::pair<uint32_t, uint32_t>> tiles;
+  for (const auto& t : live.compositors(0).tiles()) tiles.insert({t.column(), t.row()});
+  EXPECT_EQ(tiles.size(), 9u);
+  EXPECT_EQ(live.renderers_size(), wall.renderers_size());
+  // The web section webd and `metawall-ctl pair` read: the defaults written out.
+  ASSERT_TRUE(live.has_web());
+  EXPECT_EQ(live.web().listen(), "127.0.0.1:0");
+  EXPECT_EQ(live.web().first_device(), kDefaultWebFirstDevice);
+  EXPECT_EQ(live.web().max_phones(), kDefaultWebMaxPhones);
+  EXPECT_TRUE(live.web().public_url().empty());
+  // It loads (every tile owned once) with the wall's fingerprint.
+  const auto path = dir.path() / "live.textproto";
+  ASSERT_TRUE(writeWallFile(live, path));
+  auto loaded = wall::loadWallFile(path.string());
+  ASSERT_TRUE(loaded) << loaded.error().message();
+  EXPECT_EQ(wall::wallFingerprint(*loaded), wall::wallFingerprint(wall));
+}
+
+TEST(LoopbackWallTest, LiveCopyKeepsTheWallsPhonesAndDropsTheWebSectionWithoutWeb) {
+  auto wall = demoWall();
+  wall.mutable_web()->set_listen("0.0.0.0:80");
+  wall.mutable_web()->set_first_device(200);
+  wall.mutable_web()->set_max_phones(3);
+  wall.mutable_web()->set_public_url("http://wall.lab");
+  const auto live = liveWall(wall, true, "0.0.0.0:8080");
+  EXPECT_EQ(live.web().listen(), "0.0.0.0:8080");
+  EXPECT_EQ(live.web().first_device(), 200u);
+  EXPECT_EQ(live.web().max_phones(), 3u);
+  EXPECT_TRUE(live.web().public_url().empty());
+  EXPECT_FALSE(liveWall(wall, false, "0.0.0.0:8080").has_web());
+}
+
 }  // namespace
 }  // namespace metawall::launch

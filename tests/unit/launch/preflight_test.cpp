@@ -74,6 +74,26 @@ std::string writeManifest(const testing::TempDir& dir, const v1::DatasetManifest
   return testing::writeFile(dir.file("manifest.textproto"), text);
 }
 
+TEST(PreflightTest, ALiveRunsWebListenMustBeHostPort) {
+  LaunchOptions o;
+  o.live = true;
+  for (const char* good : {"0.0.0.0:8080", "127.0.0.1:0", "[::]:80", "wall.lab:8080"}) {
+    o.web_listen = good;
+    EXPECT_TRUE(checkRunOptions(o).ok()) << good;
+  }
+  o.web_listen = ":8080";
+  EXPECT_FALSE(checkRunOptions(o).ok());
+  o.web_listen = "8080";
+  const auto s = checkRunOptions(o);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.error().message().rfind("--web-listen: ", 0), 0u) << s.error().message();
+  o.web = false;  // --no-web: nothing listens
+  EXPECT_TRUE(checkRunOptions(o).ok());
+  o.web = true;
+  o.live = false;
+  EXPECT_TRUE(checkRunOptions(o).ok());
+}
+
 TEST(PreflightTest, DatasetOfThisWallPasses) {
   auto wall = wall::loadWallFile(kDemoWall);
   ASSERT_TRUE(wall.ok()) << wall.error().message();

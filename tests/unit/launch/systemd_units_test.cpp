@@ -368,9 +368,9 @@ TEST(SystemdUnitsTest, PackagedUnitsAreTheTemplatesForThePrefixWithoutAWall) {
   const auto files = packagedUnits("/usr");
   std::map<std::string, std::string> by_path;
   for (const auto& f : files) by_path[f.path.string()] = f.content;
-  EXPECT_EQ(by_path.size(), 7u);
+  EXPECT_EQ(by_path.size(), 8u);
   for (const char* path :
-       {"lib/systemd/system/metawall-stated.service",
+       {"lib/systemd/system/metawall-stated.service", "lib/systemd/system/metawall-webd.service",
         "lib/systemd/system/metawall-renderd@.service",
         "lib/systemd/system/metawall-compositord@.service",
         "lib/systemd/system/metawall-bridge@.service", "lib/systemd/system/metawall.target",
@@ -405,8 +405,8 @@ TEST(SystemdUnitsTest, PackagedUnitsAreTheTemplatesForThePrefixWithoutAWall) {
             body(byPath(*display).at("systemd/metawall-compositord@.service")));
   EXPECT_EQ(body(by_path.at("lib/systemd/system/metawall-renderd@.service")),
             body(byPath(*render).at("systemd/metawall-renderd@.service")));
-  for (const char* unit :
-       {"metawall-stated.service", "metawall-renderd@.service", "metawall-compositord@.service"}) {
+  for (const char* unit : {"metawall-stated.service", "metawall-renderd@.service",
+                           "metawall-compositord@.service", "metawall-webd.service"}) {
     const std::string& content = by_path.at(std::string("lib/systemd/system/") + unit);
     EXPECT_NE(content.find("[Service]\nLoadCredential=stream-key:/etc/metawall/stream.key\n"),
               std::string::npos)
@@ -440,6 +440,115 @@ TEST(SystemdUnitsTest, PackagedUnitsAreTheTemplatesForThePrefixWithoutAWall) {
   EXPECT_NE(stated->content.find("\nExecStart=/opt/mw/bin/metawall-stated "), std::string::npos);
   EXPECT_NE(stated->content.find(" file:/opt/mw/share/doc/metawall/systemd.md\n"),
             std::string::npos);
+}
+
+// The web handheld: webd on the master compositor's node by default, the master's thumbnail in a
+// runtime directory webd (another dynamic user) can read, and the stream key like every daemon.
+TEST(SystemdUnitsTest, WebHandheldRunsBesideTheMasterCompositorAndServesItsThumbnail) {
+  v1::WallFile wall = clusterWall();
+  wall.mutable_web()->set_listen("0.0.0.0:8080");
+  EXPECT_EQ(webHost(wall), "display");
+  UnitOptions o;
+  o.node = "display";
+  o.config_dir = "/etc/wall";
+  auto u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_TRUE(u->webd);
+  EXPECT_NE(std::find(u->instances.begin(), u->instances.end(), "metawall-webd.service"),
+            u->instances.end());
+  const auto files = byPath(*u);
+  const std::string& unit = files.at("systemd/metawall-webd.service");
+  for (const char* line : {"[Service]\nLoadCredential=stream-key:/etc/wall/stream.key\n",
+                           "\nType=notify\n", "\nEnvironmentFile=/etc/wall/webd.env\n",
+                           "--wall ${METAWALL_WALL} --stream-key "
+                           "%d/stream-key $METAWALL_KEYS_ARGS $METAWALL_ARGS\n",
+                           "\nDynamicUser=yes\n", "\nRestart=on-failure\n"}) {
+    EXPECT_NE(unit.find(line), std::string::npos) << line << "\n" << unit;
+  }
+  EXPECT_EQ(unit.find('@' + std::string("BIN_DIR@")), std::string::npos);
+  const std::string& env = files.at("metawall/webd.env");
+  EXPECT_NE(env.find("METAWALL_WALL=\"/etc/wall/wall.textproto\""), std::string::npos) << env;
+  EXPECT_NE(env.find("METAWALL_ARGS=\"--thumbnail /run/metawall-thumbnail/thumbnail.png\""),
+            std::string::npos)
+      << env;
+  EXPECT_NE(files.at("metawall/compositord-0.env")
+                .find("METAWALL_ARGS=\"--out thumb:/run/metawall-thumbnail/thumbnail.png\""),
+            std::string::npos)
+      << files.at("metawall/compositord-0.env");
+  EXPECT_NE(files.at("metawall/compositord-1.env").find("METAWALL_ARGS=\"\""), std::string::npos);
+  const std::string& dropin = files.at("systemd/metawall-compositord@0.service.d/thumbnail.conf");
+  EXPECT_NE(
+      dropin.find("[Service]\nRuntimeDirectory=metawall-thumbnail\nRuntimeDirectoryMode=0755\n"),
+      std::string::npos)
+      << dropin;
+  EXPECT_NE(dropin.find("\nUMask=0022\n"), std::string::npos) << dropin;
+  EXPECT_NE(files.at("systemd/metawall.target").find("metawall-webd.service"), std::string::npos);
+  // Other nodes run no webd.
+  o.node = "render-a";
+  auto r = nodeUnits(wall, "", o);
+  ASSERT_TRUE(r.ok()) << r.error().message();
+  EXPECT_FALSE(r->webd);
+  EXPECT_FALSE(byPath(*r).contains("systemd/metawall-webd.service"));
+}
+
+// A signed wall: webd signs each phone's packets with its device's key, handed over as stated's
+// is, and only on webd's node.
+TEST(SystemdUnitsTest, SignedWallPassesTheKeysToWebdAsACredential) {
+  v1::WallFile wall = clusterWall();
+  wall.set_keys_file("keys.txt");
+  wall.mutable_web()->set_host("kiosk");
+  UnitOptions o;
+  o.node = "kiosk";
+  o.config_dir = "/etc/wall";
+  auto u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  const std::string dropin = byPath(*u).at("systemd/metawall-webd.service.d/keys.conf");
+  EXPECT_NE(dropin.find("LoadCredential=keys:/etc/wall/keys.txt\n"), std::string::npos) << dropin;
+  EXPECT_NE(dropin.find("\nEnvironment=\"METAWALL_KEYS_ARGS=--keys %d/keys\"\n"), std::string::npos)
+      << dropin;
+  EXPECT_FALSE(byPath(*u).contains("systemd/metawall-stated.service.d/keys.conf"));
+  o.node = "display";  // stated's node, no webd there
+  u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok());
+  EXPECT_FALSE(byPath(*u).contains("systemd/metawall-webd.service.d/keys.conf"));
+  EXPECT_TRUE(byPath(*u).contains("systemd/metawall-stated.service.d/keys.conf"));
+}
+
+TEST(SystemdUnitsTest, WebHostNamesWebdsNodeWhichMayRunNothingElse) {
+  v1::WallFile wall = clusterWall();
+  wall.mutable_web()->set_host("kiosk");
+  UnitOptions o;
+  o.node = "kiosk";
+  auto u = nodeUnits(wall, "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_EQ(u->instances, (std::vector<std::string>{"metawall-webd.service"}));
+  // The master's thumbnail is on another node: webd serves none, the master writes none.
+  EXPECT_NE(byPath(*u).at("metawall/webd.env").find("METAWALL_ARGS=\"\""), std::string::npos);
+  o.node = "display";
+  auto d = nodeUnits(wall, "", o);
+  ASSERT_TRUE(d.ok()) << d.error().message();
+  EXPECT_FALSE(d->webd);
+  const auto files = byPath(*d);
+  EXPECT_FALSE(files.contains("systemd/metawall-compositord@0.service.d/thumbnail.conf"));
+  EXPECT_EQ(files.at("metawall/compositord-0.env").find("thumb:"), std::string::npos);
+  // A node the wall names nowhere lists webd's host among the wall's.
+  o.node = "elsewhere";
+  auto e = nodeUnits(wall, "", o);
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.error().message().find("kiosk"), std::string::npos) << e.error().message();
+}
+
+TEST(SystemdUnitsTest, WallWithoutAWebSectionHasNoWebd) {
+  EXPECT_EQ(webHost(clusterWall()), "");
+  UnitOptions o;
+  o.node = "display";
+  auto u = nodeUnits(clusterWall(), "", o);
+  ASSERT_TRUE(u.ok()) << u.error().message();
+  EXPECT_FALSE(u->webd);
+  const auto files = byPath(*u);
+  EXPECT_FALSE(files.contains("systemd/metawall-webd.service"));
+  EXPECT_FALSE(files.contains("metawall/webd.env"));
+  EXPECT_EQ(files.at("metawall/compositord-0.env").find("thumb:"), std::string::npos);
 }
 
 }  // namespace

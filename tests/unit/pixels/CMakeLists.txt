@@ -8,6 +8,7 @@ add_executable(metawall_pixels_tests
   compositor_test.cpp
   pyramid_round_trip_test.cpp
   image_compare_test.cpp
+  overlay_test.cpp
 )
 target_link_libraries(metawall_pixels_tests PRIVATE metawall_pixels GTest::gtest_main)
 # The prefix makes `ctest -R '^pixels\.'` select exactly these tests.

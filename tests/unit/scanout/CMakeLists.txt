@@ -9,6 +9,7 @@ add_executable(metawall_scanout_tests
   window_sink_test.cpp
   kms_sink_test.cpp
   make_sink_test.cpp
+  thumbnail_sink_test.cpp
 )
 target_link_libraries(metawall_scanout_tests PRIVATE metawall_scanout GTest::gtest_main fmt::fmt)
 # The window test reads the X server's pixels back itself (a screenshot, not SDL's own buffer).

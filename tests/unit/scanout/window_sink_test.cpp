@@ -361,6 +361,30 @@ TEST_F(WindowSinkXvfb, ClosingTheWindowCallsOnCloseOnce) {
   EXPECT_EQ(closes, 1);
 }
 
+// A key typed in the window reaches on_key as its character, once per press; keys that type no
+// printable character do not.
+TEST_F(WindowSinkXvfb, KeysPressedInTheWindowReachOnKey) {
+  std::string keys;
+  WindowOptions options;
+  options.on_key = [&](char c) { keys += c; };
+  auto sink = WindowSink::open(test::makeWall(1, 1, 32, 32), options);
+  ASSERT_TRUE(sink) << sink.error().message();
+  auto press = [&](SDL_Keycode key, uint8_t repeat) {
+    SDL_Event event{};
+    event.type = SDL_KEYDOWN;
+    event.key.windowID = (*sink)->windowId();
+    event.key.repeat = repeat;
+    event.key.keysym.sym = key;
+    ASSERT_EQ(SDL_PushEvent(&event), 1) << SDL_GetError();
+  };
+  press(SDLK_o, 0);
+  press(SDLK_o, 1);  // held down: not a new press
+  press(SDLK_LEFT, 0);
+  press(SDLK_q, 0);
+  (*sink)->pumpEvents();
+  EXPECT_EQ(keys, "oq");
+}
+
 #endif  // METAWALL_TEST_HAVE_X11
 
 }  // namespace

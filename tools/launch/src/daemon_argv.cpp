@@ -12,10 +12,12 @@ void addStreamKey(const RunSetup& setup, std::vector<std::string>& argv) {
 
 }  // namespace
 
-std::vector<std::string> statedArgv(const RunSetup& setup) {
+std::vector<std::string> statedArgv(const RunSetup& setup, bool live) {
   std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-stated", "--wall",
                                    setup.wall_copy.string()};
   addStreamKey(setup, argv);
+  // The printed `metawall-ctl --query ADDR state` needs no key; stated is on 127.0.0.1 alone.
+  if (live) argv.push_back("--open-queries");
   return argv;
 }
 
@@ -52,7 +54,15 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
                                    "--fps",
                                    std::to_string(options.fps)};
   addStreamKey(setup, argv);
-  if (options.images) argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});
+  if (options.live) {
+    if (id == 0) {
+      argv.insert(argv.end(),
+                  {"--out", kLiveWindowSpec, "--out", "thumb:" + setup.thumbnail.string()});
+    }
+  } else if (options.images) {
+    argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});
+  }
+  if (options.overlay) argv.push_back("--overlay");
   // The governor runs in the master alone; the others follow its grants.
   if (options.target_ms && id == 0) {
     argv.insert(argv.end(), {"--target-ms", fmt::format("{}", *options.target_ms)});
@@ -102,10 +112,34 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
   return argv;
 }
 
+std::vector<std::string> handheldUiArgv(const RunSetup& setup, const std::string& stated_udp) {
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-handheld",
+                                   "--wall",
+                                   setup.wall_copy.string(),
+                                   "--udp",
+                                   stated_udp,
+                                   "--device",
+                                   std::to_string(setup.handheld_device),
+                                   "--ui"};
+  if (!setup.handheld_keys_file.empty()) {
+    argv.insert(argv.end(), {"--keys", setup.handheld_keys_file});
+  }
+  return argv;
+}
+
+std::vector<std::string> webdArgv(const RunSetup& setup, const std::string& listen) {
+  std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-webd", "--wall",
+                                   setup.wall_copy.string()};
+  addStreamKey(setup, argv);
+  argv.insert(argv.end(), {"--listen", listen, "--port-file", setup.webd_port_file.string(),
+                           "--thumbnail", setup.thumbnail.string()});
+  return argv;
+}
+
 std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions& options,
                                    const RunSetup& setup) {
   std::vector<DaemonSpec> daemons;
-  daemons.push_back({"stated", DaemonKind::kStated, 0, statedArgv(setup)});
+  daemons.push_back({"stated", DaemonKind::kStated, 0, statedArgv(setup, options.live)});
   for (const auto& r : wall.renderers()) {
     daemons.push_back({fmt::format("renderd-{}", r.id()), DaemonKind::kRenderer, r.id(),
                        rendererArgv(options, setup, r.id())});
@@ -113,6 +147,15 @@ std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions
   for (const auto& c : wall.compositors()) {
     daemons.push_back({fmt::format("compositord-{}", c.id()), DaemonKind::kCompositor, c.id(),
                        compositorArgv(options, setup, c.id())});
+  }
+  if (options.live) {
+    if (options.ui) {
+      daemons.push_back(
+          {"handheld", DaemonKind::kHandheld, 0, handheldUiArgv(setup, wall.stated().udp())});
+    }
+    if (options.web)
+      daemons.push_back({"webd", DaemonKind::kWebd, 0, webdArgv(setup, wall.web().listen())});
+    return daemons;
   }
   daemons.push_back({"handheld", DaemonKind::kHandheld, 0,
                      handheldArgv(options, setup, wall.stated().udp(), wall.stated().query())});

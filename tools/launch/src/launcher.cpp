@@ -5,18 +5,25 @@
 // (what is checked before any daemon starts).
 #include "metawall/launch/launcher.h"
 
+#include <fcntl.h>
+#include <poll.h>
+#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <deque>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <optional>
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include <fmt/format.h>
@@ -31,6 +38,7 @@
 #include "metawall/launch/run_outputs.h"
 #include "metawall/launch/stats_merge.h"
 #include "metawall/launch/supervisor.h"
+#include "metawall/launch/web_url.h"
 #include "metawall/net/event_loop.h"
 #include "metawall/state/packet_codec.h"
 #include "metawall/state/query_client.h"
@@ -66,6 +74,66 @@ constexpr size_t kStartsPerPass = 8;
 // Each query while waiting for stated's packets blocks the loop up to three times this (connect,
 // handshake, stats): short, so that a signal is still handled at once.
 constexpr int kPacketQueryTimeoutMs = 250;
+// A live run's `metawall-ctl pair` (it reads two files and prints): at most this long.
+constexpr int kPairTimeoutMs = 10'000;
+
+// Runs `argv` (no shell) with this process' environment, its stderr appended to `log`, and
+// returns its stdout once it exits, or an error naming its exit, its log, or the timeout (then it
+// is killed). Blocks the loop: only for a short tool.
+core::Result<std::string> runTool(const std::vector<std::string>& argv, const fs::path& log,
+                                  int timeout_ms) {
+  int out[2];
+  if (::pipe2(out, O_CLOEXEC) != 0) return core::Error(fmt::format("pipe: {}", strerror(errno)));
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
+  posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, log.c_str(),
+                                   O_WRONLY | O_CREAT | O_APPEND, 0644);
+  std::vector<char*> args;
+  std::vector<std::string> copy = argv;
+  for (auto& a : copy) args.push_back(a.data());
+  args.push_back(nullptr);
+  pid_t pid = -1;
+  const int spawned = ::posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(out[1]);
+  if (spawned != 0) {
+    ::close(out[0]);
+    return core::Error(fmt::format("{}: cannot start: {}", argv[0], strerror(spawned)));
+  }
+  std::string text;
+  const int64_t deadline = net::nowUs() + int64_t{timeout_ms} * 1000;
+  bool timed_out = false;
+  while (true) {
+    const int64_t left_ms = (deadline - net::nowUs()) / 1000;
+    if (left_ms <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd p{out[0], POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(left_ms)) < 0 && errno != EINTR) break;
+    if (p.revents == 0) continue;
+    char buffer[4096];
+    const ssize_t got = ::read(out[0], buffer, sizeof buffer);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) break;
+    text.append(buffer, static_cast<size_t>(got));
+  }
+  ::close(out[0]);
+  if (timed_out) ::kill(pid, SIGKILL);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (timed_out) {
+    return core::Error(
+        fmt::format("{} did not finish within {} ms (log {})", argv[0], timeout_ms, log.string()));
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    return core::Error(fmt::format("{} {}; the end of {}:\n{}", argv[0], describeStatus(status),
+                                   log.string(), logTail(log, 6)));
+  }
+  return text;
+}
 
 static_assert(interruptedExitCode(SIGINT) == kExitSigint &&
               interruptedExitCode(SIGTERM) == kExitSigterm);
@@ -97,6 +165,8 @@ class Launch {
   void progressTick(bool final = false);
   // Writes the run's outputs; `interrupted`: of the frames made before a signal ended it.
   int finish(bool interrupted);
+  // A live run is up: its pairing and state lines (launcher.h "Live").
+  void printLive();
 
   LaunchOptions opt_;
   v1::WallFile wall_;
@@ -159,14 +229,19 @@ core::Status Launch::setUp() {
     return s.error().context("--dataset");
   }
   if (opt_.bin_dir.empty()) opt_.bin_dir = selfDir();
-  for (const char* b :
-       {"metawall-stated", "metawall-renderd", "metawall-compositord", "metawall-handheld"}) {
+  std::vector<const char*> programs = {"metawall-stated", "metawall-renderd",
+                                       "metawall-compositord", "metawall-handheld"};
+  if (opt_.live && opt_.web) programs.insert(programs.end(), {"metawall-webd", "metawall-ctl"});
+  for (const char* b : programs) {
     if (::access((opt_.bin_dir / b).c_str(), X_OK) != 0) {
       return core::Error(fmt::format("{} is missing (build it: cmake --build build)",
                                      (opt_.bin_dir / b).string()));
     }
   }
-  if (opt_.gaze != "orbit") {
+  if (opt_.live) {
+    // Free-running until a signal: no frame count, nothing judged against a path.
+    opt_.frames = 0;
+  } else if (opt_.gaze != "orbit") {
     setup_.gaze_script = fs::absolute(opt_.gaze);
     // Read with the handheld's own parser, so that a row the handheld would refuse stops the run
     // here, with its file, line and field, before any daemon starts.
@@ -195,8 +270,9 @@ core::Status Launch::setUp() {
   if (ec) return core::Error(fmt::format("--out {}: {}", opt_.out_dir.string(), ec.message()));
   // A previous run's frames would mix with this one's.
   for (const char* sub : {"tiles", "wall", "stats", "logs"}) fs::remove_all(opt_.out_dir / sub, ec);
-  fs::remove(opt_.out_dir / "stats.json", ec);
-  fs::remove(opt_.out_dir / "wall.mp4", ec);
+  for (const char* file : {"stats.json", "wall.mp4", "thumbnail.png", "webd.ports"}) {
+    fs::remove(opt_.out_dir / file, ec);
+  }
   for (const char* sub : {"stats", "logs"}) {
     fs::create_directories(opt_.out_dir / sub, ec);
     if (ec) return core::Error(fmt::format("{}: {}", (opt_.out_dir / sub).string(), ec.message()));
@@ -211,6 +287,7 @@ core::Status Launch::setUp() {
   auto ports = pickLoopbackPorts(*loaded);
   if (!ports) return ports.error();
   wall_ = loopbackWall(*loaded, *ports, fs::absolute(opt_.wall_path).parent_path());
+  if (opt_.live) wall_ = liveWall(wall_, opt_.web, opt_.web_listen);
   setup_.wall_copy = fs::absolute(opt_.out_dir / "wall.textproto");
   if (auto s = writeWallFile(wall_, setup_.wall_copy); !s) return s;
   // Read back the copy as the daemons will: it must load, and its checks are theirs.
@@ -239,6 +316,8 @@ core::Status Launch::setUp() {
   setup_.bin_dir = opt_.bin_dir;
   setup_.dataset_dir = fs::absolute(opt_.dataset_dir);
   setup_.out_dir = fs::absolute(opt_.out_dir);
+  setup_.thumbnail = setup_.out_dir / "thumbnail.png";
+  setup_.webd_port_file = setup_.out_dir / "webd.ports";
   for (DaemonSpec& spec : runDaemons(wall_, opt_, setup_)) {
     fs::path log = opt_.out_dir / "logs" / (spec.name + ".log");
     supervisor_.add(std::move(spec), std::move(log));
@@ -310,6 +389,13 @@ void Launch::onChild() {
 void Launch::onExit(SupervisedDaemon& d, int status) {
   d.last_exit = describeStatus(status);
   if (phase_ == Phase::kDone) return;
+  // The desktop UI's window was closed: the wall goes on, steered by the others.
+  if (opt_.live && d.spec.kind == DaemonKind::kHandheld && WIFEXITED(status) &&
+      WEXITSTATUS(status) == 0) {
+    d.finished = true;
+    fmt::print(stderr, "metawall-launch: the desktop UI (handheld) ended; the wall goes on\n");
+    return;
+  }
   if (d.spec.kind == DaemonKind::kCompositor && WIFEXITED(status) && WEXITSTATUS(status) == 0 &&
       phase_ == Phase::kRunning) {
     d.finished = true;
@@ -320,7 +406,10 @@ void Launch::onExit(SupervisedDaemon& d, int status) {
     for (const auto& x : supervisor_.daemons()) {
       all = all && (x->spec.kind != DaemonKind::kCompositor || x->finished);
     }
-    if (all) enterPhase(Phase::kDone);
+    if (all) {
+      if (opt_.live) fmt::print(stderr, "metawall-launch: the wall's window was closed\n");
+      enterPhase(Phase::kDone);
+    }
     return;
   }
   if (isSetupFailure(status)) {
@@ -350,8 +439,9 @@ void Launch::enterPhase(Phase phase) {
       queueStarts(DaemonKind::kStated);
       break;
     case Phase::kPackets:
-      // A real-time trace starts with the frames (kRunning), and nothing waits at stated.
-      if (opt_.realtime) {
+      // A real-time trace starts with the frames (kRunning), and nothing waits at stated; a live
+      // run has no frame-locked handheld.
+      if (opt_.realtime || opt_.live) {
         enterPhase(Phase::kWall);
         return;
       }
@@ -362,6 +452,10 @@ void Launch::enterPhase(Phase phase) {
       packet_timer_->stop();
       queueStarts(DaemonKind::kRenderer);
       queueStarts(DaemonKind::kCompositor);
+      if (opt_.live) {
+        queueStarts(DaemonKind::kWebd);
+        queueStarts(DaemonKind::kHandheld);
+      }
       break;
     case Phase::kRunning:
       run_started_us_ = net::nowUs();
@@ -376,7 +470,11 @@ void Launch::enterPhase(Phase phase) {
         }
         queueStarts(DaemonKind::kHandheld);
       }
-      if (opt_.progress) progress_timer_->startPeriodic(milliseconds(250));
+      if (opt_.live) {
+        printLive();
+      } else if (opt_.progress) {
+        progress_timer_->startPeriodic(milliseconds(250));
+      }
       break;
     case Phase::kDone:
       loop_.stop();
@@ -396,15 +494,24 @@ void Launch::checkPhase() {
     enterPhase(Phase::kPackets);
   } else if (phase_ == Phase::kWall) {
     for (const auto& d : supervisor_.daemons()) {
-      if ((d->spec.kind == DaemonKind::kRenderer || d->spec.kind == DaemonKind::kCompositor) &&
+      if ((d->spec.kind == DaemonKind::kRenderer || d->spec.kind == DaemonKind::kCompositor ||
+           d->spec.kind == DaemonKind::kWebd) &&
           !d->ready) {
         return;
       }
     }
     phase_timer_->stop();
-    fmt::print("metawall-launch: {} renderers and {} compositors are up; {} frames of {} ({})\n",
-               wall_.renderers_size(), wall_.compositors_size(), opt_.frames, wall_.name(),
-               wall::viewModeName(opt_.mode));
+    if (opt_.live) {
+      fmt::print(
+          "metawall-launch: {} renderers and {} compositor are up; live on {} ({}{}), "
+          "Ctrl-C stops it\n",
+          wall_.renderers_size(), wall_.compositors_size(), wall_.name(),
+          wall::viewModeName(opt_.mode), opt_.overlay ? ", overlay on" : "");
+    } else {
+      fmt::print("metawall-launch: {} renderers and {} compositors are up; {} frames of {} ({})\n",
+                 wall_.renderers_size(), wall_.compositors_size(), opt_.frames, wall_.name(),
+                 wall::viewModeName(opt_.mode));
+    }
     std::fflush(stdout);
     enterPhase(Phase::kRunning);
   }
@@ -447,7 +554,8 @@ void Launch::onTimeout() {
     const DaemonKind k = d->spec.kind;
     const bool due = phase_ == Phase::kStated
                          ? k == DaemonKind::kStated
-                         : (k == DaemonKind::kRenderer || k == DaemonKind::kCompositor);
+                         : (k == DaemonKind::kRenderer || k == DaemonKind::kCompositor ||
+                            k == DaemonKind::kWebd);
     if (due && !d->ready) {
       who += fmt::format("  {} did not say READY=1 ({}); the end of {}:\n{}", d->spec.name,
                          d->pid > 0 ? "still running" : d->last_exit, d->log.string(),
@@ -480,11 +588,11 @@ void Launch::progressTick(bool final) {
 int Launch::finish(bool interrupted) {
   // stats.json from whatever was presented (also after a failure: it says how far it got).
   const MergedStats merged = mergeRunStats(wall_, geometry_, opt_.mode, stats_files_, path_frames_,
-                                           trace_, trace_start_us_);
+                                           trace_, trace_start_us_, /*frame_locked=*/!opt_.live);
   frames_presented_ = merged.frames.size();
   if (!writeStatsJson(opt_.out_dir, merged)) {
     if (result_ == kExitOk) result_ = kExitFailed;
-  } else if (merged.frames.empty()) {
+  } else if (merged.frames.empty() || opt_.live) {
     // Nothing to draw (a run stopped before its first frame); a previous run's picture must not
     // pass for this one's.
     std::error_code ec;
@@ -493,6 +601,11 @@ int Launch::finish(bool interrupted) {
     plotFrames(opt_.out_dir);
   }
   if (result_ != kExitOk) return result_;
+  if (opt_.live) {
+    fmt::print("metawall-launch: wrote {}: stats.json, thumbnail.png, logs/\n",
+               opt_.out_dir.string());
+    return result_;
+  }
   if (!opt_.images) {
     fmt::print("metawall-launch: wrote {}: stats.json, logs/ (no images: --no-images)\n",
                opt_.out_dir.string());
@@ -510,6 +623,38 @@ int Launch::finish(bool interrupted) {
     result_ = kExitFailed;
   }
   return result_;
+}
+
+void Launch::printLive() {
+  if (opt_.web) {
+    // The port webd bound (its READY=1 came after its port file), on its listen host or, for a
+    // wildcard, this machine's address that a phone on the same network reaches.
+    const fs::path ports = setup_.webd_port_file;
+    std::ifstream in(ports);
+    std::stringstream text;
+    text << in.rdbuf();
+    auto port = webdPortFromFile(text.str());
+    core::Result<std::string> base =
+        port ? webBaseUrl(wall_.web().listen(), *port, firstNonLoopbackIpv4())
+             : core::Result<std::string>(port.error());
+    core::Result<std::string> paired =
+        base ? runTool({(opt_.bin_dir / "metawall-ctl").string(), "pair", "--wall",
+                        setup_.wall_copy.string(), "--stream-key", setup_.stream_key.string(),
+                        "--url", *base},
+                       opt_.out_dir / "logs" / "ctl-pair.log", kPairTimeoutMs)
+             : core::Result<std::string>(base.error().context(ports.string()));
+    if (paired) {
+      fmt::print("{}", *paired);
+      if (!paired->empty() && paired->back() != '\n') fmt::print("\n");
+    } else {
+      fmt::print(stderr,
+                 "metawall-launch: warning: no web handheld page to show: {}; the wall runs on "
+                 "(metawall-ctl pair prints the page's address)\n",
+                 paired.error().message());
+    }
+  }
+  fmt::print("state: metawall-ctl --query {} state\n", stated_query_);
+  std::fflush(stdout);
 }
 
 int Launch::run() {
@@ -557,7 +702,7 @@ int Launch::run() {
     if (phase_ != Phase::kDone) enterPhase(Phase::kStated);
   });
   loop_.run();
-  if (opt_.progress && run_started_us_ != 0) {
+  if (opt_.progress && !opt_.live && run_started_us_ != 0) {
     progressTick(/*final=*/true);
     if (tty_) fmt::print("\n");
   }
@@ -577,7 +722,12 @@ int Launch::run() {
   int code = finish(interrupted);
   if (interrupted && code == kExitOk) code = interruptedExitCode(signal_);
   const std::string summary = runSummary(opt_.out_dir);
-  if (interrupted) {
+  if (interrupted && opt_.live) {
+    fmt::print("metawall-launch: live run stopped by {} after {} frames{}{}\n",
+               signal_ == SIGINT ? "SIGINT" : "SIGTERM", frames_presented_,
+               frames_presented_ > 0 && !summary.empty() ? ": " : "",
+               frames_presented_ > 0 ? summary : "");
+  } else if (interrupted) {
     // How far it got; the summary of no frames would be a row of zeros.
     const std::string whole =
         opt_.images && frames_presented_ > 0

@@ -100,6 +100,33 @@ v1::WallFile loopbackWall(const v1::WallFile& wall, const LoopbackPorts& ports,
   return out;
 }
 
+v1::WallFile liveWall(const v1::WallFile& wall, bool web, const std::string& web_listen) {
+  v1::WallFile out = wall;
+  out.clear_compositors();
+  const v1::Compositor* master = nullptr;
+  for (const auto& c : wall.compositors()) {
+    if (c.id() == 0) master = &c;
+  }
+  auto* only = out.add_compositors();
+  if (master != nullptr) *only = *master;
+  only->set_id(0);
+  only->clear_tiles();
+  for (const auto& c : wall.compositors()) {
+    for (const auto& t : c.tiles()) *only->add_tiles() = t;
+  }
+  if (!web) {
+    out.clear_web();
+    return out;
+  }
+  auto* w = out.mutable_web();
+  w->set_listen(web_listen);
+  w->set_host("127.0.0.1");
+  w->clear_public_url();
+  if (w->first_device() == 0) w->set_first_device(kDefaultWebFirstDevice);
+  if (w->max_phones() == 0) w->set_max_phones(kDefaultWebMaxPhones);
+  return out;
+}
+
 core::Status writeWallFile(const v1::WallFile& wall, const std::filesystem::path& path) {
   std::string text;
   if (!google::protobuf::TextFormat::PrintToString(wall, &text)) {

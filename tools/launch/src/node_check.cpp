@@ -409,6 +409,7 @@ NodeNeeds nodeNeeds(const v1::WallFile& wall, const NodeUnits& units, const Unit
     add(NeedKind::kProgram, o.bin_dir / "metawall-compositord",
         fmt::format("executable: compositors {}", idList(units.compositors)));
   }
+  if (units.webd) add(NeedKind::kProgram, o.bin_dir / "metawall-webd", "executable: webd");
   // config_dir's files, then the key, in the order units writes them.
   for (const auto& f : units.files) {
     if (*f.path.begin() != "metawall") continue;

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include "metawall/core/host_port.h"
 #include "metawall/dataset/dataset.h"
 #include "prep_node_hint.h"
 
@@ -17,6 +18,11 @@ core::Status checkRunOptions(const LaunchOptions& options) {
       options.ready_timeout_s > 86400) {
     return core::Error(fmt::format("--ready-timeout {}: must be a number of seconds in (0, 86400]",
                                    options.ready_timeout_s));
+  }
+  if (options.live && options.web) {
+    if (auto hp = core::parseHostPort(options.web_listen); !hp) {
+      return hp.error().context("--web-listen");
+    }
   }
   return {};
 }

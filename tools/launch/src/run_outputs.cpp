@@ -41,11 +41,11 @@ MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& ge
                           const std::map<uint32_t, std::vector<fs::path>>& stats_files,
                           uint64_t script_frames,
                           const std::vector<StatsMergeOptions::TraceRow>& trace,
-                          uint64_t trace_start_us) {
+                          uint64_t trace_start_us, bool frame_locked) {
   StatsMergeOptions mo;
   mo.mode = mode;
   mo.script_frames = script_frames;
-  mo.frame_locked = trace.empty();
+  mo.frame_locked = frame_locked && trace.empty();
   mo.trace = trace;
   mo.trace_start_us = trace_start_us;
   mo.border_band_px = static_cast<int>(wall.border_band_px());

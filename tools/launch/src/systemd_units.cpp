@@ -106,6 +106,15 @@ std::string sysusersEntry(const std::string& group) {
 
 }  // namespace
 
+std::string webHost(const v1::WallFile& wall) {
+  if (!wall.has_web()) return {};
+  if (!wall.web().host().empty()) return wall.web().host();
+  for (const auto& c : wall.compositors()) {
+    if (c.id() == 0) return hostOf(c.listen());
+  }
+  return {};
+}
+
 std::string detectGpu(const std::filesystem::path& dev, int& nvidia_gpus) {
   nvidia_gpus = 0;
   std::error_code ec;
@@ -195,6 +204,8 @@ std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix) {
                    daemonUnit(header("metawall-renderd@"), kRenderdUnitTemplate, o)});
   files.push_back({units / "metawall-compositord@.service",
                    daemonUnit(header("metawall-compositord@"), kCompositordUnitTemplate, o)});
+  files.push_back(
+      {units / "metawall-webd.service", daemonUnit(header("metawall-webd"), kWebdUnitTemplate, o)});
   // A tracker's bridge opens no stream, so it gets no stream key: it reads untrusted datagrams
   // and needs only its device's key (a drop-in, as its template says).
   files.push_back({units / "metawall-bridge@.service",
@@ -237,9 +248,14 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   if (!udp_host.empty()) hosts.insert(udp_host);
   if (!query_host.empty()) hosts.insert(query_host);
   u.stated = udp_host == o.node || query_host == o.node;
+  const std::string web_host = webHost(wall);
+  if (!web_host.empty()) hosts.insert(web_host);
+  u.webd = !web_host.empty() && web_host == o.node;
   std::sort(u.renderers.begin(), u.renderers.end());
   std::sort(u.compositors.begin(), u.compositors.end());
-  if (!u.stated && u.renderers.empty() && u.compositors.empty()) {
+  // The master's thumbnail, for the page webd serves, where both run on this node.
+  const bool thumbnail = u.webd && !u.compositors.empty() && u.compositors.front() == 0;
+  if (!u.stated && u.renderers.empty() && u.compositors.empty() && !u.webd) {
     hosts.erase("");
     return core::Error(fmt::format("node {} runs no daemon of wall '{}' (its hosts: {})", o.node,
                                    wall.name(), fmt::join(hosts, ", ")));
@@ -255,6 +271,21 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   };
 
   u.files.push_back({"metawall/wall.textproto", wall_text});
+  // The device keys of a signed wall as a credential: with DynamicUser= no file can belong to the
+  // daemon's user, so the keys file stays root's alone (0600) and systemd hands the daemon a copy.
+  // stated checks the devices' packets with them, webd signs its phones' packets.
+  const auto addKeysDropIn = [&](const std::string& daemon) {
+    if (wall.keys_file().empty()) return;
+    const std::filesystem::path keys = wall.keys_file();
+    const std::string source = keys.is_absolute() ? keys.string() : (o.config_dir / keys).string();
+    u.files.push_back({fmt::format("systemd/{}.service.d/keys.conf", daemon),
+                       header(daemon + "'s device keys") +
+                           // The main unit's ExecStart= takes $METAWALL_KEYS_ARGS, so the drop-in
+                           // does not repeat (and drift from) its command line.
+                           fmt::format("[Service]\nLoadCredential=keys:{}\n"
+                                       "Environment=\"METAWALL_KEYS_ARGS=--keys %d/keys\"\n",
+                                       source)});
+  };
   if (u.stated) {
     u.instances.push_back("metawall-stated.service");
     u.files.push_back(
@@ -262,20 +293,7 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
     u.files.push_back({"metawall/stated.env", header("metawall-stated") +
                                                   envLine("METAWALL_WALL", wall_path) +
                                                   envLine("METAWALL_ARGS", "")});
-    if (!wall.keys_file().empty()) {
-      // The device keys as a credential: with DynamicUser= no file can belong to stated's user,
-      // so the keys file stays root's alone (0600) and systemd hands stated a copy.
-      const std::filesystem::path keys = wall.keys_file();
-      const std::string source =
-          keys.is_absolute() ? keys.string() : (o.config_dir / keys).string();
-      u.files.push_back({"systemd/metawall-stated.service.d/keys.conf",
-                         header("metawall-stated's device keys") +
-                             // The main unit's ExecStart= takes $METAWALL_KEYS_ARGS, so the drop-in
-                             // does not repeat (and drift from) its command line.
-                             fmt::format("[Service]\nLoadCredential=keys:{}\n"
-                                         "Environment=\"METAWALL_KEYS_ARGS=--keys %d/keys\"\n",
-                                         source)});
-    }
+    addKeysDropIn("metawall-stated");
     const std::string rule = udevRule(wall, o.usb_group);
     if (!rule.empty()) {
       u.files.push_back({std::filesystem::path("udev") / kUdevMarkRuleFile, rule});
@@ -305,11 +323,36 @@ core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& w
   }
   for (uint32_t id : u.compositors) {
     u.instances.push_back(fmt::format("metawall-compositord@{}.service", id));
+    const bool thumb = thumbnail && id == 0;
+    u.files.push_back({fmt::format("metawall/compositord-{}.env", id),
+                       header(fmt::format("metawall-compositord {}", id)) +
+                           envLine("METAWALL_WALL", wall_path) +
+                           envLine("METAWALL_MODE", wall::viewModeName(o.mode)) +
+                           envLine("METAWALL_OUT", o.compositor_out) +
+                           envLine("METAWALL_ARGS",
+                                   thumb ? fmt::format("--out thumb:{}", kWebThumbnailFile) : "")});
+    if (thumb) {
+      // webd is another dynamic user: the thumbnail lives in a runtime directory (not in the
+      // private StateDirectory) that every user may read, and is written world-readable; a
+      // restart keeps it, so the page keeps its picture meanwhile.
+      const std::string dir = std::filesystem::path(kWebThumbnailDir).filename().string();
+      u.files.push_back(
+          {"systemd/metawall-compositord@0.service.d/thumbnail.conf",
+           header("metawall-compositord 0's thumbnail for metawall-webd") +
+               fmt::format("[Service]\nRuntimeDirectory={}\nRuntimeDirectoryMode=0755\n"
+                           "RuntimeDirectoryPreserve=restart\nUMask=0022\n",
+                           dir)});
+    }
+  }
+  if (u.webd) {
+    u.instances.push_back("metawall-webd.service");
+    u.files.push_back({"systemd/metawall-webd.service", unit("metawall-webd", kWebdUnitTemplate)});
+    addKeysDropIn("metawall-webd");
     u.files.push_back(
-        {fmt::format("metawall/compositord-{}.env", id),
-         header(fmt::format("metawall-compositord {}", id)) + envLine("METAWALL_WALL", wall_path) +
-             envLine("METAWALL_MODE", wall::viewModeName(o.mode)) +
-             envLine("METAWALL_OUT", o.compositor_out) + envLine("METAWALL_ARGS", "")});
+        {"metawall/webd.env",
+         header("metawall-webd") + envLine("METAWALL_WALL", wall_path) +
+             envLine("METAWALL_ARGS",
+                     thumbnail ? fmt::format("--thumbnail {}", kWebThumbnailFile) : "")});
   }
   std::string target = replaceAll(fillTemplate(kTargetTemplate, o), "@NODE@", o.node);
   target = replaceAll(std::move(target), "@INSTANCES_COMMENT@",

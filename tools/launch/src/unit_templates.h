@@ -8,6 +8,7 @@ extern const char* const kStatedUnitTemplate;
 extern const char* const kRenderdUnitTemplate;
 extern const char* const kCompositordUnitTemplate;
 extern const char* const kBridgeUnitTemplate;
+extern const char* const kWebdUnitTemplate;
 extern const char* const kTargetTemplate;
 extern const char* const kUdevRuleTemplate;
 

@@ -24,13 +24,17 @@ struct SinkContext {
   uint32_t bezel_rgb = 0x000000;  // stitched outputs, 0xRRGGBB
   std::filesystem::path kms_device = "/dev/dri/card0";
   std::string window_title = "metawall";
-  std::function<void()> on_window_close;  // see WindowOptions::on_close
+  std::function<void()> on_window_close;    // see WindowOptions::on_close
+  std::function<void(char)> on_window_key;  // see WindowOptions::on_key
 };
 
 // The specs, one per sink:
 //   png:DIR                    PngTileSink: DIR/tiles/c{col}_r{row}/frame_NNNNN.png
 //   wall:DIR                   StitchedWallSink: DIR/wall/frame_NNNNN.png
 //   movie:FILE.mp4             MovieSink of the whole wall stitched
+//   thumb:FILE[@WxH]           ThumbnailSink: the whole wall stitched (ctx.tiles, when given,
+//                              are the tiles it waits for), scaled to fit WxH (default 480x270,
+//                              aspect kept), FILE replaced atomically at most every 200 ms
 //   movie-tile:FILE.mp4        MovieSink of the compositor's tile; with several tiles, FILE must
 //                              hold "{col}" and "{row}" and there is one movie per tile
 //   window[:wall][@WxH]        WindowSink of the compositor's tiles (":wall": the whole wall),

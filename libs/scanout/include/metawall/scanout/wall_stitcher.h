@@ -23,6 +23,11 @@ class WallStitcher {
  public:
   // Precondition: wall::validateGeometry(geometry) is ok. The canvas covers the whole plane.
   WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba);
+  // The same, but a frame is complete once it has every tile of `expected` (a compositor that
+  // scans out only some tiles of the wall); empty means every tile. Other tiles are placed but
+  // not waited for. Precondition: each of `expected` lies in the grid.
+  WallStitcher(const wall::WallGeometry& geometry, uint32_t bezel_rgba,
+               std::span<const TileCoord> expected);
 
   // Places `tiles` of frame `frame` on the canvas. Returns true when frame `frame` now has every
   // tile of the wall; canvas() then shows exactly that frame until the next add(). Errors, with
@@ -33,7 +38,8 @@ class WallStitcher {
   // The frame being assembled and how many of its tiles have arrived (0 when none is pending).
   uint64_t pendingFrame() const { return pending_frame_; }
   int pendingTiles() const { return received_count_; }
-  int tileCount() const { return static_cast<int>(received_.size()); }
+  // The tiles a frame needs to be complete.
+  int tileCount() const { return expected_count_; }
 
   uint64_t framesCompleted() const { return frames_completed_; }
   uint64_t framesDropped() const { return frames_dropped_; }
@@ -42,6 +48,8 @@ class WallStitcher {
  private:
   WallCanvas canvas_;
   std::vector<bool> received_;  // per tile, row-major, of pending_frame_
+  std::vector<bool> expected_;  // per tile, row-major: a frame waits for it
+  int expected_count_ = 0;
   int received_count_ = 0;
   uint64_t pending_frame_ = 0;
   uint64_t last_complete_ = 0;

@@ -31,6 +31,11 @@ struct WindowOptions {
   // Called once, from present() or pumpEvents() on the loop thread, when the user closes the
   // window (or the window system asks the program to quit). A daemon stops its loop there.
   std::function<void()> on_close;
+  // Called from present() or pumpEvents() on the loop thread for each key pressed in the window
+  // that types a printable ASCII character, with that character (letters in lower case, as SDL's
+  // key codes name them); other keys are ignored. A daemon toggles its options there (the
+  // compositor's overlay: 'o').
+  std::function<void(char)> on_key;
 };
 
 // Shows what it is given at once: each present() draws its tiles into the canvas and updates the

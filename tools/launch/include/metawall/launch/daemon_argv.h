@@ -23,7 +23,7 @@ namespace metawall::launch {
 // the handheld follows stated (--follow), so it sends no more than a window ahead of the wall.
 inline constexpr int kHandheldRate = 1000;
 
-enum class DaemonKind { kStated, kRenderer, kCompositor, kHandheld };
+enum class DaemonKind { kStated, kRenderer, kCompositor, kHandheld, kWebd };
 
 // One daemon of the run.
 struct DaemonSpec {
@@ -47,17 +47,26 @@ struct RunSetup {
   std::filesystem::path stream_key;
   uint32_t handheld_device = 1;    // the device the handheld sends as
   std::string handheld_keys_file;  // a signed wall's keys file (--key); empty: unsigned
+  // A live run: the master's thumbnail (thumb: output, metawall-webd --thumbnail) and webd's
+  // port file.
+  std::filesystem::path thumbnail;
+  std::filesystem::path webd_port_file;
 };
 
-// metawall-stated, with --stream-key.
-std::vector<std::string> statedArgv(const RunSetup& setup);
+// The live master's window: the whole wall, scaled to fit 1280x720 (scanout::WindowOptions).
+inline constexpr const char* kLiveWindowSpec = "window:wall";
+
+// metawall-stated, with --stream-key; --open-queries in a live run (launcher.h "Live").
+std::vector<std::string> statedArgv(const RunSetup& setup, bool live = false);
 // metawall-renderd for renderer `id`: --mode, --stream-key, and --no-cull / --lod when the
 // options ask.
 std::vector<std::string> rendererArgv(const LaunchOptions& options, const RunSetup& setup,
                                       uint32_t id);
 // metawall-compositord for compositor `id`: the run's frames, --start-wait-ms from
 // ready_timeout_s, --stream-key, png: tiles under out_dir unless images is off, the governor's
-// --target-ms for the master (id 0) only, and --deadline-ms when set. Without --stats: each start
+// --target-ms for the master (id 0) only, --deadline-ms when set and --overlay when asked. A live
+// run's compositors run until signalled (--frames 0) and its master scans out to kLiveWindowSpec
+// and thumb:setup.thumbnail instead of png: tiles. Without --stats: each start
 // adds its own (compositorStatsPath), so that a restart does not truncate the earlier lines.
 std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunSetup& setup,
                                         uint32_t id);
@@ -70,10 +79,17 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
 std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
                                       const std::string& stated_udp,
                                       const std::string& stated_query = {});
+// A live run's desktop UI: metawall-handheld --ui on setup.handheld_device (--keys on a signed
+// wall), sending to `stated_udp`.
+std::vector<std::string> handheldUiArgv(const RunSetup& setup, const std::string& stated_udp);
+// metawall-webd on the wall copy, listening on `listen` (the copy's web.listen), with the run's
+// stream key, its port file and the master's thumbnail.
+std::vector<std::string> webdArgv(const RunSetup& setup, const std::string& listen);
 
 // Every daemon of `wall` (the loopback copy), in the order above: stated, the renderers and the
 // compositors in wall-file order, the handheld. `options.frames` must be resolved already (not
-// 0).
+// 0). A live run has no frame-locked handheld: the desktop UI with options.ui, then webd with
+// options.web.
 std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions& options,
                                    const RunSetup& setup);
 

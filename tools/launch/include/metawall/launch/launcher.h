@@ -38,6 +38,21 @@
 // terminal's Ctrl-C reaches only the launcher, which stops them in order) and gets SIGTERM if the
 // launcher dies (PR_SET_PDEATHSIG).
 //
+// Live (--live). The loopback copy gives every tile to compositor 0 (live_wall.h), so that the
+// master holds the whole wall: it scans out to window:wall (scaled to fit 1280x720) and to
+// thumb:out_dir/thumbnail.png, nothing else; the compositors run until signalled (no --frames) and
+// no frame-locked handheld is started. Steering comes from metawall-webd (the page's phones, a
+// device each from web.first_device on), metawall-handheld --ui (with ui) and the wall file's USB
+// pointers, which stated reads itself. stated serves its queries without the stream key's
+// handshake (--open-queries; it listens on 127.0.0.1 only), so that the printed
+// `metawall-ctl --query ADDR state` works as it stands. Once every renderer, compositor and webd
+// said READY=1, the launcher prints the pairing of `metawall-ctl pair` (its `handheld page: URL`
+// line and QR code) and `state: metawall-ctl --query ADDR state`. The run ends at a signal (exit
+// 130 / 143) or when the window is closed (exit 0); it then writes stats.json of the frames shown
+// (no wall frames, movie or frames.png). The web handheld's base URL is webd's bound port on its
+// listen host, a wildcard host replaced by this machine's first non-loopback IPv4 address
+// (web_url.h).
+//
 // Output (`out_dir`): wall.textproto (the copy), stream.key (the run's stream key, mode 0600:
 // what a tool that queries this run's stated needs, e.g. metawall-ctl --stream-key),
 // logs/<name>.log (stdout and stderr of stated, renderd-R, compositord-C, handheld),
@@ -92,6 +107,19 @@ struct LaunchOptions {
   // false: every renderer draws its whole partition each frame (metawall-renderd --no-cull), as
   // the paper measured its flat timings; the images are the same.
   bool cull = true;
+  // Every compositor draws the overlay (metawall-compositord --overlay): the gaze and each level's
+  // viewport, into every output.
+  bool overlay = false;
+
+  // --live (launcher.h "Live"): the stack free-running until a signal, the whole wall in one
+  // window and a thumbnail, steered by the web handheld, the desktop UI or a USB pointer.
+  bool live = false;
+  // Live: metawall-handheld --ui on a device of its own (setup: RunSetup::handheld_device).
+  bool ui = false;
+  // Live: metawall-webd and its pairing; false (--no-web) runs without them.
+  bool web = true;
+  // Live: where metawall-webd listens (the loopback wall's web.listen); port 0: the kernel picks.
+  std::string web_listen = "0.0.0.0:8080";
 };
 
 // Exit codes of run().

@@ -39,6 +39,19 @@ core::Result<LoopbackPorts> pickLoopbackPorts(const v1::WallFile& wall);
 v1::WallFile loopbackWall(const v1::WallFile& wall, const LoopbackPorts& ports,
                           const std::filesystem::path& wall_dir);
 
+// The web handheld's device range when the wall file says nothing (WebHandheld's defaults).
+inline constexpr uint32_t kDefaultWebFirstDevice = 100;
+inline constexpr uint32_t kDefaultWebMaxPhones = 8;
+
+// Pure: the wall a live run (launcher.h "Live") gives its daemons, from the loopback copy
+// `wall`: every tile of every compositor goes to compositor 0, in the wall file's order, and the
+// other compositors are left out, so that the master composites and shows the whole wall (the
+// wall's fingerprint leaves the compositors out, so the data set still matches). With `web` it
+// has a web section listening on `web_listen`, its device range the wall file's or the defaults
+// above written out (so that metawall-webd and `metawall-ctl pair` agree on it), its host
+// 127.0.0.1 and no public_url (the launcher finds the URL itself); without, none.
+v1::WallFile liveWall(const v1::WallFile& wall, bool web, const std::string& web_listen);
+
 // Writes `wall` in protobuf text format to `path` through a temporary file and a rename.
 core::Status writeWallFile(const v1::WallFile& wall, const std::filesystem::path& path);
 

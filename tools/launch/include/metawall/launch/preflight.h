@@ -18,7 +18,7 @@ namespace metawall::launch {
 
 // Pure: the options a run's outputs and phases depend on, each error naming its flag: --fps must
 // be in [1, 1000] (wall.mp4's rate, scanout::MovieWriter's range), --ready-timeout a finite
-// number of seconds in (0, 86400].
+// number of seconds in (0, 86400], and a live run's --web-listen HOST:PORT.
 core::Status checkRunOptions(const LaunchOptions& options);
 
 // Reads `dataset_dir`/manifest.textproto and checks it as every renderer of `wall` will before it

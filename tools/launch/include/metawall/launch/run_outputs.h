@@ -25,13 +25,14 @@ namespace metawall::launch {
 // Every compositor's stats lines (`stats_files`: compositor id -> its files, one per start, in
 // start order) merged for a run of `wall` in `mode` ("foveated" or "fullres"), its frames judged
 // against a handheld path that ends on frame `script_frames` (StatsMergeOptions; 0: unknown),
-// or, for a real-time run, against the trace played from `trace_start_us` (not frame-locked).
+// or, for a real-time run, against the trace played from `trace_start_us` (not frame-locked);
+// `frame_locked` false (a live run) judges no frame against a path.
 MergedStats mergeRunStats(const v1::WallFile& wall, const wall::WallGeometry& geometry,
                           wall::ViewMode mode,
                           const std::map<uint32_t, std::vector<std::filesystem::path>>& stats_files,
                           uint64_t script_frames = 0,
                           const std::vector<StatsMergeOptions::TraceRow>& trace = {},
-                          uint64_t trace_start_us = 0);
+                          uint64_t trace_start_us = 0, bool frame_locked = true);
 
 // Writes out_dir/stats.json from `merged` through a temporary file and a rename. False, after
 // saying so on stderr, when it cannot be written.

@@ -11,8 +11,13 @@
 // replaced, since every node of the wall must hold the same one.
 //
 // Which daemons run on `node`: renderers whose `host` is node; compositors whose `listen` host
-// is node; stated when the host of stated.udp or of stated.query (tcp:HOST:PORT) is node. Node
-// names are compared as written (a wall file that says 10.0.0.5 wants --node 10.0.0.5).
+// is node; stated when the host of stated.udp or of stated.query (tcp:HOST:PORT) is node;
+// metawall-webd, for a wall with a web section, on webHost(). Node names are compared as written
+// (a wall file that says 10.0.0.5 wants --node 10.0.0.5).
+//
+// The web handheld's thumbnail: on webd's node, the master compositor (when it runs there) also
+// scans out to thumb:kWebThumbnailFile, in a runtime directory of its own that its drop-in makes
+// readable by every user (webd runs as another dynamic user), and webd gets --thumbnail of it.
 #pragma once
 
 #include <cstdint>
@@ -60,6 +65,14 @@ std::string detectGpu(const std::filesystem::path& dev, int& nvidia_gpus);
 // or one of its interface addresses.
 bool isLocalNode(const std::string& node);
 
+// The web handheld's node: the wall's web.host, else the host of the master compositor's listen
+// address; empty for a wall without a web section.
+std::string webHost(const v1::WallFile& wall);
+
+// The master compositor's thumbnail on webd's node (RuntimeDirectory= of its drop-in).
+inline constexpr const char* kWebThumbnailDir = "/run/metawall-thumbnail";
+inline constexpr const char* kWebThumbnailFile = "/run/metawall-thumbnail/thumbnail.png";
+
 // The stream key's name in config_dir (and in the output's metawall/).
 inline constexpr const char* kStreamKeyFile = "stream.key";
 
@@ -70,6 +83,7 @@ struct GeneratedFile {
 
 struct NodeUnits {
   bool stated = false;
+  bool webd = false;                  // metawall-webd runs here (webHost)
   std::vector<uint32_t> renderers;    // ids on this node, ascending
   std::vector<uint32_t> compositors;  // ids on this node, ascending
   // Instance names to enable, e.g. "metawall-renderd@3.service".
@@ -82,10 +96,10 @@ struct NodeUnits {
 
 // The units of `node`. `wall_text` is the wall file as given, installed as
 // config_dir/wall.textproto. renderd's unit may open the devices of options.gpu. Every unit
-// (stated, renderd@, compositord@) loads config_dir/stream.key as its credential "stream-key", and
-// its header says that the key must be on every node of the wall at that path. An Error when the
-// node runs nothing, listing the hosts the wall names, when mode is neither foveated nor fullres,
-// or gpu is none of mesa, nvidia, none.
+// (stated, renderd@, compositord@, webd) loads config_dir/stream.key as its credential
+// "stream-key", and its header says that the key must be on every node of the wall at that path. An
+// Error when the node runs nothing, listing the hosts the wall names, when mode is neither foveated
+// nor fullres, or gpu is none of mesa, nvidia, none.
 core::Result<NodeUnits> nodeUnits(const v1::WallFile& wall, const std::string& wall_text,
                                   const UnitOptions& options);
 
@@ -107,13 +121,14 @@ std::string udevRule(const v1::WallFile& wall, const std::string& group);
 std::string usbGroupRule(const std::string& group);
 
 // The packaged defaults for an installation under `prefix` (/usr for the Debian package), paths
-// relative to the prefix: lib/systemd/system/ (the three daemon units and metawall.target),
-// lib/udev/rules.d/ (usbGroupRule of metawall-usb) and lib/sysusers.d/metawall.conf (that group).
-// The same templates and substitutions as nodeUnits, for no wall: programs in PREFIX/bin,
-// configuration in /etc/metawall, notes in PREFIX/share/doc/metawall, renderd's devices as for
-// --gpu mesa, every daemon unit loading /etc/metawall/stream.key, and a metawall.target without
-// Wants= (each enabled instance joins it through its WantedBy=metawall.target). A node's own units
-// from nodeUnits, installed in /etc, take their place by name.
+// relative to the prefix: lib/systemd/system/ (the daemon units, webd's and the bridge's among
+// them, and metawall.target), lib/udev/rules.d/ (usbGroupRule of metawall-usb) and
+// lib/sysusers.d/metawall.conf (that group). The same templates and substitutions as nodeUnits,
+// for no wall: programs in PREFIX/bin, configuration in /etc/metawall, notes in
+// PREFIX/share/doc/metawall, renderd's devices as for --gpu mesa, every daemon unit loading
+// /etc/metawall/stream.key, and a metawall.target without Wants= (each enabled instance joins it
+// through its WantedBy=metawall.target). A node's own units from nodeUnits, installed in /etc, take
+// their place by name.
 std::vector<GeneratedFile> packagedUnits(const std::filesystem::path& prefix);
 
 // Writes every file under `dir` (created as needed), each through a temporary name and a rename.
