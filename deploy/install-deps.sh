@@ -51,8 +51,9 @@ packages=(
   # integration tests (tests/integration/bridge) in Debian's Python
   libzmq3-dev libmsgpack-cxx-dev python3-zmq python3-msgpack
   # metawall-webd: the web handheld's HTTP + WebSocket server; metawall-ctl pair's QR code; its
-  # tests drive Debian's chromium, headless, through selenium and chromedriver
-  libwebsockets-dev libqrencode-dev chromium chromium-driver python3-selenium
+  # tests drive Debian's chromium, headless, through selenium and chromedriver, and read the live
+  # window back with python3-xlib
+  libwebsockets-dev libqrencode-dev chromium chromium-driver python3-selenium python3-xlib
   # metawall-launch: reading the compositors' stats lines and writing stats.json
   nlohmann-json3-dev
   # metawall-launch's frames.png and the bench's side-by-side plots (tools/launch/plot_frames.py)

@@ -13,6 +13,9 @@ CASE:
   phones       8 phones at once (8 pages side by side, each dragged in turn, a move per phone
                per tick): every phone's updates reach stated, none lost
   latency      the figure: 1,000 touch moves, page-to-snapshot p50 and p95 (with --json FILE)
+  live         metawall-launch --live --overlay under an Xvfb of its own: the page it prints pairs,
+               and a drag on it moves the overlay's gaze marker in the wall's window (its pixels
+               read back from the X server) and stated's gaze; Ctrl-C ends the run with 130
 
 Screenshots of the pages go to --artifacts.
 """
@@ -414,6 +417,118 @@ def case_latency(stack, artifacts, args):
         driver.quit()
 
 
+def grab_window(display, title):
+    """The pixels of the top-level window named `title` as rows of (r, g, b), or None."""
+    from Xlib import X
+    root = display.screen().root
+    for w in root.query_tree().children:
+        try:
+            name = w.get_wm_name()
+        except Exception:  # a window that went away meanwhile
+            continue
+        if name != title:
+            continue
+        g = w.get_geometry()
+        raw = w.get_image(0, 0, g.width, g.height, X.ZPixmap, 0xFFFFFFFF).data
+        # 24-bit depth, 32 bits a pixel: B, G, R, X in memory.
+        return [[(raw[4 * (y * g.width + x) + 2], raw[4 * (y * g.width + x) + 1],
+                  raw[4 * (y * g.width + x)]) for x in range(g.width)] for y in range(g.height)]
+    return None
+
+
+def marker_centre(image):
+    """The centre of the overlay's gaze marker (magenta, 255, 0, 255) in window pixels."""
+    xs, ys = [], []
+    for y, row in enumerate(image):
+        for x, p in enumerate(row):
+            if p == (255, 0, 255):
+                xs.append(x)
+                ys.append(y)
+    return (sum(xs) / len(xs), sum(ys) / len(ys)) if len(xs) >= 20 else None
+
+
+def case_live(bin_dir, source_dir, work, artifacts):
+    from Xlib import display as xdisplay
+    wall_file = os.path.join(source_dir, "deploy/walls/demo-3x3.textproto")
+    dataset = os.path.join(work, "dataset")
+    subprocess.run([os.path.join(bin_dir, "metawall-prep"), "--wall", wall_file, "--out", dataset,
+                    "--synthetic", "skeleton", "--triangles", "20000", "--quiet"], check=True,
+                   timeout=120)
+    procs = []
+    try:
+        read_fd, write_fd = os.pipe()
+        procs.append(subprocess.Popen(["/usr/bin/Xvfb", "-displayfd", str(write_fd), "-nolisten",
+                                       "tcp", "-screen", "0", "1280x800x24"], pass_fds=[write_fd],
+                                      stderr=subprocess.DEVNULL))
+        os.close(write_fd)
+        with os.fdopen(read_fd) as f:
+            display_name = ":" + f.readline().strip()
+        env = dict(os.environ, DISPLAY=display_name, SDL_VIDEODRIVER="x11")
+        out = os.path.join(work, "out")
+        launch = subprocess.Popen(
+            [os.path.join(bin_dir, "metawall-launch"), "--live", "--overlay", "--wall", wall_file,
+             "--dataset", dataset, "--out", out, "--web-listen", "127.0.0.1:0", "--no-progress"],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        procs.append(launch)
+        page_url, lines = None, []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = launch.stdout.readline()
+            if not line:
+                fail("metawall-launch --live ended before it was ready:\n" + "".join(lines))
+            lines.append(line)
+            m = re.match(r"^handheld page: (\S+)$", line.strip())
+            if m:
+                page_url = m.group(1)
+            if line.startswith("state: "):
+                break
+        if not page_url:
+            fail("metawall-launch --live printed no 'handheld page:' line:\n" + "".join(lines))
+        print(f"live: {page_url}")
+        x = xdisplay.Display(display_name)
+        title = "metawall compositor 0"
+        image = wait_for("the wall's window with the gaze marker at the centre", lambda: (
+            lambda im: im if im and marker_centre(im) else None)(grab_window(x, title)),
+            timeout_s=20, period_s=0.1)
+        print(f"live: window {len(image[0])}x{len(image)}, marker at {marker_centre(image)}")
+        driver = browser()
+        try:
+            driver.get(page_url)
+            wait_for("the page to pair", lambda: (page_state(driver) or {}).get("connected"))
+            wall = box(driver, "wall")
+            drag(driver, [wall_point(wall, 0.5 + 0.25 * i / 20, 0.5 + 0.2 * i / 20)
+                          for i in range(21)])
+            want = (0.75 * len(image[0]), 0.7 * len(image))
+
+            def moved():
+                im = grab_window(x, title)
+                c = im and marker_centre(im)
+                return im if c and abs(c[0] - want[0]) <= 3 and abs(c[1] - want[1]) <= 3 else None
+            image = wait_for(f"the window's gaze marker at {want}", moved, timeout_s=10,
+                             period_s=0.1)
+            print(f"live: after the drag the marker is at {marker_centre(image)}")
+            time.sleep(1.0)  # the page's thumbnail catches up
+            driver.save_screenshot(os.path.join(artifacts, "web_handheld_live_page.png"))
+        finally:
+            driver.quit()
+        import numpy
+        import matplotlib.image
+        matplotlib.image.imsave(os.path.join(artifacts, "web_handheld_live_window.png"),
+                                numpy.array(image, dtype=numpy.uint8))
+        launch.send_signal(signal.SIGINT)
+        try:
+            code = launch.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            fail("metawall-launch --live did not end within 10 s of SIGINT")
+        if code != 130:
+            fail(f"metawall-launch --live exited {code} after SIGINT, not 130")
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
 CASES = {"drag": case_drag, "handles": case_handles, "wrong-token": case_wrong_token,
          "phones": case_phones, "latency": case_latency}
 
@@ -425,10 +540,15 @@ def main():
     parser.add_argument("--artifacts", required=True)
     parser.add_argument("--json")
     parser.add_argument("--moves", type=int)
-    parser.add_argument("case", choices=sorted(CASES))
+    parser.add_argument("case", choices=sorted(list(CASES) + ["live"]))
     args = parser.parse_args()
     os.makedirs(args.artifacts, exist_ok=True)
     work = tempfile.mkdtemp(prefix="metawall-web-")
+    if args.case == "live":
+        case_live(args.bin_dir, args.source_dir, work, args.artifacts)
+        shutil.rmtree(work, ignore_errors=True)
+        print("live: ok")
+        return
     stack = Stack(args.bin_dir, work)
     try:
         stack.up(args.source_dir)
