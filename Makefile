@@ -1,6 +1,8 @@
 # metawall: the two commands a new machine needs.
 #   make demo   install what is missing, build, generate the default data set, run the whole
 #               stack on loopback (tools/demo.sh: out/demo/wall.mp4, wall/, stats.json)
+#   make live   the same set-up, then the stack live in a window until Ctrl-C, steered from a
+#               phone's browser (tools/live.sh; needs a display)
 #   make test   the same set-up, then every test (ctest)
 #   make sanitize  the unit tests and fuzz replays under ASan and UBSan (build-asan/)
 #   make bench  the same set-up, then the benchmarks
@@ -18,11 +20,13 @@ CMAKE_ARGS ?=
 # What the demo runs (tools/demo.sh): make demo builds only these, not the tests.
 DEMO_TARGETS := metawall-prep metawall-launch metawall-stated metawall-renderd \
                 metawall-compositord metawall-handheld
+# make live also runs the web handheld and pairs phones with metawall-ctl.
+LIVE_TARGETS := $(DEMO_TARGETS) metawall-webd metawall-ctl
 # install-deps.sh runs again only when it changed since it last succeeded for this build tree
 # (it installs only what is missing; `make deps` runs it whatever the stamp says).
 DEPS_STAMP := $(BUILD)/.install-deps.stamp
 
-.PHONY: all deps configure build build-demo demo test sanitize bench fuzz format package clean
+.PHONY: all deps configure build build-demo demo live test sanitize bench fuzz format package clean
 
 all: build
 
@@ -47,6 +51,10 @@ build-demo: configure
 
 demo: build-demo
 	./tools/demo.sh $(BUILD)
+
+live: configure
+	cmake --build $(BUILD) -j $(JOBS) --target $(LIVE_TARGETS)
+	./tools/live.sh $(BUILD)
 
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS) -LE 'bench|soak'

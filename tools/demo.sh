@@ -19,13 +19,7 @@ mode=${DEMO_MODE:-foveated}
 mkdir -p "$out"
 
 echo "== metawall demo: wall demo-3x3 (3x3 tiles of 320x240), $frames-frame orbit, $mode =="
-# A data set from an older build (manifest version 1: no cluster LOD hierarchy) is rebuilt.
-if [ -f "$data/manifest.textproto" ] && grep -q '^version: 2$' "$data/manifest.textproto"; then
-  echo "data set $data exists (delete it to rebuild)"
-else
-  "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic skeleton \
-    --triangles 300000 2>&1 | tee "$out/prep.log"
-fi
+./tools/demo_data.sh "$build" "$out/prep.log"
 "$bin/metawall-prep" plan --wall "$wall" --triangles 300000 > "$out/plan.txt"
 echo "plan of the pyramid and the renderers: $out/plan.txt"
 

@@ -161,7 +161,7 @@ class CompositorDaemon::Impl::Master final : public Role {
       : d_(daemon),
         pacing_(MasterPacingConfig{d_.cfg.frames_in_flight, d_.opt.frames, d_.cfg.deadline_ms,
                                    d_.cfg.renderers, d_.cfg.followers, d_.cfg.governor,
-                                   d_.cfg.pace_starts}),
+                                   d_.cfg.pace_starts, minGrantIntervalUs(d_.opt.max_fps)}),
         m_quality_step_(d_.metrics.gauge("metawall_compositor_quality_step",
                                          "Master: the governor's quality step of the newest grant "
                                          "(0 = full quality)")),
@@ -300,7 +300,13 @@ class CompositorDaemon::Impl::Master final : public Role {
 
   size_t pendingBytes() override { return 0; }
 
-  std::optional<uint64_t> nextDeadline() const override { return pacing_.nextBarrierDeadline(); }
+  // The barrier's deadline, or the time a grant held back by --max-fps is due, the earlier.
+  std::optional<uint64_t> nextDeadline() const override {
+    auto deadline = pacing_.nextBarrierDeadline();
+    const auto due = pacing_.nextGrantDue(net::wallClockUs());
+    if (due && (!deadline || *due < *deadline)) deadline = due;
+    return deadline;
+  }
 
  private:
   void tryStart(bool forced) {

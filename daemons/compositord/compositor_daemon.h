@@ -71,6 +71,9 @@ struct CompositorDaemonOptions {
   // Master: the governor's frame-time budget in ms, overriding the wall file's target_frame_ms
   // (0: no governor).
   std::optional<double> target_ms;
+  // Master: at most this many grants a second (a live window needs no more frames than its
+  // display shows); 0: as fast as the frames in flight allow.
+  double max_fps = 0;
   // Renderer ids every frame waits for; nullopt: every renderer of the wall file.
   std::optional<std::vector<uint32_t>> renderers;
   // Per-frame stats, one JSON object per presented frame per line (see frame_stats_log.h).

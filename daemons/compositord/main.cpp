@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
                  "master: the governor's frame-time budget in ms, coarsening the LOD cut while "
                  "frames take longer (default: the wall file's target_frame_ms; 0: off)")
       ->check(CLI::Range(0.0, 60000.0));
+  app.add_option("--max-fps", o.max_fps,
+                 "master: at most this many frames a second, e.g. a live window's refresh rate "
+                 "(default 0: as fast as the frames in flight allow)")
+      ->check(CLI::Range(0.0, 1000.0));
   auto* renderers_opt =
       app.add_option("--renderers", renderers,
                      "renderer ids every frame waits for, e.g. 0,1,2 (default: all of the wall)")

@@ -72,8 +72,15 @@ std::optional<StartReport> MasterPacing::tryStart(bool forced) {
   return report;
 }
 
+std::optional<uint64_t> MasterPacing::nextGrantDue(uint64_t now_us) const {
+  if (config_.min_grant_interval_us == 0 || last_grant_us_ == 0) return std::nullopt;
+  const uint64_t due = last_grant_us_ + config_.min_grant_interval_us;
+  if (due <= now_us) return std::nullopt;
+  return due;
+}
+
 std::optional<NewGrant> MasterPacing::nextGrant(uint64_t now_us) {
-  if (!started_) return std::nullopt;
+  if (!started_ || nextGrantDue(now_us)) return std::nullopt;
   const uint64_t previous = window_.lastGranted();
   const auto frame = window_.grantNext();
   if (!frame) return std::nullopt;
@@ -89,6 +96,7 @@ std::optional<NewGrant> MasterPacing::nextGrant(uint64_t now_us) {
   out.grant.quality_step = governor_.step();
   out.grant.start_at_us = starts_.grant(*frame, now_us);
   in_flight_[*frame] = out.grant;
+  last_grant_us_ = now_us;
   const uint64_t grace_ms = std::max(config_.deadline_ms, kMinBarrierGraceMs);
   barrier_.setDeadline(*frame, out.grant.deadline_us + grace_ms * 1000);
   return out;

@@ -61,7 +61,14 @@ struct MasterPacingConfig {
   std::vector<uint32_t> compositors;
   wall::GovernorConfig governor;  // target_ms <= 0: no governor, every grant at step 0
   bool pace_starts = false;       // Grant.start_at_us from a pacing::StartPacer, else 0
+  // The least time between two grants, µs (--max-fps: a live window's refresh); 0 = none.
+  uint64_t min_grant_interval_us = 0;
 };
+
+// The least grant interval of at most `max_fps` grants a second; 0 (no cap) for max_fps <= 0.
+inline uint64_t minGrantIntervalUs(double max_fps) {
+  return max_fps > 0 ? static_cast<uint64_t>(1e6 / max_fps) : 0;
+}
 
 // One grant as it goes on the wire (v1::Grant).
 struct Grant {
@@ -166,6 +173,9 @@ class MasterPacing {
   // When the oldest frame in flight stops waiting for compositors that have not reported it
   // (wall clock), for the daemon's timer; nullopt when nothing is in flight.
   std::optional<uint64_t> nextBarrierDeadline() const { return barrier_.nextDeadline(); }
+  // With a least grant interval: when the next grant may go out, if that is after `now_us` (a
+  // timer for the caller); nullopt otherwise.
+  std::optional<uint64_t> nextGrantDue(uint64_t now_us) const;
   // Compositors dropped from the barrier at a deadline that have not reported in step since.
   std::vector<uint32_t> droppedCompositors() const { return barrier_.dropped(); }
   // Frames the barrier holds reports of (at most D).
@@ -191,6 +201,7 @@ class MasterPacing {
   std::set<uint32_t> compositors_present_;
   std::map<uint64_t, Grant> in_flight_;  // granted, not released
   bool started_ = false;
+  uint64_t last_grant_us_ = 0;     // wall clock of the newest grant; 0 before the first
   bool start_forced_ = false;      // the start wait ran out
   uint64_t peers_last_frame_ = 0;  // the largest Hello.last_frame so far
   uint64_t governor_last_frame_ = 0;

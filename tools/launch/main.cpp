@@ -216,6 +216,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bool no_web = false;
   app.add_flag("--no-web", no_web, "with --live: no web handheld (no metawall-webd)");
+  app.add_option("--max-fps", o.max_fps,
+                 "with --live: at most this many frames a second (0: as fast as the stack can)")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
 
   auto* units = app.add_subcommand(
       "units",
@@ -312,7 +316,8 @@ int main(int argc, char** argv) {
   } else {
     for (const auto& [flag, given] : {std::pair<const char*, bool>{"--ui", o.ui},
                                       {"--web-listen", app.count("--web-listen") > 0},
-                                      {"--no-web", no_web}}) {
+                                      {"--no-web", no_web},
+                                      {"--max-fps", app.count("--max-fps") > 0}}) {
       if (given) {
         return metawall::daemon::usageFailed("metawall-launch",
                                              fmt::format("{} goes with --live", flag));

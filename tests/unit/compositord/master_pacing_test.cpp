@@ -535,5 +535,36 @@ TEST(MasterPacingTest, GovernorIsNotFedAFrameThatWaitedForItsBarrierDeadline) {
   EXPECT_EQ(p.qualityStep(), 0u);
 }
 
+// --max-fps: grants at least the least interval apart, even with room in the window; the time
+// the next one is due is the caller's timer, and there is none while nothing is held back.
+TEST(MasterPacingTest, AMaximumFrameRateSpacesTheGrantsAndSaysWhenTheNextIsDue) {
+  MasterPacingConfig c = twoByTwo();
+  c.min_grant_interval_us = minGrantIntervalUs(50.0);  // 20 ms
+  EXPECT_EQ(c.min_grant_interval_us, 20 * kMs);
+  MasterPacing p(c);
+  joinEveryone(p, c);
+  EXPECT_FALSE(p.nextGrantDue(kT0).has_value()) << "nothing granted yet";
+  EXPECT_EQ(grantAll(p, kT0), (std::vector<uint64_t>{1})) << "D = 2, but 20 ms apart";
+  EXPECT_EQ(p.nextGrantDue(kT0 + 5 * kMs), kT0 + 20 * kMs);
+  EXPECT_TRUE(grantAll(p, kT0 + 19 * kMs).empty());
+  EXPECT_EQ(grantAll(p, kT0 + 20 * kMs), (std::vector<uint64_t>{2}));
+  // The window is full now: at 40 ms nothing is held back by the cap any more, so no timer.
+  EXPECT_TRUE(grantAll(p, kT0 + 40 * kMs).empty());
+  EXPECT_FALSE(p.nextGrantDue(kT0 + 40 * kMs).has_value());
+  everyoneReady(p, 1, c.compositors);
+  EXPECT_EQ(releaseAll(p, kT0 + 41 * kMs), (std::vector<uint64_t>{1}));
+  EXPECT_EQ(grantAll(p, kT0 + 41 * kMs), (std::vector<uint64_t>{3}));
+  EXPECT_EQ(minGrantIntervalUs(0), 0u);
+  EXPECT_EQ(minGrantIntervalUs(-1), 0u);
+}
+
+// Without a cap, every slot of the window is granted at once, as before.
+TEST(MasterPacingTest, WithoutAMaximumFrameRateTheWindowFillsAtOnce) {
+  MasterPacing p(twoByTwo());
+  joinEveryone(p, twoByTwo());
+  EXPECT_EQ(grantAll(p, kT0), (std::vector<uint64_t>{1, 2}));
+  EXPECT_FALSE(p.nextGrantDue(kT0).has_value());
+}
+
 }  // namespace
 }  // namespace metawall::compositord

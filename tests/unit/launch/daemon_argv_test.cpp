@@ -248,9 +248,11 @@ TEST(DaemonArgvTest, ALiveRunShowsTheWallInAWindowAndIsSteeredByTheUiAndWebd) {
   EXPECT_NE(std::find(master.begin(), master.end(), "window:wall"), master.end());
   EXPECT_NE(std::find(master.begin(), master.end(), "thumb:/runs/a/thumbnail.png"), master.end());
   EXPECT_NE(std::find(master.begin(), master.end(), "--overlay"), master.end());
+  EXPECT_EQ(flag(master, "--max-fps"), "60");  // a window's refresh, not as fast as it can
   for (const auto& a : master) EXPECT_FALSE(a.starts_with("png:")) << a;
   const Argv& follower = daemons[3].argv;
   EXPECT_EQ(std::count(follower.begin(), follower.end(), "--out"), 0);
+  EXPECT_EQ(flag(follower, "--max-fps"), "(none)");  // the master's grants pace it
   EXPECT_EQ(daemons[5].kind, DaemonKind::kHandheld);
   EXPECT_EQ(daemons[5].argv,
             (Argv{"/opt/mw/bin/metawall-handheld", "--wall", "/runs/a/wall.textproto", "--udp",

@@ -58,6 +58,9 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
     if (id == 0) {
       argv.insert(argv.end(),
                   {"--out", kLiveWindowSpec, "--out", "thumb:" + setup.thumbnail.string()});
+      if (options.max_fps > 0) {
+        argv.insert(argv.end(), {"--max-fps", fmt::format("{}", options.max_fps)});
+      }
     }
   } else if (options.images) {
     argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});

@@ -120,6 +120,9 @@ struct LaunchOptions {
   bool web = true;
   // Live: where metawall-webd listens (the loopback wall's web.listen); port 0: the kernel picks.
   std::string web_listen = "0.0.0.0:8080";
+  // Live: the master grants at most this many frames a second (metawall-compositord --max-fps),
+  // a window's refresh, so the stack draws no frames nobody sees; 0: as fast as it can.
+  double max_fps = 60;
 };
 
 // Exit codes of run().
