@@ -72,24 +72,8 @@ unsigned modeOf(const fs::path& path) {
   return ::stat(path.c_str(), &st) == 0 ? st.st_mode & 07777 : 0;
 }
 
-// A tiny data set of the demo wall, made once for the tests of this process.
-class LaunchStackTest : public ::testing::Test {
+class LaunchStackTest : public DemoDataSetTest {
  protected:
-  static void SetUpTestSuite() {
-    data_ = new TempDir();
-    auto r = runProgram(
-        {binPath("metawall-prep"), "--wall", kDemoWall, "--out", (data_->path() / "data").string(),
-         "--synthetic", "skeleton", "--triangles", "20000", "--quiet"},
-        120);
-    prep_ok_ = r.exit_code == 0;
-    prep_err_ = r.err;
-  }
-  static void TearDownTestSuite() {
-    delete data_;
-    data_ = nullptr;
-  }
-  void SetUp() override { ASSERT_TRUE(prep_ok_) << prep_err_; }
-  static fs::path dataset() { return data_->path() / "data"; }
   // metawall-launch on the demo wall and this data set, writing to `out`, then `more`.
   static std::vector<std::string> launchArgs(const fs::path& out, std::vector<std::string> more) {
     std::vector<std::string> argv = {binPath("metawall-launch"), "--wall", kDemoWall,   "--dataset",
@@ -97,14 +81,7 @@ class LaunchStackTest : public ::testing::Test {
     argv.insert(argv.end(), more.begin(), more.end());
     return argv;
   }
-
-  static TempDir* data_;
-  static bool prep_ok_;
-  static std::string prep_err_;
 };
-TempDir* LaunchStackTest::data_ = nullptr;
-bool LaunchStackTest::prep_ok_ = false;
-std::string LaunchStackTest::prep_err_;
 
 TEST_F(LaunchStackTest, RunsTheDemoWallWithAGazeScriptAndWritesFramesMovieAndStats) {
   REQUIRE_STACK();

@@ -213,36 +213,11 @@ std::optional<std::pair<double, double>> statedGaze(const std::string& query, ui
   return std::nullopt;
 }
 
-class LaunchLiveTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    data_ = new TempDir();
-    auto r = runProgram(
-        {binPath("metawall-prep"), "--wall", kDemoWall, "--out", (data_->path() / "data").string(),
-         "--synthetic", "skeleton", "--triangles", "20000", "--quiet"},
-        120);
-    prep_ok_ = r.exit_code == 0;
-    prep_err_ = r.err;
-  }
-  static void TearDownTestSuite() {
-    delete data_;
-    data_ = nullptr;
-  }
-  static TempDir* data_;
-  static bool prep_ok_;
-  static std::string prep_err_;
-};
-TempDir* LaunchLiveTest::data_ = nullptr;
-bool LaunchLiveTest::prep_ok_ = false;
-std::string LaunchLiveTest::prep_err_;
+class LaunchLiveTest : public DemoDataSetTest {};
 
 TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
   REQUIRE_STACK();
-  ASSERT_TRUE(prep_ok_) << prep_err_;
   if (!fs::exists("/usr/bin/Xvfb")) GTEST_SKIP() << "Xvfb is not installed";
-  // The web handheld is the other half of --live; without its program the rest is still checked
-  // (--no-web) and the web part is reported below as not run.
-  const bool web = fs::exists(binPath("metawall-webd"));
   TempDir dir;
   std::optional<DaemonProcess> xvfb;
   const std::string display = startXvfb(xvfb, dir.path());
@@ -254,16 +229,13 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
                                    "--wall",
                                    kDemoWall,
                                    "--dataset",
-                                   (data_->path() / "data").string(),
+                                   dataset().string(),
                                    "--out",
                                    out.string(),
                                    "--ready-timeout",
-                                   "60"};
-  if (web) {
-    argv.insert(argv.end(), {"--web-listen", "127.0.0.1:0"});
-  } else {
-    argv.push_back("--no-web");
-  }
+                                   "60",
+                                   "--web-listen",
+                                   "127.0.0.1:0"};
   DaemonProcess launch(argv, dir.path() / "launch.log",
                        {"DISPLAY=" + display, "SDL_VIDEODRIVER=x11"});
 
@@ -283,13 +255,11 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
   auto wall = wall::loadWallFile((out / "wall.textproto").string());
   ASSERT_TRUE(wall) << wall.error().message();
   EXPECT_EQ(query, wall->stated().query());
-  if (web) {
-    const std::regex page(R"((^|\n)handheld page: (http://127\.0\.0\.1:(\d+)/\S*)\n)");
-    std::smatch p;
-    ASSERT_TRUE(std::regex_search(log, p, page)) << log;
-    EXPECT_NE(p[3], "0") << log;
-    EXPECT_LT(log.find("handheld page: "), log.find("state: ")) << log;
-  }
+  const std::regex page(R"((^|\n)handheld page: (http://127\.0\.0\.1:(\d+)/\S*)\n)");
+  std::smatch p;
+  ASSERT_TRUE(std::regex_search(log, p, page)) << log;
+  EXPECT_NE(p[3], "0") << log;
+  EXPECT_LT(log.find("handheld page: "), log.find("state: ")) << log;
 
   // The whole wall in one window, drawn: model pixels, and the gaze marker at the wall's centre
   // (no device yet).
@@ -370,7 +340,7 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
 
   // Ctrl-C: 130, every daemon gone within 2 s.
   const std::vector<pid_t> daemons = childrenOf(launch.pid());
-  EXPECT_GE(daemons.size(), web ? 9u : 8u) << launch.log();  // stated, 6 renderd, compositord
+  EXPECT_GE(daemons.size(), 9u) << launch.log();  // stated, 6 renderd, compositord, webd
   ASSERT_EQ(::kill(launch.pid(), SIGINT), 0);
   const auto t0 = std::chrono::steady_clock::now();
   while (std::any_of(daemons.begin(), daemons.end(), running) &&
@@ -385,10 +355,6 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
   EXPECT_NE(launch.log().find("live run stopped by SIGINT after"), std::string::npos)
       << launch.log();
   EXPECT_TRUE(fs::exists(out / "stats.json"));
-  if (!web) {
-    GTEST_SKIP() << "metawall-webd is not built (build/bin): the web handheld's part (its "
-                    "'handheld page:' line) was not run; everything else passed";
-  }
 }
 
 }  // namespace

@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "compositord_harness.h"
+#include "loopback_socket.h"
 #include "metawall/auth/handshake.h"
 #include "metawall/auth/stream_key.h"
 #include "metawall/net/framed_stream.h"
@@ -74,17 +75,7 @@ v1::HandheldPacket packet(uint32_t device, uint64_t sequence, float gaze_x, floa
 // A plain TCP socket connected to stated's query address "tcp:127.0.0.1:PORT", for tests that
 // write bytes no QueryClient would; -1 when the connect fails.
 int connectRaw(const std::string& address) {
-  const auto port = static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1)));
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(port);
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
+  return connectLoopback(static_cast<uint16_t>(std::stoi(address.substr(address.rfind(':') + 1))));
 }
 
 template <class F>
@@ -345,9 +336,13 @@ TEST(Stated, WithGazePredictionOnSnapshotsCarryThePredictedGaze) {
   setup.wall_extra = "gaze_prediction { enabled: true lead_ms: 100 }\n";
   Stated stated(setup);
   ASSERT_TRUE(stated.ready()) << stated.log();
-  // A pursuit to the right, a packet every 5 ms.
+  // A pursuit to the right, a packet every 5 ms. stated follows the packets' own clock, so the
+  // send times say 5 ms apart whatever the load does to the sleeps between the sends.
+  const uint64_t t0 = wallNowUs();
   for (uint64_t k = 0; k < 40; ++k) {
-    stated.send(packet(1, k + 1, static_cast<float>(0.3 + 0.0005 * k)));
+    v1::HandheldPacket pursuit = packet(1, k + 1, static_cast<float>(0.3 + 0.0005 * k));
+    pursuit.set_send_time_us(t0 + 5000 * k);
+    stated.send(pursuit);
     std::this_thread::sleep_for(5ms);
   }
   ASSERT_TRUE(stated.waitReceived(40)) << stated.log();

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "compositord_harness.h"
+#include "loopback_socket.h"
 #include "metawall/auth/stream_key.h"
 #include "metawall/daemon/port_file.h"
 #include "metawall/state/query_client.h"
@@ -65,17 +66,8 @@ uint16_t portOf(const std::string& address) {
 
 // One HTTP/1.1 GET; the status code and the body.
 std::pair<int, std::string> httpGet(uint16_t port, const std::string& path) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in to{};
-  to.sin_family = AF_INET;
-  to.sin_port = htons(port);
-  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)) != 0) {
-    ::close(fd);
-    return {0, ""};
-  }
-  timeval tv{5, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  const int fd = connectLoopback(port);
+  if (fd < 0) return {0, ""};
   const std::string request =
       fmt::format("GET {} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n", path);
   (void)!::write(fd, request.data(), request.size());
@@ -547,12 +539,8 @@ TEST_F(WebdTest, HostileInputNeverStopsTheDaemon) {
        {std::string("\x16\x03\x01\x02\x00garbage\r\n\r\n"),
         "GET /" + std::string(20000, 'a') + " HTTP/1.1\r\nHost: x\r\n\r\n",
         std::string("GET / HTTP/1.1\r\n") + std::string(100000, 'x'), std::string(3, '\0')}) {
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in to{};
-    to.sin_family = AF_INET;
-    to.sin_port = htons(stack_->port());
-    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof(to)), 0);
+    const int fd = connectLoopback(stack_->port());
+    ASSERT_GE(fd, 0);
     (void)!::send(fd, junk.data(), junk.size(), MSG_NOSIGNAL);
     ::close(fd);
   }
