@@ -10,6 +10,7 @@
 #include "compositor_metrics.h"
 #include "follower_link.h"
 #include "follower_pacing.h"
+#include "frame_overlay.h"
 #include "frame_ring.h"
 #include "frame_stats_log.h"
 #include "master_pacing.h"
@@ -117,12 +118,15 @@ struct CompositorDaemon::Impl {
   void requestStop(std::string_view why);
   void flushTick();
   void housekeeping();
+  // --overlay-image: the picture again when its file changed (at start and once a second).
+  void pollOverlayImage();
   bool watchdogProgress();
   core::Status finish();
 
   net::EventLoop& loop;
   CompositorDaemonOptions opt;
   CompositorConfig cfg;
+  std::optional<OverlayImageFile> overlay_image;  // --overlay-image
   // The wall's stream key, which every stream proves (docs/SECURITY.md); set in init().
   std::optional<auth::StreamKey> key;
 
@@ -512,6 +516,10 @@ core::Status CompositorDaemon::Impl::init() {
                       cfg.background_rgba, opt.threads, cfg.geometry.planeRect(),
                       cfg.limits.viewport_width, cfg.limits.viewport_height, opt.overlay},
       std::move(sinks->sinks), std::move(stats_log), m);
+  if (!opt.overlay_image.empty()) {
+    overlay_image.emplace(opt.overlay_image);
+    pollOverlayImage();
+  }
 
   PeerTable::Events events;
   events.on_joined = [this](PeerId p, uint64_t last_frame, net::FramedConnection& s) {
@@ -683,6 +691,7 @@ void CompositorDaemon::Impl::flushTick() {
 
 void CompositorDaemon::Impl::housekeeping() {
   peers->reapUnproven(net::nowUs());
+  pollOverlayImage();
   net::notifyStatus(fmt::format("frames {} (degraded {}), presented {}, renderers {}/{}, {}",
                                 ring->framesComposited(), ring->framesDegraded(),
                                 ring->lastPresented(), peers->renderers(), cfg.renderers.size(),
@@ -691,6 +700,17 @@ void CompositorDaemon::Impl::housekeeping() {
 
 // Pings while frames are composited, and while there is nothing to wait for (Role::idle). A
 // frame that stays granted but never completes stops the pings.
+void CompositorDaemon::Impl::pollOverlayImage() {
+  if (!overlay_image || !ring) return;
+  auto changed = overlay_image->poll();
+  if (!changed) {
+    MW_WARN("{} (the overlay shows the picture it had)", changed.error().message());
+    return;
+  }
+  // A margin of 16 pixels from the wall's top-left corner.
+  if (*changed) ring->setOverlayImage(overlay_image->image(16, 16));
+}
+
 bool CompositorDaemon::Impl::watchdogProgress() {
   const bool moved = ring->framesComposited() != watchdog_seen;
   watchdog_seen = ring->framesComposited();

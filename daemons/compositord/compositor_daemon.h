@@ -61,6 +61,9 @@ struct CompositorDaemonOptions {
   // The overlay (libs/pixels overlay.h: the gaze and each level's viewport) drawn into the tiles
   // of every presented frame from the start; the key 'o' in a window output toggles it.
   bool overlay = false;
+  // A PNG the overlay shows at the wall's top-left corner (a live run's pairing QR code), read
+  // again when the file changes; empty: none.
+  std::string overlay_image;
   // Frames to run: the master grants 1..frames and stops once the last is presented; another
   // compositor stops after presenting frame `frames`. 0 = until SIGINT/SIGTERM.
   uint64_t frames = 0;

@@ -5,6 +5,10 @@
 #include <cstdint>
 #include <tuple>
 
+#include <fmt/format.h>
+
+#include "metawall/scanout/png_io.h"
+
 namespace metawall::compositord {
 
 std::vector<pixels::OverlayViewport> overlayViewports(const FrameStats& stats, int viewport_width,
@@ -31,6 +35,33 @@ std::vector<pixels::OverlayViewport> overlayViewports(const FrameStats& stats, i
                         [&](const auto& a, const auto& b) { return key(a) == key(b); }),
             out.end());
   return out;
+}
+
+core::Result<bool> OverlayImageFile::poll() {
+  std::error_code ec;
+  const auto mtime = std::filesystem::last_write_time(path_, ec);
+  if (ec || (seen_ && *seen_ == mtime)) return false;
+  seen_ = mtime;
+  auto png = scanout::readPng(path_);
+  if (!png) return png.error().context("--overlay-image");
+  if (int64_t{png->width} * png->height > kMaxPixels) {
+    return core::Error(fmt::format("--overlay-image {}: {}x{} pixels, at most {} in all",
+                                   path_.string(), png->width, png->height, kMaxPixels));
+  }
+  width_ = png->width;
+  height_ = png->height;
+  pixels_.resize(static_cast<size_t>(width_) * static_cast<size_t>(height_));
+  for (int y = 0; y < height_; ++y) {
+    for (int x = 0; x < width_; ++x) {
+      pixels_[static_cast<size_t>(y) * static_cast<size_t>(width_) + static_cast<size_t>(x)] =
+          png->pixel(x, y);
+    }
+  }
+  return true;
+}
+
+pixels::OverlayImage OverlayImageFile::image(int x_px, int y_px) const {
+  return {x_px, y_px, width_, height_, pixels_};
 }
 
 }  // namespace metawall::compositord

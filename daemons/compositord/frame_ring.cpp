@@ -220,7 +220,7 @@ void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_u
     const std::vector<pixels::OverlayViewport> viewports =
         overlayViewports(slot.stats, config_.viewport_width_px, config_.viewport_height_px);
     const pixels::FrameOverlay overlay{slot.stats.has_gaze, slot.stats.gaze_x_px,
-                                       slot.stats.gaze_y_px, viewports};
+                                       slot.stats.gaze_y_px, viewports, &overlay_image_};
     for (size_t i = 0; i < config_.tile_rects.size(); ++i) {
       pixels::drawOverlay(overlay, config_.plane, config_.tile_rects[i], slot.tiles[i]);
     }

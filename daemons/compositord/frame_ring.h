@@ -38,6 +38,7 @@
 #include "metawall/pacing/frame_pacing.h"
 #include "metawall/pixels/compositor.h"
 #include "metawall/pixels/image.h"
+#include "metawall/pixels/overlay.h"
 #include "metawall/scanout/sink.h"
 #include "metawall/scanout/wall_canvas.h"
 #include "metawall/v1/stream.pb.h"
@@ -134,6 +135,9 @@ class FrameRing {
   // The overlay (libs/pixels overlay.h) of the frame's gaze and of each level's viewport, drawn
   // into every tile of each frame presented from now on while on.
   void setOverlay(bool on) { config_.overlay = on; }
+  // A picture the overlay shows too (OverlayImageFile's): its pixels must stay valid until the
+  // next call.
+  void setOverlayImage(const pixels::OverlayImage& image) { overlay_image_ = image; }
   bool overlay() const { return config_.overlay; }
 
   // Each slot that holds a composited frame waiting for its release, in slot order.
@@ -153,6 +157,7 @@ class FrameRing {
   void composite(Slot& slot, pacing::ReadyFrame& ready);
 
   FrameRingConfig config_;
+  pixels::OverlayImage overlay_image_;  // none while empty
   CompositorMetrics& metrics_;
   pacing::FrameAssembler assembler_;
   std::set<uint32_t> absent_renderers_;  // had a stream that closed, not back yet

@@ -45,6 +45,9 @@ int main(int argc, char** argv) {
                  "file; port 0 lets the kernel pick");
   app.add_option("--master", o.master, "where the master listens (default: the wall file)");
   app.add_option("--out", o.outs, "output, repeatable: " + metawall::scanout::sinkSpecHelp());
+  app.add_option("--overlay-image", o.overlay_image,
+                 "with the overlay, also this PNG at the wall's top-left corner (e.g. the web "
+                 "handheld's pairing QR code), read again when the file changes");
   app.add_flag("--overlay", o.overlay,
                "draw the overlay into every output: a marker at the gaze and the outline of each "
                "level's viewport, a colour per level (green: the fovea); the key 'o' in a window "

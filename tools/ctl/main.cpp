@@ -10,7 +10,8 @@
 //   metawall-ctl [--wall FILE | --stated ADDR] stats        stated's counters as JSON
 //   metawall-ctl stream-key FILE [--force]                  writes a fresh stream key for a wall
 //   metawall-ctl pair --wall FILE [--stream-key FILE] [--device N] [--valid DURATION]
-//                [--png FILE] [--url BASE]                  a web handheld's page URL with a
+//                [--png FILE] [--png-scale N] [--url BASE]                  a web handheld's page
+//                URL with a
 //                                                           pairing token, and its QR code
 //
 // stated's address comes from --stated (tcp:HOST:PORT, HOST:PORT or unix:PATH), else from the
@@ -94,6 +95,7 @@ struct PairOptions {
   std::optional<uint32_t> device;
   std::string valid = "12h";
   std::string png;
+  int png_scale = 8;  // pixels per module of the PNG
   std::string url;
 };
 
@@ -184,7 +186,7 @@ int pair(const metawall::v1::WallFile& wall, const metawall::auth::StreamKey& ke
   fmt::print("device {}, valid until {}\n\n{}", device, metawall::web::formatUtc(now + *valid_s),
              metawall::ctl::qrText(*qr));
   if (!o.png.empty()) {
-    if (auto s = metawall::ctl::writeQrPng(*qr, o.png); !s) return failed(s.error());
+    if (auto s = metawall::ctl::writeQrPng(*qr, o.png, o.png_scale); !s) return failed(s.error());
     fmt::print("wrote the QR code to {}\n", o.png);
   }
   return 0;
@@ -247,6 +249,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   pair_command->add_option("--png", pair_options.png,
                            "also write the QR code as a PNG here (atomically), for the wall");
+  pair_command->add_option("--png-scale", pair_options.png_scale, "pixels per module of the PNG")
+      ->check(CLI::Range(1, 32))
+      ->capture_default_str();
   pair_command->add_option("--url", pair_options.url,
                            "the page's base URL (default: the wall's web.public_url, else "
                            "http:// + web.listen, a wildcard host replaced by this host's name)");

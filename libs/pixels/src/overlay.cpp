@@ -60,6 +60,18 @@ void drawOverlay(const FrameOverlay& overlay, const wall::Rect& plane, const wal
       outline(tile, tile_rect, wall::intersect(v.rect, plane), line, overlayLevelRgba(level));
     }
   }
+  if (const OverlayImage* im = overlay.image;
+      im != nullptr && im->width > 0 && im->height > 0 &&
+      im->rgba.size() == static_cast<size_t>(im->width) * static_cast<size_t>(im->height)) {
+    const wall::Rect shown = wall::intersect(
+        wall::intersect({im->x_px, im->y_px, im->width, im->height}, plane), tile_rect);
+    for (int y = shown.y; y < shown.y + shown.height; ++y) {
+      const uint32_t* from = im->rgba.data() +
+                             static_cast<size_t>(y - im->y_px) * static_cast<size_t>(im->width) +
+                             static_cast<size_t>(shown.x - im->x_px);
+      std::copy(from, from + shown.width, tile.rgbaRow(y - tile_rect.y) + (shown.x - tile_rect.x));
+    }
+  }
   if (!overlay.has_gaze || !std::isfinite(overlay.gaze_x_px) || !std::isfinite(overlay.gaze_y_px))
     return;
   // Far outside the plane there is nothing to mark (and the pixel would not fit an int).

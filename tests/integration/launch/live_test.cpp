@@ -291,6 +291,23 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
   ASSERT_EQ(first.height, kWallH);
   EXPECT_GT(modelPixels(first), 2000u);
   EXPECT_TRUE(near(markerCentre(first), 480, 360));
+  // The pairing's QR code on the wall, 16 pixels in from the top-left corner (metawall-ctl pair
+  // --png, 4 pixels a module, quiet zone included): white and black modules there, and nowhere
+  // else a pure white (the model's shading never reaches it).
+  const auto whiteIn = [](const Shot& s, int x0, int y0, int x1, int y1) {
+    size_t n = 0;
+    for (int y = y0; y < std::min(y1, s.height); ++y) {
+      for (int px = x0; px < std::min(x1, s.width); ++px)
+        n += s.at(px, y) == pixels::packRgba(255, 255, 255);
+    }
+    return n;
+  };
+  const Shot qr = waitFor([&](const Shot& s) { return whiteIn(s, 16, 16, 32, 32) == 16 * 16; });
+  EXPECT_EQ(whiteIn(qr, 16, 16, 32, 32), 16u * 16u) << "the QR code's quiet zone\n" << launch.log();
+  EXPECT_GT(whiteIn(qr, 0, 0, 260, 260), 5000u);
+  EXPECT_LT(whiteIn(qr, 0, 0, 260, 260), 200u * 200u) << "black modules too";
+  EXPECT_EQ(whiteIn(qr, 300, 0, kWallW, kWallH), 0u);
+  EXPECT_TRUE(fs::exists(out / "pair.png"));
 
   // A handheld looks at (0.25, 0.3): the marker and the fovea's outline (320 x 240 around it)
   // move there, and stated says so.

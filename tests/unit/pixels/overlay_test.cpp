@@ -143,5 +143,45 @@ TEST(Overlay, DepthIsLeftAlone) {
   for (uint32_t d : tile.depth()) ASSERT_EQ(d, kFarDepth);
 }
 
+// A picture (the pairing QR code) lands at its wall position across the tiles it meets, clipped
+// to the wall, under the gaze marker; a picture whose pixels are not width · height draws nothing.
+TEST(Overlay, AnImageIsDrawnAtItsPlaceAcrossTilesClippedToTheWall) {
+  constexpr uint32_t kInk = packRgba(77, 88, 99);
+  // 10 x 6 pixels at (35, 27): it straddles the four tiles around (40, 30).
+  std::vector<uint32_t> rgba(60, kInk);
+  rgba[0] = packRgba(1, 2, 3);  // its top-left pixel
+  const OverlayImage image{35, 27, 10, 6, rgba};
+  Wall w;
+  FrameOverlay overlay;
+  overlay.image = &image;
+  w.draw(overlay);
+  EXPECT_EQ(w.count(kInk), 59);
+  EXPECT_EQ(w.at(35, 27), packRgba(1, 2, 3));
+  EXPECT_EQ(w.at(44, 32), kInk);
+  EXPECT_EQ(w.at(45, 32), kBackground);
+  EXPECT_EQ(w.at(34, 27), kBackground);
+  // Past the wall's right and bottom edges: only what lies on the wall.
+  const OverlayImage corner{115, 57, 10, 6, rgba};
+  Wall c;
+  overlay.image = &corner;
+  c.draw(overlay);
+  EXPECT_EQ(c.count(kInk) + c.count(packRgba(1, 2, 3)), 5 * 3);
+  // The marker lies on top of the picture.
+  Wall m;
+  overlay.image = &image;
+  overlay.has_gaze = true;
+  overlay.gaze_x_px = 40;
+  overlay.gaze_y_px = 30;
+  m.draw(overlay);
+  EXPECT_EQ(m.at(40, 30), kOverlayGazeRgba);
+  // Pixels that do not match the size: nothing.
+  const OverlayImage bad{35, 27, 10, 7, rgba};
+  Wall b;
+  overlay = {};
+  overlay.image = &bad;
+  b.draw(overlay);
+  EXPECT_EQ(b.count(kInk), 0);
+}
+
 }  // namespace
 }  // namespace metawall::pixels

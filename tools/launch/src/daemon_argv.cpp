@@ -61,6 +61,10 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
       if (options.max_fps > 0) {
         argv.insert(argv.end(), {"--max-fps", fmt::format("{}", options.max_fps)});
       }
+      // The pairing's QR code on the wall, once metawall-ctl pair has written it.
+      if (options.web && !setup.pair_png.empty()) {
+        argv.insert(argv.end(), {"--overlay-image", setup.pair_png.string()});
+      }
     }
   } else if (options.images) {
     argv.insert(argv.end(), {"--out", "png:" + setup.out_dir.string()});

@@ -318,6 +318,7 @@ core::Status Launch::setUp() {
   setup_.out_dir = fs::absolute(opt_.out_dir);
   setup_.thumbnail = setup_.out_dir / "thumbnail.png";
   setup_.webd_port_file = setup_.out_dir / "webd.ports";
+  setup_.pair_png = setup_.out_dir / "pair.png";
   for (DaemonSpec& spec : runDaemons(wall_, opt_, setup_)) {
     fs::path log = opt_.out_dir / "logs" / (spec.name + ".log");
     supervisor_.add(std::move(spec), std::move(log));
@@ -640,7 +641,7 @@ void Launch::printLive() {
     core::Result<std::string> paired =
         base ? runTool({(opt_.bin_dir / "metawall-ctl").string(), "pair", "--wall",
                         setup_.wall_copy.string(), "--stream-key", setup_.stream_key.string(),
-                        "--url", *base},
+                        "--url", *base, "--png", setup_.pair_png.string(), "--png-scale", "4"},
                        opt_.out_dir / "logs" / "ctl-pair.log", kPairTimeoutMs)
              : core::Result<std::string>(base.error().context(ports.string()));
     if (paired) {

@@ -22,6 +22,15 @@ struct OverlayViewport {
   wall::Rect rect;
 };
 
+// A picture the overlay shows on the wall, e.g. the web handheld's pairing QR code: width ×
+// height pixels (memory bytes R, G, B, A, row-major) with its top-left corner at wall pixel
+// (x_px, y_px), drawn opaque.
+struct OverlayImage {
+  int x_px = 0, y_px = 0;
+  int width = 0, height = 0;
+  std::span<const uint32_t> rgba;  // width · height values
+};
+
 // What one frame's overlay shows.
 struct FrameOverlay {
   bool has_gaze = false;
@@ -29,6 +38,7 @@ struct FrameOverlay {
   // Any order; the same rectangle twice (several renderers share a level's viewport) draws once
   // as well as twice.
   std::span<const OverlayViewport> viewports;
+  const OverlayImage* image = nullptr;  // none when null, or when its pixels are not width·height
 };
 
 struct OverlayStyle {
@@ -52,7 +62,8 @@ uint32_t overlayLevelRgba(uint32_t level);
 // Draws `overlay` into `tile`, which shows the rectangle `tile_rect` of the wall plane `plane`
 // (tile.width() × tile.height() == tile_rect's size; tile_rect inside plane). Each viewport's
 // outline is its rectangle clipped to the plane, the coarsest level first so that a finer one lies
-// on top; the gaze marker is drawn last, centred on the pixel holding the gaze. Only pixels of the
+// on top; then the image, clipped to the plane; the gaze marker is drawn last, centred on the
+// pixel holding the gaze. Only pixels of the
 // tile that the overlay covers change (colour only; depth is left alone). A gaze that is not
 // finite draws no marker; an empty viewport no outline. A tile whose size is not tile_rect's is
 // left unchanged.

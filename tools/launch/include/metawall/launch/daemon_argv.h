@@ -51,6 +51,8 @@ struct RunSetup {
   // port file.
   std::filesystem::path thumbnail;
   std::filesystem::path webd_port_file;
+  // A live run's pairing QR code (metawall-ctl pair --png), which the master's overlay shows.
+  std::filesystem::path pair_png;
 };
 
 // The live master's window: the whole wall, scaled to fit 1280x720 (scanout::WindowOptions).
