@@ -1633,7 +1633,9 @@ TEST(Stated, AFullTableOfTheLargestPacketsStillFitsAnAnswerAndIsNotRefusedAsTooL
   auto latched = client->snapshot(1);
   ASSERT_TRUE(latched) << latched.error().message();
   EXPECT_EQ(latched->devices_size(), static_cast<int>(kDevices));
-  EXPECT_LT(std::chrono::steady_clock::now() - start, 2s);
+  // Answered, not stuck (the time it takes is state_bench's figure; 2 s was missed on a loaded
+  // machine, 2.5 s with a build beside the suite).
+  EXPECT_LT(std::chrono::steady_clock::now() - start, 10s);
   EXPECT_EQ(stated.metric("metawall_stated_snapshots_refused_total{reason=\"too_large\"}"), 0)
       << stated.metrics();
 }
