@@ -177,9 +177,7 @@ std::string processesMentioning(const std::string& text) {
   for (const auto& entry : fs::directory_iterator("/proc")) {
     const std::string pid = entry.path().filename().string();
     if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::ifstream in(entry.path() / "cmdline", std::ios::binary);
-    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    const std::string cmd = procCommandLine(entry.path());
     if (cmd.find(text) != std::string::npos) found += pid + ": " + cmd + "\n";
   }
   return found;
@@ -292,43 +290,12 @@ pid_t pidOf(const std::vector<std::string>& parts) {
   for (const auto& entry : fs::directory_iterator("/proc")) {
     const std::string pid = entry.path().filename().string();
     if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::ifstream in(entry.path() / "cmdline", std::ios::binary);
-    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    const std::string cmd = procCommandLine(entry.path());
     bool all = !cmd.empty();
     for (const auto& p : parts) all = all && cmd.find(p) != std::string::npos;
     if (all) return static_cast<pid_t>(std::stol(pid));
   }
   return 0;
-}
-
-// The child processes of `parent` (/proc/PID/stat's ppid): a launcher's daemons.
-std::vector<pid_t> childrenOf(pid_t parent) {
-  std::vector<pid_t> found;
-  for (const auto& entry : fs::directory_iterator("/proc")) {
-    const std::string pid = entry.path().filename().string();
-    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::ifstream in(entry.path() / "stat");
-    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    // "PID (comm) STATE PPID ...": the name may hold spaces and parentheses, the last ')' ends it.
-    const size_t close = stat.rfind(')');
-    if (close == std::string::npos) continue;
-    std::istringstream rest(stat.substr(close + 1));
-    char state = 0;
-    long ppid = 0;
-    if (rest >> state >> ppid && ppid == parent)
-      found.push_back(static_cast<pid_t>(std::stol(pid)));
-  }
-  return found;
-}
-
-// True while `pid` runs: it exists and is not a zombie (dead, not yet reaped).
-bool isRunning(pid_t pid) {
-  std::ifstream in(fmt::format("/proc/{}/stat", pid));
-  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const size_t close = stat.rfind(')');
-  if (close == std::string::npos || close + 2 >= stat.size()) return false;
-  return stat[close + 2] != 'Z' && stat[close + 2] != 'X';
 }
 
 // Waits up to `timeout` until none of `pids` runs; the time it took, or nullopt.
@@ -349,9 +316,7 @@ std::string describeRunning(const std::vector<pid_t>& pids) {
   std::string out;
   for (pid_t p : pids) {
     if (!isRunning(p)) continue;
-    std::ifstream in(fmt::format("/proc/{}/cmdline", p), std::ios::binary);
-    std::string cmd((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::replace(cmd.begin(), cmd.end(), '\0', ' ');
+    const std::string cmd = procCommandLine(fmt::format("/proc/{}", p));
     out += fmt::format("{}: {}\n", p, cmd);
   }
   return out;

@@ -162,32 +162,6 @@ class PacketSender {
   std::thread thread_;
 };
 
-// Every process whose parent is `parent`.
-std::vector<pid_t> childrenOf(pid_t parent) {
-  std::vector<pid_t> out;
-  for (const auto& e : fs::directory_iterator("/proc")) {
-    const std::string name = e.path().filename().string();
-    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
-    std::ifstream in(e.path() / "stat");
-    std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const size_t close = stat.rfind(')');
-    if (close == std::string::npos) continue;
-    std::istringstream fields(stat.substr(close + 2));
-    std::string state;
-    pid_t ppid = 0;
-    fields >> state >> ppid;
-    if (ppid == parent && state != "Z") out.push_back(static_cast<pid_t>(std::stoi(name)));
-  }
-  return out;
-}
-
-bool running(pid_t pid) {
-  std::ifstream in(fmt::format("/proc/{}/stat", pid));
-  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const size_t close = stat.rfind(')');
-  return close != std::string::npos && stat.size() > close + 2 && stat[close + 2] != 'Z';
-}
-
 // The gaze stated holds for `device` (`metawall-ctl --query ADDR state`, as the launcher prints
 // it), or nullopt.
 std::optional<std::pair<double, double>> statedGaze(const std::string& query, uint32_t device) {
@@ -360,7 +334,7 @@ TEST_F(LaunchLiveTest, ShowsTheWallFollowsTheGazeAndStopsAtCtrlC) {
   EXPECT_GE(daemons.size(), 9u) << launch.log();  // stated, 6 renderd, compositord, webd
   ASSERT_EQ(::kill(launch.pid(), SIGINT), 0);
   const auto t0 = std::chrono::steady_clock::now();
-  while (std::any_of(daemons.begin(), daemons.end(), running) &&
+  while (std::any_of(daemons.begin(), daemons.end(), isRunning) &&
          std::chrono::steady_clock::now() - t0 < 3s) {
     std::this_thread::sleep_for(5ms);
   }
