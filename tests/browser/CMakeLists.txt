@@ -13,7 +13,8 @@ foreach(case drag handles wrong-token phones live)
                    --bin-dir $<TARGET_FILE_DIR:metawall-webd>
                    --source-dir ${PROJECT_SOURCE_DIR}
                    --artifacts ${PROJECT_BINARY_DIR}/test-artifacts/browser ${case})
-  # Chromium wants both cores for a moment: one browser test at a time.
+  # Chromium's processes want both cores: a browser test runs alone, so that neither it nor the
+  # timing-minded tests beside it (restarts, deadlines) see a machine loaded twice over.
   set_tests_properties(browser.${case} PROPERTIES TIMEOUT 120 LABELS "integration;browser"
-                       RESOURCE_LOCK chromium)
+                       RUN_SERIAL TRUE)
 endforeach()

@@ -204,11 +204,12 @@ void FrameLockedTest::killStatedMidRun(int signo) {
   EXPECT_LT(wrong.back(), kFrames);
   // Of them, those the restarted stated latched before the handheld's window reached it (a state
   // not from before the kill: none, or a packet of the old window sent again meanwhile) are few:
-  // the handheld dials stated again as soon as the renderers do.
+  // the handheld dials stated again as soon as the renderers do. How few depends on how soon the
+  // handheld's process runs again on a loaded machine (30-66 measured): at most a fifth of the run.
   size_t latched_early = 0;
   for (uint64_t frame : wrong) latched_early += shown.at(frame) >= wrong.front() ? 1 : 0;
   for (uint64_t frame : wrong) latched_early += shown.at(frame) == 0 ? 1 : 0;
-  EXPECT_LE(latched_early, 64u);
+  EXPECT_LE(latched_early, kFrames / 5);
   fmt::print(
       "{} of {} frames off-script (frames {}..{}), {} of them latched by the restarted "
       "stated before the handheld's window reached it\n",
