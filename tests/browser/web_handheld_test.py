@@ -146,6 +146,14 @@ class Stack:
                 return d
         return None
 
+    def wait_for_gaze(self, device_id, want, what, timeout_s=5):
+        """The device's state once stated holds its gaze at `want` (within 0.01)."""
+        def there():
+            d = self.device(device_id)
+            ok = d and all(abs(d["packet"][k] - w) < 0.01 for k, w in zip(("gaze_x", "gaze_y"), want))
+            return d if ok else None
+        return wait_for(what, there, timeout_s)
+
     def metrics(self):
         with urllib.request.urlopen(f"http://{self.webd_metrics}/metrics", timeout=2) as r:
             return r.read().decode()
@@ -250,11 +258,7 @@ def case_drag(stack, artifacts, _args):
         time.sleep(0.5)
         path = [wall_point(wall, 0.2 + 0.6 * i / 40, 0.3 + 0.4 * i / 40) for i in range(41)]
         drag(driver, path)
-        want = (0.8, 0.7)
-        d = wait_for("stated's gaze at the dragged position", lambda: (
-            lambda dev: dev if dev and abs(dev["packet"]["gaze_x"] - want[0]) < 0.01 and
-            abs(dev["packet"]["gaze_y"] - want[1]) < 0.01 else None)(stack.device(WEB_FIRST_DEVICE)),
-            timeout_s=5)
+        d = stack.wait_for_gaze(WEB_FIRST_DEVICE, (0.8, 0.7), "stated's gaze at the dragged position")
         state = stack.state()
         if state["drivers"]["gaze"] != WEB_FIRST_DEVICE:
             fail(f"the phone does not drive the gaze: drivers {state['drivers']}")
@@ -360,11 +364,8 @@ def case_phones(stack, artifacts, args):
                 touch(driver, "touchEnd", [])
         seconds = time.monotonic() - started
         for i in range(n):
-            want = (0.1 + 0.1 * i, 0.9 - 0.1 * i)
-            wait_for(f"phone {i}'s last update in stated", lambda: (
-                lambda d: d and abs(d["packet"]["gaze_x"] - want[0]) < 0.01 and
-                abs(d["packet"]["gaze_y"] - want[1]) < 0.01)(stack.device(WEB_FIRST_DEVICE + i)),
-                timeout_s=5)
+            stack.wait_for_gaze(WEB_FIRST_DEVICE + i, (0.1 + 0.1 * i, 0.9 - 0.1 * i),
+                                f"phone {i}'s last update in stated")
         sent = []
         for i in range(n):
             driver.switch_to.frame(driver.find_element(By.ID, f"p{i}"))
