@@ -4,7 +4,8 @@
 # gaze_motion and gaze_trace: eye movements classified and the gaze predicted from a device's
 # samples, and synthetic eye-tracker traces to test and measure that with.
 # roles: which device drives the gaze, the orientation and the head; head_frame: a head
-# tracker's frame tied to the wall's.
+# tracker's frame tied to the wall's; viewers: several viewers' pyramids and the renderers split
+# between them.
 # from_wall_file turns a validated wall file into these types. Links core and proto (the wall file's schema).
 add_library(metawall_wall STATIC
   src/wall_file.cpp
@@ -23,6 +24,7 @@ add_library(metawall_wall STATIC
   src/gaze_trace.cpp
   src/roles.cpp
   src/head_frame.cpp
+  src/viewers.cpp
 )
 target_include_directories(metawall_wall PUBLIC include)
 find_package(glm CONFIG REQUIRED)

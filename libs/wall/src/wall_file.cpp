@@ -19,6 +19,7 @@
 #include "metawall/core/text.h"
 #include "metawall/wall/head_frame.h"
 #include "metawall/wall/roles.h"
+#include "metawall/wall/viewers.h"
 
 namespace metawall::wall {
 namespace {
@@ -166,6 +167,11 @@ class Validator {
     if (!(wall.quality_floor() > 0 && wall.quality_floor() <= 1)) {
       return fail(where(t, wall, "quality_floor"), "quality_floor",
                   fmt::format("{} must be in (0, 1]", wall.quality_floor()));
+    }
+    if (wall.max_viewers() == 0) wall.set_max_viewers(1);
+    if (wall.max_viewers() > static_cast<uint32_t>(kMaxViewers)) {
+      return fail(where(t, wall, "max_viewers"), "max_viewers",
+                  fmt::format("{} viewers, at most {}", wall.max_viewers(), kMaxViewers));
     }
     const double lead = wall.gaze_prediction().lead_ms();
     if (!(lead >= 0 && lead <= 1000)) {
@@ -378,10 +384,11 @@ class Validator {
   Status validateRoles(const v1::WallFile& wall) {
     const auto* tree = nested(root_, wall, "roles", -1);
     const auto& roles = wall.roles();
-    const std::array<std::pair<const google::protobuf::RepeatedField<uint32_t>*, const char*>, 3>
+    const std::array<std::pair<const google::protobuf::RepeatedField<uint32_t>*, const char*>, 4>
         lists{{{&roles.gaze(), "gaze"},
                {&roles.orientation(), "orientation"},
-               {&roles.head(), "head"}}};
+               {&roles.head(), "head"},
+               {&roles.viewers(), "viewers"}}};
     for (const auto& [ids, name] : lists) {
       const std::string path = fmt::format("roles.{}", name);
       if (ids->size() > kMaxRoleDevices) {

@@ -15,6 +15,7 @@ add_executable(metawall_wall_tests
   lod_tau_test.cpp
   gaze_motion_test.cpp
   roles_test.cpp
+  viewers_test.cpp
   head_frame_test.cpp
 )
 target_link_libraries(metawall_wall_tests PRIVATE metawall_wall GTest::gtest_main)

@@ -90,6 +90,14 @@ TEST(WallFile, LodAndGovernorFieldsOutOfRangeNameTheirLine) {
   EXPECT_EQ(
       errorOf(replace(kValid, head, head + "\ngaze_prediction { enabled: true lead_ms: 2000 }")),
       "w.textproto:9:1: gaze_prediction.lead_ms: 2000 must be in [0, 1000] ms (0: measured)");
+  EXPECT_EQ(errorOf(replace(kValid, head, head + "\nmax_viewers: 5")),
+            "w.textproto:9:1: max_viewers: 5 viewers, at most 4");
+  auto viewers = parseWallFile(replace(kValid, head, head + "\nmax_viewers: 3"), "w.textproto");
+  ASSERT_TRUE(viewers.ok()) << viewers.error().message();
+  EXPECT_EQ(viewers->max_viewers(), 3u);
+  EXPECT_EQ(parseWallFile(kValid, "w.textproto")->max_viewers(), 1u);
+  EXPECT_EQ(errorOf(std::string(kValid) + "roles { viewers: 2 viewers: 2 }\n"),
+            "w.textproto:12:20: roles.viewers: device 2 is listed twice");
   auto exact = parseWallFile(replace(kValid, head, head + "\nlod: LOD_EXACT"), "w.textproto");
   ASSERT_TRUE(exact.ok()) << exact.error().message();
   EXPECT_EQ(exact->lod(), v1::LOD_EXACT);
