@@ -4,7 +4,7 @@
 //
 //   metawall-handheld (--wall FILE | --udp HOST:PORT) --device N [--keys FILE] [--rate HZ]
 //                     [--frame-locked [--follow [--stated ADDRESS] [--stream-key FILE]
-//                     [--window N]]] (--ui | --script FILE | --orbit) [--frames N]
+//                     [--window N]]] (--ui | --script FILE [--viewer N] | --orbit) [--frames N]
 //                     [--realtime] [--exit-at-end] [--screenshot FILE] [--ui-layout FILE]
 //                     [--ui-size WxH]
 //
@@ -12,7 +12,9 @@
 // --stated say otherwise; the flags are the ones every metawall program uses for them. Frame-
 // locked with --follow, it sends only the frames up to stated's newest latched frame plus a
 // window, and sends the window again when stated restarts (handheld/ frame_window.h), so that a
-// run of any length finds every frame's packet pending at stated.
+// run of any length finds every frame's packet pending at stated. A script for several viewers
+// (its viewer column, script.h) is played one viewer per handheld: --viewer N plays viewer N's
+// rows alone, each its own device (metawall-launch starts one per viewer).
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
@@ -82,6 +84,7 @@ int main(int argc, char** argv) {
   bool orbit = false, ui = false, frame_locked = false, exit_at_end = false, realtime = false;
   uint64_t start_at_us = 0;
   uint64_t frames = 0, orbit_stride = 1, frame_window_size = kDefaultWindow;
+  int viewer = 0;
   app.add_option("--udp,--server", client_options.server,
                  "stated's UDP ingest, HOST:PORT (default: the wall file's stated.udp)");
   auto* device_opt =
@@ -101,6 +104,12 @@ int main(int argc, char** argv) {
                    "gaze script CSV: " + std::string(metawall::handheld::kScriptHeader))
       ->check(CLI::ExistingFile);
   mode->add_flag("--ui", ui, "touch UI (needs --wall)");
+  auto* viewer_opt =
+      app.add_option("--viewer", viewer,
+                     "script: play only this viewer's rows (the script's viewer column; a "
+                     "script without it is all viewer 0)")
+          ->capture_default_str()
+          ->check(CLI::Range(0, metawall::handheld::kMaxScriptViewers - 1));
   mode->require_option(0, 1);  // and exactly one without the trace subcommand (checked below)
   app.add_flag("--realtime", realtime,
                "script: send each row at its own t_s (an eye tracker's trace at its own sample "
@@ -208,6 +217,9 @@ int main(int argc, char** argv) {
   if (ui && frame_locked) return usage("--frame-locked plays a path; it does not go with --ui");
   if (follow && !frame_locked) return usage("--follow goes with --frame-locked");
   if (realtime && script_path.empty()) return usage("--realtime plays a --script");
+  if (viewer_opt->count() > 0 && script_path.empty()) {
+    return usage("--viewer N plays viewer N's rows of a --script");
+  }
   if (start_at_us != 0 && !realtime) return usage("--start-at-us goes with --realtime");
   if (realtime && frame_locked) {
     return usage("--realtime plays the script's own times; --frame-locked plays a row a frame");
@@ -235,7 +247,13 @@ int main(int argc, char** argv) {
   if (!script_path.empty()) {
     auto rows = metawall::handheld::loadScriptFile(script_path);
     if (!rows) return setupError(rows.error());
-    script = std::move(*rows);
+    // This handheld is one viewer's: its rows alone, frame-locked its k-th row for frame k + 1.
+    script = metawall::handheld::rowsOfViewer(*rows, viewer);
+    if (script.empty()) {
+      return setupError(Error(
+          fmt::format("--viewer {}: {} has no row for viewer {} (its viewers are 0..{})", viewer,
+                      script_path, viewer, metawall::handheld::scriptViewers(*rows) - 1)));
+    }
   }
 
   // The stream key of the follower's handshake, which needs the wall's fingerprint.

@@ -138,7 +138,11 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
     }
     st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
                             f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us(),
-                            f.band_triangles(), f.times(), arrival_us});
+                            f.band_triangles(), f.times(), arrival_us,
+                            f.viewers().empty() ? std::nullopt : std::optional(f.viewer())});
+    if (st.viewers.empty() && !f.viewers().empty()) {
+      st.viewers.assign(f.viewers().begin(), f.viewers().end());
+    }
     // The LOD of the frame: every renderer drew with the grant's step; tau is per level.
     st.cluster_lod = f.cluster_lod();
     st.quality_step = f.quality_step();
@@ -154,6 +158,11 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
       st.gaze_x_px = f.gaze_x_px();
       st.gaze_y_px = f.gaze_y_px();
       st.gaze_arrival_time_us = f.gaze_arrival_time_us();
+    }
+    // Several viewers: each renderer carries its own viewer's gaze; the frame's is viewer 0's.
+    if (!f.viewers().empty()) {
+      st.gaze_x_px = f.viewers(0).gaze_x_px();
+      st.gaze_y_px = f.viewers(0).gaze_y_px();
     }
     // They agree on the state too, unless one drew an older state for want of its snapshot: the
     // smallest is the frame's stalest part, what an off-script check must see.

@@ -75,7 +75,9 @@ v1::FrameStats toProto(const FrameStats& s) {
     out->set_band_triangles(saturate32(r.band_triangles));
     *out->mutable_times() = r.times;
     out->set_arrival_time_us(r.arrival_time_us);
+    if (r.viewer) out->set_viewer(*r.viewer);
   }
+  m.mutable_viewers()->Assign(s.viewers.begin(), s.viewers.end());
   return m;
 }
 

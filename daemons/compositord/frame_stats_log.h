@@ -33,6 +33,8 @@ struct FrameStats {
     uint64_t band_triangles = 0;   // of triangles_drawn, the seam band's pass (Fragment field 19)
     v1::FrameTimes times;          // its fragment's path (Fragment field 24)
     uint64_t arrival_time_us = 0;  // this compositor's wall clock when its fragment was whole
+    // Several viewers: the viewer whose pyramid it drew (Fragment.viewer); none with one viewer.
+    std::optional<uint32_t> viewer;
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;
@@ -72,6 +74,9 @@ struct FrameStats {
   bool cluster_lod = false;
   uint32_t quality_step = 0;
   std::vector<double> tau_px;
+  // Several viewers: the frame's viewers as its fragments name them (Fragment.viewers); empty with
+  // one viewer. The frame's gaze is then viewer 0's.
+  std::vector<v1::FrameViewer> viewers;
 };
 
 // Gaze-to-photon latency: present_time_us - gaze_arrival_time_us of `stats`, µs (negative only

@@ -31,6 +31,16 @@ void FragmentSender::encode(const pixels::ViewportImage& image,
     f->set_gaze_arrival_time_us(header.gaze_arrival_time_us);
     f->set_state_frame(header.state_frame);
     *f->mutable_times() = header.times;
+    f->set_viewer(header.viewer);
+    f->mutable_viewers()->Assign(header.viewers.begin(), header.viewers.end());
+    f->clear_clips();
+    for (const wall::Rect& r : header.clips) {
+      v1::WallRect* c = f->add_clips();
+      c->set_x(r.x);
+      c->set_y(r.y);
+      c->set_width(r.width);
+      c->set_height(r.height);
+    }
   }
 }
 

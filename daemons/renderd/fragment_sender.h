@@ -61,6 +61,12 @@ struct FragmentHeader {
   uint64_t state_frame = 0;
   // The frame's path so far (stream.proto FrameTimes); send() sets sent_us.
   v1::FrameTimes times;
+  // Several viewers: whose pyramid this renderer drew, and every viewer of the frame (empty with
+  // one viewer).
+  uint32_t viewer = 0;
+  std::vector<v1::FrameViewer> viewers;
+  // Where its pixels must not land (Fragment.clips): the interiors of the viewports that win.
+  std::vector<wall::Rect> clips;
 };
 
 class FragmentSender {

@@ -25,6 +25,7 @@
 #include "metawall/daemon/daemon_shell.h"
 #include "metawall/dataset/dataset.h"
 #include "metawall/mesh/partition_file.h"
+#include "metawall/mesh/partition_merge.h"
 #include "metawall/net/framed_stream.h"
 #include "metawall/net/metrics.h"
 #include "metawall/net/systemd.h"
@@ -37,6 +38,7 @@
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/lod_governor.h"
 #include "metawall/wall/lod_tau.h"
+#include "metawall/wall/viewers.h"
 #include "metawall/wall/wall_file.h"
 #include "snapshot_fetcher.h"
 
@@ -56,16 +58,16 @@ int64_t processCpuUs() {
   return int64_t{ts.tv_sec} * 1'000'000 + ts.tv_nsec / 1000;
 }
 
-// This level's tau at full quality, in its own pixels, for a viewer `viewer_distance_m` from the
+// Every level's tau at full quality, in its own pixels, for a viewer `viewer_distance_m` from the
 // wall: the acuity model's angles, and with them the levels' LOD fractions, follow the distance.
-double levelTauAt(const v1::WallFile& wall, wall::WallGeometry geometry,
-                  std::span<const int> scales, int level, wall::ViewMode mode,
-                  double viewer_distance_m) {
-  if (mode == wall::ViewMode::kFullres) return wall.fovea_tau_px();
+std::vector<double> levelTausAt(const v1::WallFile& wall, wall::WallGeometry geometry,
+                                std::span<const int> scales, wall::ViewMode mode,
+                                double viewer_distance_m) {
+  if (mode == wall::ViewMode::kFullres) return {wall.fovea_tau_px()};
   geometry.viewer_distance_m = viewer_distance_m;
   const auto fractions =
       wall::lodFractions(geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
-  return wall::levelTausPx(fractions, scales, wall.fovea_tau_px()).at(static_cast<size_t>(level));
+  return wall::levelTausPx(fractions, scales, wall.fovea_tau_px());
 }
 
 }  // namespace
@@ -100,6 +102,18 @@ struct RenderDaemon::Impl {
   void renderFrame(GrantedFrame& f);
   render::ViewRequest viewRequest(const wall::FrameView& view, const wall::LevelView& lv,
                                   double tau_px, uint32_t quality_step) const;
+  core::Status initViewers(const v1::DatasetManifest& manifest);
+  // Several viewers: what this renderer draws of the frame (its viewer's level, its share).
+  struct Share {
+    int level = 0;
+    uint32_t viewer = 0;
+    render::PartitionRenderer* renderer = nullptr;  // null: this renderer has nothing to draw
+    std::vector<render::StencilExclusion> exclusions;
+    std::vector<wall::Rect> clips;  // the winners' interiors, for the compositors
+    uint32_t deal_rank = 0, deal_count = 1;
+  };
+  Share viewerShare(const v1::Snapshot& snapshot, wall::ViewInput& input,
+                    std::vector<v1::FrameViewer>& viewers_out);
   void housekeeping();
   bool watchdogProgress();
 
@@ -118,11 +132,18 @@ struct RenderDaemon::Impl {
   // governor's steps scale it by (the pyramid's levels and the wall file's quality floor).
   render::LodMode lod_mode = render::LodMode::kCluster;
   double level_tau_px = 0.5;
-  // The same for the viewer's distance of the latest frame (a head tracker's), kept while it
-  // stays the same.
+  // Every level's tau for the viewer's distance of the latest frame (a head tracker's), kept
+  // while it stays the same.
   double tau_distance_m = 0;
-  double tau_at_distance_px = 0.5;
+  std::vector<double> taus_at_distance_px;
   int levels = 1;
+  // Several viewers (wall.max_viewers above 1, foveated): each level's partitions merged in deal
+  // order, one renderer per level (level_renderers[k]), dealt at every frame by the split of
+  // the renderers between the viewers' pyramids (wall/viewers.h), whose work is the planner's
+  // LOD fractions at the wall's viewing distance.
+  int max_viewers = 1;
+  std::vector<std::unique_ptr<render::PartitionRenderer>> level_renderers;
+  std::vector<double> split_fractions;
   double quality_floor = 0.25;
   std::string stated_address;
 
@@ -301,10 +322,10 @@ core::Status RenderDaemon::Impl::initData() {
   choice = std::move(*chosen);
   view_config.bounds = choice.bounds;
   level = static_cast<int>(choice.entry.level());
-  level_tau_px = levelTauAt(wall, view_config.geometry, view_config.scales, level, opt.mode,
-                            view_config.geometry.viewer_distance_m);
   tau_distance_m = view_config.geometry.viewer_distance_m;
-  tau_at_distance_px = level_tau_px;
+  taus_at_distance_px =
+      levelTausAt(wall, view_config.geometry, view_config.scales, opt.mode, tau_distance_m);
+  level_tau_px = taus_at_distance_px.at(static_cast<size_t>(level));
 
   auto file = mesh::PartitionFile::open(choice.path);
   if (!file) return file.error();
@@ -340,6 +361,10 @@ core::Status RenderDaemon::Impl::initData() {
   auto r = render::PartitionRenderer::create(*context, *file, expect);
   if (!r) return r.error().context(choice.path);
   renderer = std::move(*r);
+  max_viewers = opt.mode == wall::ViewMode::kFoveated ? static_cast<int>(wall.max_viewers()) : 1;
+  if (max_viewers > 1) {
+    if (auto s = initViewers(*manifest); !s) return s;
+  }
 
   // One frame of the default view before READY: it proves the whole render path works (an error
   // here is a start-up error, not a silent renderer later), and it takes the first frame's costs
@@ -647,8 +672,86 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.renderer_id = opt.id;
   request.cull = opt.cull;
   request.lod = lod_mode;
-  request.tau_px = tau_px * wall::tauMultiplier(quality_step, level, levels, quality_floor);
+  request.tau_px = tau_px * wall::tauMultiplier(quality_step, lv.level, levels, quality_floor);
   return request;
+}
+
+core::Status RenderDaemon::Impl::initViewers(const v1::DatasetManifest& manifest) {
+  auto chosen = dataset::chooseEveryLevel(manifest, opt.dataset_dir, wall);
+  if (!chosen) return chosen.error();
+  uint64_t triangles = 0;
+  for (const auto& level_choices : *chosen) {
+    std::vector<mesh::PartitionFile> files;
+    std::vector<mesh::PartitionView> views;
+    for (const dataset::PartitionChoice& c : level_choices) {
+      auto file = mesh::PartitionFile::open(c.path);
+      if (!file) return file.error();
+      if (auto s = dataset::checkAgainstManifest(*file, c.entry, c.path); !s) return s;
+      files.push_back(std::move(*file));
+    }
+    for (const auto& file : files) views.push_back(file.view());
+    auto merged = mesh::mergeDealtPartitions(views);
+    if (!merged) return merged.error().context(level_choices.front().path);
+    render::PartitionExpectation expect;
+    expect.wall_fingerprint = fingerprint;
+    expect.layout = dataset::partitionLayout(wall::ViewMode::kFoveated);
+    expect.level = level_choices.front().entry.level();
+    auto r = render::PartitionRenderer::create(*context, merged->view(), expect);
+    if (!r) return r.error().context(level_choices.front().path);
+    triangles += (*r)->triangleCount();
+    level_renderers.push_back(std::move(*r));
+  }
+  split_fractions =
+      wall::lodFractions(view_config.geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
+  // The split must be possible for any viewers, so that no snapshot can fail a frame.
+  const std::vector<wall::ViewerGaze> many(static_cast<size_t>(max_viewers));
+  if (auto s = wall::splitViewers(view_config.geometry, view_config.scales, split_fractions, many,
+                                  wall.renderers_size(), view_config.border_band_px);
+      !s) {
+    return s.error().context(opt.wall_path);
+  }
+  MW_INFO("several viewers (at most {}): every level's partitions loaded, {} triangles",
+          max_viewers, triangles);
+  return {};
+}
+
+RenderDaemon::Impl::Share RenderDaemon::Impl::viewerShare(
+    const v1::Snapshot& snapshot, wall::ViewInput& input,
+    std::vector<v1::FrameViewer>& viewers_out) {
+  const std::vector<wall::ViewerGaze> viewers =
+      wall::viewersOf(snapshot, wall.roles(), max_viewers);
+  auto split = wall::splitViewers(view_config.geometry, view_config.scales, split_fractions,
+                                  viewers, wall.renderers_size(), view_config.border_band_px);
+  const wall::WallGeometry& g = view_config.geometry;
+  for (size_t v = 0; v < viewers.size(); ++v) {
+    v1::FrameViewer& out = viewers_out.emplace_back();
+    if (viewers[v].device) out.set_device(*viewers[v].device);
+    out.set_gaze_x_px(static_cast<float>(std::clamp(viewers[v].gaze_x, 0.0, 1.0) * g.widthPx()));
+    out.set_gaze_y_px(static_cast<float>(std::clamp(viewers[v].gaze_y, 0.0, 1.0) * g.heightPx()));
+    out.set_served(split.ok() && split->served[v]);
+  }
+  Share share;   // nothing to draw until the split says what
+  if (!split) {  // initViewers proved every viewer count splits: not expected
+    problem_log.log(core::LogLevel::kError,
+                    fmt::format("splitting the renderers failed: {}", split.error().message()));
+    return share;
+  }
+  const auto a = wall::assignmentOf(*split, static_cast<int>(opt.id));
+  if (!a) return share;  // every renderer is dealt: not expected either
+  const wall::ViewerGroup& group = split->groups[a->group];
+  share.level = group.level;
+  share.viewer = static_cast<uint32_t>(group.viewer);
+  share.renderer = level_renderers.at(static_cast<size_t>(group.level)).get();
+  share.deal_rank = a->rank;
+  share.deal_count = a->count;
+  for (const wall::WinningViewport& w : wall::winnersOver(*split, a->group)) {
+    share.exclusions.push_back(render::StencilExclusion{
+        .rect = w.rect, .scale = w.scale, .band_px = view_config.border_band_px, .push = w.push});
+    share.clips.push_back(w.interior);
+  }
+  input.gaze_x = viewers[static_cast<size_t>(group.viewer)].gaze_x;
+  input.gaze_y = viewers[static_cast<size_t>(group.viewer)].gaze_y;
+  return share;
 }
 
 void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
@@ -664,21 +767,40 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
                                 f.frame, f.snapshot_problem, stated->lastSnapshot().frame()));
   }
   const v1::Snapshot& snapshot = own ? f.snapshot : stated->lastSnapshot();
-  const wall::ViewInput input = wall::viewInputOf(snapshot, wall.roles());
+  wall::ViewInput input = wall::viewInputOf(snapshot, wall.roles());
+  std::vector<v1::FrameViewer> viewers;
+  Share share;
+  share.level = level;
+  share.renderer = renderer.get();
+  if (max_viewers > 1) share = viewerShare(snapshot, input, viewers);
   const wall::FrameView view = wall::computeFrameView(view_config, input);
-  const wall::LevelView lv = wall::levelView(view_config, view, level);
+  const wall::LevelView lv = wall::levelView(view_config, view, share.level);
   if (view.eye_m.z != tau_distance_m) {
     tau_distance_m = view.eye_m.z;
-    tau_at_distance_px =
-        levelTauAt(wall, view_config.geometry, view_config.scales, level, opt.mode, tau_distance_m);
+    taus_at_distance_px =
+        levelTausAt(wall, view_config.geometry, view_config.scales, opt.mode, tau_distance_m);
   }
 
-  const render::ViewRequest request = viewRequest(view, lv, tau_at_distance_px, f.quality_step);
+  render::ViewRequest request = viewRequest(
+      view, lv, taus_at_distance_px.at(static_cast<size_t>(share.level)), f.quality_step);
+  if (max_viewers > 1) {
+    // The viewports that win over this one replace its own pyramid's finer level.
+    request.higher_level_px = wall::Rect{};
+    request.exclusions = std::move(share.exclusions);
+    request.deal_rank = share.deal_rank;
+    request.deal_count = share.deal_count;
+  }
 
   const int64_t cpu0 = processCpuUs();
   const int64_t t0 = net::nowUs();
   const uint64_t start_wall_us = net::wallClockUs();
-  auto stats = renderer->render(request, image);
+  core::Result<render::RenderStats> stats = render::RenderStats{};
+  if (share.renderer != nullptr) {
+    stats = share.renderer->render(request, image);
+  } else {
+    image.resize(request.width, request.height);
+    image.clear();
+  }
   const int64_t render_us = net::nowUs() - t0;
   const uint64_t readback_end_us = net::wallClockUs();
   if (!stats) {
@@ -703,7 +825,10 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   FragmentHeader header;
   header.frame = f.frame;
   header.renderer_id = opt.id;
-  header.level = static_cast<uint32_t>(level);
+  header.level = static_cast<uint32_t>(share.level);
+  header.viewer = share.viewer;
+  header.viewers = std::move(viewers);
+  header.clips = std::move(share.clips);
   header.render_us = render_us;
   header.triangles_drawn = stats->triangles_drawn;
   header.band_triangles = stats->band_triangles;

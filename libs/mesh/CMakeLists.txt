@@ -38,6 +38,7 @@ add_library(metawall_mesh STATIC
   src/morton.cpp
   src/partitioner.cpp
   src/partition_file.cpp
+  src/partition_merge.cpp
 )
 
 target_include_directories(metawall_mesh PUBLIC include)

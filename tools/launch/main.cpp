@@ -156,7 +156,9 @@ int main(int argc, char** argv) {
                  "--realtime script)");
   app.add_option("--gaze", o.gaze,
                  "orbit (the handheld's deterministic orbit) or a gaze script (CSV); either way "
-                 "frame-locked: row i drives frame i+1 (but see --realtime)")
+                 "frame-locked: row i drives frame i+1 (but see --realtime); a script with a "
+                 "viewer column starts a handheld per viewer (each viewer's own rows; at most "
+                 "the wall's max_viewers)")
       ->capture_default_str();
   app.add_flag("--realtime", o.realtime,
                "with --gaze FILE: play the script at its rows' own times (an eye tracker's trace, "

@@ -195,6 +195,39 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
   return choice;
 }
 
+core::Result<std::vector<std::vector<PartitionChoice>>> chooseEveryLevel(
+    const v1::DatasetManifest& manifest, const std::string& dataset_dir, const v1::WallFile& wall) {
+  const std::string name = (fs::path(dataset_dir) / kManifestFile).string();
+  if (!manifest.nodes().empty()) {
+    return core::Error(fmt::format(
+        "{}: several viewers need the whole wall's data set on every render node; data set {} "
+        "was written for {}",
+        name, dataset_dir, describeCoverage(manifest)));
+  }
+  auto bounds = checkManifest(manifest, dataset_dir, wall, wall::ViewMode::kFoveated);
+  if (!bounds) return bounds.error();
+  std::vector<std::vector<PartitionChoice>> levels;
+  for (const auto& level : manifest.levels()) {
+    if (level.level() != levels.size() || level.renderer_ids().empty()) {
+      return core::Error(fmt::format("{}: levels[{}] is level {} with {} renderers", name,
+                                     levels.size(), level.level(), level.renderer_ids_size()));
+    }
+    std::vector<PartitionChoice>& choices = levels.emplace_back();
+    for (const uint32_t id : level.renderer_ids()) {
+      auto c = choosePartition(manifest, dataset_dir, wall, id, wall::ViewMode::kFoveated);
+      if (!c) return c.error();
+      if (c->entry.level() != level.level()) {
+        return core::Error(
+            fmt::format("{}: renderer {} is listed in level {} but its partition "
+                        "is of level {}",
+                        name, id, level.level(), c->entry.level()));
+      }
+      choices.push_back(std::move(*c));
+    }
+  }
+  return levels;
+}
+
 core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,
                                   const std::string& path) {
   if (file.sizeBytes() != entry.bytes() || file.payloadCrc32() != entry.payload_crc32()) {

@@ -465,13 +465,13 @@ core::Result<std::vector<Partition>> dealHierarchy(const TriangleMesh& mesh,
     if (uint64_t{c.first_triangle} + c.triangle_count > h.triangleCount())
       return core::Error("dealHierarchy: a cluster lies outside the hierarchy's triangles");
 
-  // Deal: per depth, clusters in Morton order of their centres, each to the renderer with the
-  // fewest triangles of that depth so far (ties to the lowest id): round-robin for clusters of
-  // one size, and weighted by triangles where sizes differ (above depth 0 the last cluster of a
-  // simplified group is often small), so that any run of the order is split evenly.
+  // Deal: per depth, clusters in Morton order of their centres; the g-th cluster of that order
+  // (counting on from one depth to the next) goes to renderer g mod renderer_count. So a
+  // partition's m-th cluster is the level's cluster m * renderer_count + r, and the level merged
+  // back (partition_merge.h) can be dealt again to any count at run time.
   std::vector<std::vector<uint32_t>> owned(renderer_count);
   const Bounds box = computeBounds(mesh);
-  std::vector<uint64_t> load(renderer_count);
+  uint64_t dealt = 0;
   for (size_t a = 0; a < h.clusters.size();) {
     size_t b = a;
     while (b < h.clusters.size() && h.clusters[b].depth == h.clusters[a].depth) ++b;
@@ -484,12 +484,7 @@ core::Result<std::vector<Partition>> dealHierarchy(const TriangleMesh& mesh,
       order.emplace_back(mortonCode3(p, box), static_cast<uint32_t>(i));
     }
     std::sort(order.begin(), order.end());
-    std::fill(load.begin(), load.end(), 0);
-    for (const auto& [code, i] : order) {
-      const auto r = static_cast<size_t>(std::min_element(load.begin(), load.end()) - load.begin());
-      owned[r].push_back(i);
-      load[r] += h.clusters[i].triangle_count;
-    }
+    for (const auto& [code, i] : order) owned[dealt++ % renderer_count].push_back(i);
     a = b;
   }
 

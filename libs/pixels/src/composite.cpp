@@ -169,6 +169,34 @@ void compositeFragment(const v1::Fragment& fragment, const wall::Rect& tile_rect
 
   const detail::ZRowFn zrow = choice().row.load(std::memory_order_relaxed);
   thread_local RowScratch scratch;
+  // Z-tests wall columns [a, b) of tile row r from source pixels starting at column a; with
+  // clips, only the parts of [a, b) outside every clip that covers the row.
+  const auto& clips = fragment.clips();
+  thread_local std::vector<std::pair<int, int>> cut;
+  const auto ztest = [&](const unsigned char* rgba, const unsigned char* depth, int r, int a,
+                         int b) {
+    const auto z = [&](int from, int to) {
+      const size_t col = static_cast<size_t>(from - wx0);
+      const size_t skip = 4 * static_cast<size_t>(from - a);
+      zrow(rgba + skip, depth + skip, tile.rgbaRow(r) + col, tile.depthRow(r) + col,
+           static_cast<size_t>(to - from));
+    };
+    if (clips.empty()) return z(a, b);
+    const int wy = tile_rect.y + r;
+    cut.clear();
+    for (const v1::WallRect& c : clips) {
+      if (wy < c.y() || wy >= c.y() + c.height()) continue;
+      const int c0 = std::max(a, c.x()), c1 = std::min(b, c.x() + c.width());
+      if (c0 < c1) cut.emplace_back(c0, c1);
+    }
+    std::sort(cut.begin(), cut.end());
+    int from = a;
+    for (const auto& [c0, c1] : cut) {
+      if (c0 > from) z(from, c0);
+      from = std::max(from, c1);
+    }
+    if (from < b) z(from, b);
+  };
   for (; it != runs.end() && static_cast<int64_t>(it->y()) < sy1; ++it) {
     const v1::Run& run = *it;
     const int n = static_cast<int>(run.rgba().size() / 4);
@@ -182,10 +210,9 @@ void compositeFragment(const v1::Fragment& fragment, const wall::Rect& tile_rect
     const auto* src_rgba = reinterpret_cast<const unsigned char*>(run.rgba().data());
     const auto* src_depth = reinterpret_cast<const unsigned char*>(run.depth().data());
     const size_t len = static_cast<size_t>(b - a);
-    const size_t col = static_cast<size_t>(a - wx0);
     if (s == 1) {
       const size_t off = 4 * static_cast<size_t>(a - cx0);
-      zrow(src_rgba + off, src_depth + off, tile.rgbaRow(r0) + col, tile.depthRow(r0) + col, len);
+      ztest(src_rgba + off, src_depth + off, r0, a, b);
       continue;
     }
     // Replicate horizontally once per source row, then z-test the same buffer into each of the
@@ -198,9 +225,7 @@ void compositeFragment(const v1::Fragment& fragment, const wall::Rect& tile_rect
               scratch.depth.data());
     const auto* rep_rgba = reinterpret_cast<const unsigned char*>(scratch.rgba.data());
     const auto* rep_depth = reinterpret_cast<const unsigned char*>(scratch.depth.data());
-    for (int r = r0; r < r1; ++r) {
-      zrow(rep_rgba, rep_depth, tile.rgbaRow(r) + col, tile.depthRow(r) + col, len);
-    }
+    for (int r = r0; r < r1; ++r) ztest(rep_rgba, rep_depth, r, a, b);
   }
 }
 

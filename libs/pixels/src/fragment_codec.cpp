@@ -178,6 +178,19 @@ core::Status validateFragment(const v1::Fragment& f, const FragmentLimits& limit
   if (f.empty() && f.runs_size() > 0) {
     return core::Error(fmt::format("fragment marked empty carries {} runs", f.runs_size()));
   }
+  if (f.clips_size() > kMaxFragmentClips) {
+    return core::Error(
+        fmt::format("{} clip rectangles, at most {}", f.clips_size(), kMaxFragmentClips));
+  }
+  for (int i = 0; i < f.clips_size(); ++i) {
+    const v1::WallRect& c = f.clips(i);
+    const int64_t x1 = int64_t{c.x()} + c.width(), y1 = int64_t{c.y()} + c.height();
+    if (c.width() < 0 || c.height() < 0 || c.x() < -kMaxViewportOffset ||
+        c.y() < -kMaxViewportOffset || x1 > kMaxViewportOffset || y1 > kMaxViewportOffset) {
+      return core::Error(fmt::format("clip {} ({}, {}) {}x{} is not within ±{} wall pixels", i,
+                                     c.x(), c.y(), c.width(), c.height(), kMaxViewportOffset));
+    }
+  }
 
   uint64_t prev_y = 0, prev_end = 0;  // row and one past the last column of the previous run
   for (int i = 0; i < f.runs_size(); ++i) {

@@ -71,6 +71,39 @@ OpenSides openSides(const wall::Rect& r, const wall::Rect& wall) {
   return {r.x <= wall.x, r.y <= wall.y, r.right() >= wall.right(), r.bottom() >= wall.bottom()};
 }
 
+// One StencilExclusion in image pixels: `band` the pixels whose footprint meets its viewport
+// (stencil 2 when `push`), `inner` those whose footprint lies inside its interior (stencil 1).
+struct ExclusionPixels {
+  PixelRect band, inner;
+  bool push = true;
+};
+
+// The pixels of exclusion `e` for the w x h image at `place` (see the top of
+// partition_renderer.h): its interior is its rect shrunk by band_px * scale on its inner sides;
+// past its open sides the interior reaches one pixel beyond this image, so the pixels straddling
+// the wall's edge there are masked too (the exclusion covers their part on the wall, and nothing
+// lies beyond it).
+ExclusionPixels exclusionPixels(const StencilExclusion& e, const pixels::ViewportPlacement& place,
+                                int w, int h, const wall::Rect& wall_px) {
+  const wall::Rect& hr = e.rect;
+  const int b = e.band_px * e.scale;
+  const OpenSides open = openSides(hr, wall_px);
+  const int s = place.scale;
+  const int ix0 = open.left ? std::min(hr.x, place.x) - s : hr.x + b;
+  const int iy0 = open.top ? std::min(hr.y, place.y) - s : hr.y + b;
+  const int ix1 = open.right ? std::max(hr.right(), place.x + w * s) + s : hr.right() - b;
+  const int iy1 = open.bottom ? std::max(hr.bottom(), place.y + h * s) + s : hr.bottom() - b;
+  const wall::Rect interior{ix0, iy0, ix1 - ix0, iy1 - iy0};
+  return {pixelsMeeting(hr, place, w, h), pixelsInside(interior, place, w, h), e.push};
+}
+
+// The smallest rectangle holding `a` and `b` (either may be empty).
+PixelRect boundingBox(const PixelRect& a, const PixelRect& b) {
+  if (a.empty()) return b;
+  if (b.empty()) return a;
+  return {std::min(a.x0, b.x0), std::min(a.y0, b.y0), std::max(a.x1, b.x1), std::max(a.y1, b.y1)};
+}
+
 // Where the w x h image lies in the framebuffer, in GL coordinates (origin bottom-left): (0, 0)
 // for a w x h framebuffer; the image's place on the plane when drawing on the whole plane.
 struct GlOrigin {
@@ -161,6 +194,7 @@ struct PartitionRenderer::State {
   GlBuffer colour_pbo, depth_pbo;
 
   // Scratch reused across frames.
+  std::vector<ExclusionPixels> exclusions;       // higher_level_px, then request.exclusions
   std::vector<mesh::TriangleRange> ranges;       // pass 1: stencil 0, plain depth
   std::vector<mesh::TriangleRange> band_ranges;  // pass 2: stencil 2, pushed-back depth
   std::vector<GLsizei> counts;
@@ -168,9 +202,9 @@ struct PartitionRenderer::State {
 
   // The framebuffer fb_width x fb_height; the pixel pack buffers hold read_width x read_height.
   core::Status ensureFramebuffer(int width, int height, int read_width, int read_height);
+  // Culls this renderer's share (request.deal_rank of deal_count) against `exclusions`.
   void cullForPasses(const ViewRequest& request, const glm::dmat4& projection,
-                     const glm::dmat4& clip_from_model, const PixelRect& band,
-                     const PixelRect& inner, int w, int h, RenderStats& stats);
+                     const glm::dmat4& clip_from_model, int w, int h, RenderStats& stats);
   // Draws `ranges` (already culled) with the bound program; returns the triangles submitted.
   uint64_t draw(const std::vector<mesh::TriangleRange>& r);
 };
@@ -252,7 +286,11 @@ uint64_t PartitionRenderer::clusterCount() const {
 core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
     GlContext& context, const mesh::PartitionFile& partition,
     const PartitionExpectation& expected) {
-  const mesh::PartitionView& view = partition.view();
+  return create(context, partition.view(), expected);
+}
+
+core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
+    GlContext& context, const mesh::PartitionView& view, const PartitionExpectation& expected) {
   if (auto s = checkPartition(view.info, expected); !s) return s.error();
   auto st = std::make_unique<State>();
   st->context = &context;
@@ -293,7 +331,8 @@ core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
   glCreateVertexArrays(1, &name);
   st->empty_vao = GlVertexArray(name);
   if (!view.positions.empty() && !view.indices.empty()) {
-    // Immutable buffers (no flags: never mapped or updated), straight from the file's mapping.
+    // Immutable buffers (no flags: never mapped or updated), straight from the view's memory
+    // (a file's mapping, a merged level): GL copies it, the caller may free it afterwards.
     glCreateBuffers(1, &name);
     st->positions = GlBuffer(name);
     glNamedBufferStorage(name, static_cast<GLsizeiptr>(view.positions.size_bytes()),
@@ -347,21 +386,26 @@ void appendCluster(std::vector<mesh::TriangleRange>& ranges, const mesh::Cluster
 
 }  // namespace
 
-// Fills st.ranges (pass 1) and st.band_ranges (pass 2). Pass 1 keeps the clusters that can show
-// in the viewport (frustum and normal cone), less those whose box projects entirely into the
-// stencilled interior `inner` (they could only draw masked pixels). Pass 2 keeps the visible
-// clusters that reach one of the four strips of `band` around `inner` (each strip's own
-// sub-frustum), since only those pixels have stencil 2. Without culling pass 1 draws every
-// cluster, and pass 2 still only those reaching the band: it could draw nothing elsewhere, and
-// drawing the whole partition twice would double the unculled frame's work.
+// Fills st.ranges (pass 1) and st.band_ranges (pass 2) from this renderer's share of the
+// clusters (i = deal_rank, deal_rank + deal_count, ...). Pass 1 keeps the clusters that can show
+// in the viewport (frustum and normal cone), less those whose box projects entirely into one
+// exclusion's stencilled interior (they could only draw masked pixels). Pass 2 keeps the visible
+// clusters that reach one of the four strips of a push band around its interior (each strip's
+// own sub-frustum), since only those pixels can have stencil 2. Without culling pass 1 draws
+// every cluster of the share, and pass 2 still only those reaching a push band: it could draw
+// nothing elsewhere, and drawing the whole partition twice would double the unculled frame's
+// work.
 void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
                                              const glm::dmat4& projection,
-                                             const glm::dmat4& clip_from_model,
-                                             const PixelRect& band, const PixelRect& inner, int w,
-                                             int h, RenderStats& stats) {
+                                             const glm::dmat4& clip_from_model, int w, int h,
+                                             RenderStats& stats) {
   State& st = *this;
   st.ranges.clear();
   st.band_ranges.clear();
+  const size_t first = request.deal_rank, step = request.deal_count, n = st.clusters.size();
+  const bool any_push =
+      std::any_of(st.exclusions.begin(), st.exclusions.end(),
+                  [](const ExclusionPixels& e) { return e.push && !e.band.empty(); });
   const mesh::CullView view = mesh::makeCullView(projection, request.model_view);
   // The cut: pixels of this viewport per unit at unit distance, the near plane in model units.
   const wall::Frustum& f = request.frustum;
@@ -377,17 +421,23 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   };
   if (!request.cull) {
     // No frustum or cone tests, but the LOD cut still holds: it decides what the surface is.
-    for (const mesh::ClusterRecord& c : st.clusters) {
+    for (size_t i = first; i < n; i += step) {
+      const mesh::ClusterRecord& c = st.clusters[i];
       if (c.triangle_count == 0 || !inCut(c)) continue;
       appendCluster(st.ranges, c);
       ++stats.clusters_drawn;
     }
-    if (band.empty()) return;
+    if (!any_push) return;
   }
 
-  // The band's strips: top, bottom, left, right of the interior (just `band` without one).
+  // Each push band's strips: top, bottom, left, right of its interior (just the band without
+  // one). Strips of different exclusions may overlap, and parts of them may be masked by another
+  // exclusion's interior: the stencil sorts that out, the strips only bound where stencil 2 is.
   std::vector<PixelRect> strips;
-  if (!band.empty()) {
+  for (const ExclusionPixels& e : st.exclusions) {
+    const PixelRect& band = e.band;
+    const PixelRect& inner = e.inner;
+    if (!e.push || band.empty()) continue;
     // The interior reaches past the band along open sides (ViewRequest::wall_px): clip it to
     // the band first.
     const PixelRect in{std::max(inner.x0, band.x0), std::max(inner.y0, band.y0),
@@ -395,11 +445,11 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
     if (in.empty()) {
       strips.push_back(band);
     } else {
-      strips = {{band.x0, band.y0, band.x1, in.y0},
-                {band.x0, in.y1, band.x1, band.y1},
-                {band.x0, in.y0, in.x0, in.y1},
-                {in.x1, in.y0, band.x1, in.y1}};
-      std::erase_if(strips, [](const PixelRect& r) { return r.empty(); });
+      for (const PixelRect& r :
+           {PixelRect{band.x0, band.y0, band.x1, in.y0},
+            PixelRect{band.x0, in.y1, band.x1, band.y1}, PixelRect{band.x0, in.y0, in.x0, in.y1},
+            PixelRect{in.x1, in.y0, band.x1, in.y1}})
+        if (!r.empty()) strips.push_back(r);
     }
   }
   std::vector<mesh::CullView> strip_views;
@@ -408,19 +458,24 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
     v.frustum = mesh::frustumPlanes(subRectMatrix(r, w, h) * clip_from_model);
     strip_views.push_back(v);
   }
-  // The interior in NDC, shrunk by a hundredth of a pixel against rounding.
-  mesh::NdcRect inner_ndc;
-  if (!inner.empty()) {
+  // The interiors in NDC, shrunk by a hundredth of a pixel against rounding.
+  std::vector<mesh::NdcRect> inner_ndcs;
+  for (const ExclusionPixels& e : st.exclusions) {
+    const PixelRect& inner = e.inner;
+    if (inner.empty()) continue;
     const double ex = 0.02 / w, ey = 0.02 / h;
-    inner_ndc = {2.0 * inner.x0 / w - 1.0 + ex, 1.0 - 2.0 * inner.y1 / h + ey,
-                 2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey};
+    inner_ndcs.push_back({2.0 * inner.x0 / w - 1.0 + ex, 1.0 - 2.0 * inner.y1 / h + ey,
+                          2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey});
   }
-  for (const mesh::ClusterRecord& c : st.clusters) {
+  for (size_t i = first; i < n; i += step) {
+    const mesh::ClusterRecord& c = st.clusters[i];
     if (c.triangle_count == 0 || !inCut(c) || !mesh::clusterVisible(c, view)) continue;
     if (request.cull) {  // without culling pass 1 holds every cluster already
       const bool masked =
-          !inner.empty() && mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
-                                                    glm::dvec3(c.bounds_max), inner_ndc);
+          std::any_of(inner_ndcs.begin(), inner_ndcs.end(), [&](const mesh::NdcRect& r) {
+            return mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
+                                           glm::dvec3(c.bounds_max), r);
+          });
       if (!masked) {
         appendCluster(st.ranges, c);
         ++stats.clusters_drawn;
@@ -464,6 +519,17 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
         fmt::format("bad seam parameters: higher_scale {}, border_band_px {}, "
                     "own_border_band_px {}",
                     request.higher_scale, request.border_band_px, request.own_border_band_px));
+  for (size_t i = 0; i < request.exclusions.size(); ++i) {
+    const StencilExclusion& e = request.exclusions[i];
+    if (e.scale < 1 || e.band_px < 0)
+      return Error(fmt::format("bad exclusion {}: scale {}, band_px {} (scale >= 1, band_px >= 0)",
+                               i, e.scale, e.band_px));
+  }
+  if (request.deal_count == 0)
+    return Error("deal_count 0: a share is dealt to at least 1 renderer");
+  if (request.deal_rank >= request.deal_count)
+    return Error(fmt::format("deal_rank {} is not below deal_count {}", request.deal_rank,
+                             request.deal_count));
 
   // Drawing on the whole plane (ViewRequest::plane_frustum): the plane's projection and the
   // viewport (0, 0, W, H) on a W x H framebuffer of which only the image's w x h pixels are
@@ -516,30 +582,27 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   const glm::dmat4 projection = f.projection();
   const glm::dmat4 clip_from_model = projection * request.model_view;
 
-  // The finer level's band (stencil 2, pushed back) and interior (stencil 1, masked), in image
-  // pixels.
-  PixelRect band, inner;
-  if (!request.higher_level_px.empty()) {
-    const wall::Rect& hr = request.higher_level_px;
-    const int b = request.border_band_px * request.higher_scale;
-    // H shrunk by b on its inner sides; past its open sides the interior reaches one pixel
-    // beyond this image, so the pixels straddling the wall's edge there are masked too (H covers
-    // their part on the wall, and nothing lies beyond it).
-    const OpenSides open = openSides(hr, request.wall_px);
-    const int s = place.scale;
-    const int ix0 = open.left ? std::min(hr.x, place.x) - s : hr.x + b;
-    const int iy0 = open.top ? std::min(hr.y, place.y) - s : hr.y + b;
-    const int ix1 = open.right ? std::max(hr.right(), place.x + w * s) + s : hr.right() - b;
-    const int iy1 = open.bottom ? std::max(hr.bottom(), place.y + h * s) + s : hr.bottom() - b;
-    const wall::Rect interior{ix0, iy0, ix1 - ix0, iy1 - iy0};
-    band = pixelsMeeting(hr, place, w, h);
-    inner = pixelsInside(interior, place, w, h);
-  }
+  // The exclusions' bands (stencil 2 where pushed) and interiors (stencil 1, masked), in image
+  // pixels: the finer level's (higher_level_px) first, then request.exclusions. push_box bounds
+  // every pushed band: pass 2's scissor.
+  st.exclusions.clear();
+  if (!request.higher_level_px.empty())
+    st.exclusions.push_back(exclusionPixels(
+        {request.higher_level_px, request.higher_scale, request.border_band_px, true}, place, w, h,
+        request.wall_px));
+  for (const StencilExclusion& e : request.exclusions)
+    if (!e.rect.empty()) st.exclusions.push_back(exclusionPixels(e, place, w, h, request.wall_px));
+  PixelRect push_box;
+  for (const ExclusionPixels& e : st.exclusions)
+    if (e.push) push_box = boundingBox(push_box, e.band);
 
   RenderStats stats;
-  stats.clusters_total = st.clusters.size();
-  if (st.indices.get() != 0)
-    st.cullForPasses(request, projection, clip_from_model, band, inner, w, h, stats);
+  // This renderer's share: clusters deal_rank, deal_rank + deal_count, ...
+  stats.clusters_total =
+      st.clusters.size() > request.deal_rank
+          ? (st.clusters.size() - request.deal_rank + request.deal_count - 1) / request.deal_count
+          : 0;
+  if (st.indices.get() != 0) st.cullForPasses(request, projection, clip_from_model, w, h, stats);
   if (st.ranges.empty() && st.band_ranges.empty()) {
     // Nothing can reach a pixel: the image is all vacant whatever the stencil holds, so GL is
     // left alone (no clear, no draw, no readback). A renderer whose share of the model lies
@@ -596,17 +659,20 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT | GL_STENCIL_BUFFER_BIT);
   glDisable(GL_SCISSOR_TEST);
 
-  // Stencil: the finer level's band (pushed back), then its interior (masked), by scissored
-  // clears; then the holes of this level's own checkerboard band, by a pass over the band.
-  if (!request.higher_level_px.empty()) {
+  // Stencil: every exclusion's pushed band, then every interior (masked, so that an interior
+  // wins over any band), by scissored clears; then the holes of this level's own checkerboard
+  // band, by a pass over the band. A band that is not pushed stays 0: drawn normally.
+  if (!st.exclusions.empty()) {
     glEnable(GL_SCISSOR_TEST);
-    if (!band.empty()) {
-      scissorTo(band, h, origin);
+    for (const ExclusionPixels& e : st.exclusions) {
+      if (!e.push || e.band.empty()) continue;
+      scissorTo(e.band, h, origin);
       glClearStencil(kStencilPushed);
       glClear(GL_STENCIL_BUFFER_BIT);
     }
-    if (!inner.empty()) {
-      scissorTo(inner, h, origin);
+    for (const ExclusionPixels& e : st.exclusions) {
+      if (e.inner.empty()) continue;
+      scissorTo(e.inner, h, origin);
       glClearStencil(kStencilMasked);
       glClear(GL_STENCIL_BUFFER_BIT);
     }
@@ -659,8 +725,8 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     glDepthMask(GL_TRUE);
   }
 
-  // The geometry: stencil 0 with the plain program, then stencil 2 (the finer level's band) with
-  // the pushed-back one, culled to the band's pixels.
+  // The geometry: stencil 0 with the plain program, then stencil 2 (the pushed bands) with the
+  // pushed-back one, culled to the bands' strips and scissored to their bounding box.
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glEnable(GL_CULL_FACE);
@@ -684,7 +750,7 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
       glUseProgram(st.pushed_program.get());
       glStencilFunc(GL_EQUAL, kStencilPushed, 0xFF);
       glEnable(GL_SCISSOR_TEST);
-      scissorTo(band, h, origin);
+      scissorTo(push_box, h, origin);
       stats.band_triangles = st.draw(st.band_ranges);
       glDisable(GL_SCISSOR_TEST);
     }

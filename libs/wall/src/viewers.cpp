@@ -89,6 +89,8 @@ core::Result<ViewerSplit> splitViewers(const WallGeometry& geometry, std::span<c
 
   ViewerSplit split;
   split.served.assign(viewers.size(), false);
+  split.plane = geometry.planeRect();
+  split.border_band_px = border_band_px;
   for (const auto& [v, k] : candidates) {
     const Viewport& vp = pyramids[static_cast<size_t>(v)][static_cast<size_t>(k)];
     const bool covered = std::any_of(split.groups.begin(), split.groups.end(), [&](auto& g) {
@@ -139,7 +141,13 @@ std::vector<WinningViewport> winnersOver(const ViewerSplit& split, size_t group)
     const bool earlier_same = g.level == self.level && i < group;
     if (!finer && !earlier_same) continue;
     if (intersect(g.viewport.rect, self.viewport.rect).empty()) continue;
-    winners.push_back(WinningViewport{g.viewport.rect, g.viewport.scale, finer});
+    const Rect& r = g.viewport.rect;
+    const Rect& p = split.plane;
+    const int b = split.border_band_px * g.viewport.scale;
+    const int x0 = r.x <= p.x ? r.x : r.x + b, y0 = r.y <= p.y ? r.y : r.y + b;
+    const int x1 = r.right() >= p.right() ? r.right() : r.right() - b;
+    const int y1 = r.bottom() >= p.bottom() ? r.bottom() : r.bottom() - b;
+    winners.push_back(WinningViewport{r, g.viewport.scale, finer, {x0, y0, x1 - x0, y1 - y0}});
   }
   return winners;
 }

@@ -39,8 +39,8 @@ FrameStats sampleStats() {
   s.quality_step = 2;
   s.tau_px = {0.5, 0.625};
   s.composite_done_time_us = 1'019'000;
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, {}, 1'010'000},
-                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, {}, 1'012'000}};
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, {}, 1'010'000, std::nullopt},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, {}, 1'012'000, std::nullopt}};
   s.renderers[1].times.set_gaze_send_us(999'000);
   s.renderers[1].times.set_latch_us(1'001'000);
   s.renderers[1].times.set_render_start_us(1'002'000);
@@ -101,6 +101,31 @@ TEST(FrameStatsLogTest, LineHoldsGazeLatencyAndRendererViewports) {
   EXPECT_EQ(m.renderers(1).times().latch_us(), 1'001'000u);
   EXPECT_EQ(m.renderers(1).times().render_end_us(), 1'006'000u);
   EXPECT_EQ(m.renderers(1).times().sent_us(), 1'008'000u);
+  // One viewer: no viewers, no renderer's viewer.
+  EXPECT_EQ(m.viewers_size(), 0);
+  EXPECT_FALSE(m.renderers(1).has_viewer());
+}
+
+// Several viewers: the frame's viewers and each renderer's, as its fragments said them.
+TEST(FrameStatsLogTest, LineNamesEveryViewerAndTheViewerOfEachRenderer) {
+  FrameStats s = sampleStats();
+  s.renderers[1].viewer = 1;
+  s.renderers[0].viewer = 0;
+  for (uint32_t device : {3u, 5u}) {
+    v1::FrameViewer& v = s.viewers.emplace_back();
+    v.set_device(device);
+    v.set_gaze_x_px(100.0f * static_cast<float>(device));
+    v.set_gaze_y_px(50.0f);
+    v.set_served(true);
+  }
+  const auto m = parseLine(formatFrameStats(s));
+  ASSERT_EQ(m.viewers_size(), 2);
+  EXPECT_EQ(m.viewers(1).device(), 5u);
+  EXPECT_FLOAT_EQ(m.viewers(1).gaze_x_px(), 500.0f);
+  EXPECT_TRUE(m.viewers(0).served());
+  ASSERT_TRUE(m.renderers(1).has_viewer());
+  EXPECT_EQ(m.renderers(1).viewer(), 1u);
+  EXPECT_EQ(m.renderers(0).viewer(), 0u);
 }
 
 TEST(FrameStatsLogTest, LineIsTheJsonMappingWithEveryFieldAndTheProtoNames) {

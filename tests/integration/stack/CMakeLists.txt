@@ -4,7 +4,7 @@
 find_package(nlohmann_json 3 REQUIRED)
 
 add_executable(metawall_stack_tests stack_support.cpp stack_test.cpp correctness_test.cpp
-  netns_test.cpp outsider_test.cpp dashboard_test.cpp
+  netns_test.cpp outsider_test.cpp dashboard_test.cpp viewers_test.cpp
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord/compositord_harness.cpp)
 target_include_directories(metawall_stack_tests PRIVATE
   ${PROJECT_SOURCE_DIR}/tests/integration/compositord)

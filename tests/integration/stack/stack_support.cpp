@@ -46,10 +46,16 @@ std::string gazeScriptText(const std::vector<std::vector<double>>& rows) {
   return s;
 }
 
-StackData makeStackData(int tile_w, int tile_h, int triangles) {
+StackData makeStackData(int tile_w, int tile_h, int triangles, const std::string& extra_wall_text,
+                        int renderers) {
   StackData d;
   d.dir = std::make_unique<TempDir>();
-  d.wall = writeFile(d.dir->file("paper-small.textproto"), paperWallText(tile_w, tile_h));
+  std::string text = paperWallText(tile_w, tile_h);
+  for (int id = renderers; id < 10; ++id) {
+    text =
+        std::regex_replace(text, std::regex(fmt::format("renderers \\{{ id: {} [^\n]*\n", id)), "");
+  }
+  d.wall = writeFile(d.dir->file("paper-small.textproto"), text + extra_wall_text);
   d.dataset = d.dir->path() / "data";
   auto wall = wall::loadWallFile(d.wall.string());
   if (!wall) {

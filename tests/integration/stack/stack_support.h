@@ -37,7 +37,8 @@ std::string paperWallText(int tile_w, int tile_h);
 std::string gazeScriptText(const std::vector<std::vector<double>>& rows);
 
 // The wall file and data set of a test suite, made once: paper-3x3 at 128 x 96 (a 384 x 288
-// wall) and a synthetic skeleton of `triangles` triangles.
+// wall) and a synthetic skeleton of `triangles` triangles. `extra_wall_text` is appended to the
+// wall file (e.g. "max_viewers: 3"); with `renderers` below 10 only renderers 0..renderers-1 stay.
 struct StackData {
   std::unique_ptr<TempDir> dir;
   std::filesystem::path wall;     // the wall file
@@ -46,7 +47,8 @@ struct StackData {
   wall::WallGeometry geometry;
   std::string error;  // non-empty when making it failed
 };
-StackData makeStackData(int tile_w, int tile_h, int triangles);
+StackData makeStackData(int tile_w, int tile_h, int triangles,
+                        const std::string& extra_wall_text = "", int renderers = 10);
 
 // True when every program of the stack is built.
 bool haveStackBinaries();

@@ -118,5 +118,114 @@ TEST(Script, LoadsAFileAndNamesAMissingOne) {
   EXPECT_EQ(bad.error().message(), dir.file("bad.csv") + ":2: expected 10 fields, got 9");
 }
 
+const std::string kViewerHeader = std::string(kScriptHeader) + ",viewer\n";
+
+TEST(Script, ParsesAViewerColumnAndKeepsEachViewersTimeOrder) {
+  // The viewers' rows interleave; time runs on within each viewer's, not across them.
+  auto rows = parseScript(std::string(kScriptHeader) +
+                              " , viewer \n"
+                              "0,0.1,0.1,1,0,0,1,0,0,1,0\n"
+                              "0.5,0.9,0.9,1,0,0,1,0,0,1, 1\n"
+                              "0.25,0.2,0.2,1,0,0,1,0,0,1,0\n"
+                              "0,0.8,0.8,1,0,0,1,0,0,2,+2\n"
+                              "1,0.85,0.85,1,0,0,1,0,0,1,1\n",
+                          "three.csv");
+  ASSERT_TRUE(rows) << rows.error().message();
+  ASSERT_EQ(rows->size(), 5u);
+  EXPECT_EQ((*rows)[0].viewer, 0);
+  EXPECT_EQ((*rows)[1].viewer, 1);
+  EXPECT_EQ((*rows)[1].state.gaze_x, 0.9);
+  EXPECT_EQ((*rows)[3].viewer, 2);
+  EXPECT_EQ((*rows)[3].state.zoom, 2.0);
+  EXPECT_EQ(scriptViewers(*rows), 3);
+
+  const auto zero = rowsOfViewer(*rows, 0);
+  ASSERT_EQ(zero.size(), 2u);
+  EXPECT_EQ(zero[0].t_s, 0.0);
+  EXPECT_EQ(zero[1].t_s, 0.25);
+  const auto one = rowsOfViewer(*rows, 1);
+  ASSERT_EQ(one.size(), 2u);
+  EXPECT_EQ(one[0].t_s, 0.5);
+  EXPECT_EQ(one[1].state.gaze_x, 0.85);
+  EXPECT_EQ(rowsOfViewer(*rows, 2).size(), 1u);
+  EXPECT_TRUE(rowsOfViewer(*rows, 3).empty());
+}
+
+TEST(Script, WithoutTheViewerColumnEveryRowIsViewerZero) {
+  auto rows = parseScript(kHeader + "0,0.5,0.5,1,0,0,1,0,0,1\n1,0.5,0.5,1,0,0,1,0,0,1\n", "g.csv");
+  ASSERT_TRUE(rows) << rows.error().message();
+  for (const ScriptRow& r : *rows) EXPECT_EQ(r.viewer, 0);
+  EXPECT_EQ(scriptViewers(*rows), 1);
+  EXPECT_EQ(rowsOfViewer(*rows, 0).size(), 2u);
+  EXPECT_EQ(scriptViewers({}), 1);
+  // The column with every row viewer 0 is a one-viewer script too.
+  auto zeros = parseScript(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,0\n", "g.csv");
+  ASSERT_TRUE(zeros) << zeros.error().message();
+  EXPECT_EQ(scriptViewers(*zeros), 1);
+}
+
+TEST(Script, NamesLineColumnAndFieldOfABadViewer) {
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,4\n"),
+            "gaze.csv:2:25: viewer: 4 is outside 0..3");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,-1\n"),
+            "gaze.csv:2:25: viewer: -1 is outside 0..3");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,99999999999999999999\n"),
+            "gaze.csv:2:25: viewer: 99999999999999999999 is outside 0..3");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,1.5\n"),
+            "gaze.csv:2:25: viewer: '1.5' is not an integer");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,\n"),
+            "gaze.csv:2:25: viewer: '' is not an integer");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1, one\n"),
+            "gaze.csv:2:26: viewer: 'one' is not an integer");
+}
+
+TEST(Script, AViewerColumnNeedsElevenFieldsAndGaplessViewers) {
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1\n"),
+            "gaze.csv:2: expected 11 fields, got 10");
+  // Without the column in the header, an 11th field is still one too many.
+  EXPECT_EQ(errorOf(kHeader + "0,0.5,0.5,1,0,0,1,0,0,1,1\n"),
+            "gaze.csv:2: expected 10 fields, got 11");
+  EXPECT_NE(errorOf(std::string(kScriptHeader) + ",viewers\n").find("expected the header"),
+            std::string::npos);
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,0\n0,0.5,0.5,1,0,0,1,0,0,1,2\n"),
+            "gaze.csv: viewer 1 has no rows (viewer 2 has)");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,1\n"),
+            "gaze.csv: viewer 0 has no rows (viewer 1 has)");
+}
+
+TEST(Script, TimeRunsOnWithinEachViewer) {
+  EXPECT_EQ(errorOf(kViewerHeader + "1,0.5,0.5,1,0,0,1,0,0,1,0\n"
+                                    "0,0.5,0.5,1,0,0,1,0,0,1,1\n"
+                                    "2,0.5,0.5,1,0,0,1,0,0,1,1\n"
+                                    "0.5,0.5,0.5,1,0,0,1,0,0,1,0\n"),
+            "gaze.csv:5:1: t_s: 0.5 is before viewer 0's previous row's 1");
+  EXPECT_EQ(errorOf(kViewerHeader + "0,0.5,0.5,1,0,0,1,0,0,1,0\n"
+                                    "2,0.5,0.5,1,0,0,1,0,0,1,1\n"
+                                    "1.5,0.5,0.5,1,0,0,1,0,0,1,1\n"),
+            "gaze.csv:4:1: t_s: 1.5 is before viewer 1's previous row's 2");
+}
+
+TEST(Script, FormatScriptWritesTheViewerColumnOnlyWhenNeeded) {
+  std::vector<ScriptRow> one;
+  for (int f = 0; f < 3; ++f) one.push_back({f / 60.0, orbitState(f)});
+  const std::string text = formatScript(one);
+  EXPECT_EQ(text.substr(0, text.find('\n')), kScriptHeader);
+
+  std::vector<ScriptRow> rows;
+  for (int f = 0; f < 20; ++f) rows.push_back({f / 30.0, orbitState(f), f % 3});
+  const std::string several = formatScript(rows);
+  EXPECT_EQ(several.substr(0, several.find('\n')), std::string(kScriptHeader) + ",viewer");
+  auto parsed = parseScript(several, "several.csv");
+  ASSERT_TRUE(parsed) << parsed.error().message();
+  ASSERT_EQ(parsed->size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ((*parsed)[i].t_s, rows[i].t_s);
+    EXPECT_EQ((*parsed)[i].state, rows[i].state);
+    EXPECT_EQ((*parsed)[i].viewer, rows[i].viewer);
+  }
+  EXPECT_EQ(scriptViewers(*parsed), 3);
+  EXPECT_EQ(rowsOfViewer(*parsed, 1).size(), 7u);
+}
+
 }  // namespace
 }  // namespace metawall::handheld

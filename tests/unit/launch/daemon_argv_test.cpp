@@ -280,5 +280,83 @@ TEST(DaemonArgvTest, OverlayReachesEveryCompositorOfAnyRun) {
   }
 }
 
+// A gaze script of several viewers: a handheld per viewer, each its own device and playing its
+// viewer's rows (--viewer), supervised like the one handheld (names, logs, kind).
+TEST(DaemonArgvTest, EachViewerOfTheScriptGetsAHandheldOfItsOwn) {
+  RunSetup s = setup();
+  s.gaze_script = "/scripts/three.csv";
+  s.handheld_device = 4;
+  s.viewer_devices = {4, 5, 6};
+  const auto daemons = runDaemons(smallWall(), options(), s);
+  ASSERT_EQ(daemons.size(), 8u);
+  const std::vector<std::string> names = {"handheld", "handheld-1", "handheld-2"};
+  for (uint32_t v = 0; v < 3; ++v) {
+    const DaemonSpec& d = daemons[5 + v];
+    SCOPED_TRACE(d.name);
+    EXPECT_EQ(d.name, names[v]);
+    EXPECT_EQ(d.kind, DaemonKind::kHandheld);
+    EXPECT_EQ(d.id, v);
+    EXPECT_EQ(d.argv, (Argv{"/opt/mw/bin/metawall-handheld", "--udp", "127.0.0.1:40001", "--device",
+                            std::to_string(4 + v), "--rate", std::to_string(kHandheldRate),
+                            "--frame-locked", "--wall", "/runs/a/wall.textproto", "--follow",
+                            "--stated", "tcp:127.0.0.1:40002", "--stream-key", "/runs/a/stream.key",
+                            "--script", "/scripts/three.csv", "--viewer", std::to_string(v)}));
+  }
+  EXPECT_EQ(handheldName(0), "handheld");
+  EXPECT_EQ(handheldName(3), "handheld-3");
+  // A real-time trace of several viewers: each handheld plays its viewer's rows at their times.
+  LaunchOptions o = options();
+  o.realtime = true;
+  EXPECT_EQ(handheldArgv(o, s, "127.0.0.1:40001", "tcp:127.0.0.1:40002", 2),
+            (Argv{"/opt/mw/bin/metawall-handheld", "--udp", "127.0.0.1:40001", "--device", "6",
+                  "--rate", std::to_string(kHandheldRate), "--wall", "/runs/a/wall.textproto",
+                  "--script", "/scripts/three.csv", "--realtime", "--viewer", "2"}));
+}
+
+// One viewer (no viewer column, or a single device in the set-up): today's one handheld and
+// command line, without --viewer.
+TEST(DaemonArgvTest, OneViewerKeepsTheOneHandheldWithoutViewerFlag) {
+  RunSetup s = setup();
+  s.gaze_script = "/scripts/look.csv";
+  for (const std::vector<uint32_t>& devices : {std::vector<uint32_t>{}, std::vector<uint32_t>{1}}) {
+    s.viewer_devices = devices;
+    const auto daemons = runDaemons(smallWall(), options(), s);
+    ASSERT_EQ(daemons.size(), 6u);
+    EXPECT_EQ(daemons.back().name, "handheld");
+    EXPECT_EQ(daemons.back().id, 0u);
+    const Argv& a = daemons.back().argv;
+    EXPECT_EQ(std::find(a.begin(), a.end(), "--viewer"), a.end());
+    EXPECT_EQ(a, handheldArgv(options(), s, "127.0.0.1:40001", "tcp:127.0.0.1:40002"));
+    // The viewer argument means nothing with one viewer.
+    EXPECT_EQ(a, handheldArgv(options(), s, "127.0.0.1:40001", "tcp:127.0.0.1:40002", 2));
+  }
+}
+
+TEST(DaemonArgvTest, ViewerDevicesCountOnFromTheFirstOrTakeTheKeysFileInIdOrder) {
+  auto unsigned_wall = viewerDevices(3, 1, {}, "");
+  ASSERT_TRUE(unsigned_wall) << unsigned_wall.error().message();
+  EXPECT_EQ(*unsigned_wall, (std::vector<uint32_t>{1, 2, 3}));
+  auto one = viewerDevices(1, 9, {}, "");
+  ASSERT_TRUE(one);
+  EXPECT_EQ(*one, (std::vector<uint32_t>{9}));
+  // A signed wall: the keys file's devices, ascending, one per viewer; the rest stay unused.
+  auto signed_wall = viewerDevices(2, 3, {3, 8, 20}, "/etc/mw/keys.txt");
+  ASSERT_TRUE(signed_wall) << signed_wall.error().message();
+  EXPECT_EQ(*signed_wall, (std::vector<uint32_t>{3, 8}));
+  auto all = viewerDevices(3, 3, {3, 8, 20}, "/etc/mw/keys.txt");
+  ASSERT_TRUE(all);
+  EXPECT_EQ(*all, (std::vector<uint32_t>{3, 8, 20}));
+  auto fewer = viewerDevices(3, 3, {3, 8}, "/etc/mw/keys.txt");
+  ASSERT_FALSE(fewer);
+  EXPECT_EQ(fewer.error().message(),
+            "/etc/mw/keys.txt has keys for 2 devices; 3 viewers need a device each (wall file "
+            "field keys_file)");
+  auto single = viewerDevices(2, 3, {3}, "k.txt");
+  ASSERT_FALSE(single);
+  EXPECT_EQ(single.error().message(),
+            "k.txt has keys for 1 device; 2 viewers need a device each (wall file field "
+            "keys_file)");
+}
+
 }  // namespace
 }  // namespace metawall::launch

@@ -162,5 +162,26 @@ TEST(PreflightTest, UnreadableOrOldManifestsAreRefused) {
       << s.error().message();
 }
 
+// A gaze script's viewers (its viewer column) are a handheld each: no more than the wall
+// foveates at once (max_viewers, 0 reading as 1).
+TEST(PreflightTest, AScriptOfMoreViewersThanTheWallAllowsIsRefused) {
+  v1::WallFile wall;
+  EXPECT_TRUE(checkScriptViewers(wall, 1, "/s/one.csv"));
+  auto refused = checkScriptViewers(wall, 3, "/s/three.csv");
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().message(),
+            "gaze script /s/three.csv has 3 viewers; the wall's max_viewers is 1 (wall file field "
+            "max_viewers)");
+  wall.set_max_viewers(3);
+  EXPECT_TRUE(checkScriptViewers(wall, 3, "/s/three.csv"));
+  EXPECT_TRUE(checkScriptViewers(wall, 2, "/s/two.csv"));
+  wall.set_max_viewers(2);
+  auto two = checkScriptViewers(wall, 4, "four.csv");
+  ASSERT_FALSE(two);
+  EXPECT_EQ(two.error().message(),
+            "gaze script four.csv has 4 viewers; the wall's max_viewers is 2 (wall file field "
+            "max_viewers)");
+}
+
 }  // namespace
 }  // namespace metawall::launch

@@ -589,5 +589,150 @@ TEST(StatsMergeTest, StagesFollowTheCriticalRendererAndAddUpToSendToPhoton) {
   EXPECT_EQ(stagesLine(json::object()), "");
 }
 
+// A line of a wall with several viewers: `viewers` is the line's FrameViewer list (JSON, or "" to
+// leave it out); the line's own gaze_px is (100.5, 50.25), viewer 1's, whose fragment came newest.
+// Renderers 0 (level 0 at (320, 240)), 2 (level 1 at (160, 120) s=2) and 5 (level 2 at (0, 0)
+// s=3) drew viewer 0's pyramid, renderer 1 (level 0 at (0, 0)) viewer 1's fovea.
+std::string viewersLine(uint64_t frame, uint32_t compositor, const std::string& viewers) {
+  return fmt::format(
+      R"({{"frame":{},"compositor":{},"degraded":false,"missing_renderers":[],)"
+      R"("composite_ms":1,"release_time_us":{},"present_time_us":0,)"
+      R"("gaze_px":[100.5,50.25],{}"renderers":[)"
+      R"({{"id":0,"level":0,"render_us":0,"triangles_drawn":10,"bytes":10,"viewport_x":320,)"
+      R"("viewport_y":240,"scale":1,"cpu_us":0,"viewer":0}},)"
+      R"({{"id":1,"level":0,"render_us":0,"triangles_drawn":10,"bytes":10,"viewport_x":0,)"
+      R"("viewport_y":0,"scale":1,"cpu_us":0,"viewer":1}},)"
+      R"({{"id":2,"level":1,"render_us":0,"triangles_drawn":10,"bytes":10,"viewport_x":160,)"
+      R"("viewport_y":120,"scale":2,"cpu_us":0,"viewer":0}},)"
+      R"({{"id":5,"level":2,"render_us":0,"triangles_drawn":10,"bytes":10,"viewport_x":0,)"
+      R"("viewport_y":0,"scale":3,"cpu_us":0,"viewer":0}}]}})",
+      frame, compositor, 1'000'000 + frame * 40'000,
+      viewers.empty() ? std::string() : fmt::format(R"("viewers":{},)", viewers));
+}
+
+// Three viewers: devices 1 and 2 served, a third without a device and without renderers.
+const std::string kThreeViewers =
+    R"([{"device":1,"gaze_x_px":480,"gaze_y_px":360,"served":true},)"
+    R"({"device":2,"gaze_x_px":100.5,"gaze_y_px":50.25,"served":true},)"
+    R"({"gaze_x_px":900,"gaze_y_px":700,"served":false}])";
+
+TEST(StatsMergeTest, SeveralViewersEachGetTheirGazeViewportsAndRenderers) {
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  in[0].lines = {viewersLine(1, 0, kThreeViewers)};
+  in[1].lines = {viewersLine(1, 1, kThreeViewers)};
+  const auto m = mergeStats(demoOptions(), in);
+  ASSERT_EQ(m.frames, (std::vector<uint64_t>{1}));
+  const json& f = m.json["frames"][0];
+  // The frame's gaze and viewports are viewer 0's, not the newest fragment's (viewer 1's).
+  EXPECT_EQ(f["gaze_px"], json::array({480.0, 360.0}));
+  ASSERT_EQ(f["viewports"].size(), 3u);
+  EXPECT_EQ(
+      f["viewports"][0],
+      json({{"level", 0}, {"x", 320}, {"y", 240}, {"width", 320}, {"height", 240}, {"scale", 1}}));
+
+  ASSERT_TRUE(f.contains("viewers"));
+  const json& v = f["viewers"];
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_EQ(v[0]["device"], 1);
+  EXPECT_EQ(v[0]["gaze_px"], json::array({480.0, 360.0}));
+  EXPECT_EQ(v[0]["served"], true);
+  EXPECT_EQ(v[0]["renderers"], json::array({0, 2, 5}));
+  EXPECT_EQ(v[0]["viewports"], json::array({json({{"level", 0},
+                                                  {"x", 320},
+                                                  {"y", 240},
+                                                  {"width", 320},
+                                                  {"height", 240},
+                                                  {"scale", 1}}),
+                                            json({{"level", 1},
+                                                  {"x", 160},
+                                                  {"y", 120},
+                                                  {"width", 640},
+                                                  {"height", 480},
+                                                  {"scale", 2}}),
+                                            json({{"level", 2},
+                                                  {"x", 0},
+                                                  {"y", 0},
+                                                  {"width", 960},
+                                                  {"height", 720},
+                                                  {"scale", 3}})}));
+  EXPECT_EQ(v[1]["device"], 2);
+  EXPECT_EQ(v[1]["gaze_px"], json::array({100.5, 50.25}));
+  EXPECT_EQ(v[1]["renderers"], json::array({1}));
+  EXPECT_EQ(
+      v[1]["viewports"],
+      json::array({json(
+          {{"level", 0}, {"x", 0}, {"y", 0}, {"width", 320}, {"height", 240}, {"scale", 1}})}));
+  EXPECT_TRUE(v[2]["device"].is_null());
+  EXPECT_EQ(v[2]["served"], false);
+  EXPECT_EQ(v[2]["viewports"], json::array());
+  EXPECT_EQ(v[2]["renderers"], json::array());
+
+  // Each renderer says whose pyramid it drew.
+  ASSERT_EQ(f["renderers"].size(), 4u);
+  EXPECT_EQ(f["renderers"][0]["viewer"], 0);
+  EXPECT_EQ(f["renderers"][1]["viewer"], 1);
+  EXPECT_EQ(f["renderers"][3]["viewer"], 0);
+  EXPECT_EQ(m.json["summary"]["viewers_max"], 3);
+}
+
+// The viewers come from the master's line, else another compositor's (the master's line left
+// them out, or the master did not report the frame).
+TEST(StatsMergeTest, ViewersComeFromTheMastersLineElseAnotherCompositors) {
+  const std::string two = R"([{"device":4,"gaze_x_px":10,"gaze_y_px":20,"served":true},)"
+                          R"({"device":7,"gaze_x_px":30,"gaze_y_px":40,"served":true}])";
+  const std::string master_two = R"([{"device":4,"gaze_x_px":50,"gaze_y_px":60,"served":true},)"
+                                 R"({"device":7,"gaze_x_px":30,"gaze_y_px":40,"served":false}])";
+  std::vector<CompositorStats> in(2);
+  in[0].compositor = 0;
+  in[1].compositor = 1;
+  in[0].lines = {viewersLine(1, 0, master_two), viewersLine(2, 0, "")};
+  in[1].lines = {viewersLine(1, 1, two), viewersLine(2, 1, two), viewersLine(3, 1, two)};
+  const auto m = mergeStats(demoOptions(), in);
+  ASSERT_EQ(m.frames, (std::vector<uint64_t>{1, 2, 3}));
+  const json& frames = m.json["frames"];
+  EXPECT_EQ(frames[0]["viewers"][0]["gaze_px"], json::array({50.0, 60.0}));
+  EXPECT_EQ(frames[0]["viewers"][1]["served"], false);
+  EXPECT_EQ(frames[0]["gaze_px"], json::array({50.0, 60.0}));
+  EXPECT_EQ(frames[1]["viewers"][0]["device"], 4);
+  EXPECT_EQ(frames[1]["viewers"][0]["gaze_px"], json::array({10.0, 20.0}));
+  EXPECT_EQ(frames[1]["gaze_px"], json::array({10.0, 20.0}));
+  EXPECT_EQ(frames[2]["viewers"].size(), 2u);
+  // A float's gaze as its shortest text reads: 216.00002, not 216.00001525878906.
+  std::vector<CompositorStats> odd(1);
+  odd[0].lines = {
+      viewersLine(1, 0, R"([{"device":1,"gaze_x_px":288,"gaze_y_px":216.00002,"served":true}])")};
+  const auto o = mergeStats(demoOptions(), odd);
+  EXPECT_EQ(o.json["frames"][0]["gaze_px"], json::array({288.0, 216.00002}));
+  EXPECT_EQ(o.json["frames"][0]["viewers"][0]["gaze_px"], json::array({288.0, 216.00002}));
+  EXPECT_EQ(m.json["summary"]["viewers_max"], 2);
+}
+
+// One viewer (lines without viewers, renderers without a viewer): stats.json as before, with no
+// viewers, no renderer's viewer and no viewers_max; the gaze the newest fragment's.
+TEST(StatsMergeTest, OneViewerLeavesTheViewerFieldsOut) {
+  std::vector<CompositorStats> in(1);
+  in[0].lines = {line(1, 0, 1'000'000, 1.0, "20000"), line(2, 0, 1'040'000, 1.0, "20000")};
+  const auto m = mergeStats(demoOptions(), in);
+  for (const json& f : m.json["frames"]) {
+    EXPECT_FALSE(f.contains("viewers"));
+    EXPECT_EQ(f["gaze_px"], json::array({480.0, 360.0}));
+    for (const json& r : f["renderers"]) EXPECT_FALSE(r.contains("viewer"));
+  }
+  EXPECT_FALSE(m.json["summary"].contains("viewers_max"));
+  // A frame of several viewers' renderers but no viewers list: every renderer's viewport counts,
+  // as before (the lines' gaze, the first placement of each level).
+  std::vector<CompositorStats> old(1);
+  old[0].lines = {viewersLine(1, 0, "")};
+  const auto o = mergeStats(demoOptions(), old);
+  const json& f = o.json["frames"][0];
+  EXPECT_FALSE(f.contains("viewers"));
+  EXPECT_EQ(f["gaze_px"], json::array({100.5, 50.25}));
+  EXPECT_EQ(f["viewports"][0]["x"], 0);
+  EXPECT_EQ(f["renderers"][1]["viewer"], 1);
+  EXPECT_FALSE(o.json["summary"].contains("viewers_max"));
+}
+
 }  // namespace
 }  // namespace metawall::launch

@@ -14,6 +14,7 @@ set(METAWALL_MESH_TESTS
   cluster_lod_test.cpp
   partition_test.cpp
   partition_file_test.cpp
+  partition_merge_test.cpp
   colour_test.cpp
 )
 

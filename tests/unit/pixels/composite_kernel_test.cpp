@@ -16,6 +16,7 @@ void PrintTo(Kernel kernel, std::ostream* os) {
 
 namespace {
 
+using testing::addClip;
 using testing::addRun;
 using testing::randomFragment;
 using testing::randomTile;
@@ -55,7 +56,16 @@ TEST_P(CompositeKernel, MatchesScalarReferenceOnRandomFragments) {
         // half only what fragmentRectFor gives.
         wall::Rect rect = fragmentRectFor(placement, w, h, tile_rect);
         if (trial % 4 < 2 || rect.empty()) rect = {0, 0, w, h};
-        const v1::Fragment f = randomFragment(rng, placement, rect);
+        v1::Fragment f = randomFragment(rng, placement, rect);
+        // Every fifth: up to three clips (several viewers' winners), overlapping at times.
+        if (trial % 5 == 4) {
+          for (unsigned c = 0, n = 1 + rng() % 3; c < n; ++c) {
+            addClip(f, tile_rect.x - 2 + static_cast<int>(rng() % static_cast<unsigned>(w + 4)),
+                    tile_rect.y - 2 + static_cast<int>(rng() % static_cast<unsigned>(h + 4)),
+                    static_cast<int>(rng() % static_cast<unsigned>(w)),
+                    static_cast<int>(rng() % static_cast<unsigned>(h)));
+          }
+        }
         const core::Status valid = validateFragment(f, {w, h});
         ASSERT_TRUE(valid.ok()) << valid.error().message();
 
@@ -171,6 +181,32 @@ TEST_P(CompositeKernel, LeavesRowsOutsideTheRangeUntouched) {
   compositeFragment(f, {0, 0, 8, 8}, tile, 3, 6);
   for (int y = 0; y < 8; ++y) {
     EXPECT_EQ(tile.depthAt(0, y), (y >= 3 && y < 6) ? 5u : kFarDepth) << "row " << y;
+  }
+}
+
+// A coarse pixel straddling a winner's interior is cut at its edge: inside, the tile keeps what
+// it had; outside, the pixel lands as usual.
+TEST_P(CompositeKernel, ClipsCutAStraddlingPixelAtTheirEdge) {
+  ASSERT_TRUE(setKernel(GetParam()));
+  v1::Fragment f;
+  f.set_scale(3);
+  f.set_viewport_x(0);
+  f.set_viewport_y(0);
+  f.set_width(4);
+  f.set_height(1);
+  addRun(f, 0, 0, {0xA, 0xB, 0xC, 0xD}, {5, 5, 5, 5});
+  addClip(f, 4, 1, 5, 2);  // columns 4..8, rows 1..2
+  ASSERT_TRUE(validateFragment(f, {4, 1}).ok());
+  TileBuffer tile(12, 3);
+  for (auto& c : tile.rgba()) c = 0;
+  for (auto& d : tile.depth()) d = kFarDepth;
+  compositeFragment(f, wall::Rect{0, 0, 12, 3}, tile);
+  for (int y = 0; y < 3; ++y) {
+    for (int x = 0; x < 12; ++x) {
+      const bool inside = x >= 4 && x < 9 && y >= 1 && y < 3;
+      EXPECT_EQ(tile.rgbaAt(x, y), inside ? 0u : 0xAu + static_cast<uint32_t>(x / 3))
+          << x << "," << y;
+    }
   }
 }
 

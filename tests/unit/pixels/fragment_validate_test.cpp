@@ -147,6 +147,20 @@ TEST(FragmentValidation, RefusesDepthBeyondTwentyFourBits) {
   EXPECT_EQ(refusal(f), "run 2 at y=11 has depth 0x1000000 at x=162, past the far value 0xffffff");
 }
 
+TEST(FragmentValidation, RefusesTooManyClipsAndClipsOffTheWall) {
+  v1::Fragment f = validFragment();
+  testing::addClip(f, -10, 0, 20, 30);
+  EXPECT_EQ(refusal(f), "");
+  testing::addClip(f, 0, 0, -1, 3);
+  EXPECT_EQ(refusal(f), "clip 1 (0, 0) -1x3 is not within ±16777216 wall pixels");
+  f.mutable_clips()->RemoveLast();
+  testing::addClip(f, kMaxViewportOffset, 0, 1, 1);
+  EXPECT_EQ(refusal(f), "clip 1 (16777216, 0) 1x1 is not within ±16777216 wall pixels");
+  f.clear_clips();
+  for (int i = 0; i <= kMaxFragmentClips; ++i) testing::addClip(f, i, i, 1, 1);
+  EXPECT_EQ(refusal(f), "17 clip rectangles, at most 16");
+}
+
 TEST(FragmentValidation, RefusesImpossibleLimits) {
   EXPECT_NE(refusal(validFragment(), {0, 768}).find("fragment limits"), std::string::npos);
   EXPECT_NE(refusal(validFragment(), {1024, 768, 0}).find("fragment limits"), std::string::npos);

@@ -100,6 +100,15 @@ inline TileBuffer randomTile(std::mt19937& rng, int w, int h) {
   return tile;
 }
 
+// Adds a clip rectangle (Fragment.clips) at wall pixels (x, y), w × h.
+inline void addClip(v1::Fragment& f, int x, int y, int w, int h) {
+  v1::WallRect* c = f.add_clips();
+  c->set_x(x);
+  c->set_y(y);
+  c->set_width(w);
+  c->set_height(h);
+}
+
 // compositeFragment written from its definition, one wall pixel at a time.
 inline void referenceComposite(const v1::Fragment& f, const wall::Rect& tile_rect, TileBuffer& tile,
                                int row_begin, int row_end) {
@@ -114,6 +123,12 @@ inline void referenceComposite(const v1::Fragment& f, const wall::Rect& tile_rec
           const int wy = f.viewport_y() + s * static_cast<int>(run.y()) + dy;
           const int tx = wx - tile_rect.x, ty = wy - tile_rect.y;
           if (tx < 0 || tx >= tile_rect.width || ty < row_begin || ty >= row_end) continue;
+          bool clipped = false;
+          for (const v1::WallRect& r : f.clips()) {
+            clipped = clipped || (wx >= r.x() && wx < r.x() + r.width() && wy >= r.y() &&
+                                  wy < r.y() + r.height());
+          }
+          if (clipped) continue;
           if (d < tile.depthRow(ty)[tx]) {
             tile.depthRow(ty)[tx] = d;
             tile.rgbaRow(ty)[tx] = c;

@@ -9,6 +9,7 @@ add_executable(metawall_render_tests
   bad_input_test.cpp
   cluster_lod_render_test.cpp
   colour_test.cpp
+  viewers_render_test.cpp
 )
 target_link_libraries(metawall_render_tests PRIVATE metawall_render metawall_mesh metawall_pixels
   metawall_scanout metawall_prep GTest::gtest_main)

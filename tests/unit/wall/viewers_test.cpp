@@ -195,18 +195,37 @@ TEST(WinnersOver, FinerLevelsPushAndTheEarlierViewerOfALevelWins) {
   ASSERT_EQ(s.groups.size(), 5u);  // (0,0) (0,1) (0,2) (1,0) (1,1)
   // Viewer 0's fovea: nothing wins over it.
   EXPECT_TRUE(winnersOver(s, 0).empty());
+  const auto interior = [](const Rect& r, int b) {
+    return Rect{r.x + b, r.y + b, r.width - 2 * b, r.height - 2 * b};
+  };
+  const Rect f0 = s.groups[0].viewport.rect, l0 = s.groups[1].viewport.rect,
+             f1 = s.groups[3].viewport.rect;
   // Viewer 1's fovea: viewer 0's fovea (same level, no push).
-  EXPECT_EQ(winnersOver(s, 3),
-            (std::vector<WinningViewport>{{s.groups[0].viewport.rect, 1, false}}));
-  // Viewer 1's level 1: both foveae (pushed) and viewer 0's level 1 (same level).
+  EXPECT_EQ(winnersOver(s, 3), (std::vector<WinningViewport>{{f0, 1, false, interior(f0, kBand)}}));
+  // Viewer 1's level 1: both foveae (pushed) and viewer 0's level 1 (same level), whose band is
+  // twice as wide in wall pixels.
   EXPECT_EQ(winnersOver(s, 4),
-            (std::vector<WinningViewport>{{s.groups[0].viewport.rect, 1, true},
-                                          {s.groups[1].viewport.rect, 2, false},
-                                          {s.groups[3].viewport.rect, 1, true}}));
+            (std::vector<WinningViewport>{{f0, 1, true, interior(f0, kBand)},
+                                          {l0, 2, false, interior(l0, 2 * kBand)},
+                                          {f1, 1, true, interior(f1, kBand)}}));
   // Viewer 0's last level: every finer viewport, pushed.
   const auto last = winnersOver(s, 2);
   EXPECT_EQ(last.size(), 4u);
   for (const auto& w : last) EXPECT_TRUE(w.push);
+}
+
+// Along the wall's edge a viewport has no seam band: its interior reaches the edge.
+TEST(WinnersOver, AnInteriorReachesTheWallsEdge) {
+  const ViewerSplit s = split({ViewerGaze{.device = 0, .gaze_x = 0.0, .gaze_y = 0.0},
+                               ViewerGaze{.device = 1, .gaze_x = 0.3, .gaze_y = 0.2}});
+  // Viewer 0's fovea, in the corner, wins over viewer 1's level 1.
+  const Rect f0 = s.groups[0].viewport.rect;
+  ASSERT_EQ(f0.x, 0);
+  ASSERT_EQ(f0.y, 0);
+  const auto w = winnersOver(s, s.groups.size() - 1);
+  ASSERT_FALSE(w.empty());
+  EXPECT_EQ(w[0].rect, f0);
+  EXPECT_EQ(w[0].interior, (Rect{0, 0, f0.width - kBand, f0.height - kBand}));
 }
 
 }  // namespace

@@ -1,5 +1,8 @@
 #include "metawall/launch/daemon_argv.h"
 
+#include <algorithm>
+#include <cstddef>
+
 #include <fmt/format.h>
 
 namespace metawall::launch {
@@ -82,19 +85,29 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
 
 std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
                                       const std::string& stated_udp,
-                                      const std::string& stated_query) {
+                                      const std::string& stated_query, uint32_t viewer) {
+  // One viewer: today's command line, whatever `viewer` says.
+  const bool several = setup.viewer_devices.size() > 1;
+  const uint32_t device = several && viewer < setup.viewer_devices.size()
+                              ? setup.viewer_devices[viewer]
+                              : setup.handheld_device;
   std::vector<std::string> argv = {setup.bin_dir.string() + "/metawall-handheld",
                                    "--udp",
                                    stated_udp,
                                    "--device",
-                                   std::to_string(setup.handheld_device),
+                                   std::to_string(device),
                                    "--rate",
                                    std::to_string(kHandheldRate)};
+  // Each viewer's handheld plays that viewer's rows of the script alone.
+  const auto addViewer = [&] {
+    if (several) argv.insert(argv.end(), {"--viewer", std::to_string(viewer)});
+  };
   // A real-time trace plays at its own times (the launcher adds --start-at-us when the frames
   // begin); every other path is frame-locked.
   if (options.realtime) {
     argv.insert(argv.end(), {"--wall", setup.wall_copy.string(), "--script",
                              setup.gaze_script.string(), "--realtime"});
+    addViewer();
     if (!setup.handheld_keys_file.empty()) {
       argv.insert(argv.end(), {"--keys", setup.handheld_keys_file});
     }
@@ -115,8 +128,32 @@ std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSet
                              "--orbit-stride", std::to_string(options.orbit_stride)});
   } else {
     argv.insert(argv.end(), {"--script", setup.gaze_script.string()});
+    addViewer();
   }
   return argv;
+}
+
+core::Result<std::vector<uint32_t>> viewerDevices(int viewers, uint32_t first_device,
+                                                  const std::vector<uint32_t>& key_devices,
+                                                  const std::string& keys_file) {
+  std::vector<uint32_t> devices;
+  const auto count = static_cast<size_t>(std::max(viewers, 1));
+  if (keys_file.empty()) {
+    for (size_t v = 0; v < count; ++v) devices.push_back(first_device + static_cast<uint32_t>(v));
+    return devices;
+  }
+  // A signed wall's handhelds sign with its keys: one device of the file per viewer.
+  if (key_devices.size() < count) {
+    return core::Error(fmt::format(
+        "{} has keys for {} device{}; {} viewers need a device each (wall file field keys_file)",
+        keys_file, key_devices.size(), key_devices.size() == 1 ? "" : "s", count));
+  }
+  devices.assign(key_devices.begin(), key_devices.begin() + static_cast<ptrdiff_t>(count));
+  return devices;
+}
+
+std::string handheldName(uint32_t viewer) {
+  return viewer == 0 ? std::string("handheld") : fmt::format("handheld-{}", viewer);
 }
 
 std::vector<std::string> handheldUiArgv(const RunSetup& setup, const std::string& stated_udp) {
@@ -164,8 +201,12 @@ std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions
       daemons.push_back({"webd", DaemonKind::kWebd, 0, webdArgv(setup, wall.web().listen())});
     return daemons;
   }
-  daemons.push_back({"handheld", DaemonKind::kHandheld, 0,
-                     handheldArgv(options, setup, wall.stated().udp(), wall.stated().query())});
+  const uint32_t viewers = static_cast<uint32_t>(std::max<size_t>(setup.viewer_devices.size(), 1));
+  for (uint32_t v = 0; v < viewers; ++v) {
+    daemons.push_back(
+        {handheldName(v), DaemonKind::kHandheld, v,
+         handheldArgv(options, setup, wall.stated().udp(), wall.stated().query(), v)});
+  }
   return daemons;
 }
 

@@ -173,6 +173,7 @@ class Launch {
   wall::WallGeometry geometry_;
   RunSetup setup_;               // what the daemons' command lines are built from
   uint64_t packets_needed_ = 0;  // frame-locked packets stated must hold before frame 1
+  int viewers_ = 1;              // the gaze script's viewers: a frame-locked handheld each
   // The frame the handheld's path ends on (a script's rows, the orbit's frames): every later
   // frame shows its state (stats_merge.h judges the frames against it).
   uint64_t path_frames_ = 0;
@@ -247,23 +248,39 @@ core::Status Launch::setUp() {
     // here, with its file, line and field, before any daemon starts.
     auto script = handheld::loadScriptFile(setup_.gaze_script.string());
     if (!script) return script.error().context("--gaze");
-    const uint64_t rows = script->size();
+    // A script of several viewers (its viewer column): a handheld per viewer, as many as the wall
+    // foveates at once.
+    viewers_ = handheld::scriptViewers(*script);
+    if (auto s = checkScriptViewers(*loaded, viewers_, setup_.gaze_script.string()); !s) return s;
+    // Each viewer's rows are a path of their own: its row k drives frame k + 1.
+    std::vector<uint64_t> viewer_rows;
+    for (int v = 0; v < viewers_; ++v) {
+      viewer_rows.push_back(handheld::rowsOfViewer(*script, v).size());
+    }
+    const uint64_t rows = *std::max_element(viewer_rows.begin(), viewer_rows.end());
     if (opt_.realtime) {
       // The trace runs at its own times, so its rows are no frame count; nor is any frame a
-      // row's (path_frames_ 0: nothing judged against the script).
+      // row's (path_frames_ 0: nothing judged against the script). The frames' gaze is viewer
+      // 0's, so its trace is what stats.json holds them against.
       if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
-      for (const auto& row : *script) {
+      for (const auto& row : handheld::rowsOfViewer(*script, 0)) {
         trace_.push_back({row.t_s, row.state.gaze_x, row.state.gaze_y});
       }
     } else {
       if (opt_.frames == 0) opt_.frames = rows;
       path_frames_ = std::min(rows, opt_.frames);
+      // stated holds every viewer's first frames before frame 1: each viewer's packets up to its
+      // own path's end.
+      packets_needed_ = 0;
+      for (const uint64_t n : viewer_rows) {
+        packets_needed_ += std::min({n, opt_.frames, kPacketsAhead});
+      }
     }
   } else {
     if (opt_.frames == 0) opt_.frames = kDefaultOrbitFrames;
     path_frames_ = opt_.frames;
+    packets_needed_ = std::min(path_frames_, kPacketsAhead);
   }
-  packets_needed_ = std::min(path_frames_, kPacketsAhead);
 
   std::error_code ec;
   fs::create_directories(opt_.out_dir, ec);
@@ -298,13 +315,24 @@ core::Status Launch::setUp() {
   stated_query_ = wall_.stated().query();
   wall_fingerprint_ = wall::wallFingerprint(wall_);
 
+  std::vector<uint32_t> key_devices;  // a signed wall's, ascending
   if (!wall_.keys_file().empty()) {
-    // A signed wall: the handheld signs with the first device of the keys file.
+    // A signed wall: the handheld signs with the first device of the keys file (each viewer's
+    // with the next ones).
     auto keys = state::loadKeysFile(wall_.keys_file());
     if (!keys) return keys.error().context("keys_file");
     if (keys->empty()) return core::Error(fmt::format("{}: no device keys", wall_.keys_file()));
     setup_.handheld_device = keys->begin()->first;
     setup_.handheld_keys_file = wall_.keys_file();
+    for (const auto& entry : *keys) key_devices.push_back(entry.first);
+  }
+  if (viewers_ > 1) {
+    auto devices =
+        viewerDevices(viewers_, setup_.handheld_device, key_devices, setup_.handheld_keys_file);
+    if (!devices) {
+      return devices.error().context(fmt::format("gaze script {}", setup_.gaze_script.string()));
+    }
+    setup_.viewer_devices = std::move(*devices);
   }
 
   auto n = NotifySocket::open(loop_, [this](pid_t pid, const std::string& m) { onNotify(pid, m); });
@@ -538,11 +566,13 @@ void Launch::pollPackets() {
   const double waited = static_cast<double>(net::nowUs() - phase_started_us_) / 1e6;
   if (accepted >= packets_needed_ || waited > kPacketWaitS) {
     if (accepted < packets_needed_) {
-      fmt::print(stderr,
-                 "metawall-launch: stated holds only {} of {} handheld packets after {:.0f} s; "
-                 "starting anyway (see {}){}\n",
-                 accepted, packets_needed_, waited, (opt_.out_dir / "logs/handheld.log").string(),
-                 query_error.empty() ? "" : "; the last query to stated failed: " + query_error);
+      fmt::print(
+          stderr,
+          "metawall-launch: stated holds only {} of {} handheld packets after {:.0f} s; "
+          "starting anyway (see {}){}\n",
+          accepted, packets_needed_, waited,
+          (opt_.out_dir / (viewers_ > 1 ? "logs/handheld*.log" : "logs/handheld.log")).string(),
+          query_error.empty() ? "" : "; the last query to stated failed: " + query_error);
     }
     enterPhase(Phase::kWall);
   }

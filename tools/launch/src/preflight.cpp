@@ -1,5 +1,6 @@
 #include "metawall/launch/preflight.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -23,6 +24,17 @@ core::Status checkRunOptions(const LaunchOptions& options) {
     if (auto hp = core::parseHostPort(options.web_listen); !hp) {
       return hp.error().context("--web-listen");
     }
+  }
+  return {};
+}
+
+core::Status checkScriptViewers(const v1::WallFile& wall, int viewers, const std::string& script) {
+  const uint32_t allowed = std::max<uint32_t>(wall.max_viewers(), 1);
+  if (viewers > 0 && static_cast<uint32_t>(viewers) > allowed) {
+    return core::Error(
+        fmt::format("gaze script {} has {} viewers; the wall's max_viewers is {} (wall file field "
+                    "max_viewers)",
+                    script, viewers, allowed));
   }
   return {};
 }

@@ -1,6 +1,7 @@
 #include "metawall/launch/stats_merge.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <iterator>
 #include <map>
@@ -38,6 +39,16 @@ std::optional<v1::FrameStats> parseLine(const std::string& line) {
   return m;
 }
 
+// A float of the lines (FrameViewer's gaze) as the double its shortest text reads as: 216.00002,
+// not 216.00001525878906, in stats.json.
+double floatValue(float v) {
+  char text[32];
+  const auto written = std::to_chars(text, text + sizeof text, v);
+  double out = v;
+  if (written.ec == std::errc()) std::from_chars(text, written.ptr, out);
+  return out;
+}
+
 // tau as the lines used to hold it (4 significant digits): a whole number was an integer there,
 // and stats.json keeps it one.
 json tauValue(double t) {
@@ -52,6 +63,7 @@ struct RendererAcc {
   double render_ms = 0;
   double cpu_ms = 0;
   uint64_t bytes = 0;
+  std::optional<uint32_t> viewer;  // whose pyramid it drew (several viewers)
 };
 
 struct ViewportKey {
@@ -157,6 +169,8 @@ MergedStats mergeStats(const StatsMergeOptions& options,
   size_t true_gaze_frames = 0, in_fovea_frames = 0;
   std::vector<double> gaze_error_deg;
   std::map<std::string_view, std::vector<double>> stage_ms;
+  // Several viewers: the most any frame had; 0 while no frame had viewers.
+  size_t viewers_max = 0;
 
   // Without the path's last frame from the caller: the newest state any frame showed, the path's
   // end as far as the lines tell (see stats_merge.h).
@@ -172,22 +186,47 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     json f = json::object();
     f["number"] = number;
 
+    // Several viewers: the frame's viewers as the master's line names them, else any
+    // compositor's (every renderer computes them alike from the frame's snapshot).
+    const v1::FrameStats* viewers_line = nullptr;
+    if (auto it = lines.find(options.master); it != lines.end() && it->second.viewers_size() > 0) {
+      viewers_line = &it->second;
+    } else {
+      for (const auto& [cid, m] : lines) {
+        if (m.viewers_size() > 0) {
+          viewers_line = &m;
+          break;
+        }
+      }
+    }
+
     // The gaze: the line with the newest arrival time (they agree unless a packet raced).
-    // A non-finite coordinate (network input) is no gaze, as JSON's null was.
+    // A non-finite coordinate (network input) is no gaze, as JSON's null was. With several
+    // viewers the lines' gaze is whichever viewer's fragment came newest: the frame's gaze is
+    // viewer 0's, as its viewports are.
     json gaze = nullptr;
     double gaze_x = 0, gaze_y = 0;
     uint64_t newest_arrival = 0;
     bool have_gaze = false;
-    for (const auto& [cid, m] : lines) {
-      if (m.gaze_px_size() != 2 || !std::isfinite(m.gaze_px(0)) || !std::isfinite(m.gaze_px(1))) {
-        continue;
-      }
-      const uint64_t arrival = m.gaze_arrival_time_us();
-      if (!have_gaze || arrival > newest_arrival) {
-        gaze_x = m.gaze_px(0);
-        gaze_y = m.gaze_px(1);
-        newest_arrival = arrival;
+    if (viewers_line != nullptr) {
+      const v1::FrameViewer& v0 = viewers_line->viewers(0);
+      if (std::isfinite(v0.gaze_x_px()) && std::isfinite(v0.gaze_y_px())) {
+        gaze_x = floatValue(v0.gaze_x_px());
+        gaze_y = floatValue(v0.gaze_y_px());
         have_gaze = true;
+      }
+    } else {
+      for (const auto& [cid, m] : lines) {
+        if (m.gaze_px_size() != 2 || !std::isfinite(m.gaze_px(0)) || !std::isfinite(m.gaze_px(1))) {
+          continue;
+        }
+        const uint64_t arrival = m.gaze_arrival_time_us();
+        if (!have_gaze || arrival > newest_arrival) {
+          gaze_x = m.gaze_px(0);
+          gaze_y = m.gaze_px(1);
+          newest_arrival = arrival;
+          have_gaze = true;
+        }
       }
     }
     if (have_gaze) gaze = json::array({gaze_x, gaze_y});
@@ -196,6 +235,8 @@ MergedStats mergeStats(const StatsMergeOptions& options,
     // Renderers and their viewports.
     std::map<uint32_t, RendererAcc> renderers;
     std::map<uint32_t, std::set<ViewportKey>> viewports;  // level -> placements seen
+    // Several viewers: viewer -> level -> placements seen; `viewports` is then viewer 0's alone.
+    std::map<uint32_t, std::map<uint32_t, std::set<ViewportKey>>> viewer_viewports;
     std::set<uint32_t> missing;
     bool degraded = false;
     double comp_ms = 0;
@@ -230,9 +271,14 @@ MergedStats mergeStats(const StatsMergeOptions& options,
         acc.render_ms = std::max(acc.render_ms, static_cast<double>(r.render_us()) / 1000.0);
         acc.cpu_ms = std::max(acc.cpu_ms, static_cast<double>(r.cpu_us()) / 1000.0);
         acc.bytes += r.bytes();
+        if (r.has_viewer()) acc.viewer = r.viewer();
         if (r.has_scale()) {
-          viewports[acc.level].insert(
-              {r.viewport_x(), r.viewport_y(), static_cast<int>(r.scale())});
+          const ViewportKey key{r.viewport_x(), r.viewport_y(), static_cast<int>(r.scale())};
+          // A renderer that names no viewer in a frame of several is viewer 0's (a line of a
+          // compositor that left the default out).
+          const uint32_t viewer = r.has_viewer() ? r.viewer() : 0;
+          if (viewers_line == nullptr || viewer == 0) viewports[acc.level].insert(key);
+          if (viewers_line != nullptr) viewer_viewports[viewer][acc.level].insert(key);
         }
       }
     }
@@ -305,6 +351,43 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       }
     }
     f["viewports"] = std::move(vps);
+
+    // Several viewers: each with its gaze, its renderers and the viewports they drew.
+    if (viewers_line != nullptr) {
+      json viewers = json::array();
+      for (int i = 0; i < viewers_line->viewers_size(); ++i) {
+        const v1::FrameViewer& v = viewers_line->viewers(i);
+        const auto index = static_cast<uint32_t>(i);
+        json vj = json::object();
+        vj["device"] = v.has_device() ? json(v.device()) : json(nullptr);
+        vj["gaze_px"] = std::isfinite(v.gaze_x_px()) && std::isfinite(v.gaze_y_px())
+                            ? json::array({floatValue(v.gaze_x_px()), floatValue(v.gaze_y_px())})
+                            : json(nullptr);
+        vj["served"] = v.served();
+        json own = json::array();
+        if (auto it = viewer_viewports.find(index); it != viewer_viewports.end()) {
+          for (const auto& [level, placements] : it->second) {
+            if (placements.empty()) continue;
+            const auto& p = *placements.begin();
+            own.push_back({{"level", level},
+                           {"x", p.x},
+                           {"y", p.y},
+                           {"width", fullres ? wall_w : p.scale * tile_w},
+                           {"height", fullres ? wall_h : p.scale * tile_h},
+                           {"scale", p.scale}});
+          }
+        }
+        vj["viewports"] = std::move(own);
+        json ids = json::array();
+        for (const auto& [id, acc] : renderers) {
+          if (acc.viewer.value_or(0) == index) ids.push_back(id);
+        }
+        vj["renderers"] = std::move(ids);
+        viewers.push_back(std::move(vj));
+      }
+      viewers_max = std::max(viewers_max, static_cast<size_t>(viewers_line->viewers_size()));
+      f["viewers"] = std::move(viewers);
+    }
 
     // Where the time went: along the renderer whose fragment came last to the compositor that
     // presented last, the one that held the photons back.
@@ -424,6 +507,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       // The two passes only where a renderer said them: 0 would read as "drew nothing".
       if (acc.partition_triangles) r["partition_triangles"] = *acc.partition_triangles;
       if (acc.band_triangles) r["band_triangles"] = *acc.band_triangles;
+      if (acc.viewer) r["viewer"] = *acc.viewer;
       rj.push_back(std::move(r));
       most_triangles = std::max(most_triangles, acc.triangles);
       frame_bytes += acc.bytes;
@@ -522,6 +606,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
                       {"renderer_balance", round3(*std::max_element(bal.begin(), bal.end()))}});
   }
   summary["levels"] = std::move(levels);
+  if (viewers_max > 0) summary["viewers_max"] = viewers_max;
 
   out.json = json::object();
   out.json["mode"] = std::string(wall::viewModeName(options.mode));

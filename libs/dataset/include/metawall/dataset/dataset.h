@@ -86,6 +86,16 @@ core::Result<PartitionChoice> choosePartition(const v1::DatasetManifest& manifes
                                               const v1::WallFile& wall, uint32_t renderer_id,
                                               wall::ViewMode mode, PartitionRefusal* why = nullptr);
 
+// Several viewers (WallFile.max_viewers above 1): any renderer may draw any level's share for any
+// viewer, so each opens every partition of the foveated layout. The choices of every level, level
+// k at index k, each level's in the order of its renderers (DatasetManifest.levels' renderer_ids,
+// the order metawall-prep dealt them in, which the runtime deal follows), each as choosePartition
+// makes it. Errors: choosePartition's; a manifest whose levels do not list the wall's levels and
+// renderers; a node's data set (DatasetManifest.nodes): "several viewers need the whole wall's
+// data set on every render node; data set D was written for node(s) ...".
+core::Result<std::vector<std::vector<PartitionChoice>>> chooseEveryLevel(
+    const v1::DatasetManifest& manifest, const std::string& dataset_dir, const v1::WallFile& wall);
+
 // Ok when the opened file is the one `entry` lists (size and payload CRC32); otherwise an Error
 // that says the data set is inconsistent (a partition replaced after the manifest was written).
 core::Status checkAgainstManifest(const mesh::PartitionFile& file, const v1::PartitionEntry& entry,

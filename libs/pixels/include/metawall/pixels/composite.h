@@ -39,7 +39,8 @@ const char* kernelName(Kernel kernel);
 
 // Composites `fragment` into rows [row_begin, row_end) of `tile`, the tile that lies at
 // `tile_rect` on the wall plane: every run pixel covers its s × s footprint (see
-// fragment_codec.h), clipped to the tile and to those rows, and replaces a tile pixel's colour and
+// fragment_codec.h), clipped to the tile, to those rows and away from the fragment's clips
+// (Fragment.clips: no wall pixel inside one is touched), and replaces a tile pixel's colour and
 // depth where its depth is strictly less than the tile's. Rows outside [row_begin, row_end) and
 // the fragment are neither read nor written, so threads may composite disjoint row ranges of one
 // tile at once (each thread keeps its own scratch, which grows once to the tile width and is

@@ -35,6 +35,9 @@ inline constexpr uint32_t kMaxScale = 64;
 inline constexpr int kMaxViewportOffset = 1 << 24;
 // Largest viewport (tile) width or height in pixels.
 inline constexpr int kMaxViewportSize = 1 << 15;
+// Most clip rectangles a fragment may carry (Fragment.clips): several viewers' pyramids give a
+// renderer's viewport at most a dozen winners.
+inline constexpr int kMaxFragmentClips = 16;
 
 // Where a renderer's viewport lies on the wall: origin in wall pixels (may be negative) and
 // magnification, as the pyramid planner gives them (docs/ARCHITECTURE.md step 4).
@@ -92,7 +95,8 @@ struct FragmentLimits {
 // an origin beyond ±kMaxViewportOffset; a rectangle outside the viewport; `empty` set with runs;
 // a run outside the rectangle, with no pixels, with rgba.size() not 4·n or depth.size() not
 // rgba.size(), out of row-major order or overlapping the run before it, or with a depth value
-// above kFarDepth; limits themselves out of range. Reads every depth value once, O(pixels); never
+// above kFarDepth; more than kMaxFragmentClips clips, or one with a negative size or a corner
+// beyond ±kMaxViewportOffset; limits themselves out of range. Reads every depth value once, O(pixels); never
 // allocates except for the error message. Thread-safe (pure).
 core::Status validateFragment(const v1::Fragment& fragment, const FragmentLimits& limits);
 

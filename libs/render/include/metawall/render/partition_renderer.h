@@ -25,6 +25,25 @@
 //    level agrees. The other half stays vacant and the coarser level's pushed-back pixels show
 //    through: half fine, half coarse pixels across the seam.
 //
+// Several viewers (ViewRequest::exclusions). Each viewer has its own pyramid of viewports, and a
+// pixel of this level may lie under several other viewports whose pixels win over it: a finer
+// level of any viewer, or this same level of an earlier viewer. Each is a StencilExclusion and is
+// treated exactly as H above (interior, band, open sides), with one difference: push = false
+// leaves its band at plain depth (both draw there and depth compositing picks, as between two
+// renderers of one level). All pushed bands are written first and then all masked interiors, so
+// an interior wins over any band. higher_level_px is simply the first exclusion of the list (one
+// code path): a request with one exclusion equal to it renders the same image. Pass 1 skips a
+// cluster whose box projects inside any masked interior; pass 2 draws the clusters reaching any
+// push band, scissored to the bounding box of all push bands (the stencil selects the pixels).
+//
+// Runtime deal (ViewRequest::deal_count, deal_rank). Any renderer may be asked to draw any
+// level's share at run time, so it may hold the whole level (mesh::mergeDealtPartitions, the
+// clusters in prep's deal order) and draw only clusters i with i mod deal_count == deal_rank:
+// for a level dealt cluster g to renderer g mod n, that is exactly what prep's partition of
+// renderer deal_rank among deal_count would draw, and the deal_count shares together draw the
+// whole level once. Every other decision (cut, culling, stencil) is per cluster, so the shares
+// depth-composite into the deal_count 1 image.
+//
 // LOD. With LodMode::kCluster each cluster is first tested against the cut (its own projected
 // error at most tau_px, its parent's above, in this viewport's pixels at the request's frustum);
 // with kExact only depth 0 is drawn. Every renderer of a level makes the same choice for the same
@@ -80,6 +99,20 @@ inline constexpr double kBandDepthPush = 0.01;
 // differ by less than the palette's size (12) get different hues.
 uint32_t rendererColour(uint32_t renderer_id);
 
+// Another viewport whose pixels win over this one's (several viewers): a finer level of any
+// viewer, or this same level of an earlier viewer. Treated as ViewRequest::higher_level_px is
+// (see the top of this file): its interior (rect shrunk by band_px * scale wall pixels on its
+// inner sides, reaching past its open sides) is masked, and the pixels meeting rect but not
+// masked are its band.
+struct StencilExclusion {
+  wall::Rect rect;   // its viewport, wall pixels; an empty rect excludes nothing
+  int scale = 1;     // its level's scale, >= 1
+  int band_px = 0;   // its border band, in its own pixels (the wall file's border_band_px), >= 0
+  bool push = true;  // true: in its band this level draws with pushed-back depth (stencil 2),
+                     // as for higher_level_px; false: the band is drawn normally (the same
+                     // level: both draw there and depth compositing picks)
+};
+
 struct ViewRequest {
   int width = 0, height = 0;            // framebuffer = one tile's pixels (fullres: the whole wall)
   pixels::ViewportPlacement placement;  // origin on the wall (may be negative) and scale s
@@ -116,6 +149,14 @@ struct ViewRequest {
   // bottom() >= wall_px.bottom() lies on the wall's edge and gets no seam band (see the top of
   // this file). Empty: no side lies on an edge, bands on every side.
   wall::Rect wall_px;
+  // Further viewports that win over this one (several viewers), after higher_level_px (which is
+  // the first exclusion when not empty). Every exclusion's pushed band is written before any
+  // masked interior, so a masked pixel stays masked whatever band it also lies in.
+  std::vector<StencilExclusion> exclusions;
+  // The runtime deal: only the partition's clusters i with i % deal_count == deal_rank are drawn
+  // (a merged level dealt to deal_count renderers, this one being deal_rank; see the top of this
+  // file). 1 and 0: every cluster. deal_count >= 1 and deal_rank < deal_count.
+  uint32_t deal_count = 1, deal_rank = 0;
   ColourMode colour = ColourMode::kShaded;
   uint32_t renderer_id = 0;
   bool cull = true;
@@ -130,6 +171,8 @@ struct RenderStats {
   // (the partition pass, and the seam band's pass with pushed-back depth).
   uint64_t triangles_drawn = 0;
   uint64_t partition_triangles = 0, band_triangles = 0;
+  // Clusters of pass 1, and the clusters of this renderer's share (ViewRequest::deal_rank of
+  // deal_count), drawn or not.
   uint64_t clusters_drawn = 0, clusters_total = 0;
   double render_ms = 0;    // culling, drawing and glFinish
   double readback_ms = 0;  // reading colour and depth into the image, row flip included
@@ -150,10 +193,18 @@ core::Status checkPartition(const mesh::PartitionInfo& info, const PartitionExpe
 class PartitionRenderer {  // uploads one partition once; renders views of it
  public:
   // Checks `partition` against `expected` (nothing is uploaded when that fails), then uploads its
-  // positions, normals and indices once into immutable GL buffers and keeps a copy of its cluster
-  // records for culling; the file may be closed afterwards. Compiles the embedded shaders
-  // (shaders/*.glsl). Errors: a mismatched partition, a shader that does not compile or link,
-  // GL out of memory. `context` must be current and outlive the renderer.
+  // positions, normals, indices (and colours, when it has them) once into immutable GL buffers
+  // and keeps a copy of its cluster records for culling; the data the view points at may be
+  // freed afterwards (a file closed, a mesh::MergedPartition destroyed). The view must meet
+  // mesh::PartitionView's contract (parsePartition's checks: indices below the vertex count,
+  // cluster ranges inside the triangles, as many normals and colours as positions); it is not
+  // checked again. Compiles the embedded shaders (shaders/*.glsl). Errors: a mismatched
+  // partition, a shader that does not compile or link, GL out of memory. `context` must be
+  // current and outlive the renderer.
+  static core::Result<std::unique_ptr<PartitionRenderer>> create(
+      GlContext& context, const mesh::PartitionView& partition,
+      const PartitionExpectation& expected = {});
+  // The same for an open partition file: create(context, partition.view(), expected).
   static core::Result<std::unique_ptr<PartitionRenderer>> create(
       GlContext& context, const mesh::PartitionFile& partition,
       const PartitionExpectation& expected = {});
@@ -168,7 +219,8 @@ class PartitionRenderer {  // uploads one partition once; renders views of it
   // (re)allocated when width x height changes. Errors (out is then unspecified): width or height
   // outside 1..pixels::kMaxViewportSize or above GL_MAX_RENDERBUFFER_SIZE, placement.scale
   // outside 1..pixels::kMaxScale, a frustum that is not a valid perspective (left >= right,
-  // bottom >= top, not 0 < near < far), non-finite matrices, a GL error.
+  // bottom >= top, not 0 < near < far), non-finite matrices, higher_scale or an exclusion's
+  // scale below 1, a negative band width, deal_count 0 or deal_rank >= deal_count, a GL error.
   core::Result<RenderStats> render(const ViewRequest& request, pixels::ViewportImage& out);
 
   const mesh::PartitionInfo& info() const;

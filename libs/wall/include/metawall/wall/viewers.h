@@ -70,6 +70,9 @@ struct ViewerSplit {
   // Viewports left out because every renderer was taken by earlier ones (a stated degradation:
   // where they would be, a coarser level of some viewer shows).
   int dropped_viewports = 0;
+  // The wall plane and the seam band the split was made for (winnersOver's interiors).
+  Rect plane;
+  int border_band_px = 0;
 };
 
 // The split of `renderer_count` renderers between the pyramids of `viewers` (at least one; viewer
@@ -99,11 +102,14 @@ std::optional<ViewerAssignment> assignmentOf(const ViewerSplit& split, int rende
 
 // A viewport whose pixels win over group `group`'s: every group taken of a finer level (push:
 // true, its border band drawn by this one with pushed-back depth), and every earlier group of the
-// same level (push: false). Only those that overlap the group's viewport.
+// same level (push: false). Only those that overlap the group's viewport. `interior` is where the
+// winner alone shows: its rect less its seam band (border_band_px · scale) on the sides that are
+// not on the wall plane's edge (along the edge there is no band).
 struct WinningViewport {
   Rect rect;
   int scale = 1;
   bool push = true;
+  Rect interior;
 
   bool operator==(const WinningViewport&) const = default;
 };

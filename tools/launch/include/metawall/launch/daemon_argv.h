@@ -1,5 +1,6 @@
 // The command line of every daemon of a launcher run (launcher.h): stated, each renderd and
-// compositord of the wall file, and the frame-locked handheld, in the order the run knows them.
+// compositord of the wall file, and the frame-locked handheld (one per viewer of a gaze script
+// with a viewer column), in the order the run knows them.
 // Flags are the README's, per program; every daemon reads the same wall copy, and stated, every
 // renderd, every compositord and the handheld (for its queries to stated) the run's stream key
 // (--stream-key; docs/SECURITY.md).
@@ -13,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "metawall/core/result.h"
 #include "metawall/launch/launcher.h"
 #include "metawall/v1/wall.pb.h"
 
@@ -29,7 +31,8 @@ enum class DaemonKind { kStated, kRenderer, kCompositor, kHandheld, kWebd };
 struct DaemonSpec {
   std::string name;  // "renderd-3": its log is logs/<name>.log
   DaemonKind kind = DaemonKind::kStated;
-  uint32_t id = 0;                // renderer or compositor id; 0 for stated and the handheld
+  // Renderer or compositor id; the viewer of a frame-locked handheld; 0 for stated and the others.
+  uint32_t id = 0;
   std::vector<std::string> argv;  // argv[0] is the program's path
 };
 
@@ -45,8 +48,12 @@ struct RunSetup {
   // compositord as --stream-key; empty: no flag (a daemon then looks for the systemd credential,
   // and renderd and compositord refuse to start without one).
   std::filesystem::path stream_key;
-  uint32_t handheld_device = 1;    // the device the handheld sends as
+  uint32_t handheld_device = 1;    // the device the handheld sends as (viewer 0's)
   std::string handheld_keys_file;  // a signed wall's keys file (--key); empty: unsigned
+  // A gaze script of several viewers (its viewer column, handheld script.h): the device each
+  // viewer's handheld sends as, viewer v's at v (viewerDevices), viewer 0's handheld_device.
+  // Empty or one entry: one viewer, one handheld on handheld_device, without --viewer.
+  std::vector<uint32_t> viewer_devices;
   // A live run: the master's thumbnail (thumb: output, metawall-webd --thumbnail) and webd's
   // port file.
   std::filesystem::path thumbnail;
@@ -78,9 +85,25 @@ std::vector<std::string> compositorArgv(const LaunchOptions& options, const RunS
 // `stated_query` (not empty), --follow it with the run's --stream-key, so that it sends only a
 // window ahead of the frames stated latched and sends it again after a restart of stated (handheld/
 // frame_window.h).
+// With several viewers (setup.viewer_devices), viewer `viewer`'s handheld: its device
+// (setup.viewer_devices[viewer]) and --viewer `viewer`, so that it plays that viewer's rows
+// alone; `viewer` must be below the viewers' count then, and is ignored with one viewer.
 std::vector<std::string> handheldArgv(const LaunchOptions& options, const RunSetup& setup,
                                       const std::string& stated_udp,
-                                      const std::string& stated_query = {});
+                                      const std::string& stated_query = {}, uint32_t viewer = 0);
+
+// The device each of `viewers` viewers' handhelds sends as (viewer v's at v), for
+// RunSetup::viewer_devices. An unsigned wall (`keys_file` empty): first_device + v. A signed
+// wall: the v-th device of its keys file in id order, `key_devices` (the file's devices,
+// ascending); an error naming the file when it has fewer devices than viewers: "keys.txt has
+// keys for 2 devices; 3 viewers need a device each (wall file field keys_file)". Pure.
+core::Result<std::vector<uint32_t>> viewerDevices(int viewers, uint32_t first_device,
+                                                  const std::vector<uint32_t>& key_devices,
+                                                  const std::string& keys_file);
+
+// The daemon name of viewer `viewer`'s frame-locked handheld: "handheld" for viewer 0 (a one-
+// viewer run's), "handheld-V" for the others; its log is logs/<name>.log.
+std::string handheldName(uint32_t viewer);
 // A live run's desktop UI: metawall-handheld --ui on setup.handheld_device (--keys on a signed
 // wall), sending to `stated_udp`.
 std::vector<std::string> handheldUiArgv(const RunSetup& setup, const std::string& stated_udp);
@@ -89,9 +112,10 @@ std::vector<std::string> handheldUiArgv(const RunSetup& setup, const std::string
 std::vector<std::string> webdArgv(const RunSetup& setup, const std::string& listen);
 
 // Every daemon of `wall` (the loopback copy), in the order above: stated, the renderers and the
-// compositors in wall-file order, the handheld. `options.frames` must be resolved already (not
-// 0). A live run has no frame-locked handheld: the desktop UI with options.ui, then webd with
-// options.web.
+// compositors in wall-file order, the handheld, or with several viewers (setup.viewer_devices)
+// one handheld per viewer in viewer order (handheldName, DaemonSpec::id the viewer).
+// `options.frames` must be resolved already (not 0). A live run has no frame-locked handheld:
+// the desktop UI with options.ui, then webd with options.web.
 std::vector<DaemonSpec> runDaemons(const v1::WallFile& wall, const LaunchOptions& options,
                                    const RunSetup& setup);
 

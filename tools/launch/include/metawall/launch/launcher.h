@@ -16,6 +16,15 @@
 // and compositord start; the master compositor grants frames once every renderer and compositor is
 // connected. The run ends when every compositor has presented the last frame and exited.
 //
+// Several viewers. A gaze script with a viewer column (handheld script.h) naming viewers 0..V-1
+// starts a handheld per viewer ("handheld" for viewer 0, "handheld-V" for the others), each
+// playing its viewer's rows alone (metawall-handheld --viewer) as a device of its own: on an
+// unsigned wall the first handheld's device + V, on a signed wall the keys file's V-th device in
+// id order (daemon_argv.h viewerDevices); each is supervised as the one handheld is, and the wait
+// for stated's packets counts every viewer's first frames. A script of more viewers than the
+// wall's max_viewers, or a signed wall's keys file of fewer devices than viewers, stops the run
+// before any daemon starts.
+//
 // Failure. A daemon that exits early is restarted (up to kMaxRestarts times, backoff 0.5 s
 // doubling); one that exits again after that, or one that does not say READY=1 within
 // ready_timeout_s, fails the run: the launcher names it and shows the end of its log. A daemon
@@ -55,7 +64,8 @@
 //
 // Output (`out_dir`): wall.textproto (the copy), stream.key (the run's stream key, mode 0600:
 // what a tool that queries this run's stated needs, e.g. metawall-ctl --stream-key),
-// logs/<name>.log (stdout and stderr of stated, renderd-R, compositord-C, handheld),
+// logs/<name>.log (stdout and stderr of stated, renderd-R, compositord-C, handheld and each
+// further viewer's handheld-V),
 // stats/compositor-C.jsonl (one file per start), tiles/ (png: sinks), wall/frame_NNNNN.png,
 // wall.mp4, stats.json (stats_merge.h).
 #pragma once

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <filesystem>
+#include <string>
 
 #include "metawall/core/result.h"
 #include "metawall/launch/launcher.h"
@@ -20,6 +21,12 @@ namespace metawall::launch {
 // be in [1, 1000] (wall.mp4's rate, scanout::MovieWriter's range), --ready-timeout a finite
 // number of seconds in (0, 86400], and a live run's --web-listen HOST:PORT.
 core::Status checkRunOptions(const LaunchOptions& options);
+
+// Pure: a gaze script of `viewers` viewers (handheld scriptViewers: its viewer column) against
+// the wall's max_viewers (0 reads as 1), each viewer a handheld of the run: "gaze script
+// /s/three.csv has 3 viewers; the wall's max_viewers is 1 (wall file field max_viewers)".
+// `script` names the file in the message.
+core::Status checkScriptViewers(const v1::WallFile& wall, int viewers, const std::string& script);
 
 // Reads `dataset_dir`/manifest.textproto and checks it as every renderer of `wall` will before it
 // says READY=1 (dataset::loadManifest and dataset::choosePartition, one call per renderer id): a

@@ -5,11 +5,13 @@
 //
 // Per frame (field names as docs/ARCHITECTURE.md gives them):
 //   number            the frame number
-//   gaze_px           [x, y] wall pixels, from the frame's fragments (null when none came)
+//   gaze_px           [x, y] wall pixels, from the frame's fragments (null when none came); with
+//                     several viewers (the lines' viewers), viewer 0's
 //   viewports         each level's viewport rectangle in wall pixels: from the renderers'
 //                     fragments (origin and scale; size = scale x the tile, or the whole wall in
 //                     fullres), else (no fragment of that level reached any compositor) from the
-//                     pyramid laid out around gaze_px (wall::layoutPyramid)
+//                     pyramid laid out around gaze_px (wall::layoutPyramid); with several
+//                     viewers, viewer 0's (from its renderers alone)
 //   frame_ms          the master's swap (release_time_us) minus the previous frame's; null for
 //                     the first frame and after a frame the master did not present
 //   composite_ms      the slowest compositor's compositing time
@@ -26,7 +28,8 @@
 //                     bytes_sent = its fragment bytes summed over compositors; and where its
 //                     lines say them, partition_triangles and band_triangles (the triangles of
 //                     its partition pass and of its seam-band pass, which triangles_drawn sums;
-//                     like it, the max over compositors), left out for lines without them
+//                     like it, the max over compositors), left out for lines without them;
+//                     viewer, the viewer whose pyramid it drew, where its lines say one
 //   renderer_cpu_ms_max the busiest renderer's cpu_ms: the frame's time on a wall with a node
 //                     per renderer, drawing only (null without renderers)
 //   compositors       how many compositors reported the frame
@@ -71,6 +74,14 @@
 //                     script's frame for this frame (frame N expects N, or the script's last
 //                     frame after it; StatsMergeOptions::script_frames); such a frame is
 //                     degraded too. Left out for a frame not judged
+//   viewers           several viewers (WallFile.max_viewers above 1; left out when the lines
+//                     carry none, as with max_viewers 1): the frame's viewers as the master's
+//                     line names them (else another compositor's), viewer index = position,
+//                     each {device (null without one), gaze_px [x, y] (null when not finite),
+//                     served (its gaze drawn at full detail), viewports (one per level that a
+//                     renderer of this viewer drew, level ascending, shaped as the frame's
+//                     viewports), renderers (the ids of the frame's renderers of this viewer,
+//                     ascending; a renderer that names no viewer counts as viewer 0's)}
 // Summary: frames, frames_degraded (off-script frames included), frames_off_script (null when
 // no frame was judged: not frame-locked, or lines without state_frame), frame_ms_median / _mean /
 // _p99 / _cv (standard deviation over mean), fps (1000 / median), composite_ms_median,
@@ -85,7 +96,9 @@
 // renderer_balance (max over frames of the busiest renderer of the level over the level's mean per
 // renderer), stages_ms: {stage: {p50, p99}} over the frames that have the stage. Real-time runs
 // add realtime: frames (those with a true gaze), in_fovea_share (of
-// those, the share with true_gaze_in_fovea), gaze_error_deg_p50 / _p99.
+// those, the share with true_gaze_in_fovea), gaze_error_deg_p50 / _p99 (the trace is viewer
+// 0's). Runs of several viewers add viewers_max: the most viewers any frame had (left out when
+// no frame had viewers).
 #pragma once
 
 #include <array>
