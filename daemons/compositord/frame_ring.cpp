@@ -30,6 +30,13 @@ std::string_view addResultLabel(pacing::AddResult r) {
   return "unknown";
 }
 
+// The drawn pixels of a fragment: its runs' (validated: 4 rgba bytes each).
+uint64_t runPixels(const v1::Fragment& f) {
+  uint64_t n = 0;
+  for (const v1::Run& run : f.runs()) n += run.rgba().size() / 4;
+  return n;
+}
+
 }  // namespace
 
 FrameRing::FrameRing(FrameRingConfig config, std::vector<std::unique_ptr<scanout::Sink>> sinks,
@@ -136,10 +143,10 @@ void FrameRing::composite(Slot& slot, pacing::ReadyFrame& ready) {
         arrival_us = a->second;
       }
     }
-    st.renderers.push_back({f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes,
-                            f.viewport_x(), f.viewport_y(), f.scale(), f.cpu_us(),
-                            f.band_triangles(), f.times(), arrival_us,
-                            f.viewers().empty() ? std::nullopt : std::optional(f.viewer())});
+    st.renderers.push_back(
+        {f.renderer_id(), f.level(), f.render_us(), f.triangles_drawn(), bytes, f.viewport_x(),
+         f.viewport_y(), f.scale(), f.cpu_us(), f.band_triangles(), f.times(), arrival_us,
+         f.viewers().empty() ? std::nullopt : std::optional(f.viewer()), runPixels(f)});
     if (st.viewers.empty() && !f.viewers().empty()) {
       st.viewers.assign(f.viewers().begin(), f.viewers().end());
     }

@@ -76,6 +76,7 @@ v1::FrameStats toProto(const FrameStats& s) {
     *out->mutable_times() = r.times;
     out->set_arrival_time_us(r.arrival_time_us);
     if (r.viewer) out->set_viewer(*r.viewer);
+    out->set_pixels(saturate32(r.pixels));
   }
   m.mutable_viewers()->Assign(s.viewers.begin(), s.viewers.end());
   return m;

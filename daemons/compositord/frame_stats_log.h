@@ -35,6 +35,7 @@ struct FrameStats {
     uint64_t arrival_time_us = 0;  // this compositor's wall clock when its fragment was whole
     // Several viewers: the viewer whose pyramid it drew (Fragment.viewer); none with one viewer.
     std::optional<uint32_t> viewer;
+    uint64_t pixels = 0;  // the drawn pixels of its fragment (its runs' pixels)
   };
   uint64_t frame = 0;
   uint32_t compositor = 0;

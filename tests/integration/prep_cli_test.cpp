@@ -294,6 +294,29 @@ TEST_F(PrepCli, PlanPrintsThePapersPartitionSizes) {
   EXPECT_NE(r.out.find("912,409 each"), std::string::npos) << r.out;
 }
 
+// Several viewers: the split every renderer makes for those gazes, before a wall runs them.
+TEST_F(PrepCli, PlanPrintsTheRendererSplitForSeveralViewers) {
+  auto r = prep({"plan", "--wall", kWalls + "paper-3x3.textproto", "--triangles", "9124090",
+                 "--viewer", "0.2,0.3", "--viewer", "0.8,0.7"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("2 viewers: the renderers split between their pyramids (this wall serves "
+                       "1: max_viewers)"),
+            std::string::npos)
+      << r.out;
+  // Viewer 0's pyramid on renderers 0-5, then viewer 1's fovea and level 1.
+  EXPECT_NE(r.out.find("0       (0.20, 0.30)   0      1024x768 at (102,307)            4  0-3"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("1       (0.80, 0.70)   0      1024x768 at (1946,1229)          3  6-8"),
+            std::string::npos)
+      << r.out;
+  auto bad = prep({"plan", "--wall", kWalls + "paper-3x3.textproto", "--triangles", "9124090",
+                   "--viewer", "1.5,0.2"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--viewer 1.5,0.2: expected X,Y in [0, 1]"), std::string::npos) << bad.err;
+  EXPECT_EQ(bad.out, "") << "nothing is printed before the refusal";
+}
+
 // A wall that validates but runs badly (the fovea's one renderer draws the whole model while
 // the others idle): the plan is printed, with a warning that says so, and nothing is refused.
 TEST_F(PrepCli, PlanWarnsOfARendererSplitThatSetsTheFrameTime) {

@@ -14,6 +14,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -41,7 +42,7 @@ using metawall::prep::PrepOptions;
 constexpr int kExitInput = metawall::core::kExitSetup;  // bad input: nothing was written
 
 int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<double>& gaze,
-            const std::vector<std::string>& nodes) {
+            const std::vector<std::string>& nodes, const std::vector<std::string>& viewer_gazes) {
   auto w = metawall::wall::loadWallFile(wall_path);
   if (!w) {
     fmt::print(stderr, "metawall-prep: {}\n", w.error().message());
@@ -49,6 +50,26 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
   }
   if (auto ids = metawall::prep::nodeRenderers(*w, wall_path, nodes); !ids) {
     return metawall::daemon::usageFailed("metawall-prep", ids.error().message());
+  }
+  // Several viewers' split, before anything is printed: a bad --viewer is a usage error.
+  std::string viewer_split;
+  if (!viewer_gazes.empty()) {
+    std::vector<std::pair<double, double>> gazes;
+    for (const std::string& text : viewer_gazes) {
+      double x = 0, y = 0;
+      char comma = 0;
+      std::istringstream in(text);
+      if (!(in >> x >> comma >> y) || comma != ',' || !in.eof() || !(x >= 0 && x <= 1) ||
+          !(y >= 0 && y <= 1)) {
+        return metawall::daemon::usageFailed(
+            "metawall-prep",
+            fmt::format("--viewer {}: expected X,Y in [0, 1], e.g. 0.3,0.6", text));
+      }
+      gazes.emplace_back(x, y);
+    }
+    auto split = metawall::prep::formatViewerSplit(*w, gazes);
+    if (!split) return metawall::daemon::usageFailed("metawall-prep", split.error().message());
+    viewer_split = std::move(*split);
   }
   const auto levels = metawall::wall::levelSpecsOf(*w);
   auto plan = metawall::wall::makePlan(metawall::wall::geometryOf(*w), metawall::wall::acuityOf(*w),
@@ -59,6 +80,7 @@ int runPlan(const std::string& wall_path, uint64_t triangles, const std::vector<
   }
   fmt::print("{}", metawall::prep::formatPlanTable(*w, *plan, gaze[0], gaze[1]));
   fmt::print("\n{}", metawall::prep::formatNodePlan(*w, *plan, nodes));
+  if (!viewer_split.empty()) fmt::print("\n{}", viewer_split);
   for (const std::string& warning : metawall::wall::wallWarnings(*w)) {
     fmt::print(stderr, "metawall-prep: {}: warning: {}\n", wall_path, warning);
   }
@@ -151,13 +173,17 @@ int main(int argc, char** argv) {
   plan->add_option("--gaze", gaze, "gaze for the viewports, normalized X,Y (default 0.5,0.5)")
       ->delimiter(',')
       ->expected(2);
+  std::vector<std::string> plan_viewers;
+  plan->add_option("--viewer", plan_viewers,
+                   "a viewer's gaze, normalized X,Y (repeatable, viewer 0 first): also print how "
+                   "the renderers are split between these viewers' pyramids");
   std::vector<std::string> plan_nodes;
   plan->add_option("--node", plan_nodes,
                    "show what metawall-prep --node HOST would write for these hosts only "
                    "(repeatable; default: every node)");
 
   if (auto code = metawall::daemon::parseCommandLine(app, argc, argv)) return *code;
-  if (*plan) return runPlan(plan_wall, plan_triangles, gaze, plan_nodes);
+  if (*plan) return runPlan(plan_wall, plan_triangles, gaze, plan_nodes, plan_viewers);
 
   auto usage = [&](const std::string& what) {
     return metawall::daemon::usageFailed("metawall-prep", what);

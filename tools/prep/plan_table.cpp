@@ -8,6 +8,7 @@
 #include "metawall/dataset/dataset.h"
 #include "metawall/wall/from_wall_file.h"
 #include "metawall/wall/pyramid.h"
+#include "metawall/wall/viewers.h"
 #include "metawall/wall/wall_file.h"
 #include "progress.h"
 
@@ -57,6 +58,45 @@ std::string formatPlanTable(const v1::WallFile& w, const wall::Plan& plan, doubl
   const uint64_t hi = lo + (plan.full_triangles % m != 0 ? 1 : 0);
   out += fmt::format("\nfullres baseline: {} triangles over all {} renderers: {} each\n",
                      withCommas(plan.full_triangles), plan.renderer_count, perRenderer(lo, hi));
+  return out;
+}
+
+core::Result<std::string> formatViewerSplit(const v1::WallFile& w,
+                                            const std::vector<std::pair<double, double>>& gazes) {
+  const wall::WallGeometry g = wall::geometryOf(w);
+  const auto levels = wall::levelSpecsOf(w);
+  const std::vector<int> scales = wall::scalesOf(levels);
+  std::vector<wall::ViewerGaze> viewers;
+  for (size_t v = 0; v < gazes.size(); ++v) {
+    viewers.push_back(wall::ViewerGaze{
+        .device = static_cast<uint32_t>(v), .gaze_x = gazes[v].first, .gaze_y = gazes[v].second});
+  }
+  auto split =
+      wall::splitViewers(g, scales, wall::lodFractions(g, wall::acuityOf(w), levels), viewers,
+                         w.renderers_size(), static_cast<int>(w.border_band_px()));
+  if (!split) return split.error();
+  std::string out =
+      fmt::format("{} viewers: the renderers split between their pyramids", gazes.size());
+  if (w.max_viewers() < gazes.size()) {
+    out += fmt::format(" (this wall serves {}: max_viewers)", w.max_viewers());
+  }
+  out += fmt::format("\n{:<7} {:<14} {:<6} {:<24} {:>9}  {:<6}\n", "viewer", "gaze", "level",
+                     "viewport (wall px)", "renderers", "ids");
+  for (const wall::ViewerGroup& group : split->groups) {
+    const auto& r = group.viewport.rect;
+    const auto& gz = gazes[static_cast<size_t>(group.viewer)];
+    out += fmt::format("{:<7} {:<14} {:<6} {:<24} {:>9}  {:<6}\n", group.viewer,
+                       fmt::format("({:.2f}, {:.2f})", gz.first, gz.second), group.level,
+                       fmt::format("{}x{} at ({},{})", r.width, r.height, r.x, r.y),
+                       group.renderer_ids.size(), idRange(group.renderer_ids));
+  }
+  for (size_t v = 0; v < split->served.size(); ++v) {
+    if (!split->served[v]) out += fmt::format("viewer {}: no renderer left for its fovea\n", v);
+  }
+  if (split->dropped_viewports > 0) {
+    out += fmt::format("{} viewports left out for want of renderers: a coarser level shows there\n",
+                       split->dropped_viewports);
+  }
   return out;
 }
 

@@ -39,8 +39,8 @@ FrameStats sampleStats() {
   s.quality_step = 2;
   s.tau_px = {0.5, 0.625};
   s.composite_done_time_us = 1'019'000;
-  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, {}, 1'010'000, std::nullopt},
-                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, {}, 1'012'000, std::nullopt}};
+  s.renderers = {{0, 0, 1500, 1000, 3000, 320, 240, 1, 2100, 100, {}, 1'010'000, std::nullopt, 700},
+                 {4, 1, 900, 200, 1096, -160, 0, 2, 800, 0, {}, 1'012'000, std::nullopt, 90}};
   s.renderers[1].times.set_gaze_send_us(999'000);
   s.renderers[1].times.set_latch_us(1'001'000);
   s.renderers[1].times.set_render_start_us(1'002'000);
@@ -92,6 +92,7 @@ TEST(FrameStatsLogTest, LineHoldsGazeLatencyAndRendererViewports) {
   EXPECT_EQ(m.renderers(0).cpu_us(), 2100u);
   EXPECT_EQ(m.renderers(0).band_triangles(), 100u);
   EXPECT_EQ(m.renderers(0).partition_triangles(), 900u);
+  EXPECT_EQ(m.renderers(0).pixels(), 700u);
   // The frame's path: the renderer's times as its fragment said them, when this compositor had
   // each fragment, and when it had composited the frame.
   EXPECT_EQ(m.composite_done_time_us(), 1'019'000u);

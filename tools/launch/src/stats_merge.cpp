@@ -63,6 +63,7 @@ struct RendererAcc {
   double render_ms = 0;
   double cpu_ms = 0;
   uint64_t bytes = 0;
+  std::optional<uint64_t> pixels;  // summed over compositors, where the lines say it
   std::optional<uint32_t> viewer;  // whose pyramid it drew (several viewers)
 };
 
@@ -271,6 +272,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
         acc.render_ms = std::max(acc.render_ms, static_cast<double>(r.render_us()) / 1000.0);
         acc.cpu_ms = std::max(acc.cpu_ms, static_cast<double>(r.cpu_us()) / 1000.0);
         acc.bytes += r.bytes();
+        if (r.has_pixels()) acc.pixels = acc.pixels.value_or(0) + r.pixels();
         if (r.has_viewer()) acc.viewer = r.viewer();
         if (r.has_scale()) {
           const ViewportKey key{r.viewport_x(), r.viewport_y(), static_cast<int>(r.scale())};
@@ -494,6 +496,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
 
     json rj = json::array();
     uint64_t frame_bytes = 0;
+    std::optional<uint64_t> frame_pixels;
     double slowest = 0, busiest_cpu = 0;
     uint64_t most_triangles = 0;
     std::map<uint32_t, std::vector<double>> tri_by_level;
@@ -508,6 +511,10 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       if (acc.partition_triangles) r["partition_triangles"] = *acc.partition_triangles;
       if (acc.band_triangles) r["band_triangles"] = *acc.band_triangles;
       if (acc.viewer) r["viewer"] = *acc.viewer;
+      if (acc.pixels) {
+        r["pixels"] = *acc.pixels;
+        frame_pixels = frame_pixels.value_or(0) + *acc.pixels;
+      }
       rj.push_back(std::move(r));
       most_triangles = std::max(most_triangles, acc.triangles);
       frame_bytes += acc.bytes;
@@ -517,6 +524,7 @@ MergedStats mergeStats(const StatsMergeOptions& options,
       level_renderers[acc.level].insert(id);
     }
     f["renderers"] = std::move(rj);
+    if (frame_pixels) f["pixels_drawn"] = *frame_pixels;
     f["renderer_cpu_ms_max"] = renderers.empty() ? json(nullptr) : json(round3(busiest_cpu));
     if (!renderers.empty()) {
       bytes_per_frame.push_back(static_cast<double>(frame_bytes));

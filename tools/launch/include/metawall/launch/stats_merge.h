@@ -25,11 +25,15 @@
 //   missing_renderers union over compositors
 //   renderers         per renderer that sent anything: id, level, triangles_drawn, render_ms,
 //                     cpu_ms (its process's CPU time for the frame, every thread), and
-//                     bytes_sent = its fragment bytes summed over compositors; and where its
+//                     bytes_sent = its fragment bytes summed over compositors, pixels = its
+//                     drawn pixels summed over compositors (renderer pixels; left out for lines
+//                     without them); and where its
 //                     lines say them, partition_triangles and band_triangles (the triangles of
 //                     its partition pass and of its seam-band pass, which triangles_drawn sums;
 //                     like it, the max over compositors), left out for lines without them;
 //                     viewer, the viewer whose pyramid it drew, where its lines say one
+//   pixels_drawn      the renderers' drawn pixels summed (renderer pixels; left out when no
+//                     line says them)
 //   renderer_cpu_ms_max the busiest renderer's cpu_ms: the frame's time on a wall with a node
 //                     per renderer, drawing only (null without renderers)
 //   compositors       how many compositors reported the frame
