@@ -235,8 +235,13 @@ void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_u
     // anew for its next frame).
     const std::vector<pixels::OverlayViewport> viewports =
         overlayViewports(slot.stats, config_.viewport_width_px, config_.viewport_height_px);
+    std::vector<std::array<double, 2>> more_gazes;
+    for (size_t v = 1; v < slot.stats.viewers.size(); ++v) {
+      more_gazes.push_back({slot.stats.viewers[v].gaze_x_px(), slot.stats.viewers[v].gaze_y_px()});
+    }
     const pixels::FrameOverlay overlay{slot.stats.has_gaze, slot.stats.gaze_x_px,
-                                       slot.stats.gaze_y_px, viewports, &overlay_image_};
+                                       slot.stats.gaze_y_px, viewports, &overlay_image_,
+                                       more_gazes};
     for (size_t i = 0; i < config_.tile_rects.size(); ++i) {
       pixels::drawOverlay(overlay, config_.plane, config_.tile_rects[i], slot.tiles[i]);
     }

@@ -70,6 +70,24 @@ std::vector<double> levelTausAt(const v1::WallFile& wall, wall::WallGeometry geo
   return wall::levelTausPx(fractions, scales, wall.fovea_tau_px());
 }
 
+// The work probes of several viewers' split (wall::ModelWork): about kWorkProbes of the level's
+// depth-0 clusters, evenly over the deal order (Morton order: spread over the model), each with
+// the triangles of the clusters it stands for.
+std::vector<wall::ModelWork::Probe> workProbes(const mesh::PartitionView& level0) {
+  constexpr size_t kWorkProbes = 2048;
+  size_t depth0 = 0;
+  for (const auto& c : level0.clusters) depth0 += c.depth == 0 ? 1 : 0;
+  const size_t stride = std::max<size_t>(1, depth0 / kWorkProbes);
+  std::vector<wall::ModelWork::Probe> probes;
+  size_t i = 0;
+  for (const auto& c : level0.clusters) {
+    if (c.depth != 0 || i++ % stride != 0) continue;
+    probes.push_back({glm::dvec3(c.sphere_center),
+                      static_cast<double>(c.triangle_count) * static_cast<double>(stride)});
+  }
+  return probes;
+}
+
 }  // namespace
 
 struct RenderDaemon::Impl {
@@ -144,6 +162,9 @@ struct RenderDaemon::Impl {
   int max_viewers = 1;
   std::vector<std::unique_ptr<render::PartitionRenderer>> level_renderers;
   std::vector<double> split_fractions;
+  // The work of each frame's viewports, from a sample of level 0's clusters: the renderers go
+  // where the model is, not where the gaze merely is.
+  std::optional<wall::ModelWork> model_work;
   double quality_floor = 0.25;
   std::string stated_address;
 
@@ -680,6 +701,7 @@ core::Status RenderDaemon::Impl::initViewers(const v1::DatasetManifest& manifest
   auto chosen = dataset::chooseEveryLevel(manifest, opt.dataset_dir, wall);
   if (!chosen) return chosen.error();
   uint64_t triangles = 0;
+  std::vector<wall::ModelWork::Probe> probes;
   for (const auto& level_choices : *chosen) {
     std::vector<mesh::PartitionFile> files;
     std::vector<mesh::PartitionView> views;
@@ -692,6 +714,7 @@ core::Status RenderDaemon::Impl::initViewers(const v1::DatasetManifest& manifest
     for (const auto& file : files) views.push_back(file.view());
     auto merged = mesh::mergeDealtPartitions(views);
     if (!merged) return merged.error().context(level_choices.front().path);
+    if (level_renderers.empty()) probes = workProbes(merged->view());
     render::PartitionExpectation expect;
     expect.wall_fingerprint = fingerprint;
     expect.layout = dataset::partitionLayout(wall::ViewMode::kFoveated);
@@ -703,6 +726,7 @@ core::Status RenderDaemon::Impl::initViewers(const v1::DatasetManifest& manifest
   }
   split_fractions =
       wall::lodFractions(view_config.geometry, wall::acuityOf(wall), wall::levelSpecsOf(wall));
+  model_work.emplace(std::move(probes), split_fractions);
   // The split must be possible for any viewers, so that no snapshot can fail a frame.
   const std::vector<wall::ViewerGaze> many(static_cast<size_t>(max_viewers));
   if (auto s = wall::splitViewers(view_config.geometry, view_config.scales, split_fractions, many,
@@ -720,9 +744,16 @@ RenderDaemon::Impl::Share RenderDaemon::Impl::viewerShare(
     std::vector<v1::FrameViewer>& viewers_out) {
   const std::vector<wall::ViewerGaze> viewers =
       wall::viewersOf(snapshot, wall.roles(), max_viewers);
-  auto split = wall::splitViewers(view_config.geometry, view_config.scales, split_fractions,
-                                  viewers, wall.renderers_size(), view_config.border_band_px);
+  // The model's place this frame (the same for every viewer: only the viewports differ).
   const wall::WallGeometry& g = view_config.geometry;
+  const wall::FrameView shared = wall::computeFrameView(view_config, input);
+  model_work->project(
+      wall::wallFrustum(g, shared.near_plane, shared.far_plane, shared.eye_m).projection() *
+          shared.model_view,
+      g.planeRect());
+  auto split = wall::splitViewers(g, view_config.scales, split_fractions, viewers,
+                                  wall.renderers_size(), view_config.border_band_px,
+                                  model_work->forPyramids(g, view_config.scales, viewers));
   for (size_t v = 0; v < viewers.size(); ++v) {
     v1::FrameViewer& out = viewers_out.emplace_back();
     if (viewers[v].device) out.set_device(*viewers[v].device);

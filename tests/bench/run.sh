@@ -55,7 +55,7 @@ rm -rf "$out/vh-size"
 
 # The daemons' benchmarks, one script per part, each given the build dir. latency runs before
 # launch: both use the paper-3x3 data set, which launch.sh removes when it is done.
-for part in stated render latency launch launch_compact web; do
+for part in stated render latency launch launch_compact web viewers; do
   if [ -x "tests/bench/$part.sh" ]; then
     echo
     "tests/bench/$part.sh" "$build"

@@ -7,14 +7,16 @@
 # chosen; each against k times the single-viewer figure of the same run (goal for k = 2: the frame
 # time at most 1.6x the single viewer's).
 #   tests/bench/viewers.sh [BUILD_DIR]
-#   env: METAWALL_BENCH_VIEWERS_TRIANGLES (2000000), METAWALL_BENCH_VIEWERS_FRAMES (60),
+# Two meshes: a light one, where a frame's fixed costs (read-back, encoding, compositing) weigh,
+# and a dense one, where drawing does.
+#   env: METAWALL_BENCH_VIEWERS_TRIANGLES ("300000 2000000"), METAWALL_BENCH_VIEWERS_FRAMES (60),
 #        METAWALL_BENCH_KEEP=1 (keep out/bench/viewers/ and reuse its data set)
 set -euo pipefail
 build=${1:-build}
 bin="$build/bin"
-out=out/bench/viewers
-tri=${METAWALL_BENCH_VIEWERS_TRIANGLES:-2000000}
 frames=${METAWALL_BENCH_VIEWERS_FRAMES:-60}
+for tri in ${METAWALL_BENCH_VIEWERS_TRIANGLES:-300000 2000000}; do
+out=out/bench/viewers/$tri
 mkdir -p "$out"
 echo "== several viewers: paper-3x3 with max_viewers 4, synthetic skeleton of $tri triangles =="
 
@@ -95,6 +97,7 @@ busy = rows[2]["busiest_cpu_ms"] / base["busiest_cpu_ms"]
 print(f"two viewers: frame time {two:.2f}x the single viewer's (goal <= 1.6), the busiest "
       f"renderer's CPU {busy:.2f}x")
 json.dump({str(k): {key: val for key, val in r.items() if key != "split"} for k, r in rows.items()},
-          open(f"{out}/../viewers.json", "w"), indent=1)
+          open(f"{out}/../../viewers-{out.rsplit('/', 1)[1]}.json", "w"), indent=1)
 PY
-[ "${METAWALL_BENCH_KEEP:-0}" = 1 ] || rm -rf "$out"
+done
+[ "${METAWALL_BENCH_KEEP:-0}" = 1 ] || rm -rf out/bench/viewers

@@ -72,18 +72,21 @@ void drawOverlay(const FrameOverlay& overlay, const wall::Rect& plane, const wal
       std::copy(from, from + shown.width, tile.rgbaRow(y - tile_rect.y) + (shown.x - tile_rect.x));
     }
   }
-  if (!overlay.has_gaze || !std::isfinite(overlay.gaze_x_px) || !std::isfinite(overlay.gaze_y_px))
-    return;
-  // Far outside the plane there is nothing to mark (and the pixel would not fit an int).
-  const double limit = 1e7;
-  if (std::abs(overlay.gaze_x_px) > limit || std::abs(overlay.gaze_y_px) > limit) return;
-  const int cx = static_cast<int>(std::floor(overlay.gaze_x_px));
-  const int cy = static_cast<int>(std::floor(overlay.gaze_y_px));
-  if (!plane.contains({cx, cy, 1, 1})) return;
-  const int arm = std::max(0, style.marker_arm_px), half = std::max(0, style.marker_half_px);
-  const int rim = std::max(0, style.marker_outline_px);
-  if (rim > 0) cross(tile, tile_rect, cx, cy, arm + rim, half + rim, kOverlayOutlineRgba);
-  cross(tile, tile_rect, cx, cy, arm, half, kOverlayGazeRgba);
+  const auto mark = [&](double x, double y) {
+    if (!std::isfinite(x) || !std::isfinite(y)) return;
+    // Far outside the plane there is nothing to mark (and the pixel would not fit an int).
+    const double limit = 1e7;
+    if (std::abs(x) > limit || std::abs(y) > limit) return;
+    const int cx = static_cast<int>(std::floor(x));
+    const int cy = static_cast<int>(std::floor(y));
+    if (!plane.contains({cx, cy, 1, 1})) return;
+    const int arm = std::max(0, style.marker_arm_px), half = std::max(0, style.marker_half_px);
+    const int rim = std::max(0, style.marker_outline_px);
+    if (rim > 0) cross(tile, tile_rect, cx, cy, arm + rim, half + rim, kOverlayOutlineRgba);
+    cross(tile, tile_rect, cx, cy, arm, half, kOverlayGazeRgba);
+  };
+  if (overlay.has_gaze) mark(overlay.gaze_x_px, overlay.gaze_y_px);
+  for (const auto& g : overlay.more_gazes) mark(g[0], g[1]);
 }
 
 }  // namespace metawall::pixels

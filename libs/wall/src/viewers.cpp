@@ -1,6 +1,8 @@
 #include "metawall/wall/viewers.h"
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -61,7 +63,7 @@ std::vector<ViewerGaze> viewersOf(const v1::Snapshot& snapshot, const v1::Roles&
 core::Result<ViewerSplit> splitViewers(const WallGeometry& geometry, std::span<const int> scales,
                                        std::span<const double> fractions,
                                        std::span<const ViewerGaze> viewers, int renderer_count,
-                                       int border_band_px) {
+                                       int border_band_px, const ViewportWork& work) {
   if (viewers.empty()) return core::Error("no viewers");
   if (viewers.size() > static_cast<size_t>(kMaxViewers)) {
     return core::Error(fmt::format("{} viewers, at most {}", viewers.size(), kMaxViewers));
@@ -110,9 +112,14 @@ core::Result<ViewerSplit> splitViewers(const WallGeometry& geometry, std::span<c
         ViewerGroup{.viewer = v, .level = k, .viewport = vp, .renderer_ids = {}});
   }
 
-  std::vector<double> work;
-  for (const ViewerGroup& g : split.groups) work.push_back(fractions[static_cast<size_t>(g.level)]);
-  auto counts = renderersPerLevel(work, renderer_count);
+  std::vector<double> loads;
+  for (const ViewerGroup& g : split.groups) {
+    double w =
+        work ? work(g.viewer, g.level, g.viewport.rect) : fractions[static_cast<size_t>(g.level)];
+    if (!(w > 0) || !std::isfinite(w)) w = std::numeric_limits<double>::min();
+    loads.push_back(w);
+  }
+  auto counts = renderersPerLevel(loads, renderer_count);
   if (!counts) return counts.error();
   int next = 0;
   for (size_t i = 0; i < split.groups.size(); ++i) {
@@ -150,6 +157,54 @@ std::vector<WinningViewport> winnersOver(const ViewerSplit& split, size_t group)
     winners.push_back(WinningViewport{r, g.viewport.scale, finer, {x0, y0, x1 - x0, y1 - y0}});
   }
   return winners;
+}
+
+ModelWork::ModelWork(std::vector<Probe> probes, std::vector<double> fractions)
+    : probes_(std::move(probes)), fractions_(std::move(fractions)) {
+  for (const Probe& p : probes_) total_ += p.triangles;
+}
+
+void ModelWork::project(const glm::dmat4& clip_from_model, const Rect& plane) {
+  projected_.resize(probes_.size());
+  for (size_t i = 0; i < probes_.size(); ++i) {
+    const glm::dvec4 c = clip_from_model * glm::dvec4(probes_[i].centre, 1.0);
+    if (!(c.w > 0)) {
+      projected_[i] = glm::dvec2(std::numeric_limits<double>::quiet_NaN());
+      continue;
+    }
+    // NDC to wall pixels: x right from the plane's left, y down from its top.
+    projected_[i] = glm::dvec2(plane.x + (c.x / c.w + 1.0) * 0.5 * plane.width,
+                               plane.y + (1.0 - c.y / c.w) * 0.5 * plane.height);
+  }
+}
+
+double ModelWork::trianglesIn(const Rect& r) const {
+  double sum = 0;
+  for (size_t i = 0; i < projected_.size(); ++i) {
+    const glm::dvec2 p = projected_[i];
+    if (p.x >= r.x && p.x < r.right() && p.y >= r.y && p.y < r.bottom()) {
+      sum += probes_[i].triangles;
+    }
+  }
+  return sum;
+}
+
+ViewportWork ModelWork::forPyramids(const WallGeometry& geometry, std::span<const int> scales,
+                                    std::span<const ViewerGaze> viewers) const {
+  if (probes_.empty()) return {};
+  std::vector<std::vector<Viewport>> pyramids;
+  for (const ViewerGaze& v : viewers) {
+    pyramids.push_back(layoutPyramid(geometry, scales, v.gaze_x, v.gaze_y));
+  }
+  return [this, pyramids = std::move(pyramids)](int viewer, int level, const Rect& viewport) {
+    const double f = fractions_.at(static_cast<size_t>(level));
+    double ring = trianglesIn(viewport);
+    if (level > 0) {
+      ring -= trianglesIn(
+          pyramids.at(static_cast<size_t>(viewer)).at(static_cast<size_t>(level - 1)).rect);
+    }
+    return f * (std::max(ring, 0.0) + 0.01 * total_);
+  };
 }
 
 }  // namespace metawall::wall

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -109,6 +110,18 @@ TEST(Overlay, GazeMarkerIsACrossCentredOnTheGazePixel) {
   EXPECT_EQ(w.at(47, 29), kOverlayOutlineRgba);  // the rim
   EXPECT_EQ(w.at(48, 29), kBackground);
   EXPECT_EQ(w.at(44, 32), kBackground);  // between the arms
+}
+
+// Several viewers: every viewer's gaze gets the same marker; one off the wall, none.
+TEST(Overlay, EveryViewersGazeIsMarked) {
+  Wall w;
+  const std::vector<std::array<double, 2>> more = {{{100.2, 10.5}}, {{5000.0, 10.0}}};
+  FrameOverlay overlay{true, 20.5, 40.5, {}};
+  overlay.more_gazes = more;
+  w.draw(overlay, {.marker_arm_px = 5, .marker_half_px = 1, .marker_outline_px = 1});
+  EXPECT_EQ(w.at(20, 40), kOverlayGazeRgba);
+  EXPECT_EQ(w.at(100, 10), kOverlayGazeRgba);
+  EXPECT_EQ(w.count(kOverlayGazeRgba), 2 * (2 * 11 * 3 - 9));
 }
 
 TEST(Overlay, ABadGazeOrViewportDrawsNothingAndNothingBreaks) {

@@ -173,6 +173,32 @@ TEST(SplitViewers, RefusesWhatCannotBeSplit) {
   EXPECT_FALSE(splitViewers(paperWall(), kPaperScales, two, one, 10, kBand).ok());
 }
 
+// The work of a viewport is the model in it: the viewer who looks at most of the model gets the
+// most renderers; without probes every viewport costs its level's fraction, as the planner has it.
+TEST(ModelWork, RenderersGoWhereTheModelIs) {
+  // With the identity as the projection, model (x, y) is NDC (x, y): (0.6, -0.4) is the wall's
+  // (0.8, 0.7), (-0.6, 0.4) its (0.2, 0.3).
+  std::vector<ModelWork::Probe> probes;
+  for (int i = 0; i < 90; ++i) probes.push_back({{0.6 + 0.001 * i, -0.4, 0.0}, 100});
+  for (int i = 0; i < 10; ++i) probes.push_back({{-0.6, 0.4 - 0.001 * i, 0.0}, 100});
+  ModelWork work(probes, kPaperFractions);
+  work.project(glm::dmat4(1.0), paperWall().planeRect());
+  EXPECT_DOUBLE_EQ(work.trianglesIn(paperWall().planeRect()), 10000.0);
+  const std::vector<ViewerGaze> viewers = {ViewerGaze{.device = 0, .gaze_x = 0.2, .gaze_y = 0.3},
+                                           ViewerGaze{.device = 1, .gaze_x = 0.8, .gaze_y = 0.7}};
+  auto s = splitViewers(paperWall(), kPaperScales, kPaperFractions, viewers, 10, kBand,
+                        work.forPyramids(paperWall(), kPaperScales, viewers));
+  ASSERT_TRUE(s.ok()) << s.error().message();
+  ASSERT_EQ(s->groups.size(), 5u);
+  EXPECT_EQ(s->groups[3].viewer, 1);
+  EXPECT_GT(s->groups[3].renderer_ids.size(), s->groups[0].renderer_ids.size() + 2)
+      << "viewer 1's fovea holds nine tenths of the model";
+  // No probes: the planner's work.
+  ModelWork none({}, kPaperFractions);
+  none.project(glm::dmat4(1.0), paperWall().planeRect());
+  EXPECT_FALSE(none.forPyramids(paperWall(), kPaperScales, viewers));
+}
+
 TEST(AssignmentOf, EveryRendererHasOneGroupAndARank) {
   const ViewerSplit s = split({ViewerGaze{.device = 0, .gaze_x = 0.15, .gaze_y = 0.2},
                                ViewerGaze{.device = 1, .gaze_x = 0.85, .gaze_y = 0.8}});

@@ -7,6 +7,7 @@
 // Pure: plain values in, pixels of one tile out; no allocation. Thread-safe on distinct tiles.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <span>
 
@@ -39,6 +40,8 @@ struct FrameOverlay {
   // as well as twice.
   std::span<const OverlayViewport> viewports;
   const OverlayImage* image = nullptr;  // none when null, or when its pixels are not width·height
+  // Several viewers: the other viewers' gazes, [x, y] wall pixels, each marked like the gaze.
+  std::span<const std::array<double, 2>> more_gazes = {};
 };
 
 struct OverlayStyle {

@@ -16,9 +16,14 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <span>
 #include <vector>
+
+#include <glm/mat4x4.hpp>
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
 
 #include "metawall/core/result.h"
 #include "metawall/v1/snapshot.pb.h"
@@ -75,21 +80,60 @@ struct ViewerSplit {
   int border_band_px = 0;
 };
 
+// The work of drawing level `level` of viewer `viewer`'s pyramid at `viewport` (wall pixels), in
+// any positive unit, the same for every renderer of the wall (see ModelWork).
+using ViewportWork = std::function<double(int viewer, int level, const Rect& viewport)>;
+
 // The split of `renderer_count` renderers between the pyramids of `viewers` (at least one; viewer
 // 0 first) on the pyramid of `scales`, with `fractions` the planner's LOD fraction per level
-// (lodFractions): the work of a viewport. Candidates are taken in the priority order above; one
-// whose interior (its rect less border_band_px · its scale on each side) lies inside the interior
-// of a viewport already taken, of its own level or a finer one, is skipped (it would add only
-// pixels of that viewport's seam band); the others are taken while
-// renderers remain for one each. The renderers are then dealt over the viewports taken in
-// proportion to their levels' fractions with the planner's rule (renderersPerLevel: largest
-// remainder, at least one each). Errors: no viewers, more than kMaxViewers, sizes of scales and
-// fractions differ, fewer renderers than levels, a bad fraction (renderersPerLevel's).
-// Preconditions: validateGeometry(geometry) and validateScales(geometry, scales) are ok.
+// (lodFractions): the work of a viewport, unless `work` says it (a work of 0 or less, or not
+// finite, reads as the smallest positive one). Candidates are taken in the priority order above;
+// one whose interior (its rect less border_band_px · its scale on each side) lies inside the
+// interior of a viewport already taken, of its own level or a finer one, is skipped (it would add
+// only pixels of that viewport's seam band); the others are taken while renderers remain for one
+// each. The renderers are then dealt over the viewports taken in proportion to their levels'
+// fractions with the planner's rule (renderersPerLevel: largest remainder, at least one each).
+// Errors: no viewers, more than kMaxViewers, sizes of scales and fractions differ, fewer renderers
+// than levels, a bad fraction (renderersPerLevel's). Preconditions: validateGeometry(geometry) and
+// validateScales(geometry, scales) are ok.
 core::Result<ViewerSplit> splitViewers(const WallGeometry& geometry, std::span<const int> scales,
                                        std::span<const double> fractions,
                                        std::span<const ViewerGaze> viewers, int renderer_count,
-                                       int border_band_px);
+                                       int border_band_px, const ViewportWork& work = {});
+
+// The model's work where a frame's viewports lie: a sample of the full mesh's clusters (their
+// centres in model space and their triangles), projected once per frame with the whole wall's
+// projection, so that the work of a viewport is the triangles whose sample centres land in it.
+// A viewport of level k then costs fractions[k] times the triangles in its ring (its rect less
+// its own finer level's), plus 1% of the level's whole model so that an empty viewport still
+// costs something. Every renderer holds the same sample and projects it alike, so all compute
+// the same split. Thread-compatible.
+class ModelWork {
+ public:
+  struct Probe {
+    glm::dvec3 centre{0.0};  // model space
+    double triangles = 0;
+  };
+  // `probes` may be empty: every viewport then costs its level's fraction, the planner's work.
+  ModelWork(std::vector<Probe> probes, std::vector<double> fractions);
+
+  // Projects the probes for a frame: `clip_from_model` is the whole wall's projection times the
+  // frame's model-view; `plane` the wall in pixels.
+  void project(const glm::dmat4& clip_from_model, const Rect& plane);
+  // The ViewportWork of the projected frame, for splitViewers (valid while this object is; the
+  // pyramids are laid out by the split itself).
+  ViewportWork forPyramids(const WallGeometry& geometry, std::span<const int> scales,
+                           std::span<const ViewerGaze> viewers) const;
+  // The sampled triangles whose centres fall in `r`.
+  double trianglesIn(const Rect& r) const;
+
+ private:
+  std::vector<Probe> probes_;
+  std::vector<double> fractions_;
+  std::vector<glm::dvec2> projected_;  // wall pixels; NaN behind the eye
+  std::vector<double> weights_;
+  double total_ = 0;
+};
 
 // What one renderer draws in a split: group `group`, as renderer `rank` of `count`.
 struct ViewerAssignment {
