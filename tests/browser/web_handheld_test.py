@@ -16,6 +16,8 @@ CASE:
   live         metawall-launch --live --overlay under an Xvfb of its own: the page it prints pairs,
                and a drag on it moves the overlay's gaze marker in the wall's window (its pixels
                read back from the X server) and stated's gaze; Ctrl-C ends the run with 130
+  live-viewers the same on a wall of max_viewers 2 with a second phone paired by metawall-ctl:
+               each phone's drag moves a gaze marker of its own, a fovea for each viewer
 
 Screenshots of the pages go to --artifacts.
 """
@@ -437,20 +439,43 @@ def grab_window(display, title):
     return None
 
 
-def marker_centre(image):
-    """The centre of the overlay's gaze marker (magenta, 255, 0, 255) in window pixels."""
-    xs, ys = [], []
+def marker_centres(image):
+    """The centres of the overlay's gaze markers (magenta, 255, 0, 255) in window pixels: the
+    magenta pixels grouped by nearness (a marker's arms are 19 pixels across), each group of at
+    least 20 pixels one marker, left to right."""
+    groups = []
     for y, row in enumerate(image):
         for x, p in enumerate(row):
-            if p == (255, 0, 255):
-                xs.append(x)
-                ys.append(y)
-    return (sum(xs) / len(xs), sum(ys) / len(ys)) if len(xs) >= 20 else None
+            if p != (255, 0, 255):
+                continue
+            for g in groups:
+                if abs(g[0][0] / len(g[1]) - x) <= 20 and abs(g[0][1] / len(g[1]) - y) <= 20:
+                    g[0][0] += x
+                    g[0][1] += y
+                    g[1].append((x, y))
+                    break
+            else:
+                groups.append([[x, y], [(x, y)]])
+    return sorted((g[0][0] / len(g[1]), g[0][1] / len(g[1])) for g in groups if len(g[1]) >= 20)
 
 
-def case_live(bin_dir, source_dir, work, artifacts):
+def marker_centre(image):
+    """The centre of the overlay's one gaze marker in window pixels, or None."""
+    centres = marker_centres(image)
+    return centres[0] if len(centres) == 1 else None
+
+
+def case_live(bin_dir, source_dir, work, artifacts, viewers=1):
+    """The live wall steered by the page it prints; with viewers=2, a wall of max_viewers 2 and a
+    second phone paired with metawall-ctl, each phone's drag a fovea of its own in the window."""
     from Xlib import display as xdisplay
     wall_file = os.path.join(source_dir, "deploy/walls/demo-3x3.textproto")
+    if viewers > 1:
+        with open(wall_file) as f:
+            text = f.read()
+        wall_file = os.path.join(work, "demo-viewers.textproto")
+        with open(wall_file, "w") as f:
+            f.write(text + f"max_viewers: {viewers}\n")
     dataset = os.path.join(work, "dataset")
     subprocess.run([os.path.join(bin_dir, "metawall-prep"), "--wall", wall_file, "--out", dataset,
                     "--synthetic", "skeleton", "--triangles", "20000", "--quiet"], check=True,
@@ -492,30 +517,10 @@ def case_live(bin_dir, source_dir, work, artifacts):
             lambda im: im if im and marker_centre(im) else None)(grab_window(x, title)),
             timeout_s=20, period_s=0.1)
         print(f"live: window {len(image[0])}x{len(image)}, marker at {marker_centre(image)}")
-        driver = browser()
-        try:
-            driver.get(page_url)
-            wait_for("the page to pair", lambda: (page_state(driver) or {}).get("connected"))
-            wall = box(driver, "wall")
-            drag(driver, [wall_point(wall, 0.5 + 0.25 * i / 20, 0.5 + 0.2 * i / 20)
-                          for i in range(21)])
-            want = (0.75 * len(image[0]), 0.7 * len(image))
-
-            def moved():
-                im = grab_window(x, title)
-                c = im and marker_centre(im)
-                return im if c and abs(c[0] - want[0]) <= 3 and abs(c[1] - want[1]) <= 3 else None
-            image = wait_for(f"the window's gaze marker at {want}", moved, timeout_s=10,
-                             period_s=0.1)
-            print(f"live: after the drag the marker is at {marker_centre(image)}")
-            time.sleep(1.0)  # the page's thumbnail catches up
-            driver.save_screenshot(os.path.join(artifacts, "web_handheld_live_page.png"))
-        finally:
-            driver.quit()
-        import numpy
-        import matplotlib.image
-        matplotlib.image.imsave(os.path.join(artifacts, "web_handheld_live_window.png"),
-                                numpy.array(image, dtype=numpy.uint8))
+        if viewers > 1:
+            live_viewers(bin_dir, out, page_url, x, title, artifacts)
+        else:
+            live_phone(page_url, x, title, image, artifacts)
         launch.send_signal(signal.SIGINT)
         try:
             code = launch.wait(timeout=10)
@@ -530,6 +535,73 @@ def case_live(bin_dir, source_dir, work, artifacts):
                 p.wait()
 
 
+def live_phone(page_url, x, title, image, artifacts):
+    """The page the live wall printed: a drag moves the window's gaze marker to its end."""
+    driver = browser()
+    try:
+        driver.get(page_url)
+        wait_for("the page to pair", lambda: (page_state(driver) or {}).get("connected"))
+        wall = box(driver, "wall")
+        drag(driver, [wall_point(wall, 0.5 + 0.25 * i / 20, 0.5 + 0.2 * i / 20)
+                      for i in range(21)])
+        want = (0.75 * len(image[0]), 0.7 * len(image))
+
+        def moved():
+            im = grab_window(x, title)
+            c = im and marker_centre(im)
+            return im if c and abs(c[0] - want[0]) <= 3 and abs(c[1] - want[1]) <= 3 else None
+        image = wait_for(f"the window's gaze marker at {want}", moved, timeout_s=10,
+                         period_s=0.1)
+        print(f"live: after the drag the marker is at {marker_centre(image)}")
+        time.sleep(1.0)  # the page's thumbnail catches up
+        driver.save_screenshot(os.path.join(artifacts, "web_handheld_live_page.png"))
+    finally:
+        driver.quit()
+    import numpy
+    import matplotlib.image
+    matplotlib.image.imsave(os.path.join(artifacts, "web_handheld_live_window.png"),
+                            numpy.array(image, dtype=numpy.uint8))
+
+
+def live_viewers(bin_dir, out, page_url, x, title, artifacts):
+    """Two phones on a live wall of max_viewers 2: the page it printed and one paired with
+    metawall-ctl; each drags to its own point, and the window shows a marker at each."""
+    base = page_url.split("#")[0].rstrip("/")
+    r = subprocess.run([os.path.join(bin_dir, "metawall-ctl"), "--wall",
+                        os.path.join(out, "wall.textproto"), "--stream-key",
+                        os.path.join(out, "stream.key"), "pair", "--device", "101", "--url", base],
+                       capture_output=True, text=True, timeout=20)
+    m = re.search(r"^handheld page: (\S+)$", r.stdout, re.M)
+    if r.returncode != 0 or not m:
+        fail(f"metawall-ctl pair for the second phone: {r.returncode} {r.stdout} {r.stderr}")
+    phones = [browser(), browser()]
+    try:
+        targets = [(0.4, 0.4), (0.6, 0.58)]  # on the model, the foveae overlapping
+        for driver, url, (u, v) in zip(phones, [page_url, m.group(1)], targets):
+            driver.get(url)
+            wait_for("a page to pair", lambda: (page_state(driver) or {}).get("connected"))
+            wall = box(driver, "wall")
+            drag(driver, [wall_point(wall, 0.5 + (u - 0.5) * i / 20, 0.5 + (v - 0.5) * i / 20)
+                          for i in range(21)])
+        image = grab_window(x, title)
+        want = [(u * len(image[0]), v * len(image)) for u, v in targets]
+
+        def both():
+            im = grab_window(x, title)
+            c = im and marker_centres(im)
+            return im if c and len(c) == 2 and all(
+                abs(a[0] - b[0]) <= 3 and abs(a[1] - b[1]) <= 3 for a, b in zip(c, want)) else None
+        image = wait_for(f"a gaze marker at each of {want}", both, timeout_s=15, period_s=0.1)
+        print(f"live, two viewers: markers at {marker_centres(image)}")
+        import numpy
+        import matplotlib.image
+        matplotlib.image.imsave(os.path.join(artifacts, "web_handheld_live_two_viewers.png"),
+                                numpy.array(image, dtype=numpy.uint8))
+    finally:
+        for driver in phones:
+            driver.quit()
+
+
 CASES = {"drag": case_drag, "handles": case_handles, "wrong-token": case_wrong_token,
          "phones": case_phones, "latency": case_latency}
 
@@ -541,14 +613,15 @@ def main():
     parser.add_argument("--artifacts", required=True)
     parser.add_argument("--json")
     parser.add_argument("--moves", type=int)
-    parser.add_argument("case", choices=sorted(list(CASES) + ["live"]))
+    parser.add_argument("case", choices=sorted(list(CASES) + ["live", "live-viewers"]))
     args = parser.parse_args()
     os.makedirs(args.artifacts, exist_ok=True)
     work = tempfile.mkdtemp(prefix="metawall-web-")
-    if args.case == "live":
-        case_live(args.bin_dir, args.source_dir, work, args.artifacts)
+    if args.case in ("live", "live-viewers"):
+        case_live(args.bin_dir, args.source_dir, work, args.artifacts,
+                  viewers=2 if args.case == "live-viewers" else 1)
         shutil.rmtree(work, ignore_errors=True)
-        print("live: ok")
+        print(f"{args.case}: ok")
         return
     stack = Stack(args.bin_dir, work)
     try:
