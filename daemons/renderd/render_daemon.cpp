@@ -374,18 +374,22 @@ core::Status RenderDaemon::Impl::initData() {
           fmt::join(nodes, ", "));
     }
   }
-  render::PartitionExpectation expect;
-  expect.wall_fingerprint = fingerprint;
-  expect.layout = dataset::partitionLayout(opt.mode);
-  expect.level = choice.entry.level();
-  expect.renderer_id = opt.id;
-  auto r = render::PartitionRenderer::create(*context, *file, expect);
-  if (!r) return r.error().context(choice.path);
-  renderer = std::move(*r);
+  // Several viewers: every level merged, this renderer's own partition among them.
   max_viewers = opt.mode == wall::ViewMode::kFoveated ? static_cast<int>(wall.max_viewers()) : 1;
   if (max_viewers > 1) {
     if (auto s = initViewers(*manifest); !s) return s;
+  } else {
+    render::PartitionExpectation expect;
+    expect.wall_fingerprint = fingerprint;
+    expect.layout = dataset::partitionLayout(opt.mode);
+    expect.level = choice.entry.level();
+    expect.renderer_id = opt.id;
+    auto r = render::PartitionRenderer::create(*context, *file, expect);
+    if (!r) return r.error().context(choice.path);
+    renderer = std::move(*r);
   }
+  render::PartitionRenderer& first =
+      max_viewers > 1 ? *level_renderers.at(static_cast<size_t>(level)) : *renderer;
 
   // One frame of the default view before READY: it proves the whole render path works (an error
   // here is a start-up error, not a silent renderer later), and it takes the first frame's costs
@@ -393,7 +397,7 @@ core::Status RenderDaemon::Impl::initData() {
   // llvmpipe for a wall-sized fullres framebuffer) out of the first granted frame's deadline.
   const wall::FrameView view = wall::computeFrameView(view_config, wall::ViewInput{});
   const int64_t t0 = net::nowUs();
-  auto warm = renderer->render(
+  auto warm = first.render(
       viewRequest(view, wall::levelView(view_config, view, level), level_tau_px, 0), image);
   if (!warm) return warm.error().context(fmt::format("{}: first render", choice.path));
   MW_INFO("first render: {} of {} clusters, {} triangles, {:.1f} ms", warm->clusters_drawn,
@@ -404,7 +408,7 @@ core::Status RenderDaemon::Impl::initData() {
           lod_mode == render::LodMode::kCluster ? "cluster" : "exact",
           lod_mode == render::LodMode::kCluster ? fmt::format(" at tau {:.3f} px", level_tau_px)
                                                 : std::string(),
-          choice.path, renderer->triangleCount(), renderer->clusterCount(), context->description());
+          choice.path, first.triangleCount(), first.clusterCount(), context->description());
   return {};  // the file is unmapped here: the renderer holds its own copy
 }
 

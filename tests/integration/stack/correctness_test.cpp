@@ -27,20 +27,6 @@ std::vector<double> row(double gx, double gy, double angle, double zoom) {
   return {gx, gy, c, s, -s, c, 0.3, 0.3, zoom};
 }
 
-pixels::RgbaView viewOf(const scanout::Image& img) {
-  return {img.width, img.height, img.rgba};
-}
-
-// `r` shrunk by `by` on its inner sides: those not on an edge of the plane. Along the wall's
-// edge a level has no seam band (render::ViewRequest::wall_px), so the fovea's interior reaches it.
-wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& g) {
-  const int x0 = r.x <= 0 ? r.x : r.x + by;
-  const int y0 = r.y <= 0 ? r.y : r.y + by;
-  const int x1 = r.right() >= g.widthPx() ? r.right() : r.right() - by;
-  const int y1 = r.bottom() >= g.heightPx() ? r.bottom() : r.bottom() - by;
-  return {x0, y0, x1 - x0, y1 - y0};
-}
-
 // Both LODs: the exact one (each level's discrete LOD; the fovea draws the full mesh) and the
 // cluster cut (the fovea and fullres draw the same cut of level 0's hierarchy: the cut depends
 // only on each cluster and on the pixels per unit, which are the wall's in both modes).

@@ -235,4 +235,16 @@ wall::Rect viewportRect(const json& v) {
   return {v.value("x", 0), v.value("y", 0), v.value("width", 0), v.value("height", 0)};
 }
 
+pixels::RgbaView viewOf(const scanout::Image& img) {
+  return {img.width, img.height, img.rgba};
+}
+
+wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& g) {
+  const int x0 = r.x <= 0 ? r.x : r.x + by;
+  const int y0 = r.y <= 0 ? r.y : r.y + by;
+  const int x1 = r.right() >= g.widthPx() ? r.right() : r.right() - by;
+  const int y1 = r.bottom() >= g.heightPx() ? r.bottom() : r.bottom() - by;
+  return {x0, y0, x1 - x0, y1 - y0};
+}
+
 }  // namespace metawall::testing

@@ -19,6 +19,7 @@
 
 #include "compositord_harness.h"
 #include "metawall/core/result.h"
+#include "metawall/pixels/image_compare.h"
 #include "metawall/scanout/png_io.h"
 #include "metawall/state/query_client.h"
 #include "metawall/v1/frame_stats.pb.h"
@@ -111,5 +112,12 @@ std::optional<scanout::Image> wallFrame(const std::filesystem::path& out,
 
 // A viewport of stats.json as a rectangle.
 wall::Rect viewportRect(const nlohmann::json& viewport);
+
+// A stitched frame as image_compare sees it.
+pixels::RgbaView viewOf(const scanout::Image& img);
+
+// `r` shrunk by `by` on its inner sides: those not on an edge of the plane. Along the wall's edge
+// a level has no seam band (render::ViewRequest::wall_px), so a fovea's interior reaches it.
+wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& g);
 
 }  // namespace metawall::testing

@@ -46,19 +46,6 @@ std::string viewersScript(const std::vector<std::vector<Gaze>>& gazes) {
   return s;
 }
 
-pixels::RgbaView viewOf(const scanout::Image& img) {
-  return {img.width, img.height, img.rgba};
-}
-
-// `r` shrunk by `by` on the sides that are not on the wall's edge (as the correctness test's).
-wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& g) {
-  const int x0 = r.x <= 0 ? r.x : r.x + by;
-  const int y0 = r.y <= 0 ? r.y : r.y + by;
-  const int x1 = r.right() >= g.widthPx() ? r.right() : r.right() - by;
-  const int y1 = r.bottom() >= g.heightPx() ? r.bottom() : r.bottom() - by;
-  return {x0, y0, x1 - x0, y1 - y0};
-}
-
 std::optional<wall::Rect> foveaOf(const json& viewer) {
   for (const json& v : viewer["viewports"]) {
     if (v["level"] == 0) return viewportRect(v);
