@@ -407,6 +407,34 @@ TEST_F(NodeCheckTest, AnotherNodesDataSetLacksThisNodesPartitions) {
   EXPECT_NE(formatNodeCheck(needs, checks).find("3 of"), std::string::npos);
 }
 
+// Several viewers: each renderer loads every level's partitions, so a node's own data set is
+// not enough; the whole wall's is.
+TEST_F(NodeCheckTest, SeveralViewersNeedTheWholeWallsDataSetOnEveryRenderNode) {
+  wall_text += "max_viewers: 2\n";
+  wall_path = writeFile(dir.file("wall.textproto"), wall_text);
+  auto w = wall::loadWallFile(wall_path);
+  ASSERT_TRUE(w) << w.error().message();
+  wall = *w;
+  makeNeeds();
+  install();  // render-a's own data set
+  auto checks = check();
+  for (uint32_t id = 0; id < 3; ++id) {
+    const NeedCheck p = find(checks, NeedKind::kPartitions, "dataset", id);
+    EXPECT_EQ(p.state, CheckState::kWrong) << formatNodeCheck(needs, checks);
+    EXPECT_NE(p.reason.find("several viewers need the whole wall's data set on every render node"),
+              std::string::npos)
+        << p.reason;
+  }
+  prep({}, at(options.dataset_dir));
+  checks = check();
+  for (uint32_t id = 0; id < 3; ++id) {
+    const NeedCheck p = find(checks, NeedKind::kPartitions, "dataset", id);
+    EXPECT_EQ(p.state, CheckState::kOk) << formatNodeCheck(needs, checks);
+    EXPECT_NE(p.reason.find("every level's partitions (several viewers)"), std::string::npos)
+        << p.reason;
+  }
+}
+
 TEST_F(NodeCheckTest, GpuDeviceNodesMissingOrNotDevices) {
   install();
   fs::remove(at("/dev/dri/renderD128"));

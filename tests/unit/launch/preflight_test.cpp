@@ -162,6 +162,24 @@ TEST(PreflightTest, UnreadableOrOldManifestsAreRefused) {
       << s.error().message();
 }
 
+// Several viewers: every renderer loads every level's partitions, so a node's data set (written
+// for some hosts only) is refused before anything starts, with the reason.
+TEST(PreflightTest, SeveralViewersRefuseANodesDataSet) {
+  auto wall = wall::loadWallFile(kDemoWall);
+  ASSERT_TRUE(wall.ok()) << wall.error().message();
+  wall->set_max_viewers(2);
+  testing::TempDir dir;
+  v1::DatasetManifest m = manifestFor(*wall);
+  m.add_nodes("127.0.0.1");
+  writeManifest(dir, m);
+  const auto s = checkDataset(*wall, dir.path(), wall::ViewMode::kFoveated);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.error().message().find("several viewers need the whole wall's data set on every "
+                                     "render node"),
+            std::string::npos)
+      << s.error().message();
+}
+
 // A gaze script's viewers (its viewer column) are a handheld each: no more than the wall
 // foveates at once (max_viewers, 0 reading as 1).
 TEST(PreflightTest, AScriptOfMoreViewersThanTheWallAllowsIsRefused) {

@@ -303,6 +303,23 @@ class Checker {
       }
       files.push_back(choice->entry.file());
     }
+    // Several viewers: the renderer loads every level's partitions, so the node needs them all.
+    if (wall_.max_viewers() > 1) {
+      auto every = dataset::chooseEveryLevel(*manifest_, dir.string(), wall_);
+      if (!every) return set(c, CheckState::kWrong, every.error().message());
+      for (const auto& level : *every) {
+        for (const auto& choice : level) {
+          std::error_code ec;
+          if (!fs::exists(choice.path, ec)) {
+            return set(c, CheckState::kMissing,
+                       fmt::format("renderer {} draws for several viewers and needs every level's "
+                                   "partitions: {} is not there",
+                                   id, choice.path));
+          }
+        }
+      }
+      files.push_back("every level's partitions (several viewers)");
+    }
     c.reason = fmt::format("{}", fmt::join(files, ", "));
   }
 

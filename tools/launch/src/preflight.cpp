@@ -49,6 +49,12 @@ core::Status checkDataset(const v1::WallFile& wall, const std::filesystem::path&
         dataset::choosePartition(*manifest, dataset_dir.string(), wall, r.id(), mode, &why);
     if (!chosen) return withPrepNodeHint(chosen.error(), why);
   }
+  // Several viewers: every renderer loads every level's partitions.
+  if (mode == wall::ViewMode::kFoveated && wall.max_viewers() > 1) {
+    if (auto every = dataset::chooseEveryLevel(*manifest, dataset_dir.string(), wall); !every) {
+      return every.error();
+    }
+  }
   return {};
 }
 

@@ -32,8 +32,10 @@ core::Status checkScriptViewers(const v1::WallFile& wall, int viewers, const std
 // says READY=1 (dataset::loadManifest and dataset::choosePartition, one call per renderer id): a
 // manifest of another format, a data set made for another wall ("data set made for wall 'x'
 // (fingerprint ...), this is wall 'y' (...); run metawall-prep for this wall"), levels other than
-// the wall's, no layout for `mode`, a renderer without its partition. Errors are renderd's own,
-// naming the manifest. The partition files themselves are opened by their renderers.
+// the wall's, no layout for `mode`, a renderer without its partition; with several viewers
+// (max_viewers above 1, foveated) what dataset::chooseEveryLevel refuses, a node's data set
+// among it. Errors are renderd's own, naming the manifest. The partition files themselves are
+// opened by their renderers.
 core::Status checkDataset(const v1::WallFile& wall, const std::filesystem::path& dataset_dir,
                           wall::ViewMode mode);
 
