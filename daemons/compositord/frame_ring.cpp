@@ -239,9 +239,9 @@ void FrameRing::present(Slot& slot, uint64_t release_time_us, uint64_t receipt_u
     for (size_t v = 1; v < slot.stats.viewers.size(); ++v) {
       more_gazes.push_back({slot.stats.viewers[v].gaze_x_px(), slot.stats.viewers[v].gaze_y_px()});
     }
-    const pixels::FrameOverlay overlay{slot.stats.has_gaze, slot.stats.gaze_x_px,
-                                       slot.stats.gaze_y_px, viewports, &overlay_image_,
-                                       more_gazes};
+    pixels::FrameOverlay overlay{slot.stats.has_gaze, slot.stats.gaze_x_px, slot.stats.gaze_y_px,
+                                 viewports, &overlay_image_};
+    overlay.more_gazes = more_gazes;
     for (size_t i = 0; i < config_.tile_rects.size(); ++i) {
       pixels::drawOverlay(overlay, config_.plane, config_.tile_rects[i], slot.tiles[i]);
     }

@@ -96,8 +96,8 @@ struct FragmentLimits {
 // a run outside the rectangle, with no pixels, with rgba.size() not 4·n or depth.size() not
 // rgba.size(), out of row-major order or overlapping the run before it, or with a depth value
 // above kFarDepth; more than kMaxFragmentClips clips, or one with a negative size or a corner
-// beyond ±kMaxViewportOffset; limits themselves out of range. Reads every depth value once, O(pixels); never
-// allocates except for the error message. Thread-safe (pure).
+// beyond ±kMaxViewportOffset; limits themselves out of range. Reads every depth value once,
+// O(pixels); never allocates except for the error message. Thread-safe (pure).
 core::Status validateFragment(const v1::Fragment& fragment, const FragmentLimits& limits);
 
 }  // namespace metawall::pixels
