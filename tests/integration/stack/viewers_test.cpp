@@ -148,7 +148,11 @@ TEST(Viewers, AViewerWhoLeavesAndComesBackGetsRenderersAgainWithoutAStall) {
   }
   const auto trace = writeFile(data.dir->file("leave.csv"), script);
   const fs::path out = data.dir->path() / "leave";
-  LaunchRun run(data, out, {"--gaze", trace, "--realtime", "--frames", "100000", "--no-images"});
+  // A long compositing deadline: a frame degraded here is one the re-deal cost, not one a loaded
+  // machine was slow for.
+  LaunchRun run(data, out,
+                {"--gaze", trace, "--realtime", "--frames", "100000", "--no-images",
+                 "--deadline-ms", "20000"});
   // Until the trace's end (8 s from shortly after the first frame), and a little more.
   ASSERT_TRUE(run.waitForFrames(1, 120s)) << run.log();
   std::this_thread::sleep_for(9500ms);

@@ -2,9 +2,10 @@
 // viewer's gaze, the renderers split between the pyramids at every frame, and which viewport's
 // pixels win where pyramids overlap.
 //
-// Who the viewers are comes from the frame's snapshot, and everything else from the wall, so
-// every renderer and compositor computes the same split from the same snapshot without talking
-// to the others, and a viewer who joins or leaves re-deals the renderers at the next frame.
+// Who the viewers are comes from the frame's snapshot, and everything else from the wall (and the
+// data set's model, for the work), so every renderer computes the same split from the same
+// snapshot without talking to the others, and a viewer who joins or leaves re-deals the renderers
+// at the next frame.
 //
 // Where viewports overlap, the finer level wins, and of two viewports of one level the earlier
 // viewer's (its interior: the band around it is drawn by both and depth picks). Viewer 0's last
@@ -65,8 +66,9 @@ struct ViewerGroup {
 struct ViewerSplit {
   // In order of priority: viewer 0's levels, finest first; then the other viewers' foveae in
   // viewer order; then their next levels (level 1 of each, then level 2, ...), their last level
-  // excepted. Renderer ids run consecutively in this order, so with one viewer the split is the
-  // planner's (makePlanForCounts): the same renderers draw the same levels.
+  // excepted. Renderer ids run consecutively in this order, so with one viewer and the levels'
+  // fractions as the work the split is the planner's (makePlanForCounts): the same renderers draw
+  // the same levels.
   std::vector<ViewerGroup> groups;
   // Per viewer: its gaze is drawn at full detail, by its own fovea or by an earlier viewer's
   // whose interior holds it. False for a viewer whose fovea got no renderer (more pyramids than
@@ -91,8 +93,8 @@ using ViewportWork = std::function<double(int viewer, int level, const Rect& vie
 // one whose interior (its rect less border_band_px · its scale on each side) lies inside the
 // interior of a viewport already taken, of its own level or a finer one, is skipped (it would add
 // only pixels of that viewport's seam band); the others are taken while renderers remain for one
-// each. The renderers are then dealt over the viewports taken in proportion to their levels'
-// fractions with the planner's rule (renderersPerLevel: largest remainder, at least one each).
+// each. The renderers are then dealt over the viewports taken in proportion to their work with
+// the planner's rule (renderersPerLevel: largest remainder, at least one each).
 // Errors: no viewers, more than kMaxViewers, sizes of scales and fractions differ, fewer renderers
 // than levels, a bad fraction (renderersPerLevel's). Preconditions: validateGeometry(geometry) and
 // validateScales(geometry, scales) are ok.
