@@ -39,6 +39,7 @@
 #include "metawall/state/message_json.h"
 #include "metawall/state/query_client.h"
 #include "metawall/wall/roles.h"
+#include "metawall/wall/viewers.h"
 #include "metawall/wall/wall_file.h"
 #include "metawall/web/pairing.h"
 #include "pair.h"
@@ -57,8 +58,10 @@ int printJson(const google::protobuf::Message& message) {
 
 // A snapshot with who drives what beside it: "drivers": {"gaze": ID, "orientation": ID, "head":
 // ID}, null where no device does (libs/wall roles.h, with the wall file's roles where one is
-// known, as the renderers pick them).
-int printSnapshot(const metawall::v1::Snapshot& snapshot, const metawall::v1::Roles& roles) {
+// known, as the renderers pick them), and "viewers": [ID, ...], the devices whose gaze has a
+// pyramid (wall/viewers.h, up to the wall's max_viewers; null for the centre without a device).
+int printSnapshot(const metawall::v1::Snapshot& snapshot, const metawall::v1::Roles& roles,
+                  int max_viewers) {
   nlohmann::json json = metawall::state::messageJson(snapshot);
   const auto drivers = metawall::wall::driversOf(snapshot, roles);
   const auto id = [](const metawall::v1::DeviceState* d) {
@@ -67,6 +70,10 @@ int printSnapshot(const metawall::v1::Snapshot& snapshot, const metawall::v1::Ro
   json["drivers"] = {{"gaze", id(drivers.gaze)},
                      {"orientation", id(drivers.orientation)},
                      {"head", id(drivers.head)}};
+  json["viewers"] = nlohmann::json::array();
+  for (const auto& v : metawall::wall::viewersOf(snapshot, roles, max_viewers)) {
+    json["viewers"].push_back(v.device ? nlohmann::json(*v.device) : nlohmann::json(nullptr));
+  }
   fmt::print("{}\n", json.dump(2));
   return 0;
 }
@@ -314,5 +321,6 @@ int main(int argc, char** argv) {
   }
   auto result = command == "state" ? client->current() : client->peek(frame);
   if (!result) return failed(result.error());
-  return printSnapshot(*result, wall ? wall->roles() : metawall::v1::Roles::default_instance());
+  return printSnapshot(*result, wall ? wall->roles() : metawall::v1::Roles::default_instance(),
+                       wall ? static_cast<int>(wall->max_viewers()) : 1);
 }

@@ -298,7 +298,7 @@ TEST(Stated, CtlFindsStatedFromTheWallAndPrintsNumbersAndTimes) {
 TEST(Stated, CtlShowsWhichDeviceDrivesEachRole) {
   Stated::Setup setup;
   setup.keys = false;
-  setup.wall_extra = "roles { gaze: 9 gaze: 1 orientation: 1 head: 20 }\n";
+  setup.wall_extra = "roles { gaze: 9 gaze: 1 orientation: 1 head: 20 }\nmax_viewers: 3\n";
   Stated stated(setup);
   ASSERT_TRUE(stated.ready()) << stated.log();
   auto tracker = packet(9, 1, 0.3f, 0.6f);
@@ -320,12 +320,16 @@ TEST(Stated, CtlShowsWhichDeviceDrivesEachRole) {
   EXPECT_EQ(j["drivers"]["head"], 20) << state.out;
   EXPECT_EQ(j["devices"].at(2)["packet"]["head"]["x_m"], -0.5) << state.out;
   EXPECT_EQ(j["devices"].at(2)["packet"]["carries"], 4) << state.out;
+  // Several viewers: the gaze role's device first, then every other live gaze device; the head
+  // tracker is none.
+  EXPECT_EQ(j["viewers"], nlohmann::json::parse("[9, 1]")) << state.out;
   // The same snapshot without the wall's roles: the lowest live device carrying each role.
   const auto plain = runProgram({binPath("metawall-ctl"), "state", "--stated", stated.query()}, 30);
   ASSERT_EQ(plain.exit_code, 0) << plain.err;
   const auto p = nlohmann::json::parse(plain.out);
   EXPECT_EQ(p["drivers"]["gaze"], 1) << plain.out;
   EXPECT_EQ(p["drivers"]["head"], 20) << plain.out;
+  EXPECT_EQ(p["viewers"], nlohmann::json::parse("[1]")) << plain.out;
 }
 
 // With the wall file's gaze prediction on, a moving gaze is answered with where stated expects
