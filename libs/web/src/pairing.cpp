@@ -52,27 +52,51 @@ std::string makePairingToken(const auth::StreamKey& key, uint32_t device, int64_
   return base64UrlEncode(token);
 }
 
+std::string_view tokenRefusalLabel(TokenRefusal why) {
+  switch (why) {
+    case TokenRefusal::kMalformed:
+      return "malformed_token";
+    case TokenRefusal::kBadSignature:
+      return "bad_signature";
+    case TokenRefusal::kExpired:
+      return "expired";
+    case TokenRefusal::kNotWebDevice:
+      return "not_web_device";
+  }
+  return "not_web_device";
+}
+
 core::Result<uint32_t> verifyPairingToken(const auth::StreamKey& key, std::string_view token,
                                           int64_t now_unix_s, uint32_t first_device,
-                                          uint32_t max_phones) {
-  if (token.size() != kPairingTokenChars) return core::Error("malformed token");
+                                          uint32_t max_phones, TokenRefusal* why) {
+  const auto refuse = [why](TokenRefusal kind, std::string message) {
+    if (why != nullptr) *why = kind;
+    return core::Error(std::move(message));
+  };
+  if (token.size() != kPairingTokenChars)
+    return refuse(TokenRefusal::kMalformed, "malformed token");
   const auto bytes = base64UrlDecode(token);
-  if (!bytes || bytes->size() != kPairingTokenBytes) return core::Error("malformed token");
+  if (!bytes || bytes->size() != kPairingTokenBytes) {
+    return refuse(TokenRefusal::kMalformed, "malformed token");
+  }
   Body body{};
   std::copy(bytes->begin(), bytes->begin() + 12, body.begin());
   const auth::Mac mac = macOf(key, body);
   if (CRYPTO_memcmp(mac.data(), bytes->data() + 12, kPairingMacBytes) != 0) {
-    return core::Error("bad signature");
+    return refuse(TokenRefusal::kBadSignature, "bad signature");
   }
   uint32_t device = 0;
   for (int i = 0; i < 4; ++i) device |= uint32_t{body[static_cast<size_t>(i)]} << (8 * i);
   uint64_t e = 0;
   for (int i = 0; i < 8; ++i) e |= uint64_t{body[static_cast<size_t>(4 + i)]} << (8 * i);
   const auto expires = static_cast<int64_t>(e);
-  if (expires <= now_unix_s) return core::Error(fmt::format("expired at {}", formatUtc(expires)));
+  if (expires <= now_unix_s) {
+    return refuse(TokenRefusal::kExpired, fmt::format("expired at {}", formatUtc(expires)));
+  }
   const uint64_t last = uint64_t{first_device} + max_phones - 1;
   if (max_phones == 0 || device < first_device || device > last) {
-    return core::Error(
+    return refuse(
+        TokenRefusal::kNotWebDevice,
         fmt::format("device {} is not a web handheld device ({}..{})", device, first_device, last));
   }
   return device;

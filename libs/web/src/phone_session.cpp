@@ -8,14 +8,6 @@
 namespace metawall::web {
 namespace {
 
-// The metric label of a token refusal, from verifyPairingToken's message.
-std::string refusalLabel(const std::string& why) {
-  if (why.starts_with("malformed")) return "malformed_token";
-  if (why.starts_with("bad signature")) return "bad_signature";
-  if (why.starts_with("expired")) return "expired";
-  return "not_web_device";
-}
-
 SessionEvent malformed(std::string reason, std::string label, int code) {
   SessionEvent e;
   e.kind = SessionEvent::kMalformed;
@@ -53,11 +45,11 @@ SessionEvent PhoneSession::receive(std::string_view text, const PairingPolicy& p
     if (hello == nullptr) {
       return refused("pair first: the first message must be hello", "no_hello");
     }
+    TokenRefusal why{};
     auto device = verifyPairingToken(*pairing.key, hello->token, now_unix_s, pairing.first_device,
-                                     pairing.max_phones);
+                                     pairing.max_phones, &why);
     if (!device) {
-      return refused("bad token: " + device.error().message(),
-                     refusalLabel(device.error().message()));
+      return refused("bad token: " + device.error().message(), std::string(tokenRefusalLabel(why)));
     }
     sequencer_.emplace(*device, handheld::randomBootId());
     SessionEvent e;

@@ -51,9 +51,13 @@ TEST(Pairing, TokenRoundTripsItsDevice) {
 
 TEST(Pairing, RefusesATokenOfAnotherKey) {
   const auth::StreamKey other(std::vector<uint8_t>(32, 0x43));
-  const auto got = verifyPairingToken(key(), makePairingToken(other, 100, kNow + 60), kNow, 100, 8);
+  TokenRefusal why{};
+  const auto got =
+      verifyPairingToken(key(), makePairingToken(other, 100, kNow + 60), kNow, 100, 8, &why);
   ASSERT_FALSE(got);
   EXPECT_EQ(got.error().message(), "bad signature");
+  EXPECT_EQ(why, TokenRefusal::kBadSignature);
+  EXPECT_EQ(tokenRefusalLabel(why), "bad_signature");
 }
 
 TEST(Pairing, RefusesEveryChangedCharacter) {
@@ -72,27 +76,34 @@ TEST(Pairing, RefusesEveryChangedCharacter) {
 }
 
 TEST(Pairing, RefusesAnExpiredToken) {
-  const auto got = verifyPairingToken(key(), makePairingToken(key(), 100, kNow), kNow, 100, 8);
+  TokenRefusal why{};
+  const auto got =
+      verifyPairingToken(key(), makePairingToken(key(), 100, kNow), kNow, 100, 8, &why);
   ASSERT_FALSE(got);
   EXPECT_EQ(got.error().message(), "expired at 2027-01-15T08:00:00Z");
+  EXPECT_EQ(tokenRefusalLabel(why), "expired");
 }
 
 TEST(Pairing, RefusesADeviceOutsideTheWebRange) {
   for (const uint32_t device : {99u, 108u, 0u}) {
+    TokenRefusal why{};
     const auto got =
-        verifyPairingToken(key(), makePairingToken(key(), device, kNow + 60), kNow, 100, 8);
+        verifyPairingToken(key(), makePairingToken(key(), device, kNow + 60), kNow, 100, 8, &why);
     ASSERT_FALSE(got);
     EXPECT_EQ(got.error().message(),
               "device " + std::to_string(device) + " is not a web handheld device (100..107)");
+    EXPECT_EQ(tokenRefusalLabel(why), "not_web_device");
   }
 }
 
 TEST(Pairing, RefusesMalformedTokensOfEveryLength) {
   const std::string token = makePairingToken(key(), 100, kNow + 60);
   for (size_t n = 0; n < token.size(); ++n) {
-    const auto got = verifyPairingToken(key(), token.substr(0, n), kNow, 100, 8);
+    TokenRefusal why = TokenRefusal::kExpired;
+    const auto got = verifyPairingToken(key(), token.substr(0, n), kNow, 100, 8, &why);
     ASSERT_FALSE(got);
     EXPECT_EQ(got.error().message(), "malformed token");
+    EXPECT_EQ(tokenRefusalLabel(why), "malformed_token");
   }
   EXPECT_FALSE(verifyPairingToken(key(), token + "A", kNow, 100, 8));
   std::string bad = token;

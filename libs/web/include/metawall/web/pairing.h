@@ -33,7 +33,13 @@ inline constexpr uint32_t kMaxPhones = 64;
 // The token for `device`, valid until `expires_unix_s` (seconds since the Unix epoch).
 std::string makePairingToken(const auth::StreamKey& key, uint32_t device, int64_t expires_unix_s);
 
-// The device `token` pairs, checked in this order, each failure its own message:
+// Why a token was refused, for metrics: each kind's label is tokenRefusalLabel's.
+enum class TokenRefusal { kMalformed, kBadSignature, kExpired, kNotWebDevice };
+// "malformed_token", "bad_signature", "expired", "not_web_device".
+std::string_view tokenRefusalLabel(TokenRefusal why);
+
+// The device `token` pairs, checked in this order, each failure its own message (and, when `why`
+// is given, its kind there):
 //   "malformed token" (not 38 characters of canonical base64url),
 //   "bad signature" (the MAC does not match; compared in constant time),
 //   "expired at 2026-12-22T10:00:00Z" (expiry <= now_unix_s),
@@ -41,7 +47,7 @@ std::string makePairingToken(const auth::StreamKey& key, uint32_t device, int64_
 //   first_device + max_phones - 1).
 core::Result<uint32_t> verifyPairingToken(const auth::StreamKey& key, std::string_view token,
                                           int64_t now_unix_s, uint32_t first_device,
-                                          uint32_t max_phones);
+                                          uint32_t max_phones, TokenRefusal* why = nullptr);
 
 // "2026-12-22T10:00:00Z" of `unix_s` (UTC).
 std::string formatUtc(int64_t unix_s);
