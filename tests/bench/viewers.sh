@@ -10,13 +10,18 @@
 # Two meshes: a light one, where a frame's fixed costs (read-back, encoding, compositing) weigh,
 # and a dense one, where drawing does.
 #   env: METAWALL_BENCH_VIEWERS_TRIANGLES ("300000 2000000"), METAWALL_BENCH_VIEWERS_FRAMES (60),
-#        METAWALL_BENCH_KEEP=1 (keep out/bench/viewers/ and reuse its data set)
+#        METAWALL_BENCH_VIEWERS_K ("1 2 3 4": the viewer counts, 1 first),
+#        METAWALL_BENCH_VIEWERS_OUT (out/bench/viewers: the runs; the figures of each mesh go
+#        beside it, to viewers-TRIANGLES.json), METAWALL_BENCH_KEEP=1 (keep the runs and reuse
+#        the data set). The GPU check kit (tests/gpu/check.sh) runs it with k = 1 and 2.
 set -euo pipefail
 build=${1:-build}
 bin="$build/bin"
 frames=${METAWALL_BENCH_VIEWERS_FRAMES:-60}
+counts=${METAWALL_BENCH_VIEWERS_K:-1 2 3 4}
+base=${METAWALL_BENCH_VIEWERS_OUT:-out/bench/viewers}
 for tri in ${METAWALL_BENCH_VIEWERS_TRIANGLES:-300000 2000000}; do
-out=out/bench/viewers/$tri
+out=$base/$tri
 mkdir -p "$out"
 echo "== several viewers: paper-3x3 with max_viewers 4, synthetic skeleton of $tri triangles =="
 
@@ -33,7 +38,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
 fi
 
-for k in 1 2 3 4; do
+for k in $counts; do
   python3 - "$k" "$frames" >"$out/gaze-$k.csv" <<'PY'
 import math, sys
 k, frames = int(sys.argv[1]), int(sys.argv[2])
@@ -59,11 +64,11 @@ PY
   echo "k = $k: $frames frames in $(($(date +%s) - t0)) s ($(tail -1 "$out/k$k.log" | sed 's/metawall-launch: //'))"
 done
 
-python3 - "$out" <<'PY'
+python3 - "$out" "$(dirname "$base")/viewers-$tri.json" $counts <<'PY'
 import json, statistics, sys
-out = sys.argv[1]
+out, figures = sys.argv[1], sys.argv[2]
 rows = {}
-for k in (1, 2, 3, 4):
+for k in map(int, sys.argv[3:]):
     frames = json.load(open(f"{out}/k{k}/stats.json"))["frames"][5:]  # past the warm-up
     med = lambda xs: statistics.median(xs) if xs else float("nan")
     split = {}
@@ -82,7 +87,7 @@ for k in (1, 2, 3, 4):
         "degraded": sum(1 for f in frames if f["degraded"]),
         "split": split,
     }
-base = rows[1]
+base = rows[min(rows)]
 print(f"{'k':>2} {'frame ms':>9} {'/k*1':>6} {'busiest ms':>11} {'/k*1':>6} {'work ms':>8} "
       f"{'/k*1':>6} {'pixels':>9} {'/k*1':>6}  split (viewer.level: renderers)")
 for k, r in rows.items():
@@ -92,12 +97,13 @@ for k, r in rows.items():
           f"{ratio('busiest_cpu_ms'):6.2f} {r['work_cpu_ms']:8.1f} {ratio('work_cpu_ms'):6.2f} "
           f"{r['pixels']:9.0f} {ratio('pixels'):6.2f}  {split}"
           + (f"  ({r['degraded']} degraded)" if r["degraded"] else ""))
-two = rows[2]["frame_ms"] / base["frame_ms"]
-busy = rows[2]["busiest_cpu_ms"] / base["busiest_cpu_ms"]
-print(f"two viewers: frame time {two:.2f}x the single viewer's (goal <= 1.6), the busiest "
-      f"renderer's CPU {busy:.2f}x")
+if 2 in rows:
+    two = rows[2]["frame_ms"] / base["frame_ms"]
+    busy = rows[2]["busiest_cpu_ms"] / base["busiest_cpu_ms"]
+    print(f"two viewers: frame time {two:.2f}x the single viewer's (goal <= 1.6), the busiest "
+          f"renderer's CPU {busy:.2f}x")
 json.dump({str(k): {key: val for key, val in r.items() if key != "split"} for k, r in rows.items()},
-          open(f"{out}/../../viewers-{out.rsplit('/', 1)[1]}.json", "w"), indent=1)
+          open(figures, "w"), indent=1)
 PY
 done
-[ "${METAWALL_BENCH_KEEP:-0}" = 1 ] || rm -rf out/bench/viewers
+[ "${METAWALL_BENCH_KEEP:-0}" = 1 ] || rm -rf "$base"

@@ -8,13 +8,15 @@
 #      made here with the bundled metawall-prep, then metawall-launch runs fullres and foveated,
 #      each with the exact and the cluster LOD: frame times, foveated against fullres, frame-time
 #      CV, gaze-to-photon, bytes per frame
+#   5. several viewers, short (tests/bench/viewers.sh with k = 1 and 2, paper-3x3 with
+#      max_viewers 4): the frame time and the busiest renderer's time with two viewers against one
 # and every figure, with its unit, in OUT/gpu-check.json (the raw JSON of each step beside it).
 #   tests/gpu/check.sh [--local] [--out DIR] [--bundle DIR]
 #   --local       this machine's Mesa (llvmpipe) instead of a GPU, smaller sizes (~3 minutes)
 #   --out DIR     where the results go (default out/gpu-check)
 #   --bundle DIR  what tests/gpu/bundle.sh made (default tests/gpu/bundle)
 #   env: METAWALL_GPU_CHECK_QUICK=1 (tiny sizes: the kit's ctest), METAWALL_GPU_CHECK_BUDGET_S
-#        (the whole run's seconds; default 460, --local 170, quick 100),
+#        (the whole run's seconds; default 460, --local 200, quick 120),
 #        METAWALL_GPU_CHECK_TRIANGLES (the data set's triangles)
 # Each step runs under `timeout` within what is left of the budget; a step that fails or runs out
 # of time is recorded as such in the JSON (its figures are then missing) and the others still run.
@@ -44,12 +46,16 @@ cd "$root"
 t_start=$(date +%s)
 
 # Sizes: data set triangles, render bench triangles and frames, frames of each launch run.
+# And the several viewers' data set's triangles and frames per run.
 if [ "$quick" = 1 ]; then
-  tri=60000 rb_tri=60000 rb_frames=2 f_fov=12 f_full=6 f_exact=6 budget=100
+  tri=60000 rb_tri=60000 rb_frames=2 f_fov=12 f_full=6 f_exact=6 budget=120
+  v_tri=60000 v_frames=10
 elif [ "$local_mode" = 1 ]; then
-  tri=1500000 rb_tri=1000000 rb_frames=5 f_fov=60 f_full=12 f_exact=24 budget=170
+  tri=1500000 rb_tri=1000000 rb_frames=5 f_fov=60 f_full=12 f_exact=24 budget=200
+  v_tri=300000 v_frames=30
 else
   tri=9124090 rb_tri=1500000 rb_frames=10 f_fov=240 f_full=40 f_exact=120 budget=460
+  v_tri=2000000 v_frames=60
 fi
 tri=${METAWALL_GPU_CHECK_TRIANGLES:-$tri}
 budget=${METAWALL_GPU_CHECK_BUDGET_S:-$budget}
@@ -166,6 +172,14 @@ if run_step prep 180 "$bin/metawall-prep" --wall "$wall" --out "$data" --force \
   launch foveated_exact foveated exact "$f_exact" 60 --orbit-stride "$exact_stride" || true
   launch fullres_cluster fullres cluster "$f_full" 50 --orbit-stride "$full_stride" || true
 fi
+
+# 5. Several viewers: one viewer against two (the bench's script, the bundle's programs).
+METAWALL_BENCH_VIEWERS_K="1 2" METAWALL_BENCH_VIEWERS_TRIANGLES=$v_tri \
+  METAWALL_BENCH_VIEWERS_FRAMES=$v_frames METAWALL_BENCH_VIEWERS_OUT=$work/viewers/runs \
+  METAWALL_BENCH_KEEP=1 run_step viewers 70 tests/bench/viewers.sh "$(dirname "$bin")" \
+  >"$out/logs/viewers.log" 2>&1 || true
+[ -f "$work/viewers/viewers-$v_tri.json" ] && cp "$work/viewers/viewers-$v_tri.json" \
+  "$out/viewers.json"
 
 # The summary: every figure with its unit, each step's status.
 python3 - "$out" "$local_mode" "$quick" "$tri" "$rb_tri" "$rb_frames" "$budget" \
@@ -295,6 +309,19 @@ ratio("e2e.speedup.foveated_exact_vs_fullres_exact", "fullres_exact", "foveated_
 ratio("e2e.speedup.foveated_cluster_vs_fullres_exact", "fullres_exact", "foveated_cluster", "x")
 ratio("e2e.speedup.foveated_cluster_vs_fullres_cluster", "fullres_cluster", "foveated_cluster", "x")
 ratio("e2e.speedup.cluster_vs_exact_foveated", "foveated_exact", "foveated_cluster", "x")
+
+# Several viewers: one viewer and two, and two over one.
+viewers = load("viewers.json") or {}
+for k in ("1", "2"):
+    if k in viewers:
+        fig(f"viewers.k{k}.frame_ms_median", viewers[k]["frame_ms"], "ms")
+        fig(f"viewers.k{k}.busiest_cpu_ms_median", viewers[k]["busiest_cpu_ms"], "ms",
+            "the busiest renderer's CPU time per frame")
+if "1" in viewers and "2" in viewers:
+    for key, name, note in (("frame_ms", "frame_time", "goal: at most 1.6"),
+                            ("busiest_cpu_ms", "busiest_cpu", None)):
+        if viewers["1"][key]:
+            fig(f"viewers.two_over_one.{name}", viewers["2"][key] / viewers["1"][key], "x", note)
 
 renderd_gl = None
 for name in ("foveated_cluster", "fullres_exact", "foveated_exact", "fullres_cluster"):

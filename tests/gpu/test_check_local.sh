@@ -33,7 +33,7 @@ if r.get("machine", {}).get("missing_libraries"):
 if not r.get("egl", {}).get("vendor"):
     errors.append("no EGL vendor")
 want_steps = ["egl_devices", "render_bench", "prep", "fullres_exact", "foveated_cluster",
-              "foveated_exact", "fullres_cluster"]
+              "foveated_exact", "fullres_cluster", "viewers"]
 for s in want_steps:
     st = r.get("steps", {}).get(s, {}).get("status")
     if st != "ok":
@@ -42,13 +42,15 @@ want = ["egl.devices", "prep.seconds", "prep.dataset_size"]
 for lv in range(3):
     want += [f"render.level{lv}.{k}" for k in ("culled_ms", "unculled_ms",
              "culled_triangles_per_s", "cluster_ratio", "readback_ms", "encode_ms")]
-for run in want_steps[3:]:
+for run in want_steps[3:7]:
     want += [f"e2e.{run}.{k}" for k in ("frames", "frame_ms_median", "frame_ms_p99",
              "frame_time_cv", "gaze_to_photon_p50", "gaze_to_photon_p99",
              "bytes_per_frame_median")]
 want += ["e2e.speedup.foveated_exact_vs_fullres_exact",
          "e2e.speedup.foveated_cluster_vs_fullres_exact",
          "e2e.speedup.foveated_cluster_vs_fullres_cluster"]
+want += [f"viewers.k{k}.{n}" for k in (1, 2) for n in ("frame_ms_median", "busiest_cpu_ms_median")]
+want += ["viewers.two_over_one.frame_time", "viewers.two_over_one.busiest_cpu"]
 figs = r.get("figures", {})
 for name in want:
     f = figs.get(name)
