@@ -157,8 +157,8 @@ struct RenderDaemon::Impl {
   int levels = 1;
   // Several viewers (wall.max_viewers above 1, foveated): each level's partitions merged in deal
   // order, one renderer per level (level_renderers[k]), dealt at every frame by the split of
-  // the renderers between the viewers' pyramids (wall/viewers.h), whose work is the planner's
-  // LOD fractions at the wall's viewing distance.
+  // the renderers between the viewers' pyramids (wall/viewers.h), with the planner's LOD
+  // fractions at the wall's viewing distance.
   int max_viewers = 1;
   std::vector<std::unique_ptr<render::PartitionRenderer>> level_renderers;
   std::vector<double> split_fractions;
@@ -755,9 +755,9 @@ RenderDaemon::Impl::Share RenderDaemon::Impl::viewerShare(
       wall::wallFrustum(g, shared.near_plane, shared.far_plane, shared.eye_m).projection() *
           shared.model_view,
       g.planeRect());
-  auto split = wall::splitViewers(g, view_config.scales, split_fractions, viewers,
-                                  wall.renderers_size(), view_config.border_band_px,
-                                  model_work->forPyramids(g, view_config.scales, viewers));
+  auto split =
+      wall::splitViewers(g, view_config.scales, split_fractions, viewers, wall.renderers_size(),
+                         view_config.border_band_px, model_work->viewportWork());
   for (size_t v = 0; v < viewers.size(); ++v) {
     v1::FrameViewer& out = viewers_out.emplace_back();
     if (viewers[v].device) out.set_device(*viewers[v].device);

@@ -114,8 +114,11 @@ core::Result<ViewerSplit> splitViewers(const WallGeometry& geometry, std::span<c
 
   std::vector<double> loads;
   for (const ViewerGroup& g : split.groups) {
+    const Rect finer =
+        g.level > 0 ? pyramids[static_cast<size_t>(g.viewer)][static_cast<size_t>(g.level - 1)].rect
+                    : Rect{};
     double w =
-        work ? work(g.viewer, g.level, g.viewport.rect) : fractions[static_cast<size_t>(g.level)];
+        work ? work(g.level, g.viewport.rect, finer) : fractions[static_cast<size_t>(g.level)];
     if (!(w > 0) || !std::isfinite(w)) w = std::numeric_limits<double>::min();
     loads.push_back(w);
   }
@@ -189,21 +192,11 @@ double ModelWork::trianglesIn(const Rect& r) const {
   return sum;
 }
 
-ViewportWork ModelWork::forPyramids(const WallGeometry& geometry, std::span<const int> scales,
-                                    std::span<const ViewerGaze> viewers) const {
+ViewportWork ModelWork::viewportWork() const {
   if (probes_.empty()) return {};
-  std::vector<std::vector<Viewport>> pyramids;
-  for (const ViewerGaze& v : viewers) {
-    pyramids.push_back(layoutPyramid(geometry, scales, v.gaze_x, v.gaze_y));
-  }
-  return [this, pyramids = std::move(pyramids)](int viewer, int level, const Rect& viewport) {
-    const double f = fractions_.at(static_cast<size_t>(level));
-    double ring = trianglesIn(viewport);
-    if (level > 0) {
-      ring -= trianglesIn(
-          pyramids.at(static_cast<size_t>(viewer)).at(static_cast<size_t>(level - 1)).rect);
-    }
-    return f * (std::max(ring, 0.0) + 0.01 * total_);
+  return [this](int level, const Rect& viewport, const Rect& finer) {
+    const double ring = trianglesIn(viewport) - (finer.empty() ? 0.0 : trianglesIn(finer));
+    return fractions_.at(static_cast<size_t>(level)) * (std::max(ring, 0.0) + 0.01 * total_);
   };
 }
 

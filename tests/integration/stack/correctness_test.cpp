@@ -45,13 +45,7 @@ TEST_P(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
   const auto script = writeFile(data.dir->file("gaze.csv"), gazeScriptText(rows));
   const fs::path fov_out = data.dir->path() / "foveated";
   const fs::path full_out = data.dir->path() / "fullres";
-  for (const auto& [out, mode] : {std::pair{fov_out, "foveated"}, std::pair{full_out, "fullres"}}) {
-    LaunchRun run(data, out,
-                  {"--gaze", script, "--mode", mode, "--deadline-ms", "20000", "--lod", lod});
-    const auto code = run.wait(180s);
-    ASSERT_TRUE(code.has_value()) << mode << " run did not finish in 180 s:\n" << run.log();
-    ASSERT_EQ(*code, 0) << mode << ":\n" << run.log();
-  }
+  ASSERT_NO_FATAL_FAILURE(runFoveatedAndFullres(data, script, lod, fov_out, full_out));
   const json fov = readStatsJson(fov_out);
   const json full = readStatsJson(full_out);
   ASSERT_FALSE(fov.is_discarded());

@@ -12,6 +12,7 @@
 
 #include <fmt/format.h>
 #include <google/protobuf/util/json_util.h>
+#include <gtest/gtest.h>
 
 #include "metawall/auth/stream_key.h"
 #include "metawall/scanout/stitched_wall_sink.h"
@@ -245,6 +246,17 @@ wall::Rect lessInnerBand(const wall::Rect& r, int by, const wall::WallGeometry& 
   const int x1 = r.right() >= g.widthPx() ? r.right() : r.right() - by;
   const int y1 = r.bottom() >= g.heightPx() ? r.bottom() : r.bottom() - by;
   return {x0, y0, x1 - x0, y1 - y0};
+}
+
+void runFoveatedAndFullres(const StackData& data, const std::string& script, const std::string& lod,
+                           const fs::path& fov_out, const fs::path& full_out) {
+  for (const auto& [out, mode] : {std::pair{fov_out, "foveated"}, std::pair{full_out, "fullres"}}) {
+    LaunchRun run(data, out,
+                  {"--gaze", script, "--mode", mode, "--deadline-ms", "20000", "--lod", lod});
+    const auto code = run.wait(std::chrono::seconds(180));
+    ASSERT_TRUE(code.has_value()) << mode << " run did not finish in 180 s:\n" << run.log();
+    ASSERT_EQ(*code, 0) << mode << ":\n" << run.log();
+  }
 }
 
 }  // namespace metawall::testing

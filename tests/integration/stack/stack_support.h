@@ -102,6 +102,14 @@ class LaunchRun {
   std::unique_ptr<DaemonProcess> process_;
 };
 
+// The same frame-locked `script` run twice through metawall-launch, foveated into `fov_out` and
+// --mode fullres into `full_out`, both with --lod `lod` and a 20 s compositing deadline (no frame
+// is left degraded for want of time). Fails the test (fatally: wrap the call in
+// ASSERT_NO_FATAL_FAILURE) when either run does not end with 0 within 180 s.
+void runFoveatedAndFullres(const StackData& data, const std::string& script, const std::string& lod,
+                           const std::filesystem::path& fov_out,
+                           const std::filesystem::path& full_out);
+
 // stats.json of a finished (or interrupted) run.
 nlohmann::json readStatsJson(const std::filesystem::path& out);
 

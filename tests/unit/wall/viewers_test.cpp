@@ -187,7 +187,7 @@ TEST(ModelWork, RenderersGoWhereTheModelIs) {
   const std::vector<ViewerGaze> viewers = {ViewerGaze{.device = 0, .gaze_x = 0.2, .gaze_y = 0.3},
                                            ViewerGaze{.device = 1, .gaze_x = 0.8, .gaze_y = 0.7}};
   auto s = splitViewers(paperWall(), kPaperScales, kPaperFractions, viewers, 10, kBand,
-                        work.forPyramids(paperWall(), kPaperScales, viewers));
+                        work.viewportWork());
   ASSERT_TRUE(s.ok()) << s.error().message();
   ASSERT_EQ(s->groups.size(), 5u);
   EXPECT_EQ(s->groups[3].viewer, 1);
@@ -196,7 +196,7 @@ TEST(ModelWork, RenderersGoWhereTheModelIs) {
   // No probes: the planner's work.
   ModelWork none({}, kPaperFractions);
   none.project(glm::dmat4(1.0), paperWall().planeRect());
-  EXPECT_FALSE(none.forPyramids(paperWall(), kPaperScales, viewers));
+  EXPECT_FALSE(none.viewportWork());
 }
 
 TEST(AssignmentOf, EveryRendererHasOneGroupAndARank) {

@@ -203,8 +203,9 @@ MergedStats mergeStats(const StatsMergeOptions& options,
 
     // The gaze: the line with the newest arrival time (they agree unless a packet raced).
     // A non-finite coordinate (network input) is no gaze, as JSON's null was. With several
-    // viewers the lines' gaze is whichever viewer's fragment came newest: the frame's gaze is
-    // viewer 0's, as its viewports are.
+    // viewers the frame's gaze is viewer 0's, as its viewports are, read from the viewers (a
+    // line's own gaze_px is rounded to a tenth, and lines of older compositors held whichever
+    // viewer's fragment came newest).
     json gaze = nullptr;
     double gaze_x = 0, gaze_y = 0;
     uint64_t newest_arrival = 0;

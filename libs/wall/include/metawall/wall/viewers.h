@@ -82,9 +82,10 @@ struct ViewerSplit {
   int border_band_px = 0;
 };
 
-// The work of drawing level `level` of viewer `viewer`'s pyramid at `viewport` (wall pixels), in
-// any positive unit, the same for every renderer of the wall (see ModelWork).
-using ViewportWork = std::function<double(int viewer, int level, const Rect& viewport)>;
+// The work of drawing a level-`level` viewport at `viewport` (wall pixels) whose own pyramid's
+// finer level lies at `finer` (empty for a fovea), in any positive unit, the same for every
+// renderer of the wall (see ModelWork).
+using ViewportWork = std::function<double(int level, const Rect& viewport, const Rect& finer)>;
 
 // The split of `renderer_count` renderers between the pyramids of `viewers` (at least one; viewer
 // 0 first) on the pyramid of `scales`, with `fractions` the planner's LOD fraction per level
@@ -122,10 +123,9 @@ class ModelWork {
   // Projects the probes for a frame: `clip_from_model` is the whole wall's projection times the
   // frame's model-view; `plane` the wall in pixels.
   void project(const glm::dmat4& clip_from_model, const Rect& plane);
-  // The ViewportWork of the projected frame, for splitViewers (valid while this object is; the
-  // pyramids are laid out by the split itself).
-  ViewportWork forPyramids(const WallGeometry& geometry, std::span<const int> scales,
-                           std::span<const ViewerGaze> viewers) const;
+  // The ViewportWork of the projected frame, for splitViewers (valid while this object is);
+  // empty without probes, so that the split takes the levels' fractions.
+  ViewportWork viewportWork() const;
   // The sampled triangles whose centres fall in `r`.
   double trianglesIn(const Rect& r) const;
 
@@ -133,7 +133,6 @@ class ModelWork {
   std::vector<Probe> probes_;
   std::vector<double> fractions_;
   std::vector<glm::dvec2> projected_;  // wall pixels; NaN behind the eye
-  std::vector<double> weights_;
   double total_ = 0;
 };
 
