@@ -166,6 +166,7 @@ struct RenderDaemon::Impl {
   // where the model is, not where the gaze merely is.
   std::optional<wall::ModelWork> model_work;
   double quality_floor = 0.25;
+  double max_triangles_per_px = 1.0;  // the wall file's triangle budget
   std::string stated_address;
 
   // Metrics (the registry owns them).
@@ -249,6 +250,7 @@ core::Status RenderDaemon::Impl::init() {
   lod_mode = opt.lod.value_or(wall.lod() == v1::LOD_EXACT ? render::LodMode::kExact
                                                           : render::LodMode::kCluster);
   quality_floor = wall.quality_floor();
+  max_triangles_per_px = wall.max_triangles_per_px();
   // Fullres is one level at scale 1 over the whole wall: the fovea's tau everywhere.
   levels = opt.mode == wall::ViewMode::kFullres ? 1 : static_cast<int>(view_config.scales.size());
   stated_address = opt.stated.empty() ? wall.stated().query() : opt.stated;
@@ -697,7 +699,12 @@ render::ViewRequest RenderDaemon::Impl::viewRequest(const wall::FrameView& view,
   request.renderer_id = opt.id;
   request.cull = opt.cull;
   request.lod = lod_mode;
-  request.tau_px = tau_px * wall::tauMultiplier(quality_step, lv.level, levels, quality_floor);
+  const double multiplier = wall::tauMultiplier(quality_step, lv.level, levels, quality_floor);
+  request.tau_px = tau_px * multiplier;
+  // The level's budget, all its renderers together; a governor's step that raises tau by m
+  // lowers it as the cut's triangles go, by m^2.
+  request.triangle_budget = max_triangles_per_px * static_cast<double>(lv.width) *
+                            static_cast<double>(lv.height) / (multiplier * multiplier);
   return request;
 }
 
@@ -847,7 +854,9 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   m_render_seconds->observe(stats->render_ms / 1000.0);
   m_readback_seconds->observe(stats->readback_ms / 1000.0);
   m_triangles->inc(stats->triangles_drawn);
-  m_tau->set(request.tau_px);
+  // The tau the cut used: the budget may have raised it.
+  const double tau_drawn = stats->tau_px > 0 ? stats->tau_px : request.tau_px;
+  m_tau->set(tau_drawn);
   m_quality_step->set(f.quality_step);
   m_clusters_drawn->inc(stats->clusters_drawn);
   m_clusters_tested->inc(stats->clusters_total);
@@ -868,7 +877,7 @@ void RenderDaemon::Impl::renderFrame(GrantedFrame& f) {
   header.triangles_drawn = stats->triangles_drawn;
   header.band_triangles = stats->band_triangles;
   header.cluster_lod = request.lod == render::LodMode::kCluster;
-  header.tau_px = request.tau_px;
+  header.tau_px = tau_drawn;
   header.quality_step = f.quality_step;
   header.gaze_x_px = view.gaze_x_px;
   header.gaze_y_px = view.gaze_y_px;

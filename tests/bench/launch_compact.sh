@@ -16,12 +16,9 @@ tri=${METAWALL_BENCH_COMPACT_TRIANGLES:-3300000}
 mkdir -p "$out"
 echo "== the cluster LOD on a compact mesh: paper-3x3, synthetic engine of $tri triangles =="
 data="$out/data"
-want="$tri $(sha256sum "$wall" | cut -c1-16) $(sha256sum "$bin/metawall-prep" | cut -c1-16)"
-if [ ! -f "$data/.bench-stamp" ] || [ "$(cat "$data/.bench-stamp")" != "$want" ]; then
-  "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic engine \
-    --triangles "$tri" --quiet
-  echo "$want" >"$data/.bench-stamp"
-fi
+# shellcheck source=paper_data.sh
+. "$(dirname "$0")/paper_data.sh"
+bench_data "$bin" "$wall" "$tri" "$data" engine
 # Corners and centre, each with a turn and three zooms: 15 views.
 python3 - "$out/gaze.csv" <<'PY'
 import math, sys

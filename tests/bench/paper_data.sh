@@ -1,19 +1,33 @@
-# Sourced by the end-to-end benches: the paper-3x3 data set of a synthetic skeleton of the Visible
-# Human's size, made once in out/bench/launch/data and kept while the wall file and the triangle
-# count stay the same (a stamp beside it says which it was made for).
-#   paper_data BIN_DIR WALL TRIANGLES   prints the data set's folder, making it first if needed
-paper_data() {
-  local bin=$1 wall=$2 tri=$3 data=out/bench/launch/data t0
-  local stamp="$data/.bench-stamp"
-  local want
-  want="$tri $(sha256sum "$wall" | cut -c1-16)"
-  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+# Sourced by the benches: their synthetic data sets, each made once and kept while the wall file,
+# the model, the triangle count and the data formats stay the same (a stamp beside the folder says
+# which it was made for; inside the folder it would make prep refuse to replace it).
+#   bench_data BIN_DIR WALL TRIANGLES FOLDER [MODEL]   makes FOLDER if needed (MODEL: skeleton)
+#   paper_data BIN_DIR WALL TRIANGLES   the paper-3x3 skeleton of the Visible Human's size, in
+#                                       out/bench/launch/data; prints the folder
+bench_data() {
+  local bin=$1 wall=$2 tri=$3 data=$4 model=${5:-skeleton} t0 want
+  want="$model $tri $(sha256sum "$wall" | cut -c1-16) $(dataset_formats)"
+  if [ ! -f "$data/manifest.textproto" ] || [ ! -f "$data.stamp" ] ||
+    [ "$(cat "$data.stamp")" != "$want" ]; then
     t0=$(date +%s)
     mkdir -p "$(dirname "$data")"
-    "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic skeleton \
+    rm -f "$data/.bench-stamp"  # where the stamp was kept before
+    "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic "$model" \
       --triangles "$tri" --quiet >&2
-    echo "$want" >"$stamp"
+    echo "$want" >"$data.stamp"
     echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)" >&2
   fi
-  echo "$data"
+}
+
+paper_data() {
+  bench_data "$1" "$2" "$3" out/bench/launch/data
+  echo out/bench/launch/data
+}
+
+# The versions of the partition and manifest formats this checkout reads: a data set made by an
+# older build is made again rather than refused by the renderers.
+dataset_formats() {
+  grep -ho 'k\(PartitionFormat\|Manifest\)Version = [0-9]*' \
+    libs/mesh/include/metawall/mesh/partition_file.h libs/dataset/include/metawall/dataset/dataset.h |
+    tr -dc '0-9 '
 }

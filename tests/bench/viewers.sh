@@ -18,6 +18,8 @@ set -euo pipefail
 build=${1:-build}
 bin="$build/bin"
 frames=${METAWALL_BENCH_VIEWERS_FRAMES:-60}
+# shellcheck source=paper_data.sh
+. "$(dirname "$0")/paper_data.sh"
 counts=${METAWALL_BENCH_VIEWERS_K:-1 2 3 4}
 base=${METAWALL_BENCH_VIEWERS_OUT:-out/bench/viewers}
 for tri in ${METAWALL_BENCH_VIEWERS_TRIANGLES:-300000 2000000}; do
@@ -28,15 +30,7 @@ echo "== several viewers: paper-3x3 with max_viewers 4, synthetic skeleton of $t
 wall="$out/paper-viewers.textproto"
 { cat deploy/walls/paper-3x3.textproto; echo "max_viewers: 4"; } >"$wall"
 data="$out/data"
-stamp="$data/.bench-stamp"
-want="$tri $(sha256sum "$wall" | cut -c1-16)"
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  t0=$(date +%s)
-  "$bin/metawall-prep" --wall "$wall" --out "$data" --force --synthetic skeleton \
-    --triangles "$tri" --quiet
-  echo "$want" >"$stamp"
-  echo "data set: $(du -sh "$data" | cut -f1) in $(($(date +%s) - t0)) s (metawall-prep)"
-fi
+bench_data "$bin" "$wall" "$tri" "$data"
 
 for k in $counts; do
   python3 - "$k" "$frames" >"$out/gaze-$k.csv" <<'PY'

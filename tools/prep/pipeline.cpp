@@ -335,6 +335,10 @@ Status writeLayout(const fs::path& dir, wall::ViewMode mode, uint32_t level,
                    const std::set<uint32_t>& keep, const mesh::ClusterHierarchy& hierarchy,
                    uint64_t fingerprint, v1::Layout& manifest_layout) {
   manifest_layout.set_name(std::string(wall::viewModeName(mode)));
+  // Every renderer of the level gets the same sample of the whole level (from the first share).
+  const mesh::LevelSample sample =
+      parts.empty() ? mesh::LevelSample{}
+                    : mesh::sampleLevel(parts[0].clusters, static_cast<uint32_t>(ids.size()));
   for (size_t i = 0; i < parts.size(); ++i) {
     if (!keep.contains(static_cast<uint32_t>(ids[i]))) continue;
     const auto& part = parts[i];
@@ -347,7 +351,7 @@ Status writeLayout(const fs::path& dir, wall::ViewMode mode, uint32_t level,
     info.level_triangles = hierarchy.triangleCount();
     const std::string name = partitionFileName(mode, info.renderer_id);
     const fs::path path = dir / name;
-    if (auto s = mesh::writePartitionFile(path.string(), part, info); !s) return s;
+    if (auto s = mesh::writePartitionFile(path.string(), part, info, sample); !s) return s;
     // Re-open what was written: the manifest records the header's checksum, and a write that
     // went wrong is caught here rather than in a renderer.
     auto check = mesh::PartitionFile::open(path.string());

@@ -1,6 +1,7 @@
 #include "metawall/mesh/cluster_lod.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <utility>
@@ -540,6 +541,44 @@ double projectedErrorPx(const LodBound& bound, const LodView& view) {
 bool lodSelected(const ClusterRecord& c, const LodView& view, double tau_px) {
   return projectedErrorPx(c.self_center, c.self_radius, c.self_error, view) <= tau_px &&
          projectedErrorPx(c.parent_center, c.parent_radius, c.parent_error, view) > tau_px;
+}
+
+BudgetCut budgetCut(std::span<const ClusterRecord> sample, uint32_t weight, const CullView& cull,
+                    const LodView& lod, const glm::dmat4& clip_from_model,
+                    std::span<const NdcRect> masked, double tau_px, double budget_triangles) {
+  BudgetCut cut{.tau_px = tau_px};
+  if (sample.empty() || weight == 0 || !(budget_triangles > 0) || !(tau_px > 0)) return cut;
+  // A cluster is in the cut for the rungs k with self <= tau_k < parent: one interval of k,
+  // added to a difference array, so the estimate of every rung takes one pass.
+  std::array<double, kBudgetTauSteps + 2> delta{};
+  std::array<double, kBudgetTauSteps + 1> rung{};
+  for (int k = 0; k <= kBudgetTauSteps; ++k) rung[k] = tau_px * std::pow(kBudgetTauStep, k);
+  for (const ClusterRecord& c : sample) {
+    if (c.triangle_count == 0 || !clusterVisible(c, cull)) continue;
+    if (std::any_of(masked.begin(), masked.end(), [&](const NdcRect& r) {
+          return boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
+                                   glm::dvec3(c.bounds_max), r);
+        }))
+      continue;
+    const double self = projectedErrorPx(c.self_center, c.self_radius, c.self_error, lod);
+    const double parent = projectedErrorPx(c.parent_center, c.parent_radius, c.parent_error, lod);
+    const auto lo = std::lower_bound(rung.begin(), rung.end(), self) - rung.begin();
+    const auto hi = std::lower_bound(rung.begin(), rung.end(), parent) - rung.begin();
+    // rung[lo] is the first >= self; rung[hi] the first >= parent (the cut needs tau < parent).
+    if (lo >= hi) continue;
+    delta[static_cast<size_t>(lo)] += c.triangle_count;
+    delta[static_cast<size_t>(hi)] -= c.triangle_count;
+  }
+  double running = 0;
+  for (int k = 0; k <= kBudgetTauSteps; ++k) {
+    running += delta[static_cast<size_t>(k)];
+    const double estimate = running * weight;
+    if (k == 0) cut.unbudgeted_triangles = estimate;
+    cut.tau_px = rung[static_cast<size_t>(k)];
+    cut.estimated_triangles = estimate;
+    if (estimate <= budget_triangles) break;
+  }
+  return cut;
 }
 
 }  // namespace metawall::mesh

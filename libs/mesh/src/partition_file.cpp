@@ -40,6 +40,39 @@ bool isFinite(glm::vec3 v) {
   return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
 }
 
+// A record's bounds: finite, and errors that grow towards the root. `what` and `i` name it.
+core::Status checkBounds(const char* what, size_t i, const ClusterRecord& c) {
+  if (!isFinite(c.bounds_min) || !isFinite(c.bounds_max) || !isFinite(c.sphere_center) ||
+      !std::isfinite(c.sphere_radius) || !isFinite(c.cone_apex) || !isFinite(c.cone_axis) ||
+      !std::isfinite(c.cone_cutoff) || !isFinite(c.self_center) || !std::isfinite(c.self_radius) ||
+      !std::isfinite(c.self_error) || !isFinite(c.parent_center) ||
+      !std::isfinite(c.parent_radius) || !std::isfinite(c.parent_error)) {
+    return core::Error(fmt::format("{} {} has a non-finite bound", what, i));
+  }
+  // The cut (cluster_lod.h) is only crack-free when no cluster's error exceeds its parent's.
+  if (!(c.self_error >= 0 && c.self_error <= c.parent_error && c.self_radius >= 0 &&
+        c.parent_radius >= 0)) {
+    return core::Error(fmt::format(
+        "{} {}: LOD error {} (radius {}) against its parent's {} (radius {}): errors must be >= 0 "
+        "and grow towards the root",
+        what, i, c.self_error, c.self_radius, c.parent_error, c.parent_radius));
+  }
+  return {};
+}
+
+// The level sample's records and weight (the writer's and the reader's check).
+core::Status checkSample(std::span<const ClusterRecord> sample, uint32_t weight) {
+  if (sample.empty() != (weight == 0)) {
+    return core::Error(fmt::format("level sample of {} records with weight {}: a sample needs a "
+                                   "weight and a weight needs a sample",
+                                   sample.size(), weight));
+  }
+  for (size_t i = 0; i < sample.size(); ++i) {
+    if (auto ok = checkBounds("level sample record", i, sample[i]); !ok) return ok;
+  }
+  return {};
+}
+
 // The checks on the arrays that the writer and the reader share, so that the writer never
 // produces a file the reader refuses.
 core::Status checkContent(std::span<const glm::vec3> positions, std::span<const glm::vec3> normals,
@@ -70,22 +103,7 @@ core::Status checkContent(std::span<const glm::vec3> positions, std::span<const 
           fmt::format("cluster {} covers triangles [{}, {}), partition has {}", i, c.first_triangle,
                       uint64_t{c.first_triangle} + c.triangle_count, triangle_count));
     }
-    if (!isFinite(c.bounds_min) || !isFinite(c.bounds_max) || !isFinite(c.sphere_center) ||
-        !std::isfinite(c.sphere_radius) || !isFinite(c.cone_apex) || !isFinite(c.cone_axis) ||
-        !std::isfinite(c.cone_cutoff) || !isFinite(c.self_center) ||
-        !std::isfinite(c.self_radius) || !std::isfinite(c.self_error) ||
-        !isFinite(c.parent_center) || !std::isfinite(c.parent_radius) ||
-        !std::isfinite(c.parent_error)) {
-      return core::Error(fmt::format("cluster {} has a non-finite bound", i));
-    }
-    // The cut (cluster_lod.h) is only crack-free when no cluster's error exceeds its parent's.
-    if (!(c.self_error >= 0 && c.self_error <= c.parent_error && c.self_radius >= 0 &&
-          c.parent_radius >= 0)) {
-      return core::Error(fmt::format(
-          "cluster {}: LOD error {} (radius {}) against its parent's {} (radius {}): errors "
-          "must be >= 0 and grow towards the root",
-          i, c.self_error, c.self_radius, c.parent_error, c.parent_radius));
-    }
+    if (auto ok = checkBounds("cluster", i, c); !ok) return ok;
   }
   return {};
 }
@@ -175,8 +193,20 @@ ClusterRecord toClusterRecord(const Cluster& c) {
   return r;
 }
 
+LevelSample sampleLevel(std::span<const Cluster> first_share, uint32_t renderers_in_level,
+                        size_t max_records) {
+  LevelSample sample;
+  if (first_share.empty() || renderers_in_level == 0 || max_records == 0) return sample;
+  const size_t m = (first_share.size() + max_records - 1) / max_records;
+  for (size_t i = 0; i < first_share.size(); i += m) {
+    sample.clusters.push_back(toClusterRecord(first_share[i]));
+  }
+  sample.weight = static_cast<uint32_t>(m * renderers_in_level);
+  return sample;
+}
+
 core::Status writePartitionFile(const std::string& path, const Partition& partition,
-                                const PartitionInfo& info) {
+                                const PartitionInfo& info, const LevelSample& sample) {
   const TriangleMesh& mesh = partition.mesh;
   auto fail = [&](const std::string& message) {
     return core::Error(fmt::format("{}: {}", path, message));
@@ -199,6 +229,7 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   if (auto ok = checkContent(mesh.positions, mesh.normals, mesh.indices, records); !ok) {
     return fail(ok.error().message());
   }
+  if (auto ok = checkSample(sample.clusters, sample.weight); !ok) return fail(ok.error().message());
 
   PartitionFileHeader h{};
   std::memcpy(h.magic, kPartitionMagic, sizeof(h.magic));
@@ -210,6 +241,7 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   h.level = info.level;
   h.renderer_id = info.renderer_id;
   h.renderers_in_level = info.renderers_in_level;
+  h.sample_weight = sample.weight;
   h.level_triangles = info.level_triangles;
   h.triangle_count = mesh.triangleCount();
   h.vertex_count = mesh.positions.size();
@@ -235,6 +267,9 @@ core::Status writePartitionFile(const std::string& path, const Partition& partit
   place(h.indices, mesh.indices.data(), mesh.indices.size() * sizeof(uint32_t));
   place(h.clusters, records.data(), records.size() * sizeof(ClusterRecord));
   if (mesh.hasColors()) place(h.colors, mesh.colors.data(), mesh.colors.size() * sizeof(uint32_t));
+  if (!sample.clusters.empty()) {
+    place(h.level_sample, sample.clusters.data(), sample.clusters.size() * sizeof(ClusterRecord));
+  }
   h.file_size = end;
 
   uint32_t crc = 0;  // zlib: crc32(0, NULL, 0) == 0
@@ -272,12 +307,13 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   if (size >= offsetof(PartitionFileHeader, version) + sizeof(uint32_t)) {
     uint32_t version = 0;
     std::memcpy(&version, bytes.data() + offsetof(PartitionFileHeader, version), sizeof(version));
-    if (version == 1 || version == 2) {
+    if (version >= 1 && version <= 3) {
+      static constexpr const char* kBefore[] = {"before the cluster LOD hierarchy",
+                                                "before vertex colours", "before the level sample"};
       return core::Error(fmt::format(
           "partition format version {} ({}), this build reads {}: run metawall-prep again to "
           "rebuild the data set",
-          version, version == 1 ? "before the cluster LOD hierarchy" : "before vertex colours",
-          kPartitionFormatVersion));
+          version, kBefore[version - 1], kPartitionFormatVersion));
     }
     if (version != kPartitionFormatVersion) {
       return core::Error(fmt::format("partition format version {}, this build reads {}", version,
@@ -316,7 +352,11 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
         fmt::format("colors section ({} bytes at offset {}) without the colours flag",
                     h.colors.size, h.colors.offset));
   }
-  if (h.reserved != 0) return core::Error(fmt::format("reserved header field is {}", h.reserved));
+  const bool has_sample = h.level_sample.offset != 0 || h.level_sample.size != 0;
+  if (has_sample != (h.sample_weight != 0)) {
+    return core::Error(fmt::format("level sample section ({} bytes at offset {}) with weight {}",
+                                   h.level_sample.size, h.level_sample.offset, h.sample_weight));
+  }
 
   PartitionView view;
   view.info.wall_fingerprint = h.wall_fingerprint;
@@ -348,6 +388,17 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
     auto section_end =
         checkSection("colors", h.colors, h.vertex_count, sizeof(uint32_t), end, size);
     if (!section_end) return section_end.error();
+    end = *section_end;
+  }
+  if (has_sample) {
+    if (h.level_sample.size % sizeof(ClusterRecord) != 0 || h.level_sample.size == 0) {
+      return core::Error(fmt::format("level sample section: {} bytes, not whole {}-byte records",
+                                     h.level_sample.size, sizeof(ClusterRecord)));
+    }
+    auto section_end = checkSection("level sample", h.level_sample,
+                                    h.level_sample.size / sizeof(ClusterRecord),
+                                    sizeof(ClusterRecord), end, size);
+    if (!section_end) return section_end.error();
   }
 
   const uint32_t payload_crc = crc32Of(0, bytes.data() + h.header_size, size - h.header_size);
@@ -361,10 +412,13 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
   view.indices = sectionSpan<uint32_t>(bytes, h.indices);
   view.clusters = sectionSpan<ClusterRecord>(bytes, h.clusters);
   if (has_colors) view.colors = sectionSpan<uint32_t>(bytes, h.colors);
+  if (has_sample) view.level_sample = sectionSpan<ClusterRecord>(bytes, h.level_sample);
+  view.sample_weight = h.sample_weight;
   view.payload_crc32 = payload_crc;
   if (auto ok = checkContent(view.positions, view.normals, view.indices, view.clusters); !ok) {
     return ok.error();
   }
+  if (auto ok = checkSample(view.level_sample, view.sample_weight); !ok) return ok.error();
   return view;
 }
 

@@ -17,6 +17,8 @@ PartitionView MergedPartition::view() const {
   v.indices = indices;
   v.clusters = clusters;
   v.colors = colors;
+  v.level_sample = level_sample;
+  v.sample_weight = sample_weight;
   v.payload_crc32 = 0;
   return v;
 }
@@ -108,6 +110,10 @@ core::Result<MergedPartition> mergeDealtPartitions(std::span<const PartitionView
       out.clusters.push_back(c);
     }
   }
+  // The level sample is the level's, the same in every part (and its weight does not depend on
+  // how the level is dealt).
+  out.level_sample.assign(parts[0].level_sample.begin(), parts[0].level_sample.end());
+  out.sample_weight = parts[0].sample_weight;
   return out;
 }
 

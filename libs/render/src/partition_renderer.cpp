@@ -172,6 +172,8 @@ struct PartitionRenderer::State {
   GlContext* context = nullptr;
   mesh::PartitionInfo info;
   std::vector<mesh::ClusterRecord> clusters;
+  std::vector<mesh::ClusterRecord> level_sample;  // the level's sample (mesh::LevelSample)
+  uint32_t sample_weight = 0;
   uint64_t triangle_count = 0;
 
   GlBuffer positions, normals, indices, colors;  // colors: only when the partition has them
@@ -296,6 +298,8 @@ core::Result<std::unique_ptr<PartitionRenderer>> PartitionRenderer::create(
   st->context = &context;
   st->info = view.info;
   st->clusters.assign(view.clusters.begin(), view.clusters.end());
+  st->level_sample.assign(view.level_sample.begin(), view.level_sample.end());
+  st->sample_weight = view.sample_weight;
   st->triangle_count = view.triangleCount();
 
   auto mesh_program = buildProgram("mesh", "");
@@ -415,9 +419,31 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
       std::max(w * f.near_plane / (f.right - f.left), h * f.near_plane / (f.top - f.bottom));
   const double mv_scale = std::cbrt(std::abs(glm::determinant(glm::dmat3(request.model_view))));
   lod_view.min_distance = f.near_plane / std::max(mv_scale, 1e-300);
+  // The interiors in NDC, shrunk by a hundredth of a pixel against rounding.
+  std::vector<mesh::NdcRect> inner_ndcs;
+  for (const ExclusionPixels& e : st.exclusions) {
+    const PixelRect& inner = e.inner;
+    if (inner.empty()) continue;
+    const double ex = 0.02 / w, ey = 0.02 / h;
+    inner_ndcs.push_back({2.0 * inner.x0 / w - 1.0 + ex, 1.0 - 2.0 * inner.y1 / h + ey,
+                          2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey});
+  }
   const bool cluster_lod = request.lod == LodMode::kCluster;
+  // The triangle budget raises tau to the ladder's rung whose cut the level sample estimates
+  // within it; every renderer of the level computes the same rung.
+  double tau = request.tau_px;
+  if (cluster_lod && request.triangle_budget > 0) {
+    const mesh::BudgetCut cut =
+        mesh::budgetCut(st.level_sample, st.sample_weight, view, lod_view, clip_from_model,
+                        request.cull ? std::span<const mesh::NdcRect>(inner_ndcs)
+                                     : std::span<const mesh::NdcRect>(),
+                        request.tau_px, request.triangle_budget);
+    tau = cut.tau_px;
+    stats.estimated_triangles = cut.unbudgeted_triangles;
+  }
+  stats.tau_px = cluster_lod ? tau : 0.0;
   auto inCut = [&](const mesh::ClusterRecord& c) {
-    return cluster_lod ? mesh::lodSelected(c, lod_view, request.tau_px) : c.depth == 0;
+    return cluster_lod ? mesh::lodSelected(c, lod_view, tau) : c.depth == 0;
   };
   if (!request.cull) {
     // No frustum or cone tests, but the LOD cut still holds: it decides what the surface is.
@@ -457,15 +483,6 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
     mesh::CullView v = view;
     v.frustum = mesh::frustumPlanes(subRectMatrix(r, w, h) * clip_from_model);
     strip_views.push_back(v);
-  }
-  // The interiors in NDC, shrunk by a hundredth of a pixel against rounding.
-  std::vector<mesh::NdcRect> inner_ndcs;
-  for (const ExclusionPixels& e : st.exclusions) {
-    const PixelRect& inner = e.inner;
-    if (inner.empty()) continue;
-    const double ex = 0.02 / w, ey = 0.02 / h;
-    inner_ndcs.push_back({2.0 * inner.x0 / w - 1.0 + ex, 1.0 - 2.0 * inner.y1 / h + ey,
-                          2.0 * inner.x1 / w - 1.0 - ex, 1.0 - 2.0 * inner.y0 / h - ey});
   }
   for (size_t i = first; i < n; i += step) {
     const mesh::ClusterRecord& c = st.clusters[i];

@@ -256,6 +256,61 @@ TEST(ClusterLod, EveryCutIsBalancedOverTheLevelsRenderers) {
   EXPECT_LE(ratios[ratios.size() / 2], 1.07);
 }
 
+// The triangle budget: the level sample (every m-th cluster of renderer 0's share) estimates
+// the whole level's cut, and budgetCut takes the finest rung of the tau ladder whose estimate
+// fits the budget.
+TEST(ClusterLod, TheLevelSampleEstimatesTheCutAndTheBudgetPicksTheFinestRungWithin) {
+  const ClusterHierarchy& h = hierarchy();
+  auto parts = dealHierarchy(skeleton(), h, 7);
+  ASSERT_TRUE(parts.ok()) << parts.error().message();
+  const LevelSample sample = sampleLevel((*parts)[0].clusters, 7, 64);
+  ASSERT_GT(sample.weight, 7u);  // a real subsample: every (m·7)-th cluster of the level
+  CullView everything;           // zero planes: nothing lies outside them
+  everything.cone_culling = false;
+  const glm::dmat4 identity(1.0);
+  auto levelTriangles = [&](const LodView& view, double tau) {
+    uint64_t n = 0;
+    for (uint32_t id : cutOf(h, view, tau)) n += h.clusters[id].triangle_count;
+    return static_cast<double>(n);
+  };
+  std::vector<double> ratios;
+  for (const auto& [view, tau] : randomCuts(60, 5)) {
+    const double exact = levelTriangles(view, tau);
+    if (exact < 8000) continue;  // a few clusters' worth: the sample cannot see it finely
+    const BudgetCut free = budgetCut(sample.clusters, sample.weight, everything, view, identity,
+                                     {}, tau, 1e12);
+    EXPECT_EQ(free.tau_px, tau);
+    ratios.push_back(free.unbudgeted_triangles / exact);
+    // A sample of a few records per cut: each estimate within 40%, their median (below) closer.
+    EXPECT_NEAR(ratios.back(), 1.0, 0.4) << "tau " << tau;
+    const double budget = 0.4 * free.unbudgeted_triangles;
+    const BudgetCut cut = budgetCut(sample.clusters, sample.weight, everything, view, identity,
+                                    {}, tau, budget);
+    EXPECT_GT(cut.tau_px, tau);
+    EXPECT_EQ(cut.unbudgeted_triangles, free.unbudgeted_triangles);
+    // Within the budget, unless even the ladder's last rung (the roots, which nothing coarsens)
+    // is over it.
+    const double last = tau * std::pow(kBudgetTauStep, kBudgetTauSteps);
+    if (cut.tau_px < last) {
+      EXPECT_LE(cut.estimated_triangles, budget);
+    } else {
+      EXPECT_GT(cut.estimated_triangles, budget);
+    }
+    // The finest such rung: the one below it is over the budget.
+    const BudgetCut below = budgetCut(sample.clusters, sample.weight, everything, view, identity,
+                                      {}, cut.tau_px / kBudgetTauStep, 1e12);
+    EXPECT_GT(below.unbudgeted_triangles, budget);
+  }
+  ASSERT_GE(ratios.size(), 5u);
+  std::sort(ratios.begin(), ratios.end());
+  EXPECT_NEAR(ratios[ratios.size() / 2], 1.0, 0.15);
+  // No budget, no sample: tau as asked.
+  const auto& [view, tau] = randomCuts(1, 6)[0];
+  EXPECT_EQ(budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, 0).tau_px,
+            tau);
+  EXPECT_EQ(budgetCut({}, 0, everything, view, identity, {}, tau, 10).tau_px, tau);
+}
+
 TEST(ClusterLod, IsTheSameForEveryThreadCount) {
   HierarchyOptions one;
   one.threads = 1;

@@ -213,7 +213,7 @@ class PartitionColours : public ::testing::Test {
   PartitionInfo info_;
 };
 
-TEST_F(PartitionColours, Version3RoundTripsColours) {
+TEST_F(PartitionColours, RoundTripsColours) {
   auto file = PartitionFile::open(write(part_));
   ASSERT_TRUE(file.ok()) << file.error().message();
   const PartitionView& v = file->view();
@@ -224,7 +224,7 @@ TEST_F(PartitionColours, Version3RoundTripsColours) {
   }
   Aligned bytes(write(part_));
   const PartitionFileHeader h = bytes.header();
-  EXPECT_EQ(h.version, 3u);
+  EXPECT_EQ(h.version, kPartitionFormatVersion);
   EXPECT_EQ(h.flags, kPartitionHasColors);
   EXPECT_EQ(h.colors.size, 4 * h.vertex_count);
   EXPECT_EQ(h.colors.offset % 16, 0u);
@@ -281,9 +281,9 @@ TEST_F(PartitionColours, TheReaderRefusesABadColoursSectionBehindValidChecksums)
   EXPECT_TRUE(parsePartition(bytes.span()).ok());
 }
 
-// The partition fuzz target's format-3 seeds (tests/fuzz/corpus/partition_file/*_v3.mwpart):
-// METAWALL_WRITE_FUZZ_SEEDS=DIR writes them into DIR; otherwise skipped.
-TEST(VertexColours, WritesTheFormat3FuzzSeedsWhenAsked) {
+// The partition fuzz target's format-4 seeds (tests/fuzz/corpus/partition_file/*_v4.mwpart, with
+// a level sample): METAWALL_WRITE_FUZZ_SEEDS=DIR writes them into DIR; otherwise skipped.
+TEST(VertexColours, WritesTheFormat4FuzzSeedsWhenAsked) {
   const char* dir = std::getenv("METAWALL_WRITE_FUZZ_SEEDS");
   if (dir == nullptr || *dir == '\0') GTEST_SKIP() << "METAWALL_WRITE_FUZZ_SEEDS is not set";
   TriangleMesh grid;
@@ -310,13 +310,15 @@ TEST(VertexColours, WritesTheFormat3FuzzSeedsWhenAsked) {
   ASSERT_TRUE(parts.ok()) << parts.error().message();
   PartitionInfo info;
   info.level_triangles = (*parts)[0].mesh.triangleCount();
-  ASSERT_TRUE(writePartitionFile(std::string(dir) + "/small_v3.mwpart", (*parts)[0], info).ok());
+  const LevelSample sample = sampleLevel((*parts)[0].clusters, 1, 4);
+  ASSERT_TRUE(
+      writePartitionFile(std::string(dir) + "/small_v4.mwpart", (*parts)[0], info, sample).ok());
   Partition plain = (*parts)[0];
   plain.mesh.colors.clear();
   ASSERT_TRUE(
-      writePartitionFile(std::string(dir) + "/small_v3_no_colours.mwpart", plain, info).ok());
+      writePartitionFile(std::string(dir) + "/small_v4_no_colours.mwpart", plain, info).ok());
   info.level_triangles = 0;
-  ASSERT_TRUE(writePartitionFile(std::string(dir) + "/empty_v3.mwpart", Partition{}, info).ok());
+  ASSERT_TRUE(writePartitionFile(std::string(dir) + "/empty_v4.mwpart", Partition{}, info).ok());
 }
 
 TEST(VertexColours, ReadsPlyVertexColoursAsBytesAndFloats) {

@@ -95,10 +95,11 @@ class PartitionFileTest : public testing::Test {
     return bytes;
   }
 
-  // Writes the fixture's partition and returns the file's bytes.
+  // Writes the fixture's partition, with a level sample of two records, and returns the file's
+  // bytes (so the truncation and flipped-byte tests cover the sample too).
   AlignedBytes writeAndRead() {
     const std::string file = path("p.mwpart");
-    const auto status = writePartitionFile(file, partition_, info_);
+    const auto status = writePartitionFile(file, partition_, info_, sample());
     EXPECT_TRUE(status.ok()) << status.error().message();
     return AlignedBytes(readBytes(file));
   }
@@ -125,6 +126,8 @@ class PartitionFileTest : public testing::Test {
     ASSERT_FALSE(view.ok()) << "accepted; expected: " << what;
     EXPECT_NE(view.error().message().find(what), std::string::npos) << view.error().message();
   }
+
+  LevelSample sample() const { return sampleLevel(partition_.clusters, 2, 2); }
 
   fs::path dir_;
   Partition partition_;
@@ -212,17 +215,19 @@ TEST_F(PartitionFileTest, LaysOutAlignedSectionsAfterAFixedHeader) {
   const AlignedBytes bytes = writeAndRead();
   const PartitionFileHeader h = headerOf(bytes);
   EXPECT_EQ(std::memcmp(h.magic, "MWPART\r\n", 8), 0);
-  EXPECT_EQ(h.version, 3u);
-  EXPECT_EQ(h.header_size, 176u);
+  EXPECT_EQ(h.version, 4u);
+  EXPECT_EQ(h.header_size, 192u);
   EXPECT_EQ(h.file_size, bytes.size());
   EXPECT_EQ(h.triangle_count, partition_.mesh.triangleCount());
   EXPECT_EQ(h.vertex_count, partition_.mesh.vertexCount());
   EXPECT_EQ(h.cluster_count, partition_.clusters.size());
-  for (const PartitionSection& s : {h.positions, h.normals, h.indices, h.clusters}) {
+  for (const PartitionSection& s : {h.positions, h.normals, h.indices, h.clusters, h.level_sample}) {
     EXPECT_EQ(s.offset % 16, 0u);
-    EXPECT_GE(s.offset, 176u);
+    EXPECT_GE(s.offset, 192u);
   }
   EXPECT_EQ(h.clusters.size, h.cluster_count * sizeof(ClusterRecord));
+  EXPECT_EQ(h.level_sample.size, 2 * sizeof(ClusterRecord));
+  EXPECT_GE(h.level_sample.offset, h.clusters.offset + h.clusters.size);
 }
 
 TEST_F(PartitionFileTest, RefusesEveryTruncation) {
@@ -235,7 +240,7 @@ TEST_F(PartitionFileTest, RefusesEveryTruncation) {
     const std::string& message = view.error().message();
     if (n < sizeof(PartitionFileHeader)) {
       EXPECT_EQ(message, "truncated: file has " + std::to_string(n) +
-                             " bytes, less than the 176-byte header");
+                             " bytes, less than the 192-byte header");
     } else {
       EXPECT_EQ(message, "truncated: header says " + std::to_string(bytes.size()) +
                              " bytes, file has " + std::to_string(n));
@@ -271,10 +276,10 @@ TEST_F(PartitionFileTest, RefusesWrongMagic) {
 
 TEST_F(PartitionFileTest, NamesAnUnsupportedVersion) {
   AlignedBytes bytes = writeAndRead();
-  const uint32_t version = 4;
+  const uint32_t version = 5;
   std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version, sizeof(version));
-  expectRefused(bytes.span(), "version 4, this build reads 3");
-  expectRefused(bytes.span(12), "version 4, this build reads 3");
+  expectRefused(bytes.span(), "version 5, this build reads 4");
+  expectRefused(bytes.span(12), "version 5, this build reads 4");
 }
 
 TEST_F(PartitionFileTest, RefusesTheOldFormatSayingToRunPrepAgain) {
@@ -287,7 +292,75 @@ TEST_F(PartitionFileTest, RefusesTheOldFormatSayingToRunPrepAgain) {
   std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version2, sizeof(version2));
   expectRefused(bytes.span(),
                 "partition format version 2 (before vertex colours), this build "
-                "reads 3: run metawall-prep again");
+                "reads 4: run metawall-prep again");
+  const uint32_t version3 = 3;  // before the level sample
+  std::memcpy(bytes.data() + offsetof(PartitionFileHeader, version), &version3, sizeof(version3));
+  expectRefused(bytes.span(),
+                "partition format version 3 (before the level sample), this build "
+                "reads 4: run metawall-prep again");
+}
+
+TEST_F(PartitionFileTest, RoundTripsTheLevelSample) {
+  const AlignedBytes bytes = writeAndRead();
+  const auto view = parsePartition(bytes.span());
+  ASSERT_TRUE(view.ok()) << view.error().message();
+  const LevelSample want = sample();
+  ASSERT_EQ(view->level_sample.size(), want.clusters.size());
+  EXPECT_EQ(view->sample_weight, want.weight);
+  for (size_t i = 0; i < want.clusters.size(); ++i)
+    EXPECT_EQ(std::memcmp(&view->level_sample[i], &want.clusters[i], sizeof(ClusterRecord)), 0);
+  // Without a sample the section is {0, 0} and the weight 0.
+  const std::string file = path("bare.mwpart");
+  ASSERT_TRUE(writePartitionFile(file, partition_, info_).ok());
+  auto bare = PartitionFile::open(file);
+  ASSERT_TRUE(bare.ok()) << bare.error().message();
+  EXPECT_TRUE(bare->view().level_sample.empty());
+  EXPECT_EQ(bare->view().sample_weight, 0u);
+}
+
+TEST(LevelSampleTest, TakesEveryMthRecordOfTheFirstShareWeightedByTheDeal) {
+  std::vector<Cluster> share(10);
+  for (uint32_t i = 0; i < share.size(); ++i) share[i].triangle_count = i + 1;
+  const LevelSample all = sampleLevel(share, 3, 16);
+  ASSERT_EQ(all.clusters.size(), 10u);
+  EXPECT_EQ(all.weight, 3u);  // every cluster of renderer 0: every 3rd of the level
+  const LevelSample some = sampleLevel(share, 3, 4);  // m = 3: clusters 0, 3, 6, 9
+  ASSERT_EQ(some.clusters.size(), 4u);
+  EXPECT_EQ(some.weight, 9u);
+  EXPECT_EQ(some.clusters[1].triangle_count, 4u);
+  EXPECT_EQ(some.clusters[3].triangle_count, 10u);
+  EXPECT_TRUE(sampleLevel({}, 3).clusters.empty());
+  EXPECT_EQ(sampleLevel({}, 3).weight, 0u);
+}
+
+TEST_F(PartitionFileTest, RefusesABrokenLevelSampleBehindValidChecksums) {
+  AlignedBytes bytes = writeAndRead();
+  PartitionFileHeader h = headerOf(bytes);
+  h.sample_weight = 0;
+  std::memcpy(bytes.data(), &h, sizeof(h));
+  resign(bytes);
+  expectRefused(bytes.span(), "level sample section");
+
+  bytes = writeAndRead();
+  h = headerOf(bytes);
+  h.level_sample.size -= 4;  // not whole records
+  std::memcpy(bytes.data(), &h, sizeof(h));
+  resign(bytes);
+  expectRefused(bytes.span(), "not whole 120-byte records");
+
+  bytes = writeAndRead();
+  h = headerOf(bytes);
+  ClusterRecord r;
+  std::memcpy(&r, bytes.data() + h.level_sample.offset, sizeof(r));
+  r.parent_error = -1.0f;
+  std::memcpy(bytes.data() + h.level_sample.offset, &r, sizeof(r));
+  resign(bytes);
+  expectRefused(bytes.span(), "level sample record 0: LOD error");
+
+  // The writer refuses what the reader would.
+  LevelSample bad = sample();
+  bad.weight = 0;
+  EXPECT_FALSE(writePartitionFile(path("bad.mwpart"), partition_, info_, bad).ok());
 }
 
 TEST_F(PartitionFileTest, RefusesAMisalignedBuffer) {
@@ -395,7 +468,7 @@ TEST_F(PartitionFileTest, OpenPrefixesParseErrorsWithThePath) {
   const auto opened = PartitionFile::open(file);
   ASSERT_FALSE(opened.ok());
   EXPECT_EQ(opened.error().message(),
-            file + ": truncated: file has 8 bytes, less than the 176-byte header");
+            file + ": truncated: file has 8 bytes, less than the 192-byte header");
 
   std::ofstream(path("empty"), std::ios::binary).flush();
   const auto empty = PartitionFile::open(path("empty"));

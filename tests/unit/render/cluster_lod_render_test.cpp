@@ -92,6 +92,10 @@ struct DataSet {
 Deal writeDeal(const metawall::testing::TempDir& dir, const std::string& name,
                const std::vector<mesh::Partition>& parts, uint64_t level_triangles) {
   Deal deal;
+  // Every renderer of the level holds the same sample of it, as metawall-prep writes (a small one,
+  // so that it is a real subsample of this small mesh).
+  const mesh::LevelSample sample =
+      mesh::sampleLevel(parts[0].clusters, static_cast<uint32_t>(parts.size()), 128);
   auto write = [&](const mesh::Partition& part, uint32_t id, const std::string& file) {
     mesh::PartitionInfo info;
     info.wall_fingerprint = testing::kTestFingerprint;
@@ -100,7 +104,7 @@ Deal writeDeal(const metawall::testing::TempDir& dir, const std::string& name,
     info.renderers_in_level = static_cast<uint32_t>(parts.size());
     info.level_triangles = level_triangles;
     const std::string path = dir.file(file);
-    auto s = mesh::writePartitionFile(path, part, info);
+    auto s = mesh::writePartitionFile(path, part, info, sample);
     EXPECT_TRUE(s.ok()) << s.error().message();
     return path;
   };
@@ -454,6 +458,49 @@ TEST(ClusterLodRender, EveryRendererOfALevelDrawsItsShareOfTheSameCut) {
   std::cout << "[ cluster lod ] " << kShares << " renderers composited vs one: " << colour_differs
             << " colour and " << depth_differs << " depth values differ of " << pixels
             << " pixels (" << drawn << " drawn)\n";
+}
+
+// A triangle budget below what the cut asks for: every renderer of the level raises tau to the
+// same rung (they hold the same level sample), so their shares still composite into one cut,
+// pixel for pixel the one renderer's image of that cut at that tau, with fewer triangles.
+TEST(ClusterLodRender, ATriangleBudgetGivesEveryRendererOfALevelTheSameCoarserCut) {
+  const DataSet& d = dataSet();
+  Level whole = makeLevel(d.whole), shares = makeLevel(d.shares);
+  ASSERT_TRUE(whole.ok(1) && shares.ok(kShares));
+  int budgeted = 0;
+  for (const RandomView& view : randomViews(12, 1, 17)) {
+    ViewRequest request = withLod(view.request, LodMode::kCluster, view.taus[0]);
+    uint64_t free_triangles = 0;
+    renderLevel(shares.front, request, &free_triangles);
+    if (free_triangles < 2000) continue;
+    request.triangle_budget = 0.4 * static_cast<double>(free_triangles);
+    SCOPED_TRACE(::testing::Message() << "coverage " << view.coverage << " budget "
+                                      << request.triangle_budget);
+    std::vector<pixels::ViewportImage> images(kShares);
+    std::vector<double> taus;
+    uint64_t budget_triangles = 0;
+    for (uint32_t r = 0; r < kShares; ++r) {
+      const RenderStats stats = render(*shares.front[r], request, images[r]);
+      taus.push_back(stats.tau_px);
+      budget_triangles += stats.partition_triangles;
+      EXPECT_GT(stats.estimated_triangles, request.triangle_budget);
+    }
+    for (double t : taus) EXPECT_EQ(t, taus[0]);
+    ASSERT_GT(taus[0], view.taus[0]);
+    // Fewer triangles (how near the budget depends on the sample: 128 records here, a few per
+    // cut; the mesh tests check the estimate).
+    EXPECT_LT(budget_triangles, free_triangles);
+    // The same cut as the one renderer draws at that tau without a budget.
+    ViewRequest at_rung = withLod(view.request, LodMode::kCluster, taus[0]);
+    const pixels::ViewportImage one = renderLevel(whole.front, at_rung);
+    const pixels::ViewportImage composited = renderLevel(shares.front, request);
+    size_t differ = 0;
+    for (size_t i = 0; i < one.rgba().size(); ++i)
+      differ += one.rgba()[i] != composited.rgba()[i] || one.depth()[i] != composited.depth()[i];
+    EXPECT_EQ(differ, 0u);
+    ++budgeted;
+  }
+  EXPECT_GE(budgeted, 4);
 }
 
 // Close-ups that the model fills (at least 90% of the pixels drawn), as the fovea of a viewer

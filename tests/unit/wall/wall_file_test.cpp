@@ -77,6 +77,7 @@ TEST(WallFile, FillsDefaults) {
   EXPECT_EQ(wall->fovea_tau_px(), kDefaultFoveaTauPx);
   EXPECT_EQ(wall->target_frame_ms(), 0.0);
   EXPECT_EQ(wall->quality_floor(), kDefaultQualityFloor);
+  EXPECT_EQ(wall->max_triangles_per_px(), kDefaultMaxTrianglesPerPx);
 }
 
 TEST(WallFile, LodAndGovernorFieldsOutOfRangeNameTheirLine) {
@@ -87,6 +88,8 @@ TEST(WallFile, LodAndGovernorFieldsOutOfRangeNameTheirLine) {
             "w.textproto:9:1: target_frame_ms: 70000 must be in [0, 60000] ms (0: no governor)");
   EXPECT_EQ(errorOf(replace(kValid, head, head + "\nquality_floor: 1.5")),
             "w.textproto:9:1: quality_floor: 1.5 must be in (0, 1]");
+  EXPECT_EQ(errorOf(replace(kValid, head, head + "\nmax_triangles_per_px: -2")),
+            "w.textproto:9:1: max_triangles_per_px: -2 must be in (0, 64] triangles per pixel");
   EXPECT_EQ(
       errorOf(replace(kValid, head, head + "\ngaze_prediction { enabled: true lead_ms: 2000 }")),
       "w.textproto:9:1: gaze_prediction.lead_ms: 2000 must be in [0, 1000] ms (0: measured)");

@@ -31,6 +31,7 @@
 #include <glm/vec3.hpp>
 
 #include "metawall/core/result.h"
+#include "metawall/mesh/culling.h"
 #include "metawall/mesh/marching_cubes.h"
 #include "metawall/mesh/partition_file.h"
 #include "metawall/mesh/partitioner.h"
@@ -131,5 +132,26 @@ double projectedErrorPx(const glm::vec3& center, float radius, float error, cons
 // True when the cluster is part of the cut for tau_px (> 0): its own projected error is at
 // most tau_px and its parent's is above it.
 bool lodSelected(const ClusterRecord& cluster, const LodView& view, double tau_px);
+
+// The triangle budget's tau ladder: tau_px · kBudgetTauStep^k for k = 0 .. kBudgetTauSteps, so
+// each rung cuts a cut's triangles to about 0.71 of the last and the last to about 1/256.
+inline constexpr double kBudgetTauStep = 1.189207115002721;  // 2^(1/4)
+inline constexpr int kBudgetTauSteps = 32;
+
+struct BudgetCut {
+  double tau_px = 0;                // the rung chosen
+  double estimated_triangles = 0;   // the sample's estimate of the level's cut at it, in view
+  double unbudgeted_triangles = 0;  // the same at tau_px itself (rung 0)
+};
+
+// The finest rung of the ladder above whose cut, estimated from a level sample (LevelSample:
+// `weight` times the triangles of the sampled clusters that are in the cut, visible in `cull`
+// and not inside any of `masked`, projected with clip_from_model), has at most
+// budget_triangles; the last rung when none has. A budget <= 0 or an empty sample: tau_px.
+// Every renderer of a level holds the same sample, so for the same view and budget they all get
+// the same rung, and their shares join into one crack-free cut. O(sample), pure.
+BudgetCut budgetCut(std::span<const ClusterRecord> sample, uint32_t weight, const CullView& cull,
+                    const LodView& lod, const glm::dmat4& clip_from_model,
+                    std::span<const NdcRect> masked, double tau_px, double budget_triangles);
 
 }  // namespace metawall::mesh

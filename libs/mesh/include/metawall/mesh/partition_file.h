@@ -3,14 +3,16 @@
 // every field is checked before the renderer trusts it: the file comes from disk, so nothing in
 // it may trip an assert or cause an out-of-bounds read.
 //
-// Layout (version 3, little-endian; this build supports only little-endian hosts):
-//   [0, 176)        PartitionFileHeader
+// Layout (version 4, little-endian; this build supports only little-endian hosts):
+//   [0, 192)        PartitionFileHeader
 //   positions       vertex_count × float3 (12 bytes)        } each section starts at an offset
 //   normals         vertex_count × float3                   } that is a multiple of 16, in this
 //   indices         3 × triangle_count × u32                } order; gaps between sections are
 //   clusters        cluster_count × ClusterRecord (120 bytes)} zero padding
 //   colors          vertex_count × u32 RGBA8 (0xAABBGGRR), only with kPartitionHasColors; without
 //                   it the section is {0, 0}
+//   level_sample    ClusterRecords sampled evenly from the whole level (LevelSample), the same
+//                   in every renderer's file of the level; {0, 0} without a sample
 // The payload CRC32 (zlib) covers [header_size, file_size), padding included; the header CRC32
 // covers the header up to its own field. So any single changed byte is detected.
 #pragma once
@@ -19,6 +21,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <vector>
 
 #include <glm/vec3.hpp>
 
@@ -29,9 +32,10 @@ namespace metawall::mesh {
 
 inline constexpr char kPartitionMagic[8] = {'M', 'W', 'P', 'A', 'R', 'T', '\r', '\n'};
 // Version 2 added the cluster LOD hierarchy to every cluster record, version 3 the optional
-// per-vertex colours (and the header's colors section); version 1 and 2 files are refused with a
+// per-vertex colours (and the header's colors section), version 4 the level sample (and the
+// header's level_sample section and sample_weight); version 1 to 3 files are refused with a
 // message that says to run metawall-prep again.
-inline constexpr uint32_t kPartitionFormatVersion = 3;
+inline constexpr uint32_t kPartitionFormatVersion = 4;
 // PartitionFileHeader::flags: the file has a colors section (one RGBA8 per vertex).
 inline constexpr uint32_t kPartitionHasColors = 1u << 0;
 // Every section offset is a multiple of this, and parsePartition requires the buffer itself to be
@@ -81,13 +85,31 @@ static_assert(sizeof(ClusterRecord) == 120 && alignof(ClusterRecord) == 4);
 // The record of `cluster` as the file stores it.
 ClusterRecord toClusterRecord(const Cluster& cluster);
 
+// A sample of a whole level's clusters that every renderer of the level holds alike, so that all
+// of them can estimate the level's cut from it and agree on the estimate (the triangle budget,
+// partition_renderer.h). metawall-prep takes every m-th cluster of the level's first renderer's
+// share: with the deal of cluster g to renderer g mod n, that is every (m·n)-th cluster of the
+// level in deal order, so every depth is sampled evenly and each record stands for weight = m·n
+// clusters of the level. The records are that renderer's (first_triangle counts in its file, not
+// in this one; nothing here reads it). Empty (weight 0): no sample.
+struct LevelSample {
+  std::vector<ClusterRecord> clusters;
+  uint32_t weight = 0;
+};
+
+// The sample of at most max_records records of the level whose first renderer's share has
+// `first_share` clusters, out of renderers_in_level renderers: every m-th of first_share, m the
+// smallest that gives at most max_records (weight m·renderers_in_level). Empty for an empty share.
+LevelSample sampleLevel(std::span<const Cluster> first_share, uint32_t renderers_in_level,
+                        size_t max_records = 4096);
+
 // A byte range of the file: [offset, offset + size), offsets from the start of the file.
 struct PartitionSection {
   uint64_t offset;
   uint64_t size;
 };
 
-// The fixed header at the start of every partition file: exact on-disk layout (176 bytes).
+// The fixed header at the start of every partition file: exact on-disk layout (192 bytes).
 // Read with memcpy; exposed for tools and tests that inspect or patch files.
 struct PartitionFileHeader {
   char magic[8];                // kPartitionMagic
@@ -99,7 +121,7 @@ struct PartitionFileHeader {
   uint32_t level;               // PartitionInfo::level
   uint32_t renderer_id;         // PartitionInfo::renderer_id
   uint32_t renderers_in_level;  // PartitionInfo::renderers_in_level
-  uint32_t reserved;            // 0
+  uint32_t sample_weight;       // LevelSample::weight: 0 exactly when level_sample is {0, 0}
   uint64_t level_triangles;     // PartitionInfo::level_triangles
   uint64_t triangle_count;
   uint64_t vertex_count;
@@ -108,12 +130,13 @@ struct PartitionFileHeader {
   PartitionSection normals;
   PartitionSection indices;
   PartitionSection clusters;
-  PartitionSection colors;  // {0, 0} unless flags has kPartitionHasColors
+  PartitionSection colors;        // {0, 0} unless flags has kPartitionHasColors
+  PartitionSection level_sample;  // LevelSample::clusters, after the colours; {0, 0}: none
   uint64_t file_size;       // bytes of the whole file
   uint32_t payload_crc32;   // zlib crc32 of bytes [header_size, file_size)
   uint32_t header_crc32;    // zlib crc32 of bytes [0, offsetof(PartitionFileHeader, header_crc32))
 };
-static_assert(sizeof(PartitionFileHeader) == 176);
+static_assert(sizeof(PartitionFileHeader) == 192);
 
 // Writes `partition` and `info` as a partition file at `path`, replacing any file there. The
 // caller writes into a temporary directory and renames the directory when every file is
@@ -121,10 +144,11 @@ static_assert(sizeof(PartitionFileHeader) == 176);
 // parsePartition would refuse: normals (or colours, when present) not one per vertex, an index
 // count not a multiple of 3, an index >= vertex count, a cluster range outside the triangles, a
 // non-finite float, or info with renderers_in_level 0, an unknown layout or level_triangles below
-// the partition's triangle count. I/O errors name the path and the errno text; a failed write may
-// leave a partial file behind.
+// the partition's triangle count, or a sample with a non-finite bound, an error that shrinks
+// towards the root or a weight of 0 with records (or records without a weight). I/O errors name
+// the path and the errno text; a failed write may leave a partial file behind.
 core::Status writePartitionFile(const std::string& path, const Partition& partition,
-                                const PartitionInfo& info);
+                                const PartitionInfo& info, const LevelSample& sample = {});
 
 // A validated partition, read in place: every span points into the buffer given to
 // parsePartition (or the mapping of a PartitionFile) and is valid as long as that is.
@@ -135,6 +159,10 @@ struct PartitionView {
   std::span<const uint32_t> indices;              // 3 per triangle, each < positions.size()
   std::span<const ClusterRecord> clusters;        // ranges inside the triangles
   std::span<const uint32_t> colors;  // one RGBA8 (0xAABBGGRR) per vertex, or empty: no colours
+  // The level sample (LevelSample; its first_triangle fields are not this file's): empty, with
+  // sample_weight 0, when the file has none.
+  std::span<const ClusterRecord> level_sample;
+  uint32_t sample_weight = 0;
   uint32_t payload_crc32 = 0;        // the header's payload CRC32, verified; manifests record it
 
   size_t triangleCount() const { return indices.size() / 3; }
@@ -144,12 +172,13 @@ struct PartitionView {
 // the view). Checks, in this order: the buffer is aligned to kPartitionAlignment; magic; version
 // ("partition format version 1 ... run metawall-prep again", the same for 2); the size holds a
 // header; header size and header CRC; the file size the header states equals bytes.size()
-// ("truncated: header says 1234 bytes, file has 1000"); no flag but kPartitionHasColors is set and
-// the reserved field is 0; info is consistent; every section lies inside the buffer after the
+// ("truncated: header says 1234 bytes, file has 1000"); no flag but kPartitionHasColors is set;
+// info is consistent; every section lies inside the buffer after the
 // header, is 16-byte aligned, in order, and its size matches its count (the colors section {0, 0}
-// without the flag, vertex_count u32 after the clusters with it);
+// without the flag, vertex_count u32 after the clusters with it; the level sample after those,
+// whole records, {0, 0} exactly when sample_weight is 0);
 // the payload CRC; every index < vertex count; every cluster range lies inside the triangles; every
-// float is finite. The error says which check failed and with which values. Reads every byte
+// float is finite; errors grow towards the root (the sample's too). The error says which check failed and with which values. Reads every byte
 // once or twice; never reads outside `bytes`; thread-safe.
 core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes);
 

@@ -38,6 +38,9 @@ struct MergedPartition {
   std::vector<ClusterRecord> clusters;
   // One RGBA8 per vertex, or empty when the parts have no colours.
   std::vector<uint32_t> colors;
+  // Part 0's level sample and its weight (every part of a level holds the same).
+  std::vector<ClusterRecord> level_sample;
+  uint32_t sample_weight = 0;
 
   // The merge as a PartitionView (payload_crc32 0: it was never a file).
   PartitionView view() const;

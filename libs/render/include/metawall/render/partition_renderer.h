@@ -164,6 +164,12 @@ struct ViewRequest {
   // this viewport's own pixels (each placement.scale wall pixels wide) and its parent's is above.
   LodMode lod = LodMode::kExact;
   double tau_px = 0.5;
+  // kCluster only: the level's triangle budget for this view (all its renderers together). When
+  // > 0, tau_px is raised along mesh::budgetCut's ladder to the finest rung at which the level
+  // sample (mesh::LevelSample) estimates the level's cut in view within it; every renderer of the
+  // level holds the same sample and is given the same budget, so all draw one cut. A partition
+  // without a sample draws at tau_px. 0: no budget.
+  double triangle_budget = 0;
 };
 
 struct RenderStats {
@@ -174,6 +180,11 @@ struct RenderStats {
   // Clusters of pass 1, and the clusters of this renderer's share (ViewRequest::deal_rank of
   // deal_count), drawn or not.
   uint64_t clusters_drawn = 0, clusters_total = 0;
+  // kCluster: the tau the cut used (ViewRequest::tau_px, or the budget's rung); 0 with kExact.
+  double tau_px = 0;
+  // With a triangle budget: the level sample's estimate of the level's cut in view at
+  // ViewRequest::tau_px, before the budget (the whole level's, all renderers together); else 0.
+  double estimated_triangles = 0;
   double render_ms = 0;    // culling, drawing and glFinish
   double readback_ms = 0;  // reading colour and depth into the image, row flip included
 };

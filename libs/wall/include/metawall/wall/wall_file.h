@@ -41,6 +41,7 @@ inline constexpr uint32_t kDefaultFrameDeadlineMs = 500;
 inline constexpr uint32_t kDefaultStaleAfterMs = 2000;
 inline constexpr double kDefaultFoveaTauPx = 0.5;
 inline constexpr double kDefaultQualityFloor = 0.25;
+inline constexpr double kDefaultMaxTrianglesPerPx = 1.0;
 // The web handheld's phones (WebHandheld): devices first_device .. first_device + max_phones - 1.
 inline constexpr uint32_t kDefaultWebFirstDevice = 100;
 inline constexpr uint32_t kDefaultWebMaxPhones = 8;
