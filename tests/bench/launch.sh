@@ -46,7 +46,7 @@ images=--no-images
 launch() {  # launch NAME MODE FRAMES [metawall-launch flags...]
   local t0 t1
   t0=$(date +%s.%N)
-  "$bin/metawall-launch" --wall "$wall" --dataset "$data" --out "$out/$1" --mode "$2" \
+  "$bin/metawall-launch" --wall "${WALL:-$wall}" --dataset "$data" --out "$out/$1" --mode "$2" \
     --frames "$3" --gaze "${GAZE:-orbit}" --no-progress --no-movie $images --deadline-ms 120000 \
     --ready-timeout 300 "${@:4}" >"$out/$1.log" 2>&1 || {
     echo "metawall-launch ($1) failed; the end of $out/$1.log:"
@@ -90,6 +90,10 @@ nocull_stride=$((frames / nocull_frames))
 launch fullres fullres "$half" --orbit-stride "$baseline_stride" --lod exact
 launch foveated foveated "$frames"
 launch fullres2 fullres "$half" --orbit-stride "$baseline_stride" --lod exact
+# tau alone, without the triangle budget (max_triangles_per_px at its largest): what the budget
+# takes off the frames where a viewport holds much of the model.
+{ cat "$wall"; echo "max_triangles_per_px: 64"; } >"$out/paper-uncapped.textproto"
+WALL="$out/paper-uncapped.textproto" launch uncapped foveated "$frames"
 # The paper's flat timings were measured with every renderer drawing its whole partition of the
 # exact LODs: the same orbit without culling (fewer frames: each draws every triangle it has).
 launch nocull foveated "$nocull_frames" --no-cull --orbit-stride "$nocull_stride" --lod exact
@@ -229,6 +233,17 @@ busiest = [f["renderer_cpu_ms_max"] for f in fov["frames"][warm:] if f.get("rend
 print(f"(LOD a) cluster LOD over the orbit: frame time p99/median {pct(steady, 0.99) / fmed:.2f} "
       f"(goal <= 1.3), slowest/median {steady[-1] / fmed:.2f} (goal <= 2), CV {100 * cv(steady):.1f}%; "
       f"busiest renderer's CPU time CV {100 * cv(busiest):.1f}% (goal <= 10%)")
+unc = json.load(open(sys.argv[1].replace("/foveated/", "/uncapped/")))
+us = sorted(frame_ms(unc, warm))
+ub = [f["renderer_cpu_ms_max"] for f in unc["frames"][warm:] if f.get("renderer_cpu_ms_max")]
+print(f"        without the triangle budget (tau alone): p99/median {pct(us, 0.99) / median(us):.2f}, "
+      f"slowest/median {us[-1] / median(us):.2f}, busiest renderer's CPU time CV "
+      f"{100 * cv(ub):.1f}%; median frame {median(us):.1f} ms against {fmed:.1f} ms with it")
+# Where the orbit's gaze leaves the fovea without the model, a frame costs the periphery alone.
+empty = sum(1 for f in fov["frames"][warm:]
+            if sum(r["triangles_drawn"] for r in f["renderers"] if r["level"] == 0) == 0)
+print(f"        frames whose fovea holds nothing of the model: {empty} of "
+      f"{len(fov['frames'][warm:])}")
 em = median(frame_ms(exact, warm_base))
 cm = median(frame_ms(fcl, warm_base))
 print(f"(LOD b) foveated cluster median {fmed:.1f} ms against fullres exact {bm:.1f} ms: "
@@ -258,11 +273,12 @@ python3 tests/bench/fovea_quality.py "$out/quality_fov" "$out/quality_full" \
 # The runs side by side in one picture, one column each, in the order they ran (the probe only
 # sizes the others). A missing matplotlib costs the picture, not the bench.
 plot_args=()
-for run in fullres foveated fullres2 nocull exact fullres_cluster governor step_free step; do
+for run in fullres foveated fullres2 uncapped nocull exact fullres_cluster governor step_free step; do
   [ -f "$out/$run/stats.json" ] || continue
   case $run in
     fullres) label="fullres (before)" ;;
     fullres2) label="fullres (after)" ;;
+    uncapped) label="foveated, no triangle budget" ;;
     nocull) label="foveated, no culling" ;;
     exact) label="foveated, exact LOD" ;;
     fullres_cluster) label="fullres, cluster LOD" ;;
@@ -283,6 +299,6 @@ if [ ${#plot_args[@]} -gt 0 ]; then
   fi
 fi
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then
-  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,nocull,exact,fullres_cluster,governor,step_free,step}/{tiles,wall} \
+  rm -rf "$out/probe" "$out"/{foveated,fullres,fullres2,uncapped,nocull,exact,fullres_cluster,governor,step_free,step}/{tiles,wall} \
     "$out"/quality_{fov,full} "$data"
 fi

@@ -35,7 +35,9 @@ class FoveatedStack : public ::testing::TestWithParam<const char*> {};
 TEST_P(FoveatedStack, FoveaEqualsTheFullResolutionFrameOfTheSameView) {
   if (!haveStackBinaries()) GTEST_SKIP() << "the stack's programs are not all built (build/bin)";
   const std::string lod = GetParam();
-  const StackData data = makeStackData(128, 96, 20000);
+  // The triangle budget at its largest: the fovea then draws tau's cut, as fullres does (with a
+  // budget of one triangle per pixel this model's cut would be coarsened in the fovea only).
+  const StackData data = makeStackData(128, 96, 20000, "max_triangles_per_px: 64\n");
   ASSERT_TRUE(data.error.empty()) << data.error;
   // The gaze on the model: centred, off centre, and with the fovea clamped at the top and the
   // bottom edge of the wall (the model stood up: its z axis down the wall); turned and zoomed in.

@@ -60,7 +60,9 @@ class ViewersExact : public ::testing::TestWithParam<const char*> {};
 TEST_P(ViewersExact, EachViewersFoveaEqualsTheFullResolutionFrameWithTwoAndThreeViewers) {
   if (!haveStackBinaries()) GTEST_SKIP() << "the stack's programs are not all built (build/bin)";
   const std::string lod = GetParam();
-  const StackData data = makeStackData(128, 96, 20000, "max_viewers: 3\n");
+  // The triangle budget at its largest, as in the single viewer's exactness test.
+  const StackData data =
+      makeStackData(128, 96, 20000, "max_viewers: 3\nmax_triangles_per_px: 64\n");
   ASSERT_TRUE(data.error.empty()) << data.error;
   // Viewer 2 looks where viewer 0 does in the first frames: two viewers in effect (its fovea
   // adds nothing), then three.

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <string>
 
 #include "render_fixture.h"
 
@@ -84,9 +85,10 @@ TEST_F(BadInput, RejectsWrongMagic) {
 
 TEST_F(BadInput, RejectsWrongVersion) {
   std::string bad = bytes_;
-  const uint32_t version = 4;
+  const uint32_t version = mesh::kPartitionFormatVersion + 1;
   std::memcpy(bad.data() + offsetof(mesh::PartitionFileHeader, version), &version, 4);
-  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad), "version 4");
+  expectRefused(metawall::testing::writeFile(dir_.file("version.mwpart"), bad),
+                "version " + std::to_string(version));
 }
 
 TEST_F(BadInput, RefusesAPartitionOfTheOldFormatSayingToRunPrepAgain) {
