@@ -63,9 +63,10 @@ core::Status checkBounds(const char* what, size_t i, const ClusterRecord& c) {
 // The level sample's records and weight (the writer's and the reader's check).
 core::Status checkSample(std::span<const ClusterRecord> sample, uint32_t weight) {
   if (sample.empty() != (weight == 0)) {
-    return core::Error(fmt::format("level sample of {} records with weight {}: a sample needs a "
-                                   "weight and a weight needs a sample",
-                                   sample.size(), weight));
+    return core::Error(
+        fmt::format("level sample of {} records with weight {}: a sample needs a "
+                    "weight and a weight needs a sample",
+                    sample.size(), weight));
   }
   for (size_t i = 0; i < sample.size(); ++i) {
     if (auto ok = checkBounds("level sample record", i, sample[i]); !ok) return ok;
@@ -395,9 +396,9 @@ core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes) {
       return core::Error(fmt::format("level sample section: {} bytes, not whole {}-byte records",
                                      h.level_sample.size, sizeof(ClusterRecord)));
     }
-    auto section_end = checkSection("level sample", h.level_sample,
-                                    h.level_sample.size / sizeof(ClusterRecord),
-                                    sizeof(ClusterRecord), end, size);
+    auto section_end =
+        checkSection("level sample", h.level_sample, h.level_sample.size / sizeof(ClusterRecord),
+                     sizeof(ClusterRecord), end, size);
     if (!section_end) return section_end.error();
   }
 

@@ -170,9 +170,9 @@ class Validator {
     }
     if (wall.max_triangles_per_px() == 0) wall.set_max_triangles_per_px(kDefaultMaxTrianglesPerPx);
     if (!(wall.max_triangles_per_px() > 0 && wall.max_triangles_per_px() <= 64)) {
-      return fail(where(t, wall, "max_triangles_per_px"), "max_triangles_per_px",
-                  fmt::format("{} must be in (0, 64] triangles per pixel",
-                              wall.max_triangles_per_px()));
+      return fail(
+          where(t, wall, "max_triangles_per_px"), "max_triangles_per_px",
+          fmt::format("{} must be in (0, 64] triangles per pixel", wall.max_triangles_per_px()));
     }
     if (wall.max_viewers() == 0) wall.set_max_viewers(1);
     if (wall.max_viewers() > static_cast<uint32_t>(kMaxViewers)) {

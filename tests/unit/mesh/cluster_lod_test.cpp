@@ -277,15 +277,15 @@ TEST(ClusterLod, TheLevelSampleEstimatesTheCutAndTheBudgetPicksTheFinestRungWith
   for (const auto& [view, tau] : randomCuts(60, 5)) {
     const double exact = levelTriangles(view, tau);
     if (exact < 8000) continue;  // a few clusters' worth: the sample cannot see it finely
-    const BudgetCut free = budgetCut(sample.clusters, sample.weight, everything, view, identity,
-                                     {}, tau, 1e12);
+    const BudgetCut free =
+        budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, 1e12);
     EXPECT_EQ(free.tau_px, tau);
     ratios.push_back(free.unbudgeted_triangles / exact);
     // A sample of a few records per cut: each estimate within 40%, their median (below) closer.
     EXPECT_NEAR(ratios.back(), 1.0, 0.4) << "tau " << tau;
     const double budget = 0.4 * free.unbudgeted_triangles;
-    const BudgetCut cut = budgetCut(sample.clusters, sample.weight, everything, view, identity,
-                                    {}, tau, budget);
+    const BudgetCut cut =
+        budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, budget);
     EXPECT_GT(cut.tau_px, tau);
     EXPECT_EQ(cut.unbudgeted_triangles, free.unbudgeted_triangles);
     // Within the budget, unless even the ladder's last rung (the roots, which nothing coarsens)
@@ -306,8 +306,9 @@ TEST(ClusterLod, TheLevelSampleEstimatesTheCutAndTheBudgetPicksTheFinestRungWith
   EXPECT_NEAR(ratios[ratios.size() / 2], 1.0, 0.15);
   // No budget, no sample: tau as asked.
   const auto& [view, tau] = randomCuts(1, 6)[0];
-  EXPECT_EQ(budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, 0).tau_px,
-            tau);
+  EXPECT_EQ(
+      budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, 0).tau_px,
+      tau);
   EXPECT_EQ(budgetCut({}, 0, everything, view, identity, {}, tau, 10).tau_px, tau);
 }
 

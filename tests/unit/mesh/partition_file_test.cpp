@@ -221,7 +221,8 @@ TEST_F(PartitionFileTest, LaysOutAlignedSectionsAfterAFixedHeader) {
   EXPECT_EQ(h.triangle_count, partition_.mesh.triangleCount());
   EXPECT_EQ(h.vertex_count, partition_.mesh.vertexCount());
   EXPECT_EQ(h.cluster_count, partition_.clusters.size());
-  for (const PartitionSection& s : {h.positions, h.normals, h.indices, h.clusters, h.level_sample}) {
+  for (const PartitionSection& s :
+       {h.positions, h.normals, h.indices, h.clusters, h.level_sample}) {
     EXPECT_EQ(s.offset % 16, 0u);
     EXPECT_GE(s.offset, 192u);
   }

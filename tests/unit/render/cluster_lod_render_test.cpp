@@ -474,8 +474,8 @@ TEST(ClusterLodRender, ATriangleBudgetGivesEveryRendererOfALevelTheSameCoarserCu
     renderLevel(shares.front, request, &free_triangles);
     if (free_triangles < 2000) continue;
     request.triangle_budget = 0.4 * static_cast<double>(free_triangles);
-    SCOPED_TRACE(::testing::Message() << "coverage " << view.coverage << " budget "
-                                      << request.triangle_budget);
+    SCOPED_TRACE(::testing::Message()
+                 << "coverage " << view.coverage << " budget " << request.triangle_budget);
     std::vector<pixels::ViewportImage> images(kShares);
     std::vector<double> taus;
     uint64_t budget_triangles = 0;

@@ -132,9 +132,9 @@ struct PartitionFileHeader {
   PartitionSection clusters;
   PartitionSection colors;        // {0, 0} unless flags has kPartitionHasColors
   PartitionSection level_sample;  // LevelSample::clusters, after the colours; {0, 0}: none
-  uint64_t file_size;       // bytes of the whole file
-  uint32_t payload_crc32;   // zlib crc32 of bytes [header_size, file_size)
-  uint32_t header_crc32;    // zlib crc32 of bytes [0, offsetof(PartitionFileHeader, header_crc32))
+  uint64_t file_size;             // bytes of the whole file
+  uint32_t payload_crc32;         // zlib crc32 of bytes [header_size, file_size)
+  uint32_t header_crc32;  // zlib crc32 of bytes [0, offsetof(PartitionFileHeader, header_crc32))
 };
 static_assert(sizeof(PartitionFileHeader) == 192);
 
@@ -163,7 +163,7 @@ struct PartitionView {
   // sample_weight 0, when the file has none.
   std::span<const ClusterRecord> level_sample;
   uint32_t sample_weight = 0;
-  uint32_t payload_crc32 = 0;        // the header's payload CRC32, verified; manifests record it
+  uint32_t payload_crc32 = 0;  // the header's payload CRC32, verified; manifests record it
 
   size_t triangleCount() const { return indices.size() / 3; }
 };
@@ -178,8 +178,9 @@ struct PartitionView {
 // without the flag, vertex_count u32 after the clusters with it; the level sample after those,
 // whole records, {0, 0} exactly when sample_weight is 0);
 // the payload CRC; every index < vertex count; every cluster range lies inside the triangles; every
-// float is finite; errors grow towards the root (the sample's too). The error says which check failed and with which values. Reads every byte
-// once or twice; never reads outside `bytes`; thread-safe.
+// float is finite; errors grow towards the root (the sample's too). The error says which check
+// failed and with which values. Reads every byte once or twice; never reads outside `bytes`;
+// thread-safe.
 core::Result<PartitionView> parsePartition(std::span<const std::byte> bytes);
 
 // A partition file opened for a renderer: one read-only private mapping of the whole file,
