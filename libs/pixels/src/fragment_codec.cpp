@@ -68,7 +68,9 @@ size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlaceme
   out.set_y(static_cast<uint32_t>(box.y));
   out.set_width(static_cast<uint32_t>(box.width));
   out.set_height(static_cast<uint32_t>(box.height));
-  if (all_vacant) {
+  // Only the image's drawn box can hold pixels that are not vacant.
+  const PixelBox& drawn = image.drawnBox();
+  if (all_vacant || drawn.empty()) {
     out.set_empty(true);
     return 0;
   }
@@ -76,11 +78,13 @@ size_t FragmentEncoder::encode(const ViewportImage& image, const ViewportPlaceme
   const uint32_t* rgba = image.rgba().data();
   const uint32_t* depth = image.depth().data();
   size_t pixels = 0;
-  for (int y = box.y; y < box.bottom(); ++y) {
-    // The columns of this row that land on some tile: the union of the tiles' column ranges.
+  for (int y = std::max(box.y, drawn.y0); y < std::min(box.bottom(), drawn.y1); ++y) {
+    // The columns of this row that land on some tile: the union of the tiles' column ranges,
+    // within the drawn box.
     spans_.clear();
     for (const wall::Rect& r : rects_) {
-      if (y >= r.y && y < r.bottom()) spans_.push_back({r.x, r.right()});
+      const int x0 = std::max(r.x, drawn.x0), x1 = std::min(r.right(), drawn.x1);
+      if (y >= r.y && y < r.bottom() && x0 < x1) spans_.push_back({x0, x1});
     }
     if (spans_.empty()) continue;
     std::sort(spans_.begin(), spans_.end(),

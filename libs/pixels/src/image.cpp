@@ -39,15 +39,44 @@ ViewportImage::ViewportImage(int width, int height) {
 
 void ViewportImage::resize(int width, int height) {
   assert(width >= 0 && height >= 0);
+  if (width == width_ && height == height_) return;
   width_ = width;
   height_ = height;
   rgba_.resize(pixelCount());
   depth_.resize(pixelCount());
+  drawn_ = whole();
 }
 
 void ViewportImage::clear() {
-  std::fill(rgba_.begin(), rgba_.end(), 0u);
-  std::fill(depth_.begin(), depth_.end(), kFarDepth);
+  if (drawn_ == whole()) {
+    std::fill(rgba_.begin(), rgba_.end(), 0u);
+    std::fill(depth_.begin(), depth_.end(), kFarDepth);
+  } else if (!drawn_.empty()) {
+    const auto n = static_cast<size_t>(drawn_.x1 - drawn_.x0);
+    for (int y = drawn_.y0; y < drawn_.y1; ++y) {
+      const size_t at = index(drawn_.x0, y);
+      std::fill_n(rgba_.begin() + static_cast<std::ptrdiff_t>(at), n, 0u);
+      std::fill_n(depth_.begin() + static_cast<std::ptrdiff_t>(at), n, kFarDepth);
+    }
+  }
+  drawn_ = {};
+}
+
+void ViewportImage::grow(const PixelBox& box) {
+  const PixelBox b{std::max(box.x0, 0), std::max(box.y0, 0), std::min(box.x1, width_),
+                   std::min(box.y1, height_)};
+  if (b.empty()) return;
+  if (drawn_.empty()) {
+    drawn_ = b;
+  } else {
+    drawn_ = {std::min(drawn_.x0, b.x0), std::min(drawn_.y0, b.y0), std::max(drawn_.x1, b.x1),
+              std::max(drawn_.y1, b.y1)};
+  }
+}
+
+ViewportImage::Arrays ViewportImage::drawInto(const PixelBox& box) {
+  grow(box);
+  return {{rgba_.data(), pixelCount()}, {depth_.data(), pixelCount()}};
 }
 
 }  // namespace metawall::pixels

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include <fmt/format.h>
 #include <glm/gtc/type_ptr.hpp>
@@ -104,6 +105,30 @@ PixelRect boundingBox(const PixelRect& a, const PixelRect& b) {
   return {std::min(a.x0, b.x0), std::min(a.y0, b.y0), std::max(a.x1, b.x1), std::max(a.y1, b.y1)};
 }
 
+// The pixels of a w x h image that a box of model space (projected with clip_from_model, the
+// image's own projection) can cover, with a pixel to spare for rounding: the whole image when a
+// corner lies behind the eye.
+PixelRect projectedPixels(const glm::dmat4& clip_from_model, const glm::vec3& lo,
+                          const glm::vec3& hi, int w, int h) {
+  double x0 = std::numeric_limits<double>::max(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const glm::dvec4 c =
+        clip_from_model * glm::dvec4((corner & 1) ? hi.x : lo.x, (corner & 2) ? hi.y : lo.y,
+                                     (corner & 4) ? hi.z : lo.z, 1.0);
+    if (!(c.w > 1e-9)) return {0, 0, w, h};
+    const double px = (c.x / c.w + 1.0) * 0.5 * w, py = (1.0 - c.y / c.w) * 0.5 * h;
+    x0 = std::min(x0, px);
+    x1 = std::max(x1, px);
+    y0 = std::min(y0, py);
+    y1 = std::max(y1, py);
+  }
+  auto clampTo = [](double v, int limit) {
+    return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(limit)));
+  };
+  return {clampTo(std::floor(x0) - 1, w), clampTo(std::floor(y0) - 1, h),
+          clampTo(std::ceil(x1) + 1, w), clampTo(std::ceil(y1) + 1, h)};
+}
+
 // Where the w x h image lies in the framebuffer, in GL coordinates (origin bottom-left): (0, 0)
 // for a w x h framebuffer; the image's place on the plane when drawing on the whole plane.
 struct GlOrigin {
@@ -199,6 +224,7 @@ struct PartitionRenderer::State {
   std::vector<ExclusionPixels> exclusions;       // higher_level_px, then request.exclusions
   std::vector<mesh::TriangleRange> ranges;       // pass 1: stencil 0, plain depth
   std::vector<mesh::TriangleRange> band_ranges;  // pass 2: stencil 2, pushed-back depth
+  PixelRect drawn;  // the image pixels the clusters of both passes can cover (cullForPasses)
   std::vector<GLsizei> counts;
   std::vector<const void*> offsets;
 
@@ -406,6 +432,12 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   State& st = *this;
   st.ranges.clear();
   st.band_ranges.clear();
+  st.drawn = {};
+  auto draws = [&](const mesh::ClusterRecord& c) {
+    if (st.drawn.x0 == 0 && st.drawn.y0 == 0 && st.drawn.x1 == w && st.drawn.y1 == h) return;
+    st.drawn =
+        boundingBox(st.drawn, projectedPixels(clip_from_model, c.bounds_min, c.bounds_max, w, h));
+  };
   const size_t first = request.deal_rank, step = request.deal_count, n = st.clusters.size();
   const bool any_push =
       std::any_of(st.exclusions.begin(), st.exclusions.end(),
@@ -447,10 +479,13 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
   };
   if (!request.cull) {
     // No frustum or cone tests, but the LOD cut still holds: it decides what the surface is.
+    // The paper's method: the whole viewport is cleared, drawn and read back.
+    st.drawn = {0, 0, w, h};
     for (size_t i = first; i < n; i += step) {
       const mesh::ClusterRecord& c = st.clusters[i];
       if (c.triangle_count == 0 || !inCut(c)) continue;
       appendCluster(st.ranges, c);
+      draws(c);
       ++stats.clusters_drawn;
     }
     if (!any_push) return;
@@ -495,12 +530,14 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
           });
       if (!masked) {
         appendCluster(st.ranges, c);
+        draws(c);
         ++stats.clusters_drawn;
       }
     }
     for (const mesh::CullView& sv : strip_views) {
       if (mesh::clusterVisible(c, sv)) {
         appendCluster(st.band_ranges, c);
+        draws(c);
         break;
       }
     }
@@ -620,7 +657,7 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
           ? (st.clusters.size() - request.deal_rank + request.deal_count - 1) / request.deal_count
           : 0;
   if (st.indices.get() != 0) st.cullForPasses(request, projection, clip_from_model, w, h, stats);
-  if (st.ranges.empty() && st.band_ranges.empty()) {
+  if ((st.ranges.empty() && st.band_ranges.empty()) || st.drawn.empty()) {
     // Nothing can reach a pixel: the image is all vacant whatever the stencil holds, so GL is
     // left alone (no clear, no draw, no readback). A renderer whose share of the model lies
     // outside its viewport -- most of level 0's, wherever the viewer looks -- then costs next
@@ -663,9 +700,14 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
 
   glBindFramebuffer(GL_FRAMEBUFFER, st.fbo.get());
   glViewport(0, 0, fb_w, fb_h);
-  // Only the image's pixels are cleared (the whole framebuffer unless drawing on the plane).
+  // Only the pixels the clusters can cover are cleared and read back (the image's drawn box):
+  // the rest of the image stays vacant. A share that covers a corner of the viewport costs
+  // that corner, not the viewport.
+  const PixelRect& box = st.drawn;
+  const int box_w = box.x1 - box.x0, box_h = box.y1 - box.y0;
+  const int box_gl_x = origin.x + box.x0, box_gl_y = origin.y + h - box.y1;
   glEnable(GL_SCISSOR_TEST);
-  glScissor(origin.x, origin.y, w, h);
+  glScissor(box_gl_x, box_gl_y, box_w, box_h);
   glDisable(GL_BLEND);
   glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
   glDepthMask(GL_TRUE);
@@ -790,12 +832,12 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
   glPixelStorei(GL_PACK_ROW_LENGTH, 0);
   glNamedFramebufferReadBuffer(st.fbo.get(), GL_COLOR_ATTACHMENT0);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, st.colour_pbo.get());
-  glReadPixels(origin.x, origin.y, w, h, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
+  glReadPixels(box_gl_x, box_gl_y, box_w, box_h, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, st.depth_pbo.get());
-  glReadPixels(origin.x, origin.y, w, h, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8, nullptr);
+  glReadPixels(box_gl_x, box_gl_y, box_w, box_h, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8, nullptr);
   glBindBuffer(GL_PIXEL_PACK_BUFFER, 0);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  const auto bytes = static_cast<GLsizeiptr>(w) * h * 4;
+  const auto bytes = static_cast<GLsizeiptr>(box_w) * box_h * 4;
   const auto* rgba = static_cast<const uint32_t*>(
       glMapNamedBufferRange(st.colour_pbo.get(), 0, bytes, GL_MAP_READ_BIT));
   const auto* depth = static_cast<const uint32_t*>(
@@ -807,12 +849,16 @@ core::Result<RenderStats> PartitionRenderer::render(const ViewRequest& request,
     return Error(s ? "mapping the readback failed" : s.error().message());
   }
   out.resize(w, h);
-  const auto row_pixels = static_cast<size_t>(w);
-  for (int y = 0; y < h; ++y) {
-    const size_t src = static_cast<size_t>(h - 1 - y) * row_pixels;
-    const size_t dst = static_cast<size_t>(y) * row_pixels;
-    std::memcpy(out.rgba().data() + dst, rgba + src, row_pixels * 4);
-    uint32_t* out_depth = out.depth().data() + dst;
+  out.clear();  // the last frame's drawn box only
+  const pixels::ViewportImage::Arrays arrays = out.drawInto({box.x0, box.y0, box.x1, box.y1});
+  const auto row_pixels = static_cast<size_t>(box_w);
+  for (int y = box.y0; y < box.y1; ++y) {
+    // The read block's rows are bottom-up: its row 0 is image row box.y1 - 1.
+    const size_t src = static_cast<size_t>(box.y1 - 1 - y) * row_pixels;
+    const size_t dst =
+        static_cast<size_t>(y) * static_cast<size_t>(w) + static_cast<size_t>(box.x0);
+    std::memcpy(arrays.rgba.data() + dst, rgba + src, row_pixels * 4);
+    uint32_t* out_depth = arrays.depth.data() + dst;
     const uint32_t* in_depth = depth + src;
     for (size_t x = 0; x < row_pixels; ++x) out_depth[x] = in_depth[x] >> 8;
   }

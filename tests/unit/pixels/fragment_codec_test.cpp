@@ -162,6 +162,30 @@ TEST(FragmentEncoder, AnAllVacantImageNeedsNoScanAndGivesWhatTheScanGives) {
   EXPECT_TRUE(skipped.empty());
 }
 
+// The encoder scans the image's drawn box only: an image drawn in one corner gives the same
+// fragment as when every pixel is scanned (the box made the whole image).
+TEST(FragmentEncoder, ScansTheDrawnBoxOnlyAndGivesWhatTheWholeScanGives) {
+  ViewportImage corner(6, 4);
+  corner.set(4, 2, 7, 50);
+  corner.set(5, 3, 8, 60);
+  ASSERT_EQ(corner.drawnBox(), (PixelBox{4, 2, 6, 4}));
+  ViewportImage whole = corner;
+  whole.depth();  // the box becomes the whole image
+  ASSERT_EQ(whole.drawnBox(), (PixelBox{0, 0, 6, 4}));
+  const wall::Rect tiles[] = {{0, 0, 5, 4}, {5, 0, 4, 4}};
+  FragmentEncoder encoder;
+  v1::Fragment boxed, scanned;
+  EXPECT_EQ(encoder.encode(corner, {0, 0, 1}, tiles, boxed), 2u);
+  EXPECT_EQ(encoder.encode(whole, {0, 0, 1}, tiles, scanned), 2u);
+  EXPECT_EQ(boxed.SerializeAsString(), scanned.SerializeAsString());
+  // An empty box: nothing drawn, an empty fragment with the compositor's rectangle.
+  const ViewportImage vacant(6, 4);
+  v1::Fragment none;
+  EXPECT_EQ(encoder.encode(vacant, {0, 0, 1}, tiles, none), 0u);
+  EXPECT_TRUE(none.empty());
+  EXPECT_EQ(none.width(), 6u);
+}
+
 TEST(FragmentEncoder, ReusesRunsAcrossFrames) {
   const ViewportImage image = fullImage();
   const wall::Rect tiles[] = {{0, 0, 6, 4}};

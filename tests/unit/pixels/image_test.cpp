@@ -69,5 +69,39 @@ TEST(ViewportImage, PixelIsVacantByFarDepth) {
   EXPECT_TRUE(image.vacant(0, 0));
 }
 
+TEST(ViewportImage, KeepsABoxOutsideWhichEveryPixelIsVacant) {
+  ViewportImage image(8, 6);
+  EXPECT_TRUE(image.drawnBox().empty());
+  image.set(2, 1, 5, 10);
+  image.set(4, 3, 5, 10);
+  EXPECT_EQ(image.drawnBox(), (PixelBox{2, 1, 5, 4}));
+  // drawInto grows it by the box given (clipped to the image).
+  ViewportImage::Arrays a = image.drawInto({6, 4, 12, 9});
+  a.rgba[5 * 8 + 7] = 9;
+  a.depth[5 * 8 + 7] = 20;
+  EXPECT_EQ(image.drawnBox(), (PixelBox{2, 1, 8, 6}));
+  EXPECT_FALSE(image.vacant(7, 5));
+  // clear() empties the box and leaves every pixel vacant.
+  image.clear();
+  EXPECT_TRUE(image.drawnBox().empty());
+  for (int y = 0; y < 6; ++y)
+    for (int x = 0; x < 8; ++x) EXPECT_TRUE(image.vacant(x, y)) << x << ", " << y;
+  // The mutable arrays may write anywhere: the box is the whole image, and clear() clears it.
+  image.depth()[0] = 3;
+  EXPECT_EQ(image.drawnBox(), (PixelBox{0, 0, 8, 6}));
+  image.clear();
+  EXPECT_TRUE(image.vacant(0, 0));
+  // The same size keeps the contents and the box; another size leaves them unspecified (the
+  // box the whole image, so that clear() clears everything).
+  image.set(1, 1, 1, 1);
+  image.resize(8, 6);
+  EXPECT_FALSE(image.vacant(1, 1));
+  image.resize(4, 4);
+  EXPECT_EQ(image.drawnBox(), (PixelBox{0, 0, 4, 4}));
+  image.clear();
+  for (int y = 0; y < 4; ++y)
+    for (int x = 0; x < 4; ++x) EXPECT_TRUE(image.vacant(x, y));
+}
+
 }  // namespace
 }  // namespace metawall::pixels

@@ -101,7 +101,7 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
 
   for (auto [yaw, zoom] : {std::pair{30.0, 1.0}, std::pair{200.0, 1.0}, std::pair{-60.0, 2.5}}) {
     const testing::TestWall wall(lod, yaw, zoom);
-    double fraction_sum = 0;
+    double fraction_sum = 0, box_pixels = 0, viewport_pixels = 0;
     for (int row = 0; row < 3; ++row) {
       for (int col = 0; col < 3; ++col) {
         SCOPED_TRACE(::testing::Message()
@@ -114,6 +114,12 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
         request.cull = false;
         auto without = renderer->render(request, unculled);
         ASSERT_TRUE(without.ok()) << without.error().message();
+        // Only the culled render's drawn box was cleared and read back; the unculled one's is
+        // the whole viewport (the paper's method).
+        const pixels::PixelBox box = culled.drawnBox();
+        EXPECT_EQ(unculled.drawnBox(), (pixels::PixelBox{0, 0, request.width, request.height}));
+        box_pixels += static_cast<double>(box.x1 - box.x0) * (box.y1 - box.y0);
+        viewport_pixels += static_cast<double>(request.width) * request.height;
         EXPECT_EQ(without->clusters_drawn, without->clusters_total);
         EXPECT_LE(with->clusters_drawn, with->clusters_total);
         ASSERT_TRUE(
@@ -131,6 +137,10 @@ TEST(Culling, CulledRenderEqualsUnculledRenderAndReportsClustersDrawnPerTile) {
     // A tile sees about a ninth of the model's screen area and about half its clusters face
     // away: far fewer than all clusters are drawn.
     EXPECT_LT(mean, 0.6);
+    // ... and the drawn boxes hold less than the tiles: the model does not fill every tile.
+    std::cout << "[ culling ] drawn boxes: " << 100.0 * box_pixels / viewport_pixels
+              << "% of the tiles' pixels\n";
+    EXPECT_LT(box_pixels, viewport_pixels);
   }
 }
 

@@ -87,30 +87,62 @@ class TileBuffer {
 // its depth is >= kFarDepth: never drawn, which includes pixels stencilled out because a finer
 // level covers them (their depth stays cleared). The renderer reuses one image per frame:
 // resize() allocates only when the pixel count grows.
+// A rectangle of an image's pixels: columns [x0, x1), rows [y0, y1).
+struct PixelBox {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+  friend bool operator==(const PixelBox&, const PixelBox&) = default;
+};
+
+// The image also keeps its drawn box: a rectangle outside which every pixel is vacant. Only the
+// box is cleared by clear() and scanned by the fragment encoder, so a renderer whose share
+// covers a corner of its viewport pays for that corner, not for the viewport. Writes through
+// set() grow the box; the mutable rgba() and depth() make it the whole image (they may write
+// anywhere); drawInto() grows it by a box the caller writes inside.
 class ViewportImage {
  public:
   ViewportImage() = default;
   // Precondition: width, height >= 0. Starts all vacant (depth kFarDepth).
   ViewportImage(int width, int height);
 
-  // Changes the size; contents become unspecified.
+  // Changes the size; a new size leaves the contents unspecified (the drawn box is then the
+  // whole image), the same size keeps them.
   void resize(int width, int height);
-  // Sets every pixel's colour to 0 and depth to kFarDepth.
+  // Sets every pixel's colour to 0 and depth to kFarDepth (writing the drawn box only); the
+  // drawn box becomes empty.
   void clear();
 
   int width() const { return width_; }
   int height() const { return height_; }
 
   // width() × height() values, row-major (colour bytes R, G, B, A; depth 24-bit in a uint32).
-  std::span<uint32_t> rgba() { return {rgba_.data(), pixelCount()}; }
+  // The mutable spans make the drawn box the whole image.
+  std::span<uint32_t> rgba() {
+    drawn_ = whole();
+    return {rgba_.data(), pixelCount()};
+  }
   std::span<const uint32_t> rgba() const { return {rgba_.data(), pixelCount()}; }
-  std::span<uint32_t> depth() { return {depth_.data(), pixelCount()}; }
+  std::span<uint32_t> depth() {
+    drawn_ = whole();
+    return {depth_.data(), pixelCount()};
+  }
   std::span<const uint32_t> depth() const { return {depth_.data(), pixelCount()}; }
+
+  // Grows the drawn box to hold `box` (clipped to the image) and returns the colour and depth
+  // arrays (as rgba() and depth() do) for the caller to write inside `box` only.
+  struct Arrays {
+    std::span<uint32_t> rgba, depth;
+  };
+  Arrays drawInto(const PixelBox& box);
+
+  // Every pixel outside it is vacant (it may hold vacant pixels too). Empty: all vacant.
+  const PixelBox& drawnBox() const { return drawn_; }
 
   // Pixel (x, y), 0 <= x < width(), 0 <= y < height().
   void set(int x, int y, uint32_t rgba, uint32_t depth) {
     rgba_[index(x, y)] = rgba;
     depth_[index(x, y)] = depth;
+    grow({x, y, x + 1, y + 1});
   }
   bool vacant(int x, int y) const { return depth_[index(x, y)] >= kFarDepth; }
 
@@ -119,10 +151,13 @@ class ViewportImage {
   size_t index(int x, int y) const {
     return static_cast<size_t>(y) * static_cast<size_t>(width_) + static_cast<size_t>(x);
   }
+  PixelBox whole() const { return {0, 0, width_, height_}; }
+  void grow(const PixelBox& box);
 
   int width_ = 0, height_ = 0;
   std::vector<uint32_t> rgba_;
   std::vector<uint32_t> depth_;
+  PixelBox drawn_;
 };
 
 }  // namespace metawall::pixels
