@@ -56,5 +56,16 @@ fe, fc, ve, vc = (med(n) for n in ("fullres_exact", "fullres_cluster", "foveated
 print(f"(LOD b, compact) foveated cluster median {vc:.1f} ms: {fe / vc:.2f}x faster than fullres "
       f"exact ({fe:.1f} ms, goal >= 8x), {fc / vc:.2f}x than fullres cluster ({fc:.1f} ms), "
       f"{ve / vc:.2f}x than foveated exact ({ve:.1f} ms)")
+# A frame-locked run of 15 different views: a frame's time between swaps also holds the waits of
+# the pipeline, so the renderers' CPU time summed per frame (the frame's work) is given too.
+def work(name):
+    s = json.load(open(f"{sys.argv[1]}/{name}/stats.json"))
+    return statistics.median(sum(r.get("cpu_ms", 0) for r in f["renderers"])
+                             for f in s["frames"][2:])
+we, wc, wve, wvc = (work(n) for n in ("fullres_exact", "fullres_cluster", "foveated_exact",
+                                      "foveated"))
+print(f"    the renderers' CPU time per frame, summed (median): foveated cluster {wvc:.1f} ms, "
+      f"{we / wvc:.2f}x less than fullres exact ({we:.1f} ms), {wc / wvc:.2f}x than fullres "
+      f"cluster ({wc:.1f} ms), {wve / wvc:.2f}x than foveated exact ({wve:.1f} ms)")
 PY
 if [ "${METAWALL_BENCH_KEEP:-0}" != 1 ]; then rm -rf "$data"; fi
