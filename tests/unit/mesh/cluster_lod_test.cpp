@@ -305,7 +305,8 @@ TEST(ClusterLod, TheLevelSampleEstimatesTheCutAndTheBudgetPicksTheFinestRungWith
   std::sort(ratios.begin(), ratios.end());
   EXPECT_NEAR(ratios[ratios.size() / 2], 1.0, 0.15);
   // No budget, no sample: tau as asked.
-  const auto& [view, tau] = randomCuts(1, 6)[0];
+  const auto one = randomCuts(1, 6);
+  const auto& [view, tau] = one[0];
   EXPECT_EQ(
       budgetCut(sample.clusters, sample.weight, everything, view, identity, {}, tau, 0).tau_px,
       tau);
