@@ -485,7 +485,6 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
       const mesh::ClusterRecord& c = st.clusters[i];
       if (c.triangle_count == 0 || !inCut(c)) continue;
       appendCluster(st.ranges, c);
-      draws(c);
       ++stats.clusters_drawn;
     }
     if (!any_push) return;
