@@ -554,11 +554,8 @@ BudgetCut budgetCut(std::span<const ClusterRecord> sample, uint32_t weight, cons
   std::array<double, kBudgetTauSteps + 1> rung{};
   for (int k = 0; k <= kBudgetTauSteps; ++k) rung[k] = tau_px * std::pow(kBudgetTauStep, k);
   for (const ClusterRecord& c : sample) {
-    if (c.triangle_count == 0 || !clusterVisible(c, cull)) continue;
-    if (std::any_of(masked.begin(), masked.end(), [&](const NdcRect& r) {
-          return boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
-                                   glm::dvec3(c.bounds_max), r);
-        }))
+    if (c.triangle_count == 0 || !clusterVisible(c, cull) ||
+        clusterMasked(c, clip_from_model, masked))
       continue;
     const double self = projectedErrorPx(c.self_center, c.self_radius, c.self_error, lod);
     const double parent = projectedErrorPx(c.parent_center, c.parent_radius, c.parent_error, lod);

@@ -1,5 +1,6 @@
 #include "metawall/mesh/culling.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <glm/geometric.hpp>
@@ -57,6 +58,14 @@ bool boxProjectsInside(const glm::dmat4& clip_from_model, const glm::dvec3& lo,
     if (!(x >= rect.x0 && x <= rect.x1 && y >= rect.y0 && y <= rect.y1)) return false;
   }
   return true;
+}
+
+bool clusterMasked(const ClusterRecord& c, const glm::dmat4& clip_from_model,
+                   std::span<const NdcRect> masked) {
+  return std::any_of(masked.begin(), masked.end(), [&](const NdcRect& r) {
+    return boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min), glm::dvec3(c.bounds_max),
+                             r);
+  });
 }
 
 CullView makeCullView(const glm::dmat4& projection, const glm::dmat4& model_view) {

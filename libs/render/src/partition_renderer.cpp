@@ -522,12 +522,7 @@ void PartitionRenderer::State::cullForPasses(const ViewRequest& request,
     const mesh::ClusterRecord& c = st.clusters[i];
     if (c.triangle_count == 0 || !inCut(c) || !mesh::clusterVisible(c, view)) continue;
     if (request.cull) {  // without culling pass 1 holds every cluster already
-      const bool masked =
-          std::any_of(inner_ndcs.begin(), inner_ndcs.end(), [&](const mesh::NdcRect& r) {
-            return mesh::boxProjectsInside(clip_from_model, glm::dvec3(c.bounds_min),
-                                           glm::dvec3(c.bounds_max), r);
-          });
-      if (!masked) {
+      if (!mesh::clusterMasked(c, clip_from_model, inner_ndcs)) {
         appendCluster(st.ranges, c);
         draws(c);
         ++stats.clusters_drawn;

@@ -61,6 +61,11 @@ struct NdcRect {
 bool boxProjectsInside(const glm::dmat4& clip_from_model, const glm::dvec3& lo,
                        const glm::dvec3& hi, const NdcRect& rect);
 
+// True when the cluster's box projects inside one of `masked` (boxProjectsInside): it can only
+// cover stencilled-out pixels.
+bool clusterMasked(const ClusterRecord& cluster, const glm::dmat4& clip_from_model,
+                   std::span<const NdcRect> masked);
+
 // The view a partition is culled for.
 struct CullView {
   FrustumPlanes frustum;     // frustumPlanes(projection · model_view)
